@@ -1,0 +1,158 @@
+"""Demonstrations: minimum-jerk joint trajectories from a home pose to goal points (section 3.1).
+
+The paper records 75 demonstrations of T = 0.5 s with dt = 0.01 s and N = 50 samples. The text's
+eq. (7) and (8) disagree on whether the last sample is at (N-1) dt or N dt; we place the N = 50
+samples at ``t_k = k T / (N - 1)``, k = 0..49, so that the first sample is the home pose at t = 0
+and the last is the goal at t = T exactly (spacing 10.2 ms, not 10 ms).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import LfdPsoError, as_array, check_positive
+from .robot import PAPER_HOME, Robot
+
+__all__ = [
+    "Demonstrations", "min_jerk", "paper_time", "goal_grid", "make_demonstrations",
+    "PAPER_GOALS", "PAPER_T", "PAPER_N", "PAPER_HOME",
+]
+
+PAPER_T = 0.5
+PAPER_N = 50
+
+
+
+def _grid(xs, ys, zs) -> np.ndarray:
+    g = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1)
+    return g.reshape(-1, 3)
+
+
+#: The paper's 75 goals (Fig. 3): x in {12, 14, 16} cm, y and z in {-4, -2, 0, 2, 4} cm, in metres.
+PAPER_GOALS = _grid([0.12, 0.14, 0.16], np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.04, 5))
+
+_GRIDS = {
+    "paper-arm": PAPER_GOALS,
+    # The box x 0.35-0.65 m, y -0.25-0.25 m, z 0.25-0.65 m in front of the Panda, 3 x 5 x 5 goals.
+    "panda": _grid([0.35, 0.50, 0.65], np.linspace(-0.25, 0.25, 5), np.linspace(0.25, 0.65, 5)),
+    # A comparable box in front of the UR5's reference posture (tool0 at (0.43, 0.11, 0.43) m).
+    "ur5": _grid([0.35, 0.45, 0.55], np.linspace(-0.10, 0.30, 5), np.linspace(0.25, 0.55, 5)),
+}
+
+
+def goal_grid(robot: str | Robot) -> np.ndarray:
+    """The grid of demonstration goals (M, 3) in metres for a known robot name."""
+    name = robot.name if isinstance(robot, Robot) else robot
+    if name not in _GRIDS:
+        raise LfdPsoError(f"no goal grid for robot {name!r}; known: {', '.join(_GRIDS)}; pass goals explicitly")
+    return _GRIDS[name].copy()
+
+
+def paper_time(T: float = PAPER_T, n: int = PAPER_N) -> np.ndarray:
+    """Sample times ``linspace(0, T, n)``: both endpoints included (see the module docstring)."""
+    T = check_positive(T, "T")
+    n = check_positive(n, "n", integer=True, minimum=3)
+    return np.linspace(0.0, T, n)
+
+
+def min_jerk(q0, q1, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-jerk trajectory from ``q0`` at ``t[0]`` to ``q1`` at ``t[-1]`` (paper ref. [18]).
+
+    ``q(t) = q0 + (q1 - q0) s(u)``, ``s = 10u^3 - 15u^4 + 6u^5``, ``u = (t - t0) / T``: velocity and
+    acceleration are zero at both ends.
+
+    Parameters
+    ----------
+    q0, q1 : array_like, (nq,)
+        Start and end configurations.
+    t : array_like, (N,)
+        Increasing sample times.
+
+    Returns
+    -------
+    q, qd, qdd : ndarray, (N, nq)
+        Positions, velocities and accelerations.
+    """
+    q0 = as_array(q0, "q0", (None,))
+    q1 = as_array(q1, "q1", q0.shape)
+    t = as_array(t, "t", (None,))
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        raise LfdPsoError("t must hold at least 2 strictly increasing times")
+    T = t[-1] - t[0]
+    u = ((t - t[0]) / T)[:, None]
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    sd = 30 * u**2 * (1 - u) ** 2 / T
+    sdd = 60 * u * (1 - u) * (1 - 2 * u) / T**2
+    dq = q1 - q0
+    return q0 + dq * s, dq * sd, dq * sdd
+
+
+@dataclass
+class Demonstrations:
+    """A set of demonstrations, the paper's data set Z (eq. 1).
+
+    Attributes
+    ----------
+    queries : ndarray, (M, 3)
+        Task parameters of each demonstration: its goal point, metres.
+    t : ndarray, (N,)
+        Common sample times, seconds.
+    q, qd, qdd : ndarray, (M, N, nq)
+        Joint positions, velocities and accelerations.
+    """
+
+    queries: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+    def __post_init__(self):
+        M = len(self.queries)
+        if M == 0:
+            raise LfdPsoError("demonstrations are empty")
+        for name in ("q", "qd", "qdd"):
+            arr = getattr(self, name)
+            if arr.ndim != 3 or arr.shape[:2] != (M, len(self.t)):
+                raise LfdPsoError(f"demonstrations.{name} must have shape (M={M}, N={len(self.t)}, nq), got {arr.shape}")
+
+    def __len__(self) -> int:
+        return len(self.queries)
+
+
+def make_demonstrations(robot: Robot, goals=None, q_home=None, T: float = PAPER_T, n: int = PAPER_N,
+                        **ik_kwargs) -> Demonstrations:
+    """Minimum-jerk demonstrations from ``q_home`` to ``IK(goal)`` for every goal.
+
+    IK is warm-started from the home pose for every goal, so that all demonstrations stay on one
+    IK branch and the goal-to-joints map the generalizer learns is smooth.
+
+    Parameters
+    ----------
+    robot : Robot
+    goals : array_like, (M, 3), optional
+        Goal points in metres; the robot's :func:`goal_grid` by default.
+    q_home : array_like, (nq,), optional
+        Start configuration; ``robot.q_ref`` by default.
+    T, n : float, int
+        Duration and number of samples (the paper: 0.5 s, 50).
+
+    Raises
+    ------
+    UnreachableError
+        Naming the first goal that IK cannot reach.
+    """
+    goals = goal_grid(robot) if goals is None else as_array(goals, "goals", (None, 3))
+    if len(goals) == 0:
+        raise LfdPsoError("goals are empty")
+    q_home = robot.q_ref if q_home is None else robot.check_q(q_home, "q_home")
+    t = paper_time(T, n)
+    ik_kwargs.setdefault("posture_gain", 0.1 if robot.nq > 3 else 0.0)
+    Q, QD, QDD = [], [], []
+    for g in goals:
+        q_goal = robot.ik(g, q_home, **ik_kwargs)
+        q, qd, qdd = min_jerk(q_home, q_goal, t)
+        Q.append(q), QD.append(qd), QDD.append(qdd)
+    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD))

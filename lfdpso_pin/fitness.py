@@ -1,0 +1,741 @@
+"""Fitness of a modified trajectory and the modification parameterizations (eq. 7-14).
+
+A trajectory is ``P = P_lfd + P_mod`` (eq. 7-8): the LfD trajectory plus a modification that is
+zero at the first and last waypoint. The swarm searches a parameter vector per particle that a
+*modification parameterization* decodes into ``P_mod``:
+
+* :class:`RawModification`: one free offset per interior waypoint and dimension, the paper's
+  literal choice;
+* :class:`RBFModification`: a few Gaussian radial basis functions over normalized time, times a
+  window that vanishes at both ends (smoother, far fewer parameters; see NOTES.md).
+
+The fitness (eq. 9, 14) is a weighted sum of *terms*. Every term sees the whole batch: the
+trajectories ``P`` of shape ``(S, N, d)`` and the modifications ``P_mod`` of the same shape
+(``S`` particles, ``N`` waypoints, ``d`` = 3 Cartesian or ``nq`` joints) and returns the
+*unweighted* value per particle, shape ``(S,)``. :class:`Fitness` multiplies by each term's
+weight and sums.
+
+Lengths are in metres. ``length_unit`` divides the length-valued terms, so ``length_unit=0.01``
+reports them in centimetres as the paper does (:func:`paper_fitness`). ``dt`` defaults to 1.0
+as in the paper ("dt is set as 1"), i.e. accelerations are per sample step squared.
+
+Writing your own term: subclass :class:`Term`, call ``super().__init__(weight, name)`` and
+implement ``value(P, P_mod)`` returning ``(S,)`` without Python loops over particles.
+:class:`VelocityLimit` is a short example.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+
+import numpy as np
+
+from lfdpso_pin.errors import LfdPsoError, as_array, check_positive
+
+__all__ = [
+    "R_SAFE_PAPER",
+    "Term",
+    "MinModification",
+    "MinAcceleration",
+    "SphereObstacles",
+    "JointLimits",
+    "VelocityLimit",
+    "Fitness",
+    "RawModification",
+    "RBFModification",
+    "trajectory",
+    "paper_weights",
+    "paper_fitness",
+]
+
+R_SAFE_PAPER = 0.001
+"""The paper's safety margin R_safe = 0.1 cm, in metres (eq. 13)."""
+
+_PENALTIES = ("binary", "graded")
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check_weight(weight, name: str) -> float:
+    try:
+        w = float(weight)
+    except (TypeError, ValueError):
+        raise LfdPsoError(f"weight of term {name!r} must be a number, got {weight!r}") from None
+    if not np.isfinite(w) or w < 0:
+        raise LfdPsoError(f"weight of term {name!r} must be finite and >= 0, got {weight!r}")
+    return w
+
+
+def _check_pair(P, P_mod) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a batch of trajectories and modifications, both (S, N, d)."""
+    P = _as_batch(P, "P")
+    P_mod = _as_batch(P_mod, "P_mod")
+    if P.shape != P_mod.shape:
+        raise LfdPsoError(f"P and P_mod must have the same shape (S, N, d), got {P.shape} and {P_mod.shape}")
+    return P, P_mod
+
+
+def _as_batch(x, name: str) -> np.ndarray:
+    # No copy for float64 input; this sits on the hot path.
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise LfdPsoError(f"{name} must be numeric, got {type(x).__name__}: {exc}") from None
+    if arr.ndim != 3:
+        hint = f" (use {name}[None] for a single trajectory)" if arr.ndim == 2 else ""
+        raise LfdPsoError(f"{name} must have shape (S, N, d), got {arr.shape}{hint}")
+    # A sum is cheaper than an isfinite mask and is non-finite whenever an entry is NaN/inf;
+    # the mask only runs to rule out overflow of a finite sum.
+    if not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
+        raise LfdPsoError(f"{name} contains NaN or inf")
+    return arr
+
+
+def _check_dim(P: np.ndarray, d: int, who: str) -> None:
+    if P.shape[2] != d:
+        raise LfdPsoError(f"{who} expects trajectories of dimension {d}, got P of shape {P.shape}")
+
+
+# --------------------------------------------------------------------------- terms
+
+
+class Term:
+    """One constraint of the fitness, ``Const_i`` in eq. (9).
+
+    Parameters
+    ----------
+    weight : float
+        ``W_i`` in eq. (9); finite and >= 0. May be changed later (validated on assignment).
+    name : str
+        Key of the term in :meth:`Fitness.breakdown`; unique within a :class:`Fitness`.
+
+    Notes
+    -----
+    Subclasses implement :meth:`value` (no validation, vectorized over particles). Calling the
+    term validates the inputs first, then returns ``value(P, P_mod)``; :class:`Fitness` validates
+    once and calls :meth:`value` of every term directly.
+    """
+
+    def __init__(self, weight: float = 1.0, name: str | None = None):
+        if name is None:
+            name = type(self).__name__
+        if not isinstance(name, str) or not name:
+            raise LfdPsoError(f"term name must be a non-empty string, got {name!r}")
+        self.name = name
+        self.weight = weight
+
+    @property
+    def weight(self) -> float:
+        """``W_i`` of eq. (9), finite and >= 0."""
+        return self._weight
+
+    @weight.setter
+    def weight(self, value) -> None:
+        self._weight = _check_weight(value, self.name)
+
+    def value(self, P: np.ndarray, P_mod: np.ndarray) -> np.ndarray:
+        """Unweighted value per particle, shape (S,), from validated P and P_mod (S, N, d)."""
+        raise NotImplementedError(f"{type(self).__name__} must implement value(P, P_mod)")
+
+    def __call__(self, P, P_mod) -> np.ndarray:
+        """Validate ``P`` and ``P_mod`` (both (S, N, d)) and return the unweighted (S,) values."""
+        P, P_mod = _check_pair(P, P_mod)
+        return self.value(P, P_mod)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, weight={self.weight!r})"
+
+
+class MinModification(Term):
+    """Minimum modification, eq. (10): ``sum_n sum_d |P_mod[n, d]| / length_unit``.
+
+    The sum runs over all waypoints n = 0..N-1 (eq. 14); the endpoints contribute nothing
+    because ``P_mod`` is zero there.
+
+    Parameters
+    ----------
+    weight : float, default 10.0
+        The paper's W_minmod.
+    length_unit : float, default 1.0
+        Values are reported in this unit (0.01: centimetres, as in the paper).
+    name : str, default "minmod"
+    """
+
+    def __init__(self, weight: float = 10.0, *, length_unit: float = 1.0, name: str = "minmod"):
+        super().__init__(weight, name)
+        self.length_unit = check_positive(length_unit, "length_unit")
+
+    def value(self, P, P_mod):
+        return np.abs(P_mod).sum(axis=(1, 2)) / self.length_unit
+
+
+class MinAcceleration(Term):
+    """Minimum acceleration, eq. (11)-(12), of the full trajectory ``P``.
+
+    ``sum_{n=1}^{N-2} sum_d |P[n+1, d] - 2 P[n, d] + P[n-1, d]| / dt^2 / length_unit``.
+
+    Parameters
+    ----------
+    weight : float, default 10.0
+        The paper's W_minacc.
+    dt : float, default 1.0
+        Sample time of the finite difference; the paper sets it to 1 (per-step acceleration),
+        not to the trajectory's 0.01 s.
+    length_unit : float, default 1.0
+        Values are reported in this unit (0.01: centimetres).
+    name : str, default "minacc"
+
+    Notes
+    -----
+    The acceleration of ``P_lfd`` itself contributes, so this term is not zero at
+    ``P_mod = 0``. Trajectories with N < 3 have no interior waypoint and give 0.
+    """
+
+    def __init__(self, weight: float = 10.0, *, dt: float = 1.0, length_unit: float = 1.0,
+                 name: str = "minacc"):
+        super().__init__(weight, name)
+        self.dt = check_positive(dt, "dt")
+        self.length_unit = check_positive(length_unit, "length_unit")
+        self._scale = 1.0 / (self.dt**2 * self.length_unit)
+
+    def value(self, P, P_mod):
+        acc = P[:, 2:] - 2.0 * P[:, 1:-1]
+        acc += P[:, :-2]
+        return np.abs(acc).sum(axis=(1, 2)) * self._scale
+
+
+class SphereObstacles(Term):
+    """Obstacle avoidance for points against spheres, eq. (13), over interior waypoints.
+
+    With ``a_o = R[o] + R_safe`` and ``d_{n,o} = ||Obs[o] - P[n]||``, for n = 1..N-2 (the fixed
+    endpoints are not counted):
+
+    * ``penalty="binary"`` (the paper): ``sum_{n,o} delta(a_o, d_{n,o})``, where delta is 1
+      when ``d < a`` (strictly) and 0 otherwise: the number of (waypoint, obstacle) collisions.
+    * ``penalty="graded"``: ``sum_{n,o} max(0, a_o - d_{n,o}) / length_unit``, the total
+      penetration depth. The binary count is flat inside a sphere, so the swarm gets no
+      direction out of a deep collision; the graded term does (NOTES.md: 5/5 collision-free
+      runs against none).
+
+    Parameters
+    ----------
+    centers : array_like, shape (O, k)
+        Sphere centres ``Obs[o]`` (k = 3 for Cartesian trajectories), finite.
+    radii : array_like, shape (O,)
+        Radii ``R[o]``, each > 0.
+    r_safe : float, default 0.001
+        Safety margin ``R_safe`` >= 0 in metres (the paper: 0.1 cm).
+    penalty : {"graded", "binary"}, default "graded"
+    weight : float, default 1000.0
+        The paper's W_obsavo.
+    length_unit : float, default 1.0
+        Unit of the graded penetration (the binary count has none).
+    name : str, default "obsavo"
+
+    Notes
+    -----
+    Only the trajectory points are checked (the paper checks the end-effector point), not the
+    robot's links.
+    """
+
+    def __init__(self, centers, radii, r_safe: float = R_SAFE_PAPER, *, penalty: str = "graded",
+                 weight: float = 1000.0, length_unit: float = 1.0, name: str = "obsavo"):
+        super().__init__(weight, name)
+        centers = as_array(centers, "centers", (None, None))
+        radii = as_array(radii, "radii", (None,))
+        if centers.shape[0] != radii.shape[0]:
+            raise LfdPsoError(f"centers and radii must describe the same number of obstacles, "
+                              f"got {centers.shape[0]} centers and {radii.shape[0]} radii")
+        bad = np.flatnonzero(radii <= 0)
+        if bad.size:
+            raise LfdPsoError(f"obstacle radii must be > 0, got radii[{bad[0]}] = {radii[bad[0]]!r}"
+                              f" (obstacle index {bad[0]})")
+        self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
+        if penalty not in _PENALTIES:
+            raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
+        self.penalty = penalty
+        self.length_unit = check_positive(length_unit, "length_unit")
+        self.centers = centers
+        self.radii = radii
+        self._threshold = radii + self.r_safe
+        # Broadcast shapes for the (O, S, n) layout of _distances.
+        self._threshold_b = self._threshold[:, None, None]
+        self._centers_by_axis = [centers[:, i, None, None].copy() for i in range(centers.shape[1])]
+
+    @classmethod
+    def from_array(cls, obstacles, **kwargs) -> "SphereObstacles":
+        """Build from an (O, 4) array of rows ``[x, y, z, radius]`` (the Plan's layout)."""
+        obstacles = as_array(obstacles, "obstacles", (None, 4))
+        return cls(obstacles[:, :3], obstacles[:, 3], **kwargs)
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """(O, k+1) array of rows ``[center..., radius]``."""
+        return np.column_stack([self.centers, self.radii])
+
+    @property
+    def n_obstacles(self) -> int:
+        return self.radii.shape[0]
+
+    def _distances(self, points: np.ndarray) -> np.ndarray:
+        """Distances (O, S, n) of points (S, n, k) to the centres.
+
+        Explicit differences, not |p|^2 - 2 p.c + |c|^2: the expansion cancels badly near the
+        surface, and delta must decide d < R + R_safe exactly. Obstacles go first and one
+        coordinate is handled at a time so every operation runs over long contiguous rows
+        (about 5x faster than broadcasting over a trailing axis of length 3).
+        """
+        coords = np.ascontiguousarray(np.moveaxis(points, 2, 0))
+        sq = None
+        for i in range(coords.shape[0]):
+            di = coords[i][None] - self._centers_by_axis[i]
+            di *= di
+            sq = di if sq is None else np.add(sq, di, out=sq)
+        return np.sqrt(sq, out=sq)
+
+    def value(self, P, P_mod):
+        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
+        d = self._distances(P[:, 1:-1])
+        if self.penalty == "binary":
+            return (d < self._threshold_b).sum(axis=(0, 2), dtype=float)
+        gap = np.subtract(self._threshold_b, d, out=d)
+        np.maximum(gap, 0.0, out=gap)
+        return gap.sum(axis=(0, 2)) / self.length_unit
+
+    def clearance(self, P) -> np.ndarray:
+        """Signed distance ``d - R`` (no safety margin) of every waypoint to every sphere.
+
+        Parameters
+        ----------
+        P : array_like, shape (S, N, k)
+
+        Returns
+        -------
+        ndarray, shape (S, N, O)
+            Negative inside a sphere. All waypoints, endpoints included.
+        """
+        P = _as_batch(P, "P")
+        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
+        return np.moveaxis(self._distances(P), 0, 2) - self.radii
+
+    def colliding_waypoints(self, P) -> np.ndarray:
+        """Waypoints strictly within ``R + R_safe`` of some sphere (delta of eq. 13 is 1).
+
+        Parameters
+        ----------
+        P : array_like, shape (S, N, k)
+
+        Returns
+        -------
+        ndarray of bool, shape (S, N)
+            All waypoints, endpoints included (the fitness does not count those).
+        """
+        P = _as_batch(P, "P")
+        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
+        return np.any(self._distances(P) < self._threshold_b, axis=0)
+
+
+class JointLimits(Term):
+    """Joint-limit violation over all waypoints: ``sum_{n,j} max(0, lower_j - q) + max(0, q - upper_j)``.
+
+    For joint-space trajectories (d = nq). Not in the paper.
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (nq,)
+        Limits in radians (or metres for prismatic joints); infinite entries mean no limit.
+    weight : float, default 1000.0
+    name : str, default "joint_limits"
+    """
+
+    def __init__(self, lower, upper, weight: float = 1000.0, *, name: str = "joint_limits"):
+        super().__init__(weight, name)
+        lower = as_array(lower, "lower", (None,), finite=False)
+        upper = as_array(upper, "upper", (lower.shape[0],), finite=False)
+        if np.isnan(lower).any() or np.isnan(upper).any():
+            raise LfdPsoError("joint limits contain NaN")
+        bad = np.flatnonzero(lower > upper)
+        if bad.size:
+            j = bad[0]
+            raise LfdPsoError(f"lower[{j}] = {lower[j]!r} exceeds upper[{j}] = {upper[j]!r}")
+        self.lower = lower
+        self.upper = upper
+
+    def value(self, P, P_mod):
+        _check_dim(P, self.lower.shape[0], f"term {self.name!r}")
+        below = np.maximum(self.lower - P, 0.0)
+        above = np.maximum(P - self.upper, 0.0)
+        return below.sum(axis=(1, 2)) + above.sum(axis=(1, 2))
+
+
+class VelocityLimit(Term):
+    """Example user term: per-axis speed above a limit.
+
+    ``sum_{n=0}^{N-2} sum_d max(0, |P[n+1, d] - P[n, d]| / dt - vmax_d)``.
+
+    Parameters
+    ----------
+    vmax : float or array_like, shape (d,)
+        Speed limit per axis, > 0.
+    dt : float, default 1.0
+        Sample time; with 1.0 the speed is per sample step, as the acceleration in eq. (12).
+    weight : float, default 1000.0
+    name : str, default "velocity_limit"
+    """
+
+    def __init__(self, vmax, dt: float = 1.0, weight: float = 1000.0, *, name: str = "velocity_limit"):
+        super().__init__(weight, name)
+        vmax = as_array(vmax, "vmax")
+        if vmax.ndim > 1 or np.any(vmax <= 0):
+            raise LfdPsoError(f"vmax must be a positive scalar or (d,) vector, got {vmax!r}")
+        self.vmax = vmax
+        self.dt = check_positive(dt, "dt")
+
+    def value(self, P, P_mod):
+        if self.vmax.ndim == 1:
+            _check_dim(P, self.vmax.shape[0], f"term {self.name!r}")
+        speed = np.abs(np.diff(P, axis=1)) / self.dt
+        return np.maximum(speed - self.vmax, 0.0).sum(axis=(1, 2))
+
+
+# --------------------------------------------------------------------------- fitness
+
+
+class Fitness:
+    """Weighted sum of constraint terms, eq. (9) and (14): ``f = sum_i W_i Const_i``.
+
+    Parameters
+    ----------
+    terms : iterable of Term
+        At least one; names must be unique.
+
+    Examples
+    --------
+    >>> f = Fitness([MinModification(10.0), MinAcceleration(10.0)])
+    >>> f(P, P_mod)            # (S,)                                  # doctest: +SKIP
+    """
+
+    def __init__(self, terms: Iterable[Term]):
+        terms = list(terms)
+        if not terms:
+            raise LfdPsoError("Fitness needs at least one term")
+        for t in terms:
+            if not isinstance(t, Term):
+                raise LfdPsoError(f"every term must be a lfdpso_pin.fitness.Term, got {type(t).__name__}")
+            _check_weight(t.weight, t.name)
+        names = [t.name for t in terms]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise LfdPsoError(f"term names must be unique, repeated: {dup}")
+        self.terms = terms
+        # A subclass may override __call__ instead of value; use whichever it provides.
+        self._evals = [(t, t.value if type(t).value is not Term.value else t.__call__) for t in terms]
+
+    @property
+    def names(self) -> list[str]:
+        return [t.name for t in self.terms]
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """Current weight of every term, by name."""
+        return {t.name: t.weight for t in self.terms}
+
+    def set_weights(self, weights: Mapping[str, float]) -> None:
+        """Change the weights of the named terms (validated before any is changed)."""
+        by_name = {t.name: t for t in self.terms}
+        unknown = sorted(set(weights) - set(by_name))
+        if unknown:
+            raise LfdPsoError(f"unknown term names {unknown}; terms are {self.names}")
+        checked = {k: _check_weight(v, k) for k, v in weights.items()}
+        for k, v in checked.items():
+            by_name[k].weight = v
+
+    def __getitem__(self, name: str) -> Term:
+        for t in self.terms:
+            if t.name == name:
+                return t
+        raise KeyError(f"no term {name!r}; terms are {self.names}")
+
+    def _term_value(self, term, fn, P, P_mod) -> np.ndarray:
+        v = fn(P, P_mod)
+        if getattr(v, "shape", None) != (P.shape[0],):
+            raise LfdPsoError(f"term {term.name!r} returned shape {np.shape(v)}, expected ({P.shape[0]},)")
+        return v
+
+    def _evaluate(self, P: np.ndarray, P_mod: np.ndarray) -> np.ndarray:
+        total = np.zeros(P.shape[0])
+        for term, fn in self._evals:
+            w = term.weight
+            if w != 0.0:
+                total += w * self._term_value(term, fn, P, P_mod)
+        return total
+
+    def __call__(self, P, P_mod) -> np.ndarray:
+        """Fitness of every particle, eq. (14).
+
+        Parameters
+        ----------
+        P : array_like, shape (S, N, d)
+            Trajectories ``P_lfd + P_mod``.
+        P_mod : array_like, shape (S, N, d)
+            Modifications.
+
+        Returns
+        -------
+        ndarray, shape (S,)
+
+        Raises
+        ------
+        LfdPsoError
+            Shapes differ or are not 3-D, NaN/inf entries, a term of the wrong dimension.
+        """
+        P, P_mod = _check_pair(P, P_mod)
+        return self._evaluate(P, P_mod)
+
+    def breakdown(self, P, P_mod, *, weighted: bool = True) -> dict[str, np.ndarray]:
+        """Value of every term per particle, by name; weighted (``W_i Const_i``) by default.
+
+        The weighted values sum to :meth:`__call__`.
+        """
+        P, P_mod = _check_pair(P, P_mod)
+        out = {}
+        for term, fn in self._evals:
+            v = self._term_value(term, fn, P, P_mod)
+            out[term.name] = term.weight * v if weighted else np.array(v, dtype=float)
+        return out
+
+    def objective(self, P_lfd, modification) -> Callable[[np.ndarray], np.ndarray]:
+        """The swarm's objective ``X (S, D) -> (S,)``: decode, add to ``P_lfd`` (eq. 8), evaluate.
+
+        Parameters
+        ----------
+        P_lfd : array_like, shape (N, d)
+            LfD trajectory, validated once here.
+        modification : RawModification or RBFModification
+            Decodes a parameter vector into ``P_mod``; its (N, d) must match ``P_lfd``.
+        """
+        P_lfd = as_array(P_lfd, "P_lfd", (None, None))
+        if P_lfd.shape != (modification.n_waypoints, modification.dim):
+            raise LfdPsoError(f"P_lfd has shape {P_lfd.shape} but the modification decodes to "
+                              f"({modification.n_waypoints}, {modification.dim})")
+        P_lfd = P_lfd.copy()  # the caller may reuse their array
+
+        def fun(X):
+            P_mod = modification.decode(X)
+            if P_mod.ndim == 2:
+                raise LfdPsoError(f"the objective takes a batch X of shape (S, {modification.n_params}),"
+                                  f" got {np.shape(X)}")
+            return self._evaluate(P_lfd + P_mod, P_mod)
+
+        return fun
+
+    def __repr__(self) -> str:
+        return f"Fitness({self.terms!r})"
+
+
+# --------------------------------------------------------------------------- parameterizations
+
+
+class _Modification:
+    """Shared checks of the parameterizations: X (S, n_params) or (n_params,) -> P_mod."""
+
+    n_waypoints: int
+    dim: int
+    n_params: int
+
+    def _check_x(self, X) -> np.ndarray:
+        try:
+            X = np.asarray(X, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise LfdPsoError(f"X must be numeric, got {type(X).__name__}: {exc}") from None
+        if X.ndim not in (1, 2) or X.shape[-1] != self.n_params:
+            raise LfdPsoError(f"X must have shape (S, {self.n_params}) or ({self.n_params},), got {X.shape}")
+        if not np.isfinite(X.sum()) and not np.all(np.isfinite(X)):
+            raise LfdPsoError("X contains NaN or inf")
+        return X
+
+    def _check_pmod(self, P_mod) -> np.ndarray:
+        P_mod = as_array(P_mod, "P_mod")
+        if P_mod.ndim not in (2, 3) or P_mod.shape[-2:] != (self.n_waypoints, self.dim):
+            raise LfdPsoError(f"P_mod must have shape (S, {self.n_waypoints}, {self.dim}) or "
+                              f"({self.n_waypoints}, {self.dim}), got {P_mod.shape}")
+        return P_mod
+
+    def encode_zero(self) -> np.ndarray:
+        """Parameters of the zero modification (P = P_lfd), shape (n_params,)."""
+        return np.zeros(self.n_params)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n_waypoints={self.n_waypoints}, dim={self.dim}, n_params={self.n_params})"
+
+
+class RawModification(_Modification):
+    """The paper's parameterization (eq. 8): a free offset per interior waypoint and dimension.
+
+    ``X[s]`` holds ``P_mod[s, 1:N-1]`` row by row (waypoint-major), so
+    ``n_params = (N - 2) * dim``; rows 0 and N-1 of ``P_mod`` are zero.
+
+    Parameters
+    ----------
+    n_waypoints : int
+        N >= 3.
+    dim : int
+        d >= 1.
+    """
+
+    def __init__(self, n_waypoints: int, dim: int):
+        self.n_waypoints = check_positive(n_waypoints, "n_waypoints", integer=True, minimum=3)
+        self.dim = check_positive(dim, "dim", integer=True, minimum=1)
+        self.n_params = (self.n_waypoints - 2) * self.dim
+
+    def decode(self, X) -> np.ndarray:
+        """``X`` (S, n_params) -> ``P_mod`` (S, N, dim); a single (n_params,) gives (N, dim)."""
+        X = self._check_x(X)
+        lead = X.shape[:-1]
+        P_mod = np.zeros(lead + (self.n_waypoints, self.dim))
+        P_mod[..., 1:-1, :] = X.reshape(lead + (self.n_waypoints - 2, self.dim))
+        return P_mod
+
+    def fit(self, P_mod) -> np.ndarray:
+        """Exact inverse of :meth:`decode`: ``P_mod`` (S, N, dim) or (N, dim) -> X; endpoint rows are ignored."""
+        P_mod = self._check_pmod(P_mod)
+        lead = P_mod.shape[:-2]
+        return P_mod[..., 1:-1, :].reshape(lead + (self.n_params,)).copy()
+
+
+class RBFModification(_Modification):
+    """Smooth parameterization: K Gaussian RBFs over normalized time, windowed to vanish at the ends.
+
+    ``P_mod[n, j] = sum_k B[n, k] W[k, j]`` with ``s_n = n / (N-1)``, centres ``c_k`` evenly
+    spaced on [0, 1] and ``B[n, k] = exp(-(s_n - c_k)^2 / (2 width^2)) * sin(pi s_n)``.
+    ``B`` is set exactly to zero at n = 0 and n = N-1 (``sin(pi)`` is 1.2e-16 in floating point),
+    so the endpoints are fixed exactly as eq. (8) requires. ``X[s]`` holds ``W`` row by row
+    (basis-major): ``n_params = n_basis * dim``. Each basis function peaks at <= 1, so ``X`` is
+    on the scale of the displacement in metres (overlapping bumps add up to about 2.5x).
+
+    Parameters
+    ----------
+    n_waypoints : int
+        N >= 3.
+    dim : int
+        d >= 1.
+    n_basis : int, default 10
+        K, 1 <= K <= N - 2 (more would leave the least-squares fit underdetermined).
+    width : float, optional
+        Gaussian standard deviation in normalized time; default the centre spacing 1/(K-1)
+        (0.5 for K = 1).
+    """
+
+    def __init__(self, n_waypoints: int, dim: int, n_basis: int = 10, width: float | None = None):
+        self.n_waypoints = check_positive(n_waypoints, "n_waypoints", integer=True, minimum=3)
+        self.dim = check_positive(dim, "dim", integer=True, minimum=1)
+        self.n_basis = check_positive(n_basis, "n_basis", integer=True, minimum=1)
+        if self.n_basis > self.n_waypoints - 2:
+            raise LfdPsoError(f"n_basis ({self.n_basis}) must not exceed the {self.n_waypoints - 2} "
+                              f"interior waypoints")
+        K = self.n_basis
+        self.centers = np.linspace(0.0, 1.0, K) if K > 1 else np.array([0.5])
+        if width is None:
+            width = 1.0 / (K - 1) if K > 1 else 0.5
+        self.width = check_positive(width, "width")
+        self.n_params = K * self.dim
+        s = np.linspace(0.0, 1.0, self.n_waypoints)
+        basis = np.exp(-0.5 * ((s[:, None] - self.centers[None, :]) / self.width) ** 2)
+        basis *= np.sin(np.pi * s)[:, None]
+        basis[0] = 0.0
+        basis[-1] = 0.0
+        if np.linalg.matrix_rank(basis[1:-1]) < K:
+            raise LfdPsoError(f"the {K} RBFs of width {self.width} are linearly dependent on "
+                              f"{self.n_waypoints} waypoints; use fewer or narrower basis functions")
+        basis.setflags(write=False)
+        self.basis = basis
+        self._pinv = np.linalg.pinv(basis)
+
+    def decode(self, X) -> np.ndarray:
+        """``X`` (S, n_params) -> ``P_mod`` (S, N, dim) by one matmul; (n_params,) gives (N, dim)."""
+        X = self._check_x(X)
+        W = X.reshape(X.shape[:-1] + (self.n_basis, self.dim))
+        return np.matmul(self.basis, W)
+
+    def fit(self, P_mod) -> np.ndarray:
+        """Least-squares parameters of a modification (to warm-start a swarm).
+
+        Parameters
+        ----------
+        P_mod : array_like, shape (S, N, dim) or (N, dim)
+            Endpoint rows are ignored (the basis is zero there).
+
+        Returns
+        -------
+        ndarray, shape (S, n_params) or (n_params,)
+            ``argmin_X ||decode(X) - P_mod||`` over the interior waypoints.
+        """
+        P_mod = self._check_pmod(P_mod)
+        W = np.matmul(self._pinv[:, 1:-1], P_mod[..., 1:-1, :])
+        return W.reshape(P_mod.shape[:-2] + (self.n_params,))
+
+
+def trajectory(P_lfd, P_mod) -> np.ndarray:
+    """Executed trajectory ``P = P_lfd + P_mod`` (eq. 7-8), broadcast over particles.
+
+    Parameters
+    ----------
+    P_lfd : array_like, shape (N, d)
+    P_mod : array_like, shape (S, N, d) or (N, d)
+        Must be zero at n = 0 and n = N-1, so the endpoints stay those of ``P_lfd``.
+
+    Returns
+    -------
+    ndarray, shape of ``P_mod``
+    """
+    P_lfd = as_array(P_lfd, "P_lfd", (None, None))
+    P_mod = as_array(P_mod, "P_mod")
+    if P_mod.ndim not in (2, 3) or P_mod.shape[-2:] != P_lfd.shape:
+        raise LfdPsoError(f"P_mod must have shape (S, {P_lfd.shape[0]}, {P_lfd.shape[1]}) or "
+                          f"{P_lfd.shape}, got {P_mod.shape}")
+    if np.any(P_mod[..., 0, :]) or np.any(P_mod[..., -1, :]):
+        raise LfdPsoError("P_mod must be zero at the first and last waypoint (eq. 8)")
+    return P_lfd + P_mod
+
+
+# --------------------------------------------------------------------------- paper preset
+
+
+def paper_weights() -> dict[str, float]:
+    """The paper's weights: W_minmod = W_minacc = 10, W_obsavo = 1000 (Sec. 3.1)."""
+    return {"minmod": 10.0, "minacc": 10.0, "obsavo": 1000.0}
+
+
+def paper_fitness(centers, radii, penalty: str = "binary", length_unit: float = 0.01, *,
+                  weights: Mapping[str, float] | None = None) -> Fitness:
+    """The paper's fitness, eq. (14): MinModification + MinAcceleration + SphereObstacles.
+
+    Weights from :func:`paper_weights`, R_safe = 0.1 cm = 0.001 m, dt = 1, lengths reported
+    in centimetres (``length_unit=0.01``) while the inputs stay in metres.
+
+    Parameters
+    ----------
+    centers : array_like, shape (O, 3)
+        Obstacle centres in metres.
+    radii : array_like, shape (O,)
+        Obstacle radii in metres, > 0.
+    penalty : {"binary", "graded"}, default "binary"
+        "binary" is the paper's eq. (13); "graded" is the penetration depth, which the swarm
+        can actually descend (NOTES.md).
+    length_unit : float, default 0.01
+    weights : mapping, optional
+        Overrides of some of "minmod", "minacc", "obsavo".
+    """
+    w = paper_weights()
+    if weights is not None:
+        unknown = sorted(set(weights) - set(w))
+        if unknown:
+            raise LfdPsoError(f"unknown weight names {unknown}; expected some of {sorted(w)}")
+        w.update(weights)
+    return Fitness([
+        MinModification(w["minmod"], length_unit=length_unit),
+        MinAcceleration(w["minacc"], dt=1.0, length_unit=length_unit),
+        SphereObstacles(centers, radii, r_safe=R_SAFE_PAPER, penalty=penalty, weight=w["obsavo"],
+                        length_unit=length_unit),
+    ])
