@@ -38,6 +38,7 @@ __all__ = [
     "MinModification",
     "MinAcceleration",
     "SphereObstacles",
+    "ArmObstacles",
     "JointLimits",
     "VelocityLimit",
     "Fitness",
@@ -334,6 +335,46 @@ class SphereObstacles(Term):
         P = _as_batch(P, "P")
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
         return np.any(self._distances(P) < self._threshold_b, axis=0)
+
+
+class ArmObstacles(Term):
+    """Whole-arm obstacle avoidance in joint space: eq. (13) with exact Coal distances.
+
+    For every interior waypoint n = 1..N-2 (a configuration) and obstacle o, ``d_{n,o}`` is the
+    signed distance between the obstacle and the closest robot link (negative inside), computed
+    by :class:`~lfdpso_pin.collision.CollisionScene`:
+
+    * ``penalty="binary"``: ``sum_{n,o} delta`` with delta = 1 when ``d_{n,o} < R_safe``, the
+      paper's count, now for any link instead of the end-effector point;
+    * ``penalty="graded"``: ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``.
+
+    Both come from ``scene.penetration``, which computes exact distances only where Coal's
+    broad phase finds a link within R_safe, so the value is exact and cheap.
+
+    Parameters
+    ----------
+    scene : CollisionScene
+        Robot links and obstacles; its ``r_safe`` is the margin.
+    penalty : {"graded", "binary"}
+    weight : float, default 1000.0
+    length_unit : float, default 1.0
+        Unit of the penetration depth (0.01: cm).
+    """
+
+    def __init__(self, scene, *, penalty: str = "graded", weight: float = 1000.0, length_unit: float = 1.0,
+                 name: str = "obsavo"):
+        super().__init__(weight, name)
+        if penalty not in _PENALTIES:
+            raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
+        self.scene = scene
+        self.penalty = penalty
+        self.length_unit = check_positive(length_unit, "length_unit")
+
+    def value(self, P, P_mod):
+        pen = self.scene.penetration(P[:, 1:-1])
+        if self.penalty == "binary":
+            return np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float)
+        return pen.sum(axis=(1, 2)) / self.length_unit
 
 
 class JointLimits(Term):

@@ -1,0 +1,809 @@
+"""Whole-arm obstacle distances with Pinocchio and Coal.
+
+The paper checks only the end-effector point against spheres (eq. 13). A joint-space planner
+moves the whole arm, so here every collision geometry of the robot is checked against every
+obstacle, with Coal's signed distances (negative = penetration).
+
+Obstacles are small frozen dataclasses (:class:`Sphere`, :class:`Box`, :class:`Capsule`).
+A :class:`CollisionScene` copies the robot's collision objects into a new
+:class:`pinocchio.GeometryModel`, adds one object per obstacle on the universe joint, and pairs
+every robot geometry with every obstacle (no self pairs).
+
+Cost model (2-core machine, see NOTES.md): an exact distance needs forward kinematics, geometry
+placements and one Coal call per (geometry, obstacle) pair, driven from Python for every
+configuration. Pinocchio's batched ``computeCollisionsInParallel`` runs the same kinematics and a
+yes/no Coal test per pair in C++ for a whole batch. The penalty ``max(0, R_safe - d)`` is zero
+whenever ``d >= R_safe``, so :meth:`CollisionScene.penetration` first asks the batched test which
+(configuration, obstacle) pairs come within ``R_safe`` and computes exact distances only for
+those.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .errors import LfdPsoError, as_array, check_positive
+
+__all__ = ["Sphere", "Box", "Capsule", "Obstacle", "as_obstacles", "CollisionScene", "interpolate_path",
+           "BROAD_PHASE_PAD"]
+
+#: Extra margin (m) of the batched broad phase over ``r_safe``. Coal's yes/no test and its distance
+#: run GJK/EPA with tolerances of about 1e-6 (relative to shape size), so a pair whose exact
+#: distance is just below ``r_safe`` could be called "clear" by a test at exactly ``r_safe``; 10 um
+#: of padding covers that with a negligible number of extra exact evaluations.
+BROAD_PHASE_PAD = 1e-5
+
+# Coal reports an EPA failure as -DBL_MAX; no real penetration is anywhere near this deep.
+_EPA_FAILURE = -1e100
+
+
+# ---------------------------------------------------------------------------- obstacles
+def _vec(value, what: str, n: int = 3) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise LfdPsoError(f"{what} must be {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise LfdPsoError(f"{what} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise LfdPsoError(f"{what} contains NaN or inf: {arr}")
+    return tuple(float(v) for v in arr)
+
+
+def _label(kind: str, name: str | None) -> str:
+    return f"{kind} {name!r}" if name else kind
+
+
+def _positive(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise LfdPsoError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise LfdPsoError(f"{what} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _rotation(value, what: str) -> tuple[tuple[float, ...], ...] | None:
+    if value is None:
+        return None
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise LfdPsoError(f"{what} must be a 3x3 rotation matrix, got {type(value).__name__}") from None
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise LfdPsoError(f"{what} must be a finite 3x3 rotation matrix, got shape {R.shape}")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise LfdPsoError(f"{what} is not a rotation matrix (R^T R != I or det < 0)")
+    return tuple(tuple(float(v) for v in row) for row in R)
+
+
+def _rot_array(R) -> np.ndarray:
+    return np.eye(3) if R is None else np.array(R, dtype=float)
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """A sphere obstacle.
+
+    Parameters
+    ----------
+    center : array_like, (3,)
+        Centre in the world frame, metres.
+    radius : float
+        Radius > 0, metres.
+    name : str, optional
+        Label used in error messages and as the name of the GeometryObject.
+
+    Raises
+    ------
+    LfdPsoError
+        If the radius is not finite and positive or the centre is not 3 finite numbers.
+    """
+
+    center: tuple[float, float, float]
+    radius: float
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Sphere", self.name)
+        object.__setattr__(self, "center", _vec(self.center, f"{label} center"))
+        object.__setattr__(self, "radius", _positive(self.radius, f"{label} radius"))
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """Coal geometry and its world placement."""
+        return coal.Sphere(self.radius), pin.SE3(np.eye(3), np.array(self.center))
+
+    def as_row(self) -> np.ndarray:
+        """``[x, y, z, radius]``, the (O, 4) layout of plans and :class:`~lfdpso_pin.fitness.SphereObstacles`."""
+        return np.array([*self.center, self.radius])
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box obstacle, axis-aligned unless a rotation is given.
+
+    Parameters
+    ----------
+    center : array_like, (3,)
+        Centre in the world frame, metres.
+    half_extents : array_like, (3,)
+        Half side lengths along the box's own x, y, z axes, each > 0.
+    rotation : array_like, (3, 3), optional
+        Orientation of the box axes in the world frame (columns = box axes); identity by default.
+    name : str, optional
+    """
+
+    center: tuple[float, float, float]
+    half_extents: tuple[float, float, float]
+    rotation: tuple | None = None
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Box", self.name)
+        object.__setattr__(self, "center", _vec(self.center, f"{label} center"))
+        he = _vec(self.half_extents, f"{label} half_extents")
+        for axis, h in zip("xyz", he):
+            _positive(h, f"{label} half_extents[{axis}]")
+        object.__setattr__(self, "half_extents", he)
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """Coal geometry (``coal.Box`` takes full side lengths) and its world placement."""
+        sides = 2.0 * np.array(self.half_extents)
+        return coal.Box(*sides), pin.SE3(_rot_array(self.rotation), np.array(self.center))
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A capsule obstacle: all points within ``radius`` of the segment ``a``-``b``.
+
+    Parameters
+    ----------
+    a, b : array_like, (3,)
+        End points of the axis segment, metres (``a == b`` gives a sphere).
+    radius : float
+        Radius > 0.
+    name : str, optional
+
+    See Also
+    --------
+    Capsule.from_axis : the (centre, radius, length, rotation) form, Coal's own.
+    """
+
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    radius: float
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Capsule", self.name)
+        object.__setattr__(self, "a", _vec(self.a, f"{label} a"))
+        object.__setattr__(self, "b", _vec(self.b, f"{label} b"))
+        object.__setattr__(self, "radius", _positive(self.radius, f"{label} radius"))
+
+    @classmethod
+    def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> "Capsule":
+        """Capsule centred at ``center`` whose segment of ``length`` runs along the z column of ``rotation``."""
+        label = _label("Capsule", name)
+        c = np.array(_vec(center, f"{label} center"))
+        length = float(length)
+        if not math.isfinite(length) or length < 0:
+            raise LfdPsoError(f"{label} length must be finite and >= 0, got {length!r}")
+        axis = _rot_array(_rotation(rotation, f"{label} rotation"))[:, 2]
+        return cls(c - 0.5 * length * axis, c + 0.5 * length * axis, radius, name=name)
+
+    @property
+    def length(self) -> float:
+        """Length of the axis segment (cylinder part)."""
+        return float(np.linalg.norm(np.subtract(self.b, self.a)))
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """``coal.Capsule(radius, length)`` (axis = local z, centred) and its world placement."""
+        a, b = np.array(self.a), np.array(self.b)
+        u = b - a
+        L = float(np.linalg.norm(u))
+        if L > 0.0:
+            # Any rotation taking z to u will do; the capsule is symmetric about its axis.
+            R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), u / L).matrix()
+        else:
+            R = np.eye(3)
+        return coal.Capsule(self.radius, L), pin.SE3(R, 0.5 * (a + b))
+
+
+Obstacle = Sphere | Box | Capsule
+_OBSTACLE_TYPES = (Sphere, Box, Capsule)
+
+
+def as_obstacles(x) -> list[Obstacle]:
+    """Normalize obstacles: a list of obstacle objects, one object, or an (O, 4) array of spheres.
+
+    Parameters
+    ----------
+    x : Sphere, Box, Capsule, sequence of them, or array_like (O, 4)
+        Array rows are ``[x, y, z, radius]`` (metres).
+
+    Returns
+    -------
+    list
+        Obstacle objects (possibly empty).
+
+    Raises
+    ------
+    LfdPsoError
+        Naming the offending entry (``obstacles[i]``).
+    """
+    if isinstance(x, _OBSTACLE_TYPES):
+        return [x]
+    if x is None:
+        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule or an (O, 4) array, got None")
+    if isinstance(x, (list, tuple)) and all(isinstance(o, _OBSTACLE_TYPES) for o in x):
+        return list(x)
+    if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
+        bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
+        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box or Capsule")
+    arr = as_array(x, "obstacles", None, finite=False)
+    if arr.size == 0:
+        return []
+    arr = as_array(arr, "obstacles (rows of spheres [x, y, z, radius])", (None, 4), finite=False)
+    out = []
+    for i, row in enumerate(arr):
+        try:
+            out.append(Sphere(row[:3], row[3]))
+        except LfdPsoError as exc:
+            raise LfdPsoError(f"obstacles[{i}]: {exc}") from None
+    return out
+
+
+# ---------------------------------------------------------------------------- paths
+def interpolate_path(Q, k: int) -> np.ndarray:
+    """Insert ``k`` evenly spaced configurations between consecutive waypoints (linear in joints).
+
+    Parameters
+    ----------
+    Q : array_like, (..., N, nq)
+        One path (N, nq) or a batch of them, e.g. a swarm's trajectories (S, N, nq).
+    k : int >= 0
+
+    Returns
+    -------
+    ndarray, (..., (N - 1) * (k + 1) + 1, nq)
+        Waypoint ``n`` is row ``n * (k + 1)``.
+    """
+    Q = as_array(Q, "Q")
+    if Q.ndim < 2:
+        raise LfdPsoError(f"Q must have shape (..., N, nq), got {Q.shape}")
+    k = int(check_positive(k, "k", integer=True, minimum=0))
+    N, nq = Q.shape[-2:]
+    if N < 2 or k == 0:
+        return Q.copy()
+    s = (np.arange(k + 1) / (k + 1))[:, None]
+    a, b = Q[..., :-1, None, :], Q[..., 1:, None, :]
+    seg = a + s * (b - a)  # (..., N-1, k+1, nq)
+    seg = seg.reshape(*Q.shape[:-2], (N - 1) * (k + 1), nq)
+    return np.concatenate([seg, Q[..., -1:, :]], axis=-2)
+
+
+# ---------------------------------------------------------------------------- scene
+def _no_warm_start(gd: pin.GeometryData) -> None:
+    """Start every GJK from the default guess, not from the previous query's solution.
+
+    Pinocchio's GeometryData warm-starts GJK from the last call on the same pair; with Coal's
+    relative tolerance (1e-6) that makes a distance depend on which configuration was evaluated
+    before it (up to ~1e-6 m measured on a Panda). Without the warm start a configuration gets
+    the same value whatever batch it is in, so a particle's fitness does not depend on the
+    others, and the reduced path reproduces the brute-force loop to the last bit. Measured cost:
+    none.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for req in gd.distanceRequests:
+            req.enable_cached_gjk_guess = False
+        for req in gd.collisionRequests:
+            req.enable_cached_gjk_guess = False
+
+
+class CollisionScene:
+    """Whole-arm signed distances between a robot and static obstacles.
+
+    Parameters
+    ----------
+    robot : lfdpso_pin.robot.Robot
+        Needs ``robot.collision_model``. Its model is used read-only; its geometry model is copied,
+        never modified.
+    obstacles : see :func:`as_obstacles`
+    r_safe : float, default 0.001
+        Safety distance ``R_safe`` >= 0 (m) of the penalty ``max(0, R_safe - d)`` (eq. 13, graded).
+    nthreads : int, optional
+        Threads of Pinocchio's batched collision call; 1 by default (on the shared 2-core machines
+        2 threads measured slower than 1).
+    keep_meshes : bool, default False
+        Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
+        hulls (~100x faster distances, NOTES.md); ``True`` keeps the meshes (exact surfaces,
+        about 2 ms per configuration on a UR5).
+
+    Attributes
+    ----------
+    geom_model : pinocchio.GeometryModel
+        Robot collision objects first (``robot_geometry_ids``), then one object per obstacle on
+        joint 0 (``obstacle_geometry_ids``). Treat as read-only: the batched pools hold copies.
+    geom_data : pinocchio.GeometryData
+        Data of ``geom_model`` with every pair active (used by :meth:`pair_distances`).
+    obstacles : list of obstacle objects
+    pairs_by_obstacle : list of list of int
+        Collision-pair indices of every obstacle.
+
+    Notes
+    -----
+    Configurations are not checked against the joint limits (the swarm may explore beyond them;
+    limits are a separate fitness concern).
+    """
+
+    def __init__(self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None,
+                 keep_meshes: bool = False):
+        if getattr(robot, "collision_model", None) is None:
+            raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
+        obstacles = as_obstacles(obstacles)
+        self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
+        self.nthreads = 1 if nthreads is None else int(check_positive(nthreads, "nthreads", integer=True))
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()  # our own, so the user's robot.data is left alone
+        self.nq = robot.model.nq
+        self.obstacles = obstacles
+        self.margin = self.r_safe + BROAD_PHASE_PAD
+
+        gm = pin.GeometryModel()
+        robot_ids = []
+        for go in robot.collision_model.geometryObjects:
+            g = go.copy()
+            geom = go.geometry.clone()
+            if isinstance(geom, coal.BVHModelBase) and not keep_meshes:
+                geom.buildConvexHull(True, "Qt")
+                geom = geom.convex
+            g.geometry = geom
+            gid = gm.addGeometryObject(g)
+            if not go.disableCollision:
+                robot_ids.append(gid)
+        if not robot_ids:
+            raise LfdPsoError(f"robot {robot.name!r} has no enabled collision geometry")
+        taken = {go.name for go in gm.geometryObjects}
+        obs_ids = []
+        for i, ob in enumerate(obstacles):
+            geom, placement = ob.to_coal()
+            name = ob.name or f"obstacle_{i}"
+            if name in taken:
+                name = f"obstacle_{i}_{name}"
+            taken.add(name)
+            obs_ids.append(gm.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, geom)))
+        self.pairs_by_obstacle: list[list[int]] = []
+        moving_pairs: list[list[int]] = []
+        static_pairs: list[list[int]] = []
+        for oid in obs_ids:
+            idx, mov, sta = [], [], []
+            for gid in robot_ids:
+                k = len(gm.collisionPairs)
+                gm.addCollisionPair(pin.CollisionPair(gid, oid))
+                idx.append(k)
+                # Geometry on the universe joint (a base link) never moves: its distances are
+                # constant, computed once here instead of in every configuration.
+                (sta if gm.geometryObjects[gid].parentJoint == 0 else mov).append(k)
+            self.pairs_by_obstacle.append(idx)
+            moving_pairs.append(mov)
+            static_pairs.append(sta)
+        self.geom_model = gm
+        self.geom_data = gm.createData()
+        _no_warm_start(self.geom_data)
+        self.robot_geometry_ids = robot_ids
+        self.obstacle_geometry_ids = obs_ids
+        self.n_obstacles = len(obstacles)
+
+        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
+        # then returns the index of that obstacle's closest pair, so one Python read per
+        # (configuration, obstacle) gives the minimum over links (reading every pair's result
+        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
+        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
+        self._results = [gd.distanceResults for gd in self._gdatas]
+        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
+        self._static_d = np.full(self.n_obstacles, np.inf)
+        gd0 = self._data_for([k for sta in static_pairs for k in sta])
+        pin.computeDistances(self.model, self.data, gm, gd0, pin.neutral(self.model))
+        for o, sta in enumerate(static_pairs):
+            if sta:
+                self._static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
+        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
+        # margin, and one with all of them for in_collision (its margin is set on demand).
+        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
+        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
+        self._all_pool_margin = 0.0
+        self._any_moving = bool(self._has_moving.any())
+        self._reach = None
+
+    # ------------------------------------------------------------------ setup helpers
+    def _data_for(self, active) -> pin.GeometryData:
+        """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
+        gd = self.geom_model.createData()
+        _no_warm_start(gd)
+        keep = set(active)
+        for k in range(len(self.geom_model.collisionPairs)):
+            if k not in keep:
+                gd.deactivateCollisionPair(k)
+        return gd
+
+    def _pool(self, active, margin: float):
+        """A GeometryPool with only the pairs ``active`` switched on, at ``security_margin``."""
+        pool = pin.GeometryPool(self.model, self.geom_model, self.nthreads)
+        keep = set(active)
+        for gd in pool.getGeometryDatas():
+            _no_warm_start(gd)
+            for k, req in enumerate(gd.collisionRequests):
+                req.security_margin = margin
+                if k not in keep:
+                    gd.deactivateCollisionPair(k)
+        return pool
+
+    def _set_all_pool_margin(self, margin: float) -> None:
+        if margin != self._all_pool_margin:
+            for gd in self._all_pool.getGeometryDatas():
+                for req in gd.collisionRequests:
+                    req.security_margin = margin
+            self._all_pool_margin = margin
+
+    def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
+        """(..., nq) -> C-contiguous (B, nq) and the leading shape."""
+        Q = as_array(Q, name)
+        if Q.ndim == 0 or Q.shape[-1] != self.nq:
+            raise LfdPsoError(f"{name} must have shape (..., {self.nq}) (last axis = the robot's nq), got {Q.shape}")
+        lead = Q.shape[:-1]
+        return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
+
+    # ------------------------------------------------------------------ exact distances
+    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int) -> np.ndarray:
+        """Minimum over links of the signed distance to obstacle ``o`` for the given rows of Q."""
+        if not self._has_moving[o]:
+            return np.full(len(rows), self._static_d[o])
+        model, data, gm = self.model, self.data, self.geom_model
+        gd, res, cd = self._gdatas[o], self._results[o], pin.computeDistances
+        # The 5-argument computeDistances does FK + placements + distances in one Python call.
+        d = np.fromiter((res[cd(model, data, gm, gd, q)].min_distance for q in Q[rows]),
+                        dtype=float, count=len(rows))
+        failed = ~(d > _EPA_FAILURE)
+        if failed.any():
+            d[failed] = self._retry(Q[rows[failed]], o)
+        return np.minimum(d, self._static_d[o], out=d)
+
+    def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
+        """Recompute distances where EPA failed (Coal then returns -DBL_MAX) with looser tolerances.
+
+        Not seen in 60,000 random Panda/UR5/paper-arm configurations at Coal's default
+        tolerances, but a -1e308 penalty would wreck a swarm, so it is handled. If EPA still
+        fails, the penetration is reported as the obstacle's bounding radius (its deepest possible
+        value for a point inside it) with a RuntimeWarning.
+        """
+        gd, res = self._gdatas[o], self._results[o]
+        saved = [(r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations) for r in gd.distanceRequests]
+        for r in gd.distanceRequests:
+            r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = 1e-4, 1e-6, 1000
+        try:
+            d = np.array([res[pin.computeDistances(self.model, self.data, self.geom_model, gd, q)].min_distance
+                          for q in Q])
+        finally:
+            for r, (e, g, it) in zip(gd.distanceRequests, saved):
+                r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = e, g, it
+        bad = ~(d > _EPA_FAILURE)
+        if bad.any():
+            geom = self.geom_model.geometryObjects[self.obstacle_geometry_ids[o]].geometry
+            geom.computeLocalAABB()
+            warnings.warn(f"Coal's EPA failed for {int(bad.sum())} configuration(s) against obstacle {o}; "
+                          "their distance is set to minus the obstacle's bounding radius", RuntimeWarning,
+                          stacklevel=3)
+            d[bad] = -float(geom.aabb_radius)
+        return d
+
+    def distances(self, Q) -> np.ndarray:
+        """Signed distance from the arm to every obstacle: the minimum over link geometries.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+            Configurations (one, a batch (B, nq), or trajectories (S, N, nq)).
+
+        Returns
+        -------
+        ndarray, (..., O)
+            Metres; negative means penetration (Coal's signed distance for primitives and convex
+            hulls).
+        """
+        Qb, lead = self._as_batch(Q)
+        out = np.empty((Qb.shape[0], self.n_obstacles))
+        rows = np.arange(Qb.shape[0])
+        for o in range(self.n_obstacles):
+            out[:, o] = self._exact(Qb, rows, o)
+        return out.reshape(*lead, self.n_obstacles)
+
+    def clearance(self, Q) -> np.ndarray:
+        """Minimum signed distance over obstacles, (...,); ``+inf`` when there are no obstacles."""
+        d = self.distances(Q)
+        return d.min(axis=-1) if self.n_obstacles else np.full(d.shape[:-1], np.inf)
+
+    def pair_distances(self, q) -> np.ndarray:
+        """Signed distance of every (robot geometry, obstacle) pair for one configuration, (O, G).
+
+        For diagnostics (which link is closest); slow path.
+        """
+        q = as_array(q, "q", (self.nq,))
+        pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
+        res = self.geom_data.distanceResults
+        return np.array([[res[k].min_distance for k in idx] for idx in self.pairs_by_obstacle]).reshape(
+            self.n_obstacles, len(self.robot_geometry_ids))
+
+    # ------------------------------------------------------------------ reduced (broad + exact)
+    def near(self, Q, margin: float | None = None) -> np.ndarray:
+        """Which (configuration, obstacle) pairs have some link within ``margin`` of the obstacle.
+
+        One batched Pinocchio call per obstacle (kinematics and Coal yes/no tests in C++), with
+        the pool's collision requests at ``security_margin = margin``: Coal then reports
+        ``distance < margin`` instead of contact.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            Defaults to ``r_safe + BROAD_PHASE_PAD``.
+
+        Returns
+        -------
+        ndarray of bool, (..., O)
+        """
+        Qb, lead = self._as_batch(Q)
+        if margin is None:
+            return self._near(Qb).reshape(*lead, self.n_obstacles)
+        margin = float(as_array(margin, "margin", ()))
+        for pool in self._obstacle_pools:
+            for gd in pool.getGeometryDatas():
+                for req in gd.collisionRequests:
+                    req.security_margin = margin
+        try:
+            return self._near(Qb, margin).reshape(*lead, self.n_obstacles)
+        finally:
+            for pool in self._obstacle_pools:
+                for gd in pool.getGeometryDatas():
+                    for req in gd.collisionRequests:
+                        req.security_margin = self.margin
+
+    def _near(self, Qb: np.ndarray, margin: float | None = None) -> np.ndarray:
+        margin = self.margin if margin is None else margin
+        # A static link (on the universe joint) within the margin flags every configuration.
+        flags = np.repeat((self._static_d < margin)[None], Qb.shape[0], axis=0)
+        if Qb.shape[0] == 0:
+            return flags
+        QT = Qb.T  # (nq, B), Fortran order: Eigen takes it without a copy
+        for o, pool in enumerate(self._obstacle_pools):
+            if self._has_moving[o] and not flags[0, o]:
+                flags[:, o] = pin.computeCollisionsInParallel(self.nthreads, pool, QT, True)
+        return flags
+
+    def penetration(self, Q) -> np.ndarray:
+        """Penetration into the safety zone, ``max(0, r_safe - d)``, per configuration and obstacle.
+
+        Computed in two phases: a batched broad phase (:meth:`near`) flags the (configuration,
+        obstacle) pairs where some link is closer than ``r_safe + BROAD_PHASE_PAD``, and exact
+        distances are computed only for those; all other entries are 0.
+
+        Why this is exact: an unflagged pair has every link at distance ``d >= r_safe + pad``
+        (the broad phase is Coal's own test of ``d < margin``, applied per geometry pair, never
+        an approximation by bounding volumes), hence ``max(0, r_safe - d) = 0`` for it, which is
+        what is returned. The pad only absorbs the GJK/EPA tolerance (~1e-6) between Coal's
+        yes/no test and its distance. Links on the universe joint (a fixed base) are measured
+        once, exactly, at construction; one within the margin flags every configuration for
+        that obstacle. The result equals the brute-force loop over every configuration
+        (checked in ``tests/test_collision.py``).
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+
+        Returns
+        -------
+        ndarray, (..., O)
+            Metres, >= 0. For a graded obstacle term over trajectories P (S, N, nq):
+            ``scene.penetration(P[:, 1:-1]).sum(axis=(1, 2))``.
+        """
+        Qb, lead = self._as_batch(Q)
+        out = np.zeros((Qb.shape[0], self.n_obstacles))
+        flags = self._near(Qb)
+        for o in range(self.n_obstacles):
+            rows = np.flatnonzero(flags[:, o])
+            if rows.size:
+                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o), 0.0)
+        return out.reshape(*lead, self.n_obstacles)
+
+    def in_collision(self, Q, margin: float | None = None) -> np.ndarray:
+        """Whether some link is closer than ``margin`` to some obstacle.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            0 by default: true contact (``d < 0``). Pass ``scene.r_safe`` to test the safety zone.
+
+        Returns
+        -------
+        ndarray of bool, (...,)
+        """
+        Qb, lead = self._as_batch(Q)
+        margin = 0.0 if margin is None else float(as_array(margin, "margin", ()))
+        if Qb.shape[0] == 0 or self.n_obstacles == 0:
+            return np.zeros(lead, dtype=bool)
+        if np.any(self._static_d < margin):
+            return np.ones(lead, dtype=bool)
+        if not self._any_moving:
+            return np.zeros(lead, dtype=bool)
+        self._set_all_pool_margin(margin)
+        hit = pin.computeCollisionsInParallel(self.nthreads, self._all_pool, Qb.T, True)
+        return np.asarray(hit, dtype=bool).reshape(lead)
+
+    # ------------------------------------------------------------------ swept motion
+    @property
+    def reach(self) -> np.ndarray:
+        """Per-joint lever arm bound ``reach_j`` (m/rad for revolute joints, 1 for prismatic), (nq,).
+
+        ``reach_j`` bounds the distance from joint j's axis to any point of the collision
+        geometry moved by joint j, for every configuration: the distance to the axis is at most
+        the distance to the joint origin, and by the triangle inequality along the kinematic
+        chain that is at most the sum of the joint-placement offsets from j to the geometry's
+        joint (plus the full stroke of any prismatic joint in between), plus
+        ``|placement translation + R * aabb_center| + aabb_radius`` of the geometry (the sphere
+        around its local bounding box). Configuration independent, hence conservative.
+        """
+        if self._reach is None:
+            self._reach = self._compute_reach()
+        return self._reach
+
+    def _compute_reach(self) -> np.ndarray:
+        model = self.model
+        kinds = []
+        for j in range(1, model.njoints):
+            s = model.joints[j].shortname()
+            if model.nqs[j] != 1:
+                kinds.append(None)
+            elif s.startswith("JointModelR") and not s.startswith("JointModelRUB"):
+                kinds.append("R")
+            elif s.startswith("JointModelP") and not s.startswith("JointModelPlanar"):
+                kinds.append("P")
+            else:
+                kinds.append(None)
+        for j, kind in enumerate(kinds, start=1):
+            if kind is None:
+                raise LfdPsoError(f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not a "
+                                  "1-dof revolute or prismatic joint: no sub-step bound")
+        # Offset from a joint's parent frame to its own origin, including a prismatic stroke.
+        hop = np.zeros(model.njoints)
+        for j in range(1, model.njoints):
+            hop[j] = np.linalg.norm(model.jointPlacements[j].translation)
+            if kinds[j - 1] == "P":
+                i = model.idx_qs[j]
+                stroke = max(abs(model.lowerPositionLimit[i]), abs(model.upperPositionLimit[i]))
+                if not np.isfinite(stroke):
+                    raise LfdPsoError(f"prismatic joint {model.names[j]!r} has infinite limits: no sub-step bound")
+                hop[j] += stroke
+        reach_joint = np.zeros(model.njoints)
+        for gid in self.robot_geometry_ids:
+            go = self.geom_model.geometryObjects[gid]
+            geom = go.geometry
+            geom.computeLocalAABB()
+            c = np.asarray(geom.aabb_center, dtype=float)
+            r_g = float(geom.aabb_radius)
+            if not (np.all(np.isfinite(c)) and np.isfinite(r_g) and r_g >= 0):
+                raise LfdPsoError(f"geometry {go.name!r} has no finite bounding box")
+            pl = go.placement
+            extent = float(np.linalg.norm(pl.translation + pl.rotation @ c)) + r_g
+            # Walk to the root, accumulating the chain length from each ancestor to the geometry.
+            j, chain = go.parentJoint, extent
+            while j > 0:
+                reach_joint[j] = max(reach_joint[j], chain)
+                chain += hop[j]
+                j = model.parents[j]
+        reach = np.empty(model.nq)
+        for j in range(1, model.njoints):
+            reach[model.idx_qs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
+        return reach
+
+    def swept_bound(self, Q) -> np.ndarray:
+        """Bound on how far any geometry point moves along each straight joint-space segment, (N-1,).
+
+        ``sum_j |q[n+1]_j - q[n]_j| * reach_j``: a point's velocity is
+        ``sum_j qdot_j (axis_j x (p - o_j))`` (revolute) or ``qdot_j axis_j`` (prismatic), so its
+        speed is at most ``sum_j |qdot_j| reach_j`` and the path length over the segment at most
+        the sum above.
+        """
+        Q = as_array(Q, "Q", (None, self.nq))
+        return np.abs(np.diff(Q, axis=0)) @ self.reach
+
+    def substeps_for(self, Q, step: float | None = None) -> int:
+        """Sub-steps per segment so that no geometry point moves more than ``step`` between checks.
+
+        Parameters
+        ----------
+        Q : array_like, (N, nq)
+            Waypoints.
+        step : float, optional
+            Maximum displacement between consecutive checks; ``r_safe`` by default.
+
+        Returns
+        -------
+        int
+            ``k = max_n ceil(D_n / step) - 1`` (>= 0), with ``D_n`` from :meth:`swept_bound`:
+            ``k`` interior checks split each segment into ``k + 1`` equal parts of at most ``step``.
+        """
+        step = self.r_safe if step is None else step
+        step = check_positive(step, "step (r_safe when not given)")
+        D = self.swept_bound(Q)
+        if D.size == 0:
+            return 0
+        return max(int(np.ceil(D.max() / step - 1e-12)) - 1, 0)
+
+    def check_path(self, Q, k: int | None = None) -> dict:
+        """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
+
+        A plan is collision-free only when every waypoint and every sub-step is clear of true
+        contact (``d >= 0``; no safety margin).
+
+        Parameters
+        ----------
+        Q : array_like, (N, nq)
+        k : int, optional
+            Sub-steps per segment; :meth:`substeps_for` (``step = r_safe``) by default.
+
+        Returns
+        -------
+        dict
+            ``collision_free`` (bool), ``colliding_waypoints`` ((N,) bool), ``colliding_substeps``
+            (int, sub-steps in contact, waypoints excluded), ``colliding_segments`` ((N-1,) bool,
+            a waypoint or sub-step of the segment in contact, its end points included),
+            ``min_distance`` (float, over all checks and obstacles), ``waypoint_clearance``
+            ((N,)), ``k`` (int), ``swept_step`` (float, bound on any point's motion between
+            consecutive checks) and ``certified`` (bool: ``min_distance > swept_step / 2``, which
+            proves the continuous motion clear, since a point that moves at most ``swept_step``
+            between two checks stays within ``swept_step / 2`` of where it was at one of them).
+        """
+        Q = as_array(Q, "Q", (None, self.nq))
+        if Q.shape[0] == 0:
+            raise LfdPsoError("Q must hold at least one waypoint")
+        k = self.substeps_for(Q) if k is None else int(check_positive(k, "k", integer=True, minimum=0))
+        N = Q.shape[0]
+        dense = interpolate_path(Q, k)
+        clr = self.clearance(dense)
+        hit = clr < 0.0
+        way = np.arange(N) * (k + 1)
+        is_sub = np.ones(dense.shape[0], dtype=bool)
+        is_sub[way] = False
+        if N > 1:
+            seg_hit = np.array([hit[n * (k + 1):(n + 1) * (k + 1) + 1].any() for n in range(N - 1)])
+            swept = float(self.swept_bound(Q).max()) / (k + 1)
+        else:
+            seg_hit = np.zeros(0, dtype=bool)
+            swept = 0.0
+        min_d = float(clr.min()) if clr.size else np.inf
+        return dict(
+            collision_free=bool(not hit.any()),
+            colliding_waypoints=hit[way].copy(),
+            colliding_substeps=int((hit & is_sub).sum()),
+            colliding_segments=seg_hit,
+            min_distance=min_d,
+            waypoint_clearance=clr[way].copy(),
+            k=k,
+            swept_step=swept,
+            certified=bool(min_d > swept / 2.0),
+        )
+
+    def __repr__(self) -> str:
+        kinds = ", ".join(type(o).__name__ for o in self.obstacles) or "none"
+        return (f"CollisionScene({self.robot.name!r}, {len(self.robot_geometry_ids)} link geometries, "
+                f"obstacles: {kinds}, r_safe={self.r_safe:g} m)")
