@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import LfdPsoError
+from .errors import InfeasibleError, LfdPsoError, as_array, check_positive
+from .fitness import (ArmObstacles, JointLimits, MinAcceleration, MinModification, RawModification,
+                      RBFModification, SphereObstacles, Term, Fitness, paper_weights)
+from .robot import Robot
+from .swarm import PSO, GaussianSwarm
 
-__all__ = ["Plan"]
+__all__ = ["Plan", "LfdPsoPlanner"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 
@@ -101,3 +107,272 @@ def _json_default(o):
     if isinstance(o, np.generic):
         return o.item()
     raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+#: Sub-steps between waypoints for the end-effector (Cartesian) clearance check.
+CARTESIAN_SUBSTEPS = 10
+
+
+class LfdPsoPlanner:
+    """Adapt the LfD trajectory of a query around obstacles with a particle swarm (Fig. 1).
+
+    The generalizer gives the LfD trajectory ``P_lfd``; the swarm optimizes a modification of
+    every interior waypoint, ``P = P_lfd + P_mod`` with both endpoints fixed (eq. 7-8), to
+    minimize the weighted fitness of eq. (9)/(14).
+
+    Parameters
+    ----------
+    robot : Robot
+    generalizer : MPG or RTG (or anything with ``predict(query) -> (t, q)``)
+        A fitted generalizer.
+    obstacles : array_like (O, 4) or list of collision obstacles
+        Spheres as rows (x, y, z, radius) in metres; in joint space also ``collision.Box`` /
+        ``collision.Capsule`` objects.
+    space : {"cartesian", "joint"}
+        ``"cartesian"``: the paper. The modification is added to the end-effector path, the
+        obstacle term checks the end-effector point against spheres (eq. 13), and ``q`` comes
+        from IK at each waypoint, warm-started from the previous one.
+        ``"joint"``: the modification is added to the joint trajectory, and the obstacle term
+        uses exact Coal distances between every link and every obstacle.
+    optimizer : {"pso", "gaussian"} or PSO or GaussianSwarm
+        The swarm; a string builds it with ``particles`` and ``iterations``. Its seed is
+        replaced by :meth:`plan`'s ``seed``.
+    penalty : {"graded", "binary"}
+        ``"binary"`` is the paper's delta of eq. (13): 1 per obstacle and waypoint inside
+        ``R + r_safe``. ``"graded"`` (default) sums the penetration depth,
+        ``max(0, R + r_safe - d)``: unlike the binary term it tells the swarm which way is out
+        when a path runs deep into an obstacle.
+    parameterization : {"rbf", "raw"}
+        ``"raw"``: one value per interior waypoint and dimension, as in the paper,
+        D = (N - 2) d. ``"rbf"`` (default): ``n_basis`` Gaussian bumps per dimension times a
+        window that vanishes at both ends; smoother and far fewer dimensions.
+    weights : dict, optional
+        Overrides of the paper's weights ``{"minmod": 10, "minacc": 10, "obsavo": 1000}``
+        (and ``"joint_limits"`` in joint space).
+    r_safe : float
+        Safety margin R_safe in metres (the paper: 0.1 cm).
+    length_unit : float, default 0.01
+        Lengths in the fitness are divided by it. Inputs are always metres, but the paper's
+        weights were chosen for its cm, so the fitness is computed in cm by default. In joint
+        space it applies to the obstacle penetration only (modification and acceleration are in
+        rad and rad per step squared).
+    init_sigma : float, optional
+        Standard deviation of the initial particles (metres or rad). Default 1 mm or 0.01 rad.
+    v_max : float, optional
+        Velocity clamp of the swarm, used when the optimizer has none of its own; default 20 %
+        of the smallest obstacle radius in Cartesian space, 0.05 rad in joint space.
+        ``np.inf`` disables it.
+    extra_terms : list of Term
+        User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
+    """
+
+    def __init__(self, robot: Robot, generalizer, obstacles, *, space: str = "cartesian",
+                 optimizer="pso", particles: int = 100, iterations: int = 200,
+                 penalty: str = "graded", parameterization: str = "rbf", n_basis: int = 10,
+                 weights: dict | None = None, r_safe: float = 0.001, length_unit: float = 0.01,
+                 init_sigma: float | None = None, v_max: float | None = None, extra_terms=()):
+        if not isinstance(robot, Robot):
+            raise LfdPsoError(f"robot must be a lfdpso_pin.Robot, got {type(robot).__name__}")
+        if not hasattr(generalizer, "predict"):
+            raise LfdPsoError("generalizer must have predict(query) -> (t, q); fit an MPG or RTG first")
+        if space not in ("cartesian", "joint"):
+            raise LfdPsoError(f"space must be 'cartesian' or 'joint', got {space!r}")
+        if penalty not in ("graded", "binary"):
+            raise LfdPsoError(f"penalty must be 'graded' or 'binary', got {penalty!r}")
+        if parameterization not in ("rbf", "raw"):
+            raise LfdPsoError(f"parameterization must be 'rbf' or 'raw', got {parameterization!r}")
+        self.robot = robot
+        self.generalizer = generalizer
+        self.space = space
+        self.penalty = penalty
+        self.parameterization = parameterization
+        self.n_basis = check_positive(n_basis, "n_basis", integer=True)
+        self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
+        self.length_unit = check_positive(length_unit, "length_unit")
+        self.optimizer = _make_optimizer(optimizer, particles, iterations)
+        self.weights = dict(paper_weights(), joint_limits=1000.0)
+        for k, v in (weights or {}).items():
+            if k not in self.weights:
+                raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(self.weights)}")
+            self.weights[k] = check_positive(v, f"weight {k!r}", minimum=0.0)
+        self.extra_terms = list(extra_terms)
+        for term in self.extra_terms:
+            if not isinstance(term, Term):
+                raise LfdPsoError(f"extra_terms must be fitness.Term objects, got {type(term).__name__}")
+
+        from .collision import CollisionScene, Sphere, as_obstacles
+
+        self.obstacles = as_obstacles(obstacles)
+        spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
+        if space == "cartesian" and len(spheres) != len(self.obstacles):
+            raise LfdPsoError("Cartesian space checks the end-effector point against spheres only (eq. 13); "
+                              "use space='joint' for boxes and capsules")
+        self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
+        # Whole-arm checks need link geometry; without it only the end-effector point is checked.
+        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
+                      if robot.collision_model is not None and self.obstacles else None)
+        if space == "joint" and self.scene is None:
+            raise LfdPsoError("joint space needs obstacles and a robot with a collision model")
+        default_sigma = 0.001 if space == "cartesian" else 0.01
+        self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
+        if v_max is None:
+            v_max = 0.2 * self._spheres[:, 3].min() if space == "cartesian" and len(self._spheres) else 0.05
+        self.v_max = check_positive(v_max, "v_max")
+
+    # ------------------------------------------------------------------ fitness
+    def _fitness(self, dim: int) -> Fitness:
+        w = self.weights
+        unit = self.length_unit if self.space == "cartesian" else 1.0
+        terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
+        if self.space == "cartesian":
+            if len(self._spheres):
+                terms.append(SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe,
+                                             penalty=self.penalty, weight=w["obsavo"], length_unit=self.length_unit))
+        else:
+            terms.append(ArmObstacles(self.scene, penalty=self.penalty, weight=w["obsavo"],
+                                      length_unit=self.length_unit))
+            terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
+        return Fitness(terms + self.extra_terms)
+
+    def _modification(self, n: int, dim: int):
+        if self.parameterization == "raw":
+            return RawModification(n, dim)
+        return RBFModification(n, dim, n_basis=min(self.n_basis, n - 2))
+
+    # ------------------------------------------------------------------ checks
+    def _check_feasible(self, ee_lfd, q_lfd, query):
+        """Refuse a start or goal inside an obstacle (with R_safe): no modification can fix it."""
+        if len(self._spheres):
+            for label, p in (("start", ee_lfd[0]), ("goal", query)):
+                d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
+                k = int(np.argmin(d))
+                if d[k] < self.r_safe:
+                    raise InfeasibleError(
+                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies inside obstacle {k} "
+                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m) "
+                        f"within R + R_safe; its clearance is {d[k]:.4g} m")
+        if self.scene is not None and self.space == "joint":
+            d = self.scene.distances(q_lfd[[0, -1]])
+            for row, label in ((0, "start"), (1, "goal")):
+                k = int(np.argmin(d[row]))
+                if d[row, k] < self.r_safe:
+                    raise InfeasibleError(
+                        f"infeasible request: the arm at the {label} configuration is within R_safe of obstacle {k} "
+                        f"(signed distance {d[row, k]:.4g} m)")
+
+    # ------------------------------------------------------------------ planning
+    def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
+        """Plan a motion to ``query``.
+
+        Parameters
+        ----------
+        query : array_like, (3,)
+            Goal point, metres.
+        seed : int or None
+            Seed of the swarm's ``numpy.random.Generator``: the same seed gives the same plan.
+        progress : bool
+            Show a tqdm bar over the iterations.
+
+        Raises
+        ------
+        LfdPsoError
+            Bad query (NaN, shape).
+        UnreachableError
+            If IK cannot reach the query.
+        InfeasibleError
+            If the start or the goal lies inside an obstacle (with R_safe).
+        """
+        t_start = time.perf_counter()
+        query = as_array(query, "query", (3,))
+        robot = self.robot
+        robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
+        t, q_lfd = self.generalizer.predict(query)
+        q_lfd = np.clip(np.asarray(q_lfd, dtype=float), robot.lower, robot.upper)
+        ee_lfd = robot.fk_batch(q_lfd)
+        self._check_feasible(ee_lfd, q_lfd, query)
+
+        P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
+        N, dim = P_lfd.shape
+        fitness = self._fitness(dim)
+        mod = self._modification(N, dim)
+        objective = fitness.objective(P_lfd, mod)
+        opt = copy.copy(self.optimizer)
+        opt.seed = seed
+        if opt.v_max is None:
+            opt.v_max = np.asarray(self.v_max, dtype=float)
+        x0 = mod.encode_zero()
+        t_opt = time.perf_counter()
+        res = opt.minimize(objective, x0, self.init_sigma, progress=progress)
+        t_opt = time.perf_counter() - t_opt
+
+        P_mod = mod.decode(res.x)
+        P = P_lfd + P_mod
+        if self.space == "cartesian":
+            q = np.empty_like(q_lfd)
+            q[0], q[-1] = q_lfd[0], q_lfd[-1]  # the goal configuration stays that of the LfD
+            # An adapted waypoint may leave the workspace: keep the closest configuration and report
+            # its error, so that every check below is made on what the arm really does (FK of q).
+            q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False)
+        else:
+            q = np.clip(P, robot.lower, robot.upper)
+            ik_err = np.zeros(0)
+        ee = robot.fk_batch(q)
+        report = self._report(fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res)
+        if self.space == "cartesian":
+            report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
+        report["wall_time_s"] = time.perf_counter() - t_start
+        report["optimizer_time_s"] = t_opt
+        return Plan(t=np.asarray(t, dtype=float), q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd,
+                    fitness=res.history, obstacles=self._spheres.copy(), query=query,
+                    collision_free=report["collision_free"], report=report, robot=robot)
+
+    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res) -> dict:
+        zero = np.zeros_like(P_mod)
+        before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
+        after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
+        rep = {
+            "space": self.space, "penalty": self.penalty, "parameterization": self.parameterization,
+            "optimizer": repr(self.optimizer), "n_evaluations": int(res.n_evaluations),
+            "length_unit": self.length_unit, "r_safe": self.r_safe,
+            "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
+            "terms_initial": before, "terms_final": after,
+            "goal_error_m": float(np.linalg.norm(ee[-1] - query)),
+            "goal_error_lfd_m": float(np.linalg.norm(ee_lfd[-1] - query)),
+        }
+        ee_free = True
+        if len(self._spheres):
+            sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
+            rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
+            rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
+            # Sub-steps: the end-effector path between waypoints, by linear interpolation.
+            s = np.linspace(0, 1, CARTESIAN_SUBSTEPS + 1)[:-1]
+            fine = (ee[:-1, None] + s[None, :, None] * (ee[1:] - ee[:-1])[:, None]).reshape(-1, 3)
+            fine = np.vstack([fine, ee[-1:]])
+            clear = sph.clearance(fine[None])[0]
+            rep["ee_min_clearance_m"] = float(clear.min())
+            rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
+            ee_free = rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0
+        rep["ee_collision_free"] = bool(ee_free)
+        if self.scene is not None:
+            arm_lfd = self.scene.check_path(q_lfd)
+            arm = self.scene.check_path(q)
+            rep["arm_colliding_waypoints_lfd"] = int(np.sum(arm_lfd["colliding_waypoints"]))
+            rep["arm_colliding_waypoints"] = int(np.sum(arm["colliding_waypoints"]))
+            rep["arm_colliding_substeps"] = int(arm["colliding_substeps"])
+            rep["arm_min_distance_m"] = float(arm["min_distance"])
+            rep["arm_substeps_per_segment"] = int(arm["k"])
+            rep["arm_collision_free"] = bool(arm["collision_free"])
+            rep["collision_free"] = bool(arm["collision_free"]) and (ee_free or self.space == "joint")
+        else:
+            rep["collision_free"] = bool(ee_free)
+        return rep
+
+
+def _make_optimizer(optimizer, particles, iterations):
+    if isinstance(optimizer, (PSO, GaussianSwarm)):
+        return optimizer
+    if optimizer == "pso":
+        return PSO(particles, iterations)
+    if optimizer == "gaussian":
+        return GaussianSwarm(particles, iterations)
+    raise LfdPsoError(f"optimizer must be 'pso', 'gaussian' or a swarm object, got {optimizer!r}")

@@ -255,6 +255,15 @@ class Robot:
         """
         target = as_array(target, "target", (3,))
         q0 = self.q_ref if q0 is None else as_array(q0, "q0", (self.nq,))
+        best_q, best_err = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
+        if best_err > tol:
+            raise UnreachableError(
+                f"target {np.array2string(target, precision=4)} m is unreachable for {self.name}: "
+                f"closest end-effector position within the joint limits is {best_err * 1000:.3g} mm away")
+        return best_q
+
+    def _ik_best(self, target, q0, tol=1e-6, max_iter=200, damping=1e-3, posture_gain=0.0, restarts=8, seed=0):
+        """The closest IK solution found and its position error, without raising."""
         q, err = self._dls(target, np.clip(q0, self.lower, self.upper), tol, max_iter, damping, posture_gain)
         best_q, best_err = q, err
         rng = np.random.default_rng(seed)
@@ -266,11 +275,7 @@ class Robot:
             q, err = self._dls(target, rng.uniform(lo, hi), tol, max_iter, damping, posture_gain)
             if err < best_err:
                 best_q, best_err = q, err
-        if best_err > tol:
-            raise UnreachableError(
-                f"target {np.array2string(target, precision=4)} m is unreachable for {self.name}: "
-                f"closest end-effector position within the joint limits is {best_err * 1000:.3g} mm away")
-        return best_q
+        return best_q, best_err
 
     def _dls(self, target, q, tol, max_iter, damping, posture_gain, max_step=0.2):
         model, data, fid = self.model, self.data, self.ee_frame_id
@@ -296,24 +301,33 @@ class Robot:
             q = np.clip(q + dq, self.lower, self.upper)
         return q, err
 
-    def ik_path(self, targets, q0=None, **kwargs) -> np.ndarray:
+    def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, **kwargs):
         """IK of a sequence of positions (N, 3) -> (N, nq), each warm-started from the previous one.
+
+        Parameters
+        ----------
+        strict : bool, default True
+            Raise for an unreachable waypoint. With ``False``, return ``(Q, errors)``: the closest
+            configuration for every waypoint and its position error in metres.
 
         Raises
         ------
         UnreachableError
-            Naming the first waypoint that cannot be reached.
+            With ``strict``, naming the first waypoint that cannot be reached.
         """
         targets = as_array(targets, "targets", (None, 3))
         q = self.q_ref if q0 is None else as_array(q0, "q0", (self.nq,))
         out = np.empty((len(targets), self.nq))
+        errors = np.empty(len(targets))
         for n, p in enumerate(targets):
-            try:
-                q = self.ik(p, q, **kwargs)
-            except UnreachableError as exc:
-                raise UnreachableError(f"waypoint {n}: {exc}") from None
+            q, errors[n] = self._ik_best(p, q, tol=tol, restarts=kwargs.pop("restarts", 8) if strict else 0,
+                                         **kwargs)
+            if strict and errors[n] > tol:
+                raise UnreachableError(
+                    f"waypoint {n}: target {np.array2string(p, precision=4)} m is unreachable for {self.name}: "
+                    f"closest end-effector position is {errors[n] * 1000:.3g} mm away")
             out[n] = q
-        return out
+        return out if strict else (out, errors)
 
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0

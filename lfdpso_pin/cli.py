@@ -1,0 +1,185 @@
+"""Command line: ``lfdpso-pin lfd | plan | demo``.
+
+All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ExtrapolationWarning, LfdPsoError
+
+
+def _robot(spec: str, ee_frame: str | None):
+    from .robot import ROBOT_NAMES, Robot, load_robot
+
+    if spec in ROBOT_NAMES:
+        return load_robot(spec)
+    if spec.endswith(".urdf") or Path(spec).exists():
+        if not ee_frame:
+            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
+        return Robot.from_urdf(spec, ee_frame)
+    return load_robot(spec)  # raises the unknown-name error
+
+
+def _goals(robot, query, half_width: float):
+    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
+    from .demonstrations import _GRIDS, goal_grid
+
+    if robot.name in _GRIDS:
+        return goal_grid(robot)
+    q = np.asarray(query, dtype=float)
+    h = half_width
+    g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
+                             q[2] + np.linspace(-h, h, 5), indexing="ij"), -1)
+    return g.reshape(-1, 3)
+
+
+def learn(robot, method: str = "mpg", goals=None):
+    """Demonstrations on the robot's grid, then the fitted generalizer (MPG or RTG)."""
+    from .demonstrations import make_demonstrations
+    from .generalization import MPG, RTG
+
+    demos = make_demonstrations(robot, goals)
+    cls = {"mpg": MPG, "rtg": RTG}[method]
+    return cls().fit(demos.queries, demos), demos
+
+
+def _cmd_lfd(args) -> int:
+    robot = _robot(args.robot, args.ee_frame)
+    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    t, q = gen.predict(np.array(args.query))
+    ee = robot.fk_batch(q)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, t=t, q=q, ee=ee)
+    print(f"wrote {out}: {len(t)} samples, goal error {np.linalg.norm(ee[-1] - args.query) * 1000:.3f} mm")
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    from .planner import LfdPsoPlanner
+
+    robot = _robot(args.robot, args.ee_frame)
+    if not args.obstacle:
+        raise LfdPsoError("give at least one --obstacle X Y Z R")
+    obstacles = np.array(args.obstacle, dtype=float)
+    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
+                            particles=args.particles, iterations=args.iterations, penalty=args.penalty,
+                            parameterization=args.parameterization, r_safe=args.r_safe)
+    # Settings are checked (above) before the demonstrations are learned (below).
+    planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
+    path = plan.save(args.out)
+    r = plan.report
+    print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
+          f"collision_free={plan.collision_free}, goal error {r['goal_error_m'] * 1000:.3f} mm, "
+          f"{r['wall_time_s']:.2f} s")
+    if args.html:
+        print(f"wrote {plan.to_html(args.html)}")
+    if args.viewer:
+        from .viz import show_plan
+
+        viewer = show_plan(plan, robot)
+        print(f"MeshCat viewer at {viewer.url} (Ctrl-C to stop)")
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            viewer.close()
+    return 0
+
+
+class _Deferred:
+    """Placeholder generalizer while the planner's settings are validated."""
+
+    def predict(self, query):  # pragma: no cover - replaced before use
+        raise RuntimeError("generalizer not fitted")
+
+
+def _cmd_demo(args) -> int:
+    from . import experiments
+
+    if args.name == "paper":
+        experiments.paper_experiment(args.out, iterations=args.iterations, particles=args.particles,
+                                     progress=not args.no_progress, html=not args.no_html)
+    else:
+        experiments.panda_experiment(args.out, iterations=args.iterations, particles=args.particles,
+                                     progress=not args.no_progress, html=not args.no_html)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lfdpso-pin", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
+        sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+        sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
+        sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
+        sp.add_argument("--grid-half-width", type=float, default=0.04,
+                        help="for a URDF robot: half-width (m) of the demonstration grid around the query")
+
+    lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
+    common(lfd)
+    lfd.add_argument("--out", default="lfd.npz")
+    lfd.set_defaults(func=_cmd_lfd)
+
+    plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
+    common(plan)
+    plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
+    plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
+    plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
+    plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")
+    plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf")
+    plan.add_argument("--particles", type=int, default=100)
+    plan.add_argument("--iterations", type=int, default=200)
+    plan.add_argument("--r-safe", type=float, default=0.001)
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--out", default="plan.npz")
+    plan.add_argument("--html", help="also write a MeshCat scene as a static HTML page")
+    plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1")
+    plan.add_argument("--no-progress", action="store_true")
+    plan.set_defaults(func=_cmd_plan)
+
+    demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
+    demo.add_argument("name", choices=("paper", "panda"))
+    demo.add_argument("--out", default=None, help="output folder (default results/NAME)")
+    demo.add_argument("--particles", type=int, default=100)
+    demo.add_argument("--iterations", type=int, default=200)
+    demo.add_argument("--no-progress", action="store_true")
+    demo.add_argument("--no-html", action="store_true")
+    demo.set_defaults(func=_cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "out", "") is None:
+        args.out = f"results/{args.name}"
+
+    def one_line_warning(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = one_line_warning
+    warnings.simplefilter("always", ExtrapolationWarning)
+    try:
+        return args.func(args)
+    except LfdPsoError as exc:
+        print(f"lfdpso-pin: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,551 @@
+"""Generalization of DMPs from demonstrations to new queries (paper Sec. 2.1, after Ude et al. [5], [8]).
+
+The data set Z of eq. (1) pairs every demonstration ``k`` with its query ``q_k`` (here: the goal
+point). Each demonstration is turned into DMP parameters (:class:`lfdpso_pin.dmp.DMP`) and a
+regressor learns
+
+.. math:: G(Z): \\mathbf q \\mapsto [\\mathbf w^T, \\tau, g]^T .
+
+:class:`MPG` (Movement Primitives Generalization, used by the paper) estimates all of
+``(w, tau, g)`` with Gaussian process regression; :class:`RTG` estimates ``tau`` and ``g`` with GPR
+and ``w`` with locally weighted (linear) regression.
+
+Design decisions, measured on the paper's 3 x 5 x 5 goal grid (75 min-jerk demos, 50 samples),
+joint-space errors at 332 held-out goals (grid-cell centres and uniform random points in the box):
+
+* **One GPR for all outputs** (shared kernel hyperparameters, ``normalize_y`` scales each output
+  column separately). For min-jerk demos with a common start and duration the weights of joint
+  ``j`` are exactly ``(g_j - y0_j)`` times a fixed vector, and a GPR prediction is linear in the
+  training outputs: with one kernel, the predicted ``w`` stays consistent with the predicted
+  ``g``, so the rollout ends at the predicted goal. Separate GPRs for ``w`` and ``g`` found the
+  same hyperparameters (same errors); one GPR per goal joint was 10-20 % worse.
+* **Rational-quadratic kernel by default** (``kernel="rq"``): ``C * RQ + White`` on standardized
+  inputs. Max joint error of the final sample (and max end-effector error), held-out goals:
+
+  ==================  =====================  =====================  =====================
+  map                 ``rq``                 ``matern`` (ARD)       ``rbf`` (ARD)
+  ==================  =====================  =====================  =====================
+  yaw + 2-link IK     1.3e-3 rad, 0.14 mm    2.5e-3 rad, 0.28 mm    6.1e-3 rad, 0.40 mm
+  paper arm (URDF)    6.7e-3 rad, 0.34 mm    1.3e-2 rad, 0.61 mm    2.9e-2 rad, 1.19 mm
+  ==================  =====================  =====================  =====================
+
+  The rational quadratic is a scale mixture of RBFs: it copes with goal-to-joint maps that bend
+  more near the reach limit than one length scale allows.
+* **Constant outputs are not regressed**: ``tau`` (all demos share ``t``) and the common start
+  ``y0`` are returned as their exact value, bit for bit. (Leaving these zero-variance columns in
+  the shared GPR moved the goal error by < 1 %: it is about exactness, not accuracy.)
+* The start ``y0`` is an output like the others, so demos with different starts also work; in
+  the paper's setting it is constant and returned exactly.
+
+Persistence is ``.npz`` without pickle: training inputs and outputs plus the fitted kernel
+hyperparameters ``kernel_.theta``; loading refits the GPR with ``optimizer=None`` (no search), and
+predictions are bit-identical because :meth:`MPG.fit` builds its final GPR the same way.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+from sklearn.base import BaseEstimator
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
+
+from .dmp import DMP, _one_blas_thread
+from .errors import ExtrapolationWarning, LfdPsoError, as_array, check_positive
+
+__all__ = ["MPG", "RTG", "KERNELS"]
+
+#: Names accepted by the ``kernel`` setting.
+KERNELS = ("rq", "rbf", "matern")
+
+_FORMAT = "lfdpso_pin.generalization/1"
+# Output columns whose spread over the demos is below this (relative) are treated as constant.
+_CONST_RTOL = 1e-12
+
+
+def _make_kernel(name: str, dim: int):
+    """GPR prior for standardized inputs of dimension ``dim`` and unit-variance outputs."""
+    amplitude = ConstantKernel(1.0, (1e-3, 1e5))
+    noise = WhiteKernel(1e-6, (1e-12, 1e-1))
+    if name == "rq":
+        core = RationalQuadratic(length_scale=1.0, alpha=1.0, length_scale_bounds=(1e-2, 1e4),
+                                 alpha_bounds=(1e-3, 1e3))
+    elif name == "rbf":
+        core = RBF(np.ones(dim), (1e-2, 1e4))
+    elif name == "matern":
+        core = Matern(np.ones(dim), (1e-2, 1e4), nu=2.5)
+    else:
+        raise LfdPsoError(f"kernel must be one of {KERNELS}, got {name!r}")
+    return amplitude * core + noise
+
+
+def _lbfgs(obj_func, initial_theta, bounds):
+    """Marginal-likelihood maximizer for ``GaussianProcessRegressor(optimizer=...)``.
+
+    The same L-BFGS-B call as scikit-learn's default, except for its warning policy. These fits
+    are nearly noise-free, the log-likelihood is large (~2e4) and its gradient noisy at the
+    optimum, so the line search often stops there with status 2 ("ABNORMAL") and scikit-learn
+    warns on every fit. Measured: a Nelder-Mead polish from that point raised the
+    log-likelihood by 5e-6 relative and moved theta by < 0.1 %. That case is accepted silently;
+    running out of iterations still warns.
+    """
+    res = minimize(obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds)
+    if res.status == 1:
+        warnings.warn(f"GPR hyperparameter search stopped after {res.nit} iterations without "
+                      "converging; try n_restarts_optimizer > 0", ConvergenceWarning, stacklevel=2)
+    return res.x, res.fun
+
+
+def _unpack_demos(queries, demos, t):
+    """Validate the data set Z (eq. (1)); return queries (M, d), t (N,), y, yd, ydd (M, N, nq)."""
+    yd = ydd = None
+    if hasattr(demos, "q") and hasattr(demos, "t"):  # a demonstrations.Demonstrations
+        if t is not None:
+            raise LfdPsoError("t is taken from the Demonstrations; do not pass it as well")
+        if queries is None:
+            queries = getattr(demos, "queries", None)
+        t, y = demos.t, demos.q
+        yd, ydd = getattr(demos, "qd", None), getattr(demos, "qdd", None)
+    else:
+        y = demos
+    if y is None or len(y) == 0:
+        raise LfdPsoError("demos is empty: at least 2 demonstrations are needed")
+    if isinstance(y, (list, tuple)):
+        shapes = [np.shape(d) for d in y]
+        if len(set(shapes)) > 1:
+            raise LfdPsoError(f"demonstrations have unequal shapes (N, nq): {sorted(set(shapes))}; "
+                              "resample them to a common time grid")
+    y = as_array(y, "demos", (None, None, None))
+    m, n, _ = y.shape
+    if m < 2:
+        raise LfdPsoError(f"at least 2 demonstrations are needed, got {m}")
+    if t is None:
+        raise LfdPsoError("t (N,) is required when demos is an array")
+    t = as_array(t, "t", (n,))
+    if queries is None:
+        raise LfdPsoError("queries (M, d) are required")
+    queries = as_array(queries, "queries", (m, None))
+    if queries.shape[1] == 0:
+        raise LfdPsoError("queries must have at least one column")
+    yd = None if yd is None else as_array(yd, "demos.qd", y.shape)
+    ydd = None if ydd is None else as_array(ydd, "demos.qdd", y.shape)
+    return queries, t, y, yd, ydd
+
+
+class MPG(BaseEstimator):
+    """Movement Primitives Generalization: GPR from a query to all DMP parameters (Sec. 2.1, 3.1).
+
+    Parameters
+    ----------
+    n_basis, alpha_z, beta_z, alpha_x : DMP settings
+        The paper preset by default (``N_dmp = 20``, ``beta_z = 1``, ``alpha_z = 4 beta_z``,
+        ``alpha_x = 0.1``), see :class:`lfdpso_pin.dmp.DMP`.
+    n_restarts_optimizer : int, default 0
+        Extra random restarts of the marginal-likelihood maximization.
+    random_state : int or None, default 0
+        Seed of those restarts.
+    kernel : {"rq", "rbf", "matern"}, default "rq"
+        GPR prior on standardized queries: ``C * RationalQuadratic + White`` (see the module
+        docstring for why), ``C * RBF + White`` or ``C * Matern(5/2) + White`` (the last two with
+        one length scale per query dimension).
+    substeps : int, default 10
+        Quadrature nodes of the DMP rollout.
+
+    Attributes
+    ----------
+    dmp_ : DMP
+        The DMP used to fit and roll out (settings above).
+    t_ : ndarray (N,)
+        Demonstration sample times; predictions have N samples.
+    n_joints_ : int
+    X_train_ : ndarray (M, d)
+        Training queries.
+    Y_train_ : ndarray (M, nq*K + 1 + 2 nq)
+        DMP parameters of each demo: ``[w (joint-major), tau, g, y0]``.
+    gpr_ : GaussianProcessRegressor or None
+        Fitted on the non-constant regressed columns (None when all are constant).
+    box_ : ndarray (2, d)
+        Lower and upper corner of the training queries (extrapolation check).
+    """
+
+    def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
+                 random_state=0, kernel="rq", substeps=10):
+        self.n_basis = n_basis
+        self.alpha_z = alpha_z
+        self.beta_z = beta_z
+        self.alpha_x = alpha_x
+        self.n_restarts_optimizer = n_restarts_optimizer
+        self.random_state = random_state
+        self.kernel = kernel
+        self.substeps = substeps
+
+    # ------------------------------------------------------------ fitting
+    def _check_settings(self):
+        check_positive(self.n_restarts_optimizer, "n_restarts_optimizer", integer=True, minimum=0)
+        if self.kernel not in KERNELS:
+            raise LfdPsoError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
+        if self.random_state is not None:
+            check_positive(self.random_state, "random_state", integer=True, minimum=0)
+        return DMP(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
+
+    def fit(self, queries, demos, t=None) -> "MPG":
+        """Learn ``G(Z): q -> [w, tau, g]`` from the data set Z (eq. (1)).
+
+        Parameters
+        ----------
+        queries : array_like (M, d) or None
+            Query of every demonstration (the paper: its goal point, metres). ``None`` takes
+            ``demos.queries``.
+        demos : Demonstrations or array_like (M, N, nq)
+            A :class:`lfdpso_pin.demonstrations.Demonstrations` (its ``t``, ``qd``, ``qdd`` are
+            used) or joint trajectories sampled at the common times ``t``.
+        t : array_like (N,), optional
+            Sample times; required with an array, forbidden with a Demonstrations.
+
+        Returns
+        -------
+        MPG
+            ``self``.
+
+        Raises
+        ------
+        LfdPsoError
+            Empty or single demo, unequal lengths, NaN/inf, shape mismatches, bad settings;
+            raised before any fitting.
+        """
+        dmp = self._check_settings()
+        queries, t, y, yd, ydd = _unpack_demos(queries, demos, t)
+        with _one_blas_thread():
+            params = dmp.fit_batch(t, y, yd, ydd)
+        m = y.shape[0]
+        outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None],
+                             params["goal"], params["y0"]])
+        self._set_data(dmp, queries, outputs, t, y.shape[2])
+        self._fit_regressors(theta=None)
+        return self
+
+    def _set_data(self, dmp, queries, outputs, t, nq):
+        self.dmp_ = dmp
+        self.t_ = t
+        self.n_joints_ = int(nq)
+        self.X_train_ = queries
+        self.Y_train_ = outputs
+        self.box_ = np.stack([queries.min(axis=0), queries.max(axis=0)])
+        self._x_mean = queries.mean(axis=0)
+        std = queries.std(axis=0)
+        self._x_scale = np.where(std > 0, std, 1.0)  # a query dimension that never varies
+        spread = np.ptp(outputs, axis=0)
+        self.constant_ = spread <= _CONST_RTOL * np.maximum(1.0, np.abs(outputs).max(axis=0))
+        # Exactly repeated values are returned bit for bit (tau, the home pose), not their mean.
+        self._constant_value = np.where(spread == 0, outputs[0], outputs.mean(axis=0))
+
+    def _standardize(self, x):
+        return (x - self._x_mean) / self._x_scale
+
+    def _gpr_columns(self) -> np.ndarray:
+        """Indices of the output columns the GPR regresses."""
+        return np.flatnonzero(~self.constant_)
+
+    def _fit_regressors(self, theta):
+        cols = self._gpr_columns()
+        self.gpr_ = None
+        if cols.size == 0:
+            return
+        xs = self._standardize(self.X_train_)
+        ys = self.Y_train_[:, cols]
+        prior = _make_kernel(self.kernel, xs.shape[1])
+        if theta is None:
+            search = GaussianProcessRegressor(prior, normalize_y=True, optimizer=_lbfgs,
+                                              n_restarts_optimizer=int(self.n_restarts_optimizer),
+                                              random_state=self.random_state)
+            with _one_blas_thread(), warnings.catch_warnings():
+                # A noise level at its 1e-12 floor only says the data are noise-free: the GPR
+                # adds alpha = 1e-10 to the diagonal anyway. Other bound warnings still show.
+                warnings.filterwarnings("ignore", category=ConvergenceWarning,
+                                        message=r".*noise_level is close to the specified lower bound")
+                search.fit(xs, ys)
+            theta = search.kernel_.theta
+        # The final model is always built from theta without optimizer, exactly as load() does,
+        # so that a saved and reloaded model predicts bit-identically.
+        gpr = GaussianProcessRegressor(prior.clone_with_theta(np.asarray(theta, dtype=float)),
+                                       normalize_y=True, optimizer=None)
+        with _one_blas_thread():
+            self.gpr_ = gpr.fit(xs, ys)
+
+    # ---------------------------------------------------------- prediction
+    def _check_fitted(self):
+        if not hasattr(self, "Y_train_"):
+            raise LfdPsoError(f"{type(self).__name__} is not fitted: call fit() first")
+
+    def _check_queries(self, queries, batch: bool) -> np.ndarray:
+        """Validate queries, warn once if any lies outside the training box; return (B, d)."""
+        self._check_fitted()
+        d = self.X_train_.shape[1]
+        q = as_array(queries, "queries" if batch else "query", (None, d) if batch else (d,))
+        q = np.atleast_2d(q)
+        lo, hi = self.box_
+        gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+        dist = np.linalg.norm(gap, axis=1)
+        tol = 1e-9 * max(1.0, float(np.abs(self.box_).max()))
+        outside = dist > tol
+        if np.any(outside):
+            worst = int(np.argmax(dist))
+            where = (f"{outside.sum()} of {len(q)} queries are" if batch else "the query is")
+            warnings.warn(
+                f"{where} outside the training box [{lo}, {hi}]: query {q[worst]} is "
+                f"{dist[worst]:.4g} m from it (in query units, metres for goal points); "
+                "GPR extrapolation reverts towards the mean of the demonstrations",
+                ExtrapolationWarning, stacklevel=3)
+        return q
+
+    def _check_start(self, y0, batch_size: int):
+        """Validate a user start (nq,) or (B, nq) before any prediction work; None passes."""
+        if y0 is None:
+            return None
+        nq = self.n_joints_
+        return as_array(y0, "y0", (nq,) if np.ndim(y0) <= 1 else (batch_size, nq))
+
+    def _predict_outputs(self, q) -> np.ndarray:
+        """All output columns ``[w, tau, g, y0]`` for raw queries (B, d)."""
+        out = np.broadcast_to(self._constant_value, (len(q), self._constant_value.size)).copy()
+        if self.gpr_ is not None:
+            out[:, self._gpr_columns()] = self.gpr_.predict(self._standardize(q)).reshape(len(q), -1)
+        return out
+
+    def _split(self, out, y0):
+        nq, k = self.n_joints_, self.dmp_.n_basis
+        w = out[:, : nq * k].reshape(-1, nq, k)
+        tau = out[:, nq * k]
+        goal = out[:, nq * k + 1 : nq * k + 1 + nq]
+        start = out[:, nq * k + 1 + nq :]
+        if y0 is not None:
+            start = np.broadcast_to(y0, start.shape)
+        if np.any(tau <= 0):
+            raise LfdPsoError(f"predicted tau {tau.min():.4g} <= 0: the query is too far outside "
+                              "the demonstrations")
+        return w, tau, goal, start
+
+    def predict_params(self, query, y0=None) -> dict:
+        """DMP parameters ``G(q) = [w, tau, g]`` for one query.
+
+        Parameters
+        ----------
+        query : array_like (d,)
+        y0 : array_like (nq,), optional
+            Start to report instead of the demonstrations' (common) start.
+
+        Returns
+        -------
+        dict
+            ``weights`` (nq, K), ``tau`` float, ``goal`` (nq,), ``y0`` (nq,).
+
+        Warns
+        -----
+        ExtrapolationWarning
+            If the query lies outside the box of the training queries, with its distance.
+        """
+        q = self._check_queries(query, batch=False)
+        y0 = self._check_start(y0, 1)
+        w, tau, goal, start = self._split(self._predict_outputs(q), y0)
+        return dict(weights=w[0], tau=float(tau[0]), goal=goal[0], y0=np.array(start[0]))
+
+    def predict(self, query, y0=None) -> tuple[np.ndarray, np.ndarray]:
+        """The LfD joint trajectory for one query: DMP rollout of :meth:`predict_params`.
+
+        Parameters
+        ----------
+        query : array_like (d,)
+        y0 : array_like (nq,), optional
+            Start configuration; default the demonstrations' start (the home). The forcing
+            weights are not rescaled, so a start far from the demonstrated one distorts the shape.
+
+        Returns
+        -------
+        t : ndarray (N,)
+            ``linspace(0, tau, N)``, N the demonstrations' sample count.
+        q : ndarray (N, nq)
+            Joint trajectory; ``q[0] == y0``.
+        """
+        q = self._check_queries(query, batch=False)
+        y0 = self._check_start(y0, 1)
+        w, tau, goal, start = self._split(self._predict_outputs(q), y0)
+        t, y = self.dmp_.rollout(len(self.t_), weights=w, tau=tau, goal=goal, y0=start)
+        return t[0], y[0]
+
+    def predict_batch(self, queries, y0=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict` for B queries at once (one GPR call, one batch rollout).
+
+        Parameters
+        ----------
+        queries : array_like (B, d)
+        y0 : array_like (nq,) or (B, nq), optional
+            Start(s); default the demonstrations' start.
+
+        Returns
+        -------
+        t : ndarray (B, N)
+        q : ndarray (B, N, nq)
+
+        Warns
+        -----
+        ExtrapolationWarning
+            Once, if any query lies outside the training box (count and largest distance).
+        """
+        q = self._check_queries(queries, batch=True)
+        y0 = self._check_start(y0, len(q))
+        w, tau, goal, start = self._split(self._predict_outputs(q), y0)
+        return self.dmp_.rollout(len(self.t_), weights=w, tau=tau, goal=goal, y0=start)
+
+    # --------------------------------------------------------- persistence
+    def _extra_settings(self) -> dict:
+        return {}
+
+    def save(self, path) -> None:
+        """Write the fitted model to ``path`` (``.npz``, no pickle).
+
+        Stores the training queries and DMP parameters, the sample times, the fitted kernel
+        hyperparameters ``gpr_.kernel_.theta`` and every setting.
+        """
+        self._check_fitted()
+        theta = self.gpr_.kernel_.theta if self.gpr_ is not None else np.empty(0)
+        rs = -1 if self.random_state is None else int(self.random_state)
+        np.savez(
+            path, format=np.array(_FORMAT), cls=np.array(type(self).__name__),
+            kernel=np.array(self.kernel), n_basis=np.array(self.dmp_.n_basis),
+            alpha_z=np.array(self.dmp_.alpha_z), beta_z=np.array(self.dmp_.beta_z),
+            alpha_x=np.array(self.dmp_.alpha_x), substeps=np.array(self.dmp_.substeps),
+            n_restarts_optimizer=np.array(int(self.n_restarts_optimizer)), random_state=np.array(rs),
+            X_train=self.X_train_, Y_train=self.Y_train_, t=self.t_, n_joints=np.array(self.n_joints_),
+            theta=theta, **{k: np.array(v) for k, v in self._extra_settings().items()},
+        )
+
+    @classmethod
+    def load(cls, path) -> "MPG":
+        """Read a model written by :meth:`save`; predictions are identical to the saved model's.
+
+        Raises
+        ------
+        LfdPsoError
+            Missing file, a file holding object (pickled) arrays, a file not written by
+            :meth:`save`, or a model of another class.
+        """
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                data = {k: f[k] for k in f.files}
+        except FileNotFoundError:
+            raise LfdPsoError(f"no such model file: {path}") from None
+        except ValueError as exc:
+            raise LfdPsoError(f"refusing to load {path}: it holds object arrays, which would need "
+                              f"pickle ({exc})") from None
+        except OSError as exc:
+            raise LfdPsoError(f"{path} is not a .npz model file: {exc}") from None
+        if str(data.get("format", "")) != _FORMAT:
+            raise LfdPsoError(f"{path} was not written by {cls.__name__}.save")
+        missing = {"cls", "kernel", "n_basis", "alpha_z", "beta_z", "alpha_x", "substeps",
+                   "n_restarts_optimizer", "random_state", "X_train", "Y_train", "t", "n_joints",
+                   "theta"} - set(data)
+        if missing:
+            raise LfdPsoError(f"{path} is incomplete: missing {sorted(missing)}")
+        classes = {"MPG": MPG, "RTG": RTG}
+        target = classes.get(str(data["cls"]))
+        if target is None or not issubclass(target, cls):
+            raise LfdPsoError(f"{path} holds a {data['cls']} model, not a {cls.__name__}")
+        rs = int(data["random_state"])
+        settings = dict(n_basis=int(data["n_basis"]), alpha_z=float(data["alpha_z"]),
+                        beta_z=float(data["beta_z"]), alpha_x=float(data["alpha_x"]),
+                        n_restarts_optimizer=int(data["n_restarts_optimizer"]),
+                        random_state=None if rs < 0 else rs, kernel=str(data["kernel"]),
+                        substeps=int(data["substeps"]))
+        settings.update(target._load_extra(data))
+        model = target(**settings)
+        dmp = model._check_settings()
+        model._set_data(dmp, data["X_train"], data["Y_train"], data["t"], int(data["n_joints"]))
+        model._fit_regressors(theta=data["theta"] if data["theta"].size else None)
+        return model
+
+    @classmethod
+    def _load_extra(cls, data) -> dict:
+        return {}
+
+
+class RTG(MPG):
+    """Raw Trajectories Generalization as the paper describes it: GPR for ``tau`` and ``g``, LWR for ``w``.
+
+    The locally weighted regression is ours: for a query ``q`` it fits, by weighted linear least
+    squares over all training demos, an affine model of the weights around ``q`` and returns its
+    value at ``q``. The weights of the least squares are a Gaussian kernel
+    ``exp(-|q_k - q|^2 / (2 bandwidth^2))`` on standardized queries.
+
+    Parameters
+    ----------
+    bandwidth : float, default 0.25
+        Kernel width in standardized query units (per-dimension standard deviations of the
+        training queries). Small values follow the nearest demos, large values tend to one global
+        linear fit. On the paper's 3 x 5 x 5 grid (neighbours 0.35 apart in y and z, 1.22 in x,
+        standardized) the max end-effector error at held-out goals was flat for 0.2-0.3
+        (0.5 mm on an analytic IK map, 0.87 mm on the paper arm) and grew quickly outside
+        (0.15: 1.1-1.3 mm; 1.0: 1.9-2.2 mm). For scattered queries pick it relative to the
+        typical distance between neighbouring demos.
+    n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state, kernel, substeps
+        As in :class:`MPG`; the GPR only regresses ``tau``, ``g`` (and ``y0`` if it varies).
+
+    Notes
+    -----
+    ``w`` and ``g`` come from different regressors, so unlike MPG the rollout need not end
+    exactly at the predicted goal; expect a larger final error than MPG's.
+    """
+
+    def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
+                 random_state=0, kernel="rq", substeps=10, bandwidth=0.25):
+        super().__init__(n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state,
+                         kernel, substeps)
+        self.bandwidth = bandwidth
+
+    def _check_settings(self):
+        check_positive(self.bandwidth, "bandwidth")
+        return super()._check_settings()
+
+    def _n_weights(self) -> int:
+        return self.n_joints_ * self.dmp_.n_basis
+
+    def _gpr_columns(self) -> np.ndarray:
+        cols = super()._gpr_columns()
+        return cols[cols >= self._n_weights()]
+
+    def _predict_outputs(self, q) -> np.ndarray:
+        out = super()._predict_outputs(q)
+        nw = self._n_weights()
+        out[:, :nw] = self._lwr(self._standardize(q), self._standardize(self.X_train_),
+                                self.Y_train_[:, :nw], float(self.bandwidth))
+        return out
+
+    @staticmethod
+    def _lwr(xq, x, y, bandwidth) -> np.ndarray:
+        """Locally weighted linear regression at queries ``xq`` (B, d) from ``x`` (M, d), ``y`` (M, P)."""
+        diff = x[None, :, :] - xq[:, None, :]  # (B, M, d)
+        d2 = np.einsum("bmd,bmd->bm", diff, diff)
+        # Shift by the nearest demo before exponentiating: far queries keep usable weights.
+        k = np.exp(-0.5 * (d2 - d2.min(axis=1, keepdims=True)) / bandwidth**2)
+        design = np.concatenate([np.ones(diff.shape[:2] + (1,)), diff], axis=2)  # (B, M, d+1)
+        kd = design * k[..., None]
+        kdt = kd.transpose(0, 2, 1)
+        gram = kdt @ design
+        # A tiny ridge on the slopes only keeps the solve defined when the weighted demos are
+        # (nearly) coplanar; the intercept, which is the prediction, is never shrunk.
+        ridge = 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(gram.shape[1])[None]
+        ridge[:, 0, 0] = 0.0
+        rhs = kdt @ y
+        beta = np.linalg.solve(gram + ridge, rhs)
+        return beta[:, 0, :]
+
+    def _extra_settings(self) -> dict:
+        return {"bandwidth": float(self.bandwidth)}
+
+    @classmethod
+    def _load_extra(cls, data) -> dict:
+        return {"bandwidth": float(data["bandwidth"])} if "bandwidth" in data else {}

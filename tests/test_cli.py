@@ -1,0 +1,70 @@
+"""CLI: outputs in metres, one-line errors with exit code 2, bit-identical plans across processes."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lfdpso_pin.robot import load_robot
+
+CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
+QUERY = ["0.12", "-0.04", "0.04"]
+OBST = ["--obstacle", "0.15", "-0.01", "-0.05", "0.04", "--obstacle", "0.10", "-0.02", "-0.14", "0.02"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_lfd_writes_metres(tmp_path):
+    out = tmp_path / "lfd.npz"
+    r = run("lfd", "--robot", "paper-arm", "--query", *QUERY, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    with np.load(out, allow_pickle=False) as z:
+        t, q, ee = z["t"], z["q"], z["ee"]
+    assert t.shape == (50,) and q.shape == (50, 3) and ee.shape == (50, 3)
+    # ee is Pinocchio's FK of q, in metres, and ends at the query
+    np.testing.assert_allclose(load_robot("paper-arm").fk_batch(q), ee, atol=1e-12)
+    np.testing.assert_allclose(ee[-1], [0.12, -0.04, 0.04], atol=1e-3)
+
+
+def test_plan_is_deterministic_across_processes(tmp_path):
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"plan{k}.npz"
+        r = run("plan", "--query", *QUERY, *OBST, "--particles", "20", "--iterations", "15", "--seed", "3",
+                "--no-progress", "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        outs.append(out)
+    with np.load(outs[0], allow_pickle=False) as a, np.load(outs[1], allow_pickle=False) as b:
+        assert set(a.files) >= {"t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free"}
+        for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free"):
+            assert np.array_equal(a[k], b[k]), k
+        assert a["q"].shape == (50, 3) and a["obstacles"].shape == (2, 4)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["plan", "--query", "nan", "0", "0", *OBST], "NaN"),
+    (["plan", "--query", "0.5", "0.5", "0.5", *OBST], "unreachable"),
+    (["plan", "--query", *QUERY, "--obstacle", "0.12", "-0.04", "0.04", "0.01"], "infeasible"),
+    (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "-0.01"], "radius"),
+    (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "0"], "radius"),
+    (["plan", "--robot", "r2d2", "--query", *QUERY, *OBST], "unknown robot"),
+    (["plan", "--robot", "missing.urdf", "--ee-frame", "tip", "--query", *QUERY, *OBST], "not found"),
+    (["plan", "--query", *QUERY, *OBST, "--particles", "1"], "n_particles"),
+    (["plan", "--query", *QUERY, *OBST, "--iterations", "0"], "iterations"),
+])
+def test_bad_input_exits_2_with_one_line(args, message):
+    r = run(*args)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.strip().splitlines() if not ln.startswith("warning:")]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert message.lower() in lines[0].lower(), lines[0]
+
+
+def test_extrapolation_warns_in_one_line(tmp_path):
+    r = run("lfd", "--query", "0.17", "0.0", "0.0", "--out", str(tmp_path / "x.npz"))
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+    assert len(warn) == 1 and "0.01" in warn[0], r.stderr
