@@ -1,0 +1,141 @@
+"""The planner end to end, checked against independent computations (numpy geometry, Coal by hand)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
+from lfdpso_pin.errors import InfeasibleError, LfdPsoError
+from lfdpso_pin.experiments import PAPER_OBSTACLES, PAPER_QUERY
+from lfdpso_pin.swarm import PSO
+
+R_SAFE = 0.001
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_robot("paper-arm")
+
+
+@pytest.fixture(scope="module")
+def mpg(arm):
+    demos = make_demonstrations(arm)
+    return MPG().fit(demos.queries, demos)
+
+
+@pytest.fixture(scope="module")
+def paper_plan(arm, mpg):
+    return LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES).plan(PAPER_QUERY, seed=0)
+
+
+def ee_clearance(points, obstacles=PAPER_OBSTACLES):
+    """Distance of points (..., 3) to each sphere surface (..., O), by plain numpy."""
+    return np.linalg.norm(points[..., None, :] - obstacles[:, :3], axis=-1) - obstacles[:, 3]
+
+
+def test_paper_scenario_targets(arm, paper_plan):
+    plan = paper_plan
+    # Fig. 4: the LfD trajectory collides (interior waypoints within R + R_safe)
+    assert (ee_clearance(plan.ee_lfd[1:-1]) < R_SAFE).any(axis=1).sum() >= 3
+    # the adapted end-effector path: no waypoint within R + R_safe, clear at 10 sub-steps
+    assert not (ee_clearance(plan.ee) < R_SAFE).any()
+    s = np.linspace(0, 1, 11)
+    fine = plan.ee[:-1, None] + s[None, :, None] * (plan.ee[1:] - plan.ee[:-1])[:, None]
+    assert ee_clearance(fine).min() > 0
+    # ee is the true FK of the executed joint trajectory
+    np.testing.assert_allclose(arm.fk_batch(plan.q), plan.ee, atol=1e-12)
+    # the goal is unchanged, and the fitness falls at least 20x (the paper: 26.5x)
+    np.testing.assert_array_equal(plan.q[-1], plan.q_lfd[-1])
+    assert np.linalg.norm(plan.ee[-1] - PAPER_QUERY) < 1e-3
+    assert plan.fitness[0] / plan.fitness[-1] >= 20
+    assert plan.report["fitness_initial"] / plan.report["fitness_final"] >= 20
+
+
+def test_fitness_initial_matches_hand_computation(paper_plan):
+    """eq. (14) on the LfD trajectory: 10 sum|acc| (cm, dt = 1) + 1000 x (waypoints, obstacles) inside, graded."""
+    P = paper_plan.ee_lfd / 0.01
+    acc = np.abs(P[2:] - 2 * P[1:-1] + P[:-2]).sum()
+    pen = np.maximum(0, PAPER_OBSTACLES[:, 3] + R_SAFE - (ee_clearance(paper_plan.ee_lfd[1:-1]) + PAPER_OBSTACLES[:, 3]))
+    expected = 10 * acc + 1000 * pen.sum() / 0.01
+    np.testing.assert_allclose(paper_plan.report["fitness_initial"], expected, rtol=1e-9)
+
+
+def test_binary_penalty_counts_waypoints(arm, mpg):
+    plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, penalty="binary", particles=10, iterations=2).plan(PAPER_QUERY)
+    P = plan.ee_lfd / 0.01
+    count = (ee_clearance(plan.ee_lfd[1:-1]) < R_SAFE).sum()
+    expected = 10 * np.abs(P[2:] - 2 * P[1:-1] + P[:-2]).sum() + 1000 * count
+    np.testing.assert_allclose(plan.report["fitness_initial"], expected, rtol=1e-9)
+
+
+def test_history_and_endpoints(arm, mpg, paper_plan):
+    h = paper_plan.fitness
+    assert h.shape == (201,) and np.all(np.diff(h) <= 0)
+    np.testing.assert_array_equal(paper_plan.ee[0], paper_plan.ee_lfd[0])
+    np.testing.assert_array_equal(paper_plan.q[0], paper_plan.q_lfd[0])
+    t, q = mpg.predict(PAPER_QUERY)
+    np.testing.assert_array_equal(paper_plan.q_lfd, q)
+    np.testing.assert_array_equal(paper_plan.t, t)
+
+
+def test_same_seed_same_plan(arm, mpg):
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, particles=20, iterations=20)
+    a, b, c = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.fitness, b.fitness)
+    assert not np.array_equal(a.q, c.q)
+
+
+def test_joint_space_is_whole_arm_collision_free(arm, mpg):
+    plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint", particles=60, iterations=120).plan(PAPER_QUERY)
+    assert plan.report["arm_colliding_waypoints_lfd"] > 0
+    np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
+    assert np.all(plan.q >= arm.lower) and np.all(plan.q <= arm.upper)
+    # brute force, independent of the library: Coal distances of every link to every sphere,
+    # at every waypoint and at 30 sub-steps between waypoints
+    gm = pin.GeometryModel()
+    for go in arm.collision_model.geometryObjects:
+        gm.addGeometryObject(go.copy())
+    import coal
+
+    n_links = len(gm.geometryObjects)
+    for k, (x, y, z, r) in enumerate(PAPER_OBSTACLES):
+        gm.addGeometryObject(pin.GeometryObject(f"obs{k}", 0, pin.SE3(np.eye(3), np.array([x, y, z])), coal.Sphere(r)))
+    for i in range(n_links):
+        for k in range(len(PAPER_OBSTACLES)):
+            gm.addCollisionPair(pin.CollisionPair(i, n_links + k))
+    gd = gm.createData()
+    s = np.linspace(0, 1, 31)[:-1]
+    Q = np.vstack([(plan.q[:-1, None] + s[None, :, None] * (plan.q[1:] - plan.q[:-1])[:, None]).reshape(-1, 3),
+                   plan.q[-1:]])
+    dmin = np.inf
+    for q in Q:
+        pin.computeDistances(arm.model, arm.data, gm, gd, q)
+        dmin = min(dmin, min(r.min_distance for r in gd.distanceResults))
+    assert dmin > 0
+    assert plan.collision_free
+
+
+def test_infeasible_start_or_goal_raises_before_optimizing(arm, mpg):
+    class Spy(PSO):
+        def minimize(self, *a, **k):  # pragma: no cover - must not be reached
+            raise AssertionError("optimizer ran")
+
+    start = arm.fk(arm.q_ref)
+    for centre in (start, PAPER_QUERY):
+        planner = LfdPsoPlanner(arm, mpg, [[*centre, 0.01]], optimizer=Spy(10, 2))
+        with pytest.raises(InfeasibleError, match="infeasible"):
+            planner.plan(PAPER_QUERY)
+
+
+def test_bad_settings(arm, mpg):
+    with pytest.raises(LfdPsoError, match="space"):
+        LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="task")
+    with pytest.raises(LfdPsoError, match="weight"):
+        LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, weights={"minmod": -1})
+    with pytest.raises(LfdPsoError, match="unknown weight"):
+        LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, weights={"speed": 1})
+    with pytest.raises(LfdPsoError, match="n_particles"):
+        LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, particles=1)
+    with pytest.raises(LfdPsoError, match="radius"):
+        LfdPsoPlanner(arm, mpg, [[0.1, 0.0, 0.0, 0.0]])
