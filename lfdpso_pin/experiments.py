@@ -25,7 +25,8 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
 
     All use the paper's weights, R_safe = 0.1 cm and fitness in cm. ``paper`` is Algorithm 1
     literally (no inertia, raw waypoints, binary penalty, initial particles N(0, 0.01^2) cm);
-    the others add the stabilizers, the graded penalty and the smooth basis one at a time.
+    the others add the stabilizers, the graded penalty and the smooth basis one at a time, and the
+    last plans in joint space against every link.
     """
     base = dict(space="cartesian", length_unit=0.01, r_safe=0.001)
     pso = lambda **kw: PSO(particles, iterations, **kw)  # noqa: E731
@@ -40,6 +41,10 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
         "PSO, rbf, binary": dict(base, optimizer=pso(), penalty="binary", parameterization="rbf"),
         "PSO, rbf, graded (default)": dict(base, optimizer=pso(), penalty="graded", parameterization="rbf"),
         "Gaussian, rbf, graded": dict(base, optimizer=gauss, penalty="graded", parameterization="rbf"),
+        # Beyond the paper: the modification in joint space, and every link checked with Coal.
+        # Its fitness mixes rad (modification, acceleration) and cm (penetration).
+        "joint space, whole arm, PSO, rbf, graded": dict(base, space="joint", optimizer=pso(), penalty="graded",
+                                                        parameterization="rbf"),
     }
 
 
