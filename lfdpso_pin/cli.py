@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -87,15 +86,7 @@ def _cmd_plan(args) -> int:
     if args.viewer:
         from .viz import show_plan
 
-        viewer = show_plan(plan, robot)
-        print(f"MeshCat viewer at {viewer.url} (Ctrl-C to stop)")
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            viewer.close()
+        show_plan(plan, robot).block()  # prints the 127.0.0.1 URL; Ctrl-C stops the server
     return 0
 
 

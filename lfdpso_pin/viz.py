@@ -1,0 +1,720 @@
+"""MeshCat viewer of a plan: the robot, its LfD ghost, the obstacles and both end-effector trails.
+
+The scene, under ``/meshcat/lfdpso``::
+
+    robot/visuals/...      the robot (Pinocchio's MeshcatVisualizer), animated along ``plan.q``
+    ghost/visuals/...      a translucent copy animated along ``plan.q_lfd`` (the motion before adaptation)
+    obstacles/obstacle_k   translucent spheres, :data:`OBSTACLE_COLOR`
+    trails/lfd             the LfD end-effector path, :data:`LFD_COLOR` (a line and a sphere per waypoint)
+    trails/adapted         the adapted end-effector path, :data:`ADAPTED_COLOR`
+
+WebGL draws lines 1 px wide whatever ``linewidth`` says, so every trail waypoint also gets a small
+sphere: that is what one sees in a screenshot.
+
+Two MeshCat 0.3.2 facts shape this module:
+
+* ``meshcat-server`` reports ``http://127.0.0.1:7000`` but its tornado web server listens on every
+  interface (``0.0.0.0`` and ``::``) and has no option to change that. The server is therefore
+  started here by a small launcher that binds tornado to 127.0.0.1 (ZeroMQ already is), and the URLs
+  it reports are checked. ``Visualizer.close()`` is broken, so the server is stopped by terminating
+  its process; the launcher also exits by itself if the Python process that started it dies.
+* The orbit controls always look at, and orbit about, the world origin. The whole scene is therefore
+  shifted so that the centre of its bounding box is at the origin (``center=True``), and the camera
+  is placed on a chosen direction at the distance that makes the box fill the view.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import io
+import os
+import selectors
+import subprocess
+import sys
+import tempfile
+import time
+import webbrowser
+from pathlib import Path
+from urllib.parse import urlparse
+
+import numpy as np
+
+from .errors import LfdPsoError, as_array, check_positive
+
+__all__ = [
+    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform",
+    "OBSTACLE_COLOR", "LFD_COLOR", "ADAPTED_COLOR", "GHOST_RGBA", "BACKGROUND_TOP", "BACKGROUND_BOTTOM",
+    "SCENE_ROOT", "LOCALHOST",
+]
+
+#: Obstacle spheres: magenta, a hue (298 deg) far from the paper arm's blue (220) and orange (35)
+#: links and from both trails, so a screenshot can be classified by hue.
+OBSTACLE_COLOR = 0xD81BE0
+OBSTACLE_OPACITY = 0.4
+#: The LfD end-effector trail (before adaptation): red.
+LFD_COLOR = 0xE01010
+#: The adapted end-effector trail: green.
+ADAPTED_COLOR = 0x10B020
+#: The ghost robot that replays the LfD motion: translucent neutral grey (no hue of its own).
+GHOST_RGBA = (0.45, 0.45, 0.48, 0.3)
+#: A light grey gradient replaces MeshCat's sky-blue default, which would drown blue-ish colours.
+BACKGROUND_TOP = (0.96, 0.96, 0.96)
+BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
+#: Every object of the scene lives under this node of ``/meshcat``.
+SCENE_ROOT = "lfdpso"
+LOCALHOST = "127.0.0.1"
+
+#: Default direction from the scene centre to the camera (MeshCat world, z up): front right, above.
+_DEFAULT_VIEW = (0.6, -1.0, 0.8)
+_SERVER_START_TIMEOUT = 30.0
+_ZMQ_TIMEOUT_MS = 120_000
+
+# Runs meshcat-server with tornado bound to 127.0.0.1. meshcat's own main() calls app.listen(port)
+# with no address, which listens on all interfaces. The watchdog stops the server when the process
+# that started it is gone (killed without running atexit), so no server outlives its owner.
+_LAUNCHER = r"""
+import os, sys
+import tornado.ioloop, tornado.web
+_listen = tornado.web.Application.listen
+def _listen_localhost(self, port, address=None, **kwargs):
+    return _listen(self, port, "127.0.0.1", **kwargs)
+tornado.web.Application.listen = _listen_localhost
+_owner = int(sys.argv[1])
+def _watchdog():
+    if os.getppid() != _owner:
+        os._exit(0)
+tornado.ioloop.PeriodicCallback(_watchdog, 1000).start()
+sys.argv = ["meshcat-server"]
+from meshcat.servers.zmqserver import main
+main()
+"""
+
+
+def _import_meshcat():
+    # meshcat 0.3.2 imports zmq.eventloop.ioloop, deprecated since pyzmq 17: not the user's concern.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.servers.zmqserver  # noqa: F401
+    return meshcat
+
+
+def default_root_transform(robot) -> np.ndarray:
+    """The transform from the plan's frame to MeshCat's z-up world.
+
+    The paper arm's URDF is y-up (its base yaw axis is y), so it is turned +90 deg about x (y -> z);
+    every other robot is already z-up (identity).
+    """
+    T = np.eye(4)
+    if getattr(robot, "name", None) == "paper-arm":
+        T[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+    return T
+
+
+def _check_transform(T, name: str) -> np.ndarray:
+    T = as_array(T, name, (4, 4))
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) \
+            or np.linalg.det(R) < 0:
+        raise LfdPsoError(f"{name} must be a rigid transform (rotation + translation), got\n{T}")
+    return T
+
+
+# ---------------------------------------------------------------------------------------- server
+class _Server:
+    """A meshcat-server subprocess bound to 127.0.0.1, and a MeshCat client connected to it."""
+
+    def __init__(self):
+        meshcat = _import_meshcat()
+        import zmq
+        from meshcat.visualizer import ViewerWindow
+
+        self._stderr = tempfile.TemporaryFile()
+        env = dict(os.environ)
+        # The server must import the same meshcat as this process.
+        meshcat_parent = str(Path(meshcat.__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (meshcat_parent, env.get("PYTHONPATH")) if p)
+        # A session of its own: Ctrl-C on a notebook cell or a terminal must not kill the server
+        # behind the viewer's back; it is stopped by close(), atexit or its watchdog instead.
+        self.proc = subprocess.Popen(
+            [sys.executable, "-u", "-c", _LAUNCHER, str(os.getpid())],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._stderr, env=env,
+            start_new_session=True)
+        try:
+            self.zmq_url, self.web_url = self._read_urls()
+            for url in (self.zmq_url, self.web_url):
+                if urlparse(url).hostname != LOCALHOST:
+                    raise RuntimeError(f"meshcat-server reported {url!r}, which is not bound to {LOCALHOST}")
+            with contextlib.redirect_stdout(io.StringIO()):  # ViewerWindow prints the URL
+                window = ViewerWindow(zmq_url=self.zmq_url, start_server=False, server_args=[])
+            # A hung server must not hang the caller forever.
+            window.zmq_socket.setsockopt(zmq.RCVTIMEO, _ZMQ_TIMEOUT_MS)
+            window.zmq_socket.setsockopt(zmq.LINGER, 0)
+            window.server_proc = self.proc
+            self.vis = meshcat.Visualizer(window=window)
+        except BaseException:
+            self.stop()
+            raise
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def _read_urls(self) -> tuple[str, str]:
+        # The server prints "zmq_url=..." then "web_url=..." once it listens.
+        sel = selectors.DefaultSelector()
+        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        buf = b""
+        deadline = time.monotonic() + _SERVER_START_TIMEOUT
+        try:
+            while not _both_urls(buf):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise RuntimeError(f"meshcat-server did not start within {_SERVER_START_TIMEOUT:.0f} s")
+                if not sel.select(remaining):
+                    continue
+                chunk = os.read(self.proc.stdout.fileno(), 4096)
+                if not chunk:
+                    self.proc.wait(timeout=5)
+                    self._stderr.seek(0)
+                    err = self._stderr.read().decode("utf-8", "replace")[-2000:]
+                    raise RuntimeError(f"meshcat-server exited with code {self.proc.returncode}:\n{err}")
+                buf += chunk
+        finally:
+            sel.close()
+        urls = {}
+        for line in buf.decode("utf-8", "replace").splitlines():
+            key, _, value = line.strip().partition("=")
+            if key in ("zmq_url", "web_url"):
+                urls[key] = value
+        if len(urls) != 2:
+            raise RuntimeError(f"unexpected meshcat-server output: {buf!r}")
+        return urls["zmq_url"], urls["web_url"]
+
+    def stop(self) -> None:
+        """Terminate the server process (Visualizer.close() is broken in meshcat 0.3.2)."""
+        vis = getattr(self, "vis", None)
+        if vis is not None:
+            with contextlib.suppress(Exception):
+                vis.window.zmq_socket.close(linger=0)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        for f in (self.proc.stdout, self._stderr):
+            with contextlib.suppress(Exception):
+                f.close()
+
+
+# ---------------------------------------------------------------------------------------- scene
+def _ghost_visualizer_class():
+    from pinocchio.visualize import MeshcatVisualizer
+
+    class _GhostVisualizer(MeshcatVisualizer):
+        """A MeshcatVisualizer whose meshes take the material it is given.
+
+        Pinocchio sends Collada files as whole objects with their own materials, which MeshCat
+        0.3.2 keeps; loading them as plain geometry instead lets the translucent colour apply.
+        """
+
+        def loadMeshFromFile(self, geometry_object):
+            import meshcat.geometry as mg
+
+            path = geometry_object.meshPath
+            if path and Path(path).suffix.lower() == ".dae":
+                return mg.DaeMeshGeometry.from_file(path)
+            return super().loadMeshFromFile(geometry_object)
+
+    return _GhostVisualizer
+
+
+def _sphere_points(center, radius, n=26) -> np.ndarray:
+    d = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
+                 dtype=float)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return center + radius * d[:n]
+
+
+class PlanViewer:
+    """A MeshCat scene of a plan, served on 127.0.0.1.
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan (``t``, ``q``, ``ee``, ``q_lfd``, ``ee_lfd``, ``obstacles`` are used).
+    robot : Robot, optional
+        The robot of the plan; ``plan.robot`` by default.
+    root_transform : array_like, (4, 4), optional
+        Rigid transform from the plan's frame to MeshCat's z-up world, applied to the whole scene;
+        :func:`default_root_transform` by default (paper arm: +90 deg about x).
+    center : bool, default True
+        Shift the scene so the centre of its bounding box is at the world origin, the point MeshCat
+        0.3.2's camera looks at and orbits about. ``False`` keeps plan coordinates in the viewer.
+    view_direction : array_like, (3,), optional
+        Direction from the scene centre to the camera, in MeshCat's world (z up); (0.6, -1, 0.8)
+        by default. It must not be vertical.
+    aspect : float, default 4/3
+        Width / height of the view the camera distance is fitted for.
+    fov : float, default 35
+        Vertical field of view of the camera, degrees (MeshCat's default 75 distorts a close scene).
+    speed : float, default 0.25
+        Playback speed of the animation relative to the plan's time (the paper's 0.5 s motion
+        then lasts 2 s).
+    loop : bool, default False
+        Repeat the animation; otherwise it plays once and returns to the first frame.
+    ghost : {"auto", "visual", "collision"} or bool, default "auto"
+        The translucent LfD ghost robot, drawn with the visual or the collision geometry. "auto"
+        (or True) takes the visual geometry unless it is made of mesh files, which would double the
+        size of the page, and then the collision geometry. False: no ghost.
+    collisions : bool, default False
+        Also load the robot's collision geometry (hidden; a checkbox in MeshCat's controls shows
+        it). Always on for a robot without visual geometry.
+    marker_radius : float, optional
+        Radius of the trail spheres, metres; 0.7 % of the scene's diagonal by default.
+    grid : bool, optional
+        Show MeshCat's grid (0.5 m cells) under the robot base; by default only when the scene is
+        larger than 0.5 m.
+    start : bool, default True
+        Start the server and build the scene now; otherwise call :meth:`start`.
+
+    Notes
+    -----
+    The server runs until :meth:`close` (also called at interpreter exit and by ``with``).
+    """
+
+    def __init__(self, plan, robot=None, *, root_transform=None, center: bool = True, view_direction=None,
+                 aspect: float = 4 / 3, fov: float = 35.0, speed: float = 0.25, loop: bool = False,
+                 ghost: bool | str = "auto", collisions: bool = False, marker_radius: float | None = None,
+                 grid: bool | None = None, start: bool = True):
+        robot = robot if robot is not None else getattr(plan, "robot", None)
+        if robot is None:
+            raise LfdPsoError("no robot: pass robot=... or attach one to the plan")
+        self.plan = plan
+        self.robot = robot
+        self._arrays = _check_plan(plan, robot)
+        self.root_transform = _check_transform(
+            default_root_transform(robot) if root_transform is None else root_transform, "root_transform")
+        self.center = bool(center)
+        vd = np.array(_DEFAULT_VIEW) if view_direction is None else as_array(view_direction, "view_direction", (3,))
+        if np.linalg.norm(vd) < 1e-9:
+            raise LfdPsoError("view_direction must be a nonzero vector")
+        if np.linalg.norm(np.cross(vd, [0.0, 0.0, 1.0])) < 1e-6 * np.linalg.norm(vd):
+            raise LfdPsoError("view_direction must not be vertical (MeshCat keeps z up on screen)")
+        self.view_direction = vd / np.linalg.norm(vd)
+        self.aspect = check_positive(aspect, "aspect")
+        self.fov = check_positive(fov, "fov")
+        if self.fov >= 170:
+            raise LfdPsoError(f"fov must be below 170 degrees, got {fov}")
+        self.speed = check_positive(speed, "speed")
+        self.loop = bool(loop)
+        if ghost not in (True, False, None, "auto", "visual", "collision"):
+            raise LfdPsoError(f"ghost must be 'auto', 'visual', 'collision', True or False, got {ghost!r}")
+        self.ghost = _ghost_model(robot, ghost)
+        self.collisions = bool(collisions) or robot.visual_model is None
+        if robot.visual_model is None and robot.collision_model is None:
+            raise LfdPsoError(f"robot {robot.name!r} has neither visual nor collision geometry to show")
+        self.marker_radius = None if marker_radius is None else check_positive(marker_radius, "marker_radius")
+        self.grid = grid
+        self._server: _Server | None = None
+        self._url: str | None = None
+        self._pid: int | None = None
+        self.viz = None
+        self.ghost_viz = None
+        self.animation = None
+        self.scene_transform = None
+        self.camera_position = None
+        self._world_points = None
+        if start:
+            self.start()
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> "PlanViewer":
+        """Start the server and send the scene and its animation; a no-op if already running."""
+        if self._server is not None:
+            return self
+        self._server = _Server()
+        self._url, self._pid = self._server.web_url, self._server.pid
+        atexit.register(self.close)
+        try:
+            self._build()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def close(self) -> None:
+        """Stop the server by terminating its process. Safe to call more than once."""
+        server, self._server = self._server, None
+        if server is not None:
+            server.stop()
+        atexit.unregister(self.close)
+
+    def __enter__(self) -> "PlanViewer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        with contextlib.suppress(Exception):
+            self.close()
+
+    @property
+    def running(self) -> bool:
+        return self._server is not None and self._server.proc.poll() is None
+
+    def _require(self) -> _Server:
+        if self._server is None:
+            raise LfdPsoError("the viewer is not running: call start() first")
+        return self._server
+
+    @property
+    def vis(self):
+        """The ``meshcat.Visualizer`` (root path ``/meshcat``)."""
+        return self._require().vis
+
+    @property
+    def url(self) -> str:
+        """The viewer's web address (always on 127.0.0.1); still readable after :meth:`close`."""
+        if self._url is None:
+            raise LfdPsoError("the viewer was never started: call start() first")
+        return self._url
+
+    @property
+    def server_pid(self) -> int:
+        """Process id of the meshcat-server subprocess (the last one, after :meth:`close`)."""
+        if self._pid is None:
+            raise LfdPsoError("the viewer was never started: call start() first")
+        return self._pid
+
+    # ------------------------------------------------------------------ output
+    def static_html(self) -> str:
+        """A self-contained HTML page of the scene, animation included (works offline)."""
+        return self.vis.static_html()
+
+    def save_html(self, path) -> Path:
+        """Write :meth:`static_html` to ``path`` (parent folders are created)."""
+        path = Path(path)
+        html = self.static_html()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(html, encoding="utf-8")
+        return path
+
+    def notebook_html(self, height: int = 500):
+        """An ``IPython.display.HTML`` iframe holding :meth:`static_html`: inline in Jupyter, offline."""
+        from IPython.display import HTML
+
+        height = check_positive(height, "height", integer=True)
+        srcdoc = self.static_html().replace("&", "&amp;").replace('"', "&quot;")
+        return HTML(f'<div style="height: {height}px; width: 100%; overflow: hidden; resize: both">'
+                    f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe></div>')
+
+    def jupyter_cell(self, height: int = 500):
+        """An iframe on the live server (``meshcat.Visualizer.jupyter_cell``); needs the server running."""
+        return self.vis.jupyter_cell(height=check_positive(height, "height", integer=True))
+
+    def open(self) -> "PlanViewer":
+        """Open the live viewer in the default web browser."""
+        webbrowser.open(self.url, new=2)
+        return self
+
+    def replay(self) -> None:
+        """Play the animation again in connected browsers."""
+        self.vis.set_animation(self.animation, play=True, repetitions=self._repetitions)
+
+    def block(self, poll: float = 0.5) -> None:
+        """Keep the server alive until Ctrl-C (or until the server exits), then close it."""
+        try:
+            while self.running:
+                time.sleep(poll)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.close()
+
+    # ------------------------------------------------------------------ scene
+    @property
+    def _repetitions(self):
+        return float("inf") if self.loop else 1
+
+    def _build(self) -> None:
+        import meshcat.animation as ma
+        import meshcat.geometry as mg
+        from pinocchio.visualize import MeshcatVisualizer
+
+        vis = self._server.vis
+        a = self._arrays
+        robot = self.robot
+        root = vis[SCENE_ROOT]
+
+        box_lo, box_hi, shift = self._frame_scene()
+        T = np.eye(4)
+        T[:3, 3] = shift
+        self.scene_transform = T @ self.root_transform
+        root.set_transform(self.scene_transform)
+        diag = float(np.linalg.norm(box_hi - box_lo))
+        r_marker = self.marker_radius or 0.007 * diag
+
+        vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
+        vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
+        # The 0.5 m axes would cross a small scene, in the trails' red and green.
+        vis["/Axes"].set_property("visible", False)
+        show_grid = diag > 0.5 if self.grid is None else bool(self.grid)
+        vis["/Grid"].set_property("visible", show_grid)
+        if show_grid:
+            base = self.scene_transform @ np.array([0.0, 0.0, 0.0, 1.0])
+            G = np.eye(4)
+            G[:3, 3] = base[:3]
+            vis["/Grid"].set_transform(G)
+
+        visual = robot.visual_model
+        collision = robot.collision_model if self.collisions else None
+        self.viz = MeshcatVisualizer(robot.model, collision, visual)
+        self.viz.initViewer(viewer=vis)
+        self.viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/robot")
+        if visual is None:
+            self.viz.displayCollisions(True)
+        self.viz.display(a["q"][0])
+
+        if self.ghost is not None:
+            self.ghost_viz = _ghost_visualizer_class()(robot.model, None, self.ghost)
+            self.ghost_viz.initViewer(viewer=vis)
+            self.ghost_viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/ghost", visual_color=list(GHOST_RGBA))
+            self.ghost_viz.display(a["q_lfd"][0])
+
+        obstacle_material = mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY,
+                                                   transparent=True, depthWrite=False)
+        for k, (x, y, z, r) in enumerate(a["obstacles"]):
+            node = root[f"obstacles/obstacle_{k}"]
+            node.set_object(mg.Sphere(float(r)), obstacle_material)
+            node.set_transform(_translation([x, y, z]))
+
+        for name, pts, color in (("lfd", a["ee_lfd"], LFD_COLOR), ("adapted", a["ee"], ADAPTED_COLOR)):
+            trail = root[f"trails/{name}"]
+            trail["line"].set_object(mg.Line(mg.PointsGeometry(pts.T.astype(np.float32)),
+                                             mg.LineBasicMaterial(color=color)))
+            material = mg.MeshLambertMaterial(color=color)
+            sphere = mg.Sphere(r_marker)
+            for n, p in enumerate(pts):
+                node = trail[f"points/p{n:03d}"]
+                node.set_object(sphere, material)
+                node.set_transform(_translation(p))
+
+        self._set_camera(vis)
+
+        # Frame numbers are animation time x fps, so the clip plays at `speed` x real time.
+        fps = 30.0
+        t = a["t"]
+        anim = ma.Animation(default_framerate=fps)
+        for n in range(len(t)):
+            frame = float((t[n] - t[0]) / self.speed * fps)
+            _record(self.viz, anim, frame, a["q"][n])
+            if self.ghost_viz is not None:
+                _record(self.ghost_viz, anim, frame, a["q_lfd"][n])
+        self.animation = anim
+        vis.set_animation(anim, play=True, repetitions=self._repetitions)
+
+    def _frame_scene(self):
+        """Bounding box of the scene in MeshCat's world, and the shift that centres it."""
+        a = self._arrays
+        robot = self.robot
+        pts = [a["ee"], a["ee_lfd"], np.zeros((1, 3))]  # the trails and the robot base
+        for o in a["obstacles"]:
+            pts.append(_sphere_points(o[:3], o[3]))
+        # The robot's geometry at both ends of both motions, as the corners of its boxes.
+        Q = np.stack([a["q"][0], a["q"][-1], a["q_lfd"][len(a["q_lfd"]) // 2], a["q_lfd"][-1]])
+        gmodel = robot.visual_model if robot.visual_model is not None else robot.collision_model
+        if gmodel is not None:
+            pts.append(_geometry_corners(robot.model, gmodel, Q))
+        P = np.concatenate(pts)
+        R, p = self.root_transform[:3, :3], self.root_transform[:3, 3]
+        W = P @ R.T + p
+        lo, hi = W.min(axis=0), W.max(axis=0)
+        # A degenerate box (a still robot at the origin) still needs a size for the camera.
+        pad = np.maximum(0.05 * np.max(hi - lo), 0.02)
+        lo, hi = lo - pad, hi + pad
+        shift = -(lo + hi) / 2 if self.center else np.zeros(3)
+        self._world_points = W + shift
+        return lo + shift, hi + shift, shift
+
+    def _set_camera(self, vis) -> None:
+        """Put the camera on ``view_direction`` at the distance where the scene fills the view.
+
+        MeshCat 0.3.2's orbit controls make the camera look at the world origin, whatever the
+        transform of ``/Cameras/default``: the camera is placed on a ray from the origin.
+        """
+        back = self.view_direction
+        right = np.cross([0.0, 0.0, 1.0], back)
+        right /= np.linalg.norm(right)
+        up = np.cross(back, right)
+        # Fit the scene's points (not the padded box) with a 15 % margin.
+        rel = self._world_points
+        tan_v = np.tan(np.radians(self.fov) / 2) / 1.15
+        tan_h = tan_v * self.aspect
+        depth = rel @ back
+        dist = float(np.max(depth + np.maximum(np.abs(rel @ right) / tan_h, np.abs(rel @ up) / tan_v)))
+        dist = max(dist, 0.05)
+        eye = dist * back
+        self.camera_position = eye
+        vis["/Cameras/default"].set_transform(np.eye(4))
+        # The camera sits in a y-up child of /Cameras/default (three.js convention): world (x, y, z)
+        # is (x, z, -y) there.
+        camera = vis["/Cameras/default/rotated/<object>"]
+        camera.set_property("fov", self.fov)
+        camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+
+
+def _both_urls(buf: bytes) -> bool:
+    lines = buf.split(b"\n")[:-1]  # complete lines only
+    return any(x.startswith(b"zmq_url=") for x in lines) and any(x.startswith(b"web_url=") for x in lines)
+
+
+def _geometry_corners(model, gmodel, Q) -> np.ndarray:
+    """Corners (K, 3) of the local bounding boxes of every geometry, placed at each configuration."""
+    import pinocchio as pin
+
+    data, gdata = model.createData(), gmodel.createData()
+    signs = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
+    boxes = []
+    for go in gmodel.geometryObjects:
+        try:
+            go.geometry.computeLocalAABB()
+            lo, hi = np.asarray(go.geometry.aabb_local.min_), np.asarray(go.geometry.aabb_local.max_)
+        except Exception:  # a shape without a box still counts by its origin
+            lo = hi = np.zeros(3)
+        scale = np.asarray(go.meshScale, dtype=float)
+        boxes.append((lo + signs * (hi - lo)) * scale)
+    out = []
+    for q in Q:
+        pin.forwardKinematics(model, data, q)
+        pin.updateGeometryPlacements(model, data, gmodel, gdata)
+        for k, box in enumerate(boxes):
+            M = gdata.oMg[k]
+            out.append(box @ M.rotation.T + M.translation)
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def _has_mesh_files(gmodel) -> bool:
+    return any(Path(go.meshPath).suffix.lower() in (".dae", ".stl", ".obj") for go in gmodel.geometryObjects)
+
+
+def _ghost_model(robot, ghost):
+    """The geometry model the ghost is drawn with, or None for no ghost."""
+    if ghost in (False, None):
+        return None
+    visual, collision = robot.visual_model, robot.collision_model
+    if ghost == "visual":
+        chosen = visual
+    elif ghost == "collision":
+        chosen = collision
+    else:
+        chosen = visual if visual is not None and (collision is None or not _has_mesh_files(visual)) else collision
+    if chosen is None:
+        raise LfdPsoError(f"robot {robot.name!r} has no {ghost} geometry for the ghost")
+    return chosen
+
+
+def _translation(p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def _record(viz, anim, frame, q) -> None:
+    """Record ``viz.display(q)`` into ``anim`` at ``frame`` instead of sending it."""
+    live = viz.viewer
+    viz.viewer = anim.at_frame(live, frame)
+    try:
+        viz.display(q)
+    finally:
+        viz.viewer = live
+
+
+def _check_plan(plan, robot) -> dict:
+    """The plan's arrays, checked against each other and the robot before any server starts."""
+    missing = [k for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "obstacles") if not hasattr(plan, k)]
+    if missing:
+        raise LfdPsoError(f"plan has no {', '.join(missing)}")
+    nq = robot.nq
+    q = as_array(plan.q, "plan.q", (None, nq))
+    n = len(q)
+    if n < 2:
+        raise LfdPsoError(f"plan.q must hold at least 2 waypoints, got {n}")
+    t = as_array(plan.t, "plan.t", (n,))
+    if np.any(np.diff(t) <= 0):
+        raise LfdPsoError("plan.t must be strictly increasing")
+    out = {
+        "t": t, "q": q,
+        "ee": as_array(plan.ee, "plan.ee", (n, 3)),
+        "q_lfd": as_array(plan.q_lfd, "plan.q_lfd", (n, nq)),
+        "ee_lfd": as_array(plan.ee_lfd, "plan.ee_lfd", (n, 3)),
+    }
+    obs = np.asarray(plan.obstacles, dtype=float)
+    obs = as_array(obs.reshape(0, 4) if obs.size == 0 else obs, "plan.obstacles", (None, 4))
+    if np.any(obs[:, 3] <= 0):
+        raise LfdPsoError(f"obstacle radii must be > 0, got {obs[:, 3]}")
+    out["obstacles"] = obs
+    return out
+
+
+# ---------------------------------------------------------------------------------------- functions
+def plan_to_html(plan, robot, path, **kwargs) -> Path:
+    """Export a plan as a self-contained, animated MeshCat page.
+
+    A meshcat server is started on 127.0.0.1 for the export and always terminated afterwards,
+    even on error.
+
+    Parameters
+    ----------
+    plan : Plan
+    robot : Robot or None
+        The plan's robot; ``None`` takes ``plan.robot``.
+    path : str or Path
+        The HTML file to write.
+    **kwargs
+        Scene options of :class:`PlanViewer` (``root_transform``, ``speed``, ``loop``, ...).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise LfdPsoError(f"{path} is a directory; give an .html file path")
+    with PlanViewer(plan, robot, start=False, **kwargs) as viewer:
+        return viewer.save_html(path)
+
+
+def show_plan(plan, robot=None, open_browser: bool = False, **kwargs) -> PlanViewer:
+    """Serve a plan in a live MeshCat viewer on 127.0.0.1 and return the viewer.
+
+    Parameters
+    ----------
+    plan : Plan
+    robot : Robot, optional
+        ``plan.robot`` by default.
+    open_browser : bool, default False
+        Also open the URL in the default web browser.
+    **kwargs
+        Scene options of :class:`PlanViewer`.
+
+    Returns
+    -------
+    PlanViewer
+        Running; its URL (``viewer.url``, always on 127.0.0.1) is printed. The server stays up until
+        ``viewer.close()`` or interpreter exit; ``viewer.block()`` waits for Ctrl-C, then closes.
+    """
+    viewer = PlanViewer(plan, robot, **kwargs)
+    print(f"MeshCat viewer: {viewer.url}", flush=True)
+    if open_browser:
+        viewer.open()
+    return viewer

@@ -1,0 +1,132 @@
+"""Render the exported page of a paper-arm plan in headless Chromium and check the screenshot's pixels.
+
+Colours are classified by hue (translucency and lighting change brightness and saturation, hardly
+hue): magenta obstacles, red LfD trail, green adapted trail, and the arm's orange and blue links.
+Without Chromium the test is skipped, except on CI (``CI`` set), where it fails.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+
+import matplotlib.colors as mcolors
+import matplotlib.image as mimage
+import numpy as np
+import pytest
+
+from lfdpso_pin import viz
+from lfdpso_pin.demonstrations import min_jerk, paper_time
+from lfdpso_pin.planner import Plan
+from lfdpso_pin.robot import load_robot
+
+pytestmark = pytest.mark.browser
+
+WIDTH, HEIGHT = 1024, 768
+TIMEOUT = 150  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
+
+# Flags measured in NOTES.md: software WebGL (SwiftShader through ANGLE), no GPU, no network chatter.
+FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",
+    "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
+    f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
+]
+
+# Hue windows in degrees, minimum saturation and value (HSV).
+CLASSES = {
+    "obstacle": ((275, 325), 0.25, 0.30),   # OBSTACLE_COLOR 0xD81BE0, hue 298, at opacity 0.4
+    "red": ((350, 10), 0.60, 0.30),         # LFD_COLOR 0xE01010, hue 0
+    "green": ((95, 145), 0.50, 0.25),       # ADAPTED_COLOR 0x10B020, hue 128
+    "orange": ((22, 45), 0.50, 0.40),       # the forearm, rgb (0.95, 0.55, 0.10), hue 32
+    "blue": ((205, 235), 0.40, 0.30),       # the upper arm, rgb (0.20, 0.40, 0.80), hue 220
+}
+# Minimum pixel counts, about a fifth of what a correct render shows (obstacles ~70000 px,
+# trails ~5000 px each, forearm ~10000 px, upper arm ~2400 px of 786432).
+MIN_PIXELS = {"obstacle": 15000, "red": 1000, "green": 1000, "orange": 2000, "blue": 400}
+
+
+def find_chromium() -> str | None:
+    for name in ("chromium", "chromium-browser"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return "/usr/bin/chromium" if os.access("/usr/bin/chromium", os.X_OK) else None
+
+
+def make_plan(robot) -> Plan:
+    """A min-jerk LfD motion to the paper's query (12, -4, 4) cm, a bent 'adapted' one, the paper's obstacles."""
+    t = paper_time()
+    q_lfd = min_jerk(robot.q_ref, robot.ik([0.12, -0.04, 0.04]), t)[0]
+    s = (t - t[0]) / (t[-1] - t[0])
+    q = np.clip(q_lfd + 0.4 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
+    obstacles = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
+    return Plan(t=t, q=q, ee=robot.fk_batch(q), q_lfd=q_lfd, ee_lfd=robot.fk_batch(q_lfd), fitness=np.ones(2),
+                obstacles=obstacles, query=np.array([0.12, -0.04, 0.04]), collision_free=True, robot=robot)
+
+
+def screenshot(chromium: str, html, png, profile) -> None:
+    """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
+    cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
+    for attempt in range(2):
+        shutil.rmtree(profile, ignore_errors=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=TIMEOUT)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            continue
+        finally:
+            # Chromium's helpers share its process group; none may outlive the test.
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if proc.returncode == 0 and png.is_file():
+            return
+        pytest.fail(f"chromium failed (exit {proc.returncode}):\n{err.decode(errors='replace')[-3000:]}")
+    pytest.fail(f"chromium did not finish a screenshot within {TIMEOUT} s, twice")
+
+
+def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
+    hsv = mcolors.rgb_to_hsv(np.clip(rgb, 0.0, 1.0))
+    hue, sat, val = hsv[..., 0] * 360.0, hsv[..., 1], hsv[..., 2]
+    out = {}
+    for name, ((h0, h1), s_min, v_min) in CLASSES.items():
+        in_hue = (hue >= h0) & (hue <= h1) if h0 < h1 else (hue >= h0) | (hue <= h1)
+        out[name] = in_hue & (sat >= s_min) & (val >= v_min)
+    # The light grey gradient behind the scene (BACKGROUND_TOP/BOTTOM): unsaturated and bright.
+    out["background"] = (sat < 0.06) & (val > 0.7)
+    return out
+
+
+def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
+    chromium = find_chromium()
+    if chromium is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI is set but no chromium binary was found (apt-get install chromium)")
+        pytest.skip("chromium is not installed")
+
+    robot = load_robot("paper-arm")
+    html = viz.plan_to_html(make_plan(robot), robot, tmp_path / "plan.html")
+    png = tmp_path / "plan.png"
+    screenshot(chromium, html, png, tmp_path / "profile")
+
+    img = mimage.imread(str(png))
+    assert img.shape[:2] == (HEIGHT, WIDTH)
+    masks = classify(img[..., :3].astype(float))
+    counts = {k: int(m.sum()) for k, m in masks.items()}
+    for name, minimum in MIN_PIXELS.items():
+        assert counts[name] >= minimum, f"{name}: {counts[name]} px < {minimum}; all counts {counts}"
+
+    # The camera frames the scene: what is not background spans most of the view (the top rows
+    # hold MeshCat's "Open Controls" bar).
+    scene = ~masks["background"]
+    scene[:30] = False
+    ys, xs = np.nonzero(scene)
+    assert (xs.max() - xs.min()) > 0.45 * WIDTH and (ys.max() - ys.min()) > 0.45 * HEIGHT, counts
+    # ... and nothing of it is cut by the left or right border.
+    assert not scene[:, :3].any() and not scene[:, -3:].any()

@@ -1,0 +1,397 @@
+"""Tests of lfdpso_pin.viz: the exported MeshCat scene, decoded independently, and the server's lifetime.
+
+The static page replays the scene as base64 msgpack commands; the tests decode them with umsgpack
+and check node paths, colours, geometry and animation keys against the plan (computed by the robot's
+own forward kinematics), the camera against a frustum test, and the server by its PID and sockets.
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from urllib.parse import urlparse
+
+import numpy as np
+import psutil
+import pytest
+import umsgpack
+
+from lfdpso_pin import viz
+from lfdpso_pin.demonstrations import min_jerk, paper_time
+from lfdpso_pin.errors import LfdPsoError
+from lfdpso_pin.planner import Plan
+from lfdpso_pin.robot import load_robot
+
+#: The paper's obstacles (section 3.1), metres: (x, y, z, r).
+PAPER_OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
+QUERY = np.array([0.12, -0.04, 0.04])
+
+
+def make_plan(robot, obstacles=PAPER_OBSTACLES) -> Plan:
+    """A min-jerk LfD motion to the paper's query and an 'adapted' one with a smooth joint bump."""
+    t = paper_time()
+    q_goal = robot.ik(QUERY)
+    q_lfd = min_jerk(robot.q_ref, q_goal, t)[0]
+    s = (t - t[0]) / (t[-1] - t[0])
+    q = np.clip(q_lfd + 0.4 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
+    return Plan(t=t, q=q, ee=robot.fk_batch(q), q_lfd=q_lfd, ee_lfd=robot.fk_batch(q_lfd),
+                fitness=np.array([3.0, 2.0, 1.0]), obstacles=np.asarray(obstacles, float), query=QUERY,
+                collision_free=True, report={}, robot=robot)
+
+
+def decode_commands(html: str) -> list[dict]:
+    """The MeshCat commands embedded in a static page, in replay order."""
+    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def server_alive(pid: int) -> bool:
+    try:
+        return psutil.Process(pid).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
+def wait_gone(pid: int, timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not server_alive(pid):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def recording_server(started: list):
+    """A viz._Server that records itself and the addresses its process listens on."""
+
+    class Recorded(viz._Server):
+        def __init__(self):
+            super().__init__()
+            conns = psutil.Process(self.pid).net_connections(kind="inet")
+            self.listening = sorted({c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN})
+            started.append(self)
+
+    return Recorded
+
+
+@pytest.fixture
+def servers(monkeypatch):
+    """Every server started during the test."""
+    started = []
+    monkeypatch.setattr(viz, "_Server", recording_server(started))
+    return started
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_robot("paper-arm")
+
+
+@pytest.fixture(scope="module")
+def paper_plan(paper):
+    return make_plan(paper)
+
+
+@pytest.fixture(scope="module")
+def exported(paper, paper_plan, tmp_path_factory):
+    """One export of the paper-arm plan, with the server it used."""
+    started = []
+    mp = pytest.MonkeyPatch()
+    mp.setattr(viz, "_Server", recording_server(started))
+    try:
+        path = viz.plan_to_html(paper_plan, paper, tmp_path_factory.mktemp("html") / "sub" / "plan.html")
+    finally:
+        mp.undo()
+    html = path.read_text(encoding="utf-8")
+    return path, html, decode_commands(html), started
+
+
+def objects(cmds) -> dict:
+    return {c["path"]: c for c in cmds if c["type"] == "set_object"}
+
+
+def transforms(cmds) -> dict:
+    return {c["path"]: np.array(c["matrix"], dtype=float).reshape(4, 4, order="F") for c in cmds
+            if c["type"] == "set_transform"}
+
+
+def properties(cmds) -> dict:
+    return {(c["path"], c["property"]): c["value"] for c in cmds if c["type"] == "set_property"}
+
+
+def material_of(obj_cmd) -> dict:
+    o = obj_cmd["object"]
+    uuid = o["object"]["material"]
+    return next(m for m in o["materials"] if m["uuid"] == uuid)
+
+
+def geometry_of(obj_cmd) -> dict:
+    o = obj_cmd["object"]
+    uuid = o["object"]["geometry"]
+    return next(g for g in o["geometries"] if g["uuid"] == uuid)
+
+
+ROOT = "/meshcat/" + viz.SCENE_ROOT
+
+
+# --------------------------------------------------------------------------------- the export
+def test_export_writes_a_self_contained_page(exported):
+    path, html, cmds, _ = exported
+    assert path.is_file() and path.parent.name == "sub"  # parent folders are created
+    assert html.lstrip().startswith("<!DOCTYPE html>")
+    assert "new MeshCat.Viewer" in html
+    assert "http://" not in html.split("<script>")[0]  # no external assets before the viewer code
+    assert len(cmds) > 100
+
+
+def test_export_obstacles(exported, paper_plan):
+    _, html, cmds, _ = exported
+    objs, tfs = objects(cmds), transforms(cmds)
+    for k, (x, y, z, r) in enumerate(paper_plan.obstacles):
+        node = f"{ROOT}/obstacles/obstacle_{k}"
+        mat = material_of(objs[node])
+        assert mat["color"] == 0xD81BE0 == viz.OBSTACLE_COLOR
+        assert mat["transparent"] is True and 0.2 <= mat["opacity"] <= 0.6
+        geom = geometry_of(objs[node])
+        assert geom["type"] == "SphereGeometry" and geom["radius"] == pytest.approx(r)
+        np.testing.assert_allclose(tfs[node][:3, 3], [x, y, z])
+    assert f"{ROOT}/obstacles/obstacle_2" not in objs
+
+
+def test_export_trails(exported, paper_plan):
+    _, _, cmds, _ = exported
+    objs, tfs = objects(cmds), transforms(cmds)
+    n = len(paper_plan.t)
+    for name, pts, color in (("lfd", paper_plan.ee_lfd, 0xE01010), ("adapted", paper_plan.ee, 0x10B020)):
+        line = objs[f"{ROOT}/trails/{name}/line"]
+        assert line["object"]["object"]["type"] == "Line"
+        assert material_of(line)["color"] == color
+        pos = geometry_of(line)["data"]["attributes"]["position"]
+        arr = np.frombuffer(pos["array"].data, dtype=np.float32).reshape(-1, pos["itemSize"])
+        np.testing.assert_allclose(arr, pts, atol=1e-6)
+        markers = [p for p in objs if p.startswith(f"{ROOT}/trails/{name}/points/")]
+        assert len(markers) == n
+        for k in (0, n // 2, n - 1):
+            node = f"{ROOT}/trails/{name}/points/p{k:03d}"
+            assert material_of(objs[node])["color"] == color
+            np.testing.assert_allclose(tfs[node][:3, 3], pts[k])
+    assert viz.LFD_COLOR == 0xE01010 and viz.ADAPTED_COLOR == 0x10B020
+
+
+def test_export_robot_ghost_and_animation(exported, paper, paper_plan):
+    _, _, cmds, _ = exported
+    objs = objects(cmds)
+    names = [go.name for go in paper.visual_model.geometryObjects]
+    for name in names:
+        assert f"{ROOT}/robot/visuals/{name}" in objs
+        ghost = objs[f"{ROOT}/ghost/visuals/{name}"]  # primitives only: the ghost takes the visuals
+        mat = material_of(ghost)
+        assert mat["transparent"] is True and mat["opacity"] < 0.5
+    # The robot keeps the URDF's orange forearm.
+    orange = [material_of(objs[f"{ROOT}/robot/visuals/{n}"])["color"] for n in names]
+    assert (int(0.95 * 255) << 16 | int(0.55 * 255) << 8 | int(0.10 * 255)) in orange
+
+    anims = [c for c in cmds if c["type"] == "set_animation"]
+    assert len(anims) == 1
+    clips = {a["path"]: a["clip"] for a in anims[0]["animations"]}
+    n = len(paper_plan.t)
+    for who in ("robot", "ghost"):
+        for name in names:
+            clip = clips[f"{ROOT}/{who}/visuals/{name}"]
+            tracks = {t["name"]: t for t in clip["tracks"]}
+            assert set(tracks) == {".position", ".quaternion"}
+            assert len(tracks[".position"]["keys"]) == n
+
+    # The animated end-effector sphere follows the plan's FK: adapted for the robot, LfD for the ghost.
+    ee_geom = next(go.name for go in paper.visual_model.geometryObjects if go.name.startswith("end_effector"))
+    fps = clips[f"{ROOT}/robot/visuals/{ee_geom}"]["fps"]
+    for who, ee in (("robot", paper_plan.ee), ("ghost", paper_plan.ee_lfd)):
+        keys = {t["name"]: t for t in clips[f"{ROOT}/{who}/visuals/{ee_geom}"]["tracks"]}[".position"]["keys"]
+        got = np.array([k["value"] for k in keys])
+        np.testing.assert_allclose(got, ee, atol=1e-9)
+        times = np.array([k["time"] for k in keys]) / fps
+        # Played at speed 0.25: the 0.5 s motion lasts 2 s.
+        np.testing.assert_allclose(times, (paper_plan.t - paper_plan.t[0]) / 0.25)
+
+
+def test_export_scene_frame_and_camera(exported, paper_plan):
+    _, _, cmds, _ = exported
+    tfs, props = transforms(cmds), properties(cmds)
+    T = tfs[ROOT]
+    # The paper arm's y-up frame turned +90 deg about x: y -> z, z -> -y.
+    np.testing.assert_allclose(T[:3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
+    world = np.concatenate([paper_plan.ee, paper_plan.ee_lfd, paper_plan.obstacles[:, :3]]) @ T[:3, :3].T + T[:3, 3]
+    assert np.all(np.abs(world).max(axis=0) < 0.2)  # centred: the orbit controls look at the origin
+
+    assert props[("/Background", "top_color")] == list(viz.BACKGROUND_TOP)
+    assert props[("/Axes", "visible")] is False
+    fov = props[("/Cameras/default/rotated/<object>", "fov")]
+    x, y, z = props[("/Cameras/default/rotated/<object>", "position")]
+    eye = np.array([x, -z, y])  # the camera node is y-up: world = (x, -z, y)
+    np.testing.assert_allclose(tfs["/Cameras/default"], np.eye(4))
+    # It looks from the default direction: front right (x > 0, y < 0), above.
+    np.testing.assert_allclose(eye / np.linalg.norm(eye), np.array([0.6, -1.0, 0.8]) / np.linalg.norm([0.6, -1.0, 0.8]))
+    # Every trail point and obstacle surface is inside the view (looking at the origin, z up), and
+    # the scene fills it: some point is near the border.
+    back = eye / np.linalg.norm(eye)
+    right = np.cross([0, 0, 1], back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    obs = paper_plan.obstacles
+    surf = np.concatenate([obs[:, :3] + s * obs[:, 3:] * e for e in np.eye(3) for s in (1, -1)])
+    pts = np.concatenate([world, surf @ T[:3, :3].T + T[:3, 3]])
+    depth = np.linalg.norm(eye) - pts @ back
+    tan_v = np.tan(np.radians(fov) / 2)
+    u = np.abs(pts @ right) / depth / (tan_v * 4 / 3)
+    v = np.abs(pts @ up) / depth / tan_v
+    assert np.all(u < 1) and np.all(v < 1)
+    assert max(u.max(), v.max()) > 0.6
+
+
+def test_export_server_is_localhost_and_stopped(exported):
+    *_, started = exported
+    assert len(started) == 1
+    server = started[0]
+    assert urlparse(server.web_url).hostname == "127.0.0.1"
+    assert urlparse(server.zmq_url).hostname == "127.0.0.1"
+    assert server.listening == ["127.0.0.1"]  # meshcat 0.3.2 alone would listen on 0.0.0.0 and ::
+    assert not server_alive(server.pid)
+
+
+def test_plan_to_html_stops_the_server_on_error(paper, paper_plan, servers, tmp_path, monkeypatch):
+    def broken(self):
+        raise RuntimeError("scene failed")
+
+    monkeypatch.setattr(viz.PlanViewer, "_build", broken)
+    with pytest.raises(RuntimeError, match="scene failed"):
+        viz.plan_to_html(paper_plan, paper, tmp_path / "x.html")
+    assert len(servers) == 1 and not server_alive(servers[0].pid)
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path):
+    out = paper_plan.to_html(tmp_path / "p.html")  # Plan.to_html -> viz.plan_to_html
+    assert out == tmp_path / "p.html" and out.is_file()
+    out2 = viz.plan_to_html(paper_plan, None, tmp_path / "q.html", root_transform=np.eye(4), center=False,
+                            ghost=False, loop=True)
+    cmds = decode_commands(out2.read_text(encoding="utf-8"))
+    np.testing.assert_allclose(transforms(cmds)[ROOT], np.eye(4))
+    assert not any(p.startswith(f"{ROOT}/ghost/") for p in objects(cmds))
+    anim = next(c for c in cmds if c["type"] == "set_animation")
+    assert anim["options"]["repetitions"] == float("inf")
+    assert len(servers) == 2 and not any(server_alive(s.pid) for s in servers)
+
+
+# --------------------------------------------------------------------------------- live viewer
+def test_show_plan_serves_on_localhost_until_closed(paper, paper_plan, servers, capsys):
+    viewer = viz.show_plan(paper_plan, paper)
+    try:
+        assert urlparse(viewer.url).hostname == "127.0.0.1"
+        assert viewer.url in capsys.readouterr().out
+        assert viewer.running and server_alive(viewer.server_pid)
+        assert servers[0].listening == ["127.0.0.1"]
+        html = viewer.notebook_html(height=300)
+        assert "<iframe srcdoc=" in html.data and "&quot;" in html.data and "height: 300px" in html.data
+        assert viewer.url in viewer.jupyter_cell().data
+        viewer.replay()
+        pid = viewer.server_pid
+    finally:
+        viewer.close()
+    assert not server_alive(pid)
+    assert not viewer.running
+    viewer.close()  # idempotent
+    assert viewer.url.startswith("http://127.0.0.1:")  # still says where it was
+    with pytest.raises(LfdPsoError, match="not running"):
+        viewer.static_html()
+    with pytest.raises(LfdPsoError, match="never started"):
+        viz.PlanViewer(paper_plan, paper, start=False).url
+
+
+def test_server_dies_with_its_owner(tmp_path):
+    """A viewer whose Python process is killed (no atexit) does not leave its server behind."""
+    script = textwrap.dedent("""
+        import sys, time
+        sys.path.insert(0, sys.argv[1])
+        from test_viz import make_plan
+        from lfdpso_pin import viz
+        from lfdpso_pin.robot import load_robot
+        robot = load_robot("paper-arm")
+        v = viz.show_plan(make_plan(robot), robot)
+        print("PID", v.server_pid, flush=True)
+        time.sleep(60)
+    """)
+    owner = subprocess.Popen([sys.executable, "-c", script, os.path.dirname(__file__)], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        pid = None
+        for line in owner.stdout:
+            if line.startswith("PID"):
+                pid = int(line.split()[1])
+                break
+        assert pid is not None and server_alive(pid)
+    finally:
+        owner.send_signal(signal.SIGKILL)
+        owner.wait()
+    gone = wait_gone(pid)
+    if not gone:  # don't leave it running for the rest of the session
+        os.kill(pid, signal.SIGKILL)
+    assert gone, "the server outlived the process that started it"
+
+
+# --------------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("change, match", [
+    (dict(q=np.zeros((50, 4))), "plan.q"),
+    (dict(ee=np.zeros((49, 3))), "plan.ee"),
+    (dict(q_lfd=np.full((50, 3), np.nan)), "NaN"),
+    (dict(t=np.zeros(50)), "increasing"),
+    (dict(obstacles=np.array([[0.1, 0.0, 0.0, -0.01]])), "radii"),
+    (dict(obstacles=np.zeros((2, 3))), "obstacles"),
+])
+def test_bad_plans_are_refused_before_any_server(paper, paper_plan, servers, tmp_path, change, match):
+    fields = {k: getattr(paper_plan, k) for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles",
+                                                     "query", "collision_free")}
+    fields.update(change)
+    bad = Plan(**fields, robot=paper)
+    with pytest.raises(LfdPsoError, match=match):
+        viz.plan_to_html(bad, paper, tmp_path / "bad.html")
+    assert servers == []
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(root_transform=np.diag([2.0, 1, 1, 1])), "rigid"),
+    (dict(root_transform=np.eye(3)), "root_transform"),
+    (dict(view_direction=[0, 0, 1]), "vertical"),
+    (dict(speed=0), "speed"),
+    (dict(ghost="wire"), "ghost"),
+    (dict(fov=180), "fov"),
+])
+def test_bad_options_are_refused(paper, paper_plan, servers, tmp_path, kwargs, match):
+    with pytest.raises(LfdPsoError, match=match):
+        viz.plan_to_html(paper_plan, paper, tmp_path / "bad.html", **kwargs)
+    assert servers == []
+
+
+def test_missing_robot_and_empty_obstacles(paper, paper_plan, servers, tmp_path):
+    fields = {k: getattr(paper_plan, k) for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "query",
+                                                     "collision_free")}
+    with pytest.raises(LfdPsoError, match="robot"):
+        viz.plan_to_html(Plan(**fields, obstacles=np.zeros((0, 4))), None, tmp_path / "a.html")
+    assert servers == []
+    out = viz.plan_to_html(Plan(**fields, obstacles=np.zeros((0, 4))), paper, tmp_path / "b.html")
+    assert not any("/obstacles/" in p for p in objects(decode_commands(out.read_text(encoding="utf-8"))))
+
+
+def test_default_root_transform():
+    class Named:
+        def __init__(self, name):
+            self.name = name
+
+    R = viz.default_root_transform(Named("paper-arm"))
+    np.testing.assert_allclose(R[:3, :3] @ [0, 1, 0], [0, 0, 1])  # the paper's up (y) is MeshCat's z
+    np.testing.assert_allclose(viz.default_root_transform(Named("ur5")), np.eye(4))
