@@ -66,7 +66,7 @@ def _positive(value, what: str) -> float:
     except (TypeError, ValueError):
         raise LfdPsoError(f"{what} must be a number, got {value!r}") from None
     if not math.isfinite(v) or v <= 0.0:
-        raise LfdPsoError(f"{what} must be finite and > 0, got {value!r}")
+        raise LfdPsoError(f"{what} must be finite and > 0, got {v!r}")
     return v
 
 

@@ -110,13 +110,21 @@ class Demonstrations:
     qdd: np.ndarray
 
     def __post_init__(self):
+        self.queries = as_array(self.queries, "demonstrations.queries", (None, None))
         M = len(self.queries)
         if M == 0:
             raise LfdPsoError("demonstrations are empty")
+        self.t = as_array(self.t, "demonstrations.t", (None,))
+        N = len(self.t)
         for name in ("q", "qd", "qdd"):
             arr = getattr(self, name)
-            if arr.ndim != 3 or arr.shape[:2] != (M, len(self.t)):
-                raise LfdPsoError(f"demonstrations.{name} must have shape (M={M}, N={len(self.t)}, nq), got {arr.shape}")
+            if isinstance(arr, (list, tuple)) and len({np.shape(d) for d in arr}) > 1:
+                raise LfdPsoError(f"demonstrations.{name} have unequal lengths (shapes "
+                                  f"{sorted({np.shape(d) for d in arr})}); resample them to common times")
+            arr = as_array(arr, f"demonstrations.{name}")
+            if arr.ndim != 3 or arr.shape[:2] != (M, N) or (name != "q" and arr.shape != self.q.shape):
+                raise LfdPsoError(f"demonstrations.{name} must have shape (M={M}, N={N}, nq), got {arr.shape}")
+            setattr(self, name, arr)
 
     def __len__(self) -> int:
         return len(self.queries)

@@ -64,7 +64,7 @@ def _check_weight(weight, name: str) -> float:
     except (TypeError, ValueError):
         raise LfdPsoError(f"weight of term {name!r} must be a number, got {weight!r}") from None
     if not np.isfinite(w) or w < 0:
-        raise LfdPsoError(f"weight of term {name!r} must be finite and >= 0, got {weight!r}")
+        raise LfdPsoError(f"weight of term {name!r} must be finite and >= 0, got {w!r}")
     return w
 
 
@@ -89,7 +89,7 @@ def _as_batch(x, name: str) -> np.ndarray:
     # A sum is cheaper than an isfinite mask and is non-finite whenever an entry is NaN/inf;
     # the mask only runs to rule out overflow of a finite sum.
     if not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
-        raise LfdPsoError(f"{name} contains NaN or inf")
+        as_array(arr, name)  # raises, naming the first non-finite entry
     return arr
 
 
@@ -250,7 +250,7 @@ class SphereObstacles(Term):
                               f"got {centers.shape[0]} centers and {radii.shape[0]} radii")
         bad = np.flatnonzero(radii <= 0)
         if bad.size:
-            raise LfdPsoError(f"obstacle radii must be > 0, got radii[{bad[0]}] = {radii[bad[0]]!r}"
+            raise LfdPsoError(f"obstacle radii must be > 0, got radii[{bad[0]}] = {float(radii[bad[0]])!r}"
                               f" (obstacle index {bad[0]})")
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         if penalty not in _PENALTIES:

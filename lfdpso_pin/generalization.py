@@ -55,7 +55,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
 from .dmp import DMP, _one_blas_thread
-from .errors import ExtrapolationWarning, LfdPsoError, as_array, check_positive
+from .errors import ExtrapolationWarning, LfdPsoError, as_array, check_positive, npz_path, read_npz
 
 __all__ = ["MPG", "RTG", "KERNELS"]
 
@@ -404,13 +404,15 @@ class MPG(BaseEstimator):
     def _extra_settings(self) -> dict:
         return {}
 
-    def save(self, path) -> None:
-        """Write the fitted model to ``path`` (``.npz``, no pickle).
+    def save(self, path) -> Path:
+        """Write the fitted model to ``path`` (``.npz``, no pickle); return the file written.
 
         Stores the training queries and DMP parameters, the sample times, the fitted kernel
-        hyperparameters ``gpr_.kernel_.theta`` and every setting.
+        hyperparameters ``gpr_.kernel_.theta`` and every setting. As with :func:`numpy.savez`,
+        ``.npz`` is appended to a name without it; :meth:`load` accepts either name.
         """
         self._check_fitted()
+        path = npz_path(path)
         theta = self.gpr_.kernel_.theta if self.gpr_ is not None else np.empty(0)
         rs = -1 if self.random_state is None else int(self.random_state)
         np.savez(
@@ -422,6 +424,7 @@ class MPG(BaseEstimator):
             X_train=self.X_train_, Y_train=self.Y_train_, t=self.t_, n_joints=np.array(self.n_joints_),
             theta=theta, **{k: np.array(v) for k, v in self._extra_settings().items()},
         )
+        return path
 
     @classmethod
     def load(cls, path) -> "MPG":
@@ -430,20 +433,11 @@ class MPG(BaseEstimator):
         Raises
         ------
         LfdPsoError
-            Missing file, a file holding object (pickled) arrays, a file not written by
-            :meth:`save`, or a model of another class.
+            Missing file, a file holding object (pickled) arrays, a file that is not an ``.npz``
+            written by :meth:`save` (or is damaged), or a model of another class.
         """
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                data = {k: f[k] for k in f.files}
-        except FileNotFoundError:
-            raise LfdPsoError(f"no such model file: {path}") from None
-        except ValueError as exc:
-            raise LfdPsoError(f"refusing to load {path}: it holds object arrays, which would need "
-                              f"pickle ({exc})") from None
-        except OSError as exc:
-            raise LfdPsoError(f"{path} is not a .npz model file: {exc}") from None
+        data = read_npz(path, "model file")
         if str(data.get("format", "")) != _FORMAT:
             raise LfdPsoError(f"{path} was not written by {cls.__name__}.save")
         missing = {"cls", "kernel", "n_basis", "alpha_z", "beta_z", "alpha_x", "substeps",
@@ -455,17 +449,27 @@ class MPG(BaseEstimator):
         target = classes.get(str(data["cls"]))
         if target is None or not issubclass(target, cls):
             raise LfdPsoError(f"{path} holds a {data['cls']} model, not a {cls.__name__}")
-        rs = int(data["random_state"])
-        settings = dict(n_basis=int(data["n_basis"]), alpha_z=float(data["alpha_z"]),
-                        beta_z=float(data["beta_z"]), alpha_x=float(data["alpha_x"]),
-                        n_restarts_optimizer=int(data["n_restarts_optimizer"]),
-                        random_state=None if rs < 0 else rs, kernel=str(data["kernel"]),
-                        substeps=int(data["substeps"]))
-        settings.update(target._load_extra(data))
+        try:
+            rs = int(data["random_state"])
+            settings = dict(n_basis=int(data["n_basis"]), alpha_z=float(data["alpha_z"]),
+                            beta_z=float(data["beta_z"]), alpha_x=float(data["alpha_x"]),
+                            n_restarts_optimizer=int(data["n_restarts_optimizer"]),
+                            random_state=None if rs < 0 else rs, kernel=str(data["kernel"]),
+                            substeps=int(data["substeps"]))
+            settings.update(target._load_extra(data))
+            nq = int(data["n_joints"])
+        except (TypeError, ValueError) as exc:
+            raise LfdPsoError(f"{path} is damaged: a setting is not a scalar ({exc})") from None
         model = target(**settings)
         dmp = model._check_settings()
-        model._set_data(dmp, data["X_train"], data["Y_train"], data["t"], int(data["n_joints"]))
-        model._fit_regressors(theta=data["theta"] if data["theta"].size else None)
+        # An edited or damaged file fails here with a message, not deep inside scikit-learn.
+        nq = check_positive(nq, f"{path.name}: n_joints", integer=True)
+        X = as_array(data["X_train"], f"{path.name}: X_train", (None, None))
+        Y = as_array(data["Y_train"], f"{path.name}: Y_train", (X.shape[0], nq * dmp.n_basis + 1 + 2 * nq))
+        t = as_array(data["t"], f"{path.name}: t", (None,))
+        theta = as_array(data["theta"], f"{path.name}: theta", (None,))
+        model._set_data(dmp, X, Y, t, nq)
+        model._fit_regressors(theta=theta if theta.size else None)
         return model
 
     @classmethod

@@ -17,6 +17,9 @@ The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.coll
 from __future__ import annotations
 
 import importlib.metadata
+import os
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -121,6 +124,8 @@ class Robot:
                 "supported, since trajectories are interpolated in the joint vector")
         if model.nq == 0:
             raise RobotLoadError("model has no degrees of freedom")
+        if not isinstance(ee_frame, str) or not ee_frame:
+            raise RobotLoadError(f"ee_frame must be a frame name (a non-empty str), got {ee_frame!r}")
         if not model.existFrame(ee_frame):
             names = ", ".join(f.name for f in model.frames)
             raise RobotLoadError(f"end-effector frame {ee_frame!r} not found in the model; frames: {names}")
@@ -161,10 +166,12 @@ class Robot:
         if not path.is_file():
             raise RobotLoadError(f"URDF not found: {path}")
         dirs = [str(p) for p in (package_dirs or [])] or [str(path.parent)]
-        try:
-            model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
-        except (RuntimeError, ValueError) as exc:
-            raise RobotLoadError(f"cannot parse URDF {path}: {exc}") from None
+        with _native_stderr() as native:
+            try:
+                model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
+            except (RuntimeError, ValueError) as exc:
+                detail = native.errors()
+                raise RobotLoadError(f"cannot parse URDF {path}: {exc}" + (f" (urdfdom: {detail})" if detail else "")) from None
         if convex_hulls:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
@@ -334,6 +341,51 @@ class Robot:
         return f"Robot({self.name!r}, nq={self.nq}, ee_frame={self.ee_frame!r}, collision geometries={geoms})"
 
 
+class _native_stderr:
+    """Collect what C++ code (urdfdom's console bridge) writes to file descriptor 2.
+
+    urdfdom prints its parse errors straight to the process's stderr, which breaks the CLI's
+    promise of a one-line message; the text is captured so the error message can quote it. On
+    success it is written back to stderr unchanged.
+    """
+
+    def __enter__(self):
+        self._tmp = None
+        try:
+            sys.stderr.flush()
+            self._saved = os.dup(2)
+        except (OSError, ValueError, AttributeError):  # no usable fd 2 (embedded interpreters)
+            self._saved = None
+            return self
+        self._tmp = tempfile.TemporaryFile()
+        os.dup2(self._tmp.fileno(), 2)
+        return self
+
+    def text(self) -> str:
+        """Everything captured so far."""
+        if self._tmp is None:
+            return ""
+        self._tmp.seek(0)
+        return self._tmp.read().decode("utf-8", "replace")
+
+    def errors(self) -> str:
+        """The captured ``Error: ...`` lines, without their source locations, on one line."""
+        lines = [ln.strip() for ln in self.text().splitlines()]
+        return "; ".join(" ".join(ln[len("Error:"):].split()) for ln in lines if ln.startswith("Error:"))
+
+    def __exit__(self, exc_type, exc, tb):
+        if self._saved is None:
+            return False
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        text = self.text()
+        self._tmp.close()
+        self._tmp = None
+        if exc_type is None and text:
+            sys.stderr.write(text)
+        return False
+
+
 def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
     """Replace mesh collision shapes by their convex hulls, in place."""
     import coal
@@ -360,7 +412,7 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
     RobotLoadError
         For an unknown name or a missing data file.
     """
-    if name not in _PRESETS:
+    if not isinstance(name, str) or name not in _PRESETS:
         raise RobotLoadError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}, or give a URDF path")
     p = _PRESETS[name]
     if p.urdf == "paper":

@@ -111,11 +111,24 @@ class _Swarm:
             if np.any(vm <= 0):
                 raise LfdPsoError(f"v_max must be > 0, got {v_max!r}")
             self.v_max = vm
-        try:
-            np.random.default_rng(seed)
-        except (TypeError, ValueError) as exc:
-            raise LfdPsoError(f"seed is not accepted by numpy.random.default_rng: {exc}") from None
         self.seed = seed
+
+    @property
+    def seed(self):
+        """Seed of the ``numpy.random.default_rng`` built at the start of every :meth:`minimize`.
+
+        Validated on assignment too, so a caller that reseeds a copy (as the planner does) gets
+        the error before any run.
+        """
+        return self._seed
+
+    @seed.setter
+    def seed(self, value) -> None:
+        try:
+            np.random.default_rng(value)
+        except (TypeError, ValueError) as exc:
+            raise LfdPsoError(f"seed {value!r} is not accepted by numpy.random.default_rng: {exc}") from None
+        self._seed = value
 
     # -- hooks -------------------------------------------------------------------------
     def _initial_velocity(self, S: int, D: int) -> np.ndarray:

@@ -6,7 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from lfdpso_pin.robot import load_robot
+from lfdpso_pin.cli import main
+from lfdpso_pin.robot import PAPER_ARM_URDF, load_robot
 
 CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
 QUERY = ["0.12", "-0.04", "0.04"]
@@ -54,6 +55,11 @@ def test_plan_is_deterministic_across_processes(tmp_path):
     (["plan", "--robot", "missing.urdf", "--ee-frame", "tip", "--query", *QUERY, *OBST], "not found"),
     (["plan", "--query", *QUERY, *OBST, "--particles", "1"], "n_particles"),
     (["plan", "--query", *QUERY, *OBST, "--iterations", "0"], "iterations"),
+    (["plan", "--query", "0.12", "inf", "0.04", *OBST], "NaN or inf"),
+    (["plan", "--query", *QUERY, "--obstacle", "0.0601", "-0.0126", "-0.1692", "0.01"], "infeasible request: the start"),
+    (["plan", "--robot", str(PAPER_ARM_URDF), "--ee-frame", "nope", "--query", *QUERY, *OBST],
+     "frame 'nope' not found"),
+    (["plan", "--robot", str(PAPER_ARM_URDF), "--query", *QUERY, *OBST], "needs --ee-frame"),
 ])
 def test_bad_input_exits_2_with_one_line(args, message):
     r = run(*args)
@@ -61,6 +67,47 @@ def test_bad_input_exits_2_with_one_line(args, message):
     lines = [ln for ln in r.stderr.strip().splitlines() if not ln.startswith("warning:")]
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert message.lower() in lines[0].lower(), lines[0]
+
+
+def _main_in_process(capsys, *args):
+    """Exit code and stderr lines of ``main(args)`` for errors argparse reports (no import cost)."""
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    return exc.value.code, capsys.readouterr().err.strip().splitlines()
+
+
+def test_wrong_query_shape_exits_2_without_traceback(capsys):
+    code, lines = _main_in_process(capsys, "plan", "--query", "0.12", "-0.04", *OBST)
+    assert code == 2 and "Traceback" not in "\n".join(lines)
+    assert lines[-1].endswith("--query: expected 3 arguments"), lines
+
+
+@pytest.mark.xfail(strict=True, reason="cli.py: argparse prints its multi-line usage before the error; "
+                                       "override ArgumentParser.error to print one line")
+def test_wrong_query_shape_is_one_line(capsys):
+    code, lines = _main_in_process(capsys, "plan", "--query", "0.12", "-0.04", *OBST)
+    assert code == 2 and len(lines) == 1, lines
+
+
+def test_malformed_urdf_exits_2_with_one_line(tmp_path):
+    # urdfdom prints its parse errors to fd 2 from C++; they must end up in the one message.
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text("<robot name='x'><link name='a'>")
+    r = run("plan", "--robot", str(urdf), "--ee-frame", "a", "--query", *QUERY, *OBST)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lfdpso-pin: error: cannot parse URDF"), r.stderr
+    assert "XML_ERROR" in lines[0]
+
+
+def test_plan_outside_training_box_warns_in_one_line(tmp_path):
+    out = tmp_path / "plan.npz"
+    r = run("plan", "--query", "0.17", "0.05", "0.0", *OBST, "--particles", "4", "--iterations", "1",
+            "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+    assert len(warn) == 1 and "0.01414 m from it" in warn[0], r.stderr
+    assert out.is_file()
 
 
 def test_extrapolation_warns_in_one_line(tmp_path):
