@@ -79,7 +79,11 @@ def _table(rows: list[dict]) -> str:
 def paper_experiment(out="results/paper", *, particles: int = 100, iterations: int = 200, seed: int = 0,
                      progress: bool = True, html: bool = True) -> dict:
     """Reproduce section 3: learn MPG from the 75 demonstrations, plan for (12, -4, 4) cm around
-    the two spheres, write Fig. 4-7, ``plan.npz``, ``table.md`` and ``summary.json``, print the table.
+    the two spheres, and print the table.
+
+    Writes Fig. 4-7 and ``plan.npz`` of the default Cartesian plan (the paper's method),
+    ``plan_joint.npz`` of the whole-arm joint-space plan, ``scene.html`` (joint-space plan) and
+    ``scene_cartesian.html`` (MeshCat pages), ``table.md`` and ``summary.json``.
 
     Returns
     -------
@@ -120,12 +124,14 @@ def paper_experiment(out="results/paper", *, particles: int = 100, iterations: i
     print(table)
     print()
     print(paper_line)
+    joint = plans["joint space, whole arm, PSO, rbf, graded"]
+    joint.save(out / "plan_joint.npz")
     if html:
-        try:
-            print(f"wrote {default.to_html(out / 'scene.html')}")
-        except ImportError as exc:  # the viewer is optional at run time
-            print(f"scene.html skipped: {exc}")
-    print(f"wrote {', '.join(str(f) for f in figs)}, {out / 'plan.npz'}, {out / 'table.md'}")
+        # The page shows the whole-arm plan: the arm itself moves around the obstacles. The
+        # paper's Cartesian plan keeps only the end effector clear, so its forearm sweeps through.
+        print(f"wrote {joint.to_html(out / 'scene.html')}")
+        print(f"wrote {default.to_html(out / 'scene_cartesian.html')}")
+    print(f"wrote {', '.join(str(f) for f in figs)}, {out / 'plan.npz'}, {out / 'plan_joint.npz'}, {out / 'table.md'}")
     return {"rows": rows, "plans": plans, "paper": PAPER_FITNESS}
 
 
