@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InfeasibleError, LfdPsoError, as_array, check_positive
+from .errors import InfeasibleError, LfdPsoError, as_array, check_positive, npz_path, read_npz
 from .fitness import (ArmObstacles, JointLimits, MinAcceleration, MinModification, RawModification,
                       RBFModification, SphereObstacles, Term, Fitness, paper_weights)
 from .robot import Robot
@@ -63,8 +63,11 @@ class Plan:
     robot: object = field(default=None, repr=False, compare=False)
 
     def save(self, path) -> Path:
-        """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON."""
-        path = Path(path)
+        """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON.
+
+        Returns the path written (``.npz`` is appended when missing, as numpy does).
+        """
+        path = npz_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: np.asarray(getattr(self, k), dtype=float) for k in _PLAN_ARRAYS}
         np.savez(path, **arrays, collision_free=np.array(bool(self.collision_free)),
@@ -74,22 +77,23 @@ class Plan:
     @classmethod
     def load(cls, path, robot=None) -> "Plan":
         """Read a plan written by :meth:`save`; files holding pickled objects are refused."""
-        path = Path(path)
-        if not path.is_file():
-            raise LfdPsoError(f"plan file not found: {path}")
+        z = read_npz(path, "plan file")
+        missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
+        if missing:
+            raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
+        a = {k: z[k] for k in _PLAN_ARRAYS}
+        N = a["t"].shape[0] if a["t"].ndim == 1 else -1
+        shapes_ok = (N >= 2 and a["q"].ndim == 2 and a["q"].shape[0] == N and a["q_lfd"].shape == a["q"].shape
+                     and a["ee"].shape == (N, 3) and a["ee_lfd"].shape == (N, 3) and a["fitness"].ndim == 1
+                     and a["obstacles"].ndim == 2 and a["obstacles"].shape[1] == 4 and a["query"].shape == (3,))
+        if not shapes_ok:
+            got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
+            raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z.files]
-                if missing:
-                    raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
-                arrays = {k: z[k] for k in _PLAN_ARRAYS}
-                free = bool(z["collision_free"])
-                report = json.loads(str(z["report"])) if "report" in z.files else {}
-        except ValueError as exc:
-            if isinstance(exc, LfdPsoError):
-                raise
-            raise LfdPsoError(f"refusing to load {path}: {exc}") from None
-        return cls(**arrays, collision_free=free, report=report, robot=robot)
+            report = json.loads(str(z["report"])) if "report" in z else {}
+        except json.JSONDecodeError as exc:
+            raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
 
     def to_html(self, path, robot=None) -> Path:
         """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML."""
@@ -208,16 +212,16 @@ class LfdPsoPlanner:
             raise LfdPsoError("Cartesian space checks the end-effector point against spheres only (eq. 13); "
                               "use space='joint' for boxes and capsules")
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
-        # Whole-arm checks need link geometry; without it only the end-effector point is checked.
-        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
-                      if robot.collision_model is not None and self.obstacles else None)
-        if space == "joint" and self.scene is None:
-            raise LfdPsoError("joint space needs obstacles and a robot with a collision model")
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
         if v_max is None:
             v_max = 0.2 * self._spheres[:, 3].min() if space == "cartesian" and len(self._spheres) else 0.05
         self.v_max = check_positive(v_max, "v_max")
+        # Whole-arm checks need link geometry; without it only the end-effector point is checked.
+        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
+                      if robot.collision_model is not None and self.obstacles else None)
+        if space == "joint" and self.scene is None:
+            raise LfdPsoError("joint space needs obstacles and a robot with a collision model")
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -284,6 +288,8 @@ class LfdPsoPlanner:
         """
         t_start = time.perf_counter()
         query = as_array(query, "query", (3,))
+        opt = copy.copy(self.optimizer)
+        opt.seed = seed  # checked here, before any work
         robot = self.robot
         robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
         t, q_lfd = self.generalizer.predict(query)
@@ -296,8 +302,6 @@ class LfdPsoPlanner:
         fitness = self._fitness(dim)
         mod = self._modification(N, dim)
         objective = fitness.objective(P_lfd, mod)
-        opt = copy.copy(self.optimizer)
-        opt.seed = seed
         if opt.v_max is None:
             opt.v_max = np.asarray(self.v_max, dtype=float)
         x0 = mod.encode_zero()
@@ -317,7 +321,7 @@ class LfdPsoPlanner:
             q = np.clip(P, robot.lower, robot.upper)
             ik_err = np.zeros(0)
         ee = robot.fk_batch(q)
-        report = self._report(fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res)
+        report = self._report(fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt)
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
         report["wall_time_s"] = time.perf_counter() - t_start
@@ -326,13 +330,13 @@ class LfdPsoPlanner:
                     fitness=res.history, obstacles=self._spheres.copy(), query=query,
                     collision_free=report["collision_free"], report=report, robot=robot)
 
-    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res) -> dict:
+    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt) -> dict:
         zero = np.zeros_like(P_mod)
         before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
         rep = {
             "space": self.space, "penalty": self.penalty, "parameterization": self.parameterization,
-            "optimizer": repr(self.optimizer), "n_evaluations": int(res.n_evaluations),
+            "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit, "r_safe": self.r_safe,
             "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
             "terms_initial": before, "terms_final": after,

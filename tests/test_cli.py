@@ -79,11 +79,9 @@ def _main_in_process(capsys, *args):
 def test_wrong_query_shape_exits_2_without_traceback(capsys):
     code, lines = _main_in_process(capsys, "plan", "--query", "0.12", "-0.04", *OBST)
     assert code == 2 and "Traceback" not in "\n".join(lines)
-    assert lines[-1].endswith("--query: expected 3 arguments"), lines
+    assert "--query: expected 3 arguments" in lines[-1], lines
 
 
-@pytest.mark.xfail(strict=True, reason="cli.py: argparse prints its multi-line usage before the error; "
-                                       "override ArgumentParser.error to print one line")
 def test_wrong_query_shape_is_one_line(capsys):
     code, lines = _main_in_process(capsys, "plan", "--query", "0.12", "-0.04", *OBST)
     assert code == 2 and len(lines) == 1, lines
