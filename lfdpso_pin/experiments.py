@@ -135,23 +135,33 @@ def paper_experiment(out="results/paper", *, particles: int = 100, iterations: i
     return {"rows": rows, "plans": plans, "paper": PAPER_FITNESS}
 
 
-def panda_scene(robot, mpg, query, n_spheres: int, rng, radius=(0.04, 0.08), r_safe=0.01):
-    """Spheres of random radius centred on the LfD end-effector path, clear of start and goal."""
+def panda_scene(robot, mpg, query, n_spheres: int, rng, radius=(0.04, 0.08), r_safe=0.01, attempts: int = 300):
+    """Spheres of random radius on the path the arm sweeps along its LfD motion, clear of start and goal.
+
+    Each candidate is centred on the trajectory of one of the robot's link frames (chosen at
+    random), at 30-70 % of that frame's arc length, plus 1 cm noise. Only spheres farther than
+    ``2 r_safe`` from the whole arm at the start and at the goal are kept. (Spheres on the
+    end-effector path alone are rare on the Panda: its forearm and hand at the goal lie along the
+    path its end effector has just travelled.) May return fewer than ``n_spheres`` rows.
+    """
     from .collision import CollisionScene, Sphere
 
     _, q_lfd = mpg.predict(query)
-    ee = robot.fk_batch(q_lfd)
+    paths = robot.frame_positions(q_lfd)  # (N, F, 3)
+    arcs = np.concatenate([np.zeros((1, paths.shape[1])),
+                           np.cumsum(np.linalg.norm(np.diff(paths, axis=0), axis=2), axis=0)])
+    moving = np.flatnonzero(arcs[-1] > 0.05)
     spheres = []
-    for _ in range(200):
-        if len(spheres) == n_spheres:
+    for _ in range(attempts):
+        if len(spheres) == n_spheres or len(moving) == 0:
             break
-        n = rng.integers(len(ee) // 5, 4 * len(ee) // 5)
-        r = rng.uniform(*radius)
-        s = Sphere(ee[n] + rng.normal(0, 0.01, 3), r)
-        scene = CollisionScene(robot, [s], r_safe=r_safe)
-        if scene.distances(q_lfd[[0, -1]]).min() > 2 * r_safe:
-            spheres.append(s)
-    return np.array([[*s.center, s.radius] for s in spheres])
+        f = rng.choice(moving)
+        s = rng.uniform(0.3, 0.7) * arcs[-1, f]
+        centre = np.array([np.interp(s, arcs[:, f], paths[:, f, k]) for k in range(3)]) + rng.normal(0, 0.01, 3)
+        sphere = Sphere(centre, rng.uniform(*radius))
+        if CollisionScene(robot, [sphere], r_safe=r_safe).distances(q_lfd[[0, -1]]).min() > 2 * r_safe:
+            spheres.append(sphere)
+    return np.array([[*s.center, s.radius] for s in spheres]).reshape(-1, 4)
 
 
 def panda_experiment(out="results/panda", *, particles: int = 100, iterations: int = 200, seed: int = 0,
@@ -168,8 +178,10 @@ def panda_experiment(out="results/panda", *, particles: int = 100, iterations: i
     robot = load_robot("panda")
     demos = make_demonstrations(robot)
     mpg = MPG().fit(demos.queries, demos)
-    query = np.array([0.5, -0.15, 0.35])
+    query = np.array([0.5, -0.25, 0.45])
     obstacles = panda_scene(robot, mpg, query, 2, np.random.default_rng(seed))
+    if len(obstacles) == 0:
+        raise RuntimeError("no sphere fits on this LfD path clear of the start and goal")
     planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", particles=particles, iterations=iterations,
                             r_safe=0.01)
     plan = planner.plan(query, seed=seed, progress=progress)

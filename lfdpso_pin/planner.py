@@ -216,7 +216,7 @@ class LfdPsoPlanner:
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
         if v_max is None:
             v_max = 0.2 * self._spheres[:, 3].min() if space == "cartesian" and len(self._spheres) else 0.05
-        self.v_max = check_positive(v_max, "v_max")
+        self.v_max = None if v_max == np.inf else check_positive(v_max, "v_max")
         # Whole-arm checks need link geometry; without it only the end-effector point is checked.
         self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
                       if robot.collision_model is not None and self.obstacles else None)
@@ -302,7 +302,7 @@ class LfdPsoPlanner:
         fitness = self._fitness(dim)
         mod = self._modification(N, dim)
         objective = fitness.objective(P_lfd, mod)
-        if opt.v_max is None:
+        if opt.v_max is None and self.v_max is not None:
             opt.v_max = np.asarray(self.v_max, dtype=float)
         x0 = mod.encode_zero()
         t_opt = time.perf_counter()

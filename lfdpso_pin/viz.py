@@ -475,13 +475,12 @@ class PlanViewer:
             G[:3, 3] = base[:3]
             vis["/Grid"].set_transform(G)
 
-        visual = robot.visual_model
         collision = robot.collision_model if self.collisions else None
+        # Pinocchio's visualizer always draws a visual model: without one, the collision shapes are it.
+        visual = robot.visual_model if robot.visual_model is not None else robot.collision_model
         self.viz = MeshcatVisualizer(robot.model, collision, visual)
         self.viz.initViewer(viewer=vis)
         self.viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/robot")
-        if visual is None:
-            self.viz.displayCollisions(True)
         self.viz.display(a["q"][0])
 
         if self.ghost is not None:
