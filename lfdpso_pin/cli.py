@@ -6,7 +6,6 @@ All lengths are metres. Bad input exits with code 2 and a one-line message, no t
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import warnings
 from pathlib import Path

@@ -16,11 +16,6 @@ R_CYL = 0.003  # every paper-arm collision cylinder (urdf/paper_arm.urdf)
 
 
 @pytest.fixture(scope="module")
-def arm():
-    return load_robot("paper-arm")
-
-
-@pytest.fixture(scope="module")
 def panda():
     return load_robot("panda")
 

@@ -13,27 +13,15 @@ import warnings
 import numpy as np
 import pytest
 
-from lfdpso_pin.demonstrations import make_demonstrations
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
 from lfdpso_pin.generalization import MPG, RTG
 from lfdpso_pin.planner import Plan, LfdPsoPlanner
-from lfdpso_pin.robot import load_robot
 
 QUERY = np.array([0.12, -0.04, 0.04])
 OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
 PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 # Held-out queries: inside the box, on its corner, and outside it (extrapolation must match too).
 QUERIES = np.array([[0.13, 0.01, -0.03], [0.155, -0.035, 0.025], [0.16, 0.04, -0.04], [0.17, 0.05, 0.0]])
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def demos(robot):
-    return make_demonstrations(robot)
 
 
 @pytest.fixture(scope="module")

@@ -4,23 +4,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
+from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.errors import InfeasibleError, LfdPsoError
 from lfdpso_pin.experiments import PAPER_OBSTACLES, PAPER_QUERY
 from lfdpso_pin.swarm import PSO
 
 R_SAFE = 0.001
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return load_robot("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def mpg(arm):
-    demos = make_demonstrations(arm)
-    return MPG().fit(demos.queries, demos)
 
 
 @pytest.fixture(scope="module")

@@ -13,35 +13,20 @@ and writes nothing; small problems keep the file well under 30 s.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lfdpso_pin.collision import CollisionScene, Sphere, interpolate_path
-from lfdpso_pin.demonstrations import make_demonstrations
 from lfdpso_pin.fitness import (Fitness, JointLimits, MinAcceleration, MinModification, RawModification,
                                 RBFModification, SphereObstacles, VelocityLimit, trajectory)
-from lfdpso_pin.generalization import MPG
 from lfdpso_pin.planner import LfdPsoPlanner
-from lfdpso_pin.robot import load_robot
 from lfdpso_pin.swarm import PSO, GaussianSwarm
 
 SETTINGS = dict(deadline=None, database=None, derandomize=True)
 finite = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)
 positive = st.floats(1e-3, 5.0, allow_nan=False, allow_infinity=False)
 weights = st.floats(0.0, 1e3, allow_nan=False, allow_infinity=False)
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def mpg(robot):
-    demos = make_demonstrations(robot)
-    return MPG().fit(demos.queries, demos)
 
 
 @st.composite

@@ -17,11 +17,6 @@ def paper_arm_fk(q):
     return np.array([rho * np.sin(q1), L1 - L3 * np.sin(q2) - L4 * np.sin(q2 + q3), rho * np.cos(q1)])
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return load_robot("paper-arm")
-
-
 def test_paper_arm_structure(arm):
     assert arm.nq == 3
     names = list(arm.model.names)[1:]

@@ -31,21 +31,6 @@ R_SAFE = 0.001
 
 
 # ----------------------------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("paper-arm")
-
-
-@pytest.fixture(scope="module")
-def demos(robot):
-    return make_demonstrations(robot)
-
-
-@pytest.fixture(scope="module")
-def mpg(demos):
-    return MPG().fit(demos.queries, demos)
-
-
 class SpyPSO(PSO):
     """A PSO that records every minimize call (the planner copies it: the list is shared)."""
 
