@@ -583,10 +583,21 @@ class CollisionScene:
         flags = np.repeat((self._static_d < margin)[None], Qb.shape[0], axis=0)
         if Qb.shape[0] == 0:
             return flags
-        QT = Qb.T  # (nq, B), Fortran order: Eigen takes it without a copy
-        for o, pool in enumerate(self._obstacle_pools):
-            if self._has_moving[o] and not flags[0, o]:
-                flags[:, o] = pin.computeCollisionsInParallel(self.nthreads, pool, QT, True)
+        todo = [o for o in range(self.n_obstacles) if self._has_moving[o] and not flags[0, o]]
+        if not todo:
+            return flags
+        rows = np.arange(Qb.shape[0])
+        if len(todo) > 1:
+            # One pass over every pair first: most configurations are far from every obstacle,
+            # and each per-obstacle pass repeats the kinematics of all the links.
+            self._set_all_pool_margin(margin)
+            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._all_pool, Qb.T, True), dtype=bool)
+            rows = np.flatnonzero(hit)
+            if rows.size == 0:
+                return flags
+        QT = Qb.T if rows.size == Qb.shape[0] else np.asfortranarray(Qb[rows].T)  # (nq, B) for Eigen
+        for o in todo:
+            flags[rows, o] = pin.computeCollisionsInParallel(self.nthreads, self._obstacle_pools[o], QT, True)
         return flags
 
     def penetration(self, Q) -> np.ndarray:

@@ -35,8 +35,9 @@ PAPER_GOALS = _grid([0.12, 0.14, 0.16], np.linspace(-0.04, 0.04, 5), np.linspace
 
 _GRIDS = {
     "paper-arm": PAPER_GOALS,
-    # The box x 0.35-0.65 m, y -0.25-0.25 m, z 0.25-0.65 m in front of the Panda, 3 x 5 x 5 goals.
-    "panda": _grid([0.35, 0.50, 0.65], np.linspace(-0.25, 0.25, 5), np.linspace(0.25, 0.65, 5)),
+    # The box x 0.35-0.65 m, y -0.25-0.25 m, z 0.25-0.65 m in front of the Panda, 5 x 5 x 5 goals:
+    # the paper's 3 levels in x, 15 cm apart, left 3-6 mm generalization errors between them.
+    "panda": _grid(np.linspace(0.35, 0.65, 5), np.linspace(-0.25, 0.25, 5), np.linspace(0.25, 0.65, 5)),
     # A comparable box in front of the UR5's reference posture (tool0 at (0.43, 0.11, 0.43) m).
     "ur5": _grid([0.35, 0.45, 0.55], np.linspace(-0.10, 0.30, 5), np.linspace(0.25, 0.55, 5)),
 }

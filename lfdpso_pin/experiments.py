@@ -52,12 +52,16 @@ def _row(label: str, plan) -> dict:
     r = plan.report
     return {
         "run": label,
-        "fitness_initial_cm": r["fitness_initial"],
-        "fitness_final_cm": r["fitness_final"],
-        "reduction": r["fitness_initial"] / max(r["fitness_final"], 1e-12),
+        "eq14_initial_cm": r["paper_fitness_initial"],
+        "eq14_final_cm": r["paper_fitness_final"],
+        "reduction": r["paper_fitness_initial"] / max(r["paper_fitness_final"], 1e-12),
+        "optimized_initial": r["fitness_initial"],
+        "optimized_final": r["fitness_final"],
         "ee_colliding_lfd": r.get("ee_colliding_waypoints_lfd"),
         "ee_colliding": r.get("ee_colliding_waypoints"),
         "ee_free_substeps": r["ee_collision_free"],
+        "arm_colliding_lfd": r.get("arm_colliding_waypoints_lfd"),
+        "arm_colliding": r.get("arm_colliding_waypoints"),
         "arm_free": r.get("arm_collision_free"),
         "goal_error_mm": r["goal_error_m"] * 1000,
         "wall_s": r["wall_time_s"],
@@ -65,14 +69,17 @@ def _row(label: str, plan) -> dict:
 
 
 def _table(rows: list[dict]) -> str:
-    head = ("| run | fitness before [cm] | after [cm] | reduction | EE waypoints in collision (LfD -> plan) "
-            "| EE clear at 10 sub-steps | whole arm clear | goal error [mm] | wall [s] |")
-    lines = [head, "|" + "---|" * 9]
+    head = ("| run | eq. (14) before [cm] | eq. (14) after [cm] | reduction | own fitness before -> after "
+            "| EE waypoints in R+R_safe (LfD -> plan) | EE clear incl. 10 sub-steps | arm waypoints in contact "
+            "| whole arm clear incl. sub-steps | goal error [mm] | wall [s] |")
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
         lines.append(
-            f"| {r['run']} | {r['fitness_initial_cm']:.2f} | {r['fitness_final_cm']:.2f} | {r['reduction']:.1f}x "
+            f"| {r['run']} | {r['eq14_initial_cm']:.2f} | {r['eq14_final_cm']:.2f} | {r['reduction']:.1f}x "
+            f"| {r['optimized_initial']:.1f} -> {r['optimized_final']:.1f} "
             f"| {r['ee_colliding_lfd']} -> {r['ee_colliding']} | {'yes' if r['ee_free_substeps'] else 'no'} "
-            f"| {'yes' if r['arm_free'] else 'no'} | {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |")
+            f"| {r['arm_colliding_lfd']} -> {r['arm_colliding']} | {'yes' if r['arm_free'] else 'no'} "
+            f"| {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |")
     return "\n".join(lines)
 
 
@@ -115,8 +122,11 @@ def paper_experiment(out="results/paper", *, particles: int = 100, iterations: i
     default.save(out / "plan.npz")
     figs = save_paper_figures(default, out, others={k: p for k, p in plans.items() if "default" not in k})
     table = _table(rows)
-    paper_line = (f"The paper (section 3.2): fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
-                  f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only.")
+    paper_line = (f"The paper (section 3.2): eq. (14) fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
+                  f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only. eq. (14) is the "
+                  "paper's measure (binary delta, cm, on the end-effector path) for every row; 'own fitness' is "
+                  "what each run optimized (the graded runs add the penetration depth; the joint-space run "
+                  "measures the modification in rad and the penetration of every link).")
     (out / "table.md").write_text(table + "\n\n" + paper_line + "\n")
     (out / "summary.json").write_text(json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS,
                                                   "learn_time_s": t_learn}, indent=2))

@@ -40,6 +40,7 @@ __all__ = [
     "SphereObstacles",
     "ArmObstacles",
     "JointLimits",
+    "Reach",
     "VelocityLimit",
     "Fitness",
     "RawModification",
@@ -408,6 +409,38 @@ class JointLimits(Term):
         below = np.maximum(self.lower - P, 0.0)
         above = np.maximum(P - self.upper, 0.0)
         return below.sum(axis=(1, 2)) + above.sum(axis=(1, 2))
+
+
+class Reach(Term):
+    """Cartesian waypoints beyond the arm's reach: ``sum_n max(0, ||P[n] - c|| - R) / length_unit``.
+
+    A Cartesian modification is free to leave the workspace, where IK then cannot follow it. This
+    term keeps the interior waypoints inside a sphere of radius ``R`` around ``c`` (e.g. the first
+    joint and the largest distance of the end effector from it, see
+    :meth:`lfdpso_pin.robot.Robot.reach`). It is a necessary condition only: points inside the
+    sphere may still be out of reach.
+
+    Parameters
+    ----------
+    center : array_like, shape (3,)
+    radius : float
+        > 0, metres.
+    weight : float, default 1000.0
+    length_unit : float, default 1.0
+    name : str, default "reach"
+    """
+
+    def __init__(self, center, radius: float, weight: float = 1000.0, *, length_unit: float = 1.0,
+                 name: str = "reach"):
+        super().__init__(weight, name)
+        self.center = as_array(center, "center", (3,))
+        self.radius = check_positive(radius, "radius")
+        self.length_unit = check_positive(length_unit, "length_unit")
+
+    def value(self, P, P_mod):
+        _check_dim(P, 3, f"term {self.name!r}")
+        d = np.linalg.norm(P[:, 1:-1] - self.center, axis=2)
+        return np.maximum(d - self.radius, 0.0).sum(axis=1) / self.length_unit
 
 
 class VelocityLimit(Term):

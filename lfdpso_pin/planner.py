@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InfeasibleError, LfdPsoError, as_array, check_positive, npz_path, read_npz
-from .fitness import (ArmObstacles, JointLimits, MinAcceleration, MinModification, RawModification,
-                      RBFModification, SphereObstacles, Term, Fitness, paper_weights)
+from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
+                      RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
 from .robot import Robot
 from .swarm import PSO, GaussianSwarm
 
@@ -142,17 +142,18 @@ class LfdPsoPlanner:
         The swarm; a string builds it with ``particles`` and ``iterations``. Its seed is
         replaced by :meth:`plan`'s ``seed``.
     penalty : {"graded", "binary"}
-        ``"binary"`` is the paper's delta of eq. (13): 1 per obstacle and waypoint inside
-        ``R + r_safe``. ``"graded"`` (default) sums the penetration depth,
-        ``max(0, R + r_safe - d)``: unlike the binary term it tells the swarm which way is out
-        when a path runs deep into an obstacle.
+        ``"binary"`` is the paper's delta of eq. (13) alone: 1 per obstacle and waypoint inside
+        ``R + r_safe``. ``"graded"`` (default) adds a second term, the penetration depth
+        ``sum max(0, R + r_safe - d)`` (term ``"penetration"``, same weight): unlike the count it
+        tells the swarm which way is out when a path runs deep into an obstacle.
     parameterization : {"rbf", "raw"}
         ``"raw"``: one value per interior waypoint and dimension, as in the paper,
         D = (N - 2) d. ``"rbf"`` (default): ``n_basis`` Gaussian bumps per dimension times a
         window that vanishes at both ends; smoother and far fewer dimensions.
     weights : dict, optional
-        Overrides of the paper's weights ``{"minmod": 10, "minacc": 10, "obsavo": 1000}``
-        (and ``"joint_limits"`` in joint space).
+        Overrides of the paper's weights ``{"minmod": 10, "minacc": 10, "obsavo": 1000}``, and of
+        ours: ``"reach"`` (1000, Cartesian: waypoints beyond the arm's reach sphere) and
+        ``"joint_limits"`` (1000, joint space). ``obsavo`` weighs both obstacle terms.
     r_safe : float
         Safety margin R_safe in metres (the paper: 0.1 cm).
     length_unit : float, default 0.01
@@ -194,7 +195,7 @@ class LfdPsoPlanner:
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         self.length_unit = check_positive(length_unit, "length_unit")
         self.optimizer = _make_optimizer(optimizer, particles, iterations)
-        self.weights = dict(paper_weights(), joint_limits=1000.0)
+        self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
         for k, v in (weights or {}).items():
             if k not in self.weights:
                 raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(self.weights)}")
@@ -228,13 +229,21 @@ class LfdPsoPlanner:
         w = self.weights
         unit = self.length_unit if self.space == "cartesian" else 1.0
         terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
+        # "graded" keeps the paper's count and adds the penetration depth: the depth tells the
+        # swarm which way is out, and the count makes a residual micrometre inside cost a whole
+        # W_obsavo, so the swarm ends strictly outside R + R_safe.
+        penalties = ["binary"] if self.penalty == "binary" else ["binary", "graded"]
+        names = {"binary": "obsavo", "graded": "penetration"}
         if self.space == "cartesian":
             if len(self._spheres):
-                terms.append(SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe,
-                                             penalty=self.penalty, weight=w["obsavo"], length_unit=self.length_unit))
+                terms += [SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe, penalty=p,
+                                          weight=w["obsavo"], length_unit=self.length_unit, name=names[p])
+                          for p in penalties]
+            center, radius = self.robot.reach()
+            terms.append(Reach(center, radius, weight=w["reach"], length_unit=self.length_unit))
         else:
-            terms.append(ArmObstacles(self.scene, penalty=self.penalty, weight=w["obsavo"],
-                                      length_unit=self.length_unit))
+            terms += [ArmObstacles(self.scene, penalty=p, weight=w["obsavo"], length_unit=self.length_unit,
+                                   name=names[p]) for p in penalties]
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
         return Fitness(terms + self.extra_terms)
 
@@ -322,6 +331,11 @@ class LfdPsoPlanner:
             ik_err = np.zeros(0)
         ee = robot.fk_batch(q)
         report = self._report(fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt)
+        # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
+        P_exec = ee if self.space == "cartesian" else q
+        executed = fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
+        report["terms_executed"] = {k: float(v[0]) for k, v in executed.items()}
+        report["fitness_executed"] = float(sum(report["terms_executed"].values()))
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
         report["wall_time_s"] = time.perf_counter() - t_start
@@ -345,6 +359,11 @@ class LfdPsoPlanner:
         }
         ee_free = True
         if len(self._spheres):
+            # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
+            # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
+            eq14 = paper_fitness(self._spheres[:, :3], self._spheres[:, 3], penalty="binary", length_unit=0.01)
+            rep["paper_fitness_initial"] = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
+            rep["paper_fitness_final"] = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
             sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
             rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
             rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())

@@ -33,11 +33,14 @@ __all__ = ["Robot", "load_robot", "ROBOT_NAMES", "PAPER_ARM_URDF", "PAPER_HOME",
 PAPER_ARM_URDF = Path(__file__).resolve().parent.parent / "urdf" / "paper_arm.urdf"
 
 #: Home of the paper arm, (q1, q2, q3) in rad. The paper does not give it. Its end effector sits
-#: behind and below the base, at (6.0, -1.3, -16.9) cm, on the far side of both obstacles of
-#: section 3.1 (and 1 cm or more clear of them), so that the reaching motion to the query
+#: behind and below the base, at (6.6, 0.9, -16.0) cm, on the far side of both obstacles of
+#: section 3.1 (2.9 cm and more clear of them), so that the reaching motion to the query
 #: (12, -4, 4) cm swings the yaw joint through the obstacle at (15, -1, -5) cm, r 4 cm, as in
-#: Fig. 4 (8 waypoints inside it, up to 1.8 cm deep) and grazes the one at (10, -2, -14) cm.
-PAPER_HOME = (2.8, 0.0, 0.3)
+#: Fig. 4 (9 waypoints inside it, up to 2.6 cm deep), and clips the one at (10, -2, -14) cm
+#: (2 waypoints). The elbow is bent (0.75 rad) rather than near full extension: from a stretched
+#: home, any outward detour of the end effector near the start is out of reach, and IK cannot
+#: follow a Cartesian adaptation there.
+PAPER_HOME = (2.75, -0.4, 0.75)
 
 
 def example_robot_data_dir() -> Path:
@@ -236,6 +239,27 @@ class Robot:
             for j, fid in enumerate(ids):
                 out[k, j] = self.data.oMf[fid].translation
         return out[0] if single else out
+
+    def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
+        """A sphere ``(center, radius)`` holding every end-effector position within the joint limits.
+
+        The centre is the first joint; the radius is the largest end-effector distance from it over
+        the corners of the joint-limit box, ``q_ref`` and ``n_samples`` seeded uniform samples (the
+        farthest point of an arm usually has joints at their limits or stretched). Cached.
+        """
+        key = (n_samples, seed)
+        if getattr(self, "_reach_cache", (None,))[0] != key:
+            pin.forwardKinematics(self.model, self.data, self.q_ref)
+            center = self.data.oMi[1].translation.copy()
+            lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
+            hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
+            corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nq, -1).T
+            rng = np.random.default_rng(seed)
+            Q = np.vstack([corners, self.q_ref, rng.uniform(lo, hi, (n_samples, self.nq))])
+            radius = float(np.linalg.norm(self.fk_batch(Q) - center, axis=1).max())
+            self._reach_cache = (key, (center, radius))
+        center, radius = self._reach_cache[1]
+        return center.copy(), radius
 
     def ik(self, target, q0=None, *, tol: float = 1e-6, max_iter: int = 200, damping: float = 1e-3,
            posture_gain: float = 0.0, restarts: int = 8, seed: int = 0) -> np.ndarray:

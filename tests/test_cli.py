@@ -9,6 +9,8 @@ import pytest
 from lfdpso_pin.cli import main
 from lfdpso_pin.robot import PAPER_ARM_URDF, load_robot
 
+# The paper arm's end effector at its home pose, by Pinocchio's FK.
+START = [f"{v:.6f}" for v in load_robot("paper-arm").fk(load_robot("paper-arm").q_ref)]
 CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
 QUERY = ["0.12", "-0.04", "0.04"]
 OBST = ["--obstacle", "0.15", "-0.01", "-0.05", "0.04", "--obstacle", "0.10", "-0.02", "-0.14", "0.02"]
@@ -56,7 +58,7 @@ def test_plan_is_deterministic_across_processes(tmp_path):
     (["plan", "--query", *QUERY, *OBST, "--particles", "1"], "n_particles"),
     (["plan", "--query", *QUERY, *OBST, "--iterations", "0"], "iterations"),
     (["plan", "--query", "0.12", "inf", "0.04", *OBST], "NaN or inf"),
-    (["plan", "--query", *QUERY, "--obstacle", "0.0601", "-0.0126", "-0.1692", "0.01"], "infeasible request: the start"),
+    (["plan", "--query", *QUERY, "--obstacle", *START, "0.01"], "infeasible request: the start"),
     (["plan", "--robot", str(PAPER_ARM_URDF), "--ee-frame", "nope", "--query", *QUERY, *OBST],
      "frame 'nope' not found"),
     (["plan", "--robot", str(PAPER_ARM_URDF), "--query", *QUERY, *OBST], "needs --ee-frame"),

@@ -39,8 +39,9 @@ def test_paper_time_and_grid():
 def test_demonstrations_reach_their_goals(name):
     robot = load_robot(name)
     demos = make_demonstrations(robot)
-    assert demos.q.shape == (75, 50, robot.nq)
-    np.testing.assert_allclose(demos.q[:, 0], np.broadcast_to(robot.q_ref, (75, robot.nq)))
+    M = len(goal_grid(name))
+    assert M >= 75 and demos.q.shape == (M, 50, robot.nq)
+    np.testing.assert_allclose(demos.q[:, 0], np.broadcast_to(robot.q_ref, (M, robot.nq)))
     np.testing.assert_allclose(robot.fk_batch(demos.q[:, -1]), demos.queries, atol=2e-6)
     assert np.all(demos.q >= robot.lower - 1e-12) and np.all(demos.q <= robot.upper + 1e-12)
 

@@ -37,16 +37,21 @@ def test_paper_scenario_targets(arm, paper_plan):
     np.testing.assert_array_equal(plan.q[-1], plan.q_lfd[-1])
     assert np.linalg.norm(plan.ee[-1] - PAPER_QUERY) < 1e-3
     assert plan.fitness[0] / plan.fitness[-1] >= 20
-    assert plan.report["fitness_initial"] / plan.report["fitness_final"] >= 20
+    # the paper's own measure (eq. 14, binary) on the executed end-effector path
+    assert plan.report["paper_fitness_initial"] / plan.report["paper_fitness_final"] >= 20
 
 
 def test_fitness_initial_matches_hand_computation(paper_plan):
-    """eq. (14) on the LfD trajectory: 10 sum|acc| (cm, dt = 1) + 1000 x (waypoints, obstacles) inside, graded."""
+    """eq. (14) on the LfD trajectory, cm, dt = 1: 10 sum|acc| + 1000 x (waypoint, obstacle) pairs inside;
+    the graded default adds 1000 x the penetration depth."""
     P = paper_plan.ee_lfd / 0.01
     acc = np.abs(P[2:] - 2 * P[1:-1] + P[:-2]).sum()
-    pen = np.maximum(0, PAPER_OBSTACLES[:, 3] + R_SAFE - (ee_clearance(paper_plan.ee_lfd[1:-1]) + PAPER_OBSTACLES[:, 3]))
-    expected = 10 * acc + 1000 * pen.sum() / 0.01
-    np.testing.assert_allclose(paper_plan.report["fitness_initial"], expected, rtol=1e-9)
+    clear = ee_clearance(paper_plan.ee_lfd[1:-1])
+    count = (clear < R_SAFE).sum()
+    depth = np.maximum(0, R_SAFE - clear).sum() / 0.01
+    np.testing.assert_allclose(paper_plan.report["paper_fitness_initial"], 10 * acc + 1000 * count, rtol=1e-9)
+    np.testing.assert_allclose(paper_plan.report["fitness_initial"], 10 * acc + 1000 * count + 1000 * depth,
+                               rtol=1e-9)
 
 
 def test_binary_penalty_counts_waypoints(arm, mpg):
