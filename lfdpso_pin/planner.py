@@ -16,7 +16,7 @@ from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModi
 from .robot import Robot
 from .swarm import PSO, GaussianSwarm
 
-__all__ = ["Plan", "LfdPsoPlanner"]
+__all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 
@@ -115,6 +115,36 @@ def _json_default(o):
 
 #: Sub-steps between waypoints for the end-effector (Cartesian) clearance check.
 CARTESIAN_SUBSTEPS = 10
+
+
+@dataclass
+class SwarmProblem:
+    """What the swarm optimizes for one query (see :meth:`LfdPsoPlanner.problem`).
+
+    Attributes
+    ----------
+    objective : callable
+        ``objective(X) -> f``: particles (S, D) to fitness (S,), eq. (14) with the planner's terms.
+    modification : RawModification or RBFModification
+        Decodes a particle into ``P_mod`` (N, d), zero at both ends (eq. 8).
+    fitness : Fitness
+        The weighted terms; ``fitness.breakdown(P[None], P_mod[None])`` explains a value.
+    P_lfd : ndarray, (N, d)
+        The trajectory being modified: end-effector path (Cartesian) or joint trajectory.
+    x0, sigma
+        Mean and spread of the initial swarm (the zero modification, and ``init_sigma``).
+    """
+
+    query: np.ndarray
+    t: np.ndarray
+    q_lfd: np.ndarray
+    ee_lfd: np.ndarray
+    P_lfd: np.ndarray
+    fitness: Fitness
+    modification: object
+    objective: object
+    x0: np.ndarray
+    sigma: float
 
 
 class LfdPsoPlanner:
@@ -274,6 +304,28 @@ class LfdPsoPlanner:
                         f"(signed distance {d[row, k]:.4g} m)")
 
     # ------------------------------------------------------------------ planning
+    def problem(self, query) -> "SwarmProblem":
+        """The optimization problem of a query, as the swarm sees it, without solving it.
+
+        Checks the query (shape, NaN, reachability) and the request (start and goal clear of the
+        obstacles) exactly as :meth:`plan` does. Use it to run another optimizer on the very same
+        fitness: ``prob.objective`` maps particles (S, D) to fitness (S,).
+        """
+        query = as_array(query, "query", (3,))
+        robot = self.robot
+        robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
+        t, q_lfd = self.generalizer.predict(query)
+        q_lfd = np.clip(np.asarray(q_lfd, dtype=float), robot.lower, robot.upper)
+        ee_lfd = robot.fk_batch(q_lfd)
+        self._check_feasible(ee_lfd, q_lfd, query)
+        P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
+        N, dim = P_lfd.shape
+        fitness = self._fitness(dim)
+        mod = self._modification(N, dim)
+        return SwarmProblem(query=query, t=np.asarray(t, dtype=float), q_lfd=q_lfd, ee_lfd=ee_lfd, P_lfd=P_lfd,
+                            fitness=fitness, modification=mod, objective=fitness.objective(P_lfd, mod),
+                            x0=mod.encode_zero(), sigma=self.init_sigma)
+
     def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
         """Plan a motion to ``query``.
 
@@ -296,27 +348,17 @@ class LfdPsoPlanner:
             If the start or the goal lies inside an obstacle (with R_safe).
         """
         t_start = time.perf_counter()
-        query = as_array(query, "query", (3,))
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
-        robot = self.robot
-        robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
-        t, q_lfd = self.generalizer.predict(query)
-        q_lfd = np.clip(np.asarray(q_lfd, dtype=float), robot.lower, robot.upper)
-        ee_lfd = robot.fk_batch(q_lfd)
-        self._check_feasible(ee_lfd, q_lfd, query)
-
-        P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
-        N, dim = P_lfd.shape
-        fitness = self._fitness(dim)
-        mod = self._modification(N, dim)
-        objective = fitness.objective(P_lfd, mod)
         if opt.v_max is None and self.v_max is not None:
             opt.v_max = np.asarray(self.v_max, dtype=float)
-        x0 = mod.encode_zero()
+        prob = self.problem(query)
+        robot, query, q_lfd, ee_lfd, P_lfd = self.robot, prob.query, prob.q_lfd, prob.ee_lfd, prob.P_lfd
+        fitness, mod = prob.fitness, prob.modification
         t_opt = time.perf_counter()
-        res = opt.minimize(objective, x0, self.init_sigma, progress=progress)
+        res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress)
         t_opt = time.perf_counter() - t_opt
+        t = prob.t
 
         P_mod = mod.decode(res.x)
         P = P_lfd + P_mod
@@ -340,7 +382,7 @@ class LfdPsoPlanner:
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
         report["wall_time_s"] = time.perf_counter() - t_start
         report["optimizer_time_s"] = t_opt
-        return Plan(t=np.asarray(t, dtype=float), q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd,
+        return Plan(t=t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd,
                     fitness=res.history, obstacles=self._spheres.copy(), query=query,
                     collision_free=report["collision_free"], report=report, robot=robot)
 
