@@ -65,7 +65,7 @@ def table(headers: list[str], rows: list[list]) -> str:
 
 
 def fmt(x, spec: str = ".3g") -> str:
-    if x is None:
+    if x is None or (isinstance(x, float) and np.isnan(x)):
         return "-"
     if isinstance(x, (bool, np.bool_)):
         return "yes" if x else "no"

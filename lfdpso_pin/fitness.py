@@ -53,7 +53,7 @@ __all__ = [
 R_SAFE_PAPER = 0.001
 """The paper's safety margin R_safe = 0.1 cm, in metres (eq. 13)."""
 
-_PENALTIES = ("binary", "graded")
+_PENALTIES = ("binary", "graded", "both")
 
 
 # --------------------------------------------------------------------------- validation
@@ -219,6 +219,9 @@ class SphereObstacles(Term):
       penetration depth. The binary count is flat inside a sphere, so the swarm gets no
       direction out of a deep collision; the graded term does (NOTES.md: 5/5 collision-free
       runs against none).
+    * ``penalty="both"``: the count plus the depth, from one distance computation (the
+      planner's default: the depth shows the way out, the count makes a residual micrometre
+      inside R + R_safe cost a whole weight).
 
     Parameters
     ----------
@@ -299,11 +302,12 @@ class SphereObstacles(Term):
     def value(self, P, P_mod):
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
         d = self._distances(P[:, 1:-1])
+        count = (d < self._threshold_b).sum(axis=(0, 2), dtype=float) if self.penalty != "graded" else 0.0
         if self.penalty == "binary":
-            return (d < self._threshold_b).sum(axis=(0, 2), dtype=float)
+            return count
         gap = np.subtract(self._threshold_b, d, out=d)
         np.maximum(gap, 0.0, out=gap)
-        return gap.sum(axis=(0, 2)) / self.length_unit
+        return count + gap.sum(axis=(0, 2)) / self.length_unit
 
     def clearance(self, P) -> np.ndarray:
         """Signed distance ``d - R`` (no safety margin) of every waypoint to every sphere.
@@ -347,16 +351,17 @@ class ArmObstacles(Term):
 
     * ``penalty="binary"``: ``sum_{n,o} delta`` with delta = 1 when ``d_{n,o} < R_safe``, the
       paper's count, now for any link instead of the end-effector point;
-    * ``penalty="graded"``: ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``.
+    * ``penalty="graded"``: ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``;
+    * ``penalty="both"``: their sum, from one distance computation.
 
-    Both come from ``scene.penetration``, which computes exact distances only where Coal's
+    All come from ``scene.penetration``, which computes exact distances only where Coal's
     broad phase finds a link within R_safe, so the value is exact and cheap.
 
     Parameters
     ----------
     scene : CollisionScene
         Robot links and obstacles; its ``r_safe`` is the margin.
-    penalty : {"graded", "binary"}
+    penalty : {"graded", "binary", "both"}
     weight : float, default 1000.0
     length_unit : float, default 1.0
         Unit of the penetration depth (0.01: cm).
@@ -373,9 +378,10 @@ class ArmObstacles(Term):
 
     def value(self, P, P_mod):
         pen = self.scene.penetration(P[:, 1:-1])
+        count = np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float) if self.penalty != "graded" else 0.0
         if self.penalty == "binary":
-            return np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float)
-        return pen.sum(axis=(1, 2)) / self.length_unit
+            return count
+        return count + pen.sum(axis=(1, 2)) / self.length_unit
 
 
 class JointLimits(Term):

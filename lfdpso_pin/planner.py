@@ -173,8 +173,8 @@ class LfdPsoPlanner:
         replaced by :meth:`plan`'s ``seed``.
     penalty : {"graded", "binary"}
         ``"binary"`` is the paper's delta of eq. (13) alone: 1 per obstacle and waypoint inside
-        ``R + r_safe``. ``"graded"`` (default) adds a second term, the penetration depth
-        ``sum max(0, R + r_safe - d)`` (term ``"penetration"``, same weight): unlike the count it
+        ``R + r_safe``. ``"graded"`` (default) adds the penetration depth
+        ``sum max(0, R + r_safe - d)`` to the count, with the same weight: unlike the count it
         tells the swarm which way is out when a path runs deep into an obstacle.
     parameterization : {"rbf", "raw"}
         ``"raw"``: one value per interior waypoint and dimension, as in the paper,
@@ -259,21 +259,18 @@ class LfdPsoPlanner:
         w = self.weights
         unit = self.length_unit if self.space == "cartesian" else 1.0
         terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
-        # "graded" keeps the paper's count and adds the penetration depth: the depth tells the
-        # swarm which way is out, and the count makes a residual micrometre inside cost a whole
-        # W_obsavo, so the swarm ends strictly outside R + R_safe.
-        penalties = ["binary"] if self.penalty == "binary" else ["binary", "graded"]
-        names = {"binary": "obsavo", "graded": "penetration"}
+        # "graded" keeps the paper's count and adds the penetration depth ("both"): the depth tells
+        # the swarm which way is out, and the count makes a residual micrometre inside cost a
+        # whole W_obsavo, so the swarm ends strictly outside R + R_safe.
+        penalty = "binary" if self.penalty == "binary" else "both"
         if self.space == "cartesian":
             if len(self._spheres):
-                terms += [SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe, penalty=p,
-                                          weight=w["obsavo"], length_unit=self.length_unit, name=names[p])
-                          for p in penalties]
+                terms.append(SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe, penalty=penalty,
+                                             weight=w["obsavo"], length_unit=self.length_unit))
             center, radius = self.robot.reach()
             terms.append(Reach(center, radius, weight=w["reach"], length_unit=self.length_unit))
         else:
-            terms += [ArmObstacles(self.scene, penalty=p, weight=w["obsavo"], length_unit=self.length_unit,
-                                   name=names[p]) for p in penalties]
+            terms.append(ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit))
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
         return Fitness(terms + self.extra_terms)
 

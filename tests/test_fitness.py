@@ -516,3 +516,19 @@ def test_trajectory_validation():
         trajectory(P_lfd, np.zeros((2, 4, 3)))
     with pytest.raises(LfdPsoError):
         trajectory(np.zeros(5), np.zeros((2, 5, 3)))
+
+
+def test_both_penalty_is_count_plus_depth():
+    """penalty='both' (the planner's default) adds the binary count and the graded depth."""
+    rng = np.random.default_rng(4)
+    P = rng.uniform(-0.1, 0.1, (7, 12, 3))
+    centers, radii = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.02]]), np.array([0.05, 0.03])
+    terms = {p: SphereObstacles(centers, radii, 0.001, penalty=p, length_unit=0.01) for p in ("binary", "graded", "both")}
+    Z = np.zeros_like(P)
+    both = terms["both"](P, Z)
+    np.testing.assert_allclose(both, terms["binary"](P, Z) + terms["graded"](P, Z), rtol=1e-12)
+    # one interior waypoint 4.1 cm from the first centre (R + R_safe = 5.1 cm): 1 count + 1.0 cm deep
+    Q = np.zeros((1, 3, 3))
+    Q[0, 0], Q[0, 2] = [0.2, 0.2, 0.2], [-0.2, 0.2, 0.2]  # endpoints far away (and never counted)
+    Q[0, 1] = [0.0, 0.041, 0.0]
+    np.testing.assert_allclose(terms["both"](Q, np.zeros_like(Q)), [1 + 1.0], rtol=1e-9)

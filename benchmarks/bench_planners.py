@@ -1,0 +1,261 @@
+"""Planners on the same joint-space scenes: LfD-PSO (joint space) vs OMPL RRT-Connect vs the raw LfD.
+
+Scenes (``common.make_scenes``): a query uniform in the robot's demonstration box and 1-2 spheres on
+the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 1 mm, the same
+scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
+``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
+
+* ours: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 100 x 200, RBF, graded penalty), seed 0;
+  planning time = ``plan.report["wall_time_s"]`` (GPR prediction, swarm, checks).
+* OMPL 2.x RRT-Connect: ``RealVectorStateSpace`` with the joint limits, state validity = not
+  ``CollisionScene.in_collision(q, margin=R_safe)`` on one configuration, motion-check resolution
+  ``R_safe / |reach|_2`` rad (no link point moves more than R_safe between two checks, so with the
+  R_safe margin the checked motion is certified free), ``PathSimplifier.simplifyMax`` (vertex
+  reduction, shortcutting, B-spline smoothing), then a time law: the simplified path resampled by
+  arc length at a minimum-jerk progress ``s(t)`` over the same T and N samples as the LfD (zero
+  velocity and acceleration at both ends). Planning time = setup + solve + simplify + time law.
+  OMPL's global RNG is seeded once (``ompl.util.RNG.setSeed``).
+* LfD: the generalizer's trajectory itself; its "planning time" is the GPR prediction + DMP rollout.
+
+Metrics: success = collision-free (whole arm, waypoints and sub-steps, ``CollisionScene.check_path``,
+contact d < 0) and goal reached (end-effector within 5 mm of the query); joint-path length
+``sum |q[k+1] - q[k]|_2``; integrated squared jerk ``sum_k |d3q/dt3|^2 dt`` by third finite
+differences at the trajectory's own dt; deviation = mean over samples of the end-effector distance to
+the LfD end-effector trajectory at the same sample; minimum clearance over waypoints and sub-steps.
+
+Usage::
+
+    python benchmarks/bench_planners.py [--quick] [--out results/bench] [--robots paper-arm panda]
+
+Writes ``bench_planners.md`` and ``bench_planners.png``.
+"""
+
+from __future__ import annotations
+
+import common as C  # noqa: I001  (sets BLAS threads and sys.path before numpy)
+
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from lfdpso_pin import LfdPsoPlanner
+from lfdpso_pin.demonstrations import min_jerk
+from lfdpso_pin.errors import ExtrapolationWarning
+
+GOAL_TOL = 0.005  # m
+METHODS = ("ours (LfD-PSO, joint)", "OMPL RRT-Connect + simplify + min-jerk", "LfD (no obstacles)")
+
+
+# ----------------------------------------------------------------------------- metrics
+def jerk_cost(q, dt) -> float:
+    """Integrated squared jerk ``sum_k |q'''_k|^2 dt`` (third finite differences), rad^2/s^5."""
+    if len(q) < 4:
+        return 0.0
+    j = np.diff(q, n=3, axis=0) / dt**3
+    return float((j**2).sum() * dt)
+
+
+def metrics(robot, scene_c, sc, t, q, plan_time) -> dict:
+    chk = scene_c.check_path(q)
+    ee = robot.fk_batch(q)
+    goal_err = float(np.linalg.norm(ee[-1] - sc.query))
+    dt = float(t[1] - t[0])
+    return dict(success=bool(chk["collision_free"]) and goal_err <= GOAL_TOL, free=bool(chk["collision_free"]),
+                goal_err=goal_err, time=plan_time, length=float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
+                jerk=jerk_cost(q, dt), deviation=float(np.linalg.norm(ee - sc.ee_lfd, axis=1).mean()),
+                clearance=float(chk["min_distance"]))
+
+
+# ----------------------------------------------------------------------------- OMPL
+def resample_min_jerk(path: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """A piecewise-linear joint path (V, nq) -> samples at the times ``t``: arc length ``s(t)``
+    follows a minimum-jerk profile from 0 to the path length over ``[t[0], t[-1]]``."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s_v = np.concatenate([[0.0], np.cumsum(seg)])
+    L = s_v[-1]
+    if L == 0.0:
+        return np.repeat(path[:1], len(t), axis=0)
+    s, _, _ = min_jerk(np.zeros(1), np.array([L]), t)
+    s = np.clip(s[:, 0], 0.0, L)
+    return np.column_stack([np.interp(s, s_v, path[:, j]) for j in range(path.shape[1])])
+
+
+def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
+    """RRT-Connect + simplifyMax + min-jerk time law. Returns (q (N, nq) or None, seconds, info)."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    t0 = time.perf_counter()
+    nq = robot.nq
+    space = ob.RealVectorStateSpace(nq)
+    bounds = ob.RealVectorBounds(nq)
+    for i in range(nq):
+        bounds.setLow(i, float(robot.lower[i]))
+        bounds.setHigh(i, float(robot.upper[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    r_safe = scene_c.r_safe
+    buf = np.empty(nq)
+
+    def valid(state):
+        for i in range(nq):
+            buf[i] = state[i]
+        return not bool(scene_c.in_collision(buf, margin=r_safe))
+
+    si.setStateValidityChecker(valid)
+    step = r_safe / float(np.linalg.norm(scene_c.reach))
+    si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
+    si.setup()
+    start, goal = space.allocState(), space.allocState()
+    for i in range(nq):
+        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(start, goal)
+    planner = og.RRTConnect(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    solved = planner.solve(timeout)
+    t_solve = time.perf_counter() - t0
+    if not (solved and pdef.hasExactSolution()):
+        return None, time.perf_counter() - t0, dict(status=str(solved), solve_s=t_solve)
+    path = pdef.getSolutionPath()
+    n_raw = path.getStateCount()
+    og.PathSimplifier(si).simplifyMax(path)
+    V = np.array([[path.getState(k)[i] for i in range(nq)] for k in range(path.getStateCount())])
+    q = resample_min_jerk(V, t)
+    return q, time.perf_counter() - t0, dict(status=str(solved), solve_s=t_solve, raw_states=n_raw,
+                                             simplified_states=len(V))
+
+
+# ----------------------------------------------------------------------------- one robot
+def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float) -> list[dict]:
+    robot, _, mpg = C.learned(name)
+    scenes = C.make_scenes(robot, mpg, n_scenes, seed)
+    kw = dict(particles=30, iterations=40) if quick else {}
+    rows = []
+    for sc in scenes:
+        spheres = [C.Sphere(o[:3], o[3]) for o in sc.obstacles]
+        scene_c = C.CollisionScene(robot, spheres, r_safe=sc.r_safe)
+        # LfD: its time is the generalizer's prediction.
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            mpg.predict(sc.query)
+        rows.append(dict(robot=name, scene=sc.index, method=METHODS[2],
+                         **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0)))
+        # Ours.
+        planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space="joint", r_safe=sc.r_safe, **kw)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            plan = planner.plan(sc.query, seed=0)
+        rows.append(dict(robot=name, scene=sc.index, method=METHODS[0],
+                         **metrics(robot, scene_c, sc, plan.t, plan.q, plan.report["wall_time_s"])))
+        # OMPL.
+        q, dt, info = plan_ompl(robot, scene_c, sc.q_lfd[0], sc.q_lfd[-1], sc.t, timeout)
+        if q is None:
+            rows.append(dict(robot=name, scene=sc.index, method=METHODS[1], success=False, free=False,
+                             goal_err=np.nan, time=dt, length=np.nan, jerk=np.nan, deviation=np.nan,
+                             clearance=np.nan, failed=info["status"]))
+        else:
+            rows.append(dict(robot=name, scene=sc.index, method=METHODS[1],
+                             **metrics(robot, scene_c, sc, sc.t, q, dt), **info))
+        print(f"  {name} scene {sc.index}: " + ", ".join(
+            f"{r['method'].split(' ')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-3:]),
+            flush=True)
+    return rows
+
+
+def _med(rows, key):
+    v = np.array([r[key] for r in rows if np.isfinite(r[key])], dtype=float)
+    return float(np.median(v)) if v.size else np.nan
+
+
+def render(rows, name, n_scenes, cfg_note) -> str:
+    preset = C.SCENE_PRESETS[name]
+    cap = (f"**{name}**, joint space, {n_scenes} scenes, 1 seed; spheres r {preset['radius'][0] * 100:g}-{preset['radius'][1] * 100:g} cm, "
+           f"R_safe {preset['r_safe'] * 1000:g} mm. {cfg_note} Medians over the scenes each method solved "
+           f"(length, jerk, deviation, clearance) or over all scenes (time). Jerk: integrated squared jerk "
+           f"[rad^2/s^5], T = 0.5 s, N = 50 samples for every method.")
+    head = ["method", "success", "collision-free", "median plan time [s]", "joint-path length [rad]",
+            "sq. jerk [rad^2/s^5]", "deviation from LfD [mm]", "min clearance [mm]"]
+    body = []
+    for m in METHODS:
+        rs = [r for r in rows if r["method"] == m]
+        ok = [r for r in rs if np.isfinite(r["length"])]
+        body.append([m, f"{sum(r['success'] for r in rs)}/{len(rs)}", f"{sum(r['free'] for r in rs)}/{len(rs)}",
+                     C.fmt(_med(rs, "time"), ".3g"), C.fmt(_med(ok, "length"), ".3g"),
+                     C.fmt(_med(ok, "jerk"), ".3g"), C.fmt(1000 * _med(ok, "deviation"), ".3g"),
+                     C.fmt(1000 * _med(ok, "clearance"), ".3g")])
+    solve = [r["solve_s"] for r in rows if r["method"] == METHODS[1] and "solve_s" in r]
+    states = [(r["raw_states"], r["simplified_states"]) for r in rows if "raw_states" in r]
+    if solve:
+        cap += (f" OMPL: of its median plan time, RRT-Connect's solve() took a median {np.median(solve):.3g} s, the"
+                f" rest is simplifyMax and the time law; median {np.median([s[0] for s in states]):.0f} states "
+                f"before and {np.median([s[1] for s in states]):.0f} after simplification.")
+    return cap + "\n\n" + C.table(head, body)
+
+
+def plot(rows, robots, path):
+    import matplotlib.pyplot as plt
+
+    keys = [("time", "plan time [s]", True), ("jerk", "squared jerk [rad^2/s^5]", True),
+            ("deviation", "deviation from LfD [m]", False), ("clearance", "min clearance [m]", False)]
+    fig, axes = plt.subplots(len(robots), len(keys), figsize=(4.2 * len(keys), 3.6 * len(robots)), squeeze=False)
+    short = ["ours", "OMPL", "LfD"]
+    for a, name in zip(axes, robots):
+        for ax, (k, label, log) in zip(a, keys):
+            data = [[r[k] for r in rows if r["robot"] == name and r["method"] == m and np.isfinite(r[k])]
+                    for m in METHODS]
+            keep = [i for i, d in enumerate(data) if d]
+            if keep:
+                ax.boxplot([data[i] for i in keep], tick_labels=[short[i] for i in keep])
+            if log:
+                ax.set_yscale("log")
+            if k == "clearance":
+                ax.axhline(0.0, color="r", lw=0.8)
+            ax.set_title(f"{name}: {label}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    p = C.parser(__doc__.split("\n")[0])
+    p.add_argument("--robots", nargs="+", default=["paper-arm", "panda"], choices=["paper-arm", "panda", "ur5"])
+    p.add_argument("--timeout", type=float, default=10.0, help="OMPL solve time limit per scene [s]")
+    args = p.parse_args(argv)
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_WARN)
+    ou.RNG.setSeed(args.seed + 1)  # OMPL takes 0 as "no seed"
+    full = {"paper-arm": 20, "panda": 20, "ur5": 20}
+    t0 = time.perf_counter()
+    rows, text = [], [C.header("Planners on joint-space scenes (bench_planners)", args.quick)]
+    note = ("QUICK: ours at 30 particles x 40 iterations." if args.quick else
+            "Ours at the planner defaults (PSO 100 x 200, RBF, graded).")
+    for name in args.robots:
+        n = 2 if args.quick else full[name]
+        print(f"{name}: {n} scenes", flush=True)
+        r = run_robot(name, n, args.seed, args.quick, 2.0 if args.quick else args.timeout)
+        rows += r
+        text.append(render(r, name, n, note) + "\n")
+    text.append(f"Success: collision-free (whole arm, waypoints + sub-steps, d >= 0) and goal within "
+                f"{GOAL_TOL * 1000:g} mm. OMPL gets the LfD goal configuration (IK not timed) and is run once "
+                f"per scene (seeded). Total benchmark time {time.perf_counter() - t0:.0f} s.")
+    md = "\n".join(text)
+    print(md)
+    out = C.write(args.out, "bench_planners", md)
+    plot(rows, args.robots, out.with_suffix(".png"))
+    print(f"wrote {out} and {out.with_suffix('.png')}", flush=True)
+    # nanobind reports OMPL objects as "leaked" at interpreter exit (dozens of lines on stderr);
+    # they are freed by the OS either way, so skip the noisy teardown.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,165 @@
+"""How LfD-PSO plan time scales: particles, iterations, waypoints, obstacles, robot DOF.
+
+One sweep per factor, every other setting at the planner defaults (PSO 100 x 200, RBF, graded):
+
+* particles S and iterations I (cost ~ S x (I + 1) evaluations), paper arm, Cartesian and joint space;
+* waypoints N: demonstrations rebuilt with N samples over the same T = 0.5 s (``make_demonstrations(n=N)``)
+  and a new MPG fitted for each N, same query and spheres; paper arm, both spaces;
+* obstacles: 1..8 spheres of radius 1.5-3 cm on the LfD path (smaller than the other benchmarks'
+  2-4 cm so that 8 fit on the paper arm's path clear of start and goal); paper arm, both spaces;
+* robot DOF: paper arm (3), UR5 (6), Panda (7), joint space, whole-arm distances; each robot on its own
+  scene (``common.make_scene``), so this mixes DOF with link count and geometry.
+
+Plan time is ``plan.report["wall_time_s"]`` (prediction, swarm and the final checks), the median of
+``--repeats`` seeds. The exponent is the slope of ``np.polyfit(log x, log t, 1)``.
+
+Usage::
+
+    python benchmarks/bench_scaling.py [--quick] [--out results/bench] [--repeats 3]
+
+Writes ``bench_scaling.md`` and ``bench_scaling.png`` (log-log subplots with the fitted exponents).
+"""
+
+from __future__ import annotations
+
+import common as C  # noqa: I001  (sets BLAS threads and sys.path before numpy)
+
+import time
+import warnings
+
+import numpy as np
+
+from lfdpso_pin import LfdPsoPlanner
+from lfdpso_pin.errors import ExtrapolationWarning
+
+ROBOT = "paper-arm"
+
+
+def plan_time(robot, mpg, query, obstacles, r_safe, space, repeats, **kw) -> tuple[float, float]:
+    """Median (wall, optimizer) seconds of ``repeats`` plans with seeds 0..repeats-1."""
+    planner = LfdPsoPlanner(robot, mpg, obstacles, space=space, r_safe=r_safe, **kw)
+    wall, opt = [], []
+    for s in range(repeats):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            plan = planner.plan(query, seed=s)
+        wall.append(plan.report["wall_time_s"])
+        opt.append(plan.report["optimizer_time_s"])
+    return float(np.median(wall)), float(np.median(opt))
+
+
+def exponent(x, t) -> float:
+    return float(np.polyfit(np.log(np.asarray(x, float)), np.log(np.asarray(t, float)), 1)[0])
+
+
+def main(argv=None):
+    p = C.parser(__doc__.split("\n")[0])
+    p.add_argument("--repeats", type=int, default=None, help="seeds per point (default 3, quick 1)")
+    args = p.parse_args(argv)
+    q = args.quick
+    reps = args.repeats or (1 if q else 3)
+    base = dict(particles=20, iterations=20) if q else dict(particles=100, iterations=200)
+    sweeps_x = dict(
+        particles=[10, 20, 40] if q else [25, 50, 100, 200, 400],
+        iterations=[10, 20, 40] if q else [25, 50, 100, 200, 400],
+        waypoints=[25, 50, 100] if q else [25, 50, 100, 200],
+        obstacles=[1, 2, 4] if q else [1, 2, 3, 4, 6, 8],
+    )
+    robots = ["paper-arm", "ur5", "panda"]
+    t_start = time.perf_counter()
+    robot, _, mpg = C.learned(ROBOT)
+    sc = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 0]), n_spheres=2)
+    results = []  # dicts: sweep, space, x, wall, opt
+
+    def record(sweep, space, x, wall_opt):
+        results.append(dict(sweep=sweep, space=space, x=x, wall=wall_opt[0], opt=wall_opt[1]))
+        print(f"  {sweep:10s} {space:9s} x={x:<5} wall {wall_opt[0]:.3g} s (optimizer {wall_opt[1]:.3g} s)",
+              flush=True)
+
+    for space in ("cartesian", "joint"):
+        for S in sweeps_x["particles"]:
+            record("particles", space, S, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps,
+                                                     particles=S, iterations=base["iterations"]))
+        for it in sweeps_x["iterations"]:
+            record("iterations", space, it, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps,
+                                                       particles=base["particles"], iterations=it))
+    for N in sweeps_x["waypoints"]:
+        robot_n, _, mpg_n = C.learned(ROBOT, n=N)
+        for space in ("cartesian", "joint"):
+            record("waypoints", space, N, plan_time(robot_n, mpg_n, sc.query, sc.obstacles, sc.r_safe, space,
+                                                     reps, **base))
+    for k in sweeps_x["obstacles"]:
+        sk = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 100 + k]), n_spheres=k,
+                          radius=(0.015, 0.03))
+        for space in ("cartesian", "joint"):
+            record("obstacles", space, k, plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe, space,
+                                                     reps, **base))
+    dof_reps = 1 if q else 2
+    for name in robots:
+        rb, _, mp = C.learned(name)
+        s = C.make_scene(rb, mp, np.random.default_rng([args.seed, 0]), n_spheres=2)
+        record("DOF", "joint", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps, **base))
+
+    # ---------------------------------------------------------------- table and figure
+    sweeps = ["particles", "iterations", "waypoints", "obstacles", "DOF"]
+    xlabel = dict(particles="particles S", iterations="iterations I", waypoints="waypoints N",
+                  obstacles="spheres", DOF="robot DOF (paper arm 3, UR5 6, Panda 7)")
+    rows = []
+    fits = {}
+    for sw in sweeps:
+        for space in ("cartesian", "joint"):
+            rs = [r for r in results if r["sweep"] == sw and r["space"] == space]
+            if len(rs) < 2:
+                continue
+            x = [r["x"] for r in rs]
+            wall = [r["wall"] for r in rs]
+            e, e_opt = exponent(x, wall), exponent(x, [r["opt"] for r in rs])
+            fits[(sw, space)] = (x, wall, e)
+            rows.append([sw, space, ", ".join(str(v) for v in x), ", ".join(C.fmt(v, ".3g") for v in wall),
+                         C.fmt(e, ".2f"), C.fmt(e_opt, ".2f")])
+    cap = (f"Paper arm unless noted; sphere scene drawn from default_rng([{args.seed}, 0]) (2 spheres r 2-4 cm) "
+           f"except the obstacle sweep (r 1.5-3 cm); fixed settings {base['particles']} particles x "
+           f"{base['iterations']} iterations, N = 50, RBF, graded. Plan time = report wall_time_s, median of "
+           f"{reps} seed(s) ({dof_reps} for the DOF sweep). Exponent = slope of log(time) on log(x) "
+           f"(np.polyfit); 'optimizer' = the same for the swarm call alone. Runs are sequential on a shared "
+           f"2-core machine: timings are noisy.")
+    head = ["sweep", "space", "x", "plan time [s]", "exponent (plan)", "exponent (optimizer)"]
+    md = "\n".join([C.header("Scaling of the LfD-PSO plan time (bench_scaling)", q), cap, "",
+                    C.table(head, rows), "", f"Total benchmark time {time.perf_counter() - t_start:.0f} s."])
+    print(md)
+    out = C.write(args.out, "bench_scaling", md)
+
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(4.0 * len(sweeps), 3.8))
+    for ax, sw in zip(axes, sweeps):
+        for space, mk in (("cartesian", "o"), ("joint", "s")):
+            if (sw, space) not in fits:
+                continue
+            x, t, e = fits[(sw, space)]
+            line, = ax.loglog(x, t, mk, label=f"{space} plan: t ~ x^{e:.2f}")
+            xs = np.geomspace(min(x), max(x), 50)
+            c = np.polyfit(np.log(x), np.log(t), 1)
+            ax.loglog(xs, np.exp(np.polyval(c, np.log(xs))), "-", color=line.get_color(), lw=0.8)
+            t_opt = [r["opt"] for r in results if r["sweep"] == sw and r["space"] == space]
+            c = np.polyfit(np.log(x), np.log(t_opt), 1)
+            ax.loglog(x, t_opt, mk, mfc="none", color=line.get_color(), label=f"{space} optimizer: x^{c[0]:.2f}")
+            ax.loglog(xs, np.exp(np.polyval(c, np.log(xs))), "--", color=line.get_color(), lw=0.8)
+        xs_all = sorted({r["x"] for r in results if r["sweep"] == sw})
+        ax.set_xticks(xs_all)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel(xlabel[sw])
+        ax.set_ylabel("time [s]")
+        ax.legend(fontsize=8)
+        ax.grid(True, which="both", lw=0.3)
+    fig.suptitle("LfD-PSO plan time scaling (log-log; filled: whole plan, hollow/dashed: swarm call only)")
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=110)
+    plt.close(fig)
+    print(f"wrote {out} and {out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,204 @@
+"""Shared helpers of the comparison benchmarks (optimizers, planners, scaling).
+
+Not part of the library. What is here:
+
+* environment: BLAS threads pinned to 1 and the checkout put on ``sys.path`` *before* numpy and
+  lfdpso_pin are imported (import this module first);
+* the command line every script shares (``--out``, ``--quick``, ``--seed``);
+* robots and fitted generalizers (:func:`learned`), the LfD trajectory of a query exactly as the
+  planner computes it (:func:`lfd`);
+* reproducible random scenes (:func:`make_scene`, :func:`make_scenes`): a query uniform in the
+  robot's demonstration box and 1-2 spheres centred on the LfD end-effector path, rejected when
+  they touch the start or the goal (end-effector point *and* whole arm) or the fixed base;
+* collision verdicts shared by all methods (:func:`ee_verdict`, :func:`arm_verdict`);
+* markdown tables and output files (:func:`table`, :func:`fmt`, :func:`write`, :func:`header`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from dataclasses import dataclass
+
+# _common pins BLAS threads and puts this checkout on sys.path, before numpy is imported.
+from _common import ROOT, fmt, header, table, write  # noqa: E402,F401
+from _common import parser as _base_parser  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+
+from lfdpso_pin import MPG, load_robot, make_demonstrations  # noqa: E402
+from lfdpso_pin.collision import CollisionScene, Sphere  # noqa: E402
+from lfdpso_pin.demonstrations import goal_grid  # noqa: E402
+from lfdpso_pin.errors import ExtrapolationWarning  # noqa: E402
+from lfdpso_pin.fitness import SphereObstacles  # noqa: E402
+
+#: Sub-steps per segment of the end-effector clearance check (the planner's CARTESIAN_SUBSTEPS).
+EE_SUBSTEPS = 10
+
+#: Scene parameters per robot: sphere radii (m), safety margin R_safe (m), spheres per scene.
+#: The paper arm uses the issue's 2-4 cm and the paper's 0.1 cm; the Panda and UR5 are about
+#: 4x larger arms, so their spheres and margin are scaled up (as in ``experiments.panda_scene``).
+SCENE_PRESETS = {
+    "paper-arm": dict(radius=(0.02, 0.04), r_safe=0.001, n_spheres=(1, 2)),
+    "panda": dict(radius=(0.03, 0.06), r_safe=0.01, n_spheres=(1, 2)),
+    "ur5": dict(radius=(0.03, 0.06), r_safe=0.01, n_spheres=(1, 2)),
+}
+
+
+# ----------------------------------------------------------------------------- command line
+def parser(description: str) -> argparse.ArgumentParser:
+    return _base_parser(description)
+
+
+# ----------------------------------------------------------------------------- robots
+_LEARNED: dict = {}
+
+
+def learned(name: str, n: int = 50):
+    """``(robot, demos, mpg)`` for a known robot, demonstrations with ``n`` samples; cached."""
+    key = (name, n)
+    if key not in _LEARNED:
+        robot = load_robot(name)
+        demos = make_demonstrations(robot, n=n)
+        mpg = MPG().fit(demos.queries, demos)
+        _LEARNED[key] = (robot, demos, mpg)
+    return _LEARNED[key]
+
+
+def lfd(robot, mpg, query):
+    """``(t, q_lfd, ee_lfd)`` as :meth:`LfdPsoPlanner.plan` computes them (clipped to the limits)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        t, q = mpg.predict(query)
+    q = np.clip(np.asarray(q, dtype=float), robot.lower, robot.upper)
+    return np.asarray(t, dtype=float), q, robot.fk_batch(q)
+
+
+def query_box(robot) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box (lo, hi) of the robot's demonstration goals (the paper arm: x 12-16 cm, y, z +-4 cm)."""
+    g = goal_grid(robot)
+    return g.min(axis=0), g.max(axis=0)
+
+
+# ----------------------------------------------------------------------------- scenes
+@dataclass
+class Scene:
+    """One planning problem: a query and spheres (rows x, y, z, r in metres)."""
+
+    index: int
+    query: np.ndarray
+    obstacles: np.ndarray
+    r_safe: float
+    t: np.ndarray
+    q_lfd: np.ndarray
+    ee_lfd: np.ndarray
+
+    @property
+    def n_obstacles(self) -> int:
+        return len(self.obstacles)
+
+
+def _sphere_ok(robot, sphere_row, q_lfd, ee_lfd, query, r_safe) -> bool:
+    """A sphere is accepted when the start and the goal stay clear of it, point and whole arm."""
+    c, r = sphere_row[:3], sphere_row[3]
+    for p in (ee_lfd[0], ee_lfd[-1], query):
+        if np.linalg.norm(p - c) < r + 2 * r_safe:
+            return False
+    if robot.collision_model is not None:
+        scene = CollisionScene(robot, [Sphere(c, r)], r_safe=r_safe)
+        # distances() includes the fixed base, so a sphere touching the base is refused too.
+        if scene.distances(q_lfd[[0, -1]]).min() < 2 * r_safe:
+            return False
+    return True
+
+
+def make_scene(robot, mpg, rng: np.random.Generator, *, index: int = 0, n_spheres=None, radius=None,
+               r_safe=None, max_tries: int = 400, jitter: float = 0.25) -> Scene:
+    """A random scene: query uniform in the demonstration box, spheres on the LfD path.
+
+    Every sphere is centred at the end-effector point of a random waypoint of the middle 60 % of
+    the LfD path, moved by at most ``jitter * r`` in a random direction, so that the LfD path runs
+    through it. Spheres that come within ``R + 2 R_safe`` of the start, goal or query point, or
+    within ``2 R_safe`` of the arm at the start or goal configuration (or of the fixed base) are
+    redrawn; if the query does not admit the requested number of spheres, a new query is drawn.
+
+    Parameters
+    ----------
+    n_spheres : int or (int, int), optional
+        Exact number, or an inclusive range drawn uniformly; default from :data:`SCENE_PRESETS`.
+    radius : (float, float), optional
+        Uniform radius range in metres.
+    r_safe : float, optional
+    """
+    preset = SCENE_PRESETS.get(robot.name, SCENE_PRESETS["paper-arm"])
+    n_spheres = preset["n_spheres"] if n_spheres is None else n_spheres
+    radius = preset["radius"] if radius is None else radius
+    r_safe = preset["r_safe"] if r_safe is None else r_safe
+    lo, hi = query_box(robot)
+    for _ in range(50):
+        k = int(rng.integers(n_spheres[0], n_spheres[1] + 1)) if np.ndim(n_spheres) else int(n_spheres)
+        query = rng.uniform(lo, hi)
+        t, q_lfd, ee_lfd = lfd(robot, mpg, query)
+        N = len(ee_lfd)
+        rows = []
+        for _ in range(max_tries):
+            if len(rows) == k:
+                break
+            n = int(rng.integers(int(0.2 * N), int(0.8 * N)))
+            r = float(rng.uniform(*radius))
+            u = rng.standard_normal(3)
+            c = ee_lfd[n] + jitter * r * rng.uniform() * u / np.linalg.norm(u)
+            row = np.array([*c, r])
+            if _sphere_ok(robot, row, q_lfd, ee_lfd, query, r_safe):
+                rows.append(row)
+        if len(rows) == k:
+            return Scene(index, query, np.array(rows).reshape(-1, 4), r_safe, t, q_lfd, ee_lfd)
+    raise RuntimeError(f"could not build a scene with {n_spheres} spheres for {robot.name}")
+
+
+def make_scenes(robot, mpg, n: int, seed: int = 0, **kwargs) -> list[Scene]:
+    """``n`` scenes; scene ``i`` depends only on ``(seed, i)``, so a subset is reproducible on its own."""
+    return [make_scene(robot, mpg, np.random.default_rng([seed, i]), index=i, **kwargs) for i in range(n)]
+
+
+# ----------------------------------------------------------------------------- verdicts
+def ee_verdict(P, obstacles, r_safe, substeps: int = EE_SUBSTEPS) -> dict:
+    """The paper's end-effector criterion, as in the planner's report.
+
+    Clear when no waypoint is within ``R + R_safe`` of a sphere (delta of eq. 13) and no point of
+    the linear interpolation at ``substeps`` sub-steps per segment is inside a sphere.
+    """
+    P = np.asarray(P, dtype=float)
+    sph = SphereObstacles(obstacles[:, :3], obstacles[:, 3], r_safe)
+    way = int(sph.colliding_waypoints(P[None])[0].sum())
+    s = np.linspace(0, 1, substeps + 1)[:-1]
+    fine = (P[:-1, None] + s[None, :, None] * (P[1:] - P[:-1])[:, None]).reshape(-1, 3)
+    fine = np.vstack([fine, P[-1:]])
+    clear = sph.clearance(fine[None])[0]
+    return dict(free=bool(way == 0 and not (clear < 0).any()), colliding_waypoints=way,
+                min_clearance=float(clear.min()))
+
+
+def arm_verdict(scene: CollisionScene, Q) -> dict:
+    """Whole arm at waypoints and sub-steps (``CollisionScene.check_path``, contact = d < 0)."""
+    res = scene.check_path(Q)
+    return dict(free=bool(res["collision_free"]), colliding_waypoints=int(np.sum(res["colliding_waypoints"])),
+                min_clearance=float(res["min_distance"]), k=int(res["k"]))
+
+
+# ----------------------------------------------------------------------------- output
+class Stopwatch:
+    """``with Stopwatch() as sw: ...`` then ``sw.s`` (wall seconds, perf_counter)."""
+
+    def __enter__(self):
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        self.s = time.perf_counter() - self._t0
+        return False
