@@ -201,7 +201,7 @@ def robustness(robot, mpg, scenes, configs):
                                   f0=r["fitness_initial"], f1=r["fitness_final"],
                                   ee_lfd=r["ee_colliding_waypoints_lfd"], ee=r["ee_colliding_waypoints"],
                                   clr=r["ee_min_clearance_m"], goal=r["goal_error_m"], wall=r["wall_time_s"],
-                                  pen=r["terms_final"].get("penetration", r["terms_final"]["obsavo"]), ik=r.get("ik_max_error_m", 0.0)))
+                                  pen=r["terms_final"]["obsavo"], ik=r.get("ik_max_error_m", 0.0)))
             if kw.get("space", "cartesian") == "cartesian":
                 res[name][-1]["f_exec"] = r["fitness_executed"]
     return res

@@ -29,10 +29,12 @@ def _robot(spec: str, ee_frame: str | None):
 
 def _goals(robot, query, half_width: float):
     """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
-    from .demonstrations import _GRIDS, goal_grid
+    from .demonstrations import goal_grid
 
-    if robot.name in _GRIDS:
+    try:
         return goal_grid(robot)
+    except LfdPsoError:
+        pass
     q = np.asarray(query, dtype=float)
     h = half_width
     g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
