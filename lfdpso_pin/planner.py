@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .collision import CollisionScene, Sphere, as_obstacles
 from .errors import InfeasibleError, LfdPsoError, as_array, check_positive, npz_path, read_npz
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
                       RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
@@ -234,8 +235,6 @@ class LfdPsoPlanner:
         for term in self.extra_terms:
             if not isinstance(term, Term):
                 raise LfdPsoError(f"extra_terms must be fitness.Term objects, got {type(term).__name__}")
-
-        from .collision import CollisionScene, Sphere, as_obstacles
 
         self.obstacles = as_obstacles(obstacles)
         spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
