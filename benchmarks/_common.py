@@ -116,3 +116,24 @@ def write(out: Path, name: str, text: str) -> Path:
     path = out / f"{name}.md"
     path.write_text(text + "\n")
     return path
+
+
+def finish(parts: list[str], targets: list[Target], t0: float, out, name: str) -> int:
+    """Append the targets, the summary line and the total time; print, write ``name.md``; exit code 0."""
+    parts = [*parts, "### Targets\n", *(f"- {t.line()}" for t in targets), "\n" + summary(targets),
+             f"\nTotal wall time {time.perf_counter() - t0:.1f} s."]
+    text = "\n".join(parts)
+    print(text)
+    print(f"\nwrote {write(out, name, text)}")
+    return 0
+
+
+def save_figure(fig, out, filename: str) -> Path:
+    """Save a Matplotlib figure into the output folder and close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(out) / filename
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

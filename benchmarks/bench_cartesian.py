@@ -473,20 +473,10 @@ def main(argv=None) -> int:
         ax.set_title("paper scene: convergence (seed 0)")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        png = C.Path(args.out) / "bench_cartesian.png"
-        png.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(png, dpi=120)
-        plt.close(fig)
+        png = C.save_figure(fig, args.out, "bench_cartesian.png")
         out.append(f"![convergence]({png.name})\n")
 
-    out.append("### Targets\n")
-    out += [f"- {t.line()}" for t in targets]
-    out.append("\n" + C.summary(targets))
-    out.append(f"\nTotal wall time {time.perf_counter() - T0:.1f} s.")
-    text = "\n".join(out)
-    print(text)
-    print(f"\nwrote {C.write(args.out, 'bench_cartesian', text)}")
-    return 0
+    return C.finish(out, targets, T0, args.out, "bench_cartesian")
 
 
 if __name__ == "__main__":

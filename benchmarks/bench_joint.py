@@ -309,20 +309,10 @@ def main(argv=None) -> int:
         a2.legend(fontsize=8)
         fig.suptitle(f"Panda joint space, {n_free}/{n_sc} collision-free")
         fig.tight_layout()
-        png = C.Path(args.out) / "bench_joint.png"
-        png.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(png, dpi=120)
-        plt.close(fig)
+        png = C.save_figure(fig, args.out, "bench_joint.png")
         out.append(f"![panda scenes]({png.name})\n")
 
-    out.append("### Targets\n")
-    out += [f"- {t.line()}" for t in targets]
-    out.append("\n" + C.summary(targets))
-    out.append(f"\nTotal wall time {time.perf_counter() - T0:.1f} s.")
-    text = "\n".join(out)
-    print(text)
-    print(f"\nwrote {C.write(args.out, 'bench_joint', text)}")
-    return 0
+    return C.finish(out, targets, T0, args.out, "bench_joint")
 
 
 if __name__ == "__main__":

@@ -240,14 +240,7 @@ def main(argv=None) -> int:
             png.parent.mkdir(parents=True, exist_ok=True)
             plot(name, data, png)
             parts.append(f"![{name}]({png.name})\n")
-    parts.append("### Targets\n")
-    parts += [f"- {t.line()}" for t in targets]
-    parts.append("\n" + C.summary(targets))
-    parts.append(f"\nTotal wall time {time.perf_counter() - t0:.1f} s.")
-    text = "\n".join(parts)
-    print(text)
-    print(f"\nwrote {C.write(args.out, 'bench_lfd', text)}")
-    return 0
+    return C.finish(parts, targets, t0, args.out, "bench_lfd")
 
 
 if __name__ == "__main__":
