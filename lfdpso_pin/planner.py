@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -390,6 +390,9 @@ class LfdPsoPlanner:
             "space": self.space, "penalty": self.penalty, "parameterization": self.parameterization,
             "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit, "r_safe": self.r_safe,
+            # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
+            "obstacles": [{"type": type(o).__name__, **{k: v for k, v in asdict(o).items() if v is not None}}
+                          for o in self.obstacles],
             "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
             "terms_initial": before, "terms_final": after,
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),

@@ -495,6 +495,24 @@ class PlanViewer:
             node = root[f"obstacles/obstacle_{k}"]
             node.set_object(mg.Sphere(float(r)), obstacle_material)
             node.set_transform(_translation([x, y, z]))
+        for k, o in enumerate(_other_obstacles(self.plan)):
+            node = root[f"obstacles/other_{k}"]
+            if o["type"] == "Box":
+                T = _translation(o["center"])
+                if o.get("rotation") is not None:
+                    T[:3, :3] = np.asarray(o["rotation"], dtype=float)
+                node.set_object(mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))), obstacle_material)
+                node.set_transform(T)
+            else:  # Capsule: a cylinder (three.js: along y) and two end spheres
+                a_, b_ = np.asarray(o["a"], dtype=float), np.asarray(o["b"], dtype=float)
+                axis = b_ - a_
+                T = _translation((a_ + b_) / 2)
+                T[:3, :3] = _rotation_y_to(axis)
+                node["body"].set_object(mg.Cylinder(float(np.linalg.norm(axis)), float(o["radius"])), obstacle_material)
+                node["body"].set_transform(T)
+                for end, p_ in (("a", a_), ("b", b_)):
+                    node[end].set_object(mg.Sphere(float(o["radius"])), obstacle_material)
+                    node[end].set_transform(_translation(p_))
 
         for name, pts, color in (("lfd", a["ee_lfd"], LFD_COLOR), ("adapted", a["ee"], ADAPTED_COLOR)):
             trail = root[f"trails/{name}"]
@@ -619,6 +637,23 @@ def _ghost_model(robot, ghost):
     if chosen is None:
         raise LfdPsoError(f"robot {robot.name!r} has no {ghost} geometry for the ghost")
     return chosen
+
+
+def _other_obstacles(plan) -> list:
+    """Boxes and capsules of a plan (from its report; ``Plan.obstacles`` holds the spheres)."""
+    return [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Box", "Capsule")]
+
+
+def _rotation_y_to(v) -> np.ndarray:
+    """A rotation taking the y axis (meshcat's cylinder axis) to the direction of ``v``."""
+    y = np.array([0.0, 1.0, 0.0])
+    u = np.asarray(v, dtype=float) / np.linalg.norm(v)
+    c, axis = float(y @ u), np.cross(y, u)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / s
+    return np.eye(3) + s * K + (1 - c) * K @ K
 
 
 def _translation(p) -> np.ndarray:

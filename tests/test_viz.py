@@ -288,6 +288,27 @@ def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path)
     assert len(servers) == 2 and not any(server_alive(s.pid) for s in servers)
 
 
+def test_boxes_and_capsules_from_the_report(paper, tmp_path):
+    """Plan.obstacles holds spheres; boxes and capsules come from report["obstacles"]."""
+    plan = make_plan(paper)
+    plan.report = {"obstacles": [
+        {"type": "Box", "center": [0.10, -0.02, -0.14], "half_extents": [0.01, 0.02, 0.03]},
+        {"type": "Capsule", "a": [0.12, 0.02, 0.0], "b": [0.14, 0.02, 0.0], "radius": 0.005}]}
+    cmds = decode_commands(viz.plan_to_html(plan, paper, tmp_path / "b.html", center=False,
+                                            root_transform=np.eye(4)).read_text(encoding="utf-8"))
+    objs, tfs = objects(cmds), transforms(cmds)
+    box = geometry_of(objs[f"{ROOT}/obstacles/other_0"])
+    assert box["type"] == "BoxGeometry"
+    np.testing.assert_allclose([box["width"], box["height"], box["depth"]], [0.02, 0.04, 0.06])
+    np.testing.assert_allclose(tfs[f"{ROOT}/obstacles/other_0"][:3, 3], [0.10, -0.02, -0.14])
+    body = f"{ROOT}/obstacles/other_1/body"
+    assert geometry_of(objs[body])["type"] == "CylinderGeometry"
+    # the cylinder's y axis is carried onto the capsule's axis a -> b, centred between them
+    np.testing.assert_allclose(tfs[body][:3, :3] @ [0, 1, 0], [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(tfs[body][:3, 3], [0.13, 0.02, 0.0])
+    assert geometry_of(objs[body])["height"] == pytest.approx(0.02)
+
+
 # --------------------------------------------------------------------------------- live viewer
 def test_show_plan_serves_on_localhost_until_closed(paper, paper_plan, servers, capsys):
     viewer = viz.show_plan(paper_plan, paper)
