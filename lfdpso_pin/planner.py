@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .collision import CollisionScene, Sphere, as_obstacles
+from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
 from .errors import InfeasibleError, LfdPsoError, as_array, check_positive, npz_path, read_npz
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
                       RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
@@ -409,10 +409,7 @@ class LfdPsoPlanner:
             rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
             rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
             # Sub-steps: the end-effector path between waypoints, by linear interpolation.
-            s = np.linspace(0, 1, CARTESIAN_SUBSTEPS + 1)[:-1]
-            fine = (ee[:-1, None] + s[None, :, None] * (ee[1:] - ee[:-1])[:, None]).reshape(-1, 3)
-            fine = np.vstack([fine, ee[-1:]])
-            clear = sph.clearance(fine[None])[0]
+            clear = sph.clearance(interpolate_path(ee, CARTESIAN_SUBSTEPS)[None])[0]
             rep["ee_min_clearance_m"] = float(clear.min())
             rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
             ee_free = rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0
