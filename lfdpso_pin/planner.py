@@ -391,8 +391,9 @@ class LfdPsoPlanner:
             "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit, "r_safe": self.r_safe,
             # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
-            "obstacles": [{"type": type(o).__name__, **{k: v for k, v in asdict(o).items() if v is not None}}
-                          for o in self.obstacles],
+            "obstacles": json.loads(json.dumps(  # JSON-native (lists), so that a saved plan round-trips
+                [{"type": type(o).__name__, **{k: v for k, v in asdict(o).items() if v is not None}}
+                 for o in self.obstacles], default=_json_default)),
             "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
             "terms_initial": before, "terms_final": after,
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),

@@ -243,3 +243,15 @@ def test_plan_save_without_suffix(plan, tmp_path):
     written = plan.save(tmp_path / "plan")
     assert written.is_file()
     assert np.array_equal(Plan.load(tmp_path / "plan").q, plan.q)
+
+
+def test_plan_report_with_every_obstacle_type_round_trips(arm, mpg, tmp_path):
+    from lfdpso_pin.collision import Box, Capsule, Sphere
+    from lfdpso_pin.planner import LfdPsoPlanner
+
+    obstacles = [Sphere((0.15, -0.01, -0.05), 0.04), Box((0.10, -0.02, -0.14), (0.01, 0.01, 0.01)),
+                 Capsule((0.13, 0.06, 0.0), (0.13, 0.08, 0.0), 0.005)]
+    plan = LfdPsoPlanner(arm, mpg, obstacles, space="joint", particles=4, iterations=2).plan([0.12, -0.04, 0.04])
+    loaded = Plan.load(plan.save(tmp_path / "p.npz"))
+    assert loaded.report == plan.report
+    assert [o["type"] for o in loaded.report["obstacles"]] == ["Sphere", "Box", "Capsule"]
