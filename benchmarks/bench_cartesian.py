@@ -3,7 +3,7 @@
 Paper arm, MPG learned from the 75 grid demonstrations, default planner (PSO constriction gbest
 100 x 200, graded penalty, 10 RBFs per dimension, R_safe 1 mm, fitness in cm).
 
-1. Paper scene (``experiments.PAPER_QUERY`` / ``PAPER_OBSTACLES``), seeds 0-4: the LfD path collides;
+1. Paper scene (``paper.PAPER_QUERY`` / ``PAPER_OBSTACLES``), seeds 0-4: the LfD path collides;
    the adapted path has no waypoint within R + R_safe and is clear at 10 sub-steps
    (``report["ee_collision_free"]``), the goal is unchanged, fitness reduction >= 20x (paper 26.5x).
    Whole-arm results (``arm_*``) for information.
@@ -43,7 +43,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
-from lfdpso_pin.experiments import PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY
+from lfdpso_pin.paper import PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY
 from lfdpso_pin.fitness import paper_weights
 from lfdpso_pin.swarm import CONSTRICTION_C, CONSTRICTION_W, PSO
 

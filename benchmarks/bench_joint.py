@@ -36,7 +36,7 @@ import pinocchio as pin
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
 from lfdpso_pin.collision import CollisionScene, Sphere
-from lfdpso_pin.experiments import PAPER_OBSTACLES, PAPER_QUERY
+from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 
 PANDA_BOX = (np.array([0.35, -0.25, 0.25]), np.array([0.65, 0.25, 0.65]))
 PANDA_R_SAFE = 0.01
@@ -47,7 +47,7 @@ def panda_random_scene(robot, mpg, rng, n_spheres, radius=(0.04, 0.08), r_safe=P
     """Goal uniform in the box; spheres on the middle 60 % (arc length) of the LfD EE path.
 
     A sphere is kept only if the arm at the LfD start and goal configurations is more than
-    2 R_safe away from it (as ``experiments.panda_scene``); after 200 failed draws a new goal is drawn.
+    2 R_safe away from it (as ``scene.random_scene``); after 200 failed draws a new goal is drawn.
     """
     for _ in range(200):
         query = rng.uniform(*PANDA_BOX)

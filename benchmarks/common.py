@@ -42,7 +42,7 @@ EE_SUBSTEPS = 10
 
 #: Scene parameters per robot: sphere radii (m), safety margin R_safe (m), spheres per scene.
 #: The paper arm uses the issue's 2-4 cm and the paper's 0.1 cm; the Panda and UR5 are about
-#: 4x larger arms, so their spheres and margin are scaled up (as in ``experiments.panda_scene``).
+#: 4x larger arms, so their spheres and margin are scaled up (as in ``scene.random_scene``).
 SCENE_PRESETS = {
     "paper-arm": dict(radius=(0.02, 0.04), r_safe=0.001, n_spheres=(1, 2)),
     "panda": dict(radius=(0.03, 0.06), r_safe=0.01, n_spheres=(1, 2)),

@@ -99,14 +99,21 @@ class _Deferred:
 
 
 def _cmd_demo(args) -> int:
-    from . import experiments
+    """Run a script of the top-level ``demos/`` folder, which the wheel ships as ``lfdpso_pin.demos``."""
+    import importlib.resources
+    import runpy
 
-    if args.name == "paper":
-        experiments.paper_experiment(args.out, iterations=args.iterations, particles=args.particles,
-                                     progress=not args.no_progress, html=not args.no_html)
-    else:
-        experiments.panda_experiment(args.out, iterations=args.iterations, particles=args.particles,
-                                     progress=not args.no_progress, html=not args.no_html)
+    script = importlib.resources.files("lfdpso_pin.demos") / f"{args.name}.py"
+    argv = ["--out", args.out, "--particles", str(args.particles), "--iterations", str(args.iterations)]
+    argv += ["--no-progress"] * args.no_progress + ["--no-html"] * args.no_html
+    saved = sys.argv
+    sys.argv = [str(script), *argv]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    finally:
+        sys.argv = saved
     return 0
 
 

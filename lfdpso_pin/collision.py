@@ -28,7 +28,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .errors import LfdPsoError, as_array, check_positive
+from ._validation import as_array, check_positive, check_vector
+from .errors import LfdPsoError
 
 __all__ = ["Sphere", "Box", "Capsule", "Obstacle", "as_obstacles", "CollisionScene", "interpolate_path",
            "BROAD_PHASE_PAD"]
@@ -44,30 +45,8 @@ _EPA_FAILURE = -1e100
 
 
 # ---------------------------------------------------------------------------- obstacles
-def _vec(value, what: str, n: int = 3) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise LfdPsoError(f"{what} must be {n} numbers, got {value!r}") from None
-    if arr.shape != (n,):
-        raise LfdPsoError(f"{what} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise LfdPsoError(f"{what} contains NaN or inf: {arr}")
-    return tuple(float(v) for v in arr)
-
-
 def _label(kind: str, name: str | None) -> str:
     return f"{kind} {name!r}" if name else kind
-
-
-def _positive(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise LfdPsoError(f"{what} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise LfdPsoError(f"{what} must be finite and > 0, got {v!r}")
-    return v
 
 
 def _rotation(value, what: str) -> tuple[tuple[float, ...], ...] | None:
@@ -113,8 +92,8 @@ class Sphere:
 
     def __post_init__(self):
         label = _label("Sphere", self.name)
-        object.__setattr__(self, "center", _vec(self.center, f"{label} center"))
-        object.__setattr__(self, "radius", _positive(self.radius, f"{label} radius"))
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
 
     def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Coal geometry and its world placement."""
@@ -147,10 +126,10 @@ class Box:
 
     def __post_init__(self):
         label = _label("Box", self.name)
-        object.__setattr__(self, "center", _vec(self.center, f"{label} center"))
-        he = _vec(self.half_extents, f"{label} half_extents")
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        he = check_vector(self.half_extents, f"{label} half_extents")
         for axis, h in zip("xyz", he):
-            _positive(h, f"{label} half_extents[{axis}]")
+            check_positive(h, f"{label} half_extents[{axis}]")
         object.__setattr__(self, "half_extents", he)
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
 
@@ -184,15 +163,15 @@ class Capsule:
 
     def __post_init__(self):
         label = _label("Capsule", self.name)
-        object.__setattr__(self, "a", _vec(self.a, f"{label} a"))
-        object.__setattr__(self, "b", _vec(self.b, f"{label} b"))
-        object.__setattr__(self, "radius", _positive(self.radius, f"{label} radius"))
+        object.__setattr__(self, "a", check_vector(self.a, f"{label} a"))
+        object.__setattr__(self, "b", check_vector(self.b, f"{label} b"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
 
     @classmethod
     def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> "Capsule":
         """Capsule centred at ``center`` whose segment of ``length`` runs along the z column of ``rotation``."""
         label = _label("Capsule", name)
-        c = np.array(_vec(center, f"{label} center"))
+        c = np.array(check_vector(center, f"{label} center"))
         length = float(length)
         if not math.isfinite(length) or length < 0:
             raise LfdPsoError(f"{label} length must be finite and >= 0, got {length!r}")

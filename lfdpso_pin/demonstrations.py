@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import LfdPsoError, as_array, check_positive
+from ._validation import as_array, check_positive
+from .errors import LfdPsoError
 from .robot import PAPER_HOME, Robot
 
 __all__ = [

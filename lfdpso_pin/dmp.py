@@ -44,7 +44,8 @@ from scipy.interpolate import make_interp_spline
 from scipy.linalg import expm
 from threadpoolctl import ThreadpoolController
 
-from .errors import LfdPsoError, as_array, check_positive
+from ._validation import as_array, check_positive
+from .errors import LfdPsoError
 
 __all__ = ["DMP"]
 

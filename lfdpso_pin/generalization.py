@@ -55,7 +55,9 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
 from .dmp import DMP, _one_blas_thread
-from .errors import ExtrapolationWarning, LfdPsoError, as_array, check_positive, npz_path, read_npz
+from ._io import npz_path, read_npz, save_npz
+from ._validation import as_array, check_positive
+from .errors import ExtrapolationWarning, LfdPsoError
 
 __all__ = ["MPG", "RTG", "KERNELS"]
 
@@ -415,7 +417,7 @@ class MPG(BaseEstimator):
         path = npz_path(path)
         theta = self.gpr_.kernel_.theta if self.gpr_ is not None else np.empty(0)
         rs = -1 if self.random_state is None else int(self.random_state)
-        np.savez(
+        return save_npz(
             path, format=np.array(_FORMAT), cls=np.array(type(self).__name__),
             kernel=np.array(self.kernel), n_basis=np.array(self.dmp_.n_basis),
             alpha_z=np.array(self.dmp_.alpha_z), beta_z=np.array(self.dmp_.beta_z),
@@ -424,7 +426,6 @@ class MPG(BaseEstimator):
             X_train=self.X_train_, Y_train=self.Y_train_, t=self.t_, n_joints=np.array(self.n_joints_),
             theta=theta, **{k: np.array(v) for k, v in self._extra_settings().items()},
         )
-        return path
 
     @classmethod
     def load(cls, path) -> "MPG":

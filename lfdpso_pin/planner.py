@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
-from .errors import InfeasibleError, LfdPsoError, as_array, check_positive, npz_path, read_npz
+from ._io import npz_path, read_npz, save_npz
+from ._validation import as_array, check_positive
+from .errors import InfeasibleError, LfdPsoError
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
                       RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
 from .robot import Robot
@@ -71,9 +73,8 @@ class Plan:
         path = npz_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: np.asarray(getattr(self, k), dtype=float) for k in _PLAN_ARRAYS}
-        np.savez(path, **arrays, collision_free=np.array(bool(self.collision_free)),
-                 report=np.array(json.dumps(self.report, default=_json_default)))
-        return path
+        return save_npz(path, **arrays, collision_free=np.array(bool(self.collision_free)),
+                        report=np.array(json.dumps(self.report, default=_json_default)))
 
     @classmethod
     def load(cls, path, robot=None) -> "Plan":

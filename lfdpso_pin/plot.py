@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._io import atomic_path
+from .errors import LfdPsoError
+
 __all__ = ["plot_trajectory_3d", "plot_axes", "plot_fitness", "save_paper_figures"]
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -16,7 +19,7 @@ _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 def _scale(unit: str) -> float:
     if unit not in _UNITS:
-        raise ValueError(f"unit must be one of {', '.join(_UNITS)}, got {unit!r}")
+        raise LfdPsoError(f"unit must be one of {', '.join(_UNITS)}, got {unit!r}")
     return 1.0 / _UNITS[unit]
 
 
@@ -114,6 +117,12 @@ def plot_fitness(plans, ax=None, *, labels=None, log: bool = True):
     return ax
 
 
+def _savefig(fig, path) -> None:
+    """``fig.savefig`` written atomically: a failed save leaves an existing PNG untouched."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+
+
 def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
     """Write Fig. 4-7 of ``plan`` as PNGs into ``out_dir``; ``others`` maps labels to plans for Fig. 7."""
     import matplotlib
@@ -129,20 +138,20 @@ def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
                                 ("fig5_adapted.png", dict(), "Fig. 5: adapted trajectory")):
         ax = plot_trajectory_3d(plan, unit=unit, title=title, **kwargs)
         ax.figure.tight_layout()
-        ax.figure.savefig(out / name, dpi=120)
+        _savefig(ax.figure, out / name)
         plt.close(ax.figure)
         paths.append(out / name)
     axes = plot_axes(plan, unit=unit)
     axes[0][0].figure.suptitle("Fig. 6: initial trajectory, modification, final trajectory")
     axes[0][0].figure.tight_layout()
-    axes[0][0].figure.savefig(out / "fig6_axes.png", dpi=120)
+    _savefig(axes[0][0].figure, out / "fig6_axes.png")
     plt.close(axes[0][0].figure)
     paths.append(out / "fig6_axes.png")
     curves = {"this plan": plan, **(others or {})}
     ax = plot_fitness(list(curves.values()), labels=list(curves))
     ax.set_title("Fig. 7: fitness at every iteration")
     ax.figure.tight_layout()
-    ax.figure.savefig(out / "fig7_fitness.png", dpi=120)
+    _savefig(ax.figure, out / "fig7_fitness.png")
     plt.close(ax.figure)
     paths.append(out / "fig7_fitness.png")
     return paths

@@ -17,6 +17,7 @@ The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.coll
 from __future__ import annotations
 
 import importlib.metadata
+import importlib.resources
 import os
 import sys
 import tempfile
@@ -26,11 +27,15 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import RobotLoadError, UnreachableError, as_array
+from ._validation import as_array
+from .errors import RobotLoadError, UnreachableError
 
 __all__ = ["Robot", "load_robot", "ROBOT_NAMES", "PAPER_ARM_URDF", "PAPER_HOME", "example_robot_data_dir"]
 
-PAPER_ARM_URDF = Path(__file__).resolve().parent.parent / "urdf" / "paper_arm.urdf"
+#: The paper arm's URDF. The file lives in the repository's top-level ``urdf/`` folder, which the
+#: build maps into the package as ``lfdpso_pin.urdf`` (see ``pyproject.toml``), so that a wheel
+#: carries it and ``importlib.resources`` finds it in any install, editable or not.
+PAPER_ARM_URDF = Path(str(importlib.resources.files("lfdpso_pin.urdf") / "paper_arm.urdf"))
 
 #: Home of the paper arm, (q1, q2, q3) in rad. The paper does not give it. Its end effector sits
 #: behind and below the base, at (6.6, 0.9, -16.0) cm, on the far side of both obstacles of

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfdpso_pin.errors import LfdPsoError, as_array, check_positive
+from ._validation import as_array, check_positive
+from .errors import LfdPsoError
 
 __all__ = ["OptimizeResult", "PSO", "GaussianSwarm"]
 
@@ -75,18 +76,6 @@ def _ring_best(pbest_f: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return ring[np.arange(ring.shape[0]), local]
 
 
-def _check_int(value, name: str, minimum: int) -> int:
-    if isinstance(value, bool):
-        raise LfdPsoError(f"{name} must be an integer, got {value!r}")
-    return check_positive(value, name, integer=True, minimum=minimum)
-
-
-def _check_nonneg(value, name: str) -> float:
-    if isinstance(value, bool):
-        raise LfdPsoError(f"{name} must be a number, got {value!r}")
-    return float(check_positive(value, name, minimum=0.0))
-
-
 class _Swarm:
     """Shared loop: initialization, bounds, clamp, personal/neighbourhood bests, history.
 
@@ -96,12 +85,12 @@ class _Swarm:
     _label = "swarm"
 
     def __init__(self, n_particles, iterations, topology, neighbors, v_max, seed):
-        self.n_particles = _check_int(n_particles, "n_particles", 2)
-        self.iterations = _check_int(iterations, "iterations", 1)
+        self.n_particles = check_positive(n_particles, "n_particles", integer=True, minimum=2)
+        self.iterations = check_positive(iterations, "iterations", integer=True, minimum=1)
         if topology not in _TOPOLOGIES:
             raise LfdPsoError(f"topology must be one of {_TOPOLOGIES}, got {topology!r}")
         self.topology = topology
-        self.neighbors = _check_int(neighbors, "neighbors", 1)
+        self.neighbors = check_positive(neighbors, "neighbors", integer=True, minimum=1)
         if v_max is None:
             self.v_max = None
         else:
@@ -411,7 +400,7 @@ class PSO(_Swarm):
             if inertia is None:
                 inertia = (0.9, 0.4)
             if np.ndim(inertia) == 0:
-                w0 = _check_nonneg(inertia, "inertia")
+                w0 = float(check_positive(inertia, "inertia", minimum=0.0))
                 w = (w0, w0)
             else:
                 try:
@@ -420,11 +409,11 @@ class PSO(_Swarm):
                     raise LfdPsoError(
                         f"inertia must be a number or a pair (w_start, w_end), got {inertia!r}"
                     ) from None
-                w = (_check_nonneg(a, "inertia w_start"), _check_nonneg(b, "inertia w_end"))
+                w = (float(check_positive(a, "inertia w_start", minimum=0.0)), float(check_positive(b, "inertia w_end", minimum=0.0)))
         self.variant = variant
         self.inertia = w if w[0] != w[1] else w[0]
-        self.c1 = default_c if c1 is None else _check_nonneg(c1, "c1")
-        self.c2 = default_c if c2 is None else _check_nonneg(c2, "c2")
+        self.c1 = default_c if c1 is None else float(check_positive(c1, "c1", minimum=0.0))
+        self.c2 = default_c if c2 is None else float(check_positive(c2, "c2", minimum=0.0))
         super().__init__(n_particles, iterations, topology, neighbors, v_max, seed)
         if w[0] == w[1]:
             self._w = np.full(self.iterations + 1, w[0])

@@ -40,7 +40,9 @@ from urllib.parse import urlparse
 
 import numpy as np
 
-from .errors import LfdPsoError, as_array, check_positive
+from ._io import write_text
+from ._validation import as_array, check_positive
+from .errors import LfdPsoError
 
 __all__ = [
     "PlanViewer", "plan_to_html", "show_plan", "default_root_transform",
@@ -405,8 +407,7 @@ class PlanViewer:
         path = Path(path)
         html = self.static_html()
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(html, encoding="utf-8")
-        return path
+        return write_text(path, html)
 
     def notebook_html(self, height: int = 500):
         """An ``IPython.display.HTML`` iframe holding :meth:`static_html`: inline in Jupyter, offline."""

@@ -6,7 +6,7 @@ import pytest
 
 from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.errors import InfeasibleError, LfdPsoError
-from lfdpso_pin.experiments import PAPER_OBSTACLES, PAPER_QUERY
+from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 from lfdpso_pin.swarm import PSO
 
 R_SAFE = 0.001

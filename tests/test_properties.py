@@ -190,7 +190,7 @@ def test_swarm_best_fitness_never_increases(opt, fun, dim, x0, sigma, bounded):
     res = opt.minimize(fun, np.full(dim, x0), sigma, bounds=bounds, callback=callback)
     h = res.history
     assert h.shape == (opt.iterations + 1,)
-    assert np.all(np.diff(h) <= 0.0), h
+    assert np.all(h[1:] <= h[:-1]), h  # not np.diff: inf - inf is NaN
     assert list(h[1:]) == seen and h[-1] == res.fun
     f = float(fun(res.x[None])[0])
     assert res.fun == (np.inf if np.isnan(f) else f)

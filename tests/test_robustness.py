@@ -16,8 +16,8 @@ from lfdpso_pin import collision, dmp
 from lfdpso_pin.collision import Box, Capsule, CollisionScene, Sphere, as_obstacles, interpolate_path
 from lfdpso_pin.demonstrations import Demonstrations, make_demonstrations
 from lfdpso_pin.dmp import DMP
-from lfdpso_pin.errors import (ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError,
-                               UnreachableError, as_array, check_positive)
+from lfdpso_pin._validation import as_array, check_positive
+from lfdpso_pin.errors import ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError, UnreachableError
 from lfdpso_pin.fitness import (Fitness, Term, MinAcceleration, MinModification, RawModification, RBFModification,
                                 SphereObstacles, paper_fitness)
 from lfdpso_pin.generalization import MPG, RTG
@@ -289,13 +289,13 @@ def test_planner_bad_radius_before_building_the_scene(robot, mpg, monkeypatch, r
 
     monkeypatch.setattr(collision, "CollisionScene", no_scene)
     bad = np.vstack([OBSTACLES, [0.1, 0.0, 0.0, radius]])
-    with pytest.raises(LfdPsoError, match=r"obstacles\[2\]: Sphere radius must be finite and > 0") as exc:
+    with pytest.raises(LfdPsoError, match=r"obstacles\[2\]: Sphere radius must be") as exc:
         LfdPsoPlanner(robot, mpg, bad)
     one_line(exc)
 
 
 @pytest.mark.parametrize("make, match", [
-    (lambda: Sphere([0, 0, 0], 0.0), "Sphere radius must be finite and > 0, got 0.0"),
+    (lambda: Sphere([0, 0, 0], 0.0), "Sphere radius must be > 0, got 0.0"),
     (lambda: Sphere([0, 0, 0], -1e-3, name="ball"), "Sphere 'ball' radius"),
     (lambda: Sphere([0, np.nan, 0], 0.1), "center contains NaN"),
     (lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0), "Capsule radius"),
@@ -586,7 +586,7 @@ def test_planner_bad_seed_before_optimizing(spies, seed):
 
 # ----------------------------------------------------------------------- fitness and terms
 @pytest.mark.parametrize("make, match", [
-    (lambda: MinModification(-1.0), "weight of term 'minmod' must be finite and >= 0, got -1.0"),
+    (lambda: MinModification(-1.0), "weight of term 'minmod' must be >= 0.0, got -1.0"),
     (lambda: MinAcceleration(np.nan), "weight of term 'minacc' must be finite"),
     (lambda: SphereObstacles([[0, 0, 0]], [0.1], weight=-1000.0), "weight of term 'obsavo'"),
     (lambda: paper_fitness([[0, 0, 0]], [0.1], weights={"obsavo": -1.0}), "weight of term 'obsavo'"),

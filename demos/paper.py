@@ -1,0 +1,119 @@
+"""The paper's experiment (section 3): learn MPG from 75 demonstrations, plan for (12, -4, 4) cm
+around the two spheres, compare the swarms, penalties and parameterizations, and write Fig. 4-7.
+
+Run ``python demos/paper.py --out results/paper`` (or ``lfdpso-pin demo paper``; ``make demo``).
+Writes ``plan.npz`` (the default Cartesian plan, the paper's method), ``plan_joint.npz`` (the
+whole-arm joint-space plan), Fig. 4-7 as PNG, ``scene.html`` / ``scene_cartesian.html``
+(MeshCat pages), ``table.md`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
+from lfdpso_pin.paper import DEFAULT_RUN, JOINT_RUN, PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY, paper_runs
+from lfdpso_pin.plot import save_paper_figures
+
+
+def write_text(path: Path, text: str) -> None:
+    """Atomically: a half-written table never replaces a good one."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def row(label: str, plan) -> dict:
+    r = plan.report
+    return {
+        "run": label,
+        "eq14_initial_cm": r["paper_fitness_initial"],
+        "eq14_final_cm": r["paper_fitness_final"],
+        "reduction": r["paper_fitness_initial"] / max(r["paper_fitness_final"], 1e-12),
+        "optimized_initial": r["fitness_initial"],
+        "optimized_final": r["fitness_final"],
+        "ee_colliding_lfd": r.get("ee_colliding_waypoints_lfd"),
+        "ee_colliding": r.get("ee_colliding_waypoints"),
+        "ee_free_substeps": r["ee_collision_free"],
+        "arm_colliding_lfd": r.get("arm_colliding_waypoints_lfd"),
+        "arm_colliding": r.get("arm_colliding_waypoints"),
+        "arm_free": r.get("arm_collision_free"),
+        "goal_error_mm": r["goal_error_m"] * 1000,
+        "wall_s": r["wall_time_s"],
+    }
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = ("| run | eq. (14) before [cm] | eq. (14) after [cm] | reduction | own fitness before -> after "
+            "| EE waypoints in R+R_safe (LfD -> plan) | EE clear incl. 10 sub-steps | arm waypoints in contact "
+            "| whole arm clear incl. sub-steps | goal error [mm] | wall [s] |")
+    lines = [head, "|" + "---|" * 11]
+    for r in rows:
+        lines.append(
+            f"| {r['run']} | {r['eq14_initial_cm']:.2f} | {r['eq14_final_cm']:.2f} | {r['reduction']:.1f}x "
+            f"| {r['optimized_initial']:.1f} -> {r['optimized_final']:.1f} "
+            f"| {r['ee_colliding_lfd']} -> {r['ee_colliding']} | {'yes' if r['ee_free_substeps'] else 'no'} "
+            f"| {r['arm_colliding_lfd']} -> {r['arm_colliding']} | {'yes' if r['arm_free'] else 'no'} "
+            f"| {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="demos/paper.py", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/paper", help="output folder (default results/paper)")
+    p.add_argument("--particles", type=int, default=100, help="swarm size (default 100, the paper's)")
+    p.add_argument("--iterations", type=int, default=200, help="swarm iterations (default 200, the paper's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every run (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--no-html", action="store_true", help="skip the MeshCat pages")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    robot = load_robot("paper-arm")
+    t0 = time.perf_counter()
+    demos = make_demonstrations(robot)
+    mpg = MPG().fit(demos.queries, demos)
+    t_learn = time.perf_counter() - t0
+    print(f"learned MPG from {len(demos)} demonstrations in {t_learn:.2f} s")
+
+    plans, rows = {}, []
+    for label, kwargs in paper_runs(args.particles, args.iterations).items():
+        planner = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES, **kwargs)
+        plans[label] = planner.plan(PAPER_QUERY, seed=args.seed, progress=not args.no_progress)
+        rows.append(row(label, plans[label]))
+    default = plans[DEFAULT_RUN]
+    default.save(out / "plan.npz")
+    plans[JOINT_RUN].save(out / "plan_joint.npz")
+    figs = save_paper_figures(default, out, others={k: v for k, v in plans.items() if k != DEFAULT_RUN})
+    table = markdown_table(rows)
+    paper_line = (f"The paper (section 3.2): eq. (14) fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
+                  f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only. eq. (14) is the "
+                  "paper's measure (binary delta, cm, on the end-effector path) for every row; 'own fitness' is "
+                  "what each run optimized (the graded runs add the penetration depth; the joint-space run "
+                  "measures the modification in rad and the penetration of every link).")
+    write_text(out / "table.md", table + "\n\n" + paper_line + "\n")
+    write_text(out / "summary.json", json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS,
+                                                 "learn_time_s": t_learn}, indent=2))
+    print()
+    print(table)
+    print()
+    print(paper_line)
+    if not args.no_html:
+        # The whole-arm plan: the arm itself moves around the obstacles. The paper's Cartesian
+        # plan keeps only the end effector clear, so its forearm sweeps through.
+        print(f"wrote {plans[JOINT_RUN].to_html(out / 'scene.html')}")
+        print(f"wrote {default.to_html(out / 'scene_cartesian.html')}")
+    print(f"wrote {', '.join(str(f) for f in figs)}, {out / 'plan.npz'}, {out / 'plan_joint.npz'}, {out / 'table.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
