@@ -335,6 +335,9 @@ class CollisionScene:
         self.model = robot.model
         self.data = robot.model.createData()  # our own, so the user's robot.data is left alone
         self.nq = robot.model.nq
+        # Inputs are joint angles (nv) or configurations (nq); continuous joints make them differ
+        # (arms engineer): angles are converted to configurations at the Pinocchio calls.
+        self.nv = robot.model.nv
         self.obstacles = obstacles
         self.margin = self.r_safe + BROAD_PHASE_PAD
 
@@ -437,10 +440,20 @@ class CollisionScene:
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
         """(..., nq) -> C-contiguous (B, nq) and the leading shape."""
         Q = as_array(Q, name)
+        if Q.ndim and Q.shape[-1] == self.nv != self.nq:
+            Q = self.robot.configuration(Q)
         if Q.ndim == 0 or Q.shape[-1] != self.nq:
-            raise LfdPsoError(f"{name} must have shape (..., {self.nq}) (last axis = the robot's nq), got {Q.shape}")
+            raise LfdPsoError(f"{name} must have shape (..., {self.nv}) (last axis = the robot's joint angles), "
+                              f"got {Q.shape}")
         lead = Q.shape[:-1]
         return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
+
+    def _angles(self, Q) -> np.ndarray:
+        """A path (N, nv) of joint angles, or (N, nq) configurations unwrapped to angles (arms engineer)."""
+        Q = as_array(Q, "Q", (None, None))
+        if Q.shape[1] == self.nq != self.nv:
+            return np.unwrap(self.robot.angles(Q), axis=0)
+        return as_array(Q, "Q (joint angles)", (None, self.nv))
 
     # ------------------------------------------------------------------ exact distances
     def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int) -> np.ndarray:
@@ -516,7 +529,7 @@ class CollisionScene:
 
         For diagnostics (which link is closest); slow path.
         """
-        q = as_array(q, "q", (self.nq,))
+        q = self._as_batch(as_array(q, "q", (None,)), "q")[0][0]
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
         res = self.geom_data.distanceResults
         return np.array([[res[k].min_distance for k in idx] for idx in self.pairs_by_obstacle]).reshape(
@@ -661,8 +674,10 @@ class CollisionScene:
         kinds = []
         for j in range(1, model.njoints):
             s = model.joints[j].shortname()
-            if model.nqs[j] != 1:
+            if model.nvs[j] != 1:
                 kinds.append(None)
+            elif s.startswith("JointModelRUB"):  # continuous: a revolute joint without limits
+                kinds.append("R")
             elif s.startswith("JointModelR") and not s.startswith("JointModelRUB"):
                 kinds.append("R")
             elif s.startswith("JointModelP") and not s.startswith("JointModelPlanar"):
@@ -700,9 +715,9 @@ class CollisionScene:
                 reach_joint[j] = max(reach_joint[j], chain)
                 chain += hop[j]
                 j = model.parents[j]
-        reach = np.empty(model.nq)
+        reach = np.empty(model.nv)  # per joint angle
         for j in range(1, model.njoints):
-            reach[model.idx_qs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
+            reach[model.idx_vs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
         return reach
 
     def swept_bound(self, Q) -> np.ndarray:
@@ -713,8 +728,7 @@ class CollisionScene:
         speed is at most ``sum_j |qdot_j| reach_j`` and the path length over the segment at most
         the sum above.
         """
-        Q = as_array(Q, "Q", (None, self.nq))
-        return np.abs(np.diff(Q, axis=0)) @ self.reach
+        return np.abs(np.diff(self._angles(Q), axis=0)) @ self.reach
 
     def substeps_for(self, Q, step: float | None = None) -> int:
         """Sub-steps per segment so that no geometry point moves more than ``step`` between checks.
@@ -763,7 +777,7 @@ class CollisionScene:
             proves the continuous motion clear, since a point that moves at most ``swept_step``
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
         """
-        Q = as_array(Q, "Q", (None, self.nq))
+        Q = self._angles(Q)
         if Q.shape[0] == 0:
             raise LfdPsoError("Q must hold at least one waypoint")
         k = self.substeps_for(Q) if k is None else int(check_positive(k, "k", integer=True, minimum=0))

@@ -45,10 +45,17 @@ _GRIDS = {
 
 
 def goal_grid(robot: str | Robot) -> np.ndarray:
-    """The grid of demonstration goals (M, 3) in metres for a known robot name."""
-    name = robot.name if isinstance(robot, Robot) else robot
+    """The grid of demonstration goals (M, 3) in metres of a :func:`~lfdpso_pin.load_robot` preset.
+
+    ``robot`` is a preset name or a Robot; a Robot has a grid only when ``load_robot`` built it
+    (``robot.preset``), never by its name: a ``Robot(model, ...)`` or ``Robot.from_urdf`` of the
+    same URDF has another home posture, so the preset's grid would not fit it.
+    """
+    # arms engineer (#13.3): the grid follows robot.preset (set by load_robot), not robot.name.
+    name = robot.preset if isinstance(robot, Robot) else robot
     if name not in _GRIDS:
-        raise LfdPsoError(f"no goal grid for robot {name!r}; known: {', '.join(_GRIDS)}; pass goals explicitly")
+        what = f"robot {robot.name!r} (not a load_robot preset)" if isinstance(robot, Robot) else f"robot {name!r}"
+        raise LfdPsoError(f"no goal grid for {what}; presets with a grid: {', '.join(_GRIDS)}; pass goals explicitly")
     return _GRIDS[name].copy()
 
 

@@ -16,6 +16,10 @@ class UnreachableError(LfdPsoError):
     """A Cartesian target that inverse kinematics cannot reach within the joint limits."""
 
 
+class IKNotConvergedError(UnreachableError):
+    """Inverse kinematics stopped while still converging: the target looks reachable but was not reached within tolerance."""
+
+
 class InfeasibleError(LfdPsoError):
     """A planning request that no modification can satisfy (start or goal inside an obstacle)."""
 

@@ -379,7 +379,8 @@ class LfdPsoPlanner:
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
         report["wall_time_s"] = time.perf_counter() - t_start
         report["optimizer_time_s"] = t_opt
-        return Plan(t=t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd,
+        # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
+        return Plan(t=t, q=robot.configuration(q), ee=ee, q_lfd=robot.configuration(q_lfd), ee_lfd=ee_lfd,
                     fitness=res.history, obstacles=self._spheres.copy(), query=query,
                     collision_free=report["collision_free"], report=report, robot=robot)
 

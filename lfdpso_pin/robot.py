@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._validation import as_array
-from .errors import RobotLoadError, UnreachableError
+from .errors import IKNotConvergedError, RobotLoadError, UnreachableError
 
 __all__ = ["Robot", "load_robot", "ROBOT_NAMES", "PAPER_ARM_URDF", "PAPER_HOME", "example_robot_data_dir"]
 
@@ -100,38 +100,66 @@ ROBOT_NAMES = tuple(_PRESETS)
 class Robot:
     """An arm: a Pinocchio model, its collision and visual geometry, and an end-effector frame.
 
+    Joint **angles** and **configurations**: Pinocchio's configuration vector ``q`` (``nq``) holds
+    a continuous (unbounded revolute) joint as a ``(cos, sin)`` pair, while its tangent vector has
+    one entry per degree of freedom (``nv``). The method works on joint angles (``nv``): DMPs,
+    modifications, joint-space fitness and collision inputs are angles, unwrapped for continuous
+    joints. :meth:`configuration` and :meth:`angles` convert, and every kinematic method here
+    accepts either shape (for revolute/prismatic arms ``nq == nv`` and both are the same vector).
+    Saved arrays named ``q`` are configurations (``nq``).
+
     Parameters
     ----------
-    model : pinocchio.Model
-        The kinematic model, used as given. Every joint must have ``nq == nv`` (revolute or
-        prismatic): trajectories, DMPs and modifications live in the joint vector itself.
+    model : pinocchio.Model or pinocchio.RobotWrapper
+        The kinematic model, used as given. A ``RobotWrapper`` gives its ``model``,
+        ``collision_model`` and ``visual_model`` (pass neither geometry model then). Joints must
+        be 1-dof: revolute, prismatic, or continuous (``JointModelRUB*``); a fixed base.
     collision_model, visual_model : pinocchio.GeometryModel, optional
         Geometry of the links, used as given (collision checks need ``collision_model``).
     ee_frame : str
         Name of the frame whose position is the end effector (the paper's P).
     q_ref : array_like, optional
-        Reference ("home") posture, the start of every demonstration; defaults to the model's
-        neutral configuration clipped into the joint limits.
+        Reference ("home") posture, the start of every demonstration, as angles (nv,) or a
+        configuration (nq,); defaults to the model's neutral configuration clipped into the
+        joint limits. Stored as angles.
     name : str, optional
         A label for reports.
+
+    Attributes
+    ----------
+    lower, upper : ndarray, (nv,)
+        Joint-angle limits; ``-inf``/``+inf`` for continuous joints.
+    preset : str or None
+        The :func:`load_robot` preset this robot was built from, ``None`` otherwise. Preset data
+        (the demonstration goal grid) follows it, never the robot's name.
 
     Raises
     ------
     RobotLoadError
-        If the frame does not exist or the model has joints with ``nq != nv``.
+        If the frame does not exist or the model has a joint that is not 1-dof.
     """
 
     def __init__(self, model: pin.Model, collision_model: pin.GeometryModel | None = None,
                  visual_model: pin.GeometryModel | None = None, *, ee_frame: str,
                  q_ref=None, name: str | None = None):
+        if isinstance(model, pin.RobotWrapper):
+            if collision_model is not None or visual_model is not None:
+                raise RobotLoadError("a RobotWrapper carries its own geometry models: pass Robot(wrapper, ee_frame=...) "
+                                     "without collision_model/visual_model")
+            model, collision_model, visual_model = model.model, model.collision_model, model.visual_model
         if not isinstance(model, pin.Model):
-            raise RobotLoadError(f"model must be a pinocchio.Model, got {type(model).__name__}")
-        if model.nq != model.nv:
-            raise RobotLoadError(
-                f"model has nq={model.nq} but nv={model.nv}: continuous or spherical joints are not "
-                "supported, since trajectories are interpolated in the joint vector")
+            raise RobotLoadError(f"model must be a pinocchio.Model or RobotWrapper, got {type(model).__name__}")
         if model.nq == 0:
             raise RobotLoadError("model has no degrees of freedom")
+        self._continuous = []  # (idx_q, idx_v) of every continuous joint
+        for j in range(1, model.njoints):
+            nq_j, nv_j, short = model.nqs[j], model.nvs[j], model.joints[j].shortname()
+            if nq_j == 2 and nv_j == 1 and short.startswith("JointModelRUB"):
+                self._continuous.append((model.idx_qs[j], model.idx_vs[j]))
+            elif not (nq_j == 1 and nv_j == 1):
+                raise RobotLoadError(
+                    f"joint {model.names[j]!r} ({short}, nq={nq_j}, nv={nv_j}) is not supported: only 1-dof "
+                    "revolute, prismatic and continuous joints (a fixed-base arm)")
         if not isinstance(ee_frame, str) or not ee_frame:
             raise RobotLoadError(f"ee_frame must be a frame name (a non-empty str), got {ee_frame!r}")
         if not model.existFrame(ee_frame):
@@ -142,12 +170,22 @@ class Robot:
         self.collision_model = collision_model
         self.visual_model = visual_model
         self.ee_frame = ee_frame
-        self.ee_frame_id = model.getFrameId(ee_frame)
+        self.ee_frame_id = _frame_id(model, ee_frame)
         self.name = name or model.name
-        self.lower = np.array(model.lowerPositionLimit, dtype=float)
-        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.preset: str | None = None
+        # Index maps between angles (nv) and configurations (nq), for vectorized conversion.
+        cq = [iq for iq, _ in self._continuous]
+        cv = [iv for _, iv in self._continuous]
+        plain_v = sorted(set(range(model.nv)) - set(cv))
+        plain_q = [model.idx_qs[j] for j in range(1, model.njoints) if model.idx_vs[j] in plain_v]
+        self._plain_q, self._plain_v = np.array(plain_q, dtype=int), np.array(plain_v, dtype=int)
+        self._cont_q, self._cont_v = np.array(cq, dtype=int), np.array(cv, dtype=int)
+        self.lower = np.full(model.nv, -np.inf)
+        self.upper = np.full(model.nv, np.inf)
+        self.lower[self._plain_v] = np.asarray(model.lowerPositionLimit)[self._plain_q]
+        self.upper[self._plain_v] = np.asarray(model.upperPositionLimit)[self._plain_q]
         if q_ref is None:
-            q_ref = np.clip(pin.neutral(model), self.lower, self.upper)
+            q_ref = np.clip(self.angles(pin.neutral(model)), self.lower, self.upper)
         self.q_ref = self.check_q(q_ref, "q_ref")
 
     # ------------------------------------------------------------------ construction
@@ -184,33 +222,89 @@ class Robot:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
 
-    # ------------------------------------------------------------------ checks
+    # ------------------------------------------------------------------ angles and configurations
     @property
     def nq(self) -> int:
-        """Number of joints."""
+        """Size of Pinocchio's configuration vector (``model.nq``; 2 per continuous joint)."""
         return self.model.nq
 
+    @property
+    def nv(self) -> int:
+        """Number of joint angles (degrees of freedom, ``model.nv``): the size of every joint trajectory."""
+        return self.model.nv
+
+    def configuration(self, angles) -> np.ndarray:
+        """Joint angles (..., nv) -> Pinocchio configurations (..., nq).
+
+        The same map as ``pin.integrate(model, pin.neutral(model), angles)`` (checked in the
+        tests), vectorized over leading axes: a continuous joint's angle becomes ``(cos, sin)``,
+        other joints are copied. Identity for arms without continuous joints.
+        """
+        a = np.asarray(angles, dtype=float)
+        if not self._continuous:
+            return a.copy()
+        if a.shape[-1:] != (self.nv,):
+            raise RobotLoadError(f"angles must have shape (..., {self.nv}), got {a.shape}")
+        q = np.empty((*a.shape[:-1], self.nq))
+        q[..., self._plain_q] = a[..., self._plain_v]
+        q[..., self._cont_q] = np.cos(a[..., self._cont_v])
+        q[..., self._cont_q + 1] = np.sin(a[..., self._cont_v])
+        return q
+
+    def angles(self, q) -> np.ndarray:
+        """Pinocchio configurations (..., nq) -> joint angles (..., nv), ``pin.difference(neutral, q)``.
+
+        A continuous joint's angle comes back in (-pi, pi]: unwrap a trajectory with
+        ``numpy.unwrap(robot.angles(Q), axis=0)``. Identity for arms without continuous joints.
+        """
+        q = np.asarray(q, dtype=float)
+        if not self._continuous:
+            return q.copy()
+        if q.shape[-1:] != (self.nq,):
+            raise RobotLoadError(f"configurations must have shape (..., {self.nq}), got {q.shape}")
+        a = np.empty((*q.shape[:-1], self.nv))
+        a[..., self._plain_v] = q[..., self._plain_q]
+        a[..., self._cont_v] = np.arctan2(q[..., self._cont_q + 1], q[..., self._cont_q])
+        return a
+
+    def _config(self, x, name: str, batch: bool) -> np.ndarray:
+        """Angles or configurations, one (n,) or a batch (B, n), -> configurations, after checks."""
+        shape = (None, None) if batch else (None,)
+        x = as_array(x, name, shape)
+        n = x.shape[-1]
+        if n == self.nq:
+            return x
+        if n == self.nv:
+            return self.configuration(x)
+        what = f"{self.nv} joint angles" + (f" or a configuration of {self.nq}" if self.nq != self.nv else "")
+        raise RobotLoadError(f"{name} must have {what} in its last axis, got shape {x.shape}")
+
+    # ------------------------------------------------------------------ checks
     def check_q(self, q, name: str = "q") -> np.ndarray:
-        """Validate a configuration: shape (nq,), finite, within the joint limits (1e-9 slack)."""
-        q = as_array(q, name, (self.nq,))
+        """Validate a posture given as angles (nv,) or a configuration (nq,); return its angles (nv,).
+
+        Finite and within the joint limits (1e-9 slack; continuous joints have none).
+        """
+        q = self.angles(self._config(q, name, batch=False))
         bad = (q < self.lower - 1e-9) | (q > self.upper + 1e-9)
         if np.any(bad):
             j = int(np.flatnonzero(bad)[0])
+            joint = next(k for k in range(1, self.model.njoints) if self.model.idx_vs[k] == j)
             raise RobotLoadError(
                 f"{name}[{j}] = {q[j]:.4g} is outside the joint limits "
-                f"[{self.lower[j]:.4g}, {self.upper[j]:.4g}] of {self.model.names[j + 1]!r}")
+                f"[{self.lower[j]:.4g}, {self.upper[j]:.4g}] of {self.model.names[joint]!r}")
         return q
 
     # ------------------------------------------------------------------ kinematics
     def fk(self, q) -> np.ndarray:
-        """End-effector position (3,) for one configuration, by Pinocchio's forward kinematics."""
-        q = as_array(q, "q", (self.nq,))
+        """End-effector position (3,) for one posture (angles (nv,) or configuration (nq,)), by Pinocchio's FK."""
+        q = self._config(q, "q", batch=False)
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
 
     def fk_batch(self, Q) -> np.ndarray:
-        """End-effector positions (B, 3) of a batch of configurations (B, nq)."""
-        Q = as_array(Q, "Q", (None, self.nq))
+        """End-effector positions (B, 3) of a batch of postures (B, nv) angles or (B, nq) configurations."""
+        Q = self._config(Q, "Q", batch=True)
         model, data, fid = self.model, self.data, self.ee_frame_id
         out = np.empty((Q.shape[0], 3))
         for k, q in enumerate(Q):
@@ -219,17 +313,17 @@ class Robot:
         return out
 
     def frame_positions(self, Q, frames=None) -> np.ndarray:
-        """Positions of several frames, for one configuration (F, 3) or a batch (B, F, 3).
+        """Positions of several frames, for one posture (F, 3) or a batch (B, F, 3).
 
         Parameters
         ----------
-        Q : array_like, (nq,) or (B, nq)
+        Q : array_like, (nv,) or (B, nv) angles, or (nq,) / (B, nq) configurations
         frames : list of str, optional
             Frame names; by default every body (link) frame of the model.
         """
         Q = np.asarray(Q, dtype=float)
         single = Q.ndim == 1
-        Q = as_array(Q[None] if single else Q, "Q", (None, self.nq))
+        Q = self._config(Q[None] if single else Q, "Q", batch=True)
         if frames is None:
             ids = [i for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY]
         else:
@@ -237,7 +331,7 @@ class Robot:
             for f in frames:
                 if not self.model.existFrame(f):
                     raise RobotLoadError(f"frame {f!r} not found in the model")
-                ids.append(self.model.getFrameId(f))
+                ids.append(_frame_id(self.model, f))
         out = np.empty((Q.shape[0], len(ids), 3))
         for k, q in enumerate(Q):
             pin.framesForwardKinematics(self.model, self.data, q)
@@ -254,120 +348,199 @@ class Robot:
         """
         key = (n_samples, seed)
         if getattr(self, "_reach_cache", (None,))[0] != key:
-            pin.forwardKinematics(self.model, self.data, self.q_ref)
+            pin.forwardKinematics(self.model, self.data, self.configuration(self.q_ref))
             center = self.data.oMi[1].translation.copy()
             lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
             hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
-            corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nq, -1).T
+            corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nv, -1).T
             rng = np.random.default_rng(seed)
-            Q = np.vstack([corners, self.q_ref, rng.uniform(lo, hi, (n_samples, self.nq))])
+            Q = np.vstack([corners, self.q_ref, rng.uniform(lo, hi, (n_samples, self.nv))])
             radius = float(np.linalg.norm(self.fk_batch(Q) - center, axis=1).max())
             self._reach_cache = (key, (center, radius))
         center, radius = self._reach_cache[1]
         return center.copy(), radius
 
-    def ik(self, target, q0=None, *, tol: float = 1e-6, max_iter: int = 200, damping: float = 1e-3,
+    def ik(self, target, q0=None, *, tol: float = 1e-6, max_iter: int = 2000, damping: float = 1e-3,
            posture_gain: float = 0.0, restarts: int = 8, seed: int = 0) -> np.ndarray:
         """Position inverse kinematics by damped least squares on Pinocchio frame Jacobians.
 
-        Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the position error ``e`` and
-        clips the result into the joint limits. Redundant arms may add a null-space pull towards
-        ``q_ref`` (``posture_gain``) so the goal-to-configuration map is well defined and smooth.
-        If the warm start fails, a few seeded random restarts are tried before giving up.
+        Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the position error ``e`` over
+        the joints that are free to move (a joint at a limit that the step would push further out
+        is held, so the iteration converges to the closest point within the limits instead of
+        stalling against them), then clips into the limits. Redundant arms may add a pull towards
+        ``q_ref`` (``posture_gain``) projected exactly onto the null space of ``J``, so that it
+        never disturbs the position task and the goal-to-angles map is smooth. The iteration runs
+        until the error is within ``tol``, stops decreasing, or ``max_iter``; if the warm start
+        fails, seeded random restarts are tried.
 
         Parameters
         ----------
         target : array_like, (3,)
             End-effector position, metres.
-        q0 : array_like, (nq,), optional
+        q0 : array_like, (nv,) angles or (nq,) configuration, optional
             Warm start; ``q_ref`` by default.
         tol : float
             Position tolerance in metres.
 
+        Returns
+        -------
+        ndarray, (nv,)
+            Joint angles.
+
         Raises
         ------
         UnreachableError
-            If no attempt reaches the target within ``tol`` inside the joint limits.
+            If the closest end-effector position within the joint limits is a real distance away:
+            every attempt ended where no allowed joint motion reduces the error (the message gives
+            the distance in mm).
+        IKNotConvergedError
+            (a subclass of ``UnreachableError``) if the best attempt was still converging when it
+            stopped: the target looks reachable, but it was not reached within ``tol`` in
+            ``max_iter`` iterations; raise ``max_iter`` or ``tol``.
         """
         target = as_array(target, "target", (3,))
-        q0 = self.q_ref if q0 is None else as_array(q0, "q0", (self.nq,))
-        best_q, best_err = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
+        q0 = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
+        best_q, best_err, stuck = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
         if best_err > tol:
-            raise UnreachableError(
-                f"target {np.array2string(target, precision=4)} m is unreachable for {self.name}: "
-                f"closest end-effector position within the joint limits is {best_err * 1000:.3g} mm away")
+            self._raise_miss(f"target {np.array2string(target, precision=4)} m", best_err, stuck, tol, max_iter)
         return best_q
 
-    def _ik_best(self, target, q0, tol=1e-6, max_iter=200, damping=1e-3, posture_gain=0.0, restarts=8, seed=0):
-        """The closest IK solution found and its position error, without raising."""
-        q, err = self._dls(target, np.clip(q0, self.lower, self.upper), tol, max_iter, damping, posture_gain)
-        best_q, best_err = q, err
+    def _raise_miss(self, what: str, err: float, stuck: bool, tol: float, max_iter: int):
+        if stuck:
+            raise UnreachableError(
+                f"{what} is unreachable for {self.name}: closest end-effector position within the joint limits "
+                f"is {err * 1000:.3g} mm away")
+        raise IKNotConvergedError(
+            f"IK did not converge for {what} on {self.name}: {err * 1000:.3g} mm from it after {max_iter} iterations "
+            f"(tolerance {tol * 1000:.3g} mm) and still improving, so the target looks reachable; "
+            "raise max_iter or tol")
+
+    def _ik_best(self, target, q0, tol=1e-6, max_iter=2000, damping=1e-3, posture_gain=0.0, restarts=8, seed=0):
+        """The closest IK solution found, its position error, and whether that attempt ended at a stationary point."""
+        q, err, stuck = self._dls(target, np.clip(q0, self.lower, self.upper), tol, max_iter, damping, posture_gain)
+        best = (q, err, stuck)
         rng = np.random.default_rng(seed)
         lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
         hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
         for _ in range(restarts):
-            if best_err <= tol:
+            if best[1] <= tol:
                 break
-            q, err = self._dls(target, rng.uniform(lo, hi), tol, max_iter, damping, posture_gain)
-            if err < best_err:
-                best_q, best_err = q, err
-        return best_q, best_err
+            q, err, stuck = self._dls(target, rng.uniform(lo, hi), tol, max_iter, damping, posture_gain)
+            if err < best[1]:
+                best = (q, err, stuck)
+        return best
 
-    def _dls(self, target, q, tol, max_iter, damping, posture_gain, max_step=0.2):
+    #: Stationarity test of a miss: the cosine between the error and the closest allowed joint motion.
+    _STATIONARY = 1e-6
+
+    def _ee_error(self, target, a):
+        q = self.configuration(a)
+        pin.forwardKinematics(self.model, self.data, q)
+        return q, target - pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation
+
+    def _dls(self, target, a, tol, max_iter, damping, posture_gain, max_step=0.2):
+        """DLS on joint angles ``a`` (nv,). Returns ``(angles, error, stationary)``.
+
+        Every step must lower the error (backtracking by halves), so the error is monotone and a
+        step that cannot lower it, at any length, marks a stationary point within the limits:
+        then the miss is a real distance, not a lack of iterations.
+        """
         model, data, fid = self.model, self.data, self.ee_frame_id
         lam2 = damping**2
-        err = np.inf
+        lo, hi = self.lower, self.upper
+        q, e = self._ee_error(target, a)
+        err = float(np.linalg.norm(e))
+        history = []
         for _ in range(max_iter):
-            pin.forwardKinematics(model, data, q)
-            e = target - pin.updateFramePlacement(model, data, fid).translation
-            err = float(np.linalg.norm(e))
             if err <= tol:
-                break
+                return a, err, False
+            history.append(err)
+            if len(history) > 100 and history[-101] - err < 1e-3 * history[-101]:
+                # Under 0.1 % progress in 100 steps: creeping along a limit (zigzag between held sets),
+                # which converges to a point within the limits at a real distance. Converging IK gains
+                # orders of magnitude in 100 steps.
+                return a, err, True
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-            JJt = J @ J.T
-            dq = J.T @ np.linalg.solve(JJt + lam2 * np.eye(3), e)
+            # Hold the joints at a limit that the descent direction J^T e pushes further out.
+            g = J.T @ e
+            held = ((a <= lo + 1e-12) & (g < 0)) | ((a >= hi - 1e-12) & (g > 0))
+            Jf = J * ~held
+            # Stationary: no allowed motion reduces the error to first order.
+            if np.linalg.norm(Jf.T @ e) <= self._STATIONARY * max(np.linalg.norm(Jf, 2), 1e-300) * err:
+                return a, err, True
+            task = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), e)
+            steps = [task]
             if posture_gain > 0.0:
-                # Null-space projection keeps the posture pull from disturbing the position task.
-                N = np.eye(self.nq) - J.T @ np.linalg.solve(JJt + lam2 * np.eye(3), J)
-                dq += N @ (posture_gain * (self.q_ref - q))
-            # A bounded step keeps far targets from flinging the arm onto another IK branch.
-            step = np.abs(dq).max()
-            if step > max_step:
-                dq *= max_step / step
-            q = np.clip(q + dq, self.lower, self.upper)
-        return q, err
+                # Exact null-space projector of the free Jacobian (SVD), so the pull has no first-order
+                # effect on the position: a damped projector leaks lambda^2 / sigma^2 of it into the task.
+                _, sv, Vt = np.linalg.svd(Jf)
+                V = Vt[: int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
+                pull = posture_gain * (self.q_ref - a) * ~held
+                steps.insert(0, task + pull - V.T @ (V @ pull))
+            accepted = False
+            for da in steps:
+                # A bounded step keeps far targets from flinging the arm onto another IK branch.
+                big = np.abs(da).max()
+                if big > max_step:
+                    da = da * (max_step / big)
+                for _ in range(30):
+                    a_new = np.clip(a + da, lo, hi)
+                    q_new, e_new = self._ee_error(target, a_new)
+                    err_new = float(np.linalg.norm(e_new))
+                    if err_new < err:
+                        accepted = True
+                        break
+                    da = 0.5 * da
+                if accepted:
+                    break
+            if not accepted:
+                # No step along the descent direction lowers the error: a (numerically) stationary point.
+                return a, err, True
+            a, q, e, err = a_new, q_new, e_new, err_new
+        return a, err, False
 
     def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, **kwargs):
-        """IK of a sequence of positions (N, 3) -> (N, nq), each warm-started from the previous one.
+        """IK of a sequence of positions (N, 3) -> joint angles (N, nv), each warm-started from the previous one.
 
         Parameters
         ----------
         strict : bool, default True
             Raise for an unreachable waypoint. With ``False``, return ``(Q, errors)``: the closest
-            configuration for every waypoint and its position error in metres.
+            angles for every waypoint and its position error in metres.
 
         Raises
         ------
         UnreachableError
-            With ``strict``, naming the first waypoint that cannot be reached.
+            With ``strict``, naming the first waypoint that cannot be reached
+            (:class:`IKNotConvergedError` if it was still converging).
         """
         targets = as_array(targets, "targets", (None, 3))
-        q = self.q_ref if q0 is None else as_array(q0, "q0", (self.nq,))
-        out = np.empty((len(targets), self.nq))
+        q = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
+        restarts = kwargs.pop("restarts", 8) if strict else 0
+        max_iter = kwargs.get("max_iter", 2000)
+        out = np.empty((len(targets), self.nv))
         errors = np.empty(len(targets))
         for n, p in enumerate(targets):
-            q, errors[n] = self._ik_best(p, q, tol=tol, restarts=kwargs.pop("restarts", 8) if strict else 0,
-                                         **kwargs)
+            q, errors[n], stuck = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
             if strict and errors[n] > tol:
-                raise UnreachableError(
-                    f"waypoint {n}: target {np.array2string(p, precision=4)} m is unreachable for {self.name}: "
-                    f"closest end-effector position is {errors[n] * 1000:.3g} mm away")
+                self._raise_miss(f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck,
+                                 tol, max_iter)
             out[n] = q
         return out if strict else (out, errors)
 
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
-        return f"Robot({self.name!r}, nq={self.nq}, ee_frame={self.ee_frame!r}, collision geometries={geoms})"
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, collision geometries={geoms})"
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    """The id of frame ``name``; when several frames share it (a URDF joint and its child link often
+    do), the body frame, then an operational frame, then a joint frame."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) == 1:
+        return ids[0]
+    order = (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
+    return min(ids, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else len(order))
 
 
 class _native_stderr:
@@ -445,7 +618,9 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
         raise RobotLoadError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}, or give a URDF path")
     p = _PRESETS[name]
     if p.urdf == "paper":
-        return Robot.from_urdf(PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name)
+        robot = Robot.from_urdf(PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name)
+        robot.preset = name
+        return robot
     share = example_robot_data_dir()
     robots = share / "example-robot-data" / "robots"
     urdf = robots / p.urdf
@@ -471,5 +646,7 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
     if convex_hulls and p.convex_hulls:
         _to_convex_hulls(cmodel)
     q_ref = np.array(p.q_ref) if p.q_ref is not None else q_full
-    return Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_ref, name=name)
+    robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_ref, name=name)
+    robot.preset = name  # preset data (the goal grid) follows this, never robot.name
+    return robot
 
