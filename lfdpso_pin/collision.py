@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import coal
 import numpy as np
@@ -31,8 +32,8 @@ import pinocchio as pin
 from ._validation import as_array, check_positive, check_vector
 from .errors import LfdPsoError
 
-__all__ = ["Sphere", "Box", "Capsule", "Obstacle", "as_obstacles", "CollisionScene", "interpolate_path",
-           "BROAD_PHASE_PAD"]
+__all__ = ["Sphere", "Box", "Capsule", "Mesh", "PointCloud", "Obstacle", "as_obstacles", "obstacle_to_dict",
+           "read_points", "CollisionScene", "interpolate_path", "BROAD_PHASE_PAD"]
 
 #: Extra margin (m) of the batched broad phase over ``r_safe``. Coal's yes/no test and its distance
 #: run GJK/EPA with tolerances of about 1e-6 (relative to shape size), so a pair whose exact
@@ -196,8 +197,270 @@ class Capsule:
         return coal.Capsule(self.radius, L), pin.SE3(R, 0.5 * (a + b))
 
 
-Obstacle = Sphere | Box | Capsule
-_OBSTACLE_TYPES = (Sphere, Box, Capsule)
+def _load_mesh(path, scale, what: str):
+    """Coal's mesh loader (assimp: STL, OBJ, DAE, ...), with a one-line error naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"{what}: mesh file not found: {path}")
+    try:
+        geom = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
+    except (ValueError, RuntimeError) as exc:
+        detail = next((ln.strip() for ln in str(exc).splitlines()[4:] if ln.strip()), "")
+        raise LfdPsoError(f"{what}: cannot read mesh {path}" + (f": {detail}" if detail else "")) from None
+    if geom.num_tris == 0:
+        raise LfdPsoError(f"{what}: mesh {path} has no triangles")
+    return geom
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A triangle-mesh obstacle read from a file (STL, OBJ, DAE, ... through Coal's loader).
+
+    Parameters
+    ----------
+    path : str or Path
+        The mesh file; read (and checked) when the obstacle is made.
+    scale : float or array_like (3,), default 1
+        Scale applied to the file's vertices (e.g. 0.001 for a CAD file in mm).
+    center : array_like (3,), default origin
+        Position of the mesh frame in the world, metres.
+    rotation : array_like (3, 3), optional
+        Orientation of the mesh frame in the world; identity by default.
+    convex : bool, default False
+        ``True`` replaces the mesh by its convex hull: a solid, with signed distances everywhere
+        (inside included). ``False`` keeps the exact triangles: a surface (a table top, the
+        boards of a shelf, a non-convex object).
+    name : str, optional
+
+    Notes
+    -----
+    Coal's distance to a triangle mesh (BVH) is signed only where a link crosses the surface
+    (negative, the depth past the crossed triangle). A link *entirely* inside a closed mesh
+    touches no triangle and reads as clear, at its distance to the surface (measured: a sphere
+    at the centre of a 20 cm box mesh reads +5 cm). The safety penalty of a path that enters a
+    mesh sees the crossing, and a whole-arm path check at sub-steps finds it, but the swarm's
+    penalty carries no depth for waypoints wholly inside. For a closed solid use
+    ``convex=True`` (or split it into convex parts, one ``Mesh`` each).
+    """
+
+    path: str
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple | None = None
+    convex: bool = False
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Mesh", self.name)
+        sc = np.asarray(self.scale, dtype=float) if not isinstance(self.scale, str) else None
+        if sc is None or sc.ndim > 1 or sc.size not in (1, 3):
+            raise LfdPsoError(f"{label} scale must be a number or 3 numbers, got {self.scale!r}")
+        sc = check_vector(np.broadcast_to(sc, (3,)), f"{label} scale")
+        for axis, v in zip("xyz", sc):
+            check_positive(v, f"{label} scale[{axis}]")
+        object.__setattr__(self, "path", str(self.path))
+        object.__setattr__(self, "scale", sc)
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+        object.__setattr__(self, "convex", bool(self.convex))
+        geom = _load_mesh(self.path, sc, label)
+        if self.convex:
+            geom.buildConvexHull(True, "Qt")
+            geom = geom.convex
+        object.__setattr__(self, "_geometry", geom)
+
+    @property
+    def signed(self) -> bool:
+        """Whether Coal's distances to it are signed everywhere (convex hull) or only across the surface."""
+        return self.convex
+
+    @property
+    def distance_cap(self) -> float | None:
+        """Triangle meshes: distances beyond 5 cm are reported as 5 cm (exact below it; see PointCloud)."""
+        return None if self.convex else 0.05
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """The Coal geometry (a BVH mesh, or its convex hull) and its world placement."""
+        return self._geometry.clone(), pin.SE3(_rot_array(self.rotation), np.array(self.center))
+
+    def triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame vertices (V, 3) and triangles (T, 3) of the mesh as loaded (scaled), for drawing."""
+        mesh = _load_mesh(self.path, self.scale, _label("Mesh", self.name))
+        V = np.array([mesh.vertices(i) for i in range(mesh.num_vertices)]).reshape(-1, 3)
+        T = np.array([[mesh.tri_indices(i)[k] for k in range(3)] for i in range(mesh.num_tris)], dtype=np.int64)
+        return V @ _rot_array(self.rotation).T + np.array(self.center), T
+
+
+def read_points(path, what: str = "point cloud") -> np.ndarray:
+    """Points (K, 3) of a ``.npy`` array or a ``.ply`` file (its vertex x, y, z; ASCII or binary).
+
+    Raises
+    ------
+    LfdPsoError
+        One line naming the file: missing, unreadable, not (K, 3), empty, or non-finite.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"{what}: point cloud file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            P = np.load(path, allow_pickle=False)
+        elif suffix == ".ply":
+            P = _read_ply_vertices(path)
+        else:
+            raise LfdPsoError(f"{what}: {path}: unknown point cloud format {suffix!r}; use .npy (K, 3) or .ply")
+        P = np.asarray(P, dtype=float)
+    except LfdPsoError:
+        raise
+    except (OSError, ValueError, TypeError, EOFError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise LfdPsoError(f"{what}: cannot read point cloud {path}: {detail}") from None
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+        raise LfdPsoError(f"{what}: {path} must hold points of shape (K, 3), K >= 1; got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise LfdPsoError(f"{what}: {path} holds NaN or inf coordinates (row {int(np.argwhere(~np.isfinite(P))[0, 0])})")
+    return P
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _read_ply_vertices(path: Path) -> np.ndarray:
+    """The x, y, z columns of a PLY file's vertex element (no library here reads PLY point clouds:
+    Coal's mesh loader refuses a PLY without faces)."""
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            raise ValueError("not a PLY file (no 'ply' magic line)")
+        fmt, count, props, in_vertex, before = None, 0, [], False, 0
+        for raw in f:
+            line = raw.decode("ascii", "replace").split()
+            if not line:
+                continue
+            if line[0] == "format":
+                fmt = line[1]
+            elif line[0] == "element":
+                in_vertex = line[1] == "vertex"
+                if in_vertex:
+                    count = int(line[2])
+                elif not props and count == 0:
+                    before += 1  # an element before the vertices (unusual): not supported below
+            elif line[0] == "property" and in_vertex:
+                if line[1] == "list":
+                    raise ValueError("list property in the vertex element")
+                if line[1] not in _PLY_TYPES:
+                    raise ValueError(f"unknown PLY property type {line[1]!r}")
+                props.append((line[2], _PLY_TYPES[line[1]]))
+            elif line[0] == "end_header":
+                break
+        else:
+            raise ValueError("no end_header")
+        names = [n for n, _ in props]
+        if before or not all(c in names for c in "xyz"):
+            raise ValueError("the vertex element must come first and have x, y, z properties")
+        cols = [names.index(c) for c in "xyz"]
+        if fmt == "ascii":
+            rows = [f.readline().split() for _ in range(count)]
+            if any(len(r) < len(props) for r in rows):
+                raise ValueError(f"fewer than {count} complete vertex lines")
+            return np.array([[float(r[c]) for c in cols] for r in rows])
+        if fmt not in ("binary_little_endian", "binary_big_endian"):
+            raise ValueError(f"unknown PLY format {fmt!r}")
+        end = "<" if fmt == "binary_little_endian" else ">"
+        dtype = np.dtype([(n, end + t) for n, t in props])
+        data = np.frombuffer(f.read(dtype.itemsize * count), dtype=dtype, count=count)
+        return np.stack([data[c].astype(float) for c in "xyz"], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """A point-cloud obstacle (e.g. from a depth camera), as a Coal OcTree of occupied voxels.
+
+    Parameters
+    ----------
+    points : array_like, (K, 3)
+        Points in the cloud's frame, metres.
+    resolution : float, default 0.01
+        Voxel edge (m) of the OcTree (``coal.makeOctree(points, resolution)``): every voxel
+        holding a point is an occupied box; the obstacle is their union.
+    center, rotation : optional
+        Pose of the cloud's frame in the world (e.g. the camera's), identity by default.
+    path : str, optional
+        The file the points came from (see :meth:`from_file`), recorded in saved plans
+        instead of the points.
+    name : str, optional
+
+    Notes
+    -----
+    Coal's OcTree distance is signed per voxel box: a link overlapping the edge of the cloud
+    reads the negative overlap, but a link deep in the occupied voxels can read about 0. Any
+    distance <= 0 is contact, and the scene counts it as such.
+    """
+
+    points: np.ndarray = field(repr=False)
+    resolution: float = 0.01
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple | None = None
+    path: str | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        label = _label("PointCloud", self.name)
+        P = as_array(self.points, f"{label} points", (None, 3))
+        if len(P) == 0:
+            raise LfdPsoError(f"{label} points are empty")
+        P.setflags(write=False)
+        object.__setattr__(self, "points", P)
+        object.__setattr__(self, "resolution", check_positive(self.resolution, f"{label} resolution"))
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+        if self.path is not None:
+            object.__setattr__(self, "path", str(self.path))
+
+    @classmethod
+    def from_file(cls, path, resolution: float = 0.01, center=(0.0, 0.0, 0.0), rotation=None,
+                  name: str | None = None) -> "PointCloud":
+        """Read the points of a ``.npy`` (K, 3) array or a ``.ply`` file (see :func:`read_points`)."""
+        return cls(read_points(path, _label("PointCloud", name)), resolution, center, rotation, path=str(path),
+                   name=name)
+
+    signed = False
+
+    #: Distances beyond this (m) are reported as this value: Coal's OcTree distance costs ~0.5 ms per
+    #: far link; within the cap (and in every safety-zone test) they are exact.
+    distance_cap = 0.05
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """``coal.makeOctree(points, resolution)`` and the cloud's world placement."""
+        return coal.makeOctree(np.ascontiguousarray(self.points), self.resolution), pin.SE3(
+            _rot_array(self.rotation), np.array(self.center))
+
+    def world_points(self) -> np.ndarray:
+        """The points in the world frame, (K, 3)."""
+        return self.points @ _rot_array(self.rotation).T + np.array(self.center)
+
+
+Obstacle = Sphere | Box | Capsule | Mesh | PointCloud
+_OBSTACLE_TYPES = (Sphere, Box, Capsule, Mesh, PointCloud)
+
+
+def obstacle_to_dict(o) -> dict:
+    """An obstacle as a JSON-native dict, ``{"type": "Sphere", ...fields}``, the scene-file entry
+    :func:`lfdpso_pin.scene.load_scene` reads back. Mesh and point-cloud files are recorded by
+    absolute path (a point cloud made from an array records its points)."""
+    if not isinstance(o, _OBSTACLE_TYPES):
+        raise LfdPsoError(f"not an obstacle: {type(o).__name__}")
+    out = {"type": type(o).__name__}
+    for f in fields(o):
+        v = getattr(o, f.name)
+        if v is None or (f.name == "points" and o.path is not None):
+            continue
+        if f.name == "path":
+            v = str(Path(v).resolve())
+        out[f.name] = np.asarray(v).tolist() if isinstance(v, (tuple, np.ndarray)) else v
+    return out
 
 
 def as_obstacles(x) -> list[Obstacle]:
@@ -205,7 +468,7 @@ def as_obstacles(x) -> list[Obstacle]:
 
     Parameters
     ----------
-    x : Sphere, Box, Capsule, sequence of them, or array_like (O, 4)
+    x : Sphere, Box, Capsule, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
         Array rows are ``[x, y, z, radius]`` (metres).
 
     Returns
@@ -221,12 +484,12 @@ def as_obstacles(x) -> list[Obstacle]:
     if isinstance(x, _OBSTACLE_TYPES):
         return [x]
     if x is None:
-        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule or an (O, 4) array, got None")
+        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule/Mesh/PointCloud or an (O, 4) array, got None")
     if isinstance(x, (list, tuple)) and all(isinstance(o, _OBSTACLE_TYPES) for o in x):
         return list(x)
     if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
         bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
-        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box or Capsule")
+        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or PointCloud")
     arr = as_array(x, "obstacles", None, finite=False)
     if arr.size == 0:
         return []
@@ -406,6 +669,10 @@ class CollisionScene:
         self._all_pool_margin = 0.0
         self._any_moving = bool(self._has_moving.any())
         self._reach = None
+        # arms engineer: obstacles whose far-away distances are costly (OcTree point clouds: ~0.5 ms per
+        # link pair far away, ~30 us in contact; BVH meshes) get exact distances only for link pairs
+        # within a cap, found by one batched yes/no test at that margin (see _exact_capped).
+        self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
 
     # ------------------------------------------------------------------ setup helpers
     def _data_for(self, active) -> pin.GeometryData:
@@ -456,10 +723,12 @@ class CollisionScene:
         return as_array(Q, "Q (joint angles)", (None, self.nv))
 
     # ------------------------------------------------------------------ exact distances
-    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int) -> np.ndarray:
+    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int, cap: float | None = None) -> np.ndarray:
         """Minimum over links of the signed distance to obstacle ``o`` for the given rows of Q."""
         if not self._has_moving[o]:
             return np.full(len(rows), self._static_d[o])
+        if self._capped[o] is not None:
+            return np.minimum(self._exact_capped(Q[rows], o, max(cap, self.margin)), self._static_d[o])
         model, data, gm = self.model, self.data, self.geom_model
         gd, res, cd = self._gdatas[o], self._results[o], pin.computeDistances
         # The 5-argument computeDistances does FK + placements + distances in one Python call.
@@ -469,6 +738,28 @@ class CollisionScene:
         if failed.any():
             d[failed] = self._retry(Q[rows[failed]], o)
         return np.minimum(d, self._static_d[o], out=d)
+
+    def _exact_capped(self, Q: np.ndarray, o: int, cap: float) -> np.ndarray:
+        """Distances to obstacle ``o`` that are exact below ``cap`` and ``cap`` above it (arms engineer).
+
+        One ``computeCollisions`` call per configuration at ``security_margin = cap`` tells which link
+        pairs come within ``cap`` (Coal's test of ``d < cap``); only those get an exact distance. A
+        distance <= 0 is contact: Coal's OcTree distance deep in occupied voxels can read ~0 of
+        either sign, so contact is reported as at most -1e-12, never as clear.
+        """
+        model, data, gm, gd = self.model, self.data, self.geom_model, self._gdatas[o]
+        pairs = [k for k in self.pairs_by_obstacle[o] if gm.geometryObjects[gm.collisionPairs[k].first].parentJoint]
+        for k in pairs:
+            gd.collisionRequests[k].security_margin = cap
+        out = np.full(len(Q), cap)
+        creq = gd.collisionResults
+        for n, q in enumerate(Q):
+            pin.computeCollisions(model, data, gm, gd, q, False)
+            for k in pairs:
+                if creq[k].isCollision():
+                    d = pin.computeDistance(gm, gd, k).min_distance
+                    out[n] = min(out[n], d if d > 1e-12 else min(d, -1e-12))
+        return out
 
     def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
         """Recompute distances where EPA failed (Coal then returns -DBL_MAX) with looser tolerances.
@@ -516,7 +807,7 @@ class CollisionScene:
         out = np.empty((Qb.shape[0], self.n_obstacles))
         rows = np.arange(Qb.shape[0])
         for o in range(self.n_obstacles):
-            out[:, o] = self._exact(Qb, rows, o)
+            out[:, o] = self._exact(Qb, rows, o, self._capped[o])
         return out.reshape(*lead, self.n_obstacles)
 
     def clearance(self, Q) -> np.ndarray:
@@ -624,7 +915,8 @@ class CollisionScene:
         for o in range(self.n_obstacles):
             rows = np.flatnonzero(flags[:, o])
             if rows.size:
-                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o), 0.0)
+                # Only distances below the margin matter here: capped obstacles measure just those pairs.
+                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o, self.margin), 0.0)
         return out.reshape(*lead, self.n_obstacles)
 
     def in_collision(self, Q, margin: float | None = None) -> np.ndarray:

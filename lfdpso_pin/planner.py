@@ -5,12 +5,12 @@ from __future__ import annotations
 import copy
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
+from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
 from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
 from .errors import InfeasibleError, LfdPsoError
@@ -240,8 +240,10 @@ class LfdPsoPlanner:
         self.obstacles = as_obstacles(obstacles)
         spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
         if space == "cartesian" and len(spheres) != len(self.obstacles):
-            raise LfdPsoError("Cartesian space checks the end-effector point against spheres only (eq. 13); "
-                              "use space='joint' for boxes and capsules")
+            other = sorted({type(o).__name__ for o in self.obstacles if not isinstance(o, Sphere)})
+            raise LfdPsoError(f"Cartesian space (the paper's) checks the end-effector point against spheres only "
+                              f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
+                              "whole-arm distances handle boxes, capsules, meshes and point clouds")
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
@@ -393,9 +395,8 @@ class LfdPsoPlanner:
             "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit, "r_safe": self.r_safe,
             # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
-            "obstacles": json.loads(json.dumps(  # JSON-native (lists), so that a saved plan round-trips
-                [{"type": type(o).__name__, **{k: v for k, v in asdict(o).items() if v is not None}}
-                 for o in self.obstacles], default=_json_default)),
+            # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
+            "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
             "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
             "terms_initial": before, "terms_final": after,
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),

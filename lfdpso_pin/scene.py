@@ -1,16 +1,159 @@
 """Scenes: sets of obstacles for a planning request.
 
-:func:`random_scene` draws spheres on the path an arm sweeps along its LfD motion (the benchmarks'
-and demos' random scenes).
+:func:`load_scene` reads a scene file (JSON); :func:`save_scene` writes one; :func:`random_scene`
+draws spheres on the path an arm sweeps along its LfD motion (the benchmarks' and demos' random
+scenes).
+
+Scene files
+-----------
+A JSON object ``{"obstacles": [...]}`` (or just the list). Every entry has a ``type`` and the
+fields of the matching class of :mod:`lfdpso_pin.collision`, lengths in metres::
+
+    {"obstacles": [
+      {"type": "sphere", "center": [0.5, 0.0, 0.4], "radius": 0.05},
+      {"type": "box", "center": [0.5, 0.0, 0.1], "half_extents": [0.3, 0.4, 0.02], "rpy": [0, 0, 0.3]},
+      {"type": "capsule", "a": [0.4, -0.2, 0.3], "b": [0.4, 0.2, 0.3], "radius": 0.03},
+      {"type": "mesh", "path": "shelf.stl", "scale": 0.001, "center": [0.6, 0, 0], "convex": false},
+      {"type": "point_cloud", "path": "cloud.npy", "resolution": 0.01, "center": [0, 0, 0]}
+    ]}
+
+- Types (case-insensitive): ``sphere``, ``box`` (``half_extents``: HALF side lengths),
+  ``capsule`` (``a``/``b`` end points, or ``center``/``length``/``rotation``), ``mesh``
+  (STL/OBJ/DAE, any format Coal's loader reads), ``point_cloud`` (``path`` to a ``.npy``
+  (K, 3) or ``.ply`` file, or inline ``points``). The class names ``Sphere``, ``Box``,
+  ``Capsule``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
+  ``report["obstacles"]`` reloads with :func:`load_scene`.
+- Orientation: ``rotation`` (a 3x3 matrix, columns = the object's axes in the world) or
+  ``rpy`` (roll, pitch, yaw in rad, as ``pinocchio.rpy.rpyToMatrix``); identity by default.
+- File paths: relative paths are relative to the folder of the scene file (not to the
+  working directory), so a scene folder can be moved as a whole. Saved plans record
+  absolute paths, so that a plan reloads from any working directory on the same machine.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
+import pinocchio as pin
 
-from .collision import CollisionScene, Sphere
+from ._io import write_text
+from .collision import Box, Capsule, CollisionScene, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
+from .errors import LfdPsoError
 
-__all__ = ["random_scene"]
+__all__ = ["load_scene", "save_scene", "obstacles_from_dicts", "random_scene"]
+
+#: Scene-file type names -> (class, fields the entry may have).
+_TYPES = {
+    "sphere": (Sphere, ("center", "radius", "name")),
+    "box": (Box, ("center", "half_extents", "rotation", "rpy", "name")),
+    "capsule": (Capsule, ("a", "b", "center", "length", "radius", "rotation", "rpy", "name")),
+    "mesh": (Mesh, ("path", "scale", "center", "rotation", "rpy", "convex", "name")),
+    "point_cloud": (PointCloud, ("path", "points", "resolution", "center", "rotation", "rpy", "name")),
+}
+_ALIASES = {"pointcloud": "point_cloud", "point-cloud": "point_cloud", "cloud": "point_cloud"}
+
+
+def load_scene(source) -> list:
+    """Obstacles of a scene file (JSON), or of its already parsed content.
+
+    Parameters
+    ----------
+    source : str, Path, dict or list
+        A scene file (see the module docstring), a dict ``{"obstacles": [...]}``, or the list
+        of entries itself (for instance a saved plan's ``report["obstacles"]``).
+
+    Returns
+    -------
+    list of Sphere, Box, Capsule, Mesh, PointCloud
+        Meshes and point clouds are read, and checked, here.
+
+    Raises
+    ------
+    LfdPsoError
+        One line naming the file and the entry: unreadable JSON, an unknown obstacle type, an
+        unknown or missing field, a bad value, an unreadable mesh or point cloud.
+    """
+    if isinstance(source, (dict, list)):
+        return obstacles_from_dicts(source, base=Path.cwd(), what="scene")
+    path = Path(source)
+    if not path.is_file():
+        raise LfdPsoError(f"scene file not found: {path}")
+    try:
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LfdPsoError(f"cannot read scene file {path}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise LfdPsoError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    return obstacles_from_dicts(content, base=path.resolve().parent, what=str(path))
+
+
+def obstacles_from_dicts(content, base, what: str = "scene") -> list:
+    """Obstacles from scene entries; relative file paths are taken relative to ``base``."""
+    entries = content.get("obstacles") if isinstance(content, dict) else content
+    if isinstance(content, dict) and (set(content) - {"obstacles"} or entries is None):
+        extra = sorted(set(content) - {"obstacles"})
+        raise LfdPsoError(f"{what}: a scene is {{\"obstacles\": [...]}}" + (f"; unknown key(s) {extra}" if extra else ""))
+    if not isinstance(entries, list):
+        raise LfdPsoError(f"{what}: obstacles must be a list of objects, got {type(entries).__name__}")
+    return [_obstacle(e, i, Path(base), what) for i, e in enumerate(entries)]
+
+
+def _obstacle(entry, i: int, base: Path, what: str):
+    where = f"{what}: obstacles[{i}]"
+    if not isinstance(entry, dict):
+        raise LfdPsoError(f"{where} must be an object with a \"type\", got {type(entry).__name__}")
+    if "type" not in entry:
+        raise LfdPsoError(f"{where} has no \"type\"; known types: {', '.join(_TYPES)}")
+    kind = str(entry["type"]).lower()
+    kind = _ALIASES.get(kind, kind)
+    if kind not in _TYPES:
+        raise LfdPsoError(f"{where}: unknown obstacle type {entry['type']!r}; known types: {', '.join(_TYPES)}")
+    cls, allowed = _TYPES[kind]
+    where = f"{where} ({kind})"
+    fields = {k: v for k, v in entry.items() if k != "type"}
+    unknown = sorted(set(fields) - set(allowed))
+    if unknown:
+        raise LfdPsoError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(allowed)}")
+    if "rpy" in fields:
+        if "rotation" in fields:
+            raise LfdPsoError(f"{where}: give rotation or rpy, not both")
+        try:
+            rpy = np.asarray(fields.pop("rpy"), dtype=float)
+            assert rpy.shape == (3,) and np.all(np.isfinite(rpy))
+        except (TypeError, ValueError, AssertionError):
+            raise LfdPsoError(f"{where}: rpy must be 3 finite numbers (roll, pitch, yaw in rad)") from None
+        fields["rotation"] = pin.rpy.rpyToMatrix(*rpy)
+    for key in ("path",):
+        if key in fields:
+            if not isinstance(fields[key], str) or not fields[key]:
+                raise LfdPsoError(f"{where}: {key} must be a file name (a non-empty string)")
+            p = Path(fields[key]).expanduser()
+            fields[key] = str(p if p.is_absolute() else base / p)
+    try:
+        if cls is Capsule and "center" in fields:
+            return Capsule.from_axis(**fields)
+        if cls is PointCloud:
+            if ("path" in fields) == ("points" in fields):
+                raise LfdPsoError("give path (a .npy or .ply file) or points, not both or neither")
+            if "path" in fields:
+                return PointCloud.from_file(**fields)
+        return cls(**fields)
+    except TypeError as exc:  # a missing required field
+        missing = str(exc).split("argument")[-1].strip(": ")
+        raise LfdPsoError(f"{where}: missing field {missing}") from None
+    except LfdPsoError as exc:
+        raise LfdPsoError(f"{where}: {exc}") from None
+
+
+def save_scene(obstacles, path) -> Path:
+    """Write obstacles as a scene file (JSON) that :func:`load_scene` reads back; file paths are absolute."""
+    entries = [obstacle_to_dict(o) for o in as_obstacles(obstacles)]
+    path = Path(path)
+    body = ",\n".join("  " + json.dumps(e) for e in entries)  # one obstacle per line
+    write_text(path, "{\"obstacles\": [\n" + body + "\n]}\n")
+    return path
 
 
 def random_scene(robot, mpg, query, n_spheres: int, rng, radius=(0.04, 0.08), r_safe=0.01, attempts: int = 300):
