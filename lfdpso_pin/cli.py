@@ -15,31 +15,42 @@ import numpy as np
 from .errors import ExtrapolationWarning, LfdPsoError
 
 
-def _robot(spec: str, ee_frame: str | None):
+def build_robot(args):
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` (shared by every command that loads one)."""
     from .robot import ROBOT_NAMES, Robot, load_robot
 
+    spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
+    package_dirs = getattr(args, "package_dir", None) or []
+    for d in package_dirs:
+        if not Path(d).is_dir():
+            raise LfdPsoError(f"--package-dir {d}: not a folder")
     if spec in ROBOT_NAMES:
+        if package_dirs or ee_frame:
+            raise LfdPsoError(f"--robot {spec} is a preset: --ee-frame and --package-dir are for a URDF path")
         return load_robot(spec)
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame)
+        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
     return load_robot(spec)  # raises the unknown-name error
 
 
 def _goals(robot, query, half_width: float):
-    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
+    """The preset's goal grid, or for any other robot a 3 x 5 x 5 grid around the query.
+
+    Returns ``(goals, auto)``: ``auto`` tells that the grid was generated around the query.
+    """
     from .demonstrations import goal_grid
 
     try:
-        return goal_grid(robot)
+        return goal_grid(robot), False
     except LfdPsoError:
         pass
     q = np.asarray(query, dtype=float)
     h = half_width
     g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
                              q[2] + np.linspace(-h, h, 5), indexing="ij"), -1)
-    return g.reshape(-1, 3)
+    return g.reshape(-1, 3), True
 
 
 def learn(robot, method: str = "mpg", goals=None):
@@ -52,11 +63,41 @@ def learn(robot, method: str = "mpg", goals=None):
     return cls().fit(demos.queries, demos), demos
 
 
+def _learn_cli(robot, args):
+    """:func:`learn` on the robot's goals; an unreachable point of an auto-generated grid says so."""
+    from .errors import UnreachableError
+
+    goals, auto = _goals(robot, args.query, args.grid_half_width)
+    try:
+        return learn(robot, args.method, goals)
+    except UnreachableError as exc:
+        if not auto:
+            raise
+        raise type(exc)(
+            f"{exc}. It is a point of the demonstration grid generated around --query (3 x 5 x 5 goals, "
+            f"+-{args.grid_half_width:g} m), since {robot.name!r} is not a preset with its own grid: use a smaller "
+            "--grid-half-width, or learn from your own demonstrations (--model)") from None
+
+
+def _scene(args) -> list:
+    """``--obstacle`` spheres and ``--scene`` files, read and checked before any work."""
+    from .collision import as_obstacles
+    from .scene import load_scene
+
+    obstacles = as_obstacles(np.array(args.obstacle, dtype=float)) if args.obstacle else []
+    for path in args.scene or []:
+        obstacles += load_scene(path)
+    if not obstacles:
+        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
+    return obstacles
+
+
 def _cmd_lfd(args) -> int:
-    robot = _robot(args.robot, args.ee_frame)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    robot = build_robot(args)
+    gen, _ = _learn_cli(robot, args)
     t, q = gen.predict(np.array(args.query))
     ee = robot.fk_batch(q)
+    q = robot.configuration(q)  # saved arrays named q are Pinocchio configurations (nq)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, t=t, q=q, ee=ee)
@@ -67,15 +108,13 @@ def _cmd_lfd(args) -> int:
 def _cmd_plan(args) -> int:
     from .planner import LfdPsoPlanner
 
-    robot = _robot(args.robot, args.ee_frame)
-    if not args.obstacle:
-        raise LfdPsoError("give at least one --obstacle X Y Z R")
-    obstacles = np.array(args.obstacle, dtype=float)
+    robot = build_robot(args)
+    obstacles = _scene(args)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
                             parameterization=args.parameterization, r_safe=args.r_safe)
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    planner.generalizer, _ = _learn_cli(robot, args)
     plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
     path = plan.save(args.out)
     r = plan.report
@@ -131,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     def common(sp):
         sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
         sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+        sp.add_argument("--package-dir", action="append", metavar="DIR",
+                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for "
+                             "example-robot-data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
         sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
         sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
         sp.add_argument("--grid-half-width", type=float, default=0.04,
@@ -144,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
     common(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
+    plan.add_argument("--scene", action="append", metavar="FILE",
+                      help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
+                           "repeatable, combinable with --obstacle; all but spheres need --space joint")
     plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")

@@ -201,7 +201,9 @@ class Robot:
         ee_frame : str
             The end-effector frame.
         package_dirs : list of str, optional
-            Folders where ``package://`` mesh paths are resolved.
+            Folders where ``package://`` mesh paths are resolved (the URDF's own folder when not
+            given). For example-robot-data 6 (data only: ``import example_robot_data`` fails),
+            pass ``[example_robot_data_dir()]``.
         q_ref : array_like, optional
             Reference posture (see :class:`Robot`).
         convex_hulls : bool, default True
@@ -217,7 +219,13 @@ class Robot:
                 model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
             except (RuntimeError, ValueError) as exc:
                 detail = native.errors()
-                raise RobotLoadError(f"cannot parse URDF {path}: {exc}" + (f" (urdfdom: {detail})" if detail else "")) from None
+                hint = ""
+                if "package://" in str(exc):
+                    hint = ("; pass the folder that holds the package as package_dirs=[...] (CLI: --package-dir DIR), "
+                            "for example-robot-data lfdpso_pin.example_robot_data_dir()")
+                msg = " ".join(str(exc).split())
+                raise RobotLoadError(f"cannot parse URDF {path}: {msg}{hint}"
+                                     + (f" (urdfdom: {detail})" if detail else "")) from None
         if convex_hulls:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
@@ -455,8 +463,8 @@ class Robot:
             if err <= tol:
                 return a, err, False
             history.append(err)
-            if len(history) > 100 and history[-101] - err < 1e-3 * history[-101]:
-                # Under 0.1 % progress in 100 steps: creeping along a limit (zigzag between held sets),
+            if len(history) > 100 and history[-101] - err < 1e-2 * history[-101]:
+                # Under 1 % progress in 100 steps: creeping along a limit (zigzag between held sets),
                 # which converges to a point within the limits at a real distance. Converging IK gains
                 # orders of magnitude in 100 steps.
                 return a, err, True
