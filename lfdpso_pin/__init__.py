@@ -6,10 +6,13 @@ modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 
 from .demonstrations import Demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
-from .errors import ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError, UnreachableError
+from .collision import Box, Capsule, Mesh, PointCloud, Sphere
+from .errors import (ExtrapolationWarning, IKNotConvergedError, InfeasibleError, LfdPsoError, RobotLoadError,
+                     UnreachableError)
 from .generalization import MPG, RTG
 from .planner import LfdPsoPlanner, Plan
-from .robot import Robot, load_robot
+from .robot import Robot, example_robot_data_dir, load_robot
+from .scene import load_scene, save_scene
 from .swarm import PSO, GaussianSwarm
 
 __version__ = "0.1.0"
@@ -17,5 +20,6 @@ __version__ = "0.1.0"
 __all__ = [
     "Robot", "load_robot", "Demonstrations", "make_demonstrations", "min_jerk", "paper_time", "DMP",
     "MPG", "RTG", "PSO", "GaussianSwarm", "LfdPsoPlanner", "Plan", "LfdPsoError", "UnreachableError",
-    "InfeasibleError", "RobotLoadError", "ExtrapolationWarning",
+    "InfeasibleError", "RobotLoadError", "ExtrapolationWarning", "IKNotConvergedError", "example_robot_data_dir",
+    "Sphere", "Box", "Capsule", "Mesh", "PointCloud", "load_scene", "save_scene",
 ]
