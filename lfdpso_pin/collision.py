@@ -286,7 +286,7 @@ class Mesh:
     def triangles(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame vertices (V, 3) and triangles (T, 3) of the mesh as loaded (scaled), for drawing."""
         mesh = _load_mesh(self.path, self.scale, _label("Mesh", self.name))
-        V = np.array([mesh.vertices(i) for i in range(mesh.num_vertices)]).reshape(-1, 3)
+        V = np.asarray(mesh.vertices(), dtype=float).reshape(-1, 3)
         T = np.array([[mesh.tri_indices(i)[k] for k in range(3)] for i in range(mesh.num_tris)], dtype=np.int64)
         return V @ _rot_array(self.rotation).T + np.array(self.center), T
 

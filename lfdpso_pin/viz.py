@@ -515,6 +515,8 @@ class PlanViewer:
                     node[end].set_object(mg.Sphere(float(o["radius"])), obstacle_material)
                     node[end].set_transform(_translation(p_))
 
+        _draw_scene_files(root["obstacles"], self.plan, obstacle_material)  # meshes, point clouds (arms)
+
         for name, pts, color in (("lfd", a["ee_lfd"], LFD_COLOR), ("adapted", a["ee"], ADAPTED_COLOR)):
             trail = root[f"trails/{name}"]
             trail["line"].set_object(mg.Line(mg.PointsGeometry(pts.T.astype(np.float32)),
@@ -643,6 +645,35 @@ def _ghost_model(robot, ghost):
 def _other_obstacles(plan) -> list:
     """Boxes and capsules of a plan (from its report; ``Plan.obstacles`` holds the spheres)."""
     return [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Box", "Capsule")]
+
+
+def _draw_scene_files(node, plan, material) -> None:
+    """Draw a plan's meshes (triangle meshes) and point clouds (meshcat points, one voxel wide).
+
+    They are rebuilt from the plan's report (the scene entries, with their files): a file that
+    cannot be read any more is skipped with a warning, so the rest of the scene still shows.
+    """
+    import warnings
+
+    from .collision import Mesh
+    from .scene import load_scene
+
+    mg = _import_meshcat().geometry
+    entries = [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Mesh", "PointCloud")]
+    for k, entry in enumerate(entries):
+        try:
+            (ob,) = load_scene([entry])
+        except LfdPsoError as exc:
+            warnings.warn(f"viewer: obstacle not drawn: {exc}", RuntimeWarning, stacklevel=3)
+            continue
+        if isinstance(ob, Mesh):
+            V, T = ob.triangles()
+            node[f"mesh_{k}"].set_object(mg.TriangularMeshGeometry(V, T), material)
+        else:
+            P = ob.world_points().T.astype(np.float32)
+            rgb = np.array([(OBSTACLE_COLOR >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
+            node[f"cloud_{k}"].set_object(mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1),
+                                                        size=float(ob.resolution)))
 
 
 def _rotation_y_to(v) -> np.ndarray:
