@@ -662,22 +662,46 @@ class CollisionScene:
         for o, sta in enumerate(static_pairs):
             if sta:
                 self._static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
+        # arms engineer: obstacles whose Coal tests are costly (OcTree point clouds: ~10 us per link pair
+        # for a yes/no test, ~0.5 ms per far distance; BVH meshes) enter the broad phase as their
+        # bounding box (a superset: d(link, box) <= d(link, obstacle)), and get exact distances only
+        # for link pairs within a cap (see _exact_capped).
+        self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
+        self._broad_model = self._proxy_model(obs_ids) if any(c is not None for c in self._capped) else gm
+        self._proxy_datas = [self._data_for(idx, self._broad_model) if c is not None else None
+                             for idx, c in zip(moving_pairs, self._capped)]
         # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
         # margin, and one with all of them for in_collision (its margin is set on demand).
-        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
+        self._obstacle_pools = [self._pool(idx, self.margin, self._broad_model) for idx in moving_pairs]
         self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
         self._all_pool_margin = 0.0
+        self._broad_all_pool = (self._all_pool if self._broad_model is gm else
+                                self._pool([k for mov in moving_pairs for k in mov], self.margin, self._broad_model))
         self._any_moving = bool(self._has_moving.any())
         self._reach = None
-        # arms engineer: obstacles whose far-away distances are costly (OcTree point clouds: ~0.5 ms per
-        # link pair far away, ~30 us in contact; BVH meshes) get exact distances only for link pairs
-        # within a cap, found by one batched yes/no test at that margin (see _exact_capped).
-        self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
 
     # ------------------------------------------------------------------ setup helpers
-    def _data_for(self, active) -> pin.GeometryData:
+    def _proxy_model(self, obs_ids) -> pin.GeometryModel:
+        """``geom_model`` with every capped obstacle replaced by its bounding box (arms engineer)."""
+        gm = pin.GeometryModel()
+        for gid, go in enumerate(self.geom_model.geometryObjects):
+            g = go.copy()
+            o = obs_ids.index(gid) if gid in obs_ids else None
+            if o is not None and self._capped[o] is not None:
+                geom = go.geometry
+                geom.computeLocalAABB()
+                lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
+                pad = geom.getResolution() if isinstance(geom, coal.OcTree) else 1e-6  # voxels overhang points
+                g.geometry = coal.Box(*(hi - lo + 2 * pad))
+                g.placement = go.placement * pin.SE3(np.eye(3), 0.5 * (lo + hi))
+            gm.addGeometryObject(g)
+        for cp in self.geom_model.collisionPairs:
+            gm.addCollisionPair(pin.CollisionPair(cp.first, cp.second))
+        return gm
+
+    def _data_for(self, active, gmodel=None) -> pin.GeometryData:
         """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
-        gd = self.geom_model.createData()
+        gd = (gmodel or self.geom_model).createData()
         _no_warm_start(gd)
         keep = set(active)
         for k in range(len(self.geom_model.collisionPairs)):
@@ -685,9 +709,9 @@ class CollisionScene:
                 gd.deactivateCollisionPair(k)
         return gd
 
-    def _pool(self, active, margin: float):
+    def _pool(self, active, margin: float, gmodel=None):
         """A GeometryPool with only the pairs ``active`` switched on, at ``security_margin``."""
-        pool = pin.GeometryPool(self.model, self.geom_model, self.nthreads)
+        pool = pin.GeometryPool(self.model, gmodel or self.geom_model, self.nthreads)
         keep = set(active)
         for gd in pool.getGeometryDatas():
             _no_warm_start(gd)
@@ -742,21 +766,28 @@ class CollisionScene:
     def _exact_capped(self, Q: np.ndarray, o: int, cap: float) -> np.ndarray:
         """Distances to obstacle ``o`` that are exact below ``cap`` and ``cap`` above it (arms engineer).
 
-        One ``computeCollisions`` call per configuration at ``security_margin = cap`` tells which link
-        pairs come within ``cap`` (Coal's test of ``d < cap``); only those get an exact distance. A
-        distance <= 0 is contact: Coal's OcTree distance deep in occupied voxels can read ~0 of
-        either sign, so contact is reported as at most -1e-12, never as clear.
+        Per configuration: one ``computeCollisions`` against the obstacle's bounding box at
+        ``security_margin = cap`` (cheap) picks the link pairs that may come within ``cap``; Coal's
+        test on the real geometry (``d < cap``) confirms them, and only those get an exact
+        distance. A distance <= 0 is contact: Coal's OcTree distance deep in occupied voxels can
+        read ~0 of either sign, so contact is reported as at most -1e-12, never as clear.
         """
         model, data, gm, gd = self.model, self.data, self.geom_model, self._gdatas[o]
+        pm, pd = self._broad_model, self._proxy_datas[o]
         pairs = [k for k in self.pairs_by_obstacle[o] if gm.geometryObjects[gm.collisionPairs[k].first].parentJoint]
         for k in pairs:
             gd.collisionRequests[k].security_margin = cap
+            pd.collisionRequests[k].security_margin = cap
         out = np.full(len(Q), cap)
-        creq = gd.collisionResults
+        proxy, real = pd.collisionResults, gd.collisionResults
         for n, q in enumerate(Q):
-            pin.computeCollisions(model, data, gm, gd, q, False)
-            for k in pairs:
-                if creq[k].isCollision():
+            pin.computeCollisions(model, data, pm, pd, q, False)  # FK + placements + bounding-box tests
+            near = [k for k in pairs if proxy[k].isCollision()]
+            if not near:
+                continue
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            for k in near:
+                if pin.computeCollision(gm, gd, k):
                     d = pin.computeDistance(gm, gd, k).min_distance
                     out[n] = min(out[n], d if d > 1e-12 else min(d, -1e-12))
         return out
@@ -873,8 +904,18 @@ class CollisionScene:
         if len(todo) > 1:
             # One pass over every pair first: most configurations are far from every obstacle,
             # and each per-obstacle pass repeats the kinematics of all the links.
-            self._set_all_pool_margin(margin)
-            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._all_pool, Qb.T, True), dtype=bool)
+            if self._broad_all_pool is self._all_pool:
+                self._set_all_pool_margin(margin)
+            elif margin != self.margin:  # near(margin=...) on a scene with bounding-box proxies (arms engineer)
+                for gd in self._broad_all_pool.getGeometryDatas():
+                    for req in gd.collisionRequests:
+                        req.security_margin = margin
+            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._broad_all_pool, Qb.T, True),
+                             dtype=bool)
+            if self._broad_all_pool is not self._all_pool and margin != self.margin:
+                for gd in self._broad_all_pool.getGeometryDatas():
+                    for req in gd.collisionRequests:
+                        req.security_margin = self.margin
             rows = np.flatnonzero(hit)
             if rows.size == 0:
                 return flags
