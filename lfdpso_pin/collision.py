@@ -734,8 +734,9 @@ class CollisionScene:
         if Q.ndim and Q.shape[-1] == self.nv != self.nq:
             Q = self.robot.configuration(Q)
         if Q.ndim == 0 or Q.shape[-1] != self.nq:
-            raise LfdPsoError(f"{name} must have shape (..., {self.nv}) (last axis = the robot's joint angles), "
-                              f"got {Q.shape}")
+            what = ("(last axis = the robot's nq)" if self.nq == self.nv else
+                    f"(joint angles) or (..., {self.nq}) (configurations)")
+            raise LfdPsoError(f"{name} must have shape (..., {self.nv}) {what}, got {Q.shape}")
         lead = Q.shape[:-1]
         return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
 
@@ -744,7 +745,7 @@ class CollisionScene:
         Q = as_array(Q, "Q", (None, None))
         if Q.shape[1] == self.nq != self.nv:
             return np.unwrap(self.robot.angles(Q), axis=0)
-        return as_array(Q, "Q (joint angles)", (None, self.nv))
+        return as_array(Q, "Q", (None, self.nv))
 
     # ------------------------------------------------------------------ exact distances
     def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int, cap: float | None = None) -> np.ndarray:

@@ -284,8 +284,9 @@ class Robot:
             return x
         if n == self.nv:
             return self.configuration(x)
-        what = f"{self.nv} joint angles" + (f" or a configuration of {self.nq}" if self.nq != self.nv else "")
-        raise RobotLoadError(f"{name} must have {what} in its last axis, got shape {x.shape}")
+        lead = "any, " if batch else ""
+        alt = f" (joint angles) or ({lead}{self.nq}) (a configuration)" if self.nq != self.nv else ""
+        raise RobotLoadError(f"{name} must have shape ({lead}{self.nv}){alt}, got {x.shape}")
 
     # ------------------------------------------------------------------ checks
     def check_q(self, q, name: str = "q") -> np.ndarray:

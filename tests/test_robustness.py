@@ -399,8 +399,9 @@ LIMITED = "<limit lower='-1' upper='1' effort='1' velocity='1'/>"
     ("<robot name='x'><link name='a'/><link name='b'><collision><geometry><mesh filename='package://nope/m.stl'/>"
      "</geometry></collision></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
      "<axis xyz='0 0 1'/>" + LIMITED + "</joint></robot>", "Mesh package://nope/m.stl could not be found"),
-    (URDF_HEAD + "<joint name='j' type='continuous'><parent link='a'/><child link='b'/></joint></robot>",
-     "continuous or spherical joints are not supported"),
+    # Continuous joints are supported now (tests/test_arms.py); a floating joint is not (arms engineer).
+    (URDF_HEAD + "<joint name='j' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
+     "not supported: only 1-dof revolute, prismatic and continuous joints"),
     ("<robot name='x'><link name='a'/></robot>", "no degrees of freedom"),
 ])
 def test_malformed_urdf(tmp_path, capfd, text, match):
