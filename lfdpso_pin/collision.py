@@ -43,6 +43,13 @@ BROAD_PHASE_PAD = 1e-5
 # Coal reports an EPA failure as -DBL_MAX; no real penetration is anywhere near this deep.
 _EPA_FAILURE = -1e100
 
+#: Cap on the checks (waypoints + sub-steps) of :meth:`CollisionScene.check_path` with its default
+#: ``k``: ``r_safe = 1e-9`` would otherwise ask for ~10^9 configurations (15 GiB, hours). 100,000
+#: checks take ~0.3 s on the paper arm; the default ``r_safe = 1 mm`` plans need ~700.
+MAX_PATH_CHECKS = 100_000
+#: Configurations generated and checked at once by :meth:`CollisionScene.check_path` (under 1 MB).
+CHECK_CHUNK = 4096
+
 
 # ---------------------------------------------------------------------------- obstacles
 def _label(kind: str, name: str | None) -> str:
@@ -731,25 +738,44 @@ class CollisionScene:
         int
             ``k = max_n ceil(D_n / step) - 1`` (>= 0), with ``D_n`` from :meth:`swept_bound`:
             ``k`` interior checks split each segment into ``k + 1`` equal parts of at most ``step``.
+            Not capped: :meth:`check_path` caps it (``max_checks``).
+
+        Raises
+        ------
+        LfdPsoError
+            If ``step`` is not > 0 (``r_safe = 0`` needs an explicit ``step``).
         """
         step = self.r_safe if step is None else step
         step = check_positive(step, "step (r_safe when not given)")
         D = self.swept_bound(Q)
         if D.size == 0:
             return 0
-        return max(int(np.ceil(D.max() / step - 1e-12)) - 1, 0)
+        ratio = D.max() / step
+        if not np.isfinite(ratio):  # a denormal step
+            raise LfdPsoError(f"step {step!r} is too small: the sub-step count overflows")
+        return max(int(np.ceil(ratio - 1e-12)) - 1, 0)
 
-    def check_path(self, Q, k: int | None = None) -> dict:
+    def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
         """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
 
         A plan is collision-free only when every waypoint and every sub-step is clear of true
         contact (``d >= 0``; no safety margin).
 
+        Memory stays bounded whatever ``k`` is: the dense path is generated and checked in
+        chunks of ``CHECK_CHUNK`` configurations, never materialized whole.
+
         Parameters
         ----------
         Q : array_like, (N, nq)
         k : int, optional
-            Sub-steps per segment; :meth:`substeps_for` (``step = r_safe``) by default.
+            Sub-steps per segment; by default :meth:`substeps_for` (``step = r_safe``), capped so
+            that the path has at most ``max_checks`` checks (``k_capped`` then says so). With
+            ``r_safe = 0`` no finite ``k`` bounds the motion between checks: the cap is used.
+            An explicit ``k`` is honoured as given (its cost is the caller's choice).
+        max_checks : int, default MAX_PATH_CHECKS
+            Cap on waypoints + sub-steps for the default ``k``. A capped check stays exact at
+            every configuration it checks, and ``certified`` still tells whether it proves the
+            continuous motion clear (with the larger ``swept_step``).
 
         Returns
         -------
@@ -758,7 +784,8 @@ class CollisionScene:
             (int, sub-steps in contact, waypoints excluded), ``colliding_segments`` ((N-1,) bool,
             a waypoint or sub-step of the segment in contact, its end points included),
             ``min_distance`` (float, over all checks and obstacles), ``waypoint_clearance``
-            ((N,)), ``k`` (int), ``swept_step`` (float, bound on any point's motion between
+            ((N,)), ``k`` (int), ``k_capped`` (bool: the default ``k`` was reduced to fit
+            ``max_checks``), ``swept_step`` (float, bound on any point's motion between
             consecutive checks) and ``certified`` (bool: ``min_distance > swept_step / 2``, which
             proves the continuous motion clear, since a point that moves at most ``swept_step``
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
@@ -766,29 +793,56 @@ class CollisionScene:
         Q = as_array(Q, "Q", (None, self.nq))
         if Q.shape[0] == 0:
             raise LfdPsoError("Q must hold at least one waypoint")
-        k = self.substeps_for(Q) if k is None else int(check_positive(k, "k", integer=True, minimum=0))
+        max_checks = int(check_positive(max_checks, "max_checks", integer=True))
         N = Q.shape[0]
-        dense = interpolate_path(Q, k)
-        clr = self.clearance(dense)
-        hit = clr < 0.0
-        way = np.arange(N) * (k + 1)
-        is_sub = np.ones(dense.shape[0], dtype=bool)
-        is_sub[way] = False
-        if N > 1:
-            seg_hit = np.array([hit[n * (k + 1):(n + 1) * (k + 1) + 1].any() for n in range(N - 1)])
-            swept = float(self.swept_bound(Q).max()) / (k + 1)
+        capped = False
+        if k is None:
+            k_max = max((max_checks - 1) // max(N - 1, 1) - 1, 0)
+            k = k_max if self.r_safe == 0 else self.substeps_for(Q)
+            capped = k > k_max or self.r_safe == 0
+            k = min(k, k_max)
         else:
-            seg_hit = np.zeros(0, dtype=bool)
-            swept = 0.0
-        min_d = float(clr.min()) if clr.size else np.inf
+            k = int(check_positive(k, "k", integer=True, minimum=0))
+        m = k + 1
+        total = (N - 1) * m + 1  # row i: segment i // m at fraction (i % m) / m; the last row is Q[-1]
+        way_clr = np.empty(N)
+        seg_hit = np.zeros(max(N - 1, 0), dtype=bool)
+        n_sub_hit, min_d = 0, np.inf
+        for i0 in range(0, total, CHECK_CHUNK):
+            i = np.arange(i0, min(i0 + CHECK_CHUNK, total))
+            if N > 1:
+                n = np.minimum(i // m, N - 2)
+                a, b = Q[n], Q[n + 1]
+                # The same arithmetic as interpolate_path, a + (j / m) (b - a): waypoints exact.
+                dense = a + ((i - n * m) / m)[:, None] * (b - a)
+                dense[i == total - 1] = Q[-1]
+            else:
+                dense = Q[:1]
+            clr = self.clearance(dense)
+            hit = clr < 0.0
+            is_way = i % m == 0
+            wi = i[is_way] // m
+            way_clr[wi] = clr[is_way]
+            n_sub_hit += int((hit & ~is_way).sum())
+            if clr.size:
+                min_d = min(min_d, float(clr.min()))
+            if N > 1 and hit.any():
+                rows = i[hit]
+                seg_hit[np.minimum(rows // m, N - 2)] = True
+                # A waypoint in contact also belongs to the segment that ends at it.
+                ends = rows[(rows % m == 0) & (rows > 0)] // m - 1
+                seg_hit[ends] = True
+        way_hit = way_clr < 0.0
+        swept = float(self.swept_bound(Q).max()) / m if N > 1 else 0.0
         return dict(
-            collision_free=bool(not hit.any()),
-            colliding_waypoints=hit[way].copy(),
-            colliding_substeps=int((hit & is_sub).sum()),
+            collision_free=bool(not way_hit.any() and n_sub_hit == 0),
+            colliding_waypoints=way_hit,
+            colliding_substeps=n_sub_hit,
             colliding_segments=seg_hit,
             min_distance=min_d,
-            waypoint_clearance=clr[way].copy(),
+            waypoint_clearance=way_clr,
             k=k,
+            k_capped=capped,
             swept_step=swept,
             certified=bool(min_d > swept / 2.0),
         )

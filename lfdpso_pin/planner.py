@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
+from .demonstrations import PAPER_N
 from ._io import npz_path, read_npz, save_npz
+from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
@@ -91,6 +93,10 @@ class Plan:
         if not shapes_ok:
             got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
             raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
+        for k, v in a.items():
+            # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
+            if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
+                raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
         try:
             report = json.loads(str(z["report"])) if "report" in z else {}
         except json.JSONDecodeError as exc:
@@ -248,11 +254,28 @@ class LfdPsoPlanner:
         if v_max is None:
             v_max = 0.2 * self._spheres[:, 3].min() if space == "cartesian" and len(self._spheres) else 0.05
         self.v_max = None if v_max == np.inf else check_positive(v_max, "v_max")
-        # Whole-arm checks need link geometry; without it only the end-effector point is checked.
-        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
-                      if robot.collision_model is not None and self.obstacles else None)
-        if space == "joint" and self.scene is None:
-            raise LfdPsoError("joint space needs obstacles and a robot with a collision model")
+        # Whole-arm checks need link geometry; without it only the end-effector point is checked
+        # (a URDF without <collision> elements gives an empty, not a missing, collision model).
+        has_geometry = robot.collision_model is not None and any(
+            not go.disableCollision for go in robot.collision_model.geometryObjects)
+        if space == "joint" and not (has_geometry and self.obstacles):
+            raise LfdPsoError("joint space needs obstacles and a robot with collision geometry")
+        n_joints = getattr(generalizer, "n_joints_", None)
+        if n_joints is not None and n_joints != robot.nq:
+            raise LfdPsoError(f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
+                              f"{robot.name!r} has {robot.nq} joints: fit it on this robot's demonstrations")
+        self._check_memory()  # before the scene is built: refuse what cannot fit, with one line
+        self.scene = CollisionScene(robot, self.obstacles, r_safe=self.r_safe) if has_geometry and self.obstacles else None
+
+    def _check_memory(self) -> None:
+        """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work)."""
+        t = getattr(self.generalizer, "t_", None)
+        n = len(t) if t is not None else PAPER_N
+        dim = 3 if self.space == "cartesian" else self.robot.nq
+        n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
+        particles = self.optimizer.n_particles
+        need = planner_bytes(particles, n_params, n, dim, len(self.obstacles))
+        check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions")
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -287,10 +310,12 @@ class LfdPsoPlanner:
                 d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
                 k = int(np.argmin(d))
                 if d[k] < self.r_safe:
+                    # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is "within R_safe".
+                    where = "inside" if d[k] < 0 else f"within R_safe = {self.r_safe:.4g} m of"
                     raise InfeasibleError(
-                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies inside obstacle {k} "
-                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m) "
-                        f"within R + R_safe; its clearance is {d[k]:.4g} m")
+                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} obstacle {k} "
+                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m); "
+                        f"its clearance is {d[k]:.4g} m")
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
@@ -312,7 +337,11 @@ class LfdPsoPlanner:
         robot = self.robot
         robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
         t, q_lfd = self.generalizer.predict(query)
-        q_lfd = np.clip(np.asarray(q_lfd, dtype=float), robot.lower, robot.upper)
+        q_lfd = np.asarray(q_lfd, dtype=float)
+        if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nq:
+            raise LfdPsoError(f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
+                              f"{robot.name!r} has {robot.nq} joints: was it trained on another robot?")
+        q_lfd = np.clip(q_lfd, robot.lower, robot.upper)
         ee_lfd = robot.fk_batch(q_lfd)
         self._check_feasible(ee_lfd, q_lfd, query)
         P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
@@ -345,6 +374,7 @@ class LfdPsoPlanner:
             If the start or the goal lies inside an obstacle (with R_safe).
         """
         t_start = time.perf_counter()
+        self._check_memory()  # reliability (#11.2): memory estimate with the real generalizer, before any work
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
         if opt.v_max is None and self.v_max is not None:
@@ -424,6 +454,7 @@ class LfdPsoPlanner:
             rep["arm_colliding_substeps"] = int(arm["colliding_substeps"])
             rep["arm_min_distance_m"] = float(arm["min_distance"])
             rep["arm_substeps_per_segment"] = int(arm["k"])
+            rep["arm_substeps_capped"] = bool(arm["k_capped"])  # see CollisionScene.check_path's max_checks
             rep["arm_collision_free"] = bool(arm["collision_free"])
             rep["collision_free"] = bool(arm["collision_free"]) and (ee_free or self.space == "joint")
         else:

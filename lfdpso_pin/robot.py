@@ -2,7 +2,9 @@
 
 The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.collision_model`` and
 ``robot.visual_model`` are the user's own objects, and everything here is a few calls into them
-(forward kinematics, frame Jacobians). Three arms are known by name:
+(forward kinematics, frame Jacobians). Thread safety: the methods here never touch ``robot.data``;
+every thread computes in its own ``pinocchio.Data`` (created on its first call), so one ``Robot``
+may be used by many threads at once. Three arms are known by name:
 
 ``paper-arm``
     The paper's 3-joint arm (Fig. 2), ``urdf/paper_arm.urdf``.
@@ -21,6 +23,7 @@ import importlib.resources
 import os
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,7 +141,8 @@ class Robot:
             names = ", ".join(f.name for f in model.frames)
             raise RobotLoadError(f"end-effector frame {ee_frame!r} not found in the model; frames: {names}")
         self.model = model
-        self.data = model.createData()
+        self.data = model.createData()  # the user's: our methods compute in _kin_data() instead
+        self._local = threading.local()
         self.collision_model = collision_model
         self.visual_model = visual_model
         self.ee_frame = ee_frame
@@ -184,6 +188,27 @@ class Robot:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
 
+    # ------------------------------------------------------------------ threads
+    def _kin_data(self) -> pin.Data:
+        """This thread's own ``pinocchio.Data`` of ``self.model``: threads never share one.
+
+        Created on the thread's first call (~12 us, more than one FK) and kept; rebuilt if
+        ``self.model`` was replaced.
+        """
+        local = self._local
+        if getattr(local, "model", None) is not self.model:
+            local.data, local.model = self.model.createData(), self.model
+        return local.data
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_local", None)  # per-thread scratch, not picklable and not to be shared by copies
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._local = threading.local()
+
     # ------------------------------------------------------------------ checks
     @property
     def nq(self) -> int:
@@ -205,13 +230,14 @@ class Robot:
     def fk(self, q) -> np.ndarray:
         """End-effector position (3,) for one configuration, by Pinocchio's forward kinematics."""
         q = as_array(q, "q", (self.nq,))
-        pin.forwardKinematics(self.model, self.data, q)
-        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation.copy()
 
     def fk_batch(self, Q) -> np.ndarray:
         """End-effector positions (B, 3) of a batch of configurations (B, nq)."""
         Q = as_array(Q, "Q", (None, self.nq))
-        model, data, fid = self.model, self.data, self.ee_frame_id
+        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
         out = np.empty((Q.shape[0], 3))
         for k, q in enumerate(Q):
             pin.forwardKinematics(model, data, q)
@@ -239,10 +265,11 @@ class Robot:
                     raise RobotLoadError(f"frame {f!r} not found in the model")
                 ids.append(self.model.getFrameId(f))
         out = np.empty((Q.shape[0], len(ids), 3))
+        data = self._kin_data()
         for k, q in enumerate(Q):
-            pin.framesForwardKinematics(self.model, self.data, q)
+            pin.framesForwardKinematics(self.model, data, q)
             for j, fid in enumerate(ids):
-                out[k, j] = self.data.oMf[fid].translation
+                out[k, j] = data.oMf[fid].translation
         return out[0] if single else out
 
     def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
@@ -254,8 +281,9 @@ class Robot:
         """
         key = (n_samples, seed)
         if getattr(self, "_reach_cache", (None,))[0] != key:
-            pin.forwardKinematics(self.model, self.data, self.q_ref)
-            center = self.data.oMi[1].translation.copy()
+            data = self._kin_data()
+            pin.forwardKinematics(self.model, data, self.q_ref)
+            center = data.oMi[1].translation.copy()
             lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
             hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
             corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nq, -1).T
@@ -292,7 +320,7 @@ class Robot:
         target = as_array(target, "target", (3,))
         q0 = self.q_ref if q0 is None else as_array(q0, "q0", (self.nq,))
         best_q, best_err = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
-        if best_err > tol:
+        if not best_err <= tol:  # NaN (a target so far that the step overflowed) is a failure too
             raise UnreachableError(
                 f"target {np.array2string(target, precision=4)} m is unreachable for {self.name}: "
                 f"closest end-effector position within the joint limits is {best_err * 1000:.3g} mm away")
@@ -313,8 +341,9 @@ class Robot:
                 best_q, best_err = q, err
         return best_q, best_err
 
+    @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) ends as an error, silently
     def _dls(self, target, q, tol, max_iter, damping, posture_gain, max_step=0.2):
-        model, data, fid = self.model, self.data, self.ee_frame_id
+        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
         lam2 = damping**2
         err = np.inf
         for _ in range(max_iter):
@@ -332,6 +361,8 @@ class Robot:
                 dq += N @ (posture_gain * (self.q_ref - q))
             # A bounded step keeps far targets from flinging the arm onto another IK branch.
             step = np.abs(dq).max()
+            if not np.isfinite(step):  # a target ~1e305 m away overflows the step: stop, report err
+                break
             if step > max_step:
                 dq *= max_step / step
             q = np.clip(q + dq, self.lower, self.upper)
@@ -358,7 +389,7 @@ class Robot:
         for n, p in enumerate(targets):
             q, errors[n] = self._ik_best(p, q, tol=tol, restarts=kwargs.pop("restarts", 8) if strict else 0,
                                          **kwargs)
-            if strict and errors[n] > tol:
+            if strict and not errors[n] <= tol:
                 raise UnreachableError(
                     f"waypoint {n}: target {np.array2string(p, precision=4)} m is unreachable for {self.name}: "
                     f"closest end-effector position is {errors[n] * 1000:.3g} mm away")
