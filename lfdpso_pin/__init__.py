@@ -6,7 +6,8 @@ modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 
 from .demonstrations import Demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
-from .errors import ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError, UnreachableError
+from .errors import (ExtrapolationWarning, InfeasibleError, LfdPsoError, PredictionWarning, RobotLoadError,
+                     UnreachableError)
 from .generalization import MPG, RTG
 from .planner import LfdPsoPlanner, Plan
 from .robot import Robot, load_robot
@@ -17,5 +18,5 @@ __version__ = "0.1.0"
 __all__ = [
     "Robot", "load_robot", "Demonstrations", "make_demonstrations", "min_jerk", "paper_time", "DMP",
     "MPG", "RTG", "PSO", "GaussianSwarm", "LfdPsoPlanner", "Plan", "LfdPsoError", "UnreachableError",
-    "InfeasibleError", "RobotLoadError", "ExtrapolationWarning",
+    "InfeasibleError", "RobotLoadError", "ExtrapolationWarning", "PredictionWarning",
 ]

@@ -6,20 +6,33 @@ All lengths are metres. Bad input exits with code 2 and a one-line message, no t
 from __future__ import annotations
 
 import argparse
+import copy
+import re
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ExtrapolationWarning, LfdPsoError
+from ._io import check_output, save_npz
+from ._validation import as_array, check_positive
+from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
+
+#: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
+#: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
+LFD_GOAL_TOLERANCE = 0.005
 
 
 def _robot(spec: str, ee_frame: str | None):
     from .robot import ROBOT_NAMES, Robot, load_robot
 
     if spec in ROBOT_NAMES:
-        return load_robot(spec)
+        robot = load_robot(spec)
+        if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
+            raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
+        return robot
+    if Path(spec).is_dir():
+        raise LfdPsoError(f"--robot {spec} is a folder, not a URDF file")
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
@@ -52,32 +65,58 @@ def learn(robot, method: str = "mpg", goals=None):
     return cls().fit(demos.queries, demos), demos
 
 
-def _cmd_lfd(args) -> int:
+def _checked_request(args):
+    """The robot and the query, checked before any learning: output paths, grid, query, reach."""
+    out = check_output(args.out, "--out", npz=True)
+    if getattr(args, "html", None) is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
     robot = _robot(args.robot, args.ee_frame)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
-    t, q = gen.predict(np.array(args.query))
+    query = as_array(args.query, "query", (3,))
+    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    return robot, query, out
+
+
+def _cmd_lfd(args) -> int:
+    robot, query, out = _checked_request(args)
+    tol = check_positive(args.goal_tolerance, "--goal-tolerance")
+    gen, _ = learn(robot, args.method, _goals(robot, query, args.grid_half_width))
+    t, q = gen.predict(query)
     ee = robot.fk_batch(q)
-    out = Path(args.out)
+    # The LfD is not clipped here (plan clips it): say what is wrong with it, and record it.
+    outside = (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
+    n_out = int(outside.any(axis=1).sum())
+    err = float(np.linalg.norm(ee[-1] - query))
+    if n_out:
+        j = int(np.flatnonzero(outside.any(axis=0))[0])
+        warnings.warn(f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
+                      f"(first joint {robot.model.names[j + 1]!r})", PredictionWarning, stacklevel=2)
+    if err > tol:
+        warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
+                      f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, t=t, q=q, ee=ee)
-    print(f"wrote {out}: {len(t)} samples, goal error {np.linalg.norm(ee[-1] - args.query) * 1000:.3f} mm")
+    path = save_npz(out, t=t, q=q, ee=ee, query=query, goal_error_m=np.array(err),
+                    goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
+                    ok=np.array(n_out == 0 and err <= tol))
+    print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
     return 0
 
 
 def _cmd_plan(args) -> int:
     from .planner import LfdPsoPlanner
 
-    robot = _robot(args.robot, args.ee_frame)
+    robot, query, out = _checked_request(args)
     if not args.obstacle:
         raise LfdPsoError("give at least one --obstacle X Y Z R")
     obstacles = np.array(args.obstacle, dtype=float)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
                             parameterization=args.parameterization, r_safe=args.r_safe)
+    copy.copy(planner.optimizer).seed = args.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
-    plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
-    path = plan.save(args.out)
+    planner.generalizer, _ = learn(robot, args.method, _goals(robot, query, args.grid_half_width))
+    plan = planner.plan(query, seed=args.seed, progress=not args.no_progress)
+    path = plan.save(out)
     r = plan.report
     print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
           f"collision_free={plan.collision_free}, goal error {r['goal_error_m'] * 1000:.3f} mm, "
@@ -103,6 +142,11 @@ def _cmd_demo(args) -> int:
     import importlib.resources
     import runpy
 
+    from .swarm import PSO
+
+    # Checked before the script learns anything or creates its folder.
+    check_output(args.out, "--out", folder=True)
+    PSO(args.particles, args.iterations)  # the swarm's own checks of --particles and --iterations
     script = importlib.resources.files("lfdpso_pin.demos") / f"{args.name}.py"
     argv = ["--out", args.out, "--particles", str(args.particles), "--iterations", str(args.iterations)]
     argv += ["--no-progress"] * args.no_progress + ["--no-html"] * args.no_html
@@ -117,8 +161,20 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+_NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """One-line usage errors (exit code 2), like every other bad input."""
+    """One-line usage errors (exit code 2), like every other bad input.
+
+    Any float is accepted as an option's value: argparse takes a token starting with ``-`` for an
+    option unless it matches its negative-number pattern, which has no exponent (``-1.2e-05``)
+    and no ``-inf``. The pattern is widened here, for every parser and subparser.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -139,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)
     lfd.add_argument("--out", default="lfd.npz")
+    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE,
+                     help=f"warn when the LfD ends farther than this (m) from the query (default {LFD_GOAL_TOLERANCE})")
     lfd.set_defaults(func=_cmd_lfd)
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
@@ -180,11 +238,22 @@ def main(argv=None) -> int:
 
     warnings.showwarning = one_line_warning
     warnings.simplefilter("always", ExtrapolationWarning)
+    warnings.simplefilter("always", PredictionWarning)
     try:
         return args.func(args)
     except LfdPsoError as exc:
-        print(f"lfdpso-pin: error: {exc}", file=sys.stderr)
+        print(f"lfdpso-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (OSError, MemoryError) as exc:  # disk full, file-size limit, no memory: one line too
+        print(f"lfdpso-pin: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lfdpso-pin: interrupted", file=sys.stderr)
+        return 130  # 128 + SIGINT, as shells report it
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

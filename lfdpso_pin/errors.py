@@ -26,3 +26,7 @@ class RobotLoadError(LfdPsoError):
 
 class ExtrapolationWarning(UserWarning):
     """A query outside the box spanned by the training queries."""
+
+
+class PredictionWarning(UserWarning):
+    """An LfD trajectory that leaves the joint limits or ends too far from its query."""
