@@ -107,12 +107,15 @@ def check_output(path, what: str = "--out", *, folder: bool = False, npz: bool =
     """
     if not str(path).strip():
         raise LfdPsoError(f"{what}: the output path is empty")
-    path = npz_path(path) if npz else Path(path)
+    path = Path(path)
     if folder:
         if path.exists() and not path.is_dir():
             raise LfdPsoError(f"{what} {path}: exists and is not a folder")
-    elif path.is_dir():
-        raise LfdPsoError(f"{what} {path}: is a folder; give a file name")
+    else:
+        for p in (path, npz_path(path)) if npz else (path,):  # "results" would be written as results.npz
+            if p.is_dir():
+                raise LfdPsoError(f"{what} {p}: is a folder; give a file name")
+        path = npz_path(path) if npz else path
     parent = path if folder and path.is_dir() else path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
