@@ -57,7 +57,7 @@ def read_npz(path, what: str = "file") -> dict[str, np.ndarray]:
     try:
         archive = np.load(path, allow_pickle=False)
     except ValueError as exc:  # numpy takes any unknown format for a pickle
-        if kind != "pickle":
+        if kind == "other":  # neither zip, npy, a binary pickle nor text
             raise LfdPsoError(f"{path} is not a .npz {what}: unknown format") from None
         raise LfdPsoError(f"{pickled} ({exc})") from None
     except (OSError, EOFError, zipfile.BadZipFile) as exc:

@@ -310,12 +310,13 @@ class LfdPsoPlanner:
                 d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
                 k = int(np.argmin(d))
                 if d[k] < self.r_safe:
-                    # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is "within R_safe".
-                    where = "inside" if d[k] < 0 else f"within R_safe = {self.r_safe:.4g} m of"
+                    # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is within R_safe.
+                    where = (f"inside obstacle {k}" if d[k] < 0 else
+                             f"within R + R_safe of obstacle {k}, outside the sphere itself")
                     raise InfeasibleError(
-                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} obstacle {k} "
-                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m); "
-                        f"its clearance is {d[k]:.4g} m")
+                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
+                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m, "
+                        f"R_safe {self.r_safe:.4g} m); its clearance is {d[k]:.4g} m")
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):

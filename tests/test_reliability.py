@@ -100,9 +100,13 @@ def good_files(tmp_path_factory):
     assert r.returncode == 0, r.stderr
     r = run("lfd", "--query", "0.12", "-0.04", "0.04", "--out", str(d / "lfd.npz"))
     assert r.returncode == 0, r.stderr
-    for name in ("plan.npz", "lfd.npz"):
-        assert (d / name).stat().st_size > 4096
+    for name, limit in FILE_SIZE_LIMIT.items():
+        assert (d / f"{name}.npz").stat().st_size > limit
     return d
+
+
+# ``ulimit -f 4`` (4096 bytes) as in the issue for plans; an lfd file is smaller (~3-5 kB).
+FILE_SIZE_LIMIT = {"plan": 4096, "lfd": 2048}
 
 
 @pytest.mark.parametrize("command", ["plan", "lfd"])
@@ -115,7 +119,7 @@ def test_full_disk_never_damages_a_file(tmp_path, good_files, command, existing)
     if existing:
         shutil.copy(good, target)
     args = PLAN if command == "plan" else ["lfd", "--query", "0.12", "-0.04", "0.04"]
-    r = run(*args, "--out", str(target), preexec_fn=_limit_file_size(4096))
+    r = run(*args, "--out", str(target), preexec_fn=_limit_file_size(FILE_SIZE_LIMIT[command]))
     assert_one_line_error(r.returncode, r.stderr, "File too large")
     if existing:
         assert target.read_bytes() == good.read_bytes()
@@ -352,8 +356,8 @@ def test_robot_copies_and_pickles_still_work(robot):
         assert np.array_equal(other.fk(robot.q_ref), robot.fk(robot.q_ref))
 
 
-def _four_threads_plan(planner, keys):
-    plans = _run_threads(lambda i: planner.plan(QUERY, seed=3), 4)
+def _four_threads_plan(planner, keys, rounds=3):
+    plans = [p for _ in range(rounds) for p in _run_threads(lambda i: planner.plan(QUERY, seed=3), 4)]
     ref = planner.plan(QUERY, seed=3)
     for p in plans:
         assert np.array_equal(p.q, ref.q) and np.array_equal(p.fitness, ref.fitness)
@@ -572,7 +576,8 @@ def test_r_safe_margin_is_called_within_r_safe(robot, mpg):
     # --r-safe 10 cm: the start clears the sphere by 9.9 cm, which is not "inside" it.
     with pytest.raises(InfeasibleError) as exc:
         small_planner(robot, mpg, r_safe=0.1).plan(QUERY)
-    assert "within R_safe = 0.1 m of obstacle 0" in str(exc.value) and "inside" not in str(exc.value)
+    assert "within R + R_safe of obstacle 0, outside the sphere itself" in str(exc.value)
+    assert "inside" not in str(exc.value) and "R_safe 0.1 m" in str(exc.value)
     with pytest.raises(InfeasibleError, match="lies inside obstacle 0"):
         small_planner(robot, mpg, [[*QUERY, 0.01]]).plan(QUERY)
 
