@@ -289,7 +289,7 @@ def test_memory_estimate_bounds_what_a_larger_swarm_allocates(robot, mpg, kwargs
     est = planner_bytes(1600, n_params, n, dim, 1) - planner_bytes(100, n_params, n, dim, 1)
     grew = peak(1600) - peak(100)
     assert 0 < grew <= est, (grew, est)
-    assert est < 40 * grew, (grew, est)  # an upper bound, but not a useless one
+    assert est < 10 * grew, (grew, est)  # an upper bound, but not a useless one (measured: 2.6-2.9x)
 
 
 # =========================================================================== 5. threads
