@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import LfdPsoError
 
-__all__ = ["planner_bytes", "available_bytes", "check_memory"]
+__all__ = ["available_bytes", "check_memory", "planner_bytes"]
 
 # Upper bounds on how many arrays of each shape are alive at once (counted on the swarm step and
 # the fitness terms, with margin; tests/test_reliability.py checks the total against tracemalloc).

@@ -30,7 +30,7 @@ from lfdpso_pin._io import atomic_path, check_output, read_npz, save_npz, write_
 from lfdpso_pin._memory import planner_bytes
 from lfdpso_pin.cli import build_parser, main
 from lfdpso_pin.collision import CollisionScene, interpolate_path
-from lfdpso_pin.errors import InfeasibleError, LfdPsoError, PredictionWarning, UnreachableError
+from lfdpso_pin.errors import InfeasibleError, LfdPsoError, UnreachableError
 from lfdpso_pin.generalization import MPG
 from lfdpso_pin.planner import LfdPsoPlanner, Plan
 from lfdpso_pin.robot import PAPER_ARM_URDF, Robot, load_robot
@@ -48,7 +48,7 @@ BAD_LFD_QUERY = ["-0.092", "-0.02", "-0.028"]
 
 def run(*args, **kwargs):
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600, env=env, **kwargs)
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600, env=env, check=False, **kwargs)
 
 
 def error_lines(stderr: str) -> list[str]:
@@ -195,8 +195,9 @@ def _brute_force_check(scene, Q, k):
     sub = np.ones(len(dense), dtype=bool)
     sub[way] = False
     seg = np.array([hit[n * (k + 1):(n + 1) * (k + 1) + 1].any() for n in range(len(Q) - 1)], dtype=bool)
-    return dict(collision_free=not hit.any(), colliding_waypoints=hit[way], colliding_substeps=int((hit & sub).sum()),
-                colliding_segments=seg, min_distance=clr.min(), waypoint_clearance=clr[way])
+    return {"collision_free": not hit.any(), "colliding_waypoints": hit[way],
+            "colliding_substeps": int((hit & sub).sum()), "colliding_segments": seg, "min_distance": clr.min(),
+            "waypoint_clearance": clr[way]}
 
 
 @pytest.mark.parametrize("chunk", [1, 3, 7, 4096])
@@ -268,8 +269,8 @@ def spies_planner(robot, mpg):
     return make, lambda: len(seen)
 
 
-@pytest.mark.parametrize("kwargs", [dict(space="cartesian"), dict(space="cartesian", parameterization="raw"),
-                                    dict(space="joint")])
+@pytest.mark.parametrize("kwargs", [{"space": "cartesian"}, {"space": "cartesian", "parameterization": "raw"},
+                                    {"space": "joint"}])
 def test_memory_estimate_bounds_what_a_larger_swarm_allocates(robot, mpg, kwargs):
     # What the estimate must bound is the part that grows with the swarm: the increase of the
     # traced peak from 100 to 1600 particles against the increase of the estimate.
@@ -299,7 +300,7 @@ def _run_threads(fn, n):
     def work(i):
         try:
             out[i] = fn(i)
-        except BaseException as exc:  # pragma: no cover - reported below
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the main thread below
             errors.append(exc)
 
     old = sys.getswitchinterval()
@@ -312,7 +313,8 @@ def _run_threads(fn, n):
             t.join()
     finally:
         sys.setswitchinterval(old)
-    assert not errors, errors
+    if errors:
+        raise errors[0]
     return out
 
 
@@ -493,7 +495,7 @@ def test_check_output_probes_for_real(tmp_path):
 
 # =========================================================================== 8. the smaller ones
 def test_urdf_without_collision_geometry_plans_in_cartesian_space(tmp_path, mpg):
-    text = re.sub(r"<collision>.*?</collision>", "", PAPER_ARM_URDF.read_text(), flags=re.S)
+    text = re.sub(r"<collision>.*?</collision>", "", PAPER_ARM_URDF.read_text(), flags=re.DOTALL)
     assert "<collision" not in text
     urdf = tmp_path / "bare.urdf"
     urdf.write_text(text)
