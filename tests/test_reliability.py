@@ -94,32 +94,28 @@ def _limit_file_size(nbytes):
 
 @pytest.fixture(scope="module")
 def good_files(tmp_path_factory):
-    """A valid plan and a valid lfd file, both larger than 4096 bytes."""
+    """A valid plan (~14 kB), its MeshCat page (~1 MB) and a valid lfd file (~5 kB)."""
     d = tmp_path_factory.mktemp("good")
-    r = run(*PLAN, "--out", str(d / "plan.npz"))
+    r = run(*PLAN, "--out", str(d / "plan.npz"), "--html", str(d / "plan.html"))
     assert r.returncode == 0, r.stderr
     r = run("lfd", "--query", "0.12", "-0.04", "0.04", "--out", str(d / "lfd.npz"))
     assert r.returncode == 0, r.stderr
-    for name, limit in FILE_SIZE_LIMIT.items():
-        assert (d / f"{name}.npz").stat().st_size > limit
     return d
 
 
-# ``ulimit -f 4`` (4096 bytes) as in the issue for plans; an lfd file is smaller (~3-5 kB).
-FILE_SIZE_LIMIT = {"plan": 4096, "lfd": 2048}
-
-
-@pytest.mark.parametrize("command", ["plan", "lfd"])
+# ``ulimit -f 4`` (4096 bytes) as in the issue, and cuts before, inside and near the end of a plan.
+@pytest.mark.parametrize("command, limit", [("plan", 1024), ("plan", 4096), ("plan", 12000), ("lfd", 2048)])
 @pytest.mark.parametrize("existing", [True, False])
-def test_full_disk_never_damages_a_file(tmp_path, good_files, command, existing):
+def test_full_disk_never_damages_a_file(tmp_path, good_files, command, limit, existing):
     # cp good.npz x.npz; (ulimit -f 4; PLAN --out x.npz): the old x.npz must survive intact, and a
     # new file must not be left half-written; the error is one line, exit code 2.
     target = tmp_path / "x.npz"
     good = good_files / f"{command}.npz"
+    assert good.stat().st_size > limit
     if existing:
         shutil.copy(good, target)
     args = PLAN if command == "plan" else ["lfd", "--query", "0.12", "-0.04", "0.04"]
-    r = run(*args, "--out", str(target), preexec_fn=_limit_file_size(FILE_SIZE_LIMIT[command]))
+    r = run(*args, "--out", str(target), preexec_fn=_limit_file_size(limit))
     assert_one_line_error(r.returncode, r.stderr, "File too large")
     if existing:
         assert target.read_bytes() == good.read_bytes()
@@ -128,6 +124,17 @@ def test_full_disk_never_damages_a_file(tmp_path, good_files, command, existing)
     else:
         assert not target.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == (["x.npz"] if existing else [])  # no temporary left
+
+
+def test_full_disk_keeps_the_old_html_page(tmp_path, good_files):
+    # The plan (14 kB) fits under the limit, its page (1 MB) does not: the old page survives.
+    shutil.copy(good_files / "plan.html", tmp_path / "x.html")
+    r = run(*PLAN, "--out", str(tmp_path / "x.npz"), "--html", str(tmp_path / "x.html"),
+            preexec_fn=_limit_file_size(100_000))
+    assert_one_line_error(r.returncode, r.stderr, "File too large")
+    assert (tmp_path / "x.html").read_bytes() == (good_files / "plan.html").read_bytes()
+    Plan.load(tmp_path / "x.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.html", "x.npz"]
 
 
 def test_atomic_path_keeps_the_old_file_when_the_writer_fails(tmp_path):
