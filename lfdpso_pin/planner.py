@@ -232,6 +232,10 @@ class LfdPsoPlanner:
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         self.length_unit = check_positive(length_unit, "length_unit")
+        # Before the swarm is built (a PSO of 1e11 iterations allocates its schedule at once).
+        opt_size = (optimizer.n_particles, optimizer.iterations) if isinstance(optimizer, (PSO, GaussianSwarm)) else (
+            particles, iterations)
+        self._check_memory(*opt_size, _count(obstacles))  # reliability (#11.2): refuse what cannot fit
         self.optimizer = _make_optimizer(optimizer, particles, iterations)
         self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
         for k, v in (weights or {}).items():
@@ -264,18 +268,23 @@ class LfdPsoPlanner:
         if n_joints is not None and n_joints != robot.nq:
             raise LfdPsoError(f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
                               f"{robot.name!r} has {robot.nq} joints: fit it on this robot's demonstrations")
-        self._check_memory()  # before the scene is built: refuse what cannot fit, with one line
-        self.scene = CollisionScene(robot, self.obstacles, r_safe=self.r_safe) if has_geometry and self.obstacles else None
+        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
+                      if has_geometry and self.obstacles else None)
 
-    def _check_memory(self) -> None:
-        """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work)."""
+    def _check_memory(self, particles, iterations, n_obstacles) -> None:
+        """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work).
+
+        The waypoint count is the generalizer's (``t_``) when it has one, else the paper's 50.
+        """
+        particles = check_positive(particles, "n_particles", integer=True, minimum=2)
+        iterations = check_positive(iterations, "iterations", integer=True, minimum=1)
         t = getattr(self.generalizer, "t_", None)
         n = len(t) if t is not None else PAPER_N
         dim = 3 if self.space == "cartesian" else self.robot.nq
         n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
-        particles = self.optimizer.n_particles
-        need = planner_bytes(particles, n_params, n, dim, len(self.obstacles))
-        check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions")
+        need = planner_bytes(particles, n_params, n, dim, n_obstacles, iterations)
+        check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions "
+                           f"and {iterations} iterations")
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -315,8 +324,8 @@ class LfdPsoPlanner:
                              f"within R + R_safe of obstacle {k}, outside the sphere itself")
                     raise InfeasibleError(
                         f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
-                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m, "
-                        f"R_safe {self.r_safe:.4g} m); its clearance is {d[k]:.4g} m")
+                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, "
+                        f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); its clearance is {d[k]:.4g} m")
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
@@ -375,7 +384,7 @@ class LfdPsoPlanner:
             If the start or the goal lies inside an obstacle (with R_safe).
         """
         t_start = time.perf_counter()
-        self._check_memory()  # reliability (#11.2): memory estimate with the real generalizer, before any work
+        self._check_memory(self.optimizer.n_particles, self.optimizer.iterations, len(self.obstacles))  # #11.2
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
         if opt.v_max is None and self.v_max is not None:
@@ -461,6 +470,14 @@ class LfdPsoPlanner:
         else:
             rep["collision_free"] = bool(ee_free)
         return rep
+
+
+def _count(obstacles) -> int:
+    """How many obstacles, before they are parsed: rows of an array, items of a list, else one."""
+    try:
+        return len(obstacles)
+    except TypeError:
+        return 1
 
 
 def _make_optimizer(optimizer, particles, iterations):

@@ -252,8 +252,9 @@ def test_too_many_particles_refused_before_any_work(spies_planner):
     assert calls() == 0
 
 
-def test_cli_too_many_particles_one_line_before_learning(capsys, no_learning):
-    code, err = main_code(capsys, *PLAN, "--particles", "10000000")
+@pytest.mark.parametrize("option", ["--particles", "--iterations"])
+def test_cli_too_many_particles_or_iterations_one_line_before_learning(capsys, no_learning, option):
+    code, err = main_code(capsys, *PLAN, option, "100000000000")
     assert_one_line_error(code, err, "GiB of memory")
 
 
