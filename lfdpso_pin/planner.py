@@ -325,7 +325,8 @@ class LfdPsoPlanner:
                     raise InfeasibleError(
                         f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
                         f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, "
-                        f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); its clearance is {d[k]:.4g} m")
+                        f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
+                        f"its clearance is {d[k]:.4g} m")
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
