@@ -2,8 +2,10 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+# A second, clean venv that gets the built wheel (not the checkout): what a user of `pip install` gets.
+WHEEL_VENV ?= .venv-wheel
 
-.PHONY: demo test bench install clean
+.PHONY: demo test lint format wheel-check bench install clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -22,11 +24,29 @@ install: $(VENV)/.installed
 demo: $(VENV)/.installed
 	$(BIN)/lfdpso-pin demo paper --out results/paper
 
-test: $(VENV)/.installed
+lint: $(VENV)/.installed
+	$(BIN)/ruff check lfdpso_pin demos tests benchmarks urdf
+	$(BIN)/ruff format --check lfdpso_pin demos tests benchmarks urdf
+
+format: $(VENV)/.installed
+	$(BIN)/ruff format lfdpso_pin demos tests benchmarks urdf
+	$(BIN)/ruff check --fix lfdpso_pin demos tests benchmarks urdf
+
+test: lint $(VENV)/.installed
 	$(BIN)/python -m pytest -q tests --nbmake notebooks
+	$(MAKE) wheel-check
+
+# Build the wheel, install it non-editable into a clean venv, and plan from a folder outside the
+# checkout: catches data files (the paper arm's URDF, the demo scripts) missing from the wheel.
+wheel-check: $(VENV)/.installed
+	rm -rf dist $(WHEEL_VENV)
+	$(BIN)/python -m build --wheel --outdir dist . >/dev/null
+	$(PYTHON) -m venv $(WHEEL_VENV)
+	$(WHEEL_VENV)/bin/python -m pip install -q dist/*.whl
+	bash tests/wheel_check.sh $(abspath $(WHEEL_VENV))
 
 bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/run_all.py --out results/bench
 
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) $(WHEEL_VENV) dist build results .pytest_cache

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-# Two cores, shared: keep BLAS from oversubscribing them (see NOTES.md).
+# Two cores, shared: one BLAS thread per process, so parallel test workers do not oversubscribe them.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from lfdpso_pin import MPG, load_robot, make_demonstrations  # noqa: E402

@@ -27,7 +27,7 @@ pytestmark = pytest.mark.browser
 WIDTH, HEIGHT = 1024, 768
 TIMEOUT = 150  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
 
-# Flags measured in NOTES.md: software WebGL (SwiftShader through ANGLE), no GPU, no network chatter.
+# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL (SwiftShader through ANGLE), no GPU, no network chatter.
 FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",

@@ -173,7 +173,18 @@ def test_lwr_tiny_bandwidth_tends_to_nearest_demo():
     got = RTG._lwr(xq, x, y, 1e-3)
     nearest = np.argmin(np.linalg.norm(x[None] - xq[:, None], axis=2), axis=1)
     assert np.all(np.isfinite(got))
-    np.testing.assert_allclose(got, y[nearest], atol=1e-6)
+    # Only the nearest demo keeps a weight, so the weighted Gram matrix is rank 1 plus the ridge
+    # (1e-10 of its trace) on the slopes: the solve is as ill-conditioned as that ratio, and its
+    # rounding (BLAS-dependent) is bounded by cond * eps * |y|. The query [9, 9, 9] lies ~15 away,
+    # so cond reaches ~1e10 and a 1e-6 absolute tolerance would test one machine's rounding.
+    for b, i in enumerate(nearest):
+        diff = x[i] - xq[b]
+        design = np.concatenate([[1.0], diff])
+        gram = np.outer(design, design)
+        ridge = 1e-10 * np.trace(gram) * np.eye(4)
+        ridge[0, 0] = 0.0
+        tol = 10 * np.linalg.cond(gram + ridge) * np.finfo(float).eps * np.abs(y).max()
+        np.testing.assert_allclose(got[b], y[i], rtol=0, atol=tol)
 
 
 def test_extrapolation_warning(mpg):
