@@ -78,6 +78,12 @@ def _checked_request(args):
 
 
 def _cmd_lfd(args) -> int:
+    """Write the LfD trajectory (``t``, ``q``, ``ee``) and what was checked about it.
+
+    Besides the arrays, the file records ``query``, ``goal_error_m`` (FK of the last sample to the
+    query), ``goal_tolerance_m``, ``samples_outside_joint_limits`` and ``ok`` (both checks pass);
+    a failed check is also a one-line warning. The LfD is written as predicted, never clipped.
+    """
     robot, query, out = _checked_request(args)
     tol = check_positive(args.goal_tolerance, "--goal-tolerance")
     gen, _ = learn(robot, args.method, _goals(robot, query, args.grid_half_width))

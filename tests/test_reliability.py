@@ -366,7 +366,7 @@ def test_robot_copies_and_pickles_still_work(robot):
         assert np.array_equal(other.fk(robot.q_ref), robot.fk(robot.q_ref))
 
 
-def _four_threads_plan(planner, keys, rounds=3):
+def _four_threads_plan(planner, keys, rounds=5):
     plans = [p for _ in range(rounds) for p in _run_threads(lambda i: planner.plan(QUERY, seed=3), 4)]
     ref = planner.plan(QUERY, seed=3)
     for p in plans:
