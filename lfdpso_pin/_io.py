@@ -162,6 +162,8 @@ def atomic_path(path):
     replaces, else ``0o666`` minus the umask (``tempfile.mkstemp`` would make it ``0o600``).
     """
     path = Path(path)
+    if path.is_dir():  # os.replace would fail only after all the writing, with a raw OSError
+        raise LfdPsoError(f"cannot write {path}: it is a folder; give a file name")
     tmp = _new_file(path)
     try:
         yield Path(tmp)

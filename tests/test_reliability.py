@@ -145,6 +145,19 @@ def test_atomic_path_keeps_the_old_file_when_the_writer_fails(tmp_path):
     assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
 
 
+def test_saving_onto_a_folder_is_one_clear_error(tmp_path, robot, mpg):
+    (tmp_path / "d.npz").mkdir()
+    (tmp_path / "page").mkdir()
+    plan = small_planner(robot, mpg).plan(QUERY)
+    with pytest.raises(LfdPsoError, match="is a folder"):
+        plan.save(tmp_path / "d.npz")
+    with pytest.raises(LfdPsoError, match="is a folder"):
+        mpg.save(tmp_path / "d")
+    with pytest.raises(LfdPsoError, match="is a folder"):
+        write_text(tmp_path / "page", "x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "page"]
+
+
 def test_atomic_writes_keep_plain_file_permissions(tmp_path):
     # tempfile.mkstemp makes 0o600 files: a plan written atomically must be as readable as one
     # written by np.savez (0o666 minus the umask), and an existing file keeps its mode.
