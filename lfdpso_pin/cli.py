@@ -6,13 +6,21 @@ All lengths are metres. Bad input exits with code 2 and a one-line message, no t
 from __future__ import annotations
 
 import argparse
+import copy
+import re
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ExtrapolationWarning, LfdPsoError
+from ._io import check_output, save_npz
+from ._validation import as_array, check_positive
+from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
+
+#: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
+#: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
+LFD_GOAL_TOLERANCE = 0.005
 
 
 def build_robot(args):
@@ -25,9 +33,14 @@ def build_robot(args):
         if not Path(d).is_dir():
             raise LfdPsoError(f"--package-dir {d}: not a folder")
     if spec in ROBOT_NAMES:
-        if package_dirs or ee_frame:
-            raise LfdPsoError(f"--robot {spec} is a preset: --ee-frame and --package-dir are for a URDF path")
-        return load_robot(spec)
+        robot = load_robot(spec)
+        if package_dirs:
+            raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
+        if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
+            raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
+        return robot
+    if Path(spec).is_dir():
+        raise LfdPsoError(f"--robot {spec} is a folder, not a URDF file")
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
@@ -63,11 +76,11 @@ def learn(robot, method: str = "mpg", goals=None):
     return cls().fit(demos.queries, demos), demos
 
 
-def _learn_cli(robot, args):
+def _learn_cli(robot, args, query):
     """:func:`learn` on the robot's goals; an unreachable point of an auto-generated grid says so."""
     from .errors import UnreachableError
 
-    goals, auto = _goals(robot, args.query, args.grid_half_width)
+    goals, auto = _goals(robot, query, args.grid_half_width)
     try:
         return learn(robot, args.method, goals)
     except UnreachableError as exc:
@@ -92,31 +105,63 @@ def _scene(args) -> list:
     return obstacles
 
 
-def _cmd_lfd(args) -> int:
+def _checked_request(args):
+    """The robot and the query, checked before any learning: output paths, grid, query, reach."""
+    out = check_output(args.out, "--out", npz=True)
+    if getattr(args, "html", None) is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
     robot = build_robot(args)
-    gen, _ = _learn_cli(robot, args)
-    t, q = gen.predict(np.array(args.query))
+    query = as_array(args.query, "query", (3,))
+    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    return robot, query, out
+
+
+def _cmd_lfd(args) -> int:
+    """Write the LfD trajectory (``t``, ``q``, ``ee``) and what was checked about it.
+
+    Besides the arrays, the file records ``query``, ``goal_error_m`` (FK of the last sample to the
+    query), ``goal_tolerance_m``, ``samples_outside_joint_limits`` and ``ok`` (both checks pass);
+    a failed check is also a one-line warning. The LfD is written as predicted, never clipped.
+    """
+    robot, query, out = _checked_request(args)
+    tol = check_positive(args.goal_tolerance, "--goal-tolerance")
+    gen, _ = _learn_cli(robot, args, query)
+    t, q = gen.predict(query)
     ee = robot.fk_batch(q)
-    q = robot.configuration(q)  # saved arrays named q are Pinocchio configurations (nq)
-    out = Path(args.out)
+    # The LfD is not clipped here (plan clips it): say what is wrong with it, and record it.
+    outside = (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
+    n_out = int(outside.any(axis=1).sum())
+    err = float(np.linalg.norm(ee[-1] - query))
+    if n_out:
+        j = int(np.flatnonzero(outside.any(axis=0))[0])
+        warnings.warn(f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
+                      f"(first joint {robot.model.names[j + 1]!r})", PredictionWarning, stacklevel=2)
+    if err > tol:
+        warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
+                      f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, t=t, q=q, ee=ee)
-    print(f"wrote {out}: {len(t)} samples, goal error {np.linalg.norm(ee[-1] - args.query) * 1000:.3f} mm")
+    # Saved arrays named q are Pinocchio configurations (nq; (cos, sin) pairs for continuous joints).
+    path = save_npz(out, t=t, q=robot.configuration(q), ee=ee, query=query, goal_error_m=np.array(err),
+                    goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
+                    ok=np.array(n_out == 0 and err <= tol))
+    print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
     return 0
 
 
 def _cmd_plan(args) -> int:
     from .planner import LfdPsoPlanner
 
-    robot = build_robot(args)
+    robot, query, out = _checked_request(args)
     obstacles = _scene(args)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
                             parameterization=args.parameterization, r_safe=args.r_safe)
+    copy.copy(planner.optimizer).seed = args.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = _learn_cli(robot, args)
-    plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
-    path = plan.save(args.out)
+    planner.generalizer, _ = _learn_cli(robot, args, query)
+    plan = planner.plan(query, seed=args.seed, progress=not args.no_progress)
+    path = plan.save(out)
     r = plan.report
     print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
           f"collision_free={plan.collision_free}, goal error {r['goal_error_m'] * 1000:.3f} mm, "
@@ -142,6 +187,11 @@ def _cmd_demo(args) -> int:
     import importlib.resources
     import runpy
 
+    from .swarm import PSO
+
+    # Checked before the script learns anything or creates its folder.
+    check_output(args.out, "--out", folder=True)
+    PSO(args.particles, args.iterations)  # the swarm's own checks of --particles and --iterations
     script = importlib.resources.files("lfdpso_pin.demos") / f"{args.name}.py"
     argv = ["--out", args.out, "--particles", str(args.particles), "--iterations", str(args.iterations)]
     argv += ["--no-progress"] * args.no_progress + ["--no-html"] * args.no_html
@@ -156,8 +206,20 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+_NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """One-line usage errors (exit code 2), like every other bad input."""
+    """One-line usage errors (exit code 2), like every other bad input.
+
+    Any float is accepted as an option's value: argparse takes a token starting with ``-`` for an
+    option unless it matches its negative-number pattern, which has no exponent (``-1.2e-05``)
+    and no ``-inf``. The pattern is widened here, for every parser and subparser.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -181,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)
     lfd.add_argument("--out", default="lfd.npz")
+    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE,
+                     help=f"warn when the LfD ends farther than this (m) from the query (default {LFD_GOAL_TOLERANCE})")
     lfd.set_defaults(func=_cmd_lfd)
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
@@ -225,11 +289,22 @@ def main(argv=None) -> int:
 
     warnings.showwarning = one_line_warning
     warnings.simplefilter("always", ExtrapolationWarning)
+    warnings.simplefilter("always", PredictionWarning)
     try:
         return args.func(args)
     except LfdPsoError as exc:
-        print(f"lfdpso-pin: error: {exc}", file=sys.stderr)
+        print(f"lfdpso-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (OSError, MemoryError) as exc:  # disk full, file-size limit, no memory: one line too
+        print(f"lfdpso-pin: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lfdpso-pin: interrupted", file=sys.stderr)
+        return 130  # 128 + SIGINT, as shells report it
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

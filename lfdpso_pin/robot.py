@@ -2,7 +2,9 @@
 
 The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.collision_model`` and
 ``robot.visual_model`` are the user's own objects, and everything here is a few calls into them
-(forward kinematics, frame Jacobians). Three arms are known by name:
+(forward kinematics, frame Jacobians). Thread safety: the methods here never touch ``robot.data``;
+every thread computes in its own ``pinocchio.Data`` (created on its first call), so one ``Robot``
+may be used by many threads at once. Three arms are known by name:
 
 ``paper-arm``
     The paper's 3-joint arm (Fig. 2), ``urdf/paper_arm.urdf``.
@@ -21,6 +23,7 @@ import importlib.resources
 import os
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -166,7 +169,8 @@ class Robot:
             names = ", ".join(f.name for f in model.frames)
             raise RobotLoadError(f"end-effector frame {ee_frame!r} not found in the model; frames: {names}")
         self.model = model
-        self.data = model.createData()
+        self.data = model.createData()  # the user's: our methods compute in _kin_data() instead
+        self._local = threading.local()
         self.collision_model = collision_model
         self.visual_model = visual_model
         self.ee_frame = ee_frame
@@ -229,6 +233,27 @@ class Robot:
         if convex_hulls:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
+
+    # ------------------------------------------------------------------ threads
+    def _kin_data(self) -> pin.Data:
+        """This thread's own ``pinocchio.Data`` of ``self.model``: threads never share one.
+
+        Created on the thread's first call (~12 us, more than one FK) and kept; rebuilt if
+        ``self.model`` was replaced.
+        """
+        local = self._local
+        if getattr(local, "model", None) is not self.model:
+            local.data, local.model = self.model.createData(), self.model
+        return local.data
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_local", None)  # per-thread scratch, not picklable and not to be shared by copies
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._local = threading.local()
 
     # ------------------------------------------------------------------ angles and configurations
     @property
@@ -308,13 +333,14 @@ class Robot:
     def fk(self, q) -> np.ndarray:
         """End-effector position (3,) for one posture (angles (nv,) or configuration (nq,)), by Pinocchio's FK."""
         q = self._config(q, "q", batch=False)
-        pin.forwardKinematics(self.model, self.data, q)
-        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation.copy()
 
     def fk_batch(self, Q) -> np.ndarray:
         """End-effector positions (B, 3) of a batch of postures (B, nv) angles or (B, nq) configurations."""
         Q = self._config(Q, "Q", batch=True)
-        model, data, fid = self.model, self.data, self.ee_frame_id
+        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
         out = np.empty((Q.shape[0], 3))
         for k, q in enumerate(Q):
             pin.forwardKinematics(model, data, q)
@@ -342,10 +368,11 @@ class Robot:
                     raise RobotLoadError(f"frame {f!r} not found in the model")
                 ids.append(_frame_id(self.model, f))
         out = np.empty((Q.shape[0], len(ids), 3))
+        data = self._kin_data()
         for k, q in enumerate(Q):
-            pin.framesForwardKinematics(self.model, self.data, q)
+            pin.framesForwardKinematics(self.model, data, q)
             for j, fid in enumerate(ids):
-                out[k, j] = self.data.oMf[fid].translation
+                out[k, j] = data.oMf[fid].translation
         return out[0] if single else out
 
     def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
@@ -357,8 +384,9 @@ class Robot:
         """
         key = (n_samples, seed)
         if getattr(self, "_reach_cache", (None,))[0] != key:
-            pin.forwardKinematics(self.model, self.data, self.configuration(self.q_ref))
-            center = self.data.oMi[1].translation.copy()
+            data = self._kin_data()
+            pin.forwardKinematics(self.model, data, self.configuration(self.q_ref))
+            center = data.oMi[1].translation.copy()
             lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
             hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
             corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nv, -1).T
@@ -410,7 +438,7 @@ class Robot:
         target = as_array(target, "target", (3,))
         q0 = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
         best_q, best_err, stuck = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
-        if best_err > tol:
+        if not best_err <= tol:  # NaN (a target so far that the step overflowed) is a failure too
             self._raise_miss(f"target {np.array2string(target, precision=4)} m", best_err, stuck, tol, max_iter)
         return best_q
 
@@ -444,9 +472,11 @@ class Robot:
 
     def _ee_error(self, target, a):
         q = self.configuration(a)
-        pin.forwardKinematics(self.model, self.data, q)
-        return q, target - pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return q, target - pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation
 
+    @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) ends as an error, silently
     def _dls(self, target, a, tol, max_iter, damping, posture_gain, max_step=0.2):
         """DLS on joint angles ``a`` (nv,). Returns ``(angles, error, stationary)``.
 
@@ -454,7 +484,7 @@ class Robot:
         step that cannot lower it, at any length, marks a stationary point within the limits:
         then the miss is a real distance, not a lack of iterations.
         """
-        model, data, fid = self.model, self.data, self.ee_frame_id
+        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
         lam2 = damping**2
         lo, hi = self.lower, self.upper
         q, e = self._ee_error(target, a)
@@ -490,6 +520,8 @@ class Robot:
             for da in steps:
                 # A bounded step keeps far targets from flinging the arm onto another IK branch.
                 big = np.abs(da).max()
+                if not np.isfinite(big):  # a target ~1e305 m away overflows the step: stop, report err
+                    return a, err, True
                 if big > max_step:
                     da = da * (max_step / big)
                 for _ in range(30):
@@ -531,7 +563,7 @@ class Robot:
         errors = np.empty(len(targets))
         for n, p in enumerate(targets):
             q, errors[n], stuck = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
-            if strict and errors[n] > tol:
+            if strict and not errors[n] <= tol:
                 self._raise_miss(f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck,
                                  tol, max_iter)
             out[n] = q
