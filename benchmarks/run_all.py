@@ -28,7 +28,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 #: The order of the report; any other ``bench_*.py`` found is run after these.
-ORDER = ["bench_lfd", "bench_cartesian", "bench_joint", "bench_optimizers", "bench_planners", "bench_scaling"]
+ORDER = ["bench_lfd", "bench_cartesian", "bench_joint", "bench_optimizers", "bench_planners", "bench_scaling",
+         "bench_coupling"]
 README = "README-tables.md"
 
 
