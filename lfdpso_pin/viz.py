@@ -4,9 +4,13 @@ The scene, under ``/meshcat/lfdpso``::
 
     robot/visuals/...      the robot (Pinocchio's MeshcatVisualizer), animated along ``plan.q``
     ghost/visuals/...      a translucent copy animated along ``plan.q_lfd`` (the motion before adaptation)
-    obstacles/obstacle_k   translucent spheres, :data:`OBSTACLE_COLOR`
+    obstacles/obstacle_k   translucent spheres, :data:`OBSTACLE_COLOR` (``.../xray``: a faint copy
+                           drawn over the robot, so that an arm in front never hides an obstacle)
     trails/lfd             the LfD end-effector path, :data:`LFD_COLOR` (a line and a sphere per waypoint)
     trails/adapted         the adapted end-effector path, :data:`ADAPTED_COLOR`
+
+Static pages (:meth:`PlanViewer.static_html`, :func:`plan_to_html`) also carry a title and a
+legend of these colours, with the plan's clearance verdict, in an HTML box over the view.
 
 WebGL draws lines 1 px wide whatever ``linewidth`` says, so every trail waypoint also gets a small
 sphere: that is what one sees in a screenshot.
@@ -45,7 +49,7 @@ from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 
 __all__ = [
-    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform",
+    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform", "avoidance_view",
     "OBSTACLE_COLOR", "LFD_COLOR", "ADAPTED_COLOR", "GHOST_RGBA", "BACKGROUND_TOP", "BACKGROUND_BOTTOM",
     "SCENE_ROOT", "LOCALHOST",
 ]
@@ -58,8 +62,12 @@ OBSTACLE_OPACITY = 0.4
 LFD_COLOR = 0xE01010
 #: The adapted end-effector trail: green.
 ADAPTED_COLOR = 0x10B020
-#: The ghost robot that replays the LfD motion: translucent neutral grey (no hue of its own).
-GHOST_RGBA = (0.45, 0.45, 0.48, 0.3)
+#: Opacity of the obstacles' "x-ray" copy, drawn without depth test: what the robot hides of an
+#: obstacle still shows faintly through it (on the Panda, the arm stands in front of the obstacles).
+OBSTACLE_XRAY_OPACITY = 0.15
+#: The ghost robot that replays the LfD motion: translucent neutral grey (no hue of its own). It
+#: writes no depth, so the obstacles and trails behind it are never culled by it.
+GHOST_RGBA = (0.45, 0.45, 0.48, 0.22)
 #: A light grey gradient replaces MeshCat's sky-blue default, which would drown blue-ish colours.
 BACKGROUND_TOP = (0.96, 0.96, 0.96)
 BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
@@ -67,8 +75,12 @@ BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
 SCENE_ROOT = "lfdpso"
 LOCALHOST = "127.0.0.1"
 
-#: Default direction from the scene centre to the camera (MeshCat world, z up): front right, above.
+#: Direction from the scene centre to the camera (MeshCat world, z up) when the plan gives none of
+#: its own (no deviation and a straight path): front right, above.
 _DEFAULT_VIEW = (0.6, -1.0, 0.8)
+#: Elevation bounds of the automatic camera, degrees: a little above the horizon for depth, never
+#: near the vertical (MeshCat keeps z up on screen, and a top view would hide the heights).
+_ELEVATION = (15.0, 60.0)
 _SERVER_START_TIMEOUT = 30.0
 _ZMQ_TIMEOUT_MS = 120_000
 
@@ -116,6 +128,59 @@ def default_root_transform(robot) -> np.ndarray:
     if getattr(robot, "name", None) == "paper-arm":
         T[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
     return T
+
+
+def avoidance_view(ee_lfd, ee) -> np.ndarray:
+    """The direction to look along so that the avoidance is seen: normal to the deviation and the path.
+
+    The adapted path differs from the LfD path mostly along one direction ``u_dev`` (the first
+    principal axis of the deviations ``ee - ee_lfd``). Looking along ``u_dev`` both paths lie on
+    top of each other; looking along any direction normal to it shows the whole deviation. Of
+    those, the returned one is also normal to the LfD path's own largest extent across ``u_dev``,
+    so that the path is seen side-on and the detour is not folded into its length.
+    Without deviation: the normal of the LfD path's best-fit plane (its shape seen best).
+
+    Parameters
+    ----------
+    ee_lfd, ee : array_like, (N, 3)
+        The LfD and the adapted end-effector paths, in one frame.
+
+    Returns
+    -------
+    ndarray, (3,)
+        A unit vector in that frame. Its sign is free: a viewer may look from either side.
+    """
+    P0 = as_array(ee_lfd, "ee_lfd", (None, 3))
+    P1 = as_array(ee, "ee", (len(P0), 3))
+    C = P0 - P0.mean(axis=0)
+    scale = max(float(np.abs(C).max()), float(np.abs(P0).max()), 1e-12)
+    D = P1 - P0
+    if len(P0) < 2 or float(np.abs(D).max()) <= 1e-9 * scale:
+        return np.linalg.svd(C, full_matrices=True)[2][-1]  # the path's plane normal
+    u_dev = np.linalg.svd(D, full_matrices=True)[2][0]
+    # The path's extent across the deviation: its largest principal axis once u_dev is projected out.
+    C_perp = C - np.outer(C @ u_dev, u_dev)
+    u_path = np.linalg.svd(C_perp, full_matrices=True)[2][0]
+    u_path -= (u_path @ u_dev) * u_dev
+    if np.linalg.norm(u_path) < 1e-6:  # a path straight along the deviation: any normal will do
+        u_path = np.cross(u_dev, np.eye(3)[int(np.argmin(np.abs(u_dev)))])
+    v = np.cross(u_dev, u_path / np.linalg.norm(u_path))
+    return v / np.linalg.norm(v)
+
+
+def _camera_direction(v_world) -> np.ndarray:
+    """``v_world`` (either sign) turned to point upwards, its elevation clamped to :data:`_ELEVATION`."""
+    v = np.asarray(v_world, dtype=float)
+    v = v / np.linalg.norm(v)
+    if v[2] < 0:
+        v = -v
+    h = np.array([v[0], v[1], 0.0])
+    if np.linalg.norm(h) < 1e-9:  # straight down: any horizontal heading
+        h = np.array(_DEFAULT_VIEW[:2] + (0.0,))
+    h /= np.linalg.norm(h)
+    lo, hi = np.radians(_ELEVATION)
+    elev = float(np.clip(np.arcsin(np.clip(v[2], -1.0, 1.0)), lo, hi))
+    return np.cos(elev) * h + np.sin(elev) * np.array([0.0, 0.0, 1.0])
 
 
 def _check_transform(T, name: str) -> np.ndarray:
@@ -235,7 +300,48 @@ def _ghost_visualizer_class():
                 return mg.DaeMeshGeometry.from_file(path)
             return super().loadMeshFromFile(geometry_object)
 
+        def loadViewerModel(self, *args, **kwargs):
+            # The ghost writes no depth: it never hides what lies behind it (obstacles, trails).
+            live = self.viewer
+            self.viewer = _MaterialOverride(live, depthWrite=False)
+            try:
+                return super().loadViewerModel(*args, **kwargs)
+            finally:
+                self.viewer = live
+
     return _GhostVisualizer
+
+
+class _MaterialOverride:
+    """A MeshCat node (or visualizer) whose ``set_object`` adds three.js material properties.
+
+    Pinocchio's visualizer builds its materials itself; loading the ghost through this wrapper
+    gives them ``depthWrite=False`` without copying Pinocchio's loader.
+    """
+
+    def __init__(self, node, **properties):
+        self._node, self._properties = node, properties
+
+    def __getitem__(self, path):
+        return _MaterialOverride(self._node[path], **self._properties)
+
+    def __getattr__(self, name):
+        return getattr(self._node, name)
+
+    def set_object(self, obj, material=None):
+        if material is not None:
+            material.properties.update(self._properties)
+        return self._node.set_object(obj, material)
+
+
+def _set_obstacle_object(node, geometry) -> None:
+    """An obstacle shape: translucent magenta, plus a fainter copy drawn over everything ("x-ray")."""
+    import meshcat.geometry as mg
+
+    node.set_object(geometry, mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY,
+                                                     transparent=True, depthWrite=False))
+    node["xray"].set_object(geometry, mg.MeshBasicMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_XRAY_OPACITY,
+                                                           transparent=True, depthWrite=False, depthTest=False))
 
 
 def _sphere_points(center, radius, n=26) -> np.ndarray:
@@ -261,8 +367,10 @@ class PlanViewer:
         Shift the scene so the centre of its bounding box is at the world origin, the point MeshCat
         0.3.2's camera looks at and orbits about. ``False`` keeps plan coordinates in the viewer.
     view_direction : array_like, (3,), optional
-        Direction from the scene centre to the camera, in MeshCat's world (z up); (0.6, -1, 0.8)
-        by default. It must not be vertical.
+        Direction from the scene centre to the camera, in MeshCat's world (z up); it must not be
+        vertical. By default it is chosen from the geometry so that the avoidance is visible:
+        :func:`avoidance_view` (normal to the main deviation of the adapted path from the LfD
+        path), seen from above at an elevation of 15-60 degrees.
     aspect : float, default 4/3
         Width / height of the view the camera distance is fitted for.
     fov : float, default 35
@@ -284,6 +392,9 @@ class PlanViewer:
     grid : bool, optional
         Show MeshCat's grid (0.5 m cells) under the robot base; by default only when the scene is
         larger than 0.5 m.
+    title : str, optional
+        The title of static pages; by default the robot's name and the plan's goal. ``""``: no
+        title and no legend box.
     start : bool, default True
         Start the server and build the scene now; otherwise call :meth:`start`.
 
@@ -295,7 +406,7 @@ class PlanViewer:
     def __init__(self, plan, robot=None, *, root_transform=None, center: bool = True, view_direction=None,
                  aspect: float = 4 / 3, fov: float = 35.0, speed: float = 0.25, loop: bool = False,
                  ghost: bool | str = "auto", collisions: bool = False, marker_radius: float | None = None,
-                 grid: bool | None = None, start: bool = True):
+                 grid: bool | None = None, title: str | None = None, start: bool = True):
         robot = robot if robot is not None else getattr(plan, "robot", None)
         if robot is None:
             raise LfdPsoError("no robot: pass robot=... or attach one to the plan")
@@ -305,7 +416,12 @@ class PlanViewer:
         self.root_transform = _check_transform(
             default_root_transform(robot) if root_transform is None else root_transform, "root_transform")
         self.center = bool(center)
-        vd = np.array(_DEFAULT_VIEW) if view_direction is None else as_array(view_direction, "view_direction", (3,))
+        if view_direction is None:
+            # From the geometry: normal to the direction in which the two paths would overlap.
+            R = self.root_transform[:3, :3]
+            vd = _camera_direction(R @ avoidance_view(self._arrays["ee_lfd"], self._arrays["ee"]))
+        else:
+            vd = as_array(view_direction, "view_direction", (3,))
         if np.linalg.norm(vd) < 1e-9:
             raise LfdPsoError("view_direction must be a nonzero vector")
         if np.linalg.norm(np.cross(vd, [0.0, 0.0, 1.0])) < 1e-6 * np.linalg.norm(vd):
@@ -325,6 +441,9 @@ class PlanViewer:
             raise LfdPsoError(f"robot {robot.name!r} has neither visual nor collision geometry to show")
         self.marker_radius = None if marker_radius is None else check_positive(marker_radius, "marker_radius")
         self.grid = grid
+        if title is not None and not isinstance(title, str):
+            raise LfdPsoError(f"title must be a string, got {type(title).__name__}")
+        self.title = title
         self._server: _Server | None = None
         self._url: str | None = None
         self._pid: int | None = None
@@ -399,8 +518,17 @@ class PlanViewer:
 
     # ------------------------------------------------------------------ output
     def static_html(self) -> str:
-        """A self-contained HTML page of the scene, animation included (works offline)."""
-        return self.vis.static_html()
+        """A self-contained HTML page of the scene, animation included (works offline).
+
+        A box in its lower left corner holds the title, the legend of the colours and the plan's
+        end-effector (and whole-arm) verdict; ``title=""`` leaves it out.
+        """
+        html = self.vis.static_html()
+        if self.title == "":
+            return html
+        overlay = _overlay_html(self.plan, self.robot, self.title, self.ghost is not None, self.loop)
+        k = html.rfind("</body>")
+        return html + overlay if k < 0 else html[:k] + overlay + html[k:]
 
     def save_html(self, path) -> Path:
         """Write :meth:`static_html` to ``path`` (parent folders are created)."""
@@ -431,8 +559,13 @@ class PlanViewer:
         """Play the animation again in connected browsers."""
         self.vis.set_animation(self.animation, play=True, repetitions=self._repetitions)
 
-    def block(self, poll: float = 0.5) -> None:
-        """Keep the server alive until Ctrl-C (or until the server exits), then close it."""
+    def block(self, poll: float = 0.5, quiet: bool = False) -> None:
+        """Keep the server alive until Ctrl-C (or until the server exits), then close it.
+
+        Prints where the viewer is and "Ctrl-C to stop" first, unless ``quiet``.
+        """
+        if not quiet:
+            print(f"MeshCat viewer running at {self.url}: Ctrl-C to stop.", flush=True)
         try:
             while self.running:
                 time.sleep(poll)
@@ -447,23 +580,23 @@ class PlanViewer:
         return float("inf") if self.loop else 1
 
     def _build(self) -> None:
-        import meshcat.animation as ma
-        import meshcat.geometry as mg
-        from pinocchio.visualize import MeshcatVisualizer
-
         vis = self._server.vis
-        a = self._arrays
-        robot = self.robot
+        r_marker = self._setup_world(vis)
+        self._load_robots(vis)
         root = vis[SCENE_ROOT]
+        self._draw_obstacles(root)
+        self._draw_trails(root, r_marker)
+        self._set_camera(vis)
+        self._animate(vis)
 
+    def _setup_world(self, vis) -> float:
+        """Centre the scene, set background, axes and grid; return the trail marker radius."""
         box_lo, box_hi, shift = self._frame_scene()
         T = np.eye(4)
         T[:3, 3] = shift
         self.scene_transform = T @ self.root_transform
-        root.set_transform(self.scene_transform)
+        vis[SCENE_ROOT].set_transform(self.scene_transform)
         diag = float(np.linalg.norm(box_hi - box_lo))
-        r_marker = self.marker_radius or 0.007 * diag
-
         vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
         vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
         # The 0.5 m axes would cross a small scene, in the trails' red and green.
@@ -475,7 +608,13 @@ class PlanViewer:
             G = np.eye(4)
             G[:3, 3] = base[:3]
             vis["/Grid"].set_transform(G)
+        return self.marker_radius or 0.007 * diag
 
+    def _load_robots(self, vis) -> None:
+        """The robot at the start of the plan, and its translucent LfD ghost."""
+        from pinocchio.visualize import MeshcatVisualizer
+
+        robot, a = self.robot, self._arrays
         collision = robot.collision_model if self.collisions else None
         # Pinocchio's visualizer always draws a visual model: without one, the collision shapes are it.
         visual = robot.visual_model if robot.visual_model is not None else robot.collision_model
@@ -483,18 +622,19 @@ class PlanViewer:
         self.viz.initViewer(viewer=vis)
         self.viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/robot")
         self.viz.display(a["q"][0])
-
         if self.ghost is not None:
             self.ghost_viz = _ghost_visualizer_class()(robot.model, None, self.ghost)
             self.ghost_viz.initViewer(viewer=vis)
             self.ghost_viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/ghost", visual_color=list(GHOST_RGBA))
             self.ghost_viz.display(a["q_lfd"][0])
 
-        obstacle_material = mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY,
-                                                   transparent=True, depthWrite=False)
-        for k, (x, y, z, r) in enumerate(a["obstacles"]):
+    def _draw_obstacles(self, root) -> None:
+        """Spheres (``plan.obstacles``), boxes and capsules (the plan's report), in :data:`OBSTACLE_COLOR`."""
+        import meshcat.geometry as mg
+
+        for k, (x, y, z, r) in enumerate(self._arrays["obstacles"]):
             node = root[f"obstacles/obstacle_{k}"]
-            node.set_object(mg.Sphere(float(r)), obstacle_material)
+            _set_obstacle_object(node, mg.Sphere(float(r)))
             node.set_transform(_translation([x, y, z]))
         for k, o in enumerate(_other_obstacles(self.plan)):
             node = root[f"obstacles/other_{k}"]
@@ -502,19 +642,24 @@ class PlanViewer:
                 T = _translation(o["center"])
                 if o.get("rotation") is not None:
                     T[:3, :3] = np.asarray(o["rotation"], dtype=float)
-                node.set_object(mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))), obstacle_material)
+                _set_obstacle_object(node, mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))))
                 node.set_transform(T)
             else:  # Capsule: a cylinder (three.js: along y) and two end spheres
                 a_, b_ = np.asarray(o["a"], dtype=float), np.asarray(o["b"], dtype=float)
                 axis = b_ - a_
                 T = _translation((a_ + b_) / 2)
                 T[:3, :3] = _rotation_y_to(axis)
-                node["body"].set_object(mg.Cylinder(float(np.linalg.norm(axis)), float(o["radius"])), obstacle_material)
+                _set_obstacle_object(node["body"], mg.Cylinder(float(np.linalg.norm(axis)), float(o["radius"])))
                 node["body"].set_transform(T)
                 for end, p_ in (("a", a_), ("b", b_)):
-                    node[end].set_object(mg.Sphere(float(o["radius"])), obstacle_material)
+                    _set_obstacle_object(node[end], mg.Sphere(float(o["radius"])))
                     node[end].set_transform(_translation(p_))
 
+    def _draw_trails(self, root, r_marker: float) -> None:
+        """Both end-effector paths: a line and a small sphere per waypoint (WebGL lines are 1 px)."""
+        import meshcat.geometry as mg
+
+        a = self._arrays
         for name, pts, color in (("lfd", a["ee_lfd"], LFD_COLOR), ("adapted", a["ee"], ADAPTED_COLOR)):
             trail = root[f"trails/{name}"]
             trail["line"].set_object(mg.Line(mg.PointsGeometry(pts.T.astype(np.float32)),
@@ -526,10 +671,13 @@ class PlanViewer:
                 node.set_object(sphere, material)
                 node.set_transform(_translation(p))
 
-        self._set_camera(vis)
+    def _animate(self, vis) -> None:
+        """Record both motions into one clip, played at ``speed`` (and looped if ``loop``)."""
+        import meshcat.animation as ma
 
         # Frame numbers are animation time x fps, so the clip plays at `speed` x real time.
         fps = 30.0
+        a = self._arrays
         t = a["t"]
         anim = ma.Animation(default_framerate=fps)
         for n in range(len(t)):
@@ -588,6 +736,58 @@ class PlanViewer:
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("fov", self.fov)
         camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+
+
+def _css(color: int) -> str:
+    return f"#{color:06x}"
+
+
+def _verdict_lines(report: dict) -> list[str]:
+    """What the plan's report says about clearance, in words (only what it holds)."""
+    lines = []
+    if "ee_collision_free" in report and "ee_min_clearance_m" in report:
+        ok, c = report["ee_collision_free"], 1e3 * report["ee_min_clearance_m"]
+        lines.append(f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm "
+                     "(waypoints and sub-steps)")
+    if "arm_collision_free" in report:
+        if report["arm_collision_free"]:
+            lines.append("whole arm: clear")
+        else:
+            n = report.get("arm_colliding_waypoints", 0)
+            where = f"{n} waypoints in contact" if n else "in contact between waypoints"
+            # The Cartesian planner checks the end-effector point only (eq. 13).
+            fix = "; plan in joint space to clear every link" if report.get("space") == "cartesian" else ""
+            lines.append(f"whole arm: NOT clear ({where}){fix}")
+    return lines
+
+
+def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
+    """The title and legend box of a static page (fixed, lower left; MeshCat's controls are upper right)."""
+    from html import escape
+
+    if title is None:
+        g = np.asarray(plan.query, dtype=float).ravel()
+        goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
+        title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
+    rows = [(_css(LFD_COLOR), "line", "LfD end-effector path (before adaptation)"),
+            (_css(ADAPTED_COLOR), "line", "adapted end-effector path (the plan)"),
+            (_css(OBSTACLE_COLOR), "disc", "obstacles")]
+    if ghost:
+        r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
+        rows.append((f"rgb({r}, {g_}, {b})", "disc", "ghost robot: the LfD motion"))
+    items = "".join(
+        f'<div><span style="display:inline-block;width:18px;height:{4 if kind == "line" else 12}px;'
+        f'background:{color};opacity:{0.55 if kind == "disc" else 1};border-radius:{0 if kind == "line" else 6}px;'
+        f'margin-right:6px;vertical-align:middle"></span>{escape(text)}</div>'
+        for color, kind, text in rows)
+    verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
+    hint = ("animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay")
+    return (f'\n<div id="lfdpso-legend" style="position:fixed;left:10px;bottom:10px;z-index:10;'
+            'pointer-events:none;background:rgba(255,255,255,0.85);border-radius:4px;padding:6px 10px;'
+            'font:12px/1.5 sans-serif;color:#222">'
+            f'<div style="font-weight:bold;font-size:13px">{escape(title)}</div>{items}'
+            f'<div style="margin-top:4px">{verdict}</div>'
+            f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n')
 
 
 def _both_urls(buf: bytes) -> bool:
@@ -701,7 +901,7 @@ def _check_plan(plan, robot) -> dict:
 
 
 # ---------------------------------------------------------------------------------------- functions
-def plan_to_html(plan, robot, path, **kwargs) -> Path:
+def plan_to_html(plan, robot, path, *, loop: bool = False, **kwargs) -> Path:
     """Export a plan as a self-contained, animated MeshCat page.
 
     A meshcat server is started on 127.0.0.1 for the export and always terminated afterwards,
@@ -714,8 +914,11 @@ def plan_to_html(plan, robot, path, **kwargs) -> Path:
         The plan's robot; ``None`` takes ``plan.robot``.
     path : str or Path
         The HTML file to write.
+    loop : bool, default False
+        Repeat the animation forever; otherwise it plays once.
     **kwargs
-        Scene options of :class:`PlanViewer` (``root_transform``, ``speed``, ``loop``, ...).
+        Scene options of :class:`PlanViewer` (``root_transform``, ``view_direction``, ``speed``,
+        ``title``, ...).
 
     Returns
     -------
@@ -725,11 +928,11 @@ def plan_to_html(plan, robot, path, **kwargs) -> Path:
     path = Path(path)
     if path.is_dir():
         raise LfdPsoError(f"{path} is a directory; give an .html file path")
-    with PlanViewer(plan, robot, start=False, **kwargs) as viewer:
+    with PlanViewer(plan, robot, start=False, loop=loop, **kwargs) as viewer:
         return viewer.save_html(path)
 
 
-def show_plan(plan, robot=None, open_browser: bool = False, **kwargs) -> PlanViewer:
+def show_plan(plan, robot=None, open_browser: bool = False, *, loop: bool = False, **kwargs) -> PlanViewer:
     """Serve a plan in a live MeshCat viewer on 127.0.0.1 and return the viewer.
 
     Parameters
@@ -739,6 +942,8 @@ def show_plan(plan, robot=None, open_browser: bool = False, **kwargs) -> PlanVie
         ``plan.robot`` by default.
     open_browser : bool, default False
         Also open the URL in the default web browser.
+    loop : bool, default False
+        Repeat the animation forever; otherwise it plays once (:meth:`PlanViewer.replay` replays).
     **kwargs
         Scene options of :class:`PlanViewer`.
 
@@ -746,9 +951,10 @@ def show_plan(plan, robot=None, open_browser: bool = False, **kwargs) -> PlanVie
     -------
     PlanViewer
         Running; its URL (``viewer.url``, always on 127.0.0.1) is printed. The server stays up until
-        ``viewer.close()`` or interpreter exit; ``viewer.block()`` waits for Ctrl-C, then closes.
+        ``viewer.close()`` or interpreter exit; ``viewer.block()`` says "Ctrl-C to stop", waits for
+        it, then closes.
     """
-    viewer = PlanViewer(plan, robot, **kwargs)
+    viewer = PlanViewer(plan, robot, loop=loop, **kwargs)
     print(f"MeshCat viewer: {viewer.url}", flush=True)
     if open_browser:
         viewer.open()

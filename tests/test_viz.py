@@ -235,8 +235,15 @@ def test_export_scene_frame_and_camera(exported, paper_plan):
     x, y, z = props[("/Cameras/default/rotated/<object>", "position")]
     eye = np.array([x, -z, y])  # the camera node is y-up: world = (x, -z, y)
     np.testing.assert_allclose(tfs["/Cameras/default"], np.eye(4))
-    # It looks from the default direction: front right (x > 0, y < 0), above.
-    np.testing.assert_allclose(eye / np.linalg.norm(eye), np.array([0.6, -1.0, 0.8]) / np.linalg.norm([0.6, -1.0, 0.8]))
+    # It looks from above, and across the avoidance: the deviations of the adapted path from the LfD
+    # path (in MeshCat's world) stay visible on screen.
+    back = eye / np.linalg.norm(eye)
+    assert back[2] > np.sin(np.radians(10))
+    D = (paper_plan.ee - paper_plan.ee_lfd) @ T[:3, :3].T
+    u_overlap, f_best = overlap_direction(D)
+    assert abs(back @ u_overlap) < 0.5  # not along the direction in which both paths overlap
+    assert visible_fraction(D, back) >= f_best - 0.15  # the elevation bounds cost at most a little
+    assert visible_fraction(D, back) > visible_fraction(D, u_overlap) + 0.3
     # Every trail point and obstacle surface is inside the view (looking at the origin, z up), and
     # the scene fills it: some point is near the border.
     back = eye / np.linalg.norm(eye)
@@ -252,6 +259,131 @@ def test_export_scene_frame_and_camera(exported, paper_plan):
     v = np.abs(pts @ up) / depth / tan_v
     assert np.all(u < 1) and np.all(v < 1)
     assert max(u.max(), v.max()) > 0.6
+
+
+def fibonacci_sphere(n: int = 4000) -> np.ndarray:
+    """Nearly uniform unit vectors: a brute-force search independent of the SVD in viz."""
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + 5**0.5) * k
+    r = np.sqrt(1 - z**2)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def visible_fraction(D, v) -> float:
+    """Share of the deviations' squared length left on screen when looking along ``v``."""
+    v = np.asarray(v, float) / np.linalg.norm(v)
+    return 1.0 - float(np.sum((D @ v) ** 2) / np.sum(D**2))
+
+
+def overlap_direction(D):
+    """The direction along which the deviations are largest (looking along it, the paths overlap),
+    and the best visible fraction over all view directions, by brute force."""
+    U = fibonacci_sphere()
+    energy = np.sum((D @ U.T) ** 2, axis=0)
+    return U[int(np.argmax(energy))], 1.0 - float(energy.min() / np.sum(D**2))
+
+
+def test_avoidance_view_of_a_sideways_detour():
+    """The paper's case: the LfD path lies in the x-z plane, the detour shifts it 3 cm in y."""
+    s = np.linspace(0.0, 1.0, 50)
+    ee_lfd = np.stack([0.06 + 0.06 * s, np.zeros_like(s), -0.16 + 0.2 * s + 0.05 * np.sin(np.pi * s)], axis=1)
+    ee = ee_lfd + np.outer(0.03 * np.sin(np.pi * s) ** 2, [0.0, 1.0, 0.0])
+    v = viz.avoidance_view(ee_lfd, ee)
+    assert np.linalg.norm(v) == pytest.approx(1.0)
+    assert abs(v[1]) < 1e-9  # normal to the detour: all 3 cm of it on screen
+    assert visible_fraction(ee - ee_lfd, v) == pytest.approx(1.0)
+    # ... and normal to the path's long axis (x-z chord), so that the path is seen side-on.
+    chord = ee_lfd[-1] - ee_lfd[0]
+    assert abs(v @ chord) / np.linalg.norm(chord) < 0.2
+    # Without deviation: the normal of the path's plane (here y).
+    np.testing.assert_allclose(np.abs(viz.avoidance_view(ee_lfd, ee_lfd)), [0, 1, 0], atol=1e-9)
+    with pytest.raises(LfdPsoError, match="ee"):
+        viz.avoidance_view(ee_lfd, ee[:-1])
+
+
+def test_camera_sees_the_avoidance_from_any_detour_direction(paper, paper_plan, servers, tmp_path):
+    """Whatever the direction of the detour, the default camera does not look along it."""
+    world_R = viz.default_root_transform(paper)[:3, :3]
+    s = np.linspace(0.0, 1.0, len(paper_plan.t))
+    for k, d in enumerate(([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, -1.0, 0.5])):
+        d = np.asarray(d) / np.linalg.norm(d)
+        D = np.outer(0.03 * np.sin(np.pi * s) ** 2, d)
+        plan = make_plan(paper)
+        plan.ee = plan.ee_lfd + D  # the trails are what the camera is chosen from
+        v = viz.PlanViewer(plan, paper, start=False).view_direction
+        Dw = D @ world_R.T
+        u_overlap, f_best = overlap_direction(Dw)
+        assert abs(v @ u_overlap) < 0.5, (d, v)
+        assert visible_fraction(Dw, v) >= f_best - 0.15, (d, v)
+    assert servers == []  # chosen before any server starts
+
+
+def test_export_legend_and_title(exported, paper_plan):
+    """The page says what the colours mean, in an HTML box outside the msgpack scene."""
+    _, html, _, _ = exported
+    box = re.search(r'<div id="lfdpso-legend".*?</div></div>', html, re.S)
+    assert box and html.index(box.group(0)) < html.rindex("</body>")
+    text = box.group(0)
+    assert "lfdpso_pin plan: paper-arm" in text and "(0.120, -0.040, 0.040) m" in text
+    for color, words in ((viz.LFD_COLOR, "LfD end-effector path"), (viz.ADAPTED_COLOR, "adapted end-effector path"),
+                         (viz.OBSTACLE_COLOR, "obstacles")):
+        # each swatch in its colour, followed by its words
+        assert re.search(f"background:#{color:06x};[^>]*></span>{words}", text), words
+    assert "ghost robot: the LfD motion" in text
+    assert "plays once" in text  # this export does not loop
+    assert "end effector" not in text  # make_plan's report is empty: no verdict is invented
+
+
+def test_legend_verdict_title_and_loop_from_the_plan(paper, servers, tmp_path):
+    plan = make_plan(paper)
+    plan.report = {"space": "cartesian", "ee_collision_free": True, "ee_min_clearance_m": 7.3e-4,
+                   "arm_collision_free": False, "arm_colliding_waypoints": 3}
+    html = viz.plan_to_html(plan, paper, tmp_path / "v.html", title="A <b> & c", loop=True).read_text("utf-8")
+    assert "A &lt;b&gt; &amp; c" in html  # escaped
+    assert "end effector: clear, min clearance 0.73 mm" in html
+    assert "whole arm: NOT clear (3 waypoints in contact); plan in joint space" in html
+    assert "animation loops" in html
+    anim = next(c for c in decode_commands(html) if c["type"] == "set_animation")
+    assert anim["options"]["repetitions"] == float("inf") and anim["options"]["play"] is True
+    bare = viz.plan_to_html(plan, paper, tmp_path / "w.html", title="").read_text("utf-8")
+    assert "lfdpso-legend" not in bare
+    anim = next(c for c in decode_commands(bare) if c["type"] == "set_animation")
+    assert anim["options"]["repetitions"] == 1
+
+
+def test_ghost_and_obstacles_stay_visible(exported, paper, paper_plan):
+    """The ghost writes no depth (it culls nothing behind it); each obstacle has an x-ray copy
+    drawn without depth test, so a robot in front of it does not hide it."""
+    _, _, cmds, _ = exported
+    objs = objects(cmds)
+    for go in paper.visual_model.geometryObjects:
+        mat = material_of(objs[f"{ROOT}/ghost/visuals/{go.name}"])
+        assert mat["depthWrite"] is False and mat["opacity"] <= 0.25
+        assert "depthWrite" not in material_of(objs[f"{ROOT}/robot/visuals/{go.name}"])  # the robot is solid
+    for k in range(len(paper_plan.obstacles)):
+        xray = objs[f"{ROOT}/obstacles/obstacle_{k}/xray"]
+        mat = material_of(xray)
+        assert mat["depthTest"] is False and mat["color"] == viz.OBSTACLE_COLOR and mat["opacity"] < 0.3
+        assert geometry_of(xray)["radius"] == pytest.approx(paper_plan.obstacles[k, 3])
+        assert f"{ROOT}/obstacles/obstacle_{k}/xray" not in transforms(cmds)  # it inherits the sphere's place
+
+
+def test_block_says_how_to_stop(paper, paper_plan, servers, capsys, monkeypatch):
+    viewer = viz.show_plan(paper_plan, paper, loop=True)
+    pid = viewer.server_pid
+    assert viewer.loop is True
+
+    sleep = time.sleep
+
+    def interrupt(_):  # the user's Ctrl-C, once (closing the server sleeps too)
+        monkeypatch.setattr(time, "sleep", sleep)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(time, "sleep", interrupt)
+    viewer.block()
+    assert "Ctrl-C to stop" in capsys.readouterr().out
+    assert not server_alive(pid)
 
 
 def test_export_server_is_localhost_and_stopped(exported):
