@@ -12,7 +12,8 @@ import numpy as np
 from ._io import atomic_path
 from .errors import LfdPsoError
 
-__all__ = ["plot_trajectory_3d", "plot_axes", "plot_fitness", "save_paper_figures"]
+__all__ = ["plot_trajectory_3d", "plot_projection", "plot_axes", "plot_fitness", "save_paper_figures",
+           "min_clearance"]
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
@@ -23,38 +24,100 @@ def _scale(unit: str) -> float:
     return 1.0 / _UNITS[unit]
 
 
+#: Obstacles are magenta in the figures as in the MeshCat viewer; LfD red, adapted green.
+OBSTACLE_COLOR, LFD_COLOR, ADAPTED_COLOR = "#d81be0", "tab:red", "tab:green"
+
+
 def _sphere(ax, center, radius, color, alpha):
     u, v = np.mgrid[0:2 * np.pi:24j, 0:np.pi:12j]
     ax.plot_surface(center[0] + radius * np.cos(u) * np.sin(v), center[1] + radius * np.sin(u) * np.sin(v),
                     center[2] + radius * np.cos(v), color=color, alpha=alpha, linewidth=0, shade=True)
 
 
+def _curves(plan, lfd: bool, adapted: bool) -> list:
+    curves = []
+    if lfd:
+        curves.append((plan.ee_lfd, LFD_COLOR, "LfD (MPG)"))
+    if adapted:
+        curves.append((plan.ee, ADAPTED_COLOR, "adapted (PSO)"))
+    return curves
+
+
+def _hits(plan, P) -> np.ndarray:
+    """End-effector waypoints within R + R_safe of some sphere (the paper's delta of eq. 13)."""
+    if not len(plan.obstacles):
+        return np.zeros(len(P), dtype=bool)
+    r_safe = plan.report.get("r_safe", 0.0)
+    d = np.linalg.norm(P[:, None, :] - plan.obstacles[None, :, :3], axis=2) - plan.obstacles[:, 3]
+    return (d < r_safe).any(axis=1)
+
+
+def min_clearance(plan, P, substeps: int = 10) -> float:
+    """Smallest ``d - R`` of an end-effector path to the plan's spheres, metres (negative: inside).
+
+    Measured at the waypoints and ``substeps`` linear sub-steps per segment (the planner's
+    ``report["ee_min_clearance_m"]`` for the adapted path); ``inf`` without obstacles.
+    """
+    from .collision import interpolate_path
+
+    if not len(plan.obstacles):
+        return float("inf")
+    Q = interpolate_path(np.asarray(P, dtype=float), substeps)
+    d = np.linalg.norm(Q[:, None, :] - plan.obstacles[None, :, :3], axis=2) - plan.obstacles[:, 3]
+    return float(d.min())
+
+
+def _clearance_text(plan, curves) -> str:
+    """What the figure shows about clearance, in words: end effector per curve, the whole arm if known."""
+    parts = [f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves]
+    text = "end-effector min clearance (waypoints + 10 sub-steps): " + ", ".join(parts)
+    rep = plan.report
+    if "arm_colliding_waypoints" in rep:
+        text += (f"\nwhole arm (all links): waypoints in contact LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
+                 f" -> plan {rep['arm_colliding_waypoints']}; crosses above count end-effector waypoints only")
+    return text
+
+
+def _view_angles(plan) -> tuple[float, float]:
+    """Matplotlib (elev, azim), degrees, looking along :func:`~lfdpso_pin.viz.avoidance_view` (from above)."""
+    from .viz import avoidance_view
+
+    v = avoidance_view(plan.ee_lfd, plan.ee)
+    v = -v if v[2] < 0 else v
+    return float(np.degrees(np.arcsin(np.clip(v[2], -1, 1)))), float(np.degrees(np.arctan2(v[1], v[0])))
+
+
 def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm",
-                       title: str | None = None):
+                       title: str | None = None, view="auto", clearance: bool = True):
     """End-effector path(s) in 3-D with the obstacles: Fig. 4 (``adapted=False``) and Fig. 5.
 
-    Waypoints inside an obstacle (with R_safe) are marked with crosses.
+    End-effector waypoints within R + R_safe of an obstacle are marked with crosses (the
+    paper's criterion; the whole arm is checked in ``plan.report``).
+
+    Parameters
+    ----------
+    view : "auto", None or (elev, azim)
+        ``"auto"``: look along :func:`~lfdpso_pin.viz.avoidance_view`, normal to the main
+        deviation of the adapted path from the LfD path, so that the detour is not hidden
+        behind the LfD path (the same view for Fig. 4 and 5). ``None``: Matplotlib's default.
+    clearance : bool, default True
+        Print the minimum clearance of each drawn path (and the whole-arm count, if the report
+        has it) under the axes.
     """
     import matplotlib.pyplot as plt
 
     s = _scale(unit)
     if ax is None:
         ax = plt.figure(figsize=(6, 5)).add_subplot(projection="3d")
-    r_safe = plan.report.get("r_safe", 0.0)
-    for k, (x, y, z, r) in enumerate(plan.obstacles):
-        _sphere(ax, np.array([x, y, z]) * s, r * s, "tab:blue", 0.25)
-    curves = []
-    if lfd:
-        curves.append((plan.ee_lfd, "tab:red", "LfD (MPG)"))
-    if adapted:
-        curves.append((plan.ee, "tab:green", "adapted (PSO)"))
+    for x, y, z, r in plan.obstacles:
+        _sphere(ax, np.array([x, y, z]) * s, r * s, OBSTACLE_COLOR, 0.2)
+    curves = _curves(plan, lfd, adapted)
     for P, color, label in curves:
         ax.plot(*(P * s).T, "-o", color=color, ms=2.5, lw=1.5, label=label)
-        if len(plan.obstacles):
-            d = np.linalg.norm(P[:, None, :] - plan.obstacles[None, :, :3], axis=2) - plan.obstacles[:, 3]
-            hit = (d < r_safe).any(axis=1)
-            if hit.any():
-                ax.scatter(*(P[hit] * s).T, marker="x", color="k", s=30, label=f"{label}: in collision ({hit.sum()})")
+        hit = _hits(plan, P)
+        if hit.any():
+            ax.scatter(*(P[hit] * s).T, marker="x", color="k", s=30,
+                       label=f"{label}: end-effector waypoints in R + R_safe ({hit.sum()})")
     ax.scatter(*(plan.ee_lfd[0] * s), color="k", s=30, marker="s", label="start")
     ax.scatter(*(plan.query * s), color="gold", edgecolor="k", s=60, marker="*", label="query")
     ax.set_xlabel(f"x [{unit}]"), ax.set_ylabel(f"y [{unit}]"), ax.set_zlabel(f"z [{unit}]")
@@ -63,9 +126,65 @@ def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True,
     c, half = (lo + hi) / 2, (hi - lo).max() / 2 + (plan.obstacles[:, 3].max() * s if len(plan.obstacles) else 0)
     ax.set_xlim(c[0] - half, c[0] + half), ax.set_ylim(c[1] - half, c[1] + half), ax.set_zlim(c[2] - half, c[2] + half)
     ax.set_box_aspect((1, 1, 1))
+    if view == "auto":
+        ax.view_init(*_view_angles(plan))
+    elif view is not None:
+        elev, azim = view
+        ax.view_init(elev, azim)
     ax.legend(loc="upper left", fontsize=7)
+    if clearance and len(plan.obstacles):
+        ax.text2D(0.0, -0.06, _clearance_text(plan, curves), transform=ax.transAxes, fontsize=7, va="top")
     if title:
         ax.set_title(title)
+    return ax
+
+
+def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm",
+                    title: str | None = None):
+    """The end-effector paths projected onto the plane that shows the avoidance (2-D, true lengths).
+
+    The vertical axis is the main direction of the deviation (adapted - LfD), the horizontal one
+    the LfD path's extent across it; the view direction is
+    :func:`~lfdpso_pin.viz.avoidance_view`. Spheres project to discs of their radius; the axis
+    labels give each axis as a unit vector of the plan's frame.
+    """
+    import matplotlib.pyplot as plt
+
+    from .viz import avoidance_view
+
+    s = _scale(unit)
+    if ax is None:
+        ax = plt.figure(figsize=(5, 4.5)).add_subplot()
+    v = avoidance_view(plan.ee_lfd, plan.ee)
+    D = plan.ee - plan.ee_lfd
+    D = D - np.outer(D @ v, v)
+    if np.abs(D).max() > 1e-12:
+        e2 = np.linalg.svd(D)[2][0]
+    else:  # no deviation: the path's own largest extent, horizontal
+        e2 = np.cross(v, np.linalg.svd(plan.ee_lfd - plan.ee_lfd.mean(0))[2][0])
+    e2 -= (e2 @ v) * v
+    e2 /= np.linalg.norm(e2)
+    e2 = -e2 if e2[np.argmax(np.abs(e2))] < 0 else e2  # its main component positive: readable labels
+    e1 = np.cross(e2, v)
+    B = np.stack([e1, e2], axis=1)
+    for x, y, z, r in plan.obstacles:
+        c = np.array([x, y, z]) @ B * s
+        ax.add_patch(plt.Circle(tuple(c), r * s, color=OBSTACLE_COLOR, alpha=0.25, lw=0))
+    curves = _curves(plan, lfd, adapted)
+    for P, color, label in curves:
+        Q = P @ B * s
+        ax.plot(*Q.T, "-o", color=color, ms=2.5, lw=1.5, label=label)
+        hit = _hits(plan, P)
+        if hit.any():
+            ax.scatter(*Q[hit].T, marker="x", color="k", s=30, zorder=3)
+    ax.scatter(*(plan.ee_lfd[0] @ B * s), color="k", s=30, marker="s", zorder=3)
+    ax.scatter(*(plan.query @ B * s), color="gold", edgecolor="k", s=60, marker="*", zorder=3)
+    vec = lambda e: "(" + ", ".join(f"{c:+.2f}" for c in e) + ")"  # noqa: E731
+    ax.set_xlabel(f"along the path: {vec(e1)} . p [{unit}]")
+    ax.set_ylabel(f"across, the detour: {vec(e2)} . p [{unit}]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.set_title(title or "projection normal to the avoidance", fontsize=9)
     return ax
 
 
@@ -84,16 +203,20 @@ def plot_axes(plan, axes=None, *, unit: str = "cm", space: str = "cartesian"):
     if axes is None:
         _, axes = plt.subplots(d, 2, figsize=(9, 2.0 * d + 0.6), sharex=True, squeeze=False)
     n = np.arange(len(P0))
+    what = "joint" if space == "joint" else "end-effector"
     for j in range(d):
         a, b = axes[j]
-        a.plot(n, P0[:, j] * s, color="tab:red", label="initial (LfD)")
-        a.plot(n, P1[:, j] * s, color="tab:green", label="final")
+        a.plot(n, P0[:, j] * s, color=LFD_COLOR, label="initial (LfD)")
+        a.plot(n, P1[:, j] * s, color=ADAPTED_COLOR, label="final")
         a.set_ylabel(f"{labels[j]} [{u}]")
         b.plot(n, (P1[:, j] - P0[:, j]) * s, color="tab:purple", label="modification")
         b.axhline(0, color="0.7", lw=0.8)
+        b.set_ylabel(f"modification {labels[j]} [{u}]")
         if j == 0:
             a.legend(fontsize=7), b.legend(fontsize=7)
-    axes[-1][0].set_xlabel("waypoint n"), axes[-1][1].set_xlabel("waypoint n")
+            a.set_title(f"{what} trajectory", fontsize=9)
+            b.set_title("modification = final - initial (eq. 8)", fontsize=9)
+    axes[-1][0].set_xlabel(f"{what} waypoint n"), axes[-1][1].set_xlabel(f"{what} waypoint n")
     return axes
 
 
@@ -110,17 +233,20 @@ def plot_fitness(plans, ax=None, *, labels=None, log: bool = True):
         ax.plot(np.arange(len(h)), h, label=labels[k] if labels else None)
     if log:
         ax.set_yscale("log")
-    ax.set_xlabel("iteration"), ax.set_ylabel("fitness")
+    ax.set_xlabel("iteration"), ax.set_ylabel("best fitness (each plan's own objective)")
     ax.grid(True, which="both", alpha=0.3)
     if labels:
-        ax.legend(fontsize=7)
+        # Below the axes: inside, it would cover the curves it names.
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2 if len(plans) > 3 else 1,
+                  frameon=False)
     return ax
 
 
 def _savefig(fig, path) -> None:
     """``fig.savefig`` written atomically: a failed save leaves an existing PNG untouched."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
+        # "tight" keeps what lies outside the axes (the legend under Fig. 7, the clearance text).
+        fig.savefig(tmp, dpi=120, format="png", bbox_inches="tight")
 
 
 def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
@@ -136,10 +262,13 @@ def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
     paths = []
     for name, kwargs, title in (("fig4_lfd_collision.png", dict(adapted=False), "Fig. 4: LfD trajectory"),
                                 ("fig5_adapted.png", dict(), "Fig. 5: adapted trajectory")):
-        ax = plot_trajectory_3d(plan, unit=unit, title=title, **kwargs)
-        ax.figure.tight_layout()
-        _savefig(ax.figure, out / name)
-        plt.close(ax.figure)
+        # 3-D, seen across the avoidance, and the 2-D projection on which the detour is true to scale.
+        fig = plt.figure(figsize=(11, 5))
+        plot_trajectory_3d(plan, fig.add_subplot(1, 2, 1, projection="3d"), unit=unit, title=title, **kwargs)
+        plot_projection(plan, fig.add_subplot(1, 2, 2), unit=unit, **kwargs)
+        fig.tight_layout()
+        _savefig(fig, out / name)
+        plt.close(fig)
         paths.append(out / name)
     axes = plot_axes(plan, unit=unit)
     axes[0][0].figure.suptitle("Fig. 6: initial trajectory, modification, final trajectory")

@@ -10,7 +10,7 @@ The scene, under ``/meshcat/lfdpso``::
     trails/adapted         the adapted end-effector path, :data:`ADAPTED_COLOR`
 
 Static pages (:meth:`PlanViewer.static_html`, :func:`plan_to_html`) also carry a title and a
-legend of these colours, with the plan's clearance verdict, in an HTML box over the view.
+legend of these colours, with the plan's clearance verdict, in an HTML box in the upper left corner.
 
 WebGL draws lines 1 px wide whatever ``linewidth`` says, so every trail waypoint also gets a small
 sphere: that is what one sees in a screenshot.
@@ -762,7 +762,8 @@ def _verdict_lines(report: dict) -> list[str]:
 
 
 def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
-    """The title and legend box of a static page (fixed, lower left; MeshCat's controls are upper right)."""
+    """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
+    it lets mouse events through to the orbit controls."""
     from html import escape
 
     if title is None:
@@ -782,11 +783,11 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
         for color, kind, text in rows)
     verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
     hint = ("animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay")
-    return (f'\n<div id="lfdpso-legend" style="position:fixed;left:10px;bottom:10px;z-index:10;'
-            'pointer-events:none;background:rgba(255,255,255,0.85);border-radius:4px;padding:6px 10px;'
-            'font:12px/1.5 sans-serif;color:#222">'
-            f'<div style="font-weight:bold;font-size:13px">{escape(title)}</div>{items}'
-            f'<div style="margin-top:4px">{verdict}</div>'
+    return (f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
+            'pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;'
+            'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
+            f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
+            f'<div style="margin-top:3px">{verdict}</div>'
             f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n')
 
 

@@ -548,3 +548,85 @@ def test_default_root_transform():
     R = viz.default_root_transform(Named("paper-arm"))
     np.testing.assert_allclose(R[:3, :3] @ [0, 1, 0], [0, 0, 1])  # the paper's up (y) is MeshCat's z
     np.testing.assert_allclose(viz.default_root_transform(Named("ur5")), np.eye(4))
+
+
+# --------------------------------------------------------------------------------- figures (plot.py)
+@pytest.fixture
+def detour_plan(paper):
+    """The paper's case: a 3 cm sideways detour (in y) around a sphere on the LfD path."""
+    plan = make_plan(paper)
+    s = np.linspace(0.0, 1.0, len(plan.t))
+    plan.ee = plan.ee_lfd + np.outer(0.03 * np.sin(np.pi * s) ** 2, [0.0, -1.0, 0.0])
+    mid = plan.ee_lfd[len(s) // 2]
+    plan.obstacles = np.array([[*mid, 0.02]])
+    plan.report = {"r_safe": 0.001, "arm_colliding_waypoints_lfd": 12, "arm_colliding_waypoints": 3}
+    return plan
+
+
+def test_fig5_looks_across_the_detour(detour_plan):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lfdpso_pin import plot
+
+    ax = plot.plot_trajectory_3d(detour_plan)
+    try:
+        e, a = np.radians(ax.elev), np.radians(ax.azim)
+        eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])  # Matplotlib's view direction
+        D = detour_plan.ee - detour_plan.ee_lfd
+        assert visible_fraction(D, eye) > 0.99  # the whole 3 cm is on screen
+        texts = " ".join(t.get_text() for t in ax.texts)
+        # Clearances printed: the LfD path runs through the sphere's centre (-20 mm), the detour clears it.
+        lfd_clr = plot.min_clearance(detour_plan, detour_plan.ee_lfd)
+        assert lfd_clr == pytest.approx(-0.02, abs=1e-12)
+        assert f"LfD (MPG): {lfd_clr * 1e3:.2f} mm" in texts
+        assert "whole arm (all links): waypoints in contact LfD 12 -> plan 3" in texts
+        assert "end-effector waypoints in R + R_safe" in " ".join(t.get_text() for t in ax.get_legend().get_texts())
+    finally:
+        plt.close(ax.figure)
+
+
+def test_projection_shows_the_detour_true_to_scale(detour_plan):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lfdpso_pin import plot
+
+    ax = plot.plot_projection(detour_plan, unit="cm")
+    try:
+        lfd, adapted = (np.asarray(line.get_xydata()) for line in ax.get_lines()[:2])
+        # The projected gap between the paths is the whole detour (up to 3 cm), waypoint by waypoint.
+        D = detour_plan.ee - detour_plan.ee_lfd
+        np.testing.assert_allclose(np.linalg.norm(adapted - lfd, axis=1), 100 * np.linalg.norm(D, axis=1),
+                                   rtol=1e-9, atol=1e-12)
+        assert "[cm]" in ax.get_xlabel() and "[cm]" in ax.get_ylabel()
+    finally:
+        plt.close(ax.figure)
+
+
+def test_saved_figures_labels_and_legend_outside(detour_plan, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lfdpso_pin import plot
+
+    paths = plot.save_paper_figures(detour_plan, tmp_path, others={"another run": detour_plan})
+    assert [p.name for p in paths] == ["fig4_lfd_collision.png", "fig5_adapted.png", "fig6_axes.png",
+                                       "fig7_fitness.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    axes = plot.plot_axes(detour_plan, unit="mm")
+    assert [a.get_ylabel() for a in axes[:, 1]] == ["modification x [mm]", "modification y [mm]",
+                                                    "modification z [mm]"]
+    plt.close(axes[0][0].figure)
+    ax = plot.plot_fitness([detour_plan, detour_plan], labels=["a", "b"])
+    fig = ax.figure
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert legend.y1 < ax.get_window_extent().y0  # below the axes: it covers no curve
+    plt.close(fig)
