@@ -97,14 +97,17 @@ class Plan:
             raise LfdPsoError(f"{path}: malformed report: {exc}") from None
         return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
 
-    def to_html(self, path, robot=None) -> Path:
-        """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML."""
+    def to_html(self, path, robot=None, **kwargs) -> Path:
+        """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML.
+
+        ``kwargs`` go to :func:`lfdpso_pin.viz.plan_to_html` (``loop=True``, ``view_direction``, ...).
+        """
         from .viz import plan_to_html
 
         robot = robot or self.robot
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
-        return plan_to_html(self, robot, path)
+        return plan_to_html(self, robot, path, **kwargs)
 
 
 def _json_default(o):

@@ -67,7 +67,7 @@ ADAPTED_COLOR = 0x10B020
 OBSTACLE_XRAY_OPACITY = 0.15
 #: The ghost robot that replays the LfD motion: translucent neutral grey (no hue of its own). It
 #: writes no depth, so the obstacles and trails behind it are never culled by it.
-GHOST_RGBA = (0.45, 0.45, 0.48, 0.22)
+GHOST_RGBA = (0.55, 0.55, 0.6, 0.15)
 #: A light grey gradient replaces MeshCat's sky-blue default, which would drown blue-ish colours.
 BACKGROUND_TOP = (0.96, 0.96, 0.96)
 BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
@@ -605,7 +605,10 @@ class PlanViewer:
         vis["/Grid"].set_property("visible", show_grid)
         if show_grid:
             base = self.scene_transform @ np.array([0.0, 0.0, 0.0, 1.0])
+            # The transform replaces the grid object's own matrix, which holds MeshCat's +90 deg
+            # about x (three.js grids lie in x-z): keep that turn, or the grid stands up on edge.
             G = np.eye(4)
+            G[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
             G[:3, 3] = base[:3]
             vis["/Grid"].set_transform(G)
         return self.marker_radius or 0.007 * diag

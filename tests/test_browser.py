@@ -130,3 +130,8 @@ def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
     assert (xs.max() - xs.min()) > 0.45 * WIDTH and (ys.max() - ys.min()) > 0.45 * HEIGHT, counts
     # ... and nothing of it is cut by the left or right border.
     assert not scene[:, :3].any() and not scene[:, -3:].any()
+    # The legend box (upper left): dark text on a light box, and its red, green and magenta swatches.
+    corner = img[:150, :480, :3].astype(float)
+    assert (corner.max(axis=2) < 0.3).sum() > 300, "no legend text in the upper left corner"
+    swatches = {k: int(m[:150, :60].sum()) for k, m in classify(corner).items()}
+    assert swatches["red"] > 20 and swatches["green"] > 20 and swatches["obstacle"] > 20, swatches

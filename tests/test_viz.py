@@ -408,8 +408,10 @@ def test_plan_to_html_stops_the_server_on_error(paper, paper_plan, servers, tmp_
 
 
 def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path):
-    out = paper_plan.to_html(tmp_path / "p.html")  # Plan.to_html -> viz.plan_to_html
+    out = paper_plan.to_html(tmp_path / "p.html", loop=True)  # Plan.to_html -> viz.plan_to_html
     assert out == tmp_path / "p.html" and out.is_file()
+    anim = next(c for c in decode_commands(out.read_text(encoding="utf-8")) if c["type"] == "set_animation")
+    assert anim["options"]["repetitions"] == float("inf")
     out2 = viz.plan_to_html(paper_plan, None, tmp_path / "q.html", root_transform=np.eye(4), center=False,
                             ghost=False, loop=True)
     cmds = decode_commands(out2.read_text(encoding="utf-8"))
@@ -630,3 +632,15 @@ def test_saved_figures_labels_and_legend_outside(detour_plan, tmp_path):
     legend = ax.get_legend().get_window_extent()
     assert legend.y1 < ax.get_window_extent().y0  # below the axes: it covers no curve
     plt.close(fig)
+
+
+def test_grid_lies_flat_under_the_base(paper, paper_plan, servers, tmp_path):
+    """The /Grid transform replaces the three.js grid's own turn (a GridHelper lies in its x-z
+    plane): it must carry that plane's normal (y) onto the world's up (z), at the robot base."""
+    cmds = decode_commands(viz.plan_to_html(paper_plan, paper, tmp_path / "g.html", grid=True)
+                           .read_text(encoding="utf-8"))
+    assert properties(cmds)[("/Grid", "visible")] is True
+    tfs = transforms(cmds)
+    G = tfs["/Grid"]
+    np.testing.assert_allclose(np.abs(G[:3, :3] @ [0.0, 1.0, 0.0]), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(G[:3, 3], tfs[ROOT][:3, 3], atol=1e-12)  # the base: the scene root's origin
