@@ -69,13 +69,14 @@ def min_clearance(plan, P, substeps: int = 10) -> float:
 
 def _clearance_text(plan, curves) -> str:
     """What the figure shows about clearance, in words: end effector per curve, the whole arm if known."""
-    parts = [f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves]
-    text = "end-effector min clearance (waypoints + 10 sub-steps): " + ", ".join(parts)
+    # Short lines: the axes may be one of three side by side.
+    lines = ["end-effector min clearance (waypoints + 10 sub-steps):",
+             "; ".join(f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves)]
     rep = plan.report
     if "arm_colliding_waypoints" in rep:
-        text += (f"\nwhole arm (all links): waypoints in contact LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
-                 f" -> plan {rep['arm_colliding_waypoints']}; crosses above count end-effector waypoints only")
-    return text
+        lines += [f"whole arm (all links), waypoints in contact: LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
+                  f" -> plan {rep['arm_colliding_waypoints']}", "(the crosses count end-effector waypoints)"]
+    return "\n".join(lines)
 
 
 def _view_angles(plan) -> tuple[float, float]:
@@ -166,6 +167,7 @@ def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, un
     e2 /= np.linalg.norm(e2)
     e2 = -e2 if e2[np.argmax(np.abs(e2))] < 0 else e2  # its main component positive: readable labels
     e1 = np.cross(e2, v)
+    e1 = -e1 if (plan.ee_lfd[-1] - plan.ee_lfd[0]) @ e1 < 0 else e1  # the path runs left to right
     B = np.stack([e1, e2], axis=1)
     for x, y, z, r in plan.obstacles:
         c = np.array([x, y, z]) @ B * s

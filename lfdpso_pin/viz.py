@@ -389,9 +389,9 @@ class PlanViewer:
         it). Always on for a robot without visual geometry.
     marker_radius : float, optional
         Radius of the trail spheres, metres; 0.7 % of the scene's diagonal by default.
-    grid : bool, optional
-        Show MeshCat's grid (0.5 m cells) under the robot base; by default only when the scene is
-        larger than 0.5 m.
+    grid : bool, default False
+        Show MeshCat's grid (0.5 m cells) at the height of the robot base. Off by default: seen
+        from the low cameras that show an avoidance best, its 20 m of lines crowd the view.
     title : str, optional
         The title of static pages; by default the robot's name and the plan's goal. ``""``: no
         title and no legend box.
@@ -406,7 +406,7 @@ class PlanViewer:
     def __init__(self, plan, robot=None, *, root_transform=None, center: bool = True, view_direction=None,
                  aspect: float = 4 / 3, fov: float = 35.0, speed: float = 0.25, loop: bool = False,
                  ghost: bool | str = "auto", collisions: bool = False, marker_radius: float | None = None,
-                 grid: bool | None = None, title: str | None = None, start: bool = True):
+                 grid: bool = False, title: str | None = None, start: bool = True):
         robot = robot if robot is not None else getattr(plan, "robot", None)
         if robot is None:
             raise LfdPsoError("no robot: pass robot=... or attach one to the plan")
@@ -601,14 +601,11 @@ class PlanViewer:
         vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
         # The 0.5 m axes would cross a small scene, in the trails' red and green.
         vis["/Axes"].set_property("visible", False)
-        show_grid = diag > 0.5 if self.grid is None else bool(self.grid)
+        show_grid = bool(self.grid)
         vis["/Grid"].set_property("visible", show_grid)
         if show_grid:
             base = self.scene_transform @ np.array([0.0, 0.0, 0.0, 1.0])
-            # The transform replaces the grid object's own matrix, which holds MeshCat's +90 deg
-            # about x (three.js grids lie in x-z): keep that turn, or the grid stands up on edge.
-            G = np.eye(4)
-            G[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
+            G = np.eye(4)  # MeshCat's turn of the three.js grid lives on /Grid/<object>: translate only
             G[:3, 3] = base[:3]
             vis["/Grid"].set_transform(G)
         return self.marker_radius or 0.007 * diag

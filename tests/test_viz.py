@@ -584,7 +584,7 @@ def test_fig5_looks_across_the_detour(detour_plan):
         lfd_clr = plot.min_clearance(detour_plan, detour_plan.ee_lfd)
         assert lfd_clr == pytest.approx(-0.02, abs=1e-12)
         assert f"LfD (MPG): {lfd_clr * 1e3:.2f} mm" in texts
-        assert "whole arm (all links): waypoints in contact LfD 12 -> plan 3" in texts
+        assert "whole arm (all links), waypoints in contact: LfD 12 -> plan 3" in texts
         assert "end-effector waypoints in R + R_safe" in " ".join(t.get_text() for t in ax.get_legend().get_texts())
     finally:
         plt.close(ax.figure)
@@ -634,13 +634,15 @@ def test_saved_figures_labels_and_legend_outside(detour_plan, tmp_path):
     plt.close(fig)
 
 
-def test_grid_lies_flat_under_the_base(paper, paper_plan, servers, tmp_path):
-    """The /Grid transform replaces the three.js grid's own turn (a GridHelper lies in its x-z
-    plane): it must carry that plane's normal (y) onto the world's up (z), at the robot base."""
-    cmds = decode_commands(viz.plan_to_html(paper_plan, paper, tmp_path / "g.html", grid=True)
-                           .read_text(encoding="utf-8"))
+def test_grid_only_when_asked_at_the_base(paper, paper_plan, servers, tmp_path):
+    def export(name, **kw):
+        return decode_commands(viz.plan_to_html(paper_plan, paper, tmp_path / name, **kw).read_text(encoding="utf-8"))
+
+    assert properties(export("a.html"))[("/Grid", "visible")] is False
+    cmds = export("g.html", grid=True)
     assert properties(cmds)[("/Grid", "visible")] is True
     tfs = transforms(cmds)
-    G = tfs["/Grid"]
-    np.testing.assert_allclose(np.abs(G[:3, :3] @ [0.0, 1.0, 0.0]), [0, 0, 1], atol=1e-12)
-    np.testing.assert_allclose(G[:3, 3], tfs[ROOT][:3, 3], atol=1e-12)  # the base: the scene root's origin
+    # A translation to the robot base (the scene root's origin); MeshCat's own turn of the grid
+    # (three.js grids lie in x-z) sits on /Grid/<object> and is left alone.
+    np.testing.assert_allclose(tfs["/Grid"][:3, :3], np.eye(3))
+    np.testing.assert_allclose(tfs["/Grid"][:3, 3], tfs[ROOT][:3, 3], atol=1e-12)
