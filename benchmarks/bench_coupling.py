@@ -194,7 +194,8 @@ def summary_rows(scenes, methods):
     for m in methods:
         rs = [s["res"][m] for s in scenes]
         ok = [r for r in rs if r["ok"]]
-        rows.append([m, f"{len(ok)}/{len(rs)}", f"{sum(r['nan'] for r in rs)}",
+        rows.append([m, f"{len(ok)}/{len(rs)}", f"{sum(r['goal'] <= GOAL_TOL for r in ok)}/{len(rs)}",
+                     f"{sum(r['nan'] for r in rs)}",
                      C.fmt(np.nanmin([r["clr"] for r in rs]) * 1e3, ".2f"),
                      C.fmt(np.nanmedian([r["clr"] for r in rs]) * 1e3, ".2f"),
                      C.fmt(np.nanmedian([r["dev"] for r in rs]) * 1e3, ".1f"),
@@ -205,7 +206,7 @@ def summary_rows(scenes, methods):
     return rows
 
 
-SUMMARY_HEAD = ["method", "success (EE clear, 10 sub-steps)", "NaN", "worst min clearance [mm]",
+SUMMARY_HEAD = ["method", "success (EE clear, 10 sub-steps)", f"clear and goal error <= {GOAL_TOL * 1e3:g} mm", "NaN", "worst min clearance [mm]",
                 "median min clearance [mm]", "median RMS deviation from LfD [mm]", "median goal error [mm]",
                 "max goal error [mm]", "median jerk [m^2/s^5]", "median time [s]"]
 
@@ -298,10 +299,11 @@ def main(argv=None) -> int:
                         for i, g in enumerate(GAMMAS)]))
     out.append("\nCell: min clearance / RMS deviation / goal error, mm; `clear` or `HIT`.\n")
 
-    out.append("## 3. Per scene: success (min clearance [mm])\n")
-    out.append(C.table(["scene", *methods],
+    out.append("## 3. Per scene: success (min clearance [mm]), and the oracle's setting\n")
+    out.append(C.table(["scene", *methods, "oracle gamma, beta"],
                        [["paper" if k == 0 else k, *(f"{'ok' if s['res'][m]['ok'] else 'FAIL'} "
-                                                     f"({C.fmt(s['res'][m]['clr'] * 1e3, '.1f')})" for m in methods)]
+                                                     f"({C.fmt(s['res'][m]['clr'] * 1e3, '.1f')})" for m in methods),
+                         f"{s['res'][CT_ORACLE]['gamma']:.3g}, {s['res'][CT_ORACLE]['beta']:.3g}"]
                         for k, s in enumerate(scenes)]))
 
     disagree = [(k, m) for k, s in enumerate(scenes) for m in ours if not s["res"][m]["agrees"]]
