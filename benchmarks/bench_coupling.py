@@ -45,18 +45,17 @@ Writes ``bench_coupling.md`` (and ``bench_coupling.png``: the paper scene's path
 
 from __future__ import annotations
 
-# bench_cartesian first: through _common it pins BLAS threads before numpy is imported.
-import bench_cartesian as BC  # noqa: I001
-import _common as C
-
 import inspect
 import json
 import time
 import warnings
 
+# _common (first of these) pins BLAS threads before numpy is imported.
+import _common as C
+import bench_cartesian as BC
 import numpy as np
-
 from bench_planners import jerk_cost
+
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
 from lfdpso_pin.collision import interpolate_path
 from lfdpso_pin.errors import ExtrapolationWarning
@@ -70,8 +69,11 @@ GAMMAS = tuple(float(g) for g in np.logspace(2, 5, 7))
 BETAS = (2.0, 20.0 / np.pi, 20.0)
 DEFAULT_SETTING = (1000.0, 20.0 / np.pi)  # CouplingTermObstacleAvoidance3D's defaults
 GOAL_TOL = 0.005  # m, for the oracle's choice only
-LFD, CT_DEFAULT, CT_ORACLE = "LfD (no obstacle handling)", "coupling term, default (gamma 1e3, beta 6.37)", \
-    "coupling term, per-scene best of 21 (oracle)"
+LFD, CT_DEFAULT, CT_ORACLE = (
+    "LfD (no obstacle handling)",
+    "coupling term, default (gamma 1e3, beta 6.37)",
+    "coupling term, per-scene best of 21 (oracle)",
+)
 
 
 # ----------------------------------------------------------------------------- the coupling term
@@ -117,9 +119,14 @@ def metrics(P, P_lfd, query, obstacles, dt) -> dict:
     sph = SphereObstacles(obstacles[:, :3], obstacles[:, 3], R_SAFE)
     clear = sph.clearance(interpolate_path(P, SUBSTEPS)[None])[0]
     n_in = int(sph.colliding_waypoints(P[None])[0].sum())
-    return dict(ok=bool(n_in == 0 and clear.min() >= 0), nan=False, clr=float(clear.min()),
-                dev=float(np.sqrt(np.mean(np.sum((P - P_lfd) ** 2, axis=1)))),
-                goal=float(np.linalg.norm(P[-1] - query)), jerk=jerk_cost(P, dt))
+    return dict(
+        ok=bool(n_in == 0 and clear.min() >= 0),
+        nan=False,
+        clr=float(clear.min()),
+        dev=float(np.sqrt(np.mean(np.sum((P - P_lfd) ** 2, axis=1)))),
+        goal=float(np.linalg.norm(P[-1] - query)),
+        jerk=jerk_cost(P, dt),
+    )
 
 
 def oracle_choice(sweep):
@@ -194,33 +201,59 @@ def summary_rows(scenes, methods):
     for m in methods:
         rs = [s["res"][m] for s in scenes]
         ok = [r for r in rs if r["ok"]]
-        rows.append([m, f"{len(ok)}/{len(rs)}", f"{sum(r['goal'] <= GOAL_TOL for r in ok)}/{len(rs)}",
-                     f"{sum(r['nan'] for r in rs)}",
-                     C.fmt(np.nanmin([r["clr"] for r in rs]) * 1e3, ".2f"),
-                     C.fmt(np.nanmedian([r["clr"] for r in rs]) * 1e3, ".2f"),
-                     C.fmt(np.nanmedian([r["dev"] for r in rs]) * 1e3, ".1f"),
-                     C.fmt(np.nanmedian([r["goal"] for r in rs]) * 1e3, ".2f"),
-                     C.fmt(np.nanmax([r["goal"] for r in rs]) * 1e3, ".2f"),
-                     C.fmt(np.nanmedian([r["jerk"] for r in rs]), ".3g"),
-                     C.fmt(np.nanmedian([r["time"] for r in rs]) if m != LFD else np.nan, ".3f")])
+        rows.append(
+            [
+                m,
+                f"{len(ok)}/{len(rs)}",
+                f"{sum(r['goal'] <= GOAL_TOL for r in ok)}/{len(rs)}",
+                f"{sum(r['nan'] for r in rs)}",
+                C.fmt(np.nanmin([r["clr"] for r in rs]) * 1e3, ".2f"),
+                C.fmt(np.nanmedian([r["clr"] for r in rs]) * 1e3, ".2f"),
+                C.fmt(np.nanmedian([r["dev"] for r in rs]) * 1e3, ".1f"),
+                C.fmt(np.nanmedian([r["goal"] for r in rs]) * 1e3, ".2f"),
+                C.fmt(np.nanmax([r["goal"] for r in rs]) * 1e3, ".2f"),
+                C.fmt(np.nanmedian([r["jerk"] for r in rs]), ".3g"),
+                C.fmt(np.nanmedian([r["time"] for r in rs]) if m != LFD else np.nan, ".3f"),
+            ]
+        )
     return rows
 
 
-SUMMARY_HEAD = ["method", "success (EE clear, 10 sub-steps)", f"clear and goal error <= {GOAL_TOL * 1e3:g} mm", "NaN", "worst min clearance [mm]",
-                "median min clearance [mm]", "median RMS deviation from LfD [mm]", "median goal error [mm]",
-                "max goal error [mm]", "median jerk [m^2/s^5]", "median time [s]"]
+SUMMARY_HEAD = [
+    "method",
+    "success (EE clear, 10 sub-steps)",
+    f"clear and goal error <= {GOAL_TOL * 1e3:g} mm",
+    "NaN",
+    "worst min clearance [mm]",
+    "median min clearance [mm]",
+    "median RMS deviation from LfD [mm]",
+    "median goal error [mm]",
+    "max goal error [mm]",
+    "median jerk [m^2/s^5]",
+    "median time [s]",
+]
 
 
 def scene_row(label, r):
-    return [label, C.fmt(r["ok"]), C.fmt(r["clr"] * 1e3, ".2f"), C.fmt(r["dev"] * 1e3, ".1f"),
-            C.fmt(r["goal"] * 1e3, ".2f"), C.fmt(r["jerk"], ".3g"), C.fmt(r["time"], ".3f")]
+    return [
+        label,
+        C.fmt(r["ok"]),
+        C.fmt(r["clr"] * 1e3, ".2f"),
+        C.fmt(r["dev"] * 1e3, ".1f"),
+        C.fmt(r["goal"] * 1e3, ".2f"),
+        C.fmt(r["jerk"], ".3g"),
+        C.fmt(r["time"], ".3f"),
+    ]
 
 
 def sweep_stats(sweep) -> dict:
-    return dict(clear=sum(m["ok"] for m in sweep), collide=sum((not m["ok"]) and not m["nan"] for m in sweep),
-                nan=sum(m["nan"] for m in sweep),
-                goal_miss=sum(m["ok"] and m["goal"] > GOAL_TOL for m in sweep),
-                usable=sum(m["ok"] and m["goal"] <= GOAL_TOL for m in sweep))
+    return dict(
+        clear=sum(m["ok"] for m in sweep),
+        collide=sum((not m["ok"]) and not m["nan"] for m in sweep),
+        nan=sum(m["nan"] for m in sweep),
+        goal_miss=sum(m["ok"] and m["goal"] > GOAL_TOL for m in sweep),
+        usable=sum(m["ok"] and m["goal"] <= GOAL_TOL for m in sweep),
+    )
 
 
 def plot_paper_scene(scene, out):
@@ -231,8 +264,12 @@ def plot_paper_scene(scene, out):
 
     obs = scene["obstacles"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    styles = {LFD: ("tab:red", "-"), CT_DEFAULT: ("tab:orange", "--"), CT_ORACLE: ("tab:purple", "-."),
-              "ours, default": ("tab:green", "-")}
+    styles = {
+        LFD: ("tab:red", "-"),
+        CT_DEFAULT: ("tab:orange", "--"),
+        CT_ORACLE: ("tab:purple", "-."),
+        "ours, default": ("tab:green", "-"),
+    }
     for ax, (i, j) in zip(axes, ((0, 1), (0, 2))):
         for o in obs:
             ax.add_patch(plt.Circle((o[i] * 100, o[j] * 100), o[3] * 100, color="m", alpha=0.25))
@@ -265,66 +302,111 @@ def main(argv=None) -> int:
     ours = our_settings(args.ours)
     methods = [LFD, CT_DEFAULT, CT_ORACLE, *ours]
     scenes = [run_scene(robot, mpg, q, obs, ours) for q, obs in cases]
-    out = [C.header("bench_coupling: LfD-PSO vs the DMP obstacle-avoidance coupling term (movement_primitives)",
-                    args.quick)]
+    out = [
+        C.header(
+            "bench_coupling: LfD-PSO vs the DMP obstacle-avoidance coupling term (movement_primitives)", args.quick
+        )
+    ]
 
-    out.append(f"## 1. Paper scene plus {n_sc} random scenes ({n_sc + 1} in all), end effector, R_safe "
-               f"{R_SAFE * 1e3:g} mm\n")
+    out.append(
+        f"## 1. Paper scene plus {n_sc} random scenes ({n_sc + 1} in all), end effector, R_safe {R_SAFE * 1e3:g} mm\n"
+    )
     out.append(C.table(SUMMARY_HEAD, summary_rows(scenes, methods)))
     st = [sweep_stats(s["sweep"]) for s in scenes]
     best = [(s["res"][CT_ORACLE]["gamma"], s["res"][CT_ORACLE]["beta"]) for s in scenes if s["res"][CT_ORACLE]["ok"]]
     distinct = sorted(set(best))
-    out.append(f"\nThe oracle row is **not a method a user has**: it picks, per scene, the best of 21 settings with "
-               "the scene's own collision check. Its time is that of the one chosen rollout; running the sweep "
-               f"took a median {np.median([s['t_sweep'] for s in scenes]):.2f} s per scene. Over the "
-               f"{len(scenes)} scenes the oracle needed {len(distinct)} different settings "
-               f"({', '.join(f'gamma {g:.3g}, beta {b:.3g}' for g, b in distinct)}). Per scene, of the 21 settings "
-               f"a median {np.median([s['clear'] for s in st]):.0f} were clear "
-               f"({np.median([s['usable'] for s in st]):.0f} of them with goal error <= {GOAL_TOL * 1e3:g} mm), "
-               f"{np.median([s['collide'] for s in st]):.0f} collided and {np.median([s['nan'] for s in st]):.0f} "
-               "diverged to NaN. The coupling term sees the sphere centres as points: it knows no radius and no "
-               "R_safe. The planner's time includes its GPR prediction, IK and whole-arm report; the coupling "
-               "term's is the DMP fit + rollout on the LfD path already computed.\n")
+    out.append(
+        f"\nThe oracle row is **not a method a user has**: it picks, per scene, the best of 21 settings with "
+        "the scene's own collision check. Its time is that of the one chosen rollout; running the sweep "
+        f"took a median {np.median([s['t_sweep'] for s in scenes]):.2f} s per scene. Over the "
+        f"{len(scenes)} scenes the oracle needed {len(distinct)} different settings "
+        f"({', '.join(f'gamma {g:.3g}, beta {b:.3g}' for g, b in distinct)}). Per scene, of the 21 settings "
+        f"a median {np.median([s['clear'] for s in st]):.0f} were clear "
+        f"({np.median([s['usable'] for s in st]):.0f} of them with goal error <= {GOAL_TOL * 1e3:g} mm), "
+        f"{np.median([s['collide'] for s in st]):.0f} collided and {np.median([s['nan'] for s in st]):.0f} "
+        "diverged to NaN. The coupling term sees the sphere centres as points: it knows no radius and no "
+        "R_safe. The planner's time includes its GPR prediction, IK and whole-arm report; the coupling "
+        "term's is the DMP fit + rollout on the LfD path already computed.\n"
+    )
 
     s0 = scenes[0]
     out.append("## 2. Paper scene\n")
-    out.append(C.table(["method", "success", "min clearance [mm]", "RMS deviation [mm]", "goal error [mm]",
-                        "jerk [m^2/s^5]", "time [s]"], [scene_row(m, s0["res"][m]) for m in methods]))
+    out.append(
+        C.table(
+            [
+                "method",
+                "success",
+                "min clearance [mm]",
+                "RMS deviation [mm]",
+                "goal error [mm]",
+                "jerk [m^2/s^5]",
+                "time [s]",
+            ],
+            [scene_row(m, s0["res"][m]) for m in methods],
+        )
+    )
     st0 = st[0]
-    out.append(f"\nSweep on the paper scene: {st0['clear']}/21 clear ({st0['usable']} with goal error <= "
-               f"{GOAL_TOL * 1e3:g} mm), {st0['collide']} collide, {st0['nan']} diverge to NaN; oracle setting gamma "
-               f"{s0['res'][CT_ORACLE]['gamma']:.3g}, beta {s0['res'][CT_ORACLE]['beta']:.3g}.\n")
-    out.append(C.table(["gamma \\ beta", *(f"{b:.3g}" for b in BETAS)],
-                       [[f"{g:.3g}", *(_cell(s0["sweep"][i * len(BETAS) + j]) for j in range(len(BETAS)))]
-                        for i, g in enumerate(GAMMAS)]))
+    out.append(
+        f"\nSweep on the paper scene: {st0['clear']}/21 clear ({st0['usable']} with goal error <= "
+        f"{GOAL_TOL * 1e3:g} mm), {st0['collide']} collide, {st0['nan']} diverge to NaN; oracle setting gamma "
+        f"{s0['res'][CT_ORACLE]['gamma']:.3g}, beta {s0['res'][CT_ORACLE]['beta']:.3g}.\n"
+    )
+    out.append(
+        C.table(
+            ["gamma \\ beta", *(f"{b:.3g}" for b in BETAS)],
+            [
+                [f"{g:.3g}", *(_cell(s0["sweep"][i * len(BETAS) + j]) for j in range(len(BETAS)))]
+                for i, g in enumerate(GAMMAS)
+            ],
+        )
+    )
     out.append("\nCell: min clearance / RMS deviation / goal error, mm; `clear` or `HIT`.\n")
 
     out.append("## 3. Per scene: success (min clearance [mm]), and the oracle's setting\n")
-    out.append(C.table(["scene", *methods, "oracle gamma, beta"],
-                       [["paper" if k == 0 else k, *(f"{'ok' if s['res'][m]['ok'] else 'FAIL'} "
-                                                     f"({C.fmt(s['res'][m]['clr'] * 1e3, '.1f')})" for m in methods),
-                         f"{s['res'][CT_ORACLE]['gamma']:.3g}, {s['res'][CT_ORACLE]['beta']:.3g}"]
-                        for k, s in enumerate(scenes)]))
+    out.append(
+        C.table(
+            ["scene", *methods, "oracle gamma, beta"],
+            [
+                [
+                    "paper" if k == 0 else k,
+                    *(
+                        f"{'ok' if s['res'][m]['ok'] else 'FAIL'} ({C.fmt(s['res'][m]['clr'] * 1e3, '.1f')})"
+                        for m in methods
+                    ),
+                    f"{s['res'][CT_ORACLE]['gamma']:.3g}, {s['res'][CT_ORACLE]['beta']:.3g}",
+                ]
+                for k, s in enumerate(scenes)
+            ],
+        )
+    )
 
     disagree = [(k, m) for k, s in enumerate(scenes) for m in ours if not s["res"][m]["agrees"]]
     if disagree:
-        out.append(f"\n**Note:** this script's end-effector verdict differs from the planner's "
-                   f"`report['ee_collision_free']` in {len(disagree)} case(s): {disagree}.\n")
+        out.append(
+            f"\n**Note:** this script's end-effector verdict differs from the planner's "
+            f"`report['ee_collision_free']` in {len(disagree)} case(s): {disagree}.\n"
+        )
     if not args.no_png:
         out.append(f"\n![paper scene]({plot_paper_scene(s0, args.out).name})\n")
     n = len(scenes)
     ok = {m: sum(s["res"][m]["ok"] for s in scenes) for m in methods}
-    targets = [C.Target("ours, default: EE clear (paper + random scenes)", ok["ours, default"], n, ">=", spec="d"),
-               C.Target("ours, default vs coupling default: scenes clear, difference", ok["ours, default"]
-                        - ok[CT_DEFAULT], 0, ">=", spec="d")]
+    targets = [
+        C.Target("ours, default: EE clear (paper + random scenes)", ok["ours, default"], n, ">=", spec="d"),
+        C.Target(
+            "ours, default vs coupling default: scenes clear, difference",
+            ok["ours, default"] - ok[CT_DEFAULT],
+            0,
+            ">=",
+            spec="d",
+        ),
+    ]
     return C.finish(out, targets, T0, args.out, "bench_coupling")
 
 
 def _cell(m) -> str:
     if m["nan"]:
         return "NaN"
-    return (f"{m['clr'] * 1e3:.1f} / {m['dev'] * 1e3:.1f} / {m['goal'] * 1e3:.1f} "
-            f"{'clear' if m['ok'] else 'HIT'}")
+    return f"{m['clr'] * 1e3:.1f} / {m['dev'] * 1e3:.1f} / {m['goal'] * 1e3:.1f} {'clear' if m['ok'] else 'HIT'}"
 
 
 if __name__ == "__main__":

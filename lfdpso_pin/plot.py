@@ -256,8 +256,9 @@ def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from pathlib import Path
+
+    import matplotlib.pyplot as plt
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -457,7 +457,7 @@ class PlanViewer:
             self.start()
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self) -> "PlanViewer":
+    def start(self) -> PlanViewer:
         """Start the server and send the scene and its animation; a no-op if already running."""
         if self._server is not None:
             return self
@@ -478,7 +478,7 @@ class PlanViewer:
             server.stop()
         atexit.unregister(self.close)
 
-    def __enter__(self) -> "PlanViewer":
+    def __enter__(self) -> PlanViewer:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -550,7 +550,7 @@ class PlanViewer:
         """An iframe on the live server (``meshcat.Visualizer.jupyter_cell``); needs the server running."""
         return self.vis.jupyter_cell(height=check_positive(height, "height", integer=True))
 
-    def open(self) -> "PlanViewer":
+    def open(self) -> PlanViewer:
         """Open the live viewer in the default web browser."""
         webbrowser.open(self.url, new=2)
         return self

@@ -27,7 +27,8 @@ pytestmark = pytest.mark.browser
 WIDTH, HEIGHT = 1024, 768
 TIMEOUT = 150  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
 
-# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL (SwiftShader through ANGLE), no GPU, no network chatter.
+# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL
+# (SwiftShader through ANGLE), no GPU, no network chatter.
 FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",
@@ -70,7 +71,7 @@ def make_plan(robot) -> Plan:
 def screenshot(chromium: str, html, png, profile) -> None:
     """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
     cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
-    for attempt in range(2):
+    for _attempt in range(2):
         shutil.rmtree(profile, ignore_errors=True)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         try:

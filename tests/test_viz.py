@@ -306,7 +306,7 @@ def test_camera_sees_the_avoidance_from_any_detour_direction(paper, paper_plan, 
     """Whatever the direction of the detour, the default camera does not look along it."""
     world_R = viz.default_root_transform(paper)[:3, :3]
     s = np.linspace(0.0, 1.0, len(paper_plan.t))
-    for k, d in enumerate(([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, -1.0, 0.5])):
+    for d in ([0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, -1.0, 0.5]):
         d = np.asarray(d) / np.linalg.norm(d)
         D = np.outer(0.03 * np.sin(np.pi * s) ** 2, d)
         plan = make_plan(paper)
@@ -465,7 +465,7 @@ def test_show_plan_serves_on_localhost_until_closed(paper, paper_plan, servers, 
     with pytest.raises(LfdPsoError, match="not running"):
         viewer.static_html()
     with pytest.raises(LfdPsoError, match="never started"):
-        viz.PlanViewer(paper_plan, paper, start=False).url
+        _ = viz.PlanViewer(paper_plan, paper, start=False).url
 
 
 def test_server_dies_with_its_owner(tmp_path):
