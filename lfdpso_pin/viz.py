@@ -562,10 +562,10 @@ class PlanViewer:
     def block(self, poll: float = 0.5, quiet: bool = False) -> None:
         """Keep the server alive until Ctrl-C (or until the server exits), then close it.
 
-        Prints where the viewer is and "Ctrl-C to stop" first, unless ``quiet``.
+        Prints "Ctrl-C to stop the viewer." first, unless ``quiet``.
         """
         if not quiet:
-            print(f"MeshCat viewer running at {self.url}: Ctrl-C to stop.", flush=True)
+            print("Ctrl-C to stop the viewer.", flush=True)
         try:
             while self.running:
                 time.sleep(poll)
