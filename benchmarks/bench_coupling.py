@@ -61,6 +61,7 @@ from lfdpso_pin.collision import interpolate_path
 from lfdpso_pin.errors import ExtrapolationWarning
 from lfdpso_pin.fitness import SphereObstacles
 from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
+from lfdpso_pin.plot import OBSTACLE_COLOR, projection_basis
 
 R_SAFE = BC.R_SAFE
 SUBSTEPS = 10
@@ -257,30 +258,34 @@ def sweep_stats(sweep) -> dict:
 
 
 def plot_paper_scene(scene, out):
+    """Every method's path on the paper scene, projected on the planes that show ours and the oracle's detour."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    obs = scene["obstacles"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    obs, paths = scene["obstacles"], scene["paths"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     styles = {
         LFD: ("tab:red", "-"),
         CT_DEFAULT: ("tab:orange", "--"),
         CT_ORACLE: ("tab:purple", "-."),
         "ours, default": ("tab:green", "-"),
     }
-    for ax, (i, j) in zip(axes, ((0, 1), (0, 2))):
+    for ax, other in zip(axes, ("ours, default", CT_ORACLE)):
+        B = projection_basis(paths[LFD], paths[other]) * 100  # cm
         for o in obs:
-            ax.add_patch(plt.Circle((o[i] * 100, o[j] * 100), o[3] * 100, color="m", alpha=0.25))
-        for label, P in scene["paths"].items():
+            ax.add_patch(plt.Circle(tuple(o[:3] @ B), o[3] * 100, color=OBSTACLE_COLOR, alpha=0.25, lw=0))
+        for label, P in paths.items():
             color, ls = styles.get(label, ("tab:gray", ":"))
-            ax.plot(P[:, i] * 100, P[:, j] * 100, ls, color=color, label=label, lw=1.5)
-        ax.set_xlabel("xyz"[i] + " [cm]"), ax.set_ylabel("xyz"[j] + " [cm]")
-        ax.set_aspect("equal"), ax.grid(alpha=0.3)
-    axes[0].set_title("paper scene, top view (x-y)"), axes[1].set_title("side view (x-z)")
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8)
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
+            clr = scene["res"][label]["clr"] * 1e3
+            ax.plot(*(P @ B).T, ls, color=color, lw=1.5, label=f"{label} (min clearance {clr:.1f} mm)")
+        ax.set_xlabel("along the LfD path [cm]"), ax.set_ylabel("across, the detour [cm]")
+        ax.set_aspect("equal", adjustable="datalim"), ax.grid(alpha=0.3)
+        who = "ours (default)" if other == "ours, default" else "the coupling-term oracle"
+        ax.set_title(f"paper scene, seen across the detour of {who}", fontsize=9)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.13, 1, 1))
     return C.save_figure(fig, out, "bench_coupling.png")
 
 

@@ -12,8 +12,8 @@ import numpy as np
 from ._io import atomic_path
 from .errors import LfdPsoError
 
-__all__ = ["plot_trajectory_3d", "plot_projection", "plot_axes", "plot_fitness", "save_paper_figures",
-           "min_clearance"]
+__all__ = ["plot_trajectory_3d", "plot_projection", "projection_basis", "plot_axes", "plot_fitness",
+           "save_paper_figures", "min_clearance"]
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
@@ -140,6 +140,31 @@ def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True,
     return ax
 
 
+def projection_basis(ee_lfd, ee) -> np.ndarray:
+    """Orthonormal axes (3, 2) of the plane that shows the avoidance: ``P @ B`` projects points onto it.
+
+    Column 1 runs along the LfD path (start to goal, left to right), column 2 is the main direction
+    of the deviation ``ee - ee_lfd`` within the plane (its largest component positive); the plane
+    is normal to :func:`~lfdpso_pin.viz.avoidance_view`.
+    """
+    from .viz import avoidance_view
+
+    ee_lfd, ee = np.asarray(ee_lfd, dtype=float), np.asarray(ee, dtype=float)
+    v = avoidance_view(ee_lfd, ee)
+    D = ee - ee_lfd
+    D = D - np.outer(D @ v, v)
+    if np.abs(D).max() > 1e-12:
+        e2 = np.linalg.svd(D)[2][0]
+    else:  # no deviation: the path's own largest extent, horizontal
+        e2 = np.cross(v, np.linalg.svd(ee_lfd - ee_lfd.mean(0))[2][0])
+    e2 -= (e2 @ v) * v
+    e2 /= np.linalg.norm(e2)
+    e2 = -e2 if e2[np.argmax(np.abs(e2))] < 0 else e2  # its main component positive: readable labels
+    e1 = np.cross(e2, v)
+    e1 = -e1 if (ee_lfd[-1] - ee_lfd[0]) @ e1 < 0 else e1  # the path runs left to right
+    return np.stack([e1, e2], axis=1)
+
+
 def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm",
                     title: str | None = None):
     """The end-effector paths projected onto the plane that shows the avoidance (2-D, true lengths).
@@ -151,24 +176,10 @@ def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, un
     """
     import matplotlib.pyplot as plt
 
-    from .viz import avoidance_view
-
     s = _scale(unit)
     if ax is None:
         ax = plt.figure(figsize=(5, 4.5)).add_subplot()
-    v = avoidance_view(plan.ee_lfd, plan.ee)
-    D = plan.ee - plan.ee_lfd
-    D = D - np.outer(D @ v, v)
-    if np.abs(D).max() > 1e-12:
-        e2 = np.linalg.svd(D)[2][0]
-    else:  # no deviation: the path's own largest extent, horizontal
-        e2 = np.cross(v, np.linalg.svd(plan.ee_lfd - plan.ee_lfd.mean(0))[2][0])
-    e2 -= (e2 @ v) * v
-    e2 /= np.linalg.norm(e2)
-    e2 = -e2 if e2[np.argmax(np.abs(e2))] < 0 else e2  # its main component positive: readable labels
-    e1 = np.cross(e2, v)
-    e1 = -e1 if (plan.ee_lfd[-1] - plan.ee_lfd[0]) @ e1 < 0 else e1  # the path runs left to right
-    B = np.stack([e1, e2], axis=1)
+    B = projection_basis(plan.ee_lfd, plan.ee)
     for x, y, z, r in plan.obstacles:
         c = np.array([x, y, z]) @ B * s
         ax.add_patch(plt.Circle(tuple(c), r * s, color=OBSTACLE_COLOR, alpha=0.25, lw=0))
@@ -182,8 +193,8 @@ def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, un
     ax.scatter(*(plan.ee_lfd[0] @ B * s), color="k", s=30, marker="s", zorder=3)
     ax.scatter(*(plan.query @ B * s), color="gold", edgecolor="k", s=60, marker="*", zorder=3)
     vec = lambda e: "(" + ", ".join(f"{c:+.2f}" for c in e) + ")"  # noqa: E731
-    ax.set_xlabel(f"along the path: {vec(e1)} . p [{unit}]")
-    ax.set_ylabel(f"across, the detour: {vec(e2)} . p [{unit}]")
+    ax.set_xlabel(f"along the path: {vec(B[:, 0])} . p [{unit}]")
+    ax.set_ylabel(f"across, the detour: {vec(B[:, 1])} . p [{unit}]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.set_title(title or "projection normal to the avoidance", fontsize=9)
