@@ -34,7 +34,9 @@ Metrics (end-effector path, against the spheres with their radii):
 * RMS deviation from the LfD path at the same samples, mm; goal error ``|P_N - query|``, mm;
 * jerk: integrated squared jerk ``sum_k |P'''_k|^2 dt`` (third finite differences, as in
   ``bench_planners``), m^2/s^5;
-* time: wall seconds per query (medians over scenes; the machine is shared).
+* time: CPU seconds of this process per query (medians over scenes): the machine is shared, so
+  wall time includes waiting for a core; the code is single-threaded, so CPU time is what an idle
+  machine shows. Wall medians are in the text.
 
 Usage::
 
@@ -96,11 +98,11 @@ class SummedCoupling:
 def coupling_rollout(t, P_lfd, centres, gamma, beta):
     """Fit a 3-D DMP to the LfD end-effector path and roll it out with the summed obstacle terms.
 
-    Returns the path sampled at ``t`` (N, 3) and the wall time of fit + rollout.
+    Returns the path sampled at ``t`` (N, 3) and the (wall, CPU) time of fit + rollout.
     """
     from movement_primitives.dmp import DMP, CouplingTermObstacleAvoidance3D
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     dmp = DMP(n_dims=3, execution_time=float(t[-1] - t[0]), dt=float(t[1] - t[0]), n_weights_per_dim=N_WEIGHTS)
     dmp.imitate(t - t[0], P_lfd)
     term = SummedCoupling(CouplingTermObstacleAvoidance3D(c, gamma=gamma, beta=beta) for c in centres)
@@ -109,7 +111,7 @@ def coupling_rollout(t, P_lfd, centres, gamma, beta):
         T, Y = dmp.open_loop(coupling_term=term)
     # open_loop's step count comes from a float division (N or N + 1 samples): resample at t.
     Y = np.stack([np.interp(t - t[0], T, Y[:, k]) for k in range(3)], axis=1)
-    return Y, time.perf_counter() - t0
+    return Y, (time.perf_counter() - t0, time.process_time() - c0)
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -163,9 +165,9 @@ def our_settings(extra) -> dict:
 
 
 def run_ours(robot, mpg, query, obstacles, kwargs, P_lfd, dt):
-    p = LfdPsoPlanner(robot, mpg, obstacles, **kwargs).plan(query, seed=0)
+    wall, cpu, p = C.clock(lambda: LfdPsoPlanner(robot, mpg, obstacles, **kwargs).plan(query, seed=0))
     m = metrics(p.ee, P_lfd, query, obstacles, dt)
-    m["time"] = p.report["wall_time_s"]
+    m["time"], m["wall"] = cpu, wall
     # Cross-check: our metric should be the planner's own end-effector verdict (noted if not).
     m["agrees"] = m["ok"] == p.report.get("ee_collision_free", m["ok"])
     return m, p
@@ -178,15 +180,15 @@ def run_scene(robot, mpg, query, obstacles, ours):
         t, q = mpg.predict(query)
     P_lfd = robot.fk_batch(np.clip(q, robot.lower, robot.upper))
     dt = float(t[1] - t[0])
-    res = {LFD: dict(metrics(P_lfd, P_lfd, query, obstacles, dt), time=np.nan)}
+    res = {LFD: dict(metrics(P_lfd, P_lfd, query, obstacles, dt), time=np.nan, wall=np.nan)}
     paths = {LFD: P_lfd}
     sweep, sweep_paths, settings = [], [], [(g, b) for g in GAMMAS for b in BETAS]
     t_sweep = 0.0
     for g, b in settings:
         Y, dt_roll = coupling_rollout(t, P_lfd, obstacles[:, :3], g, b)
-        sweep.append(dict(metrics(Y, P_lfd, query, obstacles, dt), time=dt_roll, gamma=g, beta=b))
+        sweep.append(dict(metrics(Y, P_lfd, query, obstacles, dt), wall=dt_roll[0], time=dt_roll[1], gamma=g, beta=b))
         sweep_paths.append(Y)
-        t_sweep += dt_roll
+        t_sweep += dt_roll[1]
     k_def = next(k for k, s in enumerate(settings) if np.allclose(s, DEFAULT_SETTING))
     k_best = oracle_choice(sweep)
     res[CT_DEFAULT], paths[CT_DEFAULT] = sweep[k_def], sweep_paths[k_def]
@@ -231,7 +233,7 @@ SUMMARY_HEAD = [
     "median goal error [mm]",
     "max goal error [mm]",
     "median jerk [m^2/s^5]",
-    "median time [s]",
+    "median CPU time [s]",
 ]
 
 
@@ -323,7 +325,7 @@ def main(argv=None) -> int:
     out.append(
         f"\nThe oracle row is **not a method a user has**: it picks, per scene, the best of 21 settings with "
         "the scene's own collision check. Its time is that of the one chosen rollout; running the sweep "
-        f"took a median {np.median([s['t_sweep'] for s in scenes]):.2f} s per scene. Over the "
+        f"took a median {np.median([s['t_sweep'] for s in scenes]):.2f} s of CPU per scene. Over the "
         f"{len(scenes)} scenes the oracle needed {len(distinct)} different settings "
         f"({', '.join(f'gamma {g:.3g}, beta {b:.3g}' for g, b in distinct)}). Per scene, of the 21 settings "
         f"a median {np.median([s['clear'] for s in st]):.0f} were clear "
@@ -331,7 +333,10 @@ def main(argv=None) -> int:
         f"{np.median([s['collide'] for s in st]):.0f} collided and {np.median([s['nan'] for s in st]):.0f} "
         "diverged to NaN. The coupling term sees the sphere centres as points: it knows no radius and no "
         "R_safe. The planner's time includes its GPR prediction, IK and whole-arm report; the coupling "
-        "term's is the DMP fit + rollout on the LfD path already computed.\n"
+        "term's is the DMP fit + rollout on the LfD path already computed. Median wall times (shared "
+        "machine): "
+        + ", ".join(f"{m} {np.nanmedian([s['res'][m]['wall'] for s in scenes]):.3f} s" for m in methods if m != LFD)
+        + ".\n"
     )
 
     s0 = scenes[0]
@@ -345,7 +350,7 @@ def main(argv=None) -> int:
                 "RMS deviation [mm]",
                 "goal error [mm]",
                 "jerk [m^2/s^5]",
-                "time [s]",
+                "CPU time [s]",
             ],
             [scene_row(m, s0["res"][m]) for m in methods],
         )
