@@ -75,8 +75,8 @@ BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
 SCENE_ROOT = "lfdpso"
 LOCALHOST = "127.0.0.1"
 
-#: Direction from the scene centre to the camera (MeshCat world, z up) when the plan gives none of
-#: its own (no deviation and a straight path): front right, above.
+#: Direction from the scene centre to the camera (MeshCat world, z up) whose heading is taken when
+#: the direction chosen from the geometry is vertical: front right, above.
 _DEFAULT_VIEW = (0.6, -1.0, 0.8)
 #: Elevation bounds of the automatic camera, degrees: a little above the horizon for depth, never
 #: near the vertical (MeshCat keeps z up on screen, and a top view would hide the heights).
@@ -151,11 +151,13 @@ def avoidance_view(ee_lfd, ee) -> np.ndarray:
         A unit vector in that frame. Its sign is free: a viewer may look from either side.
     """
     P0 = as_array(ee_lfd, "ee_lfd", (None, 3))
+    if len(P0) < 2:
+        raise LfdPsoError(f"ee_lfd must hold at least 2 waypoints, got {len(P0)}")
     P1 = as_array(ee, "ee", (len(P0), 3))
     C = P0 - P0.mean(axis=0)
     scale = max(float(np.abs(C).max()), float(np.abs(P0).max()), 1e-12)
     D = P1 - P0
-    if len(P0) < 2 or float(np.abs(D).max()) <= 1e-9 * scale:
+    if float(np.abs(D).max()) <= 1e-9 * scale:
         return np.linalg.svd(C, full_matrices=True)[2][-1]  # the path's plane normal
     u_dev = np.linalg.svd(D, full_matrices=True)[2][0]
     # The path's extent across the deviation: its largest principal axis once u_dev is projected out.

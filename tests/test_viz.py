@@ -300,6 +300,8 @@ def test_avoidance_view_of_a_sideways_detour():
     np.testing.assert_allclose(np.abs(viz.avoidance_view(ee_lfd, ee_lfd)), [0, 1, 0], atol=1e-9)
     with pytest.raises(LfdPsoError, match="ee"):
         viz.avoidance_view(ee_lfd, ee[:-1])
+    with pytest.raises(LfdPsoError, match="2 waypoints"):
+        viz.avoidance_view(ee_lfd[:1], ee[:1])
 
 
 def test_camera_sees_the_avoidance_from_any_detour_direction(paper, paper_plan, servers, tmp_path):
