@@ -132,7 +132,9 @@ def _cmd_plan(args) -> int:
     if args.viewer:
         from .viz import show_plan
 
-        show_plan(plan, robot).block()  # prints the 127.0.0.1 URL; Ctrl-C stops the server
+        viewer = show_plan(plan, robot)
+        print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
+        viewer.block()
     return 0
 
 

@@ -10,12 +10,53 @@ from __future__ import annotations
 import numpy as np
 
 from ._io import atomic_path
+from ._validation import as_array
 from .errors import LfdPsoError
 
-__all__ = ["plot_trajectory_3d", "plot_projection", "projection_basis", "plot_axes", "plot_fitness",
+__all__ = ["avoidance_view", "plot_trajectory_3d", "plot_projection", "projection_basis", "plot_axes", "plot_fitness",
            "save_paper_figures", "min_clearance"]
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+
+
+def avoidance_view(ee_lfd, ee) -> np.ndarray:
+    """The direction to look along so that the avoidance is seen: normal to the deviation and the path.
+
+    The adapted path differs from the LfD path mostly along one direction ``u_dev`` (the first
+    principal axis of the deviations ``ee - ee_lfd``). Looking along ``u_dev`` both paths lie on
+    top of each other; looking along any direction normal to it shows the whole deviation. Of
+    those, the returned one is also normal to the LfD path's own largest extent across ``u_dev``,
+    so that the path is seen side-on and the detour is not folded into its length.
+    Without deviation: the normal of the LfD path's best-fit plane (its shape seen best).
+
+    Parameters
+    ----------
+    ee_lfd, ee : array_like, (N, 3)
+        The LfD and the adapted end-effector paths, in one frame.
+
+    Returns
+    -------
+    ndarray, (3,)
+        A unit vector in that frame. Its sign is free: a viewer may look from either side.
+    """
+    P0 = as_array(ee_lfd, "ee_lfd", (None, 3))
+    if len(P0) < 2:
+        raise LfdPsoError(f"ee_lfd must hold at least 2 waypoints, got {len(P0)}")
+    P1 = as_array(ee, "ee", (len(P0), 3))
+    C = P0 - P0.mean(axis=0)
+    scale = max(float(np.abs(C).max()), float(np.abs(P0).max()), 1e-12)
+    D = P1 - P0
+    if float(np.abs(D).max()) <= 1e-9 * scale:
+        return np.linalg.svd(C, full_matrices=True)[2][-1]  # the path's plane normal
+    u_dev = np.linalg.svd(D, full_matrices=True)[2][0]
+    # The path's extent across the deviation: its largest principal axis once u_dev is projected out.
+    C_perp = C - np.outer(C @ u_dev, u_dev)
+    u_path = np.linalg.svd(C_perp, full_matrices=True)[2][0]
+    u_path -= (u_path @ u_dev) * u_dev
+    if np.linalg.norm(u_path) < 1e-6:  # a path straight along the deviation: any normal will do
+        u_path = np.cross(u_dev, np.eye(3)[int(np.argmin(np.abs(u_dev)))])
+    v = np.cross(u_dev, u_path / np.linalg.norm(u_path))
+    return v / np.linalg.norm(v)
 
 
 def _scale(unit: str) -> float:
@@ -80,9 +121,7 @@ def _clearance_text(plan, curves) -> str:
 
 
 def _view_angles(plan) -> tuple[float, float]:
-    """Matplotlib (elev, azim), degrees, looking along :func:`~lfdpso_pin.viz.avoidance_view` (from above)."""
-    from .viz import avoidance_view
-
+    """Matplotlib (elev, azim), degrees, looking along :func:`~lfdpso_pin.plot.avoidance_view` (from above)."""
     v = avoidance_view(plan.ee_lfd, plan.ee)
     v = -v if v[2] < 0 else v
     return float(np.degrees(np.arcsin(np.clip(v[2], -1, 1)))), float(np.degrees(np.arctan2(v[1], v[0])))
@@ -98,7 +137,7 @@ def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True,
     Parameters
     ----------
     view : "auto", None or (elev, azim)
-        ``"auto"``: look along :func:`~lfdpso_pin.viz.avoidance_view`, normal to the main
+        ``"auto"``: look along :func:`~lfdpso_pin.plot.avoidance_view`, normal to the main
         deviation of the adapted path from the LfD path, so that the detour is not hidden
         behind the LfD path (the same view for Fig. 4 and 5). ``None``: Matplotlib's default.
     clearance : bool, default True
@@ -145,10 +184,8 @@ def projection_basis(ee_lfd, ee) -> np.ndarray:
 
     Column 1 runs along the LfD path (start to goal, left to right), column 2 is the main direction
     of the deviation ``ee - ee_lfd`` within the plane (its largest component positive); the plane
-    is normal to :func:`~lfdpso_pin.viz.avoidance_view`.
+    is normal to :func:`~lfdpso_pin.plot.avoidance_view`.
     """
-    from .viz import avoidance_view
-
     ee_lfd, ee = np.asarray(ee_lfd, dtype=float), np.asarray(ee, dtype=float)
     v = avoidance_view(ee_lfd, ee)
     D = ee - ee_lfd
@@ -171,7 +208,7 @@ def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, un
 
     The vertical axis is the main direction of the deviation (adapted - LfD), the horizontal one
     the LfD path's extent across it; the view direction is
-    :func:`~lfdpso_pin.viz.avoidance_view`. Spheres project to discs of their radius; the axis
+    :func:`~lfdpso_pin.plot.avoidance_view`. Spheres project to discs of their radius; the axis
     labels give each axis as a unit vector of the plan's frame.
     """
     import matplotlib.pyplot as plt

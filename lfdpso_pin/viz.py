@@ -47,9 +47,10 @@ import numpy as np
 from ._io import write_text
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
+from .plot import avoidance_view
 
 __all__ = [
-    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform", "avoidance_view",
+    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform",
     "OBSTACLE_COLOR", "LFD_COLOR", "ADAPTED_COLOR", "GHOST_RGBA", "BACKGROUND_TOP", "BACKGROUND_BOTTOM",
     "SCENE_ROOT", "LOCALHOST",
 ]
@@ -128,46 +129,6 @@ def default_root_transform(robot) -> np.ndarray:
     if getattr(robot, "name", None) == "paper-arm":
         T[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
     return T
-
-
-def avoidance_view(ee_lfd, ee) -> np.ndarray:
-    """The direction to look along so that the avoidance is seen: normal to the deviation and the path.
-
-    The adapted path differs from the LfD path mostly along one direction ``u_dev`` (the first
-    principal axis of the deviations ``ee - ee_lfd``). Looking along ``u_dev`` both paths lie on
-    top of each other; looking along any direction normal to it shows the whole deviation. Of
-    those, the returned one is also normal to the LfD path's own largest extent across ``u_dev``,
-    so that the path is seen side-on and the detour is not folded into its length.
-    Without deviation: the normal of the LfD path's best-fit plane (its shape seen best).
-
-    Parameters
-    ----------
-    ee_lfd, ee : array_like, (N, 3)
-        The LfD and the adapted end-effector paths, in one frame.
-
-    Returns
-    -------
-    ndarray, (3,)
-        A unit vector in that frame. Its sign is free: a viewer may look from either side.
-    """
-    P0 = as_array(ee_lfd, "ee_lfd", (None, 3))
-    if len(P0) < 2:
-        raise LfdPsoError(f"ee_lfd must hold at least 2 waypoints, got {len(P0)}")
-    P1 = as_array(ee, "ee", (len(P0), 3))
-    C = P0 - P0.mean(axis=0)
-    scale = max(float(np.abs(C).max()), float(np.abs(P0).max()), 1e-12)
-    D = P1 - P0
-    if float(np.abs(D).max()) <= 1e-9 * scale:
-        return np.linalg.svd(C, full_matrices=True)[2][-1]  # the path's plane normal
-    u_dev = np.linalg.svd(D, full_matrices=True)[2][0]
-    # The path's extent across the deviation: its largest principal axis once u_dev is projected out.
-    C_perp = C - np.outer(C @ u_dev, u_dev)
-    u_path = np.linalg.svd(C_perp, full_matrices=True)[2][0]
-    u_path -= (u_path @ u_dev) * u_dev
-    if np.linalg.norm(u_path) < 1e-6:  # a path straight along the deviation: any normal will do
-        u_path = np.cross(u_dev, np.eye(3)[int(np.argmin(np.abs(u_dev)))])
-    v = np.cross(u_dev, u_path / np.linalg.norm(u_path))
-    return v / np.linalg.norm(v)
 
 
 def _camera_direction(v_world) -> np.ndarray:
@@ -371,7 +332,7 @@ class PlanViewer:
     view_direction : array_like, (3,), optional
         Direction from the scene centre to the camera, in MeshCat's world (z up); it must not be
         vertical. By default it is chosen from the geometry so that the avoidance is visible:
-        :func:`avoidance_view` (normal to the main deviation of the adapted path from the LfD
+        :func:`~lfdpso_pin.plot.avoidance_view` (normal to the main deviation of the adapted path from the LfD
         path), seen from above at an elevation of 15-60 degrees.
     aspect : float, default 4/3
         Width / height of the view the camera distance is fitted for.
@@ -561,13 +522,11 @@ class PlanViewer:
         """Play the animation again in connected browsers."""
         self.vis.set_animation(self.animation, play=True, repetitions=self._repetitions)
 
-    def block(self, poll: float = 0.5, quiet: bool = False) -> None:
+    def block(self, poll: float = 0.5) -> None:
         """Keep the server alive until Ctrl-C (or until the server exits), then close it.
 
-        Prints "Ctrl-C to stop the viewer." first, unless ``quiet``.
+        The library prints nothing: tell your user "Ctrl-C to stop" (the CLI's ``--viewer`` does).
         """
-        if not quiet:
-            print("Ctrl-C to stop the viewer.", flush=True)
         try:
             while self.running:
                 time.sleep(poll)
@@ -953,12 +912,11 @@ def show_plan(plan, robot=None, open_browser: bool = False, *, loop: bool = Fals
     Returns
     -------
     PlanViewer
-        Running; its URL (``viewer.url``, always on 127.0.0.1) is printed. The server stays up until
-        ``viewer.close()`` or interpreter exit; ``viewer.block()`` says "Ctrl-C to stop", waits for
-        it, then closes.
+        Running, at ``viewer.url`` (always on 127.0.0.1; nothing is printed). The server stays up
+        until ``viewer.close()`` or interpreter exit; ``viewer.block()`` waits for Ctrl-C, then
+        closes it.
     """
     viewer = PlanViewer(plan, robot, loop=loop, **kwargs)
-    print(f"MeshCat viewer: {viewer.url}", flush=True)
     if open_browser:
         viewer.open()
     return viewer

@@ -23,7 +23,8 @@ LAYERS = [
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
     {"planner", "paper"},
-    {"plot", "viz"},
+    {"plot"},
+    {"viz"},
     {"batch"},
     {"cli"},
 ]

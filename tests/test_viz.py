@@ -22,7 +22,7 @@ import psutil
 import pytest
 import umsgpack
 
-from lfdpso_pin import viz
+from lfdpso_pin import plot, viz
 from lfdpso_pin.demonstrations import min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
@@ -289,7 +289,7 @@ def test_avoidance_view_of_a_sideways_detour():
     s = np.linspace(0.0, 1.0, 50)
     ee_lfd = np.stack([0.06 + 0.06 * s, np.zeros_like(s), -0.16 + 0.2 * s + 0.05 * np.sin(np.pi * s)], axis=1)
     ee = ee_lfd + np.outer(0.03 * np.sin(np.pi * s) ** 2, [0.0, 1.0, 0.0])
-    v = viz.avoidance_view(ee_lfd, ee)
+    v = plot.avoidance_view(ee_lfd, ee)
     assert np.linalg.norm(v) == pytest.approx(1.0)
     assert abs(v[1]) < 1e-9  # normal to the detour: all 3 cm of it on screen
     assert visible_fraction(ee - ee_lfd, v) == pytest.approx(1.0)
@@ -297,11 +297,11 @@ def test_avoidance_view_of_a_sideways_detour():
     chord = ee_lfd[-1] - ee_lfd[0]
     assert abs(v @ chord) / np.linalg.norm(chord) < 0.2
     # Without deviation: the normal of the path's plane (here y).
-    np.testing.assert_allclose(np.abs(viz.avoidance_view(ee_lfd, ee_lfd)), [0, 1, 0], atol=1e-9)
+    np.testing.assert_allclose(np.abs(plot.avoidance_view(ee_lfd, ee_lfd)), [0, 1, 0], atol=1e-9)
     with pytest.raises(LfdPsoError, match="ee"):
-        viz.avoidance_view(ee_lfd, ee[:-1])
+        plot.avoidance_view(ee_lfd, ee[:-1])
     with pytest.raises(LfdPsoError, match="2 waypoints"):
-        viz.avoidance_view(ee_lfd[:1], ee[:1])
+        plot.avoidance_view(ee_lfd[:1], ee[:1])
 
 
 def test_camera_sees_the_avoidance_from_any_detour_direction(paper, paper_plan, servers, tmp_path):
@@ -371,7 +371,7 @@ def test_ghost_and_obstacles_stay_visible(exported, paper, paper_plan):
         assert f"{ROOT}/obstacles/obstacle_{k}/xray" not in transforms(cmds)  # it inherits the sphere's place
 
 
-def test_block_says_how_to_stop(paper, paper_plan, servers, capsys, monkeypatch):
+def test_block_stops_on_ctrl_c_and_prints_nothing(paper, paper_plan, servers, capsys, monkeypatch):
     viewer = viz.show_plan(paper_plan, paper, loop=True)
     pid = viewer.server_pid
     assert viewer.loop is True
@@ -384,7 +384,7 @@ def test_block_says_how_to_stop(paper, paper_plan, servers, capsys, monkeypatch)
 
     monkeypatch.setattr(time, "sleep", interrupt)
     viewer.block()
-    assert "Ctrl-C to stop" in capsys.readouterr().out
+    assert capsys.readouterr().out == ""  # the library prints nothing; the CLI says "Ctrl-C to stop"
     assert not server_alive(pid)
 
 
@@ -450,7 +450,7 @@ def test_show_plan_serves_on_localhost_until_closed(paper, paper_plan, servers, 
     viewer = viz.show_plan(paper_plan, paper)
     try:
         assert urlparse(viewer.url).hostname == "127.0.0.1"
-        assert viewer.url in capsys.readouterr().out
+        assert capsys.readouterr().out == ""  # the library prints nothing
         assert viewer.running and server_alive(viewer.server_pid)
         assert servers[0].listening == ["127.0.0.1"]
         html = viewer.notebook_html(height=300)
