@@ -285,3 +285,18 @@ def test_viewer_draws_mesh_and_cloud(arm, mpg, files, tmp_path):
     paths = [c.get("path", "") for c in decode_commands(html)]
     assert any(p.endswith("obstacles/mesh_0") for p in paths)
     assert any(p.endswith("obstacles/cloud_1") for p in paths)
+
+
+def test_cli_plan_with_scene_and_obstacle(tmp_path, capsys, files):
+    d, _ = files
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"obstacles": [
+        {"type": "mesh", "path": str(d / "cube.obj"), "scale": 0.01, "center": [0.15, -0.01, -0.05]}]}))
+    args = ["plan", "--query", *map(str, PAPER_QUERY), "--scene", str(scene), "--obstacle", "0.10", "-0.02", "-0.14",
+            "0.02", "--particles", "10", "--iterations", "5", "--no-progress", "--out", str(tmp_path / "p.npz")]
+    assert main(args) == 2  # Cartesian space: spheres only, and the message says what to do
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--space joint" in err and "Mesh" in err
+    assert main([*args, "--space", "joint"]) == 0
+    plan = Plan.load(tmp_path / "p.npz")
+    assert [o["type"] for o in plan.report["obstacles"]] == ["Sphere", "Mesh"]
