@@ -43,7 +43,8 @@ def write_board_obj(path: Path) -> None:
     V = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
     F = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
          (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    path.write_text("".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F))
+    text = "".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
+    path.write_text(text)
 
 
 def camera_cloud(center, radius, n, rng, toward) -> np.ndarray:
@@ -131,13 +132,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         obstacles, lfd, attempts = build_scene(robot, q_lfd, Path(tmp), rng)
         print(f"scene ({attempts} draws): {', '.join(type(o).__name__ for o in obstacles)}; LfD: "
-              f"{int(np.sum(lfd['colliding_waypoints']))} colliding waypoints, min distance {lfd['min_distance']:.4f} m")
+              f"{int(np.sum(lfd['colliding_waypoints']))} colliding waypoints, "
+              f"min distance {lfd['min_distance']:.4f} m")
         print("\n| obstacle | exact distance (us / configuration) | penalty with broad phase (us / configuration) |")
         print("|---|---|---|")
         for name, d_us, p_us in per_config_cost(robot, obstacles, q_lfd, rng):
             print(f"| {name} | {d_us:.0f} | {p_us:.0f} |")
-        print(f"\n| seed | collision_free | arm colliding waypoints / sub-steps | sub-steps per segment | "
-              f"min distance (m) | wall time (s) |")
+        print("\n| seed | collision_free | arm colliding waypoints / sub-steps | sub-steps per segment | "
+              "min distance (m) | wall time (s) |")
         print("|---|---|---|---|---|---|")
         times, clear = [], []
         planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", particles=args.particles,
@@ -147,7 +149,8 @@ def main() -> None:
             r = plan.report
             times.append(r["wall_time_s"])
             clear.append(plan.collision_free)
-            print(f"| {seed} | {plan.collision_free} | {r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
+            print(f"| {seed} | {plan.collision_free} | "
+                  f"{r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
                   f"{r['arm_substeps_per_segment']} | {r['arm_min_distance_m']:.4f} | {r['wall_time_s']:.1f} |")
     print(f"\nPanda, mesh + 10^4-point cloud, {args.particles} x {args.iterations}: {sum(clear)}/{len(clear)} "
           f"whole-arm clear at the sub-steps, median wall time {np.median(times):.1f} s")

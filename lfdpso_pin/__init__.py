@@ -4,9 +4,9 @@ Demonstrations -> DMPs -> generalization (MPG/RTG) -> LfD trajectory -> swarm ov
 modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 """
 
+from .collision import Box, Capsule, Mesh, PointCloud, Sphere
 from .demonstrations import Demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
-from .collision import Box, Capsule, Mesh, PointCloud, Sphere
 from .errors import (ExtrapolationWarning, IKNotConvergedError, InfeasibleError, LfdPsoError, PredictionWarning,
                      RobotLoadError, UnreachableError)
 from .generalization import MPG, RTG

@@ -235,8 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
         sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
         sp.add_argument("--package-dir", action="append", metavar="DIR",
-                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for "
-                             "example-robot-data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
+                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
+                             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
         sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
         sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
         sp.add_argument("--grid-half-width", type=float, default=0.04,

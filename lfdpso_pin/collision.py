@@ -326,7 +326,8 @@ def read_points(path, what: str = "point cloud") -> np.ndarray:
     if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
         raise LfdPsoError(f"{what}: {path} must hold points of shape (K, 3), K >= 1; got {P.shape}")
     if not np.all(np.isfinite(P)):
-        raise LfdPsoError(f"{what}: {path} holds NaN or inf coordinates (row {int(np.argwhere(~np.isfinite(P))[0, 0])})")
+        row = int(np.argwhere(~np.isfinite(P))[0, 0])
+        raise LfdPsoError(f"{what}: {path} holds NaN or inf coordinates (row {row})")
     return P
 
 
@@ -428,7 +429,7 @@ class PointCloud:
 
     @classmethod
     def from_file(cls, path, resolution: float = 0.01, center=(0.0, 0.0, 0.0), rotation=None,
-                  name: str | None = None) -> "PointCloud":
+                  name: str | None = None) -> PointCloud:
         """Read the points of a ``.npy`` (K, 3) array or a ``.ply`` file (see :func:`read_points`)."""
         return cls(read_points(path, _label("PointCloud", name)), resolution, center, rotation, path=str(path),
                    name=name)
@@ -496,7 +497,8 @@ def as_obstacles(x) -> list[Obstacle]:
         return list(x)
     if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
         bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
-        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or PointCloud")
+        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or "
+                          "PointCloud")
     arr = as_array(x, "obstacles", None, finite=False)
     if arr.size == 0:
         return []
@@ -787,7 +789,7 @@ class CollisionScene:
             gd.collisionRequests[k].security_margin = cap
             pd.collisionRequests[k].security_margin = cap
         out = np.full(len(Q), cap)
-        proxy, real = pd.collisionResults, gd.collisionResults
+        proxy = pd.collisionResults
         for n, q in enumerate(Q):
             pin.computeCollisions(model, data, pm, pd, q, False)  # FK + placements + bounding-box tests
             near = [k for k in pairs if proxy[k].isCollision()]

@@ -147,8 +147,8 @@ class Robot:
                  q_ref=None, name: str | None = None):
         if isinstance(model, pin.RobotWrapper):
             if collision_model is not None or visual_model is not None:
-                raise RobotLoadError("a RobotWrapper carries its own geometry models: pass Robot(wrapper, ee_frame=...) "
-                                     "without collision_model/visual_model")
+                raise RobotLoadError("a RobotWrapper carries its own geometry models: pass "
+                                     "Robot(wrapper, ee_frame=...) without collision_model/visual_model")
             model, collision_model, visual_model = model.model, model.collision_model, model.visual_model
         if not isinstance(model, pin.Model):
             raise RobotLoadError(f"model must be a pinocchio.Model or RobotWrapper, got {type(model).__name__}")
@@ -571,7 +571,8 @@ class Robot:
 
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
-        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, collision geometries={geoms})"
+        return (f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
+                f"collision geometries={geoms})")
 
 
 def _frame_id(model: pin.Model, name: str) -> int:

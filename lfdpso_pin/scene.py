@@ -94,7 +94,8 @@ def obstacles_from_dicts(content, base, what: str = "scene") -> list:
     entries = content.get("obstacles") if isinstance(content, dict) else content
     if isinstance(content, dict) and (set(content) - {"obstacles"} or entries is None):
         extra = sorted(set(content) - {"obstacles"})
-        raise LfdPsoError(f"{what}: a scene is {{\"obstacles\": [...]}}" + (f"; unknown key(s) {extra}" if extra else ""))
+        raise LfdPsoError(f"{what}: a scene is {{\"obstacles\": [...]}}"
+                          + (f"; unknown key(s) {extra}" if extra else ""))
     if not isinstance(entries, list):
         raise LfdPsoError(f"{what}: obstacles must be a list of objects, got {type(entries).__name__}")
     return [_obstacle(e, i, Path(base), what) for i, e in enumerate(entries)]

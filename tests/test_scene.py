@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pytest
 
-from lfdpso_pin import MPG, LfdPsoPlanner, Plan, load_scene, save_scene
+from lfdpso_pin import LfdPsoPlanner, Plan, load_scene, save_scene
 from lfdpso_pin.cli import main
 from lfdpso_pin.collision import Box, Capsule, CollisionScene, Mesh, PointCloud, Sphere, read_points
 from lfdpso_pin.errors import LfdPsoError
@@ -210,7 +210,8 @@ BAD = [
 @pytest.mark.parametrize("content, message", BAD, ids=[m for _, m in BAD])
 def test_bad_scene_files_name_file_and_entry(tmp_path, content, message):
     (tmp_path / "garbage.stl").write_text("not a mesh")
-    (tmp_path / "garbage.ply").write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n2\n")
+    (tmp_path / "garbage.ply").write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\n"
+                                          "end_header\n1\n2\n")
     np.save(tmp_path / "flat.npy", np.zeros((4, 2)))
     np.save(tmp_path / "nan.npy", np.array([[0, 0, np.nan]]))
     (tmp_path / "cloud.xyz").write_text("0 0 0\n")
