@@ -842,7 +842,9 @@ class CollisionScene:
         -------
         ndarray, (..., O)
             Metres; negative means penetration (Coal's signed distance for primitives and convex
-            hulls).
+            hulls). Triangle meshes and point clouds (arms engineer): exact up to their
+            ``distance_cap`` (5 cm) and reported as the cap beyond it; see :class:`Mesh` for what
+            is signed.
         """
         Qb, lead = self._as_batch(Q)
         out = np.empty((Qb.shape[0], self.n_obstacles))
