@@ -243,11 +243,14 @@ class Mesh:
     -----
     Coal's distance to a triangle mesh (BVH) is signed only where a link crosses the surface
     (negative, the depth past the crossed triangle). A link *entirely* inside a closed mesh
-    touches no triangle and reads as clear, at its distance to the surface (measured: a sphere
-    at the centre of a 20 cm box mesh reads +5 cm). The safety penalty of a path that enters a
-    mesh sees the crossing, and a whole-arm path check at sub-steps finds it, but the swarm's
-    penalty carries no depth for waypoints wholly inside. For a closed solid use
-    ``convex=True`` (or split it into convex parts, one ``Mesh`` each).
+    touches no triangle and Coal reads it as clear, at its distance to the surface (measured: a
+    sphere at the centre of a 20 cm box mesh reads +5 cm). So for a closed surface
+    (:attr:`closed`) the scene signs such a distance by a point-in-mesh test (:meth:`contains`,
+    on the link's witness point, or its origin when it is beyond the distance cap): a link
+    wholly inside reads minus its distance to the surface, a penetration that grows towards
+    the middle (smaller than the true depth, which would be the distance to push the whole
+    link out). An open surface (a single board face, a terrain) has no inside. ``convex=True``
+    gives the true signed distance of the hull.
     """
 
     path: str
@@ -271,6 +274,9 @@ class Mesh:
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
         object.__setattr__(self, "convex", bool(self.convex))
         geom = _load_mesh(self.path, sc, label)
+        V = np.asarray(geom.vertices(), dtype=float).reshape(-1, 3)
+        T = np.array([[geom.tri_indices(i)[k] for k in range(3)] for i in range(geom.num_tris)], dtype=np.int64)
+        object.__setattr__(self, "_tris", (V, T))
         if self.convex:
             geom.buildConvexHull(True, "Qt")
             geom = geom.convex
@@ -292,10 +298,45 @@ class Mesh:
 
     def triangles(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame vertices (V, 3) and triangles (T, 3) of the mesh as loaded (scaled), for drawing."""
-        mesh = _load_mesh(self.path, self.scale, _label("Mesh", self.name))
-        V = np.asarray(mesh.vertices(), dtype=float).reshape(-1, 3)
-        T = np.array([[mesh.tri_indices(i)[k] for k in range(3)] for i in range(mesh.num_tris)], dtype=np.int64)
-        return V @ _rot_array(self.rotation).T + np.array(self.center), T
+        V, T = self._tris
+        return V @ _rot_array(self.rotation).T + np.array(self.center), T.copy()
+
+    @property
+    def closed(self) -> bool:
+        """Whether the surface is closed (every edge shared by exactly two triangles, after merging
+        vertices that coincide to 1e-9 of the mesh size): then it has an inside (:meth:`contains`)."""
+        if not hasattr(self, "_closed"):
+            V, T = self._tris
+            size = float(np.ptp(V, axis=0).max()) or 1.0
+            _, ids = np.unique(np.round(V / (1e-9 * size)), axis=0, return_inverse=True)
+            T = ids.reshape(-1)[T]
+            E = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
+            _, counts = np.unique(E, axis=0, return_counts=True)
+            object.__setattr__(self, "_closed", bool(len(T)) and bool(np.all(counts == 2)))
+        return self._closed
+
+    def contains(self, points) -> np.ndarray:
+        """Whether world points (K, 3) lie inside the closed surface: parity of a ray's crossings.
+
+        The ray has a fixed oblique direction, so that it misses edges and vertices of meshes laid
+        out on axis-aligned grids. Meaningless for an open surface (:attr:`closed` False).
+        """
+        P = as_array(points, "points", (None, 3))
+        V, T = self.triangles()
+        a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+        d = np.array([0.9284, 0.3103, 0.2047])
+        e1, e2 = b - a, c - a
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        ok = np.abs(det) > 1e-15
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s_ = P[:, None, :] - a[None]  # (K, T, 3), Moeller-Trumbore
+        u = np.einsum("ktj,tj->kt", s_, h) * inv
+        qv = np.cross(s_, e1[None])
+        v = (qv @ d) * inv
+        t = np.einsum("ktj,tj->kt", qv, e2) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        return (hit.sum(axis=1) % 2) == 1
 
 
 def read_points(path, what: str = "point cloud") -> np.ndarray:
@@ -676,6 +717,10 @@ class CollisionScene:
         # bounding box (a superset: d(link, box) <= d(link, obstacle)), and get exact distances only
         # for link pairs within a cap (see _exact_capped).
         self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
+        # A closed surface mesh has an inside that Coal's BVH distance does not see: such links get
+        # the sign from a point-in-mesh test (see _exact_capped).
+        self._inside_test = [ob.contains if isinstance(ob, Mesh) and not ob.convex and ob.closed else None
+                             for ob in obstacles]
         self._broad_model = self._proxy_model(obs_ids) if any(c is not None for c in self._capped) else gm
         self._proxy_datas = [self._data_for(idx, self._broad_model) if c is not None else None
                              for idx, c in zip(moving_pairs, self._capped)]
@@ -790,6 +835,7 @@ class CollisionScene:
             pd.collisionRequests[k].security_margin = cap
         out = np.full(len(Q), cap)
         proxy = pd.collisionResults
+        contains = self._inside_test[o]
         for n, q in enumerate(Q):
             pin.computeCollisions(model, data, pm, pd, q, False)  # FK + placements + bounding-box tests
             near = [k for k in pairs if proxy[k].isCollision()]
@@ -798,8 +844,16 @@ class CollisionScene:
             pin.updateGeometryPlacements(model, data, gm, gd)
             for k in near:
                 if pin.computeCollision(gm, gd, k):
-                    d = pin.computeDistance(gm, gd, k).min_distance
+                    res = pin.computeDistance(gm, gd, k)
+                    d = res.min_distance
+                    if d > 1e-12 and contains is not None and contains(res.getNearestPoint1()[None])[0]:
+                        d = -d  # clear of the surface but on its inside: a link wholly inside the mesh
                     out[n] = min(out[n], d if d > 1e-12 else min(d, -1e-12))
+                elif contains is not None:
+                    # Farther than cap from the surface, inside the bounding box: inside the mesh?
+                    gid = gm.collisionPairs[k].first
+                    if contains(gd.oMg[gid].translation[None])[0]:
+                        out[n] = min(out[n], -pin.computeDistance(gm, gd, k).min_distance)
         return out
 
     def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
@@ -991,6 +1045,10 @@ class CollisionScene:
             return np.zeros(lead, dtype=bool)
         if np.any(self._static_d < margin):
             return np.ones(lead, dtype=bool)
+        if any(t is not None for t in self._inside_test):
+            # arms engineer: Coal's yes/no test does not see a link wholly inside a closed surface mesh;
+            # the distances (signed by a point-in-mesh test) do.
+            return self.clearance(Qb).reshape(lead) < margin
         if not self._any_moving:
             return np.zeros(lead, dtype=bool)
         self._set_all_pool_margin(margin)

@@ -301,3 +301,23 @@ def test_cli_plan_with_scene_and_obstacle(tmp_path, capsys, files):
     assert main([*args, "--space", "joint"]) == 0
     plan = Plan.load(tmp_path / "p.npz")
     assert [o["type"] for o in plan.report["obstacles"]] == ["Sphere", "Mesh"]
+
+
+@pytest.mark.parametrize("fname", ["cube.obj", "cube.stl"])
+def test_link_wholly_inside_a_closed_mesh_is_in_collision(arm, files, fname):
+    d, _ = files
+    q = arm.q_ref
+    c = arm.frame_positions(q)[2]
+    big = Mesh(d / fname, 0.5, center=c)  # a 1 m cube around the whole arm: no link touches its surface
+    assert big.closed and big.contains(c[None])[0] and not big.contains((c + 2.0)[None])[0]
+    geom, placement = big.to_coal()
+    assert coal_distance(geom, placement, coal.Sphere(0.01), c) > 0  # what Coal alone says
+    scene = CollisionScene(arm, [big], r_safe=0.001)
+    assert scene.distances(q)[0] < 0
+    assert scene.in_collision(q) and scene.penetration(q)[0] > 0
+    assert not scene.check_path(np.stack([q, q]))["collision_free"]
+    # an open surface (the cube without its top face) has no inside
+    write_obj(d / "open.obj", CUBE_V, [f for f in CUBE_F if f not in [(1, 5, 7), (1, 7, 3)]])
+    opened = Mesh(d / "open.obj", 0.5, center=c)
+    assert not opened.closed
+    assert CollisionScene(arm, [opened]).distances(q)[0] > 0
