@@ -219,6 +219,53 @@ class DMP:
         weights = w.reshape(self.n_basis, m, nq).transpose(1, 2, 0)
         return dict(weights=weights, tau=np.full(m, tau), goal=y[:, -1].copy(), y0=y[:, 0].copy())
 
+    def fit_positions(self, t, y) -> dict:
+        """Fit ``(w, tau, y0)`` of one recorded demonstration to its positions, without derivatives.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+            Strictly increasing sample times, any start, rate or spacing; ``tau = t[-1] - t[0]``.
+        y : array_like, shape (N, nq)
+            Joint positions, e.g. recorded with sensor noise.
+
+        Returns
+        -------
+        dict
+            ``weights`` (nq, K), ``tau`` float, ``goal`` (nq,) (the last sample), ``y0`` (nq,),
+            ``residual`` (N, nq): rollout minus samples at the sample times.
+
+        Notes
+        -----
+        The rollout is linear in ``(y0, g, w)`` (module docstring): at the normalized sample times
+        ``s_n = (t_n - t_0) / tau`` it is ``y(s_n) = y0 a(s_n) + g (1 - a(s_n)) + M(s_n) w``. The
+        weights and the start are the linear least-squares fit of that rollout to the samples, for
+        all joints at once; ``g`` is the last sample (``1 - a`` is nearly a combination of the
+        columns of ``M``, so ``g`` and ``w`` are not separately identifiable, and the weights
+        absorb the noise of ``g``). ``a`` and ``M`` are interpolated (cubic splines) from a 201-point
+        grid (1e-9 off the exact response), so any sample times work.
+
+        Why not Ude's forcing target: it needs accelerations. With 0.5 mrad noise on min-jerk demos
+        of 1-2.5 s at 50-200 Hz, accelerations from a GCV smoothing spline, a least-squares quintic
+        spline or a Savitzky-Golay filter left rollouts 4-40 mrad off the noise-free motion (max,
+        7 joints); this fit left 1.5 mrad, and 1e-5 rad on noise-free demos (the forcing target
+        with exact derivatives: 2e-4 rad).
+        """
+        t = as_array(t, "t", (None,))
+        if t.shape[0] < MIN_SAMPLES or np.any(np.diff(t) <= 0):
+            raise LfdPsoError(f"t must hold at least {MIN_SAMPLES} strictly increasing times")
+        y = as_array(y, "y", (t.shape[0], None))
+        tau = float(t[-1] - t[0])
+        a_spline, m_spline = _response_splines(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
+        s = np.clip((t - t[0]) / tau, 0.0, 1.0)
+        a, m = a_spline(s), m_spline(s)
+        goal = y[-1].copy()
+        design = np.column_stack([a, m])  # (N, 1 + K)
+        with _one_blas_thread():
+            sol, *_ = np.linalg.lstsq(design, y - np.outer(1.0 - a, goal), rcond=None)
+        fitted = design @ sol + np.outer(1.0 - a, goal)
+        return dict(weights=sol[1:].T.copy(), tau=tau, goal=goal, y0=sol[0].copy(), residual=fitted - y)
+
     # ---------------------------------------------------------------- rollout
     def _response(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``s`` (n,), ``a`` (n,) and ``M`` (n, K) of the module docstring, cached per setting."""
@@ -343,6 +390,17 @@ def _derivatives(t, y):
         return spline(t, 1), spline(t, 2)
     yd = np.gradient(y, t, axis=-2, edge_order=2)
     return yd, np.gradient(yd, t, axis=-2, edge_order=2)
+
+
+#: Grid of the responses that :meth:`DMP.fit_positions` interpolates.
+_SPLINE_GRID = 201
+
+
+@lru_cache(maxsize=8)
+def _response_splines(n_basis, alpha_z, beta_z, alpha_x, substeps):
+    """Cubic interpolating splines of ``a(s)`` and ``M(s)`` over ``s`` in [0, 1] (fit at any sample times)."""
+    s, a, resp = _response(n_basis, alpha_z, beta_z, alpha_x, substeps, _SPLINE_GRID)
+    return make_interp_spline(s, a, k=3), make_interp_spline(s, resp, k=3, axis=0)
 
 
 @lru_cache(maxsize=32)

@@ -44,6 +44,7 @@ predictions are bit-identical because :meth:`MPG.fit` builds its final GPR the s
 
 from __future__ import annotations
 
+import copy
 import warnings
 from pathlib import Path
 
@@ -54,12 +55,15 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
-from .dmp import DMP, _one_blas_thread
+from .dmp import DMP, MIN_SAMPLES, _one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
 from .errors import ExtrapolationWarning, LfdPsoError
 
-__all__ = ["MPG", "RTG", "KERNELS"]
+__all__ = ["MPG", "RTG", "KERNELS", "DEFAULT_SAMPLES"]
+
+#: Samples of a prediction from demonstrations with their own time bases (the paper's N = 50).
+DEFAULT_SAMPLES = 50
 
 #: Names accepted by the ``kernel`` setting.
 KERNELS = ("rq", "rbf", "matern")
@@ -103,7 +107,11 @@ def _lbfgs(obj_func, initial_theta, bounds):
 
 
 def _unpack_demos(queries, demos, t):
-    """Validate the data set Z (eq. (1)); return queries (M, d), t (N,), y, yd, ydd (M, N, nq)."""
+    """Validate the data set Z (eq. (1)); return queries (M, d), t (N,), y, yd, ydd (M, N, nq).
+
+    With a time base per demonstration (``t`` a list of arrays) ``t`` and ``y`` are lists of M
+    arrays (N_k,) and (N_k, nq), and ``yd = ydd = None``.
+    """
     yd = ydd = None
     if hasattr(demos, "q") and hasattr(demos, "t"):  # a demonstrations.Demonstrations
         if t is not None:
@@ -116,6 +124,8 @@ def _unpack_demos(queries, demos, t):
         y = demos
     if y is None or len(y) == 0:
         raise LfdPsoError("demos is empty: at least 2 demonstrations are needed")
+    if isinstance(t, (list, tuple)) and len(t) > 0 and np.ndim(t[0]) == 1:
+        return _unpack_per_demo(queries, y, t)
     if isinstance(y, (list, tuple)):
         shapes = [np.shape(d) for d in y]
         if len(set(shapes)) > 1:
@@ -138,6 +148,30 @@ def _unpack_demos(queries, demos, t):
     return queries, t, y, yd, ydd
 
 
+def _unpack_per_demo(queries, y, t):
+    """:func:`_unpack_demos` for demonstrations that each have their own sample times."""
+    m = len(y)
+    if m < 2:
+        raise LfdPsoError(f"at least 2 demonstrations are needed, got {m}")
+    if len(t) != m:
+        raise LfdPsoError(f"{len(t)} time arrays for {m} demonstrations")
+    ts, ys = [], []
+    for k in range(m):
+        tk = as_array(t[k], f"t[{k}]", (None,))
+        if tk.shape[0] < MIN_SAMPLES or np.any(np.diff(tk) <= 0):
+            raise LfdPsoError(f"t[{k}] must hold at least {MIN_SAMPLES} strictly increasing times")
+        ys.append(as_array(y[k], f"demos[{k}]", (tk.shape[0], ys[0].shape[1] if ys else None)))
+        ts.append(tk)
+    if ys[0].shape[1] == 0:
+        raise LfdPsoError("demos must have at least one joint column")
+    if queries is None:
+        raise LfdPsoError("queries (M, d) are required")
+    queries = as_array(queries, "queries", (m, None))
+    if queries.shape[1] == 0:
+        raise LfdPsoError("queries must have at least one column")
+    return queries, ts, ys, None, None
+
+
 class MPG(BaseEstimator):
     """Movement Primitives Generalization: GPR from a query to all DMP parameters (Sec. 2.1, 3.1).
 
@@ -156,13 +190,29 @@ class MPG(BaseEstimator):
         one length scale per query dimension).
     substeps : int, default 10
         Quadrature nodes of the DMP rollout.
+    n_samples : int or None, default None
+        Samples N of every predicted trajectory, spread evenly over its predicted duration tau.
+        None: the demonstrations' count when they share one time base (the paper: 50), else
+        :data:`DEFAULT_SAMPLES` (50, the paper's count). For recordings the count is a planning
+        choice, not a property of the sensor: the swarm's cost grows with N, and a 2.5 s motion
+        at 200 Hz (500 samples) holds no more shape than a DMP with 20 basis functions can carry;
+        collisions between samples are caught by the sub-steps of the collision check.
 
     Attributes
     ----------
     dmp_ : DMP
         The DMP used to fit and roll out (settings above).
-    t_ : ndarray (N,)
-        Demonstration sample times; predictions have N samples.
+    t_ : ndarray (N,) or None
+        The demonstrations' common sample times; None when each had its own.
+    n_samples_ : int
+        Samples of every prediction.
+    fit_error_ : ndarray (M,)
+        Largest joint deviation of each demonstration's own DMP rollout from its samples (rad):
+        the DMP fit error (with recorded noise it includes about 3 sigma of that noise).
+    joint_names_ : tuple of str or None
+        Joint of every output column, when the demonstrations named them.
+    ee_frame_ : str or None
+        The frame whose positions the queries are, when the demonstrations said so.
     n_joints_ : int
     X_train_ : ndarray (M, d)
         Training queries.
@@ -175,7 +225,8 @@ class MPG(BaseEstimator):
     """
 
     def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
-                 random_state=0, kernel="rq", substeps=10):
+                 random_state=0, kernel="rq", substeps=10, n_samples=None):
+        self.n_samples = n_samples
         self.n_basis = n_basis
         self.alpha_z = alpha_z
         self.beta_z = beta_z
@@ -192,6 +243,8 @@ class MPG(BaseEstimator):
             raise LfdPsoError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
         if self.random_state is not None:
             check_positive(self.random_state, "random_state", integer=True, minimum=0)
+        if self.n_samples is not None:
+            check_positive(self.n_samples, "n_samples", integer=True, minimum=2)
         return DMP(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
 
     def fit(self, queries, demos, t=None) -> "MPG":
@@ -221,18 +274,101 @@ class MPG(BaseEstimator):
         """
         dmp = self._check_settings()
         queries, t, y, yd, ydd = _unpack_demos(queries, demos, t)
-        with _one_blas_thread():
-            params = dmp.fit_batch(t, y, yd, ydd)
-        m = y.shape[0]
+        m = len(y)
+        if isinstance(t, list):
+            # Recordings: each demonstration its own tau, DMPs fitted to positions (no derivatives).
+            fits = [dmp.fit_positions(tk, yk) for tk, yk in zip(t, y)]
+            params = {k: np.array([f[k] for f in fits]) for k in ("weights", "tau", "goal", "y0")}
+            fit_error = np.array([np.abs(f["residual"]).max() for f in fits])
+            n_out = DEFAULT_SAMPLES if self.n_samples is None else int(self.n_samples)
+            t_common, nq = None, y[0].shape[1]
+        else:
+            with _one_blas_thread():
+                params = dmp.fit_batch(t, y, yd, ydd)
+            _, rolled = dmp.rollout(len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"],
+                                    y0=params["y0"])
+            fit_error = np.abs(rolled - y).max(axis=(1, 2))
+            n_out = len(t) if self.n_samples is None else int(self.n_samples)
+            t_common, nq = t, y.shape[2]
         outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None],
                              params["goal"], params["y0"]])
-        self._set_data(dmp, queries, outputs, t, y.shape[2])
+        self._set_data(dmp, queries, outputs, t_common, nq, n_out)
+        self.fit_error_ = fit_error
+        names = getattr(demos, "joint_names", None)
+        self.joint_names_ = None if names is None else tuple(names)
+        self.ee_frame_ = getattr(demos, "ee_frame", None)
         self._fit_regressors(theta=None)
         return self
 
-    def _set_data(self, dmp, queries, outputs, t, nq):
+    def check_joint_names(self, names, ee_frame: str | None = None) -> None:
+        """Refuse a robot whose joints (or end-effector frame) differ from the demonstrations'.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The robot's joint of every degree of freedom, e.g.
+            :func:`lfdpso_pin.demonstrations.dof_names`.
+        ee_frame : str, optional
+            The robot's end-effector frame.
+
+        Raises
+        ------
+        LfdPsoError
+            One line naming the first difference. A model without recorded names only checks the
+            joint count.
+        """
+        self._check_fitted()
+        names = tuple(str(n) for n in names)
+        if len(names) != self.n_joints_:
+            raise LfdPsoError(f"the model has {self.n_joints_} joints, the robot {len(names)}")
+        mine = self.joint_names_
+        if mine is not None and tuple(mine) != names:
+            extra = [n for n in mine if n not in names]
+            lacking = [n for n in names if n not in mine]
+            if extra or lacking:
+                what = (f"model joint {extra[0]!r} is not on the robot" if extra
+                        else f"robot joint {lacking[0]!r} is not in the model")
+            else:
+                k = next(i for i, (a, b) in enumerate(zip(mine, names)) if a != b)
+                what = f"joint {k} is {mine[k]!r} in the model but {names[k]!r} on the robot"
+            raise LfdPsoError(f"the model was fitted on another robot: {what}")
+        if ee_frame is not None and self.ee_frame_ is not None and ee_frame != self.ee_frame_:
+            raise LfdPsoError(f"the model's queries are positions of frame {self.ee_frame_!r}, "
+                              f"the robot's end effector is {ee_frame!r}")
+
+    def leave_one_out(self) -> dict:
+        """Predict every demonstration from all the others (its query held out).
+
+        The kernel hyperparameters of the full fit are kept (no search per fold): this measures
+        how well the demonstrations cover their query region, at M GPR solves of M - 1 points.
+
+        Returns
+        -------
+        dict
+            ``tau`` (M,): predicted durations; ``y`` (M, N, nq): predicted trajectories
+            (``n_samples_`` samples); ``y_end`` (M, nq): their last samples.
+        """
+        self._check_fitted()
+        m = len(self.X_train_)
+        theta = None if self.gpr_ is None else self.gpr_.kernel_.theta
+        taus, trajectories = np.empty(m), []
+        for k in range(m):
+            keep = np.arange(m) != k
+            fold = copy.copy(self)
+            fold._set_data(self.dmp_, self.X_train_[keep], self.Y_train_[keep], self.t_, self.n_joints_,
+                           self.n_samples_)
+            fold._fit_regressors(theta=theta)
+            w, tau, goal, start = fold._split(fold._predict_outputs(self.X_train_[k : k + 1]), None)
+            _, y = self.dmp_.rollout(self.n_samples_, weights=w, tau=tau, goal=goal, y0=start)
+            taus[k] = tau[0]
+            trajectories.append(y[0])
+        y = np.array(trajectories)
+        return dict(tau=taus, y=y, y_end=y[:, -1])
+
+    def _set_data(self, dmp, queries, outputs, t, nq, n_out):
         self.dmp_ = dmp
         self.t_ = t
+        self.n_samples_ = int(n_out)
         self.n_joints_ = int(nq)
         self.X_train_ = queries
         self.Y_train_ = outputs
@@ -368,14 +504,14 @@ class MPG(BaseEstimator):
         Returns
         -------
         t : ndarray (N,)
-            ``linspace(0, tau, N)``, N the demonstrations' sample count.
+            ``linspace(0, tau, N)``: the predicted duration tau, ``N = n_samples_`` samples.
         q : ndarray (N, nq)
             Joint trajectory; ``q[0] == y0``.
         """
         q = self._check_queries(query, batch=False)
         y0 = self._check_start(y0, 1)
         w, tau, goal, start = self._split(self._predict_outputs(q), y0)
-        t, y = self.dmp_.rollout(len(self.t_), weights=w, tau=tau, goal=goal, y0=start)
+        t, y = self.dmp_.rollout(self.n_samples_, weights=w, tau=tau, goal=goal, y0=start)
         return t[0], y[0]
 
     def predict_batch(self, queries, y0=None) -> tuple[np.ndarray, np.ndarray]:
@@ -400,7 +536,7 @@ class MPG(BaseEstimator):
         q = self._check_queries(queries, batch=True)
         y0 = self._check_start(y0, len(q))
         w, tau, goal, start = self._split(self._predict_outputs(q), y0)
-        return self.dmp_.rollout(len(self.t_), weights=w, tau=tau, goal=goal, y0=start)
+        return self.dmp_.rollout(self.n_samples_, weights=w, tau=tau, goal=goal, y0=start)
 
     # --------------------------------------------------------- persistence
     def _extra_settings(self) -> dict:
@@ -423,8 +559,15 @@ class MPG(BaseEstimator):
             alpha_z=np.array(self.dmp_.alpha_z), beta_z=np.array(self.dmp_.beta_z),
             alpha_x=np.array(self.dmp_.alpha_x), substeps=np.array(self.dmp_.substeps),
             n_restarts_optimizer=np.array(int(self.n_restarts_optimizer)), random_state=np.array(rs),
-            X_train=self.X_train_, Y_train=self.Y_train_, t=self.t_, n_joints=np.array(self.n_joints_),
+            X_train=self.X_train_, Y_train=self.Y_train_, n_joints=np.array(self.n_joints_),
             theta=theta, **{k: np.array(v) for k, v in self._extra_settings().items()},
+            # Recorded demonstrations (each its own time base) store an empty t; n_out is the
+            # sample count of predictions, n_samples the setting (-1: None).
+            t=self.t_ if self.t_ is not None else np.empty(0), n_out=np.array(self.n_samples_),
+            n_samples=np.array(-1 if self.n_samples is None else int(self.n_samples)),
+            fit_error=getattr(self, "fit_error_", np.empty(0)),
+            **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
+            **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
         )
 
     @classmethod
@@ -458,7 +601,10 @@ class MPG(BaseEstimator):
                             random_state=None if rs < 0 else rs, kernel=str(data["kernel"]),
                             substeps=int(data["substeps"]))
             settings.update(target._load_extra(data))
+            if "n_samples" in data and int(data["n_samples"]) > 0:
+                settings["n_samples"] = int(data["n_samples"])
             nq = int(data["n_joints"])
+            n_out = int(data["n_out"]) if "n_out" in data else None
         except (TypeError, ValueError) as exc:
             raise LfdPsoError(f"{path} is damaged: a setting is not a scalar ({exc})") from None
         model = target(**settings)
@@ -468,8 +614,18 @@ class MPG(BaseEstimator):
         X = as_array(data["X_train"], f"{path.name}: X_train", (None, None))
         Y = as_array(data["Y_train"], f"{path.name}: Y_train", (X.shape[0], nq * dmp.n_basis + 1 + 2 * nq))
         t = as_array(data["t"], f"{path.name}: t", (None,))
+        t = t if t.size else None
+        if n_out is None:  # a file written before per-demonstration time bases
+            n_out = 0 if t is None else len(t)
+        n_out = check_positive(n_out, f"{path.name}: n_out", integer=True, minimum=2)
         theta = as_array(data["theta"], f"{path.name}: theta", (None,))
-        model._set_data(dmp, X, Y, t, nq)
+        model._set_data(dmp, X, Y, t, nq, n_out)
+        model.fit_error_ = as_array(data.get("fit_error", np.empty(0)), f"{path.name}: fit_error", (None,))
+        names = data.get("joint_names")
+        model.joint_names_ = None if names is None else tuple(str(n) for n in np.atleast_1d(names))
+        if model.joint_names_ is not None and len(model.joint_names_) != nq:
+            raise LfdPsoError(f"{path} is damaged: {len(model.joint_names_)} joint_names for {nq} joints")
+        model.ee_frame_ = str(data["ee_frame"]) if "ee_frame" in data else None
         model._fit_regressors(theta=theta if theta.size else None)
         return model
 
@@ -496,7 +652,7 @@ class RTG(MPG):
         (0.5 mm on an analytic IK map, 0.87 mm on the paper arm) and grew quickly outside
         (0.15: 1.1-1.3 mm; 1.0: 1.9-2.2 mm). For scattered queries pick it relative to the
         typical distance between neighbouring demos.
-    n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state, kernel, substeps
+    n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state, kernel, substeps, n_samples
         As in :class:`MPG`; the GPR only regresses ``tau``, ``g`` (and ``y0`` if it varies).
 
     Notes
@@ -506,9 +662,9 @@ class RTG(MPG):
     """
 
     def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
-                 random_state=0, kernel="rq", substeps=10, bandwidth=0.25):
+                 random_state=0, kernel="rq", substeps=10, bandwidth=0.25, n_samples=None):
         super().__init__(n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state,
-                         kernel, substeps)
+                         kernel, substeps, n_samples)
         self.bandwidth = bandwidth
 
     def _check_settings(self):
