@@ -242,7 +242,9 @@ class DMP:
         weights and the start are the linear least-squares fit of that rollout to the samples, for
         all joints at once; ``g`` is the last sample (``1 - a`` is nearly a combination of the
         columns of ``M``, so ``g`` and ``w`` are not separately identifiable, and the weights
-        absorb the noise of ``g``). ``a`` and ``M`` are interpolated (cubic splines) from a 201-point
+        absorb the noise of ``g``). The design is badly conditioned (1e5: weights in directions the
+        rollout hardly sees carry the noise), which is harmless for the rollout and handled in the
+        generalization (:meth:`lfdpso_pin.generalization.MPG._to_positions`). ``a`` and ``M`` are interpolated (cubic splines) from a 201-point
         grid (1e-9 off the exact response), so any sample times work.
 
         Why not Ude's forcing target: it needs accelerations. With 0.5 mrad noise on min-jerk demos
