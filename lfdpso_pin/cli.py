@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | fit | demo``.
 
 All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
 """
@@ -54,7 +54,7 @@ def learn(robot, method: str = "mpg", goals=None):
 
 def _cmd_lfd(args) -> int:
     robot = _robot(args.robot, args.ee_frame)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    gen = _generalizer(robot, args)
     t, q = gen.predict(np.array(args.query))
     ee = robot.fk_batch(q)
     out = Path(args.out)
@@ -75,7 +75,7 @@ def _cmd_plan(args) -> int:
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
                             parameterization=args.parameterization, r_safe=args.r_safe)
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    planner.generalizer = _generalizer(robot, args)
     plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
     path = plan.save(args.out)
     r = plan.report
@@ -88,6 +88,73 @@ def _cmd_plan(args) -> int:
         from .viz import show_plan
 
         show_plan(plan, robot).block()  # prints the 127.0.0.1 URL; Ctrl-C stops the server
+    return 0
+
+
+# ---------------------------------------------------------------- fit and --model (recorded demonstrations)
+def _generalizer(robot, args):
+    """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
+    if getattr(args, "model", None):
+        return load_model(args.model, robot)
+    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    return gen
+
+
+def load_model(path, robot):
+    """A model written by ``lfdpso-pin fit`` (or ``MPG.save``), refused if fitted on another robot."""
+    from .demonstrations import dof_names
+    from .generalization import MPG
+
+    model = MPG.load(path)
+    try:
+        model.check_joint_names(dof_names(robot), robot.ee_frame)
+    except LfdPsoError as exc:
+        raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
+    return model
+
+
+def _fit_robot(args):
+    """The robot of ``fit``: ``--package-dir`` folders resolve the URDF's ``package://`` meshes.
+
+    Merge note: the arms branch adds one helper for ``--robot/--ee-frame/--package-dir`` to every
+    command; ``fit`` should use it.
+    """
+    from .robot import Robot
+
+    dirs = args.package_dir or []
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise LfdPsoError(f"--package-dir {d}: not a folder")
+    if dirs and (args.robot.endswith(".urdf") or Path(args.robot).exists()):
+        if not args.ee_frame:
+            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
+        return Robot.from_urdf(args.robot, args.ee_frame, package_dirs=dirs)
+    return _robot(args.robot, args.ee_frame)
+
+
+def _cmd_fit(args) -> int:
+    from .demonstrations import fit_report, load_demonstrations
+    from .generalization import MPG, RTG
+
+    out = Path(args.out)
+    if not out.parent.is_dir():
+        raise LfdPsoError(f"--out {out}: folder {out.parent} does not exist")
+    robot = _fit_robot(args)
+    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
+    model._check_settings()  # bad --samples before any file is read
+    demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
+    model.fit(None, demos)
+    report = fit_report(model, demos, robot)
+    path = model.save(out)
+    d, n = report["durations_s"], report["n_samples"]
+    fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
+    print(f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
+          f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples")
+    print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
+          f"max {fe.max():.3g} mrad")
+    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm; "
+          f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
+    print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
     return 0
 
 
@@ -136,13 +203,19 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--grid-half-width", type=float, default=0.04,
                         help="for a URDF robot: half-width (m) of the demonstration grid around the query")
 
+    def model_option(sp):
+        sp.add_argument("--model", metavar="MODEL.npz",
+                        help="a model written by 'lfdpso-pin fit', instead of synthetic demonstrations")
+
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)
+    model_option(lfd)
     lfd.add_argument("--out", default="lfd.npz")
     lfd.set_defaults(func=_cmd_lfd)
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
     common(plan)
+    model_option(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
     plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
@@ -157,6 +230,22 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1")
     plan.add_argument("--no-progress", action="store_true")
     plan.set_defaults(func=_cmd_plan)
+
+    fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
+    fit.add_argument("--robot", required=True, help="paper-arm, ur5, panda, or a URDF path")
+    fit.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+    fit.add_argument("--package-dir", action="append", metavar="DIR",
+                     help="folder where the URDF's package:// meshes are found (repeatable)")
+    fit.add_argument("--demos", nargs="+", required=True, metavar="FILE",
+                     help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)")
+    fit.add_argument("--queries", metavar="FILE",
+                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)); "
+                          "default: the end-effector position at its last sample")
+    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
+    fit.add_argument("--samples", type=int, default=None,
+                     help="samples of every predicted trajectory (default 50)")
+    fit.add_argument("--out", default="model.npz")
+    fit.set_defaults(func=_cmd_fit)
 
     demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
     demo.add_argument("name", choices=("paper", "panda"))

@@ -21,6 +21,7 @@ from .robot import PAPER_HOME, Robot
 __all__ = [
     "Demonstrations", "min_jerk", "paper_time", "goal_grid", "make_demonstrations",
     "PAPER_GOALS", "PAPER_T", "PAPER_N", "PAPER_HOME", "load_demonstrations", "read_demonstration", "dof_names",
+    "fit_report",
 ]
 
 PAPER_T = 0.5
@@ -420,7 +421,8 @@ def read_demonstration(path, robot: Robot, *, limit_tolerance: float = 1e-3) -> 
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise LfdPsoError(f"{path}: {where[i]}: t = {t[i]!r} s does not increase (previous sample: {t[i - 1]!r} s)")
+        raise LfdPsoError(f"{path}: {where[i]}: t = {float(t[i])!r} s does not increase "
+                          f"(previous sample: {float(t[i - 1])!r} s)")
     angles = values[:, [1 + columns.index(name) for name in order]]
     tol = check_positive(limit_tolerance, "limit_tolerance", minimum=0.0)
     lower = np.asarray(robot.lower, dtype=float)
@@ -516,3 +518,31 @@ def load_demonstrations(paths, robot: Robot, queries=None, *, limit_tolerance: f
         queries = _read_queries(queries, len(paths))
     return Demonstrations(queries, ts, qs, joint_names=dof_names(robot), ee_frame=robot.ee_frame,
                           sources=tuple(str(p) for p in paths))
+
+
+def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
+    """What ``lfdpso-pin fit`` prints: the demonstrations, the DMP fit and the leave-one-out errors.
+
+    Parameters
+    ----------
+    model : MPG or RTG
+        Fitted on ``demos``.
+    demos : Demonstrations
+    robot : Robot
+        For the end-effector positions (Pinocchio FK) of the leave-one-out predictions.
+
+    Returns
+    -------
+    dict
+        ``n_demos``; ``durations_s`` and ``n_samples`` (M,); ``fit_error_rad`` (M,), the largest
+        joint deviation of each demonstration's DMP from its samples; ``loo_goal_error_m`` (M,),
+        the distance from each demonstration's query to the end-effector position at the end of
+        the trajectory predicted from all the other demonstrations; ``loo_duration_error`` (M,),
+        the relative error of that prediction's duration.
+    """
+    loo = model.leave_one_out()
+    ee = robot.fk_batch(loo["y_end"])
+    durations = demos.durations
+    return dict(n_demos=len(demos), durations_s=durations, n_samples=demos.n_samples,
+                fit_error_rad=np.asarray(model.fit_error_), loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
+                loo_duration_error=np.abs(loo["tau"] / durations - 1.0))

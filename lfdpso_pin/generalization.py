@@ -419,7 +419,8 @@ class MPG(BaseEstimator):
                 self._out_scaling[name] = (cols, *self._pooled_scaling(cols, ys))
                 _, shift, scale = self._out_scaling[name]
                 ys = (ys - shift) / scale
-            self.gprs_[name] = self._fit_gpr(xs, ys, theta.get(name), normalize=name not in self._out_scaling)
+            self.gprs_[name] = self._fit_gpr(xs, ys, theta.get(name), normalize=name not in self._out_scaling,
+                                             quiet=name != "shape")
         self.gpr_ = self.gprs_.get("shape")
 
     def _to_positions(self, cols, ys, inverse=False):
@@ -466,7 +467,7 @@ class MPG(BaseEstimator):
                 scale[part] = pooled if pooled > 0 else 1.0
         return shift, scale
 
-    def _fit_gpr(self, xs, ys, theta, normalize=True):
+    def _fit_gpr(self, xs, ys, theta, normalize=True, quiet=False):
         prior = _make_kernel(self.kernel, xs.shape[1])
         if theta is None:
             search = GaussianProcessRegressor(prior, normalize_y=normalize, optimizer=_lbfgs,
@@ -477,6 +478,10 @@ class MPG(BaseEstimator):
                 # adds alpha = 1e-10 to the diagonal anyway. Other bound warnings still show.
                 warnings.filterwarnings("ignore", category=ConvergenceWarning,
                                         message=r".*noise_level is close to the specified lower bound")
+                if quiet:
+                    # tau and the start of recordings: mostly noise, or a law the RQ kernel meets
+                    # with alpha -> infinity (an RBF); a bound reached there is expected.
+                    warnings.filterwarnings("ignore", category=ConvergenceWarning, message=r".*close to the specified")
                 search.fit(xs, ys)
             theta = search.kernel_.theta
         # The final model is always built from theta without optimizer, exactly as load() does,
