@@ -73,10 +73,13 @@ _FORMAT = "lfdpso_pin.generalization/1"
 _CONST_RTOL = 1e-12
 
 
-def _make_kernel(name: str, dim: int):
-    """GPR prior for standardized inputs of dimension ``dim`` and unit-variance outputs."""
+def _make_kernel(name: str, dim: int, noise_level: float = 1e-6):
+    """GPR prior for standardized inputs of dimension ``dim`` and unit-variance outputs.
+
+    ``noise_level`` is where the search of the noise variance starts (it stays within 1e-12-0.1).
+    """
     amplitude = ConstantKernel(1.0, (1e-3, 1e5))
-    noise = WhiteKernel(1e-6, (1e-12, 1e-1))
+    noise = WhiteKernel(noise_level, (1e-12, 1e-1))
     if name == "rq":
         core = RationalQuadratic(length_scale=1.0, alpha=1.0, length_scale_bounds=(1e-2, 1e4),
                                  alpha_bounds=(1e-3, 1e3))
@@ -468,7 +471,10 @@ class MPG(BaseEstimator):
         return shift, scale
 
     def _fit_gpr(self, xs, ys, theta, normalize=True, quiet=False):
-        prior = _make_kernel(self.kernel, xs.shape[1])
+        # The duration and the start of recordings vary by human jitter and sensor noise: started
+        # at 1e-6, the noise search stayed there and the GPR interpolated a 3 % duration jitter
+        # (held-out duration error up to 18 %); started at 1e-2, it finds the noise.
+        prior = _make_kernel(self.kernel, xs.shape[1], 1e-2 if quiet else 1e-6)
         if theta is None:
             search = GaussianProcessRegressor(prior, normalize_y=normalize, optimizer=_lbfgs,
                                               n_restarts_optimizer=int(self.n_restarts_optimizer),
