@@ -4,7 +4,7 @@ Demonstrations -> DMPs -> generalization (MPG/RTG) -> LfD trajectory -> swarm ov
 modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 """
 
-from .demonstrations import Demonstrations, make_demonstrations, min_jerk, paper_time
+from .demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
 from .errors import ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError, UnreachableError
 from .generalization import MPG, RTG
@@ -15,7 +15,7 @@ from .swarm import PSO, GaussianSwarm
 __version__ = "0.1.0"
 
 __all__ = [
-    "Robot", "load_robot", "Demonstrations", "make_demonstrations", "min_jerk", "paper_time", "DMP",
+    "Robot", "load_robot", "Demonstrations", "load_demonstrations", "make_demonstrations", "min_jerk", "paper_time", "DMP",
     "MPG", "RTG", "PSO", "GaussianSwarm", "LfdPsoPlanner", "Plan", "LfdPsoError", "UnreachableError",
     "InfeasibleError", "RobotLoadError", "ExtrapolationWarning",
 ]

@@ -1,9 +1,13 @@
-"""Demonstrations: minimum-jerk joint trajectories from a home pose to goal points (section 3.1).
+"""Demonstrations: minimum-jerk joint trajectories to goal points (section 3.1), and recorded ones from files.
 
 The paper records 75 demonstrations of T = 0.5 s with dt = 0.01 s and N = 50 samples. The text's
 eq. (7) and (8) disagree on whether the last sample is at (N-1) dt or N dt; we place the N = 50
 samples at ``t_k = k T / (N - 1)``, k = 0..49, so that the first sample is the home pose at t = 0
 and the last is the goal at t = T exactly (spacing 10.2 ms, not 10 ms).
+
+Recorded demonstrations (:func:`load_demonstrations`) come from files, one per demonstration
+(CSV ``t,<joint names>`` or ``.npz``), each with its own duration, sample rate and noise; they
+keep their own time base, and each DMP learns its own tau.
 """
 
 from __future__ import annotations
