@@ -122,7 +122,8 @@ def run(robot_name, m, seed, repeat):
                 loo_med=np.median(rep["loo_goal_error_m"]) * 1e3, loo_max=rep["loo_goal_error_m"].max() * 1e3,
                 loo_tau=np.median(rep["loo_duration_error"]) * 100,
                 held_goal=np.median(goal_err) * 1e3, held_tau_med=np.median(tau_err) * 100,
-                held_tau_max=tau_err.max() * 100, held_tau_95=np.percentile(tau_err, 95) * 100, traj_rms=np.sqrt(np.mean((q - ref) ** 2)) * 1e3,
+                held_tau_max=tau_err.max() * 100, held_tau_95=np.percentile(tau_err, 95) * 100,
+                traj_rms=np.sqrt(np.mean((q - ref) ** 2)) * 1e3,
                 t_fit=float(np.median(walls)), t_loo=t_loo))
     return rows
 

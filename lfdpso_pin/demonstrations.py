@@ -34,6 +34,8 @@ PAPER_N = 50
 #: Fewest samples a recorded demonstration may have (a DMP has 20 weights per joint: below ~10
 #: samples the least-squares fit is mostly the minimum-norm guess).
 MIN_RECORDED_SAMPLES = 10
+#: How far outside the joint limits a recorded sample may lie, rad (see :func:`read_demonstration`).
+LIMIT_TOLERANCE = 5e-3
 
 
 def _grid(xs, ys, zs) -> np.ndarray:
@@ -186,8 +188,8 @@ class Demonstrations:
         for k, (t, q) in enumerate(zip(self.t, self.q)):
             t = as_array(t, f"demonstrations.t[{k}]", (None,))
             if len(t) < MIN_RECORDED_SAMPLES or np.any(np.diff(t) <= 0):
-                raise LfdPsoError(f"demonstrations.t[{k}] must hold at least {MIN_RECORDED_SAMPLES} strictly increasing "
-                                  "times")
+                raise LfdPsoError(f"demonstrations.t[{k}] must hold at least {MIN_RECORDED_SAMPLES} strictly "
+                                  "increasing times")
             q = as_array(q, f"demonstrations.q[{k}]", (len(t), None if not qs else qs[0].shape[1]))
             ts.append(t), qs.append(q)
         self.t, self.q = ts, qs
@@ -312,7 +314,8 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
             rows.append([float(c) for c in cells])
         except ValueError:
             col = next(i for i, c in enumerate(cells) if not _is_float(c))
-            raise LfdPsoError(f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a number") from None
+            raise LfdPsoError(f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a "
+                              "number") from None
         lines.append(lineno)
     if header is None:
         raise LfdPsoError(f"{path}: empty demonstration file (expected a header 't,<joint names>')")
@@ -333,7 +336,8 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     data = read_npz(path, "demonstration file")
     missing = [k for k in ("t", "q", "joint_names") if k not in data]
     if missing:
-        raise LfdPsoError(f"{path}: missing array(s) {', '.join(missing)} (expected t (N,), q (N, n), joint_names (n,))")
+        raise LfdPsoError(f"{path}: missing array(s) {', '.join(missing)} "
+                          "(expected t (N,), q (N, n), joint_names (n,))")
     names = [str(n) for n in np.atleast_1d(data["joint_names"])]
     t = np.asarray(data["t"])
     q = np.asarray(data["q"])
@@ -364,7 +368,7 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     return ["t", *names], values, list(range(len(t)))
 
 
-def read_demonstration(path, robot: Robot, *, limit_tolerance: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+def read_demonstration(path, robot: Robot, *, limit_tolerance: float = LIMIT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Read one recorded demonstration and check it against the robot.
 
     Parameters
@@ -376,8 +380,10 @@ def read_demonstration(path, robot: Robot, *, limit_tolerance: float = 1e-3) -> 
         (Pinocchio configuration columns, ``(cos, sin)`` for a continuous joint) and
         ``joint_names (n,)``, read without pickle.
     robot : Robot
-    limit_tolerance : float, default 1e-3
-        How far (rad or m) a sample may lie outside the joint limits, e.g. sensor noise at a limit.
+    limit_tolerance : float, default 5e-3
+        How far (rad or m) a sample may lie outside the joint limits: a home pose at a limit (the
+        Kinova's fifth joint) read with 0.5 mrad noise crosses it by 1-2 mrad; 5 mrad is 10
+        sigma of that noise, and far below a demonstration that really leaves the limits.
 
     Returns
     -------
@@ -428,6 +434,15 @@ def read_demonstration(path, robot: Robot, *, limit_tolerance: float = 1e-3) -> 
         raise LfdPsoError(f"{path}: {where[i]}: t = {float(t[i])!r} s does not increase "
                           f"(previous sample: {float(t[i - 1])!r} s)")
     angles = values[:, [1 + columns.index(name) for name in order]]
+    # A continuous joint's angle is known up to whole turns: start every demonstration within half
+    # a turn of the home posture, so that all of them (CSV unwrapped from any turn, npz (cos, sin))
+    # agree and the start and the goal generalize.
+    model = robot.model
+    turns = [model.idx_vs[j] for j in range(1, model.njoints) if model.nqs[j] == 2 and model.nvs[j] == 1]
+    if turns:
+        home = np.asarray(robot.q_ref, dtype=float)
+        home = home if home.shape == (angles.shape[1],) else _angles_of(robot, home[None])[0]
+        angles[:, turns] -= 2 * np.pi * np.round((angles[0, turns] - home[turns]) / (2 * np.pi))
     tol = check_positive(limit_tolerance, "limit_tolerance", minimum=0.0)
     lower = np.asarray(robot.lower, dtype=float)
     upper = np.asarray(robot.upper, dtype=float)
@@ -481,7 +496,7 @@ def _read_csv_table(path: Path):
     return header, np.array(rows).reshape(len(rows), len(header)), None
 
 
-def load_demonstrations(paths, robot: Robot, queries=None, *, limit_tolerance: float = 1e-3) -> Demonstrations:
+def load_demonstrations(paths, robot: Robot, queries=None, *, limit_tolerance: float = LIMIT_TOLERANCE) -> Demonstrations:
     """Read recorded demonstrations (one file each) into :class:`Demonstrations` with a time base per demo.
 
     Every file is read and checked (:func:`read_demonstration`) before anything is returned, so a
@@ -498,7 +513,7 @@ def load_demonstrations(paths, robot: Robot, queries=None, *, limit_tolerance: f
         The query of every demonstration, in the order of ``paths``: an array, or a ``.npy``
         (M, d) or ``.csv`` (a header row, then M rows) file. Default: the end-effector position
         (Pinocchio FK of ``robot.ee_frame``) at the last sample of each demonstration.
-    limit_tolerance : float, default 1e-3
+    limit_tolerance : float, default 5e-3
         See :func:`read_demonstration`.
 
     Returns

@@ -244,8 +244,8 @@ class DMP:
         columns of ``M``, so ``g`` and ``w`` are not separately identifiable, and the weights
         absorb the noise of ``g``). The design is badly conditioned (1e5: weights in directions the
         rollout hardly sees carry the noise), which is harmless for the rollout and handled in the
-        generalization (:meth:`lfdpso_pin.generalization.MPG._to_positions`). ``a`` and ``M`` are interpolated (cubic splines) from a 201-point
-        grid (1e-9 off the exact response), so any sample times work.
+        generalization (:meth:`lfdpso_pin.generalization.MPG._to_positions`). ``a`` and ``M`` are
+        interpolated (cubic splines) from a 201-point grid (1e-9 off the exact response), so any sample times work.
 
         Why not Ude's forcing target: it needs accelerations. With 0.5 mrad noise on min-jerk demos
         of 1-2.5 s at 50-200 Hz, accelerations from a GCV smoothing spline, a least-squares quintic

@@ -438,7 +438,6 @@ class MPG(BaseEstimator):
         the sensor noise is as small as it is.
         """
         k = self.dmp_.n_basis
-        nw = self.n_joints_ * k
         _, m_spline = _response_splines(self.dmp_.n_basis, self.dmp_.alpha_z, self.dmp_.beta_z,
                                         self.dmp_.alpha_x, self.dmp_.substeps)
         r = m_spline(np.arange(1, k + 1) / k)  # (K phases, K weights)

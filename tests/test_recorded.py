@@ -292,3 +292,34 @@ def test_fit_bad_file_exits_2_before_fitting(tmp_path, capsys, monkeypatch):
     assert code == 2 and err.count("\n") == 1 and "bad.csv: missing joint column 'joint3'" in err
     assert main(["fit", "--robot", "paper-arm", "--demos", str(good), "--samples", "1"]) == 2
     assert "n_samples must be >= 2" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- continuous joints
+def test_continuous_joints_csv_unwrapped_and_npz_cos_sin_agree(tmp_path):
+    """The Kinova's continuous joints: a CSV of angles a whole turn away and an npz of (cos, sin)
+    configurations read as the same angles, within half a turn of the home."""
+    from lfdpso_pin.robot import Robot, example_robot_data_dir
+
+    if not hasattr(Robot, "angles"):
+        pytest.skip("this Robot has no continuous-joint support (robot.angles / robot.configuration)")
+    share = example_robot_data_dir()
+    kinova = Robot.from_urdf(share / "example-robot-data/robots/kinova_description/robots/kinova.urdf",
+                             "j2s6s200_end_effector", package_dirs=[share])
+    names = dof_names(kinova)
+    assert kinova.model.nq > kinova.model.nv
+    t = np.linspace(0, 1.2, 60)
+    home = np.asarray(kinova.q_ref, dtype=float)
+    a = home + np.outer(np.sin(t), 0.3 * np.ones(len(names)))
+    a[:, 4] = np.maximum(a[:, 4], kinova.lower[4])
+    shifted = a + 2 * np.pi * np.isinf(kinova.lower)  # continuous joints one turn up
+    order = np.arange(len(names))[::-1]
+    np.savetxt(tmp_path / "a.csv", np.column_stack([t, shifted[:, order]]), delimiter=",", comments="",
+               header="t," + ",".join(names[j] for j in order), fmt="%.12f")
+    np.savez(tmp_path / "b.npz", t=t, q=kinova.configuration(a), joint_names=np.array(names))
+    demos = load_demonstrations([tmp_path / "a.csv", tmp_path / "b.npz"], kinova)
+    for q in demos.q:
+        np.testing.assert_allclose(q, a, atol=1e-9)
+    # the default query is Pinocchio FK of the configuration at the last sample
+    data = kinova.model.createData()
+    pin.framesForwardKinematics(kinova.model, data, kinova.configuration(a[-1]))
+    np.testing.assert_allclose(demos.queries[0], data.oMf[kinova.ee_frame_id].translation, atol=1e-9)
