@@ -37,6 +37,15 @@ joint-space errors at 332 held-out goals (grid-cell centres and uniform random p
 * The start ``y0`` is an output like the others, so demos with different starts also work; in
   the paper's setting it is constant and returned exactly.
 
+Recorded demonstrations (each with its own duration, rate and sensor noise) take a different
+path where the measurements above do not hold: their DMPs are fitted to positions
+(:meth:`lfdpso_pin.dmp.DMP.fit_positions`), ``tau`` and ``y0`` get GPRs of their own, the
+weights and goals are scaled jointly, and the kernel is chosen on the positions the weights
+produce (:meth:`MPG._groups`). Predictions have ``n_samples`` samples (default 50) over the
+predicted ``tau``. On 40 noisy recordings of a Panda or an xArm 7 (0.5 mrad, 1-2.5 s, 50-200 Hz,
+goals in a 30 cm cube) the leave-one-out goal error was about 1 mm (median), see
+``benchmarks/bench_demos.py``.
+
 Persistence is ``.npz`` without pickle: training inputs and outputs plus the fitted kernel
 hyperparameters ``kernel_.theta``; loading refits the GPR with ``optimizer=None`` (no search), and
 predictions are bit-identical because :meth:`MPG.fit` builds its final GPR the same way.
@@ -260,11 +269,14 @@ class MPG(BaseEstimator):
         queries : array_like (M, d) or None
             Query of every demonstration (the paper: its goal point, metres). ``None`` takes
             ``demos.queries``.
-        demos : Demonstrations or array_like (M, N, nq)
+        demos : Demonstrations or array_like (M, N, nq) or list of M arrays (N_k, nq)
             A :class:`lfdpso_pin.demonstrations.Demonstrations` (its ``t``, ``qd``, ``qdd`` are
-            used) or joint trajectories sampled at the common times ``t``.
-        t : array_like (N,), optional
-            Sample times; required with an array, forbidden with a Demonstrations.
+            used) or joint trajectories sampled at the common times ``t``, or each at its own
+            times (recordings, e.g. :func:`lfdpso_pin.demonstrations.load_demonstrations`).
+        t : array_like (N,) or list of M arrays (N_k,), optional
+            Sample times; required with an array, forbidden with a Demonstrations. A list gives
+            every demonstration its own time base: its tau is its duration and its DMP is fitted
+            to its positions (:meth:`lfdpso_pin.dmp.DMP.fit_positions`), without derivatives.
 
         Returns
         -------

@@ -323,3 +323,17 @@ def test_continuous_joints_csv_unwrapped_and_npz_cos_sin_agree(tmp_path):
     data = kinova.model.createData()
     pin.framesForwardKinematics(kinova.model, data, kinova.configuration(a[-1]))
     np.testing.assert_allclose(demos.queries[0], data.oMf[kinova.ee_frame_id].translation, atol=1e-9)
+
+
+@pytest.mark.filterwarnings("ignore:The optimal value found")  # 6 demonstrations only
+def test_fit_cli_with_a_queries_file(recorded, tmp_path, capsys):
+    paths = [str(p) for p in recorded[0][:6]]
+    queries = np.round(load_demonstrations(paths, ARM).queries, 4)  # explicit queries, here rounded to 0.1 mm
+    np.savetxt(tmp_path / "queries.csv", queries, delimiter=",", header="x,y,z", comments="", fmt="%.4f")
+    out = tmp_path / "m.npz"
+    code = main(["fit", "--robot", "paper-arm", "--demos", *paths, "--queries", str(tmp_path / "queries.csv"),
+                 "--method", "rtg", "--samples", "30", "--out", str(out)])
+    assert code == 0 and "predictions of 30 samples" in capsys.readouterr().out
+    model = MPG.load(out)
+    assert type(model) is RTG and model.n_samples_ == 30
+    np.testing.assert_array_equal(model.X_train_, queries)
