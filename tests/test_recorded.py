@@ -141,7 +141,6 @@ def test_noise_robustness():
 
 def test_per_demo_tau_is_learned_and_generalized(recorded, model):
     paths, q_goal, T = recorded
-    demos = load_demonstrations(paths, ARM)
     tau = model.Y_train_[:, model.n_joints_ * model.dmp_.n_basis]
     np.testing.assert_allclose(tau, T, atol=1e-9)  # each recording's own duration, exactly
     assert model.t_ is None and model.n_samples_ == 50 and len(model.fit_error_) == len(paths)
@@ -150,10 +149,10 @@ def test_per_demo_tau_is_learned_and_generalized(recorded, model):
         t, q = model.predict(g)
         assert len(t) == 50 and t[0] == 0 and t[-1] == pytest.approx(float(duration_law(g)), rel=0.10)
         ref = reference(HOME, ARM.ik(g, HOME), float(duration_law(g)), t)
-        # the whole trajectory, against min jerk of the known duration (GPR + noise: a few mrad)
+        # the whole trajectory against min jerk of the known duration: the noise leaves ~1 mrad in each DMP and
+        # the GPR interpolates between demonstrations ~1 cm apart; 20 mrad is an order above both
         assert np.abs(q - ref).max() < 0.02
         assert np.linalg.norm(ARM.fk(q[-1]) - g) < 0.002
-    assert len(demos) == len(paths)
 
 
 def test_leave_one_out_report(recorded, model):
