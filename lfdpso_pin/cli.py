@@ -205,7 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     def model_option(sp):
         sp.add_argument("--model", metavar="MODEL.npz",
-                        help="a model written by 'lfdpso-pin fit', instead of synthetic demonstrations")
+                        help="a model written by 'lfdpso-pin fit' (its method and settings), instead of "
+                             "learning from synthetic demonstrations")
 
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)

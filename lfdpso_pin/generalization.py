@@ -463,7 +463,7 @@ class MPG(BaseEstimator):
         return out
 
     def _pooled_scaling(self, cols, ys):
-        """Centre every column; scale all weights by one number and all goals by another.
+        """Centre every column; scale all weight columns (as positions) by one number, all goals by another.
 
         For recorded demonstrations (each its own time base). scikit-learn's ``normalize_y``
         gives every column unit variance, so a joint that barely moves (the Panda's last joint
