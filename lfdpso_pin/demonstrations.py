@@ -368,7 +368,8 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     return ["t", *names], values, list(range(len(t)))
 
 
-def read_demonstration(path, robot: Robot, *, limit_tolerance: float = LIMIT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+def read_demonstration(path, robot: Robot, *,
+                       limit_tolerance: float = LIMIT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Read one recorded demonstration and check it against the robot.
 
     Parameters
@@ -496,7 +497,8 @@ def _read_csv_table(path: Path):
     return header, np.array(rows).reshape(len(rows), len(header)), None
 
 
-def load_demonstrations(paths, robot: Robot, queries=None, *, limit_tolerance: float = LIMIT_TOLERANCE) -> Demonstrations:
+def load_demonstrations(paths, robot: Robot, queries=None, *,
+                        limit_tolerance: float = LIMIT_TOLERANCE) -> Demonstrations:
     """Read recorded demonstrations (one file each) into :class:`Demonstrations` with a time base per demo.
 
     Every file is read and checked (:func:`read_demonstration`) before anything is returned, so a
