@@ -150,8 +150,10 @@ def _cmd_fit(args) -> int:
     fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
     print(f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
           f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples")
+    rms = report["fit_rms_rad"] * 1e3
     print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
-          f"max {fe.max():.3g} mrad")
+          f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
+          "follows the motion)")
     print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm; "
           f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
     print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")

@@ -556,7 +556,8 @@ def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
     -------
     dict
         ``n_demos``; ``durations_s`` and ``n_samples`` (M,); ``fit_error_rad`` (M,), the largest
-        joint deviation of each demonstration's DMP from its samples; ``loo_goal_error_m`` (M,),
+        joint deviation of each demonstration's DMP from its samples, and ``fit_rms_rad`` (M,)
+        the RMS of those deviations (about the sensor noise); ``loo_goal_error_m`` (M,),
         the distance from each demonstration's query to the end-effector position at the end of
         the trajectory predicted from all the other demonstrations; ``loo_duration_error`` (M,),
         the relative error of that prediction's duration.
@@ -565,5 +566,6 @@ def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
     ee = robot.fk_batch(loo["y_end"])
     durations = demos.durations
     return dict(n_demos=len(demos), durations_s=durations, n_samples=demos.n_samples,
-                fit_error_rad=np.asarray(model.fit_error_), loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
+                fit_error_rad=np.asarray(model.fit_error_), fit_rms_rad=np.asarray(model.fit_rms_),
+                loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
                 loo_duration_error=np.abs(loo["tau"] / durations - 1.0))

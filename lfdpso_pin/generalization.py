@@ -221,6 +221,8 @@ class MPG(BaseEstimator):
     fit_error_ : ndarray (M,)
         Largest joint deviation of each demonstration's own DMP rollout from its samples (rad):
         the DMP fit error (with recorded noise it includes about 3 sigma of that noise).
+    fit_rms_ : ndarray (M,)
+        RMS of the same deviations: about the sensor noise when the DMP follows the motion.
     joint_names_ : tuple of str or None
         Joint of every output column, when the demonstrations named them.
     ee_frame_ : str or None
@@ -297,6 +299,7 @@ class MPG(BaseEstimator):
             fits = [dmp.fit_positions(tk, yk) for tk, yk in zip(t, y)]
             params = {k: np.array([f[k] for f in fits]) for k in ("weights", "tau", "goal", "y0")}
             fit_error = np.array([np.abs(f["residual"]).max() for f in fits])
+            fit_rms = np.array([np.sqrt(np.mean(f["residual"] ** 2)) for f in fits])
             n_out = DEFAULT_SAMPLES if self.n_samples is None else int(self.n_samples)
             t_common, nq = None, y[0].shape[1]
         else:
@@ -305,12 +308,13 @@ class MPG(BaseEstimator):
             _, rolled = dmp.rollout(len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"],
                                     y0=params["y0"])
             fit_error = np.abs(rolled - y).max(axis=(1, 2))
+            fit_rms = np.sqrt(np.mean((rolled - y) ** 2, axis=(1, 2)))
             n_out = len(t) if self.n_samples is None else int(self.n_samples)
             t_common, nq = t, y.shape[2]
         outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None],
                              params["goal"], params["y0"]])
         self._set_data(dmp, queries, outputs, t_common, nq, n_out)
-        self.fit_error_ = fit_error
+        self.fit_error_, self.fit_rms_ = fit_error, fit_rms
         names = getattr(demos, "joint_names", None)
         self.joint_names_ = None if names is None else tuple(names)
         self.ee_frame_ = getattr(demos, "ee_frame", None)
@@ -668,7 +672,7 @@ class MPG(BaseEstimator):
             # sample count of predictions, n_samples the setting (-1: None).
             t=self.t_ if self.t_ is not None else np.empty(0), n_out=np.array(self.n_samples_),
             n_samples=np.array(-1 if self.n_samples is None else int(self.n_samples)),
-            fit_error=getattr(self, "fit_error_", np.empty(0)),
+            fit_error=getattr(self, "fit_error_", np.empty(0)), fit_rms=getattr(self, "fit_rms_", np.empty(0)),
             **{f"theta_{name}": th for name, th in thetas.items() if name != "shape"},
             **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
             **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
@@ -725,6 +729,7 @@ class MPG(BaseEstimator):
         theta = as_array(data["theta"], f"{path.name}: theta", (None,))
         model._set_data(dmp, X, Y, t, nq, n_out)
         model.fit_error_ = as_array(data.get("fit_error", np.empty(0)), f"{path.name}: fit_error", (None,))
+        model.fit_rms_ = as_array(data.get("fit_rms", np.empty(0)), f"{path.name}: fit_rms", (None,))
         names = data.get("joint_names")
         model.joint_names_ = None if names is None else tuple(str(n) for n in np.atleast_1d(names))
         if model.joint_names_ is not None and len(model.joint_names_) != nq:

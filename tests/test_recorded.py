@@ -160,8 +160,10 @@ def test_leave_one_out_report(recorded, model):
     report = fit_report(model, demos, ARM)
     assert report["n_demos"] == 30
     assert np.median(report["loo_goal_error_m"]) < 0.002 and np.median(report["loo_duration_error"]) < 0.10
-    # the fit error is mostly the noise: a few sigma, not more
+    # the fit error is mostly the noise: a few sigma, not more; its RMS is the noise (21 parameters per joint
+    # fitted to 80-450 samples take 5-25 % of it: sigma sqrt(1 - 21/N))
     assert np.all(report["fit_error_rad"] < 6 * NOISE)
+    np.testing.assert_allclose(report["fit_rms_rad"], NOISE * np.sqrt(1 - 21 / report["n_samples"]), rtol=0.2)
     # leave-one-out is the prediction of a model fitted without that demonstration (same kernel)
     k = 7
     keep = np.arange(30) != k
@@ -336,3 +338,25 @@ def test_fit_cli_with_a_queries_file(recorded, tmp_path, capsys):
     model = MPG.load(out)
     assert type(model) is RTG and model.n_samples_ == 30
     np.testing.assert_array_equal(model.X_train_, queries)
+
+
+def test_fit_positions_and_per_demo_fit_refuse_bad_input():
+    dmp = DMP()
+    with pytest.raises(LfdPsoError, match="at least 3 strictly increasing"):
+        dmp.fit_positions([0.0, 1.0], np.zeros((2, 3)))
+    with pytest.raises(LfdPsoError, match="at least 3 strictly increasing"):
+        dmp.fit_positions([0.0, 1.0, 1.0], np.zeros((3, 3)))
+    with pytest.raises(LfdPsoError, match=r"y must have shape \(4, any\)"):
+        dmp.fit_positions(np.arange(4.0), np.zeros((5, 3)))
+    t = [np.linspace(0, 1, 20), np.linspace(0, 2, 30)]
+    q = [np.zeros((20, 3)), np.zeros((30, 3))]
+    with pytest.raises(LfdPsoError, match=r"demos\[1\] must have shape \(30, 3\)"):
+        MPG().fit(np.zeros((2, 3)), [q[0], np.zeros((30, 2))], t)
+    with pytest.raises(LfdPsoError, match="2 time arrays for 3 demonstrations"):
+        MPG().fit(np.zeros((3, 3)), [*q, q[0]], t)
+    with pytest.raises(LfdPsoError, match=r"t\[1\] must hold at least 3 strictly increasing"):
+        MPG().fit(np.zeros((2, 3)), q, [t[0], t[1][::-1]])
+    with pytest.raises(LfdPsoError, match="qd and qdd must be None"):
+        Demonstrations(np.zeros((2, 3)), t, q, q, q)
+    with pytest.raises(LfdPsoError, match="2 queries but 1 time arrays"):
+        Demonstrations(np.zeros((2, 3)), t[:1], q[:1])
