@@ -10,7 +10,8 @@ Targets (issue #16):
 
 * leave-one-out goal error <= 2 mm (median): each recording's query predicted from the others;
 * learned duration within 10 % of the law the demonstrations follow, at 100 held-out queries
-  (median and every one);
+  uniform in the cube (median, and every one: split into those inside the convex hull of the 40
+  recorded queries, interpolation, and those outside it, extrapolation);
 * fitting 40 demonstrations <= 5 s (reading the CSV files + MPG fit; the leave-one-out report of
   ``lfdpso-pin fit`` is timed apart).
 
@@ -32,6 +33,7 @@ import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from scipy.spatial import Delaunay  # noqa: E402
 
 from lfdpso_pin import MPG, RTG, ExtrapolationWarning, Robot, UnreachableError, load_robot  # noqa: E402
 from lfdpso_pin.demonstrations import dof_names, fit_report, load_demonstrations  # noqa: E402
@@ -112,6 +114,8 @@ def run(robot_name, m, seed, repeat):
                 warnings.simplefilter("ignore", ExtrapolationWarning)  # a few held-out goals sit on the cube's edge
                 t, q = model.predict_batch(held_goals)
             tau_err = np.abs(t[:, -1] / law(robot, held_goals) - 1)
+            # Interpolation (inside the convex hull of the recorded queries) vs extrapolation.
+            inside = Delaunay(demos.queries).find_simplex(held_goals) >= 0
             goal_err = np.linalg.norm(robot.fk_batch(q[:, -1]) - held_goals, axis=1)
             ref = np.array([min_jerk(robot.q_ref, c, T, tk) for c, T, tk in
                             zip(held_configs, law(robot, held_goals), t)])
@@ -123,6 +127,9 @@ def run(robot_name, m, seed, repeat):
                 loo_tau=np.median(rep["loo_duration_error"]) * 100,
                 held_goal=np.median(goal_err) * 1e3, held_tau_med=np.median(tau_err) * 100,
                 held_tau_max=tau_err.max() * 100, held_tau_95=np.percentile(tau_err, 95) * 100,
+                held_tau_in=f"{tau_err[inside].max() * 100:.2f} ({inside.sum()})",
+                held_tau_out=f"{tau_err[~inside].max() * 100:.2f} ({(~inside).sum()})",
+                held_tau_in_max=tau_err[inside].max() * 100,
                 traj_rms=np.sqrt(np.mean((q - ref) ** 2)) * 1e3,
                 t_fit=float(np.median(walls)), t_loo=t_loo))
     return rows
@@ -148,6 +155,7 @@ def main(argv=None):
             ("held_tau_med", "held-out tau vs law % (med)", "{:.2f}"),
             ("held_tau_95", "held-out tau vs law % (95th)", "{:.2f}"),
             ("held_tau_max", "held-out tau vs law % (max)", "{:.2f}"),
+            ("held_tau_in", "max % inside hull (n)", "{}"), ("held_tau_out", "max % outside hull (n)", "{}"),
             ("traj_rms", "held-out traj RMS mrad", "{:.2f}"), ("t_fit", "read+fit s (med)", "{:.2f}"),
             ("t_loo", "LOO report s", "{:.2f}")]
     print("| " + " | ".join(c[1] for c in cols) + " |")
@@ -158,7 +166,9 @@ def main(argv=None):
     checks = [("LOO goal error <= 2 mm (median), MPG", max(r["loo_med"] for r in mpg) <= 2.0),
               ("learned duration within 10 % of the law (held-out, median), MPG",
                max(r["held_tau_med"] for r in mpg) <= 10),
-              ("learned duration within 10 % of the law (held-out, every query), MPG",
+              ("learned duration within 10 % of the law (held-out, every query inside the recorded queries' hull), MPG",
+               max(r["held_tau_in_max"] for r in mpg) <= 10),
+              ("learned duration within 10 % of the law (held-out, every query, extrapolation included), MPG",
                max(r["held_tau_max"] for r in mpg) <= 10),
               (f"reading + fitting {args.demos} demonstrations <= 5 s", max(r["t_fit"] for r in rows) <= 5.0)]
     print()
