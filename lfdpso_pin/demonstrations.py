@@ -290,7 +290,7 @@ def _angles_of(robot: Robot, Q: np.ndarray) -> np.ndarray:
 def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
     """Header names, values (rows, cols) and the file line number of every row; '#' lines are comments."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # spreadsheets save a byte-order mark
     except (OSError, UnicodeDecodeError) as exc:
         raise LfdPsoError(f"{path}: cannot read demonstration file ({exc})") from None
     header, rows, lines = None, [], []
@@ -298,7 +298,7 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
         line = line.strip()
         if not line or line.startswith("#"):
             continue
-        cells = [c.strip() for c in line.split(",")]
+        cells = [c.strip().strip('"') for c in line.split(",")]
         if header is None:
             header = cells
             if header[0] != "t":

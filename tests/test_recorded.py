@@ -360,3 +360,12 @@ def test_fit_positions_and_per_demo_fit_refuse_bad_input():
         Demonstrations(np.zeros((2, 3)), t, q, q, q)
     with pytest.raises(LfdPsoError, match="2 queries but 1 time arrays"):
         Demonstrations(np.zeros((2, 3)), t[:1], q[:1])
+
+
+def test_csv_from_a_spreadsheet_bom_and_quotes(tmp_path):
+    t, q, _, _ = recording(GOALS[0], np.random.default_rng(9), noise=0.0)
+    rows = "\n".join(",".join(f"{v:.9f}" for v in row) for row in np.column_stack([t, q]))
+    path = tmp_path / "sheet.csv"
+    path.write_text('\ufeff"t","joint1","joint2","joint3"\n' + rows + "\n", encoding="utf-8")
+    _, angles = read_demonstration(path, ARM)
+    np.testing.assert_allclose(angles, q, atol=1e-9)
