@@ -198,7 +198,8 @@ def _cmd_fit(args) -> int:
     print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
           f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
           "follows the motion)")
-    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm; "
+    worst = Path(demos.sources[int(np.argmax(ge))]).name
+    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
           f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
     print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
     return 0
