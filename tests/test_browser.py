@@ -27,7 +27,8 @@ pytestmark = pytest.mark.browser
 WIDTH, HEIGHT = 1024, 768
 TIMEOUT = 150  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
 
-# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL (SwiftShader through ANGLE), no GPU, no network chatter.
+# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL
+# (SwiftShader through ANGLE), no GPU, no network chatter.
 FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",
@@ -70,7 +71,7 @@ def make_plan(robot) -> Plan:
 def screenshot(chromium: str, html, png, profile) -> None:
     """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
     cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
-    for attempt in range(2):
+    for _attempt in range(2):
         shutil.rmtree(profile, ignore_errors=True)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         try:
@@ -130,3 +131,8 @@ def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
     assert (xs.max() - xs.min()) > 0.45 * WIDTH and (ys.max() - ys.min()) > 0.45 * HEIGHT, counts
     # ... and nothing of it is cut by the left or right border.
     assert not scene[:, :3].any() and not scene[:, -3:].any()
+    # The legend box (upper left): dark text on a light box, and its red, green and magenta swatches.
+    corner = img[:150, :480, :3].astype(float)
+    assert (corner.max(axis=2) < 0.3).sum() > 300, "no legend text in the upper left corner"
+    swatches = {k: int(m[:150, :60].sum()) for k, m in classify(corner).items()}
+    assert swatches["red"] > 20 and swatches["green"] > 20 and swatches["obstacle"] > 20, swatches
