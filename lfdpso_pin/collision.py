@@ -9,7 +9,7 @@ A :class:`CollisionScene` copies the robot's collision objects into a new
 :class:`pinocchio.GeometryModel`, adds one object per obstacle on the universe joint, and pairs
 every robot geometry with every obstacle (no self pairs).
 
-Cost model (2-core machine, see NOTES.md): an exact distance needs forward kinematics, geometry
+Cost model (measured on a 2-core machine): an exact distance needs forward kinematics, geometry
 placements and one Coal call per (geometry, obstacle) pair, driven from Python for every
 configuration. Pinocchio's batched ``computeCollisionsInParallel`` runs the same kinematics and a
 yes/no Coal test per pair in C++ for a whole batch. The penalty ``max(0, R_safe - d)`` is zero
@@ -20,7 +20,9 @@ those.
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 import warnings
 from dataclasses import dataclass, field
 
@@ -288,6 +290,22 @@ def _no_warm_start(gd: pin.GeometryData) -> None:
             req.enable_cached_gjk_guess = False
 
 
+def _locked(method):
+    """Run a CollisionScene method under the scene's re-entrant lock.
+
+    The scene owns one Pinocchio ``Data`` and several ``GeometryData``/``GeometryPool`` objects whose
+    contents every query overwrites; two threads using one scene at once would read each other's
+    results. The lock serializes them (Pinocchio holds the GIL anyway, so nothing is lost).
+    """
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 class CollisionScene:
     """Whole-arm signed distances between a robot and static obstacles.
 
@@ -304,7 +322,7 @@ class CollisionScene:
         2 threads measured slower than 1).
     keep_meshes : bool, default False
         Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
-        hulls (~100x faster distances, NOTES.md); ``True`` keeps the meshes (exact surfaces,
+        hulls (~100x faster distances than against the meshes); ``True`` keeps the meshes (exact surfaces,
         about 2 ms per configuration on a UR5).
 
     Attributes
@@ -321,7 +339,8 @@ class CollisionScene:
     Notes
     -----
     Configurations are not checked against the joint limits (the swarm may explore beyond them;
-    limits are a separate fitness concern).
+    limits are a separate fitness concern). One scene may be used from several threads: its public
+    queries run under a re-entrant lock, one at a time.
     """
 
     def __init__(self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None,
@@ -331,13 +350,44 @@ class CollisionScene:
         obstacles = as_obstacles(obstacles)
         self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
         self.nthreads = 1 if nthreads is None else int(check_positive(nthreads, "nthreads", integer=True))
+        self._lock = threading.RLock()
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()  # our own, so the user's robot.data is left alone
         self.nq = robot.model.nq
         self.obstacles = obstacles
+        self.n_obstacles = len(obstacles)
         self.margin = self.r_safe + BROAD_PHASE_PAD
+        gm, self.robot_geometry_ids = self._robot_geometry(robot, keep_meshes)
+        self.obstacle_geometry_ids = self._add_obstacles(gm, obstacles)
+        moving_pairs, static_pairs = self._pair_up(gm)
+        self.geom_model = gm
+        self.geom_data = gm.createData()
+        _no_warm_start(self.geom_data)
 
+        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
+        # then returns the index of that obstacle's closest pair, so one Python read per
+        # (configuration, obstacle) gives the minimum over links (reading every pair's result
+        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
+        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
+        self._results = [gd.distanceResults for gd in self._gdatas]
+        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
+        self._static_d = self._static_distances(static_pairs)
+        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
+        # margin, and one with all of them for in_collision (its margin is set on demand).
+        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
+        self._obstacle_pool_margin = self.margin
+        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
+        self._all_pool_margin = 0.0
+        self._any_moving = bool(self._has_moving.any())
+        # Parent joint of the robot geometry of every collision pair (for the distance gradient).
+        self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
+        self._reach = None
+
+    # ------------------------------------------------------------------ setup helpers
+    @staticmethod
+    def _robot_geometry(robot, keep_meshes: bool) -> tuple[pin.GeometryModel, list[int]]:
+        """A new GeometryModel with copies of the robot's collision objects (meshes as convex hulls)."""
         gm = pin.GeometryModel()
         robot_ids = []
         for go in robot.collision_model.geometryObjects:
@@ -352,6 +402,11 @@ class CollisionScene:
                 robot_ids.append(gid)
         if not robot_ids:
             raise LfdPsoError(f"robot {robot.name!r} has no enabled collision geometry")
+        return gm, robot_ids
+
+    @staticmethod
+    def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
+        """One GeometryObject per obstacle on the universe joint, with a unique name."""
         taken = {go.name for go in gm.geometryObjects}
         obs_ids = []
         for i, ob in enumerate(obstacles):
@@ -361,12 +416,16 @@ class CollisionScene:
                 name = f"obstacle_{i}_{name}"
             taken.add(name)
             obs_ids.append(gm.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, geom)))
+        return obs_ids
+
+    def _pair_up(self, gm: pin.GeometryModel) -> tuple[list[list[int]], list[list[int]]]:
+        """Pair every robot geometry (first) with every obstacle (second); pair indices by obstacle."""
         self.pairs_by_obstacle: list[list[int]] = []
         moving_pairs: list[list[int]] = []
         static_pairs: list[list[int]] = []
-        for oid in obs_ids:
+        for oid in self.obstacle_geometry_ids:
             idx, mov, sta = [], [], []
-            for gid in robot_ids:
+            for gid in self.robot_geometry_ids:
                 k = len(gm.collisionPairs)
                 gm.addCollisionPair(pin.CollisionPair(gid, oid))
                 idx.append(k)
@@ -376,35 +435,18 @@ class CollisionScene:
             self.pairs_by_obstacle.append(idx)
             moving_pairs.append(mov)
             static_pairs.append(sta)
-        self.geom_model = gm
-        self.geom_data = gm.createData()
-        _no_warm_start(self.geom_data)
-        self.robot_geometry_ids = robot_ids
-        self.obstacle_geometry_ids = obs_ids
-        self.n_obstacles = len(obstacles)
+        return moving_pairs, static_pairs
 
-        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
-        # then returns the index of that obstacle's closest pair, so one Python read per
-        # (configuration, obstacle) gives the minimum over links (reading every pair's result
-        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
-        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
-        self._results = [gd.distanceResults for gd in self._gdatas]
-        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
-        self._static_d = np.full(self.n_obstacles, np.inf)
+    def _static_distances(self, static_pairs) -> np.ndarray:
+        """Distance of every obstacle to the robot's fixed (universe-joint) geometry, +inf if none."""
+        static_d = np.full(self.n_obstacles, np.inf)
         gd0 = self._data_for([k for sta in static_pairs for k in sta])
-        pin.computeDistances(self.model, self.data, gm, gd0, pin.neutral(self.model))
+        pin.computeDistances(self.model, self.data, self.geom_model, gd0, pin.neutral(self.model))
         for o, sta in enumerate(static_pairs):
             if sta:
-                self._static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
-        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
-        # margin, and one with all of them for in_collision (its margin is set on demand).
-        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
-        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
-        self._all_pool_margin = 0.0
-        self._any_moving = bool(self._has_moving.any())
-        self._reach = None
+                static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
+        return static_d
 
-    # ------------------------------------------------------------------ setup helpers
     def _data_for(self, active) -> pin.GeometryData:
         """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
         gd = self.geom_model.createData()
@@ -485,6 +527,7 @@ class CollisionScene:
             d[bad] = -float(geom.aabb_radius)
         return d
 
+    @_locked
     def distances(self, Q) -> np.ndarray:
         """Signed distance from the arm to every obstacle: the minimum over link geometries.
 
@@ -511,6 +554,7 @@ class CollisionScene:
         d = self.distances(Q)
         return d.min(axis=-1) if self.n_obstacles else np.full(d.shape[:-1], np.inf)
 
+    @_locked
     def pair_distances(self, q) -> np.ndarray:
         """Signed distance of every (robot geometry, obstacle) pair for one configuration, (O, G).
 
@@ -523,6 +567,7 @@ class CollisionScene:
             self.n_obstacles, len(self.robot_geometry_ids))
 
     # ------------------------------------------------------------------ reduced (broad + exact)
+    @_locked
     def near(self, Q, margin: float | None = None) -> np.ndarray:
         """Which (configuration, obstacle) pairs have some link within ``margin`` of the obstacle.
 
@@ -541,23 +586,20 @@ class CollisionScene:
         ndarray of bool, (..., O)
         """
         Qb, lead = self._as_batch(Q)
-        if margin is None:
-            return self._near(Qb).reshape(*lead, self.n_obstacles)
-        margin = float(as_array(margin, "margin", ()))
-        for pool in self._obstacle_pools:
-            for gd in pool.getGeometryDatas():
-                for req in gd.collisionRequests:
-                    req.security_margin = margin
-        try:
-            return self._near(Qb, margin).reshape(*lead, self.n_obstacles)
-        finally:
+        margin = self.margin if margin is None else float(as_array(margin, "margin", ()))
+        return self._near(Qb, margin).reshape(*lead, self.n_obstacles)
+
+    def _set_obstacle_pool_margin(self, margin: float) -> None:
+        if margin != self._obstacle_pool_margin:
             for pool in self._obstacle_pools:
                 for gd in pool.getGeometryDatas():
                     for req in gd.collisionRequests:
-                        req.security_margin = self.margin
+                        req.security_margin = margin
+            self._obstacle_pool_margin = margin
 
     def _near(self, Qb: np.ndarray, margin: float | None = None) -> np.ndarray:
         margin = self.margin if margin is None else margin
+        self._set_obstacle_pool_margin(margin)
         # A static link (on the universe joint) within the margin flags every configuration.
         flags = np.repeat((self._static_d < margin)[None], Qb.shape[0], axis=0)
         if Qb.shape[0] == 0:
@@ -579,6 +621,7 @@ class CollisionScene:
             flags[rows, o] = pin.computeCollisionsInParallel(self.nthreads, self._obstacle_pools[o], QT, True)
         return flags
 
+    @_locked
     def penetration(self, Q) -> np.ndarray:
         """Penetration into the safety zone, ``max(0, r_safe - d)``, per configuration and obstacle.
 
@@ -614,6 +657,74 @@ class CollisionScene:
                 out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o), 0.0)
         return out.reshape(*lead, self.n_obstacles)
 
+    @_locked
+    def penetration_gradient(self, Q, margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Penetration ``max(0, margin - d)`` per configuration and obstacle, and its gradient in q.
+
+        ``d`` is the arm's signed distance to the obstacle (the minimum over links, as in
+        :meth:`distances`). Where the penetration is positive its gradient is ``-dd/dq`` of the
+        closest (link, obstacle) pair: with Coal's witness point ``p`` on the link, the unit
+        normal ``n`` from the link towards the obstacle and the world-aligned Jacobian
+        ``J = [J_v; J_w]`` of the link's joint at its origin ``o``, the point moves with
+        ``J_p = J_v - [p - o]_x J_w``, so ``dd/dq = -n^T J_p = -(J_v^T n + J_w^T ((p - o) x n))``.
+        It is the gradient of ``d`` wherever the closest pair is unique and the witness points
+        are unique (convex shapes apart or penetrating); at a switch of the closest link it is
+        one of the one-sided gradients. The fixed base contributes a constant (zero gradient).
+        Only the pairs that the broad phase flags within ``margin`` are computed exactly, as in
+        :meth:`penetration`.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            ``r_safe`` by default; a larger value makes a local optimizer keep a buffer.
+
+        Returns
+        -------
+        penetration : ndarray, (..., O)
+            Metres, >= 0.
+        gradient : ndarray, (..., O, nq)
+            Of the penetration with respect to the joint angles (tangent space, nv).
+        """
+        Qb, lead = self._as_batch(Q)
+        margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        B, O = Qb.shape[0], self.n_obstacles
+        pen = np.zeros((B, O))
+        grad = np.zeros((B, O, self.model.nv))
+        flags = self._near(Qb, margin + BROAD_PHASE_PAD)
+        model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for b in np.flatnonzero(flags.any(axis=1)):
+            q = Qb[b]
+            have_jac = False
+            for o in np.flatnonzero(flags[b]):
+                d, g = self._static_d[o], None
+                if self._has_moving[o]:
+                    k = cd(model, data, gm, self._gdatas[o], q)
+                    r = self._results[o][k]
+                    dm = r.min_distance
+                    if not dm > _EPA_FAILURE:
+                        dm = float(self._retry(q[None], o)[0])
+                    elif dm < d:
+                        if not have_jac:
+                            pin.computeJointJacobians(model, data, q)
+                            have_jac = True
+                        j = self._pair_joint[k]
+                        J = pin.getJointJacobian(model, data, j, lwa)
+                        n = r.normal
+                        lever = r.getNearestPoint1() - data.oMi[j].translation
+                        g = J[:3].T @ n + J[3:].T @ np.cross(lever, n)  # = -dd/dq
+                    if dm < d:
+                        d = dm
+                    else:
+                        g = None
+                if d < margin:
+                    pen[b, o] = margin - d
+                    if g is not None:
+                        grad[b, o] = g
+        return pen.reshape(*lead, O), grad.reshape(*lead, O, self.model.nv)
+
+    @_locked
     def in_collision(self, Q, margin: float | None = None) -> np.ndarray:
         """Whether some link is closer than ``margin`` to some obstacle.
 

@@ -22,7 +22,17 @@ as in the paper ("dt is set as 1"), i.e. accelerations are per sample step squar
 
 Writing your own term: subclass :class:`Term`, call ``super().__init__(weight, name)`` and
 implement ``value(P, P_mod)`` returning ``(S,)`` without Python loops over particles.
-:class:`VelocityLimit` is a short example.
+:class:`VelocityLimit` is a short example. Implement ``value_and_grad`` too if the gradient
+polish of the planner should run with your term (it is skipped otherwise).
+
+Gradients: every built-in term has ``value_and_grad(P, P_mod, smooth=0.0)`` returning the value
+(S,) and the gradients with respect to ``P`` and ``P_mod`` (each (S, N, d) or ``None`` for zero),
+in closed form. The L1 terms (eq. 10-12) have kinks wherever a component is zero; with
+``smooth = eps > 0`` they return the smooth surrogate ``sum sqrt(v^2 + eps^2) - eps`` (in the
+term's units) and its gradient instead, for a smooth local optimizer. The binary count of eq. (13)
+is piecewise constant: its gradient is zero, and :meth:`Term.surrogate` gives the depth-only term a
+local optimizer descends. :meth:`Fitness.value_and_grad` sums the weighted gradients, and
+:meth:`Fitness.objective_and_grad` applies the chain rule through a parameterization.
 """
 
 from __future__ import annotations
@@ -55,7 +65,9 @@ __all__ = [
 R_SAFE_PAPER = 0.001
 """The paper's safety margin R_safe = 0.1 cm, in metres (eq. 13)."""
 
-_PENALTIES = ("binary", "graded", "both")
+#: "binary": the paper's count (eq. 13); "graded": count + penetration depth (the planner's default);
+#: "depth": the penetration depth alone.
+_PENALTIES = ("binary", "graded", "depth")
 
 
 # --------------------------------------------------------------------------- validation
@@ -89,6 +101,15 @@ def _as_batch(x, name: str) -> np.ndarray:
 def _check_dim(P: np.ndarray, d: int, who: str) -> None:
     if P.shape[2] != d:
         raise LfdPsoError(f"{who} expects trajectories of dimension {d}, got P of shape {P.shape}")
+
+
+def _l1(v: np.ndarray, smooth: float) -> tuple[np.ndarray, np.ndarray]:
+    """``sum |v|`` per particle and its (sub)gradient ``sign(v)``; with ``smooth = eps > 0`` the
+    surrogate ``sum sqrt(v^2 + eps^2) - eps`` and its gradient ``v / sqrt(v^2 + eps^2)``."""
+    if smooth > 0.0:
+        r = np.sqrt(v * v + smooth * smooth)
+        return (r - smooth).sum(axis=(1, 2)), v / r
+    return np.abs(v).sum(axis=(1, 2)), np.sign(v)
 
 
 # --------------------------------------------------------------------------- terms
@@ -132,6 +153,23 @@ class Term:
         """Unweighted value per particle, shape (S,), from validated P and P_mod (S, N, d)."""
         raise NotImplementedError(f"{type(self).__name__} must implement value(P, P_mod)")
 
+    def value_and_grad(self, P: np.ndarray, P_mod: np.ndarray, smooth: float = 0.0):
+        """Unweighted value (S,) and its gradients ``(dP, dP_mod)`` (each (S, N, d) or None for zero).
+
+        ``smooth > 0`` asks for the smooth surrogate of an L1 term (see the module notes); terms
+        without kinks ignore it. Not implemented by default: a fitness with such a term has no
+        gradient (:attr:`Fitness.has_gradient` is False).
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no value_and_grad")
+
+    def surrogate(self, buffer: float) -> "Term":
+        """The term a local optimizer should descend; ``self`` unless the term is an obstacle count.
+
+        Obstacle terms return a depth-only copy whose margin is ``buffer`` (m) larger, so that a
+        penalty optimum that ends on the margin lies strictly outside the true one.
+        """
+        return self
+
     def __call__(self, P, P_mod) -> np.ndarray:
         """Validate ``P`` and ``P_mod`` (both (S, N, d)) and return the unweighted (S,) values."""
         P, P_mod = _check_pair(P, P_mod)
@@ -162,6 +200,10 @@ class MinModification(Term):
 
     def value(self, P, P_mod):
         return np.abs(P_mod).sum(axis=(1, 2)) / self.length_unit
+
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        v, g = _l1(P_mod / self.length_unit, smooth)
+        return v, None, g / self.length_unit
 
 
 class MinAcceleration(Term):
@@ -198,6 +240,17 @@ class MinAcceleration(Term):
         acc += P[:, :-2]
         return np.abs(acc).sum(axis=(1, 2)) * self._scale
 
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        acc = P[:, 2:] - 2.0 * P[:, 1:-1]
+        acc += P[:, :-2]
+        v, ga = _l1(acc * self._scale, smooth)
+        ga *= self._scale
+        g = np.zeros_like(P)  # the transpose of the second difference
+        g[:, 2:] += ga
+        g[:, 1:-1] -= 2.0 * ga
+        g[:, :-2] += ga
+        return v, g, None
+
 
 class SphereObstacles(Term):
     """Obstacle avoidance for points against spheres, eq. (13), over interior waypoints.
@@ -207,13 +260,14 @@ class SphereObstacles(Term):
 
     * ``penalty="binary"`` (the paper): ``sum_{n,o} delta(a_o, d_{n,o})``, where delta is 1
       when ``d < a`` (strictly) and 0 otherwise: the number of (waypoint, obstacle) collisions.
-    * ``penalty="graded"``: ``sum_{n,o} max(0, a_o - d_{n,o}) / length_unit``, the total
-      penetration depth. The binary count is flat inside a sphere, so the swarm gets no
-      direction out of a deep collision; the graded term does (NOTES.md: 5/5 collision-free
-      runs against none).
-    * ``penalty="both"``: the count plus the depth, from one distance computation (the
-      planner's default: the depth shows the way out, the count makes a residual micrometre
-      inside R + R_safe cost a whole weight).
+    * ``penalty="graded"`` (default, as in the planner): the count plus the total penetration
+      depth ``sum_{n,o} max(0, a_o - d_{n,o}) / length_unit``, from one distance computation.
+      The count is flat inside a sphere, so a swarm gets no direction out of a deep collision
+      from it; the depth gives one (with the count alone, PSO found no collision-free path in
+      5 runs on a 50-waypoint toy path through a sphere; with the depth, 5 of 5). The count makes
+      a residual micrometre inside ``R + R_safe`` cost a whole weight, so results end strictly
+      outside.
+    * ``penalty="depth"``: the penetration depth alone (continuous; what a gradient descends).
 
     Parameters
     ----------
@@ -223,11 +277,11 @@ class SphereObstacles(Term):
         Radii ``R[o]``, each > 0.
     r_safe : float, default 0.001
         Safety margin ``R_safe`` >= 0 in metres (the paper: 0.1 cm).
-    penalty : {"graded", "binary"}, default "graded"
+    penalty : {"graded", "binary", "depth"}, default "graded"
     weight : float, default 1000.0
         The paper's W_obsavo.
     length_unit : float, default 1.0
-        Unit of the graded penetration (the binary count has none).
+        Unit of the penetration depth (the binary count has none).
     name : str, default "obsavo"
 
     Notes
@@ -294,12 +348,31 @@ class SphereObstacles(Term):
     def value(self, P, P_mod):
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
         d = self._distances(P[:, 1:-1])
-        count = (d < self._threshold_b).sum(axis=(0, 2), dtype=float) if self.penalty != "graded" else 0.0
+        count = (d < self._threshold_b).sum(axis=(0, 2), dtype=float) if self.penalty != "depth" else 0.0
         if self.penalty == "binary":
             return count
         gap = np.subtract(self._threshold_b, d, out=d)
         np.maximum(gap, 0.0, out=gap)
         return count + gap.sum(axis=(0, 2)) / self.length_unit
+
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        """Value and ``dP``: ``-(P - c) / |P - c| / length_unit`` summed over the spheres a waypoint is
+        inside (the count has zero gradient)."""
+        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
+        value = self.value(P, P_mod)
+        if self.penalty == "binary":
+            return value, None, None
+        diff = P[:, None, 1:-1, :] - self.centers[None, :, None, :]  # (S, O, n, k)
+        d = np.linalg.norm(diff, axis=3)
+        inside = d < self._threshold[None, :, None]
+        w = np.where(inside, -1.0 / (np.maximum(d, 1e-300) * self.length_unit), 0.0)
+        g = np.zeros_like(P)
+        g[:, 1:-1] = np.einsum("son,sonk->snk", w, diff)
+        return value, g, None
+
+    def surrogate(self, buffer: float) -> "SphereObstacles":
+        return SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
+                               weight=self.weight, length_unit=self.length_unit, name=self.name)
 
     def clearance(self, P) -> np.ndarray:
         """Signed distance ``d - R`` (no safety margin) of every waypoint to every sphere.
@@ -343,37 +416,64 @@ class ArmObstacles(Term):
 
     * ``penalty="binary"``: ``sum_{n,o} delta`` with delta = 1 when ``d_{n,o} < R_safe``, the
       paper's count, now for any link instead of the end-effector point;
-    * ``penalty="graded"``: ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``;
-    * ``penalty="both"``: their sum, from one distance computation.
+    * ``penalty="graded"`` (default): the count plus ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``,
+      from one distance computation;
+    * ``penalty="depth"``: the penetration depth alone.
 
     All come from ``scene.penetration``, which computes exact distances only where Coal's
-    broad phase finds a link within R_safe, so the value is exact and cheap.
+    broad phase finds a link within R_safe, so the value is exact and cheap. The gradient of
+    the depth comes from Coal's witness points and normals and Pinocchio's joint Jacobians
+    (:meth:`~lfdpso_pin.collision.CollisionScene.penetration_gradient`).
 
     Parameters
     ----------
     scene : CollisionScene
-        Robot links and obstacles; its ``r_safe`` is the margin.
-    penalty : {"graded", "binary", "both"}
+        Robot links and obstacles; its ``r_safe`` is the margin unless ``margin`` is given.
+    penalty : {"graded", "binary", "depth"}
     weight : float, default 1000.0
     length_unit : float, default 1.0
         Unit of the penetration depth (0.01: cm).
+    margin : float, optional
+        Safety distance of this term (m); ``scene.r_safe`` by default.
     """
 
     def __init__(self, scene, *, penalty: str = "graded", weight: float = 1000.0, length_unit: float = 1.0,
-                 name: str = "obsavo"):
+                 name: str = "obsavo", margin: float | None = None):
         super().__init__(weight, name)
         if penalty not in _PENALTIES:
             raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
         self.scene = scene
         self.penalty = penalty
         self.length_unit = check_positive(length_unit, "length_unit")
+        self.margin = None if margin is None else check_positive(margin, "margin", minimum=0.0)
 
-    def value(self, P, P_mod):
-        pen = self.scene.penetration(P[:, 1:-1])
-        count = np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float) if self.penalty != "graded" else 0.0
+    def _penetration(self, Q):
+        if self.margin is None or self.margin == self.scene.r_safe:
+            return self.scene.penetration(Q)
+        return self.scene.penetration_gradient(Q, self.margin)[0]
+
+    def _combine(self, pen):
+        count = np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float) if self.penalty != "depth" else 0.0
         if self.penalty == "binary":
             return count
         return count + pen.sum(axis=(1, 2)) / self.length_unit
+
+    def value(self, P, P_mod):
+        return self._combine(self._penetration(P[:, 1:-1]))
+
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        pen, grad = self.scene.penetration_gradient(P[:, 1:-1], self.margin)
+        value = self._combine(pen)
+        if self.penalty == "binary":
+            return value, None, None
+        g = np.zeros_like(P)
+        g[:, 1:-1] = grad.sum(axis=2) / self.length_unit
+        return value, g, None
+
+    def surrogate(self, buffer: float) -> "ArmObstacles":
+        margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
+        return ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
+                            name=self.name, margin=margin)
 
 
 class JointLimits(Term):
@@ -408,6 +508,11 @@ class JointLimits(Term):
         above = np.maximum(P - self.upper, 0.0)
         return below.sum(axis=(1, 2)) + above.sum(axis=(1, 2))
 
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        g = (P > self.upper).astype(float)
+        g -= P < self.lower
+        return self.value(P, P_mod), g, None
+
 
 class Reach(Term):
     """Cartesian waypoints beyond the arm's reach: ``sum_n max(0, ||P[n] - c|| - R) / length_unit``.
@@ -440,6 +545,15 @@ class Reach(Term):
         d = np.linalg.norm(P[:, 1:-1] - self.center, axis=2)
         return np.maximum(d - self.radius, 0.0).sum(axis=1) / self.length_unit
 
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        _check_dim(P, 3, f"term {self.name!r}")
+        diff = P[:, 1:-1] - self.center
+        d = np.linalg.norm(diff, axis=2)
+        out = d > self.radius
+        g = np.zeros_like(P)
+        g[:, 1:-1] = diff * np.where(out, 1.0 / (np.maximum(d, 1e-300) * self.length_unit), 0.0)[..., None]
+        return np.where(out, d - self.radius, 0.0).sum(axis=1) / self.length_unit, g, None
+
 
 class VelocityLimit(Term):
     """Example user term: per-axis speed above a limit.
@@ -469,6 +583,14 @@ class VelocityLimit(Term):
             _check_dim(P, self.vmax.shape[0], f"term {self.name!r}")
         speed = np.abs(np.diff(P, axis=1)) / self.dt
         return np.maximum(speed - self.vmax, 0.0).sum(axis=(1, 2))
+
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        step = np.diff(P, axis=1)
+        gs = np.where(np.abs(step) / self.dt > self.vmax, np.sign(step) / self.dt, 0.0)
+        g = np.zeros_like(P)
+        g[:, 1:] += gs
+        g[:, :-1] -= gs
+        return self.value(P, P_mod), g, None
 
 
 # --------------------------------------------------------------------------- fitness
@@ -577,6 +699,60 @@ class Fitness:
             out[term.name] = term.weight * v if weighted else np.array(v, dtype=float)
         return out
 
+    @property
+    def has_gradient(self) -> bool:
+        """True when every weighted term implements ``value_and_grad``."""
+        return all(type(t).value_and_grad is not Term.value_and_grad for t in self.terms if t.weight != 0.0)
+
+    def value_and_grad(self, P, P_mod, smooth: float = 0.0, *, breakdown: bool = False):
+        """Fitness (S,) and its gradient with respect to the modification, ``df/dP_mod`` (S, N, d).
+
+        With ``P = P_lfd + P_mod`` (eq. 8), ``df/dP_mod = sum_i W_i (dConst_i/dP + dConst_i/dP_mod)``.
+        ``smooth`` is passed to the terms (see the module notes); 0 gives the true value and its
+        (sub)gradient. ``breakdown=True`` also returns the weighted value of every term, by name.
+        """
+        P, P_mod = _check_pair(P, P_mod)
+        total = np.zeros(P.shape[0])
+        grad = np.zeros_like(P)
+        parts = {}
+        for term in self.terms:
+            w = term.weight
+            if w == 0.0:
+                parts[term.name] = np.zeros(P.shape[0])
+                continue
+            v, gP, gM = term.value_and_grad(P, P_mod, smooth)
+            parts[term.name] = w * v
+            total += parts[term.name]
+            for g in (gP, gM):
+                if g is not None:
+                    grad += w * g
+        return (total, grad, parts) if breakdown else (total, grad)
+
+    def surrogate(self, buffer: float) -> "Fitness":
+        """The fitness a local optimizer descends: every term's :meth:`Term.surrogate` (obstacle
+        counts dropped, margins ``buffer`` larger)."""
+        return Fitness([t.surrogate(buffer) for t in self.terms])
+
+    def objective_and_grad(self, P_lfd, modification, smooth: float = 0.0):
+        """``X (S, D) -> (f (S,), df/dX (S, D))``: :meth:`objective` with the chain rule through
+        the parameterization (``modification.pullback``)."""
+        P_lfd = self._check_lfd(P_lfd, modification)
+
+        def fun(X):
+            P_mod = modification.decode(np.atleast_2d(X))
+            f, g = self.value_and_grad(P_lfd + P_mod, P_mod, smooth)
+            return f, modification.pullback(g)
+
+        return fun
+
+    @staticmethod
+    def _check_lfd(P_lfd, modification) -> np.ndarray:
+        P_lfd = as_array(P_lfd, "P_lfd", (None, None))
+        if P_lfd.shape != (modification.n_waypoints, modification.dim):
+            raise LfdPsoError(f"P_lfd has shape {P_lfd.shape} but the modification decodes to "
+                              f"({modification.n_waypoints}, {modification.dim})")
+        return P_lfd.copy()  # the caller may reuse their array
+
     def objective(self, P_lfd, modification) -> Callable[[np.ndarray], np.ndarray]:
         """The swarm's objective ``X (S, D) -> (S,)``: decode, add to ``P_lfd`` (eq. 8), evaluate.
 
@@ -587,11 +763,7 @@ class Fitness:
         modification : RawModification or RBFModification
             Decodes a parameter vector into ``P_mod``; its (N, d) must match ``P_lfd``.
         """
-        P_lfd = as_array(P_lfd, "P_lfd", (None, None))
-        if P_lfd.shape != (modification.n_waypoints, modification.dim):
-            raise LfdPsoError(f"P_lfd has shape {P_lfd.shape} but the modification decodes to "
-                              f"({modification.n_waypoints}, {modification.dim})")
-        P_lfd = P_lfd.copy()  # the caller may reuse their array
+        P_lfd = self._check_lfd(P_lfd, modification)
 
         def fun(X):
             P_mod = modification.decode(X)
@@ -669,6 +841,12 @@ class RawModification(_Modification):
         P_mod[..., 1:-1, :] = X.reshape(lead + (self.n_waypoints - 2, self.dim))
         return P_mod
 
+    def pullback(self, G) -> np.ndarray:
+        """Chain rule: a gradient ``G = df/dP_mod`` (S, N, dim) -> ``df/dX`` (S, n_params) (endpoint rows
+        do not depend on X)."""
+        G = np.asarray(G, dtype=float)
+        return G[..., 1:-1, :].reshape(G.shape[:-2] + (self.n_params,))
+
     def fit(self, P_mod) -> np.ndarray:
         """Exact inverse of :meth:`decode`: ``P_mod`` (S, N, dim) or (N, dim) -> X; endpoint rows are ignored."""
         P_mod = self._check_pmod(P_mod)
@@ -729,6 +907,11 @@ class RBFModification(_Modification):
         X = self._check_x(X)
         W = X.reshape(X.shape[:-1] + (self.n_basis, self.dim))
         return np.matmul(self.basis, W)
+
+    def pullback(self, G) -> np.ndarray:
+        """Chain rule: ``G = df/dP_mod`` (S, N, dim) -> ``df/dX = B^T G`` (S, n_params)."""
+        G = np.asarray(G, dtype=float)
+        return np.matmul(self.basis.T, G).reshape(G.shape[:-2] + (self.n_params,))
 
     def fit(self, P_mod) -> np.ndarray:
         """Least-squares parameters of a modification (to warm-start a swarm).
@@ -792,9 +975,9 @@ def paper_fitness(centers, radii, penalty: str = "binary", length_unit: float = 
         Obstacle centres in metres.
     radii : array_like, shape (O,)
         Obstacle radii in metres, > 0.
-    penalty : {"binary", "graded"}, default "binary"
-        "binary" is the paper's eq. (13); "graded" is the penetration depth, which the swarm
-        can actually descend (NOTES.md).
+    penalty : {"binary", "graded", "depth"}, default "binary"
+        "binary" is the paper's eq. (13); "graded" adds the penetration depth to the count (the
+        planner's default), which the swarm can descend; "depth" is the depth alone.
     length_unit : float, default 0.01
     weights : mapping, optional
         Overrides of some of "minmod", "minacc", "obsavo".

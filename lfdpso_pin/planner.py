@@ -259,10 +259,10 @@ class LfdPsoPlanner:
         w = self.weights
         unit = self.length_unit if self.space == "cartesian" else 1.0
         terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
-        # "graded" keeps the paper's count and adds the penetration depth ("both"): the depth tells
-        # the swarm which way is out, and the count makes a residual micrometre inside cost a
-        # whole W_obsavo, so the swarm ends strictly outside R + R_safe.
-        penalty = "binary" if self.penalty == "binary" else "both"
+        # "graded" keeps the paper's count and adds the penetration depth: the depth tells the swarm
+        # which way is out, and the count makes a residual micrometre inside cost a whole W_obsavo,
+        # so the swarm ends strictly outside R + R_safe.
+        penalty = self.penalty
         if self.space == "cartesian":
             if len(self._spheres):
                 terms.append(SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe, penalty=penalty,

@@ -1,0 +1,226 @@
+"""Gradient polish of a trajectory: a local optimizer on the analytic gradient of the fitness.
+
+The swarm (paper section 2.2) is a global search; near an optimum it converges slowly (with 20,100
+evaluations the swarm's final fitness was 1.39-1.44x the SLSQP reference on the paper arm). A local
+optimizer on the gradient finishes the job in a few dozen evaluations. What it descends is a
+*surrogate* of the fitness (:meth:`lfdpso_pin.fitness.Fitness.surrogate`):
+
+* the L1 terms of eq. (10)-(12) as ``sum sqrt(v^2 + eps^2) - eps`` (``smooth = eps``), since a
+  quasi-Newton method needs a smooth function;
+* the obstacle terms as their penetration depth with a margin ``buffer`` larger than R_safe: a
+  linear (exact) penalty ends *on* its margin, from either side, so the buffer puts the end point
+  strictly outside the true margin, where the paper's count (eq. 13) is zero; the count itself is
+  piecewise constant and has no gradient.
+
+The result is accepted only if the TRUE fitness (counts, kinks and all) improves on the start, so a
+polish never makes a plan worse.
+
+Two methods, measured on the same starts (``benchmarks/bench_optimizers.py``):
+
+* ``"lbfgsb"``: SciPy's L-BFGS-B with the joint limits as bounds (the default: it measured better);
+* ``"chomp"``: CHOMP's covariant gradient step ``x <- x - eta A^-1 g`` with the smoothness metric
+  ``A = K^T K`` (K: first differences of the interior waypoints, fixed ends), projected onto the
+  bounds, with a backtracking step size. Raw (waypoint) parameterization only.
+
+Both stop on convergence: once the surrogate's obstacle terms are zero and the relative decrease
+stays below ``tol`` for ``patience`` iterations in a row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ._validation import check_positive
+from .errors import LfdPsoError
+from .fitness import ArmObstacles, Fitness, RawModification, SphereObstacles
+
+__all__ = ["PolishResult", "polish", "POLISH_METHODS"]
+
+POLISH_METHODS = ("lbfgsb", "chomp")
+
+
+@dataclass
+class PolishResult:
+    """Outcome of :func:`polish`.
+
+    Attributes
+    ----------
+    x : ndarray, (D,)
+        The polished parameters if accepted, else the start.
+    fun : float
+        True fitness at ``x``.
+    fun_start : float
+        True fitness at the start.
+    accepted : bool
+        The polished point improved the true fitness.
+    n_evaluations : int
+        Trajectory evaluations (value and gradient) of the local optimizer, plus the two true ones.
+    n_iterations : int
+    converged : bool
+        Stopped by the convergence rule (clear, small improvement for ``patience`` iterations) or
+        by the optimizer's own tolerance, not by the iteration limit.
+    history : ndarray
+        Surrogate value after every iteration.
+    """
+
+    x: np.ndarray
+    fun: float
+    fun_start: float
+    accepted: bool
+    n_evaluations: int
+    n_iterations: int
+    converged: bool
+    history: np.ndarray
+
+
+class _Converged(Exception):
+    pass
+
+
+class _Problem:
+    """The surrogate objective of one polish, with the bookkeeping of the convergence rule."""
+
+    def __init__(self, fitness: Fitness, P_lfd, modification, smooth, buffer, tol, patience):
+        self.sur = fitness.surrogate(buffer)
+        self.obstacle_names = [t.name for t in self.sur.terms if isinstance(t, (SphereObstacles, ArmObstacles))]
+        self.P_lfd = np.asarray(P_lfd, dtype=float)
+        self.mod = modification
+        self.smooth = smooth
+        self.tol, self.patience = tol, patience
+        self.n_eval = 0
+        self.last_clear = False
+        self.history: list[float] = []
+        self.quiet = 0
+
+    def __call__(self, x):
+        P_mod = self.mod.decode(x[None])
+        f, g, parts = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth, breakdown=True)
+        self.n_eval += 1
+        self.last_clear = all(parts[k][0] == 0.0 for k in self.obstacle_names)
+        return float(f[0]), self.mod.pullback(g)[0]
+
+    def step_done(self, f: float) -> None:
+        """Record an iteration; raise :class:`_Converged` when the rule is met."""
+        prev = self.history[-1] if self.history else np.inf
+        self.history.append(f)
+        small = prev - f <= self.tol * max(1.0, abs(f))
+        self.quiet = self.quiet + 1 if (small and self.last_clear) else 0
+        if self.quiet >= self.patience:
+            raise _Converged
+
+
+def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb", bounds=None,
+           smooth: float = 1e-3, buffer: float = 0.0, max_iter: int = 200, tol: float = 1e-4,
+           patience: int = 3) -> PolishResult:
+    """Minimize the fitness locally from ``x0`` on its analytic gradient.
+
+    Parameters
+    ----------
+    fitness : Fitness
+        The true fitness; every weighted term must have ``value_and_grad``.
+    P_lfd : array_like, (N, d)
+    modification : RawModification or RBFModification
+    x0 : array_like, (D,)
+        Start parameters (e.g. the swarm's best particle).
+    method : {"lbfgsb", "chomp"}
+    bounds : (lo, hi), optional
+        Box on the parameters, each (D,) (e.g. joint limits minus ``P_lfd`` for raw joint waypoints).
+    smooth : float, default 1e-3
+        eps of the smoothed L1 terms, in the terms' units.
+    buffer : float, default 0
+        Extra obstacle margin of the surrogate (m).
+    max_iter : int, default 200
+    tol : float, default 1e-4
+        Relative decrease below which an iteration counts as "no progress".
+    patience : int, default 3
+        Iterations without progress (and clear) before stopping.
+
+    Returns
+    -------
+    PolishResult
+    """
+    if method not in POLISH_METHODS:
+        raise LfdPsoError(f"polish method must be one of {POLISH_METHODS}, got {method!r}")
+    if not fitness.has_gradient:
+        raise LfdPsoError("the fitness has a term without value_and_grad: it cannot be polished")
+    x0 = np.asarray(x0, dtype=float)
+    check_positive(max_iter, "max_iter", integer=True)
+    prob = _Problem(fitness, P_lfd, modification, check_positive(smooth, "smooth", minimum=0.0),
+                    check_positive(buffer, "buffer", minimum=0.0), tol, patience)
+    lo = hi = None
+    if bounds is not None:
+        lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), x0.shape) for b in bounds)
+        x0 = np.clip(x0, lo, hi)
+    if method == "lbfgsb":
+        x, n_it, converged = _lbfgsb(prob, x0, lo, hi, max_iter)
+    else:
+        if not isinstance(modification, RawModification):
+            raise LfdPsoError("polish method 'chomp' needs the raw (waypoint) parameterization")
+        x, n_it, converged = _chomp(prob, x0, lo, hi, max_iter)
+    P_lfd = prob.P_lfd
+    true = fitness.objective(P_lfd, modification)
+    f_start, f_new = true(np.stack([x0, x]))
+    accepted = bool(f_new < f_start)
+    return PolishResult(x=x if accepted else x0, fun=float(f_new if accepted else f_start), fun_start=float(f_start),
+                        accepted=accepted, n_evaluations=prob.n_eval + 2, n_iterations=n_it, converged=converged,
+                        history=np.array(prob.history))
+
+
+def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter):
+    best = {"x": x0}
+
+    def callback(intermediate_result):
+        best["x"] = intermediate_result.x.copy()
+        try:
+            prob.step_done(float(intermediate_result.fun))
+        except _Converged:
+            best["converged"] = True
+            raise StopIteration from None
+
+    b = None if lo is None else list(zip(lo, hi))
+    res = minimize(prob, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
+                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10))
+    converged = best.get("converged", False) or res.status == 0
+    return np.asarray(res.x, dtype=float), int(res.nit), bool(converged)
+
+
+def _smoothness_metric(n: int) -> np.ndarray:
+    """``A = K^T K`` for the first differences K of n interior waypoints with both ends fixed at 0."""
+    A = 2.0 * np.eye(n)
+    A -= np.eye(n, k=1) + np.eye(n, k=-1)
+    return A
+
+
+def _chomp(prob: _Problem, x0, lo, hi, max_iter):
+    n, d = prob.mod.n_waypoints - 2, prob.mod.dim
+    A_inv = np.linalg.inv(_smoothness_metric(n))
+    x = x0.copy()
+    f, g = prob(x)
+    eta = None
+    for it in range(1, max_iter + 1):
+        step = (A_inv @ g.reshape(n, d)).ravel()
+        norm = np.abs(step).max()
+        if norm == 0.0:
+            return x, it, True
+        if eta is None:
+            eta = 0.01 / norm  # first trial moves no coordinate more than 0.01
+        for _ in range(30):  # backtracking: halve until the surrogate decreases
+            x_new = x - eta * step
+            if lo is not None:
+                np.clip(x_new, lo, hi, out=x_new)
+            f_new, g_new = prob(x_new)
+            if f_new < f:
+                break
+            eta *= 0.5
+        else:
+            return x, it, True
+        x, f, g = x_new, f_new, g_new
+        eta *= 1.5
+        try:
+            prob.step_done(f)
+        except _Converged:
+            return x, it, True
+    return x, max_iter, False
