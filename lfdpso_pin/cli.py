@@ -73,7 +73,7 @@ def _cmd_plan(args) -> int:
     obstacles = np.array(args.obstacle, dtype=float)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
-                            parameterization=args.parameterization, r_safe=args.r_safe)
+                            parameterization=args.parameterization, r_safe=args.r_safe, polish=args.polish)
     # Settings are checked (above) before the demonstrations are learned (below).
     planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
     plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
@@ -148,8 +148,14 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")
     plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf")
-    plan.add_argument("--particles", type=int, default=100)
-    plan.add_argument("--iterations", type=int, default=200)
+    # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
+    plan.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
+                      help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
+                           "gradient of the fitness (default); --no-polish runs the paper's swarm alone")
+    plan.add_argument("--particles", type=int, default=None,
+                      help="swarm size (default 20 with --polish, 100 with --no-polish)")
+    plan.add_argument("--iterations", type=int, default=None,
+                      help="swarm iterations (default 10 with --polish, 200 with --no-polish)")
     plan.add_argument("--r-safe", type=float, default=0.001)
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--out", default="plan.npz")

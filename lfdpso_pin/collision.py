@@ -694,34 +694,40 @@ class CollisionScene:
         flags = self._near(Qb, margin + BROAD_PHASE_PAD)
         model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        where, jacs, normals, levers = [], [], [], []  # gathered, then one vectorized product
         for b in np.flatnonzero(flags.any(axis=1)):
             q = Qb[b]
             have_jac = False
             for o in np.flatnonzero(flags[b]):
-                d, g = self._static_d[o], None
+                d = self._static_d[o]
                 if self._has_moving[o]:
                     k = cd(model, data, gm, self._gdatas[o], q)
                     r = self._results[o][k]
                     dm = r.min_distance
                     if not dm > _EPA_FAILURE:
-                        dm = float(self._retry(q[None], o)[0])
+                        d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
                     elif dm < d:
-                        if not have_jac:
-                            pin.computeJointJacobians(model, data, q)
-                            have_jac = True
-                        j = self._pair_joint[k]
-                        J = pin.getJointJacobian(model, data, j, lwa)
-                        n = r.normal
-                        lever = r.getNearestPoint1() - data.oMi[j].translation
-                        g = J[:3].T @ n + J[3:].T @ np.cross(lever, n)  # = -dd/dq
-                    if dm < d:
                         d = dm
-                    else:
-                        g = None
+                        if dm < margin:
+                            if not have_jac:
+                                pin.computeJointJacobians(model, data, q)
+                                have_jac = True
+                            j = self._pair_joint[k]
+                            where.append((b, o))
+                            jacs.append(pin.getJointJacobian(model, data, j, lwa))
+                            normals.append(r.normal)
+                            levers.append(r.getNearestPoint1() - data.oMi[j].translation)
                 if d < margin:
                     pen[b, o] = margin - d
-                    if g is not None:
-                        grad[b, o] = g
+        if where:
+            J = np.array(jacs)  # (K, 6, nv)
+            n = np.array(normals)
+            lv = np.array(levers)
+            lxn = np.stack([lv[:, 1] * n[:, 2] - lv[:, 2] * n[:, 1], lv[:, 2] * n[:, 0] - lv[:, 0] * n[:, 2],
+                            lv[:, 0] * n[:, 1] - lv[:, 1] * n[:, 0]], axis=1)
+            g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], lxn)  # = -dd/dq
+            bi, oi = np.array(where).T
+            grad[bi, oi] = g
         return pen.reshape(*lead, O), grad.reshape(*lead, O, self.model.nv)
 
     @_locked

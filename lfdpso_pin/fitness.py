@@ -112,6 +112,36 @@ def _l1(v: np.ndarray, smooth: float) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(v).sum(axis=(1, 2)), np.sign(v)
 
 
+def _checked_points(P: np.ndarray, midpoints: bool) -> np.ndarray:
+    """The points an obstacle term checks: interior waypoints (S, N-2, d), and with ``midpoints``
+    also the N-1 segment midpoints after them (a polish must not jump across an obstacle
+    between two waypoints)."""
+    inner = P[:, 1:-1]
+    if not midpoints:
+        return inner
+    return np.concatenate([inner, 0.5 * (P[:, :-1] + P[:, 1:])], axis=1)
+
+
+def _scatter_points(G: np.ndarray, shape, midpoints: bool) -> np.ndarray:
+    """Gradient on the points of :func:`_checked_points` -> gradient on P (S, N, d)."""
+    g = np.zeros(shape)
+    n = shape[1] - 2
+    g[:, 1:-1] = G[:, :n]
+    if midpoints:
+        half = 0.5 * G[:, n:]
+        g[:, :-1] += half
+        g[:, 1:] += half
+    return g
+
+
+def _huber_hinge(pen: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Penetration ``pen >= 0`` -> (smoothed value, d value / d pen): ``pen^2 / (2 width)`` below
+    ``width``, ``pen - width / 2`` above (C1, zero where ``pen = 0``); identity for width 0."""
+    if width <= 0.0:
+        return pen, (pen > 0.0).astype(float)
+    return np.where(pen < width, pen * pen / (2.0 * width), pen - 0.5 * width), np.minimum(pen / width, 1.0)
+
+
 # --------------------------------------------------------------------------- terms
 
 
@@ -359,20 +389,33 @@ class SphereObstacles(Term):
         """Value and ``dP``: ``-(P - c) / |P - c| / length_unit`` summed over the spheres a waypoint is
         inside (the count has zero gradient)."""
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
-        value = self.value(P, P_mod)
         if self.penalty == "binary":
-            return value, None, None
-        diff = P[:, None, 1:-1, :] - self.centers[None, :, None, :]  # (S, O, n, k)
+            return self.value(P, P_mod), None, None
+        pts = _checked_points(P, self.midpoints)
+        diff = pts[:, None, :, :] - self.centers[None, :, None, :]  # (S, O, n, k)
         d = np.linalg.norm(diff, axis=3)
-        inside = d < self._threshold[None, :, None]
-        w = np.where(inside, -1.0 / (np.maximum(d, 1e-300) * self.length_unit), 0.0)
-        g = np.zeros_like(P)
-        g[:, 1:-1] = np.einsum("son,sonk->snk", w, diff)
-        return value, g, None
+        pen = np.maximum(self._threshold[None, :, None] - d, 0.0)
+        self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
+        h, dh = _huber_hinge(pen, self.hinge_width)
+        value = h.sum(axis=(1, 2)) / self.length_unit
+        if self.penalty == "graded":
+            value += (pen > 0).sum(axis=(1, 2))
+        w = -dh / (np.maximum(d, 1e-300) * self.length_unit)
+        return value, _scatter_points(np.einsum("son,sonk->snk", w, diff), P.shape, self.midpoints), None
+
+    #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
+    hinge_width = 0.0
+    #: :meth:`value_and_grad` also checks the segment midpoints (the polish's surrogate does).
+    midpoints = False
+    #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
+    last_max_depth = None
 
     def surrogate(self, buffer: float) -> "SphereObstacles":
-        return SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
-                               weight=self.weight, length_unit=self.length_unit, name=self.name)
+        sur = SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
+                              weight=self.weight, length_unit=self.length_unit, name=self.name)
+        sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
+        sur.midpoints = True
+        return sur
 
     def clearance(self, P) -> np.ndarray:
         """Signed distance ``d - R`` (no safety margin) of every waypoint to every sphere.
@@ -462,18 +505,29 @@ class ArmObstacles(Term):
         return self._combine(self._penetration(P[:, 1:-1]))
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
-        pen, grad = self.scene.penetration_gradient(P[:, 1:-1], self.margin)
-        value = self._combine(pen)
+        pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
         if self.penalty == "binary":
-            return value, None, None
-        g = np.zeros_like(P)
-        g[:, 1:-1] = grad.sum(axis=2) / self.length_unit
-        return value, g, None
+            return self._combine(pen), None, None
+        self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
+        h, dh = _huber_hinge(pen, self.hinge_width)
+        value = self._combine(h) if self.penalty == "depth" else self._combine(pen) + (h - pen).sum(axis=(1, 2)) / self.length_unit
+        G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
+        return value, _scatter_points(G, P.shape, self.midpoints), None
+
+    #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
+    hinge_width = 0.0
+    #: :meth:`value_and_grad` also checks the segment midpoints (the polish's surrogate does).
+    midpoints = False
+    #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
+    last_max_depth = None
 
     def surrogate(self, buffer: float) -> "ArmObstacles":
         margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
-        return ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
-                            name=self.name, margin=margin)
+        sur = ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
+                           name=self.name, margin=margin)
+        sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
+        sur.midpoints = True
+        return sur
 
 
 class JointLimits(Term):

@@ -9,7 +9,7 @@ import numpy as np
 
 from .swarm import PSO, GaussianSwarm
 
-__all__ = ["paper_runs", "PAPER_QUERY", "PAPER_OBSTACLES", "PAPER_FITNESS", "DEFAULT_RUN", "JOINT_RUN"]
+__all__ = ["paper_runs", "PAPER_QUERY", "PAPER_OBSTACLES", "PAPER_FITNESS", "DEFAULT_RUN", "JOINT_RUN", "HYBRID_RUN"]
 
 PAPER_QUERY = np.array([0.12, -0.04, 0.04])
 #: Section 3.1: spheres at (15, -1, -5) cm, r 4 cm, and (10, -2, -14) cm, r 2 cm.
@@ -19,6 +19,7 @@ PAPER_FITNESS = (7935.99, 299.92)
 #: Labels of :func:`paper_runs`: the library's default, and the whole-arm joint-space run.
 DEFAULT_RUN = "PSO, rbf, graded (default)"
 JOINT_RUN = "joint space, whole arm, PSO, rbf, graded"
+HYBRID_RUN = "hybrid: PSO 20 x 10 + L-BFGS-B polish (planner default)"
 
 
 def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
@@ -29,7 +30,7 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
     the others add the stabilizers, the graded penalty and the smooth basis one at a time, and the
     last plans in joint space against every link.
     """
-    base = dict(space="cartesian", length_unit=0.01, r_safe=0.001)
+    base = dict(space="cartesian", length_unit=0.01, r_safe=0.001, polish=False)  # the swarm alone
     pso = lambda **kw: PSO(particles, iterations, **kw)  # noqa: E731
     gauss = GaussianSwarm(particles, iterations)
     return {
@@ -46,4 +47,7 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
         # Its fitness mixes rad (modification, acceleration) and cm (penetration).
         "joint space, whole arm, PSO, rbf, graded": dict(base, space="joint", optimizer=pso(), penalty="graded",
                                                         parameterization="rbf"),
+        # The hybrid planner (the library's default): a short swarm, then the gradient polish.
+        HYBRID_RUN: dict(base, polish=True),
+        "joint space, hybrid": dict(base, space="joint", polish=True),
     }

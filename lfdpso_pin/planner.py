@@ -16,8 +16,9 @@ from ._validation import as_array, check_positive
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
                       RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
+from .polish import POLISH_METHODS, polish as _polish
 from .robot import Robot
-from .swarm import PSO, GaussianSwarm
+from .swarm import PSO, GaussianSwarm, OptimizeResult
 
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 
@@ -97,6 +98,19 @@ class Plan:
             raise LfdPsoError(f"{path}: malformed report: {exc}") from None
         return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
 
+    def __repr__(self) -> str:
+        r = self.report
+        fi, ff = r.get("fitness_initial"), r.get("fitness_final")
+        fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
+        wall = r.get("wall_time_s")
+        return (f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
+                f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
+                f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
+                f"{len(r.get('obstacles', self.obstacles))} obstacle(s)\n"
+                f"     wall time {wall if wall is None else f'{wall:.4g} s'})")
+
+    __str__ = __repr__
+
     def to_html(self, path, robot=None) -> Path:
         """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML."""
         from .viz import plan_to_html
@@ -149,12 +163,25 @@ class SwarmProblem:
     sigma: float
 
 
+#: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
+HYBRID_SWARM = (20, 10)
+#: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
+PAPER_SWARM = (100, 200)
+
+
 class LfdPsoPlanner:
     """Adapt the LfD trajectory of a query around obstacles with a particle swarm (Fig. 1).
 
     The generalizer gives the LfD trajectory ``P_lfd``; the swarm optimizes a modification of
     every interior waypoint, ``P = P_lfd + P_mod`` with both endpoints fixed (eq. 7-8), to
     minimize the weighted fitness of eq. (9)/(14).
+
+    By default the planner is a hybrid (``polish="lbfgsb"``): a short swarm (20 particles x 10
+    iterations) is the global search, then the best particle is polished by L-BFGS-B on the
+    analytic gradient of the fitness (:mod:`lfdpso_pin.polish`), on the raw waypoints with the
+    joint limits as bounds. When the LfD trajectory is already clear, it is returned at once
+    (report ``result_stage = "lfd"``). ``polish=False`` with ``optimizer="pso"`` is the paper's
+    algorithm (100 x 200 by default).
 
     Parameters
     ----------
@@ -172,7 +199,16 @@ class LfdPsoPlanner:
         uses exact Coal distances between every link and every obstacle.
     optimizer : {"pso", "gaussian"} or PSO or GaussianSwarm
         The swarm; a string builds it with ``particles`` and ``iterations``. Its seed is
-        replaced by :meth:`plan`'s ``seed``.
+        replaced by :meth:`plan`'s ``seed``. The swarm always contains the zero modification
+        (one particle at ``x0``), so a plan is never worse than the LfD trajectory.
+    particles, iterations : int, optional
+        Swarm size and iterations; default 20 x 10 with the polish, 100 x 200 without.
+    polish : {"lbfgsb", "chomp"} or bool, default True
+        Local optimizer run after the swarm on the analytic gradient (True = "lbfgsb", which
+        measured better than the CHOMP step); False: the swarm alone.
+    polish_buffer : float, optional
+        Extra obstacle margin (m) of the polish's surrogate, so that its optimum lies strictly
+        outside ``R_safe``; default ``r_safe / 2``.
     penalty : {"graded", "binary"}
         ``"binary"`` is the paper's delta of eq. (13) alone: 1 per obstacle and waypoint inside
         ``R + r_safe``. ``"graded"`` (default) adds the penetration depth
@@ -197,14 +233,16 @@ class LfdPsoPlanner:
         Standard deviation of the initial particles (metres or rad). Default 1 mm or 0.01 rad.
     v_max : float, optional
         Velocity clamp of the swarm, used when the optimizer has none of its own; default 20 %
-        of the smallest obstacle radius in Cartesian space, 0.05 rad in joint space.
-        ``np.inf`` disables it.
+        of the smallest radius among the spheres the LfD end-effector path comes within one
+        radius of (Cartesian space; obstacles far from the path do not change it), 0.05 rad in
+        joint space. ``np.inf`` disables it.
     extra_terms : list of Term
         User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
     """
 
-    def __init__(self, robot: Robot, generalizer, obstacles, *, space: str = "cartesian",
-                 optimizer="pso", particles: int = 100, iterations: int = 200,
+    def __init__(self, robot: Robot, generalizer, obstacles=(), *, space: str = "cartesian",
+                 optimizer="pso", particles: int | None = None, iterations: int | None = None,
+                 polish: bool | str = True, polish_buffer: float | None = None,
                  penalty: str = "graded", parameterization: str = "rbf", n_basis: int = 10,
                  weights: dict | None = None, r_safe: float = 0.001, length_unit: float = 0.01,
                  init_sigma: float | None = None, v_max: float | None = None, extra_terms=()):
@@ -218,6 +256,9 @@ class LfdPsoPlanner:
             raise LfdPsoError(f"penalty must be 'graded' or 'binary', got {penalty!r}")
         if parameterization not in ("rbf", "raw"):
             raise LfdPsoError(f"parameterization must be 'rbf' or 'raw', got {parameterization!r}")
+        self.polish = _polish_method(polish)
+        self.polish_space = "both"
+        self.polish_options = {}  # extra keywords of polish.polish (smooth, tol, patience, max_iter)
         self.robot = robot
         self.generalizer = generalizer
         self.space = space
@@ -226,7 +267,11 @@ class LfdPsoPlanner:
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         self.length_unit = check_positive(length_unit, "length_unit")
-        self.optimizer = _make_optimizer(optimizer, particles, iterations)
+        self.polish_buffer = check_positive(0.5 * self.r_safe if polish_buffer is None else polish_buffer,
+                                            "polish_buffer", minimum=0.0)
+        default_size = HYBRID_SWARM if self.polish else PAPER_SWARM
+        self.optimizer = _make_optimizer(optimizer, default_size[0] if particles is None else particles,
+                                         default_size[1] if iterations is None else iterations)
         self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
         for k, v in (weights or {}).items():
             if k not in self.weights:
@@ -245,14 +290,13 @@ class LfdPsoPlanner:
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
-        if v_max is None:
-            v_max = 0.2 * self._spheres[:, 3].min() if space == "cartesian" and len(self._spheres) else 0.05
-        self.v_max = None if v_max == np.inf else check_positive(v_max, "v_max")
+        self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
+        self._v_max_off = v_max == np.inf
         # Whole-arm checks need link geometry; without it only the end-effector point is checked.
         self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
                       if robot.collision_model is not None and self.obstacles else None)
-        if space == "joint" and self.scene is None:
-            raise LfdPsoError("joint space needs obstacles and a robot with a collision model")
+        if space == "joint" and self.obstacles and self.scene is None:
+            raise LfdPsoError("joint space needs a robot with a collision model to avoid obstacles")
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -270,7 +314,9 @@ class LfdPsoPlanner:
             center, radius = self.robot.reach()
             terms.append(Reach(center, radius, weight=w["reach"], length_unit=self.length_unit))
         else:
-            terms.append(ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit))
+            if self.scene is not None:
+                terms.append(ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"],
+                                          length_unit=self.length_unit))
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
         return Fitness(terms + self.extra_terms)
 
@@ -326,6 +372,16 @@ class LfdPsoPlanner:
     def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
         """Plan a motion to ``query``.
 
+        Stages, each recorded in ``report["stages"]`` (evaluations and seconds) and the one that
+        produced the result in ``report["result_stage"]``:
+
+        1. ``"lfd"``: the LfD trajectory; returned at once when there are no obstacles, or (with
+           the polish on) when it is already clear: no obstacle penalty at the waypoints and the
+           exact checks (waypoints and sub-steps) pass.
+        2. ``"swarm"``: the swarm over the modification, seeded with the zero modification.
+        3. ``"polish"``: the gradient polish of the swarm's best (kept only if the true fitness
+           improves).
+
         Parameters
         ----------
         query : array_like, (3,)
@@ -347,41 +403,136 @@ class LfdPsoPlanner:
         t_start = time.perf_counter()
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
-        if opt.v_max is None and self.v_max is not None:
-            opt.v_max = np.asarray(self.v_max, dtype=float)
         prob = self.problem(query)
-        robot, query, q_lfd, ee_lfd, P_lfd = self.robot, prob.query, prob.q_lfd, prob.ee_lfd, prob.P_lfd
-        fitness, mod = prob.fitness, prob.modification
-        t_opt = time.perf_counter()
-        res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress)
-        t_opt = time.perf_counter() - t_opt
-        t = prob.t
+        if opt.v_max is None and not self._v_max_off:
+            opt.v_max = np.asarray(self._default_v_max(prob.ee_lfd), dtype=float)
+        stages = [dict(stage="lfd", n_evaluations=1, time_s=time.perf_counter() - t_start)]
+        f_lfd = float(prob.objective(prob.x0[None])[0])
+        P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
+        result_stage = "lfd"
+        lfd_clear = self._lfd_clear(prob)
+        if not (lfd_clear and (self.polish or not self.obstacles)):
+            t0 = time.perf_counter()
+            res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
+            stages.append(dict(stage="swarm", n_evaluations=int(res.n_evaluations), time_s=time.perf_counter() - t0,
+                               fitness=float(res.fun)))
+            n_evals += res.n_evaluations
+            history = res.history
+            if res.fun < f_best:
+                P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
+            if self.polish and prob.fitness.has_gradient:
+                pol, pmod, dt = self._polish_stage(prob, P_mod)
+                stages.append(dict(stage="polish", method=self.polish, n_evaluations=int(pol.n_evaluations),
+                                   n_iterations=int(pol.n_iterations), converged=bool(pol.converged),
+                                   accepted=bool(pol.accepted), time_s=dt, fitness=float(pol.fun)))
+                n_evals += pol.n_evaluations
+                if pol.accepted:
+                    swarm_choice = (P_mod, f_best, result_stage, history)
+                    P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
+                    history = np.append(history, pol.fun)
+        res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
+                             n_iterations=len(history) - 1)
+        plan = self._finish(prob, P_mod, res, opt, t_start)
+        if result_stage == "polish" and not plan.collision_free:
+            # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
+            # the swarm's result passes, the swarm's result is the plan.
+            P_mod, f_best, result_stage, history = swarm_choice
+            res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
+                                 n_iterations=len(history) - 1)
+            fallback = self._finish(prob, P_mod, res, opt, t_start)
+            if fallback.collision_free:
+                plan = fallback
+                stages[-1]["rejected_by_exact_check"] = True
+            else:
+                result_stage = "polish"
+        plan.report.update(stages=stages, result_stage=result_stage, lfd_clear=bool(lfd_clear),
+                           polish=self.polish or "off")
+        plan.report["wall_time_s"] = time.perf_counter() - t_start
+        return plan
 
-        P_mod = mod.decode(res.x)
+    def _default_v_max(self, ee_lfd) -> float:
+        """The swarm's velocity clamp: 0.05 rad in joint space; in Cartesian space 20 % of the
+        smallest radius among the spheres that the LfD end-effector path comes within one radius
+        of (all spheres when none does), so an obstacle far from the path cannot change it."""
+        if self.v_max is not None:
+            return self.v_max
+        if self.space == "joint" or not len(self._spheres):
+            return 0.05
+        c, r = self._spheres[:, :3], self._spheres[:, 3]
+        gap = np.linalg.norm(ee_lfd[:, None, :] - c[None], axis=2).min(axis=0) - r
+        near = gap < r + self.r_safe
+        return 0.2 * float((r[near] if near.any() else r).min())
+
+    def _lfd_clear(self, prob) -> bool:
+        """No obstacle penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
+        if not self.obstacles:
+            return True
+        zero = np.zeros_like(prob.P_lfd)[None]
+        parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
+        if parts.get("obsavo", np.zeros(1))[0] != 0.0:
+            return False
+        if len(self._spheres) and self._ee_report(prob.ee_lfd, prob.ee_lfd)["ee_collision_free"] is False:
+            return False
+        return self.scene is None or bool(self.scene.check_path(prob.q_lfd)["collision_free"])
+
+    def _polish_stage(self, prob, P_mod):
+        """Polish ``P_mod``; returns (result, the modification it is in, seconds).
+
+        ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
+        space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
+        """
+        t0 = time.perf_counter()
+        pol = None
+        if self.polish_space in ("swarm", "both"):
+            mod = prob.modification
+            pol = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb",
+                          buffer=self.polish_buffer, **self.polish_options)
+            P_mod = mod.decode(pol.x)
+            if self.polish_space == "swarm":
+                return pol, mod, time.perf_counter() - t0
+        mod = RawModification(*prob.P_lfd.shape)
+        bounds = None
+        if self.space == "joint":
+            inner = prob.P_lfd[1:-1]
+            bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
+        pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
+                       buffer=self.polish_buffer, **self.polish_options)
+        if pol is not None:  # one result for both phases
+            pol2.n_evaluations += pol.n_evaluations
+            pol2.n_iterations += pol.n_iterations
+            pol2.fun_start = pol.fun_start
+            pol2.accepted = pol2.fun < pol.fun_start
+        return pol2, mod, time.perf_counter() - t0
+
+    def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
+        """Joint trajectory, checks and report of the chosen modification."""
+        robot, q_lfd, ee_lfd, P_lfd = self.robot, prob.q_lfd, prob.ee_lfd, prob.P_lfd
         P = P_lfd + P_mod
         if self.space == "cartesian":
             q = np.empty_like(q_lfd)
             q[0], q[-1] = q_lfd[0], q_lfd[-1]  # the goal configuration stays that of the LfD
             # An adapted waypoint may leave the workspace: keep the closest configuration and report
             # its error, so that every check below is made on what the arm really does (FK of q).
-            q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False)
+            if np.any(P_mod):
+                q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False)
+            else:
+                q[1:-1], ik_err = q_lfd[1:-1], np.zeros(0)
         else:
             q = np.clip(P, robot.lower, robot.upper)
             ik_err = np.zeros(0)
         ee = robot.fk_batch(q)
-        report = self._report(fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt)
+        report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt)
         # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
         P_exec = ee if self.space == "cartesian" else q
-        executed = fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
+        executed = prob.fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
         report["terms_executed"] = {k: float(v[0]) for k, v in executed.items()}
         report["fitness_executed"] = float(sum(report["terms_executed"].values()))
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
-        report["wall_time_s"] = time.perf_counter() - t_start
-        report["optimizer_time_s"] = t_opt
-        return Plan(t=t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd,
-                    fitness=res.history, obstacles=self._spheres.copy(), query=query,
-                    collision_free=report["collision_free"], report=report, robot=robot)
+        report["optimizer_time_s"] = time.perf_counter() - t_start
+        return Plan(t=prob.t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd, fitness=res.history,
+                    obstacles=self._spheres.copy(), query=prob.query, collision_free=report["collision_free"],
+                    report=report, robot=robot)
 
     def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt) -> dict:
         zero = np.zeros_like(P_mod)
@@ -400,35 +551,56 @@ class LfdPsoPlanner:
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),
             "goal_error_lfd_m": float(np.linalg.norm(ee_lfd[-1] - query)),
         }
-        ee_free = True
-        if len(self._spheres):
-            # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
-            # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
-            eq14 = paper_fitness(self._spheres[:, :3], self._spheres[:, 3], penalty="binary", length_unit=0.01)
-            rep["paper_fitness_initial"] = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
-            rep["paper_fitness_final"] = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
-            sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
-            rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
-            rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
-            # Sub-steps: the end-effector path between waypoints, by linear interpolation.
-            clear = sph.clearance(interpolate_path(ee, CARTESIAN_SUBSTEPS)[None])[0]
-            rep["ee_min_clearance_m"] = float(clear.min())
-            rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
-            ee_free = rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0
-        rep["ee_collision_free"] = bool(ee_free)
+        rep.update(self._ee_report(ee_lfd, ee))
         if self.scene is not None:
-            arm_lfd = self.scene.check_path(q_lfd)
-            arm = self.scene.check_path(q)
-            rep["arm_colliding_waypoints_lfd"] = int(np.sum(arm_lfd["colliding_waypoints"]))
-            rep["arm_colliding_waypoints"] = int(np.sum(arm["colliding_waypoints"]))
-            rep["arm_colliding_substeps"] = int(arm["colliding_substeps"])
-            rep["arm_min_distance_m"] = float(arm["min_distance"])
-            rep["arm_substeps_per_segment"] = int(arm["k"])
-            rep["arm_collision_free"] = bool(arm["collision_free"])
-            rep["collision_free"] = bool(arm["collision_free"]) and (ee_free or self.space == "joint")
+            rep.update(self._arm_report(q_lfd, q))
+            rep["collision_free"] = rep["arm_collision_free"] and (rep["ee_collision_free"] or self.space == "joint")
         else:
-            rep["collision_free"] = bool(ee_free)
+            rep["collision_free"] = rep["ee_collision_free"]
         return rep
+
+    def _ee_report(self, ee_lfd, ee) -> dict:
+        """The end-effector point against the spheres: the paper's eq. (14) and its sub-steps."""
+        if not len(self._spheres):
+            return {"ee_collision_free": True}
+        rep = {}
+        # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
+        # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
+        eq14 = paper_fitness(self._spheres[:, :3], self._spheres[:, 3], penalty="binary", length_unit=0.01)
+        rep["paper_fitness_initial"] = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
+        rep["paper_fitness_final"] = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
+        sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
+        rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
+        rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
+        # Sub-steps: the end-effector path between waypoints, by linear interpolation.
+        clear = sph.clearance(interpolate_path(ee, CARTESIAN_SUBSTEPS)[None])[0]
+        rep["ee_min_clearance_m"] = float(clear.min())
+        rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
+        rep["ee_collision_free"] = bool(rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0)
+        return rep
+
+    def _arm_report(self, q_lfd, q) -> dict:
+        """The whole arm (Coal) at the waypoints and sub-steps, LfD and plan."""
+        arm_lfd = self.scene.check_path(q_lfd)
+        arm = self.scene.check_path(q)
+        return {
+            "arm_colliding_waypoints_lfd": int(np.sum(arm_lfd["colliding_waypoints"])),
+            "arm_colliding_waypoints": int(np.sum(arm["colliding_waypoints"])),
+            "arm_colliding_substeps": int(arm["colliding_substeps"]),
+            "arm_min_distance_m": float(arm["min_distance"]),
+            "arm_substeps_per_segment": int(arm["k"]),
+            "arm_collision_free": bool(arm["collision_free"]),
+        }
+
+
+def _polish_method(polish):
+    if polish is True:
+        return "lbfgsb"
+    if polish is False or polish is None:
+        return None
+    if polish in POLISH_METHODS:
+        return polish
+    raise LfdPsoError(f"polish must be True, False or one of {POLISH_METHODS}, got {polish!r}")
 
 
 def _make_optimizer(optimizer, particles, iterations):

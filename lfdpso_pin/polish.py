@@ -85,7 +85,8 @@ class _Problem:
 
     def __init__(self, fitness: Fitness, P_lfd, modification, smooth, buffer, tol, patience):
         self.sur = fitness.surrogate(buffer)
-        self.obstacle_names = [t.name for t in self.sur.terms if isinstance(t, (SphereObstacles, ArmObstacles))]
+        self.obstacle_terms = [t for t in self.sur.terms if isinstance(t, (SphereObstacles, ArmObstacles))]
+        self.buffer = buffer
         self.P_lfd = np.asarray(P_lfd, dtype=float)
         self.mod = modification
         self.smooth = smooth
@@ -94,12 +95,15 @@ class _Problem:
         self.last_clear = False
         self.history: list[float] = []
         self.quiet = 0
+        self.trace = False
 
     def __call__(self, x):
         P_mod = self.mod.decode(x[None])
-        f, g, parts = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth, breakdown=True)
+        f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
         self.n_eval += 1
-        self.last_clear = all(parts[k][0] == 0.0 for k in self.obstacle_names)
+        # Clear: every waypoint outside the TRUE margin (the surrogate's is `buffer` larger).
+        self.last_clear = all(t.last_max_depth[0] < self.buffer or t.last_max_depth[0] == 0.0
+                              for t in self.obstacle_terms)
         return float(f[0]), self.mod.pullback(g)[0]
 
     def step_done(self, f: float) -> None:
@@ -107,13 +111,15 @@ class _Problem:
         prev = self.history[-1] if self.history else np.inf
         self.history.append(f)
         small = prev - f <= self.tol * max(1.0, abs(f))
+        if self.trace:
+            print(len(self.history), f, self.last_clear, small)
         self.quiet = self.quiet + 1 if (small and self.last_clear) else 0
         if self.quiet >= self.patience:
             raise _Converged
 
 
 def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb", bounds=None,
-           smooth: float = 1e-3, buffer: float = 0.0, max_iter: int = 200, tol: float = 1e-4,
+           smooth: float = 1e-2, buffer: float = 0.0, max_iter: int = 200, tol: float = 1e-3,
            patience: int = 3) -> PolishResult:
     """Minimize the fitness locally from ``x0`` on its analytic gradient.
 
@@ -128,12 +134,12 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     method : {"lbfgsb", "chomp"}
     bounds : (lo, hi), optional
         Box on the parameters, each (D,) (e.g. joint limits minus ``P_lfd`` for raw joint waypoints).
-    smooth : float, default 1e-3
+    smooth : float, default 1e-2
         eps of the smoothed L1 terms, in the terms' units.
     buffer : float, default 0
         Extra obstacle margin of the surrogate (m).
     max_iter : int, default 200
-    tol : float, default 1e-4
+    tol : float, default 1e-3
         Relative decrease below which an iteration counts as "no progress".
     patience : int, default 3
         Iterations without progress (and clear) before stopping.

@@ -178,6 +178,7 @@ class _Swarm:
         bounds=None,
         callback: Callable[[int, np.ndarray, float], bool | None] | None = None,
         progress: bool = False,
+        initial=None,
     ) -> OptimizeResult:
         """Minimize ``fun`` starting from the swarm ``N(x0, sigma^2)``.
 
@@ -199,6 +200,10 @@ class _Swarm:
             copy of the best position so far. A true return value stops the run.
         progress : bool, default False
             Show a tqdm progress bar over the iterations.
+        initial : array_like, (k, D), optional
+            Positions that replace the first ``k <= n_particles`` particles of the initial swarm
+            (after the random draw, so the other particles are unchanged), e.g. ``x0[None]``: the
+            zero modification is then evaluated, and the result is never worse than it.
 
         Returns
         -------
@@ -212,8 +217,26 @@ class _Swarm:
         """
         x0, sigma, lo, hi = self._check_problem(fun, x0, sigma, bounds, callback)
         S, D, n_it = self.n_particles, x0.shape[0], self.iterations
+        initial = self._check_initial(initial, S, D)
         rng = np.random.default_rng(self.seed)
-        v_max = self.v_max
+        evaluate = self._evaluator(fun, S, D)
+        X = x0 + sigma * rng.standard_normal((S, D))
+        if initial is not None:
+            X[:len(initial)] = initial
+        return self._run(evaluate, X, lo, hi, rng, progress, callback)
+
+    @staticmethod
+    def _check_initial(initial, S: int, D: int):
+        if initial is None:
+            return None
+        initial = as_array(initial, "initial", (None, D))
+        if not 1 <= initial.shape[0] <= S:
+            raise LfdPsoError(f"initial must hold 1 to n_particles={S} positions, got {initial.shape[0]}")
+        return initial
+
+    @staticmethod
+    def _evaluator(fun, S: int, D: int):
+        """``fun`` wrapped: read-only positions, output checked to be (S,) real, NaN -> inf."""
 
         def evaluate(X: np.ndarray) -> np.ndarray:
             view = X.view()
@@ -240,7 +263,11 @@ class _Swarm:
                 f = np.where(nan, np.inf, f)
             return f
 
-        X = x0 + sigma * rng.standard_normal((S, D))
+        return evaluate
+
+    def _run(self, evaluate, X, lo, hi, rng, progress, callback) -> OptimizeResult:
+        """The swarm loop from the initial positions X (S, D)."""
+        (S, D), n_it, v_max = X.shape, self.iterations, self.v_max
         V = self._initial_velocity(S, D)
         if lo is not None:
             np.clip(X, lo, hi, out=X)
