@@ -192,11 +192,12 @@ class Term:
         """
         raise NotImplementedError(f"{type(self).__name__} has no value_and_grad")
 
-    def surrogate(self, buffer: float) -> "Term":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> "Term":
         """The term a local optimizer should descend; ``self`` unless the term is an obstacle count.
 
         Obstacle terms return a depth-only copy whose margin is ``buffer`` (m) larger, so that a
-        penalty optimum that ends on the margin lies strictly outside the true one.
+        penalty optimum that ends on the margin lies strictly outside the true one, and that also
+        checks the segment midpoints when ``midpoints`` is true.
         """
         return self
 
@@ -410,11 +411,11 @@ class SphereObstacles(Term):
     #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
     last_max_depth = None
 
-    def surrogate(self, buffer: float) -> "SphereObstacles":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> "SphereObstacles":
         sur = SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
                               weight=self.weight, length_unit=self.length_unit, name=self.name)
         sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
-        sur.midpoints = True
+        sur.midpoints = midpoints
         return sur
 
     def clearance(self, P) -> np.ndarray:
@@ -521,12 +522,12 @@ class ArmObstacles(Term):
     #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
     last_max_depth = None
 
-    def surrogate(self, buffer: float) -> "ArmObstacles":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> "ArmObstacles":
         margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
         sur = ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
                            name=self.name, margin=margin)
         sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
-        sur.midpoints = True
+        sur.midpoints = midpoints
         return sur
 
 
@@ -782,10 +783,10 @@ class Fitness:
                     grad += w * g
         return (total, grad, parts) if breakdown else (total, grad)
 
-    def surrogate(self, buffer: float) -> "Fitness":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> "Fitness":
         """The fitness a local optimizer descends: every term's :meth:`Term.surrogate` (obstacle
-        counts dropped, margins ``buffer`` larger)."""
-        return Fitness([t.surrogate(buffer) for t in self.terms])
+        counts dropped, margins ``buffer`` larger, segment midpoints checked too)."""
+        return Fitness([t.surrogate(buffer, midpoints) for t in self.terms])
 
     def objective_and_grad(self, P_lfd, modification, smooth: float = 0.0):
         """``X (S, D) -> (f (S,), df/dX (S, D))``: :meth:`objective` with the chain rule through
