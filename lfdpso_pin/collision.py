@@ -714,9 +714,11 @@ class CollisionScene:
                                 have_jac = True
                             j = self._pair_joint[k]
                             where.append((b, o))
-                            jacs.append(pin.getJointJacobian(model, data, j, lwa))
-                            normals.append(r.normal)
-                            levers.append(r.getNearestPoint1() - data.oMi[j].translation)
+                            # Copies: eigenpy returns views into Data/DistanceResult that the next
+                            # query overwrites.
+                            jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                            normals.append(np.array(r.normal))
+                            levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
                 if d < margin:
                     pen[b, o] = margin - d
         if where:

@@ -123,22 +123,25 @@ def _report_path():
 
 def test_graded_penalty_hand_value_and_endpoints_excluded():
     # obstacle 0 at origin, R = 1, R_safe = 0.5 -> a = 1.5
-    obs = SphereObstacles(ORIGIN, [1.0], r_safe=0.5, penalty="graded")
+    obs = SphereObstacles(ORIGIN, [1.0], r_safe=0.5, penalty="depth")
     P = _report_path()
     # n1: 1.5 - 0.5 = 1.0; n2: 1.5 - 1.25 = 0.25; n3: d = 3 -> 0; n0 (1.5 deep) is an endpoint
     np.testing.assert_array_equal(obs(P, _zeros_like(P)), [1.25])
-    cm = SphereObstacles(ORIGIN, [1.0], r_safe=0.5, penalty="graded", length_unit=0.5)
+    cm = SphereObstacles(ORIGIN, [1.0], r_safe=0.5, penalty="depth", length_unit=0.5)
     np.testing.assert_array_equal(cm(P, _zeros_like(P)), [2.5])  # 1.25 / 0.5
+    # "graded" (the planner's default) adds the count: n1 and n2 inside -> 2
+    graded = SphereObstacles(ORIGIN, [1.0], r_safe=0.5, penalty="graded")
+    np.testing.assert_array_equal(graded(P, _zeros_like(P)), [2 + 1.25])
 
 
 def test_two_obstacles_graded_binary_clearance_and_colliding_waypoints():
     obs_kw = dict(centers=[[0, 0, 0], [3, 0, 0]], radii=[1.0, 0.5], r_safe=0.5)
-    graded = SphereObstacles(**obs_kw, penalty="graded")
+    depth = SphereObstacles(**obs_kw, penalty="depth")
     binary = SphereObstacles(**obs_kw, penalty="binary")
     P = _report_path()
     Z = _zeros_like(P)
     # obstacle 1: a = 0.5 + 0.5 = 1.0; n1 d = 2.5, n2 d = sqrt(9 + 1.5625) = 3.25, n3 d = 0 -> 1.0
-    np.testing.assert_array_equal(graded(P, Z), [1.25 + 1.0])
+    np.testing.assert_array_equal(depth(P, Z), [1.25 + 1.0])
     # obstacle 0: n1, n2 inside 1.5 -> 2; obstacle 1: n3 inside 1.0 -> 1
     np.testing.assert_array_equal(binary(P, Z), [3.0])
     # clearance d - R (no margin), all waypoints
@@ -178,8 +181,10 @@ def test_sphere_terms_match_brute_force_loop():
                 ref_gr[s] += max(0.0, a - d)
     Z = _zeros_like(P)
     np.testing.assert_array_equal(SphereObstacles(centers, radii, r_safe, penalty="binary")(P, Z), ref_bin)
-    np.testing.assert_allclose(SphereObstacles(centers, radii, r_safe, penalty="graded",
+    np.testing.assert_allclose(SphereObstacles(centers, radii, r_safe, penalty="depth",
                                                length_unit=0.01)(P, Z), ref_gr / 0.01, rtol=1e-12)
+    np.testing.assert_allclose(SphereObstacles(centers, radii, r_safe, penalty="graded",
+                                               length_unit=0.01)(P, Z), ref_bin + ref_gr / 0.01, rtol=1e-12)
     assert ref_bin.sum() > 0  # the random scene really collides
 
 
@@ -238,9 +243,10 @@ def test_zero_modification_fitness_equals_hand_value():
     assert set(bd) == {"minmod", "minacc", "obsavo"}
     np.testing.assert_allclose([bd["minmod"][0], bd["minacc"][0], bd["obsavo"][0]], [0.0, 50.0, 1000.0],
                                rtol=1e-12)
-    # graded: penetration 0.006 m = 0.6 cm, times 1000 -> 600; total 650
-    g = paper_fitness(centers, radii, penalty="graded")
+    # depth: penetration 0.006 m = 0.6 cm, times 1000 -> 600; total 650; graded adds the count
+    g = paper_fitness(centers, radii, penalty="depth")
     np.testing.assert_allclose(g(P, Z), [650.0], rtol=1e-12)
+    np.testing.assert_allclose(paper_fitness(centers, radii, penalty="graded")(P, Z), [1650.0], rtol=1e-12)
     # through the swarm objective, both parameterizations, zero parameters
     for mod in (RawModification(4, 3), RBFModification(4, 3, n_basis=2)):
         obj = f.objective(P_lfd, mod)
@@ -518,17 +524,17 @@ def test_trajectory_validation():
         trajectory(np.zeros(5), np.zeros((2, 5, 3)))
 
 
-def test_both_penalty_is_count_plus_depth():
-    """penalty='both' (the planner's default) adds the binary count and the graded depth."""
+def test_graded_penalty_is_count_plus_depth():
+    """penalty='graded' (the planner's default) adds the binary count and the depth."""
     rng = np.random.default_rng(4)
     P = rng.uniform(-0.1, 0.1, (7, 12, 3))
     centers, radii = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.02]]), np.array([0.05, 0.03])
-    terms = {p: SphereObstacles(centers, radii, 0.001, penalty=p, length_unit=0.01) for p in ("binary", "graded", "both")}
+    terms = {p: SphereObstacles(centers, radii, 0.001, penalty=p, length_unit=0.01) for p in ("binary", "graded", "depth")}
     Z = np.zeros_like(P)
-    both = terms["both"](P, Z)
-    np.testing.assert_allclose(both, terms["binary"](P, Z) + terms["graded"](P, Z), rtol=1e-12)
+    graded = terms["graded"](P, Z)
+    np.testing.assert_allclose(graded, terms["binary"](P, Z) + terms["depth"](P, Z), rtol=1e-12)
     # one interior waypoint 4.1 cm from the first centre (R + R_safe = 5.1 cm): 1 count + 1.0 cm deep
     Q = np.zeros((1, 3, 3))
     Q[0, 0], Q[0, 2] = [0.2, 0.2, 0.2], [-0.2, 0.2, 0.2]  # endpoints far away (and never counted)
     Q[0, 1] = [0.0, 0.041, 0.0]
-    np.testing.assert_allclose(terms["both"](Q, np.zeros_like(Q)), [1 + 1.0], rtol=1e-9)
+    np.testing.assert_allclose(terms["graded"](Q, np.zeros_like(Q)), [1 + 1.0], rtol=1e-9)

@@ -32,7 +32,7 @@ def models(demos):
 
 @pytest.fixture(scope="module")
 def plan(robot, models):
-    planner = LfdPsoPlanner(robot, models["MPG"], OBSTACLES, particles=8, iterations=4)
+    planner = LfdPsoPlanner(robot, models["MPG"], OBSTACLES, particles=8, iterations=4, polish=False)
     return planner.plan(QUERY, seed=1)
 
 

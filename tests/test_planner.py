@@ -64,7 +64,9 @@ def test_binary_penalty_counts_waypoints(arm, mpg):
 
 def test_history_and_endpoints(arm, mpg, paper_plan):
     h = paper_plan.fitness
-    assert h.shape == (201,) and np.all(np.diff(h) <= 0)
+    # the hybrid's history: the swarm's best after init and each of its 10 iterations, then the polish
+    assert h.shape in ((11,), (12,)) and np.all(np.diff(h) <= 0)
+    assert h[-1] == paper_plan.report["fitness_final"]
     np.testing.assert_array_equal(paper_plan.ee[0], paper_plan.ee_lfd[0])
     np.testing.assert_array_equal(paper_plan.q[0], paper_plan.q_lfd[0])
     t, q = mpg.predict(PAPER_QUERY)

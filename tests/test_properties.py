@@ -115,9 +115,9 @@ def _reference_fitness(P, w_mod, w_acc, w_obs, centers, radii, r_safe, penalty, 
     for n in range(1, N - 1):
         for c, r in zip(centers, radii):
             dist = float(np.sqrt(sum((P[n, j] - c[j]) ** 2 for j in range(d))))
-            if penalty == "binary":
+            if penalty in ("binary", "graded"):  # graded = the count + the depth
                 obs += 1.0 if dist < r + r_safe else 0.0
-            else:
+            if penalty in ("graded", "depth"):
                 obs += max(0.0, r + r_safe - dist) / unit
     return w_mod * 0.0 + w_acc * acc / unit + w_obs * obs
 
@@ -132,7 +132,7 @@ def test_zero_modification_gives_the_lfd_fitness(problem, data):
     idx = data.draw(st.lists(st.integers(0, mod.n_waypoints - 1), min_size=n_obs, max_size=n_obs))
     centers = P_lfd[idx] + data.draw(arrays(float, (n_obs, d), elements=st.floats(-1.0, 1.0)))
     radii = data.draw(arrays(float, (n_obs,), elements=positive))
-    penalty = data.draw(st.sampled_from(["graded", "binary"]))
+    penalty = data.draw(st.sampled_from(["graded", "binary", "depth"]))
     unit = data.draw(st.sampled_from([1.0, 0.01]))
     r_safe = data.draw(st.sampled_from([0.0, 0.001]))
     w = [data.draw(weights) for _ in range(3)]

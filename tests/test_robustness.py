@@ -71,6 +71,7 @@ def spies(robot, mpg, monkeypatch):
     def make(obstacles=OBSTACLES, **kwargs):
         made["gen"] = SpyGeneralizer(mpg)
         made["opt"] = SpyPSO(6, 2)
+        kwargs.setdefault("polish", False)  # the swarm alone: its calls are what these tests count
         planner = LfdPsoPlanner(robot, made["gen"], obstacles, optimizer=made["opt"], **kwargs)
         return planner
 
