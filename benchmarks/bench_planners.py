@@ -5,8 +5,11 @@ the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 
 scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
 ``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
 
-* ours: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 100 x 200, RBF, graded penalty), seed 0;
-  planning time = ``plan.report["wall_time_s"]`` (GPR prediction, swarm, checks).
+* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the L-BFGS-B polish on
+  the analytic gradient; RBF, graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
+  (GPR prediction, swarm, polish, checks); the per-stage evaluations and times come from
+  ``plan.report["stages"]``;
+* ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
 * OMPL 2.x RRT-Connect: ``RealVectorStateSpace`` with the joint limits, state validity = not
   ``CollisionScene.in_collision(q, margin=R_safe)`` on one configuration, motion-check resolution
   ``R_safe / |reach|_2`` rad (no link point moves more than R_safe between two checks, so with the
@@ -46,7 +49,9 @@ from lfdpso_pin.demonstrations import min_jerk
 from lfdpso_pin.errors import ExtrapolationWarning
 
 GOAL_TOL = 0.005  # m
-METHODS = ("ours (LfD-PSO, joint)", "OMPL RRT-Connect + simplify + min-jerk", "LfD (no obstacles)")
+METHODS = ("ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)", "OMPL RRT-Connect + simplify + min-jerk",
+           "LfD (no obstacles)", "ours swarm only (PSO 100 x 200, --no-polish)")
+HYBRID, OMPL, LFD, SWARM = METHODS
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -134,7 +139,7 @@ def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
 def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float) -> list[dict]:
     robot, _, mpg = C.learned(name)
     scenes = C.make_scenes(robot, mpg, n_scenes, seed)
-    kw = dict(particles=30, iterations=40) if quick else {}
+    kw_swarm = dict(particles=30, iterations=40) if quick else {}
     rows = []
     for sc in scenes:
         spheres = [C.Sphere(o[:3], o[3]) for o in sc.obstacles]
@@ -144,32 +149,38 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float) 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             mpg.predict(sc.query)
-        rows.append(dict(robot=name, scene=sc.index, method=METHODS[2],
+        rows.append(dict(robot=name, scene=sc.index, method=LFD,
                          **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0)))
-        # Ours.
-        planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space="joint", r_safe=sc.r_safe, **kw)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ExtrapolationWarning)
-            plan = planner.plan(sc.query, seed=0)
-        rows.append(dict(robot=name, scene=sc.index, method=METHODS[0],
-                         **metrics(robot, scene_c, sc, plan.t, plan.q, plan.report["wall_time_s"])))
+        # Ours: the hybrid (default) and the swarm alone.
+        for label, kw in ((HYBRID, {}), (SWARM, dict(kw_swarm, polish=False))):
+            planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space="joint", r_safe=sc.r_safe, **kw)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ExtrapolationWarning)
+                plan = planner.plan(sc.query, seed=0)
+            rep = plan.report
+            st = {s_["stage"]: s_ for s_ in rep["stages"]}
+            rows.append(dict(robot=name, scene=sc.index, method=label, fitness=rep["fitness_final"],
+                             result_stage=rep["result_stage"], n_evaluations=rep["n_evaluations"],
+                             **{f"{k}_{f}": st[k][f] for k in ("swarm", "polish") if k in st
+                                for f in ("time_s", "n_evaluations")},
+                             **metrics(robot, scene_c, sc, plan.t, plan.q, rep["wall_time_s"])))
         # OMPL.
         q, dt, info = plan_ompl(robot, scene_c, sc.q_lfd[0], sc.q_lfd[-1], sc.t, timeout)
         if q is None:
-            rows.append(dict(robot=name, scene=sc.index, method=METHODS[1], success=False, free=False,
+            rows.append(dict(robot=name, scene=sc.index, method=OMPL, success=False, free=False,
                              goal_err=np.nan, time=dt, length=np.nan, jerk=np.nan, deviation=np.nan,
                              clearance=np.nan, failed=info["status"]))
         else:
-            rows.append(dict(robot=name, scene=sc.index, method=METHODS[1],
+            rows.append(dict(robot=name, scene=sc.index, method=OMPL,
                              **metrics(robot, scene_c, sc, sc.t, q, dt), **info))
         print(f"  {name} scene {sc.index}: " + ", ".join(
-            f"{r['method'].split(' ')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-3:]),
+            f"{r['method'].split(' (')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-4:]),
             flush=True)
     return rows
 
 
 def _med(rows, key):
-    v = np.array([r[key] for r in rows if np.isfinite(r[key])], dtype=float)
+    v = np.array([r[key] for r in rows if key in r and np.isfinite(r[key])], dtype=float)
     return float(np.median(v)) if v.size else np.nan
 
 
@@ -189,7 +200,17 @@ def render(rows, name, n_scenes, cfg_note) -> str:
                      C.fmt(_med(rs, "time"), ".3g"), C.fmt(_med(ok, "length"), ".3g"),
                      C.fmt(_med(ok, "jerk"), ".3g"), C.fmt(1000 * _med(ok, "deviation"), ".3g"),
                      C.fmt(1000 * _med(ok, "clearance"), ".3g")])
-    solve = [r["solve_s"] for r in rows if r["method"] == METHODS[1] and "solve_s" in r]
+    hyb = [r for r in rows if r["method"] == HYBRID]
+    t_ompl = _med([r for r in rows if r["method"] == OMPL], "time")
+    stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish")}
+    cap += (f" Hybrid: median {_med(hyb, 'time') / t_ompl:.2f}x OMPL's plan time in this run; result from the LfD "
+            f"(already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
+            f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
+            f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
+            f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
+            f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
+            f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}.")
+    solve = [r["solve_s"] for r in rows if r["method"] == OMPL and "solve_s" in r]
     states = [(r["raw_states"], r["simplified_states"]) for r in rows if "raw_states" in r]
     if solve:
         cap += (f" OMPL: of its median plan time, RRT-Connect's solve() took a median {np.median(solve):.3g} s, the"
@@ -204,7 +225,7 @@ def plot(rows, robots, path):
     keys = [("time", "plan time [s]", True), ("jerk", "squared jerk [rad^2/s^5]", True),
             ("deviation", "deviation from LfD [m]", False), ("clearance", "min clearance [m]", False)]
     fig, axes = plt.subplots(len(robots), len(keys), figsize=(4.2 * len(keys), 3.6 * len(robots)), squeeze=False)
-    short = ["ours", "OMPL", "LfD"]
+    short = ["hybrid", "OMPL", "LfD", "swarm"]
     for a, name in zip(axes, robots):
         for ax, (k, label, log) in zip(a, keys):
             data = [[r[k] for r in rows if r["robot"] == name and r["method"] == m and np.isfinite(r[k])]
@@ -234,8 +255,8 @@ def main(argv=None):
     full = {"paper-arm": 20, "panda": 20, "ur5": 20}
     t0 = time.perf_counter()
     rows, text = [], [C.header("Planners on joint-space scenes (bench_planners)", args.quick)]
-    note = ("QUICK: ours at 30 particles x 40 iterations." if args.quick else
-            "Ours at the planner defaults (PSO 100 x 200, RBF, graded).")
+    note = ("QUICK: the swarm-only row at 30 particles x 40 iterations." if args.quick else
+            "Ours at the planner defaults (hybrid) and with --no-polish (PSO 100 x 200, RBF, graded).")
     for name in args.robots:
         n = 2 if args.quick else full[name]
         print(f"{name}: {n} scenes", flush=True)

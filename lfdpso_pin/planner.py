@@ -495,8 +495,11 @@ class LfdPsoPlanner:
         if self.space == "joint":
             inner = prob.P_lfd[1:-1]
             bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
+        # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
+        # alone are checked (half the configurations); the exact check below guards the result.
+        opts = dict(dict(midpoints=pol is None), **self.polish_options)
         pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
-                       buffer=self.polish_buffer, **self.polish_options)
+                       buffer=self.polish_buffer, **opts)
         if pol is not None:  # one result for both phases
             pol2.n_evaluations += pol.n_evaluations
             pol2.n_iterations += pol.n_iterations
