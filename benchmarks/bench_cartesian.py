@@ -73,6 +73,11 @@ def objective_for(robot, mpg, query, obstacles, parameterization="rbf", penalty=
     return prob.objective, prob.modification
 
 
+def v_max_for(robot, mpg, query, obstacles) -> float:
+    """The planner's velocity clamp for this query (``SwarmProblem.v_max``)."""
+    return LfdPsoPlanner(robot, mpg, obstacles).problem(query).v_max
+
+
 def random_scene(robot, mpg, rng, box, r_safe=R_SAFE):
     """Query uniform in the box, 1-2 spheres (r 2-4 cm) on the middle 60 % (arc length) of the LfD path."""
     for _ in range(1000):
@@ -209,10 +214,14 @@ def robustness(robot, mpg, scenes, configs):
 
 def speed(robot, mpg, n_rep, seed):
     """Wall and CPU medians of: planner.plan, the bare objective, our PSO and pyswarms on it."""
-    planner = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES)
+    planner = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES, polish=False)  # the swarm alone (paper algorithm)
+    v_max = v_max_for(robot, mpg, PAPER_QUERY, PAPER_OBSTACLES)
     planner.plan(PAPER_QUERY, seed=seed)  # warm-up (caches, imports)
     seeds = iter(range(seed, seed + 10 * n_rep))
     plan_w, plan_c, plans = C.clock_median(lambda: planner.plan(PAPER_QUERY, seed=next(seeds)), n_rep)
+    hybrid = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES)  # the default: short swarm + L-BFGS-B polish
+    seeds = iter(range(seed, seed + 10 * n_rep))
+    hyb_w, hyb_c, hyb = C.clock_median(lambda: hybrid.plan(PAPER_QUERY, seed=next(seeds)), n_rep)
     opt_w = float(np.median([p.report["optimizer_time_s"] for p in plans]))
     obj, mod = objective_for(robot, mpg, PAPER_QUERY, PAPER_OBSTACLES)
     f_zero = float(obj(mod.encode_zero()[None])[0])
@@ -230,11 +239,11 @@ def speed(robot, mpg, n_rep, seed):
     # Our optimizer on the very same objective (no prediction, IK or report), and pyswarms.
     seeds = iter(range(seed, seed + 10 * n_rep))
     ours_w, ours_c, res = C.clock_median(
-        lambda: PSO(100, 200, seed=next(seeds), v_max=planner.v_max).minimize(obj, mod.encode_zero(),
-                                                                               planner.init_sigma), n_rep)
+        lambda: PSO(100, 200, seed=next(seeds), v_max=v_max).minimize(obj, mod.encode_zero(), planner.init_sigma,
+                                                                       initial=mod.encode_zero()[None]), n_rep)
     seeds = iter(range(seed, seed + 10 * n_rep))
     pys_w, pys_c, pys = C.clock_median(
-        lambda: run_pyswarms(obj, mod.n_params, planner.init_sigma, planner.v_max, next(seeds), 200), n_rep)
+        lambda: run_pyswarms(obj, mod.n_params, planner.init_sigma, v_max, next(seeds), 200), n_rep)
     # The planner's work outside the swarm, timed separately on the last plan.
     last = plans[-1]
     parts = {
@@ -249,17 +258,19 @@ def speed(robot, mpg, n_rep, seed):
                 pys_f=float(np.median([r[1] for r in pys])), pys_hist=pys[0][2],
                 plan_f=float(np.median([p.report["fitness_final"] for p in plans])),
                 walls=[p.report["wall_time_s"] for p in plans], n_calls=n_calls, D=mod.n_params,
-                v_max=planner.v_max, sigma=planner.init_sigma)
+                v_max=v_max, sigma=planner.init_sigma, hybrid=(hyb_w, hyb_c),
+                hybrid_f=float(np.median([p.report["fitness_final"] for p in hyb])))
 
 
 def quality(robot, mpg, query, obstacles, parameterization, seed=0):
-    p = LfdPsoPlanner(robot, mpg, obstacles, parameterization=parameterization).plan(query, seed=seed)
+    p = LfdPsoPlanner(robot, mpg, obstacles, parameterization=parameterization, polish=False).plan(query, seed=seed)
     P_lfd = lfd_path(robot, mpg, query)
     obj, mod = objective_for(robot, mpg, query, obstacles, parameterization)
     # The planner's own best X is not in the Plan; re-run its swarm on the rebuilt objective
     # (same seed and settings, hence the same result: checked against the report).
-    planner = LfdPsoPlanner(robot, mpg, obstacles, parameterization=parameterization)
-    r = PSO(100, 200, seed=seed, v_max=planner.v_max).minimize(obj, mod.encode_zero(), planner.init_sigma)
+    planner = LfdPsoPlanner(robot, mpg, obstacles, parameterization=parameterization, polish=False)
+    r = PSO(100, 200, seed=seed, v_max=v_max_for(robot, mpg, query, obstacles)).minimize(
+        obj, mod.encode_zero(), planner.init_sigma, initial=mod.encode_zero()[None])
     assert np.isclose(r.fun, p.report["fitness_final"], rtol=1e-9), (r.fun, p.report["fitness_final"])
     t0 = time.perf_counter()
     best = slsqp_reference(P_lfd, mod, obstacles, [mod.encode_zero(), r.x])
@@ -406,7 +417,9 @@ def main(argv=None) -> int:
 
     out.append(C.table(["measurement", "wall [s]", "CPU [s]", "wall ratio to bare fitness", "CPU ratio to bare fitness",
                         "final fitness [cm]"], [
-        srow("planner.plan (predict + swarm + IK + report incl. whole-arm check)", sp["plan"], C.fmt(sp["plan_f"], ".1f")),
+        srow("hybrid planner.plan (default: PSO 20 x 10 + L-BFGS-B polish)", sp["hybrid"], C.fmt(sp["hybrid_f"], ".1f")),
+        srow("planner.plan, --no-polish (predict + swarm + IK + report incl. whole-arm check)", sp["plan"],
+             C.fmt(sp["plan_f"], ".1f")),
         ["  of which the swarm (report optimizer_time_s, wall)", C.fmt(sp["opt"], ".3f"), "-",
          C.fmt(sp["opt"] / bw, ".2f") + "x", "-", "-"],
         *[srow(f"  {k} (timed separately)", v) for k, v in sp["parts"].items()],
@@ -420,7 +433,8 @@ def main(argv=None) -> int:
                "time is this process's. Planner wall times: "
                f"{', '.join(f'{w:.3f}' for w in sp['walls'])} s.\n")
     for kind, i in (("wall", 0), ("CPU", 1)):
-        targets += [C.Target(f"planner time, {kind} (paper scene)", sp["plan"][i], 0.5, unit="s"),
+        targets += [C.Target(f"hybrid planner time, {kind} (paper scene)", sp["hybrid"][i], 0.05, unit="s"),
+                    C.Target(f"planner time --no-polish, {kind} (paper scene)", sp["plan"][i], 0.5, unit="s"),
                     C.Target(f"planner / bare fitness, {kind}", sp["plan"][i] / sp["bare"][i], 1.5, unit="x",
                              spec=".2f"),
                     C.Target(f"our PSO / pyswarms on the same objective, {kind}", sp["ours"][i] / sp["pys"][i], 1.0,

@@ -118,8 +118,9 @@ def floor_cost(scene, Q, chunks) -> dict:
 
 def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iterations, seed, rng, repeat=1):
     """Plan ``repeat`` times (the first one instrumented); floor chunks measured between the plans."""
+    # The swarm alone (polish off): this section measures the swarm's cost model per configuration.
     planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=r_safe, particles=particles,
-                            iterations=iterations)
+                            iterations=iterations, polish=False)
     rec = _Recorder(planner.scene, rng)
     planner.scene.penetration = rec  # instance attribute: instrumentation only
     w, c, plan = C.clock(lambda: planner.plan(query, seed=seed))
@@ -262,7 +263,9 @@ def main(argv=None) -> int:
     n_sc = 2 if quick else args.scenes
     srng = np.random.default_rng(args.seed + 2000)
     scenes = [panda_random_scene(panda, panda_mpg, srng, int(srng.integers(1, 4))) for _ in range(n_sc)]
-    kw = dict(dict(r_safe=PANDA_R_SAFE, particles=S, iterations=I), **extra)
+    # Section 2 runs the planner defaults (the hybrid) unless a swarm size is given.
+    size = dict(particles=S, iterations=I, polish=False) if (args.particles or args.iterations or quick) else {}
+    kw = dict(dict(r_safe=PANDA_R_SAFE, **size), **extra)
     t0 = time.perf_counter()
     res = success(scenes, kw, 1 if quick else args.jobs)
     t_succ = time.perf_counter() - t0

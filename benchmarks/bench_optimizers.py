@@ -7,6 +7,10 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 
 * ours: ``PSO`` (constriction) and ``GaussianSwarm``, raw and RBF parameterization, binary (the
   paper's eq. 13) and graded penalty, initial sigma, velocity clamp and seed as the planner sets them;
+* ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
+  modification, then L-BFGS-B on the analytic gradient); its wall time is the swarm + polish stages of
+  ``report["stages"]``, its evaluations those of every stage (far below the others' budget), and its
+  result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
   documented (no ``init_pos``: particles start at U(0, 1), initial velocities U(0, 1)), then with
   ``init_pos`` = N(0, sigma^2) (velocities still U(0, 1)), then tuned: constriction coefficients,
@@ -64,7 +68,7 @@ METHODS = {
     "ours PSO, raw, binary": ("pso", "raw", "binary", {}),
     "ours PSO, raw, graded": ("pso", "raw", "graded", {}),
     "ours PSO, rbf, binary": ("pso", "rbf", "binary", {}),
-    "ours PSO, rbf, graded (default)": ("pso", "rbf", "graded", {}),
+    "ours PSO, rbf, graded (swarm-only default)": ("pso", "rbf", "graded", {}),
     "ours Gaussian, raw, binary": ("gaussian", "raw", "binary", {}),
     "ours Gaussian, raw, graded": ("gaussian", "raw", "graded", {}),
     "ours Gaussian, rbf, binary": ("gaussian", "rbf", "binary", {}),
@@ -77,6 +81,8 @@ METHODS = {
     "CMA-ES popsize 100, rbf": ("cma", "rbf", "graded", dict(popsize="budget", heavy=True)),
     "CMA-ES default popsize, rbf": ("cma", "rbf", "graded", dict(popsize=None, heavy=True)),
     "CMA-ES popsize 100, raw": ("cma", "raw", "graded", dict(popsize="budget", heavy=True)),
+    "ours hybrid: PSO 20 x 10 + L-BFGS-B (planner default)": ("hybrid", "rbf", "graded", {}),
+    "ours hybrid, CHOMP polish": ("hybrid", "rbf", "graded", dict(polish="chomp")),
     "SLSQP, hard constraints (reference)": ("slsqp", "raw", "graded", {}),
     "SLSQP, waypoints + 10 sub-steps (Cartesian)": ("slsqp", "raw", "graded", dict(substeps=True)),
 }
@@ -109,7 +115,11 @@ def _problem(mode, scene_i, par, penalty):
         pl = _planner(mode, scene_i, par, penalty)
         _PROBLEMS[key] = (pl, pl.problem(CFG["scenes"][mode][scene_i].query))
     pl, prob = _PROBLEMS[key]
+    _VMAX[key[:2]] = prob.v_max
     return pl, prob.P_lfd, prob.modification, prob.objective
+
+
+_VMAX: dict = {}  # (mode, scene) -> the planner's velocity clamp for that query (SwarmProblem.v_max)
 
 
 def _yardstick(mode, scene_i):
@@ -133,16 +143,76 @@ def _score(mode, scene_i, P_lfd, P_mod) -> dict:
 
 
 # ----------------------------------------------------------------------------- runners
+def _vmax(pl):
+    """The clamp the planner uses for the scene of ``pl``."""
+    return next(v for (m, i), v in _VMAX.items() if _PLANNERS.get((m, i, pl.parameterization, pl.penalty)) is pl)
+
+
 def _run_ours(family, pl, mod, fun, seed):
     opt = PSO(CFG["particles"], CFG["iterations"]) if family == "pso" else GaussianSwarm(CFG["particles"],
                                                                                        CFG["iterations"])
     opt = copy.copy(opt)
     opt.seed = seed
     if opt.v_max is None:  # as the planner does
-        opt.v_max = np.asarray(pl.v_max, dtype=float)
+        opt.v_max = np.asarray(_vmax(pl), dtype=float)
     t0 = time.perf_counter()
-    res = opt.minimize(fun, mod.encode_zero(), pl.init_sigma)
+    res = opt.minimize(fun, mod.encode_zero(), pl.init_sigma, initial=mod.encode_zero()[None])  # as the planner
     return res.x, time.perf_counter() - t0, res.n_evaluations
+
+
+def _run_hybrid(mode, scene_i, seed, polish=True):
+    """The planner's own default pipeline; returns (P_mod of the executed trajectory, seconds, evaluations)."""
+    robot, _, mpg = C.learned(ROBOT)
+    sc = CFG["scenes"][mode][scene_i]
+    planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, r_safe=sc.r_safe, polish=polish)
+    plan = planner.plan(sc.query, seed=seed)
+    rep = plan.report
+    P_mod = plan.ee - plan.ee_lfd if mode == "cartesian" else plan.q - plan.q_lfd
+    return P_mod, float(rep["optimizer_time_s"]), int(rep["n_evaluations"])
+
+
+def convergence(mode, scene_i=0, seed=0) -> dict:
+    """Best fitness against wall time on one scene: the swarm alone (100 x 200) and the hybrid."""
+    pl, P_lfd, mod, fun = _problem(mode, scene_i, "rbf", "graded")
+    opt = copy.copy(PSO(100, 200))
+    opt.seed, opt.v_max = seed, np.asarray(_vmax(pl))
+    ts, fs = [], []
+    t0 = time.perf_counter()
+
+    def cb(it, x, f):
+        ts.append(time.perf_counter() - t0)
+        fs.append(f)
+
+    opt.minimize(fun, mod.encode_zero(), pl.init_sigma, callback=cb, initial=mod.encode_zero()[None])
+    robot, _, mpg = C.learned(ROBOT)
+    sc = CFG["scenes"][mode][scene_i]
+    plan = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, r_safe=sc.r_safe).plan(sc.query, seed=seed)
+    st = {s_["stage"]: s_ for s_ in plan.report["stages"]}
+    t_sw = st["swarm"]["time_s"]
+    h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
+    ht = list(np.linspace(0, t_sw, len(h)))
+    hf = list(h)
+    if "polish" in st:
+        ht.append(t_sw + st["polish"]["time_s"])
+        hf.append(plan.report["fitness_final"])
+    return dict(swarm=(ts, fs), hybrid=(ht, hf))
+
+
+def plot_convergence(curves, path):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4), squeeze=False)
+    for ax, (mode, c) in zip(axes[0], curves.items()):
+        ax.loglog(*c["swarm"], label="swarm alone (PSO 100 x 200)")
+        ax.loglog(*c["hybrid"], "o-", label="hybrid (PSO 20 x 10, then L-BFGS-B)")
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel("best fitness")
+        ax.set_title(f"{mode} space, paper arm, scene 0")
+        ax.legend()
+        ax.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 @contextlib.contextmanager
@@ -176,7 +246,7 @@ def _run_pyswarms(kind, pl, mod, fun, seed):
     else:
         options = dict(c1=1.49618, c2=1.49618, w=0.7298)
         kw["init_pos"] = pl.init_sigma * np.random.default_rng(seed).standard_normal((S, D))
-        kw["velocity_clamp"] = (-float(pl.v_max), float(pl.v_max))
+        kw["velocity_clamp"] = (-float(_vmax(pl)), float(_vmax(pl)))
     with _in_tempdir():
         t0 = time.perf_counter()
         opt = ps.single.GlobalBestPSO(n_particles=S, dimensions=D, options=options, **kw)
@@ -349,6 +419,10 @@ def run_task(task):
     else:
         pl, P_lfd, mod, fun = _problem(mode, scene_i, par, penalty)
         try:
+            if family == "hybrid":
+                P_mod, dt, nev = _run_hybrid(mode, scene_i, seed, opt.get("polish", True))
+                return dict(mode=mode, method=label, scene=scene_i, seed=seed, time=dt, n_evaluations=nev,
+                            task_time=time.perf_counter() - t_all, **_score(mode, scene_i, P_lfd, P_mod))
             if family in ("pso", "gaussian"):
                 x, dt, nev = _run_ours(family, pl, mod, fun, seed)
             elif family == "pyswarms":
@@ -480,7 +554,7 @@ def main(argv=None):
     for m in args.modes:
         tasks += _tasks(m, cfg["n_scenes"][m], cfg["n_seeds"][m], cfg["n_seeds_heavy"][m])
     # Longest first, so that the pool does not end on one slow task.
-    weight = {"cma": 5, "slsqp": 4, "pyswarms": 2, "pso": 1, "gaussian": 1}
+    weight = {"cma": 5, "slsqp": 4, "pyswarms": 2, "pso": 1, "gaussian": 1, "hybrid": 1}
     tasks.sort(key=lambda t: -(weight[METHODS[t[1]][0]] * (3 if METHODS[t[1]][1] == "raw" else 1)
                                * (10 if t[0] == "joint" else 1)))
     print(f"{len(tasks)} runs on {args.jobs} worker(s)...", flush=True)
@@ -508,7 +582,9 @@ def main(argv=None):
     print(md)
     out = C.write(args.out, "bench_optimizers", md)
     plot(all_rows, out.with_suffix(".png"))
-    print(f"wrote {out} and {out.with_suffix('.png')}")
+    conv = out.with_name("bench_optimizers_convergence.png")
+    plot_convergence({m: convergence(m) for m in args.modes}, conv)
+    print(f"wrote {out}, {out.with_suffix('.png')} and {conv}")
 
 
 if __name__ == "__main__":

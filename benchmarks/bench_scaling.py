@@ -1,12 +1,14 @@
 """How LfD-PSO plan time scales: particles, iterations, waypoints, obstacles, robot DOF.
 
-One sweep per factor, every other setting at the planner defaults (PSO 100 x 200, RBF, graded):
+One sweep per factor. "swarm" is the paper's algorithm (``polish=False``, PSO 100 x 200, RBF, graded);
+"hybrid" is the planner default (PSO 20 x 10, then the L-BFGS-B polish); the waypoint and obstacle sweeps
+run both:
 
 * particles S and iterations I (cost ~ S x (I + 1) evaluations), paper arm, Cartesian and joint space;
 * waypoints N: demonstrations rebuilt with N samples over the same T = 0.5 s (``make_demonstrations(n=N)``)
   and a new MPG fitted for each N, same query and spheres; paper arm, both spaces;
-* obstacles: 1..8 spheres of radius 1.5-3 cm on the LfD path (smaller than the other benchmarks'
-  2-4 cm so that 8 fit on the paper arm's path clear of start and goal); paper arm, both spaces;
+* obstacles: 1..10 spheres of radius 1-2.5 cm on the LfD path (smaller than the other benchmarks'
+  2-4 cm so that 10 fit on the paper arm's path clear of start and goal); paper arm, both spaces;
 * robot DOF: paper arm (3), UR5 (6), Panda (7), joint space, whole-arm distances; each robot on its own
   scene (``common.make_scene``), so this mixes DOF with link count and geometry.
 
@@ -58,12 +60,13 @@ def main(argv=None):
     args = p.parse_args(argv)
     q = args.quick
     reps = args.repeats or (1 if q else 3)
-    base = dict(particles=20, iterations=20) if q else dict(particles=100, iterations=200)
+    base = dict(particles=20, iterations=20, polish=False) if q else dict(particles=100, iterations=200, polish=False)
+    planners = {"swarm": base, "hybrid": {}}  # hybrid: the planner defaults
     sweeps_x = dict(
         particles=[10, 20, 40] if q else [25, 50, 100, 200, 400],
         iterations=[10, 20, 40] if q else [25, 50, 100, 200, 400],
         waypoints=[25, 50, 100] if q else [25, 50, 100, 200],
-        obstacles=[1, 2, 4] if q else [1, 2, 3, 4, 6, 8],
+        obstacles=[1, 2, 4] if q else [1, 2, 4, 6, 8, 10],
     )
     robots = ["paper-arm", "ur5", "panda"]
     t_start = time.perf_counter()
@@ -78,27 +81,30 @@ def main(argv=None):
 
     for space in ("cartesian", "joint"):
         for S in sweeps_x["particles"]:
-            record("particles", space, S, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps,
-                                                     particles=S, iterations=base["iterations"]))
+            record("particles", f"{space} swarm", S, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space,
+                                                               reps, **dict(base, particles=S)))
         for it in sweeps_x["iterations"]:
-            record("iterations", space, it, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps,
-                                                       particles=base["particles"], iterations=it))
+            record("iterations", f"{space} swarm", it, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe,
+                                                                 space, reps, **dict(base, iterations=it)))
     for N in sweeps_x["waypoints"]:
         robot_n, _, mpg_n = C.learned(ROBOT, n=N)
         for space in ("cartesian", "joint"):
-            record("waypoints", space, N, plan_time(robot_n, mpg_n, sc.query, sc.obstacles, sc.r_safe, space,
-                                                     reps, **base))
+            for label, kw in planners.items():
+                record("waypoints", f"{space} {label}", N, plan_time(robot_n, mpg_n, sc.query, sc.obstacles,
+                                                                     sc.r_safe, space, reps, **kw))
     for k in sweeps_x["obstacles"]:
         sk = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 100 + k]), n_spheres=k,
-                          radius=(0.015, 0.03))
+                          radius=(0.01, 0.025))
         for space in ("cartesian", "joint"):
-            record("obstacles", space, k, plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe, space,
-                                                     reps, **base))
+            for label, kw in planners.items():
+                record("obstacles", f"{space} {label}", k, plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe,
+                                                                     space, reps, **kw))
     dof_reps = 1 if q else 2
     for name in robots:
         rb, _, mp = C.learned(name)
         s = C.make_scene(rb, mp, np.random.default_rng([args.seed, 0]), n_spheres=2)
-        record("DOF", "joint", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps, **base))
+        record("DOF", "joint swarm", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps,
+                                                      **base))
 
     # ---------------------------------------------------------------- table and figure
     sweeps = ["particles", "iterations", "waypoints", "obstacles", "DOF"]
@@ -106,8 +112,9 @@ def main(argv=None):
                   obstacles="spheres", DOF="robot DOF (paper arm 3, UR5 6, Panda 7)")
     rows = []
     fits = {}
+    labels = [f"{sp} {pl}" for sp in ("cartesian", "joint") for pl in ("swarm", "hybrid")]
     for sw in sweeps:
-        for space in ("cartesian", "joint"):
+        for space in labels:
             rs = [r for r in results if r["sweep"] == sw and r["space"] == space]
             if len(rs) < 2:
                 continue
@@ -118,12 +125,12 @@ def main(argv=None):
             rows.append([sw, space, ", ".join(str(v) for v in x), ", ".join(C.fmt(v, ".3g") for v in wall),
                          C.fmt(e, ".2f"), C.fmt(e_opt, ".2f")])
     cap = (f"Paper arm unless noted; sphere scene drawn from default_rng([{args.seed}, 0]) (2 spheres r 2-4 cm) "
-           f"except the obstacle sweep (r 1.5-3 cm); fixed settings {base['particles']} particles x "
-           f"{base['iterations']} iterations, N = 50, RBF, graded. Plan time = report wall_time_s, median of "
+           f"except the obstacle sweep (r 1-2.5 cm); swarm = {base['particles']} particles x "
+           f"{base['iterations']} iterations without polish, hybrid = the planner default; N = 50, RBF, graded. Plan time = report wall_time_s, median of "
            f"{reps} seed(s) ({dof_reps} for the DOF sweep). Exponent = slope of log(time) on log(x) "
            f"(np.polyfit); 'optimizer' = the same for the swarm call alone. Runs are sequential on a shared "
            f"2-core machine: timings are noisy.")
-    head = ["sweep", "space", "x", "plan time [s]", "exponent (plan)", "exponent (optimizer)"]
+    head = ["sweep", "space, planner", "x", "plan time [s]", "exponent (plan)", "exponent (optimizer)"]
     md = "\n".join([C.header("Scaling of the LfD-PSO plan time (bench_scaling)", q), cap, "",
                     C.table(head, rows), "", f"Total benchmark time {time.perf_counter() - t_start:.0f} s."])
     print(md)
@@ -134,7 +141,7 @@ def main(argv=None):
 
     fig, axes = plt.subplots(1, len(sweeps), figsize=(4.0 * len(sweeps), 3.8))
     for ax, sw in zip(axes, sweeps):
-        for space, mk in (("cartesian", "o"), ("joint", "s")):
+        for space, mk in zip(labels, ("o", "^", "s", "D")):
             if (sw, space) not in fits:
                 continue
             x, t, e = fits[(sw, space)]

@@ -149,6 +149,8 @@ class SwarmProblem:
         The trajectory being modified: end-effector path (Cartesian) or joint trajectory.
     x0, sigma
         Mean and spread of the initial swarm (the zero modification, and ``init_sigma``).
+    v_max : float or None
+        The swarm's velocity clamp for this query (``None``: no clamp).
     """
 
     query: np.ndarray
@@ -161,6 +163,7 @@ class SwarmProblem:
     objective: object
     x0: np.ndarray
     sigma: float
+    v_max: float | None = None
 
 
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
@@ -367,7 +370,8 @@ class LfdPsoPlanner:
         mod = self._modification(N, dim)
         return SwarmProblem(query=query, t=np.asarray(t, dtype=float), q_lfd=q_lfd, ee_lfd=ee_lfd, P_lfd=P_lfd,
                             fitness=fitness, modification=mod, objective=fitness.objective(P_lfd, mod),
-                            x0=mod.encode_zero(), sigma=self.init_sigma)
+                            x0=mod.encode_zero(), sigma=self.init_sigma,
+                            v_max=None if self._v_max_off else self._default_v_max(ee_lfd))
 
     def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
         """Plan a motion to ``query``.
@@ -404,8 +408,8 @@ class LfdPsoPlanner:
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
         prob = self.problem(query)
-        if opt.v_max is None and not self._v_max_off:
-            opt.v_max = np.asarray(self._default_v_max(prob.ee_lfd), dtype=float)
+        if opt.v_max is None and prob.v_max is not None:
+            opt.v_max = np.asarray(prob.v_max, dtype=float)
         stages = [dict(stage="lfd", n_evaluations=1, time_s=time.perf_counter() - t_start)]
         f_lfd = float(prob.objective(prob.x0[None])[0])
         P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
@@ -446,7 +450,8 @@ class LfdPsoPlanner:
             else:
                 result_stage = "polish"
         plan.report.update(stages=stages, result_stage=result_stage, lfd_clear=bool(lfd_clear),
-                           polish=self.polish or "off")
+                           polish=self.polish or "off",
+                           optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"))
         plan.report["wall_time_s"] = time.perf_counter() - t_start
         return plan
 
@@ -532,7 +537,6 @@ class LfdPsoPlanner:
         report["fitness_executed"] = float(sum(report["terms_executed"].values()))
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
-        report["optimizer_time_s"] = time.perf_counter() - t_start
         return Plan(t=prob.t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd, fitness=res.history,
                     obstacles=self._spheres.copy(), query=prob.query, collision_free=report["collision_free"],
                     report=report, robot=robot)
