@@ -137,7 +137,8 @@ def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iteration
     r = plan.report
     N = len(plan.t)
     n_cfg = r["n_evaluations"] * (N - 2)
-    assert n_cfg + 3 * (N - 2) == rec.n_configs, (n_cfg, rec.n_configs)  # + the report: before, after, executed
+    # + the LfD clear check and the report (before, after, executed)
+    assert n_cfg + 4 * (N - 2) == rec.n_configs, (n_cfg, rec.n_configs)
     t = np.median(np.array(times), axis=0)
     return dict(label=label, nq=robot.nq, n_geoms=len(planner.scene.robot_geometry_ids), O=len(obstacles),
                 wall=t[0], cpu=t[1], opt=t[2], repeat=repeat, pen_time=rec.time, n_eval=r["n_evaluations"],

@@ -536,6 +536,8 @@ def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--jobs", type=int, default=2, help="worker processes (the machine has 2 cores)")
     p.add_argument("--modes", nargs="+", default=["cartesian", "joint"], choices=["cartesian", "joint"])
+    p.add_argument("--methods", nargs="+", default=None, metavar="WORD",
+                   help="run only the methods whose label contains one of these words (the SLSQP reference always)")
     args = p.parse_args(argv)
     if args.quick:
         cfg = dict(particles=20, iterations=30, slsqp_maxiter=150, n_scenes=dict(cartesian=2, joint=1),
@@ -553,6 +555,8 @@ def main(argv=None):
     tasks = []
     for m in args.modes:
         tasks += _tasks(m, cfg["n_scenes"][m], cfg["n_seeds"][m], cfg["n_seeds_heavy"][m])
+    if args.methods:
+        tasks = [t for t in tasks if t[1] == REFERENCE or any(w in t[1] for w in args.methods)]
     # Longest first, so that the pool does not end on one slow task.
     weight = {"cma": 5, "slsqp": 4, "pyswarms": 2, "pso": 1, "gaussian": 1, "hybrid": 1}
     tasks.sort(key=lambda t: -(weight[METHODS[t[1]][0]] * (3 if METHODS[t[1]][1] == "raw" else 1)

@@ -136,7 +136,7 @@ def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
 
 
 # ----------------------------------------------------------------------------- one robot
-def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float) -> list[dict]:
+def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, swarm_scenes: int = 1000) -> list[dict]:
     robot, _, mpg = C.learned(name)
     scenes = C.make_scenes(robot, mpg, n_scenes, seed)
     kw_swarm = dict(particles=30, iterations=40) if quick else {}
@@ -152,7 +152,8 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float) 
         rows.append(dict(robot=name, scene=sc.index, method=LFD,
                          **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0)))
         # Ours: the hybrid (default) and the swarm alone.
-        for label, kw in ((HYBRID, {}), (SWARM, dict(kw_swarm, polish=False))):
+        runs = ((HYBRID, {}), (SWARM, dict(kw_swarm, polish=False))) if sc.index < swarm_scenes else ((HYBRID, {}),)
+        for label, kw in runs:
             planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space="joint", r_safe=sc.r_safe, **kw)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ExtrapolationWarning)
@@ -247,6 +248,8 @@ def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--robots", nargs="+", default=["paper-arm", "panda"], choices=["paper-arm", "panda", "ur5"])
     p.add_argument("--timeout", type=float, default=10.0, help="OMPL solve time limit per scene [s]")
+    p.add_argument("--swarm-scenes", type=int, default=1000,
+                   help="run the swarm-only row (PSO 100 x 200, seconds per Panda scene) on the first K scenes only")
     args = p.parse_args(argv)
     from ompl import util as ou
 
@@ -260,7 +263,7 @@ def main(argv=None):
     for name in args.robots:
         n = 2 if args.quick else full[name]
         print(f"{name}: {n} scenes", flush=True)
-        r = run_robot(name, n, args.seed, args.quick, 2.0 if args.quick else args.timeout)
+        r = run_robot(name, n, args.seed, args.quick, 2.0 if args.quick else args.timeout, args.swarm_scenes)
         rows += r
         text.append(render(r, name, n, note) + "\n")
     text.append(f"Success: collision-free (whole arm, waypoints + sub-steps, d >= 0) and goal within "

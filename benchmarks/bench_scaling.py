@@ -57,6 +57,8 @@ def exponent(x, t) -> float:
 def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=None, help="seeds per point (default 3, quick 1)")
+    p.add_argument("--sweeps", nargs="+", default=["particles", "iterations", "waypoints", "obstacles", "DOF"],
+                   choices=["particles", "iterations", "waypoints", "obstacles", "DOF"], help="which sweeps to run")
     args = p.parse_args(argv)
     q = args.quick
     reps = args.repeats or (1 if q else 3)
@@ -79,20 +81,20 @@ def main(argv=None):
         print(f"  {sweep:10s} {space:9s} x={x:<5} wall {wall_opt[0]:.3g} s (optimizer {wall_opt[1]:.3g} s)",
               flush=True)
 
-    for space in ("cartesian", "joint"):
+    for space in ("cartesian", "joint") if "particles" in args.sweeps else ():
         for S in sweeps_x["particles"]:
             record("particles", f"{space} swarm", S, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space,
                                                                reps, **dict(base, particles=S)))
-        for it in sweeps_x["iterations"]:
+        for it in sweeps_x["iterations"] if "iterations" in args.sweeps else ():
             record("iterations", f"{space} swarm", it, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe,
                                                                  space, reps, **dict(base, iterations=it)))
-    for N in sweeps_x["waypoints"]:
+    for N in sweeps_x["waypoints"] if "waypoints" in args.sweeps else ():
         robot_n, _, mpg_n = C.learned(ROBOT, n=N)
         for space in ("cartesian", "joint"):
             for label, kw in planners.items():
                 record("waypoints", f"{space} {label}", N, plan_time(robot_n, mpg_n, sc.query, sc.obstacles,
                                                                      sc.r_safe, space, reps, **kw))
-    for k in sweeps_x["obstacles"]:
+    for k in sweeps_x["obstacles"] if "obstacles" in args.sweeps else ():
         sk = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 100 + k]), n_spheres=k,
                           radius=(0.01, 0.025))
         for space in ("cartesian", "joint"):
@@ -100,14 +102,14 @@ def main(argv=None):
                 record("obstacles", f"{space} {label}", k, plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe,
                                                                      space, reps, **kw))
     dof_reps = 1 if q else 2
-    for name in robots:
+    for name in robots if "DOF" in args.sweeps else ():
         rb, _, mp = C.learned(name)
         s = C.make_scene(rb, mp, np.random.default_rng([args.seed, 0]), n_spheres=2)
         record("DOF", "joint swarm", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps,
                                                       **base))
 
     # ---------------------------------------------------------------- table and figure
-    sweeps = ["particles", "iterations", "waypoints", "obstacles", "DOF"]
+    sweeps = [sw for sw in ["particles", "iterations", "waypoints", "obstacles", "DOF"] if sw in args.sweeps]
     xlabel = dict(particles="particles S", iterations="iterations I", waypoints="waypoints N",
                   obstacles="spheres", DOF="robot DOF (paper arm 3, UR5 6, Panda 7)")
     rows = []
