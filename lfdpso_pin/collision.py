@@ -170,7 +170,7 @@ class Capsule:
         object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
 
     @classmethod
-    def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> "Capsule":
+    def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> Capsule:
         """Capsule centred at ``center`` whose segment of ``length`` runs along the z column of ``rotation``."""
         label = _label("Capsule", name)
         c = np.array(check_vector(center, f"{label} center"))
@@ -688,9 +688,9 @@ class CollisionScene:
         """
         Qb, lead = self._as_batch(Q)
         margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
-        B, O = Qb.shape[0], self.n_obstacles
-        pen = np.zeros((B, O))
-        grad = np.zeros((B, O, self.model.nv))
+        B, n_obs = Qb.shape[0], self.n_obstacles
+        pen = np.zeros((B, n_obs))
+        grad = np.zeros((B, n_obs, self.model.nv))
         flags = self._near(Qb, margin + BROAD_PHASE_PAD)
         model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -730,7 +730,7 @@ class CollisionScene:
             g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], lxn)  # = -dd/dq
             bi, oi = np.array(where).T
             grad[bi, oi] = g
-        return pen.reshape(*lead, O), grad.reshape(*lead, O, self.model.nv)
+        return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
 
     @_locked
     def in_collision(self, Q, margin: float | None = None) -> np.ndarray:

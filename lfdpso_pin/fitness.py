@@ -192,7 +192,7 @@ class Term:
         """
         raise NotImplementedError(f"{type(self).__name__} has no value_and_grad")
 
-    def surrogate(self, buffer: float, midpoints: bool = True) -> "Term":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> Term:
         """The term a local optimizer should descend; ``self`` unless the term is an obstacle count.
 
         Obstacle terms return a depth-only copy whose margin is ``buffer`` (m) larger, so that a
@@ -346,7 +346,7 @@ class SphereObstacles(Term):
         self._centers_by_axis = [centers[:, i, None, None].copy() for i in range(centers.shape[1])]
 
     @classmethod
-    def from_array(cls, obstacles, **kwargs) -> "SphereObstacles":
+    def from_array(cls, obstacles, **kwargs) -> SphereObstacles:
         """Build from an (O, 4) array of rows ``[x, y, z, radius]`` (the Plan's layout)."""
         obstacles = as_array(obstacles, "obstacles", (None, 4))
         return cls(obstacles[:, :3], obstacles[:, 3], **kwargs)
@@ -411,7 +411,7 @@ class SphereObstacles(Term):
     #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
     last_max_depth = None
 
-    def surrogate(self, buffer: float, midpoints: bool = True) -> "SphereObstacles":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> SphereObstacles:
         sur = SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
                               weight=self.weight, length_unit=self.length_unit, name=self.name)
         sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
@@ -511,7 +511,7 @@ class ArmObstacles(Term):
             return self._combine(pen), None, None
         self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
         h, dh = _huber_hinge(pen, self.hinge_width)
-        value = self._combine(h) if self.penalty == "depth" else self._combine(pen) + (h - pen).sum(axis=(1, 2)) / self.length_unit
+        value = self._combine(h)  # h > 0 exactly where pen > 0, so the count is unchanged
         G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
         return value, _scatter_points(G, P.shape, self.midpoints), None
 
@@ -522,7 +522,7 @@ class ArmObstacles(Term):
     #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
     last_max_depth = None
 
-    def surrogate(self, buffer: float, midpoints: bool = True) -> "ArmObstacles":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> ArmObstacles:
         margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
         sur = ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
                            name=self.name, margin=margin)
@@ -783,7 +783,7 @@ class Fitness:
                     grad += w * g
         return (total, grad, parts) if breakdown else (total, grad)
 
-    def surrogate(self, buffer: float, midpoints: bool = True) -> "Fitness":
+    def surrogate(self, buffer: float, midpoints: bool = True) -> Fitness:
         """The fitness a local optimizer descends: every term's :meth:`Term.surrogate` (obstacle
         counts dropped, margins ``buffer`` larger, segment midpoints checked too)."""
         return Fitness([t.surrogate(buffer, midpoints) for t in self.terms])

@@ -216,7 +216,7 @@ class _Swarm:
             a numeric array of shape (S,).
         """
         x0, sigma, lo, hi = self._check_problem(fun, x0, sigma, bounds, callback)
-        S, D, n_it = self.n_particles, x0.shape[0], self.iterations
+        S, D = self.n_particles, x0.shape[0]
         initial = self._check_initial(initial, S, D)
         rng = np.random.default_rng(self.seed)
         evaluate = self._evaluator(fun, S, D)

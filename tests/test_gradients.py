@@ -19,8 +19,17 @@ import pytest
 
 from lfdpso_pin import LfdPsoPlanner, load_robot
 from lfdpso_pin.collision import Box, CollisionScene, Sphere
-from lfdpso_pin.fitness import (Fitness, JointLimits, MinAcceleration, MinModification, RawModification,
-                                RBFModification, Reach, SphereObstacles, VelocityLimit)
+from lfdpso_pin.fitness import (
+    Fitness,
+    JointLimits,
+    MinAcceleration,
+    MinModification,
+    RawModification,
+    RBFModification,
+    Reach,
+    SphereObstacles,
+    VelocityLimit,
+)
 from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 
 GJK_NOISE = 1e-7  # m: Coal's 1e-6 relative tolerance at a 0.1 m shape scale
@@ -59,9 +68,11 @@ def test_penetration_gradient_matches_finite_differences(name):
         assert pen.shape == (2,) and grad.shape == (2, robot.model.nv)
         # the penetration itself is max(0, margin - exact distance)
         np.testing.assert_allclose(pen, np.maximum(margin - scene.distances(q), 0.0), rtol=0, atol=1e-12)
-        d = lambda x: scene.distances(x)  # noqa: E731
+        d = scene.distances
         for o in np.flatnonzero(pen > 0):
-            f = lambda x: d(x)[o]  # noqa: E731
+            def f(x, o=o, d=d):
+                return d(x)[o]
+
             fd = _fd(f, q, H_ARM)
             fwd = np.array([(f(q + H_ARM * e) - f(q)) / H_ARM for e in np.eye(robot.nq)])
             bwd = np.array([(f(q) - f(q - H_ARM * e)) / H_ARM for e in np.eye(robot.nq)])
