@@ -437,14 +437,14 @@ class LfdPsoPlanner:
         res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
                              n_iterations=len(history) - 1)
         plan = self._finish(prob, P_mod, res, opt, t_start)
-        if result_stage == "polish" and not plan.collision_free:
+        if result_stage == "polish" and not self._clear(plan):
             # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
             # the swarm's result passes, the swarm's result is the plan.
             P_mod, f_best, result_stage, history = swarm_choice
             res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
                                  n_iterations=len(history) - 1)
             fallback = self._finish(prob, P_mod, res, opt, t_start)
-            if fallback.collision_free:
+            if self._clear(fallback):
                 plan = fallback
                 stages[-1]["rejected_by_exact_check"] = True
             else:
@@ -454,6 +454,11 @@ class LfdPsoPlanner:
                            optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"))
         plan.report["wall_time_s"] = time.perf_counter() - t_start
         return plan
+
+    def _clear(self, plan) -> bool:
+        """The verdict this space optimizes: the whole arm in joint space, the end-effector path (the
+        paper's criterion, eq. 13 and sub-steps) in Cartesian space."""
+        return bool(plan.collision_free if self.space == "joint" else plan.report["ee_collision_free"])
 
     def _default_v_max(self, ee_lfd) -> float:
         """The swarm's velocity clamp: 0.05 rad in joint space; in Cartesian space 20 % of the
