@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
+from .demonstrations import PAPER_N
 from ._io import npz_path, read_npz, save_npz
+from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
@@ -92,6 +94,10 @@ class Plan:
         if not shapes_ok:
             got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
             raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
+        for k, v in a.items():
+            # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
+            if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
+                raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
         try:
             report = json.loads(str(z["report"])) if "report" in z else {}
         except json.JSONDecodeError as exc:
@@ -111,14 +117,17 @@ class Plan:
 
     __str__ = __repr__
 
-    def to_html(self, path, robot=None) -> Path:
-        """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML."""
+    def to_html(self, path, robot=None, **kwargs) -> Path:
+        """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML.
+
+        ``kwargs`` go to :func:`lfdpso_pin.viz.plan_to_html` (``loop=True``, ``view_direction``, ...).
+        """
         from .viz import plan_to_html
 
         robot = robot or self.robot
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
-        return plan_to_html(self, robot, path)
+        return plan_to_html(self, robot, path, **kwargs)
 
 
 def _json_default(o):
@@ -273,8 +282,13 @@ class LfdPsoPlanner:
         self.polish_buffer = check_positive(0.5 * self.r_safe if polish_buffer is None else polish_buffer,
                                             "polish_buffer", minimum=0.0)
         default_size = HYBRID_SWARM if self.polish else PAPER_SWARM
-        self.optimizer = _make_optimizer(optimizer, default_size[0] if particles is None else particles,
-                                         default_size[1] if iterations is None else iterations)
+        particles = default_size[0] if particles is None else particles
+        iterations = default_size[1] if iterations is None else iterations
+        # Before the swarm is built (a PSO of 1e11 iterations allocates its schedule at once).
+        opt_size = (optimizer.n_particles, optimizer.iterations) if isinstance(optimizer, (PSO, GaussianSwarm)) else (
+            particles, iterations)
+        self._check_memory(*opt_size, _count(obstacles))  # reliability (#11.2): refuse what cannot fit
+        self.optimizer = _make_optimizer(optimizer, particles, iterations)
         self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
         for k, v in (weights or {}).items():
             if k not in self.weights:
@@ -295,11 +309,33 @@ class LfdPsoPlanner:
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
         self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
         self._v_max_off = v_max == np.inf
-        # Whole-arm checks need link geometry; without it only the end-effector point is checked.
+        # Whole-arm checks need link geometry; without it only the end-effector point is checked
+        # (a URDF without <collision> elements gives an empty, not a missing, collision model).
+        has_geometry = robot.collision_model is not None and any(
+            not go.disableCollision for go in robot.collision_model.geometryObjects)
+        if space == "joint" and self.obstacles and not has_geometry:
+            raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
+        n_joints = getattr(generalizer, "n_joints_", None)
+        if n_joints is not None and n_joints != robot.nq:
+            raise LfdPsoError(f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
+                              f"{robot.name!r} has {robot.nq} joints: fit it on this robot's demonstrations")
         self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
-                      if robot.collision_model is not None and self.obstacles else None)
-        if space == "joint" and self.obstacles and self.scene is None:
-            raise LfdPsoError("joint space needs a robot with a collision model to avoid obstacles")
+                      if has_geometry and self.obstacles else None)
+
+    def _check_memory(self, particles, iterations, n_obstacles) -> None:
+        """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work).
+
+        The waypoint count is the generalizer's (``t_``) when it has one, else the paper's 50.
+        """
+        particles = check_positive(particles, "n_particles", integer=True, minimum=2)
+        iterations = check_positive(iterations, "iterations", integer=True, minimum=1)
+        t = getattr(self.generalizer, "t_", None)
+        n = len(t) if t is not None else PAPER_N
+        dim = 3 if self.space == "cartesian" else self.robot.nq
+        n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
+        need = planner_bytes(particles, n_params, n, dim, n_obstacles, iterations)
+        check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions "
+                           f"and {iterations} iterations")
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -336,10 +372,14 @@ class LfdPsoPlanner:
                 d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
                 k = int(np.argmin(d))
                 if d[k] < self.r_safe:
+                    # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is within R_safe.
+                    where = (f"inside obstacle {k}" if d[k] < 0 else
+                             f"within R + R_safe of obstacle {k}, outside the sphere itself")
                     raise InfeasibleError(
-                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies inside obstacle {k} "
-                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, radius {self._spheres[k, 3]:.4g} m) "
-                        f"within R + R_safe; its clearance is {d[k]:.4g} m")
+                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
+                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, "
+                        f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
+                        f"its clearance is {d[k]:.4g} m")
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
@@ -361,7 +401,11 @@ class LfdPsoPlanner:
         robot = self.robot
         robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
         t, q_lfd = self.generalizer.predict(query)
-        q_lfd = np.clip(np.asarray(q_lfd, dtype=float), robot.lower, robot.upper)
+        q_lfd = np.asarray(q_lfd, dtype=float)
+        if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nq:
+            raise LfdPsoError(f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
+                              f"{robot.name!r} has {robot.nq} joints: was it trained on another robot?")
+        q_lfd = np.clip(q_lfd, robot.lower, robot.upper)
         ee_lfd = robot.fk_batch(q_lfd)
         self._check_feasible(ee_lfd, q_lfd, query)
         P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
@@ -405,6 +449,7 @@ class LfdPsoPlanner:
             If the start or the goal lies inside an obstacle (with R_safe).
         """
         t_start = time.perf_counter()
+        self._check_memory(self.optimizer.n_particles, self.optimizer.iterations, len(self.obstacles))  # #11.2
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
         prob = self.problem(query)
@@ -601,6 +646,7 @@ class LfdPsoPlanner:
             "arm_colliding_substeps": int(arm["colliding_substeps"]),
             "arm_min_distance_m": float(arm["min_distance"]),
             "arm_substeps_per_segment": int(arm["k"]),
+            "arm_substeps_capped": bool(arm["k_capped"]),  # see CollisionScene.check_path's max_checks
             "arm_collision_free": bool(arm["collision_free"]),
         }
 
@@ -613,6 +659,14 @@ def _polish_method(polish):
     if polish in POLISH_METHODS:
         return polish
     raise LfdPsoError(f"polish must be True, False or one of {POLISH_METHODS}, got {polish!r}")
+
+
+def _count(obstacles) -> int:
+    """How many obstacles, before they are parsed: rows of an array, items of a list, else one."""
+    try:
+        return len(obstacles)
+    except TypeError:
+        return 1
 
 
 def _make_optimizer(optimizer, particles, iterations):
