@@ -17,7 +17,9 @@ polish never makes a plan worse.
 
 Two methods, measured on the same starts (``benchmarks/bench_optimizers.py``):
 
-* ``"lbfgsb"``: SciPy's L-BFGS-B with the joint limits as bounds (the default: it measured better);
+* ``"lbfgsb"``: SciPy's L-BFGS-B with the joint limits as bounds (the default: it measured better,
+  after the same 20 x 10 swarm on the paper arm, median fitness / SLSQP 1.09 against CHOMP's 1.37
+  in Cartesian space over 100 runs, and 1.48 against 1.87 in joint space over 10 runs);
 * ``"chomp"``: CHOMP's covariant gradient step ``x <- x - eta A^-1 g`` with the smoothness metric
   ``A = K^T K`` (K: first differences of the interior waypoints, fixed ends), projected onto the
   bounds, with a backtracking step size. Raw (waypoint) parameterization only.
