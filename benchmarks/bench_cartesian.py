@@ -402,7 +402,8 @@ def main(argv=None) -> int:
                         [f"paper scene, {len(seeds)} seeds", len(seeds), C.fmt(np.median(pr_raw), ".1f"),
                          C.fmt(np.median(pr_rbf), ".1f"), C.fmt(np.median(pr_raw) / np.median(pr_rbf), ".2f") + "x",
                          C.fmt(np.median(pr_raw / pr_rbf), ".2f") + "x", f"{int((pr_rbf < pr_raw).sum())}/{len(seeds)}"]]))
-    out.append("\nNOTES.md measured about 5x lower fitness with the RBF basis (on its own scene and units).\n")
+    out.append("\nOn a 50 x 3 toy path, PSO reached about 5x lower fitness with the RBF basis than with raw waypoints "
+               "(graded penalty, its own scene and units).\n")
 
     # 4. speed
     n_rep = 2 if quick else 5
