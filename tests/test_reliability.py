@@ -523,7 +523,8 @@ def test_urdf_without_collision_geometry_plans_in_cartesian_space(tmp_path, mpg)
     bare = Robot.from_urdf(urdf, "end_effector", q_ref=load_robot("paper-arm").q_ref)
     plan = small_planner(bare, mpg).plan(QUERY)
     assert plan.q.shape == (50, 3) and "arm_collision_free" not in plan.report
-    with pytest.raises(LfdPsoError, match="joint space needs obstacles and a robot with collision geometry"):
+    # speed (#13.8): joint space without obstacles returns the LfD plan; with obstacles it needs geometry.
+    with pytest.raises(LfdPsoError, match="joint space needs a robot with collision geometry"):
         small_planner(bare, mpg, space="joint")
 
 
