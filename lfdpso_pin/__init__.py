@@ -5,7 +5,7 @@ modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 """
 
 from .collision import Box, Capsule, Mesh, PointCloud, Sphere
-from .demonstrations import Demonstrations, make_demonstrations, min_jerk, paper_time
+from .demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
 from .errors import (ExtrapolationWarning, IKNotConvergedError, InfeasibleError, LfdPsoError, PredictionWarning,
                      RobotLoadError, UnreachableError)
@@ -18,7 +18,8 @@ from .swarm import PSO, GaussianSwarm
 __version__ = "0.1.0"
 
 __all__ = [
-    "Robot", "load_robot", "Demonstrations", "make_demonstrations", "min_jerk", "paper_time", "DMP",
+    "Robot", "load_robot", "Demonstrations", "load_demonstrations", "make_demonstrations", "min_jerk", "paper_time",
+    "DMP",
     "MPG", "RTG", "PSO", "GaussianSwarm", "LfdPsoPlanner", "Plan", "LfdPsoError", "UnreachableError",
     "InfeasibleError", "RobotLoadError", "ExtrapolationWarning", "PredictionWarning", "IKNotConvergedError",
     "example_robot_data_dir", "Sphere", "Box", "Capsule", "Mesh", "PointCloud", "load_scene", "save_scene",

@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | fit | demo``.
 
 All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
 """
@@ -126,7 +126,7 @@ def _cmd_lfd(args) -> int:
     """
     robot, query, out = _checked_request(args)
     tol = check_positive(args.goal_tolerance, "--goal-tolerance")
-    gen, _ = _learn_cli(robot, args, query)
+    gen = _generalizer(robot, args)
     t, q = gen.predict(query)
     ee = robot.fk_batch(q)
     # The LfD is not clipped here (plan clips it): say what is wrong with it, and record it.
@@ -156,10 +156,10 @@ def _cmd_plan(args) -> int:
     obstacles = _scene(args)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
-                            parameterization=args.parameterization, r_safe=args.r_safe)
+                            parameterization=args.parameterization, r_safe=args.r_safe, polish=args.polish)
     copy.copy(planner.optimizer).seed = args.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = _learn_cli(robot, args, query)
+    planner.generalizer = _generalizer(robot, args)
     plan = planner.plan(query, seed=args.seed, progress=not args.no_progress)
     path = plan.save(out)
     r = plan.report
@@ -174,6 +174,56 @@ def _cmd_plan(args) -> int:
         viewer = show_plan(plan, robot)
         print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
         viewer.block()
+    return 0
+
+
+# ---------------------------------------------------------------- fit and --model (recorded demonstrations)
+def _generalizer(robot, args):
+    """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
+    if getattr(args, "model", None):
+        return load_model(args.model, robot)
+    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float))
+    return gen
+
+
+def load_model(path, robot):
+    """A model written by ``lfdpso-pin fit`` (or ``MPG.save``), refused if fitted on another robot."""
+    from .demonstrations import dof_names
+    from .generalization import MPG
+
+    model = MPG.load(path)
+    try:
+        model.check_joint_names(dof_names(robot), robot.ee_frame)
+    except LfdPsoError as exc:
+        raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
+    return model
+
+
+def _cmd_fit(args) -> int:
+    from .demonstrations import fit_report, load_demonstrations
+    from .generalization import MPG, RTG
+
+    out = check_output(args.out, "--out", npz=True)
+    robot = build_robot(args)
+    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
+    model._check_settings()  # bad --samples before any file is read
+    demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
+    model.fit(None, demos)
+    report = fit_report(model, demos, robot)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = model.save(out)
+    d, n = report["durations_s"], report["n_samples"]
+    fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
+    print(f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
+          f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples")
+    rms = report["fit_rms_rad"] * 1e3
+    print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
+          f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
+          "follows the motion)")
+    worst = Path(demos.sources[int(np.argmax(ge))]).name
+    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
+          f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
+    print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
     return 0
 
 
@@ -242,8 +292,14 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--grid-half-width", type=float, default=0.04,
                         help="for a URDF robot: half-width (m) of the demonstration grid around the query")
 
+    def model_option(sp):
+        sp.add_argument("--model", metavar="MODEL.npz",
+                        help="a model written by 'lfdpso-pin fit' (its method and settings), instead of "
+                             "learning from synthetic demonstrations")
+
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)
+    model_option(lfd)
     lfd.add_argument("--out", default="lfd.npz")
     lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE,
                      help=f"warn when the LfD ends farther than this (m) from the query (default {LFD_GOAL_TOLERANCE})")
@@ -251,6 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
     common(plan)
+    model_option(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
     plan.add_argument("--scene", action="append", metavar="FILE",
                       help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
@@ -259,8 +316,14 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")
     plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf")
-    plan.add_argument("--particles", type=int, default=100)
-    plan.add_argument("--iterations", type=int, default=200)
+    # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
+    plan.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
+                      help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
+                           "gradient of the fitness (default); --no-polish runs the paper's swarm alone")
+    plan.add_argument("--particles", type=int, default=None,
+                      help="swarm size (default 20 with --polish, 100 with --no-polish)")
+    plan.add_argument("--iterations", type=int, default=None,
+                      help="swarm iterations (default 10 with --polish, 200 with --no-polish)")
     plan.add_argument("--r-safe", type=float, default=0.001)
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--out", default="plan.npz")
@@ -268,6 +331,22 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1")
     plan.add_argument("--no-progress", action="store_true")
     plan.set_defaults(func=_cmd_plan)
+
+    fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
+    fit.add_argument("--robot", required=True, help="paper-arm, ur5, panda, or a URDF path")
+    fit.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+    fit.add_argument("--package-dir", action="append", metavar="DIR",
+                     help="folder where the URDF's package:// meshes are found (repeatable)")
+    fit.add_argument("--demos", nargs="+", required=True, metavar="FILE",
+                     help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)")
+    fit.add_argument("--queries", metavar="FILE",
+                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)); "
+                          "default: the end-effector position at its last sample")
+    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
+    fit.add_argument("--samples", type=int, default=None,
+                     help="samples of every predicted trajectory (default 50)")
+    fit.add_argument("--out", default="model.npz")
+    fit.set_defaults(func=_cmd_fit)
 
     demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
     demo.add_argument("name", choices=("paper", "panda"))
