@@ -15,7 +15,7 @@ obstacle type against spheres of the same size.
 
 Usage::
 
-    python benchmarks/bench_scenes.py [--particles 100] [--iterations 200] [--repeats 3]
+    python benchmarks/bench_scenes.py [--no-polish] [--particles N] [--iterations N] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -118,8 +118,10 @@ def per_config_cost(robot, obstacles, q_lfd, rng) -> list[tuple[str, float, floa
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--particles", type=int, default=100)
-    p.add_argument("--iterations", type=int, default=200)
+    p.add_argument("--particles", type=int, default=None, help="default: the planner's (20 with the polish, 100 without)")
+    p.add_argument("--iterations", type=int, default=None, help="default: the planner's (10 with the polish, 200 without)")
+    p.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
+                   help="the hybrid planner (swarm + L-BFGS-B polish, default) or the paper's swarm alone")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
@@ -143,7 +145,7 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         times, clear = [], []
         planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", particles=args.particles,
-                                iterations=args.iterations, r_safe=R_SAFE)
+                                iterations=args.iterations, r_safe=R_SAFE, polish=args.polish)
         for seed in range(args.repeats):
             plan = planner.plan(QUERY, seed=seed)
             r = plan.report
@@ -152,7 +154,8 @@ def main() -> None:
             print(f"| {seed} | {plan.collision_free} | "
                   f"{r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
                   f"{r['arm_substeps_per_segment']} | {r['arm_min_distance_m']:.4f} | {r['wall_time_s']:.1f} |")
-    print(f"\nPanda, mesh + 10^4-point cloud, {args.particles} x {args.iterations}: {sum(clear)}/{len(clear)} "
+    setting = f"{planner.optimizer.n_particles} particles x {planner.optimizer.iterations} iterations"
+    print(f"\nPanda, mesh + 10^4-point cloud, {setting}, polish={args.polish}: {sum(clear)}/{len(clear)} "
           f"whole-arm clear at the sub-steps, median wall time {np.median(times):.1f} s")
 
 
