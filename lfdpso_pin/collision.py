@@ -892,22 +892,35 @@ class CollisionScene:
             return best
         contains = self._inside_test[o]
         pin.updateGeometryPlacements(model, data, gm, gd)
+        found, probes = [], []  # (d, k, normal, witness); points to test for the mesh's inside
         for k in near:
-            sign = 1.0
             if pin.computeCollision(gm, gd, k):
                 res = pin.computeDistance(gm, gd, k)
                 d = res.min_distance
-                if d > 1e-12 and contains is not None and contains(res.getNearestPoint1()[None])[0]:
-                    d, sign = -d, -1.0  # clear of the surface but on its inside: a link wholly inside the mesh
-                d = d if d > 1e-12 else min(d, -1e-12)
-            elif contains is not None and contains(gd.oMg[gm.collisionPairs[k].first].translation[None])[0]:
-                # Farther than cap from the surface, inside the bounding box: and inside the mesh.
+                p1 = np.array(res.getNearestPoint1())
+                found.append([d if d > 1e-12 else min(d, -1e-12), k, np.array(res.normal), p1])
+                probes.append(p1 if d > 1e-12 else None)  # a positive distance may be from the inside
+            elif contains is not None:
+                # Farther than cap from the surface, inside the bounding box: inside the mesh? (its origin)
+                found.append([None, k, None, None])
+                probes.append(np.array(gd.oMg[gm.collisionPairs[k].first].translation))
+        if not found:
+            return best
+        signs = np.ones(len(found))
+        if contains is not None:
+            test = [i for i, p_ in enumerate(probes) if p_ is not None]
+            if test:  # one point-in-mesh call for all the candidates of this configuration
+                inside = contains(np.array([probes[i] for i in test]))
+                signs[[i for i, hit in zip(test, inside) if hit]] = -1.0
+        for (d, k, normal, p1), sign in zip(found, signs):
+            if d is None:
+                if sign > 0:
+                    continue
                 res = pin.computeDistance(gm, gd, k)
-                d, sign = -res.min_distance, -1.0
-            else:
-                continue
+                d, normal, p1 = res.min_distance, np.array(res.normal), np.array(res.getNearestPoint1())
+            d = sign * d  # a link clear of the surface but on its inside: wholly inside the mesh
             if d < best[0]:
-                best = (d, k, np.array(res.normal), np.array(res.getNearestPoint1()), sign)
+                best = (d, k, normal, p1, sign)
         return best
 
     def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
