@@ -321,3 +321,34 @@ def test_link_wholly_inside_a_closed_mesh_is_in_collision(arm, files, fname):
     opened = Mesh(d / "open.obj", 0.5, center=c)
     assert not opened.closed
     assert CollisionScene(arm, [opened]).distances(q)[0] > 0
+
+
+@pytest.mark.parametrize("scale", [0.05, 0.3])  # a 10 cm cube the links cross, a 60 cm cube they sit inside
+def test_mesh_penetration_gradient_matches_finite_differences(files, scale):
+    """The polish's gradient for a surface mesh, crossing and wholly inside (the sign flip)."""
+    from lfdpso_pin import load_robot
+
+    d, _ = files
+    robot = load_robot("panda")
+    ee = robot.fk(robot.q_ref)
+    scene = CollisionScene(robot, [Mesh(d / "cube.obj", scale, center=ee + [0.0, 0.0, -0.08 if scale < 0.1 else 0.0])],
+                           r_safe=0.02)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(15):
+        q = robot.q_ref + rng.normal(0, 0.1, robot.nv)
+        pen, g = scene.penetration_gradient(q)
+        if pen[0] <= 0:
+            continue
+        h = 1e-4
+        plus = np.array([scene.penetration_gradient(q + h * e)[0][0] for e in np.eye(robot.nv)])
+        minus = np.array([scene.penetration_gradient(q - h * e)[0][0] for e in np.eye(robot.nv)])
+        fwd, bwd = (plus - pen[0]) / h, (pen[0] - minus) / h
+        if np.abs(fwd - bwd).max() > 0.05:
+            continue  # a switch of the closest link or triangle within h: no derivative to compare
+        fd = (plus - minus) / (2 * h)
+        # Central differences: truncation O(h^2 |d'''|) ~ 1e-8, and the noise of Coal's GJK distance
+        # (relative tolerance ~1e-6 of ~0.1 m shapes, 1e-7 m) over 2h: ~1e-3 rad^-1 m.
+        np.testing.assert_allclose(g[0], fd, atol=2e-3)
+        checked += 1
+    assert checked >= 5
