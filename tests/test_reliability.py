@@ -394,17 +394,13 @@ def test_one_planner_four_threads_cartesian(robot, mpg):
                        ("ee_min_clearance_m", "fitness_final", "fitness_executed", "goal_error_m"))
 
 
-_SHARED_SCENE = pytest.mark.xfail(strict=False, reason="CollisionScene shares its Data/GeometryData between "
-                                  "threads: the speed engineer's fix (#15) gives each thread its own")
 
 
-@_SHARED_SCENE
 def test_one_planner_four_threads_cartesian_arm_report(robot, mpg):
     _four_threads_plan(small_planner(robot, mpg, optimizer=PSO(10, 5)),
                        ("arm_min_distance_m", "arm_colliding_waypoints", "arm_colliding_substeps"))
 
 
-@_SHARED_SCENE
 def test_one_planner_four_threads_joint(robot, mpg):
     _four_threads_plan(small_planner(robot, mpg, optimizer=PSO(10, 5), space="joint"),
                        ("arm_min_distance_m", "arm_colliding_waypoints", "fitness_final"))
