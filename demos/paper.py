@@ -2,8 +2,9 @@
 around the two spheres, compare the swarms, penalties and parameterizations, and write Fig. 4-7.
 
 Run ``python demos/paper.py --out results/paper`` (or ``lfdpso-pin demo paper``; ``make demo``).
-Writes ``plan.npz`` (the default Cartesian plan, the paper's method), ``plan_joint.npz`` (the
-whole-arm joint-space plan), Fig. 4-7 as PNG, ``scene.html`` / ``scene_cartesian.html``
+Writes ``plan.npz`` (the paper's Cartesian method with our swarm), ``plan_joint.npz`` (the
+whole-arm joint-space plan), ``plan_hybrid.npz`` (the planner's default: swarm + gradient
+polish), Fig. 4-7 as PNG, ``scene.html`` / ``scene_cartesian.html``
 (MeshCat pages), ``table.md`` and ``summary.json``.
 """
 
@@ -18,7 +19,7 @@ import time
 from pathlib import Path
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
-from lfdpso_pin.paper import DEFAULT_RUN, JOINT_RUN, PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY, paper_runs
+from lfdpso_pin.paper import HYBRID_RUN, JOINT_RUN, PAPER_FITNESS, SWARM_RUN, PAPER_OBSTACLES, PAPER_QUERY, paper_runs
 from lfdpso_pin.plot import save_paper_figures
 
 
@@ -51,7 +52,9 @@ def row(label: str, plan) -> dict:
 
 
 def markdown_table(rows: list[dict]) -> str:
-    head = ("| run | eq. (14) before [cm] | eq. (14) after [cm] | reduction | own fitness before -> after "
+    """The full table (table.md). Every fitness column says which fitness it is."""
+    head = ("| run | eq. (14) before [cm] | eq. (14) after [cm] | eq. (14) reduction "
+            "| optimized fitness before -> after (the run's own terms) "
             "| EE waypoints in R+R_safe (LfD -> plan) | EE clear incl. 10 sub-steps | arm waypoints in contact "
             "| whole arm clear incl. sub-steps | goal error [mm] | wall [s] |")
     lines = [head, "|" + "---|" * 11]
@@ -62,6 +65,17 @@ def markdown_table(rows: list[dict]) -> str:
             f"| {r['ee_colliding_lfd']} -> {r['ee_colliding']} | {'yes' if r['ee_free_substeps'] else 'no'} "
             f"| {r['arm_colliding_lfd']} -> {r['arm_colliding']} | {'yes' if r['arm_free'] else 'no'} "
             f"| {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |")
+    return "\n".join(lines)
+
+
+def terminal_table(rows: list[dict]) -> str:
+    """A table that fits an 100-column terminal: the paper's eq. (14) and what is clear."""
+    w = max(len(r["run"]) for r in rows)
+    lines = [f"{'run':<{w}}  eq.(14) before -> after [cm]  reduction  EE clear  arm clear  wall [s]"]
+    for r in rows:
+        lines.append(f"{r['run']:<{w}}  {r['eq14_initial_cm']:>9.2f} -> {r['eq14_final_cm']:>9.2f}    "
+                     f"{r['reduction']:>7.1f}x  {'yes' if r['ee_free_substeps'] else 'no':>8}  "
+                     f"{'yes' if r['arm_free'] else 'no':>9}  {r['wall_s']:>8.2f}")
     return "\n".join(lines)
 
 
@@ -87,12 +101,14 @@ def main(argv=None) -> int:
     plans, rows = {}, []
     for label, kwargs in paper_runs(args.particles, args.iterations).items():
         planner = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES, **kwargs)
-        plans[label] = planner.plan(PAPER_QUERY, seed=args.seed, progress=not args.no_progress)
+        plans[label] = planner.plan(PAPER_QUERY, seed=args.seed, progress=False if args.no_progress else label)
         rows.append(row(label, plans[label]))
-    default = plans[DEFAULT_RUN]
+    # Fig. 4-7 show the paper's method (the swarm, so that Fig. 7 has its iterations).
+    default = plans[SWARM_RUN]
     default.save(out / "plan.npz")
     plans[JOINT_RUN].save(out / "plan_joint.npz")
-    figs = save_paper_figures(default, out, others={k: v for k, v in plans.items() if k != DEFAULT_RUN})
+    plans[HYBRID_RUN].save(out / "plan_hybrid.npz")
+    figs = save_paper_figures(default, out, others={k: v for k, v in plans.items() if k != SWARM_RUN})
     table = markdown_table(rows)
     paper_line = (f"The paper (section 3.2): eq. (14) fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
                   f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only. eq. (14) is the "
@@ -103,9 +119,10 @@ def main(argv=None) -> int:
     write_text(out / "summary.json", json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS,
                                                  "learn_time_s": t_learn}, indent=2))
     print()
-    print(table)
+    print(terminal_table(rows))
     print()
     print(paper_line)
+    print(f"full table: {out / 'table.md'}")
     if not args.no_html:
         # The whole-arm plan: the arm itself moves around the obstacles. The paper's Cartesian
         # plan keeps only the end effector clear, so its forearm sweeps through.

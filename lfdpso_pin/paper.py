@@ -9,17 +9,18 @@ import numpy as np
 
 from .swarm import PSO, GaussianSwarm
 
-__all__ = ["paper_runs", "PAPER_QUERY", "PAPER_OBSTACLES", "PAPER_FITNESS", "DEFAULT_RUN", "JOINT_RUN", "HYBRID_RUN"]
+__all__ = ["paper_runs", "PAPER_QUERY", "PAPER_OBSTACLES", "PAPER_FITNESS", "SWARM_RUN", "JOINT_RUN", "HYBRID_RUN"]
 
 PAPER_QUERY = np.array([0.12, -0.04, 0.04])
 #: Section 3.1: spheres at (15, -1, -5) cm, r 4 cm, and (10, -2, -14) cm, r 2 cm.
 PAPER_OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
 #: The paper's fitness before and after adaptation (section 3.2), in its cm units.
 PAPER_FITNESS = (7935.99, 299.92)
-#: Labels of :func:`paper_runs`: the library's default, and the whole-arm joint-space run.
-DEFAULT_RUN = "PSO, rbf, graded (default)"
+#: Labels of :func:`paper_runs`: the paper's method with our swarm (Fig. 4-7 are drawn from it),
+#: the whole-arm joint-space run, and the planner's default (the hybrid).
+SWARM_RUN = "PSO, rbf, graded"
 JOINT_RUN = "joint space, whole arm, PSO, rbf, graded"
-HYBRID_RUN = "hybrid: PSO 20 x 10 + L-BFGS-B polish (planner default)"
+HYBRID_RUN = "hybrid: PSO 20 x 10 + L-BFGS-B polish (the planner's default)"
 
 
 def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
@@ -41,7 +42,7 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
         "PSO, raw, graded": dict(base, optimizer=pso(), penalty="graded", parameterization="raw"),
         "Gaussian, raw, graded": dict(base, optimizer=gauss, penalty="graded", parameterization="raw"),
         "PSO, rbf, binary": dict(base, optimizer=pso(), penalty="binary", parameterization="rbf"),
-        "PSO, rbf, graded (default)": dict(base, optimizer=pso(), penalty="graded", parameterization="rbf"),
+        SWARM_RUN: dict(base, optimizer=pso(), penalty="graded", parameterization="rbf"),
         "Gaussian, rbf, graded": dict(base, optimizer=gauss, penalty="graded", parameterization="rbf"),
         # Beyond the paper: the modification in joint space, and every link checked with Coal.
         # Its fitness mixes rad (modification, acceleration) and cm (penetration).

@@ -198,8 +198,8 @@ class _Swarm:
         callback : callable, optional
             ``callback(iteration, best_x, best_f)`` after every iteration (1-based) with a
             copy of the best position so far. A true return value stops the run.
-        progress : bool, default False
-            Show a tqdm progress bar over the iterations.
+        progress : bool or str, default False
+            Show a tqdm progress bar over the iterations; a string is the bar's label.
         initial : array_like, (k, D), optional
             Positions that replace the first ``k <= n_particles`` particles of the initial swarm
             (after the random draw, so the other particles are unchanged), e.g. ``x0[None]``: the
@@ -284,7 +284,7 @@ class _Swarm:
         if progress:
             from tqdm.auto import tqdm  # imported lazily: tqdm.auto costs ~0.2 s to import
 
-            bar = tqdm(range(1, n_it + 1), desc=self._label, disable=False)
+            bar = tqdm(range(1, n_it + 1), desc=progress if isinstance(progress, str) else self._label, disable=False)
             iterator = bar
         else:
             bar = None
