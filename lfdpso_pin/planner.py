@@ -535,13 +535,28 @@ class LfdPsoPlanner:
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
         space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
+
+        In joint space with "both", each phase runs one L-BFGS-B (no continuation): the smooth phase at
+        ``smooth = 1e-2`` on the waypoints alone, the raw phase at ``1e-3``. Measured on 8 Panda
+        scenes (``bench_planners``' generator) against the continuation 1e-2 -> 1e-3 in both phases
+        with midpoints in the smooth one: 342 instead of 464 polish evaluations, median CPU time
+        0.34 s instead of 0.41 s, median final fitness 23.8 both, every plan clear. Each restart of
+        L-BFGS-B costs its own wasted first line search, and an RBF trajectory (10 smooth bumps
+        per joint over 50 waypoints) cannot jump across an obstacle between two waypoints, so its
+        midpoints doubled the configurations for nothing; the exact check of the plan guards it.
+        In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
+        instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
+        :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
+        :func:`polish.polish`) override both phases.
         """
         t0 = time.perf_counter()
         pol = None
+        both = self.polish_space == "both" and self.space == "joint"
         if self.polish_space in ("swarm", "both"):
             mod = prob.modification
+            opts = dict(dict(smooth=1e-2, midpoints=False) if both else {}, **self.polish_options)
             pol = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb",
-                          buffer=self.polish_buffer, **self.polish_options)
+                          buffer=self.polish_buffer, **opts)
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0
@@ -552,7 +567,7 @@ class LfdPsoPlanner:
             bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
         # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
         # alone are checked (half the configurations); the exact check below guards the result.
-        opts = dict(dict(midpoints=pol is None), **self.polish_options)
+        opts = dict(dict(midpoints=pol is None, **(dict(smooth=1e-3) if both else {})), **self.polish_options)
         pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
                        buffer=self.polish_buffer, **opts)
         if pol is not None:  # one result for both phases
