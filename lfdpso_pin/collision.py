@@ -387,6 +387,7 @@ class CollisionScene:
         self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
         self._all_pool_margin = 0.0
         self._any_moving = bool(self._has_moving.any())
+        self._near_hit_fraction = 0.0  # of the last broad phase: decides its pre-pass (see _near)
         # Parent joint of the robot geometry of every collision pair (for the distance gradient).
         self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
         self._reach = None
@@ -615,17 +616,22 @@ class CollisionScene:
         if not todo:
             return flags
         rows = np.arange(Qb.shape[0])
-        if len(todo) > 1:
+        if len(todo) > 1 and self._near_hit_fraction < 0.5:
             # One pass over every pair first: most configurations are far from every obstacle,
-            # and each per-obstacle pass repeats the kinematics of all the links.
+            # and each per-obstacle pass repeats the kinematics of all the links. When most
+            # configurations were near some obstacle in the previous call (a polish hugging an
+            # obstacle), the pre-pass filters little and is skipped: the flags are the same either
+            # way (the per-obstacle passes decide them), only the cost differs.
             self._set_all_pool_margin(margin)
             hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._all_pool, Qb.T, True), dtype=bool)
             rows = np.flatnonzero(hit)
             if rows.size == 0:
+                self._near_hit_fraction = 0.0
                 return flags
         QT = Qb.T if rows.size == Qb.shape[0] else np.asfortranarray(Qb[rows].T)  # (nq, B) for Eigen
         for o in todo:
             flags[rows, o] = pin.computeCollisionsInParallel(self.nthreads, self._obstacle_pools[o], QT, True)
+        self._near_hit_fraction = float(flags.any(axis=1).mean())
         return flags
 
     @_locked

@@ -120,7 +120,7 @@ class _Problem:
 
 def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb", bounds=None,
            smooth=(1e-2, 1e-3), buffer: float = 0.0, max_iter: int = 100, tol: float = 1e-3,
-           patience: int = 3, midpoints: bool = True) -> PolishResult:
+           patience: int = 3, midpoints: bool = True, maxls: int = 20) -> PolishResult:
     """Minimize the fitness locally from ``x0`` on its analytic gradient.
 
     Parameters
@@ -151,6 +151,8 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     midpoints : bool, default True
         The obstacle terms also check the segment midpoints, so that the optimizer cannot move
         two waypoints to either side of an obstacle (the fitness of eq. 13 sees waypoints only).
+    maxls : int, default 20
+        Most function evaluations of one L-BFGS-B line search (SciPy's default 20); CHOMP ignores it.
 
     Returns
     -------
@@ -162,6 +164,7 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
         raise LfdPsoError("the fitness has a term without value_and_grad: it cannot be polished")
     x0 = np.asarray(x0, dtype=float)
     check_positive(max_iter, "max_iter", integer=True)
+    prob_maxls = int(check_positive(maxls, "maxls", integer=True))
     smooths = [check_positive(e, "smooth", minimum=0.0) for e in np.atleast_1d(smooth)]
     if method == "chomp" and not isinstance(modification, RawModification):
         raise LfdPsoError("polish method 'chomp' needs the raw (waypoint) parameterization")
@@ -174,7 +177,10 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     x, n_it, converged = x0, 0, False
     for eps in smooths:  # continuation: each (smaller) eps warm-starts from the last answer
         prob.smooth, prob.quiet, prob.stage_start = eps, 0, len(prob.history)
-        x, k, converged = (_lbfgsb if method == "lbfgsb" else _chomp)(prob, x, lo, hi, max_iter)
+        if method == "lbfgsb":
+            x, k, converged = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls)
+        else:
+            x, k, converged = _chomp(prob, x, lo, hi, max_iter)
         n_it += k
     P_lfd = prob.P_lfd
     true = fitness.objective(P_lfd, modification)
@@ -185,7 +191,7 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
                         history=np.array(prob.history))
 
 
-def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter):
+def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20):
     best = {"x": x0}
 
     def callback(intermediate_result):
@@ -198,7 +204,7 @@ def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter):
 
     b = None if lo is None else list(zip(lo, hi))
     res = minimize(prob, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
-                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10))
+                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls))
     converged = best.get("converged", False) or res.status == 0
     return np.asarray(res.x, dtype=float), int(res.nit), bool(converged)
 
