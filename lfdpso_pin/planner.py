@@ -544,6 +544,10 @@ class LfdPsoPlanner:
         L-BFGS-B costs its own wasted first line search, and an RBF trajectory (10 smooth bumps
         per joint over 50 waypoints) cannot jump across an obstacle between two waypoints, so its
         midpoints doubled the configurations for nothing; the exact check of the plan guards it.
+        Both phases keep 100 L-BFGS-B correction pairs (``maxcor``; SciPy's default 10), about a
+        full BFGS memory over the <= 100 iterations of a phase: on the same 8 scenes median final
+        fitness 20.9 instead of 23.8 (better in 8/8) with 307 instead of 342 evaluations; on the
+        paper arm (paper scene, 5 seeds) 29.8 instead of 32.1 with 242 instead of 314.
         In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
         instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
         :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
@@ -554,7 +558,7 @@ class LfdPsoPlanner:
         both = self.polish_space == "both" and self.space == "joint"
         if self.polish_space in ("swarm", "both"):
             mod = prob.modification
-            opts = dict(dict(smooth=1e-2, midpoints=False) if both else {}, **self.polish_options)
+            opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
             pol = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb",
                           buffer=self.polish_buffer, **opts)
             P_mod = mod.decode(pol.x)
@@ -567,7 +571,8 @@ class LfdPsoPlanner:
             bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
         # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
         # alone are checked (half the configurations); the exact check below guards the result.
-        opts = dict(dict(midpoints=pol is None, **(dict(smooth=1e-3) if both else {})), **self.polish_options)
+        raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
+        opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
         pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
                        buffer=self.polish_buffer, **opts)
         if pol is not None:  # one result for both phases

@@ -120,7 +120,7 @@ class _Problem:
 
 def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb", bounds=None,
            smooth=(1e-2, 1e-3), buffer: float = 0.0, max_iter: int = 100, tol: float = 1e-3,
-           patience: int = 3, midpoints: bool = True, maxls: int = 20) -> PolishResult:
+           patience: int = 3, midpoints: bool = True, maxls: int = 20, maxcor: int = 10) -> PolishResult:
     """Minimize the fitness locally from ``x0`` on its analytic gradient.
 
     Parameters
@@ -153,6 +153,8 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
         two waypoints to either side of an obstacle (the fitness of eq. 13 sees waypoints only).
     maxls : int, default 20
         Most function evaluations of one L-BFGS-B line search (SciPy's default 20); CHOMP ignores it.
+    maxcor : int, default 10
+        Correction pairs of L-BFGS-B's limited-memory Hessian (SciPy's default 10); CHOMP ignores it.
 
     Returns
     -------
@@ -165,6 +167,7 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     x0 = np.asarray(x0, dtype=float)
     check_positive(max_iter, "max_iter", integer=True)
     prob_maxls = int(check_positive(maxls, "maxls", integer=True))
+    prob_maxcor = int(check_positive(maxcor, "maxcor", integer=True))
     smooths = [check_positive(e, "smooth", minimum=0.0) for e in np.atleast_1d(smooth)]
     if method == "chomp" and not isinstance(modification, RawModification):
         raise LfdPsoError("polish method 'chomp' needs the raw (waypoint) parameterization")
@@ -178,7 +181,7 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     for eps in smooths:  # continuation: each (smaller) eps warm-starts from the last answer
         prob.smooth, prob.quiet, prob.stage_start = eps, 0, len(prob.history)
         if method == "lbfgsb":
-            x, k, converged = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls)
+            x, k, converged = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls, prob_maxcor)
         else:
             x, k, converged = _chomp(prob, x, lo, hi, max_iter)
         n_it += k
@@ -191,7 +194,7 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
                         history=np.array(prob.history))
 
 
-def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20):
+def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20, maxcor=10):
     best = {"x": x0}
 
     def callback(intermediate_result):
@@ -204,7 +207,7 @@ def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20):
 
     b = None if lo is None else list(zip(lo, hi))
     res = minimize(prob, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
-                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls))
+                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor))
     converged = best.get("converged", False) or res.status == 0
     return np.asarray(res.x, dtype=float), int(res.nit), bool(converged)
 
