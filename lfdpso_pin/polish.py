@@ -82,6 +82,10 @@ class _Converged(Exception):
     pass
 
 
+class _Stalled(Exception):
+    pass
+
+
 class _Problem:
     """The surrogate objective of one polish, with the bookkeeping of the convergence rule."""
 
@@ -195,19 +199,34 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
 
 
 def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20, maxcor=10):
-    best = {"x": x0}
+    best = {"x": x0, "nit": 0, "since": 0}
 
     def callback(intermediate_result):
         best["x"] = intermediate_result.x.copy()
+        best["nit"] += 1
+        best["since"] = 0
         try:
             prob.step_done(float(intermediate_result.fun))
         except _Converged:
             best["converged"] = True
             raise StopIteration from None
 
+    def fun(x):
+        # A line search that used all its `maxls` evaluations failed; L-BFGS-B would then reset its
+        # memory and search again from the same point (another `maxls` evaluations), which measured
+        # futile on the kinked obstacle terms (the closest link switches): 40 of the ~60 evaluations
+        # of the smooth phase on Panda plans. Stop at the first failure instead, at the last iterate.
+        best["since"] += 1
+        if best["since"] > maxls + (1 if best["nit"] == 0 else 0):
+            raise _Stalled
+        return prob(x)
+
     b = None if lo is None else list(zip(lo, hi))
-    res = minimize(prob, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
-                   options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor))
+    try:
+        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
+                       options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor))
+    except _Stalled:
+        return np.asarray(best["x"], dtype=float), best["nit"], True
     converged = best.get("converged", False) or res.status == 0
     return np.asarray(res.x, dtype=float), int(res.nit), bool(converged)
 
