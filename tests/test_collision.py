@@ -223,7 +223,10 @@ def test_in_collision_and_near_agree_with_brute_force(name, arm, panda):
         ref = (ref_d < m).any(axis=1)
         assert 0 < ref.sum() < len(Q)
         np.testing.assert_array_equal(got, ref)
-        np.testing.assert_array_equal(scene.near(Q, margin=m), ref_d < m)
+        # With and without the all-pairs pre-pass (the scene picks it from the last call's hit fraction).
+        for last_hits in (0.0, 1.0):
+            scene._near_hit_fraction = last_hits
+            np.testing.assert_array_equal(scene.near(Q, margin=m), ref_d < m)
     np.testing.assert_array_equal(scene.near(Q), ref_d < scene.margin)
     np.testing.assert_allclose(scene.clearance(Q), ref_d.min(axis=1), atol=1e-12, rtol=0)
 

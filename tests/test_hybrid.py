@@ -108,3 +108,24 @@ def test_scene_is_safe_from_several_threads(arm):
         np.testing.assert_array_equal(d0, d1)
         np.testing.assert_array_equal(p0, p1)
         np.testing.assert_array_equal(g0, g1)
+
+
+def test_joint_hybrid_same_seed_same_plan(arm, mpg, hybrid_joint):
+    """Bit-identical plans from a fresh planner and from one whose scene already ran a plan (the broad
+    phase picks its pre-pass from the previous call: a cost choice that must not change a value)."""
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    a, b = planner.plan(PAPER_QUERY), planner.plan(PAPER_QUERY)
+    for p in (a, b):
+        np.testing.assert_array_equal(p.q, hybrid_joint.q)
+        np.testing.assert_array_equal(p.fitness, hybrid_joint.fitness)
+    assert a.report["stages"][2]["n_evaluations"] == hybrid_joint.report["stages"][2]["n_evaluations"]
+
+
+def test_polish_options_are_checked(arm, mpg):
+    from lfdpso_pin.polish import polish
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    prob = planner.problem(PAPER_QUERY)
+    for bad in (dict(maxcor=0), dict(maxls=0), dict(maxcor=1.5)):
+        with pytest.raises(LfdPsoError, match="maxcor|maxls"):
+            polish(prob.fitness, prob.P_lfd, prob.modification, prob.x0, **bad)
