@@ -25,7 +25,8 @@ Two methods, measured on the same starts (``benchmarks/bench_optimizers.py``):
   bounds, with a backtracking step size. Raw (waypoint) parameterization only.
 
 Both stop on convergence: once the surrogate's obstacle terms are zero and the relative decrease
-stays below ``tol`` for ``patience`` iterations in a row.
+stays below ``tol`` for ``patience`` iterations in a row. L-BFGS-B also stops at its first failed
+line search (``maxls`` evaluations without a Wolfe step), at the last iterate.
 """
 
 from __future__ import annotations
