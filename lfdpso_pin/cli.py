@@ -23,11 +23,19 @@ from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 LFD_GOAL_TOLERANCE = 0.005
 
 
-def _robot(spec: str, ee_frame: str | None):
+def build_robot(args):
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` (shared by every command that loads one)."""
     from .robot import ROBOT_NAMES, Robot, load_robot
 
+    spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
+    package_dirs = getattr(args, "package_dir", None) or []
+    for d in package_dirs:
+        if not Path(d).is_dir():
+            raise LfdPsoError(f"--package-dir {d}: not a folder")
     if spec in ROBOT_NAMES:
         robot = load_robot(spec)
+        if package_dirs:
+            raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
         if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
             raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
         return robot
@@ -36,23 +44,26 @@ def _robot(spec: str, ee_frame: str | None):
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame)
+        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
     return load_robot(spec)  # raises the unknown-name error
 
 
 def _goals(robot, query, half_width: float):
-    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
+    """The preset's goal grid, or for any other robot a 3 x 5 x 5 grid around the query.
+
+    Returns ``(goals, auto)``: ``auto`` tells that the grid was generated around the query.
+    """
     from .demonstrations import goal_grid
 
     try:
-        return goal_grid(robot)
+        return goal_grid(robot), False
     except LfdPsoError:
         pass
     q = np.asarray(query, dtype=float)
     h = half_width
     g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
                              q[2] + np.linspace(-h, h, 5), indexing="ij"), -1)
-    return g.reshape(-1, 3)
+    return g.reshape(-1, 3), True
 
 
 def learn(robot, method: str = "mpg", goals=None):
@@ -65,13 +76,42 @@ def learn(robot, method: str = "mpg", goals=None):
     return cls().fit(demos.queries, demos), demos
 
 
+def _learn_cli(robot, args, query):
+    """:func:`learn` on the robot's goals; an unreachable point of an auto-generated grid says so."""
+    from .errors import UnreachableError
+
+    goals, auto = _goals(robot, query, args.grid_half_width)
+    try:
+        return learn(robot, args.method, goals)
+    except UnreachableError as exc:
+        if not auto:
+            raise
+        raise type(exc)(
+            f"{exc}. It is a point of the demonstration grid generated around --query (3 x 5 x 5 goals, "
+            f"+-{args.grid_half_width:g} m), since {robot.name!r} is not a preset with its own grid: use a smaller "
+            "--grid-half-width, or learn from your own demonstrations (--model)") from None
+
+
+def _scene(args) -> list:
+    """``--obstacle`` spheres and ``--scene`` files, read and checked before any work."""
+    from .collision import as_obstacles
+    from .scene import load_scene
+
+    obstacles = as_obstacles(np.array(args.obstacle, dtype=float)) if args.obstacle else []
+    for path in args.scene or []:
+        obstacles += load_scene(path)
+    if not obstacles:
+        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
+    return obstacles
+
+
 def _checked_request(args):
     """The robot and the query, checked before any learning: output paths, grid, query, reach."""
     out = check_output(args.out, "--out", npz=True)
     if getattr(args, "html", None) is not None:
         check_output(args.html, "--html")
     check_positive(args.grid_half_width, "--grid-half-width")
-    robot = _robot(args.robot, args.ee_frame)
+    robot = build_robot(args)
     query = as_array(args.query, "query", (3,))
     robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
     return robot, query, out
@@ -101,7 +141,8 @@ def _cmd_lfd(args) -> int:
         warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
                       f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
-    path = save_npz(out, t=t, q=q, ee=ee, query=query, goal_error_m=np.array(err),
+    # Saved arrays named q are Pinocchio configurations (nq; (cos, sin) pairs for continuous joints).
+    path = save_npz(out, t=t, q=robot.configuration(q), ee=ee, query=query, goal_error_m=np.array(err),
                     goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
                     ok=np.array(n_out == 0 and err <= tol))
     print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
@@ -112,9 +153,7 @@ def _cmd_plan(args) -> int:
     from .planner import LfdPsoPlanner
 
     robot, query, out = _checked_request(args)
-    if not args.obstacle:
-        raise LfdPsoError("give at least one --obstacle X Y Z R")
-    obstacles = np.array(args.obstacle, dtype=float)
+    obstacles = _scene(args)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
                             particles=args.particles, iterations=args.iterations, penalty=args.penalty,
                             parameterization=args.parameterization, r_safe=args.r_safe, polish=args.polish)
@@ -143,7 +182,7 @@ def _generalizer(robot, args):
     """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
     if getattr(args, "model", None):
         return load_model(args.model, robot)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float))
     return gen
 
 
@@ -160,31 +199,12 @@ def load_model(path, robot):
     return model
 
 
-def _fit_robot(args):
-    """The robot of ``fit``: ``--package-dir`` folders resolve the URDF's ``package://`` meshes.
-
-    Merge note: the arms branch adds one helper for ``--robot/--ee-frame/--package-dir`` to every
-    command; ``fit`` should use it.
-    """
-    from .robot import Robot
-
-    dirs = args.package_dir or []
-    for d in dirs:
-        if not Path(d).is_dir():
-            raise LfdPsoError(f"--package-dir {d}: not a folder")
-    if dirs and (args.robot.endswith(".urdf") or Path(args.robot).exists()):
-        if not args.ee_frame:
-            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(args.robot, args.ee_frame, package_dirs=dirs)
-    return _robot(args.robot, args.ee_frame)
-
-
 def _cmd_fit(args) -> int:
     from .demonstrations import fit_report, load_demonstrations
     from .generalization import MPG, RTG
 
     out = check_output(args.out, "--out", npz=True)
-    robot = _fit_robot(args)
+    robot = build_robot(args)
     model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
     model._check_settings()  # bad --samples before any file is read
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
@@ -264,6 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     def common(sp):
         sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
         sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+        sp.add_argument("--package-dir", action="append", metavar="DIR",
+                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
+                             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
         sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
         sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
         sp.add_argument("--grid-half-width", type=float, default=0.04,
@@ -286,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(plan)
     model_option(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
+    plan.add_argument("--scene", action="append", metavar="FILE",
+                      help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
+                           "repeatable, combinable with --obstacle; all but spheres need --space joint")
     plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")

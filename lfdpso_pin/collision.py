@@ -24,7 +24,8 @@ import functools
 import math
 import threading
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import coal
 import numpy as np
@@ -33,8 +34,8 @@ import pinocchio as pin
 from ._validation import as_array, check_positive, check_vector
 from .errors import LfdPsoError
 
-__all__ = ["Sphere", "Box", "Capsule", "Obstacle", "as_obstacles", "CollisionScene", "interpolate_path",
-           "BROAD_PHASE_PAD"]
+__all__ = ["Sphere", "Box", "Capsule", "Mesh", "PointCloud", "Obstacle", "as_obstacles", "obstacle_to_dict",
+           "read_points", "CollisionScene", "interpolate_path", "BROAD_PHASE_PAD"]
 
 #: Extra margin (m) of the batched broad phase over ``r_safe``. Coal's yes/no test and its distance
 #: run GJK/EPA with tolerances of about 1e-6 (relative to shape size), so a pair whose exact
@@ -205,8 +206,312 @@ class Capsule:
         return coal.Capsule(self.radius, L), pin.SE3(R, 0.5 * (a + b))
 
 
-Obstacle = Sphere | Box | Capsule
-_OBSTACLE_TYPES = (Sphere, Box, Capsule)
+def _load_mesh(path, scale, what: str):
+    """Coal's mesh loader (assimp: STL, OBJ, DAE, ...), with a one-line error naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"{what}: mesh file not found: {path}")
+    try:
+        geom = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
+    except (ValueError, RuntimeError) as exc:
+        detail = next((ln.strip() for ln in str(exc).splitlines()[4:] if ln.strip()), "")
+        raise LfdPsoError(f"{what}: cannot read mesh {path}" + (f": {detail}" if detail else "")) from None
+    if geom.num_tris == 0:
+        raise LfdPsoError(f"{what}: mesh {path} has no triangles")
+    return geom
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A triangle-mesh obstacle read from a file (STL, OBJ, DAE, ... through Coal's loader).
+
+    Parameters
+    ----------
+    path : str or Path
+        The mesh file; read (and checked) when the obstacle is made.
+    scale : float or array_like (3,), default 1
+        Scale applied to the file's vertices (e.g. 0.001 for a CAD file in mm).
+    center : array_like (3,), default origin
+        Position of the mesh frame in the world, metres.
+    rotation : array_like (3, 3), optional
+        Orientation of the mesh frame in the world; identity by default.
+    convex : bool, default False
+        ``True`` replaces the mesh by its convex hull: a solid, with signed distances everywhere
+        (inside included). ``False`` keeps the exact triangles: a surface (a table top, the
+        boards of a shelf, a non-convex object).
+    name : str, optional
+
+    Notes
+    -----
+    Coal's distance to a triangle mesh (BVH) is signed only where a link crosses the surface
+    (negative, the depth past the crossed triangle). A link *entirely* inside a closed mesh
+    touches no triangle and Coal reads it as clear, at its distance to the surface (measured: a
+    sphere at the centre of a 20 cm box mesh reads +5 cm). So for a closed surface
+    (:attr:`closed`) the scene signs such a distance by a point-in-mesh test (:meth:`contains`,
+    on the link's witness point, or its origin when it is beyond the distance cap): a link
+    wholly inside reads minus its distance to the surface, a penetration that grows towards
+    the middle (smaller than the true depth, which would be the distance to push the whole
+    link out). An open surface (a single board face, a terrain) has no inside. ``convex=True``
+    gives the true signed distance of the hull.
+    """
+
+    path: str
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple | None = None
+    convex: bool = False
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Mesh", self.name)
+        sc = np.asarray(self.scale, dtype=float) if not isinstance(self.scale, str) else None
+        if sc is None or sc.ndim > 1 or sc.size not in (1, 3):
+            raise LfdPsoError(f"{label} scale must be a number or 3 numbers, got {self.scale!r}")
+        sc = check_vector(np.broadcast_to(sc, (3,)), f"{label} scale")
+        for axis, v in zip("xyz", sc):
+            check_positive(v, f"{label} scale[{axis}]")
+        object.__setattr__(self, "path", str(self.path))
+        object.__setattr__(self, "scale", sc)
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+        object.__setattr__(self, "convex", bool(self.convex))
+        geom = _load_mesh(self.path, sc, label)
+        V = np.asarray(geom.vertices(), dtype=float).reshape(-1, 3)
+        T = np.array([[geom.tri_indices(i)[k] for k in range(3)] for i in range(geom.num_tris)], dtype=np.int64)
+        object.__setattr__(self, "_tris", (V, T))
+        if self.convex:
+            geom.buildConvexHull(True, "Qt")
+            geom = geom.convex
+        object.__setattr__(self, "_geometry", geom)
+
+    @property
+    def signed(self) -> bool:
+        """Whether Coal's distances to it are signed everywhere (convex hull) or only across the surface."""
+        return self.convex
+
+    @property
+    def distance_cap(self) -> float | None:
+        """Triangle meshes: distances beyond 5 cm are reported as 5 cm (exact below it; see PointCloud)."""
+        return None if self.convex else 0.05
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """The Coal geometry (a BVH mesh, or its convex hull) and its world placement."""
+        return self._geometry.clone(), pin.SE3(_rot_array(self.rotation), np.array(self.center))
+
+    def triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame vertices (V, 3) and triangles (T, 3) of the mesh as loaded (scaled), for drawing."""
+        V, T = self._tris
+        return V @ _rot_array(self.rotation).T + np.array(self.center), T.copy()
+
+    @property
+    def closed(self) -> bool:
+        """Whether the surface is closed (every edge shared by exactly two triangles, after merging
+        vertices that coincide to 1e-9 of the mesh size): then it has an inside (:meth:`contains`)."""
+        if not hasattr(self, "_closed"):
+            V, T = self._tris
+            size = float(np.ptp(V, axis=0).max()) or 1.0
+            _, ids = np.unique(np.round(V / (1e-9 * size)), axis=0, return_inverse=True)
+            T = ids.reshape(-1)[T]
+            E = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
+            _, counts = np.unique(E, axis=0, return_counts=True)
+            object.__setattr__(self, "_closed", bool(len(T)) and bool(np.all(counts == 2)))
+        return self._closed
+
+    def contains(self, points) -> np.ndarray:
+        """Whether world points (K, 3) lie inside the closed surface: parity of a ray's crossings.
+
+        The ray has a fixed oblique direction, so that it misses edges and vertices of meshes laid
+        out on axis-aligned grids. Meaningless for an open surface (:attr:`closed` False).
+        """
+        P = as_array(points, "points", (None, 3))
+        V, T = self.triangles()
+        a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
+        d = np.array([0.9284, 0.3103, 0.2047])
+        e1, e2 = b - a, c - a
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        ok = np.abs(det) > 1e-15
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s_ = P[:, None, :] - a[None]  # (K, T, 3), Moeller-Trumbore
+        u = np.einsum("ktj,tj->kt", s_, h) * inv
+        qv = np.cross(s_, e1[None])
+        v = (qv @ d) * inv
+        t = np.einsum("ktj,tj->kt", qv, e2) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        return (hit.sum(axis=1) % 2) == 1
+
+
+def read_points(path, what: str = "point cloud") -> np.ndarray:
+    """Points (K, 3) of a ``.npy`` array or a ``.ply`` file (its vertex x, y, z; ASCII or binary).
+
+    Raises
+    ------
+    LfdPsoError
+        One line naming the file: missing, unreadable, not (K, 3), empty, or non-finite.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"{what}: point cloud file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            P = np.load(path, allow_pickle=False)
+        elif suffix == ".ply":
+            P = _read_ply_vertices(path)
+        else:
+            raise LfdPsoError(f"{what}: {path}: unknown point cloud format {suffix!r}; use .npy (K, 3) or .ply")
+        P = np.asarray(P, dtype=float)
+    except LfdPsoError:
+        raise
+    except (OSError, ValueError, TypeError, EOFError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise LfdPsoError(f"{what}: cannot read point cloud {path}: {detail}") from None
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0:
+        raise LfdPsoError(f"{what}: {path} must hold points of shape (K, 3), K >= 1; got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        row = int(np.argwhere(~np.isfinite(P))[0, 0])
+        raise LfdPsoError(f"{what}: {path} holds NaN or inf coordinates (row {row})")
+    return P
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _read_ply_vertices(path: Path) -> np.ndarray:
+    """The x, y, z columns of a PLY file's vertex element (no library here reads PLY point clouds:
+    Coal's mesh loader refuses a PLY without faces)."""
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            raise ValueError("not a PLY file (no 'ply' magic line)")
+        fmt, count, props, in_vertex, before = None, 0, [], False, 0
+        for raw in f:
+            line = raw.decode("ascii", "replace").split()
+            if not line:
+                continue
+            if line[0] == "format":
+                fmt = line[1]
+            elif line[0] == "element":
+                in_vertex = line[1] == "vertex"
+                if in_vertex:
+                    count = int(line[2])
+                elif not props and count == 0:
+                    before += 1  # an element before the vertices (unusual): not supported below
+            elif line[0] == "property" and in_vertex:
+                if line[1] == "list":
+                    raise ValueError("list property in the vertex element")
+                if line[1] not in _PLY_TYPES:
+                    raise ValueError(f"unknown PLY property type {line[1]!r}")
+                props.append((line[2], _PLY_TYPES[line[1]]))
+            elif line[0] == "end_header":
+                break
+        else:
+            raise ValueError("no end_header")
+        names = [n for n, _ in props]
+        if before or not all(c in names for c in "xyz"):
+            raise ValueError("the vertex element must come first and have x, y, z properties")
+        cols = [names.index(c) for c in "xyz"]
+        if fmt == "ascii":
+            rows = [f.readline().split() for _ in range(count)]
+            if any(len(r) < len(props) for r in rows):
+                raise ValueError(f"fewer than {count} complete vertex lines")
+            return np.array([[float(r[c]) for c in cols] for r in rows])
+        if fmt not in ("binary_little_endian", "binary_big_endian"):
+            raise ValueError(f"unknown PLY format {fmt!r}")
+        end = "<" if fmt == "binary_little_endian" else ">"
+        dtype = np.dtype([(n, end + t) for n, t in props])
+        data = np.frombuffer(f.read(dtype.itemsize * count), dtype=dtype, count=count)
+        return np.stack([data[c].astype(float) for c in "xyz"], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloud:
+    """A point-cloud obstacle (e.g. from a depth camera), as a Coal OcTree of occupied voxels.
+
+    Parameters
+    ----------
+    points : array_like, (K, 3)
+        Points in the cloud's frame, metres.
+    resolution : float, default 0.01
+        Voxel edge (m) of the OcTree (``coal.makeOctree(points, resolution)``): every voxel
+        holding a point is an occupied box; the obstacle is their union.
+    center, rotation : optional
+        Pose of the cloud's frame in the world (e.g. the camera's), identity by default.
+    path : str, optional
+        The file the points came from (see :meth:`from_file`), recorded in saved plans
+        instead of the points.
+    name : str, optional
+
+    Notes
+    -----
+    Coal's OcTree distance is signed per voxel box: a link overlapping the edge of the cloud
+    reads the negative overlap, but a link deep in the occupied voxels can read about 0. Any
+    distance <= 0 is contact, and the scene counts it as such.
+    """
+
+    points: np.ndarray = field(repr=False)
+    resolution: float = 0.01
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple | None = None
+    path: str | None = None
+    name: str | None = None
+
+    def __post_init__(self):
+        label = _label("PointCloud", self.name)
+        P = as_array(self.points, f"{label} points", (None, 3))
+        if len(P) == 0:
+            raise LfdPsoError(f"{label} points are empty")
+        P.setflags(write=False)
+        object.__setattr__(self, "points", P)
+        object.__setattr__(self, "resolution", check_positive(self.resolution, f"{label} resolution"))
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+        if self.path is not None:
+            object.__setattr__(self, "path", str(self.path))
+
+    @classmethod
+    def from_file(cls, path, resolution: float = 0.01, center=(0.0, 0.0, 0.0), rotation=None,
+                  name: str | None = None) -> PointCloud:
+        """Read the points of a ``.npy`` (K, 3) array or a ``.ply`` file (see :func:`read_points`)."""
+        return cls(read_points(path, _label("PointCloud", name)), resolution, center, rotation, path=str(path),
+                   name=name)
+
+    signed = False
+
+    #: Distances beyond this (m) are reported as this value: Coal's OcTree distance costs ~0.5 ms per
+    #: far link; within the cap (and in every safety-zone test) they are exact.
+    distance_cap = 0.05
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """``coal.makeOctree(points, resolution)`` and the cloud's world placement."""
+        return coal.makeOctree(np.ascontiguousarray(self.points), self.resolution), pin.SE3(
+            _rot_array(self.rotation), np.array(self.center))
+
+    def world_points(self) -> np.ndarray:
+        """The points in the world frame, (K, 3)."""
+        return self.points @ _rot_array(self.rotation).T + np.array(self.center)
+
+
+Obstacle = Sphere | Box | Capsule | Mesh | PointCloud
+_OBSTACLE_TYPES = (Sphere, Box, Capsule, Mesh, PointCloud)
+
+
+def obstacle_to_dict(o) -> dict:
+    """An obstacle as a JSON-native dict, ``{"type": "Sphere", ...fields}``, the scene-file entry
+    :func:`lfdpso_pin.scene.load_scene` reads back. Mesh and point-cloud files are recorded by
+    absolute path (a point cloud made from an array records its points)."""
+    if not isinstance(o, _OBSTACLE_TYPES):
+        raise LfdPsoError(f"not an obstacle: {type(o).__name__}")
+    out = {"type": type(o).__name__}
+    for f in fields(o):
+        v = getattr(o, f.name)
+        if v is None or (f.name == "points" and o.path is not None):
+            continue
+        if f.name == "path":
+            v = str(Path(v).resolve())
+        out[f.name] = np.asarray(v).tolist() if isinstance(v, (tuple, np.ndarray)) else v
+    return out
 
 
 def as_obstacles(x) -> list[Obstacle]:
@@ -214,7 +519,7 @@ def as_obstacles(x) -> list[Obstacle]:
 
     Parameters
     ----------
-    x : Sphere, Box, Capsule, sequence of them, or array_like (O, 4)
+    x : Sphere, Box, Capsule, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
         Array rows are ``[x, y, z, radius]`` (metres).
 
     Returns
@@ -230,12 +535,13 @@ def as_obstacles(x) -> list[Obstacle]:
     if isinstance(x, _OBSTACLE_TYPES):
         return [x]
     if x is None:
-        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule or an (O, 4) array, got None")
+        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule/Mesh/PointCloud or an (O, 4) array, got None")
     if isinstance(x, (list, tuple)) and all(isinstance(o, _OBSTACLE_TYPES) for o in x):
         return list(x)
     if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
         bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
-        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box or Capsule")
+        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or "
+                          "PointCloud")
     arr = as_array(x, "obstacles", None, finite=False)
     if arr.size == 0:
         return []
@@ -362,6 +668,9 @@ class CollisionScene:
         self.model = robot.model
         self.data = robot.model.createData()  # our own, so the user's robot.data is left alone
         self.nq = robot.model.nq
+        # Inputs are joint angles (nv) or configurations (nq); continuous joints make them differ
+        # (arms engineer): angles are converted to configurations at the Pinocchio calls.
+        self.nv = robot.model.nv
         self.obstacles = obstacles
         self.n_obstacles = len(obstacles)
         self.margin = self.r_safe + BROAD_PHASE_PAD
@@ -380,12 +689,27 @@ class CollisionScene:
         self._results = [gd.distanceResults for gd in self._gdatas]
         self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
         self._static_d = self._static_distances(static_pairs)
+        # arms engineer: obstacles whose Coal tests are costly (OcTree point clouds: ~10 us per link pair
+        # for a yes/no test, ~0.5 ms per far distance; BVH meshes) enter the broad phase as their
+        # bounding box (a superset: d(link, box) <= d(link, obstacle)), and get exact distances only
+        # for link pairs within a cap (see _exact_capped).
+        self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
+        # A closed surface mesh has an inside that Coal's BVH distance does not see: such links get
+        # the sign from a point-in-mesh test (see _exact_capped).
+        self._inside_test = [ob.contains if isinstance(ob, Mesh) and not ob.convex and ob.closed else None
+                             for ob in obstacles]
+        self._broad_model = (self._proxy_model(self.obstacle_geometry_ids) if any(c is not None for c in self._capped)
+                             else gm)
+        self._proxy_datas = [self._data_for(idx, self._broad_model) if c is not None else None
+                             for idx, c in zip(moving_pairs, self._capped)]
         # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
         # margin, and one with all of them for in_collision (its margin is set on demand).
-        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
+        self._obstacle_pools = [self._pool(idx, self.margin, self._broad_model) for idx in moving_pairs]
         self._obstacle_pool_margin = self.margin
         self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
         self._all_pool_margin = 0.0
+        self._broad_all_pool = (self._all_pool if self._broad_model is gm else
+                                self._pool([k for mov in moving_pairs for k in mov], self.margin, self._broad_model))
         self._any_moving = bool(self._has_moving.any())
         self._near_hit_fraction = 0.0  # of the last broad phase: decides its pre-pass (see _near)
         # Parent joint of the robot geometry of every collision pair (for the distance gradient).
@@ -455,9 +779,27 @@ class CollisionScene:
                 static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
         return static_d
 
-    def _data_for(self, active) -> pin.GeometryData:
+    def _proxy_model(self, obs_ids) -> pin.GeometryModel:
+        """``geom_model`` with every capped obstacle replaced by its bounding box (arms engineer)."""
+        gm = pin.GeometryModel()
+        for gid, go in enumerate(self.geom_model.geometryObjects):
+            g = go.copy()
+            o = obs_ids.index(gid) if gid in obs_ids else None
+            if o is not None and self._capped[o] is not None:
+                geom = go.geometry
+                geom.computeLocalAABB()
+                lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
+                pad = geom.getResolution() if isinstance(geom, coal.OcTree) else 1e-6  # voxels overhang points
+                g.geometry = coal.Box(*(hi - lo + 2 * pad))
+                g.placement = go.placement * pin.SE3(np.eye(3), 0.5 * (lo + hi))
+            gm.addGeometryObject(g)
+        for cp in self.geom_model.collisionPairs:
+            gm.addCollisionPair(pin.CollisionPair(cp.first, cp.second))
+        return gm
+
+    def _data_for(self, active, gmodel=None) -> pin.GeometryData:
         """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
-        gd = self.geom_model.createData()
+        gd = (gmodel or self.geom_model).createData()
         _no_warm_start(gd)
         keep = set(active)
         for k in range(len(self.geom_model.collisionPairs)):
@@ -465,9 +807,9 @@ class CollisionScene:
                 gd.deactivateCollisionPair(k)
         return gd
 
-    def _pool(self, active, margin: float):
+    def _pool(self, active, margin: float, gmodel=None):
         """A GeometryPool with only the pairs ``active`` switched on, at ``security_margin``."""
-        pool = pin.GeometryPool(self.model, self.geom_model, self.nthreads)
+        pool = pin.GeometryPool(self.model, gmodel or self.geom_model, self.nthreads)
         keep = set(active)
         for gd in pool.getGeometryDatas():
             _no_warm_start(gd)
@@ -487,16 +829,29 @@ class CollisionScene:
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
         """(..., nq) -> C-contiguous (B, nq) and the leading shape."""
         Q = as_array(Q, name)
+        if Q.ndim and Q.shape[-1] == self.nv != self.nq:
+            Q = self.robot.configuration(Q)
         if Q.ndim == 0 or Q.shape[-1] != self.nq:
-            raise LfdPsoError(f"{name} must have shape (..., {self.nq}) (last axis = the robot's nq), got {Q.shape}")
+            what = ("(last axis = the robot's nq)" if self.nq == self.nv else
+                    f"(joint angles) or (..., {self.nq}) (configurations)")
+            raise LfdPsoError(f"{name} must have shape (..., {self.nv}) {what}, got {Q.shape}")
         lead = Q.shape[:-1]
         return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
 
+    def _angles(self, Q) -> np.ndarray:
+        """A path (N, nv) of joint angles, or (N, nq) configurations unwrapped to angles (arms engineer)."""
+        Q = as_array(Q, "Q", (None, None))
+        if Q.shape[1] == self.nq != self.nv:
+            return np.unwrap(self.robot.angles(Q), axis=0)
+        return as_array(Q, "Q", (None, self.nv))
+
     # ------------------------------------------------------------------ exact distances
-    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int) -> np.ndarray:
+    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int, cap: float | None = None) -> np.ndarray:
         """Minimum over links of the signed distance to obstacle ``o`` for the given rows of Q."""
         if not self._has_moving[o]:
             return np.full(len(rows), self._static_d[o])
+        if self._capped[o] is not None:
+            return np.minimum(self._exact_capped(Q[rows], o, max(cap, self.margin)), self._static_d[o])
         model, data, gm = self.model, self.data, self.geom_model
         gd, res, cd = self._gdatas[o], self._results[o], pin.computeDistances
         # The 5-argument computeDistances does FK + placements + distances in one Python call.
@@ -506,6 +861,68 @@ class CollisionScene:
         if failed.any():
             d[failed] = self._retry(Q[rows[failed]], o)
         return np.minimum(d, self._static_d[o], out=d)
+
+    def _exact_capped(self, Q: np.ndarray, o: int, cap: float) -> np.ndarray:
+        """Distances to obstacle ``o`` that are exact below ``cap`` and ``cap`` above it (arms engineer).
+
+        Per configuration: one ``computeCollisions`` against the obstacle's bounding box at
+        ``security_margin = cap`` (cheap) picks the link pairs that may come within ``cap``; Coal's
+        test on the real geometry (``d < cap``) confirms them, and only those get an exact
+        distance. A distance <= 0 is contact: Coal's OcTree distance deep in occupied voxels can
+        read ~0 of either sign, so contact is reported as at most -1e-12, never as clear.
+        """
+        self._set_capped_margin(o, cap)
+        return np.array([self._capped_closest(q, o, cap)[0] for q in Q]).reshape(len(Q))
+
+    def _set_capped_margin(self, o: int, cap: float) -> None:
+        gd, pd = self._gdatas[o], self._proxy_datas[o]
+        for k in self.pairs_by_obstacle[o]:
+            gd.collisionRequests[k].security_margin = cap
+            pd.collisionRequests[k].security_margin = cap
+
+    def _capped_closest(self, q, o: int, cap: float):
+        """``(d, k, normal, witness on the link, sign)`` of the closest link pair of capped obstacle ``o``
+        (``k`` None when none is within ``cap``: then ``d = cap``). ``sign`` is -1 where the distance
+        was negated because the link is inside a closed mesh. Margins set by _set_capped_margin."""
+        model, data, gm, gd = self.model, self.data, self.geom_model, self._gdatas[o]
+        pin.computeCollisions(model, data, self._broad_model, self._proxy_datas[o], q, False)  # bounding boxes
+        proxy = self._proxy_datas[o].collisionResults
+        near = [k for k in self.pairs_by_obstacle[o] if self._pair_joint[k] and proxy[k].isCollision()]
+        best = (cap, None, None, None, 1.0)
+        if not near:
+            return best
+        contains = self._inside_test[o]
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        found, probes = [], []  # (d, k, normal, witness); points to test for the mesh's inside
+        for k in near:
+            if pin.computeCollision(gm, gd, k):
+                res = pin.computeDistance(gm, gd, k)
+                d = res.min_distance
+                p1 = np.array(res.getNearestPoint1())
+                found.append([d if d > 1e-12 else min(d, -1e-12), k, np.array(res.normal), p1])
+                probes.append(p1 if d > 1e-12 else None)  # a positive distance may be from the inside
+            elif contains is not None:
+                # Farther than cap from the surface, inside the bounding box: inside the mesh? (its origin)
+                found.append([None, k, None, None])
+                probes.append(np.array(gd.oMg[gm.collisionPairs[k].first].translation))
+        if not found:
+            return best
+        signs = np.ones(len(found))
+        if contains is not None:
+            test = [i for i, p_ in enumerate(probes) if p_ is not None]
+            if test:  # one point-in-mesh call for all the candidates of this configuration
+                inside = contains(np.array([probes[i] for i in test]))
+                signs[[i for i, hit in zip(test, inside) if hit]] = -1.0
+        for (d, k, normal, p1), sign in zip(found, signs):
+            if d is None:
+                if sign > 0:
+                    continue
+                res = pin.computeDistance(gm, gd, k)
+                d, normal, p1 = res.min_distance, np.array(res.normal), np.array(res.getNearestPoint1())
+            d = sign * d  # a link clear of the surface but on its inside: wholly inside the mesh
+            if d < best[0]:
+                best = (d, k, normal, p1, sign)
+        return best
 
     def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
         """Recompute distances where EPA failed (Coal then returns -DBL_MAX) with looser tolerances.
@@ -548,13 +965,15 @@ class CollisionScene:
         -------
         ndarray, (..., O)
             Metres; negative means penetration (Coal's signed distance for primitives and convex
-            hulls).
+            hulls). Triangle meshes and point clouds (arms engineer): exact up to their
+            ``distance_cap`` (5 cm) and reported as the cap beyond it; see :class:`Mesh` for what
+            is signed.
         """
         Qb, lead = self._as_batch(Q)
         out = np.empty((Qb.shape[0], self.n_obstacles))
         rows = np.arange(Qb.shape[0])
         for o in range(self.n_obstacles):
-            out[:, o] = self._exact(Qb, rows, o)
+            out[:, o] = self._exact(Qb, rows, o, self._capped[o])
         return out.reshape(*lead, self.n_obstacles)
 
     def clearance(self, Q) -> np.ndarray:
@@ -568,7 +987,7 @@ class CollisionScene:
 
         For diagnostics (which link is closest); slow path.
         """
-        q = as_array(q, "q", (self.nq,))
+        q = self._as_batch(as_array(q, "q", (None,)), "q")[0][0]
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
         res = self.geom_data.distanceResults
         return np.array([[res[k].min_distance for k in idx] for idx in self.pairs_by_obstacle]).reshape(
@@ -622,8 +1041,18 @@ class CollisionScene:
             # configurations were near some obstacle in the previous call (a polish hugging an
             # obstacle), the pre-pass filters little and is skipped: the flags are the same either
             # way (the per-obstacle passes decide them), only the cost differs.
-            self._set_all_pool_margin(margin)
-            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._all_pool, Qb.T, True), dtype=bool)
+            if self._broad_all_pool is self._all_pool:
+                self._set_all_pool_margin(margin)
+            elif margin != self.margin:  # near(margin=...) on a scene with bounding-box proxies (arms engineer)
+                for gd in self._broad_all_pool.getGeometryDatas():
+                    for req in gd.collisionRequests:
+                        req.security_margin = margin
+            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._broad_all_pool, Qb.T, True),
+                             dtype=bool)
+            if self._broad_all_pool is not self._all_pool and margin != self.margin:
+                for gd in self._broad_all_pool.getGeometryDatas():
+                    for req in gd.collisionRequests:
+                        req.security_margin = self.margin
             rows = np.flatnonzero(hit)
             if rows.size == 0:
                 self._near_hit_fraction = 0.0
@@ -667,7 +1096,8 @@ class CollisionScene:
         for o in range(self.n_obstacles):
             rows = np.flatnonzero(flags[:, o])
             if rows.size:
-                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o), 0.0)
+                # Only distances below the margin matter here: capped obstacles measure just those pairs.
+                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o, self.margin), 0.0)
         return out.reshape(*lead, self.n_obstacles)
 
     @_locked
@@ -713,7 +1143,22 @@ class CollisionScene:
             have_jac = False
             for o in np.flatnonzero(flags[b]):
                 d = self._static_d[o]
-                if self._has_moving[o]:
+                if self._has_moving[o] and self._capped[o] is not None:
+                    # arms engineer: meshes and point clouds measure only the link pairs near them (and
+                    # a closed mesh's inside flips the sign, hence the normal).
+                    self._set_capped_margin(o, max(margin, BROAD_PHASE_PAD))
+                    dm, k, normal, p1, sign = self._capped_closest(q, o, max(margin, BROAD_PHASE_PAD))
+                    if k is not None and dm < d:
+                        d = dm
+                        if dm < margin:
+                            pin.computeJointJacobians(model, data, q)
+                            have_jac = True
+                            j = self._pair_joint[k]
+                            where.append((b, o))
+                            jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                            normals.append(sign * normal)
+                            levers.append(p1 - data.oMi[j].translation)
+                elif self._has_moving[o]:
                     k = cd(model, data, gm, self._gdatas[o], q)
                     r = self._results[o][k]
                     dm = r.min_distance
@@ -765,6 +1210,10 @@ class CollisionScene:
             return np.zeros(lead, dtype=bool)
         if np.any(self._static_d < margin):
             return np.ones(lead, dtype=bool)
+        if any(t is not None for t in self._inside_test):
+            # arms engineer: Coal's yes/no test does not see a link wholly inside a closed surface mesh;
+            # the distances (signed by a point-in-mesh test) do.
+            return self.clearance(Qb).reshape(lead) < margin
         if not self._any_moving:
             return np.zeros(lead, dtype=bool)
         self._set_all_pool_margin(margin)
@@ -793,8 +1242,10 @@ class CollisionScene:
         kinds = []
         for j in range(1, model.njoints):
             s = model.joints[j].shortname()
-            if model.nqs[j] != 1:
+            if model.nvs[j] != 1:
                 kinds.append(None)
+            elif s.startswith("JointModelRUB"):  # continuous: a revolute joint without limits
+                kinds.append("R")
             elif s.startswith("JointModelR") and not s.startswith("JointModelRUB"):
                 kinds.append("R")
             elif s.startswith("JointModelP") and not s.startswith("JointModelPlanar"):
@@ -832,9 +1283,9 @@ class CollisionScene:
                 reach_joint[j] = max(reach_joint[j], chain)
                 chain += hop[j]
                 j = model.parents[j]
-        reach = np.empty(model.nq)
+        reach = np.empty(model.nv)  # per joint angle
         for j in range(1, model.njoints):
-            reach[model.idx_qs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
+            reach[model.idx_vs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
         return reach
 
     def swept_bound(self, Q) -> np.ndarray:
@@ -845,8 +1296,7 @@ class CollisionScene:
         speed is at most ``sum_j |qdot_j| reach_j`` and the path length over the segment at most
         the sum above.
         """
-        Q = as_array(Q, "Q", (None, self.nq))
-        return np.abs(np.diff(Q, axis=0)) @ self.reach
+        return np.abs(np.diff(self._angles(Q), axis=0)) @ self.reach
 
     def substeps_for(self, Q, step: float | None = None) -> int:
         """Sub-steps per segment so that no geometry point moves more than ``step`` between checks.
@@ -915,7 +1365,7 @@ class CollisionScene:
             proves the continuous motion clear, since a point that moves at most ``swept_step``
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
         """
-        Q = as_array(Q, "Q", (None, self.nq))
+        Q = self._angles(Q)
         if Q.shape[0] == 0:
             raise LfdPsoError("Q must hold at least one waypoint")
         max_checks = int(check_positive(max_checks, "max_checks", integer=True))
