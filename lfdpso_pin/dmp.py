@@ -42,8 +42,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.linalg import expm
-from threadpoolctl import ThreadpoolController
 
+from ._blas import one_blas_thread
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 
@@ -263,7 +263,7 @@ class DMP:
         a, m = a_spline(s), m_spline(s)
         goal = y[-1].copy()
         design = np.column_stack([a, m])  # (N, 1 + K)
-        with _one_blas_thread():
+        with one_blas_thread():
             sol, *_ = np.linalg.lstsq(design, y - np.outer(1.0 - a, goal), rcond=None)
         fitted = design @ sol + np.outer(1.0 - a, goal)
         return dict(weights=sol[1:].T.copy(), tau=tau, goal=goal, y0=sol[0].copy(), residual=fitted - y)
@@ -363,21 +363,6 @@ class DMP:
                     goal=v[..., nq * k + 1 :])
 
 
-_THREADPOOLS: list[ThreadpoolController] = []
-
-
-def _one_blas_thread():
-    """Context manager limiting BLAS to one thread (threadpoolctl, a scikit-learn dependency).
-
-    The matrices here are tiny (2x2 to 75x75). On a loaded 2-core machine a second OpenBLAS
-    thread made a 2x2 ``expm`` 300x slower (8 ms instead of 25 us) and the GPR fit of 75 demos
-    take 0.5-2.8 s instead of 0.4-0.5 s. The limit is process-wide while the context is open.
-    """
-    if not _THREADPOOLS:
-        _THREADPOOLS.append(ThreadpoolController())
-    return _THREADPOOLS[0].limit(limits=1, user_api="blas")
-
-
 def _derivatives(t, y):
     """Velocity and acceleration of samples ``y`` (..., N, nq) taken at times ``t`` (N,).
 
@@ -424,7 +409,7 @@ def _response(n_basis, alpha_z, beta_z, alpha_x, substeps, n):
     nodes, qw = np.polynomial.legendre.leggauss(substeps)
     offset = 0.5 * ds * (nodes + 1.0)
     qw = 0.5 * ds * qw
-    with _one_blas_thread():
+    with one_blas_thread():
         exps = expm(np.concatenate([[ds], ds - offset])[:, None, None] * a_mat)
     step, partial = exps[0], exps[1:]
     powers = np.empty((n, 2, 2))

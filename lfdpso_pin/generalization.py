@@ -64,7 +64,8 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
-from .dmp import DMP, MIN_SAMPLES, _one_blas_thread, _response_splines
+from ._blas import one_blas_thread
+from .dmp import DMP, MIN_SAMPLES, _response_splines
 from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
 from .errors import ExtrapolationWarning, LfdPsoError
@@ -303,7 +304,7 @@ class MPG(BaseEstimator):
             n_out = DEFAULT_SAMPLES if self.n_samples is None else int(self.n_samples)
             t_common, nq = None, y[0].shape[1]
         else:
-            with _one_blas_thread():
+            with one_blas_thread():
                 params = dmp.fit_batch(t, y, yd, ydd)
             _, rolled = dmp.rollout(len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"],
                                     y0=params["y0"])
@@ -494,7 +495,7 @@ class MPG(BaseEstimator):
             search = GaussianProcessRegressor(prior, normalize_y=normalize, optimizer=_lbfgs,
                                               n_restarts_optimizer=int(self.n_restarts_optimizer),
                                               random_state=self.random_state)
-            with _one_blas_thread(), warnings.catch_warnings():
+            with one_blas_thread(), warnings.catch_warnings():
                 # A noise level at its 1e-12 floor only says the data are noise-free: the GPR
                 # adds alpha = 1e-10 to the diagonal anyway. Other bound warnings still show.
                 warnings.filterwarnings("ignore", category=ConvergenceWarning,
@@ -509,7 +510,7 @@ class MPG(BaseEstimator):
         # so that a saved and reloaded model predicts bit-identically.
         gpr = GaussianProcessRegressor(prior.clone_with_theta(np.asarray(theta, dtype=float)),
                                        normalize_y=normalize, optimizer=None)
-        with _one_blas_thread():
+        with one_blas_thread():
             return gpr.fit(xs, ys)
 
     def _thetas(self) -> dict[str, np.ndarray]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
 from .demonstrations import PAPER_N
+from ._blas import one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
@@ -451,6 +452,12 @@ class LfdPsoPlanner:
         InfeasibleError
             If the start or the goal lies inside an obstacle (with R_safe).
         """
+        # One BLAS thread: the polish's vectors and the fitness's matrices are tiny, and on a busy
+        # 2-core machine a second OpenBLAS thread made a hybrid plan 4-12x slower.
+        with one_blas_thread():
+            return self._plan(query, seed, progress)
+
+    def _plan(self, query, seed, progress) -> Plan:
         t_start = time.perf_counter()
         self._check_memory(self.optimizer.n_particles, self.optimizer.iterations, len(self.obstacles))  # #11.2
         opt = copy.copy(self.optimizer)

@@ -18,7 +18,7 @@ MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 # the figures read plans; the CLI and the batch runner sit on top of everything.
 LAYERS = [
     {"errors"},
-    {"_validation", "_io", "_memory"},
+    {"_validation", "_io", "_memory", "_blas"},
     {"robot"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
