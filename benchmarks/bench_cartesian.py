@@ -37,8 +37,8 @@ import tempfile
 import time
 import warnings
 
-# _common first: it pins BLAS threads and puts this checkout on sys.path before numpy and lfdpso_pin load.
-import _common as C
+# harness first: it pins BLAS threads before numpy is imported.
+import harness as C
 import numpy as np
 from scipy.optimize import minimize
 

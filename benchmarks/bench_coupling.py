@@ -52,8 +52,8 @@ import json
 import time
 import warnings
 
-# _common (first of these) pins BLAS threads before numpy is imported.
-import _common as C
+# harness (first of these) pins BLAS threads before numpy is imported.
+import harness as C
 import bench_cartesian as BC
 import numpy as np
 from bench_planners import jerk_cost

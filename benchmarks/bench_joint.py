@@ -29,8 +29,8 @@ import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-# _common first: it pins BLAS threads and puts this checkout on sys.path before numpy and lfdpso_pin load.
-import _common as C
+# harness first: it pins BLAS threads before numpy is imported.
+import harness as C
 import numpy as np
 import pinocchio as pin
 

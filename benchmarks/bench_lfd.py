@@ -27,8 +27,8 @@ from __future__ import annotations
 import time
 import warnings
 
-# _common first: it pins BLAS threads and puts this checkout on sys.path before numpy and lfdpso_pin load.
-import _common as C
+# harness first: it pins BLAS threads before numpy is imported.
+import harness as C
 import numpy as np
 
 from lfdpso_pin import DMP, MPG, RTG, ExtrapolationWarning, load_robot, make_demonstrations

@@ -45,7 +45,7 @@ Writes ``bench_optimizers.md`` and ``bench_optimizers.png`` (ratio-to-SLSQP box 
 
 from __future__ import annotations
 
-import common as C  # noqa: I001  (sets BLAS threads and sys.path before numpy)
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 
 import contextlib
 import copy

@@ -1,6 +1,6 @@
 """Planners on the same joint-space scenes: LfD-PSO (joint space) vs OMPL RRT-Connect vs the raw LfD.
 
-Scenes (``common.make_scenes``): a query uniform in the robot's demonstration box and 1-2 spheres on
+Scenes (``harness.make_scenes``): a query uniform in the robot's demonstration box and 1-2 spheres on
 the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 1 mm, the same
 scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
 ``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
@@ -35,7 +35,7 @@ Writes ``bench_planners.md`` and ``bench_planners.png``.
 
 from __future__ import annotations
 
-import common as C  # noqa: I001  (sets BLAS threads and sys.path before numpy)
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 
 import os
 import sys

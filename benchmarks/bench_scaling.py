@@ -10,7 +10,7 @@ run both:
 * obstacles: 1..10 spheres of radius 1-2.5 cm on the LfD path (smaller than the other benchmarks'
   2-4 cm so that 10 fit on the paper arm's path clear of start and goal); paper arm, both spaces;
 * robot DOF: paper arm (3), UR5 (6), Panda (7), joint space, whole-arm distances; each robot on its own
-  scene (``common.make_scene``), so this mixes DOF with link count and geometry.
+  scene (``harness.make_scene``), so this mixes DOF with link count and geometry.
 
 Plan time is ``plan.report["wall_time_s"]`` (prediction, swarm and the final checks), the median of
 ``--repeats`` seeds. The exponent is the slope of ``np.polyfit(log x, log t, 1)``.
@@ -24,7 +24,7 @@ Writes ``bench_scaling.md`` and ``bench_scaling.png`` (log-log subplots with the
 
 from __future__ import annotations
 
-import common as C  # noqa: I001  (sets BLAS threads and sys.path before numpy)
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 
 import time
 import warnings
