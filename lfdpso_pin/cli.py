@@ -162,19 +162,55 @@ def _cmd_plan(args) -> int:
     planner.generalizer = _generalizer(robot, args)
     plan = planner.plan(query, seed=args.seed, progress=not args.no_progress)
     path = plan.save(out)
-    r = plan.report
-    print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
-          f"collision_free={plan.collision_free}, goal error {r['goal_error_m'] * 1000:.3f} mm, "
-          f"{r['wall_time_s']:.2f} s")
+    print(f"wrote {path}")
+    print(summary(plan))
     if args.html:
-        print(f"wrote {plan.to_html(args.html)}")
+        print(f"wrote {plan.to_html(args.html, loop=args.loop)}")
     if args.viewer:
         from .viz import show_plan
 
-        viewer = show_plan(plan, robot)
+        viewer = show_plan(plan, robot, loop=args.loop)
         print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
         viewer.block()
     return 0
+
+
+def summary(plan) -> str:
+    """What a plan achieved, in words: what is clear (end effector, whole arm, sub-steps), the fitness, time.
+
+    The first line is the verdict; a Cartesian plan (the paper's criterion: the end-effector point)
+    whose arm still touches an obstacle says so and points to ``--space joint``.
+    """
+    r = plan.report
+    ee = "clear" if r.get("ee_collision_free") else (
+        f"NOT clear ({r.get('ee_colliding_waypoints', 0)} waypoints within R+R_safe, "
+        f"{r.get('ee_substeps_in_contact', 0)} segments touching between waypoints)")
+    parts = [f"end effector {ee}"] if "ee_collision_free" in r else []
+    if "arm_collision_free" in r:
+        if r["arm_collision_free"]:
+            parts.append("whole arm clear at every waypoint and sub-step")
+        else:
+            parts.append(f"whole arm NOT clear: {r['arm_colliding_waypoints']} of {len(plan.t)} waypoints and "
+                         f"{r['arm_colliding_substeps']} sub-steps in contact (min distance "
+                         f"{1000 * r['arm_min_distance_m']:.1f} mm)")
+    elif r.get("space") == "cartesian":
+        parts.append("whole arm not checked (the robot has no collision geometry)")
+    verdict = ("collision-free: " if plan.collision_free else "NOT collision-free: ") + "; ".join(parts)
+    if r.get("space") == "cartesian" and r.get("ee_collision_free") and r.get("arm_collision_free") is False:
+        verdict += ". The paper's Cartesian method checks the end-effector point only: plan with --space joint " \
+                   "to move the whole arm around the obstacles"
+    lines = [verdict + "."]
+    if "paper_fitness_initial" in r:
+        f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
+        ratio = "unchanged" if abs(f0 - f1) <= 1e-9 * abs(f0) else f"{f0 / max(f1, 1e-12):.1f}x lower"
+        lines.append(f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
+                     f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}")
+    else:
+        lines.append(f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}")
+    stage = {"lfd": "the LfD trajectory itself (already clear)", "swarm": "the swarm",
+             "polish": "the gradient polish"}.get(r.get("result_stage"), str(r.get("result_stage")))
+    lines.append(f"result from {stage}; goal error {1000 * r['goal_error_m']:.3f} mm; {r['wall_time_s']:.2f} s")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- fit and --model (recorded demonstrations)
@@ -278,44 +314,62 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lfdpso-pin", description=__doc__.splitlines()[0])
+    p = _Parser(prog="lfdpso-pin", description=__doc__.splitlines()[0] + " Units: metres, radians, seconds.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    def common(sp):
-        sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
-        sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+    def robot_options(sp, required: bool = False):
+        sp.add_argument("--robot", required=required, default=None if required else "paper-arm",
+                        help="a preset (paper-arm, ur5, panda: each with its demonstration grid and home) or a "
+                             "URDF path" + ("" if required else " (default paper-arm)"))
+        sp.add_argument("--ee-frame", metavar="FRAME", help="end-effector frame of a URDF robot (presets have theirs)")
         sp.add_argument("--package-dir", action="append", metavar="DIR",
                         help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
                              "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
-        sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
-        sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
-        sp.add_argument("--grid-half-width", type=float, default=0.04,
-                        help="for a URDF robot: half-width (m) of the demonstration grid around the query")
 
-    def model_option(sp):
+    def query_options(sp):
+        robot_options(sp)
+        sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"),
+                        help="goal point of the end effector in the robot's base frame, metres "
+                             "(the paper's: 0.12 -0.04 0.04)")
+        sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg",
+                        help="generalization: mpg (GPR for w, tau, g) or rtg (GPR for tau, g; LWR for w); "
+                             "default mpg")
+        sp.add_argument("--grid-half-width", type=float, default=0.04, metavar="M",
+                        help="for a robot without a preset grid: half-width of the 3 x 5 x 5 grid of synthetic "
+                             "demonstrations around the query, metres (default 0.04)")
         sp.add_argument("--model", metavar="MODEL.npz",
-                        help="a model written by 'lfdpso-pin fit' (its method and settings), instead of "
+                        help="a model written by 'lfdpso-pin fit' (your recorded demonstrations), instead of "
                              "learning from synthetic demonstrations")
 
-    lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
-    common(lfd)
-    model_option(lfd)
-    lfd.add_argument("--out", default="lfd.npz")
-    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE,
-                     help=f"warn when the LfD ends farther than this (m) from the query (default {LFD_GOAL_TOLERANCE})")
+    lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demonstrations -> DMP -> MPG/RTG)")
+    query_options(lfd)
+    lfd.add_argument("--out", default="lfd.npz", metavar="FILE.npz",
+                     help="output: t (N,) s, q (N, nq) configurations, ee (N, 3) m (default lfd.npz)")
+    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE, metavar="M",
+                     help=f"warn when the LfD ends farther than this from the query, metres "
+                          f"(default {LFD_GOAL_TOLERANCE})")
     lfd.set_defaults(func=_cmd_lfd)
 
-    plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
-    common(plan)
-    model_option(plan)
-    plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
+    plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles (swarm + gradient polish)")
+    query_options(plan)
+    plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"),
+                      help="a sphere: centre and radius, metres (repeatable)")
     plan.add_argument("--scene", action="append", metavar="FILE",
                       help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
                            "repeatable, combinable with --obstacle; all but spheres need --space joint")
-    plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
-    plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
-    plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")
-    plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf")
+    plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian",
+                      help="cartesian: the paper's method, the end-effector point against spheres; joint: the "
+                           "joint trajectory, every link against every obstacle with exact Coal distances "
+                           "(default cartesian)")
+    plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso",
+                      help="the swarm: pso (canonical, constriction coefficients) or gaussian (Krohling's "
+                           "Gaussian swarm, eq. 6); default pso")
+    plan.add_argument("--penalty", choices=("graded", "binary"), default="graded",
+                      help="obstacle term: binary (the paper's count, eq. 13) or graded (the count plus the "
+                           "penetration depth); default graded")
+    plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf",
+                      help="modification: rbf (10 smooth bumps per dimension) or raw (one offset per waypoint, "
+                           "the paper's); default rbf")
     # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
     plan.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
                       help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
@@ -324,37 +378,39 @@ def build_parser() -> argparse.ArgumentParser:
                       help="swarm size (default 20 with --polish, 100 with --no-polish)")
     plan.add_argument("--iterations", type=int, default=None,
                       help="swarm iterations (default 10 with --polish, 200 with --no-polish)")
-    plan.add_argument("--r-safe", type=float, default=0.001)
-    plan.add_argument("--seed", type=int, default=0)
-    plan.add_argument("--out", default="plan.npz")
-    plan.add_argument("--html", help="also write a MeshCat scene as a static HTML page")
-    plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1")
-    plan.add_argument("--no-progress", action="store_true")
+    plan.add_argument("--r-safe", type=float, default=0.001, metavar="M",
+                      help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)")
+    plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan "
+                                                          "(default 0)")
+    plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
+    plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
+    plan.add_argument("--viewer", action="store_true",
+                      help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
+    plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")
+    plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     plan.set_defaults(func=_cmd_plan)
 
     fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
-    fit.add_argument("--robot", required=True, help="paper-arm, ur5, panda, or a URDF path")
-    fit.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
-    fit.add_argument("--package-dir", action="append", metavar="DIR",
-                     help="folder where the URDF's package:// meshes are found (repeatable)")
+    robot_options(fit, required=True)
     fit.add_argument("--demos", nargs="+", required=True, metavar="FILE",
                      help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)")
     fit.add_argument("--queries", metavar="FILE",
-                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)); "
+                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
                           "default: the end-effector position at its last sample")
-    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
+    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg",
+                     help="generalization: mpg or rtg (default mpg)")
     fit.add_argument("--samples", type=int, default=None,
                      help="samples of every predicted trajectory (default 50)")
-    fit.add_argument("--out", default="model.npz")
+    fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
     fit.set_defaults(func=_cmd_fit)
 
     demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
-    demo.add_argument("name", choices=("paper", "panda"))
+    demo.add_argument("name", choices=("paper", "panda"), help="which demo (the scripts of demos/)")
     demo.add_argument("--out", default=None, help="output folder (default results/NAME)")
-    demo.add_argument("--particles", type=int, default=100)
-    demo.add_argument("--iterations", type=int, default=200)
-    demo.add_argument("--no-progress", action="store_true")
-    demo.add_argument("--no-html", action="store_true")
+    demo.add_argument("--particles", type=int, default=100, help="swarm size (default 100, the paper's)")
+    demo.add_argument("--iterations", type=int, default=200, help="swarm iterations (default 200, the paper's)")
+    demo.add_argument("--no-progress", action="store_true", help="no progress bars")
+    demo.add_argument("--no-html", action="store_true", help="skip the MeshCat pages")
     demo.set_defaults(func=_cmd_demo)
     return p
 

@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from lfdpso_pin import Plan
 from lfdpso_pin.cli import main
 from lfdpso_pin.robot import PAPER_ARM_URDF, load_robot
 
@@ -115,3 +116,47 @@ def test_extrapolation_warns_in_one_line(tmp_path):
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
     assert len(warn) == 1 and "0.01" in warn[0], r.stderr
+
+
+# ------------------------------------------------------------------ the result line says what is clear
+def test_summary_of_a_cartesian_plan_says_the_arm_is_not_clear_and_suggests_joint_space(tmp_path):
+    out = tmp_path / "p.npz"
+    r = run("plan", "--query", *QUERY, *OBST, "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    verdict = r.stdout.splitlines()[1]
+    plan = Plan.load(out)
+    # The verdict follows the report, which follows the exact checks (tested elsewhere).
+    assert plan.report["ee_collision_free"] and not plan.report["arm_collision_free"]
+    assert verdict.startswith("NOT collision-free: end effector clear; whole arm NOT clear")
+    assert f"{plan.report['arm_colliding_waypoints']} of 50 waypoints" in verdict
+    assert "--space joint" in verdict
+    assert "eq. (14) fitness (the paper's, cm) 11035.65 ->" in r.stdout
+
+
+def test_summary_of_a_joint_plan_says_the_whole_arm_is_clear(tmp_path):
+    r = run("plan", "--query", *QUERY, *OBST, "--space", "joint", "--no-progress", "--out", str(tmp_path / "p.npz"))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[1] == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
+    assert "--space joint" not in r.stdout
+
+
+def test_summary_when_the_lfd_is_already_clear(tmp_path):
+    r = run("plan", "--query", *QUERY, "--obstacle", "1", "1", "1", "0.04", "--no-progress", "--out", str(tmp_path / "p.npz"))
+    assert r.returncode == 0, r.stderr
+    assert "(unchanged)" in r.stdout and "the LfD trajectory itself (already clear)" in r.stdout
+
+
+def test_help_gives_units_and_defaults():
+    r = run("plan", "--help")
+    text = " ".join(r.stdout.split())
+    for option in ("--query", "--obstacle", "--r-safe", "--space", "--polish", "--particles", "--seed", "--out"):
+        assert option in text
+    assert "metres (the paper's: 0.12 -0.04 0.04)" in text and "centre and radius, metres" in text
+    assert "safety margin R_safe, metres (default 0.001" in text
+    # Every option of every command has a help text.
+    from lfdpso_pin.cli import build_parser
+
+    parser = build_parser()
+    for name, sub in parser._subparsers._group_actions[0].choices.items():
+        for action in sub._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
