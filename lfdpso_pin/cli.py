@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | batch | demo``.
 
 All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
 """
@@ -65,18 +65,13 @@ def _cmd_lfd(args) -> int:
 
 
 def _cmd_plan(args) -> int:
-    from .planner import LfdPsoPlanner
+    # One path settings -> planner -> plan, shared with `batch` (issue #12): same settings, same plan.
+    from ._settings import PlanSettings, plan_from_settings
 
-    robot = _robot(args.robot, args.ee_frame)
-    if not args.obstacle:
+    if not args.obstacle and getattr(args, "scene", None) is None:
         raise LfdPsoError("give at least one --obstacle X Y Z R")
-    obstacles = np.array(args.obstacle, dtype=float)
-    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
-                            particles=args.particles, iterations=args.iterations, penalty=args.penalty,
-                            parameterization=args.parameterization, r_safe=args.r_safe)
-    # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
-    plan = planner.plan(np.array(args.query), seed=args.seed, progress=not args.no_progress)
+    plan = plan_from_settings(PlanSettings.from_args(args), progress=not args.no_progress)
+    robot = plan.robot
     path = plan.save(args.out)
     r = plan.report
     print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
@@ -115,6 +110,45 @@ def _cmd_demo(args) -> int:
     finally:
         sys.argv = saved
     return 0
+
+
+# ---------------------------------------------------------------------------- batch (issue #12)
+def _cmd_batch(args) -> int:
+    from .batch import run_batch
+
+    try:
+        summary = run_batch(args.problems, args.out, workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.no_progress)
+    except KeyboardInterrupt:
+        # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
+        print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    for line, pid, message in summary.errors[:5]:
+        print(f"lfdpso-pin batch: line {line}{f' ({pid})' if pid else ''}: {message}", file=sys.stderr)
+    if len(summary.errors) > 5:
+        print(f"lfdpso-pin batch: ... {len(summary.errors) - 5} more errors in results.jsonl", file=sys.stderr)
+    print(summary.line())
+    return 1 if summary.n_error else 0
+
+
+def _add_batch(sub) -> None:
+    b = sub.add_parser("batch", help="plan every problem of a JSONL file on a Dask cluster (local or remote)")
+    b.add_argument("problems", help="JSONL file: one object per line with an id and the plan settings in snake "
+                                    "case (query, obstacles, robot, space, seed, particles, ...)")
+    b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
+    where = b.add_mutually_exclusive_group(required=True)
+    where.add_argument("--workers", type=int, help="start a local cluster of N single-threaded worker processes")
+    where.add_argument("--scheduler", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    b.add_argument("--no-progress", action="store_true")
+    b.set_defaults(func=_cmd_batch)
+
+
+def _settings_defaults(plan_parser) -> None:
+    """The `plan` defaults are PlanSettings' (one source, so that `plan` and `batch` agree)."""
+    from ._settings import PlanSettings
+
+    dests = {a.dest for a in plan_parser._actions}
+    plan_parser.set_defaults(**{k: v for k, v in PlanSettings.defaults().items() if k in dests})
 
 
 class _Parser(argparse.ArgumentParser):
@@ -157,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1")
     plan.add_argument("--no-progress", action="store_true")
     plan.set_defaults(func=_cmd_plan)
+    _settings_defaults(plan)
+
+    _add_batch(sub)
 
     demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
     demo.add_argument("name", choices=("paper", "panda"))

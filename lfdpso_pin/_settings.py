@@ -1,0 +1,291 @@
+"""Planning settings shared by ``lfdpso-pin plan`` and ``lfdpso-pin batch``: settings -> planner -> plan.
+
+Both commands build the planner through :func:`plan_from_settings`, so that a batch problem gives bit
+for bit the plan that ``lfdpso-pin plan`` gives with the same settings and seed, whichever process
+or worker runs it.
+
+Adding a setting is one line: a :class:`PlanSettings` field, declared with :func:`_setting`, whose
+name is the JSONL key and the ``plan`` command's option dest, and whose ``group`` says where it goes
+(``"planner"`` settings are passed to :class:`~lfdpso_pin.planner.LfdPsoPlanner` as keyword
+arguments of the same name).
+
+Private module: the public face is :class:`lfdpso_pin.batch.PlanSettings`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from collections import OrderedDict
+from dataclasses import MISSING, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from ._validation import as_array
+from .errors import LfdPsoError
+
+__all__ = ["PlanSettings", "plan_from_settings", "read_inputs", "input_digests"]
+
+# Where a setting goes: the robot's construction, the generalizer's, the planner's keyword
+# arguments, the plan() call, the obstacles.
+_GROUPS = ("robot", "learn", "planner", "plan", "scene")
+# How a setting is checked when it comes from JSON (the CLI's argparse types already match).
+_KINDS = ("str", "str?", "int", "float", "vec3", "rows4", "file?")
+
+
+def _setting(default, group: str, kind: str):
+    assert group in _GROUPS and kind in _KINDS
+    return field(default=default, metadata={"group": group, "kind": kind})
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Every setting of one planning request, as ``lfdpso-pin plan`` takes them.
+
+    Field names are the JSONL keys of ``lfdpso-pin batch`` and the ``plan`` command's options in
+    snake case (``r_safe`` is ``--r-safe``; ``obstacles`` holds the ``--obstacle`` rows). Lengths in
+    metres.
+
+    Attributes
+    ----------
+    query : tuple of 3 floats
+        The goal point (required).
+    obstacles : tuple of (x, y, z, r) rows
+        Sphere obstacles.
+    scene : str or None
+        A scene file of obstacles (not supported yet on this branch).
+    robot, ee_frame : str
+        A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
+    method : {"mpg", "rtg"}
+        The generalizer learned from the robot's demonstrations (ignored with ``model``, whose file
+        names its class).
+    grid_half_width : float
+        For a URDF robot: half-width of the demonstration grid around the query.
+    model : str or None
+        A fitted model file (``MPG.save``), used instead of learning.
+    space, optimizer, penalty, parameterization, particles, iterations, r_safe
+        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments.
+    seed : int
+        Seed of the swarm.
+    """
+
+    query: tuple = _setting(None, "plan", "vec3")
+    obstacles: tuple = _setting((), "scene", "rows4")
+    scene: str | None = _setting(None, "scene", "file?")
+    robot: str = _setting("paper-arm", "robot", "str")
+    ee_frame: str | None = _setting(None, "robot", "str?")
+    method: str = _setting("mpg", "learn", "str")
+    grid_half_width: float = _setting(0.04, "learn", "float")
+    model: str | None = _setting(None, "learn", "file?")
+    space: str = _setting("cartesian", "planner", "str")
+    optimizer: str = _setting("pso", "planner", "str")
+    penalty: str = _setting("graded", "planner", "str")
+    parameterization: str = _setting("rbf", "planner", "str")
+    particles: int = _setting(100, "planner", "int")
+    iterations: int = _setting(200, "planner", "int")
+    r_safe: float = _setting(0.001, "planner", "float")
+    seed: int = _setting(0, "plan", "int")
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], getattr(self, f.name)))
+        if self.query is None:
+            raise LfdPsoError("query is required (x, y, z in metres)")
+        if not self.obstacles and self.scene is None:
+            raise LfdPsoError("give at least one obstacle (x, y, z, r rows) or a scene")
+        if self.method not in ("mpg", "rtg"):
+            raise LfdPsoError(f"method must be 'mpg' or 'rtg', got {self.method!r}")
+        # The same check (and message) as the planner's, made before any robot is loaded.
+        from .collision import as_obstacles
+
+        as_obstacles(np.array(self.obstacles).reshape(-1, 4))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_dict(cls, d: dict, *, ignore=()) -> "PlanSettings":
+        """From a JSON object (a JSONL line): unknown keys are refused, missing ones take the defaults."""
+        if not isinstance(d, dict):
+            raise LfdPsoError(f"a problem must be a JSON object, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known - set(ignore))
+        if unknown:
+            raise LfdPsoError(f"unknown key{'s' * (len(unknown) > 1)} {', '.join(map(repr, unknown))}; "
+                              f"known: {', '.join(sorted(known | set(ignore)))}")
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+    @classmethod
+    def from_args(cls, args) -> "PlanSettings":
+        """From the ``plan`` command's parsed arguments (option dests are the field names)."""
+        kw = {f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)}
+        kw["obstacles"] = tuple(map(tuple, args.obstacle or ()))
+        return cls(**kw)
+
+    @classmethod
+    def defaults(cls) -> dict:
+        """The default of every setting that has one (the ``plan`` command uses them as its defaults)."""
+        return {f.name: f.default for f in fields(cls) if f.default is not MISSING and f.default is not None}
+
+    def to_dict(self) -> dict:
+        """JSON-native dict of every setting (lists for vectors); ``from_dict`` reads it back."""
+        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+
+    def group(self, name: str) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.metadata["group"] == name}
+
+
+def _jsonable(v):
+    return [_jsonable(x) for x in v] if isinstance(v, tuple) else v
+
+
+def _check(name, kind, v):
+    """Type check of one setting; vectors become tuples of floats (the dataclass is frozen and hashable)."""
+    if kind == "vec3":
+        return None if v is None else tuple(float(x) for x in as_array(v, name, (3,)))
+    if kind == "rows4":
+        if isinstance(v, (list, tuple)) and not v:
+            return ()
+        rows = as_array(v, name, (None, 4))
+        return tuple(tuple(float(x) for x in r) for r in rows)
+    if kind in ("str?", "file?") and v is None:
+        return None
+    if kind.startswith(("str", "file")):
+        if not isinstance(v, str) or not v:
+            raise LfdPsoError(f"{name} must be a non-empty string, got {v!r}")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise LfdPsoError(f"{name} must be {'an integer' if kind == 'int' else 'a number'}, got {v!r}")
+    if kind == "int":
+        if v != int(v):
+            raise LfdPsoError(f"{name} must be an integer, got {v!r}")
+        return int(v)
+    return float(v)
+
+
+# ---------------------------------------------------------------------- input files
+def read_inputs(settings: PlanSettings) -> dict[str, bytes]:
+    """The content of every input file of the settings (``model``, ``scene``), read here.
+
+    The batch client reads them and ships the bytes, so that workers need no shared file system.
+    """
+    out = {}
+    for f in fields(settings):
+        path = getattr(settings, f.name)
+        if f.metadata["kind"] == "file?" and path is not None:
+            try:
+                out[f.name] = Path(path).read_bytes()
+            except OSError as exc:
+                raise LfdPsoError(f"cannot read {f.name} file {path}: {exc.strerror or exc}") from None
+    return out
+
+
+def input_digests(inputs: dict[str, bytes]) -> dict[str, str]:
+    """SHA-256 of every input file's content: the plan report records them, and resume compares them."""
+    return {k: hashlib.sha256(v).hexdigest() for k, v in sorted(inputs.items())}
+
+
+def _scene_obstacles(content: bytes, name: str):
+    """Obstacles of a scene file. Hook: scene files belong to another branch."""
+    raise LfdPsoError(f"scene files are not supported yet (scene {name})")
+
+
+def _load_model(content: bytes, name: str):
+    """A fitted generalizer from the bytes of a file written by ``MPG.save``/``RTG.save``."""
+    from .generalization import MPG
+
+    # The loader reads a path: the bytes go through a private temporary file (never unpickled).
+    fd, tmp = tempfile.mkstemp(suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(content)
+        try:
+            return MPG.load(tmp)
+        except LfdPsoError as exc:
+            raise LfdPsoError(str(exc).replace(tmp, f"model {name}")) from None
+    finally:
+        os.unlink(tmp)
+
+
+# ---------------------------------------------------------------------- builds
+class Builds:
+    """Robots and generalizers built by :func:`plan_from_settings`, reused when ``keep > 0``.
+
+    Keys are the settings they depend on (for a generalizer: the robot's settings and the
+    demonstration goals, or the model file's digest). ``counts`` holds how many of each kind were
+    built. A cache serves one thread: Pinocchio ``Data`` must not be shared between threads.
+    """
+
+    def __init__(self, keep: int = 0):
+        self.keep = keep
+        self.items: OrderedDict = OrderedDict()
+        self.counts = {"robot": 0, "model": 0}
+
+    def get(self, kind: str, key, build):
+        """The cached object of ``(kind, key)``, or a new one from ``build()`` (counted)."""
+        k = (kind, key)
+        if k in self.items:
+            self.items.move_to_end(k)
+            return self.items[k]
+        obj = build()
+        self.counts[kind] += 1
+        if self.keep:
+            self.items[k] = obj
+            while len(self.items) > self.keep:  # bounded: many URDF queries each have their own grid
+                self.items.popitem(last=False)
+        return obj
+
+
+def _generalizer(settings, robot, robot_key, inputs, builds):
+    if "model" in inputs:
+        digest = hashlib.sha256(inputs["model"]).hexdigest()
+        gen = builds.get("model", (robot_key, digest), lambda: _load_model(inputs["model"], settings.model))
+        if gen.n_joints_ != robot.nq:
+            raise LfdPsoError(f"model {settings.model} is for {gen.n_joints_} joints, the robot has {robot.nq}")
+        return gen
+    from .cli import _goals, learn
+
+    goals = _goals(robot, settings.query, settings.grid_half_width)
+    key = (robot_key, settings.method, hashlib.sha256(goals.tobytes()).hexdigest())
+    return builds.get("model", key, lambda: learn(robot, settings.method, goals)[0])
+
+
+def plan_from_settings(settings: PlanSettings, *, inputs: dict[str, bytes] | None = None,
+                       builds: Builds | None = None, progress: bool = False):
+    """Settings -> robot -> planner -> plan: the one path of ``lfdpso-pin plan`` and ``lfdpso-pin batch``.
+
+    Parameters
+    ----------
+    settings : PlanSettings
+    inputs : dict of bytes, optional
+        Contents of the input files (see :func:`read_inputs`); read from disk when omitted.
+    builds : Builds, optional
+        Reuse robots and generalizers across calls (one per worker in a batch); ``builds.counts``
+        tells how many were built.
+    progress : bool
+        A tqdm bar over the swarm's iterations.
+
+    Returns
+    -------
+    Plan
+        ``plan.report["settings"]`` holds ``settings.to_dict()`` and ``plan.report["inputs_sha256"]``
+        the input files' digests. ``plan.robot`` is the robot.
+    """
+    from .cli import _Deferred, _robot
+    from .planner import LfdPsoPlanner
+
+    inputs = read_inputs(settings) if inputs is None else inputs
+    builds = builds or Builds()
+    r = settings.group("robot")
+    robot_key = tuple(sorted(r.items()))
+    robot = builds.get("robot", robot_key, lambda: _robot(r["robot"], r["ee_frame"]))
+    obstacles = np.array(settings.obstacles).reshape(-1, 4)
+    if "scene" in inputs:
+        obstacles = [*obstacles, *_scene_obstacles(inputs["scene"], settings.scene)]
+    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
+    # Settings are checked (above) before the demonstrations are learned (below).
+    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds)
+    plan = planner.plan(np.array(settings.query), seed=settings.seed, progress=progress)
+    plan.report["settings"] = settings.to_dict()
+    plan.report["inputs_sha256"] = input_digests(inputs)
+    return plan
