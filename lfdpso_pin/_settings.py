@@ -202,7 +202,7 @@ def _load_model(content: bytes, name: str):
         try:
             return MPG.load(tmp)
         except LfdPsoError as exc:
-            raise LfdPsoError(str(exc).replace(tmp, f"model {name}")) from None
+            raise LfdPsoError(str(exc).replace(tmp, name)) from None
     finally:
         os.unlink(tmp)
 
