@@ -76,8 +76,8 @@ class BatchResult:
         What the worker built for this problem (``"robot"``, ``"model"``) instead of reusing it.
     line : int or None
         Line of the problems file (``run_batch``).
-    task_time_s : float or None
-        Worker time of the whole task: builds, planner construction and plan.
+    task_time_s, task_cpu_s : float or None
+        Wall and CPU time of the whole task on its worker: builds, planner construction and plan.
     warnings : tuple of str
         Warnings raised while planning (e.g. an ``ExtrapolationWarning``), one line each.
     """
@@ -90,6 +90,7 @@ class BatchResult:
     built: tuple = ()
     line: int | None = None
     task_time_s: float | None = None
+    task_cpu_s: float | None = None
     warnings: tuple = ()
 
     @property
@@ -103,7 +104,8 @@ class BatchResult:
                 "collision_free": None if self.plan is None else bool(self.plan.collision_free),
                 "wall_time_s": rep.get("wall_time_s"), "fitness_final": rep.get("fitness_final"),
                 "worker": self.worker, "plan": None if self.plan is None else f"{self.id}.npz",
-                "built": list(self.built), "task_time_s": self.task_time_s, "warnings": list(self.warnings)}
+                "built": list(self.built), "task_time_s": self.task_time_s, "task_cpu_s": self.task_cpu_s,
+                "warnings": list(self.warnings)}
 
 
 def _one_line(exc: BaseException) -> str:
@@ -133,7 +135,7 @@ def _worker_name() -> str:
 
 def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
     """One problem, on a worker: every failure becomes an error result, so that the others still run."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     worker = _worker_name()
     builds = _worker_builds()
     before = dict(builds.counts)
@@ -150,7 +152,7 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
     built = tuple(k for k, n in builds.counts.items() if n > before[k])
     msgs = tuple(dict.fromkeys(f"{w.category.__name__}: {_one_line(w.message)}" for w in caught))
     return BatchResult(pid, "error" if plan is None else "ok", error, plan, worker, built,
-                       task_time_s=time.perf_counter() - t0, warnings=msgs)
+                       task_time_s=time.perf_counter() - t0, task_cpu_s=time.process_time() - c0, warnings=msgs)
 
 
 def _versions():
@@ -422,7 +424,7 @@ def run_batch(problems_file, out, *, client=None, workers: int | None = None, sc
     Writes ``out/<id>.npz`` (the format of ``lfdpso-pin plan --out``, atomically) and
     ``out/results.jsonl``: one line per problem (``id``, ``line``, ``status``, ``error``,
     ``collision_free``, ``wall_time_s``, ``fitness_final``, ``worker``, ``plan``, ``built``,
-    ``task_time_s``, ``warnings``), appended and flushed as each problem completes, so that an
+    ``task_time_s``, ``task_cpu_s``, ``warnings``), appended and flushed as each problem completes, so that an
     interrupted batch loses only the problems in flight. A problem whose plan is already in
     ``out`` for the same settings and input files is skipped (its line is kept).
 

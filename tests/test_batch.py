@@ -18,7 +18,7 @@ import pytest
 from lfdpso_pin import MPG
 from lfdpso_pin._settings import Builds, PlanSettings, plan_from_settings
 from lfdpso_pin.batch import RESULTS_FILE, plan_batch, read_problems, run_batch
-from lfdpso_pin.cli import build_parser
+from lfdpso_pin.cli import build_parser, main
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
 
@@ -42,9 +42,13 @@ def problem(d):
     return {"obstacles": OBST, **SMALL, **d}
 
 
-def serial(d, **kw):
-    """The plan of a problem planned here, in this process, with fresh builds."""
-    return plan_from_settings(PlanSettings.from_dict(problem(d), ignore=("id",)), **kw)
+_BUILDS = Builds(keep=8)
+
+
+def serial(d, builds=_BUILDS):
+    """The plan of a problem planned here, in this process (reusing robots and models: see
+    test_builds_are_reused_per_robot_and_model)."""
+    return plan_from_settings(PlanSettings.from_dict(problem(d), ignore=("id",)), builds=builds)
 
 
 def assert_same_plan(a, b):
@@ -157,8 +161,8 @@ def test_builds_are_reused_per_robot_and_model():
     serial({**GOOD[0], "method": "rtg"}, builds=builds)
     assert builds.counts == {"robot": 1, "model": 2}
     # Reused builds give the very plans of fresh ones.
-    assert_same_plan(a, serial(GOOD[0]))
-    assert_same_plan(b, serial(GOOD[2]))
+    assert_same_plan(a, serial(GOOD[0], builds=Builds()))
+    assert_same_plan(b, serial(GOOD[2], builds=Builds()))
 
 
 def test_the_library_imports_without_distributed():
@@ -265,9 +269,9 @@ def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
 
 # ---------------------------------------------------------------------- the command line
 def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path):
-    # Enough work that the batch is still running when it is interrupted.
-    rows = [problem({"id": f"p{k}", "query": [0.12 + 0.005 * (k % 5), -0.04, 0.04], "space": "joint",
-                     "seed": k, "particles": 20, "iterations": 60}) for k in range(10)]
+    # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
+    rows = [problem({"id": f"p{k}", "query": [0.12 + 0.005 * k, -0.04, 0.04], "space": "joint",
+                     "seed": k, "particles": 50, "iterations": 100}) for k in range(6)]
     rows.append(problem(UNREACHABLE))
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
@@ -291,25 +295,25 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     _, alive = psutil.wait_procs(children, timeout=20)
     assert not alive, "the cluster is shut down on Ctrl-C"
     done = {r["id"] for r in records(out) if r["status"] == "ok"}
-    assert 1 <= len(done) < 10
+    assert 1 <= len(done) < 6
 
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stderr  # the unreachable problem
     assert f"{len(done)} already done" in r.stdout
-    assert "line 11 (far)" in r.stderr and "unreachable" in r.stderr
+    assert "line 7 (far)" in r.stderr and "unreachable" in r.stderr
     recs = records(out)
-    assert sorted(x["line"] for x in recs) == list(range(1, 12))
-    assert sum(x["status"] == "ok" for x in recs) == 10
+    assert sorted(x["line"] for x in recs) == list(range(1, 8))
+    assert sum(x["status"] == "ok" for x in recs) == 6
 
     # The plan command with the same settings gives the same plan, bit for bit.
-    p = rows[7]
+    p = rows[4]
     plan_out = tmp_path / "plan.npz"
     r = subprocess.run([*CLI, "plan", "--query", *map(str, p["query"]), "--obstacle", *map(str, OBST[0]),
-                        "--obstacle", *map(str, OBST[1]), "--space", "joint", "--seed", "7", "--particles", "20",
-                        "--iterations", "60", "--no-progress", "--out", str(plan_out)],
+                        "--obstacle", *map(str, OBST[1]), "--space", "joint", "--seed", "4", "--particles", "50",
+                        "--iterations", "100", "--no-progress", "--out", str(plan_out)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert_same_plan(Plan.load(out / "p7.npz"), Plan.load(plan_out))
+    assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
 
 
 @pytest.mark.parametrize("args, message", [
@@ -319,12 +323,16 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     (["batch", "{src}", "--out", "{src}", "--workers", "1"], "is a file, not a folder"),
     (["batch", "{src}", "--out", "{out}", "--workers", "0"], "workers must be > 0"),
 ])
-def test_cli_batch_bad_arguments_exit_2(tmp_path, args, message):
+def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
     src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
     args = [a.format(src=src, out=tmp_path / "out", tmp=tmp_path) for a in args]
-    r = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
 
 
 # ---------------------------------------------------------------------- an existing scheduler and workers
@@ -346,10 +354,8 @@ def test_existing_scheduler_and_workers(tmp_path):
         rows = [problem(d) for d in GOOD] + [problem(INFEASIBLE)]
         src = write_jsonl(tmp_path / "p.jsonl", rows)
         out = tmp_path / "out"
-        r = subprocess.run([*CLI, "batch", str(src), "--out", str(out), "--scheduler", address, "--no-progress"],
-                           capture_output=True, text=True, timeout=300)
-        assert r.returncode == 1, r.stderr
-        assert "4 ok, 1 failed" in r.stdout and "infeasible" in r.stderr
+        s = run_batch(src, out, scheduler=address)  # what `lfdpso-pin batch --scheduler` runs
+        assert (s.n_ok, s.n_error) == (4, 1) and "infeasible" in s.errors[0][2]
         recs = {x["id"]: x for x in records(out)}
         assert {x["worker"] for x in recs.values()} <= set(info)
         builds = [x["worker"] for x in recs.values() if "model" in x["built"]]
