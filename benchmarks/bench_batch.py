@@ -28,14 +28,13 @@ Writes ``bench_batch.md``.
 
 from __future__ import annotations
 
-import _common as C  # noqa: I001  (sets BLAS threads before numpy)
-
 import contextlib
 import os
 import time
 import warnings
 from collections import Counter
 
+import _common as C  # first of the third-party imports: it sets BLAS threads before numpy loads
 import distributed
 import numpy as np
 
@@ -72,11 +71,11 @@ def one_pass(problems, client) -> dict:
     failed = [r for r in results if not r.ok]
     if failed:
         raise SystemExit(f"{len(failed)} problems failed, e.g. {failed[0].id}: {failed[0].error}")
-    return dict(elapsed=elapsed, sum_wall=sum(r.plan.report["wall_time_s"] for r in results),
-                sum_task=sum(r.task_time_s for r in results), sum_cpu=sum(r.task_cpu_s for r in results),
-                builds=Counter(r.worker for r in results if "model" in r.built),
-                per_worker=Counter(r.worker for r in results), load=(load0 + os.getloadavg()[0]) / 2,
-                collision_free=sum(r.plan.collision_free for r in results))
+    return {"elapsed": elapsed, "sum_wall": sum(r.plan.report["wall_time_s"] for r in results),
+            "sum_task": sum(r.task_time_s for r in results), "sum_cpu": sum(r.task_cpu_s for r in results),
+            "builds": Counter(r.worker for r in results if "model" in r.built),
+            "per_worker": Counter(r.worker for r in results), "load": (load0 + os.getloadavg()[0]) / 2,
+            "collision_free": sum(r.plan.collision_free for r in results)}
 
 
 def median_pass(passes: list[dict]) -> dict:
@@ -131,14 +130,14 @@ def main() -> int:
                         ".1f"),
                C.Target("model builds per worker", max(builds), 1, "<=", "", ".0f")]
     md = [C.header("Batch planning on Dask (bench_batch)", args.quick),
-          f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: particles {s0.particles}, "
+          (f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: particles {s0.particles}, "
           f"iterations {s0.iterations}, optimizer {s0.optimizer!r}, {s0.parameterization}, {s0.penalty}; "
           "1-2 spheres of 1.5-3 cm on the swept path, R_safe 1 mm. Warm: median of "
           f"{max(1, args.repeats)} pass(es), alternating between the clusters.\n\n"
           "Overhead = (workers x elapsed - sum of the plans' wall_time_s) / sum of wall_time_s. Task overhead = "
           "worker task time (builds, planner construction, plan) over wall_time_s. CPU parallelism = sum of the "
           "tasks' CPU time / elapsed: at most the worker count, less when other processes take the cores "
-          "(load = 1-min load average during the pass).\n",
+          "(load = 1-min load average during the pass).\n"),
           C.table(["workers", "pass", "cluster start s", "elapsed s", "problems/s", "plan wall_time_s (mean)",
                    "overhead %", "task overhead %", "CPU parallelism", "load", "problems per worker",
                    "model builds per worker", "collision-free"], rows),

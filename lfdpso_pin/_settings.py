@@ -26,7 +26,7 @@ import numpy as np
 from ._validation import as_array
 from .errors import LfdPsoError
 
-__all__ = ["PlanSettings", "plan_from_settings", "read_inputs", "input_digests"]
+__all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "read_inputs"]
 
 # Where a setting goes: the robot's construction, the generalizer's, the planner's keyword
 # arguments, the plan() call, the obstacles.
@@ -104,7 +104,7 @@ class PlanSettings:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_dict(cls, d: dict, *, ignore=()) -> "PlanSettings":
+    def from_dict(cls, d: dict, *, ignore=()) -> PlanSettings:
         """From a JSON object (a JSONL line): unknown keys are refused, missing ones take the defaults."""
         if not isinstance(d, dict):
             raise LfdPsoError(f"a problem must be a JSON object, got {type(d).__name__}")
@@ -116,7 +116,7 @@ class PlanSettings:
         return cls(**{k: v for k, v in d.items() if k in known})
 
     @classmethod
-    def from_args(cls, args) -> "PlanSettings":
+    def from_args(cls, args) -> PlanSettings:
         """From the ``plan`` command's parsed arguments (option dests are the field names)."""
         kw = {f.name: getattr(args, f.name) for f in fields(cls) if hasattr(args, f.name)}
         kw["obstacles"] = tuple(map(tuple, args.obstacle or ()))

@@ -44,8 +44,7 @@ from ._validation import check_positive
 from .errors import LfdPsoError
 from .planner import Plan
 
-__all__ = ["PlanSettings", "BatchResult", "BatchSummary", "plan_batch", "read_problems", "run_batch",
-           "RESULTS_FILE"]
+__all__ = ["RESULTS_FILE", "BatchResult", "BatchSummary", "PlanSettings", "plan_batch", "read_problems", "run_batch"]
 
 #: The results file of :func:`run_batch`, in its output folder: one JSON line per problem.
 RESULTS_FILE = "results.jsonl"
@@ -147,7 +146,7 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
         plan.robot = None  # the robot's GeometryData does not pickle; the client has the settings
     except LfdPsoError as exc:
         error = _one_line(exc)
-    except Exception as exc:  # a bug must not stop the batch; its type tells it from a bad input
+    except Exception as exc:  # noqa: BLE001 - a bug must not stop the batch; its type tells it from a bad input
         error = f"internal error: {type(exc).__name__}: {_one_line(exc)}"
     built = tuple(k for k, n in builds.counts.items() if n > before[k])
     msgs = tuple(dict.fromkeys(f"{w.category.__name__}: {_one_line(w.message)}" for w in caught))
@@ -204,7 +203,7 @@ def _check_cluster(client):
 
     try:
         versions = client.run(_versions)
-    except Exception as exc:  # e.g. a worker without lfdpso_pin cannot unpickle the function
+    except Exception as exc:  # noqa: BLE001 - e.g. a worker without lfdpso_pin cannot unpickle the function
         raise LfdPsoError(f"the workers cannot run lfdpso_pin: {_one_line(exc)}") from None
     other = {w: v for w, v in versions.items() if v != __version__}
     if other:
@@ -241,7 +240,7 @@ def _results(items, client, workers, scheduler):
             pid = futures.pop(fut)
             try:
                 res = fut.result()
-            except Exception as exc:  # the cluster lost the task (a worker died), not a planning error
+            except Exception as exc:  # noqa: BLE001 - the cluster lost it (a worker died), not planning
                 res = BatchResult(pid, "error", f"the cluster failed the task: {type(exc).__name__}: "
                                                 f"{_one_line(exc)}")
             fut.release()

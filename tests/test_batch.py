@@ -15,7 +15,6 @@ import numpy as np
 import psutil
 import pytest
 
-from lfdpso_pin import MPG
 from lfdpso_pin._settings import Builds, PlanSettings, plan_from_settings
 from lfdpso_pin.batch import RESULTS_FILE, plan_batch, read_problems, run_batch
 from lfdpso_pin.cli import build_parser, main
@@ -96,7 +95,8 @@ def test_plan_command_and_settings_share_defaults():
     args = build_parser().parse_args(["plan", "--query", "0.12", "-0.04", "0.04", "--obstacle", *map(str, OBST[0])])
     assert PlanSettings.from_args(args) == PlanSettings(query=(0.12, -0.04, 0.04), obstacles=(tuple(OBST[0]),))
     # and the JSONL form of the same request
-    assert PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [OBST[0]]}) == PlanSettings.from_args(args)
+    jsonl = PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [OBST[0]]})
+    assert jsonl == PlanSettings.from_args(args)
 
 
 @pytest.mark.parametrize("line, message", [
@@ -105,7 +105,8 @@ def test_plan_command_and_settings_share_defaults():
     ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, -0.01]]}', "radius must be > 0"),
     ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0]]}', "obstacles must have shape (any, 4)"),
     ('{"id": "a", "query": [0.1, 0, 0], "obstacles": []}', "at least one obstacle"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particles": 2.5}', "particles must be an integer"),
+    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particles": 2.5}',
+     "particles must be an integer"),
     ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "seed": true}', "seed must be an integer"),
     ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "r_safe": "1mm"}', "r_safe must be a number"),
     ('{"id": "a", "query": [NaN, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "NaN"),
@@ -168,9 +169,9 @@ def test_builds_are_reused_per_robot_and_model():
 def test_the_library_imports_without_distributed():
     code = ("import sys; sys.modules['distributed'] = None\n"
             "import lfdpso_pin, lfdpso_pin.batch, lfdpso_pin.cli\n"
-            "try:\n    lfdpso_pin.batch.plan_batch([{'query': [0.12, -0.04, 0.04], 'obstacles': [[0.2, 0, 0, 0.01]]}])\n"
+            "try:\n    lfdpso_pin.batch.plan_batch([{'query': [0.12, 0, 0], 'obstacles': [[0.2, 0, 0, 0.01]]}])\n"
             "except lfdpso_pin.LfdPsoError as e:\n    print(e)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "pip install 'lfdpso_pin[dask]'" in r.stdout
 
@@ -180,7 +181,8 @@ def test_the_library_imports_without_distributed():
 def client():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as c:
-        assert all(a.startswith("tcp://127.0.0.1:") for a in [cluster.scheduler_address, *c.scheduler_info()["workers"]])
+        addresses = [cluster.scheduler_address, *c.scheduler_info()["workers"]]
+        assert all(a.startswith("tcp://127.0.0.1:") for a in addresses)
         yield c
 
 
@@ -260,7 +262,7 @@ def test_run_batch_resumes_and_replans_what_changed(client, tmp_path):
 
 
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
-    import lfdpso_pin.batch as batch
+    from lfdpso_pin import batch
 
     monkeypatch.setattr(batch, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(LfdPsoError, match=f"cannot connect to the scheduler tcp://127.0.0.1:{(p := free_port())}"):
@@ -297,7 +299,7 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     done = {r["id"] for r in records(out) if r["status"] == "ok"}
     assert 1 <= len(done) < 6
 
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=300)
     assert r.returncode == 1, r.stderr  # the unreachable problem
     assert f"{len(done)} already done" in r.stdout
     assert "line 7 (far)" in r.stderr and "unreachable" in r.stderr
@@ -311,7 +313,7 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     r = subprocess.run([*CLI, "plan", "--query", *map(str, p["query"]), "--obstacle", *map(str, OBST[0]),
                         "--obstacle", *map(str, OBST[1]), "--space", "joint", "--seed", "4", "--particles", "50",
                         "--iterations", "100", "--no-progress", "--out", str(plan_out)],
-                       capture_output=True, text=True, timeout=300)
+                       check=False, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
 
