@@ -132,7 +132,13 @@ class PlanSettings:
         return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
 
     def group(self, name: str) -> dict:
+        """The settings of a group (``"robot"``, ``"learn"``, ``"planner"``, ``"plan"``, ``"scene"``)."""
         return {f.name: getattr(self, f.name) for f in fields(self) if f.metadata["group"] == name}
+
+    def files(self) -> dict:
+        """The input files given: setting name -> path."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.metadata["kind"] == "file?" and getattr(self, f.name) is not None}
 
 
 def _jsonable(v):
@@ -170,13 +176,11 @@ def read_inputs(settings: PlanSettings) -> dict[str, bytes]:
     The batch client reads them and ships the bytes, so that workers need no shared file system.
     """
     out = {}
-    for f in fields(settings):
-        path = getattr(settings, f.name)
-        if f.metadata["kind"] == "file?" and path is not None:
-            try:
-                out[f.name] = Path(path).read_bytes()
-            except OSError as exc:
-                raise LfdPsoError(f"cannot read {f.name} file {path}: {exc.strerror or exc}") from None
+    for name, path in settings.files().items():
+        try:
+            out[name] = Path(path).read_bytes()
+        except OSError as exc:
+            raise LfdPsoError(f"cannot read {name} file {path}: {exc.strerror or exc}") from None
     return out
 
 

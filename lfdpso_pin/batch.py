@@ -24,11 +24,13 @@ Needs ``distributed`` (``pip install 'lfdpso_pin[dask]'``); this module imports 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
 import os
 import re
+import signal
 import sys
 import threading
 import time
@@ -211,6 +213,24 @@ def _check_cluster(client):
         raise LfdPsoError(f"worker {w} runs lfdpso_pin {v}, this client {__version__}: plans would differ")
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Processes spawned inside inherit SIGINT ignored (``SIG_IGN`` survives ``exec``; a handler does not).
+
+    A Ctrl-C goes to the terminal's whole process group: the local workers then leave it to the client,
+    which shuts the cluster down, instead of each dying with a traceback. Ctrl-C is ignored while the
+    workers start (a few seconds).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _results(items, client, workers, scheduler):
     """Run ``(id, settings, inputs)`` items on the cluster; yield BatchResults as they complete."""
     from distributed import Client, LocalCluster, as_completed
@@ -222,8 +242,9 @@ def _results(items, client, workers, scheduler):
             if scheduler is not None:
                 client = own = _connect(scheduler)
             else:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                with _workers_ignore_sigint():
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
                 client = own = Client(cluster)
         _check_cluster(client)
         shipped = {}  # one scattered copy per distinct input file, shared by the problems using it
@@ -293,7 +314,7 @@ class _Inputs:
         self.cache = {}
 
     def __call__(self, settings: PlanSettings) -> dict:
-        key = (settings.model, settings.scene)
+        key = tuple(sorted(settings.files().items()))
         if key not in self.cache:
             self.cache[key] = read_inputs(settings)
         return self.cache[key]
@@ -325,6 +346,19 @@ def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: 
     LfdPsoError
         Before any work: a malformed problem, a duplicate or unsafe id, an unreadable model file,
         more than one of ``client``, ``workers``, ``scheduler``, or no ``distributed``.
+
+    Notes
+    -----
+    Local workers are spawned processes, which import the main module again: in a script, call
+    ``plan_batch`` under ``if __name__ == "__main__":``. Breaking out of the iteration (or closing
+    it) cancels the problems not yet done and shuts a cluster started here down.
+
+    Examples
+    --------
+    >>> problems = [PlanSettings(query=(0.12, -0.04, 0.04), obstacles=[(0.15, -0.01, -0.05, 0.04)], seed=s)
+    ...             for s in range(8)]
+    >>> for r in plan_batch(problems, workers=2):  # doctest: +SKIP
+    ...     print(r.id, r.status, r.plan.collision_free if r.ok else r.error)
     """
     items = _problem_items(problems)
     workers = _check_workers(client, workers, scheduler)

@@ -5,6 +5,7 @@ what is checked is bit-for-bit equality and bookkeeping, not plan quality.
 """
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -278,7 +279,8 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
     cmd = [*CLI, "batch", str(src), "--out", str(out), "--workers", "2", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Its own process group, so that the Ctrl-C below reaches the whole group, as from a terminal.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
@@ -287,13 +289,13 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
             time.sleep(0.05)
         children = psutil.Process(proc.pid).children(recursive=True)
         assert children, "the local cluster's processes"
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)  # the group of the process started above
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             stop(proc)
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
+    assert "interrupted" in err and "Traceback" not in err  # the workers leave Ctrl-C to the client
     _, alive = psutil.wait_procs(children, timeout=20)
     assert not alive, "the cluster is shut down on Ctrl-C"
     done = {r["id"] for r in records(out) if r["status"] == "ok"}
