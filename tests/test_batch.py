@@ -271,16 +271,57 @@ def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
 
 
 # ---------------------------------------------------------------------- the command line
-def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path):
+@pytest.mark.parametrize("args, message", [
+    (["batch", "{src}", "--out", "{out}"], "one of the arguments --workers --scheduler is required"),
+    (["batch", "{src}", "--out", "{out}", "--workers", "1", "--scheduler", "tcp://127.0.0.1:1"], "not allowed"),
+    (["batch", "{tmp}/missing.jsonl", "--out", "{out}", "--workers", "1"], "no such problems file"),
+    (["batch", "{src}", "--out", "{src}", "--workers", "1"], "is a file, not a folder"),
+    (["batch", "{src}", "--out", "{out}", "--workers", "0"], "workers must be > 0"),
+])
+def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
+    src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
+    args = [a.format(src=src, out=tmp_path / "out", tmp=tmp_path) for a in args]
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------- Ctrl-C, then an existing cluster
+@pytest.fixture
+def existing_cluster():
+    """`dask scheduler` and `dask worker --nworkers 2` on 127.0.0.1, started here and stopped by their PIDs."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
+                                       "2", "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        yield address
+    finally:
+        for p in reversed(procs):
+            stop(p)
+
+
+def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(tmp_path, existing_cluster):
     # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
     rows = [problem({"id": f"p{k}", "query": [0.12 + 0.005 * k, -0.04, 0.04], "space": "joint",
                      "seed": k, "particles": 50, "iterations": 100}) for k in range(6)]
     rows.append(problem(UNREACHABLE))
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
-    cmd = [*CLI, "batch", str(src), "--out", str(out), "--workers", "2", "--no-progress"]
+    cmd = [*CLI, "batch", str(src), "--out", str(out), "--no-progress"]
+
+    # 1. A local cluster, interrupted by Ctrl-C: exit 130, the cluster is shut down, the finished plans kept.
     # Its own process group, so that the Ctrl-C below reaches the whole group, as from a terminal.
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen([*cmd, "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
@@ -301,15 +342,28 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
     done = {r["id"] for r in records(out) if r["status"] == "ok"}
     assert 1 <= len(done) < 6
 
-    r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 1, r.stderr  # the unreachable problem
-    assert f"{len(done)} already done" in r.stdout
+    # 2. The same batch on `dask scheduler` + `dask worker`: only the rest runs; exit 1 for the unreachable query.
+    with distributed.Client(existing_cluster, timeout=60) as c:
+        c.wait_for_workers(2, timeout=120)
+        workers = set(c.scheduler_info()["workers"])
+    assert len(workers) == 2 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
+    r = subprocess.run([*cmd, "--scheduler", existing_cluster], check=False, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 1, r.stderr
+    assert f"{6 - len(done)} ok, 1 failed, {len(done)} already done" in r.stdout
     assert "line 7 (far)" in r.stderr and "unreachable" in r.stderr
     recs = records(out)
-    assert sorted(x["line"] for x in recs) == list(range(1, 8))
+    assert sorted(x["line"] for x in recs) == list(range(1, 8))  # one line per problem
     assert sum(x["status"] == "ok" for x in recs) == 6
+    resumed = [x for x in recs if x["worker"] in workers]
+    assert len(resumed) == 7 - len(done)
+    builds = [x["worker"] for x in resumed if "model" in x["built"]]
+    assert 1 <= len(builds) == len(set(builds))  # at most one model build per worker
+    # A plan of each run (both ran on fresh workers), against this process's.
+    for d in (next(x for x in rows if x["id"] in done), next(x for x in rows[:6] if x["id"] not in done)):
+        assert_same_plan(Plan.load(out / f"{d['id']}.npz"), serial(d))
 
-    # The plan command with the same settings gives the same plan, bit for bit.
+    # 3. The plan command with the same settings gives the same plan, bit for bit.
     p = rows[4]
     plan_out = tmp_path / "plan.npz"
     r = subprocess.run([*CLI, "plan", "--query", *map(str, p["query"]), "--obstacle", *map(str, OBST[0]),
@@ -318,55 +372,3 @@ def test_cli_batch_exit_codes_ctrl_c_and_resume_match_the_plan_command(tmp_path)
                        check=False, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
-
-
-@pytest.mark.parametrize("args, message", [
-    (["batch", "{src}", "--out", "{out}"], "one of the arguments --workers --scheduler is required"),
-    (["batch", "{src}", "--out", "{out}", "--workers", "1", "--scheduler", "tcp://127.0.0.1:1"], "not allowed"),
-    (["batch", "{tmp}/missing.jsonl", "--out", "{out}", "--workers", "1"], "no such problems file"),
-    (["batch", "{src}", "--out", "{src}", "--workers", "1"], "is a file, not a folder"),
-    (["batch", "{src}", "--out", "{out}", "--workers", "0"], "workers must be > 0"),
-])
-def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
-    src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
-    args = [a.format(src=src, out=tmp_path / "out", tmp=tmp_path) for a in args]
-    try:
-        code = main(args)
-    except SystemExit as exc:  # argparse
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "out").exists()
-
-
-# ---------------------------------------------------------------------- an existing scheduler and workers
-def test_existing_scheduler_and_workers(tmp_path):
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                  "--port", str(port), "--no-dashboard"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    workers = None
-    try:
-        workers = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "2",
-                                    "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        with distributed.Client(address, timeout=60) as c:
-            c.wait_for_workers(2, timeout=120)
-            info = c.scheduler_info()["workers"]
-            assert len(info) == 2 and all(w.startswith("tcp://127.0.0.1:") for w in info)
-        rows = [problem(d) for d in GOOD] + [problem(INFEASIBLE)]
-        src = write_jsonl(tmp_path / "p.jsonl", rows)
-        out = tmp_path / "out"
-        s = run_batch(src, out, scheduler=address)  # what `lfdpso-pin batch --scheduler` runs
-        assert (s.n_ok, s.n_error) == (4, 1) and "infeasible" in s.errors[0][2]
-        recs = {x["id"]: x for x in records(out)}
-        assert {x["worker"] for x in recs.values()} <= set(info)
-        builds = [x["worker"] for x in recs.values() if "model" in x["built"]]
-        assert 1 <= len(builds) == len(set(builds))  # at most one model build per worker
-        for d in GOOD:
-            assert_same_plan(Plan.load(out / f"{d['id']}.npz"), serial(d))
-    finally:
-        for p in (workers, scheduler):
-            if p is not None:
-                stop(p)
