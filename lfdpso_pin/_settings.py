@@ -7,7 +7,9 @@ or worker runs it.
 Adding a setting is one line: a :class:`PlanSettings` field, declared with :func:`_setting`, whose
 name is the JSONL key and the ``plan`` command's option dest, and whose ``group`` says where it goes
 (``"planner"`` settings are passed to :class:`~lfdpso_pin.planner.LfdPsoPlanner` as keyword
-arguments of the same name).
+arguments of the same name, ``"robot"`` settings to ``cli._robot``; ``kind="file?"`` settings are
+paths whose content the batch client reads and ships). The ``plan`` command takes its defaults
+from the fields.
 
 Private module: the public face is :class:`lfdpso_pin.batch.PlanSettings`.
 """
@@ -282,7 +284,8 @@ def plan_from_settings(settings: PlanSettings, *, inputs: dict[str, bytes] | Non
     builds = builds or Builds()
     r = settings.group("robot")
     robot_key = tuple(sorted(r.items()))
-    robot = builds.get("robot", robot_key, lambda: _robot(r["robot"], r["ee_frame"]))
+    # Robot settings other than the robot itself go to cli._robot by name (ee_frame, ...).
+    robot = builds.get("robot", robot_key, lambda: _robot(r["robot"], **{k: v for k, v in r.items() if k != "robot"}))
     obstacles = np.array(settings.obstacles).reshape(-1, 4)
     if "scene" in inputs:
         obstacles = [*obstacles, *_scene_obstacles(inputs["scene"], settings.scene)]

@@ -132,13 +132,18 @@ def _cmd_batch(args) -> int:
 
 
 def _add_batch(sub) -> None:
-    b = sub.add_parser("batch", help="plan every problem of a JSONL file on a Dask cluster (local or remote)")
+    b = sub.add_parser("batch", help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
+                       description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
+                                   "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
+                                   "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.")
     b.add_argument("problems", help="JSONL file: one object per line with an id and the plan settings in snake "
                                     "case (query, obstacles, robot, space, seed, particles, ...)")
     b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
     where = b.add_mutually_exclusive_group(required=True)
-    where.add_argument("--workers", type=int, help="start a local cluster of N single-threaded worker processes")
-    where.add_argument("--scheduler", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="start a local cluster of N single-threaded worker processes on 127.0.0.1")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=_cmd_batch)
 

@@ -206,9 +206,13 @@ def test_local_cluster_plans_match_serial_plans_bit_for_bit(client):
         assert sum("model" in r.built for r in rs) <= 1 and sum("robot" in r.built for r in rs) <= 1
 
 
-def test_failures_are_isolated(client):
-    problems = [problem(GOOD[0]), problem(UNREACHABLE), problem(INFEASIBLE), problem(GOOD[2])]
+def test_failures_are_isolated(client, tmp_path):
+    scene = tmp_path / "scene.json"
+    scene.write_text("{}")
+    problems = [problem(GOOD[0]), problem(UNREACHABLE), problem(INFEASIBLE), problem(GOOD[2]),
+                problem({"id": "scene", "query": [0.12, -0.04, 0.04], "scene": str(scene)})]
     results = {r.id: r for r in plan_batch(problems, client=client)}
+    assert results["scene"].status == "error" and "scene files are not supported yet" in results["scene"].error
     assert results["j0"].ok and results["c0"].ok
     assert results["far"].status == "error" and "unreachable" in results["far"].error
     assert results["inside"].status == "error" and "infeasible" in results["inside"].error
