@@ -42,7 +42,7 @@ def _setting(default, group: str, kind: str):
     return field(default=default, metadata={"group": group, "kind": kind})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PlanSettings:
     """Every setting of one planning request, as ``lfdpso-pin plan`` takes them.
 

@@ -98,6 +98,9 @@ def test_plan_command_and_settings_share_defaults():
     # and the JSONL form of the same request
     jsonl = PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [OBST[0]]})
     assert jsonl == PlanSettings.from_args(args)
+    # and what a plan report records reads back as the same settings
+    full = PlanSettings.from_dict(problem({**GOOD[1], "method": "rtg"}), ignore=("id",))
+    assert PlanSettings.from_dict(json.loads(json.dumps(full.to_dict()))) == full
 
 
 @pytest.mark.parametrize("line, message", [
