@@ -55,11 +55,11 @@ def make_problems(n: int, seed: int) -> list[PlanSettings]:
         query = rng.uniform(lo, hi)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
-            spheres = random_scene(robot, mpg, query, int(rng.integers(1, 3)), rng, radius=(0.015, 0.03),
-                                   r_safe=0.001)
+            spheres = random_scene(robot, mpg, query, int(rng.integers(1, 3)), rng, radius=(0.015, 0.03), r_safe=0.001)
         if len(spheres):
-            problems.append(PlanSettings(query=query, obstacles=spheres, space="joint", r_safe=0.001,
-                                         seed=len(problems)))
+            problems.append(
+                PlanSettings(query=query, obstacles=spheres, space="joint", r_safe=0.001, seed=len(problems))
+            )
     return problems
 
 
@@ -71,11 +71,16 @@ def one_pass(problems, client) -> dict:
     failed = [r for r in results if not r.ok]
     if failed:
         raise SystemExit(f"{len(failed)} problems failed, e.g. {failed[0].id}: {failed[0].error}")
-    return {"elapsed": elapsed, "sum_wall": sum(r.plan.report["wall_time_s"] for r in results),
-            "sum_task": sum(r.task_time_s for r in results), "sum_cpu": sum(r.task_cpu_s for r in results),
-            "builds": Counter(r.worker for r in results if "model" in r.built),
-            "per_worker": Counter(r.worker for r in results), "load": (load0 + os.getloadavg()[0]) / 2,
-            "collision_free": sum(r.plan.collision_free for r in results)}
+    return {
+        "elapsed": elapsed,
+        "sum_wall": sum(r.plan.report["wall_time_s"] for r in results),
+        "sum_task": sum(r.task_time_s for r in results),
+        "sum_cpu": sum(r.task_cpu_s for r in results),
+        "builds": Counter(r.worker for r in results if "model" in r.built),
+        "per_worker": Counter(r.worker for r in results),
+        "load": (load0 + os.getloadavg()[0]) / 2,
+        "collision_free": sum(r.plan.collision_free for r in results),
+    }
 
 
 def median_pass(passes: list[dict]) -> dict:
@@ -98,8 +103,11 @@ def main() -> int:
         clients = {}
         for workers in (1, 2):  # both clusters up at once, so that their passes can alternate
             t0 = time.perf_counter()
-            cluster = stack.enter_context(distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None))
+            cluster = stack.enter_context(
+                distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+                )
+            )
             clients[workers] = stack.enter_context(distributed.Client(cluster))
             clients[workers].wait_for_workers(workers)
             runs[workers]["start"] = time.perf_counter() - t0
@@ -115,33 +123,63 @@ def main() -> int:
         for label in ("cold", "warm"):
             r = runs[workers][label]
             builds = ", ".join(str(r["builds"].get(w, 0)) for w in sorted(r["per_worker"]))
-            rows.append([workers, label, C.fmt(runs[workers]["start"] if label == "cold" else None, ".2f"),
-                         C.fmt(r["elapsed"], ".2f"), C.fmt(n / r["elapsed"], ".3f"), C.fmt(r["sum_wall"] / n, ".3f"),
-                         C.fmt(100 * overhead(r, workers), ".1f"),
-                         C.fmt(100 * (r["sum_task"] - r["sum_wall"]) / r["sum_wall"], ".1f"),
-                         C.fmt(r["sum_cpu"] / r["elapsed"], ".2f"), C.fmt(r["load"], ".1f"),
-                         ", ".join(str(c) for _, c in sorted(r["per_worker"].items())), builds,
-                         f"{r['collision_free']}/{n}"])
+            rows.append(
+                [
+                    workers,
+                    label,
+                    C.fmt(runs[workers]["start"] if label == "cold" else None, ".2f"),
+                    C.fmt(r["elapsed"], ".2f"),
+                    C.fmt(n / r["elapsed"], ".3f"),
+                    C.fmt(r["sum_wall"] / n, ".3f"),
+                    C.fmt(100 * overhead(r, workers), ".1f"),
+                    C.fmt(100 * (r["sum_task"] - r["sum_wall"]) / r["sum_wall"], ".1f"),
+                    C.fmt(r["sum_cpu"] / r["elapsed"], ".2f"),
+                    C.fmt(r["load"], ".1f"),
+                    ", ".join(str(c) for _, c in sorted(r["per_worker"].items())),
+                    builds,
+                    f"{r['collision_free']}/{n}",
+                ]
+            )
 
     ratio = {label: runs[1][label]["elapsed"] / runs[2][label]["elapsed"] for label in ("cold", "warm")}
     builds = [b for w in (1, 2) for b in (runs[w]["cold"]["builds"] + runs[w]["warm"]["builds"]).values()]
-    targets = [C.Target("warm throughput 2 / 1 workers", ratio["warm"], 1.6, ">=", "x", ".2f"),
-               C.Target("warm overhead per problem, 1 worker", 100 * overhead(runs[1]["warm"], 1), 10.0, "<=", "%",
-                        ".1f"),
-               C.Target("model builds per worker", max(builds), 1, "<=", "", ".0f")]
-    md = [C.header("Batch planning on Dask (bench_batch)", args.quick),
-          (f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: particles {s0.particles}, "
-          f"iterations {s0.iterations}, optimizer {s0.optimizer!r}, {s0.parameterization}, {s0.penalty}; "
-          "1-2 spheres of 1.5-3 cm on the swept path, R_safe 1 mm. Warm: median of "
-          f"{max(1, args.repeats)} pass(es), alternating between the clusters.\n\n"
-          "Overhead = (workers x elapsed - sum of the plans' wall_time_s) / sum of wall_time_s. Task overhead = "
-          "worker task time (builds, planner construction, plan) over wall_time_s. CPU parallelism = sum of the "
-          "tasks' CPU time / elapsed: at most the worker count, less when other processes take the cores "
-          "(load = 1-min load average during the pass).\n"),
-          C.table(["workers", "pass", "cluster start s", "elapsed s", "problems/s", "plan wall_time_s (mean)",
-                   "overhead %", "task overhead %", "CPU parallelism", "load", "problems per worker",
-                   "model builds per worker", "collision-free"], rows),
-          f"\nThroughput ratio 2 / 1 workers: warm {ratio['warm']:.2f}x, cold {ratio['cold']:.2f}x.\n"]
+    targets = [
+        C.Target("warm throughput 2 / 1 workers", ratio["warm"], 1.6, ">=", "x", ".2f"),
+        C.Target("warm overhead per problem, 1 worker", 100 * overhead(runs[1]["warm"], 1), 10.0, "<=", "%", ".1f"),
+        C.Target("model builds per worker", max(builds), 1, "<=", "", ".0f"),
+    ]
+    md = [
+        C.header("Batch planning on Dask (bench_batch)", args.quick),
+        (
+            f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: particles {s0.particles}, "
+            f"iterations {s0.iterations}, optimizer {s0.optimizer!r}, {s0.parameterization}, {s0.penalty}; "
+            "1-2 spheres of 1.5-3 cm on the swept path, R_safe 1 mm. Warm: median of "
+            f"{max(1, args.repeats)} pass(es), alternating between the clusters.\n\n"
+            "Overhead = (workers x elapsed - sum of the plans' wall_time_s) / sum of wall_time_s. Task overhead = "
+            "worker task time (builds, planner construction, plan) over wall_time_s. CPU parallelism = sum of the "
+            "tasks' CPU time / elapsed: at most the worker count, less when other processes take the cores "
+            "(load = 1-min load average during the pass).\n"
+        ),
+        C.table(
+            [
+                "workers",
+                "pass",
+                "cluster start s",
+                "elapsed s",
+                "problems/s",
+                "plan wall_time_s (mean)",
+                "overhead %",
+                "task overhead %",
+                "CPU parallelism",
+                "load",
+                "problems per worker",
+                "model builds per worker",
+                "collision-free",
+            ],
+            rows,
+        ),
+        f"\nThroughput ratio 2 / 1 workers: warm {ratio['warm']:.2f}x, cold {ratio['cold']:.2f}x.\n",
+    ]
     return C.finish(md, targets, t_start, args.out, "bench_batch")
 
 

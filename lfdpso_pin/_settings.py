@@ -113,8 +113,10 @@ class PlanSettings:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known - set(ignore))
         if unknown:
-            raise LfdPsoError(f"unknown key{'s' * (len(unknown) > 1)} {', '.join(map(repr, unknown))}; "
-                              f"known: {', '.join(sorted(known | set(ignore)))}")
+            raise LfdPsoError(
+                f"unknown key{'s' * (len(unknown) > 1)} {', '.join(map(repr, unknown))}; "
+                f"known: {', '.join(sorted(known | set(ignore)))}"
+            )
         return cls(**{k: v for k, v in d.items() if k in known})
 
     @classmethod
@@ -139,8 +141,11 @@ class PlanSettings:
 
     def files(self) -> dict:
         """The input files given: setting name -> path."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.metadata["kind"] == "file?" and getattr(self, f.name) is not None}
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.metadata["kind"] == "file?" and getattr(self, f.name) is not None
+        }
 
 
 def _jsonable(v):
@@ -256,8 +261,13 @@ def _generalizer(settings, robot, robot_key, inputs, builds):
     return builds.get("model", key, lambda: learn(robot, settings.method, goals)[0])
 
 
-def plan_from_settings(settings: PlanSettings, *, inputs: dict[str, bytes] | None = None,
-                       builds: Builds | None = None, progress: bool = False):
+def plan_from_settings(
+    settings: PlanSettings,
+    *,
+    inputs: dict[str, bytes] | None = None,
+    builds: Builds | None = None,
+    progress: bool = False,
+):
     """Settings -> robot -> planner -> plan: the one path of ``lfdpso-pin plan`` and ``lfdpso-pin batch``.
 
     Parameters

@@ -101,12 +101,21 @@ class BatchResult:
     def record(self) -> dict:
         """The ``results.jsonl`` line of the problem (JSON-native)."""
         rep = self.plan.report if self.plan is not None else {}
-        return {"id": self.id, "line": self.line, "status": self.status, "error": self.error,
-                "collision_free": None if self.plan is None else bool(self.plan.collision_free),
-                "wall_time_s": rep.get("wall_time_s"), "fitness_final": rep.get("fitness_final"),
-                "worker": self.worker, "plan": None if self.plan is None else f"{self.id}.npz",
-                "built": list(self.built), "task_time_s": self.task_time_s, "task_cpu_s": self.task_cpu_s,
-                "warnings": list(self.warnings)}
+        return {
+            "id": self.id,
+            "line": self.line,
+            "status": self.status,
+            "error": self.error,
+            "collision_free": None if self.plan is None else bool(self.plan.collision_free),
+            "wall_time_s": rep.get("wall_time_s"),
+            "fitness_final": rep.get("fitness_final"),
+            "worker": self.worker,
+            "plan": None if self.plan is None else f"{self.id}.npz",
+            "built": list(self.built),
+            "task_time_s": self.task_time_s,
+            "task_cpu_s": self.task_cpu_s,
+            "warnings": list(self.warnings),
+        }
 
 
 def _one_line(exc: BaseException) -> str:
@@ -148,12 +157,21 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
         plan.robot = None  # the robot's GeometryData does not pickle; the client has the settings
     except LfdPsoError as exc:
         error = _one_line(exc)
-    except Exception as exc:  # noqa: BLE001 - a bug must not stop the batch; its type tells it from a bad input
+    except Exception as exc:  # a bug must not stop the batch; its type tells it from a bad input
         error = f"internal error: {type(exc).__name__}: {_one_line(exc)}"
     built = tuple(k for k, n in builds.counts.items() if n > before[k])
     msgs = tuple(dict.fromkeys(f"{w.category.__name__}: {_one_line(w.message)}" for w in caught))
-    return BatchResult(pid, "error" if plan is None else "ok", error, plan, worker, built,
-                       task_time_s=time.perf_counter() - t0, task_cpu_s=time.process_time() - c0, warnings=msgs)
+    return BatchResult(
+        pid,
+        "error" if plan is None else "ok",
+        error,
+        plan,
+        worker,
+        built,
+        task_time_s=time.perf_counter() - t0,
+        task_cpu_s=time.process_time() - c0,
+        warnings=msgs,
+    )
 
 
 def _versions():
@@ -174,8 +192,10 @@ def _check_id(pid) -> str:
     if isinstance(pid, int) and not isinstance(pid, bool):
         pid = str(pid)
     if not isinstance(pid, str) or not _ID.fullmatch(pid):
-        raise LfdPsoError(f"id must be a string of letters, digits, '.', '_', '-' (at most 128, no leading "
-                          f"'.' or '-'), since it names the plan file; got {pid!r}")
+        raise LfdPsoError(
+            f"id must be a string of letters, digits, '.', '_', '-' (at most 128, no leading "
+            f"'.' or '-'), since it names the plan file; got {pid!r}"
+        )
     return pid
 
 
@@ -183,8 +203,7 @@ def _check_workers(client, workers, scheduler):
     if sum(x is not None for x in (client, workers, scheduler)) > 1:
         raise LfdPsoError("give one of client, workers and scheduler")
     if client is None and scheduler is None:
-        workers = check_positive(workers if workers is not None else os.cpu_count() or 1, "workers",
-                                 integer=True)
+        workers = check_positive(workers if workers is not None else os.cpu_count() or 1, "workers", integer=True)
     if scheduler is not None and not isinstance(scheduler, str):
         raise LfdPsoError(f"scheduler must be an address such as tcp://127.0.0.1:8786, got {scheduler!r}")
     return workers
@@ -205,7 +224,7 @@ def _check_cluster(client):
 
     try:
         versions = client.run(_versions)
-    except Exception as exc:  # noqa: BLE001 - e.g. a worker without lfdpso_pin cannot unpickle the function
+    except Exception as exc:  # e.g. a worker without lfdpso_pin cannot unpickle the function
         raise LfdPsoError(f"the workers cannot run lfdpso_pin: {_one_line(exc)}") from None
     other = {w: v for w, v in versions.items() if v != __version__}
     if other:
@@ -243,8 +262,14 @@ def _results(items, client, workers, scheduler):
                 client = own = _connect(scheduler)
             else:
                 with _workers_ignore_sigint():
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                    cluster = LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address=None,
+                        silence_logs=logging.ERROR,
+                    )
                 client = own = Client(cluster)
         _check_cluster(client)
         shipped = {}  # one scattered copy per distinct input file, shared by the problems using it
@@ -255,15 +280,17 @@ def _results(items, client, workers, scheduler):
                 if digest not in shipped:
                     shipped[digest] = client.scatter(content)
                 remote[name] = shipped[digest]
-            futures[client.submit(_plan_task, pid, settings, remote, pure=False, key=f"lfdpso-plan-{pid}-"
-                                  f"{os.urandom(4).hex()}")] = pid
+            futures[
+                client.submit(
+                    _plan_task, pid, settings, remote, pure=False, key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}"
+                )
+            ] = pid
         for fut in as_completed(list(futures)):
             pid = futures.pop(fut)
             try:
                 res = fut.result()
-            except Exception as exc:  # noqa: BLE001 - the cluster lost it (a worker died), not planning
-                res = BatchResult(pid, "error", f"the cluster failed the task: {type(exc).__name__}: "
-                                                f"{_one_line(exc)}")
+            except Exception as exc:  # the cluster lost it (a worker died), not planning
+                res = BatchResult(pid, "error", f"the cluster failed the task: {type(exc).__name__}: {_one_line(exc)}")
             fut.release()
             yield res
     finally:
@@ -430,8 +457,10 @@ class BatchSummary:
 
     def line(self) -> str:
         builds = ", ".join(f"{n} on {w}" for w, n in sorted(self.model_builds.items())) or "none"
-        return (f"{self.n_ok} ok, {self.n_error} failed, {self.n_skipped} already done; model builds: {builds}; "
-                f"{self.wall_time_s:.1f} s; results in {self.out / RESULTS_FILE}")
+        return (
+            f"{self.n_ok} ok, {self.n_error} failed, {self.n_skipped} already done; model builds: {builds}; "
+            f"{self.wall_time_s:.1f} s; results in {self.out / RESULTS_FILE}"
+        )
 
 
 def _done(out: Path, entry: _Entry, inputs: dict, old: dict):
@@ -443,15 +472,17 @@ def _done(out: Path, entry: _Entry, inputs: dict, old: dict):
         plan = Plan.load(path)
     except LfdPsoError:
         return None
-    if (plan.report.get("settings") != entry.settings.to_dict()
-            or plan.report.get("inputs_sha256", {}) != input_digests(inputs)):
+    if plan.report.get("settings") != entry.settings.to_dict() or plan.report.get("inputs_sha256", {}) != input_digests(
+        inputs
+    ):
         return None
     rec = old.get(entry.id) or BatchResult(entry.id, "ok", plan=plan).record()
     return {**rec, "line": entry.line}
 
 
-def run_batch(problems_file, out, *, client=None, workers: int | None = None, scheduler: str | None = None,
-              progress: bool = False) -> BatchSummary:
+def run_batch(
+    problems_file, out, *, client=None, workers: int | None = None, scheduler: str | None = None, progress: bool = False
+) -> BatchSummary:
     """``lfdpso-pin batch``: plan every problem of a JSONL file into ``out``, resuming earlier runs.
 
     Writes ``out/<id>.npz`` (the format of ``lfdpso-pin plan --out``, atomically) and
@@ -526,16 +557,19 @@ def run_batch(problems_file, out, *, client=None, workers: int | None = None, sc
         from tqdm.auto import tqdm
 
         line_of = {e.id: e.line for e, _ in todo}
-        with open(results, "a", encoding="utf-8") as f, \
-                tqdm(total=len(todo), disable=not progress, unit="plan", desc="batch", file=sys.stderr) as bar:
+        with (
+            open(results, "a", encoding="utf-8") as f,
+            tqdm(total=len(todo), disable=not progress, unit="plan", desc="batch", file=sys.stderr) as bar,
+        ):
             for res in _results([(e.id, e.settings, i) for e, i in todo], client, workers, scheduler):
                 res.line = line_of[res.id]
                 if res.plan is not None:
                     try:
                         res.plan.save(out / f"{res.id}.npz")
                     except OSError as exc:
-                        raise LfdPsoError(f"cannot write the plan of {res.id} into {out}: "
-                                          f"{exc.strerror or exc}") from None
+                        raise LfdPsoError(
+                            f"cannot write the plan of {res.id} into {out}: {exc.strerror or exc}"
+                        ) from None
                     summary.n_ok += 1
                 else:
                     summary.n_error += 1

@@ -29,10 +29,12 @@ ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 OBST = [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]]
 SMALL = {"particles": 10, "iterations": 5}
 # Goals inside the paper arm's demonstration box; the third is outside the workspace.
-GOOD = [{"id": "j0", "query": [0.12, -0.04, 0.04], "space": "joint", "seed": 3},
-        {"id": "j1", "query": [0.14, 0.0, 0.0], "space": "joint", "seed": 4},
-        {"id": "c0", "query": [0.13, -0.02, 0.02], "seed": 5},
-        {"id": "c1", "query": [0.15, 0.02, -0.02], "seed": 6, "penalty": "binary"}]
+GOOD = [
+    {"id": "j0", "query": [0.12, -0.04, 0.04], "space": "joint", "seed": 3},
+    {"id": "j1", "query": [0.14, 0.0, 0.0], "space": "joint", "seed": 4},
+    {"id": "c0", "query": [0.13, -0.02, 0.02], "seed": 5},
+    {"id": "c1", "query": [0.15, 0.02, -0.02], "seed": 6, "penalty": "binary"},
+]
 UNREACHABLE = {"id": "far", "query": [0.5, 0.5, 0.5]}
 # The goal itself inside an obstacle: refused as infeasible on the worker.
 INFEASIBLE = {"id": "inside", "query": [0.12, -0.04, 0.04], "obstacles": [[0.12, -0.04, 0.04, 0.01]]}
@@ -103,23 +105,37 @@ def test_plan_command_and_settings_share_defaults():
     assert PlanSettings.from_dict(json.loads(json.dumps(full.to_dict()))) == full
 
 
-@pytest.mark.parametrize("line, message", [
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particle": 5}', "unknown key 'particle'"),
-    ('{"id": "a", "query": [0.1, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "query must have shape (3)"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, -0.01]]}', "radius must be > 0"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0]]}', "obstacles must have shape (any, 4)"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": []}', "at least one obstacle"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particles": 2.5}',
-     "particles must be an integer"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "seed": true}', "seed must be an integer"),
-    ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "r_safe": "1mm"}', "r_safe must be a number"),
-    ('{"id": "a", "query": [NaN, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "NaN"),
-    ('{"id": "a", "obstacles": [[0.2, 0, 0, 0.01]]}', "query is required"),
-    ('{"id": "a/b", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
-    ('{"id": "..", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
-    ('[1, 2, 3]', "must be a JSON object"),
-    ('{"id": "a", "query": [0.1, 0, 0]', "not valid JSON"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particle": 5}',
+            "unknown key 'particle'",
+        ),
+        ('{"id": "a", "query": [0.1, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "query must have shape (3)"),
+        ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, -0.01]]}', "radius must be > 0"),
+        ('{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0]]}', "obstacles must have shape (any, 4)"),
+        ('{"id": "a", "query": [0.1, 0, 0], "obstacles": []}', "at least one obstacle"),
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "particles": 2.5}',
+            "particles must be an integer",
+        ),
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "seed": true}',
+            "seed must be an integer",
+        ),
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "r_safe": "1mm"}',
+            "r_safe must be a number",
+        ),
+        ('{"id": "a", "query": [NaN, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "NaN"),
+        ('{"id": "a", "obstacles": [[0.2, 0, 0, 0.01]]}', "query is required"),
+        ('{"id": "a/b", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
+        ('{"id": "..", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
+        ("[1, 2, 3]", "must be a JSON object"),
+        ('{"id": "a", "query": [0.1, 0, 0]', "not valid JSON"),
+    ],
+)
 def test_a_malformed_line_is_an_error_entry_naming_the_problem(tmp_path, line, message):
     good = '{"id": "ok", "query": [0.12, -0.04, 0.04], "obstacles": [[0.15, -0.01, -0.05, 0.04]]}'
     entries = read_problems(write_jsonl(tmp_path / "p.jsonl", [good, "", line]))
@@ -129,8 +145,11 @@ def test_a_malformed_line_is_an_error_entry_naming_the_problem(tmp_path, line, m
 
 
 def test_duplicate_ids_and_default_ids(tmp_path):
-    rows = [problem({"id": "a", "query": [0.12, -0.04, 0.04]}), problem({"query": [0.12, -0.04, 0.04]}),
-            problem({"id": "a", "query": [0.13, -0.04, 0.04]})]
+    rows = [
+        problem({"id": "a", "query": [0.12, -0.04, 0.04]}),
+        problem({"query": [0.12, -0.04, 0.04]}),
+        problem({"id": "a", "query": [0.13, -0.04, 0.04]}),
+    ]
     e = read_problems(write_jsonl(tmp_path / "p.jsonl", rows))
     assert [x.id for x in e] == ["a", "line-2", "a"]
     assert e[0].error is None and e[1].error is None and "duplicate id 'a' (first on line 1)" in e[2].error
@@ -171,10 +190,12 @@ def test_builds_are_reused_per_robot_and_model():
 
 
 def test_the_library_imports_without_distributed():
-    code = ("import sys; sys.modules['distributed'] = None\n"
-            "import lfdpso_pin, lfdpso_pin.batch, lfdpso_pin.cli\n"
-            "try:\n    lfdpso_pin.batch.plan_batch([{'query': [0.12, 0, 0], 'obstacles': [[0.2, 0, 0, 0.01]]}])\n"
-            "except lfdpso_pin.LfdPsoError as e:\n    print(e)\n")
+    code = (
+        "import sys; sys.modules['distributed'] = None\n"
+        "import lfdpso_pin, lfdpso_pin.batch, lfdpso_pin.cli\n"
+        "try:\n    lfdpso_pin.batch.plan_batch([{'query': [0.12, 0, 0], 'obstacles': [[0.2, 0, 0, 0.01]]}])\n"
+        "except lfdpso_pin.LfdPsoError as e:\n    print(e)\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "pip install 'lfdpso_pin[dask]'" in r.stdout
@@ -183,8 +204,12 @@ def test_the_library_imports_without_distributed():
 # ---------------------------------------------------------------------- a LocalCluster of 2 workers
 @pytest.fixture(scope="module")
 def client():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as c:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as c,
+    ):
         addresses = [cluster.scheduler_address, *c.scheduler_info()["workers"]]
         assert all(a.startswith("tcp://127.0.0.1:") for a in addresses)
         yield c
@@ -212,8 +237,13 @@ def test_local_cluster_plans_match_serial_plans_bit_for_bit(client):
 def test_failures_are_isolated(client, tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_text("{}")
-    problems = [problem(GOOD[0]), problem(UNREACHABLE), problem(INFEASIBLE), problem(GOOD[2]),
-                problem({"id": "scene", "query": [0.12, -0.04, 0.04], "scene": str(scene)})]
+    problems = [
+        problem(GOOD[0]),
+        problem(UNREACHABLE),
+        problem(INFEASIBLE),
+        problem(GOOD[2]),
+        problem({"id": "scene", "query": [0.12, -0.04, 0.04], "scene": str(scene)}),
+    ]
     results = {r.id: r for r in plan_batch(problems, client=client)}
     assert results["scene"].status == "error" and "scene files are not supported yet" in results["scene"].error
     assert results["j0"].ok and results["c0"].ok
@@ -278,13 +308,16 @@ def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
 
 
 # ---------------------------------------------------------------------- the command line
-@pytest.mark.parametrize("args, message", [
-    (["batch", "{src}", "--out", "{out}"], "one of the arguments --workers --scheduler is required"),
-    (["batch", "{src}", "--out", "{out}", "--workers", "1", "--scheduler", "tcp://127.0.0.1:1"], "not allowed"),
-    (["batch", "{tmp}/missing.jsonl", "--out", "{out}", "--workers", "1"], "no such problems file"),
-    (["batch", "{src}", "--out", "{src}", "--workers", "1"], "is a file, not a folder"),
-    (["batch", "{src}", "--out", "{out}", "--workers", "0"], "workers must be > 0"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["batch", "{src}", "--out", "{out}"], "one of the arguments --workers --scheduler is required"),
+        (["batch", "{src}", "--out", "{out}", "--workers", "1", "--scheduler", "tcp://127.0.0.1:1"], "not allowed"),
+        (["batch", "{tmp}/missing.jsonl", "--out", "{out}", "--workers", "1"], "no such problems file"),
+        (["batch", "{src}", "--out", "{src}", "--workers", "1"], "is a file, not a folder"),
+        (["batch", "{src}", "--out", "{out}", "--workers", "0"], "workers must be > 0"),
+    ],
+)
 def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
     src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
     args = [a.format(src=src, out=tmp_path / "out", tmp=tmp_path) for a in args]
@@ -303,13 +336,42 @@ def existing_cluster():
     """`dask scheduler` and `dask worker --nworkers 2` on 127.0.0.1, started here and stopped by their PIDs."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", str(port), "--no-dashboard"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "distributed.cli.dask_scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--no-dashboard",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
-                                       "2", "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "distributed.cli.dask_worker",
+                    address,
+                    "--nworkers",
+                    "2",
+                    "--nthreads",
+                    "1",
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
         yield address
     finally:
         for p in reversed(procs):
@@ -318,8 +380,19 @@ def existing_cluster():
 
 def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(tmp_path, existing_cluster):
     # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
-    rows = [problem({"id": f"p{k}", "query": [0.12 + 0.005 * k, -0.04, 0.04], "space": "joint",
-                     "seed": k, "particles": 50, "iterations": 100}) for k in range(6)]
+    rows = [
+        problem(
+            {
+                "id": f"p{k}",
+                "query": [0.12 + 0.005 * k, -0.04, 0.04],
+                "space": "joint",
+                "seed": k,
+                "particles": 50,
+                "iterations": 100,
+            }
+        )
+        for k in range(6)
+    ]
     rows.append(problem(UNREACHABLE))
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
@@ -327,8 +400,9 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
 
     # 1. A local cluster, interrupted by Ctrl-C: exit 130, the cluster is shut down, the finished plans kept.
     # Its own process group, so that the Ctrl-C below reaches the whole group, as from a terminal.
-    proc = subprocess.Popen([*cmd, "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
@@ -354,8 +428,9 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
         c.wait_for_workers(2, timeout=120)
         workers = set(c.scheduler_info()["workers"])
     assert len(workers) == 2 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
-    r = subprocess.run([*cmd, "--scheduler", existing_cluster], check=False, capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [*cmd, "--scheduler", existing_cluster], check=False, capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 1, r.stderr
     assert f"{6 - len(done)} ok, 1 failed, {len(done)} already done" in r.stdout
     assert "line 7 (far)" in r.stderr and "unreachable" in r.stderr
@@ -373,9 +448,32 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
     # 3. The plan command with the same settings gives the same plan, bit for bit.
     p = rows[4]
     plan_out = tmp_path / "plan.npz"
-    r = subprocess.run([*CLI, "plan", "--query", *map(str, p["query"]), "--obstacle", *map(str, OBST[0]),
-                        "--obstacle", *map(str, OBST[1]), "--space", "joint", "--seed", "4", "--particles", "50",
-                        "--iterations", "100", "--no-progress", "--out", str(plan_out)],
-                       check=False, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            *CLI,
+            "plan",
+            "--query",
+            *map(str, p["query"]),
+            "--obstacle",
+            *map(str, OBST[0]),
+            "--obstacle",
+            *map(str, OBST[1]),
+            "--space",
+            "joint",
+            "--seed",
+            "4",
+            "--particles",
+            "50",
+            "--iterations",
+            "100",
+            "--no-progress",
+            "--out",
+            str(plan_out),
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
