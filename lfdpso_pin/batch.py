@@ -46,7 +46,16 @@ from ._validation import check_positive
 from .errors import LfdPsoError
 from .planner import Plan
 
-__all__ = ["RESULTS_FILE", "BatchResult", "BatchSummary", "PlanSettings", "plan_batch", "read_problems", "run_batch"]
+__all__ = [
+    "RESULTS_FILE",
+    "BatchResult",
+    "BatchSummary",
+    "PlanSettings",
+    "ProblemLine",
+    "plan_batch",
+    "read_problems",
+    "run_batch",
+]
 
 #: The results file of :func:`run_batch`, in its output folder: one JSON line per problem.
 RESULTS_FILE = "results.jsonl"
@@ -396,14 +405,16 @@ def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: 
 
 # ---------------------------------------------------------------------- JSONL files
 @dataclass
-class _Entry:
+class ProblemLine:
+    """One non-blank line of a problems file: its settings, or why it is not a problem."""
+
     line: int
     id: str | None
     settings: PlanSettings | None = None
     error: str | None = None
 
 
-def read_problems(path) -> list[_Entry]:
+def read_problems(path) -> list[ProblemLine]:
     """The problems of a JSONL file, one per non-blank line; a malformed line is an entry with an error.
 
     Raises
@@ -425,7 +436,7 @@ def read_problems(path) -> list[_Entry]:
         try:
             obj = json.loads(raw)
         except json.JSONDecodeError as exc:
-            entries.append(_Entry(n, None, error=f"not valid JSON: {exc.msg} (column {exc.colno})"))
+            entries.append(ProblemLine(n, None, error=f"not valid JSON: {exc.msg} (column {exc.colno})"))
             continue
         pid = None
         try:
@@ -435,9 +446,9 @@ def read_problems(path) -> list[_Entry]:
             if pid in first:
                 raise LfdPsoError(f"duplicate id {pid!r} (first on line {first[pid]})")
             first[pid] = n
-            entries.append(_Entry(n, pid, PlanSettings.from_dict(obj, ignore=("id",))))
+            entries.append(ProblemLine(n, pid, PlanSettings.from_dict(obj, ignore=("id",))))
         except LfdPsoError as exc:
-            entries.append(_Entry(n, pid, error=_one_line(exc)))
+            entries.append(ProblemLine(n, pid, error=_one_line(exc)))
     if not entries:
         raise LfdPsoError(f"{path} holds no problems (one JSON object per line)")
     return entries
@@ -463,7 +474,7 @@ class BatchSummary:
         )
 
 
-def _done(out: Path, entry: _Entry, inputs: dict, old: dict):
+def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict):
     """The results line of a problem whose plan is already in ``out`` for these very settings, or None."""
     path = out / f"{entry.id}.npz"
     if not path.is_file():
