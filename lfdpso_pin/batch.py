@@ -222,7 +222,7 @@ def _connect(scheduler: str):
     from distributed import Client
 
     try:
-        return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise LfdPsoError(f"cannot connect to the scheduler {scheduler}: {_one_line(exc)}") from None
 
@@ -279,7 +279,7 @@ def _results(items, client, workers, scheduler):
                         dashboard_address=None,
                         silence_logs=logging.ERROR,
                     )
-                client = own = Client(cluster)
+                client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
         _check_cluster(client)
         shipped = {}  # one scattered copy per distinct input file, shared by the problems using it
         for pid, settings, inputs in items:
@@ -294,7 +294,7 @@ def _results(items, client, workers, scheduler):
                     _plan_task, pid, settings, remote, pure=False, key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}"
                 )
             ] = pid
-        for fut in as_completed(list(futures)):
+        for fut in as_completed(list(futures), loop=client.loop):
             pid = futures.pop(fut)
             try:
                 res = fut.result()
