@@ -108,7 +108,7 @@ def main() -> int:
                     n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
                 )
             )
-            clients[workers] = stack.enter_context(distributed.Client(cluster))
+            clients[workers] = stack.enter_context(distributed.Client(cluster, set_as_default=False))
             clients[workers].wait_for_workers(workers)
             runs[workers]["start"] = time.perf_counter() - t0
         for workers in (1, 2):
