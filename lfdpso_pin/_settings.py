@@ -8,15 +8,18 @@ Adding a setting is one line: a :class:`PlanSettings` field, declared with :func
 name is the JSONL key and the ``plan`` command's option dest, and whose ``group`` says where it goes
 (``"planner"`` settings are passed to :class:`~lfdpso_pin.planner.LfdPsoPlanner` as keyword
 arguments of the same name, ``"robot"`` settings to ``cli._robot``; ``kind="file?"`` settings are
-paths whose content the batch client reads and ships). The ``plan`` command takes its defaults
-from the fields.
+paths whose content the batch client reads and ships). A planner setting declared with the default
+``PLANNER_DEFAULT`` takes the default of the ``LfdPsoPlanner`` argument, and the ``plan`` command
+takes its defaults from the fields: the default planner is defined once, in ``planner.py``.
 
 Private module: the public face is :class:`lfdpso_pin.batch.PlanSettings`.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import inspect
 import os
 import tempfile
 from collections import OrderedDict
@@ -37,9 +40,32 @@ _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 _KINDS = ("str", "str?", "int", "float", "vec3", "rows4", "file?")
 
 
+class _PlannerDefault:
+    """Default of a ``"planner"`` setting: the default of the LfdPsoPlanner argument of that name."""
+
+    def __repr__(self):
+        return "<LfdPsoPlanner's default>"
+
+
+#: The planner's own defaults are the ``plan`` command's and the batch's: one source for "the default planner".
+PLANNER_DEFAULT = _PlannerDefault()
+
+
+@functools.cache
+def _planner_defaults() -> dict:
+    from .planner import LfdPsoPlanner
+
+    params = inspect.signature(LfdPsoPlanner).parameters.values()
+    return {p.name: p.default for p in params if p.default is not p.empty}
+
+
 def _setting(default, group: str, kind: str):
     assert group in _GROUPS and kind in _KINDS
     return field(default=default, metadata={"group": group, "kind": kind})
+
+
+def _resolved(name: str, value):
+    return _planner_defaults()[name] if value is PLANNER_DEFAULT else value
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,7 +94,7 @@ class PlanSettings:
     model : str or None
         A fitted model file (``MPG.save``), used instead of learning.
     space, optimizer, penalty, parameterization, particles, iterations, r_safe
-        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments.
+        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments; their defaults are the planner's.
     seed : int
         Seed of the swarm.
     """
@@ -81,18 +107,19 @@ class PlanSettings:
     method: str = _setting("mpg", "learn", "str")
     grid_half_width: float = _setting(0.04, "learn", "float")
     model: str | None = _setting(None, "learn", "file?")
-    space: str = _setting("cartesian", "planner", "str")
-    optimizer: str = _setting("pso", "planner", "str")
-    penalty: str = _setting("graded", "planner", "str")
-    parameterization: str = _setting("rbf", "planner", "str")
-    particles: int = _setting(100, "planner", "int")
-    iterations: int = _setting(200, "planner", "int")
-    r_safe: float = _setting(0.001, "planner", "float")
+    space: str = _setting(PLANNER_DEFAULT, "planner", "str")
+    optimizer: str = _setting(PLANNER_DEFAULT, "planner", "str")
+    penalty: str = _setting(PLANNER_DEFAULT, "planner", "str")
+    parameterization: str = _setting(PLANNER_DEFAULT, "planner", "str")
+    particles: int = _setting(PLANNER_DEFAULT, "planner", "int")
+    iterations: int = _setting(PLANNER_DEFAULT, "planner", "int")
+    r_safe: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
 
     def __post_init__(self):
         for f in fields(self):
-            object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], getattr(self, f.name)))
+            value = _resolved(f.name, getattr(self, f.name))
+            object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], value))
         if self.query is None:
             raise LfdPsoError("query is required (x, y, z in metres)")
         if not self.obstacles and self.scene is None:
@@ -129,7 +156,11 @@ class PlanSettings:
     @classmethod
     def defaults(cls) -> dict:
         """The default of every setting that has one (the ``plan`` command uses them as its defaults)."""
-        return {f.name: f.default for f in fields(cls) if f.default is not MISSING and f.default is not None}
+        return {
+            f.name: _resolved(f.name, f.default)
+            for f in fields(cls)
+            if f.default is not MISSING and f.default is not None
+        }
 
     def to_dict(self) -> dict:
         """JSON-native dict of every setting (lists for vectors); ``from_dict`` reads it back."""

@@ -4,6 +4,7 @@ Clusters are small (2 single-threaded workers) and problems tiny (few particles 
 what is checked is bit-for-bit equality and bookkeeping, not plan quality.
 """
 
+import inspect
 import json
 import os
 import signal
@@ -20,7 +21,7 @@ from lfdpso_pin._settings import Builds, PlanSettings, plan_from_settings
 from lfdpso_pin.batch import RESULTS_FILE, plan_batch, read_problems, run_batch
 from lfdpso_pin.cli import build_parser, main
 from lfdpso_pin.errors import LfdPsoError
-from lfdpso_pin.planner import Plan
+from lfdpso_pin.planner import LfdPsoPlanner, Plan
 
 distributed = pytest.importorskip("distributed")
 
@@ -100,6 +101,10 @@ def test_plan_command_and_settings_share_defaults():
     # and the JSONL form of the same request
     jsonl = PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [OBST[0]]})
     assert jsonl == PlanSettings.from_args(args)
+    # the default planner is LfdPsoPlanner's
+    signature = inspect.signature(LfdPsoPlanner).parameters
+    planner = jsonl.group("planner")
+    assert planner and all(v == signature[k].default for k, v in planner.items())
     # and what a plan report records reads back as the same settings
     full = PlanSettings.from_dict(problem({**GOOD[1], "method": "rtg"}), ignore=("id",))
     assert PlanSettings.from_dict(json.loads(json.dumps(full.to_dict()))) == full
