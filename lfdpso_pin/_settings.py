@@ -17,6 +17,7 @@ Private module: the public face is :class:`lfdpso_pin.batch.PlanSettings`.
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import inspect
@@ -37,7 +38,7 @@ __all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "rea
 # arguments, the plan() call, the obstacles.
 _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 # How a setting is checked when it comes from JSON (the CLI's argparse types already match).
-_KINDS = ("str", "str?", "int", "float", "vec3", "rows4", "file?")
+_KINDS = ("str", "str?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?")
 
 
 class _PlannerDefault:
@@ -93,8 +94,9 @@ class PlanSettings:
         For a URDF robot: half-width of the demonstration grid around the query.
     model : str or None
         A fitted model file (``MPG.save``), used instead of learning.
-    space, optimizer, penalty, parameterization, particles, iterations, r_safe
-        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments; their defaults are the planner's.
+    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe
+        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments; their defaults are the planner's
+        (``particles``/``iterations`` None: the planner's swarm size for the ``polish`` setting).
     seed : int
         Seed of the swarm.
     """
@@ -111,8 +113,9 @@ class PlanSettings:
     optimizer: str = _setting(PLANNER_DEFAULT, "planner", "str")
     penalty: str = _setting(PLANNER_DEFAULT, "planner", "str")
     parameterization: str = _setting(PLANNER_DEFAULT, "planner", "str")
-    particles: int = _setting(PLANNER_DEFAULT, "planner", "int")
-    iterations: int = _setting(PLANNER_DEFAULT, "planner", "int")
+    polish: bool | str = _setting(PLANNER_DEFAULT, "planner", "bool|str")
+    particles: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
+    iterations: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
     r_safe: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
 
@@ -192,15 +195,22 @@ def _check(name, kind, v):
             return ()
         rows = as_array(v, name, (None, 4))
         return tuple(tuple(float(x) for x in r) for r in rows)
-    if kind in ("str?", "file?") and v is None:
+    if kind.endswith("?") and v is None:
         return None
+    if kind == "bool|str":
+        if isinstance(v, (bool, np.bool_)):
+            return bool(v)
+        if not isinstance(v, str) or not v:
+            raise LfdPsoError(f"{name} must be true, false or a name, got {v!r}")
+        return v
     if kind.startswith(("str", "file")):
         if not isinstance(v, str) or not v:
             raise LfdPsoError(f"{name} must be a non-empty string, got {v!r}")
         return v
+    integer = kind.startswith("int")
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise LfdPsoError(f"{name} must be {'an integer' if kind == 'int' else 'a number'}, got {v!r}")
-    if kind == "int":
+        raise LfdPsoError(f"{name} must be {'an integer' if integer else 'a number'}, got {v!r}")
+    if integer:
         if v != int(v):
             raise LfdPsoError(f"{name} must be an integer, got {v!r}")
         return int(v)
@@ -232,21 +242,87 @@ def _scene_obstacles(content: bytes, name: str):
     raise LfdPsoError(f"scene files are not supported yet (scene {name})")
 
 
-def _load_model(content: bytes, name: str):
-    """A fitted generalizer from the bytes of a file written by ``MPG.save``/``RTG.save``."""
+# ---------------------------------------------------------------------- robot and generalizer
+# Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does.
+def _robot(spec: str, ee_frame: str | None):
+    from .robot import ROBOT_NAMES, Robot, load_robot
+
+    if spec in ROBOT_NAMES:
+        robot = load_robot(spec)
+        if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
+            raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
+        return robot
+    if Path(spec).is_dir():
+        raise LfdPsoError(f"--robot {spec} is a folder, not a URDF file")
+    if spec.endswith(".urdf") or Path(spec).exists():
+        if not ee_frame:
+            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
+        return Robot.from_urdf(spec, ee_frame)
+    return load_robot(spec)  # raises the unknown-name error
+
+
+def _goals(robot, query, half_width: float):
+    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
+    from .demonstrations import goal_grid
+
+    try:
+        return goal_grid(robot)
+    except LfdPsoError:
+        pass
+    q = np.asarray(query, dtype=float)
+    h = half_width
+    g = np.stack(
+        np.meshgrid(
+            q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5), q[2] + np.linspace(-h, h, 5), indexing="ij"
+        ),
+        -1,
+    )
+    return g.reshape(-1, 3)
+
+
+def learn(robot, method: str = "mpg", goals=None):
+    """Demonstrations on the robot's grid, then the fitted generalizer (MPG or RTG)."""
+    from .demonstrations import make_demonstrations
+    from .generalization import MPG, RTG
+
+    demos = make_demonstrations(robot, goals)
+    cls = {"mpg": MPG, "rtg": RTG}[method]
+    return cls().fit(demos.queries, demos), demos
+
+
+def load_model(path, robot):
+    """A model written by ``lfdpso-pin fit`` (or ``MPG.save``), refused if fitted on another robot."""
+    from .demonstrations import dof_names
     from .generalization import MPG
 
+    model = MPG.load(path)
+    try:
+        model.check_joint_names(dof_names(robot), robot.ee_frame)
+    except LfdPsoError as exc:
+        raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
+    return model
+
+
+def _load_model(content: bytes, name: str, robot):
+    """:func:`load_model` of a file's bytes (the batch ships the content, not the path)."""
     # The loader reads a path: the bytes go through a private temporary file (never unpickled).
     fd, tmp = tempfile.mkstemp(suffix=".npz")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(content)
         try:
-            return MPG.load(tmp)
+            return load_model(tmp, robot)
         except LfdPsoError as exc:
             raise LfdPsoError(str(exc).replace(tmp, name)) from None
     finally:
         os.unlink(tmp)
+
+
+class _Deferred:
+    """Placeholder generalizer while the planner's settings are validated."""
+
+    def predict(self, query):  # pragma: no cover - replaced before use
+        raise RuntimeError("generalizer not fitted")
 
 
 # ---------------------------------------------------------------------- builds
@@ -278,15 +354,11 @@ class Builds:
         return obj
 
 
-def _generalizer(settings, robot, robot_key, inputs, builds):
+def _generalizer(settings, robot, robot_key, inputs, builds, learn):
     if "model" in inputs:
         digest = hashlib.sha256(inputs["model"]).hexdigest()
-        gen = builds.get("model", (robot_key, digest), lambda: _load_model(inputs["model"], settings.model))
-        if gen.n_joints_ != robot.nq:
-            raise LfdPsoError(f"model {settings.model} is for {gen.n_joints_} joints, the robot has {robot.nq}")
-        return gen
-    from .cli import _goals, learn
-
+        build = lambda: _load_model(inputs["model"], settings.model, robot)  # checked against the robot
+        return builds.get("model", (robot_key, digest), build)
     goals = _goals(robot, settings.query, settings.grid_half_width)
     key = (robot_key, settings.method, hashlib.sha256(goals.tobytes()).hexdigest())
     return builds.get("model", key, lambda: learn(robot, settings.method, goals)[0])
@@ -298,6 +370,7 @@ def plan_from_settings(
     inputs: dict[str, bytes] | None = None,
     builds: Builds | None = None,
     progress: bool = False,
+    learn=learn,
 ):
     """Settings -> robot -> planner -> plan: the one path of ``lfdpso-pin plan`` and ``lfdpso-pin batch``.
 
@@ -311,6 +384,8 @@ def plan_from_settings(
         tells how many were built.
     progress : bool
         A tqdm bar over the swarm's iterations.
+    learn : callable
+        ``learn(robot, method, goals) -> (generalizer, demos)`` when no model file is given.
 
     Returns
     -------
@@ -318,22 +393,24 @@ def plan_from_settings(
         ``plan.report["settings"]`` holds ``settings.to_dict()`` and ``plan.report["inputs_sha256"]``
         the input files' digests. ``plan.robot`` is the robot.
     """
-    from .cli import _Deferred, _robot
     from .planner import LfdPsoPlanner
 
     inputs = read_inputs(settings) if inputs is None else inputs
     builds = builds or Builds()
     r = settings.group("robot")
     robot_key = tuple(sorted(r.items()))
-    # Robot settings other than the robot itself go to cli._robot by name (ee_frame, ...).
+    # Robot settings other than the robot itself go to _robot by name (ee_frame, ...).
     robot = builds.get("robot", robot_key, lambda: _robot(r["robot"], **{k: v for k, v in r.items() if k != "robot"}))
+    query = np.array(settings.query)
+    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
     obstacles = np.array(settings.obstacles).reshape(-1, 4)
     if "scene" in inputs:
         obstacles = [*obstacles, *_scene_obstacles(inputs["scene"], settings.scene)]
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
+    copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds)
-    plan = planner.plan(np.array(settings.query), seed=settings.seed, progress=progress)
+    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds, learn)
+    plan = planner.plan(query, seed=settings.seed, progress=progress)
     plan.report["settings"] = settings.to_dict()
     plan.report["inputs_sha256"] = input_digests(inputs)
     return plan

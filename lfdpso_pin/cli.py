@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | batch | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | batch | fit | demo``.
 
 All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
 """
@@ -6,73 +6,84 @@ All lengths are metres. Bad input exits with code 2 and a one-line message, no t
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ExtrapolationWarning, LfdPsoError
+from ._io import check_output, save_npz
+from ._settings import _goals, _robot, learn, load_model
+from ._validation import as_array, check_positive
+from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
+
+#: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
+#: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
+LFD_GOAL_TOLERANCE = 0.005
 
 
-def _robot(spec: str, ee_frame: str | None):
-    from .robot import ROBOT_NAMES, Robot, load_robot
-
-    if spec in ROBOT_NAMES:
-        return load_robot(spec)
-    if spec.endswith(".urdf") or Path(spec).exists():
-        if not ee_frame:
-            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame)
-    return load_robot(spec)  # raises the unknown-name error
+# The robot and the generalizer of a request are built in _settings (issue #12), shared with the batch workers,
+# which cannot import the CLI: _robot, _goals, learn and load_model live there.
 
 
-def _goals(robot, query, half_width: float):
-    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
-    from .demonstrations import goal_grid
-
-    try:
-        return goal_grid(robot)
-    except LfdPsoError:
-        pass
-    q = np.asarray(query, dtype=float)
-    h = half_width
-    g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
-                             q[2] + np.linspace(-h, h, 5), indexing="ij"), -1)
-    return g.reshape(-1, 3)
-
-
-def learn(robot, method: str = "mpg", goals=None):
-    """Demonstrations on the robot's grid, then the fitted generalizer (MPG or RTG)."""
-    from .demonstrations import make_demonstrations
-    from .generalization import MPG, RTG
-
-    demos = make_demonstrations(robot, goals)
-    cls = {"mpg": MPG, "rtg": RTG}[method]
-    return cls().fit(demos.queries, demos), demos
+def _checked_request(args):
+    """The robot and the query, checked before any learning: output paths, grid, query, reach."""
+    out = check_output(args.out, "--out", npz=True)
+    if getattr(args, "html", None) is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
+    robot = _robot(args.robot, args.ee_frame)
+    query = as_array(args.query, "query", (3,))
+    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    return robot, query, out
 
 
 def _cmd_lfd(args) -> int:
-    robot = _robot(args.robot, args.ee_frame)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
-    t, q = gen.predict(np.array(args.query))
+    """Write the LfD trajectory (``t``, ``q``, ``ee``) and what was checked about it.
+
+    Besides the arrays, the file records ``query``, ``goal_error_m`` (FK of the last sample to the
+    query), ``goal_tolerance_m``, ``samples_outside_joint_limits`` and ``ok`` (both checks pass);
+    a failed check is also a one-line warning. The LfD is written as predicted, never clipped.
+    """
+    robot, query, out = _checked_request(args)
+    tol = check_positive(args.goal_tolerance, "--goal-tolerance")
+    gen = _generalizer(robot, args)
+    t, q = gen.predict(query)
     ee = robot.fk_batch(q)
-    out = Path(args.out)
+    # The LfD is not clipped here (plan clips it): say what is wrong with it, and record it.
+    outside = (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
+    n_out = int(outside.any(axis=1).sum())
+    err = float(np.linalg.norm(ee[-1] - query))
+    if n_out:
+        j = int(np.flatnonzero(outside.any(axis=0))[0])
+        warnings.warn(f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
+                      f"(first joint {robot.model.names[j + 1]!r})", PredictionWarning, stacklevel=2)
+    if err > tol:
+        warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
+                      f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, t=t, q=q, ee=ee)
-    print(f"wrote {out}: {len(t)} samples, goal error {np.linalg.norm(ee[-1] - args.query) * 1000:.3f} mm")
+    path = save_npz(out, t=t, q=q, ee=ee, query=query, goal_error_m=np.array(err),
+                    goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
+                    ok=np.array(n_out == 0 and err <= tol))
+    print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
     return 0
 
 
 def _cmd_plan(args) -> int:
-    # One path settings -> planner -> plan, shared with `batch` (issue #12): same settings, same plan.
+    # One path settings -> robot -> planner -> plan, shared with `batch` (#12): same settings, same plan.
     from ._settings import PlanSettings, plan_from_settings
 
+    out = check_output(args.out, "--out", npz=True)
+    if args.html is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
     if not args.obstacle and getattr(args, "scene", None) is None:
         raise LfdPsoError("give at least one --obstacle X Y Z R")
-    plan = plan_from_settings(PlanSettings.from_args(args), progress=not args.no_progress)
+    # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
+    plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
     robot = plan.robot
-    path = plan.save(args.out)
+    path = plan.save(out)
     r = plan.report
     print(f"wrote {path}: fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}, "
           f"collision_free={plan.collision_free}, goal error {r['goal_error_m'] * 1000:.3f} mm, "
@@ -82,15 +93,66 @@ def _cmd_plan(args) -> int:
     if args.viewer:
         from .viz import show_plan
 
-        show_plan(plan, robot).block()  # prints the 127.0.0.1 URL; Ctrl-C stops the server
+        viewer = show_plan(plan, robot)
+        print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
+        viewer.block()
     return 0
 
 
-class _Deferred:
-    """Placeholder generalizer while the planner's settings are validated."""
+# ---------------------------------------------------------------- fit and --model (recorded demonstrations)
+def _generalizer(robot, args):
+    """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
+    if getattr(args, "model", None):
+        return load_model(args.model, robot)
+    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    return gen
 
-    def predict(self, query):  # pragma: no cover - replaced before use
-        raise RuntimeError("generalizer not fitted")
+
+def _fit_robot(args):
+    """The robot of ``fit``: ``--package-dir`` folders resolve the URDF's ``package://`` meshes.
+
+    Merge note: the arms branch adds one helper for ``--robot/--ee-frame/--package-dir`` to every
+    command; ``fit`` should use it.
+    """
+    from .robot import Robot
+
+    dirs = args.package_dir or []
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise LfdPsoError(f"--package-dir {d}: not a folder")
+    if dirs and (args.robot.endswith(".urdf") or Path(args.robot).exists()):
+        if not args.ee_frame:
+            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
+        return Robot.from_urdf(args.robot, args.ee_frame, package_dirs=dirs)
+    return _robot(args.robot, args.ee_frame)
+
+
+def _cmd_fit(args) -> int:
+    from .demonstrations import fit_report, load_demonstrations
+    from .generalization import MPG, RTG
+
+    out = check_output(args.out, "--out", npz=True)
+    robot = _fit_robot(args)
+    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
+    model._check_settings()  # bad --samples before any file is read
+    demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
+    model.fit(None, demos)
+    report = fit_report(model, demos, robot)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = model.save(out)
+    d, n = report["durations_s"], report["n_samples"]
+    fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
+    print(f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
+          f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples")
+    rms = report["fit_rms_rad"] * 1e3
+    print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
+          f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
+          "follows the motion)")
+    worst = Path(demos.sources[int(np.argmax(ge))]).name
+    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
+          f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
+    print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
+    return 0
 
 
 def _cmd_demo(args) -> int:
@@ -98,6 +160,11 @@ def _cmd_demo(args) -> int:
     import importlib.resources
     import runpy
 
+    from .swarm import PSO
+
+    # Checked before the script learns anything or creates its folder.
+    check_output(args.out, "--out", folder=True)
+    PSO(args.particles, args.iterations)  # the swarm's own checks of --particles and --iterations
     script = importlib.resources.files("lfdpso_pin.demos") / f"{args.name}.py"
     argv = ["--out", args.out, "--particles", str(args.particles), "--iterations", str(args.iterations)]
     argv += ["--no-progress"] * args.no_progress + ["--no-html"] * args.no_html
@@ -137,7 +204,7 @@ def _add_batch(sub) -> None:
                                    "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
                                    "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.")
     b.add_argument("problems", help="JSONL file: one object per line with an id and the plan settings in snake "
-                                    "case (query, obstacles, robot, space, seed, particles, ...)")
+                                    "case (query, obstacles, robot, space, seed, particles, polish, model, ...)")
     b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
     where = b.add_mutually_exclusive_group(required=True)
     where.add_argument("--workers", type=int, metavar="N",
@@ -156,8 +223,20 @@ def _settings_defaults(plan_parser) -> None:
     plan_parser.set_defaults(**{k: v for k, v in PlanSettings.defaults().items() if k in dests})
 
 
+_NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """One-line usage errors (exit code 2), like every other bad input."""
+    """One-line usage errors (exit code 2), like every other bad input.
+
+    Any float is accepted as an option's value: argparse takes a token starting with ``-`` for an
+    option unless it matches its negative-number pattern, which has no exponent (``-1.2e-05``)
+    and no ``-inf``. The pattern is widened here, for every parser and subparser.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -175,20 +254,35 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--grid-half-width", type=float, default=0.04,
                         help="for a URDF robot: half-width (m) of the demonstration grid around the query")
 
+    def model_option(sp):
+        sp.add_argument("--model", metavar="MODEL.npz",
+                        help="a model written by 'lfdpso-pin fit' (its method and settings), instead of "
+                             "learning from synthetic demonstrations")
+
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demos -> DMP -> MPG/RTG)")
     common(lfd)
+    model_option(lfd)
     lfd.add_argument("--out", default="lfd.npz")
+    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE,
+                     help=f"warn when the LfD ends farther than this (m) from the query (default {LFD_GOAL_TOLERANCE})")
     lfd.set_defaults(func=_cmd_lfd)
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles with a swarm")
     common(plan)
+    model_option(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
     plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")
     plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf")
-    plan.add_argument("--particles", type=int, default=100)
-    plan.add_argument("--iterations", type=int, default=200)
+    # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
+    plan.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
+                      help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
+                           "gradient of the fitness (default); --no-polish runs the paper's swarm alone")
+    plan.add_argument("--particles", type=int, default=None,
+                      help="swarm size (default 20 with --polish, 100 with --no-polish)")
+    plan.add_argument("--iterations", type=int, default=None,
+                      help="swarm iterations (default 10 with --polish, 200 with --no-polish)")
     plan.add_argument("--r-safe", type=float, default=0.001)
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--out", default="plan.npz")
@@ -199,6 +293,22 @@ def build_parser() -> argparse.ArgumentParser:
     _settings_defaults(plan)
 
     _add_batch(sub)
+
+    fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
+    fit.add_argument("--robot", required=True, help="paper-arm, ur5, panda, or a URDF path")
+    fit.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+    fit.add_argument("--package-dir", action="append", metavar="DIR",
+                     help="folder where the URDF's package:// meshes are found (repeatable)")
+    fit.add_argument("--demos", nargs="+", required=True, metavar="FILE",
+                     help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)")
+    fit.add_argument("--queries", metavar="FILE",
+                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)); "
+                          "default: the end-effector position at its last sample")
+    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
+    fit.add_argument("--samples", type=int, default=None,
+                     help="samples of every predicted trajectory (default 50)")
+    fit.add_argument("--out", default="model.npz")
+    fit.set_defaults(func=_cmd_fit)
 
     demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
     demo.add_argument("name", choices=("paper", "panda"))
@@ -222,11 +332,22 @@ def main(argv=None) -> int:
 
     warnings.showwarning = one_line_warning
     warnings.simplefilter("always", ExtrapolationWarning)
+    warnings.simplefilter("always", PredictionWarning)
     try:
         return args.func(args)
     except LfdPsoError as exc:
-        print(f"lfdpso-pin: error: {exc}", file=sys.stderr)
+        print(f"lfdpso-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (OSError, MemoryError) as exc:  # disk full, file-size limit, no memory: one line too
+        print(f"lfdpso-pin: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lfdpso-pin: interrupted", file=sys.stderr)
+        return 130  # 128 + SIGINT, as shells report it
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,7 +9,7 @@ A :class:`CollisionScene` copies the robot's collision objects into a new
 :class:`pinocchio.GeometryModel`, adds one object per obstacle on the universe joint, and pairs
 every robot geometry with every obstacle (no self pairs).
 
-Cost model (2-core machine, see NOTES.md): an exact distance needs forward kinematics, geometry
+Cost model (measured on a 2-core machine): an exact distance needs forward kinematics, geometry
 placements and one Coal call per (geometry, obstacle) pair, driven from Python for every
 configuration. Pinocchio's batched ``computeCollisionsInParallel`` runs the same kinematics and a
 yes/no Coal test per pair in C++ for a whole batch. The penalty ``max(0, R_safe - d)`` is zero
@@ -20,7 +20,9 @@ those.
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 import warnings
 from dataclasses import dataclass, field
 
@@ -42,6 +44,13 @@ BROAD_PHASE_PAD = 1e-5
 
 # Coal reports an EPA failure as -DBL_MAX; no real penetration is anywhere near this deep.
 _EPA_FAILURE = -1e100
+
+#: Cap on the checks (waypoints + sub-steps) of :meth:`CollisionScene.check_path` with its default
+#: ``k``: ``r_safe = 1e-9`` would otherwise ask for ~10^9 configurations (15 GiB, hours). 100,000
+#: checks take ~0.3 s on the paper arm; the default ``r_safe = 1 mm`` plans need ~700.
+MAX_PATH_CHECKS = 100_000
+#: Configurations generated and checked at once by :meth:`CollisionScene.check_path` (under 1 MB).
+CHECK_CHUNK = 4096
 
 
 # ---------------------------------------------------------------------------- obstacles
@@ -168,7 +177,7 @@ class Capsule:
         object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
 
     @classmethod
-    def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> "Capsule":
+    def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> Capsule:
         """Capsule centred at ``center`` whose segment of ``length`` runs along the z column of ``rotation``."""
         label = _label("Capsule", name)
         c = np.array(check_vector(center, f"{label} center"))
@@ -288,6 +297,22 @@ def _no_warm_start(gd: pin.GeometryData) -> None:
             req.enable_cached_gjk_guess = False
 
 
+def _locked(method):
+    """Run a CollisionScene method under the scene's re-entrant lock.
+
+    The scene owns one Pinocchio ``Data`` and several ``GeometryData``/``GeometryPool`` objects whose
+    contents every query overwrites; two threads using one scene at once would read each other's
+    results. The lock serializes them (Pinocchio holds the GIL anyway, so nothing is lost).
+    """
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 class CollisionScene:
     """Whole-arm signed distances between a robot and static obstacles.
 
@@ -304,7 +329,7 @@ class CollisionScene:
         2 threads measured slower than 1).
     keep_meshes : bool, default False
         Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
-        hulls (~100x faster distances, NOTES.md); ``True`` keeps the meshes (exact surfaces,
+        hulls (~100x faster distances than against the meshes); ``True`` keeps the meshes (exact surfaces,
         about 2 ms per configuration on a UR5).
 
     Attributes
@@ -321,7 +346,8 @@ class CollisionScene:
     Notes
     -----
     Configurations are not checked against the joint limits (the swarm may explore beyond them;
-    limits are a separate fitness concern).
+    limits are a separate fitness concern). One scene may be used from several threads: its public
+    queries run under a re-entrant lock, one at a time.
     """
 
     def __init__(self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None,
@@ -331,13 +357,44 @@ class CollisionScene:
         obstacles = as_obstacles(obstacles)
         self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
         self.nthreads = 1 if nthreads is None else int(check_positive(nthreads, "nthreads", integer=True))
+        self._lock = threading.RLock()
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()  # our own, so the user's robot.data is left alone
         self.nq = robot.model.nq
         self.obstacles = obstacles
+        self.n_obstacles = len(obstacles)
         self.margin = self.r_safe + BROAD_PHASE_PAD
+        gm, self.robot_geometry_ids = self._robot_geometry(robot, keep_meshes)
+        self.obstacle_geometry_ids = self._add_obstacles(gm, obstacles)
+        moving_pairs, static_pairs = self._pair_up(gm)
+        self.geom_model = gm
+        self.geom_data = gm.createData()
+        _no_warm_start(self.geom_data)
 
+        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
+        # then returns the index of that obstacle's closest pair, so one Python read per
+        # (configuration, obstacle) gives the minimum over links (reading every pair's result
+        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
+        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
+        self._results = [gd.distanceResults for gd in self._gdatas]
+        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
+        self._static_d = self._static_distances(static_pairs)
+        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
+        # margin, and one with all of them for in_collision (its margin is set on demand).
+        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
+        self._obstacle_pool_margin = self.margin
+        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
+        self._all_pool_margin = 0.0
+        self._any_moving = bool(self._has_moving.any())
+        # Parent joint of the robot geometry of every collision pair (for the distance gradient).
+        self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
+        self._reach = None
+
+    # ------------------------------------------------------------------ setup helpers
+    @staticmethod
+    def _robot_geometry(robot, keep_meshes: bool) -> tuple[pin.GeometryModel, list[int]]:
+        """A new GeometryModel with copies of the robot's collision objects (meshes as convex hulls)."""
         gm = pin.GeometryModel()
         robot_ids = []
         for go in robot.collision_model.geometryObjects:
@@ -352,6 +409,11 @@ class CollisionScene:
                 robot_ids.append(gid)
         if not robot_ids:
             raise LfdPsoError(f"robot {robot.name!r} has no enabled collision geometry")
+        return gm, robot_ids
+
+    @staticmethod
+    def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
+        """One GeometryObject per obstacle on the universe joint, with a unique name."""
         taken = {go.name for go in gm.geometryObjects}
         obs_ids = []
         for i, ob in enumerate(obstacles):
@@ -361,12 +423,16 @@ class CollisionScene:
                 name = f"obstacle_{i}_{name}"
             taken.add(name)
             obs_ids.append(gm.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, geom)))
+        return obs_ids
+
+    def _pair_up(self, gm: pin.GeometryModel) -> tuple[list[list[int]], list[list[int]]]:
+        """Pair every robot geometry (first) with every obstacle (second); pair indices by obstacle."""
         self.pairs_by_obstacle: list[list[int]] = []
         moving_pairs: list[list[int]] = []
         static_pairs: list[list[int]] = []
-        for oid in obs_ids:
+        for oid in self.obstacle_geometry_ids:
             idx, mov, sta = [], [], []
-            for gid in robot_ids:
+            for gid in self.robot_geometry_ids:
                 k = len(gm.collisionPairs)
                 gm.addCollisionPair(pin.CollisionPair(gid, oid))
                 idx.append(k)
@@ -376,35 +442,18 @@ class CollisionScene:
             self.pairs_by_obstacle.append(idx)
             moving_pairs.append(mov)
             static_pairs.append(sta)
-        self.geom_model = gm
-        self.geom_data = gm.createData()
-        _no_warm_start(self.geom_data)
-        self.robot_geometry_ids = robot_ids
-        self.obstacle_geometry_ids = obs_ids
-        self.n_obstacles = len(obstacles)
+        return moving_pairs, static_pairs
 
-        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
-        # then returns the index of that obstacle's closest pair, so one Python read per
-        # (configuration, obstacle) gives the minimum over links (reading every pair's result
-        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
-        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
-        self._results = [gd.distanceResults for gd in self._gdatas]
-        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
-        self._static_d = np.full(self.n_obstacles, np.inf)
+    def _static_distances(self, static_pairs) -> np.ndarray:
+        """Distance of every obstacle to the robot's fixed (universe-joint) geometry, +inf if none."""
+        static_d = np.full(self.n_obstacles, np.inf)
         gd0 = self._data_for([k for sta in static_pairs for k in sta])
-        pin.computeDistances(self.model, self.data, gm, gd0, pin.neutral(self.model))
+        pin.computeDistances(self.model, self.data, self.geom_model, gd0, pin.neutral(self.model))
         for o, sta in enumerate(static_pairs):
             if sta:
-                self._static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
-        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
-        # margin, and one with all of them for in_collision (its margin is set on demand).
-        self._obstacle_pools = [self._pool(idx, self.margin) for idx in moving_pairs]
-        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
-        self._all_pool_margin = 0.0
-        self._any_moving = bool(self._has_moving.any())
-        self._reach = None
+                static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
+        return static_d
 
-    # ------------------------------------------------------------------ setup helpers
     def _data_for(self, active) -> pin.GeometryData:
         """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
         gd = self.geom_model.createData()
@@ -485,6 +534,7 @@ class CollisionScene:
             d[bad] = -float(geom.aabb_radius)
         return d
 
+    @_locked
     def distances(self, Q) -> np.ndarray:
         """Signed distance from the arm to every obstacle: the minimum over link geometries.
 
@@ -511,6 +561,7 @@ class CollisionScene:
         d = self.distances(Q)
         return d.min(axis=-1) if self.n_obstacles else np.full(d.shape[:-1], np.inf)
 
+    @_locked
     def pair_distances(self, q) -> np.ndarray:
         """Signed distance of every (robot geometry, obstacle) pair for one configuration, (O, G).
 
@@ -523,6 +574,7 @@ class CollisionScene:
             self.n_obstacles, len(self.robot_geometry_ids))
 
     # ------------------------------------------------------------------ reduced (broad + exact)
+    @_locked
     def near(self, Q, margin: float | None = None) -> np.ndarray:
         """Which (configuration, obstacle) pairs have some link within ``margin`` of the obstacle.
 
@@ -541,23 +593,20 @@ class CollisionScene:
         ndarray of bool, (..., O)
         """
         Qb, lead = self._as_batch(Q)
-        if margin is None:
-            return self._near(Qb).reshape(*lead, self.n_obstacles)
-        margin = float(as_array(margin, "margin", ()))
-        for pool in self._obstacle_pools:
-            for gd in pool.getGeometryDatas():
-                for req in gd.collisionRequests:
-                    req.security_margin = margin
-        try:
-            return self._near(Qb, margin).reshape(*lead, self.n_obstacles)
-        finally:
+        margin = self.margin if margin is None else float(as_array(margin, "margin", ()))
+        return self._near(Qb, margin).reshape(*lead, self.n_obstacles)
+
+    def _set_obstacle_pool_margin(self, margin: float) -> None:
+        if margin != self._obstacle_pool_margin:
             for pool in self._obstacle_pools:
                 for gd in pool.getGeometryDatas():
                     for req in gd.collisionRequests:
-                        req.security_margin = self.margin
+                        req.security_margin = margin
+            self._obstacle_pool_margin = margin
 
     def _near(self, Qb: np.ndarray, margin: float | None = None) -> np.ndarray:
         margin = self.margin if margin is None else margin
+        self._set_obstacle_pool_margin(margin)
         # A static link (on the universe joint) within the margin flags every configuration.
         flags = np.repeat((self._static_d < margin)[None], Qb.shape[0], axis=0)
         if Qb.shape[0] == 0:
@@ -579,6 +628,7 @@ class CollisionScene:
             flags[rows, o] = pin.computeCollisionsInParallel(self.nthreads, self._obstacle_pools[o], QT, True)
         return flags
 
+    @_locked
     def penetration(self, Q) -> np.ndarray:
         """Penetration into the safety zone, ``max(0, r_safe - d)``, per configuration and obstacle.
 
@@ -614,6 +664,82 @@ class CollisionScene:
                 out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o), 0.0)
         return out.reshape(*lead, self.n_obstacles)
 
+    @_locked
+    def penetration_gradient(self, Q, margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Penetration ``max(0, margin - d)`` per configuration and obstacle, and its gradient in q.
+
+        ``d`` is the arm's signed distance to the obstacle (the minimum over links, as in
+        :meth:`distances`). Where the penetration is positive its gradient is ``-dd/dq`` of the
+        closest (link, obstacle) pair: with Coal's witness point ``p`` on the link, the unit
+        normal ``n`` from the link towards the obstacle and the world-aligned Jacobian
+        ``J = [J_v; J_w]`` of the link's joint at its origin ``o``, the point moves with
+        ``J_p = J_v - [p - o]_x J_w``, so ``dd/dq = -n^T J_p = -(J_v^T n + J_w^T ((p - o) x n))``.
+        It is the gradient of ``d`` wherever the closest pair is unique and the witness points
+        are unique (convex shapes apart or penetrating); at a switch of the closest link it is
+        one of the one-sided gradients. The fixed base contributes a constant (zero gradient).
+        Only the pairs that the broad phase flags within ``margin`` are computed exactly, as in
+        :meth:`penetration`.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            ``r_safe`` by default; a larger value makes a local optimizer keep a buffer.
+
+        Returns
+        -------
+        penetration : ndarray, (..., O)
+            Metres, >= 0.
+        gradient : ndarray, (..., O, nq)
+            Of the penetration with respect to the joint angles (tangent space, nv).
+        """
+        Qb, lead = self._as_batch(Q)
+        margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        B, n_obs = Qb.shape[0], self.n_obstacles
+        pen = np.zeros((B, n_obs))
+        grad = np.zeros((B, n_obs, self.model.nv))
+        flags = self._near(Qb, margin + BROAD_PHASE_PAD)
+        model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        where, jacs, normals, levers = [], [], [], []  # gathered, then one vectorized product
+        for b in np.flatnonzero(flags.any(axis=1)):
+            q = Qb[b]
+            have_jac = False
+            for o in np.flatnonzero(flags[b]):
+                d = self._static_d[o]
+                if self._has_moving[o]:
+                    k = cd(model, data, gm, self._gdatas[o], q)
+                    r = self._results[o][k]
+                    dm = r.min_distance
+                    if not dm > _EPA_FAILURE:
+                        d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
+                    elif dm < d:
+                        d = dm
+                        if dm < margin:
+                            if not have_jac:
+                                pin.computeJointJacobians(model, data, q)
+                                have_jac = True
+                            j = self._pair_joint[k]
+                            where.append((b, o))
+                            # Copies: eigenpy returns views into Data/DistanceResult that the next
+                            # query overwrites.
+                            jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                            normals.append(np.array(r.normal))
+                            levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
+                if d < margin:
+                    pen[b, o] = margin - d
+        if where:
+            J = np.array(jacs)  # (K, 6, nv)
+            n = np.array(normals)
+            lv = np.array(levers)
+            lxn = np.stack([lv[:, 1] * n[:, 2] - lv[:, 2] * n[:, 1], lv[:, 2] * n[:, 0] - lv[:, 0] * n[:, 2],
+                            lv[:, 0] * n[:, 1] - lv[:, 1] * n[:, 0]], axis=1)
+            g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], lxn)  # = -dd/dq
+            bi, oi = np.array(where).T
+            grad[bi, oi] = g
+        return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
+
+    @_locked
     def in_collision(self, Q, margin: float | None = None) -> np.ndarray:
         """Whether some link is closer than ``margin`` to some obstacle.
 
@@ -731,25 +857,44 @@ class CollisionScene:
         int
             ``k = max_n ceil(D_n / step) - 1`` (>= 0), with ``D_n`` from :meth:`swept_bound`:
             ``k`` interior checks split each segment into ``k + 1`` equal parts of at most ``step``.
+            Not capped: :meth:`check_path` caps it (``max_checks``).
+
+        Raises
+        ------
+        LfdPsoError
+            If ``step`` is not > 0 (``r_safe = 0`` needs an explicit ``step``).
         """
         step = self.r_safe if step is None else step
         step = check_positive(step, "step (r_safe when not given)")
         D = self.swept_bound(Q)
         if D.size == 0:
             return 0
-        return max(int(np.ceil(D.max() / step - 1e-12)) - 1, 0)
+        ratio = D.max() / step
+        if not np.isfinite(ratio):  # a denormal step
+            raise LfdPsoError(f"step {step!r} is too small: the sub-step count overflows")
+        return max(int(np.ceil(ratio - 1e-12)) - 1, 0)
 
-    def check_path(self, Q, k: int | None = None) -> dict:
+    def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
         """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
 
         A plan is collision-free only when every waypoint and every sub-step is clear of true
         contact (``d >= 0``; no safety margin).
 
+        Memory stays bounded whatever ``k`` is: the dense path is generated and checked in
+        chunks of ``CHECK_CHUNK`` configurations, never materialized whole.
+
         Parameters
         ----------
         Q : array_like, (N, nq)
         k : int, optional
-            Sub-steps per segment; :meth:`substeps_for` (``step = r_safe``) by default.
+            Sub-steps per segment; by default :meth:`substeps_for` (``step = r_safe``), capped so
+            that the path has at most ``max_checks`` checks (``k_capped`` then says so). With
+            ``r_safe = 0`` no finite ``k`` bounds the motion between checks: the cap is used.
+            An explicit ``k`` is honoured as given (its cost is the caller's choice).
+        max_checks : int, default MAX_PATH_CHECKS
+            Cap on waypoints + sub-steps for the default ``k``. A capped check stays exact at
+            every configuration it checks, and ``certified`` still tells whether it proves the
+            continuous motion clear (with the larger ``swept_step``).
 
         Returns
         -------
@@ -758,7 +903,8 @@ class CollisionScene:
             (int, sub-steps in contact, waypoints excluded), ``colliding_segments`` ((N-1,) bool,
             a waypoint or sub-step of the segment in contact, its end points included),
             ``min_distance`` (float, over all checks and obstacles), ``waypoint_clearance``
-            ((N,)), ``k`` (int), ``swept_step`` (float, bound on any point's motion between
+            ((N,)), ``k`` (int), ``k_capped`` (bool: the default ``k`` was reduced to fit
+            ``max_checks``), ``swept_step`` (float, bound on any point's motion between
             consecutive checks) and ``certified`` (bool: ``min_distance > swept_step / 2``, which
             proves the continuous motion clear, since a point that moves at most ``swept_step``
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
@@ -766,29 +912,56 @@ class CollisionScene:
         Q = as_array(Q, "Q", (None, self.nq))
         if Q.shape[0] == 0:
             raise LfdPsoError("Q must hold at least one waypoint")
-        k = self.substeps_for(Q) if k is None else int(check_positive(k, "k", integer=True, minimum=0))
+        max_checks = int(check_positive(max_checks, "max_checks", integer=True))
         N = Q.shape[0]
-        dense = interpolate_path(Q, k)
-        clr = self.clearance(dense)
-        hit = clr < 0.0
-        way = np.arange(N) * (k + 1)
-        is_sub = np.ones(dense.shape[0], dtype=bool)
-        is_sub[way] = False
-        if N > 1:
-            seg_hit = np.array([hit[n * (k + 1):(n + 1) * (k + 1) + 1].any() for n in range(N - 1)])
-            swept = float(self.swept_bound(Q).max()) / (k + 1)
+        capped = False
+        if k is None:
+            k_max = max((max_checks - 1) // max(N - 1, 1) - 1, 0)
+            k = k_max if self.r_safe == 0 else self.substeps_for(Q)
+            capped = k > k_max or self.r_safe == 0
+            k = min(k, k_max)
         else:
-            seg_hit = np.zeros(0, dtype=bool)
-            swept = 0.0
-        min_d = float(clr.min()) if clr.size else np.inf
+            k = int(check_positive(k, "k", integer=True, minimum=0))
+        m = k + 1
+        total = (N - 1) * m + 1  # row i: segment i // m at fraction (i % m) / m; the last row is Q[-1]
+        way_clr = np.empty(N)
+        seg_hit = np.zeros(max(N - 1, 0), dtype=bool)
+        n_sub_hit, min_d = 0, np.inf
+        for i0 in range(0, total, CHECK_CHUNK):
+            i = np.arange(i0, min(i0 + CHECK_CHUNK, total))
+            if N > 1:
+                n = np.minimum(i // m, N - 2)
+                a, b = Q[n], Q[n + 1]
+                # The same arithmetic as interpolate_path, a + (j / m) (b - a): waypoints exact.
+                dense = a + ((i - n * m) / m)[:, None] * (b - a)
+                dense[i == total - 1] = Q[-1]
+            else:
+                dense = Q[:1]
+            clr = self.clearance(dense)
+            hit = clr < 0.0
+            is_way = i % m == 0
+            wi = i[is_way] // m
+            way_clr[wi] = clr[is_way]
+            n_sub_hit += int((hit & ~is_way).sum())
+            if clr.size:
+                min_d = min(min_d, float(clr.min()))
+            if N > 1 and hit.any():
+                rows = i[hit]
+                seg_hit[np.minimum(rows // m, N - 2)] = True
+                # A waypoint in contact also belongs to the segment that ends at it.
+                ends = rows[(rows % m == 0) & (rows > 0)] // m - 1
+                seg_hit[ends] = True
+        way_hit = way_clr < 0.0
+        swept = float(self.swept_bound(Q).max()) / m if N > 1 else 0.0
         return dict(
-            collision_free=bool(not hit.any()),
-            colliding_waypoints=hit[way].copy(),
-            colliding_substeps=int((hit & is_sub).sum()),
+            collision_free=bool(not way_hit.any() and n_sub_hit == 0),
+            colliding_waypoints=way_hit,
+            colliding_substeps=n_sub_hit,
             colliding_segments=seg_hit,
             min_distance=min_d,
-            waypoint_clearance=clr[way].copy(),
+            waypoint_clearance=way_clr,
             k=k,
+            k_capped=capped,
             swept_step=swept,
             certified=bool(min_d > swept / 2.0),
         )
