@@ -184,9 +184,10 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
 
 
 def _versions():
-    from . import __version__
+    """The package's version (the package itself sits on top of every module)."""
+    import lfdpso_pin
 
-    return __version__
+    return lfdpso_pin.__version__
 
 
 # ---------------------------------------------------------------------- on the client
@@ -229,8 +230,7 @@ def _connect(scheduler: str):
 
 def _check_cluster(client):
     """Workers that run another lfdpso_pin would plan differently: refuse them before any work."""
-    from . import __version__
-
+    __version__ = _versions()
     try:
         versions = client.run(_versions)
     except Exception as exc:  # e.g. a worker without lfdpso_pin cannot unpickle the function
