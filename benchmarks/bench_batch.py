@@ -80,6 +80,7 @@ def one_pass(problems, client) -> dict:
         "per_worker": Counter(r.worker for r in results),
         "load": (load0 + os.getloadavg()[0]) / 2,
         "collision_free": sum(r.plan.collision_free for r in results),
+        "optimizer": results[0].plan.report["optimizer"],
     }
 
 
@@ -141,6 +142,7 @@ def main() -> int:
                 ]
             )
 
+    swarm = runs[1]["cold"]["optimizer"]
     ratio = {label: runs[1][label]["elapsed"] / runs[2][label]["elapsed"] for label in ("cold", "warm")}
     builds = [b for w in (1, 2) for b in (runs[w]["cold"]["builds"] + runs[w]["warm"]["builds"]).values()]
     targets = [
@@ -151,8 +153,9 @@ def main() -> int:
     md = [
         C.header("Batch planning on Dask (bench_batch)", args.quick),
         (
-            f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: particles {s0.particles}, "
-            f"iterations {s0.iterations}, optimizer {s0.optimizer!r}, {s0.parameterization}, {s0.penalty}; "
+            f"{n} paper-arm joint-space problems, settings = `lfdpso-pin plan` defaults: polish {s0.polish!r}, "
+            f"particles {s0.particles or 'default'}, iterations {s0.iterations or 'default'}, optimizer "
+            f"{s0.optimizer!r}, {s0.parameterization}, {s0.penalty} (planner {swarm}); "
             "1-2 spheres of 1.5-3 cm on the swept path, R_safe 1 mm. Warm: median of "
             f"{max(1, args.repeats)} pass(es), alternating between the clusters.\n\n"
             "Overhead = (workers x elapsed - sum of the plans' wall_time_s) / sum of wall_time_s. Task overhead = "

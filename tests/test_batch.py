@@ -32,7 +32,7 @@ SMALL = {"particles": 10, "iterations": 5}
 # Goals inside the paper arm's demonstration box; the third is outside the workspace.
 GOOD = [
     {"id": "j0", "query": [0.12, -0.04, 0.04], "space": "joint", "seed": 3},
-    {"id": "j1", "query": [0.14, 0.0, 0.0], "space": "joint", "seed": 4},
+    {"id": "j1", "query": [0.14, 0.0, 0.0], "space": "joint", "seed": 4, "polish": False},
     {"id": "c0", "query": [0.13, -0.02, 0.02], "seed": 5},
     {"id": "c1", "query": [0.15, 0.02, -0.02], "seed": 6, "penalty": "binary"},
 ]
