@@ -7,7 +7,7 @@ or worker runs it.
 Adding a setting is one line: a :class:`PlanSettings` field, declared with :func:`_setting`, whose
 name is the JSONL key and the ``plan`` command's option dest, and whose ``group`` says where it goes
 (``"planner"`` settings are passed to :class:`~lfdpso_pin.planner.LfdPsoPlanner` as keyword
-arguments of the same name, ``"robot"`` settings to ``cli._robot``; ``kind="file?"`` settings are
+arguments of the same name, ``"robot"`` settings are read by :func:`build_robot`; ``kind="file?"`` settings are
 paths whose content the batch client reads and ships). A planner setting declared with the default
 ``PLANNER_DEFAULT`` takes the default of the ``LfdPsoPlanner`` argument, and the ``plan`` command
 takes its defaults from the fields: the default planner is defined once, in ``planner.py``.
@@ -38,7 +38,7 @@ __all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "rea
 # arguments, the plan() call, the obstacles.
 _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 # How a setting is checked when it comes from JSON (the CLI's argparse types already match).
-_KINDS = ("str", "str?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?")
+_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?", "files?")
 
 
 class _PlannerDefault:
@@ -83,10 +83,12 @@ class PlanSettings:
         The goal point (required).
     obstacles : tuple of (x, y, z, r) rows
         Sphere obstacles.
-    scene : str or None
-        A scene file of obstacles (not supported yet on this branch).
+    scene : tuple of str or None
+        Scene files of obstacles (``lfdpso_pin.scene``); a batch reads them on the client.
     robot, ee_frame : str
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
+    package_dir : tuple of str or None
+        Folders where a URDF's ``package://`` meshes resolve.
     method : {"mpg", "rtg"}
         The generalizer learned from the robot's demonstrations (ignored with ``model``, whose file
         names its class).
@@ -103,9 +105,10 @@ class PlanSettings:
 
     query: tuple = _setting(None, "plan", "vec3")
     obstacles: tuple = _setting((), "scene", "rows4")
-    scene: str | None = _setting(None, "scene", "file?")
+    scene: tuple | None = _setting(None, "scene", "files?")
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
+    package_dir: tuple | None = _setting(None, "robot", "strs?")
     method: str = _setting("mpg", "learn", "str")
     grid_half_width: float = _setting(0.04, "learn", "float")
     model: str | None = _setting(None, "learn", "file?")
@@ -178,7 +181,7 @@ class PlanSettings:
         return {
             f.name: getattr(self, f.name)
             for f in fields(self)
-            if f.metadata["kind"] == "file?" and getattr(self, f.name) is not None
+            if f.metadata["kind"] in ("file?", "files?") and getattr(self, f.name) is not None
         }
 
 
@@ -197,6 +200,11 @@ def _check(name, kind, v):
         return tuple(tuple(float(x) for x in r) for r in rows)
     if kind.endswith("?") and v is None:
         return None
+    if kind in ("strs?", "files?"):  # one string or a list of them
+        items = (v,) if isinstance(v, str) else v
+        if not isinstance(items, (list, tuple)) or not items or not all(isinstance(x, str) and x for x in items):
+            raise LfdPsoError(f"{name} must be a non-empty string or list of strings, got {v!r}")
+        return tuple(items)
     if kind == "bool|str":
         if isinstance(v, (bool, np.bool_)):
             return bool(v)
@@ -224,31 +232,42 @@ def read_inputs(settings: PlanSettings) -> dict[str, bytes]:
     The batch client reads them and ships the bytes, so that workers need no shared file system.
     """
     out = {}
-    for name, path in settings.files().items():
-        try:
-            out[name] = Path(path).read_bytes()
-        except OSError as exc:
-            raise LfdPsoError(f"cannot read {name} file {path}: {exc.strerror or exc}") from None
+    for name, paths in settings.files().items():
+        contents = []
+        for path in (paths,) if isinstance(paths, str) else paths:
+            try:
+                contents.append(Path(path).read_bytes())
+            except OSError as exc:
+                raise LfdPsoError(f"cannot read {name} file {path}: {exc.strerror or exc}") from None
+        out[name] = contents[0] if isinstance(paths, str) else tuple(contents)
     return out
 
 
 def input_digests(inputs: dict[str, bytes]) -> dict[str, str]:
     """SHA-256 of every input file's content: the plan report records them, and resume compares them."""
-    return {k: hashlib.sha256(v).hexdigest() for k, v in sorted(inputs.items())}
 
+    def digest(v):
+        return hashlib.sha256(v).hexdigest() if isinstance(v, bytes) else [digest(x) for x in v]
 
-def _scene_obstacles(content: bytes, name: str):
-    """Obstacles of a scene file. Hook: scene files belong to another branch."""
-    raise LfdPsoError(f"scene files are not supported yet (scene {name})")
+    return {k: digest(v) for k, v in sorted(inputs.items())}
 
 
 # ---------------------------------------------------------------------- robot and generalizer
-# Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does.
-def _robot(spec: str, ee_frame: str | None):
+# Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does. `args` is the
+# parsed command line or a PlanSettings (same attribute names).
+def build_robot(args):
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` (shared by every command that loads one)."""
     from .robot import ROBOT_NAMES, Robot, load_robot
 
+    spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
+    package_dirs = getattr(args, "package_dir", None) or []
+    for d in package_dirs:
+        if not Path(d).is_dir():
+            raise LfdPsoError(f"--package-dir {d}: not a folder")
     if spec in ROBOT_NAMES:
         robot = load_robot(spec)
+        if package_dirs:
+            raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
         if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
             raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
         return robot
@@ -257,16 +276,19 @@ def _robot(spec: str, ee_frame: str | None):
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame)
+        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
     return load_robot(spec)  # raises the unknown-name error
 
 
 def _goals(robot, query, half_width: float):
-    """The robot's goal grid, or for a user URDF a 3 x 5 x 5 grid around the query."""
+    """The preset's goal grid, or for any other robot a 3 x 5 x 5 grid around the query.
+
+    Returns ``(goals, auto)``: ``auto`` tells that the grid was generated around the query.
+    """
     from .demonstrations import goal_grid
 
     try:
-        return goal_grid(robot)
+        return goal_grid(robot), False
     except LfdPsoError:
         pass
     q = np.asarray(query, dtype=float)
@@ -277,7 +299,7 @@ def _goals(robot, query, half_width: float):
         ),
         -1,
     )
-    return g.reshape(-1, 3)
+    return g.reshape(-1, 3), True
 
 
 def learn(robot, method: str = "mpg", goals=None):
@@ -288,6 +310,23 @@ def learn(robot, method: str = "mpg", goals=None):
     demos = make_demonstrations(robot, goals)
     cls = {"mpg": MPG, "rtg": RTG}[method]
     return cls().fit(demos.queries, demos), demos
+
+
+def _learn_cli(robot, args, query, learn=learn):
+    """:func:`learn` on the robot's goals; an unreachable point of an auto-generated grid says so."""
+    from .errors import UnreachableError
+
+    goals, auto = _goals(robot, query, args.grid_half_width)
+    try:
+        return learn(robot, args.method, goals)
+    except UnreachableError as exc:
+        if not auto:
+            raise
+        raise type(exc)(
+            f"{exc}. It is a point of the demonstration grid generated around --query (3 x 5 x 5 goals, "
+            f"+-{args.grid_half_width:g} m), since {robot.name!r} is not a preset with its own grid: use a smaller "
+            "--grid-half-width, or learn from your own demonstrations (--model)"
+        ) from None
 
 
 def load_model(path, robot):
@@ -301,6 +340,17 @@ def load_model(path, robot):
     except LfdPsoError as exc:
         raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
     return model
+
+
+def scene_obstacles(settings) -> list:
+    """The sphere rows and every scene file's obstacles of the settings, read and checked."""
+    from .collision import as_obstacles
+    from .scene import load_scene
+
+    obstacles = as_obstacles(np.array(settings.obstacles).reshape(-1, 4))
+    for path in settings.scene or ():
+        obstacles += load_scene(path)
+    return obstacles
 
 
 def _load_model(content: bytes, name: str, robot):
@@ -359,15 +409,16 @@ def _generalizer(settings, robot, robot_key, inputs, builds, learn):
         digest = hashlib.sha256(inputs["model"]).hexdigest()
         build = lambda: _load_model(inputs["model"], settings.model, robot)  # checked against the robot
         return builds.get("model", (robot_key, digest), build)
-    goals = _goals(robot, settings.query, settings.grid_half_width)
+    goals, _ = _goals(robot, settings.query, settings.grid_half_width)
     key = (robot_key, settings.method, hashlib.sha256(goals.tobytes()).hexdigest())
-    return builds.get("model", key, lambda: learn(robot, settings.method, goals)[0])
+    return builds.get("model", key, lambda: _learn_cli(robot, settings, np.array(settings.query), learn)[0])
 
 
 def plan_from_settings(
     settings: PlanSettings,
     *,
     inputs: dict[str, bytes] | None = None,
+    obstacles: list | None = None,
     builds: Builds | None = None,
     progress: bool = False,
     learn=learn,
@@ -379,6 +430,8 @@ def plan_from_settings(
     settings : PlanSettings
     inputs : dict of bytes, optional
         Contents of the input files (see :func:`read_inputs`); read from disk when omitted.
+    obstacles : list, optional
+        :func:`scene_obstacles` of the settings, when read already (the batch client reads scenes).
     builds : Builds, optional
         Reuse robots and generalizers across calls (one per worker in a batch); ``builds.counts``
         tells how many were built.
@@ -399,13 +452,10 @@ def plan_from_settings(
     builds = builds or Builds()
     r = settings.group("robot")
     robot_key = tuple(sorted(r.items()))
-    # Robot settings other than the robot itself go to _robot by name (ee_frame, ...).
-    robot = builds.get("robot", robot_key, lambda: _robot(r["robot"], **{k: v for k, v in r.items() if k != "robot"}))
+    robot = builds.get("robot", robot_key, lambda: build_robot(settings))
     query = np.array(settings.query)
     robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
-    obstacles = np.array(settings.obstacles).reshape(-1, 4)
-    if "scene" in inputs:
-        obstacles = [*obstacles, *_scene_obstacles(inputs["scene"], settings.scene)]
+    obstacles = scene_obstacles(settings) if obstacles is None else obstacles
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).

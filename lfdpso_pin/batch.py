@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._io import write_text
-from ._settings import Builds, PlanSettings, input_digests, plan_from_settings, read_inputs
+from ._settings import Builds, PlanSettings, input_digests, plan_from_settings, read_inputs, scene_obstacles
 from ._validation import check_positive
 from .errors import LfdPsoError
 from .planner import Plan
@@ -152,7 +152,7 @@ def _worker_name() -> str:
         return f"pid {os.getpid()}"
 
 
-def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
+def _plan_task(pid: str, settings: PlanSettings, inputs: dict, obstacles=None) -> BatchResult:
     """One problem, on a worker: every failure becomes an error result, so that the others still run."""
     t0, c0 = time.perf_counter(), time.process_time()
     worker = _worker_name()
@@ -162,7 +162,7 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict) -> BatchResult:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            plan = plan_from_settings(settings, inputs=inputs, builds=builds)
+            plan = plan_from_settings(settings, inputs=inputs, obstacles=obstacles, builds=builds)
         plan.robot = None  # the robot's GeometryData does not pickle; the client has the settings
     except LfdPsoError as exc:
         error = _one_line(exc)
@@ -282,16 +282,25 @@ def _results(items, client, workers, scheduler):
                 client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
         _check_cluster(client)
         shipped = {}  # one scattered copy per distinct input file, shared by the problems using it
-        for pid, settings, inputs in items:
+        for pid, settings, inputs, obstacles in items:
             remote = {}
             for name, content in inputs.items():
+                if not isinstance(content, bytes):  # scene files, read already: their bytes only for the digests
+                    remote[name] = content
+                    continue
                 digest = hashlib.sha256(content).hexdigest()
                 if digest not in shipped:
                     shipped[digest] = client.scatter(content)
                 remote[name] = shipped[digest]
             futures[
                 client.submit(
-                    _plan_task, pid, settings, remote, pure=False, key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}"
+                    _plan_task,
+                    pid,
+                    settings,
+                    remote,
+                    obstacles,
+                    pure=False,
+                    key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}",
                 )
             ] = pid
         for fut in as_completed(list(futures), loop=client.loop):
@@ -344,16 +353,19 @@ def _problem_items(problems):
 
 
 class _Inputs:
-    """Input files read once per path on the client."""
+    """Input files read on the client (once per path), and the obstacles of scene files.
+
+    Scenes are loaded here, so that their mesh files need not exist on the workers.
+    """
 
     def __init__(self):
         self.cache = {}
 
-    def __call__(self, settings: PlanSettings) -> dict:
+    def __call__(self, settings: PlanSettings) -> tuple[dict, list | None]:
         key = tuple(sorted(settings.files().items()))
         if key not in self.cache:
             self.cache[key] = read_inputs(settings)
-        return self.cache[key]
+        return self.cache[key], (scene_obstacles(settings) if settings.scene else None)
 
 
 def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: str | None = None):
@@ -400,7 +412,7 @@ def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: 
     workers = _check_workers(client, workers, scheduler)
     _require_distributed()
     inputs = _Inputs()
-    return _results([(pid, s, inputs(s)) for pid, s in items], client, workers, scheduler)
+    return _results([(pid, s, *inputs(s)) for pid, s in items], client, workers, scheduler)
 
 
 # ---------------------------------------------------------------------- JSONL files
@@ -543,10 +555,10 @@ def run_batch(
 
     lines, todo, read = [], [], _Inputs()
     for e in entries:
-        err, inputs = e.error, {}
+        err, inputs, obstacles = e.error, {}, None
         if err is None:
             try:
-                inputs = read(e.settings)
+                inputs, obstacles = read(e.settings)
             except LfdPsoError as exc:
                 err = _one_line(exc)
         if err is not None:
@@ -559,7 +571,7 @@ def run_batch(
             lines.append(rec)
             summary.n_skipped += 1
         else:
-            todo.append((e, inputs))
+            todo.append((e, inputs, obstacles))
     # results.jsonl describes this problems file: the lines of the problems already done, the bad
     # lines, then each problem as it completes.
     write_text(results, "".join(json.dumps(r) + "\n" for r in lines))
@@ -567,12 +579,12 @@ def run_batch(
         _require_distributed()
         from tqdm.auto import tqdm
 
-        line_of = {e.id: e.line for e, _ in todo}
+        line_of = {e.id: e.line for e, *_ in todo}
         with (
             open(results, "a", encoding="utf-8") as f,
             tqdm(total=len(todo), disable=not progress, unit="plan", desc="batch", file=sys.stderr) as bar,
         ):
-            for res in _results([(e.id, e.settings, i) for e, i in todo], client, workers, scheduler):
+            for res in _results([(e.id, e.settings, i, o) for e, i, o in todo], client, workers, scheduler):
                 res.line = line_of[res.id]
                 if res.plan is not None:
                     try:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import check_output, save_npz
-from ._settings import _goals, _robot, learn, load_model
+from ._settings import _learn_cli, build_robot, learn, load_model
 from ._validation import as_array, check_positive
 from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 
@@ -23,8 +23,8 @@ from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 LFD_GOAL_TOLERANCE = 0.005
 
 
-# The robot and the generalizer of a request are built in _settings (issue #12), shared with the batch workers,
-# which cannot import the CLI: _robot, _goals, learn and load_model live there.
+# The robot, the generalizer and the obstacles of a request are built in _settings (issue #12), shared with the
+# batch workers, which cannot import the CLI: build_robot, _goals, learn, _learn_cli and load_model live there.
 
 
 def _checked_request(args):
@@ -33,7 +33,7 @@ def _checked_request(args):
     if getattr(args, "html", None) is not None:
         check_output(args.html, "--html")
     check_positive(args.grid_half_width, "--grid-half-width")
-    robot = _robot(args.robot, args.ee_frame)
+    robot = build_robot(args)
     query = as_array(args.query, "query", (3,))
     robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
     return robot, query, out
@@ -63,7 +63,8 @@ def _cmd_lfd(args) -> int:
         warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
                       f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
     out.parent.mkdir(parents=True, exist_ok=True)
-    path = save_npz(out, t=t, q=q, ee=ee, query=query, goal_error_m=np.array(err),
+    # Saved arrays named q are Pinocchio configurations (nq; (cos, sin) pairs for continuous joints).
+    path = save_npz(out, t=t, q=robot.configuration(q), ee=ee, query=query, goal_error_m=np.array(err),
                     goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
                     ok=np.array(n_out == 0 and err <= tol))
     print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
@@ -78,8 +79,8 @@ def _cmd_plan(args) -> int:
     if args.html is not None:
         check_output(args.html, "--html")
     check_positive(args.grid_half_width, "--grid-half-width")
-    if not args.obstacle and getattr(args, "scene", None) is None:
-        raise LfdPsoError("give at least one --obstacle X Y Z R")
+    if not args.obstacle and not args.scene:
+        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
     # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
     plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
     robot = plan.robot
@@ -104,27 +105,8 @@ def _generalizer(robot, args):
     """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
     if getattr(args, "model", None):
         return load_model(args.model, robot)
-    gen, _ = learn(robot, args.method, _goals(robot, args.query, args.grid_half_width))
+    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float), learn)
     return gen
-
-
-def _fit_robot(args):
-    """The robot of ``fit``: ``--package-dir`` folders resolve the URDF's ``package://`` meshes.
-
-    Merge note: the arms branch adds one helper for ``--robot/--ee-frame/--package-dir`` to every
-    command; ``fit`` should use it.
-    """
-    from .robot import Robot
-
-    dirs = args.package_dir or []
-    for d in dirs:
-        if not Path(d).is_dir():
-            raise LfdPsoError(f"--package-dir {d}: not a folder")
-    if dirs and (args.robot.endswith(".urdf") or Path(args.robot).exists()):
-        if not args.ee_frame:
-            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(args.robot, args.ee_frame, package_dirs=dirs)
-    return _robot(args.robot, args.ee_frame)
 
 
 def _cmd_fit(args) -> int:
@@ -132,7 +114,7 @@ def _cmd_fit(args) -> int:
     from .generalization import MPG, RTG
 
     out = check_output(args.out, "--out", npz=True)
-    robot = _fit_robot(args)
+    robot = build_robot(args)
     model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
     model._check_settings()  # bad --samples before any file is read
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
@@ -249,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     def common(sp):
         sp.add_argument("--robot", default="paper-arm", help="paper-arm, ur5, panda, or a URDF path")
         sp.add_argument("--ee-frame", help="end-effector frame (for a URDF)")
+        sp.add_argument("--package-dir", action="append", metavar="DIR",
+                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
+                             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
         sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"))
         sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg")
         sp.add_argument("--grid-half-width", type=float, default=0.04,
@@ -271,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     common(plan)
     model_option(plan)
     plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"))
+    plan.add_argument("--scene", action="append", metavar="FILE",
+                      help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
+                           "repeatable, combinable with --obstacle; all but spheres need --space joint")
     plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian")
     plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso")
     plan.add_argument("--penalty", choices=("graded", "binary"), default="graded")

@@ -5,13 +5,14 @@ from __future__ import annotations
 import copy
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path
+from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
 from .demonstrations import PAPER_N
+from ._blas import one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
@@ -302,8 +303,10 @@ class LfdPsoPlanner:
         self.obstacles = as_obstacles(obstacles)
         spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
         if space == "cartesian" and len(spheres) != len(self.obstacles):
-            raise LfdPsoError("Cartesian space checks the end-effector point against spheres only (eq. 13); "
-                              "use space='joint' for boxes and capsules")
+            other = sorted({type(o).__name__ for o in self.obstacles if not isinstance(o, Sphere)})
+            raise LfdPsoError(f"Cartesian space (the paper's) checks the end-effector point against spheres only "
+                              f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
+                              "whole-arm distances handle boxes, capsules, meshes and point clouds")
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
@@ -316,9 +319,10 @@ class LfdPsoPlanner:
         if space == "joint" and self.obstacles and not has_geometry:
             raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
         n_joints = getattr(generalizer, "n_joints_", None)
-        if n_joints is not None and n_joints != robot.nq:
+        # Joint trajectories are joint angles: robot.nv of them (nq counts continuous joints twice; arms engineer).
+        if n_joints is not None and n_joints != robot.nv:
             raise LfdPsoError(f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
-                              f"{robot.name!r} has {robot.nq} joints: fit it on this robot's demonstrations")
+                              f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations")
         self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
                       if has_geometry and self.obstacles else None)
 
@@ -331,7 +335,7 @@ class LfdPsoPlanner:
         iterations = check_positive(iterations, "iterations", integer=True, minimum=1)
         t = getattr(self.generalizer, "t_", None)
         n = len(t) if t is not None else PAPER_N
-        dim = 3 if self.space == "cartesian" else self.robot.nq
+        dim = 3 if self.space == "cartesian" else self.robot.nv  # joint angles (arms engineer)
         n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
         need = planner_bytes(particles, n_params, n, dim, n_obstacles, iterations)
         check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions "
@@ -402,9 +406,9 @@ class LfdPsoPlanner:
         robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
         t, q_lfd = self.generalizer.predict(query)
         q_lfd = np.asarray(q_lfd, dtype=float)
-        if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nq:
+        if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nv:  # joint angles (arms engineer)
             raise LfdPsoError(f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
-                              f"{robot.name!r} has {robot.nq} joints: was it trained on another robot?")
+                              f"{robot.name!r} has {robot.nv} joints: was it trained on another robot?")
         q_lfd = np.clip(q_lfd, robot.lower, robot.upper)
         ee_lfd = robot.fk_batch(q_lfd)
         self._check_feasible(ee_lfd, q_lfd, query)
@@ -448,6 +452,12 @@ class LfdPsoPlanner:
         InfeasibleError
             If the start or the goal lies inside an obstacle (with R_safe).
         """
+        # One BLAS thread: the polish's vectors and the fitness's matrices are tiny, and on a busy
+        # 2-core machine a second OpenBLAS thread made a hybrid plan 4-12x slower.
+        with one_blas_thread():
+            return self._plan(query, seed, progress)
+
+    def _plan(self, query, seed, progress) -> Plan:
         t_start = time.perf_counter()
         self._check_memory(self.optimizer.n_particles, self.optimizer.iterations, len(self.obstacles))  # #11.2
         opt = copy.copy(self.optimizer)
@@ -535,13 +545,32 @@ class LfdPsoPlanner:
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
         space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
+
+        In joint space with "both", each phase runs one L-BFGS-B (no continuation): the smooth phase at
+        ``smooth = 1e-2`` on the waypoints alone, the raw phase at ``1e-3``. Measured on 8 Panda
+        scenes (``bench_planners``' generator) against the continuation 1e-2 -> 1e-3 in both phases
+        with midpoints in the smooth one: 342 instead of 464 polish evaluations, median CPU time
+        0.34 s instead of 0.41 s, median final fitness 23.8 both, every plan clear. Each restart of
+        L-BFGS-B costs its own wasted first line search, and an RBF trajectory (10 smooth bumps
+        per joint over 50 waypoints) cannot jump across an obstacle between two waypoints, so its
+        midpoints doubled the configurations for nothing; the exact check of the plan guards it.
+        Both phases keep 100 L-BFGS-B correction pairs (``maxcor``; SciPy's default 10), about a
+        full BFGS memory over the <= 100 iterations of a phase: on the same 8 scenes median final
+        fitness 20.9 instead of 23.8 (better in 8/8) with 307 instead of 342 evaluations; on the
+        paper arm (paper scene, 5 seeds) 29.8 instead of 32.1 with 242 instead of 314.
+        In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
+        instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
+        :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
+        :func:`polish.polish`) override both phases.
         """
         t0 = time.perf_counter()
         pol = None
+        both = self.polish_space == "both" and self.space == "joint"
         if self.polish_space in ("swarm", "both"):
             mod = prob.modification
+            opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
             pol = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb",
-                          buffer=self.polish_buffer, **self.polish_options)
+                          buffer=self.polish_buffer, **opts)
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0
@@ -552,7 +581,8 @@ class LfdPsoPlanner:
             bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
         # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
         # alone are checked (half the configurations); the exact check below guards the result.
-        opts = dict(dict(midpoints=pol is None), **self.polish_options)
+        raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
+        opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
         pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
                        buffer=self.polish_buffer, **opts)
         if pol is not None:  # one result for both phases
@@ -587,9 +617,10 @@ class LfdPsoPlanner:
         report["fitness_executed"] = float(sum(report["terms_executed"].values()))
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
-        return Plan(t=prob.t, q=q, ee=ee, q_lfd=q_lfd, ee_lfd=ee_lfd, fitness=res.history,
-                    obstacles=self._spheres.copy(), query=prob.query, collision_free=report["collision_free"],
-                    report=report, robot=robot)
+        # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
+        return Plan(t=prob.t, q=robot.configuration(q), ee=ee, q_lfd=robot.configuration(q_lfd), ee_lfd=ee_lfd,
+                    fitness=res.history, obstacles=self._spheres.copy(), query=prob.query,
+                    collision_free=report["collision_free"], report=report, robot=robot)
 
     def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt) -> dict:
         zero = np.zeros_like(P_mod)
@@ -600,9 +631,8 @@ class LfdPsoPlanner:
             "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit, "r_safe": self.r_safe,
             # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
-            "obstacles": json.loads(json.dumps(  # JSON-native (lists), so that a saved plan round-trips
-                [{"type": type(o).__name__, **{k: v for k, v in asdict(o).items() if v is not None}}
-                 for o in self.obstacles], default=_json_default)),
+            # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
+            "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
             "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
             "terms_initial": before, "terms_final": after,
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),

@@ -240,17 +240,19 @@ def test_local_cluster_plans_match_serial_plans_bit_for_bit(client):
 
 
 def test_failures_are_isolated(client, tmp_path):
-    scene = tmp_path / "scene.json"
-    scene.write_text("{}")
+    bad_scene = tmp_path / "bad.json"
+    bad_scene.write_text("{}")
     problems = [
         problem(GOOD[0]),
         problem(UNREACHABLE),
         problem(INFEASIBLE),
         problem(GOOD[2]),
-        problem({"id": "scene", "query": [0.12, -0.04, 0.04], "scene": str(scene)}),
+        problem({"id": "scene", "query": [0.12, -0.04, 0.04], "scene": str(bad_scene)}),
     ]
-    results = {r.id: r for r in plan_batch(problems, client=client)}
-    assert results["scene"].status == "error" and "scene files are not supported yet" in results["scene"].error
+    # A bad scene file is refused on the client, before any work.
+    with pytest.raises(LfdPsoError, match="a scene is"):
+        plan_batch(problems, client=client)
+    results = {r.id: r for r in plan_batch(problems[:4], client=client)}
     assert results["j0"].ok and results["c0"].ok
     assert results["far"].status == "error" and "unreachable" in results["far"].error
     assert results["inside"].status == "error" and "infeasible" in results["inside"].error
@@ -270,6 +272,25 @@ def test_a_model_file_is_shipped_to_the_workers(client, tmp_path, mpg):
     bad.write_bytes(b"not a zip archive")
     res = {r.id: r for r in plan_batch([problem({**GOOD[0], "model": str(bad)}), problem(GOOD[2])], client=client)}
     assert res["c0"].ok and res["j0"].status == "error" and str(bad) in res["j0"].error
+
+
+def test_scene_files_are_read_on_the_client(client, tmp_path):
+    from lfdpso_pin.collision import Box
+    from lfdpso_pin.scene import save_scene
+
+    scene = save_scene([Box(center=(0.15, -0.01, -0.05), half_extents=(0.02, 0.02, 0.02))], tmp_path / "s.json")
+    d = {
+        "id": "box",
+        "query": [0.12, -0.04, 0.04],
+        "space": "joint",
+        "seed": 2,
+        "obstacles": [OBST[1]],
+        "scene": str(scene),
+    }
+    (r,) = plan_batch([problem(d)], client=client)
+    assert r.ok, r.error
+    assert_same_plan(r.plan, serial(d))
+    assert [o["type"] for o in r.plan.report["obstacles"]] == ["Sphere", "Box"]
 
 
 def test_run_batch_resumes_and_replans_what_changed(client, tmp_path):
