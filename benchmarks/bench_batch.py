@@ -34,8 +34,7 @@ import time
 import warnings
 from collections import Counter
 
-import _common as C  # first of the third-party imports: it sets BLAS threads before numpy loads
-import distributed
+import harness as C  # first of the third-party imports: it pins BLAS threads before numpy loads
 import numpy as np
 
 from lfdpso_pin import MPG, load_robot, make_demonstrations
@@ -89,6 +88,8 @@ def median_pass(passes: list[dict]) -> dict:
 
 
 def main() -> int:
+    import distributed  # after harness: distributed imports numpy
+
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--problems", type=int, default=20)
     p.add_argument("--repeats", type=int, default=1, help="warm passes per cluster (median)")
