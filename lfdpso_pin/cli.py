@@ -229,7 +229,7 @@ def _add_batch(sub) -> None:
                        help="start a local cluster of N single-threaded worker processes on 127.0.0.1")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
-    b.add_argument("--no-progress", action="store_true")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
     b.set_defaults(func=_cmd_batch)
 
 
