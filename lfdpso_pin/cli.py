@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | fit | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | batch | fit | demo``.
 
 All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
 """
@@ -6,7 +6,6 @@ All lengths are metres. Bad input exits with code 2 and a one-line message, no t
 from __future__ import annotations
 
 import argparse
-import copy
 import re
 import sys
 import warnings
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import check_output, save_npz
+from ._settings import _learn_cli, build_robot, learn, load_model
 from ._validation import as_array, check_positive
 from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 
@@ -23,86 +23,8 @@ from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 LFD_GOAL_TOLERANCE = 0.005
 
 
-def build_robot(args):
-    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` (shared by every command that loads one)."""
-    from .robot import ROBOT_NAMES, Robot, load_robot
-
-    spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
-    package_dirs = getattr(args, "package_dir", None) or []
-    for d in package_dirs:
-        if not Path(d).is_dir():
-            raise LfdPsoError(f"--package-dir {d}: not a folder")
-    if spec in ROBOT_NAMES:
-        robot = load_robot(spec)
-        if package_dirs:
-            raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
-        if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
-            raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
-        return robot
-    if Path(spec).is_dir():
-        raise LfdPsoError(f"--robot {spec} is a folder, not a URDF file")
-    if spec.endswith(".urdf") or Path(spec).exists():
-        if not ee_frame:
-            raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
-    return load_robot(spec)  # raises the unknown-name error
-
-
-def _goals(robot, query, half_width: float):
-    """The preset's goal grid, or for any other robot a 3 x 5 x 5 grid around the query.
-
-    Returns ``(goals, auto)``: ``auto`` tells that the grid was generated around the query.
-    """
-    from .demonstrations import goal_grid
-
-    try:
-        return goal_grid(robot), False
-    except LfdPsoError:
-        pass
-    q = np.asarray(query, dtype=float)
-    h = half_width
-    g = np.stack(np.meshgrid(q[0] + np.linspace(-h, h, 3), q[1] + np.linspace(-h, h, 5),
-                             q[2] + np.linspace(-h, h, 5), indexing="ij"), -1)
-    return g.reshape(-1, 3), True
-
-
-def learn(robot, method: str = "mpg", goals=None):
-    """Demonstrations on the robot's grid, then the fitted generalizer (MPG or RTG)."""
-    from .demonstrations import make_demonstrations
-    from .generalization import MPG, RTG
-
-    demos = make_demonstrations(robot, goals)
-    cls = {"mpg": MPG, "rtg": RTG}[method]
-    return cls().fit(demos.queries, demos), demos
-
-
-def _learn_cli(robot, args, query):
-    """:func:`learn` on the robot's goals; an unreachable point of an auto-generated grid says so."""
-    from .errors import UnreachableError
-
-    goals, auto = _goals(robot, query, args.grid_half_width)
-    try:
-        return learn(robot, args.method, goals)
-    except UnreachableError as exc:
-        if not auto:
-            raise
-        raise type(exc)(
-            f"{exc}. It is a point of the demonstration grid generated around --query (3 x 5 x 5 goals, "
-            f"+-{args.grid_half_width:g} m), since {robot.name!r} is not a preset with its own grid: use a smaller "
-            "--grid-half-width, or learn from your own demonstrations (--model)") from None
-
-
-def _scene(args) -> list:
-    """``--obstacle`` spheres and ``--scene`` files, read and checked before any work."""
-    from .collision import as_obstacles
-    from .scene import load_scene
-
-    obstacles = as_obstacles(np.array(args.obstacle, dtype=float)) if args.obstacle else []
-    for path in args.scene or []:
-        obstacles += load_scene(path)
-    if not obstacles:
-        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
-    return obstacles
+# The robot, the generalizer and the obstacles of a request are built in _settings (issue #12), shared with the
+# batch workers, which cannot import the CLI: build_robot, _goals, learn, _learn_cli and load_model live there.
 
 
 def _checked_request(args):
@@ -150,17 +72,18 @@ def _cmd_lfd(args) -> int:
 
 
 def _cmd_plan(args) -> int:
-    from .planner import LfdPsoPlanner
+    # One path settings -> robot -> planner -> plan, shared with `batch` (#12): same settings, same plan.
+    from ._settings import PlanSettings, plan_from_settings
 
-    robot, query, out = _checked_request(args)
-    obstacles = _scene(args)
-    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, space=args.space, optimizer=args.optimizer,
-                            particles=args.particles, iterations=args.iterations, penalty=args.penalty,
-                            parameterization=args.parameterization, r_safe=args.r_safe, polish=args.polish)
-    copy.copy(planner.optimizer).seed = args.seed  # the seed is validated on assignment
-    # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer = _generalizer(robot, args)
-    plan = planner.plan(query, seed=args.seed, progress=not args.no_progress)
+    out = check_output(args.out, "--out", npz=True)
+    if args.html is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
+    if not args.obstacle and not args.scene:
+        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
+    # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
+    plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
+    robot = plan.robot
     path = plan.save(out)
     print(f"wrote {path}")
     print(summary(plan))
@@ -218,21 +141,8 @@ def _generalizer(robot, args):
     """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
     if getattr(args, "model", None):
         return load_model(args.model, robot)
-    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float))
+    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float), learn)
     return gen
-
-
-def load_model(path, robot):
-    """A model written by ``lfdpso-pin fit`` (or ``MPG.save``), refused if fitted on another robot."""
-    from .demonstrations import dof_names
-    from .generalization import MPG
-
-    model = MPG.load(path)
-    try:
-        model.check_joint_names(dof_names(robot), robot.ee_frame)
-    except LfdPsoError as exc:
-        raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
-    return model
 
 
 def _cmd_fit(args) -> int:
@@ -263,13 +173,6 @@ def _cmd_fit(args) -> int:
     return 0
 
 
-class _Deferred:
-    """Placeholder generalizer while the planner's settings are validated."""
-
-    def predict(self, query):  # pragma: no cover - replaced before use
-        raise RuntimeError("generalizer not fitted")
-
-
 def _cmd_demo(args) -> int:
     """Run a script of the top-level ``demos/`` folder, which the wheel ships as ``lfdpso_pin.demos``."""
     import importlib.resources
@@ -292,6 +195,50 @@ def _cmd_demo(args) -> int:
     finally:
         sys.argv = saved
     return 0
+
+
+# ---------------------------------------------------------------------------- batch (issue #12)
+def _cmd_batch(args) -> int:
+    from .batch import run_batch
+
+    try:
+        summary = run_batch(args.problems, args.out, workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.no_progress)
+    except KeyboardInterrupt:
+        # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
+        print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    for line, pid, message in summary.errors[:5]:
+        print(f"lfdpso-pin batch: line {line}{f' ({pid})' if pid else ''}: {message}", file=sys.stderr)
+    if len(summary.errors) > 5:
+        print(f"lfdpso-pin batch: ... {len(summary.errors) - 5} more errors in results.jsonl", file=sys.stderr)
+    print(summary.line())
+    return 1 if summary.n_error else 0
+
+
+def _add_batch(sub) -> None:
+    b = sub.add_parser("batch", help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
+                       description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
+                                   "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
+                                   "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.")
+    b.add_argument("problems", help="JSONL file: one object per line with an id and the plan settings in snake "
+                                    "case (query, obstacles, robot, space, seed, particles, polish, model, ...)")
+    b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
+    where = b.add_mutually_exclusive_group(required=True)
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="start a local cluster of N single-threaded worker processes on 127.0.0.1")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
+    b.set_defaults(func=_cmd_batch)
+
+
+def _settings_defaults(plan_parser) -> None:
+    """The `plan` defaults are PlanSettings' (one source, so that `plan` and `batch` agree)."""
+    from ._settings import PlanSettings
+
+    dests = {a.dest for a in plan_parser._actions}
+    plan_parser.set_defaults(**{k: v for k, v in PlanSettings.defaults().items() if k in dests})
 
 
 _NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
@@ -389,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     plan.set_defaults(func=_cmd_plan)
+    _settings_defaults(plan)
+
+    _add_batch(sub)
 
     fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
     robot_options(fit, required=True)

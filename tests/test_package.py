@@ -25,6 +25,7 @@ LAYERS = [
     {"planner", "paper"},
     {"plot"},
     {"viz"},
+    {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
     {"batch"},
     {"cli"},
 ]
