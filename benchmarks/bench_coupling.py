@@ -52,9 +52,10 @@ import json
 import time
 import warnings
 
+import bench_cartesian as BC
+
 # harness (first of these) pins BLAS threads before numpy is imported.
 import harness as C
-import bench_cartesian as BC
 import numpy as np
 from bench_planners import jerk_cost
 

@@ -46,8 +46,12 @@ HALF = 0.15
 def robot_named(name: str) -> Robot:
     if name == "xarm7":  # no preset: the URDF of example-robot-data, an elbow-bent home
         share = example_robot_data_dir()
-        return Robot.from_urdf(share / "example-robot-data/robots/xarm_description/urdf/xarm7.urdf", "link7",
-                               package_dirs=[share], q_ref=[0.0, -0.3, 0.0, 0.9, 0.0, 1.2, 0.0])
+        return Robot.from_urdf(
+            share / "example-robot-data/robots/xarm_description/urdf/xarm7.urdf",
+            "link7",
+            package_dirs=[share],
+            q_ref=[0.0, -0.3, 0.0, 0.9, 0.0, 1.2, 0.0],
+        )
     return load_robot(name)
 
 
@@ -85,8 +89,14 @@ def record(robot, configs, durations, rng, folder: Path) -> list[Path]:
         q = min_jerk(robot.q_ref, q1, T, t) + rng.normal(0, NOISE, (len(t), len(names)))
         order = rng.permutation(len(names))
         path = folder / f"demo_{k:03d}.csv"
-        np.savetxt(path, np.column_stack([rng.uniform(0, 1e4) + t, q[:, order]]), delimiter=",", comments="",
-                   header="t," + ",".join(names[j] for j in order), fmt="%.9f")
+        np.savetxt(
+            path,
+            np.column_stack([rng.uniform(0, 1e4) + t, q[:, order]]),
+            delimiter=",",
+            comments="",
+            header="t," + ",".join(names[j] for j in order),
+            fmt="%.9f",
+        )
         paths.append(path)
     return paths
 
@@ -117,21 +127,32 @@ def run(robot_name, m, seed, repeat):
             # Interpolation (inside the convex hull of the recorded queries) vs extrapolation.
             inside = Delaunay(demos.queries).find_simplex(held_goals) >= 0
             goal_err = np.linalg.norm(robot.fk_batch(q[:, -1]) - held_goals, axis=1)
-            ref = np.array([min_jerk(robot.q_ref, c, T, tk) for c, T, tk in
-                            zip(held_configs, law(robot, held_goals), t)])
-            rows.append(dict(
-                robot=robot.name, method=cls.__name__, m=m, dur=f"{durations.min():.2f}-{durations.max():.2f}",
-                samples=f"{rep['n_samples'].min()}-{rep['n_samples'].max()}",
-                fit_err=np.median(rep["fit_error_rad"]) * 1e3,
-                loo_med=np.median(rep["loo_goal_error_m"]) * 1e3, loo_max=rep["loo_goal_error_m"].max() * 1e3,
-                loo_tau=np.median(rep["loo_duration_error"]) * 100,
-                held_goal=np.median(goal_err) * 1e3, held_tau_med=np.median(tau_err) * 100,
-                held_tau_max=tau_err.max() * 100, held_tau_95=np.percentile(tau_err, 95) * 100,
-                held_tau_in=f"{tau_err[inside].max() * 100:.2f} ({inside.sum()})",
-                held_tau_out=f"{tau_err[~inside].max() * 100:.2f} ({(~inside).sum()})",
-                held_tau_in_max=tau_err[inside].max() * 100,
-                traj_rms=np.sqrt(np.mean((q - ref) ** 2)) * 1e3,
-                t_fit=float(np.median(walls)), t_loo=t_loo))
+            ref = np.array(
+                [min_jerk(robot.q_ref, c, T, tk) for c, T, tk in zip(held_configs, law(robot, held_goals), t)]
+            )
+            rows.append(
+                dict(
+                    robot=robot.name,
+                    method=cls.__name__,
+                    m=m,
+                    dur=f"{durations.min():.2f}-{durations.max():.2f}",
+                    samples=f"{rep['n_samples'].min()}-{rep['n_samples'].max()}",
+                    fit_err=np.median(rep["fit_error_rad"]) * 1e3,
+                    loo_med=np.median(rep["loo_goal_error_m"]) * 1e3,
+                    loo_max=rep["loo_goal_error_m"].max() * 1e3,
+                    loo_tau=np.median(rep["loo_duration_error"]) * 100,
+                    held_goal=np.median(goal_err) * 1e3,
+                    held_tau_med=np.median(tau_err) * 100,
+                    held_tau_max=tau_err.max() * 100,
+                    held_tau_95=np.percentile(tau_err, 95) * 100,
+                    held_tau_in=f"{tau_err[inside].max() * 100:.2f} ({inside.sum()})",
+                    held_tau_out=f"{tau_err[~inside].max() * 100:.2f} ({(~inside).sum()})",
+                    held_tau_in_max=tau_err[inside].max() * 100,
+                    traj_rms=np.sqrt(np.mean((q - ref) ** 2)) * 1e3,
+                    t_fit=float(np.median(walls)),
+                    t_loo=t_loo,
+                )
+            )
     return rows
 
 
@@ -148,29 +169,44 @@ def main(argv=None):
     rows = []
     for name in args.robots:
         rows += run(name, args.demos, args.seed, args.repeat)
-    cols = [("robot", "robot", "{}"), ("method", "method", "{}"), ("m", "demos", "{}"), ("dur", "durations s", "{}"),
-            ("samples", "samples", "{}"), ("fit_err", "DMP fit err mrad (med)", "{:.2f}"),
-            ("loo_med", "LOO goal mm (med)", "{:.2f}"), ("loo_max", "LOO goal mm (max)", "{:.2f}"),
-            ("loo_tau", "LOO tau % (med)", "{:.2f}"), ("held_goal", "held-out goal mm (med)", "{:.2f}"),
-            ("held_tau_med", "held-out tau vs law % (med)", "{:.2f}"),
-            ("held_tau_95", "held-out tau vs law % (95th)", "{:.2f}"),
-            ("held_tau_max", "held-out tau vs law % (max)", "{:.2f}"),
-            ("held_tau_in", "max % inside hull (n)", "{}"), ("held_tau_out", "max % outside hull (n)", "{}"),
-            ("traj_rms", "held-out traj RMS mrad", "{:.2f}"), ("t_fit", "read+fit s (med)", "{:.2f}"),
-            ("t_loo", "LOO report s", "{:.2f}")]
+    cols = [
+        ("robot", "robot", "{}"),
+        ("method", "method", "{}"),
+        ("m", "demos", "{}"),
+        ("dur", "durations s", "{}"),
+        ("samples", "samples", "{}"),
+        ("fit_err", "DMP fit err mrad (med)", "{:.2f}"),
+        ("loo_med", "LOO goal mm (med)", "{:.2f}"),
+        ("loo_max", "LOO goal mm (max)", "{:.2f}"),
+        ("loo_tau", "LOO tau % (med)", "{:.2f}"),
+        ("held_goal", "held-out goal mm (med)", "{:.2f}"),
+        ("held_tau_med", "held-out tau vs law % (med)", "{:.2f}"),
+        ("held_tau_95", "held-out tau vs law % (95th)", "{:.2f}"),
+        ("held_tau_max", "held-out tau vs law % (max)", "{:.2f}"),
+        ("held_tau_in", "max % inside hull (n)", "{}"),
+        ("held_tau_out", "max % outside hull (n)", "{}"),
+        ("traj_rms", "held-out traj RMS mrad", "{:.2f}"),
+        ("t_fit", "read+fit s (med)", "{:.2f}"),
+        ("t_loo", "LOO report s", "{:.2f}"),
+    ]
     print("| " + " | ".join(c[1] for c in cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
         print("| " + " | ".join(fmt.format(r[k]) for k, _, fmt in cols) + " |")
     mpg = [r for r in rows if r["method"] == "MPG"]
-    checks = [("LOO goal error <= 2 mm (median), MPG", max(r["loo_med"] for r in mpg) <= 2.0),
-              ("learned duration within 10 % of the law (held-out, median), MPG",
-               max(r["held_tau_med"] for r in mpg) <= 10),
-              ("learned duration within 10 % of the law (held-out, every query inside the recorded queries' hull), MPG",
-               max(r["held_tau_in_max"] for r in mpg) <= 10),
-              ("learned duration within 10 % of the law (held-out, every query, extrapolation included), MPG",
-               max(r["held_tau_max"] for r in mpg) <= 10),
-              (f"reading + fitting {args.demos} demonstrations <= 5 s", max(r["t_fit"] for r in rows) <= 5.0)]
+    checks = [
+        ("LOO goal error <= 2 mm (median), MPG", max(r["loo_med"] for r in mpg) <= 2.0),
+        ("learned duration within 10 % of the law (held-out, median), MPG", max(r["held_tau_med"] for r in mpg) <= 10),
+        (
+            "learned duration within 10 % of the law (held-out, every query inside the recorded queries' hull), MPG",
+            max(r["held_tau_in_max"] for r in mpg) <= 10,
+        ),
+        (
+            "learned duration within 10 % of the law (held-out, every query, extrapolation included), MPG",
+            max(r["held_tau_max"] for r in mpg) <= 10,
+        ),
+        (f"reading + fitting {args.demos} demonstrations <= 5 s", max(r["t_fit"] for r in rows) <= 5.0),
+    ]
     print()
     for text, ok in checks:
         print(f"{'MET ' if ok else 'MISS'} {text}")

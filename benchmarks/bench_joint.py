@@ -110,17 +110,27 @@ def floor_cost(scene, Q, chunks) -> dict:
     _, ce, _ = C.clock(lambda: scene.distances(Q[:2000]))
     _, cp, _ = C.clock(lambda: scene.penetration(Q))
     n = len(Q)
-    return dict(floor_w=float(np.median(fl[:, 0])), floor_c=float(np.median(fl[:, 1])),
-                floor_c_range=(float(fl[:, 1].min()), float(fl[:, 1].max())), n_pairs=len(scene.geom_model.collisionPairs),
-                broad_c=cb / n, broad_all_c=ca / n, near_frac=float(near.mean()),
-                any_near=float(near.any(axis=1).mean()), exact_c=ce / min(n, 2000), pen_c=cp / n, n_sample=n)
+    return dict(
+        floor_w=float(np.median(fl[:, 0])),
+        floor_c=float(np.median(fl[:, 1])),
+        floor_c_range=(float(fl[:, 1].min()), float(fl[:, 1].max())),
+        n_pairs=len(scene.geom_model.collisionPairs),
+        broad_c=cb / n,
+        broad_all_c=ca / n,
+        near_frac=float(near.mean()),
+        any_near=float(near.any(axis=1).mean()),
+        exact_c=ce / min(n, 2000),
+        pen_c=cp / n,
+        n_sample=n,
+    )
 
 
 def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iterations, seed, rng, repeat=1):
     """Plan ``repeat`` times (the first one instrumented); floor chunks measured between the plans."""
     # The swarm alone (polish off): this section measures the swarm's cost model per configuration.
-    planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=r_safe, particles=particles,
-                            iterations=iterations, polish=False)
+    planner = LfdPsoPlanner(
+        robot, mpg, obstacles, space="joint", r_safe=r_safe, particles=particles, iterations=iterations, polish=False
+    )
     rec = _Recorder(planner.scene, rng)
     planner.scene.penetration = rec  # instance attribute: instrumentation only
     w, c, plan = C.clock(lambda: planner.plan(query, seed=seed))
@@ -129,7 +139,7 @@ def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iteration
     times, floors = [(w, c, plan.report["optimizer_time_s"])], []
     for k in range(1, repeat):
         floors.append(floor_cost(planner.scene, Q, 3))
-        w, c, p = C.clock(lambda: planner.plan(query, seed=seed + k))
+        w, c, p = C.clock(lambda k=k: planner.plan(query, seed=seed + k))
         times.append((w, c, p.report["optimizer_time_s"]))
     fl = floor_cost(planner.scene, Q, 5)
     for key in ("floor_w", "floor_c"):
@@ -140,11 +150,26 @@ def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iteration
     # + the LfD clear check and the report (before, after, executed)
     assert n_cfg + 4 * (N - 2) == rec.n_configs, (n_cfg, rec.n_configs)
     t = np.median(np.array(times), axis=0)
-    return dict(label=label, nq=robot.nq, n_geoms=len(planner.scene.robot_geometry_ids), O=len(obstacles),
-                wall=t[0], cpu=t[1], opt=t[2], repeat=repeat, pen_time=rec.time, n_eval=r["n_evaluations"],
-                n_cfg=n_cfg, free=plan.collision_free, f0=r["fitness_initial"], f1=r["fitness_final"],
-                arm_lfd=r["arm_colliding_waypoints_lfd"], arm=r["arm_colliding_waypoints"],
-                d_min=r["arm_min_distance_m"], **fl)
+    return dict(
+        label=label,
+        nq=robot.nq,
+        n_geoms=len(planner.scene.robot_geometry_ids),
+        O=len(obstacles),
+        wall=t[0],
+        cpu=t[1],
+        opt=t[2],
+        repeat=repeat,
+        pen_time=rec.time,
+        n_eval=r["n_evaluations"],
+        n_cfg=n_cfg,
+        free=plan.collision_free,
+        f0=r["fitness_initial"],
+        f1=r["fitness_final"],
+        arm_lfd=r["arm_colliding_waypoints_lfd"],
+        arm=r["arm_colliding_waypoints"],
+        d_min=r["arm_min_distance_m"],
+        **fl,
+    )
 
 
 # ----------------------------------------------------------------------------- success (workers)
@@ -164,11 +189,23 @@ def _plan_scene(job):
     w, c, plan = C.clock(lambda: planner.plan(query, seed=seed))
     r = plan.report
     lfd = planner.scene.check_path(plan.q_lfd)
-    return dict(k=k, free=plan.collision_free, wall=w, cpu=c, arm_lfd=r["arm_colliding_waypoints_lfd"],
-                arm=r["arm_colliding_waypoints"], sub=r["arm_colliding_substeps"], d_min=r["arm_min_distance_m"],
-                d_lfd=lfd["min_distance"], f0=r["fitness_initial"], f1=r["fitness_final"],
-                pen=r["terms_final"]["obsavo"], jl=r["terms_final"].get("joint_limits", 0.0),
-                k_sub=r["arm_substeps_per_segment"], O=len(obstacles))
+    return dict(
+        k=k,
+        free=plan.collision_free,
+        wall=w,
+        cpu=c,
+        arm_lfd=r["arm_colliding_waypoints_lfd"],
+        arm=r["arm_colliding_waypoints"],
+        sub=r["arm_colliding_substeps"],
+        d_min=r["arm_min_distance_m"],
+        d_lfd=lfd["min_distance"],
+        f0=r["fitness_initial"],
+        f1=r["fitness_final"],
+        pen=r["terms_final"]["obsavo"],
+        jl=r["terms_final"].get("joint_limits", 0.0),
+        k_sub=r["arm_substeps_per_segment"],
+        O=len(obstacles),
+    )
 
 
 def success(scenes, kw, jobs, seed=0):
@@ -193,7 +230,7 @@ def main(argv=None) -> int:
     T0 = time.perf_counter()
     quick = args.quick
     S = args.particles or (30 if quick else 100)
-    I = args.iterations or (30 if quick else 200)
+    n_it = args.iterations or (30 if quick else 200)
     extra = json.loads(args.planner_kw)
     out = [C.header("bench_joint: joint space with Coal, speed and Panda success", quick)]
     targets = []
@@ -210,53 +247,122 @@ def main(argv=None) -> int:
     if not args.skip_speed:
         pq, pobs = panda_random_scene(panda, panda_mpg, np.random.default_rng(args.seed + 7), 2)
         reps = (1, 1) if quick else (3, 1)
-        cases = [speed_case("paper-arm, paper scene", arm, arm_mpg, PAPER_QUERY, PAPER_OBSTACLES, 0.001, S, I,
-                            args.seed, rng, reps[0]),
-                 speed_case("panda, 2 spheres", panda, panda_mpg, pq, pobs, PANDA_R_SAFE, S, I, args.seed, rng, reps[1])]
-        out.append(f"## 1. Speed: {S} particles x {I} iterations, joint space, median of {reps[0]} plan(s) "
-                   f"(paper arm) and {reps[1]} (Panda), seeds {args.seed}...\n")
-        out.append(f"Panda speed scene: goal {np.round(pq, 3).tolist()} m, spheres "
-                   f"{'; '.join(str(np.round(o, 3).tolist()) for o in pobs)} (x, y, z, r) m.\n")
+        cases = [
+            speed_case(
+                "paper-arm, paper scene",
+                arm,
+                arm_mpg,
+                PAPER_QUERY,
+                PAPER_OBSTACLES,
+                0.001,
+                S,
+                n_it,
+                args.seed,
+                rng,
+                reps[0],
+            ),
+            speed_case("panda, 2 spheres", panda, panda_mpg, pq, pobs, PANDA_R_SAFE, S, n_it, args.seed, rng, reps[1]),
+        ]
+        out.append(
+            f"## 1. Speed: {S} particles x {n_it} iterations, joint space, median of {reps[0]} plan(s) "
+            f"(paper arm) and {reps[1]} (Panda), seeds {args.seed}...\n"
+        )
+        out.append(
+            f"Panda speed scene: goal {np.round(pq, 3).tolist()} m, spheres "
+            f"{'; '.join(str(np.round(o, 3).tolist()) for o in pobs)} (x, y, z, r) m.\n"
+        )
         rows = []
         for cs in cases:
             denom = cs["n_cfg"] * cs["floor_w"]
             denom_c = cs["n_cfg"] * cs["floor_c"]
             cs["ratio_w"], cs["ratio_c"] = cs["wall"] / denom, cs["cpu"] / denom_c
-            rows.append([cs["label"], f"{cs['nq']} / {cs['n_geoms']} / {cs['O']}", C.fmt(cs["wall"], ".2f"),
-                         C.fmt(cs["cpu"], ".2f"), C.fmt(cs["n_eval"] / cs["opt"], ".0f"),
-                         C.fmt(cs["n_cfg"] / cs["opt"] / 1e3, ".0f"),
-                         f"{cs['floor_c'] * 1e6:.2f} ({cs['floor_c_range'][0] * 1e6:.2f}-{cs['floor_c_range'][1] * 1e6:.2f})",
-                         C.fmt(denom_c, ".2f"),
-                         C.fmt(cs["ratio_w"], ".2f"), C.fmt(cs["ratio_c"], ".2f"), C.fmt(cs["free"])])
-        out.append(C.table(["case", "nq / link geoms / obstacles", "plan wall [s]", "plan CPU [s]",
-                            "trajectory evals / s (wall)", "configs / s [k] (wall)", "floor per config, CPU [us] (median; range of the last 5 passes)",
-                            "n_eval x (N-2) x floor, CPU [s]", "ratio (wall / wall floor)", "ratio (CPU / CPU floor)",
-                            "plan collision-free"], rows))
-        out.append("\nWhere the time goes (per configuration, CPU, measured on a sample of the configurations the "
-                   "swarm evaluated):\n")
-        out.append(C.table(["case", "sampled configs", "(link, obstacle) pairs",
-                            "floor: FK + placements + all distances [us]", "library broad phase `near` (one pool call per obstacle) [us]",
-                            "one pool call for all obstacles (`in_collision` at R_safe) [us]",
-                            "library exact `distances` [us]", "library `penetration` (broad + exact) [us]",
-                            "pairs flagged by broad phase", "configs with any flag",
-                            "obstacle term share of swarm time"],
-                           [[cs["label"], cs["n_sample"], cs["n_pairs"], C.fmt(cs["floor_c"] * 1e6, ".2f"),
-                             C.fmt(cs["broad_c"] * 1e6, ".2f"), C.fmt(cs["broad_all_c"] * 1e6, ".2f"),
-                             C.fmt(cs["exact_c"] * 1e6, ".2f"),
-                             C.fmt(cs["pen_c"] * 1e6, ".2f"), f"{cs['near_frac'] * 100:.1f} %",
-                             f"{cs['any_near'] * 100:.1f} %", f"{cs['pen_time'] / cs['opt'] * 100:.0f} %"]
-                            for cs in cases]))
-        out.append("\nThe floor computes every (link, obstacle) distance. The library first runs Pinocchio's batched "
-                   "yes/no test (`computeCollisionsInParallel` at `security_margin = R_safe`, kinematics in C++, one "
-                   "call per obstacle for the whole swarm) and computes exact distances only for the flagged pairs, "
-                   "so a plan can cost less than n_eval x (N-2) x floor: the ratio falls below 1 when few "
-                   "configurations come within R_safe, and rises towards (broad + flagged share x exact) / floor "
-                   "when the swarm crowds the obstacle surface. The floor loop itself is three Python calls per "
-                   "configuration (about 1 us of interpreter overhead included).\n")
+            rows.append(
+                [
+                    cs["label"],
+                    f"{cs['nq']} / {cs['n_geoms']} / {cs['O']}",
+                    C.fmt(cs["wall"], ".2f"),
+                    C.fmt(cs["cpu"], ".2f"),
+                    C.fmt(cs["n_eval"] / cs["opt"], ".0f"),
+                    C.fmt(cs["n_cfg"] / cs["opt"] / 1e3, ".0f"),
+                    f"{cs['floor_c'] * 1e6:.2f} "
+                    f"({cs['floor_c_range'][0] * 1e6:.2f}-{cs['floor_c_range'][1] * 1e6:.2f})",
+                    C.fmt(denom_c, ".2f"),
+                    C.fmt(cs["ratio_w"], ".2f"),
+                    C.fmt(cs["ratio_c"], ".2f"),
+                    C.fmt(cs["free"]),
+                ]
+            )
+        out.append(
+            C.table(
+                [
+                    "case",
+                    "nq / link geoms / obstacles",
+                    "plan wall [s]",
+                    "plan CPU [s]",
+                    "trajectory evals / s (wall)",
+                    "configs / s [k] (wall)",
+                    "floor per config, CPU [us] (median; range of the last 5 passes)",
+                    "n_eval x (N-2) x floor, CPU [s]",
+                    "ratio (wall / wall floor)",
+                    "ratio (CPU / CPU floor)",
+                    "plan collision-free",
+                ],
+                rows,
+            )
+        )
+        out.append(
+            "\nWhere the time goes (per configuration, CPU, measured on a sample of the configurations the "
+            "swarm evaluated):\n"
+        )
+        out.append(
+            C.table(
+                [
+                    "case",
+                    "sampled configs",
+                    "(link, obstacle) pairs",
+                    "floor: FK + placements + all distances [us]",
+                    "library broad phase `near` (one pool call per obstacle) [us]",
+                    "one pool call for all obstacles (`in_collision` at R_safe) [us]",
+                    "library exact `distances` [us]",
+                    "library `penetration` (broad + exact) [us]",
+                    "pairs flagged by broad phase",
+                    "configs with any flag",
+                    "obstacle term share of swarm time",
+                ],
+                [
+                    [
+                        cs["label"],
+                        cs["n_sample"],
+                        cs["n_pairs"],
+                        C.fmt(cs["floor_c"] * 1e6, ".2f"),
+                        C.fmt(cs["broad_c"] * 1e6, ".2f"),
+                        C.fmt(cs["broad_all_c"] * 1e6, ".2f"),
+                        C.fmt(cs["exact_c"] * 1e6, ".2f"),
+                        C.fmt(cs["pen_c"] * 1e6, ".2f"),
+                        f"{cs['near_frac'] * 100:.1f} %",
+                        f"{cs['any_near'] * 100:.1f} %",
+                        f"{cs['pen_time'] / cs['opt'] * 100:.0f} %",
+                    ]
+                    for cs in cases
+                ],
+            )
+        )
+        out.append(
+            "\nThe floor computes every (link, obstacle) distance. The library first runs Pinocchio's batched "
+            "yes/no test (`computeCollisionsInParallel` at `security_margin = R_safe`, kinematics in C++, one "
+            "call per obstacle for the whole swarm) and computes exact distances only for the flagged pairs, "
+            "so a plan can cost less than n_eval x (N-2) x floor: the ratio falls below 1 when few "
+            "configurations come within R_safe, and rises towards (broad + flagged share x exact) / floor "
+            "when the swarm crowds the obstacle surface. The floor loop itself is three Python calls per "
+            "configuration (about 1 us of interpreter overhead included).\n"
+        )
         for cs in cases:
-            targets.append(C.Target(f"{cs['label']}: plan / floor ratio (CPU)", cs["ratio_c"], 1.3, unit="x", spec=".2f"))
-            targets.append(C.Target(f"{cs['label']}: plan / floor ratio (wall)", cs["ratio_w"], 1.3, unit="x",
-                                    spec=".2f"))
+            targets.append(
+                C.Target(f"{cs['label']}: plan / floor ratio (CPU)", cs["ratio_c"], 1.3, unit="x", spec=".2f")
+            )
+            targets.append(
+                C.Target(f"{cs['label']}: plan / floor ratio (wall)", cs["ratio_w"], 1.3, unit="x", spec=".2f")
+            )
         targets.append(C.Target("paper-arm joint plan wall time", cases[0]["wall"], 3.0, unit="s", spec=".2f"))
         targets.append(C.Target("paper-arm joint plan CPU time", cases[0]["cpu"], 3.0, unit="s", spec=".2f"))
 
@@ -265,33 +371,65 @@ def main(argv=None) -> int:
     srng = np.random.default_rng(args.seed + 2000)
     scenes = [panda_random_scene(panda, panda_mpg, srng, int(srng.integers(1, 4))) for _ in range(n_sc)]
     # Section 2 runs the planner defaults (the hybrid) unless a swarm size is given.
-    size = dict(particles=S, iterations=I, polish=False) if (args.particles or args.iterations or quick) else {}
+    size = dict(particles=S, iterations=n_it, polish=False) if (args.particles or args.iterations or quick) else {}
     kw = dict(dict(r_safe=PANDA_R_SAFE, **size), **extra)
     t0 = time.perf_counter()
     res = success(scenes, kw, 1 if quick else args.jobs)
     t_succ = time.perf_counter() - t0
     n_free = sum(r["free"] for r in res)
-    out.append(f"## 2. Success: {n_sc} random Panda scenes (seed {args.seed + 2000}), joint space, "
-               f"planner keywords {kw}, plan seed 0, {1 if quick else args.jobs} worker process(es)\n")
-    out.append(C.table(["scene", "goal [m]", "spheres", "radii [cm]", "LfD arm waypoints in contact",
-                        "LfD min distance [mm]", "plan waypoints / sub-steps in contact", "plan min distance [mm]",
-                        "collision-free", "final fitness (obstacle term)", "wall [s]", "CPU [s]"],
-                       [[r["k"], np.round(scenes[r["k"]][0], 3).tolist(), r["O"],
-                         ", ".join(f"{x * 100:.1f}" for x in scenes[r["k"]][1][:, 3]), r["arm_lfd"],
-                         C.fmt(r["d_lfd"] * 1e3, ".1f"), f"{r['arm']} / {r['sub']}", C.fmt(r["d_min"] * 1e3, ".2f"),
-                         C.fmt(r["free"]), f"{r['f1']:.1f} ({r['pen']:.2g})", C.fmt(r["wall"], ".1f"),
-                         C.fmt(r["cpu"], ".1f")] for r in res]))
+    out.append(
+        f"## 2. Success: {n_sc} random Panda scenes (seed {args.seed + 2000}), joint space, "
+        f"planner keywords {kw}, plan seed 0, {1 if quick else args.jobs} worker process(es)\n"
+    )
+    out.append(
+        C.table(
+            [
+                "scene",
+                "goal [m]",
+                "spheres",
+                "radii [cm]",
+                "LfD arm waypoints in contact",
+                "LfD min distance [mm]",
+                "plan waypoints / sub-steps in contact",
+                "plan min distance [mm]",
+                "collision-free",
+                "final fitness (obstacle term)",
+                "wall [s]",
+                "CPU [s]",
+            ],
+            [
+                [
+                    r["k"],
+                    np.round(scenes[r["k"]][0], 3).tolist(),
+                    r["O"],
+                    ", ".join(f"{x * 100:.1f}" for x in scenes[r["k"]][1][:, 3]),
+                    r["arm_lfd"],
+                    C.fmt(r["d_lfd"] * 1e3, ".1f"),
+                    f"{r['arm']} / {r['sub']}",
+                    C.fmt(r["d_min"] * 1e3, ".2f"),
+                    C.fmt(r["free"]),
+                    f"{r['f1']:.1f} ({r['pen']:.2g})",
+                    C.fmt(r["wall"], ".1f"),
+                    C.fmt(r["cpu"], ".1f"),
+                ]
+                for r in res
+            ],
+        )
+    )
     walls = np.array([r["wall"] for r in res])
     cpus = np.array([r["cpu"] for r in res])
     d_min = np.array([r["d_min"] for r in res])
-    out.append(f"\n**{n_free}/{n_sc} collision-free** (every link, every waypoint and sub-step, no margin). "
-               f"Median wall {np.median(walls):.1f} s (max {walls.max():.1f}), median CPU {np.median(cpus):.1f} s "
-               f"(max {cpus.max():.1f}); {np.mean([r['arm_lfd'] for r in res]):.1f} LfD waypoints in contact on "
-               f"average (median {np.median([r['arm_lfd'] for r in res]):.0f}); plan min distance median "
-               f"{np.median(d_min) * 1e3:.2f} mm, min {d_min.min() * 1e3:.2f} mm (R_safe {kw['r_safe'] * 1e3:g} mm). "
-               f"Section wall time {t_succ:.0f} s.\n")
-    targets.append(C.Target(f"Panda random scenes collision-free ({S}x{I})", n_free, int(np.ceil(0.95 * n_sc)), ">=",
-                            spec="d"))
+    out.append(
+        f"\n**{n_free}/{n_sc} collision-free** (every link, every waypoint and sub-step, no margin). "
+        f"Median wall {np.median(walls):.1f} s (max {walls.max():.1f}), median CPU {np.median(cpus):.1f} s "
+        f"(max {cpus.max():.1f}); {np.mean([r['arm_lfd'] for r in res]):.1f} LfD waypoints in contact on "
+        f"average (median {np.median([r['arm_lfd'] for r in res]):.0f}); plan min distance median "
+        f"{np.median(d_min) * 1e3:.2f} mm, min {d_min.min() * 1e3:.2f} mm (R_safe {kw['r_safe'] * 1e3:g} mm). "
+        f"Section wall time {t_succ:.0f} s.\n"
+    )
+    targets.append(
+        C.Target(f"Panda random scenes collision-free ({S}x{n_it})", n_free, int(np.ceil(0.95 * n_sc)), ">=", spec="d")
+    )
 
     if not args.no_png:
         import matplotlib

@@ -108,9 +108,9 @@ def random_goals(robot, demos: Demonstrations, n: int, rng) -> tuple[dict, np.nd
 def timings(demos: Demonstrations, goals: np.ndarray, n_fit: int, n_pred: int) -> dict:
     out = {}
     for name, cls in METHODS.items():
-        w_fit, c_fit, gens = C.clock_median(lambda: cls().fit(demos.queries, demos), n_fit)
+        w_fit, c_fit, gens = C.clock_median(lambda cls=cls: cls().fit(demos.queries, demos), n_fit)
         it = iter(np.resize(goals, (n_pred, 3)))
-        w_pred, c_pred, _ = C.clock_median(lambda: gens[-1].predict(next(it)), n_pred)
+        w_pred, c_pred, _ = C.clock_median(lambda g=gens[-1], it=it: g.predict(next(it)), n_pred)
         out[name] = {"fit_s": w_fit, "fit_cpu": c_fit, "predict_s": w_pred, "predict_cpu": c_pred}
     return out
 
@@ -138,13 +138,23 @@ def run_robot(robot_name: str, args, rng) -> tuple[str, list[C.Target], dict]:
     tim = timings(demos, goals, n_fit, n_pred)
     elapsed = time.perf_counter() - t0
 
-    lines = [(f"## {robot_name} (nq = {robot.nq}, {M} demos of {len(demos.t)} samples, goal box "
-              f"{np.round(demos.queries.min(0), 3).tolist()} - {np.round(demos.queries.max(0), 3).tolist()} m)\n")]
+    lines = [
+        (
+            f"## {robot_name} (nq = {robot.nq}, {M} demos of {len(demos.t)} samples, goal box "
+            f"{np.round(demos.queries.min(0), 3).tolist()} - {np.round(demos.queries.max(0), 3).tolist()} m)\n"
+        )
+    ]
     lines.append("### DMP fit + rollout of each demo (max |q_rollout - q_demo| over samples and joints)\n")
-    lines.append(C.table(["derivatives", "demos", "median [rad]", "max [rad]"],
-                         [[k, len(v), C.fmt(np.median(v)), C.fmt(np.max(v))] for k, v in dmp.items()]))
-    lines.append("\n`analytic` = the demos' min-jerk qd, qdd (what MPG.fit uses); `spline` = DMP.fit(t, q) "
-                 "with derivatives from a quintic spline.\n")
+    lines.append(
+        C.table(
+            ["derivatives", "demos", "median [rad]", "max [rad]"],
+            [[k, len(v), C.fmt(np.median(v)), C.fmt(np.max(v))] for k, v in dmp.items()],
+        )
+    )
+    lines.append(
+        "\n`analytic` = the demos' min-jerk qd, qdd (what MPG.fit uses); `spline` = DMP.fit(t, q) "
+        "with derivatives from a quintic spline.\n"
+    )
 
     lines.append("### Generalization: final end-effector error |FK(q_pred[-1]) - query| [mm]\n")
     rows = []
@@ -158,44 +168,97 @@ def run_robot(robot_name: str, args, rng) -> tuple[str, list[C.Target], dict]:
                 rows.append(_stats_row(f"LOO, {c}", name, fe[sel]))
         rows.append(_stats_row("random in box", name, rand[name]["final_ee"]))
     lines.append(C.table(["goals", "method", "n", "median [mm]", "max [mm]"], rows))
-    lines.append("\nLOO: fit on the other 74 demos. `boundary` = held-out goal on a face or edge of the "
-                 "grid (still inside the convex hull of the other 74); `corner` = outside that hull "
-                 "(extrapolation). The axis-aligned training box does not shrink when one grid goal is "
-                 "held out, so the library's ExtrapolationWarning never fires here (suppressed anyway).\n")
+    lines.append(
+        "\nLOO: fit on the other 74 demos. `boundary` = held-out goal on a face or edge of the "
+        "grid (still inside the convex hull of the other 74); `corner` = outside that hull "
+        "(extrapolation). The axis-aligned training box does not shrink when one grid goal is "
+        "held out, so the library's ExtrapolationWarning never fires here (suppressed anyway).\n"
+    )
 
     lines.append("### Generalization: whole trajectory against the ground-truth min-jerk demo\n")
     rows = []
     for name in METHODS:
         for label, d in (("LOO, all", loo[name]), ("random in box", rand[name])):
-            rows.append([label, name, len(d["rms_q"]), C.fmt(np.median(d["rms_q"]) * 1e3),
-                         C.fmt(np.max(d["rms_q"]) * 1e3), C.fmt(np.median(d["rms_ee"]) * 1e3),
-                         C.fmt(np.max(d["rms_ee"]) * 1e3)])
-    lines.append(C.table(["goals", "method", "n", "RMS joint median [mrad]", "RMS joint max [mrad]",
-                          "RMS EE median [mm]", "RMS EE max [mm]"], rows))
+            rows.append(
+                [
+                    label,
+                    name,
+                    len(d["rms_q"]),
+                    C.fmt(np.median(d["rms_q"]) * 1e3),
+                    C.fmt(np.max(d["rms_q"]) * 1e3),
+                    C.fmt(np.median(d["rms_ee"]) * 1e3),
+                    C.fmt(np.max(d["rms_ee"]) * 1e3),
+                ]
+            )
+    lines.append(
+        C.table(
+            [
+                "goals",
+                "method",
+                "n",
+                "RMS joint median [mrad]",
+                "RMS joint max [mrad]",
+                "RMS EE median [mm]",
+                "RMS EE max [mm]",
+            ],
+            rows,
+        )
+    )
     lines.append("\n### Timing\n")
-    lines.append(C.table(["method", f"fit {M} demos, median of {n_fit}: wall [s]", "CPU [s]",
-                          f"predict one query, median of {n_pred}: wall [ms]", "CPU [ms]"],
-                         [[n, C.fmt(v["fit_s"]), C.fmt(v["fit_cpu"]), C.fmt(v["predict_s"] * 1e3),
-                           C.fmt(v["predict_cpu"] * 1e3)] for n, v in tim.items()]))
-    lines.append("\nFit = DMP fits of all demos + GPR marginal-likelihood search (+ LWR data for RTG); predict = "
-                 "GPR (and LWR) + DMP rollout of one query. Wall time includes waiting for a core on the shared "
-                 "machine.\n")
+    lines.append(
+        C.table(
+            [
+                "method",
+                f"fit {M} demos, median of {n_fit}: wall [s]",
+                "CPU [s]",
+                f"predict one query, median of {n_pred}: wall [ms]",
+                "CPU [ms]",
+            ],
+            [
+                [n, C.fmt(v["fit_s"]), C.fmt(v["fit_cpu"]), C.fmt(v["predict_s"] * 1e3), C.fmt(v["predict_cpu"] * 1e3)]
+                for n, v in tim.items()
+            ],
+        )
+    )
+    lines.append(
+        "\nFit = DMP fits of all demos + GPR marginal-likelihood search (+ LWR data for RTG); predict = "
+        "GPR (and LWR) + DMP rollout of one query. Wall time includes waiting for a core on the shared "
+        "machine.\n"
+    )
     lines.append(f"\n(section took {elapsed:.1f} s)\n")
 
-    targets = [C.Target(f"{robot_name} DMP fit max joint error", float(dmp["analytic"].max()), 1e-3,
-                        unit="rad")]
+    targets = [C.Target(f"{robot_name} DMP fit max joint error", float(dmp["analytic"].max()), 1e-3, unit="rad")]
     for name in METHODS:
         sel = held_cls == "interior"
-        targets.append(C.Target(f"{robot_name} {name} max final EE error, {n_rand} random goals",
-                                float(rand[name]["final_ee"].max() * 1e3), 1.0, unit="mm"))
+        targets.append(
+            C.Target(
+                f"{robot_name} {name} max final EE error, {n_rand} random goals",
+                float(rand[name]["final_ee"].max() * 1e3),
+                1.0,
+                unit="mm",
+            )
+        )
         if sel.any():
-            targets.append(C.Target(f"{robot_name} {name} max final EE error, LOO interior",
-                                    float(loo[name]["final_ee"][sel].max() * 1e3), 1.0, unit="mm"))
-        targets.append(C.Target(f"{robot_name} {name} max final EE error, LOO all (incl. extrapolation)",
-                                float(loo[name]["final_ee"].max() * 1e3), 1.0, unit="mm"))
+            targets.append(
+                C.Target(
+                    f"{robot_name} {name} max final EE error, LOO interior",
+                    float(loo[name]["final_ee"][sel].max() * 1e3),
+                    1.0,
+                    unit="mm",
+                )
+            )
+        targets.append(
+            C.Target(
+                f"{robot_name} {name} max final EE error, LOO all (incl. extrapolation)",
+                float(loo[name]["final_ee"].max() * 1e3),
+                1.0,
+                unit="mm",
+            )
+        )
         targets.append(C.Target(f"{robot_name} {name} fit time (wall)", tim[name]["fit_s"], 2.0, unit="s"))
-        targets.append(C.Target(f"{robot_name} {name} predict time (wall)", tim[name]["predict_s"] * 1e3, 5.0,
-                                unit="ms"))
+        targets.append(
+            C.Target(f"{robot_name} {name} predict time (wall)", tim[name]["predict_s"] * 1e3, 5.0, unit="ms")
+        )
     data = {"loo": loo, "rand": rand, "held_cls": held_cls}
     return "\n".join(lines), targets, data
 
@@ -208,8 +271,10 @@ def plot(robot_name, data, path):
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, ls in (("MPG", "-"), ("RTG", "--")):
-        for label, arr, col in (("LOO", data["loo"][name]["final_ee"], "C0"),
-                                ("random", data["rand"][name]["final_ee"], "C1")):
+        for label, arr, col in (
+            ("LOO", data["loo"][name]["final_ee"], "C0"),
+            ("random", data["rand"][name]["final_ee"], "C1"),
+        ):
             x = np.sort(arr) * 1e3
             ax.step(x, np.arange(1, len(x) + 1) / len(x), ls, color=col, where="post", label=f"{name}, {label}")
     ax.axvline(1.0, color="k", lw=0.8, ls=":", label="target 1 mm")

@@ -45,8 +45,6 @@ Writes ``bench_optimizers.md`` and ``bench_optimizers.png`` (ratio-to-SLSQP box 
 
 from __future__ import annotations
 
-import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
-
 import contextlib
 import copy
 import logging
@@ -56,10 +54,11 @@ import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
 
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 from scipy.optimize import minimize
 
-from lfdpso_pin import GaussianSwarm, LfdPsoPlanner, PSO
+from lfdpso_pin import PSO, GaussianSwarm, LfdPsoPlanner
 
 ROBOT = "paper-arm"
 
@@ -99,9 +98,17 @@ def _planner(mode: str, scene_i: int, par: str, penalty: str) -> LfdPsoPlanner:
     if key not in _PLANNERS:
         robot, _, mpg = C.learned(ROBOT)
         sc = CFG["scenes"][mode][scene_i]
-        _PLANNERS[key] = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, penalty=penalty,
-                                       parameterization=par, r_safe=sc.r_safe,
-                                       particles=CFG["particles"], iterations=CFG["iterations"])
+        _PLANNERS[key] = LfdPsoPlanner(
+            robot,
+            mpg,
+            sc.obstacles,
+            space=mode,
+            penalty=penalty,
+            parameterization=par,
+            r_safe=sc.r_safe,
+            particles=CFG["particles"],
+            iterations=CFG["iterations"],
+        )
     return _PLANNERS[key]
 
 
@@ -149,8 +156,11 @@ def _vmax(pl):
 
 
 def _run_ours(family, pl, mod, fun, seed):
-    opt = PSO(CFG["particles"], CFG["iterations"]) if family == "pso" else GaussianSwarm(CFG["particles"],
-                                                                                       CFG["iterations"])
+    opt = (
+        PSO(CFG["particles"], CFG["iterations"])
+        if family == "pso"
+        else GaussianSwarm(CFG["particles"], CFG["iterations"])
+    )
     opt = copy.copy(opt)
     opt.seed = seed
     if opt.v_max is None:  # as the planner does
@@ -236,7 +246,7 @@ def _run_pyswarms(kind, pl, mod, fun, seed):
         counter[0] += len(X)
         return fun(np.ascontiguousarray(X))
 
-    np.random.seed(seed)  # pyswarms draws from the global generator
+    np.random.seed(seed)  # noqa: NPY002 - pyswarms draws from the global generator
     kw = {}
     if kind == "readme":
         options = dict(c1=0.5, c2=0.3, w=0.9)
@@ -328,6 +338,7 @@ def _run_slsqp(mode, scene_i, substeps: bool = False):
             J = np.zeros((N - 2, len(cen), N - 2, 3))
             J[idx, :, idx, :] = g
             return J.reshape(-1, M)
+
         bounds = None
         if substeps:
             s = np.arange(1, C.EE_SUBSTEPS) / C.EE_SUBSTEPS
@@ -354,6 +365,7 @@ def _run_slsqp(mode, scene_i, substeps: bool = False):
                 g = diff / np.maximum(np.linalg.norm(diff, axis=2, keepdims=True), 1e-12)  # (k, O, 3)
                 J = g[:, :, None, :] * Li[:, None, :, None]  # (k, O, N-2, 3)
                 return np.vstack([wp_jac(x), J.reshape(-1, M)])
+
         # The planner's Reach term (waypoints inside the arm's reach sphere) as a constraint too.
         r_c, r_R = pl.robot.reach()
         obs_clear, obs_jac = clear, clear_jac
@@ -383,11 +395,13 @@ def _run_slsqp(mode, scene_i, substeps: bool = False):
                 Qp[:, j] += h
                 J[idx, :, idx, j] = (scene.distances(Qp) - d0) / h / pl.length_unit
             return J.reshape(-1, M)
+
         bounds = list(zip((robot.lower - P_lfd[1:-1]).ravel(), (robot.upper - P_lfd[1:-1]).ravel()))
 
     x, nfev, ok = np.zeros(M), 0, True
     t0 = time.perf_counter()
     for eps in (1e-2, 1e-3, 1e-4):
+
         def f(x, eps=eps):
             a = A @ x + acc0
             return wa * np.sqrt(x * x + eps * eps).sum() + wb * np.sqrt(a * a + eps * eps).sum()
@@ -395,11 +409,18 @@ def _run_slsqp(mode, scene_i, substeps: bool = False):
         def g(x, eps=eps):
             a = A @ x + acc0
             return wa * x / np.sqrt(x * x + eps * eps) + wb * (A.T @ (a / np.sqrt(a * a + eps * eps)))
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = minimize(f, x, jac=g, method="SLSQP", bounds=bounds,
-                           constraints=[dict(type="ineq", fun=clear, jac=clear_jac)],
-                           options=dict(maxiter=CFG["slsqp_maxiter"], ftol=1e-10))
+            res = minimize(
+                f,
+                x,
+                jac=g,
+                method="SLSQP",
+                bounds=bounds,
+                constraints=[dict(type="ineq", fun=clear, jac=clear_jac)],
+                options=dict(maxiter=CFG["slsqp_maxiter"], ftol=1e-10),
+            )
         x, nfev = res.x, nfev + int(res.nfev)
     ok = bool(res.success)
     dt = time.perf_counter() - t0
@@ -421,8 +442,16 @@ def run_task(task):
         try:
             if family == "hybrid":
                 P_mod, dt, nev = _run_hybrid(mode, scene_i, seed, opt.get("polish", True))
-                return dict(mode=mode, method=label, scene=scene_i, seed=seed, time=dt, n_evaluations=nev,
-                            task_time=time.perf_counter() - t_all, **_score(mode, scene_i, P_lfd, P_mod))
+                return dict(
+                    mode=mode,
+                    method=label,
+                    scene=scene_i,
+                    seed=seed,
+                    time=dt,
+                    n_evaluations=nev,
+                    task_time=time.perf_counter() - t_all,
+                    **_score(mode, scene_i, P_lfd, P_mod),
+                )
             if family in ("pso", "gaussian"):
                 x, dt, nev = _run_ours(family, pl, mod, fun, seed)
             elif family == "pyswarms":
@@ -432,8 +461,17 @@ def run_task(task):
         except Exception as exc:  # a peer that blows up is a result, not a crash of the benchmark
             return dict(mode=mode, method=label, scene=scene_i, seed=seed, error=f"{type(exc).__name__}: {exc}")
     P_mod = mod.decode(x)
-    out = dict(mode=mode, method=label, scene=scene_i, seed=seed, time=dt, n_evaluations=nev,
-               task_time=time.perf_counter() - t_all, **_score(mode, scene_i, P_lfd, P_mod), **extra)
+    out = dict(
+        mode=mode,
+        method=label,
+        scene=scene_i,
+        seed=seed,
+        time=dt,
+        n_evaluations=nev,
+        task_time=time.perf_counter() - t_all,
+        **_score(mode, scene_i, P_lfd, P_mod),
+        **extra,
+    )
     return out
 
 
@@ -466,35 +504,57 @@ def summarize(results, mode):
             continue
         f = np.array([r["fitness"] for r in good])
         ratios = np.array([r["fitness"] / ok_ref[r["scene"]] for r in good if r["scene"] in ok_ref])
-        rows_out.append(dict(
-            label=label, n=len(rs), errors=errors, scenes=len({r["scene"] for r in good}),
-            seeds=len({r["seed"] for r in good}),
-            f_med=float(np.median(f)), f_q1=float(np.percentile(f, 25)), f_q3=float(np.percentile(f, 75)),
-            free=sum(r["free"] for r in good), time=float(np.median([r["time"] for r in good])),
-            evals=int(np.median([r["n_evaluations"] for r in good])),
-            ratio=float(np.median(ratios)) if ratios.size else np.nan, ratios=ratios,
-            ratio_best=float(np.min(ratios)) if ratios.size else np.nan))
+        rows_out.append(
+            dict(
+                label=label,
+                n=len(rs),
+                errors=errors,
+                scenes=len({r["scene"] for r in good}),
+                seeds=len({r["seed"] for r in good}),
+                f_med=float(np.median(f)),
+                f_q1=float(np.percentile(f, 25)),
+                f_q3=float(np.percentile(f, 75)),
+                free=sum(r["free"] for r in good),
+                time=float(np.median([r["time"] for r in good])),
+                evals=int(np.median([r["n_evaluations"] for r in good])),
+                ratio=float(np.median(ratios)) if ratios.size else np.nan,
+                ratios=ratios,
+                ratio_best=float(np.min(ratios)) if ratios.size else np.nan,
+            )
+        )
     return rows_out, len(ok_ref), len(ref)
 
 
 def render(rows, mode, n_ok_ref, n_ref, cfg) -> str:
     unit = "cm" if mode == "cartesian" else "rad + cm penetration"
-    crit = ("end-effector at waypoints (R + R_safe) and 10 linear sub-steps (paper criterion)" if mode == "cartesian"
-            else "whole arm at waypoints and check_path sub-steps (Coal, d >= 0)")
-    cap = (f"**{mode.capitalize()} space**, paper arm. Budget {cfg['particles']} x {cfg['iterations'] + 1} = "
-           f"{cfg['particles'] * (cfg['iterations'] + 1)} evaluations. {cfg['n_scenes'][mode]} scenes x "
-           f"{cfg['n_seeds'][mode]} seeds for ours and the cheap peers, {cfg['n_scenes'][mode]} scenes x "
-           f"{cfg['n_seeds_heavy'][mode]} seed(s) for the rows marked heavy (pyswarms raw, CMA-ES: their own "
-           f"per-solution overhead makes them slow), SLSQP once per scene"
-           + (" (reduced from the issue's 20 scenes x 5 seeds to fit ~10 min)" if cfg['reduced'][mode] else "")
-           + f". Fitness = the planner's default fitness (penalty 'graded': minmod + minacc + the paper's "
-           f"binary count + penetration depth, + {'reach' if mode == 'cartesian' else 'joint limits'}) "
-           f"[{unit}] of the final trajectory, median "
-           f"[IQR]. Collision-free: {crit}. Ratio: per run, fitness / SLSQP fitness on the same scene, median "
-           f"and best, over the {n_ok_ref}/{n_ref} scenes where SLSQP meets its waypoint constraints. Wall time: the "
-           f"optimizer call only.")
-    head = ["method", "runs", "median fitness [IQR]", "collision-free", "median wall [s]", "evals",
-            "ratio to SLSQP (median / best)"]
+    crit = (
+        "end-effector at waypoints (R + R_safe) and 10 linear sub-steps (paper criterion)"
+        if mode == "cartesian"
+        else "whole arm at waypoints and check_path sub-steps (Coal, d >= 0)"
+    )
+    cap = (
+        f"**{mode.capitalize()} space**, paper arm. Budget {cfg['particles']} x {cfg['iterations'] + 1} = "
+        f"{cfg['particles'] * (cfg['iterations'] + 1)} evaluations. {cfg['n_scenes'][mode]} scenes x "
+        f"{cfg['n_seeds'][mode]} seeds for ours and the cheap peers, {cfg['n_scenes'][mode]} scenes x "
+        f"{cfg['n_seeds_heavy'][mode]} seed(s) for the rows marked heavy (pyswarms raw, CMA-ES: their own "
+        f"per-solution overhead makes them slow), SLSQP once per scene"
+        + (" (reduced from the issue's 20 scenes x 5 seeds to fit ~10 min)" if cfg["reduced"][mode] else "")
+        + f". Fitness = the planner's default fitness (penalty 'graded': minmod + minacc + the paper's "
+        f"binary count + penetration depth, + {'reach' if mode == 'cartesian' else 'joint limits'}) "
+        f"[{unit}] of the final trajectory, median "
+        f"[IQR]. Collision-free: {crit}. Ratio: per run, fitness / SLSQP fitness on the same scene, median "
+        f"and best, over the {n_ok_ref}/{n_ref} scenes where SLSQP meets its waypoint constraints. Wall time: the "
+        f"optimizer call only."
+    )
+    head = [
+        "method",
+        "runs",
+        "median fitness [IQR]",
+        "collision-free",
+        "median wall [s]",
+        "evals",
+        "ratio to SLSQP (median / best)",
+    ]
     body = []
     for r in rows:
         heavy = METHODS[r["label"]][3].get("heavy")
@@ -503,10 +563,17 @@ def render(rows, mode, n_ok_ref, n_ref, cfg) -> str:
             body.append([name, r["n"], f"all {r['errors']} runs failed", "-", "-", "-", "-"])
             continue
         err = f" ({r['errors']} errors)" if r["errors"] else ""
-        body.append([name, f"{r['n']}{err}", f"{C.fmt(r['f_med'], '.4g')} [{C.fmt(r['f_q1'], '.4g')}, "
-                     f"{C.fmt(r['f_q3'], '.4g')}]", f"{r['free']}/{r['n'] - r['errors']}",
-                     C.fmt(r["time"], ".3g"), r["evals"],
-                     f"{C.fmt(r['ratio'], '.3g')} / {C.fmt(r['ratio_best'], '.3g')}"])
+        body.append(
+            [
+                name,
+                f"{r['n']}{err}",
+                f"{C.fmt(r['f_med'], '.4g')} [{C.fmt(r['f_q1'], '.4g')}, {C.fmt(r['f_q3'], '.4g')}]",
+                f"{r['free']}/{r['n'] - r['errors']}",
+                C.fmt(r["time"], ".3g"),
+                r["evals"],
+                f"{C.fmt(r['ratio'], '.3g')} / {C.fmt(r['ratio_best'], '.3g')}",
+            ]
+        )
     return cap + "\n\n" + C.table(head, body)
 
 
@@ -536,22 +603,40 @@ def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--jobs", type=int, default=2, help="worker processes (the machine has 2 cores)")
     p.add_argument("--modes", nargs="+", default=["cartesian", "joint"], choices=["cartesian", "joint"])
-    p.add_argument("--methods", nargs="+", default=None, metavar="WORD",
-                   help="run only the methods whose label contains one of these words (the SLSQP reference always)")
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        metavar="WORD",
+        help="run only the methods whose label contains one of these words (the SLSQP reference always)",
+    )
     args = p.parse_args(argv)
     if args.quick:
-        cfg = dict(particles=20, iterations=30, slsqp_maxiter=150, n_scenes=dict(cartesian=2, joint=1),
-                   n_seeds=dict(cartesian=1, joint=1), n_seeds_heavy=dict(cartesian=1, joint=1))
+        cfg = dict(
+            particles=20,
+            iterations=30,
+            slsqp_maxiter=150,
+            n_scenes=dict(cartesian=2, joint=1),
+            n_seeds=dict(cartesian=1, joint=1),
+            n_seeds_heavy=dict(cartesian=1, joint=1),
+        )
     else:
-        cfg = dict(particles=100, iterations=200, slsqp_maxiter=500, n_scenes=dict(cartesian=20, joint=5),
-                   n_seeds=dict(cartesian=5, joint=2), n_seeds_heavy=dict(cartesian=1, joint=1))
-    cfg["reduced"] = {m: not args.quick and (cfg["n_scenes"][m] < 20 or cfg["n_seeds_heavy"][m] < 5)
-                      for m in ("cartesian", "joint")}
+        cfg = dict(
+            particles=100,
+            iterations=200,
+            slsqp_maxiter=500,
+            n_scenes=dict(cartesian=20, joint=5),
+            n_seeds=dict(cartesian=5, joint=2),
+            n_seeds_heavy=dict(cartesian=1, joint=1),
+        )
+    cfg["reduced"] = {
+        m: not args.quick and (cfg["n_scenes"][m] < 20 or cfg["n_seeds_heavy"][m] < 5) for m in ("cartesian", "joint")
+    }
     t0 = time.perf_counter()
     robot, _, mpg = C.learned(ROBOT)
     n_max = max(cfg["n_scenes"][m] for m in args.modes)
     scenes = C.make_scenes(robot, mpg, n_max, args.seed)
-    CFG.update(cfg, scenes={m: scenes[:cfg["n_scenes"][m]] for m in ("cartesian", "joint")})
+    CFG.update(cfg, scenes={m: scenes[: cfg["n_scenes"][m]] for m in ("cartesian", "joint")})
     tasks = []
     for m in args.modes:
         tasks += _tasks(m, cfg["n_scenes"][m], cfg["n_seeds"][m], cfg["n_seeds_heavy"][m])
@@ -559,8 +644,11 @@ def main(argv=None):
         tasks = [t for t in tasks if t[1] == REFERENCE or any(w in t[1] for w in args.methods)]
     # Longest first, so that the pool does not end on one slow task.
     weight = {"cma": 5, "slsqp": 4, "pyswarms": 2, "pso": 1, "gaussian": 1, "hybrid": 1}
-    tasks.sort(key=lambda t: -(weight[METHODS[t[1]][0]] * (3 if METHODS[t[1]][1] == "raw" else 1)
-                               * (10 if t[0] == "joint" else 1)))
+    tasks.sort(
+        key=lambda t: (
+            -(weight[METHODS[t[1]][0]] * (3 if METHODS[t[1]][1] == "raw" else 1) * (10 if t[0] == "joint" else 1))
+        )
+    )
     print(f"{len(tasks)} runs on {args.jobs} worker(s)...", flush=True)
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
@@ -572,10 +660,12 @@ def main(argv=None):
             print(f"error: {r['mode']} {r['method']} scene {r['scene']} seed {r['seed']}: {r['error']}")
 
     text = [C.header("Optimizers on the LfD-PSO fitness (bench_optimizers)", args.quick)]
-    text.append(f"Scenes: query uniform in the paper grid box (x 12-16 cm, y and z -4..4 cm), 1-2 spheres of "
-                f"radius 2-4 cm centred on the LfD end-effector path (within 0.25 r), clear of start and goal; "
-                f"scene i is drawn from default_rng([{args.seed}, i]). {args.jobs} runs in parallel on the 2 "
-                f"shared cores, so wall times include contention.\n")
+    text.append(
+        f"Scenes: query uniform in the paper grid box (x 12-16 cm, y and z -4..4 cm), 1-2 spheres of "
+        f"radius 2-4 cm centred on the LfD end-effector path (within 0.25 r), clear of start and goal; "
+        f"scene i is drawn from default_rng([{args.seed}, i]). {args.jobs} runs in parallel on the 2 "
+        f"shared cores, so wall times include contention.\n"
+    )
     all_rows = {}
     for m in args.modes:
         rows, n_ok, n_ref = summarize(results, m)

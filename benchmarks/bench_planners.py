@@ -35,13 +35,12 @@ Writes ``bench_planners.md`` and ``bench_planners.png``.
 
 from __future__ import annotations
 
-import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
-
 import os
 import sys
 import time
 import warnings
 
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 
 from lfdpso_pin import LfdPsoPlanner
@@ -49,8 +48,12 @@ from lfdpso_pin.demonstrations import min_jerk
 from lfdpso_pin.errors import ExtrapolationWarning
 
 GOAL_TOL = 0.005  # m
-METHODS = ("ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)", "OMPL RRT-Connect + simplify + min-jerk",
-           "LfD (no obstacles)", "ours swarm only (PSO 100 x 200, --no-polish)")
+METHODS = (
+    "ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)",
+    "OMPL RRT-Connect + simplify + min-jerk",
+    "LfD (no obstacles)",
+    "ours swarm only (PSO 100 x 200, --no-polish)",
+)
 HYBRID, OMPL, LFD, SWARM = METHODS
 
 
@@ -68,10 +71,16 @@ def metrics(robot, scene_c, sc, t, q, plan_time) -> dict:
     ee = robot.fk_batch(q)
     goal_err = float(np.linalg.norm(ee[-1] - sc.query))
     dt = float(t[1] - t[0])
-    return dict(success=bool(chk["collision_free"]) and goal_err <= GOAL_TOL, free=bool(chk["collision_free"]),
-                goal_err=goal_err, time=plan_time, length=float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
-                jerk=jerk_cost(q, dt), deviation=float(np.linalg.norm(ee - sc.ee_lfd, axis=1).mean()),
-                clearance=float(chk["min_distance"]))
+    return dict(
+        success=bool(chk["collision_free"]) and goal_err <= GOAL_TOL,
+        free=bool(chk["collision_free"]),
+        goal_err=goal_err,
+        time=plan_time,
+        length=float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
+        jerk=jerk_cost(q, dt),
+        deviation=float(np.linalg.norm(ee - sc.ee_lfd, axis=1).mean()),
+        clearance=float(chk["min_distance"]),
+    )
 
 
 # ----------------------------------------------------------------------------- OMPL
@@ -131,8 +140,11 @@ def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
     og.PathSimplifier(si).simplifyMax(path)
     V = np.array([[path.getState(k)[i] for i in range(nq)] for k in range(path.getStateCount())])
     q = resample_min_jerk(V, t)
-    return q, time.perf_counter() - t0, dict(status=str(solved), solve_s=t_solve, raw_states=n_raw,
-                                             simplified_states=len(V))
+    return (
+        q,
+        time.perf_counter() - t0,
+        dict(status=str(solved), solve_s=t_solve, raw_states=n_raw, simplified_states=len(V)),
+    )
 
 
 # ----------------------------------------------------------------------------- one robot
@@ -149,8 +161,14 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             mpg.predict(sc.query)
-        rows.append(dict(robot=name, scene=sc.index, method=LFD,
-                         **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0)))
+        rows.append(
+            dict(
+                robot=name,
+                scene=sc.index,
+                method=LFD,
+                **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0),
+            )
+        )
         # Ours: the hybrid (default) and the swarm alone.
         runs = ((HYBRID, {}), (SWARM, dict(kw_swarm, polish=False))) if sc.index < swarm_scenes else ((HYBRID, {}),)
         for label, kw in runs:
@@ -160,23 +178,53 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 plan = planner.plan(sc.query, seed=0)
             rep = plan.report
             st = {s_["stage"]: s_ for s_ in rep["stages"]}
-            rows.append(dict(robot=name, scene=sc.index, method=label, fitness=rep["fitness_final"],
-                             result_stage=rep["result_stage"], n_evaluations=rep["n_evaluations"],
-                             **{f"{k}_{f}": st[k][f] for k in ("swarm", "polish") if k in st
-                                for f in ("time_s", "n_evaluations")},
-                             **metrics(robot, scene_c, sc, plan.t, plan.q, rep["wall_time_s"])))
+            rows.append(
+                dict(
+                    robot=name,
+                    scene=sc.index,
+                    method=label,
+                    fitness=rep["fitness_final"],
+                    result_stage=rep["result_stage"],
+                    n_evaluations=rep["n_evaluations"],
+                    **{
+                        f"{k}_{f}": st[k][f]
+                        for k in ("swarm", "polish")
+                        if k in st
+                        for f in ("time_s", "n_evaluations")
+                    },
+                    **metrics(robot, scene_c, sc, plan.t, plan.q, rep["wall_time_s"]),
+                )
+            )
         # OMPL.
         q, dt, info = plan_ompl(robot, scene_c, sc.q_lfd[0], sc.q_lfd[-1], sc.t, timeout)
         if q is None:
-            rows.append(dict(robot=name, scene=sc.index, method=OMPL, success=False, free=False,
-                             goal_err=np.nan, time=dt, length=np.nan, jerk=np.nan, deviation=np.nan,
-                             clearance=np.nan, failed=info["status"]))
+            rows.append(
+                dict(
+                    robot=name,
+                    scene=sc.index,
+                    method=OMPL,
+                    success=False,
+                    free=False,
+                    goal_err=np.nan,
+                    time=dt,
+                    length=np.nan,
+                    jerk=np.nan,
+                    deviation=np.nan,
+                    clearance=np.nan,
+                    failed=info["status"],
+                )
+            )
         else:
-            rows.append(dict(robot=name, scene=sc.index, method=OMPL,
-                             **metrics(robot, scene_c, sc, sc.t, q, dt), **info))
-        print(f"  {name} scene {sc.index}: " + ", ".join(
-            f"{r['method'].split(' (')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-4:]),
-            flush=True)
+            rows.append(
+                dict(robot=name, scene=sc.index, method=OMPL, **metrics(robot, scene_c, sc, sc.t, q, dt), **info)
+            )
+        print(
+            f"  {name} scene {sc.index}: "
+            + ", ".join(
+                f"{r['method'].split(' (')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-4:]
+            ),
+            flush=True,
+        )
     return rows
 
 
@@ -187,50 +235,78 @@ def _med(rows, key):
 
 def render(rows, name, n_scenes, cfg_note) -> str:
     preset = C.SCENE_PRESETS[name]
-    cap = (f"**{name}**, joint space, {n_scenes} scenes, 1 seed; spheres r {preset['radius'][0] * 100:g}-{preset['radius'][1] * 100:g} cm, "
-           f"R_safe {preset['r_safe'] * 1000:g} mm. {cfg_note} Medians over the scenes each method solved "
-           f"(length, jerk, deviation, clearance) or over all scenes (time). Jerk: integrated squared jerk "
-           f"[rad^2/s^5], T = 0.5 s, N = 50 samples for every method.")
-    head = ["method", "success", "collision-free", "median plan time [s]", "joint-path length [rad]",
-            "sq. jerk [rad^2/s^5]", "deviation from LfD [mm]", "min clearance [mm]"]
+    cap = (
+        f"**{name}**, joint space, {n_scenes} scenes, 1 seed; "
+        f"spheres r {preset['radius'][0] * 100:g}-{preset['radius'][1] * 100:g} cm, "
+        f"R_safe {preset['r_safe'] * 1000:g} mm. {cfg_note} Medians over the scenes each method solved "
+        f"(length, jerk, deviation, clearance) or over all scenes (time). Jerk: integrated squared jerk "
+        f"[rad^2/s^5], T = 0.5 s, N = 50 samples for every method."
+    )
+    head = [
+        "method",
+        "success",
+        "collision-free",
+        "median plan time [s]",
+        "joint-path length [rad]",
+        "sq. jerk [rad^2/s^5]",
+        "deviation from LfD [mm]",
+        "min clearance [mm]",
+    ]
     body = []
     for m in METHODS:
         rs = [r for r in rows if r["method"] == m]
         ok = [r for r in rs if np.isfinite(r["length"])]
-        body.append([m, f"{sum(r['success'] for r in rs)}/{len(rs)}", f"{sum(r['free'] for r in rs)}/{len(rs)}",
-                     C.fmt(_med(rs, "time"), ".3g"), C.fmt(_med(ok, "length"), ".3g"),
-                     C.fmt(_med(ok, "jerk"), ".3g"), C.fmt(1000 * _med(ok, "deviation"), ".3g"),
-                     C.fmt(1000 * _med(ok, "clearance"), ".3g")])
+        body.append(
+            [
+                m,
+                f"{sum(r['success'] for r in rs)}/{len(rs)}",
+                f"{sum(r['free'] for r in rs)}/{len(rs)}",
+                C.fmt(_med(rs, "time"), ".3g"),
+                C.fmt(_med(ok, "length"), ".3g"),
+                C.fmt(_med(ok, "jerk"), ".3g"),
+                C.fmt(1000 * _med(ok, "deviation"), ".3g"),
+                C.fmt(1000 * _med(ok, "clearance"), ".3g"),
+            ]
+        )
     hyb = [r for r in rows if r["method"] == HYBRID]
     t_ompl = _med([r for r in rows if r["method"] == OMPL], "time")
     stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish")}
-    cap += (f" Hybrid: median {_med(hyb, 'time') / t_ompl:.2f}x OMPL's plan time in this run; result from the LfD "
-            f"(already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
-            f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
-            f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
-            f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
-            f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
-            f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}.")
+    cap += (
+        f" Hybrid: median {_med(hyb, 'time') / t_ompl:.2f}x OMPL's plan time in this run; result from the LfD "
+        f"(already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
+        f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
+        f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
+        f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
+        f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
+        f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}."
+    )
     solve = [r["solve_s"] for r in rows if r["method"] == OMPL and "solve_s" in r]
     states = [(r["raw_states"], r["simplified_states"]) for r in rows if "raw_states" in r]
     if solve:
-        cap += (f" OMPL: of its median plan time, RRT-Connect's solve() took a median {np.median(solve):.3g} s, the"
-                f" rest is simplifyMax and the time law; median {np.median([s[0] for s in states]):.0f} states "
-                f"before and {np.median([s[1] for s in states]):.0f} after simplification.")
+        cap += (
+            f" OMPL: of its median plan time, RRT-Connect's solve() took a median {np.median(solve):.3g} s, the"
+            f" rest is simplifyMax and the time law; median {np.median([s[0] for s in states]):.0f} states "
+            f"before and {np.median([s[1] for s in states]):.0f} after simplification."
+        )
     return cap + "\n\n" + C.table(head, body)
 
 
 def plot(rows, robots, path):
     import matplotlib.pyplot as plt
 
-    keys = [("time", "plan time [s]", True), ("jerk", "squared jerk [rad^2/s^5]", True),
-            ("deviation", "deviation from LfD [m]", False), ("clearance", "min clearance [m]", False)]
+    keys = [
+        ("time", "plan time [s]", True),
+        ("jerk", "squared jerk [rad^2/s^5]", True),
+        ("deviation", "deviation from LfD [m]", False),
+        ("clearance", "min clearance [m]", False),
+    ]
     fig, axes = plt.subplots(len(robots), len(keys), figsize=(4.2 * len(keys), 3.6 * len(robots)), squeeze=False)
     short = ["hybrid", "OMPL", "LfD", "swarm"]
     for a, name in zip(axes, robots):
         for ax, (k, label, log) in zip(a, keys):
-            data = [[r[k] for r in rows if r["robot"] == name and r["method"] == m and np.isfinite(r[k])]
-                    for m in METHODS]
+            data = [
+                [r[k] for r in rows if r["robot"] == name and r["method"] == m and np.isfinite(r[k])] for m in METHODS
+            ]
             keep = [i for i, d in enumerate(data) if d]
             if keep:
                 ax.boxplot([data[i] for i in keep], tick_labels=[short[i] for i in keep])
@@ -248,8 +324,12 @@ def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--robots", nargs="+", default=["paper-arm", "panda"], choices=["paper-arm", "panda", "ur5"])
     p.add_argument("--timeout", type=float, default=10.0, help="OMPL solve time limit per scene [s]")
-    p.add_argument("--swarm-scenes", type=int, default=1000,
-                   help="run the swarm-only row (PSO 100 x 200, seconds per Panda scene) on the first K scenes only")
+    p.add_argument(
+        "--swarm-scenes",
+        type=int,
+        default=1000,
+        help="run the swarm-only row (PSO 100 x 200, seconds per Panda scene) on the first K scenes only",
+    )
     args = p.parse_args(argv)
     from ompl import util as ou
 
@@ -258,17 +338,22 @@ def main(argv=None):
     full = {"paper-arm": 20, "panda": 20, "ur5": 20}
     t0 = time.perf_counter()
     rows, text = [], [C.header("Planners on joint-space scenes (bench_planners)", args.quick)]
-    note = ("QUICK: the swarm-only row at 30 particles x 40 iterations." if args.quick else
-            "Ours at the planner defaults (hybrid) and with --no-polish (PSO 100 x 200, RBF, graded).")
+    note = (
+        "QUICK: the swarm-only row at 30 particles x 40 iterations."
+        if args.quick
+        else "Ours at the planner defaults (hybrid) and with --no-polish (PSO 100 x 200, RBF, graded)."
+    )
     for name in args.robots:
         n = 2 if args.quick else full[name]
         print(f"{name}: {n} scenes", flush=True)
         r = run_robot(name, n, args.seed, args.quick, 2.0 if args.quick else args.timeout, args.swarm_scenes)
         rows += r
         text.append(render(r, name, n, note) + "\n")
-    text.append(f"Success: collision-free (whole arm, waypoints + sub-steps, d >= 0) and goal within "
-                f"{GOAL_TOL * 1000:g} mm. OMPL gets the LfD goal configuration (IK not timed) and is run once "
-                f"per scene (seeded). Total benchmark time {time.perf_counter() - t0:.0f} s.")
+    text.append(
+        f"Success: collision-free (whole arm, waypoints + sub-steps, d >= 0) and goal within "
+        f"{GOAL_TOL * 1000:g} mm. OMPL gets the LfD goal configuration (IK not timed) and is run once "
+        f"per scene (seeded). Total benchmark time {time.perf_counter() - t0:.0f} s."
+    )
     md = "\n".join(text)
     print(md)
     out = C.write(args.out, "bench_planners", md)

@@ -24,11 +24,10 @@ Writes ``bench_scaling.md`` and ``bench_scaling.png`` (log-log subplots with the
 
 from __future__ import annotations
 
-import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
-
 import time
 import warnings
 
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 
 from lfdpso_pin import LfdPsoPlanner
@@ -57,8 +56,13 @@ def exponent(x, t) -> float:
 def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=None, help="seeds per point (default 3, quick 1)")
-    p.add_argument("--sweeps", nargs="+", default=["particles", "iterations", "waypoints", "obstacles", "DOF"],
-                   choices=["particles", "iterations", "waypoints", "obstacles", "DOF"], help="which sweeps to run")
+    p.add_argument(
+        "--sweeps",
+        nargs="+",
+        default=["particles", "iterations", "waypoints", "obstacles", "DOF"],
+        choices=["particles", "iterations", "waypoints", "obstacles", "DOF"],
+        help="which sweeps to run",
+    )
     args = p.parse_args(argv)
     q = args.quick
     reps = args.repeats or (1 if q else 3)
@@ -78,40 +82,60 @@ def main(argv=None):
 
     def record(sweep, space, x, wall_opt):
         results.append(dict(sweep=sweep, space=space, x=x, wall=wall_opt[0], opt=wall_opt[1]))
-        print(f"  {sweep:10s} {space:9s} x={x:<5} wall {wall_opt[0]:.3g} s (optimizer {wall_opt[1]:.3g} s)",
-              flush=True)
+        print(f"  {sweep:10s} {space:9s} x={x:<5} wall {wall_opt[0]:.3g} s (optimizer {wall_opt[1]:.3g} s)", flush=True)
 
     for space in ("cartesian", "joint") if "particles" in args.sweeps else ():
         for S in sweeps_x["particles"]:
-            record("particles", f"{space} swarm", S, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space,
-                                                               reps, **dict(base, particles=S)))
+            record(
+                "particles",
+                f"{space} swarm",
+                S,
+                plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps, **dict(base, particles=S)),
+            )
         for it in sweeps_x["iterations"] if "iterations" in args.sweeps else ():
-            record("iterations", f"{space} swarm", it, plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe,
-                                                                 space, reps, **dict(base, iterations=it)))
+            record(
+                "iterations",
+                f"{space} swarm",
+                it,
+                plan_time(robot, mpg, sc.query, sc.obstacles, sc.r_safe, space, reps, **dict(base, iterations=it)),
+            )
     for N in sweeps_x["waypoints"] if "waypoints" in args.sweeps else ():
         robot_n, _, mpg_n = C.learned(ROBOT, n=N)
         for space in ("cartesian", "joint"):
             for label, kw in planners.items():
-                record("waypoints", f"{space} {label}", N, plan_time(robot_n, mpg_n, sc.query, sc.obstacles,
-                                                                     sc.r_safe, space, reps, **kw))
+                record(
+                    "waypoints",
+                    f"{space} {label}",
+                    N,
+                    plan_time(robot_n, mpg_n, sc.query, sc.obstacles, sc.r_safe, space, reps, **kw),
+                )
     for k in sweeps_x["obstacles"] if "obstacles" in args.sweeps else ():
-        sk = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 100 + k]), n_spheres=k,
-                          radius=(0.01, 0.025))
+        sk = C.make_scene(robot, mpg, np.random.default_rng([args.seed, 100 + k]), n_spheres=k, radius=(0.01, 0.025))
         for space in ("cartesian", "joint"):
             for label, kw in planners.items():
-                record("obstacles", f"{space} {label}", k, plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe,
-                                                                     space, reps, **kw))
+                record(
+                    "obstacles",
+                    f"{space} {label}",
+                    k,
+                    plan_time(robot, mpg, sk.query, sk.obstacles, sk.r_safe, space, reps, **kw),
+                )
     dof_reps = 1 if q else 2
     for name in robots if "DOF" in args.sweeps else ():
         rb, _, mp = C.learned(name)
         s = C.make_scene(rb, mp, np.random.default_rng([args.seed, 0]), n_spheres=2)
-        record("DOF", "joint swarm", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps,
-                                                      **base))
+        record(
+            "DOF", "joint swarm", rb.nq, plan_time(rb, mp, s.query, s.obstacles, s.r_safe, "joint", dof_reps, **base)
+        )
 
     # ---------------------------------------------------------------- table and figure
     sweeps = [sw for sw in ["particles", "iterations", "waypoints", "obstacles", "DOF"] if sw in args.sweeps]
-    xlabel = dict(particles="particles S", iterations="iterations I", waypoints="waypoints N",
-                  obstacles="spheres", DOF="robot DOF (paper arm 3, UR5 6, Panda 7)")
+    xlabel = dict(
+        particles="particles S",
+        iterations="iterations I",
+        waypoints="waypoints N",
+        obstacles="spheres",
+        DOF="robot DOF (paper arm 3, UR5 6, Panda 7)",
+    )
     rows = []
     fits = {}
     labels = [f"{sp} {pl}" for sp in ("cartesian", "joint") for pl in ("swarm", "hybrid")]
@@ -124,17 +148,36 @@ def main(argv=None):
             wall = [r["wall"] for r in rs]
             e, e_opt = exponent(x, wall), exponent(x, [r["opt"] for r in rs])
             fits[(sw, space)] = (x, wall, e)
-            rows.append([sw, space, ", ".join(str(v) for v in x), ", ".join(C.fmt(v, ".3g") for v in wall),
-                         C.fmt(e, ".2f"), C.fmt(e_opt, ".2f")])
-    cap = (f"Paper arm unless noted; sphere scene drawn from default_rng([{args.seed}, 0]) (2 spheres r 2-4 cm) "
-           f"except the obstacle sweep (r 1-2.5 cm); swarm = {base['particles']} particles x "
-           f"{base['iterations']} iterations without polish, hybrid = the planner default; N = 50, RBF, graded. Plan time = report wall_time_s, median of "
-           f"{reps} seed(s) ({dof_reps} for the DOF sweep). Exponent = slope of log(time) on log(x) "
-           f"(np.polyfit); 'optimizer' = the same for the swarm call alone. Runs are sequential on a shared "
-           f"2-core machine: timings are noisy.")
+            rows.append(
+                [
+                    sw,
+                    space,
+                    ", ".join(str(v) for v in x),
+                    ", ".join(C.fmt(v, ".3g") for v in wall),
+                    C.fmt(e, ".2f"),
+                    C.fmt(e_opt, ".2f"),
+                ]
+            )
+    cap = (
+        f"Paper arm unless noted; sphere scene drawn from default_rng([{args.seed}, 0]) (2 spheres r 2-4 cm) "
+        f"except the obstacle sweep (r 1-2.5 cm); swarm = {base['particles']} particles x "
+        f"{base['iterations']} iterations without polish, hybrid = the planner default; N = 50, RBF, graded. "
+        f"Plan time = report wall_time_s, median of "
+        f"{reps} seed(s) ({dof_reps} for the DOF sweep). Exponent = slope of log(time) on log(x) "
+        f"(np.polyfit); 'optimizer' = the same for the swarm call alone. Runs are sequential on a shared "
+        f"2-core machine: timings are noisy."
+    )
     head = ["sweep", "space, planner", "x", "plan time [s]", "exponent (plan)", "exponent (optimizer)"]
-    md = "\n".join([C.header("Scaling of the LfD-PSO plan time (bench_scaling)", q), cap, "",
-                    C.table(head, rows), "", f"Total benchmark time {time.perf_counter() - t_start:.0f} s."])
+    md = "\n".join(
+        [
+            C.header("Scaling of the LfD-PSO plan time (bench_scaling)", q),
+            cap,
+            "",
+            C.table(head, rows),
+            "",
+            f"Total benchmark time {time.perf_counter() - t_start:.0f} s.",
+        ]
+    )
     print(md)
     out = C.write(args.out, "bench_scaling", md)
 
@@ -147,7 +190,7 @@ def main(argv=None):
             if (sw, space) not in fits:
                 continue
             x, t, e = fits[(sw, space)]
-            line, = ax.loglog(x, t, mk, label=f"{space} plan: t ~ x^{e:.2f}")
+            (line,) = ax.loglog(x, t, mk, label=f"{space} plan: t ~ x^{e:.2f}")
             xs = np.geomspace(min(x), max(x), 50)
             c = np.polyfit(np.log(x), np.log(t), 1)
             ax.loglog(xs, np.exp(np.polyval(c, np.log(xs))), "-", color=line.get_color(), lw=0.8)

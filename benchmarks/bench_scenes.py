@@ -41,8 +41,20 @@ R_SAFE = 0.01
 def write_board_obj(path: Path) -> None:
     """A box [-1, 1]^3 as 12 triangles; the scene file scales it into a board."""
     V = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
-    F = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
-         (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    F = [
+        (0, 1, 3),
+        (0, 3, 2),
+        (4, 6, 7),
+        (4, 7, 5),
+        (0, 4, 5),
+        (0, 5, 1),
+        (2, 3, 7),
+        (2, 7, 6),
+        (0, 2, 6),
+        (0, 6, 4),
+        (1, 5, 7),
+        (1, 7, 3),
+    ]
     text = "".join(f"v {x} {y} {z}\n" for x, y, z in V) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
     path.write_text(text)
 
@@ -59,8 +71,9 @@ def build_scene(robot, q_lfd, folder: Path, rng):
     """Each obstacle on the path a link sweeps (30-70 % of its arc length, as ``scene.random_scene``),
     touching the LfD motion somewhere and farther than 2 R_safe from the arm at its start and goal."""
     paths = robot.frame_positions(q_lfd)  # (N, F, 3)
-    arcs = np.concatenate([np.zeros((1, paths.shape[1])),
-                           np.cumsum(np.linalg.norm(np.diff(paths, axis=0), axis=2), axis=0)])
+    arcs = np.concatenate(
+        [np.zeros((1, paths.shape[1])), np.cumsum(np.linalg.norm(np.diff(paths, axis=0), axis=2), axis=0)]
+    )
     moving = np.flatnonzero(arcs[-1] > 0.05)
     write_board_obj(folder / "board.obj")
 
@@ -71,8 +84,14 @@ def build_scene(robot, q_lfd, folder: Path, rng):
 
     entries, draws = [], 0
     makers = [
-        lambda c: {"type": "mesh", "path": "board.obj", "scale": [0.06, 0.06, 0.008], "center": c.tolist(),
-                   "rpy": rng.uniform(-0.5, 0.5, 3).tolist(), "name": "board"},
+        lambda c: {
+            "type": "mesh",
+            "path": "board.obj",
+            "scale": [0.06, 0.06, 0.008],
+            "center": c.tolist(),
+            "rpy": rng.uniform(-0.5, 0.5, 3).tolist(),
+            "name": "board",
+        },
         lambda c: {"type": "point_cloud", "path": "cloud.npy", "resolution": 0.01, "name": "cloud"},
     ]
     for kind, make in enumerate(makers):
@@ -118,10 +137,18 @@ def per_config_cost(robot, obstacles, q_lfd, rng) -> list[tuple[str, float, floa
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--particles", type=int, default=None, help="default: the planner's (20 with the polish, 100 without)")
-    p.add_argument("--iterations", type=int, default=None, help="default: the planner's (10 with the polish, 200 without)")
-    p.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
-                   help="the hybrid planner (swarm + L-BFGS-B polish, default) or the paper's swarm alone")
+    p.add_argument(
+        "--particles", type=int, default=None, help="default: the planner's (20 with the polish, 100 without)"
+    )
+    p.add_argument(
+        "--iterations", type=int, default=None, help="default: the planner's (10 with the polish, 200 without)"
+    )
+    p.add_argument(
+        "--polish",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the hybrid planner (swarm + L-BFGS-B polish, default) or the paper's swarm alone",
+    )
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
@@ -133,30 +160,46 @@ def main() -> None:
     _, q_lfd = mpg.predict(QUERY)
     with tempfile.TemporaryDirectory() as tmp:
         obstacles, lfd, attempts = build_scene(robot, q_lfd, Path(tmp), rng)
-        print(f"scene ({attempts} draws): {', '.join(type(o).__name__ for o in obstacles)}; LfD: "
-              f"{int(np.sum(lfd['colliding_waypoints']))} colliding waypoints, "
-              f"min distance {lfd['min_distance']:.4f} m")
+        print(
+            f"scene ({attempts} draws): {', '.join(type(o).__name__ for o in obstacles)}; LfD: "
+            f"{int(np.sum(lfd['colliding_waypoints']))} colliding waypoints, "
+            f"min distance {lfd['min_distance']:.4f} m"
+        )
         print("\n| obstacle | exact distance (us / configuration) | penalty with broad phase (us / configuration) |")
         print("|---|---|---|")
         for name, d_us, p_us in per_config_cost(robot, obstacles, q_lfd, rng):
             print(f"| {name} | {d_us:.0f} | {p_us:.0f} |")
-        print("\n| seed | collision_free | arm colliding waypoints / sub-steps | sub-steps per segment | "
-              "min distance (m) | wall time (s) |")
+        print(
+            "\n| seed | collision_free | arm colliding waypoints / sub-steps | sub-steps per segment | "
+            "min distance (m) | wall time (s) |"
+        )
         print("|---|---|---|---|---|---|")
         times, clear = [], []
-        planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", particles=args.particles,
-                                iterations=args.iterations, r_safe=R_SAFE, polish=args.polish)
+        planner = LfdPsoPlanner(
+            robot,
+            mpg,
+            obstacles,
+            space="joint",
+            particles=args.particles,
+            iterations=args.iterations,
+            r_safe=R_SAFE,
+            polish=args.polish,
+        )
         for seed in range(args.repeats):
             plan = planner.plan(QUERY, seed=seed)
             r = plan.report
             times.append(r["wall_time_s"])
             clear.append(plan.collision_free)
-            print(f"| {seed} | {plan.collision_free} | "
-                  f"{r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
-                  f"{r['arm_substeps_per_segment']} | {r['arm_min_distance_m']:.4f} | {r['wall_time_s']:.1f} |")
+            print(
+                f"| {seed} | {plan.collision_free} | "
+                f"{r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
+                f"{r['arm_substeps_per_segment']} | {r['arm_min_distance_m']:.4f} | {r['wall_time_s']:.1f} |"
+            )
     setting = f"{planner.optimizer.n_particles} particles x {planner.optimizer.iterations} iterations"
-    print(f"\nPanda, mesh + 10^4-point cloud, {setting}, polish={args.polish}: {sum(clear)}/{len(clear)} "
-          f"whole-arm clear at the sub-steps, median wall time {np.median(times):.1f} s")
+    print(
+        f"\nPanda, mesh + 10^4-point cloud, {setting}, polish={args.polish}: {sum(clear)}/{len(clear)} "
+        f"whole-arm clear at the sub-steps, median wall time {np.median(times):.1f} s"
+    )
 
 
 if __name__ == "__main__":

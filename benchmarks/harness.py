@@ -10,8 +10,10 @@ first: it pins BLAS threads before numpy is imported. What is here:
 * reproducible random scenes (:func:`make_scene`, :func:`make_scenes`): a query uniform in the
   robot's demonstration box and 1-2 spheres centred on the LfD end-effector path, rejected when
   they touch the start or the goal (end-effector point *and* whole arm) or the fixed base;
-* collision verdicts shared by all methods (:func:`ee_verdict`, :func:`arm_verdict`). Every benchmark prints markdown tables plus a one-line pass/miss summary
-per target and writes them to ``--out`` (default ``results/bench``).
+* collision verdicts shared by all methods (:func:`ee_verdict`, :func:`arm_verdict`).
+
+Every benchmark prints markdown tables plus a one-line pass/miss summary per target and writes
+them to ``--out`` (default ``results/bench``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
@@ -30,12 +31,11 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parent.parent  # the checkout; lfdpso_pin itself is the installed package
 
-import numpy as np
+import warnings  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 
-import warnings
-from dataclasses import dataclass
-
-import matplotlib
+import matplotlib  # noqa: E402
+import numpy as np  # noqa: E402
 
 matplotlib.use("Agg")
 
@@ -48,8 +48,7 @@ from lfdpso_pin.planner import CARTESIAN_SUBSTEPS  # noqa: E402
 
 
 def parser(description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = argparse.ArgumentParser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--out", default="results/bench", help="output folder for .md and .png files")
     p.add_argument("--quick", action="store_true", help="small smoke run (< 60 s)")
     p.add_argument("--seed", type=int, default=0, help="base seed of every random draw")
@@ -97,8 +96,7 @@ def fmt(x, spec: str = ".3g") -> str:
 class Target:
     """One target: a measured value, the bound, and whether it passes."""
 
-    def __init__(self, name: str, value: float, bound: float, op: str = "<=", unit: str = "",
-                 spec: str = ".3g"):
+    def __init__(self, name: str, value: float, bound: float, op: str = "<=", unit: str = "", spec: str = ".3g"):
         self.name, self.value, self.bound, self.op, self.unit, self.spec = name, value, bound, op, unit, spec
 
     @property
@@ -107,27 +105,33 @@ class Target:
 
     def line(self) -> str:
         u = f" {self.unit}" if self.unit else ""
-        return (f"{'PASS' if self.passed else 'MISS'} {self.name}: {format(self.value, self.spec)}{u} "
-                f"(target {self.op} {format(self.bound, self.spec)}{u})")
+        return (
+            f"{'PASS' if self.passed else 'MISS'} {self.name}: {format(self.value, self.spec)}{u} "
+            f"(target {self.op} {format(self.bound, self.spec)}{u})"
+        )
 
 
 def summary(targets: list[Target]) -> str:
     """One line: how many targets passed, and which missed (with value and bound)."""
     n_pass = sum(t.passed for t in targets)
-    miss = [f"{t.name} {format(t.value, t.spec)} {t.op} {format(t.bound, t.spec)}{(' ' + t.unit) if t.unit else ''}"
-            for t in targets if not t.passed]
-    return (f"**Summary: {n_pass}/{len(targets)} targets met**"
-            + (f"; missed: {'; '.join(miss)}." if miss else "."))
+    miss = [
+        f"{t.name} {format(t.value, t.spec)} {t.op} {format(t.bound, t.spec)}{(' ' + t.unit) if t.unit else ''}"
+        for t in targets
+        if not t.passed
+    ]
+    return f"**Summary: {n_pass}/{len(targets)} targets met**" + (f"; missed: {'; '.join(miss)}." if miss else ".")
 
 
 def header(title: str, quick: bool) -> str:
     import pinocchio as pin
 
-    return (f"# {title}\n\n"
-            f"{'QUICK smoke run (reduced sizes; not the benchmark numbers)' if quick else 'Full run'}; "
-            f"{time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {os.cpu_count()} cores (shared, "
-            f"timings are noisy), Python {platform.python_version()}, numpy {np.__version__}, "
-            f"pinocchio {pin.__version__}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}.\n")
+    return (
+        f"# {title}\n\n"
+        f"{'QUICK smoke run (reduced sizes; not the benchmark numbers)' if quick else 'Full run'}; "
+        f"{time.strftime('%Y-%m-%d %H:%M')}, {platform.node()}, {os.cpu_count()} cores (shared, "
+        f"timings are noisy), Python {platform.python_version()}, numpy {np.__version__}, "
+        f"pinocchio {pin.__version__}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}.\n"
+    )
 
 
 def write(out: Path, name: str, text: str) -> Path:
@@ -140,8 +144,13 @@ def write(out: Path, name: str, text: str) -> Path:
 
 def finish(parts: list[str], targets: list[Target], t0: float, out, name: str) -> int:
     """Append the targets, the summary line and the total time; print, write ``name.md``; exit code 0."""
-    parts = [*parts, "### Targets\n", *(f"- {t.line()}" for t in targets), "\n" + summary(targets),
-             f"\nTotal wall time {time.perf_counter() - t0:.1f} s."]
+    parts = [
+        *parts,
+        "### Targets\n",
+        *(f"- {t.line()}" for t in targets),
+        "\n" + summary(targets),
+        f"\nTotal wall time {time.perf_counter() - t0:.1f} s.",
+    ]
     text = "\n".join(parts)
     print(text)
     print(f"\nwrote {write(out, name, text)}")
@@ -234,8 +243,18 @@ def _sphere_ok(robot, sphere_row, q_lfd, ee_lfd, query, r_safe) -> bool:
     return True
 
 
-def make_scene(robot, mpg, rng: np.random.Generator, *, index: int = 0, n_spheres=None, radius=None,
-               r_safe=None, max_tries: int = 400, jitter: float = 0.25) -> Scene:
+def make_scene(
+    robot,
+    mpg,
+    rng: np.random.Generator,
+    *,
+    index: int = 0,
+    n_spheres=None,
+    radius=None,
+    r_safe=None,
+    max_tries: int = 400,
+    jitter: float = 0.25,
+) -> Scene:
     """A random scene: query uniform in the demonstration box, spheres on the LfD path.
 
     Every sphere is centred at the end-effector point of a random waypoint of the middle 60 % of
@@ -297,15 +316,20 @@ def ee_verdict(P, obstacles, r_safe, substeps: int = EE_SUBSTEPS) -> dict:
     fine = (P[:-1, None] + s[None, :, None] * (P[1:] - P[:-1])[:, None]).reshape(-1, 3)
     fine = np.vstack([fine, P[-1:]])
     clear = sph.clearance(fine[None])[0]
-    return dict(free=bool(way == 0 and not (clear < 0).any()), colliding_waypoints=way,
-                min_clearance=float(clear.min()))
+    return dict(
+        free=bool(way == 0 and not (clear < 0).any()), colliding_waypoints=way, min_clearance=float(clear.min())
+    )
 
 
 def arm_verdict(scene: CollisionScene, Q) -> dict:
     """Whole arm at waypoints and sub-steps (``CollisionScene.check_path``, contact = d < 0)."""
     res = scene.check_path(Q)
-    return dict(free=bool(res["collision_free"]), colliding_waypoints=int(np.sum(res["colliding_waypoints"])),
-                min_clearance=float(res["min_distance"]), k=int(res["k"]))
+    return dict(
+        free=bool(res["collision_free"]),
+        colliding_waypoints=int(np.sum(res["colliding_waypoints"])),
+        min_clearance=float(res["min_distance"]),
+        k=int(res["k"]),
+    )
 
 
 # ----------------------------------------------------------------------------- output

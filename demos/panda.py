@@ -38,15 +38,18 @@ def main(argv=None) -> int:
     if len(obstacles) == 0:
         print("no sphere fits on this LfD path clear of the start and goal", file=sys.stderr)
         return 1
-    planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", particles=args.particles,
-                            iterations=args.iterations, r_safe=0.01)
+    planner = LfdPsoPlanner(
+        robot, mpg, obstacles, space="joint", particles=args.particles, iterations=args.iterations, r_safe=0.01
+    )
     plan = planner.plan(QUERY, seed=args.seed, progress=not args.no_progress)
     plan.save(out / "plan.npz")
     save_paper_figures(plan, out, unit="cm")
     r = plan.report
-    print(f"Panda, joint space, {len(obstacles)} spheres: fitness {r['fitness_initial']:.4g} -> "
-          f"{r['fitness_final']:.4g}, arm waypoints in collision {r['arm_colliding_waypoints_lfd']} -> "
-          f"{r['arm_colliding_waypoints']}, collision_free={plan.collision_free}, {r['wall_time_s']:.2f} s")
+    print(
+        f"Panda, joint space, {len(obstacles)} spheres: fitness {r['fitness_initial']:.4g} -> "
+        f"{r['fitness_final']:.4g}, arm waypoints in collision {r['arm_colliding_waypoints_lfd']} -> "
+        f"{r['arm_colliding_waypoints']}, collision_free={plan.collision_free}, {r['wall_time_s']:.2f} s"
+    )
     if not args.no_html:
         print(f"wrote {plan.to_html(out / 'scene.html')}")
     return 0

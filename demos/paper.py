@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
-from lfdpso_pin.paper import HYBRID_RUN, JOINT_RUN, PAPER_FITNESS, SWARM_RUN, PAPER_OBSTACLES, PAPER_QUERY, paper_runs
+from lfdpso_pin.paper import HYBRID_RUN, JOINT_RUN, PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY, SWARM_RUN, paper_runs
 from lfdpso_pin.plot import save_paper_figures
 
 
@@ -53,10 +53,12 @@ def row(label: str, plan) -> dict:
 
 def markdown_table(rows: list[dict]) -> str:
     """The full table (table.md). Every fitness column says which fitness it is."""
-    head = ("| run | eq. (14) before [cm] | eq. (14) after [cm] | eq. (14) reduction "
-            "| optimized fitness before -> after (the run's own terms) "
-            "| EE waypoints in R+R_safe (LfD -> plan) | EE clear incl. 10 sub-steps | arm waypoints in contact "
-            "| whole arm clear incl. sub-steps | goal error [mm] | wall [s] |")
+    head = (
+        "| run | eq. (14) before [cm] | eq. (14) after [cm] | eq. (14) reduction "
+        "| optimized fitness before -> after (the run's own terms) "
+        "| EE waypoints in R+R_safe (LfD -> plan) | EE clear incl. 10 sub-steps | arm waypoints in contact "
+        "| whole arm clear incl. sub-steps | goal error [mm] | wall [s] |"
+    )
     lines = [head, "|" + "---|" * 11]
     for r in rows:
         lines.append(
@@ -64,7 +66,8 @@ def markdown_table(rows: list[dict]) -> str:
             f"| {r['optimized_initial']:.1f} -> {r['optimized_final']:.1f} "
             f"| {r['ee_colliding_lfd']} -> {r['ee_colliding']} | {'yes' if r['ee_free_substeps'] else 'no'} "
             f"| {r['arm_colliding_lfd']} -> {r['arm_colliding']} | {'yes' if r['arm_free'] else 'no'} "
-            f"| {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |")
+            f"| {r['goal_error_mm']:.3f} | {r['wall_s']:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -73,9 +76,11 @@ def terminal_table(rows: list[dict]) -> str:
     w = max(len(r["run"]) for r in rows)
     lines = [f"{'run':<{w}}  eq.(14) before -> after [cm]  reduction  EE clear  arm clear  wall [s]"]
     for r in rows:
-        lines.append(f"{r['run']:<{w}}  {r['eq14_initial_cm']:>9.2f} -> {r['eq14_final_cm']:>9.2f}    "
-                     f"{r['reduction']:>7.1f}x  {'yes' if r['ee_free_substeps'] else 'no':>8}  "
-                     f"{'yes' if r['arm_free'] else 'no':>9}  {r['wall_s']:>8.2f}")
+        lines.append(
+            f"{r['run']:<{w}}  {r['eq14_initial_cm']:>9.2f} -> {r['eq14_final_cm']:>9.2f}    "
+            f"{r['reduction']:>7.1f}x  {'yes' if r['ee_free_substeps'] else 'no':>8}  "
+            f"{'yes' if r['arm_free'] else 'no':>9}  {r['wall_s']:>8.2f}"
+        )
     return "\n".join(lines)
 
 
@@ -110,14 +115,18 @@ def main(argv=None) -> int:
     plans[HYBRID_RUN].save(out / "plan_hybrid.npz")
     figs = save_paper_figures(default, out, others={k: v for k, v in plans.items() if k != SWARM_RUN})
     table = markdown_table(rows)
-    paper_line = (f"The paper (section 3.2): eq. (14) fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
-                  f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only. eq. (14) is the "
-                  "paper's measure (binary delta, cm, on the end-effector path) for every row; 'own fitness' is "
-                  "what each run optimized (the graded runs add the penetration depth; the joint-space run "
-                  "measures the modification in rad and the penetration of every link).")
+    paper_line = (
+        f"The paper (section 3.2): eq. (14) fitness {PAPER_FITNESS[0]} -> {PAPER_FITNESS[1]} "
+        f"({PAPER_FITNESS[0] / PAPER_FITNESS[1]:.1f}x), end-effector point only. eq. (14) is the "
+        "paper's measure (binary delta, cm, on the end-effector path) for every row; 'own fitness' is "
+        "what each run optimized (the graded runs add the penetration depth; the joint-space run "
+        "measures the modification in rad and the penetration of every link)."
+    )
     write_text(out / "table.md", table + "\n\n" + paper_line + "\n")
-    write_text(out / "summary.json", json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS,
-                                                 "learn_time_s": t_learn}, indent=2))
+    write_text(
+        out / "summary.json",
+        json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS, "learn_time_s": t_learn}, indent=2),
+    )
     print()
     print(terminal_table(rows))
     print()

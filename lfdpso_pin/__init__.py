@@ -7,8 +7,15 @@ modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 from .collision import Box, Capsule, Mesh, PointCloud, Sphere
 from .demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
-from .errors import (ExtrapolationWarning, IKNotConvergedError, InfeasibleError, LfdPsoError, PredictionWarning,
-                     RobotLoadError, UnreachableError)
+from .errors import (
+    ExtrapolationWarning,
+    IKNotConvergedError,
+    InfeasibleError,
+    LfdPsoError,
+    PredictionWarning,
+    RobotLoadError,
+    UnreachableError,
+)
 from .generalization import MPG, RTG
 from .planner import LfdPsoPlanner, Plan
 from .robot import Robot, example_robot_data_dir, load_robot
@@ -18,9 +25,33 @@ from .swarm import PSO, GaussianSwarm
 __version__ = "0.1.0"
 
 __all__ = [
-    "Robot", "load_robot", "Demonstrations", "load_demonstrations", "make_demonstrations", "min_jerk", "paper_time",
+    "Robot",
+    "load_robot",
+    "Demonstrations",
+    "load_demonstrations",
+    "make_demonstrations",
+    "min_jerk",
+    "paper_time",
     "DMP",
-    "MPG", "RTG", "PSO", "GaussianSwarm", "LfdPsoPlanner", "Plan", "LfdPsoError", "UnreachableError",
-    "InfeasibleError", "RobotLoadError", "ExtrapolationWarning", "PredictionWarning", "IKNotConvergedError",
-    "example_robot_data_dir", "Sphere", "Box", "Capsule", "Mesh", "PointCloud", "load_scene", "save_scene",
+    "MPG",
+    "RTG",
+    "PSO",
+    "GaussianSwarm",
+    "LfdPsoPlanner",
+    "Plan",
+    "LfdPsoError",
+    "UnreachableError",
+    "InfeasibleError",
+    "RobotLoadError",
+    "ExtrapolationWarning",
+    "PredictionWarning",
+    "IKNotConvergedError",
+    "example_robot_data_dir",
+    "Sphere",
+    "Box",
+    "Capsule",
+    "Mesh",
+    "PointCloud",
+    "load_scene",
+    "save_scene",
 ]

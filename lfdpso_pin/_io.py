@@ -49,8 +49,7 @@ def read_npz(path, what: str = "file") -> dict[str, np.ndarray]:
         path = npz_path(path)
     if not path.is_file():
         raise LfdPsoError(f"no such {what}: {path}")
-    pickled = (f"refusing to load {path}: it holds object arrays, which would need pickle; "
-               "lfdpso_pin never unpickles")
+    pickled = f"refusing to load {path}: it holds object arrays, which would need pickle; lfdpso_pin never unpickles"
     kind = _sniff(path)
     if kind == "text":
         raise LfdPsoError(f"{path} is not a .npz {what}: it is a plain text file")

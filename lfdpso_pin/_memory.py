@@ -24,22 +24,26 @@ _TRAJ_ARRAYS = 10  # (S, N, d): P_mod, P, accelerations and their squares, RBF p
 _OBST_ARRAYS = 6  # (S, N, O + 1): distances, penetration, counts, broad-phase flags, reach term
 
 
-def planner_bytes(particles: int, n_params: int, n_waypoints: int, dim: int, n_obstacles: int,
-                  iterations: int = 0) -> int:
+def planner_bytes(
+    particles: int, n_params: int, n_waypoints: int, dim: int, n_obstacles: int, iterations: int = 0
+) -> int:
     """Bytes a swarm of ``particles`` needs at once for one fitness evaluation and one step (float64).
 
     Plus the fitness history, one value per iteration (``--iterations 1e9`` would be 8 GB).
     """
-    per_particle = (_SWARM_ARRAYS * n_params + _TRAJ_ARRAYS * n_waypoints * dim
-                    + _OBST_ARRAYS * n_waypoints * (n_obstacles + 1))
+    per_particle = (
+        _SWARM_ARRAYS * n_params + _TRAJ_ARRAYS * n_waypoints * dim + _OBST_ARRAYS * n_waypoints * (n_obstacles + 1)
+    )
     return 8 * (int(particles) * int(per_particle) + int(iterations) + 1)
 
 
 def _cgroup_free() -> float:
     """Room left under a cgroup memory limit (v2, then v1); inf when there is none."""
     v1 = "/sys/fs/cgroup/memory/memory."
-    for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                         (v1 + "limit_in_bytes", v1 + "usage_in_bytes")):
+    for limit, usage in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        (v1 + "limit_in_bytes", v1 + "usage_in_bytes"),
+    ):
         try:
             text = Path(limit).read_text().strip()
             if text == "max":
@@ -80,5 +84,7 @@ def check_memory(need: int, what: str) -> None:
     """Refuse, with one line, a request whose estimate ``need`` exceeds :func:`available_bytes`."""
     free = available_bytes()
     if need > free:
-        raise LfdPsoError(f"{what} needs about {_gib(need)} of memory, but only {_gib(free)} is available; "
-                          "use fewer particles, iterations or waypoints")
+        raise LfdPsoError(
+            f"{what} needs about {_gib(need)} of memory, but only {_gib(free)} is available; "
+            "use fewer particles, iterations or waypoints"
+        )

@@ -57,16 +57,32 @@ def _cmd_lfd(args) -> int:
     err = float(np.linalg.norm(ee[-1] - query))
     if n_out:
         j = int(np.flatnonzero(outside.any(axis=0))[0])
-        warnings.warn(f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
-                      f"(first joint {robot.model.names[j + 1]!r})", PredictionWarning, stacklevel=2)
+        warnings.warn(
+            f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
+            f"(first joint {robot.model.names[j + 1]!r})",
+            PredictionWarning,
+            stacklevel=2,
+        )
     if err > tol:
-        warnings.warn(f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
-                      f"--goal-tolerance {tol * 1000:.3g} mm", PredictionWarning, stacklevel=2)
+        warnings.warn(
+            f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
+            f"--goal-tolerance {tol * 1000:.3g} mm",
+            PredictionWarning,
+            stacklevel=2,
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     # Saved arrays named q are Pinocchio configurations (nq; (cos, sin) pairs for continuous joints).
-    path = save_npz(out, t=t, q=robot.configuration(q), ee=ee, query=query, goal_error_m=np.array(err),
-                    goal_tolerance_m=np.array(tol), samples_outside_joint_limits=np.array(n_out),
-                    ok=np.array(n_out == 0 and err <= tol))
+    path = save_npz(
+        out,
+        t=t,
+        q=robot.configuration(q),
+        ee=ee,
+        query=query,
+        goal_error_m=np.array(err),
+        goal_tolerance_m=np.array(tol),
+        samples_outside_joint_limits=np.array(n_out),
+        ok=np.array(n_out == 0 and err <= tol),
+    )
     print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
     return 0
 
@@ -105,33 +121,47 @@ def summary(plan) -> str:
     whose arm still touches an obstacle says so and points to ``--space joint``.
     """
     r = plan.report
-    ee = "clear" if r.get("ee_collision_free") else (
-        f"NOT clear ({r.get('ee_colliding_waypoints', 0)} waypoints within R+R_safe, "
-        f"{r.get('ee_substeps_in_contact', 0)} segments touching between waypoints)")
+    ee = (
+        "clear"
+        if r.get("ee_collision_free")
+        else (
+            f"NOT clear ({r.get('ee_colliding_waypoints', 0)} waypoints within R+R_safe, "
+            f"{r.get('ee_substeps_in_contact', 0)} segments touching between waypoints)"
+        )
+    )
     parts = [f"end effector {ee}"] if "ee_collision_free" in r else []
     if "arm_collision_free" in r:
         if r["arm_collision_free"]:
             parts.append("whole arm clear at every waypoint and sub-step")
         else:
-            parts.append(f"whole arm NOT clear: {r['arm_colliding_waypoints']} of {len(plan.t)} waypoints and "
-                         f"{r['arm_colliding_substeps']} sub-steps in contact (min distance "
-                         f"{1000 * r['arm_min_distance_m']:.1f} mm)")
+            parts.append(
+                f"whole arm NOT clear: {r['arm_colliding_waypoints']} of {len(plan.t)} waypoints and "
+                f"{r['arm_colliding_substeps']} sub-steps in contact (min distance "
+                f"{1000 * r['arm_min_distance_m']:.1f} mm)"
+            )
     elif r.get("space") == "cartesian":
         parts.append("whole arm not checked (the robot has no collision geometry)")
     verdict = ("collision-free: " if plan.collision_free else "NOT collision-free: ") + "; ".join(parts)
     if r.get("space") == "cartesian" and r.get("ee_collision_free") and r.get("arm_collision_free") is False:
-        verdict += ". The paper's Cartesian method checks the end-effector point only: plan with --space joint " \
-                   "to move the whole arm around the obstacles"
+        verdict += (
+            ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
+            "to move the whole arm around the obstacles"
+        )
     lines = [verdict + "."]
     if "paper_fitness_initial" in r:
         f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
         ratio = "unchanged" if abs(f0 - f1) <= 1e-9 * abs(f0) else f"{f0 / max(f1, 1e-12):.1f}x lower"
-        lines.append(f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
-                     f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}")
+        lines.append(
+            f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
+            f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}"
+        )
     else:
         lines.append(f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}")
-    stage = {"lfd": "the LfD trajectory itself (already clear)", "swarm": "the swarm",
-             "polish": "the gradient polish"}.get(r.get("result_stage"), str(r.get("result_stage")))
+    stage = {
+        "lfd": "the LfD trajectory itself (already clear)",
+        "swarm": "the swarm",
+        "polish": "the gradient polish",
+    }.get(r.get("result_stage"), str(r.get("result_stage")))
     lines.append(f"result from {stage}; goal error {1000 * r['goal_error_m']:.3f} mm; {r['wall_time_s']:.2f} s")
     return "\n".join(lines)
 
@@ -160,15 +190,21 @@ def _cmd_fit(args) -> int:
     path = model.save(out)
     d, n = report["durations_s"], report["n_samples"]
     fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
-    print(f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
-          f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples")
+    print(
+        f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
+        f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples"
+    )
     rms = report["fit_rms_rad"] * 1e3
-    print(f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
-          f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
-          "follows the motion)")
+    print(
+        f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
+        f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
+        "follows the motion)"
+    )
     worst = Path(demos.sources[int(np.argmax(ge))]).name
-    print(f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
-          f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %")
+    print(
+        f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
+        f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %"
+    )
     print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
     return 0
 
@@ -202,8 +238,9 @@ def _cmd_batch(args) -> int:
     from .batch import run_batch
 
     try:
-        summary = run_batch(args.problems, args.out, workers=args.workers, scheduler=args.scheduler,
-                            progress=not args.no_progress)
+        summary = run_batch(
+            args.problems, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress
+        )
     except KeyboardInterrupt:
         # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
         print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
@@ -217,18 +254,29 @@ def _cmd_batch(args) -> int:
 
 
 def _add_batch(sub) -> None:
-    b = sub.add_parser("batch", help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
-                       description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
-                                   "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
-                                   "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.")
-    b.add_argument("problems", help="JSONL file: one object per line with an id and the plan settings in snake "
-                                    "case (query, obstacles, robot, space, seed, particles, polish, model, ...)")
+    b = sub.add_parser(
+        "batch",
+        help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
+        description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
+        "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
+        "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.",
+    )
+    b.add_argument(
+        "problems",
+        help="JSONL file: one object per line with an id and the plan settings in snake "
+        "case (query, obstacles, robot, space, seed, particles, polish, model, ...)",
+    )
     b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
     where = b.add_mutually_exclusive_group(required=True)
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="start a local cluster of N single-threaded worker processes on 127.0.0.1")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    where.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="start a local cluster of N single-threaded worker processes on 127.0.0.1",
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786"
+    )
     b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
     b.set_defaults(func=_cmd_batch)
 
@@ -265,74 +313,141 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def robot_options(sp, required: bool = False):
-        sp.add_argument("--robot", required=required, default=None if required else "paper-arm",
-                        help="a preset (paper-arm, ur5, panda: each with its demonstration grid and home) or a "
-                             "URDF path" + ("" if required else " (default paper-arm)"))
+        sp.add_argument(
+            "--robot",
+            required=required,
+            default=None if required else "paper-arm",
+            help="a preset (paper-arm, ur5, panda: each with its demonstration grid and home) or a "
+            "URDF path" + ("" if required else " (default paper-arm)"),
+        )
         sp.add_argument("--ee-frame", metavar="FRAME", help="end-effector frame of a URDF robot (presets have theirs)")
-        sp.add_argument("--package-dir", action="append", metavar="DIR",
-                        help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
-                             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'")
+        sp.add_argument(
+            "--package-dir",
+            action="append",
+            metavar="DIR",
+            help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
+            "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
+        )
 
     def query_options(sp):
         robot_options(sp)
-        sp.add_argument("--query", nargs=3, type=float, required=True, metavar=("X", "Y", "Z"),
-                        help="goal point of the end effector in the robot's base frame, metres "
-                             "(the paper's: 0.12 -0.04 0.04)")
-        sp.add_argument("--method", choices=("mpg", "rtg"), default="mpg",
-                        help="generalization: mpg (GPR for w, tau, g) or rtg (GPR for tau, g; LWR for w); "
-                             "default mpg")
-        sp.add_argument("--grid-half-width", type=float, default=0.04, metavar="M",
-                        help="for a robot without a preset grid: half-width of the 3 x 5 x 5 grid of synthetic "
-                             "demonstrations around the query, metres (default 0.04)")
-        sp.add_argument("--model", metavar="MODEL.npz",
-                        help="a model written by 'lfdpso-pin fit' (your recorded demonstrations), instead of "
-                             "learning from synthetic demonstrations")
+        sp.add_argument(
+            "--query",
+            nargs=3,
+            type=float,
+            required=True,
+            metavar=("X", "Y", "Z"),
+            help="goal point of the end effector in the robot's base frame, metres (the paper's: 0.12 -0.04 0.04)",
+        )
+        sp.add_argument(
+            "--method",
+            choices=("mpg", "rtg"),
+            default="mpg",
+            help="generalization: mpg (GPR for w, tau, g) or rtg (GPR for tau, g; LWR for w); default mpg",
+        )
+        sp.add_argument(
+            "--grid-half-width",
+            type=float,
+            default=0.04,
+            metavar="M",
+            help="for a robot without a preset grid: half-width of the 3 x 5 x 5 grid of synthetic "
+            "demonstrations around the query, metres (default 0.04)",
+        )
+        sp.add_argument(
+            "--model",
+            metavar="MODEL.npz",
+            help="a model written by 'lfdpso-pin fit' (your recorded demonstrations), instead of "
+            "learning from synthetic demonstrations",
+        )
 
     lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demonstrations -> DMP -> MPG/RTG)")
     query_options(lfd)
-    lfd.add_argument("--out", default="lfd.npz", metavar="FILE.npz",
-                     help="output: t (N,) s, q (N, nq) configurations, ee (N, 3) m (default lfd.npz)")
-    lfd.add_argument("--goal-tolerance", type=float, default=LFD_GOAL_TOLERANCE, metavar="M",
-                     help=f"warn when the LfD ends farther than this from the query, metres "
-                          f"(default {LFD_GOAL_TOLERANCE})")
+    lfd.add_argument(
+        "--out",
+        default="lfd.npz",
+        metavar="FILE.npz",
+        help="output: t (N,) s, q (N, nq) configurations, ee (N, 3) m (default lfd.npz)",
+    )
+    lfd.add_argument(
+        "--goal-tolerance",
+        type=float,
+        default=LFD_GOAL_TOLERANCE,
+        metavar="M",
+        help=f"warn when the LfD ends farther than this from the query, metres (default {LFD_GOAL_TOLERANCE})",
+    )
     lfd.set_defaults(func=_cmd_lfd)
 
     plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles (swarm + gradient polish)")
     query_options(plan)
-    plan.add_argument("--obstacle", nargs=4, type=float, action="append", metavar=("X", "Y", "Z", "R"),
-                      help="a sphere: centre and radius, metres (repeatable)")
-    plan.add_argument("--scene", action="append", metavar="FILE",
-                      help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
-                           "repeatable, combinable with --obstacle; all but spheres need --space joint")
-    plan.add_argument("--space", choices=("cartesian", "joint"), default="cartesian",
-                      help="cartesian: the paper's method, the end-effector point against spheres; joint: the "
-                           "joint trajectory, every link against every obstacle with exact Coal distances "
-                           "(default cartesian)")
-    plan.add_argument("--optimizer", choices=("pso", "gaussian"), default="pso",
-                      help="the swarm: pso (canonical, constriction coefficients) or gaussian (Krohling's "
-                           "Gaussian swarm, eq. 6); default pso")
-    plan.add_argument("--penalty", choices=("graded", "binary"), default="graded",
-                      help="obstacle term: binary (the paper's count, eq. 13) or graded (the count plus the "
-                           "penetration depth); default graded")
-    plan.add_argument("--parameterization", choices=("rbf", "raw"), default="rbf",
-                      help="modification: rbf (10 smooth bumps per dimension) or raw (one offset per waypoint, "
-                           "the paper's); default rbf")
+    plan.add_argument(
+        "--obstacle",
+        nargs=4,
+        type=float,
+        action="append",
+        metavar=("X", "Y", "Z", "R"),
+        help="a sphere: centre and radius, metres (repeatable)",
+    )
+    plan.add_argument(
+        "--scene",
+        action="append",
+        metavar="FILE",
+        help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
+        "repeatable, combinable with --obstacle; all but spheres need --space joint",
+    )
+    plan.add_argument(
+        "--space",
+        choices=("cartesian", "joint"),
+        default="cartesian",
+        help="cartesian: the paper's method, the end-effector point against spheres; joint: the "
+        "joint trajectory, every link against every obstacle with exact Coal distances "
+        "(default cartesian)",
+    )
+    plan.add_argument(
+        "--optimizer",
+        choices=("pso", "gaussian"),
+        default="pso",
+        help="the swarm: pso (canonical, constriction coefficients) or gaussian (Krohling's "
+        "Gaussian swarm, eq. 6); default pso",
+    )
+    plan.add_argument(
+        "--penalty",
+        choices=("graded", "binary"),
+        default="graded",
+        help="obstacle term: binary (the paper's count, eq. 13) or graded (the count plus the "
+        "penetration depth); default graded",
+    )
+    plan.add_argument(
+        "--parameterization",
+        choices=("rbf", "raw"),
+        default="rbf",
+        help="modification: rbf (10 smooth bumps per dimension) or raw (one offset per waypoint, "
+        "the paper's); default rbf",
+    )
     # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
-    plan.add_argument("--polish", action=argparse.BooleanOptionalAction, default=True,
-                      help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
-                           "gradient of the fitness (default); --no-polish runs the paper's swarm alone")
-    plan.add_argument("--particles", type=int, default=None,
-                      help="swarm size (default 20 with --polish, 100 with --no-polish)")
-    plan.add_argument("--iterations", type=int, default=None,
-                      help="swarm iterations (default 10 with --polish, 200 with --no-polish)")
-    plan.add_argument("--r-safe", type=float, default=0.001, metavar="M",
-                      help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)")
-    plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan "
-                                                          "(default 0)")
+    plan.add_argument(
+        "--polish",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="after a short swarm, polish the best trajectory by L-BFGS-B on the analytic "
+        "gradient of the fitness (default); --no-polish runs the paper's swarm alone",
+    )
+    plan.add_argument(
+        "--particles", type=int, default=None, help="swarm size (default 20 with --polish, 100 with --no-polish)"
+    )
+    plan.add_argument(
+        "--iterations", type=int, default=None, help="swarm iterations (default 10 with --polish, 200 with --no-polish)"
+    )
+    plan.add_argument(
+        "--r-safe",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)",
+    )
+    plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
-    plan.add_argument("--viewer", action="store_true",
-                      help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
+    plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
     plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")
     plan.add_argument("--no-progress", action="store_true", help="no progress bar")
     plan.set_defaults(func=_cmd_plan)
@@ -342,15 +457,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
     robot_options(fit, required=True)
-    fit.add_argument("--demos", nargs="+", required=True, metavar="FILE",
-                     help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)")
-    fit.add_argument("--queries", metavar="FILE",
-                     help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
-                          "default: the end-effector position at its last sample")
-    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg",
-                     help="generalization: mpg or rtg (default mpg)")
-    fit.add_argument("--samples", type=int, default=None,
-                     help="samples of every predicted trajectory (default 50)")
+    fit.add_argument(
+        "--demos",
+        nargs="+",
+        required=True,
+        metavar="FILE",
+        help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)",
+    )
+    fit.add_argument(
+        "--queries",
+        metavar="FILE",
+        help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
+        "default: the end-effector position at its last sample",
+    )
+    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg", help="generalization: mpg or rtg (default mpg)")
+    fit.add_argument("--samples", type=int, default=None, help="samples of every predicted trajectory (default 50)")
     fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
     fit.set_defaults(func=_cmd_fit)
 

@@ -34,8 +34,20 @@ import pinocchio as pin
 from ._validation import as_array, check_positive, check_vector
 from .errors import LfdPsoError
 
-__all__ = ["Sphere", "Box", "Capsule", "Mesh", "PointCloud", "Obstacle", "as_obstacles", "obstacle_to_dict",
-           "read_points", "CollisionScene", "interpolate_path", "BROAD_PHASE_PAD"]
+__all__ = [
+    "Sphere",
+    "Box",
+    "Capsule",
+    "Mesh",
+    "PointCloud",
+    "Obstacle",
+    "as_obstacles",
+    "obstacle_to_dict",
+    "read_points",
+    "CollisionScene",
+    "interpolate_path",
+    "BROAD_PHASE_PAD",
+]
 
 #: Extra margin (m) of the batched broad phase over ``r_safe``. Coal's yes/no test and its distance
 #: run GJK/EPA with tolerances of about 1e-6 (relative to shape size), so a pair whose exact
@@ -374,9 +386,24 @@ def read_points(path, what: str = "point cloud") -> np.ndarray:
     return P
 
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _read_ply_vertices(path: Path) -> np.ndarray:
@@ -471,11 +498,13 @@ class PointCloud:
             object.__setattr__(self, "path", str(self.path))
 
     @classmethod
-    def from_file(cls, path, resolution: float = 0.01, center=(0.0, 0.0, 0.0), rotation=None,
-                  name: str | None = None) -> PointCloud:
+    def from_file(
+        cls, path, resolution: float = 0.01, center=(0.0, 0.0, 0.0), rotation=None, name: str | None = None
+    ) -> PointCloud:
         """Read the points of a ``.npy`` (K, 3) array or a ``.ply`` file (see :func:`read_points`)."""
-        return cls(read_points(path, _label("PointCloud", name)), resolution, center, rotation, path=str(path),
-                   name=name)
+        return cls(
+            read_points(path, _label("PointCloud", name)), resolution, center, rotation, path=str(path), name=name
+        )
 
     signed = False
 
@@ -486,7 +515,8 @@ class PointCloud:
     def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """``coal.makeOctree(points, resolution)`` and the cloud's world placement."""
         return coal.makeOctree(np.ascontiguousarray(self.points), self.resolution), pin.SE3(
-            _rot_array(self.rotation), np.array(self.center))
+            _rot_array(self.rotation), np.array(self.center)
+        )
 
     def world_points(self) -> np.ndarray:
         """The points in the world frame, (K, 3)."""
@@ -540,8 +570,9 @@ def as_obstacles(x) -> list[Obstacle]:
         return list(x)
     if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
         bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
-        raise LfdPsoError(f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or "
-                          "PointCloud")
+        raise LfdPsoError(
+            f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or PointCloud"
+        )
     arr = as_array(x, "obstacles", None, finite=False)
     if arr.size == 0:
         return []
@@ -656,8 +687,9 @@ class CollisionScene:
     queries run under a re-entrant lock, one at a time.
     """
 
-    def __init__(self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None,
-                 keep_meshes: bool = False):
+    def __init__(
+        self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None, keep_meshes: bool = False
+    ):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
         obstacles = as_obstacles(obstacles)
@@ -696,20 +728,27 @@ class CollisionScene:
         self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
         # A closed surface mesh has an inside that Coal's BVH distance does not see: such links get
         # the sign from a point-in-mesh test (see _exact_capped).
-        self._inside_test = [ob.contains if isinstance(ob, Mesh) and not ob.convex and ob.closed else None
-                             for ob in obstacles]
-        self._broad_model = (self._proxy_model(self.obstacle_geometry_ids) if any(c is not None for c in self._capped)
-                             else gm)
-        self._proxy_datas = [self._data_for(idx, self._broad_model) if c is not None else None
-                             for idx, c in zip(moving_pairs, self._capped)]
+        self._inside_test = [
+            ob.contains if isinstance(ob, Mesh) and not ob.convex and ob.closed else None for ob in obstacles
+        ]
+        self._broad_model = (
+            self._proxy_model(self.obstacle_geometry_ids) if any(c is not None for c in self._capped) else gm
+        )
+        self._proxy_datas = [
+            self._data_for(idx, self._broad_model) if c is not None else None
+            for idx, c in zip(moving_pairs, self._capped)
+        ]
         # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
         # margin, and one with all of them for in_collision (its margin is set on demand).
         self._obstacle_pools = [self._pool(idx, self.margin, self._broad_model) for idx in moving_pairs]
         self._obstacle_pool_margin = self.margin
         self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
         self._all_pool_margin = 0.0
-        self._broad_all_pool = (self._all_pool if self._broad_model is gm else
-                                self._pool([k for mov in moving_pairs for k in mov], self.margin, self._broad_model))
+        self._broad_all_pool = (
+            self._all_pool
+            if self._broad_model is gm
+            else self._pool([k for mov in moving_pairs for k in mov], self.margin, self._broad_model)
+        )
         self._any_moving = bool(self._has_moving.any())
         self._near_hit_fraction = 0.0  # of the last broad phase: decides its pre-pass (see _near)
         # Parent joint of the robot geometry of every collision pair (for the distance gradient).
@@ -832,8 +871,11 @@ class CollisionScene:
         if Q.ndim and Q.shape[-1] == self.nv != self.nq:
             Q = self.robot.configuration(Q)
         if Q.ndim == 0 or Q.shape[-1] != self.nq:
-            what = ("(last axis = the robot's nq)" if self.nq == self.nv else
-                    f"(joint angles) or (..., {self.nq}) (configurations)")
+            what = (
+                "(last axis = the robot's nq)"
+                if self.nq == self.nv
+                else f"(joint angles) or (..., {self.nq}) (configurations)"
+            )
             raise LfdPsoError(f"{name} must have shape (..., {self.nv}) {what}, got {Q.shape}")
         lead = Q.shape[:-1]
         return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
@@ -855,8 +897,7 @@ class CollisionScene:
         model, data, gm = self.model, self.data, self.geom_model
         gd, res, cd = self._gdatas[o], self._results[o], pin.computeDistances
         # The 5-argument computeDistances does FK + placements + distances in one Python call.
-        d = np.fromiter((res[cd(model, data, gm, gd, q)].min_distance for q in Q[rows]),
-                        dtype=float, count=len(rows))
+        d = np.fromiter((res[cd(model, data, gm, gd, q)].min_distance for q in Q[rows]), dtype=float, count=len(rows))
         failed = ~(d > _EPA_FAILURE)
         if failed.any():
             d[failed] = self._retry(Q[rows[failed]], o)
@@ -937,8 +978,9 @@ class CollisionScene:
         for r in gd.distanceRequests:
             r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = 1e-4, 1e-6, 1000
         try:
-            d = np.array([res[pin.computeDistances(self.model, self.data, self.geom_model, gd, q)].min_distance
-                          for q in Q])
+            d = np.array(
+                [res[pin.computeDistances(self.model, self.data, self.geom_model, gd, q)].min_distance for q in Q]
+            )
         finally:
             for r, (e, g, it) in zip(gd.distanceRequests, saved):
                 r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = e, g, it
@@ -946,9 +988,12 @@ class CollisionScene:
         if bad.any():
             geom = self.geom_model.geometryObjects[self.obstacle_geometry_ids[o]].geometry
             geom.computeLocalAABB()
-            warnings.warn(f"Coal's EPA failed for {int(bad.sum())} configuration(s) against obstacle {o}; "
-                          "their distance is set to minus the obstacle's bounding radius", RuntimeWarning,
-                          stacklevel=3)
+            warnings.warn(
+                f"Coal's EPA failed for {int(bad.sum())} configuration(s) against obstacle {o}; "
+                "their distance is set to minus the obstacle's bounding radius",
+                RuntimeWarning,
+                stacklevel=3,
+            )
             d[bad] = -float(geom.aabb_radius)
         return d
 
@@ -991,7 +1036,8 @@ class CollisionScene:
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
         res = self.geom_data.distanceResults
         return np.array([[res[k].min_distance for k in idx] for idx in self.pairs_by_obstacle]).reshape(
-            self.n_obstacles, len(self.robot_geometry_ids))
+            self.n_obstacles, len(self.robot_geometry_ids)
+        )
 
     # ------------------------------------------------------------------ reduced (broad + exact)
     @_locked
@@ -1047,8 +1093,9 @@ class CollisionScene:
                 for gd in self._broad_all_pool.getGeometryDatas():
                     for req in gd.collisionRequests:
                         req.security_margin = margin
-            hit = np.asarray(pin.computeCollisionsInParallel(self.nthreads, self._broad_all_pool, Qb.T, True),
-                             dtype=bool)
+            hit = np.asarray(
+                pin.computeCollisionsInParallel(self.nthreads, self._broad_all_pool, Qb.T, True), dtype=bool
+            )
             if self._broad_all_pool is not self._all_pool and margin != self.margin:
                 for gd in self._broad_all_pool.getGeometryDatas():
                     for req in gd.collisionRequests:
@@ -1183,8 +1230,14 @@ class CollisionScene:
             J = np.array(jacs)  # (K, 6, nv)
             n = np.array(normals)
             lv = np.array(levers)
-            lxn = np.stack([lv[:, 1] * n[:, 2] - lv[:, 2] * n[:, 1], lv[:, 2] * n[:, 0] - lv[:, 0] * n[:, 2],
-                            lv[:, 0] * n[:, 1] - lv[:, 1] * n[:, 0]], axis=1)
+            lxn = np.stack(
+                [
+                    lv[:, 1] * n[:, 2] - lv[:, 2] * n[:, 1],
+                    lv[:, 2] * n[:, 0] - lv[:, 0] * n[:, 2],
+                    lv[:, 0] * n[:, 1] - lv[:, 1] * n[:, 0],
+                ],
+                axis=1,
+            )
             g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], lxn)  # = -dd/dq
             bi, oi = np.array(where).T
             grad[bi, oi] = g
@@ -1254,8 +1307,10 @@ class CollisionScene:
                 kinds.append(None)
         for j, kind in enumerate(kinds, start=1):
             if kind is None:
-                raise LfdPsoError(f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not a "
-                                  "1-dof revolute or prismatic joint: no sub-step bound")
+                raise LfdPsoError(
+                    f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not a "
+                    "1-dof revolute or prismatic joint: no sub-step bound"
+                )
         # Offset from a joint's parent frame to its own origin, including a prismatic stroke.
         hop = np.zeros(model.njoints)
         for j in range(1, model.njoints):
@@ -1424,5 +1479,7 @@ class CollisionScene:
 
     def __repr__(self) -> str:
         kinds = ", ".join(type(o).__name__ for o in self.obstacles) or "none"
-        return (f"CollisionScene({self.robot.name!r}, {len(self.robot_geometry_ids)} link geometries, "
-                f"obstacles: {kinds}, r_safe={self.r_safe:g} m)")
+        return (
+            f"CollisionScene({self.robot.name!r}, {len(self.robot_geometry_ids)} link geometries, "
+            f"obstacles: {kinds}, r_safe={self.r_safe:g} m)"
+        )

@@ -23,8 +23,18 @@ from .errors import LfdPsoError
 from .robot import PAPER_HOME, Robot
 
 __all__ = [
-    "Demonstrations", "min_jerk", "paper_time", "goal_grid", "make_demonstrations",
-    "PAPER_GOALS", "PAPER_T", "PAPER_N", "PAPER_HOME", "load_demonstrations", "read_demonstration", "dof_names",
+    "Demonstrations",
+    "min_jerk",
+    "paper_time",
+    "goal_grid",
+    "make_demonstrations",
+    "PAPER_GOALS",
+    "PAPER_T",
+    "PAPER_N",
+    "PAPER_HOME",
+    "load_demonstrations",
+    "read_demonstration",
+    "dof_names",
     "fit_report",
 ]
 
@@ -163,8 +173,9 @@ class Demonstrations:
         if self.joint_names is not None:
             self.joint_names = tuple(str(n) for n in self.joint_names)
             if len(self.joint_names) != self.n_joints:
-                raise LfdPsoError(f"demonstrations.joint_names has {len(self.joint_names)} names for "
-                                  f"{self.n_joints} joint columns")
+                raise LfdPsoError(
+                    f"demonstrations.joint_names has {len(self.joint_names)} names for {self.n_joints} joint columns"
+                )
         if self.sources is not None:
             self.sources = tuple(str(s) for s in self.sources)
 
@@ -176,9 +187,11 @@ class Demonstrations:
             if arr is None and name != "q":
                 continue
             if isinstance(arr, (list, tuple)) and len({np.shape(d) for d in arr}) > 1:
-                raise LfdPsoError(f"demonstrations.{name} have unequal lengths (shapes "
-                                  f"{sorted({np.shape(d) for d in arr})}) but share one time base t; "
-                                  "give t as a list of one time array per demonstration")
+                raise LfdPsoError(
+                    f"demonstrations.{name} have unequal lengths (shapes "
+                    f"{sorted({np.shape(d) for d in arr})}) but share one time base t; "
+                    "give t as a list of one time array per demonstration"
+                )
             arr = as_array(arr, f"demonstrations.{name}")
             if arr.ndim != 3 or arr.shape[:2] != (M, N) or (name != "q" and arr.shape != self.q.shape):
                 raise LfdPsoError(f"demonstrations.{name} must have shape (M={M}, N={N}, nq), got {arr.shape}")
@@ -186,17 +199,20 @@ class Demonstrations:
 
     def _check_per_demo(self, M):
         if len(self.t) != M or len(self.q) != M:
-            raise LfdPsoError(f"demonstrations: {M} queries but {len(self.t)} time arrays and {len(self.q)} "
-                              "trajectories")
+            raise LfdPsoError(
+                f"demonstrations: {M} queries but {len(self.t)} time arrays and {len(self.q)} trajectories"
+            )
         if self.qd is not None or self.qdd is not None:
-            raise LfdPsoError("demonstrations with a time base per demonstration take positions only "
-                              "(qd and qdd must be None)")
+            raise LfdPsoError(
+                "demonstrations with a time base per demonstration take positions only (qd and qdd must be None)"
+            )
         ts, qs = [], []
         for k, (t, q) in enumerate(zip(self.t, self.q)):
             t = as_array(t, f"demonstrations.t[{k}]", (None,))
             if len(t) < MIN_RECORDED_SAMPLES or np.any(np.diff(t) <= 0):
-                raise LfdPsoError(f"demonstrations.t[{k}] must hold at least {MIN_RECORDED_SAMPLES} strictly "
-                                  "increasing times")
+                raise LfdPsoError(
+                    f"demonstrations.t[{k}] must hold at least {MIN_RECORDED_SAMPLES} strictly increasing times"
+                )
             q = as_array(q, f"demonstrations.q[{k}]", (len(t), None if not qs else qs[0].shape[1]))
             ts.append(t), qs.append(q)
         self.t, self.q = ts, qs
@@ -229,8 +245,9 @@ class Demonstrations:
         return len(self.queries)
 
 
-def make_demonstrations(robot: Robot, goals=None, q_home=None, T: float = PAPER_T, n: int = PAPER_N,
-                        **ik_kwargs) -> Demonstrations:
+def make_demonstrations(
+    robot: Robot, goals=None, q_home=None, T: float = PAPER_T, n: int = PAPER_N, **ik_kwargs
+) -> Demonstrations:
     """Minimum-jerk demonstrations from ``q_home`` to ``IK(goal)`` for every goal.
 
     IK is warm-started from the home pose for every goal, so that all demonstrations stay on one
@@ -276,8 +293,10 @@ def dof_names(robot: Robot) -> tuple[str, ...]:
     names = []
     for j in range(1, model.njoints):
         if model.nvs[j] != 1:
-            raise LfdPsoError(f"joint {model.names[j]!r} has {model.nvs[j]} degrees of freedom: demonstrations "
-                              "are read for 1-dof joints (revolute, prismatic, continuous) only")
+            raise LfdPsoError(
+                f"joint {model.names[j]!r} has {model.nvs[j]} degrees of freedom: demonstrations "
+                "are read for 1-dof joints (revolute, prismatic, continuous) only"
+            )
         names.append(str(model.names[j]))
     return tuple(names)
 
@@ -309,8 +328,10 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
         if header is None:
             header = cells
             if header[0] != "t":
-                raise LfdPsoError(f"{path}: line {lineno}: the header must start with 't' (time, s), then the joint "
-                                  f"names; got {line[:80]!r}")
+                raise LfdPsoError(
+                    f"{path}: line {lineno}: the header must start with 't' (time, s), then the joint "
+                    f"names; got {line[:80]!r}"
+                )
             if len(set(header)) != len(header):
                 dup = next(c for c in header if header.count(c) > 1)
                 raise LfdPsoError(f"{path}: line {lineno}: column {dup!r} appears twice in the header")
@@ -321,8 +342,9 @@ def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
             rows.append([float(c) for c in cells])
         except ValueError:
             col = next(i for i, c in enumerate(cells) if not _is_float(c))
-            raise LfdPsoError(f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a "
-                              "number") from None
+            raise LfdPsoError(
+                f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a number"
+            ) from None
         lines.append(lineno)
     if header is None:
         raise LfdPsoError(f"{path}: empty demonstration file (expected a header 't,<joint names>')")
@@ -343,8 +365,9 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     data = read_npz(path, "demonstration file")
     missing = [k for k in ("t", "q", "joint_names") if k not in data]
     if missing:
-        raise LfdPsoError(f"{path}: missing array(s) {', '.join(missing)} "
-                          "(expected t (N,), q (N, n), joint_names (n,))")
+        raise LfdPsoError(
+            f"{path}: missing array(s) {', '.join(missing)} (expected t (N,), q (N, n), joint_names (n,))"
+        )
     names = [str(n) for n in np.atleast_1d(data["joint_names"])]
     t = np.asarray(data["t"])
     q = np.asarray(data["q"])
@@ -356,14 +379,17 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     # The file's q holds Pinocchio configuration columns: 2 per continuous joint (cos, sin).
     widths = [int(model.nqs[model.getJointId(n)]) if model.existJointName(n) else 1 for n in names]
     if sum(widths) != q.shape[1]:
-        raise LfdPsoError(f"{path}: q has {q.shape[1]} columns but joint_names {names} need {sum(widths)} "
-                          "(one per joint, two (cos, sin) per continuous joint)")
+        raise LfdPsoError(
+            f"{path}: q has {q.shape[1]} columns but joint_names {names} need {sum(widths)} "
+            "(one per joint, two (cos, sin) per continuous joint)"
+        )
     order = dof_names(robot)
     if set(names) == set(order) and robot.model.nq != robot.model.nv:
         # Reorder configuration columns into the model's order, then map to angles.
         starts = np.cumsum([0] + widths[:-1])
-        cols = np.concatenate([np.arange(starts[names.index(n)], starts[names.index(n)] + widths[names.index(n)])
-                               for n in order])
+        cols = np.concatenate(
+            [np.arange(starts[names.index(n)], starts[names.index(n)] + widths[names.index(n)]) for n in order]
+        )
         Q = q[:, cols].astype(float)
         if not np.all(np.isfinite(Q)):
             i, c = np.argwhere(~np.isfinite(Q))[0]
@@ -375,8 +401,9 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
     return ["t", *names], values, list(range(len(t)))
 
 
-def read_demonstration(path, robot: Robot, *,
-                       limit_tolerance: float = LIMIT_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+def read_demonstration(
+    path, robot: Robot, *, limit_tolerance: float = LIMIT_TOLERANCE
+) -> tuple[np.ndarray, np.ndarray]:
     """Read one recorded demonstration and check it against the robot.
 
     Parameters
@@ -423,8 +450,10 @@ def read_demonstration(path, robot: Robot, *,
     columns = header[1:]
     for k, name in enumerate(columns):
         if name not in order:
-            raise LfdPsoError(f"{path}: column {name!r} (column {k + 2}) is not a joint of {robot.name}; "
-                              f"its joints: {', '.join(order)}")
+            raise LfdPsoError(
+                f"{path}: column {name!r} (column {k + 2}) is not a joint of {robot.name}; "
+                f"its joints: {', '.join(order)}"
+            )
     for name in order:
         if name not in columns:
             raise LfdPsoError(f"{path}: missing joint column {name!r}; header: {','.join(header)}")
@@ -439,8 +468,9 @@ def read_demonstration(path, robot: Robot, *,
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
-        raise LfdPsoError(f"{path}: {where[i]}: t = {float(t[i])!r} s does not increase "
-                          f"(previous sample: {float(t[i - 1])!r} s)")
+        raise LfdPsoError(
+            f"{path}: {where[i]}: t = {float(t[i])!r} s does not increase (previous sample: {float(t[i - 1])!r} s)"
+        )
     angles = values[:, [1 + columns.index(name) for name in order]]
     # A continuous joint's angle is known up to whole turns: start every demonstration within half
     # a turn of the home posture, so that all of them (CSV unwrapped from any turn, npz (cos, sin))
@@ -458,8 +488,10 @@ def read_demonstration(path, robot: Robot, *,
         out = (angles < lower - tol) | (angles > upper + tol)
         if np.any(out):
             i, j = np.argwhere(out)[0]
-            raise LfdPsoError(f"{path}: {where[i]}, column {order[j]!r}: {angles[i, j]:.6g} is outside the joint "
-                              f"limits [{lower[j]:.6g}, {upper[j]:.6g}]")
+            raise LfdPsoError(
+                f"{path}: {where[i]}, column {order[j]!r}: {angles[i, j]:.6g} is outside the joint "
+                f"limits [{lower[j]:.6g}, {upper[j]:.6g}]"
+            )
     return t, angles
 
 
@@ -504,8 +536,9 @@ def _read_csv_table(path: Path):
     return header, np.array(rows).reshape(len(rows), len(header)), None
 
 
-def load_demonstrations(paths, robot: Robot, queries=None, *,
-                        limit_tolerance: float = LIMIT_TOLERANCE) -> Demonstrations:
+def load_demonstrations(
+    paths, robot: Robot, queries=None, *, limit_tolerance: float = LIMIT_TOLERANCE
+) -> Demonstrations:
     """Read recorded demonstrations (one file each) into :class:`Demonstrations` with a time base per demo.
 
     Every file is read and checked (:func:`read_demonstration`) before anything is returned, so a
@@ -544,8 +577,9 @@ def load_demonstrations(paths, robot: Robot, queries=None, *,
         queries = robot.fk_batch(q_end)  # robot.fk_batch takes angles once continuous joints are supported
     else:
         queries = _read_queries(queries, len(paths))
-    return Demonstrations(queries, ts, qs, joint_names=dof_names(robot), ee_frame=robot.ee_frame,
-                          sources=tuple(str(p) for p in paths))
+    return Demonstrations(
+        queries, ts, qs, joint_names=dof_names(robot), ee_frame=robot.ee_frame, sources=tuple(str(p) for p in paths)
+    )
 
 
 def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
@@ -572,7 +606,12 @@ def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
     loo = model.leave_one_out()
     ee = robot.fk_batch(loo["y_end"])
     durations = demos.durations
-    return dict(n_demos=len(demos), durations_s=durations, n_samples=demos.n_samples,
-                fit_error_rad=np.asarray(model.fit_error_), fit_rms_rad=np.asarray(model.fit_rms_),
-                loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
-                loo_duration_error=np.abs(loo["tau"] / durations - 1.0))
+    return dict(
+        n_demos=len(demos),
+        durations_s=durations,
+        n_samples=demos.n_samples,
+        fit_error_rad=np.asarray(model.fit_error_),
+        fit_rms_rad=np.asarray(model.fit_rms_),
+        loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
+        loo_duration_error=np.abs(loo["tau"] / durations - 1.0),
+    )

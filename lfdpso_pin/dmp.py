@@ -151,7 +151,7 @@ class DMP:
         f = tau**2 * ydd - self.alpha_z * (self.beta_z * (goal - y) - tau * yd)
         return tau, f
 
-    def fit(self, t, y, yd=None, ydd=None) -> "DMP":
+    def fit(self, t, y, yd=None, ydd=None) -> DMP:
         """Learn ``(w, tau, g)`` of one demonstration (one sample of the data set Z, eq. (1)).
 
         Parameters
@@ -182,8 +182,7 @@ class DMP:
         system solved for ``f``), all joints at once.
         """
         y = as_array(y, "y", (None, None))
-        yd, ydd = (None if d is None else as_array(d, name, y.shape)[None]
-                   for name, d in (("yd", yd), ("ydd", ydd)))
+        yd, ydd = (None if d is None else as_array(d, name, y.shape)[None] for name, d in (("yd", yd), ("ydd", ydd)))
         params = self.fit_batch(t, y[None], yd, ydd)
         self.weights_ = params["weights"][0]
         self.tau_ = float(params["tau"][0])
@@ -359,8 +358,7 @@ class DMP:
         if v.ndim < 1 or v.shape[-1] != nq * k + 1 + nq:
             raise LfdPsoError(f"vector must end with length {nq * k + 1 + nq}, got shape {v.shape}")
         lead = v.shape[:-1]
-        return dict(weights=v[..., : nq * k].reshape(lead + (nq, k)), tau=v[..., nq * k],
-                    goal=v[..., nq * k + 1 :])
+        return dict(weights=v[..., : nq * k].reshape(lead + (nq, k)), tau=v[..., nq * k], goal=v[..., nq * k + 1 :])
 
 
 def _derivatives(t, y):

@@ -17,7 +17,10 @@ class UnreachableError(LfdPsoError):
 
 
 class IKNotConvergedError(UnreachableError):
-    """Inverse kinematics stopped while still converging: the target looks reachable but was not reached within tolerance."""
+    """Inverse kinematics stopped while still converging: the target looks reachable, not yet reached.
+
+    Raise ``max_iter`` or ``tol``; a plain :class:`UnreachableError` gives a real miss distance.
+    """
 
 
 class InfeasibleError(LfdPsoError):

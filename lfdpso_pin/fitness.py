@@ -259,8 +259,7 @@ class MinAcceleration(Term):
     ``P_mod = 0``. Trajectories with N < 3 have no interior waypoint and give 0.
     """
 
-    def __init__(self, weight: float = 10.0, *, dt: float = 1.0, length_unit: float = 1.0,
-                 name: str = "minacc"):
+    def __init__(self, weight: float = 10.0, *, dt: float = 1.0, length_unit: float = 1.0, name: str = "minacc"):
         super().__init__(weight, name)
         self.dt = check_positive(dt, "dt")
         self.length_unit = check_positive(length_unit, "length_unit")
@@ -321,18 +320,30 @@ class SphereObstacles(Term):
     robot's links.
     """
 
-    def __init__(self, centers, radii, r_safe: float = R_SAFE_PAPER, *, penalty: str = "graded",
-                 weight: float = 1000.0, length_unit: float = 1.0, name: str = "obsavo"):
+    def __init__(
+        self,
+        centers,
+        radii,
+        r_safe: float = R_SAFE_PAPER,
+        *,
+        penalty: str = "graded",
+        weight: float = 1000.0,
+        length_unit: float = 1.0,
+        name: str = "obsavo",
+    ):
         super().__init__(weight, name)
         centers = as_array(centers, "centers", (None, None))
         radii = as_array(radii, "radii", (None,))
         if centers.shape[0] != radii.shape[0]:
-            raise LfdPsoError(f"centers and radii must describe the same number of obstacles, "
-                              f"got {centers.shape[0]} centers and {radii.shape[0]} radii")
+            raise LfdPsoError(
+                f"centers and radii must describe the same number of obstacles, "
+                f"got {centers.shape[0]} centers and {radii.shape[0]} radii"
+            )
         bad = np.flatnonzero(radii <= 0)
         if bad.size:
-            raise LfdPsoError(f"obstacle radii must be > 0, got radii[{bad[0]}] = {float(radii[bad[0]])!r}"
-                              f" (obstacle index {bad[0]})")
+            raise LfdPsoError(
+                f"obstacle radii must be > 0, got radii[{bad[0]}] = {float(radii[bad[0]])!r} (obstacle index {bad[0]})"
+            )
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         if penalty not in _PENALTIES:
             raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
@@ -412,8 +423,15 @@ class SphereObstacles(Term):
     last_max_depth = None
 
     def surrogate(self, buffer: float, midpoints: bool = True) -> SphereObstacles:
-        sur = SphereObstacles(self.centers, self.radii, self.r_safe + buffer, penalty="depth",
-                              weight=self.weight, length_unit=self.length_unit, name=self.name)
+        sur = SphereObstacles(
+            self.centers,
+            self.radii,
+            self.r_safe + buffer,
+            penalty="depth",
+            weight=self.weight,
+            length_unit=self.length_unit,
+            name=self.name,
+        )
         sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
         sur.midpoints = midpoints
         return sur
@@ -481,8 +499,16 @@ class ArmObstacles(Term):
         Safety distance of this term (m); ``scene.r_safe`` by default.
     """
 
-    def __init__(self, scene, *, penalty: str = "graded", weight: float = 1000.0, length_unit: float = 1.0,
-                 name: str = "obsavo", margin: float | None = None):
+    def __init__(
+        self,
+        scene,
+        *,
+        penalty: str = "graded",
+        weight: float = 1000.0,
+        length_unit: float = 1.0,
+        name: str = "obsavo",
+        margin: float | None = None,
+    ):
         super().__init__(weight, name)
         if penalty not in _PENALTIES:
             raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
@@ -524,8 +550,9 @@ class ArmObstacles(Term):
 
     def surrogate(self, buffer: float, midpoints: bool = True) -> ArmObstacles:
         margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
-        sur = ArmObstacles(self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit,
-                           name=self.name, margin=margin)
+        sur = ArmObstacles(
+            self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit, name=self.name, margin=margin
+        )
         sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
         sur.midpoints = midpoints
         return sur
@@ -588,8 +615,7 @@ class Reach(Term):
     name : str, default "reach"
     """
 
-    def __init__(self, center, radius: float, weight: float = 1000.0, *, length_unit: float = 1.0,
-                 name: str = "reach"):
+    def __init__(self, center, radius: float, weight: float = 1000.0, *, length_unit: float = 1.0, name: str = "reach"):
         super().__init__(weight, name)
         self.center = as_array(center, "center", (3,))
         self.radius = check_positive(radius, "radius")
@@ -804,8 +830,10 @@ class Fitness:
     def _check_lfd(P_lfd, modification) -> np.ndarray:
         P_lfd = as_array(P_lfd, "P_lfd", (None, None))
         if P_lfd.shape != (modification.n_waypoints, modification.dim):
-            raise LfdPsoError(f"P_lfd has shape {P_lfd.shape} but the modification decodes to "
-                              f"({modification.n_waypoints}, {modification.dim})")
+            raise LfdPsoError(
+                f"P_lfd has shape {P_lfd.shape} but the modification decodes to "
+                f"({modification.n_waypoints}, {modification.dim})"
+            )
         return P_lfd.copy()  # the caller may reuse their array
 
     def objective(self, P_lfd, modification) -> Callable[[np.ndarray], np.ndarray]:
@@ -823,8 +851,9 @@ class Fitness:
         def fun(X):
             P_mod = modification.decode(X)
             if P_mod.ndim == 2:
-                raise LfdPsoError(f"the objective takes a batch X of shape (S, {modification.n_params}),"
-                                  f" got {np.shape(X)}")
+                raise LfdPsoError(
+                    f"the objective takes a batch X of shape (S, {modification.n_params}), got {np.shape(X)}"
+                )
             return self._evaluate(P_lfd + P_mod, P_mod)
 
         return fun
@@ -857,8 +886,10 @@ class _Modification:
     def _check_pmod(self, P_mod) -> np.ndarray:
         P_mod = as_array(P_mod, "P_mod")
         if P_mod.ndim not in (2, 3) or P_mod.shape[-2:] != (self.n_waypoints, self.dim):
-            raise LfdPsoError(f"P_mod must have shape (S, {self.n_waypoints}, {self.dim}) or "
-                              f"({self.n_waypoints}, {self.dim}), got {P_mod.shape}")
+            raise LfdPsoError(
+                f"P_mod must have shape (S, {self.n_waypoints}, {self.dim}) or "
+                f"({self.n_waypoints}, {self.dim}), got {P_mod.shape}"
+            )
         return P_mod
 
     def encode_zero(self) -> np.ndarray:
@@ -937,8 +968,7 @@ class RBFModification(_Modification):
         self.dim = check_positive(dim, "dim", integer=True, minimum=1)
         self.n_basis = check_positive(n_basis, "n_basis", integer=True, minimum=1)
         if self.n_basis > self.n_waypoints - 2:
-            raise LfdPsoError(f"n_basis ({self.n_basis}) must not exceed the {self.n_waypoints - 2} "
-                              f"interior waypoints")
+            raise LfdPsoError(f"n_basis ({self.n_basis}) must not exceed the {self.n_waypoints - 2} interior waypoints")
         K = self.n_basis
         self.centers = np.linspace(0.0, 1.0, K) if K > 1 else np.array([0.5])
         if width is None:
@@ -951,8 +981,10 @@ class RBFModification(_Modification):
         basis[0] = 0.0
         basis[-1] = 0.0
         if np.linalg.matrix_rank(basis[1:-1]) < K:
-            raise LfdPsoError(f"the {K} RBFs of width {self.width} are linearly dependent on "
-                              f"{self.n_waypoints} waypoints; use fewer or narrower basis functions")
+            raise LfdPsoError(
+                f"the {K} RBFs of width {self.width} are linearly dependent on "
+                f"{self.n_waypoints} waypoints; use fewer or narrower basis functions"
+            )
         basis.setflags(write=False)
         self.basis = basis
         self._pinv = np.linalg.pinv(basis)
@@ -1002,8 +1034,9 @@ def trajectory(P_lfd, P_mod) -> np.ndarray:
     P_lfd = as_array(P_lfd, "P_lfd", (None, None))
     P_mod = as_array(P_mod, "P_mod")
     if P_mod.ndim not in (2, 3) or P_mod.shape[-2:] != P_lfd.shape:
-        raise LfdPsoError(f"P_mod must have shape (S, {P_lfd.shape[0]}, {P_lfd.shape[1]}) or "
-                          f"{P_lfd.shape}, got {P_mod.shape}")
+        raise LfdPsoError(
+            f"P_mod must have shape (S, {P_lfd.shape[0]}, {P_lfd.shape[1]}) or {P_lfd.shape}, got {P_mod.shape}"
+        )
     if np.any(P_mod[..., 0, :]) or np.any(P_mod[..., -1, :]):
         raise LfdPsoError("P_mod must be zero at the first and last waypoint (eq. 8)")
     return P_lfd + P_mod
@@ -1017,8 +1050,9 @@ def paper_weights() -> dict[str, float]:
     return {"minmod": 10.0, "minacc": 10.0, "obsavo": 1000.0}
 
 
-def paper_fitness(centers, radii, penalty: str = "binary", length_unit: float = 0.01, *,
-                  weights: Mapping[str, float] | None = None) -> Fitness:
+def paper_fitness(
+    centers, radii, penalty: str = "binary", length_unit: float = 0.01, *, weights: Mapping[str, float] | None = None
+) -> Fitness:
     """The paper's fitness, eq. (14): MinModification + MinAcceleration + SphereObstacles.
 
     Weights from :func:`paper_weights`, R_safe = 0.1 cm = 0.001 m, dt = 1, lengths reported
@@ -1043,9 +1077,12 @@ def paper_fitness(centers, radii, penalty: str = "binary", length_unit: float = 
         if unknown:
             raise LfdPsoError(f"unknown weight names {unknown}; expected some of {sorted(w)}")
         w.update(weights)
-    return Fitness([
-        MinModification(w["minmod"], length_unit=length_unit),
-        MinAcceleration(w["minacc"], dt=1.0, length_unit=length_unit),
-        SphereObstacles(centers, radii, r_safe=R_SAFE_PAPER, penalty=penalty, weight=w["obsavo"],
-                        length_unit=length_unit),
-    ])
+    return Fitness(
+        [
+            MinModification(w["minmod"], length_unit=length_unit),
+            MinAcceleration(w["minacc"], dt=1.0, length_unit=length_unit),
+            SphereObstacles(
+                centers, radii, r_safe=R_SAFE_PAPER, penalty=penalty, weight=w["obsavo"], length_unit=length_unit
+            ),
+        ]
+    )

@@ -65,9 +65,9 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
 from ._blas import one_blas_thread
-from .dmp import DMP, MIN_SAMPLES, _response_splines
 from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
+from .dmp import DMP, MIN_SAMPLES, _response_splines
 from .errors import ExtrapolationWarning, LfdPsoError
 
 __all__ = ["MPG", "RTG", "KERNELS", "DEFAULT_SAMPLES"]
@@ -91,8 +91,7 @@ def _make_kernel(name: str, dim: int, noise_level: float = 1e-6):
     amplitude = ConstantKernel(1.0, (1e-3, 1e5))
     noise = WhiteKernel(noise_level, (1e-12, 1e-1))
     if name == "rq":
-        core = RationalQuadratic(length_scale=1.0, alpha=1.0, length_scale_bounds=(1e-2, 1e4),
-                                 alpha_bounds=(1e-3, 1e3))
+        core = RationalQuadratic(length_scale=1.0, alpha=1.0, length_scale_bounds=(1e-2, 1e4), alpha_bounds=(1e-3, 1e3))
     elif name == "rbf":
         core = RBF(np.ones(dim), (1e-2, 1e4))
     elif name == "matern":
@@ -114,8 +113,12 @@ def _lbfgs(obj_func, initial_theta, bounds):
     """
     res = minimize(obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds)
     if res.status == 1:
-        warnings.warn(f"GPR hyperparameter search stopped after {res.nit} iterations without "
-                      "converging; try n_restarts_optimizer > 0", ConvergenceWarning, stacklevel=2)
+        warnings.warn(
+            f"GPR hyperparameter search stopped after {res.nit} iterations without "
+            "converging; try n_restarts_optimizer > 0",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
     return res.x, res.fun
 
 
@@ -142,8 +145,10 @@ def _unpack_demos(queries, demos, t):
     if isinstance(y, (list, tuple)):
         shapes = [np.shape(d) for d in y]
         if len(set(shapes)) > 1:
-            raise LfdPsoError(f"demonstrations have unequal shapes (N, nq): {sorted(set(shapes))}; "
-                              "resample them to a common time grid")
+            raise LfdPsoError(
+                f"demonstrations have unequal shapes (N, nq): {sorted(set(shapes))}; "
+                "resample them to a common time grid"
+            )
     y = as_array(y, "demos", (None, None, None))
     m, n, _ = y.shape
     if m < 2:
@@ -241,8 +246,18 @@ class MPG(BaseEstimator):
         Lower and upper corner of the training queries (extrapolation check).
     """
 
-    def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
-                 random_state=0, kernel="rq", substeps=10, n_samples=None):
+    def __init__(
+        self,
+        n_basis=20,
+        alpha_z=4.0,
+        beta_z=1.0,
+        alpha_x=0.1,
+        n_restarts_optimizer=0,
+        random_state=0,
+        kernel="rq",
+        substeps=10,
+        n_samples=None,
+    ):
         self.n_samples = n_samples
         self.n_basis = n_basis
         self.alpha_z = alpha_z
@@ -264,7 +279,7 @@ class MPG(BaseEstimator):
             check_positive(self.n_samples, "n_samples", integer=True, minimum=2)
         return DMP(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
 
-    def fit(self, queries, demos, t=None) -> "MPG":
+    def fit(self, queries, demos, t=None) -> MPG:
         """Learn ``G(Z): q -> [w, tau, g]`` from the data set Z (eq. (1)).
 
         Parameters
@@ -306,14 +321,14 @@ class MPG(BaseEstimator):
         else:
             with one_blas_thread():
                 params = dmp.fit_batch(t, y, yd, ydd)
-            _, rolled = dmp.rollout(len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"],
-                                    y0=params["y0"])
+            _, rolled = dmp.rollout(
+                len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"], y0=params["y0"]
+            )
             fit_error = np.abs(rolled - y).max(axis=(1, 2))
             fit_rms = np.sqrt(np.mean((rolled - y) ** 2, axis=(1, 2)))
             n_out = len(t) if self.n_samples is None else int(self.n_samples)
             t_common, nq = t, y.shape[2]
-        outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None],
-                             params["goal"], params["y0"]])
+        outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None], params["goal"], params["y0"]])
         self._set_data(dmp, queries, outputs, t_common, nq, n_out)
         self.fit_error_, self.fit_rms_ = fit_error, fit_rms
         names = getattr(demos, "joint_names", None)
@@ -348,15 +363,20 @@ class MPG(BaseEstimator):
             extra = [n for n in mine if n not in names]
             lacking = [n for n in names if n not in mine]
             if extra or lacking:
-                what = (f"model joint {extra[0]!r} is not on the robot" if extra
-                        else f"robot joint {lacking[0]!r} is not in the model")
+                what = (
+                    f"model joint {extra[0]!r} is not on the robot"
+                    if extra
+                    else f"robot joint {lacking[0]!r} is not in the model"
+                )
             else:
                 k = next(i for i, (a, b) in enumerate(zip(mine, names)) if a != b)
                 what = f"joint {k} is {mine[k]!r} in the model but {names[k]!r} on the robot"
             raise LfdPsoError(f"the model was fitted on another robot: {what}")
         if ee_frame is not None and self.ee_frame_ is not None and ee_frame != self.ee_frame_:
-            raise LfdPsoError(f"the model's queries are positions of frame {self.ee_frame_!r}, "
-                              f"the robot's end effector is {ee_frame!r}")
+            raise LfdPsoError(
+                f"the model's queries are positions of frame {self.ee_frame_!r}, "
+                f"the robot's end effector is {ee_frame!r}"
+            )
 
     def leave_one_out(self) -> dict:
         """Predict every demonstration from all the others (its query held out).
@@ -377,8 +397,9 @@ class MPG(BaseEstimator):
         for k in range(m):
             keep = np.arange(m) != k
             fold = copy.copy(self)
-            fold._set_data(self.dmp_, self.X_train_[keep], self.Y_train_[keep], self.t_, self.n_joints_,
-                           self.n_samples_)
+            fold._set_data(
+                self.dmp_, self.X_train_[keep], self.Y_train_[keep], self.t_, self.n_joints_, self.n_samples_
+            )
             fold._fit_regressors(theta=theta)
             w, tau, goal, start = fold._split(fold._predict_outputs(self.X_train_[k : k + 1]), None)
             _, y = self.dmp_.rollout(self.n_samples_, weights=w, tau=tau, goal=goal, y0=start)
@@ -422,8 +443,11 @@ class MPG(BaseEstimator):
         if self.t_ is not None:  # one common time base: one GPR for every column, as measured above
             groups = {"shape": np.arange(ncol)}
         else:
-            groups = {"shape": np.r_[0:nw, nw + 1 : nw + 1 + self.n_joints_], "tau": np.array([nw]),
-                      "y0": np.arange(nw + 1 + self.n_joints_, ncol)}
+            groups = {
+                "shape": np.r_[0:nw, nw + 1 : nw + 1 + self.n_joints_],
+                "tau": np.array([nw]),
+                "y0": np.arange(nw + 1 + self.n_joints_, ncol),
+            }
         groups = {name: cols[~self.constant_[cols]] for name, cols in groups.items()}
         return {name: cols for name, cols in groups.items() if cols.size}
 
@@ -439,8 +463,9 @@ class MPG(BaseEstimator):
                 self._out_scaling[name] = (cols, *self._pooled_scaling(cols, ys))
                 _, shift, scale = self._out_scaling[name]
                 ys = (ys - shift) / scale
-            self.gprs_[name] = self._fit_gpr(xs, ys, theta.get(name), normalize=name not in self._out_scaling,
-                                             quiet=name != "shape")
+            self.gprs_[name] = self._fit_gpr(
+                xs, ys, theta.get(name), normalize=name not in self._out_scaling, quiet=name != "shape"
+            )
         self.gpr_ = self.gprs_.get("shape")
 
     def _to_positions(self, cols, ys, inverse=False):
@@ -455,8 +480,9 @@ class MPG(BaseEstimator):
         the sensor noise is as small as it is.
         """
         k = self.dmp_.n_basis
-        _, m_spline = _response_splines(self.dmp_.n_basis, self.dmp_.alpha_z, self.dmp_.beta_z,
-                                        self.dmp_.alpha_x, self.dmp_.substeps)
+        _, m_spline = _response_splines(
+            self.dmp_.n_basis, self.dmp_.alpha_z, self.dmp_.beta_z, self.dmp_.alpha_x, self.dmp_.substeps
+        )
         r = m_spline(np.arange(1, k + 1) / k)  # (K phases, K weights)
         out = np.array(ys, dtype=float, copy=True)
         for j in range(self.n_joints_):
@@ -492,14 +518,21 @@ class MPG(BaseEstimator):
         # (held-out duration error up to 18 %); started at 1e-2, it finds the noise.
         prior = _make_kernel(self.kernel, xs.shape[1], 1e-2 if quiet else 1e-6)
         if theta is None:
-            search = GaussianProcessRegressor(prior, normalize_y=normalize, optimizer=_lbfgs,
-                                              n_restarts_optimizer=int(self.n_restarts_optimizer),
-                                              random_state=self.random_state)
+            search = GaussianProcessRegressor(
+                prior,
+                normalize_y=normalize,
+                optimizer=_lbfgs,
+                n_restarts_optimizer=int(self.n_restarts_optimizer),
+                random_state=self.random_state,
+            )
             with one_blas_thread(), warnings.catch_warnings():
                 # A noise level at its 1e-12 floor only says the data are noise-free: the GPR
                 # adds alpha = 1e-10 to the diagonal anyway. Other bound warnings still show.
-                warnings.filterwarnings("ignore", category=ConvergenceWarning,
-                                        message=r".*noise_level is close to the specified lower bound")
+                warnings.filterwarnings(
+                    "ignore",
+                    category=ConvergenceWarning,
+                    message=r".*noise_level is close to the specified lower bound",
+                )
                 if quiet:
                     # tau and the start of recordings: mostly noise, or a law the RQ kernel meets
                     # with alpha -> infinity (an RBF); a bound reached there is expected.
@@ -508,8 +541,9 @@ class MPG(BaseEstimator):
             theta = search.kernel_.theta
         # The final model is always built from theta without optimizer, exactly as load() does,
         # so that a saved and reloaded model predicts bit-identically.
-        gpr = GaussianProcessRegressor(prior.clone_with_theta(np.asarray(theta, dtype=float)),
-                                       normalize_y=normalize, optimizer=None)
+        gpr = GaussianProcessRegressor(
+            prior.clone_with_theta(np.asarray(theta, dtype=float)), normalize_y=normalize, optimizer=None
+        )
         with one_blas_thread():
             return gpr.fit(xs, ys)
 
@@ -534,12 +568,14 @@ class MPG(BaseEstimator):
         outside = dist > tol
         if np.any(outside):
             worst = int(np.argmax(dist))
-            where = (f"{outside.sum()} of {len(q)} queries are" if batch else "the query is")
+            where = f"{outside.sum()} of {len(q)} queries are" if batch else "the query is"
             warnings.warn(
                 f"{where} outside the training box [{lo}, {hi}]: query {q[worst]} is "
                 f"{dist[worst]:.4g} m from it (in query units, metres for goal points); "
                 "GPR extrapolation reverts towards the mean of the demonstrations",
-                ExtrapolationWarning, stacklevel=3)
+                ExtrapolationWarning,
+                stacklevel=3,
+            )
         return q
 
     def _check_start(self, y0, batch_size: int):
@@ -570,8 +606,7 @@ class MPG(BaseEstimator):
         if y0 is not None:
             start = np.broadcast_to(y0, start.shape)
         if np.any(tau <= 0):
-            raise LfdPsoError(f"predicted tau {tau.min():.4g} <= 0: the query is too far outside "
-                              "the demonstrations")
+            raise LfdPsoError(f"predicted tau {tau.min():.4g} <= 0: the query is too far outside the demonstrations")
         return w, tau, goal, start
 
     def predict_params(self, query, y0=None) -> dict:
@@ -662,25 +697,36 @@ class MPG(BaseEstimator):
         theta = thetas.get("shape", np.empty(0))
         rs = -1 if self.random_state is None else int(self.random_state)
         return save_npz(
-            path, format=np.array(_FORMAT), cls=np.array(type(self).__name__),
-            kernel=np.array(self.kernel), n_basis=np.array(self.dmp_.n_basis),
-            alpha_z=np.array(self.dmp_.alpha_z), beta_z=np.array(self.dmp_.beta_z),
-            alpha_x=np.array(self.dmp_.alpha_x), substeps=np.array(self.dmp_.substeps),
-            n_restarts_optimizer=np.array(int(self.n_restarts_optimizer)), random_state=np.array(rs),
-            X_train=self.X_train_, Y_train=self.Y_train_, n_joints=np.array(self.n_joints_),
-            theta=theta, **{k: np.array(v) for k, v in self._extra_settings().items()},
+            path,
+            format=np.array(_FORMAT),
+            cls=np.array(type(self).__name__),
+            kernel=np.array(self.kernel),
+            n_basis=np.array(self.dmp_.n_basis),
+            alpha_z=np.array(self.dmp_.alpha_z),
+            beta_z=np.array(self.dmp_.beta_z),
+            alpha_x=np.array(self.dmp_.alpha_x),
+            substeps=np.array(self.dmp_.substeps),
+            n_restarts_optimizer=np.array(int(self.n_restarts_optimizer)),
+            random_state=np.array(rs),
+            X_train=self.X_train_,
+            Y_train=self.Y_train_,
+            n_joints=np.array(self.n_joints_),
+            theta=theta,
+            **{k: np.array(v) for k, v in self._extra_settings().items()},
             # Recorded demonstrations (each its own time base) store an empty t; n_out is the
             # sample count of predictions, n_samples the setting (-1: None).
-            t=self.t_ if self.t_ is not None else np.empty(0), n_out=np.array(self.n_samples_),
+            t=self.t_ if self.t_ is not None else np.empty(0),
+            n_out=np.array(self.n_samples_),
             n_samples=np.array(-1 if self.n_samples is None else int(self.n_samples)),
-            fit_error=getattr(self, "fit_error_", np.empty(0)), fit_rms=getattr(self, "fit_rms_", np.empty(0)),
+            fit_error=getattr(self, "fit_error_", np.empty(0)),
+            fit_rms=getattr(self, "fit_rms_", np.empty(0)),
             **{f"theta_{name}": th for name, th in thetas.items() if name != "shape"},
             **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
             **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
         )
 
     @classmethod
-    def load(cls, path) -> "MPG":
+    def load(cls, path) -> MPG:
         """Read a model written by :meth:`save`; predictions are identical to the saved model's.
 
         Raises
@@ -693,9 +739,22 @@ class MPG(BaseEstimator):
         data = read_npz(path, "model file")
         if str(data.get("format", "")) != _FORMAT:
             raise LfdPsoError(f"{path} was not written by {cls.__name__}.save")
-        missing = {"cls", "kernel", "n_basis", "alpha_z", "beta_z", "alpha_x", "substeps",
-                   "n_restarts_optimizer", "random_state", "X_train", "Y_train", "t", "n_joints",
-                   "theta"} - set(data)
+        missing = {
+            "cls",
+            "kernel",
+            "n_basis",
+            "alpha_z",
+            "beta_z",
+            "alpha_x",
+            "substeps",
+            "n_restarts_optimizer",
+            "random_state",
+            "X_train",
+            "Y_train",
+            "t",
+            "n_joints",
+            "theta",
+        } - set(data)
         if missing:
             raise LfdPsoError(f"{path} is incomplete: missing {sorted(missing)}")
         classes = {"MPG": MPG, "RTG": RTG}
@@ -704,11 +763,16 @@ class MPG(BaseEstimator):
             raise LfdPsoError(f"{path} holds a {data['cls']} model, not a {cls.__name__}")
         try:
             rs = int(data["random_state"])
-            settings = dict(n_basis=int(data["n_basis"]), alpha_z=float(data["alpha_z"]),
-                            beta_z=float(data["beta_z"]), alpha_x=float(data["alpha_x"]),
-                            n_restarts_optimizer=int(data["n_restarts_optimizer"]),
-                            random_state=None if rs < 0 else rs, kernel=str(data["kernel"]),
-                            substeps=int(data["substeps"]))
+            settings = dict(
+                n_basis=int(data["n_basis"]),
+                alpha_z=float(data["alpha_z"]),
+                beta_z=float(data["beta_z"]),
+                alpha_x=float(data["alpha_x"]),
+                n_restarts_optimizer=int(data["n_restarts_optimizer"]),
+                random_state=None if rs < 0 else rs,
+                kernel=str(data["kernel"]),
+                substeps=int(data["substeps"]),
+            )
             settings.update(target._load_extra(data))
             if "n_samples" in data and int(data["n_samples"]) > 0:
                 settings["n_samples"] = int(data["n_samples"])
@@ -775,10 +839,22 @@ class RTG(MPG):
     exactly at the predicted goal; expect a larger final error than MPG's.
     """
 
-    def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, n_restarts_optimizer=0,
-                 random_state=0, kernel="rq", substeps=10, bandwidth=0.25, n_samples=None):
-        super().__init__(n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state,
-                         kernel, substeps, n_samples)
+    def __init__(
+        self,
+        n_basis=20,
+        alpha_z=4.0,
+        beta_z=1.0,
+        alpha_x=0.1,
+        n_restarts_optimizer=0,
+        random_state=0,
+        kernel="rq",
+        substeps=10,
+        bandwidth=0.25,
+        n_samples=None,
+    ):
+        super().__init__(
+            n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state, kernel, substeps, n_samples
+        )
         self.bandwidth = bandwidth
 
     def _check_settings(self):
@@ -797,8 +873,9 @@ class RTG(MPG):
     def _predict_outputs(self, q) -> np.ndarray:
         out = super()._predict_outputs(q)
         nw = self._n_weights()
-        out[:, :nw] = self._lwr(self._standardize(q), self._standardize(self.X_train_),
-                                self.Y_train_[:, :nw], float(self.bandwidth))
+        out[:, :nw] = self._lwr(
+            self._standardize(q), self._standardize(self.X_train_), self.Y_train_[:, :nw], float(self.bandwidth)
+        )
         return out
 
     @staticmethod

@@ -35,8 +35,9 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
     pso = lambda **kw: PSO(particles, iterations, **kw)  # noqa: E731
     gauss = GaussianSwarm(particles, iterations)
     return {
-        "paper: Algorithm 1, raw, binary": dict(base, optimizer=pso(variant="paper"), penalty="binary",
-                                                  parameterization="raw", init_sigma=1e-4),
+        "paper: Algorithm 1, raw, binary": dict(
+            base, optimizer=pso(variant="paper"), penalty="binary", parameterization="raw", init_sigma=1e-4
+        ),
         "PSO, raw, binary": dict(base, optimizer=pso(), penalty="binary", parameterization="raw"),
         "Gaussian, raw, binary": dict(base, optimizer=gauss, penalty="binary", parameterization="raw"),
         "PSO, raw, graded": dict(base, optimizer=pso(), penalty="graded", parameterization="raw"),
@@ -46,8 +47,9 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
         "Gaussian, rbf, graded": dict(base, optimizer=gauss, penalty="graded", parameterization="rbf"),
         # Beyond the paper: the modification in joint space, and every link checked with Coal.
         # Its fitness mixes rad (modification, acceleration) and cm (penetration).
-        "joint space, whole arm, PSO, rbf, graded": dict(base, space="joint", optimizer=pso(), penalty="graded",
-                                                        parameterization="rbf"),
+        "joint space, whole arm, PSO, rbf, graded": dict(
+            base, space="joint", optimizer=pso(), penalty="graded", parameterization="rbf"
+        ),
         # The hybrid planner (the library's default): a short swarm, then the gradient polish.
         HYBRID_RUN: dict(base, polish=True),
         "joint space, hybrid": dict(base, space="joint", polish=True),

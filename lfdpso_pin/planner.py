@@ -10,16 +10,29 @@ from pathlib import Path
 
 import numpy as np
 
-from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
-from .demonstrations import PAPER_N
 from ._blas import one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
+from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
+from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
-from .fitness import (ArmObstacles, JointLimits, Reach, MinAcceleration, MinModification, RawModification,
-                      RBFModification, SphereObstacles, Term, Fitness, paper_fitness, paper_weights)
-from .polish import POLISH_METHODS, polish as _polish
+from .fitness import (
+    ArmObstacles,
+    Fitness,
+    JointLimits,
+    MinAcceleration,
+    MinModification,
+    RawModification,
+    RBFModification,
+    Reach,
+    SphereObstacles,
+    Term,
+    paper_fitness,
+    paper_weights,
+)
+from .polish import POLISH_METHODS
+from .polish import polish as _polish
 from .robot import Robot
 from .swarm import PSO, GaussianSwarm, OptimizeResult
 
@@ -77,11 +90,15 @@ class Plan:
         path = npz_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {k: np.asarray(getattr(self, k), dtype=float) for k in _PLAN_ARRAYS}
-        return save_npz(path, **arrays, collision_free=np.array(bool(self.collision_free)),
-                        report=np.array(json.dumps(self.report, default=_json_default)))
+        return save_npz(
+            path,
+            **arrays,
+            collision_free=np.array(bool(self.collision_free)),
+            report=np.array(json.dumps(self.report, default=_json_default)),
+        )
 
     @classmethod
-    def load(cls, path, robot=None) -> "Plan":
+    def load(cls, path, robot=None) -> Plan:
         """Read a plan written by :meth:`save`; files holding pickled objects are refused."""
         z = read_npz(path, "plan file")
         missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
@@ -89,9 +106,18 @@ class Plan:
             raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
         a = {k: z[k] for k in _PLAN_ARRAYS}
         N = a["t"].shape[0] if a["t"].ndim == 1 else -1
-        shapes_ok = (N >= 2 and a["q"].ndim == 2 and a["q"].shape[0] == N and a["q_lfd"].shape == a["q"].shape
-                     and a["ee"].shape == (N, 3) and a["ee_lfd"].shape == (N, 3) and a["fitness"].ndim == 1
-                     and a["obstacles"].ndim == 2 and a["obstacles"].shape[1] == 4 and a["query"].shape == (3,))
+        shapes_ok = (
+            N >= 2
+            and a["q"].ndim == 2
+            and a["q"].shape[0] == N
+            and a["q_lfd"].shape == a["q"].shape
+            and a["ee"].shape == (N, 3)
+            and a["ee_lfd"].shape == (N, 3)
+            and a["fitness"].ndim == 1
+            and a["obstacles"].ndim == 2
+            and a["obstacles"].shape[1] == 4
+            and a["query"].shape == (3,)
+        )
         if not shapes_ok:
             got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
             raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
@@ -110,11 +136,13 @@ class Plan:
         fi, ff = r.get("fitness_initial"), r.get("fitness_final")
         fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
         wall = r.get("wall_time_s")
-        return (f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
-                f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
-                f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
-                f"{len(r.get('obstacles', self.obstacles))} obstacle(s)\n"
-                f"     wall time {wall if wall is None else f'{wall:.4g} s'})")
+        return (
+            f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
+            f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
+            f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
+            f"{len(r.get('obstacles', self.obstacles))} obstacle(s)\n"
+            f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
+        )
 
     __str__ = __repr__
 
@@ -253,12 +281,28 @@ class LfdPsoPlanner:
         User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
     """
 
-    def __init__(self, robot: Robot, generalizer, obstacles=(), *, space: str = "cartesian",
-                 optimizer="pso", particles: int | None = None, iterations: int | None = None,
-                 polish: bool | str = True, polish_buffer: float | None = None,
-                 penalty: str = "graded", parameterization: str = "rbf", n_basis: int = 10,
-                 weights: dict | None = None, r_safe: float = 0.001, length_unit: float = 0.01,
-                 init_sigma: float | None = None, v_max: float | None = None, extra_terms=()):
+    def __init__(
+        self,
+        robot: Robot,
+        generalizer,
+        obstacles=(),
+        *,
+        space: str = "cartesian",
+        optimizer="pso",
+        particles: int | None = None,
+        iterations: int | None = None,
+        polish: bool | str = True,
+        polish_buffer: float | None = None,
+        penalty: str = "graded",
+        parameterization: str = "rbf",
+        n_basis: int = 10,
+        weights: dict | None = None,
+        r_safe: float = 0.001,
+        length_unit: float = 0.01,
+        init_sigma: float | None = None,
+        v_max: float | None = None,
+        extra_terms=(),
+    ):
         if not isinstance(robot, Robot):
             raise LfdPsoError(f"robot must be a lfdpso_pin.Robot, got {type(robot).__name__}")
         if not hasattr(generalizer, "predict"):
@@ -280,14 +324,18 @@ class LfdPsoPlanner:
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         self.length_unit = check_positive(length_unit, "length_unit")
-        self.polish_buffer = check_positive(0.5 * self.r_safe if polish_buffer is None else polish_buffer,
-                                            "polish_buffer", minimum=0.0)
+        self.polish_buffer = check_positive(
+            0.5 * self.r_safe if polish_buffer is None else polish_buffer, "polish_buffer", minimum=0.0
+        )
         default_size = HYBRID_SWARM if self.polish else PAPER_SWARM
         particles = default_size[0] if particles is None else particles
         iterations = default_size[1] if iterations is None else iterations
         # Before the swarm is built (a PSO of 1e11 iterations allocates its schedule at once).
-        opt_size = (optimizer.n_particles, optimizer.iterations) if isinstance(optimizer, (PSO, GaussianSwarm)) else (
-            particles, iterations)
+        opt_size = (
+            (optimizer.n_particles, optimizer.iterations)
+            if isinstance(optimizer, (PSO, GaussianSwarm))
+            else (particles, iterations)
+        )
         self._check_memory(*opt_size, _count(obstacles))  # reliability (#11.2): refuse what cannot fit
         self.optimizer = _make_optimizer(optimizer, particles, iterations)
         self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
@@ -304,9 +352,11 @@ class LfdPsoPlanner:
         spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
         if space == "cartesian" and len(spheres) != len(self.obstacles):
             other = sorted({type(o).__name__ for o in self.obstacles if not isinstance(o, Sphere)})
-            raise LfdPsoError(f"Cartesian space (the paper's) checks the end-effector point against spheres only "
-                              f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
-                              "whole-arm distances handle boxes, capsules, meshes and point clouds")
+            raise LfdPsoError(
+                f"Cartesian space (the paper's) checks the end-effector point against spheres only "
+                f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
+                "whole-arm distances handle boxes, capsules, meshes and point clouds"
+            )
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
@@ -315,16 +365,20 @@ class LfdPsoPlanner:
         # Whole-arm checks need link geometry; without it only the end-effector point is checked
         # (a URDF without <collision> elements gives an empty, not a missing, collision model).
         has_geometry = robot.collision_model is not None and any(
-            not go.disableCollision for go in robot.collision_model.geometryObjects)
+            not go.disableCollision for go in robot.collision_model.geometryObjects
+        )
         if space == "joint" and self.obstacles and not has_geometry:
             raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
         n_joints = getattr(generalizer, "n_joints_", None)
         # Joint trajectories are joint angles: robot.nv of them (nq counts continuous joints twice; arms engineer).
         if n_joints is not None and n_joints != robot.nv:
-            raise LfdPsoError(f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
-                              f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations")
-        self.scene = (CollisionScene(robot, self.obstacles, r_safe=self.r_safe)
-                      if has_geometry and self.obstacles else None)
+            raise LfdPsoError(
+                f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
+                f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations"
+            )
+        self.scene = (
+            CollisionScene(robot, self.obstacles, r_safe=self.r_safe) if has_geometry and self.obstacles else None
+        )
 
     def _check_memory(self, particles, iterations, n_obstacles) -> None:
         """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work).
@@ -338,8 +392,9 @@ class LfdPsoPlanner:
         dim = 3 if self.space == "cartesian" else self.robot.nv  # joint angles (arms engineer)
         n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
         need = planner_bytes(particles, n_params, n, dim, n_obstacles, iterations)
-        check_memory(need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions "
-                           f"and {iterations} iterations")
+        check_memory(
+            need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions and {iterations} iterations"
+        )
 
     # ------------------------------------------------------------------ fitness
     def _fitness(self, dim: int) -> Fitness:
@@ -352,14 +407,23 @@ class LfdPsoPlanner:
         penalty = self.penalty
         if self.space == "cartesian":
             if len(self._spheres):
-                terms.append(SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe, penalty=penalty,
-                                             weight=w["obsavo"], length_unit=self.length_unit))
+                terms.append(
+                    SphereObstacles(
+                        self._spheres[:, :3],
+                        self._spheres[:, 3],
+                        self.r_safe,
+                        penalty=penalty,
+                        weight=w["obsavo"],
+                        length_unit=self.length_unit,
+                    )
+                )
             center, radius = self.robot.reach()
             terms.append(Reach(center, radius, weight=w["reach"], length_unit=self.length_unit))
         else:
             if self.scene is not None:
-                terms.append(ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"],
-                                          length_unit=self.length_unit))
+                terms.append(
+                    ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit)
+                )
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
         return Fitness(terms + self.extra_terms)
 
@@ -377,13 +441,17 @@ class LfdPsoPlanner:
                 k = int(np.argmin(d))
                 if d[k] < self.r_safe:
                     # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is within R_safe.
-                    where = (f"inside obstacle {k}" if d[k] < 0 else
-                             f"within R + R_safe of obstacle {k}, outside the sphere itself")
+                    where = (
+                        f"inside obstacle {k}"
+                        if d[k] < 0
+                        else f"within R + R_safe of obstacle {k}, outside the sphere itself"
+                    )
                     raise InfeasibleError(
                         f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
                         f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, "
                         f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
-                        f"its clearance is {d[k]:.4g} m")
+                        f"its clearance is {d[k]:.4g} m"
+                    )
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
@@ -391,10 +459,11 @@ class LfdPsoPlanner:
                 if d[row, k] < self.r_safe:
                     raise InfeasibleError(
                         f"infeasible request: the arm at the {label} configuration is within R_safe of obstacle {k} "
-                        f"(signed distance {d[row, k]:.4g} m)")
+                        f"(signed distance {d[row, k]:.4g} m)"
+                    )
 
     # ------------------------------------------------------------------ planning
-    def problem(self, query) -> "SwarmProblem":
+    def problem(self, query) -> SwarmProblem:
         """The optimization problem of a query, as the swarm sees it, without solving it.
 
         Checks the query (shape, NaN, reachability) and the request (start and goal clear of the
@@ -407,8 +476,10 @@ class LfdPsoPlanner:
         t, q_lfd = self.generalizer.predict(query)
         q_lfd = np.asarray(q_lfd, dtype=float)
         if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nv:  # joint angles (arms engineer)
-            raise LfdPsoError(f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
-                              f"{robot.name!r} has {robot.nv} joints: was it trained on another robot?")
+            raise LfdPsoError(
+                f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
+                f"{robot.name!r} has {robot.nv} joints: was it trained on another robot?"
+            )
         q_lfd = np.clip(q_lfd, robot.lower, robot.upper)
         ee_lfd = robot.fk_batch(q_lfd)
         self._check_feasible(ee_lfd, q_lfd, query)
@@ -416,10 +487,19 @@ class LfdPsoPlanner:
         N, dim = P_lfd.shape
         fitness = self._fitness(dim)
         mod = self._modification(N, dim)
-        return SwarmProblem(query=query, t=np.asarray(t, dtype=float), q_lfd=q_lfd, ee_lfd=ee_lfd, P_lfd=P_lfd,
-                            fitness=fitness, modification=mod, objective=fitness.objective(P_lfd, mod),
-                            x0=mod.encode_zero(), sigma=self.init_sigma,
-                            v_max=None if self._v_max_off else self._default_v_max(ee_lfd))
+        return SwarmProblem(
+            query=query,
+            t=np.asarray(t, dtype=float),
+            q_lfd=q_lfd,
+            ee_lfd=ee_lfd,
+            P_lfd=P_lfd,
+            fitness=fitness,
+            modification=mod,
+            objective=fitness.objective(P_lfd, mod),
+            x0=mod.encode_zero(),
+            sigma=self.init_sigma,
+            v_max=None if self._v_max_off else self._default_v_max(ee_lfd),
+        )
 
     def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
         """Plan a motion to ``query``.
@@ -473,40 +553,61 @@ class LfdPsoPlanner:
         if not (lfd_clear and (self.polish or not self.obstacles)):
             t0 = time.perf_counter()
             res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
-            stages.append(dict(stage="swarm", n_evaluations=int(res.n_evaluations), time_s=time.perf_counter() - t0,
-                               fitness=float(res.fun)))
+            stages.append(
+                dict(
+                    stage="swarm",
+                    n_evaluations=int(res.n_evaluations),
+                    time_s=time.perf_counter() - t0,
+                    fitness=float(res.fun),
+                )
+            )
             n_evals += res.n_evaluations
             history = res.history
             if res.fun < f_best:
                 P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
             if self.polish and prob.fitness.has_gradient:
                 pol, pmod, dt = self._polish_stage(prob, P_mod)
-                stages.append(dict(stage="polish", method=self.polish, n_evaluations=int(pol.n_evaluations),
-                                   n_iterations=int(pol.n_iterations), converged=bool(pol.converged),
-                                   accepted=bool(pol.accepted), time_s=dt, fitness=float(pol.fun)))
+                stages.append(
+                    dict(
+                        stage="polish",
+                        method=self.polish,
+                        n_evaluations=int(pol.n_evaluations),
+                        n_iterations=int(pol.n_iterations),
+                        converged=bool(pol.converged),
+                        accepted=bool(pol.accepted),
+                        time_s=dt,
+                        fitness=float(pol.fun),
+                    )
+                )
                 n_evals += pol.n_evaluations
                 if pol.accepted:
                     swarm_choice = (P_mod, f_best, result_stage, history)
                     P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
                     history = np.append(history, pol.fun)
-        res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
-                             n_iterations=len(history) - 1)
+        res = OptimizeResult(
+            x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
+        )
         plan = self._finish(prob, P_mod, res, opt, t_start)
         if result_stage == "polish" and not self._clear(plan):
             # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
             # the swarm's result passes, the swarm's result is the plan.
             P_mod, f_best, result_stage, history = swarm_choice
-            res = OptimizeResult(x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals,
-                                 n_iterations=len(history) - 1)
+            res = OptimizeResult(
+                x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
+            )
             fallback = self._finish(prob, P_mod, res, opt, t_start)
             if self._clear(fallback):
                 plan = fallback
                 stages[-1]["rejected_by_exact_check"] = True
             else:
                 result_stage = "polish"
-        plan.report.update(stages=stages, result_stage=result_stage, lfd_clear=bool(lfd_clear),
-                           polish=self.polish or "off",
-                           optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"))
+        plan.report.update(
+            stages=stages,
+            result_stage=result_stage,
+            lfd_clear=bool(lfd_clear),
+            polish=self.polish or "off",
+            optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"),
+        )
         plan.report["wall_time_s"] = time.perf_counter() - t_start
         return plan
 
@@ -569,8 +670,9 @@ class LfdPsoPlanner:
         if self.polish_space in ("swarm", "both"):
             mod = prob.modification
             opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
-            pol = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb",
-                          buffer=self.polish_buffer, **opts)
+            pol = _polish(
+                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb", buffer=self.polish_buffer, **opts
+            )
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0
@@ -583,8 +685,16 @@ class LfdPsoPlanner:
         # alone are checked (half the configurations); the exact check below guards the result.
         raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
         opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
-        pol2 = _polish(prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=self.polish, bounds=bounds,
-                       buffer=self.polish_buffer, **opts)
+        pol2 = _polish(
+            prob.fitness,
+            prob.P_lfd,
+            mod,
+            mod.fit(P_mod),
+            method=self.polish,
+            bounds=bounds,
+            buffer=self.polish_buffer,
+            **opts,
+        )
         if pol is not None:  # one result for both phases
             pol2.n_evaluations += pol.n_evaluations
             pol2.n_iterations += pol.n_iterations
@@ -618,23 +728,39 @@ class LfdPsoPlanner:
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
         # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
-        return Plan(t=prob.t, q=robot.configuration(q), ee=ee, q_lfd=robot.configuration(q_lfd), ee_lfd=ee_lfd,
-                    fitness=res.history, obstacles=self._spheres.copy(), query=prob.query,
-                    collision_free=report["collision_free"], report=report, robot=robot)
+        return Plan(
+            t=prob.t,
+            q=robot.configuration(q),
+            ee=ee,
+            q_lfd=robot.configuration(q_lfd),
+            ee_lfd=ee_lfd,
+            fitness=res.history,
+            obstacles=self._spheres.copy(),
+            query=prob.query,
+            collision_free=report["collision_free"],
+            report=report,
+            robot=robot,
+        )
 
     def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt) -> dict:
         zero = np.zeros_like(P_mod)
         before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
         rep = {
-            "space": self.space, "penalty": self.penalty, "parameterization": self.parameterization,
-            "optimizer": repr(opt), "n_evaluations": int(res.n_evaluations),
-            "length_unit": self.length_unit, "r_safe": self.r_safe,
+            "space": self.space,
+            "penalty": self.penalty,
+            "parameterization": self.parameterization,
+            "optimizer": repr(opt),
+            "n_evaluations": int(res.n_evaluations),
+            "length_unit": self.length_unit,
+            "r_safe": self.r_safe,
             # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
             # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
             "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
-            "fitness_initial": float(sum(before.values())), "fitness_final": float(res.fun),
-            "terms_initial": before, "terms_final": after,
+            "fitness_initial": float(sum(before.values())),
+            "fitness_final": float(res.fun),
+            "terms_initial": before,
+            "terms_final": after,
             "goal_error_m": float(np.linalg.norm(ee[-1] - query)),
             "goal_error_lfd_m": float(np.linalg.norm(ee_lfd[-1] - query)),
         }

@@ -13,8 +13,16 @@ from ._io import atomic_path
 from ._validation import as_array
 from .errors import LfdPsoError
 
-__all__ = ["avoidance_view", "plot_trajectory_3d", "plot_projection", "projection_basis", "plot_axes", "plot_fitness",
-           "save_paper_figures", "min_clearance"]
+__all__ = [
+    "avoidance_view",
+    "plot_trajectory_3d",
+    "plot_projection",
+    "projection_basis",
+    "plot_axes",
+    "plot_fitness",
+    "save_paper_figures",
+    "min_clearance",
+]
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
@@ -70,9 +78,16 @@ OBSTACLE_COLOR, LFD_COLOR, ADAPTED_COLOR = "#d81be0", "tab:red", "tab:green"
 
 
 def _sphere(ax, center, radius, color, alpha):
-    u, v = np.mgrid[0:2 * np.pi:24j, 0:np.pi:12j]
-    ax.plot_surface(center[0] + radius * np.cos(u) * np.sin(v), center[1] + radius * np.sin(u) * np.sin(v),
-                    center[2] + radius * np.cos(v), color=color, alpha=alpha, linewidth=0, shade=True)
+    u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+    ax.plot_surface(
+        center[0] + radius * np.cos(u) * np.sin(v),
+        center[1] + radius * np.sin(u) * np.sin(v),
+        center[2] + radius * np.cos(v),
+        color=color,
+        alpha=alpha,
+        linewidth=0,
+        shade=True,
+    )
 
 
 def _curves(plan, lfd: bool, adapted: bool) -> list:
@@ -111,12 +126,17 @@ def min_clearance(plan, P, substeps: int = 10) -> float:
 def _clearance_text(plan, curves) -> str:
     """What the figure shows about clearance, in words: end effector per curve, the whole arm if known."""
     # Short lines: the axes may be one of three side by side.
-    lines = ["end-effector min clearance (waypoints + 10 sub-steps):",
-             "; ".join(f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves)]
+    lines = [
+        "end-effector min clearance (waypoints + 10 sub-steps):",
+        "; ".join(f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves),
+    ]
     rep = plan.report
     if "arm_colliding_waypoints" in rep:
-        lines += [f"whole arm (all links), waypoints in contact: LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
-                  f" -> plan {rep['arm_colliding_waypoints']}", "(the crosses count end-effector waypoints)"]
+        lines += [
+            f"whole arm (all links), waypoints in contact: LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
+            f" -> plan {rep['arm_colliding_waypoints']}",
+            "(the crosses count end-effector waypoints)",
+        ]
     return "\n".join(lines)
 
 
@@ -127,8 +147,17 @@ def _view_angles(plan) -> tuple[float, float]:
     return float(np.degrees(np.arcsin(np.clip(v[2], -1, 1)))), float(np.degrees(np.arctan2(v[1], v[0])))
 
 
-def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm",
-                       title: str | None = None, view="auto", clearance: bool = True):
+def plot_trajectory_3d(
+    plan,
+    ax=None,
+    *,
+    lfd: bool = True,
+    adapted: bool = True,
+    unit: str = "cm",
+    title: str | None = None,
+    view="auto",
+    clearance: bool = True,
+):
     """End-effector path(s) in 3-D with the obstacles: Fig. 4 (``adapted=False``) and Fig. 5.
 
     End-effector waypoints within R + R_safe of an obstacle are marked with crosses (the
@@ -156,8 +185,13 @@ def plot_trajectory_3d(plan, ax=None, *, lfd: bool = True, adapted: bool = True,
         ax.plot(*(P * s).T, "-o", color=color, ms=2.5, lw=1.5, label=label)
         hit = _hits(plan, P)
         if hit.any():
-            ax.scatter(*(P[hit] * s).T, marker="x", color="k", s=30,
-                       label=f"{label}: end-effector waypoints in R + R_safe ({hit.sum()})")
+            ax.scatter(
+                *(P[hit] * s).T,
+                marker="x",
+                color="k",
+                s=30,
+                label=f"{label}: end-effector waypoints in R + R_safe ({hit.sum()})",
+            )
     ax.scatter(*(plan.ee_lfd[0] * s), color="k", s=30, marker="s", label="start")
     ax.scatter(*(plan.query * s), color="gold", edgecolor="k", s=60, marker="*", label="query")
     ax.set_xlabel(f"x [{unit}]"), ax.set_ylabel(f"y [{unit}]"), ax.set_zlabel(f"z [{unit}]")
@@ -202,8 +236,9 @@ def projection_basis(ee_lfd, ee) -> np.ndarray:
     return np.stack([e1, e2], axis=1)
 
 
-def plot_projection(plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm",
-                    title: str | None = None):
+def plot_projection(
+    plan, ax=None, *, lfd: bool = True, adapted: bool = True, unit: str = "cm", title: str | None = None
+):
     """The end-effector paths projected onto the plane that shows the avoidance (2-D, true lengths).
 
     The vertical axis is the main direction of the deviation (adapted - LfD), the horizontal one
@@ -287,8 +322,9 @@ def plot_fitness(plans, ax=None, *, labels=None, log: bool = True):
     ax.grid(True, which="both", alpha=0.3)
     if labels:
         # Below the axes: inside, it would cover the curves it names.
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2 if len(plans) > 3 else 1,
-                  frameon=False)
+        ax.legend(
+            fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2 if len(plans) > 3 else 1, frameon=False
+        )
     return ax
 
 
@@ -311,8 +347,10 @@ def save_paper_figures(plan, out_dir, *, others=None, unit: str = "cm") -> list:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, kwargs, title in (("fig4_lfd_collision.png", dict(adapted=False), "Fig. 4: LfD trajectory"),
-                                ("fig5_adapted.png", dict(), "Fig. 5: adapted trajectory")):
+    for name, kwargs, title in (
+        ("fig4_lfd_collision.png", dict(adapted=False), "Fig. 4: LfD trajectory"),
+        ("fig5_adapted.png", dict(), "Fig. 5: adapted trajectory"),
+    ):
         # 3-D, seen across the avoidance, and the 2-D projection on which the detour is true to scale.
         fig = plt.figure(figsize=(11, 5))
         plot_trajectory_3d(plan, fig.add_subplot(1, 2, 1, projection="3d"), unit=unit, title=title, **kwargs)

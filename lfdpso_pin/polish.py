@@ -109,8 +109,9 @@ class _Problem:
         f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
         self.n_eval += 1
         # Clear: every waypoint outside the TRUE margin (the surrogate's is `buffer` larger).
-        self.last_clear = all(t.last_max_depth[0] < self.buffer or t.last_max_depth[0] == 0.0
-                              for t in self.obstacle_terms)
+        self.last_clear = all(
+            t.last_max_depth[0] < self.buffer or t.last_max_depth[0] == 0.0 for t in self.obstacle_terms
+        )
         return float(f[0]), self.mod.pullback(g)[0]
 
     def step_done(self, f: float) -> None:
@@ -123,9 +124,23 @@ class _Problem:
             raise _Converged
 
 
-def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb", bounds=None,
-           smooth=(1e-2, 1e-3), buffer: float = 0.0, max_iter: int = 100, tol: float = 1e-3,
-           patience: int = 3, midpoints: bool = True, maxls: int = 20, maxcor: int = 10) -> PolishResult:
+def polish(
+    fitness: Fitness,
+    P_lfd,
+    modification,
+    x0,
+    *,
+    method: str = "lbfgsb",
+    bounds=None,
+    smooth=(1e-2, 1e-3),
+    buffer: float = 0.0,
+    max_iter: int = 100,
+    tol: float = 1e-3,
+    patience: int = 3,
+    midpoints: bool = True,
+    maxls: int = 20,
+    maxcor: int = 10,
+) -> PolishResult:
     """Minimize the fitness locally from ``x0`` on its analytic gradient.
 
     Parameters
@@ -176,8 +191,16 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     smooths = [check_positive(e, "smooth", minimum=0.0) for e in np.atleast_1d(smooth)]
     if method == "chomp" and not isinstance(modification, RawModification):
         raise LfdPsoError("polish method 'chomp' needs the raw (waypoint) parameterization")
-    prob = _Problem(fitness, P_lfd, modification, smooths[0], check_positive(buffer, "buffer", minimum=0.0), tol,
-                    patience, bool(midpoints))
+    prob = _Problem(
+        fitness,
+        P_lfd,
+        modification,
+        smooths[0],
+        check_positive(buffer, "buffer", minimum=0.0),
+        tol,
+        patience,
+        bool(midpoints),
+    )
     lo = hi = None
     if bounds is not None:
         lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), x0.shape) for b in bounds)
@@ -194,9 +217,16 @@ def polish(fitness: Fitness, P_lfd, modification, x0, *, method: str = "lbfgsb",
     true = fitness.objective(P_lfd, modification)
     f_start, f_new = true(np.stack([x0, x]))
     accepted = bool(f_new < f_start)
-    return PolishResult(x=x if accepted else x0, fun=float(f_new if accepted else f_start), fun_start=float(f_start),
-                        accepted=accepted, n_evaluations=prob.n_eval + 2, n_iterations=n_it, converged=converged,
-                        history=np.array(prob.history))
+    return PolishResult(
+        x=x if accepted else x0,
+        fun=float(f_new if accepted else f_start),
+        fun_start=float(f_start),
+        accepted=accepted,
+        n_evaluations=prob.n_eval + 2,
+        n_iterations=n_it,
+        converged=converged,
+        history=np.array(prob.history),
+    )
 
 
 def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20, maxcor=10):
@@ -224,8 +254,15 @@ def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20, maxcor=10):
 
     b = None if lo is None else list(zip(lo, hi))
     try:
-        res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=b, callback=callback,
-                       options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor))
+        res = minimize(
+            fun,
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=b,
+            callback=callback,
+            options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor),
+        )
     except _Stalled:
         return np.asarray(best["x"], dtype=float), best["nit"], True
     converged = best.get("converged", False) or res.status == 0

@@ -142,13 +142,22 @@ class Robot:
         If the frame does not exist or the model has a joint that is not 1-dof.
     """
 
-    def __init__(self, model: pin.Model, collision_model: pin.GeometryModel | None = None,
-                 visual_model: pin.GeometryModel | None = None, *, ee_frame: str,
-                 q_ref=None, name: str | None = None):
+    def __init__(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        *,
+        ee_frame: str,
+        q_ref=None,
+        name: str | None = None,
+    ):
         if isinstance(model, pin.RobotWrapper):
             if collision_model is not None or visual_model is not None:
-                raise RobotLoadError("a RobotWrapper carries its own geometry models: pass "
-                                     "Robot(wrapper, ee_frame=...) without collision_model/visual_model")
+                raise RobotLoadError(
+                    "a RobotWrapper carries its own geometry models: pass "
+                    "Robot(wrapper, ee_frame=...) without collision_model/visual_model"
+                )
             model, collision_model, visual_model = model.model, model.collision_model, model.visual_model
         if not isinstance(model, pin.Model):
             raise RobotLoadError(f"model must be a pinocchio.Model or RobotWrapper, got {type(model).__name__}")
@@ -162,7 +171,8 @@ class Robot:
             elif not (nq_j == 1 and nv_j == 1):
                 raise RobotLoadError(
                     f"joint {model.names[j]!r} ({short}, nq={nq_j}, nv={nv_j}) is not supported: only 1-dof "
-                    "revolute, prismatic and continuous joints (a fixed-base arm)")
+                    "revolute, prismatic and continuous joints (a fixed-base arm)"
+                )
         if not isinstance(ee_frame, str) or not ee_frame:
             raise RobotLoadError(f"ee_frame must be a frame name (a non-empty str), got {ee_frame!r}")
         if not model.existFrame(ee_frame):
@@ -194,8 +204,9 @@ class Robot:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_urdf(cls, path, ee_frame: str, *, package_dirs=None, q_ref=None, convex_hulls: bool = True,
-                  name: str | None = None) -> "Robot":
+    def from_urdf(
+        cls, path, ee_frame: str, *, package_dirs=None, q_ref=None, convex_hulls: bool = True, name: str | None = None
+    ) -> Robot:
         """Load a URDF with Pinocchio.
 
         Parameters
@@ -225,11 +236,14 @@ class Robot:
                 detail = native.errors()
                 hint = ""
                 if "package://" in str(exc):
-                    hint = ("; pass the folder that holds the package as package_dirs=[...] (CLI: --package-dir DIR), "
-                            "for example-robot-data lfdpso_pin.example_robot_data_dir()")
+                    hint = (
+                        "; pass the folder that holds the package as package_dirs=[...] (CLI: --package-dir DIR), "
+                        "for example-robot-data lfdpso_pin.example_robot_data_dir()"
+                    )
                 msg = " ".join(str(exc).split())
-                raise RobotLoadError(f"cannot parse URDF {path}: {msg}{hint}"
-                                     + (f" (urdfdom: {detail})" if detail else "")) from None
+                raise RobotLoadError(
+                    f"cannot parse URDF {path}: {msg}{hint}" + (f" (urdfdom: {detail})" if detail else "")
+                ) from None
         if convex_hulls:
             _to_convex_hulls(cmodel)
         return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
@@ -326,7 +340,8 @@ class Robot:
             joint = next(k for k in range(1, self.model.njoints) if self.model.idx_vs[k] == j)
             raise RobotLoadError(
                 f"{name}[{j}] = {q[j]:.4g} is outside the joint limits "
-                f"[{self.lower[j]:.4g}, {self.upper[j]:.4g}] of {self.model.names[joint]!r}")
+                f"[{self.lower[j]:.4g}, {self.upper[j]:.4g}] of {self.model.names[joint]!r}"
+            )
         return q
 
     # ------------------------------------------------------------------ kinematics
@@ -397,8 +412,18 @@ class Robot:
         center, radius = self._reach_cache[1]
         return center.copy(), radius
 
-    def ik(self, target, q0=None, *, tol: float = 1e-6, max_iter: int = 2000, damping: float = 1e-3,
-           posture_gain: float = 0.0, restarts: int = 8, seed: int = 0) -> np.ndarray:
+    def ik(
+        self,
+        target,
+        q0=None,
+        *,
+        tol: float = 1e-6,
+        max_iter: int = 2000,
+        damping: float = 1e-3,
+        posture_gain: float = 0.0,
+        restarts: int = 8,
+        seed: int = 0,
+    ) -> np.ndarray:
         """Position inverse kinematics by damped least squares on Pinocchio frame Jacobians.
 
         Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the position error ``e`` over
@@ -446,11 +471,13 @@ class Robot:
         if stuck:
             raise UnreachableError(
                 f"{what} is unreachable for {self.name}: closest end-effector position within the joint limits "
-                f"is {err * 1000:.3g} mm away")
+                f"is {err * 1000:.3g} mm away"
+            )
         raise IKNotConvergedError(
             f"IK did not converge for {what} on {self.name}: {err * 1000:.3g} mm from it after {max_iter} iterations "
             f"(tolerance {tol * 1000:.3g} mm) and still improving, so the target looks reachable; "
-            "raise max_iter or tol")
+            "raise max_iter or tol"
+        )
 
     def _ik_best(self, target, q0, tol=1e-6, max_iter=2000, damping=1e-3, posture_gain=0.0, restarts=8, seed=0):
         """The closest IK solution found, its position error, and whether that attempt ended at a stationary point."""
@@ -564,15 +591,18 @@ class Robot:
         for n, p in enumerate(targets):
             q, errors[n], stuck = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
             if strict and not errors[n] <= tol:
-                self._raise_miss(f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck,
-                                 tol, max_iter)
+                self._raise_miss(
+                    f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck, tol, max_iter
+                )
             out[n] = q
         return out if strict else (out, errors)
 
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
-        return (f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
-                f"collision geometries={geoms})")
+        return (
+            f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
+            f"collision geometries={geoms})"
+        )
 
 
 def _frame_id(model: pin.Model, name: str) -> int:
@@ -615,7 +645,7 @@ class _native_stderr:
     def errors(self) -> str:
         """The captured ``Error: ...`` lines, without their source locations, on one line."""
         lines = [ln.strip() for ln in self.text().splitlines()]
-        return "; ".join(" ".join(ln[len("Error:"):].split()) for ln in lines if ln.startswith("Error:"))
+        return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
 
     def __exit__(self, exc_type, exc, tb):
         if self._saved is None:
@@ -691,4 +721,3 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
     robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_ref, name=name)
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
     return robot
-

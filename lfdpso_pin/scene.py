@@ -94,8 +94,7 @@ def obstacles_from_dicts(content, base, what: str = "scene") -> list:
     entries = content.get("obstacles") if isinstance(content, dict) else content
     if isinstance(content, dict) and (set(content) - {"obstacles"} or entries is None):
         extra = sorted(set(content) - {"obstacles"})
-        raise LfdPsoError(f"{what}: a scene is {{\"obstacles\": [...]}}"
-                          + (f"; unknown key(s) {extra}" if extra else ""))
+        raise LfdPsoError(f'{what}: a scene is {{"obstacles": [...]}}' + (f"; unknown key(s) {extra}" if extra else ""))
     if not isinstance(entries, list):
         raise LfdPsoError(f"{what}: obstacles must be a list of objects, got {type(entries).__name__}")
     return [_obstacle(e, i, Path(base), what) for i, e in enumerate(entries)]
@@ -104,9 +103,9 @@ def obstacles_from_dicts(content, base, what: str = "scene") -> list:
 def _obstacle(entry, i: int, base: Path, what: str):
     where = f"{what}: obstacles[{i}]"
     if not isinstance(entry, dict):
-        raise LfdPsoError(f"{where} must be an object with a \"type\", got {type(entry).__name__}")
+        raise LfdPsoError(f'{where} must be an object with a "type", got {type(entry).__name__}')
     if "type" not in entry:
-        raise LfdPsoError(f"{where} has no \"type\"; known types: {', '.join(_TYPES)}")
+        raise LfdPsoError(f'{where} has no "type"; known types: {", ".join(_TYPES)}')
     kind = str(entry["type"]).lower()
     kind = _ALIASES.get(kind, kind)
     if kind not in _TYPES:
@@ -153,7 +152,7 @@ def save_scene(obstacles, path) -> Path:
     entries = [obstacle_to_dict(o) for o in as_obstacles(obstacles)]
     path = Path(path)
     body = ",\n".join("  " + json.dumps(e) for e in entries)  # one obstacle per line
-    write_text(path, "{\"obstacles\": [\n" + body + "\n]}\n")
+    write_text(path, '{"obstacles": [\n' + body + "\n]}\n")
     return path
 
 
@@ -168,8 +167,9 @@ def random_scene(robot, mpg, query, n_spheres: int, rng, radius=(0.04, 0.08), r_
     """
     _, q_lfd = mpg.predict(query)
     paths = robot.frame_positions(q_lfd)  # (N, F, 3)
-    arcs = np.concatenate([np.zeros((1, paths.shape[1])),
-                           np.cumsum(np.linalg.norm(np.diff(paths, axis=0), axis=2), axis=0)])
+    arcs = np.concatenate(
+        [np.zeros((1, paths.shape[1])), np.cumsum(np.linalg.norm(np.diff(paths, axis=0), axis=2), axis=0)]
+    )
     moving = np.flatnonzero(arcs[-1] > 0.05)
     spheres = []
     for _ in range(attempts):

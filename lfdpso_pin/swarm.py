@@ -142,9 +142,7 @@ class _Swarm:
         if np.any(sigma <= 0):
             raise LfdPsoError(f"sigma must be > 0, got {sigma if sigma.size <= 12 else '...'}")
         if self.v_max is not None and self.v_max.ndim == 1 and self.v_max.shape != (D,):
-            raise LfdPsoError(
-                f"v_max must be a scalar or have shape ({D},), got {self.v_max.shape}"
-            )
+            raise LfdPsoError(f"v_max must be a scalar or have shape ({D},), got {self.v_max.shape}")
         lo = hi = None
         if bounds is not None:
             try:
@@ -155,9 +153,7 @@ class _Swarm:
             hi = as_array(hi, "bounds hi", finite=False)
             for arr, nm in ((lo, "lo"), (hi, "hi")):
                 if arr.ndim != 0 and arr.shape != (D,):
-                    raise LfdPsoError(
-                        f"bounds {nm} must be a scalar or have shape ({D},), got {arr.shape}"
-                    )
+                    raise LfdPsoError(f"bounds {nm} must be a scalar or have shape ({D},), got {arr.shape}")
                 if np.any(np.isnan(arr)):
                     raise LfdPsoError(f"bounds {nm} contains NaN")
             if np.any(lo > hi):
@@ -222,7 +218,7 @@ class _Swarm:
         evaluate = self._evaluator(fun, S, D)
         X = x0 + sigma * rng.standard_normal((S, D))
         if initial is not None:
-            X[:len(initial)] = initial
+            X[: len(initial)] = initial
         return self._run(evaluate, X, lo, hi, rng, progress, callback)
 
     @staticmethod
@@ -414,9 +410,7 @@ class PSO(_Swarm):
             raise LfdPsoError(f"variant must be one of {_VARIANTS}, got {variant!r}")
         if variant == "constriction":
             if inertia is not None:
-                raise LfdPsoError(
-                    "variant='constriction' fixes w=0.7298; pass variant='inertia' to set inertia"
-                )
+                raise LfdPsoError("variant='constriction' fixes w=0.7298; pass variant='inertia' to set inertia")
             default_c, w = CONSTRICTION_C, (CONSTRICTION_W, CONSTRICTION_W)
         elif variant == "paper":
             if inertia is not None:
@@ -433,10 +427,11 @@ class PSO(_Swarm):
                 try:
                     a, b = inertia
                 except (TypeError, ValueError):
-                    raise LfdPsoError(
-                        f"inertia must be a number or a pair (w_start, w_end), got {inertia!r}"
-                    ) from None
-                w = (float(check_positive(a, "inertia w_start", minimum=0.0)), float(check_positive(b, "inertia w_end", minimum=0.0)))
+                    raise LfdPsoError(f"inertia must be a number or a pair (w_start, w_end), got {inertia!r}") from None
+                w = (
+                    float(check_positive(a, "inertia w_start", minimum=0.0)),
+                    float(check_positive(b, "inertia w_end", minimum=0.0)),
+                )
         self.variant = variant
         self.inertia = w if w[0] != w[1] else w[0]
         self.c1 = default_c if c1 is None else float(check_positive(c1, "c1", minimum=0.0))

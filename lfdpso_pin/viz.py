@@ -50,9 +50,18 @@ from .errors import LfdPsoError
 from .plot import avoidance_view
 
 __all__ = [
-    "PlanViewer", "plan_to_html", "show_plan", "default_root_transform",
-    "OBSTACLE_COLOR", "LFD_COLOR", "ADAPTED_COLOR", "GHOST_RGBA", "BACKGROUND_TOP", "BACKGROUND_BOTTOM",
-    "SCENE_ROOT", "LOCALHOST",
+    "PlanViewer",
+    "plan_to_html",
+    "show_plan",
+    "default_root_transform",
+    "OBSTACLE_COLOR",
+    "LFD_COLOR",
+    "ADAPTED_COLOR",
+    "GHOST_RGBA",
+    "BACKGROUND_TOP",
+    "BACKGROUND_BOTTOM",
+    "SCENE_ROOT",
+    "LOCALHOST",
 ]
 
 #: Obstacle spheres: magenta, a hue (298 deg) far from the paper arm's blue (220) and orange (35)
@@ -149,8 +158,11 @@ def _camera_direction(v_world) -> np.ndarray:
 def _check_transform(T, name: str) -> np.ndarray:
     T = as_array(T, name, (4, 4))
     R = T[:3, :3]
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) \
-            or np.linalg.det(R) < 0:
+    if (
+        not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0])
+        or not np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+        or np.linalg.det(R) < 0
+    ):
         raise LfdPsoError(f"{name} must be a rigid transform (rotation + translation), got\n{T}")
     return T
 
@@ -173,8 +185,12 @@ class _Server:
         # behind the viewer's back; it is stopped by close(), atexit or its watchdog instead.
         self.proc = subprocess.Popen(
             [sys.executable, "-u", "-c", _LAUNCHER, str(os.getpid())],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._stderr, env=env,
-            start_new_session=True)
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            env=env,
+            start_new_session=True,
+        )
         try:
             self.zmq_url, self.web_url = self._read_urls()
             for url in (self.zmq_url, self.web_url):
@@ -301,15 +317,22 @@ def _set_obstacle_object(node, geometry) -> None:
     """An obstacle shape: translucent magenta, plus a fainter copy drawn over everything ("x-ray")."""
     import meshcat.geometry as mg
 
-    node.set_object(geometry, mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY,
-                                                     transparent=True, depthWrite=False))
-    node["xray"].set_object(geometry, mg.MeshBasicMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_XRAY_OPACITY,
-                                                           transparent=True, depthWrite=False, depthTest=False))
+    node.set_object(
+        geometry,
+        mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY, transparent=True, depthWrite=False),
+    )
+    node["xray"].set_object(
+        geometry,
+        mg.MeshBasicMaterial(
+            color=OBSTACLE_COLOR, opacity=OBSTACLE_XRAY_OPACITY, transparent=True, depthWrite=False, depthTest=False
+        ),
+    )
 
 
 def _sphere_points(center, radius, n=26) -> np.ndarray:
-    d = np.array([[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
-                 dtype=float)
+    d = np.array(
+        [[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], dtype=float
+    )
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     return center + radius * d[:n]
 
@@ -366,10 +389,25 @@ class PlanViewer:
     The server runs until :meth:`close` (also called at interpreter exit and by ``with``).
     """
 
-    def __init__(self, plan, robot=None, *, root_transform=None, center: bool = True, view_direction=None,
-                 aspect: float = 4 / 3, fov: float = 35.0, speed: float = 0.25, loop: bool = False,
-                 ghost: bool | str = "auto", collisions: bool = False, marker_radius: float | None = None,
-                 grid: bool = False, title: str | None = None, start: bool = True):
+    def __init__(
+        self,
+        plan,
+        robot=None,
+        *,
+        root_transform=None,
+        center: bool = True,
+        view_direction=None,
+        aspect: float = 4 / 3,
+        fov: float = 35.0,
+        speed: float = 0.25,
+        loop: bool = False,
+        ghost: bool | str = "auto",
+        collisions: bool = False,
+        marker_radius: float | None = None,
+        grid: bool = False,
+        title: str | None = None,
+        start: bool = True,
+    ):
         robot = robot if robot is not None else getattr(plan, "robot", None)
         if robot is None:
             raise LfdPsoError("no robot: pass robot=... or attach one to the plan")
@@ -377,7 +415,8 @@ class PlanViewer:
         self.robot = robot
         self._arrays = _check_plan(plan, robot)
         self.root_transform = _check_transform(
-            default_root_transform(robot) if root_transform is None else root_transform, "root_transform")
+            default_root_transform(robot) if root_transform is None else root_transform, "root_transform"
+        )
         self.center = bool(center)
         if view_direction is None:
             # From the geometry: normal to the direction in which the two paths would overlap.
@@ -506,8 +545,10 @@ class PlanViewer:
 
         height = check_positive(height, "height", integer=True)
         srcdoc = self.static_html().replace("&", "&amp;").replace('"', "&quot;")
-        return HTML(f'<div style="height: {height}px; width: 100%; overflow: hidden; resize: both">'
-                    f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe></div>')
+        return HTML(
+            f'<div style="height: {height}px; width: 100%; overflow: hidden; resize: both">'
+            f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe></div>'
+        )
 
     def jupyter_cell(self, height: int = 500):
         """An iframe on the live server (``meshcat.Visualizer.jupyter_cell``); needs the server running."""
@@ -625,8 +666,9 @@ class PlanViewer:
         a = self._arrays
         for name, pts, color in (("lfd", a["ee_lfd"], LFD_COLOR), ("adapted", a["ee"], ADAPTED_COLOR)):
             trail = root[f"trails/{name}"]
-            trail["line"].set_object(mg.Line(mg.PointsGeometry(pts.T.astype(np.float32)),
-                                             mg.LineBasicMaterial(color=color)))
+            trail["line"].set_object(
+                mg.Line(mg.PointsGeometry(pts.T.astype(np.float32)), mg.LineBasicMaterial(color=color))
+            )
             material = mg.MeshLambertMaterial(color=color)
             sphere = mg.Sphere(r_marker)
             for n, p in enumerate(pts):
@@ -710,8 +752,9 @@ def _verdict_lines(report: dict) -> list[str]:
     lines = []
     if "ee_collision_free" in report and "ee_min_clearance_m" in report:
         ok, c = report["ee_collision_free"], 1e3 * report["ee_min_clearance_m"]
-        lines.append(f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm "
-                     "(waypoints and sub-steps)")
+        lines.append(
+            f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm (waypoints and sub-steps)"
+        )
     if "arm_collision_free" in report:
         if report["arm_collision_free"]:
             lines.append("whole arm: clear")
@@ -733,25 +776,30 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
         g = np.asarray(plan.query, dtype=float).ravel()
         goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
         title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
-    rows = [(_css(LFD_COLOR), "line", "LfD end-effector path (before adaptation)"),
-            (_css(ADAPTED_COLOR), "line", "adapted end-effector path (the plan)"),
-            (_css(OBSTACLE_COLOR), "disc", "obstacles")]
+    rows = [
+        (_css(LFD_COLOR), "line", "LfD end-effector path (before adaptation)"),
+        (_css(ADAPTED_COLOR), "line", "adapted end-effector path (the plan)"),
+        (_css(OBSTACLE_COLOR), "disc", "obstacles"),
+    ]
     if ghost:
         r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
         rows.append((f"rgb({r}, {g_}, {b})", "disc", "ghost robot: the LfD motion"))
     items = "".join(
         f'<div><span style="display:inline-block;width:18px;height:{4 if kind == "line" else 12}px;'
-        f'background:{color};opacity:{0.55 if kind == "disc" else 1};border-radius:{0 if kind == "line" else 6}px;'
+        f"background:{color};opacity:{0.55 if kind == 'disc' else 1};border-radius:{0 if kind == 'line' else 6}px;"
         f'margin-right:6px;vertical-align:middle"></span>{escape(text)}</div>'
-        for color, kind, text in rows)
+        for color, kind, text in rows
+    )
     verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
-    hint = ("animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay")
-    return (f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
-            'pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;'
-            'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
-            f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
-            f'<div style="margin-top:3px">{verdict}</div>'
-            f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n')
+    hint = "animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay"
+    return (
+        f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
+        "pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;"
+        'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
+        f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
+        f'<div style="margin-top:3px">{verdict}</div>'
+        f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n'
+    )
 
 
 def _both_urls(buf: bytes) -> bool:
@@ -834,8 +882,9 @@ def _draw_scene_files(node, plan) -> None:
         else:
             P = ob.world_points().T.astype(np.float32)
             rgb = np.array([(OBSTACLE_COLOR >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
-            node[f"cloud_{k}"].set_object(mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1),
-                                                        size=float(ob.resolution)))
+            node[f"cloud_{k}"].set_object(
+                mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1), size=float(ob.resolution))
+            )
 
 
 def _rotation_y_to(v) -> np.ndarray:
@@ -880,7 +929,8 @@ def _check_plan(plan, robot) -> dict:
     if np.any(np.diff(t) <= 0):
         raise LfdPsoError("plan.t must be strictly increasing")
     out = {
-        "t": t, "q": q,
+        "t": t,
+        "q": q,
         "ee": as_array(plan.ee, "plan.ee", (n, 3)),
         "q_lfd": as_array(plan.q_lfd, "plan.q_lfd", (n, nq)),
         "ee_lfd": as_array(plan.ee_lfd, "plan.ee_lfd", (n, 3)),

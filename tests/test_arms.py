@@ -176,8 +176,25 @@ def test_preset_grid_not_chosen_by_name():
 
 def test_cli_auto_grid_unreachable_says_so(capsys, tmp_path):
     urdf, ee = ARMS["so101"]
-    code = main(["lfd", "--robot", str(ROBOTS / urdf), "--ee-frame", ee, "--package-dir", str(SHARE),
-                 "--query", "0.39", "0", "0.2", "--grid-half-width", "0.6", "--out", str(tmp_path / "x.npz")])
+    code = main(
+        [
+            "lfd",
+            "--robot",
+            str(ROBOTS / urdf),
+            "--ee-frame",
+            ee,
+            "--package-dir",
+            str(SHARE),
+            "--query",
+            "0.39",
+            "0",
+            "0.2",
+            "--grid-half-width",
+            "0.6",
+            "--out",
+            str(tmp_path / "x.npz"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "demonstration grid generated around --query" in err and "--grid-half-width" in err
@@ -185,8 +202,19 @@ def test_cli_auto_grid_unreachable_says_so(capsys, tmp_path):
 
 def test_cli_package_dir(capsys, tmp_path):
     urdf, ee = ARMS["xarm7"]
-    args = ["lfd", "--robot", str(ROBOTS / urdf), "--ee-frame", ee, "--query", "0.2", "0", "0.15",
-            "--out", str(tmp_path / "x.npz")]
+    args = [
+        "lfd",
+        "--robot",
+        str(ROBOTS / urdf),
+        "--ee-frame",
+        ee,
+        "--query",
+        "0.2",
+        "0",
+        "0.15",
+        "--out",
+        str(tmp_path / "x.npz"),
+    ]
     assert main(args) == 2
     assert "--package-dir" in capsys.readouterr().err
     assert main([*args, "--package-dir", str(SHARE)]) == 0
@@ -199,8 +227,24 @@ def test_cli_lfd_kinova_saves_configurations(tmp_path):
     out = tmp_path / "k.npz"
     robot = arm("kinova")
     home = robot.fk(robot.q_ref)
-    assert main(["lfd", "--robot", str(ROBOTS / urdf), "--ee-frame", ee, "--package-dir", str(SHARE),
-                 "--query", *map(str, home + 0.02), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "lfd",
+                "--robot",
+                str(ROBOTS / urdf),
+                "--ee-frame",
+                ee,
+                "--package-dir",
+                str(SHARE),
+                "--query",
+                *map(str, home + 0.02),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     z = np.load(out)
     assert z["q"].shape[1] == robot.nq
     cos_sin = z["q"][:, robot._cont_q], z["q"][:, robot._cont_q + 1]

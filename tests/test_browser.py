@@ -30,19 +30,28 @@ TIMEOUT = 150  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
 # Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL
 # (SwiftShader through ANGLE), no GPU, no network chatter.
 FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=angle", "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run",
-    "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage",
-    f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--no-first-run",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    f"--window-size={WIDTH},{HEIGHT}",
+    "--virtual-time-budget=8000",
 ]
 
 # Hue windows in degrees, minimum saturation and value (HSV).
 CLASSES = {
-    "obstacle": ((275, 325), 0.25, 0.30),   # OBSTACLE_COLOR 0xD81BE0, hue 298, at opacity 0.4
-    "red": ((350, 10), 0.60, 0.30),         # LFD_COLOR 0xE01010, hue 0
-    "green": ((95, 145), 0.50, 0.25),       # ADAPTED_COLOR 0x10B020, hue 128
-    "orange": ((22, 45), 0.50, 0.40),       # the forearm, rgb (0.95, 0.55, 0.10), hue 32
-    "blue": ((205, 235), 0.40, 0.30),       # the upper arm, rgb (0.20, 0.40, 0.80), hue 220
+    "obstacle": ((275, 325), 0.25, 0.30),  # OBSTACLE_COLOR 0xD81BE0, hue 298, at opacity 0.4
+    "red": ((350, 10), 0.60, 0.30),  # LFD_COLOR 0xE01010, hue 0
+    "green": ((95, 145), 0.50, 0.25),  # ADAPTED_COLOR 0x10B020, hue 128
+    "orange": ((22, 45), 0.50, 0.40),  # the forearm, rgb (0.95, 0.55, 0.10), hue 32
+    "blue": ((205, 235), 0.40, 0.30),  # the upper arm, rgb (0.20, 0.40, 0.80), hue 220
 }
 # Minimum pixel counts, about a fifth of what a correct render shows (obstacles ~70000 px,
 # trails ~5000 px each, forearm ~10000 px, upper arm ~2400 px of 786432).
@@ -64,8 +73,18 @@ def make_plan(robot) -> Plan:
     s = (t - t[0]) / (t[-1] - t[0])
     q = np.clip(q_lfd + 0.4 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
     obstacles = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
-    return Plan(t=t, q=q, ee=robot.fk_batch(q), q_lfd=q_lfd, ee_lfd=robot.fk_batch(q_lfd), fitness=np.ones(2),
-                obstacles=obstacles, query=np.array([0.12, -0.04, 0.04]), collision_free=True, robot=robot)
+    return Plan(
+        t=t,
+        q=q,
+        ee=robot.fk_batch(q),
+        q_lfd=q_lfd,
+        ee_lfd=robot.fk_batch(q_lfd),
+        fitness=np.ones(2),
+        obstacles=obstacles,
+        query=np.array([0.12, -0.04, 0.04]),
+        collision_free=True,
+        robot=robot,
+    )
 
 
 def screenshot(chromium: str, html, png, profile) -> None:

@@ -37,8 +37,21 @@ def test_plan_is_deterministic_across_processes(tmp_path):
     outs = []
     for k in range(2):
         out = tmp_path / f"plan{k}.npz"
-        r = run("plan", "--query", *QUERY, *OBST, "--particles", "20", "--iterations", "15", "--seed", "3",
-                "--no-progress", "--out", str(out))
+        r = run(
+            "plan",
+            "--query",
+            *QUERY,
+            *OBST,
+            "--particles",
+            "20",
+            "--iterations",
+            "15",
+            "--seed",
+            "3",
+            "--no-progress",
+            "--out",
+            str(out),
+        )
         assert r.returncode == 0, r.stderr
         outs.append(out)
     with np.load(outs[0], allow_pickle=False) as a, np.load(outs[1], allow_pickle=False) as b:
@@ -48,22 +61,27 @@ def test_plan_is_deterministic_across_processes(tmp_path):
         assert a["q"].shape == (50, 3) and a["obstacles"].shape == (2, 4)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["plan", "--query", "nan", "0", "0", *OBST], "NaN"),
-    (["plan", "--query", "0.5", "0.5", "0.5", *OBST], "unreachable"),
-    (["plan", "--query", *QUERY, "--obstacle", "0.12", "-0.04", "0.04", "0.01"], "infeasible"),
-    (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "-0.01"], "radius"),
-    (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "0"], "radius"),
-    (["plan", "--robot", "r2d2", "--query", *QUERY, *OBST], "unknown robot"),
-    (["plan", "--robot", "missing.urdf", "--ee-frame", "tip", "--query", *QUERY, *OBST], "not found"),
-    (["plan", "--query", *QUERY, *OBST, "--particles", "1"], "n_particles"),
-    (["plan", "--query", *QUERY, *OBST, "--iterations", "0"], "iterations"),
-    (["plan", "--query", "0.12", "inf", "0.04", *OBST], "NaN or inf"),
-    (["plan", "--query", *QUERY, "--obstacle", *START, "0.01"], "infeasible request: the start"),
-    (["plan", "--robot", str(PAPER_ARM_URDF), "--ee-frame", "nope", "--query", *QUERY, *OBST],
-     "frame 'nope' not found"),
-    (["plan", "--robot", str(PAPER_ARM_URDF), "--query", *QUERY, *OBST], "needs --ee-frame"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["plan", "--query", "nan", "0", "0", *OBST], "NaN"),
+        (["plan", "--query", "0.5", "0.5", "0.5", *OBST], "unreachable"),
+        (["plan", "--query", *QUERY, "--obstacle", "0.12", "-0.04", "0.04", "0.01"], "infeasible"),
+        (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "-0.01"], "radius"),
+        (["plan", "--query", *QUERY, "--obstacle", "0.15", "0", "0", "0"], "radius"),
+        (["plan", "--robot", "r2d2", "--query", *QUERY, *OBST], "unknown robot"),
+        (["plan", "--robot", "missing.urdf", "--ee-frame", "tip", "--query", *QUERY, *OBST], "not found"),
+        (["plan", "--query", *QUERY, *OBST, "--particles", "1"], "n_particles"),
+        (["plan", "--query", *QUERY, *OBST, "--iterations", "0"], "iterations"),
+        (["plan", "--query", "0.12", "inf", "0.04", *OBST], "NaN or inf"),
+        (["plan", "--query", *QUERY, "--obstacle", *START, "0.01"], "infeasible request: the start"),
+        (
+            ["plan", "--robot", str(PAPER_ARM_URDF), "--ee-frame", "nope", "--query", *QUERY, *OBST],
+            "frame 'nope' not found",
+        ),
+        (["plan", "--robot", str(PAPER_ARM_URDF), "--query", *QUERY, *OBST], "needs --ee-frame"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(args, message):
     r = run(*args)
     assert r.returncode == 2, (r.returncode, r.stderr)
@@ -103,8 +121,21 @@ def test_malformed_urdf_exits_2_with_one_line(tmp_path):
 
 def test_plan_outside_training_box_warns_in_one_line(tmp_path):
     out = tmp_path / "plan.npz"
-    r = run("plan", "--query", "0.17", "0.05", "0.0", *OBST, "--particles", "4", "--iterations", "1",
-            "--no-progress", "--out", str(out))
+    r = run(
+        "plan",
+        "--query",
+        "0.17",
+        "0.05",
+        "0.0",
+        *OBST,
+        "--particles",
+        "4",
+        "--iterations",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
     assert len(warn) == 1 and "0.01414 m from it" in warn[0], r.stderr
@@ -136,12 +167,27 @@ def test_summary_of_a_cartesian_plan_says_the_arm_is_not_clear_and_suggests_join
 def test_summary_of_a_joint_plan_says_the_whole_arm_is_clear(tmp_path):
     r = run("plan", "--query", *QUERY, *OBST, "--space", "joint", "--no-progress", "--out", str(tmp_path / "p.npz"))
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[1] == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
+    assert (
+        r.stdout.splitlines()[1]
+        == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
+    )
     assert "--space joint" not in r.stdout
 
 
 def test_summary_when_the_lfd_is_already_clear(tmp_path):
-    r = run("plan", "--query", *QUERY, "--obstacle", "1", "1", "1", "0.04", "--no-progress", "--out", str(tmp_path / "p.npz"))
+    r = run(
+        "plan",
+        "--query",
+        *QUERY,
+        "--obstacle",
+        "1",
+        "1",
+        "1",
+        "0.04",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "p.npz"),
+    )
     assert r.returncode == 0, r.stderr
     assert "(unchanged)" in r.stdout and "the LfD trajectory itself (already clear)" in r.stdout
 

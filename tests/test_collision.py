@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -187,9 +188,11 @@ def test_penetration_equals_brute_force(name, arm, panda):
     r_safe = 0.001
     Q, spheres = _near_threshold_scene(robot, rng, 40, r_safe)
     Q = np.vstack([Q, _uniform_q(robot, rng, 60)])  # random ones: some deep in contact
-    obstacles = spheres + [Box([0.1, -0.02, 0.0], [0.02, 0.03, 0.04]),
-                           Capsule([0.1, 0.0, -0.1], [0.1, 0.0, 0.1], 0.02),
-                           Sphere([0.0045, 0.0085, 0.0], 0.001)]  # at the base (a static link)
+    obstacles = spheres + [
+        Box([0.1, -0.02, 0.0], [0.02, 0.03, 0.04]),
+        Capsule([0.1, 0.0, -0.1], [0.1, 0.0, 0.1], 0.02),
+        Sphere([0.0045, 0.0085, 0.0], 0.001),
+    ]  # at the base (a static link)
     scene = CollisionScene(robot, obstacles, r_safe=r_safe)
     ref_d = _brute_distances(scene, Q)
     ref = np.maximum(r_safe - ref_d, 0.0)
@@ -197,8 +200,9 @@ def test_penetration_equals_brute_force(name, arm, panda):
     np.testing.assert_allclose(pen, ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(scene.distances(Q), ref_d, rtol=0, atol=1e-12)
     # Pinocchio's default (warm-started) loop agrees to Coal's tolerance.
-    np.testing.assert_allclose(pen, np.maximum(r_safe - _brute_distances(scene, Q, warm_start=True), 0.0),
-                               rtol=0, atol=2e-6)
+    np.testing.assert_allclose(
+        pen, np.maximum(r_safe - _brute_distances(scene, Q, warm_start=True), 0.0), rtol=0, atol=2e-6
+    )
     near_diag = np.abs(np.diag(ref_d[: len(spheres)]) - r_safe) < 1e-5
     assert near_diag.sum() >= 2  # the threshold itself was exercised
     assert (ref > 0).mean() > 0.01 and (ref_d < 0).any() and (ref == 0).any()
@@ -318,8 +322,9 @@ def test_meshes_become_convex_hulls_unless_kept():
     robot_geoms = [scene.geom_model.geometryObjects[i].geometry for i in scene.robot_geometry_ids]
     assert not any(isinstance(g, coal.BVHModelBase) for g in robot_geoms)
     kept = CollisionScene(ur5, [Sphere([0.4, 0.0, 0.4], 0.05)], keep_meshes=True)
-    assert any(isinstance(kept.geom_model.geometryObjects[i].geometry, coal.BVHModelBase)
-               for i in kept.robot_geometry_ids)
+    assert any(
+        isinstance(kept.geom_model.geometryObjects[i].geometry, coal.BVHModelBase) for i in kept.robot_geometry_ids
+    )
     assert any(isinstance(g.geometry, coal.BVHModelBase) for g in ur5.collision_model.geometryObjects)
 
 
@@ -333,24 +338,27 @@ def test_as_obstacles_forms():
     cap = Capsule.from_axis([0, 0, 1.0], 0.05, 0.2)
     np.testing.assert_allclose([cap.a, cap.b], [[0, 0, 0.9], [0, 0, 1.1]])
     assert cap.length == pytest.approx(0.2)
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         obs[0].radius = 2.0  # frozen
 
 
-@pytest.mark.parametrize("make", [
-    lambda: Sphere([0, 0, 0], 0.0),
-    lambda: Sphere([0, 0, 0], -0.1),
-    lambda: Sphere([0, np.nan, 0], 0.1),
-    lambda: Sphere([0, 0], 0.1),
-    lambda: Sphere([0, 0, 0], np.inf),
-    lambda: Box([0, 0, 0], [0.1, -0.1, 0.1]),
-    lambda: Box([0, 0, 0], [0.1, 0.1, 0.1], rotation=np.diag([1.0, 1.0, -1.0])),
-    lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0),
-    lambda: Capsule.from_axis([0, 0, 0], 0.1, -1.0),
-    lambda: as_obstacles(np.array([[0, 0, 0, 0.1], [0, 0, 0, -0.2]])),
-    lambda: as_obstacles(np.zeros((2, 3))),
-    lambda: as_obstacles([Sphere([0, 0, 0], 0.1), "box"]),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Sphere([0, 0, 0], 0.0),
+        lambda: Sphere([0, 0, 0], -0.1),
+        lambda: Sphere([0, np.nan, 0], 0.1),
+        lambda: Sphere([0, 0], 0.1),
+        lambda: Sphere([0, 0, 0], np.inf),
+        lambda: Box([0, 0, 0], [0.1, -0.1, 0.1]),
+        lambda: Box([0, 0, 0], [0.1, 0.1, 0.1], rotation=np.diag([1.0, 1.0, -1.0])),
+        lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0),
+        lambda: Capsule.from_axis([0, 0, 0], 0.1, -1.0),
+        lambda: as_obstacles(np.array([[0, 0, 0, 0.1], [0, 0, 0, -0.2]])),
+        lambda: as_obstacles(np.zeros((2, 3))),
+        lambda: as_obstacles([Sphere([0, 0, 0], 0.1), "box"]),
+    ],
+)
 def test_bad_obstacles_raise(make):
     with pytest.raises(LfdPsoError):
         make()

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from lfdpso_pin.demonstrations import (PAPER_GOALS, goal_grid, make_demonstrations, min_jerk,
-                                       paper_time)
+from lfdpso_pin.demonstrations import PAPER_GOALS, goal_grid, make_demonstrations, min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError, UnreachableError
 from lfdpso_pin.robot import load_robot
 

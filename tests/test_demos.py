@@ -31,8 +31,9 @@ def test_demo_uses_public_api_only(script):
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
 def test_demo_runs_quick(script, tmp_path):
     out = tmp_path / script.stem
-    r = subprocess.run([sys.executable, str(script), "--out", str(out), *QUICK], capture_output=True, text=True,
-                       timeout=900)
+    r = subprocess.run(
+        [sys.executable, str(script), "--out", str(out), *QUICK], capture_output=True, text=True, timeout=900
+    )
     assert r.returncode == 0, r.stderr
     plan = Plan.load(out / "plan.npz")
     assert np.all(np.isfinite(plan.q))
@@ -41,8 +42,12 @@ def test_demo_runs_quick(script, tmp_path):
 
 def test_cli_demo_runs_the_shipped_script(tmp_path):
     out = tmp_path / "paper"
-    r = subprocess.run([sys.executable, "-m", "lfdpso_pin.cli", "demo", "paper", "--out", str(out), *QUICK],
-                       capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [sys.executable, "-m", "lfdpso_pin.cli", "demo", "paper", "--out", str(out), *QUICK],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr
     table = (out / "table.md").read_text()
     assert "eq. (14)" in table and "7935.99" in table

@@ -77,8 +77,9 @@ def test_rollout_matches_ode_solver_with_forcing():
         return np.concatenate([z / tau, (10.0 * (1.5 * (g - y) - z) + f) / tau, [-1.0 * x / tau]])
 
     t_eval = np.linspace(0, tau, 40)
-    ref = solve_ivp(rhs, (0, tau), np.concatenate([y0, [0, 0], [1.0]]), t_eval=t_eval,
-                    method="DOP853", rtol=1e-12, atol=1e-13)
+    ref = solve_ivp(
+        rhs, (0, tau), np.concatenate([y0, [0, 0], [1.0]]), t_eval=t_eval, method="DOP853", rtol=1e-12, atol=1e-13
+    )
     _, y = d.rollout(40, weights=w, tau=tau, goal=g, y0=y0)
     np.testing.assert_allclose(y, ref.y[:2].T, rtol=0, atol=1e-9)
 
@@ -161,8 +162,7 @@ def test_params_vector_roundtrip():
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(n_basis=0), dict(n_basis=2.5), dict(alpha_z=-1), dict(alpha_x=0), dict(substeps=0),
-     dict(beta_z=np.nan)],
+    [dict(n_basis=0), dict(n_basis=2.5), dict(alpha_z=-1), dict(alpha_x=0), dict(substeps=0), dict(beta_z=np.nan)],
 )
 def test_bad_settings(kwargs):
     with pytest.raises(LfdPsoError):

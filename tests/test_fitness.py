@@ -35,10 +35,12 @@ def _zeros_like(P):
 
 
 def test_min_modification_hand_values():
-    P_mod = np.array([
-        [[0, 0], [0.5, -1.0], [-0.25, 2.0], [0, 0]],  # 0.5 + 1 + 0.25 + 2 = 3.75
-        [[0, 0], [1.0, 1.0], [0.0, -3.0], [0, 0]],    # 1 + 1 + 0 + 3 = 5
-    ])
+    P_mod = np.array(
+        [
+            [[0, 0], [0.5, -1.0], [-0.25, 2.0], [0, 0]],  # 0.5 + 1 + 0.25 + 2 = 3.75
+            [[0, 0], [1.0, 1.0], [0.0, -3.0], [0, 0]],  # 1 + 1 + 0 + 3 = 5
+        ]
+    )
     P = P_mod + 7.0  # the term must look at P_mod only
     np.testing.assert_array_equal(MinModification()(P, P_mod), [3.75, 5.0])
     # in cm: 3.75 m / 0.01 = 375, 5 m / 0.01 = 500
@@ -61,8 +63,8 @@ def test_min_acceleration_hand_values():
     # n=1: P2 - 2 P1 + P0 = (3-2+0, 1-0+0) = (1, 1)   -> 2
     # n=2: P3 - 2 P2 + P1 = (4-6+1, 4-2+0) = (-1, 2)  -> 3
     Z = _zeros_like(P)
-    np.testing.assert_array_equal(MinAcceleration()(P, Z), [5.0])             # dt = 1
-    np.testing.assert_array_equal(MinAcceleration(dt=0.5)(P, Z), [20.0])      # 5 / 0.25
+    np.testing.assert_array_equal(MinAcceleration()(P, Z), [5.0])  # dt = 1
+    np.testing.assert_array_equal(MinAcceleration(dt=0.5)(P, Z), [20.0])  # 5 / 0.25
     np.testing.assert_array_equal(MinAcceleration(length_unit=0.5)(P, Z), [10.0])  # 5 / 0.5
 
 
@@ -85,14 +87,16 @@ def _one_waypoint_batch(points):
 def test_binary_delta_is_strict_at_r_plus_r_safe():
     # R + R_safe = 1.0 + 0.25 = 1.25, exactly representable
     obs = SphereObstacles(ORIGIN, [1.0], r_safe=0.25, penalty="binary")
-    P = _one_waypoint_batch([
-        [1.25 - 1e-9, 0.0, 0.0],  # just inside            -> 1
-        [1.25, 0.0, 0.0],         # exactly on R + R_safe  -> 0
-        [0.75, 1.0, 0.0],         # 0.5625 + 1 = 1.5625 = 1.25^2, on the boundary -> 0
-        [1.25 + 1e-9, 0.0, 0.0],  # just outside           -> 0
-        [0.0, 3.0, 4.0],          # distance 5             -> 0
-        [0.0, 0.0, 0.0],          # at the centre          -> 1
-    ])
+    P = _one_waypoint_batch(
+        [
+            [1.25 - 1e-9, 0.0, 0.0],  # just inside            -> 1
+            [1.25, 0.0, 0.0],  # exactly on R + R_safe  -> 0
+            [0.75, 1.0, 0.0],  # 0.5625 + 1 = 1.5625 = 1.25^2, on the boundary -> 0
+            [1.25 + 1e-9, 0.0, 0.0],  # just outside           -> 0
+            [0.0, 3.0, 4.0],  # distance 5             -> 0
+            [0.0, 0.0, 0.0],  # at the centre          -> 1
+        ]
+    )
     np.testing.assert_array_equal(obs(P, _zeros_like(P)), [1.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
 
@@ -105,20 +109,32 @@ def test_binary_delta_without_margin_counts_only_inside_radius():
 def test_binary_counts_per_obstacle_and_per_interior_waypoint():
     # two overlapping unit spheres at x=0 and x=0.5, no margin
     obs = SphereObstacles([[0, 0, 0], [0.5, 0, 0]], [1.0, 1.0], r_safe=0.0, penalty="binary")
-    P = np.array([[[0.25, 0, 0],   # endpoint inside both: not counted
-                   [0.25, 0, 0],   # inside both      -> 2
-                   [-0.75, 0, 0],  # d = 0.75 and 1.25 -> 1
-                   [5.0, 0, 0],    # outside          -> 0
-                   [0.25, 0, 0]]])  # endpoint: not counted
+    P = np.array(
+        [
+            [
+                [0.25, 0, 0],  # endpoint inside both: not counted
+                [0.25, 0, 0],  # inside both      -> 2
+                [-0.75, 0, 0],  # d = 0.75 and 1.25 -> 1
+                [5.0, 0, 0],  # outside          -> 0
+                [0.25, 0, 0],
+            ]
+        ]
+    )  # endpoint: not counted
     np.testing.assert_array_equal(obs(P, _zeros_like(P)), [3.0])
 
 
 def _report_path():
-    return np.array([[[0.0, 0.0, 0.0],    # n0 endpoint, at centre of obstacle 0
-                      [0.5, 0.0, 0.0],    # n1
-                      [0.0, 1.25, 0.0],   # n2
-                      [3.0, 0.0, 0.0],    # n3 at centre of obstacle 1
-                      [0.0, 4.0, 0.0]]])  # n4 endpoint
+    return np.array(
+        [
+            [
+                [0.0, 0.0, 0.0],  # n0 endpoint, at centre of obstacle 0
+                [0.5, 0.0, 0.0],  # n1
+                [0.0, 1.25, 0.0],  # n2
+                [3.0, 0.0, 0.0],  # n3 at centre of obstacle 1
+                [0.0, 4.0, 0.0],
+            ]
+        ]
+    )  # n4 endpoint
 
 
 def test_graded_penalty_hand_value_and_endpoints_excluded():
@@ -145,11 +161,17 @@ def test_two_obstacles_graded_binary_clearance_and_colliding_waypoints():
     # obstacle 0: n1, n2 inside 1.5 -> 2; obstacle 1: n3 inside 1.0 -> 1
     np.testing.assert_array_equal(binary(P, Z), [3.0])
     # clearance d - R (no margin), all waypoints
-    expected = np.array([[[0.0 - 1.0, 3.0 - 0.5],
-                          [0.5 - 1.0, 2.5 - 0.5],
-                          [1.25 - 1.0, 3.25 - 0.5],
-                          [3.0 - 1.0, 0.0 - 0.5],
-                          [4.0 - 1.0, 5.0 - 0.5]]])  # n4: 3-4-5 triangle to obstacle 1
+    expected = np.array(
+        [
+            [
+                [0.0 - 1.0, 3.0 - 0.5],
+                [0.5 - 1.0, 2.5 - 0.5],
+                [1.25 - 1.0, 3.25 - 0.5],
+                [3.0 - 1.0, 0.0 - 0.5],
+                [4.0 - 1.0, 5.0 - 0.5],
+            ]
+        ]
+    )  # n4: 3-4-5 triangle to obstacle 1
     np.testing.assert_allclose(binary.clearance(P), expected, rtol=0, atol=1e-15)
     assert binary.clearance(P).shape == (1, 5, 2)
     # within R + R_safe, endpoints included: n0 inside obstacle 0; n4 is clear
@@ -181,10 +203,14 @@ def test_sphere_terms_match_brute_force_loop():
                 ref_gr[s] += max(0.0, a - d)
     Z = _zeros_like(P)
     np.testing.assert_array_equal(SphereObstacles(centers, radii, r_safe, penalty="binary")(P, Z), ref_bin)
-    np.testing.assert_allclose(SphereObstacles(centers, radii, r_safe, penalty="depth",
-                                               length_unit=0.01)(P, Z), ref_gr / 0.01, rtol=1e-12)
-    np.testing.assert_allclose(SphereObstacles(centers, radii, r_safe, penalty="graded",
-                                               length_unit=0.01)(P, Z), ref_bin + ref_gr / 0.01, rtol=1e-12)
+    np.testing.assert_allclose(
+        SphereObstacles(centers, radii, r_safe, penalty="depth", length_unit=0.01)(P, Z), ref_gr / 0.01, rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        SphereObstacles(centers, radii, r_safe, penalty="graded", length_unit=0.01)(P, Z),
+        ref_bin + ref_gr / 0.01,
+        rtol=1e-12,
+    )
     assert ref_bin.sum() > 0  # the random scene really collides
 
 
@@ -200,9 +226,15 @@ def test_from_array_and_obstacles_roundtrip():
 
 def test_joint_limits_hand_value():
     jl = JointLimits(lower=[-1.0, 0.0], upper=[1.0, 2.0])
-    P = np.array([[[0.0, 1.0],     # inside            -> 0
-                   [1.5, -0.5],    # 0.5 above, 0.5 below -> 1
-                   [-2.0, 3.0]]])  # 1 below, 1 above  -> 2
+    P = np.array(
+        [
+            [
+                [0.0, 1.0],  # inside            -> 0
+                [1.5, -0.5],  # 0.5 above, 0.5 below -> 1
+                [-2.0, 3.0],
+            ]
+        ]
+    )  # 1 below, 1 above  -> 2
     np.testing.assert_array_equal(jl(P, _zeros_like(P)), [3.0])
     inf = JointLimits(lower=[-np.inf, 0.0], upper=[np.inf, 2.0])  # joint 0 unlimited
     np.testing.assert_array_equal(inf(P, _zeros_like(P)), [0.5 + 1.0])
@@ -241,8 +273,7 @@ def test_zero_modification_fitness_equals_hand_value():
     np.testing.assert_allclose(f(P, Z), [1050.0], rtol=1e-12)
     bd = f.breakdown(P, Z)
     assert set(bd) == {"minmod", "minacc", "obsavo"}
-    np.testing.assert_allclose([bd["minmod"][0], bd["minacc"][0], bd["obsavo"][0]], [0.0, 50.0, 1000.0],
-                               rtol=1e-12)
+    np.testing.assert_allclose([bd["minmod"][0], bd["minacc"][0], bd["obsavo"][0]], [0.0, 50.0, 1000.0], rtol=1e-12)
     # depth: penetration 0.006 m = 0.6 cm, times 1000 -> 600; total 650; graded adds the count
     g = paper_fitness(centers, radii, penalty="depth")
     np.testing.assert_allclose(g(P, Z), [650.0], rtol=1e-12)
@@ -269,7 +300,7 @@ def test_breakdown_sums_to_total_and_objective_matches_composition():
     np.testing.assert_allclose(sum(f.weights[k] * v for k, v in raw.items()), total, rtol=1e-12)
     np.testing.assert_allclose(f.objective(P_lfd, mod)(X), total, rtol=1e-12)
     # batch equals one particle at a time
-    np.testing.assert_allclose([f(P[s:s + 1], P_mod[s:s + 1])[0] for s in range(S)], total, rtol=1e-12)
+    np.testing.assert_allclose([f(P[s : s + 1], P_mod[s : s + 1])[0] for s in range(S)], total, rtol=1e-12)
 
 
 def test_user_terms_value_or_call_override():
@@ -321,13 +352,16 @@ def test_paper_preset():
 # --------------------------------------------------------------------------- validation
 
 
-@pytest.mark.parametrize("make", [
-    lambda: MinModification(-1.0),
-    lambda: MinAcceleration(-0.5),
-    lambda: SphereObstacles(ORIGIN, [0.1], weight=-1000.0),
-    lambda: Term(float("nan")),
-    lambda: VelocityLimit(1.0, weight=-1.0),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: MinModification(-1.0),
+        lambda: MinAcceleration(-0.5),
+        lambda: SphereObstacles(ORIGIN, [0.1], weight=-1000.0),
+        lambda: Term(float("nan")),
+        lambda: VelocityLimit(1.0, weight=-1.0),
+    ],
+)
 def test_negative_or_nan_weight_raises(make):
     with pytest.raises(LfdPsoError, match="weight"):
         make()
@@ -347,15 +381,18 @@ def test_zero_and_negative_radius_raise_naming_the_index():
         SphereObstacles(ORIGIN, [-0.1])
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(centers=[[0, 0, np.nan]], radii=[0.1]),
-    dict(centers=[[0, 0, np.inf]], radii=[0.1]),
-    dict(centers=[[0, 0, 0]], radii=[0.1, 0.2]),
-    dict(centers=[0, 0, 0], radii=[0.1]),
-    dict(centers=ORIGIN, radii=[0.1], r_safe=-0.001),
-    dict(centers=ORIGIN, radii=[0.1], penalty="soft"),
-    dict(centers=ORIGIN, radii=[0.1], length_unit=0.0),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(centers=[[0, 0, np.nan]], radii=[0.1]),
+        dict(centers=[[0, 0, np.inf]], radii=[0.1]),
+        dict(centers=[[0, 0, 0]], radii=[0.1, 0.2]),
+        dict(centers=[0, 0, 0], radii=[0.1]),
+        dict(centers=ORIGIN, radii=[0.1], r_safe=-0.001),
+        dict(centers=ORIGIN, radii=[0.1], penalty="soft"),
+        dict(centers=ORIGIN, radii=[0.1], length_unit=0.0),
+    ],
+)
 def test_bad_obstacles_raise(kwargs):
     with pytest.raises(LfdPsoError):
         SphereObstacles(**kwargs)
@@ -412,8 +449,15 @@ def test_bad_limits_raise():
 # --------------------------------------------------------------------------- parameterizations
 
 
-@pytest.mark.parametrize("mod", [RawModification(9, 3), RBFModification(9, 3, n_basis=4),
-                                 RBFModification(50, 3), RBFModification(20, 2, n_basis=1)])
+@pytest.mark.parametrize(
+    "mod",
+    [
+        RawModification(9, 3),
+        RBFModification(9, 3, n_basis=4),
+        RBFModification(50, 3),
+        RBFModification(20, 2, n_basis=1),
+    ],
+)
 def test_decode_is_exactly_zero_at_both_ends(mod):
     X = np.random.default_rng(0).normal(0, 1.0, (7, mod.n_params))
     P_mod = mod.decode(X)
@@ -529,7 +573,9 @@ def test_graded_penalty_is_count_plus_depth():
     rng = np.random.default_rng(4)
     P = rng.uniform(-0.1, 0.1, (7, 12, 3))
     centers, radii = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.02]]), np.array([0.05, 0.03])
-    terms = {p: SphereObstacles(centers, radii, 0.001, penalty=p, length_unit=0.01) for p in ("binary", "graded", "depth")}
+    terms = {
+        p: SphereObstacles(centers, radii, 0.001, penalty=p, length_unit=0.01) for p in ("binary", "graded", "depth")
+    }
     Z = np.zeros_like(P)
     graded = terms["graded"](P, Z)
     np.testing.assert_allclose(graded, terms["binary"](P, Z) + terms["depth"](P, Z), rtol=1e-12)

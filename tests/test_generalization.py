@@ -21,11 +21,13 @@ from lfdpso_pin.generalization import MPG, RTG
 L1 = L2 = 0.10
 HOME = np.array([0.0, 1.2, -1.6])
 T = np.linspace(0.0, 0.5, 50)
-GRID = np.stack(np.meshgrid([0.12, 0.14, 0.16], np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.04, 5),
-                            indexing="ij"), axis=-1).reshape(-1, 3)
+GRID = np.stack(
+    np.meshgrid([0.12, 0.14, 0.16], np.linspace(-0.04, 0.04, 5), np.linspace(-0.04, 0.04, 5), indexing="ij"), axis=-1
+).reshape(-1, 3)
 # Held out: the centre of every grid cell, and random points in the box.
-CENTRES = np.stack(np.meshgrid([0.13, 0.15], [-0.03, -0.01, 0.01, 0.03], [-0.03, -0.01, 0.01, 0.03],
-                               indexing="ij"), axis=-1).reshape(-1, 3)
+CENTRES = np.stack(
+    np.meshgrid([0.13, 0.15], [-0.03, -0.01, 0.01, 0.03], [-0.03, -0.01, 0.01, 0.03], indexing="ij"), axis=-1
+).reshape(-1, 3)
 RANDOM = np.random.default_rng(0).uniform([0.12, -0.04, -0.04], [0.16, 0.04, 0.04], (50, 3))
 HELD_OUT = np.vstack([CENTRES, RANDOM])
 
@@ -52,8 +54,11 @@ def min_jerk(q0, q1, t=T):
     u = ((t - t[0]) / dur)[:, None]
     d = (q1 - q0)[:, None, :]
     q0 = q0[:, None, :]
-    return (q0 + d * (10 * u**3 - 15 * u**4 + 6 * u**5), d * (30 * u**2 - 60 * u**3 + 30 * u**4) / dur,
-            d * (60 * u - 180 * u**2 + 120 * u**3) / dur**2)
+    return (
+        q0 + d * (10 * u**3 - 15 * u**4 + 6 * u**5),
+        d * (30 * u**2 - 60 * u**3 + 30 * u**4) / dur,
+        d * (60 * u - 180 * u**2 + 120 * u**3) / dur**2,
+    )
 
 
 def demos_for(goals, home=HOME):

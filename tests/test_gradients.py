@@ -51,8 +51,10 @@ def _obstacles_near_the_arm(robot, q, rng):
     pin.forwardKinematics(robot.model, data, q)
     origins = [data.oMi[j].translation.copy() for j in range(2, robot.model.njoints)]
     a, b = rng.choice(len(origins), 2)
-    return [Sphere(origins[a] + rng.normal(0, 0.01, 3), 0.04),
-            Box(origins[b] + rng.normal(0, 0.03, 3), [0.03, 0.02, 0.04])]
+    return [
+        Sphere(origins[a] + rng.normal(0, 0.01, 3), 0.04),
+        Box(origins[b] + rng.normal(0, 0.03, 3), [0.03, 0.02, 0.04]),
+    ]
 
 
 @pytest.mark.parametrize("name", ["paper-arm", "ur5", "panda"])
@@ -70,6 +72,7 @@ def test_penetration_gradient_matches_finite_differences(name):
         np.testing.assert_allclose(pen, np.maximum(margin - scene.distances(q), 0.0), rtol=0, atol=1e-12)
         d = scene.distances
         for o in np.flatnonzero(pen > 0):
+
             def f(x, o=o, d=d):
                 return d(x)[o]
 
@@ -87,9 +90,15 @@ def test_penetration_gradient_matches_finite_differences(name):
 
 def _cartesian_fitness(rng):
     centers = rng.uniform(-0.05, 0.05, (2, 3))
-    return Fitness([MinModification(10.0, length_unit=0.01), MinAcceleration(10.0, length_unit=0.01),
-                    SphereObstacles(centers, [0.04, 0.03], 0.001, penalty="graded", length_unit=0.01),
-                    Reach([0, 0, 0], 0.06, length_unit=0.01), VelocityLimit(0.01)])
+    return Fitness(
+        [
+            MinModification(10.0, length_unit=0.01),
+            MinAcceleration(10.0, length_unit=0.01),
+            SphereObstacles(centers, [0.04, 0.03], 0.001, penalty="graded", length_unit=0.01),
+            Reach([0, 0, 0], 0.06, length_unit=0.01),
+            VelocityLimit(0.01),
+        ]
+    )
 
 
 @pytest.mark.parametrize("smooth", [0.0, 1e-2])

@@ -63,8 +63,9 @@ def test_never_worse_than_the_lfd(arm, mpg, space):
     """The swarm holds the zero modification (x0) and the polish is kept only if it improves: for many
     seeds and tiny swarms, fitness_final <= fitness_initial, with the swarm alone and the hybrid."""
     for polish in (False, True):
-        planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space=space, particles=3, iterations=1, polish=polish,
-                                init_sigma=0.5)  # a wild initial swarm: random particles are worse than x0
+        planner = LfdPsoPlanner(
+            arm, mpg, PAPER_OBSTACLES, space=space, particles=3, iterations=1, polish=polish, init_sigma=0.5
+        )  # a wild initial swarm: random particles are worse than x0
         for seed in range(8):
             r = planner.plan(PAPER_QUERY, seed=seed).report
             assert r["fitness_final"] <= r["fitness_initial"], (polish, seed)
@@ -73,8 +74,9 @@ def test_never_worse_than_the_lfd(arm, mpg, space):
 def test_far_tiny_obstacle_does_not_change_the_plan(arm, mpg):
     """#11.4: the Cartesian velocity clamp comes from the obstacles near the LfD path only."""
     base = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, polish=False, particles=20, iterations=20)
-    more = LfdPsoPlanner(arm, mpg, np.vstack([PAPER_OBSTACLES, [1, 1, 1, 0.0001]]), polish=False, particles=20,
-                         iterations=20)
+    more = LfdPsoPlanner(
+        arm, mpg, np.vstack([PAPER_OBSTACLES, [1, 1, 1, 0.0001]]), polish=False, particles=20, iterations=20
+    )
     a, b = base.plan(PAPER_QUERY), more.plan(PAPER_QUERY)
     np.testing.assert_array_equal(a.q, b.q)
     assert a.report["fitness_final"] == b.report["fitness_final"]

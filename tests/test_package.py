@@ -68,8 +68,11 @@ def test_data_flows_one_way(module):
 def test_library_never_imports_demos_benchmarks_or_tests(module):
     tree = ast.parse((PKG / f"{module}.py").read_text())
     for node in ast.walk(tree):
-        names = [node.module or ""] if isinstance(node, ast.ImportFrom) else (
-            [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+        names = (
+            [node.module or ""]
+            if isinstance(node, ast.ImportFrom)
+            else ([a.name for a in node.names] if isinstance(node, ast.Import) else [])
+        )
         for n in names:
             assert n.split(".")[0] not in {"demos", "benchmarks", "tests", "conftest"}, (module, n)
 

@@ -15,7 +15,7 @@ import pytest
 
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
 from lfdpso_pin.generalization import MPG, RTG
-from lfdpso_pin.planner import Plan, LfdPsoPlanner
+from lfdpso_pin.planner import LfdPsoPlanner, Plan
 
 QUERY = np.array([0.12, -0.04, 0.04])
 OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
@@ -26,8 +26,11 @@ QUERIES = np.array([[0.13, 0.01, -0.03], [0.155, -0.035, 0.025], [0.16, 0.04, -0
 
 @pytest.fixture(scope="module")
 def models(demos):
-    return {"MPG": MPG().fit(demos.queries, demos), "RTG": RTG(bandwidth=0.3).fit(demos.queries, demos),
-            "MPG-matern": MPG(kernel="matern", n_basis=12).fit(demos.queries, demos)}
+    return {
+        "MPG": MPG().fit(demos.queries, demos),
+        "RTG": RTG(bandwidth=0.3).fit(demos.queries, demos),
+        "MPG-matern": MPG(kernel="matern", n_basis=12).fit(demos.queries, demos),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -138,13 +141,11 @@ def test_plan_with_object_array_is_refused(plan, tmp_path):
     # np.savez's allow_pickle default writes object arrays (pickled): a complete plan file whose
     # report is a dict object, and one whose q is an object array.
     path = tmp_path / "pickled_report.npz"
-    np.savez(path, **_plan_arrays(plan), collision_free=np.array(False),
-             report=np.array([plan.report], dtype=object))
+    np.savez(path, **_plan_arrays(plan), collision_free=np.array(False), report=np.array([plan.report], dtype=object))
     with pytest.raises(LfdPsoError, match="refusing to load .*[Oo]bject arrays"):
         Plan.load(path)
     path = tmp_path / "pickled_q.npz"
-    np.savez(path, **{**_plan_arrays(plan), "q": np.array([None, 1.0], dtype=object)},
-             collision_free=np.array(False))
+    np.savez(path, **{**_plan_arrays(plan), "q": np.array([None, 1.0], dtype=object)}, collision_free=np.array(False))
     with pytest.raises(LfdPsoError, match="refusing to load"):
         Plan.load(path)
 
@@ -249,8 +250,11 @@ def test_plan_report_with_every_obstacle_type_round_trips(arm, mpg, tmp_path):
     from lfdpso_pin.collision import Box, Capsule, Sphere
     from lfdpso_pin.planner import LfdPsoPlanner
 
-    obstacles = [Sphere((0.15, -0.01, -0.05), 0.04), Box((0.10, -0.02, -0.14), (0.01, 0.01, 0.01)),
-                 Capsule((0.13, 0.06, 0.0), (0.13, 0.08, 0.0), 0.005)]
+    obstacles = [
+        Sphere((0.15, -0.01, -0.05), 0.04),
+        Box((0.10, -0.02, -0.14), (0.01, 0.01, 0.01)),
+        Capsule((0.13, 0.06, 0.0), (0.13, 0.08, 0.0), 0.005),
+    ]
     plan = LfdPsoPlanner(arm, mpg, obstacles, space="joint", particles=4, iterations=2).plan([0.12, -0.04, 0.04])
     loaded = Plan.load(plan.save(tmp_path / "p.npz"))
     assert loaded.report == plan.report

@@ -50,8 +50,7 @@ def test_fitness_initial_matches_hand_computation(paper_plan):
     count = (clear < R_SAFE).sum()
     depth = np.maximum(0, R_SAFE - clear).sum() / 0.01
     np.testing.assert_allclose(paper_plan.report["paper_fitness_initial"], 10 * acc + 1000 * count, rtol=1e-9)
-    np.testing.assert_allclose(paper_plan.report["fitness_initial"], 10 * acc + 1000 * count + 1000 * depth,
-                               rtol=1e-9)
+    np.testing.assert_allclose(paper_plan.report["fitness_initial"], 10 * acc + 1000 * count + 1000 * depth, rtol=1e-9)
 
 
 def test_binary_penalty_counts_waypoints(arm, mpg):
@@ -102,8 +101,9 @@ def test_joint_space_is_whole_arm_collision_free(arm, mpg):
             gm.addCollisionPair(pin.CollisionPair(i, n_links + k))
     gd = gm.createData()
     s = np.linspace(0, 1, 31)[:-1]
-    Q = np.vstack([(plan.q[:-1, None] + s[None, :, None] * (plan.q[1:] - plan.q[:-1])[:, None]).reshape(-1, 3),
-                   plan.q[-1:]])
+    Q = np.vstack(
+        [(plan.q[:-1, None] + s[None, :, None] * (plan.q[1:] - plan.q[:-1])[:, None]).reshape(-1, 3), plan.q[-1:]]
+    )
     dmin = np.inf
     for q in Q:
         pin.computeDistances(arm.model, arm.data, gm, gd, q)

@@ -18,8 +18,17 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lfdpso_pin.collision import CollisionScene, Sphere, interpolate_path
-from lfdpso_pin.fitness import (Fitness, JointLimits, MinAcceleration, MinModification, RawModification,
-                                RBFModification, SphereObstacles, VelocityLimit, trajectory)
+from lfdpso_pin.fitness import (
+    Fitness,
+    JointLimits,
+    MinAcceleration,
+    MinModification,
+    RawModification,
+    RBFModification,
+    SphereObstacles,
+    VelocityLimit,
+    trajectory,
+)
 from lfdpso_pin.planner import LfdPsoPlanner
 from lfdpso_pin.swarm import PSO, GaussianSwarm
 
@@ -60,12 +69,16 @@ def test_endpoints_stay_fixed_for_any_modification(problem):
 
 
 @settings(max_examples=8, **SETTINGS)
-@given(seed=st.integers(0, 2**32 - 1), space=st.sampled_from(["cartesian", "joint"]),
-       parameterization=st.sampled_from(["rbf", "raw"]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    space=st.sampled_from(["cartesian", "joint"]),
+    parameterization=st.sampled_from(["rbf", "raw"]),
+)
 def test_planned_trajectory_keeps_start_and_goal(robot, mpg, seed, space, parameterization):
     obstacles = [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]]
-    planner = LfdPsoPlanner(robot, mpg, obstacles, space=space, parameterization=parameterization,
-                            particles=6, iterations=3)
+    planner = LfdPsoPlanner(
+        robot, mpg, obstacles, space=space, parameterization=parameterization, particles=6, iterations=3
+    )
     plan = planner.plan([0.12, -0.04, 0.04], seed=seed)
     for a, b in ((plan.q, plan.q_lfd), (plan.ee, plan.ee_lfd)):
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[-1], b[-1])
@@ -82,8 +95,13 @@ def fitness_problem(draw):
     terms = [
         MinModification(draw(weights), length_unit=draw(st.sampled_from([1.0, 0.01]))),
         MinAcceleration(draw(weights), dt=draw(positive)),
-        SphereObstacles(centers, radii, r_safe=draw(st.floats(0.0, 0.01)),
-                        penalty=draw(st.sampled_from(["graded", "binary"])), weight=draw(weights)),
+        SphereObstacles(
+            centers,
+            radii,
+            r_safe=draw(st.floats(0.0, 0.01)),
+            penalty=draw(st.sampled_from(["graded", "binary"])),
+            weight=draw(weights),
+        ),
         JointLimits(np.full(d, -1.0), np.full(d, 1.0), weight=draw(weights)),
         VelocityLimit(draw(positive), weight=draw(weights)),
     ]
@@ -136,8 +154,13 @@ def test_zero_modification_gives_the_lfd_fitness(problem, data):
     unit = data.draw(st.sampled_from([1.0, 0.01]))
     r_safe = data.draw(st.sampled_from([0.0, 0.001]))
     w = [data.draw(weights) for _ in range(3)]
-    fitness = Fitness([MinModification(w[0], length_unit=unit), MinAcceleration(w[1], length_unit=unit),
-                       SphereObstacles(centers, radii, r_safe, penalty=penalty, weight=w[2], length_unit=unit)])
+    fitness = Fitness(
+        [
+            MinModification(w[0], length_unit=unit),
+            MinAcceleration(w[1], length_unit=unit),
+            SphereObstacles(centers, radii, r_safe, penalty=penalty, weight=w[2], length_unit=unit),
+        ]
+    )
     S = data.draw(st.integers(1, 4))
     got = fitness.objective(P_lfd, mod)(np.zeros((S, mod.n_params)))
     ref = _reference_fitness(P_lfd, *w, centers, radii, r_safe, penalty, unit)
@@ -175,8 +198,14 @@ def swarms(draw):
 
 
 @settings(max_examples=60, **SETTINGS)
-@given(opt=swarms(), fun=st.sampled_from([_sphere, _rastrigin, _abs_with_nan]), dim=st.integers(1, 6),
-       x0=st.floats(-3.0, 3.0), sigma=positive, bounded=st.booleans())
+@given(
+    opt=swarms(),
+    fun=st.sampled_from([_sphere, _rastrigin, _abs_with_nan]),
+    dim=st.integers(1, 6),
+    x0=st.floats(-3.0, 3.0),
+    sigma=positive,
+    bounded=st.booleans(),
+)
 def test_swarm_best_fitness_never_increases(opt, fun, dim, x0, sigma, bounded):
     seen = []
 
@@ -202,8 +231,9 @@ def test_swarm_best_fitness_never_increases(opt, fun, dim, x0, sigma, bounded):
 def test_substep_check_never_clears_a_colliding_waypoint(robot, data):
     n = data.draw(st.integers(2, 6))
     lo, hi = robot.lower, robot.upper
-    Q = np.column_stack([data.draw(arrays(float, (n,), elements=st.floats(float(lo[j]), float(hi[j]))))
-                         for j in range(robot.nq)])
+    Q = np.column_stack(
+        [data.draw(arrays(float, (n,), elements=st.floats(float(lo[j]), float(hi[j])))) for j in range(robot.nq)]
+    )
     hit = data.draw(st.integers(0, n - 1))
     # A sphere around a point of a link at waypoint `hit`: the link's frame origin or a point
     # between two consecutive frames (the cylinders run along them).

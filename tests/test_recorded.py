@@ -102,8 +102,7 @@ def test_explicit_queries_from_api_and_files(tmp_path):
     np.save(tmp_path / "q.npy", GOALS[:3])
     np.testing.assert_array_equal(load_demonstrations(paths, ARM, queries=tmp_path / "q.npy").queries, GOALS[:3])
     np.savetxt(tmp_path / "q.csv", GOALS[:3], delimiter=",", header="x,y,z", comments="", fmt="%.17g")
-    np.testing.assert_array_equal(load_demonstrations(paths, ARM, queries=str(tmp_path / "q.csv")).queries,
-                                  GOALS[:3])
+    np.testing.assert_array_equal(load_demonstrations(paths, ARM, queries=str(tmp_path / "q.csv")).queries, GOALS[:3])
     with pytest.raises(LfdPsoError, match="2 queries for 3 demonstrations"):
         load_demonstrations(paths, ARM, queries=GOALS[:2])
 
@@ -167,8 +166,9 @@ def test_leave_one_out_report(recorded, model):
     # leave-one-out is the prediction of a model fitted without that demonstration (same kernel)
     k = 7
     keep = np.arange(30) != k
-    sub = Demonstrations(demos.queries[keep], [demos.t[i] for i in np.flatnonzero(keep)],
-                         [demos.q[i] for i in np.flatnonzero(keep)])
+    sub = Demonstrations(
+        demos.queries[keep], [demos.t[i] for i in np.flatnonzero(keep)], [demos.q[i] for i in np.flatnonzero(keep)]
+    )
     other = MPG().fit(None, sub)
     other._fit_regressors(model._thetas())
     _, q = other.predict(demos.queries[k])
@@ -199,15 +199,24 @@ def _rows(n=12, t=None):
 
 BAD = [
     ("t,joint1,joint2\n" + "\n".join(f"{k / 10},0,0" for k in range(12)), r"bad.csv: missing joint column 'joint3'"),
-    ("t,joint1,joint2,joint3,joint9\n" + "\n".join(f"{k / 10},2.7,-0.4,0.7,0" for k in range(12)),
-     r"bad.csv: column 'joint9' \(column 5\) is not a joint of paper-arm"),
-    ("t,joint1,joint2,joint3\n" + _rows(t=[0, .1, .2, .3, .3, .5, .6, .7, .8, .9, 1, 1.1]),
-     r"bad.csv: line 6: t = 0.3 s does not increase"),
-    ("t,joint1,joint2,joint3\n" + _rows().replace(",0.75\n", ",nan\n", 1),
-     r"bad.csv: line 2, column 'joint3': nan \(NaN or inf\)"),
+    (
+        "t,joint1,joint2,joint3,joint9\n" + "\n".join(f"{k / 10},2.7,-0.4,0.7,0" for k in range(12)),
+        r"bad.csv: column 'joint9' \(column 5\) is not a joint of paper-arm",
+    ),
+    (
+        "t,joint1,joint2,joint3\n" + _rows(t=[0, 0.1, 0.2, 0.3, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 1, 1.1]),
+        r"bad.csv: line 6: t = 0.3 s does not increase",
+    ),
+    (
+        "t,joint1,joint2,joint3\n" + _rows().replace(",0.75\n", ",nan\n", 1),
+        r"bad.csv: line 2, column 'joint3': nan \(NaN or inf\)",
+    ),
     ("t,joint1,joint2,joint3\n" + _rows(5), r"bad.csv: 5 samples; a demonstration needs at least 10"),
-    ("t,joint1,joint2,joint3\n" + _rows() + "\n1.5,2.75,-0.4,3.5", r"bad.csv: line 14, column 'joint3': 3.5 is outside "
-     r"the joint limits \[0.05, 2.8\]"),
+    (
+        "t,joint1,joint2,joint3\n" + _rows() + "\n1.5,2.75,-0.4,3.5",
+        r"bad.csv: line 14, column 'joint3': 3.5 is outside "
+        r"the joint limits \[0.05, 2.8\]",
+    ),
     ("t,joint1,joint2,joint3\n" + _rows() + "\n1.5,2.75,abc,0.7", r"bad.csv: line 14, column 'joint2': 'abc' is not"),
     ("time,joint1,joint2,joint3\n" + _rows(), r"bad.csv: line 1: the header must start with 't'"),
     ("t,joint1,joint2,joint3\n" + _rows() + "\n1.5,2.75,-0.4", r"bad.csv: line 14: 3 values, but the header has 4"),
@@ -258,8 +267,25 @@ def test_fit_lfd_plan_round_trip(recorded, tmp_path, capsys):
         assert np.array_equal(f["q"], q_ref) and np.array_equal(f["t"], t_ref)
     assert t_ref[-1] == pytest.approx(float(duration_law(query)), rel=0.1)
     far = ["--obstacle", "0.5", "0.5", "0.5", "0.01"]
-    assert main(["plan", *args, *far, "--space", "joint", "--particles", "10", "--iterations", "5", "--no-progress",
-                 "--out", str(tmp_path / "plan.npz")]) == 0
+    assert (
+        main(
+            [
+                "plan",
+                *args,
+                *far,
+                "--space",
+                "joint",
+                "--particles",
+                "10",
+                "--iterations",
+                "5",
+                "--no-progress",
+                "--out",
+                str(tmp_path / "plan.npz"),
+            ]
+        )
+        == 0
+    )
     assert capsys.readouterr().out.splitlines()[-3].startswith("collision-free: ")  # the verdict line
 
 
@@ -304,8 +330,11 @@ def test_continuous_joints_csv_unwrapped_and_npz_cos_sin_agree(tmp_path):
     if not hasattr(Robot, "angles"):
         pytest.skip("this Robot has no continuous-joint support (robot.angles / robot.configuration)")
     share = example_robot_data_dir()
-    kinova = Robot.from_urdf(share / "example-robot-data/robots/kinova_description/robots/kinova.urdf",
-                             "j2s6s200_end_effector", package_dirs=[share])
+    kinova = Robot.from_urdf(
+        share / "example-robot-data/robots/kinova_description/robots/kinova.urdf",
+        "j2s6s200_end_effector",
+        package_dirs=[share],
+    )
     names = dof_names(kinova)
     assert kinova.model.nq > kinova.model.nv
     t = np.linspace(0, 1.2, 60)
@@ -314,8 +343,14 @@ def test_continuous_joints_csv_unwrapped_and_npz_cos_sin_agree(tmp_path):
     a[:, 4] = np.maximum(a[:, 4], kinova.lower[4])
     shifted = a + 2 * np.pi * np.isinf(kinova.lower)  # continuous joints one turn up
     order = np.arange(len(names))[::-1]
-    np.savetxt(tmp_path / "a.csv", np.column_stack([t, shifted[:, order]]), delimiter=",", comments="",
-               header="t," + ",".join(names[j] for j in order), fmt="%.12f")
+    np.savetxt(
+        tmp_path / "a.csv",
+        np.column_stack([t, shifted[:, order]]),
+        delimiter=",",
+        comments="",
+        header="t," + ",".join(names[j] for j in order),
+        fmt="%.12f",
+    )
     np.savez(tmp_path / "b.npz", t=t, q=kinova.configuration(a), joint_names=np.array(names))
     demos = load_demonstrations([tmp_path / "a.csv", tmp_path / "b.npz"], kinova)
     for q in demos.q:
@@ -332,8 +367,23 @@ def test_fit_cli_with_a_queries_file(recorded, tmp_path, capsys):
     queries = np.round(load_demonstrations(paths, ARM).queries, 4)  # explicit queries, here rounded to 0.1 mm
     np.savetxt(tmp_path / "queries.csv", queries, delimiter=",", header="x,y,z", comments="", fmt="%.4f")
     out = tmp_path / "m.npz"
-    code = main(["fit", "--robot", "paper-arm", "--demos", *paths, "--queries", str(tmp_path / "queries.csv"),
-                 "--method", "rtg", "--samples", "30", "--out", str(out)])
+    code = main(
+        [
+            "fit",
+            "--robot",
+            "paper-arm",
+            "--demos",
+            *paths,
+            "--queries",
+            str(tmp_path / "queries.csv"),
+            "--method",
+            "rtg",
+            "--samples",
+            "30",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0 and "predictions of 30 samples" in capsys.readouterr().out
     model = MPG.load(out)
     assert type(model) is RTG and model.n_samples_ == 30

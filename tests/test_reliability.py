@@ -39,8 +39,23 @@ from lfdpso_pin.swarm import PSO
 CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
 QUERY = np.array([0.12, -0.04, 0.04])
 OBST = np.array([[0.15, -0.01, -0.05, 0.04]])
-PLAN = ["plan", "--particles", "20", "--iterations", "20", "--no-progress", "--query", "0.12", "-0.04", "0.04",
-        "--obstacle", "0.15", "-0.01", "-0.05", "0.04"]
+PLAN = [
+    "plan",
+    "--particles",
+    "20",
+    "--iterations",
+    "20",
+    "--no-progress",
+    "--query",
+    "0.12",
+    "-0.04",
+    "0.04",
+    "--obstacle",
+    "0.15",
+    "-0.01",
+    "-0.05",
+    "0.04",
+]
 # A reachable query far outside the paper's goal grid: its LfD leaves the joint limits at 29 of
 # 50 samples and ends 249 mm from it (found by sampling reachable points; FK-checked below).
 BAD_LFD_QUERY = ["-0.092", "-0.02", "-0.028"]
@@ -89,6 +104,7 @@ def _limit_file_size(nbytes):
         # ``ulimit -f``: a write past nbytes fails with EFBIG instead of killing the process.
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
+
     return preexec
 
 
@@ -129,8 +145,14 @@ def test_full_disk_never_damages_a_file(tmp_path, good_files, command, limit, ex
 def test_full_disk_keeps_the_old_html_page(tmp_path, good_files):
     # The plan (14 kB) fits under the limit, its page (1 MB) does not: the old page survives.
     shutil.copy(good_files / "plan.html", tmp_path / "x.html")
-    r = run(*PLAN, "--out", str(tmp_path / "x.npz"), "--html", str(tmp_path / "x.html"),
-            preexec_fn=_limit_file_size(100_000))
+    r = run(
+        *PLAN,
+        "--out",
+        str(tmp_path / "x.npz"),
+        "--html",
+        str(tmp_path / "x.html"),
+        preexec_fn=_limit_file_size(100_000),
+    )
     assert_one_line_error(r.returncode, r.stderr, "File too large")
     assert (tmp_path / "x.html").read_bytes() == (good_files / "plan.html").read_bytes()
     Plan.load(tmp_path / "x.npz")
@@ -214,10 +236,15 @@ def _brute_force_check(scene, Q, k):
     way = np.arange(len(Q)) * (k + 1)
     sub = np.ones(len(dense), dtype=bool)
     sub[way] = False
-    seg = np.array([hit[n * (k + 1):(n + 1) * (k + 1) + 1].any() for n in range(len(Q) - 1)], dtype=bool)
-    return {"collision_free": not hit.any(), "colliding_waypoints": hit[way],
-            "colliding_substeps": int((hit & sub).sum()), "colliding_segments": seg, "min_distance": clr.min(),
-            "waypoint_clearance": clr[way]}
+    seg = np.array([hit[n * (k + 1) : (n + 1) * (k + 1) + 1].any() for n in range(len(Q) - 1)], dtype=bool)
+    return {
+        "collision_free": not hit.any(),
+        "colliding_waypoints": hit[way],
+        "colliding_substeps": int((hit & sub).sum()),
+        "colliding_segments": seg,
+        "min_distance": clr.min(),
+        "waypoint_clearance": clr[way],
+    }
 
 
 @pytest.mark.parametrize("chunk", [1, 3, 7, 4096])
@@ -290,8 +317,9 @@ def spies_planner(robot, mpg):
     return make, lambda: len(seen)
 
 
-@pytest.mark.parametrize("kwargs", [{"space": "cartesian"}, {"space": "cartesian", "parameterization": "raw"},
-                                    {"space": "joint"}])
+@pytest.mark.parametrize(
+    "kwargs", [{"space": "cartesian"}, {"space": "cartesian", "parameterization": "raw"}, {"space": "joint"}]
+)
 def test_memory_estimate_bounds_what_a_larger_swarm_allocates(robot, mpg, kwargs):
     # What the estimate must bound is the part that grows with the swarm: the increase of the
     # traced peak from 100 to 1600 particles against the increase of the estimate.
@@ -355,8 +383,11 @@ def test_fk_ik_and_frames_are_thread_safe(robot):
     targets = [robot.fk_batch(Q[:4]) for Q in Qs]
 
     def work(i):
-        return (np.array([robot.fk(q) for q in Qs[i]]), robot.frame_positions(Qs[i]),
-                np.array([robot.ik(p) for p in targets[i]]))
+        return (
+            np.array([robot.fk(q) for q in Qs[i]]),
+            robot.frame_positions(Qs[i]),
+            np.array([robot.ik(p) for p in targets[i]]),
+        )
 
     want = [work(i) for i in range(6)]
     for g, w in zip(_run_threads(work, 6), want):
@@ -390,25 +421,31 @@ def _four_threads_plan(planner, keys, rounds=5):
 
 def test_one_planner_four_threads_cartesian(robot, mpg):
     # The swarm, the fitness, IK and FK: everything but the whole-arm report, which is the scene's.
-    _four_threads_plan(small_planner(robot, mpg, optimizer=PSO(10, 5)),
-                       ("ee_min_clearance_m", "fitness_final", "fitness_executed", "goal_error_m"))
-
-
+    _four_threads_plan(
+        small_planner(robot, mpg, optimizer=PSO(10, 5)),
+        ("ee_min_clearance_m", "fitness_final", "fitness_executed", "goal_error_m"),
+    )
 
 
 def test_one_planner_four_threads_cartesian_arm_report(robot, mpg):
-    _four_threads_plan(small_planner(robot, mpg, optimizer=PSO(10, 5)),
-                       ("arm_min_distance_m", "arm_colliding_waypoints", "arm_colliding_substeps"))
+    _four_threads_plan(
+        small_planner(robot, mpg, optimizer=PSO(10, 5)),
+        ("arm_min_distance_m", "arm_colliding_waypoints", "arm_colliding_substeps"),
+    )
 
 
 def test_one_planner_four_threads_joint(robot, mpg):
-    _four_threads_plan(small_planner(robot, mpg, optimizer=PSO(10, 5), space="joint"),
-                       ("arm_min_distance_m", "arm_colliding_waypoints", "fitness_final"))
+    _four_threads_plan(
+        small_planner(robot, mpg, optimizer=PSO(10, 5), space="joint"),
+        ("arm_min_distance_m", "arm_colliding_waypoints", "fitness_final"),
+    )
 
 
 # =========================================================================== 6. lfd checks its output
-@pytest.mark.parametrize("query, message", [(["5", "5", "5"], "unreachable"), (["0", "0", "0"], "unreachable"),
-                                            (["1e308", "0", "0"], "unreachable")])
+@pytest.mark.parametrize(
+    "query, message",
+    [(["5", "5", "5"], "unreachable"), (["0", "0", "0"], "unreachable"), (["1e308", "0", "0"], "unreachable")],
+)
 def test_lfd_refuses_unreachable_queries_before_learning(capsys, no_learning, tmp_path, query, message):
     code, err = main_code(capsys, "lfd", "--query", *query, "--out", str(tmp_path / "x.npz"))
     assert_one_line_error(code, err, message)
@@ -440,13 +477,16 @@ def test_lfd_goal_tolerance_is_a_setting(tmp_path):
 
 
 # =========================================================================== 7. output paths, Ctrl-C
-@pytest.mark.parametrize("args, message", [
-    (["--out", "/proc/p.npz"], "cannot write in /proc"),
-    (["--out", ""], "empty"),
-    (["--out", "{dir}"], "is a folder"),
-    (["--out", "{dir}/sub/p.npz", "--html", "/proc/x.html"], "--html /proc/x.html"),
-    (["--html", "{dir}"], "is a folder"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", "/proc/p.npz"], "cannot write in /proc"),
+        (["--out", ""], "empty"),
+        (["--out", "{dir}"], "is a folder"),
+        (["--out", "{dir}/sub/p.npz", "--html", "/proc/x.html"], "--html /proc/x.html"),
+        (["--html", "{dir}"], "is a folder"),
+    ],
+)
 def test_plan_output_paths_checked_before_any_work(capsys, no_learning, tmp_path, args, message):
     args = [a.format(dir=tmp_path) for a in args]
     code, err = main_code(capsys, *PLAN, *args)
@@ -470,12 +510,15 @@ def no_demo_run(monkeypatch):
     monkeypatch.setattr(runpy, "run_path", run_path)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--out", "{file}"], "exists and is not a folder"),
-    (["--out", "/proc/demo"], "cannot write in /proc"),
-    (["--out", "{dir}/new", "--particles", "0"], "n_particles"),
-    (["--out", "{dir}/new", "--iterations", "0"], "iterations"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--out", "{file}"], "exists and is not a folder"),
+        (["--out", "/proc/demo"], "cannot write in /proc"),
+        (["--out", "{dir}/new", "--particles", "0"], "n_particles"),
+        (["--out", "{dir}/new", "--iterations", "0"], "iterations"),
+    ],
+)
 def test_demo_checked_before_learning_and_leaves_no_folder(capsys, no_demo_run, tmp_path, args, message):
     (tmp_path / "f.txt").write_text("x")
     code, err = main_code(capsys, "demo", "paper", *[a.format(file=tmp_path / "f.txt", dir=tmp_path) for a in args])
@@ -573,15 +616,18 @@ def test_binary_garbage_is_not_called_a_pickle(tmp_path):
         read_npz(bad)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--robot", "{dir}"], "is a folder, not a URDF file"),
-    (["--ee-frame", "link2"], "--ee-frame is for URDF robots; paper-arm's end effector is 'end_effector'"),
-    (["--grid-half-width", "0"], "--grid-half-width must be > 0"),
-    (["--grid-half-width", "-0.1"], "--grid-half-width must be > 0"),
-    (["--seed", "-1"], "seed -1"),
-    (["--query", "nan", "0", "0"], "NaN"),
-    (["--query", "5", "5", "5"], "unreachable"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--robot", "{dir}"], "is a folder, not a URDF file"),
+        (["--ee-frame", "link2"], "--ee-frame is for URDF robots; paper-arm's end effector is 'end_effector'"),
+        (["--grid-half-width", "0"], "--grid-half-width must be > 0"),
+        (["--grid-half-width", "-0.1"], "--grid-half-width must be > 0"),
+        (["--seed", "-1"], "seed -1"),
+        (["--query", "nan", "0", "0"], "NaN"),
+        (["--query", "5", "5", "5"], "unreachable"),
+    ],
+)
 def test_request_checked_before_learning(capsys, no_learning, tmp_path, args, message):
     code, err = main_code(capsys, *PLAN, *[a.format(dir=tmp_path) for a in args])
     assert_one_line_error(code, err, message)
@@ -615,12 +661,38 @@ def test_plan_load_refuses_nan_trajectories(tmp_path, robot, mpg):
 
 
 # =========================================================================== CLI floats
-@pytest.mark.parametrize("token, value", [("-1.2e-05", -1.2e-05), ("-1E3", -1000.0), ("-.5", -0.5), ("-5.", -5.0),
-                                          ("1e-3", 1e-3), ("-0", 0.0), ("-2.5e+2", -250.0)])
+@pytest.mark.parametrize(
+    "token, value",
+    [
+        ("-1.2e-05", -1.2e-05),
+        ("-1E3", -1000.0),
+        ("-.5", -0.5),
+        ("-5.", -5.0),
+        ("1e-3", 1e-3),
+        ("-0", 0.0),
+        ("-2.5e+2", -250.0),
+    ],
+)
 def test_every_float_parses_as_an_option_value(token, value):
     p = build_parser()
-    a = p.parse_args(["plan", "--query", "0.12", token, "0.04", "--obstacle", token, "-0.01", "-0.05", "0.04",
-                      "--r-safe", token, "--grid-half-width", token])
+    a = p.parse_args(
+        [
+            "plan",
+            "--query",
+            "0.12",
+            token,
+            "0.04",
+            "--obstacle",
+            token,
+            "-0.01",
+            "-0.05",
+            "0.04",
+            "--r-safe",
+            token,
+            "--grid-half-width",
+            token,
+        ]
+    )
     assert a.query[1] == value and a.obstacle[0][0] == value and a.r_safe == value and a.grid_half_width == value
     a = p.parse_args(["lfd", "--query", token, token, token, "--goal-tolerance", token])
     assert a.query == [value] * 3 and a.goal_tolerance == value

@@ -13,13 +13,21 @@ import numpy as np
 import pytest
 
 from lfdpso_pin import collision, dmp
+from lfdpso_pin._validation import as_array, check_positive
 from lfdpso_pin.collision import Box, Capsule, CollisionScene, Sphere, as_obstacles, interpolate_path
 from lfdpso_pin.demonstrations import Demonstrations, make_demonstrations
 from lfdpso_pin.dmp import DMP
-from lfdpso_pin._validation import as_array, check_positive
 from lfdpso_pin.errors import ExtrapolationWarning, InfeasibleError, LfdPsoError, RobotLoadError, UnreachableError
-from lfdpso_pin.fitness import (Fitness, Term, MinAcceleration, MinModification, RawModification, RBFModification,
-                                SphereObstacles, paper_fitness)
+from lfdpso_pin.fitness import (
+    Fitness,
+    MinAcceleration,
+    MinModification,
+    RawModification,
+    RBFModification,
+    SphereObstacles,
+    Term,
+    paper_fitness,
+)
 from lfdpso_pin.generalization import MPG, RTG
 from lfdpso_pin.planner import LfdPsoPlanner
 from lfdpso_pin.robot import PAPER_ARM_URDF, Robot, load_robot
@@ -95,42 +103,56 @@ def test_error_hierarchy():
     assert issubclass(ExtrapolationWarning, UserWarning) and not issubclass(ExtrapolationWarning, LfdPsoError)
 
 
-@pytest.mark.parametrize("x, shape, match", [
-    ([1.0, np.nan], (2,), r"x contains NaN or inf: x\[1\] = nan"),
-    ([[0.0, 0.0], [0.0, -np.inf]], (2, 2), r"x\[1, 1\] = -inf"),
-    ([1.0, 2.0], (3,), r"shape \(3\), got \(2,\)"),
-    ([[1.0, 2.0, 3.0]], (3,), r"shape \(3\), got \(1, 3\)"),
-    ([[1.0, 2.0]], (None, 3), r"shape \(any, 3\)"),
-    ("abc", None, "numeric"),
-    ({"a": 1}, None, "numeric"),
-])
+@pytest.mark.parametrize(
+    "x, shape, match",
+    [
+        ([1.0, np.nan], (2,), r"x contains NaN or inf: x\[1\] = nan"),
+        ([[0.0, 0.0], [0.0, -np.inf]], (2, 2), r"x\[1, 1\] = -inf"),
+        ([1.0, 2.0], (3,), r"shape \(3\), got \(2,\)"),
+        ([[1.0, 2.0, 3.0]], (3,), r"shape \(3\), got \(1, 3\)"),
+        ([[1.0, 2.0]], (None, 3), r"shape \(any, 3\)"),
+        ("abc", None, "numeric"),
+        ({"a": 1}, None, "numeric"),
+    ],
+)
 def test_as_array_messages(x, shape, match):
     with pytest.raises(LfdPsoError, match=match) as exc:
         as_array(x, "x", shape)
     one_line(exc)
 
 
-@pytest.mark.parametrize("value, kwargs, match", [
-    (0, {}, "> 0, got 0.0"), (-1, {}, "> 0"), (np.nan, {}, "finite"), (np.inf, {}, "finite"), ("a", {}, "number"),
-    (2.5, dict(integer=True), "integer, got 2.5"), (1, dict(minimum=2), ">= 2, got 1"),
-    (np.float64(-0.5), dict(minimum=0.0), "got -0.5$"),  # not "np.float64(-0.5)"
-])
+@pytest.mark.parametrize(
+    "value, kwargs, match",
+    [
+        (0, {}, "> 0, got 0.0"),
+        (-1, {}, "> 0"),
+        (np.nan, {}, "finite"),
+        (np.inf, {}, "finite"),
+        ("a", {}, "number"),
+        (2.5, dict(integer=True), "integer, got 2.5"),
+        (1, dict(minimum=2), ">= 2, got 1"),
+        (np.float64(-0.5), dict(minimum=0.0), "got -0.5$"),  # not "np.float64(-0.5)"
+    ],
+)
 def test_check_positive_messages(value, kwargs, match):
     with pytest.raises(LfdPsoError, match=match):
         check_positive(value, "v", **kwargs)
 
 
 # ---------------------------------------------------------------------------- bad queries
-@pytest.mark.parametrize("query, match", [
-    ([np.nan, 0.0, 0.0], "NaN or inf"),
-    ([0.12, np.inf, 0.0], "NaN or inf"),
-    ([0.12, 0.0, -np.inf], "NaN or inf"),
-    ([0.12, 0.0], r"shape \(3\)"),
-    ([0.12, 0.0, 0.0, 0.0], r"shape \(3\)"),
-    ([[0.12, -0.04, 0.04]], r"shape \(3\)"),
-    (None, r"shape \(3\)"),
-    ("goal", "numeric"),
-])
+@pytest.mark.parametrize(
+    "query, match",
+    [
+        ([np.nan, 0.0, 0.0], "NaN or inf"),
+        ([0.12, np.inf, 0.0], "NaN or inf"),
+        ([0.12, 0.0, -np.inf], "NaN or inf"),
+        ([0.12, 0.0], r"shape \(3\)"),
+        ([0.12, 0.0, 0.0, 0.0], r"shape \(3\)"),
+        ([[0.12, -0.04, 0.04]], r"shape \(3\)"),
+        (None, r"shape \(3\)"),
+        ("goal", "numeric"),
+    ],
+)
 def test_planner_bad_query_before_any_work(spies, query, match):
     make, calls = spies
     planner = make()
@@ -155,10 +177,15 @@ def rtg(demos):
 
 
 @pytest.mark.parametrize("gen", ["mpg", "rtg"])
-@pytest.mark.parametrize("query, match", [
-    ([0.14, np.nan, 0.0], r"query contains NaN or inf: query\[1\] = nan"), ([np.inf, 0.0, 0.0], "NaN or inf"),
-    ([0.14, 0.0], r"query must have shape \(3\)"), ([[0.14, 0.0, 0.0]], r"query must have shape \(3\)"),
-])
+@pytest.mark.parametrize(
+    "query, match",
+    [
+        ([0.14, np.nan, 0.0], r"query contains NaN or inf: query\[1\] = nan"),
+        ([np.inf, 0.0, 0.0], "NaN or inf"),
+        ([0.14, 0.0], r"query must have shape \(3\)"),
+        ([[0.14, 0.0, 0.0]], r"query must have shape \(3\)"),
+    ],
+)
 def test_generalizer_bad_query(request, gen, query, match):
     model = request.getfixturevalue(gen)
     for method in (model.predict, model.predict_params):
@@ -214,11 +241,14 @@ def _warned_distance(record) -> float:
     return float(re.search(r"is ([0-9.e+-]+) m from it", msgs[0]).group(1))
 
 
-@pytest.mark.parametrize("query, distance", [
-    ([0.17, 0.0, 0.0], 0.01),                       # 1 cm beyond x_max = 0.16
-    ([0.17, 0.05, 0.0], np.hypot(0.01, 0.01)),      # beyond an edge of the box: Euclidean gap
-    ([0.11, -0.05, 0.05], np.sqrt(3) * 0.01),       # beyond a corner
-])
+@pytest.mark.parametrize(
+    "query, distance",
+    [
+        ([0.17, 0.0, 0.0], 0.01),  # 1 cm beyond x_max = 0.16
+        ([0.17, 0.05, 0.0], np.hypot(0.01, 0.01)),  # beyond an edge of the box: Euclidean gap
+        ([0.11, -0.05, 0.05], np.sqrt(3) * 0.01),  # beyond a corner
+    ],
+)
 def test_query_outside_training_box_warns_with_distance(spies, query, distance):
     make, calls = spies
     with warnings.catch_warnings(record=True) as record:
@@ -295,21 +325,24 @@ def test_planner_bad_radius_before_building_the_scene(robot, mpg, monkeypatch, r
     one_line(exc)
 
 
-@pytest.mark.parametrize("make, match", [
-    (lambda: Sphere([0, 0, 0], 0.0), "Sphere radius must be > 0, got 0.0"),
-    (lambda: Sphere([0, 0, 0], -1e-3, name="ball"), "Sphere 'ball' radius"),
-    (lambda: Sphere([0, np.nan, 0], 0.1), "center contains NaN"),
-    (lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0), "Capsule radius"),
-    (lambda: Box([0, 0, 0], [0.1, 0.0, 0.1]), r"Box half_extents\[y\]"),
-    (lambda: Box([0, 0, 0], [0.1, 0.1, -0.1]), r"half_extents\[z\]"),
-    (lambda: SphereObstacles([[0, 0, 0], [1, 1, 1]], [0.1, -0.1]), r"radii\[1\] = -0.1 \(obstacle index 1\)"),
-    (lambda: SphereObstacles([[0, 0, 0]], [0.0]), r"radii\[0\] = 0.0"),
-    (lambda: SphereObstacles([[0, 0, 0]], [0.1, 0.2]), "same number of obstacles"),
-    (lambda: paper_fitness([[0, 0, 0]], [-0.02]), "radii must be > 0"),
-    (lambda: as_obstacles([[0.1, 0.0, 0.0]]), r"shape \(any, 4\)"),
-    (lambda: as_obstacles([Sphere([0, 0, 0], 0.1), [0, 0, 0, 0.1]]), r"obstacles\[1\] is a list"),
-    (lambda: as_obstacles(None), "got None"),
-])
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: Sphere([0, 0, 0], 0.0), "Sphere radius must be > 0, got 0.0"),
+        (lambda: Sphere([0, 0, 0], -1e-3, name="ball"), "Sphere 'ball' radius"),
+        (lambda: Sphere([0, np.nan, 0], 0.1), "center contains NaN"),
+        (lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0), "Capsule radius"),
+        (lambda: Box([0, 0, 0], [0.1, 0.0, 0.1]), r"Box half_extents\[y\]"),
+        (lambda: Box([0, 0, 0], [0.1, 0.1, -0.1]), r"half_extents\[z\]"),
+        (lambda: SphereObstacles([[0, 0, 0], [1, 1, 1]], [0.1, -0.1]), r"radii\[1\] = -0.1 \(obstacle index 1\)"),
+        (lambda: SphereObstacles([[0, 0, 0]], [0.0]), r"radii\[0\] = 0.0"),
+        (lambda: SphereObstacles([[0, 0, 0]], [0.1, 0.2]), "same number of obstacles"),
+        (lambda: paper_fitness([[0, 0, 0]], [-0.02]), "radii must be > 0"),
+        (lambda: as_obstacles([[0.1, 0.0, 0.0]]), r"shape \(any, 4\)"),
+        (lambda: as_obstacles([Sphere([0, 0, 0], 0.1), [0, 0, 0, 0.1]]), r"obstacles\[1\] is a list"),
+        (lambda: as_obstacles(None), "got None"),
+    ],
+)
 def test_bad_obstacles(make, match):
     with pytest.raises(LfdPsoError, match=match) as exc:
         make()
@@ -333,16 +366,19 @@ def no_dmp_fit(monkeypatch):
     monkeypatch.setattr(dmp.DMP, "fit_batch", boom)
 
 
-@pytest.mark.parametrize("args, match", [
-    ((np.zeros((0, 3)), np.zeros((0, 50, 3)), T50), "empty"),
-    ((np.zeros((0, 3)), [], T50), "empty"),
-    ((np.zeros((2, 3)), [np.zeros((50, 3)), np.zeros((40, 3))], T50), "unequal shapes"),
-    ((np.zeros((2, 3)), [np.zeros((50, 3)), np.zeros((50, 2))], T50), "unequal shapes"),
-    ((np.zeros((1, 3)), np.zeros((1, 50, 3)), T50), "at least 2 demonstrations"),
-    ((np.zeros((3, 3)), np.zeros((2, 50, 3)), T50), r"queries must have shape \(2, any\)"),
-    ((np.zeros((2, 3)), np.zeros((2, 50, 3)), T50[:40]), r"t must have shape \(50\)"),
-    ((np.zeros((2, 3)), np.full((2, 50, 3), np.nan), T50), "NaN or inf"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((np.zeros((0, 3)), np.zeros((0, 50, 3)), T50), "empty"),
+        ((np.zeros((0, 3)), [], T50), "empty"),
+        ((np.zeros((2, 3)), [np.zeros((50, 3)), np.zeros((40, 3))], T50), "unequal shapes"),
+        ((np.zeros((2, 3)), [np.zeros((50, 3)), np.zeros((50, 2))], T50), "unequal shapes"),
+        ((np.zeros((1, 3)), np.zeros((1, 50, 3)), T50), "at least 2 demonstrations"),
+        ((np.zeros((3, 3)), np.zeros((2, 50, 3)), T50), r"queries must have shape \(2, any\)"),
+        ((np.zeros((2, 3)), np.zeros((2, 50, 3)), T50[:40]), r"t must have shape \(50\)"),
+        ((np.zeros((2, 3)), np.full((2, 50, 3), np.nan), T50), "NaN or inf"),
+    ],
+)
 def test_mpg_bad_demonstrations_before_fitting(no_dmp_fit, args, match):
     model = MPG()
     with pytest.raises(LfdPsoError, match=match) as exc:
@@ -390,21 +426,31 @@ URDF_HEAD = "<robot name='x'><link name='a'/><link name='b'/>"
 LIMITED = "<limit lower='-1' upper='1' effort='1' velocity='1'/>"
 
 
-@pytest.mark.parametrize("text, match", [
-    ("", "cannot parse URDF"),
-    ("this is not xml", "cannot parse URDF"),
-    ("<robot name='x'><link name='a'>", "cannot parse URDF .*XML_ERROR"),
-    ("<foo/>", "cannot parse URDF .*'robot' element"),
-    (URDF_HEAD + "<joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
-     "cannot parse URDF .*does not specify limits"),
-    ("<robot name='x'><link name='a'/><link name='b'><collision><geometry><mesh filename='package://nope/m.stl'/>"
-     "</geometry></collision></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
-     "<axis xyz='0 0 1'/>" + LIMITED + "</joint></robot>", "Mesh package://nope/m.stl could not be found"),
-    # Continuous joints are supported now (tests/test_arms.py); a floating joint is not (arms engineer).
-    (URDF_HEAD + "<joint name='j' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
-     "not supported: only 1-dof revolute, prismatic and continuous joints"),
-    ("<robot name='x'><link name='a'/></robot>", "no degrees of freedom"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("", "cannot parse URDF"),
+        ("this is not xml", "cannot parse URDF"),
+        ("<robot name='x'><link name='a'>", "cannot parse URDF .*XML_ERROR"),
+        ("<foo/>", "cannot parse URDF .*'robot' element"),
+        (
+            URDF_HEAD + "<joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint></robot>",
+            "cannot parse URDF .*does not specify limits",
+        ),
+        (
+            "<robot name='x'><link name='a'/><link name='b'><collision><geometry><mesh filename='package://nope/m.stl'/>"
+            "</geometry></collision></link><joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+            "<axis xyz='0 0 1'/>" + LIMITED + "</joint></robot>",
+            "Mesh package://nope/m.stl could not be found",
+        ),
+        # Continuous joints are supported now (tests/test_arms.py); a floating joint is not (arms engineer).
+        (
+            URDF_HEAD + "<joint name='j' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
+            "not supported: only 1-dof revolute, prismatic and continuous joints",
+        ),
+        ("<robot name='x'><link name='a'/></robot>", "no degrees of freedom"),
+    ],
+)
 def test_malformed_urdf(tmp_path, capfd, text, match):
     path = tmp_path / "robot.urdf"
     path.write_text(text)
@@ -432,18 +478,23 @@ def test_missing_urdf(tmp_path):
 
 def test_valid_urdf_still_prints_nothing_and_loads(tmp_path, capfd):
     path = tmp_path / "robot.urdf"
-    path.write_text(URDF_HEAD + "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
-                    "<axis xyz='0 0 1'/>" + LIMITED + "</joint></robot>")
+    path.write_text(
+        URDF_HEAD + "<joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+        "<axis xyz='0 0 1'/>" + LIMITED + "</joint></robot>"
+    )
     r = Robot.from_urdf(path, "b")
     assert r.nq == 1 and capfd.readouterr().err == ""
 
 
-@pytest.mark.parametrize("frame, match", [
-    ("nope", r"end-effector frame 'nope' not found in the model; frames: .*end_effector"),
-    ("", "ee_frame must be a frame name"),
-    (None, "ee_frame must be a frame name"),
-    (3, "ee_frame must be a frame name"),
-])
+@pytest.mark.parametrize(
+    "frame, match",
+    [
+        ("nope", r"end-effector frame 'nope' not found in the model; frames: .*end_effector"),
+        ("", "ee_frame must be a frame name"),
+        (None, "ee_frame must be a frame name"),
+        (3, "ee_frame must be a frame name"),
+    ],
+)
 def test_end_effector_frame_not_found(frame, match):
     with pytest.raises(RobotLoadError, match=match) as exc:
         Robot.from_urdf(PAPER_ARM_URDF, frame)
@@ -464,19 +515,22 @@ def test_unknown_robot_name(name):
 
 # --------------------------------------------------------------------------- swarm settings
 @pytest.mark.parametrize("cls", [PSO, GaussianSwarm])
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(n_particles=1), "n_particles must be >= 2, got 1"),
-    (dict(n_particles=0), "n_particles must be >= 2"),
-    (dict(n_particles=-5), "n_particles must be >= 2"),
-    (dict(n_particles=2.5), "n_particles must be an integer"),
-    (dict(n_particles=True), "n_particles must be an integer"),
-    (dict(n_particles=np.nan), "n_particles must be finite"),
-    (dict(iterations=0), "iterations must be >= 1, got 0"),
-    (dict(iterations=-1), "iterations must be >= 1"),
-    (dict(iterations=1.5), "iterations must be an integer"),
-    (dict(seed=-1), "seed -1 is not accepted"),
-    (dict(seed="abc"), "seed 'abc' is not accepted"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_particles=1), "n_particles must be >= 2, got 1"),
+        (dict(n_particles=0), "n_particles must be >= 2"),
+        (dict(n_particles=-5), "n_particles must be >= 2"),
+        (dict(n_particles=2.5), "n_particles must be an integer"),
+        (dict(n_particles=True), "n_particles must be an integer"),
+        (dict(n_particles=np.nan), "n_particles must be finite"),
+        (dict(iterations=0), "iterations must be >= 1, got 0"),
+        (dict(iterations=-1), "iterations must be >= 1"),
+        (dict(iterations=1.5), "iterations must be an integer"),
+        (dict(seed=-1), "seed -1 is not accepted"),
+        (dict(seed="abc"), "seed 'abc' is not accepted"),
+    ],
+)
 def test_swarm_bad_settings(cls, kwargs, match):
     with pytest.raises(LfdPsoError, match=match) as exc:
         cls(**kwargs)
@@ -496,13 +550,19 @@ def test_reseeding_a_swarm_is_validated():
     assert opt.seed == 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(c1=-0.1), "c1 must be >= 0"), (dict(c2=-1), "c2 must be >= 0"),
-    (dict(variant="inertia", inertia=-0.5), "inertia must be >= 0"),
-    (dict(variant="inertia", inertia=(0.9, -0.4)), "inertia w_end must be >= 0"),
-    (dict(v_max=-1.0), "v_max must be > 0"), (dict(v_max=0.0), "v_max must be > 0"),
-    (dict(variant="adam"), "variant must be one of"), (dict(topology="star"), "topology must be one of"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(c1=-0.1), "c1 must be >= 0"),
+        (dict(c2=-1), "c2 must be >= 0"),
+        (dict(variant="inertia", inertia=-0.5), "inertia must be >= 0"),
+        (dict(variant="inertia", inertia=(0.9, -0.4)), "inertia w_end must be >= 0"),
+        (dict(v_max=-1.0), "v_max must be > 0"),
+        (dict(v_max=0.0), "v_max must be > 0"),
+        (dict(variant="adam"), "variant must be one of"),
+        (dict(topology="star"), "topology must be one of"),
+    ],
+)
 def test_pso_negative_coefficients(kwargs, match):
     with pytest.raises(LfdPsoError, match=match):
         PSO(**kwargs)
@@ -516,9 +576,13 @@ def test_swarm_bad_problem_before_evaluating():
         return (X**2).sum(axis=1)
 
     opt = PSO(4, 2, seed=0)
-    for args, match in [((np.array([0.0, np.nan]), 0.1), "x0 contains NaN"), ((np.zeros(2), 0.0), "sigma must be > 0"),
-                        ((np.zeros(2), -1.0), "sigma must be > 0"), ((np.zeros(2), [0.1, 0.1, 0.1]), "sigma must be"),
-                        ((np.zeros((2, 2)), 0.1), "x0 must have shape")]:
+    for args, match in [
+        ((np.array([0.0, np.nan]), 0.1), "x0 contains NaN"),
+        ((np.zeros(2), 0.0), "sigma must be > 0"),
+        ((np.zeros(2), -1.0), "sigma must be > 0"),
+        ((np.zeros(2), [0.1, 0.1, 0.1]), "sigma must be"),
+        ((np.zeros((2, 2)), 0.1), "x0 must have shape"),
+    ]:
         with pytest.raises(LfdPsoError, match=match):
             opt.minimize(fun, *args)
     assert calls == []
@@ -527,40 +591,49 @@ def test_swarm_bad_problem_before_evaluating():
 # ---------------------------------------------------------------------------- planner settings
 
 
-@pytest.mark.parametrize("kwargs, match", [(dict(init_sigma=0.0), "init_sigma must be > 0"),
-                                           (dict(init_sigma=np.nan), "init_sigma must be finite"),
-                                           (dict(v_max=-1.0), "v_max must be > 0"),
-                                           (dict(v_max=0.0), "v_max must be > 0")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(init_sigma=0.0), "init_sigma must be > 0"),
+        (dict(init_sigma=np.nan), "init_sigma must be finite"),
+        (dict(v_max=-1.0), "v_max must be > 0"),
+        (dict(v_max=0.0), "v_max must be > 0"),
+    ],
+)
 def test_planner_bad_sigma_or_v_max(robot, mpg, kwargs, match):
     with pytest.raises(LfdPsoError, match=match) as exc:
         LfdPsoPlanner(robot, mpg, OBSTACLES, **kwargs)
     one_line(exc)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(particles=1), "n_particles must be >= 2"),
-    (dict(particles=0, optimizer="gaussian"), "n_particles must be >= 2"),
-    (dict(iterations=0), "iterations must be >= 1"),
-    (dict(iterations=-3, optimizer="gaussian"), "iterations must be >= 1"),
-    (dict(weights={"minmod": -1.0}), "weight 'minmod' must be >= 0.0, got -1.0"),
-    (dict(weights={"obsavo": -1e-9}), "weight 'obsavo' must be >= 0"),
-    (dict(weights={"minacc": np.nan}), "weight 'minacc' must be finite"),
-    (dict(weights={"joint_limits": -np.inf}), "weight 'joint_limits' must be finite"),
-    (dict(weights={"speed": 1.0}), "unknown weight 'speed'"),
-    (dict(r_safe=-0.001), "r_safe must be >= 0"),
-    (dict(length_unit=0.0), "length_unit must be > 0"),
-    (dict(init_sigma=0.0), "init_sigma must be > 0"),
-    (dict(v_max=-1.0), "v_max must be > 0"),
-    (dict(n_basis=0), "n_basis must be > 0"),
-    (dict(space="polar"), "space must be 'cartesian' or 'joint'"),
-    (dict(penalty="soft"), "penalty must be 'graded' or 'binary'"),
-    (dict(parameterization="spline"), "parameterization must be 'rbf' or 'raw'"),
-    (dict(optimizer="adam"), "optimizer must be 'pso', 'gaussian' or a swarm object"),
-    (dict(extra_terms=[lambda P, M: 0]), "extra_terms must be fitness.Term"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(particles=1), "n_particles must be >= 2"),
+        (dict(particles=0, optimizer="gaussian"), "n_particles must be >= 2"),
+        (dict(iterations=0), "iterations must be >= 1"),
+        (dict(iterations=-3, optimizer="gaussian"), "iterations must be >= 1"),
+        (dict(weights={"minmod": -1.0}), "weight 'minmod' must be >= 0.0, got -1.0"),
+        (dict(weights={"obsavo": -1e-9}), "weight 'obsavo' must be >= 0"),
+        (dict(weights={"minacc": np.nan}), "weight 'minacc' must be finite"),
+        (dict(weights={"joint_limits": -np.inf}), "weight 'joint_limits' must be finite"),
+        (dict(weights={"speed": 1.0}), "unknown weight 'speed'"),
+        (dict(r_safe=-0.001), "r_safe must be >= 0"),
+        (dict(length_unit=0.0), "length_unit must be > 0"),
+        (dict(init_sigma=0.0), "init_sigma must be > 0"),
+        (dict(v_max=-1.0), "v_max must be > 0"),
+        (dict(n_basis=0), "n_basis must be > 0"),
+        (dict(space="polar"), "space must be 'cartesian' or 'joint'"),
+        (dict(penalty="soft"), "penalty must be 'graded' or 'binary'"),
+        (dict(parameterization="spline"), "parameterization must be 'rbf' or 'raw'"),
+        (dict(optimizer="adam"), "optimizer must be 'pso', 'gaussian' or a swarm object"),
+        (dict(extra_terms=[lambda P, M: 0]), "extra_terms must be fitness.Term"),
+    ],
+)
 def test_planner_bad_settings_before_building_the_scene(robot, mpg, monkeypatch, kwargs, match):
-    monkeypatch.setattr(collision, "CollisionScene",
-                        lambda *a, **k: pytest.fail("scene built before the settings were checked"))
+    monkeypatch.setattr(
+        collision, "CollisionScene", lambda *a, **k: pytest.fail("scene built before the settings were checked")
+    )
     with pytest.raises(LfdPsoError, match=match) as exc:
         LfdPsoPlanner(robot, mpg, OBSTACLES, **kwargs)
     one_line(exc)
@@ -587,20 +660,23 @@ def test_planner_bad_seed_before_optimizing(spies, seed):
 
 
 # ----------------------------------------------------------------------- fitness and terms
-@pytest.mark.parametrize("make, match", [
-    (lambda: MinModification(-1.0), "weight of term 'minmod' must be >= 0.0, got -1.0"),
-    (lambda: MinAcceleration(np.nan), "weight of term 'minacc' must be finite"),
-    (lambda: SphereObstacles([[0, 0, 0]], [0.1], weight=-1000.0), "weight of term 'obsavo'"),
-    (lambda: paper_fitness([[0, 0, 0]], [0.1], weights={"obsavo": -1.0}), "weight of term 'obsavo'"),
-    (lambda: paper_fitness([[0, 0, 0]], [0.1], weights={"speed": 1.0}), "unknown weight names"),
-    (lambda: MinModification(length_unit=0.0), "length_unit must be > 0"),
-    (lambda: MinAcceleration(dt=-1.0), "dt must be > 0"),
-    (lambda: SphereObstacles([[0, 0, 0]], [0.1], r_safe=-1e-3), "r_safe must be >= 0"),
-    (lambda: Fitness([]), "at least one term"),
-    (lambda: Fitness([MinModification(), MinModification()]), "unique"),
-    (lambda: RawModification(2, 3), "n_waypoints must be >= 3"),
-    (lambda: RBFModification(10, 3, n_basis=9), "must not exceed the 8 interior waypoints"),
-])
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: MinModification(-1.0), "weight of term 'minmod' must be >= 0.0, got -1.0"),
+        (lambda: MinAcceleration(np.nan), "weight of term 'minacc' must be finite"),
+        (lambda: SphereObstacles([[0, 0, 0]], [0.1], weight=-1000.0), "weight of term 'obsavo'"),
+        (lambda: paper_fitness([[0, 0, 0]], [0.1], weights={"obsavo": -1.0}), "weight of term 'obsavo'"),
+        (lambda: paper_fitness([[0, 0, 0]], [0.1], weights={"speed": 1.0}), "unknown weight names"),
+        (lambda: MinModification(length_unit=0.0), "length_unit must be > 0"),
+        (lambda: MinAcceleration(dt=-1.0), "dt must be > 0"),
+        (lambda: SphereObstacles([[0, 0, 0]], [0.1], r_safe=-1e-3), "r_safe must be >= 0"),
+        (lambda: Fitness([]), "at least one term"),
+        (lambda: Fitness([MinModification(), MinModification()]), "unique"),
+        (lambda: RawModification(2, 3), "n_waypoints must be >= 3"),
+        (lambda: RBFModification(10, 3, n_basis=9), "must not exceed the 8 interior waypoints"),
+    ],
+)
 def test_fitness_bad_settings(make, match):
     with pytest.raises(LfdPsoError, match=match) as exc:
         make()
@@ -629,9 +705,13 @@ def test_fitness_bad_trajectories_before_any_term():
     P = np.zeros((2, 5, 3))
     bad = P.copy()
     bad[1, 2, 0] = np.nan
-    for args, match in [((bad, P), r"P contains NaN or inf: P\[1, 2, 0\] = nan"), ((P, bad), "P_mod contains NaN"),
-                        ((P, P[:, :4]), "same shape"), ((P[0], P[0]), r"use P\[None\]"),
-                        (("abc", P), "P must be numeric")]:
+    for args, match in [
+        ((bad, P), r"P contains NaN or inf: P\[1, 2, 0\] = nan"),
+        ((P, bad), "P_mod contains NaN"),
+        ((P, P[:, :4]), "same shape"),
+        ((P[0], P[0]), r"use P\[None\]"),
+        (("abc", P), "P must be numeric"),
+    ]:
         with pytest.raises(LfdPsoError, match=match):
             f(*args)
         with pytest.raises(LfdPsoError, match=match):

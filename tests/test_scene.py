@@ -14,8 +14,20 @@ from lfdpso_pin.paper import PAPER_QUERY
 
 # A cube [-1, 1]^3 as 12 outward triangles.
 CUBE_V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-CUBE_F = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
-          (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+CUBE_F = [
+    (0, 1, 3),
+    (0, 3, 2),
+    (4, 6, 7),
+    (4, 7, 5),
+    (0, 4, 5),
+    (0, 5, 1),
+    (2, 3, 7),
+    (2, 7, 6),
+    (0, 2, 6),
+    (0, 6, 4),
+    (1, 5, 7),
+    (1, 7, 3),
+]
 
 
 def write_obj(path, V, F):
@@ -39,9 +51,11 @@ def write_stl(path, V, F):
 
 
 def write_ply(path, P, binary=False):
-    head = (f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\ncomment test\n"
-            f"element vertex {len(P)}\nproperty float x\nproperty float y\nproperty float z\n"
-            "property uchar red\nend_header\n")
+    head = (
+        f"ply\nformat {'binary_little_endian' if binary else 'ascii'} 1.0\ncomment test\n"
+        f"element vertex {len(P)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nend_header\n"
+    )
     with open(path, "wb") as f:
         f.write(head.encode())
         if binary:
@@ -60,8 +74,14 @@ def box_distance(p, c, h):
 
 def coal_distance(geom, placement, shape, p):
     res = coal.DistanceResult()
-    return coal.distance(geom, coal.Transform3s(placement.rotation, placement.translation), shape,
-                         coal.Transform3s(np.eye(3), p), coal.DistanceRequest(), res)
+    return coal.distance(
+        geom,
+        coal.Transform3s(placement.rotation, placement.translation),
+        shape,
+        coal.Transform3s(np.eye(3), p),
+        coal.DistanceRequest(),
+        res,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -160,22 +180,25 @@ def test_scene_distance_to_cloud_counts_contact(arm):
 # ---------------------------------------------------------------- scene files
 def test_scene_file_all_types_and_relative_paths(files, tmp_path):
     d, _ = files
-    scene = {"obstacles": [
-        {"type": "sphere", "center": [0.5, 0, 0.4], "radius": 0.05, "name": "ball"},
-        {"type": "box", "center": [0.5, 0, 0.1], "half_extents": [0.3, 0.4, 0.02], "rpy": [0, 0, 0.3]},
-        {"type": "capsule", "a": [0.4, -0.2, 0.3], "b": [0.4, 0.2, 0.3], "radius": 0.03},
-        {"type": "capsule", "center": [0.4, 0, 0.3], "length": 0.4, "radius": 0.03, "rpy": [-np.pi / 2, 0, 0]},
-        {"type": "mesh", "path": "cube.obj", "scale": 0.1, "center": [0.6, 0, 0], "convex": True},
-        {"type": "point_cloud", "path": "cloud.ply", "resolution": 0.01},
-        {"type": "PointCloud", "points": [[0, 0, 0], [0.01, 0, 0]], "resolution": 0.005},
-    ]}
+    scene = {
+        "obstacles": [
+            {"type": "sphere", "center": [0.5, 0, 0.4], "radius": 0.05, "name": "ball"},
+            {"type": "box", "center": [0.5, 0, 0.1], "half_extents": [0.3, 0.4, 0.02], "rpy": [0, 0, 0.3]},
+            {"type": "capsule", "a": [0.4, -0.2, 0.3], "b": [0.4, 0.2, 0.3], "radius": 0.03},
+            {"type": "capsule", "center": [0.4, 0, 0.3], "length": 0.4, "radius": 0.03, "rpy": [-np.pi / 2, 0, 0]},
+            {"type": "mesh", "path": "cube.obj", "scale": 0.1, "center": [0.6, 0, 0], "convex": True},
+            {"type": "point_cloud", "path": "cloud.ply", "resolution": 0.01},
+            {"type": "PointCloud", "points": [[0, 0, 0], [0.01, 0, 0]], "resolution": 0.005},
+        ]
+    }
     (d / "scene.json").write_text(json.dumps(scene))
     obs = load_scene(d / "scene.json")
     kinds = [type(o) for o in obs]
     assert kinds == [Sphere, Box, Capsule, Capsule, Mesh, PointCloud, PointCloud]
     assert obs[0].name == "ball"
-    np.testing.assert_allclose(np.array(obs[1].rotation)[:2, :2], [[np.cos(0.3), -np.sin(0.3)],
-                                                                   [np.sin(0.3), np.cos(0.3)]])
+    np.testing.assert_allclose(
+        np.array(obs[1].rotation)[:2, :2], [[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]]
+    )
     np.testing.assert_allclose([obs[3].a, obs[3].b], [obs[2].a, obs[2].b], atol=1e-12)
     assert obs[4].path == str(d / "cube.obj")  # relative to the scene file, not the working directory
     # round trip through save_scene (absolute paths) from another folder
@@ -210,8 +233,9 @@ BAD = [
 @pytest.mark.parametrize("content, message", BAD, ids=[m for _, m in BAD])
 def test_bad_scene_files_name_file_and_entry(tmp_path, content, message):
     (tmp_path / "garbage.stl").write_text("not a mesh")
-    (tmp_path / "garbage.ply").write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\n"
-                                          "end_header\n1\n2\n")
+    (tmp_path / "garbage.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nend_header\n1\n2\n"
+    )
     np.save(tmp_path / "flat.npy", np.zeros((4, 2)))
     np.save(tmp_path / "nan.npy", np.array([[0, 0, np.nan]]))
     (tmp_path / "cloud.xyz").write_text("0 0 0\n")
@@ -234,8 +258,20 @@ def test_bad_json_names_line(tmp_path):
 def test_cli_scene_bad_file_one_line(tmp_path, capsys):
     path = tmp_path / "scene.json"
     path.write_text(json.dumps({"obstacles": [{"type": "mesh", "path": "nope.obj"}]}))
-    code = main(["plan", "--query", *map(str, PAPER_QUERY), "--space", "joint", "--scene", str(path),
-                 "--out", str(tmp_path / "p.npz"), "--no-progress"])
+    code = main(
+        [
+            "plan",
+            "--query",
+            *map(str, PAPER_QUERY),
+            "--space",
+            "joint",
+            "--scene",
+            str(path),
+            "--out",
+            str(tmp_path / "p.npz"),
+            "--no-progress",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "nope.obj" in err
 
@@ -277,9 +313,19 @@ def test_viewer_draws_mesh_and_cloud(arm, mpg, files, tmp_path):
     obstacles = [Mesh(d / "cube.obj", 0.01, center=(0.3, 0, 0)), PointCloud(cloud, 0.005, center=(0.3, 0.1, 0))]
     from lfdpso_pin.collision import obstacle_to_dict
 
-    plan = Plan(t=np.linspace(0, 0.5, len(q)), q=q, ee=arm.fk_batch(q), q_lfd=q, ee_lfd=arm.fk_batch(q),
-                fitness=np.ones(2), obstacles=np.zeros((0, 4)), query=PAPER_QUERY, collision_free=True,
-                report={"obstacles": [obstacle_to_dict(o) for o in obstacles]}, robot=arm)
+    plan = Plan(
+        t=np.linspace(0, 0.5, len(q)),
+        q=q,
+        ee=arm.fk_batch(q),
+        q_lfd=q,
+        ee_lfd=arm.fk_batch(q),
+        fitness=np.ones(2),
+        obstacles=np.zeros((0, 4)),
+        query=PAPER_QUERY,
+        collision_free=True,
+        report={"obstacles": [obstacle_to_dict(o) for o in obstacles]},
+        robot=arm,
+    )
     html = viz.plan_to_html(plan, arm, tmp_path / "p.html").read_text(encoding="utf-8")
     from test_viz import decode_commands
 
@@ -291,10 +337,34 @@ def test_viewer_draws_mesh_and_cloud(arm, mpg, files, tmp_path):
 def test_cli_plan_with_scene_and_obstacle(tmp_path, capsys, files):
     d, _ = files
     scene = tmp_path / "scene.json"
-    scene.write_text(json.dumps({"obstacles": [
-        {"type": "mesh", "path": str(d / "cube.obj"), "scale": 0.01, "center": [0.15, -0.01, -0.05]}]}))
-    args = ["plan", "--query", *map(str, PAPER_QUERY), "--scene", str(scene), "--obstacle", "0.10", "-0.02", "-0.14",
-            "0.02", "--particles", "10", "--iterations", "5", "--no-progress", "--out", str(tmp_path / "p.npz")]
+    scene.write_text(
+        json.dumps(
+            {
+                "obstacles": [
+                    {"type": "mesh", "path": str(d / "cube.obj"), "scale": 0.01, "center": [0.15, -0.01, -0.05]}
+                ]
+            }
+        )
+    )
+    args = [
+        "plan",
+        "--query",
+        *map(str, PAPER_QUERY),
+        "--scene",
+        str(scene),
+        "--obstacle",
+        "0.10",
+        "-0.02",
+        "-0.14",
+        "0.02",
+        "--particles",
+        "10",
+        "--iterations",
+        "5",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "p.npz"),
+    ]
     assert main(args) == 2  # Cartesian space: spheres only, and the message says what to do
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--space joint" in err and "Mesh" in err
@@ -331,8 +401,9 @@ def test_mesh_penetration_gradient_matches_finite_differences(files, scale):
     d, _ = files
     robot = load_robot("panda")
     ee = robot.fk(robot.q_ref)
-    scene = CollisionScene(robot, [Mesh(d / "cube.obj", scale, center=ee + [0.0, 0.0, -0.08 if scale < 0.1 else 0.0])],
-                           r_safe=0.02)
+    scene = CollisionScene(
+        robot, [Mesh(d / "cube.obj", scale, center=ee + [0.0, 0.0, -0.08 if scale < 0.1 else 0.0])], r_safe=0.02
+    )
     rng = np.random.default_rng(5)
     checked = 0
     for _ in range(15):

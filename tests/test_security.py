@@ -65,8 +65,12 @@ def test_syntax_tree_has_no_unsafe_calls(path):
             if "allow_pickle" in kw:
                 assert isinstance(kw["allow_pickle"], ast.Constant) and kw["allow_pickle"].value is False
             # np.load / numpy.load must say allow_pickle=False explicitly.
-            if (isinstance(func, ast.Attribute) and func.attr == "load" and isinstance(func.value, ast.Name)
-                    and func.value.id in ("np", "numpy")):
+            if (
+                isinstance(func, ast.Attribute)
+                and func.attr == "load"
+                and isinstance(func.value, ast.Name)
+                and func.value.id in ("np", "numpy")
+            ):
                 assert "allow_pickle" in kw, f"{path.name}:{node.lineno}: np.load without allow_pickle=False"
 
 
@@ -81,7 +85,7 @@ def _is_loopback(address) -> bool:
     return str(host) in _LOOPBACK or str(host).startswith("127.")
 
 
-GUARD = '''
+GUARD = """
 import socket
 attempts = []
 _connect, _connect_ex, _sendto, _getaddrinfo = (socket.socket.connect, socket.socket.connect_ex,
@@ -106,7 +110,7 @@ def getaddrinfo(host, *args, **kwargs):
     return _getaddrinfo(host, *args, **kwargs) if host is None or _local((host,)) else _refuse("getaddrinfo", host)
 socket.socket.connect, socket.socket.connect_ex, socket.socket.sendto = connect, connect_ex, sendto
 socket.getaddrinfo = getaddrinfo
-'''
+"""
 
 
 def _run_guarded(code: str, tmp_path) -> subprocess.CompletedProcess:
@@ -114,14 +118,16 @@ def _run_guarded(code: str, tmp_path) -> subprocess.CompletedProcess:
     # The source tree under test comes first on the path, whatever is installed.
     path = os.pathsep.join(p for p in (str(PACKAGE.parent), os.environ.get("PYTHONPATH")) if p)
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONPATH=path)
-    return subprocess.run([sys.executable, "-c", GUARD + code], capture_output=True, text=True, timeout=300,
-                          env=env, cwd=tmp_path)
+    return subprocess.run(
+        [sys.executable, "-c", GUARD + code], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path
+    )
 
 
 def test_guard_refuses_the_network_and_allows_loopback(tmp_path):
     # The guard must be able to fail the offline tests: it refuses a public address and a DNS
     # lookup, and lets a loopback connection through.
-    r = _run_guarded('''
+    r = _run_guarded(
+        """
 s = socket.socket()
 for call in (lambda: s.connect(("93.184.216.34", 80)), lambda: socket.getaddrinfo("example.org", 80)):
     try:
@@ -135,27 +141,40 @@ srv.listen(1)
 c = socket.socket()
 c.connect(srv.getsockname())
 print("loopback ok", [a[0] for a in attempts])
-''', tmp_path)
+""",
+        tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.split("\n")[:3] == ["refused", "refused", "loopback ok ['connect', 'getaddrinfo']"], r.stdout
 
 
 def test_plan_runs_with_network_refused(monkeypatch):
     attempts = []
-    real_connect, real_connect_ex, real_getaddrinfo = (socket.socket.connect, socket.socket.connect_ex,
-                                                       socket.getaddrinfo)
+    real_connect, real_connect_ex, real_getaddrinfo = (
+        socket.socket.connect,
+        socket.socket.connect_ex,
+        socket.getaddrinfo,
+    )
 
     def refuse(what, address):
         attempts.append((what, address))
         raise OSError(f"network access refused in tests: {what} {address!r}")
 
-    monkeypatch.setattr(socket.socket, "connect",
-                        lambda self, a: real_connect(self, a) if _is_loopback(a) else refuse("connect", a))
-    monkeypatch.setattr(socket.socket, "connect_ex",
-                        lambda self, a: real_connect_ex(self, a) if _is_loopback(a) else refuse("connect_ex", a))
-    monkeypatch.setattr(socket, "getaddrinfo",
-                        lambda host, *a, **k: real_getaddrinfo(host, *a, **k) if host is None or _is_loopback((host,))
-                        else refuse("getaddrinfo", host))
+    monkeypatch.setattr(
+        socket.socket, "connect", lambda self, a: real_connect(self, a) if _is_loopback(a) else refuse("connect", a)
+    )
+    monkeypatch.setattr(
+        socket.socket,
+        "connect_ex",
+        lambda self, a: real_connect_ex(self, a) if _is_loopback(a) else refuse("connect_ex", a),
+    )
+    monkeypatch.setattr(
+        socket,
+        "getaddrinfo",
+        lambda host, *a, **k: (
+            real_getaddrinfo(host, *a, **k) if host is None or _is_loopback((host,)) else refuse("getaddrinfo", host)
+        ),
+    )
     from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
 
     robot = load_robot("paper-arm")
@@ -168,7 +187,8 @@ def test_plan_runs_with_network_refused(monkeypatch):
 
 def test_fresh_import_and_plan_offline(tmp_path):
     out = repr(str(tmp_path / "plan.npz"))
-    r = _run_guarded(f'''
+    r = _run_guarded(
+        f"""
 import lfdpso_pin
 from lfdpso_pin import MPG, LfdPsoPlanner, Plan, load_robot, make_demonstrations
 robot = load_robot("paper-arm")
@@ -178,7 +198,9 @@ plan = LfdPsoPlanner(robot, mpg, [[0.15, -0.01, -0.05, 0.04]], particles=5, iter
 plan.save({out})
 Plan.load({out})
 print("attempts", attempts)
-''', tmp_path)
+""",
+        tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "attempts []", r.stdout
 
@@ -193,7 +215,7 @@ def _listening_addresses(pid: int) -> list[tuple[str, int]]:
         except OSError:
             continue
         if target.startswith("socket:["):
-            inodes.add(target[len("socket:["):-1])
+            inodes.add(target[len("socket:[") : -1])
     out = []
     for family, table in ((socket.AF_INET, "tcp"), (socket.AF_INET6, "tcp6")):
         path = Path(f"/proc/{pid}/net/{table}")
@@ -206,7 +228,7 @@ def _listening_addresses(pid: int) -> list[tuple[str, int]]:
             hex_addr, hex_port = fields[1].split(":")
             raw = bytes.fromhex(hex_addr)
             # /proc prints each 32-bit word in host (little-endian) order.
-            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
             out.append((socket.inet_ntop(family, raw), int(hex_port, 16)))
     return out
 

@@ -197,8 +197,7 @@ def _brute_bests(rec, topology, neighbors):
         (dict(), lambda k: 0.7298, (1.49618, 1.49618)),
         (dict(variant="paper"), lambda k: 1.0, (2.0, 2.0)),
         (dict(variant="paper", c1=0.5, c2=1.5), lambda k: 1.0, (0.5, 1.5)),
-        (dict(variant="inertia", inertia=(0.9, 0.4)), lambda k: 0.9 - 0.5 * (k - 1) / 29,
-         (2.0, 2.0)),
+        (dict(variant="inertia", inertia=(0.9, 0.4)), lambda k: 0.9 - 0.5 * (k - 1) / 29, (2.0, 2.0)),
         (dict(variant="inertia", inertia=0.5, c1=1.0, c2=1.0), lambda k: 0.5, (1.0, 1.0)),
         (dict(topology="ring", neighbors=1), lambda k: 0.7298, (1.49618, 1.49618)),
     ],
@@ -314,8 +313,18 @@ def test_pso_matches_loop_reference_with_fixed_phi(kwargs, w, c, bounded):
     opt.minimize(rec, np.zeros(D), 0.3, bounds=None if lo is None else (lo, hi))
     ring_k = kwargs.get("neighbors", 2) if kwargs.get("topology") == "ring" else None
     traj, n_clipped = _reference_pso(
-        rec.X[0], rec.f[0], rosenbrock, n, w, c, c, _ConstantUniform.u, lo, hi,
-        kwargs.get("v_max"), ring_k,
+        rec.X[0],
+        rec.f[0],
+        rosenbrock,
+        n,
+        w,
+        c,
+        c,
+        _ConstantUniform.u,
+        lo,
+        hi,
+        kwargs.get("v_max"),
+        ring_k,
     )
     assert len(traj) == len(rec.X)
     for k in range(n + 1):
@@ -478,9 +487,7 @@ def test_callback_sees_every_iteration_and_can_stop():
     ref = PSO(10, 15, seed=17).minimize(rosenbrock, np.zeros(2), 0.5)
     np.testing.assert_array_equal(ref.history, res.history)
 
-    stop = PSO(10, 15, seed=17).minimize(
-        rosenbrock, np.zeros(2), 0.5, callback=lambda it, x, f: it == 4
-    )
+    stop = PSO(10, 15, seed=17).minimize(rosenbrock, np.zeros(2), 0.5, callback=lambda it, x, f: it == 4)
     assert stop.n_iterations == 4
     assert stop.n_evaluations == 10 * 5
     np.testing.assert_array_equal(stop.history, ref.history[:5])
@@ -580,8 +587,7 @@ def test_fun_not_callable_and_vmax_dims():
 
 def test_repr_and_defaults():
     p = PSO()
-    assert (p.n_particles, p.iterations, p.variant, p.topology, p.neighbors) == (
-        100, 200, "constriction", "gbest", 2)
+    assert (p.n_particles, p.iterations, p.variant, p.topology, p.neighbors) == (100, 200, "constriction", "gbest", 2)
     assert (p.inertia, p.c1, p.c2, p.v_max) == (0.7298, 1.49618, 1.49618, None)
     q = PSO(variant="paper")
     assert (q.inertia, q.c1, q.c2, q.v_max) == (1.0, 2.0, 2.0, None)

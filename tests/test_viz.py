@@ -40,14 +40,24 @@ def make_plan(robot, obstacles=PAPER_OBSTACLES) -> Plan:
     q_lfd = min_jerk(robot.q_ref, q_goal, t)[0]
     s = (t - t[0]) / (t[-1] - t[0])
     q = np.clip(q_lfd + 0.4 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
-    return Plan(t=t, q=q, ee=robot.fk_batch(q), q_lfd=q_lfd, ee_lfd=robot.fk_batch(q_lfd),
-                fitness=np.array([3.0, 2.0, 1.0]), obstacles=np.asarray(obstacles, float), query=QUERY,
-                collision_free=True, report={}, robot=robot)
+    return Plan(
+        t=t,
+        q=q,
+        ee=robot.fk_batch(q),
+        q_lfd=q_lfd,
+        ee_lfd=robot.fk_batch(q_lfd),
+        fitness=np.array([3.0, 2.0, 1.0]),
+        obstacles=np.asarray(obstacles, float),
+        query=QUERY,
+        collision_free=True,
+        report={},
+        robot=robot,
+    )
 
 
 def decode_commands(html: str) -> list[dict]:
     """The MeshCat commands embedded in a static page, in replay order."""
-    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)', html)
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 
@@ -117,8 +127,11 @@ def objects(cmds) -> dict:
 
 
 def transforms(cmds) -> dict:
-    return {c["path"]: np.array(c["matrix"], dtype=float).reshape(4, 4, order="F") for c in cmds
-            if c["type"] == "set_transform"}
+    return {
+        c["path"]: np.array(c["matrix"], dtype=float).reshape(4, 4, order="F")
+        for c in cmds
+        if c["type"] == "set_transform"
+    }
 
 
 def properties(cmds) -> dict:
@@ -328,8 +341,11 @@ def test_export_legend_and_title(exported, paper_plan):
     assert box and html.index(box.group(0)) < html.rindex("</body>")
     text = box.group(0)
     assert "lfdpso_pin plan: paper-arm" in text and "(0.120, -0.040, 0.040) m" in text
-    for color, words in ((viz.LFD_COLOR, "LfD end-effector path"), (viz.ADAPTED_COLOR, "adapted end-effector path"),
-                         (viz.OBSTACLE_COLOR, "obstacles")):
+    for color, words in (
+        (viz.LFD_COLOR, "LfD end-effector path"),
+        (viz.ADAPTED_COLOR, "adapted end-effector path"),
+        (viz.OBSTACLE_COLOR, "obstacles"),
+    ):
         # each swatch in its colour, followed by its words
         assert re.search(f"background:#{color:06x};[^>]*></span>{words}", text), words
     assert "ghost robot: the LfD motion" in text
@@ -339,8 +355,13 @@ def test_export_legend_and_title(exported, paper_plan):
 
 def test_legend_verdict_title_and_loop_from_the_plan(paper, servers, tmp_path):
     plan = make_plan(paper)
-    plan.report = {"space": "cartesian", "ee_collision_free": True, "ee_min_clearance_m": 7.3e-4,
-                   "arm_collision_free": False, "arm_colliding_waypoints": 3}
+    plan.report = {
+        "space": "cartesian",
+        "ee_collision_free": True,
+        "ee_min_clearance_m": 7.3e-4,
+        "arm_collision_free": False,
+        "arm_colliding_waypoints": 3,
+    }
     html = viz.plan_to_html(plan, paper, tmp_path / "v.html", title="A <b> & c", loop=True).read_text("utf-8")
     assert "A &lt;b&gt; &amp; c" in html  # escaped
     assert "end effector: clear, min clearance 0.73 mm" in html
@@ -414,8 +435,9 @@ def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path)
     assert out == tmp_path / "p.html" and out.is_file()
     anim = next(c for c in decode_commands(out.read_text(encoding="utf-8")) if c["type"] == "set_animation")
     assert anim["options"]["repetitions"] == float("inf")
-    out2 = viz.plan_to_html(paper_plan, None, tmp_path / "q.html", root_transform=np.eye(4), center=False,
-                            ghost=False, loop=True)
+    out2 = viz.plan_to_html(
+        paper_plan, None, tmp_path / "q.html", root_transform=np.eye(4), center=False, ghost=False, loop=True
+    )
     cmds = decode_commands(out2.read_text(encoding="utf-8"))
     np.testing.assert_allclose(transforms(cmds)[ROOT], np.eye(4))
     assert not any(p.startswith(f"{ROOT}/ghost/") for p in objects(cmds))
@@ -427,11 +449,17 @@ def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path)
 def test_boxes_and_capsules_from_the_report(paper, tmp_path):
     """Plan.obstacles holds spheres; boxes and capsules come from report["obstacles"]."""
     plan = make_plan(paper)
-    plan.report = {"obstacles": [
-        {"type": "Box", "center": [0.10, -0.02, -0.14], "half_extents": [0.01, 0.02, 0.03]},
-        {"type": "Capsule", "a": [0.12, 0.02, 0.0], "b": [0.14, 0.02, 0.0], "radius": 0.005}]}
-    cmds = decode_commands(viz.plan_to_html(plan, paper, tmp_path / "b.html", center=False,
-                                            root_transform=np.eye(4)).read_text(encoding="utf-8"))
+    plan.report = {
+        "obstacles": [
+            {"type": "Box", "center": [0.10, -0.02, -0.14], "half_extents": [0.01, 0.02, 0.03]},
+            {"type": "Capsule", "a": [0.12, 0.02, 0.0], "b": [0.14, 0.02, 0.0], "radius": 0.005},
+        ]
+    }
+    cmds = decode_commands(
+        viz.plan_to_html(plan, paper, tmp_path / "b.html", center=False, root_transform=np.eye(4)).read_text(
+            encoding="utf-8"
+        )
+    )
     objs, tfs = objects(cmds), transforms(cmds)
     box = geometry_of(objs[f"{ROOT}/obstacles/other_0"])
     assert box["type"] == "BoxGeometry"
@@ -483,8 +511,9 @@ def test_server_dies_with_its_owner(tmp_path):
         print("PID", v.server_pid, flush=True)
         time.sleep(60)
     """)
-    owner = subprocess.Popen([sys.executable, "-c", script, os.path.dirname(__file__)], stdout=subprocess.PIPE,
-                             text=True)
+    owner = subprocess.Popen(
+        [sys.executable, "-c", script, os.path.dirname(__file__)], stdout=subprocess.PIPE, text=True
+    )
     try:
         pid = None
         for line in owner.stdout:
@@ -502,17 +531,22 @@ def test_server_dies_with_its_owner(tmp_path):
 
 
 # --------------------------------------------------------------------------------- validation
-@pytest.mark.parametrize("change, match", [
-    (dict(q=np.zeros((50, 4))), "plan.q"),
-    (dict(ee=np.zeros((49, 3))), "plan.ee"),
-    (dict(q_lfd=np.full((50, 3), np.nan)), "NaN"),
-    (dict(t=np.zeros(50)), "increasing"),
-    (dict(obstacles=np.array([[0.1, 0.0, 0.0, -0.01]])), "radii"),
-    (dict(obstacles=np.zeros((2, 3))), "obstacles"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(q=np.zeros((50, 4))), "plan.q"),
+        (dict(ee=np.zeros((49, 3))), "plan.ee"),
+        (dict(q_lfd=np.full((50, 3), np.nan)), "NaN"),
+        (dict(t=np.zeros(50)), "increasing"),
+        (dict(obstacles=np.array([[0.1, 0.0, 0.0, -0.01]])), "radii"),
+        (dict(obstacles=np.zeros((2, 3))), "obstacles"),
+    ],
+)
 def test_bad_plans_are_refused_before_any_server(paper, paper_plan, servers, tmp_path, change, match):
-    fields = {k: getattr(paper_plan, k) for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles",
-                                                     "query", "collision_free")}
+    fields = {
+        k: getattr(paper_plan, k)
+        for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free")
+    }
     fields.update(change)
     bad = Plan(**fields, robot=paper)
     with pytest.raises(LfdPsoError, match=match):
@@ -520,14 +554,17 @@ def test_bad_plans_are_refused_before_any_server(paper, paper_plan, servers, tmp
     assert servers == []
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(root_transform=np.diag([2.0, 1, 1, 1])), "rigid"),
-    (dict(root_transform=np.eye(3)), "root_transform"),
-    (dict(view_direction=[0, 0, 1]), "vertical"),
-    (dict(speed=0), "speed"),
-    (dict(ghost="wire"), "ghost"),
-    (dict(fov=180), "fov"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(root_transform=np.diag([2.0, 1, 1, 1])), "rigid"),
+        (dict(root_transform=np.eye(3)), "root_transform"),
+        (dict(view_direction=[0, 0, 1]), "vertical"),
+        (dict(speed=0), "speed"),
+        (dict(ghost="wire"), "ghost"),
+        (dict(fov=180), "fov"),
+    ],
+)
 def test_bad_options_are_refused(paper, paper_plan, servers, tmp_path, kwargs, match):
     with pytest.raises(LfdPsoError, match=match):
         viz.plan_to_html(paper_plan, paper, tmp_path / "bad.html", **kwargs)
@@ -535,8 +572,9 @@ def test_bad_options_are_refused(paper, paper_plan, servers, tmp_path, kwargs, m
 
 
 def test_missing_robot_and_empty_obstacles(paper, paper_plan, servers, tmp_path):
-    fields = {k: getattr(paper_plan, k) for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "query",
-                                                     "collision_free")}
+    fields = {
+        k: getattr(paper_plan, k) for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "query", "collision_free")
+    }
     with pytest.raises(LfdPsoError, match="robot"):
         viz.plan_to_html(Plan(**fields, obstacles=np.zeros((0, 4))), None, tmp_path / "a.html")
     assert servers == []
@@ -605,8 +643,9 @@ def test_projection_shows_the_detour_true_to_scale(detour_plan):
         lfd, adapted = (np.asarray(line.get_xydata()) for line in ax.get_lines()[:2])
         # The projected gap between the paths is the whole detour (up to 3 cm), waypoint by waypoint.
         D = detour_plan.ee - detour_plan.ee_lfd
-        np.testing.assert_allclose(np.linalg.norm(adapted - lfd, axis=1), 100 * np.linalg.norm(D, axis=1),
-                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            np.linalg.norm(adapted - lfd, axis=1), 100 * np.linalg.norm(D, axis=1), rtol=1e-9, atol=1e-12
+        )
         assert "[cm]" in ax.get_xlabel() and "[cm]" in ax.get_ylabel()
     finally:
         plt.close(ax.figure)
@@ -621,12 +660,15 @@ def test_saved_figures_labels_and_legend_outside(detour_plan, tmp_path):
     from lfdpso_pin import plot
 
     paths = plot.save_paper_figures(detour_plan, tmp_path, others={"another run": detour_plan})
-    assert [p.name for p in paths] == ["fig4_lfd_collision.png", "fig5_adapted.png", "fig6_axes.png",
-                                       "fig7_fitness.png"]
+    assert [p.name for p in paths] == [
+        "fig4_lfd_collision.png",
+        "fig5_adapted.png",
+        "fig6_axes.png",
+        "fig7_fitness.png",
+    ]
     assert all(p.stat().st_size > 10_000 for p in paths)
     axes = plot.plot_axes(detour_plan, unit="mm")
-    assert [a.get_ylabel() for a in axes[:, 1]] == ["modification x [mm]", "modification y [mm]",
-                                                    "modification z [mm]"]
+    assert [a.get_ylabel() for a in axes[:, 1]] == ["modification x [mm]", "modification y [mm]", "modification z [mm]"]
     plt.close(axes[0][0].figure)
     ax = plot.plot_fitness([detour_plan, detour_plan], labels=["a", "b"])
     fig = ax.figure
