@@ -33,6 +33,7 @@ import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from harness import report_to  # noqa: E402
 from scipy.spatial import Delaunay  # noqa: E402
 
 from lfdpso_pin import MPG, RTG, ExtrapolationWarning, Robot, UnreachableError, load_robot  # noqa: E402
@@ -163,7 +164,13 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--repeat", type=int, default=3, help="fit timings: median of this many")
     p.add_argument("--quick", action="store_true", help="one robot, 20 demos, one timing")
+    p.add_argument("--out", default=None, help="also write the report to OUT/bench_demos.md")
     args = p.parse_args(argv)
+    with report_to(args.out, "bench_demos"):
+        _report(args)
+
+
+def _report(args):
     if args.quick:
         args.robots, args.demos, args.repeat = args.robots[:1], 20, 1
     rows = []

@@ -30,6 +30,7 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from harness import report_to  # noqa: E402
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, load_scene, make_demonstrations  # noqa: E402
 from lfdpso_pin.collision import CollisionScene, Sphere  # noqa: E402
@@ -151,7 +152,13 @@ def main() -> None:
     )
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="also write the report to OUT/bench_scenes.md")
     args = p.parse_args()
+    with report_to(args.out, "bench_scenes"):
+        _report(args)
+
+
+def _report(args) -> None:
 
     rng = np.random.default_rng(args.seed)
     robot = load_robot("panda")

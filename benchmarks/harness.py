@@ -19,8 +19,11 @@ them to ``--out`` (default ``results/bench``).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -140,6 +143,27 @@ def write(out: Path, name: str, text: str) -> Path:
     path = out / f"{name}.md"
     path.write_text(text + "\n")
     return path
+
+
+@contextlib.contextmanager
+def report_to(out, name: str):
+    """Print as usual and, with ``out``, also write everything printed to ``out/name.md``."""
+    if out is None:
+        yield
+        return
+    buf = io.StringIO()
+
+    class _Tee:
+        def write(self, text):
+            buf.write(text)
+            return sys.__stdout__.write(text)
+
+        def flush(self):
+            sys.__stdout__.flush()
+
+    with contextlib.redirect_stdout(_Tee()):
+        yield
+    write(out, name, buf.getvalue().rstrip())
 
 
 def finish(parts: list[str], targets: list[Target], t0: float, out, name: str) -> int:

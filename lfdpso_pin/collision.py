@@ -130,12 +130,15 @@ class Sphere:
 class Box:
     """A box obstacle, axis-aligned unless a rotation is given.
 
+    **Half** side lengths, unlike ``coal.Box``, which takes full side lengths: ``Box(c, [0.1, 0.1, 0.1])``
+    is a 20 cm cube. :meth:`from_size` takes full side lengths, as Coal does.
+
     Parameters
     ----------
     center : array_like, (3,)
         Centre in the world frame, metres.
     half_extents : array_like, (3,)
-        Half side lengths along the box's own x, y, z axes, each > 0.
+        HALF side lengths along the box's own x, y, z axes, each > 0, metres.
     rotation : array_like, (3, 3), optional
         Orientation of the box axes in the world frame (columns = box axes); identity by default.
     name : str, optional
@@ -154,6 +157,16 @@ class Box:
             check_positive(h, f"{label} half_extents[{axis}]")
         object.__setattr__(self, "half_extents", he)
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+
+    @classmethod
+    def from_size(cls, center, size, rotation=None, name: str | None = None) -> Box:
+        """A box of FULL side lengths ``size`` (x, y, z), metres, as ``coal.Box`` takes them."""
+        return cls(center, 0.5 * np.asarray(check_vector(size, _label("Box", name) + " size")), rotation, name)
+
+    @property
+    def size(self) -> tuple[float, float, float]:
+        """Full side lengths (x, y, z), metres: twice :attr:`half_extents`."""
+        return tuple(2.0 * h for h in self.half_extents)
 
     def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Coal geometry (``coal.Box`` takes full side lengths) and its world placement."""

@@ -398,3 +398,14 @@ def test_no_obstacles(arm):
     assert scene.distances(Q).shape == (4, 0) and scene.penetration(Q).shape == (4, 0)
     assert not scene.in_collision(Q).any() and np.isinf(scene.clearance(Q)).all()
     assert scene.check_path(Q, k=2)["collision_free"]
+
+
+def test_box_half_extents_and_full_size_cannot_be_confused():
+    # coal.Box takes full side lengths; Box takes half extents, and from_size the full lengths.
+    a = Box([0, 0, 0], [0.1, 0.05, 0.02])
+    b = Box.from_size([0, 0, 0], [0.2, 0.1, 0.04])
+    assert a == b and a.size == pytest.approx((0.2, 0.1, 0.04))
+    geom, _ = a.to_coal()
+    np.testing.assert_allclose(geom.halfSide, [0.1, 0.05, 0.02])
+    with pytest.raises(LfdPsoError, match="Box size"):
+        Box.from_size([0, 0, 0], [0.2, 0.1])
