@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from .fitness import (
 from .polish import POLISH_METHODS
 from .polish import polish as _polish
 from .robot import Robot
+from .scene import obstacles_from_dicts
 from .swarm import PSO, GaussianSwarm, OptimizeResult
 
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
@@ -57,8 +59,10 @@ class Plan:
         The LfD trajectory before adaptation, same shapes.
     fitness : ndarray, (iterations + 1,)
         Best fitness after initialization and after every iteration (Fig. 7).
-    obstacles : ndarray, (O, 4)
-        Sphere obstacles as rows (x, y, z, radius), metres.
+    obstacles : list of obstacles
+        Every obstacle of the request as typed objects (``collision.Sphere``, ``Box``, ``Capsule``,
+        ``Mesh``, ``PointCloud``); an (O, 4) array of sphere rows is accepted and converted.
+        :attr:`spheres` gives the spheres as (x, y, z, radius) rows.
     query : ndarray, (3,)
         The goal point.
     collision_free : bool
@@ -76,20 +80,34 @@ class Plan:
     q_lfd: np.ndarray
     ee_lfd: np.ndarray
     fitness: np.ndarray
-    obstacles: np.ndarray
+    obstacles: list
     query: np.ndarray
     collision_free: bool
     report: dict = field(default_factory=dict)
     robot: object = field(default=None, repr=False, compare=False)
 
+    def __post_init__(self):
+        self.obstacles = as_obstacles(self.obstacles)
+
+    @property
+    def spheres(self) -> np.ndarray:
+        """The sphere obstacles as rows (x, y, z, radius), metres, shape (O, 4)."""
+        rows = [[*o.center, o.radius] for o in as_obstacles(self.obstacles) if isinstance(o, Sphere)]
+        return np.array(rows, dtype=float).reshape(-1, 4)
+
     def save(self, path) -> Path:
         """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON.
 
-        Returns the path written (``.npz`` is appended when missing, as numpy does).
+        ``obstacles`` is saved as the (O, 4) array of the spheres (the format of earlier versions);
+        every obstacle, typed, is in ``report["obstacles"]`` (scene-file entries), from which
+        :meth:`load` rebuilds :attr:`obstacles`. Returns the path written (``.npz`` is appended when
+        missing, as numpy does).
         """
         path = npz_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {k: np.asarray(getattr(self, k), dtype=float) for k in _PLAN_ARRAYS}
+        arrays = {
+            k: np.asarray(self.spheres if k == "obstacles" else getattr(self, k), dtype=float) for k in _PLAN_ARRAYS
+        }
         return save_npz(
             path,
             **arrays,
@@ -129,6 +147,7 @@ class Plan:
             report = json.loads(str(z["report"])) if "report" in z else {}
         except json.JSONDecodeError as exc:
             raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
         return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
 
     def __repr__(self) -> str:
@@ -140,7 +159,7 @@ class Plan:
             f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
             f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
             f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
-            f"{len(r.get('obstacles', self.obstacles))} obstacle(s)\n"
+            f"{len(self.obstacles)} obstacle(s)\n"
             f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
         )
 
@@ -157,6 +176,26 @@ class Plan:
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
         return plan_to_html(self, robot, path, **kwargs)
+
+
+def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
+    """The typed obstacles of a saved plan: its scene entries, else (older files) its sphere rows.
+
+    A mesh or point-cloud file that cannot be read any more leaves the spheres, with a warning: the
+    plan itself (trajectories and report) still loads.
+    """
+    entries = report.get("obstacles")
+    if not entries:
+        return as_obstacles(spheres)
+    try:
+        return obstacles_from_dicts(entries, Path(path).parent, what=f"{path} scene")
+    except LfdPsoError as exc:
+        warnings.warn(
+            f"{path}: the scene cannot be rebuilt ({exc}); Plan.obstacles holds its spheres only",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return as_obstacles(spheres)
 
 
 def _json_default(o):
@@ -735,7 +774,7 @@ class LfdPsoPlanner:
             q_lfd=robot.configuration(q_lfd),
             ee_lfd=ee_lfd,
             fitness=res.history,
-            obstacles=self._spheres.copy(),
+            obstacles=list(self.obstacles),
             query=prob.query,
             collision_free=report["collision_free"],
             report=report,
@@ -754,7 +793,7 @@ class LfdPsoPlanner:
             "n_evaluations": int(res.n_evaluations),
             "length_unit": self.length_unit,
             "r_safe": self.r_safe,
-            # Every obstacle, boxes and capsules included (Plan.obstacles holds the spheres only).
+            # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
             # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
             "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
             "fitness_initial": float(sum(before.values())),

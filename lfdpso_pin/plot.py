@@ -101,10 +101,10 @@ def _curves(plan, lfd: bool, adapted: bool) -> list:
 
 def _hits(plan, P) -> np.ndarray:
     """End-effector waypoints within R + R_safe of some sphere (the paper's delta of eq. 13)."""
-    if not len(plan.obstacles):
+    if not len(plan.spheres):
         return np.zeros(len(P), dtype=bool)
     r_safe = plan.report.get("r_safe", 0.0)
-    d = np.linalg.norm(P[:, None, :] - plan.obstacles[None, :, :3], axis=2) - plan.obstacles[:, 3]
+    d = np.linalg.norm(P[:, None, :] - plan.spheres[None, :, :3], axis=2) - plan.spheres[:, 3]
     return (d < r_safe).any(axis=1)
 
 
@@ -116,10 +116,10 @@ def min_clearance(plan, P, substeps: int = 10) -> float:
     """
     from .collision import interpolate_path
 
-    if not len(plan.obstacles):
+    if not len(plan.spheres):
         return float("inf")
     Q = interpolate_path(np.asarray(P, dtype=float), substeps)
-    d = np.linalg.norm(Q[:, None, :] - plan.obstacles[None, :, :3], axis=2) - plan.obstacles[:, 3]
+    d = np.linalg.norm(Q[:, None, :] - plan.spheres[None, :, :3], axis=2) - plan.spheres[:, 3]
     return float(d.min())
 
 
@@ -178,7 +178,7 @@ def plot_trajectory_3d(
     s = _scale(unit)
     if ax is None:
         ax = plt.figure(figsize=(6, 5)).add_subplot(projection="3d")
-    for x, y, z, r in plan.obstacles:
+    for x, y, z, r in plan.spheres:
         _sphere(ax, np.array([x, y, z]) * s, r * s, OBSTACLE_COLOR, 0.2)
     curves = _curves(plan, lfd, adapted)
     for P, color, label in curves:
@@ -195,9 +195,9 @@ def plot_trajectory_3d(
     ax.scatter(*(plan.ee_lfd[0] * s), color="k", s=30, marker="s", label="start")
     ax.scatter(*(plan.query * s), color="gold", edgecolor="k", s=60, marker="*", label="query")
     ax.set_xlabel(f"x [{unit}]"), ax.set_ylabel(f"y [{unit}]"), ax.set_zlabel(f"z [{unit}]")
-    pts = np.vstack([plan.ee_lfd, plan.ee, plan.obstacles[:, :3] if len(plan.obstacles) else plan.ee]) * s
+    pts = np.vstack([plan.ee_lfd, plan.ee, plan.spheres[:, :3] if len(plan.spheres) else plan.ee]) * s
     lo, hi = pts.min(0), pts.max(0)
-    c, half = (lo + hi) / 2, (hi - lo).max() / 2 + (plan.obstacles[:, 3].max() * s if len(plan.obstacles) else 0)
+    c, half = (lo + hi) / 2, (hi - lo).max() / 2 + (plan.spheres[:, 3].max() * s if len(plan.spheres) else 0)
     ax.set_xlim(c[0] - half, c[0] + half), ax.set_ylim(c[1] - half, c[1] + half), ax.set_zlim(c[2] - half, c[2] + half)
     ax.set_box_aspect((1, 1, 1))
     if view == "auto":
@@ -206,7 +206,7 @@ def plot_trajectory_3d(
         elev, azim = view
         ax.view_init(elev, azim)
     ax.legend(loc="upper left", fontsize=7)
-    if clearance and len(plan.obstacles):
+    if clearance and len(plan.spheres):
         ax.text2D(0.0, -0.06, _clearance_text(plan, curves), transform=ax.transAxes, fontsize=7, va="top")
     if title:
         ax.set_title(title)
@@ -252,7 +252,7 @@ def plot_projection(
     if ax is None:
         ax = plt.figure(figsize=(5, 4.5)).add_subplot()
     B = projection_basis(plan.ee_lfd, plan.ee)
-    for x, y, z, r in plan.obstacles:
+    for x, y, z, r in plan.spheres:
         c = np.array([x, y, z]) @ B * s
         ax.add_patch(plt.Circle(tuple(c), r * s, color=OBSTACLE_COLOR, alpha=0.25, lw=0))
     curves = _curves(plan, lfd, adapted)

@@ -631,7 +631,7 @@ class PlanViewer:
             self.ghost_viz.display(a["q_lfd"][0])
 
     def _draw_obstacles(self, root) -> None:
-        """Spheres (``plan.obstacles``), boxes and capsules (the plan's report), in :data:`OBSTACLE_COLOR`."""
+        """Spheres (``plan.spheres``), boxes and capsules (the plan's report), in :data:`OBSTACLE_COLOR`."""
         import meshcat.geometry as mg
 
         for k, (x, y, z, r) in enumerate(self._arrays["obstacles"]):
@@ -853,7 +853,7 @@ def _ghost_model(robot, ghost):
 
 
 def _other_obstacles(plan) -> list:
-    """Boxes and capsules of a plan (from its report; ``Plan.obstacles`` holds the spheres)."""
+    """Boxes and capsules of a plan, as scene entries (its report)."""
     return [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Box", "Capsule")]
 
 
@@ -935,8 +935,8 @@ def _check_plan(plan, robot) -> dict:
         "q_lfd": as_array(plan.q_lfd, "plan.q_lfd", (n, nq)),
         "ee_lfd": as_array(plan.ee_lfd, "plan.ee_lfd", (n, 3)),
     }
-    obs = np.asarray(plan.obstacles, dtype=float)
-    obs = as_array(obs.reshape(0, 4) if obs.size == 0 else obs, "plan.obstacles", (None, 4))
+    obs = np.asarray(plan.spheres, dtype=float)
+    obs = as_array(obs.reshape(0, 4) if obs.size == 0 else obs, "plan.spheres", (None, 4))
     if np.any(obs[:, 3] <= 0):
         raise LfdPsoError(f"obstacle radii must be > 0, got {obs[:, 3]}")
     out["obstacles"] = obs

@@ -26,7 +26,7 @@ from lfdpso_pin.planner import LfdPsoPlanner, Plan
 distributed = pytest.importorskip("distributed")
 
 CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
-ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
+ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "spheres", "query")  # obstacles: compared as objects
 OBST = [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]]
 SMALL = {"particles": 10, "iterations": 5}
 # Goals inside the paper arm's demonstration box; the third is outside the workspace.
@@ -58,6 +58,7 @@ def assert_same_plan(a, b):
     for k in ARRAYS:
         x, y = getattr(a, k), getattr(b, k)
         assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), k
+    assert a.obstacles == b.obstacles
     assert a.collision_free == b.collision_free
     assert a.report["settings"] == b.report["settings"]
 

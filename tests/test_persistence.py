@@ -19,7 +19,9 @@ from lfdpso_pin.planner import LfdPsoPlanner, Plan
 
 QUERY = np.array([0.12, -0.04, 0.04])
 OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
-PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
+PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")  # in the file
+# On the Plan: the same arrays, with the spheres as rows (Plan.obstacles holds typed objects).
+ARRAY_FIELDS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "spheres", "query")
 # Held-out queries: inside the box, on its corner, and outside it (extrapolation must match too).
 QUERIES = np.array([[0.13, 0.01, -0.03], [0.155, -0.035, 0.025], [0.16, 0.04, -0.04], [0.17, 0.05, 0.0]])
 
@@ -99,9 +101,10 @@ def test_plan_round_trip_every_field(plan, robot, tmp_path):
     path = plan.save(tmp_path / "sub" / "plan.npz")  # parent folders are created
     assert path.is_file()
     loaded = Plan.load(path, robot=robot)
-    for k in PLAN_ARRAYS:
+    for k in ARRAY_FIELDS:
         a, b = getattr(plan, k), getattr(loaded, k)
         assert b.dtype == np.float64 and np.array_equal(np.asarray(a, dtype=float), b), k
+    assert loaded.obstacles == plan.obstacles  # typed, rebuilt from the report's scene entries
     assert loaded.collision_free is plan.collision_free
     # The report goes through JSON: same keys, same values (floats exactly, nested dicts too).
     assert loaded.report == json.loads(json.dumps(plan.report))
@@ -113,7 +116,8 @@ def test_plan_round_trip_every_field(plan, robot, tmp_path):
     assert Plan.load(path).robot is None
     # Saving the loaded plan again writes the same content.
     again = Plan.load(loaded.save(tmp_path / "again.npz"))
-    assert all(np.array_equal(getattr(again, k), getattr(loaded, k)) for k in PLAN_ARRAYS)
+    assert all(np.array_equal(getattr(again, k), getattr(loaded, k)) for k in ARRAY_FIELDS)
+    assert again.obstacles == loaded.obstacles
     assert again.report == loaded.report
 
 
@@ -128,13 +132,13 @@ def test_plan_arrays_are_what_was_planned(plan, robot, tmp_path):
     # Independent of the file: the arrays the plan carries are consistent with each other.
     loaded = Plan.load(plan.save(tmp_path / "plan.npz"))
     np.testing.assert_allclose(robot.fk_batch(loaded.q), loaded.ee, atol=1e-12)
-    assert np.array_equal(loaded.obstacles, OBSTACLES) and np.array_equal(loaded.query, QUERY)
+    assert np.array_equal(loaded.spheres, OBSTACLES) and np.array_equal(loaded.query, QUERY)
     assert loaded.fitness.shape == (5,) and loaded.fitness[-1] == loaded.report["fitness_final"]
 
 
 # ---------------------------------------------------------------------------- refused files
 def _plan_arrays(plan):
-    return {k: np.asarray(getattr(plan, k), dtype=float) for k in PLAN_ARRAYS}
+    return {k: np.asarray(plan.spheres if k == "obstacles" else getattr(plan, k), dtype=float) for k in PLAN_ARRAYS}
 
 
 def test_plan_with_object_array_is_refused(plan, tmp_path):
@@ -259,3 +263,32 @@ def test_plan_report_with_every_obstacle_type_round_trips(arm, mpg, tmp_path):
     loaded = Plan.load(plan.save(tmp_path / "p.npz"))
     assert loaded.report == plan.report
     assert [o["type"] for o in loaded.report["obstacles"]] == ["Sphere", "Box", "Capsule"]
+
+
+def test_plan_obstacles_are_typed_and_round_trip(robot, mpg, tmp_path):
+    from lfdpso_pin.collision import Box, Sphere
+
+    box = Box([0.10, -0.02, -0.14], [0.01, 0.02, 0.03], name="tray")
+    sphere = Sphere([0.15, -0.01, -0.05], 0.04)
+    p = LfdPsoPlanner(robot, mpg, [sphere, box], space="joint").plan(QUERY, seed=0)
+    assert p.obstacles == [sphere, box]
+    np.testing.assert_array_equal(p.spheres, [[0.15, -0.01, -0.05, 0.04]])
+    path = p.save(tmp_path / "p.npz")
+    with np.load(path, allow_pickle=False) as z:  # the (O, 4) sphere array of earlier versions is kept
+        np.testing.assert_array_equal(z["obstacles"], p.spheres)
+    loaded = Plan.load(path)
+    assert loaded.obstacles == [sphere, box] and isinstance(loaded.obstacles[1], Box)
+    assert "2 obstacle(s)" in repr(loaded)
+
+
+def test_plan_from_a_file_without_scene_entries_has_its_spheres(plan, tmp_path):
+    path = plan.save(tmp_path / "p.npz")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    report = json.loads(str(arrays["report"]))
+    report.pop("obstacles")
+    arrays["report"] = np.array(json.dumps(report))
+    np.savez(tmp_path / "old.npz", **arrays)
+    loaded = Plan.load(tmp_path / "old.npz")
+    np.testing.assert_array_equal(loaded.spheres, plan.spheres)
+    assert all(type(o).__name__ == "Sphere" for o in loaded.obstacles)

@@ -166,7 +166,7 @@ def test_export_writes_a_self_contained_page(exported):
 def test_export_obstacles(exported, paper_plan):
     _, html, cmds, _ = exported
     objs, tfs = objects(cmds), transforms(cmds)
-    for k, (x, y, z, r) in enumerate(paper_plan.obstacles):
+    for k, (x, y, z, r) in enumerate(paper_plan.spheres):
         node = f"{ROOT}/obstacles/obstacle_{k}"
         mat = material_of(objs[node])
         assert mat["color"] == 0xD81BE0 == viz.OBSTACLE_COLOR
@@ -239,7 +239,7 @@ def test_export_scene_frame_and_camera(exported, paper_plan):
     T = tfs[ROOT]
     # The paper arm's y-up frame turned +90 deg about x: y -> z, z -> -y.
     np.testing.assert_allclose(T[:3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
-    world = np.concatenate([paper_plan.ee, paper_plan.ee_lfd, paper_plan.obstacles[:, :3]]) @ T[:3, :3].T + T[:3, 3]
+    world = np.concatenate([paper_plan.ee, paper_plan.ee_lfd, paper_plan.spheres[:, :3]]) @ T[:3, :3].T + T[:3, 3]
     assert np.all(np.abs(world).max(axis=0) < 0.2)  # centred: the orbit controls look at the origin
 
     assert props[("/Background", "top_color")] == list(viz.BACKGROUND_TOP)
@@ -263,7 +263,7 @@ def test_export_scene_frame_and_camera(exported, paper_plan):
     right = np.cross([0, 0, 1], back)
     right /= np.linalg.norm(right)
     up = np.cross(back, right)
-    obs = paper_plan.obstacles
+    obs = paper_plan.spheres
     surf = np.concatenate([obs[:, :3] + s * obs[:, 3:] * e for e in np.eye(3) for s in (1, -1)])
     pts = np.concatenate([world, surf @ T[:3, :3].T + T[:3, 3]])
     depth = np.linalg.norm(eye) - pts @ back
@@ -384,11 +384,11 @@ def test_ghost_and_obstacles_stay_visible(exported, paper, paper_plan):
         mat = material_of(objs[f"{ROOT}/ghost/visuals/{go.name}"])
         assert mat["depthWrite"] is False and mat["opacity"] <= 0.25
         assert "depthWrite" not in material_of(objs[f"{ROOT}/robot/visuals/{go.name}"])  # the robot is solid
-    for k in range(len(paper_plan.obstacles)):
+    for k in range(len(paper_plan.spheres)):
         xray = objs[f"{ROOT}/obstacles/obstacle_{k}/xray"]
         mat = material_of(xray)
         assert mat["depthTest"] is False and mat["color"] == viz.OBSTACLE_COLOR and mat["opacity"] < 0.3
-        assert geometry_of(xray)["radius"] == pytest.approx(paper_plan.obstacles[k, 3])
+        assert geometry_of(xray)["radius"] == pytest.approx(paper_plan.spheres[k, 3])
         assert f"{ROOT}/obstacles/obstacle_{k}/xray" not in transforms(cmds)  # it inherits the sphere's place
 
 
@@ -538,7 +538,7 @@ def test_server_dies_with_its_owner(tmp_path):
         (dict(ee=np.zeros((49, 3))), "plan.ee"),
         (dict(q_lfd=np.full((50, 3), np.nan)), "NaN"),
         (dict(t=np.zeros(50)), "increasing"),
-        (dict(obstacles=np.array([[0.1, 0.0, 0.0, -0.01]])), "radii"),
+        (dict(obstacles=np.array([[0.1, 0.0, 0.0, -0.01]])), "radi"),
         (dict(obstacles=np.zeros((2, 3))), "obstacles"),
     ],
 )
@@ -548,8 +548,8 @@ def test_bad_plans_are_refused_before_any_server(paper, paper_plan, servers, tmp
         for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free")
     }
     fields.update(change)
-    bad = Plan(**fields, robot=paper)
-    with pytest.raises(LfdPsoError, match=match):
+    with pytest.raises(LfdPsoError, match=match):  # bad obstacles are refused by Plan itself
+        bad = Plan(**fields, robot=paper)
         viz.plan_to_html(bad, paper, tmp_path / "bad.html")
     assert servers == []
 
