@@ -440,19 +440,10 @@ def run_task(task):
     else:
         pl, P_lfd, mod, fun = _problem(mode, scene_i, par, penalty)
         try:
-            if family == "hybrid":
+            if family == "hybrid":  # the planner itself: its plan's modification, not a parameter vector
                 P_mod, dt, nev = _run_hybrid(mode, scene_i, seed, opt.get("polish", True))
-                return dict(
-                    mode=mode,
-                    method=label,
-                    scene=scene_i,
-                    seed=seed,
-                    time=dt,
-                    n_evaluations=nev,
-                    task_time=time.perf_counter() - t_all,
-                    **_score(mode, scene_i, P_lfd, P_mod),
-                )
-            if family in ("pso", "gaussian"):
+                x = None
+            elif family in ("pso", "gaussian"):
                 x, dt, nev = _run_ours(family, pl, mod, fun, seed)
             elif family == "pyswarms":
                 x, dt, nev = _run_pyswarms(opt["kind"], pl, mod, fun, seed)
@@ -460,7 +451,8 @@ def run_task(task):
                 x, dt, nev = _run_cma(opt["popsize"], pl, mod, fun, seed)
         except Exception as exc:  # a peer that blows up is a result, not a crash of the benchmark
             return dict(mode=mode, method=label, scene=scene_i, seed=seed, error=f"{type(exc).__name__}: {exc}")
-    P_mod = mod.decode(x)
+    if x is not None:
+        P_mod = mod.decode(x)
     out = dict(
         mode=mode,
         method=label,
