@@ -241,6 +241,8 @@ class SwarmProblem:
     x0: np.ndarray
     sigma: float
     v_max: float | None = None
+    #: The exact whole-arm check of the LfD path (CollisionScene.check_path), computed once per plan.
+    lfd_check: dict | None = field(default=None, repr=False)
 
 
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
@@ -678,7 +680,13 @@ class LfdPsoPlanner:
             return False
         if len(self._spheres) and self._ee_report(prob.ee_lfd, prob.ee_lfd)["ee_collision_free"] is False:
             return False
-        return self.scene is None or bool(self.scene.check_path(prob.q_lfd)["collision_free"])
+        return self.scene is None or bool(self._lfd_check(prob)["collision_free"])
+
+    def _lfd_check(self, prob) -> dict:
+        """The exact check of the LfD path, once per plan: the LfD test, and every report, reuse it."""
+        if prob.lfd_check is None:
+            prob.lfd_check = self.scene.check_path(prob.q_lfd)
+        return prob.lfd_check
 
     def _polish_stage(self, prob, P_mod):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds).
@@ -758,7 +766,8 @@ class LfdPsoPlanner:
             q = np.clip(P, robot.lower, robot.upper)
             ik_err = np.zeros(0)
         ee = robot.fk_batch(q)
-        report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt)
+        arm_lfd = self._lfd_check(prob) if self.scene is not None else None
+        report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt, arm_lfd)
         # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
         P_exec = ee if self.space == "cartesian" else q
         executed = prob.fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
@@ -781,7 +790,7 @@ class LfdPsoPlanner:
             robot=robot,
         )
 
-    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt) -> dict:
+    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt, arm_lfd=None) -> dict:
         zero = np.zeros_like(P_mod)
         before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
@@ -805,7 +814,7 @@ class LfdPsoPlanner:
         }
         rep.update(self._ee_report(ee_lfd, ee))
         if self.scene is not None:
-            rep.update(self._arm_report(q_lfd, q))
+            rep.update(self._arm_report(q_lfd, q, arm_lfd))
             rep["collision_free"] = rep["arm_collision_free"] and (rep["ee_collision_free"] or self.space == "joint")
         else:
             rep["collision_free"] = rep["ee_collision_free"]
@@ -831,10 +840,11 @@ class LfdPsoPlanner:
         rep["ee_collision_free"] = bool(rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0)
         return rep
 
-    def _arm_report(self, q_lfd, q) -> dict:
-        """The whole arm (Coal) at the waypoints and sub-steps, LfD and plan."""
-        arm_lfd = self.scene.check_path(q_lfd)
-        arm = self.scene.check_path(q)
+    def _arm_report(self, q_lfd, q, arm_lfd=None) -> dict:
+        """The whole arm (Coal) at the waypoints and sub-steps, LfD and plan (``arm_lfd``: the LfD's check)."""
+        arm_lfd = self.scene.check_path(q_lfd) if arm_lfd is None else arm_lfd
+        # The result is the LfD itself (already clear, or nothing better found): the same check.
+        arm = arm_lfd if np.array_equal(q, q_lfd) else self.scene.check_path(q)
         return {
             "arm_colliding_waypoints_lfd": int(np.sum(arm_lfd["colliding_waypoints"])),
             "arm_colliding_waypoints": int(np.sum(arm["colliding_waypoints"])),
