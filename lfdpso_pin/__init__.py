@@ -4,7 +4,6 @@ Demonstrations -> DMPs -> generalization (MPG/RTG) -> LfD trajectory -> swarm ov
 modifications -> plan -> viewer, on Pinocchio models with Coal distances.
 """
 
-from .collision import Box, Capsule, Mesh, PointCloud, Sphere
 from .demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
 from .dmp import DMP
 from .errors import (
@@ -17,6 +16,7 @@ from .errors import (
     UnreachableError,
 )
 from .generalization import MPG, RTG
+from .obstacles import Box, Capsule, Mesh, PointCloud, Sphere
 from .planner import LfdPsoPlanner, Plan
 from .robot import Robot, example_robot_data_dir, load_robot
 from .scene import load_scene, save_scene

@@ -133,7 +133,7 @@ class PlanSettings:
         if self.method not in ("mpg", "rtg"):
             raise LfdPsoError(f"method must be 'mpg' or 'rtg', got {self.method!r}")
         # The same check (and message) as the planner's, made before any robot is loaded.
-        from .collision import as_obstacles
+        from .obstacles import as_obstacles
 
         as_obstacles(np.array(self.obstacles).reshape(-1, 4))
 
@@ -344,7 +344,7 @@ def load_model(path, robot):
 
 def scene_obstacles(settings) -> list:
     """The sphere rows and every scene file's obstacles of the settings, read and checked."""
-    from .collision import as_obstacles
+    from .obstacles import as_obstacles
     from .scene import load_scene
 
     obstacles = as_obstacles(np.array(settings.obstacles).reshape(-1, 4))

@@ -15,7 +15,7 @@ from ._blas import one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
 from ._validation import as_array, check_positive
-from .collision import CollisionScene, Sphere, as_obstacles, interpolate_path, obstacle_to_dict
+from .collision import CollisionScene, interpolate_path
 from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import (
@@ -32,6 +32,7 @@ from .fitness import (
     paper_fitness,
     paper_weights,
 )
+from .obstacles import Sphere, as_obstacles, obstacle_to_dict
 from .polish import POLISH_METHODS
 from .polish import polish as _polish
 from .robot import Robot

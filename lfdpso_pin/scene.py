@@ -39,8 +39,9 @@ import numpy as np
 import pinocchio as pin
 
 from ._io import write_text
-from .collision import Box, Capsule, CollisionScene, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
+from .collision import CollisionScene
 from .errors import LfdPsoError
+from .obstacles import Box, Capsule, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
 
 __all__ = ["load_scene", "save_scene", "obstacles_from_dicts", "random_scene"]
 

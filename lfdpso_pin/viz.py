@@ -865,7 +865,7 @@ def _draw_scene_files(node, plan) -> None:
     """
     import warnings
 
-    from .collision import Mesh
+    from .obstacles import Mesh
     from .scene import load_scene
 
     mg = _import_meshcat().geometry

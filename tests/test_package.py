@@ -19,7 +19,7 @@ MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 LAYERS = [
     {"errors"},
     {"_validation", "_io", "_memory", "_blas"},
-    {"robot"},
+    {"robot", "obstacles"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
     {"planner", "paper"},
