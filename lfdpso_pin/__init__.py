@@ -16,6 +16,7 @@ from .errors import (
     UnreachableError,
 )
 from .generalization import MPG, RTG
+from .goals import ConfigurationGoal
 from .obstacles import Box, Capsule, Mesh, PointCloud, Sphere
 from .planner import LfdPsoPlanner, Plan
 from .robot import Robot, example_robot_data_dir, load_robot
@@ -39,6 +40,7 @@ __all__ = [
     "GaussianSwarm",
     "LfdPsoPlanner",
     "Plan",
+    "ConfigurationGoal",
     "LfdPsoError",
     "UnreachableError",
     "InfeasibleError",

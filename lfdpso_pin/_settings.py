@@ -38,7 +38,21 @@ __all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "rea
 # arguments, the plan() call, the obstacles.
 _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 # How a setting is checked when it comes from JSON (the CLI's argparse types already match).
-_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?", "files?")
+_KINDS = (
+    "str",
+    "str?",
+    "strs?",
+    "int",
+    "int?",
+    "float",
+    "bool|str",
+    "vec3",
+    "vec7?",
+    "vec?",
+    "rows4",
+    "file?",
+    "files?",
+)
 
 
 class _PlannerDefault:
@@ -79,8 +93,16 @@ class PlanSettings:
 
     Attributes
     ----------
-    query : tuple of 3 floats
-        The goal point (required).
+    query : tuple of 3 floats or None
+        A position goal of the end effector, metres.
+    goal_pose : tuple of 7 floats or None
+        A pose goal of the end-effector frame: ``x y z qx qy qz qw`` (metres; the quaternion
+        x y z w, as ROS writes it). Needs ``space="joint"``.
+    goal_config : tuple of floats or None
+        A configuration goal: joint angles (nv, rad) or a Pinocchio configuration (nq). Needs
+        ``space="joint"``. Exactly one of ``query``, ``goal_pose`` and ``goal_config`` is given.
+    start : tuple of floats or None
+        The start configuration (angles nv, rad, or nq); default the robot's home ``q_ref``.
     obstacles : tuple of (x, y, z, r) rows
         Sphere obstacles.
     scene : tuple of str or None
@@ -96,14 +118,17 @@ class PlanSettings:
         For a URDF robot: half-width of the demonstration grid around the query.
     model : str or None
         A fitted model file (``MPG.save``), used instead of learning.
-    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe
+    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe, position_tol, orientation_tol
         :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments; their defaults are the planner's
         (``particles``/``iterations`` None: the planner's swarm size for the ``polish`` setting).
     seed : int
         Seed of the swarm.
     """
 
-    query: tuple = _setting(None, "plan", "vec3")
+    query: tuple | None = _setting(None, "plan", "vec3")
+    goal_pose: tuple | None = _setting(None, "plan", "vec7?")
+    goal_config: tuple | None = _setting(None, "plan", "vec?")
+    start: tuple | None = _setting(None, "plan", "vec?")
     obstacles: tuple = _setting((), "scene", "rows4")
     scene: tuple | None = _setting(None, "scene", "files?")
     robot: str = _setting("paper-arm", "robot", "str")
@@ -120,14 +145,30 @@ class PlanSettings:
     particles: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
     iterations: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
     r_safe: float = _setting(PLANNER_DEFAULT, "planner", "float")
+    position_tol: float = _setting(PLANNER_DEFAULT, "planner", "float")
+    orientation_tol: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
 
     def __post_init__(self):
         for f in fields(self):
             value = _resolved(f.name, getattr(self, f.name))
             object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], value))
-        if self.query is None:
-            raise LfdPsoError("query is required (x, y, z in metres)")
+        given = [k for k in ("query", "goal_pose", "goal_config") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise LfdPsoError(
+                "give exactly one goal: query (x y z, m), goal_pose (x y z qx qy qz qw: m, quaternion x y z w) "
+                f"or goal_config (q1 ... qn, rad); got {' and '.join(given) if given else 'none'}"
+            )
+        if given[0] != "query" and self.space == "cartesian":  # the planner's message, before any robot is loaded
+            kind = "pose" if given[0] == "goal_pose" else "configuration"
+            raise LfdPsoError(
+                f"Cartesian space (the paper's) plans to end-effector positions; a {kind} goal needs "
+                "space='joint' (--space joint)"
+            )
+        if self.goal_pose is not None:
+            from .goals import pose_from_xyzquat
+
+            pose_from_xyzquat(self.goal_pose, "goal_pose")
         if not self.obstacles and self.scene is None:
             raise LfdPsoError("give at least one obstacle (x, y, z, r rows) or a scene")
         if self.method not in ("mpg", "rtg"):
@@ -193,6 +234,15 @@ def _check(name, kind, v):
     """Type check of one setting; vectors become tuples of floats (the dataclass is frozen and hashable)."""
     if kind == "vec3":
         return None if v is None else tuple(float(x) for x in as_array(v, name, (3,)))
+    if kind in ("vec7?", "vec?"):
+        if v is None:
+            return None
+        if isinstance(v, (str, bytes, dict)) or isinstance(v, (int, float)):
+            raise LfdPsoError(f"{name} must be a list of numbers, got {v!r}")
+        arr = as_array(v, name, (7,) if kind == "vec7?" else (None,))
+        if arr.size == 0:
+            raise LfdPsoError(f"{name} must not be empty")
+        return tuple(float(x) for x in arr)
     if kind == "rows4":
         if isinstance(v, (list, tuple)) and not v:
             return ()
@@ -404,14 +454,34 @@ class Builds:
         return obj
 
 
-def _generalizer(settings, robot, robot_key, inputs, builds, learn):
+def settings_goal(settings, robot):
+    """The checked :class:`lfdpso_pin.goals.Goal` of the settings; a position or pose goal that IK
+    cannot reach from the robot's home (with restarts) raises UnreachableError here, before learning."""
+    from .goals import ConfigurationGoal, as_goal, pose_from_xyzquat
+
+    if settings.goal_config is not None:
+        goal = as_goal(ConfigurationGoal(settings.goal_config), robot)
+    elif settings.goal_pose is not None:
+        goal = as_goal(pose_from_xyzquat(settings.goal_pose, "goal_pose"), robot)
+    else:
+        goal = as_goal(settings.query, robot)
+    if settings.start is not None:
+        robot.check_q(settings.start, "start")
+    if goal.kind != "configuration":
+        target = goal.placement if goal.kind == "pose" else goal.position
+        tol_p, tol_r = settings.position_tol, settings.orientation_tol
+        robot.ik(target, robot.q_ref, tol=1e-3 * tol_p, orientation_weight=tol_p / tol_r)
+    return goal
+
+
+def _generalizer(settings, robot, robot_key, inputs, builds, learn, position):
     if "model" in inputs:
         digest = hashlib.sha256(inputs["model"]).hexdigest()
         build = lambda: _load_model(inputs["model"], settings.model, robot)  # checked against the robot
         return builds.get("model", (robot_key, digest), build)
-    goals, _ = _goals(robot, settings.query, settings.grid_half_width)
+    goals, _ = _goals(robot, position, settings.grid_half_width)
     key = (robot_key, settings.method, hashlib.sha256(goals.tobytes()).hexdigest())
-    return builds.get("model", key, lambda: _learn_cli(robot, settings, np.array(settings.query), learn)[0])
+    return builds.get("model", key, lambda: _learn_cli(robot, settings, np.array(position), learn)[0])
 
 
 def plan_from_settings(
@@ -453,14 +523,13 @@ def plan_from_settings(
     r = settings.group("robot")
     robot_key = tuple(sorted(r.items()))
     robot = builds.get("robot", robot_key, lambda: build_robot(settings))
-    query = np.array(settings.query)
-    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    goal = settings_goal(settings, robot)  # checked, and its position or pose reachable, before learning
     obstacles = scene_obstacles(settings) if obstacles is None else obstacles
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds, learn)
-    plan = planner.plan(query, seed=settings.seed, progress=progress)
+    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position)
+    plan = planner.plan(goal, start=settings.start, seed=settings.seed, progress=progress)
     plan.report["settings"] = settings.to_dict()
     plan.report["inputs_sha256"] = input_digests(inputs)
     return plan

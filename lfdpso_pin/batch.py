@@ -115,7 +115,10 @@ class BatchResult:
             "line": self.line,
             "status": self.status,
             "error": self.error,
+            "success": None if self.plan is None else bool(self.plan.success),
             "collision_free": None if self.plan is None else bool(self.plan.collision_free),
+            "goal_position_error_m": rep.get("goal_position_error_m"),
+            "goal_orientation_error_rad": rep.get("goal_orientation_error_rad"),
             "wall_time_s": rep.get("wall_time_s"),
             "fitness_final": rep.get("fitness_final"),
             "worker": self.worker,
@@ -468,12 +471,16 @@ def read_problems(path) -> list[ProblemLine]:
 
 @dataclass
 class BatchSummary:
-    """What :func:`run_batch` did: counts, the errors ``(line, id, message)``, model builds per worker."""
+    """What :func:`run_batch` did: counts, the errors ``(line, id, message)``, model builds per worker.
+
+    ``n_ok`` counts the problems planned (this run), ``n_unsuccessful`` the plans among them and the
+    skipped ones whose ``success`` is false (goal missed or not clear)."""
 
     out: Path
     n_ok: int = 0
     n_error: int = 0
     n_skipped: int = 0
+    n_unsuccessful: int = 0
     errors: list = field(default_factory=list)
     model_builds: Counter = field(default_factory=Counter)
     wall_time_s: float = 0.0
@@ -481,7 +488,9 @@ class BatchSummary:
     def line(self) -> str:
         builds = ", ".join(f"{n} on {w}" for w, n in sorted(self.model_builds.items())) or "none"
         return (
-            f"{self.n_ok} ok, {self.n_error} failed, {self.n_skipped} already done; model builds: {builds}; "
+            f"{self.n_ok} ok, {self.n_error} failed, {self.n_skipped} already done"
+            + (f", {self.n_unsuccessful} plans unsuccessful (goal missed or not clear)" if self.n_unsuccessful else "")
+            + f"; model builds: {builds}; "
             f"{self.wall_time_s:.1f} s; results in {self.out / RESULTS_FILE}"
         )
 
@@ -510,7 +519,8 @@ def run_batch(
 
     Writes ``out/<id>.npz`` (the format of ``lfdpso-pin plan --out``, atomically) and
     ``out/results.jsonl``: one line per problem (``id``, ``line``, ``status``, ``error``,
-    ``collision_free``, ``wall_time_s``, ``fitness_final``, ``worker``, ``plan``, ``built``,
+    ``success``, ``collision_free``, ``goal_position_error_m``, ``goal_orientation_error_rad``,
+    ``wall_time_s``, ``fitness_final``, ``worker``, ``plan``, ``built``,
     ``task_time_s``, ``task_cpu_s``, ``warnings``), appended and flushed as each problem completes, so that an
     interrupted batch loses only the problems in flight. A problem whose plan is already in
     ``out`` for the same settings and input files is skipped (its line is kept).
@@ -570,6 +580,7 @@ def run_batch(
         if rec is not None:
             lines.append(rec)
             summary.n_skipped += 1
+            summary.n_unsuccessful += rec.get("success") is not True
         else:
             todo.append((e, inputs, obstacles))
     # results.jsonl describes this problems file: the lines of the problems already done, the bad
@@ -594,6 +605,7 @@ def run_batch(
                             f"cannot write the plan of {res.id} into {out}: {exc.strerror or exc}"
                         ) from None
                     summary.n_ok += 1
+                    summary.n_unsuccessful += not res.plan.success
                 else:
                     summary.n_error += 1
                     summary.errors.append((res.line, res.id, res.error))

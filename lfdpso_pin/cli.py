@@ -1,6 +1,7 @@
 """Command line: ``lfdpso-pin lfd | plan | batch | fit | demo``.
 
-All lengths are metres. Bad input exits with code 2 and a one-line message, no traceback.
+All lengths are metres, angles radians. Bad input exits with code 2 and a one-line message, no
+traceback; ``plan`` exits 0 only when its plan succeeded, 1 when it wrote a plan that did not.
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ def _cmd_plan(args) -> int:
     path = plan.save(out)
     print(f"wrote {path}")
     print(summary(plan))
+    status = 0 if plan.success else 1
     if args.html:
         print(f"wrote {plan.to_html(args.html, loop=args.loop)}")
     if args.viewer:
@@ -111,13 +113,14 @@ def _cmd_plan(args) -> int:
         viewer = show_plan(plan, robot, loop=args.loop)
         print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
         viewer.block()
-    return 0
+    return status
 
 
 def summary(plan) -> str:
-    """What a plan achieved, in words: what is clear (end effector, whole arm, sub-steps), the fitness, time.
+    """What a plan achieved, in words: success, what is clear (end effector, whole arm, sub-steps), the fitness, time.
 
-    The first line is the verdict; a Cartesian plan (the paper's criterion: the end-effector point)
+    The first line is the verdict: ``SUCCESS`` or ``FAILED`` with what failed (the goal's gap, the
+    contact); the second what is clear; a Cartesian plan (the paper's criterion: the end-effector point)
     whose arm still touches an obstacle says so and points to ``--space joint``.
     """
     r = plan.report
@@ -147,7 +150,15 @@ def summary(plan) -> str:
             ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
             "to move the whole arm around the obstacles"
         )
-    lines = [verdict + "."]
+    goal = r.get("goal", {})
+    if plan.success:
+        tol = f"{1000 * r['position_tol']:.3g} mm" + (
+            f", {r['orientation_tol']:.3g} rad" if r.get("goal_orientation_error_rad") is not None else ""
+        )
+        head = f"SUCCESS: reached the {goal.get('type', 'goal')} goal within {tol}, clear"
+    else:
+        head = "FAILED: " + "; ".join(plan.failures)
+    lines = [head, verdict + "."]
     if "paper_fitness_initial" in r:
         f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
         ratio = "unchanged" if abs(f0 - f1) <= 1e-9 * abs(f0) else f"{f0 / max(f1, 1e-12):.1f}x lower"
@@ -162,7 +173,9 @@ def summary(plan) -> str:
         "swarm": "the swarm",
         "polish": "the gradient polish",
     }.get(r.get("result_stage"), str(r.get("result_stage")))
-    lines.append(f"result from {stage}; goal error {1000 * r['goal_error_m']:.3f} mm; {r['wall_time_s']:.2f} s")
+    dp, dr = r.get("goal_position_error_m", r["goal_error_m"]), r.get("goal_orientation_error_rad")
+    gap = f"goal error {1000 * dp:.3g} mm" + ("" if dr is None else f", {dr:.3g} rad")
+    lines.append(f"result from {stage}; {gap}; {r['wall_time_s']:.2f} s")
     return "\n".join(lines)
 
 
@@ -181,9 +194,12 @@ def _cmd_fit(args) -> int:
 
     out = check_output(args.out, "--out", npz=True)
     robot = build_robot(args)
-    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
+    kind = "pose" if args.pose else "position"
+    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples, query_kind=kind)
     model._check_settings()  # bad --samples before any file is read
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
+    if args.pose and args.queries:
+        raise LfdPsoError("--pose learns from the demonstrations' goal poses: leave out --queries")
     model.fit(None, demos)
     report = fit_report(model, demos, robot)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -201,8 +217,10 @@ def _cmd_fit(args) -> int:
         "follows the motion)"
     )
     worst = Path(demos.sources[int(np.argmax(ge))]).name
+    oe = report["loo_orientation_error_rad"]
     print(
         f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
+        f"orientation error: median {np.median(oe):.3g} rad, max {oe.max():.3g} rad; "
         f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %"
     )
     print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
@@ -250,7 +268,7 @@ def _cmd_batch(args) -> int:
     if len(summary.errors) > 5:
         print(f"lfdpso-pin batch: ... {len(summary.errors) - 5} more errors in results.jsonl", file=sys.stderr)
     print(summary.line())
-    return 1 if summary.n_error else 0
+    return 1 if summary.n_error or summary.n_unsuccessful else 0
 
 
 def _add_batch(sub) -> None:
@@ -259,12 +277,14 @@ def _add_batch(sub) -> None:
         help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
         description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
         "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
-        "problem succeeded, 1 when some failed, 2 for bad arguments, 130 on Ctrl-C.",
+        "problem was planned and every plan succeeded, 1 when some failed or a plan did not "
+        "succeed, 2 for bad arguments, 130 on Ctrl-C.",
     )
     b.add_argument(
         "problems",
         help="JSONL file: one object per line with an id and the plan settings in snake "
-        "case (query, obstacles, robot, space, seed, particles, polish, model, ...)",
+        "case (query, goal_pose, goal_config, start, obstacles, robot, space, seed, particles, polish, model, "
+        "position_tol, ...); goal_pose is [x, y, z, qx, qy, qz, qw] (m; quaternion x y z w)",
     )
     b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
     where = b.add_mutually_exclusive_group(required=True)
@@ -329,16 +349,42 @@ def build_parser() -> argparse.ArgumentParser:
             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
         )
 
-    def query_options(sp):
+    def query_options(sp, goals: bool = False):
         robot_options(sp)
         sp.add_argument(
             "--query",
             nargs=3,
             type=float,
-            required=True,
+            required=not goals,
             metavar=("X", "Y", "Z"),
-            help="goal point of the end effector in the robot's base frame, metres (the paper's: 0.12 -0.04 0.04)",
+            help="goal point of the end effector in the robot's base frame, metres (the paper's: 0.12 -0.04 0.04)"
+            + ("; or give --goal-pose or --goal-config instead" if goals else ""),
         )
+        if goals:
+            sp.add_argument(
+                "--goal-pose",
+                nargs=7,
+                type=float,
+                metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
+                help="goal pose of the end-effector frame in the base frame: position in metres, then the "
+                "orientation as a unit quaternion in the order x y z w (as ROS writes it); needs --space joint",
+            )
+            sp.add_argument(
+                "--goal-config",
+                nargs="+",
+                type=float,
+                metavar="Q",
+                help="goal configuration: one joint angle per degree of freedom, rad (or a Pinocchio "
+                "configuration, nq values), reached exactly; needs --space joint",
+            )
+            sp.add_argument(
+                "--start",
+                nargs="+",
+                type=float,
+                metavar="Q",
+                help="start configuration: one joint angle per degree of freedom, rad (or nq values); "
+                "inside the joint limits and clear of the obstacles (default: the robot's home)",
+            )
         sp.add_argument(
             "--method",
             choices=("mpg", "rtg"),
@@ -377,8 +423,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     lfd.set_defaults(func=_cmd_lfd)
 
-    plan = sub.add_parser("plan", help="adapt the LfD trajectory around obstacles (swarm + gradient polish)")
-    query_options(plan)
+    plan = sub.add_parser(
+        "plan",
+        help="adapt the LfD trajectory around obstacles (swarm + gradient polish)",
+        description="Plan from a start to a goal (exactly one of --query, --goal-pose, --goal-config) around "
+        "obstacles. Exit 0 when the plan succeeded (clear, and its goal within --position-tol and "
+        "--orientation-tol), 1 when it wrote a plan that did not, 2 for bad input.",
+    )
+    query_options(plan, goals=True)
     plan.add_argument(
         "--obstacle",
         nargs=4,
@@ -444,6 +496,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)",
     )
+    plan.add_argument(
+        "--position-tol",
+        type=float,
+        metavar="M",
+        help="goal position tolerance, metres (default 0.001): a plan ending farther is not a success",
+    )
+    plan.add_argument(
+        "--orientation-tol",
+        type=float,
+        metavar="RAD",
+        help="goal orientation tolerance of a pose or configuration goal, rad (default 0.01)",
+    )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
@@ -471,6 +535,12 @@ def build_parser() -> argparse.ArgumentParser:
         "default: the end-effector position at its last sample",
     )
     fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg", help="generalization: mpg or rtg (default mpg)")
+    fit.add_argument(
+        "--pose",
+        action="store_true",
+        help="learn from goal poses: 6-D queries, the end-effector position at the last sample (m) and its "
+        "rotation vector relative to the demonstrations' mean orientation (rad), for planning to --goal-pose",
+    )
     fit.add_argument("--samples", type=int, default=None, help="samples of every predicted trajectory (default 50)")
     fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
     fit.set_defaults(func=_cmd_fit)

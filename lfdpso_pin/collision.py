@@ -38,6 +38,7 @@ from .obstacles import (
     PointCloud,
     Sphere,
     as_obstacles,
+    describe_obstacle,
     obstacle_to_dict,
     read_points,
 )
@@ -477,7 +478,8 @@ class CollisionScene:
             geom = self.geom_model.geometryObjects[self.obstacle_geometry_ids[o]].geometry
             geom.computeLocalAABB()
             warnings.warn(
-                f"Coal's EPA failed for {int(bad.sum())} configuration(s) against obstacle {o}; "
+                f"Coal's EPA failed for {int(bad.sum())} configuration(s) against "
+                f"{describe_obstacle(self.obstacles[o], o)}; "
                 "their distance is set to minus the obstacle's bounding radius",
                 RuntimeWarning,
                 stacklevel=3,

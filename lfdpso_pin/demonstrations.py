@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from ._io import read_npz
 from ._validation import as_array, check_positive
@@ -150,6 +151,10 @@ class Demonstrations:
         The frame whose position the queries are.
     sources : tuple of str, optional
         The file each demonstration was read from.
+    goal_poses : ndarray (M, 7), optional
+        The end-effector pose at the last sample of every demonstration, ``x y z qx qy qz qw``
+        (metres; quaternion x y z w): from its file, else Pinocchio's FK. A model fitted with
+        ``MPG(query_kind="pose")`` learns from them.
     """
 
     queries: np.ndarray
@@ -160,6 +165,7 @@ class Demonstrations:
     joint_names: tuple | None = None
     ee_frame: str | None = None
     sources: tuple | None = None
+    goal_poses: np.ndarray | None = None
 
     def __post_init__(self):
         self.queries = as_array(self.queries, "demonstrations.queries", (None, None))
@@ -178,6 +184,21 @@ class Demonstrations:
                 )
         if self.sources is not None:
             self.sources = tuple(str(s) for s in self.sources)
+        if self.goal_poses is not None:
+            self.goal_poses = as_array(self.goal_poses, "demonstrations.goal_poses", (M, 7)).copy()
+            norms = np.linalg.norm(self.goal_poses[:, 3:], axis=1)
+            if np.any(np.abs(norms - 1.0) > 1e-6):
+                k = int(np.argmax(np.abs(norms - 1.0)))
+                raise LfdPsoError(
+                    f"demonstrations.goal_poses[{k}]: the quaternion (x y z w) has norm {norms[k]:.6g}, not 1"
+                )
+
+    @property
+    def goal_rotations(self) -> np.ndarray | None:
+        """The orientations of :attr:`goal_poses` as rotation matrices (M, 3, 3), or None."""
+        if self.goal_poses is None:
+            return None
+        return np.array([pin.XYZQUATToSE3(p).rotation for p in self.goal_poses])
 
     def _check_common(self, M):
         self.t = as_array(self.t, "demonstrations.t", (None,))
@@ -279,7 +300,13 @@ def make_demonstrations(
         q_goal = robot.ik(g, q_home, **ik_kwargs)
         q, qd, qdd = min_jerk(q_home, q_goal, t)
         Q.append(q), QD.append(qd), QDD.append(qdd)
-    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD))
+    poses = _goal_poses(robot, [q[-1] for q in Q])
+    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD), goal_poses=poses)
+
+
+def _goal_poses(robot: Robot, q_end) -> np.ndarray:
+    """End-effector poses ``x y z qx qy qz qw`` (M, 7) of the last samples, by Pinocchio's FK."""
+    return np.array([pin.SE3ToXYZQUAT(robot.fk_pose(q)) for q in q_end]).reshape(-1, 7)
 
 
 # ---------------------------------------------------------------------------- recorded demonstrations
@@ -572,14 +599,39 @@ def load_demonstrations(
         t, angles = read_demonstration(p, robot, limit_tolerance=limit_tolerance)
         ts.append(t - t[0])
         qs.append(angles)
+    poses = _goal_poses(robot, [a[-1] for a in qs])
+    for k, p in enumerate(paths):
+        recorded = _recorded_goal_pose(Path(p))
+        if recorded is not None:
+            poses[k] = recorded
     if queries is None:
         q_end = np.array([a[-1] for a in qs])
         queries = robot.fk_batch(q_end)  # robot.fk_batch takes angles once continuous joints are supported
     else:
         queries = _read_queries(queries, len(paths))
     return Demonstrations(
-        queries, ts, qs, joint_names=dof_names(robot), ee_frame=robot.ee_frame, sources=tuple(str(p) for p in paths)
+        queries,
+        ts,
+        qs,
+        joint_names=dof_names(robot),
+        ee_frame=robot.ee_frame,
+        sources=tuple(str(p) for p in paths),
+        goal_poses=poses,
     )
+
+
+def _recorded_goal_pose(path: Path) -> np.ndarray | None:
+    """An npz demonstration's own ``goal_pose`` (7,): x y z qx qy qz qw, when it has one."""
+    if path.suffix.lower() != ".npz":
+        return None
+    data = read_npz(path, "demonstration file")
+    if "goal_pose" not in data:
+        return None
+    pose = as_array(data["goal_pose"], f"{path}: goal_pose (x y z qx qy qz qw)", (7,))
+    n = float(np.linalg.norm(pose[3:]))
+    if abs(n - 1.0) > 1e-3:
+        raise LfdPsoError(f"{path}: goal_pose: the quaternion (x y z w) has norm {n:.6g}, not 1")
+    return np.r_[pose[:3], pose[3:] / n]
 
 
 def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
@@ -601,11 +653,20 @@ def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
         the RMS of those deviations (about the sensor noise); ``loo_goal_error_m`` (M,),
         the distance from each demonstration's query to the end-effector position at the end of
         the trajectory predicted from all the other demonstrations; ``loo_duration_error`` (M,),
-        the relative error of that prediction's duration.
+        the relative error of that prediction's duration; ``loo_orientation_error_rad`` (M,), the
+        angle between each demonstration's goal orientation (:attr:`Demonstrations.goal_poses`,
+        else FK of its last sample) and the end-effector orientation at the end of that prediction.
     """
     loo = model.leave_one_out()
     ee = robot.fk_batch(loo["y_end"])
     durations = demos.durations
+    goal_rot = demos.goal_rotations
+    if goal_rot is None:
+        ends = demos.q[:, -1] if not demos.per_demo else np.array([q[-1] for q in demos.q])
+        goal_rot = np.array([robot.fk_pose(q).rotation for q in ends])
+    rot_err = np.array(
+        [np.linalg.norm(pin.log3(robot.fk_pose(q).rotation.T @ R)) for q, R in zip(loo["y_end"], goal_rot)]
+    )
     return dict(
         n_demos=len(demos),
         durations_s=durations,
@@ -614,4 +675,5 @@ def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
         fit_rms_rad=np.asarray(model.fit_rms_),
         loo_goal_error_m=np.linalg.norm(ee - demos.queries, axis=1),
         loo_duration_error=np.abs(loo["tau"] / durations - 1.0),
+        loo_orientation_error_rad=rot_err,
     )

@@ -69,6 +69,7 @@ from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
 from .dmp import DMP, MIN_SAMPLES, _response_splines
 from .errors import ExtrapolationWarning, LfdPsoError
+from .goals import mean_rotation, pose_query
 
 __all__ = ["MPG", "RTG", "KERNELS", "DEFAULT_SAMPLES"]
 
@@ -190,6 +191,21 @@ def _unpack_per_demo(queries, y, t):
     return queries, ts, ys, None, None
 
 
+def _pose_queries(queries, demos):
+    """The 6-D pose queries (M, 6) of ``demos.goal_poses`` and their reference (mean) orientation."""
+    if queries is not None:
+        raise LfdPsoError("query_kind='pose' builds the queries from demos.goal_poses: pass queries=None")
+    poses = getattr(demos, "goal_poses", None)
+    if poses is None:
+        raise LfdPsoError(
+            "query_kind='pose' needs demonstrations with goal_poses (make_demonstrations and "
+            "load_demonstrations record them)"
+        )
+    R = demos.goal_rotations
+    reference = mean_rotation(R)
+    return pose_query(np.asarray(poses)[:, :3], R, reference), reference
+
+
 class MPG(BaseEstimator):
     """Movement Primitives Generalization: GPR from a query to all DMP parameters (Sec. 2.1, 3.1).
 
@@ -215,6 +231,12 @@ class MPG(BaseEstimator):
         choice, not a property of the sensor: the swarm's cost grows with N, and a 2.5 s motion
         at 200 Hz (500 samples) holds no more shape than a DMP with 20 basis functions can carry;
         collisions between samples are caught by the sub-steps of the collision check.
+    query_kind : {"position", "pose"}, default "position"
+        What :meth:`fit` takes as queries when none are given: ``demos.queries`` (goal positions),
+        or ``"pose"``: 6-D queries built from ``demos.goal_poses``, the position and the rotation
+        vector relative to the demonstrations' mean orientation (:func:`lfdpso_pin.goals.pose_query`,
+        whose docstring says why). A pose model predicts from
+        ``orientation_reference_``-relative queries; the planner builds them from its goals.
 
     Attributes
     ----------
@@ -244,6 +266,8 @@ class MPG(BaseEstimator):
         ``gpr_`` under ``"shape"``, and the GPRs of ``tau`` and ``y0`` when those vary.
     box_ : ndarray (2, d)
         Lower and upper corner of the training queries (extrapolation check).
+    orientation_reference_ : ndarray (3, 3) or None
+        The demonstrations' mean goal orientation of a pose model (``query_kind="pose"``).
     """
 
     def __init__(
@@ -257,7 +281,9 @@ class MPG(BaseEstimator):
         kernel="rq",
         substeps=10,
         n_samples=None,
+        query_kind="position",
     ):
+        self.query_kind = query_kind
         self.n_samples = n_samples
         self.n_basis = n_basis
         self.alpha_z = alpha_z
@@ -277,6 +303,8 @@ class MPG(BaseEstimator):
             check_positive(self.random_state, "random_state", integer=True, minimum=0)
         if self.n_samples is not None:
             check_positive(self.n_samples, "n_samples", integer=True, minimum=2)
+        if self.query_kind not in ("position", "pose"):
+            raise LfdPsoError(f"query_kind must be 'position' or 'pose', got {self.query_kind!r}")
         return DMP(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
 
     def fit(self, queries, demos, t=None) -> MPG:
@@ -308,6 +336,9 @@ class MPG(BaseEstimator):
             raised before any fitting.
         """
         dmp = self._check_settings()
+        reference = None
+        if self.query_kind == "pose":
+            queries, reference = _pose_queries(queries, demos)
         queries, t, y, yd, ydd = _unpack_demos(queries, demos, t)
         m = len(y)
         if isinstance(t, list):
@@ -334,6 +365,7 @@ class MPG(BaseEstimator):
         names = getattr(demos, "joint_names", None)
         self.joint_names_ = None if names is None else tuple(names)
         self.ee_frame_ = getattr(demos, "ee_frame", None)
+        self.orientation_reference_ = reference
         self._fit_regressors(theta=None)
         return self
 
@@ -723,6 +755,8 @@ class MPG(BaseEstimator):
             **{f"theta_{name}": th for name, th in thetas.items() if name != "shape"},
             **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
             **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
+            query_kind=np.array(self.query_kind),
+            **({} if self.orientation_reference_ is None else {"orientation_reference": self.orientation_reference_}),
         )
 
     @classmethod
@@ -776,6 +810,7 @@ class MPG(BaseEstimator):
             settings.update(target._load_extra(data))
             if "n_samples" in data and int(data["n_samples"]) > 0:
                 settings["n_samples"] = int(data["n_samples"])
+            settings["query_kind"] = str(data["query_kind"]) if "query_kind" in data else "position"
             nq = int(data["n_joints"])
             n_out = int(data["n_out"]) if "n_out" in data else None
         except (TypeError, ValueError) as exc:
@@ -800,6 +835,14 @@ class MPG(BaseEstimator):
         if model.joint_names_ is not None and len(model.joint_names_) != nq:
             raise LfdPsoError(f"{path} is damaged: {len(model.joint_names_)} joint_names for {nq} joints")
         model.ee_frame_ = str(data["ee_frame"]) if "ee_frame" in data else None
+        model.orientation_reference_ = None
+        if model.query_kind == "pose":  # a file written before poses has no query_kind: positions
+            if "orientation_reference" not in data or X.shape[1] != 6:
+                raise LfdPsoError(f"{path} is damaged: a pose model needs 6-D queries and its orientation_reference")
+            R = as_array(data["orientation_reference"], f"{path.name}: orientation_reference", (3, 3))
+            if not (np.abs(R.T @ R - np.eye(3)).max() <= 1e-9 and np.linalg.det(R) > 0):
+                raise LfdPsoError(f"{path} is damaged: orientation_reference is not a rotation matrix")
+            model.orientation_reference_ = R
         thetas = {"shape": theta} if theta.size else {}
         for name in ("tau", "y0"):
             if f"theta_{name}" in data:
@@ -851,9 +894,19 @@ class RTG(MPG):
         substeps=10,
         bandwidth=0.25,
         n_samples=None,
+        query_kind="position",
     ):
         super().__init__(
-            n_basis, alpha_z, beta_z, alpha_x, n_restarts_optimizer, random_state, kernel, substeps, n_samples
+            n_basis,
+            alpha_z,
+            beta_z,
+            alpha_x,
+            n_restarts_optimizer,
+            random_state,
+            kernel,
+            substeps,
+            n_samples,
+            query_kind,
         )
         self.bandwidth = bandwidth
 

@@ -564,3 +564,17 @@ def as_obstacles(x) -> list[Obstacle]:
         except LfdPsoError as exc:
             raise LfdPsoError(f"obstacles[{i}]: {exc}") from None
     return out
+
+
+def describe_obstacle(obstacle, index: int) -> str:
+    """How messages name an obstacle: ``obstacle 'table'`` when it has a name, else its index, type
+    and centre, ``obstacle 1 (Sphere, centre [0.15, -0.01, -0.05] m)``."""
+    name = getattr(obstacle, "name", None)
+    if name:
+        return f"obstacle {name!r}"
+    if isinstance(obstacle, Capsule):
+        center = 0.5 * (np.asarray(obstacle.a) + np.asarray(obstacle.b))
+    else:
+        center = np.asarray(getattr(obstacle, "center", np.zeros(3)), dtype=float)
+    where = np.array2string(center, precision=4, separator=", ")
+    return f"obstacle {index} ({type(obstacle).__name__}, centre {where} m)"

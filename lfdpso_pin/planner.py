@@ -14,7 +14,7 @@ import numpy as np
 from ._blas import one_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
-from ._validation import as_array, check_positive
+from ._validation import check_positive
 from .collision import CollisionScene, interpolate_path
 from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
@@ -32,7 +32,9 @@ from .fitness import (
     paper_fitness,
     paper_weights,
 )
-from .obstacles import Sphere, as_obstacles, obstacle_to_dict
+from .goals import Goal, as_goal
+from .lfd import generalizer_query, goal_configuration, lfd_trajectory, predict
+from .obstacles import Sphere, as_obstacles, describe_obstacle, obstacle_to_dict
 from .polish import POLISH_METHODS
 from .polish import polish as _polish
 from .robot import Robot
@@ -65,12 +67,14 @@ class Plan:
         ``Mesh``, ``PointCloud``); an (O, 4) array of sphere rows is accepted and converted.
         :attr:`spheres` gives the spheres as (x, y, z, radius) rows.
     query : ndarray, (3,)
-        The goal point.
+        The goal position (of a pose or configuration goal too); the goal itself is
+        ``report["goal"]`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
     collision_free : bool
         True only if every waypoint and every checked sub-step is clear.
     report : dict
-        JSON-serializable details: fitness before/after per term, colliding waypoints, goal
-        error, clearances, wall time, settings.
+        JSON-serializable details: ``success``, the goal and its errors
+        (``goal_position_error_m``, ``goal_orientation_error_rad``), fitness before/after per
+        term, colliding waypoints, clearances, wall time, settings.
     robot : Robot or None
         The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
     """
@@ -89,6 +93,19 @@ class Plan:
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
+
+    @property
+    def success(self) -> bool:
+        """The plan is clear (the whole arm in joint space, the end effector in Cartesian space) and
+        ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
+
+        :attr:`failures` says what failed otherwise."""
+        return bool(self.report.get("success", False))
+
+    @property
+    def failures(self) -> list[str]:
+        """What keeps the plan from :attr:`success`, in words (empty on success)."""
+        return failures(self.report, self.collision_free)
 
     @property
     def spheres(self) -> np.ndarray:
@@ -113,6 +130,7 @@ class Plan:
             path,
             **arrays,
             collision_free=np.array(bool(self.collision_free)),
+            success=np.array(self.success),
             report=np.array(json.dumps(self.report, default=_json_default)),
         )
 
@@ -149,6 +167,17 @@ class Plan:
         except json.JSONDecodeError as exc:
             raise LfdPsoError(f"{path}: malformed report: {exc}") from None
         a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
+        if not isinstance(report, dict):
+            raise LfdPsoError(f"{path}: malformed report: not a JSON object")
+        if "success" in z:
+            report["success"] = bool(z["success"])
+        elif "success" not in report:
+            # A file written before goals were checked: its goal error (m) against the default 1 mm.
+            err = report.get("goal_error_m")
+            if isinstance(err, (int, float)) and "goal_position_error_m" not in report:
+                report.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
+            clear = bool(z["collision_free"]) if report.get("space") == "joint" else report.get("ee_collision_free")
+            report["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
         return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
 
     def __repr__(self) -> str:
@@ -156,9 +185,13 @@ class Plan:
         fi, ff = r.get("fitness_initial"), r.get("fitness_final")
         fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
         wall = r.get("wall_time_s")
+        verdict = "SUCCESS" if self.success else "FAILED: " + "; ".join(self.failures)
+        if self.success and not self.collision_free:
+            verdict += " (Cartesian space: the end-effector path is clear, the arm is not)"
         return (
             f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
             f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
+            f"     {verdict}\n"
             f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
             f"{len(self.obstacles)} obstacle(s)\n"
             f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
@@ -177,6 +210,30 @@ class Plan:
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
         return plan_to_html(self, robot, path, **kwargs)
+
+
+#: Default goal tolerances of the planner: position (m) and orientation (rad).
+DEFAULT_POSITION_TOL = 1e-3
+DEFAULT_ORIENTATION_TOL = 0.01
+
+
+def failures(report: dict, collision_free: bool | None = None) -> list[str]:
+    """What keeps a plan (its report) from success, in words: the goal gap, the contact."""
+    out = []
+    dp, dr = report.get("goal_position_error_m"), report.get("goal_orientation_error_rad")
+    tp, tr = report.get("position_tol"), report.get("orientation_tol")
+    if dp is not None and tp is not None and not dp <= tp:
+        out.append(f"goal missed by {dp * 1000:.3g} mm (tolerance {tp * 1000:.3g} mm)")
+    if dr is not None and tr is not None and not dr <= tr:
+        out.append(f"goal orientation off by {dr:.3g} rad (tolerance {tr:.3g} rad)")
+    space = report.get("space")
+    if space == "joint" and report.get("arm_collision_free") is False:
+        out.append(f"whole arm in contact (min distance {1000 * report.get('arm_min_distance_m', np.nan):.3g} mm)")
+    elif space == "cartesian" and report.get("ee_collision_free") is False:
+        out.append("end effector in contact")
+    if not out and not report.get("success", False):
+        out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
+    return out
 
 
 def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
@@ -229,6 +286,10 @@ class SwarmProblem:
         Mean and spread of the initial swarm (the zero modification, and ``init_sigma``).
     v_max : float or None
         The swarm's velocity clamp for this query (``None``: no clamp).
+    goal : Goal
+        The checked goal; ``query`` is its position, ``gen_query`` what the generalizer was asked.
+    start, q_goal : ndarray (nv,)
+        The first and last configuration (angles) of ``q_lfd``: both are fixed.
     """
 
     query: np.ndarray
@@ -242,6 +303,12 @@ class SwarmProblem:
     x0: np.ndarray
     sigma: float
     v_max: float | None = None
+    goal: Goal | None = None
+    gen_query: np.ndarray | None = None
+    start: np.ndarray | None = None
+    q_goal: np.ndarray | None = None
+    #: What the goal refinement did (report["goal_ik"]).
+    goal_ik: dict = field(default_factory=dict)
     #: The exact whole-arm check of the LfD path (CollisionScene.check_path), computed once per plan.
     lfd_check: dict | None = field(default=None, repr=False)
 
@@ -321,6 +388,11 @@ class LfdPsoPlanner:
         joint space. ``np.inf`` disables it.
     extra_terms : list of Term
         User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
+    position_tol, orientation_tol : float
+        Goal tolerances, metres (default 1 mm) and radians (default 0.01): a plan whose last
+        configuration is farther from its goal is not a :attr:`Plan.success`. They also set the
+        goal refinement's IK: it converges to 1e-3 of them, weighing one radian of orientation
+        error as ``position_tol / orientation_tol`` metres.
     """
 
     def __init__(
@@ -344,6 +416,8 @@ class LfdPsoPlanner:
         init_sigma: float | None = None,
         v_max: float | None = None,
         extra_terms=(),
+        position_tol: float = DEFAULT_POSITION_TOL,
+        orientation_tol: float = DEFAULT_ORIENTATION_TOL,
     ):
         if not isinstance(robot, Robot):
             raise LfdPsoError(f"robot must be a lfdpso_pin.Robot, got {type(robot).__name__}")
@@ -364,6 +438,8 @@ class LfdPsoPlanner:
         self.penalty = penalty
         self.parameterization = parameterization
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)
+        self.position_tol = check_positive(position_tol, "position_tol")
+        self.orientation_tol = check_positive(orientation_tol, "orientation_tol")
         self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
         self.length_unit = check_positive(length_unit, "length_unit")
         self.polish_buffer = check_positive(
@@ -475,62 +551,81 @@ class LfdPsoPlanner:
         return RBFModification(n, dim, n_basis=min(self.n_basis, n - 2))
 
     # ------------------------------------------------------------------ checks
-    def _check_feasible(self, ee_lfd, q_lfd, query):
-        """Refuse a start or goal inside an obstacle (with R_safe): no modification can fix it."""
+    def _check_points(self, start_ee, goal_position):
+        """Refuse a start or goal end-effector point inside a sphere (with R_safe): no modification,
+        and no other goal configuration, can fix it."""
         if len(self._spheres):
-            for label, p in (("start", ee_lfd[0]), ("goal", query)):
+            for label, p in (("start", start_ee), ("goal", goal_position)):
                 d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
                 k = int(np.argmin(d))
                 if d[k] < self.r_safe:
                     # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is within R_safe.
+                    sphere = [o for o in self.obstacles if isinstance(o, Sphere)][k]
+                    which = describe_obstacle(sphere, self.obstacles.index(sphere))
                     where = (
-                        f"inside obstacle {k}"
-                        if d[k] < 0
-                        else f"within R + R_safe of obstacle {k}, outside the sphere itself"
+                        f"inside {which}" if d[k] < 0 else f"within R + R_safe of {which}, outside the sphere itself"
                     )
                     raise InfeasibleError(
                         f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
-                        f"(centre {np.array2string(self._spheres[k, :3], precision=4)}, "
-                        f"radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
+                        f"(radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
                         f"its clearance is {d[k]:.4g} m"
                     )
+
+    def _check_arm(self, q_lfd):
+        """Refuse (joint space) a start or goal configuration whose arm is within R_safe of an obstacle."""
         if self.scene is not None and self.space == "joint":
             d = self.scene.distances(q_lfd[[0, -1]])
             for row, label in ((0, "start"), (1, "goal")):
                 k = int(np.argmin(d[row]))
                 if d[row, k] < self.r_safe:
                     raise InfeasibleError(
-                        f"infeasible request: the arm at the {label} configuration is within R_safe of obstacle {k} "
+                        f"infeasible request: the arm at the {label} configuration is within R_safe of "
+                        f"{describe_obstacle(self.scene.obstacles[k], k)} "
                         f"(signed distance {d[row, k]:.4g} m)"
                     )
 
     # ------------------------------------------------------------------ planning
-    def problem(self, query) -> SwarmProblem:
-        """The optimization problem of a query, as the swarm sees it, without solving it.
+    def problem(self, goal, *, start=None) -> SwarmProblem:
+        """The optimization problem of a request, as the swarm sees it, without solving it.
 
-        Checks the query (shape, NaN, reachability) and the request (start and goal clear of the
-        obstacles) exactly as :meth:`plan` does. Use it to run another optimizer on the very same
-        fitness: ``prob.objective`` maps particles (S, D) to fitness (S,).
+        Checks the goal and the start, refines the goal configuration (see :meth:`plan`), and
+        checks the request (start and goal clear of the obstacles) exactly as :meth:`plan` does.
+        Use it to run another optimizer on the very same fitness: ``prob.objective`` maps
+        particles (S, D) to fitness (S,).
         """
-        query = as_array(query, "query", (3,))
         robot = self.robot
-        robot.ik(query, robot.q_ref)  # raises UnreachableError before any other work
-        t, q_lfd = self.generalizer.predict(query)
-        q_lfd = np.asarray(q_lfd, dtype=float)
-        if q_lfd.ndim != 2 or q_lfd.shape[1] != robot.nv:  # joint angles (arms engineer)
+        goal = as_goal(goal, robot)
+        if self.space == "cartesian" and goal.kind != "position":
             raise LfdPsoError(
-                f"the generalizer returned trajectories of shape {q_lfd.shape}, but robot "
-                f"{robot.name!r} has {robot.nv} joints: was it trained on another robot?"
+                f"Cartesian space (the paper's) plans to end-effector positions; a {goal.kind} goal needs "
+                "space='joint' (--space joint)"
             )
-        q_lfd = np.clip(q_lfd, robot.lower, robot.upper)
+        start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
+        if goal.kind == "position":
+            robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
+        self._check_points(robot.fk(start), goal.position)
+        gen_query = generalizer_query(self.generalizer, goal)
+        t, q_pred, g, params = predict(self.generalizer, robot, gen_query, start)
+        q_goal, goal_ik = goal_configuration(
+            robot,
+            goal,
+            g,
+            position_tol=self.position_tol,
+            orientation_tol=self.orientation_tol,
+            # Joint space: the whole arm clear at the goal; Cartesian space: the end-effector point (the
+            # paper's criterion), which is the goal's own and was checked above.
+            clear=self._configuration_clear if self.space == "joint" else None,
+            r_safe=self.r_safe,
+        )
+        q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
-        self._check_feasible(ee_lfd, q_lfd, query)
+        self._check_arm(q_lfd)
         P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
         N, dim = P_lfd.shape
         fitness = self._fitness(dim)
         mod = self._modification(N, dim)
         return SwarmProblem(
-            query=query,
+            query=np.array(goal.position),
             t=np.asarray(t, dtype=float),
             q_lfd=q_lfd,
             ee_lfd=ee_lfd,
@@ -541,10 +636,32 @@ class LfdPsoPlanner:
             x0=mod.encode_zero(),
             sigma=self.init_sigma,
             v_max=None if self._v_max_off else self._default_v_max(ee_lfd),
+            goal=goal,
+            gen_query=gen_query,
+            start=start,
+            q_goal=q_goal,
+            goal_ik=goal_ik,
         )
 
-    def plan(self, query, *, seed: int | None = 0, progress: bool = False) -> Plan:
-        """Plan a motion to ``query``.
+    def _configuration_clear(self, a) -> bool:
+        """The arm at angles ``a`` is at least R_safe from every obstacle (joint space)."""
+        return self.scene is None or bool(self.scene.distances(np.asarray(a)[None]).min() >= self.r_safe)
+
+    def plan(self, goal, *, start=None, seed: int | None = 0, progress: bool = False) -> Plan:
+        """Plan a motion from ``start`` to ``goal``.
+
+        The goal configuration: a configuration goal is used as given; for a position or pose goal
+        the generalizer's goal configuration ``g`` is refined by IK on the goal (seeded with ``g``;
+        among the solutions, one clear of the obstacles and closest to ``g``, see
+        :func:`lfdpso_pin.lfd.goal_configuration`), so that the LfD trajectory ends on the goal. The endpoints are
+        then fixed: the plan starts exactly at ``start`` and ends exactly at that configuration.
+
+        What a new start does to the learned motion (:mod:`lfdpso_pin.lfd`): the DMP's ``y0`` is
+        ``start``, while ``w`` and ``tau`` stay the generalizer's prediction for the goal query. In
+        Ude's form the forcing term does not scale with ``g - y0``, so a start ``y0 + d`` adds the
+        spring's response to ``d`` to the motion to the same goal, fading from ``d`` at the start to
+        0 at the goal, and keeps the learned shape: a start a few cm (end effector) from the
+        demonstrations' start stays close to the demonstrated motion.
 
         Stages, each recorded in ``report["stages"]`` (evaluations and seconds) and the one that
         produced the result in ``report["result_stage"]``:
@@ -556,35 +673,53 @@ class LfdPsoPlanner:
         3. ``"polish"``: the gradient polish of the swarm's best (kept only if the true fitness
            improves).
 
+        The fitness has no goal term, for positions or poses alike: both endpoints are fixed
+        (eq. 8), and the last one is a goal configuration that already has the goal's position and
+        orientation, so a goal term would be identically zero for every particle.
+
         Parameters
         ----------
-        query : array_like, (3,)
-            Goal point, metres.
+        goal : array_like (3,), pinocchio.SE3 or ConfigurationGoal
+            An end-effector position (metres), a placement of the end-effector frame in the world
+            frame, or a configuration (:class:`lfdpso_pin.ConfigurationGoal`); see
+            :mod:`lfdpso_pin.goals`. Cartesian space takes positions only.
+        start : array_like, (nv,) angles or (nq,) configuration, optional
+            The first configuration, inside the joint limits and clear of the obstacles; default
+            ``robot.q_ref`` (the demonstrations' start).
         seed : int or None
             Seed of the swarm's ``numpy.random.Generator``: the same seed gives the same plan.
         progress : bool
             Show a tqdm bar over the iterations.
 
+        Returns
+        -------
+        Plan
+            ``plan.success`` is True only when the plan is clear (whole arm in joint space, end
+            effector in Cartesian space) and ends within ``position_tol`` and ``orientation_tol``
+            of the goal (Pinocchio FK of its last configuration); ``plan.failures`` says what
+            failed otherwise.
+
         Raises
         ------
         LfdPsoError
-            Bad query (NaN, shape).
+            Bad goal or start (type, shape, NaN, joint limits), a pose or configuration goal in
+            Cartesian space.
         UnreachableError
-            If IK cannot reach the query.
+            If IK cannot reach the goal within the tolerances.
         InfeasibleError
             If the start or the goal lies inside an obstacle (with R_safe).
         """
         # One BLAS thread: the polish's vectors and the fitness's matrices are tiny, and on a busy
         # 2-core machine a second OpenBLAS thread made a hybrid plan 4-12x slower.
         with one_blas_thread():
-            return self._plan(query, seed, progress)
+            return self._plan(goal, start, seed, progress)
 
-    def _plan(self, query, seed, progress) -> Plan:
+    def _plan(self, goal, start, seed, progress) -> Plan:
         t_start = time.perf_counter()
         self._check_memory(self.optimizer.n_particles, self.optimizer.iterations, len(self.obstacles))  # #11.2
         opt = copy.copy(self.optimizer)
         opt.seed = seed  # checked here, before any work
-        prob = self.problem(query)
+        prob = self.problem(goal, start=start)
         if opt.v_max is None and prob.v_max is not None:
             opt.v_max = np.asarray(prob.v_max, dtype=float)
         stages = [dict(stage="lfd", n_evaluations=1, time_s=time.perf_counter() - t_start)]
@@ -776,6 +911,9 @@ class LfdPsoPlanner:
         report["fitness_executed"] = float(sum(report["terms_executed"].values()))
         if self.space == "cartesian":
             report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
+        report.update(self._goal_report(prob, q))
+        clear = report["collision_free"] if self.space == "joint" else report["ee_collision_free"]
+        report["success"] = bool(clear and report.pop("_goal_reached"))
         # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
         return Plan(
             t=prob.t,
@@ -790,6 +928,27 @@ class LfdPsoPlanner:
             report=report,
             robot=robot,
         )
+
+    def _goal_report(self, prob, q) -> dict:
+        """The goal, its errors at the plan's last configuration (Pinocchio FK), and the verdict."""
+        goal = prob.goal
+        dp, dr = goal.errors(self.robot, q[-1])
+        rep = {
+            "goal": goal.to_dict(),
+            "start": [float(x) for x in prob.start],
+            "goal_configuration": [float(x) for x in prob.q_goal],
+            "goal_ik": prob.goal_ik,
+            "position_tol": self.position_tol,
+            "orientation_tol": self.orientation_tol,
+            "goal_position_error_m": dp,
+            "goal_orientation_error_rad": dr,
+        }
+        if goal.q is not None:
+            rep["goal_joint_error_rad"] = float(np.abs(q[-1] - goal.q).max())
+        if prob.gen_query is not None and len(prob.gen_query) != 3:
+            rep["generalizer_query"] = [float(x) for x in prob.gen_query]
+        rep["_goal_reached"] = bool(dp <= self.position_tol and (dr is None or dr <= self.orientation_tol))
+        return rep
 
     def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt, arm_lfd=None) -> dict:
         zero = np.zeros_like(P_mod)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.resources
+import math
 import os
 import sys
 import tempfile
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_array
+from ._validation import as_array, check_positive
 from .errors import IKNotConvergedError, RobotLoadError, UnreachableError
 
 __all__ = ["Robot", "load_robot", "ROBOT_NAMES", "PAPER_ARM_URDF", "PAPER_HOME", "example_robot_data_dir"]
@@ -352,6 +353,13 @@ class Robot:
         pin.forwardKinematics(self.model, data, q)
         return pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation.copy()
 
+    def fk_pose(self, q) -> pin.SE3:
+        """End-effector placement (``pinocchio.SE3``, world frame) for one posture, by Pinocchio's FK."""
+        q = self._config(q, "q", batch=False)
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.SE3(pin.updateFramePlacement(self.model, data, self.ee_frame_id))
+
     def fk_batch(self, Q) -> np.ndarray:
         """End-effector positions (B, 3) of a batch of postures (B, nv) angles or (B, nq) configurations."""
         Q = self._config(Q, "Q", batch=True)
@@ -423,10 +431,11 @@ class Robot:
         posture_gain: float = 0.0,
         restarts: int = 8,
         seed: int = 0,
+        orientation_weight: float = 0.1,
     ) -> np.ndarray:
-        """Position inverse kinematics by damped least squares on Pinocchio frame Jacobians.
+        """Position or pose inverse kinematics by damped least squares on Pinocchio frame Jacobians.
 
-        Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the position error ``e`` over
+        Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the task error ``e`` over
         the joints that are free to move (a joint at a limit that the step would push further out
         is held, so the iteration converges to the closest point within the limits instead of
         stalling against them), then clips into the limits. Redundant arms may add a pull towards
@@ -435,14 +444,25 @@ class Robot:
         until the error is within ``tol``, stops decreasing, or ``max_iter``; if the warm start
         fails, seeded random restarts are tried.
 
+        For a pose (``pinocchio.SE3`` target) the task is 6-D, in the world frame throughout:
+        ``e = [p* - p, w R log3(R^T R*)]`` against the frame Jacobian in ``LOCAL_WORLD_ALIGNED``
+        (linear velocity of the frame origin and angular velocity, both in world axes), whose
+        angular rows are scaled by the same ``w``. ``log3(R^T R*)`` is the rotation still to make,
+        in the frame's own axes; ``R`` maps it to world axes, where the angular Jacobian lives.
+        ``w = orientation_weight`` (m/rad) makes one radian of orientation error count as ``w``
+        metres, so that ``tol`` bounds both: the default 0.1 m/rad is 1 mm per 0.01 rad, the
+        planner's default tolerances.
+
         Parameters
         ----------
-        target : array_like, (3,)
-            End-effector position, metres.
+        target : array_like (3,), or pinocchio.SE3
+            End-effector position (metres), or placement of the end-effector frame in the world.
         q0 : array_like, (nv,) angles or (nq,) configuration, optional
             Warm start; ``q_ref`` by default.
         tol : float
-            Position tolerance in metres.
+            Tolerance in metres on the position error, or on the weighted 6-D error of a pose.
+        orientation_weight : float, default 0.1
+            Metres per radian of orientation error (pose targets).
 
         Returns
         -------
@@ -460,21 +480,54 @@ class Robot:
             stopped: the target looks reachable, but it was not reached within ``tol`` in
             ``max_iter`` iterations; raise ``max_iter`` or ``tol``.
         """
-        target = as_array(target, "target", (3,))
+        target = self.ik_target(target, orientation_weight)
         q0 = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
         best_q, best_err, stuck = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
         if not best_err <= tol:  # NaN (a target so far that the step overflowed) is a failure too
-            self._raise_miss(f"target {np.array2string(target, precision=4)} m", best_err, stuck, tol, max_iter)
+            self._raise_miss(_describe(target), best_err, stuck, tol, max_iter, self.ik_errors(target, best_q))
         return best_q
 
-    def _raise_miss(self, what: str, err: float, stuck: bool, tol: float, max_iter: int):
+    def ik_attempt(self, target, q0, *, tol: float = 1e-6, max_iter: int = 2000, damping: float = 1e-3):
+        """One DLS descent of :meth:`ik` from ``q0``, without restarts and without raising.
+
+        Returns ``(angles (nv,), error, stationary)``: the error is the task error's norm (metres;
+        weighted for a pose, see :meth:`ik`), ``stationary`` tells that the descent ended where no
+        allowed motion reduces it (a real miss, not a lack of iterations).
+        """
+        target = self.ik_target(target)
+        q0 = np.clip(self.angles(self._config(q0, "q0", batch=False)), self.lower, self.upper)
+        return self._dls(target, q0, tol, max_iter, damping, 0.0)
+
+    def ik_target(self, target, orientation_weight: float = 0.1):
+        """A checked IK target: a position (3,) array, or a :class:`PoseTarget` of a ``pinocchio.SE3``."""
+        if isinstance(target, PoseTarget):
+            return target
+        if isinstance(target, pin.SE3):
+            return PoseTarget(
+                as_array(target.translation, "target translation", (3,)).copy(),
+                as_array(target.rotation, "target rotation", (3, 3)).copy(),
+                check_positive(orientation_weight, "orientation_weight"),
+            )
+        return as_array(target, "target", (3,))
+
+    @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) has an inf error, silently
+    def ik_errors(self, target, a) -> tuple[float, float | None]:
+        """Position error (m) and, for a pose target, orientation error (rad) of angles ``a``."""
+        _, e = self._ee_error(target, a)
+        if isinstance(target, PoseTarget):
+            return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]) / target.weight)
+        return float(np.linalg.norm(e)), None
+
+    def _raise_miss(self, what: str, err: float, stuck: bool, tol: float, max_iter: int, errors=None):
+        dp, dr = errors if errors is not None else (err, None)
+        gap = f"{dp * 1000:.3g} mm" + ("" if dr is None else f" and {dr:.3g} rad")
         if stuck:
             raise UnreachableError(
-                f"{what} is unreachable for {self.name}: closest end-effector position within the joint limits "
-                f"is {err * 1000:.3g} mm away"
+                f"{what} is unreachable for {self.name}: closest end-effector "
+                f"{'position' if dr is None else 'pose'} within the joint limits is {gap} away"
             )
         raise IKNotConvergedError(
-            f"IK did not converge for {what} on {self.name}: {err * 1000:.3g} mm from it after {max_iter} iterations "
+            f"IK did not converge for {what} on {self.name}: {gap} from it after {max_iter} iterations "
             f"(tolerance {tol * 1000:.3g} mm) and still improving, so the target looks reachable; "
             "raise max_iter or tol"
         )
@@ -498,10 +551,27 @@ class Robot:
     _STATIONARY = 1e-6
 
     def _ee_error(self, target, a):
+        """Configuration of angles ``a`` and its task error: ``p* - p``, or for a pose
+        ``[p* - p, w R log3(R^T R*)]`` (world axes; see :meth:`ik`)."""
         q = self.configuration(a)
         data = self._kin_data()
         pin.forwardKinematics(self.model, data, q)
-        return q, target - pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation
+        M = pin.updateFramePlacement(self.model, data, self.ee_frame_id)
+        if isinstance(target, PoseTarget):
+            R = M.rotation
+            e = np.empty(6)
+            e[:3] = target.position - M.translation
+            e[3:] = target.weight * (R @ pin.log3(R.T @ target.rotation))
+            return q, e
+        return q, target - M.translation
+
+    def _task_jacobian(self, target, q):
+        J = pin.computeFrameJacobian(self.model, self._kin_data(), q, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        if isinstance(target, PoseTarget):
+            J = J.copy()
+            J[3:] *= target.weight
+            return J
+        return J[:3]
 
     @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) ends as an error, silently
     def _dls(self, target, a, tol, max_iter, damping, posture_gain, max_step=0.2):
@@ -511,11 +581,12 @@ class Robot:
         step that cannot lower it, at any length, marks a stationary point within the limits:
         then the miss is a real distance, not a lack of iterations.
         """
-        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
+        # Norms as sqrt(x @ x) and no SVD per step: numpy's norm() costs more than the FK here.
         lam2 = damping**2
         lo, hi = self.lower, self.upper
+        damp = lam2 * np.eye(6 if isinstance(target, PoseTarget) else 3)
         q, e = self._ee_error(target, a)
-        err = float(np.linalg.norm(e))
+        err = math.sqrt(e @ e)
         history = []
         for _ in range(max_iter):
             if err <= tol:
@@ -526,15 +597,17 @@ class Robot:
                 # which converges to a point within the limits at a real distance. Converging IK gains
                 # orders of magnitude in 100 steps.
                 return a, err, True
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+            J = self._task_jacobian(target, q)
             # Hold the joints at a limit that the descent direction J^T e pushes further out.
             g = J.T @ e
             held = ((a <= lo + 1e-12) & (g < 0)) | ((a >= hi - 1e-12) & (g > 0))
             Jf = J * ~held
-            # Stationary: no allowed motion reduces the error to first order.
-            if np.linalg.norm(Jf.T @ e) <= self._STATIONARY * max(np.linalg.norm(Jf, 2), 1e-300) * err:
+            # Stationary: no allowed motion reduces the error to first order (the Frobenius norm bounds
+            # the spectral one from above, by at most sqrt(3) or sqrt(6)).
+            gf = Jf.T @ e
+            if math.sqrt(gf @ gf) <= self._STATIONARY * max(math.sqrt(np.vdot(Jf, Jf)), 1e-300) * err:
                 return a, err, True
-            task = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), e)
+            task = Jf.T @ np.linalg.solve(Jf @ Jf.T + damp, e)
             steps = [task]
             if posture_gain > 0.0:
                 # Exact null-space projector of the free Jacobian (SVD), so the pull has no first-order
@@ -554,7 +627,7 @@ class Robot:
                 for _ in range(30):
                     a_new = np.clip(a + da, lo, hi)
                     q_new, e_new = self._ee_error(target, a_new)
-                    err_new = float(np.linalg.norm(e_new))
+                    err_new = math.sqrt(e_new @ e_new)
                     if err_new < err:
                         accepted = True
                         break
@@ -603,6 +676,25 @@ class Robot:
             f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
             f"collision geometries={geoms})"
         )
+
+
+@dataclass(frozen=True)
+class PoseTarget:
+    """A pose IK target (:meth:`Robot.ik`): position (3,), rotation (3, 3), metres per radian ``weight``."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+    weight: float = 0.1
+
+
+def _describe(target) -> str:
+    if isinstance(target, PoseTarget):
+        quat = pin.SE3ToXYZQUAT(pin.SE3(target.rotation, target.position))[3:]
+        return (
+            f"target pose {np.array2string(target.position, precision=4)} m, quaternion (x y z w) "
+            f"{np.array2string(quat, precision=4)}"
+        )
+    return f"target {np.array2string(target, precision=4)} m"
 
 
 def _frame_id(model: pin.Model, name: str) -> int:

@@ -135,7 +135,7 @@ def test_plan_command_and_settings_share_defaults():
             "r_safe must be a number",
         ),
         ('{"id": "a", "query": [NaN, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "NaN"),
-        ('{"id": "a", "obstacles": [[0.2, 0, 0, 0.01]]}', "query is required"),
+        ('{"id": "a", "obstacles": [[0.2, 0, 0, 0.01]]}', "give exactly one goal"),
         ('{"id": "a/b", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
         ('{"id": "..", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
         ("[1, 2, 3]", "must be a JSON object"),

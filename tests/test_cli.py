@@ -154,7 +154,8 @@ def test_summary_of_a_cartesian_plan_says_the_arm_is_not_clear_and_suggests_join
     out = tmp_path / "p.npz"
     r = run("plan", "--query", *QUERY, *OBST, "--no-progress", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    verdict = r.stdout.splitlines()[1]
+    assert r.stdout.splitlines()[1].startswith("SUCCESS: reached the position goal within 1 mm")
+    verdict = r.stdout.splitlines()[2]
     plan = Plan.load(out)
     # The verdict follows the report, which follows the exact checks (tested elsewhere).
     assert plan.report["ee_collision_free"] and not plan.report["arm_collision_free"]
@@ -168,7 +169,7 @@ def test_summary_of_a_joint_plan_says_the_whole_arm_is_clear(tmp_path):
     r = run("plan", "--query", *QUERY, *OBST, "--space", "joint", "--no-progress", "--out", str(tmp_path / "p.npz"))
     assert r.returncode == 0, r.stderr
     assert (
-        r.stdout.splitlines()[1]
+        r.stdout.splitlines()[2]
         == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
     )
     assert "--space joint" not in r.stdout

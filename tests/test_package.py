@@ -19,9 +19,9 @@ MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 LAYERS = [
     {"errors"},
     {"_validation", "_io", "_memory", "_blas"},
-    {"robot", "obstacles"},
+    {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
-    {"generalization", "polish", "scene"},
+    {"generalization", "polish", "scene", "lfd"},
     {"planner", "paper"},
     {"plot"},
     {"viz"},

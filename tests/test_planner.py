@@ -69,8 +69,13 @@ def test_history_and_endpoints(arm, mpg, paper_plan):
     np.testing.assert_array_equal(paper_plan.ee[0], paper_plan.ee_lfd[0])
     np.testing.assert_array_equal(paper_plan.q[0], paper_plan.q_lfd[0])
     t, q = mpg.predict(PAPER_QUERY)
-    np.testing.assert_array_equal(paper_plan.q_lfd, q)
     np.testing.assert_array_equal(paper_plan.t, t)
+    # The LfD is the prediction rolled out to the IK-refined goal: it starts at the home exactly,
+    # ends on the query, and differs from the prediction by no more than the change of its end.
+    np.testing.assert_array_equal(paper_plan.q_lfd[0], arm.q_ref)
+    assert np.linalg.norm(arm.fk(paper_plan.q_lfd[-1]) - PAPER_QUERY) <= 1e-6
+    change = np.abs(paper_plan.q_lfd[-1] - q[-1])
+    assert np.abs(paper_plan.q_lfd - q).max() <= 1.5 * change.max() + 1e-12
 
 
 def test_same_seed_same_plan(arm, mpg):

@@ -642,7 +642,9 @@ def test_r_safe_margin_is_called_within_r_safe(robot, mpg):
     # --r-safe 10 cm: the start clears the sphere by 9.9 cm, which is not "inside" it.
     with pytest.raises(InfeasibleError) as exc:
         small_planner(robot, mpg, r_safe=0.1).plan(QUERY)
-    assert "within R + R_safe of obstacle 0, outside the sphere itself" in str(exc.value)
+    assert re.search(
+        r"within R \+ R_safe of obstacle 0 \(Sphere, centre .*\), outside the sphere itself", str(exc.value)
+    )
     assert "inside" not in str(exc.value) and "R_safe 0.1 m" in str(exc.value)
     with pytest.raises(InfeasibleError, match="lies inside obstacle 0"):
         small_planner(robot, mpg, [[*QUERY, 0.01]]).plan(QUERY)
