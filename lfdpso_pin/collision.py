@@ -33,6 +33,7 @@ from .errors import LfdPsoError
 from .obstacles import (
     Box,
     Capsule,
+    Cylinder,
     Mesh,
     Obstacle,
     PointCloud,
@@ -46,6 +47,7 @@ __all__ = [
     "Sphere",
     "Box",
     "Capsule",
+    "Cylinder",
     "Mesh",
     "PointCloud",
     "Obstacle",

@@ -1,7 +1,7 @@
 """Obstacles: small frozen dataclasses that become Coal geometries.
 
-:class:`Sphere`, :class:`Box` (half extents), :class:`Capsule`, :class:`Mesh` (a triangle mesh or
-its convex hull, read by Coal's loader) and :class:`PointCloud` (a Coal OcTree). Each is
+:class:`Sphere`, :class:`Box` (half extents), :class:`Capsule`, :class:`Cylinder`, :class:`Mesh` (a
+triangle mesh or its convex hull, read by Coal's loader) and :class:`PointCloud` (a Coal OcTree). Each is
 immutable and validated on construction; ``to_coal()`` gives the Coal geometry and its
 placement, and :func:`obstacle_to_dict` the JSON scene-file entry. :mod:`lfdpso_pin.collision`
 pairs them with a robot's links.
@@ -24,6 +24,7 @@ __all__ = [
     "Sphere",
     "Box",
     "Capsule",
+    "Cylinder",
     "Mesh",
     "PointCloud",
     "Obstacle",
@@ -196,6 +197,55 @@ class Capsule:
         else:
             R = np.eye(3)
         return coal.Capsule(self.radius, L), pin.SE3(R, 0.5 * (a + b))
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A solid cylinder obstacle: ``coal.Cylinder(radius, length)``, its axis the local z, centred.
+
+    Flat ends, unlike :class:`Capsule` (a capsule of the same radius and length holds it, and more:
+    a can modelled as a capsule reaches ``radius`` past each end).
+
+    Parameters
+    ----------
+    center : array_like, (3,)
+        Centre (the middle of the axis) in the world frame, metres.
+    radius : float
+        Radius > 0, metres.
+    length : float
+        Full length of the axis > 0, metres (MoveIt's cylinder ``height``).
+    rotation : array_like, (3, 3), optional
+        Orientation in the world; its z column is the axis. Identity (axis = world z) by default.
+    name : str, optional
+
+    Notes
+    -----
+    Distances are Coal's, signed. Measured with Coal 3: for a sphere whose centre is inside,
+    Coal's sphere-cylinder test reads the radial depth, even where an end is nearer (a sphere at
+    the end face reads as deep as at the middle); still negative, so contact all the same.
+    """
+
+    center: tuple[float, float, float]
+    radius: float
+    length: float
+    rotation: tuple | None = None
+    name: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        label = _label("Cylinder", self.name)
+        object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
+        object.__setattr__(self, "length", check_positive(self.length, f"{label} length"))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
+
+    @property
+    def axis(self) -> np.ndarray:
+        """Unit direction of the axis in the world (the z column of :attr:`rotation`)."""
+        return _rot_array(self.rotation)[:, 2].copy()
+
+    def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
+        """``coal.Cylinder(radius, length)`` and its world placement."""
+        return coal.Cylinder(self.radius, self.length), pin.SE3(_rot_array(self.rotation), np.array(self.center))
 
 
 def _load_mesh(path, scale, what: str):
@@ -503,8 +553,8 @@ class PointCloud:
         return self.points @ _rot_array(self.rotation).T + np.array(self.center)
 
 
-Obstacle = Sphere | Box | Capsule | Mesh | PointCloud
-_OBSTACLE_TYPES = (Sphere, Box, Capsule, Mesh, PointCloud)
+Obstacle = Sphere | Box | Capsule | Cylinder | Mesh | PointCloud
+_OBSTACLE_TYPES = (Sphere, Box, Capsule, Cylinder, Mesh, PointCloud)
 
 
 def obstacle_to_dict(o) -> dict:
@@ -529,7 +579,7 @@ def as_obstacles(x) -> list[Obstacle]:
 
     Parameters
     ----------
-    x : Sphere, Box, Capsule, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
+    x : Sphere, Box, Capsule, Cylinder, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
         Array rows are ``[x, y, z, radius]`` (metres).
 
     Returns
@@ -545,13 +595,15 @@ def as_obstacles(x) -> list[Obstacle]:
     if isinstance(x, _OBSTACLE_TYPES):
         return [x]
     if x is None:
-        raise LfdPsoError("obstacles must be a list of Sphere/Box/Capsule/Mesh/PointCloud or an (O, 4) array, got None")
+        raise LfdPsoError(
+            "obstacles must be a list of Sphere/Box/Capsule/Cylinder/Mesh/PointCloud or an (O, 4) array, got None"
+        )
     if isinstance(x, (list, tuple)) and all(isinstance(o, _OBSTACLE_TYPES) for o in x):
         return list(x)
     if isinstance(x, (list, tuple)) and any(isinstance(o, _OBSTACLE_TYPES) for o in x):
         bad = next(i for i, o in enumerate(x) if not isinstance(o, _OBSTACLE_TYPES))
         raise LfdPsoError(
-            f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Mesh or PointCloud"
+            f"obstacles[{bad}] is a {type(x[bad]).__name__}, not a Sphere, Box, Capsule, Cylinder, Mesh or PointCloud"
         )
     arr = as_array(x, "obstacles", None, finite=False)
     if arr.size == 0:

@@ -13,15 +13,17 @@ fields of the matching class of :mod:`lfdpso_pin.collision`, lengths in metres::
       {"type": "sphere", "center": [0.5, 0.0, 0.4], "radius": 0.05},
       {"type": "box", "center": [0.5, 0.0, 0.1], "half_extents": [0.3, 0.4, 0.02], "rpy": [0, 0, 0.3]},
       {"type": "capsule", "a": [0.4, -0.2, 0.3], "b": [0.4, 0.2, 0.3], "radius": 0.03},
+      {"type": "cylinder", "center": [0.6, 0.2, 0.1], "radius": 0.03, "length": 0.14},
       {"type": "mesh", "path": "shelf.stl", "scale": 0.001, "center": [0.6, 0, 0], "convex": false},
       {"type": "point_cloud", "path": "cloud.npy", "resolution": 0.01, "center": [0, 0, 0]}
     ]}
 
 - Types (case-insensitive): ``sphere``, ``box`` (``half_extents``: HALF side lengths),
-  ``capsule`` (``a``/``b`` end points, or ``center``/``length``/``rotation``), ``mesh``
+  ``capsule`` (``a``/``b`` end points, or ``center``/``length``/``rotation``), ``cylinder``
+  (``center``, ``radius``, full ``length`` along the local z axis, flat ends), ``mesh``
   (STL/OBJ/DAE, any format Coal's loader reads), ``point_cloud`` (``path`` to a ``.npy``
   (K, 3) or ``.ply`` file, or inline ``points``). The class names ``Sphere``, ``Box``,
-  ``Capsule``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
+  ``Capsule``, ``Cylinder``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
   ``report["obstacles"]`` reloads with :func:`load_scene`.
 - Orientation: ``rotation`` (a 3x3 matrix, columns = the object's axes in the world) or
   ``rpy`` (roll, pitch, yaw in rad, as ``pinocchio.rpy.rpyToMatrix``); identity by default.
@@ -41,7 +43,7 @@ import pinocchio as pin
 from ._io import write_text
 from .collision import CollisionScene
 from .errors import LfdPsoError
-from .obstacles import Box, Capsule, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
+from .obstacles import Box, Capsule, Cylinder, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
 
 __all__ = ["load_scene", "save_scene", "obstacles_from_dicts", "random_scene"]
 
@@ -50,6 +52,7 @@ _TYPES = {
     "sphere": (Sphere, ("center", "radius", "name")),
     "box": (Box, ("center", "half_extents", "rotation", "rpy", "name")),
     "capsule": (Capsule, ("a", "b", "center", "length", "radius", "rotation", "rpy", "name")),
+    "cylinder": (Cylinder, ("center", "radius", "length", "rotation", "rpy", "name")),
     "mesh": (Mesh, ("path", "scale", "center", "rotation", "rpy", "convex", "name")),
     "point_cloud": (PointCloud, ("path", "points", "resolution", "center", "rotation", "rpy", "name")),
 }
@@ -67,7 +70,7 @@ def load_scene(source) -> list:
 
     Returns
     -------
-    list of Sphere, Box, Capsule, Mesh, PointCloud
+    list of Sphere, Box, Capsule, Cylinder, Mesh, PointCloud
         Meshes and point clouds are read, and checked, here.
 
     Raises

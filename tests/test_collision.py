@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin.collision import Box, Capsule, CollisionScene, Sphere, as_obstacles, interpolate_path
+from lfdpso_pin.collision import Box, Capsule, CollisionScene, Cylinder, Sphere, as_obstacles, interpolate_path
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.robot import load_robot
 
@@ -151,6 +151,54 @@ def test_capsule_vs_link_side_matches_segment_segment_distance(arm):
     scene = CollisionScene(arm, caps)
     d = np.diag(scene.distances(np.array(qs)))
     np.testing.assert_allclose(d, expected, atol=1e-6, rtol=0)
+
+
+def _point_cylinder(p, c, R, radius, length):
+    """Signed distance of point p to a solid cylinder (centre c, axis R[:, 2]), by its radial and
+    axial coordinates: the side, the flat end, the rim, or minus the depth inside."""
+    local = R.T @ (np.asarray(p) - c)
+    rho, z = np.hypot(local[0], local[1]), abs(local[2])
+    dr, dz = rho - radius, z - 0.5 * length
+    if dr <= 0 and dz <= 0:
+        return max(dr, dz)
+    return float(np.hypot(max(dr, 0.0), max(dz, 0.0)))
+
+
+def test_cylinder_distances_match_its_closed_form():
+    """Coal's cylinder as Cylinder places it: full length along the rotation's z, flat ends."""
+    import coal
+
+    rng = np.random.default_rng(7)
+    r_s = 0.005
+    inside = touching = 0
+    for _ in range(200):
+        R = pin.exp3(rng.normal(0, 2.0, 3))
+        cyl = Cylinder(rng.uniform(-0.5, 0.5, 3), 0.03, 0.14, R)
+        geom, M = cyl.to_coal()
+        p = np.array(cyl.center) + R @ (rng.uniform(-1, 1, 3) * [0.06, 0.06, 0.12])
+        res = coal.DistanceResult()
+        d = coal.distance(
+            geom,
+            coal.Transform3s(M.rotation, M.translation),
+            coal.Sphere(r_s),
+            coal.Transform3s(np.eye(3), p),
+            coal.DistanceRequest(),
+            res,
+        )
+        expected = _point_cylinder(p, np.array(cyl.center), R, 0.03, 0.14) - r_s
+        if _point_cylinder(p, np.array(cyl.center), R, 0.03, 0.14) < 0:
+            # A centre inside: Coal's sphere-cylinder test reports the radial depth, never less
+            # deep than the true one (the nearest face may be an end): contact all the same.
+            local = R.T @ (p - np.array(cyl.center))
+            radial = np.hypot(local[0], local[1]) - 0.03 - r_s
+            assert d == pytest.approx(radial, abs=1e-9) and d <= expected + 1e-9
+            inside += 1
+        else:
+            # GJK/EPA tolerance 1e-6 relative to the shapes (~0.1 m)
+            assert d == pytest.approx(expected, abs=1e-6), (p, expected)
+            touching += expected < 0
+    assert inside > 20 and touching >= 5
+    np.testing.assert_allclose(cyl.axis, R[:, 2])
 
 
 def test_box_rotation_and_extents(arm):
@@ -354,6 +402,10 @@ def test_as_obstacles_forms():
         lambda: Box([0, 0, 0], [0.1, 0.1, 0.1], rotation=np.diag([1.0, 1.0, -1.0])),
         lambda: Capsule([0, 0, 0], [0, 0, 1], 0.0),
         lambda: Capsule.from_axis([0, 0, 0], 0.1, -1.0),
+        lambda: Cylinder([0, 0, 0], 0.1, 0.0),
+        lambda: Cylinder([0, 0, 0], -0.1, 0.2),
+        lambda: Cylinder([0, 0, 0], 0.1, np.nan),
+        lambda: Cylinder([0, 0, 0], 0.1, 0.2, rotation=2 * np.eye(3)),
         lambda: as_obstacles(np.array([[0, 0, 0, 0.1], [0, 0, 0, -0.2]])),
         lambda: as_obstacles(np.zeros((2, 3))),
         lambda: as_obstacles([Sphere([0, 0, 0], 0.1), "box"]),

@@ -18,7 +18,7 @@ import pinocchio as pin
 import pytest
 
 from lfdpso_pin import LfdPsoPlanner, load_robot
-from lfdpso_pin.collision import Box, CollisionScene, Sphere
+from lfdpso_pin.collision import Box, CollisionScene, Cylinder, Sphere
 from lfdpso_pin.fitness import (
     Fitness,
     JointLimits,
@@ -45,27 +45,36 @@ def _fd(f, x, h):
     return g
 
 
-def _obstacles_near_the_arm(robot, q, rng):
-    """A sphere centred on a joint origin (penetrating) and a box near another one."""
+def _obstacles_near_the_arm(robot, q, rng, kind="sphere+box"):
+    """A sphere centred on a joint origin (penetrating) and a box near another one; or two
+    cylinders of random orientation there (their flat ends and rims have their own gradients)."""
     data = robot.model.createData()
     pin.forwardKinematics(robot.model, data, q)
     origins = [data.oMi[j].translation.copy() for j in range(2, robot.model.njoints)]
     a, b = rng.choice(len(origins), 2)
+    if kind == "cylinder":
+        return [
+            Cylinder(origins[k] + rng.normal(0, s, 3), 0.03, 0.06, pin.exp3(rng.normal(0, 1.0, 3)))
+            for k, s in ((a, 0.01), (b, 0.03))
+        ]
     return [
         Sphere(origins[a] + rng.normal(0, 0.01, 3), 0.04),
         Box(origins[b] + rng.normal(0, 0.03, 3), [0.03, 0.02, 0.04]),
     ]
 
 
-@pytest.mark.parametrize("name", ["paper-arm", "ur5", "panda"])
-def test_penetration_gradient_matches_finite_differences(name):
+@pytest.mark.parametrize(
+    "name, kind",
+    [("paper-arm", "sphere+box"), ("ur5", "sphere+box"), ("panda", "sphere+box"), ("panda", "cylinder")],
+)
+def test_penetration_gradient_matches_finite_differences(name, kind):
     robot = load_robot(name)
     rng = np.random.default_rng(3)
     margin = 0.05
     tested = penetrating = 0
     for _ in range(12):
         q = rng.uniform(robot.lower, robot.upper)
-        scene = CollisionScene(robot, _obstacles_near_the_arm(robot, q, rng), r_safe=0.01)
+        scene = CollisionScene(robot, _obstacles_near_the_arm(robot, q, rng, kind), r_safe=0.01)
         pen, grad = scene.penetration_gradient(q, margin)
         assert pen.shape == (2,) and grad.shape == (2, robot.model.nv)
         # the penetration itself is max(0, margin - exact distance)

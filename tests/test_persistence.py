@@ -11,6 +11,7 @@ import json
 import warnings
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
@@ -251,18 +252,20 @@ def test_plan_save_without_suffix(plan, tmp_path):
 
 
 def test_plan_report_with_every_obstacle_type_round_trips(arm, mpg, tmp_path):
-    from lfdpso_pin.collision import Box, Capsule, Sphere
+    from lfdpso_pin.collision import Box, Capsule, Cylinder, Sphere
     from lfdpso_pin.planner import LfdPsoPlanner
 
     obstacles = [
         Sphere((0.15, -0.01, -0.05), 0.04),
         Box((0.10, -0.02, -0.14), (0.01, 0.01, 0.01)),
         Capsule((0.13, 0.06, 0.0), (0.13, 0.08, 0.0), 0.005),
+        Cylinder((0.13, -0.08, 0.0), 0.005, 0.02, pin.rpy.rpyToMatrix(0.3, 0.2, 0.1), name="can"),
     ]
     plan = LfdPsoPlanner(arm, mpg, obstacles, space="joint", particles=4, iterations=2).plan([0.12, -0.04, 0.04])
     loaded = Plan.load(plan.save(tmp_path / "p.npz"))
     assert loaded.report == plan.report
-    assert [o["type"] for o in loaded.report["obstacles"]] == ["Sphere", "Box", "Capsule"]
+    assert [o["type"] for o in loaded.report["obstacles"]] == ["Sphere", "Box", "Capsule", "Cylinder"]
+    assert loaded.obstacles == obstacles and loaded.obstacles[3].name == "can"
 
 
 def test_plan_obstacles_are_typed_and_round_trip(robot, mpg, tmp_path):

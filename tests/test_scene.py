@@ -8,7 +8,7 @@ import pytest
 
 from lfdpso_pin import LfdPsoPlanner, Plan, load_scene, save_scene
 from lfdpso_pin.cli import main
-from lfdpso_pin.collision import Box, Capsule, CollisionScene, Mesh, PointCloud, Sphere, read_points
+from lfdpso_pin.collision import Box, Capsule, CollisionScene, Cylinder, Mesh, PointCloud, Sphere, read_points
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.paper import PAPER_QUERY
 
@@ -189,12 +189,14 @@ def test_scene_file_all_types_and_relative_paths(files, tmp_path):
             {"type": "mesh", "path": "cube.obj", "scale": 0.1, "center": [0.6, 0, 0], "convex": True},
             {"type": "point_cloud", "path": "cloud.ply", "resolution": 0.01},
             {"type": "PointCloud", "points": [[0, 0, 0], [0.01, 0, 0]], "resolution": 0.005},
+            {"type": "cylinder", "center": [0.6, 0.2, 0.1], "radius": 0.03, "length": 0.14, "rpy": [np.pi / 2, 0, 0]},
         ]
     }
     (d / "scene.json").write_text(json.dumps(scene))
     obs = load_scene(d / "scene.json")
     kinds = [type(o) for o in obs]
-    assert kinds == [Sphere, Box, Capsule, Capsule, Mesh, PointCloud, PointCloud]
+    assert kinds == [Sphere, Box, Capsule, Capsule, Mesh, PointCloud, PointCloud, Cylinder]
+    np.testing.assert_allclose(obs[7].axis, [0, -1, 0], atol=1e-15)  # roll pi/2 takes z to -y
     assert obs[0].name == "ball"
     np.testing.assert_allclose(
         np.array(obs[1].rotation)[:2, :2], [[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]]
@@ -207,6 +209,7 @@ def test_scene_file_all_types_and_relative_paths(files, tmp_path):
     assert [type(o) for o in back] == kinds
     assert back[4].path == obs[4].path and back[2] == obs[2]
     np.testing.assert_array_equal(back[6].points, obs[6].points)
+    assert back[7] == obs[7]
 
 
 BAD = [
