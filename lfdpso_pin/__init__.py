@@ -16,7 +16,7 @@ from .errors import (
     UnreachableError,
 )
 from .generalization import MPG, RTG
-from .obstacles import Box, Capsule, Cylinder, Mesh, PointCloud, Sphere
+from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .planner import LfdPsoPlanner, Plan
 from .robot import Robot, example_robot_data_dir, load_robot
 from .scene import load_scene, save_scene
@@ -51,6 +51,7 @@ __all__ = [
     "Box",
     "Capsule",
     "Cylinder",
+    "Cone",
     "Mesh",
     "PointCloud",
     "load_scene",

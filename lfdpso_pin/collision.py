@@ -33,6 +33,7 @@ from .errors import LfdPsoError
 from .obstacles import (
     Box,
     Capsule,
+    Cone,
     Cylinder,
     Mesh,
     Obstacle,
@@ -48,6 +49,7 @@ __all__ = [
     "Box",
     "Capsule",
     "Cylinder",
+    "Cone",
     "Mesh",
     "PointCloud",
     "Obstacle",

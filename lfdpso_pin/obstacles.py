@@ -1,6 +1,6 @@
 """Obstacles: small frozen dataclasses that become Coal geometries.
 
-:class:`Sphere`, :class:`Box` (half extents), :class:`Capsule`, :class:`Cylinder`, :class:`Mesh` (a
+:class:`Sphere`, :class:`Box` (half extents), :class:`Capsule`, :class:`Cylinder`, :class:`Cone`, :class:`Mesh` (a
 triangle mesh or its convex hull, read by Coal's loader) and :class:`PointCloud` (a Coal OcTree). Each is
 immutable and validated on construction; ``to_coal()`` gives the Coal geometry and its
 placement, and :func:`obstacle_to_dict` the JSON scene-file entry. :mod:`lfdpso_pin.collision`
@@ -25,6 +25,7 @@ __all__ = [
     "Box",
     "Capsule",
     "Cylinder",
+    "Cone",
     "Mesh",
     "PointCloud",
     "Obstacle",
@@ -48,7 +49,8 @@ def _rotation(value, what: str) -> tuple[tuple[float, ...], ...] | None:
         raise LfdPsoError(f"{what} must be a 3x3 rotation matrix, got {type(value).__name__}") from None
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         raise LfdPsoError(f"{what} must be a finite 3x3 rotation matrix, got shape {R.shape}")
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    # (max abs instead of np.allclose: this runs for every object of a scene file, ~10x cheaper)
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
         raise LfdPsoError(f"{what} is not a rotation matrix (R^T R != I or det < 0)")
     return tuple(tuple(float(v) for v in row) for row in R)
 
@@ -231,8 +233,10 @@ class Cylinder:
     rotation: tuple | None = None
     name: str | None = field(default=None, compare=False)
 
+    _coal = coal.Cylinder
+
     def __post_init__(self):
-        label = _label("Cylinder", self.name)
+        label = _label(type(self).__name__, self.name)
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
         object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
         object.__setattr__(self, "length", check_positive(self.length, f"{label} length"))
@@ -244,8 +248,20 @@ class Cylinder:
         return _rot_array(self.rotation)[:, 2].copy()
 
     def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
-        """``coal.Cylinder(radius, length)`` and its world placement."""
-        return coal.Cylinder(self.radius, self.length), pin.SE3(_rot_array(self.rotation), np.array(self.center))
+        """``coal.Cylinder(radius, length)`` (``coal.Cone`` for a cone) and its world placement."""
+        return type(self)._coal(self.radius, self.length), pin.SE3(_rot_array(self.rotation), np.array(self.center))
+
+
+@dataclass(frozen=True)
+class Cone(Cylinder):
+    """A solid cone obstacle: ``coal.Cone(radius, length)``, centred on its axis (the local z), its
+    base (of ``radius``) at ``-length / 2`` and its tip at ``+length / 2``, as MoveIt's cone.
+
+    The parameters are :class:`Cylinder`'s (``isinstance(cone, Cylinder)`` is true: same fields,
+    another Coal shape).
+    """
+
+    _coal = coal.Cone
 
 
 def _load_mesh(path, scale, what: str):
@@ -553,8 +569,8 @@ class PointCloud:
         return self.points @ _rot_array(self.rotation).T + np.array(self.center)
 
 
-Obstacle = Sphere | Box | Capsule | Cylinder | Mesh | PointCloud
-_OBSTACLE_TYPES = (Sphere, Box, Capsule, Cylinder, Mesh, PointCloud)
+Obstacle = Sphere | Box | Capsule | Cylinder | Cone | Mesh | PointCloud
+_OBSTACLE_TYPES = (Sphere, Box, Capsule, Cylinder, Cone, Mesh, PointCloud)
 
 
 def obstacle_to_dict(o) -> dict:
@@ -579,7 +595,7 @@ def as_obstacles(x) -> list[Obstacle]:
 
     Parameters
     ----------
-    x : Sphere, Box, Capsule, Cylinder, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
+    x : Sphere, Box, Capsule, Cylinder, Cone, Mesh, PointCloud, a sequence of them, or array_like (O, 4)
         Array rows are ``[x, y, z, radius]`` (metres).
 
     Returns

@@ -1,6 +1,7 @@
 """Scenes: sets of obstacles for a planning request.
 
-:func:`load_scene` reads a scene file (JSON); :func:`save_scene` writes one; :func:`random_scene`
+:func:`load_scene` reads a scene file (JSON, or MoveIt's planning-scene YAML and RViz ``.scene``
+files through :mod:`lfdpso_pin.moveit`); :func:`save_scene` writes one (JSON); :func:`random_scene`
 draws spheres on the path an arm sweeps along its LfD motion (the benchmarks' and demos' random
 scenes).
 
@@ -20,10 +21,11 @@ fields of the matching class of :mod:`lfdpso_pin.collision`, lengths in metres::
 
 - Types (case-insensitive): ``sphere``, ``box`` (``half_extents``: HALF side lengths),
   ``capsule`` (``a``/``b`` end points, or ``center``/``length``/``rotation``), ``cylinder``
-  (``center``, ``radius``, full ``length`` along the local z axis, flat ends), ``mesh``
+  (``center``, ``radius``, full ``length`` along the local z axis, flat ends), ``cone`` (the
+  same fields; base at ``-length/2``, tip at ``+length/2``), ``mesh``
   (STL/OBJ/DAE, any format Coal's loader reads), ``point_cloud`` (``path`` to a ``.npy``
   (K, 3) or ``.ply`` file, or inline ``points``). The class names ``Sphere``, ``Box``,
-  ``Capsule``, ``Cylinder``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
+  ``Capsule``, ``Cylinder``, ``Cone``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
   ``report["obstacles"]`` reloads with :func:`load_scene`.
 - Orientation: ``rotation`` (a 3x3 matrix, columns = the object's axes in the world) or
   ``rpy`` (roll, pitch, yaw in rad, as ``pinocchio.rpy.rpyToMatrix``); identity by default.
@@ -43,7 +45,8 @@ import pinocchio as pin
 from ._io import write_text
 from .collision import CollisionScene
 from .errors import LfdPsoError
-from .obstacles import Box, Capsule, Cylinder, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
+from .moveit import load_planning_scene
+from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
 
 __all__ = ["load_scene", "save_scene", "obstacles_from_dicts", "random_scene"]
 
@@ -53,6 +56,7 @@ _TYPES = {
     "box": (Box, ("center", "half_extents", "rotation", "rpy", "name")),
     "capsule": (Capsule, ("a", "b", "center", "length", "radius", "rotation", "rpy", "name")),
     "cylinder": (Cylinder, ("center", "radius", "length", "rotation", "rpy", "name")),
+    "cone": (Cone, ("center", "radius", "length", "rotation", "rpy", "name")),
     "mesh": (Mesh, ("path", "scale", "center", "rotation", "rpy", "convex", "name")),
     "point_cloud": (PointCloud, ("path", "points", "resolution", "center", "rotation", "rpy", "name")),
 }
@@ -60,18 +64,21 @@ _ALIASES = {"pointcloud": "point_cloud", "point-cloud": "point_cloud", "cloud": 
 
 
 def load_scene(source) -> list:
-    """Obstacles of a scene file (JSON), or of its already parsed content.
+    """Obstacles of a scene file, or of its already parsed content.
 
     Parameters
     ----------
     source : str, Path, dict or list
-        A scene file (see the module docstring), a dict ``{"obstacles": [...]}``, or the list
-        of entries itself (for instance a saved plan's ``report["obstacles"]``).
+        A scene file, read by its suffix: ``.yaml``/``.yml`` a MoveIt planning scene and
+        ``.scene`` an RViz scene-geometry file (:func:`lfdpso_pin.moveit.load_planning_scene`),
+        anything else this module's JSON (see the module docstring). Or a dict
+        ``{"obstacles": [...]}``, or the list of entries itself (for instance a saved plan's
+        ``report["obstacles"]``).
 
     Returns
     -------
-    list of Sphere, Box, Capsule, Cylinder, Mesh, PointCloud
-        Meshes and point clouds are read, and checked, here.
+    list of Sphere, Box, Capsule, Cylinder, Cone, Mesh, PointCloud
+        Meshes and point clouds are read, and checked, here. MoveIt objects are named by their id.
 
     Raises
     ------
@@ -84,6 +91,8 @@ def load_scene(source) -> list:
     path = Path(source)
     if not path.is_file():
         raise LfdPsoError(f"scene file not found: {path}")
+    if path.suffix.lower() in (".yaml", ".yml", ".scene"):
+        return load_planning_scene(path)
     try:
         content = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:

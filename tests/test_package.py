@@ -20,7 +20,7 @@ LAYERS = [
     {"errors"},
     {"_validation", "_io", "_memory", "_blas"},
     {"robot", "obstacles"},
-    {"demonstrations", "dmp", "collision", "fitness", "swarm"},
+    {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"generalization", "polish", "scene"},
     {"planner", "paper"},
     {"plot"},
