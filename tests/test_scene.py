@@ -213,7 +213,7 @@ def test_scene_file_all_types_and_relative_paths(files, tmp_path):
 
 
 BAD = [
-    ({"obstacles": [{"type": "cone", "radius": 1}]}, "unknown obstacle type 'cone'"),
+    ({"obstacles": [{"type": "torus", "radius": 1}]}, "unknown obstacle type 'torus'"),
     ({"obstacles": [{"center": [0, 0, 0]}]}, 'has no "type"'),
     ({"obstacles": [{"type": "box", "center": [0, 0, 0], "size": [1, 1, 1]}]}, "unknown field(s) size"),
     ({"obstacles": [{"type": "sphere", "center": [0, 0, 0]}]}, "missing field 'radius'"),
