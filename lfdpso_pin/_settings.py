@@ -38,7 +38,7 @@ __all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "rea
 # arguments, the plan() call, the obstacles.
 _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 # How a setting is checked when it comes from JSON (the CLI's argparse types already match).
-_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?", "files?")
+_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?", "files?", "locks?")
 
 
 class _PlannerDefault:
@@ -89,6 +89,12 @@ class PlanSettings:
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
     package_dir : tuple of str or None
         Folders where a URDF's ``package://`` meshes resolve.
+    collision : str or None
+        A preset's collision model (``"primitive"``, ``"mesh"``; :data:`lfdpso_pin.robot.COLLISION_MODELS`),
+        the preset's default when None.
+    lock : tuple of (joint, value) pairs or None
+        Joints locked at values (rad or m), e.g. the Panda's fingers open. JSONL: an object
+        ``{"panda_finger_joint1": 0.04, ...}``; CLI: ``--lock JOINT=VALUE``, repeatable.
     method : {"mpg", "rtg"}
         The generalizer learned from the robot's demonstrations (ignored with ``model``, whose file
         names its class).
@@ -109,6 +115,8 @@ class PlanSettings:
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
     package_dir: tuple | None = _setting(None, "robot", "strs?")
+    collision: str | None = _setting(None, "robot", "str?")
+    lock: tuple | None = _setting(None, "robot", "locks?")
     method: str = _setting("mpg", "learn", "str")
     grid_half_width: float = _setting(0.04, "learn", "float")
     model: str | None = _setting(None, "learn", "file?")
@@ -170,7 +178,11 @@ class PlanSettings:
 
     def to_dict(self) -> dict:
         """JSON-native dict of every setting (lists for vectors); ``from_dict`` reads it back."""
-        return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
+        return {
+            f.name: (dict(v) if f.metadata["kind"] == "locks?" and v is not None else _jsonable(v))
+            for f in fields(self)
+            for v in (getattr(self, f.name),)
+        }
 
     def group(self, name: str) -> dict:
         """The settings of a group (``"robot"``, ``"learn"``, ``"planner"``, ``"plan"``, ``"scene"``)."""
@@ -200,6 +212,8 @@ def _check(name, kind, v):
         return tuple(tuple(float(x) for x in r) for r in rows)
     if kind.endswith("?") and v is None:
         return None
+    if kind == "locks?":
+        return _locks(name, v)
     if kind in ("strs?", "files?"):  # one string or a list of them
         items = (v,) if isinstance(v, str) else v
         if not isinstance(items, (list, tuple)) or not items or not all(isinstance(x, str) and x for x in items):
@@ -223,6 +237,21 @@ def _check(name, kind, v):
             raise LfdPsoError(f"{name} must be an integer, got {v!r}")
         return int(v)
     return float(v)
+
+
+def _locks(name, v) -> tuple:
+    """Locked joints as sorted (joint, value) pairs: from a mapping (JSON) or pairs (the CLI's --lock)."""
+    pairs = list(v.items()) if isinstance(v, dict) else v
+    if not isinstance(pairs, (list, tuple)) or not all(isinstance(p, (list, tuple)) and len(p) == 2 for p in pairs):
+        raise LfdPsoError(f'{name} must map joint names to values, e.g. {{"panda_finger_joint1": 0.04}}, got {v!r}')
+    out = {}
+    for joint, value in pairs:
+        if not isinstance(joint, str) or not joint:
+            raise LfdPsoError(f"{name}: a joint name must be a non-empty string, got {joint!r}")
+        if joint in out:
+            raise LfdPsoError(f"{name}: joint {joint!r} is given twice")
+        out[joint] = _check(f"{name} {joint}", "float", value)
+    return tuple(sorted(out.items())) or None
 
 
 # ---------------------------------------------------------------------- input files
@@ -256,16 +285,20 @@ def input_digests(inputs: dict[str, bytes]) -> dict[str, str]:
 # Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does. `args` is the
 # parsed command line or a PlanSettings (same attribute names).
 def build_robot(args):
-    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` (shared by every command that loads one)."""
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock`` (shared by
+    every command that loads one)."""
     from .robot import ROBOT_NAMES, Robot, load_robot
 
     spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
     package_dirs = getattr(args, "package_dir", None) or []
+    collision = getattr(args, "collision", None)
+    lock = getattr(args, "lock", None)
+    locked = dict(_locks("--lock", lock)) if lock else None
     for d in package_dirs:
         if not Path(d).is_dir():
             raise LfdPsoError(f"--package-dir {d}: not a folder")
     if spec in ROBOT_NAMES:
-        robot = load_robot(spec)
+        robot = load_robot(spec, collision=collision, locked_joints=locked)
         if package_dirs:
             raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
         if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
@@ -276,7 +309,9 @@ def build_robot(args):
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
+        if collision is not None:
+            raise LfdPsoError("--collision chooses a preset's collision model; a URDF robot has its own")
+        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None, locked_joints=locked)
     return load_robot(spec)  # raises the unknown-name error
 
 
@@ -337,6 +372,7 @@ def load_model(path, robot):
     model = MPG.load(path)
     try:
         model.check_joint_names(dof_names(robot), robot.ee_frame)
+        model.check_locked_joints(robot.locked_joints)
     except LfdPsoError as exc:
         raise LfdPsoError(f"{path}: {exc} ({robot.name})") from None
     return model

@@ -289,6 +289,17 @@ def _settings_defaults(plan_parser) -> None:
     plan_parser.set_defaults(**{k: v for k, v in PlanSettings.defaults().items() if k in dests})
 
 
+def _lock_arg(text: str) -> tuple[str, float]:
+    """``JOINT=VALUE`` of ``--lock``."""
+    joint, sep, value = text.partition("=")
+    try:
+        if not sep or not joint.strip():
+            raise ValueError
+        return joint.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected JOINT=VALUE (a joint name and a number), got {text!r}") from None
+
+
 _NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
 
 
@@ -327,6 +338,20 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="DIR",
             help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
+        )
+        sp.add_argument(
+            "--collision",
+            choices=("primitive", "mesh"),
+            help="a preset's collision model: primitive (panda: capsules, cylinders, spheres; the default) or "
+            "mesh (panda: its collision meshes as convex hulls, as MoveIt checks it; ur5 has only mesh)",
+        )
+        sp.add_argument(
+            "--lock",
+            action="append",
+            type=_lock_arg,
+            metavar="JOINT=VALUE",
+            help="lock a joint at a value, rad or m (repeatable), e.g. the Panda's fingers open: "
+            "--lock panda_finger_joint1=0.04 --lock panda_finger_joint2=0.04",
         )
 
     def query_options(sp):

@@ -150,6 +150,9 @@ class Demonstrations:
         The frame whose position the queries are.
     sources : tuple of str, optional
         The file each demonstration was read from.
+    locked_joints : dict of str to float, optional
+        The robot's locked joints and their values (:attr:`Robot.locked_joints`), when known:
+        the demonstrations hold for those values only.
     """
 
     queries: np.ndarray
@@ -160,6 +163,7 @@ class Demonstrations:
     joint_names: tuple | None = None
     ee_frame: str | None = None
     sources: tuple | None = None
+    locked_joints: dict | None = None
 
     def __post_init__(self):
         self.queries = as_array(self.queries, "demonstrations.queries", (None, None))
@@ -178,6 +182,8 @@ class Demonstrations:
                 )
         if self.sources is not None:
             self.sources = tuple(str(s) for s in self.sources)
+        if self.locked_joints is not None:
+            self.locked_joints = {str(k): float(v) for k, v in dict(self.locked_joints).items()}
 
     def _check_common(self, M):
         self.t = as_array(self.t, "demonstrations.t", (None,))
@@ -279,7 +285,7 @@ def make_demonstrations(
         q_goal = robot.ik(g, q_home, **ik_kwargs)
         q, qd, qdd = min_jerk(q_home, q_goal, t)
         Q.append(q), QD.append(qd), QDD.append(qdd)
-    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD))
+    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD), locked_joints=_locked(robot))
 
 
 # ---------------------------------------------------------------------------- recorded demonstrations
@@ -578,8 +584,19 @@ def load_demonstrations(
     else:
         queries = _read_queries(queries, len(paths))
     return Demonstrations(
-        queries, ts, qs, joint_names=dof_names(robot), ee_frame=robot.ee_frame, sources=tuple(str(p) for p in paths)
+        queries,
+        ts,
+        qs,
+        joint_names=dof_names(robot),
+        ee_frame=robot.ee_frame,
+        sources=tuple(str(p) for p in paths),
+        locked_joints=_locked(robot),
     )
+
+
+def _locked(robot) -> dict | None:
+    """The robot's locked joints (a Robot built by this package records them; others: unknown)."""
+    return getattr(robot, "locked_joints", None)
 
 
 def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:

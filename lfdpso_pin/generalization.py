@@ -233,6 +233,9 @@ class MPG(BaseEstimator):
         Joint of every output column, when the demonstrations named them.
     ee_frame_ : str or None
         The frame whose positions the queries are, when the demonstrations said so.
+    locked_joints_ : dict of str to float, or None
+        The robot's locked joints and their values, when the demonstrations said so (models
+        saved before this record have None).
     n_joints_ : int
     X_train_ : ndarray (M, d)
         Training queries.
@@ -334,8 +337,38 @@ class MPG(BaseEstimator):
         names = getattr(demos, "joint_names", None)
         self.joint_names_ = None if names is None else tuple(names)
         self.ee_frame_ = getattr(demos, "ee_frame", None)
+        locked = getattr(demos, "locked_joints", None)
+        self.locked_joints_ = None if locked is None else dict(locked)
         self._fit_regressors(theta=None)
         return self
+
+    def check_locked_joints(self, locked_joints) -> None:
+        """Refuse a robot that locks other joints, or at other values, than the demonstrations' robot.
+
+        Parameters
+        ----------
+        locked_joints : mapping of str to float
+            The robot's :attr:`~lfdpso_pin.robot.Robot.locked_joints`.
+
+        Raises
+        ------
+        LfdPsoError
+            One line naming the first difference. A model without the record (saved before it, or
+            fitted on demonstrations that did not say) checks nothing.
+        """
+        self._check_fitted()
+        mine = getattr(self, "locked_joints_", None)
+        if mine is None or locked_joints is None:
+            return
+        theirs = {str(k): float(v) for k, v in dict(locked_joints).items()}
+        for name in sorted(set(mine) | set(theirs)):
+            a, b = mine.get(name), theirs.get(name)
+            if a is None or b is None or abs(a - b) > 1e-12 * max(1.0, abs(a)):
+                fmt = lambda v: "free" if v is None else f"locked at {v:g}"  # noqa: E731
+                raise LfdPsoError(
+                    f"the model was fitted with joint {name!r} {fmt(a)}, the robot has it {fmt(b)}: "
+                    "fit it on demonstrations of this robot"
+                )
 
     def check_joint_names(self, names, ee_frame: str | None = None) -> None:
         """Refuse a robot whose joints (or end-effector frame) differ from the demonstrations'.
@@ -723,6 +756,7 @@ class MPG(BaseEstimator):
             **{f"theta_{name}": th for name, th in thetas.items() if name != "shape"},
             **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
             **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
+            **_locked_arrays(getattr(self, "locked_joints_", None)),
         )
 
     @classmethod
@@ -800,6 +834,13 @@ class MPG(BaseEstimator):
         if model.joint_names_ is not None and len(model.joint_names_) != nq:
             raise LfdPsoError(f"{path} is damaged: {len(model.joint_names_)} joint_names for {nq} joints")
         model.ee_frame_ = str(data["ee_frame"]) if "ee_frame" in data else None
+        model.locked_joints_ = None
+        if "locked_names" in data:  # absent from files saved before locked joints were recorded
+            names = [str(n) for n in np.atleast_1d(data["locked_names"])]
+            values = as_array(
+                np.atleast_1d(data.get("locked_values", [])), f"{path.name}: locked_values", (len(names),)
+            )
+            model.locked_joints_ = dict(zip(names, values.tolist()))
         thetas = {"shape": theta} if theta.size else {}
         for name in ("tau", "y0"):
             if f"theta_{name}" in data:
@@ -903,3 +944,14 @@ class RTG(MPG):
     @classmethod
     def _load_extra(cls, data) -> dict:
         return {"bandwidth": float(data["bandwidth"])} if "bandwidth" in data else {}
+
+
+def _locked_arrays(locked: dict | None) -> dict:
+    """The model file's record of the locked joints: names and values (an empty record: none locked)."""
+    if locked is None:
+        return {}
+    names = sorted(locked)
+    return {
+        "locked_names": np.array(names, dtype=str).reshape(len(names)),
+        "locked_values": np.array([locked[n] for n in names], dtype=float),
+    }

@@ -418,6 +418,8 @@ class LfdPsoPlanner:
                 f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
                 f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations"
             )
+        if getattr(generalizer, "locked_joints_", None) is not None:  # fingers open vs closed: another robot
+            generalizer.check_locked_joints(robot.locked_joints)
         self.scene = (
             CollisionScene(robot, self.obstacles, r_safe=self.r_safe) if has_geometry and self.obstacles else None
         )

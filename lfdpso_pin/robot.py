@@ -9,8 +9,10 @@ may be used by many threads at once. Three arms are known by name:
 ``paper-arm``
     The paper's 3-joint arm (Fig. 2), ``urdf/paper_arm.urdf``.
 ``panda``
-    Franka Panda from example-robot-data (``panda_collision.urdf``: primitive collision shapes),
-    arm joints only: the two fingers are locked with :func:`pinocchio.buildReducedModel`.
+    Franka Panda from example-robot-data, arm joints only: the two fingers are locked with
+    :func:`pinocchio.buildReducedModel` (at the SRDF's default unless ``locked_joints`` says
+    otherwise). ``collision="primitive"`` (default): ``panda_collision.urdf``'s capsules, cylinders
+    and spheres; ``collision="mesh"``: ``panda.urdf``'s collision meshes as convex hulls.
 ``ur5``
     Universal Robots UR5 from example-robot-data; its mesh collision shapes are replaced by convex
     hulls, about 100x faster for Coal distances.
@@ -33,7 +35,15 @@ import pinocchio as pin
 from ._validation import as_array
 from .errors import IKNotConvergedError, RobotLoadError, UnreachableError
 
-__all__ = ["Robot", "load_robot", "ROBOT_NAMES", "PAPER_ARM_URDF", "PAPER_HOME", "example_robot_data_dir"]
+__all__ = [
+    "Robot",
+    "load_robot",
+    "ROBOT_NAMES",
+    "COLLISION_MODELS",
+    "PAPER_ARM_URDF",
+    "PAPER_HOME",
+    "example_robot_data_dir",
+]
 
 #: The paper arm's URDF. The file lives in the repository's top-level ``urdf/`` folder, which the
 #: build maps into the package as ``lfdpso_pin.urdf`` (see ``pyproject.toml``), so that a wheel
@@ -75,6 +85,8 @@ class _Preset:
     locked_joints: tuple[str, ...] = ()
     q_ref: tuple[float, ...] | None = None  # None: the SRDF's "default" state, else zeros
     convex_hulls: bool = False
+    collision: str = "primitive"  # what `urdf`'s collision shapes are
+    mesh_urdf: str | None = None  # another URDF of the same robot with mesh collision shapes
 
 
 _PRESETS = {
@@ -88,6 +100,7 @@ _PRESETS = {
         ee_frame="panda_hand_tcp",
         srdf="panda_description/srdf/panda.srdf",
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        mesh_urdf="panda_description/urdf/panda.urdf",
     ),
     "ur5": _Preset(
         urdf="ur_description/urdf/ur5_robot.urdf",
@@ -95,9 +108,12 @@ _PRESETS = {
         srdf="ur_description/srdf/ur5.srdf",
         q_ref=(0.0, -1.7, 1.7, -1.57, -1.57, 0.0),
         convex_hulls=True,
+        collision="mesh",
     ),
 }
 ROBOT_NAMES = tuple(_PRESETS)
+#: Collision models of the presets (``load_robot(name, collision=...)``), the first the default.
+COLLISION_MODELS = {name: (p.collision,) + (("mesh",) if p.mesh_urdf else ()) for name, p in _PRESETS.items()}
 
 
 class Robot:
@@ -127,6 +143,9 @@ class Robot:
         joint limits. Stored as angles.
     name : str, optional
         A label for reports.
+    locked_joints : mapping of str to float, optional
+        For a reduced model (:func:`pinocchio.buildReducedModel`): the joints of the full model
+        that were fixed, and their values. Recorded, not applied (see :meth:`from_urdf`).
 
     Attributes
     ----------
@@ -135,6 +154,11 @@ class Robot:
     preset : str or None
         The :func:`load_robot` preset this robot was built from, ``None`` otherwise. Preset data
         (the demonstration goal grid) follows it, never the robot's name.
+    locked_joints : dict of str to float
+        Joints of the full model fixed in this one, and their values (rad or m): a copy, empty
+        unless the robot was built with locked joints. Models fitted on this robot record them.
+    collision : str or None
+        The preset's collision model (``"primitive"`` or ``"mesh"``), ``None`` for other robots.
 
     Raises
     ------
@@ -151,6 +175,7 @@ class Robot:
         ee_frame: str,
         q_ref=None,
         name: str | None = None,
+        locked_joints=None,
     ):
         if isinstance(model, pin.RobotWrapper):
             if collision_model is not None or visual_model is not None:
@@ -187,6 +212,9 @@ class Robot:
         self.ee_frame_id = _frame_id(model, ee_frame)
         self.name = name or model.name
         self.preset: str | None = None
+        self.collision: str | None = None
+        # A tuple of pairs, copied out by the property: the record cannot go stale by mutation.
+        self._locked = tuple(sorted((str(k), float(v)) for k, v in dict(locked_joints or {}).items()))
         # Index maps between angles (nv) and configurations (nq), for vectorized conversion.
         cq = [iq for iq, _ in self._continuous]
         cv = [iv for _, iv in self._continuous]
@@ -202,10 +230,23 @@ class Robot:
             q_ref = np.clip(self.angles(pin.neutral(model)), self.lower, self.upper)
         self.q_ref = self.check_q(q_ref, "q_ref")
 
+    @property
+    def locked_joints(self) -> dict[str, float]:
+        """Joints of the full model fixed in this one, and their values (a copy)."""
+        return dict(self._locked)
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(
-        cls, path, ee_frame: str, *, package_dirs=None, q_ref=None, convex_hulls: bool = True, name: str | None = None
+        cls,
+        path,
+        ee_frame: str,
+        *,
+        package_dirs=None,
+        q_ref=None,
+        convex_hulls: bool = True,
+        name: str | None = None,
+        locked_joints=None,
     ) -> Robot:
         """Load a URDF with Pinocchio.
 
@@ -220,10 +261,21 @@ class Robot:
             given). For example-robot-data 6 (data only: ``import example_robot_data`` fails),
             pass ``[example_robot_data_dir()]``.
         q_ref : array_like, optional
-            Reference posture (see :class:`Robot`).
+            Reference posture (see :class:`Robot`), of the model after locking, or of the full
+            model (angles, nv entries: the locked joints' are dropped).
         convex_hulls : bool, default True
             Replace mesh collision shapes by their convex hulls: Coal distances against raw
             meshes cost ~2 ms per configuration on a UR5, against hulls ~18 us.
+        locked_joints : mapping of str to float, optional
+            Joints to fix at the given values (rad or m, within their limits), e.g. a gripper's
+            fingers open: they leave the model (:func:`pinocchio.buildReducedModel`, applied to
+            the collision and visual models too), and :attr:`locked_joints` records them. The
+            other joints keep the neutral configuration's placement of the locked ones.
+
+        Raises
+        ------
+        RobotLoadError
+            An unreadable URDF; an unknown locked joint, or a value outside its limits.
         """
         path = Path(path)
         if not path.is_file():
@@ -244,9 +296,18 @@ class Robot:
                 raise RobotLoadError(
                     f"cannot parse URDF {path}: {msg}{hint}" + (f" (urdfdom: {detail})" if detail else "")
                 ) from None
+        locked = _check_locks(model, locked_joints, name or path.stem)
+        if locked:
+            full_nv = model.nv
+            reduced = _reduce(model, cmodel, vmodel, locked, pin.neutral(model))
+            if q_ref is not None and np.size(q_ref) == full_nv != reduced[0].nv:
+                # a home of the full model: the locked joints' entries go
+                dropped = {model.idx_vs[model.getJointId(n)] for n in locked}
+                q_ref = [v for i, v in enumerate(np.ravel(q_ref)) if i not in dropped]
+            model, cmodel, vmodel, _ = reduced
         if convex_hulls:
             _to_convex_hulls(cmodel)
-        return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem)
+        return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem, locked_joints=locked)
 
     # ------------------------------------------------------------------ threads
     def _kin_data(self) -> pin.Data:
@@ -671,7 +732,57 @@ def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
             go.geometry = geom.convex
 
 
-def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
+def _check_locks(model: pin.Model, locked_joints, robot: str) -> dict[str, float]:
+    """``locked_joints`` checked against the full model: known 1-dof joints, finite values within the limits."""
+    if locked_joints is None:
+        return {}
+    if not hasattr(locked_joints, "items"):
+        raise RobotLoadError(f"locked_joints must map joint names to values, got {type(locked_joints).__name__}")
+    out = {}
+    for name, value in locked_joints.items():
+        name = str(name)
+        if not model.existJointName(name) or name == "universe":
+            names = ", ".join(model.names[1:])
+            raise RobotLoadError(f"locked joint {name!r} is not a joint of {robot}; its joints: {names}")
+        j = model.getJointId(name)
+        if model.nvs[j] != 1:
+            raise RobotLoadError(f"locked joint {name!r} has {model.nvs[j]} degrees of freedom; lock 1-dof joints")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a number") from None
+        if isinstance(value, bool) or not np.isfinite(v):
+            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a finite number")
+        if model.nqs[j] == 1:  # a continuous joint (cos, sin) has no limits
+            lo, hi = model.lowerPositionLimit[model.idx_qs[j]], model.upperPositionLimit[model.idx_qs[j]]
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                raise RobotLoadError(f"locked joint {name!r} = {v:g} is outside its limits [{lo:g}, {hi:g}]")
+        out[name] = v
+    return out
+
+
+def _reduce(model, cmodel, vmodel, locked: dict[str, float], q_full):
+    """The models with the ``locked`` joints fixed at their values (the rest of ``q_full`` kept)."""
+    q_full = np.array(q_full, dtype=float)
+    ids = sorted(model.getJointId(n) for n in locked)
+    for n, v in locked.items():
+        j = model.getJointId(n)
+        iq = model.idx_qs[j]
+        if model.nqs[j] == 2:
+            q_full[iq : iq + 2] = np.cos(v), np.sin(v)
+        else:
+            q_full[iq] = v
+    dropped = {model.idx_qs[j] + k for j in ids for k in range(model.nqs[j])}
+    keep = [i for i in range(model.nq) if i not in dropped]
+    geoms = [g for g in (cmodel, vmodel) if g is not None]
+    reduced, geoms = pin.buildReducedModel(model, geoms, ids, q_full)
+    geoms = iter(geoms)
+    cmodel = next(geoms) if cmodel is not None else None
+    vmodel = next(geoms) if vmodel is not None else None
+    return reduced, cmodel, vmodel, q_full[keep]
+
+
+def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = None, locked_joints=None) -> Robot:
     """Load one of the known arms by name: ``paper-arm``, ``panda`` or ``ur5``.
 
     Parameters
@@ -679,23 +790,41 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
     name : str
         Robot name (see :data:`ROBOT_NAMES`).
     convex_hulls : bool, default True
-        Convert mesh collision shapes to convex hulls (UR5). ``False`` keeps the raw meshes.
+        Convert mesh collision shapes to convex hulls (UR5, the Panda's meshes). ``False`` keeps
+        the raw meshes.
+    collision : {"primitive", "mesh"}, optional
+        The collision model (see :data:`COLLISION_MODELS`); the preset's first by default. For the
+        Panda, ``"primitive"`` is ``panda_collision.urdf`` (39 capsules, cylinders and spheres:
+        fatter than the arm, cheaper) and ``"mesh"`` is ``panda.urdf``'s collision meshes as
+        convex hulls (closer to the arm, as MoveIt and MotionBenchMaker check it), with the same
+        SRDF pairs and default state.
+    locked_joints : mapping of str to float, optional
+        Joints to fix at the given values, within their limits (rad or m), in addition to the
+        preset's own (the Panda's fingers, at the SRDF's default unless given here): e.g.
+        ``{"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}`` opens the Panda's hand.
 
     Raises
     ------
     RobotLoadError
-        For an unknown name or a missing data file.
+        For an unknown name or collision model, a missing data file, an unknown locked joint or
+        a value outside its limits.
     """
     if not isinstance(name, str) or name not in _PRESETS:
         raise RobotLoadError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}, or give a URDF path")
     p = _PRESETS[name]
+    choices = COLLISION_MODELS[name]
+    collision = choices[0] if collision is None else collision
+    if collision not in choices:
+        raise RobotLoadError(f"{name} has no {collision!r} collision model; its collision models: {', '.join(choices)}")
     if p.urdf == "paper":
-        robot = Robot.from_urdf(PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name)
-        robot.preset = name
+        robot = Robot.from_urdf(
+            PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name, locked_joints=locked_joints
+        )
+        robot.preset, robot.collision = name, collision
         return robot
     share = example_robot_data_dir()
     robots = share / "example-robot-data" / "robots"
-    urdf = robots / p.urdf
+    urdf = robots / (p.mesh_urdf if collision == "mesh" and p.mesh_urdf else p.urdf)
     if not urdf.is_file():
         raise RobotLoadError(f"{name}: URDF not found at {urdf}")
     model, cmodel, vmodel = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(share)])
@@ -705,19 +834,19 @@ def load_robot(name: str, *, convex_hulls: bool = True) -> Robot:
         pin.loadReferenceConfigurations(model, str(srdf), False)
         if "default" in model.referenceConfigurations:
             q_full = model.referenceConfigurations["default"].copy()
-    if p.locked_joints:
-        ids = [model.getJointId(j) for j in p.locked_joints]
-        locked_q = {model.idx_qs[j] + k for j in ids for k in range(model.nqs[j])}
-        keep = [i for i in range(model.nq) if i not in locked_q]
-        model, (cmodel, vmodel) = pin.buildReducedModel(model, [cmodel, vmodel], ids, q_full)
-        q_full = q_full[keep]
+    if p.q_ref is not None:  # the preset's home, in the full model's joints
+        q_full = np.array(p.q_ref, dtype=float)
+    user = _check_locks(model, locked_joints, name)
+    locked = {j: float(q_full[model.idx_qs[model.getJointId(j)]]) for j in p.locked_joints} | user
+    if locked:
+        model, cmodel, vmodel, q_full = _reduce(model, cmodel, vmodel, locked, q_full)
     if srdf is not None and srdf.is_file():
         # Self-collision pairs the SRDF disables are removed; obstacle pairs are added by the scene.
         cmodel.addAllCollisionPairs()
         pin.removeCollisionPairs(model, cmodel, str(srdf), False)
-    if convex_hulls and p.convex_hulls:
+    if convex_hulls and (p.convex_hulls or collision == "mesh"):
         _to_convex_hulls(cmodel)
-    q_ref = np.array(p.q_ref) if p.q_ref is not None else q_full
-    robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_ref, name=name)
+    robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_full, name=name, locked_joints=locked)
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
+    robot.collision = collision
     return robot

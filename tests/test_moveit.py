@@ -263,3 +263,58 @@ def test_yaml_files_are_never_unsafe_loaded(tmp_path):
     (tmp_path / "evil.yaml").write_text("world: !!python/object/apply:os.system ['echo pwned']\n")
     with pytest.raises(LfdPsoError, match="not valid YAML"):
         load_scene(tmp_path / "evil.yaml")
+
+
+# ---------------------------------------------------------------------------- requests
+OPEN = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
+
+
+@pytest.fixture(scope="module")
+def open_panda():
+    from lfdpso_pin import load_robot
+
+    return load_robot("panda", collision="mesh", locked_joints=OPEN)
+
+
+def test_motionbenchmaker_requests_give_start_and_goal(mbm, open_panda):
+    import yaml
+
+    from lfdpso_pin.moveit import load_request
+
+    names = [f"panda_joint{k}" for k in range(1, 8)]
+    for d in mbm:
+        for f in sorted(d.glob("request*.yaml"))[:5]:
+            req = load_request(f, open_panda)
+            raw = yaml.safe_load(f.read_text())
+            state = dict(zip(raw["start_state"]["joint_state"]["name"], raw["start_state"]["joint_state"]["position"]))
+            goal = {c["joint_name"]: c["position"] for c in raw["goal_constraints"][0]["joint_constraints"]}
+            np.testing.assert_array_equal(req.start, [state[n] for n in names])
+            np.testing.assert_array_equal(req.goal, [goal[n] for n in names])
+            assert state["panda_finger_joint1"] == 0.065  # past the 0.04 limit: ignored, the fingers are locked
+
+
+def test_bad_requests_say_what(tmp_path, open_panda):
+    from lfdpso_pin.moveit import load_request
+
+    arm = [f"panda_joint{k}" for k in range(1, 8)]
+    home = [0, -0.785, 0, -2.356, 0, 1.571, 0.785]
+
+    def request(start_names, start, goal):
+        cons = "".join(f"      - {{joint_name: {n}, position: {v}}}\n" for n, v in goal.items())
+        return (
+            f"start_state:\n  joint_state:\n    name: {start_names}\n    position: {start}\n"
+            f"goal_constraints:\n  - joint_constraints:\n{cons}"
+        )
+
+    good_goal = dict(zip(arm, home))
+    cases = [
+        (request(arm, home, dict(good_goal, panda_joint4=0.5)), r"goal\[3\] = 0\.5 is outside the joint limits"),
+        (request(arm[:6], home[:6], good_goal), "start_state has no value for joint 'panda_joint7'"),
+        (request(arm + ["gripper"], home + [0], good_goal), "'gripper' is not a joint of 'panda'"),
+        (request(arm, home[:6], good_goal), "as many positions as names"),
+        ("start_state: {}\n", "not a MoveIt motion-plan request"),
+    ]
+    for k, (text, message) in enumerate(cases):
+        (tmp_path / f"r{k}.yaml").write_text(text)
+        with pytest.raises(LfdPsoError, match=message):
+            load_request(tmp_path / f"r{k}.yaml", open_panda)

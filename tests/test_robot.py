@@ -111,3 +111,147 @@ def test_bad_inputs(arm, tmp_path):
         arm.ik([0.1, np.inf, 0.0])
     with pytest.raises(LfdPsoError, match="joint limits"):
         arm.check_q([0.0, 0.0, -1.0])
+
+
+# ---------------------------------------------------------------------------- locked joints, collision models
+OPEN = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
+
+
+def _full_panda(urdf="panda_collision.urdf"):
+    from lfdpso_pin import example_robot_data_dir
+
+    share = example_robot_data_dir()
+    path = share / "example-robot-data/robots/panda_description/urdf" / urdf
+    return pin.buildModelsFromUrdf(str(path), package_dirs=[str(share)])
+
+
+@pytest.mark.parametrize("collision", ["primitive", "mesh"])
+def test_locked_fingers_sit_where_the_full_model_puts_them(collision):
+    """The reduced model at q places every link as the full model at (q, fingers) does (Pinocchio's FK
+    of the full model is the reference), for the fingers' default and open values."""
+    model, cmodel, _ = _full_panda("panda.urdf" if collision == "mesh" else "panda_collision.urdf")
+    rng = np.random.default_rng(0)
+    for locks in ({}, OPEN, {"panda_finger_joint1": 0.02, "panda_joint7": 0.3}):
+        robot = load_robot("panda", collision=collision, locked_joints=locks)
+        full = {"panda_finger_joint1": 0.001, "panda_finger_joint2": 0.0} | locks
+        assert robot.locked_joints == full and robot.collision == collision
+        data, rdata = model.createData(), robot.model.createData()
+        for _ in range(3):
+            q = rng.uniform(robot.lower, robot.upper)
+            qf = np.empty(model.nq)
+            for j in range(1, model.njoints):
+                n = model.names[j]
+                qf[model.idx_qs[j]] = full[n] if n in full else q[robot.model.idx_qs[robot.model.getJointId(n)]]
+            pin.framesForwardKinematics(model, data, qf)
+            pin.framesForwardKinematics(robot.model, rdata, q)
+            for name in ("panda_leftfinger", "panda_rightfinger", "panda_hand_tcp"):
+                a = data.oMf[model.getFrameId(name)]
+                b = rdata.oMf[robot.model.getFrameId(name)]
+                np.testing.assert_allclose(b.homogeneous, a.homogeneous, atol=1e-12)
+        # the fingers' collision geometry goes with them: 2 x 0.04 m apart when open
+        gm = robot.collision_model
+        gd = gm.createData()
+        pin.updateGeometryPlacements(robot.model, rdata, gm, gd, robot.q_ref)
+        ids = [i for i, g in enumerate(gm.geometryObjects) if "finger" in g.name]
+        assert ids and all(gm.geometryObjects[i].parentJoint != 0 for i in ids)
+
+
+def test_the_mesh_panda_has_the_primitive_pandas_pairs_and_home():
+    import coal
+
+    prim, mesh = load_robot("panda"), load_robot("panda", collision="mesh")
+    assert all(not isinstance(g.geometry, coal.BVHModelBase) for g in mesh.collision_model.geometryObjects)
+    assert any(isinstance(g.geometry, coal.ConvexBase) for g in mesh.collision_model.geometryObjects)
+    np.testing.assert_array_equal(mesh.q_ref, prim.q_ref)
+
+    def link_pairs(r):
+        cm, m = r.collision_model, r.model
+        name = lambda k: m.frames[cm.geometryObjects[k].parentFrame].name  # noqa: E731
+        return {frozenset((name(p.first), name(p.second))) for p in cm.collisionPairs}
+
+    assert link_pairs(mesh) == link_pairs(prim) and len(link_pairs(mesh)) > 10
+    raw = load_robot("panda", collision="mesh", convex_hulls=False)
+    assert any(isinstance(g.geometry, coal.BVHModelBase) for g in raw.collision_model.geometryObjects)
+
+
+def test_from_urdf_locks_a_joint_and_drops_it_from_a_full_home():
+    robot = Robot.from_urdf(PAPER_ARM_URDF, "end_effector", locked_joints={"joint2": 0.3}, q_ref=[2.75, 0.3, 0.75])
+    assert robot.nv == 2 and robot.locked_joints == {"joint2": 0.3}
+    np.testing.assert_allclose(robot.q_ref, [2.75, 0.75])
+    np.testing.assert_allclose(robot.fk([0.1, 0.5]), paper_arm_fk([0.1, 0.3, 0.5]), atol=1e-12)
+    d = robot.locked_joints
+    d["joint2"] = 9.0  # a copy: the record cannot be changed from outside
+    assert robot.locked_joints == {"joint2": 0.3}
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"locked_joints": {"panda_finger_joint3": 0.01}}, "'panda_finger_joint3' is not a joint of panda"),
+        ({"locked_joints": {"panda_finger_joint1": 0.065}}, r"0\.065 is outside its limits \[0, 0\.04\]"),
+        ({"locked_joints": {"panda_joint1": float("nan")}}, "not a finite number"),
+        ({"locked_joints": {"panda_joint1": "open"}}, "not a number"),
+        ({"locked_joints": ["panda_joint1"]}, "must map joint names to values"),
+        ({"collision": "voxels"}, "no 'voxels' collision model; its collision models: primitive, mesh"),
+    ],
+)
+def test_bad_locks_and_collision_models_say_so(kwargs, message):
+    with pytest.raises(RobotLoadError, match=message) as info:
+        load_robot("panda", **kwargs)
+    assert "\n" not in str(info.value)
+    with pytest.raises(RobotLoadError, match="no 'primitive' collision model"):
+        load_robot("ur5", collision="primitive")
+
+
+def test_a_model_refuses_other_locked_values(tmp_path):
+    from lfdpso_pin import MPG, make_demonstrations
+    from lfdpso_pin._settings import load_model
+    from lfdpso_pin.planner import LfdPsoPlanner
+
+    closed, opened = load_robot("panda"), load_robot("panda", locked_joints=OPEN)
+    goals = closed.fk(closed.q_ref) + np.array([[0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, -0.05]])
+    model = MPG().fit(goals, make_demonstrations(opened, goals))
+    assert model.locked_joints_ == OPEN
+    with pytest.raises(LfdPsoError, match=r"'panda_finger_joint1' locked at 0\.04, the robot has it locked at 0\.001"):
+        LfdPsoPlanner(closed, model, [])
+    LfdPsoPlanner(opened, model, [])  # the same values: accepted
+    path = model.save(tmp_path / "m.npz")
+    assert MPG.load(path).locked_joints_ == OPEN
+    with pytest.raises(LfdPsoError, match="locked at 0.001"):
+        load_model(path, closed)
+    load_model(path, opened)
+    # a file saved before the record: loads, and checks what it can (the joints), not the values
+    with np.load(path, allow_pickle=False) as f:
+        old = {k: f[k] for k in f.files if not k.startswith("locked_")}
+    np.savez(tmp_path / "old.npz", **old)
+    assert load_model(tmp_path / "old.npz", closed).locked_joints_ is None
+
+
+def test_lock_in_settings_cli_and_jsonl(tmp_path, capsys):
+    from lfdpso_pin._settings import PlanSettings, build_robot
+    from lfdpso_pin.cli import main
+
+    s = PlanSettings.from_dict(
+        {"query": [0.5, 0, 0.5], "obstacles": [[0, 0, 0, 0.1]], "robot": "panda", "collision": "mesh", "lock": OPEN}
+    )
+    assert s.lock == tuple(sorted(OPEN.items())) and PlanSettings.from_dict(s.to_dict()) == s
+    assert s.to_dict()["lock"] == OPEN
+    robot = build_robot(s)
+    assert robot.locked_joints == OPEN and robot.collision == "mesh"
+    with pytest.raises(LfdPsoError, match="given twice"):
+        PlanSettings(query=(0, 0, 1), obstacles=((0, 0, 0, 1),), lock=(("a", 1.0), ("a", 2.0)))
+    with pytest.raises(LfdPsoError, match="must map joint names"):
+        PlanSettings(query=(0, 0, 1), obstacles=((0, 0, 0, 1),), lock=[1, 2])
+    base = ["plan", "--robot", "panda", "--query", "0.5", "0", "0.5", "--obstacle", "0", "0", "0", "0.1"]
+    for extra, message in (
+        (["--lock", "panda_finger_joint1=0.065"], "outside its limits"),
+        (["--lock", "panda_finger_joint1"], "expected JOINT=VALUE"),
+        (["--lock", "panda_fingers=0.04"], "is not a joint of panda"),
+        (["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--collision", "mesh"], "a URDF robot"),
+    ):
+        try:
+            code = main(base + extra + ["--out", str(tmp_path / "p.npz")])
+        except SystemExit as exc:  # argparse's own usage errors
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and err.count("\n") == 1, err
