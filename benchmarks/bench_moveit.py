@@ -32,6 +32,7 @@ from harness import ROOT, Target, clock, finish, fmt, header, parser, table  # n
 
 from lfdpso_pin import load_robot, load_scene  # noqa: E402
 from lfdpso_pin.collision import CollisionScene  # noqa: E402
+from lfdpso_pin.errors import LfdPsoError  # noqa: E402
 from lfdpso_pin.moveit import load_request  # noqa: E402
 
 ARCHIVE = ROOT / "benchmarks" / "data" / "mbm" / "panda_problems.tar.bz2"
@@ -90,13 +91,19 @@ def main() -> int:
         rest = {m: collections.Counter() for m in MODELS}
         cost = {m: [] for m in MODELS}
         rng = np.random.default_rng(args.seed)
-        rows = []
+        rows, refused = [], []
         for name, files in problems.items():
             row = [name, len(files)]
             for m in MODELS:
                 robot = robots[m]
                 for f in files:
-                    req = load_request(f.with_name(f.name.replace("scene", "request")), robot)
+                    try:
+                        req = load_request(f.with_name(f.name.replace("scene", "request")), robot)
+                    except LfdPsoError as exc:  # a goal outside example-robot-data's joint limits
+                        rest[m]["outside the joint limits"] += 1
+                        if m == MODELS[0]:
+                            refused.append(str(exc).split("problems/")[-1])
+                        continue
                     scene = CollisionScene(robot, scenes[f], r_safe=R_SAFE)
                     d = scene.distances(np.stack([req.start, req.goal])).min(axis=1)
                     ok = d >= R_SAFE
@@ -116,8 +123,14 @@ def main() -> int:
             f"### Start and goal clear of their scene by R_safe = {R_SAFE * 1e3:g} mm (fingers open, 0.04 m)\n",
             table(["class", "problems", "meshes (convex hulls)", "primitive model"], rows),
             "\nNot clear: "
-            + "; ".join(f"{m}: start {rest[m]['start']}, goal {rest[m]['goal']}" for m in MODELS)
-            + " (problems can fail at both).\n",
+            + "; ".join(
+                f"{m}: start {rest[m]['start']}, goal {rest[m]['goal']}, request refused "
+                f"{rest[m]['outside the joint limits']}"
+                for m in MODELS
+            )
+            + " (a problem can fail at both ends). Refused requests (counted as not clear): "
+            + ("; ".join(refused) or "none")
+            + ".\n",
             "### Distance cost per configuration (every link against every object, exact Coal distances)\n",
             table(
                 ["collision model", "robot geometries", "objects per scene (median)", "CPU per configuration [us]"],

@@ -5,12 +5,17 @@ The scene, under ``/meshcat/lfdpso``::
     robot/visuals/...      the robot (Pinocchio's MeshcatVisualizer), animated along ``plan.q``
     ghost/visuals/...      a translucent copy animated along ``plan.q_lfd`` (the motion before adaptation)
     obstacles/obstacle_k   translucent spheres, :data:`OBSTACLE_COLOR` (``.../xray``: a faint copy
-                           drawn over the robot, so that an arm in front never hides an obstacle)
+                           drawn over the robot, so that an arm in front never hides an obstacle);
+                           boxes, capsules, cylinders, cones (``other_k``), meshes and point clouds
+                           likewise. A named obstacle's node is its name (a MoveIt object id), so
+                           that MeshCat's scene tree lists the objects by name.
     trails/lfd             the LfD end-effector path, :data:`LFD_COLOR` (a line and a sphere per waypoint)
     trails/adapted         the adapted end-effector path, :data:`ADAPTED_COLOR`
 
 Static pages (:meth:`PlanViewer.static_html`, :func:`plan_to_html`) also carry a title and a
-legend of these colours, with the plan's clearance verdict, in an HTML box in the upper left corner.
+legend of these colours, with the names of the obstacles and the plan's clearance verdict, in an
+HTML box in the upper left corner. The camera frames the whole scene: the robot at both ends of
+both motions, the trails, and every obstacle (meshes and point clouds included).
 
 WebGL draws lines 1 px wide whatever ``linewidth`` says, so every trail waypoint also gets a small
 sphere: that is what one sees in a screenshot.
@@ -455,6 +460,7 @@ class PlanViewer:
         self.scene_transform = None
         self.camera_position = None
         self._world_points = None
+        self._files_cache = None
         if start:
             self.start()
 
@@ -631,20 +637,33 @@ class PlanViewer:
             self.ghost_viz.display(a["q_lfd"][0])
 
     def _draw_obstacles(self, root) -> None:
-        """Spheres (``plan.spheres``), boxes and capsules (the plan's report), in :data:`OBSTACLE_COLOR`."""
+        """Spheres (``plan.spheres``), then boxes, capsules, cylinders and cones, meshes and point
+        clouds (the plan's report), in :data:`OBSTACLE_COLOR`; a named obstacle's node is its name."""
         import meshcat.geometry as mg
 
+        nodes = _NodeNames()
+        names = _sphere_names(self.plan, len(self._arrays["obstacles"]))
         for k, (x, y, z, r) in enumerate(self._arrays["obstacles"]):
-            node = root[f"obstacles/obstacle_{k}"]
+            node = root[f"obstacles/{nodes.get(names[k], f'obstacle_{k}')}"]
             _set_obstacle_object(node, mg.Sphere(float(r)))
             node.set_transform(_translation([x, y, z]))
         for k, o in enumerate(_other_obstacles(self.plan)):
-            node = root[f"obstacles/other_{k}"]
+            node = root[f"obstacles/{nodes.get(o.get('name'), f'other_{k}')}"]
             if o["type"] == "Box":
                 T = _translation(o["center"])
                 if o.get("rotation") is not None:
                     T[:3, :3] = np.asarray(o["rotation"], dtype=float)
                 _set_obstacle_object(node, mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))))
+                node.set_transform(T)
+            elif o["type"] in ("Cylinder", "Cone"):
+                # three.js cylinders run along their y axis: turn y onto the obstacle's z (its axis);
+                # a cone's tip (three.js radiusTop) is then at +z, as Coal's and MoveIt's.
+                T = _translation(o["center"])
+                R = np.eye(3) if o.get("rotation") is None else np.asarray(o["rotation"], dtype=float)
+                T[:3, :3] = R @ _Y_TO_Z
+                r, L = float(o["radius"]), float(o["length"])
+                shape = mg.Cylinder(L, r) if o["type"] == "Cylinder" else mg.Cylinder(L, radiusTop=0.0, radiusBottom=r)
+                _set_obstacle_object(node, shape)
                 node.set_transform(T)
             else:  # Capsule: a cylinder (three.js: along y) and two end spheres
                 a_, b_ = np.asarray(o["a"], dtype=float), np.asarray(o["b"], dtype=float)
@@ -657,7 +676,13 @@ class PlanViewer:
                     _set_obstacle_object(node[end], mg.Sphere(float(o["radius"])))
                     node[end].set_transform(_translation(p_))
 
-        _draw_scene_files(root["obstacles"], self.plan)  # meshes, point clouds (arms engineer)
+        _draw_scene_files(root["obstacles"], self._file_obstacles(), nodes)  # meshes, point clouds
+
+    def _file_obstacles(self) -> list:
+        """The plan's meshes and point clouds, read once (for the camera and the drawing)."""
+        if self._files_cache is None:
+            self._files_cache = _read_scene_files(self.plan)
+        return self._files_cache
 
     def _draw_trails(self, root, r_marker: float) -> None:
         """Both end-effector paths: a line and a small sphere per waypoint (WebGL lines are 1 px)."""
@@ -700,6 +725,9 @@ class PlanViewer:
         pts = [a["ee"], a["ee_lfd"], np.zeros((1, 3))]  # the trails and the robot base
         for o in a["obstacles"]:
             pts.append(_sphere_points(o[:3], o[3]))
+        # Every other obstacle by the corners of its box: solids, meshes and clouds alike.
+        pts += [_obstacle_corners(o) for o in _other_obstacles(self.plan)]
+        pts += [_obstacle_corners(ob) for _, ob in self._file_obstacles()]
         # The robot's geometry at both ends of both motions, as the corners of its boxes.
         Q = np.stack([a["q"][0], a["q"][-1], a["q_lfd"][len(a["q_lfd"]) // 2], a["q_lfd"][-1]])
         gmodel = robot.visual_model if robot.visual_model is not None else robot.collision_model
@@ -767,6 +795,10 @@ def _verdict_lines(report: dict) -> list[str]:
     return lines
 
 
+#: Obstacle names listed in the legend of a page; the rest are counted.
+_LEGEND_NAMES = 12
+
+
 def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
     """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
     it lets mouse events through to the orbit controls."""
@@ -776,10 +808,14 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
         g = np.asarray(plan.query, dtype=float).ravel()
         goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
         title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
+    names = _obstacle_names(plan)
+    shown = ", ".join(names[:_LEGEND_NAMES]) + (
+        f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
+    )
     rows = [
         (_css(LFD_COLOR), "line", "LfD end-effector path (before adaptation)"),
         (_css(ADAPTED_COLOR), "line", "adapted end-effector path (the plan)"),
-        (_css(OBSTACLE_COLOR), "disc", "obstacles"),
+        (_css(OBSTACLE_COLOR), "disc", "obstacles" + (f": {shown}" if names else "")),
     ]
     if ghost:
         r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
@@ -852,37 +888,99 @@ def _ghost_model(robot, ghost):
     return chosen
 
 
+#: Turns three.js's cylinder axis (y) onto an obstacle's z axis: a quarter turn about x.
+_Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_SOLIDS = ("Box", "Capsule", "Cylinder", "Cone")
+
+
 def _other_obstacles(plan) -> list:
-    """Boxes and capsules of a plan, as scene entries (its report)."""
-    return [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Box", "Capsule")]
+    """Boxes, capsules, cylinders and cones of a plan, as scene entries (its report)."""
+    return [o for o in plan.report.get("obstacles", []) if o.get("type") in _SOLIDS]
 
 
-def _draw_scene_files(node, plan) -> None:
-    """Draw a plan's meshes (triangle meshes) and point clouds (meshcat points, one voxel wide).
+def _sphere_names(plan, n: int) -> list:
+    """The names of the plan's sphere obstacles (None where unnamed), in ``plan.spheres`` order."""
+    from .obstacles import Sphere
 
-    They are rebuilt from the plan's report (the scene entries, with their files): a file that
-    cannot be read any more is skipped with a warning, so the rest of the scene still shows.
-    """
-    import warnings
+    names = [o.name for o in getattr(plan, "obstacles", []) if isinstance(o, Sphere)]
+    return names if len(names) == n else [None] * n
 
-    from .obstacles import Mesh
+
+def _obstacle_names(plan) -> list[str]:
+    """Every named obstacle of the plan (its report's entries, else its typed obstacles)."""
+    entries = plan.report.get("obstacles") if isinstance(getattr(plan, "report", None), dict) else None
+    if entries:
+        return [str(e["name"]) for e in entries if isinstance(e, dict) and e.get("name")]
+    return [str(o.name) for o in getattr(plan, "obstacles", []) if getattr(o, "name", None)]
+
+
+class _NodeNames:
+    """MeshCat node names of obstacles: the obstacle's name when it has one (unique), else a default."""
+
+    def __init__(self):
+        self.taken = set()
+
+    def get(self, name, default: str) -> str:
+        out = default
+        if name:
+            out = str(name).strip("/") or default
+            if out in self.taken:
+                out = f"{out}_{len(self.taken)}"
+        self.taken.add(out)
+        return out
+
+
+def _obstacle_corners(o) -> np.ndarray:
+    """Corners (8, 3) of the world box of an obstacle (a typed one or a scene entry)."""
+    from .obstacles import PointCloud
     from .scene import load_scene
 
-    mg = _import_meshcat().geometry
+    if isinstance(o, dict):
+        (o,) = load_scene([o])
+    if isinstance(o, PointCloud):  # its points' box (no OcTree built for this)
+        P = o.world_points()
+        lo, hi = P.min(axis=0) - o.resolution, P.max(axis=0) + o.resolution
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    geom, M = o.to_coal()
+    geom.computeLocalAABB()
+    lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
+    local = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return local @ M.rotation.T + M.translation
+
+
+def _read_scene_files(plan) -> list:
+    """``(k, obstacle)`` of a plan's meshes and point clouds (k: index among them), rebuilt from its report
+    (the scene entries, with their files): a file that cannot be read any more is skipped with a warning,
+    so the rest of the scene still shows."""
+    import warnings
+
+    from .scene import load_scene
+
     entries = [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Mesh", "PointCloud")]
+    out = []
     for k, entry in enumerate(entries):
         try:
             (ob,) = load_scene([entry])
         except LfdPsoError as exc:
-            warnings.warn(f"viewer: obstacle not drawn: {exc}", RuntimeWarning, stacklevel=3)
+            warnings.warn(f"viewer: obstacle not drawn: {exc}", RuntimeWarning, stacklevel=4)
             continue
+        out.append((k, ob))
+    return out
+
+
+def _draw_scene_files(node, obstacles, nodes: _NodeNames) -> None:
+    """Draw meshes (triangle meshes) and point clouds (meshcat points, one voxel wide)."""
+    from .obstacles import Mesh
+
+    mg = _import_meshcat().geometry
+    for k, ob in obstacles:
         if isinstance(ob, Mesh):
             V, T = ob.triangles()
-            _set_obstacle_object(node[f"mesh_{k}"], mg.TriangularMeshGeometry(V, T))
+            _set_obstacle_object(node[nodes.get(ob.name, f"mesh_{k}")], mg.TriangularMeshGeometry(V, T))
         else:
             P = ob.world_points().T.astype(np.float32)
             rgb = np.array([(OBSTACLE_COLOR >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
-            node[f"cloud_{k}"].set_object(
+            node[nodes.get(ob.name, f"cloud_{k}")].set_object(
                 mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1), size=float(ob.resolution))
             )
 

@@ -690,3 +690,48 @@ def test_grid_only_when_asked_at_the_base(paper, paper_plan, servers, tmp_path):
     # (three.js grids lie in x-z) sits on /Grid/<object> and is left alone.
     np.testing.assert_allclose(tfs["/Grid"][:3, :3], np.eye(3))
     np.testing.assert_allclose(tfs["/Grid"][:3, 3], tfs[ROOT][:3, 3], atol=1e-12)
+
+
+def test_cylinders_cones_names_and_a_camera_on_the_whole_scene(paper, tmp_path):
+    """MoveIt objects: cylinders and cones drawn along their axis, nodes and legend by name, and the
+    camera framing a far obstacle too (the view holds every corner of its box)."""
+    import pinocchio as pin
+
+    from lfdpso_pin import Box, Cone, Cylinder
+    from lfdpso_pin.obstacles import obstacle_to_dict
+
+    R = pin.rpy.rpyToMatrix(0.4, -0.3, 0.2)
+    solids = [
+        Cylinder([0.12, 0.02, 0.0], 0.005, 0.03, R, name="Can1"),
+        Cone([0.10, -0.05, 0.02], 0.01, 0.02, name="shelf/0"),
+        Box([0.6, 0.5, 0.4], [0.05, 0.05, 0.05], name="far"),
+    ]
+    plan = make_plan(paper)
+    plan.report = {"obstacles": [obstacle_to_dict(o) for o in solids]}
+    path = viz.plan_to_html(plan, paper, tmp_path / "c.html", center=False, root_transform=np.eye(4))
+    html = path.read_text(encoding="utf-8")
+    cmds = decode_commands(html)
+    objs, tfs, props = objects(cmds), transforms(cmds), properties(cmds)
+    can = geometry_of(objs[f"{ROOT}/obstacles/Can1"])
+    assert can["type"] == "CylinderGeometry" and can["height"] == pytest.approx(0.03)
+    assert can["radiusTop"] == can["radiusBottom"] == pytest.approx(0.005)
+    T = tfs[f"{ROOT}/obstacles/Can1"]
+    np.testing.assert_allclose(T[:3, :3] @ [0, 1, 0], R[:, 2], atol=1e-12)  # three.js y -> the axis
+    np.testing.assert_allclose(T[:3, 3], [0.12, 0.02, 0.0])
+    cone = geometry_of(objs[f"{ROOT}/obstacles/shelf/0"])
+    assert cone["radiusTop"] == 0 and cone["radiusBottom"] == pytest.approx(0.01)  # the tip at +z
+    np.testing.assert_allclose(tfs[f"{ROOT}/obstacles/shelf/0"][:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-12)
+    legend = re.search(r'<div id="lfdpso-legend".*?</div></div>', html, re.S).group(0)
+    assert "obstacles: Can1, shelf/0, far" in legend
+    # the camera: every corner of the far box inside the view
+    fov = props[("/Cameras/default/rotated/<object>", "fov")]
+    x, y, z = props[("/Cameras/default/rotated/<object>", "position")]
+    eye = np.array([x, -z, y])
+    back = eye / np.linalg.norm(eye)
+    right = np.cross([0, 0, 1], back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    corners = np.array([[x, y, z] for x in (0.55, 0.65) for y in (0.45, 0.55) for z in (0.35, 0.45)])
+    depth = np.linalg.norm(eye) - corners @ back
+    tan_v = np.tan(np.radians(fov) / 2)
+    assert np.all(np.abs(corners @ right) / depth < tan_v * 4 / 3) and np.all(np.abs(corners @ up) / depth < tan_v)
