@@ -416,8 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--scene",
         action="append",
         metavar="FILE",
-        help="scene file (JSON: spheres, boxes, capsules, meshes, point clouds; see lfdpso_pin.scene), "
-        "repeatable, combinable with --obstacle; all but spheres need --space joint",
+        help="scene file: JSON (spheres, boxes, capsules, cylinders, cones, meshes, point clouds; see "
+        "lfdpso_pin.scene), a MoveIt planning scene (.yaml) or an RViz .scene file; repeatable, combinable "
+        "with --obstacle; all but spheres need --space joint",
     )
     plan.add_argument(
         "--space",
