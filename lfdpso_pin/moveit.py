@@ -338,19 +338,23 @@ def load_planning_scene(path) -> list:
         by its vertices.
     """
     path = Path(path)
-    if not path.is_file():
-        raise LfdPsoError(f"scene file not found: {path}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LfdPsoError(f"cannot read scene file {path}: {exc}") from None
-    what = str(path)
+    text, what = _read_text(path, "scene")
     if path.suffix.lower() == ".scene":
         return _scene_text(text, what)
     content = _safe_yaml(text, what)
     objects, frames = _collision_objects(content, what)
     base = path.resolve().parent
     return [o for k, obj in enumerate(objects) for o in _yaml_object(obj, k, frames, base, what)]
+
+
+def _read_text(path: Path, kind: str) -> tuple[str, str]:
+    """The text of a ``kind`` file and how messages name it, or a one-line error."""
+    if not path.is_file():
+        raise LfdPsoError(f"{kind} file not found: {path}")
+    try:
+        return path.read_text(encoding="utf-8"), str(path)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LfdPsoError(f"cannot read {kind} file {path}: {exc}") from None
 
 
 def _safe_yaml(text: str, what: str):
@@ -399,14 +403,7 @@ def load_request(path, robot) -> MotionRequest:
         One line: no start state or goal, a goal with other than joint constraints or with several
         alternatives, a joint missing or unknown, a value outside the limits.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise LfdPsoError(f"request file not found: {path}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LfdPsoError(f"cannot read request file {path}: {exc}") from None
-    what = str(path)
+    text, what = _read_text(Path(path), "request")
     content = _safe_yaml(text, what)
     if not isinstance(content, dict) or "goal_constraints" not in content:
         raise LfdPsoError(f"{what}: not a MoveIt motion-plan request (no goal_constraints)")
