@@ -269,8 +269,7 @@ class Robot:
         locked_joints : mapping of str to float, optional
             Joints to fix at the given values (rad or m, within their limits), e.g. a gripper's
             fingers open: they leave the model (:func:`pinocchio.buildReducedModel`, applied to
-            the collision and visual models too), and :attr:`locked_joints` records them. The
-            other joints keep the neutral configuration's placement of the locked ones.
+            the collision and visual models too), and :attr:`locked_joints` records them.
 
         Raises
         ------
