@@ -37,6 +37,7 @@ ORDER = [
     "bench_scaling",
     "bench_coupling",
     "bench_requests",
+    "bench_moveit",
 ]
 README = "README-tables.md"
 

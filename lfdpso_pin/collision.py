@@ -33,6 +33,8 @@ from .errors import LfdPsoError
 from .obstacles import (
     Box,
     Capsule,
+    Cone,
+    Cylinder,
     Mesh,
     Obstacle,
     PointCloud,
@@ -47,6 +49,8 @@ __all__ = [
     "Sphere",
     "Box",
     "Capsule",
+    "Cylinder",
+    "Cone",
     "Mesh",
     "PointCloud",
     "Obstacle",

@@ -155,6 +155,9 @@ class Demonstrations:
         The end-effector pose at the last sample of every demonstration, ``x y z qx qy qz qw``
         (metres; quaternion x y z w): from its file, else Pinocchio's FK. A model fitted with
         ``MPG(query_kind="pose")`` learns from them.
+    locked_joints : dict of str to float, optional
+        The robot's locked joints and their values (:attr:`Robot.locked_joints`), when known:
+        the demonstrations hold for those values only.
     """
 
     queries: np.ndarray
@@ -166,6 +169,7 @@ class Demonstrations:
     ee_frame: str | None = None
     sources: tuple | None = None
     goal_poses: np.ndarray | None = None
+    locked_joints: dict | None = None
 
     def __post_init__(self):
         self.queries = as_array(self.queries, "demonstrations.queries", (None, None))
@@ -192,6 +196,8 @@ class Demonstrations:
                 raise LfdPsoError(
                     f"demonstrations.goal_poses[{k}]: the quaternion (x y z w) has norm {norms[k]:.6g}, not 1"
                 )
+        if self.locked_joints is not None:
+            self.locked_joints = {str(k): float(v) for k, v in dict(self.locked_joints).items()}
 
     @property
     def goal_rotations(self) -> np.ndarray | None:
@@ -301,7 +307,9 @@ def make_demonstrations(
         q, qd, qdd = min_jerk(q_home, q_goal, t)
         Q.append(q), QD.append(qd), QDD.append(qdd)
     poses = _goal_poses(robot, [q[-1] for q in Q])
-    return Demonstrations(goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD), goal_poses=poses)
+    return Demonstrations(
+        goals.copy(), t, np.array(Q), np.array(QD), np.array(QDD), locked_joints=_locked(robot), goal_poses=poses
+    )
 
 
 def _goal_poses(robot: Robot, q_end) -> np.ndarray:
@@ -617,6 +625,7 @@ def load_demonstrations(
         ee_frame=robot.ee_frame,
         sources=tuple(str(p) for p in paths),
         goal_poses=poses,
+        locked_joints=_locked(robot),
     )
 
 
@@ -632,6 +641,11 @@ def _recorded_goal_pose(path: Path) -> np.ndarray | None:
     if abs(n - 1.0) > 1e-3:
         raise LfdPsoError(f"{path}: goal_pose: the quaternion (x y z w) has norm {n:.6g}, not 1")
     return np.r_[pose[:3], pose[3:] / n]
+
+
+def _locked(robot) -> dict | None:
+    """The robot's locked joints (a Robot built by this package records them; others: unknown)."""
+    return getattr(robot, "locked_joints", None)
 
 
 def fit_report(model, demos: Demonstrations, robot: Robot) -> dict:
