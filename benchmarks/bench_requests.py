@@ -266,7 +266,15 @@ def main(argv=None) -> int:
             rows,
         ),
         "",
-        "Failed plans and their summary: "
+        "Refused: "
+        + (
+            ", ".join(
+                f"{sum(r['outcome'] == o for r in outcomes)} {o[len('refused (') : -1]}"
+                for o in sorted({r["outcome"] for r in outcomes if r["outcome"].startswith("refused")})
+            )
+            or "none"
+        )
+        + ". Failed plans and their summary: "
         + ("; ".join(f"#{r['i']}: {r['failures']}" for r in outcomes if r["outcome"] == "failed (said so)") or "none")
         + ".",
         "",
