@@ -6,6 +6,8 @@ Private module.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import secrets
 import stat
@@ -16,9 +18,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ._memory import check_memory
 from .errors import LfdPsoError
 
-__all__ = ["npz_path", "read_npz", "atomic_path", "save_npz", "write_text", "check_output"]
+__all__ = [
+    "npz_path",
+    "read_npz",
+    "read_npy",
+    "parse_json",
+    "atomic_path",
+    "save_npz",
+    "write_text",
+    "check_output",
+]
 
 
 def npz_path(path) -> Path:
@@ -27,49 +39,188 @@ def npz_path(path) -> Path:
     return path if path.name.endswith(".npz") else path.with_name(path.name + ".npz")
 
 
-def read_npz(path, what: str = "file") -> dict[str, np.ndarray]:
-    """Every array of an ``.npz`` archive, read with ``allow_pickle=False``.
+def read_npz(path, what: str = "file", keys=None) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` archive, read without pickle, each bounded before it is read.
 
     ``path`` may omit the ``.npz`` that :func:`numpy.savez` appends (see :func:`npz_path`).
+    Only the members named in ``keys`` are decompressed (a zero array added to a 1.5 MB file
+    used to cost 1.7 GB although nothing read it); the header of every member is read, and a
+    file with an object (pickled) member is refused whole. Before a member is read, the shape in its
+    ``.npy`` header must account for exactly the size the archive declares for it (zipfile
+    stops at that size: a member cannot decompress to more), and that size must fit in memory
+    (:func:`lfdpso_pin._memory.check_memory`).
 
     Parameters
     ----------
     path : str or Path
     what : str
         How the file is called in error messages, e.g. ``"model file"``.
+    keys : iterable of str, optional
+        The members to read; absent ones are left out of the result (the caller says which it
+        requires). Default: every member.
 
     Raises
     ------
     LfdPsoError
-        A missing file, a file holding object arrays (which only pickle can read: refused), or a
-        file that is not an ``.npz`` archive (a single ``.npy`` array, empty, truncated, other).
+        A missing file, a member holding object arrays (which only pickle can read: refused), a
+        member larger than it declares or than memory, or a file that is not an ``.npz``
+        archive (a single ``.npy`` array, empty, truncated, other).
     """
     path = Path(path)
     if not path.is_file() and npz_path(path).is_file():
         path = npz_path(path)
     if not path.is_file():
         raise LfdPsoError(f"no such {what}: {path}")
-    pickled = f"refusing to load {path}: it holds object arrays, which would need pickle; lfdpso_pin never unpickles"
     kind = _sniff(path)
-    if kind == "text":
-        raise LfdPsoError(f"{path} is not a .npz {what}: it is a plain text file")
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except ValueError as exc:  # numpy takes any unknown format for a pickle
-        if kind == "other":  # neither zip, npy, a binary pickle nor text
-            raise LfdPsoError(f"{path} is not a .npz {what}: unknown format") from None
-        raise LfdPsoError(f"{pickled} ({exc})") from None
-    except (OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise LfdPsoError(f"{path} is not a .npz {what}: {exc or type(exc).__name__}") from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise LfdPsoError(f"{path} is not a .npz {what}: it holds a single array")
-    with archive:
+    if kind == "npy":
         try:
-            return {k: archive[k] for k in archive.files}
-        except ValueError as exc:
-            raise LfdPsoError(f"{pickled} ({exc})") from None
-        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-            raise LfdPsoError(f"{path} is a damaged .npz {what}: {exc or type(exc).__name__}") from None
+            with open(path, "rb") as f:
+                pickled = _npy_header(f)[1].hasobject
+        except (OSError, ValueError):
+            pickled = False
+        if pickled:
+            _refuse_pickled(path, "it")
+    if kind != "zip":
+        detail = {
+            "text": "it is a plain text file",
+            "npy": "it holds a single array",
+            "pickle": "it is a pickle, which lfdpso_pin never loads",
+        }.get(kind, "unknown format")
+        raise LfdPsoError(f"{path} is not a .npz {what}: {detail}")
+    try:
+        archive = zipfile.ZipFile(path)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        raise LfdPsoError(f"{path} is not a .npz {what}: {_first_line(exc)}") from None
+    try:
+        with archive:
+            members = {i.filename[:-4]: i for i in archive.infolist() if i.filename.endswith(".npy")}
+            for name, info in members.items():  # a file with pickled members is refused whole
+                with archive.open(info) as f:  # only the header is decompressed
+                    if _npy_header(f)[1].hasobject:
+                        _refuse_pickled(path, name)
+            wanted = members if keys is None else [k for k in keys if k in members]
+            return {key: _read_member(archive, members[key], path, what) for key in wanted}
+    except LfdPsoError:
+        raise
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, NotImplementedError) as exc:
+        raise LfdPsoError(f"{path} is a damaged .npz {what}: {_first_line(exc)}") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _npy_header(f) -> tuple[tuple, np.dtype, int]:
+    """Shape, dtype and header length of the ``.npy`` stream ``f`` (numpy's public header readers)."""
+    version = np.lib.format.read_magic(f)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+    elif version in ((2, 0), (3, 0)):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+    else:
+        raise ValueError(f"unknown .npy format version {version}")
+    return shape, dtype, f.tell()
+
+
+def _refuse_pickled(path, name: str):
+    raise LfdPsoError(
+        f"refusing to load {path}: {name} holds object arrays, which would need pickle; lfdpso_pin never unpickles"
+    )
+
+
+def _read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path, what: str) -> np.ndarray:
+    """One member of an open archive, checked against its declared size before it is allocated."""
+    name = info.filename[:-4]
+    with archive.open(info) as f:
+        shape, dtype, header = _npy_header(f)
+    if dtype.hasobject:
+        _refuse_pickled(path, name)
+    nbytes = math.prod(shape) * dtype.itemsize
+    if header + nbytes != info.file_size:
+        raise LfdPsoError(
+            f"{path} is a damaged .npz {what}: {name} claims shape {shape} ({nbytes} bytes), "
+            f"but the archive declares {info.file_size - header} bytes of data for it"
+        )
+    check_memory(nbytes, f"{path}: reading {name}")
+    with archive.open(info) as f:
+        return np.lib.format.read_array(f, allow_pickle=False)
+
+
+def read_npy(path, what: str = "file") -> np.ndarray:
+    """A single ``.npy`` array, without pickle, its header checked against the file size first.
+
+    A 128-byte file whose header claims 10^12 elements is refused in one line instead of an
+    8 TB allocation.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"no such {what}: {path}")
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            shape, dtype, header = _npy_header(f)
+            if dtype.hasobject:
+                _refuse_pickled(path, "it")
+            nbytes = math.prod(shape) * dtype.itemsize
+            if header + nbytes != size:
+                raise LfdPsoError(
+                    f"{path} is a damaged .npy {what}: its header claims shape {shape} ({nbytes} bytes), "
+                    f"the file has {size - header}"
+                )
+            check_memory(nbytes, f"{path}: reading it")
+            f.seek(0)
+            return np.load(f, allow_pickle=False)
+    except LfdPsoError:
+        raise
+    except (OSError, EOFError, ValueError) as exc:
+        raise LfdPsoError(f"{path} is not a readable .npy {what}: {_first_line(exc)}") from None
+
+
+#: Deepest nesting a JSON file of ours may have (a scene is 5 deep: obstacles, entry, rotation rows).
+JSON_MAX_DEPTH = 32
+#: Digits of the longest integer read as an int; longer ones read as floats (inf past 1.8e308), so
+#: that a 400-digit integer reaches the finiteness checks instead of failing float() deep inside.
+_JSON_INT_DIGITS = 18
+
+
+def _json_int(text: str):
+    return int(text) if len(text.lstrip("-")) <= _JSON_INT_DIGITS else float(text)
+
+
+def parse_json(text: str, what: str):
+    """JSON text parsed with bounds: nesting at most :data:`JSON_MAX_DEPTH`, long integers as floats.
+
+    Raises
+    ------
+    LfdPsoError
+        One line: invalid JSON (with its line and column), or nesting too deep (100k nested
+        brackets used to raise a RecursionError, and deep data would fail wherever it is used).
+    """
+    too_deep = f"{what}: JSON nested deeper than {JSON_MAX_DEPTH} levels"
+    try:
+        content = json.loads(text, parse_int=_json_int, parse_constant=_json_constant)
+    except json.JSONDecodeError as exc:
+        raise LfdPsoError(f"{what}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    except RecursionError:  # json's own limit (about 1000 levels), reached before ours is checked
+        raise LfdPsoError(too_deep) from None
+    except ValueError as exc:
+        raise LfdPsoError(f"{what}: not valid JSON: {_first_line(exc)}") from None
+    stack = [(content, 1)] if isinstance(content, (dict, list)) else []
+    while stack:  # without recursion: what json accepted may be ~1000 levels deep
+        node, depth = stack.pop()
+        children = node.values() if isinstance(node, dict) else node
+        for child in children:
+            if isinstance(child, (dict, list)):
+                if depth + 1 > JSON_MAX_DEPTH:
+                    raise LfdPsoError(too_deep)
+                stack.append((child, depth + 1))
+    return content
+
+
+def _json_constant(name: str) -> float:
+    """``NaN``, ``Infinity``, ``-Infinity``: Python's json reads them; they stay floats (checked later)."""
+    return float(name.replace("Infinity", "inf"))
 
 
 def _sniff(path: Path) -> str:

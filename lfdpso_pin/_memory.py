@@ -80,11 +80,8 @@ def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB"
 
 
-def check_memory(need: int, what: str) -> None:
+def check_memory(need: int, what: str, hint: str = "use fewer particles, iterations or waypoints") -> None:
     """Refuse, with one line, a request whose estimate ``need`` exceeds :func:`available_bytes`."""
     free = available_bytes()
     if need > free:
-        raise LfdPsoError(
-            f"{what} needs about {_gib(need)} of memory, but only {_gib(free)} is available; "
-            "use fewer particles, iterations or waypoints"
-        )
+        raise LfdPsoError(f"{what} needs about {_gib(need)} of memory, but only {_gib(free)} is available; {hint}")

@@ -18,7 +18,8 @@ MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 # the figures read plans; the CLI and the batch runner sit on top of everything.
 LAYERS = [
     {"errors"},
-    {"_validation", "_io", "_memory", "_blas"},
+    {"_memory"},  # _io bounds what it reads by the memory available
+    {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
