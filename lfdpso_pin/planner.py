@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from ._blas import one_blas_thread
-from ._io import npz_path, read_npz, save_npz
+from ._io import npz_path, parse_json, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
-from ._validation import as_array, check_positive
+from ._validation import as_array, as_flag, check_positive
 from .collision import CollisionScene, interpolate_path
 from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
@@ -118,12 +118,22 @@ class Plan:
 
     @classmethod
     def load(cls, path, robot=None) -> Plan:
-        """Read a plan written by :meth:`save`; files holding pickled objects are refused."""
-        z = read_npz(path, "plan file")
+        """Read a plan written by :meth:`save`, every field checked.
+
+        Raises
+        ------
+        LfdPsoError
+            One line for any bad file: pickled objects, missing, non-numeric, inconsistent or
+            non-finite arrays, a ``collision_free`` that is not a stored bool (``"no"`` and NaN
+            are refused, not read as True), a report that is not a JSON object of bounded depth.
+            A scene that cannot be rebuilt only warns (see :attr:`obstacles`).
+        """
+        z = read_npz(path, "plan file", keys=(*_PLAN_ARRAYS, "collision_free", "report"))
         missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
         if missing:
             raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
-        a = {k: z[k] for k in _PLAN_ARRAYS}
+        # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
+        a = {k: as_array(z[k], f"{path}: {k}", finite=False) for k in _PLAN_ARRAYS}
         N = a["t"].shape[0] if a["t"].ndim == 1 else -1
         shapes_ok = (
             N >= 2
@@ -141,15 +151,12 @@ class Plan:
             got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
             raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
         for k, v in a.items():
-            # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
             if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
                 raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
-        try:
-            report = json.loads(str(z["report"])) if "report" in z else {}
-        except json.JSONDecodeError as exc:
-            raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        report = _load_report(z, path)
+        collision_free = as_flag(z["collision_free"], f"{path}: collision_free")
         a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
-        return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
+        return cls(**a, collision_free=collision_free, report=report, robot=robot)
 
     def __repr__(self) -> str:
         r = self.report
@@ -177,6 +184,19 @@ class Plan:
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
         return plan_to_html(self, robot, path, **kwargs)
+
+
+def _load_report(z: dict, path) -> dict:
+    """The report of a plan file: a JSON object in a one-element text array (absent: empty)."""
+    if "report" not in z:
+        return {}
+    raw = z["report"]
+    if raw.dtype.kind != "U" or raw.size != 1:
+        raise LfdPsoError(f"{path}: malformed report: expected JSON text, got {raw.dtype} of shape {raw.shape}")
+    report = parse_json(str(raw.reshape(())), f"{path}: report")
+    if not isinstance(report, dict):
+        raise LfdPsoError(f"{path}: malformed report: expected a JSON object, got {type(report).__name__}")
+    return report
 
 
 def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
