@@ -44,6 +44,7 @@ from scipy.interpolate import make_interp_spline
 from scipy.linalg import expm
 
 from ._blas import one_blas_thread
+from ._memory import check_memory
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 
@@ -51,6 +52,14 @@ __all__ = ["DMP"]
 
 #: Fewest samples a demonstration may have: second-order one-sided differences need 3.
 MIN_SAMPLES = 3
+
+#: Bounds of the DMP settings. Beyond them nothing is learned that matters, and the work or the
+#: arithmetic breaks down: ``n_basis = 1e9`` asked for a 7.45 GiB array, ``substeps = 5000`` took
+#: 25 s and 3.4 GB (6 nodes already integrate to 1e-15 rad), ``alpha_z = 1e300`` overflows the
+#: matrix exponential. A gain of 1e4 makes the spring settle in 1e-3 of the motion.
+MAX_BASIS = 1000
+MAX_SUBSTEPS = 100
+MAX_GAIN = 1e4
 
 
 class DMP:
@@ -89,11 +98,11 @@ class DMP:
     """
 
     def __init__(self, n_basis=20, alpha_z=4.0, beta_z=1.0, alpha_x=0.1, substeps=10):
-        self.n_basis = check_positive(n_basis, "n_basis", integer=True, minimum=1)
-        self.alpha_z = check_positive(alpha_z, "alpha_z")
-        self.beta_z = check_positive(beta_z, "beta_z")
-        self.alpha_x = check_positive(alpha_x, "alpha_x")
-        self.substeps = check_positive(substeps, "substeps", integer=True, minimum=1)
+        self.n_basis = check_positive(n_basis, "n_basis", integer=True, minimum=1, maximum=MAX_BASIS)
+        self.alpha_z = check_positive(alpha_z, "alpha_z", maximum=MAX_GAIN)
+        self.beta_z = check_positive(beta_z, "beta_z", maximum=MAX_GAIN)
+        self.alpha_x = check_positive(alpha_x, "alpha_x", maximum=MAX_GAIN)
+        self.substeps = check_positive(substeps, "substeps", integer=True, minimum=1, maximum=MAX_SUBSTEPS)
         k = self.n_basis
         self.centers_ = np.exp(-self.alpha_x * np.arange(k) / max(k - 1, 1))
         if k > 1:
@@ -268,6 +277,19 @@ class DMP:
         return dict(weights=sol[1:].T.copy(), tau=tau, goal=goal, y0=sol[0].copy(), residual=fitted - y)
 
     # ---------------------------------------------------------------- rollout
+    def check_samples(self, n: int, what: str = "a DMP rollout") -> None:
+        """Refuse, before any work, a sample count whose rollout integration cannot fit in memory.
+
+        The responses of ``n`` samples are integrated once (module docstring) through a
+        (n, n - 1, substeps) kernel: 6000 samples need about 8 GiB.
+        """
+        n = check_positive(n, "n", integer=True, minimum=2)
+        check_memory(
+            rollout_bytes(n, self.substeps),
+            f"{what} of {n} samples",
+            hint="use fewer samples (n_samples, fit --samples)",
+        )
+
     def _response(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``s`` (n,), ``a`` (n,) and ``M`` (n, K) of the module docstring, cached per setting."""
         return _response(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps, n)
@@ -388,6 +410,13 @@ def _response_splines(n_basis, alpha_z, beta_z, alpha_x, substeps):
     return make_interp_spline(s, a, k=3), make_interp_spline(s, resp, k=3, axis=0)
 
 
+def rollout_bytes(n: int, substeps: int) -> int:
+    """Peak bytes of :func:`_response` for ``n`` samples: three (n, n - 1, substeps) float arrays
+    alive at once (the gathered impulse responses, the masked kernel, its weighted copy) and two
+    (n, n - 1) index grids. tests/test_file_defects.py checks it against tracemalloc."""
+    return 8 * n * (n - 1) * (3 * substeps + 2)
+
+
 @lru_cache(maxsize=32)
 def _response(n_basis, alpha_z, beta_z, alpha_x, substeps, n):
     """Sampled responses of the DMP to ``y0`` and to each basis function (see module docstring).
@@ -397,6 +426,7 @@ def _response(n_basis, alpha_z, beta_z, alpha_x, substeps, n):
     reason.
     """
     dmp = DMP(n_basis, alpha_z, beta_z, alpha_x, substeps)
+    dmp.check_samples(n)
     a_mat = np.array([[0.0, 1.0], [-alpha_z * beta_z, -alpha_z]])
     ds = 1.0 / (n - 1)
     s = np.linspace(0.0, 1.0, n)

@@ -83,6 +83,54 @@ _FORMAT = "lfdpso_pin.generalization/1"
 _CONST_RTOL = 1e-12
 
 
+_REQUIRED_KEYS = (
+    "cls",
+    "kernel",
+    "n_basis",
+    "alpha_z",
+    "beta_z",
+    "alpha_x",
+    "substeps",
+    "n_restarts_optimizer",
+    "random_state",
+    "X_train",
+    "Y_train",
+    "t",
+    "n_joints",
+    "theta",
+)
+#: The members a model file may have; nothing else in the archive is read.
+_MODEL_KEYS = (
+    "format",
+    *_REQUIRED_KEYS,
+    "n_out",
+    "n_samples",
+    "fit_error",
+    "fit_rms",
+    "theta_tau",
+    "theta_y0",
+    "joint_names",
+    "ee_frame",
+    "bandwidth",
+)
+
+
+def _setting(data: dict, key: str, path: Path, *, integer: bool = False, minimum=None):
+    """One numeric setting of a model file: a single real number (bounds are the class's)."""
+    v = data[key]
+    if v.shape != () or v.dtype.kind not in "iuf":
+        raise LfdPsoError(f"{path} is damaged: {key} must be a single number, got {v.dtype} of shape {v.shape}")
+    return check_positive(v.item(), f"{path.name}: {key}", integer=integer, minimum=minimum)
+
+
+def _text(data: dict, key: str, path: Path) -> str:
+    """One text field of a model file."""
+    v = data[key]
+    if v.shape != () or v.dtype.kind != "U":
+        raise LfdPsoError(f"{path} is damaged: {key} must be text, got {v.dtype} of shape {v.shape}")
+    return str(v)
+
+
 def _make_kernel(name: str, dim: int, noise_level: float = 1e-6):
     """GPR prior for standardized inputs of dimension ``dim`` and unit-variance outputs.
 
@@ -310,6 +358,13 @@ class MPG(BaseEstimator):
         dmp = self._check_settings()
         queries, t, y, yd, ydd = _unpack_demos(queries, demos, t)
         m = len(y)
+        # Refused up front: the rollouts of n samples integrate an (n, n - 1, substeps) kernel
+        # (fit --samples 6000 used to end in a MemoryError after the fitting).
+        if isinstance(t, list):
+            dmp.check_samples(DEFAULT_SAMPLES if self.n_samples is None else int(self.n_samples), "predictions")
+        else:
+            dmp.check_samples(len(t), "the demonstrations' rollout")
+            dmp.check_samples(len(t) if self.n_samples is None else int(self.n_samples), "predictions")
         if isinstance(t, list):
             # Recordings: each demonstration its own tau, DMPs fitted to positions (no derivatives).
             fits = [dmp.fit_positions(tk, yk) for tk, yk in zip(t, y)]
@@ -736,79 +791,101 @@ class MPG(BaseEstimator):
             written by :meth:`save` (or is damaged), or a model of another class.
         """
         path = Path(path)
-        data = read_npz(path, "model file")
-        if str(data.get("format", "")) != _FORMAT:
+        data = read_npz(path, "model file", keys=_MODEL_KEYS)
+        if "format" not in data or _text(data, "format", path) != _FORMAT:
             raise LfdPsoError(f"{path} was not written by {cls.__name__}.save")
-        missing = {
-            "cls",
-            "kernel",
-            "n_basis",
-            "alpha_z",
-            "beta_z",
-            "alpha_x",
-            "substeps",
-            "n_restarts_optimizer",
-            "random_state",
-            "X_train",
-            "Y_train",
-            "t",
-            "n_joints",
-            "theta",
-        } - set(data)
+        missing = set(_REQUIRED_KEYS) - set(data)
         if missing:
             raise LfdPsoError(f"{path} is incomplete: missing {sorted(missing)}")
         classes = {"MPG": MPG, "RTG": RTG}
-        target = classes.get(str(data["cls"]))
+        kind = _text(data, "cls", path)
+        target = classes.get(kind)
         if target is None or not issubclass(target, cls):
-            raise LfdPsoError(f"{path} holds a {data['cls']} model, not a {cls.__name__}")
-        try:
-            rs = int(data["random_state"])
-            settings = dict(
-                n_basis=int(data["n_basis"]),
-                alpha_z=float(data["alpha_z"]),
-                beta_z=float(data["beta_z"]),
-                alpha_x=float(data["alpha_x"]),
-                n_restarts_optimizer=int(data["n_restarts_optimizer"]),
-                random_state=None if rs < 0 else rs,
-                kernel=str(data["kernel"]),
-                substeps=int(data["substeps"]),
-            )
-            settings.update(target._load_extra(data))
-            if "n_samples" in data and int(data["n_samples"]) > 0:
-                settings["n_samples"] = int(data["n_samples"])
-            nq = int(data["n_joints"])
-            n_out = int(data["n_out"]) if "n_out" in data else None
-        except (TypeError, ValueError) as exc:
-            raise LfdPsoError(f"{path} is damaged: a setting is not a scalar ({exc})") from None
+            raise LfdPsoError(f"{path} holds a {kind} model, not a {cls.__name__}")
+        # Every field is checked, with bounds, before anything is built from it: an edited or
+        # damaged file fails here with one line, not deep inside scikit-learn or numpy.
+        rs = _setting(data, "random_state", path, integer=True, minimum=-1)
+        settings = dict(
+            n_basis=_setting(data, "n_basis", path, integer=True, minimum=1),
+            alpha_z=_setting(data, "alpha_z", path),
+            beta_z=_setting(data, "beta_z", path),
+            alpha_x=_setting(data, "alpha_x", path),
+            n_restarts_optimizer=_setting(data, "n_restarts_optimizer", path, integer=True, minimum=0),
+            random_state=None if rs < 0 else rs,
+            kernel=_text(data, "kernel", path),
+            substeps=_setting(data, "substeps", path, integer=True, minimum=1),
+        )
+        settings.update(target._load_extra(data, path))
+        if "n_samples" in data:
+            n_samples = _setting(data, "n_samples", path, integer=True, minimum=-1)
+            if n_samples > 0:
+                settings["n_samples"] = n_samples
         model = target(**settings)
-        dmp = model._check_settings()
-        # An edited or damaged file fails here with a message, not deep inside scikit-learn.
-        nq = check_positive(nq, f"{path.name}: n_joints", integer=True)
+        try:
+            dmp = model._check_settings()
+        except LfdPsoError as exc:
+            raise LfdPsoError(f"{path}: {exc}") from None
+        nq = _setting(data, "n_joints", path, integer=True, minimum=1)
         X = as_array(data["X_train"], f"{path.name}: X_train", (None, None))
+        if X.shape[0] < 2 or X.shape[1] < 1:
+            raise LfdPsoError(f"{path} is damaged: X_train has shape {X.shape}; a model has 2 or more demonstrations")
         Y = as_array(data["Y_train"], f"{path.name}: Y_train", (X.shape[0], nq * dmp.n_basis + 1 + 2 * nq))
+        if np.any(Y[:, nq * dmp.n_basis] <= 0):
+            raise LfdPsoError(f"{path} is damaged: a demonstration's duration tau (Y_train) is not > 0")
         t = as_array(data["t"], f"{path.name}: t", (None,))
+        if t.size and (t.size < MIN_SAMPLES or np.any(np.diff(t) <= 0)):
+            raise LfdPsoError(f"{path} is damaged: t must be empty or {MIN_SAMPLES}+ strictly increasing times")
         t = t if t.size else None
-        if n_out is None:  # a file written before per-demonstration time bases
-            n_out = 0 if t is None else len(t)
-        n_out = check_positive(n_out, f"{path.name}: n_out", integer=True, minimum=2)
-        theta = as_array(data["theta"], f"{path.name}: theta", (None,))
+        if "n_out" in data:
+            n_out = _setting(data, "n_out", path, integer=True, minimum=2)
+        elif t is not None:  # a file written before per-demonstration time bases
+            n_out = len(t)
+        else:
+            raise LfdPsoError(f"{path} is incomplete: missing ['n_out']")
+        dmp.check_samples(n_out, f"{path.name}: a prediction")
         model._set_data(dmp, X, Y, t, nq, n_out)
-        model.fit_error_ = as_array(data.get("fit_error", np.empty(0)), f"{path.name}: fit_error", (None,))
-        model.fit_rms_ = as_array(data.get("fit_rms", np.empty(0)), f"{path.name}: fit_rms", (None,))
+        for name in ("fit_error", "fit_rms"):
+            v = as_array(data.get(name, np.empty(0)), f"{path.name}: {name}", (None,))
+            if v.size not in (0, X.shape[0]):
+                raise LfdPsoError(f"{path} is damaged: {name} has {v.size} values for {X.shape[0]} demonstrations")
+            setattr(model, f"{name}_", v)
         names = data.get("joint_names")
+        if names is not None and (names.dtype.kind != "U" or names.ndim > 1):
+            raise LfdPsoError(f"{path} is damaged: joint_names must be text (n_joints,), got {names.dtype}")
         model.joint_names_ = None if names is None else tuple(str(n) for n in np.atleast_1d(names))
-        if model.joint_names_ is not None and len(model.joint_names_) != nq:
-            raise LfdPsoError(f"{path} is damaged: {len(model.joint_names_)} joint_names for {nq} joints")
-        model.ee_frame_ = str(data["ee_frame"]) if "ee_frame" in data else None
-        thetas = {"shape": theta} if theta.size else {}
-        for name in ("tau", "y0"):
-            if f"theta_{name}" in data:
-                thetas[name] = as_array(data[f"theta_{name}"], f"{path.name}: theta_{name}", (None,))
+        if model.joint_names_ is not None and (len(model.joint_names_) != nq or len(set(model.joint_names_)) != nq):
+            raise LfdPsoError(f"{path} is damaged: joint_names {list(model.joint_names_)[:8]} for {nq} joints")
+        model.ee_frame_ = _text(data, "ee_frame", path) if "ee_frame" in data else None
+        # Every regressed group needs its hyperparameters (else loading would search for them,
+        # and predict differently from the saved model); each theta must fit its kernel.
+        groups = model._groups()
+        stored = {"shape": data["theta"], **{g: data[f"theta_{g}"] for g in ("tau", "y0") if f"theta_{g}" in data}}
+        thetas = {}
+        for group in groups:
+            key = "theta" if group == "shape" else f"theta_{group}"
+            if group not in stored or stored[group].size == 0:
+                raise LfdPsoError(f"{path} is damaged: missing {key}, the hyperparameters of the {group} GPR")
+            theta = as_array(stored[group], f"{path.name}: {key}", (None,))
+            prior = _make_kernel(model.kernel, X.shape[1])
+            if theta.shape != (prior.n_dims,):
+                raise LfdPsoError(
+                    f"{path} is damaged: {key} has {theta.size} values; a {model.kernel!r} kernel on "
+                    f"{X.shape[1]}-D queries has {prior.n_dims}"
+                )
+            bounds = prior.bounds  # log-space: where the fit's bounded search leaves theta
+            out = (theta < bounds[:, 0] - 1e-9) | (theta > bounds[:, 1] + 1e-9)
+            if np.any(out):
+                i = int(np.flatnonzero(out)[0])
+                raise LfdPsoError(
+                    f"{path} is damaged: {key}[{i}] = {theta[i]:g} is outside the kernel's bounds "
+                    f"[{bounds[i, 0]:g}, {bounds[i, 1]:g}] (log scale)"
+                )
+            thetas[group] = theta
         model._fit_regressors(theta=thetas)
         return model
 
     @classmethod
-    def _load_extra(cls, data) -> dict:
+    def _load_extra(cls, data, path) -> dict:
         return {}
 
 
@@ -901,5 +978,5 @@ class RTG(MPG):
         return {"bandwidth": float(self.bandwidth)}
 
     @classmethod
-    def _load_extra(cls, data) -> dict:
-        return {"bandwidth": float(data["bandwidth"])} if "bandwidth" in data else {}
+    def _load_extra(cls, data, path) -> dict:
+        return {"bandwidth": _setting(data, "bandwidth", path)} if "bandwidth" in data else {}
