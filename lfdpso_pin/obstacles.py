@@ -9,7 +9,11 @@ pairs them with a robot's links.
 
 from __future__ import annotations
 
-import math
+import contextlib
+import os
+import sys
+import tempfile
+import threading
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -17,7 +21,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from ._validation import as_array, check_positive, check_vector
+from ._inside import RayParity
+from ._io import read_npy
+from ._validation import MAX_LENGTH, as_array, as_flag, check_positive, check_vector
 from .errors import LfdPsoError
 
 __all__ = [
@@ -82,7 +88,7 @@ class Sphere:
     def __post_init__(self):
         label = _label("Sphere", self.name)
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
-        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius", maximum=MAX_LENGTH))
 
     def to_coal(self) -> tuple[coal.CollisionGeometry, pin.SE3]:
         """Coal geometry and its world placement."""
@@ -121,7 +127,7 @@ class Box:
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
         he = check_vector(self.half_extents, f"{label} half_extents")
         for axis, h in zip("xyz", he):
-            check_positive(h, f"{label} half_extents[{axis}]")
+            check_positive(h, f"{label} half_extents[{axis}]", maximum=MAX_LENGTH)
         object.__setattr__(self, "half_extents", he)
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
 
@@ -167,16 +173,14 @@ class Capsule:
         label = _label("Capsule", self.name)
         object.__setattr__(self, "a", check_vector(self.a, f"{label} a"))
         object.__setattr__(self, "b", check_vector(self.b, f"{label} b"))
-        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius", maximum=MAX_LENGTH))
 
     @classmethod
     def from_axis(cls, center, radius: float, length: float, rotation=None, name: str | None = None) -> Capsule:
         """Capsule centred at ``center`` whose segment of ``length`` runs along the z column of ``rotation``."""
         label = _label("Capsule", name)
         c = np.array(check_vector(center, f"{label} center"))
-        length = float(length)
-        if not math.isfinite(length) or length < 0:
-            raise LfdPsoError(f"{label} length must be finite and >= 0, got {length!r}")
+        length = check_positive(length, f"{label} length", minimum=0.0, maximum=MAX_LENGTH)
         axis = _rot_array(_rotation(rotation, f"{label} rotation"))[:, 2]
         return cls(c - 0.5 * length * axis, c + 0.5 * length * axis, radius, name=name)
 
@@ -198,19 +202,60 @@ class Capsule:
         return coal.Capsule(self.radius, L), pin.SE3(R, 0.5 * (a + b))
 
 
+_STDERR_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _quiet_stderr(keep: list):
+    """Collect what C++ code prints on file descriptor 2 meanwhile into ``keep`` (one bytes item).
+
+    Coal's mesh loader prints Eigen's "too many iterations in Jacobi transform" once per bad
+    bounding volume (24 lines for a mesh scaled by 1e300) before we can look at the vertices.
+    The caller re-emits the text when the mesh turns out good, so nothing of Coal's is lost.
+    """
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            keep.append(sink.read())
+
+
 def _load_mesh(path, scale, what: str):
-    """Coal's mesh loader (assimp: STL, OBJ, DAE, ...), with a one-line error naming the file."""
+    """Coal's mesh loader (assimp: STL, OBJ, DAE, ...), with a one-line error naming the file.
+
+    The vertices, as scaled, must be finite and within :data:`MAX_LENGTH` of the mesh frame: a
+    NaN vertex would shift every distance, and a scale of 1e300 overflows Coal's bounding volumes.
+    """
     path = Path(path)
     if not path.is_file():
         raise LfdPsoError(f"{what}: mesh file not found: {path}")
+    printed: list = []
     try:
-        geom = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
+        with _quiet_stderr(printed):
+            geom = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
     except (ValueError, RuntimeError) as exc:
         detail = next((ln.strip() for ln in str(exc).splitlines()[4:] if ln.strip()), "")
         raise LfdPsoError(f"{what}: cannot read mesh {path}" + (f": {detail}" if detail else "")) from None
     if geom.num_tris == 0:
         raise LfdPsoError(f"{what}: mesh {path} has no triangles")
-    return geom
+    V = np.asarray(geom.vertices(), dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(V)):
+        row = int(np.argwhere(~np.isfinite(V))[0, 0])
+        raise LfdPsoError(f"{what}: mesh {path} has a NaN or infinite vertex (vertex {row}: {V[row].tolist()})")
+    if np.abs(V).max() > MAX_LENGTH:
+        raise LfdPsoError(
+            f"{what}: mesh {path}, scaled by {list(scale)}, reaches {np.abs(V).max():.3g} m from its frame "
+            f"(at most {MAX_LENGTH:g} m); check the scale"
+        )
+    if printed and printed[0]:
+        sys.stderr.write(printed[0].decode("utf-8", "replace"))
+    return geom, V
 
 
 @dataclass(frozen=True)
@@ -259,16 +304,15 @@ class Mesh:
         sc = np.asarray(self.scale, dtype=float) if not isinstance(self.scale, str) else None
         if sc is None or sc.ndim > 1 or sc.size not in (1, 3):
             raise LfdPsoError(f"{label} scale must be a number or 3 numbers, got {self.scale!r}")
-        sc = check_vector(np.broadcast_to(sc, (3,)), f"{label} scale")
+        sc = check_vector(np.broadcast_to(sc, (3,)), f"{label} scale", bound=None)
         for axis, v in zip("xyz", sc):
             check_positive(v, f"{label} scale[{axis}]")
         object.__setattr__(self, "path", str(self.path))
         object.__setattr__(self, "scale", sc)
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
-        object.__setattr__(self, "convex", bool(self.convex))
-        geom = _load_mesh(self.path, sc, label)
-        V = np.asarray(geom.vertices(), dtype=float).reshape(-1, 3)
+        object.__setattr__(self, "convex", as_flag(self.convex, f"{label} convex"))
+        geom, V = _load_mesh(self.path, sc, label)
         T = np.array([[geom.tri_indices(i)[k] for k in range(3)] for i in range(geom.num_tris)], dtype=np.int64)
         object.__setattr__(self, "_tris", (V, T))
         if self.convex:
@@ -313,24 +357,16 @@ class Mesh:
         """Whether world points (K, 3) lie inside the closed surface: parity of a ray's crossings.
 
         The ray has a fixed oblique direction, so that it misses edges and vertices of meshes laid
-        out on axis-aligned grids. Meaningless for an open surface (:attr:`closed` False).
+        out on axis-aligned grids; each point is tested only against the triangles whose shadow
+        along that direction covers it (a grid built on the first call, see
+        :mod:`lfdpso_pin._inside`), so a call costs about the same for 12 or 200k triangles.
+        Meaningless for an open surface (:attr:`closed` False).
         """
         P = as_array(points, "points", (None, 3))
-        V, T = self.triangles()
-        a, b, c = V[T[:, 0]], V[T[:, 1]], V[T[:, 2]]
-        d = np.array([0.9284, 0.3103, 0.2047])
-        e1, e2 = b - a, c - a
-        h = np.cross(d, e2)
-        det = np.einsum("ij,ij->i", e1, h)
-        ok = np.abs(det) > 1e-15
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s_ = P[:, None, :] - a[None]  # (K, T, 3), Moeller-Trumbore
-        u = np.einsum("ktj,tj->kt", s_, h) * inv
-        qv = np.cross(s_, e1[None])
-        v = (qv @ d) * inv
-        t = np.einsum("ktj,tj->kt", qv, e2) * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-        return (hit.sum(axis=1) % 2) == 1
+        if not hasattr(self, "_ray_parity"):
+            object.__setattr__(self, "_ray_parity", RayParity(*self._tris))
+        local = (P - np.array(self.center)) @ _rot_array(self.rotation)  # R^T (p - c), row-wise
+        return self._ray_parity(local)
 
 
 def read_points(path, what: str = "point cloud") -> np.ndarray:
@@ -347,7 +383,7 @@ def read_points(path, what: str = "point cloud") -> np.ndarray:
     suffix = path.suffix.lower()
     try:
         if suffix == ".npy":
-            P = np.load(path, allow_pickle=False)
+            P = read_npy(path, what)
         elif suffix == ".ply":
             P = _read_ply_vertices(path)
         else:
@@ -419,6 +455,16 @@ def _read_ply_vertices(path: Path) -> np.ndarray:
         if before or not all(c in names for c in "xyz"):
             raise ValueError("the vertex element must come first and have x, y, z properties")
         cols = [names.index(c) for c in "xyz"]
+        # The declared count, checked against what the file can hold before anything is read (a
+        # 150-byte header claiming 10^12 vertices took 68 s and 5.3 GB): a binary vertex takes
+        # the sum of its property sizes, an ASCII one at least one character and a separator per
+        # property.
+        left = path.stat().st_size - f.tell()
+        per_vertex = 2 * len(props) if fmt == "ascii" else sum(np.dtype(t).itemsize for _, t in props)
+        if count < 0 or count * per_vertex > left:
+            raise ValueError(
+                f"the header declares {count} vertices, but the {left} bytes after it hold at most {left // per_vertex}"
+            )
         if fmt == "ascii":
             rows = [f.readline().split() for _ in range(count)]
             if any(len(r) < len(props) for r in rows):
@@ -430,6 +476,14 @@ def _read_ply_vertices(path: Path) -> np.ndarray:
         dtype = np.dtype([(n, end + t) for n, t in props])
         data = np.frombuffer(f.read(dtype.itemsize * count), dtype=dtype, count=count)
         return np.stack([data[c].astype(float) for c in "xyz"], axis=1)
+
+
+#: Voxels from a cloud's origin to the farthest point its OcTree keeps, per axis. Coal's OcTree
+#: (octomap, 16-bit keys) keeps points within 2^15 voxels of the origin. Measured (coal 3.0.3):
+#: at resolution 1e-5 m a point at 0.32768 m is kept and one at 0.3277 m is silently dropped, at
+#: 0.01 m 327.6 m is kept and 327.7 m dropped, and a tree left empty crashes the distance query
+#: (exit 139). One voxel of margin.
+_OCTREE_KEYS = 2**15 - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -471,7 +525,15 @@ class PointCloud:
             raise LfdPsoError(f"{label} points are empty")
         P.setflags(write=False)
         object.__setattr__(self, "points", P)
-        object.__setattr__(self, "resolution", check_positive(self.resolution, f"{label} resolution"))
+        res = check_positive(self.resolution, f"{label} resolution", maximum=MAX_LENGTH)
+        object.__setattr__(self, "resolution", res)
+        reach = float(np.abs(P).max())
+        if reach >= _OCTREE_KEYS * res:
+            raise LfdPsoError(
+                f"{label}: a point lies {reach:.6g} m from the cloud's origin, but an OcTree of resolution "
+                f"{res:g} m reaches only {_OCTREE_KEYS * res:.6g} m ({_OCTREE_KEYS} voxels); "
+                "use a coarser resolution or put the cloud's origin (center) nearer its points"
+            )
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
         if self.path is not None:

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ._io import write_text
+from ._io import parse_json, write_text
 from .collision import CollisionScene
 from .errors import LfdPsoError
 from .obstacles import Box, Capsule, Mesh, PointCloud, Sphere, as_obstacles, obstacle_to_dict
@@ -54,6 +54,54 @@ _TYPES = {
     "point_cloud": (PointCloud, ("path", "points", "resolution", "center", "rotation", "rpy", "name")),
 }
 _ALIASES = {"pointcloud": "point_cloud", "point-cloud": "point_cloud", "cloud": "point_cloud"}
+
+#: What a field's JSON value must be, whatever the obstacle type: JSON has numbers, booleans and
+#: text, and a scene must use the right one ("convex": "false" used to mean True, "radius": "0.04"
+#: was read as a number). Values are checked further (shape, range) by the obstacle classes.
+_FIELD_KINDS = {
+    "center": "numbers",
+    "a": "numbers",
+    "b": "numbers",
+    "half_extents": "numbers",
+    "size": "numbers",
+    "rotation": "numbers",
+    "rpy": "numbers",
+    "points": "numbers",
+    "scale": "numbers",
+    "radius": "number",
+    "length": "number",
+    "resolution": "number",
+    "convex": "bool",
+    "name": "text",
+    "path": "text",
+}
+_KIND_WORDS = {
+    "number": "a number",
+    "numbers": "a number or a list of numbers",
+    "bool": "true or false",
+    "text": "a string",
+}
+
+
+def _json_kind(v, kind: str) -> bool:
+    """Whether a parsed JSON value ``v`` is of ``kind`` (bool is not a number in a scene file)."""
+    if kind == "bool":
+        return isinstance(v, bool)
+    if kind == "text":
+        return isinstance(v, str)
+    if kind == "number":
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+    if isinstance(v, list):
+        return all(_json_kind(x, "numbers") for x in v)
+    return _json_kind(v, "number") or isinstance(v, np.ndarray)
+
+
+def _check_kinds(fields: dict, where: str) -> None:
+    for key, v in fields.items():
+        kind = _FIELD_KINDS.get(key)
+        if kind and not _json_kind(v, kind):
+            shown = json.dumps(v) if isinstance(v, (str, bool, int, float)) or v is None else type(v).__name__
+            raise LfdPsoError(f"{where}: {key} must be {_KIND_WORDS[kind]}, got {shown[:40]}")
 
 
 def load_scene(source) -> list:
@@ -82,11 +130,10 @@ def load_scene(source) -> list:
     if not path.is_file():
         raise LfdPsoError(f"scene file not found: {path}")
     try:
-        content = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise LfdPsoError(f"cannot read scene file {path}: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise LfdPsoError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    content = parse_json(text, str(path))
     return obstacles_from_dicts(content, base=path.resolve().parent, what=str(path))
 
 
@@ -117,6 +164,7 @@ def _obstacle(entry, i: int, base: Path, what: str):
     unknown = sorted(set(fields) - set(allowed))
     if unknown:
         raise LfdPsoError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(allowed)}")
+    _check_kinds(fields, where)
     if "rpy" in fields:
         if "rotation" in fields:
             raise LfdPsoError(f"{where}: give rotation or rpy, not both")
@@ -132,6 +180,8 @@ def _obstacle(entry, i: int, base: Path, what: str):
                 raise LfdPsoError(f"{where}: {key} must be a file name (a non-empty string)")
             p = Path(fields[key]).expanduser()
             fields[key] = str(p if p.is_absolute() else base / p)
+    if cls is Capsule:
+        _check_capsule_form(fields, where)
     try:
         if cls is Capsule and "center" in fields:
             return Capsule.from_axis(**fields)
@@ -141,11 +191,34 @@ def _obstacle(entry, i: int, base: Path, what: str):
             if "path" in fields:
                 return PointCloud.from_file(**fields)
         return cls(**fields)
-    except TypeError as exc:  # a missing required field
-        missing = str(exc).split("argument")[-1].strip(": ")
-        raise LfdPsoError(f"{where}: missing field {missing}") from None
+    except TypeError as exc:  # a missing required field, or one that does not go with the others
+        text = str(exc)
+        named = text.split("argument")[-1].strip(": ")
+        if "unexpected keyword" in text:
+            raise LfdPsoError(f"{where}: field {named} does not go with {', '.join(sorted(fields))}") from None
+        raise LfdPsoError(f"{where}: missing field {named}") from None
     except LfdPsoError as exc:
         raise LfdPsoError(f"{where}: {exc}") from None
+
+
+def _check_capsule_form(fields: dict, where: str) -> None:
+    """A capsule is given by its end points (a, b) or by its axis (center, length, rotation):
+    name the field that is missing or that mixes the two forms."""
+    axis = [k for k in ("center", "length") if k in fields]
+    ends = [k for k in ("a", "b") if k in fields]
+    if axis and ends:
+        raise LfdPsoError(f"{where}: give a and b, or center and length (and rotation), not {', '.join(ends + axis)}")
+    need = ("center", "length") if axis else ("a", "b")
+    lacking = [k for k in need if k not in fields]
+    if lacking:
+        raise LfdPsoError(
+            f"{where}: missing field {' and '.join(lacking)}"
+            + ("" if axis else " (or center and length: the axis form)")
+        )
+    if not axis and ("rotation" in fields):
+        raise LfdPsoError(f"{where}: rotation/rpy goes with center and length, not with a and b")
+    if "radius" not in fields:
+        raise LfdPsoError(f"{where}: missing field radius")
 
 
 def save_scene(obstacles, path) -> Path:
