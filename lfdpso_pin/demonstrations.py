@@ -12,12 +12,13 @@ keep their own time base, and each DMP learns its own tau.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ._io import read_npz
+from ._io import read_npy, read_npz
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 from .robot import PAPER_HOME, Robot
@@ -46,6 +47,18 @@ PAPER_N = 50
 MIN_RECORDED_SAMPLES = 10
 #: How far outside the joint limits a recorded sample may lie, rad (see :func:`read_demonstration`).
 LIMIT_TOLERANCE = 5e-3
+#: Shortest and longest duration of a demonstration, s. A DMP's accelerations scale as 1/tau^2: a
+#: 1e-308 s demonstration gives infinite ones; 1e9 s (30 years) is a unit mistake (ms, ns).
+MIN_DURATION, MAX_DURATION = 1e-3, 1e5
+
+
+def check_duration(duration: float, what: str) -> None:
+    """Refuse a demonstration duration outside [:data:`MIN_DURATION`, :data:`MAX_DURATION`] s."""
+    if not MIN_DURATION <= duration <= MAX_DURATION:
+        raise LfdPsoError(
+            f"{what}: lasts {duration:.6g} s; a demonstration lasts {MIN_DURATION:g} to {MAX_DURATION:g} s "
+            "(are the times in seconds?)"
+        )
 
 
 def _grid(xs, ys, zs) -> np.ndarray:
@@ -182,6 +195,8 @@ class Demonstrations:
     def _check_common(self, M):
         self.t = as_array(self.t, "demonstrations.t", (None,))
         N = len(self.t)
+        if N >= 2:
+            check_duration(float(self.t[-1] - self.t[0]), "demonstrations.t")
         for name in ("q", "qd", "qdd"):
             arr = getattr(self, name)
             if arr is None and name != "q":
@@ -213,6 +228,7 @@ class Demonstrations:
                 raise LfdPsoError(
                     f"demonstrations.t[{k}] must hold at least {MIN_RECORDED_SAMPLES} strictly increasing times"
                 )
+            check_duration(float(t[-1] - t[0]), f"demonstrations.t[{k}]")
             q = as_array(q, f"demonstrations.q[{k}]", (len(t), None if not qs else qs[0].shape[1]))
             ts.append(t), qs.append(q)
         self.t, self.q = ts, qs
@@ -313,43 +329,82 @@ def _angles_of(robot: Robot, Q: np.ndarray) -> np.ndarray:
     return np.unwrap(A, axis=0) if robot.model.nq != robot.model.nv else A
 
 
-def _read_csv(path: Path) -> tuple[list[str], np.ndarray, list[int]]:
-    """Header names, values (rows, cols) and the file line number of every row; '#' lines are comments."""
+def _csv_cells(line: str) -> list[str]:
+    return [c.strip().strip('"') for c in line.split(",")]
+
+
+def _read_csv(path: Path) -> tuple[list[str], np.ndarray, object]:
+    """Header names, values (rows, cols), and a function giving the file line of a row.
+
+    Blank lines and lines starting with '#' are skipped. The values are parsed by numpy's C reader
+    (``np.loadtxt``), which streams the file: a 1e6-row file used to peak at 16 times its size
+    as lists of Python floats. A file numpy refuses is scanned once more, line by line, for the
+    line and column to name.
+    """
+    header, header_line = None, 0
     try:
-        text = path.read_text(encoding="utf-8-sig")  # spreadsheets save a byte-order mark
+        with open(path, encoding="utf-8-sig") as f:  # spreadsheets save a byte-order mark
+            for lineno, line in enumerate(f, start=1):
+                line = line.strip()
+                if line and not line.startswith("#"):
+                    header, header_line = _csv_cells(line), lineno
+                    break
     except (OSError, UnicodeDecodeError) as exc:
         raise LfdPsoError(f"{path}: cannot read demonstration file ({exc})") from None
-    header, rows, lines = None, [], []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
-        cells = [c.strip().strip('"') for c in line.split(",")]
-        if header is None:
-            header = cells
-            if header[0] != "t":
-                raise LfdPsoError(
-                    f"{path}: line {lineno}: the header must start with 't' (time, s), then the joint "
-                    f"names; got {line[:80]!r}"
-                )
-            if len(set(header)) != len(header):
-                dup = next(c for c in header if header.count(c) > 1)
-                raise LfdPsoError(f"{path}: line {lineno}: column {dup!r} appears twice in the header")
-            continue
-        if len(cells) != len(header):
-            raise LfdPsoError(f"{path}: line {lineno}: {len(cells)} values, but the header has {len(header)} columns")
-        try:
-            rows.append([float(c) for c in cells])
-        except ValueError:
-            col = next(i for i, c in enumerate(cells) if not _is_float(c))
-            raise LfdPsoError(
-                f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a number"
-            ) from None
-        lines.append(lineno)
     if header is None:
         raise LfdPsoError(f"{path}: empty demonstration file (expected a header 't,<joint names>')")
-    values = np.array(rows, dtype=float).reshape(len(rows), len(header))
-    return header, values, lines
+    if header[0] != "t":
+        raise LfdPsoError(
+            f"{path}: line {header_line}: the header must start with 't' (time, s), then the joint "
+            f"names; got {','.join(header)[:80]!r}"
+        )
+    if len(set(header)) != len(header):
+        dup = next(c for c in header if header.count(c) > 1)
+        raise LfdPsoError(f"{path}: line {header_line}: column {dup!r} appears twice in the header")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": checked below
+            values = np.loadtxt(
+                path, delimiter=",", comments="#", skiprows=header_line, ndmin=2, encoding="utf-8-sig", quotechar='"'
+            )
+        ok = values.size == 0 or values.shape[1] == len(header)
+    except (ValueError, UnicodeDecodeError):
+        ok = False
+    if not ok:
+        _csv_error(path, header, header_line)
+    values = values.reshape(-1, len(header))
+
+    def line_of(row: int) -> int:
+        """File line of data row ``row`` (only computed for an error message)."""
+        with open(path, encoding="utf-8-sig") as f:
+            seen = -1
+            for lineno, line in enumerate(f, start=1):
+                text = line.strip()
+                if lineno > header_line and text and not text.startswith("#"):
+                    seen += 1
+                    if seen == row:
+                        return lineno
+        return -1
+
+    return header, values, line_of
+
+
+def _csv_error(path: Path, header: list[str], header_line: int):
+    """Raise the error of the first bad data line (numpy refused the file), storing nothing."""
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
+        for lineno, line in enumerate(f, start=1):
+            line = line.strip()
+            if lineno <= header_line or not line or line.startswith("#"):
+                continue
+            cells = _csv_cells(line.split("#")[0])
+            if len(cells) != len(header):
+                raise LfdPsoError(
+                    f"{path}: line {lineno}: {len(cells)} values, but the header has {len(header)} columns"
+                )
+            col = next((i for i, c in enumerate(cells) if not _is_float(c)), None)
+            if col is not None:
+                raise LfdPsoError(f"{path}: line {lineno}, column {header[col]!r}: {cells[col]!r} is not a number")
+    raise LfdPsoError(f"{path}: not a table of numbers (numpy cannot read it)")
 
 
 def _is_float(text: str) -> bool:
@@ -362,19 +417,24 @@ def _is_float(text: str) -> bool:
 
 def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int]]:
     """``t (N,)``, ``q (N, nq-columns)`` and ``joint_names``: as a CSV table of angles (rows = samples)."""
-    data = read_npz(path, "demonstration file")
+    data = read_npz(path, "demonstration file", keys=("t", "q", "joint_names"))
     missing = [k for k in ("t", "q", "joint_names") if k not in data]
     if missing:
         raise LfdPsoError(
             f"{path}: missing array(s) {', '.join(missing)} (expected t (N,), q (N, n), joint_names (n,))"
         )
+    if data["joint_names"].dtype.kind != "U" or data["joint_names"].ndim > 1:
+        raise LfdPsoError(f"{path}: joint_names must be text (n,), got {data['joint_names'].dtype}")
     names = [str(n) for n in np.atleast_1d(data["joint_names"])]
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise LfdPsoError(f"{path}: joint {dup!r} appears twice in joint_names")
     t = np.asarray(data["t"])
     q = np.asarray(data["q"])
     if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.shape[0]:
         raise LfdPsoError(f"{path}: t must have shape (N,) and q (N, n), got {t.shape} and {q.shape}")
-    if not (np.issubdtype(t.dtype, np.number) and np.issubdtype(q.dtype, np.number)):
-        raise LfdPsoError(f"{path}: t and q must be numeric, got {t.dtype} and {q.dtype}")
+    if t.dtype.kind not in "iuf" or q.dtype.kind not in "iuf":  # not complex, bool or text
+        raise LfdPsoError(f"{path}: t and q must be real numbers, got {t.dtype} and {q.dtype}")
     model = robot.model
     # The file's q holds Pinocchio configuration columns: 2 per continuous joint (cos, sin).
     widths = [int(model.nqs[model.getJointId(n)]) if model.existJointName(n) else 1 for n in names]
@@ -398,7 +458,7 @@ def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int
         names = list(order)
     else:
         values = np.column_stack([t, q]).astype(float)
-    return ["t", *names], values, list(range(len(t)))
+    return ["t", *names], values, lambda row: row
 
 
 def read_demonstration(
@@ -439,11 +499,11 @@ def read_demonstration(
         raise LfdPsoError(f"no such demonstration file: {path}")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        header, values, lines = _read_csv(path)
-        where = [f"line {n}" for n in lines]
+        header, values, line_of = _read_csv(path)
+        where = lambda i: f"line {line_of(i)}"  # noqa: E731
     elif suffix == ".npz":
-        header, values, lines = _read_npz(path, robot)
-        where = [f"sample {n}" for n in lines]
+        header, values, _ = _read_npz(path, robot)
+        where = lambda i: f"sample {i}"  # noqa: E731
     else:
         raise LfdPsoError(f"{path}: unknown demonstration format {suffix!r}; use .csv or .npz")
     order = dof_names(robot)
@@ -463,14 +523,15 @@ def read_demonstration(
     bad = ~np.isfinite(values)
     if np.any(bad):
         i, c = np.argwhere(bad)[0]
-        raise LfdPsoError(f"{path}: {where[i]}, column {header[c]!r}: {values[i, c]} (NaN or inf)")
+        raise LfdPsoError(f"{path}: {where(i)}, column {header[c]!r}: {values[i, c]} (NaN or inf)")
     t = values[:, 0]
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0]) + 1
         raise LfdPsoError(
-            f"{path}: {where[i]}: t = {float(t[i])!r} s does not increase (previous sample: {float(t[i - 1])!r} s)"
+            f"{path}: {where(i)}: t = {float(t[i])!r} s does not increase (previous sample: {float(t[i - 1])!r} s)"
         )
+    check_duration(t[-1] - t[0], str(path))
     angles = values[:, [1 + columns.index(name) for name in order]]
     # A continuous joint's angle is known up to whole turns: start every demonstration within half
     # a turn of the home posture, so that all of them (CSV unwrapped from any turn, npz (cos, sin))
@@ -489,7 +550,7 @@ def read_demonstration(
         if np.any(out):
             i, j = np.argwhere(out)[0]
             raise LfdPsoError(
-                f"{path}: {where[i]}, column {order[j]!r}: {angles[i, j]:.6g} is outside the joint "
+                f"{path}: {where(i)}, column {order[j]!r}: {angles[i, j]:.6g} is outside the joint "
                 f"limits [{lower[j]:.6g}, {upper[j]:.6g}]"
             )
     return t, angles
@@ -502,10 +563,7 @@ def _read_queries(queries, m: int) -> np.ndarray:
         if not path.is_file():
             raise LfdPsoError(f"no such queries file: {path}")
         if path.suffix.lower() == ".npy":
-            try:
-                arr = np.load(path, allow_pickle=False)
-            except (ValueError, OSError) as exc:
-                raise LfdPsoError(f"{path}: not a numeric .npy array ({exc})") from None
+            arr = read_npy(path, "queries file")
         elif path.suffix.lower() == ".csv":
             header, arr, lines = _read_csv_table(path)
         else:
