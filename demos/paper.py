@@ -11,24 +11,22 @@ polish), Fig. 4-7 as PNG, ``scene.html`` / ``scene_cartesian.html``
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, make_demonstrations
-from lfdpso_pin.paper import HYBRID_RUN, JOINT_RUN, PAPER_FITNESS, PAPER_OBSTACLES, PAPER_QUERY, SWARM_RUN, paper_runs
+from lfdpso_pin.paper import (
+    HYBRID_RUN,
+    JOINT_RUN,
+    PAPER_FITNESS,
+    PAPER_OBSTACLES,
+    PAPER_QUERY,
+    SWARM_RUN,
+    paper_runs,
+    save_results,
+)
 from lfdpso_pin.plot import save_paper_figures
-
-
-def write_text(path: Path, text: str) -> None:
-    """Atomically: a half-written table never replaces a good one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def row(label: str, plan) -> dict:
@@ -122,10 +120,8 @@ def main(argv=None) -> int:
         "what each run optimized (the graded runs add the penetration depth; the joint-space run "
         "measures the modification in rad and the penetration of every link)."
     )
-    write_text(out / "table.md", table + "\n\n" + paper_line + "\n")
-    write_text(
-        out / "summary.json",
-        json.dumps({"rows": rows, "paper_fitness": PAPER_FITNESS, "learn_time_s": t_learn}, indent=2),
+    save_results(
+        out, table + "\n\n" + paper_line + "\n", {"rows": rows, "paper_fitness": PAPER_FITNESS, "learn_time_s": t_learn}
     )
     print()
     print(terminal_table(rows))

@@ -5,11 +5,24 @@ Shared by ``demos/paper.py``, the notebooks and the benchmarks. No side effects.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 
+from ._io import write_text
 from .swarm import PSO, GaussianSwarm
 
-__all__ = ["paper_runs", "PAPER_QUERY", "PAPER_OBSTACLES", "PAPER_FITNESS", "SWARM_RUN", "JOINT_RUN", "HYBRID_RUN"]
+__all__ = [
+    "paper_runs",
+    "save_results",
+    "PAPER_QUERY",
+    "PAPER_OBSTACLES",
+    "PAPER_FITNESS",
+    "SWARM_RUN",
+    "JOINT_RUN",
+    "HYBRID_RUN",
+]
 
 PAPER_QUERY = np.array([0.12, -0.04, 0.04])
 #: Section 3.1: spheres at (15, -1, -5) cm, r 4 cm, and (10, -2, -14) cm, r 2 cm.
@@ -54,3 +67,15 @@ def paper_runs(particles: int = 100, iterations: int = 200) -> dict:
         HYBRID_RUN: dict(base, polish=True),
         "joint space, hybrid": dict(base, space="joint", polish=True),
     }
+
+
+def save_results(out, table: str, summary: dict) -> tuple[Path, Path]:
+    """Write the experiment's ``table.md`` and ``summary.json`` into the folder ``out``.
+
+    Each file is written atomically, with a plain file's permissions (a new file: 0o666 minus
+    the umask; a replaced file keeps its mode). Returns the two paths.
+    """
+    out = Path(out)
+    table_path = write_text(out / "table.md", table)
+    summary_path = write_text(out / "summary.json", json.dumps(summary, indent=2))
+    return table_path, summary_path
