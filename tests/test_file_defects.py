@@ -31,12 +31,12 @@ from lfdpso_pin import (
     Plan,
     PointCloud,
     Sphere,
+    dmp,
     load_demonstrations,
     load_scene,
 )
 from lfdpso_pin._io import read_npz
 from lfdpso_pin.demonstrations import dof_names
-from lfdpso_pin.dmp import _response, rollout_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 QUERY = [0.12, -0.04, 0.04]
@@ -325,11 +325,11 @@ def test_rollout_estimate_bounds_what_the_integration_allocates(n, substeps):
     # Item 7: the responses of n samples go through an (n, n - 1, substeps) kernel.
     tracemalloc.start()
     try:
-        _response.__wrapped__(20, 4.0, 1.0, 0.1, substeps, n)
+        dmp._response.__wrapped__(20, 4.0, 1.0, 0.1, substeps, n)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak <= rollout_bytes(n, substeps) <= 2 * peak
+    assert peak <= dmp.rollout_bytes(n, substeps) <= 2 * peak
 
 
 def test_fit_with_too_many_samples_is_refused_up_front(limited):
