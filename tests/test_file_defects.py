@@ -472,29 +472,17 @@ def test_stl_scaled_beyond_the_bound_is_refused_silently(tmp_path, capfd):
 
 
 # ---------------------------------------------------------------------- closed meshes
-def _icosphere(level: int) -> tuple[np.ndarray, np.ndarray]:
-    t = (1 + 5**0.5) / 2
-    V = [[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t]]
-    V += [[0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]]
-    F = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6]]
-    F += [[7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10]]
-    F += [[8, 6, 7], [9, 8, 1]]
-    V = [np.array(v, float) / np.linalg.norm(v) for v in V]
-    for _ in range(level):
-        cache, out = {}, []
-        for tri in F:
-            mid = []
-            for i, j in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
-                key = (min(i, j), max(i, j))
-                if key not in cache:
-                    m = V[i] + V[j]
-                    V.append(m / np.linalg.norm(m))
-                    cache[key] = len(V) - 1
-                mid.append(cache[key])
-            a, b, c = tri
-            out += [[a, mid[0], mid[2]], [b, mid[1], mid[0]], [c, mid[2], mid[1]], mid]
-        F = out
-    return np.array(V), np.array(F)
+def _torus(n_major: int, n_minor: int, R: float = 0.08, r: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+    """A closed, non-convex torus (axis z): vertices on an n_major x n_minor grid, two triangles per cell."""
+    u = 2 * np.pi * np.arange(n_major) / n_major
+    v = 2 * np.pi * np.arange(n_minor) / n_minor
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    V = np.stack([(R + r * np.cos(vv)) * np.cos(uu), (R + r * np.cos(vv)) * np.sin(uu), r * np.sin(vv)], -1)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    a, b = i * n_minor + j, ((i + 1) % n_major) * n_minor + j
+    c, d = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor, i * n_minor + (j + 1) % n_minor
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return V.reshape(-1, 3), F
 
 
 def _write_stl(path: Path, V, F) -> Path:
@@ -519,25 +507,26 @@ def _winding_number(V, F, P) -> np.ndarray:
     return np.concatenate(out)
 
 
-@pytest.mark.parametrize("level", [1, 3])
-def test_closed_mesh_inside_test_matches_the_winding_number(tmp_path, level):
+@pytest.mark.parametrize("n_major, n_minor", [(12, 6), (96, 32)])
+def test_closed_mesh_inside_test_matches_the_winding_number(tmp_path, n_major, n_minor):
     # Closed meshes: the inside test, accelerated by a grid over the ray's plane, must give the
-    # brute-force answer; the winding number is the independent reference.
-    V, F = _icosphere(level)
-    V = V.astype(np.float32).astype(float) * 0.1  # as the STL stores it
-    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    # brute-force answer; the winding number is the independent reference. A torus: its hole is
+    # outside, although every ray through it crosses the surface.
+    V, F = _torus(n_major, n_minor)
+    V = V.astype(np.float32).astype(float)  # as the STL stores it
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     centre = np.array([0.4, -0.1, 0.3])
-    mesh = Mesh(_write_stl(tmp_path / "ball.stl", V, F), center=centre, rotation=R)
+    mesh = Mesh(_write_stl(tmp_path / "torus.stl", V, F), center=centre, rotation=R)
     assert mesh.closed
-    rng = np.random.default_rng(level)
-    P = centre + rng.uniform(-0.13, 0.13, (2000, 3))
-    local = (P - centre) @ R
+    rng = np.random.default_rng(n_major)
+    local = rng.uniform([-0.12, -0.12, -0.04], [0.12, 0.12, 0.04], (2000, 3))
     w = _winding_number(V, F, local)
     sure = np.abs(w - np.round(w)) < 1e-6  # points not on the surface (all of them, in practice)
     assert sure.mean() > 0.99
-    inside = mesh.contains(P)
+    inside = mesh.contains(centre + local @ R.T)
     assert np.array_equal(inside[sure], np.round(w[sure]) == 1)
-    assert 0.2 < inside.mean() < 0.6
+    assert 0.1 < inside.mean() < 0.6
+    assert not mesh.contains(centre[None])[0]  # the hole
 
 
 def test_closed_box_inside_test_on_axis_aligned_points(tmp_path):
