@@ -10,21 +10,30 @@ scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes
   (GPR prediction, swarm, polish, checks); the per-stage evaluations and times come from
   ``plan.report["stages"]``;
 * ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
-* OMPL 2.x RRT-Connect: ``RealVectorStateSpace`` with the joint limits, state validity = not
-  ``CollisionScene.in_collision(q, margin=R_safe)`` on one configuration, motion-check resolution
-  ``R_safe / |reach|_2`` rad (no link point moves more than R_safe between two checks, so with the
-  R_safe margin the checked motion is certified free), ``PathSimplifier.simplifyMax`` (vertex
-  reduction, shortcutting, B-spline smoothing), then a time law: the simplified path resampled by
-  arc length at a minimum-jerk progress ``s(t)`` over the same T and N samples as the LfD (zero
-  velocity and acceleration at both ends). Planning time = setup + solve + simplify + time law.
-  OMPL's global RNG is seeded once (``ompl.util.RNG.setSeed``).
+* OMPL 2.x RRT-Connect + ``PathSimplifier.simplify(path, 1 s)`` as its users run it
+  (``harness.OmplBaseline``): the validity checker is one C++ call per state,
+  ``pin.computeCollisions(model, data, gmodel, gdata, q, True)`` on a GeometryModel of the robot's
+  collision objects and the obstacles with ``security_margin = R_safe``; two rows:
+
+  - *as users run it*: MoveIt's default motion resolution (``longest_valid_segment_fraction`` 0.005 of
+    the state space's maximum extent: 65 mrad on the Panda);
+  - *strict*: a motion resolution of ``R_safe / 2`` of link travel along the worst joint
+    (``R_safe / 2 / max(lever)``, ``harness.ExactChecker.lever``: 4.2 mrad, 5 mm on the Panda).
+
+  Planning time = OMPL setup + solve + simplify (the GeometryModel is built once per scene, untimed,
+  as our CollisionScene is). For the smoothness metrics the simplified path is resampled by arc length
+  at a minimum-jerk progress ``s(t)`` over the same T and N samples as the LfD. OMPL's global RNG is
+  seeded once (``ompl.util.RNG.setSeed``).
 * LfD: the generalizer's trajectory itself; its "planning time" is the GPR prediction + DMP rollout.
 
-Metrics: success = collision-free (whole arm, waypoints and sub-steps, ``CollisionScene.check_path``,
-contact d < 0) and goal reached (end-effector within 5 mm of the query); joint-path length
+Metrics: success = collision-free by ONE independent exact checker for every method
+(``harness.ExactChecker``: its own GeometryModel and ``pin.computeDistances``, whole arm, contact d < 0,
+at waypoints and at sub-steps of at most 1 mm of link travel by its own lever bound; for OMPL the path it
+returns, linear between its states; for ours ``plan.q``) and goal reached (end-effector within 5 mm of the
+query); joint-path length
 ``sum |q[k+1] - q[k]|_2``; integrated squared jerk ``sum_k |d3q/dt3|^2 dt`` by third finite
 differences at the trajectory's own dt; deviation = mean over samples of the end-effector distance to
-the LfD end-effector trajectory at the same sample; minimum clearance over waypoints and sub-steps.
+the LfD end-effector trajectory at the same sample; minimum clearance over the checker's checks.
 
 Usage::
 
@@ -48,13 +57,15 @@ from lfdpso_pin.demonstrations import min_jerk
 from lfdpso_pin.errors import ExtrapolationWarning
 
 GOAL_TOL = 0.005  # m
+CHECK_STEP = 0.001  # m of link travel between two checks of the independent checker
 METHODS = (
     "ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)",
-    "OMPL RRT-Connect + simplify + min-jerk",
+    "OMPL RRT-Connect + simplify, as users run it (MoveIt resolution)",
+    "OMPL RRT-Connect + simplify, strict (R_safe / 2 link travel)",
     "LfD (no obstacles)",
     "ours swarm only (PSO 100 x 200, --no-polish)",
 )
-HYBRID, OMPL, LFD, SWARM = METHODS
+HYBRID, OMPL, OMPL_STRICT, LFD, SWARM = METHODS
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -66,20 +77,21 @@ def jerk_cost(q, dt) -> float:
     return float((j**2).sum() * dt)
 
 
-def metrics(robot, scene_c, sc, t, q, plan_time) -> dict:
-    chk = scene_c.check_path(q)
+def metrics(robot, checker, sc, t, q, plan_time, path=None) -> dict:
+    """Metrics of the trajectory ``q`` at times ``t``; ``path`` (default ``q``) is what the checker checks."""
+    chk = checker.check(q if path is None else path)
     ee = robot.fk_batch(q)
     goal_err = float(np.linalg.norm(ee[-1] - sc.query))
     dt = float(t[1] - t[0])
     return dict(
-        success=bool(chk["collision_free"]) and goal_err <= GOAL_TOL,
-        free=bool(chk["collision_free"]),
+        success=chk["clear"] and goal_err <= GOAL_TOL,
+        free=chk["clear"],
         goal_err=goal_err,
         time=plan_time,
         length=float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
         jerk=jerk_cost(q, dt),
         deviation=float(np.linalg.norm(ee - sc.ee_lfd, axis=1).mean()),
-        clearance=float(chk["min_distance"]),
+        clearance=chk["min_distance"],
     )
 
 
@@ -97,56 +109,6 @@ def resample_min_jerk(path: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, path[:, j]) for j in range(path.shape[1])])
 
 
-def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
-    """RRT-Connect + simplifyMax + min-jerk time law. Returns (q (N, nq) or None, seconds, info)."""
-    from ompl import base as ob
-    from ompl import geometric as og
-
-    t0 = time.perf_counter()
-    nq = robot.nq
-    space = ob.RealVectorStateSpace(nq)
-    bounds = ob.RealVectorBounds(nq)
-    for i in range(nq):
-        bounds.setLow(i, float(robot.lower[i]))
-        bounds.setHigh(i, float(robot.upper[i]))
-    space.setBounds(bounds)
-    si = ob.SpaceInformation(space)
-    r_safe = scene_c.r_safe
-    buf = np.empty(nq)
-
-    def valid(state):
-        for i in range(nq):
-            buf[i] = state[i]
-        return not bool(scene_c.in_collision(buf, margin=r_safe))
-
-    si.setStateValidityChecker(valid)
-    step = r_safe / float(np.linalg.norm(scene_c.reach))
-    si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
-    si.setup()
-    start, goal = space.allocState(), space.allocState()
-    for i in range(nq):
-        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
-    pdef = ob.ProblemDefinition(si)
-    pdef.setStartAndGoalStates(start, goal)
-    planner = og.RRTConnect(si)
-    planner.setProblemDefinition(pdef)
-    planner.setup()
-    solved = planner.solve(timeout)
-    t_solve = time.perf_counter() - t0
-    if not (solved and pdef.hasExactSolution()):
-        return None, time.perf_counter() - t0, dict(status=str(solved), solve_s=t_solve)
-    path = pdef.getSolutionPath()
-    n_raw = path.getStateCount()
-    og.PathSimplifier(si).simplifyMax(path)
-    V = np.array([[path.getState(k)[i] for i in range(nq)] for k in range(path.getStateCount())])
-    q = resample_min_jerk(V, t)
-    return (
-        q,
-        time.perf_counter() - t0,
-        dict(status=str(solved), solve_s=t_solve, raw_states=n_raw, simplified_states=len(V)),
-    )
-
-
 # ----------------------------------------------------------------------------- one robot
 def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, swarm_scenes: int = 1000) -> list[dict]:
     robot, _, mpg = C.learned(name)
@@ -155,7 +117,8 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
     rows = []
     for sc in scenes:
         spheres = [C.Sphere(o[:3], o[3]) for o in sc.obstacles]
-        scene_c = C.CollisionScene(robot, spheres, r_safe=sc.r_safe)
+        checker = C.ExactChecker(robot, spheres, CHECK_STEP)
+        n0 = len(rows)
         # LfD: its time is the generalizer's prediction.
         t0 = time.perf_counter()
         with warnings.catch_warnings():
@@ -166,7 +129,7 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 robot=name,
                 scene=sc.index,
                 method=LFD,
-                **metrics(robot, scene_c, sc, sc.t, sc.q_lfd, time.perf_counter() - t0),
+                **metrics(robot, checker, sc, sc.t, sc.q_lfd, time.perf_counter() - t0),
             )
         )
         # Ours: the hybrid (default) and the swarm alone.
@@ -186,42 +149,36 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                     fitness=rep["fitness_final"],
                     result_stage=rep["result_stage"],
                     n_evaluations=rep["n_evaluations"],
+                    own_check=bool(plan.collision_free),
                     **{
                         f"{k}_{f}": st[k][f]
                         for k in ("swarm", "polish")
                         if k in st
                         for f in ("time_s", "n_evaluations")
                     },
-                    **metrics(robot, scene_c, sc, plan.t, plan.q, rep["wall_time_s"]),
+                    **metrics(robot, checker, sc, plan.t, plan.q, rep["wall_time_s"]),
                 )
             )
-        # OMPL.
-        q, dt, info = plan_ompl(robot, scene_c, sc.q_lfd[0], sc.q_lfd[-1], sc.t, timeout)
-        if q is None:
-            rows.append(
-                dict(
-                    robot=name,
-                    scene=sc.index,
-                    method=OMPL,
-                    success=False,
-                    free=False,
-                    goal_err=np.nan,
-                    time=dt,
-                    length=np.nan,
-                    jerk=np.nan,
-                    deviation=np.nan,
-                    clearance=np.nan,
-                    failed=info["status"],
+        # OMPL, as users run it and strict.
+        ompl = C.OmplBaseline(robot, spheres, sc.r_safe)
+        strict = 0.5 * sc.r_safe / float(checker.lever().max())
+        for label, res in ((OMPL, None), (OMPL_STRICT, strict)):
+            V, dt, info = ompl.plan(sc.q_lfd[0], sc.q_lfd[-1], resolution=res, timeout=timeout)
+            if V is None:
+                nan = dict(goal_err=np.nan, length=np.nan, jerk=np.nan, deviation=np.nan, clearance=np.nan)
+                rows.append(
+                    dict(robot=name, scene=sc.index, method=label, success=False, free=False, time=dt, **nan, **info)
                 )
-            )
-        else:
-            rows.append(
-                dict(robot=name, scene=sc.index, method=OMPL, **metrics(robot, scene_c, sc, sc.t, q, dt), **info)
-            )
+            else:
+                q = resample_min_jerk(V, sc.t)
+                m = metrics(robot, checker, sc, sc.t, q, dt, path=V)
+                rows.append(dict(robot=name, scene=sc.index, method=label, **m, **info))
         print(
             f"  {name} scene {sc.index}: "
             + ", ".join(
-                f"{r['method'].split(' (')[0]} {'ok' if r['success'] else 'FAIL'} {r['time']:.3g}s" for r in rows[-4:]
+                f"{r['method'].split(' (')[0].split(',')[-1].strip()} {'ok' if r['success'] else 'FAIL'} "
+                f"{r['time']:.3g}s"
+                for r in rows[n0:]
             ),
             flush=True,
         )
@@ -270,24 +227,29 @@ def render(rows, name, n_scenes, cfg_note) -> str:
         )
     hyb = [r for r in rows if r["method"] == HYBRID]
     t_ompl = _med([r for r in rows if r["method"] == OMPL], "time")
+    t_strict = _med([r for r in rows if r["method"] == OMPL_STRICT], "time")
     stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish")}
     cap += (
-        f" Hybrid: median {_med(hyb, 'time') / t_ompl:.2f}x OMPL's plan time in this run; result from the LfD "
-        f"(already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
+        f" Hybrid: median plan time {_med(hyb, 'time') / t_ompl:.2f}x OMPL's as users run it and "
+        f"{_med(hyb, 'time') / t_strict:.2f}x OMPL's strict, in this run; clear by its own exact check "
+        f"(CollisionScene.check_path) in {sum(r['own_check'] for r in hyb)}/{len(hyb)} scenes; result from the "
+        f"LfD (already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
         f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
         f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
         f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
         f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
         f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}."
     )
-    solve = [r["solve_s"] for r in rows if r["method"] == OMPL and "solve_s" in r]
-    states = [(r["raw_states"], r["simplified_states"]) for r in rows if "raw_states" in r]
-    if solve:
-        cap += (
-            f" OMPL: of its median plan time, RRT-Connect's solve() took a median {np.median(solve):.3g} s, the"
-            f" rest is simplifyMax and the time law; median {np.median([s[0] for s in states]):.0f} states "
-            f"before and {np.median([s[1] for s in states]):.0f} after simplification."
-        )
+    for label, what in ((OMPL, "as users run it"), (OMPL_STRICT, "strict")):
+        rs = [r for r in rows if r["method"] == label and "solve_s" in r]
+        states = [(r["raw_states"], r["simplified_states"]) for r in rs if "raw_states" in r]
+        if rs and states:
+            cap += (
+                f" OMPL {what} (resolution {1000 * _med(rs, 'resolution_rad'):.3g} mrad): solve() took a median "
+                f"{_med(rs, 'solve_s'):.3g} s of its plan time, the rest is simplify; median "
+                f"{np.median([s_[0] for s_ in states]):.0f} states before and "
+                f"{np.median([s_[1] for s_ in states]):.0f} after simplification."
+            )
     return cap + "\n\n" + C.table(head, body)
 
 
@@ -301,7 +263,7 @@ def plot(rows, robots, path):
         ("clearance", "min clearance [m]", False),
     ]
     fig, axes = plt.subplots(len(robots), len(keys), figsize=(4.2 * len(keys), 3.6 * len(robots)), squeeze=False)
-    short = ["hybrid", "OMPL", "LfD", "swarm"]
+    short = ["hybrid", "OMPL", "OMPL strict", "LfD", "swarm"]
     for a, name in zip(axes, robots):
         for ax, (k, label, log) in zip(a, keys):
             data = [
@@ -351,7 +313,9 @@ def main(argv=None):
         text.append(render(r, name, n, note) + "\n")
     text.append(
         f"Success: collision-free (whole arm, waypoints + sub-steps, d >= 0) and goal within "
-        f"{GOAL_TOL * 1000:g} mm. OMPL gets the LfD goal configuration (IK not timed) and is run once "
+        f"{GOAL_TOL * 1000:g} mm; collision-free by one independent exact checker (harness.ExactChecker, "
+        f"{CHECK_STEP * 1000:g} mm of link travel between checks) for every method. OMPL gets the LfD goal "
+        f"configuration (IK not timed) and is run once "
         f"per scene (seeded). Total benchmark time {time.perf_counter() - t0:.0f} s."
     )
     md = "\n".join(text)

@@ -367,3 +367,197 @@ class Stopwatch:
     def __exit__(self, *exc):
         self.s = time.perf_counter() - self._t0
         return False
+
+
+# ----------------------------------------------------------------------------- independent exact check
+def robot_obstacle_model(robot, obstacles):
+    """A new GeometryModel: the robot's collision objects as they are, one object per obstacle on the
+    universe joint (``obstacle.to_coal()``), and a collision pair for every (enabled link, obstacle)."""
+    import pinocchio as pin
+
+    gm = pin.GeometryModel()
+    for go in robot.collision_model.geometryObjects:
+        gm.addGeometryObject(go.copy())
+    links = [i for i, go in enumerate(robot.collision_model.geometryObjects) if not go.disableCollision]
+    for i, obst in enumerate(obstacles):
+        geom, placement = obst.to_coal()
+        oid = gm.addGeometryObject(pin.GeometryObject(f"bench_obstacle_{i}", 0, 0, placement, geom))
+        for g in links:
+            gm.addCollisionPair(pin.CollisionPair(g, oid))
+    return gm
+
+
+class ExactChecker:
+    """An exact whole-arm check that shares no code with :class:`lfdpso_pin.collision.CollisionScene`.
+
+    Its own :class:`pinocchio.GeometryModel` (the robot's collision objects as they are, plus one
+    object per obstacle on the universe joint, robot-obstacle pairs only) and Pinocchio's
+    ``computeDistances`` (Coal's signed distances) at every check. A path (waypoints, linear in
+    joint space between them) is checked at its waypoints and at sub-steps chosen so that no point
+    of any link moves more than ``step`` between two consecutive checks, by a lever bound of its
+    own (:meth:`lever`): the same sub-steps for every planner, whatever its own resolution was.
+
+    Parameters
+    ----------
+    robot : lfdpso_pin.Robot
+    obstacles : list of lfdpso_pin obstacles (``to_coal()``)
+    step : float, default 0.001
+        Largest link-point travel between two checks (m).
+    """
+
+    def __init__(self, robot, obstacles, step: float = 0.001):
+
+        self.robot, self.step = robot, float(step)
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.gmodel = robot_obstacle_model(robot, obstacles)
+        self.gdata = self.gmodel.createData()
+        self._lever = self.lever()
+
+    def lever(self) -> np.ndarray:
+        """Per joint angle, a bound (m/rad) on the speed of any link point per unit joint speed.
+
+        For joint j: the largest distance from joint j's origin to a point of a geometry it moves,
+        bounded along the chain by the joint offsets plus the geometry's placement and bounding
+        sphere (1-dof revolute joints only).
+        """
+        model, gm = self.model, self.gmodel
+        out = np.zeros(model.njoints)
+        for go in gm.geometryObjects:
+            if go.parentJoint == 0:
+                continue
+            geom = go.geometry
+            geom.computeLocalAABB()
+            far = np.linalg.norm(go.placement.translation) + np.linalg.norm(geom.aabb_center) + geom.aabb_radius
+            j = go.parentJoint
+            while j > 0:
+                out[j] = max(out[j], far)
+                far += np.linalg.norm(model.jointPlacements[j].translation)
+                j = model.parents[j]
+        lev = np.empty(model.nv)
+        for j in range(1, model.njoints):
+            if model.nvs[j] != 1 or not model.joints[j].shortname().startswith("JointModelR"):
+                raise ValueError(f"joint {model.names[j]!r}: the checker's lever bound takes revolute joints only")
+            lev[model.idx_vs[j]] = out[j]
+        return lev
+
+    def dense(self, Q) -> np.ndarray:
+        """The path at its waypoints and at the sub-steps (link travel <= ``step`` between checks)."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        if len(Q) < 2:
+            return Q
+        travel = np.abs(np.diff(Q, axis=0)) @ self._lever  # bound per segment
+        parts = []
+        for a, b, L in zip(Q[:-1], Q[1:], travel):
+            m = max(int(np.ceil(L / self.step)), 1)
+            parts.append(a + (np.arange(m) / m)[:, None] * (b - a))
+        parts.append(Q[-1:])
+        return np.concatenate(parts)
+
+    def check(self, Q) -> dict:
+        """``clear`` (no check with a signed distance < 0), ``min_distance`` (m), ``n_checks``.
+
+        ``Q`` (V, nv): joint angles, linear between rows."""
+        import pinocchio as pin
+
+        dense = self.dense(Q)
+        conf = self.robot.configuration(dense)
+        res = self.gdata.distanceResults
+        model, data, gm, gd = self.model, self.data, self.gmodel, self.gdata
+        d = np.array([res[pin.computeDistances(model, data, gm, gd, q)].min_distance for q in conf])
+        return dict(clear=bool(np.all(d >= 0.0)), min_distance=float(d.min()), n_checks=len(d))
+
+
+# ----------------------------------------------------------------------------- OMPL as its users run it
+#: MoveIt's default ``longest_valid_segment_fraction``: motions are checked every 0.5 % of the state
+#: space's maximum extent.
+MOVEIT_SEGMENT_FRACTION = 0.005
+
+
+class OmplBaseline:
+    """OMPL RRT-Connect + ``PathSimplifier.simplify`` with a validity checker of one C++ call per state.
+
+    Built once per scene (not timed, as a user's collision model exists before they plan): a
+    GeometryModel holding the robot's collision objects as they are and the obstacles, robot-obstacle
+    pairs, ``security_margin = r_safe`` on every pair. The validity checker is
+    ``pin.computeCollisions(model, data, gmodel, gdata, q, True)``: a state is valid when no link comes
+    within ``r_safe``.
+    """
+
+    def __init__(self, robot, obstacles, r_safe):
+        self.robot, self.r_safe = robot, float(r_safe)
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.gmodel = robot_obstacle_model(robot, obstacles)
+        self.gdata = self.gmodel.createData()
+        for req in self.gdata.collisionRequests:
+            req.security_margin = self.r_safe
+
+    def plan(self, q_start, q_goal, *, resolution=None, timeout=10.0, simplify_s=1.0):
+        """Plan from ``q_start`` to ``q_goal`` (joint angles).
+
+        Parameters
+        ----------
+        resolution : float, optional
+            Motion-check step in rad (OMPL checks a motion every ``resolution`` of joint-space
+            distance); default: MoveIt's, :data:`MOVEIT_SEGMENT_FRACTION` of the space's maximum extent.
+        timeout : float
+            Solve time limit (s).
+        simplify_s : float
+            Time limit of ``simplify`` (s); 0 skips it.
+
+        Returns
+        -------
+        path : ndarray (V, nv) or None
+            The simplified path's states (linear in joint space between them), None if unsolved.
+        seconds : float
+            Setup + solve + simplify (wall).
+        info : dict
+        """
+        import pinocchio as pin
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        t0 = time.perf_counter()
+        robot, model, data, gm, gd = self.robot, self.model, self.data, self.gmodel, self.gdata
+        nv = model.nv
+        space = ob.RealVectorStateSpace(nv)
+        bounds = ob.RealVectorBounds(nv)
+        for i in range(nv):
+            bounds.setLow(i, float(robot.lower[i]))
+            bounds.setHigh(i, float(robot.upper[i]))
+        space.setBounds(bounds)
+        si = ob.SpaceInformation(space)
+        buf = np.empty(nv)
+        same = model.nq == nv
+
+        def valid(state):
+            for i in range(nv):
+                buf[i] = state[i]
+            return not pin.computeCollisions(model, data, gm, gd, buf if same else robot.configuration(buf), True)
+
+        si.setStateValidityChecker(valid)
+        extent = space.getMaximumExtent()
+        fraction = MOVEIT_SEGMENT_FRACTION if resolution is None else float(resolution) / extent
+        si.setStateValidityCheckingResolution(fraction)
+        si.setup()
+        start, goal = space.allocState(), space.allocState()
+        for i in range(nv):
+            start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+        pdef = ob.ProblemDefinition(si)
+        pdef.setStartAndGoalStates(start, goal)
+        planner = og.RRTConnect(si)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        solved = planner.solve(timeout)
+        t_solve = time.perf_counter() - t0
+        info = dict(status=str(solved), solve_s=t_solve, resolution_rad=fraction * extent)
+        if not (solved and pdef.hasExactSolution()):
+            return None, time.perf_counter() - t0, info
+        path = pdef.getSolutionPath()
+        info["raw_states"] = path.getStateCount()
+        if simplify_s > 0:
+            og.PathSimplifier(si).simplify(path, float(simplify_s))
+        V = np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
+        info["simplified_states"] = len(V)
+        return V, time.perf_counter() - t0, info
