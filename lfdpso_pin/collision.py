@@ -239,9 +239,12 @@ class CollisionScene:
         )
         self._any_moving = bool(self._has_moving.any())
         self._near_hit_fraction = 0.0  # of the last broad phase: decides its pre-pass (see _near)
+        # Reference configurations and distance lower bounds of penetration_gradient (_bounded_pairs).
+        self._dist_ref: tuple | None = None
         # Parent joint of the robot geometry of every collision pair (for the distance gradient).
         self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
         self._reach = None
+        self._reach_error: LfdPsoError | None = None
 
     # ------------------------------------------------------------------ setup helpers
     @staticmethod
@@ -598,6 +601,39 @@ class CollisionScene:
         self._near_hit_fraction = float(flags.any(axis=1).mean())
         return flags
 
+    def _bounded_pairs(self, Qb: np.ndarray, margin: float):
+        """Which (configuration, obstacle) pairs :meth:`penetration_gradient` must measure exactly.
+
+        A Verlet list on distances: the scene keeps, for the last batch of the same shape, every
+        row's reference configuration q0 and a lower bound ``D0`` on each obstacle's distance there
+        (an exact distance, or less). Along the straight joint path from q0 to q no link point moves
+        more than ``t = sum_j |q_j - q0_j| reach_j`` (:meth:`swept_bound`), so the distance at q is at
+        least ``D0 - t``: a pair with ``D0 - t >= margin`` has no penetration and needs no Coal call.
+        A polish moves its configurations by small steps, so most pairs far from the obstacles stay
+        bounded for many evaluations, and no broad phase runs at all.
+
+        Returns ``(need (B, O) bool, travel (B,))``, or ``(None, None)`` when there is no reference
+        (another shape, or no :attr:`reach`: continuous or multi-dof joints).
+        """
+        ref = self._dist_ref
+        if ref is None or ref[0].shape != Qb.shape:
+            return None, None
+        Q0, D0 = ref
+        travel = np.abs(Qb - Q0) @ self.reach
+        return D0 - travel[:, None] < margin, travel
+
+    def _update_bounds(self, Qb, need, travel, dist) -> None:
+        """Store the new lower bounds (see :meth:`_bounded_pairs`): measured pairs get their distance,
+        the other pairs of a measured row keep ``D0 - travel`` with q as the row's new reference."""
+        if need is None:
+            self._dist_ref = (Qb.copy(), dist)
+            return
+        Q0, D0 = self._dist_ref
+        rows = need.any(axis=1)
+        D0[rows] -= travel[rows, None]
+        Q0[rows] = Qb[rows]
+        D0[need] = dist[need]
+
     @_locked
     def penetration(self, Q) -> np.ndarray:
         """Penetration into the safety zone, ``max(0, r_safe - d)``, per configuration and obstacle.
@@ -648,8 +684,12 @@ class CollisionScene:
         It is the gradient of ``d`` wherever the closest pair is unique and the witness points
         are unique (convex shapes apart or penetrating); at a switch of the closest link it is
         one of the one-sided gradients. The fixed base contributes a constant (zero gradient).
-        Only the pairs that the broad phase flags within ``margin`` are computed exactly, as in
-        :meth:`penetration`.
+        Only the pairs that may come within ``margin`` are computed exactly: those whose distance
+        lower bound from the previous calls on a batch of the same shape does not clear them
+        (a Verlet list, see :meth:`_bounded_pairs`; a polish's line search moves little), or,
+        without a :attr:`reach`, those the broad phase flags, as in :meth:`penetration`. Either
+        way the result is that of an exact distance for every pair: the same, bit for bit,
+        whatever was computed before.
 
         Parameters
         ----------
@@ -669,7 +709,16 @@ class CollisionScene:
         B, n_obs = Qb.shape[0], self.n_obstacles
         pen = np.zeros((B, n_obs))
         grad = np.zeros((B, n_obs, self.model.nv))
-        flags = self._near(Qb, margin + BROAD_PHASE_PAD)
+        # Pairs to measure: those a Verlet bound cannot clear, or without one those the broad phase flags.
+        bounded = self.nq == self.nv and self._has_reach()
+        need, travel = self._bounded_pairs(Qb, margin + BROAD_PHASE_PAD) if bounded else (None, None)
+        if need is not None:
+            flags = need
+        elif bounded:
+            flags = np.ones((B, n_obs), dtype=bool)  # a new reference: every pair measured once
+        else:
+            flags = self._near(Qb, margin + BROAD_PHASE_PAD)
+        dist = np.full((B, n_obs), np.inf) if bounded else None  # lower bounds of the measured pairs
         model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         where, jacs, normals, levers = [], [], [], []  # gathered, then one vectorized product
@@ -681,8 +730,11 @@ class CollisionScene:
                 if self._has_moving[o] and self._capped[o] is not None:
                     # arms engineer: meshes and point clouds measure only the link pairs near them (and
                     # a closed mesh's inside flips the sign, hence the normal).
-                    self._set_capped_margin(o, max(margin, BROAD_PHASE_PAD))
-                    dm, k, normal, p1, sign = self._capped_closest(q, o, max(margin, BROAD_PHASE_PAD))
+                    cap = max(margin, BROAD_PHASE_PAD)
+                    self._set_capped_margin(o, cap)
+                    dm, k, normal, p1, sign = self._capped_closest(q, o, cap)
+                    if k is None:
+                        d_low = min(d, cap)  # no link within the cap
                     if k is not None and dm < d:
                         d = dm
                         if dm < margin:
@@ -693,6 +745,8 @@ class CollisionScene:
                             jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
                             normals.append(sign * normal)
                             levers.append(p1 - data.oMi[j].translation)
+                    if k is not None:
+                        d_low = d
                 elif self._has_moving[o]:
                     k = cd(model, data, gm, self._gdatas[o], q)
                     r = self._results[o][k]
@@ -712,8 +766,15 @@ class CollisionScene:
                             jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
                             normals.append(np.array(r.normal))
                             levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
+                    d_low = d
+                else:
+                    d_low = d
+                if dist is not None:
+                    dist[b, o] = d_low
                 if d < margin:
                     pen[b, o] = margin - d
+        if dist is not None:
+            self._update_bounds(Qb, need, travel, dist)
         if where:
             J = np.array(jacs)  # (K, 6, nv)
             n = np.array(normals)
@@ -777,6 +838,15 @@ class CollisionScene:
         if self._reach is None:
             self._reach = self._compute_reach()
         return self._reach
+
+    def _has_reach(self) -> bool:
+        """Whether :attr:`reach` exists (1-dof revolute and prismatic joints with finite strokes)."""
+        if self._reach is None and self._reach_error is None:
+            try:
+                self._reach = self._compute_reach()
+            except LfdPsoError as e:
+                self._reach_error = e
+        return self._reach is not None
 
     def _compute_reach(self) -> np.ndarray:
         model = self.model

@@ -235,6 +235,36 @@ def test_in_collision_and_near_agree_with_brute_force(name, arm, panda):
     np.testing.assert_allclose(scene.clearance(Q), ref_d.min(axis=1), atol=1e-12, rtol=0)
 
 
+@pytest.mark.parametrize("name", ["paper-arm", "panda"])
+def test_penetration_gradient_distance_bounds_never_drop_a_pair(name, arm, panda):
+    """The Verlet bounds of penetration_gradient (reused across calls on batches of one shape) give
+    the brute-force penetration at every call of a random walk, and the gradient of a scene that
+    has never seen the batch, bit for bit; and they do skip pairs."""
+    robot = arm if name == "paper-arm" else panda
+    rng = np.random.default_rng(4)
+    Q, spheres = _near_threshold_scene(robot, rng, 30, 0.001)
+    scale = 0.1 if name == "paper-arm" else 0.5  # obstacle sizes and offsets, m
+    obstacles = spheres + [
+        Box([0.7 * scale, -0.1 * scale, 0.4 * scale], [0.1 * scale, 0.15 * scale, 0.2 * scale]),
+        Capsule([0.5 * scale, 0.3 * scale, 0.0], [0.5 * scale, 0.3 * scale, scale], 0.1 * scale),
+    ]
+    margin = 0.004
+    scene = CollisionScene(robot, obstacles, r_safe=0.001)
+    skipped = 0
+    # Steps from far below to far above the bounds' slack, some rows moved alone.
+    for step in (0.0, 1e-5, 1e-4, 1e-3, 1e-4, 3e-2, 0.0, 1e-5, 0.3, 1e-4):
+        Q = Q + rng.normal(0.0, step, Q.shape) * (rng.uniform(size=(len(Q), 1)) < 0.7)
+        need = scene._bounded_pairs(scene._as_batch(Q)[0], margin + 1e-5)[0]
+        skipped += 0 if need is None else int((~need).sum())
+        pen, grad = scene.penetration_gradient(Q, margin)
+        np.testing.assert_allclose(pen, np.maximum(margin - _brute_distances(scene, Q), 0.0), rtol=0, atol=1e-12)
+        fresh = CollisionScene(robot, obstacles, r_safe=0.001).penetration_gradient(Q, margin)
+        np.testing.assert_array_equal(pen, fresh[0])
+        np.testing.assert_array_equal(grad, fresh[1])
+        assert (pen > 0).any() and (pen == 0).any()
+    assert skipped > len(Q)
+
+
 def test_static_base_link_counts(arm):
     # 0.5 mm from the side of the base column (link 1, fixed to the universe): inside r_safe.
     scene = CollisionScene(arm, [Sphere([0.0045, 0.0085, 0.0], 0.001)], r_safe=0.001)
