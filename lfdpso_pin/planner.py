@@ -608,7 +608,7 @@ class LfdPsoPlanner:
             if res.fun < f_best:
                 P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
             if self.polish and prob.fitness.has_gradient:
-                pol, pmod, dt = self._polish_stage(prob, P_mod)
+                pol, pmod, dt, stops = self._polish_stage(prob, P_mod)
                 stages.append(
                     dict(
                         stage="polish",
@@ -616,6 +616,8 @@ class LfdPsoPlanner:
                         n_evaluations=int(pol.n_evaluations),
                         n_iterations=int(pol.n_iterations),
                         converged=bool(pol.converged),
+                        stop=pol.stop,
+                        stop_phases=stops,
                         accepted=bool(pol.accepted),
                         time_s=dt,
                         fitness=float(pol.fun),
@@ -690,7 +692,7 @@ class LfdPsoPlanner:
         return prob.lfd_check
 
     def _polish_stage(self, prob, P_mod):
-        """Polish ``P_mod``; returns (result, the modification it is in, seconds).
+        """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
         space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
@@ -723,7 +725,7 @@ class LfdPsoPlanner:
             )
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
-                return pol, mod, time.perf_counter() - t0
+                return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}
         mod = RawModification(*prob.P_lfd.shape)
         bounds = None
         if self.space == "joint":
@@ -748,7 +750,8 @@ class LfdPsoPlanner:
             pol2.n_iterations += pol.n_iterations
             pol2.fun_start = pol.fun_start
             pol2.accepted = pol2.fun < pol.fun_start
-        return pol2, mod, time.perf_counter() - t0
+        stops = {"raw": pol2.stop} if pol is None else {"swarm": pol.stop, "raw": pol2.stop}
+        return pol2, mod, time.perf_counter() - t0, stops
 
     def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
         """Joint trajectory, checks and report of the chosen modification."""

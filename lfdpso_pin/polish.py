@@ -67,6 +67,11 @@ class PolishResult:
         by the optimizer's own tolerance, not by the iteration limit.
     history : ndarray
         Surrogate value after every iteration.
+    stop : str
+        Why the (last) phase stopped: ``"converged"`` (the convergence rule: clear, small
+        improvement for ``patience`` iterations), ``"optimizer"`` (the optimizer's own tolerance),
+        ``"line_search"`` (L-BFGS-B's line search failed; CHOMP's step could not decrease the
+        surrogate) or ``"max_iter"`` (the iteration limit).
     """
 
     x: np.ndarray
@@ -77,6 +82,7 @@ class PolishResult:
     n_iterations: int
     converged: bool
     history: np.ndarray
+    stop: str = "converged"
 
 
 class _Converged(Exception):
@@ -205,13 +211,13 @@ def polish(
     if bounds is not None:
         lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), x0.shape) for b in bounds)
         x0 = np.clip(x0, lo, hi)
-    x, n_it, converged = x0, 0, False
+    x, n_it, stop = x0, 0, "max_iter"
     for eps in smooths:  # continuation: each (smaller) eps warm-starts from the last answer
         prob.smooth, prob.quiet, prob.stage_start = eps, 0, len(prob.history)
         if method == "lbfgsb":
-            x, k, converged = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls, prob_maxcor)
+            x, k, stop = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls, prob_maxcor)
         else:
-            x, k, converged = _chomp(prob, x, lo, hi, max_iter)
+            x, k, stop = _chomp(prob, x, lo, hi, max_iter)
         n_it += k
     P_lfd = prob.P_lfd
     true = fitness.objective(P_lfd, modification)
@@ -224,8 +230,9 @@ def polish(
         accepted=accepted,
         n_evaluations=prob.n_eval + 2,
         n_iterations=n_it,
-        converged=converged,
+        converged=stop != "max_iter",
         history=np.array(prob.history),
+        stop=stop,
     )
 
 
@@ -264,9 +271,16 @@ def _lbfgsb(prob: _Problem, x0, lo, hi, max_iter, maxls=20, maxcor=10):
             options=dict(maxiter=max_iter, ftol=1e-12, gtol=1e-10, maxls=maxls, maxcor=maxcor),
         )
     except _Stalled:
-        return np.asarray(best["x"], dtype=float), best["nit"], True
-    converged = best.get("converged", False) or res.status == 0
-    return np.asarray(res.x, dtype=float), int(res.nit), bool(converged)
+        return np.asarray(best["x"], dtype=float), best["nit"], "line_search"
+    if best.get("converged", False):
+        stop = "converged"
+    elif res.status == 0:
+        stop = "optimizer"
+    elif res.status == 1:
+        stop = "max_iter"
+    else:  # ABNORMAL: L-BFGS-B's own line search failure
+        stop = "line_search"
+    return np.asarray(res.x, dtype=float), int(res.nit), stop
 
 
 def _smoothness_metric(n: int) -> np.ndarray:
@@ -286,7 +300,7 @@ def _chomp(prob: _Problem, x0, lo, hi, max_iter):
         step = (A_inv @ g.reshape(n, d)).ravel()
         norm = np.abs(step).max()
         if norm == 0.0:
-            return x, it, True
+            return x, it, "optimizer"
         if eta is None:
             eta = 0.01 / norm  # first trial moves no coordinate more than 0.01
         for _ in range(30):  # backtracking: halve until the surrogate decreases
@@ -298,11 +312,11 @@ def _chomp(prob: _Problem, x0, lo, hi, max_iter):
                 break
             eta *= 0.5
         else:
-            return x, it, True
+            return x, it, "line_search"
         x, f, g = x_new, f_new, g_new
         eta *= 1.5
         try:
             prob.step_done(f)
         except _Converged:
-            return x, it, True
-    return x, max_iter, False
+            return x, it, "converged"
+    return x, max_iter, "max_iter"
