@@ -722,57 +722,62 @@ class CollisionScene:
         model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         where, jacs, normals, levers = [], [], [], []  # gathered, then one vectorized product
-        for b in np.flatnonzero(flags.any(axis=1)):
-            q = Qb[b]
-            have_jac = False
-            for o in np.flatnonzero(flags[b]):
-                d = self._static_d[o]
-                if self._has_moving[o] and self._capped[o] is not None:
-                    # arms engineer: meshes and point clouds measure only the link pairs near them (and
-                    # a closed mesh's inside flips the sign, hence the normal).
-                    cap = max(margin, BROAD_PHASE_PAD)
-                    self._set_capped_margin(o, cap)
-                    dm, k, normal, p1, sign = self._capped_closest(q, o, cap)
-                    if k is None:
-                        d_low = min(d, cap)  # no link within the cap
-                    if k is not None and dm < d:
-                        d = dm
-                        if dm < margin:
+        # Python scalars and lists in the loop: numpy indexing costs ~0.1-5 us per call, and this
+        # loop runs once per measured pair of every polish evaluation.
+        static_d, has_moving, capped = self._static_d.tolist(), self._has_moving.tolist(), self._capped
+        bs, os_ = np.nonzero(flags)
+        d_all, d_lows = [], []
+        last_b, q, have_jac = -1, None, False
+        for b, o in zip(bs.tolist(), os_.tolist()):
+            if b != last_b:
+                last_b, q, have_jac = b, Qb[b], False
+            d = static_d[o]
+            if has_moving[o] and capped[o] is not None:
+                # arms engineer: meshes and point clouds measure only the link pairs near them (and
+                # a closed mesh's inside flips the sign, hence the normal).
+                cap = max(margin, BROAD_PHASE_PAD)
+                self._set_capped_margin(o, cap)
+                dm, k, normal, p1, sign = self._capped_closest(q, o, cap)
+                if k is not None and dm < d:
+                    d = dm
+                    if dm < margin:
+                        pin.computeJointJacobians(model, data, q)
+                        have_jac = True
+                        j = self._pair_joint[k]
+                        where.append((b, o))
+                        jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                        normals.append(sign * normal)
+                        levers.append(p1 - data.oMi[j].translation)
+                d_low = min(d, cap) if k is None else d  # k None: no link within the cap
+            elif has_moving[o]:
+                k = cd(model, data, gm, self._gdatas[o], q)
+                r = self._results[o][k]
+                dm = r.min_distance
+                if not dm > _EPA_FAILURE:
+                    d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
+                elif dm < d:
+                    d = dm
+                    if dm < margin:
+                        if not have_jac:
                             pin.computeJointJacobians(model, data, q)
                             have_jac = True
-                            j = self._pair_joint[k]
-                            where.append((b, o))
-                            jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
-                            normals.append(sign * normal)
-                            levers.append(p1 - data.oMi[j].translation)
-                    if k is not None:
-                        d_low = d
-                elif self._has_moving[o]:
-                    k = cd(model, data, gm, self._gdatas[o], q)
-                    r = self._results[o][k]
-                    dm = r.min_distance
-                    if not dm > _EPA_FAILURE:
-                        d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
-                    elif dm < d:
-                        d = dm
-                        if dm < margin:
-                            if not have_jac:
-                                pin.computeJointJacobians(model, data, q)
-                                have_jac = True
-                            j = self._pair_joint[k]
-                            where.append((b, o))
-                            # Copies: eigenpy returns views into Data/DistanceResult that the next
-                            # query overwrites.
-                            jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
-                            normals.append(np.array(r.normal))
-                            levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
-                    d_low = d
-                else:
-                    d_low = d
-                if dist is not None:
-                    dist[b, o] = d_low
-                if d < margin:
-                    pen[b, o] = margin - d
+                        j = self._pair_joint[k]
+                        where.append((b, o))
+                        # Copies: eigenpy returns views into Data/DistanceResult that the next
+                        # query overwrites.
+                        jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                        normals.append(np.array(r.normal))
+                        levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
+                d_low = d
+            else:
+                d_low = d
+            d_all.append(d)
+            d_lows.append(d_low)
+        if bs.size:
+            d_arr = np.array(d_all)
+            pen[bs, os_] = np.where(d_arr < margin, margin - d_arr, 0.0)
+            if dist is not None:
+                dist[bs, os_] = d_lows
         if dist is not None:
             self._update_bounds(Qb, need, travel, dist)
         if where:
