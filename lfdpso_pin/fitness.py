@@ -134,6 +134,19 @@ def _scatter_points(G: np.ndarray, shape, midpoints: bool) -> np.ndarray:
     return g
 
 
+#: Width of the quadratic start of a surrogate's obstacle hinge, in buffers (``hinge_width = HINGE_BUFFERS *
+#: buffer``). Wider is softer: L-BFGS-B's curvature estimate then holds across the switch of a waypoint into
+#: the margin, where a kink (or a narrow quadratic) rejects its unit steps and costs line-search evaluations.
+#: Measured on 20 random scenes per row (``bench_planners``' generator, seed 0), hybrid plan, median polish
+#: evaluations / median final true fitness, 0.5 buffer (the width before) -> 8 buffers:
+#: Panda joint space 299 / 20.04 -> 153 / 18.70; paper arm joint space 240 / 45.6 -> 178 / 38.0; paper arm
+#: Cartesian 250 / 387.4 -> 172 / 378.3; every plan clear, no executed waypoint within R_safe. The price: the
+#: surrogate's optimum may end up to ``width * F / W`` inside the buffered margin (F the other terms' pull,
+#: W the obstacle weight); below the buffer it is still outside R_safe, and the polish keeps its result only
+#: if the true fitness improves and the exact check passes.
+HINGE_BUFFERS = 8.0
+
+
 def _huber_hinge(pen: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
     """Penetration ``pen >= 0`` -> (smoothed value, d value / d pen): ``pen^2 / (2 width)`` below
     ``width``, ``pen - width / 2`` above (C1, zero where ``pen = 0``); identity for width 0."""
@@ -432,7 +445,7 @@ class SphereObstacles(Term):
             length_unit=self.length_unit,
             name=self.name,
         )
-        sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
+        sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search
         sur.midpoints = midpoints
         return sur
 
@@ -553,7 +566,7 @@ class ArmObstacles(Term):
         sur = ArmObstacles(
             self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit, name=self.name, margin=margin
         )
-        sur.hinge_width = 0.5 * buffer  # C1 for the quasi-Newton line search; still outside r_safe
+        sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search
         sur.midpoints = midpoints
         return sur
 

@@ -20,6 +20,7 @@ import pytest
 from lfdpso_pin import LfdPsoPlanner, load_robot
 from lfdpso_pin.collision import Box, CollisionScene, Sphere
 from lfdpso_pin.fitness import (
+    HINGE_BUFFERS,
     Fitness,
     JointLimits,
     MinAcceleration,
@@ -147,7 +148,8 @@ def test_surrogate_drops_the_count_and_widens_the_margin():
     rng = np.random.default_rng(1)
     term = SphereObstacles([[0.0, 0.0, 0.0]], [0.05], 0.001, penalty="graded")
     sur = term.surrogate(0.002, midpoints=False)
-    assert sur.penalty == "depth" and sur.r_safe == pytest.approx(0.003) and sur.hinge_width == pytest.approx(0.001)
+    assert sur.penalty == "depth" and sur.r_safe == pytest.approx(0.003)
+    assert sur.hinge_width == pytest.approx(HINGE_BUFFERS * 0.002)
     P = rng.normal(0, 0.05, (3, 6, 3))
     v, g, _ = sur.value_and_grad(P, P)
     fd = _fd(lambda y: sur.value_and_grad(y[None], y[None])[0][0], P[0], 1e-7)
