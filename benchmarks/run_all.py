@@ -37,6 +37,7 @@ ORDER = [
     "bench_scaling",
     "bench_coupling",
     "bench_moveit",
+    "bench_requests",
 ]
 README = "README-tables.md"
 
