@@ -155,7 +155,9 @@ def summary(plan) -> str:
         tol = f"{1000 * r['position_tol']:.3g} mm" + (
             f", {r['orientation_tol']:.3g} rad" if r.get("goal_orientation_error_rad") is not None else ""
         )
-        head = f"SUCCESS: reached the {goal.get('type', 'goal')} goal within {tol}, clear"
+        # In Cartesian space success is the paper's criterion (the end-effector point), not the arm's.
+        clear = "whole arm clear" if r.get("space") == "joint" else "end effector clear (the paper's criterion)"
+        head = f"SUCCESS: reached the {goal.get('type', 'goal')} goal within {tol}, {clear}"
     else:
         head = "FAILED: " + "; ".join(plan.failures)
     lines = [head, verdict + "."]
