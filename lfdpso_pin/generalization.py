@@ -99,7 +99,8 @@ _REQUIRED_KEYS = (
     "n_joints",
     "theta",
 )
-#: The members a model file may have; nothing else in the archive is read.
+#: The members a model file may have; nothing else in the archive is read, so a member that
+#: :meth:`MPG.save` writes must be listed here (tests/test_file_defects.py checks it).
 _MODEL_KEYS = (
     "format",
     *_REQUIRED_KEYS,
@@ -112,6 +113,8 @@ _MODEL_KEYS = (
     "joint_names",
     "ee_frame",
     "bandwidth",
+    "locked_names",
+    "locked_values",
 )
 
 

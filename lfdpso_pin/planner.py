@@ -42,6 +42,9 @@ from .swarm import PSO, GaussianSwarm, OptimizeResult
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
+#: The members :meth:`Plan.load` reads; nothing else in the archive is, so a member that
+#: :meth:`Plan.save` writes must be listed here (tests/test_file_defects.py checks it).
+_PLAN_KEYS = (*_PLAN_ARRAYS, "collision_free", "report")
 
 
 @dataclass
@@ -128,7 +131,7 @@ class Plan:
             are refused, not read as True), a report that is not a JSON object of bounded depth.
             A scene that cannot be rebuilt only warns (see :attr:`obstacles`).
         """
-        z = read_npz(path, "plan file", keys=(*_PLAN_ARRAYS, "collision_free", "report"))
+        z = read_npz(path, "plan file", keys=_PLAN_KEYS)
         missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
         if missing:
             raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")

@@ -350,6 +350,28 @@ def test_tampered_model_is_refused_with_one_line(limited, case):
     assert_case_refused(limited, case, TAMPERED[case][1])
 
 
+def test_every_member_a_model_saves_is_read_back(tmp_path, robot, mpg):
+    # read_npz reads only the members asked for: a field MPG.save writes but MPG.load does not ask
+    # for would be lost silently (the locked joints were, after a merge).
+    import dataclasses
+
+    from lfdpso_pin import make_demonstrations
+    from lfdpso_pin.generalization import _MODEL_KEYS
+
+    demos = dataclasses.replace(make_demonstrations(robot), locked_joints={"joint3": 0.1})
+    model = MPG().fit(demos.queries, demos)
+    with np.load(model.save(tmp_path / "m.npz"), allow_pickle=False) as z:
+        assert set(z.files) <= set(_MODEL_KEYS), set(z.files) - set(_MODEL_KEYS)
+    assert MPG.load(tmp_path / "m.npz").locked_joints_ == {"joint3": 0.1}
+
+
+def test_every_member_a_plan_saves_is_read_back(plan_file):
+    from lfdpso_pin.planner import _PLAN_KEYS
+
+    with np.load(plan_file, allow_pickle=False) as z:
+        assert set(z.files) <= set(_PLAN_KEYS), set(z.files) - set(_PLAN_KEYS)
+
+
 def test_untampered_model_loads_and_predicts_identically(model_file, mpg):
     assert np.array_equal(MPG.load(model_file).predict(QUERY)[1], mpg.predict(QUERY)[1])
 
