@@ -421,7 +421,7 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, list[int]]:
+def _read_npz(path: Path, robot: Robot) -> tuple[list[str], np.ndarray, object]:
     """``t (N,)``, ``q (N, nq-columns)`` and ``joint_names``: as a CSV table of angles (rows = samples)."""
     data = read_npz(path, "demonstration file", keys=("t", "q", "joint_names"))
     missing = [k for k in ("t", "q", "joint_names") if k not in data]
