@@ -100,7 +100,8 @@ _REQUIRED_KEYS = (
     "n_joints",
     "theta",
 )
-#: The members a model file may have; nothing else in the archive is read.
+#: The members a model file may have; nothing else in the archive is read, so a member that
+#: :meth:`MPG.save` writes must be listed here (tests/test_file_defects.py checks it).
 _MODEL_KEYS = (
     "format",
     *_REQUIRED_KEYS,

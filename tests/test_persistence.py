@@ -295,23 +295,3 @@ def test_plan_from_a_file_without_scene_entries_has_its_spheres(plan, tmp_path):
     loaded = Plan.load(tmp_path / "old.npz")
     np.testing.assert_array_equal(loaded.spheres, plan.spheres)
     assert all(type(o).__name__ == "Sphere" for o in loaded.obstacles)
-
-
-def test_every_member_a_model_file_writes_is_read_back(tmp_path):
-    """MPG.load decompresses only the members it knows (a zip bomb in another member costs nothing),
-    so a member that save() writes and load() does not list would be dropped silently: locked
-    joints, a pose model's orientation reference. Every member written must be one that is read."""
-    import zipfile
-
-    from lfdpso_pin import load_robot, make_demonstrations
-    from lfdpso_pin.demonstrations import goal_grid
-    from lfdpso_pin.generalization import _MODEL_KEYS
-
-    robot = load_robot("panda", locked_joints={"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04})
-    demos = make_demonstrations(robot, goal_grid(robot)[::5])
-    for cls, kind in ((MPG, "pose"), (RTG, "position")):
-        model = cls(query_kind=kind).fit(demos.queries if kind == "position" else None, demos)
-        path = model.save(tmp_path / f"{cls.__name__}.npz")
-        with zipfile.ZipFile(path) as zf:
-            written = {n.removesuffix(".npy") for n in zf.namelist()}
-        assert written <= set(_MODEL_KEYS), written - set(_MODEL_KEYS)
