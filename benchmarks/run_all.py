@@ -36,8 +36,8 @@ ORDER = [
     "bench_planners",
     "bench_scaling",
     "bench_coupling",
-    "bench_requests",
     "bench_moveit",
+    "bench_requests",
 ]
 README = "README-tables.md"
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from ._blas import one_blas_thread
-from ._io import npz_path, read_npz, save_npz
+from ._io import npz_path, parse_json, read_npz, save_npz
 from ._memory import check_memory, planner_bytes
-from ._validation import check_positive
+from ._validation import as_array, as_flag, check_positive
 from .collision import CollisionScene, interpolate_path
 from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
@@ -44,6 +44,9 @@ from .swarm import PSO, GaussianSwarm, OptimizeResult
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
+#: The members :meth:`Plan.load` reads; nothing else in the archive is, so a member that
+#: :meth:`Plan.save` writes must be listed here (tests/test_file_defects.py checks it).
+_PLAN_KEYS = (*_PLAN_ARRAYS, "collision_free", "success", "report")
 
 
 @dataclass
@@ -136,12 +139,22 @@ class Plan:
 
     @classmethod
     def load(cls, path, robot=None) -> Plan:
-        """Read a plan written by :meth:`save`; files holding pickled objects are refused."""
-        z = read_npz(path, "plan file")
+        """Read a plan written by :meth:`save`, every field checked.
+
+        Raises
+        ------
+        LfdPsoError
+            One line for any bad file: pickled objects, missing, non-numeric, inconsistent or
+            non-finite arrays, a ``collision_free`` that is not a stored bool (``"no"`` and NaN
+            are refused, not read as True), a report that is not a JSON object of bounded depth.
+            A scene that cannot be rebuilt only warns (see :attr:`obstacles`).
+        """
+        z = read_npz(path, "plan file", keys=_PLAN_KEYS)
         missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
         if missing:
             raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
-        a = {k: z[k] for k in _PLAN_ARRAYS}
+        # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
+        a = {k: as_array(z[k], f"{path}: {k}", finite=False) for k in _PLAN_ARRAYS}
         N = a["t"].shape[0] if a["t"].ndim == 1 else -1
         shapes_ok = (
             N >= 2
@@ -159,26 +172,21 @@ class Plan:
             got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
             raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
         for k, v in a.items():
-            # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
             if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
                 raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
-        try:
-            report = json.loads(str(z["report"])) if "report" in z else {}
-        except json.JSONDecodeError as exc:
-            raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        report = _load_report(z, path)
+        collision_free = as_flag(z["collision_free"], f"{path}: collision_free")
         a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
-        if not isinstance(report, dict):
-            raise LfdPsoError(f"{path}: malformed report: not a JSON object")
         if "success" in z:
-            report["success"] = bool(z["success"])
+            report["success"] = as_flag(z["success"], f"{path}: success")
         elif "success" not in report:
             # A file written before goals were checked: its goal error (m) against the default 1 mm.
             err = report.get("goal_error_m")
             if isinstance(err, (int, float)) and "goal_position_error_m" not in report:
                 report.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
-            clear = bool(z["collision_free"]) if report.get("space") == "joint" else report.get("ee_collision_free")
+            clear = collision_free if report.get("space") == "joint" else report.get("ee_collision_free")
             report["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
-        return cls(**a, collision_free=bool(z["collision_free"]), report=report, robot=robot)
+        return cls(**a, collision_free=collision_free, report=report, robot=robot)
 
     def __repr__(self) -> str:
         r = self.report
@@ -210,6 +218,19 @@ class Plan:
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
         return plan_to_html(self, robot, path, **kwargs)
+
+
+def _load_report(z: dict, path) -> dict:
+    """The report of a plan file: a JSON object in a one-element text array (absent: empty)."""
+    if "report" not in z:
+        return {}
+    raw = z["report"]
+    if raw.dtype.kind != "U" or raw.size != 1:
+        raise LfdPsoError(f"{path}: malformed report: expected JSON text, got {raw.dtype} of shape {raw.shape}")
+    report = parse_json(str(raw.reshape(())), f"{path}: report")
+    if not isinstance(report, dict):
+        raise LfdPsoError(f"{path}: malformed report: expected a JSON object, got {type(report).__name__}")
+    return report
 
 
 #: Default goal tolerances of the planner: position (m) and orientation (rad).
@@ -745,7 +766,7 @@ class LfdPsoPlanner:
             if res.fun < f_best:
                 P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
             if self.polish and prob.fitness.has_gradient:
-                pol, pmod, dt = self._polish_stage(prob, P_mod)
+                pol, pmod, dt, stops = self._polish_stage(prob, P_mod)
                 stages.append(
                     dict(
                         stage="polish",
@@ -753,6 +774,8 @@ class LfdPsoPlanner:
                         n_evaluations=int(pol.n_evaluations),
                         n_iterations=int(pol.n_iterations),
                         converged=bool(pol.converged),
+                        stop=pol.stop,
+                        stop_phases=stops,
                         accepted=bool(pol.accepted),
                         time_s=dt,
                         fitness=float(pol.fun),
@@ -827,7 +850,7 @@ class LfdPsoPlanner:
         return prob.lfd_check
 
     def _polish_stage(self, prob, P_mod):
-        """Polish ``P_mod``; returns (result, the modification it is in, seconds).
+        """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
         space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
@@ -860,7 +883,7 @@ class LfdPsoPlanner:
             )
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
-                return pol, mod, time.perf_counter() - t0
+                return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}
         mod = RawModification(*prob.P_lfd.shape)
         bounds = None
         if self.space == "joint":
@@ -885,7 +908,8 @@ class LfdPsoPlanner:
             pol2.n_iterations += pol.n_iterations
             pol2.fun_start = pol.fun_start
             pol2.accepted = pol2.fun < pol.fun_start
-        return pol2, mod, time.perf_counter() - t0
+        stops = {"raw": pol2.stop} if pol is None else {"swarm": pol.stop, "raw": pol2.stop}
+        return pol2, mod, time.perf_counter() - t0, stops
 
     def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
         """Joint trajectory, checks and report of the chosen modification."""
