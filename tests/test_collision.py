@@ -295,6 +295,7 @@ def test_penetration_gradient_distance_bounds_never_drop_a_pair(name, arm, panda
     obstacles = spheres + [
         Box([0.7 * scale, -0.1 * scale, 0.4 * scale], [0.1 * scale, 0.15 * scale, 0.2 * scale]),
         Capsule([0.5 * scale, 0.3 * scale, 0.0], [0.5 * scale, 0.3 * scale, scale], 0.1 * scale),
+        Cylinder([0.3 * scale, -0.4 * scale, 0.6 * scale], 0.1 * scale, 0.4 * scale),
     ]
     margin = 0.004
     scene = CollisionScene(robot, obstacles, r_safe=0.001)
