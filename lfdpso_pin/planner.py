@@ -576,7 +576,8 @@ class LfdPsoPlanner:
            exact checks (waypoints and sub-steps) pass.
         2. ``"swarm"``: the swarm over the modification, seeded with the zero modification.
         3. ``"polish"``: the gradient polish of the swarm's best (kept only if the true fitness
-           improves).
+           improves); its entry also says why each phase stopped (``stop`` for the last,
+           ``stop_phases`` by phase; see :attr:`lfdpso_pin.polish.PolishResult.stop`).
 
         Parameters
         ----------

@@ -27,6 +27,11 @@ def test_stages_are_reported_and_sum_up(hybrid_joint):
     assert sum(s["time_s"] for s in r["stages"]) <= r["wall_time_s"]
     assert hybrid_joint.collision_free
     assert r["fitness_final"] <= r["stages"][1]["fitness"]  # the polish never makes it worse
+    polish = r["stages"][2]
+    reasons = {"converged", "optimizer", "line_search", "max_iter"}
+    assert set(polish["stop_phases"]) == {"swarm", "raw"} and set(polish["stop_phases"].values()) <= reasons
+    assert polish["stop"] == polish["stop_phases"]["raw"]
+    assert polish["converged"] == (polish["stop"] != "max_iter")
 
 
 def test_polish_beats_the_short_swarm_on_the_paper_scene(hybrid_joint, arm, mpg):
@@ -131,3 +136,15 @@ def test_polish_options_are_checked(arm, mpg):
     for bad in (dict(maxcor=0), dict(maxls=0), dict(maxcor=1.5)):
         with pytest.raises(LfdPsoError, match="maxcor|maxls"):
             polish(prob.fitness, prob.P_lfd, prob.modification, prob.x0, **bad)
+
+
+def test_polish_says_why_it_stopped(arm, mpg):
+    from lfdpso_pin.polish import polish
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    prob = planner.problem(PAPER_QUERY)
+    one = polish(prob.fitness, prob.P_lfd, prob.modification, prob.x0, smooth=1e-2, max_iter=1)
+    assert one.stop == "max_iter" and not one.converged and one.n_iterations == 1
+    full = polish(prob.fitness, prob.P_lfd, prob.modification, prob.x0, smooth=1e-2, max_iter=500)
+    assert full.stop in ("converged", "optimizer", "line_search") and full.converged
+    assert full.n_iterations < 500 and full.fun <= one.fun
