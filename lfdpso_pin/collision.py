@@ -617,7 +617,8 @@ class CollisionScene:
         bounded for many evaluations, and no broad phase runs at all.
 
         Returns ``(need (B, O) bool, travel (B,))``, or ``(None, None)`` when there is no reference
-        (another shape, or no :attr:`reach`: continuous or multi-dof joints).
+        (another shape). Not used without a :attr:`reach` (continuous or multi-dof joints) or for
+        batches of more than ``CHECK_CHUNK`` configurations.
         """
         ref = self._dist_ref
         if ref is None or ref[0].shape != Qb.shape:
@@ -714,7 +715,9 @@ class CollisionScene:
         pen = np.zeros((B, n_obs))
         grad = np.zeros((B, n_obs, self.model.nv))
         # Pairs to measure: those a Verlet bound cannot clear, or without one those the broad phase flags.
-        bounded = self.nq == self.nv and self._has_reach()
+        # The bounds are kept for batches of a polish's size only (memory stays bounded: at most
+        # CHECK_CHUNK rows of references).
+        bounded = self.nq == self.nv and B <= CHECK_CHUNK and self._has_reach()
         need, travel = self._bounded_pairs(Qb, margin + BROAD_PHASE_PAD) if bounded else (None, None)
         if need is not None:
             flags = need
