@@ -923,33 +923,34 @@ class CollisionScene:
             k = int(check_positive(k, "k", integer=True, minimum=0))
         m = k + 1
         total = (N - 1) * m + 1  # row i: segment i // m at fraction (i % m) / m; the last row is Q[-1]
-        way_clr = np.empty(N)
-        seg_hit = np.zeros(max(N - 1, 0), dtype=bool)
-        n_sub_hit, min_d = 0, np.inf
+        # The waypoints get exact distances. A sub-step can only lower the minimum or be in contact
+        # where its distance is below max(min waypoint clearance, 0): Coal's batched yes/no test at
+        # that margin (padded by BROAD_PHASE_PAD for GJK's tolerance) picks those, and only they get
+        # exact distances. The result equals the dense exact check (tests/test_reliability.py), at
+        # a fraction of its cost: on a MotionBenchMaker box scene (Panda meshes as convex hulls,
+        # 6 boxes and a can) one plan check took 11.7 s with exact distances everywhere, 2.8 s so.
+        way_clr = self.clearance(Q)
+        margin = max(float(way_clr.min()), 0.0) + BROAD_PHASE_PAD
+        # A waypoint in contact belongs to both segments it ends and starts.
+        seg_hit = (way_clr[:-1] < 0.0) | (way_clr[1:] < 0.0)
+        n_sub_hit, min_d = 0, float(way_clr.min())
         for i0 in range(0, total, CHECK_CHUNK):
             i = np.arange(i0, min(i0 + CHECK_CHUNK, total))
-            if N > 1:
-                n = np.minimum(i // m, N - 2)
-                a, b = Q[n], Q[n + 1]
-                # The same arithmetic as interpolate_path, a + (j / m) (b - a): waypoints exact.
-                dense = a + ((i - n * m) / m)[:, None] * (b - a)
-                dense[i == total - 1] = Q[-1]
-            else:
-                dense = Q[:1]
-            clr = self.clearance(dense)
+            i = i[i % m != 0]  # sub-steps only; the waypoints are done
+            if N < 2 or i.size == 0:
+                continue
+            n = np.minimum(i // m, N - 2)
+            a, b = Q[n], Q[n + 1]
+            # The same arithmetic as interpolate_path, a + (j / m) (b - a).
+            dense = a + ((i - n * m) / m)[:, None] * (b - a)
+            near = self.in_collision(dense, margin=margin)
+            if not near.any():
+                continue
+            clr = self.clearance(dense[near])
+            min_d = min(min_d, float(clr.min()))
             hit = clr < 0.0
-            is_way = i % m == 0
-            wi = i[is_way] // m
-            way_clr[wi] = clr[is_way]
-            n_sub_hit += int((hit & ~is_way).sum())
-            if clr.size:
-                min_d = min(min_d, float(clr.min()))
-            if N > 1 and hit.any():
-                rows = i[hit]
-                seg_hit[np.minimum(rows // m, N - 2)] = True
-                # A waypoint in contact also belongs to the segment that ends at it.
-                ends = rows[(rows % m == 0) & (rows > 0)] // m - 1
-                seg_hit[ends] = True
+            n_sub_hit += int(hit.sum())
+            seg_hit[n[near][hit]] = True
         way_hit = way_clr < 0.0
         swept = float(self.swept_bound(Q).max()) / m if N > 1 else 0.0
         return dict(
