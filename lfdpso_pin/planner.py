@@ -37,6 +37,7 @@ from .polish import POLISH_METHODS
 from .polish import polish as _polish
 from .robot import Robot
 from .scene import obstacles_from_dicts
+from .search import SearchProblem, global_search
 from .swarm import PSO, GaussianSwarm, OptimizeResult
 
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
@@ -246,6 +247,9 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
 
 
+#: Link travel (m) between the validity checks of the global search's sampling seed (RRT-Connect):
+#: about MoveIt's default motion resolution on a Panda (0.5 % of the joint-space extent).
+SAMPLING_STEP = 0.005
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
 #: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
@@ -321,6 +325,14 @@ class LfdPsoPlanner:
         joint space. ``np.inf`` disables it.
     extra_terms : list of Term
         User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
+    search : bool, default True
+        The hybrid in joint space with obstacles: when its plan fails the exact check, run the global
+        search of :mod:`lfdpso_pin.search` (re-targeted demonstrations, via points, and OMPL's
+        RRT-Connect path as a last resort when OMPL is installed). Plans that pass at once never
+        pay for it.
+    time_limit : float, default 10.0
+        Seconds a plan may take before the global search stops starting new stages (the search
+        only; the LfD, swarm and polish always run). The report says when it stopped the search.
     """
 
     def __init__(
@@ -344,6 +356,8 @@ class LfdPsoPlanner:
         init_sigma: float | None = None,
         v_max: float | None = None,
         extra_terms=(),
+        search: bool = True,
+        time_limit: float = 10.0,
     ):
         if not isinstance(robot, Robot):
             raise LfdPsoError(f"robot must be a lfdpso_pin.Robot, got {type(robot).__name__}")
@@ -386,6 +400,8 @@ class LfdPsoPlanner:
                 raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(self.weights)}")
             self.weights[k] = check_positive(v, f"weight {k!r}", minimum=0.0)
         self.extra_terms = list(extra_terms)
+        self.search = bool(search)
+        self.time_limit = check_positive(time_limit, "time_limit")
         for term in self.extra_terms:
             if not isinstance(term, Term):
                 raise LfdPsoError(f"extra_terms must be fitness.Term objects, got {type(term).__name__}")
@@ -643,7 +659,18 @@ class LfdPsoPlanner:
                 stages[-1]["rejected_by_exact_check"] = True
             else:
                 result_stage = "polish"
+        search = None
+        hybrid = self.polish and prob.fitness.has_gradient
+        if self.search and hybrid and self.space == "joint" and self.scene is not None and not self._clear(plan):
+            # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
+            found = self._global_search(prob, history, n_evals, opt, seed, t_start)
+            stages.extend(found.stages)
+            search = found.report()
+            if found.plan is not None:
+                plan, result_stage = found.plan, found.stage
         plan.report.update(
+            search=search,
+            result_seed=search["seed"] if search and search["seed"] else "lfd",
             stages=stages,
             result_stage=result_stage,
             lfd_clear=bool(lfd_clear),
@@ -689,7 +716,39 @@ class LfdPsoPlanner:
             prob.lfd_check = self.scene.check_path(prob.q_lfd)
         return prob.lfd_check
 
-    def _polish_stage(self, prob, P_mod):
+    def _global_search(self, prob, history, n_evals, opt, seed, t_start):
+        """The global search (:func:`search.global_search`) on this plan's fitness, polish and exact check."""
+
+        def polish(P_mod):
+            pol, mod, _ = self._polish_stage(prob, P_mod, raw=True)
+            return mod.decode(pol.x), int(pol.n_evaluations)
+
+        def finish(P_mod, fun, n):
+            hist = np.append(history, fun)
+            res = OptimizeResult(
+                x=np.zeros(0), fun=fun, history=hist, n_evaluations=n_evals + n, n_iterations=len(hist) - 1
+            )
+            return self._finish(prob, P_mod, res, opt, t_start)
+
+        sp = SearchProblem(
+            P_lfd=prob.P_lfd,
+            objective=prob.fitness,
+            polish=polish,
+            finish=finish,
+            clear=self._clear,
+            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe),
+            lower=self.robot.lower,
+            upper=self.robot.upper,
+            # The sampling seed checks its motions every SAMPLING_STEP of link travel (swept bound),
+            # MoveIt's resolution; the plan it seeds then gets the exact check, like every plan.
+            step=SAMPLING_STEP / float(np.linalg.norm(self.scene.reach)),
+            modification=prob.modification,
+            generalizer=self.generalizer,
+        )
+        left = self.time_limit - (time.perf_counter() - t_start)
+        return global_search(sp, seed=seed, time_limit=left)
+
+    def _polish_stage(self, prob, P_mod, raw: bool = False):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
@@ -710,12 +769,13 @@ class LfdPsoPlanner:
         In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
         instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
         :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
-        :func:`polish.polish`) override both phases.
+        :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
+        global search's seeds: an RBF fit would smooth away their detours).
         """
         t0 = time.perf_counter()
         pol = None
-        both = self.polish_space == "both" and self.space == "joint"
-        if self.polish_space in ("swarm", "both"):
+        both = self.polish_space == "both" and self.space == "joint" and not raw
+        if self.polish_space in ("swarm", "both") and not raw:
             mod = prob.modification
             opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
             pol = _polish(

@@ -21,7 +21,7 @@ LAYERS = [
     {"_validation", "_io", "_memory", "_blas"},
     {"robot", "obstacles"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
-    {"generalization", "polish", "scene"},
+    {"generalization", "polish", "scene", "search"},
     {"planner", "paper"},
     {"plot"},
     {"viz"},

@@ -1,0 +1,437 @@
+"""Global search where the LfD trajectory is far from feasible: restarts, via points, a sampling seed.
+
+The hybrid planner (swarm around the LfD, then the gradient polish) moves the path locally. When
+the straight demonstrated motion crosses a shelf board or a box wall, no local move finds the way
+around it, and its plan fails the exact check. Then, and only then, :meth:`LfdPsoPlanner.plan`
+calls :func:`global_search`, which tries these stages in order until one gives a plan that passes
+the exact whole-arm check (waypoints and sub-steps), within the planner's ``time_limit``:
+
+1. ``"via-point"``: the swarm searches 1, then 2 joint-space via points: a clamped cubic spline of
+   offsets from the LfD through them (a global move of the whole arm), then the polish refines
+   the whole trajectory. The budget escalates, swarm spread and size growing, only while the
+   exact check fails.
+2. ``"retarget"`` (multi-start): the ``k`` demonstrations whose goal configurations are nearest to
+   this goal, re-targeted: a DMP rollout with their weights from this start to this goal (Ude's
+   DMP, the forcing term is not scaled with ``g - y0``, so a re-targeted motion keeps its
+   demonstrated bends), and perturbed copies of the best of them. The swarm searches around the
+   most promising (smooth RBF modification on top of the seed), then the polish refines it; the
+   best clear plan (lowest true fitness) wins. This is TrajOpt's and cuRobo's multi-start.
+3. ``"sampling-seed"`` (last resort, needs the optional ``ompl`` package, ``pip install
+   lfdpso_pin[ompl]``): OMPL's RRT-Connect path from start to goal configuration, shortened
+   (``simplifyMax``), resampled on the plan's waypoints; the polish then pulls it toward the
+   demonstration's shape (the fitness's modification term is measured from the LfD). The
+   resampled path is itself clear at the validity checker's resolution, so it is the plan when the
+   polished one fails the exact check.
+
+Every candidate is judged by the same exact check as the hybrid's plan; the report
+(``report["search"]``) records every candidate tried, which seed produced the plan and in which
+stage. Everything random draws from a ``numpy.random.Generator`` seeded from the plan's seed
+(OMPL's own generator is seeded from it too), so the same seed gives the same plan.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .errors import LfdPsoError
+from .swarm import PSO
+
+__all__ = ["SEARCH_STAGES", "SearchProblem", "SearchResult", "global_search", "retargeted_demonstrations"]
+
+#: The stages of the global search, in the order they run.
+#: Measured on a MotionBenchMaker box problem (the LfD crosses a wall; Panda meshes, 7 obstacles),
+#: each stage alone after the hybrid's failed plan: via points clear in 7.2 s (the first budget),
+#: RRT-Connect's seed clear in 55 s, five re-targeted seeds none clear in 129 s (its demonstrations
+#: are straight min-jerk motions, so their re-targeted rollouts cross the same wall). Hence this order.
+SEARCH_STAGES = ("via-point", "retarget", "sampling-seed")
+
+#: Demonstrations re-targeted by the multi-start stage (nearest goal configurations first),
+#: perturbed copies of the best of them, and how many of these seeds (lowest fitness first) get
+#: the swarm and the polish.
+N_RETARGET = 3
+N_PERTURBED = 2
+N_TRIED = 2
+#: Spread (rad) of the perturbed copies: smooth RBF bumps, zero at both ends.
+PERTURB_SIGMA = 0.3
+#: The swarm around each multi-start seed (particles, iterations, spread in rad).
+SEED_SWARM = (10, 5, 0.05)
+#: The escalating via-point budget: (via points, particles, iterations, spread in rad), in order.
+VIA_BUDGETS = ((1, 20, 10, 0.4), (1, 30, 15, 0.8), (2, 30, 15, 0.8), (2, 40, 20, 1.2))
+
+
+@dataclass
+class SearchProblem:
+    """What the global search needs from the planner, as plain data and callables.
+
+    Attributes
+    ----------
+    P_lfd : ndarray, (N, nv)
+        The LfD joint trajectory; every candidate keeps its first and last row (start, goal).
+    objective : callable
+        ``objective(P, P_mod) -> (S,)``: the planner's true fitness of trajectories (S, N, nv).
+    polish : callable
+        ``polish(P_mod) -> (P_mod, n_evaluations)``: the planner's gradient polish from a
+        modification (N, nv) of ``P_lfd`` (raw waypoints, joint limits as bounds).
+    finish : callable
+        ``finish(P_mod, fun, n_evaluations) -> Plan``: the plan of a modification, with its exact check.
+    clear : callable
+        ``clear(plan) -> bool``: the planner's verdict.
+    in_collision : callable
+        ``in_collision(Q (B, nv)) -> (B,) bool``: a link within R_safe of an obstacle (the sampling
+        seed's validity test).
+    lower, upper : ndarray, (nv,)
+        Joint limits.
+    step : float
+        Joint-space resolution (rad) at which the sampling seed checks its motions.
+    modification : RBFModification
+        The smooth parameterization of the swarm around a seed (zero at both ends).
+    generalizer : MPG or RTG, optional
+        Its training DMPs (``Y_train_``, ``dmp_``) give the multi-start seeds; without them that
+        stage is skipped.
+    """
+
+    P_lfd: np.ndarray
+    objective: Callable
+    polish: Callable
+    finish: Callable
+    clear: Callable
+    in_collision: Callable
+    lower: np.ndarray
+    upper: np.ndarray
+    step: float
+    modification: object
+    generalizer: object = None
+
+
+@dataclass
+class SearchResult:
+    """Outcome of :func:`global_search`.
+
+    Attributes
+    ----------
+    plan : Plan or None
+        The best clear plan of the first stage that found one; None when none was clear.
+    stage : str or None
+        The stage that produced it (one of :data:`SEARCH_STAGES`).
+    seed : str or None
+        Which seed produced it (``"demo 4"``, ``"demo 4 perturbed 1"``, ``"via 2x30"``, ``"rrt-connect"``).
+    stages : list of dict
+        One record per stage run (evaluations, seconds, candidates, clear ones).
+    timed_out : bool
+        The time limit stopped the search before every stage ran.
+    """
+
+    plan: object = None
+    stage: str | None = None
+    seed: str | None = None
+    stages: list = field(default_factory=list)
+    timed_out: bool = False
+
+    def report(self) -> dict:
+        """JSON-serializable summary for ``Plan.report["search"]``."""
+        return dict(stage=self.stage, seed=self.seed, timed_out=self.timed_out, stages=self.stages)
+
+
+def _ramp(n: int) -> np.ndarray:
+    """The minimum-jerk profile ``10 s^3 - 15 s^4 + 6 s^5`` on n samples: 0 -> 1, flat at both ends."""
+    s = np.linspace(0.0, 1.0, n)
+    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+def retargeted_demonstrations(generalizer, q_start, q_goal, n_samples: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` training demonstrations nearest to a goal, re-targeted from ``q_start`` to ``q_goal``.
+
+    Each is the DMP rollout of a demonstration's own weights ``w`` with this start and goal (its
+    shape, not the generalizer's blend). Ude's DMP does not scale the forcing term with
+    ``g - y0``, so the rollout does not end exactly on ``q_goal``; the residual is removed with a
+    minimum-jerk ramp (zero at the start, flat at both ends), so that row 0 is ``q_start`` and
+    the last row ``q_goal``, exactly.
+
+    Parameters
+    ----------
+    generalizer : MPG or RTG
+        Fitted; its ``Y_train_`` rows are ``[w (joint-major), tau, g, y0]`` per demonstration.
+    q_start, q_goal : array_like, (nv,)
+        Joint angles.
+    n_samples : int
+        Samples of each trajectory.
+    k : int
+        How many (fewer when the generalizer has fewer demonstrations).
+
+    Returns
+    -------
+    index : ndarray, (k,)
+        Which demonstrations, nearest goal configuration (joint space, Euclidean) first.
+    Q : ndarray, (k, n_samples, nv)
+    """
+    Y = np.asarray(generalizer.Y_train_, dtype=float)
+    dmp = generalizer.dmp_
+    nq, K = int(generalizer.n_joints_), dmp.n_basis
+    q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
+    goals = Y[:, nq * K + 1 : nq * K + 1 + nq]
+    order = np.argsort(np.linalg.norm(goals - q_goal, axis=1), kind="stable")[: max(int(k), 0)]
+    if not len(order):
+        return order, np.zeros((0, n_samples, nq))
+    w = Y[order, : nq * K].reshape(-1, nq, K)
+    tau = Y[order, nq * K]
+    _, Q = dmp.rollout(n_samples, weights=w, tau=tau, goal=np.broadcast_to(q_goal, (len(order), nq)), y0=q_start)
+    Q = Q + (q_goal - Q[:, -1])[:, None, :] * _ramp(n_samples)[None, :, None]
+    Q[:, 0], Q[:, -1] = q_start, q_goal
+    return order, Q
+
+
+class _Offset:
+    """A parameterization shifted by a fixed modification: ``decode(X) = D + base.decode(X)``.
+
+    The swarm then searches around a seed trajectory ``P_lfd + D`` while the fitness still
+    measures the modification from the LfD.
+    """
+
+    def __init__(self, base, D):
+        self.base, self.D = base, np.asarray(D, dtype=float)
+        self.n_waypoints, self.dim, self.n_params = base.n_waypoints, base.dim, base.n_params
+
+    def decode(self, X):
+        return self.D + self.base.decode(X)
+
+    def encode_zero(self):
+        return np.zeros(self.n_params)
+
+
+class _ViaPoints:
+    """Offsets from the LfD at ``m`` evenly spaced via points, joined by a clamped cubic spline.
+
+    ``P_mod[n] = sum_i B[n, i] X_i``: zero with zero slope at both ends, ``X_i`` (nv,) at via point
+    ``i`` (time ``i / (m + 1)``). The basis is the spline's response to each knot value.
+    """
+
+    def __init__(self, n_waypoints: int, dim: int, n_via: int):
+        self.n_waypoints, self.dim, self.n_via = n_waypoints, dim, n_via
+        self.n_params = n_via * dim
+        knots = np.linspace(0.0, 1.0, n_via + 2)
+        spline = CubicSpline(knots, np.eye(n_via + 2), bc_type="clamped")
+        B = spline(np.linspace(0.0, 1.0, n_waypoints))[:, 1:-1]
+        B[0] = B[-1] = 0.0
+        self.basis = B
+
+    def decode(self, X):
+        X = np.asarray(X, dtype=float)
+        return np.matmul(self.basis, X.reshape(X.shape[:-1] + (self.n_via, self.dim)))
+
+    def encode_zero(self):
+        return np.zeros(self.n_params)
+
+
+class _Clock:
+    def __init__(self, deadline: float):
+        self.deadline = deadline
+
+    def left(self) -> float:
+        return self.deadline - time.perf_counter()
+
+
+def _swarm(sp: SearchProblem, mod, particles, iterations, sigma, rng, extra=None):
+    """One swarm run over ``mod`` (x0 = its zero), returning the best modification (N, nv) and evaluations."""
+
+    def fun(X):
+        P_mod = mod.decode(X)
+        return sp.objective(sp.P_lfd + P_mod, P_mod)
+
+    # The velocity clamp scales with the spread: the joint-space default (0.05 rad) would pin a
+    # via-point swarm of 1 rad spread to its initial draw.
+    opt = PSO(particles, iterations, v_max=0.5 * sigma, seed=rng)
+    x0 = mod.encode_zero()
+    initial = x0[None] if extra is None else np.vstack([x0[None], extra])
+    res = opt.minimize(fun, x0, sigma, initial=initial)
+    return mod.decode(res.x), float(res.fun), int(res.n_evaluations)
+
+
+def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list) -> None:
+    """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better."""
+    P_pol, n = sp.polish(P_mod)
+    fun = float(sp.objective((sp.P_lfd + P_pol)[None], P_pol[None])[0])
+    record["n_evaluations"] += n + 1
+    plan = sp.finish(P_pol, fun, record["n_evaluations"])
+    ok = sp.clear(plan)
+    if not ok:
+        # The polish sees waypoints and midpoints; the candidate before it may still pass the exact check.
+        f0 = float(sp.objective((sp.P_lfd + P_mod)[None], P_mod[None])[0])
+        plan0 = sp.finish(P_mod, f0, record["n_evaluations"])
+        if sp.clear(plan0):
+            plan, fun, ok = plan0, f0, True
+    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun))
+    if ok and (not best or fun < best[0][1]):
+        best[:] = [(plan, fun, name)]
+
+
+def _stage_retarget(sp: SearchProblem, rng, clock: _Clock, record: dict, best: list) -> None:
+    gen = sp.generalizer
+    if gen is None or not hasattr(gen, "Y_train_") or not hasattr(gen, "dmp_"):
+        record["skipped"] = "the generalizer has no training DMPs"
+        return
+    N, nv = sp.P_lfd.shape
+    idx, Q = retargeted_demonstrations(gen, sp.P_lfd[0], sp.P_lfd[-1], N, N_RETARGET)
+    Q = np.clip(Q, sp.lower, sp.upper)
+    seeds = [(f"demo {int(i)}", q - sp.P_lfd) for i, q in zip(idx, Q)]
+    f = sp.objective(Q, Q - sp.P_lfd[None])
+    if len(seeds):
+        # Perturbed copies of the best re-targeted demonstration: smooth bumps, zero at both ends.
+        j = int(np.argmin(f))
+        X = rng.normal(0.0, PERTURB_SIGMA, size=(N_PERTURBED, sp.modification.n_params))
+        for m, P in enumerate(sp.modification.decode(X)):
+            D = np.clip(sp.P_lfd + seeds[j][1] + P, sp.lower, sp.upper) - sp.P_lfd
+            seeds.append((f"{seeds[j][0]} perturbed {m + 1}", D))
+    f_all = [float(sp.objective((sp.P_lfd + D)[None], D[None])[0]) for _, D in seeds]
+    particles, iterations, sigma = SEED_SWARM
+    for j in np.argsort(f_all, kind="stable")[:N_TRIED]:
+        name, D = seeds[j]
+        if clock.left() <= 0:
+            record["timed_out"] = True
+            return
+        P_mod, _, n = _swarm(sp, _Offset(sp.modification, D), particles, iterations, sigma, rng)
+        record["n_evaluations"] += n
+        _try(sp, P_mod, name, record, best)
+
+
+def _stage_via(sp: SearchProblem, rng, clock: _Clock, record: dict, best: list) -> None:
+    N, nv = sp.P_lfd.shape
+    for n_via, particles, iterations, sigma in VIA_BUDGETS:
+        if clock.left() <= 0:
+            record["timed_out"] = True
+            return
+        mod = _ViaPoints(N, nv, n_via)
+        P_mod, _, n = _swarm(sp, mod, particles, iterations, sigma, rng)
+        P_mod = np.clip(sp.P_lfd + P_mod, sp.lower, sp.upper) - sp.P_lfd
+        record["n_evaluations"] += n
+        _try(sp, P_mod, f"via {n_via}x{particles}x{iterations} sigma {sigma:g}", record, best)
+        if best:  # the budget escalates only while the exact check fails
+            return
+
+
+def _resample(V: np.ndarray, n: int) -> np.ndarray:
+    """A piecewise-linear joint path (V, nv) -> n samples evenly spaced along its length."""
+    seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    s_v = np.concatenate([[0.0], np.cumsum(seg)])
+    if s_v[-1] == 0.0:
+        return np.repeat(V[:1], n, axis=0)
+    s = _ramp(n) * s_v[-1]  # slow at both ends, like the demonstrations (minimum jerk)
+    return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
+
+
+def rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
+    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None.
+
+    Validity: no link within R_safe of an obstacle (``sp.in_collision``), with motions checked
+    every ``sp.step`` rad of joint-space length. Raises :class:`LfdPsoError` without OMPL.
+    """
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError:
+        raise LfdPsoError(
+            "the sampling seed needs OMPL: pip install 'lfdpso_pin[ompl]' (or plan with search stages without it)"
+        ) from None
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) + 1)  # OMPL takes 0 as "no seed"
+    nv = sp.P_lfd.shape[1]
+    space = ob.RealVectorStateSpace(nv)
+    bounds = ob.RealVectorBounds(nv)
+    for i in range(nv):
+        bounds.setLow(i, float(sp.lower[i]))
+        bounds.setHigh(i, float(sp.upper[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    buf = np.empty((1, nv))
+
+    def valid(state):
+        for i in range(nv):
+            buf[0, i] = state[i]
+        return not bool(sp.in_collision(buf)[0])
+
+    si.setStateValidityChecker(valid)
+    si.setStateValidityCheckingResolution(sp.step / space.getMaximumExtent())
+    si.setup()
+    start, goal = space.allocState(), space.allocState()
+    for i in range(nv):
+        start[i], goal[i] = float(sp.P_lfd[0, i]), float(sp.P_lfd[-1, i])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(start, goal)
+    planner = og.RRTConnect(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    solved = planner.solve(float(max(time_limit, 1e-3)))
+    if not (solved and pdef.hasExactSolution()):
+        return None
+    path = pdef.getSolutionPath()
+    og.PathSimplifier(si).simplifyMax(path)  # deterministic (simplify() is time-bounded)
+    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
+
+
+def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
+    t0 = time.perf_counter()
+    try:
+        V = rrt_connect(sp, clock.left(), seed)
+    except LfdPsoError as exc:
+        record["skipped"] = str(exc)
+        return
+    record["rrt_connect_s"] = time.perf_counter() - t0
+    if V is None:
+        record["candidates"].append(dict(seed="rrt-connect", clear=False, fitness=None, found=False))
+        return
+    Q = _resample(V, sp.P_lfd.shape[0])
+    Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
+    _try(sp, Q - sp.P_lfd, "rrt-connect", record, best)
+
+
+def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sampling: bool = True) -> SearchResult:
+    """Run the stages of the module docstring until one gives a clear plan, within ``time_limit``.
+
+    Parameters
+    ----------
+    sp : SearchProblem
+    seed : int or None
+        Seeds the search's ``numpy.random.Generator`` (and OMPL's generator).
+    time_limit : float
+        Seconds from now. A stage starts only while time is left, and the sampling seed gets
+        what is left as its limit; a swarm or polish that has started finishes.
+    sampling : bool, default True
+        Allow the ``"sampling-seed"`` stage (it is skipped, and says so, when OMPL is missing).
+
+    Returns
+    -------
+    SearchResult
+    """
+    clock = _Clock(time.perf_counter() + float(time_limit))
+    ss = np.random.SeedSequence(seed)
+    result = SearchResult()
+    for stage, child in zip(SEARCH_STAGES, ss.spawn(len(SEARCH_STAGES))):
+        if stage == "sampling-seed" and not sampling:
+            continue
+        if clock.left() <= 0:
+            result.timed_out = True
+            break
+        t0 = time.perf_counter()
+        record = dict(stage=stage, n_evaluations=0, candidates=[])
+        best: list = []
+        rng = np.random.default_rng(child)
+        if stage == "retarget":
+            _stage_retarget(sp, rng, clock, record, best)
+        elif stage == "via-point":
+            _stage_via(sp, rng, clock, record, best)
+        else:
+            _stage_sampling(sp, int(child.generate_state(1)[0] % (2**31 - 2)), clock, record, best)
+        record["time_s"] = time.perf_counter() - t0
+        result.stages.append(record)
+        if record.get("timed_out"):
+            result.timed_out = True
+        if best:
+            result.plan, _, result.seed = best[0]
+            result.stage = stage
+            break
+    return result

@@ -1,0 +1,161 @@
+"""The global search (lfdpso_pin.search): where no local move around the LfD is clear.
+
+The hard scene: the Panda swings its first joint by 1.4 rad at the ready pose, and a wall 70 cm
+high and 60 cm long stands radially in the way at 0.7 rad. The LfD crosses it 7 cm deep; the
+hybrid (swarm around the LfD, polish) is pushed along the wall's faces and stays in contact. The
+way out is global: lift the arm over the wall.
+"""
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import lfdpso_pin.search as search
+from lfdpso_pin import MPG, Box, Demonstrations, LfdPsoError, LfdPsoPlanner, load_robot, min_jerk
+from lfdpso_pin.search import retargeted_demonstrations
+
+ANGLE, HEIGHT = 0.7, 0.7
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def swing(panda):
+    """An MPG on three min-jerk swings of joint 1 (1.3, 1.4, 1.5 rad) and the middle one's query."""
+    t = np.linspace(0.0, 2.0, 30)
+    goals = []
+    for j1 in (1.3, 1.4, 1.5):
+        g = panda.q_ref.copy()
+        g[0] = j1
+        goals.append(g)
+    Q, QD, QDD = zip(*(min_jerk(panda.q_ref, g, t) for g in goals))
+    queries = panda.fk_batch(np.array(goals))
+    mpg = MPG().fit(queries, Demonstrations(queries, t, np.array(Q), np.array(QD), np.array(QDD)))
+    return mpg, queries[1], np.array(Q)
+
+
+def _wall():
+    R = np.array([[np.cos(ANGLE), -np.sin(ANGLE), 0], [np.sin(ANGLE), np.cos(ANGLE), 0], [0, 0, 1]])
+    c = 0.55 * np.array([np.cos(ANGLE), np.sin(ANGLE), 0.0]) + [0.0, 0.0, HEIGHT / 2]
+    return Box.from_size(c, (0.6, 0.02, HEIGHT), rotation=R)
+
+
+def _independent_contacts(robot, wall, Q, substeps=30) -> int:
+    """Configurations in contact at the waypoints and ``substeps`` per segment: Pinocchio's
+    computeCollisions on a GeometryModel built here (the robot's links and a coal.Box)."""
+    gm = pin.GeometryModel()
+    for go in robot.collision_model.geometryObjects:
+        gm.addGeometryObject(go.copy())
+    n_links = len(gm.geometryObjects)
+    shape, placement = coal.Box(*wall.size), pin.SE3(np.array(wall.rotation), np.array(wall.center))
+    gm.addGeometryObject(pin.GeometryObject("wall", 0, 0, placement, shape))
+    for i in range(n_links):
+        gm.addCollisionPair(pin.CollisionPair(i, n_links))
+    gd, data = gm.createData(), robot.model.createData()
+    s = np.linspace(0, 1, substeps + 1)[:-1]
+    dense = np.vstack([(Q[:-1, None] + s[None, :, None] * (Q[1:] - Q[:-1])[:, None]).reshape(-1, Q.shape[1]), Q[-1:]])
+    return sum(bool(pin.computeCollisions(robot.model, data, gm, gd, q, False)) for q in dense)
+
+
+def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing):
+    mpg, query, _ = swing
+    wall = _wall()
+    local = LfdPsoPlanner(panda, mpg, [wall], space="joint", search=False).plan(query, seed=0)
+    assert not local.collision_free and local.report["search"] is None
+    assert _independent_contacts(panda, wall, local.q) > 0
+    plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
+    assert plan.collision_free
+    assert _independent_contacts(panda, wall, plan.q) == 0
+    rep = plan.report
+    assert rep["result_stage"] in search.SEARCH_STAGES
+    assert rep["search"]["stage"] == rep["result_stage"]
+    assert rep["result_seed"] == rep["search"]["seed"] and rep["result_seed"] != "lfd"
+    # The stages before the search are recorded as before, the search's after them.
+    names = [s["stage"] for s in rep["stages"]]
+    assert names[:3] == ["lfd", "swarm", "polish"] and names[3] in search.SEARCH_STAGES
+    # Endpoints fixed: start and goal configuration of the LfD.
+    np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
+
+
+def test_same_seed_same_search_plan(panda, swing):
+    mpg, query, _ = swing
+    planner = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60)
+    a, b = planner.plan(query, seed=3), planner.plan(query, seed=3)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.report["result_seed"] == b.report["result_seed"]
+
+
+def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
+    mpg, query, _ = swing
+
+    def boom(*a, **k):  # pragma: no cover - must not be reached
+        raise AssertionError("the search ran on an easy scene")
+
+    monkeypatch.setattr("lfdpso_pin.planner.global_search", boom)
+    far = Box.from_size([-0.6, -0.6, 0.2], (0.1, 0.1, 0.1))  # behind the robot, far from the swing
+    plan = LfdPsoPlanner(panda, mpg, [far], space="joint").plan(query, seed=0)
+    assert plan.collision_free and plan.report["result_stage"] == "lfd" and plan.report["result_seed"] == "lfd"
+
+
+def test_a_spent_time_limit_stops_the_search_and_says_so(panda, swing):
+    mpg, query, _ = swing
+    plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=1e-6).plan(query, seed=0)
+    assert not plan.collision_free  # no silent success: the hybrid's plan, reported as in contact
+    assert plan.report["search"]["timed_out"] and plan.report["search"]["seed"] is None
+    assert plan.report["result_seed"] == "lfd"
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
+def test_time_limit_is_checked(panda, swing, bad):
+    with pytest.raises(LfdPsoError, match="time_limit"):
+        LfdPsoPlanner(panda, swing[0], [_wall()], space="joint", time_limit=bad)
+
+
+def test_retargeted_demonstrations_start_and_end_exactly(panda, swing):
+    mpg, _, Q_demo = swing
+    q0 = panda.q_ref + 0.05
+    goal = Q_demo[2, -1] + 0.1
+    idx, Q = retargeted_demonstrations(mpg, q0, goal, 30, k=2)
+    # Nearest goal configuration first: demo 2 (its goal is 0.1 rad per joint away), then demo 1.
+    assert idx.tolist() == [2, 1]
+    np.testing.assert_array_equal(Q[:, 0], np.broadcast_to(q0, (2, 7)))
+    np.testing.assert_array_equal(Q[:, -1], np.broadcast_to(goal, (2, 7)))
+    # Re-targeted to its own start and goal, a demonstration is its own DMP rollout: the
+    # demonstration within the DMP's fit error (plus the end correction, bounded by that error).
+    _, Q_own = retargeted_demonstrations(mpg, Q_demo[1, 0], Q_demo[1, -1], 30, k=3)
+    err = np.abs(Q_own[0] - Q_demo[1]).max()
+    assert err <= 2 * mpg.fit_error_[1] + 1e-9
+
+
+def test_sampling_seed_alone_clears_the_wall(panda, swing, monkeypatch):
+    pytest.importorskip("ompl")
+    mpg, query, _ = swing
+    monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
+    wall = _wall()
+    plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
+    assert plan.collision_free and plan.report["result_stage"] == "sampling-seed"
+    assert plan.report["result_seed"] == "rrt-connect"
+    assert _independent_contacts(panda, wall, plan.q) == 0
+
+
+def test_without_ompl_the_sampling_seed_is_skipped_with_a_reason(panda, swing, monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_ompl(name, *a, **k):
+        if name == "ompl" or name.startswith("ompl."):
+            raise ImportError("no ompl")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_ompl)
+    monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
+    mpg, query, _ = swing
+    plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60).plan(query, seed=0)
+    assert not plan.collision_free
+    (rec,) = plan.report["search"]["stages"]
+    assert "OMPL" in rec["skipped"] and "lfdpso_pin[ompl]" in rec["skipped"]
