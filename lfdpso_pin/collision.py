@@ -901,7 +901,9 @@ class CollisionScene:
             ``collision_free`` (bool), ``colliding_waypoints`` ((N,) bool), ``colliding_substeps``
             (int, sub-steps in contact, waypoints excluded), ``colliding_segments`` ((N-1,) bool,
             a waypoint or sub-step of the segment in contact, its end points included),
-            ``min_distance`` (float, over all checks and obstacles), ``waypoint_clearance``
+            ``min_distance`` (float, over all checks and obstacles; exact unless a waypoint is in
+            contact, then the deepest waypoint or sub-step near the contact boundary: negative,
+            but not always the deepest), ``waypoint_clearance``
             ((N,)), ``k`` (int), ``k_capped`` (bool: the default ``k`` was reduced to fit
             ``max_checks``), ``swept_step`` (float, bound on any point's motion between
             consecutive checks) and ``certified`` (bool: ``min_distance > swept_step / 2``, which
@@ -924,33 +926,66 @@ class CollisionScene:
         m = k + 1
         total = (N - 1) * m + 1  # row i: segment i // m at fraction (i % m) / m; the last row is Q[-1]
         # The waypoints get exact distances. A sub-step can only lower the minimum or be in contact
-        # where its distance is below max(min waypoint clearance, 0): Coal's batched yes/no test at
-        # that margin (padded by BROAD_PHASE_PAD for GJK's tolerance) picks those, and only they get
-        # exact distances. The result equals the dense exact check (tests/test_reliability.py), at
-        # a fraction of its cost: on a MotionBenchMaker box scene (Panda meshes as convex hulls,
-        # 6 boxes and a can) one plan check took 11.7 s with exact distances everywhere, 2.8 s so.
+        # where its distance is below max(min waypoint clearance, 0) (the margin). No point of the
+        # arm moves more than f * D_n from waypoint n to the sub-step at fraction f of segment n
+        # (D_n: swept_bound), and a distance changes no faster than the points move, so a sub-step
+        # with max(d_n - f D_n, d_n+1 - (1 - f) D_n) >= margin is skipped; Coal's batched yes/no
+        # test at the margin (padded by BROAD_PHASE_PAD for GJK's tolerance) picks the rest, and
+        # only those it flags get exact distances. The result equals the dense exact check
+        # (tests/test_reliability.py) at a fraction of its cost: on a MotionBenchMaker box scene
+        # (Panda meshes as convex hulls, 6 boxes and a can) one plan check took 11.7 s with exact
+        # distances everywhere, 2.8 s with the yes/no test. A path deep in contact (an LfD through
+        # a shelf) has thousands of sub-steps in contact: a second yes/no test at minus the pad
+        # proves those in contact without their distances (their depths, 5.7k exact distances on
+        # the box LfD, would cost 5 s more) once a waypoint is in contact; min_distance is then the
+        # deepest of the waypoints and of the sub-steps near the contact boundary (negative, and
+        # not always the deepest). Without a waypoint in contact it stays exact.
         way_clr = self.clearance(Q)
         margin = max(float(way_clr.min()), 0.0) + BROAD_PHASE_PAD
+        D = self.swept_bound(Q) if N > 1 else np.zeros(0)
         # A waypoint in contact belongs to both segments it ends and starts.
         seg_hit = (way_clr[:-1] < 0.0) | (way_clr[1:] < 0.0)
         n_sub_hit, min_d = 0, float(way_clr.min())
+        way_contact = min_d < 0.0
         for i0 in range(0, total, CHECK_CHUNK):
             i = np.arange(i0, min(i0 + CHECK_CHUNK, total))
             i = i[i % m != 0]  # sub-steps only; the waypoints are done
             if N < 2 or i.size == 0:
                 continue
             n = np.minimum(i // m, N - 2)
+            frac = (i - n * m) / m
+            bound = np.maximum(way_clr[n] - frac * D[n], way_clr[n + 1] - (1.0 - frac) * D[n])
+            keep = bound < margin
+            i, n, frac = i[keep], n[keep], frac[keep]
+            if i.size == 0:
+                continue
             a, b = Q[n], Q[n + 1]
             # The same arithmetic as interpolate_path, a + (j / m) (b - a).
-            dense = a + ((i - n * m) / m)[:, None] * (b - a)
-            near = self.in_collision(dense, margin=margin)
+            dense = a + frac[:, None] * (b - a)
+            # Deeper than the pad is contact without a distance; a distance is computed where the
+            # sign is in doubt. Each yes/no test runs on the rows the other left (the deep test
+            # first when a waypoint is in contact: most sub-steps then are).
+            if way_contact:
+                deep = self.in_collision(dense, margin=-BROAD_PHASE_PAD)
+                near = deep.copy()
+                near[~deep] = self.in_collision(dense[~deep], margin=margin)
+            else:
+                near = self.in_collision(dense, margin=margin)
+                deep = near.copy()
+                deep[near] = self.in_collision(dense[near], margin=-BROAD_PHASE_PAD)
             if not near.any():
                 continue
-            clr = self.clearance(dense[near])
-            min_d = min(min_d, float(clr.min()))
-            hit = clr < 0.0
-            n_sub_hit += int(hit.sum())
-            seg_hit[n[near][hit]] = True
+            n_sub_hit += int(deep.sum())
+            seg_hit[n[deep]] = True
+            if deep.any() and not way_contact:  # the few deep sub-steps get their depths
+                min_d = min(min_d, float(self.clearance(dense[deep]).min()))
+            doubt = near & ~deep
+            if doubt.any():
+                clr = self.clearance(dense[doubt])
+                min_d = min(min_d, float(clr.min()))
+                hit = clr < 0.0
+                n_sub_hit += int(hit.sum())
+                seg_hit[n[doubt][hit]] = True
         way_hit = way_clr < 0.0
         swept = float(self.swept_bound(Q).max()) / m if N > 1 else 0.0
         return dict(

@@ -259,6 +259,11 @@ def test_chunked_check_path_equals_the_dense_check(robot, monkeypatch, chunk):
             got, want = scene.check_path(Q, k), _brute_force_check(scene, Q, k)
             hits += got["colliding_substeps"]
             for key, v in want.items():
+                if key == "min_distance" and want["colliding_waypoints"].any():
+                    # A waypoint in contact: the sub-steps proven in contact carry no depth, so the
+                    # minimum is a negative upper bound of the deepest (check_path's docstring).
+                    assert v <= got[key] <= want["waypoint_clearance"].min() and got[key] < 0, key
+                    continue
                 assert np.array_equal(np.asarray(got[key]), np.asarray(v)), key
     assert hits > 0  # the comparison covered contacts
 
