@@ -96,9 +96,10 @@ class PlanSettings:
         For a URDF robot: half-width of the demonstration grid around the query.
     model : str or None
         A fitted model file (``MPG.save``), used instead of learning.
-    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe
-        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments; their defaults are the planner's
-        (``particles``/``iterations`` None: the planner's swarm size for the ``polish`` setting).
+    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe, time_limit
+        :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments (``time_limit`` in seconds); their
+        defaults are the planner's (``particles``/``iterations`` None: the planner's swarm size for
+        the ``polish`` setting).
     seed : int
         Seed of the swarm.
     """
@@ -120,6 +121,7 @@ class PlanSettings:
     particles: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
     iterations: int | None = _setting(PLANNER_DEFAULT, "planner", "int?")
     r_safe: float = _setting(PLANNER_DEFAULT, "planner", "float")
+    time_limit: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
 
     def __post_init__(self):

@@ -444,6 +444,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)",
     )
+    plan.add_argument(
+        "--time-limit",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds after which the global search (run only when the plan around the LfD is not clear, "
+        "joint space) starts no new stage (default 10)",
+    )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")

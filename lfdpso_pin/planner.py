@@ -571,6 +571,14 @@ class LfdPsoPlanner:
         2. ``"swarm"``: the swarm over the modification, seeded with the zero modification.
         3. ``"polish"``: the gradient polish of the swarm's best (kept only if the true fitness
            improves).
+        4. Only when that plan fails the exact check (the hybrid in joint space, ``search=True``):
+           the global search of :mod:`lfdpso_pin.search`, stages ``"via-point"``, ``"retarget"``
+           and ``"sampling-seed"``, within ``time_limit``. Its first clear plan is the result
+           (``result_stage`` is its stage, ``report["result_seed"]`` the seed it grew from, e.g.
+           ``"via 1x20x10 sigma 0.4"`` or ``"rrt-connect"``; ``"lfd"`` for the stages above), and
+           ``report["search"]`` records every candidate. When none is clear, the plan of stage 3
+           is returned, reported as in contact. A clear plan from the search may have a higher
+           fitness than the colliding plan it replaces (it moves farther from the LfD).
 
         Parameters
         ----------

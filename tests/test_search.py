@@ -159,3 +159,14 @@ def test_without_ompl_the_sampling_seed_is_skipped_with_a_reason(panda, swing, m
     assert not plan.collision_free
     (rec,) = plan.report["search"]["stages"]
     assert "OMPL" in rec["skipped"] and "lfdpso_pin[ompl]" in rec["skipped"]
+
+
+def test_time_limit_reaches_the_planner_from_the_cli_and_a_batch_line():
+    from lfdpso_pin._settings import PlanSettings
+    from lfdpso_pin.cli import build_parser
+
+    base = ["plan", "--query", "0.12", "-0.04", "0.04", "--obstacle", "0.2", "0", "0", "0.01"]
+    assert PlanSettings.from_args(build_parser().parse_args(base)).time_limit == 10.0  # the planner's default
+    args = build_parser().parse_args([*base, "--time-limit", "2.5"])
+    line = PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [[0.2, 0, 0, 0.01]], "time_limit": 2.5})
+    assert PlanSettings.from_args(args) == line and line.group("planner")["time_limit"] == 2.5
