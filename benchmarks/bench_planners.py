@@ -97,8 +97,11 @@ def resample_min_jerk(path: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, path[:, j]) for j in range(path.shape[1])])
 
 
-def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
-    """RRT-Connect + simplifyMax + min-jerk time law. Returns (q (N, nq) or None, seconds, info)."""
+def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float, step: float | None = None):
+    """RRT-Connect + simplifyMax + min-jerk time law. Returns (q (N, nq) or None, seconds, info).
+
+    ``step``: joint-space length (rad) between motion checks; default ``R_safe / |reach|_2``.
+    """
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -120,7 +123,7 @@ def plan_ompl(robot, scene_c, q_start, q_goal, t, timeout: float):
         return not bool(scene_c.in_collision(buf, margin=r_safe))
 
     si.setStateValidityChecker(valid)
-    step = r_safe / float(np.linalg.norm(scene_c.reach))
+    step = r_safe / float(np.linalg.norm(scene_c.reach)) if step is None else step
     si.setStateValidityCheckingResolution(step / space.getMaximumExtent())
     si.setup()
     start, goal = space.allocState(), space.allocState()

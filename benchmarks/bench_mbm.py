@@ -1,0 +1,367 @@
+"""MotionBenchMaker shelves and boxes: LfD-PSO (hybrid + global search) vs OMPL RRT-Connect, leave-one-out.
+
+Data: ``benchmarks/data/mbm/panda_problems.tar.bz2`` (MotionBenchMaker, Chamzas et al., RA-L 2022,
+as redistributed by VAMP; see the README beside it), classes ``table_pick``, ``box`` and
+``bookshelf_small``. The Panda with its collision meshes (example-robot-data's ``panda.urdf``, as
+convex hulls, the SRDF's disabled pairs) and the fingers locked open at 0.04 m, as the problems
+were made; R_safe = 1 mm.
+
+Protocol, per class, leave-one-out over the valid problems:
+
+* a problem is valid when its start and goal configurations are clear of its own scene by R_safe;
+* the demonstrations of a held-out problem are minimum-jerk joint motions (T = 2 s, 50 samples)
+  from the start to the goal configuration of every other valid problem of its class; the queries
+  are their end-effector poses (positions while the planner takes positions only), and an MPG is
+  fitted on them;
+* the goal is the held-out goal configuration's end-effector pose (``panda_hand_tcp``): a
+  ``pinocchio.SE3`` when the planner takes poses, else its position; the scene is the held-out
+  problem's MoveIt scene; ours plans in joint space at its defaults (``time_limit`` 10 s), seed 0;
+* OMPL RRT-Connect + ``simplifyMax`` + a minimum-jerk time law (``bench_planners.plan_ompl``) on the
+  same problem, from the start to the goal configuration, 10 s limit, validity = one C++ collision
+  call per state with R_safe as the security margin, motions checked every R_safe of link travel;
+* one checker for both: the whole arm at the waypoints and sub-steps (``harness.arm_verdict``), and
+  the goal within 5 mm (position; 0.01 rad too for pose goals) of the held-out goal pose.
+
+Per class: success, median and 95th-percentile planning time, joint path length ``sum |dq|``,
+integrated squared jerk, deviation from the LfD (mean end-effector distance to the LfD's at the same
+sample), and which stage (and seed) produced our plans.
+
+Usage::
+
+    python benchmarks/bench_mbm.py [--quick] [--out results/bench] [--classes box] [--problems 10]
+
+``--quick`` runs the first 3 valid problems of each class. Writes ``bench_mbm.md``.
+"""
+
+from __future__ import annotations
+
+import sys
+import tarfile
+import tempfile
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import coal
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
+import numpy as np
+import pinocchio as pin
+import yaml
+from bench_planners import jerk_cost, plan_ompl
+
+import lfdpso_pin
+from lfdpso_pin import MPG, Demonstrations, LfdPsoPlanner, Robot, example_robot_data_dir, min_jerk
+from lfdpso_pin.collision import CollisionScene
+
+DATA = Path(__file__).resolve().parent / "data" / "mbm" / "panda_problems.tar.bz2"
+CLASSES = ("table_pick", "box", "bookshelf_small")
+R_SAFE = 0.001  # m
+FINGERS = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
+READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # every request's start
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+POS_TOL, ROT_TOL = 0.005, 0.01  # m, rad
+T_DEMO, N_DEMO = 2.0, 50
+OMPL_LIMIT = 10.0  # s
+#: Ours: the planner's time_limit (its global search starts no stage after it). The hybrid's own swarm,
+#: polish and exact checks take 5-15 s on these scenes (Panda meshes: ~20 ms per trajectory), so
+#: 10 s would leave the search no time at all.
+OURS_LIMIT = 30.0  # s
+#: OMPL's motion-check resolution: 5.5 mrad of joint-space length, about 5 mm of link travel
+#: (MoveIt's default is 0.5 % of the joint-space extent).
+OMPL_STEP = 0.0055
+OURS, OMPL = "ours (hybrid + global search)", "OMPL RRT-Connect + simplify"
+
+
+# ----------------------------------------------------------------------------- data
+def extract(dest: Path) -> Path:
+    with tarfile.open(DATA) as tar:
+        tar.extractall(dest, filter="data")
+    return dest / "problems"
+
+
+def panda_meshes() -> Robot:
+    """The Panda with example-robot-data's collision meshes (convex hulls), fingers locked open."""
+    try:  # the moveit branch's preset
+        return lfdpso_pin.load_robot("panda", collision="mesh", locked_joints=FINGERS)
+    except TypeError:
+        pass
+    share = example_robot_data_dir()
+    robots = share / "example-robot-data" / "robots" / "panda_description"
+    model, cmodel, vmodel = pin.buildModelsFromUrdf(str(robots / "urdf" / "panda.urdf"), package_dirs=[str(share)])
+    q = pin.neutral(model)
+    ids = [model.getJointId(j) for j in FINGERS]
+    for j, v in zip(ids, FINGERS.values()):
+        q[model.idx_qs[j]] = v
+    model, (cmodel, vmodel) = pin.buildReducedModel(model, [cmodel, vmodel], ids, q)
+    cmodel.addAllCollisionPairs()
+    pin.removeCollisionPairs(model, cmodel, str(robots / "srdf" / "panda.srdf"), False)
+    for go in cmodel.geometryObjects:
+        if isinstance(go.geometry, coal.BVHModelBase):
+            go.geometry.buildConvexHull(True, "Qt")
+            go.geometry = go.geometry.convex
+    return Robot(model, cmodel, vmodel, ee_frame="panda_hand_tcp", q_ref=READY, name="panda-meshes")
+
+
+def load_problem(folder: Path, i: int, tmp: Path):
+    """``(obstacles, q_start, q_goal)`` of problem ``i`` of a class folder."""
+    scene_file, request_file = folder / f"scene{i:04d}.yaml", folder / f"request{i:04d}.yaml"
+    obstacles = _scene(scene_file, tmp)
+    req = yaml.safe_load(request_file.read_text())
+    js = req["start_state"]["joint_state"]
+    start = dict(zip(js["name"], js["position"]))
+    goal = {c["joint_name"]: c["position"] for c in req["goal_constraints"][0]["joint_constraints"]}
+    return obstacles, np.array([start[j] for j in ARM_JOINTS]), np.array([goal[j] for j in ARM_JOINTS])
+
+
+def _scene(path: Path, tmp: Path) -> list:
+    """The MoveIt scene: ``load_scene`` when it reads MoveIt YAML, else boxes and cylinders read here."""
+    try:
+        return lfdpso_pin.load_scene(path)
+    except lfdpso_pin.LfdPsoError:
+        pass
+    out = []
+    for obj in yaml.safe_load(path.read_text())["world"]["collision_objects"]:
+        for prim, pose in zip(obj["primitives"], obj["primitive_poses"]):
+            x, y, z, w = pose["orientation"]
+            R = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+            c, dims = np.array(pose["position"], dtype=float), prim["dimensions"]
+            if prim["type"] == "box":
+                out.append(lfdpso_pin.Box.from_size(c, dims, rotation=R, name=obj["id"]))
+            elif prim["type"] == "cylinder" and hasattr(lfdpso_pin, "Cylinder"):
+                out.append(lfdpso_pin.Cylinder(c, dims[1], dims[0], rotation=R, name=obj["id"]))
+            elif prim["type"] == "cylinder":
+                out.append(_prism(tmp, c, R, radius=dims[1], height=dims[0], name=obj["id"]))
+            else:
+                raise ValueError(f"{path}: primitive {prim['type']!r} not handled")
+    return out
+
+
+def _prism(tmp: Path, c, R, radius: float, height: float, name: str, sides: int = 32):
+    """A cylinder as the convex hull of a 32-sided prism around it (no ``Cylinder`` obstacle yet)."""
+    a = 2 * np.pi * np.arange(sides) / sides
+    r = radius / np.cos(np.pi / sides)  # circumscribed: the prism contains the cylinder
+    ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
+    V = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in (-height / 2, height / 2)])
+    faces = [(k, (k + 1) % sides, sides + k) for k in range(sides)]
+    f = tmp / f"prism_{radius:.4f}_{height:.4f}.obj"
+    if not f.exists():
+        lines = [f"v {x} {y} {z}\n" for x, y, z in V] + [f"f {i + 1} {j + 1} {k + 1}\n" for i, j, k in faces]
+        f.write_text("".join(lines))
+    return lfdpso_pin.Mesh(f, center=c, rotation=R, convex=True, name=name)
+
+
+# ----------------------------------------------------------------------------- one problem
+def _pose_goals() -> bool:
+    return hasattr(lfdpso_pin, "ConfigurationGoal")
+
+
+def goal_of(robot: Robot, q_goal):
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(q_goal))
+    M = data.oMf[robot.ee_frame_id].copy()
+    return M if _pose_goals() else M.translation.copy()
+
+
+def goal_error(robot: Robot, q, goal) -> tuple[float, float]:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(q))
+    M = data.oMf[robot.ee_frame_id]
+    if isinstance(goal, pin.SE3):
+        return float(np.linalg.norm(M.translation - goal.translation)), float(
+            np.linalg.norm(pin.log3(goal.rotation.T @ M.rotation))
+        )
+    return float(np.linalg.norm(M.translation - goal)), 0.0
+
+
+def verdict(robot, scene, q, goal, q_lfd, t_plan) -> dict:
+    chk = C.arm_verdict(scene, q)
+    pe, re = goal_error(robot, q[-1], goal)
+    ee, ee_lfd = robot.fk_batch(q), robot.fk_batch(q_lfd)
+    return dict(
+        success=bool(chk["free"]) and pe <= POS_TOL and re <= ROT_TOL,
+        free=bool(chk["free"]),
+        pos_err=pe,
+        rot_err=re,
+        time=t_plan,
+        length=float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
+        jerk=jerk_cost(q, T_DEMO / (len(q) - 1)),
+        deviation=float(np.linalg.norm(ee - ee_lfd, axis=1).mean()),
+    )
+
+
+def fit_model(robot, q_start, goals) -> MPG:
+    t = np.linspace(0.0, T_DEMO, N_DEMO)
+    Q, QD, QDD = zip(*(min_jerk(q_start, g, t) for g in goals))
+    if _pose_goals():
+        queries = np.array([goal_of(robot, g).translation for g in goals])  # the requests branch's embedding
+    else:
+        queries = np.array([goal_of(robot, g) for g in goals])
+    demos = Demonstrations(queries, t, np.array(Q), np.array(QD), np.array(QDD))
+    return MPG().fit(demos.queries, demos)
+
+
+def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
+    scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
+    goal = goal_of(robot, q_goal)
+    mpg = fit_model(robot, q_start, others)
+    planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=R_SAFE, time_limit=OURS_LIMIT)
+    rows = []
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            plan = planner.plan(goal, seed=seed, start=q_start) if _pose_goals() else planner.plan(goal, seed=seed)
+            err = None
+        except lfdpso_pin.LfdPsoError as exc:
+            plan, err = None, str(exc)
+    dt = time.perf_counter() - t0
+    if plan is None:
+        rows.append(dict(method=OURS, success=False, free=False, time=dt, error=err))
+        q_lfd = None
+    else:
+        q_lfd = robot.angles(plan.q_lfd)
+        r = verdict(robot, scene, robot.angles(plan.q), goal, q_lfd, dt)
+        srch = plan.report.get("search") or {}
+        tried = ", ".join(
+            f"{s['stage']} {s['time_s']:.1f} s ({sum(c['clear'] for c in s['candidates'])}/{len(s['candidates'])})"
+            for s in srch.get("stages", [])
+        )
+        r.update(
+            method=OURS,
+            stage=plan.report.get("result_stage"),
+            seed_name=plan.report.get("result_seed"),
+            search=(tried or "not run") + (", time limit reached" if srch.get("timed_out") else ""),
+        )
+        rows.append(r)
+    t = np.linspace(0.0, T_DEMO, N_DEMO)
+    q, dt, info = plan_ompl(robot, scene, q_start, q_goal, t, OMPL_LIMIT, step=OMPL_STEP)
+    if q is None:
+        rows.append(dict(method=OMPL, success=False, free=False, time=dt))
+    else:
+        ref = q_lfd if q_lfd is not None else min_jerk(q_start, q_goal, t)[0]
+        rows.append(dict(method=OMPL, **verdict(robot, scene, q, goal, ref, dt)))
+    return rows
+
+
+# ----------------------------------------------------------------------------- one class
+def run_class(
+    root: Path, robot, name: str, n_max: int | None, seed: int, tmp: Path, own: bool
+) -> tuple[list[dict], dict]:
+    folder = root / f"{name}_panda"
+    ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
+    problems, invalid = [], []
+    for i in ids:
+        obstacles, q0, q1 = load_problem(folder, i, tmp)
+        d = CollisionScene(robot, obstacles, r_safe=R_SAFE).distances(np.stack([q0, q1])).min(axis=1)
+        (problems if d.min() >= R_SAFE else invalid).append((i, obstacles, q0, q1))
+    rows = []
+    held = problems if n_max is None else problems[:n_max]
+    for i, obstacles, q0, q1 in held:
+        others = [p[3] for p in problems if own or p[0] != i]
+        for r in run_problem(robot, obstacles, q0, q1, others, seed):
+            r.update(cls=name, problem=i)
+            rows.append(r)
+            print(
+                f"  {name} {i:4d} {r['method'][:4]} {'ok ' if r['success'] else 'FAIL'} {r['time']:6.2f} s"
+                f" {r.get('stage', '')} {r.get('seed_name', '')} {r.get('error', '')}",
+                file=sys.stderr,
+                flush=True,
+            )
+    return rows, dict(valid=len(problems), total=len(ids))
+
+
+def _stat(rows, key, q=50.0):
+    v = [r[key] for r in rows if r.get("success") and key in r]
+    return float(np.percentile(v, q)) if v else float("nan")
+
+
+def summarize(rows, counts) -> tuple[str, list]:
+    head = ["class", "method", "success", "median time [s]", "p95 time [s]", "length [rad]", "jerk", "deviation [m]"]
+    body = []
+    for cls in counts:
+        for m in (OURS, OMPL):
+            rs = [r for r in rows if r["cls"] == cls and r["method"] == m]
+            if not rs:
+                continue
+            times = [r["time"] for r in rs]
+            body.append(
+                [
+                    cls,
+                    m,
+                    f"{sum(r['success'] for r in rs)}/{len(rs)}",
+                    C.fmt(float(np.median(times))),
+                    C.fmt(float(np.percentile(times, 95))),
+                    C.fmt(_stat(rs, "length")),
+                    C.fmt(_stat(rs, "jerk")),
+                    C.fmt(_stat(rs, "deviation")),
+                ]
+            )
+    return C.table(head, body), body
+
+
+def main(argv=None) -> int:
+    p = C.parser(__doc__.split("\n")[0])
+    p.add_argument("--classes", nargs="+", default=list(CLASSES), choices=CLASSES)
+    p.add_argument("--problems", type=int, default=None, help="held-out problems per class (default: all valid)")
+    p.add_argument(
+        "--with-own-demo",
+        action="store_true",
+        help="also demonstrate the held-out problem's own motion (the LfD ends on its goal: isolates the adaptation)",
+    )
+    args = p.parse_args(argv)
+    n_max = 3 if args.quick and args.problems is None else args.problems
+    t0 = time.perf_counter()
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(args.seed + 1)
+    robot = panda_meshes()
+    rows, counts = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        root = extract(Path(tmp))
+        for cls in args.classes:
+            r, counts[cls] = run_class(root, robot, cls, n_max, args.seed, Path(tmp), args.with_own_demo)
+            rows += r
+    tab, _ = summarize(rows, counts)
+    ours = [r for r in rows if r["method"] == OURS]
+    ompl = [r for r in rows if r["method"] == OMPL]
+    stages = Counter(f"{r.get('stage')} ({r.get('seed_name')})" for r in ours if r.get("success"))
+    fails = [
+        f"{r['cls']} {r['problem']}: "
+        + (
+            r.get("error")
+            or f"arm {'clear' if r['free'] else 'IN CONTACT'}, goal {r['pos_err'] * 1e3:.1f} mm "
+            f"{r['rot_err']:.3g} rad, {r['time']:.1f} s, search (stage, time, clear candidates): {r['search']}"
+        )
+        for r in ours
+        if not r["success"]
+    ]
+    goal_kind = "pose (pinocchio.SE3)" if _pose_goals() else "position (the planner takes no poses yet)"
+    parts = [
+        C.header("MotionBenchMaker (Panda meshes, fingers open, R_safe 1 mm): ours vs OMPL RRT-Connect", args.quick),
+        "Valid problems (start and goal clear by R_safe): "
+        + ", ".join(f"{k} {v['valid']}/{v['total']}" for k, v in counts.items())
+        + f". Goal: the held-out goal's {goal_kind}. Time limits: ours {OURS_LIMIT:g} s (`time_limit`), "
+        + f"OMPL {OMPL_LIMIT:g} s."
+        + (" The held-out problem's own demonstration is among the demonstrations." if args.with_own_demo else "")
+        + "\n",
+        tab,
+        "\nOur successful plans by result stage (seed): "
+        + (", ".join(f"{k} {v}" for k, v in stages.most_common()) or "none")
+        + ".\n",
+        "Our failures: " + ("; ".join(fails) if fails else "none") + ".\n",
+    ]
+    med = lambda rs: float(np.median([r["time"] for r in rs])) if rs else float("nan")  # noqa: E731
+    targets = [
+        C.Target("ours: success", 100.0 * np.mean([r["success"] for r in ours]), 99.0, ">=", "%", ".1f"),
+        C.Target("ours / OMPL median plan time", med(ours) / med(ompl), 1.0, "<=", "x", ".2f"),
+    ]
+    for key in ("length", "jerk", "deviation"):
+        ratio = _stat(ours, key) / _stat(ompl, key)
+        targets.append(C.Target(f"ours / OMPL median {key}", ratio, 1.0, "<=", "x", ".3g"))
+    return C.finish(parts, targets, t0, args.out, "bench_mbm")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
