@@ -43,23 +43,20 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
-import coal
 import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 import pinocchio as pin
-import yaml
 from bench_planners import jerk_cost, plan_ompl
 
 import lfdpso_pin
-from lfdpso_pin import MPG, Demonstrations, LfdPsoPlanner, Robot, example_robot_data_dir, min_jerk
+from lfdpso_pin import MPG, Demonstrations, LfdPsoPlanner, Robot, load_robot, load_scene, min_jerk
 from lfdpso_pin.collision import CollisionScene
+from lfdpso_pin.moveit import load_request
 
 DATA = Path(__file__).resolve().parent / "data" / "mbm" / "panda_problems.tar.bz2"
 CLASSES = ("table_pick", "box", "bookshelf_small")
 R_SAFE = 0.001  # m
 FINGERS = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
-READY = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)  # every request's start
-ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 POS_TOL, ROT_TOL = 0.005, 0.01  # m, rad
 T_DEMO, N_DEMO = 2.0, 50
 OMPL_LIMIT = 10.0  # s
@@ -82,73 +79,13 @@ def extract(dest: Path) -> Path:
 
 def panda_meshes() -> Robot:
     """The Panda with example-robot-data's collision meshes (convex hulls), fingers locked open."""
-    try:  # the moveit branch's preset
-        return lfdpso_pin.load_robot("panda", collision="mesh", locked_joints=FINGERS)
-    except TypeError:
-        pass
-    share = example_robot_data_dir()
-    robots = share / "example-robot-data" / "robots" / "panda_description"
-    model, cmodel, vmodel = pin.buildModelsFromUrdf(str(robots / "urdf" / "panda.urdf"), package_dirs=[str(share)])
-    q = pin.neutral(model)
-    ids = [model.getJointId(j) for j in FINGERS]
-    for j, v in zip(ids, FINGERS.values()):
-        q[model.idx_qs[j]] = v
-    model, (cmodel, vmodel) = pin.buildReducedModel(model, [cmodel, vmodel], ids, q)
-    cmodel.addAllCollisionPairs()
-    pin.removeCollisionPairs(model, cmodel, str(robots / "srdf" / "panda.srdf"), False)
-    for go in cmodel.geometryObjects:
-        if isinstance(go.geometry, coal.BVHModelBase):
-            go.geometry.buildConvexHull(True, "Qt")
-            go.geometry = go.geometry.convex
-    return Robot(model, cmodel, vmodel, ee_frame="panda_hand_tcp", q_ref=READY, name="panda-meshes")
+    return load_robot("panda", collision="mesh", locked_joints=FINGERS)
 
 
-def load_problem(folder: Path, i: int, tmp: Path):
+def load_problem(folder: Path, i: int, robot):
     """``(obstacles, q_start, q_goal)`` of problem ``i`` of a class folder."""
-    scene_file, request_file = folder / f"scene{i:04d}.yaml", folder / f"request{i:04d}.yaml"
-    obstacles = _scene(scene_file, tmp)
-    req = yaml.safe_load(request_file.read_text())
-    js = req["start_state"]["joint_state"]
-    start = dict(zip(js["name"], js["position"]))
-    goal = {c["joint_name"]: c["position"] for c in req["goal_constraints"][0]["joint_constraints"]}
-    return obstacles, np.array([start[j] for j in ARM_JOINTS]), np.array([goal[j] for j in ARM_JOINTS])
-
-
-def _scene(path: Path, tmp: Path) -> list:
-    """The MoveIt scene: ``load_scene`` when it reads MoveIt YAML, else boxes and cylinders read here."""
-    try:
-        return lfdpso_pin.load_scene(path)
-    except lfdpso_pin.LfdPsoError:
-        pass
-    out = []
-    for obj in yaml.safe_load(path.read_text())["world"]["collision_objects"]:
-        for prim, pose in zip(obj["primitives"], obj["primitive_poses"]):
-            x, y, z, w = pose["orientation"]
-            R = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-            c, dims = np.array(pose["position"], dtype=float), prim["dimensions"]
-            if prim["type"] == "box":
-                out.append(lfdpso_pin.Box.from_size(c, dims, rotation=R, name=obj["id"]))
-            elif prim["type"] == "cylinder" and hasattr(lfdpso_pin, "Cylinder"):
-                out.append(lfdpso_pin.Cylinder(c, dims[1], dims[0], rotation=R, name=obj["id"]))
-            elif prim["type"] == "cylinder":
-                out.append(_prism(tmp, c, R, radius=dims[1], height=dims[0], name=obj["id"]))
-            else:
-                raise ValueError(f"{path}: primitive {prim['type']!r} not handled")
-    return out
-
-
-def _prism(tmp: Path, c, R, radius: float, height: float, name: str, sides: int = 32):
-    """A cylinder as the convex hull of a 32-sided prism around it (no ``Cylinder`` obstacle yet)."""
-    a = 2 * np.pi * np.arange(sides) / sides
-    r = radius / np.cos(np.pi / sides)  # circumscribed: the prism contains the cylinder
-    ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
-    V = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in (-height / 2, height / 2)])
-    faces = [(k, (k + 1) % sides, sides + k) for k in range(sides)]
-    f = tmp / f"prism_{radius:.4f}_{height:.4f}.obj"
-    if not f.exists():
-        lines = [f"v {x} {y} {z}\n" for x, y, z in V] + [f"f {i + 1} {j + 1} {k + 1}\n" for i, j, k in faces]
-        f.write_text("".join(lines))
-    return lfdpso_pin.Mesh(f, center=c, rotation=R, convex=True, name=name)
+    req = load_request(folder / f"request{i:04d}.yaml", robot)
+    return load_scene(folder / f"scene{i:04d}.yaml"), req.start, req.goal
 
 
 # ----------------------------------------------------------------------------- one problem
@@ -245,14 +182,12 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
 
 
 # ----------------------------------------------------------------------------- one class
-def run_class(
-    root: Path, robot, name: str, n_max: int | None, seed: int, tmp: Path, own: bool
-) -> tuple[list[dict], dict]:
+def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: bool) -> tuple[list[dict], dict]:
     folder = root / f"{name}_panda"
     ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
     problems, invalid = [], []
     for i in ids:
-        obstacles, q0, q1 = load_problem(folder, i, tmp)
+        obstacles, q0, q1 = load_problem(folder, i, robot)
         d = CollisionScene(robot, obstacles, r_safe=R_SAFE).distances(np.stack([q0, q1])).min(axis=1)
         (problems if d.min() >= R_SAFE else invalid).append((i, obstacles, q0, q1))
     rows = []
@@ -321,7 +256,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = extract(Path(tmp))
         for cls in args.classes:
-            r, counts[cls] = run_class(root, robot, cls, n_max, args.seed, Path(tmp), args.with_own_demo)
+            r, counts[cls] = run_class(root, robot, cls, n_max, args.seed, args.with_own_demo)
             rows += r
     tab, _ = summarize(rows, counts)
     ours = [r for r in rows if r["method"] == OURS]
