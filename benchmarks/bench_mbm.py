@@ -8,7 +8,8 @@ were made; R_safe = 1 mm.
 
 Protocol, per class, leave-one-out over the valid problems:
 
-* a problem is valid when its start and goal configurations are clear of its own scene by R_safe;
+* a problem is valid when its start and goal configurations are inside the joint limits and clear of
+  its own scene by R_safe;
 * the demonstrations of a held-out problem are minimum-jerk joint motions (T = 2 s, 50 samples)
   from the start to the goal configuration of every other valid problem of its class; the queries
   are their end-effector poses (positions while the planner takes positions only), and an MPG is
@@ -187,7 +188,11 @@ def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: b
     ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
     problems, invalid = [], []
     for i in ids:
-        obstacles, q0, q1 = load_problem(folder, i, robot)
+        try:
+            obstacles, q0, q1 = load_problem(folder, i, robot)
+        except lfdpso_pin.LfdPsoError:  # a request outside example-robot-data's joint limits
+            invalid.append(i)
+            continue
         d = CollisionScene(robot, obstacles, r_safe=R_SAFE).distances(np.stack([q0, q1])).min(axis=1)
         (problems if d.min() >= R_SAFE else invalid).append((i, obstacles, q0, q1))
     rows = []
