@@ -323,7 +323,7 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
 
 
-def rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
+def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
     """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None.
 
     Validity: no link within R_safe of an obstacle (``sp.in_collision``), with motions checked
@@ -376,7 +376,7 @@ def rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
     t0 = time.perf_counter()
     try:
-        V = rrt_connect(sp, clock.left(), seed)
+        V = _rrt_connect(sp, clock.left(), seed)
     except LfdPsoError as exc:
         record["skipped"] = str(exc)
         return
