@@ -12,14 +12,17 @@ Protocol, per class, leave-one-out over the valid problems:
   its own scene by R_safe;
 * the demonstrations of a held-out problem are minimum-jerk joint motions (T = 2 s, 50 samples)
   from the start to the goal configuration of every other valid problem of its class; the queries
-  are their end-effector poses (positions while the planner takes positions only), and an MPG is
-  fitted on them;
+  are their goals' end-effector positions, and an MPG is fitted on them (``--with-own-demo`` adds the
+  held-out problem's own demonstration: the LfD then ends on its goal, which isolates the adaptation
+  while the planner takes position goals only);
 * the goal is the held-out goal configuration's end-effector pose (``panda_hand_tcp``): a
   ``pinocchio.SE3`` when the planner takes poses, else its position; the scene is the held-out
-  problem's MoveIt scene; ours plans in joint space at its defaults (``time_limit`` 10 s), seed 0;
+  problem's MoveIt scene; ours plans in joint space at its defaults but ``time_limit`` 30 s (the
+  hybrid alone takes 5-15 s on these scenes), seed 0;
 * OMPL RRT-Connect + ``simplifyMax`` + a minimum-jerk time law (``bench_planners.plan_ompl``) on the
   same problem, from the start to the goal configuration, 10 s limit, validity = one C++ collision
-  call per state with R_safe as the security margin, motions checked every R_safe of link travel;
+  call per state with R_safe as the security margin, motions checked every 5.5 mrad (about 5 mm of
+  link travel, MoveIt's default resolution);
 * one checker for both: the whole arm at the waypoints and sub-steps (``harness.arm_verdict``), and
   the goal within 5 mm (position; 0.01 rad too for pose goals) of the held-out goal pose.
 
@@ -29,7 +32,7 @@ sample), and which stage (and seed) produced our plans.
 
 Usage::
 
-    python benchmarks/bench_mbm.py [--quick] [--out results/bench] [--classes box] [--problems 10]
+    python benchmarks/bench_mbm.py [--quick] [--out results/bench] [--classes box] [--problems 10] [--with-own-demo]
 
 ``--quick`` runs the first 3 valid problems of each class. Writes ``bench_mbm.md``.
 """
