@@ -19,12 +19,14 @@ Protocol, per class, leave-one-out over the valid problems:
   ``pinocchio.SE3`` when the planner takes poses, else its position; the scene is the held-out
   problem's MoveIt scene; ours plans in joint space at its defaults but ``time_limit`` 30 s (the
   hybrid alone takes 5-15 s on these scenes), seed 0;
-* OMPL RRT-Connect + ``simplifyMax`` + a minimum-jerk time law (``bench_planners.plan_ompl``) on the
-  same problem, from the start to the goal configuration, 10 s limit, validity = one C++ collision
-  call per state with R_safe as the security margin, motions checked every 5.5 mrad (about 5 mm of
-  link travel, MoveIt's default resolution);
-* one checker for both: the whole arm at the waypoints and sub-steps (``harness.arm_verdict``), and
-  the goal within 5 mm (position; 0.01 rad too for pose goals) of the held-out goal pose.
+* OMPL RRT-Connect + ``simplify`` as its users run it (``harness.OmplBaseline``: validity =
+  ``pin.computeCollisions`` with R_safe as the security margin, one C++ call per state, MoveIt's
+  motion resolution) on the same problem, from the start to the goal configuration, 10 s limit, then
+  a minimum-jerk time law on the same samples as ours;
+* one checker for both, independent of the planner's (``harness.ExactChecker``: its own geometry
+  model and Coal distances at the waypoints and every 1 mm of link travel between them; OMPL's path is
+  checked as the line segments it plans), and the goal within 5 mm (position; 0.01 rad too for pose
+  goals) of the held-out goal pose.
 
 Per class: success, median and 95th-percentile planning time, joint path length ``sum |dq|``,
 integrated squared jerk, deviation from the LfD (mean end-effector distance to the LfD's at the same
@@ -50,7 +52,7 @@ from pathlib import Path
 import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 import pinocchio as pin
-from bench_planners import jerk_cost, plan_ompl
+from bench_planners import jerk_cost, resample_min_jerk
 
 import lfdpso_pin
 from lfdpso_pin import MPG, Demonstrations, LfdPsoPlanner, Robot, load_robot, load_scene, min_jerk
@@ -68,9 +70,6 @@ OMPL_LIMIT = 10.0  # s
 #: polish and exact checks take 5-15 s on these scenes (Panda meshes: ~20 ms per trajectory), so
 #: 10 s would leave the search no time at all.
 OURS_LIMIT = 30.0  # s
-#: OMPL's motion-check resolution: 5.5 mrad of joint-space length, about 5 mm of link travel
-#: (MoveIt's default is 0.5 % of the joint-space extent).
-OMPL_STEP = 0.0055
 OURS, OMPL = "ours (hybrid + global search)", "OMPL RRT-Connect + simplify"
 
 
@@ -115,13 +114,14 @@ def goal_error(robot: Robot, q, goal) -> tuple[float, float]:
     return float(np.linalg.norm(M.translation - goal)), 0.0
 
 
-def verdict(robot, scene, q, goal, q_lfd, t_plan) -> dict:
-    chk = C.arm_verdict(scene, q)
+def verdict(robot, checker, q, goal, q_lfd, t_plan, path=None) -> dict:
+    """Metrics of the trajectory ``q``; ``path`` (default ``q``) is what the checker checks."""
+    chk = checker.check(q if path is None else path)
     pe, re = goal_error(robot, q[-1], goal)
     ee, ee_lfd = robot.fk_batch(q), robot.fk_batch(q_lfd)
     return dict(
-        success=bool(chk["free"]) and pe <= POS_TOL and re <= ROT_TOL,
-        free=bool(chk["free"]),
+        success=bool(chk["clear"]) and pe <= POS_TOL and re <= ROT_TOL,
+        free=bool(chk["clear"]),
         pos_err=pe,
         rot_err=re,
         time=t_plan,
@@ -143,7 +143,7 @@ def fit_model(robot, q_start, goals) -> MPG:
 
 
 def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
-    scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
+    checker = C.ExactChecker(robot, obstacles)
     goal = goal_of(robot, q_goal)
     mpg = fit_model(robot, q_start, others)
     planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=R_SAFE, time_limit=OURS_LIMIT)
@@ -162,7 +162,7 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
         q_lfd = None
     else:
         q_lfd = robot.angles(plan.q_lfd)
-        r = verdict(robot, scene, robot.angles(plan.q), goal, q_lfd, dt)
+        r = verdict(robot, checker, robot.angles(plan.q), goal, q_lfd, dt)
         srch = plan.report.get("search") or {}
         tried = ", ".join(
             f"{s['stage']} {s['time_s']:.1f} s ({sum(c['clear'] for c in s['candidates'])}/{len(s['candidates'])})"
@@ -176,12 +176,12 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
         )
         rows.append(r)
     t = np.linspace(0.0, T_DEMO, N_DEMO)
-    q, dt, info = plan_ompl(robot, scene, q_start, q_goal, t, OMPL_LIMIT, step=OMPL_STEP)
-    if q is None:
+    V, dt, _ = C.OmplBaseline(robot, obstacles, R_SAFE).plan(q_start, q_goal, timeout=OMPL_LIMIT)
+    if V is None:
         rows.append(dict(method=OMPL, success=False, free=False, time=dt))
     else:
         ref = q_lfd if q_lfd is not None else min_jerk(q_start, q_goal, t)[0]
-        rows.append(dict(method=OMPL, **verdict(robot, scene, q, goal, ref, dt)))
+        rows.append(dict(method=OMPL, **verdict(robot, checker, resample_min_jerk(V, t), goal, ref, dt, path=V)))
     return rows
 
 
