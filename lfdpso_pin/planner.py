@@ -347,7 +347,7 @@ class LfdPsoPlanner:
         User terms added to the fitness (e.g. ``fitness.VelocityLimit``).
     search : bool, default True
         The hybrid in joint space with obstacles: when its plan fails the exact check, run the global
-        search of :mod:`lfdpso_pin.search` (re-targeted demonstrations, via points, and OMPL's
+        search of :mod:`lfdpso_pin.search` (via points, re-targeted demonstrations, and OMPL's
         RRT-Connect path as a last resort when OMPL is installed). Plans that pass at once never
         pay for it.
     time_limit : float, default 10.0
