@@ -536,6 +536,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="RAD",
         help="goal orientation tolerance of a pose or configuration goal, rad (default 0.01)",
     )
+    plan.add_argument(
+        "--time-limit",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds after which the global search (run only when the plan around the LfD is not clear, "
+        "joint space) starts no new stage (default 10)",
+    )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")

@@ -22,7 +22,7 @@ LAYERS = [
     {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"generalization", "polish", "scene", "lfd"},
+    {"generalization", "polish", "scene", "lfd", "search"},
     {"planner", "paper"},
     {"plot"},
     {"viz"},
