@@ -43,7 +43,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.linalg import expm
 
-from ._blas import one_blas_thread
+from ._blas import one_blas_thread, single_blas_thread
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 
@@ -151,6 +151,7 @@ class DMP:
         f = tau**2 * ydd - self.alpha_z * (self.beta_z * (goal - y) - tau * yd)
         return tau, f
 
+    @single_blas_thread
     def fit(self, t, y, yd=None, ydd=None) -> DMP:
         """Learn ``(w, tau, g)`` of one demonstration (one sample of the data set Z, eq. (1)).
 
@@ -191,6 +192,7 @@ class DMP:
         self.n_samples_ = int(np.shape(y)[0])
         return self
 
+    @single_blas_thread
     def fit_batch(self, t, y, yd=None, ydd=None) -> dict:
         """Fit many demonstrations sampled at the same times, without changing ``self``.
 
@@ -218,6 +220,7 @@ class DMP:
         weights = w.reshape(self.n_basis, m, nq).transpose(1, 2, 0)
         return dict(weights=weights, tau=np.full(m, tau), goal=y[:, -1].copy(), y0=y[:, 0].copy())
 
+    @single_blas_thread
     def fit_positions(self, t, y) -> dict:
         """Fit ``(w, tau, y0)`` of one recorded demonstration to its positions, without derivatives.
 
@@ -272,6 +275,7 @@ class DMP:
         """``s`` (n,), ``a`` (n,) and ``M`` (n, K) of the module docstring, cached per setting."""
         return _response(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps, n)
 
+    @single_blas_thread
     def rollout(self, n=None, *, weights=None, tau=None, goal=None, y0=None):
         """Integrate the DMP on ``t = linspace(0, tau, n)``, for one parameter set or a batch.
 

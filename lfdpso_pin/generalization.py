@@ -64,7 +64,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
-from ._blas import one_blas_thread
+from ._blas import one_blas_thread, single_blas_thread
 from ._io import npz_path, read_npz, save_npz
 from ._validation import as_array, check_positive
 from .dmp import DMP, MIN_SAMPLES, _response_splines
@@ -279,6 +279,7 @@ class MPG(BaseEstimator):
             check_positive(self.n_samples, "n_samples", integer=True, minimum=2)
         return DMP(self.n_basis, self.alpha_z, self.beta_z, self.alpha_x, self.substeps)
 
+    @single_blas_thread
     def fit(self, queries, demos, t=None) -> MPG:
         """Learn ``G(Z): q -> [w, tau, g]`` from the data set Z (eq. (1)).
 
@@ -378,6 +379,7 @@ class MPG(BaseEstimator):
                 f"the robot's end effector is {ee_frame!r}"
             )
 
+    @single_blas_thread
     def leave_one_out(self) -> dict:
         """Predict every demonstration from all the others (its query held out).
 
@@ -609,6 +611,7 @@ class MPG(BaseEstimator):
             raise LfdPsoError(f"predicted tau {tau.min():.4g} <= 0: the query is too far outside the demonstrations")
         return w, tau, goal, start
 
+    @single_blas_thread
     def predict_params(self, query, y0=None) -> dict:
         """DMP parameters ``G(q) = [w, tau, g]`` for one query.
 
@@ -633,6 +636,7 @@ class MPG(BaseEstimator):
         w, tau, goal, start = self._split(self._predict_outputs(q), y0)
         return dict(weights=w[0], tau=float(tau[0]), goal=goal[0], y0=np.array(start[0]))
 
+    @single_blas_thread
     def predict(self, query, y0=None) -> tuple[np.ndarray, np.ndarray]:
         """The LfD joint trajectory for one query: DMP rollout of :meth:`predict_params`.
 
@@ -656,6 +660,7 @@ class MPG(BaseEstimator):
         t, y = self.dmp_.rollout(self.n_samples_, weights=w, tau=tau, goal=goal, y0=start)
         return t[0], y[0]
 
+    @single_blas_thread
     def predict_batch(self, queries, y0=None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict` for B queries at once (one GPR call, one batch rollout).
 
@@ -726,6 +731,7 @@ class MPG(BaseEstimator):
         )
 
     @classmethod
+    @single_blas_thread
     def load(cls, path) -> MPG:
         """Read a model written by :meth:`save`; predictions are identical to the saved model's.
 

@@ -1,5 +1,7 @@
 """CLI: outputs in metres, one-line errors with exit code 2, bit-identical plans across processes."""
 
+import json
+import os
 import subprocess
 import sys
 
@@ -17,8 +19,33 @@ QUERY = ["0.12", "-0.04", "0.04"]
 OBST = ["--obstacle", "0.15", "-0.01", "-0.05", "0.04", "--obstacle", "0.10", "-0.02", "-0.14", "0.02"]
 
 
-def run(*args, cwd=None):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+def run(*args, cwd=None, env=None):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
+
+
+def blas_env(threads: str | None) -> dict:
+    """This environment with ``OPENBLAS_NUM_THREADS`` unset (OpenBLAS then uses every core) or set."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    return env if threads is None else {**env, "OPENBLAS_NUM_THREADS": threads}
+
+
+def untimed(v):
+    """A report without its wall and CPU times (at any depth)."""
+    if isinstance(v, dict):
+        return {k: untimed(x) for k, x in v.items() if not k.endswith("time_s")}
+    return [untimed(x) for x in v] if isinstance(v, list) else v
+
+
+def assert_same_npz(a, b):
+    """Every array of two files bit for bit (a plan's report: every entry but its times)."""
+    with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
+        assert set(x.files) == set(y.files)
+        for k in x.files:
+            if k == "report":
+                assert untimed(json.loads(str(x[k]))) == untimed(json.loads(str(y[k])))
+                continue
+            same = x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k])
+            assert same, f"{k} differs" + (f" by {np.abs(x[k] - y[k]).max():.3g}" if x[k].dtype.kind == "f" else "")
 
 
 def test_lfd_writes_metres(tmp_path):
@@ -59,6 +86,45 @@ def test_plan_is_deterministic_across_processes(tmp_path):
         for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free"):
             assert np.array_equal(a[k], b[k]), k
         assert a["q"].shape == (50, 3) and a["obstacles"].shape == (2, 4)
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    """20 noisy CSV recordings of the paper arm: minimum-jerk motions of 1-2 s to goals around the query."""
+    arm = load_robot("paper-arm")
+    folder = tmp_path_factory.mktemp("recordings")
+    rng = np.random.default_rng(0)
+    paths = []
+    for k, goal in enumerate(rng.uniform([0.11, -0.05, 0.02], [0.14, -0.02, 0.06], (20, 3))):
+        T = rng.uniform(1.0, 2.0)
+        t = np.linspace(0.0, T, int(T * 100) + 1)
+        u = (t / T)[:, None]
+        q = arm.q_ref + (arm.ik(goal, arm.q_ref) - arm.q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+        q += rng.normal(0.0, 5e-4, q.shape)
+        header = "t," + ",".join(arm.model.names[j] for j in range(1, arm.model.njoints))
+        np.savetxt(folder / f"d{k:02d}.csv", np.column_stack([t, q]), delimiter=",", header=header, comments="")
+        paths.append(str(folder / f"d{k:02d}.csv"))
+    return paths
+
+
+def test_fit_and_plan_with_a_model_do_not_depend_on_blas_threads(tmp_path, recordings):
+    """Learning, loading and prediction run on one BLAS thread, as planning does: the same files and plans
+    with OPENBLAS_NUM_THREADS unset (every core) or 1, as `batch` workers run (issue #23, item 3)."""
+    models = []
+    for k, threads in enumerate((None, "1")):
+        out = tmp_path / f"model{k}.npz"
+        r = run("fit", "--robot", "paper-arm", "--demos", *recordings, "--out", str(out), env=blas_env(threads))
+        assert r.returncode == 0, r.stderr
+        models.append(out)
+    assert_same_npz(*models)
+    plans = []
+    for k, threads in enumerate((None, "1")):
+        out = tmp_path / f"plan{k}.npz"
+        args = ("--model", str(models[0]), "--query", *QUERY, "--space", "joint", "--no-progress", "--out", str(out))
+        r = run("plan", *args, "--obstacle", "0.15", "-0.01", "-0.05", "0.04", env=blas_env(threads))
+        assert r.returncode == 0, r.stderr
+        plans.append(out)
+    assert_same_npz(*plans)
 
 
 @pytest.mark.parametrize(
