@@ -32,7 +32,7 @@ import numpy as np
 from ._validation import as_array
 from .errors import LfdPsoError
 
-__all__ = ["Builds", "PlanSettings", "input_digests", "plan_from_settings", "read_inputs"]
+__all__ = ["Builds", "PlanSettings", "file_digests", "input_digests", "plan_from_settings", "read_inputs"]
 
 # Where a setting goes: the robot's construction, the generalizer's, the planner's keyword
 # arguments, the plan() call, the obstacles.
@@ -244,12 +244,74 @@ def read_inputs(settings: PlanSettings) -> dict[str, bytes]:
 
 
 def input_digests(inputs: dict[str, bytes]) -> dict[str, str]:
-    """SHA-256 of every input file's content: the plan report records them, and resume compares them."""
+    """SHA-256 of every input file's content: the plan report records them, and resume compares them.
+
+    The digests of the files those name (``inputs[SCENE_FILES]``, see :func:`scene_file_digests`) are not
+    among them: the report keeps them with the robot's, under ``"files"`` (:func:`plan_from_settings`).
+    """
 
     def digest(v):
         return hashlib.sha256(v).hexdigest() if isinstance(v, bytes) else [digest(x) for x in v]
 
-    return {k: digest(v) for k, v in sorted(inputs.items())}
+    return {k: digest(v) for k, v in sorted(inputs.items()) if k != SCENE_FILES}
+
+
+# ---------------------------------------------------------------------- files the inputs name
+#: Key of ``inputs`` holding the digests of the files that scene files name (meshes, point clouds), which the
+#: batch client reads with the scenes.
+SCENE_FILES = "scene_files"
+_FILE_DIGESTS: dict = {}  # (path, inode, size, mtime) -> SHA-256: a file is hashed again only when it changed
+
+
+def file_digests(paths) -> dict[str, str]:
+    """SHA-256 of each file (``"missing"`` for one that cannot be read), by absolute path."""
+    out = {}
+    for path in paths:
+        p = str(Path(path).resolve())
+        try:
+            st = os.stat(p)
+            key = (p, st.st_ino, st.st_size, st.st_mtime_ns)
+            if key not in _FILE_DIGESTS:
+                if len(_FILE_DIGESTS) > 4096:  # bounded: a long-lived worker sees many files
+                    _FILE_DIGESTS.clear()
+                h = hashlib.sha256()
+                with open(p, "rb") as f:
+                    for chunk in iter(lambda: f.read(1 << 20), b""):
+                        h.update(chunk)
+                _FILE_DIGESTS[key] = h.hexdigest()
+            out[p] = _FILE_DIGESTS[key]
+        except OSError:
+            out[p] = "missing"
+    return out
+
+
+def scene_file_digests(obstacles) -> dict[str, str]:
+    """Digests of the files the obstacles were read from (a mesh's file, a point cloud's ``.npy``/``.ply``)."""
+    return file_digests(sorted({o.path for o in obstacles if getattr(o, "path", None)}))
+
+
+def robot_file_digests(robot, settings) -> dict[str, str]:
+    """Digests of a URDF robot's files: the URDF and every mesh its geometry was built from.
+
+    A preset's files are data of the installed packages, whose versions the batch checks.
+    """
+    from .robot import ROBOT_NAMES
+
+    if settings.robot in ROBOT_NAMES:
+        return {}
+    paths = [settings.robot]
+    for gmodel in (robot.collision_model, robot.visual_model):
+        for go in gmodel.geometryObjects if gmodel is not None else ():
+            if go.meshPath and Path(go.meshPath).is_file():
+                paths.append(go.meshPath)
+    return file_digests(sorted(set(paths)))
+
+
+def files_unchanged(recorded) -> bool:
+    """Whether every file a plan recorded (``report["inputs_sha256"]["files"]``) still has its digest."""
+    if not isinstance(recorded, dict) or not all(isinstance(k, str) for k in recorded):
+        return False
+    return file_digests(recorded) == recorded
 
 
 # ---------------------------------------------------------------------- robot and generalizer
@@ -342,15 +404,22 @@ def load_model(path, robot):
     return model
 
 
-def scene_obstacles(settings) -> list:
-    """The sphere rows and every scene file's obstacles of the settings, read and checked."""
+def scene_obstacles(settings, scene: list | None = None) -> list:
+    """The sphere rows and every scene file's obstacles of the settings, read and checked.
+
+    ``scene``: the obstacles of the scene files, read already (:func:`scene_file_obstacles`).
+    """
     from .obstacles import as_obstacles
-    from .scene import load_scene
 
     obstacles = as_obstacles(np.array(settings.obstacles).reshape(-1, 4))
-    for path in settings.scene or ():
-        obstacles += load_scene(path)
-    return obstacles
+    return obstacles + (scene_file_obstacles(settings) if scene is None else list(scene))
+
+
+def scene_file_obstacles(settings) -> list:
+    """The obstacles of the settings' scene files, read and checked (the sphere rows left out)."""
+    from .scene import load_scene
+
+    return [o for path in settings.scene or () for o in load_scene(path)]
 
 
 def _load_model(content: bytes, name: str, robot):
@@ -451,16 +520,36 @@ def plan_from_settings(
     inputs = read_inputs(settings) if inputs is None else inputs
     builds = builds or Builds()
     r = settings.group("robot")
-    robot_key = tuple(sorted(r.items()))
-    robot = builds.get("robot", robot_key, lambda: build_robot(settings))
+    robot, robot_files = _robot(settings, tuple(sorted(r.items())), builds)
+    # The generalizer learned from a robot's demonstrations depends on its files too.
+    robot_key = (tuple(sorted(r.items())), tuple(sorted(robot_files.items())))
     query = np.array(settings.query)
     robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
-    obstacles = scene_obstacles(settings) if obstacles is None else obstacles
+    if obstacles is None:
+        obstacles = scene_obstacles(settings)
+        scene_files = scene_file_digests(obstacles)
+    else:
+        scene_files = inputs.get(SCENE_FILES) or scene_file_digests(obstacles)
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds, learn)
     plan = planner.plan(query, seed=settings.seed, progress=progress)
     plan.report["settings"] = settings.to_dict()
-    plan.report["inputs_sha256"] = input_digests(inputs)
+    # Every file the plan depends on, with its digest: a resumed batch plans again when one changed.
+    plan.report["inputs_sha256"] = {**input_digests(inputs), "files": {**scene_files, **robot_files}}
     return plan
+
+
+def _robot(settings, key, builds):
+    """The robot of the settings and its files' digests; built again when a file changed since it was built."""
+
+    def build():
+        robot = build_robot(settings)
+        return robot, robot_file_digests(robot, settings)
+
+    robot, files = builds.get("robot", key, build)
+    if files and robot_file_digests(robot, settings) != files:  # stale: the URDF or a mesh changed on disk
+        builds.items.pop(("robot", key), None)
+        robot, files = builds.get("robot", key, build)
+    return robot, files

@@ -24,8 +24,8 @@ Needs ``distributed`` (``pip install 'lfdpso_pin[dask]'``); this module imports 
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
-import hashlib
 import json
 import logging
 import os
@@ -35,13 +35,25 @@ import sys
 import threading
 import time
 import warnings
+import zipfile
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._io import write_text
-from ._settings import Builds, PlanSettings, input_digests, plan_from_settings, read_inputs, scene_obstacles
+from ._settings import (
+    SCENE_FILES,
+    Builds,
+    PlanSettings,
+    files_unchanged,
+    input_digests,
+    plan_from_settings,
+    read_inputs,
+    scene_file_digests,
+    scene_file_obstacles,
+    scene_obstacles,
+)
 from ._validation import check_positive
 from .errors import LfdPsoError
 from .planner import Plan
@@ -152,8 +164,11 @@ def _worker_name() -> str:
         return f"pid {os.getpid()}"
 
 
-def _plan_task(pid: str, settings: PlanSettings, inputs: dict, obstacles=None) -> BatchResult:
-    """One problem, on a worker: every failure becomes an error result, so that the others still run."""
+def _plan_task(pid: str, settings: PlanSettings, inputs: dict, scene=None) -> BatchResult:
+    """One problem, on a worker: every failure becomes an error result, so that the others still run.
+
+    ``scene``: the obstacles of the problem's scene files, read on the client (shared by the problems of a scene).
+    """
     t0, c0 = time.perf_counter(), time.process_time()
     worker = _worker_name()
     builds = _worker_builds()
@@ -162,6 +177,7 @@ def _plan_task(pid: str, settings: PlanSettings, inputs: dict, obstacles=None) -
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            obstacles = None if scene is None else scene_obstacles(settings, scene)
             plan = plan_from_settings(settings, inputs=inputs, obstacles=obstacles, builds=builds)
         plan.robot = None  # the robot's GeometryData does not pickle; the client has the settings
     except LfdPsoError as exc:
@@ -219,13 +235,46 @@ def _check_workers(client, workers, scheduler):
     return workers
 
 
+def _probe_scheduler(scheduler: str, timeout: float) -> None:
+    """Ask the address who it is, within ``timeout`` seconds for the connect, the handshake and the reply.
+
+    ``Client`` bounds the TCP connect only: a port that accepts and stays silent hung it (still at 150 s),
+    and an HTTP server's reply, read as a frame length, gave "MemoryError: Unable to allocate 3.07 EiB".
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from distributed.core import rpc
+
+    async def identity():
+        remote = rpc(scheduler, timeout=timeout)
+        try:
+            return await remote.identity()
+        finally:
+            await remote.close_rpc()
+
+    # A thread of its own: the caller may run an event loop already (Jupyter).
+    with ThreadPoolExecutor(1) as pool:
+        reply = pool.submit(asyncio.run, asyncio.wait_for(identity(), timeout)).result()
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise ValueError(f"it answers, but is not a Dask scheduler ({str(reply)[:80]!r})")
+
+
 def _connect(scheduler: str):
     from distributed import Client
 
     try:
+        _probe_scheduler(scheduler, CONNECT_TIMEOUT_S)
         return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise LfdPsoError(f"cannot connect to the scheduler {scheduler}: {_one_line(exc)}") from None
+    except TimeoutError:
+        raise LfdPsoError(
+            f"cannot connect to the scheduler {scheduler}: no Dask handshake within {CONNECT_TIMEOUT_S} s "
+            "(is it a Dask scheduler's address and port?)"
+        ) from None
+    except (OSError, ValueError, TypeError, MemoryError, EOFError) as exc:
+        # MemoryError, TypeError: what another protocol's bytes become when read as Dask frames.
+        raise LfdPsoError(
+            f"cannot connect to the scheduler {scheduler}: {type(exc).__name__}: {_one_line(exc)}"
+        ) from None
 
 
 def _check_cluster(client):
@@ -281,24 +330,28 @@ def _results(items, client, workers, scheduler):
                     )
                 client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
         _check_cluster(client)
-        shipped = {}  # one scattered copy per distinct input file, shared by the problems using it
-        for pid, settings, inputs, obstacles in items:
+        # One scattered copy per distinct input file and per distinct scene, shared by the problems using it:
+        # the client neither re-reads nor re-sends a scene per problem.
+        shipped = {}
+        for pid, settings, inputs, scene in items:
             remote = {}
             for name, content in inputs.items():
-                if not isinstance(content, bytes):  # scene files, read already: their bytes only for the digests
-                    remote[name] = content
-                    continue
-                digest = hashlib.sha256(content).hexdigest()
-                if digest not in shipped:
-                    shipped[digest] = client.scatter(content)
-                remote[name] = shipped[digest]
+                key = (name, json.dumps(content) if name == SCENE_FILES else repr(input_digests({name: content})))
+                if key not in shipped:
+                    shipped[key] = client.scatter([content], hash=False)[0]  # a list: a tuple is one object
+                remote[name] = shipped[key]
+            if scene is not None:
+                key = ("scene", settings.scene)
+                if key not in shipped:
+                    shipped[key] = client.scatter([scene], hash=False)[0]
+                scene = shipped[key]
             futures[
                 client.submit(
                     _plan_task,
                     pid,
                     settings,
                     remote,
-                    obstacles,
+                    scene,
                     pure=False,
                     key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}",
                 )
@@ -353,19 +406,32 @@ def _problem_items(problems):
 
 
 class _Inputs:
-    """Input files read on the client (once per path), and the obstacles of scene files.
+    """Input files read on the client (once per path), and the obstacles of scene files (once per scene).
 
-    Scenes are loaded here, so that their mesh files need not exist on the workers.
+    Scenes are loaded here, so that their mesh files need not exist on the workers; the digests of the
+    files they name go with the inputs (``SCENE_FILES``). Problems that share a file share one copy.
     """
 
     def __init__(self):
         self.cache = {}
+        self.scenes = {}
 
     def __call__(self, settings: PlanSettings) -> tuple[dict, list | None]:
+        scene = None
+        if settings.scene:
+            if settings.scene not in self.scenes:
+                obstacles = scene_file_obstacles(settings)
+                self.scenes[settings.scene] = (obstacles, scene_file_digests(obstacles))
+            scene, files = self.scenes[settings.scene]
         key = tuple(sorted(settings.files().items()))
         if key not in self.cache:
-            self.cache[key] = read_inputs(settings)
-        return self.cache[key], (scene_obstacles(settings) if settings.scene else None)
+            inputs = read_inputs(settings)
+            if settings.scene:
+                inputs[SCENE_FILES] = files
+            self.cache[key] = inputs
+        # The sphere rows of the problem are checked here too, before any work.
+        scene_obstacles(settings, scene if scene is not None else [])
+        return self.cache[key], scene
 
 
 def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: str | None = None):
@@ -468,13 +534,16 @@ def read_problems(path) -> list[ProblemLine]:
 
 @dataclass
 class BatchSummary:
-    """What :func:`run_batch` did: counts, the errors ``(line, id, message)``, model builds per worker."""
+    """What :func:`run_batch` did: counts, the errors ``(line, id, message)``, model builds per worker, and
+    ``notes``: one line per thing the user should know that is not a problem's failure (a plan file in ``out``
+    that could not be read and was planned again)."""
 
     out: Path
     n_ok: int = 0
     n_error: int = 0
     n_skipped: int = 0
     errors: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
     model_builds: Counter = field(default_factory=Counter)
     wall_time_s: float = 0.0
 
@@ -486,18 +555,43 @@ class BatchSummary:
         )
 
 
-def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict):
-    """The results line of a problem whose plan is already in ``out`` for these very settings, or None."""
+#: What reading a damaged plan file may raise besides LfdPsoError (an older reader's parse errors, a zip
+#: archive cut short, a report nested past the recursion limit): resume plans such a problem again.
+_UNREADABLE = (
+    LfdPsoError,
+    OSError,
+    ValueError,
+    TypeError,
+    KeyError,
+    IndexError,
+    AttributeError,
+    RecursionError,
+    zipfile.BadZipFile,
+)
+
+
+def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict, notes: list):
+    """The results line of a problem whose plan is already in ``out`` for these very settings, or None.
+
+    The same settings, the same input files (model, scenes) and every file the plan recorded (the URDF and its
+    meshes, the meshes and point clouds of its scenes) with the digest it had. A plan file that cannot be read
+    adds one line to ``notes`` and is planned again.
+    """
     path = out / f"{entry.id}.npz"
     if not path.is_file():
         return None
     try:
         plan = Plan.load(path)
-    except LfdPsoError:
+    except _UNREADABLE as exc:
+        notes.append(f"{path}: cannot read it ({_one_line(exc)}); planning it again")
         return None
-    if plan.report.get("settings") != entry.settings.to_dict() or plan.report.get("inputs_sha256", {}) != input_digests(
-        inputs
-    ):
+    digests = plan.report.get("inputs_sha256")
+    if plan.report.get("settings") != entry.settings.to_dict() or not isinstance(digests, dict):
+        return None
+    recorded = digests.get("files")
+    if {k: v for k, v in digests.items() if k != "files"} != input_digests(inputs) or not files_unchanged(recorded):
+        return None
+    if not set(inputs.get(SCENE_FILES, {})) <= set(recorded):
         return None
     rec = old.get(entry.id) or BatchResult(entry.id, "ok", plan=plan).record()
     return {**rec, "line": entry.line}
@@ -566,7 +660,7 @@ def run_batch(
             summary.n_error += 1
             summary.errors.append((e.line, e.id, err))
             continue
-        rec = _done(out, e, inputs, old)
+        rec = _done(out, e, inputs, old, summary.notes)
         if rec is not None:
             lines.append(rec)
             summary.n_skipped += 1

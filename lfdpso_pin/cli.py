@@ -245,6 +245,8 @@ def _cmd_batch(args) -> int:
         # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
         print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    for note in summary.notes:
+        print(f"lfdpso-pin batch: {note}", file=sys.stderr)
     for line, pid, message in summary.errors[:5]:
         print(f"lfdpso-pin batch: line {line}{f' ({pid})' if pid else ''}: {message}", file=sys.stderr)
     if len(summary.errors) > 5:

@@ -326,12 +326,160 @@ def test_run_batch_resumes_and_replans_what_changed(client, tmp_path):
     assert (s.n_ok, s.n_error, s.n_skipped) == (0, 2, 4) and len(records(out)) == 6
 
 
+def write_box_stl(path, center, half):
+    """An ASCII STL of an axis-aligned box (12 triangles, outward normals)."""
+    c, h = np.asarray(center, dtype=float), np.asarray(half, dtype=float)
+    V = c + h * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    F = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4)]
+    F += [(1, 5, 7), (1, 7, 3)]
+    lines = ["solid box"]
+    for tri in F:
+        a, b, c_ = V[list(tri)]
+        n = np.cross(b - a, c_ - a)
+        lines += [
+            f"facet normal {n[0]} {n[1]} {n[2]}",
+            "outer loop",
+            *(f"vertex {p[0]} {p[1]} {p[2]}" for p in (a, b, c_)),
+        ]
+        lines += ["endloop", "endfacet"]
+    path.write_text("\n".join([*lines, "endsolid box", ""]))
+    return path
+
+
+def test_resume_replans_when_a_file_that_a_scene_or_a_urdf_names_changed(client, tmp_path):
+    """Resume compares every file a plan depends on: a scene's mesh, a URDF and the mesh the URDF names."""
+    from lfdpso_pin.robot import PAPER_ARM_URDF
+
+    # A scene file naming a mesh (a box away from the arm), and a URDF whose base column is a mesh.
+    mesh = write_box_stl(tmp_path / "block.stl", (0.3, 0.3, 0.3), (0.02, 0.02, 0.02))
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"obstacles": [{"type": "mesh", "path": "block.stl"}]}))
+    base = write_box_stl(tmp_path / "base.stl", (0.0, 0.0085, 0.0), (0.003, 0.0085, 0.003))
+    cylinder = '<geometry><cylinder radius="0.003" length="0.017"/></geometry>'
+    urdf_text = PAPER_ARM_URDF.read_text()
+    assert urdf_text.count(cylinder) == 2  # link1's visual and collision shapes
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(urdf_text.replace(cylinder, '<geometry><mesh filename="base.stl"/></geometry>'))
+    rows = [
+        problem({"id": "scene", "query": [0.12, -0.04, 0.04], "space": "joint", "scene": str(scene)}),
+        problem(
+            {
+                "id": "urdf",
+                "query": [0.13, -0.02, 0.02],
+                "robot": str(urdf),
+                "ee_frame": "end_effector",
+                "grid_half_width": 0.015,
+            }
+        ),
+    ]
+    src = write_jsonl(tmp_path / "p.jsonl", rows)
+    out = tmp_path / "out"
+    s = run_batch(src, out, client=client)
+    assert (s.n_ok, s.n_error, s.n_skipped) == (2, 0, 0), s.errors
+    files = Plan.load(out / "urdf.npz").report["inputs_sha256"]["files"]
+    assert set(files) == {str(urdf.resolve()), str(base.resolve())}
+    assert set(Plan.load(out / "scene.npz").report["inputs_sha256"]["files"]) == {str(mesh.resolve())}
+    s = run_batch(src, out, client=client)
+    assert (s.n_ok, s.n_skipped) == (0, 2)
+
+    write_box_stl(mesh, (0.3, 0.3, 0.3), (0.03, 0.03, 0.03))  # the scene's mesh grew
+    s = run_batch(src, out, client=client)
+    assert (s.n_ok, s.n_skipped) == (1, 1) and records(out)[-1]["id"] == "scene"
+    write_box_stl(base, (0.0, 0.0085, 0.0), (0.004, 0.0085, 0.004))  # the URDF's mesh grew
+    s = run_batch(src, out, client=client)
+    assert (s.n_ok, s.n_skipped) == (1, 1) and records(out)[-1]["id"] == "urdf"
+    plan = Plan.load(out / "urdf.npz")
+    assert plan.report["inputs_sha256"]["files"][str(base.resolve())] != files[str(base.resolve())]
+    urdf.write_text(urdf.read_text() + "<!-- edited -->\n")  # the URDF itself
+    s = run_batch(src, out, client=client)
+    assert (s.n_ok, s.n_skipped) == (1, 1) and records(out)[-1]["id"] == "urdf"
+
+
+@pytest.mark.parametrize(
+    "report",
+    ["[]", "null", '"a string"', "[" * 100_000 + "]" * 100_000, '{"settings": 1' + "0" * 5000 + "}"],
+    ids=["list", "null", "string", "deep", "huge"],
+)
+def test_resume_replans_a_plan_file_it_cannot_read_with_one_line(client, tmp_path, capsys, report):
+    src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0]), problem(GOOD[2])])
+    out = tmp_path / "out"
+    assert run_batch(src, out, client=client).n_ok == 2
+    bad = out / "c0.npz"
+    with np.load(bad, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(bad, **{**arrays, "report": np.array(report)})
+    assert main(["batch", str(src), "--out", str(out), "--scheduler", client.scheduler.address, "--no-progress"]) == 0
+    out_, err = capsys.readouterr()
+    assert "1 ok, 0 failed, 1 already done" in out_
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and f"{bad}: cannot read it" in lines[0] and "planning it again" in lines[0], err
+    assert_same_plan(Plan.load(bad), serial(GOOD[2]))
+
+
+def test_a_scene_shared_by_problems_is_read_and_shipped_once(client, tmp_path, monkeypatch):
+    import lfdpso_pin.scene
+    from lfdpso_pin.collision import Box
+    from lfdpso_pin.scene import save_scene
+
+    scene = save_scene([Box(center=(0.15, -0.01, -0.05), half_extents=(0.02, 0.02, 0.02))], tmp_path / "s.json")
+    loads, scattered = [], []
+    load_scene, scatter = lfdpso_pin.scene.load_scene, client.scatter
+    monkeypatch.setattr(lfdpso_pin.scene, "load_scene", lambda *a, **k: loads.append(a) or load_scene(*a, **k))
+    monkeypatch.setattr(client, "scatter", lambda data, **k: scattered.append(data) or scatter(data, **k))
+    rows = [
+        problem({"id": f"p{k}", "query": [0.12, -0.04, 0.04], "space": "joint", "seed": k, "scene": str(scene)})
+        for k in range(6)
+    ]
+    results = list(plan_batch(rows, client=client))
+    assert all(r.ok for r in results), [r.error for r in results]
+    assert len(loads) == 1
+    # The scene's obstacles once, its file's content once, the digests of the files it names once.
+    assert len(scattered) <= 3, [type(d).__name__ for d in scattered]
+
+
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
     from lfdpso_pin import batch
 
     monkeypatch.setattr(batch, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(LfdPsoError, match=f"cannot connect to the scheduler tcp://127.0.0.1:{(p := free_port())}"):
         next(plan_batch([problem(GOOD[0])], scheduler=f"tcp://127.0.0.1:{p}"))
+
+
+# A server on 127.0.0.1 that accepts connections and never says a word, or one that answers HTTP.
+SILENT_SERVER = """
+import socket
+s = socket.socket()
+s.bind(("127.0.0.1", 0))
+s.listen(16)
+print(s.getsockname()[1], flush=True)
+held = []
+while True:
+    held.append(s.accept())
+"""
+HTTP_SERVER = """
+import http.server
+server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+print(server.server_address[1], flush=True)
+server.serve_forever()
+"""
+
+
+@pytest.mark.parametrize("server", [SILENT_SERVER, HTTP_SERVER], ids=["silent", "http"])
+def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line_in_bounded_time(tmp_path, server):
+    proc = subprocess.Popen(
+        [sys.executable, "-c", server], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=tmp_path
+    )
+    try:
+        port = int(proc.stdout.readline())
+        src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
+        cmd = [*CLI, "batch", str(src), "--out", str(tmp_path / "out"), "--scheduler", f"tcp://127.0.0.1:{port}"]
+        cmd.append("--no-progress")
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)  # hung past 150 s before
+    finally:
+        stop(proc)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr[-3000:]
+    assert f"cannot connect to the scheduler tcp://127.0.0.1:{port}" in lines[0]
 
 
 # ---------------------------------------------------------------------- the command line
