@@ -502,7 +502,7 @@ def read_problems(path) -> list[ProblemLine]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (spreadsheets, Windows editors) is no JSON
     except FileNotFoundError:
         raise LfdPsoError(f"no such problems file: {path}") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -597,6 +597,14 @@ def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict, notes: list):
     return {**rec, "line": entry.line}
 
 
+def _check_slots(out: Path, ids) -> None:
+    """Every plan file to write must be writable, checked before any planning (not after an hour of it)."""
+    bad = [out / f"{pid}.npz" for pid in ids if (out / f"{pid}.npz").exists() and not (out / f"{pid}.npz").is_file()]
+    if bad:
+        more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
+        raise LfdPsoError(f"cannot write the plan {bad[0]}{more}: it exists and is not a file")
+
+
 def run_batch(
     problems_file, out, *, client=None, workers: int | None = None, scheduler: str | None = None, progress: bool = False
 ) -> BatchSummary:
@@ -666,6 +674,7 @@ def run_batch(
             summary.n_skipped += 1
         else:
             todo.append((e, inputs, obstacles))
+    _check_slots(out, [e.id for e, *_ in todo])
     # results.jsonl describes this problems file: the lines of the problems already done, the bad
     # lines, then each problem as it completes.
     write_text(results, "".join(json.dumps(r) + "\n" for r in lines))

@@ -7,6 +7,7 @@ what is checked is bit-for-bit equality and bookkeeping, not plan quality.
 import inspect
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -168,6 +169,23 @@ def test_unreadable_or_empty_problems_file(tmp_path, text):
         path.write_text(text)
     with pytest.raises(LfdPsoError, match="no such problems file" if text is None else "holds no problems"):
         read_problems(path)
+
+
+def test_a_byte_order_mark_is_not_part_of_line_1(tmp_path):
+    path = tmp_path / "p.jsonl"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(problem(GOOD[0])).encode() + b"\n")
+    (entry,) = read_problems(path)
+    assert entry.error is None and entry.id == "j0"
+
+
+def test_a_bad_output_slot_is_refused_before_any_planning(tmp_path):
+    src = write_jsonl(tmp_path / "p.jsonl", [problem(d) for d in GOOD[:3]])
+    out = tmp_path / "out"
+    (out / "c0.npz").mkdir(parents=True)  # a folder where a plan goes
+    with pytest.raises(LfdPsoError) as info:
+        run_batch(src, out, workers=1)
+    assert sorted(p.name for p in out.iterdir()) == ["c0.npz"]  # nothing planned, nothing written
+    assert re.search(r"cannot write the plan .*c0\.npz: it exists and is not a file", str(info.value))
 
 
 def test_plan_batch_refuses_bad_input_before_any_work():
