@@ -150,7 +150,12 @@ def summary(plan) -> str:
     lines = [verdict + "."]
     if "paper_fitness_initial" in r:
         f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
-        ratio = "unchanged" if abs(f0 - f1) <= 1e-9 * abs(f0) else f"{f0 / max(f1, 1e-12):.1f}x lower"
+        if abs(f0 - f1) <= 1e-9 * abs(f0):
+            ratio = "unchanged"
+        elif f1 < f0:
+            ratio = f"{f0 / max(f1, 1e-12):.1f}x lower"
+        else:  # the paper's eq. (14) is not what a graded or joint-space plan minimized: it can rise
+            ratio = f"{f1 / max(f0, 1e-12):.1f}x higher"
         lines.append(
             f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
             f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}"
@@ -311,7 +316,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lfdpso-pin", description=__doc__.splitlines()[0] + " Units: metres, radians, seconds.")
+    from . import __version__
+
+    # The module docstring is reStructuredText: its ``literals`` read as plain text in a terminal.
+    description = __doc__.splitlines()[0].replace("``", "") + " Units: metres, radians, seconds."
+    p = _Parser(prog="lfdpso-pin", description=description)
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit")
     sub = p.add_subparsers(dest="command", required=True)
 
     def robot_options(sp, required: bool = False):

@@ -272,3 +272,33 @@ def test_help_gives_units_and_defaults():
     for name, sub in parser._subparsers._group_actions[0].choices.items():
         for action in sub._actions:
             assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+
+
+def test_summary_says_higher_when_the_papers_fitness_rose():
+    from types import SimpleNamespace
+
+    from lfdpso_pin.cli import summary
+
+    report = {
+        "space": "joint",
+        "paper_fitness_initial": 5041.36,
+        "paper_fitness_final": 13189.18,
+        "fitness_initial": 30.0,
+        "fitness_final": 20.0,
+        "result_stage": "polish",
+        "goal_error_m": 1e-4,
+        "wall_time_s": 0.1,
+    }
+    text = summary(SimpleNamespace(report=report, collision_free=True, t=np.zeros(50)))
+    assert "5041.36 -> 13189.18 (2.6x higher)" in text
+    report["paper_fitness_final"] = 504.136
+    assert "(10.0x lower)" in summary(SimpleNamespace(report=report, collision_free=True, t=np.zeros(50)))
+
+
+def test_help_is_plain_text_and_version_is_given():
+    from lfdpso_pin import __version__
+
+    r = run("--help")
+    assert r.returncode == 0 and "``" not in r.stdout and "lfdpso-pin lfd | plan | batch | fit | demo" in r.stdout
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"lfdpso-pin {__version__}"
