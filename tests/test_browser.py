@@ -87,28 +87,54 @@ def make_plan(robot) -> Plan:
     )
 
 
+def chromium_env(home) -> dict:
+    """A clean environment for Chromium: its own HOME and XDG folders, nothing inherited but PATH and the locale.
+
+    Chromium reads and writes state outside ``--user-data-dir`` (``~/.config/chromium``, the fontconfig cache,
+    crash reports) and reacts to variables earlier tests may have left (proxies, display, D-Bus): none of that may
+    depend on which tests ran before this one.
+    """
+    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "LANG": "C.UTF-8", "HOME": str(home)}
+    for name, sub in (("XDG_CONFIG_HOME", "config"), ("XDG_CACHE_HOME", "cache"), ("XDG_RUNTIME_DIR", "runtime")):
+        (home / sub).mkdir(parents=True, exist_ok=True, mode=0o700)
+        env[name] = str(home / sub)
+    return env
+
+
 def screenshot(chromium: str, html, png, profile) -> None:
     """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
     cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
+    log = profile.parent / "chromium.log"
     for _attempt in range(2):
         shutil.rmtree(profile, ignore_errors=True)
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-        try:
-            _, err = proc.communicate(timeout=TIMEOUT)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-            continue
-        finally:
-            # Chromium's helpers share its process group; none may outlive the test.
+        with open(log, "wb") as err:
+            # stdin closed: a Chromium that waits on the test's terminal or pipe must not hang the test.
+            proc = subprocess.Popen(
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+                env=chromium_env(profile.parent / "home"),
+                start_new_session=True,
+            )
             try:
+                proc.wait(timeout=TIMEOUT)
+            except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+                proc.wait()
+                continue
+            finally:
+                # Chromium's helpers share its process group; none may outlive the test.
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
         if proc.returncode == 0 and png.is_file():
             return
-        pytest.fail(f"chromium failed (exit {proc.returncode}):\n{err.decode(errors='replace')[-3000:]}")
-    pytest.fail(f"chromium did not finish a screenshot within {TIMEOUT} s, twice")
+        pytest.fail(f"chromium failed (exit {proc.returncode}):\n{log.read_text(errors='replace')[-3000:]}")
+    pytest.fail(
+        f"chromium did not finish a screenshot within {TIMEOUT} s, twice:\n{log.read_text(errors='replace')[-3000:]}"
+    )
 
 
 def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
