@@ -365,7 +365,7 @@ class PlanViewer:
         Playback speed of the animation relative to the plan's time (the paper's 0.5 s motion
         then lasts 2 s).
     loop : bool, default False
-        Repeat the animation; otherwise it plays once and returns to the first frame.
+        Repeat the animation; otherwise it plays once and returns to :attr:`still_frame`.
     ghost : {"auto", "visual", "collision"} or bool, default "auto"
         The translucent LfD ghost robot, drawn with the visual or the collision geometry. "auto"
         (or True) takes the visual geometry unless it is made of mesh files, which would double the
@@ -512,6 +512,13 @@ class PlanViewer:
         return self._url
 
     @property
+    def still_frame(self) -> int:
+        """The waypoint shown before and after the animation: where the adapted end effector is farthest from the
+        LfD's (robot and ghost apart; they coincide at the start). 0 when the plan is the LfD."""
+        a = self._arrays
+        return int(np.argmax(np.linalg.norm(a["ee"] - a["ee_lfd"], axis=1)))
+
+    @property
     def server_pid(self) -> int:
         """Process id of the meshcat-server subprocess (the last one, after :meth:`close`)."""
         if self._pid is None:
@@ -623,12 +630,14 @@ class PlanViewer:
         self.viz = MeshcatVisualizer(robot.model, collision, visual)
         self.viz.initViewer(viewer=vis)
         self.viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/robot")
-        self.viz.display(a["q"][0])
+        # The page shows this frame before and after the animation: at frame 0 robot and ghost coincide.
+        n = self.still_frame
+        self.viz.display(a["q"][n])
         if self.ghost is not None:
             self.ghost_viz = _ghost_visualizer_class()(robot.model, None, self.ghost)
             self.ghost_viz.initViewer(viewer=vis)
             self.ghost_viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/ghost", visual_color=list(GHOST_RGBA))
-            self.ghost_viz.display(a["q_lfd"][0])
+            self.ghost_viz.display(a["q_lfd"][n])
 
     def _draw_obstacles(self, root) -> None:
         """Spheres (``plan.spheres``), boxes and capsules (the plan's report), in :data:`OBSTACLE_COLOR`."""
@@ -701,7 +710,10 @@ class PlanViewer:
         for o in a["obstacles"]:
             pts.append(_sphere_points(o[:3], o[3]))
         # The robot's geometry at both ends of both motions, as the corners of its boxes.
-        Q = np.stack([a["q"][0], a["q"][-1], a["q_lfd"][len(a["q_lfd"]) // 2], a["q_lfd"][-1]])
+        n = self.still_frame
+        Q = np.stack(
+            [a["q"][0], a["q"][-1], a["q_lfd"][len(a["q_lfd"]) // 2], a["q_lfd"][-1], a["q"][n], a["q_lfd"][n]]
+        )
         gmodel = robot.visual_model if robot.visual_model is not None else robot.collision_model
         if gmodel is not None:
             pts.append(_geometry_corners(robot.model, gmodel, Q))

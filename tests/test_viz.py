@@ -233,6 +233,21 @@ def test_export_robot_ghost_and_animation(exported, paper, paper_plan):
         np.testing.assert_allclose(times, (paper_plan.t - paper_plan.t[0]) / 0.25)
 
 
+def test_static_page_shows_robot_and_ghost_where_they_differ_most(exported, paper, paper_plan):
+    """Before and after the animation the page shows one frame: the one where the adapted end effector is
+    farthest from the LfD's, so that the ghost is seen apart from the robot (at frame 0 they coincide)."""
+    _, _, cmds, _ = exported
+    ee_geom = next(go.name for go in paper.visual_model.geometryObjects if go.name.startswith("end_effector"))
+    still = transforms(cmds)
+    robot_ee = still[f"{ROOT}/robot/visuals/{ee_geom}"][:3, 3]
+    ghost_ee = still[f"{ROOT}/ghost/visuals/{ee_geom}"][:3, 3]
+    deviation = np.linalg.norm(paper_plan.ee - paper_plan.ee_lfd, axis=1)
+    n = int(np.argmax(deviation))
+    np.testing.assert_allclose(robot_ee, paper_plan.ee[n], atol=1e-9)
+    np.testing.assert_allclose(ghost_ee, paper_plan.ee_lfd[n], atol=1e-9)
+    assert np.linalg.norm(robot_ee - ghost_ee) == pytest.approx(deviation.max(), rel=1e-9) and deviation.max() > 0.01
+
+
 def test_export_scene_frame_and_camera(exported, paper_plan):
     _, _, cmds, _ = exported
     tfs, props = transforms(cmds), properties(cmds)
