@@ -38,7 +38,7 @@ __all__ = ["Builds", "PlanSettings", "file_digests", "input_digests", "plan_from
 # arguments, the plan() call, the obstacles.
 _GROUPS = ("robot", "learn", "planner", "plan", "scene")
 # How a setting is checked when it comes from JSON (the CLI's argparse types already match).
-_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "rows4", "file?", "files?")
+_KINDS = ("str", "str?", "strs?", "int", "int?", "float", "bool|str", "vec3", "vec?", "rows4", "file?", "files?")
 
 
 class _PlannerDefault:
@@ -89,6 +89,9 @@ class PlanSettings:
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
     package_dir : tuple of str or None
         Folders where a URDF's ``package://`` meshes resolve.
+    home : tuple of floats or None
+        For a URDF robot: the home posture (joint angles, rad), where the synthetic demonstrations and
+        the LfD start; default Pinocchio's neutral configuration clipped into the joint limits.
     method : {"mpg", "rtg"}
         The generalizer learned from the robot's demonstrations (ignored with ``model``, whose file
         names its class).
@@ -109,6 +112,7 @@ class PlanSettings:
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
     package_dir: tuple | None = _setting(None, "robot", "strs?")
+    home: tuple | None = _setting(None, "robot", "vec?")
     method: str = _setting("mpg", "learn", "str")
     grid_half_width: float = _setting(0.04, "learn", "float")
     model: str | None = _setting(None, "learn", "file?")
@@ -193,6 +197,8 @@ def _check(name, kind, v):
     """Type check of one setting; vectors become tuples of floats (the dataclass is frozen and hashable)."""
     if kind == "vec3":
         return None if v is None else tuple(float(x) for x in as_array(v, name, (3,)))
+    if kind == "vec?":
+        return None if v is None else tuple(float(x) for x in as_array(v, name, (None,)))
     if kind == "rows4":
         if isinstance(v, (list, tuple)) and not v:
             return ()
@@ -326,10 +332,13 @@ def build_robot(args):
     for d in package_dirs:
         if not Path(d).is_dir():
             raise LfdPsoError(f"--package-dir {d}: not a folder")
+    home = getattr(args, "home", None)
     if spec in ROBOT_NAMES:
         robot = load_robot(spec)
         if package_dirs:
             raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
+        if home is not None:  # a preset's home goes with its demonstration grid
+            raise LfdPsoError(f"--robot {spec} is a preset with its own home: --home is for a URDF path")
         if ee_frame and ee_frame != robot.ee_frame:  # refused, not silently ignored
             raise LfdPsoError(f"--ee-frame is for URDF robots; {spec}'s end effector is {robot.ee_frame!r}")
         return robot
@@ -338,7 +347,7 @@ def build_robot(args):
     if spec.endswith(".urdf") or Path(spec).exists():
         if not ee_frame:
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
-        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None)
+        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None, q_ref=home)
     return load_robot(spec)  # raises the unknown-name error
 
 

@@ -340,6 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
             help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
             "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
         )
+        sp.add_argument(
+            "--home",
+            nargs="+",
+            type=float,
+            metavar="Q",
+            help="home posture of a URDF robot: one angle per joint, rad (the start of its synthetic "
+            "demonstrations and LfD; default the neutral configuration clipped into the joint limits)",
+        )
 
     def query_options(sp):
         robot_options(sp)

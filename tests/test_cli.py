@@ -302,3 +302,34 @@ def test_help_is_plain_text_and_version_is_given():
     assert r.returncode == 0 and "``" not in r.stdout and "lfdpso-pin lfd | plan | batch | fit | demo" in r.stdout
     r = run("--version")
     assert r.returncode == 0 and r.stdout.strip() == f"lfdpso-pin {__version__}"
+
+
+def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, capsys):
+    """--home (and the JSONL key home) sets where a URDF robot's synthetic demonstrations and LfD start."""
+    from lfdpso_pin._settings import PlanSettings, plan_from_settings
+    from lfdpso_pin.robot import PAPER_HOME
+
+    urdf = ["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--grid-half-width", "0.02"]
+    out = tmp_path / "lfd.npz"
+    assert main(["lfd", *urdf, "--home", *map(str, PAPER_HOME), "--query", *QUERY, "--out", str(out)]) == 0
+    with np.load(out) as z:
+        np.testing.assert_array_equal(z["q"][0], PAPER_HOME)
+    assert main(["lfd", *urdf, "--query", *QUERY, "--out", str(out)]) == 0
+    with np.load(out) as z:
+        assert np.abs(z["q"][0] - np.asarray(PAPER_HOME)).max() > 0.1  # the default home: neutral
+    settings = PlanSettings.from_dict(
+        {
+            "robot": str(PAPER_ARM_URDF),
+            "ee_frame": "end_effector",
+            "grid_half_width": 0.02,
+            "home": list(PAPER_HOME),
+            "query": [0.12, -0.04, 0.04],
+            "obstacles": [[0.15, -0.01, -0.05, 0.04]],
+            "particles": 4,
+            "iterations": 2,
+        }
+    )
+    np.testing.assert_array_equal(plan_from_settings(settings).q_lfd[0], PAPER_HOME)
+    capsys.readouterr()
+    assert main(["lfd", "--robot", "paper-arm", "--home", "0", "0", "0", "--query", *QUERY]) == 2
+    assert "--home is for a URDF path" in capsys.readouterr().err
