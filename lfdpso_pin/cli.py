@@ -21,6 +21,9 @@ from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 #: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
 #: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
 LFD_GOAL_TOLERANCE = 0.005
+#: ``fit`` warns when the median leave-one-out goal error of the model exceeds this, in metres: the same 5 mm.
+#: Recordings that cover their goals give ~1 mm (40 Panda or xArm7 recordings: 0.86 and 0.95 mm).
+LOO_GOAL_TOLERANCE = LFD_GOAL_TOLERANCE
 
 
 # The robot, the generalizer and the obstacles of a request are built in _settings (issue #12), shared with the
@@ -186,11 +189,31 @@ def _cmd_fit(args) -> int:
 
     out = check_output(args.out, "--out", npz=True)
     robot = build_robot(args)
-    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples)
-    model._check_settings()  # bad --samples before any file is read
+    methods = ("mpg", "rtg") if args.method == "auto" else (args.method,)
+    for m in methods:
+        {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples)._check_settings()  # bad --samples before any file
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
-    model.fit(None, demos)
-    report = fit_report(model, demos, robot)
+    fitted = {}
+    for m in methods:
+        model = {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples).fit(None, demos)
+        fitted[m] = (model, fit_report(model, demos, robot))
+    # auto: the generalizer whose leave-one-out goal error (median) is the smaller.
+    method = min(fitted, key=lambda m: np.median(fitted[m][1]["loo_goal_error_m"]))
+    model, report = fitted[method]
+    if len(fitted) > 1:
+        errs = ", ".join(f"{m.upper()} {np.median(r['loo_goal_error_m']) * 1e3:.3g} mm" for m, (_, r) in fitted.items())
+        print(f"--method auto: leave-one-out goal error (median) {errs}: {method.upper()}")
+    loo = float(np.median(report["loo_goal_error_m"]))
+    if loo > LOO_GOAL_TOLERANCE:
+        other = {"mpg": "rtg", "rtg": "mpg"}[method]
+        warnings.warn(
+            f"the leave-one-out goal error (median {loo * 1e3:.3g} mm) exceeds {LOO_GOAL_TOLERANCE * 1e3:g} mm: "
+            "queries between the demonstrations will be reached this far off. Try "
+            + (f"--method {other} or --method auto, " if args.method != "auto" else "")
+            + "more demonstrations spread over the goals you will ask for, or demonstrations of one shape",
+            PredictionWarning,
+            stacklevel=2,
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     path = model.save(out)
     d, n = report["durations_s"], report["n_samples"]
@@ -490,7 +513,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
         "default: the end-effector position at its last sample",
     )
-    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg", help="generalization: mpg or rtg (default mpg)")
+    fit.add_argument(
+        "--method",
+        choices=("auto", "mpg", "rtg"),
+        default="auto",
+        help="generalization: mpg, rtg, or auto: both, keeping the one with the smaller leave-one-out goal "
+        "error (default auto)",
+    )
     fit.add_argument("--samples", type=int, default=None, help="samples of every predicted trajectory (default 50)")
     fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
     fit.set_defaults(func=_cmd_fit)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -333,3 +334,40 @@ def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, c
     capsys.readouterr()
     assert main(["lfd", "--robot", "paper-arm", "--home", "0", "0", "0", "--query", *QUERY]) == 2
     assert "--home is for a URDF path" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def varied_recordings(tmp_path_factory):
+    """20 recordings whose shapes vary: each joint bulges by up to 0.15 rad mid-motion, at random."""
+    arm = load_robot("paper-arm")
+    folder = tmp_path_factory.mktemp("varied")
+    rng = np.random.default_rng(0)
+    paths = []
+    for k, goal in enumerate(rng.uniform([0.11, -0.05, 0.02], [0.14, -0.02, 0.06], (20, 3))):
+        T = rng.uniform(1.0, 2.0)
+        t = np.linspace(0.0, T, int(T * 100) + 1)
+        u = (t / T)[:, None]
+        q = arm.q_ref + (arm.ik(goal, arm.q_ref) - arm.q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+        q += rng.uniform(-0.15, 0.15, 3) * np.sin(np.pi * u) ** 2 + rng.normal(0.0, 5e-4, q.shape)
+        header = "t," + ",".join(arm.model.names[j] for j in range(1, arm.model.njoints))
+        np.savetxt(folder / f"d{k:02d}.csv", np.column_stack([t, q]), delimiter=",", header=header, comments="")
+        paths.append(str(folder / f"d{k:02d}.csv"))
+    return paths
+
+
+def test_fit_auto_keeps_the_generalizer_with_the_smaller_leave_one_out_error(tmp_path, varied_recordings):
+    from lfdpso_pin.generalization import MPG
+
+    loo = {}
+    for method in ("mpg", "rtg", "auto"):
+        out = tmp_path / f"{method}.npz"
+        r = run("fit", "--robot", "paper-arm", "--demos", *varied_recordings, "--method", method, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        loo[method] = float(re.search(r"leave-one-out goal error: median ([\d.e+-]+) mm", r.stdout)[1])
+        if method == "mpg":  # MPG generalizes the bulges badly: the warning says so and what to try
+            warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+            assert len(warn) == 1 and "exceeds 5 mm" in warn[0] and "--method rtg" in warn[0], r.stderr
+    assert loo["rtg"] < loo["mpg"] / 3 and loo["mpg"] > 5
+    assert loo["auto"] == loo["rtg"] and "RTG" in r.stdout.splitlines()[0]
+    assert type(MPG.load(tmp_path / "auto.npz")).__name__ == "RTG"
+    assert not [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]  # auto's choice is good
