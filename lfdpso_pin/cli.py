@@ -150,6 +150,16 @@ def summary(plan) -> str:
             ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
             "to move the whole arm around the obstacles"
         )
+    if (
+        r.get("arm_collision_free") is False
+        and not r.get("arm_colliding_waypoints")
+        and r.get("arm_colliding_substeps")
+    ):
+        # Every waypoint is clear: the arm touches only between them, where the optimizer does not look.
+        verdict += (
+            f". The arm touches only between waypoints: more waypoints would help (a model fitted with "
+            f"'lfdpso-pin fit --samples {3 * len(plan.t)}' instead of {len(plan.t)})"
+        )
     lines = [verdict + "."]
     if "paper_fitness_initial" in r:
         f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]

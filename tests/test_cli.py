@@ -371,3 +371,27 @@ def test_fit_auto_keeps_the_generalizer_with_the_smaller_leave_one_out_error(tmp
     assert loo["auto"] == loo["rtg"] and "RTG" in r.stdout.splitlines()[0]
     assert type(MPG.load(tmp_path / "auto.npz")).__name__ == "RTG"
     assert not [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]  # auto's choice is good
+
+
+def test_summary_says_more_waypoints_would_help_when_only_sub_steps_touch():
+    from types import SimpleNamespace
+
+    from lfdpso_pin.cli import summary
+
+    report = {
+        "space": "joint",
+        "arm_collision_free": False,
+        "arm_colliding_waypoints": 0,
+        "arm_colliding_substeps": 7,
+        "arm_min_distance_m": -0.0032,
+        "fitness_initial": 30.0,
+        "fitness_final": 20.0,
+        "result_stage": "polish",
+        "goal_error_m": 1e-4,
+        "wall_time_s": 0.1,
+    }
+    verdict = summary(SimpleNamespace(report=report, collision_free=False, t=np.zeros(50))).splitlines()[0]
+    assert "0 of 50 waypoints and 7 sub-steps in contact (min distance -3.2 mm)" in verdict
+    assert "more waypoints would help" in verdict and "--samples 150" in verdict
+    report["arm_colliding_waypoints"] = 2  # a waypoint touches: more of them would not be the remedy
+    assert "more waypoints" not in summary(SimpleNamespace(report=report, collision_free=False, t=np.zeros(50)))
