@@ -320,14 +320,20 @@ def _results(items, client, workers, scheduler):
                 client = own = _connect(scheduler)
             else:
                 with _workers_ignore_sigint():
-                    cluster = LocalCluster(
-                        n_workers=workers,
-                        threads_per_worker=1,
-                        processes=True,
-                        host="127.0.0.1",
-                        dashboard_address=None,
-                        silence_logs=logging.ERROR,
-                    )
+                    try:
+                        cluster = LocalCluster(
+                            n_workers=workers,
+                            threads_per_worker=1,
+                            processes=True,
+                            host="127.0.0.1",
+                            dashboard_address=None,
+                            silence_logs=logging.ERROR,
+                        )
+                    except Exception as exc:  # e.g. a worker process killed while the cluster starts
+                        raise LfdPsoError(
+                            f"the local cluster of {workers} workers did not start: {type(exc).__name__}: "
+                            f"{_one_line(exc)[:300]}"
+                        ) from None
                 client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
         _check_cluster(client)
         # One scattered copy per distinct input file and per distinct scene, shared by the problems using it:

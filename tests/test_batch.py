@@ -455,6 +455,17 @@ def test_a_scene_shared_by_problems_is_read_and_shipped_once(client, tmp_path, m
     assert len(scattered) <= 3, [type(d).__name__ for d in scattered]
 
 
+def test_a_local_cluster_that_fails_to_start_is_one_line(tmp_path, capsys, monkeypatch):
+    def killed(*args, **kwargs):  # what a worker killed during the start raises from deep in distributed
+        raise RuntimeError("Nanny failed to start.\nTraceback (most recent call last):\n  ...")
+
+    monkeypatch.setattr(distributed, "LocalCluster", killed)
+    src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
+    assert main(["batch", str(src), "--out", str(tmp_path / "out"), "--workers", "2", "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "the local cluster of 2 workers did not start: RuntimeError: Nanny failed" in lines[0]
+
+
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
     from lfdpso_pin import batch
 
