@@ -89,11 +89,10 @@ def test_plan_is_deterministic_across_processes(tmp_path):
         assert a["q"].shape == (50, 3) and a["obstacles"].shape == (2, 4)
 
 
-@pytest.fixture(scope="module")
-def recordings(tmp_path_factory):
-    """20 noisy CSV recordings of the paper arm: minimum-jerk motions of 1-2 s to goals around the query."""
+def write_recordings(folder, bulge: float = 0.0) -> list[str]:
+    """20 noisy CSV recordings of the paper arm: minimum-jerk motions of 1-2 s to goals around the query,
+    each joint bulging mid-motion by a random amount of up to ``bulge`` rad (shapes that vary)."""
     arm = load_robot("paper-arm")
-    folder = tmp_path_factory.mktemp("recordings")
     rng = np.random.default_rng(0)
     paths = []
     for k, goal in enumerate(rng.uniform([0.11, -0.05, 0.02], [0.14, -0.02, 0.06], (20, 3))):
@@ -101,11 +100,18 @@ def recordings(tmp_path_factory):
         t = np.linspace(0.0, T, int(T * 100) + 1)
         u = (t / T)[:, None]
         q = arm.q_ref + (arm.ik(goal, arm.q_ref) - arm.q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+        if bulge:
+            q += rng.uniform(-bulge, bulge, 3) * np.sin(np.pi * u) ** 2
         q += rng.normal(0.0, 5e-4, q.shape)
         header = "t," + ",".join(arm.model.names[j] for j in range(1, arm.model.njoints))
         np.savetxt(folder / f"d{k:02d}.csv", np.column_stack([t, q]), delimiter=",", header=header, comments="")
         paths.append(str(folder / f"d{k:02d}.csv"))
     return paths
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    return write_recordings(tmp_path_factory.mktemp("recordings"))
 
 
 def test_fit_and_plan_with_a_model_do_not_depend_on_blas_threads(tmp_path, recordings):
@@ -338,21 +344,8 @@ def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, c
 
 @pytest.fixture(scope="module")
 def varied_recordings(tmp_path_factory):
-    """20 recordings whose shapes vary: each joint bulges by up to 0.15 rad mid-motion, at random."""
-    arm = load_robot("paper-arm")
-    folder = tmp_path_factory.mktemp("varied")
-    rng = np.random.default_rng(0)
-    paths = []
-    for k, goal in enumerate(rng.uniform([0.11, -0.05, 0.02], [0.14, -0.02, 0.06], (20, 3))):
-        T = rng.uniform(1.0, 2.0)
-        t = np.linspace(0.0, T, int(T * 100) + 1)
-        u = (t / T)[:, None]
-        q = arm.q_ref + (arm.ik(goal, arm.q_ref) - arm.q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5)
-        q += rng.uniform(-0.15, 0.15, 3) * np.sin(np.pi * u) ** 2 + rng.normal(0.0, 5e-4, q.shape)
-        header = "t," + ",".join(arm.model.names[j] for j in range(1, arm.model.njoints))
-        np.savetxt(folder / f"d{k:02d}.csv", np.column_stack([t, q]), delimiter=",", header=header, comments="")
-        paths.append(str(folder / f"d{k:02d}.csv"))
-    return paths
+    """Recordings whose shapes vary: each joint bulges by up to 0.15 rad mid-motion, at random."""
+    return write_recordings(tmp_path_factory.mktemp("varied"), bulge=0.15)
 
 
 def test_fit_auto_keeps_the_generalizer_with_the_smaller_leave_one_out_error(tmp_path, varied_recordings):
