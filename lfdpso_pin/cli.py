@@ -349,12 +349,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    import lfdpso_pin  # the package itself sits on top of every module (as in batch._versions)
 
     # The module docstring is reStructuredText: its ``literals`` read as plain text in a terminal.
     description = __doc__.splitlines()[0].replace("``", "") + " Units: metres, radians, seconds."
     p = _Parser(prog="lfdpso-pin", description=description)
-    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}", help="print the version and exit")
+    p.add_argument(
+        "--version", action="version", version=f"%(prog)s {lfdpso_pin.__version__}", help="print the version and exit"
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     def robot_options(sp, required: bool = False):
