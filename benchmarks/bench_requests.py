@@ -134,7 +134,7 @@ def pose_goals(n: int, seed: int):
             dp=dp,
             dr=dr,
             ik_ms=1000 * plan.report["goal_ik"]["time_s"],
-            ik_cpu_ms=1000 * plan.report["goal_ik"]["cpu_s"],
+            ik_cpu_ms=1000 * plan.report["goal_ik"]["cpu_time_s"],
             gen_dp=plan.report["goal_ik"]["generalized_goal_position_error_m"],
             gen_dr=plan.report["goal_ik"]["generalized_goal_orientation_error_rad"],
             attempts=plan.report["goal_ik"]["attempts"],

@@ -22,6 +22,9 @@ from .errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
 #: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
 #: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
 LFD_GOAL_TOLERANCE = 0.005
+#: ``fit`` warns when the median leave-one-out goal error of the model exceeds this, in metres: the same 5 mm.
+#: Recordings that cover their goals give ~1 mm (40 Panda or xArm7 recordings: 0.86 and 0.95 mm).
+LOO_GOAL_TOLERANCE = LFD_GOAL_TOLERANCE
 
 
 # The robot, the generalizer and the obstacles of a request are built in _settings (issue #12), shared with the
@@ -150,6 +153,16 @@ def summary(plan) -> str:
             ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
             "to move the whole arm around the obstacles"
         )
+    if (
+        r.get("arm_collision_free") is False
+        and not r.get("arm_colliding_waypoints")
+        and r.get("arm_colliding_substeps")
+    ):
+        # Every waypoint is clear: the arm touches only between them, where the optimizer does not look.
+        verdict += (
+            f". The arm touches only between waypoints: more waypoints would help (a model fitted with "
+            f"'lfdpso-pin fit --samples {3 * len(plan.t)}' instead of {len(plan.t)})"
+        )
     goal = r.get("goal", {})
     if plan.success:
         tol = f"{1000 * r['position_tol']:.3g} mm" + (
@@ -163,7 +176,12 @@ def summary(plan) -> str:
     lines = [head, verdict + "."]
     if "paper_fitness_initial" in r:
         f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
-        ratio = "unchanged" if abs(f0 - f1) <= 1e-9 * abs(f0) else f"{f0 / max(f1, 1e-12):.1f}x lower"
+        if abs(f0 - f1) <= 1e-9 * abs(f0):
+            ratio = "unchanged"
+        elif f1 < f0:
+            ratio = f"{f0 / max(f1, 1e-12):.1f}x lower"
+        else:  # the paper's eq. (14) is not what a graded or joint-space plan minimized: it can rise
+            ratio = f"{f1 / max(f0, 1e-12):.1f}x higher"
         lines.append(
             f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
             f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}"
@@ -196,14 +214,34 @@ def _cmd_fit(args) -> int:
 
     out = check_output(args.out, "--out", npz=True)
     robot = build_robot(args)
+    methods = ("mpg", "rtg") if args.method == "auto" else (args.method,)
     kind = "pose" if args.pose else "position"
-    model = {"mpg": MPG, "rtg": RTG}[args.method](n_samples=args.samples, query_kind=kind)
-    model._check_settings()  # bad --samples before any file is read
+    for m in methods:
+        {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples, query_kind=kind)._check_settings()  # before any file
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
     if args.pose and args.queries:
         raise LfdPsoError("--pose learns from the demonstrations' goal poses: leave out --queries")
-    model.fit(None, demos)
-    report = fit_report(model, demos, robot)
+    fitted = {}
+    for m in methods:
+        model = {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples, query_kind=kind).fit(None, demos)
+        fitted[m] = (model, fit_report(model, demos, robot))
+    # auto: the generalizer whose leave-one-out goal error (median) is the smaller.
+    method = min(fitted, key=lambda m: np.median(fitted[m][1]["loo_goal_error_m"]))
+    model, report = fitted[method]
+    if len(fitted) > 1:
+        errs = ", ".join(f"{m.upper()} {np.median(r['loo_goal_error_m']) * 1e3:.3g} mm" for m, (_, r) in fitted.items())
+        print(f"--method auto: leave-one-out goal error (median) {errs}: {method.upper()}")
+    loo = float(np.median(report["loo_goal_error_m"]))
+    if loo > LOO_GOAL_TOLERANCE:
+        other = {"mpg": "rtg", "rtg": "mpg"}[method]
+        warnings.warn(
+            f"the leave-one-out goal error (median {loo * 1e3:.3g} mm) exceeds {LOO_GOAL_TOLERANCE * 1e3:g} mm: "
+            "queries between the demonstrations will be reached this far off. Try "
+            + (f"--method {other} or --method auto, " if args.method != "auto" else "")
+            + "more demonstrations spread over the goals you will ask for, or demonstrations of one shape",
+            PredictionWarning,
+            stacklevel=2,
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     path = model.save(out)
     d, n = report["durations_s"], report["n_samples"]
@@ -265,6 +303,8 @@ def _cmd_batch(args) -> int:
         # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
         print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    for note in summary.notes:
+        print(f"lfdpso-pin batch: {note}", file=sys.stderr)
     for line, pid, message in summary.errors[:5]:
         print(f"lfdpso-pin batch: line {line}{f' ({pid})' if pid else ''}: {message}", file=sys.stderr)
     if len(summary.errors) > 5:
@@ -342,7 +382,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lfdpso-pin", description=__doc__.splitlines()[0] + " Units: metres, radians, seconds.")
+    import lfdpso_pin  # the package itself sits on top of every module (as in batch._versions)
+
+    # The module docstring is reStructuredText: its ``literals`` read as plain text in a terminal.
+    description = __doc__.splitlines()[0].replace("``", "") + " Units: metres, radians, seconds."
+    p = _Parser(prog="lfdpso-pin", description=description)
+    p.add_argument(
+        "--version", action="version", version=f"%(prog)s {lfdpso_pin.__version__}", help="print the version and exit"
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     def robot_options(sp, required: bool = False):
@@ -374,6 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="JOINT=VALUE",
             help="lock a joint at a value, rad or m (repeatable), e.g. the Panda's fingers open: "
             "--lock panda_finger_joint1=0.04 --lock panda_finger_joint2=0.04",
+        )
+        sp.add_argument(
+            "--home",
+            nargs="+",
+            type=float,
+            metavar="Q",
+            help="home posture of a URDF robot: one angle per joint, rad (the start of its synthetic "
+            "demonstrations and LfD; default the neutral configuration clipped into the joint limits)",
         )
 
     def query_options(sp, goals: bool = False):
@@ -570,7 +625,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
         "default: the end-effector position at its last sample",
     )
-    fit.add_argument("--method", choices=("mpg", "rtg"), default="mpg", help="generalization: mpg or rtg (default mpg)")
+    fit.add_argument(
+        "--method",
+        choices=("auto", "mpg", "rtg"),
+        default="auto",
+        help="generalization: mpg, rtg, or auto: both, keeping the one with the smaller leave-one-out goal "
+        "error (default auto)",
+    )
     fit.add_argument(
         "--pose",
         action="store_true",

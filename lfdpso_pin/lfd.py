@@ -109,7 +109,7 @@ def goal_configuration(
     angles : ndarray (nv,)
     info : dict
         ``method`` ("given" or "ik"), ``attempts``, ``solutions`` (within tolerance), ``time_s``
-        (wall) and ``cpu_s`` (this process's CPU time),
+        (wall) and ``cpu_time_s`` (this process's CPU time),
         ``generalized_goal_position_error_m`` / ``_orientation_error_rad`` (of ``g``: how far the
         generalizer alone was), ``joint_change_rad`` (from ``g`` to the solution).
 
@@ -122,7 +122,7 @@ def goal_configuration(
     """
     t0, c0 = time.perf_counter(), time.process_time()
     if goal.kind == "configuration":
-        return np.array(goal.q), {"method": "given", "time_s": 0.0, "cpu_s": 0.0}
+        return np.array(goal.q), {"method": "given", "time_s": 0.0, "cpu_time_s": 0.0}
     target = robot.ik_target(goal.placement if goal.kind == "pose" else goal.position, position_tol / orientation_tol)
     tol = 1e-3 * position_tol
     g = np.clip(np.asarray(g, dtype=float), robot.lower, robot.upper)
@@ -150,7 +150,7 @@ def goal_configuration(
         "attempts": attempts,
         "solutions": len(solutions),
         "time_s": time.perf_counter() - t0,
-        "cpu_s": time.process_time() - c0,
+        "cpu_time_s": time.process_time() - c0,
         "generalized_goal_position_error_m": g_dp,
         "generalized_goal_orientation_error_rad": g_dr,
     }

@@ -1,5 +1,8 @@
 """CLI: outputs in metres, one-line errors with exit code 2, bit-identical plans across processes."""
 
+import json
+import os
+import re
 import subprocess
 import sys
 
@@ -17,8 +20,33 @@ QUERY = ["0.12", "-0.04", "0.04"]
 OBST = ["--obstacle", "0.15", "-0.01", "-0.05", "0.04", "--obstacle", "0.10", "-0.02", "-0.14", "0.02"]
 
 
-def run(*args, cwd=None):
-    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+def run(*args, cwd=None, env=None):
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
+
+
+def blas_env(threads: str | None) -> dict:
+    """This environment with ``OPENBLAS_NUM_THREADS`` unset (OpenBLAS then uses every core) or set."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    return env if threads is None else {**env, "OPENBLAS_NUM_THREADS": threads}
+
+
+def untimed(v):
+    """A report without its wall and CPU times (at any depth)."""
+    if isinstance(v, dict):
+        return {k: untimed(x) for k, x in v.items() if not k.endswith("time_s")}
+    return [untimed(x) for x in v] if isinstance(v, list) else v
+
+
+def assert_same_npz(a, b):
+    """Every array of two files bit for bit (a plan's report: every entry but its times)."""
+    with np.load(a, allow_pickle=False) as x, np.load(b, allow_pickle=False) as y:
+        assert set(x.files) == set(y.files)
+        for k in x.files:
+            if k == "report":
+                assert untimed(json.loads(str(x[k]))) == untimed(json.loads(str(y[k])))
+                continue
+            same = x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k])
+            assert same, f"{k} differs" + (f" by {np.abs(x[k] - y[k]).max():.3g}" if x[k].dtype.kind == "f" else "")
 
 
 def test_lfd_writes_metres(tmp_path):
@@ -59,6 +87,51 @@ def test_plan_is_deterministic_across_processes(tmp_path):
         for k in ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query", "collision_free"):
             assert np.array_equal(a[k], b[k]), k
         assert a["q"].shape == (50, 3) and a["obstacles"].shape == (2, 4)
+
+
+def write_recordings(folder, bulge: float = 0.0) -> list[str]:
+    """20 noisy CSV recordings of the paper arm: minimum-jerk motions of 1-2 s to goals around the query,
+    each joint bulging mid-motion by a random amount of up to ``bulge`` rad (shapes that vary)."""
+    arm = load_robot("paper-arm")
+    rng = np.random.default_rng(0)
+    paths = []
+    for k, goal in enumerate(rng.uniform([0.11, -0.05, 0.02], [0.14, -0.02, 0.06], (20, 3))):
+        T = rng.uniform(1.0, 2.0)
+        t = np.linspace(0.0, T, int(T * 100) + 1)
+        u = (t / T)[:, None]
+        q = arm.q_ref + (arm.ik(goal, arm.q_ref) - arm.q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+        if bulge:
+            q += rng.uniform(-bulge, bulge, 3) * np.sin(np.pi * u) ** 2
+        q += rng.normal(0.0, 5e-4, q.shape)
+        header = "t," + ",".join(arm.model.names[j] for j in range(1, arm.model.njoints))
+        np.savetxt(folder / f"d{k:02d}.csv", np.column_stack([t, q]), delimiter=",", header=header, comments="")
+        paths.append(str(folder / f"d{k:02d}.csv"))
+    return paths
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    return write_recordings(tmp_path_factory.mktemp("recordings"))
+
+
+def test_fit_and_plan_with_a_model_do_not_depend_on_blas_threads(tmp_path, recordings):
+    """Learning, loading and prediction run on one BLAS thread, as planning does: the same files and plans
+    with OPENBLAS_NUM_THREADS unset (every core) or 1, as `batch` workers run (issue #23, item 3)."""
+    models = []
+    for k, threads in enumerate((None, "1")):
+        out = tmp_path / f"model{k}.npz"
+        r = run("fit", "--robot", "paper-arm", "--demos", *recordings, "--out", str(out), env=blas_env(threads))
+        assert r.returncode == 0, r.stderr
+        models.append(out)
+    assert_same_npz(*models)
+    plans = []
+    for k, threads in enumerate((None, "1")):
+        out = tmp_path / f"plan{k}.npz"
+        args = ("--model", str(models[0]), "--query", *QUERY, "--space", "joint", "--no-progress", "--out", str(out))
+        r = run("plan", *args, "--obstacle", "0.15", "-0.01", "-0.05", "0.04", env=blas_env(threads))
+        assert r.returncode == 0, r.stderr
+        plans.append(out)
+    assert_same_npz(*plans)
 
 
 @pytest.mark.parametrize(
@@ -209,3 +282,116 @@ def test_help_gives_units_and_defaults():
     for name, sub in parser._subparsers._group_actions[0].choices.items():
         for action in sub._actions:
             assert action.help, f"{name} {action.option_strings or action.dest} has no help text"
+
+
+def test_summary_says_higher_when_the_papers_fitness_rose():
+    from types import SimpleNamespace
+
+    from lfdpso_pin.cli import summary
+
+    report = {
+        "space": "joint",
+        "paper_fitness_initial": 5041.36,
+        "paper_fitness_final": 13189.18,
+        "fitness_initial": 30.0,
+        "fitness_final": 20.0,
+        "result_stage": "polish",
+        "goal_error_m": 1e-4,
+        "position_tol": 1e-3,
+        "wall_time_s": 0.1,
+    }
+    plan = SimpleNamespace(report=report, collision_free=True, success=True, failures=[], t=np.zeros(50))
+    assert "5041.36 -> 13189.18 (2.6x higher)" in summary(plan)
+    report["paper_fitness_final"] = 504.136
+    assert "(10.0x lower)" in summary(plan)
+
+
+def test_help_is_plain_text_and_version_is_given():
+    from lfdpso_pin import __version__
+
+    r = run("--help")
+    assert r.returncode == 0 and "``" not in r.stdout and "lfdpso-pin lfd | plan | batch | fit | demo" in r.stdout
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"lfdpso-pin {__version__}"
+
+
+def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, capsys):
+    """--home (and the JSONL key home) sets where a URDF robot's synthetic demonstrations and LfD start."""
+    from lfdpso_pin._settings import PlanSettings, plan_from_settings
+    from lfdpso_pin.robot import PAPER_HOME
+
+    urdf = ["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--grid-half-width", "0.02"]
+    out = tmp_path / "lfd.npz"
+    assert main(["lfd", *urdf, "--home", *map(str, PAPER_HOME), "--query", *QUERY, "--out", str(out)]) == 0
+    with np.load(out) as z:
+        np.testing.assert_array_equal(z["q"][0], PAPER_HOME)
+    assert main(["lfd", *urdf, "--query", *QUERY, "--out", str(out)]) == 0
+    with np.load(out) as z:
+        assert np.abs(z["q"][0] - np.asarray(PAPER_HOME)).max() > 0.1  # the default home: neutral
+    settings = PlanSettings.from_dict(
+        {
+            "robot": str(PAPER_ARM_URDF),
+            "ee_frame": "end_effector",
+            "grid_half_width": 0.02,
+            "home": list(PAPER_HOME),
+            "query": [0.12, -0.04, 0.04],
+            "obstacles": [[0.15, -0.01, -0.05, 0.04]],
+            "particles": 4,
+            "iterations": 2,
+        }
+    )
+    np.testing.assert_array_equal(plan_from_settings(settings).q_lfd[0], PAPER_HOME)
+    capsys.readouterr()
+    assert main(["lfd", "--robot", "paper-arm", "--home", "0", "0", "0", "--query", *QUERY]) == 2
+    assert "--home is for a URDF path" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def varied_recordings(tmp_path_factory):
+    """Recordings whose shapes vary: each joint bulges by up to 0.15 rad mid-motion, at random."""
+    return write_recordings(tmp_path_factory.mktemp("varied"), bulge=0.15)
+
+
+def test_fit_auto_keeps_the_generalizer_with_the_smaller_leave_one_out_error(tmp_path, varied_recordings):
+    from lfdpso_pin.generalization import MPG
+
+    loo = {}
+    for method in ("mpg", "rtg", "auto"):
+        out = tmp_path / f"{method}.npz"
+        r = run("fit", "--robot", "paper-arm", "--demos", *varied_recordings, "--method", method, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        loo[method] = float(re.search(r"leave-one-out goal error: median ([\d.e+-]+) mm", r.stdout)[1])
+        if method == "mpg":  # MPG generalizes the bulges badly: the warning says so and what to try
+            warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+            assert len(warn) == 1 and "exceeds 5 mm" in warn[0] and "--method rtg" in warn[0], r.stderr
+    assert loo["rtg"] < loo["mpg"] / 3 and loo["mpg"] > 5
+    assert loo["auto"] == loo["rtg"] and "RTG" in r.stdout.splitlines()[0]
+    assert type(MPG.load(tmp_path / "auto.npz")).__name__ == "RTG"
+    assert not [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]  # auto's choice is good
+
+
+def test_summary_says_more_waypoints_would_help_when_only_sub_steps_touch():
+    from types import SimpleNamespace
+
+    from lfdpso_pin.cli import summary
+
+    report = {
+        "space": "joint",
+        "arm_collision_free": False,
+        "arm_colliding_waypoints": 0,
+        "arm_colliding_substeps": 7,
+        "arm_min_distance_m": -0.0032,
+        "fitness_initial": 30.0,
+        "fitness_final": 20.0,
+        "result_stage": "polish",
+        "goal_error_m": 1e-4,
+        "wall_time_s": 0.1,
+    }
+    plan = SimpleNamespace(
+        report=report, collision_free=False, success=False, failures=["whole arm in contact"], t=np.zeros(50)
+    )
+    verdict = summary(plan).splitlines()[1]  # the line after the verdict of success
+    assert "0 of 50 waypoints and 7 sub-steps in contact (min distance -3.2 mm)" in verdict
+    assert "more waypoints would help" in verdict and "--samples 150" in verdict
+    report["arm_colliding_waypoints"] = 2  # a waypoint touches: more of them would not be the remedy
+    assert "more waypoints" not in summary(plan)
