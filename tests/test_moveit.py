@@ -318,3 +318,18 @@ def test_bad_requests_say_what(tmp_path, open_panda):
         (tmp_path / f"r{k}.yaml").write_text(text)
         with pytest.raises(LfdPsoError, match=message):
             load_request(tmp_path / f"r{k}.yaml", open_panda)
+
+
+def test_an_object_in_a_fixed_frame_is_placed_by_its_transform(tmp_path):
+    """``header.frame_id`` names a frame of ``fixed_frame_transforms`` (pose of the frame in the scene's)."""
+    (tmp_path / "f.yaml").write_text(
+        "fixed_frame_transforms:\n"
+        "  - {header: {frame_id: world}, child_frame_id: table, transform: {translation: [0, 0, 0.5], "
+        f"rotation: [0, 0, {S!r}, {S!r}]}}}}\n"
+        "world:\n  collision_objects:\n    - id: cup\n      header: {frame_id: /table}\n"
+        "      primitives: [{type: cylinder, dimensions: [0.1, 0.04]}]\n"
+        "      primitive_poses: [{position: [0.2, 0, 0.05], orientation: [0, 0, 0, 1]}]\n"
+    )
+    (cup,) = load_scene(tmp_path / "f.yaml")
+    np.testing.assert_allclose(cup.center, [0.0, 0.2, 0.55], atol=1e-12)  # x of the table is world y
+    np.testing.assert_allclose(cup.axis, [0, 0, 1], atol=1e-12)
