@@ -333,3 +333,22 @@ def test_an_object_in_a_fixed_frame_is_placed_by_its_transform(tmp_path):
     (cup,) = load_scene(tmp_path / "f.yaml")
     np.testing.assert_allclose(cup.center, [0.0, 0.2, 0.55], atol=1e-12)  # x of the table is world y
     np.testing.assert_allclose(cup.axis, [0, 0, 1], atol=1e-12)
+
+
+def test_cli_plans_with_a_moveit_scene_and_keeps_the_names(tmp_path, capsys):
+    from lfdpso_pin import Plan
+    from lfdpso_pin.cli import main
+
+    (tmp_path / "far.yaml").write_text(
+        "world:\n  collision_objects:\n    - id: can\n"
+        "      primitives: [{type: cylinder, dimensions: [0.1, 0.02]}, {type: box, dimensions: [0.1, 0.1, 0.1]}]\n"
+        "      primitive_poses: [{position: [1, 0, 0], orientation: [0, 0, 0, 1]},"
+        " {position: [0, 1, 0], orientation: [0, 0, 0, 1]}]\n"
+    )
+    out = tmp_path / "p.npz"
+    args = ["plan", "--scene", str(tmp_path / "far.yaml"), "--space", "joint", "--query", "0.12", "-0.04", "0.04"]
+    assert main([*args, "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]) == 0
+    plan = Plan.load(out)
+    assert [(o["type"], o["name"]) for o in plan.report["obstacles"]] == [("Cylinder", "can/0"), ("Box", "can/1")]
+    assert [o.name for o in plan.obstacles] == ["can/0", "can/1"]
+    capsys.readouterr()
