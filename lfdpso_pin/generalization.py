@@ -112,6 +112,8 @@ _MODEL_KEYS = (
     "joint_names",
     "ee_frame",
     "bandwidth",
+    "locked_names",
+    "locked_values",
 )
 
 
