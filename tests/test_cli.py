@@ -154,21 +154,24 @@ def test_summary_of_a_cartesian_plan_says_the_arm_is_not_clear_and_suggests_join
     out = tmp_path / "p.npz"
     r = run("plan", "--query", *QUERY, *OBST, "--no-progress", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    verdict = r.stdout.splitlines()[1]
+    assert r.stdout.splitlines()[1].startswith("SUCCESS: reached the position goal within 1 mm")
+    verdict = r.stdout.splitlines()[2]
     plan = Plan.load(out)
     # The verdict follows the report, which follows the exact checks (tested elsewhere).
     assert plan.report["ee_collision_free"] and not plan.report["arm_collision_free"]
     assert verdict.startswith("NOT collision-free: end effector clear; whole arm NOT clear")
     assert f"{plan.report['arm_colliding_waypoints']} of 50 waypoints" in verdict
     assert "--space joint" in verdict
-    assert "eq. (14) fitness (the paper's, cm) 11035.65 ->" in r.stdout
+    # The LfD's eq. (14) fitness; the goal configuration's IK refinement (to ~1e-8 m) moves it by ~0.01.
+    eq14 = float(r.stdout.split("eq. (14) fitness (the paper's, cm) ")[1].split(" ->")[0])
+    assert eq14 == pytest.approx(11035.65, abs=0.1)
 
 
 def test_summary_of_a_joint_plan_says_the_whole_arm_is_clear(tmp_path):
     r = run("plan", "--query", *QUERY, *OBST, "--space", "joint", "--no-progress", "--out", str(tmp_path / "p.npz"))
     assert r.returncode == 0, r.stderr
     assert (
-        r.stdout.splitlines()[1]
+        r.stdout.splitlines()[2]
         == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
     )
     assert "--space joint" not in r.stdout

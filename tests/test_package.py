@@ -20,9 +20,9 @@ LAYERS = [
     {"errors"},
     {"_memory"},  # _io bounds what it reads by the memory available
     {"_validation", "_io", "_blas", "_inside"},
-    {"robot", "obstacles"},
+    {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"generalization", "polish", "scene"},
+    {"generalization", "polish", "scene", "lfd"},
     {"planner", "paper"},
     {"plot"},
     {"viz"},
