@@ -98,6 +98,8 @@ def _cmd_plan(args) -> int:
     check_positive(args.grid_half_width, "--grid-half-width")
     if not args.obstacle and not args.scene:
         raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
+    if args.request is not None:
+        _request_to_args(args)
     # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
     plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
     robot = plan.robot
@@ -114,6 +116,19 @@ def _cmd_plan(args) -> int:
         print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
         viewer.block()
     return status
+
+
+def _request_to_args(args) -> None:
+    """``--request FILE``: the request's start and goal as ``--start`` and ``--goal-config`` (the settings, and so
+    the saved plan, record the configurations themselves)."""
+    from .moveit import load_request
+
+    given = [o for o, k in (("--query", "query"), ("--goal-pose", "goal_pose"), ("--goal-config", "goal_config"),
+                            ("--start", "start")) if getattr(args, k, None) is not None]  # fmt: skip
+    if given:
+        raise LfdPsoError(f"--request gives the start and the goal: leave out {', '.join(given)}")
+    request = load_request(args.request, build_robot(args))
+    args.start, args.goal_config = tuple(request.start.tolist()), tuple(request.goal.tolist())
 
 
 def summary(plan) -> str:
@@ -473,6 +488,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="scene file: JSON (spheres, boxes, capsules, cylinders, cones, meshes, point clouds; see "
         "lfdpso_pin.scene), a MoveIt planning scene (.yaml) or an RViz .scene file; repeatable, combinable "
         "with --obstacle; all but spheres need --space joint",
+    )
+    plan.add_argument(
+        "--request",
+        metavar="FILE.yaml",
+        help="a MoveIt motion-plan request (MotionBenchMaker's request*.yaml): its start state and goal joint "
+        "constraints become --start and --goal-config (joints the robot locks, e.g. --lock'ed fingers, are "
+        "ignored); needs --space joint",
     )
     plan.add_argument(
         "--space",

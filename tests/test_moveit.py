@@ -352,3 +352,34 @@ def test_cli_plans_with_a_moveit_scene_and_keeps_the_names(tmp_path, capsys):
     assert [(o["type"], o["name"]) for o in plan.report["obstacles"]] == [("Cylinder", "can/0"), ("Box", "can/1")]
     assert [o.name for o in plan.obstacles] == ["can/0", "can/1"]
     capsys.readouterr()
+
+
+def test_cli_request_gives_start_and_goal(tmp_path, capsys):
+    from lfdpso_pin import Plan, load_robot
+    from lfdpso_pin.cli import main
+
+    arm = load_robot("paper-arm")
+    goal = arm.ik([0.12, -0.04, 0.04])
+    start = arm.q_ref
+    (tmp_path / "request.yaml").write_text(
+        f"start_state:\n  joint_state:\n    name: [joint1, joint2, joint3]\n    position: {start.tolist()}\n"
+        "goal_constraints:\n  - joint_constraints:\n"
+        + "".join(f"      - {{joint_name: joint{k + 1}, position: {v!r}}}\n" for k, v in enumerate(goal.tolist()))
+    )
+    (tmp_path / "far.yaml").write_text(
+        "world:\n  collision_objects:\n    - id: far\n      primitives: [{type: sphere, dimensions: [0.01]}]\n"
+        "      primitive_poses: [{position: [1, 1, 1], orientation: [0, 0, 0, 1]}]\n"
+    )
+    out = tmp_path / "p.npz"
+    args = ["plan", "--scene", str(tmp_path / "far.yaml"), "--request", str(tmp_path / "request.yaml")]
+    args += ["--space", "joint", "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]
+    assert main(args) == 0
+    plan = Plan.load(out)
+    np.testing.assert_allclose(plan.report["settings"]["goal_config"], goal)
+    np.testing.assert_allclose(plan.report["settings"]["start"], start)
+    np.testing.assert_allclose(plan.q[0], start)
+    np.testing.assert_allclose(plan.q[-1], goal, atol=1e-9)
+    capsys.readouterr()
+    assert main([*args, "--query", "0.12", "-0.04", "0.04"]) == 2
+    err = capsys.readouterr().err
+    assert "--request gives the start and the goal: leave out --query" in err and err.count("\n") == 1
