@@ -318,3 +318,68 @@ def test_bad_requests_say_what(tmp_path, open_panda):
         (tmp_path / f"r{k}.yaml").write_text(text)
         with pytest.raises(LfdPsoError, match=message):
             load_request(tmp_path / f"r{k}.yaml", open_panda)
+
+
+def test_an_object_in_a_fixed_frame_is_placed_by_its_transform(tmp_path):
+    """``header.frame_id`` names a frame of ``fixed_frame_transforms`` (pose of the frame in the scene's)."""
+    (tmp_path / "f.yaml").write_text(
+        "fixed_frame_transforms:\n"
+        "  - {header: {frame_id: world}, child_frame_id: table, transform: {translation: [0, 0, 0.5], "
+        f"rotation: [0, 0, {S!r}, {S!r}]}}}}\n"
+        "world:\n  collision_objects:\n    - id: cup\n      header: {frame_id: /table}\n"
+        "      primitives: [{type: cylinder, dimensions: [0.1, 0.04]}]\n"
+        "      primitive_poses: [{position: [0.2, 0, 0.05], orientation: [0, 0, 0, 1]}]\n"
+    )
+    (cup,) = load_scene(tmp_path / "f.yaml")
+    np.testing.assert_allclose(cup.center, [0.0, 0.2, 0.55], atol=1e-12)  # x of the table is world y
+    np.testing.assert_allclose(cup.axis, [0, 0, 1], atol=1e-12)
+
+
+def test_cli_plans_with_a_moveit_scene_and_keeps_the_names(tmp_path, capsys):
+    from lfdpso_pin import Plan
+    from lfdpso_pin.cli import main
+
+    (tmp_path / "far.yaml").write_text(
+        "world:\n  collision_objects:\n    - id: can\n"
+        "      primitives: [{type: cylinder, dimensions: [0.1, 0.02]}, {type: box, dimensions: [0.1, 0.1, 0.1]}]\n"
+        "      primitive_poses: [{position: [1, 0, 0], orientation: [0, 0, 0, 1]},"
+        " {position: [0, 1, 0], orientation: [0, 0, 0, 1]}]\n"
+    )
+    out = tmp_path / "p.npz"
+    args = ["plan", "--scene", str(tmp_path / "far.yaml"), "--space", "joint", "--query", "0.12", "-0.04", "0.04"]
+    assert main([*args, "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]) == 0
+    plan = Plan.load(out)
+    assert [(o["type"], o["name"]) for o in plan.report["obstacles"]] == [("Cylinder", "can/0"), ("Box", "can/1")]
+    assert [o.name for o in plan.obstacles] == ["can/0", "can/1"]
+    capsys.readouterr()
+
+
+def test_cli_request_gives_start_and_goal(tmp_path, capsys):
+    from lfdpso_pin import Plan, load_robot
+    from lfdpso_pin.cli import main
+
+    arm = load_robot("paper-arm")
+    goal = arm.ik([0.12, -0.04, 0.04])
+    start = arm.q_ref
+    (tmp_path / "request.yaml").write_text(
+        f"start_state:\n  joint_state:\n    name: [joint1, joint2, joint3]\n    position: {start.tolist()}\n"
+        "goal_constraints:\n  - joint_constraints:\n"
+        + "".join(f"      - {{joint_name: joint{k + 1}, position: {v!r}}}\n" for k, v in enumerate(goal.tolist()))
+    )
+    (tmp_path / "far.yaml").write_text(
+        "world:\n  collision_objects:\n    - id: far\n      primitives: [{type: sphere, dimensions: [0.01]}]\n"
+        "      primitive_poses: [{position: [1, 1, 1], orientation: [0, 0, 0, 1]}]\n"
+    )
+    out = tmp_path / "p.npz"
+    args = ["plan", "--scene", str(tmp_path / "far.yaml"), "--request", str(tmp_path / "request.yaml")]
+    args += ["--space", "joint", "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]
+    assert main(args) == 0
+    plan = Plan.load(out)
+    np.testing.assert_allclose(plan.report["settings"]["goal_config"], goal)
+    np.testing.assert_allclose(plan.report["settings"]["start"], start)
+    np.testing.assert_allclose(plan.q[0], start)
+    np.testing.assert_allclose(plan.q[-1], goal, atol=1e-9)
+    capsys.readouterr()
+    assert main([*args, "--query", "0.12", "-0.04", "0.04"]) == 2
+    err = capsys.readouterr().err
+    assert "--request gives the start and the goal: leave out --query" in err and err.count("\n") == 1
