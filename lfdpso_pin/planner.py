@@ -390,27 +390,10 @@ class LfdPsoPlanner:
             if not isinstance(term, Term):
                 raise LfdPsoError(f"extra_terms must be fitness.Term objects, got {type(term).__name__}")
 
-        self.obstacles = as_obstacles(obstacles)
-        spheres = [o for o in self.obstacles if isinstance(o, Sphere)]
-        if space == "cartesian" and len(spheres) != len(self.obstacles):
-            other = sorted({type(o).__name__ for o in self.obstacles if not isinstance(o, Sphere)})
-            raise LfdPsoError(
-                f"Cartesian space (the paper's) checks the end-effector point against spheres only "
-                f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
-                "whole-arm distances handle boxes, capsules, meshes and point clouds"
-            )
-        self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         default_sigma = 0.001 if space == "cartesian" else 0.01
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
         self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
         self._v_max_off = v_max == np.inf
-        # Whole-arm checks need link geometry; without it only the end-effector point is checked
-        # (a URDF without <collision> elements gives an empty, not a missing, collision model).
-        has_geometry = robot.collision_model is not None and any(
-            not go.disableCollision for go in robot.collision_model.geometryObjects
-        )
-        if space == "joint" and self.obstacles and not has_geometry:
-            raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
         n_joints = getattr(generalizer, "n_joints_", None)
         # Joint trajectories are joint angles: robot.nv of them (nq counts continuous joints twice; arms engineer).
         if n_joints is not None and n_joints != robot.nv:
@@ -418,9 +401,80 @@ class LfdPsoPlanner:
                 f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
                 f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations"
             )
-        self.scene = (
-            CollisionScene(robot, self.obstacles, r_safe=self.r_safe) if has_geometry and self.obstacles else None
+        self._set_obstacles(obstacles)
+
+    def _set_obstacles(self, obstacles) -> None:
+        """Validate the obstacles and build what depends on them: the sphere rows and the scene."""
+        obstacles = tuple(as_obstacles(obstacles))
+        space, robot = self.space, self.robot
+        spheres = [o for o in obstacles if isinstance(o, Sphere)]
+        if space == "cartesian" and len(spheres) != len(obstacles):
+            other = sorted({type(o).__name__ for o in obstacles if not isinstance(o, Sphere)})
+            raise LfdPsoError(
+                f"Cartesian space (the paper's) checks the end-effector point against spheres only "
+                f"(eq. 13), got {', '.join(other)}: use space='joint' (--space joint), whose "
+                "whole-arm distances handle boxes, capsules, meshes and point clouds"
+            )
+        # Whole-arm checks need link geometry; without it only the end-effector point is checked
+        # (a URDF without <collision> elements gives an empty, not a missing, collision model).
+        has_geometry = robot.collision_model is not None and any(
+            not go.disableCollision for go in robot.collision_model.geometryObjects
         )
+        if space == "joint" and obstacles and not has_geometry:
+            raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
+        self._obstacles = obstacles
+        self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
+        self._scene = CollisionScene(robot, obstacles, r_safe=self.r_safe) if has_geometry and obstacles else None
+
+    # The obstacles and the scene built from them are read-only: a plan is always checked against
+    # the obstacles it reports (issue #23.1: assigning new obstacles once left the old scene in use).
+    @property
+    def obstacles(self) -> tuple:
+        """The obstacles as typed objects, a tuple (read-only: :meth:`with_obstacles` gives a planner with others)."""
+        return self._obstacles
+
+    @obstacles.setter
+    def obstacles(self, value) -> None:
+        raise AttributeError(
+            "a planner's obstacles are read-only (its collision scene is built from them): "
+            "use planner.with_obstacles(obstacles) for a planner with new obstacles"
+        )
+
+    @property
+    def scene(self) -> CollisionScene | None:
+        """The whole-arm :class:`~lfdpso_pin.collision.CollisionScene` of :attr:`obstacles`, or None
+        (no obstacles, or no link geometry); read-only, like the obstacles."""
+        return self._scene
+
+    @scene.setter
+    def scene(self, value) -> None:
+        raise AttributeError(
+            "a planner's scene is read-only (it is built from its obstacles): "
+            "use planner.with_obstacles(obstacles) for a planner with new obstacles"
+        )
+
+    def with_obstacles(self, obstacles) -> LfdPsoPlanner:
+        """A planner with the same robot, generalizer and settings, and these obstacles.
+
+        Cheap: nothing is learned again, only the collision scene of the new obstacles is built.
+        The robot and the generalizer are shared, not copied (planning uses both read-only);
+        settings that are containers (weights, polish options, extra terms) are copied.
+
+        Parameters
+        ----------
+        obstacles : see the constructor
+
+        Returns
+        -------
+        LfdPsoPlanner
+        """
+        new = copy.copy(self)
+        new.polish_options = dict(self.polish_options)
+        new.weights = dict(self.weights)
+        new.extra_terms = list(self.extra_terms)
+        new._check_memory(self.optimizer.n_particles, self.optimizer.iterations, _count(obstacles))
+        new._set_obstacles(obstacles)
+        return new
 
     def _check_memory(self, particles, iterations, n_obstacles) -> None:
         """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work).

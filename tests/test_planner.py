@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin import LfdPsoPlanner
+from lfdpso_pin import Box, LfdPsoPlanner
 from lfdpso_pin.errors import InfeasibleError, LfdPsoError
 from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 from lfdpso_pin.swarm import PSO
@@ -135,3 +135,30 @@ def test_bad_settings(arm, mpg):
         LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, particles=1)
     with pytest.raises(LfdPsoError, match="radius"):
         LfdPsoPlanner(arm, mpg, [[0.1, 0.0, 0.0, 0.0]])
+
+
+def test_obstacles_are_read_only_and_with_obstacles_replans_against_the_new_scene(arm, mpg):
+    """Issue #23.1: ``planner.obstacles = moved`` once left the old scene in use (a plan inside the moved
+    sphere was called collision-free). Assignment is refused; ``with_obstacles`` checks the new ones."""
+    planner = LfdPsoPlanner(arm, mpg, [], space="joint", particles=10, iterations=5)
+    t, q = mpg.predict(PAPER_QUERY)
+    ee = arm.fk_batch(q)
+    moved = np.array([[*ee[len(ee) // 2], 0.02]])  # on the LfD path
+    with pytest.raises(AttributeError, match="with_obstacles"):
+        planner.obstacles = moved
+    with pytest.raises(AttributeError, match="with_obstacles"):
+        planner.scene = None
+    assert planner.obstacles == () and planner.scene is None
+    assert planner.plan(PAPER_QUERY).collision_free  # no obstacles: the LfD
+    new = planner.with_obstacles(moved)
+    assert new.generalizer is planner.generalizer and new.optimizer is planner.optimizer
+    assert planner.obstacles == () and len(new.obstacles) == 1
+    plan = new.plan(PAPER_QUERY)
+    # The verdict is the new scene's: the LfD runs through the sphere (the end effector is at its centre).
+    assert plan.report["arm_colliding_waypoints_lfd"] > 0
+    # Independent check of the result: the end effector's distance to the sphere centre, at every waypoint.
+    d_ee = np.linalg.norm(plan.ee - moved[0, :3], axis=1).min() - moved[0, 3]
+    assert plan.collision_free == (plan.report["arm_min_distance_m"] >= 0)
+    assert not plan.collision_free or d_ee > 0
+    with pytest.raises(LfdPsoError, match="Cartesian space"):
+        LfdPsoPlanner(arm, mpg, []).with_obstacles([Box([0, 0, 0], [0.01, 0.01, 0.01])])
