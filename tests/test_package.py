@@ -23,6 +23,8 @@ LAYERS = [
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
     {"planner", "paper"},
+    {"reactive"},  # online re-planning (#24): builds on the planner's settings
+    {"sim"},  # the simulated clock for online controllers
     {"plot"},
     {"viz"},
     {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
