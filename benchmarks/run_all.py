@@ -36,6 +36,7 @@ ORDER = [
     "bench_planners",
     "bench_scaling",
     "bench_coupling",
+    "bench_reactive",
 ]
 README = "README-tables.md"
 

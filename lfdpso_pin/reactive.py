@@ -655,9 +655,9 @@ class ReactivePlanner:
 
         def evaluate(P_mod):
             """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
-            if self.clock() + self._eval_cost > deadline - self._reserve(N):
-                raise _Deadline
             e0 = self.clock()
+            if e0 + self._eval_cost > deadline - self._reserve(N):
+                raise _Deadline
             f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
             n_eval[0] += 1
             self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)

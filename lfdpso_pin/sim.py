@@ -59,6 +59,8 @@ class MovingSphere:
         """Positions and velocities (T, 3) at ``times`` (increasing, from 0), seeded by ``rng``."""
         times = np.asarray(times, dtype=float)
         c, v = np.array(self.center, dtype=float), np.array(self.velocity, dtype=float)
+        if self.walk == 0:
+            return c + times[:, None] * v, np.repeat(v[None], len(times), axis=0)
         P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
         prev = 0.0
         lo, hi = self.speed_range
@@ -96,7 +98,14 @@ class ArmChecker:
                 gm.addCollisionPair(pin.CollisionPair(g, oid))
         self.gm, self.gd = gm, gm.createData()
         self.robot = robot
+        self.radii = np.array(radii, dtype=float)
         self.model, self.data = robot.model, robot.model.createData()
+
+    def set_radii(self, radii) -> None:
+        """Give the spheres new radii (m)."""
+        for oid, r in zip(self.ids, radii):
+            self.gm.geometryObjects[oid].geometry = coal.Sphere(float(r))
+        self.radii = np.array(radii, dtype=float)
 
     def distances(self, Q, centers) -> np.ndarray:
         """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3)."""
@@ -105,8 +114,9 @@ class ArmChecker:
         for k, q in enumerate(Q):
             for o, oid in enumerate(self.ids):
                 gos[oid].placement = pin.SE3(np.eye(3), centers[k, o])
-            pin.computeDistances(self.model, self.data, self.gm, self.gd, q)
-            out[k] = min(r.min_distance for r in self.gd.distanceResults)
+            # computeDistances returns the index of the closest pair: one read instead of one per pair.
+            i = pin.computeDistances(self.model, self.data, self.gm, self.gd, q)
+            out[k] = self.gd.distanceResults[i].min_distance
         return out
 
 
@@ -152,6 +162,7 @@ class Episode:
     stops: int
     max_jump: float
     q_lfd: np.ndarray | None = None
+    t_lfd: np.ndarray | None = None
     statuses: list = field(default_factory=list)
 
     @property
@@ -186,7 +197,8 @@ def crossing_spheres(robot, t_lfd, q_lfd, rng, *, n=1, speed=0.1, radius=(0.03, 
     ee = robot.fk_batch(q_lfd)
     N = len(ee)
     out = []
-    ts = np.linspace(0.0, t_max, 200)
+    ts = np.linspace(0.0, t_max, 80)
+    chk = ArmChecker(robot, [1.0])
     for _ in range(500):
         if len(out) == n:
             break
@@ -200,7 +212,7 @@ def crossing_spheres(robot, t_lfd, q_lfd, rng, *, n=1, speed=0.1, radius=(0.03, 
         v = speed * u
         s = MovingSphere(tuple(ee[k] - v * t_lfd[k]), r, tuple(v))
         P, _ = s.track(ts, rng)
-        chk = ArmChecker(robot, [r])
+        chk.set_radii([r])
         after = ts >= t_lfd[-1]
         d_start = chk.distances(robot.configuration(q_lfd[:1]), P[:1, None])
         d_goal = chk.distances(np.repeat(robot.configuration(q_lfd[-1:]), after.sum(), 0), P[after, None])
@@ -276,7 +288,8 @@ def simulate(
     active = motion
     q_exec = np.empty((len(times), robot.nq))
     next_call, max_jump = period, 0.0
-    q_lfd = getattr(controller, "q_lfd_", None)
+    q_lfd = getattr(controller, "q_lfd_", None)  # the LfD motion, for the viewer's ghost
+    t_lfd = getattr(controller, "t_lfd_", None)
     for k, tk in enumerate(times):
         while pending and pending[0][0] <= tk + 1e-12:
             ts, new = pending.pop(0)
@@ -317,5 +330,6 @@ def simulate(
         stops=sum(s == "stop" for s in statuses[1:]),
         max_jump=max_jump,
         q_lfd=q_lfd,
+        t_lfd=t_lfd,
         statuses=statuses,
     )

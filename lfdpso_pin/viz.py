@@ -52,6 +52,7 @@ from .plot import avoidance_view
 __all__ = [
     "PlanViewer",
     "plan_to_html",
+    "episode_to_html",
     "show_plan",
     "default_root_transform",
     "OBSTACLE_COLOR",
@@ -366,6 +367,11 @@ class PlanViewer:
         then lasts 2 s).
     loop : bool, default False
         Repeat the animation; otherwise it plays once and returns to the first frame.
+    obstacle_tracks : array_like, (N, O, 3), optional
+        Centres of the plan's spheres at every sample time: the spheres move in the animation
+        (an episode of :mod:`lfdpso_pin.sim`, :func:`episode_to_html`).
+    labels : dict, optional
+        Legend texts instead of the plan's: keys ``"lfd"``, ``"adapted"``, ``"obstacles"``, ``"ghost"``.
     ghost : {"auto", "visual", "collision"} or bool, default "auto"
         The translucent LfD ghost robot, drawn with the visual or the collision geometry. "auto"
         (or True) takes the visual geometry unless it is made of mesh files, which would double the
@@ -407,6 +413,8 @@ class PlanViewer:
         grid: bool = False,
         title: str | None = None,
         start: bool = True,
+        obstacle_tracks=None,
+        labels: dict | None = None,
     ):
         robot = robot if robot is not None else getattr(plan, "robot", None)
         if robot is None:
@@ -446,6 +454,14 @@ class PlanViewer:
         if title is not None and not isinstance(title, str):
             raise LfdPsoError(f"title must be a string, got {type(title).__name__}")
         self.title = title
+        n, n_obs = len(self._arrays["t"]), len(self._arrays["obstacles"])
+        self.obstacle_tracks = (
+            None if obstacle_tracks is None else as_array(obstacle_tracks, "obstacle_tracks", (n, n_obs, 3))
+        )
+        unknown = sorted(set(labels or {}) - {"lfd", "adapted", "obstacles", "ghost"})
+        if unknown:
+            raise LfdPsoError(f"unknown legend labels {unknown}; known: lfd, adapted, obstacles, ghost")
+        self.labels = dict(labels or {})
         self._server: _Server | None = None
         self._url: str | None = None
         self._pid: int | None = None
@@ -528,7 +544,7 @@ class PlanViewer:
         html = self.vis.static_html()
         if self.title == "":
             return html
-        overlay = _overlay_html(self.plan, self.robot, self.title, self.ghost is not None, self.loop)
+        overlay = _overlay_html(self.plan, self.robot, self.title, self.ghost is not None, self.loop, self.labels)
         k = html.rfind("</body>")
         return html + overlay if k < 0 else html[:k] + overlay + html[k:]
 
@@ -690,6 +706,10 @@ class PlanViewer:
             _record(self.viz, anim, frame, a["q"][n])
             if self.ghost_viz is not None:
                 _record(self.ghost_viz, anim, frame, a["q_lfd"][n])
+            if self.obstacle_tracks is not None:
+                with anim.at_frame(vis, frame) as f:
+                    for k, c in enumerate(self.obstacle_tracks[n]):
+                        f[SCENE_ROOT][f"obstacles/obstacle_{k}"].set_transform(_translation(c))
         self.animation = anim
         vis.set_animation(anim, play=True, repetitions=self._repetitions)
 
@@ -700,6 +720,10 @@ class PlanViewer:
         pts = [a["ee"], a["ee_lfd"], np.zeros((1, 3))]  # the trails and the robot base
         for o in a["obstacles"]:
             pts.append(_sphere_points(o[:3], o[3]))
+        if self.obstacle_tracks is not None:  # the moving spheres' whole tracks
+            for k, o in enumerate(a["obstacles"]):
+                pts.append(self.obstacle_tracks[[0, -1], k] + o[3])
+                pts.append(self.obstacle_tracks[[0, -1], k] - o[3])
         # The robot's geometry at both ends of both motions, as the corners of its boxes.
         Q = np.stack([a["q"][0], a["q"][-1], a["q_lfd"][len(a["q_lfd"]) // 2], a["q_lfd"][-1]])
         gmodel = robot.visual_model if robot.visual_model is not None else robot.collision_model
@@ -767,7 +791,7 @@ def _verdict_lines(report: dict) -> list[str]:
     return lines
 
 
-def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
+def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> str:
     """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
     it lets mouse events through to the orbit controls."""
     from html import escape
@@ -776,14 +800,15 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool) -> str:
         g = np.asarray(plan.query, dtype=float).ravel()
         goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
         title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
+    labels = labels or {}
     rows = [
-        (_css(LFD_COLOR), "line", "LfD end-effector path (before adaptation)"),
-        (_css(ADAPTED_COLOR), "line", "adapted end-effector path (the plan)"),
-        (_css(OBSTACLE_COLOR), "disc", "obstacles"),
+        (_css(LFD_COLOR), "line", labels.get("lfd", "LfD end-effector path (before adaptation)")),
+        (_css(ADAPTED_COLOR), "line", labels.get("adapted", "adapted end-effector path (the plan)")),
+        (_css(OBSTACLE_COLOR), "disc", labels.get("obstacles", "obstacles")),
     ]
     if ghost:
         r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
-        rows.append((f"rgb({r}, {g_}, {b})", "disc", "ghost robot: the LfD motion"))
+        rows.append((f"rgb({r}, {g_}, {b})", "disc", labels.get("ghost", "ghost robot: the LfD motion")))
     items = "".join(
         f'<div><span style="display:inline-block;width:18px;height:{4 if kind == "line" else 12}px;'
         f"background:{color};opacity:{0.55 if kind == 'disc' else 1};border-radius:{0 if kind == 'line' else 6}px;"
@@ -1001,3 +1026,70 @@ def show_plan(plan, robot=None, open_browser: bool = False, *, loop: bool = Fals
     if open_browser:
         viewer.open()
     return viewer
+
+
+def episode_to_html(episode, robot, goal, path, *, every: float = 0.01, loop: bool = True, **kwargs) -> Path:
+    """Export a simulated episode (:func:`lfdpso_pin.sim.simulate`) as a self-contained MeshCat page.
+
+    The arm executes its motion, the spheres move on their true tracks, and the ghost robot plays
+    the original LfD motion; the legend says what happened (collisions, goal reached, stops).
+
+    Parameters
+    ----------
+    episode : lfdpso_pin.sim.Episode
+        With its LfD (``q_lfd``, ``t_lfd``: recorded from the controller).
+    robot : Robot
+    goal : array_like, (3,)
+        The goal point, m.
+    path : str or Path
+        The HTML file to write.
+    every : float, default 0.01
+        Time between animation frames, s.
+    **kwargs
+        Scene options of :class:`PlanViewer`.
+    """
+    from types import SimpleNamespace
+
+    from .obstacles import Sphere
+
+    if episode.q_lfd is None or episode.t_lfd is None:
+        raise LfdPsoError("the episode has no LfD motion (its controller records none): no ghost to show")
+    step = max(int(round(check_positive(every, "every") / (episode.t[1] - episode.t[0]))), 1)
+    k = np.unique(np.append(np.arange(0, len(episode.t), step), len(episode.t) - 1))
+    t = episode.t[k]
+    q = episode.q[k]
+    q_lfd = np.stack([np.interp(t, episode.t_lfd, episode.q_lfd[:, j]) for j in range(episode.q_lfd.shape[1])], axis=1)
+    spheres = [Sphere(c, r) for c, r in zip(episode.centers[k[0]], episode.radii)]
+    verdict = (
+        f"executed motion: {'IN COLLISION' if episode.collided else 'clear'} "
+        f"(min distance {1e3 * episode.min_distance:.1f} mm to the true spheres, every "
+        f"{1e3 * (episode.t[1] - episode.t[0]):.0f} ms); goal "
+        + (f"reached at {episode.t_reached:.2f} s" if episode.reached else "NOT reached")
+        + f"; {episode.stops} stop(s)"
+    )
+    plan = SimpleNamespace(
+        t=t,
+        q=q,
+        ee=robot.fk_batch(q),
+        q_lfd=q_lfd,
+        ee_lfd=robot.fk_batch(q_lfd),
+        obstacles=spheres,
+        spheres=np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4),
+        query=np.asarray(goal, dtype=float),
+        report={},
+    )
+    labels = dict(
+        adapted="executed end-effector path",
+        lfd="LfD end-effector path",
+        obstacles="moving spheres (true positions)",
+        ghost="ghost robot: the LfD motion",
+    )
+    kwargs.setdefault("title", f"lfdpso_pin episode: {getattr(robot, 'name', 'robot')}, {verdict}")
+    kwargs.setdefault("speed", 0.5)
+    path = Path(path)
+    if path.is_dir():
+        raise LfdPsoError(f"{path} is a directory; give an .html file path")
+    with PlanViewer(
+        plan, robot, start=False, loop=loop, obstacle_tracks=episode.centers[k], labels=labels, **kwargs
+    ) as viewer:
+        return viewer.save_html(path)

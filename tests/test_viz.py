@@ -690,3 +690,28 @@ def test_grid_only_when_asked_at_the_base(paper, paper_plan, servers, tmp_path):
     # (three.js grids lie in x-z) sits on /Grid/<object> and is left alone.
     np.testing.assert_allclose(tfs["/Grid"][:3, :3], np.eye(3))
     np.testing.assert_allclose(tfs["/Grid"][:3, 3], tfs[ROOT][:3, 3], atol=1e-12)
+
+
+def test_episode_page_animates_the_moving_spheres(paper, tmp_path):
+    """A simulated episode's page (#24): the executed arm, the LfD ghost, the spheres on their true tracks."""
+    from lfdpso_pin import MPG, LfdPsoPlanner, make_demonstrations
+    from lfdpso_pin.paper import PAPER_QUERY
+    from lfdpso_pin.reactive import ReactivePlanner
+    from lfdpso_pin.sim import MovingSphere, simulate
+
+    demos = make_demonstrations(paper)
+    mpg = MPG().fit(demos.queries, demos)
+    t, q = mpg.predict(PAPER_QUERY)
+    ee = paper.fk_batch(q)
+    sphere = MovingSphere(tuple(ee[25] - np.array([0.0, 0.0, 0.05]) * t[25]), 0.012, (0.0, 0.0, 0.05))
+    rp = ReactivePlanner(LfdPsoPlanner(paper, mpg, space="joint"), clock=lambda: 0.0)  # a frozen clock: no deadline
+    ep = simulate(rp, paper, PAPER_QUERY, [sphere], t_max=0.8, dt=0.005)
+    html = viz.episode_to_html(ep, paper, PAPER_QUERY, tmp_path / "ep.html", every=0.02).read_text("utf-8")
+    assert "moving spheres (true positions)" in html and "executed end-effector path" in html
+    assert ("executed motion: clear" in html) == (not ep.collided)
+    cmds = decode_commands(html)
+    clips = {a["path"]: a["clip"] for c in cmds if c["type"] == "set_animation" for a in c["animations"]}
+    keys = {tr["name"]: tr for tr in clips[f"{ROOT}/obstacles/obstacle_0"]["tracks"]}[".position"]["keys"]
+    got = np.array([k["value"] for k in keys])
+    k = np.unique(np.append(np.arange(0, len(ep.t), 4), len(ep.t) - 1))
+    np.testing.assert_allclose(got, ep.centers[k, 0], atol=1e-12)  # the true track, frame by frame

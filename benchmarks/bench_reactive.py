@@ -1,0 +1,357 @@
+"""Online adaptation around moving spheres: ReactivePlanner vs the coupling term and re-planning from scratch.
+
+Episodes (``lfdpso_pin.sim``): the Panda, a query uniform in its demonstration box, its LfD motion
+(0.5 s), and 1-2 spheres of 3-6 cm that cross the LfD end-effector path at constant velocity
+(``sim.crossing_spheres``: each passes through a random waypoint's end-effector point, 20-80 % of
+the path, at that waypoint's time, moving perpendicular to the path); 0.1, 0.2 and 0.3 m/s. The
+episode lasts 4 LfD durations (2 s); the controller is called at 20 Hz with the spheres' true
+positions and velocities, and each new motion takes over after the call's measured latency. On
+this shared 2-core machine the latency applied is the call's **CPU time** (what an idle machine
+takes; wall time is reported too), and ReactivePlanner's budget runs on the same clock.
+
+Methods, all driven by the same simulator and judged by the same independent check:
+
+* **ours**: ``ReactivePlanner`` built from ``LfdPsoPlanner(space="joint", r_safe=1 cm)``, budget
+  50 ms per update (the period); ``start`` plans the whole motion (its time is reported apart: the
+  arm waits at rest meanwhile);
+* **coupling term**: ``movement_primitives``' 3-D DMP fitted to the LfD end-effector path (20 weights
+  per dimension), stepped online (``step(last_y, last_yd, coupling_term)``, dt 10 ms) with one
+  ``CouplingTermObstacleAvoidance3D`` per sphere centre (its defaults), the centres updated at every
+  call; joint angles by IK of each stepped point (warm-started). It sees points and the end
+  effector only;
+* **re-plan from scratch**: at every call ``LfdPsoPlanner(space="joint")`` at its defaults, around
+  the spheres where they are now (no prediction), with the LfD rolled out from the current
+  configuration (a generalizer whose ``predict`` passes ``y0 = q_now``); a plan that is not
+  collision-free is not executed (the arm holds);
+* **OMPL RRT-Connect from scratch**: ``bench_planners.plan_ompl`` (RRT-Connect, ``simplifyMax``,
+  minimum-jerk time law over the LfD's duration) from the current configuration to the LfD's goal
+  configuration, validity = ``CollisionScene.in_collision(margin=R_safe)`` (Pinocchio's C++ checks),
+  around the spheres where they are now; a failed plan holds the arm.
+
+Episode i is the same query and tracks for every method (seeded by (seed, i)); the first episodes
+of a speed are shared by all the methods that run them.
+
+The check (``sim.ArmChecker``): the executed motion every 2 ms against the spheres' true positions,
+exact Coal distances between every link and every sphere; an episode collides when any sample is
+inside a sphere. Goal reached: end effector within 1 cm of the query. Latency: per update call,
+while the arm has not reached the goal.
+
+Usage::
+
+    python benchmarks/bench_reactive.py [--quick] [--out results/bench] [--episodes 100] [--peer-episodes 30]
+        [--scratch-episodes 10] [--paper-episodes 30]
+
+Writes ``bench_reactive.md``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
+import numpy as np
+from bench_planners import plan_ompl
+
+from lfdpso_pin import LfdPsoPlanner
+from lfdpso_pin.collision import CollisionScene
+from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
+from lfdpso_pin.reactive import Motion, ReactivePlanner
+from lfdpso_pin.sim import crossing_spheres, simulate
+
+R_SAFE = 0.01
+SPEEDS = (0.1, 0.2, 0.3)
+RATE = 20.0
+OURS, COUPLING, SCRATCH, OMPL = (
+    "ours: ReactivePlanner (warm start, 50 ms budget)",
+    "coupling term (movement_primitives, EE points)",
+    "re-plan from scratch: LfdPsoPlanner",
+    "re-plan from scratch: OMPL RRT-Connect",
+)
+
+
+def _motion(t, q, status="clear"):
+    t = np.asarray(t, dtype=float)
+    return Motion(
+        t=t, q=np.asarray(q, dtype=float), phase=t - t[0], status=status, t_commit=float(t[0]), duration=np.inf
+    )
+
+
+def _hold(t, q):
+    return _motion([t], np.asarray(q)[None], "stop")
+
+
+class CouplingController:
+    """movement_primitives' DMP with the obstacle coupling term, stepped online on the end-effector path."""
+
+    def __init__(self, robot, mpg, dt=0.01):
+        self.robot, self.mpg, self.dt = robot, mpg, dt
+
+    def start(self, goal, start, obstacles, velocities):
+        from movement_primitives.dmp import DMP
+
+        t, q, ee = C.lfd(self.robot, self.mpg, goal)
+        self.t_lfd_, self.q_lfd_ = t, self.robot.configuration(q)
+        self.dmp = DMP(n_dims=3, execution_time=float(t[-1]), dt=self.dt, n_weights_per_dim=20)
+        self.dmp.imitate(t, ee)
+        self.dmp.configure(start_y=ee[0], goal_y=ee[-1])
+        self.y, self.yd = ee[0].copy(), np.zeros(3)
+        self.q, self.t_dmp = q[0].copy(), 0.0
+        return self._advance(0.0, obstacles)
+
+    def _advance(self, t, obstacles):
+        """Step the DMP two periods ahead from its state; keep the state at one period for the next call."""
+        from bench_coupling import SummedCoupling
+        from movement_primitives.dmp import CouplingTermObstacleAvoidance3D
+
+        term = SummedCoupling(CouplingTermObstacleAvoidance3D(np.asarray(o.center)) for o in obstacles)
+        n_period = int(round(1 / RATE / self.dt))
+        ts, ys = [t], []
+        y, yd = self.y, self.yd
+        saved = None
+        for k in range(2 * n_period):
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                y, yd = self.dmp.step(y, yd, coupling_term=term)
+            ys.append(y.copy())
+            ts.append(t + (k + 1) * self.dt)
+            if k == n_period - 1:
+                saved = (y.copy(), yd.copy(), self.dmp.t, self.dmp.current_y.copy(), self.dmp.current_yd.copy())
+        # Rewind the DMP to one period ahead: the next call continues from there.
+        self.y, self.yd = saved[0], saved[1]
+        self.dmp.t, self.dmp.current_y, self.dmp.current_yd = saved[2], saved[3], saved[4]
+        q0 = self.robot.configuration(self.q[None])[0]
+        if not np.all(np.isfinite(ys)):
+            return _hold(t, q0)
+        Q, _ = self.robot.ik_path(np.array(ys), q0, strict=False)
+        self.q = Q[n_period - 1]
+        return _motion(ts, self.robot.configuration(np.vstack([self.robot.angles(q0[None]), Q])))
+
+    def update(self, t, q_now, obstacles, velocities, budget_s):
+        return self._advance(t, obstacles)
+
+
+class _FromHere:
+    """The generalizer, rolled out from a given start (the planner takes anything with ``predict``)."""
+
+    def __init__(self, mpg, y0):
+        self.mpg, self.y0 = mpg, y0
+        self.n_joints_ = mpg.n_joints_
+
+    def predict(self, query):
+        return self.mpg.predict(query, y0=self.y0)
+
+
+class ScratchController:
+    """LfdPsoPlanner from scratch at every call, around the spheres where they are now."""
+
+    def __init__(self, robot, mpg):
+        self.robot, self.mpg = robot, mpg
+
+    def start(self, goal, start, obstacles, velocities):
+        self.goal = goal
+        t, q, _ = C.lfd(self.robot, self.mpg, goal)
+        self.t_lfd_, self.q_lfd_ = t, self.robot.configuration(q)
+        return self._plan(0.0, None, obstacles)
+
+    def _plan(self, t, q_now, obstacles):
+        y0 = None if q_now is None else self.robot.angles(q_now)
+        try:
+            plan = LfdPsoPlanner(self.robot, _FromHere(self.mpg, y0), obstacles, space="joint", r_safe=R_SAFE).plan(
+                self.goal
+            )
+        except LfdPsoError:  # e.g. the arm already within R_safe of a sphere
+            return _hold(t, q_now if q_now is not None else self.q_lfd_[0])
+        if not plan.collision_free:
+            return _hold(t, plan.q[0])
+        return _motion(t + plan.t, plan.q)
+
+    def update(self, t, q_now, obstacles, velocities, budget_s):
+        return self._plan(t, q_now, obstacles)
+
+
+class OmplController:
+    """OMPL RRT-Connect from scratch at every call (bench_planners.plan_ompl), to the LfD's goal configuration."""
+
+    def __init__(self, robot, mpg, timeout=1.0):
+        self.robot, self.mpg, self.timeout = robot, mpg, timeout
+
+    def start(self, goal, start, obstacles, velocities):
+        t, q, _ = C.lfd(self.robot, self.mpg, goal)
+        self.t_lfd, self.q_goal = t, q[-1]
+        self.t_lfd_, self.q_lfd_ = t, self.robot.configuration(q)
+        return self._plan(0.0, q[0], obstacles)
+
+    def _plan(self, t, q_now, obstacles):
+        scene = CollisionScene(self.robot, obstacles, r_safe=R_SAFE)
+        if scene.in_collision(q_now, margin=R_SAFE):
+            return _hold(t, q_now)
+        q, _, _ = plan_ompl(self.robot, scene, q_now, self.q_goal, self.t_lfd, self.timeout)
+        if q is None:
+            return _hold(t, q_now)
+        return _motion(t + self.t_lfd, self.robot.configuration(q))
+
+    def update(self, t, q_now, obstacles, velocities, budget_s):
+        return self._plan(t, self.robot.angles(q_now), obstacles)
+
+
+def make_episode(robot, mpg, speed, i, seed):
+    """Query and crossing spheres of episode i at a speed; depends only on (seed, i) (the same for every speed)."""
+    rng = np.random.default_rng([seed, i])
+    for _ in range(50):  # a query whose goal pose no track passes after the LfD's end is drawn again
+        query = rng.uniform(*C.query_box(robot))
+        t, q, _ = C.lfd(robot, mpg, query)
+        n = int(rng.integers(1, 3))
+        try:
+            spheres = crossing_spheres(robot, t, q, rng, n=n, speed=speed, radius=(0.03, 0.06), t_max=4 * float(t[-1]))
+        except LfdPsoError:
+            continue
+        return query, spheres, float(t[-1])
+    raise RuntimeError(f"no episode {i} at {speed} m/s")
+
+
+def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
+    rows = []
+    for i in range(episodes):
+        query, spheres, T = make_episode(robot, mpg, speed, i, seed)
+        if method == OURS:
+            ctrl = ReactivePlanner(LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE), clock=time.process_time)
+        elif method == COUPLING:
+            ctrl = CouplingController(robot, mpg)
+        elif method == SCRATCH:
+            ctrl = ScratchController(robot, mpg)
+        else:
+            ctrl = OmplController(robot, mpg)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            ep = simulate(ctrl, robot, query, spheres, rate_hz=rate, budget_s=budget, t_max=4 * T, latency="cpu")
+        # Latency of the updates while the arm is on its way (the calls after arrival only hold).
+        call_t = np.arange(1, len(ep.cpu)) / rate
+        moving = call_t < (ep.t_reached if ep.reached else np.inf)
+        rows.append(
+            dict(
+                collided=ep.collided,
+                reached=ep.reached,
+                t_reached=ep.t_reached,
+                min_d=ep.min_distance,
+                stops=ep.stops,
+                jump=ep.max_jump,
+                cpu=np.asarray(ep.cpu[1:])[moving[: len(ep.cpu) - 1]].tolist(),
+                wall=np.asarray(ep.latency[1:])[moving[: len(ep.latency) - 1]].tolist(),
+                start_cpu=ep.cpu[0],
+                T=T,
+                episode=ep,
+            )
+        )
+    return rows
+
+
+def summarize(rows) -> list:
+    n = len(rows)
+    cpu = np.concatenate([r["cpu"] for r in rows]) if rows else np.zeros(0)
+    wall = np.concatenate([r["wall"] for r in rows]) if rows else np.zeros(0)
+    reached = [r for r in rows if r["reached"]]
+    pct = lambda a, p: C.fmt(float(np.percentile(a, p)) * 1e3, ".1f") if len(a) else "-"  # noqa: E731
+    return [
+        n,
+        f"{sum(r['collided'] for r in rows)}/{n}",
+        f"{len(reached)}/{n} ({100 * len(reached) / max(n, 1):.0f} %)",
+        C.fmt(np.median([r["t_reached"] / r["T"] for r in reached]) if reached else np.nan, ".2f"),
+        C.fmt(np.median([r["min_d"] for r in rows]) * 1e3, ".1f"),
+        f"{sum(r['stops'] > 0 for r in rows)} ({sum(r['stops'] for r in rows)})",
+        pct(cpu, 50),
+        pct(cpu, 95),
+        pct(wall, 95),
+        C.fmt(np.median([r["start_cpu"] for r in rows]), ".2f"),
+        C.fmt(max(r["jump"] for r in rows), ".2g"),
+    ]
+
+
+HEAD = [
+    "method",
+    "episodes",
+    "executed motion collided",
+    "goal reached",
+    "median arrival / LfD duration",
+    "median min distance [mm]",
+    "episodes with stops (stops)",
+    "update CPU p50 [ms]",
+    "update CPU p95 [ms]",
+    "update wall p95 [ms]",
+    "start CPU [s]",
+    "max jump at a switch [rad]",
+]
+
+
+def main(argv=None) -> int:
+    p = C.parser(__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=int, default=100, help="episodes per speed for ours")
+    p.add_argument("--peer-episodes", type=int, default=30, help="episodes per speed for the coupling term")
+    p.add_argument("--scratch-episodes", type=int, default=10, help="episodes per speed for the from-scratch peers")
+    p.add_argument("--paper-episodes", type=int, default=30, help="paper-arm episodes at 50 Hz")
+    args = p.parse_args(argv)
+    T0 = time.perf_counter()
+    import movement_primitives  # noqa: F401  (the bench extra)
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)  # an invalid goal (a sphere over the goal pose) is a failed plan, counted as such
+    ou.RNG.setSeed(args.seed + 1)  # OMPL takes 0 as "no seed"
+
+    n_ep = 3 if args.quick else args.episodes
+    n_peer = 3 if args.quick else args.peer_episodes
+    n_scr = 1 if args.quick else args.scratch_episodes
+    robot, _, mpg = C.learned("panda")
+    out = [C.header("bench_reactive: online adaptation around moving spheres (Panda, 20 Hz)", args.quick)]
+    results = {}
+    for speed in SPEEDS:
+        for method, n in ((OURS, n_ep), (COUPLING, n_peer), (SCRATCH, n_scr), (OMPL, n_scr)):
+            t0 = time.perf_counter()
+            results[speed, method] = run(method, robot, mpg, speed, n, args.seed)
+            print(f"  {speed} m/s {method}: {time.perf_counter() - t0:.1f} s", flush=True)
+    for speed in SPEEDS:
+        out.append(f"\n## Spheres at {speed:g} m/s\n")
+        out.append(C.table(HEAD, [[m, *summarize(results[speed, m])] for m in (OURS, COUPLING, SCRATCH, OMPL)]))
+    # The paper arm at 50 Hz: 1-2 spheres of 1-2 cm at 0.1 m/s, budget 20 ms.
+    arm, _, mpg_a = C.learned("paper-arm")
+    n_pa = 3 if args.quick else args.paper_episodes
+    pa = []
+    for i in range(n_pa):
+        rng = np.random.default_rng([args.seed, 10_000 + i])
+        query = rng.uniform(*C.query_box(arm))
+        t, q, _ = C.lfd(arm, mpg_a, query)
+        spheres = crossing_spheres(arm, t, q, rng, n=int(rng.integers(1, 3)), speed=0.1, radius=(0.01, 0.02))
+        ctrl = ReactivePlanner(LfdPsoPlanner(arm, mpg_a, space="joint"), clock=time.process_time)
+        ep = simulate(ctrl, arm, query, spheres, rate_hz=50.0, t_max=4 * float(t[-1]), latency="cpu")
+        call_t = np.arange(1, len(ep.cpu)) / 50.0
+        moving = call_t < (ep.t_reached if ep.reached else np.inf)
+        pa.append(
+            dict(
+                collided=ep.collided,
+                reached=ep.reached,
+                t_reached=ep.t_reached,
+                min_d=ep.min_distance,
+                stops=ep.stops,
+                jump=ep.max_jump,
+                cpu=np.asarray(ep.cpu[1:])[moving].tolist(),
+                wall=np.asarray(ep.latency[1:])[moving].tolist(),
+                start_cpu=ep.cpu[0],
+                T=float(t[-1]),
+            )
+        )
+    out.append("\n## Paper arm at 50 Hz (budget 20 ms), spheres of 1-2 cm at 0.1 m/s\n")
+    out.append(C.table(HEAD, [["ours: ReactivePlanner", *summarize(pa)]]))
+    ours = [r for s in SPEEDS for r in results[s, OURS]]
+    cpu_all = np.concatenate([r["cpu"] for r in ours])
+    pa_cpu = np.concatenate([r["cpu"] for r in pa])
+    low = [r for s in SPEEDS[:2] for r in results[s, OURS]]
+    targets = [
+        C.Target("ours: update latency p95 (CPU), Panda", float(np.percentile(cpu_all, 95)) * 1e3, 50, "<=", "ms"),
+        C.Target("ours: executed motions that collided", sum(r["collided"] for r in ours), 0, "<=", spec="d"),
+        C.Target("ours: goal reached at 0.1-0.2 m/s", 100 * np.mean([r["reached"] for r in low]), 95, ">=", "%", ".1f"),
+        C.Target("ours: paper arm update rate at p95 (CPU)", 1 / max(np.percentile(pa_cpu, 95), 1e-9), 50, ">=", "Hz"),
+    ]
+    return C.finish(out, targets, T0, args.out, "bench_reactive")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
