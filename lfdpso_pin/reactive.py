@@ -566,13 +566,18 @@ class ReactivePlanner:
         accel = 1.0 / self.stop_time_s
         taus, phis = _phase_profile(phases, phi_c, rate_c, 1.0, accel, 0.02)
         stage, n_eval = None, 0
-        if len(phases) >= 3:
+        if len(phis) >= 2:
             # Nodes at the profile's samples (DMP grid and ramp samples); the modification lives on them.
             node_ref = np.stack([np.interp(phis, t_grid, q_lfd[:, j]) for j in range(q_lfd.shape[1])], axis=1)
             node_warm = np.stack([np.interp(phis, phases, warm[:, j]) for j in range(warm.shape[1])], axis=1)
             times = t_c + taus
             prev = (prefix.t[-2], A_prefix[-2]) if len(prefix.t) >= 2 and prefix.t[-1] > prefix.t[-2] else None
-            stage, n_eval, A_new = self._optimize(node_ref, node_warm, times, prev, mscene, centres, V, t, deadline)
+            if len(phis) == 2:  # the last segment, to the goal: nothing to optimize, only to check
+                A_new = node_ref + node_warm
+                ok = self._clear(A_new, times, mscene, centres, V, t)
+                stage, n_eval, A_new = ("warm", 0, A_new) if ok else (None, 0, None)
+            else:
+                stage, n_eval, A_new = self._optimize(node_ref, node_warm, times, prev, mscene, centres, V, t, deadline)
             if stage is not None:
                 self._store(phis, A_new)
                 Q = robot.configuration(A_new)
