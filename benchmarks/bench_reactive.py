@@ -246,6 +246,17 @@ def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
     return rows
 
 
+def write_page(out, seed, speed=0.2, i=0):
+    """The MeshCat page of ours on episode i at ``speed``: ``bench_reactive_episode.html``."""
+    from lfdpso_pin.viz import episode_to_html
+
+    robot, _, mpg = C.learned("panda")
+    query, spheres, T = make_episode(robot, mpg, speed, i, seed)
+    ctrl = ReactivePlanner(LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE), clock=time.process_time)
+    ep = simulate(ctrl, robot, query, spheres, t_max=4 * T, latency="cpu")
+    return episode_to_html(ep, robot, query, C.Path(out) / "bench_reactive_episode.html", speed=0.25)
+
+
 def summarize(rows) -> list:
     n = len(rows)
     cpu = np.concatenate([r["cpu"] for r in rows]) if rows else np.zeros(0)
@@ -289,8 +300,12 @@ def main(argv=None) -> int:
     p.add_argument("--peer-episodes", type=int, default=30, help="episodes per speed for the coupling term")
     p.add_argument("--scratch-episodes", type=int, default=10, help="episodes per speed for the from-scratch peers")
     p.add_argument("--paper-episodes", type=int, default=30, help="paper-arm episodes at 50 Hz")
+    p.add_argument("--page-only", action="store_true", help="only write the page of one episode (ours, 0.2 m/s)")
     args = p.parse_args(argv)
     T0 = time.perf_counter()
+    if args.page_only:
+        print(f"wrote {write_page(args.out, args.seed)}")
+        return 0
     import movement_primitives  # noqa: F401  (the bench extra)
     from ompl import util as ou
 
@@ -350,6 +365,8 @@ def main(argv=None) -> int:
         C.Target("ours: goal reached at 0.1-0.2 m/s", 100 * np.mean([r["reached"] for r in low]), 95, ">=", "%", ".1f"),
         C.Target("ours: paper arm update rate at p95 (CPU)", 1 / max(np.percentile(pa_cpu, 95), 1e-9), 50, ">=", "Hz"),
     ]
+    if not args.no_png:
+        out.append(f"\nThe page of episode 0 at 0.2 m/s (ours): {write_page(args.out, args.seed).name}\n")
     return C.finish(out, targets, T0, args.out, "bench_reactive")
 
 

@@ -187,3 +187,14 @@ def test_simulated_episode_checks_the_executed_motion(arm, planner, lfd):
 
     ep2 = simulate(Still(), arm, PAPER_QUERY, [hit], t_max=1.5)
     assert ep2.collided and not ep2.reached
+
+
+def test_update_on_the_last_segment_keeps_going_to_the_goal(arm, planner, lfd):
+    """Near the end only the segment to the goal is left: it is checked and kept, not turned into a stop."""
+    rp = ReactivePlanner(planner, clock=TickClock())
+    m0 = rp.start(PAPER_QUERY, obstacles=[], budget_s=5.0)
+    T = lfd[0][-1]
+    t = T - (lfd[0][1] - lfd[0][0]) - 0.003  # the commit point: the last waypoint before the goal
+    m1 = rp.update(t, m0.at(t), [], budget_s=0.002)
+    assert m1.status == "clear" and m1.reaches_goal and m1.arrival == pytest.approx(T)
+    np.testing.assert_allclose(m1.at(T + 1.0), m0.q[-1], atol=1e-12)
