@@ -210,6 +210,23 @@ def make_episode(robot, mpg, speed, i, seed):
     raise RuntimeError(f"no episode {i} at {speed} m/s")
 
 
+def episode_row(ep, T) -> dict:
+    """The figures of one episode; latency of the updates while the arm is on its way (after arrival they hold)."""
+    moving = np.asarray(ep.call_times[1:]) < (ep.t_reached if ep.reached else np.inf)
+    return dict(
+        collided=ep.collided,
+        reached=ep.reached,
+        t_reached=ep.t_reached,
+        min_d=ep.min_distance,
+        stops=ep.stops,
+        jump=ep.max_jump,
+        cpu=np.asarray(ep.cpu[1:])[moving].tolist(),
+        wall=np.asarray(ep.latency[1:])[moving].tolist(),
+        start_cpu=ep.cpu[0],
+        T=T,
+    )
+
+
 def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
     rows = []
     for i in range(episodes):
@@ -225,24 +242,7 @@ def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             ep = simulate(ctrl, robot, query, spheres, rate_hz=rate, budget_s=budget, t_max=4 * T, latency="cpu")
-        # Latency of the updates while the arm is on its way (the calls after arrival only hold).
-        call_t = np.arange(1, len(ep.cpu)) / rate
-        moving = call_t < (ep.t_reached if ep.reached else np.inf)
-        rows.append(
-            dict(
-                collided=ep.collided,
-                reached=ep.reached,
-                t_reached=ep.t_reached,
-                min_d=ep.min_distance,
-                stops=ep.stops,
-                jump=ep.max_jump,
-                cpu=np.asarray(ep.cpu[1:])[moving[: len(ep.cpu) - 1]].tolist(),
-                wall=np.asarray(ep.latency[1:])[moving[: len(ep.latency) - 1]].tolist(),
-                start_cpu=ep.cpu[0],
-                T=T,
-                episode=ep,
-            )
-        )
+        rows.append(dict(episode_row(ep, T), episode=ep))
     return rows
 
 
@@ -337,22 +337,7 @@ def main(argv=None) -> int:
         spheres = crossing_spheres(arm, t, q, rng, n=int(rng.integers(1, 3)), speed=0.1, radius=(0.01, 0.02))
         ctrl = ReactivePlanner(LfdPsoPlanner(arm, mpg_a, space="joint"), clock=time.process_time)
         ep = simulate(ctrl, arm, query, spheres, rate_hz=50.0, t_max=4 * float(t[-1]), latency="cpu")
-        call_t = np.arange(1, len(ep.cpu)) / 50.0
-        moving = call_t < (ep.t_reached if ep.reached else np.inf)
-        pa.append(
-            dict(
-                collided=ep.collided,
-                reached=ep.reached,
-                t_reached=ep.t_reached,
-                min_d=ep.min_distance,
-                stops=ep.stops,
-                jump=ep.max_jump,
-                cpu=np.asarray(ep.cpu[1:])[moving].tolist(),
-                wall=np.asarray(ep.latency[1:])[moving].tolist(),
-                start_cpu=ep.cpu[0],
-                T=float(t[-1]),
-            )
-        )
+        pa.append(episode_row(ep, float(t[-1])))
     out.append("\n## Paper arm at 50 Hz (budget 20 ms), spheres of 1-2 cm at 0.1 m/s\n")
     out.append(C.table(HEAD, [["ours: ReactivePlanner", *summarize(pa)]]))
     ours = [r for s in SPEEDS for r in results[s, OURS]]

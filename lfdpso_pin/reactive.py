@@ -45,7 +45,7 @@ from scipy.optimize import minimize
 
 from ._blas import one_blas_thread
 from ._validation import as_array, check_positive
-from .collision import CollisionScene
+from .collision import CollisionScene, _no_warm_start  # GJK from the default guess, as every scene
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification, Term
 from .obstacles import Box, Capsule, Sphere, as_obstacles
@@ -240,18 +240,6 @@ class _MovingScene:
                 pen[b, o] = margin - d
                 grad[b, o] = J[:3].T @ n + J[3:].T @ np.cross(lever, n)  # = -dd/dq
         return pen, grad
-
-
-def _no_warm_start(gd) -> None:
-    """GJK from the default guess: a distance does not depend on the previous query (as in collision.py)."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        for req in gd.distanceRequests:
-            req.enable_cached_gjk_guess = False
-        for req in gd.collisionRequests:
-            req.enable_cached_gjk_guess = False
 
 
 class _MovingObstacles(Term):

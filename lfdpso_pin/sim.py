@@ -140,11 +140,17 @@ class Episode:
     reached, t_reached
         The end effector within ``goal_tol`` of the goal, and the first time it is.
     latency, cpu : list of float
-        Per controller call: wall and CPU seconds.
+        Per controller call (``start`` first): wall and CPU seconds.
+    call_times : list of float
+        Simulated time of every call (``start`` at 0).
     stops : int
         Calls whose motion had ``status == "stop"``.
     max_jump : float
         Largest joint-space jump (rad, max over joints) of the command at a switch to a new motion.
+    q_lfd, t_lfd : ndarray or None
+        The controller's LfD motion (its ``q_lfd_``, ``t_lfd_``), for the viewer's ghost.
+    statuses : list of str
+        Status of every call's motion.
     """
 
     t: np.ndarray
@@ -159,6 +165,7 @@ class Episode:
     t_reached: float | None
     latency: list
     cpu: list
+    call_times: list
     stops: int
     max_jump: float
     q_lfd: np.ndarray | None = None
@@ -278,7 +285,7 @@ def simulate(
     def world(k):
         return [Sphere(centers[k, o], radii[o]) for o in range(len(spheres))], vels[k]
 
-    lat, cpu, statuses = [], [], []
+    lat, cpu, statuses, calls = [], [], [], [0.0]
     obs, vel = world(0)
     w0, c0 = time.perf_counter(), time.process_time()
     motion = controller.start(goal, start, obs, vel)
@@ -300,6 +307,7 @@ def simulate(
             obs, vel = world(k)
             w0, c0 = time.perf_counter(), time.process_time()
             new = controller.update(tk, q_exec[k], obs, vel, budget_s)
+            calls.append(float(tk))
             w, c = time.perf_counter() - w0, time.process_time() - c0
             lat.append(w), cpu.append(c)
             statuses.append(new.status)
@@ -327,6 +335,7 @@ def simulate(
         t_reached=float(times[near[0]]) if near.size else None,
         latency=lat,
         cpu=cpu,
+        call_times=calls,
         stops=sum(s == "stop" for s in statuses[1:]),
         max_jump=max_jump,
         q_lfd=q_lfd,
