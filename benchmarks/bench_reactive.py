@@ -254,7 +254,9 @@ def write_page(out, seed, speed=0.2, i=0):
     query, spheres, T = make_episode(robot, mpg, speed, i, seed)
     ctrl = ReactivePlanner(LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE), clock=time.process_time)
     ep = simulate(ctrl, robot, query, spheres, t_max=4 * T, latency="cpu")
-    return episode_to_html(ep, robot, query, C.Path(out) / "bench_reactive_episode.html", speed=0.25)
+    # The ghost drawn with the collision geometry (primitives): half the page (the visual meshes are 8 MB).
+    path = C.Path(out) / "bench_reactive_episode.html"
+    return episode_to_html(ep, robot, query, path, speed=0.25, ghost="collision")
 
 
 def summarize(rows) -> list:

@@ -38,16 +38,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import coal
 import numpy as np
-import pinocchio as pin
 from scipy.optimize import minimize
 
 from ._blas import one_blas_thread
+from ._spacetime import MovingObstacles, MovingScene
 from ._validation import as_array, check_positive
-from .collision import CollisionScene, _no_warm_start  # GJK from the default guess, as every scene
+from .collision import CollisionScene
 from .errors import InfeasibleError, LfdPsoError
-from .fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification, Term
+from .fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification
 from .obstacles import Box, Capsule, Sphere, as_obstacles
 from .planner import LfdPsoPlanner
 from .swarm import PSO
@@ -121,169 +120,6 @@ class Motion:
 
 class _Deadline(Exception):
     pass
-
-
-class _MovingScene:
-    """The robot's links against obstacles whose positions are part of the configuration.
-
-    A copy of the robot's model gets one translation joint per sphere (after the robot's own
-    joints, so the link geometries keep their parent joints): the configuration
-    ``[q, c_1, ..., c_O]`` places the arm and every sphere centre at once. One batched Pinocchio
-    call (kinematics and Coal's tests in C++) then checks a whole motion against spheres that move.
-    Boxes and capsules are static, on the universe joint.
-    """
-
-    def __init__(self, robot, obstacles, nthreads: int = 1):
-        model = pin.Model(robot.model)
-        gm = pin.GeometryModel()
-        links = []
-        for go in robot.collision_model.geometryObjects:
-            if not go.disableCollision:
-                links.append(gm.addGeometryObject(go.copy()))
-        self.spheres = [k for k, o in enumerate(obstacles) if isinstance(o, Sphere)]
-        obs_ids = []
-        for k, o in enumerate(obstacles):
-            if isinstance(o, Sphere):
-                jid = model.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(), f"lfdpso_obstacle_{k}")
-                geom, placement, parent = coal.Sphere(o.radius), pin.SE3.Identity(), jid
-            else:
-                (geom, placement), parent = o.to_coal(), 0
-            obs_ids.append(gm.addGeometryObject(pin.GeometryObject(f"lfdpso_obstacle_{k}", parent, 0, placement, geom)))
-        self.pairs = [[] for _ in obstacles]
-        for o, oid in enumerate(obs_ids):
-            for g in links:
-                self.pairs[o].append(len(gm.collisionPairs))
-                gm.addCollisionPair(pin.CollisionPair(g, oid))
-        self.pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
-        self.model, self.gm, self.robot = model, gm, robot
-        self.data = model.createData()
-        self.nq_robot, self.nv_robot = robot.model.nq, robot.model.nv
-        self.gdatas = [self._data(p) for p in self.pairs]  # one per obstacle: computeDistances gives its closest pair
-        self._pools: dict = {}  # batched yes/no tests, one pool per security margin
-        self.nthreads = nthreads
-
-    def _data(self, active) -> pin.GeometryData:
-        gd = self.gm.createData()
-        _no_warm_start(gd)
-        keep = set(active)
-        for k in range(len(self.gm.collisionPairs)):
-            if k not in keep:
-                gd.deactivateCollisionPair(k)
-        return gd
-
-    def configurations(self, A, C) -> np.ndarray:
-        """Joint angles (B, nv) and sphere centres (B, O_spheres, 3) -> configurations (B, nq_aug)."""
-        Q = self.robot.configuration(A) if self.nq_robot != self.nv_robot else A
-        return np.ascontiguousarray(np.concatenate([Q, C.reshape(len(A), -1)], axis=1))
-
-    def hits(self, Qa, margin: float, stop_at_first: bool = False) -> np.ndarray:
-        """Whether some link comes within ``margin`` of some obstacle, per configuration (B,).
-
-        ``stop_at_first``: stop at the first configuration that hits (the others are then False).
-        """
-        pool = self._pools.get(margin)
-        if pool is None:
-            pool = pin.GeometryPool(self.model, self.gm, self.nthreads)
-            for gd in pool.getGeometryDatas():
-                _no_warm_start(gd)
-                for req in gd.collisionRequests:
-                    req.security_margin = margin
-            self._pools[margin] = pool
-        if len(Qa) == 0:
-            return np.zeros(0, dtype=bool)
-        if stop_at_first:
-            return self._first_hit(pool, Qa)
-        return np.asarray(pin.computeCollisionsInParallel(self.nthreads, pool, Qa.T, True), dtype=bool)
-
-    def _first_hit(self, pool, Qa, chunk: int = 128) -> np.ndarray:
-        out = np.zeros(len(Qa), dtype=bool)
-        for i in range(0, len(Qa), chunk):
-            out[i : i + chunk] = pin.computeCollisionsInParallel(self.nthreads, pool, Qa[i : i + chunk].T, True)
-            if out[i : i + chunk].any():
-                break
-        return out
-
-    def min_distance(self, Qa) -> float:
-        """Smallest signed distance over the configurations, links and obstacles (exact, slow path)."""
-        d = np.inf
-        for q in Qa:
-            for gd in self.gdatas:
-                k = pin.computeDistances(self.model, self.data, self.gm, gd, q)
-                d = min(d, gd.distanceResults[k].min_distance)
-        return float(d)
-
-    def penetration_gradient(self, Qa, margin: float):
-        """``max(0, margin - d)`` per configuration and obstacle (B, O), and its gradient in the robot's
-        joint angles (B, O, nv): Coal's witness points and normals with the joint Jacobians, as in
-        :meth:`lfdpso_pin.collision.CollisionScene.penetration_gradient`."""
-        n_obs = len(self.gdatas)
-        pen, grad = np.zeros((len(Qa), n_obs)), np.zeros((len(Qa), n_obs, self.nv_robot))
-        near = np.flatnonzero(self.hits(Qa, margin))
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        model, data = self.model, self.data
-        for b in near:
-            q = Qa[b]
-            have_jac = False
-            for o, gd in enumerate(self.gdatas):
-                k = pin.computeDistances(model, data, self.gm, gd, q)
-                r = gd.distanceResults[k]
-                d = r.min_distance
-                if d >= margin:
-                    continue
-                if not have_jac:
-                    pin.computeJointJacobians(model, data, q)
-                    have_jac = True
-                j = self.pair_joint[k]
-                J = pin.getJointJacobian(model, data, j, lwa)[:, : self.nv_robot]
-                n = np.array(r.normal)
-                lever = np.array(r.getNearestPoint1()) - data.oMi[j].translation
-                pen[b, o] = margin - d
-                grad[b, o] = J[:3].T @ n + J[3:].T @ np.cross(lever, n)  # = -dd/dq
-        return pen, grad
-
-
-class _MovingObstacles(Term):
-    """Penetration depth of the arm into the predicted obstacles at the waypoints and segment midpoints.
-
-    The depth-only obstacle term of eq. (13) (graded, without the count), with each checked
-    configuration against the spheres where they are predicted at its time. ``centres`` holds the
-    sphere centres at the interior waypoints, then at the N - 1 segment midpoints.
-    """
-
-    def __init__(self, mscene: _MovingScene, centres, margin, weight, length_unit, hinge):
-        super().__init__(weight, "obsavo")
-        self.mscene, self.centres, self.margin = mscene, centres, margin
-        self.length_unit, self.hinge = length_unit, hinge
-        self.last_max_depth = None
-
-    def _eval(self, P, grad: bool):
-        S, N, d = P.shape
-        pts = np.concatenate([P[:, 1:-1], 0.5 * (P[:, :-1] + P[:, 1:])], axis=1)  # (S, M, d)
-        M = pts.shape[1]
-        C = np.broadcast_to(self.centres, (S, *self.centres.shape)).reshape(S * M, -1)
-        Qa = self.mscene.configurations(pts.reshape(S * M, d), C)
-        pen, g = self.mscene.penetration_gradient(Qa, self.margin)
-        w = self.hinge
-        h = np.where(pen < w, pen * pen / (2 * w), pen - 0.5 * w) if w > 0 else pen
-        dh = np.minimum(pen / w, 1.0) if w > 0 else (pen > 0).astype(float)
-        value = h.reshape(S, -1).sum(axis=1) / self.length_unit
-        self.last_max_depth = pen.reshape(S, -1).max(axis=1, initial=0.0)
-        if not grad:
-            return value, None
-        G = np.einsum("bo,bov->bv", dh, g).reshape(S, M, d) / self.length_unit
-        out = np.zeros_like(P)
-        n = N - 2
-        out[:, 1:-1] = G[:, :n]
-        out[:, :-1] += 0.5 * G[:, n:]
-        out[:, 1:] += 0.5 * G[:, n:]
-        return value, out
-
-    def value(self, P, P_mod):
-        return self._eval(P, False)[0]
-
-    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
-        v, g = self._eval(P, True)
-        return v, g, None
 
 
 def _phase_profile(phases, phi_c, r0, r1, accel, dt):
@@ -410,7 +246,7 @@ class ReactivePlanner:
         if key not in self._scenes:
             if len(self._scenes) > 16:
                 self._scenes.clear()
-            self._scenes[key] = _MovingScene(self.robot, obs, self.nthreads)
+            self._scenes[key] = MovingScene(self.robot, obs, self.nthreads)
         mscene = self._scenes[key]
         centres = np.array([obs[k].center for k in mscene.spheres]).reshape(-1, 3)
         return mscene, centres, V[mscene.spheres]
@@ -633,7 +469,7 @@ class ReactivePlanner:
         pt_times = np.concatenate([all_times[1:-1], 0.5 * (all_times[:-1] + all_times[1:])])
         C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
         buffer = pl.polish_buffer
-        term = _MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
+        term = MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
         fit = Fitness(
             [
                 MinModification(w["minmod"]),

@@ -23,6 +23,7 @@ LAYERS = [
     {"demonstrations", "dmp", "collision", "fitness", "swarm"},
     {"generalization", "polish", "scene"},
     {"planner", "paper"},
+    {"_spacetime"},  # checks against moving spheres (reactive's)
     {"reactive"},  # online re-planning (#24): builds on the planner's settings
     {"sim"},  # the simulated clock for online controllers
     {"plot"},
