@@ -46,6 +46,7 @@ Writes ``bench_reactive.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 
@@ -195,7 +196,7 @@ class OmplController:
         return self._plan(t, self.robot.angles(q_now), obstacles)
 
 
-def make_episode(robot, mpg, speed, i, seed):
+def make_episode(robot, mpg, speed, i, seed, walk=0.0):
     """Query and crossing spheres of episode i at a speed; depends only on (seed, i) (the same for every speed)."""
     rng = np.random.default_rng([seed, i])
     for _ in range(50):  # a query whose goal pose no track passes after the LfD's end is drawn again
@@ -206,6 +207,8 @@ def make_episode(robot, mpg, speed, i, seed):
             spheres = crossing_spheres(robot, t, q, rng, n=n, speed=speed, radius=(0.03, 0.06), t_max=4 * float(t[-1]))
         except LfdPsoError:
             continue
+        if walk:
+            spheres = [dataclasses.replace(s, walk=walk) for s in spheres]
         return query, spheres, float(t[-1])
     raise RuntimeError(f"no episode {i} at {speed} m/s")
 
@@ -227,10 +230,10 @@ def episode_row(ep, T) -> dict:
     )
 
 
-def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
+def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None, walk=0.0):
     rows = []
     for i in range(episodes):
-        query, spheres, T = make_episode(robot, mpg, speed, i, seed)
+        query, spheres, T = make_episode(robot, mpg, speed, i, seed, walk)
         if method == OURS:
             ctrl = ReactivePlanner(LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE), clock=time.process_time)
         elif method == COUPLING:
@@ -241,7 +244,9 @@ def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None):
             ctrl = OmplController(robot, mpg)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
-            ep = simulate(ctrl, robot, query, spheres, rate_hz=rate, budget_s=budget, t_max=4 * T, latency="cpu")
+            ep = simulate(
+                ctrl, robot, query, spheres, rate_hz=rate, budget_s=budget, t_max=4 * T, latency="cpu", seed=i
+            )
         rows.append(dict(episode_row(ep, T), episode=ep))
     return rows
 
@@ -303,6 +308,13 @@ def main(argv=None) -> int:
     p.add_argument("--scratch-episodes", type=int, default=10, help="episodes per speed for the from-scratch peers")
     p.add_argument("--paper-episodes", type=int, default=30, help="paper-arm episodes at 50 Hz")
     p.add_argument("--page-only", action="store_true", help="only write the page of one episode (ours, 0.2 m/s)")
+    p.add_argument(
+        "--walk",
+        type=float,
+        default=0.0,
+        help="random walk of the spheres' velocities, m/s per sqrt(s) (speeds kept in 0.05-0.3 m/s); 0: constant",
+    )
+    p.add_argument("--methods", nargs="+", choices=("ours", "coupling", "scratch", "ompl"), help="run only these")
     args = p.parse_args(argv)
     T0 = time.perf_counter()
     if args.page_only:
@@ -319,15 +331,24 @@ def main(argv=None) -> int:
     n_scr = 1 if args.quick else args.scratch_episodes
     robot, _, mpg = C.learned("panda")
     out = [C.header("bench_reactive: online adaptation around moving spheres (Panda, 20 Hz)", args.quick)]
+    keys = {"ours": OURS, "coupling": COUPLING, "scratch": SCRATCH, "ompl": OMPL}
+    chosen = [keys[m] for m in args.methods] if args.methods else list(keys.values())
+    sizes = {OURS: n_ep, COUPLING: n_peer, SCRATCH: n_scr, OMPL: n_scr}
+    if args.walk:
+        out.append(
+            f"\nThe spheres' velocities follow a random walk of {args.walk:g} m/s per sqrt(s) (speeds kept "
+            "within 0.05-0.3 m/s; the speed column is the initial speed): the controllers are given the current "
+            "velocity, and the prediction is wrong.\n"
+        )
     results = {}
     for speed in SPEEDS:
-        for method, n in ((OURS, n_ep), (COUPLING, n_peer), (SCRATCH, n_scr), (OMPL, n_scr)):
+        for method in chosen:
             t0 = time.perf_counter()
-            results[speed, method] = run(method, robot, mpg, speed, n, args.seed)
+            results[speed, method] = run(method, robot, mpg, speed, sizes[method], args.seed, walk=args.walk)
             print(f"  {speed} m/s {method}: {time.perf_counter() - t0:.1f} s", flush=True)
     for speed in SPEEDS:
         out.append(f"\n## Spheres at {speed:g} m/s\n")
-        out.append(C.table(HEAD, [[m, *summarize(results[speed, m])] for m in (OURS, COUPLING, SCRATCH, OMPL)]))
+        out.append(C.table(HEAD, [[m, *summarize(results[speed, m])] for m in chosen]))
     # The paper arm at 50 Hz: 1-2 spheres of 1-2 cm at 0.1 m/s, budget 20 ms.
     arm, _, mpg_a = C.learned("paper-arm")
     n_pa = 3 if args.quick else args.paper_episodes
@@ -340,18 +361,24 @@ def main(argv=None) -> int:
         ctrl = ReactivePlanner(LfdPsoPlanner(arm, mpg_a, space="joint"), clock=time.process_time)
         ep = simulate(ctrl, arm, query, spheres, rate_hz=50.0, t_max=4 * float(t[-1]), latency="cpu")
         pa.append(episode_row(ep, float(t[-1])))
-    out.append("\n## Paper arm at 50 Hz (budget 20 ms), spheres of 1-2 cm at 0.1 m/s\n")
-    out.append(C.table(HEAD, [["ours: ReactivePlanner", *summarize(pa)]]))
+    if pa:
+        out.append("\n## Paper arm at 50 Hz (budget 20 ms), spheres of 1-2 cm at 0.1 m/s\n")
+        out.append(C.table(HEAD, [["ours: ReactivePlanner", *summarize(pa)]]))
     ours = [r for s in SPEEDS for r in results[s, OURS]]
     cpu_all = np.concatenate([r["cpu"] for r in ours])
-    pa_cpu = np.concatenate([r["cpu"] for r in pa])
+    pa_cpu = np.concatenate([r["cpu"] for r in pa]) if pa else np.zeros(1)
     low = [r for s in SPEEDS[:2] for r in results[s, OURS]]
     targets = [
         C.Target("ours: update latency p95 (CPU), Panda", float(np.percentile(cpu_all, 95)) * 1e3, 50, "<=", "ms"),
         C.Target("ours: executed motions that collided", sum(r["collided"] for r in ours), 0, "<=", spec="d"),
         C.Target("ours: goal reached at 0.1-0.2 m/s", 100 * np.mean([r["reached"] for r in low]), 95, ">=", "%", ".1f"),
-        C.Target("ours: paper arm update rate at p95 (CPU)", 1 / max(np.percentile(pa_cpu, 95), 1e-9), 50, ">=", "Hz"),
     ]
+    if pa:
+        targets.append(
+            C.Target(
+                "ours: paper arm update rate at p95 (CPU)", 1 / max(np.percentile(pa_cpu, 95), 1e-9), 50, ">=", "Hz"
+            )
+        )
     if not args.no_png:
         out.append(f"\nThe page of episode 0 at 0.2 m/s (ours): {write_page(args.out, args.seed).name}\n")
     return C.finish(out, targets, T0, args.out, "bench_reactive")
