@@ -25,7 +25,7 @@ class MovingScene:
     joints, so the link geometries keep their parent joints): the configuration
     ``[q, c_1, ..., c_O]`` places the arm and every sphere centre at once. One batched Pinocchio
     call (kinematics and Coal's tests in C++) then checks a whole motion against spheres that move.
-    Boxes and capsules are static, on the universe joint.
+    Other primitives (boxes, capsules, cylinders, cones) are static, on the universe joint.
     """
 
     def __init__(self, robot, obstacles, nthreads: int = 1):

@@ -401,6 +401,8 @@ class LfdPsoPlanner:
                 f"the generalizer was trained on {n_joints}-joint trajectories, but robot "
                 f"{robot.name!r} has {robot.nv} joints: fit it on this robot's demonstrations"
             )
+        if getattr(generalizer, "locked_joints_", None) is not None:  # fingers open vs closed: another robot
+            generalizer.check_locked_joints(robot.locked_joints)
         self._set_obstacles(obstacles)
 
     def _set_obstacles(self, obstacles) -> None:

@@ -47,7 +47,7 @@ from ._validation import as_array, check_positive
 from .collision import CollisionScene
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification
-from .obstacles import Box, Capsule, Sphere, as_obstacles
+from .obstacles import Mesh, PointCloud, Sphere, as_obstacles
 from .planner import LfdPsoPlanner
 from .swarm import PSO
 
@@ -231,9 +231,10 @@ class ReactivePlanner:
     def _obstacles(self, obstacles, velocities):
         obs = as_obstacles(obstacles)
         for k, o in enumerate(obs):
-            if not isinstance(o, (Sphere, Box, Capsule)):
+            if isinstance(o, (Mesh, PointCloud)):
                 raise LfdPsoError(
-                    f"obstacles[{k}] is a {type(o).__name__}: the reactive planner takes spheres, boxes and capsules"
+                    f"obstacles[{k}] is a {type(o).__name__}: the reactive planner takes spheres (moving or not) "
+                    "and static primitives (boxes, capsules, cylinders, cones)"
                 )
         V = np.zeros((len(obs), 3))
         if velocities is not None:
@@ -263,7 +264,7 @@ class ReactivePlanner:
             Goal point, m.
         start : array_like, (nq,), optional
             Start configuration; default ``robot.q_ref``.
-        obstacles : list of Sphere, Box, Capsule or (O, 4) sphere rows
+        obstacles : list of Sphere, Box, Capsule, Cylinder, Cone, or (O, 4) sphere rows
         velocities : array_like, (O, 3), optional
             Sphere velocities, m/s (zero: static).
         t : float
@@ -306,7 +307,7 @@ class ReactivePlanner:
             The caller's clock, s (the same clock as :meth:`start`'s ``t``).
         q_now : array_like, (nq,)
             The arm's configuration at ``t``.
-        obstacles : list of Sphere, Box, Capsule or (O, 4) sphere rows
+        obstacles : list of Sphere, Box, Capsule, Cylinder, Cone, or (O, 4) sphere rows
             Where the obstacles are at ``t``.
         velocities : array_like, (O, 3), optional
             Their velocities, m/s: the prediction is ``center + velocity * (time - t)``.
