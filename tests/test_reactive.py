@@ -198,3 +198,21 @@ def test_update_on_the_last_segment_keeps_going_to_the_goal(arm, planner, lfd):
     m1 = rp.update(t, m0.at(t), [], budget_s=0.002)
     assert m1.status == "clear" and m1.reaches_goal and m1.arrival == pytest.approx(T)
     np.testing.assert_allclose(m1.at(T + 1.0), m0.q[-1], atol=1e-12)
+
+
+def test_random_walk_tracks_are_seeded_and_keep_their_speed_range():
+    s = MovingSphere((0.0, 0.0, 0.0), 0.02, (0.1, 0.0, 0.0), walk=0.5, speed_range=(0.05, 0.3))
+    times = np.linspace(0.0, 2.0, 1001)
+    P1, V1 = s.track(times, np.random.default_rng(7))
+    P2, V2 = s.track(times, np.random.default_rng(7))
+    P3, _ = s.track(times, np.random.default_rng(8))
+    np.testing.assert_array_equal(P1, P2)
+    assert not np.array_equal(P1, P3)
+    speed = np.linalg.norm(V1, axis=1)
+    assert speed.min() >= 0.05 - 1e-12 and speed.max() <= 0.3 + 1e-12
+    # Positions integrate the velocities (explicit Euler on the sample times).
+    np.testing.assert_allclose(np.diff(P1, axis=0), V1[1:] * np.diff(times)[:, None], atol=1e-15)
+    # Without a walk: exactly center + velocity * t.
+    c = MovingSphere((0.1, 0.2, 0.3), 0.02, (0.0, -0.2, 0.1))
+    P, _ = c.track(times, np.random.default_rng(0))
+    np.testing.assert_allclose(P, np.array([0.1, 0.2, 0.3]) + times[:, None] * np.array([0.0, -0.2, 0.1]), atol=1e-15)
