@@ -10,8 +10,8 @@ returns:
   after ``t + budget_s``: positions and velocities are those of the last command there, so the
   arm may switch to the new motion at any instant before ``t_c`` (the planner's latency)
   without a jump. After ``t_c`` the path is piecewise linear in joint space, as every plan of
-  :class:`~lfdpso_pin.planner.LfdPsoPlanner`; the phase rate changes (stop, resume) ramp linearly,
-  so the speed along the path is continuous.
+  :class:`~lfdpso_pin.planner.LfdPsoPlanner` (the velocity changes at the waypoints, as there);
+  the phase rate changes (stop, resume) ramp linearly, sampled every 20 ms, instead of jumping.
 * **Clear of the predicted obstacles.** From ``t_c`` on, every waypoint and every sub-step is
   whole-arm clear (exact Coal distances, every link) by ``r_safe`` of the obstacles *at their
   predicted positions at that instant*: ``center + velocity * (time - t)``. Sub-steps are dense
@@ -20,8 +20,8 @@ returns:
 * **A stop, said so.** When no clear motion is found within the budget, the motion is a stop:
   the last command up to ``t_c``, then a constant deceleration of the phase rate along the same
   path; ``Motion.status == "stop"`` (``report["stop_clear"]`` says whether the stop itself is clear
-  of the predictions). The next update tries again from where the arm is; the robot resumes with
-  a ramp and still arrives at the goal, later.
+  of the predictions, None when no time was left to check it). The next update tries again from
+  where the arm is; the robot resumes with a ramp and still arrives at the goal, later.
 * **Within budget.** Every optimizer evaluation checks the clock; the final exact check's time is
   reserved from the measured cost of the previous ones. ``report["latency_s"]`` is the measured
   wall time of the call.
@@ -78,8 +78,10 @@ class Motion:
     t_commit : float
         The commit time ``t_c``: the motion equals the last command before it.
     report : dict
-        ``stage`` (``"warm"``, ``"polish"``, ``"swarm"``, ``"stop"``, ``"hold"``), ``latency_s``,
-        ``n_evaluations``, ``min_predicted_distance_m``, ``checks``, ``stop_clear``, ``reason``.
+        ``stage`` (``"warm"``: the warm start passed the check; ``"polish"``, ``"swarm"``, ``"stop"``,
+        ``"hold"``: at the goal), ``n_evaluations``, ``checked_clear`` (the motion from ``t_commit``
+        passed the exact check), ``latency_s`` (on the planner's clock); for a stop also
+        ``stop_clear`` and ``reason``.
     """
 
     t: np.ndarray
@@ -415,7 +417,7 @@ class ReactivePlanner:
                     duration=T,
                 )
                 return self._finish_report(new, CLEAR, stage, t0, mscene, centres, V, t, n_eval, clear=True)
-        return self._stop(old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval)
+        return self._stop(old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval, deadline)
 
     def _store(self, phis, A):
         """Keep the new path as the modification on the DMP's grid (for the next warm start)."""
@@ -424,8 +426,12 @@ class ReactivePlanner:
         for j in range(A.shape[1]):
             self._mod[after, j] = np.interp(t_grid[after], phis, A[:, j]) - self._q_lfd[after, j]
 
-    def _stop(self, old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval) -> Motion:
-        """The last command to t_c, then the phase rate decelerates to zero along the same path."""
+    def _stop(self, old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval, deadline) -> Motion:
+        """The last command to t_c, then the phase rate decelerates to zero along the same path.
+
+        The stop is checked only if the check fits in what is left of the budget (it is returned
+        either way: there is nothing else to return); ``report["stop_clear"]`` is None otherwise.
+        """
         phi_c = float(prefix.phase[-1])
         path_phase, path_q = old.phase, old.q
         later = path_phase > phi_c + 1e-12
@@ -440,6 +446,9 @@ class ReactivePlanner:
             t_commit=t_c,
             duration=self.duration,
         )
+        n_checks = 2 * len(motion.t) * (self._substeps + 1)
+        if self.clock() + 1.5 * self._check_cost * n_checks > deadline:
+            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear="unchecked")
         return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
 
     def _optimize(self, ref, warm, times, prev, mscene, centres, V, t, deadline):
@@ -645,19 +654,16 @@ class ReactivePlanner:
         return clear
 
     def _finish_report(self, motion, status, stage, t0, mscene, centres, V, t, n_eval=0, clear=None) -> Motion:
-        """The motion with its status and report; ``clear`` None: check it from ``t_commit`` on."""
+        """The motion with its status and report; ``clear`` None: check it from ``t_commit`` on
+        ("unchecked": not checked, for want of time)."""
         if clear is None:
             A = self.robot.angles(motion.q)
             after = motion.t >= motion.t_commit - 1e-12
             clear = self._clear(A[after], motion.t[after], mscene, centres, V, t) if after.sum() >= 2 else True
-        report = dict(
-            stage=stage,
-            n_evaluations=int(n_eval),
-            checked_clear=bool(clear),
-            latency_s=self.clock() - t0,
-        )
+        clear = None if clear == "unchecked" else bool(clear)
+        report = dict(stage=stage, n_evaluations=int(n_eval), checked_clear=clear, latency_s=self.clock() - t0)
         if status == STOP:
-            report["stop_clear"] = bool(clear)
+            report["stop_clear"] = clear  # None: no time was left to check it
             report["reason"] = "no motion clear of the predicted obstacles was found within the budget"
         return Motion(
             t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=motion.t_commit,
