@@ -464,7 +464,8 @@ class ReactivePlanner:
         nv = ref.shape[1]
         # The path: [prev,] commit point, free waypoints, goal. The previous sample takes part in
         # the acceleration term, so that the path bends as little as it can at t_c; it and the
-        # commit point are fixed (an endpoint, and zero-width bounds).
+        # commit point are fixed (not variables of either phase), as is the goal. P_mod is the
+        # modification of the LfD (MinModification, eq. 10), zero on the fixed rows.
         base = ref.copy()
         base[0] += warm[0]
         mod0 = warm.copy()
