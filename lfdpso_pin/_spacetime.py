@@ -151,7 +151,7 @@ class MovingObstacles(Term):
         self.length_unit, self.hinge = length_unit, hinge
         self.last_max_depth = None
 
-    def _eval(self, P, grad: bool):
+    def _depth(self, P, grad: bool):
         S, N, d = P.shape
         pts = np.concatenate([P[:, 1:-1], 0.5 * (P[:, :-1] + P[:, 1:])], axis=1)  # (S, M, d)
         M = pts.shape[1]
@@ -174,8 +174,8 @@ class MovingObstacles(Term):
         return value, out
 
     def value(self, P, P_mod):
-        return self._eval(P, False)[0]
+        return self._depth(P, False)[0]
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
-        v, g = self._eval(P, True)
+        v, g = self._depth(P, True)
         return v, g, None
