@@ -38,6 +38,7 @@ ORDER = [
     "bench_coupling",
     "bench_moveit",
     "bench_requests",
+    "bench_reactive",
 ]
 README = "README-tables.md"
 

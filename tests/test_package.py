@@ -24,6 +24,9 @@ LAYERS = [
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"generalization", "polish", "scene", "lfd", "search"},
     {"planner", "paper"},
+    {"_spacetime"},  # checks against moving spheres (reactive's)
+    {"reactive"},  # online re-planning (#24): builds on the planner's settings
+    {"sim"},  # the simulated clock for online controllers
     {"plot"},
     {"viz"},
     {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
