@@ -32,12 +32,8 @@ format: $(VENV)/.installed
 	$(BIN)/ruff format lfdpso_pin demos tests benchmarks urdf
 	$(BIN)/ruff check --fix lfdpso_pin demos tests benchmarks urdf
 
-# The headless-Chromium test runs in a pytest process of its own, first: after tests/test_batch.py (Dask
-# clusters) in the same process, Chromium hung past its 150 s limit in a fresh clone (cause not found
-# yet; alone, or after test_arms.py only, it renders in ~10 s).
 test: lint $(VENV)/.installed
-	$(BIN)/python -m pytest -q -m browser tests
-	$(BIN)/python -m pytest -q -m 'not browser' tests --nbmake notebooks
+	$(BIN)/python -m pytest -q tests --nbmake notebooks
 	$(MAKE) wheel-check
 
 # Build the wheel, install it non-editable into a clean venv, and plan from a folder outside the
