@@ -18,7 +18,8 @@ from .errors import (
 from .generalization import MPG, RTG
 from .goals import ConfigurationGoal
 from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
-from .planner import LfdPsoPlanner, Plan
+from .planner import LfdPsoPlanner
+from .plans import Plan
 from .robot import Robot, example_robot_data_dir, load_robot
 from .scene import load_scene, save_scene
 from .swarm import PSO, GaussianSwarm

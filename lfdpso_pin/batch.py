@@ -56,7 +56,7 @@ from ._settings import (
 )
 from ._validation import check_positive
 from .errors import LfdPsoError
-from .planner import Plan
+from .plans import Plan
 
 __all__ = [
     "RESULTS_FILE",

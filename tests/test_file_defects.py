@@ -373,7 +373,7 @@ def test_every_member_a_model_saves_is_read_back(tmp_path, robot, mpg):
 
 
 def test_every_member_a_plan_saves_is_read_back(plan_file):
-    from lfdpso_pin.planner import _PLAN_KEYS
+    from lfdpso_pin.plans import _PLAN_KEYS
 
     with np.load(plan_file, allow_pickle=False) as z:
         assert set(z.files) <= set(_PLAN_KEYS), set(z.files) - set(_PLAN_KEYS)

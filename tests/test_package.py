@@ -23,6 +23,7 @@ LAYERS = [
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"generalization", "polish", "scene", "lfd", "search"},
+    {"plans"},  # a plan and its file: what the planner returns
     {"planner", "paper"},
     {"_spacetime"},  # checks against moving spheres (reactive's)
     {"reactive"},  # online re-planning (#24): builds on the planner's settings
@@ -34,7 +35,7 @@ LAYERS = [
     {"cli"},
 ]
 # Plan.to_html is a convenience for the viewer below it; the import is lazy and one way at run time.
-ALLOWED_BACK_EDGES = {("planner", "viz")}
+ALLOWED_BACK_EDGES = {("plans", "viz")}
 
 
 def _layer(name):
