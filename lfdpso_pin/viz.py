@@ -36,21 +36,40 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import io
-import os
-import selectors
-import subprocess
-import sys
-import tempfile
 import time
 import webbrowser
 from pathlib import Path
-from urllib.parse import urlparse
 
 import numpy as np
 
 from ._io import write_text
 from ._validation import as_array, check_positive
+from ._viz_page import _compact_page, _overlay_html
+from ._viz_scene import (
+    _Y_TO_Z,
+    ADAPTED_COLOR,
+    BACKGROUND_BOTTOM,
+    BACKGROUND_TOP,
+    GHOST_RGBA,
+    LFD_COLOR,
+    OBSTACLE_COLOR,
+    SCENE_ROOT,
+    _draw_scene_files,
+    _geometry_corners,
+    _ghost_model,
+    _ghost_visualizer_class,
+    _NodeNames,
+    _obstacle_corners,
+    _other_obstacles,
+    _read_scene_files,
+    _record,
+    _rotation_y_to,
+    _set_obstacle_object,
+    _sphere_names,
+    _sphere_points,
+    _translation,
+)
+from ._viz_server import LOCALHOST, _Server
 from .errors import LfdPsoError
 from .plot import avoidance_view
 
@@ -70,68 +89,12 @@ __all__ = [
     "LOCALHOST",
 ]
 
-#: Obstacle spheres: magenta, a hue (298 deg) far from the paper arm's blue (220) and orange (35)
-#: links and from both trails, so a screenshot can be classified by hue.
-OBSTACLE_COLOR = 0xD81BE0
-OBSTACLE_OPACITY = 0.4
-#: The LfD end-effector trail (before adaptation): red.
-LFD_COLOR = 0xE01010
-#: The adapted end-effector trail: green.
-ADAPTED_COLOR = 0x10B020
-#: Opacity of the obstacles' "x-ray" copy, drawn without depth test: what the robot hides of an
-#: obstacle still shows faintly through it (on the Panda, the arm stands in front of the obstacles).
-OBSTACLE_XRAY_OPACITY = 0.15
-#: The ghost robot that replays the LfD motion: translucent neutral grey (no hue of its own). It
-#: writes no depth, so the obstacles and trails behind it are never culled by it.
-GHOST_RGBA = (0.55, 0.55, 0.6, 0.15)
-#: A light grey gradient replaces MeshCat's sky-blue default, which would drown blue-ish colours.
-BACKGROUND_TOP = (0.96, 0.96, 0.96)
-BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
-#: Every object of the scene lives under this node of ``/meshcat``.
-SCENE_ROOT = "lfdpso"
-LOCALHOST = "127.0.0.1"
-
 #: Direction from the scene centre to the camera (MeshCat world, z up) whose heading is taken when
 #: the direction chosen from the geometry is vertical: front right, above.
 _DEFAULT_VIEW = (0.6, -1.0, 0.8)
 #: Elevation bounds of the automatic camera, degrees: a little above the horizon for depth, never
 #: near the vertical (MeshCat keeps z up on screen, and a top view would hide the heights).
 _ELEVATION = (15.0, 60.0)
-_SERVER_START_TIMEOUT = 30.0
-_ZMQ_TIMEOUT_MS = 120_000
-
-# Runs meshcat-server with tornado bound to 127.0.0.1. meshcat's own main() calls app.listen(port)
-# with no address, which listens on all interfaces. The watchdog stops the server when the process
-# that started it is gone (killed without running atexit), so no server outlives its owner.
-_LAUNCHER = r"""
-import os, sys
-import tornado.ioloop, tornado.web
-_listen = tornado.web.Application.listen
-def _listen_localhost(self, port, address=None, **kwargs):
-    return _listen(self, port, "127.0.0.1", **kwargs)
-tornado.web.Application.listen = _listen_localhost
-_owner = int(sys.argv[1])
-def _watchdog():
-    if os.getppid() != _owner:
-        os._exit(0)
-tornado.ioloop.PeriodicCallback(_watchdog, 1000).start()
-sys.argv = ["meshcat-server"]
-from meshcat.servers.zmqserver import main
-main()
-"""
-
-
-def _import_meshcat():
-    # meshcat 0.3.2 imports zmq.eventloop.ioloop, deprecated since pyzmq 17: not the user's concern.
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
-        import meshcat.servers.zmqserver  # noqa: F401
-    return meshcat
 
 
 def default_root_transform(robot) -> np.ndarray:
@@ -171,176 +134,6 @@ def _check_transform(T, name: str) -> np.ndarray:
     ):
         raise LfdPsoError(f"{name} must be a rigid transform (rotation + translation), got\n{T}")
     return T
-
-
-# ---------------------------------------------------------------------------------------- server
-class _Server:
-    """A meshcat-server subprocess bound to 127.0.0.1, and a MeshCat client connected to it."""
-
-    def __init__(self):
-        meshcat = _import_meshcat()
-        import zmq
-        from meshcat.visualizer import ViewerWindow
-
-        self._stderr = tempfile.TemporaryFile()
-        env = dict(os.environ)
-        # The server must import the same meshcat as this process.
-        meshcat_parent = str(Path(meshcat.__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (meshcat_parent, env.get("PYTHONPATH")) if p)
-        # A session of its own: Ctrl-C on a notebook cell or a terminal must not kill the server
-        # behind the viewer's back; it is stopped by close(), atexit or its watchdog instead.
-        self.proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _LAUNCHER, str(os.getpid())],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-            env=env,
-            start_new_session=True,
-        )
-        try:
-            self.zmq_url, self.web_url = self._read_urls()
-            for url in (self.zmq_url, self.web_url):
-                if urlparse(url).hostname != LOCALHOST:
-                    raise RuntimeError(f"meshcat-server reported {url!r}, which is not bound to {LOCALHOST}")
-            with contextlib.redirect_stdout(io.StringIO()):  # ViewerWindow prints the URL
-                window = ViewerWindow(zmq_url=self.zmq_url, start_server=False, server_args=[])
-            # A hung server must not hang the caller forever.
-            window.zmq_socket.setsockopt(zmq.RCVTIMEO, _ZMQ_TIMEOUT_MS)
-            window.zmq_socket.setsockopt(zmq.LINGER, 0)
-            window.server_proc = self.proc
-            self.vis = meshcat.Visualizer(window=window)
-        except BaseException:
-            self.stop()
-            raise
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def _read_urls(self) -> tuple[str, str]:
-        # The server prints "zmq_url=..." then "web_url=..." once it listens.
-        sel = selectors.DefaultSelector()
-        sel.register(self.proc.stdout, selectors.EVENT_READ)
-        buf = b""
-        deadline = time.monotonic() + _SERVER_START_TIMEOUT
-        try:
-            while not _both_urls(buf):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise RuntimeError(f"meshcat-server did not start within {_SERVER_START_TIMEOUT:.0f} s")
-                if not sel.select(remaining):
-                    continue
-                chunk = os.read(self.proc.stdout.fileno(), 4096)
-                if not chunk:
-                    self.proc.wait(timeout=5)
-                    self._stderr.seek(0)
-                    err = self._stderr.read().decode("utf-8", "replace")[-2000:]
-                    raise RuntimeError(f"meshcat-server exited with code {self.proc.returncode}:\n{err}")
-                buf += chunk
-        finally:
-            sel.close()
-        urls = {}
-        for line in buf.decode("utf-8", "replace").splitlines():
-            key, _, value = line.strip().partition("=")
-            if key in ("zmq_url", "web_url"):
-                urls[key] = value
-        if len(urls) != 2:
-            raise RuntimeError(f"unexpected meshcat-server output: {buf!r}")
-        return urls["zmq_url"], urls["web_url"]
-
-    def stop(self) -> None:
-        """Terminate the server process (Visualizer.close() is broken in meshcat 0.3.2)."""
-        vis = getattr(self, "vis", None)
-        if vis is not None:
-            with contextlib.suppress(Exception):
-                vis.window.zmq_socket.close(linger=0)
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for f in (self.proc.stdout, self._stderr):
-            with contextlib.suppress(Exception):
-                f.close()
-
-
-# ---------------------------------------------------------------------------------------- scene
-def _ghost_visualizer_class():
-    from pinocchio.visualize import MeshcatVisualizer
-
-    class _GhostVisualizer(MeshcatVisualizer):
-        """A MeshcatVisualizer whose meshes take the material it is given.
-
-        Pinocchio sends Collada files as whole objects with their own materials, which MeshCat
-        0.3.2 keeps; loading them as plain geometry instead lets the translucent colour apply.
-        """
-
-        def loadMeshFromFile(self, geometry_object):
-            import meshcat.geometry as mg
-
-            path = geometry_object.meshPath
-            if path and Path(path).suffix.lower() == ".dae":
-                return mg.DaeMeshGeometry.from_file(path)
-            return super().loadMeshFromFile(geometry_object)
-
-        def loadViewerModel(self, *args, **kwargs):
-            # The ghost writes no depth: it never hides what lies behind it (obstacles, trails).
-            live = self.viewer
-            self.viewer = _MaterialOverride(live, depthWrite=False)
-            try:
-                return super().loadViewerModel(*args, **kwargs)
-            finally:
-                self.viewer = live
-
-    return _GhostVisualizer
-
-
-class _MaterialOverride:
-    """A MeshCat node (or visualizer) whose ``set_object`` adds three.js material properties.
-
-    Pinocchio's visualizer builds its materials itself; loading the ghost through this wrapper
-    gives them ``depthWrite=False`` without copying Pinocchio's loader.
-    """
-
-    def __init__(self, node, **properties):
-        self._node, self._properties = node, properties
-
-    def __getitem__(self, path):
-        return _MaterialOverride(self._node[path], **self._properties)
-
-    def __getattr__(self, name):
-        return getattr(self._node, name)
-
-    def set_object(self, obj, material=None):
-        if material is not None:
-            material.properties.update(self._properties)
-        return self._node.set_object(obj, material)
-
-
-def _set_obstacle_object(node, geometry) -> None:
-    """An obstacle shape: translucent magenta, plus a fainter copy drawn over everything ("x-ray")."""
-    import meshcat.geometry as mg
-
-    node.set_object(
-        geometry,
-        mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY, transparent=True, depthWrite=False),
-    )
-    node["xray"].set_object(
-        geometry,
-        mg.MeshBasicMaterial(
-            color=OBSTACLE_COLOR, opacity=OBSTACLE_XRAY_OPACITY, transparent=True, depthWrite=False, depthTest=False
-        ),
-    )
-
-
-def _sphere_points(center, radius, n=26) -> np.ndarray:
-    d = np.array(
-        [[i, j, k] for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], dtype=float
-    )
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return center + radius * d[:n]
 
 
 class PlanViewer:
@@ -554,7 +347,7 @@ class PlanViewer:
         A box in its lower left corner holds the title, the legend of the colours and the plan's
         end-effector (and whole-arm) verdict; ``title=""`` leaves it out.
         """
-        html = self.vis.static_html()
+        html = _compact_page(self.vis.static_html())
         if self.title == "":
             return html
         overlay = _overlay_html(self.plan, self.robot, self.title, self.ghost is not None, self.loop, self.labels)
@@ -807,249 +600,6 @@ class PlanViewer:
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("fov", self.fov)
         camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
-
-
-def _css(color: int) -> str:
-    return f"#{color:06x}"
-
-
-def _verdict_lines(report: dict) -> list[str]:
-    """What the plan's report says about clearance, in words (only what it holds)."""
-    lines = []
-    if "ee_collision_free" in report and "ee_min_clearance_m" in report:
-        ok, c = report["ee_collision_free"], 1e3 * report["ee_min_clearance_m"]
-        lines.append(
-            f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm (waypoints and sub-steps)"
-        )
-    if "arm_collision_free" in report:
-        if report["arm_collision_free"]:
-            lines.append("whole arm: clear")
-        else:
-            n = report.get("arm_colliding_waypoints", 0)
-            where = f"{n} waypoints in contact" if n else "in contact between waypoints"
-            # The Cartesian planner checks the end-effector point only (eq. 13).
-            fix = "; plan in joint space to clear every link" if report.get("space") == "cartesian" else ""
-            lines.append(f"whole arm: NOT clear ({where}){fix}")
-    return lines
-
-
-#: Obstacle names listed in the legend of a page; the rest are counted.
-_LEGEND_NAMES = 12
-
-
-def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> str:
-    """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
-    it lets mouse events through to the orbit controls."""
-    from html import escape
-
-    if title is None:
-        g = np.asarray(plan.query, dtype=float).ravel()
-        goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
-        title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
-    labels = labels or {}
-    names = _obstacle_names(plan)
-    shown = ", ".join(names[:_LEGEND_NAMES]) + (
-        f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
-    )
-    rows = [
-        (_css(LFD_COLOR), "line", labels.get("lfd", "LfD end-effector path (before adaptation)")),
-        (_css(ADAPTED_COLOR), "line", labels.get("adapted", "adapted end-effector path (the plan)")),
-        (_css(OBSTACLE_COLOR), "disc", labels.get("obstacles", "obstacles" + (f": {shown}" if names else ""))),
-    ]
-    if ghost:
-        r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
-        rows.append((f"rgb({r}, {g_}, {b})", "disc", labels.get("ghost", "ghost robot: the LfD motion")))
-    items = "".join(
-        f'<div><span style="display:inline-block;width:18px;height:{4 if kind == "line" else 12}px;'
-        f"background:{color};opacity:{0.55 if kind == 'disc' else 1};border-radius:{0 if kind == 'line' else 6}px;"
-        f'margin-right:6px;vertical-align:middle"></span>{escape(text)}</div>'
-        for color, kind, text in rows
-    )
-    verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
-    hint = "animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay"
-    return (
-        f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
-        "pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;"
-        'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
-        f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
-        f'<div style="margin-top:3px">{verdict}</div>'
-        f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n'
-    )
-
-
-def _both_urls(buf: bytes) -> bool:
-    lines = buf.split(b"\n")[:-1]  # complete lines only
-    return any(x.startswith(b"zmq_url=") for x in lines) and any(x.startswith(b"web_url=") for x in lines)
-
-
-def _geometry_corners(model, gmodel, Q) -> np.ndarray:
-    """Corners (K, 3) of the local bounding boxes of every geometry, placed at each configuration."""
-    import pinocchio as pin
-
-    data, gdata = model.createData(), gmodel.createData()
-    signs = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
-    boxes = []
-    for go in gmodel.geometryObjects:
-        try:
-            go.geometry.computeLocalAABB()
-            lo, hi = np.asarray(go.geometry.aabb_local.min_), np.asarray(go.geometry.aabb_local.max_)
-        except Exception:  # a shape without a box still counts by its origin
-            lo = hi = np.zeros(3)
-        scale = np.asarray(go.meshScale, dtype=float)
-        boxes.append((lo + signs * (hi - lo)) * scale)
-    out = []
-    for q in Q:
-        pin.forwardKinematics(model, data, q)
-        pin.updateGeometryPlacements(model, data, gmodel, gdata)
-        for k, box in enumerate(boxes):
-            M = gdata.oMg[k]
-            out.append(box @ M.rotation.T + M.translation)
-    return np.concatenate(out) if out else np.zeros((0, 3))
-
-
-def _has_mesh_files(gmodel) -> bool:
-    return any(Path(go.meshPath).suffix.lower() in (".dae", ".stl", ".obj") for go in gmodel.geometryObjects)
-
-
-def _ghost_model(robot, ghost):
-    """The geometry model the ghost is drawn with, or None for no ghost."""
-    if ghost in (False, None):
-        return None
-    visual, collision = robot.visual_model, robot.collision_model
-    if ghost == "visual":
-        chosen = visual
-    elif ghost == "collision":
-        chosen = collision
-    else:
-        chosen = visual if visual is not None and (collision is None or not _has_mesh_files(visual)) else collision
-    if chosen is None:
-        raise LfdPsoError(f"robot {robot.name!r} has no {ghost} geometry for the ghost")
-    return chosen
-
-
-#: Turns three.js's cylinder axis (y) onto an obstacle's z axis: a quarter turn about x.
-_Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-_SOLIDS = ("Box", "Capsule", "Cylinder", "Cone")
-
-
-def _other_obstacles(plan) -> list:
-    """Boxes, capsules, cylinders and cones of a plan, as scene entries (its report)."""
-    return [o for o in plan.report.get("obstacles", []) if o.get("type") in _SOLIDS]
-
-
-def _sphere_names(plan, n: int) -> list:
-    """The names of the plan's sphere obstacles (None where unnamed), in ``plan.spheres`` order."""
-    from .obstacles import Sphere
-
-    names = [o.name for o in getattr(plan, "obstacles", []) if isinstance(o, Sphere)]
-    return names if len(names) == n else [None] * n
-
-
-def _obstacle_names(plan) -> list[str]:
-    """Every named obstacle of the plan (its report's entries, else its typed obstacles)."""
-    entries = plan.report.get("obstacles") if isinstance(getattr(plan, "report", None), dict) else None
-    if entries:
-        return [str(e["name"]) for e in entries if isinstance(e, dict) and e.get("name")]
-    return [str(o.name) for o in getattr(plan, "obstacles", []) if getattr(o, "name", None)]
-
-
-class _NodeNames:
-    """MeshCat node names of obstacles: the obstacle's name when it has one (unique), else a default."""
-
-    def __init__(self):
-        self.taken = set()
-
-    def get(self, name, default: str) -> str:
-        out = default
-        if name:
-            out = str(name).strip("/") or default
-            if out in self.taken:
-                out = f"{out}_{len(self.taken)}"
-        self.taken.add(out)
-        return out
-
-
-def _obstacle_corners(o) -> np.ndarray:
-    """Corners (8, 3) of the world box of an obstacle (a typed one or a scene entry)."""
-    from .obstacles import PointCloud
-    from .scene import load_scene
-
-    if isinstance(o, dict):
-        (o,) = load_scene([o])
-    if isinstance(o, PointCloud):  # its points' box (no OcTree built for this)
-        P = o.world_points()
-        lo, hi = P.min(axis=0) - o.resolution, P.max(axis=0) + o.resolution
-        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    geom, M = o.to_coal()
-    geom.computeLocalAABB()
-    lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
-    local = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    return local @ M.rotation.T + M.translation
-
-
-def _read_scene_files(plan) -> list:
-    """``(k, obstacle)`` of a plan's meshes and point clouds (k: index among them), rebuilt from its report
-    (the scene entries, with their files): a file that cannot be read any more is skipped with a warning,
-    so the rest of the scene still shows."""
-    import warnings
-
-    from .scene import load_scene
-
-    entries = [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Mesh", "PointCloud")]
-    out = []
-    for k, entry in enumerate(entries):
-        try:
-            (ob,) = load_scene([entry])
-        except LfdPsoError as exc:
-            warnings.warn(f"viewer: obstacle not drawn: {exc}", RuntimeWarning, stacklevel=4)
-            continue
-        out.append((k, ob))
-    return out
-
-
-def _draw_scene_files(node, obstacles, nodes: _NodeNames) -> None:
-    """Draw meshes (triangle meshes) and point clouds (meshcat points, one voxel wide)."""
-    from .obstacles import Mesh
-
-    mg = _import_meshcat().geometry
-    for k, ob in obstacles:
-        if isinstance(ob, Mesh):
-            V, T = ob.triangles()
-            _set_obstacle_object(node[nodes.get(ob.name, f"mesh_{k}")], mg.TriangularMeshGeometry(V, T))
-        else:
-            P = ob.world_points().T.astype(np.float32)
-            rgb = np.array([(OBSTACLE_COLOR >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
-            node[nodes.get(ob.name, f"cloud_{k}")].set_object(
-                mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1), size=float(ob.resolution))
-            )
-
-
-def _rotation_y_to(v) -> np.ndarray:
-    """A rotation taking the y axis (meshcat's cylinder axis) to the direction of ``v``."""
-    y = np.array([0.0, 1.0, 0.0])
-    u = np.asarray(v, dtype=float) / np.linalg.norm(v)
-    c, axis = float(y @ u), np.cross(y, u)
-    s = float(np.linalg.norm(axis))
-    if s < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / s
-    return np.eye(3) + s * K + (1 - c) * K @ K
-
-
-def _translation(p) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = p
-    return T
-
-
-def _record(viz, anim, frame, q) -> None:
-    """Record ``viz.display(q)`` into ``anim`` at ``frame`` instead of sending it."""
-    live = viz.viewer
-    viz.viewer = anim.at_frame(live, frame)
-    try:
-        viz.display(q)
-    finally:
-        viz.viewer = live
 
 
 def _check_plan(plan, robot) -> dict:

@@ -8,6 +8,7 @@ own forward kinematics), the camera against a frustum test, and the server by it
 from __future__ import annotations
 
 import base64
+import json
 import os
 import re
 import signal
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import zlib
 from urllib.parse import urlparse
 
 import numpy as np
@@ -55,10 +57,20 @@ def make_plan(robot, obstacles=PAPER_OBSTACLES) -> Plan:
     )
 
 
+def page_stream(html: str) -> tuple[bytes, list[list[int]]]:
+    """The page's one command stream (inflated) and each command's (offset, length) slices of it."""
+    (stream,) = re.findall(r'atob\("([A-Za-z0-9+/=]*)"\)', html)
+    (commands,) = re.findall(r"const commands = (\[.*?\]);\n", html)
+    return zlib.decompress(base64.b64decode(stream)), json.loads(commands)
+
+
 def decode_commands(html: str) -> list[dict]:
-    """The MeshCat commands embedded in a static page, in replay order."""
-    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    """The MeshCat commands embedded in a static page, in replay order (rebuilt from their slices)."""
+    data, commands = page_stream(html)
+    assert "octet-binary;base64" not in html  # no command is left outside the stream
+    return [
+        umsgpack.unpackb(b"".join(data[o : o + n] for o, n in zip(c[::2], c[1::2], strict=True))) for c in commands
+    ]
 
 
 def server_alive(pid: int) -> bool:
