@@ -100,7 +100,8 @@ _VIEWER = 'var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane
 _SHARED_BYTES = 1024
 
 # The loader: decode the one zlib stream (atob, DecompressionStream: Chromium 80, Firefox 113, Safari
-# 16.4), rebuild each command from its slices of it, and hand the commands to the viewer in MeshCat's order.
+# 16.4), rebuild each command from its slices of it, and hand the commands to the viewer in MeshCat's order;
+# then ``window.lfdpso_ready`` is true (what a screenshot waits for), or ``window.lfdpso_error`` says why not.
 # No fetch(): MeshCat's page fetches one data: URL per command, and headless Chromium's virtual time
 # (``--virtual-time-budget``) does not advance while a fetch is pending.
 _LOADER = """
@@ -119,7 +120,12 @@ _LOADER = """
         }}
         viewer.handle_command_bytearray(command);
     }}
-}})();
+    window.lfdpso_ready = true;
+}})().catch((error) => {{
+    window.lfdpso_error = String(error);
+    document.body.insertAdjacentHTML("beforeend", '<pre style="position:fixed;bottom:8px;left:8px">'
+        + "this page needs a browser with DecompressionStream: " + window.lfdpso_error + "</pre>");
+}});
 """
 
 

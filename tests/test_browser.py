@@ -2,16 +2,31 @@
 
 Colours are classified by hue (translucency and lighting change brightness and saturation, hardly
 hue): magenta obstacles, red LfD trail, green adapted trail, and the arm's orange and blue links.
-Without Chromium the test is skipped, except on CI (``CI`` set), where it fails. A Chromium that hangs
-twice (it does on some runs of these machines, see ``screenshot``) skips it with its log.
+Without Chromium the test is skipped, except on CI (``CI`` set), where it fails.
+
+Why Chromium is driven through the DevTools protocol, not ``--screenshot --virtual-time-budget``
+(issue #23, "the browser test's Chromium hangs"): on a loaded machine the virtual-time budget sometimes
+never expires. Chromium has rendered the page (its GPU process has read the pixels back), then waits
+in poll forever and never takes the screenshot. It is not state left by earlier tests: it happens
+outside pytest, with a clean environment, a fresh profile and a session of its own. On this machine
+(2 cores), the command of the old test hung in 4 of 17 runs of the paper-arm page at load averages 6-8,
+and in none of 13 runs at about 1.5. Replacing the budget by real time (``--timeout``), it hung in
+none of 14 runs at load 6. A page of 250 ``fetch`` calls and no WebGL never hung with the budget,
+so what stops is virtual time on MeshCat's page, not its fetches. The test therefore waits in real
+time, with a deadline, for the page to say that its scene is built (``window.lfdpso_ready``, set by
+the page once every MeshCat command has run), lets two frames draw, and asks for the screenshot.
 """
 
 from __future__ import annotations
 
+import base64
+import json
 import os
+import selectors
 import shutil
 import signal
 import subprocess
+import time
 
 import matplotlib.colors as mcolors
 import matplotlib.image as mimage
@@ -26,10 +41,10 @@ from lfdpso_pin.robot import load_robot
 pytestmark = pytest.mark.browser
 
 WIDTH, HEIGHT = 1024, 768
-TIMEOUT = 90  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
+TIMEOUT = 120  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
 
-# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL
-# (SwiftShader through ANGLE), no GPU, no network chatter.
+# Flags that render a MeshCat page on these machines: software WebGL (SwiftShader through ANGLE),
+# no GPU, no network chatter; the DevTools protocol on a pipe (Chromium's fds 3 and 4), not a port.
 FLAGS = [
     "--headless",
     "--no-sandbox",
@@ -43,7 +58,7 @@ FLAGS = [
     "--disable-sync",
     "--disable-dev-shm-usage",
     f"--window-size={WIDTH},{HEIGHT}",
-    "--virtual-time-budget=8000",
+    "--remote-debugging-pipe",
 ]
 
 # Hue windows in degrees, minimum saturation and value (HSV).
@@ -102,45 +117,101 @@ def chromium_env(home) -> dict:
     return env
 
 
-def screenshot(chromium: str, html, png, profile) -> None:
-    """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
-    cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
-    log = profile.parent / "chromium.log"
-    for _attempt in range(2):
-        shutil.rmtree(profile, ignore_errors=True)
-        with open(log, "wb") as err:
-            # stdin closed: a Chromium that waits on the test's terminal or pipe must not hang the test.
-            proc = subprocess.Popen(
-                cmd,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                stderr=err,
-                env=chromium_env(profile.parent / "home"),
-                start_new_session=True,
-            )
-            try:
-                proc.wait(timeout=TIMEOUT)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-                continue
-            finally:
-                # Chromium's helpers share its process group; none may outlive the test.
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-        if proc.returncode == 0 and png.is_file():
-            return
-        pytest.fail(f"chromium failed (exit {proc.returncode}):\n{log.read_text(errors='replace')[-3000:]}")
-    # Chromium itself hangs on some runs of this machine: it renders (its GPU process reads the pixels back
-    # within seconds) and then never exits, while the same command started at the same moment from another
-    # pytest process finishes in ~10 s (issue #23; cause not found). A hung browser checks nothing about the
-    # page, so it skips, with Chromium's log; a page that renders wrong still fails below.
-    pytest.skip(
-        f"chromium hung (no screenshot within {TIMEOUT} s, twice); the page was not checked. Its log:\n"
-        f"{log.read_text(errors='replace')[-1500:]}"
+class DevTools:
+    """The Chrome DevTools protocol on Chromium's pipe: JSON messages ended by a NUL byte, each call answered by
+    its id; every call waits at most until the deadline."""
+
+    def __init__(self, proc: subprocess.Popen, deadline: float):
+        self.proc, self.deadline, self.buf, self.last = proc, deadline, b"", 0
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(proc.stdout, selectors.EVENT_READ)
+
+    def call(self, method: str, session: str | None = None, **params) -> dict:
+        self.last += 1
+        message = {"id": self.last, "method": method, "params": params}
+        if session:
+            message["sessionId"] = session
+        self.proc.stdin.write(json.dumps(message).encode() + b"\0")
+        self.proc.stdin.flush()
+        while True:
+            while b"\0" not in self.buf:
+                remaining = self.deadline - time.monotonic()
+                if remaining <= 0 or not self.sel.select(remaining):
+                    raise TimeoutError(f"no answer to {method} within {TIMEOUT} s")
+                chunk = os.read(self.proc.stdout.fileno(), 1 << 20)
+                if not chunk:
+                    raise ConnectionError(f"chromium closed its DevTools pipe during {method}")
+                self.buf += chunk
+            raw, self.buf = self.buf.split(b"\0", 1)
+            answer = json.loads(raw)
+            if answer.get("id") == self.last:
+                if "error" in answer:
+                    raise RuntimeError(f"{method}: {answer['error']}")
+                return answer["result"]
+
+    def evaluate(self, session: str, expression: str, **kw):
+        result = self.call("Runtime.evaluate", session, expression=expression, returnByValue=True, **kw)
+        if "exceptionDetails" in result:
+            raise RuntimeError(f"{expression}: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+
+def capture(devtools: DevTools, url: str, png) -> None:
+    """Open ``url``, wait until the page has built its scene, let two frames draw, save the viewport."""
+    target = devtools.call("Target.createTarget", url="about:blank")["targetId"]
+    session = devtools.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+    # The viewport, not the headless window (whose frame takes some of --window-size), is WIDTH x HEIGHT.
+    devtools.call(
+        "Emulation.setDeviceMetricsOverride", session, width=WIDTH, height=HEIGHT, deviceScaleFactor=1, mobile=False
     )
+    devtools.call("Page.navigate", session, url=url)
+    while True:
+        state = devtools.evaluate(session, "window.lfdpso_error || window.lfdpso_ready === true")
+        if state is True:
+            break
+        if isinstance(state, str):
+            pytest.fail(f"the page failed to build its scene: {state}")
+        if time.monotonic() > devtools.deadline:
+            raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s")
+        time.sleep(0.2)
+    frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+    devtools.evaluate(session, frames, awaitPromise=True)
+    shot = devtools.call("Page.captureScreenshot", session, format="png")
+    png.write_bytes(base64.b64decode(shot["data"]))
+
+
+def screenshot(chromium: str, html, png, profile) -> float:
+    """One headless screenshot of ``html`` (seconds taken); Chromium's whole process group is killed after."""
+    log = profile.parent / "chromium.log"
+    # sh gives Chromium the DevTools pipe as its fds 3 (commands in) and 4 (answers out).
+    cmd = ["sh", "-c", 'exec "$0" "$@" 3<&0 4>&1 </dev/null >/dev/null', chromium, *FLAGS, f"--user-data-dir={profile}"]
+    start = time.monotonic()
+    with open(log, "wb") as err:
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            env=chromium_env(profile.parent / "home"),
+            start_new_session=True,
+        )
+        try:
+            devtools = DevTools(proc, start + TIMEOUT)
+            capture(devtools, html.resolve().as_uri(), png)
+            devtools.call("Browser.close")
+            proc.wait(timeout=30)
+        except (TimeoutError, ConnectionError, RuntimeError, subprocess.TimeoutExpired) as exc:
+            pytest.fail(f"chromium: {exc}; its log:\n{log.read_text(errors='replace')[-3000:]}")
+        finally:
+            # Chromium's helpers share its process group; none may outlive the test.
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+            for f in (proc.stdin, proc.stdout):
+                f.close()
+    return time.monotonic() - start
 
 
 def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:

@@ -29,6 +29,9 @@ LAYERS = [
     {"reactive"},  # online re-planning (#24): builds on the planner's settings
     {"sim"},  # the simulated clock for online controllers
     {"plot"},
+    {"_viz_server"},  # the meshcat-server subprocess
+    {"_viz_scene"},  # what the viewer draws: colours, obstacles, ghost
+    {"_viz_page"},  # the static page: compact commands, legend
     {"viz"},
     {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
     {"batch"},

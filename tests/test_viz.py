@@ -17,6 +17,7 @@ import sys
 import textwrap
 import time
 import zlib
+from pathlib import Path
 from urllib.parse import urlparse
 
 import numpy as np
@@ -498,6 +499,60 @@ def test_boxes_and_capsules_from_the_report(paper, tmp_path):
     np.testing.assert_allclose(tfs[body][:3, :3] @ [0, 1, 0], [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(tfs[body][:3, 3], [0.13, 0.02, 0.0])
     assert geometry_of(objs[body])["height"] == pytest.approx(0.02)
+
+
+# --------------------------------------------------------------------------------- page size
+def swing_plan(robot) -> Plan:
+    """A 0.3 rad swing of every joint from the reference posture and a bent copy of it (any robot)."""
+    t = paper_time()
+    q_lfd = min_jerk(robot.q_ref, np.clip(robot.q_ref + 0.3, robot.lower, robot.upper), t)[0]
+    s = (t - t[0]) / (t[-1] - t[0])
+    q = np.clip(q_lfd + 0.3 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
+    ee = robot.fk_batch(q)
+    return Plan(
+        t=t,
+        q=q,
+        ee=ee,
+        q_lfd=q_lfd,
+        ee_lfd=robot.fk_batch(q_lfd),
+        fitness=np.ones(2),
+        obstacles=np.array([[*(ee[len(t) // 2] + [0.1, 0.0, 0.0]), 0.05]]),
+        query=ee[-1],
+        collision_free=True,
+        report={},
+        robot=robot,
+    )
+
+
+def test_each_mesh_file_is_stored_once_and_the_page_is_bounded(tmp_path):
+    """The Panda with a ghost of its visual meshes: 22 nodes draw 10 distinct Collada files (robot and ghost
+    alike, and both fingers are ``finger.dae``). Every node's command carries its file's bytes exactly, read
+    from disk here, and the page stores each file once: its size is MeshCat's script, the distinct files
+    compressed, and a part that grows with frames x nodes (the animation's transforms), not with meshes."""
+    import meshcat
+
+    robot = load_robot("panda")
+    plan = swing_plan(robot)
+    html = viz.plan_to_html(plan, robot, tmp_path / "p.html", ghost="visual").read_text("utf-8")
+    cmds = objects(decode_commands(html))
+    files = {}
+    for go in robot.visual_model.geometryObjects:
+        text = Path(go.meshPath).read_text()
+        files[go.meshPath] = text
+        robot_obj = cmds[f"{ROOT}/robot/visuals/{go.name}"]["object"]["object"]
+        assert robot_obj["format"] == "dae" and robot_obj["data"] == text, go.name
+        assert geometry_of(cmds[f"{ROOT}/ghost/visuals/{go.name}"])["data"] == text, go.name
+    assert len(robot.visual_model.geometryObjects) == 11 and len(files) == 10
+    data, _ = page_stream(html)
+    for path, text in files.items():
+        assert data.count(text.encode()) == 1, path
+    script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").stat().st_size
+    meshes = 4 / 3 * len(zlib.compress("".join(files.values()).encode()))
+    frames, nodes = len(plan.t), 2 * len(robot.visual_model.geometryObjects)  # the links of robot and ghost
+    rest = len(html) - script - meshes
+    # ~150 bytes per animated node and frame (position and quaternion keys, msgpack, compressed, base64)
+    # and ~60 kB of trails, obstacles and page text: far below one more copy of the meshes (~2 MB).
+    assert rest < 150 * frames * nodes + 100_000, (len(html), script, meshes, rest)
 
 
 # --------------------------------------------------------------------------------- live viewer
