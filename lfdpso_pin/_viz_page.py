@@ -108,8 +108,21 @@ _LOADER = """
 (async () => {{
     const stream = Uint8Array.from(atob("{stream}"), (c) => c.charCodeAt(0));
     const commands = {commands};
-    const inflated = new Blob([stream]).stream().pipeThrough(new DecompressionStream("deflate"));
-    const data = new Uint8Array(await new Response(inflated).arrayBuffer());
+    window.lfdpso_stage = "inflate";
+    const inflater = new DecompressionStream("deflate");
+    const writer = inflater.writable.getWriter();
+    writer.write(stream).catch(() => {{}});  // not awaited: the reader below drains what it writes
+    writer.close().catch(() => {{}});
+    const reader = inflater.readable.getReader();
+    const chunks = [];
+    let total = 0;
+    for (let part = await reader.read(); !part.done; part = await reader.read()) {{
+        chunks.push(part.value);
+        total += part.value.length;
+    }}
+    const data = new Uint8Array(total);
+    for (let i = 0, at = 0; i < chunks.length; at += chunks[i].length, i++) data.set(chunks[i], at);
+    window.lfdpso_stage = "replay";
     for (const slices of commands) {{
         let size = 0;
         for (let i = 1; i < slices.length; i += 2) size += slices[i];

@@ -41,7 +41,7 @@ from lfdpso_pin.robot import load_robot
 pytestmark = pytest.mark.browser
 
 WIDTH, HEIGHT = 1024, 768
-TIMEOUT = 120  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
+TIMEOUT = float(os.environ.get("LFDPSO_BROWSER_TIMEOUT", 120))  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
 
 # Flags that render a MeshCat page on these machines: software WebGL (SwiftShader through ANGLE),
 # no GPU, no network chatter; the DevTools protocol on a pipe (Chromium's fds 3 and 4), not a port.
@@ -117,6 +117,12 @@ def chromium_env(home) -> dict:
     return env
 
 
+PAGE_STATE = (
+    "`${location.href.slice(0, 60)} readyState=${document.readyState} visibility=${document.visibilityState} "
+    "viewer=${typeof viewer} stage=${window.lfdpso_stage} ready=${window.lfdpso_ready} error=${window.lfdpso_error}`"
+)
+
+
 class DevTools:
     """The Chrome DevTools protocol on Chromium's pipe: JSON messages ended by a NUL byte, each call answered by
     its id; every call waits at most until the deadline."""
@@ -171,8 +177,10 @@ def capture(devtools: DevTools, url: str, png) -> None:
             break
         if isinstance(state, str):
             pytest.fail(f"the page failed to build its scene: {state}")
-        if time.monotonic() > devtools.deadline:
-            raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s")
+        if time.monotonic() > devtools.deadline - 5:
+            devtools.deadline += 5  # time to ask the page how far it got
+            where = devtools.evaluate(session, PAGE_STATE)
+            raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s: {where}")
         time.sleep(0.2)
     frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
     devtools.evaluate(session, frames, awaitPromise=True)
