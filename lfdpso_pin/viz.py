@@ -15,18 +15,17 @@ The scene, under ``/meshcat/lfdpso``::
 Static pages (:meth:`PlanViewer.static_html`, :func:`plan_to_html`) also carry a title and a
 legend of these colours, with the names of the obstacles and the plan's clearance verdict, in an
 HTML box in the upper left corner. The camera frames the whole scene: the robot at both ends of
-both motions, the trails, and every obstacle (meshes and point clouds included).
+both motions, the trails, and every obstacle (meshes and point clouds included). A static page holds
+MeshCat's commands in one compressed stream that stores each mesh file once, however many nodes draw
+it (:mod:`lfdpso_pin._viz_page`); ``window.lfdpso_ready`` turns true in the page once its scene is built.
 
 WebGL draws lines 1 px wide whatever ``linewidth`` says, so every trail waypoint also gets a small
 sphere: that is what one sees in a screenshot.
 
 Two MeshCat 0.3.2 facts shape this module:
 
-* ``meshcat-server`` reports ``http://127.0.0.1:7000`` but its tornado web server listens on every
-  interface (``0.0.0.0`` and ``::``) and has no option to change that. The server is therefore
-  started here by a small launcher that binds tornado to 127.0.0.1 (ZeroMQ already is), and the URLs
-  it reports are checked. ``Visualizer.close()`` is broken, so the server is stopped by terminating
-  its process; the launcher also exits by itself if the Python process that started it dies.
+* ``meshcat-server`` listens on every interface; the server is started by a launcher that binds it to
+  127.0.0.1, and stopped by terminating its process (:mod:`lfdpso_pin._viz_server`).
 * The orbit controls always look at, and orbit about, the world origin. The whole scene is therefore
   shifted so that the centre of its bounding box is at the origin (``center=True``), and the camera
   is placed on a chosen direction at the distance that makes the box fill the view.
@@ -172,8 +171,9 @@ class PlanViewer:
         Legend texts instead of the plan's: keys ``"lfd"``, ``"adapted"``, ``"obstacles"``, ``"ghost"``.
     ghost : {"auto", "visual", "collision"} or bool, default "auto"
         The translucent LfD ghost robot, drawn with the visual or the collision geometry. "auto"
-        (or True) takes the visual geometry unless it is made of mesh files, which would double the
-        size of the page, and then the collision geometry. False: no ghost.
+        (or True) takes the visual geometry unless it is made of mesh files, which the browser would
+        then parse and draw twice (the page stores each file once either way), and then the collision
+        geometry. False: no ghost.
     collisions : bool, default False
         Also load the robot's collision geometry (hidden; a checkbox in MeshCat's controls shows
         it). Always on for a robot without visual geometry.

@@ -41,7 +41,7 @@ from lfdpso_pin.robot import load_robot
 pytestmark = pytest.mark.browser
 
 WIDTH, HEIGHT = 1024, 768
-TIMEOUT = float(os.environ.get("LFDPSO_BROWSER_TIMEOUT", 120))  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
+TIMEOUT = 120.0  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
 
 # Flags that render a MeshCat page on these machines: software WebGL (SwiftShader through ANGLE),
 # no GPU, no network chatter; the DevTools protocol on a pipe (Chromium's fds 3 and 4), not a port.

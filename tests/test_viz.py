@@ -69,9 +69,7 @@ def decode_commands(html: str) -> list[dict]:
     """The MeshCat commands embedded in a static page, in replay order (rebuilt from their slices)."""
     data, commands = page_stream(html)
     assert "octet-binary;base64" not in html  # no command is left outside the stream
-    return [
-        umsgpack.unpackb(b"".join(data[o : o + n] for o, n in zip(c[::2], c[1::2], strict=True))) for c in commands
-    ]
+    return [umsgpack.unpackb(b"".join(data[o : o + n] for o, n in zip(c[::2], c[1::2], strict=True))) for c in commands]
 
 
 def server_alive(pid: int) -> bool:
