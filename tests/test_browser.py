@@ -20,6 +20,7 @@ the page once every MeshCat command has run), lets two frames draw, and asks for
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import selectors
@@ -162,8 +163,8 @@ class DevTools:
         return result["result"].get("value")
 
 
-def capture(devtools: DevTools, url: str, png) -> None:
-    """Open ``url``, wait until the page has built its scene, let two frames draw, save the viewport."""
+def wait_for_scene(devtools: DevTools, url: str) -> str:
+    """Open ``url`` in a WIDTH x HEIGHT viewport and wait until the page has built its scene; its session id."""
     target = devtools.call("Target.createTarget", url="about:blank")["targetId"]
     session = devtools.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
     # The viewport, not the headless window (whose frame takes some of --window-size), is WIDTH x HEIGHT.
@@ -174,26 +175,23 @@ def capture(devtools: DevTools, url: str, png) -> None:
     while True:
         state = devtools.evaluate(session, "window.lfdpso_error || window.lfdpso_ready === true")
         if state is True:
-            break
+            return session
         if isinstance(state, str):
-            pytest.fail(f"the page failed to build its scene: {state}")
+            raise RuntimeError(f"the page failed to build its scene: {state}")
         if time.monotonic() > devtools.deadline - 5:
             devtools.deadline += 5  # time to ask the page how far it got
             where = devtools.evaluate(session, PAGE_STATE)
             raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s: {where}")
         time.sleep(0.2)
-    frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
-    devtools.evaluate(session, frames, awaitPromise=True)
-    shot = devtools.call("Page.captureScreenshot", session, format="png")
-    png.write_bytes(base64.b64decode(shot["data"]))
 
 
-def screenshot(chromium: str, html, png, profile) -> float:
-    """One headless screenshot of ``html`` (seconds taken); Chromium's whole process group is killed after."""
+@contextlib.contextmanager
+def open_page(chromium: str, html, profile):
+    """Headless Chromium showing ``html`` once its scene is built: ``(devtools, session)``. Any failure fails the
+    test with Chromium's log; Chromium's whole process group is killed after."""
     log = profile.parent / "chromium.log"
     # sh gives Chromium the DevTools pipe as its fds 3 (commands in) and 4 (answers out).
     cmd = ["sh", "-c", 'exec "$0" "$@" 3<&0 4>&1 </dev/null >/dev/null', chromium, *FLAGS, f"--user-data-dir={profile}"]
-    start = time.monotonic()
     with open(log, "wb") as err:
         proc = subprocess.Popen(
             cmd,
@@ -204,8 +202,8 @@ def screenshot(chromium: str, html, png, profile) -> float:
             start_new_session=True,
         )
         try:
-            devtools = DevTools(proc, start + TIMEOUT)
-            capture(devtools, html.resolve().as_uri(), png)
+            devtools = DevTools(proc, time.monotonic() + TIMEOUT)
+            yield devtools, wait_for_scene(devtools, html.resolve().as_uri())
             devtools.call("Browser.close")
             proc.wait(timeout=30)
         except (TimeoutError, ConnectionError, RuntimeError, subprocess.TimeoutExpired) as exc:
@@ -219,6 +217,16 @@ def screenshot(chromium: str, html, png, profile) -> float:
             proc.wait()
             for f in (proc.stdin, proc.stdout):
                 f.close()
+
+
+def screenshot(chromium: str, html, png, profile) -> float:
+    """One headless screenshot of ``html`` once its scene is built, two frames drawn; the seconds it took."""
+    start = time.monotonic()
+    with open_page(chromium, html, profile) as (devtools, session):
+        frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+        devtools.evaluate(session, frames, awaitPromise=True)
+        shot = devtools.call("Page.captureScreenshot", session, format="png")
+        png.write_bytes(base64.b64decode(shot["data"]))
     return time.monotonic() - start
 
 
@@ -234,13 +242,17 @@ def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
-    chromium = find_chromium()
-    if chromium is None:
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    path = find_chromium()
+    if path is None:
         if os.environ.get("CI"):
             pytest.fail("CI is set but no chromium binary was found (apt-get install chromium)")
         pytest.skip("chromium is not installed")
+    return path
 
+
+def test_screenshot_shows_robot_obstacles_and_trails(chromium, tmp_path):
     robot = load_robot("paper-arm")
     html = viz.plan_to_html(make_plan(robot), robot, tmp_path / "plan.html")
     png = tmp_path / "plan.png"
@@ -266,3 +278,33 @@ def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
     assert (corner.max(axis=2) < 0.3).sum() > 300, "no legend text in the upper left corner"
     swatches = {k: int(m[:150, :60].sum()) for k, m in classify(corner).items()}
     assert swatches["red"] > 20 and swatches["green"] > 20 and swatches["obstacle"] > 20, swatches
+
+
+# Triangles of every mesh of a link's node, as three.js holds them after MeshCat parsed the page's commands.
+TRIANGLES = """JSON.stringify(Object.fromEntries(["robot", "ghost"].flatMap((who) =>
+    Object.entries(viewer.scene_tree.find(["meshcat", "lfdpso", who, "visuals"]).children).map(([name, node]) => {
+        let n = 0;
+        node.object.traverse((o) => {
+            if (o.isMesh) n += (o.geometry.index ? o.geometry.index.count : o.geometry.attributes.position.count) / 3;
+        });
+        return [`${who}/${name}`, n];
+    }))))"""
+
+
+def test_mesh_page_builds_every_link_from_its_file(chromium, tmp_path):
+    """The Panda's page with a ghost of its visual meshes: 22 nodes share 10 Collada files stored once in the page.
+    In the browser, each link of robot and ghost holds as many triangles as Coal (assimp) reads from the link's
+    file, so every command was rebuilt whole from its shared slices (assimp drops a few degenerate triangles:
+    0.05 % at most on these files, where ColladaLoader keeps them)."""
+    import coal
+    from test_viz import swing_plan
+
+    robot = load_robot("panda")
+    html = viz.plan_to_html(swing_plan(robot), robot, tmp_path / "panda.html", ghost="visual")
+    with open_page(chromium, html, tmp_path / "profile") as (devtools, session):
+        drawn = json.loads(devtools.evaluate(session, TRIANGLES))
+    assert len(drawn) == 2 * len(robot.visual_model.geometryObjects), sorted(drawn)
+    for go in robot.visual_model.geometryObjects:
+        reference = coal.MeshLoader().load(go.meshPath).num_tris
+        assert drawn[f"robot/{go.name}"] == drawn[f"ghost/{go.name}"], go.name
+        assert reference <= drawn[f"robot/{go.name}"] <= reference * 1.001, (go.name, reference, drawn)
