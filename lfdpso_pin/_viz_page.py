@@ -101,9 +101,11 @@ _SHARED_BYTES = 1024
 
 # The loader: decode the one zlib stream (atob, DecompressionStream: Chromium 80, Firefox 113, Safari
 # 16.4), rebuild each command from its slices of it, and hand the commands to the viewer in MeshCat's order;
-# then ``window.lfdpso_ready`` is true (what a screenshot waits for), or ``window.lfdpso_error`` says why not.
-# No fetch(): MeshCat's page fetches one data: URL per command, and headless Chromium's virtual time
-# (``--virtual-time-budget``) does not advance while a fetch is pending.
+# then ``window.lfdpso_ready`` is true (what a screenshot waits for), or ``window.lfdpso_error`` says why not
+# (``window.lfdpso_stage``: how far the loader got).
+# JavaScript streams only, no fetch() and no Blob: on a loaded machine, headless Chromium sometimes never
+# finished MeshCat's per-command fetch of a data: URL, nor a Blob stream piped into Response.arrayBuffer,
+# and a screenshot waiting for the page then waited forever (tests/test_browser.py).
 _LOADER = """
 (async () => {{
     const stream = Uint8Array.from(atob("{stream}"), (c) => c.charCodeAt(0));

@@ -5,16 +5,19 @@ hue): magenta obstacles, red LfD trail, green adapted trail, and the arm's orang
 Without Chromium the test is skipped, except on CI (``CI`` set), where it fails.
 
 Why Chromium is driven through the DevTools protocol, not ``--screenshot --virtual-time-budget``
-(issue #23, "the browser test's Chromium hangs"): on a loaded machine the virtual-time budget sometimes
-never expires. Chromium has rendered the page (its GPU process has read the pixels back), then waits
-in poll forever and never takes the screenshot. It is not state left by earlier tests: it happens
-outside pytest, with a clean environment, a fresh profile and a session of its own. On this machine
-(2 cores), the command of the old test hung in 4 of 17 runs of the paper-arm page at load averages 6-8,
-and in none of 13 runs at about 1.5. Replacing the budget by real time (``--timeout``), it hung in
-none of 14 runs at load 6. A page of 250 ``fetch`` calls and no WebGL never hung with the budget,
-so what stops is virtual time on MeshCat's page, not its fetches. The test therefore waits in real
-time, with a deadline, for the page to say that its scene is built (``window.lfdpso_ready``, set by
-the page once every MeshCat command has run), lets two frames draw, and asks for the screenshot.
+(issue #23, "the browser test's Chromium hangs"). It is not state left by earlier tests: the hang
+happens outside pytest, with a clean environment, a fresh profile and a session of its own, and it
+follows the machine's load (2 cores shared). In a hung run Chromium has rendered (its GPU process read
+the pixels back), then waits in poll forever and never takes the screenshot: the page's asynchronous
+setup never finished (seen through DevTools: the document loaded, MeshCat's viewer built, the loader
+still waiting, no error), and virtual time does not advance while a load is pending, so the budget
+never expires. MeshCat's own page (one ``fetch`` of a data: URL per command) hung in 2 of 12 runs, a
+page piping a Blob stream into ``Response.arrayBuffer`` in 4 of 17 with the budget and 5 of 5 with the
+DevTools wait. The page now reads nothing that way (``lfdpso_pin._viz_page``: ``atob``, a writer into a
+``DecompressionStream``, a reader loop): none of 12 runs hung with the old command at load 13-18, nor 10
+with this test's wait at load 10-15. The test does not rely on virtual time either: it waits in real
+time, with a deadline, for the page to say that its scene is built (``window.lfdpso_ready``), lets two
+frames draw and asks for the screenshot; a page that stalls fails the test, saying how far it got.
 """
 
 from __future__ import annotations
