@@ -649,7 +649,7 @@ def plan_from_settings(
     planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
-    planner.generalizer = _generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position)
+    planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))
     plan = planner.plan(goal, start=settings.start, seed=settings.seed, progress=progress)
     plan.report["settings"] = settings.to_dict()
     # Every file the plan depends on, with its digest: a resumed batch plans again when one changed.

@@ -102,6 +102,10 @@ class BatchResult:
         Wall and CPU time of the whole task on its worker: builds, planner construction and plan.
     warnings : tuple of str
         Warnings raised while planning (e.g. an ``ExtrapolationWarning``), one line each.
+    lost_workers : tuple of str
+        Workers that died while they held the problem (killed, out of memory): the scheduler gave it to
+        another worker, whose plan this is (the same plan: it depends on the settings only), or, after
+        ``distributed.scheduler.allowed-failures`` such deaths, failed it (``status="error"``).
     """
 
     id: str | None
@@ -114,6 +118,7 @@ class BatchResult:
     task_time_s: float | None = None
     task_cpu_s: float | None = None
     warnings: tuple = ()
+    lost_workers: tuple = ()
 
     @property
     def ok(self) -> bool:
@@ -139,6 +144,7 @@ class BatchResult:
             "task_time_s": self.task_time_s,
             "task_cpu_s": self.task_cpu_s,
             "warnings": list(self.warnings),
+            "lost_workers": list(self.lost_workers),
         }
 
 
@@ -311,6 +317,26 @@ def _workers_ignore_sigint():
         signal.signal(signal.SIGINT, previous)
 
 
+def _lost_workers(client, key) -> tuple:
+    """The workers that died while they held task ``key``, from the scheduler's event log.
+
+    Dask reschedules the task of a worker that died, silently: its ``remove-worker`` event is the only trace.
+    """
+    try:
+        events = client.get_events("all")
+    except Exception:  # an older scheduler, or one that is going away: nothing to report
+        return ()
+    lost = (
+        msg.get("worker")
+        for _, msg in events
+        if isinstance(msg, dict)
+        and msg.get("action") == "remove-worker"
+        and not msg.get("expected")
+        and key in (msg.get("processing-tasks") or ())
+    )
+    return tuple(dict.fromkeys(str(w) for w in lost))
+
+
 def _results(items, client, workers, scheduler):
     """Run ``(id, settings, inputs)`` items on the cluster; yield BatchResults as they complete."""
     from distributed import Client, LocalCluster, as_completed
@@ -347,12 +373,14 @@ def _results(items, client, workers, scheduler):
             for name, content in inputs.items():
                 key = (name, json.dumps(content) if name == SCENE_FILES else repr(input_digests({name: content})))
                 if key not in shipped:
-                    shipped[key] = client.scatter([content], hash=False)[0]  # a list: a tuple is one object
+                    # On every worker: a worker that dies must not take the only copy with it. A list: a tuple is
+                    # one object.
+                    shipped[key] = client.scatter([content], hash=False, broadcast=True)[0]
                 remote[name] = shipped[key]
             if scene is not None:
                 key = ("scene", settings.scene)
                 if key not in shipped:
-                    shipped[key] = client.scatter([scene], hash=False)[0]
+                    shipped[key] = client.scatter([scene], hash=False, broadcast=True)[0]
                 scene = shipped[key]
             futures[
                 client.submit(
@@ -367,10 +395,15 @@ def _results(items, client, workers, scheduler):
             ] = pid
         for fut in as_completed(list(futures), loop=client.loop):
             pid = futures.pop(fut)
+            lost = _lost_workers(client, fut.key)
             try:
                 res = fut.result()
-            except Exception as exc:  # the cluster lost it (a worker died), not planning
-                res = BatchResult(pid, "error", f"the cluster failed the task: {type(exc).__name__}: {_one_line(exc)}")
+            except Exception as exc:  # the cluster lost it (workers died, its inputs were lost), not planning
+                died = f" (worker {' then '.join(lost)} died while holding it)" if lost else ""
+                res = BatchResult(
+                    pid, "error", f"the cluster failed the task{died}: {type(exc).__name__}: {_one_line(exc)[:300]}"
+                )
+            res.lost_workers = lost
             fut.release()
             yield res
     finally:
@@ -545,7 +578,7 @@ def read_problems(path) -> list[ProblemLine]:
 class BatchSummary:
     """What :func:`run_batch` did: counts, the errors ``(line, id, message)``, model builds per worker, and
     ``notes``: one line per thing the user should know that is not a problem's failure (a plan file in ``out``
-    that could not be read and was planned again).
+    that could not be read and was planned again, workers that died and whose problems ran again elsewhere).
 
     ``n_ok`` counts the problems planned (this run), ``n_unsuccessful`` the plans among them and the
     skipped ones whose ``success`` is false (goal missed or not clear)."""
@@ -629,8 +662,8 @@ def run_batch(
     ``out/results.jsonl``: one line per problem (``id``, ``line``, ``status``, ``error``,
     ``success``, ``collision_free``, ``goal_position_error_m``, ``goal_orientation_error_rad``,
     ``wall_time_s``, ``fitness_final``, ``worker``, ``plan``, ``built``,
-    ``task_time_s``, ``task_cpu_s``, ``warnings``), appended and flushed as each problem completes, so that an
-    interrupted batch loses only the problems in flight. A problem whose plan is already in
+    ``task_time_s``, ``task_cpu_s``, ``warnings``, ``lost_workers``), appended and flushed as each problem
+    completes, so that an interrupted batch loses only the problems in flight. A problem whose plan is already in
     ``out`` for the same settings and input files is skipped (its line is kept).
 
     Parameters
@@ -700,6 +733,7 @@ def run_batch(
         from tqdm.auto import tqdm
 
         line_of = {e.id: e.line for e, *_ in todo}
+        replanned, lost = [], {}
         with (
             open(results, "a", encoding="utf-8") as f,
             tqdm(total=len(todo), disable=not progress, unit="plan", desc="batch", file=sys.stderr) as bar,
@@ -720,8 +754,17 @@ def run_batch(
                     summary.errors.append((res.line, res.id, res.error))
                 if "model" in res.built:
                     summary.model_builds[res.worker] += 1
+                if res.lost_workers and res.ok:
+                    replanned.append(res.id)
+                    lost.update(dict.fromkeys(res.lost_workers))
                 f.write(json.dumps(res.record()) + "\n")
                 f.flush()
                 bar.update()
+        if replanned:
+            ids = ", ".join(replanned[:10]) + (f" and {len(replanned) - 10} more" if len(replanned) > 10 else "")
+            summary.notes.append(
+                f"{len(lost)} worker{'s' * (len(lost) > 1)} died during the batch ({', '.join(lost)}); "
+                f"{len(replanned)} problem{'s' * (len(replanned) > 1)} they held ran again on other workers: {ids}"
+            )
     summary.wall_time_s = time.perf_counter() - t0
     return summary

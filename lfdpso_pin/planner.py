@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -246,12 +247,13 @@ class LfdPsoPlanner:
         )
         self._check_memory(*opt_size, _count(obstacles))  # reliability (#11.2): refuse what cannot fit
         self.optimizer = _make_optimizer(optimizer, particles, iterations)
-        self.weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
+        all_weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
         for k, v in (weights or {}).items():
-            if k not in self.weights:
-                raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(self.weights)}")
-            self.weights[k] = check_positive(v, f"weight {k!r}", minimum=0.0)
-        self.extra_terms = list(extra_terms)
+            if k not in all_weights:
+                raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(all_weights)}")
+            all_weights[k] = check_positive(v, f"weight {k!r}", minimum=0.0)
+        self.weights = MappingProxyType(all_weights)  # read-only, like every setting
+        self.extra_terms = tuple(extra_terms)
         self.search = bool(search)
         self.time_limit = check_positive(time_limit, "time_limit")
         for term in self.extra_terms:
@@ -262,6 +264,31 @@ class LfdPsoPlanner:
         self.init_sigma = check_positive(init_sigma if init_sigma is not None else default_sigma, "init_sigma")
         self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
         self._v_max_off = v_max == np.inf
+        self._check_generalizer()
+        self._set_obstacles(obstacles)
+
+    #: Settings fixed at construction. The scene is built from ``r_safe``, ``space`` and ``robot``; the memory
+    #: check from the swarm size, the parameterization and the generalizer's waypoints; every value was
+    #: validated once: assigning one later would plan with stale state (the defect of #23.1, for obstacles).
+    _READ_ONLY = frozenset(
+        {
+            "robot", "generalizer", "space", "optimizer", "polish", "polish_buffer", "penalty", "parameterization",
+            "n_basis", "weights", "r_safe", "length_unit", "init_sigma", "v_max", "extra_terms", "position_tol",
+            "orientation_tol", "search", "time_limit",
+        }
+    )  # fmt: skip
+
+    def __setattr__(self, name, value) -> None:
+        if name in self._READ_ONLY and name in self.__dict__:
+            raise AttributeError(
+                f"a planner's {name} is read-only (its scene, fitness and checks were built from its settings): "
+                f"build a new LfdPsoPlanner with {name}=..., or use planner.with_obstacles(obstacles) for new obstacles"
+            )
+        super().__setattr__(name, value)
+
+    def _check_generalizer(self) -> None:
+        """The generalizer's joints are the robot's, and its waypoints fit in memory with this swarm."""
+        robot, generalizer = self.robot, self.generalizer
         n_joints = getattr(generalizer, "n_joints_", None)
         # Joint trajectories are joint angles: robot.nv of them (nq counts continuous joints twice; arms engineer).
         if n_joints is not None and n_joints != robot.nv:
@@ -271,7 +298,15 @@ class LfdPsoPlanner:
             )
         if getattr(generalizer, "locked_joints_", None) is not None:  # fingers open vs closed: another robot
             generalizer.check_locked_joints(robot.locked_joints)
-        self._set_obstacles(obstacles)
+
+    def _with_generalizer(self, generalizer) -> LfdPsoPlanner:
+        """This planner with another generalizer, checked as the constructor checks it (the settings path
+        validates every setting before it learns the demonstrations)."""
+        new = copy.copy(self)
+        new.__dict__["generalizer"] = generalizer  # __setattr__ refuses it: this is the one way in
+        new._check_generalizer()
+        new._check_memory(new.optimizer.n_particles, new.optimizer.iterations, _count(new.obstacles))
+        return new
 
     def _set_obstacles(self, obstacles) -> None:
         """Validate the obstacles and build what depends on them: the sphere rows and the scene."""
@@ -328,7 +363,7 @@ class LfdPsoPlanner:
 
         Cheap: nothing is learned again, only the collision scene of the new obstacles is built.
         The robot and the generalizer are shared, not copied (planning uses both read-only);
-        settings that are containers (weights, polish options, extra terms) are copied.
+        the settings are read-only, and so shared too (the polish options are copied).
 
         Parameters
         ----------
@@ -339,9 +374,7 @@ class LfdPsoPlanner:
         LfdPsoPlanner
         """
         new = copy.copy(self)
-        new.polish_options = dict(self.polish_options)
-        new.weights = dict(self.weights)
-        new.extra_terms = list(self.extra_terms)
+        new.polish_options = dict(self.polish_options)  # weights and extra terms are read-only: shared
         new._check_memory(self.optimizer.n_particles, self.optimizer.iterations, _count(obstacles))
         new._set_obstacles(obstacles)
         return new
@@ -391,7 +424,7 @@ class LfdPsoPlanner:
                     ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit)
                 )
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
-        return Fitness(terms + self.extra_terms)
+        return Fitness([*terms, *self.extra_terms])
 
     def _modification(self, n: int, dim: int):
         if self.parameterization == "raw":

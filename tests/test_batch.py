@@ -686,3 +686,86 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
     )
     assert r.returncode == 0, r.stderr
     assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
+
+
+# ---------------------------------------------------------------------- a worker killed mid-run
+def _worker_processes(proc):
+    """The local cluster's worker processes of a `batch --workers` run: spawned children, not the resource tracker."""
+    out = []
+    for p in psutil.Process(proc.pid).children(recursive=True):
+        try:
+            cmd = " ".join(p.cmdline())
+        except psutil.NoSuchProcess:
+            continue
+        if "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(p)
+    return out
+
+
+@pytest.mark.parametrize("allowed_failures", [None, 0], ids=["retried", "failed"])
+def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
+    # Long enough problems (a few seconds each here) that both workers hold one when the kill comes.
+    rows = [
+        problem(
+            {
+                "id": f"k{k}",
+                "query": [0.12 + 0.004 * k, -0.04, 0.04],
+                "space": "joint",
+                "seed": k,
+                "particles": 60,
+                "iterations": 150,
+            }
+        )
+        for k in range(6)
+    ]
+    src = write_jsonl(tmp_path / "p.jsonl", rows)
+    out = tmp_path / "out"
+    env = dict(os.environ)
+    if allowed_failures is not None:  # the scheduler fails a task at the first death of its worker
+        env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = str(allowed_failures)
+    proc = subprocess.Popen(
+        [*CLI, "batch", str(src), "--out", str(out), "--workers", "2", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / RESULTS_FILE).is_file() and any(r["status"] == "ok" for r in records(out)):
+                break
+            time.sleep(0.05)
+        workers = _worker_processes(proc)
+        assert len(workers) == 2, workers
+        killed = workers[0]
+        killed.kill()  # SIGKILL, by its PID: the task it held dies with it
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            stop(proc)
+    recs = {r["id"]: r for r in records(out)}
+    assert sorted(recs) == [r["id"] for r in rows], "no problem vanished"
+    hit = [r for r in recs.values() if r["lost_workers"]]
+    assert hit, f"the killed worker (PID {killed.pid}) held a problem: {recs}"
+    assert "Traceback" not in stderr
+    if allowed_failures is None:
+        # Dask ran the killed worker's problems again elsewhere: every plan is there, and the summary says so.
+        assert proc.returncode == 0, stderr
+        assert all(r["status"] == "ok" for r in recs.values())
+        assert re.search(
+            r"1 worker died during the batch \(tcp://127\.0\.0\.1:\d+\); \d problems? they held ran "
+            r"again on other workers: k\d",
+            stderr,
+        ), stderr
+        # The plan run again is the plan (it depends on the settings only).
+        again = next(d for d in rows if d["id"] == hit[0]["id"])
+        assert_same_plan(Plan.load(out / f"{again['id']}.npz"), serial(again))
+    else:
+        # Failed, with its one-line reason; the other problems planned; the CLI exits non-zero.
+        assert proc.returncode == 1, stderr
+        for r in hit:
+            assert r["status"] == "error" and "died while holding it" in r["error"], r
+            assert "KilledWorker" in r["error"] and f"({r['id']})" in stderr
+        assert all(r["status"] == "ok" for r in recs.values() if not r["lost_workers"])

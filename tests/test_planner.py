@@ -167,3 +167,27 @@ def test_obstacles_are_read_only_and_with_obstacles_replans_against_the_new_scen
     assert not plan.collision_free or d_ee > 0
     with pytest.raises(LfdPsoError, match="Cartesian space"):
         LfdPsoPlanner(arm, mpg, []).with_obstacles([Box([0, 0, 0], [0.01, 0.01, 0.01])])
+
+
+def test_planner_settings_are_read_only(arm, mpg):
+    """Issue #23: ``planner.r_safe = 0.05`` was accepted while the scene kept checking R_safe = 1 mm (a plan within
+    the new margin was called clear); weights and swarm sizes bypassed their validation. Every setting the
+    constructor takes is now read-only; a new planner (or with_obstacles) is the way to change one."""
+    import inspect
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES[:1], space="joint", particles=10, iterations=5)
+    params = set(inspect.signature(LfdPsoPlanner).parameters) - {"obstacles", "particles", "iterations"}
+    for name in sorted(params | {"optimizer"}):
+        before = getattr(planner, name)
+        with pytest.raises(AttributeError, match=f"planner's {name} is read-only"):
+            setattr(planner, name, before)
+        assert getattr(planner, name) is before
+    with pytest.raises(TypeError):
+        planner.weights["obsavo"] = 0.0  # a read-only mapping
+    assert planner.weights["obsavo"] == 1000.0 and isinstance(planner.extra_terms, tuple)
+    assert planner.scene.r_safe == planner.r_safe == R_SAFE
+    # The copy made by with_obstacles is read-only too, and shares the settings.
+    new = planner.with_obstacles(PAPER_OBSTACLES)
+    with pytest.raises(AttributeError, match="read-only"):
+        new.r_safe = 0.05
+    assert new.weights == planner.weights and new.scene.r_safe == R_SAFE
