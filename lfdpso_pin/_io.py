@@ -1,4 +1,4 @@
-"""File I/O shared by plans, models and reports: ``.npz`` without pickles, atomic writes.
+"""File I/O shared by plans, models and reports: ``.npz`` without pickles, atomic writes; C++ stderr captured.
 
 Private module.
 """
@@ -11,7 +11,9 @@ import math
 import os
 import secrets
 import stat
+import sys
 import tempfile
+import threading
 import zipfile
 import zlib
 from pathlib import Path
@@ -30,6 +32,7 @@ __all__ = [
     "save_npz",
     "write_text",
     "check_output",
+    "native_stderr",
 ]
 
 
@@ -338,3 +341,64 @@ def write_text(path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+# ---------------------------------------------------------------------- what C++ code prints
+#: File descriptor 2 is the process's: one redirection at a time (threads load robots and meshes too).
+_STDERR_LOCK = threading.RLock()
+
+
+class _Captured:
+    """What C++ code wrote to file descriptor 2 inside :func:`native_stderr` (readable during and after)."""
+
+    def __init__(self):
+        self._sink = None
+        self._text = ""
+
+    def text(self) -> str:
+        """Everything captured so far."""
+        if self._sink is not None:
+            self._sink.seek(0)
+            return self._sink.read().decode("utf-8", "replace")
+        return self._text
+
+    def replay(self) -> None:
+        """Write the captured text to ``sys.stderr``, as if it had never been captured."""
+        if self.text():
+            sys.stderr.write(self.text())
+
+
+@contextlib.contextmanager
+def native_stderr(replay: bool = True):
+    """Capture what C++ code (urdfdom, Coal's mesh loader, Eigen) prints on file descriptor 2 meanwhile.
+
+    Such text breaks the CLI's promise of one line per error: urdfdom prints its parse errors before
+    Pinocchio raises, and Coal's loader prints Eigen's "too many iterations in Jacobi transform" 24
+    times for a mesh scaled by 1e300. The caller quotes the text in its error, or, with ``replay``, it
+    is written back to stderr when the block ends without an exception (nothing of the library's is lost).
+    Without a usable fd 2 (embedded interpreters) nothing is captured.
+
+    Yields
+    ------
+    object with ``text()`` and ``replay()``
+    """
+    captured = _Captured()
+    with _STDERR_LOCK:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError, AttributeError):
+            yield captured
+            return
+        with tempfile.TemporaryFile() as sink:
+            captured._sink = sink
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield captured
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                captured._text = captured.text()
+                captured._sink = None
+    if replay:
+        captured.replay()

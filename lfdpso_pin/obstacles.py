@@ -9,11 +9,6 @@ pairs them with a robot's links.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-import tempfile
-import threading
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -22,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._inside import RayParity
-from ._io import read_npy
+from ._io import native_stderr, read_npy
 from ._validation import MAX_LENGTH, as_array, as_flag, check_positive, check_vector
 from .errors import LfdPsoError
 
@@ -268,30 +263,6 @@ class Cone(Cylinder):
     _coal = coal.Cone
 
 
-_STDERR_LOCK = threading.Lock()
-
-
-@contextlib.contextmanager
-def _quiet_stderr(keep: list):
-    """Collect what C++ code prints on file descriptor 2 meanwhile into ``keep`` (one bytes item).
-
-    Coal's mesh loader prints Eigen's "too many iterations in Jacobi transform" once per bad
-    bounding volume (24 lines for a mesh scaled by 1e300) before we can look at the vertices.
-    The caller re-emits the text when the mesh turns out good, so nothing of Coal's is lost.
-    """
-    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
-        sys.stderr.flush()
-        saved = os.dup(2)
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            keep.append(sink.read())
-
-
 def _load_mesh(path, scale, what: str):
     """Coal's mesh loader (assimp: STL, OBJ, DAE, ...), with a one-line error naming the file.
 
@@ -301,9 +272,9 @@ def _load_mesh(path, scale, what: str):
     path = Path(path)
     if not path.is_file():
         raise LfdPsoError(f"{what}: mesh file not found: {path}")
-    printed: list = []
     try:
-        with _quiet_stderr(printed):
+        # Eigen's warnings for a mesh scaled by 1e300: quiet, replayed below once the vertices are known good.
+        with native_stderr(replay=False) as printed:
             geom = coal.MeshLoader().load(str(path), np.asarray(scale, dtype=float))
     except (ValueError, RuntimeError) as exc:
         detail = next((ln.strip() for ln in str(exc).splitlines()[4:] if ln.strip()), "")
@@ -319,8 +290,7 @@ def _load_mesh(path, scale, what: str):
             f"{what}: mesh {path}, scaled by {list(scale)}, reaches {np.abs(V).max():.3g} m from its frame "
             f"(at most {MAX_LENGTH:g} m); check the scale"
         )
-    if printed and printed[0]:
-        sys.stderr.write(printed[0].decode("utf-8", "replace"))
+    printed.replay()
     return geom, V
 
 

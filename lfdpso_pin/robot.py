@@ -23,9 +23,6 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.resources
 import math
-import os
-import sys
-import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ._io import native_stderr
 from ._validation import as_array, check_positive
 from .errors import IKNotConvergedError, RobotLoadError, UnreachableError
 
@@ -281,11 +279,11 @@ class Robot:
         if not path.is_file():
             raise RobotLoadError(f"URDF not found: {path}")
         dirs = [str(p) for p in (package_dirs or [])] or [str(path.parent)]
-        with _native_stderr() as native:
+        with native_stderr() as native:  # urdfdom prints its parse errors on fd 2
             try:
                 model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
             except (RuntimeError, ValueError) as exc:
-                detail = native.errors()
+                detail = _urdfdom_errors(native.text())
                 hint = ""
                 if "package://" in str(exc):
                     hint = (
@@ -767,49 +765,10 @@ def _frame_id(model: pin.Model, name: str) -> int:
     return min(ids, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else len(order))
 
 
-class _native_stderr:
-    """Collect what C++ code (urdfdom's console bridge) writes to file descriptor 2.
-
-    urdfdom prints its parse errors straight to the process's stderr, which breaks the CLI's
-    promise of a one-line message; the text is captured so the error message can quote it. On
-    success it is written back to stderr unchanged.
-    """
-
-    def __enter__(self):
-        self._tmp = None
-        try:
-            sys.stderr.flush()
-            self._saved = os.dup(2)
-        except (OSError, ValueError, AttributeError):  # no usable fd 2 (embedded interpreters)
-            self._saved = None
-            return self
-        self._tmp = tempfile.TemporaryFile()
-        os.dup2(self._tmp.fileno(), 2)
-        return self
-
-    def text(self) -> str:
-        """Everything captured so far."""
-        if self._tmp is None:
-            return ""
-        self._tmp.seek(0)
-        return self._tmp.read().decode("utf-8", "replace")
-
-    def errors(self) -> str:
-        """The captured ``Error: ...`` lines, without their source locations, on one line."""
-        lines = [ln.strip() for ln in self.text().splitlines()]
-        return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
-
-    def __exit__(self, exc_type, exc, tb):
-        if self._saved is None:
-            return False
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
-        text = self.text()
-        self._tmp.close()
-        self._tmp = None
-        if exc_type is None and text:
-            sys.stderr.write(text)
-        return False
+def _urdfdom_errors(text: str) -> str:
+    """urdfdom's ``Error: ...`` lines of captured stderr, without their source locations, on one line."""
+    lines = [ln.strip() for ln in text.splitlines()]
+    return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
 
 
 def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
