@@ -176,7 +176,7 @@ def summary(plan) -> str:
         # Every waypoint is clear: the arm touches only between them, where the optimizer does not look.
         verdict += (
             f". The arm touches only between waypoints: more waypoints would help (a model fitted with "
-            f"'lfdpso-pin fit --samples {3 * len(plan.t)}' instead of {len(plan.t)})"
+            f"'lfdpso-pin fit --samples auto', or --samples {3 * len(plan.t)} instead of {len(plan.t)})"
         )
     goal = r.get("goal", {})
     if plan.success:
@@ -231,14 +231,23 @@ def _cmd_fit(args) -> int:
     robot = build_robot(args)
     methods = ("mpg", "rtg") if args.method == "auto" else (args.method,)
     kind = "pose" if args.pose else "position"
+    n_samples = None if args.samples == "auto" else args.samples
     for m in methods:
-        {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples, query_kind=kind)._check_settings()  # before any file
+        {"mpg": MPG, "rtg": RTG}[m](n_samples=n_samples, query_kind=kind)._check_settings()  # before any file
     demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
     if args.pose and args.queries:
         raise LfdPsoError("--pose learns from the demonstrations' goal poses: leave out --queries")
+    if args.samples == "auto":
+        from .sampling import max_waypoint_step, sample_count
+
+        n_samples = sample_count(robot, demos)
+        print(
+            f"--samples auto: {n_samples} samples, so that no link point moves more than "
+            f"{1000 * max_waypoint_step():.3g} mm between waypoints along the demonstrations"
+        )
     fitted = {}
     for m in methods:
-        model = {"mpg": MPG, "rtg": RTG}[m](n_samples=args.samples, query_kind=kind).fit(None, demos)
+        model = {"mpg": MPG, "rtg": RTG}[m](n_samples=n_samples, query_kind=kind).fit(None, demos)
         fitted[m] = (model, fit_report(model, demos, robot))
     # auto: the generalizer whose leave-one-out goal error (median) is the smaller.
     method = min(fitted, key=lambda m: np.median(fitted[m][1]["loo_goal_error_m"]))
@@ -375,6 +384,16 @@ def _lock_arg(text: str) -> tuple[str, float]:
         return joint.strip(), float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected JOINT=VALUE (a joint name and a number), got {text!r}") from None
+
+
+def _samples_arg(text: str) -> int | str:
+    """``--samples N`` or ``--samples auto``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number or 'auto', got {text!r}") from None
 
 
 _NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
@@ -660,7 +679,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="learn from goal poses: 6-D queries, the end-effector position at the last sample (m) and its "
         "rotation vector relative to the demonstrations' mean orientation (rad), for planning to --goal-pose",
     )
-    fit.add_argument("--samples", type=int, default=None, help="samples of every predicted trajectory (default 50)")
+    fit.add_argument(
+        "--samples",
+        type=_samples_arg,
+        default=None,
+        metavar="N|auto",
+        help="samples of every predicted trajectory (default 50, the paper's); auto: chosen from the motion, so "
+        "that no link point moves more than 2 sqrt(2 R R_safe) between waypoints along the demonstrations "
+        "(20 mm: clear of a 5 cm sphere with R_safe = 1 mm; 50 to 400 samples)",
+    )
     fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
     fit.set_defaults(func=_cmd_fit)
 

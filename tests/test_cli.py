@@ -395,3 +395,31 @@ def test_summary_says_more_waypoints_would_help_when_only_sub_steps_touch():
     assert "more waypoints would help" in verdict and "--samples 150" in verdict
     report["arm_colliding_waypoints"] = 2  # a waypoint touches: more of them would not be the remedy
     assert "more waypoints" not in summary(plan)
+
+
+def test_fit_samples_auto_chooses_the_count_from_the_motion(tmp_path, varied_recordings):
+    from lfdpso_pin import load_robot
+    from lfdpso_pin.demonstrations import load_demonstrations
+    from lfdpso_pin.generalization import MPG
+    from lfdpso_pin.sampling import sample_count
+
+    out = tmp_path / "auto.npz"
+    r = run(
+        "fit",
+        "--robot",
+        "paper-arm",
+        "--demos",
+        *varied_recordings,
+        "--samples",
+        "auto",
+        "--method",
+        "mpg",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    n = int(re.search(r"--samples auto: (\d+) samples, so that no link point moves more than 20 mm", r.stdout)[1])
+    robot = load_robot("paper-arm")
+    assert n == sample_count(robot, load_demonstrations(varied_recordings, robot)) == MPG.load(out).n_samples_
+    bad = run("fit", "--robot", "paper-arm", "--demos", *varied_recordings, "--samples", "many", "--out", str(out))
+    assert bad.returncode == 2 and "expected a whole number or 'auto'" in bad.stderr

@@ -22,7 +22,7 @@ LAYERS = [
     {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"generalization", "polish", "scene", "lfd", "search"},
+    {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
     {"plans"},  # a plan and its file: what the planner returns
     {"planner", "paper"},
     {"_spacetime"},  # checks against moving spheres (reactive's)
