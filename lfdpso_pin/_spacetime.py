@@ -11,7 +11,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .collision import _no_warm_start  # GJK from the default guess, as every scene
+from .collision import _no_warm_start, _pair_data  # GJK from the default guess, as every scene
 from .fitness import Term
 from .obstacles import Sphere
 
@@ -53,18 +53,11 @@ class MovingScene:
         self.model, self.gm, self.robot = model, gm, robot
         self.data = model.createData()
         self.nq_robot, self.nv_robot = robot.model.nq, robot.model.nv
-        self.gdatas = [self._data(p) for p in self.pairs]  # one per obstacle: computeDistances gives its closest pair
+        self.gdatas = [
+            _pair_data(gm, p) for p in self.pairs
+        ]  # one per obstacle: computeDistances gives its closest pair
         self._pools: dict = {}  # batched yes/no tests, one pool per security margin
         self.nthreads = nthreads
-
-    def _data(self, active) -> pin.GeometryData:
-        gd = self.gm.createData()
-        _no_warm_start(gd)
-        keep = set(active)
-        for k in range(len(self.gm.collisionPairs)):
-            if k not in keep:
-                gd.deactivateCollisionPair(k)
-        return gd
 
     def configurations(self, A, C) -> np.ndarray:
         """Joint angles (B, nv) and sphere centres (B, O_spheres, 3) -> configurations (B, nq_aug)."""

@@ -127,6 +127,21 @@ def _no_warm_start(gd: pin.GeometryData) -> None:
             req.enable_cached_gjk_guess = False
 
 
+def _pair_data(gmodel: pin.GeometryModel, active) -> pin.GeometryData:
+    """A GeometryData of ``gmodel`` with only the collision pairs ``active`` switched on, without GJK warm start.
+
+    ``computeDistances`` then returns the closest of those pairs: one such data per obstacle gives each
+    obstacle's distance (the scenes here, and the moving spheres of :mod:`lfdpso_pin._spacetime`).
+    """
+    gd = gmodel.createData()
+    _no_warm_start(gd)
+    keep = set(active)
+    for k in range(len(gmodel.collisionPairs)):
+        if k not in keep:
+            gd.deactivateCollisionPair(k)
+    return gd
+
+
 def _locked(method):
     """Run a CollisionScene method under the scene's re-entrant lock.
 
@@ -334,13 +349,7 @@ class CollisionScene:
 
     def _data_for(self, active, gmodel=None) -> pin.GeometryData:
         """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
-        gd = (gmodel or self.geom_model).createData()
-        _no_warm_start(gd)
-        keep = set(active)
-        for k in range(len(self.geom_model.collisionPairs)):
-            if k not in keep:
-                gd.deactivateCollisionPair(k)
-        return gd
+        return _pair_data(gmodel or self.geom_model, active)
 
     def _pool(self, active, margin: float, gmodel=None):
         """A GeometryPool with only the pairs ``active`` switched on, at ``security_margin``."""

@@ -58,205 +58,26 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize
 from sklearn.base import BaseEstimator
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, RationalQuadratic, WhiteKernel
 
 from ._blas import one_blas_thread, single_blas_thread
-from ._io import npz_path, read_npz, save_npz
+from ._dataset import KERNELS, lbfgs, make_kernel, pose_queries, unpack_demos
+from ._io import npz_path, save_npz
+from ._model_file import MODEL_KEYS as _MODEL_KEYS  # noqa: F401 (the list tests and readers check)
+from ._model_file import check_thetas, model_arrays, read_fit, read_header, setting
 from ._validation import as_array, check_positive
-from .dmp import DMP, MIN_SAMPLES, _response_splines
+from .dmp import DMP, _response_splines
 from .errors import ExtrapolationWarning, LfdPsoError
-from .goals import mean_rotation, pose_query
 
 __all__ = ["MPG", "RTG", "KERNELS", "DEFAULT_SAMPLES"]
 
 #: Samples of a prediction from demonstrations with their own time bases (the paper's N = 50).
 DEFAULT_SAMPLES = 50
 
-#: Names accepted by the ``kernel`` setting.
-KERNELS = ("rq", "rbf", "matern")
-
-_FORMAT = "lfdpso_pin.generalization/1"
 # Output columns whose spread over the demos is below this (relative) are treated as constant.
 _CONST_RTOL = 1e-12
-
-
-_REQUIRED_KEYS = (
-    "cls",
-    "kernel",
-    "n_basis",
-    "alpha_z",
-    "beta_z",
-    "alpha_x",
-    "substeps",
-    "n_restarts_optimizer",
-    "random_state",
-    "X_train",
-    "Y_train",
-    "t",
-    "n_joints",
-    "theta",
-)
-#: The members a model file may have; nothing else in the archive is read, so a member that
-#: :meth:`MPG.save` writes must be listed here (tests/test_file_defects.py checks it).
-_MODEL_KEYS = (
-    "format",
-    *_REQUIRED_KEYS,
-    "n_out",
-    "n_samples",
-    "fit_error",
-    "fit_rms",
-    "theta_tau",
-    "theta_y0",
-    "joint_names",
-    "ee_frame",
-    "bandwidth",
-    "locked_names",
-    "locked_values",
-    "query_kind",
-    "orientation_reference",
-)
-
-
-def _setting(data: dict, key: str, path: Path, *, integer: bool = False, minimum=None):
-    """One numeric setting of a model file: a single real number (bounds are the class's)."""
-    v = data[key]
-    if v.shape != () or v.dtype.kind not in "iuf":
-        raise LfdPsoError(f"{path} is damaged: {key} must be a single number, got {v.dtype} of shape {v.shape}")
-    return check_positive(v.item(), f"{path.name}: {key}", integer=integer, minimum=minimum)
-
-
-def _text(data: dict, key: str, path: Path) -> str:
-    """One text field of a model file."""
-    v = data[key]
-    if v.shape != () or v.dtype.kind != "U":
-        raise LfdPsoError(f"{path} is damaged: {key} must be text, got {v.dtype} of shape {v.shape}")
-    return str(v)
-
-
-def _make_kernel(name: str, dim: int, noise_level: float = 1e-6):
-    """GPR prior for standardized inputs of dimension ``dim`` and unit-variance outputs.
-
-    ``noise_level`` is where the search of the noise variance starts (it stays within 1e-12-0.1).
-    """
-    amplitude = ConstantKernel(1.0, (1e-3, 1e5))
-    noise = WhiteKernel(noise_level, (1e-12, 1e-1))
-    if name == "rq":
-        core = RationalQuadratic(length_scale=1.0, alpha=1.0, length_scale_bounds=(1e-2, 1e4), alpha_bounds=(1e-3, 1e3))
-    elif name == "rbf":
-        core = RBF(np.ones(dim), (1e-2, 1e4))
-    elif name == "matern":
-        core = Matern(np.ones(dim), (1e-2, 1e4), nu=2.5)
-    else:
-        raise LfdPsoError(f"kernel must be one of {KERNELS}, got {name!r}")
-    return amplitude * core + noise
-
-
-def _lbfgs(obj_func, initial_theta, bounds):
-    """Marginal-likelihood maximizer for ``GaussianProcessRegressor(optimizer=...)``.
-
-    The same L-BFGS-B call as scikit-learn's default, except for its warning policy. These fits
-    are nearly noise-free, the log-likelihood is large (~2e4) and its gradient noisy at the
-    optimum, so the line search often stops there with status 2 ("ABNORMAL") and scikit-learn
-    warns on every fit. Measured: a Nelder-Mead polish from that point raised the
-    log-likelihood by 5e-6 relative and moved theta by < 0.1 %. That case is accepted silently;
-    running out of iterations still warns.
-    """
-    res = minimize(obj_func, initial_theta, method="L-BFGS-B", jac=True, bounds=bounds)
-    if res.status == 1:
-        warnings.warn(
-            f"GPR hyperparameter search stopped after {res.nit} iterations without "
-            "converging; try n_restarts_optimizer > 0",
-            ConvergenceWarning,
-            stacklevel=2,
-        )
-    return res.x, res.fun
-
-
-def _unpack_demos(queries, demos, t):
-    """Validate the data set Z (eq. (1)); return queries (M, d), t (N,), y, yd, ydd (M, N, nq).
-
-    With a time base per demonstration (``t`` a list of arrays) ``t`` and ``y`` are lists of M
-    arrays (N_k,) and (N_k, nq), and ``yd = ydd = None``.
-    """
-    yd = ydd = None
-    if hasattr(demos, "q") and hasattr(demos, "t"):  # a demonstrations.Demonstrations
-        if t is not None:
-            raise LfdPsoError("t is taken from the Demonstrations; do not pass it as well")
-        if queries is None:
-            queries = getattr(demos, "queries", None)
-        t, y = demos.t, demos.q
-        yd, ydd = getattr(demos, "qd", None), getattr(demos, "qdd", None)
-    else:
-        y = demos
-    if y is None or len(y) == 0:
-        raise LfdPsoError("demos is empty: at least 2 demonstrations are needed")
-    if isinstance(t, (list, tuple)) and len(t) > 0 and np.ndim(t[0]) == 1:
-        return _unpack_per_demo(queries, y, t)
-    if isinstance(y, (list, tuple)):
-        shapes = [np.shape(d) for d in y]
-        if len(set(shapes)) > 1:
-            raise LfdPsoError(
-                f"demonstrations have unequal shapes (N, nq): {sorted(set(shapes))}; "
-                "resample them to a common time grid"
-            )
-    y = as_array(y, "demos", (None, None, None))
-    m, n, _ = y.shape
-    if m < 2:
-        raise LfdPsoError(f"at least 2 demonstrations are needed, got {m}")
-    if t is None:
-        raise LfdPsoError("t (N,) is required when demos is an array")
-    t = as_array(t, "t", (n,))
-    if queries is None:
-        raise LfdPsoError("queries (M, d) are required")
-    queries = as_array(queries, "queries", (m, None))
-    if queries.shape[1] == 0:
-        raise LfdPsoError("queries must have at least one column")
-    yd = None if yd is None else as_array(yd, "demos.qd", y.shape)
-    ydd = None if ydd is None else as_array(ydd, "demos.qdd", y.shape)
-    return queries, t, y, yd, ydd
-
-
-def _unpack_per_demo(queries, y, t):
-    """:func:`_unpack_demos` for demonstrations that each have their own sample times."""
-    m = len(y)
-    if m < 2:
-        raise LfdPsoError(f"at least 2 demonstrations are needed, got {m}")
-    if len(t) != m:
-        raise LfdPsoError(f"{len(t)} time arrays for {m} demonstrations")
-    ts, ys = [], []
-    for k in range(m):
-        tk = as_array(t[k], f"t[{k}]", (None,))
-        if tk.shape[0] < MIN_SAMPLES or np.any(np.diff(tk) <= 0):
-            raise LfdPsoError(f"t[{k}] must hold at least {MIN_SAMPLES} strictly increasing times")
-        ys.append(as_array(y[k], f"demos[{k}]", (tk.shape[0], ys[0].shape[1] if ys else None)))
-        ts.append(tk)
-    if ys[0].shape[1] == 0:
-        raise LfdPsoError("demos must have at least one joint column")
-    if queries is None:
-        raise LfdPsoError("queries (M, d) are required")
-    queries = as_array(queries, "queries", (m, None))
-    if queries.shape[1] == 0:
-        raise LfdPsoError("queries must have at least one column")
-    return queries, ts, ys, None, None
-
-
-def _pose_queries(queries, demos):
-    """The 6-D pose queries (M, 6) of ``demos.goal_poses`` and their reference (mean) orientation."""
-    if queries is not None:
-        raise LfdPsoError("query_kind='pose' builds the queries from demos.goal_poses: pass queries=None")
-    poses = getattr(demos, "goal_poses", None)
-    if poses is None:
-        raise LfdPsoError(
-            "query_kind='pose' needs demonstrations with goal_poses (make_demonstrations and "
-            "load_demonstrations record them)"
-        )
-    R = demos.goal_rotations
-    reference = mean_rotation(R)
-    return pose_query(np.asarray(poses)[:, :3], R, reference), reference
 
 
 class MPG(BaseEstimator):
@@ -395,8 +216,8 @@ class MPG(BaseEstimator):
         dmp = self._check_settings()
         reference = None
         if self.query_kind == "pose":
-            queries, reference = _pose_queries(queries, demos)
-        queries, t, y, yd, ydd = _unpack_demos(queries, demos, t)
+            queries, reference = pose_queries(queries, demos)
+        queries, t, y, yd, ydd = unpack_demos(queries, demos, t)
         m = len(y)
         # Refused up front: the rollouts of n samples integrate an (n, n - 1, substeps) kernel
         # (fit --samples 6000 used to end in a MemoryError after the fitting).
@@ -643,12 +464,12 @@ class MPG(BaseEstimator):
         # The duration and the start of recordings vary by human jitter and sensor noise: started
         # at 1e-6, the noise search stayed there and the GPR interpolated a 3 % duration jitter
         # (held-out duration error up to 18 %); started at 1e-2, it finds the noise.
-        prior = _make_kernel(self.kernel, xs.shape[1], 1e-2 if quiet else 1e-6)
+        prior = make_kernel(self.kernel, xs.shape[1], 1e-2 if quiet else 1e-6)
         if theta is None:
             search = GaussianProcessRegressor(
                 prior,
                 normalize_y=normalize,
-                optimizer=_lbfgs,
+                optimizer=lbfgs,
                 n_restarts_optimizer=int(self.n_restarts_optimizer),
                 random_state=self.random_state,
             )
@@ -823,40 +644,7 @@ class MPG(BaseEstimator):
         """
         self._check_fitted()
         path = npz_path(path)
-        thetas = self._thetas()
-        theta = thetas.get("shape", np.empty(0))
-        rs = -1 if self.random_state is None else int(self.random_state)
-        return save_npz(
-            path,
-            format=np.array(_FORMAT),
-            cls=np.array(type(self).__name__),
-            kernel=np.array(self.kernel),
-            n_basis=np.array(self.dmp_.n_basis),
-            alpha_z=np.array(self.dmp_.alpha_z),
-            beta_z=np.array(self.dmp_.beta_z),
-            alpha_x=np.array(self.dmp_.alpha_x),
-            substeps=np.array(self.dmp_.substeps),
-            n_restarts_optimizer=np.array(int(self.n_restarts_optimizer)),
-            random_state=np.array(rs),
-            X_train=self.X_train_,
-            Y_train=self.Y_train_,
-            n_joints=np.array(self.n_joints_),
-            theta=theta,
-            **{k: np.array(v) for k, v in self._extra_settings().items()},
-            # Recorded demonstrations (each its own time base) store an empty t; n_out is the
-            # sample count of predictions, n_samples the setting (-1: None).
-            t=self.t_ if self.t_ is not None else np.empty(0),
-            n_out=np.array(self.n_samples_),
-            n_samples=np.array(-1 if self.n_samples is None else int(self.n_samples)),
-            fit_error=getattr(self, "fit_error_", np.empty(0)),
-            fit_rms=getattr(self, "fit_rms_", np.empty(0)),
-            **{f"theta_{name}": th for name, th in thetas.items() if name != "shape"},
-            **({} if self.joint_names_ is None else {"joint_names": np.array(self.joint_names_, dtype=str)}),
-            **({} if self.ee_frame_ is None else {"ee_frame": np.array(self.ee_frame_)}),
-            **_locked_arrays(getattr(self, "locked_joints_", None)),
-            query_kind=np.array(self.query_kind),
-            **({} if self.orientation_reference_ is None else {"orientation_reference": self.orientation_reference_}),
-        )
+        return save_npz(path, **model_arrays(self, self._thetas()))
 
     @classmethod
     @single_blas_thread
@@ -870,115 +658,24 @@ class MPG(BaseEstimator):
             written by :meth:`save` (or is damaged), or a model of another class.
         """
         path = Path(path)
-        data = read_npz(path, "model file", keys=_MODEL_KEYS)
-        if "format" not in data or _text(data, "format", path) != _FORMAT:
-            raise LfdPsoError(f"{path} was not written by {cls.__name__}.save")
-        missing = set(_REQUIRED_KEYS) - set(data)
-        if missing:
-            raise LfdPsoError(f"{path} is incomplete: missing {sorted(missing)}")
-        classes = {"MPG": MPG, "RTG": RTG}
-        kind = _text(data, "cls", path)
-        target = classes.get(kind)
+        data, kind, settings = read_header(path, cls.__name__)
+        target = {"MPG": MPG, "RTG": RTG}.get(kind)
         if target is None or not issubclass(target, cls):
             raise LfdPsoError(f"{path} holds a {kind} model, not a {cls.__name__}")
-        # Every field is checked, with bounds, before anything is built from it: an edited or
-        # damaged file fails here with one line, not deep inside scikit-learn or numpy.
-        rs = _setting(data, "random_state", path, integer=True, minimum=-1)
-        settings = dict(
-            n_basis=_setting(data, "n_basis", path, integer=True, minimum=1),
-            alpha_z=_setting(data, "alpha_z", path),
-            beta_z=_setting(data, "beta_z", path),
-            alpha_x=_setting(data, "alpha_x", path),
-            n_restarts_optimizer=_setting(data, "n_restarts_optimizer", path, integer=True, minimum=0),
-            random_state=None if rs < 0 else rs,
-            kernel=_text(data, "kernel", path),
-            substeps=_setting(data, "substeps", path, integer=True, minimum=1),
-        )
         settings.update(target._load_extra(data, path))
-        if "n_samples" in data:
-            n_samples = _setting(data, "n_samples", path, integer=True, minimum=-1)
-            if n_samples > 0:
-                settings["n_samples"] = n_samples
-        settings["query_kind"] = _text(data, "query_kind", path) if "query_kind" in data else "position"
         model = target(**settings)
         try:
             dmp = model._check_settings()
         except LfdPsoError as exc:
             raise LfdPsoError(f"{path}: {exc}") from None
-        nq = _setting(data, "n_joints", path, integer=True, minimum=1)
-        X = as_array(data["X_train"], f"{path.name}: X_train", (None, None))
-        if X.shape[0] < 2 or X.shape[1] < 1:
-            raise LfdPsoError(f"{path} is damaged: X_train has shape {X.shape}; a model has 2 or more demonstrations")
-        Y = as_array(data["Y_train"], f"{path.name}: Y_train", (X.shape[0], nq * dmp.n_basis + 1 + 2 * nq))
-        if np.any(Y[:, nq * dmp.n_basis] <= 0):
-            raise LfdPsoError(f"{path} is damaged: a demonstration's duration tau (Y_train) is not > 0")
-        t = as_array(data["t"], f"{path.name}: t", (None,))
-        if t.size and (t.size < MIN_SAMPLES or np.any(np.diff(t) <= 0)):
-            raise LfdPsoError(f"{path} is damaged: t must be empty or {MIN_SAMPLES}+ strictly increasing times")
-        t = t if t.size else None
-        if "n_out" in data:
-            n_out = _setting(data, "n_out", path, integer=True, minimum=2)
-        elif t is not None:  # a file written before per-demonstration time bases
-            n_out = len(t)
-        else:
-            raise LfdPsoError(f"{path} is incomplete: missing ['n_out']")
-        dmp.check_samples(n_out, f"{path.name}: a prediction")
-        model._set_data(dmp, X, Y, t, nq, n_out)
-        for name in ("fit_error", "fit_rms"):
-            v = as_array(data.get(name, np.empty(0)), f"{path.name}: {name}", (None,))
-            if v.size not in (0, X.shape[0]):
-                raise LfdPsoError(f"{path} is damaged: {name} has {v.size} values for {X.shape[0]} demonstrations")
-            setattr(model, f"{name}_", v)
-        names = data.get("joint_names")
-        if names is not None and (names.dtype.kind != "U" or names.ndim > 1):
-            raise LfdPsoError(f"{path} is damaged: joint_names must be text (n_joints,), got {names.dtype}")
-        model.joint_names_ = None if names is None else tuple(str(n) for n in np.atleast_1d(names))
-        if model.joint_names_ is not None and (len(model.joint_names_) != nq or len(set(model.joint_names_)) != nq):
-            raise LfdPsoError(f"{path} is damaged: joint_names {list(model.joint_names_)[:8]} for {nq} joints")
-        model.ee_frame_ = _text(data, "ee_frame", path) if "ee_frame" in data else None
-        model.locked_joints_ = None
-        if "locked_names" in data:  # absent from files saved before locked joints were recorded
-            locked = np.atleast_1d(data["locked_names"])
-            if locked.dtype.kind != "U" or locked.ndim > 1 or len(set(locked.tolist())) != locked.size:
-                raise LfdPsoError(f"{path} is damaged: locked_names must be distinct text names")
-            values = as_array(
-                np.atleast_1d(data.get("locked_values", [])), f"{path.name}: locked_values", (locked.size,)
-            )
-            model.locked_joints_ = dict(zip([str(n) for n in locked], values.tolist()))
-        model.orientation_reference_ = None
-        if model.query_kind == "pose":  # a file written before poses has no query_kind: positions
-            if "orientation_reference" not in data or X.shape[1] != 6:
-                raise LfdPsoError(f"{path} is damaged: a pose model needs 6-D queries and its orientation_reference")
-            R = as_array(data["orientation_reference"], f"{path.name}: orientation_reference", (3, 3))
-            if not (np.abs(R.T @ R - np.eye(3)).max() <= 1e-9 and np.linalg.det(R) > 0):
-                raise LfdPsoError(f"{path} is damaged: orientation_reference is not a rotation matrix")
-            model.orientation_reference_ = R
-        # Every regressed group needs its hyperparameters (else loading would search for them,
-        # and predict differently from the saved model); each theta must fit its kernel.
-        groups = model._groups()
-        stored = {"shape": data["theta"], **{g: data[f"theta_{g}"] for g in ("tau", "y0") if f"theta_{g}" in data}}
-        thetas = {}
-        for group in groups:
-            key = "theta" if group == "shape" else f"theta_{group}"
-            if group not in stored or stored[group].size == 0:
-                raise LfdPsoError(f"{path} is damaged: missing {key}, the hyperparameters of the {group} GPR")
-            theta = as_array(stored[group], f"{path.name}: {key}", (None,))
-            prior = _make_kernel(model.kernel, X.shape[1])
-            if theta.shape != (prior.n_dims,):
-                raise LfdPsoError(
-                    f"{path} is damaged: {key} has {theta.size} values; a {model.kernel!r} kernel on "
-                    f"{X.shape[1]}-D queries has {prior.n_dims}"
-                )
-            bounds = prior.bounds  # log-space: where the fit's bounded search leaves theta
-            out = (theta < bounds[:, 0] - 1e-9) | (theta > bounds[:, 1] + 1e-9)
-            if np.any(out):
-                i = int(np.flatnonzero(out)[0])
-                raise LfdPsoError(
-                    f"{path} is damaged: {key}[{i}] = {theta[i]:g} is outside the kernel's bounds "
-                    f"[{bounds[i, 0]:g}, {bounds[i, 1]:g}] (log scale)"
-                )
-            thetas[group] = theta
-        model._fit_regressors(theta=thetas)
+        fit = read_fit(data, path, dmp, model.query_kind)
+        model._set_data(dmp, fit["X"], fit["Y"], fit["t"], fit["nq"], fit["n_out"])
+        model.fit_error_, model.fit_rms_ = fit["fit_error"], fit["fit_rms"]
+        model.joint_names_, model.ee_frame_ = fit["joint_names"], fit["ee_frame"]
+        model.locked_joints_, model.orientation_reference_ = fit["locked_joints"], fit["orientation_reference"]
+        dim = fit["X"].shape[1]
+        prior = make_kernel(model.kernel, dim)
+        model._fit_regressors(theta=check_thetas(fit["thetas"], model._groups(), prior, model.kernel, dim, path))
         return model
 
     @classmethod
@@ -1086,15 +783,4 @@ class RTG(MPG):
 
     @classmethod
     def _load_extra(cls, data, path) -> dict:
-        return {"bandwidth": _setting(data, "bandwidth", path)} if "bandwidth" in data else {}
-
-
-def _locked_arrays(locked: dict | None) -> dict:
-    """The model file's record of the locked joints: names and values (an empty record: none locked)."""
-    if locked is None:
-        return {}
-    names = sorted(locked)
-    return {
-        "locked_names": np.array(names, dtype=str).reshape(len(names)),
-        "locked_values": np.array([locked[n] for n in names], dtype=float),
-    }
+        return {"bandwidth": setting(data, "bandwidth", path)} if "bandwidth" in data else {}

@@ -22,6 +22,7 @@ LAYERS = [
     {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
+    {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
     {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
     {"plans"},  # a plan and its file: what the planner returns
     {"planner", "paper"},
