@@ -683,3 +683,25 @@ def test_scripts_write_files_through_the_library(folder):
     for path in sorted((ROOT / folder).glob("*.py")):
         text = path.read_text()
         assert "mkstemp" not in text and "os.replace" not in text, path.name
+
+
+def test_closed_mesh_inside_test_meets_few_triangles_per_point(tmp_path, monkeypatch):
+    # Closed meshes (#23): the brute-force inside test met every triangle for every point (339 s per plan at
+    # 179k triangles). The grid over the ray's plane must hand each point a small share of them; counted
+    # point-triangle pairs, not time.
+    from lfdpso_pin import _inside
+
+    V, F = _torus(192, 64)  # 24576 triangles
+    mesh = Mesh(_write_stl(tmp_path / "torus.stl", V.astype(np.float32).astype(float), F))
+    pairs = []
+    real = _inside.RayParity._crossings
+
+    def counted(self, P, start, count):
+        pairs.append(int(np.sum(count)))
+        return real(self, P, start, count)
+
+    monkeypatch.setattr(_inside.RayParity, "_crossings", counted)
+    P = np.random.default_rng(0).uniform([-0.12, -0.12, -0.04], [0.12, 0.12, 0.04], (2000, 3))
+    inside = mesh.contains(P)
+    assert 0.1 < inside.mean() < 0.6
+    assert sum(pairs) <= 0.01 * len(F) * len(P), f"{sum(pairs) / len(P):.0f} of {len(F)} triangles per point"

@@ -775,3 +775,35 @@ def test_episode_page_animates_the_moving_spheres(paper, tmp_path):
     got = np.array([k["value"] for k in keys])
     k = np.unique(np.append(np.arange(0, len(ep.t), 4), len(ep.t) - 1))
     np.testing.assert_allclose(got, ep.centers[k, 0], atol=1e-12)  # the true track, frame by frame
+
+
+def test_a_mesh_robot_page_holds_each_mesh_once_whatever_the_frame_count(tmp_path):
+    # Issue #23: "a UR10 page is 13 MB (meshes repeated per frame?)". Measured: no mesh is repeated, the
+    # page is the robot's visual meshes once each (a UR10's DAE files) plus a transform per frame and link.
+    robot = load_robot("ur5")
+    sizes = {}
+    for n in (50, 150):
+        t = paper_time(n=n)
+        q_lfd = min_jerk(robot.q_ref, robot.q_ref + 0.3, t)[0]
+        q = q_lfd + 0.1 * np.sin(np.pi * t / t[-1])[:, None]
+        plan = Plan(
+            t=t,
+            q=q,
+            ee=robot.fk_batch(q),
+            q_lfd=q_lfd,
+            ee_lfd=robot.fk_batch(q_lfd),
+            fitness=np.array([2.0, 1.0]),
+            obstacles=np.zeros((0, 4)),
+            query=robot.fk(q[-1]),
+            collision_free=True,
+            report={},
+            robot=robot,
+        )
+        html = plan.to_html(tmp_path / f"ur5_{n}.html").read_text()
+        blobs = [
+            b for b in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html) if len(b) > 50_000
+        ]
+        assert blobs and len(set(blobs)) == len(blobs), "a mesh sent twice"
+        sizes[n] = len(html)
+    # Three times the frames: a few per cent more page, not three times the meshes.
+    assert sizes[150] < 1.1 * sizes[50], sizes
