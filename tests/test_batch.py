@@ -540,6 +540,23 @@ def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
 
 
 # ---------------------------------------------------------------------- Ctrl-C, then an existing cluster
+def slow_problems(prefix, step, *, particles, iterations, n=6):
+    """``n`` joint-space problems of ``particles`` x ``iterations`` (long enough to be caught running)."""
+    return [
+        problem(
+            {
+                "id": f"{prefix}{k}",
+                "query": [0.12 + step * k, -0.04, 0.04],
+                "space": "joint",
+                "seed": k,
+                "particles": particles,
+                "iterations": iterations,
+            }
+        )
+        for k in range(n)
+    ]
+
+
 @pytest.fixture
 def existing_cluster():
     """`dask scheduler` and `dask worker --nworkers 2` on 127.0.0.1, started here and stopped by their PIDs."""
@@ -589,19 +606,7 @@ def existing_cluster():
 
 def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(tmp_path, existing_cluster):
     # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
-    rows = [
-        problem(
-            {
-                "id": f"p{k}",
-                "query": [0.12 + 0.005 * k, -0.04, 0.04],
-                "space": "joint",
-                "seed": k,
-                "particles": 50,
-                "iterations": 100,
-            }
-        )
-        for k in range(6)
-    ]
+    rows = slow_problems("p", 0.005, particles=50, iterations=100)
     rows.append(problem(UNREACHABLE))
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
@@ -705,19 +710,7 @@ def _worker_processes(proc):
 @pytest.mark.parametrize("allowed_failures", [None, 0], ids=["retried", "failed"])
 def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
     # Long enough problems (a few seconds each here) that both workers hold one when the kill comes.
-    rows = [
-        problem(
-            {
-                "id": f"k{k}",
-                "query": [0.12 + 0.004 * k, -0.04, 0.04],
-                "space": "joint",
-                "seed": k,
-                "particles": 60,
-                "iterations": 150,
-            }
-        )
-        for k in range(6)
-    ]
+    rows = slow_problems("k", 0.004, particles=60, iterations=150)
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
     env = dict(os.environ)
