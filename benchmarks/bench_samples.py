@@ -62,7 +62,7 @@ def main() -> None:
         if len(obstacles) == 0:
             continue
         row = [k]
-        for n, model in models.items():
+        for model in models.values():
             t1 = time.perf_counter()
             plan = LfdPsoPlanner(robot, model, obstacles, space="joint").plan(query, seed=0)
             dt = time.perf_counter() - t1
