@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections import Counter
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -41,6 +42,7 @@ def main() -> None:
         "--offset", type=float, nargs=3, default=(0.3, -0.7, -0.3), help="goal centre from the home end effector, m"
     )
     ap.add_argument("--spread", type=float, default=0.15, help="goals within +-SPREAD of the centre, m")
+    ap.add_argument("--no-search", action="store_true", help="the hybrid without the global search")
     ap.add_argument("--neutral", action="store_true", help="start at the neutral pose (the UR10 stretched out)")
     args = ap.parse_args()
     robot = ur10(neutral=args.neutral)
@@ -53,7 +55,7 @@ def main() -> None:
     t_count = time.perf_counter() - t0
     print(f"sample_count: {n_auto} samples ({t_count:.2f} s to measure 20 demonstrations)")
     models = {n: MPG(n_samples=n).fit(demos.queries, demos) for n in (50, n_auto)}
-    rows = []
+    rows, stages = [], {}
     for k in range(args.scenes):
         query = center + rng.uniform(-0.7 * args.spread, 0.7 * args.spread, 3)
         obstacles = random_scene(
@@ -64,10 +66,11 @@ def main() -> None:
         row = [k]
         for model in models.values():
             t1 = time.perf_counter()
-            plan = LfdPsoPlanner(robot, model, obstacles, space="joint").plan(query, seed=0)
+            plan = LfdPsoPlanner(robot, model, obstacles, space="joint", search=not args.no_search).plan(query, seed=0)
             dt = time.perf_counter() - t1
             r = plan.report
             row += [plan.success, plan.collision_free, 1000 * r["arm_min_distance_m"], dt]
+            stages.setdefault(model.n_samples_, []).append(r["result_stage"])
         rows.append(row)
     print(
         f"| scene | 50: success | 50: clear | 50: min distance (mm) | 50: plan (s) | {n_auto}: success | "
@@ -82,6 +85,8 @@ def main() -> None:
             f"N = {n}: {ok}/{len(rows)} succeeded, {sum(r[j + 1] for r in rows)}/{len(rows)} clear, median plan "
             f"{np.median([r[j + 3] for r in rows]):.1f} s, min distance {min(r[j + 2] for r in rows):.2f} mm"
         )
+    for n, st in stages.items():
+        print(f"N = {n}: result stages {dict(sorted(Counter(st).items()))}")
 
 
 if __name__ == "__main__":

@@ -356,7 +356,9 @@ def _results(items, client, workers, scheduler):
                             processes=True,
                             host="127.0.0.1",
                             dashboard_address=None,
-                            silence_logs=logging.ERROR,
+                            # Its scheduler's ERROR lines ("Task ... marked as failed because 1 workers died")
+                            # repeat what the results say per problem, and break the one-line promise.
+                            silence_logs=logging.CRITICAL,
                         )
                     except Exception as exc:  # e.g. a worker process killed while the cluster starts
                         raise LfdPsoError(
@@ -399,10 +401,14 @@ def _results(items, client, workers, scheduler):
             try:
                 res = fut.result()
             except Exception as exc:  # the cluster lost it (workers died, its inputs were lost), not planning
-                died = f" (worker {' then '.join(lost)} died while holding it)" if lost else ""
-                res = BatchResult(
-                    pid, "error", f"the cluster failed the task{died}: {type(exc).__name__}: {_one_line(exc)[:300]}"
-                )
+                if lost:  # Dask's KilledWorker text names the task key, not the problem: say it in our words
+                    msg = (
+                        f"not planned: worker {' then '.join(lost)} died while holding it, and Dask gives a task up "
+                        f"after distributed.scheduler.allowed-failures such deaths ({type(exc).__name__})"
+                    )
+                else:
+                    msg = f"the cluster failed the task: {type(exc).__name__}: {_one_line(exc)[:300]}"
+                res = BatchResult(pid, "error", msg)
             res.lost_workers = lost
             fut.release()
             yield res
@@ -764,7 +770,8 @@ def run_batch(
             ids = ", ".join(replanned[:10]) + (f" and {len(replanned) - 10} more" if len(replanned) > 10 else "")
             summary.notes.append(
                 f"{len(lost)} worker{'s' * (len(lost) > 1)} died during the batch ({', '.join(lost)}); "
-                f"{len(replanned)} problem{'s' * (len(replanned) > 1)} they held ran again on other workers: {ids}"
+                f"{len(replanned)} problem{'s' * (len(replanned) > 1)} {'they' if len(lost) > 1 else 'it'} held "
+                f"ran again on other workers: {ids}"
             )
     summary.wall_time_s = time.perf_counter() - t0
     return summary

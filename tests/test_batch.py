@@ -742,13 +742,14 @@ def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
     assert sorted(recs) == [r["id"] for r in rows], "no problem vanished"
     hit = [r for r in recs.values() if r["lost_workers"]]
     assert hit, f"the killed worker (PID {killed.pid}) held a problem: {recs}"
-    assert "Traceback" not in stderr
+    # One line per thing the user should know, all of them ours (no Dask log lines, no traceback).
+    assert all(line.startswith("lfdpso-pin batch: ") for line in stderr.splitlines()), stderr
     if allowed_failures is None:
         # Dask ran the killed worker's problems again elsewhere: every plan is there, and the summary says so.
         assert proc.returncode == 0, stderr
         assert all(r["status"] == "ok" for r in recs.values())
         assert re.search(
-            r"1 worker died during the batch \(tcp://127\.0\.0\.1:\d+\); \d problems? they held ran "
+            r"1 worker died during the batch \(tcp://127\.0\.0\.1:\d+\); \d problems? it held ran "
             r"again on other workers: k\d",
             stderr,
         ), stderr
@@ -759,6 +760,6 @@ def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
         # Failed, with its one-line reason; the other problems planned; the CLI exits non-zero.
         assert proc.returncode == 1, stderr
         for r in hit:
-            assert r["status"] == "error" and "died while holding it" in r["error"], r
-            assert "KilledWorker" in r["error"] and f"({r['id']})" in stderr
+            assert r["status"] == "error" and r["error"].startswith(f"not planned: worker {r['lost_workers'][0]} died")
+            assert "allowed-failures" in r["error"] and f"({r['id']})" in stderr
         assert all(r["status"] == "ok" for r in recs.values() if not r["lost_workers"])
