@@ -17,7 +17,9 @@ writes every plan and a ``results.jsonl`` line as it comes, and resumes an inter
 * **No shared file system needed** for model files: the client reads them and ships their content
   (once per distinct file) to the workers. A URDF robot must be at the same path on every worker.
 * **Failure isolation.** A bad problem (malformed line, bad obstacle, unreachable query) becomes a
-  result with ``status="error"`` and a one-line message; the others still run.
+  result with ``status="error"`` and a one-line message; the others still run. A worker that dies
+  (killed, out of memory) is named in ``BatchResult.lost_workers`` of the problems it held, which Dask
+  runs again elsewhere, or fails after ``distributed.scheduler.allowed-failures`` deaths.
 
 Needs ``distributed`` (``pip install 'lfdpso_pin[dask]'``); this module imports without it.
 """
