@@ -382,12 +382,13 @@ class LfdPsoPlanner:
     def _check_memory(self, particles, iterations, n_obstacles) -> None:
         """Refuse a request whose swarm and fitness arrays cannot fit in memory (one line, before any work).
 
-        The waypoint count is the generalizer's (``t_``) when it has one, else the paper's 50.
+        The waypoint count is the generalizer's predictions' (``n_samples_``, else ``t_``) when it has one,
+        else the paper's 50 (a model fitted with ``n_samples=400`` or from recordings has no 50-sample ``t_``).
         """
         particles = check_positive(particles, "n_particles", integer=True, minimum=2)
         iterations = check_positive(iterations, "iterations", integer=True, minimum=1)
         t = getattr(self.generalizer, "t_", None)
-        n = len(t) if t is not None else PAPER_N
+        n = getattr(self.generalizer, "n_samples_", None) or (len(t) if t is not None else PAPER_N)
         dim = 3 if self.space == "cartesian" else self.robot.nv  # joint angles (arms engineer)
         n_params = (n - 2) * dim if self.parameterization == "raw" else min(self.n_basis, n - 2) * dim
         need = planner_bytes(particles, n_params, n, dim, n_obstacles, iterations)

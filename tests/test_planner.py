@@ -191,3 +191,14 @@ def test_planner_settings_are_read_only(arm, mpg):
     with pytest.raises(AttributeError, match="read-only"):
         new.r_safe = 0.05
     assert new.weights == planner.weights and new.scene.r_safe == R_SAFE
+
+
+def test_memory_check_counts_the_generalizers_waypoints(arm, demos, monkeypatch):
+    """A model predicting 150 waypoints on the paper's 50-sample grid was checked as 50 waypoints (``t_``)."""
+    from lfdpso_pin import MPG
+    from lfdpso_pin import planner as planner_module
+
+    checked = []
+    monkeypatch.setattr(planner_module, "check_memory", lambda need, what, *a, **k: checked.append(what))
+    LfdPsoPlanner(arm, MPG(n_samples=150).fit(demos.queries, demos), PAPER_OBSTACLES)
+    assert checked and "over 150 waypoints" in checked[-1], checked
