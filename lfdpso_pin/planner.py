@@ -114,6 +114,9 @@ class LfdPsoPlanner:
     (report ``result_stage = "lfd"``). ``polish=False`` with ``optimizer="pso"`` is the paper's
     algorithm (100 x 200 by default).
 
+    Every setting below is read-only once the planner is built (the scene, the fitness and the memory
+    check are built from them): build another planner to change one, or use :meth:`with_obstacles`.
+
     Parameters
     ----------
     robot : Robot
@@ -287,7 +290,7 @@ class LfdPsoPlanner:
         super().__setattr__(name, value)
 
     def _check_generalizer(self) -> None:
-        """The generalizer's joints are the robot's, and its waypoints fit in memory with this swarm."""
+        """The generalizer's joints are the robot's, and its locked joints the robot's locked joints."""
         robot, generalizer = self.robot, self.generalizer
         n_joints = getattr(generalizer, "n_joints_", None)
         # Joint trajectories are joint angles: robot.nv of them (nq counts continuous joints twice; arms engineer).
