@@ -358,6 +358,10 @@ def _results(items, client, workers, scheduler):
                             processes=True,
                             host="127.0.0.1",
                             dashboard_address=None,
+                            # With no dashboard the scheduler still serves HTTP (health, metrics) on 8787 by
+                            # default, and warns on stderr when another cluster holds that port: any free port
+                            # on 127.0.0.1 instead.
+                            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                             # Its scheduler's ERROR lines ("Task ... marked as failed because 1 workers died")
                             # repeat what the results say per problem, and break the one-line promise.
                             silence_logs=logging.CRITICAL,

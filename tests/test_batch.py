@@ -471,6 +471,21 @@ def test_a_local_cluster_that_fails_to_start_is_one_line(tmp_path, capsys, monke
     assert len(lines) == 1 and "the local cluster of 2 workers did not start: RuntimeError: Nanny failed" in lines[0]
 
 
+def test_a_local_cluster_says_nothing_when_port_8787_is_taken(tmp_path, recwarn):
+    """The scheduler's HTTP server took port 8787 whatever the dashboard setting, and warned "Port 8787 is already
+    in use" (a line on the CLI's stderr) when another cluster held it: it binds a free port on 127.0.0.1 now."""
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+        holder = stack.enter_context(socket.socket())
+        with contextlib.suppress(OSError):  # already taken by another cluster: the same situation
+            holder.bind(("127.0.0.1", 8787))
+            holder.listen()
+        results = list(plan_batch([problem(GOOD[1])], workers=1))
+    assert results[0].ok, results[0].error
+    assert not [w for w in recwarn if "already in use" in str(w.message)], [str(w.message) for w in recwarn]
+
+
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
     from lfdpso_pin import batch
 
