@@ -471,6 +471,21 @@ def test_a_local_cluster_that_fails_to_start_is_one_line(tmp_path, capsys, monke
     assert len(lines) == 1 and "the local cluster of 2 workers did not start: RuntimeError: Nanny failed" in lines[0]
 
 
+def test_a_local_cluster_says_nothing_when_port_8787_is_taken(tmp_path, recwarn):
+    """The scheduler's HTTP server took port 8787 whatever the dashboard setting, and warned "Port 8787 is already
+    in use" (a line on the CLI's stderr) when another cluster held it: it binds a free port on 127.0.0.1 now."""
+    import contextlib
+
+    with contextlib.ExitStack() as stack:
+        holder = stack.enter_context(socket.socket())
+        with contextlib.suppress(OSError):  # already taken by another cluster: the same situation
+            holder.bind(("127.0.0.1", 8787))
+            holder.listen()
+        results = list(plan_batch([problem(GOOD[1])], workers=1))
+    assert results[0].ok, results[0].error
+    assert not [w for w in recwarn if "already in use" in str(w.message)], [str(w.message) for w in recwarn]
+
+
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
     from lfdpso_pin import batch
 
@@ -540,6 +555,23 @@ def test_cli_batch_bad_arguments_exit_2(tmp_path, capsys, args, message):
 
 
 # ---------------------------------------------------------------------- Ctrl-C, then an existing cluster
+def slow_problems(prefix, step, *, particles, iterations, n=6):
+    """``n`` joint-space problems of ``particles`` x ``iterations`` (long enough to be caught running)."""
+    return [
+        problem(
+            {
+                "id": f"{prefix}{k}",
+                "query": [0.12 + step * k, -0.04, 0.04],
+                "space": "joint",
+                "seed": k,
+                "particles": particles,
+                "iterations": iterations,
+            }
+        )
+        for k in range(n)
+    ]
+
+
 @pytest.fixture
 def existing_cluster():
     """`dask scheduler` and `dask worker --nworkers 2` on 127.0.0.1, started here and stopped by their PIDs."""
@@ -589,19 +621,7 @@ def existing_cluster():
 
 def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(tmp_path, existing_cluster):
     # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
-    rows = [
-        problem(
-            {
-                "id": f"p{k}",
-                "query": [0.12 + 0.005 * k, -0.04, 0.04],
-                "space": "joint",
-                "seed": k,
-                "particles": 50,
-                "iterations": 100,
-            }
-        )
-        for k in range(6)
-    ]
+    rows = slow_problems("p", 0.005, particles=50, iterations=100)
     rows.append(problem(UNREACHABLE))
     src = write_jsonl(tmp_path / "p.jsonl", rows)
     out = tmp_path / "out"
@@ -686,3 +706,75 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
     )
     assert r.returncode == 0, r.stderr
     assert_same_plan(Plan.load(out / "p4.npz"), Plan.load(plan_out))
+
+
+# ---------------------------------------------------------------------- a worker killed mid-run
+def _worker_processes(proc):
+    """The local cluster's worker processes of a `batch --workers` run: spawned children, not the resource tracker."""
+    out = []
+    for p in psutil.Process(proc.pid).children(recursive=True):
+        try:
+            cmd = " ".join(p.cmdline())
+        except psutil.NoSuchProcess:
+            continue
+        if "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(p)
+    return out
+
+
+@pytest.mark.parametrize("allowed_failures", [None, 0], ids=["retried", "failed"])
+def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
+    # Long enough problems (a few seconds each here) that both workers hold one when the kill comes.
+    rows = slow_problems("k", 0.004, particles=60, iterations=150)
+    src = write_jsonl(tmp_path / "p.jsonl", rows)
+    out = tmp_path / "out"
+    env = dict(os.environ)
+    if allowed_failures is not None:  # the scheduler fails a task at the first death of its worker
+        env["DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES"] = str(allowed_failures)
+    proc = subprocess.Popen(
+        [*CLI, "batch", str(src), "--out", str(out), "--workers", "2", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / RESULTS_FILE).is_file() and any(r["status"] == "ok" for r in records(out)):
+                break
+            time.sleep(0.05)
+        workers = _worker_processes(proc)
+        assert len(workers) == 2, workers
+        killed = workers[0]
+        killed.kill()  # SIGKILL, by its PID: the task it held dies with it
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            stop(proc)
+    recs = {r["id"]: r for r in records(out)}
+    assert sorted(recs) == [r["id"] for r in rows], "no problem vanished"
+    hit = [r for r in recs.values() if r["lost_workers"]]
+    assert hit, f"the killed worker (PID {killed.pid}) held a problem: {recs}"
+    # One line per thing the user should know, all of them ours (no Dask log lines, no traceback).
+    assert all(line.startswith("lfdpso-pin batch: ") for line in stderr.splitlines()), stderr
+    if allowed_failures is None:
+        # Dask ran the killed worker's problems again elsewhere: every plan is there, and the summary says so.
+        assert proc.returncode == 0, stderr
+        assert all(r["status"] == "ok" for r in recs.values())
+        assert re.search(
+            r"1 worker died during the batch \(tcp://127\.0\.0\.1:\d+\); \d problems? it held ran "
+            r"again on other workers: k\d",
+            stderr,
+        ), stderr
+        # The plan run again is the plan (it depends on the settings only).
+        again = next(d for d in rows if d["id"] == hit[0]["id"])
+        assert_same_plan(Plan.load(out / f"{again['id']}.npz"), serial(again))
+    else:
+        # Failed, with its one-line reason; the other problems planned; the CLI exits non-zero.
+        assert proc.returncode == 1, stderr
+        for r in hit:
+            assert r["status"] == "error" and r["error"].startswith(f"not planned: worker {r['lost_workers'][0]} died")
+            assert "allowed-failures" in r["error"] and f"({r['id']})" in stderr
+        assert all(r["status"] == "ok" for r in recs.values() if not r["lost_workers"])

@@ -22,7 +22,8 @@ LAYERS = [
     {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"generalization", "polish", "scene", "lfd", "search"},
+    {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
+    {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
     {"plans"},  # a plan and its file: what the planner returns
     {"planner", "paper"},
     {"_spacetime"},  # checks against moving spheres (reactive's)
