@@ -842,9 +842,9 @@ def test_episode_page_animates_the_moving_spheres(paper, tmp_path):
     np.testing.assert_allclose(got, ep.centers[k, 0], atol=1e-12)  # the true track, frame by frame
 
 
-def test_a_mesh_robot_page_holds_each_mesh_once_whatever_the_frame_count(tmp_path):
-    # Issue #23: "a UR10 page is 13 MB (meshes repeated per frame?)". Measured: no mesh is repeated, the
-    # page is the robot's visual meshes once each (a UR10's DAE files) plus a transform per frame and link.
+def test_a_mesh_robot_page_grows_with_frames_not_with_meshes(tmp_path):
+    # Issue #23: "a UR10 page is 13 MB (meshes repeated per frame?)". The meshes are stored once
+    # (test_each_mesh_file_is_stored_once_and_the_page_is_bounded); frames add transforms only.
     robot = load_robot("ur5")
     sizes = {}
     for n in (50, 150):
@@ -865,10 +865,6 @@ def test_a_mesh_robot_page_holds_each_mesh_once_whatever_the_frame_count(tmp_pat
             robot=robot,
         )
         html = plan.to_html(tmp_path / f"ur5_{n}.html").read_text()
-        blobs = [
-            b for b in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html) if len(b) > 50_000
-        ]
-        assert blobs and len(set(blobs)) == len(blobs), "a mesh sent twice"
         sizes[n] = len(html)
     # Three times the frames: a few per cent more page, not three times the meshes.
     assert sizes[150] < 1.1 * sizes[50], sizes
