@@ -212,6 +212,8 @@ class CollisionScene:
         # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
         self._gdatas = [self._data_for(idx) for idx in moving_pairs]
         self._results = [gd.distanceResults for gd in self._gdatas]
+        # Live element proxies: indexing a Python list costs ~0.1 us, the eigenpy vector ~2-4 us.
+        self._result_lists = [list(res) for res in self._results]
         self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
         self._static_d = self._static_distances(static_pairs)
         # arms engineer: obstacles whose Coal tests are costly (OcTree point clouds: ~10 us per link pair
@@ -248,6 +250,13 @@ class CollisionScene:
         self._dist_ref: tuple | None = None
         # Parent joint of the robot geometry of every collision pair (for the distance gradient).
         self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
+        # Per joint, the velocity columns that move it (its support): a joint Jacobian from data.J.
+        self._support_columns = np.zeros((self.model.njoints, self.model.nv))
+        for j in range(1, self.model.njoints):
+            for i in self.model.supports[j]:
+                if i > 0:
+                    iv, nv = self.model.joints[i].idx_v, self.model.joints[i].nv
+                    self._support_columns[j, iv : iv + nv] = 1.0
         self._reach = None
         self._reach_error: LfdPsoError | None = None
 
@@ -729,17 +738,26 @@ class CollisionScene:
             flags = self._near(Qb, margin + BROAD_PHASE_PAD)
         dist = np.full((B, n_obs), np.inf) if bounded else None  # lower bounds of the measured pairs
         model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        where, jacs, normals, levers = [], [], [], []  # gathered, then one vectorized product
-        # Python scalars and lists in the loop: numpy indexing costs ~0.1-5 us per call, and this
-        # loop runs once per measured pair of every polish evaluation.
+        # Gathered, then one vectorized product: per active pair its row's Jacobians (one copy of
+        # data.J per configuration), the joint, the unit normal and the world witness point.
+        where, jrow, joints, normals, points, row_jacs = [], [], [], [], [], []
+        # Python scalars and lists in the loop: numpy indexing costs ~0.1-5 us per call, a read of
+        # data.oMi or of a DistanceResult vector element ~2-5 us, and this loop runs once per measured
+        # pair of every polish evaluation.
         static_d, has_moving, capped = self._static_d.tolist(), self._has_moving.tolist(), self._capped
+        results = self._result_lists
         bs, os_ = np.nonzero(flags)
         d_all, d_lows = [], []
-        last_b, q, have_jac = -1, None, False
+        last_b, q, jac_at = -1, None, -1
+
+        def row_jacobian():  # index of this configuration's joint Jacobians (world frame) in row_jacs
+            pin.computeJointJacobians(model, data, q)
+            row_jacs.append(np.array(data.J))
+            return len(row_jacs) - 1
+
         for b, o in zip(bs.tolist(), os_.tolist()):
             if b != last_b:
-                last_b, q, have_jac = b, Qb[b], False
+                last_b, q, jac_at = b, Qb[b], -1
             d = static_d[o]
             if has_moving[o] and capped[o] is not None:
                 # arms engineer: meshes and point clouds measure only the link pairs near them (and
@@ -750,33 +768,32 @@ class CollisionScene:
                 if k is not None and dm < d:
                     d = dm
                     if dm < margin:
-                        pin.computeJointJacobians(model, data, q)
-                        have_jac = True
-                        j = self._pair_joint[k]
+                        if jac_at < 0:
+                            jac_at = row_jacobian()
                         where.append((b, o))
-                        jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                        jrow.append(jac_at)
+                        joints.append(self._pair_joint[k])
                         normals.append(sign * normal)
-                        levers.append(p1 - data.oMi[j].translation)
+                        points.append(np.array(p1))
                 d_low = min(d, cap) if k is None else d  # k None: no link within the cap
             elif has_moving[o]:
                 k = cd(model, data, gm, self._gdatas[o], q)
-                r = self._results[o][k]
+                r = results[o][k]
                 dm = r.min_distance
                 if not dm > _EPA_FAILURE:
                     d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
                 elif dm < d:
                     d = dm
                     if dm < margin:
-                        if not have_jac:
-                            pin.computeJointJacobians(model, data, q)
-                            have_jac = True
-                        j = self._pair_joint[k]
+                        if jac_at < 0:
+                            jac_at = row_jacobian()
                         where.append((b, o))
-                        # Copies: eigenpy returns views into Data/DistanceResult that the next
-                        # query overwrites.
-                        jacs.append(np.array(pin.getJointJacobian(model, data, j, lwa)))
+                        jrow.append(jac_at)
+                        joints.append(self._pair_joint[k])
+                        # Copies: eigenpy returns views into the DistanceResult that the next query
+                        # overwrites.
                         normals.append(np.array(r.normal))
-                        levers.append(np.array(r.getNearestPoint1()) - data.oMi[j].translation)
+                        points.append(np.array(r.getNearestPoint1()))
                 d_low = d
             else:
                 d_low = d
@@ -790,18 +807,14 @@ class CollisionScene:
         if dist is not None:
             self._update_bounds(Qb, need, travel, dist)
         if where:
-            J = np.array(jacs)  # (K, 6, nv)
+            # data.J holds every joint's column in the world frame; a pair's joint moves with the
+            # columns of its support only (getJointJacobian's zeros). The witness point p moves
+            # with J_p = J_v - [p]_x J_w (world-frame twist), so -dd/dq = J_v^T n + J_w^T (p x n).
+            J = np.array(row_jacs)[jrow] * self._support_columns[joints][:, None, :]  # (K, 6, nv)
             n = np.array(normals)
-            lv = np.array(levers)
-            lxn = np.stack(
-                [
-                    lv[:, 1] * n[:, 2] - lv[:, 2] * n[:, 1],
-                    lv[:, 2] * n[:, 0] - lv[:, 0] * n[:, 2],
-                    lv[:, 0] * n[:, 1] - lv[:, 1] * n[:, 0],
-                ],
-                axis=1,
-            )
-            g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], lxn)  # = -dd/dq
+            p = np.array(points)
+            pxn = np.cross(p, n)
+            g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], pxn)  # = -dd/dq
             bi, oi = np.array(where).T
             grad[bi, oi] = g
         return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
