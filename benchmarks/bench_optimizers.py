@@ -7,10 +7,10 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 
 * ours: ``PSO`` (constriction) and ``GaussianSwarm``, raw and RBF parameterization, binary (the
   paper's eq. 13) and graded penalty, initial sigma, velocity clamp and seed as the planner sets them;
-* ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
-  modification, then L-BFGS-B on the analytic gradient); its wall time is the swarm + polish stages of
-  ``report["stages"]``, its evaluations those of every stage (far below the others' budget), and its
-  result the executed trajectory of the plan;
+* ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (L-BFGS-B on the analytic gradient from the
+  LfD; when that plan is not clear, PSO 20 x 10 seeded with the zero modification, then L-BFGS-B); its
+  wall time is that of its polish and swarm stages in ``report["stages"]``, its evaluations those of every
+  stage (far below the others' budget), and its result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
   documented (no ``init_pos``: particles start at U(0, 1), initial velocities U(0, 1)), then with
   ``init_pos`` = N(0, sigma^2) (velocities still U(0, 1)), then tuned: constriction coefficients,
@@ -80,7 +80,7 @@ METHODS = {
     "CMA-ES popsize 100, rbf": ("cma", "rbf", "graded", dict(popsize="budget", heavy=True)),
     "CMA-ES default popsize, rbf": ("cma", "rbf", "graded", dict(popsize=None, heavy=True)),
     "CMA-ES popsize 100, raw": ("cma", "raw", "graded", dict(popsize="budget", heavy=True)),
-    "ours hybrid: PSO 20 x 10 + L-BFGS-B (planner default)": ("hybrid", "rbf", "graded", {}),
+    "ours hybrid: L-BFGS-B of the LfD, PSO 20 x 10 if not clear (planner default)": ("hybrid", "rbf", "graded", {}),
     "ours hybrid, CHOMP polish": ("hybrid", "rbf", "graded", dict(polish="chomp")),
     "SLSQP, hard constraints (reference)": ("slsqp", "raw", "graded", {}),
     "SLSQP, waypoints + 10 sub-steps (Cartesian)": ("slsqp", "raw", "graded", dict(substeps=True)),
@@ -197,11 +197,15 @@ def convergence(mode, scene_i=0, seed=0) -> dict:
     robot, _, mpg = C.learned(ROBOT)
     sc = CFG["scenes"][mode][scene_i]
     plan = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, r_safe=sc.r_safe).plan(sc.query, seed=seed)
-    st = {s_["stage"]: s_ for s_ in plan.report["stages"]}
-    t_sw = st["swarm"]["time_s"]
-    h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
-    ht = list(np.linspace(0, t_sw, len(h)))
-    hf = list(h)
+    stages = plan.report["stages"][1:]
+    st = {s_["stage"]: s_ for s_ in stages}  # the last polish: of the LfD, or of the swarm's best
+    if "swarm" in st:  # the polish of the LfD was not clear (it cost its time): the swarm ran
+        t_pre = sum(s_["time_s"] for s_ in stages[: stages.index(st["swarm"])])
+        t_sw = t_pre + st["swarm"]["time_s"]
+        h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
+        ht, hf = list(np.linspace(t_pre, t_sw, len(h))), list(h)
+    else:  # the polish of the LfD was the plan
+        t_sw, ht, hf = 0.0, [0.0], [plan.fitness[0]]
     if "polish" in st:
         ht.append(t_sw + st["polish"]["time_s"])
         hf.append(plan.report["fitness_final"])
@@ -214,7 +218,7 @@ def plot_convergence(curves, path):
     fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4), squeeze=False)
     for ax, (mode, c) in zip(axes[0], curves.items()):
         ax.loglog(*c["swarm"], label="swarm alone (PSO 100 x 200)")
-        ax.loglog(*c["hybrid"], "o-", label="hybrid (PSO 20 x 10, then L-BFGS-B)")
+        ax.loglog(*c["hybrid"], "o-", label="hybrid (polish of the LfD; PSO 20 x 10, then L-BFGS-B if not clear)")
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel("best fitness")
         ax.set_title(f"{mode} space, paper arm, scene 0")

@@ -5,8 +5,9 @@ the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 
 scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
 ``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
 
-* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the L-BFGS-B polish on
-  the analytic gradient; RBF, graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
+* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (the L-BFGS-B polish of the LfD on the
+  analytic gradient; when that plan fails the exact check, PSO 20 x 10 and the polish of its best; RBF,
+  graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
   (GPR prediction, swarm, polish, checks); the per-stage evaluations and times come from
   ``plan.report["stages"]``;
 * ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
@@ -59,7 +60,7 @@ from lfdpso_pin.errors import ExtrapolationWarning
 GOAL_TOL = 0.005  # m
 CHECK_STEP = 0.001  # m of link travel between two checks of the independent checker
 METHODS = (
-    "ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)",
+    "ours hybrid (default: L-BFGS-B polish of the LfD; PSO 20 x 10 + polish if not clear)",
     "OMPL RRT-Connect + simplify, as users run it (MoveIt resolution)",
     "OMPL RRT-Connect + simplify, strict (R_safe / 2 link travel)",
     "LfD (no obstacles)",
@@ -140,14 +141,21 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 warnings.simplefilter("ignore", ExtrapolationWarning)
                 plan = planner.plan(sc.query, seed=0)
             rep = plan.report
-            st = {s_["stage"]: s_ for s_ in rep["stages"]}
+            st = {}  # per kind of stage, summed: a polish of the LfD that fails is followed by swarm + polish
+            for s_ in rep["stages"]:
+                for f in ("time_s", "n_evaluations"):
+                    st.setdefault(s_["stage"], {}).setdefault(f, 0)
+                    st[s_["stage"]][f] += s_[f]
+            result = rep["result_stage"]
+            if result == "polish":  # which polish: of the LfD itself, or of the swarm's best particle
+                result += "<-" + [s_ for s_ in rep["stages"] if s_["stage"] == "polish"][-1]["start"]
             rows.append(
                 dict(
                     robot=name,
                     scene=sc.index,
                     method=label,
                     fitness=rep["fitness_final"],
-                    result_stage=rep["result_stage"],
+                    result_stage=result,
                     n_evaluations=rep["n_evaluations"],
                     own_check=bool(plan.collision_free),
                     **{
@@ -228,14 +236,16 @@ def render(rows, name, n_scenes, cfg_note) -> str:
     hyb = [r for r in rows if r["method"] == HYBRID]
     t_ompl = _med([r for r in rows if r["method"] == OMPL], "time")
     t_strict = _med([r for r in rows if r["method"] == OMPL_STRICT], "time")
-    stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish")}
+    stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish<-lfd", "polish<-swarm")}
     cap += (
         f" Hybrid: median plan time {_med(hyb, 'time') / t_ompl:.2f}x OMPL's as users run it and "
         f"{_med(hyb, 'time') / t_strict:.2f}x OMPL's strict, in this run; clear by its own exact check "
         f"(CollisionScene.check_path) in {sum(r['own_check'] for r in hyb)}/{len(hyb)} scenes; result from the "
-        f"LfD (already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
+        f"LfD (already clear) / swarm / polish of the LfD / polish of the swarm's best in {stages['lfd']} / "
+        f"{stages['swarm']} / {stages['polish<-lfd']} / {stages['polish<-swarm']} scenes; "
         f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
-        f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
+        f"evaluations, over the {sum('swarm_time_s' in r for r in hyb)} scenes that ran it), polish (every polish "
+        f"stage of a plan) {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
         f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
         f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
         f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}."

@@ -760,8 +760,9 @@ class LfdPsoPlanner:
         if not pol.accepted:
             return None
         history = np.array([f_lfd, pol.fun])
-        res = OptimizeResult(x=np.zeros(0), fun=pol.fun, history=history, n_evaluations=1 + pol.n_evaluations,
-                             n_iterations=1)
+        res = OptimizeResult(
+            x=np.zeros(0), fun=pol.fun, history=history, n_evaluations=1 + pol.n_evaluations, n_iterations=1
+        )
         plan = self._finish(prob, pmod.decode(pol.x), res, opt, t_start)
         if self._clear(plan):
             return plan
