@@ -639,7 +639,7 @@ def main(argv=None) -> int:
             ],
             [
                 srow(
-                    "hybrid planner.plan (default: polish of the LfD; PSO 20 x 10 + polish if not clear)",
+                    "hybrid planner.plan (default: PSO 20 x 10 + L-BFGS-B polish)",
                     sp["hybrid"],
                     C.fmt(sp["hybrid_f"], ".1f"),
                 ),

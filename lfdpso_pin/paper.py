@@ -33,7 +33,7 @@ PAPER_FITNESS = (7935.99, 299.92)
 #: the whole-arm joint-space run, and the planner's default (the hybrid).
 SWARM_RUN = "PSO, rbf, graded"
 JOINT_RUN = "joint space, whole arm, PSO, rbf, graded"
-HYBRID_RUN = "hybrid: L-BFGS-B polish of the LfD, PSO 20 x 10 + polish if not clear (the planner's default)"
+HYBRID_RUN = "hybrid: PSO 20 x 10 + L-BFGS-B polish (the planner's default)"
 
 
 def paper_runs(particles: int = 100, iterations: int = 200) -> dict:

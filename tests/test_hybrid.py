@@ -29,6 +29,8 @@ def test_polish_first_skips_the_swarm_when_the_polished_lfd_is_clear(arm, mpg):
     """One paper sphere on the LfD path: the hinge gradient alone clears the LfD, the swarm never runs."""
     for space in ("joint", "cartesian"):
         planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES[:1], space=space)
+        assert planner.polish_first == (space == "joint")  # the defaults
+        planner.polish_first = True
         plan = planner.plan(PAPER_QUERY)
         r = plan.report
         assert [(s["stage"], s.get("start")) for s in r["stages"]] == [("lfd", None), ("polish", "lfd")], space

@@ -63,11 +63,8 @@ def test_binary_penalty_counts_waypoints(arm, mpg):
 
 def test_history_and_endpoints(arm, mpg, paper_plan):
     h = paper_plan.fitness
-    # the hybrid's history: the LfD then its polish when that plan is clear (the paper scene in Cartesian
-    # space), else the swarm's best after init and each of its 10 iterations, then the polish
-    stages = [(s["stage"], s.get("start")) for s in paper_plan.report["stages"]]
-    assert h.shape == ((2,) if stages == [("lfd", None), ("polish", "lfd")] else (11,)) or h.shape == (12,)
-    assert np.all(np.diff(h) <= 0)
+    # the hybrid's history: the swarm's best after init and each of its 10 iterations, then the polish
+    assert h.shape in ((11,), (12,)) and np.all(np.diff(h) <= 0)
     assert h[-1] == paper_plan.report["fitness_final"]
     np.testing.assert_array_equal(paper_plan.ee[0], paper_plan.ee_lfd[0])
     np.testing.assert_array_equal(paper_plan.q[0], paper_plan.q_lfd[0])
@@ -83,12 +80,12 @@ def test_history_and_endpoints(arm, mpg, paper_plan):
 
 def test_same_seed_same_plan(arm, mpg):
     planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, particles=20, iterations=20)
-    planner.polish_first = False  # the swarm runs: the seed matters
+    planner.polish_first = False  # the swarm runs (the Cartesian default): the seed matters
     a, b, c = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.fitness, b.fitness)
     assert not np.array_equal(a.q, c.q)
-    # The polish of the LfD (the default's first stage here: its plan is clear) uses no random draw.
+    # The polish of the LfD (its plan is clear here) uses no random draw.
     planner.polish_first = True
     d, e = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
     assert d.report["result_stage"] == "polish" and "swarm" not in [s["stage"] for s in d.report["stages"]]
