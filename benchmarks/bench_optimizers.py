@@ -8,8 +8,7 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 * ours: ``PSO`` (constriction) and ``GaussianSwarm``, raw and RBF parameterization, binary (the
   paper's eq. 13) and graded penalty, initial sigma, velocity clamp and seed as the planner sets them;
 * ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
-  modification, then L-BFGS-B on the analytic gradient; in joint space L-BFGS-B from the LfD first, the
-  swarm only when that plan is not clear); its
+  modification, then L-BFGS-B on the analytic gradient); its
   wall time is that of its polish and swarm stages in ``report["stages"]``, its evaluations those of every
   stage (far below the others' budget), and its result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
@@ -81,7 +80,7 @@ METHODS = {
     "CMA-ES popsize 100, rbf": ("cma", "rbf", "graded", dict(popsize="budget", heavy=True)),
     "CMA-ES default popsize, rbf": ("cma", "rbf", "graded", dict(popsize=None, heavy=True)),
     "CMA-ES popsize 100, raw": ("cma", "raw", "graded", dict(popsize="budget", heavy=True)),
-    "ours hybrid (planner default)": ("hybrid", "rbf", "graded", {}),
+    "ours hybrid: PSO 20 x 10 + L-BFGS-B (planner default)": ("hybrid", "rbf", "graded", {}),
     "ours hybrid, CHOMP polish": ("hybrid", "rbf", "graded", dict(polish="chomp")),
     "SLSQP, hard constraints (reference)": ("slsqp", "raw", "graded", {}),
     "SLSQP, waypoints + 10 sub-steps (Cartesian)": ("slsqp", "raw", "graded", dict(substeps=True)),
@@ -219,7 +218,7 @@ def plot_convergence(curves, path):
     fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4), squeeze=False)
     for ax, (mode, c) in zip(axes[0], curves.items()):
         ax.loglog(*c["swarm"], label="swarm alone (PSO 100 x 200)")
-        ax.loglog(*c["hybrid"], "o-", label="hybrid (planner default)")
+        ax.loglog(*c["hybrid"], "o-", label="hybrid (PSO 20 x 10, then L-BFGS-B)")
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel("best fitness")
         ax.set_title(f"{mode} space, paper arm, scene 0")

@@ -5,9 +5,8 @@ the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 
 scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
 ``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
 
-* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (the L-BFGS-B polish of the LfD on the
-  analytic gradient; when that plan fails the exact check, PSO 20 x 10 and the polish of its best; RBF,
-  graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
+* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the L-BFGS-B polish on
+  the analytic gradient; RBF, graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
   (GPR prediction, swarm, polish, checks); the per-stage evaluations and times come from
   ``plan.report["stages"]``;
 * ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
@@ -60,7 +59,7 @@ from lfdpso_pin.errors import ExtrapolationWarning
 GOAL_TOL = 0.005  # m
 CHECK_STEP = 0.001  # m of link travel between two checks of the independent checker
 METHODS = (
-    "ours hybrid (default: L-BFGS-B polish of the LfD; PSO 20 x 10 + polish if not clear)",
+    "ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)",
     "OMPL RRT-Connect + simplify, as users run it (MoveIt resolution)",
     "OMPL RRT-Connect + simplify, strict (R_safe / 2 link travel)",
     "LfD (no obstacles)",
@@ -141,7 +140,7 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 warnings.simplefilter("ignore", ExtrapolationWarning)
                 plan = planner.plan(sc.query, seed=0)
             rep = plan.report
-            st = {}  # per kind of stage, summed: a polish of the LfD that fails is followed by swarm + polish
+            st = {}  # per kind of stage, summed (with polish_first a failed polish of the LfD precedes swarm + polish)
             for s_ in rep["stages"]:
                 for f in ("time_s", "n_evaluations"):
                     st.setdefault(s_["stage"], {}).setdefault(f, 0)

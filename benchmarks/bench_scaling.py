@@ -1,8 +1,8 @@
 """How LfD-PSO plan time scales: particles, iterations, waypoints, obstacles, robot DOF.
 
 One sweep per factor. "swarm" is the paper's algorithm (``polish=False``, PSO 100 x 200, RBF, graded);
-"hybrid" is the planner default (PSO 20 x 10, then the L-BFGS-B polish; in joint space the polish of the LfD
-first, the swarm only when that plan is not clear); the waypoint and obstacle sweeps run both:
+"hybrid" is the planner default (PSO 20 x 10, then the L-BFGS-B polish); the waypoint and obstacle sweeps
+run both:
 
 * particles S and iterations I (cost ~ S x (I + 1) evaluations), paper arm, Cartesian and joint space;
 * waypoints N: demonstrations rebuilt with N samples over the same T = 0.5 s (``make_demonstrations(n=N)``)

@@ -127,19 +127,19 @@ class LfdPsoPlanner:
     iterations) is the global search, and the best particle is polished by L-BFGS-B on the
     analytic gradient of the fitness (:mod:`lfdpso_pin.polish`), on the raw waypoints with the
     joint limits as bounds. When the LfD trajectory is already clear, it is returned at once
-    (report ``result_stage = "lfd"``). Otherwise, with ``polish_first`` (an attribute; True in
-    joint space, False in Cartesian space), the LfD itself is polished first: when that plan passes
-    the exact check it is the plan and the swarm never runs (report: one polish stage with
-    ``start = "lfd"``); when it does not, the swarm and the polish of its best particle
-    (``start = "swarm"``) follow. The gradient of the obstacle hinge alone pushes the links out of
-    spheres on the LfD path: on ``bench_planners``' 20 random scenes per robot the polished LfD was
-    clear in 20/20 on the Panda and on the paper arm. It pays where a swarm evaluation is dear: in
-    joint space on the Panda (Coal distances of 39 link geometries) median plan CPU 0.20-0.32 s
-    instead of 0.23-0.39 s in the same runs (189 polish evaluations instead of 220 swarm + 152
-    polish), median fitness 19.3 instead of 18.8. In Cartesian space a swarm evaluation costs ~1/100
-    of that, and on the paper scene the polished LfD took more CPU (192 evaluations, 0.13 s) than
-    swarm + polish (220 + 166, 0.09 s), hence the default there. On the paper scene in joint space
-    the polished LfD is not clear (the swarm's detour is needed), which doubles that plan's time.
+    (report ``result_stage = "lfd"``). With ``polish_first = True`` (an attribute, default False)
+    the LfD itself is polished first: when that plan passes the exact check it is the plan and the
+    swarm never runs (report: one polish stage with ``start = "lfd"``); when it does not, the swarm
+    and the polish of its best particle (``start = "swarm"``) follow. The gradient of the obstacle
+    hinge alone pushes the links out of spheres on the LfD path: on ``bench_planners``' 20 random
+    scenes per robot the polished LfD was clear in 20/20 on the Panda and on the paper arm. It is
+    not the default because it did not win clearly: on the Panda (joint space) 189 polish
+    evaluations replace 220 swarm + 152 polish ones, median plan CPU 0.15-0.28 s against
+    0.22-0.28 s in the same runs of a loaded machine, but median final fitness 19.3 instead of
+    18.8; on the paper arm 38.8 instead of 38.4, at about the same CPU. In Cartesian space (a swarm
+    evaluation costs ~1/100 of a joint-space one) the paper scene took more CPU (192 evaluations,
+    0.13 s, against 220 + 166, 0.09 s), and on the paper scene in joint space the polished LfD is
+    not clear (the swarm's detour is needed), which doubles the plan's time.
     ``polish=False`` with ``optimizer="pso"`` is the paper's algorithm (100 x 200 by default),
     untouched by ``polish_first``.
 
@@ -255,8 +255,8 @@ class LfdPsoPlanner:
         self.robot = robot
         self.generalizer = generalizer
         self.space = space
-        # The hybrid's stage order (see the class docstring): polish the LfD first, the swarm on failure.
-        self.polish_first = space == "joint"
+        # The hybrid's stage order (see the class docstring): True polishes the LfD first, the swarm on failure.
+        self.polish_first = False
         self.penalty = penalty
         self.parameterization = parameterization
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)

@@ -1,5 +1,5 @@
-"""The hybrid planner (polish of the LfD, short swarm + gradient polish): stages, early return, never worse
-than the LfD."""
+"""The hybrid planner (short swarm + gradient polish, or the polish of the LfD first): stages, early return,
+never worse than the LfD."""
 
 from __future__ import annotations
 
@@ -14,22 +14,17 @@ from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 
 
-def _swarm_first(planner: LfdPsoPlanner) -> LfdPsoPlanner:
-    planner.polish_first = False
-    return planner
-
-
 @pytest.fixture(scope="module")
 def hybrid_joint(arm, mpg):
-    """The paper scene in joint space, swarm then polish (the stage order without ``polish_first``)."""
-    return _swarm_first(LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")).plan(PAPER_QUERY)
+    """The paper scene in joint space: swarm, then polish (the default stage order)."""
+    return LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint").plan(PAPER_QUERY)
 
 
 def test_polish_first_skips_the_swarm_when_the_polished_lfd_is_clear(arm, mpg):
     """One paper sphere on the LfD path: the hinge gradient alone clears the LfD, the swarm never runs."""
     for space in ("joint", "cartesian"):
         planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES[:1], space=space)
-        assert planner.polish_first == (space == "joint")  # the defaults
+        assert planner.polish_first is False  # the default
         planner.polish_first = True
         plan = planner.plan(PAPER_QUERY)
         r = plan.report
@@ -43,7 +38,9 @@ def test_polish_first_skips_the_swarm_when_the_polished_lfd_is_clear(arm, mpg):
 def test_polish_first_falls_back_to_the_swarm(arm, mpg, hybrid_joint):
     """The paper scene in joint space: the polished LfD fails the exact check (it squeezes between the
     spheres); the swarm and its polish follow, and give the plan of the swarm-first order bit for bit."""
-    plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint").plan(PAPER_QUERY)
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    planner.polish_first = True
+    plan = planner.plan(PAPER_QUERY)
     r = plan.report
     assert [(s["stage"], s.get("start")) for s in r["stages"]] == [
         ("lfd", None),
@@ -160,7 +157,7 @@ def test_scene_is_safe_from_several_threads(arm):
 def test_joint_hybrid_same_seed_same_plan(arm, mpg, hybrid_joint):
     """Bit-identical plans from a fresh planner and from one whose scene already ran a plan (the broad
     phase picks its pre-pass from the previous call: a cost choice that must not change a value)."""
-    planner = _swarm_first(LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint"))
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
     a, b = planner.plan(PAPER_QUERY), planner.plan(PAPER_QUERY)
     for p in (a, b):
         np.testing.assert_array_equal(p.q, hybrid_joint.q)

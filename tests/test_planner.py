@@ -80,12 +80,11 @@ def test_history_and_endpoints(arm, mpg, paper_plan):
 
 def test_same_seed_same_plan(arm, mpg):
     planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, particles=20, iterations=20)
-    planner.polish_first = False  # the swarm runs (the Cartesian default): the seed matters
     a, b, c = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.fitness, b.fitness)
     assert not np.array_equal(a.q, c.q)
-    # The polish of the LfD (its plan is clear here) uses no random draw.
+    # With polish_first the polish of the LfD (its plan is clear here) uses no random draw.
     planner.polish_first = True
     d, e = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
     assert d.report["result_stage"] == "polish" and "swarm" not in [s["stage"] for s in d.report["stages"]]

@@ -76,7 +76,7 @@ def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing):
     assert rep["result_seed"] == rep["search"]["seed"] and rep["result_seed"] != "lfd"
     # The stages before the search are recorded as before, the search's after them.
     names = [s["stage"] for s in rep["stages"]]
-    assert names[:5] == ["lfd", "polish", "swarm", "polish"] + names[4:5] and names[4] in search.SEARCH_STAGES
+    assert names[:3] == ["lfd", "swarm", "polish"] and names[3] in search.SEARCH_STAGES
     # Endpoints fixed: start and goal configuration of the LfD.
     np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
 
