@@ -8,9 +8,9 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 * ours: ``PSO`` (constriction) and ``GaussianSwarm``, raw and RBF parameterization, binary (the
   paper's eq. 13) and graded penalty, initial sigma, velocity clamp and seed as the planner sets them;
 * ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
-  modification, then L-BFGS-B on the analytic gradient); its
-  wall time is that of its polish and swarm stages in ``report["stages"]``, its evaluations those of every
-  stage (far below the others' budget), and its result the executed trajectory of the plan;
+  modification, then L-BFGS-B on the analytic gradient); its wall time is the swarm + polish stages of
+  ``report["stages"]``, its evaluations those of every stage (far below the others' budget), and its
+  result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
   documented (no ``init_pos``: particles start at U(0, 1), initial velocities U(0, 1)), then with
   ``init_pos`` = N(0, sigma^2) (velocities still U(0, 1)), then tuned: constriction coefficients,
@@ -197,15 +197,11 @@ def convergence(mode, scene_i=0, seed=0) -> dict:
     robot, _, mpg = C.learned(ROBOT)
     sc = CFG["scenes"][mode][scene_i]
     plan = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, r_safe=sc.r_safe).plan(sc.query, seed=seed)
-    stages = plan.report["stages"][1:]
-    st = {s_["stage"]: s_ for s_ in stages}  # the last polish: of the LfD, or of the swarm's best
-    if "swarm" in st:  # the polish of the LfD was not clear (it cost its time): the swarm ran
-        t_pre = sum(s_["time_s"] for s_ in stages[: stages.index(st["swarm"])])
-        t_sw = t_pre + st["swarm"]["time_s"]
-        h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
-        ht, hf = list(np.linspace(t_pre, t_sw, len(h))), list(h)
-    else:  # the polish of the LfD was the plan
-        t_sw, ht, hf = 0.0, [0.0], [plan.fitness[0]]
+    st = {s_["stage"]: s_ for s_ in plan.report["stages"]}
+    t_sw = st["swarm"]["time_s"]
+    h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
+    ht = list(np.linspace(0, t_sw, len(h)))
+    hf = list(h)
     if "polish" in st:
         ht.append(t_sw + st["polish"]["time_s"])
         hf.append(plan.report["fitness_final"])

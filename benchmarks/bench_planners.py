@@ -140,21 +140,14 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 warnings.simplefilter("ignore", ExtrapolationWarning)
                 plan = planner.plan(sc.query, seed=0)
             rep = plan.report
-            st = {}  # per kind of stage, summed (with polish_first a failed polish of the LfD precedes swarm + polish)
-            for s_ in rep["stages"]:
-                for f in ("time_s", "n_evaluations"):
-                    st.setdefault(s_["stage"], {}).setdefault(f, 0)
-                    st[s_["stage"]][f] += s_[f]
-            result = rep["result_stage"]
-            if result == "polish":  # which polish: of the LfD itself, or of the swarm's best particle
-                result += "<-" + [s_ for s_ in rep["stages"] if s_["stage"] == "polish"][-1]["start"]
+            st = {s_["stage"]: s_ for s_ in rep["stages"]}
             rows.append(
                 dict(
                     robot=name,
                     scene=sc.index,
                     method=label,
                     fitness=rep["fitness_final"],
-                    result_stage=result,
+                    result_stage=rep["result_stage"],
                     n_evaluations=rep["n_evaluations"],
                     own_check=bool(plan.collision_free),
                     **{
@@ -235,16 +228,14 @@ def render(rows, name, n_scenes, cfg_note) -> str:
     hyb = [r for r in rows if r["method"] == HYBRID]
     t_ompl = _med([r for r in rows if r["method"] == OMPL], "time")
     t_strict = _med([r for r in rows if r["method"] == OMPL_STRICT], "time")
-    stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish<-lfd", "polish<-swarm")}
+    stages = {k: sum(r["result_stage"] == k for r in hyb) for k in ("lfd", "swarm", "polish")}
     cap += (
         f" Hybrid: median plan time {_med(hyb, 'time') / t_ompl:.2f}x OMPL's as users run it and "
         f"{_med(hyb, 'time') / t_strict:.2f}x OMPL's strict, in this run; clear by its own exact check "
         f"(CollisionScene.check_path) in {sum(r['own_check'] for r in hyb)}/{len(hyb)} scenes; result from the "
-        f"LfD (already clear) / swarm / polish of the LfD / polish of the swarm's best in {stages['lfd']} / "
-        f"{stages['swarm']} / {stages['polish<-lfd']} / {stages['polish<-swarm']} scenes; "
+        f"LfD (already clear) / swarm / polish in {stages['lfd']} / {stages['swarm']} / {stages['polish']} scenes; "
         f"median swarm {C.fmt(_med(hyb, 'swarm_time_s'), '.3g')} s ({C.fmt(_med(hyb, 'swarm_n_evaluations'), '.0f')} "
-        f"evaluations, over the {sum('swarm_time_s' in r for r in hyb)} scenes that ran it), polish (every polish "
-        f"stage of a plan) {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
+        f"evaluations), polish {C.fmt(_med(hyb, 'polish_time_s'), '.3g')} s "
         f"({C.fmt(_med(hyb, 'polish_n_evaluations'), '.0f')} evaluations). Median final fitness: hybrid "
         f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
         f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}."

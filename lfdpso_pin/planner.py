@@ -99,23 +99,6 @@ HYBRID_SWARM = (20, 10)
 PAPER_SWARM = (100, 200)
 
 
-def _polish_entry(method, pol, dt, stops, start) -> dict:
-    """The report's entry of one polish stage; ``start`` is what it polished ("lfd" or "swarm")."""
-    return dict(
-        stage="polish",
-        start=start,
-        method=method,
-        n_evaluations=int(pol.n_evaluations),
-        n_iterations=int(pol.n_iterations),
-        converged=bool(pol.converged),
-        stop=pol.stop,
-        stop_phases=stops,
-        accepted=bool(pol.accepted),
-        time_s=dt,
-        fitness=float(pol.fun),
-    )
-
-
 class LfdPsoPlanner:
     """Adapt the LfD trajectory of a query around obstacles with a particle swarm (Fig. 1).
 
@@ -124,24 +107,11 @@ class LfdPsoPlanner:
     minimize the weighted fitness of eq. (9)/(14).
 
     By default the planner is a hybrid (``polish="lbfgsb"``): a short swarm (20 particles x 10
-    iterations) is the global search, and the best particle is polished by L-BFGS-B on the
+    iterations) is the global search, then the best particle is polished by L-BFGS-B on the
     analytic gradient of the fitness (:mod:`lfdpso_pin.polish`), on the raw waypoints with the
     joint limits as bounds. When the LfD trajectory is already clear, it is returned at once
-    (report ``result_stage = "lfd"``). With ``polish_first = True`` (an attribute, default False)
-    the LfD itself is polished first: when that plan passes the exact check it is the plan and the
-    swarm never runs (report: one polish stage with ``start = "lfd"``); when it does not, the swarm
-    and the polish of its best particle (``start = "swarm"``) follow. The gradient of the obstacle
-    hinge alone pushes the links out of spheres on the LfD path: on ``bench_planners``' 20 random
-    scenes per robot the polished LfD was clear in 20/20 on the Panda and on the paper arm. It is
-    not the default because it did not win clearly: on the Panda (joint space) 189 polish
-    evaluations replace 220 swarm + 152 polish ones, median plan CPU 0.15-0.28 s against
-    0.22-0.28 s in the same runs of a loaded machine, but median final fitness 19.3 instead of
-    18.8; on the paper arm 38.8 instead of 38.4, at about the same CPU. In Cartesian space (a swarm
-    evaluation costs ~1/100 of a joint-space one) the paper scene took more CPU (192 evaluations,
-    0.13 s, against 220 + 166, 0.09 s), and on the paper scene in joint space the polished LfD is
-    not clear (the swarm's detour is needed), which doubles the plan's time.
-    ``polish=False`` with ``optimizer="pso"`` is the paper's algorithm (100 x 200 by default),
-    untouched by ``polish_first``.
+    (report ``result_stage = "lfd"``). ``polish=False`` with ``optimizer="pso"`` is the paper's
+    algorithm (100 x 200 by default).
 
     Parameters
     ----------
@@ -255,8 +225,6 @@ class LfdPsoPlanner:
         self.robot = robot
         self.generalizer = generalizer
         self.space = space
-        # The hybrid's stage order (see the class docstring): True polishes the LfD first, the swarm on failure.
-        self.polish_first = False
         self.penalty = penalty
         self.parameterization = parameterization
         self.n_basis = check_positive(n_basis, "n_basis", integer=True)
@@ -616,15 +584,7 @@ class LfdPsoPlanner:
         P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
         result_stage = "lfd"
         lfd_clear = self._lfd_clear(prob)
-        hybrid = bool(self.polish) and prob.fitness.has_gradient
-        plan = None
-        if not lfd_clear and hybrid and self.polish_first:
-            plan = self._polish_lfd(prob, f_lfd, opt, stages, t_start)
-            if plan is not None:
-                result_stage = "polish"
-            else:
-                n_evals += stages[-1]["n_evaluations"]
-        if plan is None and not (lfd_clear and (self.polish or not self.obstacles)):
+        if not (lfd_clear and (self.polish or not self.obstacles)):
             t0 = time.perf_counter()
             res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
             stages.append(
@@ -639,33 +599,46 @@ class LfdPsoPlanner:
             history = res.history
             if res.fun < f_best:
                 P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
-            if hybrid:
+            if self.polish and prob.fitness.has_gradient:
                 pol, pmod, dt, stops = self._polish_stage(prob, P_mod)
-                stages.append(_polish_entry(self.polish, pol, dt, stops, start="swarm"))
+                stages.append(
+                    dict(
+                        stage="polish",
+                        method=self.polish,
+                        n_evaluations=int(pol.n_evaluations),
+                        n_iterations=int(pol.n_iterations),
+                        converged=bool(pol.converged),
+                        stop=pol.stop,
+                        stop_phases=stops,
+                        accepted=bool(pol.accepted),
+                        time_s=dt,
+                        fitness=float(pol.fun),
+                    )
+                )
                 n_evals += pol.n_evaluations
                 if pol.accepted:
                     swarm_choice = (P_mod, f_best, result_stage, history)
                     P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
                     history = np.append(history, pol.fun)
-        if plan is None:
+        res = OptimizeResult(
+            x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
+        )
+        plan = self._finish(prob, P_mod, res, opt, t_start)
+        if result_stage == "polish" and not self._clear(plan):
+            # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
+            # the swarm's result passes, the swarm's result is the plan.
+            P_mod, f_best, result_stage, history = swarm_choice
             res = OptimizeResult(
                 x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
             )
-            plan = self._finish(prob, P_mod, res, opt, t_start)
-            if result_stage == "polish" and not self._clear(plan):
-                # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
-                # the swarm's result passes, the swarm's result is the plan.
-                P_mod, f_best, result_stage, history = swarm_choice
-                res = OptimizeResult(
-                    x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
-                )
-                fallback = self._finish(prob, P_mod, res, opt, t_start)
-                if self._clear(fallback):
-                    plan = fallback
-                    stages[-1]["rejected_by_exact_check"] = True
-                else:
-                    result_stage = "polish"
+            fallback = self._finish(prob, P_mod, res, opt, t_start)
+            if self._clear(fallback):
+                plan = fallback
+                stages[-1]["rejected_by_exact_check"] = True
+            else:
+                result_stage = "polish"
         search = None
+        hybrid = self.polish and prob.fitness.has_gradient
         if self.search and hybrid and self.space == "joint" and self.scene is not None and not self._clear(plan):
             # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
             found = self._global_search(prob, history, n_evals, opt, seed, t_start)
@@ -752,27 +725,6 @@ class LfdPsoPlanner:
         )
         left = self.time_limit - (time.perf_counter() - t_start)
         return global_search(sp, seed=seed, time_limit=left)
-
-    def _polish_lfd(self, prob, f_lfd, opt, stages, t_start):
-        """The hybrid's first stage when the LfD is not clear: polish the LfD itself.
-
-        Returns its plan when the exact check passes (the swarm then never runs), else None; its
-        stage entry is appended either way.
-        """
-        pol, pmod, dt, stops = self._polish_stage(prob, np.zeros_like(prob.P_lfd))
-        entry = _polish_entry(self.polish, pol, dt, stops, start="lfd")
-        stages.append(entry)
-        if not pol.accepted:
-            return None
-        history = np.array([f_lfd, pol.fun])
-        res = OptimizeResult(
-            x=np.zeros(0), fun=pol.fun, history=history, n_evaluations=1 + pol.n_evaluations, n_iterations=1
-        )
-        plan = self._finish(prob, pmod.decode(pol.x), res, opt, t_start)
-        if self._clear(plan):
-            return plan
-        entry["rejected_by_exact_check"] = True
-        return None
 
     def _polish_stage(self, prob, P_mod, raw: bool = False):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).

@@ -1,5 +1,4 @@
-"""The hybrid planner (short swarm + gradient polish, or the polish of the LfD first): stages, early return,
-never worse than the LfD."""
+"""The hybrid planner (short swarm + gradient polish): stages, early return, never worse than the LfD."""
 
 from __future__ import annotations
 
@@ -16,43 +15,7 @@ from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 
 @pytest.fixture(scope="module")
 def hybrid_joint(arm, mpg):
-    """The paper scene in joint space: swarm, then polish (the default stage order)."""
     return LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint").plan(PAPER_QUERY)
-
-
-def test_polish_first_skips_the_swarm_when_the_polished_lfd_is_clear(arm, mpg):
-    """One paper sphere on the LfD path: the hinge gradient alone clears the LfD, the swarm never runs."""
-    for space in ("joint", "cartesian"):
-        planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES[:1], space=space)
-        assert planner.polish_first is False  # the default
-        planner.polish_first = True
-        plan = planner.plan(PAPER_QUERY)
-        r = plan.report
-        assert [(s["stage"], s.get("start")) for s in r["stages"]] == [("lfd", None), ("polish", "lfd")], space
-        assert r["result_stage"] == "polish" and not r["lfd_clear"] and r["stages"][1]["accepted"]
-        assert r["n_evaluations"] == sum(s["n_evaluations"] for s in r["stages"])
-        assert r["fitness_final"] == r["stages"][1]["fitness"] < r["fitness_initial"]
-        assert plan.collision_free if space == "joint" else r["ee_collision_free"]
-
-
-def test_polish_first_falls_back_to_the_swarm(arm, mpg, hybrid_joint):
-    """The paper scene in joint space: the polished LfD fails the exact check (it squeezes between the
-    spheres); the swarm and its polish follow, and give the plan of the swarm-first order bit for bit."""
-    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
-    planner.polish_first = True
-    plan = planner.plan(PAPER_QUERY)
-    r = plan.report
-    assert [(s["stage"], s.get("start")) for s in r["stages"]] == [
-        ("lfd", None),
-        ("polish", "lfd"),
-        ("swarm", None),
-        ("polish", "swarm"),
-    ]
-    assert r["stages"][1]["rejected_by_exact_check"] and "rejected_by_exact_check" not in r["stages"][3]
-    assert r["result_stage"] == "polish" and plan.collision_free
-    assert r["n_evaluations"] == sum(s["n_evaluations"] for s in r["stages"])
-    np.testing.assert_array_equal(plan.q, hybrid_joint.q)
-    assert r["fitness_final"] == hybrid_joint.report["fitness_final"]
 
 
 def test_stages_are_reported_and_sum_up(hybrid_joint):

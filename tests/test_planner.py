@@ -84,11 +84,6 @@ def test_same_seed_same_plan(arm, mpg):
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.fitness, b.fitness)
     assert not np.array_equal(a.q, c.q)
-    # With polish_first the polish of the LfD (its plan is clear here) uses no random draw.
-    planner.polish_first = True
-    d, e = planner.plan(PAPER_QUERY, seed=5), planner.plan(PAPER_QUERY, seed=6)
-    assert d.report["result_stage"] == "polish" and "swarm" not in [s["stage"] for s in d.report["stages"]]
-    np.testing.assert_array_equal(d.q, e.q)
 
 
 def test_joint_space_is_whole_arm_collision_free(arm, mpg):
