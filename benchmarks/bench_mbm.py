@@ -168,8 +168,10 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
             f"{s['stage']} {s['time_s']:.1f} s ({sum(c['clear'] for c in s['candidates'])}/{len(s['candidates'])})"
             for s in srch.get("stages", [])
         )
+        won = [c for s in srch.get("stages", []) for c in s["candidates"] if c["clear"]]
         r.update(
             method=OURS,
+            polish_fraction=won[-1].get("polish_fraction") if won else None,
             stage=plan.report.get("result_stage"),
             seed_name=plan.report.get("result_seed"),
             search=(tried or "not run") + (", time limit reached" if srch.get("timed_out") else ""),
@@ -207,7 +209,7 @@ def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: b
             rows.append(r)
             print(
                 f"  {name} {i:4d} {r['method'][:4]} {'ok ' if r['success'] else 'FAIL'} {r['time']:6.2f} s"
-                f" {r.get('stage', '')} {r.get('seed_name', '')} {r.get('error', '')}",
+                f" {r.get('stage', '')} {r.get('seed_name', '')} {r.get('polish_fraction', '')} {r.get('error', '')}",
                 file=sys.stderr,
                 flush=True,
             )

@@ -90,9 +90,15 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
 
 
-#: Link travel (m) between the validity checks of the global search's sampling seed (RRT-Connect):
-#: about MoveIt's default motion resolution on a Panda (0.5 % of the joint-space extent).
-SAMPLING_STEP = 0.005
+#: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe
+#: and checks its motions every 2 * SAMPLING_MARGIN of link travel (swept bound): every point of a
+#: motion is then within SAMPLING_MARGIN of a checked state, so its path is clear by R_safe between
+#: the checks too. On the MotionBenchMaker table_pick problem 2 (Panda hulls) RRT-Connect took 11.2 s
+#: at R_safe and 5 mm steps, 1.0 s at this margin (no sampling-seed plan failed the exact check).
+#: A start or goal nearer than that to an obstacle (a grasp) shrinks the margin to half its gap,
+#: down to SAMPLING_MARGIN_MIN.
+SAMPLING_MARGIN = 0.01
+SAMPLING_MARGIN_MIN = 0.0005
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
 #: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
@@ -708,18 +714,22 @@ class LfdPsoPlanner:
             )
             return self._finish(prob, P_mod, res, opt, t_start)
 
+        # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
+        ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
+        margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
         sp = SearchProblem(
             P_lfd=prob.P_lfd,
             objective=prob.fitness,
             polish=polish,
             finish=finish,
             clear=self._clear,
-            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe),
+            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
+            state_valid=self.scene.state_checker(self.r_safe + margin),
             lower=self.robot.lower,
             upper=self.robot.upper,
-            # The sampling seed checks its motions every SAMPLING_STEP of link travel (swept bound),
-            # MoveIt's resolution; the plan it seeds then gets the exact check, like every plan.
-            step=SAMPLING_STEP / float(np.linalg.norm(self.scene.reach)),
+            # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
+            # exact check, like every plan.
+            step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
             modification=prob.modification,
             generalizer=self.generalizer,
         )

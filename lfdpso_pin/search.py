@@ -48,7 +48,7 @@ __all__ = ["SEARCH_STAGES", "SearchProblem", "SearchResult", "global_search", "r
 #: each stage alone after the hybrid's failed plan: via points clear in 7.2 s (the first budget),
 #: RRT-Connect's seed clear in 55 s, five re-targeted seeds none clear in 129 s (its demonstrations
 #: are straight min-jerk motions, so their re-targeted rollouts cross the same wall). Hence this order.
-SEARCH_STAGES = ("via-point", "retarget", "sampling-seed")
+SEARCH_STAGES = ("sampling-seed", "via-point", "retarget")
 
 #: Demonstrations re-targeted by the multi-start stage (nearest goal configurations first),
 #: perturbed copies of the best of them, and how many of these seeds (lowest fitness first) get
@@ -62,6 +62,9 @@ PERTURB_SIGMA = 0.3
 SEED_SWARM = (10, 5, 0.05)
 #: The escalating via-point budget: (via points, particles, iterations, spread in rad), in order.
 VIA_BUDGETS = ((1, 20, 10, 0.4), (1, 30, 15, 0.8), (2, 30, 15, 0.8), (2, 40, 20, 1.2))
+#: The sampling seed's first motion resolution: MoveIt's default ``longest_valid_segment_fraction``
+#: (0.5 % of the joint space's maximum extent).
+COARSE_FRACTION = 0.005
 
 
 @dataclass
@@ -83,11 +86,14 @@ class SearchProblem:
         ``clear(plan) -> bool``: the planner's verdict.
     in_collision : callable
         ``in_collision(Q (B, nv)) -> (B,) bool``: a link within R_safe of an obstacle (the sampling
-        seed's validity test).
+        seed's validity test when ``state_valid`` is not given).
     lower, upper : ndarray, (nv,)
         Joint limits.
     step : float
         Joint-space resolution (rad) at which the sampling seed checks its motions.
+    state_valid : callable, optional
+        ``state_valid(q (nv,)) -> bool``: the sampling seed's validity test of one configuration
+        (default: ``not in_collision(q[None])[0]``).
     modification : RBFModification
         The smooth parameterization of the swarm around a seed (zero at both ends).
     generalizer : MPG or RTG, optional
@@ -106,6 +112,7 @@ class SearchProblem:
     step: float
     modification: object
     generalizer: object = None
+    state_valid: Callable | None = None
 
 
 @dataclass
@@ -251,20 +258,27 @@ def _swarm(sp: SearchProblem, mod, particles, iterations, sigma, rng, extra=None
     return mod.decode(res.x), float(res.fun), int(res.n_evaluations)
 
 
+#: When the polished candidate fails the exact check, these fractions of the polish's move are
+#: tried in turn (0: the candidate as it was). The polish sees waypoints and midpoints only, so it
+#: may pull a clear seed (RRT-Connect's path) into contact between them; half its move keeps most
+#: of the smoothing.
+POLISH_FRACTIONS = (0.5, 0.0)
+
+
 def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list) -> None:
     """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better."""
     P_pol, n = sp.polish(P_mod)
-    fun = float(sp.objective((sp.P_lfd + P_pol)[None], P_pol[None])[0])
-    record["n_evaluations"] += n + 1
-    plan = sp.finish(P_pol, fun, record["n_evaluations"])
-    ok = sp.clear(plan)
-    if not ok:
-        # The polish sees waypoints and midpoints; the candidate before it may still pass the exact check.
-        f0 = float(sp.objective((sp.P_lfd + P_mod)[None], P_mod[None])[0])
-        plan0 = sp.finish(P_mod, f0, record["n_evaluations"])
-        if sp.clear(plan0):
-            plan, fun, ok = plan0, f0, True
-    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun))
+    record["n_evaluations"] += n
+    fraction = 1.0
+    for fraction in (1.0, *POLISH_FRACTIONS):
+        P = P_mod + fraction * (P_pol - P_mod)
+        fun = float(sp.objective((sp.P_lfd + P)[None], P[None])[0])
+        record["n_evaluations"] += 1
+        plan = sp.finish(P, fun, record["n_evaluations"])
+        ok = sp.clear(plan)
+        if ok:
+            break
+    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun, polish_fraction=fraction))
     if ok and (not best or fun < best[0][1]):
         best[:] = [(plan, fun, name)]
 
@@ -323,11 +337,12 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
 
 
-def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
+def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None):
     """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None.
 
-    Validity: no link within R_safe of an obstacle (``sp.in_collision``), with motions checked
-    every ``sp.step`` rad of joint-space length. Raises :class:`LfdPsoError` without OMPL.
+    Validity: ``sp.state_valid`` (or ``sp.in_collision``), with motions checked every ``step``
+    rad of joint-space length (default ``sp.step``); ``step = 0`` means MoveIt's resolution
+    (:data:`COARSE_FRACTION` of the space's extent). Raises :class:`LfdPsoError` without OMPL.
     """
     try:
         from ompl import base as ob
@@ -348,14 +363,17 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     buf = np.empty((1, nv))
+    test = sp.state_valid or (lambda q: not bool(sp.in_collision(q[None])[0]))
 
     def valid(state):
         for i in range(nv):
             buf[0, i] = state[i]
-        return not bool(sp.in_collision(buf)[0])
+        return test(buf[0])
 
     si.setStateValidityChecker(valid)
-    si.setStateValidityCheckingResolution(sp.step / space.getMaximumExtent())
+    extent = space.getMaximumExtent()
+    step = sp.step if step is None else step
+    si.setStateValidityCheckingResolution(step / extent if step > 0 else COARSE_FRACTION)
     si.setup()
     start, goal = space.allocState(), space.allocState()
     for i in range(nv):
@@ -374,19 +392,29 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
 
 
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
-    t0 = time.perf_counter()
-    try:
-        V = _rrt_connect(sp, clock.left(), seed)
-    except LfdPsoError as exc:
-        record["skipped"] = str(exc)
-        return
-    record["rrt_connect_s"] = time.perf_counter() - t0
-    if V is None:
-        record["candidates"].append(dict(seed="rrt-connect", clear=False, fitness=None, found=False))
-        return
-    Q = _resample(V, sp.P_lfd.shape[0])
-    Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
-    _try(sp, Q - sp.P_lfd, "rrt-connect", record, best)
+    # MoveIt's motion resolution first (~6 cm of link travel on a Panda: fast, and the margin
+    # beyond R_safe covers most of what it skips), then, only if its plan fails the exact check,
+    # the step at which the margin proves the motions clear (sp.step).
+    record["rrt_connect_s"] = 0.0
+    for name, step in (("rrt-connect", 0.0), ("rrt-connect fine", sp.step)):
+        if clock.left() <= 0:
+            record["timed_out"] = True
+            return
+        t0 = time.perf_counter()
+        try:
+            V = _rrt_connect(sp, clock.left(), seed, step)
+        except LfdPsoError as exc:
+            record["skipped"] = str(exc)
+            return
+        record["rrt_connect_s"] += time.perf_counter() - t0
+        if V is None:
+            record["candidates"].append(dict(seed=name, clear=False, fitness=None, found=False))
+            return
+        Q = _resample(V, sp.P_lfd.shape[0])
+        Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
+        _try(sp, Q - sp.P_lfd, name, record, best)
+        if best:
+            return
 
 
 def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sampling: bool = True) -> SearchResult:
