@@ -28,7 +28,8 @@ Protocol, per class, leave-one-out over the valid problems:
   checked as the line segments it plans), and the goal within 5 mm (position; 0.01 rad too for pose
   goals) of the held-out goal pose.
 
-Per class: success, median and 95th-percentile planning time, joint path length ``sum |dq|``,
+Per class: success, median and 95th-percentile planning time (wall), median CPU time of the planning
+process (on a shared machine, wall / CPU shows the load), joint path length ``sum |dq|``,
 integrated squared jerk, deviation from the LfD (mean end-effector distance to the LfD's at the same
 sample), and which stage (and seed) produced our plans.
 
@@ -148,7 +149,7 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
     mpg = fit_model(robot, q_start, others)
     planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=R_SAFE, time_limit=OURS_LIMIT)
     rows = []
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -156,9 +157,9 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
             err = None
         except lfdpso_pin.LfdPsoError as exc:
             plan, err = None, str(exc)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     if plan is None:
-        rows.append(dict(method=OURS, success=False, free=False, time=dt, error=err))
+        rows.append(dict(method=OURS, success=False, free=False, time=dt, cpu=cpu, error=err))
         q_lfd = None
     else:
         q_lfd = robot.angles(plan.q_lfd)
@@ -171,6 +172,7 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
         won = [c for s in srch.get("stages", []) for c in s["candidates"] if c["clear"]]
         r.update(
             method=OURS,
+            cpu=cpu,
             polish_fraction=won[-1].get("polish_fraction") if won else None,
             stage=plan.report.get("result_stage"),
             seed_name=plan.report.get("result_seed"),
@@ -178,12 +180,16 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
         )
         rows.append(r)
     t = np.linspace(0.0, T_DEMO, N_DEMO)
-    V, dt, _ = C.OmplBaseline(robot, obstacles, R_SAFE).plan(q_start, q_goal, timeout=OMPL_LIMIT)
+    baseline = C.OmplBaseline(robot, obstacles, R_SAFE)  # its collision model exists before a user plans
+    c0 = time.process_time()
+    V, dt, _ = baseline.plan(q_start, q_goal, timeout=OMPL_LIMIT)
+    cpu = time.process_time() - c0
     if V is None:
-        rows.append(dict(method=OMPL, success=False, free=False, time=dt))
+        rows.append(dict(method=OMPL, success=False, free=False, time=dt, cpu=cpu))
     else:
         ref = q_lfd if q_lfd is not None else min_jerk(q_start, q_goal, t)[0]
-        rows.append(dict(method=OMPL, **verdict(robot, checker, resample_min_jerk(V, t), goal, ref, dt, path=V)))
+        r = verdict(robot, checker, resample_min_jerk(V, t), goal, ref, dt, path=V)
+        rows.append(dict(method=OMPL, cpu=cpu, **r))
     return rows
 
 
@@ -222,7 +228,8 @@ def _stat(rows, key, q=50.0):
 
 
 def summarize(rows, counts) -> tuple[str, list]:
-    head = ["class", "method", "success", "median time [s]", "p95 time [s]", "length [rad]", "jerk", "deviation [m]"]
+    head = ["class", "method", "success", "median time [s]", "p95 time [s]", "median CPU [s]"]
+    head += ["length [rad]", "jerk", "deviation [m]"]
     body = []
     for cls in counts:
         for m in (OURS, OMPL):
@@ -237,6 +244,7 @@ def summarize(rows, counts) -> tuple[str, list]:
                     f"{sum(r['success'] for r in rs)}/{len(rs)}",
                     C.fmt(float(np.median(times))),
                     C.fmt(float(np.percentile(times, 95))),
+                    C.fmt(float(np.median([r["cpu"] for r in rs]))) if all("cpu" in r for r in rs) else "",
                     C.fmt(_stat(rs, "length")),
                     C.fmt(_stat(rs, "jerk")),
                     C.fmt(_stat(rs, "deviation")),

@@ -6,22 +6,25 @@ around it, and its plan fails the exact check. Then, and only then, :meth:`LfdPs
 calls :func:`global_search`, which tries these stages in order until one gives a plan that passes
 the exact whole-arm check (waypoints and sub-steps), within the planner's ``time_limit``:
 
-1. ``"via-point"``: the swarm searches 1, then 2 joint-space via points: a clamped cubic spline of
+1. ``"sampling-seed"`` (needs the optional ``ompl`` package, ``pip install lfdpso_pin[ompl]``;
+   skipped, and says so, without it): OMPL's RRT-Connect path from start to goal configuration,
+   shortened (``simplifyMax``), resampled on the plan's waypoints; the polish then pulls it toward
+   the demonstration's shape (the fitness's modification term is measured from the LfD). Its
+   validity test keeps every link a margin beyond R_safe (the planner's ``SAMPLING_MARGIN``),
+   first at MoveIt's motion resolution, then, only if that plan fails the exact check, at the
+   step that the margin proves clear. When the polished path fails the exact check (the polish
+   sees waypoints and midpoints only), half of the polish's move, then the resampled path itself
+   (:data:`POLISH_FRACTIONS`).
+2. ``"via-point"``: the swarm searches 1, then 2 joint-space via points: a clamped cubic spline of
    offsets from the LfD through them (a global move of the whole arm), then the polish refines
    the whole trajectory. The budget escalates, swarm spread and size growing, only while the
    exact check fails.
-2. ``"retarget"`` (multi-start): the ``k`` demonstrations whose goal configurations are nearest to
+3. ``"retarget"`` (multi-start): the ``k`` demonstrations whose goal configurations are nearest to
    this goal, re-targeted: a DMP rollout with their weights from this start to this goal (Ude's
    DMP, the forcing term is not scaled with ``g - y0``, so a re-targeted motion keeps its
    demonstrated bends), and perturbed copies of the best of them. The swarm searches around the
    most promising (smooth RBF modification on top of the seed), then the polish refines it; the
    best clear plan (lowest true fitness) wins. This is TrajOpt's and cuRobo's multi-start.
-3. ``"sampling-seed"`` (last resort, needs the optional ``ompl`` package, ``pip install
-   lfdpso_pin[ompl]``): OMPL's RRT-Connect path from start to goal configuration, shortened
-   (``simplifyMax``), resampled on the plan's waypoints; the polish then pulls it toward the
-   demonstration's shape (the fitness's modification term is measured from the LfD). The
-   resampled path is itself clear at the validity checker's resolution, so it is the plan when the
-   polished one fails the exact check.
 
 Every candidate is judged by the same exact check as the hybrid's plan; the report
 (``report["search"]``) records every candidate tried, which seed produced the plan and in which
@@ -43,11 +46,15 @@ from .swarm import PSO
 
 __all__ = ["SEARCH_STAGES", "SearchProblem", "SearchResult", "global_search", "retargeted_demonstrations"]
 
-#: The stages of the global search, in the order they run.
-#: Measured on a MotionBenchMaker box problem (the LfD crosses a wall; Panda meshes, 7 obstacles),
-#: each stage alone after the hybrid's failed plan: via points clear in 7.2 s (the first budget),
-#: RRT-Connect's seed clear in 55 s, five re-targeted seeds none clear in 129 s (its demonstrations
-#: are straight min-jerk motions, so their re-targeted rollouts cross the same wall). Hence this order.
+#: The stages of the global search, in the order they run. Measured with ``bench_mbm.py --quick``
+#: (pose goals; 9 MotionBenchMaker problems, 7 of which the hybrid leaves in contact), two orders in
+#: one run: via points first cleared 7/9 (its first budget, with its polish and exact checks, takes
+#: 5-35 s on the shared machine, and twice the time limit ran out), the sampling seed first 8/9 (its
+#: RRT-Connect takes 0.1-1.3 s; the miss: the hybrid alone used the 30 s limit up); alone, later,
+#: 9/9. Via points keep the demonstration's shape better (0.55x against 0.83x OMPL's deviation
+#: from the LfD, medians), but the first clear plan within the time limit is what the user waits
+#: for. Re-targeted seeds never cleared one first (straight min-jerk demonstrations cross the same
+#: walls), hence last.
 SEARCH_STAGES = ("sampling-seed", "via-point", "retarget")
 
 #: Demonstrations re-targeted by the multi-start stage (nearest goal configurations first),
@@ -338,7 +345,8 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
 
 
 def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None):
-    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None.
+    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None, and
+    the motion step used (rad).
 
     Validity: ``sp.state_valid`` (or ``sp.in_collision``), with motions checked every ``step``
     rad of joint-space length (default ``sp.step``); ``step = 0`` means MoveIt's resolution
@@ -373,7 +381,8 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
     si.setStateValidityChecker(valid)
     extent = space.getMaximumExtent()
     step = sp.step if step is None else step
-    si.setStateValidityCheckingResolution(step / extent if step > 0 else COARSE_FRACTION)
+    fraction = step / extent if step > 0 else COARSE_FRACTION
+    si.setStateValidityCheckingResolution(fraction)
     si.setup()
     start, goal = space.allocState(), space.allocState()
     for i in range(nv):
@@ -385,10 +394,10 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
     planner.setup()
     solved = planner.solve(float(max(time_limit, 1e-3)))
     if not (solved and pdef.hasExactSolution()):
-        return None
+        return None, fraction * extent
     path = pdef.getSolutionPath()
     og.PathSimplifier(si).simplifyMax(path)  # deterministic (simplify() is time-bounded)
-    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
+    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())]), fraction * extent
 
 
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
@@ -402,7 +411,7 @@ def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, b
             return
         t0 = time.perf_counter()
         try:
-            V = _rrt_connect(sp, clock.left(), seed, step)
+            V, record["motion_step_rad"] = _rrt_connect(sp, clock.left(), seed, step)
         except LfdPsoError as exc:
             record["skipped"] = str(exc)
             return

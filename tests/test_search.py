@@ -170,3 +170,102 @@ def test_time_limit_reaches_the_planner_from_the_cli_and_a_batch_line():
     args = build_parser().parse_args([*base, "--time-limit", "2.5"])
     line = PlanSettings.from_dict({"query": [0.12, -0.04, 0.04], "obstacles": [[0.2, 0, 0, 0.01]], "time_limit": 2.5})
     assert PlanSettings.from_args(args) == line and line.group("planner")["time_limit"] == 2.5
+
+
+def test_state_checker_agrees_with_an_independent_pinocchio_check(panda):
+    """``CollisionScene.state_checker(m)``: valid exactly when no moving link comes within ``m`` of the
+    wall, judged on the robot's own collision model (an independent GeometryModel, Coal's margin)."""
+    from lfdpso_pin.collision import CollisionScene
+
+    wall = _wall()
+    margin = 0.01
+    valid = CollisionScene(panda, [wall]).state_checker(margin)
+    gm = pin.GeometryModel()
+    for go in panda.collision_model.geometryObjects:
+        gm.addGeometryObject(go.copy())
+    geom, placement = wall.to_coal()
+    wid = gm.addGeometryObject(pin.GeometryObject("wall", 0, 0, placement, geom))
+    for gid, go in enumerate(panda.collision_model.geometryObjects):
+        if not go.disableCollision and go.parentJoint != 0:
+            gm.addCollisionPair(pin.CollisionPair(gid, wid))
+    gd = gm.createData()
+    for req in gd.collisionRequests:
+        req.security_margin = margin
+    data = panda.model.createData()
+    rng = np.random.default_rng(0)
+    # Around the swing through the wall: both verdicts occur often.
+    Q = panda.q_ref + rng.uniform(-1.0, 1.0, size=(300, 7)) * [1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6]
+    Q[:, 0] += ANGLE
+    Q = np.clip(Q, panda.lower, panda.upper)
+    got = np.array([valid(q) for q in Q])
+    ref = np.array([not pin.computeCollisions(panda.model, data, gm, gd, q, False) for q in Q])
+    assert 0.1 < got.mean() < 0.9  # the sample tests both verdicts
+    np.testing.assert_array_equal(got, ref)
+
+
+def _toy_problem(clear_below: float, polished: float):
+    """A one-joint SearchProblem whose plan is 'clear' when its largest modification is below
+    ``clear_below``; the polish moves the modification to ``polished`` everywhere inside."""
+    P_lfd = np.zeros((5, 1))
+
+    def polish(P_mod):
+        P = np.full_like(P_mod, polished)
+        P[[0, -1]] = 0.0
+        return P, 3
+
+    return search.SearchProblem(
+        P_lfd=P_lfd,
+        objective=lambda P, P_mod: np.abs(P_mod).sum(axis=(1, 2)),
+        polish=polish,
+        finish=lambda P_mod, fun, n: dict(P_mod=P_mod, fun=fun),
+        clear=lambda plan: bool(np.abs(plan["P_mod"]).max() < clear_below),
+        in_collision=lambda Q: np.zeros(len(Q), dtype=bool),
+        lower=np.array([-10.0]),
+        upper=np.array([10.0]),
+        step=0.01,
+        modification=None,
+    )
+
+
+@pytest.mark.parametrize(("clear_below", "fraction"), [(5.0, 1.0), (1.6, 0.5), (1.1, 0.0), (0.5, None)])
+def test_a_polish_into_contact_falls_back_to_part_of_its_move(clear_below, fraction):
+    # The seed's modification is 1 inside; the polish moves it to 2 (0.5 of that move: 1.5).
+    sp = _toy_problem(clear_below, polished=2.0)
+    seed = np.array([[0.0], [1.0], [1.0], [1.0], [0.0]])
+    record, best = dict(n_evaluations=0, candidates=[]), []
+    search._try(sp, seed, "toy", record, best)
+    (cand,) = record["candidates"]
+    if fraction is None:  # nothing clear: reported so, nothing kept
+        assert not cand["clear"] and not best
+        return
+    assert cand["clear"] and cand["polish_fraction"] == fraction
+    np.testing.assert_allclose(best[0][0]["P_mod"], seed + fraction * (np.array([[0], [2], [2], [2], [0]]) - seed))
+
+
+def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkeypatch):
+    """RRT-Connect's vertices keep every link SAMPLING_MARGIN beyond R_safe from the wall (Coal
+    distances on the scene), and the plan reports the stage, seed and motion step."""
+    pytest.importorskip("ompl")
+    from lfdpso_pin.planner import SAMPLING_MARGIN
+
+    mpg, query, _ = swing
+    wall = _wall()
+    seen = []
+    real = search._rrt_connect
+
+    def spy(sp, *a, **k):
+        V, step = real(sp, *a, **k)
+        seen.append(V)
+        return V, step
+
+    monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
+    monkeypatch.setattr(search, "_rrt_connect", spy)
+    planner = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60)
+    plan = planner.plan(query, seed=0)
+    assert plan.collision_free and plan.report["result_stage"] == "sampling-seed"
+    V = seen[0]
+    assert V is not None and len(V) >= 2
+    d = planner.scene.distances(V[1:-1]).min() if len(V) > 2 else np.inf
+    assert d >= planner.r_safe + SAMPLING_MARGIN - 1e-9
+    (rec,) = plan.report["search"]["stages"]
+    assert rec["motion_step_rad"] > 0 and rec["candidates"][-1]["polish_fraction"] in (1.0, *search.POLISH_FRACTIONS)
