@@ -34,10 +34,16 @@ from .demonstrations import min_jerk
 from .errors import InfeasibleError, LfdPsoError, UnreachableError
 from .goals import Goal, pose_query
 
-__all__ = ["generalizer_query", "goal_configuration", "lfd_trajectory", "GOAL_IK_RESTARTS"]
+__all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd_trajectory", "GOAL_IK_RESTARTS"]
 
 #: Seeded random restarts of the goal refinement's IK after the attempt seeded with the generalized goal.
 GOAL_IK_RESTARTS = 8
+#: Seeds of the goal refinement's IK from the demonstrations' own goal configurations (nearest to the
+#: generalized goal first), tried after the random restarts when no solution so far is clear, and
+#: then as many more random restarts, until one is clear. Measured on MotionBenchMaker's table_pick
+#: problem 10 (pose goal beside a table object): all 5 solutions of the 9 first attempts touched
+#: the scene.
+GOAL_IK_EXTRA = 8
 
 
 def generalizer_query(generalizer, goal: Goal) -> np.ndarray:
@@ -91,8 +97,25 @@ def lfd_trajectory(generalizer, robot, q_pred, params, start, q_goal) -> np.ndar
     return q
 
 
+def demonstrated_goals(generalizer) -> np.ndarray:
+    """The goal configurations of a DMP generalizer's demonstrations, (M, nv); (0, 0) without them."""
+    Y, dmp = getattr(generalizer, "Y_train_", None), getattr(generalizer, "dmp_", None)
+    if Y is None or dmp is None or not hasattr(generalizer, "n_joints_"):
+        return np.zeros((0, 0))
+    nq, K = int(generalizer.n_joints_), dmp.n_basis
+    return np.asarray(Y, dtype=float)[:, nq * K + 1 : nq * K + 1 + nq]
+
+
 def goal_configuration(
-    robot, goal: Goal, g, *, position_tol: float, orientation_tol: float, clear=None, r_safe: float = 0.0
+    robot,
+    goal: Goal,
+    g,
+    *,
+    position_tol: float,
+    orientation_tol: float,
+    clear=None,
+    r_safe: float = 0.0,
+    seeds=None,
 ) -> tuple[np.ndarray, dict]:
     """The goal configuration (angles) of a request, and what was done to find it.
 
@@ -130,8 +153,21 @@ def goal_configuration(
     lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
     hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
     solutions, best, attempts = [], None, 0
-    for k in range(1 + GOAL_IK_RESTARTS):
-        a, err, _ = robot.ik_attempt(target, g if k == 0 else rng.uniform(lo, hi), tol=tol)
+    seeds = np.zeros((0, len(g))) if seeds is None else np.asarray(seeds, dtype=float)
+    if seeds.ndim != 2 or seeds.shape[1] != len(g):  # none, or another robot's: no extra seeds
+        seeds = np.zeros((0, len(g)))
+    seeds = np.clip(seeds[np.argsort(np.linalg.norm(seeds - g, axis=1), kind="stable")][:GOAL_IK_EXTRA], lo, hi)
+    first = 1 + GOAL_IK_RESTARTS
+    for k in range(first + len(seeds) + GOAL_IK_EXTRA):
+        if k >= first and any(ok for _, ok, _ in solutions):
+            break  # the extra seeds only while nothing is clear
+        if k == 0:
+            q0 = g
+        elif first <= k < first + len(seeds):
+            q0 = seeds[k - first]
+        else:
+            q0 = rng.uniform(lo, hi)
+        a, err, _ = robot.ik_attempt(target, q0, tol=tol)
         attempts += 1
         # A continuous joint: the turn closest to the generalized goal.
         a = np.where(np.isfinite(robot.lower), a, g + np.angle(np.exp(1j * (a - g))))

@@ -29,7 +29,7 @@ from .fitness import (
     paper_weights,
 )
 from .goals import Goal, as_goal
-from .lfd import generalizer_query, goal_configuration, lfd_trajectory, predict
+from .lfd import demonstrated_goals, generalizer_query, goal_configuration, lfd_trajectory, predict
 from .obstacles import Sphere, as_obstacles, describe_obstacle, obstacle_to_dict
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
 from .polish import POLISH_METHODS
@@ -99,6 +99,10 @@ class SwarmProblem:
 #: down to SAMPLING_MARGIN_MIN.
 SAMPLING_MARGIN = 0.01
 SAMPLING_MARGIN_MIN = 0.0005
+#: Extra obstacle margin (m) of the global search's polish (the hybrid's: ``polish_buffer``): the
+#: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
+#: scene between them than the LfD's neighbourhood does.
+SEARCH_BUFFER = 0.005
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
 #: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
@@ -470,6 +474,7 @@ class LfdPsoPlanner:
             # paper's criterion), which is the goal's own and was checked above.
             clear=self._configuration_clear if self.space == "joint" else None,
             r_safe=self.r_safe,
+            seeds=demonstrated_goals(self.generalizer),
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
@@ -704,7 +709,7 @@ class LfdPsoPlanner:
         """The global search (:func:`search.global_search`) on this plan's fitness, polish and exact check."""
 
         def polish(P_mod):
-            pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True)
+            pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
             return mod.decode(pol.x), int(pol.n_evaluations)
 
         def finish(P_mod, fun, n):
@@ -736,7 +741,7 @@ class LfdPsoPlanner:
         left = self.time_limit - (time.perf_counter() - t_start)
         return global_search(sp, seed=seed, time_limit=left)
 
-    def _polish_stage(self, prob, P_mod, raw: bool = False):
+    def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
@@ -758,7 +763,8 @@ class LfdPsoPlanner:
         instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
         :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
         :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
-        global search's seeds: an RBF fit would smooth away their detours).
+        global search's seeds: an RBF fit would smooth away their detours); ``buffer`` overrides
+        ``polish_buffer``.
         """
         t0 = time.perf_counter()
         pol = None
@@ -773,6 +779,7 @@ class LfdPsoPlanner:
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}
         mod = RawModification(*prob.P_lfd.shape)
+        buffer = self.polish_buffer if buffer is None else buffer
         bounds = None
         if self.space == "joint":
             inner = prob.P_lfd[1:-1]
@@ -788,7 +795,7 @@ class LfdPsoPlanner:
             mod.fit(P_mod),
             method=self.polish,
             bounds=bounds,
-            buffer=self.polish_buffer,
+            buffer=buffer,
             **opts,
         )
         if pol is not None:  # one result for both phases

@@ -402,3 +402,28 @@ def test_fit_report_has_the_leave_one_out_orientation_error(panda, panda_demos):
         )
         assert rep["loo_orientation_error_rad"].shape == (len(panda_demos),)
         assert np.all(np.isfinite(rep["loo_orientation_error_rad"]))
+
+
+def test_when_no_ik_solution_is_clear_the_demonstrated_goals_seed_it(panda):
+    """Only configurations within 0.05 rad of q_star count as clear (a stand-in for a tight grasp):
+    the generalized goal and the random restarts reach the pose elsewhere in the null space, a seed
+    next to q_star (one of the demonstrations' goals) reaches it there."""
+    from lfdpso_pin import InfeasibleError
+    from lfdpso_pin.goals import as_goal
+    from lfdpso_pin.lfd import GOAL_IK_RESTARTS, goal_configuration
+
+    q_star = panda.q_ref + np.array([0.4, 0.3, -0.2, 0.3, 0.2, 0.1, -0.3])
+    goal = as_goal(fresh_fk(panda, q_star), panda)
+    g = panda.q_ref - 0.3
+    clear = lambda a: bool(np.linalg.norm(a - q_star) < 0.05)  # noqa: E731
+    kw = dict(position_tol=1e-3, orientation_tol=1e-2, clear=clear, r_safe=0.001)
+    with pytest.raises(InfeasibleError, match="IK solutions"):
+        goal_configuration(panda, goal, g, **kw)
+    far = panda.q_ref + 1.0  # a decoy: tried first only if it were nearer to g
+    a, info = goal_configuration(panda, goal, g, seeds=np.array([far, q_star + 0.01]), **kw)
+    assert clear(a) and info["attempts"] > 1 + GOAL_IK_RESTARTS
+    dp, dr = gap(panda, a, goal.placement)
+    assert dp <= 1e-3 and dr <= 1e-2
+    # A clear first solution: the extra seeds are never tried.
+    _, info = goal_configuration(panda, goal, q_star + 0.01, seeds=np.array([far]), **kw)
+    assert info["attempts"] == 1
