@@ -99,6 +99,11 @@ class SwarmProblem:
 #: down to SAMPLING_MARGIN_MIN.
 SAMPLING_MARGIN = 0.01
 SAMPLING_MARGIN_MIN = 0.0005
+#: The share of ``time_limit`` that the global search gets even when the hybrid alone used the limit up.
+#: Measured with ``bench_mbm.py --problems 10`` on the shared 2-core machine (load 8-14, wall about 6x
+#: CPU time): 30 s limits, and the hybrid alone took 30-40 s on 5 of 30 problems, which then came
+#: back in contact without having searched.
+SEARCH_RESERVE = 0.25
 #: Extra obstacle margin (m) of the global search's polish (the hybrid's: ``polish_buffer``): the
 #: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
 #: scene between them than the LfD's neighbourhood does.
@@ -185,12 +190,14 @@ class LfdPsoPlanner:
         error as ``position_tol / orientation_tol`` metres.
     search : bool, default True
         The hybrid in joint space with obstacles: when its plan fails the exact check, run the global
-        search of :mod:`lfdpso_pin.search` (via points, re-targeted demonstrations, and OMPL's
-        RRT-Connect path as a last resort when OMPL is installed). Plans that pass at once never
-        pay for it.
+        search of :mod:`lfdpso_pin.search` (OMPL's RRT-Connect path as a seed when OMPL is installed,
+        via points, re-targeted demonstrations). Plans that pass at once never pay for it.
     time_limit : float, default 10.0
         Seconds a plan may take before the global search stops starting new stages (the search
-        only; the LfD, swarm and polish always run). The report says when it stopped the search.
+        only; the LfD, swarm and polish always run). When the hybrid alone has used it up, the
+        search still gets ``SEARCH_RESERVE`` of it (its first stage starts), so that a hard scene
+        is not handed back in contact unsearched on a busy machine. The report says when it
+        stopped the search.
     """
 
     def __init__(
@@ -533,8 +540,8 @@ class LfdPsoPlanner:
            improves); its entry also says why each phase stopped (``stop`` for the last,
            ``stop_phases`` by phase; see :attr:`lfdpso_pin.polish.PolishResult.stop`).
         4. Only when that plan fails the exact check (the hybrid in joint space, ``search=True``):
-           the global search of :mod:`lfdpso_pin.search`, stages ``"via-point"``, ``"retarget"``
-           and ``"sampling-seed"``, within ``time_limit``. Its first clear plan is the result
+           the global search of :mod:`lfdpso_pin.search`, stages ``"sampling-seed"``,
+           ``"via-point"`` and ``"retarget"``, within ``time_limit``. Its first clear plan is the result
            (``result_stage`` is its stage, ``report["result_seed"]`` the seed it grew from, e.g.
            ``"via 1x20x10 sigma 0.4"`` or ``"rrt-connect"``; ``"lfd"`` for the stages above), and
            ``report["search"]`` records every candidate. When none is clear, the plan of stage 3
@@ -739,7 +746,7 @@ class LfdPsoPlanner:
             generalizer=self.generalizer,
         )
         left = self.time_limit - (time.perf_counter() - t_start)
-        return global_search(sp, seed=seed, time_limit=left)
+        return global_search(sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit))
 
     def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).

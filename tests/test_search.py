@@ -269,3 +269,19 @@ def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkey
     assert d >= planner.r_safe + SAMPLING_MARGIN - 1e-9
     (rec,) = plan.report["search"]["stages"]
     assert rec["motion_step_rad"] > 0 and rec["candidates"][-1]["polish_fraction"] in (1.0, *search.POLISH_FRACTIONS)
+
+
+def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(panda, swing):
+    """time_limit 0.05 s: the hybrid alone takes longer, yet the search's first stage starts (its
+    reserve), and the plan says whether it is clear, truthfully (independent check)."""
+    from lfdpso_pin.planner import SEARCH_RESERVE
+
+    assert 0.0 < SEARCH_RESERVE < 1.0
+    mpg, query, _ = swing
+    wall = _wall()
+    plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=0.05).plan(query, seed=0)
+    hybrid_s = sum(s["time_s"] for s in plan.report["stages"] if s["stage"] in ("lfd", "swarm", "polish"))
+    assert hybrid_s > 0.05
+    stages = plan.report["search"]["stages"]
+    assert stages and stages[0]["stage"] == search.SEARCH_STAGES[0]
+    assert plan.collision_free == (_independent_contacts(panda, wall, plan.q) == 0)
