@@ -737,6 +737,7 @@ class LfdPsoPlanner:
             clear=self._clear,
             in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
             state_valid=self.scene.state_checker(self.r_safe + margin),
+            state_valid_tight=self.scene.state_checker(self.r_safe),
             lower=self.robot.lower,
             upper=self.robot.upper,
             # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the

@@ -100,7 +100,9 @@ class SearchProblem:
         Joint-space resolution (rad) at which the sampling seed checks its motions.
     state_valid : callable, optional
         ``state_valid(q (nv,)) -> bool``: the sampling seed's validity test of one configuration
-        (default: ``not in_collision(q[None])[0]``).
+        (default: ``not in_collision(q[None])[0]``), with a margin beyond R_safe.
+    state_valid_tight : callable, optional
+        The same test at R_safe alone: the sampling seed's last try, where the margin closes the way.
     modification : RBFModification
         The smooth parameterization of the swarm around a seed (zero at both ends).
     generalizer : MPG or RTG, optional
@@ -120,6 +122,7 @@ class SearchProblem:
     modification: object
     generalizer: object = None
     state_valid: Callable | None = None
+    state_valid_tight: Callable | None = None
 
 
 @dataclass
@@ -344,11 +347,11 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
 
 
-def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None):
+def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None, valid=None):
     """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None, and
     the motion step used (rad).
 
-    Validity: ``sp.state_valid`` (or ``sp.in_collision``), with motions checked every ``step``
+    Validity: ``valid`` (default ``sp.state_valid``, or ``sp.in_collision``), with motions checked every ``step``
     rad of joint-space length (default ``sp.step``); ``step = 0`` means MoveIt's resolution
     (:data:`COARSE_FRACTION` of the space's extent). Raises :class:`LfdPsoError` without OMPL.
     """
@@ -371,7 +374,7 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     buf = np.empty((1, nv))
-    test = sp.state_valid or (lambda q: not bool(sp.in_collision(q[None])[0]))
+    test = valid or sp.state_valid or (lambda q: not bool(sp.in_collision(q[None])[0]))
 
     def valid(state):
         for i in range(nv):
@@ -401,24 +404,34 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
 
 
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
-    # MoveIt's motion resolution first (~6 cm of link travel on a Panda: fast, and the margin
-    # beyond R_safe covers most of what it skips), then, only if its plan fails the exact check,
-    # the step at which the margin proves the motions clear (sp.step).
+    # With the margin beyond R_safe, MoveIt's motion resolution first (~6 cm of link travel on a
+    # Panda: fast, and the margin covers most of what it skips), then, only if its plan fails the
+    # exact check, the step at which the margin proves the motions clear (sp.step). Where the
+    # margin closes the way (a narrow shelf), no margin: RRT-Connect at R_safe, MoveIt's resolution.
+    # A try that is not the last gets half the time left.
+    tries = [("rrt-connect", sp.state_valid, 0.0), ("rrt-connect fine", sp.state_valid, sp.step)]
+    if sp.state_valid_tight is not None:
+        tries.append(("rrt-connect tight", sp.state_valid_tight, 0.0))
     record["rrt_connect_s"] = 0.0
-    for name, step in (("rrt-connect", 0.0), ("rrt-connect fine", sp.step)):
+    unsolved = set()
+    for k, (name, valid, step) in enumerate(tries):
+        if valid in unsolved:  # a finer step of a test that found no path finds none either
+            continue
         if clock.left() <= 0:
             record["timed_out"] = True
             return
         t0 = time.perf_counter()
+        share = 1.0 if k == len(tries) - 1 else 0.5
         try:
-            V, record["motion_step_rad"] = _rrt_connect(sp, clock.left(), seed, step)
+            V, record["motion_step_rad"] = _rrt_connect(sp, share * clock.left(), seed, step, valid)
         except LfdPsoError as exc:
             record["skipped"] = str(exc)
             return
         record["rrt_connect_s"] += time.perf_counter() - t0
         if V is None:
             record["candidates"].append(dict(seed=name, clear=False, fitness=None, found=False))
-            return
+            unsolved.add(valid)
+            continue
         Q = _resample(V, sp.P_lfd.shape[0])
         Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
         _try(sp, Q - sp.P_lfd, name, record, best)

@@ -6,6 +6,8 @@ hybrid (swarm around the LfD, polish) is pushed along the wall's faces and stays
 way out is global: lift the arm over the wall.
 """
 
+import time
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -285,3 +287,21 @@ def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(pand
     stages = plan.report["search"]["stages"]
     assert stages and stages[0]["stage"] == search.SEARCH_STAGES[0]
     assert plan.collision_free == (_independent_contacts(panda, wall, plan.q) == 0)
+
+
+def test_where_the_margin_closes_the_way_the_sampling_seed_plans_at_r_safe():
+    """A margin test that rejects everything (the way closed) and one at R_safe that accepts
+    everything: no path with the margin, its finer step is skipped, the R_safe try gives the plan."""
+    pytest.importorskip("ompl")
+    sp = _toy_problem(clear_below=0.5, polished=0.0)
+    sp.P_lfd = np.linspace(0.0, 1.0, 5)[:, None]
+    sp.lower, sp.upper = np.array([-1.0]), np.array([2.0])
+    sp.state_valid = lambda q: False
+    sp.state_valid_tight = lambda q: True
+    record, best = dict(n_evaluations=0, candidates=[]), []
+    search._stage_sampling(sp, 1, search._Clock(time.perf_counter() + 60.0), record, best)
+    assert [(c["seed"], c["clear"]) for c in record["candidates"]] == [
+        ("rrt-connect", False),
+        ("rrt-connect tight", True),
+    ]
+    assert best and best[0][2] == "rrt-connect tight"
