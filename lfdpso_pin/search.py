@@ -273,22 +273,34 @@ def _swarm(sp: SearchProblem, mod, particles, iterations, sigma, rng, extra=None
 #: may pull a clear seed (RRT-Connect's path) into contact between them; half its move keeps most
 #: of the smoothing.
 POLISH_FRACTIONS = (0.5, 0.0)
+#: Corner rounding of RRT-Connect's path (:func:`_rounded`): samples along it and smoothing passes
+#: (a Gaussian of ~10 samples: 5 % of the path's length). On an L of two 1 rad legs resampled on 50
+#: samples: 2.4x less squared jerk, the corner cut by 0.02 rad (1 % of the length); 50 passes
+#: gained 8 %, 800 passes 11x but cut 0.06 rad.
+ROUND_SAMPLES = 200
+ROUND_PASSES = 200
 
 
-def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list) -> None:
-    """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better."""
+def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list, fallback=None) -> None:
+    """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better.
+
+    When no fraction of the polish's move is clear, ``fallback`` (a modification) is tried last
+    (reported as ``fallback``, ``polish_fraction`` None)."""
     P_pol, n = sp.polish(P_mod)
     record["n_evaluations"] += n
-    fraction = 1.0
-    for fraction in (1.0, *POLISH_FRACTIONS):
-        P = P_mod + fraction * (P_pol - P_mod)
+    tries = [(f, P_mod + f * (P_pol - P_mod)) for f in (1.0, *POLISH_FRACTIONS)]
+    if fallback is not None:
+        tries.append((None, fallback))
+    kept = dict(polish_fraction=None)
+    for f, P in tries:
         fun = float(sp.objective((sp.P_lfd + P)[None], P[None])[0])
         record["n_evaluations"] += 1
         plan = sp.finish(P, fun, record["n_evaluations"])
         ok = sp.clear(plan)
         if ok:
+            kept = dict(polish_fraction=f, fallback=f is None)
             break
-    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun, polish_fraction=fraction))
+    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun, **kept))
     if ok and (not best or fun < best[0][1]):
         best[:] = [(plan, fun, name)]
 
@@ -345,6 +357,22 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
         return np.repeat(V[:1], n, axis=0)
     s = _ramp(n) * s_v[-1]  # slow at both ends, like the demonstrations (minimum jerk)
     return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
+
+
+def _rounded(V: np.ndarray, n: int) -> np.ndarray:
+    """``_resample(V, n)`` with its corners rounded: the path, resampled evenly along its length
+    (:data:`ROUND_SAMPLES`), smoothed by :data:`ROUND_PASSES` passes of the (1/4, 1/2, 1/4) kernel
+    with both ends fixed (a Gaussian of ~``sqrt(passes / 2)`` samples), then resampled as ``_resample``.
+    RRT-Connect's vertices are kinks: their jerk, not the demonstration's."""
+    if len(V) < 3:
+        return _resample(V, n)
+    seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    s_v = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0.0, s_v[-1], ROUND_SAMPLES)
+    D = np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
+    for _ in range(ROUND_PASSES):
+        D[1:-1] = 0.25 * D[:-2] + 0.5 * D[1:-1] + 0.25 * D[2:]
+    return _resample(D, n)
 
 
 def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None, valid=None):
@@ -432,9 +460,10 @@ def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, b
             record["candidates"].append(dict(seed=name, clear=False, fitness=None, found=False))
             unsolved.add(valid)
             continue
-        Q = _resample(V, sp.P_lfd.shape[0])
-        Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
-        _try(sp, Q - sp.P_lfd, name, record, best)
+        Q, R = _resample(V, sp.P_lfd.shape[0]), _rounded(V, sp.P_lfd.shape[0])
+        Q[[0, -1]] = R[[0, -1]] = sp.P_lfd[[0, -1]]
+        # The polish starts from the rounded path; the path as planned is the last resort.
+        _try(sp, R - sp.P_lfd, name, record, best, fallback=Q - sp.P_lfd)
         if best:
             return
 

@@ -305,3 +305,18 @@ def test_where_the_margin_closes_the_way_the_sampling_seed_plans_at_r_safe():
         ("rrt-connect tight", True),
     ]
     assert best and best[0][2] == "rrt-connect tight"
+
+
+def test_the_rounded_sampling_path_keeps_its_ends_and_loses_its_kink():
+    """An L-shaped path (two 1 rad legs): the rounded samples start and end exactly on it, stay
+    within 2 % of its length of the polyline (distance to the two legs, analytic), and have less
+    than half the squared jerk (third differences) of the path resampled as it is."""
+    V = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    Q, R = search._resample(V, 50), search._rounded(V, 50)
+    np.testing.assert_allclose(R[[0, -1]], V[[0, -1]], atol=1e-12)
+    x, y = R[:, 0], R[:, 1]
+    leg1 = np.hypot(np.clip(x, 0, 1) - x, y)  # distance to the segment y = 0, 0 <= x <= 1
+    leg2 = np.hypot(x - 1.0, np.clip(y, 0, 1) - y)
+    assert np.minimum(leg1, leg2).max() <= 0.02 * 2.0
+    jerk = lambda P: float((np.diff(P, 3, axis=0) ** 2).sum())  # noqa: E731
+    assert jerk(R) < 0.5 * jerk(Q)
