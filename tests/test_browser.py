@@ -2,16 +2,35 @@
 
 Colours are classified by hue (translucency and lighting change brightness and saturation, hardly
 hue): magenta obstacles, red LfD trail, green adapted trail, and the arm's orange and blue links.
-Without Chromium the test is skipped, except on CI (``CI`` set), where it fails. A Chromium that hangs
-twice (it does on some runs of these machines, see ``screenshot``) skips it with its log.
+Without Chromium the test is skipped, except on CI (``CI`` set), where it fails.
+
+Why Chromium is driven through the DevTools protocol, not ``--screenshot --virtual-time-budget``
+(issue #23, "the browser test's Chromium hangs"). It is not state left by earlier tests: the hang
+happens outside pytest, with a clean environment, a fresh profile and a session of its own, and it
+follows the machine's load (2 cores shared). In a hung run Chromium has rendered (its GPU process read
+the pixels back), then waits in poll forever and never takes the screenshot: the page's asynchronous
+setup never finished (seen through DevTools: the document loaded, MeshCat's viewer built, the loader
+still waiting, no error), and virtual time does not advance while a load is pending, so the budget
+never expires. MeshCat's own page (one ``fetch`` of a data: URL per command) hung in 2 of 12 runs, a
+page piping a Blob stream into ``Response.arrayBuffer`` in 4 of 17 with the budget and 5 of 5 with the
+DevTools wait. The page now reads nothing that way (``lfdpso_pin._viz_page``: ``atob``, a writer into a
+``DecompressionStream``, a reader loop): none of 12 runs hung with the old command at load 13-18, nor 10
+with this test's wait at load 10-15. The test does not rely on virtual time either: it waits in real
+time, with a deadline, for the page to say that its scene is built (``window.lfdpso_ready``), lets two
+frames draw and asks for the screenshot; a page that stalls fails the test, saying how far it got.
 """
 
 from __future__ import annotations
 
+import base64
+import contextlib
+import json
 import os
+import selectors
 import shutil
 import signal
 import subprocess
+import time
 
 import matplotlib.colors as mcolors
 import matplotlib.image as mimage
@@ -26,10 +45,10 @@ from lfdpso_pin.robot import load_robot
 pytestmark = pytest.mark.browser
 
 WIDTH, HEIGHT = 1024, 768
-TIMEOUT = 90  # s; a screenshot takes ~10-30 s with SwiftShader on 2 cores
+TIMEOUT = 120.0  # s, real time for the whole screenshot; it takes ~5-15 s with SwiftShader on 2 cores
 
-# Flags that rendered a MeshCat page on these machines (a screenshot in ~23 s): software WebGL
-# (SwiftShader through ANGLE), no GPU, no network chatter.
+# Flags that render a MeshCat page on these machines: software WebGL (SwiftShader through ANGLE),
+# no GPU, no network chatter; the DevTools protocol on a pipe (Chromium's fds 3 and 4), not a port.
 FLAGS = [
     "--headless",
     "--no-sandbox",
@@ -43,7 +62,7 @@ FLAGS = [
     "--disable-sync",
     "--disable-dev-shm-usage",
     f"--window-size={WIDTH},{HEIGHT}",
-    "--virtual-time-budget=8000",
+    "--remote-debugging-pipe",
 ]
 
 # Hue windows in degrees, minimum saturation and value (HSV).
@@ -102,45 +121,116 @@ def chromium_env(home) -> dict:
     return env
 
 
-def screenshot(chromium: str, html, png, profile) -> None:
-    """One headless screenshot; a hung Chromium is killed (its whole process group) and retried once."""
-    cmd = [chromium, *FLAGS, f"--user-data-dir={profile}", f"--screenshot={png}", html.resolve().as_uri()]
-    log = profile.parent / "chromium.log"
-    for _attempt in range(2):
-        shutil.rmtree(profile, ignore_errors=True)
-        with open(log, "wb") as err:
-            # stdin closed: a Chromium that waits on the test's terminal or pipe must not hang the test.
-            proc = subprocess.Popen(
-                cmd,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                stderr=err,
-                env=chromium_env(profile.parent / "home"),
-                start_new_session=True,
-            )
-            try:
-                proc.wait(timeout=TIMEOUT)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-                continue
-            finally:
-                # Chromium's helpers share its process group; none may outlive the test.
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-        if proc.returncode == 0 and png.is_file():
-            return
-        pytest.fail(f"chromium failed (exit {proc.returncode}):\n{log.read_text(errors='replace')[-3000:]}")
-    # Chromium itself hangs on some runs of this machine: it renders (its GPU process reads the pixels back
-    # within seconds) and then never exits, while the same command started at the same moment from another
-    # pytest process finishes in ~10 s (issue #23; cause not found). A hung browser checks nothing about the
-    # page, so it skips, with Chromium's log; a page that renders wrong still fails below.
-    pytest.skip(
-        f"chromium hung (no screenshot within {TIMEOUT} s, twice); the page was not checked. Its log:\n"
-        f"{log.read_text(errors='replace')[-1500:]}"
+PAGE_STATE = (
+    "`${location.href.slice(0, 60)} readyState=${document.readyState} visibility=${document.visibilityState} "
+    "viewer=${typeof viewer} stage=${window.lfdpso_stage} ready=${window.lfdpso_ready} error=${window.lfdpso_error}`"
+)
+
+
+class DevTools:
+    """The Chrome DevTools protocol on Chromium's pipe: JSON messages ended by a NUL byte, each call answered by
+    its id; every call waits at most until the deadline."""
+
+    def __init__(self, proc: subprocess.Popen, deadline: float):
+        self.proc, self.deadline, self.buf, self.last = proc, deadline, b"", 0
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(proc.stdout, selectors.EVENT_READ)
+
+    def call(self, method: str, session: str | None = None, **params) -> dict:
+        self.last += 1
+        message = {"id": self.last, "method": method, "params": params}
+        if session:
+            message["sessionId"] = session
+        self.proc.stdin.write(json.dumps(message).encode() + b"\0")
+        self.proc.stdin.flush()
+        while True:
+            while b"\0" not in self.buf:
+                remaining = self.deadline - time.monotonic()
+                if remaining <= 0 or not self.sel.select(remaining):
+                    raise TimeoutError(f"no answer to {method} within {TIMEOUT} s")
+                chunk = os.read(self.proc.stdout.fileno(), 1 << 20)
+                if not chunk:
+                    raise ConnectionError(f"chromium closed its DevTools pipe during {method}")
+                self.buf += chunk
+            raw, self.buf = self.buf.split(b"\0", 1)
+            answer = json.loads(raw)
+            if answer.get("id") == self.last:
+                if "error" in answer:
+                    raise RuntimeError(f"{method}: {answer['error']}")
+                return answer["result"]
+
+    def evaluate(self, session: str, expression: str, **kw):
+        result = self.call("Runtime.evaluate", session, expression=expression, returnByValue=True, **kw)
+        if "exceptionDetails" in result:
+            raise RuntimeError(f"{expression}: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+
+def wait_for_scene(devtools: DevTools, url: str) -> str:
+    """Open ``url`` in a WIDTH x HEIGHT viewport and wait until the page has built its scene; its session id."""
+    target = devtools.call("Target.createTarget", url="about:blank")["targetId"]
+    session = devtools.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+    # The viewport, not the headless window (whose frame takes some of --window-size), is WIDTH x HEIGHT.
+    devtools.call(
+        "Emulation.setDeviceMetricsOverride", session, width=WIDTH, height=HEIGHT, deviceScaleFactor=1, mobile=False
     )
+    devtools.call("Page.navigate", session, url=url)
+    while True:
+        state = devtools.evaluate(session, "window.lfdpso_error || window.lfdpso_ready === true")
+        if state is True:
+            return session
+        if isinstance(state, str):
+            raise RuntimeError(f"the page failed to build its scene: {state}")
+        if time.monotonic() > devtools.deadline - 5:
+            devtools.deadline += 5  # time to ask the page how far it got
+            where = devtools.evaluate(session, PAGE_STATE)
+            raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s: {where}")
+        time.sleep(0.2)
+
+
+@contextlib.contextmanager
+def open_page(chromium: str, html, profile):
+    """Headless Chromium showing ``html`` once its scene is built: ``(devtools, session)``. Any failure fails the
+    test with Chromium's log; Chromium's whole process group is killed after."""
+    log = profile.parent / "chromium.log"
+    # sh gives Chromium the DevTools pipe as its fds 3 (commands in) and 4 (answers out).
+    cmd = ["sh", "-c", 'exec "$0" "$@" 3<&0 4>&1 </dev/null >/dev/null', chromium, *FLAGS, f"--user-data-dir={profile}"]
+    with open(log, "wb") as err:
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            env=chromium_env(profile.parent / "home"),
+            start_new_session=True,
+        )
+        try:
+            devtools = DevTools(proc, time.monotonic() + TIMEOUT)
+            yield devtools, wait_for_scene(devtools, html.resolve().as_uri())
+            devtools.call("Browser.close")
+            proc.wait(timeout=30)
+        except (TimeoutError, ConnectionError, RuntimeError, subprocess.TimeoutExpired) as exc:
+            pytest.fail(f"chromium: {exc}; its log:\n{log.read_text(errors='replace')[-3000:]}")
+        finally:
+            # Chromium's helpers share its process group; none may outlive the test.
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+            for f in (proc.stdin, proc.stdout):
+                f.close()
+
+
+def screenshot(chromium: str, html, png, profile) -> float:
+    """One headless screenshot of ``html`` once its scene is built, two frames drawn; the seconds it took."""
+    start = time.monotonic()
+    with open_page(chromium, html, profile) as (devtools, session):
+        frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+        devtools.evaluate(session, frames, awaitPromise=True)
+        shot = devtools.call("Page.captureScreenshot", session, format="png")
+        png.write_bytes(base64.b64decode(shot["data"]))
+    return time.monotonic() - start
 
 
 def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
@@ -155,13 +245,17 @@ def classify(rgb: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
-    chromium = find_chromium()
-    if chromium is None:
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    path = find_chromium()
+    if path is None:
         if os.environ.get("CI"):
             pytest.fail("CI is set but no chromium binary was found (apt-get install chromium)")
         pytest.skip("chromium is not installed")
+    return path
 
+
+def test_screenshot_shows_robot_obstacles_and_trails(chromium, tmp_path):
     robot = load_robot("paper-arm")
     html = viz.plan_to_html(make_plan(robot), robot, tmp_path / "plan.html")
     png = tmp_path / "plan.png"
@@ -187,3 +281,33 @@ def test_screenshot_shows_robot_obstacles_and_trails(tmp_path):
     assert (corner.max(axis=2) < 0.3).sum() > 300, "no legend text in the upper left corner"
     swatches = {k: int(m[:150, :60].sum()) for k, m in classify(corner).items()}
     assert swatches["red"] > 20 and swatches["green"] > 20 and swatches["obstacle"] > 20, swatches
+
+
+# Triangles of every mesh of a link's node, as three.js holds them after MeshCat parsed the page's commands.
+TRIANGLES = """JSON.stringify(Object.fromEntries(["robot", "ghost"].flatMap((who) =>
+    Object.entries(viewer.scene_tree.find(["meshcat", "lfdpso", who, "visuals"]).children).map(([name, node]) => {
+        let n = 0;
+        node.object.traverse((o) => {
+            if (o.isMesh) n += (o.geometry.index ? o.geometry.index.count : o.geometry.attributes.position.count) / 3;
+        });
+        return [`${who}/${name}`, n];
+    }))))"""
+
+
+def test_mesh_page_builds_every_link_from_its_file(chromium, tmp_path):
+    """The Panda's page with a ghost of its visual meshes: 22 nodes share 10 Collada files stored once in the page.
+    In the browser, each link of robot and ghost holds as many triangles as Coal (assimp) reads from the link's
+    file, so every command was rebuilt whole from its shared slices (assimp drops a few degenerate triangles:
+    0.05 % at most on these files, where ColladaLoader keeps them)."""
+    import coal
+    from test_viz import swing_plan
+
+    robot = load_robot("panda")
+    html = viz.plan_to_html(swing_plan(robot), robot, tmp_path / "panda.html", ghost="visual")
+    with open_page(chromium, html, tmp_path / "profile") as (devtools, session):
+        drawn = json.loads(devtools.evaluate(session, TRIANGLES))
+    assert len(drawn) == 2 * len(robot.visual_model.geometryObjects), sorted(drawn)
+    for go in robot.visual_model.geometryObjects:
+        reference = coal.MeshLoader().load(go.meshPath).num_tris
+        assert drawn[f"robot/{go.name}"] == drawn[f"ghost/{go.name}"], go.name
+        assert reference <= drawn[f"robot/{go.name}"] <= reference * 1.001, (go.name, reference, drawn)

@@ -22,13 +22,17 @@ LAYERS = [
     {"_validation", "_io", "_blas", "_inside"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"generalization", "polish", "scene", "lfd", "search"},
+    {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
+    {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
     {"plans"},  # a plan and its file: what the planner returns
     {"planner", "paper"},
     {"_spacetime"},  # checks against moving spheres (reactive's)
     {"reactive"},  # online re-planning (#24): builds on the planner's settings
     {"sim"},  # the simulated clock for online controllers
     {"plot"},
+    {"_viz_server"},  # the meshcat-server subprocess
+    {"_viz_scene"},  # what the viewer draws: colours, obstacles, ghost
+    {"_viz_page"},  # the static page: compact commands, legend
     {"viz"},
     {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
     {"batch"},

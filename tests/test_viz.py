@@ -8,6 +8,7 @@ own forward kinematics), the camera against a frustum test, and the server by it
 from __future__ import annotations
 
 import base64
+import json
 import os
 import re
 import signal
@@ -15,6 +16,8 @@ import subprocess
 import sys
 import textwrap
 import time
+import zlib
+from pathlib import Path
 from urllib.parse import urlparse
 
 import numpy as np
@@ -55,10 +58,18 @@ def make_plan(robot, obstacles=PAPER_OBSTACLES) -> Plan:
     )
 
 
+def page_stream(html: str) -> tuple[bytes, list[list[int]]]:
+    """The page's one command stream (inflated) and each command's (offset, length) slices of it."""
+    (stream,) = re.findall(r'atob\("([A-Za-z0-9+/=]*)"\)', html)
+    (commands,) = re.findall(r"const commands = (\[.*?\]);\n", html)
+    return zlib.decompress(base64.b64decode(stream)), json.loads(commands)
+
+
 def decode_commands(html: str) -> list[dict]:
-    """The MeshCat commands embedded in a static page, in replay order."""
-    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    """The MeshCat commands embedded in a static page, in replay order (rebuilt from their slices)."""
+    data, commands = page_stream(html)
+    assert "octet-binary;base64" not in html  # no command is left outside the stream
+    return [umsgpack.unpackb(b"".join(data[o : o + n] for o, n in zip(c[::2], c[1::2], strict=True))) for c in commands]
 
 
 def server_alive(pid: int) -> bool:
@@ -488,6 +499,60 @@ def test_boxes_and_capsules_from_the_report(paper, tmp_path):
     assert geometry_of(objs[body])["height"] == pytest.approx(0.02)
 
 
+# --------------------------------------------------------------------------------- page size
+def swing_plan(robot) -> Plan:
+    """A 0.3 rad swing of every joint from the reference posture and a bent copy of it (any robot)."""
+    t = paper_time()
+    q_lfd = min_jerk(robot.q_ref, np.clip(robot.q_ref + 0.3, robot.lower, robot.upper), t)[0]
+    s = (t - t[0]) / (t[-1] - t[0])
+    q = np.clip(q_lfd + 0.3 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
+    ee = robot.fk_batch(q)
+    return Plan(
+        t=t,
+        q=q,
+        ee=ee,
+        q_lfd=q_lfd,
+        ee_lfd=robot.fk_batch(q_lfd),
+        fitness=np.ones(2),
+        obstacles=np.array([[*(ee[len(t) // 2] + [0.1, 0.0, 0.0]), 0.05]]),
+        query=ee[-1],
+        collision_free=True,
+        report={},
+        robot=robot,
+    )
+
+
+def test_each_mesh_file_is_stored_once_and_the_page_is_bounded(tmp_path):
+    """The Panda with a ghost of its visual meshes: 22 nodes draw 10 distinct Collada files (robot and ghost
+    alike, and both fingers are ``finger.dae``). Every node's command carries its file's bytes exactly, read
+    from disk here, and the page stores each file once: its size is MeshCat's script, the distinct files
+    compressed, and a part that grows with frames x nodes (the animation's transforms), not with meshes."""
+    import meshcat
+
+    robot = load_robot("panda")
+    plan = swing_plan(robot)
+    html = viz.plan_to_html(plan, robot, tmp_path / "p.html", ghost="visual").read_text("utf-8")
+    cmds = objects(decode_commands(html))
+    files = {}
+    for go in robot.visual_model.geometryObjects:
+        text = Path(go.meshPath).read_text()
+        files[go.meshPath] = text
+        robot_obj = cmds[f"{ROOT}/robot/visuals/{go.name}"]["object"]["object"]
+        assert robot_obj["format"] == "dae" and robot_obj["data"] == text, go.name
+        assert geometry_of(cmds[f"{ROOT}/ghost/visuals/{go.name}"])["data"] == text, go.name
+    assert len(robot.visual_model.geometryObjects) == 11 and len(files) == 10
+    data, _ = page_stream(html)
+    for path, text in files.items():
+        assert data.count(text.encode()) == 1, path
+    script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").stat().st_size
+    meshes = 4 / 3 * len(zlib.compress("".join(files.values()).encode()))
+    frames, nodes = len(plan.t), 2 * len(robot.visual_model.geometryObjects)  # the links of robot and ghost
+    rest = len(html) - script - meshes
+    # ~150 bytes per animated node and frame (position and quaternion keys, msgpack, compressed, base64)
+    # and ~60 kB of trails, obstacles and page text: far below one more copy of the meshes (~2 MB).
+    assert rest < 150 * frames * nodes + 100_000, (len(html), script, meshes, rest)
+
+
 # --------------------------------------------------------------------------------- live viewer
 def test_show_plan_serves_on_localhost_until_closed(paper, paper_plan, servers, capsys):
     viewer = viz.show_plan(paper_plan, paper)
@@ -775,3 +840,31 @@ def test_episode_page_animates_the_moving_spheres(paper, tmp_path):
     got = np.array([k["value"] for k in keys])
     k = np.unique(np.append(np.arange(0, len(ep.t), 4), len(ep.t) - 1))
     np.testing.assert_allclose(got, ep.centers[k, 0], atol=1e-12)  # the true track, frame by frame
+
+
+def test_a_mesh_robot_page_grows_with_frames_not_with_meshes(tmp_path):
+    # Issue #23: "a UR10 page is 13 MB (meshes repeated per frame?)". The meshes are stored once
+    # (test_each_mesh_file_is_stored_once_and_the_page_is_bounded); frames add transforms only.
+    robot = load_robot("ur5")
+    sizes = {}
+    for n in (50, 150):
+        t = paper_time(n=n)
+        q_lfd = min_jerk(robot.q_ref, robot.q_ref + 0.3, t)[0]
+        q = q_lfd + 0.1 * np.sin(np.pi * t / t[-1])[:, None]
+        plan = Plan(
+            t=t,
+            q=q,
+            ee=robot.fk_batch(q),
+            q_lfd=q_lfd,
+            ee_lfd=robot.fk_batch(q_lfd),
+            fitness=np.array([2.0, 1.0]),
+            obstacles=np.zeros((0, 4)),
+            query=robot.fk(q[-1]),
+            collision_free=True,
+            report={},
+            robot=robot,
+        )
+        html = plan.to_html(tmp_path / f"ur5_{n}.html").read_text()
+        sizes[n] = len(html)
+    # Three times the frames: a few per cent more page, not three times the meshes.
+    assert sizes[150] < 1.1 * sizes[50], sizes
