@@ -91,11 +91,12 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
 
 
-#: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe
-#: and checks its motions every 2 * SAMPLING_MARGIN of link travel (swept bound): every point of a
-#: motion is then within SAMPLING_MARGIN of a checked state, so its path is clear by R_safe between
-#: the checks too. On the MotionBenchMaker table_pick problem 2 (Panda hulls) RRT-Connect took 11.2 s
-#: at R_safe and 5 mm steps, 1.0 s at this margin (no sampling-seed plan failed the exact check).
+#: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe.
+#: It first checks its motions at MoveIt's resolution, and, if that plan fails the exact check, every
+#: 2 * SAMPLING_MARGIN of link travel (swept bound): every point of a motion is then within
+#: SAMPLING_MARGIN of a checked state, so its path is clear by R_safe between the checks too. On the
+#: MotionBenchMaker table_pick problem 2 (Panda hulls, loaded machine) RRT-Connect took 11.2 s at R_safe
+#: every 5 mm, 3.8-6.5 s at this margin every 2 cm, 0.3-1.3 s at MoveIt's resolution.
 #: A start or goal nearer than that to an obstacle (a grasp) shrinks the margin to half its gap,
 #: down to SAMPLING_MARGIN_MIN.
 SAMPLING_MARGIN = 0.01
