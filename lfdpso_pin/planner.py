@@ -30,7 +30,7 @@ from .fitness import (
     paper_weights,
 )
 from .goals import Goal, as_goal
-from .lfd import generalizer_query, goal_configuration, lfd_trajectory, predict
+from .lfd import demonstrated_goals, generalizer_query, goal_configuration, lfd_trajectory, predict
 from .obstacles import Sphere, as_obstacles, describe_obstacle, obstacle_to_dict
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
 from .polish import POLISH_METHODS
@@ -91,9 +91,25 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
 
 
-#: Link travel (m) between the validity checks of the global search's sampling seed (RRT-Connect):
-#: about MoveIt's default motion resolution on a Panda (0.5 % of the joint-space extent).
-SAMPLING_STEP = 0.005
+#: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe.
+#: It first checks its motions at MoveIt's resolution, and, if that plan fails the exact check, every
+#: 2 * SAMPLING_MARGIN of link travel (swept bound): every point of a motion is then within
+#: SAMPLING_MARGIN of a checked state, so its path is clear by R_safe between the checks too. On the
+#: MotionBenchMaker table_pick problem 2 (Panda hulls, loaded machine) RRT-Connect took 11.2 s at R_safe
+#: every 5 mm, 3.8-6.5 s at this margin every 2 cm, 0.3-1.3 s at MoveIt's resolution.
+#: A start or goal nearer than that to an obstacle (a grasp) shrinks the margin to half its gap,
+#: down to SAMPLING_MARGIN_MIN.
+SAMPLING_MARGIN = 0.01
+SAMPLING_MARGIN_MIN = 0.0005
+#: The share of ``time_limit`` that the global search gets even when the hybrid alone used the limit up.
+#: Measured with ``bench_mbm.py --problems 10`` on the shared 2-core machine (load 8-14, wall about 6x
+#: CPU time): 30 s limits, and the hybrid alone took 30-40 s on 5 of 30 problems, which then came
+#: back in contact without having searched.
+SEARCH_RESERVE = 0.25
+#: Extra obstacle margin (m) of the global search's polish (the hybrid's: ``polish_buffer``): the
+#: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
+#: scene between them than the LfD's neighbourhood does.
+SEARCH_BUFFER = 0.005
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
 #: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
@@ -179,12 +195,14 @@ class LfdPsoPlanner:
         error as ``position_tol / orientation_tol`` metres.
     search : bool, default True
         The hybrid in joint space with obstacles: when its plan fails the exact check, run the global
-        search of :mod:`lfdpso_pin.search` (via points, re-targeted demonstrations, and OMPL's
-        RRT-Connect path as a last resort when OMPL is installed). Plans that pass at once never
-        pay for it.
+        search of :mod:`lfdpso_pin.search` (OMPL's RRT-Connect path as a seed when OMPL is installed,
+        via points, re-targeted demonstrations). Plans that pass at once never pay for it.
     time_limit : float, default 10.0
         Seconds a plan may take before the global search stops starting new stages (the search
-        only; the LfD, swarm and polish always run). The report says when it stopped the search.
+        only; the LfD, swarm and polish always run). When the hybrid alone has used it up, the
+        search still gets ``SEARCH_RESERVE`` of it (its first stage starts), so that a hard scene
+        is not handed back in contact unsearched on a busy machine. The report says when it
+        stopped the search.
     """
 
     def __init__(
@@ -501,6 +519,7 @@ class LfdPsoPlanner:
             # paper's criterion), which is the goal's own and was checked above.
             clear=self._configuration_clear if self.space == "joint" else None,
             r_safe=self.r_safe,
+            seeds=demonstrated_goals(self.generalizer),
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
@@ -559,8 +578,8 @@ class LfdPsoPlanner:
            improves); its entry also says why each phase stopped (``stop`` for the last,
            ``stop_phases`` by phase; see :attr:`lfdpso_pin.polish.PolishResult.stop`).
         4. Only when that plan fails the exact check (the hybrid in joint space, ``search=True``):
-           the global search of :mod:`lfdpso_pin.search`, stages ``"via-point"``, ``"retarget"``
-           and ``"sampling-seed"``, within ``time_limit``. Its first clear plan is the result
+           the global search of :mod:`lfdpso_pin.search`, stages ``"sampling-seed"``,
+           ``"via-point"`` and ``"retarget"``, within ``time_limit``. Its first clear plan is the result
            (``result_stage`` is its stage, ``report["result_seed"]`` the seed it grew from, e.g.
            ``"via 1x20x10 sigma 0.4"`` or ``"rrt-connect"``; ``"lfd"`` for the stages above), and
            ``report["search"]`` records every candidate. When none is clear, the plan of stage 3
@@ -735,7 +754,7 @@ class LfdPsoPlanner:
         """The global search (:func:`search.global_search`) on this plan's fitness, polish and exact check."""
 
         def polish(P_mod):
-            pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True)
+            pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
             return mod.decode(pol.x), int(pol.n_evaluations)
 
         def finish(P_mod, fun, n):
@@ -745,25 +764,30 @@ class LfdPsoPlanner:
             )
             return self._finish(prob, P_mod, res, opt, t_start)
 
+        # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
+        ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
+        margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
         sp = SearchProblem(
             P_lfd=prob.P_lfd,
             objective=prob.fitness,
             polish=polish,
             finish=finish,
             clear=self._clear,
-            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe),
+            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
+            state_valid=self.scene.state_checker(self.r_safe + margin),
+            state_valid_tight=self.scene.state_checker(self.r_safe),
             lower=self.robot.lower,
             upper=self.robot.upper,
-            # The sampling seed checks its motions every SAMPLING_STEP of link travel (swept bound),
-            # MoveIt's resolution; the plan it seeds then gets the exact check, like every plan.
-            step=SAMPLING_STEP / float(np.linalg.norm(self.scene.reach)),
+            # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
+            # exact check, like every plan.
+            step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
             modification=prob.modification,
             generalizer=self.generalizer,
         )
         left = self.time_limit - (time.perf_counter() - t_start)
-        return global_search(sp, seed=seed, time_limit=left)
+        return global_search(sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit))
 
-    def _polish_stage(self, prob, P_mod, raw: bool = False):
+    def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
@@ -785,7 +809,8 @@ class LfdPsoPlanner:
         instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
         :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
         :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
-        global search's seeds: an RBF fit would smooth away their detours).
+        global search's seeds: an RBF fit would smooth away their detours); ``buffer`` overrides
+        ``polish_buffer``.
         """
         t0 = time.perf_counter()
         pol = None
@@ -800,6 +825,7 @@ class LfdPsoPlanner:
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}
         mod = RawModification(*prob.P_lfd.shape)
+        buffer = self.polish_buffer if buffer is None else buffer
         bounds = None
         if self.space == "joint":
             inner = prob.P_lfd[1:-1]
@@ -815,7 +841,7 @@ class LfdPsoPlanner:
             mod.fit(P_mod),
             method=self.polish,
             bounds=bounds,
-            buffer=self.polish_buffer,
+            buffer=buffer,
             **opts,
         )
         if pol is not None:  # one result for both phases

@@ -6,22 +6,25 @@ around it, and its plan fails the exact check. Then, and only then, :meth:`LfdPs
 calls :func:`global_search`, which tries these stages in order until one gives a plan that passes
 the exact whole-arm check (waypoints and sub-steps), within the planner's ``time_limit``:
 
-1. ``"via-point"``: the swarm searches 1, then 2 joint-space via points: a clamped cubic spline of
+1. ``"sampling-seed"`` (needs the optional ``ompl`` package, ``pip install lfdpso_pin[ompl]``;
+   skipped, and says so, without it): OMPL's RRT-Connect path from start to goal configuration,
+   shortened (``simplifyMax``), resampled on the plan's waypoints; the polish then pulls it toward
+   the demonstration's shape (the fitness's modification term is measured from the LfD). Its
+   validity test keeps every link a margin beyond R_safe (the planner's ``SAMPLING_MARGIN``),
+   first at MoveIt's motion resolution, then, only if that plan fails the exact check, at the
+   step that the margin proves clear. When the polished path fails the exact check (the polish
+   sees waypoints and midpoints only), half of the polish's move, then the resampled path itself
+   (:data:`POLISH_FRACTIONS`).
+2. ``"via-point"``: the swarm searches 1, then 2 joint-space via points: a clamped cubic spline of
    offsets from the LfD through them (a global move of the whole arm), then the polish refines
    the whole trajectory. The budget escalates, swarm spread and size growing, only while the
    exact check fails.
-2. ``"retarget"`` (multi-start): the ``k`` demonstrations whose goal configurations are nearest to
+3. ``"retarget"`` (multi-start): the ``k`` demonstrations whose goal configurations are nearest to
    this goal, re-targeted: a DMP rollout with their weights from this start to this goal (Ude's
    DMP, the forcing term is not scaled with ``g - y0``, so a re-targeted motion keeps its
    demonstrated bends), and perturbed copies of the best of them. The swarm searches around the
    most promising (smooth RBF modification on top of the seed), then the polish refines it; the
    best clear plan (lowest true fitness) wins. This is TrajOpt's and cuRobo's multi-start.
-3. ``"sampling-seed"`` (last resort, needs the optional ``ompl`` package, ``pip install
-   lfdpso_pin[ompl]``): OMPL's RRT-Connect path from start to goal configuration, shortened
-   (``simplifyMax``), resampled on the plan's waypoints; the polish then pulls it toward the
-   demonstration's shape (the fitness's modification term is measured from the LfD). The
-   resampled path is itself clear at the validity checker's resolution, so it is the plan when the
-   polished one fails the exact check.
 
 Every candidate is judged by the same exact check as the hybrid's plan; the report
 (``report["search"]``) records every candidate tried, which seed produced the plan and in which
@@ -43,12 +46,16 @@ from .swarm import PSO
 
 __all__ = ["SEARCH_STAGES", "SearchProblem", "SearchResult", "global_search", "retargeted_demonstrations"]
 
-#: The stages of the global search, in the order they run.
-#: Measured on a MotionBenchMaker box problem (the LfD crosses a wall; Panda meshes, 7 obstacles),
-#: each stage alone after the hybrid's failed plan: via points clear in 7.2 s (the first budget),
-#: RRT-Connect's seed clear in 55 s, five re-targeted seeds none clear in 129 s (its demonstrations
-#: are straight min-jerk motions, so their re-targeted rollouts cross the same wall). Hence this order.
-SEARCH_STAGES = ("via-point", "retarget", "sampling-seed")
+#: The stages of the global search, in the order they run. Measured with ``bench_mbm.py --quick``
+#: (pose goals; 9 MotionBenchMaker problems, 7 of which the hybrid leaves in contact), two orders in
+#: one run: via points first cleared 7/9 (its first budget, with its polish and exact checks, takes
+#: 5-35 s on the shared machine, and twice the time limit ran out), the sampling seed first 8/9 (its
+#: RRT-Connect takes 0.1-1.3 s; the miss: the hybrid alone used the 30 s limit up); alone, later,
+#: 9/9. Via points keep the demonstration's shape better (0.55x against 0.83x OMPL's deviation
+#: from the LfD, medians), but the first clear plan within the time limit is what the user waits
+#: for. Re-targeted seeds never cleared one first (straight min-jerk demonstrations cross the same
+#: walls), hence last.
+SEARCH_STAGES = ("sampling-seed", "via-point", "retarget")
 
 #: Demonstrations re-targeted by the multi-start stage (nearest goal configurations first),
 #: perturbed copies of the best of them, and how many of these seeds (lowest fitness first) get
@@ -62,6 +69,9 @@ PERTURB_SIGMA = 0.3
 SEED_SWARM = (10, 5, 0.05)
 #: The escalating via-point budget: (via points, particles, iterations, spread in rad), in order.
 VIA_BUDGETS = ((1, 20, 10, 0.4), (1, 30, 15, 0.8), (2, 30, 15, 0.8), (2, 40, 20, 1.2))
+#: The sampling seed's first motion resolution: MoveIt's default ``longest_valid_segment_fraction``
+#: (0.5 % of the joint space's maximum extent).
+COARSE_FRACTION = 0.005
 
 
 @dataclass
@@ -83,11 +93,16 @@ class SearchProblem:
         ``clear(plan) -> bool``: the planner's verdict.
     in_collision : callable
         ``in_collision(Q (B, nv)) -> (B,) bool``: a link within R_safe of an obstacle (the sampling
-        seed's validity test).
+        seed's validity test when ``state_valid`` is not given).
     lower, upper : ndarray, (nv,)
         Joint limits.
     step : float
         Joint-space resolution (rad) at which the sampling seed checks its motions.
+    state_valid : callable, optional
+        ``state_valid(q (nv,)) -> bool``: the sampling seed's validity test of one configuration
+        (default: ``not in_collision(q[None])[0]``), with a margin beyond R_safe.
+    state_valid_tight : callable, optional
+        The same test at R_safe alone: the sampling seed's last try, where the margin closes the way.
     modification : RBFModification
         The smooth parameterization of the swarm around a seed (zero at both ends).
     generalizer : MPG or RTG, optional
@@ -106,6 +121,8 @@ class SearchProblem:
     step: float
     modification: object
     generalizer: object = None
+    state_valid: Callable | None = None
+    state_valid_tight: Callable | None = None
 
 
 @dataclass
@@ -251,20 +268,39 @@ def _swarm(sp: SearchProblem, mod, particles, iterations, sigma, rng, extra=None
     return mod.decode(res.x), float(res.fun), int(res.n_evaluations)
 
 
-def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list) -> None:
-    """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better."""
+#: When the polished candidate fails the exact check, these fractions of the polish's move are
+#: tried in turn (0: the candidate as it was). The polish sees waypoints and midpoints only, so it
+#: may pull a clear seed (RRT-Connect's path) into contact between them; half its move keeps most
+#: of the smoothing.
+POLISH_FRACTIONS = (0.5, 0.0)
+#: Corner rounding of RRT-Connect's path (:func:`_rounded`): samples along it and smoothing passes
+#: (a Gaussian of ~10 samples: 5 % of the path's length). On an L of two 1 rad legs resampled on 50
+#: samples: 2.4x less squared jerk, the corner cut by 0.02 rad (1 % of the length); 50 passes
+#: gained 8 %, 800 passes 11x but cut 0.06 rad.
+ROUND_SAMPLES = 200
+ROUND_PASSES = 200
+
+
+def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list, fallback=None) -> None:
+    """Polish a candidate, build its plan and keep it in ``best`` if it is clear and better.
+
+    When no fraction of the polish's move is clear, ``fallback`` (a modification) is tried last
+    (reported as ``fallback``, ``polish_fraction`` None)."""
     P_pol, n = sp.polish(P_mod)
-    fun = float(sp.objective((sp.P_lfd + P_pol)[None], P_pol[None])[0])
-    record["n_evaluations"] += n + 1
-    plan = sp.finish(P_pol, fun, record["n_evaluations"])
-    ok = sp.clear(plan)
-    if not ok:
-        # The polish sees waypoints and midpoints; the candidate before it may still pass the exact check.
-        f0 = float(sp.objective((sp.P_lfd + P_mod)[None], P_mod[None])[0])
-        plan0 = sp.finish(P_mod, f0, record["n_evaluations"])
-        if sp.clear(plan0):
-            plan, fun, ok = plan0, f0, True
-    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun))
+    record["n_evaluations"] += n
+    tries = [(f, P_mod + f * (P_pol - P_mod)) for f in (1.0, *POLISH_FRACTIONS)]
+    if fallback is not None:
+        tries.append((None, fallback))
+    kept = dict(polish_fraction=None)
+    for f, P in tries:
+        fun = float(sp.objective((sp.P_lfd + P)[None], P[None])[0])
+        record["n_evaluations"] += 1
+        plan = sp.finish(P, fun, record["n_evaluations"])
+        ok = sp.clear(plan)
+        if ok:
+            kept = dict(polish_fraction=f, fallback=f is None)
+            break
+    record["candidates"].append(dict(seed=name, clear=bool(ok), fitness=fun, **kept))
     if ok and (not best or fun < best[0][1]):
         best[:] = [(plan, fun, name)]
 
@@ -323,11 +359,29 @@ def _resample(V: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
 
 
-def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
-    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None.
+def _rounded(V: np.ndarray, n: int) -> np.ndarray:
+    """``_resample(V, n)`` with its corners rounded: the path, resampled evenly along its length
+    (:data:`ROUND_SAMPLES`), smoothed by :data:`ROUND_PASSES` passes of the (1/4, 1/2, 1/4) kernel
+    with both ends fixed (a Gaussian of ~``sqrt(passes / 2)`` samples), then resampled as ``_resample``.
+    RRT-Connect's vertices are kinks: their jerk, not the demonstration's."""
+    if len(V) < 3:
+        return _resample(V, n)
+    seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    s_v = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0.0, s_v[-1], ROUND_SAMPLES)
+    D = np.column_stack([np.interp(s, s_v, V[:, j]) for j in range(V.shape[1])])
+    for _ in range(ROUND_PASSES):
+        D[1:-1] = 0.25 * D[:-2] + 0.5 * D[1:-1] + 0.25 * D[2:]
+    return _resample(D, n)
 
-    Validity: no link within R_safe of an obstacle (``sp.in_collision``), with motions checked
-    every ``sp.step`` rad of joint-space length. Raises :class:`LfdPsoError` without OMPL.
+
+def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None, valid=None):
+    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None, and
+    the motion step used (rad).
+
+    Validity: ``valid`` (default ``sp.state_valid``, or ``sp.in_collision``), with motions checked every ``step``
+    rad of joint-space length (default ``sp.step``); ``step = 0`` means MoveIt's resolution
+    (:data:`COARSE_FRACTION` of the space's extent). Raises :class:`LfdPsoError` without OMPL.
     """
     try:
         from ompl import base as ob
@@ -348,14 +402,18 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     buf = np.empty((1, nv))
+    test = valid or sp.state_valid or (lambda q: not bool(sp.in_collision(q[None])[0]))
 
     def valid(state):
         for i in range(nv):
             buf[0, i] = state[i]
-        return not bool(sp.in_collision(buf)[0])
+        return test(buf[0])
 
     si.setStateValidityChecker(valid)
-    si.setStateValidityCheckingResolution(sp.step / space.getMaximumExtent())
+    extent = space.getMaximumExtent()
+    step = sp.step if step is None else step
+    fraction = step / extent if step > 0 else COARSE_FRACTION
+    si.setStateValidityCheckingResolution(fraction)
     si.setup()
     start, goal = space.allocState(), space.allocState()
     for i in range(nv):
@@ -367,26 +425,47 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int):
     planner.setup()
     solved = planner.solve(float(max(time_limit, 1e-3)))
     if not (solved and pdef.hasExactSolution()):
-        return None
+        return None, fraction * extent
     path = pdef.getSolutionPath()
     og.PathSimplifier(si).simplifyMax(path)  # deterministic (simplify() is time-bounded)
-    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
+    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())]), fraction * extent
 
 
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
-    t0 = time.perf_counter()
-    try:
-        V = _rrt_connect(sp, clock.left(), seed)
-    except LfdPsoError as exc:
-        record["skipped"] = str(exc)
-        return
-    record["rrt_connect_s"] = time.perf_counter() - t0
-    if V is None:
-        record["candidates"].append(dict(seed="rrt-connect", clear=False, fitness=None, found=False))
-        return
-    Q = _resample(V, sp.P_lfd.shape[0])
-    Q[0], Q[-1] = sp.P_lfd[0], sp.P_lfd[-1]
-    _try(sp, Q - sp.P_lfd, "rrt-connect", record, best)
+    # With the margin beyond R_safe, MoveIt's motion resolution first (~6 cm of link travel on a
+    # Panda: fast, and the margin covers most of what it skips), then, only if its plan fails the
+    # exact check, the step at which the margin proves the motions clear (sp.step). Where the
+    # margin closes the way (a narrow shelf), no margin: RRT-Connect at R_safe, MoveIt's resolution.
+    # A try that is not the last gets half the time left.
+    tries = [("rrt-connect", sp.state_valid, 0.0), ("rrt-connect fine", sp.state_valid, sp.step)]
+    if sp.state_valid_tight is not None:
+        tries.append(("rrt-connect tight", sp.state_valid_tight, 0.0))
+    record["rrt_connect_s"] = 0.0
+    unsolved = set()
+    for k, (name, valid, step) in enumerate(tries):
+        if valid in unsolved:  # a finer step of a test that found no path finds none either
+            continue
+        if clock.left() <= 0:
+            record["timed_out"] = True
+            return
+        t0 = time.perf_counter()
+        share = 1.0 if k == len(tries) - 1 else 0.5
+        try:
+            V, record["motion_step_rad"] = _rrt_connect(sp, share * clock.left(), seed, step, valid)
+        except LfdPsoError as exc:
+            record["skipped"] = str(exc)
+            return
+        record["rrt_connect_s"] += time.perf_counter() - t0
+        if V is None:
+            record["candidates"].append(dict(seed=name, clear=False, fitness=None, found=False))
+            unsolved.add(valid)
+            continue
+        Q, R = _resample(V, sp.P_lfd.shape[0]), _rounded(V, sp.P_lfd.shape[0])
+        Q[[0, -1]] = R[[0, -1]] = sp.P_lfd[[0, -1]]
+        # The polish starts from the rounded path; the path as planned is the last resort.
+        _try(sp, R - sp.P_lfd, name, record, best, fallback=Q - sp.P_lfd)
+        if best:
+            return
 
 
 def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sampling: bool = True) -> SearchResult:
