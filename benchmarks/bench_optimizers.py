@@ -309,9 +309,10 @@ def _run_slsqp(mode, scene_i, substeps: bool = False):
     ``robot.reach()``). ``substeps=True`` (Cartesian only) adds ``|p - c_o| >= R_o`` at the 9 interior points of the
     verdict's 10 linear sub-steps of every segment, so that the chords cannot cut into a sphere.
     """
-    pl = _planner(mode, scene_i, "raw", "graded")
+    # The planner's own LfD (what every other method modifies and what _score adds P_mod to): since
+    # the goal configuration is refined by IK it differs from the scene's LfD by up to a few mm.
+    pl, P_lfd, _, _ = _problem(mode, scene_i, "raw", "graded")
     sc = CFG["scenes"][mode][scene_i]
-    P_lfd = sc.ee_lfd if mode == "cartesian" else sc.q_lfd
     N, d = P_lfd.shape
     M = (N - 2) * d
     # Variables in the fitness's units (cm in Cartesian, rad in joint space): O(1) gradients.
