@@ -1009,6 +1009,79 @@ class CollisionScene:
             raise LfdPsoError(f"step {step!r} is too small: the sub-step count overflows")
         return max(int(np.ceil(ratio - 1e-12)) - 1, 0)
 
+    def _path_substeps(self, Q: np.ndarray, k, max_checks) -> tuple[int, bool]:
+        """``(k, capped)`` of :meth:`check_path` for angles ``Q`` (its ``k`` and ``max_checks`` rules)."""
+        if Q.shape[0] == 0:
+            raise LfdPsoError("Q must hold at least one waypoint")
+        max_checks = int(check_positive(max_checks, "max_checks", integer=True))
+        N = Q.shape[0]
+        if k is not None:
+            return int(check_positive(k, "k", integer=True, minimum=0)), False
+        k_max = max((max_checks - 1) // max(N - 1, 1) - 1, 0)
+        k = k_max if self.r_safe == 0 else self.substeps_for(Q)
+        return min(k, k_max), bool(k > k_max or self.r_safe == 0)
+
+    def path_clear(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> bool:
+        """``check_path(Q, k, max_checks=max_checks)["collision_free"]``, the verdict alone, sooner.
+
+        The same configurations are judged (waypoints, and ``k`` sub-steps per segment chosen by
+        the same rule) by the same exact distances, but only the verdict is sought, so most
+        sub-steps are proven clear without being tested, and the test stops at the first contact.
+        Conservative advancement: the exact distance ``d`` of a sub-step proves the next
+        ``floor((d - BROAD_PHASE_PAD) / delta)`` sub-steps clear, where ``delta`` (the segment's
+        :meth:`swept_bound` over ``k + 1``) bounds how far any point moves between two sub-steps;
+        the sub-step after them gets its exact distance, one batched call per round over every
+        segment still open. :meth:`check_path` must also find the minimum distance and count the
+        contacts, so it tests every sub-step that could lower the minimum. Measured on a
+        MotionBenchMaker table scene (Panda hulls, 12 objects, k = 271): a clear plan that ends
+        1 mm from the object it grasps 0.135 s -> 0.05 s (174 distances instead of 1654 yes/no
+        tests); perturbed copies in contact 1.1 s -> 0.02 s. Use it to reject candidates; the plan
+        that is kept gets :meth:`check_path`.
+
+        Parameters
+        ----------
+        Q, k, max_checks
+            As :meth:`check_path`.
+
+        Returns
+        -------
+        bool
+        """
+        Q = self._angles(Q)
+        k, _ = self._path_substeps(Q, k, max_checks)
+        way_clr = self.clearance(Q)
+        if (way_clr < 0.0).any():
+            return False
+        N, m, pad = Q.shape[0], k + 1, BROAD_PHASE_PAD
+        if N < 2 or k == 0:
+            return True
+        # Conservative advancement along every segment at once: a distance d at sub-step j proves
+        # the next floor((d - pad) / delta) sub-steps clear (no point moves more than
+        # delta = D_n / m between two sub-steps, and a distance changes no faster than the points
+        # move); the sub-step after them gets its exact distance. The end waypoint's distance
+        # proves the last ones clear the same way. Each round is one batched distance call over
+        # the segments still open.
+        delta = self.swept_bound(Q) / m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            end_zone = np.where(delta > 0, np.floor((way_clr[1:] - pad) / delta), m)
+        stop = m - np.clip(np.nan_to_num(end_zone, nan=0.0, posinf=m, neginf=0.0), 0, m).astype(np.int64)
+        n_open = np.arange(N - 1)
+        j, d = np.zeros(N - 1, dtype=np.int64), way_clr[:-1].copy()
+        while n_open.size:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                jump = np.where(delta[n_open] > 0, np.floor((d - pad) / delta[n_open]), m)
+            jump = np.clip(np.nan_to_num(jump, nan=0.0, posinf=m, neginf=0.0), 0, m).astype(np.int64)
+            j = j + jump + 1
+            keep = j < np.minimum(stop[n_open], m)
+            n_open, j = n_open[keep], j[keep]
+            if not n_open.size:
+                break
+            a, b = Q[n_open], Q[n_open + 1]
+            d = self.clearance(a + (j / m)[:, None] * (b - a))  # the same arithmetic as check_path
+            if (d < 0.0).any():
+                return False
+        return True
+
     def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
         """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
 
@@ -1047,18 +1120,8 @@ class CollisionScene:
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
         """
         Q = self._angles(Q)
-        if Q.shape[0] == 0:
-            raise LfdPsoError("Q must hold at least one waypoint")
-        max_checks = int(check_positive(max_checks, "max_checks", integer=True))
+        k, capped = self._path_substeps(Q, k, max_checks)
         N = Q.shape[0]
-        capped = False
-        if k is None:
-            k_max = max((max_checks - 1) // max(N - 1, 1) - 1, 0)
-            k = k_max if self.r_safe == 0 else self.substeps_for(Q)
-            capped = k > k_max or self.r_safe == 0
-            k = min(k, k_max)
-        else:
-            k = int(check_positive(k, "k", integer=True, minimum=0))
         m = k + 1
         total = (N - 1) * m + 1  # row i: segment i // m at fraction (i % m) / m; the last row is Q[-1]
         # The waypoints get exact distances. A sub-step can only lower the minimum or be in contact

@@ -268,6 +268,26 @@ def test_chunked_check_path_equals_the_dense_check(robot, monkeypatch, chunk):
     assert hits > 0  # the comparison covered contacts
 
 
+def test_path_clear_is_the_dense_check_verdict(robot):
+    # path_clear proves most sub-steps clear from distances (conservative advancement) and stops at
+    # the first contact: its verdict must be the dense exact check's, in both directions, and also
+    # where the only contact lies between clear waypoints.
+    scene = CollisionScene(robot, [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
+    rng = np.random.default_rng(1)
+    seen = {"clear": 0, "waypoint": 0, "between": 0}
+    for _ in range(60):
+        Q = rng.uniform(robot.lower, robot.upper, (int(rng.integers(1, 7)), robot.nq))
+        for k in (0, 1, 4, 9, 40):
+            want = _brute_force_check(scene, Q, k)
+            assert scene.path_clear(Q, k) == want["collision_free"], (Q, k)
+            if want["collision_free"]:
+                seen["clear"] += 1
+            else:
+                seen["waypoint" if want["colliding_waypoints"].any() else "between"] += 1
+        assert scene.path_clear(Q) == scene.check_path(Q)["collision_free"]  # the default k too
+    assert min(seen.values()) > 0, seen
+
+
 def test_check_path_memory_does_not_grow_with_k(robot, monkeypatch):
     # The dense path of k = 20,000 would be 480 kB plus its distances; chunks of 256 stay far below.
     monkeypatch.setattr(collision, "CHECK_CHUNK", 256)
