@@ -167,6 +167,7 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
         srch = plan.report.get("search") or {}
         tried = ", ".join(
             f"{s['stage']} {s['time_s']:.1f} s ({sum(c['clear'] for c in s['candidates'])}/{len(s['candidates'])})"
+            + (f" {s['rrt_connect_checks']} RRT checks" if "rrt_connect_checks" in s else "")
             for s in srch.get("stages", [])
         )
         won = [c for s in srch.get("stages", []) for c in s["candidates"] if c["clear"]]
@@ -177,6 +178,7 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
             stage=plan.report.get("result_stage"),
             seed_name=plan.report.get("result_seed"),
             search=(tried or "not run") + (", time limit reached" if srch.get("timed_out") else ""),
+            lfd_depth=srch.get("lfd_depth_m"),
         )
         rows.append(r)
     t = np.linspace(0.0, T_DEMO, N_DEMO)
@@ -215,7 +217,8 @@ def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: b
             rows.append(r)
             print(
                 f"  {name} {i:4d} {r['method'][:4]} {'ok ' if r['success'] else 'FAIL'} {r['time']:6.2f} s"
-                f" {r.get('stage', '')} {r.get('seed_name', '')} {r.get('polish_fraction', '')} {r.get('error', '')}",
+                f" {r.get('stage', '')} {r.get('seed_name', '')} {r.get('polish_fraction', '')} {r.get('error', '')}"
+                + (f" | depth {r['lfd_depth']:.3f} m, {r['search']}" if r.get("lfd_depth") is not None else ""),
                 file=sys.stderr,
                 flush=True,
             )

@@ -110,6 +110,9 @@ SEARCH_RESERVE = 0.25
 #: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
 #: scene between them than the LfD's neighbourhood does.
 SEARCH_BUFFER = 0.005
+#: An LfD whose deepest waypoint is more than this (m) inside an obstacle is far from feasible: the
+#: global search's sampling seed runs before the hybrid, which runs only if it finds nothing. ...
+SEARCH_FIRST_DEPTH = 0.05
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
 #: Swarm size and iterations of the paper's algorithm (polish off): 100 particles, 200 iterations.
@@ -640,7 +643,19 @@ class LfdPsoPlanner:
         P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
         result_stage = "lfd"
         lfd_clear = self._lfd_clear(prob)
-        if not (lfd_clear and (self.polish or not self.obstacles)):
+        hybrid = self.polish and prob.fitness.has_gradient
+        searching = self.search and hybrid and self.space == "joint" and self.scene is not None
+        first, depth = None, None
+        if searching and not lfd_clear:
+            # An LfD deep inside an obstacle is far from feasible: the sampling seed runs first, and
+            # the hybrid only if it finds nothing (see SEARCH_FIRST_DEPTH).
+            depth = -float(self.scene.clearance(prob.q_lfd).min())
+            if depth > SEARCH_FIRST_DEPTH:
+                first = self._global_search(prob, history, n_evals, opt, seed, t_start, only=("sampling-seed",))
+                stages.extend(first.stages)
+        if first is not None and first.plan is not None:
+            pass  # the hybrid is not needed
+        elif not (lfd_clear and (self.polish or not self.obstacles)):
             t0 = time.perf_counter()
             res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
             stages.append(
@@ -676,32 +691,53 @@ class LfdPsoPlanner:
                     swarm_choice = (P_mod, f_best, result_stage, history)
                     P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
                     history = np.append(history, pol.fun)
-        res = OptimizeResult(
-            x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
-        )
-        plan = self._finish(prob, P_mod, res, opt, t_start)
-        if result_stage == "polish" and not self._clear(plan):
-            # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails where
-            # the swarm's result passes, the swarm's result is the plan.
-            P_mod, f_best, result_stage, history = swarm_choice
+
+        def finish(P_mod, f_best, history):
             res = OptimizeResult(
                 x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
             )
-            fallback = self._finish(prob, P_mod, res, opt, t_start)
-            if self._clear(fallback):
-                plan = fallback
-                stages[-1]["rejected_by_exact_check"] = True
-            else:
-                result_stage = "polish"
+            return self._finish(prob, P_mod, res, opt, t_start)
+
+        def verdict(P_mod, f_best, history):
+            """``(clear, plan)``: the plan's collision verdict; in joint space without building the plan
+            (``plan`` None; CollisionScene.path_clear, the same verdict)."""
+            if self.space == "joint" and self.scene is not None:
+                if not np.any(P_mod):  # the LfD itself: its check is made once per plan
+                    return bool(self._lfd_check(prob)["collision_free"]), None
+                return self.scene.path_clear(np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)), None
+            plan = finish(P_mod, f_best, history)
+            return self._clear(plan), plan
+
+        found = first
+        if first is not None and first.plan is not None:
+            plan, result_stage, clear = first.plan, first.stage, True
+        else:
+            clear, plan = verdict(P_mod, f_best, history)
+            if result_stage == "polish" and not clear:
+                clear, fallback = verdict(*swarm_choice[:2], swarm_choice[3])
+                if clear:
+                    # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails
+                    # where the swarm's result passes, the swarm's result is the plan.
+                    P_mod, f_best, result_stage, history = swarm_choice
+                    plan = fallback
+                    stages[-1]["rejected_by_exact_check"] = True
+            if searching and not clear:
+                # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
+                skip = ("sampling-seed",) if first is not None else ()
+                found = self._global_search(prob, history, n_evals, opt, seed, t_start, skip=skip)
+                stages.extend(found.stages)
+                if first is not None:  # one report for both calls
+                    found.stages[:0] = first.stages
+                    found.timed_out = found.timed_out or first.timed_out
+                if found.plan is not None:
+                    plan, result_stage = found.plan, found.stage
+        if plan is None:
+            plan = finish(P_mod, f_best, history)
         search = None
-        hybrid = self.polish and prob.fitness.has_gradient
-        if self.search and hybrid and self.space == "joint" and self.scene is not None and not self._clear(plan):
-            # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
-            found = self._global_search(prob, history, n_evals, opt, seed, t_start)
-            stages.extend(found.stages)
+        if found is not None:
             search = found.report()
-            if found.plan is not None:
-                plan, result_stage = found.plan, found.stage
+            if depth is not None:
+                search.update(lfd_depth_m=depth, first=first is not None)
         plan.report.update(
             search=search,
             result_seed=search["seed"] if search and search["seed"] else "lfd",
@@ -750,8 +786,9 @@ class LfdPsoPlanner:
             prob.lfd_check = self.scene.check_path(prob.q_lfd)
         return prob.lfd_check
 
-    def _global_search(self, prob, history, n_evals, opt, seed, t_start):
-        """The global search (:func:`search.global_search`) on this plan's fitness, polish and exact check."""
+    def _global_search(self, prob, history, n_evals, opt, seed, t_start, only=None, skip=()):
+        """The global search (:func:`search.global_search`, its ``only`` and ``skip`` stages) on this plan's
+        fitness, polish and exact check."""
 
         def polish(P_mod):
             pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
@@ -783,9 +820,14 @@ class LfdPsoPlanner:
             step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
             modification=prob.modification,
             generalizer=self.generalizer,
+            path_clear=lambda P_mod: self.scene.path_clear(
+                np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
+            ),
         )
         left = self.time_limit - (time.perf_counter() - t_start)
-        return global_search(sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit))
+        return global_search(
+            sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit), only=only, skip=skip
+        )
 
     def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
         """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
@@ -869,7 +911,14 @@ class LfdPsoPlanner:
             q = np.clip(P, robot.lower, robot.upper)
             ik_err = np.zeros(0)
         ee = robot.fk_batch(q)
-        arm_lfd = self._lfd_check(prob) if self.scene is not None else None
+        if self.scene is None:
+            arm_lfd = None
+        elif prob.lfd_check is not None or np.array_equal(q, q_lfd):
+            arm_lfd = self._lfd_check(prob)
+        else:
+            # All the report reads of the LfD's check: its whole check costs 0.3-0.5 s on a
+            # MotionBenchMaker scene (an LfD deep in a shelf), its waypoints 10 ms.
+            arm_lfd = dict(colliding_waypoints=self.scene.clearance(q_lfd) < 0.0)
         report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt, arm_lfd)
         # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
         P_exec = ee if self.space == "cartesian" else q

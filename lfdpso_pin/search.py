@@ -69,6 +69,11 @@ PERTURB_SIGMA = 0.3
 SEED_SWARM = (10, 5, 0.05)
 #: The escalating via-point budget: (via points, particles, iterations, spread in rad), in order.
 VIA_BUDGETS = ((1, 20, 10, 0.4), (1, 30, 15, 0.8), (2, 30, 15, 0.8), (2, 40, 20, 1.2))
+#: Validity tests of one RRT-Connect try (the sampling seed makes up to three): its budget, so that
+#: the same seed gives the same path on a loaded machine too (the time limit is only the cap). At
+#: 45-130 us a test (Panda hulls, MotionBenchMaker scenes) that is 1-3 s; the first tries that
+#: found a path on the first 10 problems per class needed ...
+RRT_CHECKS = 30_000
 #: The sampling seed's first motion resolution: MoveIt's default ``longest_valid_segment_fraction``
 #: (0.5 % of the joint space's maximum extent).
 COARSE_FRACTION = 0.005
@@ -103,6 +108,9 @@ class SearchProblem:
         (default: ``not in_collision(q[None])[0]``), with a margin beyond R_safe.
     state_valid_tight : callable, optional
         The same test at R_safe alone: the sampling seed's last try, where the margin closes the way.
+    path_clear : callable, optional
+        ``path_clear(P_mod) -> bool``: the verdict of ``clear(finish(P_mod, ...))`` without building
+        the plan (:meth:`CollisionScene.path_clear`); a candidate it rejects costs no plan.
     modification : RBFModification
         The smooth parameterization of the swarm around a seed (zero at both ends).
     generalizer : MPG or RTG, optional
@@ -123,6 +131,7 @@ class SearchProblem:
     generalizer: object = None
     state_valid: Callable | None = None
     state_valid_tight: Callable | None = None
+    path_clear: Callable | None = None
 
 
 @dataclass
@@ -295,6 +304,9 @@ def _try(sp: SearchProblem, P_mod, name: str, record: dict, best: list, fallback
     for f, P in tries:
         fun = float(sp.objective((sp.P_lfd + P)[None], P[None])[0])
         record["n_evaluations"] += 1
+        if sp.path_clear is not None and not sp.path_clear(P):
+            ok = False  # the same verdict as the plan's, without building it
+            continue
         plan = sp.finish(P, fun, record["n_evaluations"])
         ok = sp.clear(plan)
         if ok:
@@ -375,13 +387,18 @@ def _rounded(V: np.ndarray, n: int) -> np.ndarray:
     return _resample(D, n)
 
 
-def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | None = None, valid=None):
-    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None, and
-    the motion step used (rad).
+def _rrt_connect(
+    sp: SearchProblem, time_limit: float, seed: int, step: float | None = None, valid=None, checks: int = RRT_CHECKS
+):
+    """OMPL RRT-Connect + ``simplifyMax`` from the LfD's start to its goal: vertices (V, nv) or None, the
+    motion step used (rad), and ``dict(checks=..., time_cap=...)``.
 
     Validity: ``valid`` (default ``sp.state_valid``, or ``sp.in_collision``), with motions checked every ``step``
     rad of joint-space length (default ``sp.step``); ``step = 0`` means MoveIt's resolution
-    (:data:`COARSE_FRACTION` of the space's extent). Raises :class:`LfdPsoError` without OMPL.
+    (:data:`COARSE_FRACTION` of the space's extent). The search stops after ``checks`` validity tests
+    (the same seed then gives the same path on any machine), or, as a safety cap, after
+    ``time_limit`` seconds (``time_cap`` True: the path then depends on the machine's speed).
+    Raises :class:`LfdPsoError` without OMPL.
     """
     try:
         from ompl import base as ob
@@ -403,11 +420,13 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
     si = ob.SpaceInformation(space)
     buf = np.empty((1, nv))
     test = valid or sp.state_valid or (lambda q: not bool(sp.in_collision(q[None])[0]))
+    count = [0]
 
     def valid(state):
+        count[0] += 1
         for i in range(nv):
             buf[0, i] = state[i]
-        return test(buf[0])
+        return bool(test(buf[0]))  # OMPL takes a Python bool only
 
     si.setStateValidityChecker(valid)
     extent = space.getMaximumExtent()
@@ -423,12 +442,25 @@ def _rrt_connect(sp: SearchProblem, time_limit: float, seed: int, step: float | 
     planner = og.RRTConnect(si)
     planner.setProblemDefinition(pdef)
     planner.setup()
-    solved = planner.solve(float(max(time_limit, 1e-3)))
+    deadline = time.perf_counter() + float(max(time_limit, 1e-3))
+    # RRT-Connect asks the condition once per iteration, after that iteration's validity tests: a
+    # budget of tests ends it at the same iteration on every machine; the deadline is the cap.
+    cap = [False]
+
+    def done() -> bool:
+        if count[0] >= checks:
+            return True
+        cap[0] = time.perf_counter() > deadline
+        return cap[0]
+
+    solved = planner.solve(ob.PlannerTerminationCondition(done))
+    info = dict(checks=count[0], time_cap=bool(cap[0]))
     if not (solved and pdef.hasExactSolution()):
-        return None, fraction * extent
+        return None, fraction * extent, info
     path = pdef.getSolutionPath()
     og.PathSimplifier(si).simplifyMax(path)  # deterministic (simplify() is time-bounded)
-    return np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())]), fraction * extent
+    V = np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
+    return V, fraction * extent, info
 
 
 def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, best: list) -> None:
@@ -436,26 +468,28 @@ def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, b
     # Panda: fast, and the margin covers most of what it skips), then, only if its plan fails the
     # exact check, the step at which the margin proves the motions clear (sp.step). Where the
     # margin closes the way (a narrow shelf), no margin: RRT-Connect at R_safe, MoveIt's resolution.
-    # A try that is not the last gets half the time left.
+    # Each try stops after RRT_CHECKS validity tests (or at the time limit, the cap).
     tries = [("rrt-connect", sp.state_valid, 0.0), ("rrt-connect fine", sp.state_valid, sp.step)]
     if sp.state_valid_tight is not None:
         tries.append(("rrt-connect tight", sp.state_valid_tight, 0.0))
     record["rrt_connect_s"] = 0.0
     unsolved = set()
-    for k, (name, valid, step) in enumerate(tries):
+    for name, valid, step in tries:
         if valid in unsolved:  # a finer step of a test that found no path finds none either
             continue
         if clock.left() <= 0:
             record["timed_out"] = True
             return
         t0 = time.perf_counter()
-        share = 1.0 if k == len(tries) - 1 else 0.5
         try:
-            V, record["motion_step_rad"] = _rrt_connect(sp, share * clock.left(), seed, step, valid)
+            V, record["motion_step_rad"], info = _rrt_connect(sp, clock.left(), seed, step, valid)
         except LfdPsoError as exc:
             record["skipped"] = str(exc)
             return
         record["rrt_connect_s"] += time.perf_counter() - t0
+        record["rrt_connect_checks"] = record.get("rrt_connect_checks", 0) + info["checks"]
+        if info["time_cap"]:
+            record["timed_out"] = True
         if V is None:
             record["candidates"].append(dict(seed=name, clear=False, fitness=None, found=False))
             unsolved.add(valid)
@@ -468,7 +502,9 @@ def _stage_sampling(sp: SearchProblem, seed: int, clock: _Clock, record: dict, b
             return
 
 
-def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sampling: bool = True) -> SearchResult:
+def global_search(
+    sp: SearchProblem, *, seed: int | None, time_limit: float, sampling: bool = True, only=None, skip=()
+) -> SearchResult:
     """Run the stages of the module docstring until one gives a clear plan, within ``time_limit``.
 
     Parameters
@@ -481,6 +517,11 @@ def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sam
         what is left as its limit; a swarm or polish that has started finishes.
     sampling : bool, default True
         Allow the ``"sampling-seed"`` stage (it is skipped, and says so, when OMPL is missing).
+    only, skip : collection of str, optional
+        Run only the stages in ``only`` (default: all), and none in ``skip`` (the planner runs the
+        sampling seed before the hybrid on a far LfD, then the others after it). Each stage draws
+        from its own generator, spawned by its place in :data:`SEARCH_STAGES`, so a stage gives
+        the same candidates whichever others run.
 
     Returns
     -------
@@ -490,7 +531,7 @@ def global_search(sp: SearchProblem, *, seed: int | None, time_limit: float, sam
     ss = np.random.SeedSequence(seed)
     result = SearchResult()
     for stage, child in zip(SEARCH_STAGES, ss.spawn(len(SEARCH_STAGES))):
-        if stage == "sampling-seed" and not sampling:
+        if (only is not None and stage not in only) or stage in skip or (stage == "sampling-seed" and not sampling):
             continue
         if clock.left() <= 0:
             result.timed_out = True

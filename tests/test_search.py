@@ -46,9 +46,7 @@ def _wall():
     return Box.from_size(c, (0.6, 0.02, HEIGHT), rotation=R)
 
 
-def _independent_contacts(robot, wall, Q, substeps=30) -> int:
-    """Configurations in contact at the waypoints and ``substeps`` per segment: Pinocchio's
-    computeCollisions on a GeometryModel built here (the robot's links and a coal.Box)."""
+def _independent_model(robot, wall):
     gm = pin.GeometryModel()
     for go in robot.collision_model.geometryObjects:
         gm.addGeometryObject(go.copy())
@@ -57,13 +55,37 @@ def _independent_contacts(robot, wall, Q, substeps=30) -> int:
     gm.addGeometryObject(pin.GeometryObject("wall", 0, 0, placement, shape))
     for i in range(n_links):
         gm.addCollisionPair(pin.CollisionPair(i, n_links))
-    gd, data = gm.createData(), robot.model.createData()
+    return gm, gm.createData(), robot.model.createData()
+
+
+def _independent_depth(robot, wall, Q) -> float:
+    """The deepest penetration (m) of the waypoints into the wall: Coal's signed distances, computed by
+    Pinocchio on a GeometryModel built here."""
+    gm, gd, data = _independent_model(robot, wall)
+    d = []
+    for q in Q:
+        pin.computeDistances(robot.model, data, gm, gd, q)
+        d.append(min(r.min_distance for r in gd.distanceResults))
+    return -min(d)
+
+
+def _independent_contacts(robot, wall, Q, substeps=30) -> int:
+    """Configurations in contact at the waypoints and ``substeps`` per segment: Pinocchio's
+    computeCollisions on a GeometryModel built here (the robot's links and a coal.Box)."""
+    gm, gd, data = _independent_model(robot, wall)
     s = np.linspace(0, 1, substeps + 1)[:-1]
     dense = np.vstack([(Q[:-1, None] + s[None, :, None] * (Q[1:] - Q[:-1])[:, None]).reshape(-1, Q.shape[1]), Q[-1:]])
     return sum(bool(pin.computeCollisions(robot.model, data, gm, gd, q, False)) for q in dense)
 
 
-def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing):
+@pytest.mark.parametrize("first_depth", [None, 1.0])
+def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing, monkeypatch, first_depth):
+    """The LfD runs ~7 cm deep into the wall: beyond SEARCH_FIRST_DEPTH (5 cm) the sampling seed runs
+    before the hybrid (with OMPL); with the threshold raised to 1 m, the hybrid first, the search after it."""
+    from lfdpso_pin import planner as planner_module
+
+    if first_depth is not None:
+        monkeypatch.setattr(planner_module, "SEARCH_FIRST_DEPTH", first_depth)
     mpg, query, _ = swing
     wall = _wall()
     local = LfdPsoPlanner(panda, mpg, [wall], space="joint", search=False).plan(query, seed=0)
@@ -76,9 +98,38 @@ def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing):
     assert rep["result_stage"] in search.SEARCH_STAGES
     assert rep["search"]["stage"] == rep["result_stage"]
     assert rep["result_seed"] == rep["search"]["seed"] and rep["result_seed"] != "lfd"
-    # The stages before the search are recorded as before, the search's after them.
+    depth = _independent_depth(panda, wall, panda.angles(plan.q_lfd))
+    assert 0.05 < depth < 0.1
+    assert rep["search"]["lfd_depth_m"] == pytest.approx(depth, abs=1e-6)
     names = [s["stage"] for s in rep["stages"]]
-    assert names[:3] == ["lfd", "swarm", "polish"] and names[3] in search.SEARCH_STAGES
+    try:
+        import ompl  # noqa: F401
+    except ImportError:
+        first_depth = 1.0  # no sampling seed: the hybrid runs first anyway
+    if first_depth is None:  # far from feasible: the sampling seed alone, no hybrid
+        assert rep["search"]["first"] and names == ["lfd", "sampling-seed"]
+    else:  # the stages before the search are recorded as before, the search's after them
+        assert names[:3] == ["lfd", "swarm", "polish"] and names[3] in search.SEARCH_STAGES
+
+
+def test_when_the_first_sampling_seed_finds_nothing_the_hybrid_then_the_other_stages_run(panda, swing, monkeypatch):
+    pytest.importorskip("ompl")
+    mpg, query, _ = swing
+    calls = []
+
+    def no_path(sp, *a, **k):
+        calls.append(1)
+        return None, 0.01, dict(checks=0, time_cap=False)
+
+    monkeypatch.setattr(search, "_rrt_connect", no_path)
+    wall = _wall()
+    plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
+    names = [s["stage"] for s in plan.report["stages"]]
+    assert names[:4] == ["lfd", "sampling-seed", "swarm", "polish"]
+    assert "sampling-seed" not in names[4:] and names[4] == "via-point"
+    assert [s["stage"] for s in plan.report["search"]["stages"]] == names[1:2] + names[4:]
+    assert plan.report["search"]["first"] is True
+    assert plan.collision_free == (_independent_contacts(panda, wall, plan.q) == 0)
     # Endpoints fixed: start and goal configuration of the LfD.
     np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
 
@@ -256,9 +307,9 @@ def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkey
     real = search._rrt_connect
 
     def spy(sp, *a, **k):
-        V, step = real(sp, *a, **k)
+        V, step, info = real(sp, *a, **k)
         seen.append(V)
-        return V, step
+        return V, step, info
 
     monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
     monkeypatch.setattr(search, "_rrt_connect", spy)
@@ -273,10 +324,14 @@ def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkey
     assert rec["motion_step_rad"] > 0 and rec["candidates"][-1]["polish_fraction"] in (1.0, *search.POLISH_FRACTIONS)
 
 
-def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(panda, swing):
+def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(panda, swing, monkeypatch):
     """time_limit 0.05 s: the hybrid alone takes longer, yet the search's first stage starts (its
-    reserve), and the plan says whether it is clear, truthfully (independent check)."""
+    reserve), and the plan says whether it is clear, truthfully (independent check). The hybrid runs
+    first here (SEARCH_FIRST_DEPTH raised above the LfD's 7 cm)."""
+    from lfdpso_pin import planner as planner_module
     from lfdpso_pin.planner import SEARCH_RESERVE
+
+    monkeypatch.setattr(planner_module, "SEARCH_FIRST_DEPTH", 1.0)
 
     assert 0.0 < SEARCH_RESERVE < 1.0
     mpg, query, _ = swing
@@ -320,3 +375,46 @@ def test_the_rounded_sampling_path_keeps_its_ends_and_loses_its_kink():
     assert np.minimum(leg1, leg2).max() <= 0.02 * 2.0
     jerk = lambda P: float((np.diff(P, 3, axis=0) ** 2).sum())  # noqa: E731
     assert jerk(R) < 0.5 * jerk(Q)
+
+
+def _toy_plane(valid):
+    """A 2-joint SearchProblem from (0, 0) to (1, 1) in [-1, 2]^2 with the validity test ``valid``."""
+    sp = _toy_problem(clear_below=1.0, polished=0.0)
+    sp.P_lfd = np.linspace([0.0, 0.0], [1.0, 1.0], 5)
+    sp.lower, sp.upper = np.array([-1.0, -1.0]), np.array([2.0, 2.0])
+    sp.state_valid = valid
+    return sp
+
+
+def _outside_the_block(q) -> bool:
+    return not (0.2 < q[0] < 0.8 and -0.5 < q[1] < 1.5)  # a block across the straight line
+
+
+def test_rrt_connect_is_bounded_by_its_checks_so_a_slow_machine_gives_the_same_path():
+    pytest.importorskip("ompl")
+
+    def slow(q):
+        time.sleep(2e-4)  # a loaded machine: every test 0.2 ms slower
+        return _outside_the_block(q)
+
+    V, _, info = search._rrt_connect(_toy_plane(_outside_the_block), 60.0, 7, 0.01)
+    V_slow, _, info_slow = search._rrt_connect(_toy_plane(slow), 60.0, 7, 0.01)
+    assert V is not None and not info["time_cap"] and not info_slow["time_cap"]
+    np.testing.assert_array_equal(V, V_slow)
+    assert info["checks"] == info_slow["checks"] < search.RRT_CHECKS
+    # The path goes around the block: its vertices are valid, and no point between them (checked
+    # every 0.01) enters the block shrunk by that step.
+    assert all(_outside_the_block(q) for q in V)
+    dense = np.vstack([np.linspace(a, b, 200) for a, b in zip(V[:-1], V[1:])])
+    assert not any(0.21 < x < 0.79 and -0.49 < y < 1.49 for x, y in dense)
+
+
+def test_rrt_connect_stops_at_its_budget_or_at_the_time_cap():
+    pytest.importorskip("ompl")
+    # Start (0, 0) and goal (1, 1) valid, in two squares 0.2 apart: no path.
+    closed = _toy_plane(lambda q: bool((q[0] < 0.4 and q[1] < 0.4) or (q[0] > 0.6 and q[1] > 0.6)))
+    V, _, info = search._rrt_connect(closed, 60.0, 1, 0.01, checks=500)
+    assert V is None and not info["time_cap"] and 500 <= info["checks"] < 500 + 200
+    t0 = time.perf_counter()
+    V, _, info = search._rrt_connect(closed, 0.2, 1, 0.01, checks=10**9)
+    assert V is None and info["time_cap"] and time.perf_counter() - t0 < 5.0
