@@ -638,7 +638,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=10.0,
         metavar="S",
         help="seconds after which the global search (run only when the plan around the LfD is not clear, "
-        "joint space) starts no new stage (default 10)",
+        "joint space) starts no new stage and RRT-Connect stops: a cap, the stages have budgets of their own "
+        "(default 10)",
     )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")

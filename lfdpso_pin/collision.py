@@ -1049,38 +1049,75 @@ class CollisionScene:
         """
         Q = self._angles(Q)
         k, _ = self._path_substeps(Q, k, max_checks)
-        way_clr = self.clearance(Q)
+        W = self.distances(Q)
+        way_clr = W.min(axis=1) if self.n_obstacles else np.full(len(Q), np.inf)
         if (way_clr < 0.0).any():
             return False
-        N, m, pad = Q.shape[0], k + 1, BROAD_PHASE_PAD
-        if N < 2 or k == 0:
+        if Q.shape[0] < 2 or k == 0 or not self.n_obstacles:
             return True
-        # Conservative advancement along every segment at once: a distance d at sub-step j proves
-        # the next floor((d - pad) / delta) sub-steps clear (no point moves more than
-        # delta = D_n / m between two sub-steps, and a distance changes no faster than the points
-        # move); the sub-step after them gets its exact distance. The end waypoint's distance
-        # proves the last ones clear the same way. Each round is one batched distance call over
-        # the segments still open.
-        delta = self.swept_bound(Q) / m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            end_zone = np.where(delta > 0, np.floor((way_clr[1:] - pad) / delta), m)
-        stop = m - np.clip(np.nan_to_num(end_zone, nan=0.0, posinf=m, neginf=0.0), 0, m).astype(np.int64)
-        n_open = np.arange(N - 1)
-        j, d = np.zeros(N - 1, dtype=np.int64), way_clr[:-1].copy()
-        while n_open.size:
+        return not self._advance(Q, W, k + 1, exact_min=False)[1].any()
+
+    @_locked
+    def _advance(self, Q: np.ndarray, W: np.ndarray, m: int, exact_min: bool) -> tuple[float, np.ndarray]:
+        """Conservative advancement along the sub-steps of every segment at once.
+
+        A sub-step's exact distance ``d`` proves the next ``floor((d - thr) / delta)`` sub-steps
+        at least ``thr`` away (no point moves more than ``delta = D_n / m`` between two sub-steps,
+        ``D_n`` the segment's :meth:`swept_bound`, and a distance changes no faster than the points
+        move); the sub-step after them gets its exact distance. The end waypoint's distance proves
+        the last sub-steps the same way. Each round is one batched distance call over the segments
+        still open; a segment stops at its first sub-step in contact. ``thr`` is ``BROAD_PHASE_PAD``
+        for the verdict, and ``max(minimum so far, 0) + BROAD_PHASE_PAD`` with ``exact_min``: then
+        no skipped sub-step can be in contact or lower the minimum. ``W`` (N, O) are the waypoints'
+        distances to each obstacle: an obstacle whose two bounds cannot come below the first
+        ``thr`` anywhere on a segment (``(W[n, o] + W[n + 1, o] - D_n) / 2 >= thr``) is not
+        computed there at all (most of a scene is far from most segments).
+
+        Returns
+        -------
+        minimum : float
+            Over the waypoints and the sub-steps whose distance was computed (with ``exact_min`` and
+            no contact: the exact minimum over every sub-step).
+        contact : ndarray of bool, (N - 1,)
+            Segments with a waypoint in contact, or a sub-step found in contact (the verdict alone:
+            the first found stops the advancement).
+        """
+        pad, way_clr = BROAD_PHASE_PAD, W.min(axis=1)
+        best = float(way_clr.min())
+        contact = (way_clr[:-1] < 0.0) | (way_clr[1:] < 0.0)
+        D = self.swept_bound(Q)
+        delta = D / m
+        # Per segment and obstacle: may it come below thr (its lowest bound on the segment)?
+        near = 0.5 * (W[:-1] + W[1:] - D[:, None]) < (max(best, 0.0) if exact_min else 0.0) + pad
+
+        def steps(dist, dlt, thr):  # sub-steps that dist proves at least thr away
             with np.errstate(divide="ignore", invalid="ignore"):
-                jump = np.where(delta[n_open] > 0, np.floor((d - pad) / delta[n_open]), m)
-            jump = np.clip(np.nan_to_num(jump, nan=0.0, posinf=m, neginf=0.0), 0, m).astype(np.int64)
-            j = j + jump + 1
-            keep = j < np.minimum(stop[n_open], m)
+                n = np.where(dlt > 0, np.floor((dist - thr) / dlt), m)
+            return np.clip(np.nan_to_num(n, nan=0.0, posinf=m, neginf=0.0), 0, m).astype(np.int64)
+
+        n_open = np.flatnonzero(~contact)
+        j, d = np.zeros(n_open.size, dtype=np.int64), way_clr[n_open]
+        while n_open.size:
+            thr = (max(best, 0.0) if exact_min else 0.0) + pad
+            j = j + steps(d, delta[n_open], thr) + 1
+            keep = j < m - steps(way_clr[n_open + 1], delta[n_open], thr)
             n_open, j = n_open[keep], j[keep]
             if not n_open.size:
                 break
             a, b = Q[n_open], Q[n_open + 1]
-            d = self.clearance(a + (j / m)[:, None] * (b - a))  # the same arithmetic as check_path
-            if (d < 0.0).any():
-                return False
-        return True
+            rows = self._as_batch(a + (j / m)[:, None] * (b - a))[0]  # the same arithmetic as check_path
+            d = np.full(n_open.size, np.inf)
+            for o in np.flatnonzero(near[n_open].any(axis=0)):
+                r = np.flatnonzero(near[n_open, o])
+                d[r] = np.minimum(d[r], self._exact(rows, r, o, self._capped[o]))
+            best = min(best, float(d.min()))
+            hit = d < 0.0
+            if hit.any():
+                contact[n_open[hit]] = True
+                if not exact_min:
+                    break
+                n_open, j, d = n_open[~hit], j[~hit], d[~hit]
+        return best, contact
 
     def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
         """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
@@ -1139,14 +1176,25 @@ class CollisionScene:
         # the box LfD, would cost 5 s more) once a waypoint is in contact; min_distance is then the
         # deepest of the waypoints and of the sub-steps near the contact boundary (negative, and
         # not always the deepest). Without a waypoint in contact it stays exact.
-        way_clr = self.clearance(Q)
-        margin = max(float(way_clr.min()), 0.0) + BROAD_PHASE_PAD
+        W = self.distances(Q)
+        way_clr = W.min(axis=1) if self.n_obstacles else np.full(N, np.inf)
         D = self.swept_bound(Q) if N > 1 else np.zeros(0)
         # A waypoint in contact belongs to both segments it ends and starts.
         seg_hit = (way_clr[:-1] < 0.0) | (way_clr[1:] < 0.0)
         n_sub_hit, min_d = 0, float(way_clr.min())
         way_contact = min_d < 0.0
+        # The segments clear at both ends: conservative advancement (_advance) finds their exact
+        # minimum from far fewer distances (a clear MotionBenchMaker plan ending 1 mm from the
+        # object it grasps: 174 distances instead of 1654 yes/no tests, 0.135 s -> 0.05 s). Only the
+        # segments in contact go on to the dense test below, which counts their sub-steps in
+        # contact; the minimum is then negative, so the margin is the pad.
+        contact = seg_hit.copy()
+        if N > 1 and k > 0 and self.n_obstacles:
+            min_d, contact = self._advance(Q, W, m, exact_min=True)
+        margin = max(min_d, 0.0) + BROAD_PHASE_PAD
         for i0 in range(0, total, CHECK_CHUNK):
+            if not contact.any():
+                break
             i = np.arange(i0, min(i0 + CHECK_CHUNK, total))
             i = i[i % m != 0]  # sub-steps only; the waypoints are done
             if N < 2 or i.size == 0:
@@ -1154,7 +1202,7 @@ class CollisionScene:
             n = np.minimum(i // m, N - 2)
             frac = (i - n * m) / m
             bound = np.maximum(way_clr[n] - frac * D[n], way_clr[n + 1] - (1.0 - frac) * D[n])
-            keep = bound < margin
+            keep = (bound < margin) & contact[n]
             i, n, frac = i[keep], n[keep], frac[keep]
             if i.size == 0:
                 continue

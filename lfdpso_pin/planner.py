@@ -201,11 +201,13 @@ class LfdPsoPlanner:
         search of :mod:`lfdpso_pin.search` (OMPL's RRT-Connect path as a seed when OMPL is installed,
         via points, re-targeted demonstrations). Plans that pass at once never pay for it.
     time_limit : float, default 10.0
-        Seconds a plan may take before the global search stops starting new stages (the search
-        only; the LfD, swarm and polish always run). When the hybrid alone has used it up, the
-        search still gets ``SEARCH_RESERVE`` of it (its first stage starts), so that a hard scene
-        is not handed back in contact unsearched on a busy machine. The report says when it
-        stopped the search.
+        Seconds a plan may take before the global search stops starting new stages and
+        RRT-Connect stops (the search only; the LfD, swarm and polish always run). A safety cap:
+        the stages are bounded by budgets of their own, so within the cap the plan does not
+        depend on the machine's speed. When the hybrid alone has used it up, the search still
+        gets ``SEARCH_RESERVE`` of it (its first stage starts), so that a hard scene is not
+        handed back in contact unsearched on a busy machine. The report says when it cut the
+        search (``report["search"]["timed_out"]``).
     """
 
     def __init__(
@@ -588,6 +590,15 @@ class LfdPsoPlanner:
            ``report["search"]`` records every candidate. When none is clear, the plan of stage 3
            is returned, reported as in contact. A clear plan from the search may have a higher
            fitness than the colliding plan it replaces (it moves farther from the LfD).
+
+        An LfD that runs deeper than ``SEARCH_FIRST_DEPTH`` (5 cm) into an obstacle at one of its
+        waypoints is far from feasible: the search's ``"sampling-seed"`` stage runs right after
+        stage 1, and stages 2-4 (the search without its sampling seed) only if it finds nothing
+        clear. ``report["search"]`` then has ``first`` True and the LfD's ``lfd_depth_m``.
+
+        The search's stages are bounded by budgets (RRT-Connect's validity tests, the swarm
+        sizes), ``time_limit`` only caps them: the same seed gives the same plan unless
+        ``report["search"]["timed_out"]`` says the cap cut the search.
 
         The fitness has no goal term, for positions or poses alike: both endpoints are fixed
         (eq. 8), and the last one is a goal configuration that already has the goal's position and

@@ -26,10 +26,18 @@ the exact whole-arm check (waypoints and sub-steps), within the planner's ``time
    most promising (smooth RBF modification on top of the seed), then the polish refines it; the
    best clear plan (lowest true fitness) wins. This is TrajOpt's and cuRobo's multi-start.
 
-Every candidate is judged by the same exact check as the hybrid's plan; the report
+Where the LfD is far from feasible (deeper than the planner's ``SEARCH_FIRST_DEPTH`` inside an
+obstacle), the planner runs the sampling seed alone before the hybrid, and the other stages after
+the hybrid only if it finds nothing (``only`` and ``skip`` of :func:`global_search`).
+
+Every candidate is judged by the same exact check as the hybrid's plan (a candidate that the
+quick verdict, :meth:`CollisionScene.path_clear`, rejects never becomes a plan); the report
 (``report["search"]``) records every candidate tried, which seed produced the plan and in which
 stage. Everything random draws from a ``numpy.random.Generator`` seeded from the plan's seed
-(OMPL's own generator is seeded from it too), so the same seed gives the same plan.
+(OMPL's own generator is seeded from it too), and every stage is bounded by a budget
+(:data:`RRT_CHECKS` validity tests per RRT-Connect try, :data:`VIA_BUDGETS`, :data:`SEED_SWARM`),
+the time limit being only the cap: the same seed gives the same plan unless the cap cut the search
+(``timed_out``).
 """
 
 from __future__ import annotations

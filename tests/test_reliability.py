@@ -288,6 +288,47 @@ def test_path_clear_is_the_dense_check_verdict(robot):
     assert min(seen.values()) > 0, seen
 
 
+def test_check_path_and_path_clear_on_a_cluttered_panda_scene_equal_the_dense_check():
+    """Seven obstacles, most of them far from most segments (which the advancement then leaves out):
+    check_path's counts, segments and minimum, and path_clear's verdict, equal the dense exact check."""
+    from lfdpso_pin import Box, Sphere
+
+    panda = load_robot("panda")
+    obstacles = [
+        Box.from_size([0.65, 0.0, 0.25], (0.3, 0.6, 0.02)),  # a shelf board
+        Box.from_size([0.65, 0.0, 0.75], (0.3, 0.6, 0.02)),
+        Box.from_size([0.65, 0.31, 0.5], (0.3, 0.02, 0.5)),  # its side walls
+        Box.from_size([0.65, -0.31, 0.5], (0.3, 0.02, 0.5)),
+        Box.from_size([0.0, 0.0, -0.15], (1.5, 1.5, 0.02)),  # a floor below the base
+        Sphere(panda.fk(panda.q_ref), 0.03),  # at the hand of the ready pose: a sweep of joint 1 crosses it
+        Sphere([-0.4, -0.4, 0.6], 0.05),
+    ]
+    scene = CollisionScene(panda, obstacles, r_safe=0.001)
+    rng = np.random.default_rng(2)
+    seen = {"clear": 0, "waypoint": 0, "between": 0}
+    sweep = np.repeat(panda.q_ref[None], 3, axis=0)
+    sweep[:, 0] = [-0.9, -0.5, 0.6]  # in contact between its last two waypoints only
+    paths = [sweep]
+    for _ in range(24):
+        q0 = panda.q_ref + rng.uniform(-0.6, 0.6, 7)
+        steps = rng.uniform(-0.4, 0.4, (int(rng.integers(2, 5)), 7))
+        paths.append(np.clip(q0 + np.cumsum(steps, axis=0), panda.lower, panda.upper))
+    for Q in paths:
+        for k in (3, 25):
+            got, want = scene.check_path(Q, k), _brute_force_check(scene, Q, k)
+            assert scene.path_clear(Q, k) == want["collision_free"]
+            for key, v in want.items():
+                if key == "min_distance" and want["colliding_waypoints"].any():
+                    assert v <= got[key] <= want["waypoint_clearance"].min() and got[key] < 0, key
+                    continue
+                assert np.array_equal(np.asarray(got[key]), np.asarray(v)), key
+            if want["collision_free"]:
+                seen["clear"] += 1
+            else:
+                seen["waypoint" if want["colliding_waypoints"].any() else "between"] += 1
+    assert min(seen.values()) > 0, seen
+
+
 def test_check_path_memory_does_not_grow_with_k(robot, monkeypatch):
     # The dense path of k = 20,000 would be 480 kB plus its distances; chunks of 256 stay far below.
     monkeypatch.setattr(collision, "CHECK_CHUNK", 256)
