@@ -111,7 +111,10 @@ SEARCH_RESERVE = 0.25
 #: scene between them than the LfD's neighbourhood does.
 SEARCH_BUFFER = 0.005
 #: An LfD whose deepest waypoint is more than this (m) inside an obstacle is far from feasible: the
-#: global search's sampling seed runs before the hybrid, which runs only if it finds nothing. ...
+#: global search's sampling seed runs before the hybrid, which runs only if it finds nothing. The
+#: random-sphere scenes of bench_planners (Panda, 3-6 cm spheres on the path) have LfDs 3.0-4.7 cm
+#: deep, all cleared by the hybrid in 0.12-0.28 s; MotionBenchMaker's (first 12 per class) 1-15 cm,
+#: 28/36 deeper than 5 cm, where the hybrid alone costs 2-4 s of CPU and clears about a third.
 SEARCH_FIRST_DEPTH = 0.05
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)

@@ -79,8 +79,9 @@ SEED_SWARM = (10, 5, 0.05)
 VIA_BUDGETS = ((1, 20, 10, 0.4), (1, 30, 15, 0.8), (2, 30, 15, 0.8), (2, 40, 20, 1.2))
 #: Validity tests of one RRT-Connect try (the sampling seed makes up to three): its budget, so that
 #: the same seed gives the same path on a loaded machine too (the time limit is only the cap). At
-#: 45-130 us a test (Panda hulls, MotionBenchMaker scenes) that is 1-3 s; the first tries that
-#: found a path on the first 10 problems per class needed ...
+#: 45-130 us a test (Panda hulls, MotionBenchMaker scenes) that is 1.5-4 s. On the first 10
+#: problems per class the tries that found a path needed 265-25,000 tests (median ~1,700); the
+#: narrow bookshelves where none was found within 30,000 (3 of 10) were then cleared by via points.
 RRT_CHECKS = 30_000
 #: The sampling seed's first motion resolution: MoveIt's default ``longest_valid_segment_fraction``
 #: (0.5 % of the joint space's maximum extent).
