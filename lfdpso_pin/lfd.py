@@ -29,7 +29,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pinocchio as pin
 
 from .demonstrations import min_jerk
 from .errors import InfeasibleError, LfdPsoError, UnreachableError
@@ -45,18 +44,6 @@ GOAL_IK_RESTARTS = 8
 #: problem 10 (pose goal beside a table object): all 5 solutions of the 9 first attempts touched
 #: the scene.
 GOAL_IK_EXTRA = 8
-#: Steps of the self-motion walk, each way, and their length (rad): where every IK solution touches
-#: the scene and the arm has one joint more than the goal constrains (the Panda, a pose goal), the
-#: goal pose is kept while the arm walks along its self-motion (the Jacobian's null space,
-#: re-converged by IK at every step) from the solution nearest to the generalized goal, until a
-#: configuration is clear. Measured on MotionBenchMaker (main, all 298 problems): 7 requests ended
-#: "infeasible" with 1-14 IK solutions, every one touching the scene, while the problem's own goal
-#: configuration, on the same self-motion, is clear.
-GOAL_IK_WALK = (24, 0.1)
-#: Further seeded random restarts when neither the solutions nor their self-motion walks are clear
-#: (each solution found is walked too). On MotionBenchMaker's table_pick 29 the 5 solutions found
-#: first all sat at joint limits on another wrist branch than the problem's own (clear) goal.
-GOAL_IK_MORE = 24
 
 
 def generalizer_query(generalizer, goal: Goal) -> np.ndarray:
@@ -207,27 +194,6 @@ def goal_configuration(
         robot.ik(target, best[0], tol=tol, restarts=0)
         raise UnreachableError(f"no IK solution within the goal tolerances for the goal {goal.describe()}")
     free = [x for x in solutions if x[1]]
-    if not free and clear is not None:
-        # Every solution touches the scene: walk along the self-motion of each (nearest to g first),
-        # and draw GOAL_IK_MORE more restarts, walking from theirs too, until one is clear.
-        tols = (position_tol, orientation_tol)
-        todo, steps, more = sorted(solutions, key=lambda x: x[0]), 0, 0
-        while not free and (todo or more < GOAL_IK_MORE):
-            if not todo:
-                a, _, _ = robot.ik_attempt(target, rng.uniform(lo, hi), tol=tol)
-                attempts, more = attempts + 1, more + 1
-                dp, dr = robot.ik_errors(target, a)
-                if dp <= position_tol and (dr is None or dr <= orientation_tol):
-                    solutions.append((float(np.linalg.norm(a - g)), bool(clear(a)), a))
-                    todo = [solutions[-1]]
-                    if todo[0][1]:
-                        free = todo
-                continue
-            walked, n = _self_motion(robot, target, todo.pop(0)[2], clear, tol, *tols)
-            steps += n
-            if walked is not None:
-                free = [(float(np.linalg.norm(walked - g)), True, walked)]
-        info.update(self_motion_steps=steps, attempts=attempts, solutions=len(solutions))
     if not free:
         raise InfeasibleError(
             f"infeasible request: all {len(solutions)} IK solutions found for the goal {goal.describe()} put the "
@@ -236,37 +202,3 @@ def goal_configuration(
     dist, _, a = min(free, key=lambda x: x[0])
     info["joint_change_rad"] = dist
     return a, info
-
-
-def _self_motion(robot, target, a0, clear, tol, position_tol, orientation_tol):
-    """Walk along the self-motion of the goal from the solution ``a0`` (see :data:`GOAL_IK_WALK`).
-
-    Only for one redundant joint (``nv`` = task dimension + 1): the null space of the end-effector
-    Jacobian is then a line, the walk's direction (kept pointing the same way from step to step).
-    Returns ``(a clear solution or None, steps taken)``.
-    """
-    pose = hasattr(target, "rotation")
-    if robot.nv != (6 if pose else 3) + 1:
-        return None, 0
-    n_steps, step = GOAL_IK_WALK
-    data = robot.model.createData()
-    taken = 0
-    for sign in (1.0, -1.0):
-        a, prev = a0, None
-        for _ in range(n_steps):
-            J = pin.computeFrameJacobian(
-                robot.model, data, robot.configuration(a), robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED
-            )
-            n = np.linalg.svd(J if pose else J[:3])[2][-1]
-            n = n * (sign if prev is None else np.sign(n @ prev) or 1.0)
-            prev = n
-            b, _, _ = robot.ik_attempt(target, np.clip(a + step * n, robot.lower, robot.upper), tol=tol)
-            taken += 1
-            dp, dr = robot.ik_errors(target, b)
-            moved = np.abs(b - a).max()
-            if not (dp <= position_tol and (dr is None or dr <= orientation_tol)) or not 1e-6 < moved <= 4 * step:
-                break  # off the goal, stuck at a joint limit, or jumped to another branch: this way ends
-            a = b
-            if clear(a):
-                return a, taken
-    return None, taken

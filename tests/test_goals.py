@@ -417,45 +417,13 @@ def test_when_no_ik_solution_is_clear_the_demonstrated_goals_seed_it(panda):
     g = panda.q_ref - 0.3
     clear = lambda a: bool(np.linalg.norm(a - q_star) < 0.05)  # noqa: E731
     kw = dict(position_tol=1e-3, orientation_tol=1e-2, clear=clear, r_safe=0.001)
-    import lfdpso_pin.lfd as lfd
-
-    with pytest.MonkeyPatch.context() as mp:  # the demonstrated goals alone (no walk, no more restarts)
-        mp.setattr(lfd, "GOAL_IK_WALK", (0, 0.1))
-        mp.setattr(lfd, "GOAL_IK_MORE", 0)
-        with pytest.raises(InfeasibleError, match="IK solutions"):
-            goal_configuration(panda, goal, g, **kw)
-        far = panda.q_ref + 1.0  # a decoy: tried first only if it were nearer to g
-        a, info = goal_configuration(panda, goal, g, seeds=np.array([far, q_star + 0.01]), **kw)
+    with pytest.raises(InfeasibleError, match="IK solutions"):
+        goal_configuration(panda, goal, g, **kw)
+    far = panda.q_ref + 1.0  # a decoy: tried first only if it were nearer to g
+    a, info = goal_configuration(panda, goal, g, seeds=np.array([far, q_star + 0.01]), **kw)
     assert clear(a) and info["attempts"] > 1 + GOAL_IK_RESTARTS
     dp, dr = gap(panda, a, goal.placement)
     assert dp <= 1e-3 and dr <= 1e-2
     # A clear first solution: the extra seeds are never tried.
     _, info = goal_configuration(panda, goal, q_star + 0.01, seeds=np.array([far]), **kw)
     assert info["attempts"] == 1
-
-
-def test_when_every_ik_solution_touches_the_scene_the_arm_walks_along_its_self_motion(panda):
-    """The elbow of q_star (and of every solution within 0.6 rad of it, on its wrist branch) is
-    inside a 12 cm ball; clear = elbow outside the ball and near q_star (a stand-in for the rest of
-    the scene). The generalized goal is q_star itself: its solution touches, the walk keeps the pose
-    (independent FK) while the elbow swings out of the ball."""
-    from lfdpso_pin.goals import as_goal
-    from lfdpso_pin.lfd import goal_configuration
-
-    q_star = panda.q_ref + np.array([0.3, 0.2, 0.0, 0.2, 0.0, 0.1, 0.0])
-    model = panda.model
-    elbow = model.getFrameId("panda_link4")
-
-    def elbow_at(a):
-        data = model.createData()
-        pin.framesForwardKinematics(model, data, panda.configuration(a))
-        return data.oMf[elbow].translation.copy()
-
-    centre = elbow_at(q_star)
-    clear = lambda a: bool(np.linalg.norm(elbow_at(a) - centre) > 0.12 and np.linalg.norm(a - q_star) < 1.5)  # noqa: E731
-    goal = as_goal(fresh_fk(panda, q_star), panda)
-    kw = dict(position_tol=1e-3, orientation_tol=1e-2, clear=clear, r_safe=0.001)
-    a, info = goal_configuration(panda, goal, q_star, **kw)
-    assert clear(a) and info["self_motion_steps"] > 0
-    dp, dr = gap(panda, a, goal.placement)
-    assert dp <= 1e-3 and dr <= 1e-2
