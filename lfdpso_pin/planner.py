@@ -862,7 +862,7 @@ class LfdPsoPlanner:
             # An adapted waypoint may leave the workspace: keep the closest configuration and report
             # its error, so that every check below is made on what the arm really does (FK of q).
             if np.any(P_mod):
-                q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False)
+                q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False, guesses=q_lfd[1:-1])
             else:
                 q[1:-1], ik_err = q_lfd[1:-1], np.zeros(0)
         else:

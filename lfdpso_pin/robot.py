@@ -698,7 +698,7 @@ class Robot:
             a, q, e, err = a_new, q_new, e_new, err_new
         return a, err, False
 
-    def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, **kwargs):
+    def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, guesses=None, **kwargs):
         """IK of a sequence of positions (N, 3) -> joint angles (N, nv), each warm-started from the previous one.
 
         Parameters
@@ -706,6 +706,12 @@ class Robot:
         strict : bool, default True
             Raise for an unreachable waypoint. With ``False``, return ``(Q, errors)``: the closest
             angles for every waypoint and its position error in metres.
+        guesses : array_like, (N, nq), optional
+            A configuration per waypoint to start its IK from instead of the previous waypoint's
+            solution (e.g. the LfD's configurations, when the targets are a small modification of
+            its end-effector path: most waypoints then converge in a step or none). A waypoint
+            whose guess misses the tolerance is solved again from the previous solution, and the
+            closer of the two is kept.
 
         Raises
         ------
@@ -715,12 +721,24 @@ class Robot:
         """
         targets = as_array(targets, "targets", (None, 3))
         q = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
+        if guesses is not None:
+            guesses = self.angles(self._config(guesses, "guesses", batch=True))
+            if len(guesses) != len(targets):
+                raise RobotLoadError(
+                    f"guesses must hold one configuration per target ({len(targets)}), got {len(guesses)}"
+                )
         restarts = kwargs.pop("restarts", 8) if strict else 0
         max_iter = kwargs.get("max_iter", 2000)
         out = np.empty((len(targets), self.nv))
         errors = np.empty(len(targets))
         for n, p in enumerate(targets):
-            q, errors[n], stuck = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
+            best = None
+            if guesses is not None:
+                best = self._ik_best(p, guesses[n], tol=tol, restarts=0, **kwargs)
+            if best is None or not best[1] <= tol:
+                warm = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
+                best = warm if best is None or warm[1] <= best[1] else best
+            q, errors[n], stuck = best
             if strict and not errors[n] <= tol:
                 self._raise_miss(
                     f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck, tol, max_iter

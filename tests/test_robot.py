@@ -64,6 +64,30 @@ def test_ik_round_trip(name):
         np.testing.assert_allclose(robot.data.oMf[robot.ee_frame_id].translation, target, atol=2e-6)
 
 
+def test_ik_path_from_guesses_reaches_every_target_and_keeps_the_guess_branch(arm):
+    # A smooth joint path and its tip path moved by up to 3 mm (a Cartesian modification): started from the
+    # path's own configurations, each waypoint's IK lands within the tolerance (checked by the hand-written
+    # FK, not by the IK's residual) near its guess; a guess on the other elbow branch still reaches the target
+    # (the solve from the previous waypoint is the fallback only when the guess misses).
+    t = np.linspace(0.0, 1.0, 20)[:, None]
+    Q = np.array([0.1, -0.6, 1.0]) + t * np.array([0.5, 0.3, -0.4])
+    rng = np.random.default_rng(4)
+    targets = np.array([paper_arm_fk(q) for q in Q]) + rng.uniform(-0.003, 0.003, (20, 3))
+    out, err = arm.ik_path(targets, Q[0], strict=False, guesses=Q)
+    assert err.max() <= 1e-6
+    np.testing.assert_allclose([paper_arm_fk(q) for q in out], targets, atol=2e-6)
+    # The same branch as the guess: to first order a tip move dp moves the joints by at most
+    # |dp| / sigma_min(J) (J the position Jacobian at the guess); 2x for the second-order rest.
+    for q, q_out, dp in zip(Q, out, targets - [paper_arm_fk(q) for q in Q], strict=True):
+        J = pin.computeFrameJacobian(arm.model, arm.model.createData(), q, arm.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        sigma = np.linalg.svd(J[:3], compute_uv=False).min()
+        assert np.linalg.norm(q_out - q) <= 2.0 * np.linalg.norm(dp) / sigma
+    strict = arm.ik_path(targets, Q[0], guesses=Q)
+    np.testing.assert_array_equal(strict, out)
+    with pytest.raises(RobotLoadError, match="one configuration per target"):
+        arm.ik_path(targets, Q[0], guesses=Q[:-1])
+
+
 def test_ik_unreachable_raises(arm):
     with pytest.raises(UnreachableError, match="unreachable"):
         arm.ik([0.5, 0.0, 0.0])
