@@ -40,10 +40,48 @@ __all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd
 GOAL_IK_RESTARTS = 8
 #: Seeds of the goal refinement's IK from the demonstrations' own goal configurations (nearest to the
 #: generalized goal first), tried after the random restarts when no solution so far is clear, and
-#: then as many more random restarts, until one is clear. Measured on MotionBenchMaker's table_pick
-#: problem 10 (pose goal beside a table object): all 5 solutions of the 9 first attempts touched
-#: the scene.
+#: then GOAL_IK_RANDOM_EXTRA more random restarts, until one is clear. Measured on MotionBenchMaker's
+#: table_pick problem 10 (pose goal beside a table object): all 5 solutions of the 9 first attempts
+#: touched the scene.
 GOAL_IK_EXTRA = 8
+#: The random restarts after the demonstrations' goal configurations, while no solution is clear.
+#: Measured on table_pick problem 62 (pose goal between two objects): the first 25 attempts gave 12
+#: solutions, all in contact (several pressed against joint limits); 40 random restarts gave 4 clear ones.
+GOAL_IK_RANDOM_EXTRA = 32
+
+
+#: The goal refinement's last resort when every IK solution found puts the arm within R_safe of an
+#: obstacle: each of them (nearest to the generalized goal first, at most GOAL_REPEL_SOLUTIONS) is moved
+#: along its self-motion manifold (the null space of the IK task, :meth:`lfdpso_pin.Robot.ik_null_space`)
+#: down the gradient of the arm's penetration, re-converged on the goal after each step of at most
+#: GOAL_REPEL_STEP rad, for up to GOAL_REPEL_STEPS steps. Measured on MotionBenchMaker's table_pick
+#: (Panda meshes, pose goals beside the table's objects): 5 of its 100 problems had every IK solution in
+#: contact (random DLS restarts converge on that pose in 2-3 of 30); from the first in-contact solution
+#: the null-space descent cleared 3 of the 5 in 6-10 steps (0.04-0.25 s).
+GOAL_REPEL_SOLUTIONS = 4
+GOAL_REPEL_STEPS = 40
+GOAL_REPEL_STEP = 0.05
+
+
+def _repel(robot, target, a, repel, tol: float) -> np.ndarray:
+    """Move angles ``a`` (a solution of ``target``) along its self-motion manifold down ``repel``'s gradient.
+
+    ``repel(a) -> (depth, gradient)``: the arm's summed penetration and its gradient in the angles. Each
+    step is the gradient's component in the task's null space, scaled to at most GOAL_REPEL_STEP rad,
+    clipped to the joint limits and re-converged on the target by one IK descent (so the pose error
+    of a step stays at the IK tolerance). Stops when the depth is zero or the step vanishes.
+    """
+    for _ in range(GOAL_REPEL_STEPS):
+        depth, grad = repel(a)
+        if not depth > 0.0:
+            break
+        V = robot.ik_null_space(target, a)
+        d = -(V.T @ (V @ grad))
+        big = float(np.abs(d).max(initial=0.0))
+        if not big > 1e-12:
+            break
+        a, _, _ = robot.ik_attempt(target, np.clip(a + d * (GOAL_REPEL_STEP / big), robot.lower, robot.upper), tol=tol)
+    return a
 
 
 def generalizer_query(generalizer, goal: Goal) -> np.ndarray:
@@ -116,6 +154,7 @@ def goal_configuration(
     clear=None,
     r_safe: float = 0.0,
     seeds=None,
+    repel=None,
 ) -> tuple[np.ndarray, dict]:
     """The goal configuration (angles) of a request, and what was done to find it.
 
@@ -125,13 +164,17 @@ def goal_configuration(
     metres), seeded with ``g``. That solution is taken when ``clear(angles)`` holds; otherwise
     :data:`GOAL_IK_RESTARTS` seeded random restarts are tried, and among all solutions within the
     tolerances the clear one closest to ``g`` (joint distance) is taken. The restarts' generator is
-    seeded with 0: the goal configuration of a request does not depend on the swarm's seed.
+    seeded with 0: the goal configuration of a request does not depend on the swarm's seed. When
+    every solution is in contact and ``repel`` is given (``repel(angles) -> (depth, gradient)``: the
+    arm's penetration beyond a margin and its gradient), the solutions are moved along their
+    self-motion manifolds away from the obstacles (:data:`GOAL_REPEL_SOLUTIONS`).
 
     Returns
     -------
     angles : ndarray (nv,)
     info : dict
-        ``method`` ("given" or "ik"), ``attempts``, ``solutions`` (within tolerance), ``time_s``
+        ``method`` ("given" or "ik"), ``attempts``, ``solutions`` (within tolerance), ``repelled``
+        (in-contact solutions moved along their self-motion manifolds, 0 unless all were), ``time_s``
         (wall) and ``cpu_time_s`` (this process's CPU time),
         ``generalized_goal_position_error_m`` / ``_orientation_error_rad`` (of ``g``: how far the
         generalizer alone was), ``joint_change_rad`` (from ``g`` to the solution).
@@ -153,12 +196,16 @@ def goal_configuration(
     lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
     hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
     solutions, best, attempts = [], None, 0
+
+    def nearest_turn(a):  # a continuous joint: the turn closest to the generalized goal
+        return np.where(np.isfinite(robot.lower), a, g + np.angle(np.exp(1j * (a - g))))
+
     seeds = np.zeros((0, len(g))) if seeds is None else np.asarray(seeds, dtype=float)
     if seeds.ndim != 2 or seeds.shape[1] != len(g):  # none, or another robot's: no extra seeds
         seeds = np.zeros((0, len(g)))
     seeds = np.clip(seeds[np.argsort(np.linalg.norm(seeds - g, axis=1), kind="stable")][:GOAL_IK_EXTRA], lo, hi)
     first = 1 + GOAL_IK_RESTARTS
-    for k in range(first + len(seeds) + GOAL_IK_EXTRA):
+    for k in range(first + len(seeds) + GOAL_IK_RANDOM_EXTRA):
         if k >= first and any(ok for _, ok, _ in solutions):
             break  # the extra seeds only while nothing is clear
         if k == 0:
@@ -169,8 +216,7 @@ def goal_configuration(
             q0 = rng.uniform(lo, hi)
         a, err, _ = robot.ik_attempt(target, q0, tol=tol)
         attempts += 1
-        # A continuous joint: the turn closest to the generalized goal.
-        a = np.where(np.isfinite(robot.lower), a, g + np.angle(np.exp(1j * (a - g))))
+        a = nearest_turn(a)
         if best is None or err < best[1]:
             best = (a, err)
         dp, dr = robot.ik_errors(target, a)
@@ -180,11 +226,21 @@ def goal_configuration(
         solutions.append((float(np.linalg.norm(a - g)), ok, a))
         if k == 0 and ok:
             break
+    repelled = 0
+    if repel is not None and clear is not None and solutions and not any(ok for _, ok, _ in solutions):
+        for _, _, a in sorted(solutions, key=lambda x: x[0])[:GOAL_REPEL_SOLUTIONS]:
+            a = nearest_turn(_repel(robot, target, a, repel, tol))
+            repelled += 1
+            dp, dr = robot.ik_errors(target, a)
+            if dp <= position_tol and (dr is None or dr <= orientation_tol) and bool(clear(a)):
+                solutions.append((float(np.linalg.norm(a - g)), True, a))
+                break
     g_dp, g_dr = robot.ik_errors(target, g)
     info = {
         "method": "ik",
         "attempts": attempts,
         "solutions": len(solutions),
+        "repelled": repelled,
         "time_s": time.perf_counter() - t0,
         "cpu_time_s": time.process_time() - c0,
         "generalized_goal_position_error_m": g_dp,

@@ -42,6 +42,11 @@ from .swarm import PSO, GaussianSwarm, OptimizeResult
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 
 
+#: Buffer (m) beyond R_safe of the goal refinement's null-space descent out of contact
+#: (:func:`lfdpso_pin.lfd.goal_configuration`'s ``repel``): the goal configuration then keeps a few mm, so
+#: that the motion into it is not born grazing the obstacle.
+GOAL_REPEL_BUFFER = 0.005
+
 #: Sub-steps between waypoints for the end-effector (Cartesian) clearance check.
 CARTESIAN_SUBSTEPS = 10
 
@@ -520,6 +525,7 @@ class LfdPsoPlanner:
             clear=self._configuration_clear if self.space == "joint" else None,
             r_safe=self.r_safe,
             seeds=demonstrated_goals(self.generalizer),
+            repel=self._configuration_repel if self.space == "joint" and self.scene is not None else None,
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
@@ -546,6 +552,12 @@ class LfdPsoPlanner:
             q_goal=q_goal,
             goal_ik=goal_ik,
         )
+
+    def _configuration_repel(self, a) -> tuple[float, np.ndarray]:
+        """The arm's penetration at angles ``a`` beyond R_safe + GOAL_REPEL_BUFFER (summed over obstacles) and its
+        gradient in the angles: the goal refinement's way out of contact."""
+        pen, grad = self.scene.penetration_gradient(np.asarray(a)[None], self.r_safe + GOAL_REPEL_BUFFER)
+        return float(pen.sum()), grad[0].sum(axis=0)
 
     def _configuration_clear(self, a) -> bool:
         """The arm at angles ``a`` is at least R_safe from every obstacle (joint space)."""

@@ -568,6 +568,20 @@ class Robot:
             )
         return as_array(target, "target", (3,))
 
+    def ik_null_space(self, target, a) -> np.ndarray:
+        """Orthonormal basis (k, nv) of the joint motions that leave the IK task unchanged to first order at ``a``.
+
+        The null space of the task Jacobian (the end-effector frame's world-aligned Jacobian, its
+        angular rows weighted as in :meth:`ik` for a pose target), from its SVD: the rows of ``V^T``
+        past its numerical rank (singular values below 1e-9 of the largest). A motion ``V^T c`` moves the
+        arm along its self-motion manifold (7-DoF arm, pose target: k = 1 away from singularities).
+        """
+        target = self.ik_target(target)
+        J = self._task_jacobian(target, self._config(a, "a", batch=False))
+        _, sv, Vt = np.linalg.svd(J)
+        rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))
+        return Vt[rank:]
+
     @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) has an inf error, silently
     def ik_errors(self, target, a) -> tuple[float, float | None]:
         """Position error (m) and, for a pose target, orientation error (rad) of angles ``a``."""

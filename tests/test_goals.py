@@ -427,3 +427,50 @@ def test_when_no_ik_solution_is_clear_the_demonstrated_goals_seed_it(panda):
     # A clear first solution: the extra seeds are never tried.
     _, info = goal_configuration(panda, goal, q_star + 0.01, seeds=np.array([far]), **kw)
     assert info["attempts"] == 1
+
+
+def test_ik_null_space_is_the_task_jacobians_kernel(panda, arm):
+    # Against Pinocchio's own frame Jacobian on a fresh Data: J V^T = 0, V orthonormal, k = nv - task rank.
+    rng = np.random.default_rng(5)
+    for robot, kind, k in ((panda, "pose", 1), (panda, "position", 4), (arm, "position", 0)):
+        for _ in range(5):
+            a = rng.uniform(np.maximum(robot.lower, -2.0), np.minimum(robot.upper, 2.0))
+            M = fresh_fk(robot, a)
+            target = robot.ik_target(M if kind == "pose" else M.translation)
+            V = robot.ik_null_space(target, a)
+            J = pin.computeFrameJacobian(
+                robot.model,
+                robot.model.createData(),
+                robot.configuration(a),
+                robot.ee_frame_id,
+                pin.LOCAL_WORLD_ALIGNED,
+            )
+            assert V.shape == (k, robot.nv)
+            np.testing.assert_allclose(V @ V.T, np.eye(k), atol=1e-12)
+            np.testing.assert_allclose((J if kind == "pose" else J[:3]) @ V.T, 0.0, atol=1e-10)
+
+
+def test_when_every_ik_solution_collides_the_null_space_descent_clears_one(panda, monkeypatch):
+    """A stand-in obstacle on the self-motion manifold: "clear" means joint 1 at least 0.15 rad above the
+    first solution's, and ``repel`` is that hinge's depth and gradient. Without restarts the only solution
+    is in contact (infeasible); the descent moves it along the manifold until it is clear, and the pose
+    stays within the tolerances (checked by Pinocchio's FK on a fresh Data)."""
+    from lfdpso_pin import InfeasibleError, lfd
+    from lfdpso_pin.goals import as_goal
+
+    monkeypatch.setattr(lfd, "GOAL_IK_RESTARTS", 0)
+    monkeypatch.setattr(lfd, "GOAL_IK_RANDOM_EXTRA", 0)
+    q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, -0.3])
+    goal = as_goal(fresh_fk(panda, q_star), panda)
+    kw = dict(position_tol=1e-3, orientation_tol=1e-2, r_safe=0.001)
+    first, _ = lfd.goal_configuration(panda, goal, q_star, **kw)
+    bar = first[0] + 0.15
+    clear = lambda a: bool(a[0] >= bar)  # noqa: E731
+    e0 = np.eye(panda.nv)[0]
+    repel = lambda a: (max(bar + 1e-3 - a[0], 0.0), -e0)  # noqa: E731
+    with pytest.raises(InfeasibleError, match=r"all 1 IK solutions"):
+        lfd.goal_configuration(panda, goal, q_star, clear=clear, **kw)
+    a, info = lfd.goal_configuration(panda, goal, q_star, clear=clear, repel=repel, **kw)
+    assert clear(a) and info["repelled"] == 1 and info["solutions"] == 2
+    dp, dr = gap(panda, a, goal.placement)
+    assert dp <= 1e-3 and dr <= 1e-2
