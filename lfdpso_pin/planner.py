@@ -119,7 +119,8 @@ SEARCH_BUFFER = 0.005
 #: global search's sampling seed runs before the hybrid, which runs only if it finds nothing. The
 #: random-sphere scenes of bench_planners (Panda, 3-6 cm spheres on the path) have LfDs 3.0-4.7 cm
 #: deep, all cleared by the hybrid in 0.12-0.28 s; MotionBenchMaker's (first 12 per class) 1-15 cm,
-#: 28/36 deeper than 5 cm, where the hybrid alone costs 2-4 s of CPU and clears about a third.
+#: 28/36 deeper than 5 cm, where the hybrid alone costs 2-4 s of CPU (on main, hybrid first, it made
+#: 87 of the 281 clear plans of all 298 problems).
 SEARCH_FIRST_DEPTH = 0.05
 #: Swarm size and iterations of the hybrid planner (swarm, then gradient polish): a short global search.
 HYBRID_SWARM = (20, 10)
