@@ -57,8 +57,9 @@ GOAL_IK_RANDOM_EXTRA = 32
 #: GOAL_REPEL_STEP rad, for up to GOAL_REPEL_STEPS steps. Measured on MotionBenchMaker's table_pick
 #: (Panda meshes, pose goals beside the table's objects): 5 of its 100 problems had every IK solution in
 #: contact (random DLS restarts converge on that pose in 2-3 of 30); from the first in-contact solution
-#: the null-space descent cleared 3 of the 5 in 6-10 steps (0.04-0.25 s).
-GOAL_REPEL_SOLUTIONS = 4
+#: the null-space descent cleared 3 of the 5 in 6-10 steps (0.04-0.25 s). On bookshelf_small problem 89
+#: (14 solutions, all in contact) the 6th solution descended was the first to clear.
+GOAL_REPEL_SOLUTIONS = 16
 GOAL_REPEL_STEPS = 40
 GOAL_REPEL_STEP = 0.05
 
