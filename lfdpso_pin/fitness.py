@@ -41,6 +41,7 @@ from collections.abc import Callable, Iterable, Mapping
 
 import numpy as np
 
+from ._curvature import Curvature
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 
@@ -155,6 +156,26 @@ def _huber_hinge(pen: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]
     return np.where(pen < width, pen * pen / (2.0 * width), pen - 0.5 * width), np.minimum(pen / width, 1.0)
 
 
+#: Smallest violation (m or rad) a hinge's Gauss-Newton curvature ``h'(v) / v`` divides by: it bounds the
+#: curvature at 1e6 times the slope where a violation is tiny (the surrogate's Huber hinge never gets there).
+_MODEL_FLOOR = 1e-6
+
+
+def _hinge_curvature(v: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """Curvature ``slope / v`` of a hinge's quadratic model at violations ``v >= 0``: the model's minimum
+    along the violation's gradient is where its linearization reaches zero (the margin), so the Gauss-Newton
+    step of the term alone lands on the margin. It is ``1 / width`` in the Huber hinge's quadratic start (the
+    exact second derivative there) and 0 where ``v = 0``."""
+    return np.where(v > 0.0, slope / np.maximum(v, _MODEL_FLOOR), 0.0)
+
+
+def _l1_curvature(v: np.ndarray, smooth: float) -> np.ndarray:
+    """Curvature ``1 / r``, ``r = sqrt(v^2 + eps^2)``, of the majorizer of the smoothed L1 term at v
+    (iteratively reweighted least squares): ``sqrt(u^2 + eps^2) <= (u^2 + eps^2) / (2 r) + r / 2`` for
+    every u (the AM-GM inequality), with equality and the same slope at u = v."""
+    return 1.0 / np.sqrt(v * v + smooth * smooth)
+
+
 # --------------------------------------------------------------------------- terms
 
 
@@ -205,6 +226,15 @@ class Term:
         """
         raise NotImplementedError(f"{type(self).__name__} has no value_and_grad")
 
+    def quadratic_model(self, P: np.ndarray, P_mod: np.ndarray, smooth: float = 0.0):
+        """:meth:`value_and_grad` of one trajectory (S = 1) and the curvature of a convex quadratic model
+        of the unweighted value there, ``v + g^T s + s^T H s / 2`` in the coordinates of ``P`` (a
+        :class:`~lfdpso_pin._curvature.Curvature`, or None for H = 0). The Gauss-Newton polish
+        (:func:`lfdpso_pin.polish.polish`) steps on it. By default H = 0: a term without a model still
+        gets its gradient followed, within the polish's damping.
+        """
+        return (*self.value_and_grad(P, P_mod, smooth), None)
+
     def surrogate(self, buffer: float, midpoints: bool = True) -> Term:
         """The term a local optimizer should descend; ``self`` unless the term is an obstacle count.
 
@@ -248,6 +278,15 @@ class MinModification(Term):
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         v, g = _l1(P_mod / self.length_unit, smooth)
         return v, None, g / self.length_unit
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """The majorizer of the smoothed L1 term (:func:`_l1_curvature`): ``H = diag(1 / (r lu^2))``."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        if smooth <= 0.0:
+            return v, gP, gM, None
+        H = Curvature(*P.shape[1:])
+        H.add_diagonal(_l1_curvature(P_mod[0] / self.length_unit, smooth) / self.length_unit**2)
+        return v, gP, gM, H
 
 
 class MinAcceleration(Term):
@@ -293,6 +332,18 @@ class MinAcceleration(Term):
         g[:, 1:-1] -= 2.0 * ga
         g[:, :-2] += ga
         return v, g, None
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """The majorizer of the smoothed L1 term (:func:`_l1_curvature`) on the accelerations a = s D2 P
+        (eq. 12, s = 1 / (dt^2 lu)): ``H = s^2 D2^T diag(1 / r) D2``, per dimension."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        if smooth <= 0.0:
+            return v, gP, gM, None
+        acc = P[0, 2:] - 2.0 * P[0, 1:-1]
+        acc += P[0, :-2]
+        H = Curvature(*P.shape[1:])
+        H.add_second_difference(_l1_curvature(acc * self._scale, smooth) * self._scale**2)
+        return v, gP, gM, H
 
 
 class SphereObstacles(Term):
@@ -416,6 +467,11 @@ class SphereObstacles(Term):
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
         if self.penalty == "binary":
             return self.value(P, P_mod), None, None
+        return self._depth(P)[:3]
+
+    def _depth(self, P):
+        """value_and_grad of the depth, and per (particle, obstacle, point) the penetration, the hinge's
+        slope and the unit gradient of the penetration in the point."""
         pts = _checked_points(P, self.midpoints)
         diff = pts[:, None, :, :] - self.centers[None, :, None, :]  # (S, O, n, k)
         d = np.linalg.norm(diff, axis=3)
@@ -426,7 +482,19 @@ class SphereObstacles(Term):
         if self.penalty == "graded":
             value += (pen > 0).sum(axis=(1, 2))
         w = -dh / (np.maximum(d, 1e-300) * self.length_unit)
-        return value, _scatter_points(np.einsum("son,sonk->snk", w, diff), P.shape, self.midpoints), None
+        G = _scatter_points(np.einsum("son,sonk->snk", w, diff), P.shape, self.midpoints)
+        return value, G, None, pen, dh, -diff / np.maximum(d, 1e-300)[..., None]
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """Gauss-Newton on the hinge of every (point, sphere) pair: ``H = sum c u u^T / lu``, u the unit
+        gradient of the penetration, c as in :meth:`ArmObstacles.quadratic_model` (the count has no curvature)."""
+        if self.penalty == "binary":
+            return (*self.value_and_grad(P, P_mod, smooth), None)
+        v, gP, gM, pen, dh, unit = self._depth(P)
+        H = Curvature(*P.shape[1:])
+        c = _hinge_curvature(pen[0], dh[0]) / self.length_unit  # (O, n)
+        H.add_points(c.T, unit[0].transpose(1, 0, 2), self.midpoints)
+        return v, gP, gM, H
 
     #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
     hinge_width = 0.0
@@ -545,14 +613,29 @@ class ArmObstacles(Term):
         return self._combine(self._penetration(P[:, 1:-1]))
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
+        return self._depth(P)[:3]
+
+    def _depth(self, P):
+        """value_and_grad, and per (particle, point, obstacle) the penetration, the hinge's slope and the
+        gradient of the penetration in the configuration."""
         pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
         if self.penalty == "binary":
-            return self._combine(pen), None, None
+            return self._combine(pen), None, None, pen, None, grad
         self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
         h, dh = _huber_hinge(pen, self.hinge_width)
         value = self._combine(h)  # h > 0 exactly where pen > 0, so the count is unchanged
         G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
-        return value, _scatter_points(G, P.shape, self.midpoints), None
+        return value, _scatter_points(G, P.shape, self.midpoints), None, pen, dh, grad
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """Gauss-Newton on the hinge of every (configuration, obstacle) pair: ``H = sum c g g^T / lu``,
+        g the pair's ``CollisionScene.penetration_gradient`` and ``c = h'/pen`` (:func:`_hinge_curvature`)."""
+        v, gP, gM, pen, dh, grad = self._depth(P)
+        if dh is None:
+            return v, gP, gM, None
+        H = Curvature(*P.shape[1:])
+        H.add_points(_hinge_curvature(pen[0], dh[0]) / self.length_unit, grad[0], self.midpoints)
+        return v, gP, gM, H
 
     #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
     hinge_width = 0.0
@@ -607,6 +690,17 @@ class JointLimits(Term):
         g = (P > self.upper).astype(float)
         g -= P < self.lower
         return self.value(P, P_mod), g, None
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """Gauss-Newton on the hinge of every violated limit (:func:`_hinge_curvature`): a step of the term
+        alone lands on the limit."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        viol = np.maximum(np.maximum(self.lower - P[0], P[0] - self.upper), 0.0)
+        if not viol.any():  # the polish's raw phase keeps the limits as bounds: no violation
+            return v, gP, gM, None
+        H = Curvature(*P.shape[1:])
+        H.add_diagonal(_hinge_curvature(viol, np.ones_like(viol)))
+        return v, gP, gM, H
 
 
 class Reach(Term):

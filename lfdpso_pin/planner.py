@@ -123,12 +123,13 @@ class LfdPsoPlanner:
     every interior waypoint, ``P = P_lfd + P_mod`` with both endpoints fixed (eq. 7-8), to
     minimize the weighted fitness of eq. (9)/(14).
 
-    By default the planner is a hybrid (``polish="lbfgsb"``): a short swarm (20 particles x 10
-    iterations) is the global search, then the best particle is polished by L-BFGS-B on the
-    analytic gradient of the fitness (:mod:`lfdpso_pin.polish`), on the raw waypoints with the
-    joint limits as bounds. When the LfD trajectory is already clear, it is returned at once
-    (report ``result_stage = "lfd"``). ``polish=False`` with ``optimizer="pso"`` is the paper's
-    algorithm (100 x 200 by default).
+    By default the planner is a hybrid (``polish="gauss-newton"``): a short swarm (20 particles x 10
+    iterations) is the global search, then the best particle is polished on the analytic gradient
+    of the fitness (:mod:`lfdpso_pin.polish`): in joint space by Gauss-Newton in the swarm's
+    smooth parameterization, then by L-BFGS-B on the raw waypoints with the joint limits as
+    bounds; in Cartesian space by Gauss-Newton on the raw waypoints. When the LfD trajectory is
+    already clear, it is returned at once (report ``result_stage = "lfd"``). ``polish=False``
+    with ``optimizer="pso"`` is the paper's algorithm (100 x 200 by default).
 
     Every setting below is read-only once the planner is built (the scene, the fitness and the memory
     check are built from them): build another planner to change one, or use :meth:`with_obstacles`.
@@ -153,9 +154,13 @@ class LfdPsoPlanner:
         (one particle at ``x0``), so a plan is never worse than the LfD trajectory.
     particles, iterations : int, optional
         Swarm size and iterations; default 20 x 10 with the polish, 100 x 200 without.
-    polish : {"lbfgsb", "chomp"} or bool, default True
-        Local optimizer run after the swarm on the analytic gradient (True = "lbfgsb", which
-        measured better than the CHOMP step); False: the swarm alone.
+    polish : {"gauss-newton", "lbfgsb", "chomp"} or bool, default True
+        Local optimizer run after the swarm on the analytic gradient; False: the swarm alone.
+        True = "gauss-newton": Levenberg-Marquardt steps on the terms' quadratic models, except
+        on the raw joint waypoints, which keep L-BFGS-B (see :meth:`_polish_stage`);
+        "lbfgsb": L-BFGS-B in every phase; "chomp": CHOMP's step on the raw waypoints (the
+        smooth phase is L-BFGS-B's). The polish's report entry names each phase's method
+        (``method_phases``).
     polish_buffer : float, optional
         Extra obstacle margin (m) of the polish's surrogate, so that its optimum lies strictly
         outside ``R_safe``; default ``r_safe / 2``.
@@ -576,7 +581,8 @@ class LfdPsoPlanner:
         2. ``"swarm"``: the swarm over the modification, seeded with the zero modification.
         3. ``"polish"``: the gradient polish of the swarm's best (kept only if the true fitness
            improves); its entry also says why each phase stopped (``stop`` for the last,
-           ``stop_phases`` by phase; see :attr:`lfdpso_pin.polish.PolishResult.stop`).
+           ``stop_phases`` by phase; see :attr:`lfdpso_pin.polish.PolishResult.stop`) and which
+           method ran it (``method_phases``).
         4. Only when that plan fails the exact check (the hybrid in joint space, ``search=True``):
            the global search of :mod:`lfdpso_pin.search`, stages ``"sampling-seed"``,
            ``"via-point"`` and ``"retarget"``, within ``time_limit``. Its first clear plan is the result
@@ -656,7 +662,7 @@ class LfdPsoPlanner:
             if res.fun < f_best:
                 P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
             if self.polish and prob.fitness.has_gradient:
-                pol, pmod, dt, stops = self._polish_stage(prob, P_mod)
+                pol, pmod, dt, stops, methods = self._polish_stage(prob, P_mod)
                 stages.append(
                     dict(
                         stage="polish",
@@ -666,6 +672,7 @@ class LfdPsoPlanner:
                         converged=bool(pol.converged),
                         stop=pol.stop,
                         stop_phases=stops,
+                        method_phases=methods,
                         accepted=bool(pol.accepted),
                         time_s=dt,
                         fitness=float(pol.fun),
@@ -754,7 +761,7 @@ class LfdPsoPlanner:
         """The global search (:func:`search.global_search`) on this plan's fitness, polish and exact check."""
 
         def polish(P_mod):
-            pol, mod, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
+            pol, mod, _, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
             return mod.decode(pol.x), int(pol.n_evaluations)
 
         def finish(P_mod, fun, n):
@@ -811,19 +818,30 @@ class LfdPsoPlanner:
         :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
         global search's seeds: an RBF fit would smooth away their detours); ``buffer`` overrides
         ``polish_buffer``.
+
+        ``polish="gauss-newton"`` runs Gauss-Newton (:func:`polish.polish`) in the smooth phase and
+        on Cartesian waypoints, and keeps L-BFGS-B on the raw joint waypoints: a configuration's
+        obstacle term is its closest link's, and where that link switches between steps the model of
+        the one link's distance is optimistic, so the damping holds the steps to ~1 % of their
+        improvement (1 of 20 Panda scenes ended 1.7x worse with Gauss-Newton there). Measured in one
+        run on ``bench_planners``' 20 scenes per robot (seed 0), median polish evaluations / median
+        final fitness, L-BFGS-B in both phases -> Gauss-Newton then L-BFGS-B: Panda 152 / 18.74 ->
+        116 / 18.67, paper arm 172 / 38.40 -> 124 / 37.29, every plan clear (Gauss-Newton in both
+        phases: 111 / 18.12 and 170 / 35.91).
         """
         t0 = time.perf_counter()
         pol = None
         both = self.polish_space == "both" and self.space == "joint" and not raw
         if self.polish_space in ("swarm", "both") and not raw:
             mod = prob.modification
+            smooth_method = "gauss-newton" if self.polish == "gauss-newton" else "lbfgsb"  # CHOMP: raw only
             opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
             pol = _polish(
-                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method="lbfgsb", buffer=self.polish_buffer, **opts
+                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=smooth_method, buffer=self.polish_buffer, **opts
             )
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
-                return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}
+                return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}, {"swarm": smooth_method}
         mod = RawModification(*prob.P_lfd.shape)
         buffer = self.polish_buffer if buffer is None else buffer
         bounds = None
@@ -833,13 +851,16 @@ class LfdPsoPlanner:
         # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
         # alone are checked (half the configurations); the exact check below guards the result.
         raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
+        raw_method = self.polish
+        if raw_method == "gauss-newton" and self.space == "joint":
+            raw_method = "lbfgsb"  # see the docstring: Gauss-Newton's model misses the closest link's switch
         opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
         pol2 = _polish(
             prob.fitness,
             prob.P_lfd,
             mod,
             mod.fit(P_mod),
-            method=self.polish,
+            method=raw_method,
             bounds=bounds,
             buffer=buffer,
             **opts,
@@ -850,7 +871,8 @@ class LfdPsoPlanner:
             pol2.fun_start = pol.fun_start
             pol2.accepted = pol2.fun < pol.fun_start
         stops = {"raw": pol2.stop} if pol is None else {"swarm": pol.stop, "raw": pol2.stop}
-        return pol2, mod, time.perf_counter() - t0, stops
+        methods = {"raw": raw_method} if pol is None else {"swarm": smooth_method, "raw": raw_method}
+        return pol2, mod, time.perf_counter() - t0, stops, methods
 
     def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
         """Joint trajectory, checks and report of the chosen modification."""
@@ -985,7 +1007,7 @@ class LfdPsoPlanner:
 
 def _polish_method(polish):
     if polish is True:
-        return "lbfgsb"
+        return "gauss-newton"
     if polish is False or polish is None:
         return None
     if polish in POLISH_METHODS:

@@ -15,18 +15,27 @@ optimizer on the gradient finishes the job in a few dozen evaluations. What it d
 The result is accepted only if the TRUE fitness (counts, kinks and all) improves on the start, so a
 polish never makes a plan worse.
 
-Two methods, measured on the same starts (``benchmarks/bench_optimizers.py``):
+Three methods, measured on the same starts (``benchmarks/bench_optimizers.py``, ``bench_planners.py``):
 
 * ``"lbfgsb"``: SciPy's L-BFGS-B with the joint limits as bounds (the default: it measured better,
   after the same 20 x 10 swarm on the paper arm, median fitness / SLSQP 1.09 against CHOMP's 1.37
   in Cartesian space over 100 runs, and 1.48 against 1.87 in joint space over 10 runs);
+* ``"gauss-newton"``: Levenberg-Marquardt on a convex quadratic model of every term
+  (:meth:`lfdpso_pin.fitness.Term.quadratic_model`): the smoothed L1 terms by their IRLS majorizer,
+  the obstacle, joint-limit hinges by Gauss-Newton on their linearized violation; one banded
+  (raw waypoints: bandwidth 2 d) or small dense (RBF) Cholesky solve per trial, no line search.
+  Where the model holds it takes ~0.3-0.7x the evaluations of L-BFGS-B at a lower fitness
+  (``lfdpso_pin.planner.LfdPsoPlanner._polish_stage`` has the numbers); TrajOpt's sequential
+  convex steps are the idea, without its QP solver;
 * ``"chomp"``: CHOMP's covariant gradient step ``x <- x - eta A^-1 g`` with the smoothness metric
   ``A = K^T K`` (K: first differences of the interior waypoints, fixed ends), projected onto the
   bounds, with a backtracking step size. Raw (waypoint) parameterization only.
 
-Both stop on convergence: once the surrogate's obstacle terms are zero and the relative decrease
+All stop on convergence: once the surrogate's obstacle terms are zero and the relative decrease
 stays below ``tol`` for ``patience`` iterations in a row. L-BFGS-B also stops at its first failed
-line search (``maxls`` evaluations without a Wolfe step), at the last iterate.
+line search (``maxls`` evaluations without a Wolfe step), at the last iterate; Gauss-Newton when
+``_GN_TRIALS`` damped trials in a row did not decrease the surrogate, or a step is below
+``_GN_XTOL``.
 """
 
 from __future__ import annotations
@@ -34,15 +43,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import LinAlgError, cho_factor, cho_solve
+from scipy.linalg.lapack import dpbsv
 from scipy.optimize import minimize
 
+from ._curvature import Curvature
 from ._validation import check_positive
 from .errors import LfdPsoError
 from .fitness import ArmObstacles, Fitness, RawModification, SphereObstacles
 
 __all__ = ["PolishResult", "polish", "POLISH_METHODS"]
 
-POLISH_METHODS = ("lbfgsb", "chomp")
+POLISH_METHODS = ("lbfgsb", "chomp", "gauss-newton")
 
 
 @dataclass
@@ -113,18 +125,42 @@ class _Problem:
     def __call__(self, x):
         P_mod = self.mod.decode(x[None])
         f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
+        self._evaluated()
+        return float(f[0]), self.mod.pullback(g)[0]
+
+    def model(self, x):
+        """Surrogate value, gradient in x and the curvature of its quadratic model in P's coordinates
+        (the sum of the weighted :meth:`Term.quadratic_model` curvatures)."""
+        P_mod = self.mod.decode(x[None])
+        P = self.P_lfd + P_mod
+        total, grad, H = 0.0, np.zeros_like(P), Curvature(*P.shape[1:])
+        for term in self.sur.terms:
+            w = term.weight
+            if w == 0.0:
+                continue
+            v, gP, gM, Ht = term.quadratic_model(P, P_mod, self.smooth)
+            total += w * float(v[0])
+            for g in (gP, gM):
+                if g is not None:
+                    grad += w * g
+            if Ht is not None:
+                H.add(Ht, w)
+        self._evaluated()
+        return total, self.mod.pullback(grad)[0], H
+
+    def _evaluated(self) -> None:
         self.n_eval += 1
         # Clear: every waypoint outside the TRUE margin (the surrogate's is `buffer` larger).
         self.last_clear = all(
             t.last_max_depth[0] < self.buffer or t.last_max_depth[0] == 0.0 for t in self.obstacle_terms
         )
-        return float(f[0]), self.mod.pullback(g)[0]
 
-    def step_done(self, f: float) -> None:
-        """Record an iteration; raise :class:`_Converged` when the rule is met."""
+    def step_done(self, f: float, damped: bool = False) -> None:
+        """Record an iteration; raise :class:`_Converged` when the rule is met. A ``damped`` step (held
+        back by the damping, not by the model) never counts as no progress."""
         prev = self.history[-1] if len(self.history) > self.stage_start else np.inf
         self.history.append(f)
-        small = prev - f <= self.tol * max(1.0, abs(f))
+        small = not damped and prev - f <= self.tol * max(1.0, abs(f))
         self.quiet = self.quiet + 1 if (small and self.last_clear) else 0
         if self.quiet >= self.patience:
             raise _Converged
@@ -157,7 +193,7 @@ def polish(
     modification : RawModification or RBFModification
     x0 : array_like, (D,)
         Start parameters (e.g. the swarm's best particle).
-    method : {"lbfgsb", "chomp"}
+    method : {"lbfgsb", "gauss-newton", "chomp"}
     bounds : (lo, hi), optional
         Box on the parameters, each (D,) (e.g. joint limits minus ``P_lfd`` for raw joint waypoints).
     smooth : float or sequence of float, default (1e-2, 1e-3)
@@ -178,9 +214,9 @@ def polish(
         The obstacle terms also check the segment midpoints, so that the optimizer cannot move
         two waypoints to either side of an obstacle (the fitness of eq. 13 sees waypoints only).
     maxls : int, default 20
-        Most function evaluations of one L-BFGS-B line search (SciPy's default 20); CHOMP ignores it.
+        Most function evaluations of one L-BFGS-B line search (SciPy's default 20); CHOMP and Gauss-Newton ignore it.
     maxcor : int, default 10
-        Correction pairs of L-BFGS-B's limited-memory Hessian (SciPy's default 10); CHOMP ignores it.
+        Correction pairs of L-BFGS-B's limited-memory Hessian (SciPy's default 10); CHOMP and Gauss-Newton ignore it.
 
     Returns
     -------
@@ -216,6 +252,8 @@ def polish(
         prob.smooth, prob.quiet, prob.stage_start = eps, 0, len(prob.history)
         if method == "lbfgsb":
             x, k, stop = _lbfgsb(prob, x, lo, hi, max_iter, prob_maxls, prob_maxcor)
+        elif method == "gauss-newton":
+            x, k, stop = _gauss_newton(prob, x, lo, hi, max_iter)
         else:
             x, k, stop = _chomp(prob, x, lo, hi, max_iter)
         n_it += k
@@ -320,3 +358,128 @@ def _chomp(prob: _Problem, x0, lo, hi, max_iter):
         except _Converged:
             return x, it, "converged"
     return x, max_iter, "max_iter"
+
+
+#: Most damped trials of one Gauss-Newton iteration before it gives up ("line_search"): the damping grows 10x
+#: per trial, so the last trial's step is ~1e-8 of the first.
+_GN_TRIALS = 8
+#: Smallest damping, relative to the model's diagonal (Marquardt's scaling), and the first. Measured with
+#: Gauss-Newton in both phases on 8 Panda / 8 paper-arm scenes of ``bench_planners`` (median polish
+#: evaluations): 1e-3: 87 / 110; 1e-4: 94 / 138; 1e-5: 100 / 160. Without a floor (undamped after a good
+#: step) the undamped step ran ~0.4 rad into an obstacle pair the model does not yet see, and every other
+#: evaluation was wasted.
+_GN_DAMPING = 1e-3
+#: A step that moves no parameter by more than this is no step: converged ("optimizer").
+_GN_XTOL = 1e-10
+
+
+class _System:
+    """The model's curvature in the polish's parameters x; solves the damped Newton system on the free ones.
+
+    Raw waypoints keep the banded layout (:meth:`Curvature.banded`, bandwidth 2 d); an RBF
+    parameterization (P = B W) projects it onto its K d parameters, a small dense matrix.
+    """
+
+    def __init__(self, H: Curvature, projector):
+        self.banded = projector is None
+        if self.banded:
+            self.A = H.banded(1, H.n_waypoints - 1)
+            self.u = 2 * H.dim
+            self.diag = self.A[self.u].copy()
+        else:
+            self.A = H.project(projector)
+            self.diag = np.diag(self.A).copy()
+        # Marquardt's damping scale; a parameter that no term curves (diag 0) gets the mean's.
+        positive = self.diag[self.diag > 0.0]
+        self.scale = np.where(self.diag > 0.0, self.diag, positive.mean() if positive.size else 1.0)
+
+    def solve(self, rhs, lam: float, fixed) -> np.ndarray:
+        """``(A + lam diag) s = rhs`` with ``s = 0`` on the fixed parameters (at a bound the gradient
+        pushes against: a projected Newton step)."""
+        rhs = np.where(fixed, 0.0, rhs)
+        if self.banded:
+            ab = self.A.copy()
+            ab[self.u] += lam * self.scale
+            F = np.flatnonzero(fixed)
+            if F.size:  # an identity row and column for every fixed parameter
+                ab[:, F] = 0.0
+                for k in range(1, self.u + 1):
+                    cols = F + k
+                    ab[self.u - k, cols[cols < ab.shape[1]]] = 0.0
+                ab[self.u, F] = 1.0
+            # LAPACK's banded Cholesky solve directly: solveh_banded's checks cost ~20 us a call here.
+            _, s, info = dpbsv(ab, rhs, overwrite_ab=True)
+            if info != 0:
+                raise LinAlgError(f"dpbsv: info {info}")
+            return s
+        A = self.A + np.diag(lam * self.scale)
+        F = np.flatnonzero(fixed)
+        A[F, :] = 0.0
+        A[:, F] = 0.0
+        A[F, F] = 1.0
+        return cho_solve(cho_factor(A, check_finite=False), rhs, check_finite=False)
+
+
+def _gauss_newton(prob: _Problem, x0, lo, hi, max_iter):
+    """Levenberg-Marquardt on the terms' quadratic models (:meth:`Term.quadratic_model`).
+
+    Each iteration solves ``(H + lam D) s = -g`` (D = diag(H)) on the parameters that no bound stops,
+    clips ``x + s`` to the bounds, and accepts it if the surrogate decreases, one evaluation per trial;
+    otherwise it multiplies ``lam`` by 10 and tries again (at most ``_GN_TRIALS`` times: "line_search").
+    After an accepted step ``lam`` shrinks 3x when the decrease was > 3/4 of the model's prediction
+    (down to ``_GN_DAMPING``) and doubles when it was < 1/4 (measured against 10x shrinking and
+    Nielsen's rule on the scenes of ``_GN_DAMPING``: 100 / 154 evaluations against 110 / 162 and
+    116 / 173). The L1 terms' model is a majorizer, so their step always descends; the damping is for
+    the obstacles' Gauss-Newton model (linearized distances; pairs that switch on, or a closest link
+    that switches). A step held back by the damping never counts towards the convergence rule.
+    """
+    x = x0.copy()
+    f, g, H = prob.model(x)
+    lam = _GN_DAMPING
+    projector = None if isinstance(prob.mod, RawModification) else Curvature.projector(prob.mod.basis)
+    for it in range(1, max_iter + 1):
+        system = _System(H, projector)
+        fixed = np.zeros(x.shape, dtype=bool)
+        if lo is not None:
+            fixed = ((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0))
+        for _ in range(_GN_TRIALS):
+            try:
+                s = system.solve(-g, lam, fixed)
+            except (LinAlgError, ValueError):  # not positive definite (no curvature somewhere): damp
+                lam *= 10.0
+                continue
+            x_new = x + s
+            if lo is not None:
+                np.clip(x_new, lo, hi, out=x_new)
+            step = x_new - x
+            if np.abs(step).max(initial=0.0) <= _GN_XTOL:
+                return x, it, "optimizer"
+            f_new, g_new, H_new = prob.model(x_new)
+            if f_new < f:
+                damped = lam > _GN_DAMPING
+                predicted = -(g @ step + 0.5 * step @ _apply(system, H, step))
+                ratio = (f - f_new) / predicted if predicted > 0.0 else 0.0
+                if ratio > 0.75:  # the model predicted well: trust it more
+                    lam = max(lam / 3.0, _GN_DAMPING)
+                elif ratio < 0.25:
+                    lam *= 2.0
+                break
+            lam *= 10.0
+        else:
+            return x, it, "line_search"
+        x, f, g, H = x_new, f_new, g_new, H_new
+        try:
+            prob.step_done(f, damped)
+        except _Converged:
+            return x, it, "converged"
+    return x, max_iter, "max_iter"
+
+
+def _apply(system: _System, H: Curvature, s) -> np.ndarray:
+    """``H s`` in the parameters (for the model's predicted decrease)."""
+    if not system.banded:
+        return system.A @ s
+    N, d = H.n_waypoints, H.dim
+    full = np.zeros((N, d))
+    full[1:-1] = s.reshape(N - 2, d)
+    return H.matvec(full)[1:-1].ravel()

@@ -19,7 +19,7 @@ MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
 LAYERS = [
     {"errors"},
     {"_memory"},  # _io bounds what it reads by the memory available
-    {"_validation", "_io", "_blas", "_inside"},
+    {"_validation", "_io", "_blas", "_inside", "_curvature"},
     {"robot", "obstacles", "goals"},
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
