@@ -5,10 +5,12 @@ the LfD end-effector path, clear of start and goal (paper arm: r 2-4 cm, R_safe 
 scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes from the LfD start
 ``q_lfd[0]`` to the LfD goal configuration ``q_lfd[-1]``.
 
-* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the L-BFGS-B polish on
-  the analytic gradient; RBF, graded penalty), seed 0; planning time = ``plan.report["wall_time_s"]``
-  (GPR prediction, swarm, polish, checks); the per-stage evaluations and times come from
-  ``plan.report["stages"]``;
+* ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the polish on the
+  analytic gradient: Gauss-Newton in the RBF parameterization, L-BFGS-B on the raw waypoints; RBF, graded
+  penalty), seed 0; planning time = ``plan.report["wall_time_s"]`` (GPR prediction, swarm, polish,
+  checks); the per-stage evaluations and times come from ``plan.report["stages"]``;
+* ours hybrid with ``polish="lbfgsb"`` (L-BFGS-B in both phases: the default before Gauss-Newton), on
+  the same scenes and seed, for the ratio of the two polishes within one run;
 * ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
 * OMPL 2.x RRT-Connect + ``PathSimplifier.simplify(path, 1 s)`` as its users run it
   (``harness.OmplBaseline``): the validity checker is one C++ call per state,
@@ -59,13 +61,14 @@ from lfdpso_pin.errors import ExtrapolationWarning
 GOAL_TOL = 0.005  # m
 CHECK_STEP = 0.001  # m of link travel between two checks of the independent checker
 METHODS = (
-    "ours hybrid (default: PSO 20 x 10 + L-BFGS-B polish)",
+    "ours hybrid (default: PSO 20 x 10 + Gauss-Newton / L-BFGS-B polish)",
     "OMPL RRT-Connect + simplify, as users run it (MoveIt resolution)",
     "OMPL RRT-Connect + simplify, strict (R_safe / 2 link travel)",
     "LfD (no obstacles)",
     "ours swarm only (PSO 100 x 200, --no-polish)",
+    'ours hybrid, polish="lbfgsb" (L-BFGS-B in both phases)',
 )
-HYBRID, OMPL, OMPL_STRICT, LFD, SWARM = METHODS
+HYBRID, OMPL, OMPL_STRICT, LFD, SWARM, HYBRID_LBFGSB = METHODS
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -133,7 +136,9 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
             )
         )
         # Ours: the hybrid (default) and the swarm alone.
-        runs = ((HYBRID, {}), (SWARM, dict(kw_swarm, polish=False))) if sc.index < swarm_scenes else ((HYBRID, {}),)
+        runs = [(HYBRID, {}), (HYBRID_LBFGSB, dict(polish="lbfgsb"))]
+        if sc.index < swarm_scenes:
+            runs.append((SWARM, dict(kw_swarm, polish=False)))
         for label, kw in runs:
             planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space="joint", r_safe=sc.r_safe, **kw)
             with warnings.catch_warnings():
@@ -240,6 +245,17 @@ def render(rows, name, n_scenes, cfg_note) -> str:
         f"{C.fmt(_med(hyb, 'fitness'), '.4g')}, swarm only "
         f"{C.fmt(_med([r for r in rows if r['method'] == SWARM], 'fitness'), '.4g')}."
     )
+    lb = {(r["robot"], r["scene"]): r for r in rows if r["method"] == HYBRID_LBFGSB}
+    pairs = [(r, lb[(r["robot"], r["scene"])]) for r in hyb if (r["robot"], r["scene"]) in lb]
+    if pairs:
+        cap += (
+            f" Against the L-BFGS-B polish on the same scenes: median plan time "
+            f"{_med([r for r in rows if r['method'] == HYBRID_LBFGSB], 'time'):.3g} s, per-scene ratio of plan times "
+            f"(default / L-BFGS-B) median {np.median([a['time'] / b['time'] for a, b in pairs]):.3f}, of polish "
+            f"evaluations {np.median([a['polish_n_evaluations'] / b['polish_n_evaluations'] for a, b in pairs]):.3f}"
+            f", of final fitness {np.median([a['fitness'] / b['fitness'] for a, b in pairs]):.3f} (worst "
+            f"{max(a['fitness'] / b['fitness'] for a, b in pairs):.3f})."
+        )
     for label, what in ((OMPL, "as users run it"), (OMPL_STRICT, "strict")):
         rs = [r for r in rows if r["method"] == label and "solve_s" in r]
         states = [(r["raw_states"], r["simplified_states"]) for r in rs if "raw_states" in r]
@@ -263,7 +279,7 @@ def plot(rows, robots, path):
         ("clearance", "min clearance [m]", False),
     ]
     fig, axes = plt.subplots(len(robots), len(keys), figsize=(4.2 * len(keys), 3.6 * len(robots)), squeeze=False)
-    short = ["hybrid", "OMPL", "OMPL strict", "LfD", "swarm"]
+    short = ["hybrid", "OMPL", "OMPL strict", "LfD", "swarm", "hybrid L-BFGS-B"]
     for a, name in zip(axes, robots):
         for ax, (k, label, log) in zip(a, keys):
             data = [
