@@ -8,9 +8,10 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 * ours: ``PSO`` (constriction) and ``GaussianSwarm``, raw and RBF parameterization, binary (the
   paper's eq. 13) and graded penalty, initial sigma, velocity clamp and seed as the planner sets them;
 * ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
-  modification, then L-BFGS-B on the analytic gradient); its wall time is the swarm + polish stages of
-  ``report["stages"]``, its evaluations those of every stage (far below the others' budget), and its
-  result the executed trajectory of the plan;
+  modification, then the polish on the analytic gradient: Gauss-Newton, and L-BFGS-B on raw joint
+  waypoints), and with ``polish="lbfgsb"`` (L-BFGS-B in every phase) or ``"chomp"``; its wall time is
+  the swarm + polish stages of ``report["stages"]``, its evaluations those of every stage (far below the
+  others' budget), and its result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
   documented (no ``init_pos``: particles start at U(0, 1), initial velocities U(0, 1)), then with
   ``init_pos`` = N(0, sigma^2) (velocities still U(0, 1)), then tuned: constriction coefficients,
@@ -215,7 +216,7 @@ def plot_convergence(curves, path):
     fig, axes = plt.subplots(1, len(curves), figsize=(6 * len(curves), 4), squeeze=False)
     for ax, (mode, c) in zip(axes[0], curves.items()):
         ax.loglog(*c["swarm"], label="swarm alone (PSO 100 x 200)")
-        ax.loglog(*c["hybrid"], "o-", label="hybrid (PSO 20 x 10, then L-BFGS-B)")
+        ax.loglog(*c["hybrid"], "o-", label="hybrid (PSO 20 x 10, then the default polish)")
         ax.set_xlabel("wall time [s]")
         ax.set_ylabel("best fitness")
         ax.set_title(f"{mode} space, paper arm, scene 0")
