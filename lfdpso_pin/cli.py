@@ -605,7 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="after a short swarm, polish the best trajectory on the analytic gradient of the fitness "
-        "(Gauss-Newton, and L-BFGS-B on raw joint waypoints; default); --no-polish runs the paper's swarm alone",
+        "(joint space: Gauss-Newton, then L-BFGS-B on the raw waypoints; Cartesian: L-BFGS-B; default); "
+        "--no-polish runs the paper's swarm alone",
     )
     plan.add_argument(
         "--particles", type=int, default=None, help="swarm size (default 20 with --polish, 100 with --no-polish)"

@@ -123,11 +123,11 @@ class LfdPsoPlanner:
     every interior waypoint, ``P = P_lfd + P_mod`` with both endpoints fixed (eq. 7-8), to
     minimize the weighted fitness of eq. (9)/(14).
 
-    By default the planner is a hybrid (``polish="gauss-newton"``): a short swarm (20 particles x 10
+    By default the planner is a hybrid (``polish=True``): a short swarm (20 particles x 10
     iterations) is the global search, then the best particle is polished on the analytic gradient
     of the fitness (:mod:`lfdpso_pin.polish`): in joint space by Gauss-Newton in the swarm's
     smooth parameterization, then by L-BFGS-B on the raw waypoints with the joint limits as
-    bounds; in Cartesian space by Gauss-Newton on the raw waypoints. When the LfD trajectory is
+    bounds; in Cartesian space by L-BFGS-B on the raw waypoints. When the LfD trajectory is
     already clear, it is returned at once (report ``result_stage = "lfd"``). ``polish=False``
     with ``optimizer="pso"`` is the paper's algorithm (100 x 200 by default).
 
@@ -156,11 +156,13 @@ class LfdPsoPlanner:
         Swarm size and iterations; default 20 x 10 with the polish, 100 x 200 without.
     polish : {"gauss-newton", "lbfgsb", "chomp"} or bool, default True
         Local optimizer run after the swarm on the analytic gradient; False: the swarm alone.
-        True = "gauss-newton": Levenberg-Marquardt steps on the terms' quadratic models, except
-        on the raw joint waypoints, which keep L-BFGS-B (see :meth:`_polish_stage`);
-        "lbfgsb": L-BFGS-B in every phase; "chomp": CHOMP's step on the raw waypoints (the
-        smooth phase is L-BFGS-B's). The polish's report entry names each phase's method
-        (``method_phases``).
+        "gauss-newton": Levenberg-Marquardt steps on the terms' quadratic models, except on the
+        raw joint waypoints, which keep L-BFGS-B (see :meth:`_polish_stage`); "lbfgsb": L-BFGS-B
+        in every phase; "chomp": CHOMP's step on the raw waypoints (the smooth phase is
+        L-BFGS-B's). True = "gauss-newton" in joint space, "lbfgsb" in Cartesian space (with
+        Gauss-Newton the end effector ended in contact in 5 of 100 ``bench_optimizers`` runs
+        against 1: it ends nearer the margin, where the IK error of the executed path matters).
+        The polish's report entry names each phase's method (``method_phases``).
     polish_buffer : float, optional
         Extra obstacle margin (m) of the polish's surrogate, so that its optimum lies strictly
         outside ``R_safe``; default ``r_safe / 2``.
@@ -246,7 +248,7 @@ class LfdPsoPlanner:
             raise LfdPsoError(f"penalty must be 'graded' or 'binary', got {penalty!r}")
         if parameterization not in ("rbf", "raw"):
             raise LfdPsoError(f"parameterization must be 'rbf' or 'raw', got {parameterization!r}")
-        self.polish = _polish_method(polish)
+        self.polish = _polish_method(polish, space)
         self.polish_space = "both"
         self.polish_options = {}  # extra keywords of polish.polish (smooth, tol, patience, max_iter)
         self.robot = robot
@@ -1005,9 +1007,12 @@ class LfdPsoPlanner:
         }
 
 
-def _polish_method(polish):
+def _polish_method(polish, space: str):
     if polish is True:
-        return "gauss-newton"
+        # Cartesian: Gauss-Newton ends nearer the buffered margin than L-BFGS-B (fitness / SLSQP 1.04 against
+        # 1.07 in bench_optimizers), and the executed path's IK error (~1-2 mm) then put the end effector in
+        # contact in 5 of 100 runs against 1 of 100: the default stays L-BFGS-B there.
+        return "gauss-newton" if space == "joint" else "lbfgsb"
     if polish is False or polish is None:
         return None
     if polish in POLISH_METHODS:

@@ -328,6 +328,11 @@ def test_gauss_newton_in_cartesian_space_is_clear(arm, mpg):
     assert plan.report["ee_collision_free"] and plan.report["result_stage"] == "polish"
 
 
+def test_default_polish_is_gauss_newton_in_joint_space_only(arm, mpg):
+    assert LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint").polish == "gauss-newton"
+    assert LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="cartesian").polish == "lbfgsb"
+
+
 def test_unknown_polish_method_names_gauss_newton(arm, mpg):
     with pytest.raises(LfdPsoError, match="gauss-newton"):
         LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, polish="newton")
