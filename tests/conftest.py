@@ -10,6 +10,9 @@ import pytest
 # Two cores, shared: one BLAS thread per process, so parallel test workers do not oversubscribe them.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
 from lfdpso_pin import MPG, load_robot, make_demonstrations  # noqa: E402
 
 
@@ -31,3 +34,33 @@ def demos(arm):
 @pytest.fixture(scope="session")
 def mpg(demos):
     return MPG().fit(demos.queries, demos)
+
+
+def _coal_clearance(robot, q, spheres, substeps: int = 30) -> float:
+    """Smallest Coal distance of any link to any sphere ``[x, y, z, r]``, at the waypoints of q and at
+    ``substeps`` linear sub-steps between them: brute force, independent of the library's checks."""
+    import coal
+
+    gm = pin.GeometryModel()
+    for go in robot.collision_model.geometryObjects:
+        gm.addGeometryObject(go.copy())
+    n_links = len(gm.geometryObjects)
+    for k, (x, y, z, r) in enumerate(spheres):
+        gm.addGeometryObject(pin.GeometryObject(f"obs{k}", 0, pin.SE3(np.eye(3), np.array([x, y, z])), coal.Sphere(r)))
+        for i in range(n_links):
+            gm.addCollisionPair(pin.CollisionPair(i, n_links + k))
+    gd = gm.createData()
+    q = np.asarray(q, dtype=float)
+    s = np.linspace(0, 1, substeps + 1)[:-1]
+    Q = np.vstack([(q[:-1, None] + s[None, :, None] * (q[1:] - q[:-1])[:, None]).reshape(-1, q.shape[1]), q[-1:]])
+    dmin = np.inf
+    for x in Q:
+        pin.computeDistances(robot.model, robot.data, gm, gd, x)
+        dmin = min(dmin, min(r.min_distance for r in gd.distanceResults))
+    return dmin
+
+
+@pytest.fixture(scope="session")
+def coal_clearance():
+    """:func:`_coal_clearance`: ``coal_clearance(robot, q, spheres, substeps=30)``."""
+    return _coal_clearance

@@ -7,7 +7,6 @@ differences of the true values, ``numpy.linalg.solve`` on the exact normal equat
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from lfdpso_pin import LfdPsoPlanner
@@ -275,32 +274,10 @@ def gn_and_lbfgsb(arm, mpg):
     }
 
 
-def _coal_clearance(arm, q):
-    """Smallest Coal distance from any link to any paper obstacle, at waypoints and 20 sub-steps."""
-    import coal
-
-    gm = pin.GeometryModel()
-    for go in arm.collision_model.geometryObjects:
-        gm.addGeometryObject(go.copy())
-    n_links = len(gm.geometryObjects)
-    for k, (x, y, z, r) in enumerate(PAPER_OBSTACLES):
-        gm.addGeometryObject(pin.GeometryObject(f"obs{k}", 0, pin.SE3(np.eye(3), np.array([x, y, z])), coal.Sphere(r)))
-        for i in range(n_links):
-            gm.addCollisionPair(pin.CollisionPair(i, n_links + k))
-    gd = gm.createData()
-    s = np.linspace(0, 1, 21)[:-1]
-    Q = np.vstack([(q[:-1, None] + s[None, :, None] * (q[1:] - q[:-1])[:, None]).reshape(-1, q.shape[1]), q[-1:]])
-    dmin = np.inf
-    for x in Q:
-        pin.computeDistances(arm.model, arm.data, gm, gd, x)
-        dmin = min(dmin, min(r.min_distance for r in gd.distanceResults))
-    return dmin
-
-
-def test_planner_gauss_newton_plan_is_clear_and_as_good(arm, mpg, gn_and_lbfgsb):
+def test_planner_gauss_newton_plan_is_clear_and_as_good(arm, mpg, gn_and_lbfgsb, coal_clearance):
     gn, lb = gn_and_lbfgsb["gauss-newton"], gn_and_lbfgsb["lbfgsb"]
     assert gn.success and gn.report["polish"] == "gauss-newton"
-    assert _coal_clearance(arm, gn.q) > 0.0
+    assert coal_clearance(arm, gn.q, PAPER_OBSTACLES, 20) > 0.0
     polish_stage = [s for s in gn.report["stages"] if s["stage"] == "polish"][0]
     assert polish_stage["method"] == "gauss-newton" and polish_stage["accepted"]
     assert set(polish_stage["stop_phases"].values()) <= {"converged", "optimizer", "line_search", "max_iter"}

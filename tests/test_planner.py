@@ -1,7 +1,6 @@
 """The planner end to end, checked against independent computations (numpy geometry, Coal by hand)."""
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from lfdpso_pin import Box, LfdPsoPlanner
@@ -86,34 +85,14 @@ def test_same_seed_same_plan(arm, mpg):
     assert not np.array_equal(a.q, c.q)
 
 
-def test_joint_space_is_whole_arm_collision_free(arm, mpg):
+def test_joint_space_is_whole_arm_collision_free(arm, mpg, coal_clearance):
     plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint", particles=60, iterations=120).plan(PAPER_QUERY)
     assert plan.report["arm_colliding_waypoints_lfd"] > 0
     np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
     assert np.all(plan.q >= arm.lower) and np.all(plan.q <= arm.upper)
     # brute force, independent of the library: Coal distances of every link to every sphere,
     # at every waypoint and at 30 sub-steps between waypoints
-    gm = pin.GeometryModel()
-    for go in arm.collision_model.geometryObjects:
-        gm.addGeometryObject(go.copy())
-    import coal
-
-    n_links = len(gm.geometryObjects)
-    for k, (x, y, z, r) in enumerate(PAPER_OBSTACLES):
-        gm.addGeometryObject(pin.GeometryObject(f"obs{k}", 0, pin.SE3(np.eye(3), np.array([x, y, z])), coal.Sphere(r)))
-    for i in range(n_links):
-        for k in range(len(PAPER_OBSTACLES)):
-            gm.addCollisionPair(pin.CollisionPair(i, n_links + k))
-    gd = gm.createData()
-    s = np.linspace(0, 1, 31)[:-1]
-    Q = np.vstack(
-        [(plan.q[:-1, None] + s[None, :, None] * (plan.q[1:] - plan.q[:-1])[:, None]).reshape(-1, 3), plan.q[-1:]]
-    )
-    dmin = np.inf
-    for q in Q:
-        pin.computeDistances(arm.model, arm.data, gm, gd, q)
-        dmin = min(dmin, min(r.min_distance for r in gd.distanceResults))
-    assert dmin > 0
+    assert coal_clearance(arm, plan.q, PAPER_OBSTACLES, 30) > 0
     assert plan.collision_free
 
 
