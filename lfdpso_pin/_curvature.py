@@ -57,6 +57,9 @@ class Curvature:
         self.diag = np.zeros((N, d, d))
         self.off = np.zeros((max(N - 1, 0), d, d))
         self.off2 = np.zeros((max(N - 2, 0), d))
+        #: Some (n, n+1) block has entries off its diagonal (obstacles at segment midpoints); else ``off``
+        #: couples each dimension with itself only, and :meth:`project` handles it as ``off2``.
+        self.off_full = False
 
     @staticmethod
     def _diagonals(blocks: np.ndarray) -> np.ndarray:
@@ -100,12 +103,14 @@ class Curvature:
             self.diag[:-1] += quarter
             self.diag[1:] += quarter
             self.off += quarter
+            self.off_full = True
 
     def add(self, other: Curvature, weight: float) -> None:
         """``self += weight * other``."""
         self.diag += weight * other.diag
         self.off += weight * other.off
         self.off2 += weight * other.off2
+        self.off_full |= other.off_full
 
     def matvec(self, x) -> np.ndarray:
         """The product with x of shape (N, d) (the model's change ``x^T H x / 2`` needs it)."""
@@ -144,10 +149,16 @@ class Curvature:
         ``projector`` is :meth:`projector` of B."""
         d = self.dim
         K = int(round(np.sqrt(projector[0].shape[0])))
-        same = np.zeros((len(self.off2), d, d))
-        self._diagonals(same)[...] = self.off2
         H = (projector[0] @ self.diag.reshape(-1, d * d)).reshape(K, K, d, d)
-        for Bi, M in zip(projector[1:], (self.off, same)):  # the upper blocks and their transposes
-            E = (Bi @ M.reshape(-1, d * d)).reshape(K, K, d, d)
-            H += E + E.transpose(1, 0, 3, 2)
+        # Blocks that couple each dimension with itself only take d columns instead of d^2 (the RBF phase
+        # checks no midpoints, so all but the (n, n) blocks are such).
+        F = projector[2] @ self.off2
+        if self.off_full:
+            E = (projector[1] @ self.off.reshape(-1, d * d)).reshape(K, K, d, d)
+            H += E + E.transpose(1, 0, 3, 2)  # the upper blocks and their transposes
+        else:
+            F += projector[1] @ self._diagonals(self.off)
+        F = F.reshape(K, K, d)
+        i = np.arange(d)
+        H[:, :, i, i] += F + F.transpose(1, 0, 2)
         return H.transpose(0, 2, 1, 3).reshape(K * d, K * d)

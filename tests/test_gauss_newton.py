@@ -79,10 +79,12 @@ def test_curvature_layout_matches_the_dense_matrix():
     for j in range(A.shape[0]):
         for i in range(max(0, j - u), j + 1):
             assert ab[u + i - j, j] == A[i, j]
-    # projection onto a basis: P = B W, W flattened basis-major
+    # projection onto a basis: P = B W, W flattened basis-major; with and without midpoints (full or
+    # per-dimension (n, n+1) blocks)
     B = rng.random((N, K))
     M = np.kron(B, np.eye(d))
-    np.testing.assert_allclose(H.project(Curvature.projector(B)), M.T @ D @ M, atol=1e-12)
+    for Hm in (H, _random_curvature(rng, N, d, midpoints=False)):
+        np.testing.assert_allclose(Hm.project(Curvature.projector(B)), M.T @ _dense(Hm) @ M, atol=1e-12)
 
 
 def _trajectory(rng, N=10, d=3, scale=0.02):
