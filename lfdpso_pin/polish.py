@@ -43,8 +43,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
-from scipy.linalg.lapack import dpbsv
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbsv, dposv
 from scipy.optimize import minimize
 
 from ._curvature import Curvature
@@ -407,17 +407,19 @@ class _System:
                     cols = F + k
                     ab[self.u - k, cols[cols < ab.shape[1]]] = 0.0
                 ab[self.u, F] = 1.0
-            # LAPACK's banded Cholesky solve directly: solveh_banded's checks cost ~20 us a call here.
+            # LAPACK's Cholesky solves directly: solveh_banded's and cho_solve's checks and array-API
+            # wrappers cost ~20-100 us a call here.
             _, s, info = dpbsv(ab, rhs, overwrite_ab=True)
-            if info != 0:
-                raise LinAlgError(f"dpbsv: info {info}")
-            return s
-        A = self.A + np.diag(lam * self.scale)
-        F = np.flatnonzero(fixed)
-        A[F, :] = 0.0
-        A[:, F] = 0.0
-        A[F, F] = 1.0
-        return cho_solve(cho_factor(A, check_finite=False), rhs, check_finite=False)
+        else:
+            A = self.A + np.diag(lam * self.scale)
+            F = np.flatnonzero(fixed)
+            A[F, :] = 0.0
+            A[:, F] = 0.0
+            A[F, F] = 1.0
+            _, s, info = dposv(A, rhs, overwrite_a=True)
+        if info != 0:
+            raise LinAlgError(f"Cholesky solve: LAPACK info {info} (not positive definite)")
+        return s
 
 
 def _gauss_newton(prob: _Problem, x0, lo, hi, max_iter):
