@@ -24,9 +24,11 @@ Three methods, measured on the same starts (``benchmarks/bench_optimizers.py``, 
   (:meth:`lfdpso_pin.fitness.Term.quadratic_model`): the smoothed L1 terms by their IRLS majorizer,
   the obstacle, joint-limit hinges by Gauss-Newton on their linearized violation; one banded
   (raw waypoints: bandwidth 2 d) or small dense (RBF) Cholesky solve per trial, no line search.
-  Where the model holds it takes ~0.3-0.7x the evaluations of L-BFGS-B at a lower fitness
-  (``lfdpso_pin.planner.LfdPsoPlanner._polish_stage`` has the numbers); TrajOpt's sequential
-  convex steps are the idea, without its QP solver;
+  Measured against L-BFGS-B on the same starts: 0.7-0.8x the evaluations of a joint-space plan's
+  polish when it runs the smooth phase, 0.33x on the paper scene's Cartesian waypoints, at the same
+  median fitness or lower (``lfdpso_pin.planner.LfdPsoPlanner._polish_stage`` has the numbers); an
+  evaluation costs ~1.2x (the model and its solve). TrajOpt's sequential convex steps are the idea,
+  without its QP solver;
 * ``"chomp"``: CHOMP's covariant gradient step ``x <- x - eta A^-1 g`` with the smoothness metric
   ``A = K^T K`` (K: first differences of the interior waypoints, fixed ends), projected onto the
   bounds, with a backtracking step size. Raw (waypoint) parameterization only.
