@@ -21,7 +21,8 @@ LAYERS = [
     {"_memory"},  # _io bounds what it reads by the memory available
     {"_validation", "_io", "_blas", "_inside", "_curvature"},
     {"robot", "obstacles", "goals"},
-    {"modification"},  # the parameterizations X -> P_mod (split from fitness)
+    {"modification", "_term"},  # the parameterizations X -> P_mod; the terms' base class (split from fitness)
+    {"_obstacle_terms"},  # the obstacle terms, eq. (13) (split from fitness)
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
     {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
