@@ -5,6 +5,9 @@ zero at the first and last waypoint. The swarm searches a parameter vector per p
 *modification parameterization* (:mod:`lfdpso_pin.modification`: :class:`RawModification`,
 :class:`RBFModification`, also importable from here) decodes into ``P_mod``.
 
+The terms' base class :class:`Term` lives in the private ``_term`` module and the obstacle terms
+(:class:`SphereObstacles`, :class:`ArmObstacles`) in ``_obstacle_terms``; all are importable from here.
+
 The fitness (eq. 9, 14) is a weighted sum of *terms*. Every term sees the whole batch: the
 trajectories ``P`` of shape ``(S, N, d)`` and the modifications ``P_mod`` of the same shape
 (``S`` particles, ``N`` waypoints, ``d`` = 3 Cartesian or ``nq`` joints) and returns the
@@ -36,6 +39,18 @@ from collections.abc import Callable, Iterable, Mapping
 
 import numpy as np
 
+from ._curvature import Curvature
+from ._obstacle_terms import ArmObstacles, SphereObstacles  # re-exported: the obstacle terms, eq. (13)
+from ._term import (  # re-exported: the base class of the terms and the paper's R_safe
+    HINGE_BUFFERS,  # noqa: F401 (read from here by users and tests)
+    R_SAFE_PAPER,
+    Term,
+    _check_dim,
+    _check_pair,
+    _hinge_curvature,
+    _l1,
+    _l1_curvature,
+)
 from ._validation import as_array, check_positive
 from .errors import LfdPsoError
 from .modification import RawModification, RBFModification, trajectory  # re-exported: the fitness's parameterizations
@@ -58,165 +73,11 @@ __all__ = [
     "paper_fitness",
 ]
 
-R_SAFE_PAPER = 0.001
-"""The paper's safety margin R_safe = 0.1 cm, in metres (eq. 13)."""
-
-#: "binary": the paper's count (eq. 13); "graded": count + penetration depth (the planner's default);
-#: "depth": the penetration depth alone.
-_PENALTIES = ("binary", "graded", "depth")
-
 
 # --------------------------------------------------------------------------- validation
 
 
-def _check_pair(P, P_mod) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a batch of trajectories and modifications, both (S, N, d)."""
-    P = _as_batch(P, "P")
-    P_mod = _as_batch(P_mod, "P_mod")
-    if P.shape != P_mod.shape:
-        raise LfdPsoError(f"P and P_mod must have the same shape (S, N, d), got {P.shape} and {P_mod.shape}")
-    return P, P_mod
-
-
-def _as_batch(x, name: str) -> np.ndarray:
-    # No copy for float64 input; this sits on the hot path.
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise LfdPsoError(f"{name} must be numeric, got {type(x).__name__}: {exc}") from None
-    if arr.ndim != 3:
-        hint = f" (use {name}[None] for a single trajectory)" if arr.ndim == 2 else ""
-        raise LfdPsoError(f"{name} must have shape (S, N, d), got {arr.shape}{hint}")
-    # A sum is cheaper than an isfinite mask and is non-finite whenever an entry is NaN/inf;
-    # the mask only runs to rule out overflow of a finite sum.
-    if not np.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
-        as_array(arr, name)  # raises, naming the first non-finite entry
-    return arr
-
-
-def _check_dim(P: np.ndarray, d: int, who: str) -> None:
-    if P.shape[2] != d:
-        raise LfdPsoError(f"{who} expects trajectories of dimension {d}, got P of shape {P.shape}")
-
-
-def _l1(v: np.ndarray, smooth: float) -> tuple[np.ndarray, np.ndarray]:
-    """``sum |v|`` per particle and its (sub)gradient ``sign(v)``; with ``smooth = eps > 0`` the
-    surrogate ``sum sqrt(v^2 + eps^2) - eps`` and its gradient ``v / sqrt(v^2 + eps^2)``."""
-    if smooth > 0.0:
-        r = np.sqrt(v * v + smooth * smooth)
-        return (r - smooth).sum(axis=(1, 2)), v / r
-    return np.abs(v).sum(axis=(1, 2)), np.sign(v)
-
-
-def _checked_points(P: np.ndarray, midpoints: bool) -> np.ndarray:
-    """The points an obstacle term checks: interior waypoints (S, N-2, d), and with ``midpoints``
-    also the N-1 segment midpoints after them (a polish must not jump across an obstacle
-    between two waypoints)."""
-    inner = P[:, 1:-1]
-    if not midpoints:
-        return inner
-    return np.concatenate([inner, 0.5 * (P[:, :-1] + P[:, 1:])], axis=1)
-
-
-def _scatter_points(G: np.ndarray, shape, midpoints: bool) -> np.ndarray:
-    """Gradient on the points of :func:`_checked_points` -> gradient on P (S, N, d)."""
-    g = np.zeros(shape)
-    n = shape[1] - 2
-    g[:, 1:-1] = G[:, :n]
-    if midpoints:
-        half = 0.5 * G[:, n:]
-        g[:, :-1] += half
-        g[:, 1:] += half
-    return g
-
-
-#: Width of the quadratic start of a surrogate's obstacle hinge, in buffers (``hinge_width = HINGE_BUFFERS *
-#: buffer``). Wider is softer: L-BFGS-B's curvature estimate then holds across the switch of a waypoint into
-#: the margin, where a kink (or a narrow quadratic) rejects its unit steps and costs line-search evaluations.
-#: Measured on 20 random scenes per row (``bench_planners``' generator, seed 0), hybrid plan, median polish
-#: evaluations / median final true fitness, 0.5 buffer (the width before) -> 8 buffers:
-#: Panda joint space 299 / 20.04 -> 153 / 18.70; paper arm joint space 240 / 45.6 -> 178 / 38.0; paper arm
-#: Cartesian 250 / 387.4 -> 172 / 378.3; every plan clear, no executed waypoint within R_safe. The price: the
-#: surrogate's optimum may end up to ``width * F / W`` inside the buffered margin (F the other terms' pull,
-#: W the obstacle weight); below the buffer it is still outside R_safe, and the polish keeps its result only
-#: if the true fitness improves and the exact check passes.
-HINGE_BUFFERS = 8.0
-
-
-def _huber_hinge(pen: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
-    """Penetration ``pen >= 0`` -> (smoothed value, d value / d pen): ``pen^2 / (2 width)`` below
-    ``width``, ``pen - width / 2`` above (C1, zero where ``pen = 0``); identity for width 0."""
-    if width <= 0.0:
-        return pen, (pen > 0.0).astype(float)
-    return np.where(pen < width, pen * pen / (2.0 * width), pen - 0.5 * width), np.minimum(pen / width, 1.0)
-
-
 # --------------------------------------------------------------------------- terms
-
-
-class Term:
-    """One constraint of the fitness, ``Const_i`` in eq. (9).
-
-    Parameters
-    ----------
-    weight : float
-        ``W_i`` in eq. (9); finite and >= 0. May be changed later (validated on assignment).
-    name : str
-        Key of the term in :meth:`Fitness.breakdown`; unique within a :class:`Fitness`.
-
-    Notes
-    -----
-    Subclasses implement :meth:`value` (no validation, vectorized over particles). Calling the
-    term validates the inputs first, then returns ``value(P, P_mod)``; :class:`Fitness` validates
-    once and calls :meth:`value` of every term directly.
-    """
-
-    def __init__(self, weight: float = 1.0, name: str | None = None):
-        if name is None:
-            name = type(self).__name__
-        if not isinstance(name, str) or not name:
-            raise LfdPsoError(f"term name must be a non-empty string, got {name!r}")
-        self.name = name
-        self.weight = weight
-
-    @property
-    def weight(self) -> float:
-        """``W_i`` of eq. (9), finite and >= 0."""
-        return self._weight
-
-    @weight.setter
-    def weight(self, value) -> None:
-        self._weight = check_positive(value, f"weight of term {self.name!r}", minimum=0.0)
-
-    def value(self, P: np.ndarray, P_mod: np.ndarray) -> np.ndarray:
-        """Unweighted value per particle, shape (S,), from validated P and P_mod (S, N, d)."""
-        raise NotImplementedError(f"{type(self).__name__} must implement value(P, P_mod)")
-
-    def value_and_grad(self, P: np.ndarray, P_mod: np.ndarray, smooth: float = 0.0):
-        """Unweighted value (S,) and its gradients ``(dP, dP_mod)`` (each (S, N, d) or None for zero).
-
-        ``smooth > 0`` asks for the smooth surrogate of an L1 term (see the module notes); terms
-        without kinks ignore it. Not implemented by default: a fitness with such a term has no
-        gradient (:attr:`Fitness.has_gradient` is False).
-        """
-        raise NotImplementedError(f"{type(self).__name__} has no value_and_grad")
-
-    def surrogate(self, buffer: float, midpoints: bool = True) -> Term:
-        """The term a local optimizer should descend; ``self`` unless the term is an obstacle count.
-
-        Obstacle terms return a depth-only copy whose margin is ``buffer`` (m) larger, so that a
-        penalty optimum that ends on the margin lies strictly outside the true one, and that also
-        checks the segment midpoints when ``midpoints`` is true.
-        """
-        return self
-
-    def __call__(self, P, P_mod) -> np.ndarray:
-        """Validate ``P`` and ``P_mod`` (both (S, N, d)) and return the unweighted (S,) values."""
-        P, P_mod = _check_pair(P, P_mod)
-        return self.value(P, P_mod)
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(name={self.name!r}, weight={self.weight!r})"
 
 
 class MinModification(Term):
@@ -244,6 +105,15 @@ class MinModification(Term):
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         v, g = _l1(P_mod / self.length_unit, smooth)
         return v, None, g / self.length_unit
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """The majorizer of the smoothed L1 term (:func:`_l1_curvature`): ``H = diag(1 / (r lu^2))``."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        if smooth <= 0.0:
+            return v, gP, gM, None
+        H = Curvature(*P.shape[1:])
+        H.add_diagonal(_l1_curvature(P_mod[0] / self.length_unit, smooth) / self.length_unit**2)
+        return v, gP, gM, H
 
 
 class MinAcceleration(Term):
@@ -290,281 +160,17 @@ class MinAcceleration(Term):
         g[:, :-2] += ga
         return v, g, None
 
-
-class SphereObstacles(Term):
-    """Obstacle avoidance for points against spheres, eq. (13), over interior waypoints.
-
-    With ``a_o = R[o] + R_safe`` and ``d_{n,o} = ||Obs[o] - P[n]||``, for n = 1..N-2 (the fixed
-    endpoints are not counted):
-
-    * ``penalty="binary"`` (the paper): ``sum_{n,o} delta(a_o, d_{n,o})``, where delta is 1
-      when ``d < a`` (strictly) and 0 otherwise: the number of (waypoint, obstacle) collisions.
-    * ``penalty="graded"`` (default, as in the planner): the count plus the total penetration
-      depth ``sum_{n,o} max(0, a_o - d_{n,o}) / length_unit``, from one distance computation.
-      The count is flat inside a sphere, so a swarm gets no direction out of a deep collision
-      from it; the depth gives one (with the count alone, PSO found no collision-free path in
-      5 runs on a 50-waypoint toy path through a sphere; with the depth, 5 of 5). The count makes
-      a residual micrometre inside ``R + R_safe`` cost a whole weight, so results end strictly
-      outside.
-    * ``penalty="depth"``: the penetration depth alone (continuous; what a gradient descends).
-
-    Parameters
-    ----------
-    centers : array_like, shape (O, k)
-        Sphere centres ``Obs[o]`` (k = 3 for Cartesian trajectories), finite.
-    radii : array_like, shape (O,)
-        Radii ``R[o]``, each > 0.
-    r_safe : float, default 0.001
-        Safety margin ``R_safe`` >= 0 in metres (the paper: 0.1 cm).
-    penalty : {"graded", "binary", "depth"}, default "graded"
-    weight : float, default 1000.0
-        The paper's W_obsavo.
-    length_unit : float, default 1.0
-        Unit of the penetration depth (the binary count has none).
-    name : str, default "obsavo"
-
-    Notes
-    -----
-    Only the trajectory points are checked (the paper checks the end-effector point), not the
-    robot's links.
-    """
-
-    def __init__(
-        self,
-        centers,
-        radii,
-        r_safe: float = R_SAFE_PAPER,
-        *,
-        penalty: str = "graded",
-        weight: float = 1000.0,
-        length_unit: float = 1.0,
-        name: str = "obsavo",
-    ):
-        super().__init__(weight, name)
-        centers = as_array(centers, "centers", (None, None))
-        radii = as_array(radii, "radii", (None,))
-        if centers.shape[0] != radii.shape[0]:
-            raise LfdPsoError(
-                f"centers and radii must describe the same number of obstacles, "
-                f"got {centers.shape[0]} centers and {radii.shape[0]} radii"
-            )
-        bad = np.flatnonzero(radii <= 0)
-        if bad.size:
-            raise LfdPsoError(
-                f"obstacle radii must be > 0, got radii[{bad[0]}] = {float(radii[bad[0]])!r} (obstacle index {bad[0]})"
-            )
-        self.r_safe = check_positive(r_safe, "r_safe", minimum=0.0)
-        if penalty not in _PENALTIES:
-            raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
-        self.penalty = penalty
-        self.length_unit = check_positive(length_unit, "length_unit")
-        self.centers = centers
-        self.radii = radii
-        self._threshold = radii + self.r_safe
-        # Broadcast shapes for the (O, S, n) layout of _distances.
-        self._threshold_b = self._threshold[:, None, None]
-        self._centers_by_axis = [centers[:, i, None, None].copy() for i in range(centers.shape[1])]
-
-    @classmethod
-    def from_array(cls, obstacles, **kwargs) -> SphereObstacles:
-        """Build from an (O, 4) array of rows ``[x, y, z, radius]`` (the Plan's layout)."""
-        obstacles = as_array(obstacles, "obstacles", (None, 4))
-        return cls(obstacles[:, :3], obstacles[:, 3], **kwargs)
-
-    @property
-    def obstacles(self) -> np.ndarray:
-        """(O, k+1) array of rows ``[center..., radius]``."""
-        return np.column_stack([self.centers, self.radii])
-
-    @property
-    def n_obstacles(self) -> int:
-        return self.radii.shape[0]
-
-    def _distances(self, points: np.ndarray) -> np.ndarray:
-        """Distances (O, S, n) of points (S, n, k) to the centres.
-
-        Explicit differences, not |p|^2 - 2 p.c + |c|^2: the expansion cancels badly near the
-        surface, and delta must decide d < R + R_safe exactly. Obstacles go first and one
-        coordinate is handled at a time so every operation runs over long contiguous rows
-        (about 5x faster than broadcasting over a trailing axis of length 3).
-        """
-        coords = np.ascontiguousarray(np.moveaxis(points, 2, 0))
-        sq = None
-        for i in range(coords.shape[0]):
-            di = coords[i][None] - self._centers_by_axis[i]
-            di *= di
-            sq = di if sq is None else np.add(sq, di, out=sq)
-        return np.sqrt(sq, out=sq)
-
-    def value(self, P, P_mod):
-        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
-        d = self._distances(P[:, 1:-1])
-        count = (d < self._threshold_b).sum(axis=(0, 2), dtype=float) if self.penalty != "depth" else 0.0
-        if self.penalty == "binary":
-            return count
-        gap = np.subtract(self._threshold_b, d, out=d)
-        np.maximum(gap, 0.0, out=gap)
-        return count + gap.sum(axis=(0, 2)) / self.length_unit
-
-    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
-        """Value and ``dP``: ``-(P - c) / |P - c| / length_unit`` summed over the spheres a waypoint is
-        inside (the count has zero gradient)."""
-        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
-        if self.penalty == "binary":
-            return self.value(P, P_mod), None, None
-        pts = _checked_points(P, self.midpoints)
-        diff = pts[:, None, :, :] - self.centers[None, :, None, :]  # (S, O, n, k)
-        d = np.linalg.norm(diff, axis=3)
-        pen = np.maximum(self._threshold[None, :, None] - d, 0.0)
-        self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
-        h, dh = _huber_hinge(pen, self.hinge_width)
-        value = h.sum(axis=(1, 2)) / self.length_unit
-        if self.penalty == "graded":
-            value += (pen > 0).sum(axis=(1, 2))
-        w = -dh / (np.maximum(d, 1e-300) * self.length_unit)
-        return value, _scatter_points(np.einsum("son,sonk->snk", w, diff), P.shape, self.midpoints), None
-
-    #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
-    hinge_width = 0.0
-    #: :meth:`value_and_grad` also checks the segment midpoints (the polish's surrogate does).
-    midpoints = False
-    #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
-    last_max_depth = None
-
-    def surrogate(self, buffer: float, midpoints: bool = True) -> SphereObstacles:
-        sur = SphereObstacles(
-            self.centers,
-            self.radii,
-            self.r_safe + buffer,
-            penalty="depth",
-            weight=self.weight,
-            length_unit=self.length_unit,
-            name=self.name,
-        )
-        sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search
-        sur.midpoints = midpoints
-        return sur
-
-    def clearance(self, P) -> np.ndarray:
-        """Signed distance ``d - R`` (no safety margin) of every waypoint to every sphere.
-
-        Parameters
-        ----------
-        P : array_like, shape (S, N, k)
-
-        Returns
-        -------
-        ndarray, shape (S, N, O)
-            Negative inside a sphere. All waypoints, endpoints included.
-        """
-        P = _as_batch(P, "P")
-        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
-        return np.moveaxis(self._distances(P), 0, 2) - self.radii
-
-    def colliding_waypoints(self, P) -> np.ndarray:
-        """Waypoints strictly within ``R + R_safe`` of some sphere (delta of eq. 13 is 1).
-
-        Parameters
-        ----------
-        P : array_like, shape (S, N, k)
-
-        Returns
-        -------
-        ndarray of bool, shape (S, N)
-            All waypoints, endpoints included (the fitness does not count those).
-        """
-        P = _as_batch(P, "P")
-        _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
-        return np.any(self._distances(P) < self._threshold_b, axis=0)
-
-
-class ArmObstacles(Term):
-    """Whole-arm obstacle avoidance in joint space: eq. (13) with exact Coal distances.
-
-    For every interior waypoint n = 1..N-2 (a configuration) and obstacle o, ``d_{n,o}`` is the
-    signed distance between the obstacle and the closest robot link (negative inside), computed
-    by :class:`~lfdpso_pin.collision.CollisionScene`:
-
-    * ``penalty="binary"``: ``sum_{n,o} delta`` with delta = 1 when ``d_{n,o} < R_safe``, the
-      paper's count, now for any link instead of the end-effector point;
-    * ``penalty="graded"`` (default): the count plus ``sum_{n,o} max(0, R_safe - d_{n,o}) / length_unit``,
-      from one distance computation;
-    * ``penalty="depth"``: the penetration depth alone.
-
-    All come from ``scene.penetration``, which computes exact distances only where Coal's
-    broad phase finds a link within R_safe, so the value is exact and cheap. The gradient of
-    the depth comes from Coal's witness points and normals and Pinocchio's joint Jacobians
-    (:meth:`~lfdpso_pin.collision.CollisionScene.penetration_gradient`).
-
-    Parameters
-    ----------
-    scene : CollisionScene
-        Robot links and obstacles; its ``r_safe`` is the margin unless ``margin`` is given.
-    penalty : {"graded", "binary", "depth"}
-    weight : float, default 1000.0
-    length_unit : float, default 1.0
-        Unit of the penetration depth (0.01: cm).
-    margin : float, optional
-        Safety distance of this term (m); ``scene.r_safe`` by default.
-    """
-
-    def __init__(
-        self,
-        scene,
-        *,
-        penalty: str = "graded",
-        weight: float = 1000.0,
-        length_unit: float = 1.0,
-        name: str = "obsavo",
-        margin: float | None = None,
-    ):
-        super().__init__(weight, name)
-        if penalty not in _PENALTIES:
-            raise LfdPsoError(f"penalty must be one of {_PENALTIES}, got {penalty!r}")
-        self.scene = scene
-        self.penalty = penalty
-        self.length_unit = check_positive(length_unit, "length_unit")
-        self.margin = None if margin is None else check_positive(margin, "margin", minimum=0.0)
-
-    def _penetration(self, Q):
-        if self.margin is None or self.margin == self.scene.r_safe:
-            return self.scene.penetration(Q)
-        return self.scene.penetration_gradient(Q, self.margin)[0]
-
-    def _combine(self, pen):
-        count = np.count_nonzero(pen > 0.0, axis=(1, 2)).astype(float) if self.penalty != "depth" else 0.0
-        if self.penalty == "binary":
-            return count
-        return count + pen.sum(axis=(1, 2)) / self.length_unit
-
-    def value(self, P, P_mod):
-        return self._combine(self._penetration(P[:, 1:-1]))
-
-    def value_and_grad(self, P, P_mod, smooth: float = 0.0):
-        pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
-        if self.penalty == "binary":
-            return self._combine(pen), None, None
-        self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
-        h, dh = _huber_hinge(pen, self.hinge_width)
-        value = self._combine(h)  # h > 0 exactly where pen > 0, so the count is unchanged
-        G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
-        return value, _scatter_points(G, P.shape, self.midpoints), None
-
-    #: Width (m) of the quadratic start of the depth in :meth:`value_and_grad` (0: the exact hinge).
-    hinge_width = 0.0
-    #: :meth:`value_and_grad` also checks the segment midpoints (the polish's surrogate does).
-    midpoints = False
-    #: Deepest penetration (m) per particle seen by the last :meth:`value_and_grad` (for a polish's stop rule).
-    last_max_depth = None
-
-    def surrogate(self, buffer: float, midpoints: bool = True) -> ArmObstacles:
-        margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
-        sur = ArmObstacles(
-            self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit, name=self.name, margin=margin
-        )
-        sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search
-        sur.midpoints = midpoints
-        return sur
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """The majorizer of the smoothed L1 term (:func:`_l1_curvature`) on the accelerations a = s D2 P
+        (eq. 12, s = 1 / (dt^2 lu)): ``H = s^2 D2^T diag(1 / r) D2``, per dimension."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        if smooth <= 0.0:
+            return v, gP, gM, None
+        acc = P[0, 2:] - 2.0 * P[0, 1:-1]
+        acc += P[0, :-2]
+        H = Curvature(*P.shape[1:])
+        H.add_second_difference(_l1_curvature(acc * self._scale, smooth) * self._scale**2)
+        return v, gP, gM, H
 
 
 class JointLimits(Term):
@@ -603,6 +209,17 @@ class JointLimits(Term):
         g = (P > self.upper).astype(float)
         g -= P < self.lower
         return self.value(P, P_mod), g, None
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """Gauss-Newton on the hinge of every violated limit (:func:`_hinge_curvature`): a step of the term
+        alone lands on the limit."""
+        v, gP, gM = self.value_and_grad(P, P_mod, smooth)
+        viol = np.maximum(np.maximum(self.lower - P[0], P[0] - self.upper), 0.0)
+        if not viol.any():  # the polish's raw phase keeps the limits as bounds: no violation
+            return v, gP, gM, None
+        H = Curvature(*P.shape[1:])
+        H.add_diagonal(_hinge_curvature(viol, np.ones_like(viol)))
+        return v, gP, gM, H
 
 
 class Reach(Term):
