@@ -11,7 +11,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .collision import _no_warm_start, _pair_data  # GJK from the default guess, as every scene
+from ._broad_phase import _no_warm_start, _pair_data  # GJK from the default guess, as every scene
 from .fitness import Term
 from .obstacles import Sphere
 

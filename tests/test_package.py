@@ -23,6 +23,8 @@ LAYERS = [
     {"robot", "obstacles", "goals"},
     {"modification", "_term"},  # the parameterizations X -> P_mod; the terms' base class (split from fitness)
     {"_obstacle_terms"},  # the obstacle terms, eq. (13) (split from fitness)
+    {"_broad_phase"},  # collision.py split by concern: the batched yes/no tests and the scene's GeometryData helpers
+    {"_path_check"},  # ... the path checks (reach, swept bounds, sub-steps)
     {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
     {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
     {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)

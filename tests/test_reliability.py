@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin import cli, collision
+from lfdpso_pin import _path_check, cli, collision
 from lfdpso_pin._io import atomic_path, check_output, read_npz, save_npz, write_text
 from lfdpso_pin._memory import planner_bytes
 from lfdpso_pin.cli import build_parser, main
@@ -249,7 +249,7 @@ def _brute_force_check(scene, Q, k):
 
 @pytest.mark.parametrize("chunk", [1, 3, 7, 4096])
 def test_chunked_check_path_equals_the_dense_check(robot, monkeypatch, chunk):
-    monkeypatch.setattr(collision, "CHECK_CHUNK", chunk)
+    monkeypatch.setattr(_path_check, "CHECK_CHUNK", chunk)
     scene = CollisionScene(robot, [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
     rng = np.random.default_rng(0)
     hits = 0
@@ -331,7 +331,7 @@ def test_check_path_and_path_clear_on_a_cluttered_panda_scene_equal_the_dense_ch
 
 def test_check_path_memory_does_not_grow_with_k(robot, monkeypatch):
     # The dense path of k = 20,000 would be 480 kB plus its distances; chunks of 256 stay far below.
-    monkeypatch.setattr(collision, "CHECK_CHUNK", 256)
+    monkeypatch.setattr(_path_check, "CHECK_CHUNK", 256)
     scene = CollisionScene(robot, OBST)
     Q = np.array([robot.q_ref, robot.q_ref + 0.3])
     tracemalloc.start()
