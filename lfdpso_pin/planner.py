@@ -11,8 +11,16 @@ import numpy as np
 
 from ._blas import one_blas_thread
 from ._memory import check_memory, planner_bytes
+from ._plan_report import CARTESIAN_SUBSTEPS, PlanReports  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
+from ._stages import (  # noqa: F401 (the search's constants, re-exported)
+    SAMPLING_MARGIN,
+    SAMPLING_MARGIN_MIN,
+    SEARCH_BUFFER,
+    SEARCH_RESERVE,
+    PlannerStages,
+)
 from ._validation import check_positive
-from .collision import CollisionScene, interpolate_path
+from .collision import CollisionScene
 from .demonstrations import PAPER_N
 from .errors import InfeasibleError, LfdPsoError
 from .fitness import (
@@ -26,17 +34,14 @@ from .fitness import (
     Reach,
     SphereObstacles,
     Term,
-    paper_fitness,
     paper_weights,
 )
 from .goals import Goal, as_goal
 from .lfd import demonstrated_goals, generalizer_query, goal_configuration, lfd_trajectory, predict
-from .obstacles import Sphere, as_obstacles, describe_obstacle, obstacle_to_dict
+from .obstacles import Sphere, as_obstacles, describe_obstacle
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
 from .polish import POLISH_METHODS
-from .polish import polish as _polish
 from .robot import Robot
-from .search import SearchProblem, global_search
 from .swarm import PSO, GaussianSwarm, OptimizeResult
 
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
@@ -46,9 +51,6 @@ __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
 #: (:func:`lfdpso_pin.lfd.goal_configuration`'s ``repel``): the goal configuration then keeps a few mm, so
 #: that the motion into it is not born grazing the obstacle.
 GOAL_REPEL_BUFFER = 0.005
-
-#: Sub-steps between waypoints for the end-effector (Cartesian) clearance check.
-CARTESIAN_SUBSTEPS = 10
 
 
 @dataclass
@@ -96,25 +98,6 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
 
 
-#: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe.
-#: It first checks its motions at MoveIt's resolution, and, if that plan fails the exact check, every
-#: 2 * SAMPLING_MARGIN of link travel (swept bound): every point of a motion is then within
-#: SAMPLING_MARGIN of a checked state, so its path is clear by R_safe between the checks too. On the
-#: MotionBenchMaker table_pick problem 2 (Panda hulls, loaded machine) RRT-Connect took 11.2 s at R_safe
-#: every 5 mm, 3.8-6.5 s at this margin every 2 cm, 0.3-1.3 s at MoveIt's resolution.
-#: A start or goal nearer than that to an obstacle (a grasp) shrinks the margin to half its gap,
-#: down to SAMPLING_MARGIN_MIN.
-SAMPLING_MARGIN = 0.01
-SAMPLING_MARGIN_MIN = 0.0005
-#: The share of ``time_limit`` that the global search gets even when the hybrid alone used the limit up.
-#: Measured with ``bench_mbm.py --problems 10`` on the shared 2-core machine (load 8-14, wall about 6x
-#: CPU time): 30 s limits, and the hybrid alone took 30-40 s on 5 of 30 problems, which then came
-#: back in contact without having searched.
-SEARCH_RESERVE = 0.25
-#: Extra obstacle margin (m) of the global search's polish (the hybrid's: ``polish_buffer``): the
-#: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
-#: scene between them than the LfD's neighbourhood does.
-SEARCH_BUFFER = 0.005
 #: An LfD whose deepest waypoint is more than this (m) inside an obstacle is far from feasible: the
 #: global search's sampling seed runs before the hybrid, which runs only if it finds nothing. The
 #: random-sphere scenes of bench_planners (Panda, 3-6 cm spheres on the path) have LfDs 3.0-4.7 cm
@@ -128,7 +111,7 @@ HYBRID_SWARM = (20, 10)
 PAPER_SWARM = (100, 200)
 
 
-class LfdPsoPlanner:
+class LfdPsoPlanner(PlannerStages, PlanReports):
     """Adapt the LfD trajectory of a query around obstacles with a particle swarm (Fig. 1).
 
     The generalizer gives the LfD trajectory ``P_lfd``; the swarm optimizes a modification of
@@ -786,11 +769,6 @@ class LfdPsoPlanner:
         plan.report["wall_time_s"] = time.perf_counter() - t_start
         return plan
 
-    def _clear(self, plan) -> bool:
-        """The verdict this space optimizes: the whole arm in joint space, the end-effector path (the
-        paper's criterion, eq. 13 and sub-steps) in Cartesian space."""
-        return bool(plan.collision_free if self.space == "joint" else plan.report["ee_collision_free"])
-
     def _default_v_max(self, ee_lfd) -> float:
         """The swarm's velocity clamp: 0.05 rad in joint space; in Cartesian space 20 % of the
         smallest radius among the spheres that the LfD end-effector path comes within one radius
@@ -803,284 +781,6 @@ class LfdPsoPlanner:
         gap = np.linalg.norm(ee_lfd[:, None, :] - c[None], axis=2).min(axis=0) - r
         near = gap < r + self.r_safe
         return 0.2 * float((r[near] if near.any() else r).min())
-
-    def _lfd_clear(self, prob) -> bool:
-        """No obstacle penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
-        if not self.obstacles:
-            return True
-        zero = np.zeros_like(prob.P_lfd)[None]
-        parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
-        if parts.get("obsavo", np.zeros(1))[0] != 0.0:
-            return False
-        if len(self._spheres) and self._ee_report(prob.ee_lfd, prob.ee_lfd)["ee_collision_free"] is False:
-            return False
-        return self.scene is None or bool(self._lfd_check(prob)["collision_free"])
-
-    def _lfd_check(self, prob) -> dict:
-        """The exact check of the LfD path, once per plan: the LfD test, and every report, reuse it."""
-        if prob.lfd_check is None:
-            prob.lfd_check = self.scene.check_path(prob.q_lfd)
-        return prob.lfd_check
-
-    def _global_search(self, prob, history, n_evals, opt, seed, t_start, only=None, skip=()):
-        """The global search (:func:`search.global_search`, its ``only`` and ``skip`` stages) on this plan's
-        fitness, polish and exact check."""
-
-        def polish(P_mod):
-            pol, mod, _, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
-            return mod.decode(pol.x), int(pol.n_evaluations)
-
-        def finish(P_mod, fun, n):
-            hist = np.append(history, fun)
-            res = OptimizeResult(
-                x=np.zeros(0), fun=fun, history=hist, n_evaluations=n_evals + n, n_iterations=len(hist) - 1
-            )
-            return self._finish(prob, P_mod, res, opt, t_start)
-
-        # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
-        ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
-        margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
-        sp = SearchProblem(
-            P_lfd=prob.P_lfd,
-            objective=prob.fitness,
-            polish=polish,
-            finish=finish,
-            clear=self._clear,
-            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
-            state_valid=self.scene.state_checker(self.r_safe + margin),
-            state_valid_tight=self.scene.state_checker(self.r_safe),
-            lower=self.robot.lower,
-            upper=self.robot.upper,
-            # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
-            # exact check, like every plan.
-            step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
-            modification=prob.modification,
-            generalizer=self.generalizer,
-            path_clear=lambda P_mod: self.scene.path_clear(
-                np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
-            ),
-        )
-        left = self.time_limit - (time.perf_counter() - t_start)
-        return global_search(
-            sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit), only=only, skip=skip
-        )
-
-    def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
-        """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
-
-        ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
-        space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
-
-        In joint space with "both", each phase runs one L-BFGS-B (no continuation): the smooth phase at
-        ``smooth = 1e-2`` on the waypoints alone, the raw phase at ``1e-3``. Measured on 8 Panda
-        scenes (``bench_planners``' generator) against the continuation 1e-2 -> 1e-3 in both phases
-        with midpoints in the smooth one: 342 instead of 464 polish evaluations, median CPU time
-        0.34 s instead of 0.41 s, median final fitness 23.8 both, every plan clear. Each restart of
-        L-BFGS-B costs its own wasted first line search, and an RBF trajectory (10 smooth bumps
-        per joint over 50 waypoints) cannot jump across an obstacle between two waypoints, so its
-        midpoints doubled the configurations for nothing; the exact check of the plan guards it.
-        Both phases keep 100 L-BFGS-B correction pairs (``maxcor``; SciPy's default 10), about a
-        full BFGS memory over the <= 100 iterations of a phase: on the same 8 scenes median final
-        fitness 20.9 instead of 23.8 (better in 8/8) with 307 instead of 342 evaluations; on the
-        paper arm (paper scene, 5 seeds) 29.8 instead of 32.1 with 242 instead of 314.
-        In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
-        instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
-        :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
-        :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
-        global search's seeds: an RBF fit would smooth away their detours); ``buffer`` overrides
-        ``polish_buffer``.
-
-        ``polish="gauss-newton"`` runs Gauss-Newton (:func:`polish.polish`) in the smooth phase and
-        on Cartesian waypoints, and keeps L-BFGS-B on the raw joint waypoints: a configuration's
-        obstacle term is its closest link's, and where that link switches between steps the model of
-        the one link's distance is optimistic, so the damping holds the steps to ~1 % of their
-        improvement (1 of 20 Panda scenes ended 1.7x worse with Gauss-Newton there). Measured in one
-        run on ``bench_planners``' 20 scenes per robot (seed 0), median polish evaluations / median
-        final fitness, L-BFGS-B in both phases -> Gauss-Newton then L-BFGS-B: Panda 152 / 18.74 ->
-        116 / 18.67, paper arm 172 / 38.40 -> 124 / 37.29, every plan clear (Gauss-Newton in both
-        phases: 111 / 18.12 and 170 / 35.91).
-        """
-        t0 = time.perf_counter()
-        pol = None
-        both = self.polish_space == "both" and self.space == "joint" and not raw
-        if self.polish_space in ("swarm", "both") and not raw:
-            mod = prob.modification
-            smooth_method = "gauss-newton" if self.polish == "gauss-newton" else "lbfgsb"  # CHOMP: raw only
-            opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
-            pol = _polish(
-                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=smooth_method, buffer=self.polish_buffer, **opts
-            )
-            P_mod = mod.decode(pol.x)
-            if self.polish_space == "swarm":
-                return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}, {"swarm": smooth_method}
-        mod = RawModification(*prob.P_lfd.shape)
-        buffer = self.polish_buffer if buffer is None else buffer
-        bounds = None
-        if self.space == "joint":
-            inner = prob.P_lfd[1:-1]
-            bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
-        # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
-        # alone are checked (half the configurations); the exact check below guards the result.
-        raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
-        raw_method = self.polish
-        if raw_method == "gauss-newton" and self.space == "joint":
-            raw_method = "lbfgsb"  # see the docstring: Gauss-Newton's model misses the closest link's switch
-        opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
-        pol2 = _polish(
-            prob.fitness,
-            prob.P_lfd,
-            mod,
-            mod.fit(P_mod),
-            method=raw_method,
-            bounds=bounds,
-            buffer=buffer,
-            **opts,
-        )
-        if pol is not None:  # one result for both phases
-            pol2.n_evaluations += pol.n_evaluations
-            pol2.n_iterations += pol.n_iterations
-            pol2.fun_start = pol.fun_start
-            pol2.accepted = pol2.fun < pol.fun_start
-        stops = {"raw": pol2.stop} if pol is None else {"swarm": pol.stop, "raw": pol2.stop}
-        methods = {"raw": raw_method} if pol is None else {"swarm": smooth_method, "raw": raw_method}
-        return pol2, mod, time.perf_counter() - t0, stops, methods
-
-    def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
-        """Joint trajectory, checks and report of the chosen modification."""
-        robot, q_lfd, ee_lfd, P_lfd = self.robot, prob.q_lfd, prob.ee_lfd, prob.P_lfd
-        P = P_lfd + P_mod
-        if self.space == "cartesian":
-            q = np.empty_like(q_lfd)
-            q[0], q[-1] = q_lfd[0], q_lfd[-1]  # the goal configuration stays that of the LfD
-            # An adapted waypoint may leave the workspace: keep the closest configuration and report
-            # its error, so that every check below is made on what the arm really does (FK of q).
-            if np.any(P_mod):
-                q[1:-1], ik_err = robot.ik_path(P[1:-1], q_lfd[0], strict=False, guesses=q_lfd[1:-1])
-            else:
-                q[1:-1], ik_err = q_lfd[1:-1], np.zeros(0)
-        else:
-            q = np.clip(P, robot.lower, robot.upper)
-            ik_err = np.zeros(0)
-        ee = robot.fk_batch(q)
-        if self.scene is None:
-            arm_lfd = None
-        elif prob.lfd_check is not None or np.array_equal(q, q_lfd):
-            arm_lfd = self._lfd_check(prob)
-        else:
-            # All the report reads of the LfD's check: its whole check costs 0.3-0.5 s on a
-            # MotionBenchMaker scene (an LfD deep in a shelf), its waypoints 10 ms.
-            arm_lfd = dict(colliding_waypoints=self.scene.clearance(q_lfd) < 0.0)
-        report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt, arm_lfd)
-        # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
-        P_exec = ee if self.space == "cartesian" else q
-        executed = prob.fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
-        report["terms_executed"] = {k: float(v[0]) for k, v in executed.items()}
-        report["fitness_executed"] = float(sum(report["terms_executed"].values()))
-        if self.space == "cartesian":
-            report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
-        report.update(self._goal_report(prob, q))
-        clear = report["collision_free"] if self.space == "joint" else report["ee_collision_free"]
-        report["success"] = bool(clear and report.pop("_goal_reached"))
-        # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
-        return Plan(
-            t=prob.t,
-            q=robot.configuration(q),
-            ee=ee,
-            q_lfd=robot.configuration(q_lfd),
-            ee_lfd=ee_lfd,
-            fitness=res.history,
-            obstacles=list(self.obstacles),
-            query=prob.query,
-            collision_free=report["collision_free"],
-            report=report,
-            robot=robot,
-        )
-
-    def _goal_report(self, prob, q) -> dict:
-        """The goal, its errors at the plan's last configuration (Pinocchio FK), and the verdict."""
-        goal = prob.goal
-        dp, dr = goal.errors(self.robot, q[-1])
-        rep = {
-            "goal": goal.to_dict(),
-            "start": [float(x) for x in prob.start],
-            "goal_configuration": [float(x) for x in prob.q_goal],
-            "goal_ik": prob.goal_ik,
-            "position_tol": self.position_tol,
-            "orientation_tol": self.orientation_tol,
-            "goal_position_error_m": dp,
-            "goal_orientation_error_rad": dr,
-        }
-        if goal.q is not None:
-            rep["goal_joint_error_rad"] = float(np.abs(q[-1] - goal.q).max())
-        if prob.gen_query is not None and len(prob.gen_query) != 3:
-            rep["generalizer_query"] = [float(x) for x in prob.gen_query]
-        rep["_goal_reached"] = bool(dp <= self.position_tol and (dr is None or dr <= self.orientation_tol))
-        return rep
-
-    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt, arm_lfd=None) -> dict:
-        zero = np.zeros_like(P_mod)
-        before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
-        after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
-        rep = {
-            "space": self.space,
-            "penalty": self.penalty,
-            "parameterization": self.parameterization,
-            "optimizer": repr(opt),
-            "n_evaluations": int(res.n_evaluations),
-            "length_unit": self.length_unit,
-            "r_safe": self.r_safe,
-            # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
-            # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
-            "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
-            "fitness_initial": float(sum(before.values())),
-            "fitness_final": float(res.fun),
-            "terms_initial": before,
-            "terms_final": after,
-            "goal_error_m": float(np.linalg.norm(ee[-1] - query)),
-            "goal_error_lfd_m": float(np.linalg.norm(ee_lfd[-1] - query)),
-        }
-        rep.update(self._ee_report(ee_lfd, ee))
-        if self.scene is not None:
-            rep.update(self._arm_report(q_lfd, q, arm_lfd))
-            rep["collision_free"] = rep["arm_collision_free"] and (rep["ee_collision_free"] or self.space == "joint")
-        else:
-            rep["collision_free"] = rep["ee_collision_free"]
-        return rep
-
-    def _ee_report(self, ee_lfd, ee) -> dict:
-        """The end-effector point against the spheres: the paper's eq. (14) and its sub-steps."""
-        if not len(self._spheres):
-            return {"ee_collision_free": True}
-        rep = {}
-        # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
-        # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
-        eq14 = paper_fitness(self._spheres[:, :3], self._spheres[:, 3], penalty="binary", length_unit=0.01)
-        rep["paper_fitness_initial"] = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
-        rep["paper_fitness_final"] = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
-        sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
-        rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
-        rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
-        # Sub-steps: the end-effector path between waypoints, by linear interpolation.
-        clear = sph.clearance(interpolate_path(ee, CARTESIAN_SUBSTEPS)[None])[0]
-        rep["ee_min_clearance_m"] = float(clear.min())
-        rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
-        rep["ee_collision_free"] = bool(rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0)
-        return rep
-
-    def _arm_report(self, q_lfd, q, arm_lfd=None) -> dict:
-        """The whole arm (Coal) at the waypoints and sub-steps, LfD and plan (``arm_lfd``: the LfD's check)."""
-        arm_lfd = self.scene.check_path(q_lfd) if arm_lfd is None else arm_lfd
-        # The result is the LfD itself (already clear, or nothing better found): the same check.
-        arm = arm_lfd if np.array_equal(q, q_lfd) else self.scene.check_path(q)
-        return {
-            "arm_colliding_waypoints_lfd": int(np.sum(arm_lfd["colliding_waypoints"])),
-            "arm_colliding_waypoints": int(np.sum(arm["colliding_waypoints"])),
-            "arm_colliding_substeps": int(arm["colliding_substeps"]),
-            "arm_min_distance_m": float(arm["min_distance"]),
-            "arm_substeps_per_segment": int(arm["k"]),
-            "arm_substeps_capped": bool(arm["k_capped"]),  # see CollisionScene.check_path's max_checks
-            "arm_collision_free": bool(arm["collision_free"]),
-        }
 
 
 def _polish_method(polish, space: str):

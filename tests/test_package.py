@@ -29,6 +29,7 @@ LAYERS = [
     {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
     {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
     {"plans"},  # a plan and its file: what the planner returns
+    {"_plan_report", "_stages"},  # the planner's verdicts and reports; its polish stage and global search (split)
     {"planner", "paper"},
     {"_spacetime"},  # checks against moving spheres (reactive's)
     {"reactive"},  # online re-planning (#24): builds on the planner's settings

@@ -148,7 +148,7 @@ def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
     def boom(*a, **k):  # pragma: no cover - must not be reached
         raise AssertionError("the search ran on an easy scene")
 
-    monkeypatch.setattr("lfdpso_pin.planner.global_search", boom)
+    monkeypatch.setattr("lfdpso_pin._stages.global_search", boom)  # the planner's global search stage
     far = Box.from_size([-0.6, -0.6, 0.2], (0.1, 0.1, 0.1))  # behind the robot, far from the swing
     plan = LfdPsoPlanner(panda, mpg, [far], space="joint").plan(query, seed=0)
     assert plan.collision_free and plan.report["result_stage"] == "lfd" and plan.report["result_seed"] == "lfd"
