@@ -20,6 +20,7 @@ LAYERS = [
     {"errors"},
     {"_memory"},  # _io bounds what it reads by the memory available
     {"_validation", "_io", "_blas", "_inside", "_curvature"},
+    {"_ik"},  # the robot's inverse kinematics (split from robot)
     {"robot", "obstacles", "goals"},
     {"modification", "_term"},  # the parameterizations X -> P_mod; the terms' base class (split from fitness)
     {"_obstacle_terms"},  # the obstacle terms, eq. (13) (split from fitness)
