@@ -4,6 +4,7 @@ Session-scoped because learning takes about a second; tests must not modify them
 """
 
 import os
+import signal
 
 import pytest
 
@@ -64,3 +65,18 @@ def _coal_clearance(robot, q, spheres, substeps: int = 30) -> float:
 def coal_clearance():
     """:func:`_coal_clearance`: ``coal_clearance(robot, q, spheres, substeps=30)``."""
     return _coal_clearance
+
+
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture(scope="session")
+def ctrl_c_reaches():
+    """``subprocess.Popen`` keywords that give the child Ctrl-C as a terminal does: SIGINT at its default.
+
+    A suite started in the background by a non-interactive shell (``pytest ... &``, ``nohup``, a CI step
+    that backgrounds it) runs with SIGINT ignored, and its children inherit that: Python then installs no
+    KeyboardInterrupt handler and the Ctrl-C tests' interrupt is lost (the command runs to its end).
+    """
+    return {"preexec_fn": _sigint_default}

@@ -619,7 +619,9 @@ def existing_cluster():
             stop(p)
 
 
-def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(tmp_path, existing_cluster):
+def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
+    tmp_path, existing_cluster, ctrl_c_reaches
+):
     # Enough work that the batch is still running when it is interrupted (~0.3 s a problem).
     rows = slow_problems("p", 0.005, particles=50, iterations=100)
     rows.append(problem(UNREACHABLE))
@@ -630,7 +632,12 @@ def test_cli_ctrl_c_then_resume_on_an_existing_cluster_matches_the_plan_command(
     # 1. A local cluster, interrupted by Ctrl-C: exit 130, the cluster is shut down, the finished plans kept.
     # Its own process group, so that the Ctrl-C below reaches the whole group, as from a terminal.
     proc = subprocess.Popen(
-        [*cmd, "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        [*cmd, "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        **ctrl_c_reaches,
     )
     try:
         deadline = time.monotonic() + 120

@@ -592,13 +592,15 @@ def test_demo_checked_before_learning_and_leaves_no_folder(capsys, no_demo_run, 
     assert [p.name for p in tmp_path.iterdir()] == ["f.txt"]
 
 
-def test_ctrl_c_exits_130_without_traceback_and_keeps_the_old_file(tmp_path, good_files):
+def test_ctrl_c_exits_130_without_traceback_and_keeps_the_old_file(tmp_path, good_files, ctrl_c_reaches):
     target = tmp_path / "x.npz"
     shutil.copy(good_files / "plan.npz", target)
     args = [a for a in PLAN if a != "--no-progress"]
     args[args.index("--iterations") + 1] = "100000"
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.Popen([*CLI, *args, "--out", str(target)], stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [*CLI, *args, "--out", str(target)], stderr=subprocess.PIPE, text=True, env=env, **ctrl_c_reaches
+    )
     try:
         assert proc.stderr.read(1)  # the progress bar started: the optimization is running
         time.sleep(0.3)
