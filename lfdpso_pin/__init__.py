@@ -2,10 +2,23 @@
 
 Demonstrations -> DMPs -> generalization (MPG/RTG) -> LfD trajectory -> swarm over
 modifications -> plan -> viewer, on Pinocchio models with Coal distances.
+
+The package is a folder per concern, upstream first (an import never runs back up):
+
+    errors      the exception classes
+    _base/      private helpers: validation, atomic files, memory bounds, BLAS
+    world/      the robot, its IK, goals, obstacles, scene files and MoveIt import, the collision scene
+    learning/   demonstrations, DMPs, the generalizers MPG and RTG, the LfD trajectory, model files
+    optimize/   fitness terms, modifications, swarms, the polish, the global search
+    planning/   the planner, plans and their reports, the online planner, the simulator
+    viz/        the MeshCat viewer, static pages, the paper's figures
+    app/        the command line, batch planning on Dask, settings, the paper's experiment
+
+The public API is flat here. The flat module paths of earlier releases (``lfdpso_pin.reactive``,
+``lfdpso_pin.moveit``, ...) are aliases of the same modules (:mod:`lfdpso_pin._aliases`).
 """
 
-from .demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
-from .dmp import DMP
+from . import _aliases
 from .errors import (
     ExtrapolationWarning,
     IKNotConvergedError,
@@ -15,16 +28,26 @@ from .errors import (
     RobotLoadError,
     UnreachableError,
 )
-from .generalization import MPG, RTG
-from .goals import ConfigurationGoal
-from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
-from .planner import LfdPsoPlanner
-from .plans import Plan
-from .robot import Robot, example_robot_data_dir, load_robot
-from .scene import load_scene, save_scene
-from .swarm import PSO, GaussianSwarm
+from .learning.demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
+from .learning.dmp import DMP
+from .learning.generalization import MPG, RTG
+from .optimize.swarm import PSO, GaussianSwarm
+from .planning.planner import LfdPsoPlanner
+from .planning.plans import Plan
+from .world.goals import ConfigurationGoal
+from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
+from .world.robot import Robot, example_robot_data_dir, load_robot
+from .world.scene import load_scene, save_scene
+
+_aliases.install()
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # lfdpso_pin.reactive etc. without an import of its own, as when the modules were flat
+    return _aliases.module(name)
+
 
 __all__ = [
     "Robot",

@@ -18,7 +18,7 @@ import numpy as np
 import psutil
 import pytest
 
-from lfdpso_pin._settings import Builds, PlanSettings, plan_from_settings
+from lfdpso_pin.app.settings import Builds, PlanSettings, plan_from_settings
 from lfdpso_pin.batch import RESULTS_FILE, plan_batch, read_problems, run_batch
 from lfdpso_pin.cli import build_parser, main
 from lfdpso_pin.errors import LfdPsoError
@@ -26,7 +26,7 @@ from lfdpso_pin.planner import LfdPsoPlanner, Plan
 
 distributed = pytest.importorskip("distributed")
 
-CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
+CLI = [sys.executable, "-m", "lfdpso_pin"]
 ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "spheres", "query")  # obstacles: compared as objects
 OBST = [[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]]
 SMALL = {"particles": 10, "iterations": 5}

@@ -13,7 +13,7 @@ setup never finished (seen through DevTools: the document loaded, MeshCat's view
 still waiting, no error), and virtual time does not advance while a load is pending, so the budget
 never expires. MeshCat's own page (one ``fetch`` of a data: URL per command) hung in 2 of 12 runs, a
 page piping a Blob stream into ``Response.arrayBuffer`` in 4 of 17 with the budget and 5 of 5 with the
-DevTools wait. The page now reads nothing that way (``lfdpso_pin._viz_page``: ``atob``, a writer into a
+DevTools wait. The page now reads nothing that way (``lfdpso_pin.viz.page``: ``atob``, a writer into a
 ``DecompressionStream``, a reader loop): none of 12 runs hung with the old command at load 13-18, nor 10
 with this test's wait at load 10-15. The test does not rely on virtual time either: it waits in real
 time, with a deadline, for the page to say that its scene is built (``window.lfdpso_ready``), lets two

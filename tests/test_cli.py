@@ -15,7 +15,7 @@ from lfdpso_pin.robot import PAPER_ARM_URDF, load_robot
 
 # The paper arm's end effector at its home pose, by Pinocchio's FK.
 START = [f"{v:.6f}" for v in load_robot("paper-arm").fk(load_robot("paper-arm").q_ref)]
-CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
+CLI = [sys.executable, "-m", "lfdpso_pin"]
 QUERY = ["0.12", "-0.04", "0.04"]
 OBST = ["--obstacle", "0.15", "-0.01", "-0.05", "0.04", "--obstacle", "0.10", "-0.02", "-0.14", "0.02"]
 
@@ -317,7 +317,7 @@ def test_help_is_plain_text_and_version_is_given():
 
 def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, capsys):
     """--home (and the JSONL key home) sets where a URDF robot's synthetic demonstrations and LfD start."""
-    from lfdpso_pin._settings import PlanSettings, plan_from_settings
+    from lfdpso_pin.app.settings import PlanSettings, plan_from_settings
     from lfdpso_pin.robot import PAPER_HOME
 
     urdf = ["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--grid-half-width", "0.02"]

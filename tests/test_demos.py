@@ -43,7 +43,7 @@ def test_demo_runs_quick(script, tmp_path):
 def test_cli_demo_runs_the_shipped_script(tmp_path):
     out = tmp_path / "paper"
     r = subprocess.run(
-        [sys.executable, "-m", "lfdpso_pin.cli", "demo", "paper", "--out", str(out), *QUICK],
+        [sys.executable, "-m", "lfdpso_pin", "demo", "paper", "--out", str(out), *QUICK],
         capture_output=True,
         text=True,
         timeout=900,

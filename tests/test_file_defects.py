@@ -35,7 +35,7 @@ from lfdpso_pin import (
     load_demonstrations,
     load_scene,
 )
-from lfdpso_pin._io import read_npz
+from lfdpso_pin._base.io import read_npz
 from lfdpso_pin.demonstrations import dof_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -236,7 +236,7 @@ def limited(mpg, tmp_path_factory):
     lines = [
         "import numpy as np",
         "from lfdpso_pin import MPG, LfdPsoError, PointCloud, load_robot, make_demonstrations",
-        "from lfdpso_pin._io import read_npz",
+        "from lfdpso_pin._base.io import read_npz",
         f"QUERY = {QUERY!r}",
         "demos = make_demonstrations(load_robot('paper-arm'))",
     ]
@@ -689,7 +689,7 @@ def test_closed_mesh_inside_test_meets_few_triangles_per_point(tmp_path, monkeyp
     # Closed meshes (#23): the brute-force inside test met every triangle for every point (339 s per plan at
     # 179k triangles). The grid over the ray's plane must hand each point a small share of them; counted
     # point-triangle pairs, not time.
-    from lfdpso_pin import _inside
+    from lfdpso_pin.world import inside as _inside
 
     V, F = _torus(192, 64)  # 24576 triangles
     mesh = Mesh(_write_stl(tmp_path / "torus.stl", V.astype(np.float32).astype(float), F))

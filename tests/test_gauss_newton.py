@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from lfdpso_pin import LfdPsoPlanner
-from lfdpso_pin._curvature import Curvature
 from lfdpso_pin.collision import CollisionScene, Sphere
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.fitness import (
@@ -24,6 +23,7 @@ from lfdpso_pin.fitness import (
     SphereObstacles,
     Term,
 )
+from lfdpso_pin.optimize.curvature import Curvature
 from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
 from lfdpso_pin.polish import polish
 

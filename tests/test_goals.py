@@ -19,7 +19,7 @@ from lfdpso_pin import (
     load_robot,
     make_demonstrations,
 )
-from lfdpso_pin._io import read_npz, save_npz
+from lfdpso_pin._base.io import read_npz, save_npz
 from lfdpso_pin.batch import BatchResult, PlanSettings
 from lfdpso_pin.cli import main
 from lfdpso_pin.goals import as_goal, pose_from_xyzquat

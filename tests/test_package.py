@@ -11,77 +11,143 @@ import lfdpso_pin
 from lfdpso_pin import errors
 
 PKG = Path(lfdpso_pin.__file__).resolve().parent
-MODULES = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
+# Every module by its dotted path under the package ("planning.planner"), __init__ files included
+# (a subpackage's public face is a module too).
+MODULES = sorted(
+    ".".join(p.relative_to(PKG).with_suffix("").parts).removesuffix(".__init__").removesuffix("__init__") or "__init__"
+    for p in PKG.rglob("*.py")
+    if "urdf" not in p.parts
+)
+MODULES = [m for m in MODULES if m not in {"__init__", "__main__"}]
 
-# The pipeline of the method, upstream first: a module may import only modules of a lower layer
-# (demos -> DMP -> generalization -> LfD trajectory -> optimizer -> plan -> viewer). The viewer and
-# the figures read plans; the CLI and the batch runner sit on top of everything.
+# The pipeline of the method, upstream first: a subpackage may import only subpackages of a lower
+# layer (world -> learning -> optimize -> plan -> viewer; the applications on top). learning and
+# optimize share a layer and never import each other.
 LAYERS = [
     {"errors"},
-    {"_memory"},  # _io bounds what it reads by the memory available
-    {"_validation", "_io", "_blas", "_inside", "_curvature"},
-    {"_ik"},  # the robot's inverse kinematics (split from robot)
-    {"robot", "obstacles", "goals"},
-    {"modification", "_term"},  # the parameterizations X -> P_mod; the terms' base class (split from fitness)
-    {"_obstacle_terms"},  # the obstacle terms, eq. (13) (split from fitness)
-    {"_broad_phase"},  # collision.py split by concern: the batched yes/no tests and the scene's GeometryData helpers
-    {"_path_check"},  # ... the path checks (reach, swept bounds, sub-steps)
-    {"demonstrations", "dmp", "collision", "fitness", "swarm", "moveit"},
-    {"_dataset", "_model_file"},  # generalization's data set Z and GPR prior; its model file (#23: split)
-    {"generalization", "polish", "scene", "lfd", "search", "sampling"},  # sampling: the waypoint count (#23)
-    {"plans"},  # a plan and its file: what the planner returns
-    {"_plan_report", "_stages"},  # the planner's verdicts and reports; its polish stage and global search (split)
-    {"planner", "paper"},
-    {"_spacetime"},  # checks against moving spheres (reactive's)
-    {"reactive"},  # online re-planning (#24): builds on the planner's settings
-    {"sim"},  # the simulated clock for online controllers
-    {"plot"},
-    {"_viz_server"},  # the meshcat-server subprocess
-    {"_viz_scene"},  # what the viewer draws: colours, obstacles, ghost
-    {"_viz_page"},  # the static page: compact commands, legend
+    {"_base"},
+    {"world"},
+    {"learning", "optimize"},
+    {"planning"},
     {"viz"},
-    {"_settings"},  # batch (#12): settings -> robot, generalizer, planner -> plan, for plan and batch alike
-    {"batch"},
-    {"cli"},
+    {"app"},
+    {"_aliases"},  # the flat paths of earlier releases, aliases of every public module
 ]
-# Plan.to_html is a convenience for the viewer below it; the import is lazy and one way at run time.
-ALLOWED_BACK_EDGES = {("plans", "viz")}
+# Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
+MODULE_LAYERS = {
+    "_base": [{"memory"}, {"validation", "io", "blas"}],
+    "world": [
+        {"inside"},
+        {"ik"},
+        {"robot", "obstacles", "goals"},
+        {"broad_phase"},
+        {"path_check"},
+        {"collision", "moveit"},
+        {"scene"},
+        {"__init__"},
+    ],
+    "learning": [
+        {"demonstrations", "dmp"},
+        {"dataset", "model_file"},
+        {"generalization", "lfd", "sampling"},
+        {"__init__"},
+    ],
+    "optimize": [
+        {"curvature", "modification", "term", "swarm"},
+        {"obstacle_terms"},
+        {"fitness"},
+        {"polish", "search"},
+        {"__init__"},
+    ],
+    "planning": [
+        {"plans"},
+        {"plan_report", "stages"},
+        {"planner"},
+        {"spacetime"},
+        {"reactive"},
+        {"sim"},
+        {"__init__"},
+    ],
+    "viz": [{"plot", "server"}, {"scene"}, {"page"}, {"viewer"}, {"__init__"}],
+    "app": [{"paper"}, {"settings"}, {"batch"}, {"cli"}],
+}
+# Plan.to_html is a convenience for the viewer above it; the import is lazy and one way at run time.
+ALLOWED_BACK_EDGES = {("planning.plans", "viz.viewer")}
 
 
 def _layer(name):
-    for i, layer in enumerate(LAYERS):
-        if name in layer:
-            return i
-    raise AssertionError(f"module {name!r} has no layer in tests/test_package.py: place it in the pipeline")
+    sub, _, mod = name.partition(".")
+    i = next((i for i, layer in enumerate(LAYERS) if sub in layer), None)
+    if i is None:
+        raise AssertionError(f"{name!r} has no layer in tests/test_package.py: place its subpackage in the pipeline")
+    if sub not in MODULE_LAYERS:
+        return (i, 0)
+    for j, layer in enumerate(MODULE_LAYERS[sub]):
+        if (mod or "__init__") in layer:
+            return (i, j)
+    raise AssertionError(f"module {name!r} has no layer in tests/test_package.py: place it in {sub}'s order")
+
+
+def _source(module: str) -> Path:
+    path = PKG.joinpath(*module.split("."))
+    return path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
 
 
 def _imports(module: str) -> set[str]:
-    tree = ast.parse((PKG / f"{module}.py").read_text())
+    """The package's modules that ``module`` imports, by dotted path (a subpackage as "sub")."""
+    base = module.split(".")[:-1] if not _source(module).name == "__init__.py" else module.split(".")
+    tree = ast.parse(_source(module).read_text())
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            if node.level == 1 and node.module:
-                out.add(node.module.split(".")[0])
-            elif node.level == 1:
-                out.update(a.name for a in node.names)
+            if node.level:
+                parts = base[: len(base) - (node.level - 1)] + (node.module.split(".") if node.module else [])
+                if node.module is None:
+                    out.update(".".join([*parts, a.name]) for a in node.names)
+                else:
+                    out.add(".".join(parts))
             elif node.module and node.module.startswith("lfdpso_pin."):
-                out.add(node.module.split(".")[1])
+                out.add(node.module.removeprefix("lfdpso_pin."))
         elif isinstance(node, ast.Import):
-            out.update(a.name.split(".")[1] for a in node.names if a.name.startswith("lfdpso_pin."))
-    return out - {"urdf", "demos"}
+            out.update(a.name.removeprefix("lfdpso_pin.") for a in node.names if a.name.startswith("lfdpso_pin."))
+    known = set(MODULES)
+    # "world" (a subpackage's face) or "world.robot"; a name imported from a module is not a module
+    return {m if m in known else m.rpartition(".")[0] for m in out if m} - {"urdf", "demos", ""}
+
+
+def test_every_module_is_found():
+    assert {"world.robot", "planning.planner", "viz", "app.cli", "errors"} <= set(MODULES)
+    assert all(_source(m).is_file() for m in MODULES)
+
+
+def test_top_level_holds_at_most_eight_modules():
+    top = sorted(p.name for p in PKG.glob("*.py"))
+    assert len(top) <= 8, top
+
+
+@pytest.mark.xfail(reason="the verbatim move comes first; the splits follow", strict=True)
+def test_no_module_over_600_lines_and_no_mixins():
+    # A class lives in one file; one that grows delegates to objects it owns (composition).
+    for m in MODULES:
+        lines = _source(m).read_text().count("\n")
+        assert lines <= 650, f"{m} has {lines} lines (~600 at most: split it by concept)"
 
 
 @pytest.mark.parametrize("module", MODULES)
 def test_data_flows_one_way(module):
     for dep in _imports(module):
-        if (module, dep) in ALLOWED_BACK_EDGES:
+        if (module, dep) in ALLOWED_BACK_EDGES or dep == module:
             continue
-        assert _layer(dep) < _layer(module), f"{module} imports {dep}, which is not upstream of it"
+        if dep.split(".")[0] == module.split(".")[0] and "." not in dep and "." in module:
+            raise AssertionError(f"{module} imports its own subpackage's face {dep}: import the module")
+        (i_dep, j_dep), (i_mod, j_mod) = _layer(dep), _layer(module)
+        same = dep.split(".")[0] == module.split(".")[0]
+        assert (j_dep < j_mod) if same else (i_dep < i_mod), f"{module} imports {dep}, which is not upstream of it"
 
 
 @pytest.mark.parametrize("module", MODULES)
 def test_library_never_imports_demos_benchmarks_or_tests(module):
-    tree = ast.parse((PKG / f"{module}.py").read_text())
+    tree = ast.parse(_source(module).read_text())
     for node in ast.walk(tree):
         names = (
             [node.module or ""]
@@ -92,9 +158,9 @@ def test_library_never_imports_demos_benchmarks_or_tests(module):
             assert n.split(".")[0] not in {"demos", "benchmarks", "tests", "conftest"}, (module, n)
 
 
-@pytest.mark.parametrize("module", [m for m in MODULES if m != "cli"])
+@pytest.mark.parametrize("module", [m for m in MODULES if m != "app.cli"])
 def test_library_prints_nothing(module):
-    tree = ast.parse((PKG / f"{module}.py").read_text())
+    tree = ast.parse(_source(module).read_text())
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "print"]
     assert not calls, f"{module} calls print() at line {calls[0].lineno}"
 

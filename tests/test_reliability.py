@@ -25,9 +25,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin import _path_check, cli, collision
-from lfdpso_pin._io import atomic_path, check_output, read_npz, save_npz, write_text
-from lfdpso_pin._memory import planner_bytes
+from lfdpso_pin import cli, collision
+from lfdpso_pin._base.io import atomic_path, check_output, read_npz, save_npz, write_text
+from lfdpso_pin._base.memory import planner_bytes
 from lfdpso_pin.cli import build_parser, main
 from lfdpso_pin.collision import CollisionScene, interpolate_path
 from lfdpso_pin.errors import InfeasibleError, LfdPsoError, UnreachableError
@@ -35,8 +35,9 @@ from lfdpso_pin.generalization import MPG
 from lfdpso_pin.planner import LfdPsoPlanner, Plan
 from lfdpso_pin.robot import PAPER_ARM_URDF, Robot, load_robot
 from lfdpso_pin.swarm import PSO
+from lfdpso_pin.world import path_check as _path_check
 
-CLI = [sys.executable, "-m", "lfdpso_pin.cli"]
+CLI = [sys.executable, "-m", "lfdpso_pin"]
 QUERY = np.array([0.12, -0.04, 0.04])
 OBST = np.array([[0.15, -0.01, -0.05, 0.04]])
 PLAN = [

@@ -229,7 +229,7 @@ def test_bad_locks_and_collision_models_say_so(kwargs, message):
 
 def test_a_model_refuses_other_locked_values(tmp_path):
     from lfdpso_pin import MPG, make_demonstrations
-    from lfdpso_pin._settings import load_model
+    from lfdpso_pin.app.settings import load_model
     from lfdpso_pin.planner import LfdPsoPlanner
 
     closed, opened = load_robot("panda"), load_robot("panda", locked_joints=OPEN)
@@ -252,7 +252,7 @@ def test_a_model_refuses_other_locked_values(tmp_path):
 
 
 def test_lock_in_settings_cli_and_jsonl(tmp_path, capsys):
-    from lfdpso_pin._settings import PlanSettings, build_robot
+    from lfdpso_pin.app.settings import PlanSettings, build_robot
     from lfdpso_pin.cli import main
 
     s = PlanSettings.from_dict(

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from lfdpso_pin import collision, dmp
-from lfdpso_pin._validation import as_array, check_positive
+from lfdpso_pin._base.validation import as_array, check_positive
 from lfdpso_pin.collision import Box, Capsule, CollisionScene, Sphere, as_obstacles, interpolate_path
 from lfdpso_pin.demonstrations import Demonstrations, make_demonstrations
 from lfdpso_pin.dmp import DMP

@@ -148,7 +148,7 @@ def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
     def boom(*a, **k):  # pragma: no cover - must not be reached
         raise AssertionError("the search ran on an easy scene")
 
-    monkeypatch.setattr("lfdpso_pin._stages.global_search", boom)  # the planner's global search stage
+    monkeypatch.setattr("lfdpso_pin.planning.stages.global_search", boom)  # the planner's global search stage
     far = Box.from_size([-0.6, -0.6, 0.2], (0.1, 0.1, 0.1))  # behind the robot, far from the swing
     plan = LfdPsoPlanner(panda, mpg, [far], space="joint").plan(query, seed=0)
     assert plan.collision_free and plan.report["result_stage"] == "lfd" and plan.report["result_seed"] == "lfd"
@@ -215,7 +215,7 @@ def test_without_ompl_the_sampling_seed_is_skipped_with_a_reason(panda, swing, m
 
 
 def test_time_limit_reaches_the_planner_from_the_cli_and_a_batch_line():
-    from lfdpso_pin._settings import PlanSettings
+    from lfdpso_pin.app.settings import PlanSettings
     from lfdpso_pin.cli import build_parser
 
     base = ["plan", "--query", "0.12", "-0.04", "0.04", "--obstacle", "0.2", "0", "0", "0.01"]

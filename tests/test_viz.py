@@ -30,6 +30,7 @@ from lfdpso_pin.demonstrations import min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
 from lfdpso_pin.robot import load_robot
+from lfdpso_pin.viz import viewer as viewer_module
 
 #: The paper's obstacles (section 3.1), metres: (x, y, z, r).
 PAPER_OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
@@ -89,9 +90,9 @@ def wait_gone(pid: int, timeout: float = 10.0) -> bool:
 
 
 def recording_server(started: list):
-    """A viz._Server that records itself and the addresses its process listens on."""
+    """A viewer's _Server that records itself and the addresses its process listens on."""
 
-    class Recorded(viz._Server):
+    class Recorded(viewer_module._Server):
         def __init__(self):
             super().__init__()
             conns = psutil.Process(self.pid).net_connections(kind="inet")
@@ -105,7 +106,7 @@ def recording_server(started: list):
 def servers(monkeypatch):
     """Every server started during the test."""
     started = []
-    monkeypatch.setattr(viz, "_Server", recording_server(started))
+    monkeypatch.setattr(viewer_module, "_Server", recording_server(started))
     return started
 
 
@@ -124,7 +125,7 @@ def exported(paper, paper_plan, tmp_path_factory):
     """One export of the paper-arm plan, with the server it used."""
     started = []
     mp = pytest.MonkeyPatch()
-    mp.setattr(viz, "_Server", recording_server(started))
+    mp.setattr(viewer_module, "_Server", recording_server(started))
     try:
         path = viz.plan_to_html(paper_plan, paper, tmp_path_factory.mktemp("html") / "sub" / "plan.html")
     finally:

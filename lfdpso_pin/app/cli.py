@@ -1,0 +1,737 @@
+"""Command line: ``lfdpso-pin lfd | plan | batch | fit | demo``.
+
+All lengths are metres, angles radians. Bad input exits with code 2 and a one-line message, no
+traceback; ``plan`` exits 0 only when its plan succeeded, 1 when it wrote a plan that did not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .._base.io import check_output, save_npz
+from .._base.validation import as_array, check_positive
+from ..errors import ExtrapolationWarning, LfdPsoError, PredictionWarning
+from .settings import _learn_cli, build_robot, learn, load_model
+
+#: ``lfd`` warns (and records in its file) when the LfD trajectory ends farther than this from the
+#: query, in metres. Inside the demonstration grid the paper arm's LfD ends within ~1 mm.
+LFD_GOAL_TOLERANCE = 0.005
+#: ``fit`` warns when the median leave-one-out goal error of the model exceeds this, in metres: the same 5 mm.
+#: Recordings that cover their goals give ~1 mm (40 Panda or xArm7 recordings: 0.86 and 0.95 mm).
+LOO_GOAL_TOLERANCE = LFD_GOAL_TOLERANCE
+
+
+# The robot, the generalizer and the obstacles of a request are built in _settings (issue #12), shared with the
+# batch workers, which cannot import the CLI: build_robot, _goals, learn, _learn_cli and load_model live there.
+
+
+def _checked_request(args):
+    """The robot and the query, checked before any learning: output paths, grid, query, reach."""
+    out = check_output(args.out, "--out", npz=True)
+    if getattr(args, "html", None) is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
+    robot = build_robot(args)
+    query = as_array(args.query, "query", (3,))
+    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    return robot, query, out
+
+
+def _cmd_lfd(args) -> int:
+    """Write the LfD trajectory (``t``, ``q``, ``ee``) and what was checked about it.
+
+    Besides the arrays, the file records ``query``, ``goal_error_m`` (FK of the last sample to the
+    query), ``goal_tolerance_m``, ``samples_outside_joint_limits`` and ``ok`` (both checks pass);
+    a failed check is also a one-line warning. The LfD is written as predicted, never clipped.
+    """
+    robot, query, out = _checked_request(args)
+    tol = check_positive(args.goal_tolerance, "--goal-tolerance")
+    gen = _generalizer(robot, args)
+    t, q = gen.predict(query)
+    ee = robot.fk_batch(q)
+    # The LfD is not clipped here (plan clips it): say what is wrong with it, and record it.
+    outside = (q < robot.lower - 1e-9) | (q > robot.upper + 1e-9)
+    n_out = int(outside.any(axis=1).sum())
+    err = float(np.linalg.norm(ee[-1] - query))
+    if n_out:
+        j = int(np.flatnonzero(outside.any(axis=0))[0])
+        warnings.warn(
+            f"the LfD trajectory leaves the joint limits at {n_out} of {len(t)} samples "
+            f"(first joint {robot.model.names[j + 1]!r})",
+            PredictionWarning,
+            stacklevel=2,
+        )
+    if err > tol:
+        warnings.warn(
+            f"the LfD trajectory ends {err * 1000:.3g} mm from the query, more than the "
+            f"--goal-tolerance {tol * 1000:.3g} mm",
+            PredictionWarning,
+            stacklevel=2,
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # Saved arrays named q are Pinocchio configurations (nq; (cos, sin) pairs for continuous joints).
+    path = save_npz(
+        out,
+        t=t,
+        q=robot.configuration(q),
+        ee=ee,
+        query=query,
+        goal_error_m=np.array(err),
+        goal_tolerance_m=np.array(tol),
+        samples_outside_joint_limits=np.array(n_out),
+        ok=np.array(n_out == 0 and err <= tol),
+    )
+    print(f"wrote {path}: {len(t)} samples, goal error {err * 1000:.3f} mm")
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    # One path settings -> robot -> planner -> plan, shared with `batch` (#12): same settings, same plan.
+    from .settings import PlanSettings, plan_from_settings
+
+    out = check_output(args.out, "--out", npz=True)
+    if args.html is not None:
+        check_output(args.html, "--html")
+    check_positive(args.grid_half_width, "--grid-half-width")
+    if not args.obstacle and not args.scene:
+        raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
+    if args.request is not None:
+        _request_to_args(args)
+    # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
+    plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
+    robot = plan.robot
+    path = plan.save(out)
+    print(f"wrote {path}")
+    print(summary(plan))
+    status = 0 if plan.success else 1
+    if args.html:
+        print(f"wrote {plan.to_html(args.html, loop=args.loop)}")
+    if args.viewer:
+        from ..viz.viewer import show_plan
+
+        viewer = show_plan(plan, robot, loop=args.loop)
+        print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
+        viewer.block()
+    return status
+
+
+def _request_to_args(args) -> None:
+    """``--request FILE``: the request's start and goal as ``--start`` and ``--goal-config`` (the settings, and so
+    the saved plan, record the configurations themselves)."""
+    from ..world.moveit import load_request
+
+    given = [o for o, k in (("--query", "query"), ("--goal-pose", "goal_pose"), ("--goal-config", "goal_config"),
+                            ("--start", "start")) if getattr(args, k, None) is not None]  # fmt: skip
+    if given:
+        raise LfdPsoError(f"--request gives the start and the goal: leave out {', '.join(given)}")
+    request = load_request(args.request, build_robot(args))
+    args.start, args.goal_config = tuple(request.start.tolist()), tuple(request.goal.tolist())
+
+
+def summary(plan) -> str:
+    """What a plan achieved, in words: success, what is clear (end effector, whole arm, sub-steps), the fitness, time.
+
+    The first line is the verdict: ``SUCCESS`` or ``FAILED`` with what failed (the goal's gap, the
+    contact); the second what is clear; a Cartesian plan (the paper's criterion: the end-effector point)
+    whose arm still touches an obstacle says so and points to ``--space joint``.
+    """
+    r = plan.report
+    ee = (
+        "clear"
+        if r.get("ee_collision_free")
+        else (
+            f"NOT clear ({r.get('ee_colliding_waypoints', 0)} waypoints within R+R_safe, "
+            f"{r.get('ee_substeps_in_contact', 0)} segments touching between waypoints)"
+        )
+    )
+    parts = [f"end effector {ee}"] if "ee_collision_free" in r else []
+    if "arm_collision_free" in r:
+        if r["arm_collision_free"]:
+            parts.append("whole arm clear at every waypoint and sub-step")
+        else:
+            parts.append(
+                f"whole arm NOT clear: {r['arm_colliding_waypoints']} of {len(plan.t)} waypoints and "
+                f"{r['arm_colliding_substeps']} sub-steps in contact (min distance "
+                f"{1000 * r['arm_min_distance_m']:.1f} mm)"
+            )
+    elif r.get("space") == "cartesian":
+        parts.append("whole arm not checked (the robot has no collision geometry)")
+    verdict = ("collision-free: " if plan.collision_free else "NOT collision-free: ") + "; ".join(parts)
+    if r.get("space") == "cartesian" and r.get("ee_collision_free") and r.get("arm_collision_free") is False:
+        verdict += (
+            ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
+            "to move the whole arm around the obstacles"
+        )
+    if (
+        r.get("arm_collision_free") is False
+        and not r.get("arm_colliding_waypoints")
+        and r.get("arm_colliding_substeps")
+    ):
+        # Every waypoint is clear: the arm touches only between them, where the optimizer does not look.
+        verdict += (
+            f". The arm touches only between waypoints: more waypoints would help (a model fitted with "
+            f"'lfdpso-pin fit --samples auto', or --samples {3 * len(plan.t)} instead of {len(plan.t)})"
+        )
+    goal = r.get("goal", {})
+    if plan.success:
+        tol = f"{1000 * r['position_tol']:.3g} mm" + (
+            f", {r['orientation_tol']:.3g} rad" if r.get("goal_orientation_error_rad") is not None else ""
+        )
+        # In Cartesian space success is the paper's criterion (the end-effector point), not the arm's.
+        clear = "whole arm clear" if r.get("space") == "joint" else "end effector clear (the paper's criterion)"
+        head = f"SUCCESS: reached the {goal.get('type', 'goal')} goal within {tol}, {clear}"
+    else:
+        head = "FAILED: " + "; ".join(plan.failures)
+    lines = [head, verdict + "."]
+    if "paper_fitness_initial" in r:
+        f0, f1 = r["paper_fitness_initial"], r["paper_fitness_final"]
+        if abs(f0 - f1) <= 1e-9 * abs(f0):
+            ratio = "unchanged"
+        elif f1 < f0:
+            ratio = f"{f0 / max(f1, 1e-12):.1f}x lower"
+        else:  # the paper's eq. (14) is not what a graded or joint-space plan minimized: it can rise
+            ratio = f"{f1 / max(f0, 1e-12):.1f}x higher"
+        lines.append(
+            f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
+            f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}"
+        )
+    else:
+        lines.append(f"optimized fitness {r['fitness_initial']:.4g} -> {r['fitness_final']:.4g}")
+    stage = {
+        "lfd": "the LfD trajectory itself (already clear)",
+        "swarm": "the swarm",
+        "polish": "the gradient polish",
+    }.get(r.get("result_stage"), str(r.get("result_stage")))
+    dp, dr = r.get("goal_position_error_m", r["goal_error_m"]), r.get("goal_orientation_error_rad")
+    gap = f"goal error {1000 * dp:.3g} mm" + ("" if dr is None else f", {dr:.3g} rad")
+    lines.append(f"result from {stage}; {gap}; {r['wall_time_s']:.2f} s")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- fit and --model (recorded demonstrations)
+def _generalizer(robot, args):
+    """The model of ``--model`` (checked against the robot), else one learned from synthetic demonstrations."""
+    if getattr(args, "model", None):
+        return load_model(args.model, robot)
+    gen, _ = _learn_cli(robot, args, np.asarray(args.query, dtype=float), learn)
+    return gen
+
+
+def _cmd_fit(args) -> int:
+    from ..learning.demonstrations import fit_report, load_demonstrations
+    from ..learning.generalization import MPG, RTG
+
+    out = check_output(args.out, "--out", npz=True)
+    robot = build_robot(args)
+    methods = ("mpg", "rtg") if args.method == "auto" else (args.method,)
+    kind = "pose" if args.pose else "position"
+    n_samples = None if args.samples == "auto" else args.samples
+    for m in methods:
+        {"mpg": MPG, "rtg": RTG}[m](n_samples=n_samples, query_kind=kind)._check_settings()  # before any file
+    demos = load_demonstrations(args.demos, robot, queries=args.queries)  # every file checked first
+    if args.pose and args.queries:
+        raise LfdPsoError("--pose learns from the demonstrations' goal poses: leave out --queries")
+    if args.samples == "auto":
+        from ..learning.sampling import max_waypoint_step, sample_count
+
+        n_samples = sample_count(robot, demos)
+        print(
+            f"--samples auto: {n_samples} samples, so that no link point moves more than "
+            f"{1000 * max_waypoint_step():.3g} mm between waypoints along the demonstrations"
+        )
+    fitted = {}
+    for m in methods:
+        model = {"mpg": MPG, "rtg": RTG}[m](n_samples=n_samples, query_kind=kind).fit(None, demos)
+        fitted[m] = (model, fit_report(model, demos, robot))
+    # auto: the generalizer whose leave-one-out goal error (median) is the smaller.
+    method = min(fitted, key=lambda m: np.median(fitted[m][1]["loo_goal_error_m"]))
+    model, report = fitted[method]
+    if len(fitted) > 1:
+        errs = ", ".join(f"{m.upper()} {np.median(r['loo_goal_error_m']) * 1e3:.3g} mm" for m, (_, r) in fitted.items())
+        print(f"--method auto: leave-one-out goal error (median) {errs}: {method.upper()}")
+    loo = float(np.median(report["loo_goal_error_m"]))
+    if loo > LOO_GOAL_TOLERANCE:
+        other = {"mpg": "rtg", "rtg": "mpg"}[method]
+        warnings.warn(
+            f"the leave-one-out goal error (median {loo * 1e3:.3g} mm) exceeds {LOO_GOAL_TOLERANCE * 1e3:g} mm: "
+            "queries between the demonstrations will be reached this far off. Try "
+            + (f"--method {other} or --method auto, " if args.method != "auto" else "")
+            + "more demonstrations spread over the goals you will ask for, or demonstrations of one shape",
+            PredictionWarning,
+            stacklevel=2,
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = model.save(out)
+    d, n = report["durations_s"], report["n_samples"]
+    fe, ge, te = report["fit_error_rad"] * 1e3, report["loo_goal_error_m"] * 1e3, report["loo_duration_error"] * 100
+    print(
+        f"{report['n_demos']} demonstrations on {robot.name} ({len(demos.joint_names)} joints): durations "
+        f"{d.min():.3g}-{d.max():.3g} s (median {np.median(d):.3g} s), {n.min()}-{n.max()} samples"
+    )
+    rms = report["fit_rms_rad"] * 1e3
+    print(
+        f"DMP fit error (rollout vs samples, sensor noise included): median {np.median(fe):.3g} mrad, "
+        f"max {fe.max():.3g} mrad; RMS median {np.median(rms):.3g} mrad (about the sensor noise if the DMP "
+        "follows the motion)"
+    )
+    worst = Path(demos.sources[int(np.argmax(ge))]).name
+    oe = report["loo_orientation_error_rad"]
+    print(
+        f"leave-one-out goal error: median {np.median(ge):.3g} mm, max {ge.max():.3g} mm ({worst}); "
+        f"orientation error: median {np.median(oe):.3g} rad, max {oe.max():.3g} rad; "
+        f"duration error: median {np.median(te):.2g} %, max {te.max():.2g} %"
+    )
+    print(f"wrote {path}: {type(model).__name__}, predictions of {model.n_samples_} samples")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    """Run a script of the top-level ``demos/`` folder, which the wheel ships as ``lfdpso_pin.demos``."""
+    import importlib.resources
+    import runpy
+
+    from ..optimize.swarm import PSO
+
+    # Checked before the script learns anything or creates its folder.
+    check_output(args.out, "--out", folder=True)
+    PSO(args.particles, args.iterations)  # the swarm's own checks of --particles and --iterations
+    script = importlib.resources.files("lfdpso_pin.demos") / f"{args.name}.py"
+    argv = ["--out", args.out, "--particles", str(args.particles), "--iterations", str(args.iterations)]
+    argv += ["--no-progress"] * args.no_progress + ["--no-html"] * args.no_html
+    saved = sys.argv
+    sys.argv = [str(script), *argv]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    finally:
+        sys.argv = saved
+    return 0
+
+
+# ---------------------------------------------------------------------------- batch (issue #12)
+def _cmd_batch(args) -> int:
+    from .batch import run_batch
+
+    try:
+        summary = run_batch(
+            args.problems, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress
+        )
+    except KeyboardInterrupt:
+        # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
+        print("lfdpso-pin batch: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    for note in summary.notes:
+        print(f"lfdpso-pin batch: {note}", file=sys.stderr)
+    for line, pid, message in summary.errors[:5]:
+        print(f"lfdpso-pin batch: line {line}{f' ({pid})' if pid else ''}: {message}", file=sys.stderr)
+    if len(summary.errors) > 5:
+        print(f"lfdpso-pin batch: ... {len(summary.errors) - 5} more errors in results.jsonl", file=sys.stderr)
+    print(summary.line())
+    return 1 if summary.n_error or summary.n_unsuccessful else 0
+
+
+def _add_batch(sub) -> None:
+    b = sub.add_parser(
+        "batch",
+        help="plan every problem of a JSONL file on a Dask cluster (local or remote)",
+        description="Plan every problem of a JSONL file on a Dask cluster. Writes OUT/<id>.npz and "
+        "OUT/results.jsonl as problems complete; run again to resume. Exit 0 when every "
+        "problem was planned and every plan succeeded, 1 when some failed or a plan did not "
+        "succeed, 2 for bad arguments, 130 on Ctrl-C.",
+    )
+    b.add_argument(
+        "problems",
+        help="JSONL file: one object per line with an id and the plan settings in snake "
+        "case (query, goal_pose, goal_config, start, obstacles, robot, space, seed, particles, polish, model, "
+        "position_tol, ...); goal_pose is [x, y, z, qx, qy, qz, qw] (m; quaternion x y z w)",
+    )
+    b.add_argument("--out", required=True, help="output folder: <id>.npz plans and results.jsonl")
+    where = b.add_mutually_exclusive_group(required=True)
+    where.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="start a local cluster of N single-threaded worker processes on 127.0.0.1",
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786"
+    )
+    b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
+    b.set_defaults(func=_cmd_batch)
+
+
+def _settings_defaults(plan_parser) -> None:
+    """The `plan` defaults are PlanSettings' (one source, so that `plan` and `batch` agree)."""
+    from .settings import PlanSettings
+
+    dests = {a.dest for a in plan_parser._actions}
+    plan_parser.set_defaults(**{k: v for k, v in PlanSettings.defaults().items() if k in dests})
+
+
+def _lock_arg(text: str) -> tuple[str, float]:
+    """``JOINT=VALUE`` of ``--lock``."""
+    joint, sep, value = text.partition("=")
+    try:
+        if not sep or not joint.strip():
+            raise ValueError
+        return joint.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected JOINT=VALUE (a joint name and a number), got {text!r}") from None
+
+
+def _samples_arg(text: str) -> int | str:
+    """``--samples N`` or ``--samples auto``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number or 'auto', got {text!r}") from None
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    """One-line usage errors (exit code 2), like every other bad input.
+
+    Any float is accepted as an option's value: argparse takes a token starting with ``-`` for an
+    option unless it matches its negative-number pattern, which has no exponent (``-1.2e-05``)
+    and no ``-inf``. The pattern is widened here, for every parser and subparser.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import lfdpso_pin  # the package itself sits on top of every module (as in batch._versions)
+
+    # The module docstring is reStructuredText: its ``literals`` read as plain text in a terminal.
+    description = __doc__.splitlines()[0].replace("``", "") + " Units: metres, radians, seconds."
+    p = _Parser(prog="lfdpso-pin", description=description)
+    p.add_argument(
+        "--version", action="version", version=f"%(prog)s {lfdpso_pin.__version__}", help="print the version and exit"
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def robot_options(sp, required: bool = False):
+        sp.add_argument(
+            "--robot",
+            required=required,
+            default=None if required else "paper-arm",
+            help="a preset (paper-arm, ur5, panda: each with its demonstration grid and home) or a "
+            "URDF path" + ("" if required else " (default paper-arm)"),
+        )
+        sp.add_argument("--ee-frame", metavar="FRAME", help="end-effector frame of a URDF robot (presets have theirs)")
+        sp.add_argument(
+            "--package-dir",
+            action="append",
+            metavar="DIR",
+            help="folder where the URDF's package:// mesh paths resolve (repeatable); for example-robot-"
+            "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
+        )
+        sp.add_argument(
+            "--collision",
+            choices=("primitive", "mesh"),
+            help="a preset's collision model: primitive (panda: capsules, cylinders, spheres; the default) or "
+            "mesh (panda: its collision meshes as convex hulls, as MoveIt checks it; ur5 has only mesh)",
+        )
+        sp.add_argument(
+            "--lock",
+            action="append",
+            type=_lock_arg,
+            metavar="JOINT=VALUE",
+            help="lock a joint at a value, rad or m (repeatable), e.g. the Panda's fingers open: "
+            "--lock panda_finger_joint1=0.04 --lock panda_finger_joint2=0.04",
+        )
+        sp.add_argument(
+            "--home",
+            nargs="+",
+            type=float,
+            metavar="Q",
+            help="home posture of a URDF robot: one angle per joint, rad (the start of its synthetic "
+            "demonstrations and LfD; default the neutral configuration clipped into the joint limits)",
+        )
+
+    def query_options(sp, goals: bool = False):
+        robot_options(sp)
+        sp.add_argument(
+            "--query",
+            nargs=3,
+            type=float,
+            required=not goals,
+            metavar=("X", "Y", "Z"),
+            help="goal point of the end effector in the robot's base frame, metres (the paper's: 0.12 -0.04 0.04)"
+            + ("; or give --goal-pose or --goal-config instead" if goals else ""),
+        )
+        if goals:
+            sp.add_argument(
+                "--goal-pose",
+                nargs=7,
+                type=float,
+                metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
+                help="goal pose of the end-effector frame in the base frame: position in metres, then the "
+                "orientation as a unit quaternion in the order x y z w (as ROS writes it); needs --space joint",
+            )
+            sp.add_argument(
+                "--goal-config",
+                nargs="+",
+                type=float,
+                metavar="Q",
+                help="goal configuration: one joint angle per degree of freedom, rad (or a Pinocchio "
+                "configuration, nq values), reached exactly; needs --space joint",
+            )
+            sp.add_argument(
+                "--start",
+                nargs="+",
+                type=float,
+                metavar="Q",
+                help="start configuration: one joint angle per degree of freedom, rad (or nq values); "
+                "inside the joint limits and clear of the obstacles (default: the robot's home)",
+            )
+        sp.add_argument(
+            "--method",
+            choices=("mpg", "rtg"),
+            default="mpg",
+            help="generalization: mpg (GPR for w, tau, g) or rtg (GPR for tau, g; LWR for w); default mpg",
+        )
+        sp.add_argument(
+            "--grid-half-width",
+            type=float,
+            default=0.04,
+            metavar="M",
+            help="for a robot without a preset grid: half-width of the 3 x 5 x 5 grid of synthetic "
+            "demonstrations around the query, metres (default 0.04)",
+        )
+        sp.add_argument(
+            "--model",
+            metavar="MODEL.npz",
+            help="a model written by 'lfdpso-pin fit' (your recorded demonstrations), instead of "
+            "learning from synthetic demonstrations",
+        )
+
+    lfd = sub.add_parser("lfd", help="the LfD trajectory of a query (demonstrations -> DMP -> MPG/RTG)")
+    query_options(lfd)
+    lfd.add_argument(
+        "--out",
+        default="lfd.npz",
+        metavar="FILE.npz",
+        help="output: t (N,) s, q (N, nq) configurations, ee (N, 3) m (default lfd.npz)",
+    )
+    lfd.add_argument(
+        "--goal-tolerance",
+        type=float,
+        default=LFD_GOAL_TOLERANCE,
+        metavar="M",
+        help=f"warn when the LfD ends farther than this from the query, metres (default {LFD_GOAL_TOLERANCE})",
+    )
+    lfd.set_defaults(func=_cmd_lfd)
+
+    plan = sub.add_parser(
+        "plan",
+        help="adapt the LfD trajectory around obstacles (swarm + gradient polish)",
+        description="Plan from a start to a goal (exactly one of --query, --goal-pose, --goal-config) around "
+        "obstacles. Exit 0 when the plan succeeded (clear, and its goal within --position-tol and "
+        "--orientation-tol), 1 when it wrote a plan that did not, 2 for bad input.",
+    )
+    query_options(plan, goals=True)
+    plan.add_argument(
+        "--obstacle",
+        nargs=4,
+        type=float,
+        action="append",
+        metavar=("X", "Y", "Z", "R"),
+        help="a sphere: centre and radius, metres (repeatable)",
+    )
+    plan.add_argument(
+        "--scene",
+        action="append",
+        metavar="FILE",
+        help="scene file: JSON (spheres, boxes, capsules, cylinders, cones, meshes, point clouds; see "
+        "lfdpso_pin.scene), a MoveIt planning scene (.yaml) or an RViz .scene file; repeatable, combinable "
+        "with --obstacle; all but spheres need --space joint",
+    )
+    plan.add_argument(
+        "--request",
+        metavar="FILE.yaml",
+        help="a MoveIt motion-plan request (MotionBenchMaker's request*.yaml): its start state and goal joint "
+        "constraints become --start and --goal-config (joints the robot locks, e.g. --lock'ed fingers, are "
+        "ignored); needs --space joint",
+    )
+    plan.add_argument(
+        "--space",
+        choices=("cartesian", "joint"),
+        default="cartesian",
+        help="cartesian: the paper's method, the end-effector point against spheres; joint: the "
+        "joint trajectory, every link against every obstacle with exact Coal distances "
+        "(default cartesian)",
+    )
+    plan.add_argument(
+        "--optimizer",
+        choices=("pso", "gaussian"),
+        default="pso",
+        help="the swarm: pso (canonical, constriction coefficients) or gaussian (Krohling's "
+        "Gaussian swarm, eq. 6); default pso",
+    )
+    plan.add_argument(
+        "--penalty",
+        choices=("graded", "binary"),
+        default="graded",
+        help="obstacle term: binary (the paper's count, eq. 13) or graded (the count plus the "
+        "penetration depth); default graded",
+    )
+    plan.add_argument(
+        "--parameterization",
+        choices=("rbf", "raw"),
+        default="rbf",
+        help="modification: rbf (10 smooth bumps per dimension) or raw (one offset per waypoint, "
+        "the paper's); default rbf",
+    )
+    # speed (#15): the hybrid planner is the default; --no-polish is the paper's swarm alone.
+    plan.add_argument(
+        "--polish",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="after a short swarm, polish the best trajectory on the analytic gradient of the fitness "
+        "(joint space: Gauss-Newton, then L-BFGS-B on the raw waypoints; Cartesian: L-BFGS-B; default); "
+        "--no-polish runs the paper's swarm alone",
+    )
+    plan.add_argument(
+        "--particles", type=int, default=None, help="swarm size (default 20 with --polish, 100 with --no-polish)"
+    )
+    plan.add_argument(
+        "--iterations", type=int, default=None, help="swarm iterations (default 10 with --polish, 200 with --no-polish)"
+    )
+    plan.add_argument(
+        "--r-safe",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="safety margin R_safe, metres (default 0.001, the paper's 0.1 cm)",
+    )
+    plan.add_argument(
+        "--position-tol",
+        type=float,
+        metavar="M",
+        help="goal position tolerance, metres (default 0.001): a plan ending farther is not a success",
+    )
+    plan.add_argument(
+        "--orientation-tol",
+        type=float,
+        metavar="RAD",
+        help="goal orientation tolerance of a pose or configuration goal, rad (default 0.01)",
+    )
+    plan.add_argument(
+        "--time-limit",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds after which the global search (run only when the plan around the LfD is not clear, "
+        "joint space) starts no new stage and RRT-Connect stops: a cap, the stages have budgets of their own "
+        "(default 10)",
+    )
+    plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
+    plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
+    plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
+    plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
+    plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")
+    plan.add_argument("--no-progress", action="store_true", help="no progress bar")
+    plan.set_defaults(func=_cmd_plan)
+    _settings_defaults(plan)
+
+    _add_batch(sub)
+
+    fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
+    robot_options(fit, required=True)
+    fit.add_argument(
+        "--demos",
+        nargs="+",
+        required=True,
+        metavar="FILE",
+        help="one demonstration per file: CSV 't,<joint names>' (s, rad) or npz (t, q, joint_names)",
+    )
+    fit.add_argument(
+        "--queries",
+        metavar="FILE",
+        help="query of every demonstration (.csv with a header row, or .npy (M, 3)), metres; "
+        "default: the end-effector position at its last sample",
+    )
+    fit.add_argument(
+        "--method",
+        choices=("auto", "mpg", "rtg"),
+        default="auto",
+        help="generalization: mpg, rtg, or auto: both, keeping the one with the smaller leave-one-out goal "
+        "error (default auto)",
+    )
+    fit.add_argument(
+        "--pose",
+        action="store_true",
+        help="learn from goal poses: 6-D queries, the end-effector position at the last sample (m) and its "
+        "rotation vector relative to the demonstrations' mean orientation (rad), for planning to --goal-pose",
+    )
+    fit.add_argument(
+        "--samples",
+        type=_samples_arg,
+        default=None,
+        metavar="N|auto",
+        help="samples of every predicted trajectory (default 50, the paper's); auto: chosen from the motion, so "
+        "that no link point moves more than 2 sqrt(2 R R_safe) between waypoints along the demonstrations "
+        "(20 mm: clear of a 5 cm sphere with R_safe = 1 mm; 50 to 400 samples)",
+    )
+    fit.add_argument("--out", default="model.npz", metavar="FILE.npz", help="output model (default model.npz)")
+    fit.set_defaults(func=_cmd_fit)
+
+    demo = sub.add_parser("demo", help="the paper's experiment (paper) or the whole-arm Panda demo (panda)")
+    demo.add_argument("name", choices=("paper", "panda"), help="which demo (the scripts of demos/)")
+    demo.add_argument("--out", default=None, help="output folder (default results/NAME)")
+    demo.add_argument("--particles", type=int, default=100, help="swarm size (default 100, the paper's)")
+    demo.add_argument("--iterations", type=int, default=200, help="swarm iterations (default 200, the paper's)")
+    demo.add_argument("--no-progress", action="store_true", help="no progress bars")
+    demo.add_argument("--no-html", action="store_true", help="skip the MeshCat pages")
+    demo.set_defaults(func=_cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "out", "") is None:
+        args.out = f"results/{args.name}"
+
+    def one_line_warning(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = one_line_warning
+    warnings.simplefilter("always", ExtrapolationWarning)
+    warnings.simplefilter("always", PredictionWarning)
+    try:
+        return args.func(args)
+    except LfdPsoError as exc:
+        print(f"lfdpso-pin: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except (OSError, MemoryError) as exc:  # disk full, file-size limit, no memory: one line too
+        print(f"lfdpso-pin: error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lfdpso-pin: interrupted", file=sys.stderr)
+        return 130  # 128 + SIGINT, as shells report it
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,259 @@
+"""A plan: the trajectory a planner returns, its verdict (:attr:`Plan.success`), and its ``.npz`` file."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._base.io import npz_path, parse_json, read_npz, save_npz
+from .._base.validation import as_array, as_flag
+from ..errors import LfdPsoError
+from ..world.obstacles import Sphere, as_obstacles
+from ..world.scene import obstacles_from_dicts
+
+__all__ = ["Plan", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
+
+_PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
+#: The members :meth:`Plan.load` reads; nothing else in the archive is, so a member that
+#: :meth:`Plan.save` writes must be listed here (tests/test_file_defects.py checks it).
+_PLAN_KEYS = (*_PLAN_ARRAYS, "collision_free", "success", "report")
+
+
+@dataclass
+class Plan:
+    """The result of :meth:`LfdPsoPlanner.plan`.
+
+    Attributes
+    ----------
+    t : ndarray, (N,)
+        Sample times, seconds.
+    q : ndarray, (N, nq)
+        The adapted joint trajectory.
+    ee : ndarray, (N, 3)
+        Its end-effector positions (FK of ``q``), metres.
+    q_lfd, ee_lfd : ndarray
+        The LfD trajectory before adaptation, same shapes.
+    fitness : ndarray, (iterations + 1,)
+        Best fitness after initialization and after every iteration (Fig. 7).
+    obstacles : list of obstacles
+        Every obstacle of the request as typed objects (``collision.Sphere``, ``Box``, ``Capsule``,
+        ``Mesh``, ``PointCloud``); an (O, 4) array of sphere rows is accepted and converted.
+        :attr:`spheres` gives the spheres as (x, y, z, radius) rows.
+    query : ndarray, (3,)
+        The goal position (of a pose or configuration goal too); the goal itself is
+        ``report["goal"]`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
+    collision_free : bool
+        True only if every waypoint and every checked sub-step is clear.
+    report : dict
+        JSON-serializable details: ``success``, the goal and its errors
+        (``goal_position_error_m``, ``goal_orientation_error_rad``), fitness before/after per
+        term, colliding waypoints, clearances, wall time, settings.
+    robot : Robot or None
+        The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    ee: np.ndarray
+    q_lfd: np.ndarray
+    ee_lfd: np.ndarray
+    fitness: np.ndarray
+    obstacles: list
+    query: np.ndarray
+    collision_free: bool
+    report: dict = field(default_factory=dict)
+    robot: object = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        self.obstacles = as_obstacles(self.obstacles)
+
+    @property
+    def success(self) -> bool:
+        """The plan is clear (the whole arm in joint space, the end effector in Cartesian space) and
+        ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
+
+        :attr:`failures` says what failed otherwise."""
+        return bool(self.report.get("success", False))
+
+    @property
+    def failures(self) -> list[str]:
+        """What keeps the plan from :attr:`success`, in words (empty on success)."""
+        return failures(self.report, self.collision_free)
+
+    @property
+    def spheres(self) -> np.ndarray:
+        """The sphere obstacles as rows (x, y, z, radius), metres, shape (O, 4)."""
+        rows = [[*o.center, o.radius] for o in as_obstacles(self.obstacles) if isinstance(o, Sphere)]
+        return np.array(rows, dtype=float).reshape(-1, 4)
+
+    def save(self, path) -> Path:
+        """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON.
+
+        ``obstacles`` is saved as the (O, 4) array of the spheres (the format of earlier versions);
+        every obstacle, typed, is in ``report["obstacles"]`` (scene-file entries), from which
+        :meth:`load` rebuilds :attr:`obstacles`. Returns the path written (``.npz`` is appended when
+        missing, as numpy does).
+        """
+        path = npz_path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {
+            k: np.asarray(self.spheres if k == "obstacles" else getattr(self, k), dtype=float) for k in _PLAN_ARRAYS
+        }
+        return save_npz(
+            path,
+            **arrays,
+            collision_free=np.array(bool(self.collision_free)),
+            success=np.array(self.success),
+            report=np.array(json.dumps(self.report, default=_json_default)),
+        )
+
+    @classmethod
+    def load(cls, path, robot=None) -> Plan:
+        """Read a plan written by :meth:`save`, every field checked.
+
+        Raises
+        ------
+        LfdPsoError
+            One line for any bad file: pickled objects, missing, non-numeric, inconsistent or
+            non-finite arrays, a ``collision_free`` that is not a stored bool (``"no"`` and NaN
+            are refused, not read as True), a report that is not a JSON object of bounded depth.
+            A scene that cannot be rebuilt only warns (see :attr:`obstacles`).
+        """
+        z = read_npz(path, "plan file", keys=_PLAN_KEYS)
+        missing = [k for k in (*_PLAN_ARRAYS, "collision_free") if k not in z]
+        if missing:
+            raise LfdPsoError(f"{path} is not a plan file: missing {', '.join(missing)}")
+        # The fitness history may hold +inf (a swarm with no finite particle yet), never NaN.
+        a = {k: as_array(z[k], f"{path}: {k}", finite=False) for k in _PLAN_ARRAYS}
+        N = a["t"].shape[0] if a["t"].ndim == 1 else -1
+        shapes_ok = (
+            N >= 2
+            and a["q"].ndim == 2
+            and a["q"].shape[0] == N
+            and a["q_lfd"].shape == a["q"].shape
+            and a["ee"].shape == (N, 3)
+            and a["ee_lfd"].shape == (N, 3)
+            and a["fitness"].ndim == 1
+            and a["obstacles"].ndim == 2
+            and a["obstacles"].shape[1] == 4
+            and a["query"].shape == (3,)
+        )
+        if not shapes_ok:
+            got = ", ".join(f"{k} {v.shape}" for k, v in a.items())
+            raise LfdPsoError(f"{path} is not a consistent plan file: {got}")
+        for k, v in a.items():
+            if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
+                raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
+        report = _load_report(z, path)
+        collision_free = as_flag(z["collision_free"], f"{path}: collision_free")
+        a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
+        if "success" in z:
+            report["success"] = as_flag(z["success"], f"{path}: success")
+        elif "success" not in report:
+            # A file written before goals were checked: its goal error (m) against the default 1 mm.
+            err = report.get("goal_error_m")
+            if isinstance(err, (int, float)) and "goal_position_error_m" not in report:
+                report.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
+            clear = collision_free if report.get("space") == "joint" else report.get("ee_collision_free")
+            report["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
+        return cls(**a, collision_free=collision_free, report=report, robot=robot)
+
+    def __repr__(self) -> str:
+        r = self.report
+        fi, ff = r.get("fitness_initial"), r.get("fitness_final")
+        fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
+        wall = r.get("wall_time_s")
+        verdict = "SUCCESS" if self.success else "FAILED: " + "; ".join(self.failures)
+        if self.success and not self.collision_free:
+            verdict += " (Cartesian space: the end-effector path is clear, the arm is not)"
+        return (
+            f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
+            f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
+            f"     {verdict}\n"
+            f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
+            f"{len(self.obstacles)} obstacle(s)\n"
+            f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
+        )
+
+    __str__ = __repr__
+
+    def to_html(self, path, robot=None, **kwargs) -> Path:
+        """Export a self-contained MeshCat scene (robot, obstacles, trails, animation) as HTML.
+
+        ``kwargs`` go to :func:`lfdpso_pin.viz.plan_to_html` (``loop=True``, ``view_direction``, ...).
+        """
+        from ..viz.viewer import plan_to_html
+
+        robot = robot or self.robot
+        if robot is None:
+            raise LfdPsoError("this plan has no robot attached: pass robot=... to to_html")
+        return plan_to_html(self, robot, path, **kwargs)
+
+
+def _load_report(z: dict, path) -> dict:
+    """The report of a plan file: a JSON object in a one-element text array (absent: empty)."""
+    if "report" not in z:
+        return {}
+    raw = z["report"]
+    if raw.dtype.kind != "U" or raw.size != 1:
+        raise LfdPsoError(f"{path}: malformed report: expected JSON text, got {raw.dtype} of shape {raw.shape}")
+    report = parse_json(str(raw.reshape(())), f"{path}: report")
+    if not isinstance(report, dict):
+        raise LfdPsoError(f"{path}: malformed report: expected a JSON object, got {type(report).__name__}")
+    return report
+
+
+#: Default goal tolerances of the planner: position (m) and orientation (rad).
+DEFAULT_POSITION_TOL = 1e-3
+DEFAULT_ORIENTATION_TOL = 0.01
+
+
+def failures(report: dict, collision_free: bool | None = None) -> list[str]:
+    """What keeps a plan (its report) from success, in words: the goal gap, the contact."""
+    out = []
+    dp, dr = report.get("goal_position_error_m"), report.get("goal_orientation_error_rad")
+    tp, tr = report.get("position_tol"), report.get("orientation_tol")
+    if dp is not None and tp is not None and not dp <= tp:
+        out.append(f"goal missed by {dp * 1000:.3g} mm (tolerance {tp * 1000:.3g} mm)")
+    if dr is not None and tr is not None and not dr <= tr:
+        out.append(f"goal orientation off by {dr:.3g} rad (tolerance {tr:.3g} rad)")
+    space = report.get("space")
+    if space == "joint" and report.get("arm_collision_free") is False:
+        out.append(f"whole arm in contact (min distance {1000 * report.get('arm_min_distance_m', np.nan):.3g} mm)")
+    elif space == "cartesian" and report.get("ee_collision_free") is False:
+        out.append("end effector in contact")
+    if not out and not report.get("success", False):
+        out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
+    return out
+
+
+def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
+    """The typed obstacles of a saved plan: its scene entries, else (older files) its sphere rows.
+
+    A mesh or point-cloud file that cannot be read any more leaves the spheres, with a warning: the
+    plan itself (trajectories and report) still loads.
+    """
+    entries = report.get("obstacles")
+    if not entries:
+        return as_obstacles(spheres)
+    try:
+        return obstacles_from_dicts(entries, Path(path).parent, what=f"{path} scene")
+    except LfdPsoError as exc:
+        warnings.warn(
+            f"{path}: the scene cannot be rebuilt ({exc}); Plan.obstacles holds its spheres only",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return as_obstacles(spheres)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

@@ -1,0 +1,667 @@
+"""Online adaptation of a learned motion around moving obstacles: re-plan the rest of it at every tick.
+
+:class:`ReactivePlanner` plans a whole motion once (:meth:`~ReactivePlanner.start`), then, at a
+control rate, returns the remaining motion from the current time (:meth:`~ReactivePlanner.update`),
+warm-started from the previous modification. What it guarantees, for every :class:`Motion` it
+returns:
+
+* **No jump.** The motion starts at ``q_now`` and, when ``q_now`` is where the last command puts
+  the arm at ``t``, it *is* the last command up to the commit time ``t_c``, the first waypoint at or
+  after ``t + budget_s``: positions and velocities are those of the last command there, so the
+  arm may switch to the new motion at any instant before ``t_c`` (the planner's latency)
+  without a jump. After ``t_c`` the path is piecewise linear in joint space, as every plan of
+  :class:`~lfdpso_pin.planner.LfdPsoPlanner` (the velocity changes at the waypoints, as there);
+  the phase rate changes (stop, resume) ramp linearly, sampled every 20 ms, instead of jumping.
+* **Clear of the predicted obstacles.** From ``t_c`` on, every waypoint and every sub-step is
+  whole-arm clear (exact Coal distances, every link) by ``r_safe`` of the obstacles *at their
+  predicted positions at that instant*: ``center + velocity * (time - t)``. Sub-steps are dense
+  enough that no point of the arm moves, relative to any obstacle, more than ``r_safe`` between
+  two checks, so the continuous motion keeps ``r_safe / 2`` (with the prediction).
+* **A stop, said so.** When no clear motion is found within the budget, the motion is a stop:
+  the last command up to ``t_c``, then a constant deceleration of the phase rate along the same
+  path; ``Motion.status == "stop"`` (``report["stop_clear"]`` says whether the stop itself is clear
+  of the predictions, None when no time was left to check it). The next update tries again from
+  where the arm is; the robot resumes with a ramp and still arrives at the goal, later.
+* **Within budget.** Every optimizer evaluation checks the clock; the final exact check's time is
+  reserved from the measured cost of the previous ones. ``report["latency_s"]`` is the measured
+  wall time of the call.
+
+The DMP's time parameterization is kept: a motion is the LfD trajectory plus a modification, as a
+function of the DMP's time (the *phase*), executed at phase rate 1 except while stopping or
+resuming. The obstacles' motion enters the check through Pinocchio: every sphere sits on a
+translation joint appended to a copy of the robot's model, so one batched C++ call checks a whole
+motion, with the spheres where they will be, and nothing is rebuilt per update.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .._base.blas import one_blas_thread
+from .._base.validation import as_array, check_positive
+from ..errors import InfeasibleError, LfdPsoError
+from ..optimize.fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification
+from ..optimize.swarm import PSO
+from ..world.collision import CollisionScene
+from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
+from .planner import LfdPsoPlanner
+from .spacetime import MovingObstacles, MovingScene
+
+__all__ = ["Motion", "ReactivePlanner"]
+
+#: Status of a motion that reaches the goal clear of the predictions, and of a stop.
+CLEAR, STOP = "clear", "stop"
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A commanded motion in time, from :meth:`ReactivePlanner.start` or :meth:`ReactivePlanner.update`.
+
+    The arm moves linearly in joint space between samples (linearly in time); after the last
+    sample it holds ``q[-1]``.
+
+    Attributes
+    ----------
+    t : ndarray, (M,)
+        Sample times, s (the caller's clock).
+    q : ndarray, (M, nq)
+        Configurations.
+    phase : ndarray, (M,)
+        DMP time of each sample, s: ``phase[-1] == duration`` when the motion reaches the goal.
+    status : {"clear", "stop"}
+        ``"clear"``: reaches the goal, clear of the predicted obstacles from ``t_commit`` on.
+        ``"stop"``: nothing clear was found within the budget; the arm decelerates on the path.
+    t_commit : float
+        The commit time ``t_c``: the motion equals the last command before it.
+    report : dict
+        ``stage`` (``"warm"``: the warm start passed the check; ``"polish"``, ``"swarm"``, ``"stop"``,
+        ``"hold"``: at the goal), ``n_evaluations``, ``checked_clear`` (the motion from ``t_commit``
+        passed the exact check), ``latency_s`` (on the planner's clock); for a stop also
+        ``stop_clear`` and ``reason``.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    phase: np.ndarray
+    status: str
+    t_commit: float
+    duration: float
+    report: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def reaches_goal(self) -> bool:
+        """The motion ends at the goal (the end of the DMP's time)."""
+        return bool(self.phase[-1] >= self.duration - 1e-12)
+
+    @property
+    def arrival(self) -> float | None:
+        """Time at which the goal is reached, s; None for a stop."""
+        return float(self.t[-1]) if self.reaches_goal else None
+
+    def at(self, t) -> np.ndarray:
+        """Configuration(s) at time(s) ``t``: (nq,) or (T, nq); held before the first and after the last sample."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.stack([np.interp(tt, self.t, self.q[:, j]) for j in range(self.q.shape[1])], axis=-1)
+        return out[0] if np.ndim(t) == 0 else out
+
+    def velocity(self, t) -> np.ndarray:
+        """Joint velocity (nq,) at time ``t`` (of the segment that starts at ``t``), rad/s."""
+        k = int(np.searchsorted(self.t, float(t), side="right")) - 1
+        if k < 0 or k >= len(self.t) - 1:
+            return np.zeros(self.q.shape[1])
+        return (self.q[k + 1] - self.q[k]) / (self.t[k + 1] - self.t[k])
+
+    def phase_at(self, t) -> float:
+        """DMP time reached at time ``t``."""
+        return float(np.interp(float(t), self.t, self.phase))
+
+
+class _Deadline(Exception):
+    pass
+
+
+def _phase_profile(phases, phi_c, r0, r1, accel, dt):
+    """Times at which a phase rate that ramps linearly from ``r0`` to ``r1`` (|slope| ``accel``, per s),
+    then stays at ``r1``, passes ``phases`` (increasing, >= phi_c), plus samples every ``dt`` on the ramp.
+
+    Returns (tau, phi): times since the start of the ramp and the phases there, increasing. With
+    ``r1 == 0`` the profile ends where the rate reaches zero (phases beyond are dropped).
+    """
+    a = accel if r1 >= r0 else -accel
+    tau_r = abs(r1 - r0) / accel
+    phi_r = phi_c + r0 * tau_r + 0.5 * a * tau_r * tau_r
+    taus = [0.0]
+    phis = [phi_c]
+    for p in phases:
+        if p <= phi_c + 1e-12:
+            continue
+        if p <= phi_r:
+            # r0 tau + a tau^2 / 2 = p - phi_c, the root on the ramp
+            disc = max(r0 * r0 + 2 * a * (p - phi_c), 0.0)
+            tau = (-r0 + np.sqrt(disc)) / a if a != 0 else (p - phi_c) / r0
+        elif r1 > 0:
+            tau = tau_r + (p - phi_r) / r1
+        else:
+            break
+        taus.append(tau)
+        phis.append(p)
+    ramp = np.arange(dt, tau_r, dt)
+    taus = np.concatenate([taus, ramp])
+    phis = np.concatenate([phis, phi_c + r0 * ramp + 0.5 * a * ramp * ramp])
+    if r1 == 0 and tau_r > 0:
+        taus, phis = np.append(taus, tau_r), np.append(phis, phi_r)
+    order = np.argsort(taus, kind="stable")
+    taus, phis = taus[order], phis[order]
+    keep = np.concatenate([[True], np.diff(taus) > 1e-9])
+    return taus[keep], np.maximum.accumulate(phis[keep])
+
+
+class ReactivePlanner:
+    """Adapt a learned motion online around moving obstacles, warm-started at every update.
+
+    Built from a :class:`~lfdpso_pin.planner.LfdPsoPlanner`: its robot, generalizer, weights,
+    ``r_safe``, ``length_unit``, polish buffer and swarm seed. It works in joint space with the
+    whole arm (the robot needs collision geometry), whatever the planner's ``space``. See the
+    module notes for what every returned motion guarantees.
+
+    Parameters
+    ----------
+    planner : LfdPsoPlanner
+        Its obstacles are not used: obstacles are given to :meth:`start` and :meth:`update`.
+    stop_time_s : float, default 0.15
+        Time to decelerate from phase rate 1 to 0 (and to ramp up again when resuming), s.
+    max_iter : int, default 30
+        L-BFGS-B iterations of one update's polish (it stops earlier at its deadline).
+    swarm : (int, int), default (8, 3)
+        Particles and iterations of the small swarm run when the warm start fails the exact check.
+    nthreads : int, default 1
+        Threads of Pinocchio's batched collision call.
+    clock : callable, default time.perf_counter
+        The clock the budget is measured on (seconds). A simulation on a shared machine may pass
+        ``time.process_time``: the CPU time of this process, what an idle machine would take.
+
+    Notes
+    -----
+    Obstacles: spheres may move (``velocities``), boxes and capsules are static. The check is of
+    the arm against each sphere *at its predicted position at the time of each waypoint and
+    sub-step*, not against the volume it sweeps; the sub-step density covers the motion in
+    between (see the module notes).
+    """
+
+    def __init__(
+        self,
+        planner: LfdPsoPlanner,
+        *,
+        stop_time_s: float = 0.15,
+        max_iter: int = 30,
+        swarm=(8, 3),
+        nthreads: int = 1,
+        clock=time.perf_counter,
+    ):
+        if not isinstance(planner, LfdPsoPlanner):
+            raise LfdPsoError(f"planner must be a LfdPsoPlanner, got {type(planner).__name__}")
+        robot = planner.robot
+        if robot.collision_model is None or not any(
+            not go.disableCollision for go in robot.collision_model.geometryObjects
+        ):
+            raise LfdPsoError(
+                f"robot {robot.name!r} has no collision geometry: the reactive planner checks the whole arm"
+            )
+        self.planner = planner
+        self.robot = robot
+        self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
+        self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
+        self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
+        self.nthreads = int(check_positive(nthreads, "nthreads", integer=True))
+        self.clock = clock
+        self.r_safe = planner.r_safe
+        if self.r_safe <= 0:
+            raise LfdPsoError("the reactive planner needs r_safe > 0 (its sub-step density derives from it)")
+        # The per-joint lever bounds of the robot's geometry (CollisionScene.reach), for the sub-step count.
+        self._reach = CollisionScene(robot, [], r_safe=self.r_safe).reach
+        self._scenes: dict = {}
+        self._check_cost = 2e-6  # s per checked configuration, updated from every exact check
+        self._eval_cost = 2e-3  # s per polish evaluation, updated likewise
+        self.motion: Motion | None = None
+
+    # ------------------------------------------------------------------ inputs
+    def _obstacles(self, obstacles, velocities):
+        obs = as_obstacles(obstacles)
+        for k, o in enumerate(obs):
+            if isinstance(o, (Mesh, PointCloud)):
+                raise LfdPsoError(
+                    f"obstacles[{k}] is a {type(o).__name__}: the reactive planner takes spheres (moving or not) "
+                    "and static primitives (boxes, capsules, cylinders, cones)"
+                )
+        V = np.zeros((len(obs), 3))
+        if velocities is not None:
+            V = as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3))
+            moving = np.flatnonzero(np.any(V != 0, axis=1))
+            bad = [k for k in moving if not isinstance(obs[k], Sphere)]
+            if bad:
+                raise LfdPsoError(f"obstacles[{bad[0]}] has a velocity but is not a Sphere: only spheres may move")
+        key = tuple((type(o).__name__, o.radius) if isinstance(o, Sphere) else o for o in obs)
+        if key not in self._scenes:
+            if len(self._scenes) > 16:
+                self._scenes.clear()
+            self._scenes[key] = MovingScene(self.robot, obs, self.nthreads)
+        mscene = self._scenes[key]
+        centres = np.array([obs[k].center for k in mscene.spheres]).reshape(-1, 3)
+        return mscene, centres, V[mscene.spheres]
+
+    # ------------------------------------------------------------------ public
+    def start(
+        self, goal, start=None, obstacles=(), velocities=None, *, t: float = 0.0, budget_s: float = 1.0
+    ) -> Motion:
+        """Plan the whole motion to ``goal`` from ``start`` (default the robot's ``q_ref``), at rest at time ``t``.
+
+        Parameters
+        ----------
+        goal : array_like (3,), pinocchio.SE3 or ConfigurationGoal
+            A goal position (m), a pose of the end-effector frame, or a configuration, as
+            :meth:`LfdPsoPlanner.plan` takes them.
+        start : array_like, (nq,), optional
+            Start configuration; default ``robot.q_ref``.
+        obstacles : list of Sphere, Box, Capsule, Cylinder, Cone, or (O, 4) sphere rows
+        velocities : array_like, (O, 3), optional
+            Sphere velocities, m/s (zero: static).
+        t : float
+            The caller's clock at the start, s.
+        budget_s : float, default 1.0
+            Time allowed, s.
+
+        Returns
+        -------
+        Motion
+        """
+        t0 = self.clock()
+        check_positive(budget_s, "budget_s")
+        mscene, centres, V = self._obstacles(obstacles, velocities)
+        t_lfd, q_lfd = self._lfd(goal, start)
+        self._t_lfd, self._q_lfd = t_lfd, q_lfd
+        self.t_lfd_, self.q_lfd_ = t_lfd, self.robot.configuration(q_lfd)  # the LfD motion (the viewer's ghost)
+        self.duration = float(t_lfd[-1])
+        self._mod = np.zeros_like(q_lfd)  # the last modification on the DMP's grid
+        d0 = mscene.min_distance(mscene.configurations(q_lfd[:1], centres[None]))
+        if d0 < self.r_safe:
+            raise InfeasibleError(
+                f"infeasible request: the arm at the start is within R_safe of an obstacle (distance {d0:.4g} m)"
+            )
+        rest = Motion(
+            t=np.array([t]), q=self.robot.configuration(q_lfd[:1]), phase=np.zeros(1), status=STOP,
+            t_commit=t, duration=self.duration,
+        )  # fmt: skip
+        with one_blas_thread():
+            self.motion = self._replan(rest, t, float(t), rest.q[0], 1.0, mscene, centres, V, t0 + budget_s, t0)
+        return self.motion
+
+    def update(self, t, q_now, obstacles=(), velocities=None, budget_s: float = 0.05) -> Motion:
+        """The remaining motion from time ``t``, warm-started from the previous one.
+
+        Parameters
+        ----------
+        t : float
+            The caller's clock, s (the same clock as :meth:`start`'s ``t``).
+        q_now : array_like, (nq,)
+            The arm's configuration at ``t``.
+        obstacles : list of Sphere, Box, Capsule, Cylinder, Cone, or (O, 4) sphere rows
+            Where the obstacles are at ``t``.
+        velocities : array_like, (O, 3), optional
+            Their velocities, m/s: the prediction is ``center + velocity * (time - t)``.
+        budget_s : float, default 0.05
+            Time allowed for this call, s (20 Hz); also sets the commit time ``t_c`` (the first
+            waypoint at or after ``t + budget_s``).
+
+        Returns
+        -------
+        Motion
+            Starts at ``(t, q_now)``; ``status`` ``"clear"`` or ``"stop"``.
+        """
+        t0 = self.clock()
+        if self.motion is None:
+            raise LfdPsoError("call start(goal, ...) before update(...)")
+        budget_s = float(check_positive(budget_s, "budget_s"))
+        t = float(as_array(t, "t", ()))
+        q_now = self.robot.check_q(q_now, "q_now")
+        mscene, centres, V = self._obstacles(obstacles, velocities)
+        old = self.motion
+        # The commit time: the first sample of the last command at or after t + budget (the arm is
+        # there, on the last command, whatever the latency of this call); t + budget after its end.
+        later = old.t[old.t >= t + budget_s]
+        t_c = float(later[0]) if later.size else t + budget_s
+        with one_blas_thread():
+            motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
+        self.motion = motion
+        return motion
+
+    # ------------------------------------------------------------------ the work
+    def _lfd(self, goal, start):
+        """The LfD trajectory ``(t, q)`` (joint angles) of a request: the planner's own
+        (:meth:`LfdPsoPlanner.problem`): the generalized goal configuration refined by IK on the
+        goal's position or pose (a configuration goal as given), the DMP rolled out from ``start``
+        exactly to it. Unreachable goals and bad starts are refused here, before any other work.
+        """
+        prob = self.planner.problem(goal, start=start)
+        return prob.t, prob.q_lfd
+
+    def _prefix(self, old: Motion, t, q_now, t_c) -> Motion:
+        """The last command on [t, t_c], starting at ``q_now`` (held at its end after its last sample)."""
+        inside = (old.t > t + 1e-12) & (old.t < t_c - 1e-12)
+        return Motion(
+            t=np.concatenate([[t], old.t[inside], [t_c]]) if t_c > t else np.array([t]),
+            q=np.vstack([np.asarray(q_now, dtype=float)[None], old.q[inside], old.at(t_c)[None]])
+            if t_c > t
+            else np.asarray(q_now, dtype=float)[None],
+            phase=np.concatenate([[old.phase_at(t)], old.phase[inside], [old.phase_at(t_c)]])
+            if t_c > t
+            else np.array([old.phase_at(t)]),
+            status=old.status,
+            t_commit=float(t_c),
+            duration=self.duration,
+        )
+
+    def _replan(self, old, t, t_c, q_now, rate_c, mscene, centres, V, deadline, t0) -> Motion:
+        """Prefix of the last command to t_c, then a clear motion to the goal, or a stop."""
+        robot = self.robot
+        prefix = self._prefix(old, t, q_now, t_c)
+        A_prefix = robot.angles(prefix.q)
+        phi_c = float(prefix.phase[-1])
+        if rate_c is None:  # the phase rate of the last command just after t_c
+            k = int(np.searchsorted(old.t, t_c + 1e-12, side="right"))
+            rate_c = 0.0 if k >= len(old.t) else (old.phase[k] - old.phase[k - 1]) / (old.t[k] - old.t[k - 1])
+        rate_c = float(np.clip(rate_c, 0.0, 1.0))
+        t_grid, q_lfd, T = self._t_lfd, self._q_lfd, self.duration
+        if phi_c >= T - 1e-9:  # at the goal
+            return self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
+        # The nodes of the new path: the commit point, then the DMP's grid after it.
+        grid = t_grid[t_grid > phi_c + 1e-9]
+        phases = np.concatenate([[phi_c], grid])
+        ref = np.stack([np.interp(phases, t_grid, q_lfd[:, j]) for j in range(q_lfd.shape[1])], axis=1)
+        warm = np.stack([np.interp(phases, t_grid, self._mod[:, j]) for j in range(q_lfd.shape[1])], axis=1)
+        warm[0] = A_prefix[-1] - ref[0]  # the commit point is fixed: where the last command is at t_c
+        warm[-1] = 0.0
+        # Wall times of the nodes: resume (or keep) rate 1 with a ramp from the rate at t_c.
+        accel = 1.0 / self.stop_time_s
+        taus, phis = _phase_profile(phases, phi_c, rate_c, 1.0, accel, 0.02)
+        stage, n_eval = None, 0
+        if len(phis) >= 2:
+            # Nodes at the profile's samples (DMP grid and ramp samples); the modification lives on them.
+            node_ref = np.stack([np.interp(phis, t_grid, q_lfd[:, j]) for j in range(q_lfd.shape[1])], axis=1)
+            node_warm = np.stack([np.interp(phis, phases, warm[:, j]) for j in range(warm.shape[1])], axis=1)
+            times = t_c + taus
+            prev = (prefix.t[-2], A_prefix[-2]) if len(prefix.t) >= 2 and prefix.t[-1] > prefix.t[-2] else None
+            if len(phis) == 2:  # the last segment, to the goal: nothing to optimize, only to check
+                A_new = node_ref + node_warm
+                ok = self._clear(A_new, times, mscene, centres, V, t)
+                stage, n_eval, A_new = ("warm", 0, A_new) if ok else (None, 0, None)
+            else:
+                stage, n_eval, A_new = self._optimize(node_ref, node_warm, times, prev, mscene, centres, V, t, deadline)
+            if stage is not None:
+                self._store(phis, A_new)
+                Q = robot.configuration(A_new)
+                new = Motion(
+                    t=np.concatenate([prefix.t, times[1:]]),
+                    q=np.vstack([prefix.q, Q[1:]]),
+                    phase=np.concatenate([prefix.phase, phis[1:]]),
+                    status=CLEAR,
+                    t_commit=t_c,
+                    duration=T,
+                )
+                return self._finish_report(new, CLEAR, stage, t0, mscene, centres, V, t, n_eval, clear=True)
+        return self._stop(old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval, deadline)
+
+    def _store(self, phis, A):
+        """Keep the new path as the modification on the DMP's grid (for the next warm start)."""
+        t_grid = self._t_lfd
+        after = t_grid >= phis[0]
+        for j in range(A.shape[1]):
+            self._mod[after, j] = np.interp(t_grid[after], phis, A[:, j]) - self._q_lfd[after, j]
+
+    def _stop(self, old, prefix, t, t_c, rate_c, mscene, centres, V, t0, n_eval, deadline) -> Motion:
+        """The last command to t_c, then the phase rate decelerates to zero along the same path.
+
+        The stop is checked only if the check fits in what is left of the budget (it is returned
+        either way: there is nothing else to return); ``report["stop_clear"]`` is None otherwise.
+        """
+        phi_c = float(prefix.phase[-1])
+        path_phase, path_q = old.phase, old.q
+        later = path_phase > phi_c + 1e-12
+        taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, 1.0 / self.stop_time_s, 0.02)
+        taus, phis = taus[1:], phis[1:]
+        Q = np.stack([np.interp(phis, path_phase, path_q[:, j]) for j in range(path_q.shape[1])], axis=1)
+        motion = Motion(
+            t=np.concatenate([prefix.t, t_c + taus]),
+            q=np.vstack([prefix.q, Q]) if len(Q) else prefix.q,
+            phase=np.concatenate([prefix.phase, phis]),
+            status=STOP,
+            t_commit=t_c,
+            duration=self.duration,
+        )
+        n_checks = 2 * len(motion.t) * (self._substeps + 1)
+        if self.clock() + 1.5 * self._check_cost * n_checks > deadline:
+            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear="unchecked")
+        return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
+
+    def _optimize(self, ref, warm, times, prev, mscene, centres, V, t, deadline):
+        """Polish the warm start on the predicted obstacles; a small swarm if it fails the exact check.
+
+        ``ref`` (n, nv): the LfD at the nodes (row 0: the commit point, the last: the goal);
+        ``warm`` (n, nv): the warm-start modification; ``times`` (n,): the nodes' times; ``prev``:
+        ``(time, angles)`` of the command's sample before the commit point, or None. Returns
+        (stage or None, evaluations, the path's angles at the nodes (n, nv)).
+        """
+        pl, robot = self.planner, self.robot
+        w = pl.weights
+        nv = ref.shape[1]
+        # The path: [prev,] commit point, free waypoints, goal. The previous sample takes part in
+        # the acceleration term, so that the path bends as little as it can at t_c; it and the
+        # commit point are fixed (not variables of either phase), as is the goal. P_mod is the
+        # modification of the LfD (MinModification, eq. 10), zero on the fixed rows.
+        base = ref.copy()
+        base[0] += warm[0]
+        mod0 = warm.copy()
+        mod0[0] = 0.0
+        all_times = times
+        if prev is not None:
+            base = np.vstack([prev[1][None], base])
+            mod0 = np.vstack([np.zeros((1, nv)), mod0])
+            all_times = np.concatenate([[prev[0]], times])
+        lead = 1 if prev is not None else 0
+        N = len(base)
+        pt_times = np.concatenate([all_times[1:-1], 0.5 * (all_times[:-1] + all_times[1:])])
+        C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
+        buffer = pl.polish_buffer
+        term = MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
+        fit = Fitness(
+            [
+                MinModification(w["minmod"]),
+                MinAcceleration(w["minacc"]),
+                JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]),
+                term,
+            ]
+        )
+        n_eval = [0]
+        first = lead  # the commit point's row: fixed, as the goal (the last row)
+        best = {"P_mod": mod0, "f": np.inf, "depth": np.inf}
+
+        def evaluate(P_mod):
+            """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
+            e0 = self.clock()
+            if e0 + self._eval_cost > deadline - self._reserve(N):
+                raise _Deadline
+            f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
+            n_eval[0] += 1
+            self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)
+            depth = float(term.last_max_depth[0])
+            # The best clear point so far (no waypoint or midpoint inside the buffered margin), else the lowest.
+            if (depth == 0.0, -f[0]) > (best["depth"] == 0.0, -best["f"]):
+                best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth)
+            return float(f[0]), g[0], depth
+
+        def lbfgsb(decode, pullback, n_params, bounds=None):
+            """L-BFGS-B from the best modification so far over ``decode(x)`` offsets of it; stops when
+            clear and improving by less than 0.1 % for three iterations in a row (the polish's rule)."""
+            start = best["P_mod"].copy()
+            state = {"quiet": 0, "f": np.inf, "depth": np.inf}
+
+            def fun(x):
+                f, g, state["depth"] = evaluate(start + decode(x))
+                return f, pullback(g)
+
+            def callback(intermediate_result):
+                # The iterate is the last point evaluated (the line search's accepted one).
+                f = float(intermediate_result.fun)
+                small = state["f"] - f <= 1e-3 * max(1.0, abs(f))
+                state["f"] = f
+                state["quiet"] = state["quiet"] + 1 if (state["depth"] == 0.0 and small) else 0
+                if state["quiet"] >= 3:
+                    raise StopIteration
+
+            if bounds is not None:
+                lo, hi = bounds
+                bounds = list(zip(lo, hi))
+            minimize(
+                fun,
+                np.zeros(n_params),
+                jac=True,
+                method="L-BFGS-B",
+                bounds=bounds,
+                callback=callback,
+                options=dict(maxiter=self.max_iter, maxcor=100, ftol=1e-12, gtol=1e-10),
+            )
+
+        # Smooth phase: RBF bumps over the free rows (a trajectory of 5 smooth bumps per joint cannot
+        # jump across an obstacle), scaled so that L-BFGS-B's first unit step moves them by 0.1 rad.
+        n_rows = N - first
+        rbf = RBFModification(n_rows, nv, n_basis=min(5, n_rows - 2)) if n_rows >= 3 else None
+
+        def rbf_decode(x):
+            P_mod = np.zeros((N, nv))
+            P_mod[first:] = rbf.decode(0.1 * x)
+            return P_mod
+
+        def rbf_pullback(G):
+            return 0.1 * rbf.pullback(G[first:][None])[0]
+
+        # Raw phase: every free waypoint, within the joint limits.
+        n_free = N - first - 2
+
+        def raw_decode(x):
+            P_mod = np.zeros((N, nv))
+            P_mod[first + 1 : -1] = np.reshape(x, (n_free, nv))
+            return P_mod
+
+        def raw_pullback(G):
+            return G[first + 1 : -1].ravel()
+
+        def path(P_mod):
+            return (base + P_mod)[lead:]
+
+        def clear(P_mod):
+            return self._clear(path(P_mod), times, mscene, centres, V, t)
+
+        try:
+            evaluate(mod0)
+            if best["depth"] == 0.0 and clear(mod0):
+                return "warm", n_eval[0], path(mod0)
+            if rbf is not None:
+                lbfgsb(rbf_decode, rbf_pullback, rbf.n_params)
+            if n_free > 0:
+                start = best["P_mod"][first + 1 : -1].ravel()
+                inner = base[first + 1 : -1].ravel()
+                lo = np.tile(robot.lower, n_free) - inner - start
+                hi = np.tile(robot.upper, n_free) - inner - start
+                lbfgsb(raw_decode, raw_pullback, n_free * nv, (np.minimum(lo, 0.0), np.maximum(hi, 0.0)))
+        except _Deadline:
+            pass
+        if best["depth"] == 0.0 and clear(best["P_mod"]):
+            return "polish", n_eval[0], path(best["P_mod"])
+        P_mod = self._swarm(fit, base, best["P_mod"], rbf, first, deadline, n_eval)
+        if P_mod is not None and clear(P_mod):
+            return "swarm", n_eval[0], path(P_mod)
+        return None, n_eval[0], None
+
+    def _swarm(self, fit, base, start, rbf, first, deadline, n_eval):
+        """A small swarm over a smooth (RBF) offset of the polish's best; None when there is no time for it."""
+        S, iters = self.swarm
+        N, nv = base.shape
+        if rbf is None or self.clock() + S * self._eval_cost > deadline - self._reserve(N):
+            return None
+
+        def mods(X):
+            Pm = np.repeat(start[None], len(X), axis=0)
+            Pm[:, first:] += rbf.decode(X)
+            return Pm
+
+        def obj(X):
+            if self.clock() + len(X) * self._eval_cost > deadline - self._reserve(N):
+                raise _Deadline
+            Pm = mods(X)
+            n_eval[0] += len(X)
+            return fit(base[None] + Pm, Pm)
+
+        try:
+            res = PSO(S, iters, seed=0).minimize(obj, np.zeros(rbf.n_params), 0.05, initial=np.zeros((1, rbf.n_params)))
+        except _Deadline:
+            return None
+        Pm = mods(res.x[None])[0]
+        return np.clip(base + Pm, self.robot.lower, self.robot.upper) - base
+
+    def _reserve(self, n_nodes) -> float:
+        """Time kept for the final exact check, from the measured cost of the checks (and 2 ms for a stop)."""
+        return 1.5 * self._check_cost * n_nodes * (self._substeps + 1) + 2e-3
+
+    #: Sub-steps per segment of the last exact check that passed (for the time reserve).
+    _substeps = 8
+    #: A path whose sub-step count would exceed this moves a point of the arm by more than
+    #: ``MAX_SUBSTEPS * r_safe`` between two waypoints: refused without checking (a wild trial point).
+    MAX_SUBSTEPS = 60
+
+    def _dense(self, A, times, V):
+        """Waypoints and sub-steps of a path in time, with their times: no point of the arm moves more
+        than ``r_safe`` relative to any obstacle between two checks; None past ``MAX_SUBSTEPS``."""
+        # Bound on any point's motion over a segment (CollisionScene.swept_bound), plus the obstacles'.
+        D = np.abs(np.diff(A, axis=0)) @ self._reach
+        D = D + float(np.linalg.norm(V, axis=1).max(initial=0.0)) * np.diff(times)
+        k = max(int(np.ceil(D.max(initial=0.0) / self.r_safe - 1e-12)) - 1, 0)
+        if k > self.MAX_SUBSTEPS:
+            return None, None, k
+        s = (np.arange(k + 1) / (k + 1))[:, None]
+        seg = (A[:-1, None] + s[None] * (A[1:] - A[:-1])[:, None]).reshape(-1, A.shape[1])
+        ts = (times[:-1, None] + s.T * np.diff(times)[:, None]).reshape(-1)
+        return np.vstack([seg, A[-1:]]), np.append(ts, times[-1]), k
+
+    def _clear(self, A, times, mscene, centres, V, t) -> bool:
+        """The exact check: every waypoint and sub-step at least ``r_safe`` from the predicted obstacles."""
+        e0 = self.clock()
+        dense, ts, k = self._dense(A, times, V)
+        if dense is None:
+            return False
+        C = centres[None] + V[None] * (ts - t)[:, None, None]
+        hit = mscene.hits(mscene.configurations(dense, C), self.r_safe, stop_at_first=True)
+        clear = not bool(hit.any())
+        if clear:
+            self._check_cost = 0.7 * self._check_cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
+            self._substeps = k
+        return clear
+
+    def _finish_report(self, motion, status, stage, t0, mscene, centres, V, t, n_eval=0, clear=None) -> Motion:
+        """The motion with its status and report; ``clear`` None: check it from ``t_commit`` on
+        ("unchecked": not checked, for want of time)."""
+        if clear is None:
+            A = self.robot.angles(motion.q)
+            after = motion.t >= motion.t_commit - 1e-12
+            clear = self._clear(A[after], motion.t[after], mscene, centres, V, t) if after.sum() >= 2 else True
+        clear = None if clear == "unchecked" else bool(clear)
+        report = dict(stage=stage, n_evaluations=int(n_eval), checked_clear=clear, latency_s=self.clock() - t0)
+        if status == STOP:
+            report["stop_clear"] = clear  # None: no time was left to check it
+            report["reason"] = "no motion clear of the predicted obstacles was found within the budget"
+        return Motion(
+            t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=motion.t_commit,
+            duration=self.duration, report=report,
+        )  # fmt: skip

@@ -1,0 +1,344 @@
+"""A simulated clock for online planners: the robot executes the latest motion while spheres move.
+
+:func:`simulate` runs one episode. The robot executes the motion it was last given (linear joint
+interpolation, :meth:`~lfdpso_pin.reactive.Motion.at`); the spheres move on their true tracks
+(:class:`MovingSphere`: constant velocity, or a seeded random walk); the controller is called at a
+fixed rate with the arm's configuration and the spheres' current positions and velocities, and its
+new motion takes over only after the controller's measured latency (wall or CPU time). A
+controller is anything with the :class:`~lfdpso_pin.reactive.ReactivePlanner` methods
+``start(goal, start, obstacles, velocities)`` and ``update(t, q_now, obstacles, velocities,
+budget_s)``, returning objects with ``at(t)`` and ``status``.
+
+What an episode records (:class:`Episode`) is measured independently of every planner: the
+executed motion, sampled every ``dt``, against the spheres' *true* positions at the same instants,
+with exact Coal distances between every link and every sphere (a Pinocchio geometry model of its
+own); goal reached and when; latency per call (median, 95th percentile); stops; the largest jump
+of the commanded configuration at a switch to a new motion.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .._base.validation import as_array, check_positive
+from ..errors import LfdPsoError
+from ..world.collision import CollisionScene
+from ..world.obstacles import Sphere
+
+__all__ = ["MovingSphere", "Episode", "simulate", "crossing_spheres", "ArmChecker"]
+
+
+@dataclass(frozen=True)
+class MovingSphere:
+    """A sphere's true motion: ``center(t) = center + velocity t``, plus a random walk of the velocity.
+
+    Parameters
+    ----------
+    center : (3,) position at t = 0, m
+    radius : float, m
+    velocity : (3,) m/s
+    walk : float, default 0
+        Random walk of the velocity, m/s per sqrt(s) (each ``dt`` adds N(0, walk^2 dt) per axis),
+        with the speed kept within ``speed_range``.
+    speed_range : (float, float)
+        Bounds of the speed under the random walk, m/s.
+    """
+
+    center: tuple
+    radius: float
+    velocity: tuple
+    walk: float = 0.0
+    speed_range: tuple = (0.05, 0.3)
+
+    def track(self, times, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities (T, 3) at ``times`` (increasing, from 0), seeded by ``rng``."""
+        times = np.asarray(times, dtype=float)
+        c, v = np.array(self.center, dtype=float), np.array(self.velocity, dtype=float)
+        if self.walk == 0:
+            return c + times[:, None] * v, np.repeat(v[None], len(times), axis=0)
+        P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
+        prev = 0.0
+        lo, hi = self.speed_range
+        for k, tk in enumerate(times):
+            h = tk - prev
+            if self.walk > 0 and h > 0:
+                v = v + rng.normal(0.0, self.walk * np.sqrt(h), 3)
+                s = np.linalg.norm(v)
+                if s > 0:
+                    v *= np.clip(s, lo, hi) / s
+            c = c + v * h
+            P[k], Vs[k], prev = c, v, tk
+        return P, Vs
+
+
+class ArmChecker:
+    """Exact whole-arm distances to spheres anywhere: the robot's links and one sphere per obstacle.
+
+    Independent of the planners: a Pinocchio geometry model of its own, whose spheres are moved
+    by setting their placements before each query (Coal's ``computeDistances``, every pair).
+    """
+
+    def __init__(self, robot, radii):
+        gm = pin.GeometryModel()
+        for go in robot.collision_model.geometryObjects:
+            if not go.disableCollision:
+                gm.addGeometryObject(go.copy())
+        n = len(gm.geometryObjects)
+        self.ids = [
+            gm.addGeometryObject(pin.GeometryObject(f"sphere_{k}", 0, 0, pin.SE3.Identity(), coal.Sphere(float(r))))
+            for k, r in enumerate(radii)
+        ]
+        for oid in self.ids:
+            for g in range(n):
+                gm.addCollisionPair(pin.CollisionPair(g, oid))
+        self.gm, self.gd = gm, gm.createData()
+        self.robot = robot
+        self.radii = np.array(radii, dtype=float)
+        self.model, self.data = robot.model, robot.model.createData()
+
+    def set_radii(self, radii) -> None:
+        """Give the spheres new radii (m)."""
+        for oid, r in zip(self.ids, radii):
+            self.gm.geometryObjects[oid].geometry = coal.Sphere(float(r))
+        self.radii = np.array(radii, dtype=float)
+
+    def distances(self, Q, centers) -> np.ndarray:
+        """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3)."""
+        out = np.empty(len(Q))
+        gos = self.gm.geometryObjects
+        for k, q in enumerate(Q):
+            for o, oid in enumerate(self.ids):
+                gos[oid].placement = pin.SE3(np.eye(3), centers[k, o])
+            # computeDistances returns the index of the closest pair: one read instead of one per pair.
+            i = pin.computeDistances(self.model, self.data, self.gm, self.gd, q)
+            out[k] = self.gd.distanceResults[i].min_distance
+        return out
+
+
+@dataclass
+class Episode:
+    """The record of one simulated episode (see the module notes).
+
+    Attributes
+    ----------
+    t, q : ndarray
+        Sample times (K,) and executed configurations (K, nq).
+    centers : ndarray, (K, O, 3)
+        The spheres' true centres; ``radii`` (O,).
+    distance : ndarray, (K,)
+        Exact smallest distance from the arm to the spheres, m.
+    collided : bool
+        Some sample has ``distance < 0``.
+    certified : bool
+        ``distance.min() > swept / 2``: no point of the arm and no sphere moves more than ``swept``
+        between two samples, so the continuous motion is clear too (only meaningful when clear).
+    reached, t_reached
+        The end effector within ``goal_tol`` of the goal, and the first time it is.
+    latency, cpu : list of float
+        Per controller call (``start`` first): wall and CPU seconds.
+    call_times : list of float
+        Simulated time of every call (``start`` at 0).
+    stops : int
+        Calls whose motion had ``status == "stop"``.
+    max_jump : float
+        Largest joint-space jump (rad, max over joints) of the command at a switch to a new motion.
+    q_lfd, t_lfd : ndarray or None
+        The controller's LfD motion (its ``q_lfd_``, ``t_lfd_``), for the viewer's ghost.
+    statuses : list of str
+        Status of every call's motion.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    centers: np.ndarray
+    radii: np.ndarray
+    distance: np.ndarray
+    collided: bool
+    certified: bool
+    swept: float
+    reached: bool
+    t_reached: float | None
+    latency: list
+    cpu: list
+    call_times: list
+    stops: int
+    max_jump: float
+    q_lfd: np.ndarray | None = None
+    t_lfd: np.ndarray | None = None
+    statuses: list = field(default_factory=list)
+
+    @property
+    def min_distance(self) -> float:
+        return float(self.distance.min())
+
+    def latency_stats(self) -> dict:
+        """Median and 95th percentile of the wall and CPU latency per call, s."""
+        lat, cpu = np.asarray(self.latency[1:] or [np.nan]), np.asarray(self.cpu[1:] or [np.nan])
+        return dict(
+            median=float(np.median(lat)),
+            p95=float(np.percentile(lat, 95)),
+            cpu_median=float(np.median(cpu)),
+            cpu_p95=float(np.percentile(cpu, 95)),
+        )
+
+
+def crossing_spheres(robot, t_lfd, q_lfd, rng, *, n=1, speed=0.1, radius=(0.03, 0.06), t_max=None, clearance=0.02):
+    """Spheres that cross the LfD end-effector path, on constant-velocity tracks.
+
+    Each sphere passes through the end-effector point of a random waypoint (20-80 % of the path)
+    at that waypoint's time, moving across the path (perpendicular to its tangent) at ``speed``.
+    Tracks that come within ``clearance`` of the arm at the start configuration at t = 0, or of
+    the arm at the goal configuration after the LfD's end (up to ``t_max``), are drawn again: the
+    start is feasible, and an arm that has arrived in time is never hit.
+
+    Returns
+    -------
+    list of MovingSphere
+    """
+    t_max = 3 * float(t_lfd[-1]) if t_max is None else t_max
+    ee = robot.fk_batch(q_lfd)
+    N = len(ee)
+    out = []
+    ts = np.linspace(0.0, t_max, 80)
+    chk = ArmChecker(robot, [1.0])
+    for _ in range(500):
+        if len(out) == n:
+            break
+        k = int(rng.integers(int(0.2 * N), int(0.8 * N)))
+        tangent = ee[min(k + 1, N - 1)] - ee[max(k - 1, 0)]
+        tangent /= np.linalg.norm(tangent)
+        u = rng.standard_normal(3)
+        u -= (u @ tangent) * tangent
+        u /= np.linalg.norm(u)
+        r = float(rng.uniform(*radius))
+        v = speed * u
+        s = MovingSphere(tuple(ee[k] - v * t_lfd[k]), r, tuple(v))
+        P, _ = s.track(ts, rng)
+        chk.set_radii([r])
+        after = ts >= t_lfd[-1]
+        d_start = chk.distances(robot.configuration(q_lfd[:1]), P[:1, None])
+        d_goal = chk.distances(np.repeat(robot.configuration(q_lfd[-1:]), after.sum(), 0), P[after, None])
+        if min(d_start.min(), d_goal.min(initial=np.inf)) > clearance:
+            out.append(s)
+    if len(out) < n:
+        raise LfdPsoError(f"could not place {n} crossing sphere(s) clear of the start and goal poses")
+    return out
+
+
+def simulate(
+    controller,
+    robot,
+    goal,
+    spheres,
+    *,
+    start=None,
+    rate_hz: float = 20.0,
+    budget_s: float | None = None,
+    dt: float = 0.002,
+    t_max: float = 2.0,
+    goal_tol: float = 0.01,
+    latency: str = "cpu",
+    seed: int = 0,
+) -> Episode:
+    """Run one episode (see the module notes).
+
+    Parameters
+    ----------
+    controller : object with ``start`` and ``update``
+    robot : Robot
+    goal : (3,) goal point, m
+    spheres : list of MovingSphere
+    start : (nq,), optional
+        Start configuration (the controller's default when None).
+    rate_hz : float, default 20
+        Calls per second; the budget of each call is one period unless ``budget_s`` is given.
+    dt : float, default 0.002
+        Sampling of the executed motion and of its independent check, s.
+    t_max : float, default 2.0
+        Length of the episode, s.
+    goal_tol : float, default 0.01
+        Goal reached when the end effector is within this distance of ``goal``, m.
+    latency : {"cpu", "wall"}
+        Which measured latency delays each new motion: the CPU time of the call (what an idle
+        machine takes; the default on a shared machine) or its wall time.
+    seed : int
+        Seeds the spheres' random walks.
+    """
+    if latency not in ("cpu", "wall"):
+        raise LfdPsoError(f"latency must be 'cpu' or 'wall', got {latency!r}")
+    period = 1.0 / float(check_positive(rate_hz, "rate_hz"))
+    budget_s = period if budget_s is None else float(check_positive(budget_s, "budget_s"))
+    dt = float(check_positive(dt, "dt"))
+    goal = as_array(goal, "goal", (3,))
+    rng = np.random.default_rng(seed)
+    times = np.arange(0.0, float(t_max) + 0.5 * dt, dt)
+    tracks = [s.track(times, rng) for s in spheres]
+    centers = np.stack([p for p, _ in tracks], axis=1).reshape(len(times), len(spheres), 3)
+    vels = np.stack([v for _, v in tracks], axis=1).reshape(len(times), len(spheres), 3)
+    radii = np.array([s.radius for s in spheres], dtype=float)
+
+    def world(k):
+        return [Sphere(centers[k, o], radii[o]) for o in range(len(spheres))], vels[k]
+
+    lat, cpu, statuses, calls = [], [], [], [0.0]
+    obs, vel = world(0)
+    w0, c0 = time.perf_counter(), time.process_time()
+    motion = controller.start(goal, start, obs, vel)
+    lat.append(time.perf_counter() - w0), cpu.append(time.process_time() - c0)
+    statuses.append(motion.status)
+    pending = []  # (time it takes over, motion)
+    active = motion
+    q_exec = np.empty((len(times), robot.nq))
+    next_call, max_jump = period, 0.0
+    q_lfd = getattr(controller, "q_lfd_", None)  # the LfD motion, for the viewer's ghost
+    t_lfd = getattr(controller, "t_lfd_", None)
+    for k, tk in enumerate(times):
+        while pending and pending[0][0] <= tk + 1e-12:
+            ts, new = pending.pop(0)
+            max_jump = max(max_jump, float(np.abs(new.at(ts) - active.at(ts)).max()))
+            active = new
+        q_exec[k] = active.at(tk)
+        if tk >= next_call - 1e-12:
+            obs, vel = world(k)
+            w0, c0 = time.perf_counter(), time.process_time()
+            new = controller.update(tk, q_exec[k], obs, vel, budget_s)
+            calls.append(float(tk))
+            w, c = time.perf_counter() - w0, time.process_time() - c0
+            lat.append(w), cpu.append(c)
+            statuses.append(new.status)
+            took = c if latency == "cpu" else w
+            pending.append((tk + took, new))
+            next_call = tk + max(period, period * np.ceil(took / period - 1e-9))
+    checker = ArmChecker(robot, radii)
+    dist = checker.distances(q_exec, centers)
+    ee = robot.fk_batch(q_exec)
+    err = np.linalg.norm(ee - goal, axis=1)
+    near = np.flatnonzero(err <= goal_tol)
+    reach = CollisionScene(robot, [], r_safe=1.0).swept_bound(robot.angles(q_exec)) if len(times) > 1 else np.zeros(1)
+    v_max = float(np.linalg.norm(vels, axis=2).max(initial=0.0))
+    swept = float(reach.max(initial=0.0) + v_max * dt)
+    return Episode(
+        t=times,
+        q=q_exec,
+        centers=centers,
+        radii=radii,
+        distance=dist,
+        collided=bool(dist.min() < 0),
+        certified=bool(dist.min() > swept / 2),
+        swept=swept,
+        reached=bool(near.size),
+        t_reached=float(times[near[0]]) if near.size else None,
+        latency=lat,
+        cpu=cpu,
+        call_times=calls,
+        stops=sum(s == "stop" for s in statuses[1:]),
+        max_jump=max_jump,
+        q_lfd=q_lfd,
+        t_lfd=t_lfd,
+        statuses=statuses,
+    )

@@ -1,0 +1,211 @@
+"""The static page: MeshCat's self-contained HTML, made compact, with the title and legend box.
+
+Private to :mod:`lfdpso_pin.viz`.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import zlib
+
+import numpy as np
+
+from .scene import ADAPTED_COLOR, GHOST_RGBA, LFD_COLOR, OBSTACLE_COLOR, _obstacle_names
+
+
+def _css(color: int) -> str:
+    return f"#{color:06x}"
+
+
+def _verdict_lines(report: dict) -> list[str]:
+    """What the plan's report says about clearance, in words (only what it holds)."""
+    lines = []
+    if "ee_collision_free" in report and "ee_min_clearance_m" in report:
+        ok, c = report["ee_collision_free"], 1e3 * report["ee_min_clearance_m"]
+        lines.append(
+            f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm (waypoints and sub-steps)"
+        )
+    if "arm_collision_free" in report:
+        if report["arm_collision_free"]:
+            lines.append("whole arm: clear")
+        else:
+            n = report.get("arm_colliding_waypoints", 0)
+            where = f"{n} waypoints in contact" if n else "in contact between waypoints"
+            # The Cartesian planner checks the end-effector point only (eq. 13).
+            fix = "; plan in joint space to clear every link" if report.get("space") == "cartesian" else ""
+            lines.append(f"whole arm: NOT clear ({where}){fix}")
+    return lines
+
+
+#: Obstacle names listed in the legend of a page; the rest are counted.
+_LEGEND_NAMES = 12
+
+
+def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> str:
+    """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
+    it lets mouse events through to the orbit controls."""
+    from html import escape
+
+    if title is None:
+        g = np.asarray(plan.query, dtype=float).ravel()
+        goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
+        title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
+    labels = labels or {}
+    names = _obstacle_names(plan)
+    shown = ", ".join(names[:_LEGEND_NAMES]) + (
+        f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
+    )
+    rows = [
+        (_css(LFD_COLOR), "line", labels.get("lfd", "LfD end-effector path (before adaptation)")),
+        (_css(ADAPTED_COLOR), "line", labels.get("adapted", "adapted end-effector path (the plan)")),
+        (_css(OBSTACLE_COLOR), "disc", labels.get("obstacles", "obstacles" + (f": {shown}" if names else ""))),
+    ]
+    if ghost:
+        r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
+        rows.append((f"rgb({r}, {g_}, {b})", "disc", labels.get("ghost", "ghost robot: the LfD motion")))
+    items = "".join(
+        f'<div><span style="display:inline-block;width:18px;height:{4 if kind == "line" else 12}px;'
+        f"background:{color};opacity:{0.55 if kind == 'disc' else 1};border-radius:{0 if kind == 'line' else 6}px;"
+        f'margin-right:6px;vertical-align:middle"></span>{escape(text)}</div>'
+        for color, kind, text in rows
+    )
+    verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
+    hint = "animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay"
+    return (
+        f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
+        "pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;"
+        'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
+        f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
+        f'<div style="margin-top:3px">{verdict}</div>'
+        f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n'
+    )
+
+
+# ---------------------------------------------------------------------------------------- compact page
+# MeshCat 0.3.2's static page replays the scene as one statement per command, each a base64 data URL
+# of the command's msgpack bytes. Nothing is repeated per animation frame (an animation carries
+# transforms only), but every mesh file travels whole in its set_object command: Collada files are
+# XML text (a UR10's seven visual meshes are 8.9 MB of it, 12 MB in base64), and a mesh used twice (the
+# Panda's two fingers, a robot and a ghost drawn with the same meshes) travels twice.
+_COMMAND = re.compile(
+    r'\s*fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"\)\s*'
+    r"\.then\(res => res\.arrayBuffer\(\)\)\s*"
+    r"\.then\(buffer => viewer\.handle_command_bytearray\(new Uint8Array\(buffer\)\)\);"
+)
+_VIEWER = 'var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));'
+#: Values of a command (strings, byte strings, typed arrays) at least this long are stored once in the
+#: page, however many commands carry them.
+_SHARED_BYTES = 1024
+
+# The loader: decode the one zlib stream (atob, DecompressionStream: Chromium 80, Firefox 113, Safari
+# 16.4), rebuild each command from its slices of it, and hand the commands to the viewer in MeshCat's order;
+# then ``window.lfdpso_ready`` is true (what a screenshot waits for), or ``window.lfdpso_error`` says why not
+# (``window.lfdpso_stage``: how far the loader got).
+# JavaScript streams only, no fetch() and no Blob: on a loaded machine, headless Chromium sometimes never
+# finished MeshCat's per-command fetch of a data: URL, nor a Blob stream piped into Response.arrayBuffer,
+# and a screenshot waiting for the page then waited forever (tests/test_browser.py).
+_LOADER = """
+(async () => {{
+    const stream = Uint8Array.from(atob("{stream}"), (c) => c.charCodeAt(0));
+    const commands = {commands};
+    window.lfdpso_stage = "inflate";
+    const inflater = new DecompressionStream("deflate");
+    const writer = inflater.writable.getWriter();
+    writer.write(stream).catch(() => {{}});  // not awaited: the reader below drains what it writes
+    writer.close().catch(() => {{}});
+    const reader = inflater.readable.getReader();
+    const chunks = [];
+    let total = 0;
+    for (let part = await reader.read(); !part.done; part = await reader.read()) {{
+        chunks.push(part.value);
+        total += part.value.length;
+    }}
+    const data = new Uint8Array(total);
+    for (let i = 0, at = 0; i < chunks.length; at += chunks[i].length, i++) data.set(chunks[i], at);
+    window.lfdpso_stage = "replay";
+    for (const slices of commands) {{
+        let size = 0;
+        for (let i = 1; i < slices.length; i += 2) size += slices[i];
+        const command = new Uint8Array(size);
+        for (let i = 0, at = 0; i < slices.length; i += 2) {{
+            command.set(data.subarray(slices[i], slices[i] + slices[i + 1]), at);
+            at += slices[i + 1];
+        }}
+        viewer.handle_command_bytearray(command);
+    }}
+    window.lfdpso_ready = true;
+}})().catch((error) => {{
+    window.lfdpso_error = String(error);
+    document.body.insertAdjacentHTML("beforeend", '<pre style="position:fixed;bottom:8px;left:8px">'
+        + "this page needs a browser with DecompressionStream: " + window.lfdpso_error + "</pre>");
+}});
+"""
+
+
+def _large_values(obj, out: list) -> list:
+    """The msgpack values of a decoded command that are worth sharing (long strings, bytes, typed arrays)."""
+    import umsgpack
+
+    if isinstance(obj, dict):
+        for v in obj.values():
+            _large_values(v, out)
+    elif isinstance(obj, list | tuple):
+        for v in obj:
+            _large_values(v, out)
+    elif isinstance(obj, str | bytes) and len(obj) >= _SHARED_BYTES:
+        out.append(obj)
+    elif isinstance(obj, umsgpack.Ext) and len(obj.data) >= _SHARED_BYTES:
+        out.append(obj)
+    return out
+
+
+def _compact_page(html: str) -> str:
+    """MeshCat's static page with its commands in one compressed stream, each shared value stored once.
+
+    Every command is cut into slices: its long values (mesh files, vertex and index arrays), each stored
+    once in the stream whatever number of commands use it, and the bytes between them. The stream is
+    zlib-compressed (Collada XML shrinks ~3x) and base64-encoded once; the page rebuilds each command's
+    msgpack bytes, identical to MeshCat's, and replays the commands in MeshCat's order. A page whose
+    layout is not MeshCat 0.3.2's is returned unchanged.
+    """
+    import umsgpack
+
+    blobs = _COMMAND.findall(html)
+    if not blobs or html.count(_VIEWER) != 1:
+        return html
+    pieces: dict[bytes, int] = {}  # shared value -> its offset in the stream
+    stream = bytearray()
+    commands = []
+
+    def store(piece: bytes, shared: bool) -> list[int]:
+        if not shared:
+            stream.extend(piece)
+            return [len(stream) - len(piece), len(piece)]
+        if piece not in pieces:
+            pieces[piece] = len(stream)
+            stream.extend(piece)
+        return [pieces[piece], len(piece)]
+
+    for blob in blobs:
+        cmd = base64.b64decode(blob)
+        slices, at = [], 0
+        for value in _large_values(umsgpack.unpackb(cmd), []):
+            packed = umsgpack.packb(value)
+            k = cmd.find(packed, at)
+            if k < 0:  # not where the encoding puts it: keep the rest of the command as it is
+                break
+            if k > at:
+                slices += store(cmd[at:k], False)
+            slices += store(packed, True)
+            at = k + len(packed)
+        if at < len(cmd):
+            slices += store(cmd[at:], False)
+        commands.append(slices)
+    loader = _LOADER.format(
+        stream=base64.b64encode(zlib.compress(bytes(stream))).decode("ascii"),
+        commands=json.dumps(commands, separators=(",", ":")),
+    )
+    body = _COMMAND.sub("", html)
+    return body.replace(_VIEWER, _VIEWER + loader, 1)

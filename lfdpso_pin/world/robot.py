@@ -1,0 +1,633 @@
+"""Robots: a thin wrapper around a Pinocchio model, its geometry and an end-effector frame.
+
+The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.collision_model`` and
+``robot.visual_model`` are the user's own objects, and everything here is a few calls into them
+(forward kinematics, frame Jacobians). Thread safety: the methods here never touch ``robot.data``;
+every thread computes in its own ``pinocchio.Data`` (created on its first call), so one ``Robot``
+may be used by many threads at once. Three arms are known by name:
+
+``paper-arm``
+    The paper's 3-joint arm (Fig. 2), ``urdf/paper_arm.urdf``.
+``panda``
+    Franka Panda from example-robot-data, arm joints only: the two fingers are locked with
+    :func:`pinocchio.buildReducedModel` (at the SRDF's default unless ``locked_joints`` says
+    otherwise). ``collision="primitive"`` (default): ``panda_collision.urdf``'s capsules, cylinders
+    and spheres; ``collision="mesh"``: ``panda.urdf``'s collision meshes as convex hulls.
+``ur5``
+    Universal Robots UR5 from example-robot-data; its mesh collision shapes are replaced by convex
+    hulls, about 100x faster for Coal distances.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.resources
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .._base.io import native_stderr
+from .._base.validation import as_array
+from ..errors import RobotLoadError
+from .ik import InverseKinematics, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+
+__all__ = [
+    "Robot",
+    "load_robot",
+    "ROBOT_NAMES",
+    "COLLISION_MODELS",
+    "PAPER_ARM_URDF",
+    "PAPER_HOME",
+    "example_robot_data_dir",
+]
+
+#: The paper arm's URDF. The file lives in the repository's top-level ``urdf/`` folder, which the
+#: build maps into the package as ``lfdpso_pin.urdf`` (see ``pyproject.toml``), so that a wheel
+#: carries it and ``importlib.resources`` finds it in any install, editable or not.
+PAPER_ARM_URDF = Path(str(importlib.resources.files("lfdpso_pin.urdf") / "paper_arm.urdf"))
+
+#: Home of the paper arm, (q1, q2, q3) in rad. The paper does not give it. Its end effector sits
+#: behind and below the base, at (6.6, 0.9, -16.0) cm, on the far side of both obstacles of
+#: section 3.1 (2.9 cm and more clear of them), so that the reaching motion to the query
+#: (12, -4, 4) cm swings the yaw joint through the obstacle at (15, -1, -5) cm, r 4 cm, as in
+#: Fig. 4 (9 waypoints inside it, up to 2.6 cm deep), and clips the one at (10, -2, -14) cm
+#: (2 waypoints). The elbow is bent (0.75 rad) rather than near full extension: from a stretched
+#: home, any outward detour of the end effector near the start is out of reach, and IK cannot
+#: follow a Cartesian adaptation there.
+PAPER_HOME = (2.75, -0.4, 0.75)
+
+
+def example_robot_data_dir() -> Path:
+    """The ``share`` folder of example-robot-data >= 6 (data only, installed by cmeel).
+
+    URDFs there refer to meshes as ``package://example-robot-data/...``, so this folder is the
+    ``package_dirs`` entry Pinocchio needs.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise RobotLoadError("example-robot-data is not installed: pip install example-robot-data") from None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    if not (share / "example-robot-data" / "robots").is_dir():
+        raise RobotLoadError(f"example-robot-data has no robots folder under {share}")
+    return share
+
+
+@dataclass(frozen=True)
+class _Preset:
+    urdf: str  # relative to example-robot-data/robots, or "paper" for the bundled URDF
+    ee_frame: str
+    srdf: str | None = None
+    locked_joints: tuple[str, ...] = ()
+    q_ref: tuple[float, ...] | None = None  # None: the SRDF's "default" state, else zeros
+    convex_hulls: bool = False
+    collision: str = "primitive"  # what `urdf`'s collision shapes are
+    mesh_urdf: str | None = None  # another URDF of the same robot with mesh collision shapes
+
+
+_PRESETS = {
+    "paper-arm": _Preset(
+        urdf="paper",
+        ee_frame="end_effector",
+        q_ref=PAPER_HOME,
+    ),
+    "panda": _Preset(
+        urdf="panda_description/urdf/panda_collision.urdf",
+        ee_frame="panda_hand_tcp",
+        srdf="panda_description/srdf/panda.srdf",
+        locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        mesh_urdf="panda_description/urdf/panda.urdf",
+    ),
+    "ur5": _Preset(
+        urdf="ur_description/urdf/ur5_robot.urdf",
+        ee_frame="tool0",
+        srdf="ur_description/srdf/ur5.srdf",
+        q_ref=(0.0, -1.7, 1.7, -1.57, -1.57, 0.0),
+        convex_hulls=True,
+        collision="mesh",
+    ),
+}
+ROBOT_NAMES = tuple(_PRESETS)
+#: Collision models of the presets (``load_robot(name, collision=...)``), the first the default.
+COLLISION_MODELS = {name: (p.collision,) + (("mesh",) if p.mesh_urdf else ()) for name, p in _PRESETS.items()}
+
+
+class Robot(InverseKinematics):
+    """An arm: a Pinocchio model, its collision and visual geometry, and an end-effector frame.
+
+    Joint **angles** and **configurations**: Pinocchio's configuration vector ``q`` (``nq``) holds
+    a continuous (unbounded revolute) joint as a ``(cos, sin)`` pair, while its tangent vector has
+    one entry per degree of freedom (``nv``). The method works on joint angles (``nv``): DMPs,
+    modifications, joint-space fitness and collision inputs are angles, unwrapped for continuous
+    joints. :meth:`configuration` and :meth:`angles` convert, and every kinematic method here
+    accepts either shape (for revolute/prismatic arms ``nq == nv`` and both are the same vector).
+    Saved arrays named ``q`` are configurations (``nq``).
+
+    Parameters
+    ----------
+    model : pinocchio.Model or pinocchio.RobotWrapper
+        The kinematic model, used as given. A ``RobotWrapper`` gives its ``model``,
+        ``collision_model`` and ``visual_model`` (pass neither geometry model then). Joints must
+        be 1-dof: revolute, prismatic, or continuous (``JointModelRUB*``); a fixed base.
+    collision_model, visual_model : pinocchio.GeometryModel, optional
+        Geometry of the links, used as given (collision checks need ``collision_model``).
+    ee_frame : str
+        Name of the frame whose position is the end effector (the paper's P).
+    q_ref : array_like, optional
+        Reference ("home") posture, the start of every demonstration, as angles (nv,) or a
+        configuration (nq,); defaults to the model's neutral configuration clipped into the
+        joint limits. Stored as angles.
+    name : str, optional
+        A label for reports.
+    locked_joints : mapping of str to float, optional
+        For a reduced model (:func:`pinocchio.buildReducedModel`): the joints of the full model
+        that were fixed, and their values. Recorded, not applied (see :meth:`from_urdf`).
+
+    Attributes
+    ----------
+    lower, upper : ndarray, (nv,)
+        Joint-angle limits; ``-inf``/``+inf`` for continuous joints.
+    preset : str or None
+        The :func:`load_robot` preset this robot was built from, ``None`` otherwise. Preset data
+        (the demonstration goal grid) follows it, never the robot's name.
+    locked_joints : dict of str to float
+        Joints of the full model fixed in this one, and their values (rad or m): a copy, empty
+        unless the robot was built with locked joints. Models fitted on this robot record them.
+    collision : str or None
+        The preset's collision model (``"primitive"`` or ``"mesh"``), ``None`` for other robots.
+
+    Raises
+    ------
+    RobotLoadError
+        If the frame does not exist or the model has a joint that is not 1-dof.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        *,
+        ee_frame: str,
+        q_ref=None,
+        name: str | None = None,
+        locked_joints=None,
+    ):
+        if isinstance(model, pin.RobotWrapper):
+            if collision_model is not None or visual_model is not None:
+                raise RobotLoadError(
+                    "a RobotWrapper carries its own geometry models: pass "
+                    "Robot(wrapper, ee_frame=...) without collision_model/visual_model"
+                )
+            model, collision_model, visual_model = model.model, model.collision_model, model.visual_model
+        if not isinstance(model, pin.Model):
+            raise RobotLoadError(f"model must be a pinocchio.Model or RobotWrapper, got {type(model).__name__}")
+        if model.nq == 0:
+            raise RobotLoadError("model has no degrees of freedom")
+        self._continuous = []  # (idx_q, idx_v) of every continuous joint
+        for j in range(1, model.njoints):
+            nq_j, nv_j, short = model.nqs[j], model.nvs[j], model.joints[j].shortname()
+            if nq_j == 2 and nv_j == 1 and short.startswith("JointModelRUB"):
+                self._continuous.append((model.idx_qs[j], model.idx_vs[j]))
+            elif not (nq_j == 1 and nv_j == 1):
+                raise RobotLoadError(
+                    f"joint {model.names[j]!r} ({short}, nq={nq_j}, nv={nv_j}) is not supported: only 1-dof "
+                    "revolute, prismatic and continuous joints (a fixed-base arm)"
+                )
+        if not isinstance(ee_frame, str) or not ee_frame:
+            raise RobotLoadError(f"ee_frame must be a frame name (a non-empty str), got {ee_frame!r}")
+        if not model.existFrame(ee_frame):
+            names = ", ".join(f.name for f in model.frames)
+            raise RobotLoadError(f"end-effector frame {ee_frame!r} not found in the model; frames: {names}")
+        self.model = model
+        self.data = model.createData()  # the user's: our methods compute in _kin_data() instead
+        self._local = threading.local()
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.ee_frame = ee_frame
+        self.ee_frame_id = _frame_id(model, ee_frame)
+        self.name = name or model.name
+        self.preset: str | None = None
+        self.collision: str | None = None
+        # A tuple of pairs, copied out by the property: the record cannot go stale by mutation.
+        self._locked = tuple(sorted((str(k), float(v)) for k, v in dict(locked_joints or {}).items()))
+        # Index maps between angles (nv) and configurations (nq), for vectorized conversion.
+        cq = [iq for iq, _ in self._continuous]
+        cv = [iv for _, iv in self._continuous]
+        plain_v = sorted(set(range(model.nv)) - set(cv))
+        plain_q = [model.idx_qs[j] for j in range(1, model.njoints) if model.idx_vs[j] in plain_v]
+        self._plain_q, self._plain_v = np.array(plain_q, dtype=int), np.array(plain_v, dtype=int)
+        self._cont_q, self._cont_v = np.array(cq, dtype=int), np.array(cv, dtype=int)
+        self.lower = np.full(model.nv, -np.inf)
+        self.upper = np.full(model.nv, np.inf)
+        self.lower[self._plain_v] = np.asarray(model.lowerPositionLimit)[self._plain_q]
+        self.upper[self._plain_v] = np.asarray(model.upperPositionLimit)[self._plain_q]
+        if q_ref is None:
+            q_ref = np.clip(self.angles(pin.neutral(model)), self.lower, self.upper)
+        self.q_ref = self.check_q(q_ref, "q_ref")
+
+    @property
+    def locked_joints(self) -> dict[str, float]:
+        """Joints of the full model fixed in this one, and their values (a copy)."""
+        return dict(self._locked)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path,
+        ee_frame: str,
+        *,
+        package_dirs=None,
+        q_ref=None,
+        convex_hulls: bool = True,
+        name: str | None = None,
+        locked_joints=None,
+    ) -> Robot:
+        """Load a URDF with Pinocchio.
+
+        Parameters
+        ----------
+        path : str or Path
+            The URDF file.
+        ee_frame : str
+            The end-effector frame.
+        package_dirs : list of str, optional
+            Folders where ``package://`` mesh paths are resolved (the URDF's own folder when not
+            given). For example-robot-data 6 (data only: ``import example_robot_data`` fails),
+            pass ``[example_robot_data_dir()]``.
+        q_ref : array_like, optional
+            Reference posture (see :class:`Robot`), of the model after locking, or of the full
+            model (angles, nv entries: the locked joints' are dropped).
+        convex_hulls : bool, default True
+            Replace mesh collision shapes by their convex hulls: Coal distances against raw
+            meshes cost ~2 ms per configuration on a UR5, against hulls ~18 us.
+        locked_joints : mapping of str to float, optional
+            Joints to fix at the given values (rad or m, within their limits), e.g. a gripper's
+            fingers open: they leave the model (:func:`pinocchio.buildReducedModel`, applied to
+            the collision and visual models too), and :attr:`locked_joints` records them.
+
+        Raises
+        ------
+        RobotLoadError
+            An unreadable URDF; an unknown locked joint, or a value outside its limits.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise RobotLoadError(f"URDF not found: {path}")
+        dirs = [str(p) for p in (package_dirs or [])] or [str(path.parent)]
+        with native_stderr() as native:  # urdfdom prints its parse errors on fd 2
+            try:
+                model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
+            except (RuntimeError, ValueError) as exc:
+                detail = _urdfdom_errors(native.text())
+                hint = ""
+                if "package://" in str(exc):
+                    hint = (
+                        "; pass the folder that holds the package as package_dirs=[...] (CLI: --package-dir DIR), "
+                        "for example-robot-data lfdpso_pin.example_robot_data_dir()"
+                    )
+                msg = " ".join(str(exc).split())
+                raise RobotLoadError(
+                    f"cannot parse URDF {path}: {msg}{hint}" + (f" (urdfdom: {detail})" if detail else "")
+                ) from None
+        locked = _check_locks(model, locked_joints, name or path.stem)
+        if locked:
+            full_nv = model.nv
+            reduced = _reduce(model, cmodel, vmodel, locked, pin.neutral(model))
+            if q_ref is not None and np.size(q_ref) == full_nv != reduced[0].nv:
+                # a home of the full model: the locked joints' entries go
+                dropped = {model.idx_vs[model.getJointId(n)] for n in locked}
+                q_ref = [v for i, v in enumerate(np.ravel(q_ref)) if i not in dropped]
+            model, cmodel, vmodel, _ = reduced
+        if convex_hulls:
+            _to_convex_hulls(cmodel)
+        return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem, locked_joints=locked)
+
+    # ------------------------------------------------------------------ threads
+    def _kin_data(self) -> pin.Data:
+        """This thread's own ``pinocchio.Data`` of ``self.model``: threads never share one.
+
+        Created on the thread's first call (~12 us, more than one FK) and kept; rebuilt if
+        ``self.model`` was replaced.
+        """
+        local = self._local
+        if getattr(local, "model", None) is not self.model:
+            local.data, local.model = self.model.createData(), self.model
+        return local.data
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_local", None)  # per-thread scratch, not picklable and not to be shared by copies
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._local = threading.local()
+
+    # ------------------------------------------------------------------ angles and configurations
+    @property
+    def nq(self) -> int:
+        """Size of Pinocchio's configuration vector (``model.nq``; 2 per continuous joint)."""
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        """Number of joint angles (degrees of freedom, ``model.nv``): the size of every joint trajectory."""
+        return self.model.nv
+
+    def configuration(self, angles) -> np.ndarray:
+        """Joint angles (..., nv) -> Pinocchio configurations (..., nq).
+
+        The same map as ``pin.integrate(model, pin.neutral(model), angles)`` (checked in the
+        tests), vectorized over leading axes: a continuous joint's angle becomes ``(cos, sin)``,
+        other joints are copied. Identity for arms without continuous joints.
+        """
+        a = np.asarray(angles, dtype=float)
+        if not self._continuous:
+            return a.copy()
+        if a.shape[-1:] != (self.nv,):
+            raise RobotLoadError(f"angles must have shape (..., {self.nv}), got {a.shape}")
+        q = np.empty((*a.shape[:-1], self.nq))
+        q[..., self._plain_q] = a[..., self._plain_v]
+        q[..., self._cont_q] = np.cos(a[..., self._cont_v])
+        q[..., self._cont_q + 1] = np.sin(a[..., self._cont_v])
+        return q
+
+    def angles(self, q) -> np.ndarray:
+        """Pinocchio configurations (..., nq) -> joint angles (..., nv), ``pin.difference(neutral, q)``.
+
+        A continuous joint's angle comes back in (-pi, pi]: unwrap a trajectory with
+        ``numpy.unwrap(robot.angles(Q), axis=0)``. Identity for arms without continuous joints.
+        """
+        q = np.asarray(q, dtype=float)
+        if not self._continuous:
+            return q.copy()
+        if q.shape[-1:] != (self.nq,):
+            raise RobotLoadError(f"configurations must have shape (..., {self.nq}), got {q.shape}")
+        a = np.empty((*q.shape[:-1], self.nv))
+        a[..., self._plain_v] = q[..., self._plain_q]
+        a[..., self._cont_v] = np.arctan2(q[..., self._cont_q + 1], q[..., self._cont_q])
+        return a
+
+    def _config(self, x, name: str, batch: bool) -> np.ndarray:
+        """Angles or configurations, one (n,) or a batch (B, n), -> configurations, after checks."""
+        shape = (None, None) if batch else (None,)
+        x = as_array(x, name, shape)
+        n = x.shape[-1]
+        if n == self.nq:
+            return x
+        if n == self.nv:
+            return self.configuration(x)
+        lead = "any, " if batch else ""
+        alt = f" (joint angles) or ({lead}{self.nq}) (a configuration)" if self.nq != self.nv else ""
+        raise RobotLoadError(f"{name} must have shape ({lead}{self.nv}){alt}, got {x.shape}")
+
+    # ------------------------------------------------------------------ checks
+    def check_q(self, q, name: str = "q") -> np.ndarray:
+        """Validate a posture given as angles (nv,) or a configuration (nq,); return its angles (nv,).
+
+        Finite and within the joint limits (1e-9 slack; continuous joints have none).
+        """
+        q = self.angles(self._config(q, name, batch=False))
+        bad = (q < self.lower - 1e-9) | (q > self.upper + 1e-9)
+        if np.any(bad):
+            j = int(np.flatnonzero(bad)[0])
+            joint = next(k for k in range(1, self.model.njoints) if self.model.idx_vs[k] == j)
+            raise RobotLoadError(
+                f"{name}[{j}] = {q[j]:.4g} is outside the joint limits "
+                f"[{self.lower[j]:.4g}, {self.upper[j]:.4g}] of {self.model.names[joint]!r}"
+            )
+        return q
+
+    # ------------------------------------------------------------------ kinematics
+    def fk(self, q) -> np.ndarray:
+        """End-effector position (3,) for one posture (angles (nv,) or configuration (nq,)), by Pinocchio's FK."""
+        q = self._config(q, "q", batch=False)
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation.copy()
+
+    def fk_pose(self, q) -> pin.SE3:
+        """End-effector placement (``pinocchio.SE3``, world frame) for one posture, by Pinocchio's FK."""
+        q = self._config(q, "q", batch=False)
+        data = self._kin_data()
+        pin.forwardKinematics(self.model, data, q)
+        return pin.SE3(pin.updateFramePlacement(self.model, data, self.ee_frame_id))
+
+    def fk_batch(self, Q) -> np.ndarray:
+        """End-effector positions (B, 3) of a batch of postures (B, nv) angles or (B, nq) configurations."""
+        Q = self._config(Q, "Q", batch=True)
+        model, data, fid = self.model, self._kin_data(), self.ee_frame_id
+        out = np.empty((Q.shape[0], 3))
+        for k, q in enumerate(Q):
+            pin.forwardKinematics(model, data, q)
+            out[k] = pin.updateFramePlacement(model, data, fid).translation
+        return out
+
+    def frame_positions(self, Q, frames=None) -> np.ndarray:
+        """Positions of several frames, for one posture (F, 3) or a batch (B, F, 3).
+
+        Parameters
+        ----------
+        Q : array_like, (nv,) or (B, nv) angles, or (nq,) / (B, nq) configurations
+        frames : list of str, optional
+            Frame names; by default every body (link) frame of the model.
+        """
+        Q = np.asarray(Q, dtype=float)
+        single = Q.ndim == 1
+        Q = self._config(Q[None] if single else Q, "Q", batch=True)
+        if frames is None:
+            ids = [i for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY]
+        else:
+            ids = []
+            for f in frames:
+                if not self.model.existFrame(f):
+                    raise RobotLoadError(f"frame {f!r} not found in the model")
+                ids.append(_frame_id(self.model, f))
+        out = np.empty((Q.shape[0], len(ids), 3))
+        data = self._kin_data()
+        for k, q in enumerate(Q):
+            pin.framesForwardKinematics(self.model, data, q)
+            for j, fid in enumerate(ids):
+                out[k, j] = data.oMf[fid].translation
+        return out[0] if single else out
+
+    def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
+        """A sphere ``(center, radius)`` holding every end-effector position within the joint limits.
+
+        The centre is the first joint; the radius is the largest end-effector distance from it over
+        the corners of the joint-limit box, ``q_ref`` and ``n_samples`` seeded uniform samples (the
+        farthest point of an arm usually has joints at their limits or stretched). Cached.
+        """
+        key = (n_samples, seed)
+        if getattr(self, "_reach_cache", (None,))[0] != key:
+            data = self._kin_data()
+            pin.forwardKinematics(self.model, data, self.configuration(self.q_ref))
+            center = data.oMi[1].translation.copy()
+            lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
+            hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
+            corners = np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(self.nv, -1).T
+            rng = np.random.default_rng(seed)
+            Q = np.vstack([corners, self.q_ref, rng.uniform(lo, hi, (n_samples, self.nv))])
+            radius = float(np.linalg.norm(self.fk_batch(Q) - center, axis=1).max())
+            self._reach_cache = (key, (center, radius))
+        center, radius = self._reach_cache[1]
+        return center.copy(), radius
+
+    def __repr__(self) -> str:
+        geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
+        return (
+            f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, ee_frame={self.ee_frame!r}, "
+            f"collision geometries={geoms})"
+        )
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    """The id of frame ``name``; when several frames share it (a URDF joint and its child link often
+    do), the body frame, then an operational frame, then a joint frame."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) == 1:
+        return ids[0]
+    order = (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
+    return min(ids, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else len(order))
+
+
+def _urdfdom_errors(text: str) -> str:
+    """urdfdom's ``Error: ...`` lines of captured stderr, without their source locations, on one line."""
+    lines = [ln.strip() for ln in text.splitlines()]
+    return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
+
+
+def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
+    """Replace mesh collision shapes by their convex hulls, in place."""
+    import coal
+
+    for go in cmodel.geometryObjects:
+        geom = go.geometry
+        if isinstance(geom, coal.BVHModelBase):
+            geom.buildConvexHull(True, "Qt")
+            go.geometry = geom.convex
+
+
+def _check_locks(model: pin.Model, locked_joints, robot: str) -> dict[str, float]:
+    """``locked_joints`` checked against the full model: known 1-dof joints, finite values within the limits."""
+    if locked_joints is None:
+        return {}
+    if not hasattr(locked_joints, "items"):
+        raise RobotLoadError(f"locked_joints must map joint names to values, got {type(locked_joints).__name__}")
+    out = {}
+    for name, value in locked_joints.items():
+        name = str(name)
+        if not model.existJointName(name) or name == "universe":
+            names = ", ".join(model.names[1:])
+            raise RobotLoadError(f"locked joint {name!r} is not a joint of {robot}; its joints: {names}")
+        j = model.getJointId(name)
+        if model.nvs[j] != 1:
+            raise RobotLoadError(f"locked joint {name!r} has {model.nvs[j]} degrees of freedom; lock 1-dof joints")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a number") from None
+        if isinstance(value, bool) or not np.isfinite(v):
+            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a finite number")
+        if model.nqs[j] == 1:  # a continuous joint (cos, sin) has no limits
+            lo, hi = model.lowerPositionLimit[model.idx_qs[j]], model.upperPositionLimit[model.idx_qs[j]]
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                raise RobotLoadError(f"locked joint {name!r} = {v:g} is outside its limits [{lo:g}, {hi:g}]")
+        out[name] = v
+    return out
+
+
+def _reduce(model, cmodel, vmodel, locked: dict[str, float], q_full):
+    """The models with the ``locked`` joints fixed at their values (the rest of ``q_full`` kept)."""
+    q_full = np.array(q_full, dtype=float)
+    ids = sorted(model.getJointId(n) for n in locked)
+    for n, v in locked.items():
+        j = model.getJointId(n)
+        iq = model.idx_qs[j]
+        if model.nqs[j] == 2:
+            q_full[iq : iq + 2] = np.cos(v), np.sin(v)
+        else:
+            q_full[iq] = v
+    dropped = {model.idx_qs[j] + k for j in ids for k in range(model.nqs[j])}
+    keep = [i for i in range(model.nq) if i not in dropped]
+    geoms = [g for g in (cmodel, vmodel) if g is not None]
+    reduced, geoms = pin.buildReducedModel(model, geoms, ids, q_full)
+    geoms = iter(geoms)
+    cmodel = next(geoms) if cmodel is not None else None
+    vmodel = next(geoms) if vmodel is not None else None
+    return reduced, cmodel, vmodel, q_full[keep]
+
+
+def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = None, locked_joints=None) -> Robot:
+    """Load one of the known arms by name: ``paper-arm``, ``panda`` or ``ur5``.
+
+    Parameters
+    ----------
+    name : str
+        Robot name (see :data:`ROBOT_NAMES`).
+    convex_hulls : bool, default True
+        Convert mesh collision shapes to convex hulls (UR5, the Panda's meshes). ``False`` keeps
+        the raw meshes.
+    collision : {"primitive", "mesh"}, optional
+        The collision model (see :data:`COLLISION_MODELS`); the preset's first by default. For the
+        Panda, ``"primitive"`` is ``panda_collision.urdf`` (39 capsules, cylinders and spheres:
+        fatter than the arm, cheaper) and ``"mesh"`` is ``panda.urdf``'s collision meshes as
+        convex hulls (closer to the arm, as MoveIt and MotionBenchMaker check it), with the same
+        SRDF pairs and default state.
+    locked_joints : mapping of str to float, optional
+        Joints to fix at the given values, within their limits (rad or m), in addition to the
+        preset's own (the Panda's fingers, at the SRDF's default unless given here): e.g.
+        ``{"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}`` opens the Panda's hand.
+
+    Raises
+    ------
+    RobotLoadError
+        For an unknown name or collision model, a missing data file, an unknown locked joint or
+        a value outside its limits.
+    """
+    if not isinstance(name, str) or name not in _PRESETS:
+        raise RobotLoadError(f"unknown robot {name!r}; known robots: {', '.join(ROBOT_NAMES)}, or give a URDF path")
+    p = _PRESETS[name]
+    choices = COLLISION_MODELS[name]
+    collision = choices[0] if collision is None else collision
+    if collision not in choices:
+        raise RobotLoadError(f"{name} has no {collision!r} collision model; its collision models: {', '.join(choices)}")
+    if p.urdf == "paper":
+        robot = Robot.from_urdf(
+            PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name, locked_joints=locked_joints
+        )
+        robot.preset, robot.collision = name, collision
+        return robot
+    share = example_robot_data_dir()
+    robots = share / "example-robot-data" / "robots"
+    urdf = robots / (p.mesh_urdf if collision == "mesh" and p.mesh_urdf else p.urdf)
+    if not urdf.is_file():
+        raise RobotLoadError(f"{name}: URDF not found at {urdf}")
+    model, cmodel, vmodel = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(share)])
+    srdf = robots / p.srdf if p.srdf else None
+    q_full = pin.neutral(model)
+    if srdf is not None and srdf.is_file():
+        pin.loadReferenceConfigurations(model, str(srdf), False)
+        if "default" in model.referenceConfigurations:
+            q_full = model.referenceConfigurations["default"].copy()
+    if p.q_ref is not None:  # the preset's home, in the full model's joints
+        q_full = np.array(p.q_ref, dtype=float)
+    user = _check_locks(model, locked_joints, name)
+    locked = {j: float(q_full[model.idx_qs[model.getJointId(j)]]) for j in p.locked_joints} | user
+    if locked:
+        model, cmodel, vmodel, q_full = _reduce(model, cmodel, vmodel, locked, q_full)
+    if srdf is not None and srdf.is_file():
+        # Self-collision pairs the SRDF disables are removed; obstacle pairs are added by the scene.
+        cmodel.addAllCollisionPairs()
+        pin.removeCollisionPairs(model, cmodel, str(srdf), False)
+    if convex_hulls and (p.convex_hulls or collision == "mesh"):
+        _to_convex_hulls(cmodel)
+    robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_full, name=name, locked_joints=locked)
+    robot.preset = name  # preset data (the goal grid) follows this, never robot.name
+    robot.collision = collision
+    return robot
