@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # A second, clean venv that gets the built wheel (not the checkout): what a user of `pip install` gets.
 WHEEL_VENV ?= .venv-wheel
 
-.PHONY: demo test lint format wheel-check bench install clean
+.PHONY: demo tables test lint format wheel-check bench install clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ install: $(VENV)/.installed
 
 demo: $(VENV)/.installed
 	$(BIN)/lfdpso-pin demo paper --out results/paper
+
+# The paper's table into README.md and docs/benchmarks.md, from a fresh demo (CI checks them with --check).
+tables: demo
+	$(BIN)/python benchmarks/readme_tables.py
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check lfdpso_pin demos tests benchmarks urdf

@@ -34,7 +34,8 @@ from lfdpso_pin._base.io import write_text
 
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(
-    r"(?P<open><!-- generated: (?P<file>\S+)(?P<options>(?: \w+=\S+)*) -->\n)(?P<body>.*?)(?P<close><!-- end generated -->)",
+    r"(?P<open><!-- generated: (?P<file>\S+)(?P<options>(?: \w+=\S+)*) -->\n)"
+    r"(?P<body>.*?)(?P<close><!-- end generated -->)",
     re.DOTALL,
 )
 #: The code whose output the generated files are: a file older than any of these is stale.
@@ -186,7 +187,7 @@ def main(argv=None) -> int:
         for line in problems:
             print(line)
         n = len(files)
-        print(f"{n} generated table(s) " + ("differ from their files" if problems else "match their files"))
+        print(f"{n} generated table(s): " + ("not what a fresh run prints" if problems else "match a fresh run"))
         return int(bool(problems))
     for doc in docs:
         text = doc.read_text(encoding="utf-8")
