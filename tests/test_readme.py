@@ -122,6 +122,17 @@ def test_every_module_path_in_the_docs_imports():
 
 
 SUBPACKAGES = {"world", "learning", "optimize", "planning", "viz", "app"}
+#: The names the docs give instances, by the class they are: `planner.with_obstacles(moved)` is
+#: LfdPsoPlanner.with_obstacles.
+VARIABLES = {
+    "robot": "lfdpso_pin.Robot",
+    "planner": "lfdpso_pin.LfdPsoPlanner",
+    "plan": "lfdpso_pin.Plan",
+    "mpg": "lfdpso_pin.MPG",
+    "demos": "lfdpso_pin.Demonstrations",
+    "rp": "lfdpso_pin.reactive.ReactivePlanner",
+    "motion": "lfdpso_pin.reactive.Motion",
+}
 
 
 def _library_name(expr: ast.expr, names: dict[str, str] | None) -> str | None:
@@ -138,6 +149,8 @@ def _library_name(expr: ast.expr, names: dict[str, str] | None) -> str | None:
         return None
     if expr.id == "lfdpso_pin":
         head = "lfdpso_pin"
+    elif chain and expr.id in VARIABLES and expr.id not in (names or {}):
+        head = VARIABLES[expr.id]
     elif names is not None:
         head = names.get(expr.id)
     else:
@@ -168,7 +181,7 @@ def _check_call(call: ast.Call, dotted: str, defaults: list | None = None) -> st
     try:
         sig.bind_partial(*args, **{k.arg: None for k in call.keywords})
     except TypeError as exc:
-        return f"{dotted}({ast.unparse(call)[len(dotted) :]}: {exc}"
+        return f"{dotted}: `{ast.unparse(call)}`: {exc}"
     if defaults is not None:
         for k in call.keywords:
             try:
@@ -236,14 +249,13 @@ def _calls_in_prose():
                         continue
                     span = owner + span
                 span = re.sub(r",\s*\.\.\.\s*\)$", ")", span)  # `f(a, b=1, ...)`: more arguments, not an Ellipsis
-                try:
-                    expr = ast.parse(span, mode="eval").body
+                try:  # an expression, or a statement (`for r in plan_batch(problems): ...`)
+                    tree = ast.parse(span, mode="exec")
                 except SyntaxError:
                     continue
-                if isinstance(expr, ast.Call):
-                    dotted = _library_name(expr.func, None)
-                    if dotted:
-                        yield doc, expr, dotted, doc.name == "api.md" and unit.startswith("|")
+                for node in ast.walk(tree):
+                    if isinstance(node, ast.Call) and (dotted := _library_name(node.func, None)):
+                        yield doc, node, dotted, doc.name == "api.md" and unit.startswith("|")
 
 
 def test_every_library_call_in_the_docs_binds_to_its_signature():
