@@ -176,3 +176,46 @@ def test_paper_arm_urdf_is_package_data():
     urdf = importlib.resources.files("lfdpso_pin.urdf") / "paper_arm.urdf"
     assert urdf.is_file() and "<robot" in urdf.read_text()
     assert (importlib.resources.files("lfdpso_pin.demos") / "paper.py").is_file()
+
+
+# The flat module paths of the releases before the subpackages, as users imported them.
+OLD_PUBLIC_PATHS = [
+    "robot", "obstacles", "goals", "collision", "scene", "moveit", "demonstrations", "dmp", "generalization",
+    "lfd", "sampling", "modification", "fitness", "swarm", "polish", "search", "plans", "planner", "reactive",
+    "sim", "plot", "paper", "batch", "cli", "viz", "errors",
+]  # fmt: skip
+
+
+def test_old_module_paths_are_the_same_modules():
+    import importlib
+    import subprocess
+    import sys
+
+    homes = {}
+    for old in OLD_PUBLIC_PATHS:
+        module = importlib.import_module(f"lfdpso_pin.{old}")
+        assert getattr(lfdpso_pin, old) is module, old
+        homes[old] = module.__spec__.name  # the module keeps its own name and spec, wherever it is imported from
+        assert importlib.import_module(homes[old]) is module and module.__name__ == homes[old], old
+    assert homes["reactive"] == "lfdpso_pin.planning.reactive" and homes["moveit"] == "lfdpso_pin.world.moveit"
+    # In a fresh interpreter, by attribute and by `from ... import`, before anything else imported them.
+    code = "import lfdpso_pin\n" + "".join(
+        f"m = lfdpso_pin.{old}\nfrom lfdpso_pin.{old} import *\nprint(m.__name__)\n" for old in OLD_PUBLIC_PATHS
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == [homes[old] for old in OLD_PUBLIC_PATHS]
+
+
+def test_every_public_name_imports_from_the_package():
+    for name in lfdpso_pin.__all__:
+        assert getattr(lfdpso_pin, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        lfdpso_pin.nope  # noqa: B018
+
+
+def test_python_dash_m_runs_the_command_line():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "lfdpso_pin", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("lfdpso-pin "), (r.stdout, r.stderr)

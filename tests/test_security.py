@@ -26,17 +26,17 @@ import pytest
 import lfdpso_pin
 
 PACKAGE = Path(lfdpso_pin.__file__).resolve().parent
-SOURCES = sorted(PACKAGE.glob("*.py"))
+SOURCES = sorted(PACKAGE.rglob("*.py"))  # every subpackage too
 BANNED_MODULES = {"pickle", "cPickle", "_pickle", "cloudpickle", "dill", "marshal", "shelve", "joblib"}
 BANNED_CALLS = {"eval", "exec", "__import__"}
 
 
 def test_sources_found():
-    names = {p.name for p in SOURCES}
-    assert {"planner.py", "generalization.py", "errors.py"} <= names
+    names = {p.relative_to(PACKAGE).as_posix() for p in SOURCES}
+    assert {"planning/planner.py", "learning/generalization.py", "errors.py", "world/collision.py"} <= names
 
 
-@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.relative_to(PACKAGE).as_posix())
 def test_no_eval_exec_or_pickle_in_code(path):
     text = path.read_text()
     # Code tokens only: the docstrings may say "no pickle".
@@ -47,7 +47,7 @@ def test_no_eval_exec_or_pickle_in_code(path):
         assert pattern not in text, f"{path.name} contains {pattern!r}"
 
 
-@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.relative_to(PACKAGE).as_posix())
 def test_syntax_tree_has_no_unsafe_calls(path):
     tree = ast.parse(path.read_text(), filename=str(path))
     for node in ast.walk(tree):
