@@ -424,3 +424,17 @@ def test_the_report_keys_the_docs_read_are_in_a_plans_report():
         except KeyError:
             missing.append(key)
     assert not missing, f"the docs read report keys a plan does not have: {missing}"
+
+
+def test_every_repository_file_the_docs_name_exists():
+    """`benchmarks/bench_mbm.py`, `urdf/paper_arm.urdf`, `python benchmarks/bench_x.py --flag`: each file is there."""
+    named = {}
+    for doc, text in TEXT.items():
+        for span in SPAN.findall(text):
+            for path in re.findall(r"(?<![\w/.])((?:benchmarks|tests|demos|urdf|docs|notebooks|\.ci)/[\w./-]+)", span):
+                named.setdefault(path.rstrip("."), set()).add(doc.name)
+        for match in re.findall(r"bench_\w+\.py", text):  # `cd benchmarks && python bench_requests.py`
+            named.setdefault(f"benchmarks/{match}", set()).add(doc.name)
+    assert len(named) > 20
+    missing = {p: sorted(d) for p, d in named.items() if not (ROOT / p).exists()}
+    assert not missing, f"the docs name files the repository does not have: {missing}"
