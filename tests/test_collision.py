@@ -277,7 +277,7 @@ def test_in_collision_and_near_agree_with_brute_force(name, arm, panda):
         np.testing.assert_array_equal(got, ref)
         # With and without the all-pairs pre-pass (the scene picks it from the last call's hit fraction).
         for last_hits in (0.0, 1.0):
-            scene._near_hit_fraction = last_hits
+            scene.broad_phase._near_hit_fraction = last_hits
             np.testing.assert_array_equal(scene.near(Q, margin=m), ref_d < m)
     np.testing.assert_array_equal(scene.near(Q), ref_d < scene.margin)
     np.testing.assert_allclose(scene.clearance(Q), ref_d.min(axis=1), atol=1e-12, rtol=0)
@@ -303,7 +303,7 @@ def test_penetration_gradient_distance_bounds_never_drop_a_pair(name, arm, panda
     # Steps from far below to far above the bounds' slack, some rows moved alone.
     for step in (0.0, 1e-5, 1e-4, 1e-3, 1e-4, 3e-2, 0.0, 1e-5, 0.3, 1e-4):
         Q = Q + rng.normal(0.0, step, Q.shape) * (rng.uniform(size=(len(Q), 1)) < 0.7)
-        need = scene._bounded_pairs(scene._as_batch(Q)[0], margin + 1e-5)[0]
+        need = scene.broad_phase.bounded_pairs(scene._as_batch(Q)[0], margin + 1e-5, scene.reach)[0]
         skipped += 0 if need is None else int((~need).sum())
         pen, grad = scene.penetration_gradient(Q, margin)
         np.testing.assert_allclose(pen, np.maximum(margin - _brute_distances(scene, Q), 0.0), rtol=0, atol=1e-12)

@@ -17,16 +17,16 @@ whenever ``d >= R_safe``, so :meth:`CollisionScene.penetration` first asks the b
 (configuration, obstacle) pairs come within ``R_safe`` and computes exact distances only for
 those.
 
-The scene is split by concern: its construction, exact distances and penetration gradients are
-here; the batched yes/no queries (``near``, ``in_collision``, ``state_checker``) in the private
-``_broad_phase``; the path checks (``reach``, ``swept_bound``, ``path_clear``, ``check_path``) in the
-private ``_path_check``. Every method is :class:`CollisionScene`'s.
+The scene is built here and delegates to three objects it owns, each given what it needs: its
+exact distances and their gradients (``scene.exact``, :class:`~lfdpso_pin.world.distances.ExactDistances`),
+the batched yes/no queries (``scene.broad_phase``, :class:`~lfdpso_pin.world.broad_phase.BroadPhase`)
+and the path checks (``scene.path_checker``, :class:`~lfdpso_pin.world.path_check.PathChecker`). Its
+settings are read-only: :meth:`CollisionScene.with_settings` gives a scene with others.
 """
 
 from __future__ import annotations
 
 import threading
-import warnings
 
 import coal
 import numpy as np
@@ -34,7 +34,8 @@ import pinocchio as pin
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
-from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start, _pair_data
+from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start
+from .distances import ExactDistances
 from .obstacles import (
     Box,
     Capsule,
@@ -45,11 +46,10 @@ from .obstacles import (
     PointCloud,
     Sphere,
     as_obstacles,
-    describe_obstacle,
     obstacle_to_dict,
     read_points,
 )
-from .path_check import CHECK_CHUNK, MAX_PATH_CHECKS, PathChecks, interpolate_path  # noqa: F401 (re-exported)
+from .path_check import CHECK_CHUNK, MAX_PATH_CHECKS, PathChecker, interpolate_path  # noqa: F401 (re-exported)
 
 __all__ = [
     "Sphere",
@@ -69,17 +69,84 @@ __all__ = [
 ]
 
 
-# Coal reports an EPA failure as -DBL_MAX; no real penetration is anywhere near this deep.
-_EPA_FAILURE = -1e100
+# ---------------------------------------------------------------------------- building the geometry
+def _robot_geometry(robot, keep_meshes: bool) -> tuple[pin.GeometryModel, list[int]]:
+    """A new GeometryModel with copies of the robot's collision objects (meshes as convex hulls)."""
+    gm = pin.GeometryModel()
+    robot_ids = []
+    for go in robot.collision_model.geometryObjects:
+        g = go.copy()
+        geom = go.geometry.clone()
+        if isinstance(geom, coal.BVHModelBase) and not keep_meshes:
+            geom.buildConvexHull(True, "Qt")
+            geom = geom.convex
+        g.geometry = geom
+        gid = gm.addGeometryObject(g)
+        if not go.disableCollision:
+            robot_ids.append(gid)
+    if not robot_ids:
+        raise LfdPsoError(f"robot {robot.name!r} has no enabled collision geometry")
+    return gm, robot_ids
 
 
-# ---------------------------------------------------------------------------- paths
+def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
+    """One GeometryObject per obstacle on the universe joint, with a unique name."""
+    taken = {go.name for go in gm.geometryObjects}
+    obs_ids = []
+    for i, ob in enumerate(obstacles):
+        geom, placement = ob.to_coal()
+        name = ob.name or f"obstacle_{i}"
+        if name in taken:
+            name = f"obstacle_{i}_{name}"
+        taken.add(name)
+        obs_ids.append(gm.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, geom)))
+    return obs_ids
+
+
+def _pair_up(gm: pin.GeometryModel, robot_ids, obstacle_ids) -> tuple[list[list[int]], ...]:
+    """Pair every robot geometry (first) with every obstacle (second): the pair indices of every
+    obstacle, all of them, those of moving links and those of fixed links."""
+    pairs_by_obstacle: list[list[int]] = []
+    moving_pairs: list[list[int]] = []
+    static_pairs: list[list[int]] = []
+    for oid in obstacle_ids:
+        idx, mov, sta = [], [], []
+        for gid in robot_ids:
+            k = len(gm.collisionPairs)
+            gm.addCollisionPair(pin.CollisionPair(gid, oid))
+            idx.append(k)
+            # Geometry on the universe joint (a base link) never moves: its distances are
+            # constant, computed once instead of in every configuration.
+            (sta if gm.geometryObjects[gid].parentJoint == 0 else mov).append(k)
+        pairs_by_obstacle.append(idx)
+        moving_pairs.append(mov)
+        static_pairs.append(sta)
+    return pairs_by_obstacle, moving_pairs, static_pairs
+
+
+def _proxy_model(geom_model: pin.GeometryModel, obs_ids, capped) -> pin.GeometryModel:
+    """``geom_model`` with every capped obstacle replaced by its bounding box (arms engineer)."""
+    gm = pin.GeometryModel()
+    for gid, go in enumerate(geom_model.geometryObjects):
+        g = go.copy()
+        o = obs_ids.index(gid) if gid in obs_ids else None
+        if o is not None and capped[o] is not None:
+            geom = go.geometry
+            geom.computeLocalAABB()
+            lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
+            pad = geom.getResolution() if isinstance(geom, coal.OcTree) else 1e-6  # voxels overhang points
+            g.geometry = coal.Box(*(hi - lo + 2 * pad))
+            g.placement = go.placement * pin.SE3(np.eye(3), 0.5 * (lo + hi))
+        gm.addGeometryObject(g)
+    for cp in geom_model.collisionPairs:
+        gm.addCollisionPair(pin.CollisionPair(cp.first, cp.second))
+    return gm
 
 
 # ---------------------------------------------------------------------------- scene
 
 
-class CollisionScene(BroadPhase, PathChecks):
+class CollisionScene:
     """Whole-arm signed distances between a robot and static obstacles.
 
     Parameters
@@ -100,30 +167,49 @@ class CollisionScene(BroadPhase, PathChecks):
 
     Attributes
     ----------
+    r_safe, nthreads, keep_meshes : the settings, read-only (see :meth:`with_settings`)
+    margin : float
+        The broad phase's margin, ``r_safe + BROAD_PHASE_PAD``.
     geom_model : pinocchio.GeometryModel
         Robot collision objects first (``robot_geometry_ids``), then one object per obstacle on
         joint 0 (``obstacle_geometry_ids``). Treat as read-only: the batched pools hold copies.
     geom_data : pinocchio.GeometryData
         Data of ``geom_model`` with every pair active (used by :meth:`pair_distances`).
-    obstacles : list of obstacle objects
-    pairs_by_obstacle : list of list of int
+    obstacles : tuple of obstacle objects
+    pairs_by_obstacle : tuple of tuple of int
         Collision-pair indices of every obstacle.
+    exact, broad_phase, path_checker
+        The objects the scene delegates to: exact distances and gradients, batched yes/no tests,
+        path checks.
 
     Notes
     -----
     Configurations are not checked against the joint limits (the swarm may explore beyond them;
     limits are a separate fitness concern). One scene may be used from several threads: its public
-    queries run under a re-entrant lock, one at a time.
+    queries run under a re-entrant lock, one at a time. Every attribute above is read-only: the
+    broad-phase margin, the sub-step spacing and the pools were all built from the settings, so a
+    changed value would check with stale ones (issue #34.5: a new ``r_safe`` once spaced the
+    sub-steps of :meth:`check_path` while the broad phase kept the old margin).
     """
+
+    #: Attributes fixed at construction (assigning one raises AttributeError).
+    _READ_ONLY = frozenset(
+        {
+            "r_safe", "nthreads", "keep_meshes", "margin", "robot", "model", "data", "nq", "nv", "obstacles",
+            "n_obstacles", "geom_model", "geom_data", "robot_geometry_ids", "obstacle_geometry_ids",
+            "pairs_by_obstacle", "exact", "broad_phase", "path_checker",
+        }
+    )  # fmt: skip
 
     def __init__(
         self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None, keep_meshes: bool = False
     ):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
-        obstacles = as_obstacles(obstacles)
+        obstacles = tuple(as_obstacles(obstacles))
         self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
         self.nthreads = 1 if nthreads is None else int(check_positive(nthreads, "nthreads", integer=True))
+        self.keep_meshes = bool(keep_meshes)
         self._lock = threading.RLock()
         self.robot = robot
         self.model = robot.model
@@ -135,170 +221,56 @@ class CollisionScene(BroadPhase, PathChecks):
         self.obstacles = obstacles
         self.n_obstacles = len(obstacles)
         self.margin = self.r_safe + BROAD_PHASE_PAD
-        gm, self.robot_geometry_ids = self._robot_geometry(robot, keep_meshes)
-        self.obstacle_geometry_ids = self._add_obstacles(gm, obstacles)
-        moving_pairs, static_pairs = self._pair_up(gm)
+        gm, robot_ids = _robot_geometry(robot, keep_meshes)
+        obstacle_ids = _add_obstacles(gm, obstacles)
+        pairs, moving_pairs, static_pairs = _pair_up(gm, robot_ids, obstacle_ids)
+        self.robot_geometry_ids, self.obstacle_geometry_ids = tuple(robot_ids), tuple(obstacle_ids)
+        self.pairs_by_obstacle = tuple(tuple(p) for p in pairs)
         self.geom_model = gm
         self.geom_data = gm.createData()
         _no_warm_start(self.geom_data)
-
-        # One GeometryData per obstacle with only that obstacle's pairs active: computeDistances
-        # then returns the index of that obstacle's closest pair, so one Python read per
-        # (configuration, obstacle) gives the minimum over links (reading every pair's result
-        # costs ~0.3 us each: 78 reads for a Panda with 2 obstacles).
-        self._gdatas = [self._data_for(idx) for idx in moving_pairs]
-        self._results = [gd.distanceResults for gd in self._gdatas]
-        # Live element proxies: indexing a Python list costs ~0.1 us, the eigenpy vector ~2-4 us.
-        self._result_lists = [list(res) for res in self._results]
-        self._has_moving = np.array([bool(m) for m in moving_pairs], dtype=bool)
-        self._static_d = self._static_distances(static_pairs)
-        # arms engineer: obstacles whose Coal tests are costly (OcTree point clouds: ~10 us per link pair
-        # for a yes/no test, ~0.5 ms per far distance; BVH meshes) enter the broad phase as their
-        # bounding box (a superset: d(link, box) <= d(link, obstacle)), and get exact distances only
-        # for link pairs within a cap (see _exact_capped).
-        self._capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
-        # A closed surface mesh has an inside that Coal's BVH distance does not see: such links get
-        # the sign from a point-in-mesh test (see _exact_capped).
-        self._inside_test = [
-            ob.contains if isinstance(ob, Mesh) and not ob.convex and ob.closed else None for ob in obstacles
-        ]
-        self._broad_model = (
-            self._proxy_model(self.obstacle_geometry_ids) if any(c is not None for c in self._capped) else gm
+        # Obstacles with costly Coal tests (meshes, point clouds) enter the broad phase as their bounding boxes.
+        capped = [getattr(ob, "distance_cap", None) for ob in obstacles]
+        broad_model = _proxy_model(gm, obstacle_ids, capped) if any(c is not None for c in capped) else gm
+        self.exact = ExactDistances(
+            self.model, self.data, gm, broad_model, obstacles, obstacle_ids, pairs, moving_pairs, static_pairs,
+            self.margin,
+        )  # fmt: skip
+        self.broad_phase = BroadPhase(
+            self.model, gm, broad_model, moving_pairs, self.exact.static_d, self.margin, self.nthreads
         )
-        self._proxy_datas = [
-            self._data_for(idx, self._broad_model) if c is not None else None
-            for idx, c in zip(moving_pairs, self._capped)
-        ]
-        # Batched yes/no tests on the moving pairs: one pool per obstacle at the broad-phase
-        # margin, and one with all of them for in_collision (its margin is set on demand).
-        self._obstacle_pools = [self._pool(idx, self.margin, self._broad_model) for idx in moving_pairs]
-        self._obstacle_pool_margin = self.margin
-        self._all_pool = self._pool([k for mov in moving_pairs for k in mov], 0.0)
-        self._all_pool_margin = 0.0
-        self._broad_all_pool = (
-            self._all_pool
-            if self._broad_model is gm
-            else self._pool([k for mov in moving_pairs for k in mov], self.margin, self._broad_model)
+        self.path_checker = PathChecker(self, robot, gm, robot_ids, self.r_safe)
+
+    def __setattr__(self, name, value) -> None:
+        if name in self._READ_ONLY and name in self.__dict__:
+            raise AttributeError(
+                f"a CollisionScene's {name} is read-only (its broad phase, exact distances and path checks were "
+                f"built from it): use scene.with_settings(r_safe=...) or scene.with_obstacles(...) for a new scene"
+            )
+        super().__setattr__(name, value)
+
+    def __delattr__(self, name) -> None:
+        if name in self._READ_ONLY:
+            raise AttributeError(f"a CollisionScene's {name} is read-only: it cannot be deleted")
+        super().__delattr__(name)
+
+    def with_settings(
+        self, *, r_safe: float | None = None, nthreads: int | None = None, keep_meshes: bool | None = None
+    ) -> CollisionScene:
+        """A new scene of the same robot and obstacles with the settings given (the others kept)."""
+        return CollisionScene(
+            self.robot,
+            self.obstacles,
+            r_safe=self.r_safe if r_safe is None else r_safe,
+            nthreads=self.nthreads if nthreads is None else nthreads,
+            keep_meshes=self.keep_meshes if keep_meshes is None else keep_meshes,
         )
-        self._any_moving = bool(self._has_moving.any())
-        self._near_hit_fraction = 0.0  # of the last broad phase: decides its pre-pass (see _near)
-        # Reference configurations and distance lower bounds of penetration_gradient (_bounded_pairs).
-        self._dist_ref: tuple | None = None
-        # Parent joint of the robot geometry of every collision pair (for the distance gradient).
-        self._pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
-        # Per joint, the velocity columns that move it (its support): a joint Jacobian from data.J.
-        self._support_columns = np.zeros((self.model.njoints, self.model.nv))
-        for j in range(1, self.model.njoints):
-            for i in self.model.supports[j]:
-                if i > 0:
-                    iv, nv = self.model.joints[i].idx_v, self.model.joints[i].nv
-                    self._support_columns[j, iv : iv + nv] = 1.0
-        self._reach = None
-        self._reach_error: LfdPsoError | None = None
 
-    # ------------------------------------------------------------------ setup helpers
-    @staticmethod
-    def _robot_geometry(robot, keep_meshes: bool) -> tuple[pin.GeometryModel, list[int]]:
-        """A new GeometryModel with copies of the robot's collision objects (meshes as convex hulls)."""
-        gm = pin.GeometryModel()
-        robot_ids = []
-        for go in robot.collision_model.geometryObjects:
-            g = go.copy()
-            geom = go.geometry.clone()
-            if isinstance(geom, coal.BVHModelBase) and not keep_meshes:
-                geom.buildConvexHull(True, "Qt")
-                geom = geom.convex
-            g.geometry = geom
-            gid = gm.addGeometryObject(g)
-            if not go.disableCollision:
-                robot_ids.append(gid)
-        if not robot_ids:
-            raise LfdPsoError(f"robot {robot.name!r} has no enabled collision geometry")
-        return gm, robot_ids
-
-    @staticmethod
-    def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
-        """One GeometryObject per obstacle on the universe joint, with a unique name."""
-        taken = {go.name for go in gm.geometryObjects}
-        obs_ids = []
-        for i, ob in enumerate(obstacles):
-            geom, placement = ob.to_coal()
-            name = ob.name or f"obstacle_{i}"
-            if name in taken:
-                name = f"obstacle_{i}_{name}"
-            taken.add(name)
-            obs_ids.append(gm.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, geom)))
-        return obs_ids
-
-    def _pair_up(self, gm: pin.GeometryModel) -> tuple[list[list[int]], list[list[int]]]:
-        """Pair every robot geometry (first) with every obstacle (second); pair indices by obstacle."""
-        self.pairs_by_obstacle: list[list[int]] = []
-        moving_pairs: list[list[int]] = []
-        static_pairs: list[list[int]] = []
-        for oid in self.obstacle_geometry_ids:
-            idx, mov, sta = [], [], []
-            for gid in self.robot_geometry_ids:
-                k = len(gm.collisionPairs)
-                gm.addCollisionPair(pin.CollisionPair(gid, oid))
-                idx.append(k)
-                # Geometry on the universe joint (a base link) never moves: its distances are
-                # constant, computed once here instead of in every configuration.
-                (sta if gm.geometryObjects[gid].parentJoint == 0 else mov).append(k)
-            self.pairs_by_obstacle.append(idx)
-            moving_pairs.append(mov)
-            static_pairs.append(sta)
-        return moving_pairs, static_pairs
-
-    def _static_distances(self, static_pairs) -> np.ndarray:
-        """Distance of every obstacle to the robot's fixed (universe-joint) geometry, +inf if none."""
-        static_d = np.full(self.n_obstacles, np.inf)
-        gd0 = self._data_for([k for sta in static_pairs for k in sta])
-        pin.computeDistances(self.model, self.data, self.geom_model, gd0, pin.neutral(self.model))
-        for o, sta in enumerate(static_pairs):
-            if sta:
-                static_d[o] = min(gd0.distanceResults[k].min_distance for k in sta)
-        return static_d
-
-    def _proxy_model(self, obs_ids) -> pin.GeometryModel:
-        """``geom_model`` with every capped obstacle replaced by its bounding box (arms engineer)."""
-        gm = pin.GeometryModel()
-        for gid, go in enumerate(self.geom_model.geometryObjects):
-            g = go.copy()
-            o = obs_ids.index(gid) if gid in obs_ids else None
-            if o is not None and self._capped[o] is not None:
-                geom = go.geometry
-                geom.computeLocalAABB()
-                lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
-                pad = geom.getResolution() if isinstance(geom, coal.OcTree) else 1e-6  # voxels overhang points
-                g.geometry = coal.Box(*(hi - lo + 2 * pad))
-                g.placement = go.placement * pin.SE3(np.eye(3), 0.5 * (lo + hi))
-            gm.addGeometryObject(g)
-        for cp in self.geom_model.collisionPairs:
-            gm.addCollisionPair(pin.CollisionPair(cp.first, cp.second))
-        return gm
-
-    def _data_for(self, active, gmodel=None) -> pin.GeometryData:
-        """A GeometryData with only the pairs ``active`` switched on, without GJK warm start."""
-        return _pair_data(gmodel or self.geom_model, active)
-
-    def _pool(self, active, margin: float, gmodel=None):
-        """A GeometryPool with only the pairs ``active`` switched on, at ``security_margin``."""
-        pool = pin.GeometryPool(self.model, gmodel or self.geom_model, self.nthreads)
-        keep = set(active)
-        for gd in pool.getGeometryDatas():
-            _no_warm_start(gd)
-            for k, req in enumerate(gd.collisionRequests):
-                req.security_margin = margin
-                if k not in keep:
-                    gd.deactivateCollisionPair(k)
-        return pool
-
-    def _set_all_pool_margin(self, margin: float) -> None:
-        if margin != self._all_pool_margin:
-            for gd in self._all_pool.getGeometryDatas():
-                for req in gd.collisionRequests:
-                    req.security_margin = margin
-            self._all_pool_margin = margin
+    def with_obstacles(self, obstacles) -> CollisionScene:
+        """A new scene of the same robot and settings with these obstacles."""
+        return CollisionScene(
+            self.robot, obstacles, r_safe=self.r_safe, nthreads=self.nthreads, keep_meshes=self.keep_meshes
+        )
 
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
         """(..., nq) -> C-contiguous (B, nq) and the leading shape."""
@@ -315,124 +287,7 @@ class CollisionScene(BroadPhase, PathChecks):
         lead = Q.shape[:-1]
         return np.ascontiguousarray(Q.reshape(-1, self.nq)), lead
 
-    def _angles(self, Q) -> np.ndarray:
-        """A path (N, nv) of joint angles, or (N, nq) configurations unwrapped to angles (arms engineer)."""
-        Q = as_array(Q, "Q", (None, None))
-        if Q.shape[1] == self.nq != self.nv:
-            return np.unwrap(self.robot.angles(Q), axis=0)
-        return as_array(Q, "Q", (None, self.nv))
-
     # ------------------------------------------------------------------ exact distances
-    def _exact(self, Q: np.ndarray, rows: np.ndarray, o: int, cap: float | None = None) -> np.ndarray:
-        """Minimum over links of the signed distance to obstacle ``o`` for the given rows of Q."""
-        if not self._has_moving[o]:
-            return np.full(len(rows), self._static_d[o])
-        if self._capped[o] is not None:
-            return np.minimum(self._exact_capped(Q[rows], o, max(cap, self.margin)), self._static_d[o])
-        model, data, gm = self.model, self.data, self.geom_model
-        gd, res, cd = self._gdatas[o], self._results[o], pin.computeDistances
-        # The 5-argument computeDistances does FK + placements + distances in one Python call.
-        d = np.fromiter((res[cd(model, data, gm, gd, q)].min_distance for q in Q[rows]), dtype=float, count=len(rows))
-        failed = ~(d > _EPA_FAILURE)
-        if failed.any():
-            d[failed] = self._retry(Q[rows[failed]], o)
-        return np.minimum(d, self._static_d[o], out=d)
-
-    def _exact_capped(self, Q: np.ndarray, o: int, cap: float) -> np.ndarray:
-        """Distances to obstacle ``o`` that are exact below ``cap`` and ``cap`` above it (arms engineer).
-
-        Per configuration: one ``computeCollisions`` against the obstacle's bounding box at
-        ``security_margin = cap`` (cheap) picks the link pairs that may come within ``cap``; Coal's
-        test on the real geometry (``d < cap``) confirms them, and only those get an exact
-        distance. A distance <= 0 is contact: Coal's OcTree distance deep in occupied voxels can
-        read ~0 of either sign, so contact is reported as at most -1e-12, never as clear.
-        """
-        self._set_capped_margin(o, cap)
-        return np.array([self._capped_closest(q, o, cap)[0] for q in Q]).reshape(len(Q))
-
-    def _set_capped_margin(self, o: int, cap: float) -> None:
-        gd, pd = self._gdatas[o], self._proxy_datas[o]
-        for k in self.pairs_by_obstacle[o]:
-            gd.collisionRequests[k].security_margin = cap
-            pd.collisionRequests[k].security_margin = cap
-
-    def _capped_closest(self, q, o: int, cap: float):
-        """``(d, k, normal, witness on the link, sign)`` of the closest link pair of capped obstacle ``o``
-        (``k`` None when none is within ``cap``: then ``d = cap``). ``sign`` is -1 where the distance
-        was negated because the link is inside a closed mesh. Margins set by _set_capped_margin."""
-        model, data, gm, gd = self.model, self.data, self.geom_model, self._gdatas[o]
-        pin.computeCollisions(model, data, self._broad_model, self._proxy_datas[o], q, False)  # bounding boxes
-        proxy = self._proxy_datas[o].collisionResults
-        near = [k for k in self.pairs_by_obstacle[o] if self._pair_joint[k] and proxy[k].isCollision()]
-        best = (cap, None, None, None, 1.0)
-        if not near:
-            return best
-        contains = self._inside_test[o]
-        pin.updateGeometryPlacements(model, data, gm, gd)
-        found, probes = [], []  # (d, k, normal, witness); points to test for the mesh's inside
-        for k in near:
-            if pin.computeCollision(gm, gd, k):
-                res = pin.computeDistance(gm, gd, k)
-                d = res.min_distance
-                p1 = np.array(res.getNearestPoint1())
-                found.append([d if d > 1e-12 else min(d, -1e-12), k, np.array(res.normal), p1])
-                probes.append(p1 if d > 1e-12 else None)  # a positive distance may be from the inside
-            elif contains is not None:
-                # Farther than cap from the surface, inside the bounding box: inside the mesh? (its origin)
-                found.append([None, k, None, None])
-                probes.append(np.array(gd.oMg[gm.collisionPairs[k].first].translation))
-        if not found:
-            return best
-        signs = np.ones(len(found))
-        if contains is not None:
-            test = [i for i, p_ in enumerate(probes) if p_ is not None]
-            if test:  # one point-in-mesh call for all the candidates of this configuration
-                inside = contains(np.array([probes[i] for i in test]))
-                signs[[i for i, hit in zip(test, inside) if hit]] = -1.0
-        for (d, k, normal, p1), sign in zip(found, signs):
-            if d is None:
-                if sign > 0:
-                    continue
-                res = pin.computeDistance(gm, gd, k)
-                d, normal, p1 = res.min_distance, np.array(res.normal), np.array(res.getNearestPoint1())
-            d = sign * d  # a link clear of the surface but on its inside: wholly inside the mesh
-            if d < best[0]:
-                best = (d, k, normal, p1, sign)
-        return best
-
-    def _retry(self, Q: np.ndarray, o: int) -> np.ndarray:
-        """Recompute distances where EPA failed (Coal then returns -DBL_MAX) with looser tolerances.
-
-        Not seen in 60,000 random Panda/UR5/paper-arm configurations at Coal's default
-        tolerances, but a -1e308 penalty would wreck a swarm, so it is handled. If EPA still
-        fails, the penetration is reported as the obstacle's bounding radius (its deepest possible
-        value for a point inside it) with a RuntimeWarning.
-        """
-        gd, res = self._gdatas[o], self._results[o]
-        saved = [(r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations) for r in gd.distanceRequests]
-        for r in gd.distanceRequests:
-            r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = 1e-4, 1e-6, 1000
-        try:
-            d = np.array(
-                [res[pin.computeDistances(self.model, self.data, self.geom_model, gd, q)].min_distance for q in Q]
-            )
-        finally:
-            for r, (e, g, it) in zip(gd.distanceRequests, saved):
-                r.epa_tolerance, r.gjk_tolerance, r.epa_max_iterations = e, g, it
-        bad = ~(d > _EPA_FAILURE)
-        if bad.any():
-            geom = self.geom_model.geometryObjects[self.obstacle_geometry_ids[o]].geometry
-            geom.computeLocalAABB()
-            warnings.warn(
-                f"Coal's EPA failed for {int(bad.sum())} configuration(s) against "
-                f"{describe_obstacle(self.obstacles[o], o)}; "
-                "their distance is set to minus the obstacle's bounding radius",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            d[bad] = -float(geom.aabb_radius)
-        return d
-
     @_locked
     def distances(self, Q) -> np.ndarray:
         """Signed distance from the arm to every obstacle: the minimum over link geometries.
@@ -453,9 +308,17 @@ class CollisionScene(BroadPhase, PathChecks):
         Qb, lead = self._as_batch(Q)
         out = np.empty((Qb.shape[0], self.n_obstacles))
         rows = np.arange(Qb.shape[0])
+        exact, capped = self.exact, self.exact.capped
         for o in range(self.n_obstacles):
-            out[:, o] = self._exact(Qb, rows, o, self._capped[o])
+            out[:, o] = exact.to_obstacle(Qb, rows, o, capped[o])
         return out.reshape(*lead, self.n_obstacles)
+
+    @_locked
+    def obstacle_distances(self, Q, o: int) -> np.ndarray:
+        """Signed distance from the arm to obstacle ``o`` alone, (B,), for a batch Q (B, nq): a column of
+        :meth:`distances`, computed alone."""
+        Qb = self._as_batch(Q)[0]
+        return self.exact.to_obstacle(Qb, np.arange(Qb.shape[0]), o, self.exact.capped[o])
 
     def clearance(self, Q) -> np.ndarray:
         """Minimum signed distance over obstacles, (...,); ``+inf`` when there are no obstacles."""
@@ -504,12 +367,14 @@ class CollisionScene(BroadPhase, PathChecks):
         """
         Qb, lead = self._as_batch(Q)
         out = np.zeros((Qb.shape[0], self.n_obstacles))
-        flags = self._near(Qb)
+        Qb, lead = self._as_batch(Q)
+        out = np.zeros((Qb.shape[0], self.n_obstacles))
+        flags = self.broad_phase.near(Qb)
         for o in range(self.n_obstacles):
             rows = np.flatnonzero(flags[:, o])
             if rows.size:
                 # Only distances below the margin matter here: capped obstacles measure just those pairs.
-                out[rows, o] = np.maximum(self.r_safe - self._exact(Qb, rows, o, self.margin), 0.0)
+                out[rows, o] = np.maximum(self.r_safe - self.exact.to_obstacle(Qb, rows, o, self.margin), 0.0)
         return out.reshape(*lead, self.n_obstacles)
 
     @_locked
@@ -549,100 +414,113 @@ class CollisionScene(BroadPhase, PathChecks):
         margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
         B, n_obs = Qb.shape[0], self.n_obstacles
         pen = np.zeros((B, n_obs))
-        grad = np.zeros((B, n_obs, self.model.nv))
+        Qb, lead = self._as_batch(Q)
+        margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        B, n_obs = Qb.shape[0], self.n_obstacles
         # Pairs to measure: those a Verlet bound cannot clear, or without one those the broad phase flags.
         # The bounds are kept for batches of a polish's size only (memory stays bounded: at most
         # CHECK_CHUNK rows of references).
-        bounded = self.nq == self.nv and B <= CHECK_CHUNK and self._has_reach()
-        need, travel = self._bounded_pairs(Qb, margin + BROAD_PHASE_PAD) if bounded else (None, None)
+        bounded = self.nq == self.nv and B <= CHECK_CHUNK and self.path_checker.has_reach()
+        need, travel = (
+            self.broad_phase.bounded_pairs(Qb, margin + BROAD_PHASE_PAD, self.reach) if bounded else (None, None)
+        )
         if need is not None:
             flags = need
         elif bounded:
             flags = np.ones((B, n_obs), dtype=bool)  # a new reference: every pair measured once
         else:
-            flags = self._near(Qb, margin + BROAD_PHASE_PAD)
-        dist = np.full((B, n_obs), np.inf) if bounded else None  # lower bounds of the measured pairs
-        model, data, gm, cd = self.model, self.data, self.geom_model, pin.computeDistances
-        # Gathered, then one vectorized product: per active pair its row's Jacobians (one copy of
-        # data.J per configuration), the joint, the unit normal and the world witness point.
-        where, jrow, joints, normals, points, row_jacs = [], [], [], [], [], []
-        # Python scalars and lists in the loop: numpy indexing costs ~0.1-5 us per call, a read of
-        # data.oMi or of a DistanceResult vector element ~2-5 us, and this loop runs once per measured
-        # pair of every polish evaluation.
-        static_d, has_moving, capped = self._static_d.tolist(), self._has_moving.tolist(), self._capped
-        results = self._result_lists
-        bs, os_ = np.nonzero(flags)
-        d_all, d_lows = [], []
-        last_b, q, jac_at = -1, None, -1
-
-        def row_jacobian():  # index of this configuration's joint Jacobians (world frame) in row_jacs
-            pin.computeJointJacobians(model, data, q)
-            row_jacs.append(np.array(data.J))
-            return len(row_jacs) - 1
-
-        for b, o in zip(bs.tolist(), os_.tolist()):
-            if b != last_b:
-                last_b, q, jac_at = b, Qb[b], -1
-            d = static_d[o]
-            if has_moving[o] and capped[o] is not None:
-                # arms engineer: meshes and point clouds measure only the link pairs near them (and
-                # a closed mesh's inside flips the sign, hence the normal).
-                cap = max(margin, BROAD_PHASE_PAD)
-                self._set_capped_margin(o, cap)
-                dm, k, normal, p1, sign = self._capped_closest(q, o, cap)
-                if k is not None and dm < d:
-                    d = dm
-                    if dm < margin:
-                        if jac_at < 0:
-                            jac_at = row_jacobian()
-                        where.append((b, o))
-                        jrow.append(jac_at)
-                        joints.append(self._pair_joint[k])
-                        normals.append(sign * normal)
-                        points.append(np.array(p1))
-                d_low = min(d, cap) if k is None else d  # k None: no link within the cap
-            elif has_moving[o]:
-                k = cd(model, data, gm, self._gdatas[o], q)
-                r = results[o][k]
-                dm = r.min_distance
-                if not dm > _EPA_FAILURE:
-                    d = min(d, float(self._retry(q[None], o)[0]))  # no gradient from a failed EPA
-                elif dm < d:
-                    d = dm
-                    if dm < margin:
-                        if jac_at < 0:
-                            jac_at = row_jacobian()
-                        where.append((b, o))
-                        jrow.append(jac_at)
-                        joints.append(self._pair_joint[k])
-                        # Copies: eigenpy returns views into the DistanceResult that the next query
-                        # overwrites.
-                        normals.append(np.array(r.normal))
-                        points.append(np.array(r.getNearestPoint1()))
-                d_low = d
-            else:
-                d_low = d
-            d_all.append(d)
-            d_lows.append(d_low)
-        if bs.size:
-            d_arr = np.array(d_all)
-            pen[bs, os_] = np.where(d_arr < margin, margin - d_arr, 0.0)
-            if dist is not None:
-                dist[bs, os_] = d_lows
+            flags = self.broad_phase.near(Qb, margin + BROAD_PHASE_PAD)
+        pen, grad, dist = self.exact.penetration_gradient(Qb, flags, margin, bounded)
         if dist is not None:
-            self._update_bounds(Qb, need, travel, dist)
-        if where:
-            # data.J holds every joint's column in the world frame; a pair's joint moves with the
-            # columns of its support only (getJointJacobian's zeros). The witness point p moves
-            # with J_p = J_v - [p]_x J_w (world-frame twist), so -dd/dq = J_v^T n + J_w^T (p x n).
-            J = np.array(row_jacs)[jrow] * self._support_columns[joints][:, None, :]  # (K, 6, nv)
-            n = np.array(normals)
-            p = np.array(points)
-            pxn = np.cross(p, n)
-            g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], pxn)  # = -dd/dq
-            bi, oi = np.array(where).T
-            grad[bi, oi] = g
+            self.broad_phase.update_bounds(Qb, need, travel, dist)
         return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
+
+    # ------------------------------------------------------------------ broad phase (batched yes/no)
+    @_locked
+    def near(self, Q, margin: float | None = None) -> np.ndarray:
+        """Which (configuration, obstacle) pairs have some link within ``margin`` of the obstacle.
+
+        One batched Pinocchio call per obstacle (kinematics and Coal yes/no tests in C++), with
+        the pool's collision requests at ``security_margin = margin``: Coal then reports
+        ``distance < margin`` instead of contact.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            Defaults to ``r_safe + BROAD_PHASE_PAD``.
+
+        Returns
+        -------
+        ndarray of bool, (..., O)
+        """
+        Qb, lead = self._as_batch(Q)
+        margin = self.margin if margin is None else float(as_array(margin, "margin", ()))
+        return self.broad_phase.near(Qb, margin).reshape(*lead, self.n_obstacles)
+
+    @_locked
+    def in_collision(self, Q, margin: float | None = None) -> np.ndarray:
+        """Whether some link is closer than ``margin`` to some obstacle.
+
+        Parameters
+        ----------
+        Q : array_like, (..., nq)
+        margin : float, optional
+            0 by default: true contact (``d < 0``). Pass ``scene.r_safe`` to test the safety zone.
+
+        Returns
+        -------
+        ndarray of bool, (...,)
+        """
+        Qb, lead = self._as_batch(Q)
+        margin = 0.0 if margin is None else float(as_array(margin, "margin", ()))
+        if Qb.shape[0] == 0 or self.n_obstacles == 0:
+            return np.zeros(lead, dtype=bool)
+        if np.any(self.exact.static_d < margin):
+            return np.ones(lead, dtype=bool)
+        if self.exact.has_inside_test:
+            # arms engineer: Coal's yes/no test does not see a link wholly inside a closed surface mesh;
+            # the distances (signed by a point-in-mesh test) do.
+            return self.clearance(Qb).reshape(lead) < margin
+        return self.broad_phase.within(Qb, margin).reshape(lead)
+
+    def state_checker(self, margin: float):
+        """A one-configuration test ``valid(q (nv,)) -> bool`` for a sampling planner's callback.
+
+        Same verdict as ``not in_collision(q, margin)`` on the moving links, at a third of its
+        cost per call (measured on a MotionBenchMaker table scene, Panda hulls: 130 us instead of
+        290 us): one ``pin.computeCollisions`` that stops at the first pair within ``margin``, on
+        Data of its own (one checker per thread). The fixed base's distances do not change along
+        a motion, so they are left out. Scenes whose obstacles need more than Coal's yes/no test
+        (closed surface meshes, capped point clouds) get :meth:`in_collision` itself.
+        """
+        margin = float(check_positive(margin, "margin", minimum=0.0))
+        if self.exact.has_inside_test or any(c is not None for c in self.exact.capped):
+            return lambda q: not bool(self.in_collision(np.asarray(q)[None], margin=margin)[0])
+        return self.broad_phase.state_checker(margin, None if self.nq == self.nv else self.robot.configuration)
+
+    # ------------------------------------------------------------------ path checks
+    @property
+    def reach(self) -> np.ndarray:
+        return self.path_checker.reach
+
+    def swept_bound(self, Q) -> np.ndarray:
+        return self.path_checker.swept_bound(Q)
+
+    def substeps_for(self, Q, step: float | None = None) -> int:
+        return self.path_checker.substeps_for(Q, step)
+
+    def path_clear(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> bool:
+        return self.path_checker.path_clear(Q, k, max_checks=max_checks)
+
+    def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
+        return self.path_checker.check_path(Q, k, max_checks=max_checks)
+
+    # The path checks' documentation is the checker's (one text, two names).
+    reach.__doc__ = PathChecker.reach.__doc__
+    for _m in (swept_bound, substeps_for, path_clear, check_path):
+        _m.__doc__ = getattr(PathChecker, _m.__name__).__doc__
+    del _m
 
     def __repr__(self) -> str:
         kinds = ", ".join(type(o).__name__ for o in self.obstacles) or "none"

@@ -1,24 +1,27 @@
-"""Path checks of :class:`~lfdpso_pin.collision.CollisionScene`: reach, swept bounds, sub-steps.
+"""Path checks of a :class:`~lfdpso_pin.collision.CollisionScene`: reach, swept bounds, sub-steps.
 
 A plan is checked at its waypoints and at linear sub-steps between them, dense enough that no
-point of the arm moves more than ``r_safe`` between two checks (:meth:`CollisionScene.swept_bound`
+point of the arm moves more than ``r_safe`` between two checks (:meth:`PathChecker.swept_bound`
 from the per-joint reach), with exact distances only where the bounds cannot prove a sub-step clear.
-:meth:`CollisionScene.path_clear` gives the verdict alone, by conservative advancement from the
+:meth:`PathChecker.path_clear` gives the verdict alone, by conservative advancement from the
 distances already computed, and stops at the first contact (a candidate path's quick rejection);
-:meth:`CollisionScene.check_path` the whole report (contacts, minimum distance, certification).
-Private: the methods are the scene's, and ``interpolate_path`` is importable from
-:mod:`lfdpso_pin.collision`.
+:meth:`PathChecker.check_path` the whole report (contacts, minimum distance, certification).
+The scene owns a :class:`PathChecker` (``scene.path_checker``) and delegates its path methods to
+it; the checker asks the scene only for distances (:class:`DistanceQueries`).
+``interpolate_path`` is importable from :mod:`lfdpso_pin.collision`.
 """
 
 from __future__ import annotations
+
+from typing import Protocol
 
 import numpy as np
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
-from .broad_phase import BROAD_PHASE_PAD, _locked
+from .broad_phase import BROAD_PHASE_PAD
 
-__all__ = ["interpolate_path", "MAX_PATH_CHECKS", "CHECK_CHUNK"]
+__all__ = ["interpolate_path", "MAX_PATH_CHECKS", "CHECK_CHUNK", "PathChecker"]
 
 #: Cap on the checks (waypoints + sub-steps) of :meth:`CollisionScene.check_path` with its default
 #: ``k``: ``r_safe = 1e-9`` would otherwise ask for ~10^9 configurations (15 GiB, hours). 100,000
@@ -56,8 +59,61 @@ def interpolate_path(Q, k: int) -> np.ndarray:
     return np.concatenate([seg, Q[..., -1:, :]], axis=-2)
 
 
-class PathChecks:
-    """Mixin of :class:`~lfdpso_pin.collision.CollisionScene`: reach, swept bounds and the exact path check."""
+class DistanceQueries(Protocol):
+    """What a :class:`PathChecker` asks of its scene: signed distances of configurations (..., nq)
+    (or joint angles) to the obstacles, exact (:meth:`CollisionScene.distances`)."""
+
+    n_obstacles: int
+
+    def distances(self, Q) -> np.ndarray:
+        """(..., O): every obstacle."""
+
+    def obstacle_distances(self, Q, o: int) -> np.ndarray:
+        """(B,): obstacle ``o`` only, for a batch (B, nq)."""
+
+    def clearance(self, Q) -> np.ndarray:
+        """(...,): the minimum over obstacles."""
+
+    def in_collision(self, Q, margin: float | None = None) -> np.ndarray:
+        """(...,): some link closer than ``margin`` to some obstacle."""
+
+
+class PathChecker:
+    """Reach, swept bounds and the exact path checks of a scene (``scene.path_checker``).
+
+    Parameters
+    ----------
+    queries : DistanceQueries
+        The distances it checks with (the scene that owns it).
+    robot : lfdpso_pin.robot.Robot
+        Its model and the conversion of configurations to joint angles.
+    geom_model : pinocchio.GeometryModel
+        The scene's geometry (read for the links' bounding boxes).
+    geometry_ids : sequence of int
+        The robot's collision geometries in ``geom_model``.
+    r_safe : float
+        The scene's safety distance: the default sub-step spacing. Read-only.
+    """
+
+    def __init__(self, queries: DistanceQueries, robot, geom_model, geometry_ids, r_safe: float):
+        self._queries, self._robot = queries, robot
+        self.model, self.nq, self.nv = robot.model, robot.model.nq, robot.model.nv
+        self._geom_model, self._geometry_ids = geom_model, tuple(geometry_ids)
+        self._r_safe = r_safe
+        self._reach = None
+        self._reach_error: LfdPsoError | None = None
+
+    @property
+    def r_safe(self) -> float:
+        """The default sub-step spacing (m): the scene's ``r_safe``, fixed at construction."""
+        return self._r_safe
+
+    def _angles(self, Q) -> np.ndarray:
+        """A path (N, nv) of joint angles, or (N, nq) configurations unwrapped to angles (arms engineer)."""
+        Q = as_array(Q, "Q", (None, None))
+        if Q.shape[1] == self.nq != self.nv:
+            return np.unwrap(self._robot.angles(Q), axis=0)
+        return as_array(Q, "Q", (None, self.nv))
 
     # ------------------------------------------------------------------ swept motion
     @property
@@ -76,7 +132,7 @@ class PathChecks:
             self._reach = self._compute_reach()
         return self._reach
 
-    def _has_reach(self) -> bool:
+    def has_reach(self) -> bool:
         """Whether :attr:`reach` exists (1-dof revolute and prismatic joints with finite strokes)."""
         if self._reach is None and self._reach_error is None:
             try:
@@ -117,8 +173,8 @@ class PathChecks:
                     raise LfdPsoError(f"prismatic joint {model.names[j]!r} has infinite limits: no sub-step bound")
                 hop[j] += stroke
         reach_joint = np.zeros(model.njoints)
-        for gid in self.robot_geometry_ids:
-            go = self.geom_model.geometryObjects[gid]
+        for gid in self._geometry_ids:
+            go = self._geom_model.geometryObjects[gid]
             geom = go.geometry
             geom.computeLocalAABB()
             c = np.asarray(geom.aabb_center, dtype=float)
@@ -136,6 +192,7 @@ class PathChecks:
         reach = np.empty(model.nv)  # per joint angle
         for j in range(1, model.njoints):
             reach[model.idx_vs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
+        reach.flags.writeable = False  # every bound derives from it: not to be edited in place
         return reach
 
     def swept_bound(self, Q) -> np.ndarray:
@@ -220,15 +277,15 @@ class PathChecks:
         """
         Q = self._angles(Q)
         k, _ = self._path_substeps(Q, k, max_checks)
-        W = self.distances(Q)
-        way_clr = W.min(axis=1) if self.n_obstacles else np.full(len(Q), np.inf)
+        W = self._queries.distances(Q)
+        n_obstacles = self._queries.n_obstacles
+        way_clr = W.min(axis=1) if n_obstacles else np.full(len(Q), np.inf)
         if (way_clr < 0.0).any():
             return False
-        if Q.shape[0] < 2 or k == 0 or not self.n_obstacles:
+        if Q.shape[0] < 2 or k == 0 or not n_obstacles:
             return True
         return not self._advance(Q, W, k + 1, exact_min=False)[1].any()
 
-    @_locked
     def _advance(self, Q: np.ndarray, W: np.ndarray, m: int, exact_min: bool) -> tuple[float, np.ndarray]:
         """Conservative advancement along the sub-steps of every segment at once.
 
@@ -276,11 +333,11 @@ class PathChecks:
             if not n_open.size:
                 break
             a, b = Q[n_open], Q[n_open + 1]
-            rows = self._as_batch(a + (j / m)[:, None] * (b - a))[0]  # the same arithmetic as check_path
+            rows = a + (j / m)[:, None] * (b - a)  # the same arithmetic as check_path
             d = np.full(n_open.size, np.inf)
             for o in np.flatnonzero(near[n_open].any(axis=0)):
                 r = np.flatnonzero(near[n_open, o])
-                d[r] = np.minimum(d[r], self._exact(rows, r, o, self._capped[o]))
+                d[r] = np.minimum(d[r], self._queries.obstacle_distances(rows[r], o))
             best = min(best, float(d.min()))
             hit = d < 0.0
             if hit.any():
@@ -347,8 +404,9 @@ class PathChecks:
         # the box LfD, would cost 5 s more) once a waypoint is in contact; min_distance is then the
         # deepest of the waypoints and of the sub-steps near the contact boundary (negative, and
         # not always the deepest). Without a waypoint in contact it stays exact.
-        W = self.distances(Q)
-        way_clr = W.min(axis=1) if self.n_obstacles else np.full(N, np.inf)
+        queries = self._queries
+        W = queries.distances(Q)
+        way_clr = W.min(axis=1) if queries.n_obstacles else np.full(N, np.inf)
         D = self.swept_bound(Q) if N > 1 else np.zeros(0)
         # A waypoint in contact belongs to both segments it ends and starts.
         seg_hit = (way_clr[:-1] < 0.0) | (way_clr[1:] < 0.0)
@@ -360,7 +418,7 @@ class PathChecks:
         # segments in contact go on to the dense test below, which counts their sub-steps in
         # contact; the minimum is then negative, so the margin is the pad.
         contact = seg_hit.copy()
-        if N > 1 and k > 0 and self.n_obstacles:
+        if N > 1 and k > 0 and queries.n_obstacles:
             min_d, contact = self._advance(Q, W, m, exact_min=True)
         margin = max(min_d, 0.0) + BROAD_PHASE_PAD
         for i0 in range(0, total, CHECK_CHUNK):
@@ -384,22 +442,22 @@ class PathChecks:
             # sign is in doubt. Each yes/no test runs on the rows the other left (the deep test
             # first when a waypoint is in contact: most sub-steps then are).
             if way_contact:
-                deep = self.in_collision(dense, margin=-BROAD_PHASE_PAD)
+                deep = queries.in_collision(dense, margin=-BROAD_PHASE_PAD)
                 near = deep.copy()
-                near[~deep] = self.in_collision(dense[~deep], margin=margin)
+                near[~deep] = queries.in_collision(dense[~deep], margin=margin)
             else:
-                near = self.in_collision(dense, margin=margin)
+                near = queries.in_collision(dense, margin=margin)
                 deep = near.copy()
-                deep[near] = self.in_collision(dense[near], margin=-BROAD_PHASE_PAD)
+                deep[near] = queries.in_collision(dense[near], margin=-BROAD_PHASE_PAD)
             if not near.any():
                 continue
             n_sub_hit += int(deep.sum())
             seg_hit[n[deep]] = True
             if deep.any() and not way_contact:  # the few deep sub-steps get their depths
-                min_d = min(min_d, float(self.clearance(dense[deep]).min()))
+                min_d = min(min_d, float(queries.clearance(dense[deep]).min()))
             doubt = near & ~deep
             if doubt.any():
-                clr = self.clearance(dense[doubt])
+                clr = queries.clearance(dense[doubt])
                 min_d = min(min_d, float(clr.min()))
                 hit = clr < 0.0
                 n_sub_hit += int(hit.sum())
