@@ -172,6 +172,52 @@ def test_planner_settings_are_read_only(arm, mpg):
     assert new.weights == planner.weights and new.scene.r_safe == R_SAFE
 
 
+def test_scene_and_polish_settings_are_read_only_all_the_way_down(arm, mpg):
+    """Issue #34.5: ``planner.scene.r_safe = 0.05`` was accepted; check_path's sub-steps then followed the new
+    value (4 instead of 206) while the broad phase kept the old margin, and a path through a 1 cm wall was
+    reported collision-free. ``polish_space`` and ``polish_options`` could be assigned too."""
+    import pinocchio as pin
+
+    wall = Box([0.0, 0.0088, 0.175], [0.005, 0.03, 0.01])  # 1 cm thick, across the arc of the arm's tip
+    Q = np.array([[-0.5, -0.4, 0.75], [0.62, -0.4, 0.75]])  # joint 1 swings the tip through the wall
+    planner = LfdPsoPlanner(arm, mpg, [wall], space="joint")
+    scene = planner.scene
+    # Independent reference: Coal on a fresh GeometryData, every 1/400 of the segment: both ends are clear
+    # by 7 cm, the middle is in contact.
+    gd, data = scene.geom_model.createData(), arm.model.createData()
+    dense = Q[0] + np.linspace(0.0, 1.0, 401)[:, None] * (Q[1] - Q[0])
+    d = []
+    for q in dense:
+        pin.computeDistances(arm.model, data, scene.geom_model, gd, q)
+        d.append(min(r.min_distance for r in gd.distanceResults))
+    assert d[0] > 0.07 and d[-1] > 0.07 and min(d) < -0.004
+    for name, value in (("r_safe", 0.05), ("margin", 0.05), ("nthreads", 2), ("obstacles", ()), ("broad_phase", None)):
+        with pytest.raises(AttributeError, match=f"CollisionScene's {name} is read-only"):
+            setattr(scene, name, value)
+    with pytest.raises(AttributeError):
+        scene.path_checker.r_safe = 0.05  # the scene's parts hold it read-only too
+    with pytest.raises(AttributeError):
+        scene.broad_phase.margin = 0.05
+    with pytest.raises(ValueError, match="read-only"):
+        scene.reach[0] = 0.0  # the sub-step bounds derive from it
+    assert scene.r_safe == scene.path_checker.r_safe == planner.r_safe == R_SAFE
+    report = scene.check_path(Q)
+    assert not report["collision_free"] and report["k"] > 200 and report["min_distance"] < -0.004
+    assert not scene.path_clear(Q)
+    # Another r_safe is another scene, consistent throughout; the planner's is unchanged.
+    wide = scene.with_settings(r_safe=0.03)
+    assert wide.r_safe == wide.path_checker.r_safe == 0.03 and wide.broad_phase.margin == wide.margin > 0.03
+    assert not wide.check_path(Q)["collision_free"] and wide.check_path(Q)["k"] == wide.substeps_for(Q) < 10
+    assert planner.scene is scene and scene.r_safe == R_SAFE and scene.with_obstacles([]).n_obstacles == 0
+    # The polish settings.
+    for name, value in (("polish_space", "raw"), ("polish_options", {"tol": 1.0})):
+        with pytest.raises(AttributeError, match=f"planner's {name} is read-only"):
+            setattr(planner, name, value)
+    with pytest.raises(TypeError):
+        planner.polish_options["tol"] = 1.0  # a read-only mapping
+    assert planner.polish_space == "both" and planner.with_obstacles([]).polish_options == {}
+
+
 def test_memory_check_counts_the_generalizers_waypoints(arm, demos, monkeypatch):
     """A model predicting 150 waypoints on the paper's 50-sample grid was checked as 50 waypoints (``t_``)."""
     from lfdpso_pin import MPG

@@ -247,7 +247,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
             raise LfdPsoError(f"parameterization must be 'rbf' or 'raw', got {parameterization!r}")
         self.polish = _polish_method(polish, space)
         self.polish_space = "both"
-        self.polish_options = {}  # extra keywords of polish.polish (smooth, tol, patience, max_iter)
+        self.polish_options = MappingProxyType({})  # keywords of polish.polish (smooth, tol, ...); read-only
         self.robot = robot
         self.generalizer = generalizer
         self.space = space
@@ -297,7 +297,8 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
     #: validated once: assigning one later would plan with stale state (the defect of #23.1, for obstacles).
     _READ_ONLY = frozenset(
         {
-            "robot", "generalizer", "space", "optimizer", "polish", "polish_buffer", "penalty", "parameterization",
+            "robot", "generalizer", "space", "optimizer", "polish", "polish_space", "polish_options", "polish_buffer",
+            "penalty", "parameterization",
             "n_basis", "weights", "r_safe", "length_unit", "init_sigma", "v_max", "extra_terms", "position_tol",
             "orientation_tol", "search", "time_limit",
         }
@@ -388,7 +389,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
 
         Cheap: nothing is learned again, only the collision scene of the new obstacles is built.
         The robot and the generalizer are shared, not copied (planning uses both read-only);
-        the settings are read-only, and so shared too (the polish options are copied).
+        the settings are read-only, and so shared too.
 
         Parameters
         ----------
@@ -398,8 +399,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         -------
         LfdPsoPlanner
         """
-        new = copy.copy(self)
-        new.polish_options = dict(self.polish_options)  # weights and extra terms are read-only: shared
+        new = copy.copy(self)  # the settings (weights, extra terms, polish options) are read-only: shared
         new._check_memory(self.optimizer.n_particles, self.optimizer.iterations, _count(obstacles))
         new._set_obstacles(obstacles)
         return new
