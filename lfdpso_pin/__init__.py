@@ -35,6 +35,7 @@ from .optimize.swarm import PSO, GaussianSwarm
 from .planning.planner import LfdPsoPlanner
 from .planning.plans import Plan
 from .world.goals import ConfigurationGoal
+from .world.ik import DampedLeastSquaresIK, IKSolver
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
 from .world.scene import load_scene, save_scene
@@ -52,6 +53,8 @@ def __getattr__(name):
 __all__ = [
     "Robot",
     "load_robot",
+    "IKSolver",
+    "DampedLeastSquaresIK",
     "Demonstrations",
     "load_demonstrations",
     "make_demonstrations",

@@ -35,13 +35,14 @@ LAYERS = [
 ]
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
-    "_base": [{"memory"}, {"validation", "io", "blas"}],
+    "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside"},
-        {"ik"},
+        {"inside", "urdf"},
+        {"ik", "primitives"},
+        {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
         {"broad_phase"},
-        {"path_check"},
+        {"distances", "path_check"},
         {"collision", "moveit"},
         {"scene"},
         {"__init__"},
@@ -60,7 +61,7 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
-        {"plans"},
+        {"plans", "motion"},
         {"plan_report", "stages"},
         {"planner"},
         {"spacetime"},

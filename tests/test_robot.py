@@ -279,3 +279,90 @@ def test_lock_in_settings_cli_and_jsonl(tmp_path, capsys):
             code = exc.code
         err = capsys.readouterr().err
         assert code == 2 and message in err and err.count("\n") == 1, err
+
+
+# ------------------------------------------------------------------ the IK solver the robot owns (#29)
+class ElbowFormula:
+    """Closed-form IK of the paper arm's tip: ``paper_arm_fk`` inverted by hand (the elbow branch q3 > 0)."""
+
+    @staticmethod
+    def angles(target):
+        x, y, z = target
+        a, b = np.hypot(x, z) - L2, L1 - y  # a = L3 c2 + L4 c23, b = L3 s2 + L4 s23
+        q3 = np.arccos(np.clip((a * a + b * b - L3**2 - L4**2) / (2 * L3 * L4), -1.0, 1.0))
+        q2 = np.arctan2(b, a) - np.arctan2(L4 * np.sin(q3), L3 + L4 * np.cos(q3))
+        return np.array([np.arctan2(x, z), q2, q3])
+
+
+def test_ik_is_the_robots_solver_and_another_solver_plugs_in(arm):
+    """Issue #29: the IK is an object the robot owns (``robot.ik_solver``, built from the model, the frame and the
+    limits); another solver plugs in through ``Robot(..., ik_solver=...)`` and serves ik, ik_path and
+    ik_attempt, with the shared miss reports. Checked against the hand-written FK and its hand inverse."""
+    from lfdpso_pin import DampedLeastSquaresIK, IKSolver, UnreachableError
+
+    solver = arm.ik_solver
+    assert isinstance(solver, DampedLeastSquaresIK) and solver.model is arm.model
+    assert solver.frame_id == arm.ee_frame_id and solver.limits[0] is arm.lower and solver.limits[1] is arm.upper
+    calls = []
+
+    class Formula(IKSolver):
+        def closest(self, target, q0, *, tol, restarts=8, seed=0, **options):
+            calls.append(np.array(q0))
+            lo, hi = self.limits
+            q = np.clip(ElbowFormula.angles(target), lo, hi)
+            return q, self.errors(target, q)[0], True  # a closed form: any miss is real
+
+    robot = Robot(arm.model, arm.collision_model, ee_frame=arm.ee_frame, q_ref=arm.q_ref, ik_solver=Formula)
+    assert type(robot.ik_solver) is Formula
+    rng = np.random.default_rng(8)
+    Q = rng.uniform([-2.0, -1.0, 0.3], [2.0, 0.5, 2.5], (20, 3))  # the tip stays ahead of the column (a > 0)
+    T = np.array([paper_arm_fk(q) for q in Q])
+    for q_true, target in zip(Q, T):
+        np.testing.assert_allclose(robot.ik(target), q_true, atol=1e-9)
+    np.testing.assert_allclose(robot.ik_path(T), Q, atol=1e-9)
+    a, err, stationary = robot.ik_attempt(T[0], robot.q_ref)
+    np.testing.assert_allclose(a, Q[0], atol=1e-9)
+    assert err < 1e-12 and stationary and len(calls) == 2 * len(Q) + 1
+    np.testing.assert_array_equal(calls[0], robot.q_ref)  # the robot's default warm start
+    # A target out of reach: the closest the solver found, its gap from the hand FK, in the shared message.
+    far = np.array([0.0, L1, 0.5])
+    gap = np.linalg.norm(paper_arm_fk(np.clip(ElbowFormula.angles(far), arm.lower, arm.upper)) - far)
+    with pytest.raises(UnreachableError, match=f"unreachable for {robot.name}: .* is {gap * 1000:.3g} mm away"):
+        robot.ik(far)
+    with pytest.raises(RobotLoadError, match="must build an IKSolver"):
+        Robot(arm.model, ee_frame=arm.ee_frame, ik_solver=lambda *a, **k: object())
+
+
+def test_what_the_solver_was_built_from_is_read_only(arm):
+    for name in ("model", "ee_frame", "ee_frame_id", "lower", "upper", "q_ref", "name", "ik_solver"):
+        before = getattr(arm, name)
+        with pytest.raises(AttributeError, match=f"Robot's {name} is read-only"):
+            setattr(arm, name, before)
+        assert getattr(arm, name) is before
+
+
+def test_ik_threads_compute_in_data_of_their_own(arm):
+    """Never one pin.Data shared by threads: the robot's FK and its solver each get one per thread, and a
+    batch of IK solved by 4 threads at once equals the same batch solved alone, bit for bit."""
+    import threading
+
+    rng = np.random.default_rng(9)
+    T = arm.fk_batch(rng.uniform(arm.lower, arm.upper, (12, 3)))
+    alone = [arm.ik(t) for t in T]
+    out, datas, barrier = {}, [], threading.Barrier(4)
+
+    def run(i):
+        barrier.wait()
+        datas.append((arm._kin_data(), arm.ik_solver._data.get()))
+        out[i] = [arm.ik(t) for t in T]
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    ids = {id(d) for pair in datas for d in pair}
+    assert len(ids) == 8 and id(arm.data) not in ids
+    for i in range(4):
+        for a, b in zip(out[i], alone):
+            np.testing.assert_array_equal(a, b)

@@ -3,6 +3,7 @@ MoveIt import, and the collision scene with its path checks (Pinocchio kinematic
 
 from .collision import CollisionScene, interpolate_path
 from .goals import ConfigurationGoal
+from .ik import DampedLeastSquaresIK, IKSolver
 from .moveit import load_planning_scene, load_request
 from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .robot import Robot, example_robot_data_dir, load_robot
@@ -11,6 +12,8 @@ from .scene import load_scene, random_scene, save_scene
 __all__ = [
     "Robot",
     "load_robot",
+    "IKSolver",
+    "DampedLeastSquaresIK",
     "example_robot_data_dir",
     "ConfigurationGoal",
     "Sphere",

@@ -1,8 +1,13 @@
-"""Inverse kinematics of a :class:`~lfdpso_pin.robot.Robot`: damped least squares on positions and poses.
+"""Inverse kinematics of a :class:`~lfdpso_pin.robot.Robot`: the solver interface, and damped least squares.
 
-Private: a mixin of :class:`~lfdpso_pin.robot.Robot` (its methods are the robot's), split from
-``robot.py`` by concern. FK and Jacobians are Pinocchio's; the DLS iteration, its limits handling, its
-stationarity test and the null space of the task are ours.
+A robot owns its solver (``robot.ik_solver``) and delegates ``Robot.ik``, ``ik_path``, ``ik_null_space``
+(and ``ik_attempt``, ``ik_target``, ``ik_errors``) to it, after converting configurations to joint
+angles. :class:`IKSolver` is the interface, built from the model, the frame and the joint limits given
+explicitly: a solver implements :meth:`IKSolver.closest` (the closest solution it finds, its error and
+whether it is a real miss); the checked targets, the errors, the task's null space, the strict
+:meth:`IKSolver.solve` and the warm-started :meth:`IKSolver.solve_path` are shared.
+:class:`DampedLeastSquaresIK` is the default solver. FK and Jacobians are Pinocchio's; the DLS
+iteration, its limits handling, its stationarity test and the null space of the task are ours.
 """
 
 from __future__ import annotations
@@ -13,8 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .._base.thread_data import ThreadData
 from .._base.validation import as_array, check_positive
 from ..errors import IKNotConvergedError, RobotLoadError, UnreachableError
+
+__all__ = ["PoseTarget", "IKSolver", "DampedLeastSquaresIK"]
+
+#: Iterations of one damped-least-squares descent by default.
+MAX_ITER = 2000
 
 
 @dataclass(frozen=True)
@@ -36,91 +47,118 @@ def _describe(target) -> str:
     return f"target {np.array2string(target, precision=4)} m"
 
 
-class InverseKinematics:
-    """Mixin of :class:`~lfdpso_pin.robot.Robot`: IK of a target (:meth:`ik`) or a path, and its null space."""
+class IKSolver:
+    """The inverse kinematics a :class:`~lfdpso_pin.robot.Robot` delegates to (``robot.ik_solver``).
 
-    #: Stationarity test of a miss: the cosine between the error and the closest allowed joint motion.
-    _STATIONARY = 1e-6
+    Finds joint angles (nv) that put one frame of a Pinocchio model at a target, a position (3,) or
+    a pose (:class:`PoseTarget`, from a ``pinocchio.SE3``), within the joint limits. A solver
+    implements :meth:`closest`; the rest is shared. ``Robot(..., ik_solver=factory)`` builds its
+    solver as ``factory(model, frame_id, lower, upper, configuration=..., posture=..., name=...)``
+    (a subclass of this one, or a ``functools.partial`` of one with its own options).
 
-    def ik(
-        self,
-        target,
-        q0=None,
-        *,
-        tol: float = 1e-6,
-        max_iter: int = 2000,
-        damping: float = 1e-3,
-        posture_gain: float = 0.0,
-        restarts: int = 8,
-        seed: int = 0,
-        orientation_weight: float = 0.1,
-    ) -> np.ndarray:
-        """Position or pose inverse kinematics by damped least squares on Pinocchio frame Jacobians.
+    Parameters
+    ----------
+    model : pinocchio.Model
+        Used read-only: the solver computes in a Data of its own per thread, never shared.
+    frame_id : int
+        The frame to place (the robot's end effector).
+    lower, upper : ndarray, (nv,)
+        Joint-angle limits (``-inf`` / ``+inf`` for continuous joints).
+    configuration : callable
+        Joint angles (nv,) -> Pinocchio configuration (nq,) (:meth:`Robot.configuration`).
+    posture : ndarray, (nv,), optional
+        A reference posture (the robot's ``q_ref``).
+    name : str
+        The robot's name, for messages.
+    """
 
-        Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the task error ``e`` over
-        the joints that are free to move (a joint at a limit that the step would push further out
-        is held, so the iteration converges to the closest point within the limits instead of
-        stalling against them), then clips into the limits. Redundant arms may add a pull towards
-        ``q_ref`` (``posture_gain``) projected exactly onto the null space of ``J``, so that it
-        never disturbs the position task and the goal-to-angles map is smooth. The iteration runs
-        until the error is within ``tol``, stops decreasing, or ``max_iter``; if the warm start
-        fails, seeded random restarts are tried.
+    def __init__(self, model, frame_id: int, lower, upper, *, configuration, posture=None, name: str = "robot"):
+        self._model, self._frame_id = model, int(frame_id)
+        self._lower, self._upper = lower, upper
+        self._configuration, self._posture, self._name = configuration, posture, name
+        self._data = ThreadData(model)
 
-        For a pose (``pinocchio.SE3`` target) the task is 6-D, in the world frame throughout:
-        ``e = [p* - p, w R log3(R^T R*)]`` against the frame Jacobian in ``LOCAL_WORLD_ALIGNED``
-        (linear velocity of the frame origin and angular velocity, both in world axes), whose
-        angular rows are scaled by the same ``w``. ``log3(R^T R*)`` is the rotation still to make,
-        in the frame's own axes; ``R`` maps it to world axes, where the angular Jacobian lives.
-        ``w = orientation_weight`` (m/rad) makes one radian of orientation error count as ``w``
-        metres, so that ``tol`` bounds both: the default 0.1 m/rad is 1 mm per 0.01 rad, the
-        planner's default tolerances.
+    @property
+    def model(self):
+        """The Pinocchio model (read-only)."""
+        return self._model
 
-        Parameters
-        ----------
-        target : array_like (3,), or pinocchio.SE3
-            End-effector position (metres), or placement of the end-effector frame in the world.
-        q0 : array_like, (nv,) angles or (nq,) configuration, optional
-            Warm start; ``q_ref`` by default.
-        tol : float
-            Tolerance in metres on the position error, or on the weighted 6-D error of a pose.
-        orientation_weight : float, default 0.1
-            Metres per radian of orientation error (pose targets).
+    @property
+    def frame_id(self) -> int:
+        """The frame it places (read-only)."""
+        return self._frame_id
 
-        Returns
-        -------
-        ndarray, (nv,)
-            Joint angles.
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joint-angle limits ``(lower, upper)`` (read-only)."""
+        return self._lower, self._upper
 
-        Raises
-        ------
-        UnreachableError
-            If the closest end-effector position within the joint limits is a real distance away:
-            every attempt ended where no allowed joint motion reduces the error (the message gives
-            the distance in mm).
-        IKNotConvergedError
-            (a subclass of ``UnreachableError``) if the best attempt was still converging when it
-            stopped: the target looks reachable, but it was not reached within ``tol`` in
-            ``max_iter`` iterations; raise ``max_iter`` or ``tol``.
-        """
-        target = self.ik_target(target, orientation_weight)
-        q0 = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
-        best_q, best_err, stuck = self._ik_best(target, q0, tol, max_iter, damping, posture_gain, restarts, seed)
-        if not best_err <= tol:  # NaN (a target so far that the step overflowed) is a failure too
-            self._raise_miss(_describe(target), best_err, stuck, tol, max_iter, self.ik_errors(target, best_q))
-        return best_q
-
-    def ik_attempt(self, target, q0, *, tol: float = 1e-6, max_iter: int = 2000, damping: float = 1e-3):
-        """One DLS descent of :meth:`ik` from ``q0``, without restarts and without raising.
+    # ------------------------------------------------------------------ what a solver implements
+    def closest(self, target, q0, *, tol: float, restarts: int = 8, seed: int = 0, **options):
+        """The closest solution found for a checked ``target`` (:meth:`target`) from angles ``q0`` (nv,).
 
         Returns ``(angles (nv,), error, stationary)``: the error is the task error's norm (metres;
-        weighted for a pose, see :meth:`ik`), ``stationary`` tells that the descent ended where no
-        allowed motion reduces it (a real miss, not a lack of iterations).
+        weighted for a pose, see :class:`DampedLeastSquaresIK`); ``stationary`` tells that the miss
+        is real (no allowed motion reduces the error), not a lack of iterations. ``restarts`` and
+        ``seed``: further seeded attempts while the error is above ``tol`` (an analytic solver may
+        ignore them).
         """
-        target = self.ik_target(target)
-        q0 = np.clip(self.angles(self._config(q0, "q0", batch=False)), self.lower, self.upper)
-        return self._dls(target, q0, tol, max_iter, damping, 0.0)
+        raise NotImplementedError(f"{type(self).__name__} does not implement closest()")
 
-    def ik_target(self, target, orientation_weight: float = 0.1):
+    def _still_converging(self, what: str, gap: str, tol: float, options) -> str:
+        """The message of an :class:`IKNotConvergedError` (a miss that was not stationary)."""
+        return (
+            f"IK did not converge for {what} on {self._name}: {gap} from it (tolerance {tol * 1000:.3g} mm) "
+            "and still improving, so the target looks reachable; raise tol"
+        )
+
+    # ------------------------------------------------------------------ shared
+    def solve(self, target, q0, *, tol: float = 1e-6, orientation_weight: float = 0.1, **options) -> np.ndarray:
+        """Joint angles (nv,) within ``tol`` of ``target`` (array (3,) or ``pinocchio.SE3``) from angles ``q0``.
+
+        ``options`` are :meth:`closest`'s. Raises :class:`UnreachableError` for a real miss (the
+        message gives the distance in mm), :class:`IKNotConvergedError` when the best attempt was
+        still converging.
+        """
+        target = self.target(target, orientation_weight)
+        best_q, best_err, stuck = self.closest(target, q0, tol=tol, **options)
+        if not best_err <= tol:  # NaN (a target so far that the step overflowed) is a failure too
+            self._raise_miss(_describe(target), best_err, stuck, tol, options, self.errors(target, best_q))
+        return best_q
+
+    def attempt(self, target, q0, *, tol: float = 1e-6, **options):
+        """One attempt of :meth:`solve` from angles ``q0``, without restarts and without raising:
+        ``(angles (nv,), error, stationary)`` as :meth:`closest`."""
+        return self.closest(self.target(target), q0, tol=tol, restarts=0, **options)
+
+    def solve_path(self, targets, q0, *, strict: bool = True, tol: float = 1e-6, guesses=None, **kwargs):
+        """IK of positions (N, 3) from angles ``q0``, each warm-started from the previous solution (or its guess).
+
+        ``guesses``: angles (N, nv) or None. See :meth:`Robot.ik_path`; ``kwargs`` are :meth:`closest`'s.
+        """
+        targets = as_array(targets, "targets", (None, 3))
+        q = q0
+        if guesses is not None and len(guesses) != len(targets):
+            raise RobotLoadError(f"guesses must hold one configuration per target ({len(targets)}), got {len(guesses)}")
+        restarts = kwargs.pop("restarts", 8) if strict else 0
+        out = np.empty((len(targets), len(self._lower)))
+        errors = np.empty(len(targets))
+        for n, p in enumerate(targets):
+            best = None
+            if guesses is not None:
+                best = self.closest(p, guesses[n], tol=tol, restarts=0, **kwargs)
+            if best is None or not best[1] <= tol:
+                warm = self.closest(p, q, tol=tol, restarts=restarts, **kwargs)
+                best = warm if best is None or warm[1] <= best[1] else best
+            q, errors[n], stuck = best
+            if strict and not errors[n] <= tol:
+                self._raise_miss(
+                    f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck, tol, kwargs
+                )
+            out[n] = q
+        return out if strict else (out, errors)
+
+    def target(self, target, orientation_weight: float = 0.1):
         """A checked IK target: a position (3,) array, or a :class:`PoseTarget` of a ``pinocchio.SE3``."""
         if isinstance(target, PoseTarget):
             return target
@@ -132,64 +170,46 @@ class InverseKinematics:
             )
         return as_array(target, "target", (3,))
 
-    def ik_null_space(self, target, a) -> np.ndarray:
-        """Orthonormal basis (k, nv) of the joint motions that leave the IK task unchanged to first order at ``a``.
+    def null_space(self, target, q) -> np.ndarray:
+        """Orthonormal basis (k, nv) of the joint motions that leave the IK task unchanged to first order at ``q``.
 
-        The null space of the task Jacobian (the end-effector frame's world-aligned Jacobian, its
-        angular rows weighted as in :meth:`ik` for a pose target), from its SVD: the rows of ``V^T``
+        ``q`` is a configuration (nq,). The null space of the task Jacobian (the end-effector frame's
+        world-aligned Jacobian, its angular rows weighted as in :class:`DampedLeastSquaresIK` for a pose
+        target), from its SVD: the rows of ``V^T``
         past its numerical rank (singular values below 1e-9 of the largest). A motion ``V^T c`` moves the
         arm along its self-motion manifold (7-DoF arm, pose target: k = 1 away from singularities).
         """
-        target = self.ik_target(target)
-        J = self._task_jacobian(target, self._config(a, "a", batch=False))
+        target = self.target(target)
+        J = self._task_jacobian(target, q)
         _, sv, Vt = np.linalg.svd(J)
         rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))
         return Vt[rank:]
 
     @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) has an inf error, silently
-    def ik_errors(self, target, a) -> tuple[float, float | None]:
+    def errors(self, target, a) -> tuple[float, float | None]:
         """Position error (m) and, for a pose target, orientation error (rad) of angles ``a``."""
         _, e = self._ee_error(target, a)
         if isinstance(target, PoseTarget):
             return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]) / target.weight)
         return float(np.linalg.norm(e)), None
 
-    def _raise_miss(self, what: str, err: float, stuck: bool, tol: float, max_iter: int, errors=None):
+    def _raise_miss(self, what: str, err: float, stuck: bool, tol: float, options, errors=None):
         dp, dr = errors if errors is not None else (err, None)
         gap = f"{dp * 1000:.3g} mm" + ("" if dr is None else f" and {dr:.3g} rad")
         if stuck:
             raise UnreachableError(
-                f"{what} is unreachable for {self.name}: closest end-effector "
+                f"{what} is unreachable for {self._name}: closest end-effector "
                 f"{'position' if dr is None else 'pose'} within the joint limits is {gap} away"
             )
-        raise IKNotConvergedError(
-            f"IK did not converge for {what} on {self.name}: {gap} from it after {max_iter} iterations "
-            f"(tolerance {tol * 1000:.3g} mm) and still improving, so the target looks reachable; "
-            "raise max_iter or tol"
-        )
-
-    def _ik_best(self, target, q0, tol=1e-6, max_iter=2000, damping=1e-3, posture_gain=0.0, restarts=8, seed=0):
-        """The closest IK solution found, its position error, and whether that attempt ended at a stationary point."""
-        q, err, stuck = self._dls(target, np.clip(q0, self.lower, self.upper), tol, max_iter, damping, posture_gain)
-        best = (q, err, stuck)
-        rng = np.random.default_rng(seed)
-        lo = np.where(np.isfinite(self.lower), self.lower, -np.pi)
-        hi = np.where(np.isfinite(self.upper), self.upper, np.pi)
-        for _ in range(restarts):
-            if best[1] <= tol:
-                break
-            q, err, stuck = self._dls(target, rng.uniform(lo, hi), tol, max_iter, damping, posture_gain)
-            if err < best[1]:
-                best = (q, err, stuck)
-        return best
+        raise IKNotConvergedError(self._still_converging(what, gap, tol, options))
 
     def _ee_error(self, target, a):
         """Configuration of angles ``a`` and its task error: ``p* - p``, or for a pose
-        ``[p* - p, w R log3(R^T R*)]`` (world axes; see :meth:`ik`)."""
-        q = self.configuration(a)
-        data = self._kin_data()
-        pin.forwardKinematics(self.model, data, q)
-        M = pin.updateFramePlacement(self.model, data, self.ee_frame_id)
+        ``[p* - p, w R log3(R^T R*)]`` (world axes; see :class:`DampedLeastSquaresIK`)."""
+        q = self._configuration(a)
+        data = self._data.get()
+        pin.forwardKinematics(self._model, data, q)
+        M = pin.updateFramePlacement(self._model, data, self._frame_id)
         if isinstance(target, PoseTarget):
             R = M.rotation
             e = np.empty(6)
@@ -199,12 +219,70 @@ class InverseKinematics:
         return q, target - M.translation
 
     def _task_jacobian(self, target, q):
-        J = pin.computeFrameJacobian(self.model, self._kin_data(), q, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self._model, self._data.get(), q, self._frame_id, pin.LOCAL_WORLD_ALIGNED)
         if isinstance(target, PoseTarget):
             J = J.copy()
             J[3:] *= target.weight
             return J
         return J[:3]
+
+
+class DampedLeastSquaresIK(IKSolver):
+    """Position or pose inverse kinematics by damped least squares on Pinocchio frame Jacobians.
+
+    Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the task error ``e`` over
+    the joints that are free to move (a joint at a limit that the step would push further out
+    is held, so the iteration converges to the closest point within the limits instead of
+    stalling against them), then clips into the limits. Redundant arms may add a pull towards
+    the posture (the robot's ``q_ref``; ``posture_gain``) projected exactly onto the null space of ``J``, so that it
+    never disturbs the position task and the goal-to-angles map is smooth. The iteration runs
+    until the error is within ``tol``, stops decreasing, or ``max_iter``; if the warm start
+    fails, seeded random restarts are tried.
+
+    For a pose (``pinocchio.SE3`` target) the task is 6-D, in the world frame throughout:
+    ``e = [p* - p, w R log3(R^T R*)]`` against the frame Jacobian in ``LOCAL_WORLD_ALIGNED``
+    (linear velocity of the frame origin and angular velocity, both in world axes), whose
+    angular rows are scaled by the same ``w``. ``log3(R^T R*)`` is the rotation still to make,
+    in the frame's own axes; ``R`` maps it to world axes, where the angular Jacobian lives.
+    ``w = orientation_weight`` (m/rad) makes one radian of orientation error count as ``w``
+    metres, so that ``tol`` bounds both: the default 0.1 m/rad is 1 mm per 0.01 rad, the
+    planner's default tolerances.
+
+    Options of :meth:`closest` (and so of ``Robot.ik``): ``tol`` (m), ``max_iter``, ``damping``
+    (``lambda``), ``posture_gain``, ``restarts``, ``seed``; ``Robot.ik`` adds ``orientation_weight``.
+    """
+
+    #: Stationarity test of a miss: the cosine between the error and the closest allowed joint motion.
+    _STATIONARY = 1e-6
+
+    def closest(
+        self, target, q0, *, tol=1e-6, max_iter=MAX_ITER, damping=1e-3, posture_gain=0.0, restarts=8, seed=0
+    ) -> tuple[np.ndarray, float, bool]:
+        """The closest solution found: a descent from ``q0``, then up to ``restarts`` seeded random ones.
+
+        See :class:`DampedLeastSquaresIK` for the descent; returns ``(angles, error, stationary)``
+        as :meth:`IKSolver.closest`.
+        """
+        q, err, stuck = self._dls(target, np.clip(q0, self._lower, self._upper), tol, max_iter, damping, posture_gain)
+        best = (q, err, stuck)
+        rng = np.random.default_rng(seed)
+        lo = np.where(np.isfinite(self._lower), self._lower, -np.pi)
+        hi = np.where(np.isfinite(self._upper), self._upper, np.pi)
+        for _ in range(restarts):
+            if best[1] <= tol:
+                break
+            q, err, stuck = self._dls(target, rng.uniform(lo, hi), tol, max_iter, damping, posture_gain)
+            if err < best[1]:
+                best = (q, err, stuck)
+        return best
+
+    def _still_converging(self, what: str, gap: str, tol: float, options) -> str:
+        max_iter = options.get("max_iter", MAX_ITER)
+        return (
+            f"IK did not converge for {what} on {self._name}: {gap} from it after {max_iter} iterations "
+            f"(tolerance {tol * 1000:.3g} mm) and still improving, so the target looks reachable; "
+            "raise max_iter or tol"
+        )
 
     @np.errstate(over="ignore", invalid="ignore")  # an absurd target (1e305 m) ends as an error, silently
     def _dls(self, target, a, tol, max_iter, damping, posture_gain, max_step=0.2):
@@ -216,7 +294,7 @@ class InverseKinematics:
         """
         # Norms as sqrt(x @ x) and no SVD per step: numpy's norm() costs more than the FK here.
         lam2 = damping**2
-        lo, hi = self.lower, self.upper
+        lo, hi = self._lower, self._upper
         damp = lam2 * np.eye(6 if isinstance(target, PoseTarget) else 3)
         q, e = self._ee_error(target, a)
         err = math.sqrt(e @ e)
@@ -247,7 +325,7 @@ class InverseKinematics:
                 # effect on the position: a damped projector leaks lambda^2 / sigma^2 of it into the task.
                 _, sv, Vt = np.linalg.svd(Jf)
                 V = Vt[: int(np.sum(sv > 1e-9 * max(sv[0], 1e-300)))]
-                pull = posture_gain * (self.q_ref - a) * ~held
+                pull = posture_gain * (self._posture - a) * ~held
                 steps.insert(0, task + pull - V.T @ (V @ pull))
             accepted = False
             for da in steps:
@@ -272,51 +350,3 @@ class InverseKinematics:
                 return a, err, True
             a, q, e, err = a_new, q_new, e_new, err_new
         return a, err, False
-
-    def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, guesses=None, **kwargs):
-        """IK of a sequence of positions (N, 3) -> joint angles (N, nv), each warm-started from the previous one.
-
-        Parameters
-        ----------
-        strict : bool, default True
-            Raise for an unreachable waypoint. With ``False``, return ``(Q, errors)``: the closest
-            angles for every waypoint and its position error in metres.
-        guesses : array_like, (N, nq), optional
-            A configuration per waypoint to start its IK from instead of the previous waypoint's
-            solution (e.g. the LfD's configurations, when the targets are a small modification of
-            its end-effector path: most waypoints then converge in a step or none). A waypoint
-            whose guess misses the tolerance is solved again from the previous solution, and the
-            closer of the two is kept.
-
-        Raises
-        ------
-        UnreachableError
-            With ``strict``, naming the first waypoint that cannot be reached
-            (:class:`IKNotConvergedError` if it was still converging).
-        """
-        targets = as_array(targets, "targets", (None, 3))
-        q = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
-        if guesses is not None:
-            guesses = self.angles(self._config(guesses, "guesses", batch=True))
-            if len(guesses) != len(targets):
-                raise RobotLoadError(
-                    f"guesses must hold one configuration per target ({len(targets)}), got {len(guesses)}"
-                )
-        restarts = kwargs.pop("restarts", 8) if strict else 0
-        max_iter = kwargs.get("max_iter", 2000)
-        out = np.empty((len(targets), self.nv))
-        errors = np.empty(len(targets))
-        for n, p in enumerate(targets):
-            best = None
-            if guesses is not None:
-                best = self._ik_best(p, guesses[n], tol=tol, restarts=0, **kwargs)
-            if best is None or not best[1] <= tol:
-                warm = self._ik_best(p, q, tol=tol, restarts=restarts, **kwargs)
-                best = warm if best is None or warm[1] <= best[1] else best
-            q, errors[n], stuck = best
-            if strict and not errors[n] <= tol:
-                self._raise_miss(
-                    f"waypoint {n}: target {np.array2string(p, precision=4)} m", errors[n], stuck, tol, max_iter
-                )
-            out[n] = q
-        return out if strict else (out, errors)

@@ -2,9 +2,11 @@
 
 The wrapper never hides Pinocchio: ``robot.model``, ``robot.data``, ``robot.collision_model`` and
 ``robot.visual_model`` are the user's own objects, and everything here is a few calls into them
-(forward kinematics, frame Jacobians). Thread safety: the methods here never touch ``robot.data``;
-every thread computes in its own ``pinocchio.Data`` (created on its first call), so one ``Robot``
-may be used by many threads at once. Three arms are known by name:
+(forward kinematics, frame Jacobians). Inverse kinematics is the robot's solver's
+(``robot.ik_solver``, :mod:`lfdpso_pin.world.ik`), which ``Robot.ik`` and its kin delegate to. Thread
+safety: the methods here never touch ``robot.data``; every thread computes in its own
+``pinocchio.Data`` (created on its first call), so one ``Robot`` may be used by many threads at once.
+Three arms are known by name:
 
 ``paper-arm``
     The paper's 3-joint arm (Fig. 2), ``urdf/paper_arm.urdf``.
@@ -20,19 +22,18 @@ may be used by many threads at once. Three arms are known by name:
 
 from __future__ import annotations
 
-import importlib.metadata
 import importlib.resources
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from .._base.io import native_stderr
+from .._base.thread_data import ThreadData
 from .._base.validation import as_array
 from ..errors import RobotLoadError
-from .ik import InverseKinematics, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .urdf import example_robot_data_dir, example_robot_data_models, read_urdf
 
 __all__ = [
     "Robot",
@@ -58,22 +59,6 @@ PAPER_ARM_URDF = Path(str(importlib.resources.files("lfdpso_pin.urdf") / "paper_
 #: home, any outward detour of the end effector near the start is out of reach, and IK cannot
 #: follow a Cartesian adaptation there.
 PAPER_HOME = (2.75, -0.4, 0.75)
-
-
-def example_robot_data_dir() -> Path:
-    """The ``share`` folder of example-robot-data >= 6 (data only, installed by cmeel).
-
-    URDFs there refer to meshes as ``package://example-robot-data/...``, so this folder is the
-    ``package_dirs`` entry Pinocchio needs.
-    """
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise RobotLoadError("example-robot-data is not installed: pip install example-robot-data") from None
-    share = Path(str(dist.locate_file("cmeel.prefix/share")))
-    if not (share / "example-robot-data" / "robots").is_dir():
-        raise RobotLoadError(f"example-robot-data has no robots folder under {share}")
-    return share
 
 
 @dataclass(frozen=True)
@@ -115,7 +100,7 @@ ROBOT_NAMES = tuple(_PRESETS)
 COLLISION_MODELS = {name: (p.collision,) + (("mesh",) if p.mesh_urdf else ()) for name, p in _PRESETS.items()}
 
 
-class Robot(InverseKinematics):
+class Robot:
     """An arm: a Pinocchio model, its collision and visual geometry, and an end-effector frame.
 
     Joint **angles** and **configurations**: Pinocchio's configuration vector ``q`` (``nq``) holds
@@ -145,6 +130,10 @@ class Robot(InverseKinematics):
     locked_joints : mapping of str to float, optional
         For a reduced model (:func:`pinocchio.buildReducedModel`): the joints of the full model
         that were fixed, and their values. Recorded, not applied (see :meth:`from_urdf`).
+    ik_solver : callable, optional
+        Builds the inverse kinematics: ``ik_solver(model, ee_frame_id, lower, upper, configuration=...,
+        posture=q_ref, name=...)`` returns an :class:`~lfdpso_pin.world.ik.IKSolver`;
+        :class:`~lfdpso_pin.world.ik.DampedLeastSquaresIK` by default.
 
     Attributes
     ----------
@@ -158,6 +147,11 @@ class Robot(InverseKinematics):
         unless the robot was built with locked joints. Models fitted on this robot record them.
     collision : str or None
         The preset's collision model (``"primitive"`` or ``"mesh"``), ``None`` for other robots.
+    ik_solver : IKSolver
+        The inverse kinematics :meth:`ik`, :meth:`ik_path` and :meth:`ik_null_space` delegate to.
+
+    The model, the frame, the limits, ``q_ref``, the name and the solver are read-only (the solver
+    was built from them): a new ``Robot`` is the way to change one.
 
     Raises
     ------
@@ -175,6 +169,7 @@ class Robot(InverseKinematics):
         q_ref=None,
         name: str | None = None,
         locked_joints=None,
+        ik_solver=None,
     ):
         if isinstance(model, pin.RobotWrapper):
             if collision_model is not None or visual_model is not None:
@@ -204,7 +199,7 @@ class Robot(InverseKinematics):
             raise RobotLoadError(f"end-effector frame {ee_frame!r} not found in the model; frames: {names}")
         self.model = model
         self.data = model.createData()  # the user's: our methods compute in _kin_data() instead
-        self._local = threading.local()
+        self._threads = ThreadData(model)
         self.collision_model = collision_model
         self.visual_model = visual_model
         self.ee_frame = ee_frame
@@ -228,6 +223,20 @@ class Robot(InverseKinematics):
         if q_ref is None:
             q_ref = np.clip(self.angles(pin.neutral(model)), self.lower, self.upper)
         self.q_ref = self.check_q(q_ref, "q_ref")
+        self.ik_solver = (DampedLeastSquaresIK if ik_solver is None else ik_solver)(
+            model, self.ee_frame_id, self.lower, self.upper, configuration=self.configuration, posture=self.q_ref,
+            name=self.name,
+        )  # fmt: skip
+        if not isinstance(self.ik_solver, IKSolver):
+            raise RobotLoadError(f"ik_solver must build an IKSolver, got {type(self.ik_solver).__name__}")
+
+    #: Set once: the IK solver was built from them, so a new value would leave it stale.
+    _READ_ONLY = frozenset({"model", "ee_frame", "ee_frame_id", "lower", "upper", "q_ref", "name", "ik_solver"})
+
+    def __setattr__(self, name, value) -> None:
+        if name in self._READ_ONLY and name in self.__dict__:
+            raise AttributeError(f"a Robot's {name} is read-only (its IK solver was built from it): build a new Robot")
+        super().__setattr__(name, value)
 
     @property
     def locked_joints(self) -> dict[str, float]:
@@ -275,58 +284,23 @@ class Robot(InverseKinematics):
         RobotLoadError
             An unreadable URDF; an unknown locked joint, or a value outside its limits.
         """
-        path = Path(path)
-        if not path.is_file():
-            raise RobotLoadError(f"URDF not found: {path}")
-        dirs = [str(p) for p in (package_dirs or [])] or [str(path.parent)]
-        with native_stderr() as native:  # urdfdom prints its parse errors on fd 2
-            try:
-                model, cmodel, vmodel = pin.buildModelsFromUrdf(str(path), package_dirs=dirs)
-            except (RuntimeError, ValueError) as exc:
-                detail = _urdfdom_errors(native.text())
-                hint = ""
-                if "package://" in str(exc):
-                    hint = (
-                        "; pass the folder that holds the package as package_dirs=[...] (CLI: --package-dir DIR), "
-                        "for example-robot-data lfdpso_pin.example_robot_data_dir()"
-                    )
-                msg = " ".join(str(exc).split())
-                raise RobotLoadError(
-                    f"cannot parse URDF {path}: {msg}{hint}" + (f" (urdfdom: {detail})" if detail else "")
-                ) from None
-        locked = _check_locks(model, locked_joints, name or path.stem)
-        if locked:
-            full_nv = model.nv
-            reduced = _reduce(model, cmodel, vmodel, locked, pin.neutral(model))
-            if q_ref is not None and np.size(q_ref) == full_nv != reduced[0].nv:
-                # a home of the full model: the locked joints' entries go
-                dropped = {model.idx_vs[model.getJointId(n)] for n in locked}
-                q_ref = [v for i, v in enumerate(np.ravel(q_ref)) if i not in dropped]
-            model, cmodel, vmodel, _ = reduced
-        if convex_hulls:
-            _to_convex_hulls(cmodel)
-        return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem, locked_joints=locked)
+        model, cmodel, vmodel, q_ref, locked = read_urdf(
+            path,
+            package_dirs=package_dirs,
+            q_ref=q_ref,
+            convex_hulls=convex_hulls,
+            name=name,
+            locked_joints=locked_joints,
+        )
+        return cls(
+            model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or Path(path).stem, locked_joints=locked
+        )
 
     # ------------------------------------------------------------------ threads
     def _kin_data(self) -> pin.Data:
-        """This thread's own ``pinocchio.Data`` of ``self.model``: threads never share one.
-
-        Created on the thread's first call (~12 us, more than one FK) and kept; rebuilt if
-        ``self.model`` was replaced.
-        """
-        local = self._local
-        if getattr(local, "model", None) is not self.model:
-            local.data, local.model = self.model.createData(), self.model
-        return local.data
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state.pop("_local", None)  # per-thread scratch, not picklable and not to be shared by copies
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._local = threading.local()
+        """This thread's own ``pinocchio.Data`` of ``self.model``: threads never share one (created on
+        the thread's first call and kept; copies and pickles start without)."""
+        return self._threads.get()
 
     # ------------------------------------------------------------------ angles and configurations
     @property
@@ -456,6 +430,85 @@ class Robot(InverseKinematics):
                 out[k, j] = data.oMf[fid].translation
         return out[0] if single else out
 
+    # ------------------------------------------------------------------ inverse kinematics (the solver's)
+    def ik(self, target, q0=None, **options) -> np.ndarray:
+        """Inverse kinematics of a position or a pose, by :attr:`ik_solver` (damped least squares by default).
+
+        Parameters
+        ----------
+        target : array_like (3,), or pinocchio.SE3
+            End-effector position (metres), or placement of the end-effector frame in the world.
+        q0 : array_like, (nv,) angles or (nq,) configuration, optional
+            Warm start; ``q_ref`` by default.
+        **options
+            The solver's (:class:`~lfdpso_pin.world.ik.DampedLeastSquaresIK`: ``tol`` (m, on the position
+            error, or on the weighted 6-D error of a pose), ``max_iter``, ``damping``, ``posture_gain``,
+            ``restarts``, ``seed``, ``orientation_weight`` (m/rad, pose targets)).
+
+        Returns
+        -------
+        ndarray, (nv,)
+            Joint angles.
+
+        Raises
+        ------
+        UnreachableError
+            If the closest end-effector position within the joint limits is a real distance away:
+            every attempt ended where no allowed joint motion reduces the error (the message gives
+            the distance in mm).
+        IKNotConvergedError
+            (a subclass of ``UnreachableError``) if the best attempt was still converging when it
+            stopped: the target looks reachable, but it was not reached within ``tol`` in
+            ``max_iter`` iterations; raise ``max_iter`` or ``tol``.
+        """
+        q0 = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
+        return self.ik_solver.solve(target, q0, **options)
+
+    def ik_path(self, targets, q0=None, *, strict: bool = True, tol: float = 1e-6, guesses=None, **kwargs):
+        """IK of a sequence of positions (N, 3) -> joint angles (N, nv), each warm-started from the previous one.
+
+        Parameters
+        ----------
+        strict : bool, default True
+            Raise for an unreachable waypoint. With ``False``, return ``(Q, errors)``: the closest
+            angles for every waypoint and its position error in metres.
+        guesses : array_like, (N, nq), optional
+            A configuration per waypoint to start its IK from instead of the previous waypoint's
+            solution (e.g. the LfD's configurations, when the targets are a small modification of
+            its end-effector path: most waypoints then converge in a step or none). A waypoint
+            whose guess misses the tolerance is solved again from the previous solution, and the
+            closer of the two is kept.
+
+        Raises
+        ------
+        UnreachableError
+            With ``strict``, naming the first waypoint that cannot be reached
+            (:class:`IKNotConvergedError` if it was still converging).
+        """
+        targets = as_array(targets, "targets", (None, 3))
+        q = self.q_ref if q0 is None else self.angles(self._config(q0, "q0", batch=False))
+        if guesses is not None:
+            guesses = self.angles(self._config(guesses, "guesses", batch=True))
+        return self.ik_solver.solve_path(targets, q, strict=strict, tol=tol, guesses=guesses, **kwargs)
+
+    def ik_attempt(self, target, q0, *, tol: float = 1e-6, **options):
+        """One attempt of :meth:`ik` from ``q0`` (angles or configuration), without restarts and without
+        raising: ``(angles (nv,), error, stationary)`` (:meth:`IKSolver.attempt`)."""
+        return self.ik_solver.attempt(target, self.angles(self._config(q0, "q0", batch=False)), tol=tol, **options)
+
+    def ik_target(self, target, orientation_weight: float = 0.1):
+        """A checked IK target: a position (3,) array, or a :class:`PoseTarget` of a ``pinocchio.SE3``."""
+        return self.ik_solver.target(target, orientation_weight)
+
+    def ik_null_space(self, target, a) -> np.ndarray:
+        """Orthonormal basis (k, nv) of the joint motions that leave the IK task unchanged to first order at
+        ``a`` (angles or configuration): :meth:`IKSolver.null_space`."""
+        return self.ik_solver.null_space(target, self._config(a, "a", batch=False))
+
+    def ik_errors(self, target, a) -> tuple[float, float | None]:
+        """Position error (m) and, for a pose target, orientation error (rad) of angles ``a``."""
+        return self.ik_solver.errors(target, a)
+
     def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
         """A sphere ``(center, radius)`` holding every end-effector position within the joint limits.
 
@@ -494,73 +547,6 @@ def _frame_id(model: pin.Model, name: str) -> int:
         return ids[0]
     order = (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)
     return min(ids, key=lambda i: order.index(model.frames[i].type) if model.frames[i].type in order else len(order))
-
-
-def _urdfdom_errors(text: str) -> str:
-    """urdfdom's ``Error: ...`` lines of captured stderr, without their source locations, on one line."""
-    lines = [ln.strip() for ln in text.splitlines()]
-    return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
-
-
-def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
-    """Replace mesh collision shapes by their convex hulls, in place."""
-    import coal
-
-    for go in cmodel.geometryObjects:
-        geom = go.geometry
-        if isinstance(geom, coal.BVHModelBase):
-            geom.buildConvexHull(True, "Qt")
-            go.geometry = geom.convex
-
-
-def _check_locks(model: pin.Model, locked_joints, robot: str) -> dict[str, float]:
-    """``locked_joints`` checked against the full model: known 1-dof joints, finite values within the limits."""
-    if locked_joints is None:
-        return {}
-    if not hasattr(locked_joints, "items"):
-        raise RobotLoadError(f"locked_joints must map joint names to values, got {type(locked_joints).__name__}")
-    out = {}
-    for name, value in locked_joints.items():
-        name = str(name)
-        if not model.existJointName(name) or name == "universe":
-            names = ", ".join(model.names[1:])
-            raise RobotLoadError(f"locked joint {name!r} is not a joint of {robot}; its joints: {names}")
-        j = model.getJointId(name)
-        if model.nvs[j] != 1:
-            raise RobotLoadError(f"locked joint {name!r} has {model.nvs[j]} degrees of freedom; lock 1-dof joints")
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a number") from None
-        if isinstance(value, bool) or not np.isfinite(v):
-            raise RobotLoadError(f"locked joint {name!r}: value {value!r} is not a finite number")
-        if model.nqs[j] == 1:  # a continuous joint (cos, sin) has no limits
-            lo, hi = model.lowerPositionLimit[model.idx_qs[j]], model.upperPositionLimit[model.idx_qs[j]]
-            if not lo - 1e-9 <= v <= hi + 1e-9:
-                raise RobotLoadError(f"locked joint {name!r} = {v:g} is outside its limits [{lo:g}, {hi:g}]")
-        out[name] = v
-    return out
-
-
-def _reduce(model, cmodel, vmodel, locked: dict[str, float], q_full):
-    """The models with the ``locked`` joints fixed at their values (the rest of ``q_full`` kept)."""
-    q_full = np.array(q_full, dtype=float)
-    ids = sorted(model.getJointId(n) for n in locked)
-    for n, v in locked.items():
-        j = model.getJointId(n)
-        iq = model.idx_qs[j]
-        if model.nqs[j] == 2:
-            q_full[iq : iq + 2] = np.cos(v), np.sin(v)
-        else:
-            q_full[iq] = v
-    dropped = {model.idx_qs[j] + k for j in ids for k in range(model.nqs[j])}
-    keep = [i for i in range(model.nq) if i not in dropped]
-    geoms = [g for g in (cmodel, vmodel) if g is not None]
-    reduced, geoms = pin.buildReducedModel(model, geoms, ids, q_full)
-    geoms = iter(geoms)
-    cmodel = next(geoms) if cmodel is not None else None
-    vmodel = next(geoms) if vmodel is not None else None
-    return reduced, cmodel, vmodel, q_full[keep]
 
 
 def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = None, locked_joints=None) -> Robot:
@@ -603,30 +589,15 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
         )
         robot.preset, robot.collision = name, collision
         return robot
-    share = example_robot_data_dir()
-    robots = share / "example-robot-data" / "robots"
-    urdf = robots / (p.mesh_urdf if collision == "mesh" and p.mesh_urdf else p.urdf)
-    if not urdf.is_file():
-        raise RobotLoadError(f"{name}: URDF not found at {urdf}")
-    model, cmodel, vmodel = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(share)])
-    srdf = robots / p.srdf if p.srdf else None
-    q_full = pin.neutral(model)
-    if srdf is not None and srdf.is_file():
-        pin.loadReferenceConfigurations(model, str(srdf), False)
-        if "default" in model.referenceConfigurations:
-            q_full = model.referenceConfigurations["default"].copy()
-    if p.q_ref is not None:  # the preset's home, in the full model's joints
-        q_full = np.array(p.q_ref, dtype=float)
-    user = _check_locks(model, locked_joints, name)
-    locked = {j: float(q_full[model.idx_qs[model.getJointId(j)]]) for j in p.locked_joints} | user
-    if locked:
-        model, cmodel, vmodel, q_full = _reduce(model, cmodel, vmodel, locked, q_full)
-    if srdf is not None and srdf.is_file():
-        # Self-collision pairs the SRDF disables are removed; obstacle pairs are added by the scene.
-        cmodel.addAllCollisionPairs()
-        pin.removeCollisionPairs(model, cmodel, str(srdf), False)
-    if convex_hulls and (p.convex_hulls or collision == "mesh"):
-        _to_convex_hulls(cmodel)
+    model, cmodel, vmodel, q_full, locked = example_robot_data_models(
+        p.mesh_urdf if collision == "mesh" and p.mesh_urdf else p.urdf,
+        p.srdf,
+        p.q_ref,
+        p.locked_joints,
+        locked_joints,
+        convex_hulls and (p.convex_hulls or collision == "mesh"),
+        name,
+    )
     robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_full, name=name, locked_joints=locked)
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
     robot.collision = collision
