@@ -247,7 +247,7 @@ def test_cli_lfd_kinova_saves_configurations(tmp_path):
     )
     z = np.load(out)
     assert z["q"].shape[1] == robot.nq
-    cos_sin = z["q"][:, robot._cont_q], z["q"][:, robot._cont_q + 1]
+    cos_sin = z["q"][:, robot._joints.cont_q], z["q"][:, robot._joints.cont_q + 1]
     np.testing.assert_allclose(cos_sin[0] ** 2 + cos_sin[1] ** 2, 1.0, atol=1e-12)
 
 

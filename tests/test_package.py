@@ -37,7 +37,7 @@ LAYERS = [
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside", "urdf"},
+        {"inside", "urdf", "joints"},
         {"ik", "primitives"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},

@@ -13,6 +13,7 @@ it; the checker asks the scene only for distances (:class:`DistanceQueries`).
 
 from __future__ import annotations
 
+import weakref
 from typing import Protocol
 
 import numpy as np
@@ -84,7 +85,7 @@ class PathChecker:
     Parameters
     ----------
     queries : DistanceQueries
-        The distances it checks with (the scene that owns it).
+        The distances it checks with: the scene that owns it (held by a weak reference).
     robot : lfdpso_pin.robot.Robot
         Its model and the conversion of configurations to joint angles.
     geom_model : pinocchio.GeometryModel
@@ -96,7 +97,9 @@ class PathChecker:
     """
 
     def __init__(self, queries: DistanceQueries, robot, geom_model, geometry_ids, r_safe: float):
-        self._queries, self._robot = queries, robot
+        # A weak reference: the scene owns this checker, and a cycle would keep both (and the scene's
+        # Coal pools) alive until the garbage collector runs.
+        self._queries, self._robot = weakref.proxy(queries), robot
         self.model, self.nq, self.nv = robot.model, robot.model.nq, robot.model.nv
         self._geom_model, self._geometry_ids = geom_model, tuple(geometry_ids)
         self._r_safe = r_safe

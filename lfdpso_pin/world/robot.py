@@ -33,6 +33,7 @@ from .._base.thread_data import ThreadData
 from .._base.validation import as_array
 from ..errors import RobotLoadError
 from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .joints import JointMap
 from .urdf import example_robot_data_dir, example_robot_data_models, read_urdf
 
 __all__ = [
@@ -182,16 +183,7 @@ class Robot:
             raise RobotLoadError(f"model must be a pinocchio.Model or RobotWrapper, got {type(model).__name__}")
         if model.nq == 0:
             raise RobotLoadError("model has no degrees of freedom")
-        self._continuous = []  # (idx_q, idx_v) of every continuous joint
-        for j in range(1, model.njoints):
-            nq_j, nv_j, short = model.nqs[j], model.nvs[j], model.joints[j].shortname()
-            if nq_j == 2 and nv_j == 1 and short.startswith("JointModelRUB"):
-                self._continuous.append((model.idx_qs[j], model.idx_vs[j]))
-            elif not (nq_j == 1 and nv_j == 1):
-                raise RobotLoadError(
-                    f"joint {model.names[j]!r} ({short}, nq={nq_j}, nv={nv_j}) is not supported: only 1-dof "
-                    "revolute, prismatic and continuous joints (a fixed-base arm)"
-                )
+        self._joints = JointMap(model)  # raises for joints that are not 1-dof
         if not isinstance(ee_frame, str) or not ee_frame:
             raise RobotLoadError(f"ee_frame must be a frame name (a non-empty str), got {ee_frame!r}")
         if not model.existFrame(ee_frame):
@@ -209,23 +201,13 @@ class Robot:
         self.collision: str | None = None
         # A tuple of pairs, copied out by the property: the record cannot go stale by mutation.
         self._locked = tuple(sorted((str(k), float(v)) for k, v in dict(locked_joints or {}).items()))
-        # Index maps between angles (nv) and configurations (nq), for vectorized conversion.
-        cq = [iq for iq, _ in self._continuous]
-        cv = [iv for _, iv in self._continuous]
-        plain_v = sorted(set(range(model.nv)) - set(cv))
-        plain_q = [model.idx_qs[j] for j in range(1, model.njoints) if model.idx_vs[j] in plain_v]
-        self._plain_q, self._plain_v = np.array(plain_q, dtype=int), np.array(plain_v, dtype=int)
-        self._cont_q, self._cont_v = np.array(cq, dtype=int), np.array(cv, dtype=int)
-        self.lower = np.full(model.nv, -np.inf)
-        self.upper = np.full(model.nv, np.inf)
-        self.lower[self._plain_v] = np.asarray(model.lowerPositionLimit)[self._plain_q]
-        self.upper[self._plain_v] = np.asarray(model.upperPositionLimit)[self._plain_q]
+        self.lower, self.upper = self._joints.lower, self._joints.upper
         if q_ref is None:
             q_ref = np.clip(self.angles(pin.neutral(model)), self.lower, self.upper)
         self.q_ref = self.check_q(q_ref, "q_ref")
         self.ik_solver = (DampedLeastSquaresIK if ik_solver is None else ik_solver)(
-            model, self.ee_frame_id, self.lower, self.upper, configuration=self.configuration, posture=self.q_ref,
-            name=self.name,
+            model, self.ee_frame_id, self.lower, self.upper, configuration=self._joints.configuration,
+            posture=self.q_ref, name=self.name,
         )  # fmt: skip
         if not isinstance(self.ik_solver, IKSolver):
             raise RobotLoadError(f"ik_solver must build an IKSolver, got {type(self.ik_solver).__name__}")
@@ -320,16 +302,7 @@ class Robot:
         tests), vectorized over leading axes: a continuous joint's angle becomes ``(cos, sin)``,
         other joints are copied. Identity for arms without continuous joints.
         """
-        a = np.asarray(angles, dtype=float)
-        if not self._continuous:
-            return a.copy()
-        if a.shape[-1:] != (self.nv,):
-            raise RobotLoadError(f"angles must have shape (..., {self.nv}), got {a.shape}")
-        q = np.empty((*a.shape[:-1], self.nq))
-        q[..., self._plain_q] = a[..., self._plain_v]
-        q[..., self._cont_q] = np.cos(a[..., self._cont_v])
-        q[..., self._cont_q + 1] = np.sin(a[..., self._cont_v])
-        return q
+        return self._joints.configuration(angles)
 
     def angles(self, q) -> np.ndarray:
         """Pinocchio configurations (..., nq) -> joint angles (..., nv), ``pin.difference(neutral, q)``.
@@ -337,15 +310,7 @@ class Robot:
         A continuous joint's angle comes back in (-pi, pi]: unwrap a trajectory with
         ``numpy.unwrap(robot.angles(Q), axis=0)``. Identity for arms without continuous joints.
         """
-        q = np.asarray(q, dtype=float)
-        if not self._continuous:
-            return q.copy()
-        if q.shape[-1:] != (self.nq,):
-            raise RobotLoadError(f"configurations must have shape (..., {self.nq}), got {q.shape}")
-        a = np.empty((*q.shape[:-1], self.nv))
-        a[..., self._plain_v] = q[..., self._plain_q]
-        a[..., self._cont_v] = np.arctan2(q[..., self._cont_q + 1], q[..., self._cont_q])
-        return a
+        return self._joints.angles(q)
 
     def _config(self, x, name: str, batch: bool) -> np.ndarray:
         """Angles or configurations, one (n,) or a batch (B, n), -> configurations, after checks."""
