@@ -34,6 +34,7 @@ from .learning.generalization import MPG, RTG
 from .optimize.swarm import PSO, GaussianSwarm
 from .planning.planner import LfdPsoPlanner
 from .planning.plans import Plan
+from .planning.report import PlanReport
 from .world.goals import ConfigurationGoal
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
@@ -64,6 +65,7 @@ __all__ = [
     "GaussianSwarm",
     "LfdPsoPlanner",
     "Plan",
+    "PlanReport",
     "ConfigurationGoal",
     "LfdPsoError",
     "UnreachableError",

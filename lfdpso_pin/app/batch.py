@@ -46,7 +46,7 @@ from pathlib import Path
 from .._base.io import write_text
 from .._base.validation import check_positive
 from ..errors import LfdPsoError
-from ..planning.plans import Plan
+from ..planning.plans import Plan, PlanReport
 from .settings import (
     SCENE_FILES,
     Builds,
@@ -128,7 +128,7 @@ class BatchResult:
 
     def record(self) -> dict:
         """The ``results.jsonl`` line of the problem (JSON-native)."""
-        rep = self.plan.report if self.plan is not None else {}
+        rep = self.plan.report if self.plan is not None else PlanReport()
         return {
             "id": self.id,
             "line": self.line,
@@ -136,10 +136,10 @@ class BatchResult:
             "error": self.error,
             "success": None if self.plan is None else bool(self.plan.success),
             "collision_free": None if self.plan is None else bool(self.plan.collision_free),
-            "goal_position_error_m": rep.get("goal_position_error_m"),
-            "goal_orientation_error_rad": rep.get("goal_orientation_error_rad"),
-            "wall_time_s": rep.get("wall_time_s"),
-            "fitness_final": rep.get("fitness_final"),
+            "goal_position_error_m": rep.goal.position_error_m,
+            "goal_orientation_error_rad": rep.goal.orientation_error_rad,
+            "wall_time_s": rep.timing.wall_time_s,
+            "fitness_final": rep.fitness.final,
             "worker": self.worker,
             "plan": None if self.plan is None else f"{self.id}.npz",
             "built": list(self.built),
@@ -645,8 +645,8 @@ def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict, notes: list):
     except _UNREADABLE as exc:
         notes.append(f"{path}: cannot read it ({_one_line(exc)}); planning it again")
         return None
-    digests = plan.report.get("inputs_sha256")
-    if plan.report.get("settings") != entry.settings.to_dict() or not isinstance(digests, dict):
+    digests = plan.report.inputs_sha256
+    if plan.report.settings != entry.settings.to_dict() or not isinstance(digests, dict):
         return None
     recorded = digests.get("files")
     if {k: v for k, v in digests.items() if k != "files"} != input_digests(inputs) or not files_unchanged(recorded):

@@ -395,7 +395,7 @@ def robot_file_digests(robot, settings) -> dict[str, str]:
 
 
 def files_unchanged(recorded) -> bool:
-    """Whether every file a plan recorded (``report["inputs_sha256"]["files"]``) still has its digest."""
+    """Whether every file a plan recorded (``report.inputs_sha256["files"]``) still has its digest."""
     if not isinstance(recorded, dict) or not all(isinstance(k, str) for k in recorded):
         return False
     return file_digests(recorded) == recorded
@@ -629,9 +629,11 @@ def plan_from_settings(
     Returns
     -------
     Plan
-        ``plan.report["settings"]`` holds ``settings.to_dict()`` and ``plan.report["inputs_sha256"]``
+        ``plan.report.settings`` holds ``settings.to_dict()`` and ``plan.report.inputs_sha256``
         the input files' digests. ``plan.robot`` is the robot.
     """
+    from dataclasses import replace
+
     from ..planning.planner import LfdPsoPlanner
 
     inputs = read_inputs(settings) if inputs is None else inputs
@@ -651,9 +653,9 @@ def plan_from_settings(
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))
     plan = planner.plan(goal, start=settings.start, seed=settings.seed, progress=progress)
-    plan.report["settings"] = settings.to_dict()
     # Every file the plan depends on, with its digest: a resumed batch plans again when one changed.
-    plan.report["inputs_sha256"] = {**input_digests(inputs), "files": {**scene_files, **robot_files}}
+    digests = {**input_digests(inputs), "files": {**scene_files, **robot_files}}
+    plan.report = replace(plan.report, settings=settings.to_dict(), inputs_sha256=digests)
     return plan
 
 

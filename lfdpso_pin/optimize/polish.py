@@ -26,7 +26,7 @@ Three methods, measured on the same starts (``benchmarks/bench_optimizers.py``, 
   (raw waypoints: bandwidth 2 d) or small dense (RBF) Cholesky solve per trial, no line search.
   Measured against L-BFGS-B on the same starts: 0.7-0.8x the evaluations of a joint-space plan's
   polish when it runs the smooth phase, 0.33x on the paper scene's Cartesian waypoints, at the same
-  median fitness or lower (``lfdpso_pin.planner.LfdPsoPlanner._polish_stage`` has the numbers); an
+  median fitness or lower (``lfdpso_pin.planning.stages.PolishStage.run`` has the numbers); an
   evaluation costs ~1.2x (the model and its solve). TrajOpt's sequential convex steps are the idea,
   without its QP solver;
 * ``"chomp"``: CHOMP's covariant gradient step ``x <- x - eta A^-1 g`` with the smoothness metric

@@ -32,7 +32,7 @@ the hybrid only if it finds nothing (``only`` and ``skip`` of :func:`global_sear
 
 Every candidate is judged by the same exact check as the hybrid's plan (a candidate that the
 quick verdict, :meth:`CollisionScene.path_clear`, rejects never becomes a plan); the report
-(``report["search"]``) records every candidate tried, which seed produced the plan and in which
+(``report.search``) records every candidate tried, which seed produced the plan and in which
 stage. Everything random draws from a ``numpy.random.Generator`` seeded from the plan's seed
 (OMPL's own generator is seeded from it too), and every stage is bounded by a budget
 (:data:`RRT_CHECKS` validity tests per RRT-Connect try, :data:`VIA_BUDGETS`, :data:`SEED_SWARM`),
@@ -168,7 +168,7 @@ class SearchResult:
     timed_out: bool = False
 
     def report(self) -> dict:
-        """JSON-serializable summary for ``Plan.report["search"]``."""
+        """JSON-serializable summary for ``Plan.report.search`` (:class:`lfdpso_pin.planning.report.SearchReport`)."""
         return dict(stage=self.stage, seed=self.seed, timed_out=self.timed_out, stages=self.stages)
 
 

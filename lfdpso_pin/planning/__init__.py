@@ -4,6 +4,7 @@ for moving obstacles, its space-time checks, and the simulated clock that runs i
 from .planner import LfdPsoPlanner
 from .plans import Plan
 from .reactive import Motion, ReactivePlanner
+from .report import PlanReport
 from .sim import simulate
 
-__all__ = ["LfdPsoPlanner", "Plan", "ReactivePlanner", "Motion", "simulate"]
+__all__ = ["LfdPsoPlanner", "Plan", "PlanReport", "ReactivePlanner", "Motion", "simulate"]

@@ -1,31 +1,77 @@
-"""The planner's verdicts and reports: the exact checks of a plan, its goal errors, its ``report``, the :class:`Plan`.
+"""The verdicts and the report of a planner's result: the exact checks of a plan, its goal errors, its :class:`Plan`.
 
-Private: a mixin of :class:`~lfdpso_pin.planner.LfdPsoPlanner` (its methods are the planner's), split
-from ``planner.py`` by concern.
+:class:`PlanReporter` turns a modification of the LfD trajectory into the :class:`Plan` the arm executes,
+checked exactly (the end-effector point against the spheres, the whole arm against every obstacle, at the
+waypoints and sub-steps; the goal by Pinocchio FK), with its typed :class:`~lfdpso_pin.planning.report.PlanReport`.
+The planner owns one, built with its obstacles; the global search judges its candidates with the same one.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 
 from ..optimize.fitness import SphereObstacles, paper_fitness
-from ..world.collision import interpolate_path
+from ..world.collision import CollisionScene, interpolate_path
 from ..world.obstacles import obstacle_to_dict
+from ..world.robot import Robot
 from .plans import Plan
+from .report import ArmReport, EndEffectorReport, FitnessReport, GoalReport, PlannerSetup, PlanReport
+
+__all__ = ["PlanReporter", "CARTESIAN_SUBSTEPS"]
 
 #: Sub-steps between waypoints for the end-effector (Cartesian) clearance check.
 CARTESIAN_SUBSTEPS = 10
 
 
-class PlanReports:
-    """Mixin of :class:`~lfdpso_pin.planner.LfdPsoPlanner`: the exact verdicts, the report and the Plan of a result."""
+@dataclass(frozen=True, eq=False)
+class PlanReporter:
+    """The exact verdicts, the report and the :class:`Plan` of a result.
 
-    def _clear(self, plan) -> bool:
+    Attributes
+    ----------
+    robot : Robot
+    space : {"cartesian", "joint"}
+        The verdict a plan is judged by: the whole arm in joint space, the end-effector path in Cartesian space.
+    obstacles : tuple of obstacles
+        Every obstacle (the plan and its report list them); ``spheres`` (O, 4) the sphere rows among them.
+    scene : CollisionScene or None
+        The whole-arm scene of the obstacles (None: no obstacles, or no link geometry).
+    r_safe, position_tol, orientation_tol : float
+        R_safe (m) and the goal tolerances (m, rad).
+    setup : PlannerSetup
+        The planner's settings for the report (its ``optimizer`` is filled in per plan).
+    """
+
+    robot: Robot
+    space: str
+    obstacles: tuple
+    spheres: np.ndarray
+    scene: CollisionScene | None
+    r_safe: float
+    position_tol: float
+    orientation_tol: float
+    setup: PlannerSetup
+
+    # ------------------------------------------------------------------ verdicts
+    def clear(self, plan) -> bool:
         """The verdict this space optimizes: the whole arm in joint space, the end-effector path (the
         paper's criterion, eq. 13 and sub-steps) in Cartesian space."""
-        return bool(plan.collision_free if self.space == "joint" else plan.report["ee_collision_free"])
+        return bool(plan.collision_free if self.space == "joint" else plan.report.ee.collision_free)
 
-    def _lfd_clear(self, prob) -> bool:
+    def path_clear(self, prob, P_mod) -> bool:
+        """The whole-arm verdict of ``P_lfd + P_mod`` (joint space) without building the plan
+        (:meth:`CollisionScene.path_clear`, the verdict of :meth:`finish`'s check)."""
+        return self.scene.path_clear(np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper))
+
+    def lfd_check(self, prob) -> dict:
+        """The exact check of the LfD path, once per plan: the LfD test, and every report, reuse it."""
+        if prob.lfd_check is None:
+            prob.lfd_check = self.scene.check_path(prob.q_lfd)
+        return prob.lfd_check
+
+    def lfd_clear(self, prob) -> bool:
         """No obstacle penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
         if not self.obstacles:
             return True
@@ -33,21 +79,18 @@ class PlanReports:
         parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
         if parts.get("obsavo", np.zeros(1))[0] != 0.0:
             return False
-        if len(self._spheres) and self._ee_report(prob.ee_lfd, prob.ee_lfd)["ee_collision_free"] is False:
+        if len(self.spheres) and self._ee(prob.ee_lfd, prob.ee_lfd).collision_free is False:
             return False
-        return self.scene is None or bool(self._lfd_check(prob)["collision_free"])
+        return self.scene is None or bool(self.lfd_check(prob)["collision_free"])
 
-    def _lfd_check(self, prob) -> dict:
-        """The exact check of the LfD path, once per plan: the LfD test, and every report, reuse it."""
-        if prob.lfd_check is None:
-            prob.lfd_check = self.scene.check_path(prob.q_lfd)
-        return prob.lfd_check
-
-    def _finish(self, prob, P_mod, res, opt, t_start) -> Plan:
-        """Joint trajectory, checks and report of the chosen modification."""
+    # ------------------------------------------------------------------ the plan
+    def finish(self, prob, P_mod, res, opt) -> Plan:
+        """Joint trajectory, checks and report of the modification ``P_mod`` (``res``: its fitness history and
+        evaluations; ``opt``: the swarm, named in the report)."""
         robot, q_lfd, ee_lfd, P_lfd = self.robot, prob.q_lfd, prob.ee_lfd, prob.P_lfd
         P = P_lfd + P_mod
-        if self.space == "cartesian":
+        cartesian = self.space == "cartesian"
+        if cartesian:
             q = np.empty_like(q_lfd)
             q[0], q[-1] = q_lfd[0], q_lfd[-1]  # the goal configuration stays that of the LfD
             # An adapted waypoint may leave the workspace: keep the closest configuration and report
@@ -63,22 +106,31 @@ class PlanReports:
         if self.scene is None:
             arm_lfd = None
         elif prob.lfd_check is not None or np.array_equal(q, q_lfd):
-            arm_lfd = self._lfd_check(prob)
+            arm_lfd = self.lfd_check(prob)
         else:
             # All the report reads of the LfD's check: its whole check costs 0.3-0.5 s on a
             # MotionBenchMaker scene (an LfD deep in a shelf), its waypoints 10 ms.
             arm_lfd = dict(colliding_waypoints=self.scene.clearance(q_lfd) < 0.0)
-        report = self._report(prob.fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, prob.query, res, opt, arm_lfd)
-        # The fitness of what the arm really does: in Cartesian space IK may not follow P exactly.
-        P_exec = ee if self.space == "cartesian" else q
-        executed = prob.fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None])
-        report["terms_executed"] = {k: float(v[0]) for k, v in executed.items()}
-        report["fitness_executed"] = float(sum(report["terms_executed"].values()))
-        if self.space == "cartesian":
-            report["ik_max_error_m"] = float(ik_err.max(initial=0.0))
-        report.update(self._goal_report(prob, q))
-        clear = report["collision_free"] if self.space == "joint" else report["ee_collision_free"]
-        report["success"] = bool(clear and report.pop("_goal_reached"))
+        fitness = self._fitness(prob, P, P_mod, ee if cartesian else q, ee, res)
+        ee_rep = self._ee(ee_lfd, ee, float(ik_err.max(initial=0.0)) if cartesian else None)
+        arm = None if self.scene is None else self._arm(q_lfd, q, arm_lfd)
+        collision_free = (
+            ee_rep.collision_free if arm is None else arm.collision_free and (ee_rep.collision_free or not cartesian)
+        )
+        goal, reached = self._goal(prob, q, ee, ee_lfd)
+        clear = ee_rep.collision_free if cartesian else collision_free
+        report = PlanReport(
+            success=bool(clear and reached),
+            collision_free=collision_free,
+            goal=goal,
+            fitness=fitness,
+            ee=ee_rep,
+            arm=arm,
+            planner=replace(self.setup, optimizer=repr(opt)),
+            # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
+            # JSON-native scene entries (arms engineer): scene.load_scene(report.obstacles) reloads them.
+            obstacles=[obstacle_to_dict(o) for o in self.obstacles],
+        )
         # Joint angles (nv) inside, Pinocchio configurations (nq) in Plan.q (arms engineer: continuous joints).
         return Plan(
             t=prob.t,
@@ -89,93 +141,89 @@ class PlanReports:
             fitness=res.history,
             obstacles=list(self.obstacles),
             query=prob.query,
-            collision_free=report["collision_free"],
+            collision_free=collision_free,
             report=report,
             robot=robot,
         )
 
-    def _goal_report(self, prob, q) -> dict:
-        """The goal, its errors at the plan's last configuration (Pinocchio FK), and the verdict."""
-        goal = prob.goal
-        dp, dr = goal.errors(self.robot, q[-1])
-        rep = {
-            "goal": goal.to_dict(),
-            "start": [float(x) for x in prob.start],
-            "goal_configuration": [float(x) for x in prob.q_goal],
-            "goal_ik": prob.goal_ik,
-            "position_tol": self.position_tol,
-            "orientation_tol": self.orientation_tol,
-            "goal_position_error_m": dp,
-            "goal_orientation_error_rad": dr,
-        }
-        if goal.q is not None:
-            rep["goal_joint_error_rad"] = float(np.abs(q[-1] - goal.q).max())
-        if prob.gen_query is not None and len(prob.gen_query) != 3:
-            rep["generalizer_query"] = [float(x) for x in prob.gen_query]
-        rep["_goal_reached"] = bool(dp <= self.position_tol and (dr is None or dr <= self.orientation_tol))
-        return rep
-
-    def _report(self, fitness, P_lfd, P, P_mod, q_lfd, q, ee_lfd, ee, query, res, opt, arm_lfd=None) -> dict:
+    # ------------------------------------------------------------------ its parts
+    def _fitness(self, prob, P, P_mod, P_exec, ee, res) -> FitnessReport:
+        """The fitness of the LfD, of the modified waypoints ``P``, and of what the arm really does (``P_exec``:
+        in Cartesian space IK may not follow P exactly), by term; the paper's eq. (14) of the path ``ee``."""
+        fitness, P_lfd, ee_lfd = prob.fitness, prob.P_lfd, prob.ee_lfd
         zero = np.zeros_like(P_mod)
         before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
-        rep = {
-            "space": self.space,
-            "penalty": self.penalty,
-            "parameterization": self.parameterization,
-            "optimizer": repr(opt),
-            "n_evaluations": int(res.n_evaluations),
-            "length_unit": self.length_unit,
-            "r_safe": self.r_safe,
-            # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
-            # JSON-native scene entries (arms engineer): scene.load_scene(report["obstacles"]) reloads them.
-            "obstacles": [obstacle_to_dict(o) for o in self.obstacles],
-            "fitness_initial": float(sum(before.values())),
-            "fitness_final": float(res.fun),
-            "terms_initial": before,
-            "terms_final": after,
-            "goal_error_m": float(np.linalg.norm(ee[-1] - query)),
-            "goal_error_lfd_m": float(np.linalg.norm(ee_lfd[-1] - query)),
-        }
-        rep.update(self._ee_report(ee_lfd, ee))
-        if self.scene is not None:
-            rep.update(self._arm_report(q_lfd, q, arm_lfd))
-            rep["collision_free"] = rep["arm_collision_free"] and (rep["ee_collision_free"] or self.space == "joint")
-        else:
-            rep["collision_free"] = rep["ee_collision_free"]
-        return rep
+        executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None]).items()}
+        paper_initial = paper_final = None
+        if len(self.spheres):
+            # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
+            # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
+            eq14 = paper_fitness(self.spheres[:, :3], self.spheres[:, 3], penalty="binary", length_unit=0.01)
+            paper_initial = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
+            paper_final = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
+        return FitnessReport(
+            initial=float(sum(before.values())),
+            final=float(res.fun),
+            executed=float(sum(executed.values())),
+            terms_initial=before,
+            terms_final=after,
+            terms_executed=executed,
+            paper_initial=paper_initial,
+            paper_final=paper_final,
+            n_evaluations=int(res.n_evaluations),
+        )
 
-    def _ee_report(self, ee_lfd, ee) -> dict:
-        """The end-effector point against the spheres: the paper's eq. (14) and its sub-steps."""
-        if not len(self._spheres):
-            return {"ee_collision_free": True}
-        rep = {}
-        # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
-        # cm: comparable across spaces, penalties and parameterizations, and with 7935.99 -> 299.92.
-        eq14 = paper_fitness(self._spheres[:, :3], self._spheres[:, 3], penalty="binary", length_unit=0.01)
-        rep["paper_fitness_initial"] = float(eq14(ee_lfd[None], np.zeros_like(ee_lfd)[None])[0])
-        rep["paper_fitness_final"] = float(eq14(ee[None], (ee - ee_lfd)[None])[0])
-        sph = SphereObstacles(self._spheres[:, :3], self._spheres[:, 3], self.r_safe)
-        rep["ee_colliding_waypoints_lfd"] = int(sph.colliding_waypoints(ee_lfd[None])[0].sum())
-        rep["ee_colliding_waypoints"] = int(sph.colliding_waypoints(ee[None])[0].sum())
+    def _goal(self, prob, q, ee, ee_lfd) -> tuple[GoalReport, bool]:
+        """The goal, its errors at the plan's last configuration (Pinocchio FK), and whether it is reached."""
+        goal = prob.goal
+        dp, dr = goal.errors(self.robot, q[-1])
+        gen_query = prob.gen_query
+        rep = GoalReport(
+            target=goal.to_dict(),
+            start=tuple(float(x) for x in prob.start),
+            configuration=tuple(float(x) for x in prob.q_goal),
+            ik=prob.goal_ik,
+            position_tol=self.position_tol,
+            orientation_tol=self.orientation_tol,
+            position_error_m=dp,
+            orientation_error_rad=dr,
+            joint_error_rad=None if goal.q is None else float(np.abs(q[-1] - goal.q).max()),
+            generalizer_query=None if gen_query is None or len(gen_query) == 3 else tuple(float(x) for x in gen_query),
+            error_m=float(np.linalg.norm(ee[-1] - prob.query)),
+            error_lfd_m=float(np.linalg.norm(ee_lfd[-1] - prob.query)),
+        )
+        return rep, bool(dp <= self.position_tol and (dr is None or dr <= self.orientation_tol))
+
+    def _ee(self, ee_lfd, ee, ik_max_error_m=None) -> EndEffectorReport:
+        """The end-effector point against the spheres (eq. 13) at the waypoints and sub-steps."""
+        if not len(self.spheres):
+            return EndEffectorReport(collision_free=True, ik_max_error_m=ik_max_error_m)
+        sph = SphereObstacles(self.spheres[:, :3], self.spheres[:, 3], self.r_safe)
+        waypoints = int(sph.colliding_waypoints(ee[None])[0].sum())
         # Sub-steps: the end-effector path between waypoints, by linear interpolation.
         clear = sph.clearance(interpolate_path(ee, CARTESIAN_SUBSTEPS)[None])[0]
-        rep["ee_min_clearance_m"] = float(clear.min())
-        rep["ee_substeps_in_contact"] = int((clear < 0).any(axis=1).sum())
-        rep["ee_collision_free"] = bool(rep["ee_colliding_waypoints"] == 0 and rep["ee_substeps_in_contact"] == 0)
-        return rep
+        substeps = int((clear < 0).any(axis=1).sum())
+        return EndEffectorReport(
+            collision_free=bool(waypoints == 0 and substeps == 0),
+            colliding_waypoints=waypoints,
+            colliding_waypoints_lfd=int(sph.colliding_waypoints(ee_lfd[None])[0].sum()),
+            min_clearance_m=float(clear.min()),
+            substeps_in_contact=substeps,
+            ik_max_error_m=ik_max_error_m,
+        )
 
-    def _arm_report(self, q_lfd, q, arm_lfd=None) -> dict:
+    def _arm(self, q_lfd, q, arm_lfd=None) -> ArmReport:
         """The whole arm (Coal) at the waypoints and sub-steps, LfD and plan (``arm_lfd``: the LfD's check)."""
         arm_lfd = self.scene.check_path(q_lfd) if arm_lfd is None else arm_lfd
         # The result is the LfD itself (already clear, or nothing better found): the same check.
         arm = arm_lfd if np.array_equal(q, q_lfd) else self.scene.check_path(q)
-        return {
-            "arm_colliding_waypoints_lfd": int(np.sum(arm_lfd["colliding_waypoints"])),
-            "arm_colliding_waypoints": int(np.sum(arm["colliding_waypoints"])),
-            "arm_colliding_substeps": int(arm["colliding_substeps"]),
-            "arm_min_distance_m": float(arm["min_distance"]),
-            "arm_substeps_per_segment": int(arm["k"]),
-            "arm_substeps_capped": bool(arm["k_capped"]),  # see CollisionScene.check_path's max_checks
-            "arm_collision_free": bool(arm["collision_free"]),
-        }
+        return ArmReport(
+            collision_free=bool(arm["collision_free"]),
+            colliding_waypoints=int(np.sum(arm["colliding_waypoints"])),
+            colliding_waypoints_lfd=int(np.sum(arm_lfd["colliding_waypoints"])),
+            colliding_substeps=int(arm["colliding_substeps"]),
+            min_distance_m=float(arm["min_distance"]),
+            substeps_per_segment=int(arm["k"]),
+            substeps_capped=bool(arm["k_capped"]),  # see CollisionScene.check_path's max_checks
+        )

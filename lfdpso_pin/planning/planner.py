@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import time
-from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
@@ -12,90 +11,29 @@ import numpy as np
 from .._base.blas import one_blas_thread
 from .._base.memory import check_memory, planner_bytes
 from .._base.validation import check_positive
-from ..errors import InfeasibleError, LfdPsoError
+from ..errors import LfdPsoError
 from ..learning.demonstrations import PAPER_N
-from ..learning.lfd import demonstrated_goals, generalizer_query, goal_configuration, lfd_trajectory, predict
-from ..optimize.fitness import (
-    ArmObstacles,
-    Fitness,
-    JointLimits,
-    MinAcceleration,
-    MinModification,
-    RawModification,
-    RBFModification,
-    Reach,
-    SphereObstacles,
-    Term,
-    paper_weights,
-)
+from ..optimize.fitness import Term, paper_weights
 from ..optimize.polish import POLISH_METHODS
-from ..optimize.swarm import PSO, GaussianSwarm, OptimizeResult
+from ..optimize.swarm import PSO, GaussianSwarm
 from ..world.collision import CollisionScene
-from ..world.goals import Goal, as_goal
-from ..world.obstacles import Sphere, as_obstacles, describe_obstacle
+from ..world.obstacles import Sphere, as_obstacles
 from ..world.robot import Robot
-from .plan_report import CARTESIAN_SUBSTEPS, PlanReports  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
+from .plan_report import CARTESIAN_SUBSTEPS, PlanReporter  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
+from .problem import GOAL_REPEL_BUFFER, ProblemBuilder, SwarmProblem  # noqa: F401 (GOAL_REPEL_BUFFER re-exported)
+from .report import PlannerSetup
 from .stages import (  # noqa: F401 (the search's constants, re-exported)
     SAMPLING_MARGIN,
     SAMPLING_MARGIN_MIN,
     SEARCH_BUFFER,
     SEARCH_RESERVE,
-    PlannerStages,
+    Pipeline,
+    PolishStage,
+    SearchStage,
 )
 
 __all__ = ["Plan", "LfdPsoPlanner", "SwarmProblem"]
-
-
-#: Buffer (m) beyond R_safe of the goal refinement's null-space descent out of contact
-#: (:func:`lfdpso_pin.lfd.goal_configuration`'s ``repel``): the goal configuration then keeps a few mm, so
-#: that the motion into it is not born grazing the obstacle.
-GOAL_REPEL_BUFFER = 0.005
-
-
-@dataclass
-class SwarmProblem:
-    """What the swarm optimizes for one query (see :meth:`LfdPsoPlanner.problem`).
-
-    Attributes
-    ----------
-    objective : callable
-        ``objective(X) -> f``: particles (S, D) to fitness (S,), eq. (14) with the planner's terms.
-    modification : RawModification or RBFModification
-        Decodes a particle into ``P_mod`` (N, d), zero at both ends (eq. 8).
-    fitness : Fitness
-        The weighted terms; ``fitness.breakdown(P[None], P_mod[None])`` explains a value.
-    P_lfd : ndarray, (N, d)
-        The trajectory being modified: end-effector path (Cartesian) or joint trajectory.
-    x0, sigma
-        Mean and spread of the initial swarm (the zero modification, and ``init_sigma``).
-    v_max : float or None
-        The swarm's velocity clamp for this query (``None``: no clamp).
-    goal : Goal
-        The checked goal; ``query`` is its position, ``gen_query`` what the generalizer was asked.
-    start, q_goal : ndarray (nv,)
-        The first and last configuration (angles) of ``q_lfd``: both are fixed.
-    """
-
-    query: np.ndarray
-    t: np.ndarray
-    q_lfd: np.ndarray
-    ee_lfd: np.ndarray
-    P_lfd: np.ndarray
-    fitness: Fitness
-    modification: object
-    objective: object
-    x0: np.ndarray
-    sigma: float
-    v_max: float | None = None
-    goal: Goal | None = None
-    gen_query: np.ndarray | None = None
-    start: np.ndarray | None = None
-    q_goal: np.ndarray | None = None
-    #: What the goal refinement did (report["goal_ik"]).
-    goal_ik: dict = field(default_factory=dict)
-    #: The exact whole-arm check of the LfD path (CollisionScene.check_path), computed once per plan.
-    lfd_check: dict | None = field(default=None, repr=False)
 
 
 #: An LfD whose deepest waypoint is more than this (m) inside an obstacle is far from feasible: the
@@ -111,7 +49,7 @@ HYBRID_SWARM = (20, 10)
 PAPER_SWARM = (100, 200)
 
 
-class LfdPsoPlanner(PlannerStages, PlanReports):
+class LfdPsoPlanner:
     """Adapt the LfD trajectory of a query around obstacles with a particle swarm (Fig. 1).
 
     The generalizer gives the LfD trajectory ``P_lfd``; the swarm optimizes a modification of
@@ -152,8 +90,8 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
     polish : {"gauss-newton", "lbfgsb", "chomp"} or bool, default True
         Local optimizer run after the swarm on the analytic gradient; False: the swarm alone.
         "gauss-newton": Levenberg-Marquardt steps on the terms' quadratic models, except on the
-        raw joint waypoints, which keep L-BFGS-B (see :meth:`_polish_stage`); "lbfgsb": L-BFGS-B
-        in every phase; "chomp": CHOMP's step on the raw waypoints (the smooth phase is
+        raw joint waypoints, which keep L-BFGS-B (see :meth:`lfdpso_pin.planning.stages.PolishStage.run`);
+        "lbfgsb": L-BFGS-B in every phase; "chomp": CHOMP's step on the raw waypoints (the smooth phase is
         L-BFGS-B's). True = "gauss-newton" in joint space, "lbfgsb" in Cartesian space (with
         Gauss-Newton the end effector ended in contact in 5 of 100 ``bench_optimizers`` runs
         against 1: it ends nearer the margin, where the IK error of the executed path matters).
@@ -206,7 +144,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         depend on the machine's speed. When the hybrid alone has used it up, the search still
         gets ``SEARCH_RESERVE`` of it (its first stage starts), so that a hard scene is not
         handed back in contact unsearched on a busy machine. The report says when it cut the
-        search (``report["search"]["timed_out"]``).
+        search (``report.search.timed_out``).
     """
 
     def __init__(
@@ -331,6 +269,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         new.__dict__["generalizer"] = generalizer  # __setattr__ refuses it: this is the one way in
         new._check_generalizer()
         new._check_memory(new.optimizer.n_particles, new.optimizer.iterations, _count(new.obstacles))
+        new._compose()
         return new
 
     def _set_obstacles(self, obstacles) -> None:
@@ -355,6 +294,72 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         self._obstacles = obstacles
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
         self._scene = CollisionScene(robot, obstacles, r_safe=self.r_safe) if has_geometry and obstacles else None
+        self._compose()
+
+    def _compose(self) -> None:
+        """Build the objects the planner owns from its settings, obstacles and generalizer: the problem
+        builder and the report builder (again whenever the obstacles or the generalizer change)."""
+        common = dict(
+            robot=self.robot,
+            space=self.space,
+            obstacles=self._obstacles,
+            spheres=self._spheres,
+            scene=self._scene,
+            r_safe=self.r_safe,
+            position_tol=self.position_tol,
+            orientation_tol=self.orientation_tol,
+        )
+        self._problems = ProblemBuilder(
+            **common,
+            generalizer=self.generalizer,
+            penalty=self.penalty,
+            parameterization=self.parameterization,
+            n_basis=self.n_basis,
+            weights=self.weights,
+            length_unit=self.length_unit,
+            extra_terms=self.extra_terms,
+            init_sigma=self.init_sigma,
+            v_max=self.v_max,
+            v_max_off=self._v_max_off,
+        )
+        setup = PlannerSetup(
+            space=self.space,
+            penalty=self.penalty,
+            parameterization=self.parameterization,
+            polish=self.polish or "off",
+            length_unit=self.length_unit,
+            r_safe=self.r_safe,
+        )
+        self._reporter = PlanReporter(**common, setup=setup)
+
+    def _pipeline(self) -> Pipeline:
+        """The stages of one plan, from the settings as they are now (``polish_space`` and ``polish_options``
+        may change between plans; each plan's stages keep the values it started with)."""
+        robot = self.robot
+        polish = search = None
+        if self.polish:
+            polish = PolishStage(
+                method=self.polish,
+                buffer=self.polish_buffer,
+                space=self.space,
+                lower=robot.lower,
+                upper=robot.upper,
+                polish_space=self.polish_space,
+                options=dict(self.polish_options),
+            )
+        if self.search and polish is not None and self.space == "joint" and self.scene is not None:
+            search = SearchStage(
+                scene=self.scene,
+                lower=robot.lower,
+                upper=robot.upper,
+                generalizer=self.generalizer,
+                r_safe=self.r_safe,
+                time_limit=self.time_limit,
+                polish=polish,
+                reporter=self._reporter,
+            )
+        # SEARCH_FIRST_DEPTH is read here, at each plan (a setting of this module).
+        return Pipeline(self._reporter, polish=polish, search=search, first_depth=SEARCH_FIRST_DEPTH)
 
     # The obstacles and the scene built from them are read-only: a plan is always checked against
     # the obstacles it reports (issue #23.1: assigning new obstacles once left the old scene in use).
@@ -421,76 +426,6 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
             need, f"a swarm of {particles} particles over {n} waypoints x {dim} dimensions and {iterations} iterations"
         )
 
-    # ------------------------------------------------------------------ fitness
-    def _fitness(self, dim: int) -> Fitness:
-        w = self.weights
-        unit = self.length_unit if self.space == "cartesian" else 1.0
-        terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
-        # "graded" keeps the paper's count and adds the penetration depth: the depth tells the swarm
-        # which way is out, and the count makes a residual micrometre inside cost a whole W_obsavo,
-        # so the swarm ends strictly outside R + R_safe.
-        penalty = self.penalty
-        if self.space == "cartesian":
-            if len(self._spheres):
-                terms.append(
-                    SphereObstacles(
-                        self._spheres[:, :3],
-                        self._spheres[:, 3],
-                        self.r_safe,
-                        penalty=penalty,
-                        weight=w["obsavo"],
-                        length_unit=self.length_unit,
-                    )
-                )
-            center, radius = self.robot.reach()
-            terms.append(Reach(center, radius, weight=w["reach"], length_unit=self.length_unit))
-        else:
-            if self.scene is not None:
-                terms.append(
-                    ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit)
-                )
-            terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
-        return Fitness([*terms, *self.extra_terms])
-
-    def _modification(self, n: int, dim: int):
-        if self.parameterization == "raw":
-            return RawModification(n, dim)
-        return RBFModification(n, dim, n_basis=min(self.n_basis, n - 2))
-
-    # ------------------------------------------------------------------ checks
-    def _check_points(self, start_ee, goal_position):
-        """Refuse a start or goal end-effector point inside a sphere (with R_safe): no modification,
-        and no other goal configuration, can fix it."""
-        if len(self._spheres):
-            for label, p in (("start", start_ee), ("goal", goal_position)):
-                d = np.linalg.norm(self._spheres[:, :3] - p, axis=1) - self._spheres[:, 3]
-                k = int(np.argmin(d))
-                if d[k] < self.r_safe:
-                    # "inside" only when it is: a point 9.9 cm clear with R_safe = 10 cm is within R_safe.
-                    sphere = [o for o in self.obstacles if isinstance(o, Sphere)][k]
-                    which = describe_obstacle(sphere, self.obstacles.index(sphere))
-                    where = (
-                        f"inside {which}" if d[k] < 0 else f"within R + R_safe of {which}, outside the sphere itself"
-                    )
-                    raise InfeasibleError(
-                        f"infeasible request: the {label} {np.array2string(p, precision=4)} m lies {where} "
-                        f"(radius {self._spheres[k, 3]:.4g} m, R_safe {self.r_safe:.4g} m); "
-                        f"its clearance is {d[k]:.4g} m"
-                    )
-
-    def _check_arm(self, q_lfd):
-        """Refuse (joint space) a start or goal configuration whose arm is within R_safe of an obstacle."""
-        if self.scene is not None and self.space == "joint":
-            d = self.scene.distances(q_lfd[[0, -1]])
-            for row, label in ((0, "start"), (1, "goal")):
-                k = int(np.argmin(d[row]))
-                if d[row, k] < self.r_safe:
-                    raise InfeasibleError(
-                        f"infeasible request: the arm at the {label} configuration is within R_safe of "
-                        f"{describe_obstacle(self.scene.obstacles[k], k)} "
-                        f"(signed distance {d[row, k]:.4g} m)"
-                    )
-
     # ------------------------------------------------------------------ planning
     def problem(self, goal, *, start=None) -> SwarmProblem:
         """The optimization problem of a request, as the swarm sees it, without solving it.
@@ -500,67 +435,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         Use it to run another optimizer on the very same fitness: ``prob.objective`` maps
         particles (S, D) to fitness (S,).
         """
-        robot = self.robot
-        goal = as_goal(goal, robot)
-        if self.space == "cartesian" and goal.kind != "position":
-            raise LfdPsoError(
-                f"Cartesian space (the paper's) plans to end-effector positions; a {goal.kind} goal needs "
-                "space='joint' (--space joint)"
-            )
-        start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
-        if goal.kind == "position":
-            robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
-        self._check_points(robot.fk(start), goal.position)
-        gen_query = generalizer_query(self.generalizer, goal)
-        t, q_pred, g, params = predict(self.generalizer, robot, gen_query, start)
-        q_goal, goal_ik = goal_configuration(
-            robot,
-            goal,
-            g,
-            position_tol=self.position_tol,
-            orientation_tol=self.orientation_tol,
-            # Joint space: the whole arm clear at the goal; Cartesian space: the end-effector point (the
-            # paper's criterion), which is the goal's own and was checked above.
-            clear=self._configuration_clear if self.space == "joint" else None,
-            r_safe=self.r_safe,
-            seeds=demonstrated_goals(self.generalizer),
-            repel=self._configuration_repel if self.space == "joint" and self.scene is not None else None,
-        )
-        q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
-        ee_lfd = robot.fk_batch(q_lfd)
-        self._check_arm(q_lfd)
-        P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
-        N, dim = P_lfd.shape
-        fitness = self._fitness(dim)
-        mod = self._modification(N, dim)
-        return SwarmProblem(
-            query=np.array(goal.position),
-            t=np.asarray(t, dtype=float),
-            q_lfd=q_lfd,
-            ee_lfd=ee_lfd,
-            P_lfd=P_lfd,
-            fitness=fitness,
-            modification=mod,
-            objective=fitness.objective(P_lfd, mod),
-            x0=mod.encode_zero(),
-            sigma=self.init_sigma,
-            v_max=None if self._v_max_off else self._default_v_max(ee_lfd),
-            goal=goal,
-            gen_query=gen_query,
-            start=start,
-            q_goal=q_goal,
-            goal_ik=goal_ik,
-        )
-
-    def _configuration_repel(self, a) -> tuple[float, np.ndarray]:
-        """The arm's penetration at angles ``a`` beyond R_safe + GOAL_REPEL_BUFFER (summed over obstacles) and its
-        gradient in the angles: the goal refinement's way out of contact."""
-        pen, grad = self.scene.penetration_gradient(np.asarray(a)[None], self.r_safe + GOAL_REPEL_BUFFER)
-        return float(pen.sum()), grad[0].sum(axis=0)
-
-    def _configuration_clear(self, a) -> bool:
-        """The arm at angles ``a`` is at least R_safe from every obstacle (joint space)."""
-        return self.scene is None or bool(self.scene.distances(np.asarray(a)[None]).min() >= self.r_safe)
+        return self._problems.build(goal, start=start)
 
     def plan(self, goal, *, start=None, seed: int | None = 0, progress: bool = False) -> Plan:
         """Plan a motion from ``start`` to ``goal``.
@@ -578,8 +453,8 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         0 at the goal, and keeps the learned shape: a start a few cm (end effector) from the
         demonstrations' start stays close to the demonstrated motion.
 
-        Stages, each recorded in ``report["stages"]`` (evaluations and seconds) and the one that
-        produced the result in ``report["result_stage"]``:
+        Stages, each recorded in ``report.stages`` (evaluations and seconds) and the one that
+        produced the result in ``report.result_stage``:
 
         1. ``"lfd"``: the LfD trajectory; returned at once when there are no obstacles, or (with
            the polish on) when it is already clear: no obstacle penalty at the waypoints and the
@@ -592,20 +467,20 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         4. Only when that plan fails the exact check (the hybrid in joint space, ``search=True``):
            the global search of :mod:`lfdpso_pin.search`, stages ``"sampling-seed"``,
            ``"via-point"`` and ``"retarget"``, within ``time_limit``. Its first clear plan is the result
-           (``result_stage`` is its stage, ``report["result_seed"]`` the seed it grew from, e.g.
+           (``result_stage`` is its stage, ``report.result_seed`` the seed it grew from, e.g.
            ``"via 1x20x10 sigma 0.4"`` or ``"rrt-connect"``; ``"lfd"`` for the stages above), and
-           ``report["search"]`` records every candidate. When none is clear, the plan of stage 3
+           ``report.search`` records every candidate. When none is clear, the plan of stage 3
            is returned, reported as in contact. A clear plan from the search may have a higher
            fitness than the colliding plan it replaces (it moves farther from the LfD).
 
         An LfD that runs deeper than ``SEARCH_FIRST_DEPTH`` (5 cm) into an obstacle at one of its
         waypoints is far from feasible: the search's ``"sampling-seed"`` stage runs right after
         stage 1, and stages 2-4 (the search without its sampling seed) only if it finds nothing
-        clear. ``report["search"]`` then has ``first`` True and the LfD's ``lfd_depth_m``.
+        clear. ``report.search`` then has ``first`` True and the LfD's ``lfd_depth_m``.
 
         The search's stages are bounded by budgets (RRT-Connect's validity tests, the swarm
         sizes), ``time_limit`` only caps them: the same seed gives the same plan unless
-        ``report["search"]["timed_out"]`` says the cap cut the search.
+        ``report.search.timed_out`` says the cap cut the search.
 
         The fitness has no goal term, for positions or poses alike: both endpoints are fixed
         (eq. 8), and the last one is a goal configuration that already has the goal's position and
@@ -656,131 +531,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         prob = self.problem(goal, start=start)
         if opt.v_max is None and prob.v_max is not None:
             opt.v_max = np.asarray(prob.v_max, dtype=float)
-        stages = [dict(stage="lfd", n_evaluations=1, time_s=time.perf_counter() - t_start)]
-        f_lfd = float(prob.objective(prob.x0[None])[0])
-        P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
-        result_stage = "lfd"
-        lfd_clear = self._lfd_clear(prob)
-        hybrid = self.polish and prob.fitness.has_gradient
-        searching = self.search and hybrid and self.space == "joint" and self.scene is not None
-        first, depth = None, None
-        if searching and not lfd_clear:
-            # An LfD deep inside an obstacle is far from feasible: the sampling seed runs first, and
-            # the hybrid only if it finds nothing (see SEARCH_FIRST_DEPTH).
-            depth = -float(self.scene.clearance(prob.q_lfd).min())
-            if depth > SEARCH_FIRST_DEPTH:
-                first = self._global_search(prob, history, n_evals, opt, seed, t_start, only=("sampling-seed",))
-                stages.extend(first.stages)
-        if first is not None and first.plan is not None:
-            pass  # the hybrid is not needed
-        elif not (lfd_clear and (self.polish or not self.obstacles)):
-            t0 = time.perf_counter()
-            res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
-            stages.append(
-                dict(
-                    stage="swarm",
-                    n_evaluations=int(res.n_evaluations),
-                    time_s=time.perf_counter() - t0,
-                    fitness=float(res.fun),
-                )
-            )
-            n_evals += res.n_evaluations
-            history = res.history
-            if res.fun < f_best:
-                P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
-            if self.polish and prob.fitness.has_gradient:
-                pol, pmod, dt, stops, methods = self._polish_stage(prob, P_mod)
-                stages.append(
-                    dict(
-                        stage="polish",
-                        method=self.polish,
-                        n_evaluations=int(pol.n_evaluations),
-                        n_iterations=int(pol.n_iterations),
-                        converged=bool(pol.converged),
-                        stop=pol.stop,
-                        stop_phases=stops,
-                        method_phases=methods,
-                        accepted=bool(pol.accepted),
-                        time_s=dt,
-                        fitness=float(pol.fun),
-                    )
-                )
-                n_evals += pol.n_evaluations
-                if pol.accepted:
-                    swarm_choice = (P_mod, f_best, result_stage, history)
-                    P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
-                    history = np.append(history, pol.fun)
-
-        def finish(P_mod, f_best, history):
-            res = OptimizeResult(
-                x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
-            )
-            return self._finish(prob, P_mod, res, opt, t_start)
-
-        def verdict(P_mod, f_best, history):
-            """``(clear, plan)``: the plan's collision verdict; in joint space without building the plan
-            (``plan`` None; CollisionScene.path_clear, the same verdict)."""
-            if self.space == "joint" and self.scene is not None:
-                if not np.any(P_mod):  # the LfD itself: its check is made once per plan
-                    return bool(self._lfd_check(prob)["collision_free"]), None
-                return self.scene.path_clear(np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)), None
-            plan = finish(P_mod, f_best, history)
-            return self._clear(plan), plan
-
-        found = first
-        if first is not None and first.plan is not None:
-            plan, result_stage, clear = first.plan, first.stage, True
-        else:
-            clear, plan = verdict(P_mod, f_best, history)
-            if result_stage == "polish" and not clear:
-                clear, fallback = verdict(*swarm_choice[:2], swarm_choice[3])
-                if clear:
-                    # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails
-                    # where the swarm's result passes, the swarm's result is the plan.
-                    P_mod, f_best, result_stage, history = swarm_choice
-                    plan = fallback
-                    stages[-1]["rejected_by_exact_check"] = True
-            if searching and not clear:
-                # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
-                skip = ("sampling-seed",) if first is not None else ()
-                found = self._global_search(prob, history, n_evals, opt, seed, t_start, skip=skip)
-                stages.extend(found.stages)
-                if first is not None:  # one report for both calls
-                    found.stages[:0] = first.stages
-                    found.timed_out = found.timed_out or first.timed_out
-                if found.plan is not None:
-                    plan, result_stage = found.plan, found.stage
-        if plan is None:
-            plan = finish(P_mod, f_best, history)
-        search = None
-        if found is not None:
-            search = found.report()
-            if depth is not None:
-                search.update(lfd_depth_m=depth, first=first is not None)
-        plan.report.update(
-            search=search,
-            result_seed=search["seed"] if search and search["seed"] else "lfd",
-            stages=stages,
-            result_stage=result_stage,
-            lfd_clear=bool(lfd_clear),
-            polish=self.polish or "off",
-            optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"),
-        )
-        plan.report["wall_time_s"] = time.perf_counter() - t_start
-        return plan
-
-    def _default_v_max(self, ee_lfd) -> float:
-        """The swarm's velocity clamp: 0.05 rad in joint space; in Cartesian space 20 % of the
-        smallest radius among the spheres that the LfD end-effector path comes within one radius
-        of (all spheres when none does), so an obstacle far from the path cannot change it."""
-        if self.v_max is not None:
-            return self.v_max
-        if self.space == "joint" or not len(self._spheres):
-            return 0.05
-        c, r = self._spheres[:, :3], self._spheres[:, 3]
-        gap = np.linalg.norm(ee_lfd[:, None, :] - c[None], axis=2).min(axis=0) - r
-        near = gap < r + self.r_safe
-        return 0.2 * float((r[near] if near.any() else r).min())
+        return self._pipeline().run(prob, opt, seed, t_start, progress=progress)
 
 
 def _polish_method(polish, space: str):

@@ -14,8 +14,9 @@ from .._base.validation import as_array, as_flag
 from ..errors import LfdPsoError
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
+from .report import PlanReport
 
-__all__ = ["Plan", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
+__all__ = ["Plan", "PlanReport", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 #: The members :meth:`Plan.load` reads; nothing else in the archive is, so a member that
@@ -45,13 +46,14 @@ class Plan:
         :attr:`spheres` gives the spheres as (x, y, z, radius) rows.
     query : ndarray, (3,)
         The goal position (of a pose or configuration goal too); the goal itself is
-        ``report["goal"]`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
+        ``report.goal.target`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
     collision_free : bool
         True only if every waypoint and every checked sub-step is clear.
-    report : dict
-        JSON-serializable details: ``success``, the goal and its errors
-        (``goal_position_error_m``, ``goal_orientation_error_rad``), fitness before/after per
-        term, colliding waypoints, clearances, wall time, settings.
+    report : PlanReport
+        What was checked and found (:class:`~lfdpso_pin.planning.report.PlanReport`): ``success``, the
+        goal and its errors (``report.goal.position_error_m``, ``.orientation_error_rad``), the fitness
+        before and after by term, the end effector's and the whole arm's checks, the stages, the time,
+        the settings. A flat dict (the JSON form, :meth:`PlanReport.to_dict`) is converted.
     robot : Robot or None
         The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
     """
@@ -65,11 +67,13 @@ class Plan:
     obstacles: list
     query: np.ndarray
     collision_free: bool
-    report: dict = field(default_factory=dict)
+    report: PlanReport = field(default_factory=PlanReport)
     robot: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
+        if not isinstance(self.report, PlanReport):
+            self.report = PlanReport.from_dict(self.report)
 
     @property
     def success(self) -> bool:
@@ -77,7 +81,7 @@ class Plan:
         ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
 
         :attr:`failures` says what failed otherwise."""
-        return bool(self.report.get("success", False))
+        return bool(self.report.success)
 
     @property
     def failures(self) -> list[str]:
@@ -94,7 +98,7 @@ class Plan:
         """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON.
 
         ``obstacles`` is saved as the (O, 4) array of the spheres (the format of earlier versions);
-        every obstacle, typed, is in ``report["obstacles"]`` (scene-file entries), from which
+        every obstacle, typed, is in ``report.obstacles`` (scene-file entries), from which
         :meth:`load` rebuilds :attr:`obstacles`. Returns the path written (``.npz`` is appended when
         missing, as numpy does).
         """
@@ -108,7 +112,7 @@ class Plan:
             **arrays,
             collision_free=np.array(bool(self.collision_free)),
             success=np.array(self.success),
-            report=np.array(json.dumps(self.report, default=_json_default)),
+            report=np.array(json.dumps(self.report.to_dict(), default=_json_default)),
         )
 
     @classmethod
@@ -148,33 +152,37 @@ class Plan:
         for k, v in a.items():
             if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
                 raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
-        report = _load_report(z, path)
+        flat = _load_report(z, path)  # the JSON object, of any release
         collision_free = as_flag(z["collision_free"], f"{path}: collision_free")
-        a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
         if "success" in z:
-            report["success"] = as_flag(z["success"], f"{path}: success")
-        elif "success" not in report:
+            flat["success"] = as_flag(z["success"], f"{path}: success")
+        elif "success" not in flat:
             # A file written before goals were checked: its goal error (m) against the default 1 mm.
-            err = report.get("goal_error_m")
-            if isinstance(err, (int, float)) and "goal_position_error_m" not in report:
-                report.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
-            clear = collision_free if report.get("space") == "joint" else report.get("ee_collision_free")
-            report["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
+            err = flat.get("goal_error_m")
+            if isinstance(err, (int, float)) and "goal_position_error_m" not in flat:
+                flat.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
+            clear = collision_free if flat.get("space") == "joint" else flat.get("ee_collision_free")
+            flat["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
+        try:
+            report = PlanReport.from_dict(flat)
+        except LfdPsoError as exc:
+            raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        a["obstacles"] = _load_obstacles(path, a["obstacles"], report.obstacles)
         return cls(**a, collision_free=collision_free, report=report, robot=robot)
 
     def __repr__(self) -> str:
         r = self.report
-        fi, ff = r.get("fitness_initial"), r.get("fitness_final")
+        fi, ff = r.fitness.initial, r.fitness.final
         fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
-        wall = r.get("wall_time_s")
+        wall = r.timing.wall_time_s
         verdict = "SUCCESS" if self.success else "FAILED: " + "; ".join(self.failures)
         if self.success and not self.collision_free:
             verdict += " (Cartesian space: the end-effector path is clear, the arm is not)"
         return (
-            f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
+            f"Plan({r.planner.space or '?'} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
             f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
             f"     {verdict}\n"
-            f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
+            f"     fitness {fit}, result from stage {r.result_stage or '?'!r}, "
             f"{len(self.obstacles)} obstacle(s)\n"
             f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
         )
@@ -212,32 +220,35 @@ DEFAULT_POSITION_TOL = 1e-3
 DEFAULT_ORIENTATION_TOL = 0.01
 
 
-def failures(report: dict, collision_free: bool | None = None) -> list[str]:
-    """What keeps a plan (its report) from success, in words: the goal gap, the contact."""
+def failures(report: PlanReport, collision_free: bool | None = None) -> list[str]:
+    """What keeps a plan (its report; a flat dict is converted) from success, in words: the goal gap, the contact."""
+    report = report if isinstance(report, PlanReport) else PlanReport.from_dict(report)
     out = []
-    dp, dr = report.get("goal_position_error_m"), report.get("goal_orientation_error_rad")
-    tp, tr = report.get("position_tol"), report.get("orientation_tol")
+    goal, arm, ee = report.goal, report.arm, report.ee
+    dp, dr = goal.position_error_m, goal.orientation_error_rad
+    tp, tr = goal.position_tol, goal.orientation_tol
     if dp is not None and tp is not None and not dp <= tp:
         out.append(f"goal missed by {dp * 1000:.3g} mm (tolerance {tp * 1000:.3g} mm)")
     if dr is not None and tr is not None and not dr <= tr:
         out.append(f"goal orientation off by {dr:.3g} rad (tolerance {tr:.3g} rad)")
-    space = report.get("space")
-    if space == "joint" and report.get("arm_collision_free") is False:
-        out.append(f"whole arm in contact (min distance {1000 * report.get('arm_min_distance_m', np.nan):.3g} mm)")
-    elif space == "cartesian" and report.get("ee_collision_free") is False:
+    space = report.planner.space
+    if space == "joint" and arm is not None and arm.collision_free is False:
+        d = np.nan if arm.min_distance_m is None else arm.min_distance_m
+        out.append(f"whole arm in contact (min distance {1000 * d:.3g} mm)")
+    elif space == "cartesian" and ee is not None and ee.collision_free is False:
         out.append("end effector in contact")
-    if not out and not report.get("success", False):
+    if not out and not report.success:
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
     return out
 
 
-def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
-    """The typed obstacles of a saved plan: its scene entries, else (older files) its sphere rows.
+def _load_obstacles(path, spheres: np.ndarray, entries) -> list:
+    """The typed obstacles of a saved plan: its scene entries (``report.obstacles``), else (older files) its
+    sphere rows.
 
     A mesh or point-cloud file that cannot be read any more leaves the spheres, with a warning: the
     plan itself (trajectories and report) still loads.
     """
-    entries = report.get("obstacles")
     if not entries:
         return as_obstacles(spheres)
     try:

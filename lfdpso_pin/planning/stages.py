@@ -1,12 +1,13 @@
-"""The hybrid planner's later stages: the gradient polish of a modification and the global search.
+"""The hybrid planner's later stages: the gradient polish of a modification, and the global search.
 
-Private: a mixin of :class:`~lfdpso_pin.planner.LfdPsoPlanner` (its methods are the planner's), split
-from ``planner.py`` by concern; the constants are importable from :mod:`lfdpso_pin.planner`.
+:class:`PolishStage` and :class:`SearchStage` are built by :class:`~lfdpso_pin.planner.LfdPsoPlanner` for
+each plan, from its settings; the constants are importable from :mod:`lfdpso_pin.planner`.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -14,6 +15,10 @@ from ..optimize.fitness import RawModification
 from ..optimize.polish import polish as _polish
 from ..optimize.search import SearchProblem, global_search
 from ..optimize.swarm import OptimizeResult
+from ..world.collision import CollisionScene
+from .plan_report import PlanReporter
+from .plans import Plan
+from .report import SearchReport, StageReport, TimingReport
 
 #: The global search's sampling seed (RRT-Connect) keeps every link SAMPLING_MARGIN (m) beyond R_safe.
 #: It first checks its motions at MoveIt's resolution, and, if that plan fails the exact check, every
@@ -36,54 +41,36 @@ SEARCH_RESERVE = 0.25
 SEARCH_BUFFER = 0.005
 
 
-class PlannerStages:
-    """Mixin of :class:`~lfdpso_pin.planner.LfdPsoPlanner`: the polish stage and the global search."""
+@dataclass(frozen=True, eq=False)
+class PolishStage:
+    """The gradient polish of a modification (:func:`lfdpso_pin.polish.polish`), in the planner's phases.
 
-    def _global_search(self, prob, history, n_evals, opt, seed, t_start, only=None, skip=()):
-        """The global search (:func:`search.global_search`, its ``only`` and ``skip`` stages) on this plan's
-        fitness, polish and exact check."""
+    Attributes
+    ----------
+    method : {"gauss-newton", "lbfgsb", "chomp"}
+        The planner's ``polish``.
+    buffer : float
+        Extra obstacle margin of the polish's surrogate (m; the planner's ``polish_buffer``).
+    space : {"cartesian", "joint"}
+    lower, upper : ndarray (nv,)
+        The joint limits: the raw phase's bounds in joint space.
+    polish_space : {"both", "swarm", "raw"}
+        The phases (see :meth:`run`).
+    options : dict
+        Keywords of :func:`lfdpso_pin.polish.polish` that override both phases' (the planner's ``polish_options``).
+    """
 
-        def polish(P_mod):
-            pol, mod, _, _, _ = self._polish_stage(prob, P_mod, raw=True, buffer=max(self.polish_buffer, SEARCH_BUFFER))
-            return mod.decode(pol.x), int(pol.n_evaluations)
+    method: str
+    buffer: float
+    space: str
+    lower: np.ndarray
+    upper: np.ndarray
+    polish_space: str = "both"
+    options: dict = field(default_factory=dict)
 
-        def finish(P_mod, fun, n):
-            hist = np.append(history, fun)
-            res = OptimizeResult(
-                x=np.zeros(0), fun=fun, history=hist, n_evaluations=n_evals + n, n_iterations=len(hist) - 1
-            )
-            return self._finish(prob, P_mod, res, opt, t_start)
-
-        # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
-        ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
-        margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
-        sp = SearchProblem(
-            P_lfd=prob.P_lfd,
-            objective=prob.fitness,
-            polish=polish,
-            finish=finish,
-            clear=self._clear,
-            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
-            state_valid=self.scene.state_checker(self.r_safe + margin),
-            state_valid_tight=self.scene.state_checker(self.r_safe),
-            lower=self.robot.lower,
-            upper=self.robot.upper,
-            # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
-            # exact check, like every plan.
-            step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
-            modification=prob.modification,
-            generalizer=self.generalizer,
-            path_clear=lambda P_mod: self.scene.path_clear(
-                np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
-            ),
-        )
-        left = self.time_limit - (time.perf_counter() - t_start)
-        return global_search(
-            sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit), only=only, skip=skip
-        )
-
-    def _polish_stage(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
-        """Polish ``P_mod``; returns (result, the modification it is in, seconds, each phase's stop reason).
+    def run(self, prob, P_mod, raw: bool = False, buffer: float | None = None):
+        """Polish ``P_mod`` of ``prob`` (a :class:`~lfdpso_pin.planning.problem.SwarmProblem`); returns (result, the
+        modification it is in, seconds, each phase's stop reason, each phase's method).
 
         ``polish_space``: "raw" polishes the raw waypoints (joint limits as bounds in joint
         space); "swarm" the swarm's own parameterization; "both" the swarm's first, then raw.
@@ -102,7 +89,7 @@ class PlannerStages:
         paper arm (paper scene, 5 seeds) 29.8 instead of 32.1 with 242 instead of 314.
         In Cartesian space (fitness in cm) the same change measured worse on the paper scene (205
         instead of 191 evaluations, fitness 291 instead of 286), so it keeps the continuation of
-        :func:`polish.polish` and the midpoints. ``polish_options`` (keywords of
+        :func:`polish.polish` and the midpoints. ``options`` (the planner's ``polish_options``, keywords of
         :func:`polish.polish`) override both phases. ``raw=True`` runs the raw phase alone (the
         global search's seeds: an RBF fit would smooth away their detours); ``buffer`` overrides
         ``polish_buffer``.
@@ -122,27 +109,27 @@ class PlannerStages:
         both = self.polish_space == "both" and self.space == "joint" and not raw
         if self.polish_space in ("swarm", "both") and not raw:
             mod = prob.modification
-            smooth_method = "gauss-newton" if self.polish == "gauss-newton" else "lbfgsb"  # CHOMP: raw only
-            opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.polish_options)
+            smooth_method = "gauss-newton" if self.method == "gauss-newton" else "lbfgsb"  # CHOMP: raw only
+            opts = dict(dict(smooth=1e-2, midpoints=False, maxcor=100) if both else {}, **self.options)
             pol = _polish(
-                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=smooth_method, buffer=self.polish_buffer, **opts
+                prob.fitness, prob.P_lfd, mod, mod.fit(P_mod), method=smooth_method, buffer=self.buffer, **opts
             )
             P_mod = mod.decode(pol.x)
             if self.polish_space == "swarm":
                 return pol, mod, time.perf_counter() - t0, {"swarm": pol.stop}, {"swarm": smooth_method}
         mod = RawModification(*prob.P_lfd.shape)
-        buffer = self.polish_buffer if buffer is None else buffer
+        buffer = self.buffer if buffer is None else buffer
         bounds = None
         if self.space == "joint":
             inner = prob.P_lfd[1:-1]
-            bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
+            bounds = ((self.lower - inner).ravel(), (self.upper - inner).ravel())
         # After the smooth phase, whose trajectories cannot jump across an obstacle, the waypoints
         # alone are checked (half the configurations); the exact check below guards the result.
         raw_defaults = dict(smooth=1e-3, maxcor=100) if both else {}
-        raw_method = self.polish
+        raw_method = self.method
         if raw_method == "gauss-newton" and self.space == "joint":
             raw_method = "lbfgsb"  # see the docstring: Gauss-Newton's model misses the closest link's switch
-        opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.polish_options)
+        opts = dict(dict(midpoints=pol is None, **raw_defaults), **self.options)
         pol2 = _polish(
             prob.fitness,
             prob.P_lfd,
@@ -161,3 +148,218 @@ class PlannerStages:
         stops = {"raw": pol2.stop} if pol is None else {"swarm": pol.stop, "raw": pol2.stop}
         methods = {"raw": raw_method} if pol is None else {"swarm": smooth_method, "raw": raw_method}
         return pol2, mod, time.perf_counter() - t0, stops, methods
+
+
+@dataclass(frozen=True, eq=False)
+class SearchStage:
+    """The global search (:func:`lfdpso_pin.search.global_search`) on a plan's fitness, polish and exact check.
+
+    Attributes
+    ----------
+    scene : CollisionScene
+        The whole-arm scene of the obstacles.
+    lower, upper : ndarray (nv,)
+        The joint limits.
+    generalizer : MPG or RTG
+        The re-targeted demonstrations' source.
+    r_safe : float
+        R_safe (m).
+    time_limit : float
+        The planner's ``time_limit`` (s), from the plan's start.
+    polish : PolishStage
+        The polish of the search's seeds (raw phase, buffer at least ``SEARCH_BUFFER``).
+    reporter : PlanReporter
+        The plans of the candidates and their exact verdict.
+    """
+
+    scene: CollisionScene
+    lower: np.ndarray
+    upper: np.ndarray
+    generalizer: object
+    r_safe: float
+    time_limit: float
+    polish: PolishStage
+    reporter: PlanReporter
+
+    def run(self, prob, history, n_evals, opt, seed, t_start, only=None, skip=()):
+        """The global search (its ``only`` and ``skip`` stages) from the plan's fitness ``history`` and
+        evaluations ``n_evals`` so far; ``t_start``: the plan's start (``time.perf_counter``)."""
+
+        def polish(P_mod):
+            pol, mod, _, _, _ = self.polish.run(prob, P_mod, raw=True, buffer=max(self.polish.buffer, SEARCH_BUFFER))
+            return mod.decode(pol.x), int(pol.n_evaluations)
+
+        def finish(P_mod, fun, n):
+            hist = np.append(history, fun)
+            res = OptimizeResult(
+                x=np.zeros(0), fun=fun, history=hist, n_evaluations=n_evals + n, n_iterations=len(hist) - 1
+            )
+            return self.reporter.finish(prob, P_mod, res, opt)
+
+        # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
+        ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
+        margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
+        sp = SearchProblem(
+            P_lfd=prob.P_lfd,
+            objective=prob.fitness,
+            polish=polish,
+            finish=finish,
+            clear=self.reporter.clear,
+            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
+            state_valid=self.scene.state_checker(self.r_safe + margin),
+            state_valid_tight=self.scene.state_checker(self.r_safe),
+            lower=self.lower,
+            upper=self.upper,
+            # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
+            # exact check, like every plan.
+            step=2.0 * margin / float(np.linalg.norm(self.scene.reach)),
+            modification=prob.modification,
+            generalizer=self.generalizer,
+            path_clear=lambda P_mod: self.reporter.path_clear(prob, P_mod),
+        )
+        left = self.time_limit - (time.perf_counter() - t_start)
+        return global_search(
+            sp, seed=seed, time_limit=max(left, SEARCH_RESERVE * self.time_limit), only=only, skip=skip
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Pipeline:
+    """The stages of one plan, in order, and the choice of its result (:meth:`LfdPsoPlanner.plan
+    <lfdpso_pin.planner.LfdPsoPlanner.plan>` describes them): the LfD, the swarm, the polish, the exact
+    check (the swarm's result when the polish's fails it), the global search.
+
+    Attributes
+    ----------
+    reporter : PlanReporter
+        The plans, their exact verdicts and reports.
+    polish : PolishStage or None
+        The polish; None: the swarm alone (the paper's algorithm).
+    search : SearchStage or None
+        The global search; None: not for this planner (Cartesian space, ``search=False``, no polish, no scene).
+    first_depth : float
+        An LfD deeper than this (m) inside an obstacle gets the search's sampling seed first (the
+        planner's ``SEARCH_FIRST_DEPTH``).
+    """
+
+    reporter: PlanReporter
+    polish: PolishStage | None = None
+    search: SearchStage | None = None
+    first_depth: float = np.inf
+
+    def run(self, prob, opt, seed, t_start, progress: bool = False) -> Plan:
+        """The plan of ``prob`` (a :class:`~lfdpso_pin.planning.problem.SwarmProblem`) with the swarm ``opt``
+        (its seed set); ``t_start``: the plan's start (``time.perf_counter``), for its time limit and report."""
+        reporter, polisher, searcher = self.reporter, self.polish, self.search
+        stages = [StageReport(stage="lfd", n_evaluations=1, time_s=time.perf_counter() - t_start)]
+        f_lfd = float(prob.objective(prob.x0[None])[0])
+        P_mod, f_best, history, n_evals = np.zeros_like(prob.P_lfd), f_lfd, np.array([f_lfd]), 1
+        result_stage = "lfd"
+        lfd_clear = reporter.lfd_clear(prob)
+        hybrid = polisher is not None and prob.fitness.has_gradient
+        searching = hybrid and searcher is not None
+        first, depth = None, None
+        if searching and not lfd_clear:
+            # An LfD deep inside an obstacle is far from feasible: the sampling seed runs first, and
+            # the hybrid only if it finds nothing (see SEARCH_FIRST_DEPTH).
+            depth = -float(searcher.scene.clearance(prob.q_lfd).min())
+            if depth > self.first_depth:
+                first = searcher.run(prob, history, n_evals, opt, seed, t_start, only=("sampling-seed",))
+                stages.extend(StageReport.from_dict(r) for r in first.stages)
+        if first is not None and first.plan is not None:
+            pass  # the hybrid is not needed
+        elif not (lfd_clear and (polisher is not None or not reporter.obstacles)):
+            t0 = time.perf_counter()
+            res = opt.minimize(prob.objective, prob.x0, prob.sigma, progress=progress, initial=prob.x0[None])
+            stages.append(
+                StageReport(
+                    stage="swarm",
+                    n_evaluations=int(res.n_evaluations),
+                    time_s=time.perf_counter() - t0,
+                    fitness=float(res.fun),
+                )
+            )
+            n_evals += res.n_evaluations
+            history = res.history
+            if res.fun < f_best:
+                P_mod, f_best, result_stage = prob.modification.decode(res.x), float(res.fun), "swarm"
+            if hybrid:
+                pol, pmod, dt, stops, methods = polisher.run(prob, P_mod)
+                stages.append(
+                    StageReport(
+                        stage="polish",
+                        method=polisher.method,
+                        n_evaluations=int(pol.n_evaluations),
+                        n_iterations=int(pol.n_iterations),
+                        converged=bool(pol.converged),
+                        stop=pol.stop,
+                        stop_phases=stops,
+                        method_phases=methods,
+                        accepted=bool(pol.accepted),
+                        time_s=dt,
+                        fitness=float(pol.fun),
+                    )
+                )
+                n_evals += pol.n_evaluations
+                if pol.accepted:
+                    swarm_choice = (P_mod, f_best, result_stage, history)
+                    P_mod, f_best, result_stage = pmod.decode(pol.x), pol.fun, "polish"
+                    history = np.append(history, pol.fun)
+
+        def finish(P_mod, f_best, history):
+            res = OptimizeResult(
+                x=np.zeros(0), fun=f_best, history=history, n_evaluations=n_evals, n_iterations=len(history) - 1
+            )
+            return reporter.finish(prob, P_mod, res, opt)
+
+        def verdict(P_mod, f_best, history):
+            """``(clear, plan)``: the plan's collision verdict; in joint space without building the plan
+            (``plan`` None; CollisionScene.path_clear, the same verdict)."""
+            if reporter.space == "joint" and reporter.scene is not None:
+                if not np.any(P_mod):  # the LfD itself: its check is made once per plan
+                    return bool(reporter.lfd_check(prob)["collision_free"]), None
+                return reporter.path_clear(prob, P_mod), None
+            plan = finish(P_mod, f_best, history)
+            return reporter.clear(plan), plan
+
+        found = first
+        if first is not None and first.plan is not None:
+            plan, result_stage, clear = first.plan, first.stage, True
+        else:
+            clear, plan = verdict(P_mod, f_best, history)
+            if result_stage == "polish" and not clear:
+                clear, fallback = verdict(*swarm_choice[:2], swarm_choice[3])
+                if clear:
+                    # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails
+                    # where the swarm's result passes, the swarm's result is the plan.
+                    P_mod, f_best, result_stage, history = swarm_choice
+                    plan = fallback
+                    stages[-1] = replace(stages[-1], rejected_by_exact_check=True)
+            if searching and not clear:
+                # Hard scenes: no local move around the LfD is clear. Easy ones never get here.
+                skip = ("sampling-seed",) if first is not None else ()
+                found = searcher.run(prob, history, n_evals, opt, seed, t_start, skip=skip)
+                stages.extend(StageReport.from_dict(r) for r in found.stages)
+                if first is not None:  # one report for both calls
+                    found.stages[:0] = first.stages
+                    found.timed_out = found.timed_out or first.timed_out
+                if found.plan is not None:
+                    plan, result_stage = found.plan, found.stage
+        if plan is None:
+            plan = finish(P_mod, f_best, history)
+        search = None
+        if found is not None:
+            search = SearchReport.from_dict(found.report())
+            if depth is not None:
+                search = replace(search, lfd_depth_m=depth, first=first is not None)
+        optimizer_time_s = sum(s_.time_s for s_ in stages if s_.stage != "lfd")
+        plan.report = replace(
+            plan.report,
+            search=search,
+            result_seed=search.seed if search is not None and search.seed else "lfd",
+            stages=tuple(stages),
+            result_stage=result_stage,
+            lfd_clear=bool(lfd_clear),
+            timing=TimingReport(wall_time_s=time.perf_counter() - t_start, optimizer_time_s=optimizer_time_s),
+        )
+        return plan

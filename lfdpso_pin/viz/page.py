@@ -19,22 +19,23 @@ def _css(color: int) -> str:
     return f"#{color:06x}"
 
 
-def _verdict_lines(report: dict) -> list[str]:
-    """What the plan's report says about clearance, in words (only what it holds)."""
+def _verdict_lines(report) -> list[str]:
+    """What the plan's report (a PlanReport) says about clearance, in words (only what it holds)."""
     lines = []
-    if "ee_collision_free" in report and "ee_min_clearance_m" in report:
-        ok, c = report["ee_collision_free"], 1e3 * report["ee_min_clearance_m"]
+    ee, arm = report.ee, report.arm
+    if ee is not None and ee.collision_free is not None and ee.min_clearance_m is not None:
+        ok, c = ee.collision_free, 1e3 * ee.min_clearance_m
         lines.append(
             f"end effector: {'clear' if ok else 'NOT clear'}, min clearance {c:.2f} mm (waypoints and sub-steps)"
         )
-    if "arm_collision_free" in report:
-        if report["arm_collision_free"]:
+    if arm is not None and arm.collision_free is not None:
+        if arm.collision_free:
             lines.append("whole arm: clear")
         else:
-            n = report.get("arm_colliding_waypoints", 0)
+            n = arm.colliding_waypoints or 0
             where = f"{n} waypoints in contact" if n else "in contact between waypoints"
             # The Cartesian planner checks the end-effector point only (eq. 13).
-            fix = "; plan in joint space to clear every link" if report.get("space") == "cartesian" else ""
+            fix = "; plan in joint space to clear every link" if report.planner.space == "cartesian" else ""
             lines.append(f"whole arm: NOT clear ({where}){fix}")
     return lines
 
@@ -47,6 +48,8 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> s
     """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
     it lets mouse events through to the orbit controls."""
     from html import escape
+
+    from ..planning.report import as_report
 
     if title is None:
         g = np.asarray(plan.query, dtype=float).ravel()
@@ -71,7 +74,7 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> s
         f'margin-right:6px;vertical-align:middle"></span>{escape(text)}</div>'
         for color, kind, text in rows
     )
-    verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(getattr(plan, "report", {}) or {}))
+    verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(as_report(getattr(plan, "report", None))))
     hint = "animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay"
     return (
         f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'

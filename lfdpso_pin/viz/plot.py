@@ -103,7 +103,9 @@ def _hits(plan, P) -> np.ndarray:
     """End-effector waypoints within R + R_safe of some sphere (the paper's delta of eq. 13)."""
     if not len(plan.spheres):
         return np.zeros(len(P), dtype=bool)
-    r_safe = plan.report.get("r_safe", 0.0)
+    from ..planning.report import as_report
+
+    r_safe = as_report(plan.report).planner.r_safe or 0.0
     d = np.linalg.norm(P[:, None, :] - plan.spheres[None, :, :3], axis=2) - plan.spheres[:, 3]
     return (d < r_safe).any(axis=1)
 
@@ -112,7 +114,7 @@ def min_clearance(plan, P, substeps: int = 10) -> float:
     """Smallest ``d - R`` of an end-effector path to the plan's spheres, metres (negative: inside).
 
     Measured at the waypoints and ``substeps`` linear sub-steps per segment (the planner's
-    ``report["ee_min_clearance_m"]`` for the adapted path); ``inf`` without obstacles.
+    ``report.ee.min_clearance_m`` for the adapted path); ``inf`` without obstacles.
     """
     from ..world.collision import interpolate_path
 
@@ -130,11 +132,13 @@ def _clearance_text(plan, curves) -> str:
         "end-effector min clearance (waypoints + 10 sub-steps):",
         "; ".join(f"{label}: {min_clearance(plan, P) * 1e3:.2f} mm" for P, _, label in curves),
     ]
-    rep = plan.report
-    if "arm_colliding_waypoints" in rep:
+    from ..planning.report import as_report
+
+    arm = as_report(plan.report).arm
+    if arm is not None and arm.colliding_waypoints is not None:
+        lfd = "?" if arm.colliding_waypoints_lfd is None else arm.colliding_waypoints_lfd
         lines += [
-            f"whole arm (all links), waypoints in contact: LfD {rep.get('arm_colliding_waypoints_lfd', '?')}"
-            f" -> plan {rep['arm_colliding_waypoints']}",
+            f"whole arm (all links), waypoints in contact: LfD {lfd} -> plan {arm.colliding_waypoints}",
             "(the crosses count end-effector waypoints)",
         ]
     return "\n".join(lines)

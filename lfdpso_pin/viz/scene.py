@@ -161,7 +161,9 @@ _SOLIDS = ("Box", "Capsule", "Cylinder", "Cone")
 
 def _other_obstacles(plan) -> list:
     """Boxes, capsules, cylinders and cones of a plan, as scene entries (its report)."""
-    return [o for o in plan.report.get("obstacles", []) if o.get("type") in _SOLIDS]
+    from ..planning.report import as_report
+
+    return [o for o in as_report(plan.report).obstacles if o.get("type") in _SOLIDS]
 
 
 def _sphere_names(plan, n: int) -> list:
@@ -174,7 +176,9 @@ def _sphere_names(plan, n: int) -> list:
 
 def _obstacle_names(plan) -> list[str]:
     """Every named obstacle of the plan (its report's entries, else its typed obstacles)."""
-    entries = plan.report.get("obstacles") if isinstance(getattr(plan, "report", None), dict) else None
+    from ..planning.report import as_report
+
+    entries = as_report(getattr(plan, "report", None)).obstacles
     if entries:
         return [str(e["name"]) for e in entries if isinstance(e, dict) and e.get("name")]
     return [str(o.name) for o in getattr(plan, "obstacles", []) if getattr(o, "name", None)]
@@ -220,9 +224,10 @@ def _read_scene_files(plan) -> list:
     so the rest of the scene still shows."""
     import warnings
 
+    from ..planning.report import as_report
     from ..world.scene import load_scene
 
-    entries = [o for o in plan.report.get("obstacles", []) if o.get("type") in ("Mesh", "PointCloud")]
+    entries = [o for o in as_report(plan.report).obstacles if o.get("type") in ("Mesh", "PointCloud")]
     out = []
     for k, entry in enumerate(entries):
         try:

@@ -37,7 +37,7 @@ from ..errors import LfdPsoError
 
 __all__ = ["ConfigurationGoal", "Goal", "as_goal", "pose_query", "mean_rotation", "GOAL_KINDS"]
 
-#: The goal kinds, as ``Goal.kind`` and ``report["goal"]["type"]`` name them.
+#: The goal kinds, as ``Goal.kind`` and ``report.goal.target["type"]`` name them.
 GOAL_KINDS = ("position", "pose", "configuration")
 
 _GOAL_TYPES = (
@@ -168,7 +168,7 @@ def as_goal(goal, robot) -> Goal:
 
 
 def goal_from_dict(d: dict, robot) -> Goal:
-    """The :class:`Goal` of :meth:`Goal.to_dict` (a loaded plan's ``report["goal"]``)."""
+    """The :class:`Goal` of :meth:`Goal.to_dict` (a loaded plan's ``report.goal.target``)."""
     kind = d.get("type")
     if kind == "configuration":
         return as_goal(ConfigurationGoal(d["configuration"]), robot)

@@ -26,7 +26,7 @@ fields of the matching class of :mod:`lfdpso_pin.collision`, lengths in metres::
   (STL/OBJ/DAE, any format Coal's loader reads), ``point_cloud`` (``path`` to a ``.npy``
   (K, 3) or ``.ply`` file, or inline ``points``). The class names ``Sphere``, ``Box``,
   ``Capsule``, ``Cylinder``, ``Cone``, ``Mesh``, ``PointCloud`` are accepted too, so a saved plan's
-  ``report["obstacles"]`` reloads with :func:`load_scene`.
+  ``report.obstacles`` reloads with :func:`load_scene`.
 - Orientation: ``rotation`` (a 3x3 matrix, columns = the object's axes in the world) or
   ``rpy`` (roll, pitch, yaw in rad, as ``pinocchio.rpy.rpyToMatrix``); identity by default.
 - File paths: relative paths are relative to the folder of the scene file (not to the
@@ -121,7 +121,7 @@ def load_scene(source) -> list:
         ``.scene`` an RViz scene-geometry file (:func:`lfdpso_pin.moveit.load_planning_scene`),
         anything else this module's JSON (see the module docstring). Or a dict
         ``{"obstacles": [...]}``, or the list of entries itself (for instance a saved plan's
-        ``report["obstacles"]``).
+        ``report.obstacles``).
 
     Returns
     -------
