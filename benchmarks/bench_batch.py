@@ -72,14 +72,14 @@ def one_pass(problems, client) -> dict:
         raise SystemExit(f"{len(failed)} problems failed, e.g. {failed[0].id}: {failed[0].error}")
     return {
         "elapsed": elapsed,
-        "sum_wall": sum(r.plan.report["wall_time_s"] for r in results),
+        "sum_wall": sum(r.plan.report.timing.wall_time_s for r in results),
         "sum_task": sum(r.task_time_s for r in results),
         "sum_cpu": sum(r.task_cpu_s for r in results),
         "builds": Counter(r.worker for r in results if "model" in r.built),
         "per_worker": Counter(r.worker for r in results),
         "load": (load0 + os.getloadavg()[0]) / 2,
         "collision_free": sum(r.plan.collision_free for r in results),
-        "optimizer": results[0].plan.report["optimizer"],
+        "optimizer": results[0].plan.report.planner.optimizer,
     }
 
 

@@ -5,7 +5,7 @@ Paper arm, MPG learned from the 75 grid demonstrations, default planner (PSO con
 
 1. Paper scene (``paper.PAPER_QUERY`` / ``PAPER_OBSTACLES``), seeds 0-4: the LfD path collides;
    the adapted path has no waypoint within R + R_safe and is clear at 10 sub-steps
-   (``report["ee_collision_free"]``), the goal is unchanged, fitness reduction >= 20x (paper 26.5x).
+   (``report.ee.collision_free``), the goal is unchanged, fitness reduction >= 20x (paper 26.5x).
    Whole-arm results (``arm_*``) for information.
 2. Robustness: 20 seeded random scenes (query uniform in the grid box, 1-2 spheres of radius 2-4 cm
    centred on an interior LfD waypoint in the middle 60 % of the path by arc length, plus 3 mm
@@ -201,25 +201,25 @@ def paper_scene(robot, mpg, seeds):
         rows.append(
             dict(
                 seed=s,
-                f0=r["fitness_initial"],
-                f1=r["fitness_final"],
+                f0=r.fitness.initial,
+                f1=r.fitness.final,
                 # The paper's measure: eq. (14), binary delta, on the executed end-effector path.
-                red=r["paper_fitness_initial"] / r["paper_fitness_final"],
-                ee_lfd=r["ee_colliding_waypoints_lfd"],
-                ee=r["ee_colliding_waypoints"],
-                ee_free=r["ee_collision_free"],
-                clr=r["ee_min_clearance_m"],
-                goal=r["goal_error_m"],
+                red=r.fitness.paper_initial / r.fitness.paper_final,
+                ee_lfd=r.ee.colliding_waypoints_lfd,
+                ee=r.ee.colliding_waypoints,
+                ee_free=r.ee.collision_free,
+                clr=r.ee.min_clearance_m,
+                goal=r.goal.error_m,
                 goal_shift=float(np.linalg.norm(p.ee[-1] - p.ee_lfd[-1])),
-                arm_lfd=r["arm_colliding_waypoints_lfd"],
-                arm=r["arm_colliding_waypoints"],
-                arm_free=r["arm_collision_free"],
-                arm_d=r["arm_min_distance_m"],
-                wall=r["wall_time_s"],
-                ik=r["ik_max_error_m"],
-                f_exec=r["fitness_executed"],
-                eq14_0=r["paper_fitness_initial"],
-                eq14_1=r["paper_fitness_final"],
+                arm_lfd=r.arm.colliding_waypoints_lfd,
+                arm=r.arm.colliding_waypoints,
+                arm_free=r.arm.collision_free,
+                arm_d=r.arm.min_distance_m,
+                wall=r.timing.wall_time_s,
+                ik=r.ee.ik_max_error_m,
+                f_exec=r.fitness.executed,
+                eq14_0=r.fitness.paper_initial,
+                eq14_1=r.fitness.paper_final,
             )
         )
     return rows, plans
@@ -233,21 +233,21 @@ def robustness(robot, mpg, scenes, configs):
             r = p.report
             res[name].append(
                 dict(
-                    ee_free=r["ee_collision_free"],
-                    arm_free=r["arm_collision_free"],
-                    f0=r["fitness_initial"],
-                    f1=r["fitness_final"],
-                    ee_lfd=r["ee_colliding_waypoints_lfd"],
-                    ee=r["ee_colliding_waypoints"],
-                    clr=r["ee_min_clearance_m"],
-                    goal=r["goal_error_m"],
-                    wall=r["wall_time_s"],
-                    pen=r["terms_final"]["obsavo"],
+                    ee_free=r.ee.collision_free,
+                    arm_free=r.arm.collision_free,
+                    f0=r.fitness.initial,
+                    f1=r.fitness.final,
+                    ee_lfd=r.ee.colliding_waypoints_lfd,
+                    ee=r.ee.colliding_waypoints,
+                    clr=r.ee.min_clearance_m,
+                    goal=r.goal.error_m,
+                    wall=r.timing.wall_time_s,
+                    pen=r.fitness.terms_final["obsavo"],
                     ik=r.get("ik_max_error_m", 0.0),
                 )
             )
             if kw.get("space", "cartesian") == "cartesian":
-                res[name][-1]["f_exec"] = r["fitness_executed"]
+                res[name][-1]["f_exec"] = r.fitness.executed
     return res
 
 
@@ -261,10 +261,10 @@ def speed(robot, mpg, n_rep, seed):
     hybrid = LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES)  # the default: short swarm + L-BFGS-B polish
     seeds = iter(range(seed, seed + 10 * n_rep))
     hyb_w, hyb_c, hyb = C.clock_median(lambda: hybrid.plan(PAPER_QUERY, seed=next(seeds)), n_rep)
-    opt_w = float(np.median([p.report["optimizer_time_s"] for p in plans]))
+    opt_w = float(np.median([p.report.timing.optimizer_time_s for p in plans]))
     obj, mod = objective_for(robot, mpg, PAPER_QUERY, PAPER_OBSTACLES)
     f_zero = float(obj(mod.encode_zero()[None])[0])
-    f_ref = plans[-1].report["fitness_initial"]
+    f_ref = plans[-1].report.fitness.initial
     assert np.isclose(f_zero, f_ref, rtol=1e-12), (f_zero, f_ref)
     S, n_calls = 100, 201
     rng = np.random.default_rng(seed)
@@ -308,14 +308,14 @@ def speed(robot, mpg, n_rep, seed):
         ours_f=float(np.median([r.fun for r in res])),
         pys_f=float(np.median([r[1] for r in pys])),
         pys_hist=pys[0][2],
-        plan_f=float(np.median([p.report["fitness_final"] for p in plans])),
-        walls=[p.report["wall_time_s"] for p in plans],
+        plan_f=float(np.median([p.report.fitness.final for p in plans])),
+        walls=[p.report.timing.wall_time_s for p in plans],
         n_calls=n_calls,
         D=mod.n_params,
         v_max=v_max,
         sigma=planner.init_sigma,
         hybrid=(hyb_w, hyb_c),
-        hybrid_f=float(np.median([p.report["fitness_final"] for p in hyb])),
+        hybrid_f=float(np.median([p.report.fitness.final for p in hyb])),
     )
 
 
@@ -329,7 +329,7 @@ def quality(robot, mpg, query, obstacles, parameterization, seed=0):
     r = PSO(100, 200, seed=seed, v_max=v_max_for(robot, mpg, query, obstacles)).minimize(
         obj, mod.encode_zero(), planner.init_sigma, initial=mod.encode_zero()[None]
     )
-    assert np.isclose(r.fun, p.report["fitness_final"], rtol=1e-9), (r.fun, p.report["fitness_final"])
+    assert np.isclose(r.fun, p.report.fitness.final, rtol=1e-9), (r.fun, p.report.fitness.final)
     t0 = time.perf_counter()
     best = slsqp_reference(P_lfd, mod, obstacles, [mod.encode_zero(), r.x])
     dt = time.perf_counter() - t0
@@ -481,7 +481,7 @@ def main(argv=None) -> int:
     )
     out.append(
         "\nPer scene (default planner). `IK error` = worst distance between an adapted waypoint and "
-        "the end effector the IK reached (``report['ik_max_error_m']``); `residual` = penetration left in "
+        "the end effector the IK reached (``report.ee.ik_max_error_m``); `residual` = penetration left in "
         "the R + R_safe zone by the swarm (graded term / 1000 x 1 cm):\n"
     )
     d = rob["PSO, rbf, graded (default)"]
@@ -560,13 +560,13 @@ def main(argv=None) -> int:
     f_rbf = np.array([r["f1"] for r in rob["PSO, rbf, graded (default)"]])
     f_raw = np.array([r["f1"] for r in rob["PSO, raw, graded"]])
     pr_rbf = np.array(
-        [LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES).plan(PAPER_QUERY, seed=s).report["fitness_final"] for s in seeds]
+        [LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES).plan(PAPER_QUERY, seed=s).report.fitness.final for s in seeds]
     )
     pr_raw = np.array(
         [
             LfdPsoPlanner(robot, mpg, PAPER_OBSTACLES, parameterization="raw")
             .plan(PAPER_QUERY, seed=s)
-            .report["fitness_final"]
+            .report.fitness.final
             for s in seeds
         ]
     )

@@ -170,7 +170,7 @@ def run_ours(robot, mpg, query, obstacles, kwargs, P_lfd, dt):
     m = metrics(p.ee, P_lfd, query, obstacles, dt)
     m["time"], m["wall"] = cpu, wall
     # Cross-check: our metric should be the planner's own end-effector verdict (noted if not).
-    m["agrees"] = m["ok"] == p.report.get("ee_collision_free", m["ok"])
+    m["agrees"] = m["ok"] == (m["ok"] if p.report.ee is None else p.report.ee.collision_free)
     return m, p
 
 
@@ -395,7 +395,7 @@ def main(argv=None) -> int:
     if disagree:
         out.append(
             f"\n**Note:** this script's end-effector verdict differs from the planner's "
-            f"`report['ee_collision_free']` in {len(disagree)} case(s): {disagree}.\n"
+            f"`report.ee.collision_free` in {len(disagree)} case(s): {disagree}.\n"
         )
     if not args.no_png:
         out.append(f"\n![paper scene]({plot_paper_scene(s0, args.out).name})\n")

@@ -136,17 +136,17 @@ def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iteration
     w, c, plan = C.clock(lambda: planner.plan(query, seed=seed))
     del planner.scene.penetration
     Q = np.concatenate(rec.sample)
-    times, floors = [(w, c, plan.report["optimizer_time_s"])], []
+    times, floors = [(w, c, plan.report.timing.optimizer_time_s)], []
     for k in range(1, repeat):
         floors.append(floor_cost(planner.scene, Q, 3))
         w, c, p = C.clock(lambda k=k: planner.plan(query, seed=seed + k))
-        times.append((w, c, p.report["optimizer_time_s"]))
+        times.append((w, c, p.report.timing.optimizer_time_s))
     fl = floor_cost(planner.scene, Q, 5)
     for key in ("floor_w", "floor_c"):
         fl[key] = float(np.median([f[key] for f in floors] + [fl[key]]))
     r = plan.report
     N = len(plan.t)
-    n_cfg = r["n_evaluations"] * (N - 2)
+    n_cfg = r.fitness.n_evaluations * (N - 2)
     # + the LfD clear check and the report (before, after, executed)
     assert n_cfg + 4 * (N - 2) == rec.n_configs, (n_cfg, rec.n_configs)
     t = np.median(np.array(times), axis=0)
@@ -160,14 +160,14 @@ def speed_case(label, robot, mpg, query, obstacles, r_safe, particles, iteration
         opt=t[2],
         repeat=repeat,
         pen_time=rec.time,
-        n_eval=r["n_evaluations"],
+        n_eval=r.fitness.n_evaluations,
         n_cfg=n_cfg,
         free=plan.collision_free,
-        f0=r["fitness_initial"],
-        f1=r["fitness_final"],
-        arm_lfd=r["arm_colliding_waypoints_lfd"],
-        arm=r["arm_colliding_waypoints"],
-        d_min=r["arm_min_distance_m"],
+        f0=r.fitness.initial,
+        f1=r.fitness.final,
+        arm_lfd=r.arm.colliding_waypoints_lfd,
+        arm=r.arm.colliding_waypoints,
+        d_min=r.arm.min_distance_m,
         **fl,
     )
 
@@ -194,16 +194,16 @@ def _plan_scene(job):
         free=plan.collision_free,
         wall=w,
         cpu=c,
-        arm_lfd=r["arm_colliding_waypoints_lfd"],
-        arm=r["arm_colliding_waypoints"],
-        sub=r["arm_colliding_substeps"],
-        d_min=r["arm_min_distance_m"],
+        arm_lfd=r.arm.colliding_waypoints_lfd,
+        arm=r.arm.colliding_waypoints,
+        sub=r.arm.colliding_substeps,
+        d_min=r.arm.min_distance_m,
         d_lfd=lfd["min_distance"],
-        f0=r["fitness_initial"],
-        f1=r["fitness_final"],
-        pen=r["terms_final"]["obsavo"],
-        jl=r["terms_final"].get("joint_limits", 0.0),
-        k_sub=r["arm_substeps_per_segment"],
+        f0=r.fitness.initial,
+        f1=r.fitness.final,
+        pen=r.fitness.terms_final["obsavo"],
+        jl=r.fitness.terms_final.get("joint_limits", 0.0),
+        k_sub=r.arm.substeps_per_segment,
         O=len(obstacles),
     )
 

@@ -164,21 +164,22 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
     else:
         q_lfd = robot.angles(plan.q_lfd)
         r = verdict(robot, checker, robot.angles(plan.q), goal, q_lfd, dt)
-        srch = plan.report.get("search") or {}
+        srch = plan.report.search
+        stages = () if srch is None else srch.stages
         tried = ", ".join(
-            f"{s['stage']} {s['time_s']:.1f} s ({sum(c['clear'] for c in s['candidates'])}/{len(s['candidates'])})"
-            + (f" {s['rrt_connect_checks']} RRT checks" if "rrt_connect_checks" in s else "")
-            for s in srch.get("stages", [])
+            f"{s.stage} {s.time_s:.1f} s ({sum(c['clear'] for c in s.candidates)}/{len(s.candidates)})"
+            + (f" {s.rrt_connect_checks} RRT checks" if s.rrt_connect_checks is not None else "")
+            for s in stages
         )
-        won = [c for s in srch.get("stages", []) for c in s["candidates"] if c["clear"]]
+        won = [c for s in stages for c in s.candidates if c["clear"]]
         r.update(
             method=OURS,
             cpu=cpu,
             polish_fraction=won[-1].get("polish_fraction") if won else None,
-            stage=plan.report.get("result_stage"),
-            seed_name=plan.report.get("result_seed"),
-            search=(tried or "not run") + (", time limit reached" if srch.get("timed_out") else ""),
-            lfd_depth=srch.get("lfd_depth_m"),
+            stage=plan.report.result_stage,
+            seed_name=plan.report.result_seed,
+            search=(tried or "not run") + (", time limit reached" if srch is not None and srch.timed_out else ""),
+            lfd_depth=None if srch is None else srch.lfd_depth_m,
         )
         rows.append(r)
     t = np.linspace(0.0, T_DEMO, N_DEMO)

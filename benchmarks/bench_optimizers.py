@@ -1,6 +1,6 @@
 """Optimizers on the same fitness and the same evaluation budget, paper arm, random scenes.
 
-Every method minimizes the planner's own objective (``planner._fitness``, ``planner._modification``,
+Every method minimizes the planner's own objective (``planner.problem(...)``: its fitness and modification,
 ``Fitness.objective``: exactly what :meth:`LfdPsoPlanner.plan` hands its swarm) with the budget of
 the paper, 100 particles x (200 + 1) generations = 20,100 evaluations, in Cartesian space (the paper:
 end-effector path vs spheres) and in joint space (whole arm, Coal distances):
@@ -10,7 +10,7 @@ end-effector path vs spheres) and in joint space (whole arm, Coal distances):
 * ours hybrid: ``LfdPsoPlanner.plan`` at the planner defaults (PSO 20 x 10 seeded with the zero
   modification, then the polish on the analytic gradient: Gauss-Newton, and L-BFGS-B on raw joint
   waypoints), and with ``polish="lbfgsb"`` (L-BFGS-B in every phase) or ``"chomp"``; its wall time is
-  the swarm + polish stages of ``report["stages"]``, its evaluations those of every stage (far below the
+  the swarm + polish stages of ``report.stages``, its evaluations those of every stage (far below the
   others' budget), and its result the executed trajectory of the plan;
 * pyswarms ``GlobalBestPSO`` at the settings of its README (c1 0.5, c2 0.3, w 0.9), first exactly as
   documented (no ``init_pos``: particles start at U(0, 1), initial velocities U(0, 1)), then with
@@ -180,7 +180,7 @@ def _run_hybrid(mode, scene_i, seed, polish=True):
     plan = planner.plan(sc.query, seed=seed)
     rep = plan.report
     P_mod = plan.ee - plan.ee_lfd if mode == "cartesian" else plan.q - plan.q_lfd
-    return P_mod, float(rep["optimizer_time_s"]), int(rep["n_evaluations"])
+    return P_mod, float(rep.timing.optimizer_time_s), int(rep.fitness.n_evaluations)
 
 
 def convergence(mode, scene_i=0, seed=0) -> dict:
@@ -199,14 +199,14 @@ def convergence(mode, scene_i=0, seed=0) -> dict:
     robot, _, mpg = C.learned(ROBOT)
     sc = CFG["scenes"][mode][scene_i]
     plan = LfdPsoPlanner(robot, mpg, sc.obstacles, space=mode, r_safe=sc.r_safe).plan(sc.query, seed=seed)
-    st = {s_["stage"]: s_ for s_ in plan.report["stages"]}
-    t_sw = st["swarm"]["time_s"]
-    h = plan.fitness[: st["swarm"]["n_evaluations"] // 20]  # the swarm's history (init + 10 iterations)
+    st = {s_.stage: s_ for s_ in plan.report.stages}
+    t_sw = st["swarm"].time_s
+    h = plan.fitness[: st["swarm"].n_evaluations // 20]  # the swarm's history (init + 10 iterations)
     ht = list(np.linspace(0, t_sw, len(h)))
     hf = list(h)
     if "polish" in st:
-        ht.append(t_sw + st["polish"]["time_s"])
-        hf.append(plan.report["fitness_final"])
+        ht.append(t_sw + st["polish"].time_s)
+        hf.append(plan.report.fitness.final)
     return dict(swarm=(ts, fs), hybrid=(ht, hf))
 
 

@@ -7,8 +7,8 @@ scenes as ``bench_optimizers``; Panda: r 3-6 cm, R_safe 1 cm). Every method goes
 
 * ours hybrid: ``LfdPsoPlanner(space="joint")`` at its defaults (PSO 20 x 10, then the polish on the
   analytic gradient: Gauss-Newton in the RBF parameterization, L-BFGS-B on the raw waypoints; RBF, graded
-  penalty), seed 0; planning time = ``plan.report["wall_time_s"]`` (GPR prediction, swarm, polish,
-  checks); the per-stage evaluations and times come from ``plan.report["stages"]``;
+  penalty), seed 0; planning time = ``plan.report.timing.wall_time_s`` (GPR prediction, swarm, polish,
+  checks); the per-stage evaluations and times come from ``plan.report.stages``;
 * ours hybrid with ``polish="lbfgsb"`` (L-BFGS-B in both phases: the default before Gauss-Newton), on
   the same scenes and seed, for the ratio of the two polishes within one run;
 * ours swarm only: ``polish=False`` (the paper's PSO, 100 x 200), seed 0;
@@ -145,23 +145,23 @@ def run_robot(name: str, n_scenes: int, seed: int, quick: bool, timeout: float, 
                 warnings.simplefilter("ignore", ExtrapolationWarning)
                 plan = planner.plan(sc.query, seed=0)
             rep = plan.report
-            st = {s_["stage"]: s_ for s_ in rep["stages"]}
+            st = {s_.stage: s_ for s_ in rep.stages}
             rows.append(
                 dict(
                     robot=name,
                     scene=sc.index,
                     method=label,
-                    fitness=rep["fitness_final"],
-                    result_stage=rep["result_stage"],
-                    n_evaluations=rep["n_evaluations"],
+                    fitness=rep.fitness.final,
+                    result_stage=rep.result_stage,
+                    n_evaluations=rep.fitness.n_evaluations,
                     own_check=bool(plan.collision_free),
                     **{
-                        f"{k}_{f}": st[k][f]
+                        f"{k}_{f}": getattr(st[k], f)
                         for k in ("swarm", "polish")
                         if k in st
                         for f in ("time_s", "n_evaluations")
                     },
-                    **metrics(robot, checker, sc, plan.t, plan.q, rep["wall_time_s"]),
+                    **metrics(robot, checker, sc, plan.t, plan.q, rep.timing.wall_time_s),
                 )
             )
         # OMPL, as users run it and strict.

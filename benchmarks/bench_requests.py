@@ -11,7 +11,7 @@ Three parts, public API only, every result checked by Pinocchio's FK on a fresh 
    plan must either succeed (goal within 1 mm and 0.01 rad, arm clear) or say ``success=False`` with
    its gap; a request refused before planning (``UnreachableError``/``InfeasibleError``, one line)
    is counted apart. A *silent miss* is a plan that says success and is not (FK or clearance).
-   Timed: the goal refinement (``report["goal_ik"]``), the IK that replaces the raw generalized
+   Timed: the goal refinement (``report.goal.ik``), the IK that replaces the raw generalized
    goal configuration, in CPU time of the process (the target) and wall time: on a machine whose
    2 cores run a dozen processes the wall time measures the queue, not the refinement.
 2. **Starts.** 20 random starts whose end effector lies within 10 cm of the home's, to one position
@@ -133,12 +133,12 @@ def pose_goals(n: int, seed: int):
             silent=plan.success and not truly,
             dp=dp,
             dr=dr,
-            ik_ms=1000 * plan.report["goal_ik"]["time_s"],
-            ik_cpu_ms=1000 * plan.report["goal_ik"]["cpu_time_s"],
-            gen_dp=plan.report["goal_ik"]["generalized_goal_position_error_m"],
-            gen_dr=plan.report["goal_ik"]["generalized_goal_orientation_error_rad"],
-            attempts=plan.report["goal_ik"]["attempts"],
-            wall=plan.report["wall_time_s"],
+            ik_ms=1000 * plan.report.goal.ik["time_s"],
+            ik_cpu_ms=1000 * plan.report.goal.ik["cpu_time_s"],
+            gen_dp=plan.report.goal.ik["generalized_goal_position_error_m"],
+            gen_dr=plan.report.goal.ik["generalized_goal_orientation_error_rad"],
+            attempts=plan.report.goal.ik["attempts"],
+            wall=plan.report.timing.wall_time_s,
             failures="; ".join(plan.failures),
         )
         outcomes.append(rec)

@@ -69,8 +69,8 @@ def main() -> None:
             plan = LfdPsoPlanner(robot, model, obstacles, space="joint", search=not args.no_search).plan(query, seed=0)
             dt = time.perf_counter() - t1
             r = plan.report
-            row += [plan.success, plan.collision_free, 1000 * r["arm_min_distance_m"], dt]
-            stages.setdefault(model.n_samples_, []).append(r["result_stage"])
+            row += [plan.success, plan.collision_free, 1000 * r.arm.min_distance_m, dt]
+            stages.setdefault(model.n_samples_, []).append(r.result_stage)
         rows.append(row)
     print(
         f"| scene | 50: success | 50: clear | 50: min distance (mm) | 50: plan (s) | {n_auto}: success | "

@@ -12,7 +12,7 @@ run both:
 * robot DOF: paper arm (3), UR5 (6), Panda (7), joint space, whole-arm distances; each robot on its own
   scene (``harness.make_scene``), so this mixes DOF with link count and geometry.
 
-Plan time is ``plan.report["wall_time_s"]`` (prediction, swarm and the final checks), the median of
+Plan time is ``plan.report.timing.wall_time_s`` (prediction, swarm and the final checks), the median of
 ``--repeats`` seeds. The exponent is the slope of ``np.polyfit(log x, log t, 1)``.
 
 Usage::
@@ -44,8 +44,8 @@ def plan_time(robot, mpg, query, obstacles, r_safe, space, repeats, **kw) -> tup
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             plan = planner.plan(query, seed=s)
-        wall.append(plan.report["wall_time_s"])
-        opt.append(plan.report["optimizer_time_s"])
+        wall.append(plan.report.timing.wall_time_s)
+        opt.append(plan.report.timing.optimizer_time_s)
     return float(np.median(wall)), float(np.median(opt))
 
 

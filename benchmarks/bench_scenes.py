@@ -195,12 +195,12 @@ def _report(args) -> None:
         for seed in range(args.repeats):
             plan = planner.plan(QUERY, seed=seed)
             r = plan.report
-            times.append(r["wall_time_s"])
+            times.append(r.timing.wall_time_s)
             clear.append(plan.collision_free)
             print(
                 f"| {seed} | {plan.collision_free} | "
-                f"{r['arm_colliding_waypoints']} / {r['arm_colliding_substeps']} | "
-                f"{r['arm_substeps_per_segment']} | {r['arm_min_distance_m']:.4f} | {r['wall_time_s']:.1f} |"
+                f"{r.arm.colliding_waypoints} / {r.arm.colliding_substeps} | "
+                f"{r.arm.substeps_per_segment} | {r.arm.min_distance_m:.4f} | {r.timing.wall_time_s:.1f} |"
             )
     setting = f"{planner.optimizer.n_particles} particles x {planner.optimizer.iterations} iterations"
     print(

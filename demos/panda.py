@@ -46,9 +46,9 @@ def main(argv=None) -> int:
     save_paper_figures(plan, out, unit="cm")
     r = plan.report
     print(
-        f"Panda, joint space, {len(obstacles)} spheres: fitness {r['fitness_initial']:.4g} -> "
-        f"{r['fitness_final']:.4g}, arm waypoints in collision {r['arm_colliding_waypoints_lfd']} -> "
-        f"{r['arm_colliding_waypoints']}, collision_free={plan.collision_free}, {r['wall_time_s']:.2f} s"
+        f"Panda, joint space, {len(obstacles)} spheres: fitness {r.fitness.initial:.4g} -> "
+        f"{r.fitness.final:.4g}, arm waypoints in collision {r.arm.colliding_waypoints_lfd} -> "
+        f"{r.arm.colliding_waypoints}, collision_free={plan.collision_free}, {r.timing.wall_time_s:.2f} s"
     )
     if not args.no_html:
         print(f"wrote {plan.to_html(out / 'scene.html')}")

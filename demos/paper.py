@@ -33,19 +33,19 @@ def row(label: str, plan) -> dict:
     r = plan.report
     return {
         "run": label,
-        "eq14_initial_cm": r["paper_fitness_initial"],
-        "eq14_final_cm": r["paper_fitness_final"],
-        "reduction": r["paper_fitness_initial"] / max(r["paper_fitness_final"], 1e-12),
-        "optimized_initial": r["fitness_initial"],
-        "optimized_final": r["fitness_final"],
-        "ee_colliding_lfd": r.get("ee_colliding_waypoints_lfd"),
-        "ee_colliding": r.get("ee_colliding_waypoints"),
-        "ee_free_substeps": r["ee_collision_free"],
-        "arm_colliding_lfd": r.get("arm_colliding_waypoints_lfd"),
-        "arm_colliding": r.get("arm_colliding_waypoints"),
-        "arm_free": r.get("arm_collision_free"),
-        "goal_error_mm": r["goal_error_m"] * 1000,
-        "wall_s": r["wall_time_s"],
+        "eq14_initial_cm": r.fitness.paper_initial,
+        "eq14_final_cm": r.fitness.paper_final,
+        "reduction": r.fitness.paper_initial / max(r.fitness.paper_final, 1e-12),
+        "optimized_initial": r.fitness.initial,
+        "optimized_final": r.fitness.final,
+        "ee_colliding_lfd": r.ee.colliding_waypoints_lfd,
+        "ee_colliding": r.ee.colliding_waypoints,
+        "ee_free_substeps": r.ee.collision_free,
+        "arm_colliding_lfd": getattr(r.arm, "colliding_waypoints_lfd", None),  # None: no link geometry
+        "arm_colliding": getattr(r.arm, "colliding_waypoints", None),
+        "arm_free": getattr(r.arm, "collision_free", None),
+        "goal_error_mm": r.goal.error_m * 1000,
+        "wall_s": r.timing.wall_time_s,
     }
 
 

@@ -127,7 +127,7 @@ def test_arm_27_goals_demonstrate_and_plan(name):
     # The goal error is MPG's generalization from 27 demonstrations: 4 mm median on the xarm7, 11 mm on
     # the Kinova, whose default home (neutral clipped into the limits) sits on three joint limits, so
     # that the goal-to-angles map switches joints on and off the limits (not smooth).
-    assert plan.report["goal_error_m"] < 0.03
+    assert plan.report.goal.error_m < 0.03
 
 
 # ---------------------------------------------------------------- IK: not converged vs unreachable

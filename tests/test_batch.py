@@ -61,7 +61,7 @@ def assert_same_plan(a, b):
         assert x.dtype == y.dtype and x.shape == y.shape and np.array_equal(x, y), k
     assert a.obstacles == b.obstacles
     assert a.collision_free == b.collision_free
-    assert a.report["settings"] == b.report["settings"]
+    assert a.report.settings == b.report.settings
 
 
 def write_jsonl(path, rows):
@@ -285,7 +285,7 @@ def test_a_model_file_is_shipped_to_the_workers(client, tmp_path, mpg):
     for p in problems:
         assert results[p["id"]].ok, results[p["id"]].error
         assert_same_plan(results[p["id"]].plan, serial(p))
-        assert results[p["id"]].plan.report["inputs_sha256"]["model"]
+        assert results[p["id"]].plan.report.inputs_sha256["model"]
     # A damaged model file fails its problems only, with the file named (not the worker's temp file).
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip archive")
@@ -309,7 +309,7 @@ def test_scene_files_are_read_on_the_client(client, tmp_path):
     (r,) = plan_batch([problem(d)], client=client)
     assert r.ok, r.error
     assert_same_plan(r.plan, serial(d))
-    assert [o["type"] for o in r.plan.report["obstacles"]] == ["Sphere", "Box"]
+    assert [o["type"] for o in r.plan.report.obstacles] == ["Sphere", "Box"]
 
 
 def test_run_batch_resumes_and_replans_what_changed(client, tmp_path):
@@ -394,9 +394,9 @@ def test_resume_replans_when_a_file_that_a_scene_or_a_urdf_names_changed(client,
     out = tmp_path / "out"
     s = run_batch(src, out, client=client)
     assert (s.n_ok, s.n_error, s.n_skipped) == (2, 0, 0), s.errors
-    files = Plan.load(out / "urdf.npz").report["inputs_sha256"]["files"]
+    files = Plan.load(out / "urdf.npz").report.inputs_sha256["files"]
     assert set(files) == {str(urdf.resolve()), str(base.resolve())}
-    assert set(Plan.load(out / "scene.npz").report["inputs_sha256"]["files"]) == {str(mesh.resolve())}
+    assert set(Plan.load(out / "scene.npz").report.inputs_sha256["files"]) == {str(mesh.resolve())}
     s = run_batch(src, out, client=client)
     assert (s.n_ok, s.n_skipped) == (0, 2)
 
@@ -407,7 +407,7 @@ def test_resume_replans_when_a_file_that_a_scene_or_a_urdf_names_changed(client,
     s = run_batch(src, out, client=client)
     assert (s.n_ok, s.n_skipped) == (1, 1) and records(out)[-1]["id"] == "urdf"
     plan = Plan.load(out / "urdf.npz")
-    assert plan.report["inputs_sha256"]["files"][str(base.resolve())] != files[str(base.resolve())]
+    assert plan.report.inputs_sha256["files"][str(base.resolve())] != files[str(base.resolve())]
     urdf.write_text(urdf.read_text() + "<!-- edited -->\n")  # the URDF itself
     s = run_batch(src, out, client=client)
     assert (s.n_ok, s.n_skipped) == (1, 1) and records(out)[-1]["id"] == "urdf"

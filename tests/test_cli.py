@@ -231,9 +231,9 @@ def test_summary_of_a_cartesian_plan_says_the_arm_is_not_clear_and_suggests_join
     verdict = r.stdout.splitlines()[2]
     plan = Plan.load(out)
     # The verdict follows the report, which follows the exact checks (tested elsewhere).
-    assert plan.report["ee_collision_free"] and not plan.report["arm_collision_free"]
+    assert plan.report.ee.collision_free and not plan.report.arm.collision_free
     assert verdict.startswith("NOT collision-free: end effector clear; whole arm NOT clear")
-    assert f"{plan.report['arm_colliding_waypoints']} of 50 waypoints" in verdict
+    assert f"{plan.report.arm.colliding_waypoints} of 50 waypoints" in verdict
     assert "--space joint" in verdict
     # The LfD's eq. (14) fitness; the goal configuration's IK refinement (to ~1e-8 m) moves it by ~0.01.
     eq14 = float(r.stdout.split("eq. (14) fitness (the paper's, cm) ")[1].split(" ->")[0])
@@ -287,6 +287,7 @@ def test_help_gives_units_and_defaults():
 def test_summary_says_higher_when_the_papers_fitness_rose():
     from types import SimpleNamespace
 
+    from lfdpso_pin import PlanReport
     from lfdpso_pin.cli import summary
 
     report = {
@@ -300,9 +301,11 @@ def test_summary_says_higher_when_the_papers_fitness_rose():
         "position_tol": 1e-3,
         "wall_time_s": 0.1,
     }
-    plan = SimpleNamespace(report=report, collision_free=True, success=True, failures=[], t=np.zeros(50))
+    plan = SimpleNamespace(
+        report=PlanReport.from_dict(report), collision_free=True, success=True, failures=[], t=np.zeros(50)
+    )
     assert "5041.36 -> 13189.18 (2.6x higher)" in summary(plan)
-    report["paper_fitness_final"] = 504.136
+    plan.report = PlanReport.from_dict({**report, "paper_fitness_final": 504.136})
     assert "(10.0x lower)" in summary(plan)
 
 
@@ -373,6 +376,7 @@ def test_fit_auto_keeps_the_generalizer_with_the_smaller_leave_one_out_error(tmp
 def test_summary_says_more_waypoints_would_help_when_only_sub_steps_touch():
     from types import SimpleNamespace
 
+    from lfdpso_pin import PlanReport
     from lfdpso_pin.cli import summary
 
     report = {
@@ -388,12 +392,17 @@ def test_summary_says_more_waypoints_would_help_when_only_sub_steps_touch():
         "wall_time_s": 0.1,
     }
     plan = SimpleNamespace(
-        report=report, collision_free=False, success=False, failures=["whole arm in contact"], t=np.zeros(50)
+        report=PlanReport.from_dict(report),
+        collision_free=False,
+        success=False,
+        failures=["whole arm in contact"],
+        t=np.zeros(50),
     )
     verdict = summary(plan).splitlines()[1]  # the line after the verdict of success
     assert "0 of 50 waypoints and 7 sub-steps in contact (min distance -3.2 mm)" in verdict
     assert "more waypoints would help" in verdict and "--samples 150" in verdict
-    report["arm_colliding_waypoints"] = 2  # a waypoint touches: more of them would not be the remedy
+    # a waypoint touches: more of them would not be the remedy
+    plan.report = PlanReport.from_dict({**report, "arm_colliding_waypoints": 2})
     assert "more waypoints" not in summary(plan)
 
 

@@ -119,12 +119,29 @@ def test_plan_load_keeps_a_stored_verdict(plan_file, tmp_path, verdict):
         (dict(report=np.array("[" * 100_000 + "]" * 100_000)), "nested deeper"),
         (dict(report=np.array('{"wall_time_s": ' + "9" * 5000 + "}")), None),  # past Python's int-digit limit
         (dict(report=np.array(5.0)), "expected JSON text"),
+        (dict(report=np.array('{"stages": 5}')), "report key 'stages': expected a JSON array, got int"),
+        (dict(report=np.array('{"stages": [1]}')), "report key 'stages': expected a JSON object, got int"),
+        (dict(report=np.array('{"search": "rrt"}')), "report key 'search': expected a JSON object, got str"),
         (dict(q=np.array([["a", "b"], ["c", "d"]])), "must be numeric"),
         (dict(q=np.zeros((2, 3), dtype=complex)), "must be numeric"),
         (dict(t=None), "missing t"),
         (dict(fitness=np.array([np.nan])), "NaN"),
     ],
-    ids=["list", "string", "null", "deep", "huge-int", "number", "text-q", "complex-q", "no-t", "nan"],
+    ids=[
+        "list",
+        "string",
+        "null",
+        "deep",
+        "huge-int",
+        "number",
+        "stages-number",
+        "stage-number",
+        "search-string",
+        "text-q",
+        "complex-q",
+        "no-t",
+        "nan",
+    ],
 )
 def test_plan_load_raises_only_lfdpso_errors(plan_file, tmp_path, changes, match):
     # Item 9: each of these raised a TypeError, RecursionError or ValueError with a traceback.
@@ -134,12 +151,12 @@ def test_plan_load_raises_only_lfdpso_errors(plan_file, tmp_path, changes, match
     except LfdPsoError as exc:
         assert "\n" not in str(exc) and (match is None or match in str(exc)), str(exc)
     else:  # the huge integer reads as a (finite or infinite) float: the plan loads
-        assert match is None and isinstance(plan.report["wall_time_s"], float)
+        assert match is None and isinstance(plan.report.timing.wall_time_s, float)
 
 
 def test_plan_load_reads_a_huge_report_integer_as_a_float(plan_file, tmp_path):
     path = _rewrite(plan_file, tmp_path / "p.npz", report=np.array('{"n": ' + "1" * 400 + "}"))
-    assert Plan.load(path).report["n"] == float("1" * 400)
+    assert Plan.load(path).report.extra["n"] == float("1" * 400)
 
 
 # ------------------------------------------------------------------------------ npz

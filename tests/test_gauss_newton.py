@@ -278,22 +278,19 @@ def gn_and_lbfgsb(arm, mpg):
 
 def test_planner_gauss_newton_plan_is_clear_and_as_good(arm, mpg, gn_and_lbfgsb, coal_clearance):
     gn, lb = gn_and_lbfgsb["gauss-newton"], gn_and_lbfgsb["lbfgsb"]
-    assert gn.success and gn.report["polish"] == "gauss-newton"
+    assert gn.success and gn.report.planner.polish == "gauss-newton"
     assert coal_clearance(arm, gn.q, PAPER_OBSTACLES, 20) > 0.0
-    polish_stage = [s for s in gn.report["stages"] if s["stage"] == "polish"][0]
-    assert polish_stage["method"] == "gauss-newton" and polish_stage["accepted"]
-    assert set(polish_stage["stop_phases"].values()) <= {"converged", "optimizer", "line_search", "max_iter"}
+    polish_stage = [s for s in gn.report.stages if s.stage == "polish"][0]
+    assert polish_stage.method == "gauss-newton" and polish_stage.accepted
+    assert set(polish_stage.stop_phases.values()) <= {"converged", "optimizer", "line_search", "max_iter"}
     # The two methods stop at different points of one basin; on bench_planners' 20 + 20 scenes the
     # ratio of final fitnesses (Gauss-Newton / L-BFGS-B) had median <= 1 and its worst scenes within
     # 30 %, so 10 % on the paper scene says "not worse" without betting on which is better.
-    assert gn.report["fitness_final"] <= 1.1 * lb.report["fitness_final"]
+    assert gn.report.fitness.final <= 1.1 * lb.report.fitness.final
     # fewer evaluations: the point of the method
-    n = {
-        k: sum(s["n_evaluations"] for s in p.report["stages"] if s["stage"] == "polish")
-        for k, p in gn_and_lbfgsb.items()
-    }
+    n = {k: sum(s.n_evaluations for s in p.report.stages if s.stage == "polish") for k, p in gn_and_lbfgsb.items()}
     assert n["gauss-newton"] < n["lbfgsb"]
-    assert polish_stage["method_phases"] == {"swarm": "gauss-newton", "raw": "lbfgsb"}
+    assert polish_stage.method_phases == {"swarm": "gauss-newton", "raw": "lbfgsb"}
 
 
 def test_planner_gauss_newton_same_seed_same_plan(arm, mpg, gn_and_lbfgsb):
@@ -304,7 +301,7 @@ def test_planner_gauss_newton_same_seed_same_plan(arm, mpg, gn_and_lbfgsb):
 
 def test_gauss_newton_in_cartesian_space_is_clear(arm, mpg):
     plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="cartesian", polish="gauss-newton").plan(PAPER_QUERY, seed=0)
-    assert plan.report["ee_collision_free"] and plan.report["result_stage"] == "polish"
+    assert plan.report.ee.collision_free and plan.report.result_stage == "polish"
 
 
 def test_default_polish_is_gauss_newton_in_joint_space_only(arm, mpg):

@@ -116,21 +116,21 @@ def test_pose_goal_is_reached_by_independent_fk(panda, panda_mpg, far_sphere, tm
     dp, dr = gap(panda, plan.q[-1], goal)
     assert plan.success and dp <= 1e-3 and dr <= 0.01
     r = plan.report
-    assert r["goal"]["type"] == "pose" and r["goal_position_error_m"] == pytest.approx(dp, abs=1e-12)
-    assert r["goal_orientation_error_rad"] == pytest.approx(dr, abs=1e-9)
+    assert r.goal.target["type"] == "pose" and r.goal.position_error_m == pytest.approx(dp, abs=1e-12)
+    assert r.goal.orientation_error_rad == pytest.approx(dr, abs=1e-9)
     # the generalizer alone (no orientation in its queries) was far off; the refinement closed the gap
-    assert r["goal_ik"]["generalized_goal_orientation_error_rad"] > 0.1
+    assert r.goal.ik["generalized_goal_orientation_error_rad"] > 0.1
     np.testing.assert_array_equal(plan.q[0], panda.q_ref)
     np.testing.assert_allclose(plan.query, goal.translation)
     loaded = Plan.load(plan.save(tmp_path / "p.npz"))
-    assert loaded.success and loaded.report["goal"] == r["goal"]
+    assert loaded.success and loaded.report.goal.target == r.goal.target
     assert "SUCCESS" in repr(loaded)
 
 
 def test_position_goal_is_reached(panda, panda_mpg, far_sphere):
     plan = LfdPsoPlanner(panda, panda_mpg, far_sphere, space="joint").plan([0.55, 0.15, 0.35])
     dp = np.linalg.norm(fresh_fk(panda, plan.q[-1]).translation - [0.55, 0.15, 0.35])
-    assert plan.success and dp <= 1e-3 and plan.report["goal_orientation_error_rad"] is None
+    assert plan.success and dp <= 1e-3 and plan.report.goal.orientation_error_rad is None
 
 
 @pytest.mark.filterwarnings("ignore::lfdpso_pin.ExtrapolationWarning")  # the Panda's home is outside its grid
@@ -138,8 +138,8 @@ def test_configuration_goal_is_used_as_given(panda, panda_mpg, far_sphere):
     q_goal = panda.q_ref + np.array([0.3, 0.2, -0.1, 0.3, 0.0, -0.2, 0.1]) * 0.5
     plan = LfdPsoPlanner(panda, panda_mpg, far_sphere, space="joint").plan(ConfigurationGoal(q_goal))
     np.testing.assert_array_equal(plan.q[-1], q_goal)
-    assert plan.success and plan.report["goal_ik"]["method"] == "given"
-    assert plan.report["goal_joint_error_rad"] == 0.0
+    assert plan.success and plan.report.goal.ik["method"] == "given"
+    assert plan.report.goal.joint_error_rad == 0.0
 
 
 def test_cartesian_space_refuses_pose_and_configuration_goals(arm, mpg):
@@ -195,7 +195,7 @@ def test_bad_start_is_one_line(arm, mpg):
 # ---------------------------------------------------------------------------- the verdict
 def test_a_plan_in_contact_is_not_a_success_and_says_why(arm, mpg, tmp_path):
     plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, polish=False, particles=2, iterations=1).plan(PAPER_QUERY)
-    assert not plan.report["ee_collision_free"]  # the paper scene's LfD runs through a sphere
+    assert not plan.report.ee.collision_free  # the paper scene's LfD runs through a sphere
     assert not plan.success and plan.failures == ["end effector in contact"]
     assert "FAILED: end effector in contact" in repr(plan)
     assert not Plan.load(plan.save(tmp_path / "p")).success
@@ -374,7 +374,7 @@ def test_pose_model_plans_pose_and_position_goals(panda, twisted_demos, far_sphe
     goal = pin.SE3(demos.goal_rotations[k], demos.goal_poses[k, :3])
     plan = planner.plan(goal)
     dp, dr = gap(panda, plan.q[-1], goal)
-    assert plan.success and dp <= 1e-3 and dr <= 0.01 and len(plan.report["generalizer_query"]) == 6
+    assert plan.success and dp <= 1e-3 and dr <= 0.01 and len(plan.report.goal.generalizer_query) == 6
     assert planner.plan(demos.goal_poses[k, :3] + [0.02, 0.0, 0.0]).success  # a position goal
     # saved and loaded: the same predictions, bit for bit; the file keeps the kind and the reference
     loaded = MPG.load(model.save(tmp_path / "m.npz"))

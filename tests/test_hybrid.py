@@ -20,25 +20,25 @@ def hybrid_joint(arm, mpg):
 
 def test_stages_are_reported_and_sum_up(hybrid_joint):
     r = hybrid_joint.report
-    assert [s["stage"] for s in r["stages"]] == ["lfd", "swarm", "polish"]
-    assert r["result_stage"] in ("swarm", "polish") and r["lfd_clear"] is False
-    assert r["n_evaluations"] == sum(s["n_evaluations"] for s in r["stages"])
-    assert r["stages"][1]["n_evaluations"] == 20 * 11  # the short swarm, 20 x (10 + 1)
-    assert sum(s["time_s"] for s in r["stages"]) <= r["wall_time_s"]
+    assert [s.stage for s in r.stages] == ["lfd", "swarm", "polish"]
+    assert r.result_stage in ("swarm", "polish") and r.lfd_clear is False
+    assert r.fitness.n_evaluations == sum(s.n_evaluations for s in r.stages)
+    assert r.stages[1].n_evaluations == 20 * 11  # the short swarm, 20 x (10 + 1)
+    assert sum(s.time_s for s in r.stages) <= r.timing.wall_time_s
     assert hybrid_joint.collision_free
-    assert r["fitness_final"] <= r["stages"][1]["fitness"]  # the polish never makes it worse
-    polish = r["stages"][2]
+    assert r.fitness.final <= r.stages[1].fitness  # the polish never makes it worse
+    polish = r.stages[2]
     reasons = {"converged", "optimizer", "line_search", "max_iter"}
-    assert set(polish["stop_phases"]) == {"swarm", "raw"} and set(polish["stop_phases"].values()) <= reasons
-    assert polish["stop"] == polish["stop_phases"]["raw"]
-    assert polish["converged"] == (polish["stop"] != "max_iter")
+    assert set(polish.stop_phases) == {"swarm", "raw"} and set(polish.stop_phases.values()) <= reasons
+    assert polish.stop == polish.stop_phases["raw"]
+    assert polish.converged == (polish.stop != "max_iter")
 
 
 def test_polish_beats_the_short_swarm_on_the_paper_scene(hybrid_joint, arm, mpg):
     """The polish of the paper scene ends below the swarm it started from (an honest win, not a tie)."""
     r = hybrid_joint.report
-    assert r["result_stage"] == "polish" and r["stages"][2]["accepted"]
-    assert r["fitness_final"] < 0.5 * r["stages"][1]["fitness"]
+    assert r.result_stage == "polish" and r.stages[2].accepted
+    assert r.fitness.final < 0.5 * r.stages[1].fitness
 
 
 def test_lfd_already_clear_returns_at_once(arm, mpg):
@@ -46,14 +46,14 @@ def test_lfd_already_clear_returns_at_once(arm, mpg):
     for space in ("cartesian", "joint"):
         plan = LfdPsoPlanner(arm, mpg, far, space=space).plan(PAPER_QUERY)
         r = plan.report
-        assert r["result_stage"] == "lfd" and r["lfd_clear"] and [s["stage"] for s in r["stages"]] == ["lfd"]
+        assert r.result_stage == "lfd" and r.lfd_clear and [s.stage for s in r.stages] == ["lfd"]
         np.testing.assert_array_equal(plan.q, plan.q_lfd)
-        assert plan.collision_free and r["fitness_final"] == r["fitness_initial"]
+        assert plan.collision_free and r.fitness.final == r.fitness.initial
 
 
 def test_joint_space_without_obstacles_returns_the_lfd(arm, mpg):
     plan = LfdPsoPlanner(arm, mpg, [], space="joint").plan(PAPER_QUERY)
-    assert plan.report["result_stage"] == "lfd" and plan.collision_free
+    assert plan.report.result_stage == "lfd" and plan.collision_free
     np.testing.assert_array_equal(plan.q, plan.q_lfd)
 
 
@@ -73,7 +73,7 @@ def test_never_worse_than_the_lfd(arm, mpg, space):
         )  # a wild initial swarm: random particles are worse than x0
         for seed in range(8):
             r = planner.plan(PAPER_QUERY, seed=seed).report
-            assert r["fitness_final"] <= r["fitness_initial"], (polish, seed)
+            assert r.fitness.final <= r.fitness.initial, (polish, seed)
 
 
 def test_far_tiny_obstacle_does_not_change_the_plan(arm, mpg):
@@ -84,7 +84,7 @@ def test_far_tiny_obstacle_does_not_change_the_plan(arm, mpg):
     )
     a, b = base.plan(PAPER_QUERY), more.plan(PAPER_QUERY)
     np.testing.assert_array_equal(a.q, b.q)
-    assert a.report["fitness_final"] == b.report["fitness_final"]
+    assert a.report.fitness.final == b.report.fitness.final
 
 
 def test_polish_setting_is_checked(arm, mpg):
@@ -125,7 +125,7 @@ def test_joint_hybrid_same_seed_same_plan(arm, mpg, hybrid_joint):
     for p in (a, b):
         np.testing.assert_array_equal(p.q, hybrid_joint.q)
         np.testing.assert_array_equal(p.fitness, hybrid_joint.fitness)
-    assert a.report["stages"][2]["n_evaluations"] == hybrid_joint.report["stages"][2]["n_evaluations"]
+    assert a.report.stages[2].n_evaluations == hybrid_joint.report.stages[2].n_evaluations
 
 
 def test_polish_options_are_checked(arm, mpg):

@@ -349,7 +349,7 @@ def test_cli_plans_with_a_moveit_scene_and_keeps_the_names(tmp_path, capsys):
     args = ["plan", "--scene", str(tmp_path / "far.yaml"), "--space", "joint", "--query", "0.12", "-0.04", "0.04"]
     assert main([*args, "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]) == 0
     plan = Plan.load(out)
-    assert [(o["type"], o["name"]) for o in plan.report["obstacles"]] == [("Cylinder", "can/0"), ("Box", "can/1")]
+    assert [(o["type"], o["name"]) for o in plan.report.obstacles] == [("Cylinder", "can/0"), ("Box", "can/1")]
     assert [o.name for o in plan.obstacles] == ["can/0", "can/1"]
     capsys.readouterr()
 
@@ -375,8 +375,8 @@ def test_cli_request_gives_start_and_goal(tmp_path, capsys):
     args += ["--space", "joint", "--out", str(out), "--no-progress", "--particles", "4", "--iterations", "2"]
     assert main(args) == 0
     plan = Plan.load(out)
-    np.testing.assert_allclose(plan.report["settings"]["goal_config"], goal)
-    np.testing.assert_allclose(plan.report["settings"]["start"], start)
+    np.testing.assert_allclose(plan.report.settings["goal_config"], goal)
+    np.testing.assert_allclose(plan.report.settings["start"], start)
     np.testing.assert_allclose(plan.q[0], start)
     np.testing.assert_allclose(plan.q[-1], goal, atol=1e-9)
     capsys.readouterr()

@@ -60,8 +60,10 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
+        {"report", "problem"},
         {"plans"},
-        {"plan_report", "stages"},
+        {"plan_report"},
+        {"stages"},
         {"planner"},
         {"spacetime"},
         {"reactive"},
@@ -131,6 +133,64 @@ def test_no_module_over_600_lines_and_no_mixins():
     for m in MODULES:
         lines = _source(m).read_text().count("\n")
         assert lines <= 650, f"{m} has {lines} lines (~600 at most: split it by concept)"
+
+
+def _mixins(sources: dict | None = None) -> list[str]:
+    """The classes made of mixins, as "module.Class: why", in ``sources`` (module -> code; default the package's).
+
+    A class is composed of mixins when two or more of its bases are classes of the package (a class spread
+    over files), or when a base of the package calls itself one ("Mixin of ..." in its docstring). One
+    package base is inheritance (``Term``, ``MPG``): its subclasses are whole classes of their own.
+    """
+    sources = {m: _source(m).read_text() for m in MODULES} if sources is None else sources
+    classes = {m: [n for n in ast.walk(ast.parse(code)) if isinstance(n, ast.ClassDef)] for m, code in sources.items()}
+    docs = {c.name: (ast.get_docstring(c) or "").lower() for cs in classes.values() for c in cs}
+    out = []
+    for m, cs in classes.items():
+        for c in cs:
+            ours = [
+                b for b in (b.id if isinstance(b, ast.Name) else getattr(b, "attr", "") for b in c.bases) if b in docs
+            ]
+            if len(ours) >= 2:
+                out.append(f"{m}.{c.name}: bases {', '.join(ours)}")
+            out += [f"{m}.{c.name}: base {b} is a mixin" for b in ours if docs[b].startswith("mixin")]
+            if docs[c.name].startswith("mixin"):
+                out.append(f"{m}.{c.name}: a mixin")
+    return out
+
+
+# world/ (CollisionScene(BroadPhase, PathChecks), Robot(InverseKinematics)) is restructured on a branch of
+# its own, concurrently with the planner's: its mixins are tracked by the strict xfail below until it lands.
+_MIXINS_PENDING = ("world.",)
+
+
+def test_no_class_is_made_of_mixins():
+    # A class lives in one file; one that grows delegates to objects it owns (composition).
+    found = [m for m in _mixins() if not m.startswith(_MIXINS_PENDING)]
+    assert not found, found
+    code = "\n".join(_source(m).read_text() for m in MODULES)
+    names = {n.name for n in ast.walk(ast.parse(code)) if isinstance(n, ast.ClassDef)}
+    assert not names & {"PlannerStages", "PlanReports"}  # the planner's former mixins, now objects it owns
+
+
+@pytest.mark.xfail(reason="world/ is restructured on a branch of its own", strict=True)
+def test_no_class_of_world_is_made_of_mixins():
+    found = [m for m in _mixins() if m.startswith(_MIXINS_PENDING)]
+    assert not found, found
+
+
+def test_the_mixin_check_can_fail():
+    parts = (
+        'class A:\n    """Mixin of C."""\n\n\nclass B:\n    """A base."""\n\n\n'
+        "class D(A):\n    pass\n\n\nclass E(B):\n    pass\n"
+    )
+    host = "from .parts import A, B\n\n\nclass C(A, B):\n    pass\n"
+    assert _mixins({"x.parts": parts, "x.host": host}) == [
+        "x.parts.A: a mixin",
+        "x.parts.D: base A is a mixin",
+        "x.host.C: bases A, B",
+        "x.host.C: base A is a mixin",
+    ]
 
 
 @pytest.mark.parametrize("module", MODULES)

@@ -107,12 +107,13 @@ def test_plan_round_trip_every_field(plan, robot, tmp_path):
         assert b.dtype == np.float64 and np.array_equal(np.asarray(a, dtype=float), b), k
     assert loaded.obstacles == plan.obstacles  # typed, rebuilt from the report's scene entries
     assert loaded.collision_free is plan.collision_free
-    # The report goes through JSON: same keys, same values (floats exactly, nested dicts too).
-    assert loaded.report == json.loads(json.dumps(plan.report))
-    assert loaded.report.keys() == plan.report.keys()
-    for k in ("fitness_initial", "fitness_final", "goal_error_m", "wall_time_s"):
-        assert loaded.report[k] == plan.report[k]
-    assert loaded.report["terms_final"] == plan.report["terms_final"]
+    # The report goes through JSON: the same typed report, and the same flat object (floats exactly,
+    # nested dicts too).
+    assert loaded.report == plan.report
+    assert loaded.report.to_dict() == json.loads(json.dumps(plan.report.to_dict()))
+    assert loaded.report.fitness == plan.report.fitness and loaded.report.timing == plan.report.timing
+    assert loaded.report.goal.error_m == plan.report.goal.error_m
+    assert loaded.report.fitness.terms_final == plan.report.fitness.terms_final
     assert loaded.robot is robot
     assert Plan.load(path).robot is None
     # Saving the loaded plan again writes the same content.
@@ -126,7 +127,7 @@ def test_plan_file_holds_no_pickle(plan, tmp_path):
     path = plan.save(tmp_path / "plan.npz")
     with np.load(path, allow_pickle=False) as z:
         assert all(z[k].dtype.kind != "O" for k in z.files)
-        assert json.loads(str(z["report"])) == json.loads(json.dumps(plan.report))
+        assert json.loads(str(z["report"])) == json.loads(json.dumps(plan.report.to_dict()))
 
 
 def test_plan_arrays_are_what_was_planned(plan, robot, tmp_path):
@@ -134,7 +135,7 @@ def test_plan_arrays_are_what_was_planned(plan, robot, tmp_path):
     loaded = Plan.load(plan.save(tmp_path / "plan.npz"))
     np.testing.assert_allclose(robot.fk_batch(loaded.q), loaded.ee, atol=1e-12)
     assert np.array_equal(loaded.spheres, OBSTACLES) and np.array_equal(loaded.query, QUERY)
-    assert loaded.fitness.shape == (5,) and loaded.fitness[-1] == loaded.report["fitness_final"]
+    assert loaded.fitness.shape == (5,) and loaded.fitness[-1] == loaded.report.fitness.final
 
 
 # ---------------------------------------------------------------------------- refused files
@@ -264,7 +265,7 @@ def test_plan_report_with_every_obstacle_type_round_trips(arm, mpg, tmp_path):
     plan = LfdPsoPlanner(arm, mpg, obstacles, space="joint", particles=4, iterations=2).plan([0.12, -0.04, 0.04])
     loaded = Plan.load(plan.save(tmp_path / "p.npz"))
     assert loaded.report == plan.report
-    assert [o["type"] for o in loaded.report["obstacles"]] == ["Sphere", "Box", "Capsule", "Cylinder"]
+    assert [o["type"] for o in loaded.report.obstacles] == ["Sphere", "Box", "Capsule", "Cylinder"]
     assert loaded.obstacles == obstacles and loaded.obstacles[3].name == "can"
 
 

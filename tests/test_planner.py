@@ -37,7 +37,7 @@ def test_paper_scenario_targets(arm, paper_plan):
     assert np.linalg.norm(plan.ee[-1] - PAPER_QUERY) < 1e-3
     assert plan.fitness[0] / plan.fitness[-1] >= 20
     # the paper's own measure (eq. 14, binary) on the executed end-effector path
-    assert plan.report["paper_fitness_initial"] / plan.report["paper_fitness_final"] >= 20
+    assert plan.report.fitness.paper_initial / plan.report.fitness.paper_final >= 20
 
 
 def test_fitness_initial_matches_hand_computation(paper_plan):
@@ -48,8 +48,8 @@ def test_fitness_initial_matches_hand_computation(paper_plan):
     clear = ee_clearance(paper_plan.ee_lfd[1:-1])
     count = (clear < R_SAFE).sum()
     depth = np.maximum(0, R_SAFE - clear).sum() / 0.01
-    np.testing.assert_allclose(paper_plan.report["paper_fitness_initial"], 10 * acc + 1000 * count, rtol=1e-9)
-    np.testing.assert_allclose(paper_plan.report["fitness_initial"], 10 * acc + 1000 * count + 1000 * depth, rtol=1e-9)
+    np.testing.assert_allclose(paper_plan.report.fitness.paper_initial, 10 * acc + 1000 * count, rtol=1e-9)
+    np.testing.assert_allclose(paper_plan.report.fitness.initial, 10 * acc + 1000 * count + 1000 * depth, rtol=1e-9)
 
 
 def test_binary_penalty_counts_waypoints(arm, mpg):
@@ -57,14 +57,14 @@ def test_binary_penalty_counts_waypoints(arm, mpg):
     P = plan.ee_lfd / 0.01
     count = (ee_clearance(plan.ee_lfd[1:-1]) < R_SAFE).sum()
     expected = 10 * np.abs(P[2:] - 2 * P[1:-1] + P[:-2]).sum() + 1000 * count
-    np.testing.assert_allclose(plan.report["fitness_initial"], expected, rtol=1e-9)
+    np.testing.assert_allclose(plan.report.fitness.initial, expected, rtol=1e-9)
 
 
 def test_history_and_endpoints(arm, mpg, paper_plan):
     h = paper_plan.fitness
     # the hybrid's history: the swarm's best after init and each of its 10 iterations, then the polish
     assert h.shape in ((11,), (12,)) and np.all(np.diff(h) <= 0)
-    assert h[-1] == paper_plan.report["fitness_final"]
+    assert h[-1] == paper_plan.report.fitness.final
     np.testing.assert_array_equal(paper_plan.ee[0], paper_plan.ee_lfd[0])
     np.testing.assert_array_equal(paper_plan.q[0], paper_plan.q_lfd[0])
     t, q = mpg.predict(PAPER_QUERY)
@@ -87,7 +87,7 @@ def test_same_seed_same_plan(arm, mpg):
 
 def test_joint_space_is_whole_arm_collision_free(arm, mpg, coal_clearance):
     plan = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint", particles=60, iterations=120).plan(PAPER_QUERY)
-    assert plan.report["arm_colliding_waypoints_lfd"] > 0
+    assert plan.report.arm.colliding_waypoints_lfd > 0
     np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
     assert np.all(plan.q >= arm.lower) and np.all(plan.q <= arm.upper)
     # brute force, independent of the library: Coal distances of every link to every sphere,
@@ -139,10 +139,10 @@ def test_obstacles_are_read_only_and_with_obstacles_replans_against_the_new_scen
     assert planner.obstacles == () and len(new.obstacles) == 1
     plan = new.plan(PAPER_QUERY)
     # The verdict is the new scene's: the LfD runs through the sphere (the end effector is at its centre).
-    assert plan.report["arm_colliding_waypoints_lfd"] > 0
+    assert plan.report.arm.colliding_waypoints_lfd > 0
     # Independent check of the result: the end effector's distance to the sphere centre, at every waypoint.
     d_ee = np.linalg.norm(plan.ee - moved[0, :3], axis=1).min() - moved[0, 3]
-    assert plan.collision_free == (plan.report["arm_min_distance_m"] >= 0)
+    assert plan.collision_free == (plan.report.arm.min_distance_m >= 0)
     assert not plan.collision_free or d_ee > 0
     with pytest.raises(LfdPsoError, match="Cartesian space"):
         LfdPsoPlanner(arm, mpg, []).with_obstacles([Box([0, 0, 0], [0.01, 0.01, 0.01])])

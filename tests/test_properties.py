@@ -273,6 +273,6 @@ def test_cartesian_plan_never_collision_free_with_a_waypoint_inside(robot, mpg, 
     plan = LfdPsoPlanner(robot, mpg, obstacles, particles=5, iterations=2).plan([0.12, -0.04, 0.04], seed=seed)
     d = np.linalg.norm(plan.ee[:, None, :] - obstacles[None, :, :3], axis=2) - obstacles[None, :, 3]
     if np.any(d < 0.0):
-        assert not plan.collision_free and not plan.report["ee_collision_free"]
+        assert not plan.collision_free and not plan.report.ee.collision_free
     if plan.collision_free:
         assert np.all(d >= 0.0)

@@ -349,7 +349,7 @@ def test_plan_with_tiny_or_zero_r_safe_finishes(tmp_path, r_safe):
     r = run(*PLAN, "--r-safe", r_safe, "--out", str(tmp_path / "p.npz"))
     assert r.returncode == 0, r.stderr
     rep = Plan.load(tmp_path / "p.npz").report
-    assert rep["arm_substeps_capped"] is True
+    assert rep.arm.substeps_capped is True
 
 
 def test_too_many_particles_refused_before_any_work(spies_planner):
@@ -483,7 +483,7 @@ def _four_threads_plan(planner, keys, rounds=5):
     for p in plans:
         assert np.array_equal(p.q, ref.q) and np.array_equal(p.fitness, ref.fitness)
         for key in keys:
-            assert p.report[key] == ref.report[key], key
+            assert p.report.to_dict()[key] == ref.report.to_dict()[key], key
 
 
 def test_one_planner_four_threads_cartesian(robot, mpg):
@@ -630,7 +630,7 @@ def test_urdf_without_collision_geometry_plans_in_cartesian_space(tmp_path, mpg)
     urdf.write_text(text)
     bare = Robot.from_urdf(urdf, "end_effector", q_ref=load_robot("paper-arm").q_ref)
     plan = small_planner(bare, mpg).plan(QUERY)
-    assert plan.q.shape == (50, 3) and "arm_collision_free" not in plan.report
+    assert plan.q.shape == (50, 3) and plan.report.arm is None
     # speed (#13.8): joint space without obstacles returns the LfD plan; with obstacles it needs geometry.
     with pytest.raises(LfdPsoError, match="joint space needs a robot with collision geometry"):
         small_planner(bare, mpg, space="joint")

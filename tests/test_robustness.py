@@ -641,7 +641,7 @@ def test_planner_bad_settings_before_building_the_scene(robot, mpg, monkeypatch,
 
 def test_planner_zero_weight_is_allowed(robot, mpg):
     planner = LfdPsoPlanner(robot, mpg, OBSTACLES, weights={"minmod": 0.0}, particles=4, iterations=1)
-    assert planner.plan(QUERY).report["terms_final"]["minmod"] == 0.0
+    assert planner.plan(QUERY).report.fitness.terms_final["minmod"] == 0.0
 
 
 def test_planner_bad_robot_or_generalizer(robot, mpg):

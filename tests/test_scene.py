@@ -298,10 +298,10 @@ def test_joint_plan_around_mesh_and_cloud_reloads(arm, mpg, files, tmp_path):
     planner = LfdPsoPlanner(arm, mpg, obstacles, space="joint", particles=50, iterations=60)
     assert planner.scene.check_path(q_lfd)["collision_free"] is False  # the LfD runs through them
     plan = planner.plan(PAPER_QUERY, seed=0)
-    assert plan.collision_free and plan.report["arm_colliding_substeps"] == 0
+    assert plan.collision_free and plan.report.arm.colliding_substeps == 0
     # the saved plan records the scene: it reloads, and checks the same
     path = plan.save(tmp_path / "plan.npz")
-    back = load_scene(Plan.load(path).report["obstacles"])
+    back = load_scene(Plan.load(path).report.obstacles)
     assert [type(o) for o in back] == [Mesh, PointCloud]
     again = CollisionScene(arm, back, r_safe=planner.r_safe).check_path(arm.angles(plan.q))
     assert again["collision_free"]
@@ -373,7 +373,7 @@ def test_cli_plan_with_scene_and_obstacle(tmp_path, capsys, files):
     assert len(err.strip().splitlines()) == 1 and "--space joint" in err and "Mesh" in err
     assert main([*args, "--space", "joint"]) == 0
     plan = Plan.load(tmp_path / "p.npz")
-    assert [o["type"] for o in plan.report["obstacles"]] == ["Sphere", "Mesh"]
+    assert [o["type"] for o in plan.report.obstacles] == ["Sphere", "Mesh"]
 
 
 @pytest.mark.parametrize("fname", ["cube.obj", "cube.stl"])

@@ -89,25 +89,25 @@ def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing, mon
     mpg, query, _ = swing
     wall = _wall()
     local = LfdPsoPlanner(panda, mpg, [wall], space="joint", search=False).plan(query, seed=0)
-    assert not local.collision_free and local.report["search"] is None
+    assert not local.collision_free and local.report.search is None
     assert _independent_contacts(panda, wall, local.q) > 0
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
     assert plan.collision_free
     assert _independent_contacts(panda, wall, plan.q) == 0
     rep = plan.report
-    assert rep["result_stage"] in search.SEARCH_STAGES
-    assert rep["search"]["stage"] == rep["result_stage"]
-    assert rep["result_seed"] == rep["search"]["seed"] and rep["result_seed"] != "lfd"
+    assert rep.result_stage in search.SEARCH_STAGES
+    assert rep.search.stage == rep.result_stage
+    assert rep.result_seed == rep.search.seed and rep.result_seed != "lfd"
     depth = _independent_depth(panda, wall, panda.angles(plan.q_lfd))
     assert 0.05 < depth < 0.1
-    assert rep["search"]["lfd_depth_m"] == pytest.approx(depth, abs=1e-6)
-    names = [s["stage"] for s in rep["stages"]]
+    assert rep.search.lfd_depth_m == pytest.approx(depth, abs=1e-6)
+    names = [s.stage for s in rep.stages]
     try:
         import ompl  # noqa: F401
     except ImportError:
         first_depth = 1.0  # no sampling seed: the hybrid runs first anyway
     if first_depth is None:  # far from feasible: the sampling seed alone, no hybrid
-        assert rep["search"]["first"] and names == ["lfd", "sampling-seed"]
+        assert rep.search.first and names == ["lfd", "sampling-seed"]
     else:  # the stages before the search are recorded as before, the search's after them
         assert names[:3] == ["lfd", "swarm", "polish"] and names[3] in search.SEARCH_STAGES
 
@@ -124,11 +124,11 @@ def test_when_the_first_sampling_seed_finds_nothing_the_hybrid_then_the_other_st
     monkeypatch.setattr(search, "_rrt_connect", no_path)
     wall = _wall()
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
-    names = [s["stage"] for s in plan.report["stages"]]
+    names = [s.stage for s in plan.report.stages]
     assert names[:4] == ["lfd", "sampling-seed", "swarm", "polish"]
     assert "sampling-seed" not in names[4:] and names[4] == "via-point"
-    assert [s["stage"] for s in plan.report["search"]["stages"]] == names[1:2] + names[4:]
-    assert plan.report["search"]["first"] is True
+    assert [s.stage for s in plan.report.search.stages] == names[1:2] + names[4:]
+    assert plan.report.search.first is True
     assert plan.collision_free == (_independent_contacts(panda, wall, plan.q) == 0)
     # Endpoints fixed: start and goal configuration of the LfD.
     np.testing.assert_array_equal(plan.q[[0, -1]], plan.q_lfd[[0, -1]])
@@ -139,7 +139,7 @@ def test_same_seed_same_search_plan(panda, swing):
     planner = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60)
     a, b = planner.plan(query, seed=3), planner.plan(query, seed=3)
     np.testing.assert_array_equal(a.q, b.q)
-    assert a.report["result_seed"] == b.report["result_seed"]
+    assert a.report.result_seed == b.report.result_seed
 
 
 def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
@@ -151,15 +151,15 @@ def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
     monkeypatch.setattr("lfdpso_pin.planning.stages.global_search", boom)  # the planner's global search stage
     far = Box.from_size([-0.6, -0.6, 0.2], (0.1, 0.1, 0.1))  # behind the robot, far from the swing
     plan = LfdPsoPlanner(panda, mpg, [far], space="joint").plan(query, seed=0)
-    assert plan.collision_free and plan.report["result_stage"] == "lfd" and plan.report["result_seed"] == "lfd"
+    assert plan.collision_free and plan.report.result_stage == "lfd" and plan.report.result_seed == "lfd"
 
 
 def test_a_spent_time_limit_stops_the_search_and_says_so(panda, swing):
     mpg, query, _ = swing
     plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=1e-6).plan(query, seed=0)
     assert not plan.collision_free  # no silent success: the hybrid's plan, reported as in contact
-    assert plan.report["search"]["timed_out"] and plan.report["search"]["seed"] is None
-    assert plan.report["result_seed"] == "lfd"
+    assert plan.report.search.timed_out and plan.report.search.seed is None
+    assert plan.report.result_seed == "lfd"
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
@@ -190,8 +190,8 @@ def test_sampling_seed_alone_clears_the_wall(panda, swing, monkeypatch):
     monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
     wall = _wall()
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
-    assert plan.collision_free and plan.report["result_stage"] == "sampling-seed"
-    assert plan.report["result_seed"] == "rrt-connect"
+    assert plan.collision_free and plan.report.result_stage == "sampling-seed"
+    assert plan.report.result_seed == "rrt-connect"
     assert _independent_contacts(panda, wall, plan.q) == 0
 
 
@@ -210,8 +210,8 @@ def test_without_ompl_the_sampling_seed_is_skipped_with_a_reason(panda, swing, m
     mpg, query, _ = swing
     plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60).plan(query, seed=0)
     assert not plan.collision_free
-    (rec,) = plan.report["search"]["stages"]
-    assert "OMPL" in rec["skipped"] and "lfdpso_pin[ompl]" in rec["skipped"]
+    (rec,) = plan.report.search.stages
+    assert "OMPL" in rec.skipped and "lfdpso_pin[ompl]" in rec.skipped
 
 
 def test_time_limit_reaches_the_planner_from_the_cli_and_a_batch_line():
@@ -315,13 +315,13 @@ def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkey
     monkeypatch.setattr(search, "_rrt_connect", spy)
     planner = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60)
     plan = planner.plan(query, seed=0)
-    assert plan.collision_free and plan.report["result_stage"] == "sampling-seed"
+    assert plan.collision_free and plan.report.result_stage == "sampling-seed"
     V = seen[0]
     assert V is not None and len(V) >= 2
     d = planner.scene.distances(V[1:-1]).min() if len(V) > 2 else np.inf
     assert d >= planner.r_safe + SAMPLING_MARGIN - 1e-9
-    (rec,) = plan.report["search"]["stages"]
-    assert rec["motion_step_rad"] > 0 and rec["candidates"][-1]["polish_fraction"] in (1.0, *search.POLISH_FRACTIONS)
+    (rec,) = plan.report.search.stages
+    assert rec.motion_step_rad > 0 and rec.candidates[-1]["polish_fraction"] in (1.0, *search.POLISH_FRACTIONS)
 
 
 def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(panda, swing, monkeypatch):
@@ -337,10 +337,10 @@ def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(pand
     mpg, query, _ = swing
     wall = _wall()
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=0.05).plan(query, seed=0)
-    hybrid_s = sum(s["time_s"] for s in plan.report["stages"] if s["stage"] in ("lfd", "swarm", "polish"))
+    hybrid_s = sum(s.time_s for s in plan.report.stages if s.stage in ("lfd", "swarm", "polish"))
     assert hybrid_s > 0.05
-    stages = plan.report["search"]["stages"]
-    assert stages and stages[0]["stage"] == search.SEARCH_STAGES[0]
+    stages = plan.report.search.stages
+    assert stages and stages[0].stage == search.SEARCH_STAGES[0]
     assert plan.collision_free == (_independent_contacts(panda, wall, plan.q) == 0)
 
 

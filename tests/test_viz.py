@@ -25,7 +25,7 @@ import psutil
 import pytest
 import umsgpack
 
-from lfdpso_pin import plot, viz
+from lfdpso_pin import PlanReport, plot, viz
 from lfdpso_pin.demonstrations import min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
@@ -382,13 +382,15 @@ def test_export_legend_and_title(exported, paper_plan):
 
 def test_legend_verdict_title_and_loop_from_the_plan(paper, servers, tmp_path):
     plan = make_plan(paper)
-    plan.report = {
-        "space": "cartesian",
-        "ee_collision_free": True,
-        "ee_min_clearance_m": 7.3e-4,
-        "arm_collision_free": False,
-        "arm_colliding_waypoints": 3,
-    }
+    plan.report = PlanReport.from_dict(
+        {
+            "space": "cartesian",
+            "ee_collision_free": True,
+            "ee_min_clearance_m": 7.3e-4,
+            "arm_collision_free": False,
+            "arm_colliding_waypoints": 3,
+        }
+    )
     html = viz.plan_to_html(plan, paper, tmp_path / "v.html", title="A <b> & c", loop=True).read_text("utf-8")
     assert "A &lt;b&gt; &amp; c" in html  # escaped
     assert "end effector: clear, min clearance 0.73 mm" in html
@@ -474,14 +476,16 @@ def test_plan_to_html_via_plan_and_options(paper, paper_plan, servers, tmp_path)
 
 
 def test_boxes_and_capsules_from_the_report(paper, tmp_path):
-    """Plan.obstacles holds spheres; boxes and capsules come from report["obstacles"]."""
+    """Plan.obstacles holds spheres; boxes and capsules come from report.obstacles."""
     plan = make_plan(paper)
-    plan.report = {
-        "obstacles": [
-            {"type": "Box", "center": [0.10, -0.02, -0.14], "half_extents": [0.01, 0.02, 0.03]},
-            {"type": "Capsule", "a": [0.12, 0.02, 0.0], "b": [0.14, 0.02, 0.0], "radius": 0.005},
-        ]
-    }
+    plan.report = PlanReport.from_dict(
+        {
+            "obstacles": [
+                {"type": "Box", "center": [0.10, -0.02, -0.14], "half_extents": [0.01, 0.02, 0.03]},
+                {"type": "Capsule", "a": [0.12, 0.02, 0.0], "b": [0.14, 0.02, 0.0], "radius": 0.005},
+            ]
+        }
+    )
     cmds = decode_commands(
         viz.plan_to_html(plan, paper, tmp_path / "b.html", center=False, root_transform=np.eye(4)).read_text(
             encoding="utf-8"
@@ -682,7 +686,9 @@ def detour_plan(paper):
     plan.ee = plan.ee_lfd + np.outer(0.03 * np.sin(np.pi * s) ** 2, [0.0, -1.0, 0.0])
     mid = plan.ee_lfd[len(s) // 2]
     plan.obstacles = np.array([[*mid, 0.02]])
-    plan.report = {"r_safe": 0.001, "arm_colliding_waypoints_lfd": 12, "arm_colliding_waypoints": 3}
+    plan.report = PlanReport.from_dict(
+        {"r_safe": 0.001, "arm_colliding_waypoints_lfd": 12, "arm_colliding_waypoints": 3}
+    )
     return plan
 
 
@@ -788,7 +794,7 @@ def test_cylinders_cones_names_and_a_camera_on_the_whole_scene(paper, tmp_path):
         Box([0.6, 0.5, 0.4], [0.05, 0.05, 0.05], name="far"),
     ]
     plan = make_plan(paper)
-    plan.report = {"obstacles": [obstacle_to_dict(o) for o in solids]}
+    plan.report = PlanReport.from_dict({"obstacles": [obstacle_to_dict(o) for o in solids]})
     path = viz.plan_to_html(plan, paper, tmp_path / "c.html", center=False, root_transform=np.eye(4))
     html = path.read_text(encoding="utf-8")
     cmds = decode_commands(html)
