@@ -406,24 +406,29 @@ def test_the_committed_tables_are_what_the_committed_code_prints(tmp_path):
     assert not problems, "\n".join(problems) + "\nrun make demo, then python benchmarks/readme_tables.py"
 
 
-def test_the_report_keys_the_docs_read_are_in_a_plans_report():
-    """`plan.report["key"]` as the docs write it (a Motion's report aside: its keys are its own)."""
+def test_the_report_fields_the_docs_read_are_in_a_plans_report():
+    """`plan.report.a.b` as the docs write it (a Motion's `report["..."]` aside: its keys are its own)."""
     from lfdpso_pin import MPG, LfdPsoPlanner, Sphere, load_robot, make_demonstrations
     from lfdpso_pin.paper import PAPER_QUERY
+    from lfdpso_pin.planning.report import SearchReport
 
-    keys = {k for text in TEXT.values() for k in re.findall(r'report\["(\w+)"\]', text)} - {"stop_clear"}
-    assert {"collision_free", "result_stage", "search"} <= keys
+    paths = {m.rstrip(".") for text in TEXT.values() for m in re.findall(r"(?<!\w)report((?:\.\w+)+)", text)}
+    assert {".collision_free", ".result_stage", ".search", ".goal.position_error_m"} <= paths
     robot = load_robot("paper-arm")
     demos = make_demonstrations(robot)
     planner = LfdPsoPlanner(robot, MPG().fit(None, demos), [Sphere((0.15, -0.01, -0.05), 0.04)], space="joint")
     report = planner.plan(PAPER_QUERY, seed=0).report
     missing = []
-    for key in sorted(keys):
-        try:
-            report[key]
-        except KeyError:
-            missing.append(key)
-    assert not missing, f"the docs read report keys a plan does not have: {missing}"
+    for path in sorted(paths):
+        obj = report
+        for name in path.strip(".").split("."):
+            if obj is None:  # a record the plan does not have (the search did not run): check its class
+                obj = SearchReport
+            if not hasattr(obj, name) and name not in getattr(obj, "__dataclass_fields__", {}):
+                missing.append(path)
+                break
+            obj = getattr(obj, name, None)
+    assert not missing, f"the docs read report fields a plan does not have: {missing}"
 
 
 def test_every_repository_file_the_docs_name_exists():
