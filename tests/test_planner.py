@@ -218,6 +218,23 @@ def test_scene_and_polish_settings_are_read_only_all_the_way_down(arm, mpg):
     assert planner.polish_space == "both" and planner.with_obstacles([]).polish_options == {}
 
 
+def test_polish_settings_are_constructor_arguments_checked_up_front(arm, mpg):
+    """They are read-only once built, so the constructor takes them; bad ones are one line before any work."""
+    from lfdpso_pin.paper import PAPER_OBSTACLES
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint", polish_space="raw", polish_options={"tol": 0.1})
+    assert planner.polish_space == "raw" and planner.polish_options == {"tol": 0.1}
+    assert planner.with_obstacles([]).polish_options == {"tol": 0.1}
+    for kwargs, match in (
+        ({"polish_space": "all"}, "polish_space must be"),
+        ({"polish_options": {"tolerance": 1}}, "unknown keyword 'tolerance'"),
+        ({"polish_options": {"bounds": None}}, "unknown keyword 'bounds'"),
+        ({"polish_options": [("tol", 1)]}, "must be a dict"),
+    ):
+        with pytest.raises(LfdPsoError, match=match):
+            LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint", **kwargs)
+
+
 def test_memory_check_counts_the_generalizers_waypoints(arm, demos, monkeypatch):
     """A model predicting 150 waypoints on the paper's 50-sample grid was checked as 50 waypoints (``t_``)."""
     from lfdpso_pin import MPG

@@ -99,6 +99,11 @@ class LfdPsoPlanner:
     polish_buffer : float, optional
         Extra obstacle margin (m) of the polish's surrogate, so that its optimum lies strictly
         outside ``R_safe``; default ``r_safe / 2``.
+    polish_space : {"both", "swarm", "raw"}
+        What the polish moves: the swarm's parameters, the raw waypoints, or both in turn (joint
+        space; see :meth:`lfdpso_pin.planning.stages.PolishStage.run`).
+    polish_options : dict, optional
+        Keywords of :func:`lfdpso_pin.polish.polish` for both phases (``tol``, ``max_iter``, ``smooth``, ...).
     penalty : {"graded", "binary"}
         ``"binary"`` is the paper's delta of eq. (13) alone: 1 per obstacle and waypoint inside
         ``R + r_safe``. ``"graded"`` (default) adds the penetration depth
@@ -159,6 +164,8 @@ class LfdPsoPlanner:
         iterations: int | None = None,
         polish: bool | str = True,
         polish_buffer: float | None = None,
+        polish_space: str = "both",
+        polish_options: dict | None = None,
         penalty: str = "graded",
         parameterization: str = "rbf",
         n_basis: int = 10,
@@ -184,8 +191,10 @@ class LfdPsoPlanner:
         if parameterization not in ("rbf", "raw"):
             raise LfdPsoError(f"parameterization must be 'rbf' or 'raw', got {parameterization!r}")
         self.polish = _polish_method(polish, space)
-        self.polish_space = "both"
-        self.polish_options = MappingProxyType({})  # keywords of polish.polish (smooth, tol, ...); read-only
+        if polish_space not in ("both", "swarm", "raw"):
+            raise LfdPsoError(f"polish_space must be 'both', 'swarm' or 'raw', got {polish_space!r}")
+        self.polish_space = polish_space
+        self.polish_options = MappingProxyType(_polish_options(polish_options))  # read-only
         self.robot = robot
         self.generalizer = generalizer
         self.space = space
@@ -246,7 +255,7 @@ class LfdPsoPlanner:
         if name in self._READ_ONLY and name in self.__dict__:
             raise AttributeError(
                 f"a planner's {name} is read-only (its scene, fitness and checks were built from its settings): "
-                f"build a new LfdPsoPlanner with {name}=..., or use planner.with_obstacles(obstacles) for new obstacles"
+                f"build a new LfdPsoPlanner(..., {name}=...), or planner.with_obstacles(obstacles) for new obstacles"
             )
         super().__setattr__(name, value)
 
@@ -563,3 +572,22 @@ def _make_optimizer(optimizer, particles, iterations):
     if optimizer == "gaussian":
         return GaussianSwarm(particles, iterations)
     raise LfdPsoError(f"optimizer must be 'pso', 'gaussian' or a swarm object, got {optimizer!r}")
+
+
+def _polish_options(options) -> dict:
+    """``polish_options`` checked by name against :func:`lfdpso_pin.polish.polish`'s keywords (its own checks
+    judge the values when the polish runs); the planner's own settings (bounds, buffer, method) are not options."""
+    import inspect
+
+    from ..optimize.polish import polish
+
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise LfdPsoError(f"polish_options must be a dict of lfdpso_pin.polish.polish keywords, got {options!r}")
+    allowed = set(inspect.signature(polish).parameters) - {"fitness", "P_lfd", "modification", "x0", "method",
+                                                         "bounds", "buffer"}  # fmt: skip
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise LfdPsoError(f"polish_options: unknown keyword {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+    return dict(options)
