@@ -487,9 +487,9 @@ def test_a_local_cluster_says_nothing_when_port_8787_is_taken(tmp_path, recwarn)
 
 
 def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
-    from lfdpso_pin import batch
+    from lfdpso_pin.app import cluster
 
-    monkeypatch.setattr(batch, "CONNECT_TIMEOUT_S", 1)
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(LfdPsoError, match=f"cannot connect to the scheduler tcp://127.0.0.1:{(p := free_port())}"):
         next(plan_batch([problem(GOOD[0])], scheduler=f"tcp://127.0.0.1:{p}"))
 

@@ -12,8 +12,8 @@ import warnings
 import numpy as np
 import pytest
 from sklearn.base import clone
+from sklearn.gaussian_process import GaussianProcessRegressor
 
-from lfdpso_pin import generalization
 from lfdpso_pin.demonstrations import Demonstrations
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
 from lfdpso_pin.generalization import MPG, RTG
@@ -259,7 +259,7 @@ def no_gpr_fit(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("a GPR was fitted before the inputs were checked")
 
-    monkeypatch.setattr(generalization.GaussianProcessRegressor, "fit", boom)
+    monkeypatch.setattr(GaussianProcessRegressor, "fit", boom)  # the class every GPR of the estimators is
 
 
 def test_bad_fit_inputs(data, no_gpr_fit):

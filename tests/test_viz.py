@@ -30,7 +30,7 @@ from lfdpso_pin.demonstrations import min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
 from lfdpso_pin.robot import load_robot
-from lfdpso_pin.viz import viewer as viewer_module
+from lfdpso_pin.viz import plan_viewer as viewer_module  # where PlanViewer starts its _Server
 
 #: The paper's obstacles (section 3.1), metres: (x, y, z, r).
 PAPER_OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])

@@ -22,21 +22,17 @@ writes every plan and a ``results.jsonl`` line as it comes, and resumes an inter
   runs again elsewhere, or fails after ``distributed.scheduler.allowed-failures`` deaths.
 
 Needs ``distributed`` (``pip install 'lfdpso_pin[dask]'``); this module imports without it.
+
+The Dask side (the cluster, the tasks, lost workers) is :mod:`lfdpso_pin.app.cluster`, a problem's task and
+its result :mod:`lfdpso_pin.app.task`; their names are importable from here too.
 """
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import json
-import logging
-import os
 import re
-import signal
 import sys
-import threading
 import time
-import warnings
 import zipfile
 from collections import Counter
 from collections.abc import Mapping
@@ -44,10 +40,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._base.io import write_text
-from .._base.validation import check_positive
 from ..errors import LfdPsoError
 from ..planning.plans import Plan
-from .settings import (
+
+# The Dask side and the task moved to modules of their own; their names stay importable from here.
+from .cluster import (  # noqa: F401
+    CONNECT_TIMEOUT_S,
+    _check_cluster,
+    _check_workers,
+    _connect,
+    _lost_workers,
+    _probe_scheduler,
+    _require_distributed,
+    _results,
+    _workers_ignore_sigint,
+)
+from .settings import (  # noqa: F401
     SCENE_FILES,
     Builds,
     PlanSettings,
@@ -59,6 +67,7 @@ from .settings import (
     scene_file_obstacles,
     scene_obstacles,
 )
+from .task import _KEEP, BatchResult, _local, _one_line, _plan_task, _versions, _worker_builds, _worker_name  # noqa: F401
 
 __all__ = [
     "RESULTS_FILE",
@@ -76,153 +85,6 @@ RESULTS_FILE = "results.jsonl"
 #: A problem id names its plan file ``<id>.npz``: letters, digits, ``.``, ``_``, ``-``; no leading dot.
 _ID = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,127}")
 #: Robots and models kept per worker thread (least recently used dropped first).
-_KEEP = 8
-#: Seconds to wait for a remote scheduler.
-CONNECT_TIMEOUT_S = 10
-
-
-@dataclass
-class BatchResult:
-    """The outcome of one problem of a batch.
-
-    Attributes
-    ----------
-    id : str or None
-        The problem's id (None for a line that is not valid JSON).
-    status : {"ok", "error"}
-    error : str or None
-        The one-line message of a failed problem.
-    plan : Plan or None
-        The plan (without its robot attached: ``Plan.load(path, robot)`` or ``plan.robot = ...``).
-    worker : str or None
-        Address of the worker that planned it.
-    built : tuple of str
-        What the worker built for this problem (``"robot"``, ``"model"``) instead of reusing it.
-    line : int or None
-        Line of the problems file (``run_batch``).
-    task_time_s, task_cpu_s : float or None
-        Wall and CPU time of the whole task on its worker: builds, planner construction and plan.
-    warnings : tuple of str
-        Warnings raised while planning (e.g. an ``ExtrapolationWarning``), one line each.
-    lost_workers : tuple of str
-        Workers that died while they held the problem (killed, out of memory): the scheduler gave it to
-        another worker, whose plan this is (the same plan: it depends on the settings only), or, after
-        ``distributed.scheduler.allowed-failures`` such deaths, failed it (``status="error"``).
-    """
-
-    id: str | None
-    status: str
-    error: str | None = None
-    plan: Plan | None = field(default=None, repr=False)
-    worker: str | None = None
-    built: tuple = ()
-    line: int | None = None
-    task_time_s: float | None = None
-    task_cpu_s: float | None = None
-    warnings: tuple = ()
-    lost_workers: tuple = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    def record(self) -> dict:
-        """The ``results.jsonl`` line of the problem (JSON-native)."""
-        rep = self.plan.report if self.plan is not None else {}
-        return {
-            "id": self.id,
-            "line": self.line,
-            "status": self.status,
-            "error": self.error,
-            "success": None if self.plan is None else bool(self.plan.success),
-            "collision_free": None if self.plan is None else bool(self.plan.collision_free),
-            "goal_position_error_m": rep.get("goal_position_error_m"),
-            "goal_orientation_error_rad": rep.get("goal_orientation_error_rad"),
-            "wall_time_s": rep.get("wall_time_s"),
-            "fitness_final": rep.get("fitness_final"),
-            "worker": self.worker,
-            "plan": None if self.plan is None else f"{self.id}.npz",
-            "built": list(self.built),
-            "task_time_s": self.task_time_s,
-            "task_cpu_s": self.task_cpu_s,
-            "warnings": list(self.warnings),
-            "lost_workers": list(self.lost_workers),
-        }
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
-# ---------------------------------------------------------------------- on the workers
-_local = threading.local()
-
-
-def _worker_builds() -> Builds:
-    """This worker thread's robots and models (Pinocchio ``Data`` is never shared between threads)."""
-    builds = getattr(_local, "builds", None)
-    if builds is None:
-        builds = _local.builds = Builds(keep=_KEEP)
-    return builds
-
-
-def _worker_name() -> str:
-    try:
-        from distributed import get_worker
-
-        return get_worker().address
-    except (ImportError, ValueError):  # not on a dask worker
-        return f"pid {os.getpid()}"
-
-
-def _plan_task(pid: str, settings: PlanSettings, inputs: dict, scene=None) -> BatchResult:
-    """One problem, on a worker: every failure becomes an error result, so that the others still run.
-
-    ``scene``: the obstacles of the problem's scene files, read on the client (shared by the problems of a scene).
-    """
-    t0, c0 = time.perf_counter(), time.process_time()
-    worker = _worker_name()
-    builds = _worker_builds()
-    before = dict(builds.counts)
-    caught, plan, error = [], None, None
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            obstacles = None if scene is None else scene_obstacles(settings, scene)
-            plan = plan_from_settings(settings, inputs=inputs, obstacles=obstacles, builds=builds)
-        plan.robot = None  # the robot's GeometryData does not pickle; the client has the settings
-    except LfdPsoError as exc:
-        error = _one_line(exc)
-    except Exception as exc:  # a bug must not stop the batch; its type tells it from a bad input
-        error = f"internal error: {type(exc).__name__}: {_one_line(exc)}"
-    built = tuple(k for k, n in builds.counts.items() if n > before[k])
-    msgs = tuple(dict.fromkeys(f"{w.category.__name__}: {_one_line(w.message)}" for w in caught))
-    return BatchResult(
-        pid,
-        "error" if plan is None else "ok",
-        error,
-        plan,
-        worker,
-        built,
-        task_time_s=time.perf_counter() - t0,
-        task_cpu_s=time.process_time() - c0,
-        warnings=msgs,
-    )
-
-
-def _versions():
-    """The package's version (the package itself sits on top of every module)."""
-    import lfdpso_pin
-
-    return lfdpso_pin.__version__
-
-
-# ---------------------------------------------------------------------- on the client
-def _require_distributed():
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        raise LfdPsoError("batch planning needs distributed: pip install 'lfdpso_pin[dask]'") from None
 
 
 def _check_id(pid) -> str:
@@ -234,197 +96,6 @@ def _check_id(pid) -> str:
             f"'.' or '-'), since it names the plan file; got {pid!r}"
         )
     return pid
-
-
-def _check_workers(client, workers, scheduler):
-    if sum(x is not None for x in (client, workers, scheduler)) > 1:
-        raise LfdPsoError("give one of client, workers and scheduler")
-    if client is None and scheduler is None:
-        workers = check_positive(workers if workers is not None else os.cpu_count() or 1, "workers", integer=True)
-    if scheduler is not None and not isinstance(scheduler, str):
-        raise LfdPsoError(f"scheduler must be an address such as tcp://127.0.0.1:8786, got {scheduler!r}")
-    return workers
-
-
-def _probe_scheduler(scheduler: str, timeout: float) -> None:
-    """Ask the address who it is, within ``timeout`` seconds for the connect, the handshake and the reply.
-
-    ``Client`` bounds the TCP connect only: a port that accepts and stays silent hung it (still at 150 s),
-    and an HTTP server's reply, read as a frame length, gave "MemoryError: Unable to allocate 3.07 EiB".
-    """
-    from concurrent.futures import ThreadPoolExecutor
-
-    from distributed.core import rpc
-
-    async def identity():
-        remote = rpc(scheduler, timeout=timeout)
-        try:
-            return await remote.identity()
-        finally:
-            await remote.close_rpc()
-
-    # A thread of its own: the caller may run an event loop already (Jupyter).
-    with ThreadPoolExecutor(1) as pool:
-        reply = pool.submit(asyncio.run, asyncio.wait_for(identity(), timeout)).result()
-    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
-        raise ValueError(f"it answers, but is not a Dask scheduler ({str(reply)[:80]!r})")
-
-
-def _connect(scheduler: str):
-    from distributed import Client
-
-    try:
-        _probe_scheduler(scheduler, CONNECT_TIMEOUT_S)
-        return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-    except TimeoutError:
-        raise LfdPsoError(
-            f"cannot connect to the scheduler {scheduler}: no Dask handshake within {CONNECT_TIMEOUT_S} s "
-            "(is it a Dask scheduler's address and port?)"
-        ) from None
-    except (OSError, ValueError, TypeError, MemoryError, EOFError) as exc:
-        # MemoryError, TypeError: what another protocol's bytes become when read as Dask frames.
-        raise LfdPsoError(
-            f"cannot connect to the scheduler {scheduler}: {type(exc).__name__}: {_one_line(exc)}"
-        ) from None
-
-
-def _check_cluster(client):
-    """Workers that run another lfdpso_pin would plan differently: refuse them before any work."""
-    __version__ = _versions()
-    try:
-        versions = client.run(_versions)
-    except Exception as exc:  # e.g. a worker without lfdpso_pin cannot unpickle the function
-        raise LfdPsoError(f"the workers cannot run lfdpso_pin: {_one_line(exc)}") from None
-    other = {w: v for w, v in versions.items() if v != __version__}
-    if other:
-        w, v = next(iter(other.items()))
-        raise LfdPsoError(f"worker {w} runs lfdpso_pin {v}, this client {__version__}: plans would differ")
-
-
-@contextlib.contextmanager
-def _workers_ignore_sigint():
-    """Processes spawned inside inherit SIGINT ignored (``SIG_IGN`` survives ``exec``; a handler does not).
-
-    A Ctrl-C goes to the terminal's whole process group: the local workers then leave it to the client,
-    which shuts the cluster down, instead of each dying with a traceback. Ctrl-C is ignored while the
-    workers start (a few seconds).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def _lost_workers(client, key) -> tuple:
-    """The workers that died while they held task ``key``, from the scheduler's event log.
-
-    Dask reschedules the task of a worker that died, silently: its ``remove-worker`` event is the only trace.
-    """
-    try:
-        events = client.get_events("all")
-    except Exception:  # an older scheduler, or one that is going away: nothing to report
-        return ()
-    lost = (
-        msg.get("worker")
-        for _, msg in events
-        if isinstance(msg, dict)
-        and msg.get("action") == "remove-worker"
-        and not msg.get("expected")
-        and key in (msg.get("processing-tasks") or ())
-    )
-    return tuple(dict.fromkeys(str(w) for w in lost))
-
-
-def _results(items, client, workers, scheduler):
-    """Run ``(id, settings, inputs)`` items on the cluster; yield BatchResults as they complete."""
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = own = None
-    futures = {}
-    try:
-        if client is None:
-            if scheduler is not None:
-                client = own = _connect(scheduler)
-            else:
-                with _workers_ignore_sigint():
-                    try:
-                        cluster = LocalCluster(
-                            n_workers=workers,
-                            threads_per_worker=1,
-                            processes=True,
-                            host="127.0.0.1",
-                            dashboard_address=None,
-                            # With no dashboard the scheduler still serves HTTP (health, metrics) on 8787 by
-                            # default, and warns on stderr when another cluster holds that port: any free port
-                            # on 127.0.0.1 instead.
-                            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-                            # Its scheduler's ERROR lines ("Task ... marked as failed because 1 workers died")
-                            # repeat what the results say per problem, and break the one-line promise.
-                            silence_logs=logging.CRITICAL,
-                        )
-                    except Exception as exc:  # e.g. a worker process killed while the cluster starts
-                        raise LfdPsoError(
-                            f"the local cluster of {workers} workers did not start: {type(exc).__name__}: "
-                            f"{_one_line(exc)[:300]}"
-                        ) from None
-                client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
-        _check_cluster(client)
-        # One scattered copy per distinct input file and per distinct scene, shared by the problems using it:
-        # the client neither re-reads nor re-sends a scene per problem.
-        shipped = {}
-        for pid, settings, inputs, scene in items:
-            remote = {}
-            for name, content in inputs.items():
-                key = (name, json.dumps(content) if name == SCENE_FILES else repr(input_digests({name: content})))
-                if key not in shipped:
-                    # On every worker: a worker that dies must not take the only copy with it. A list: a tuple is
-                    # one object.
-                    shipped[key] = client.scatter([content], hash=False, broadcast=True)[0]
-                remote[name] = shipped[key]
-            if scene is not None:
-                key = ("scene", settings.scene)
-                if key not in shipped:
-                    shipped[key] = client.scatter([scene], hash=False, broadcast=True)[0]
-                scene = shipped[key]
-            futures[
-                client.submit(
-                    _plan_task,
-                    pid,
-                    settings,
-                    remote,
-                    scene,
-                    pure=False,
-                    key=f"lfdpso-plan-{pid}-{os.urandom(4).hex()}",
-                )
-            ] = pid
-        for fut in as_completed(list(futures), loop=client.loop):
-            pid = futures.pop(fut)
-            lost = _lost_workers(client, fut.key)
-            try:
-                res = fut.result()
-            except Exception as exc:  # the cluster lost it (workers died, its inputs were lost), not planning
-                if lost:  # Dask's KilledWorker text names the task key, not the problem: say it in our words
-                    msg = (
-                        f"not planned: worker {' then '.join(lost)} died while holding it, and Dask gives a task up "
-                        f"after distributed.scheduler.allowed-failures such deaths ({type(exc).__name__})"
-                    )
-                else:
-                    msg = f"the cluster failed the task: {type(exc).__name__}: {_one_line(exc)[:300]}"
-                res = BatchResult(pid, "error", msg)
-            res.lost_workers = lost
-            fut.release()
-            yield res
-    finally:
-        if futures and client is not None:
-            client.cancel(list(futures))
-        if own is not None:
-            own.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def _problem_items(problems):

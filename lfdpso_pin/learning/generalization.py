@@ -10,41 +10,8 @@ regressor learns
 ``(w, tau, g)`` with Gaussian process regression; :class:`RTG` estimates ``tau`` and ``g`` with GPR
 and ``w`` with locally weighted (linear) regression.
 
-Design decisions, measured on the paper's 3 x 5 x 5 goal grid (75 min-jerk demos, 50 samples),
-joint-space errors at 332 held-out goals (grid-cell centres and uniform random points in the box):
-
-* **One GPR for all outputs** (shared kernel hyperparameters, ``normalize_y`` scales each output
-  column separately). For min-jerk demos with a common start and duration the weights of joint
-  ``j`` are exactly ``(g_j - y0_j)`` times a fixed vector, and a GPR prediction is linear in the
-  training outputs: with one kernel, the predicted ``w`` stays consistent with the predicted
-  ``g``, so the rollout ends at the predicted goal. Separate GPRs for ``w`` and ``g`` found the
-  same hyperparameters (same errors); one GPR per goal joint was 10-20 % worse.
-* **Rational-quadratic kernel by default** (``kernel="rq"``): ``C * RQ + White`` on standardized
-  inputs. Max joint error of the final sample (and max end-effector error), held-out goals:
-
-  ==================  =====================  =====================  =====================
-  map                 ``rq``                 ``matern`` (ARD)       ``rbf`` (ARD)
-  ==================  =====================  =====================  =====================
-  yaw + 2-link IK     1.3e-3 rad, 0.14 mm    2.5e-3 rad, 0.28 mm    6.1e-3 rad, 0.40 mm
-  paper arm (URDF)    6.7e-3 rad, 0.34 mm    1.3e-2 rad, 0.61 mm    2.9e-2 rad, 1.19 mm
-  ==================  =====================  =====================  =====================
-
-  The rational quadratic is a scale mixture of RBFs: it copes with goal-to-joint maps that bend
-  more near the reach limit than one length scale allows.
-* **Constant outputs are not regressed**: ``tau`` (all demos share ``t``) and the common start
-  ``y0`` are returned as their exact value, bit for bit. (Leaving these zero-variance columns in
-  the shared GPR moved the goal error by < 1 %: it is about exactness, not accuracy.)
-* The start ``y0`` is an output like the others, so demos with different starts also work; in
-  the paper's setting it is constant and returned exactly.
-
-Recorded demonstrations (each with its own duration, rate and sensor noise) take a different
-path where the measurements above do not hold: their DMPs are fitted to positions
-(:meth:`lfdpso_pin.dmp.DMP.fit_positions`), ``tau`` and ``y0`` get GPRs of their own, the
-weights and goals are scaled jointly, and the kernel is chosen on the positions the weights
-produce (:meth:`MPG._groups`). Predictions have ``n_samples`` samples (default 50) over the
-predicted ``tau``. On 40 noisy recordings of a Panda or an xArm 7 (0.5 mrad, 1-2.5 s, 50-200 Hz,
-goals in a 30 cm cube) the leave-one-out goal error was about 1 mm (median), see
-``benchmarks/bench_demos.py``.
+The design decisions of the regression, and what they were measured on, are in
+:mod:`lfdpso_pin.learning.regression`.
 
 Persistence is ``.npz`` without pickle: training inputs and outputs plus the fitted kernel
 hyperparameters ``kernel_.theta``; loading refits the GPR with ``optimizer=None`` (no search), and
@@ -54,22 +21,28 @@ predictions are bit-identical because :meth:`MPG.fit` builds its final GPR the s
 from __future__ import annotations
 
 import copy
-import warnings
 from pathlib import Path
 
 import numpy as np
 from sklearn.base import BaseEstimator
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.gaussian_process import GaussianProcessRegressor
 
-from .._base.blas import one_blas_thread, single_blas_thread
+from .._base.blas import single_blas_thread
 from .._base.io import npz_path, save_npz
 from .._base.validation import as_array, check_positive
-from ..errors import ExtrapolationWarning, LfdPsoError
-from .dataset import KERNELS, lbfgs, make_kernel, pose_queries, unpack_demos
-from .dmp import DMP, _response_splines
+from ..errors import ExtrapolationWarning, LfdPsoError  # noqa: F401 (ExtrapolationWarning: importable here)
+from .dataset import KERNELS, demo_parameters, lbfgs, make_kernel, pose_queries, unpack_demos  # noqa: F401 (lbfgs)
+from .dmp import DMP, _response_splines  # noqa: F401 (importable here before the split)
 from .model_file import MODEL_KEYS as _MODEL_KEYS  # noqa: F401 (the list tests and readers check)
-from .model_file import check_thetas, model_arrays, read_fit, read_header, setting
+from .model_file import (
+    check_locked_record,
+    check_names_record,
+    check_thetas,
+    model_arrays,
+    read_fit,
+    read_header,
+    setting,
+)
+from .regression import check_queries, fit_gpr, lwr, output_groups, pooled_scaling, split_outputs, to_positions
 
 __all__ = ["MPG", "RTG", "KERNELS", "DEFAULT_SAMPLES"]
 
@@ -226,22 +199,11 @@ class MPG(BaseEstimator):
         else:
             dmp.check_samples(len(t), "the demonstrations' rollout")
             dmp.check_samples(len(t) if self.n_samples is None else int(self.n_samples), "predictions")
+        params, fit_error, fit_rms = demo_parameters(dmp, t, y, yd, ydd)
         if isinstance(t, list):
-            # Recordings: each demonstration its own tau, DMPs fitted to positions (no derivatives).
-            fits = [dmp.fit_positions(tk, yk) for tk, yk in zip(t, y)]
-            params = {k: np.array([f[k] for f in fits]) for k in ("weights", "tau", "goal", "y0")}
-            fit_error = np.array([np.abs(f["residual"]).max() for f in fits])
-            fit_rms = np.array([np.sqrt(np.mean(f["residual"] ** 2)) for f in fits])
             n_out = DEFAULT_SAMPLES if self.n_samples is None else int(self.n_samples)
             t_common, nq = None, y[0].shape[1]
         else:
-            with one_blas_thread():
-                params = dmp.fit_batch(t, y, yd, ydd)
-            _, rolled = dmp.rollout(
-                len(t), weights=params["weights"], tau=params["tau"], goal=params["goal"], y0=params["y0"]
-            )
-            fit_error = np.abs(rolled - y).max(axis=(1, 2))
-            fit_rms = np.sqrt(np.mean((rolled - y) ** 2, axis=(1, 2)))
             n_out = len(t) if self.n_samples is None else int(self.n_samples)
             t_common, nq = t, y.shape[2]
         outputs = np.hstack([params["weights"].reshape(m, -1), params["tau"][:, None], params["goal"], params["y0"]])
@@ -271,18 +233,7 @@ class MPG(BaseEstimator):
             fitted on demonstrations that did not say) checks nothing.
         """
         self._check_fitted()
-        mine = getattr(self, "locked_joints_", None)
-        if mine is None or locked_joints is None:
-            return
-        theirs = {str(k): float(v) for k, v in dict(locked_joints).items()}
-        for name in sorted(set(mine) | set(theirs)):
-            a, b = mine.get(name), theirs.get(name)
-            if a is None or b is None or abs(a - b) > 1e-12 * max(1.0, abs(a)):
-                fmt = lambda v: "free" if v is None else f"locked at {v:g}"  # noqa: E731
-                raise LfdPsoError(
-                    f"the model was fitted with joint {name!r} {fmt(a)}, the robot has it {fmt(b)}: "
-                    "fit it on demonstrations of this robot"
-                )
+        check_locked_record(getattr(self, "locked_joints_", None), locked_joints)
 
     def check_joint_names(self, names, ee_frame: str | None = None) -> None:
         """Refuse a robot whose joints (or end-effector frame) differ from the demonstrations'.
@@ -302,28 +253,7 @@ class MPG(BaseEstimator):
             joint count.
         """
         self._check_fitted()
-        names = tuple(str(n) for n in names)
-        if len(names) != self.n_joints_:
-            raise LfdPsoError(f"the model has {self.n_joints_} joints, the robot {len(names)}")
-        mine = self.joint_names_
-        if mine is not None and tuple(mine) != names:
-            extra = [n for n in mine if n not in names]
-            lacking = [n for n in names if n not in mine]
-            if extra or lacking:
-                what = (
-                    f"model joint {extra[0]!r} is not on the robot"
-                    if extra
-                    else f"robot joint {lacking[0]!r} is not in the model"
-                )
-            else:
-                k = next(i for i, (a, b) in enumerate(zip(mine, names)) if a != b)
-                what = f"joint {k} is {mine[k]!r} in the model but {names[k]!r} on the robot"
-            raise LfdPsoError(f"the model was fitted on another robot: {what}")
-        if ee_frame is not None and self.ee_frame_ is not None and ee_frame != self.ee_frame_:
-            raise LfdPsoError(
-                f"the model's queries are positions of frame {self.ee_frame_!r}, "
-                f"the robot's end effector is {ee_frame!r}"
-            )
+        check_names_record(self.n_joints_, self.joint_names_, self.ee_frame_, names, ee_frame)
 
     @single_blas_thread
     def leave_one_out(self) -> dict:
@@ -376,28 +306,10 @@ class MPG(BaseEstimator):
         return (x - self._x_mean) / self._x_scale
 
     def _groups(self) -> dict[str, np.ndarray]:
-        """Output columns of each GPR, constant columns left out.
-
-        Demonstrations on one common time base: one GPR (``shape``) for all of them. Recordings
-        (each its own time base): ``shape`` (w and g), and GPRs of their own for ``tau`` and
-        ``y0``: there the start varies by sensor noise only, and the duration follows a law of
-        its own. On 40 Panda recordings (0.5 mrad noise, 1.4-2.4 s, 50-200 Hz) the leave-one-out
-        goal error was 119 mm (median) with one GPR over scikit-learn-normalized columns, and
-        0.87 mm with these groups, the pooled scaling (:meth:`_pooled_scaling`) and the
-        hyperparameters chosen on positions (:meth:`_to_positions`).
-        """
-        nw = self.n_joints_ * self.dmp_.n_basis
-        ncol = self.Y_train_.shape[1]
-        if self.t_ is not None:  # one common time base: one GPR for every column, as measured above
-            groups = {"shape": np.arange(ncol)}
-        else:
-            groups = {
-                "shape": np.r_[0:nw, nw + 1 : nw + 1 + self.n_joints_],
-                "tau": np.array([nw]),
-                "y0": np.arange(nw + 1 + self.n_joints_, ncol),
-            }
-        groups = {name: cols[~self.constant_[cols]] for name, cols in groups.items()}
-        return {name: cols for name, cols in groups.items() if cols.size}
+        """Output columns of each GPR, constant columns left out (:func:`.regression.output_groups`)."""
+        return output_groups(
+            self.n_joints_, self.dmp_.n_basis, self.Y_train_.shape[1], self.t_ is not None, self.constant_
+        )
 
     def _fit_regressors(self, theta):
         """Fit one GPR per output group; ``theta`` maps a group to fixed hyperparameters (None: search)."""
@@ -417,83 +329,25 @@ class MPG(BaseEstimator):
         self.gpr_ = self.gprs_.get("shape")
 
     def _to_positions(self, cols, ys, inverse=False):
-        """Weights of each joint -> the positions they add to the rollout at K phases (or back).
-
-        The forcing response ``M`` (module :mod:`lfdpso_pin.dmp`) is an invertible K x K map
-        from the weights to the rollout at ``s = 1/K, 2/K, ..., 1``, but badly conditioned
-        (1e5): weights fitted to noisy positions carry large noise in directions the rollout hardly
-        sees. A GPR prediction is the same linear combination of the training outputs for every
-        column, so regressing ``w`` or ``M w`` gives the same prediction for the same kernel; the
-        hyperparameters, though, are chosen from the marginal likelihood of the positions, where
-        the sensor noise is as small as it is.
-        """
-        k = self.dmp_.n_basis
-        _, m_spline = _response_splines(
-            self.dmp_.n_basis, self.dmp_.alpha_z, self.dmp_.beta_z, self.dmp_.alpha_x, self.dmp_.substeps
-        )
-        r = m_spline(np.arange(1, k + 1) / k)  # (K phases, K weights)
-        out = np.array(ys, dtype=float, copy=True)
-        for j in range(self.n_joints_):
-            where = np.flatnonzero((cols >= j * k) & (cols < (j + 1) * k))
-            if where.size != k:  # some weights of this joint are constant: leave them as they are
-                continue
-            block = ys[:, where]
-            out[:, where] = np.linalg.solve(r, block.T).T if inverse else block @ r.T
-        return out
+        """Weights of each joint -> the positions they add to the rollout, or back: :func:`.regression.to_positions`."""
+        return to_positions(self.dmp_, self.n_joints_, cols, ys, inverse)
 
     def _pooled_scaling(self, cols, ys):
-        """Centre every column; scale all weight columns (as positions) by one number, all goals by another.
-
-        For recorded demonstrations (each its own time base). scikit-learn's ``normalize_y``
-        gives every column unit variance, so a joint that barely moves (the Panda's last joint
-        under position IK) has weight columns of pure noise at the same weight in the marginal
-        likelihood as the moving joints: the shared length scale fell to 0.16 (standardized
-        queries) and the leave-one-out goal error of 40 Panda recordings was 14 mm even without
-        noise. Pooled scales keep the columns in proportion: a column of noise stays small.
-        """
-        nw = self.n_joints_ * self.dmp_.n_basis
-        shift = ys.mean(axis=0)
-        scale = np.empty(len(cols))
-        for part in (cols < nw, cols >= nw):
-            if np.any(part):
-                pooled = float(np.sqrt(np.mean((ys[:, part] - shift[part]) ** 2)))
-                scale[part] = pooled if pooled > 0 else 1.0
-        return shift, scale
+        """Shift and scale of the output columns of recordings (:func:`.regression.pooled_scaling`)."""
+        return pooled_scaling(self.n_joints_ * self.dmp_.n_basis, cols, ys)
 
     def _fit_gpr(self, xs, ys, theta, normalize=True, quiet=False):
-        # The duration and the start of recordings vary by human jitter and sensor noise: started
-        # at 1e-6, the noise search stayed there and the GPR interpolated a 3 % duration jitter
-        # (held-out duration error up to 18 %); started at 1e-2, it finds the noise.
-        prior = make_kernel(self.kernel, xs.shape[1], 1e-2 if quiet else 1e-6)
-        if theta is None:
-            search = GaussianProcessRegressor(
-                prior,
-                normalize_y=normalize,
-                optimizer=lbfgs,
-                n_restarts_optimizer=int(self.n_restarts_optimizer),
-                random_state=self.random_state,
-            )
-            with one_blas_thread(), warnings.catch_warnings():
-                # A noise level at its 1e-12 floor only says the data are noise-free: the GPR
-                # adds alpha = 1e-10 to the diagonal anyway. Other bound warnings still show.
-                warnings.filterwarnings(
-                    "ignore",
-                    category=ConvergenceWarning,
-                    message=r".*noise_level is close to the specified lower bound",
-                )
-                if quiet:
-                    # tau and the start of recordings: mostly noise, or a law the RQ kernel meets
-                    # with alpha -> infinity (an RBF); a bound reached there is expected.
-                    warnings.filterwarnings("ignore", category=ConvergenceWarning, message=r".*close to the specified")
-                search.fit(xs, ys)
-            theta = search.kernel_.theta
-        # The final model is always built from theta without optimizer, exactly as load() does,
-        # so that a saved and reloaded model predicts bit-identically.
-        gpr = GaussianProcessRegressor(
-            prior.clone_with_theta(np.asarray(theta, dtype=float)), normalize_y=normalize, optimizer=None
+        """One GPR of this estimator's kernel (:func:`~lfdpso_pin.learning.regression.fit_gpr`)."""
+        return fit_gpr(
+            self.kernel,
+            xs,
+            ys,
+            theta,
+            normalize=normalize,
+            quiet=quiet,
+            n_restarts_optimizer=self.n_restarts_optimizer,
+            random_state=self.random_state,
         )
-        with one_blas_thread():
-            return gpr.fit(xs, ys)
 
     def _thetas(self) -> dict[str, np.ndarray]:
         return {name: gpr.kernel_.theta for name, gpr in self.gprs_.items()}
@@ -506,25 +360,7 @@ class MPG(BaseEstimator):
     def _check_queries(self, queries, batch: bool) -> np.ndarray:
         """Validate queries, warn once if any lies outside the training box; return (B, d)."""
         self._check_fitted()
-        d = self.X_train_.shape[1]
-        q = as_array(queries, "queries" if batch else "query", (None, d) if batch else (d,))
-        q = np.atleast_2d(q)
-        lo, hi = self.box_
-        gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-        dist = np.linalg.norm(gap, axis=1)
-        tol = 1e-9 * max(1.0, float(np.abs(self.box_).max()))
-        outside = dist > tol
-        if np.any(outside):
-            worst = int(np.argmax(dist))
-            where = f"{outside.sum()} of {len(q)} queries are" if batch else "the query is"
-            warnings.warn(
-                f"{where} outside the training box [{lo}, {hi}]: query {q[worst]} is "
-                f"{dist[worst]:.4g} m from it (in query units, metres for goal points); "
-                "GPR extrapolation reverts towards the mean of the demonstrations",
-                ExtrapolationWarning,
-                stacklevel=3,
-            )
-        return q
+        return check_queries(queries, self.box_, batch)
 
     def _check_start(self, y0, batch_size: int):
         """Validate a user start (nq,) or (B, nq) before any prediction work; None passes."""
@@ -546,16 +382,8 @@ class MPG(BaseEstimator):
         return out
 
     def _split(self, out, y0):
-        nq, k = self.n_joints_, self.dmp_.n_basis
-        w = out[:, : nq * k].reshape(-1, nq, k)
-        tau = out[:, nq * k]
-        goal = out[:, nq * k + 1 : nq * k + 1 + nq]
-        start = out[:, nq * k + 1 + nq :]
-        if y0 is not None:
-            start = np.broadcast_to(y0, start.shape)
-        if np.any(tau <= 0):
-            raise LfdPsoError(f"predicted tau {tau.min():.4g} <= 0: the query is too far outside the demonstrations")
-        return w, tau, goal, start
+        """``(w, tau, g, y0)`` of output rows (:func:`~lfdpso_pin.learning.regression.split_outputs`)."""
+        return split_outputs(out, self.n_joints_, self.dmp_.n_basis, y0)
 
     @single_blas_thread
     def predict_params(self, query, y0=None) -> dict:
@@ -761,22 +589,9 @@ class RTG(MPG):
 
     @staticmethod
     def _lwr(xq, x, y, bandwidth) -> np.ndarray:
-        """Locally weighted linear regression at queries ``xq`` (B, d) from ``x`` (M, d), ``y`` (M, P)."""
-        diff = x[None, :, :] - xq[:, None, :]  # (B, M, d)
-        d2 = np.einsum("bmd,bmd->bm", diff, diff)
-        # Shift by the nearest demo before exponentiating: far queries keep usable weights.
-        k = np.exp(-0.5 * (d2 - d2.min(axis=1, keepdims=True)) / bandwidth**2)
-        design = np.concatenate([np.ones(diff.shape[:2] + (1,)), diff], axis=2)  # (B, M, d+1)
-        kd = design * k[..., None]
-        kdt = kd.transpose(0, 2, 1)
-        gram = kdt @ design
-        # A tiny ridge on the slopes only keeps the solve defined when the weighted demos are
-        # (nearly) coplanar; the intercept, which is the prediction, is never shrunk.
-        ridge = 1e-10 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(gram.shape[1])[None]
-        ridge[:, 0, 0] = 0.0
-        rhs = kdt @ y
-        beta = np.linalg.solve(gram + ridge, rhs)
-        return beta[:, 0, :]
+        """Locally weighted linear regression at queries ``xq`` (B, d) from ``x`` (M, d), ``y`` (M, P)
+        (:func:`~lfdpso_pin.learning.regression.lwr`)."""
+        return lwr(xq, x, y, bandwidth)
 
     def _extra_settings(self) -> dict:
         return {"bandwidth": float(self.bandwidth)}

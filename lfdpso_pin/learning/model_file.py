@@ -4,7 +4,11 @@
 hyperparameters and every setting. Reading checks every field, with bounds, before anything is built
 from it: an edited or damaged file fails with one line, not deep inside scikit-learn or numpy.
 
-Private module: :meth:`MPG.save` and :meth:`MPG.load` are the public face.
+The robot a model was fitted on (its joint names, end-effector frame and locked joints, recorded in the file)
+is checked against another robot here too (:func:`check_names_record`, :func:`check_locked_record`).
+
+Private module: :meth:`MPG.save` and :meth:`MPG.load` are the public face (and :meth:`MPG.check_joint_names`,
+:meth:`MPG.check_locked_joints`).
 """
 
 from __future__ import annotations
@@ -239,3 +243,47 @@ def check_thetas(stored: dict, groups, prior, kernel: str, dim: int, path: Path)
             )
         thetas[group] = theta
     return thetas
+
+
+# ---------------------------------------------------------------------- the model's robot, checked
+def check_locked_record(mine: dict | None, locked_joints) -> None:
+    """Refuse locked joints other than (or at other values than) those the model recorded (``mine``, its
+    ``locked_joints_``); nothing is checked without a record. The check of :meth:`MPG.check_locked_joints`."""
+    if mine is None or locked_joints is None:
+        return
+    theirs = {str(k): float(v) for k, v in dict(locked_joints).items()}
+    for name in sorted(set(mine) | set(theirs)):
+        a, b = mine.get(name), theirs.get(name)
+        if a is None or b is None or abs(a - b) > 1e-12 * max(1.0, abs(a)):
+            fmt = lambda v: "free" if v is None else f"locked at {v:g}"  # noqa: E731
+            raise LfdPsoError(
+                f"the model was fitted with joint {name!r} {fmt(a)}, the robot has it {fmt(b)}: "
+                "fit it on demonstrations of this robot"
+            )
+
+
+def check_names_record(n_joints: int, recorded_names, recorded_ee_frame, names, ee_frame: str | None = None) -> None:
+    """Refuse joint names (or an end-effector frame) other than those the model recorded; without recorded
+    names only the joint count is checked. The check of :meth:`MPG.check_joint_names`."""
+    names = tuple(str(n) for n in names)
+    if len(names) != n_joints:
+        raise LfdPsoError(f"the model has {n_joints} joints, the robot {len(names)}")
+    mine = recorded_names
+    if mine is not None and tuple(mine) != names:
+        extra = [n for n in mine if n not in names]
+        lacking = [n for n in names if n not in mine]
+        if extra or lacking:
+            what = (
+                f"model joint {extra[0]!r} is not on the robot"
+                if extra
+                else f"robot joint {lacking[0]!r} is not in the model"
+            )
+        else:
+            k = next(i for i, (a, b) in enumerate(zip(mine, names)) if a != b)
+            what = f"joint {k} is {mine[k]!r} in the model but {names[k]!r} on the robot"
+        raise LfdPsoError(f"the model was fitted on another robot: {what}")
+    if ee_frame is not None and recorded_ee_frame is not None and ee_frame != recorded_ee_frame:
+        raise LfdPsoError(
+            f"the model's queries are positions of frame {recorded_ee_frame!r}, "
+            f"the robot's end effector is {ee_frame!r}"
+        )
