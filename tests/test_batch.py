@@ -13,6 +13,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -136,6 +137,19 @@ def test_plan_command_and_settings_share_defaults():
             "r_safe must be a number",
         ),
         ('{"id": "a", "query": [NaN, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "NaN"),
+        # A bad tolerance, refused as one (it made the goal "unreachable" before, #34.6).
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "position_tol": -1}',
+            "position_tol must",
+        ),
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "position_tol": NaN}',
+            "position_tol must",
+        ),
+        (
+            '{"id": "a", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]], "orientation_tol": 0}',
+            "orientation_tol",
+        ),
         ('{"id": "a", "obstacles": [[0.2, 0, 0, 0.01]]}', "give exactly one goal"),
         ('{"id": "a/b", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
         ('{"id": "..", "query": [0.1, 0, 0], "obstacles": [[0.2, 0, 0, 0.01]]}', "id must be"),
@@ -276,6 +290,25 @@ def test_failures_are_isolated(client, tmp_path):
     assert results["far"].status == "error" and "unreachable" in results["far"].error
     assert results["inside"].status == "error" and "infeasible" in results["inside"].error
     assert results["far"].plan is None and results["far"].worker.startswith("tcp://127.0.0.1:")
+
+
+def test_a_configuration_goal_without_a_space_is_planned_in_joint_space(client, tmp_path):
+    """It was refused ("a configuration goal needs space='joint'"); joint space is the only one that plans to it,
+    and the summary says it was chosen (#34.3). A position goal keeps the paper's Cartesian default."""
+    rows = [
+        problem({"id": "cfg", "goal_config": [2.0, -1.2e-05, 1.2], "start": [2.75, -0.4, 0.75]}),
+        problem({"id": "pos", "query": [0.12, -0.04, 0.04], "seed": 5}),
+    ]
+    s = run_batch(write_jsonl(tmp_path / "p.jsonl", rows), tmp_path / "out", client=client)
+    assert (s.n_ok, s.n_error) == (2, 0), s.errors
+    assert s.notes == [
+        "1 problem with a pose or configuration goal and no space planned in joint space (Cartesian space plans "
+        "to end-effector positions only): cfg"
+    ]
+    for pid, space in (("cfg", "joint"), ("pos", "cartesian")):
+        plan = Plan.load(tmp_path / "out" / f"{pid}.npz")
+        assert plan.report["space"] == space and plan.report["settings"]["space"] == space
+    assert_same_plan(Plan.load(tmp_path / "out" / "cfg.npz"), serial({**rows[0], "space": "joint"}))
 
 
 def test_a_model_file_is_shipped_to_the_workers(client, tmp_path, mpg):
@@ -492,6 +525,20 @@ def test_unreachable_scheduler_is_a_one_line_error(monkeypatch):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(LfdPsoError, match=f"cannot connect to the scheduler tcp://127.0.0.1:{(p := free_port())}"):
         next(plan_batch([problem(GOOD[0])], scheduler=f"tcp://127.0.0.1:{p}"))
+
+
+def test_a_scheduler_that_cannot_be_reached_is_one_line_without_a_progress_bar(tmp_path, capsys, monkeypatch):
+    """The bar was drawn before the connection: a bad --scheduler showed "batch: 0%|" lines before the error (#34.6)."""
+    from lfdpso_pin.app import cluster
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1)
+    src = write_jsonl(tmp_path / "p.jsonl", [problem(GOOD[0])])
+    address = f"tcp://127.0.0.1:{free_port()}"
+    assert main(["batch", str(src), "--out", str(tmp_path / "out"), "--scheduler", address]) == 2  # progress on
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"lfdpso-pin: error: cannot connect to the scheduler {address}"), (
+        lines
+    )
 
 
 # A server on 127.0.0.1 that accepts connections and never says a word, or one that answers HTTP.
@@ -785,3 +832,68 @@ def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
             assert r["status"] == "error" and r["error"].startswith(f"not planned: worker {r['lost_workers'][0]} died")
             assert "allowed-failures" in r["error"] and f"({r['id']})" in stderr
         assert all(r["status"] == "ok" for r in recs.values() if not r["lost_workers"])
+
+
+def test_a_worker_killed_while_it_holds_finished_plans_is_reported(tmp_path, monkeypatch):
+    """A worker keeps a plan it made until the client fetches it; killed then, the plan is lost and Dask makes it
+    again on another worker. That death went unreported: the event names it among the worker's
+    ``lost-computed-tasks``, not its ``processing-tasks`` (#34.7).
+
+    Deterministic: the client writes its first plan only once every other problem is planned and held by a
+    worker, and the worker holding most of them is killed by its PID first (a LocalCluster on 127.0.0.1)."""
+    rows = [problem({"id": f"h{k}", "query": [0.12 + 0.004 * k, -0.04, 0.04], "seed": k}) for k in range(6)]
+    src = write_jsonl(tmp_path / "p.jsonl", rows)
+    out = tmp_path / "out"
+    saves, killed = [], {}
+    save = Plan.save
+
+    def planned_elsewhere(dask_scheduler):
+        """Who holds each finished plan (the scheduler's view)."""
+        return {
+            str(k): [w.address for w in ts.who_has or ()]
+            for k, ts in dask_scheduler.tasks.items()
+            if str(k).startswith("lfdpso-plan-") and ts.state == "memory"
+        }
+
+    def first_save_kills_a_holder(plan, path, *args, **kwargs):
+        saves.append(Path(path).name)
+        if not killed:
+            deadline = time.monotonic() + 240
+            while time.monotonic() < deadline:
+                held = client.run_on_scheduler(planned_elsewhere)
+                if len(held) == len(rows) - 1:  # every other plan made, none fetched (this one is, and released)
+                    break
+                time.sleep(0.05)
+            assert len(held) == len(rows) - 1, held
+            holders = [w for ws in held.values() for w in ws]
+            victim = max(sorted(set(holders)), key=holders.count)
+            pid = client.run(os.getpid, workers=[victim])[victim]
+            os.kill(pid, signal.SIGKILL)
+            killed.update(address=victim, pid=pid, plans=sorted(k for k, ws in held.items() if victim in ws))
+            while victim in client.scheduler_info()["workers"]:  # the scheduler has seen it die
+                time.sleep(0.05)
+        return save(plan, path, *args, **kwargs)
+
+    monkeypatch.setattr(Plan, "save", first_save_kills_a_holder)
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster, set_as_default=False) as client,
+    ):
+        summary = run_batch(src, out, client=client)
+    assert killed["plans"], killed
+    recs = {r["id"]: r for r in records(out)}
+    lost = {r["id"] for r in recs.values() if r["lost_workers"]}
+    # The problems the dead worker held are those that name it; every plan is there, written once.
+    assert lost == {k.split("-")[2] for k in killed["plans"]}, (killed, recs)
+    assert all(recs[i]["lost_workers"] == [killed["address"]] for i in lost)
+    assert summary.n_ok == len(rows) and all(r["status"] == "ok" for r in recs.values())
+    assert sorted(saves) == sorted(f"{r['id']}.npz" for r in rows), "each plan is written once"
+    assert [n for n in summary.notes if "died" in n] == [
+        f"1 worker died during the batch ({killed['address']}); {len(lost)} problem{'s' * (len(lost) > 1)} it held "
+        f"ran again on other workers: " + ", ".join(r["id"] for r in recs.values() if r["id"] in lost)
+    ]
+    # Made again elsewhere, the plan is the plan (it depends on the settings only).
+    again = next(d for d in rows if d["id"] in lost)
+    assert_same_plan(Plan.load(out / f"{again['id']}.npz"), serial(again))

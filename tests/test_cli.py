@@ -346,6 +346,35 @@ def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, c
     assert "--home is for a URDF path" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        # A bad tolerance is refused as one: it made the goal "unreachable ... 0 mm away" (#34.6).
+        (["--position-tol", "-1"], "--position-tol must be > 0, got -1.0"),
+        (["--position-tol", "nan"], "--position-tol must be finite, got nan"),
+        # Named as the user gave it, not as the internal orientation_weight = position_tol / orientation_tol.
+        (["--orientation-tol", "-1"], "--orientation-tol must be > 0, got -1.0"),
+        (["--orientation-tol", "0"], "--orientation-tol must be > 0, got 0.0"),
+        # --home of a URDF robot, not the robot's q_ref (#34.6).
+        (
+            ["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--home", "9", "0", "0"],
+            r"--home\[0\] = 9 is",
+        ),
+        (["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--home", "0", "0"], "--home must have shape"),
+        (
+            ["--robot", str(PAPER_ARM_URDF), "--ee-frame", "end_effector", "--home", "nan", "0", "0"],
+            r"home\[0\] = nan",  # PlanSettings' check, under the JSONL key, as for every setting
+        ),
+    ],
+)
+def test_plan_options_are_named_in_their_errors(tmp_path, capsys, args, message):
+    code = main(["plan", "--query", *QUERY, *OBST, "--no-progress", "--out", str(tmp_path / "p.npz"), *args])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert "unreachable" not in err and "orientation_weight" not in err and "q_ref" not in err, err
+    assert not (tmp_path / "p.npz").exists()
+
+
 @pytest.fixture(scope="module")
 def varied_recordings(tmp_path_factory):
     """Recordings whose shapes vary: each joint bulges by up to 0.15 rad mid-motion, at random."""

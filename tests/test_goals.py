@@ -244,7 +244,10 @@ def cli(capsys, *args):
     [
         ([], "give exactly one goal: query .* got none"),
         (["--query", "0.12", "-0.04", "0.04", "--goal-config", "1", "2", "3"], "got query and goal_config"),
-        (["--goal-pose", "0.12", "-0.04", "0.04", "0", "0", "0", "1"], r"pose goal needs space='joint'"),
+        (
+            ["--goal-pose", "0.12", "-0.04", "0.04", "0", "0", "0", "1", "--space", "cartesian"],
+            r"pose goal needs space='joint'",
+        ),
         (
             ["--goal-pose", "0.12", "-0.04", "0.04", "0", "0", "0", "3", "--space", "joint"],
             r"quaternion \(x y z w\) .* has norm 3",
@@ -260,6 +263,31 @@ def test_cli_goal_options_are_checked_in_one_line(capsys, tmp_path, args, messag
     code, out, err = cli(capsys, *args, "--out", str(tmp_path / "p.npz"))
     assert code == 2 and len(err.strip().splitlines()) == 1 and re.search(message, err), err
     assert not (tmp_path / "p.npz").exists()
+
+
+def test_a_pose_or_configuration_goal_without_space_is_planned_in_joint_space(capsys, tmp_path, arm):
+    """No --space: joint space, the only one that plans to a pose or configuration goal, and the output says so
+    (it was an error, #34.3); the paper's Cartesian space stays the default of a position goal."""
+    pose = pin.SE3ToXYZQUAT(arm.fk_pose(np.array([2.0, 0.0, 1.2])))  # where the configuration goal ends
+    for goal, kind in (
+        (["--goal-config", "2.0", "-1.2e-05", "1.2"], "configuration"),
+        (["--goal-pose", *(repr(float(v)) for v in pose)], "pose"),
+    ):
+        code, out, err = cli(capsys, *goal, "--start", "2.75", "-0.4", "0.75", "--out", str(tmp_path / "p.npz"))
+        assert code == 0, err
+        assert out.splitlines()[-1].startswith(f"joint space: chosen for the {kind} goal (no --space given"), out
+        plan = Plan.load(tmp_path / "p.npz")
+        assert plan.report["space"] == "joint" and plan.report["settings"]["space"] == "joint"
+    code, out, err = cli(capsys, "--query", "0.12", "-0.04", "0.04", "--out", str(tmp_path / "q.npz"))
+    assert code == 0 and "joint space" not in out, err
+    assert Plan.load(tmp_path / "q.npz").report["space"] == "cartesian"
+    # The settings hold the space chosen; an explicit Cartesian space is still refused.
+    rows = {"obstacles": [[1, 1, 1, 0.1]]}
+    assert PlanSettings.from_dict({**rows, "goal_config": [2.0, 0.0, 1.2]}).space == "joint"
+    assert PlanSettings.from_dict({**rows, "goal_pose": [0.1, 0, 0, 0, 0, 0, 1]}).space == "joint"
+    assert PlanSettings.from_dict({**rows, "query": [0.1, 0, 0]}).space == "cartesian"
+    with pytest.raises(LfdPsoError, match="configuration goal needs space='joint'"):
+        PlanSettings.from_dict({**rows, "goal_config": [2.0, 0.0, 1.2], "space": "cartesian"})
 
 
 def test_cli_exit_code_follows_success(capsys, tmp_path, arm):

@@ -29,6 +29,7 @@ its result :mod:`lfdpso_pin.app.task`; their names are importable from here too.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import sys
@@ -48,11 +49,13 @@ from .cluster import (  # noqa: F401
     CONNECT_TIMEOUT_S,
     _check_cluster,
     _check_workers,
+    _cluster,
     _connect,
     _lost_workers,
     _probe_scheduler,
     _require_distributed,
     _results,
+    _run,
     _workers_ignore_sigint,
 )
 from .settings import (  # noqa: F401
@@ -209,12 +212,16 @@ def plan_batch(problems, client=None, workers: int | None = None, *, scheduler: 
 # ---------------------------------------------------------------------- JSONL files
 @dataclass
 class ProblemLine:
-    """One non-blank line of a problems file: its settings, or why it is not a problem."""
+    """One non-blank line of a problems file: its settings, or why it is not a problem.
+
+    ``space_chosen``: the line has a pose or configuration goal and no ``space``, so joint space was chosen.
+    """
 
     line: int
     id: str | None
     settings: PlanSettings | None = None
     error: str | None = None
+    space_chosen: bool = False
 
 
 def read_problems(path) -> list[ProblemLine]:
@@ -249,7 +256,8 @@ def read_problems(path) -> list[ProblemLine]:
             if pid in first:
                 raise LfdPsoError(f"duplicate id {pid!r} (first on line {first[pid]})")
             first[pid] = n
-            entries.append(ProblemLine(n, pid, PlanSettings.from_dict(obj, ignore=("id",))))
+            settings = PlanSettings.from_dict(obj, ignore=("id",))
+            entries.append(ProblemLine(n, pid, settings, space_chosen="space" not in obj and settings.query is None))
         except LfdPsoError as exc:
             entries.append(ProblemLine(n, pid, error=_one_line(exc)))
     if not entries:
@@ -408,6 +416,13 @@ def run_batch(
         else:
             todo.append((e, inputs, obstacles))
     _check_slots(out, [e.id for e, *_ in todo])
+    chosen = [e.id for e, *_ in todo if e.space_chosen]
+    if chosen:  # the default space of a pose or configuration goal (#34.3): say so, as `plan` does
+        ids = ", ".join(chosen[:10]) + (f" and {len(chosen) - 10} more" if len(chosen) > 10 else "")
+        summary.notes.append(
+            f"{len(chosen)} problem{'s' * (len(chosen) > 1)} with a pose or configuration goal and no space "
+            f"planned in joint space (Cartesian space plans to end-effector positions only): {ids}"
+        )
     # results.jsonl describes this problems file: the lines of the problems already done, the bad
     # lines, then each problem as it completes.
     write_text(results, "".join(json.dumps(r) + "\n" for r in lines))
@@ -417,11 +432,15 @@ def run_batch(
 
         line_of = {e.id: e.line for e, *_ in todo}
         replanned, lost = [], {}
+        items = [(e.id, e.settings, i, o) for e, i, o in todo]
+        # The bar comes once the cluster is there: a scheduler that cannot be reached is one line, no "0%" (#34.6).
         with (
+            _cluster(client, workers, scheduler) as cluster_client,
+            contextlib.closing(_run(items, cluster_client)) as completed,
             open(results, "a", encoding="utf-8") as f,
             tqdm(total=len(todo), disable=not progress, unit="plan", desc="batch", file=sys.stderr) as bar,
         ):
-            for res in _results([(e.id, e.settings, i, o) for e, i, o in todo], client, workers, scheduler):
+            for res in completed:
                 res.line = line_of[res.id]
                 if res.plan is not None:
                     try:

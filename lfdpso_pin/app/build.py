@@ -56,7 +56,13 @@ def build_robot(args):
             raise LfdPsoError("a URDF robot needs --ee-frame NAME")
         if collision is not None:
             raise LfdPsoError("--collision chooses a preset's collision model; a URDF robot has its own")
-        return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None, locked_joints=locked, q_ref=home)
+        try:
+            return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None, locked_joints=locked, q_ref=home)
+        except LfdPsoError as exc:
+            # The robot checks its home under its own name, q_ref: the user gave --home (#34.6).
+            if home is None or not str(exc).startswith("q_ref"):
+                raise
+            raise type(exc)(str(exc).replace("q_ref", "--home")) from None
     return load_robot(spec)  # raises the unknown-name error
 
 

@@ -109,16 +109,26 @@ def _cmd_plan(args) -> int:
     if args.html is not None:
         check_output(args.html, "--html")
     check_positive(args.grid_half_width, "--grid-half-width")
+    # Named as the user gave them (PlanSettings checks them too, under their JSONL names) (#34.6).
+    check_positive(args.position_tol, "--position-tol")
+    check_positive(args.orientation_tol, "--orientation-tol")
     if not args.obstacle and not args.scene:
         raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
     if args.request is not None:
         _request_to_args(args)
+    settings = PlanSettings.from_args(args)
     # `learn` is passed as this module's (tests replace cli.learn by a tripwire).
-    plan = plan_from_settings(PlanSettings.from_args(args), learn=learn, progress=not args.no_progress)
+    plan = plan_from_settings(settings, learn=learn, progress=not args.no_progress)
     robot = plan.robot
     path = plan.save(out)
     print(f"wrote {path}")
     print(summary(plan))
+    if args.space is None and settings.space == "joint":  # the default space of this goal (#34.3): say so
+        kind = "pose" if settings.goal_pose is not None else "configuration"
+        print(
+            f"joint space: chosen for the {kind} goal (no --space given; Cartesian space, the paper's method, "
+            "plans to end-effector positions only)"
+        )
     status = 0 if plan.success else 1
     if args.html:
         print(f"wrote {plan.to_html(args.html, loop=args.loop)}")

@@ -124,6 +124,9 @@ def _lost_workers(client, key) -> tuple:
     """The workers that died while they held task ``key``, from the scheduler's event log.
 
     Dask reschedules the task of a worker that died, silently: its ``remove-worker`` event is the only trace.
+    A worker holds a task while it runs it (``processing-tasks``) and, once it has planned it, while it keeps
+    the result the client has not fetched yet (``lost-computed-tasks``): a death then costs the plan, which
+    Dask computes again elsewhere (#34.7: this second case went unreported).
     """
     try:
         events = client.get_events("all")
@@ -135,17 +138,20 @@ def _lost_workers(client, key) -> tuple:
         if isinstance(msg, dict)
         and msg.get("action") == "remove-worker"
         and not msg.get("expected")
-        and key in (msg.get("processing-tasks") or ())
+        and (key in (msg.get("processing-tasks") or ()) or key in (msg.get("lost-computed-tasks") or ()))
     )
     return tuple(dict.fromkeys(str(w) for w in lost))
 
 
-def _results(items, client, workers, scheduler):
-    """Run ``(id, settings, inputs)`` items on the cluster; yield BatchResults as they complete."""
-    from distributed import Client, LocalCluster, as_completed
+@contextlib.contextmanager
+def _cluster(client, workers, scheduler):
+    """The client to plan on, checked (:func:`_check_cluster`): ``client`` itself (left open), one connected to
+    ``scheduler``, or a new ``LocalCluster`` of ``workers`` processes on 127.0.0.1; what was started here is
+    shut down at the exit, also on failure and on Ctrl-C. Every connection error is raised here, before any
+    problem is submitted (and before ``run_batch`` draws its progress bar)."""
+    from distributed import Client, LocalCluster
 
     cluster = own = None
-    futures = {}
     try:
         if client is None:
             if scheduler is not None:
@@ -174,6 +180,23 @@ def _results(items, client, workers, scheduler):
                         ) from None
                 client = own = Client(cluster, set_as_default=False)  # the caller's default client stays theirs
         _check_cluster(client)
+        yield client
+    finally:
+        if own is not None:
+            own.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run(items, client):
+    """Run ``(id, settings, inputs, scene)`` items on the client's cluster; yield BatchResults as they complete.
+
+    Closing the iteration early cancels the problems not yet done.
+    """
+    from distributed import as_completed
+
+    futures = {}
+    try:
         # One scattered copy per distinct input file and per distinct scene, shared by the problems using it:
         # the client neither re-reads nor re-sends a scene per problem.
         shipped = {}
@@ -204,25 +227,30 @@ def _results(items, client, workers, scheduler):
             ] = pid
         for fut in as_completed(list(futures), loop=client.loop):
             pid = futures.pop(fut)
-            lost = _lost_workers(client, fut.key)
             try:
-                res = fut.result()
+                res, failure = fut.result(), None
             except Exception as exc:  # the cluster lost it (workers died, its inputs were lost), not planning
+                res, failure = None, exc
+            # Read once the result is in: a death that made Dask compute it again (or give it up) is logged by then.
+            lost = _lost_workers(client, fut.key)
+            if failure is not None:
                 if lost:  # Dask's KilledWorker text names the task key, not the problem: say it in our words
                     msg = (
                         f"not planned: worker {' then '.join(lost)} died while holding it, and Dask gives a task up "
-                        f"after distributed.scheduler.allowed-failures such deaths ({type(exc).__name__})"
+                        f"after distributed.scheduler.allowed-failures such deaths ({type(failure).__name__})"
                     )
                 else:
-                    msg = f"the cluster failed the task: {type(exc).__name__}: {_one_line(exc)[:300]}"
+                    msg = f"the cluster failed the task: {type(failure).__name__}: {_one_line(failure)[:300]}"
                 res = BatchResult(pid, "error", msg)
             res.lost_workers = lost
             fut.release()
             yield res
     finally:
-        if futures and client is not None:
+        if futures:
             client.cancel(list(futures))
-        if own is not None:
-            own.close()
-        if cluster is not None:
-            cluster.close()
+
+
+def _results(items, client, workers, scheduler):
+    """Run ``(id, settings, inputs, scene)`` items on the cluster; yield BatchResults as they complete."""
+    with _cluster(client, workers, scheduler) as client, contextlib.closing(_run(items, client)) as results:
+        yield from results

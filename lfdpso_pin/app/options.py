@@ -122,7 +122,7 @@ def query_options(sp, goals: bool = False) -> None:
             type=float,
             metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
             help="goal pose of the end-effector frame in the base frame: position in metres, then the "
-            "orientation as a unit quaternion in the order x y z w (as ROS writes it); needs --space joint",
+            "orientation as a unit quaternion in the order x y z w (as ROS writes it); planned in joint space",
         )
         sp.add_argument(
             "--goal-config",
@@ -130,7 +130,7 @@ def query_options(sp, goals: bool = False) -> None:
             type=float,
             metavar="Q",
             help="goal configuration: one joint angle per degree of freedom, rad (or a Pinocchio "
-            "configuration, nq values), reached exactly; needs --space joint",
+            "configuration, nq values), reached exactly; planned in joint space",
         )
         sp.add_argument(
             "--start",
@@ -186,15 +186,16 @@ def plan_options(plan) -> None:
         metavar="FILE.yaml",
         help="a MoveIt motion-plan request (MotionBenchMaker's request*.yaml): its start state and goal joint "
         "constraints become --start and --goal-config (joints the robot locks, e.g. --lock'ed fingers, are "
-        "ignored); needs --space joint",
+        "ignored); planned in joint space",
     )
     plan.add_argument(
         "--space",
         choices=("cartesian", "joint"),
-        default="cartesian",
+        default=None,
         help="cartesian: the paper's method, the end-effector point against spheres; joint: the "
         "joint trajectory, every link against every obstacle with exact Coal distances "
-        "(default cartesian)",
+        "(default cartesian for --query; joint for --goal-pose, --goal-config and --request, the only "
+        "space that plans to them)",
     )
     plan.add_argument(
         "--optimizer",

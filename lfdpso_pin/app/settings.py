@@ -23,6 +23,7 @@ from dataclasses import MISSING, dataclass, field, fields
 
 import numpy as np
 
+from .._base.validation import check_positive
 from ..errors import LfdPsoError
 from .build import (  # noqa: F401 (re-exported: the robot, generalizer and plan of a request)
     Builds,
@@ -118,10 +119,10 @@ class PlanSettings:
         A position goal of the end effector, metres.
     goal_pose : tuple of 7 floats or None
         A pose goal of the end-effector frame: ``x y z qx qy qz qw`` (metres; the quaternion
-        x y z w, as ROS writes it). Needs ``space="joint"``.
+        x y z w, as ROS writes it). Planned in joint space (Cartesian space plans to positions only).
     goal_config : tuple of floats or None
-        A configuration goal: joint angles (nv, rad) or a Pinocchio configuration (nq). Needs
-        ``space="joint"``. Exactly one of ``query``, ``goal_pose`` and ``goal_config`` is given.
+        A configuration goal: joint angles (nv, rad) or a Pinocchio configuration (nq). Planned in
+        joint space. Exactly one of ``query``, ``goal_pose`` and ``goal_config`` is given.
     start : tuple of floats or None
         The start configuration (angles nv, rad, or nq); default the robot's home ``q_ref``.
     obstacles : tuple of (x, y, z, r) rows
@@ -148,11 +149,16 @@ class PlanSettings:
         For a URDF robot: half-width of the demonstration grid around the query.
     model : str or None
         A fitted model file (``MPG.save``), used instead of learning.
-    space, optimizer, penalty, parameterization, polish, particles, iterations, r_safe, position_tol, orientation_tol,
+    space : {"cartesian", "joint"}
+        Not given (None): ``"joint"`` for a pose or configuration goal, the only space that plans to one
+        (#34.3), else the planner's default (``"cartesian"``, the paper's). The settings hold the space
+        chosen; ``"cartesian"`` with a pose or configuration goal is refused.
+    optimizer, penalty, parameterization, polish, particles, iterations, r_safe, position_tol, orientation_tol,
     time_limit
         :class:`~lfdpso_pin.planner.LfdPsoPlanner` arguments (``time_limit`` in seconds); their
         defaults are the planner's (``particles``/``iterations`` None: the planner's swarm size for
-        the ``polish`` setting).
+        the ``polish`` setting). The tolerances are checked here (> 0), before they reach the goal's
+        reachability check.
     seed : int
         Seed of the swarm.
     """
@@ -172,7 +178,7 @@ class PlanSettings:
     method: str = _setting("mpg", "learn", "str")
     grid_half_width: float = _setting(0.04, "learn", "float")
     model: str | None = _setting(None, "learn", "file?")
-    space: str = _setting(PLANNER_DEFAULT, "planner", "str")
+    space: str | None = _setting(None, "planner", "str?")
     optimizer: str = _setting(PLANNER_DEFAULT, "planner", "str")
     penalty: str = _setting(PLANNER_DEFAULT, "planner", "str")
     parameterization: str = _setting(PLANNER_DEFAULT, "planner", "str")
@@ -195,6 +201,8 @@ class PlanSettings:
                 "give exactly one goal: query (x y z, m), goal_pose (x y z qx qy qz qw: m, quaternion x y z w) "
                 f"or goal_config (q1 ... qn, rad); got {' and '.join(given) if given else 'none'}"
             )
+        if self.space is None:  # the one space that plans to the goal (#34.3); the planner's default for positions
+            object.__setattr__(self, "space", _planner_defaults()["space"] if given[0] == "query" else "joint")
         if given[0] != "query" and self.space == "cartesian":  # the planner's message, before any robot is loaded
             kind = "pose" if given[0] == "goal_pose" else "configuration"
             raise LfdPsoError(
@@ -209,6 +217,10 @@ class PlanSettings:
             raise LfdPsoError("give at least one obstacle (x, y, z, r rows) or a scene")
         if self.method not in ("mpg", "rtg"):
             raise LfdPsoError(f"method must be 'mpg' or 'rtg', got {self.method!r}")
+        # The reachability check of the goal (settings_goal) runs before the planner checks its settings: a
+        # negative or NaN tolerance made it "unreachable", or named an internal orientation_weight (#34.6).
+        for name in ("position_tol", "orientation_tol"):
+            check_positive(getattr(self, name), name)
         # The same check (and message) as the planner's, made before any robot is loaded.
         from ..world.obstacles import as_obstacles
 
