@@ -34,7 +34,9 @@ from .learning.generalization import MPG, RTG
 from .optimize.swarm import PSO, GaussianSwarm
 from .planning.planner import LfdPsoPlanner
 from .planning.plans import Plan
+from .planning.report import PlanReport
 from .world.goals import ConfigurationGoal
+from .world.ik import DampedLeastSquaresIK, IKSolver
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
 from .world.scene import load_scene, save_scene
@@ -52,6 +54,8 @@ def __getattr__(name):
 __all__ = [
     "Robot",
     "load_robot",
+    "IKSolver",
+    "DampedLeastSquaresIK",
     "Demonstrations",
     "load_demonstrations",
     "make_demonstrations",
@@ -64,6 +68,7 @@ __all__ = [
     "GaussianSwarm",
     "LfdPsoPlanner",
     "Plan",
+    "PlanReport",
     "ConfigurationGoal",
     "LfdPsoError",
     "UnreachableError",

@@ -36,13 +36,14 @@ LAYERS = [
 ]
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
-    "_base": [{"memory"}, {"validation", "io", "blas"}],
+    "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside"},
-        {"ik"},
+        {"inside", "urdf", "joints"},
+        {"ik", "primitives"},
+        {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
         {"broad_phase"},
-        {"path_check"},
+        {"distances", "path_check"},
         {"collision", "moveit"},
         {"scene"},
         {"__init__"},
@@ -63,8 +64,10 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
-        {"plans"},
-        {"plan_report", "stages"},
+        {"report", "problem"},
+        {"plans", "motion"},
+        {"plan_report"},
+        {"stages"},
         {"planner"},
         {"spacetime"},
         {"reactive"},
@@ -92,6 +95,7 @@ SPLIT_MODULE_NAMES = {
         "CONNECT_TIMEOUT_S",
         "LfdPsoError",
         "Plan",
+        "PlanReport",
         "PlanSettings",
         "ProblemLine",
         "RESULTS_FILE",
@@ -324,7 +328,6 @@ def test_top_level_holds_at_most_eight_modules():
     assert len(top) <= 8, top
 
 
-@pytest.mark.xfail(reason="the verbatim move comes first; the splits follow", strict=True)
 def test_no_module_over_600_lines_and_no_mixins():
     # A class lives in one file; one that grows delegates to objects it owns (composition).
     for m in MODULES:
@@ -332,18 +335,59 @@ def test_no_module_over_600_lines_and_no_mixins():
         assert lines <= 650, f"{m} has {lines} lines (~600 at most: split it by concept)"
 
 
-@pytest.mark.parametrize("module", [m for m in MODULES if m.split(".")[0] not in {"world", "planning"}])
-def test_no_module_over_600_lines_outside_world_and_planning(module):
-    # The modules of world/ and planning/ are split on branches of their own; the xfail above covers all.
-    lines = _source(module).read_text().count("\n")
-    assert lines <= 650, f"{module} has {lines} lines (~600 at most: split it by concept)"
-
-
 @pytest.mark.parametrize("module", sorted(SPLIT_MODULE_NAMES))
 def test_a_split_module_keeps_every_name(module):
     mod = importlib.import_module(f"lfdpso_pin.{module}")
     missing = [n for n in SPLIT_MODULE_NAMES[module] if not hasattr(mod, n)]
     assert not missing, f"lfdpso_pin.{module} lost {missing}: re-export them from where they moved"
+
+
+def _mixins(sources: dict | None = None) -> list[str]:
+    """The classes made of mixins, as "module.Class: why", in ``sources`` (module -> code; default the package's).
+
+    A class is composed of mixins when two or more of its bases are classes of the package (a class spread
+    over files), or when a base of the package calls itself one ("Mixin of ..." in its docstring). One
+    package base is inheritance (``Term``, ``MPG``): its subclasses are whole classes of their own.
+    """
+    sources = {m: _source(m).read_text() for m in MODULES} if sources is None else sources
+    classes = {m: [n for n in ast.walk(ast.parse(code)) if isinstance(n, ast.ClassDef)] for m, code in sources.items()}
+    docs = {c.name: (ast.get_docstring(c) or "").lower() for cs in classes.values() for c in cs}
+    out = []
+    for m, cs in classes.items():
+        for c in cs:
+            ours = [
+                b for b in (b.id if isinstance(b, ast.Name) else getattr(b, "attr", "") for b in c.bases) if b in docs
+            ]
+            if len(ours) >= 2:
+                out.append(f"{m}.{c.name}: bases {', '.join(ours)}")
+            out += [f"{m}.{c.name}: base {b} is a mixin" for b in ours if docs[b].startswith("mixin")]
+            if docs[c.name].startswith("mixin"):
+                out.append(f"{m}.{c.name}: a mixin")
+    return out
+
+
+def test_no_class_is_made_of_mixins():
+    # A class lives in one file; one that grows delegates to objects it owns (composition).
+    found = _mixins()
+    assert not found, found
+    code = "\n".join(_source(m).read_text() for m in MODULES)
+    names = {n.name for n in ast.walk(ast.parse(code)) if isinstance(n, ast.ClassDef)}
+    # the former mixins, now objects their classes own
+    assert not names & {"PlannerStages", "PlanReports", "PathChecks", "InverseKinematics"}
+
+
+def test_the_mixin_check_can_fail():
+    parts = (
+        'class A:\n    """Mixin of C."""\n\n\nclass B:\n    """A base."""\n\n\n'
+        "class D(A):\n    pass\n\n\nclass E(B):\n    pass\n"
+    )
+    host = "from .parts import A, B\n\n\nclass C(A, B):\n    pass\n"
+    assert _mixins({"x.parts": parts, "x.host": host}) == [
+        "x.parts.A: a mixin",
+        "x.parts.D: base A is a mixin",
+        "x.host.C: bases A, B",
+        "x.host.C: base A is a mixin",
+    ]
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -389,3 +433,46 @@ def test_paper_arm_urdf_is_package_data():
     urdf = importlib.resources.files("lfdpso_pin.urdf") / "paper_arm.urdf"
     assert urdf.is_file() and "<robot" in urdf.read_text()
     assert (importlib.resources.files("lfdpso_pin.demos") / "paper.py").is_file()
+
+
+# The flat module paths of the releases before the subpackages, as users imported them.
+OLD_PUBLIC_PATHS = [
+    "robot", "obstacles", "goals", "collision", "scene", "moveit", "demonstrations", "dmp", "generalization",
+    "lfd", "sampling", "modification", "fitness", "swarm", "polish", "search", "plans", "planner", "reactive",
+    "sim", "plot", "paper", "batch", "cli", "viz", "errors",
+]  # fmt: skip
+
+
+def test_old_module_paths_are_the_same_modules():
+    import importlib
+    import subprocess
+    import sys
+
+    homes = {}
+    for old in OLD_PUBLIC_PATHS:
+        module = importlib.import_module(f"lfdpso_pin.{old}")
+        assert getattr(lfdpso_pin, old) is module, old
+        homes[old] = module.__spec__.name  # the module keeps its own name and spec, wherever it is imported from
+        assert importlib.import_module(homes[old]) is module and module.__name__ == homes[old], old
+    assert homes["reactive"] == "lfdpso_pin.planning.reactive" and homes["moveit"] == "lfdpso_pin.world.moveit"
+    # In a fresh interpreter, by attribute and by `from ... import`, before anything else imported them.
+    code = "import lfdpso_pin\n" + "".join(
+        f"m = lfdpso_pin.{old}\nfrom lfdpso_pin.{old} import *\nprint(m.__name__)\n" for old in OLD_PUBLIC_PATHS
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == [homes[old] for old in OLD_PUBLIC_PATHS]
+
+
+def test_every_public_name_imports_from_the_package():
+    for name in lfdpso_pin.__all__:
+        assert getattr(lfdpso_pin, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        lfdpso_pin.nope  # noqa: B018
+
+
+def test_python_dash_m_runs_the_command_line():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "lfdpso_pin", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("lfdpso-pin "), (r.stdout, r.stderr)

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from .._base.io import write_text
 from ..errors import LfdPsoError
-from ..planning.plans import Plan
+from ..planning.plans import Plan, PlanReport  # noqa: F401 (PlanReport: importable here)
 
 # The Dask side and the task moved to modules of their own; their names stay importable from here.
 from .cluster import (  # noqa: F401
@@ -324,8 +324,8 @@ def _done(out: Path, entry: ProblemLine, inputs: dict, old: dict, notes: list):
     except _UNREADABLE as exc:
         notes.append(f"{path}: cannot read it ({_one_line(exc)}); planning it again")
         return None
-    digests = plan.report.get("inputs_sha256")
-    if plan.report.get("settings") != entry.settings.to_dict() or not isinstance(digests, dict):
+    digests = plan.report.inputs_sha256
+    if plan.report.settings != entry.settings.to_dict() or not isinstance(digests, dict):
         return None
     recorded = digests.get("files")
     if {k: v for k, v in digests.items() if k != "files"} != input_digests(inputs) or not files_unchanged(recorded):

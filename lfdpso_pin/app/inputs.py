@@ -97,7 +97,7 @@ def robot_file_digests(robot, settings) -> dict[str, str]:
 
 
 def files_unchanged(recorded) -> bool:
-    """Whether every file a plan recorded (``report["inputs_sha256"]["files"]``) still has its digest."""
+    """Whether every file a plan recorded (``report.inputs_sha256["files"]``) still has its digest."""
     if not isinstance(recorded, dict) or not all(isinstance(k, str) for k in recorded):
         return False
     return file_digests(recorded) == recorded

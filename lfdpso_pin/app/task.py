@@ -17,7 +17,7 @@ import warnings
 from dataclasses import dataclass, field
 
 from ..errors import LfdPsoError
-from ..planning.plans import Plan
+from ..planning.plans import Plan, PlanReport
 from .settings import Builds, PlanSettings, plan_from_settings, scene_obstacles
 
 #: Robots and models kept per worker thread (least recently used dropped first).
@@ -71,7 +71,7 @@ class BatchResult:
 
     def record(self) -> dict:
         """The ``results.jsonl`` line of the problem (JSON-native)."""
-        rep = self.plan.report if self.plan is not None else {}
+        rep = self.plan.report if self.plan is not None else PlanReport()
         return {
             "id": self.id,
             "line": self.line,
@@ -79,10 +79,10 @@ class BatchResult:
             "error": self.error,
             "success": None if self.plan is None else bool(self.plan.success),
             "collision_free": None if self.plan is None else bool(self.plan.collision_free),
-            "goal_position_error_m": rep.get("goal_position_error_m"),
-            "goal_orientation_error_rad": rep.get("goal_orientation_error_rad"),
-            "wall_time_s": rep.get("wall_time_s"),
-            "fitness_final": rep.get("fitness_final"),
+            "goal_position_error_m": rep.goal.position_error_m,
+            "goal_orientation_error_rad": rep.goal.orientation_error_rad,
+            "wall_time_s": rep.timing.wall_time_s,
+            "fitness_final": rep.fitness.final,
             "worker": self.worker,
             "plan": None if self.plan is None else f"{self.id}.npz",
             "built": list(self.built),
