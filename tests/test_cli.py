@@ -349,6 +349,33 @@ def test_home_of_a_urdf_robot_on_the_command_line_and_in_batch_lines(tmp_path, c
     assert "--home is for a URDF path" in capsys.readouterr().err
 
 
+def test_the_api_and_the_command_line_plan_one_problem_alike(tmp_path):
+    """The same robot, generalizer, obstacles, start, goal and seed: the same plan through the API and through
+    ``lfdpso-pin plan`` in another process, bit for bit (#34.4). Without --model the command learns MPG from
+    make_demonstrations on the preset's goal grid, so the script does that (docs/cli.md: what else to match)."""
+    from lfdpso_pin import MPG, LfdPsoPlanner, make_demonstrations
+    from lfdpso_pin.demonstrations import goal_grid
+    from lfdpso_pin.robot import PAPER_HOME
+
+    robot = load_robot("paper-arm")
+    demos = make_demonstrations(robot, goal_grid(robot))
+    obstacles = np.array([OBST[1:5], OBST[6:10]], dtype=float)
+    start = np.asarray(PAPER_HOME) + [0.05, -0.05, 0.05]
+    api = LfdPsoPlanner(robot, MPG().fit(demos.queries, demos), obstacles, space="joint").plan(
+        np.array(QUERY, dtype=float), start=start, seed=3
+    )
+    out = tmp_path / "cli.npz"
+    starts = [repr(float(v)) for v in start]
+    r = run("plan", "--query", *QUERY, *OBST, "--start", *starts, "--space", "joint", "--seed", "3", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    cli = Plan.load(out, robot)
+    assert api.report.result_stage == "polish" and api.report.fitness.final < api.report.fitness.initial  # not the LfD
+    for k in ("t", "q", "ee", "q_lfd", "ee_lfd"):
+        a, b = getattr(api, k), getattr(cli, k)
+        assert a.dtype == b.dtype and np.array_equal(a, b), f"{k} differs by {np.abs(a - b).max():.3g}"
+    assert cli.report.fitness == api.report.fitness and cli.success and api.success
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
