@@ -1,0 +1,85 @@
+"""What a plan achieved, in words: the result lines of ``lfdpso-pin plan``.
+
+Private module: the public face is :func:`lfdpso_pin.cli.summary`.
+"""
+
+from __future__ import annotations
+
+
+def summary(plan) -> str:
+    """What a plan achieved, in words: success, what is clear (end effector, whole arm, sub-steps), the fitness, time.
+
+    The first line is the verdict: ``SUCCESS`` or ``FAILED`` with what failed (the goal's gap, the
+    contact); the second what is clear; a Cartesian plan (the paper's criterion: the end-effector point)
+    whose arm still touches an obstacle says so and points to ``--space joint``.
+    """
+    r = plan.report
+    e, arm, space = r.ee, r.arm, r.planner.space
+    ee = (
+        "clear"
+        if e is not None and e.collision_free
+        else (
+            f"NOT clear ({(e and e.colliding_waypoints) or 0} waypoints within R+R_safe, "
+            f"{(e and e.substeps_in_contact) or 0} segments touching between waypoints)"
+        )
+    )
+    parts = [f"end effector {ee}"] if e is not None else []
+    if arm is not None:
+        if arm.collision_free:
+            parts.append("whole arm clear at every waypoint and sub-step")
+        else:
+            parts.append(
+                f"whole arm NOT clear: {arm.colliding_waypoints} of {len(plan.t)} waypoints and "
+                f"{arm.colliding_substeps} sub-steps in contact (min distance "
+                f"{1000 * arm.min_distance_m:.1f} mm)"
+            )
+    elif space == "cartesian":
+        parts.append("whole arm not checked (the robot has no collision geometry)")
+    verdict = ("collision-free: " if plan.collision_free else "NOT collision-free: ") + "; ".join(parts)
+    if space == "cartesian" and e is not None and e.collision_free and arm is not None and arm.collision_free is False:
+        verdict += (
+            ". The paper's Cartesian method checks the end-effector point only: plan with --space joint "
+            "to move the whole arm around the obstacles"
+        )
+    if arm is not None and arm.collision_free is False and not arm.colliding_waypoints and arm.colliding_substeps:
+        # Every waypoint is clear: the arm touches only between them, where the optimizer does not look.
+        verdict += (
+            f". The arm touches only between waypoints: more waypoints would help (a model fitted with "
+            f"'lfdpso-pin fit --samples auto', or --samples {3 * len(plan.t)} instead of {len(plan.t)})"
+        )
+    goal = r.goal.target or {}
+    if plan.success:
+        tol = f"{1000 * r.goal.position_tol:.3g} mm" + (
+            f", {r.goal.orientation_tol:.3g} rad" if r.goal.orientation_error_rad is not None else ""
+        )
+        # In Cartesian space success is the paper's criterion (the end-effector point), not the arm's.
+        clear = "whole arm clear" if space == "joint" else "end effector clear (the paper's criterion)"
+        head = f"SUCCESS: reached the {goal.get('type', 'goal')} goal within {tol}, {clear}"
+    else:
+        head = "FAILED: " + "; ".join(plan.failures)
+    lines = [head, verdict + "."]
+    fit = r.fitness
+    if fit.paper_initial is not None:
+        f0, f1 = fit.paper_initial, fit.paper_final
+        if abs(f0 - f1) <= 1e-9 * abs(f0):
+            ratio = "unchanged"
+        elif f1 < f0:
+            ratio = f"{f0 / max(f1, 1e-12):.1f}x lower"
+        else:  # the paper's eq. (14) is not what a graded or joint-space plan minimized: it can rise
+            ratio = f"{f1 / max(f0, 1e-12):.1f}x higher"
+        lines.append(
+            f"eq. (14) fitness (the paper's, cm) {f0:.2f} -> {f1:.2f} ({ratio}); "
+            f"optimized fitness {fit.initial:.4g} -> {fit.final:.4g}"
+        )
+    else:
+        lines.append(f"optimized fitness {fit.initial:.4g} -> {fit.final:.4g}")
+    stage = {
+        "lfd": "the LfD trajectory itself (already clear)",
+        "swarm": "the swarm",
+        "polish": "the gradient polish",
+    }.get(r.result_stage, str(r.result_stage))
+    dp, dr = r.goal.position_error_m, r.goal.orientation_error_rad
+    dp = r.goal.error_m if dp is None else dp  # a plan file from before goals were checked
+    gap = f"goal error {1000 * dp:.3g} mm" + ("" if dr is None else f", {dr:.3g} rad")
+    lines.append(f"result from {stage}; {gap}; {r.timing.wall_time_s:.2f} s")
+    return "\n".join(lines)
