@@ -292,6 +292,7 @@ def test_failures_are_isolated(client, tmp_path):
     assert results["far"].plan is None and results["far"].worker.startswith("tcp://127.0.0.1:")
 
 
+@pytest.mark.filterwarnings("ignore::lfdpso_pin.ExtrapolationWarning")  # the goal lies outside the grid
 def test_a_configuration_goal_without_a_space_is_planned_in_joint_space(client, tmp_path):
     """It was refused ("a configuration goal needs space='joint'"); joint space is the only one that plans to it,
     and the summary says it was chosen (#34.3). A position goal keeps the paper's Cartesian default."""
