@@ -37,7 +37,7 @@ LAYERS = [
 MODULE_LAYERS = {
     "_base": [{"memory"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside"},
+        {"inside", "limits"},
         {"ik"},
         {"robot", "obstacles", "goals"},
         {"broad_phase"},
@@ -60,6 +60,8 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
+        {"blend", "export"},
+        {"timing"},
         {"plans"},
         {"plan_report", "stages"},
         {"planner"},

@@ -402,3 +402,23 @@ def native_stderr(replay: bool = True):
                 captured._sink = None
     if replay:
         captured.replay()
+
+
+# ---------------------------------------------------------------------- YAML
+def read_yaml(path, kind: str):
+    """The plain data of a YAML file (PyYAML's safe loader: never Python objects), or a one-line error."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise LfdPsoError(f"{kind} file not found: {path}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LfdPsoError(f"cannot read {kind} file {path}: {exc}") from None
+    try:
+        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" (line {mark.line + 1})" if mark is not None else ""
+        raise LfdPsoError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', None) or 'parse error'}") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -9,11 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .._base.io import npz_path, parse_json, read_npz, save_npz
-from .._base.validation import as_array, as_flag
+from .._base.io import check_output, npz_path, parse_json, read_npz, save_npz
+from .._base.validation import as_array, as_flag, check_positive
 from ..errors import LfdPsoError
+from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
+from . import timing
+from .export import SUFFIXES, write_trajectory
 
 __all__ = ["Plan", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
 
@@ -54,6 +58,12 @@ class Plan:
         term, colliding waypoints, clearances, wall time, settings.
     robot : Robot or None
         The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
+    scene : CollisionScene or None
+        The scene the plan was checked in (not saved): :meth:`retime` sizes its blends from it, and
+        builds it again from ``robot``, ``obstacles`` and ``report["r_safe"]`` when it is None.
+    motion : lfdpso_pin.timing.Motion or None
+        The motion in time (:meth:`retime`), which :meth:`sample` and :meth:`export` read; saved in
+        ``report["timing"]`` and rebuilt by :meth:`load`.
     """
 
     t: np.ndarray
@@ -67,9 +77,13 @@ class Plan:
     collision_free: bool
     report: dict = field(default_factory=dict)
     robot: object = field(default=None, repr=False, compare=False)
+    scene: object = field(default=None, repr=False, compare=False)
+    motion: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
+        if self.motion is None and isinstance(self.report.get("timing"), dict) and "motion" in self.report["timing"]:
+            self.motion = timing.motion_from_entry(self.report["timing"])
 
     @property
     def success(self) -> bool:
@@ -83,6 +97,108 @@ class Plan:
     def failures(self) -> list[str]:
         """What keeps the plan from :attr:`success`, in words (empty on success)."""
         return failures(self.report, self.collision_free)
+
+    # ------------------------------------------------------------------ in time
+    def retime(self, velocity_scale=1.0, acceleration_scale=1.0, method: str = "dmp", *, scene=None) -> Plan:
+        """A new plan on the same path, timed within the robot's limits times MoveIt's scaling factors.
+
+        The path is the one that was checked: the plan's waypoints joined by straight joint-space
+        segments, each corner cut by a circular arc sized so that the check covers it (the arc is proven
+        to keep at least half the clearance it starts from; see :mod:`lfdpso_pin.planning.blend`). The
+        motion starts and ends at rest, and stops at a waypoint where no arc is proven clear.
+
+        Parameters
+        ----------
+        velocity_scale, acceleration_scale : float in (0, 1]
+            Fractions of the limits (:attr:`lfdpso_pin.Robot.limits`), as MoveIt's scaling factors.
+        method : {"dmp", "toppra", "lfd"}
+            ``"dmp"``: the DMP's time scaled uniformly, keeping the demonstration's timing shape: the
+            smallest factor that fits the whole motion (a demonstration slower than the limits is sped
+            up). ``"toppra"``: time-optimal on the path (TOPP-RA), the fastest motion on it. ``"lfd"``: the
+            DMP's own timing unchanged (the plan fails if it breaks a limit).
+        scene : CollisionScene, optional
+            The scene the plan was checked in; default :attr:`scene`, else one built from the plan.
+
+        Returns
+        -------
+        Plan
+            ``t`` holds the times at which the motion passes each waypoint, ``motion`` the motion, and
+            ``report["timing"]`` the method, scales, ``duration_s``, each joint's peak velocity and
+            acceleration and their fractions of its limit, ``within_limits``, the limits used and which
+            accelerations were defaulted. :attr:`success` needs the motion within the scaled limits.
+        """
+        check_scale(velocity_scale, "velocity_scale")
+        check_scale(acceleration_scale, "acceleration_scale")
+        if method not in timing.METHODS:
+            raise LfdPsoError(f"method must be one of {', '.join(map(repr, timing.METHODS))}, got {method!r}")
+        robot = self.robot
+        if robot is None:
+            raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
+        scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
+        Q = robot.angles(self.q)
+        if robot.nq != robot.nv:
+            Q = np.unwrap(Q, axis=0)
+        prev = self.report.get("timing")  # a retimed plan: the DMP's times are kept there
+        t_lfd = prev["lfd_t"] if isinstance(prev, dict) and "lfd_t" in prev else self.t
+        motion, rows, entry = timing.time_plan(
+            Q, np.asarray(t_lfd, dtype=float), robot.limits, scene, self.report,
+            velocity_scale=velocity_scale, acceleration_scale=acceleration_scale, method=method,
+        )  # fmt: skip
+        entry["lfd_t"] = [float(x) for x in np.asarray(t_lfd, dtype=float)]
+        report = dict(self.report)
+        path_success = report.get("path_success", report.get("success", False))
+        report.update(path_success=path_success, timing=entry, success=bool(path_success and entry["within_limits"]))
+        # A repeated waypoint is passed at the same time as the one it repeats.
+        t_new = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
+        return dataclasses.replace(self, t=t_new, report=report, scene=scene, motion=motion)
+
+    def _rebuild_scene(self):
+        """The scene of the plan's check, from its robot, obstacles and ``r_safe`` (None without obstacles)."""
+        if not self.obstacles or getattr(self.robot, "collision_model", None) is None:
+            return None
+        from ..world.collision import CollisionScene
+
+        return CollisionScene(self.robot, self.obstacles, r_safe=float(self.report.get("r_safe", 0.001)))
+
+    def sample(self, dt: float = 0.01):
+        """The motion sampled every ``dt`` seconds: ``(t, q, qd, qdd)``, the last sample at the end.
+
+        ``q`` are joint angles (nv; as Pinocchio configurations for arms without continuous joints,
+        where they are the same), ``qd`` and ``qdd`` their derivatives (rad/s, rad/s^2).
+
+        Raises
+        ------
+        LfdPsoError
+            A plan with no motion (call :meth:`retime`), a ``dt`` that is not > 0 or that would make
+            more than 10^7 samples.
+        """
+        m = self._motion()
+        dt = check_positive(dt, "dt")
+        if m.duration / dt > 1e7:
+            raise LfdPsoError(
+                f"dt {dt:g} s makes {m.duration / dt:.3g} samples of a {m.duration:.3g} s motion (max 1e7)"
+            )
+        return m.sample(dt)
+
+    def export(self, path, dt: float = 0.01) -> Path:
+        """Write the motion sampled every ``dt`` s, by suffix: ``.csv``, ``.json`` or ``.yaml`` (a
+        ``trajectory_msgs/JointTrajectory``; see :func:`lfdpso_pin.planning.export.write_trajectory`).
+
+        Returns the path written (atomically)."""
+        path = Path(path)
+        if path.suffix.lower() not in SUFFIXES:
+            raise LfdPsoError(f"cannot export to {path}: the suffix must be one of {', '.join(SUFFIXES)}")
+        check_output(path, "export")
+        t, q, qd, qdd = self.sample(dt)
+        names = list(self.report.get("timing", {}).get("limits", {}).get("joints", {}))
+        names = names if len(names) == q.shape[1] else [f"joint{i + 1}" for i in range(q.shape[1])]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return write_trajectory(path, list(names), t, q, qd, qdd)
+
+    def _motion(self):
+        if self.motion is None:
+            raise LfdPsoError("this plan has no motion in time: call plan.retime() first (plans from plan() have one)")
+        return self.motion
 
     @property
     def spheres(self) -> np.ndarray:
@@ -226,6 +342,7 @@ def failures(report: dict, collision_free: bool | None = None) -> list[str]:
         out.append(f"whole arm in contact (min distance {1000 * report.get('arm_min_distance_m', np.nan):.3g} mm)")
     elif space == "cartesian" and report.get("ee_collision_free") is False:
         out.append("end effector in contact")
+    out.extend(timing.timing_failures(report.get("timing")))
     if not out and not report.get("success", False):
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
     return out

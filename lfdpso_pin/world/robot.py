@@ -33,6 +33,7 @@ from .._base.io import native_stderr
 from .._base.validation import as_array
 from ..errors import RobotLoadError
 from .ik import InverseKinematics, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .limits import KinematicLimits, preset_limits
 
 __all__ = [
     "Robot",
@@ -246,6 +247,7 @@ class Robot(InverseKinematics):
         convex_hulls: bool = True,
         name: str | None = None,
         locked_joints=None,
+        joint_limits=None,
     ) -> Robot:
         """Load a URDF with Pinocchio.
 
@@ -269,11 +271,16 @@ class Robot(InverseKinematics):
             Joints to fix at the given values (rad or m, within their limits), e.g. a gripper's
             fingers open: they leave the model (:func:`pinocchio.buildReducedModel`, applied to
             the collision and visual models too), and :attr:`locked_joints` records them.
+        joint_limits : str or Path, optional
+            A MoveIt ``joint_limits.yaml``: its accelerations (and velocities, jerks) override the
+            URDF's in :attr:`limits` (see :meth:`lfdpso_pin.limits.KinematicLimits.with_yaml`).
 
         Raises
         ------
         RobotLoadError
             An unreadable URDF; an unknown locked joint, or a value outside its limits.
+        LfdPsoError
+            A bad ``joint_limits`` file (one line).
         """
         path = Path(path)
         if not path.is_file():
@@ -305,7 +312,10 @@ class Robot(InverseKinematics):
             model, cmodel, vmodel, _ = reduced
         if convex_hulls:
             _to_convex_hulls(cmodel)
-        return cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem, locked_joints=locked)
+        robot = cls(model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or path.stem, locked_joints=locked)
+        if joint_limits is not None:
+            robot.limits = robot.limits.with_yaml(joint_limits)
+        return robot
 
     # ------------------------------------------------------------------ threads
     def _kin_data(self) -> pin.Data:
@@ -478,6 +488,27 @@ class Robot(InverseKinematics):
         center, radius = self._reach_cache[1]
         return center.copy(), radius
 
+    @property
+    def limits(self) -> KinematicLimits:
+        """The joints' velocity, acceleration and jerk limits (immutable; see :mod:`lfdpso_pin.limits`).
+
+        By default the URDF's velocities (``model.velocityLimit``) and MoveIt's default acceleration; the
+        presets carry their MoveIt configurations' accelerations; :meth:`from_urdf`'s ``joint_limits``
+        reads a MoveIt ``joint_limits.yaml``. Assign a :class:`KinematicLimits` of the same joints to change them.
+        """
+        if getattr(self, "_limits", None) is None:
+            self._limits = KinematicLimits.from_model(self.model)
+        return self._limits
+
+    @limits.setter
+    def limits(self, value) -> None:
+        if not isinstance(value, KinematicLimits):
+            raise RobotLoadError(f"limits must be a KinematicLimits, got {type(value).__name__}")
+        names = KinematicLimits.from_model(self.model).names
+        if value.names != names:
+            raise RobotLoadError(f"limits are for joints {list(value.names)}, the robot's are {list(names)}")
+        self._limits = value
+
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
         return (
@@ -602,6 +633,7 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
             PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name, locked_joints=locked_joints
         )
         robot.preset, robot.collision = name, collision
+        robot.limits = preset_limits(name, robot.limits)
         return robot
     share = example_robot_data_dir()
     robots = share / "example-robot-data" / "robots"
@@ -630,4 +662,5 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
     robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_full, name=name, locked_joints=locked)
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
     robot.collision = collision
+    robot.limits = preset_limits(name, robot.limits)  # the MoveIt configuration's accelerations
     return robot

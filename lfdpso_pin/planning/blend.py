@@ -1,0 +1,214 @@
+"""The geometric path a retimed plan follows: its checked waypoints joined by straight joint-space
+segments, each corner rounded by a circular arc that the path check covers.
+
+A plan is checked (:meth:`lfdpso_pin.collision.CollisionScene.check_path`) at its waypoints and at
+sub-steps along the straight joint-space segments between them. A motion through a corner of that
+polyline at a non-zero speed needs an infinite acceleration, so the corner is cut by an arc, tangent to
+both segments (Kunz and Stilman's blends, MoveIt's Time-Optimal Trajectory Generation), and the arc
+is sized so that the check still covers it:
+
+* its tangent points lie at most half-way along the adjacent segments (blends never overlap);
+* no point of the arm on the arc is farther than :data:`KEEP` times the clearance of the checked
+  polyline there from where it is on the polyline. The arc lies within ``delta = ell * tan(theta/4) * cos(theta/2)``
+  (``ell`` the tangent length, ``theta`` the turn) of the polyline, at a polyline point at most ``ell``
+  from the waypoint; any point of the arm moves at most ``sum_j reach_j |dq_j| <= |reach| |dq|``
+  (:meth:`~lfdpso_pin.collision.CollisionScene.swept_bound`) between two configurations, and a distance
+  changes no faster than the points move. So the arm's clearance on the arc is at least
+  ``w - ell * max(D_in / L_in, D_out / L_out) - |reach| * delta``, ``w`` the waypoint's clearance,
+  ``D`` and ``L`` the adjacent segments' swept bounds and lengths; or, from the check's own minimum,
+  at least ``floor - |reach| * delta`` with ``floor = min_distance - swept_step / 2`` (every point of the
+  polyline is within half a sub-step of a checked one). ``ell`` is the largest value that either proof
+  keeps at ``(1 - KEEP)`` of its bound.
+
+The blends are then *proven* clear (by at least half the clearance they start from), a stronger statement
+than the check's own verdict on the polyline. A waypoint with no clearance (a plan in contact) gets no
+arc: the motion stops there, on the checked path. Without a collision scene (no obstacles) only the
+half-segment rule applies. Arc-length parameter ``s`` (Euclidean in joint angles): unit speed on every
+piece, curvature ``1 / r`` on the arcs, 0 on the lines.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BlendedPath", "blend_lengths", "distinct_rows", "KEEP"]
+
+#: Fraction of a waypoint's clearance that its blend may use (see the module's docstring).
+KEEP = 0.5
+#: Turns below this (rad) are straight: no arc.
+_STRAIGHT = 1e-9
+
+
+def _segments(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths (N-1,) and unit directions (N-1, n) of the polyline's segments (a zero segment: 0, 0)."""
+    d = np.diff(Q, axis=0)
+    L = np.linalg.norm(d, axis=1)
+    U = np.divide(d, L[:, None], out=np.zeros_like(d), where=L[:, None] > 0)
+    return L, U
+
+
+def _turns(U: np.ndarray) -> np.ndarray:
+    """The turn angle at every interior waypoint (N-2,)."""
+    return np.arccos(np.clip((U[:-1] * U[1:]).sum(axis=1), -1.0, 1.0))
+
+
+def blend_lengths(Q, clearance=None, swept=None, reach_norm: float | None = None, floor: float = 0.0) -> np.ndarray:
+    """The tangent length ``ell`` of every interior waypoint's blend (N-2,), see the module's docstring.
+
+    Parameters
+    ----------
+    Q : ndarray, (N, n)
+        Waypoints (joint angles), without repeated consecutive rows.
+    clearance : ndarray (N,), optional
+        The arm's clearance (m) at every waypoint (:meth:`CollisionScene.clearance`); with ``swept``
+        ((N-1,), :meth:`CollisionScene.swept_bound`) and ``reach_norm`` (``|scene.reach|``). None: no
+        obstacle, only the half-segment rule.
+    floor : float
+        A lower bound (m) on the arm's clearance anywhere on the polyline, from the path check
+        (``min_distance - swept_step / 2``, see :meth:`CollisionScene.check_path`): a second proof, used
+        where it allows a larger arc than the waypoint's own clearance does.
+    """
+    Q = np.asarray(Q, dtype=float)
+    L, U = _segments(Q)
+    if len(Q) < 3:
+        return np.zeros(0)
+    theta = _turns(U)
+    ell = 0.5 * np.minimum(L[:-1], L[1:])
+    if clearance is not None:
+        w = np.asarray(clearance, dtype=float)[1:-1]
+        D = np.asarray(swept, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zone = np.maximum(D[:-1] / L[:-1], D[1:] / L[1:])
+        coef = reach_norm * np.tan(theta / 4.0) * np.cos(theta / 2.0) + np.nan_to_num(zone)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cap = np.where(coef > 0, KEEP * w / coef, np.inf)
+        cap = np.where(w > 0, cap, 0.0)
+        if floor > 0:  # the arc within KEEP * floor of a polyline that is at least floor clear
+            dev = reach_norm * np.tan(theta / 4.0) * np.cos(theta / 2.0)
+            with np.errstate(divide="ignore"):
+                cap = np.maximum(cap, np.where(dev > 0, KEEP * floor / dev, np.inf))
+        ell = np.minimum(ell, cap)
+    ell[theta < _STRAIGHT] = 0.0
+    return np.maximum(ell, 0.0)
+
+
+def distinct_rows(Q) -> np.ndarray:
+    """Indices of the rows of ``Q`` that differ from the previous one (a path without repeated waypoints)."""
+    Q = np.asarray(Q, dtype=float)
+    return np.flatnonzero(np.r_[True, np.abs(np.diff(Q, axis=0)).max(axis=1, initial=0.0) > 0])
+
+
+class BlendedPath:
+    """Waypoints joined by straight segments, each corner cut by a circular arc (see the module).
+
+    Parameters
+    ----------
+    Q : array_like, (N, n)
+        Joint angles, no two consecutive rows equal (:func:`distinct_rows`).
+    ell : array_like, (N-2,)
+        Tangent length of each interior waypoint's arc (:func:`blend_lengths`); 0: a sharp corner, where
+        the motion must stop (:attr:`stops`).
+
+    Attributes
+    ----------
+    length : float
+        Total arc length.
+    waypoint_s : ndarray, (N,)
+        Path position of every waypoint: its arc's midpoint (the point nearest to it), the waypoint
+        itself at a sharp corner or where the path goes straight on.
+    stops : ndarray of float
+        Path positions where the motion must be at rest: both ends and the sharp corners.
+    knots : ndarray
+        Every piece boundary (where the curvature jumps), for TOPP-RA's grid.
+    max_deviation : float
+        The largest distance (rad) of the path from the polyline.
+    """
+
+    def __init__(self, Q, ell):
+        Q = np.array(Q, dtype=float)
+        if len(Q) > 1 and not (np.linalg.norm(np.diff(Q, axis=0), axis=1) > 0).all():
+            raise ValueError("BlendedPath: repeated consecutive waypoints (merge them first: distinct_rows)")
+        ell = np.asarray(ell, dtype=float)
+        self.Q = Q
+        self.ell = ell.copy()
+        self.dof = Q.shape[1]
+        N = len(Q)
+        L, U = _segments(Q)
+        theta = _turns(U) if N > 2 else np.zeros(0)
+        ell_full = np.r_[0.0, ell, 0.0] if N > 1 else np.zeros(N)
+        kinds, s0, lengths, P0, dirs, normals, radii = [], [], [], [], [], [], []
+        way_s = np.zeros(N)
+        stops = [0.0]
+        s = 0.0
+
+        def piece(kind, length, p0, u, n=None, r=np.inf):
+            nonlocal s
+            if length <= 0:
+                return
+            kinds.append(kind)
+            s0.append(s)
+            lengths.append(length)
+            P0.append(p0)
+            dirs.append(u)
+            normals.append(np.zeros(self.dof) if n is None else n)
+            radii.append(r)
+            s += length
+
+        dev = 0.0
+        for i in range(N - 1):
+            a, b = ell_full[i], ell_full[i + 1]
+            piece(0, L[i] - a - b, Q[i] + a * U[i], U[i])  # the straight part of segment i
+            if i + 1 == N - 1:
+                break
+            th, e = theta[i], ell_full[i + 1]
+            if e > 0 and th >= _STRAIGHT:
+                r = e / np.tan(th / 2.0)
+                n = U[i + 1] - np.dot(U[i + 1], U[i]) * U[i]
+                n /= np.linalg.norm(n)
+                way_s[i + 1] = s + 0.5 * r * th
+                piece(1, r * th, Q[i + 1] - e * U[i], U[i], n, r)
+                dev = max(dev, r * (1.0 - np.cos(th / 2.0)))
+            else:
+                way_s[i + 1] = s
+                if th >= _STRAIGHT:
+                    stops.append(s)
+        way_s[-1] = s
+        stops.append(s)
+        self.length = s
+        self.waypoint_s = way_s
+        self.stops = np.unique(stops)
+        self.max_deviation = dev
+        self._kind = np.array(kinds, dtype=int)
+        self._s0 = np.array(s0)
+        self._len = np.array(lengths)
+        self._P0 = np.array(P0).reshape(-1, self.dof)
+        self._U = np.array(dirs).reshape(-1, self.dof)
+        self._N = np.array(normals).reshape(-1, self.dof)
+        self._r = np.array(radii)
+        self.knots = np.r_[self._s0, s]
+
+    def __call__(self, s, order: int = 0) -> np.ndarray:
+        """The path (order 0), its tangent (1) or curvature vector (2) at positions ``s``, (len(s), n)."""
+        s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
+        if not len(self._s0):  # a path of one point
+            return np.repeat(self.Q[:1], len(s), axis=0) if order == 0 else np.zeros((len(s), self.dof))
+        k = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._s0) - 1)
+        x = np.minimum(s - self._s0[k], self._len[k])[:, None]
+        U, Nn, P0 = self._U[k], self._N[k], self._P0[k]
+        arc = (self._kind[k] == 1)[:, None]
+        r = np.where(arc[:, 0], self._r[k], 1.0)[:, None]
+        phi = x / r
+        if order == 0:
+            return np.where(arc, P0 + r * (1.0 - np.cos(phi)) * Nn + r * np.sin(phi) * U, P0 + x * U)
+        if order == 1:
+            return np.where(arc, np.sin(phi) * Nn + np.cos(phi) * U, U)
+        return np.where(arc, (np.cos(phi) * Nn - np.sin(phi) * U) / r, 0.0)
+
+    def distance_to_polyline(self, P) -> np.ndarray:
+        """Distance of every configuration of ``P`` (M, n) to the polyline through :attr:`Q` (for tests)."""
+        P = np.atleast_2d(P)
+        a, b = self.Q[:-1], self.Q[1:]
+        d = b - a
+        L2 = np.maximum((d * d).sum(axis=1), 1e-300)
+        f = np.clip(((P[:, None, :] - a[None]) * d[None]).sum(axis=2) / L2, 0.0, 1.0)
+        return np.linalg.norm(P[:, None, :] - (a[None] + f[..., None] * d[None]), axis=2).min(axis=1)
