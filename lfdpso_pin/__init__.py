@@ -26,6 +26,7 @@ from .errors import (
     LfdPsoError,
     PredictionWarning,
     RobotLoadError,
+    TimingWarning,
     UnreachableError,
 )
 from .learning.demonstrations import Demonstrations, load_demonstrations, make_demonstrations, min_jerk, paper_time
@@ -35,6 +36,7 @@ from .optimize.swarm import PSO, GaussianSwarm
 from .planning.planner import LfdPsoPlanner
 from .planning.plans import Plan
 from .world.goals import ConfigurationGoal
+from .world.limits import KinematicLimits
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
 from .world.scene import load_scene, save_scene
@@ -71,6 +73,8 @@ __all__ = [
     "RobotLoadError",
     "ExtrapolationWarning",
     "PredictionWarning",
+    "TimingWarning",
+    "KinematicLimits",
     "IKNotConvergedError",
     "example_robot_data_dir",
     "Sphere",

@@ -37,3 +37,7 @@ class ExtrapolationWarning(UserWarning):
 
 class PredictionWarning(UserWarning):
     """An LfD trajectory that leaves the joint limits or ends too far from its query."""
+
+
+class TimingWarning(UserWarning):
+    """A plan whose demonstrated timing broke the robot's limits, and was retimed (its timing changed)."""

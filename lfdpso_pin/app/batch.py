@@ -546,8 +546,10 @@ class ProblemLine:
     error: str | None = None
 
 
-def read_problems(path) -> list[ProblemLine]:
+def read_problems(path, defaults: dict | None = None) -> list[ProblemLine]:
     """The problems of a JSONL file, one per non-blank line; a malformed line is an entry with an error.
+
+    ``defaults`` are settings of every problem whose line does not give them (``batch --velocity-scale``).
 
     Raises
     ------
@@ -578,7 +580,7 @@ def read_problems(path) -> list[ProblemLine]:
             if pid in first:
                 raise LfdPsoError(f"duplicate id {pid!r} (first on line {first[pid]})")
             first[pid] = n
-            entries.append(ProblemLine(n, pid, PlanSettings.from_dict(obj, ignore=("id",))))
+            entries.append(ProblemLine(n, pid, PlanSettings.from_dict({**(defaults or {}), **obj}, ignore=("id",))))
         except LfdPsoError as exc:
             entries.append(ProblemLine(n, pid, error=_one_line(exc)))
     if not entries:
@@ -666,7 +668,14 @@ def _check_slots(out: Path, ids) -> None:
 
 
 def run_batch(
-    problems_file, out, *, client=None, workers: int | None = None, scheduler: str | None = None, progress: bool = False
+    problems_file,
+    out,
+    *,
+    client=None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = False,
+    defaults: dict | None = None,
 ) -> BatchSummary:
     """``lfdpso-pin batch``: plan every problem of a JSONL file into ``out``, resuming earlier runs.
 
@@ -688,6 +697,8 @@ def run_batch(
         The cluster, as for :func:`plan_batch`.
     progress : bool
         A tqdm bar over the completed problems (on stderr).
+    defaults : dict, optional
+        Settings of every problem whose line does not give them (``--velocity-scale``, ``--acceleration-scale``).
 
     Raises
     ------
@@ -695,7 +706,7 @@ def run_batch(
         Unreadable problems file, bad ``out``, bad cluster arguments, or a plan that cannot be written.
     """
     t0 = time.perf_counter()
-    entries = read_problems(problems_file)
+    entries = read_problems(problems_file, defaults)
     workers = _check_workers(client, workers, scheduler)
     out = Path(out)
     if out.exists() and not out.is_dir():

@@ -98,6 +98,12 @@ def _cmd_plan(args) -> int:
     out = check_output(args.out, "--out", npz=True)
     if args.html is not None:
         check_output(args.html, "--html")
+    if args.export is not None:
+        from ..planning.export import SUFFIXES
+
+        if Path(args.export).suffix.lower() not in SUFFIXES:
+            raise LfdPsoError(f"--export {args.export}: the suffix must be one of {', '.join(SUFFIXES)}")
+        check_output(args.export, "--export")
     check_positive(args.grid_half_width, "--grid-half-width")
     if not args.obstacle and not args.scene:
         raise LfdPsoError("give at least one --obstacle X Y Z R or --scene FILE")
@@ -110,6 +116,8 @@ def _cmd_plan(args) -> int:
     print(f"wrote {path}")
     print(summary(plan))
     status = 0 if plan.success else 1
+    if args.export:
+        print(f"wrote {plan.export(args.export)}")
     if args.html:
         print(f"wrote {plan.to_html(args.html, loop=args.loop)}")
     if args.viewer:
@@ -211,6 +219,19 @@ def summary(plan) -> str:
     dp, dr = r.get("goal_position_error_m", r["goal_error_m"]), r.get("goal_orientation_error_rad")
     gap = f"goal error {1000 * dp:.3g} mm" + ("" if dr is None else f", {dr:.3g} rad")
     lines.append(f"result from {stage}; {gap}; {r['wall_time_s']:.2f} s")
+    tm = r.get("timing")
+    if tm:
+        fv, fa = max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values())
+        how = {"lfd": "the demonstrations' timing", "dmp": "retimed (uniform slow-down)", "toppra": "retimed (TOPP-RA)"}
+        lines.append(
+            f"motion {tm['duration_s']:.3g} s, {how.get(tm['method'], tm['method'])}: peak velocity {100 * fv:.0f} %, "
+            f"peak acceleration {100 * fa:.0f} % of the robot's limits"
+            + (
+                f" (accelerations defaulted for {', '.join(tm['acceleration_defaulted'])})"
+                if tm["acceleration_defaulted"]
+                else ""
+            )
+        )
     return "\n".join(lines)
 
 
@@ -320,8 +341,14 @@ def _cmd_batch(args) -> int:
     from .batch import run_batch
 
     try:
+        scales = {k: getattr(args, k) for k in ("velocity_scale", "acceleration_scale") if getattr(args, k) is not None}
         summary = run_batch(
-            args.problems, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress
+            args.problems,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+            defaults=scales,
         )
     except KeyboardInterrupt:
         # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
@@ -364,6 +391,14 @@ def _add_batch(sub) -> None:
         "--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786"
     )
     b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
+    for name, what in (("velocity", "velocity"), ("acceleration", "acceleration")):
+        b.add_argument(
+            f"--{name}-scale",
+            type=float,
+            metavar="F",
+            help=f"fraction of the robot's {what} limits, in (0, 1], for every problem whose line has no "
+            f"{name}_scale key (default 1)",
+        )
     b.set_defaults(func=_cmd_batch)
 
 
@@ -455,6 +490,12 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="JOINT=VALUE",
             help="lock a joint at a value, rad or m (repeatable), e.g. the Panda's fingers open: "
             "--lock panda_finger_joint1=0.04 --lock panda_finger_joint2=0.04",
+        )
+        sp.add_argument(
+            "--joint-limits",
+            metavar="FILE",
+            help="a MoveIt joint_limits.yaml: its accelerations (and velocities, jerks) override the robot's "
+            "(the URDF's velocities; presets carry their MoveIt configuration's accelerations)",
         )
         sp.add_argument(
             "--home",
@@ -644,6 +685,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
+    plan.add_argument(
+        "--export",
+        metavar="FILE",
+        help="also write the motion in time, sampled every 10 ms: .csv (time, positions, velocities, accelerations), "
+        ".json or .yaml (a trajectory_msgs/JointTrajectory)",
+    )
+    plan.add_argument(
+        "--velocity-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="fraction of the robot's velocity limits the motion may use, in (0, 1] (MoveIt's scaling factor; "
+        "default 1)",
+    )
+    plan.add_argument(
+        "--acceleration-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="fraction of the robot's acceleration limits, in (0, 1] (default 1)",
+    )
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
     plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
     plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")

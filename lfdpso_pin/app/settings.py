@@ -135,6 +135,11 @@ class PlanSettings:
         the ``polish`` setting).
     seed : int
         Seed of the swarm.
+    joint_limits : str or None
+        A MoveIt ``joint_limits.yaml`` whose accelerations (and velocities, jerks) override the robot's
+        (:attr:`lfdpso_pin.Robot.limits`); CLI ``--joint-limits FILE``.
+    velocity_scale, acceleration_scale : float in (0, 1]
+        MoveIt's scaling factors of the robot's limits for the motion in time (:meth:`LfdPsoPlanner.plan`).
     """
 
     query: tuple | None = _setting(None, "plan", "vec3")
@@ -164,11 +169,18 @@ class PlanSettings:
     orientation_tol: float = _setting(PLANNER_DEFAULT, "planner", "float")
     time_limit: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
+    joint_limits: str | None = _setting(None, "robot", "str?")
+    velocity_scale: float = _setting(1.0, "plan", "float")
+    acceleration_scale: float = _setting(1.0, "plan", "float")
 
     def __post_init__(self):
         for f in fields(self):
             value = _resolved(f.name, getattr(self, f.name))
             object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], value))
+        from ..world.limits import check_scale
+
+        check_scale(self.velocity_scale, "velocity_scale")
+        check_scale(self.acceleration_scale, "acceleration_scale")
         given = [k for k in ("query", "goal_pose", "goal_config") if getattr(self, k) is not None]
         if len(given) != 1:
             raise LfdPsoError(
@@ -384,14 +396,15 @@ def robot_file_digests(robot, settings) -> dict[str, str]:
     """
     from ..world.robot import ROBOT_NAMES
 
+    limits = file_digests([settings.joint_limits]) if getattr(settings, "joint_limits", None) else {}
     if settings.robot in ROBOT_NAMES:
-        return {}
+        return limits
     paths = [settings.robot]
     for gmodel in (robot.collision_model, robot.visual_model):
         for go in gmodel.geometryObjects if gmodel is not None else ():
             if go.meshPath and Path(go.meshPath).is_file():
                 paths.append(go.meshPath)
-    return file_digests(sorted(set(paths)))
+    return {**file_digests(sorted(set(paths))), **limits}
 
 
 def files_unchanged(recorded) -> bool:
@@ -405,6 +418,16 @@ def files_unchanged(recorded) -> bool:
 # Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does. `args` is the
 # parsed command line or a PlanSettings (same attribute names).
 def build_robot(args):
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock`` (shared by
+    every command that loads one), with the limits of ``--joint-limits FILE`` when given."""
+    robot = _build_robot(args)
+    limits = getattr(args, "joint_limits", None)
+    if limits:
+        robot.limits = robot.limits.with_yaml(limits)
+    return robot
+
+
+def _build_robot(args):
     """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock`` (shared by
     every command that loads one)."""
     from ..world.robot import ROBOT_NAMES, Robot, load_robot
@@ -650,7 +673,14 @@ def plan_from_settings(
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))
-    plan = planner.plan(goal, start=settings.start, seed=settings.seed, progress=progress)
+    plan = planner.plan(
+        goal,
+        start=settings.start,
+        seed=settings.seed,
+        progress=progress,
+        velocity_scale=settings.velocity_scale,
+        acceleration_scale=settings.acceleration_scale,
+    )
     plan.report["settings"] = settings.to_dict()
     # Every file the plan depends on, with its digest: a resumed batch plans again when one changed.
     plan.report["inputs_sha256"] = {**input_digests(inputs), "files": {**scene_files, **robot_files}}

@@ -33,6 +33,7 @@ from ..optimize.swarm import PSO, GaussianSwarm, OptimizeResult
 from ..world.collision import CollisionScene
 from ..world.goals import Goal, as_goal
 from ..world.obstacles import Sphere, as_obstacles, describe_obstacle
+from ..world.limits import check_scale
 from ..world.robot import Robot
 from .plan_report import CARTESIAN_SUBSTEPS, PlanReports  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
@@ -562,7 +563,16 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         """The arm at angles ``a`` is at least R_safe from every obstacle (joint space)."""
         return self.scene is None or bool(self.scene.distances(np.asarray(a)[None]).min() >= self.r_safe)
 
-    def plan(self, goal, *, start=None, seed: int | None = 0, progress: bool = False) -> Plan:
+    def plan(
+        self,
+        goal,
+        *,
+        start=None,
+        seed: int | None = 0,
+        progress: bool = False,
+        velocity_scale: float = 1.0,
+        acceleration_scale: float = 1.0,
+    ) -> Plan:
         """Plan a motion from ``start`` to ``goal``.
 
         The goal configuration: a configuration goal is used as given; for a position or pose goal
@@ -624,14 +634,21 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
             Seed of the swarm's ``numpy.random.Generator``: the same seed gives the same plan.
         progress : bool
             Show a tqdm bar over the iterations.
+        velocity_scale, acceleration_scale : float in (0, 1]
+            MoveIt's scaling factors of the robot's limits (:attr:`lfdpso_pin.Robot.limits`) for the motion
+            in time (see below).
 
         Returns
         -------
         Plan
+            A motion in time within the scaled limits (:attr:`Plan.motion`, :meth:`Plan.sample`,
+            :meth:`Plan.export`): the demonstrations' own timing when it keeps within them, else retimed
+            by a uniform slow-down (:meth:`Plan.retime`, ``"dmp"``) with a :class:`lfdpso_pin.TimingWarning`.
+            ``report["timing"]`` gives each joint's peaks as fractions of its limits.
             ``plan.success`` is True only when the plan is clear (whole arm in joint space, end
-            effector in Cartesian space) and ends within ``position_tol`` and ``orientation_tol``
-            of the goal (Pinocchio FK of its last configuration); ``plan.failures`` says what
-            failed otherwise.
+            effector in Cartesian space), ends within ``position_tol`` and ``orientation_tol``
+            of the goal (Pinocchio FK of its last configuration) and its motion keeps within the
+            scaled limits; ``plan.failures`` says what failed otherwise.
 
         Raises
         ------
@@ -645,8 +662,12 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         """
         # One BLAS thread: the polish's vectors and the fitness's matrices are tiny, and on a busy
         # 2-core machine a second OpenBLAS thread made a hybrid plan 4-12x slower.
+        check_scale(velocity_scale, "velocity_scale")
+        check_scale(acceleration_scale, "acceleration_scale")
         with one_blas_thread():
-            return self._plan(goal, start, seed, progress)
+            plan = self._plan(goal, start, seed, progress)
+        # In time: the demonstrations' timing if it keeps within the robot's limits, else retimed (#30).
+        return plan.within_limits(self.scene, velocity_scale, acceleration_scale)
 
     def _plan(self, goal, start, seed, progress) -> Plan:
         t_start = time.perf_counter()

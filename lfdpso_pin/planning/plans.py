@@ -12,7 +12,7 @@ import numpy as np
 
 from .._base.io import check_output, npz_path, parse_json, read_npz, save_npz
 from .._base.validation import as_array, as_flag, check_positive
-from ..errors import LfdPsoError
+from ..errors import LfdPsoError, TimingWarning
 from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
@@ -61,7 +61,7 @@ class Plan:
     scene : CollisionScene or None
         The scene the plan was checked in (not saved): :meth:`retime` sizes its blends from it, and
         builds it again from ``robot``, ``obstacles`` and ``report["r_safe"]`` when it is None.
-    motion : lfdpso_pin.timing.Motion or None
+    motion : lfdpso_pin.planning.timing.Motion or None
         The motion in time (:meth:`retime`), which :meth:`sample` and :meth:`export` read; saved in
         ``report["timing"]`` and rebuilt by :meth:`load`.
     """
@@ -135,9 +135,7 @@ class Plan:
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
         scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
-        Q = robot.angles(self.q)
-        if robot.nq != robot.nv:
-            Q = np.unwrap(Q, axis=0)
+        Q = self._angles()
         prev = self.report.get("timing")  # a retimed plan: the DMP's times are kept there
         t_lfd = prev["lfd_t"] if isinstance(prev, dict) and "lfd_t" in prev else self.t
         motion, rows, entry = timing.time_plan(
@@ -151,6 +149,34 @@ class Plan:
         # A repeated waypoint is passed at the same time as the one it repeats.
         t_new = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
         return dataclasses.replace(self, t=t_new, report=report, scene=scene, motion=motion)
+
+    def _angles(self) -> np.ndarray:
+        """The waypoints as joint angles (nv), unwrapped for continuous joints: the path that is timed."""
+        Q = self.robot.angles(self.q)
+        return np.unwrap(Q, axis=0) if self.robot.nq != self.robot.nv else Q
+
+    def within_limits(self, scene=None, velocity_scale=1.0, acceleration_scale=1.0) -> Plan:
+        """The plan in time as :meth:`lfdpso_pin.LfdPsoPlanner.plan` returns it: the DMP's own timing when
+        it keeps within the scaled limits, else retimed by ``"dmp"`` (uniform slow-down), with a
+        :class:`~lfdpso_pin.errors.TimingWarning` that says so. ``scene`` is the one the plan was checked in:
+        its check's minimum distance then serves the blends (recorded as ``report["arm_check_digest"]``)."""
+        if scene is not None and "arm_min_distance_m" in self.report:
+            self.report["arm_check_digest"] = timing.check_digest(self._angles())
+        kept = self.retime(velocity_scale, acceleration_scale, method="lfd", scene=scene)
+        if kept.report["timing"]["within_limits"]:
+            return kept
+        plan = self.retime(velocity_scale, acceleration_scale, method="dmp", scene=scene)
+        tm = plan.report["timing"]
+        worst = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
+        over = "; ".join(timing.timing_failures(kept.report["timing"])[:2])
+        warnings.warn(
+            f"the demonstrations' timing breaks the robot's limits ({over}): the plan was retimed, "
+            f"{tm['lfd_duration_s']:.3g} s -> {tm['duration_s']:.3g} s (uniform slow-down, peak {100 * worst:.0f} % "
+            "of a limit; Plan.retime(method='toppra') is faster)",
+            TimingWarning,
+            stacklevel=3,
+        )
+        return plan
 
     def _rebuild_scene(self):
         """The scene of the plan's check, from its robot, obstacles and ``r_safe`` (None without obstacles)."""

@@ -273,7 +273,7 @@ class Robot(InverseKinematics):
             the collision and visual models too), and :attr:`locked_joints` records them.
         joint_limits : str or Path, optional
             A MoveIt ``joint_limits.yaml``: its accelerations (and velocities, jerks) override the
-            URDF's in :attr:`limits` (see :meth:`lfdpso_pin.limits.KinematicLimits.with_yaml`).
+            URDF's in :attr:`limits` (see :meth:`lfdpso_pin.KinematicLimits.with_yaml`).
 
         Raises
         ------
@@ -490,7 +490,7 @@ class Robot(InverseKinematics):
 
     @property
     def limits(self) -> KinematicLimits:
-        """The joints' velocity, acceleration and jerk limits (immutable; see :mod:`lfdpso_pin.limits`).
+        """The joints' velocity, acceleration and jerk limits (immutable; see :mod:`lfdpso_pin.world.limits`).
 
         By default the URDF's velocities (``model.velocityLimit``) and MoveIt's default acceleration; the
         presets carry their MoveIt configurations' accelerations; :meth:`from_urdf`'s ``joint_limits``
