@@ -32,8 +32,8 @@ from ..optimize.polish import POLISH_METHODS
 from ..optimize.swarm import PSO, GaussianSwarm, OptimizeResult
 from ..world.collision import CollisionScene
 from ..world.goals import Goal, as_goal
-from ..world.obstacles import Sphere, as_obstacles, describe_obstacle
 from ..world.limits import check_scale
+from ..world.obstacles import Sphere, as_obstacles, describe_obstacle
 from ..world.robot import Robot
 from .plan_report import CARTESIAN_SUBSTEPS, PlanReports  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan

@@ -268,7 +268,7 @@ def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tu
             m = tm
     pv, pa = peaks(m)
     # The uniform stretch k that brings the peaks to FILL of the limits (the binding one exactly).
-    k = float(max((pv / v_lim).max(), np.sqrt((pa / a_lim).max())) / FILL)
+    k = float(max((pv / v_lim).max() / FILL, np.sqrt((pa / a_lim).max() / FILL)))
     if m.method == "toppra":
         k = max(k, 1.0)  # TOPP-RA is the fastest: only a residual over the limits is stretched away
     motion = m.stretched(k)

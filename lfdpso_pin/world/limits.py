@@ -1,4 +1,4 @@
-"""A robot's joint speed limits: velocities from the URDF, accelerations (and jerks) from MoveIt's ``joint_limits.yaml``.
+"""A robot's joint speed limits: velocities from the URDF, accelerations (and jerks) from a MoveIt joint_limits.yaml.
 
 :class:`KinematicLimits` is immutable (read-only arrays): a plan's report and a retimed motion refer to the
 limits they were checked against, and nothing can change those afterwards. A robot carries one
