@@ -211,7 +211,9 @@ def test_plan_outside_training_box_warns_in_one_line(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
-    assert len(warn) == 1 and "0.01414 m from it" in warn[0], r.stderr
+    # One line each: the extrapolation, and the demonstrations' 0.5 s timing retimed to the paper arm's limits.
+    retimed = [ln for ln in warn if "the plan was retimed" in ln]
+    assert len(warn) == 2 and len(retimed) == 1 and "0.01414 m from it" in (set(warn) - set(retimed)).pop(), r.stderr
     assert out.is_file()
 
 

@@ -29,7 +29,9 @@ def fd_over(t, q, v_lim, a_lim):
     assert np.allclose(np.diff(t)[:-1], DT)
     v = np.diff(q, axis=0) / DT
     a = np.diff(q, 2, axis=0) / DT**2
-    return int((np.abs(v) > (1 + TOL) * v_lim).any(axis=1).sum()), int((np.abs(a) > (1 + TOL) * a_lim).any(axis=1).sum())
+    return int((np.abs(v) > (1 + TOL) * v_lim).any(axis=1).sum()), int(
+        (np.abs(a) > (1 + TOL) * a_lim).any(axis=1).sum()
+    )
 
 
 # ---------------------------------------------------------------------- limits
@@ -64,7 +66,8 @@ def test_joint_limits_yaml(tmp_path):
     f = tmp_path / "joint_limits.yaml"
     f.write_text(
         "robot_description_planning:\n  joint_limits:\n"
-        "    joint1: {has_velocity_limits: true, max_velocity: 2.0, has_acceleration_limits: true, max_acceleration: 4}\n"
+        "    joint1: {has_velocity_limits: true, max_velocity: 2.0,\n"
+        "             has_acceleration_limits: true, max_acceleration: 4}\n"
         "    joint2: {has_acceleration_limits: false, max_acceleration: 0}\n"
         "    joint3: {has_acceleration_limits: true, max_acceleration: 7.5, has_jerk_limits: true, max_jerk: 100}\n"
         "    gripper: {has_acceleration_limits: true, max_acceleration: 1}\n"
@@ -201,7 +204,7 @@ def test_the_motion_follows_the_checked_path(ur5_case):
     dist = path.distance_to_polyline(q)
     assert dist.max() <= path.max_deviation + 1e-12 and path.max_deviation < 1e-3
     # The waypoints of the plan are passed (to the arcs' deviation) at the plan's times.
-    at = plan.motion.at(plan.t)[0]
+    at = plan.motion.at(plan.report["timing"]["waypoint_times_s"])[0]
     assert np.abs(at - robot.angles(plan.q)).max() <= path.max_deviation + 1e-9
     # Coal, at the executed configurations: clear, by at least (1 - KEEP) of what the check proved.
     floor = plan.report["timing"]["blends"]["check_floor_m"]
@@ -295,3 +298,20 @@ def test_cli_plan_exports_within_the_scaled_limits(tmp_path):
     assert max(tm["peak_acceleration_fraction"].values()) <= 0.5 + 1e-9
     assert main([*args[:-7], "--export", str(tmp_path / "x.txt"), "--no-progress"]) == 2
     assert main([*args[:-5], "--velocity-scale", "0", "--no-progress"]) == 2
+
+
+def test_the_docs_block_runs(tmp_path):
+    """docs/robot-motion.md's ``readme-test`` block, run as written in a fresh folder."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parent.parent / "docs" / "robot-motion.md"
+    blocks = dict(re.findall(r"<!-- readme-test: ([\w-]+) -->\n```python\n(.*?)```", doc.read_text(), re.S))
+    script = tmp_path / "robot_motion.py"
+    script.write_text(blocks["robot-motion"])
+    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert yaml.safe_load((tmp_path / "motion.yaml").read_text())["joint_names"] == ["joint1", "joint2", "joint3"]
+    assert (tmp_path / "plan.npz").is_file() and (tmp_path / "scene.html").is_file()

@@ -34,7 +34,9 @@ class Plan:
     Attributes
     ----------
     t : ndarray, (N,)
-        Sample times, seconds.
+        Sample times of the waypoints as the DMP timed them (the demonstrations' timing), seconds. The
+        motion in time, within the robot's limits, is :attr:`motion` (:meth:`sample`, :meth:`export`);
+        it passes the waypoints at ``report["timing"]["waypoint_times_s"]``.
     q : ndarray, (N, nq)
         The adapted joint trajectory.
     ee : ndarray, (N, 3)
@@ -122,7 +124,7 @@ class Plan:
         Returns
         -------
         Plan
-            ``t`` holds the times at which the motion passes each waypoint, ``motion`` the motion, and
+            The same waypoints ``q`` and DMP times ``t``; ``motion`` the motion in time, and
             ``report["timing"]`` the method, scales, ``duration_s``, each joint's peak velocity and
             acceleration and their fractions of its limit, ``within_limits``, the limits used and which
             accelerations were defaulted. :attr:`success` needs the motion within the scaled limits.
@@ -136,19 +138,17 @@ class Plan:
             raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
         scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
         Q = self._angles()
-        prev = self.report.get("timing")  # a retimed plan: the DMP's times are kept there
-        t_lfd = prev["lfd_t"] if isinstance(prev, dict) and "lfd_t" in prev else self.t
         motion, rows, entry = timing.time_plan(
-            Q, np.asarray(t_lfd, dtype=float), robot.limits, scene, self.report,
+            Q, self.t, robot.limits, scene, self.report,
             velocity_scale=velocity_scale, acceleration_scale=acceleration_scale, method=method,
         )  # fmt: skip
-        entry["lfd_t"] = [float(x) for x in np.asarray(t_lfd, dtype=float)]
+        # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
+        at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
+        entry["waypoint_times_s"] = [float(x) for x in at]
         report = dict(self.report)
         path_success = report.get("path_success", report.get("success", False))
         report.update(path_success=path_success, timing=entry, success=bool(path_success and entry["within_limits"]))
-        # A repeated waypoint is passed at the same time as the one it repeats.
-        t_new = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
-        return dataclasses.replace(self, t=t_new, report=report, scene=scene, motion=motion)
+        return dataclasses.replace(self, report=report, scene=scene, motion=motion)
 
     def _angles(self) -> np.ndarray:
         """The waypoints as joint angles (nv), unwrapped for continuous joints: the path that is timed."""
