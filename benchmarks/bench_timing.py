@@ -37,7 +37,7 @@ from pathlib import Path  # noqa: E402
 import harness  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
-from bench_requests import random_rotation  # noqa: E402
+from bench_requests import _Path, random_rotation  # noqa: E402
 from harness import Target, fmt, table  # noqa: E402
 
 from lfdpso_pin import InfeasibleError, LfdPsoPlanner, UnreachableError  # noqa: E402
@@ -46,11 +46,6 @@ from lfdpso_pin.scene import random_scene  # noqa: E402
 DT_CHECK = 1e-3  # finite differences of the exported positions
 DT_EXPORT = 1e-2  # the timed export (a 100 Hz controller's trajectory)
 TOL = 0.01
-
-
-class _Path:  # what scene.random_scene reads of an LfD
-    def __init__(self, t, q):
-        self.t, self.q = t, q
 
 
 def scene_plans(name: str, n: int, seed: int):

@@ -193,16 +193,21 @@ class BlendedPath:
         if not len(self._s0):  # a path of one point
             return np.repeat(self.Q[:1], len(s), axis=0) if order == 0 else np.zeros((len(s), self.dof))
         k = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._s0) - 1)
-        x = np.minimum(s - self._s0[k], self._len[k])[:, None]
-        U, Nn, P0 = self._U[k], self._N[k], self._P0[k]
-        arc = (self._kind[k] == 1)[:, None]
-        r = np.where(arc[:, 0], self._r[k], 1.0)[:, None]
-        phi = x / r
-        if order == 0:
-            return np.where(arc, P0 + r * (1.0 - np.cos(phi)) * Nn + r * np.sin(phi) * U, P0 + x * U)
-        if order == 1:
-            return np.where(arc, np.sin(phi) * Nn + np.cos(phi) * U, U)
-        return np.where(arc, (np.cos(phi) * Nn - np.sin(phi) * U) / r, 0.0)
+        x = np.minimum(s - self._s0[k], self._len[k])
+        U = self._U[k]
+        out = self._P0[k] + x[:, None] * U if order == 0 else U.copy() if order == 1 else np.zeros_like(U)
+        arc = np.flatnonzero(self._kind[k] == 1)
+        if arc.size:  # only the samples on arcs pay for the trigonometry
+            ka, r = k[arc], self._r[k[arc]][:, None]
+            phi = x[arc][:, None] / r
+            c, sn, Ua, Na = np.cos(phi), np.sin(phi), U[arc], self._N[ka]
+            if order == 0:
+                out[arc] = self._P0[ka] + r * (1.0 - c) * Na + r * sn * Ua
+            elif order == 1:
+                out[arc] = sn * Na + c * Ua
+            else:
+                out[arc] = (c * Na - sn * Ua) / r
+        return out
 
     def distance_to_polyline(self, P) -> np.ndarray:
         """Distance of every configuration of ``P`` (M, n) to the polyline through :attr:`Q` (for tests)."""

@@ -8,6 +8,7 @@ joint is one angle, as ROS writes it), velocities and accelerations their time d
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -44,18 +45,23 @@ def joint_trajectory(names, t, q, qd, qdd) -> dict:
     }
 
 
-def _yaml_floats(row) -> str:
-    """A YAML flow sequence of floats that YAML 1.1 (PyYAML) and 1.2 (yaml-cpp, ROS) both read as floats:
-    Python's shortest repr, with a mantissa dot where repr has none (``1e-05`` is a string to YAML 1.1)."""
-    return "[" + ", ".join(r if "." in r or "e" not in r else r.replace("e", ".0e") for r in map(repr, row)) + "]"
+#: A float's repr whose mantissa has no dot (``1e-05``): YAML 1.1 (PyYAML) reads it as a string.
+_NO_DOT = re.compile(r"(?<![.\d])(\d+)(e[+-]\d+)")
+
+
+def _rows(table: np.ndarray) -> list[str]:
+    """Every row as ``a, b, c``: Python's shortest repr of each float (it reads back bit for bit), made by
+    one ``str`` of the nested list (C code: PyYAML takes ~0.1 s for 400 points)."""
+    text = str(np.asarray(table, dtype=float).tolist())
+    return text[2:-2].split("], [") if table.size else []
 
 
 def write_trajectory(path, names, t, q, qd, qdd) -> Path:
     """Write samples ``(t, q, qd, qdd)`` by the file's suffix (:data:`SUFFIXES`); returns the path.
 
     ``.csv``: a header row ``time`` then ``position/JOINT``, ``velocity/JOINT``, ``acceleration/JOINT``
-    for every joint, one row per sample (``%.17g``: the values read back bit for bit). ``.json`` and
-    ``.yaml``: a ``trajectory_msgs/JointTrajectory`` (:func:`joint_trajectory`). The writers are
+    for every joint, one row per sample (``%.17g``: the values read back bit for bit).
+    ``.json`` and ``.yaml``: a ``trajectory_msgs/JointTrajectory`` (:func:`joint_trajectory`). The writers are
     hand-rolled where the generic ones are slow (PyYAML: ~0.1 s for 400 points): the YAML is plain flow
     sequences, read back by any YAML parser (tests/test_timing.py reads it with PyYAML's safe loader).
     """
@@ -66,18 +72,19 @@ def write_trajectory(path, names, t, q, qd, qdd) -> Path:
     if suffix == ".csv":
         header = ["time"] + [f"{k}/{n}" for k in ("position", "velocity", "acceleration") for n in names]
         table = np.column_stack([t, q, qd, qdd])
-        row = ",".join(["%.17g"] * table.shape[1])
+        row = ",".join(["%.17g"] * table.shape[1])  # exact: 17 significant digits read back bit for bit
         return write_text(path, ",".join(header) + "\n" + "\n".join(row % tuple(r) for r in table.tolist()) + "\n")
     if suffix == ".json":
         return write_text(path, json.dumps(joint_trajectory(names, t, q, qd, qdd)) + "\n")
     lines = ["header:", "  stamp: {sec: 0, nanosec: 0}", "  frame_id: ''", "joint_names: " + json.dumps(list(names))]
     lines.append("points:" if len(t) else "points: []")
-    for i in range(len(t)):
+    columns = ([_NO_DOT.sub(r"\1.0\2", r) for r in _rows(x)] for x in (q, qd, qdd))
+    for i, (p, v, a) in enumerate(zip(*columns)):
         d = time_from_start(t[i])
         lines += [
-            "- positions: " + _yaml_floats(q[i].tolist()),
-            "  velocities: " + _yaml_floats(qd[i].tolist()),
-            "  accelerations: " + _yaml_floats(qdd[i].tolist()),
+            f"- positions: [{p}]",
+            f"  velocities: [{v}]",
+            f"  accelerations: [{a}]",
             "  effort: []",
             f"  time_from_start: {{sec: {d['sec']}, nanosec: {d['nanosec']}}}",
         ]

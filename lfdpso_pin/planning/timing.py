@@ -115,10 +115,7 @@ class Motion:
 
     def waypoint_times(self, index) -> np.ndarray:
         """When the motion passes the path positions of the waypoints ``index`` (the path's rows)."""
-        s = self.path.waypoint_s[index]
-        fine = np.linspace(self.t[0], self.t[-1], 64 * len(self.t))
-        sf = np.maximum.accumulate(self.law(fine))
-        return np.interp(s, sf, fine)
+        return _times_of(self, self.path.waypoint_s[index], self.t, np.maximum.accumulate(self.s))
 
     def to_dict(self) -> dict:
         """The time law's knots (the path is rebuilt from the plan's waypoints and ``ell``)."""
