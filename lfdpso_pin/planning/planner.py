@@ -667,7 +667,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         with one_blas_thread():
             plan = self._plan(goal, start, seed, progress)
         # In time: the demonstrations' timing if it keeps within the robot's limits, else retimed (#30).
-        return plan.within_limits(self.scene, velocity_scale, acceleration_scale)
+        return plan._within_limits(self.scene, velocity_scale, acceleration_scale)
 
     def _plan(self, goal, start, seed, progress) -> Plan:
         t_start = time.perf_counter()

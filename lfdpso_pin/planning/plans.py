@@ -84,8 +84,16 @@ class Plan:
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
-        if self.motion is None and isinstance(self.report.get("timing"), dict) and "motion" in self.report["timing"]:
-            self.motion = timing.motion_from_entry(self.report["timing"])
+        entry = self.report.get("timing")
+        if self.motion is None and isinstance(entry, dict) and "motion" in entry:
+            try:
+                self.motion = timing.motion_from_entry(entry)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:  # a plan file's report, as read
+                raise LfdPsoError(f"malformed report['timing']: its motion cannot be rebuilt ({exc})") from None
+            Q, q = self.motion.path.Q, np.asarray(self.q, dtype=float)
+            # A stale record (its waypoints are not the plan's) is refused, not replayed.
+            if Q.shape[1] == q.shape[1] and not np.array_equal(Q, q[timing.distinct_rows(q)]):
+                raise LfdPsoError("report['timing'] is for other waypoints than the plan's q: retime the plan again")
 
     @property
     def success(self) -> bool:
@@ -155,7 +163,7 @@ class Plan:
         Q = self.robot.angles(self.q)
         return np.unwrap(Q, axis=0) if self.robot.nq != self.robot.nv else Q
 
-    def within_limits(self, scene=None, velocity_scale=1.0, acceleration_scale=1.0) -> Plan:
+    def _within_limits(self, scene=None, velocity_scale=1.0, acceleration_scale=1.0) -> Plan:
         """The plan in time as :meth:`lfdpso_pin.LfdPsoPlanner.plan` returns it: the DMP's own timing when
         it keeps within the scaled limits, else retimed by ``"dmp"`` (uniform slow-down), with a
         :class:`~lfdpso_pin.errors.TimingWarning` that says so. ``scene`` is the one the plan was checked in:

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from ..errors import LfdPsoError
-from .blend import BlendedPath
+from .blend import BlendedPath, blend_lengths, distinct_rows
 
 __all__ = ["Motion", "time_path", "peaks", "METHODS", "FILL"]
 
@@ -134,14 +134,17 @@ def _times_of(m: Motion, s_targets: np.ndarray, t_fine: np.ndarray, s_fine: np.n
 
 
 def _knot_times(m: Motion) -> np.ndarray:
-    """Times where the acceleration may peak or jump: dense samples of every law interval, the instants
-    the law passes the path's piece boundaries (where the curvature jumps), and points inside every piece."""
+    """Times where the acceleration may peak or jump: dense samples of every law interval and the left limit
+    at its knots, the instants the law passes the path's piece boundaries (where the curvature jumps), and
+    points inside every piece."""
     f = np.linspace(0.0, 1.0, _SAMPLES, endpoint=False)
     t = np.r_[(m.t[:-1, None] + f[None] * np.diff(m.t)[:, None]).ravel(), m.t[-1]]
     s = np.maximum.accumulate(m.law(t))
     kn = m.path.knots
     inner = (kn[:-1, None] + np.linspace(0.0, 1.0, 5)[None, 1:-1] * np.diff(kn)[:, None]).ravel()
-    return np.unique(np.r_[t, _times_of(m, np.r_[kn, inner], t, s)])
+    # The law is C1: its acceleration jumps at its knots, so their left limits are taken too.
+    left = m.t[1:] - 1e-9 * max(m.duration, 1e-12)
+    return np.unique(np.r_[t, left, _times_of(m, np.r_[kn, inner], t, s)])
 
 
 def peaks(m: Motion) -> tuple[np.ndarray, np.ndarray]:
@@ -284,8 +287,6 @@ def check_digest(Q) -> str:
 
 def _coverage(Q, scene, report: dict, digest: str) -> tuple[np.ndarray, dict]:
     """The blends' tangent lengths for waypoints ``Q`` (angles) and how they were proven (report entry)."""
-    from .blend import blend_lengths
-
     if scene is None:
         return blend_lengths(Q), {"covered_by": "no obstacles: half-segment rule only"}
     w = scene.clearance(Q)
@@ -311,8 +312,6 @@ def time_plan(Q, t, limits, scene, report: dict, *, velocity_scale=1.0, accelera
     Returns ``(motion, rows, entry)``: the :class:`Motion`, the rows of ``Q`` on its path (repeated
     waypoints merged) and ``report["timing"]`` (see :meth:`lfdpso_pin.Plan.retime`).
     """
-    from .blend import BlendedPath, distinct_rows
-
     v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
     if method not in METHODS:
         raise LfdPsoError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
