@@ -110,11 +110,25 @@ def main(argv=None) -> int:
         (f"paper arm, bench_planners scenes ({n_arm})", lambda: scene_plans("paper-arm", n_arm, args.seed)),
         (f"Panda, bench_requests pose goals ({n_req})", lambda: request_plans(n_req, args.seed)),
     ]
-    rows, totals = [], dict(over=0, samples=0, not_rest=0, motions=0, cpu=[], cpu_toppra=[])
+    rows, totals = [], dict(over=0, samples=0, not_rest=0, motions=0, cpu=[], cpu_retime=[], cpu_toppra=[])
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for label, make in sets:
-            rec = {k: [] for k in ("lfd", "default", "dmp", "toppra", "cpu", "cpu_toppra", "success", "retimed")}
+            rec = {
+                k: []
+                for k in (
+                    "lfd",
+                    "default",
+                    "dmp",
+                    "toppra",
+                    "cpu",
+                    "cpu_retime",
+                    "cpu_toppra",
+                    "rows",
+                    "success",
+                    "retimed",
+                )
+            }
             over = {"default": 0, "dmp": 0, "toppra": 0}
             rest_bad = 0
             with warnings.catch_warnings():
@@ -125,8 +139,11 @@ def main(argv=None) -> int:
                     rec["retimed"].append(plan.report["timing"]["method"] != "lfd")
                     c0 = time.process_time()
                     dmp = plan.retime()
+                    c1 = time.process_time()
                     dmp.export(folder / "plan.csv", dt=DT_EXPORT)
                     rec["cpu"].append(time.process_time() - c0)
+                    rec["cpu_retime"].append(c1 - c0)
+                    rec["rows"].append(dmp.report["timing"]["duration_s"] / DT_EXPORT)
                     c0 = time.process_time()
                     fast = plan.retime(method="toppra")
                     fast.export(folder / "plan.csv", dt=DT_EXPORT)
@@ -141,6 +158,7 @@ def main(argv=None) -> int:
             totals["over"] += sum(over.values())
             totals["not_rest"] += rest_bad
             totals["cpu"] += rec["cpu"]
+            totals["cpu_retime"] += rec["cpu_retime"]
             totals["cpu_toppra"] += rec["cpu_toppra"]
             med = {k: float(np.median(v)) for k, v in rec.items() if v and k not in ("success", "retimed")}
             rows.append(
@@ -157,6 +175,8 @@ def main(argv=None) -> int:
                     fmt(med["toppra"]),
                     fmt(med["toppra"] / med["dmp"], ".2f"),
                     fmt(1e3 * med["cpu"]),
+                    fmt(1e3 * med["cpu_retime"]),
+                    fmt(med["rows"], ".0f"),
                     fmt(1e3 * med["cpu_toppra"]),
                 ]
             )
@@ -177,6 +197,8 @@ def main(argv=None) -> int:
                 "TOPP-RA median s",
                 "TOPP-RA / dmp",
                 "dmp retime + export median CPU ms",
+                "of which retime ms",
+                "export samples (median)",
                 "TOPP-RA + export median CPU ms",
             ],
             rows,
@@ -192,6 +214,7 @@ def main(argv=None) -> int:
         Target("samples over a limit (finite differences at 1 ms, 1 % tolerance)", totals["over"], 0, spec="d"),
         Target("motions not at rest at both ends", totals["not_rest"], 0, spec="d"),
         Target("retiming + export median CPU per plan", 1e3 * float(np.median(totals["cpu"])), 10.0, unit="ms"),
+        Target("retiming alone, median CPU per plan", 1e3 * float(np.median(totals["cpu_retime"])), 10.0, unit="ms"),
     ]
     return harness.finish(parts, targets, t0, args.out, "bench_timing")
 
