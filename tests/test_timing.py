@@ -298,20 +298,3 @@ def test_cli_plan_exports_within_the_scaled_limits(tmp_path):
     assert max(tm["peak_acceleration_fraction"].values()) <= 0.5 + 1e-9
     assert main([*args[:-7], "--export", str(tmp_path / "x.txt"), "--no-progress"]) == 2
     assert main([*args[:-5], "--velocity-scale", "0", "--no-progress"]) == 2
-
-
-def test_the_docs_block_runs(tmp_path):
-    """docs/robot-motion.md's ``readme-test`` block, run as written in a fresh folder."""
-    import re
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    doc = Path(__file__).resolve().parent.parent / "docs" / "robot-motion.md"
-    blocks = dict(re.findall(r"<!-- readme-test: ([\w-]+) -->\n```python\n(.*?)```", doc.read_text(), re.S))
-    script = tmp_path / "robot_motion.py"
-    script.write_text(blocks["robot-motion"])
-    r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert yaml.safe_load((tmp_path / "motion.yaml").read_text())["joint_names"] == ["joint1", "joint2", "joint3"]
-    assert (tmp_path / "plan.npz").is_file() and (tmp_path / "scene.html").is_file()

@@ -63,7 +63,7 @@ class Plan:
     scene : CollisionScene or None
         The scene the plan was checked in (not saved): :meth:`retime` sizes its blends from it, and
         builds it again from ``robot``, ``obstacles`` and ``report["r_safe"]`` when it is None.
-    motion : lfdpso_pin.planning.timing.Motion or None
+    motion : lfdpso_pin.planning.timing.Trajectory or None
         The motion in time (:meth:`retime`), which :meth:`sample` and :meth:`export` read; saved in
         ``report["timing"]`` and rebuilt by :meth:`load`.
     """

@@ -1,6 +1,6 @@
 """Time parameterization of a plan under the robot's limits: its motion in time, retimed two ways.
 
-A plan is waypoints ``q`` at the DMP's times ``t``. Its motion (:class:`Motion`) runs along the
+A plan is waypoints ``q`` at the DMP's times ``t``. Its motion (:class:`Trajectory`) runs along the
 :class:`~lfdpso_pin.planning.blend.BlendedPath` through those waypoints (the checked polyline, its
 corners cut by arcs that the path check covers), with a time law ``s(t)``: a C1 piecewise cubic in
 time (a cubic Hermite spline through knots ``(t_k, s_k, sdot_k)``), at rest at both ends and at every
@@ -34,7 +34,7 @@ from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 from ..errors import LfdPsoError
 from .blend import BlendedPath, blend_lengths, distinct_rows
 
-__all__ = ["Motion", "time_path", "peaks", "METHODS", "FILL"]
+__all__ = ["Trajectory", "time_path", "peaks", "METHODS", "FILL"]
 
 METHODS = ("dmp", "toppra", "lfd")
 #: Fraction of a scaled limit the retimed peaks aim at: the rest covers the sampling of the check.
@@ -46,7 +46,7 @@ _TOPPRA_GRID = 200
 
 
 @dataclass(frozen=True, eq=False)
-class Motion:
+class Trajectory:
     """A path and its time law: ``q(t) = path(s(t))`` (joint angles).
 
     Attributes
@@ -109,9 +109,9 @@ class Motion:
         q, qd, qdd = self.at(t)
         return t - self.t[0], q, qd, qdd
 
-    def stretched(self, k: float) -> Motion:
+    def stretched(self, k: float) -> Trajectory:
         """The same path, ``k`` times slower (``t -> k t``): velocities ``/ k``, accelerations ``/ k^2``."""
-        return Motion(self.path, self.t * k, self.s, self.sd / k, self.method)
+        return Trajectory(self.path, self.t * k, self.s, self.sd / k, self.method)
 
     def waypoint_times(self, index) -> np.ndarray:
         """When the motion passes the path positions of the waypoints ``index`` (the path's rows)."""
@@ -122,7 +122,7 @@ class Motion:
         return {"method": self.method, "t": self.t.tolist(), "s": self.s.tolist(), "sd": self.sd.tolist()}
 
 
-def _times_of(m: Motion, s_targets: np.ndarray, t_fine: np.ndarray, s_fine: np.ndarray) -> np.ndarray:
+def _times_of(m: Trajectory, s_targets: np.ndarray, t_fine: np.ndarray, s_fine: np.ndarray) -> np.ndarray:
     """When the law reaches the path positions ``s_targets``: interpolation, then Newton steps on the cubic."""
     t = np.interp(s_targets, s_fine, t_fine)
     for _ in range(4):
@@ -133,7 +133,7 @@ def _times_of(m: Motion, s_targets: np.ndarray, t_fine: np.ndarray, s_fine: np.n
     return t
 
 
-def _knot_times(m: Motion) -> np.ndarray:
+def _knot_times(m: Trajectory) -> np.ndarray:
     """Times where the acceleration may peak or jump: dense samples of every law interval and the left limit
     at its knots, the instants the law passes the path's piece boundaries (where the curvature jumps), and
     points inside every piece."""
@@ -147,7 +147,7 @@ def _knot_times(m: Motion) -> np.ndarray:
     return np.unique(np.r_[t, left, _times_of(m, np.r_[kn, inner], t, s)])
 
 
-def peaks(m: Motion) -> tuple[np.ndarray, np.ndarray]:
+def peaks(m: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's peak ``|qd|`` and ``|qdd|`` over the motion (both sides of the path's junctions)."""
     t = _knot_times(m)
     s, sd, sdd = m.law(t), m.law(t, 1), m.law(t, 2)
@@ -160,14 +160,14 @@ def peaks(m: Motion) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(d1 * sd[:, None]).max(axis=0), pa
 
 
-def _lfd_law(path: BlendedPath, t) -> Motion:
+def _lfd_law(path: BlendedPath, t) -> Trajectory:
     """The DMP's timing on the path: a monotone (PCHIP) law through the waypoints' path positions, at rest at stops."""
     t = np.asarray(t, dtype=float)
     s = path.waypoint_s
     sd = PchipInterpolator(t, s)(t, 1) if len(t) > 2 else np.zeros(len(t))
     sd = np.maximum(sd, 0.0)
     sd[np.isin(s, path.stops)] = 0.0
-    return Motion(path, t, s, sd, "lfd")
+    return Trajectory(path, t, s, sd, "lfd")
 
 
 class _ToppraPath:
@@ -205,7 +205,7 @@ class _ToppraPath:
         return None
 
 
-def _toppra_law(path: BlendedPath, v_lim, a_lim) -> Motion | None:
+def _toppra_law(path: BlendedPath, v_lim, a_lim) -> Trajectory | None:
     """TOPP-RA between consecutive stops, concatenated; None when TOPP-RA finds no parameterization."""
     import toppra
     import toppra.algorithm as algo
@@ -239,15 +239,15 @@ def _toppra_law(path: BlendedPath, v_lim, a_lim) -> Motion | None:
         ts.extend(ts[-1] + np.cumsum(dt))
         ss.extend(grid[1:])
         sds.extend(sd[1:])
-    return Motion(path, np.array(ts), np.array(ss), np.array(sds), "toppra")
+    return Trajectory(path, np.array(ts), np.array(ss), np.array(sds), "toppra")
 
 
-def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tuple[Motion, dict]:
+def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tuple[Trajectory, dict]:
     """The motion along ``path`` by ``method`` (:data:`METHODS`) within ``v_lim``, ``a_lim`` (already scaled).
 
     Returns
     -------
-    motion : Motion
+    motion : Trajectory
     info : dict
         ``stretch`` (the uniform factor applied to the law; for ``"dmp"`` the DMP's slow-down) and, for
         ``"toppra"``, ``toppra_failed`` when TOPP-RA found nothing and the ``"dmp"`` law was used;
@@ -274,7 +274,7 @@ def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tu
     motion = m.stretched(k)
     # Under t -> k t the peaks scale exactly: velocities by 1 / k, accelerations by 1 / k^2.
     info.update(stretch=k, peaks=(pv / k, pa / (k * k)))
-    return Motion(motion.path, motion.t, motion.s, motion.sd, method), info
+    return Trajectory(motion.path, motion.t, motion.s, motion.sd, method), info
 
 
 # ---------------------------------------------------------------------- a plan's timing
@@ -309,7 +309,7 @@ def _coverage(Q, scene, report: dict, digest: str) -> tuple[np.ndarray, dict]:
 def time_plan(Q, t, limits, scene, report: dict, *, velocity_scale=1.0, acceleration_scale=1.0, method="dmp"):
     """The motion of a plan's waypoints ``Q`` (angles, (N, nv)) at the DMP's times ``t``, and its report.
 
-    Returns ``(motion, rows, entry)``: the :class:`Motion`, the rows of ``Q`` on its path (repeated
+    Returns ``(motion, rows, entry)``: the :class:`Trajectory`, the rows of ``Q`` on its path (repeated
     waypoints merged) and ``report["timing"]`` (see :meth:`lfdpso_pin.Plan.retime`).
     """
     v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
@@ -358,11 +358,11 @@ def _ells(path) -> list:
     return [float(x) for x in path.ell]
 
 
-def motion_from_entry(entry: dict) -> Motion:
-    """The :class:`Motion` that :func:`timing_entry` recorded (``report["timing"]["motion"]``)."""
+def motion_from_entry(entry: dict) -> Trajectory:
+    """The :class:`Trajectory` that :func:`timing_entry` recorded (``report["timing"]["motion"]``)."""
     d = entry["motion"]
     path = BlendedPath(np.asarray(d["Q"], dtype=float), np.asarray(d["ell"], dtype=float))
-    return Motion(path, d["t"], d["s"], d["sd"], d["method"])
+    return Trajectory(path, d["t"], d["s"], d["sd"], d["method"])
 
 
 def timing_failures(entry: dict | None) -> list[str]:
