@@ -298,3 +298,27 @@ def test_cli_plan_exports_within_the_scaled_limits(tmp_path):
     assert max(tm["peak_acceleration_fraction"].values()) <= 0.5 + 1e-9
     assert main([*args[:-7], "--export", str(tmp_path / "x.txt"), "--no-progress"]) == 2
     assert main([*args[:-5], "--velocity-scale", "0", "--no-progress"]) == 2
+
+
+def test_batch_lines_take_the_scales(tmp_path):
+    from lfdpso_pin.app.batch import read_problems
+    from lfdpso_pin.app.settings import PlanSettings
+
+    base = {"query": [0.12, -0.04, 0.04], "obstacles": [[0.15, -0.01, -0.05, 0.04]]}
+    assert PlanSettings.from_dict({**base, "velocity_scale": 0.5}).velocity_scale == 0.5
+    with pytest.raises(LfdPsoError, match="acceleration_scale must be in"):
+        PlanSettings.from_dict({**base, "acceleration_scale": 0})
+    f = tmp_path / "problems.jsonl"
+    f.write_text(json.dumps({**base, "id": "a"}) + "\n" + json.dumps({**base, "id": "b", "velocity_scale": 0.2}) + "\n")
+    a, b = read_problems(f, {"velocity_scale": 0.5})
+    assert a.settings.velocity_scale == 0.5 and b.settings.velocity_scale == 0.2  # the line's key wins
+
+
+def test_a_plan_pickles_without_its_scene(ur5_case):
+    import pickle
+
+    _, _, plan, _ = ur5_case
+    assert plan.scene is not None
+    back = pickle.loads(pickle.dumps(plan))
+    assert back.scene is None and back.motion.duration == plan.motion.duration
+    assert back.report["timing"] == plan.report["timing"]

@@ -95,6 +95,11 @@ class Plan:
             if Q.shape[1] == q.shape[1] and not np.array_equal(Q, q[timing.distinct_rows(q)]):
                 raise LfdPsoError("report['timing'] is for other waypoints than the plan's q: retime the plan again")
 
+    def __getstate__(self) -> dict:
+        # A pickled plan (a batch worker's result) leaves its scene behind: a CollisionScene holds locks and
+        # Coal data that do not pickle; retime() builds it again from the robot and the obstacles.
+        return {**self.__dict__, "scene": None}
+
     @property
     def success(self) -> bool:
         """The plan is clear (the whole arm in joint space, the end effector in Cartesian space) and
