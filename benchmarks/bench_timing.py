@@ -97,7 +97,7 @@ def check_export(plan, robot, folder: Path) -> dict:
         over=int(over_v.sum() + over_a.sum()),
         samples=len(t),
         rest=bool(rest < 1e-6 and fd_rest < 0.01 * lim.velocity.min()),
-        duration=plan.report["timing"]["duration_s"],
+        duration=plan.report.motion["duration_s"],
     )
 
 
@@ -134,16 +134,16 @@ def main(argv=None) -> int:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 for robot, plan in make():
-                    rec["lfd"].append(plan.report["timing"]["lfd_duration_s"])
+                    rec["lfd"].append(plan.report.motion["lfd_duration_s"])
                     rec["success"].append(plan.success)
-                    rec["retimed"].append(plan.report["timing"]["method"] != "lfd")
+                    rec["retimed"].append(plan.report.motion["method"] != "lfd")
                     c0 = time.process_time()
                     dmp = plan.retime()
                     c1 = time.process_time()
                     dmp.export(folder / "plan.csv", dt=DT_EXPORT)
                     rec["cpu"].append(time.process_time() - c0)
                     rec["cpu_retime"].append(c1 - c0)
-                    rec["rows"].append(dmp.report["timing"]["duration_s"] / DT_EXPORT)
+                    rec["rows"].append(dmp.report.motion["duration_s"] / DT_EXPORT)
                     c0 = time.process_time()
                     fast = plan.retime(method="toppra")
                     fast.export(folder / "plan.csv", dt=DT_EXPORT)

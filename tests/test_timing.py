@@ -158,14 +158,14 @@ def test_new_user_ur5_plan_is_within_the_limits(ur5_case, tmp_path):
     lim = robot.limits
     # Before: the demonstrations' own timing is far over the UR5's limits.
     raw = plan.retime(method="lfd")
-    tm = raw.report["timing"]
+    tm = raw.report.motion
     assert max(tm["peak_velocity_fraction"].values()) > 2.0
     assert max(tm["peak_acceleration"].values()) > 100.0
     assert not raw.success and any("over its velocity limit" in f for f in raw.failures)
     # After: plan() retimed it, said so, and the exported motion keeps within the limits.
     assert plan.success, plan.failures
     assert len(timing_warnings) == 1 and "retimed" in str(timing_warnings[0].message)
-    assert plan.report["timing"]["method"] == "dmp" and plan.report["timing"]["within_limits"]
+    assert plan.report.motion["method"] == "dmp" and plan.report.motion["within_limits"]
     path = plan.export(tmp_path / "ur5.csv", dt=DT)
     table = np.loadtxt(path, delimiter=",", skiprows=1)
     t, q = table[:, 0], table[:, 1 : 1 + robot.nv]
@@ -177,14 +177,14 @@ def test_new_user_ur5_plan_is_within_the_limits(ur5_case, tmp_path):
     assert np.abs(np.diff(q[-2:], axis=0)).max() / DT < 0.01 * lim.velocity.min()
     # The report's fractions are the exported motion's, to the finite differences' accuracy.
     fv = np.abs(np.diff(q, axis=0) / DT).max(axis=0) / lim.velocity
-    assert np.allclose(fv, list(plan.report["timing"]["peak_velocity_fraction"].values()), atol=0.01)
+    assert np.allclose(fv, list(plan.report.motion["peak_velocity_fraction"].values()), atol=0.01)
 
 
 def test_toppra_is_faster_than_the_uniform_slowdown_and_within_the_limits(ur5_case):
     robot, _, plan, _ = ur5_case
     lim = robot.limits
     fast = plan.retime(method="toppra")
-    assert fast.success and fast.report["timing"]["duration_s"] <= plan.report["timing"]["duration_s"]
+    assert fast.success and fast.report.motion["duration_s"] <= plan.report.motion["duration_s"]
     t, q, qd, _ = fast.sample(DT)
     assert fd_over(t[:-1], q[:-1], lim.velocity, lim.acceleration) == (0, 0)
     assert np.abs(qd[[0, -1]]).max() < 1e-9
@@ -192,7 +192,7 @@ def test_toppra_is_faster_than_the_uniform_slowdown_and_within_the_limits(ur5_ca
     slow = plan.retime(0.5, 0.25, method="toppra")
     t, q, _, _ = slow.sample(DT)
     assert fd_over(t[:-1], q[:-1], 0.5 * lim.velocity, 0.25 * lim.acceleration) == (0, 0)
-    assert slow.report["timing"]["duration_s"] > fast.report["timing"]["duration_s"]
+    assert slow.report.motion["duration_s"] > fast.report.motion["duration_s"]
 
 
 def test_the_motion_follows_the_checked_path(ur5_case):
@@ -204,10 +204,10 @@ def test_the_motion_follows_the_checked_path(ur5_case):
     dist = path.distance_to_polyline(q)
     assert dist.max() <= path.max_deviation + 1e-12 and path.max_deviation < 1e-3
     # The waypoints of the plan are passed (to the arcs' deviation) at the plan's times.
-    at = plan.motion.at(plan.report["timing"]["waypoint_times_s"])[0]
+    at = plan.motion.at(plan.report.motion["waypoint_times_s"])[0]
     assert np.abs(at - robot.angles(plan.q)).max() <= path.max_deviation + 1e-9
     # Coal, at the executed configurations: clear, by at least (1 - KEEP) of what the check proved.
-    floor = plan.report["timing"]["blends"]["check_floor_m"]
+    floor = plan.report.motion["blends"]["check_floor_m"]
     assert floor > 0
     assert planner.scene.clearance(q).min() >= (1 - KEEP) * floor - 1e-6
 
@@ -217,7 +217,7 @@ def test_a_plan_over_a_limit_is_not_a_success(ur5_case):
     raw = plan.retime(method="lfd")
     assert not raw.success
     joints = [f.split()[1] for f in raw.failures]
-    tm = raw.report["timing"]
+    tm = raw.report.motion
     worst = max(tm["peak_velocity_fraction"], key=tm["peak_velocity_fraction"].get)
     assert worst in joints
     # Retiming it again gives the success back: the path itself succeeded.
@@ -226,7 +226,7 @@ def test_a_plan_over_a_limit_is_not_a_success(ur5_case):
 
 def test_retimed_peaks_fill_the_binding_limit(ur5_case):
     _, _, plan, _ = ur5_case
-    tm = plan.report["timing"]
+    tm = plan.report.motion
     top = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
     assert top == pytest.approx(FILL, rel=1e-6)
 
@@ -255,7 +255,7 @@ def test_retimed_plan_saves_and_loads(ur5_case, tmp_path):
     robot, _, plan, _ = ur5_case
     f = plan.retime(method="toppra").save(tmp_path / "p.npz")
     back = L.Plan.load(f, robot=robot)
-    assert back.success and back.report["timing"]["method"] == "toppra"
+    assert back.success and back.report.motion["method"] == "toppra"
     a, b = plan.retime(method="toppra").sample(0.01), back.sample(0.01)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
 
@@ -293,7 +293,7 @@ def test_cli_plan_exports_within_the_scaled_limits(tmp_path):
     assert main(args) == 0
     msg = yaml.safe_load(out.read_text())
     plan = L.Plan.load(tmp_path / "p.npz")
-    tm = plan.report["timing"]
+    tm = plan.report.motion
     assert tm["velocity_scale"] == 0.5 and msg["joint_names"] == ["joint1", "joint2", "joint3"]
     assert max(tm["peak_acceleration_fraction"].values()) <= 0.5 + 1e-9
     assert main([*args[:-7], "--export", str(tmp_path / "x.txt"), "--no-progress"]) == 2
@@ -321,4 +321,4 @@ def test_a_plan_pickles_without_its_scene(ur5_case):
     assert plan.scene is not None
     back = pickle.loads(pickle.dumps(plan))
     assert back.scene is None and back.motion.duration == plan.motion.duration
-    assert back.report["timing"] == plan.report["timing"]
+    assert back.report.motion == plan.report.motion

@@ -18,8 +18,9 @@ from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
 from . import timing
 from .export import SUFFIXES, write_trajectory
+from .report import PlanReport
 
-__all__ = ["Plan", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
+__all__ = ["Plan", "PlanReport", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
 
 _PLAN_ARRAYS = ("t", "q", "ee", "q_lfd", "ee_lfd", "fitness", "obstacles", "query")
 #: The members :meth:`Plan.load` reads; nothing else in the archive is, so a member that
@@ -36,7 +37,7 @@ class Plan:
     t : ndarray, (N,)
         Sample times of the waypoints as the DMP timed them (the demonstrations' timing), seconds. The
         motion in time, within the robot's limits, is :attr:`motion` (:meth:`sample`, :meth:`export`);
-        it passes the waypoints at ``report["timing"]["waypoint_times_s"]``.
+        it passes the waypoints at ``report.motion["waypoint_times_s"]``.
     q : ndarray, (N, nq)
         The adapted joint trajectory.
     ee : ndarray, (N, 3)
@@ -51,21 +52,22 @@ class Plan:
         :attr:`spheres` gives the spheres as (x, y, z, radius) rows.
     query : ndarray, (3,)
         The goal position (of a pose or configuration goal too); the goal itself is
-        ``report["goal"]`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
+        ``report.goal.target`` (:meth:`lfdpso_pin.goals.Goal.to_dict`).
     collision_free : bool
         True only if every waypoint and every checked sub-step is clear.
-    report : dict
-        JSON-serializable details: ``success``, the goal and its errors
-        (``goal_position_error_m``, ``goal_orientation_error_rad``), fitness before/after per
-        term, colliding waypoints, clearances, wall time, settings.
+    report : PlanReport
+        What was checked and found (:class:`~lfdpso_pin.planning.report.PlanReport`): ``success``, the
+        goal and its errors (``report.goal.position_error_m``, ``.orientation_error_rad``), the fitness
+        before and after by term, the end effector's and the whole arm's checks, the stages, the time,
+        the settings. A flat dict (the JSON form, :meth:`PlanReport.to_dict`) is converted.
     robot : Robot or None
         The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
     scene : CollisionScene or None
         The scene the plan was checked in (not saved): :meth:`retime` sizes its blends from it, and
-        builds it again from ``robot``, ``obstacles`` and ``report["r_safe"]`` when it is None.
+        builds it again from ``robot``, ``obstacles`` and ``report.planner.r_safe`` when it is None.
     motion : lfdpso_pin.planning.timing.Trajectory or None
         The motion in time (:meth:`retime`), which :meth:`sample` and :meth:`export` read; saved in
-        ``report["timing"]`` and rebuilt by :meth:`load`.
+        ``report.motion`` and rebuilt by :meth:`load`.
     """
 
     t: np.ndarray
@@ -77,23 +79,25 @@ class Plan:
     obstacles: list
     query: np.ndarray
     collision_free: bool
-    report: dict = field(default_factory=dict)
+    report: PlanReport = field(default_factory=PlanReport)
     robot: object = field(default=None, repr=False, compare=False)
     scene: object = field(default=None, repr=False, compare=False)
     motion: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
-        entry = self.report.get("timing")
+        if not isinstance(self.report, PlanReport):
+            self.report = PlanReport.from_dict(self.report)
+        entry = self.report.motion
         if self.motion is None and isinstance(entry, dict) and "motion" in entry:
             try:
                 self.motion = timing.motion_from_entry(entry)
             except (KeyError, TypeError, ValueError, IndexError) as exc:  # a plan file's report, as read
-                raise LfdPsoError(f"malformed report['timing']: its motion cannot be rebuilt ({exc})") from None
+                raise LfdPsoError(f"malformed report.motion: its motion cannot be rebuilt ({exc})") from None
             Q, q = self.motion.path.Q, np.asarray(self.q, dtype=float)
             # A stale record (its waypoints are not the plan's) is refused, not replayed.
             if Q.shape[1] == q.shape[1] and not np.array_equal(Q, q[timing.distinct_rows(q)]):
-                raise LfdPsoError("report['timing'] is for other waypoints than the plan's q: retime the plan again")
+                raise LfdPsoError("report.motion is for other waypoints than the plan's q: retime the plan again")
 
     def __getstate__(self) -> dict:
         # A pickled plan (a batch worker's result) leaves its scene behind: a CollisionScene holds locks and
@@ -106,7 +110,7 @@ class Plan:
         ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
 
         :attr:`failures` says what failed otherwise."""
-        return bool(self.report.get("success", False))
+        return bool(self.report.success)
 
     @property
     def failures(self) -> list[str]:
@@ -138,7 +142,7 @@ class Plan:
         -------
         Plan
             The same waypoints ``q`` and DMP times ``t``; ``motion`` the motion in time, and
-            ``report["timing"]`` the method, scales, ``duration_s``, each joint's peak velocity and
+            ``report.motion`` the method, scales, ``duration_s``, each joint's peak velocity and
             acceleration and their fractions of its limit, ``within_limits``, the limits used and which
             accelerations were defaulted. :attr:`success` needs the motion within the scaled limits.
         """
@@ -158,9 +162,11 @@ class Plan:
         # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
         at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
         entry["waypoint_times_s"] = [float(x) for x in at]
-        report = dict(self.report)
-        path_success = report.get("path_success", report.get("success", False))
-        report.update(path_success=path_success, timing=entry, success=bool(path_success and entry["within_limits"]))
+        old = self.report
+        path_success = old.success if old.path_success is None else old.path_success
+        report = dataclasses.replace(
+            old, path_success=bool(path_success), motion=entry, success=bool(path_success and entry["within_limits"])
+        )
         return dataclasses.replace(self, report=report, scene=scene, motion=motion)
 
     def _angles(self) -> np.ndarray:
@@ -172,16 +178,18 @@ class Plan:
         """The plan in time as :meth:`lfdpso_pin.LfdPsoPlanner.plan` returns it: the DMP's own timing when
         it keeps within the scaled limits, else retimed by ``"dmp"`` (uniform slow-down), with a
         :class:`~lfdpso_pin.errors.TimingWarning` that says so. ``scene`` is the one the plan was checked in:
-        its check's minimum distance then serves the blends (recorded as ``report["arm_check_digest"]``)."""
-        if scene is not None and "arm_min_distance_m" in self.report:
-            self.report["arm_check_digest"] = timing.check_digest(self._angles())
+        its check's minimum distance then serves the blends (recorded as ``report.arm.check_digest``)."""
+        arm = self.report.arm
+        if scene is not None and arm is not None and arm.min_distance_m is not None:
+            digest = timing.check_digest(self._angles())
+            self.report = dataclasses.replace(self.report, arm=dataclasses.replace(arm, check_digest=digest))
         kept = self.retime(velocity_scale, acceleration_scale, method="lfd", scene=scene)
-        if kept.report["timing"]["within_limits"]:
+        if kept.report.motion["within_limits"]:
             return kept
         plan = self.retime(velocity_scale, acceleration_scale, method="dmp", scene=scene)
-        tm = plan.report["timing"]
+        tm = plan.report.motion
         worst = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
-        over = "; ".join(timing.timing_failures(kept.report["timing"])[:2])
+        over = "; ".join(timing.timing_failures(kept.report.motion)[:2])
         warnings.warn(
             f"the demonstrations' timing breaks the robot's limits ({over}): the plan was retimed, "
             f"{tm['lfd_duration_s']:.3g} s -> {tm['duration_s']:.3g} s (uniform slow-down, peak {100 * worst:.0f} % "
@@ -197,7 +205,7 @@ class Plan:
             return None
         from ..world.collision import CollisionScene
 
-        return CollisionScene(self.robot, self.obstacles, r_safe=float(self.report.get("r_safe", 0.001)))
+        return CollisionScene(self.robot, self.obstacles, r_safe=float(self.report.planner.r_safe or 0.001))
 
     def sample(self, dt: float = 0.01):
         """The motion sampled every ``dt`` seconds: ``(t, q, qd, qdd)``, the last sample at the end.
@@ -229,7 +237,7 @@ class Plan:
             raise LfdPsoError(f"cannot export to {path}: the suffix must be one of {', '.join(SUFFIXES)}")
         check_output(path, "export")
         t, q, qd, qdd = self.sample(dt)
-        names = list(self.report.get("timing", {}).get("limits", {}).get("joints", {}))
+        names = list(((self.report.motion or {}).get("limits") or {}).get("joints", {}))
         names = names if len(names) == q.shape[1] else [f"joint{i + 1}" for i in range(q.shape[1])]
         path.parent.mkdir(parents=True, exist_ok=True)
         return write_trajectory(path, list(names), t, q, qd, qdd)
@@ -249,7 +257,7 @@ class Plan:
         """Write the plan as ``.npz`` (no pickles): the arrays, ``collision_free`` and the report as JSON.
 
         ``obstacles`` is saved as the (O, 4) array of the spheres (the format of earlier versions);
-        every obstacle, typed, is in ``report["obstacles"]`` (scene-file entries), from which
+        every obstacle, typed, is in ``report.obstacles`` (scene-file entries), from which
         :meth:`load` rebuilds :attr:`obstacles`. Returns the path written (``.npz`` is appended when
         missing, as numpy does).
         """
@@ -263,7 +271,7 @@ class Plan:
             **arrays,
             collision_free=np.array(bool(self.collision_free)),
             success=np.array(self.success),
-            report=np.array(json.dumps(self.report, default=_json_default)),
+            report=np.array(json.dumps(self.report.to_dict(), default=_json_default)),
         )
 
     @classmethod
@@ -303,33 +311,37 @@ class Plan:
         for k, v in a.items():
             if np.isnan(v).any() or (k != "fitness" and not np.isfinite(v).all()):
                 raise LfdPsoError(f"{path} is not a valid plan file: {k} contains NaN or inf")
-        report = _load_report(z, path)
+        flat = _load_report(z, path)  # the JSON object, of any release
         collision_free = as_flag(z["collision_free"], f"{path}: collision_free")
-        a["obstacles"] = _load_obstacles(path, a["obstacles"], report)
         if "success" in z:
-            report["success"] = as_flag(z["success"], f"{path}: success")
-        elif "success" not in report:
+            flat["success"] = as_flag(z["success"], f"{path}: success")
+        elif "success" not in flat:
             # A file written before goals were checked: its goal error (m) against the default 1 mm.
-            err = report.get("goal_error_m")
-            if isinstance(err, (int, float)) and "goal_position_error_m" not in report:
-                report.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
-            clear = collision_free if report.get("space") == "joint" else report.get("ee_collision_free")
-            report["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
+            err = flat.get("goal_error_m")
+            if isinstance(err, (int, float)) and "goal_position_error_m" not in flat:
+                flat.update(goal_position_error_m=float(err), position_tol=DEFAULT_POSITION_TOL)
+            clear = collision_free if flat.get("space") == "joint" else flat.get("ee_collision_free")
+            flat["success"] = bool(clear is True and isinstance(err, (int, float)) and err <= DEFAULT_POSITION_TOL)
+        try:
+            report = PlanReport.from_dict(flat)
+        except LfdPsoError as exc:
+            raise LfdPsoError(f"{path}: malformed report: {exc}") from None
+        a["obstacles"] = _load_obstacles(path, a["obstacles"], report.obstacles)
         return cls(**a, collision_free=collision_free, report=report, robot=robot)
 
     def __repr__(self) -> str:
         r = self.report
-        fi, ff = r.get("fitness_initial"), r.get("fitness_final")
+        fi, ff = r.fitness.initial, r.fitness.final
         fit = f"{fi:.6g} -> {ff:.6g}" if fi is not None and ff is not None else "n/a"
-        wall = r.get("wall_time_s")
+        wall = r.timing.wall_time_s
         verdict = "SUCCESS" if self.success else "FAILED: " + "; ".join(self.failures)
         if self.success and not self.collision_free:
             verdict += " (Cartesian space: the end-effector path is clear, the arm is not)"
         return (
-            f"Plan({r.get('space', '?')} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
+            f"Plan({r.planner.space or '?'} space, N={len(self.t)} waypoints, nq={self.q.shape[1]}, "
             f"{'collision-free' if self.collision_free else 'IN COLLISION'}\n"
             f"     {verdict}\n"
-            f"     fitness {fit}, result from stage {r.get('result_stage', '?')!r}, "
+            f"     fitness {fit}, result from stage {r.result_stage or '?'!r}, "
             f"{len(self.obstacles)} obstacle(s)\n"
             f"     wall time {wall if wall is None else f'{wall:.4g} s'})"
         )
@@ -367,33 +379,36 @@ DEFAULT_POSITION_TOL = 1e-3
 DEFAULT_ORIENTATION_TOL = 0.01
 
 
-def failures(report: dict, collision_free: bool | None = None) -> list[str]:
-    """What keeps a plan (its report) from success, in words: the goal gap, the contact."""
+def failures(report: PlanReport, collision_free: bool | None = None) -> list[str]:
+    """What keeps a plan (its report; a flat dict is converted) from success, in words: the goal gap, the contact."""
+    report = report if isinstance(report, PlanReport) else PlanReport.from_dict(report)
     out = []
-    dp, dr = report.get("goal_position_error_m"), report.get("goal_orientation_error_rad")
-    tp, tr = report.get("position_tol"), report.get("orientation_tol")
+    goal, arm, ee = report.goal, report.arm, report.ee
+    dp, dr = goal.position_error_m, goal.orientation_error_rad
+    tp, tr = goal.position_tol, goal.orientation_tol
     if dp is not None and tp is not None and not dp <= tp:
         out.append(f"goal missed by {dp * 1000:.3g} mm (tolerance {tp * 1000:.3g} mm)")
     if dr is not None and tr is not None and not dr <= tr:
         out.append(f"goal orientation off by {dr:.3g} rad (tolerance {tr:.3g} rad)")
-    space = report.get("space")
-    if space == "joint" and report.get("arm_collision_free") is False:
-        out.append(f"whole arm in contact (min distance {1000 * report.get('arm_min_distance_m', np.nan):.3g} mm)")
-    elif space == "cartesian" and report.get("ee_collision_free") is False:
+    space = report.planner.space
+    if space == "joint" and arm is not None and arm.collision_free is False:
+        d = np.nan if arm.min_distance_m is None else arm.min_distance_m
+        out.append(f"whole arm in contact (min distance {1000 * d:.3g} mm)")
+    elif space == "cartesian" and ee is not None and ee.collision_free is False:
         out.append("end effector in contact")
-    out.extend(timing.timing_failures(report.get("timing")))
-    if not out and not report.get("success", False):
+    out.extend(timing.timing_failures(report.motion))
+    if not out and not report.success:
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
     return out
 
 
-def _load_obstacles(path, spheres: np.ndarray, report: dict) -> list:
-    """The typed obstacles of a saved plan: its scene entries, else (older files) its sphere rows.
+def _load_obstacles(path, spheres: np.ndarray, entries) -> list:
+    """The typed obstacles of a saved plan: its scene entries (``report.obstacles``), else (older files) its
+    sphere rows.
 
     A mesh or point-cloud file that cannot be read any more leaves the spheres, with a warning: the
     plan itself (trajectories and report) still loads.
     """
-    entries = report.get("obstacles")
     if not entries:
         return as_obstacles(spheres)
     try:

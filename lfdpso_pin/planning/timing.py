@@ -285,7 +285,7 @@ def check_digest(Q) -> str:
     return hashlib.sha256(np.ascontiguousarray(np.asarray(Q, dtype=float)).tobytes()).hexdigest()[:16]
 
 
-def _coverage(Q, scene, report: dict, digest: str) -> tuple[np.ndarray, dict]:
+def _coverage(Q, scene, report, digest: str) -> tuple[np.ndarray, dict]:
     """The blends' tangent lengths for waypoints ``Q`` (angles) and how they were proven (report entry)."""
     if scene is None:
         return blend_lengths(Q), {"covered_by": "no obstacles: half-segment rule only"}
@@ -296,9 +296,10 @@ def _coverage(Q, scene, report: dict, digest: str) -> tuple[np.ndarray, dict]:
     except LfdPsoError as exc:  # no swept bound for this arm: no proof, so no arc (stops at every corner)
         return np.zeros(max(len(Q) - 2, 0)), {"covered_by": f"none ({exc}): the motion stops at every waypoint"}
     floor = 0.0
-    k = report.get("arm_substeps_per_segment")
-    if report.get("arm_check_digest") == digest and report.get("arm_collision_free") and isinstance(k, int):
-        floor = float(report["arm_min_distance_m"]) - 0.5 * float(D.max(initial=0.0)) / (k + 1)
+    arm = report.arm
+    k = None if arm is None else arm.substeps_per_segment
+    if arm is not None and arm.check_digest == digest and arm.collision_free and isinstance(k, int):
+        floor = float(arm.min_distance_m) - 0.5 * float(D.max(initial=0.0)) / (k + 1)
     return blend_lengths(Q, w, D, reach, max(floor, 0.0)), {
         "covered_by": "the arm's clearance at the waypoints" + (" and the path check's minimum" if floor > 0 else ""),
         "min_waypoint_clearance_m": float(w.min()),
@@ -306,11 +307,12 @@ def _coverage(Q, scene, report: dict, digest: str) -> tuple[np.ndarray, dict]:
     }
 
 
-def time_plan(Q, t, limits, scene, report: dict, *, velocity_scale=1.0, acceleration_scale=1.0, method="dmp"):
+def time_plan(Q, t, limits, scene, report, *, velocity_scale=1.0, acceleration_scale=1.0, method="dmp"):
     """The motion of a plan's waypoints ``Q`` (angles, (N, nv)) at the DMP's times ``t``, and its report.
 
     Returns ``(motion, rows, entry)``: the :class:`Trajectory`, the rows of ``Q`` on its path (repeated
-    waypoints merged) and ``report["timing"]`` (see :meth:`lfdpso_pin.Plan.retime`).
+    waypoints merged) and ``report.motion`` (see :meth:`lfdpso_pin.Plan.retime`); ``report`` is the plan's
+    :class:`~lfdpso_pin.planning.report.PlanReport`, whose arm check the blends may use.
     """
     v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
     if method not in METHODS:
@@ -324,7 +326,7 @@ def time_plan(Q, t, limits, scene, report: dict, *, velocity_scale=1.0, accelera
 
 
 def timing_entry(motion, limits, v_lim, a_lim, vs, a_s, t_lfd, cover, info) -> dict:
-    """``report["timing"]``: the law, the scales, the duration, each joint's peaks as fractions of its limit."""
+    """``report.motion``: the law, the scales, the duration, each joint's peaks as fractions of its limit."""
     pv, pa = info["peaks"]
     fv, fa = pv / limits.velocity, pa / limits.acceleration
     over = (pv > v_lim * (1 + 1e-6)) | (pa > a_lim * (1 + 1e-6))
@@ -359,7 +361,7 @@ def _ells(path) -> list:
 
 
 def motion_from_entry(entry: dict) -> Trajectory:
-    """The :class:`Trajectory` that :func:`timing_entry` recorded (``report["timing"]["motion"]``)."""
+    """The :class:`Trajectory` that :func:`timing_entry` recorded (``report.motion["motion"]``)."""
     d = entry["motion"]
     path = BlendedPath(np.asarray(d["Q"], dtype=float), np.asarray(d["ell"], dtype=float))
     return Trajectory(path, d["t"], d["s"], d["sd"], d["method"])
