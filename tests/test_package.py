@@ -38,7 +38,7 @@ LAYERS = [
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside", "urdf", "joints"},
+        {"inside", "urdf", "joints", "limits"},
         {"ik", "primitives"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
@@ -64,7 +64,8 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
-        {"report", "problem"},
+        {"report", "problem", "blend", "export"},
+        {"timing"},
         {"plans", "motion"},
         {"plan_report"},
         {"stages"},

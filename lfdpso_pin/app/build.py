@@ -28,7 +28,16 @@ from .inputs import SCENE_FILES, input_digests, read_inputs, robot_file_digests,
 # parsed command line or a PlanSettings (same attribute names).
 def build_robot(args):
     """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock`` (shared by
-    every command that loads one)."""
+    every command that loads one), with the limits of ``--joint-limits FILE`` when given."""
+    robot = _build_robot(args)
+    limits = getattr(args, "joint_limits", None)
+    if limits:
+        robot.limits = robot.limits.with_yaml(limits)
+    return robot
+
+
+def _build_robot(args):
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock``."""
     from ..world.robot import ROBOT_NAMES, Robot, load_robot
 
     spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
@@ -280,7 +289,14 @@ def plan_from_settings(
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))
-    plan = planner.plan(goal, start=settings.start, seed=settings.seed, progress=progress)
+    plan = planner.plan(
+        goal,
+        start=settings.start,
+        seed=settings.seed,
+        progress=progress,
+        velocity_scale=settings.velocity_scale,
+        acceleration_scale=settings.acceleration_scale,
+    )
     # Every file the plan depends on, with its digest: a resumed batch plans again when one changed.
     digests = {**input_digests(inputs), "files": {**scene_files, **robot_files}}
     plan.report = replace(plan.report, settings=settings.to_dict(), inputs_sha256=digests)

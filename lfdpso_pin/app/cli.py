@@ -108,6 +108,12 @@ def _cmd_plan(args) -> int:
     out = check_output(args.out, "--out", npz=True)
     if args.html is not None:
         check_output(args.html, "--html")
+    if args.export is not None:
+        from ..planning.export import SUFFIXES
+
+        if Path(args.export).suffix.lower() not in SUFFIXES:
+            raise LfdPsoError(f"--export {args.export}: the suffix must be one of {', '.join(SUFFIXES)}")
+        check_output(args.export, "--export")
     check_positive(args.grid_half_width, "--grid-half-width")
     # Named as the user gave them (PlanSettings checks them too, under their JSONL names) (#34.6).
     check_positive(args.position_tol, "--position-tol")
@@ -130,6 +136,8 @@ def _cmd_plan(args) -> int:
             "plans to end-effector positions only)"
         )
     status = 0 if plan.success else 1
+    if args.export:
+        print(f"wrote {plan.export(args.export)}")
     if args.html:
         print(f"wrote {plan.to_html(args.html, loop=args.loop)}")
     if args.viewer:
@@ -260,8 +268,14 @@ def _cmd_batch(args) -> int:
     from .batch import run_batch
 
     try:
+        scales = {k: getattr(args, k) for k in ("velocity_scale", "acceleration_scale") if getattr(args, k) is not None}
         summary = run_batch(
-            args.problems, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress
+            args.problems,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress,
+            defaults=scales,
         )
     except KeyboardInterrupt:
         # run_batch has shut its cluster down; results.jsonl holds every problem completed so far.
@@ -304,6 +318,14 @@ def _add_batch(sub) -> None:
         "--scheduler", metavar="ADDRESS", help="connect to a running Dask scheduler, e.g. tcp://127.0.0.1:8786"
     )
     b.add_argument("--no-progress", action="store_true", help="no progress bar over the completed problems")
+    for name, what in (("velocity", "velocity"), ("acceleration", "acceleration")):
+        b.add_argument(
+            f"--{name}-scale",
+            type=float,
+            metavar="F",
+            help=f"fraction of the robot's {what} limits, in (0, 1], for every problem whose line has no "
+            f"{name}_scale key (default 1)",
+        )
     b.set_defaults(func=_cmd_batch)
 
 

@@ -86,14 +86,15 @@ def robot_file_digests(robot, settings) -> dict[str, str]:
     """
     from ..world.robot import ROBOT_NAMES
 
+    limits = file_digests([settings.joint_limits]) if getattr(settings, "joint_limits", None) else {}
     if settings.robot in ROBOT_NAMES:
-        return {}
+        return limits
     paths = [settings.robot]
     for gmodel in (robot.collision_model, robot.visual_model):
         for go in gmodel.geometryObjects if gmodel is not None else ():
             if go.meshPath and Path(go.meshPath).is_file():
                 paths.append(go.meshPath)
-    return file_digests(sorted(set(paths)))
+    return {**file_digests(sorted(set(paths))), **limits}
 
 
 def files_unchanged(recorded) -> bool:

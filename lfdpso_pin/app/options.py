@@ -93,6 +93,12 @@ def robot_options(sp, required: bool = False) -> None:
         "--lock panda_finger_joint1=0.04 --lock panda_finger_joint2=0.04",
     )
     sp.add_argument(
+        "--joint-limits",
+        metavar="FILE",
+        help="a MoveIt joint_limits.yaml: its accelerations (and velocities, jerks) override the robot's "
+        "(the URDF's velocities; presets carry their MoveIt configuration's accelerations)",
+    )
+    sp.add_argument(
         "--home",
         nargs="+",
         type=float,
@@ -263,6 +269,27 @@ def plan_options(plan) -> None:
     )
     plan.add_argument("--seed", type=int, default=0, help="seed of the swarm: the same seed, the same plan (default 0)")
     plan.add_argument("--out", default="plan.npz", metavar="FILE.npz", help="output plan (default plan.npz)")
+    plan.add_argument(
+        "--export",
+        metavar="FILE",
+        help="also write the motion in time, sampled every 10 ms: .csv (time, positions, velocities, accelerations), "
+        ".json or .yaml (a trajectory_msgs/JointTrajectory)",
+    )
+    plan.add_argument(
+        "--velocity-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="fraction of the robot's velocity limits the motion may use, in (0, 1] (MoveIt's scaling factor; "
+        "default 1)",
+    )
+    plan.add_argument(
+        "--acceleration-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="fraction of the robot's acceleration limits, in (0, 1] (default 1)",
+    )
     plan.add_argument("--html", metavar="FILE.html", help="also write a MeshCat scene as a static HTML page")
     plan.add_argument("--viewer", action="store_true", help="serve a live MeshCat viewer on 127.0.0.1 until Ctrl-C")
     plan.add_argument("--loop", action="store_true", help="loop the animation of --html / --viewer")

@@ -161,6 +161,11 @@ class PlanSettings:
         reachability check.
     seed : int
         Seed of the swarm.
+    joint_limits : str or None
+        A MoveIt ``joint_limits.yaml`` whose accelerations (and velocities, jerks) override the robot's
+        (:attr:`lfdpso_pin.Robot.limits`); CLI ``--joint-limits FILE``.
+    velocity_scale, acceleration_scale : float in (0, 1]
+        MoveIt's scaling factors of the robot's limits for the motion in time (:meth:`LfdPsoPlanner.plan`).
     """
 
     query: tuple | None = _setting(None, "plan", "vec3")
@@ -190,11 +195,18 @@ class PlanSettings:
     orientation_tol: float = _setting(PLANNER_DEFAULT, "planner", "float")
     time_limit: float = _setting(PLANNER_DEFAULT, "planner", "float")
     seed: int = _setting(0, "plan", "int")
+    joint_limits: str | None = _setting(None, "robot", "str?")
+    velocity_scale: float = _setting(1.0, "plan", "float")
+    acceleration_scale: float = _setting(1.0, "plan", "float")
 
     def __post_init__(self):
         for f in fields(self):
             value = _resolved(f.name, getattr(self, f.name))
             object.__setattr__(self, f.name, _check(f.name, f.metadata["kind"], value))
+        from ..world.limits import check_scale
+
+        check_scale(self.velocity_scale, "velocity_scale")
+        check_scale(self.acceleration_scale, "acceleration_scale")
         given = [k for k in ("query", "goal_pose", "goal_config") if getattr(self, k) is not None]
         if len(given) != 1:
             raise LfdPsoError(

@@ -82,4 +82,17 @@ def summary(plan) -> str:
     dp = r.goal.error_m if dp is None else dp  # a plan file from before goals were checked
     gap = f"goal error {1000 * dp:.3g} mm" + ("" if dr is None else f", {dr:.3g} rad")
     lines.append(f"result from {stage}; {gap}; {r.timing.wall_time_s:.2f} s")
+    tm = r.motion
+    if tm:
+        fv, fa = max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values())
+        how = {"lfd": "the demonstrations' timing", "dmp": "retimed (uniform slow-down)", "toppra": "retimed (TOPP-RA)"}
+        lines.append(
+            f"motion {tm['duration_s']:.3g} s, {how.get(tm['method'], tm['method'])}: peak velocity {100 * fv:.0f} %, "
+            f"peak acceleration {100 * fa:.0f} % of the robot's limits"
+            + (
+                f" (accelerations defaulted for {', '.join(tm['acceleration_defaulted'])})"
+                if tm["acceleration_defaulted"]
+                else ""
+            )
+        )
     return "\n".join(lines)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -9,11 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .._base.io import npz_path, parse_json, read_npz, save_npz
-from .._base.validation import as_array, as_flag
-from ..errors import LfdPsoError
+from .._base.io import check_output, npz_path, parse_json, read_npz, save_npz
+from .._base.validation import as_array, as_flag, check_positive
+from ..errors import LfdPsoError, TimingWarning
+from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
+from . import timing
+from .export import SUFFIXES, write_trajectory
 from .report import PlanReport
 
 __all__ = ["Plan", "PlanReport", "failures", "DEFAULT_POSITION_TOL", "DEFAULT_ORIENTATION_TOL"]
@@ -31,7 +35,9 @@ class Plan:
     Attributes
     ----------
     t : ndarray, (N,)
-        Sample times, seconds.
+        Sample times of the waypoints as the DMP timed them (the demonstrations' timing), seconds. The
+        motion in time, within the robot's limits, is :attr:`motion` (:meth:`sample`, :meth:`export`);
+        it passes the waypoints at ``report.motion["waypoint_times_s"]``.
     q : ndarray, (N, nq)
         The adapted joint trajectory.
     ee : ndarray, (N, 3)
@@ -56,6 +62,12 @@ class Plan:
         the settings. A flat dict (the JSON form, :meth:`PlanReport.to_dict`) is converted.
     robot : Robot or None
         The robot the plan is for (not saved; pass it to :meth:`load` to attach it again).
+    scene : CollisionScene or None
+        The scene the plan was checked in (not saved): :meth:`retime` sizes its blends from it, and
+        builds it again from ``robot``, ``obstacles`` and ``report.planner.r_safe`` when it is None.
+    motion : lfdpso_pin.planning.timing.Trajectory or None
+        The motion in time (:meth:`retime`), which :meth:`sample` and :meth:`export` read; saved in
+        ``report.motion`` and rebuilt by :meth:`load`.
     """
 
     t: np.ndarray
@@ -69,11 +81,28 @@ class Plan:
     collision_free: bool
     report: PlanReport = field(default_factory=PlanReport)
     robot: object = field(default=None, repr=False, compare=False)
+    scene: object = field(default=None, repr=False, compare=False)
+    motion: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         self.obstacles = as_obstacles(self.obstacles)
         if not isinstance(self.report, PlanReport):
             self.report = PlanReport.from_dict(self.report)
+        entry = self.report.motion
+        if self.motion is None and isinstance(entry, dict) and "motion" in entry:
+            try:
+                self.motion = timing.motion_from_entry(entry)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:  # a plan file's report, as read
+                raise LfdPsoError(f"malformed report.motion: its motion cannot be rebuilt ({exc})") from None
+            Q, q = self.motion.path.Q, np.asarray(self.q, dtype=float)
+            # A stale record (its waypoints are not the plan's) is refused, not replayed.
+            if Q.shape[1] == q.shape[1] and not np.array_equal(Q, q[timing.distinct_rows(q)]):
+                raise LfdPsoError("report.motion is for other waypoints than the plan's q: retime the plan again")
+
+    def __getstate__(self) -> dict:
+        # A pickled plan (a batch worker's result) leaves its scene behind: a CollisionScene holds locks and
+        # Coal data that do not pickle; retime() builds it again from the robot and the obstacles.
+        return {**self.__dict__, "scene": None}
 
     @property
     def success(self) -> bool:
@@ -87,6 +116,136 @@ class Plan:
     def failures(self) -> list[str]:
         """What keeps the plan from :attr:`success`, in words (empty on success)."""
         return failures(self.report, self.collision_free)
+
+    # ------------------------------------------------------------------ in time
+    def retime(self, velocity_scale=1.0, acceleration_scale=1.0, method: str = "dmp", *, scene=None) -> Plan:
+        """A new plan on the same path, timed within the robot's limits times MoveIt's scaling factors.
+
+        The path is the one that was checked: the plan's waypoints joined by straight joint-space
+        segments, each corner cut by a circular arc sized so that the check covers it (the arc is proven
+        to keep at least half the clearance it starts from; see :mod:`lfdpso_pin.planning.blend`). The
+        motion starts and ends at rest, and stops at a waypoint where no arc is proven clear.
+
+        Parameters
+        ----------
+        velocity_scale, acceleration_scale : float in (0, 1]
+            Fractions of the limits (:attr:`lfdpso_pin.Robot.limits`), as MoveIt's scaling factors.
+        method : {"dmp", "toppra", "lfd"}
+            ``"dmp"``: the DMP's time scaled uniformly, keeping the demonstration's timing shape: the
+            smallest factor that fits the whole motion (a demonstration slower than the limits is sped
+            up). ``"toppra"``: time-optimal on the path (TOPP-RA), the fastest motion on it. ``"lfd"``: the
+            DMP's own timing unchanged (the plan fails if it breaks a limit).
+        scene : CollisionScene, optional
+            The scene the plan was checked in; default :attr:`scene`, else one built from the plan.
+
+        Returns
+        -------
+        Plan
+            The same waypoints ``q`` and DMP times ``t``; ``motion`` the motion in time, and
+            ``report.motion`` the method, scales, ``duration_s``, each joint's peak velocity and
+            acceleration and their fractions of its limit, ``within_limits``, the limits used and which
+            accelerations were defaulted. :attr:`success` needs the motion within the scaled limits.
+        """
+        check_scale(velocity_scale, "velocity_scale")
+        check_scale(acceleration_scale, "acceleration_scale")
+        if method not in timing.METHODS:
+            raise LfdPsoError(f"method must be one of {', '.join(map(repr, timing.METHODS))}, got {method!r}")
+        robot = self.robot
+        if robot is None:
+            raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
+        scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
+        Q = self._angles()
+        motion, rows, entry = timing.time_plan(
+            Q, self.t, robot.limits, scene, self.report,
+            velocity_scale=velocity_scale, acceleration_scale=acceleration_scale, method=method,
+        )  # fmt: skip
+        # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
+        at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
+        entry["waypoint_times_s"] = [float(x) for x in at]
+        old = self.report
+        path_success = old.success if old.path_success is None else old.path_success
+        report = dataclasses.replace(
+            old, path_success=bool(path_success), motion=entry, success=bool(path_success and entry["within_limits"])
+        )
+        return dataclasses.replace(self, report=report, scene=scene, motion=motion)
+
+    def _angles(self) -> np.ndarray:
+        """The waypoints as joint angles (nv), unwrapped for continuous joints: the path that is timed."""
+        Q = self.robot.angles(self.q)
+        return np.unwrap(Q, axis=0) if self.robot.nq != self.robot.nv else Q
+
+    def _within_limits(self, scene=None, velocity_scale=1.0, acceleration_scale=1.0) -> Plan:
+        """The plan in time as :meth:`lfdpso_pin.LfdPsoPlanner.plan` returns it: the DMP's own timing when
+        it keeps within the scaled limits, else retimed by ``"dmp"`` (uniform slow-down), with a
+        :class:`~lfdpso_pin.errors.TimingWarning` that says so. ``scene`` is the one the plan was checked in:
+        its check's minimum distance then serves the blends (recorded as ``report.arm.check_digest``)."""
+        arm = self.report.arm
+        if scene is not None and arm is not None and arm.min_distance_m is not None:
+            digest = timing.check_digest(self._angles())
+            self.report = dataclasses.replace(self.report, arm=dataclasses.replace(arm, check_digest=digest))
+        kept = self.retime(velocity_scale, acceleration_scale, method="lfd", scene=scene)
+        if kept.report.motion["within_limits"]:
+            return kept
+        plan = self.retime(velocity_scale, acceleration_scale, method="dmp", scene=scene)
+        tm = plan.report.motion
+        worst = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
+        over = "; ".join(timing.timing_failures(kept.report.motion)[:2])
+        warnings.warn(
+            f"the demonstrations' timing breaks the robot's limits ({over}): the plan was retimed, "
+            f"{tm['lfd_duration_s']:.3g} s -> {tm['duration_s']:.3g} s (uniform slow-down, peak {100 * worst:.0f} % "
+            "of a limit; Plan.retime(method='toppra') is faster)",
+            TimingWarning,
+            stacklevel=3,
+        )
+        return plan
+
+    def _rebuild_scene(self):
+        """The scene of the plan's check, from its robot, obstacles and ``r_safe`` (None without obstacles)."""
+        if not self.obstacles or getattr(self.robot, "collision_model", None) is None:
+            return None
+        from ..world.collision import CollisionScene
+
+        return CollisionScene(self.robot, self.obstacles, r_safe=float(self.report.planner.r_safe or 0.001))
+
+    def sample(self, dt: float = 0.01):
+        """The motion sampled every ``dt`` seconds: ``(t, q, qd, qdd)``, the last sample at the end.
+
+        ``q`` are joint angles (nv; as Pinocchio configurations for arms without continuous joints,
+        where they are the same), ``qd`` and ``qdd`` their derivatives (rad/s, rad/s^2).
+
+        Raises
+        ------
+        LfdPsoError
+            A plan with no motion (call :meth:`retime`), a ``dt`` that is not > 0 or that would make
+            more than 10^7 samples.
+        """
+        m = self._motion()
+        dt = check_positive(dt, "dt")
+        if m.duration / dt > 1e7:
+            raise LfdPsoError(
+                f"dt {dt:g} s makes {m.duration / dt:.3g} samples of a {m.duration:.3g} s motion (max 1e7)"
+            )
+        return m.sample(dt)
+
+    def export(self, path, dt: float = 0.01) -> Path:
+        """Write the motion sampled every ``dt`` s, by suffix: ``.csv``, ``.json`` or ``.yaml`` (a
+        ``trajectory_msgs/JointTrajectory``; see :func:`lfdpso_pin.planning.export.write_trajectory`).
+
+        Returns the path written (atomically)."""
+        path = Path(path)
+        if path.suffix.lower() not in SUFFIXES:
+            raise LfdPsoError(f"cannot export to {path}: the suffix must be one of {', '.join(SUFFIXES)}")
+        check_output(path, "export")
+        t, q, qd, qdd = self.sample(dt)
+        names = list(((self.report.motion or {}).get("limits") or {}).get("joints", {}))
+        names = names if len(names) == q.shape[1] else [f"joint{i + 1}" for i in range(q.shape[1])]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return write_trajectory(path, list(names), t, q, qd, qdd)
+
+    def _motion(self):
+        if self.motion is None:
+            raise LfdPsoError("this plan has no motion in time: call plan.retime() first (plans from plan() have one)")
+        return self.motion
 
     @property
     def spheres(self) -> np.ndarray:
@@ -237,6 +396,7 @@ def failures(report: PlanReport, collision_free: bool | None = None) -> list[str
         out.append(f"whole arm in contact (min distance {1000 * d:.3g} mm)")
     elif space == "cartesian" and ee is not None and ee.collision_free is False:
         out.append("end effector in contact")
+    out.extend(timing.timing_failures(report.motion))
     if not out and not report.success:
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
     return out

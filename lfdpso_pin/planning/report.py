@@ -297,6 +297,8 @@ class ArmReport:
         Sub-steps checked between two waypoints.
     substeps_capped : bool
         The sub-step count was capped (``check_path``'s ``max_checks``).
+    check_digest : str or None
+        A fingerprint of the waypoints checked: the retiming's blends use :attr:`min_distance_m` only for them.
     """
 
     collision_free: bool | None = _item("arm_collision_free")
@@ -306,6 +308,7 @@ class ArmReport:
     min_distance_m: float | None = _item("arm_min_distance_m")
     substeps_per_segment: int | None = _item("arm_substeps_per_segment")
     substeps_capped: bool | None = _item("arm_substeps_capped")
+    check_digest: str | None = _item("arm_check_digest")
 
 
 @dataclass(frozen=True)
@@ -464,6 +467,12 @@ class PlanReport:
         The whole arm against every obstacle (a robot with link geometry, and obstacles).
     timing : TimingReport
         The time it took.
+    motion : dict or None
+        The motion in time (:meth:`Plan.retime <lfdpso_pin.Plan.retime>`): its method, scales, ``duration_s``,
+        each joint's peaks and their fractions of its limits, ``within_limits``, the limits and the blends; a
+        JSON object (``"motion"`` of the flat form).
+    path_success : bool or None
+        The path's own verdict (clear, at the goal) before its motion in time: :attr:`success` needs both.
     planner : PlannerSetup
         The planner's settings.
     obstacles : list of dict
@@ -487,6 +496,8 @@ class PlanReport:
     arm: ArmReport | None = _group(ArmReport, optional=True)
     timing: TimingReport = _group(TimingReport)
     planner: PlannerSetup = _group(PlannerSetup)
+    motion: dict | None = _item()
+    path_success: bool | None = _item()
     obstacles: list = _item(load=_list, factory=list)
     settings: dict | None = _item()
     inputs_sha256: dict | None = _item()

@@ -34,6 +34,7 @@ from .._base.validation import as_array
 from ..errors import RobotLoadError
 from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
 from .joints import JointMap
+from .limits import KinematicLimits, preset_limits
 from .urdf import example_robot_data_dir, example_robot_data_models, read_urdf
 
 __all__ = [
@@ -237,6 +238,7 @@ class Robot:
         convex_hulls: bool = True,
         name: str | None = None,
         locked_joints=None,
+        joint_limits=None,
     ) -> Robot:
         """Load a URDF with Pinocchio.
 
@@ -260,11 +262,16 @@ class Robot:
             Joints to fix at the given values (rad or m, within their limits), e.g. a gripper's
             fingers open: they leave the model (:func:`pinocchio.buildReducedModel`, applied to
             the collision and visual models too), and :attr:`locked_joints` records them.
+        joint_limits : str or Path, optional
+            A MoveIt ``joint_limits.yaml``: its accelerations (and velocities, jerks) override the
+            URDF's in :attr:`limits` (see :meth:`lfdpso_pin.KinematicLimits.with_yaml`).
 
         Raises
         ------
         RobotLoadError
             An unreadable URDF; an unknown locked joint, or a value outside its limits.
+        LfdPsoError
+            A bad ``joint_limits`` file (one line).
         """
         model, cmodel, vmodel, q_ref, locked = read_urdf(
             path,
@@ -274,9 +281,12 @@ class Robot:
             name=name,
             locked_joints=locked_joints,
         )
-        return cls(
+        robot = cls(
             model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or Path(path).stem, locked_joints=locked
         )
+        if joint_limits is not None:
+            robot.limits = robot.limits.with_yaml(joint_limits)
+        return robot
 
     # ------------------------------------------------------------------ threads
     def _kin_data(self) -> pin.Data:
@@ -496,6 +506,27 @@ class Robot:
         center, radius = self._reach_cache[1]
         return center.copy(), radius
 
+    @property
+    def limits(self) -> KinematicLimits:
+        """The joints' velocity, acceleration and jerk limits (immutable; see :mod:`lfdpso_pin.world.limits`).
+
+        By default the URDF's velocities (``model.velocityLimit``) and MoveIt's default acceleration; the
+        presets carry their MoveIt configurations' accelerations; :meth:`from_urdf`'s ``joint_limits``
+        reads a MoveIt ``joint_limits.yaml``. Assign a :class:`KinematicLimits` of the same joints to change them.
+        """
+        if getattr(self, "_limits", None) is None:
+            self._limits = KinematicLimits.from_model(self.model)
+        return self._limits
+
+    @limits.setter
+    def limits(self, value) -> None:
+        if not isinstance(value, KinematicLimits):
+            raise RobotLoadError(f"limits must be a KinematicLimits, got {type(value).__name__}")
+        names = KinematicLimits.from_model(self.model).names
+        if value.names != names:
+            raise RobotLoadError(f"limits are for joints {list(value.names)}, the robot's are {list(names)}")
+        self._limits = value
+
     def __repr__(self) -> str:
         geoms = len(self.collision_model.geometryObjects) if self.collision_model is not None else 0
         return (
@@ -553,6 +584,7 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
             PAPER_ARM_URDF, p.ee_frame, q_ref=p.q_ref, convex_hulls=False, name=name, locked_joints=locked_joints
         )
         robot.preset, robot.collision = name, collision
+        robot.limits = preset_limits(name, robot.limits)
         return robot
     model, cmodel, vmodel, q_full, locked = example_robot_data_models(
         p.mesh_urdf if collision == "mesh" and p.mesh_urdf else p.urdf,
@@ -566,4 +598,5 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
     robot = Robot(model, cmodel, vmodel, ee_frame=p.ee_frame, q_ref=q_full, name=name, locked_joints=locked)
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
     robot.collision = collision
+    robot.limits = preset_limits(name, robot.limits)  # the MoveIt configuration's accelerations
     return robot
