@@ -508,8 +508,10 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
                 "space='joint' (--space joint)"
             )
         start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
-        if goal.kind == "position":
-            robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
+        if goal.kind == "position":  # raises UnreachableError before any other work
+            robot.ik_solutions(goal.position, start, tol=1e-3 * self.position_tol).raise_if_empty(
+                robot.name, f"the goal {goal.describe()}"
+            )
         self._check_points(robot.fk(start), goal.position)
         gen_query = generalizer_query(self.generalizer, goal)
         t, q_pred, g, params = predict(self.generalizer, robot, gen_query, start)
@@ -525,6 +527,7 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
             r_safe=self.r_safe,
             seeds=demonstrated_goals(self.generalizer),
             repel=self._configuration_repel if self.space == "joint" and self.scene is not None else None,
+            start=start,
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)

@@ -33,6 +33,9 @@ from .._base.io import native_stderr
 from .._base.validation import as_array
 from ..errors import RobotLoadError
 from .ik import InverseKinematics, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .ik_analytic import analytic_solver
+from .ik_numeric import NumericIK
+from .ik_solutions import IKSolutions, IKSolver
 
 __all__ = [
     "Robot",
@@ -322,11 +325,67 @@ class Robot(InverseKinematics):
     def __getstate__(self):
         state = self.__dict__.copy()
         state.pop("_local", None)  # per-thread scratch, not picklable and not to be shared by copies
+        state.pop("_ik_solvers", None)  # rebuilt on first use
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._local = threading.local()
+
+    # ------------------------------------------------------------------ IK solutions
+    def ik_solvers(self) -> tuple[IKSolver | None, IKSolver]:
+        """This robot's closed-form solver (``None`` when no family fits its geometry) and numerical solver.
+
+        Made on first use: the closed form is recognized from the model's geometry and checked by FK
+        (:func:`lfdpso_pin.world.ik_analytic.analytic_solver`); the numerical one is
+        :class:`~lfdpso_pin.world.ik_numeric.NumericIK` with its defaults.
+        """
+        solvers = getattr(self, "_ik_solvers", None)
+        if solvers is None or solvers[2] is not self.model:
+            solvers = self._ik_solvers = (analytic_solver(self), NumericIK(self), self.model)
+        return solvers[0], solvers[1]
+
+    def ik_solutions(
+        self, target, start=None, *, tol: float = 1e-6, orientation_weight: float = 0.1, seeds=None, solver=None
+    ) -> IKSolutions:
+        """Every IK solution the robot's solver finds for ``target``, within the limits, checked by FK, with how.
+
+        The closed form of the arm's family when there is one for the target's kind (the UR family and
+        the Panda family on poses, 3-joint arms on positions: exact, every branch), else bounded
+        Levenberg–Marquardt from spread restarts (:mod:`lfdpso_pin.world.ik_solutions` describes the
+        interface and what every solution went through).
+
+        Parameters
+        ----------
+        target : array_like (3,), pinocchio.SE3 or PoseTarget
+            End-effector position (m) or placement of the end-effector frame in the world.
+        start : array_like, (nv,) angles or (nq,) configuration, optional
+            Where the motion starts (``q_ref`` by default): revolute joints whose limits span more
+            than 2π, and continuous joints, are put on the turn nearest it.
+        tol : float
+            Tolerance on the task error (m; a pose's orientation error counts ``orientation_weight``
+            m per rad, as in :meth:`ik`).
+        seeds : array_like (m, nv), optional
+            Configurations near which solutions are wanted (e.g. the generalized goal).
+        solver : IKSolver, optional
+            Another solver (e.g. ``NumericIK(robot, restarts=100)``).
+
+        Returns
+        -------
+        IKSolutions
+            Empty when nothing was found: ``result.raise_if_empty(robot.name)`` raises the refusal, exact
+            (:class:`~lfdpso_pin.errors.UnreachableError`) from a closed form, about the search
+            (:class:`~lfdpso_pin.errors.IKNotFoundError`) from the numerical solver.
+        """
+        target = self.ik_target(target, orientation_weight)
+        start = self.q_ref.copy() if start is None else self.check_q(start, "start")
+        if seeds is not None:
+            seeds = self.angles(self._config(seeds, "seeds", batch=True))
+        if solver is None:
+            closed, numeric = self.ik_solvers()
+            kind = "pose" if isinstance(target, PoseTarget) else "position"
+            solver = closed if closed is not None and kind in closed.kinds else numeric
+        return solver.solve(target, start, tol=tol, seeds=seeds)
 
     # ------------------------------------------------------------------ angles and configurations
     @property

@@ -1,0 +1,438 @@
+"""Closed-form IK: the UR family, the Panda family (q7 swept), and 3-joint arms on positions.
+
+Each solver recognizes its family by the arm's geometry, read from the Pinocchio model
+(:class:`~lfdpso_pin.world.ik_subproblems.ScrewAxes`), never by the robot's name or a parameter table;
+:func:`analytic_solver` returns the one that fits, after checking it by FK on random configurations
+(a closed form that does not invert the model's own FK is refused, and the numerical solver is used).
+
+:class:`URFamilyIK`
+    Six revolute joints, the 2nd, 3rd and 4th parallel, the 5th and 6th meeting in a point: UR3, UR5,
+    UR10 and their e-series. All 8 branches in closed form (Hawkins 2013's geometry, written on the
+    product of exponentials): the first joint from the plane of the parallel joints, the 5th from the
+    angle between that plane's normal and the 6th axis, the 6th from the orientation, then the planar
+    2-3 pair, and the 4th from their sum. At a wrist singularity (5th joint at 0 or π) the 6th joint is
+    free and is held at the start's.
+:class:`PandaFamilyIK`
+    Seven revolute joints, the first three meeting in a point (the shoulder), the 5th and 6th meeting in
+    a point (He & Liu 2021's parameterization by the 7th joint): for a given q7 the arm is a 6-joint arm
+    with a spherical shoulder and 8 closed-form branches (the elbow from the shoulder-wrist distance, the
+    5th and 6th from where the shoulder lies seen from the 6th link, the shoulder from the orientation).
+    q7 is swept over its range, and the sweep is refined around every branch's point nearest the start
+    and wherever the sampled margins leave room for a solution between samples.
+:class:`ThreeJointPositionIK`
+    Three revolute joints, the 2nd and 3rd parallel, on position targets (the paper's arm): up to 4
+    solutions.
+
+Every candidate goes through :meth:`IKSolver._result` (the 2π rule, the limits, Pinocchio's FK within the
+tolerance). Refusals are exact for the UR family and 3-joint arms; the Panda family's say how q7 was
+sampled. Either way a refusal carries the closest pose that bounded LM finds (it costs a few milliseconds,
+only when nothing was found).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import LfdPsoError
+from .ik import PoseTarget
+from .ik_numeric import NumericIK
+from .ik_solutions import LIMIT_SLACK, IKSolver, nearest_turns
+from .ik_subproblems import ScrewAxes, cos_sin, planar_pair, plane_turn, sp2, sp3
+
+__all__ = ["analytic_solver", "URFamilyIK", "PandaFamilyIK", "ThreeJointPositionIK"]
+
+#: A closed form's solvability margin (a cosine's excess) tolerated as round-off at the edge of the workspace;
+#: the FK check decides.
+SOLVABLE = 1e-9
+
+
+def analytic_solver(robot):
+    """The closed-form solver that fits ``robot``'s geometry and passes its FK self-check, or ``None``."""
+    for cls in (URFamilyIK, PandaFamilyIK, ThreeJointPositionIK):
+        solver = cls.fit(robot)
+        if solver is not None:
+            return solver
+    return None
+
+
+def _serial_revolute(robot, n: int):
+    """The screw axes of ``robot`` if it is a serial chain of ``n`` revolute joints ending at the end-effector frame."""
+    model = robot.model
+    if model.nv != n or model.nq != n or model.njoints != n + 1:
+        return None
+    if any(model.parents[j] != j - 1 for j in range(1, n + 1)) or model.frames[robot.ee_frame_id].parentJoint != n:
+        return None
+    axes = ScrewAxes.of(model, robot.ee_frame_id)
+    return axes if bool(np.all(axes.revolute)) else None
+
+
+def _perpendicular(n) -> np.ndarray:
+    """A unit vector orthogonal to the unit vector ``n``."""
+    e = np.eye(3)[int(np.argmin(np.abs(n)))]
+    m = e - n * (n @ e)
+    return m / np.linalg.norm(m)
+
+
+def _wrap(a):
+    return np.mod(a + math.pi, 2.0 * math.pi) - math.pi
+
+
+class _ClosedForm(IKSolver):
+    """A closed-form solver: the family's geometry, its FK self-check, and refusals with the closest pose."""
+
+    complete = True
+    #: Random configurations of the FK self-check.
+    SELF_CHECK = 6
+
+    def __init__(self, robot, axes: ScrewAxes):
+        super().__init__(robot)
+        self.axes = axes
+        self.ax = [axes.axis(k) for k in range(len(axes.w))]
+        self._numeric = NumericIK(robot, restarts=8, max_solutions=1, time_budget=0.05)
+
+    @classmethod
+    def geometry(cls, robot):
+        """``(axes, extra)`` when the robot belongs to the family, else ``None``."""
+        raise NotImplementedError
+
+    @classmethod
+    def fit(cls, robot):
+        """The solver for ``robot`` if it belongs to the family and the self-check passes, else ``None``."""
+        geometry = cls.geometry(robot)
+        if geometry is None:
+            return None
+        solver = cls(robot, *geometry)
+        return solver if solver.self_check() else None
+
+    def self_check(self, seed: int = 0) -> bool:
+        """Every one of SELF_CHECK random configurations (within the limits) is among the solutions of its own pose."""
+        robot = self.robot
+        rng = np.random.default_rng(seed)
+        lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+        for _ in range(self.SELF_CHECK):
+            a = rng.uniform(lo, hi)
+            M = robot.fk_pose(a)
+            target = PoseTarget(M.translation.copy(), M.rotation.copy()) if "pose" in self.kinds else M.translation
+            sols = self.solve(target, a, tol=1e-8, seeds=a[None])
+            if not any(np.max(np.abs(s.angles - a)) < 1e-6 for s in sols):
+                return False
+        return True
+
+    def _check_kind(self, target):
+        if self.kind(target) not in self.kinds:
+            raise LfdPsoError(f"{self.name} solves {' and '.join(self.kinds)} targets, not {self.kind(target)} targets")
+
+    def _finish(self, candidates, target, start, tol, c0, searched):
+        """The checked solutions; when there are none, the closest pose by bounded LM (a few ms) for the refusal."""
+        result = self._result(candidates, target, start, tol, c0, searched)
+        if len(result):
+            return result
+        near = self._numeric.solve(target, start, tol=tol)
+        if len(near):  # the closed form missed a solution that LM found: return it, and say so
+            return self._result(
+                [(s.angles, "bounded LM", "bounded LM (the closed form found none)") for s in near],
+                target,
+                start,
+                tol,
+                c0,
+                f"{searched}; bounded LM found one",
+            )
+        return self._result([], target, start, tol, c0, searched, closest=near.closest)
+
+
+class URFamilyIK(_ClosedForm):
+    """All 8 closed-form branches of a UR-type arm (see the module docstring), on pose targets."""
+
+    name = "closed form (UR family)"
+    kinds = ("pose",)
+
+    def __init__(self, robot, axes: ScrewAxes, wrist):
+        super().__init__(robot, axes)
+        self.wrist = wrist  # where the 5th and 6th axes meet, at the neutral configuration
+        self._m = _perpendicular(axes.w[1])
+
+    @classmethod
+    def geometry(cls, robot):
+        axes = _serial_revolute(robot, 6)
+        if axes is None or not (axes.parallel(1, 2) and axes.parallel(1, 3)) or axes.parallel(0, 1):
+            return None
+        wrist = axes.intersection(4, 5)
+        return None if wrist is None else (axes, wrist)
+
+    def branches(self, R, p, q6_ref: float):
+        """The 8 branches' angles (8, 6) for the pose (``R``, ``p``), their labels and solvability margins (8,)."""
+        ax, x = self.axes, self.ax
+        w = ax.w
+        AR = R @ ax.g0_rotation.T  # exp(xi_1 q1) ... exp(xi_6 q6) = (AR, At)
+        At = p - AR @ ax.g0_translation
+        n0 = w[1]
+        q1, m1 = plane_turn(x[0], n0, float(n0 @ self.wrist), AR @ self.wrist + At)  # (2,)
+        R1t = x[0].matrix(-q1)  # (2, 3, 3)
+        wv = R1t @ (AR @ w[5])  # the 6th axis at the goal, seen before the first joint
+        c56 = float(w[4] @ w[5])
+        a5 = float(n0 @ w[5]) - float(n0 @ w[4]) * c56
+        b5 = float(n0 @ np.cross(w[4], w[5]))
+        q5, m5 = cos_sin(a5, b5, wv @ n0 - float(n0 @ w[4]) * c56)  # (2, 2)
+        Q1, Q5 = np.repeat(q1, 2), q5.reshape(4)
+        M = np.minimum(m1, np.repeat(m5, 2))
+        A = R1t[[0, 0, 1, 1]] @ AR  # R2 R3 R4 R5 R6, (4, 3, 3)
+        xv = n0 @ A  # A^T n0, row-wise
+        y = x[4].rotate(n0, -Q5)
+        xp2 = 1.0 - (xv @ w[5]) ** 2  # |A^T n0| = 1: its squared share off the 6th axis
+        Q6 = np.where(xp2 > 1e-18, x[5].angle(xv, y), q6_ref)
+        R234 = A @ x[5].matrix(-Q6) @ x[4].matrix(-Q5)
+        th = x[1].angle(self._m, R234 @ self._m)
+        X = x[5].about(x[4].about(ax.r[3], -Q5), -Q6) @ AR.T + At
+        Y = x[0].about(X, -Q1)
+        q2, q3, m3 = planar_pair(x[1], x[2], ax.r[3], Y)  # (4, 2)
+        Q2, Q3 = q2.reshape(8), q3.reshape(8)
+        Q4 = np.repeat(th, 2) - Q2 - Q3
+        Q = np.stack([np.repeat(Q1, 2), Q2, Q3, Q4, np.repeat(Q5, 2), np.repeat(Q6, 2)], axis=1)
+        margin = np.minimum(np.repeat(M, 2), np.repeat(m3, 2))
+        labels = [f"shoulder {'+-'[i]}, wrist {'+-'[j]}, elbow {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+        return _wrap(Q), labels, margin
+
+    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+        """All 8 branches, each at the turns nearest ``start`` (the 2π rule), checked by FK; ``seeds`` are not needed."""
+        c0 = time.process_time()
+        self._check_kind(target)
+        start = self._start(start)
+        Q, labels, margin = self.branches(target.rotation, target.position, float(start[5]))
+        ok = margin >= -SOLVABLE
+        cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
+        return self._finish(cands, target, start, tol, c0, _branch_words(self, Q[ok], 8, int(ok.sum()), start))
+
+
+class ThreeJointPositionIK(_ClosedForm):
+    """A 3-joint arm, the 2nd and 3rd joints parallel, on position targets: up to 4 closed-form solutions."""
+
+    name = "closed form (3-joint arm)"
+    kinds = ("position",)
+
+    @classmethod
+    def geometry(cls, robot):
+        axes = _serial_revolute(robot, 3)
+        if axes is None or not axes.parallel(1, 2) or axes.parallel(0, 1):
+            return None
+        return (axes,)
+
+    def branches(self, p):
+        """The 4 branches' angles (4, 3) reaching the point ``p``, their labels and solvability margins (4,)."""
+        ax, x = self.axes, self.ax
+        p0 = ax.g0_translation
+        q1, m1 = plane_turn(x[0], ax.w[1], float(ax.w[1] @ p0), p)  # (2,)
+        Y = x[0].about(np.broadcast_to(p, (2, 3)), -q1)
+        q2, q3, m3 = planar_pair(x[1], x[2], p0, Y)  # (2, 2)
+        Q = np.stack([np.repeat(q1, 2), q2.reshape(4), q3.reshape(4)], axis=1)
+        margin = np.minimum(m1, np.repeat(m3, 2))
+        labels = [f"base {'+-'[i]}, elbow {'+-'[k]}" for i in (0, 1) for k in (0, 1)]
+        return _wrap(Q), labels, margin
+
+    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+        """The up to 4 solutions, at the turns nearest ``start``, checked by FK."""
+        c0 = time.process_time()
+        self._check_kind(target)
+        start = self._start(start)
+        Q, labels, margin = self.branches(np.asarray(target, dtype=float))
+        ok = margin >= -SOLVABLE
+        cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
+        return self._finish(cands, target, start, tol, c0, _branch_words(self, Q[ok], 4, int(ok.sum()), start))
+
+
+def _branch_words(solver, Q, n_branches: int, n_solvable: int, start) -> str:
+    """What a closed form searched and, when nothing is left, why: out of reach, or which limit every branch breaks."""
+    words = f"closed form, all {n_branches} branches"
+    if n_solvable == 0:
+        return f"{words}: the target is out of the arm's reach (no branch reaches it, limits aside)"
+    B, margin = nearest_turns(Q, start, solver.robot.lower, solver.robot.upper, solver.revolute)
+    if np.all(margin < -LIMIT_SLACK):
+        k = int(np.argmax(margin))
+        viol = np.maximum(solver.robot.lower - B[k], B[k] - solver.robot.upper)
+        j = int(np.argmax(viol))
+        return (
+            f"{words}: {n_solvable} reach the target, each outside the joint limits (the nearest breaks joint {j} "
+            f"by {viol[j]:.3g})"
+        )
+    return words
+
+
+class PandaFamilyIK(_ClosedForm):
+    """A Panda-type arm on pose targets: q7 swept, 8 closed-form branches per q7 (see the module docstring).
+
+    Parameters
+    ----------
+    samples : int, default 48
+        q7 values of the sweep, evenly over its limits (plus the start's and the seeds' q7).
+    spacing : float, default 0.5
+        Along each run of a branch within the limits, a solution every ``spacing`` rad of q7 besides the
+        one nearest the start (more choice for a goal that must also be clear).
+    """
+
+    name = "closed form (Panda family, q7 swept)"
+    kinds = ("pose",)
+    #: Points and levels of each refinement of the sweep.
+    ZOOM_POINTS, ZOOM_LEVELS = 9, 3
+    #: A jump of a branch between neighbouring q7 samples (rad, any joint) larger than this splits its run.
+    JUMP = 0.5
+
+    def __init__(self, robot, axes: ScrewAxes, shoulder, wrist, *, samples: int = 48, spacing: float = 0.5):
+        super().__init__(robot, axes)
+        self.shoulder, self.wrist = shoulder, wrist
+        self.samples, self.spacing = int(samples), float(spacing)
+        self._m3 = _perpendicular(axes.w[2])
+
+    @classmethod
+    def geometry(cls, robot):
+        axes = _serial_revolute(robot, 7)
+        if axes is None:
+            return None
+        s01, s12, wrist = axes.intersection(0, 1), axes.intersection(1, 2), axes.intersection(4, 5)
+        if s01 is None or s12 is None or wrist is None or np.linalg.norm(s01 - s12) > 1e-7:
+            return None
+        # The elbow must move the wrist relative to the shoulder: neither point on the 4th axis.
+        for pt in (s01, wrist):
+            d = pt - axes.r[3]
+            if np.linalg.norm(d - axes.w[3] * (d @ axes.w[3])) < 1e-6:
+                return None
+        return axes, s01, wrist
+
+    def branches(self, R, p, t):
+        """Angles (S, 8, 7) of the 8 branches at the q7 values ``t`` (S,), and their solvability margins (S, 8)."""
+        ax, x = self.axes, self.ax
+        Sp, W0 = self.shoulder, self.wrist
+        t = np.asarray(t, dtype=float)
+        S = len(t)
+        AR = R @ ax.g0_rotation.T
+        At = p - AR @ ax.g0_translation
+        ER = x[6].matrix(-t)  # exp(-xi_7 q7)
+        GR = AR @ ER  # exp(xi_1 q1) ... exp(xi_6 q6), (S, 3, 3) and (S, 3)
+        Gt = (ax.r[6] - ER @ ax.r[6]) @ AR.T + At
+        W = GR @ W0 + Gt  # the wrist point at the goal
+        d = W - Sp
+        q4, m4 = sp3(x[3], W0, Sp, np.sqrt(np.einsum("ij,ij->i", d, d)))  # (S, 2)
+        q4 = q4.reshape(-1)
+        Z = np.repeat(np.einsum("bji,bj->bi", GR, Sp - Gt), 2, axis=0)  # the shoulder seen from the 6th link
+        q5, q6, m56 = sp2(x[4], x[5], W0, Z, x[3].about(Sp, -q4))  # (2S, 2)
+        q5, q6 = q5.reshape(-1), q6.reshape(-1)
+        q4r = np.repeat(q4, 2)
+        R123 = np.repeat(GR, 4, axis=0) @ x[5].matrix(-q6) @ x[4].matrix(-q5) @ x[3].matrix(-q4r)
+        q1, q2, m12 = sp2(x[0], x[1], Sp, Sp + ax.w[2], Sp + R123 @ ax.w[2])  # (4S, 2)
+        q1, q2 = q1.reshape(-1), q2.reshape(-1)
+        R3 = x[1].matrix(-q2) @ x[0].matrix(-q1) @ np.repeat(R123, 2, axis=0)
+        q3 = x[2].angle(self._m3, R3 @ self._m3)
+        Q = np.stack([q1, q2, q3, np.repeat(q4r, 2), np.repeat(q5, 2), np.repeat(q6, 2), np.repeat(t, 8)], axis=1)
+        margin = np.minimum(np.minimum(np.repeat(m4, 8), np.repeat(m56, 4)), np.repeat(m12, 2))
+        return _wrap(Q).reshape(S, 8, 7), margin.reshape(S, 8)
+
+    _LABELS = [f"elbow {'+-'[i]}, wrist {'+-'[j]}, shoulder {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+
+    def _evaluate(self, R, p, t, start):
+        """Branches at ``t`` moved by the 2π rule: angles (S, 8, 7), the feasibility margin (S, 8) (negative: unsolvable
+        or outside the limits), and the distance to ``start`` (S, 8) (inf where infeasible)."""
+        Q, ms = self.branches(R, p, t)
+        Q, ml = nearest_turns(Q, start, self.robot.lower, self.robot.upper, self.revolute)
+        margin = np.minimum(ml, np.where(ms >= -SOLVABLE, np.inf, ms))
+        dist = np.where(margin >= -LIMIT_SLACK, np.linalg.norm(Q - start, axis=2), np.inf)
+        return Q, margin, dist
+
+    def _zoom(self, R, p, brackets, start):
+        """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7: ZOOM_LEVELS levels of ZOOM_POINTS, all
+        brackets at once. Returns one ``(branch, q7, angles, margin)`` per bracket, the best point seen."""
+        lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
+        n = self.ZOOM_POINTS
+        best = [None] * len(brackets)
+        cur = list(brackets)
+        for _ in range(self.ZOOM_LEVELS):
+            T = np.concatenate([np.linspace(a, c, n) for _, a, c in cur])
+            Q, margin, _ = self._evaluate(R, p, T, start)
+            for k, (b, a, c) in enumerate(cur):
+                sl = slice(k * n, (k + 1) * n)
+                i = int(np.argmax(margin[sl, b]))
+                if best[k] is None or margin[sl][i, b] > best[k][3]:
+                    best[k] = (b, float(T[sl][i]), Q[sl][i, b], float(margin[sl][i, b]))
+                h = (c - a) / (n - 1)
+                cur[k] = (b, max(lo7, best[k][1] - h), min(hi7, best[k][1] + h))
+        return best
+
+    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+        """Representatives of every run of every branch within the limits (see the class), checked by FK."""
+        c0 = time.process_time()
+        self._check_kind(target)
+        start = self._start(start)
+        R, p = target.rotation, target.position
+        lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
+        seeds = np.zeros((0, 7)) if seeds is None else np.atleast_2d(np.asarray(seeds, dtype=float))
+        t = np.unique(np.clip(np.concatenate([np.linspace(lo7, hi7, self.samples), [start[6]], seeds[:, 6]]), lo7, hi7))
+        Q, margin, dist = self._evaluate(R, p, t, start)
+        feasible = margin >= -LIMIT_SLACK
+        cands, runs = [], 0
+        for b in range(8):
+            for run in _runs(np.flatnonzero(feasible[:, b]), Q[:, b], self.JUMP):
+                runs += 1
+                label = self._LABELS[b] + f", q7 run {runs}"
+                # The run's sample nearest the start first: the distance is flat at its minimum, so a sample
+                # within half a spacing of q7 is within a fraction of it of the best.
+                i = run[int(np.argmin(dist[run, b]))]
+                cands.append((Q[i, b], label, f"closed form at q7 = {t[i]:.4g} (nearest the start)"))
+                last = -np.inf
+                for i in run:  # spread along the run
+                    if t[i] - last >= self.spacing:
+                        cands.append((Q[i, b], label, f"closed form at q7 = {t[i]:.4g}"))
+                        last = t[i]
+                for s in seeds:  # the run's sample nearest each seed
+                    k = run[int(np.argmin(np.linalg.norm(Q[run, b] - s, axis=1)))]
+                    cands.append((Q[k, b], label, f"closed form at q7 = {t[k]:.4g}"))
+        # Gaps: neighbouring samples both infeasible whose margins leave room for a solution between them.
+        gaps = _gaps(t, margin, feasible)
+        refined = 0
+        if gaps:
+            for b, q7, a, m in self._zoom(R, p, gaps, start):
+                if m >= -LIMIT_SLACK:
+                    refined += 1
+                    cands.append((a, self._LABELS[b] + ", narrow run", f"closed form at q7 = {q7:.6g} (refined)"))
+        searched = (
+            f"closed form, 8 branches at {len(t)} values of q7 over [{lo7:.4g}, {hi7:.4g}] (spacing "
+            f"{(hi7 - lo7) / (self.samples - 1):.3g} rad): {runs} runs within the limits; refined in "
+            f"{len(gaps)} gaps between samples where the margins left room ({refined} held a solution)"
+        )
+        return self._finish(cands, target, start, tol, c0, searched)
+
+
+def _runs(idx, Qb, jump: float):
+    """Consecutive sample indices ``idx`` split where a branch jumps (its angles ``Qb`` (S, nv))."""
+    if not len(idx):
+        return []
+    cuts = np.flatnonzero((np.diff(idx) > 1) | (np.abs(np.diff(Qb[idx], axis=0)).max(axis=1) > jump)) + 1
+    return np.split(idx, cuts)
+
+
+def _gaps(t, margin, feasible, most: int = 16):
+    """Brackets ``(branch, t_lo, t_hi)`` between two infeasible samples where a solution may hide.
+
+    A branch's margin is continuous in q7; a run of solutions missed between two samples is a local
+    maximum of it above zero there. The lines through the samples on either side (rising into the
+    bracket, falling out of it) meet above the true peak of a concave bump; a bracket whose estimate
+    comes within 0.02 of zero is returned, the most promising first, at most ``most``.
+    """
+    m = np.where(np.isfinite(margin), margin, -1e3)
+    if len(t) < 4:
+        return []
+    dt = np.diff(t)[:, None]
+    slope = np.diff(m, axis=0) / np.maximum(dt, 1e-12)  # (S-1, 8): slope of bracket s
+    sl = np.vstack([slope[:1] * 0.0, slope[:-1]])  # the slope into bracket s (0 at the first)
+    sr = np.vstack([slope[1:], slope[-1:] * 0.0])  # the slope out of it (0 at the last)
+    t0, t1 = t[:-1, None], t[1:, None]
+    m0, m1 = m[:-1], m[1:]
+    rising, falling = np.maximum(sl, 0.0), np.minimum(sr, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # where m0 + rising (x - t0) = m1 + falling (x - t1), clamped into the bracket
+        x = np.clip((m1 - m0 + rising * t0 - falling * t1) / (rising - falling), t0, t1)
+    peak = np.where(rising - falling > 0.0, np.minimum(m0 + rising * (x - t0), m1 + falling * (x - t1)), -np.inf)
+    peak = np.maximum(peak, np.maximum(m0, m1))
+    hope = ~feasible[:-1] & ~feasible[1:] & (peak >= -0.02)
+    s, b = np.nonzero(hope)
+    order = np.argsort(-peak[s, b], kind="stable")[:most]
+    return [(int(b[k]), float(t[s[k]]), float(t[s[k] + 1])) for k in order]

@@ -1,0 +1,395 @@
+"""The IK solvers' common interface: ``solver.solve(target, start) -> IKSolutions``, every solution checked by FK.
+
+An :class:`IKSolver` finds the configurations of a robot whose end-effector frame reaches a target (a
+position (3,), or a :class:`~lfdpso_pin.world.ik.PoseTarget`), within the joint limits. Solvers differ in
+how: closed forms (:mod:`lfdpso_pin.world.ik_analytic`: the UR family, the Panda family, 3-joint
+position arms) list every branch; the bounded Levenberg–Marquardt of :mod:`lfdpso_pin.world.ik_numeric`
+works on any URDF, from restarts. They share what happens to a solution before it is returned
+(:meth:`IKSolver._result`):
+
+* **the 2π rule**: a revolute joint whose limits span more than 2π reaches the same pose at ``a ± 2π``;
+  among these equivalents (and for a continuous joint, among all its turns) the one nearest the start is
+  kept, and :attr:`IKSolution.equivalents` counts them (:meth:`IKSolutions.equivalents` lists them);
+* **the limits**: a solution is kept only within the joint limits (1e-9 rad of round-off is clipped);
+* **the check**: Pinocchio's FK of the returned angles must reach the target within ``tol`` (the task
+  error's norm, metres; a pose's orientation error weighted by the target's metres per radian, as
+  :meth:`lfdpso_pin.Robot.ik` weighs it). Nothing is returned that this check did not pass.
+
+An empty result is a refusal (:meth:`IKSolutions.refusal`): from a complete solver it proves the target
+unreachable within the limits (:class:`~lfdpso_pin.errors.UnreachableError`); from a search it says what was
+searched and the closest pose found (:class:`~lfdpso_pin.errors.IKNotFoundError`), never more.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import IKNotFoundError, UnreachableError
+from .ik import PoseTarget
+
+__all__ = ["IKSolution", "IKSolutions", "IKSolver", "nearest_turns", "describe_target", "revolute_mask"]
+
+TWO_PI = 2.0 * math.pi
+#: Joint-limit round-off a closed form may leave (rad or m): clipped, then checked again by FK.
+LIMIT_SLACK = 1e-9
+#: Two solutions closer than this (rad, every joint) are one.
+SAME = 1e-6
+
+
+def describe_target(target) -> str:
+    """A target in words, for messages."""
+    if isinstance(target, PoseTarget):
+        quat = pin.SE3ToXYZQUAT(pin.SE3(target.rotation, target.position))[3:]
+        return (
+            f"target pose {np.array2string(target.position, precision=4)} m, quaternion (x y z w) "
+            f"{np.array2string(quat, precision=4)}"
+        )
+    return f"target {np.array2string(np.asarray(target), precision=4)} m"
+
+
+def revolute_mask(model: pin.Model) -> np.ndarray:
+    """(nv,) True for the tangent entries of revolute joints (limited or continuous): those with a 2π period."""
+    out = np.zeros(model.nv, dtype=bool)
+    for j in range(1, model.njoints):
+        if model.joints[j].shortname().startswith("JointModelR"):
+            out[model.idx_vs[j] : model.idx_vs[j] + model.nvs[j]] = True
+    return out
+
+
+@np.errstate(invalid="ignore")
+def nearest_turns(A, ref, lower, upper, revolute):
+    """The 2π rule: each revolute joint of angles ``A`` (..., nv) moved by whole turns, nearest ``ref`` within the limits.
+
+    Returns ``(B, margin)``: ``B`` the shifted angles, and ``margin`` (...) the smallest distance of any joint
+    to its limits (negative: the joint is outside them at every turn, by that much; ``B`` is then the turn
+    closest to the limits). Prismatic joints are never shifted.
+    """
+    A = np.asarray(A, dtype=float)
+    rev = np.asarray(revolute, dtype=bool)
+    B = np.where(rev, A + TWO_PI * np.round((ref - A) / TWO_PI), A)
+    lo_turn = A + TWO_PI * np.ceil((lower - A) / TWO_PI)  # the lowest turn above the lower limit
+    hi_turn = A + TWO_PI * np.floor((upper - A) / TWO_PI)  # the highest turn below the upper limit
+    B = np.where(rev & (B < lower), np.where(lo_turn <= upper, lo_turn, B), B)
+    B = np.where(rev & (B > upper), np.where(hi_turn >= lower, hi_turn, B), B)
+    # No turn within the limits (a span under 2π missed): the turn that breaks them least.
+    out = rev & ((B < lower) | (B > upper))
+    if np.any(out):
+        below, above = hi_turn, lo_turn  # the turns just under the lower limit and just over the upper one
+        B = np.where(out, np.where(lower - below <= above - upper, below, above), B)
+    margin = np.minimum(B - lower, upper - B).min(axis=-1)
+    return B, margin
+
+
+@dataclass(frozen=True, eq=False)
+class IKSolution:
+    """One IK solution, checked by FK.
+
+    Attributes
+    ----------
+    angles : ndarray, (nv,)
+        Joint angles within the limits (read-only), at the turns nearest the start (the 2π rule).
+    branch : str
+        Which branch of the solution set it lies on, e.g. ``"shoulder +, wrist -, elbow +"`` (UR family),
+        ``"elbow -, wrist +, shoulder +, q7 run 1"`` (Panda family: a connected piece of the self-motion
+        manifold within the limits), ``"start 3"`` (a numerical solver's run).
+    method : str
+        How it was found, e.g. ``"closed form"``, ``"closed form at q7 = 0.42"``, ``"bounded LM from start 3"``.
+    position_error : float
+        Metres, by Pinocchio's FK.
+    orientation_error : float or None
+        Radians (pose targets), the geodesic angle.
+    equivalents : int
+        Configurations ``angles + 2π k`` within the limits that reach the same placement of every link
+        (1: this one only; 0: unbounded, a continuous joint).
+    """
+
+    angles: np.ndarray
+    branch: str
+    method: str
+    position_error: float
+    orientation_error: float | None
+    equivalents: int = 1
+
+    def __post_init__(self):
+        a = np.array(self.angles, dtype=float)
+        a.setflags(write=False)
+        object.__setattr__(self, "angles", a)
+
+
+@dataclass(frozen=True, eq=False)
+class IKSolutions:
+    """What an :class:`IKSolver` found for a target: its solutions, and what it searched.
+
+    Iterating gives the :class:`IKSolution` s; ``len()`` counts them.
+
+    Attributes
+    ----------
+    solutions : tuple of IKSolution
+    solver : str
+        The solver's name (``IKSolver.name``).
+    complete : bool
+        True when the solver lists every branch (a closed form): no solution then proves the target
+        unreachable within the limits.
+    searched : str
+        What was searched, in words (branches, q7 values, starts, budget spent).
+    cpu_time_s : float
+        This process's CPU time for the solve.
+    target : position (3,) or PoseTarget
+    closest : IKSolution or None
+        When nothing was found: the closest configuration found within the limits (its errors are the
+        gap), if the solver looked for one.
+    timed_out : bool
+        The time budget cut the search (a numerical solver).
+    lower, upper, revolute : ndarray
+        The robot's limits and revolute joints, for :meth:`equivalents`.
+    """
+
+    solutions: tuple
+    solver: str
+    complete: bool
+    searched: str
+    cpu_time_s: float
+    target: object
+    closest: IKSolution | None = None
+    timed_out: bool = False
+    lower: np.ndarray = field(default=None, repr=False)
+    upper: np.ndarray = field(default=None, repr=False)
+    revolute: np.ndarray = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        return len(self.solutions)
+
+    def __iter__(self):
+        return iter(self.solutions)
+
+    def __getitem__(self, k) -> IKSolution:
+        return self.solutions[k]
+
+    @property
+    def angles(self) -> np.ndarray:
+        """The solutions' angles, (n, nv)."""
+        return np.array([s.angles for s in self.solutions]).reshape(len(self.solutions), -1)
+
+    def by_branch(self) -> dict[str, int]:
+        """The number of solutions on each branch, in the order found."""
+        out: dict[str, int] = {}
+        for s in self.solutions:
+            out[s.branch] = out.get(s.branch, 0) + 1
+        return out
+
+    def equivalents(self, k: int) -> np.ndarray:
+        """Every configuration ``solutions[k].angles + 2π n`` within the limits, (m, nv), the solution's own first.
+
+        A continuous joint (no limits) keeps its one turn, the one nearest the start.
+        """
+        a = self.solutions[k].angles
+        options = []
+        for j, x in enumerate(a):
+            if not self.revolute[j] or not (np.isfinite(self.lower[j]) and np.isfinite(self.upper[j])):
+                options.append([x])
+                continue
+            lo = math.ceil((self.lower[j] - x) / TWO_PI - 1e-12)
+            hi = math.floor((self.upper[j] - x) / TWO_PI + 1e-12)
+            options.append([x] + [x + TWO_PI * n for n in range(lo, hi + 1) if n != 0])
+        return np.array(list(itertools.product(*options)))
+
+    def describe(self) -> str:
+        """The search and its outcome in a sentence."""
+        found = f"{len(self)} solution{'s' * (len(self) != 1)}"
+        if self.solutions:
+            found += " (" + ", ".join(f"{b}: {n}" for b, n in self.by_branch().items()) + ")"
+        return f"{self.solver}: {found}; {self.searched}; {self.cpu_time_s * 1e3:.3g} ms CPU"
+
+    def refusal(self, robot_name: str, what: str | None = None) -> UnreachableError:
+        """The error that an empty result raises: exact from a complete solver, the search's extent otherwise."""
+        what = what or describe_target(self.target)
+        gap = ""
+        if self.closest is not None:
+            c = self.closest
+            dist = f"{c.position_error * 1000:.3g} mm" + (
+                "" if c.orientation_error is None else f" and {c.orientation_error:.3g} rad"
+            )
+            kind = "position" if c.orientation_error is None else "pose"
+            gap = f"closest end-effector {kind} found within the joint limits is {dist} away; "
+        if self.complete:
+            return UnreachableError(f"{what} is unreachable for {robot_name}: {gap}{self.searched}")
+        return IKNotFoundError(
+            f"no IK solution found for {what} on {robot_name}: {gap}{self.searched}. The search is not "
+            "exhaustive: the target may still be reachable (more restarts or a larger time budget may find it)"
+        )
+
+    def raise_if_empty(self, robot_name: str, what: str | None = None) -> IKSolutions:
+        """``self`` when it holds a solution; else raise :meth:`refusal`."""
+        if not self.solutions:
+            raise self.refusal(robot_name, what)
+        return self
+
+
+class IKSolver:
+    """Base of the IK solvers: ``solve(target, start=None, *, tol=1e-6, seeds=None) -> IKSolutions``.
+
+    Subclasses set :attr:`name`, :attr:`kinds` and :attr:`complete`, and implement :meth:`solve` by
+    proposing candidate angles to :meth:`_result`, which applies the 2π rule and the limits and keeps
+    only what Pinocchio's FK confirms. Each thread computes in its own ``pinocchio.Data``.
+
+    Parameters
+    ----------
+    robot : lfdpso_pin.Robot
+    """
+
+    #: The solver's name in reports.
+    name = "ik"
+    #: The target kinds it solves: ``"pose"``, ``"position"``.
+    kinds: tuple[str, ...] = ("pose", "position")
+    #: True when an empty result proves the target unreachable (every branch is listed).
+    complete = False
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.revolute = revolute_mask(robot.model)
+        self._local = threading.local()
+
+    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None) -> IKSolutions:
+        """The solutions of ``target`` (a position (3,) or a PoseTarget) within the limits.
+
+        Parameters
+        ----------
+        target : ndarray (3,) or PoseTarget
+            As :meth:`lfdpso_pin.Robot.ik_target` makes it.
+        start : array_like (nv,), optional
+            The configuration the motion starts from (``robot.q_ref`` by default): the 2π rule keeps
+            the turns nearest it, and solvers that rank or seed do so from it.
+        tol : float
+            Tolerance on the task error's norm (metres; see the module docstring).
+        seeds : array_like (m, nv), optional
+            Configurations near which solutions are wanted (a numerical solver starts from them, the Panda
+            family's sweep includes their q7).
+        """
+        raise NotImplementedError
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_local", None)  # per-thread scratch
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._local = threading.local()
+
+    @staticmethod
+    def kind(target) -> str:
+        return "pose" if isinstance(target, PoseTarget) else "position"
+
+    # ------------------------------------------------------------------ kinematics (own Data per thread)
+    def _data(self) -> pin.Data:
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self.robot.model.createData()
+        return data
+
+    def task_error(self, target, a):
+        """The task error of angles ``a``: ``p* - p``, or ``[p* - p, w log3(R* R^T)]`` for a pose (world axes).
+
+        ``log3(R* R^T) = R log3(R^T R*)``: the rotation still to make, in world axes, as
+        :meth:`lfdpso_pin.Robot.ik` measures it.
+        """
+        robot = self.robot
+        data = self._data()
+        pin.forwardKinematics(robot.model, data, robot.configuration(a))
+        M = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id)
+        if isinstance(target, PoseTarget):
+            e = np.empty(6)
+            e[:3] = target.position - M.translation
+            e[3:] = target.weight * pin.log3(target.rotation @ M.rotation.T)
+            return e
+        return target - M.translation
+
+    def task_jacobian(self, target, a):
+        """The task Jacobian at angles ``a`` (world-aligned, a pose's angular rows weighted), (3 or 6, nv)."""
+        robot = self.robot
+        J = pin.computeFrameJacobian(
+            robot.model, self._data(), robot.configuration(a), robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        if isinstance(target, PoseTarget):
+            J = J.copy()
+            J[3:] *= target.weight
+            return J
+        return J[:3]
+
+    def errors(self, target, a) -> tuple[float, float | None]:
+        """Position error (m) and, for a pose, orientation error (rad) of angles ``a``, by Pinocchio's FK."""
+        e = self.task_error(target, a)
+        if isinstance(target, PoseTarget):
+            return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]) / target.weight)
+        return float(np.linalg.norm(e)), None
+
+    # ------------------------------------------------------------------ shared post-processing
+    def _start(self, start) -> np.ndarray:
+        return self.robot.q_ref.copy() if start is None else np.asarray(start, dtype=float)
+
+    def _equivalents(self, A) -> np.ndarray:
+        """The number of 2π-equivalents within the limits of each row of angles ``A`` (k, nv); 0: unbounded."""
+        A = np.atleast_2d(A)
+        lo, hi, rev = self.robot.lower, self.robot.upper, self.revolute
+        with np.errstate(invalid="ignore"):
+            n = np.floor((hi - A) / TWO_PI + 1e-12) - np.ceil((lo - A) / TWO_PI - 1e-12) + 1
+        n = np.where(rev, n, 1.0)
+        unbounded = np.any(rev & ~(np.isfinite(lo) & np.isfinite(hi)))
+        return np.zeros(len(A), dtype=int) if unbounded else np.prod(n, axis=1).astype(int)
+
+    def _result(
+        self,
+        candidates,
+        target,
+        start,
+        tol: float,
+        c0: float,
+        searched: str,
+        closest: IKSolution | None = None,
+        timed_out: bool = False,
+    ) -> IKSolutions:
+        """The checked solutions of ``candidates`` (an iterable of ``(angles, branch, method)``).
+
+        Each is moved to the turns nearest ``start``, refused outside the limits (beyond LIMIT_SLACK,
+        clipped within it), checked by FK against ``tol``, and dropped if it repeats a kept solution.
+        """
+        robot = self.robot
+        lo, hi = robot.lower, robot.upper
+        candidates = list(candidates)
+        kept: list[IKSolution] = []
+        if candidates:
+            A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, self.revolute)
+            A = np.clip(A, lo, hi)
+            n_equiv = self._equivalents(A)
+            for k in np.flatnonzero(margin >= -LIMIT_SLACK):
+                a = A[k]
+                if any(np.max(np.abs(a - s.angles)) < SAME for s in kept):
+                    continue
+                e = self.task_error(target, a)
+                if not math.sqrt(e @ e) <= tol:
+                    continue
+                if isinstance(target, PoseTarget):
+                    dp, dr = math.sqrt(e[:3] @ e[:3]), math.sqrt(e[3:] @ e[3:]) / target.weight
+                else:
+                    dp, dr = math.sqrt(e @ e), None
+                kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
+        return IKSolutions(
+            tuple(kept),
+            self.name,
+            self.complete,
+            searched,
+            time.process_time() - c0,
+            target,
+            closest=None if kept else closest,
+            timed_out=timed_out,
+            lower=lo.copy(),
+            upper=hi.copy(),
+            revolute=self.revolute.copy(),
+        )
