@@ -140,16 +140,15 @@ def run_mbm(quick: bool) -> tuple[list[list], dict]:
     with tempfile.TemporaryDirectory() as tmp:
         root = extract(Path(tmp))
         for cls in CLASSES:
-            folder = root / cls
-            ids = sorted(int(p.stem[len("request") :]) for p in folder.glob("request*.yaml"))
+            folder = root / f"{cls}_panda"
+            ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
             if quick:
                 ids = ids[:5]
             times, refused, invalid, no_clear, own_clear, clear_missed = [], 0, 0, 0, 0, []
             for i in ids:
                 try:
                     obstacles, start, q_goal = load_problem(folder, i, robot)
-                    start, q_goal = robot.check_q(start), robot.check_q(q_goal)
-                except LfdPsoError:
+                except LfdPsoError:  # a request outside example-robot-data's joint limits
                     invalid += 1
                     continue
                 M = robot.fk_pose(q_goal)
@@ -159,9 +158,9 @@ def run_mbm(quick: bool) -> tuple[list[list], dict]:
                 if not len(sols):
                     refused += 1
                     continue
-                scene = CollisionScene(robot, obstacles)
-                if scene.distances(q_goal[None]).min() < R_SAFE:
-                    invalid += 1  # MotionBenchMaker's goal itself in contact: not a valid problem here
+                scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
+                if scene.distances(np.stack([start, q_goal])).min() < R_SAFE:
+                    invalid += 1  # start or goal in contact: not a valid problem (as bench_mbm counts them)
                     continue
                 own_clear += 1
 
@@ -254,7 +253,7 @@ def main() -> int:
                     "refused",
                     "median ms CPU",
                     "p95 ms",
-                    "own goal clear",
+                    "valid (start and goal clear)",
                     "no clear goal configuration",
                     "which",
                 ],

@@ -22,6 +22,7 @@ from . import _aliases
 from .errors import (
     ExtrapolationWarning,
     IKNotConvergedError,
+    IKNotFoundError,
     InfeasibleError,
     LfdPsoError,
     PredictionWarning,
@@ -72,6 +73,7 @@ __all__ = [
     "ExtrapolationWarning",
     "PredictionWarning",
     "IKNotConvergedError",
+    "IKNotFoundError",
     "example_robot_data_dir",
     "Sphere",
     "Box",

@@ -38,7 +38,10 @@ MODULE_LAYERS = {
     "_base": [{"memory"}, {"validation", "io", "blas"}],
     "world": [
         {"inside"},
-        {"ik"},
+        {"ik", "ik_subproblems"},
+        {"ik_solutions"},
+        {"ik_numeric"},
+        {"ik_analytic"},
         {"robot", "obstacles", "goals"},
         {"broad_phase"},
         {"path_check"},

@@ -339,22 +339,31 @@ class PandaFamilyIK(_ClosedForm):
         return Q, margin, dist
 
     def _zoom(self, R, p, brackets, start):
-        """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7: ZOOM_LEVELS levels of ZOOM_POINTS, all
-        brackets at once. Returns one ``(branch, q7, angles, margin)`` per bracket, the best point seen."""
+        """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7: up to ZOOM_LEVELS levels of ZOOM_POINTS,
+        every bracket at once (brackets of the same q7 interval share their points), a bracket's zoom ending
+        once it holds a feasible point. Returns one ``(branch, q7, angles, margin)`` per bracket, the best seen."""
         lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
         n = self.ZOOM_POINTS
         best = [None] * len(brackets)
-        cur = list(brackets)
+        cur = {k: (a, c) for k, (_, a, c) in enumerate(brackets)}
         for _ in range(self.ZOOM_LEVELS):
-            T = np.concatenate([np.linspace(a, c, n) for _, a, c in cur])
+            spans = sorted(set(cur.values()))
+            if not spans:
+                break
+            T = np.concatenate([np.linspace(a, c, n) for a, c in spans])
             Q, margin, _ = self._evaluate(R, p, T, start)
-            for k, (b, a, c) in enumerate(cur):
-                sl = slice(k * n, (k + 1) * n)
+            row = {span: j * n for j, span in enumerate(spans)}
+            for k, (a, c) in list(cur.items()):
+                b = brackets[k][0]
+                sl = slice(row[(a, c)], row[(a, c)] + n)
                 i = int(np.argmax(margin[sl, b]))
                 if best[k] is None or margin[sl][i, b] > best[k][3]:
                     best[k] = (b, float(T[sl][i]), Q[sl][i, b], float(margin[sl][i, b]))
+                if best[k][3] >= -LIMIT_SLACK:
+                    del cur[k]
+                    continue
                 h = (c - a) / (n - 1)
-                cur[k] = (b, max(lo7, best[k][1] - h), min(hi7, best[k][1] + h))
+                cur[k] = (max(lo7, best[k][1] - h), min(hi7, best[k][1] + h))
         return best
 
     def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):

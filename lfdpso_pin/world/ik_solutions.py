@@ -368,9 +368,10 @@ class IKSolver:
             A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, self.revolute)
             A = np.clip(A, lo, hi)
             n_equiv = self._equivalents(A)
+            K = np.empty((0, len(lo)))
             for k in np.flatnonzero(margin >= -LIMIT_SLACK):
                 a = A[k]
-                if any(np.max(np.abs(a - s.angles)) < SAME for s in kept):
+                if len(K) and np.abs(K - a).max(axis=1).min() < SAME:
                     continue
                 e = self.task_error(target, a)
                 if not math.sqrt(e @ e) <= tol:
@@ -380,6 +381,7 @@ class IKSolver:
                 else:
                     dp, dr = math.sqrt(e @ e), None
                 kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
+                K = np.vstack([K, a])
         return IKSolutions(
             tuple(kept),
             self.name,
