@@ -9,8 +9,9 @@ numerical solver (``NumericIK``, bounded Levenberg–Marquardt with restarts) on
 * refused (no solution returned): must be 0 for both;
 * solved within tolerance, by an independent check (Pinocchio FK on a fresh Data: position within
   1e-6 m, orientation within 1e-5 rad, every joint within its limits);
-* the original configuration among the solutions (up to whole turns), for the UR5 and the paper arm
-  (a closed form lists every branch; the Panda's q7 sweep returns samples of its 1-D families);
+* the original configuration among the solutions (up to whole turns), for the closed forms of the UR5 and
+  the paper arm (they list every branch; the Panda's q7 sweep returns samples of its 1-D families, and the
+  numerical solver stops at its first solution, as TRAC-IK does by default);
 * median and 95th-percentile CPU time per call (``time.process_time``), all targets and the near-limit ones;
 * median number of solutions.
 
@@ -116,7 +117,7 @@ def run_robot(name: str, n: int, seed: int) -> tuple[list[list], dict]:
                 n,
                 refused,
                 ok,
-                recovered if name != "panda" or solver is not None else "-",
+                recovered if name != "panda" and solver is None else "-",
                 C.fmt(1e3 * np.median(times)),
                 C.fmt(1e3 * np.percentile(times, 95)),
                 C.fmt(1e3 * np.median(times[near])),

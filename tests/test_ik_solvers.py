@@ -223,10 +223,14 @@ def test_numerical_search_is_one_seed_one_result(panda):
     np.testing.assert_array_equal(a, b)
 
 
-def test_solvers_survive_pickling(ur5):
-    ur5.ik_solutions(fresh_pose(ur5, ur5.q_ref))
-    copy = pickle.loads(pickle.dumps(ur5))
-    assert len(copy.ik_solutions(fresh_pose(copy, copy.q_ref))) == 8
+def test_solvers_survive_pickling(arm):
+    """Batch workers get robots by pickle: the solvers (thread-local Data inside) are rebuilt, not copied."""
+    target = fresh_pose(arm, arm.q_ref).translation
+    before = arm.ik_solutions(target).angles
+    copy = pickle.loads(pickle.dumps(arm))
+    np.testing.assert_array_equal(copy.ik_solutions(target).angles, before)
+    solver = pickle.loads(pickle.dumps(NumericIK(arm)))
+    assert len(solver.solve(target, arm.q_ref))
 
 
 # ---------------------------------------------------------------------------- MotionBenchMaker's case (#35)

@@ -41,6 +41,8 @@ __all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd
 #: The numerical IK solver's restarts for a goal (:class:`lfdpso_pin.world.ik_numeric.NumericIK`, used where no
 #: closed form fits the arm or the goal kind), after its starts at the start configuration and the seeds.
 GOAL_IK_RESTARTS = 32
+#: Distinct solutions the numerical goal IK looks for (a choice of clear ones), unless it saturates first.
+GOAL_IK_SOLUTIONS = 8
 #: Seeds of the goal IK besides the generalized goal: the demonstrations' own goal configurations, nearest to the
 #: generalized goal first, at most this many (the numerical solver starts from them; the Panda family's q7 sweep
 #: includes their q7). Measured on MotionBenchMaker's table_pick problem 10 (pose goal beside a table object):
@@ -308,7 +310,7 @@ def _goal_solver(robot, target):
     closed, _ = robot.ik_solvers()
     if closed is not None and closed.kind(target) in closed.kinds:
         return closed
-    return NumericIK(robot, restarts=GOAL_IK_RESTARTS)
+    return NumericIK(robot, restarts=GOAL_IK_RESTARTS, max_solutions=GOAL_IK_SOLUTIONS)
 
 
 def _by_branch(solutions) -> dict[str, int]:

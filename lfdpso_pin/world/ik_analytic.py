@@ -275,6 +275,8 @@ class PandaFamilyIK(_ClosedForm):
     kinds = ("pose",)
     #: Points and levels of each refinement of the sweep.
     ZOOM_POINTS, ZOOM_LEVELS = 9, 3
+    #: A zoomed bracket whose best margin stays below -HOPE after a level is given up.
+    HOPE = 0.01
     #: A jump of a branch between neighbouring q7 samples (rad, any joint) larger than this splits its run.
     JUMP = 0.5
 
@@ -341,7 +343,8 @@ class PandaFamilyIK(_ClosedForm):
     def _zoom(self, R, p, brackets, start):
         """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7: up to ZOOM_LEVELS levels of ZOOM_POINTS,
         every bracket at once (brackets of the same q7 interval share their points), a bracket's zoom ending
-        once it holds a feasible point. Returns one ``(branch, q7, angles, margin)`` per bracket, the best seen."""
+        once it holds a feasible point, or when its best margin is below -HOPE (a margin that 9 points across the
+        bracket leave that far from zero does not rise above it within a ninth of the bracket). Returns one ``(branch, q7, angles, margin)`` per bracket, the best seen."""
         lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
         n = self.ZOOM_POINTS
         best = [None] * len(brackets)
@@ -359,8 +362,8 @@ class PandaFamilyIK(_ClosedForm):
                 i = int(np.argmax(margin[sl, b]))
                 if best[k] is None or margin[sl][i, b] > best[k][3]:
                     best[k] = (b, float(T[sl][i]), Q[sl][i, b], float(margin[sl][i, b]))
-                if best[k][3] >= -LIMIT_SLACK:
-                    del cur[k]
+                if best[k][3] >= -LIMIT_SLACK or best[k][3] < -self.HOPE:
+                    del cur[k]  # found, or the finer look left no room for a solution
                     continue
                 h = (c - a) / (n - 1)
                 cur[k] = (max(lo7, best[k][1] - h), min(hi7, best[k][1] + h))

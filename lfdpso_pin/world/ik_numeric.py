@@ -11,7 +11,9 @@ problem rather than clipping after the fact, and it restarts from points spread 
   otherwise), so a descent ends either on the target or at a point where no allowed motion helps;
 * the starts are the start configuration, the caller's seeds, then ``restarts`` points of a Latin
   hypercube over the limits (a seeded ``numpy.random.Generator``: one seed, one result), until
-  ``max_solutions`` distinct solutions are found or the CPU ``time_budget`` is spent.
+  ``max_solutions`` distinct solutions are found (by default the first, as TRAC-IK returns), the
+  search saturates (``SATURATION`` converged descents in a row found nothing new: an arm with few
+  solutions has given them all) or the CPU ``time_budget`` is spent.
 
 The scipy least-squares solvers would do the same descent, but their per-iteration overhead (tens of
 microseconds of Python around a 2 µs Pinocchio FK) is what the time budget is spent on; the loop here
@@ -42,8 +44,8 @@ class NumericIK(IKSolver):
     robot : lfdpso_pin.Robot
     restarts : int, default 32
         Latin-hypercube starts after the start configuration and the seeds.
-    max_solutions : int, default 8
-        Stop once this many distinct solutions are found.
+    max_solutions : int, default 1
+        Stop once this many distinct solutions are found (more: a choice, e.g. of a clear goal).
     time_budget : float, default 0.05
         CPU seconds; no new start begins after it (``IKSolutions.timed_out`` then says so).
     max_iter : int, default 100
@@ -56,6 +58,8 @@ class NumericIK(IKSolver):
     complete = False
     #: Two solutions closer than this (rad, every joint) after the 2π rule are one.
     DISTINCT = 1e-3
+    #: Converged descents in a row that found no new solution, after which the search stops.
+    SATURATION = 4
     #: The damping's factors after an accepted and after a rejected step.
     LAM_DOWN, LAM_UP = 0.3, 5.0
 
@@ -64,7 +68,7 @@ class NumericIK(IKSolver):
         robot,
         *,
         restarts: int = 32,
-        max_solutions: int = 8,
+        max_solutions: int = 1,
         time_budget: float = 0.05,
         max_iter: int = 100,
         seed: int = 0,
@@ -114,7 +118,7 @@ class NumericIK(IKSolver):
         seed = self.seed if seed is None else int(seed)
         starts = self.starts(start, seeds, restarts, seed)
         found: list[tuple[np.ndarray, str, str]] = []
-        best, iterations, ran, timed_out = None, 0, 0, False
+        best, iterations, ran, timed_out, repeats = None, 0, 0, False, 0
         for label, a0 in starts:
             if time.process_time() - c0 > self.time_budget:
                 timed_out = True
@@ -128,7 +132,11 @@ class NumericIK(IKSolver):
                 continue
             a, _ = nearest_turns(a, start, self.robot.lower, self.robot.upper, self.revolute)
             if any(np.max(np.abs(a - b)) < self.DISTINCT for b, _, _ in found):
+                repeats += 1
+                if repeats >= self.SATURATION:
+                    break
                 continue
+            repeats = 0
             found.append((a, f"descent from {label}", f"bounded LM from {label}"))
             if len(found) >= max_solutions:
                 break
