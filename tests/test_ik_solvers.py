@@ -12,7 +12,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lfdpso_pin import MPG, Box, Cylinder, IKNotFoundError, LfdPsoPlanner, UnreachableError, load_robot, make_demonstrations
+from lfdpso_pin import (
+    MPG,
+    Box,
+    Cylinder,
+    IKNotFoundError,
+    LfdPsoPlanner,
+    UnreachableError,
+    load_robot,
+    make_demonstrations,
+)
 from lfdpso_pin.cli import main
 from lfdpso_pin.goals import as_goal, pose_from_xyzquat
 from lfdpso_pin.lfd import goal_configuration
@@ -102,7 +111,9 @@ def test_closed_forms_are_recognized_by_geometry_not_by_name(panda, ur5, arm, tm
     skew = ur5_variant(tmp_path, 'xyz="0.0 0.0 0.09465"', 'xyz="0.01 0.0 0.09465"')
     assert analytic_solver(skew) is None
     sols = skew.ik_solutions(fresh_pose(skew, q))
-    assert sols.solver == NumericIK.name and len(sols) and all(reaches(skew, s.angles, fresh_pose(skew, q)) for s in sols)
+    assert (
+        sols.solver == NumericIK.name and len(sols) and all(reaches(skew, s.angles, fresh_pose(skew, q)) for s in sols)
+    )
 
 
 # ---------------------------------------------------------------------------- FK round trips
@@ -196,7 +207,9 @@ def test_the_ur5_side_grasp_plan_stays_on_the_near_shoulder_turn(ur5):
 # ---------------------------------------------------------------------------- refusals
 def test_closed_form_refusals_are_exact_and_numerical_ones_say_what_was_searched(panda, arm):
     far = pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5]))
-    with pytest.raises(UnreachableError, match=r"unreachable for panda: closest end-effector pose .* mm and .* rad away"):
+    with pytest.raises(
+        UnreachableError, match=r"unreachable for panda: closest end-effector pose .* mm and .* rad away"
+    ):
         panda.ik_solutions(far).raise_if_empty(panda.name)
     with pytest.raises(UnreachableError, match=r"unreachable for paper-arm: .*out of the arm's reach"):
         arm.ik_solutions([0.0, 1.0, 0.0]).raise_if_empty(arm.name)

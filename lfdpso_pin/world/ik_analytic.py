@@ -17,8 +17,11 @@ Each solver recognizes its family by the arm's geometry, read from the Pinocchio
     a point (He & Liu 2021's parameterization by the 7th joint): for a given q7 the arm is a 6-joint arm
     with a spherical shoulder and 8 closed-form branches (the elbow from the shoulder-wrist distance, the
     5th and 6th from where the shoulder lies seen from the 6th link, the shoulder from the orientation).
-    q7 is swept over its range, and the sweep is refined around every branch's point nearest the start
-    and wherever the sampled margins leave room for a solution between samples.
+    q7 is swept over its range (plus the start's and the seeds' q7), and refined wherever the sampled
+    margins leave room for a narrow run of solutions between two samples (:func:`_gaps`; measured on 100
+    random Panda poses: 60 had such runs, 120 in all, that the 49 samples alone missed). The sweep is
+    not exhaustive in q7: a run narrower than the refinement, or one the peak test does not flag, can be
+    missed, and the refusal says how q7 was sampled.
 :class:`ThreeJointPositionIK`
     Three revolute joints, the 2nd and 3rd parallel, on position targets (the paper's arm): up to 4
     solutions.
@@ -192,11 +195,13 @@ class URFamilyIK(_ClosedForm):
         Q4 = np.repeat(th, 2) - Q2 - Q3
         Q = np.stack([np.repeat(Q1, 2), Q2, Q3, Q4, np.repeat(Q5, 2), np.repeat(Q6, 2)], axis=1)
         margin = np.minimum(np.repeat(M, 2), np.repeat(m3, 2))
-        labels = [f"shoulder {'+-'[i]}, wrist {'+-'[j]}, elbow {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+        labels = [
+            f"shoulder {'+-'[i]}, wrist {'+-'[j]}, elbow {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)
+        ]
         return _wrap(Q), labels, margin
 
     def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
-        """All 8 branches, each at the turns nearest ``start`` (the 2π rule), checked by FK; ``seeds`` are not needed."""
+        """All 8 branches, each at the turns nearest ``start`` (the 2π rule), checked by FK (``seeds``: unused)."""
         c0 = time.process_time()
         self._check_kind(target)
         start = self._start(start)
@@ -275,6 +280,8 @@ class PandaFamilyIK(_ClosedForm):
     kinds = ("pose",)
     #: Points and levels of each refinement of the sweep.
     ZOOM_POINTS, ZOOM_LEVELS = 9, 3
+    #: A branch whose 4th or 6th joint is this far (rad) outside its limits is not solved further.
+    PRUNE = 0.3
     #: A zoomed bracket whose best margin stays below -HOPE after a level is given up.
     HOPE = 0.01
     #: A jump of a branch between neighbouring q7 samples (rad, any joint) larger than this splits its run.
@@ -302,59 +309,91 @@ class PandaFamilyIK(_ClosedForm):
         return axes, s01, wrist
 
     def branches(self, R, p, t):
-        """Angles (S, 8, 7) of the 8 branches at the q7 values ``t`` (S,), and their solvability margins (S, 8)."""
+        """Angles (S, 8, 7) of the 8 branches at the q7 values ``t`` (S,), and their solvability margins (S, 8).
+
+        A branch whose 4th or 6th joint is PRUNE rad or more outside its limits at every turn is not solved
+        further: its angles are NaN and its margin is that violation (negative), a bound on its true margin.
+        """
         ax, x = self.axes, self.ax
         Sp, W0 = self.shoulder, self.wrist
         t = np.asarray(t, dtype=float)
         S = len(t)
+        Q = np.full((8 * S, 7), np.nan)
+        margin = np.empty(8 * S)
         AR = R @ ax.g0_rotation.T
         At = p - AR @ ax.g0_translation
         ER = x[6].matrix(-t)  # exp(-xi_7 q7)
         GR = AR @ ER  # exp(xi_1 q1) ... exp(xi_6 q6), (S, 3, 3) and (S, 3)
         Gt = (ax.r[6] - ER @ ax.r[6]) @ AR.T + At
-        W = GR @ W0 + Gt  # the wrist point at the goal
-        d = W - Sp
+        d = GR @ W0 + Gt - Sp  # the wrist point at the goal, from the shoulder
         q4, m4 = sp3(x[3], W0, Sp, np.sqrt(np.einsum("ij,ij->i", d, d)))  # (S, 2)
-        q4 = q4.reshape(-1)
-        Z = np.repeat(np.einsum("bji,bj->bi", GR, Sp - Gt), 2, axis=0)  # the shoulder seen from the 6th link
-        q5, q6, m56 = sp2(x[4], x[5], W0, Z, x[3].about(Sp, -q4))  # (2S, 2)
-        q5, q6 = q5.reshape(-1), q6.reshape(-1)
-        q4r = np.repeat(q4, 2)
-        R123 = np.repeat(GR, 4, axis=0) @ x[5].matrix(-q6) @ x[4].matrix(-q5) @ x[3].matrix(-q4r)
-        q1, q2, m12 = sp2(x[0], x[1], Sp, Sp + ax.w[2], Sp + R123 @ ax.w[2])  # (4S, 2)
+        q4, m4 = q4.reshape(-1), np.repeat(m4, 2)
+        k4 = self._keep(q4, 3, m4, margin, 4)  # rows (2S) of a q7 sample and an elbow
+        Z = np.einsum("bji,bj->bi", GR[k4 // 2], Sp - Gt[k4 // 2])  # the shoulder seen from the 6th link
+        q5, q6, m56 = sp2(x[4], x[5], W0, Z, x[3].about(Sp, -q4[k4]))  # (K4, 2)
+        r2 = (2 * k4[:, None] + np.arange(2)).reshape(-1)  # their rows (4S) with a wrist
+        q5, q6, m56 = q5.reshape(-1), q6.reshape(-1), np.minimum(np.repeat(m56, 2), np.repeat(m4[k4], 2))
+        kept = self._keep(q6, 5, m56, margin, 2, rows=r2)
+        k6 = r2[kept]
+        q4k, q5k, q6k, tk, m56 = q4[k6 // 2], q5[kept], q6[kept], t[k6 // 4], m56[kept]
+        R123 = GR[k6 // 4] @ x[5].matrix(-q6k) @ x[4].matrix(-q5k) @ x[3].matrix(-q4k)
+        q1, q2, m12 = sp2(x[0], x[1], Sp, Sp + ax.w[2], Sp + R123 @ ax.w[2])  # (K6, 2)
         q1, q2 = q1.reshape(-1), q2.reshape(-1)
         R3 = x[1].matrix(-q2) @ x[0].matrix(-q1) @ np.repeat(R123, 2, axis=0)
         q3 = x[2].angle(self._m3, R3 @ self._m3)
-        Q = np.stack([q1, q2, q3, np.repeat(q4r, 2), np.repeat(q5, 2), np.repeat(q6, 2), np.repeat(t, 8)], axis=1)
-        margin = np.minimum(np.minimum(np.repeat(m4, 8), np.repeat(m56, 4)), np.repeat(m12, 2))
+        rows = (2 * k6[:, None] + np.arange(2)).reshape(-1)
+        Q[rows] = np.stack([q1, q2, q3, np.repeat(q4k, 2), np.repeat(q5k, 2), np.repeat(q6k, 2), np.repeat(tk, 2)], 1)
+        margin[rows] = np.minimum(np.repeat(m56, 2), np.repeat(m12, 2))
         return _wrap(Q).reshape(S, 8, 7), margin.reshape(S, 8)
+
+    def _keep(self, q, joint: int, m, margin, fan: int, rows=None):
+        """Indices into ``q`` of the angles within PRUNE of ``joint``'s limits; for the others, the ``fan``
+        output rows each stands for get that violation (or the solvability margin ``m``, if lower) as margin."""
+        lo, hi = self.robot.lower[joint], self.robot.upper[joint]
+        w = _wrap(q)
+        lo_t = w + 2.0 * math.pi * np.ceil((lo - w) / (2.0 * math.pi))  # the turn just above the lower limit
+        viol = np.where(lo_t <= hi, 0.0, np.minimum(lo_t - hi, lo - (lo_t - 2.0 * math.pi)))
+        keep = viol < self.PRUNE
+        drop = np.flatnonzero(~keep)
+        base = drop if rows is None else rows[drop]
+        out = (fan * base[:, None] + np.arange(fan)).reshape(-1)
+        margin[out] = np.repeat(np.minimum(-viol[drop], m[drop]), fan)
+        return np.flatnonzero(keep)
 
     _LABELS = [f"elbow {'+-'[i]}, wrist {'+-'[j]}, shoulder {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)]
 
     def _evaluate(self, R, p, t, start):
-        """Branches at ``t`` moved by the 2π rule: angles (S, 8, 7), the feasibility margin (S, 8) (negative: unsolvable
-        or outside the limits), and the distance to ``start`` (S, 8) (inf where infeasible)."""
+        """Branches at ``t`` moved by the 2π rule: angles (S, 8, 7); the feasibility margin (S, 8) (negative:
+        unsolvable or outside the limits); the distance to ``start`` (S, 8) (inf where infeasible); and the
+        margin of each constraint (S, 8, 8): each joint's distance to its limits, then the solvability
+        margin (NaN on a pruned branch)."""
         Q, ms = self.branches(R, p, t)
-        Q, ml = nearest_turns(Q, start, self.robot.lower, self.robot.upper, self.revolute)
-        margin = np.minimum(ml, np.where(ms >= -SOLVABLE, np.inf, ms))
+        lo, hi = self.robot.lower, self.robot.upper
+        Q, ml = nearest_turns(Q, start, lo, hi, self.revolute)
+        margin = np.fmin(ml, np.where(ms >= -SOLVABLE, np.inf, ms))  # a pruned branch (NaN): its bound
         dist = np.where(margin >= -LIMIT_SLACK, np.linalg.norm(Q - start, axis=2), np.inf)
-        return Q, margin, dist
+        C = np.concatenate([np.minimum(Q - lo, hi - Q), np.where(np.isnan(ml), np.nan, ms)[..., None]], axis=2)
+        return Q, margin, dist, C
 
     def _zoom(self, R, p, brackets, start):
-        """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7: up to ZOOM_LEVELS levels of ZOOM_POINTS,
-        every bracket at once (brackets of the same q7 interval share their points), a bracket's zoom ending
-        once it holds a feasible point, or when its best margin is below -HOPE (a margin that 9 points across the
-        bracket leave that far from zero does not rise above it within a ninth of the bracket). Returns one ``(branch, q7, angles, margin)`` per bracket, the best seen."""
-        lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
+        """The largest margin in each bracket ``(branch, t_lo, t_hi)`` of q7, all brackets at once.
+
+        Up to ZOOM_LEVELS levels of ZOOM_POINTS (brackets of the same q7 interval share their points), each
+        level around the previous level's best point and within the bracket; a bracket's zoom ends once it
+        holds a feasible point, or when its best margin is below -HOPE (a heuristic: 9 points across it
+        left the margin that far from zero). Returns one ``(branch, q7, angles, margin)`` per bracket, the
+        best point seen.
+        """
         n = self.ZOOM_POINTS
         best = [None] * len(brackets)
         cur = {k: (a, c) for k, (_, a, c) in enumerate(brackets)}
+        box = dict(cur)
         for _ in range(self.ZOOM_LEVELS):
             spans = sorted(set(cur.values()))
             if not spans:
                 break
             T = np.concatenate([np.linspace(a, c, n) for a, c in spans])
-            Q, margin, _ = self._evaluate(R, p, T, start)
+            Q, margin, _, _ = self._evaluate(R, p, T, start)
             row = {span: j * n for j, span in enumerate(spans)}
             for k, (a, c) in list(cur.items()):
                 b = brackets[k][0]
@@ -365,8 +404,8 @@ class PandaFamilyIK(_ClosedForm):
                 if best[k][3] >= -LIMIT_SLACK or best[k][3] < -self.HOPE:
                     del cur[k]  # found, or the finer look left no room for a solution
                     continue
-                h = (c - a) / (n - 1)
-                cur[k] = (max(lo7, best[k][1] - h), min(hi7, best[k][1] + h))
+                h = (c - a) / (n - 1)  # the next level: the best point's neighbourhood, within the bracket
+                cur[k] = (max(box[k][0], best[k][1] - h), min(box[k][1], best[k][1] + h))
         return best
 
     def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
@@ -378,7 +417,7 @@ class PandaFamilyIK(_ClosedForm):
         lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
         seeds = np.zeros((0, 7)) if seeds is None else np.atleast_2d(np.asarray(seeds, dtype=float))
         t = np.unique(np.clip(np.concatenate([np.linspace(lo7, hi7, self.samples), [start[6]], seeds[:, 6]]), lo7, hi7))
-        Q, margin, dist = self._evaluate(R, p, t, start)
+        Q, margin, dist, C = self._evaluate(R, p, t, start)
         feasible = margin >= -LIMIT_SLACK
         cands, runs = [], 0
         for b in range(8):
@@ -398,7 +437,7 @@ class PandaFamilyIK(_ClosedForm):
                     k = run[int(np.argmin(np.linalg.norm(Q[run, b] - s, axis=1)))]
                     cands.append((Q[k, b], label, f"closed form at q7 = {t[k]:.4g}"))
         # Gaps: neighbouring samples both infeasible whose margins leave room for a solution between them.
-        gaps = _gaps(t, margin, feasible)
+        gaps = _gaps(t, C, feasible)
         refined = 0
         if gaps:
             for b, q7, a, m in self._zoom(R, p, gaps, start):
@@ -421,30 +460,34 @@ def _runs(idx, Qb, jump: float):
     return np.split(idx, cuts)
 
 
-def _gaps(t, margin, feasible, most: int = 16):
-    """Brackets ``(branch, t_lo, t_hi)`` between two infeasible samples where a solution may hide.
+def _gaps(t, C, feasible, most: int = 16):
+    """Brackets ``(branch, t_lo, t_hi)`` between two infeasible q7 samples where a run of solutions may hide.
 
-    A branch's margin is continuous in q7; a run of solutions missed between two samples is a local
-    maximum of it above zero there. The lines through the samples on either side (rising into the
-    bracket, falling out of it) meet above the true peak of a concave bump; a bracket whose estimate
-    comes within 0.02 of zero is returned, the most promising first, at most ``most``.
+    ``C`` (S, 8, 8) holds each constraint's margin (the joints' distances to their limits, the solvability
+    margin): smooth functions of q7, each, while their minimum has kinks. A run missed between two
+    samples needs every constraint above zero somewhere between them. For each constraint the lines
+    through the samples on either side (rising into the bracket, falling out of it) meet above its peak
+    when it is concave there (as it is around a maximum); a bracket is returned when every constraint's
+    estimate reaches zero, the most promising first, at most ``most``. A pruned branch (NaN: its 4th or 6th
+    joint 0.3 rad or more outside its limits) is not expected to come within them in a spacing.
     """
-    m = np.where(np.isfinite(margin), margin, -1e3)
     if len(t) < 4:
         return []
-    dt = np.diff(t)[:, None]
-    slope = np.diff(m, axis=0) / np.maximum(dt, 1e-12)  # (S-1, 8): slope of bracket s
-    sl = np.vstack([slope[:1] * 0.0, slope[:-1]])  # the slope into bracket s (0 at the first)
-    sr = np.vstack([slope[1:], slope[-1:] * 0.0])  # the slope out of it (0 at the last)
-    t0, t1 = t[:-1, None], t[1:, None]
-    m0, m1 = m[:-1], m[1:]
+    dt = np.diff(t)[:, None, None]
+    slope = np.diff(C, axis=0) / np.maximum(dt, 1e-12)  # (S-1, 8, 8): slope over bracket s
+    zero = np.zeros_like(slope[:1])
+    sl = np.nan_to_num(np.concatenate([zero, slope[:-1]]))  # the slope into bracket s (0 at the first)
+    sr = np.nan_to_num(np.concatenate([slope[1:], zero]))  # the slope out of it (0 at the last)
+    t0, t1 = t[:-1, None, None], t[1:, None, None]
+    m0, m1 = C[:-1], C[1:]
     rising, falling = np.maximum(sl, 0.0), np.minimum(sr, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         # where m0 + rising (x - t0) = m1 + falling (x - t1), clamped into the bracket
         x = np.clip((m1 - m0 + rising * t0 - falling * t1) / (rising - falling), t0, t1)
-    peak = np.where(rising - falling > 0.0, np.minimum(m0 + rising * (x - t0), m1 + falling * (x - t1)), -np.inf)
-    peak = np.maximum(peak, np.maximum(m0, m1))
-    hope = ~feasible[:-1] & ~feasible[1:] & (peak >= -0.02)
+        peak = np.where(rising - falling > 0.0, np.minimum(m0 + rising * (x - t0), m1 + falling * (x - t1)), -np.inf)
+    peak = np.fmax(peak, np.fmax(m0, m1)).min(axis=2)  # (S-1, 8): the bracket's weakest constraint
+    peak = np.where(np.isnan(C[:-1]).any(axis=2) | np.isnan(C[1:]).any(axis=2), -np.inf, peak)
+    hope = ~feasible[:-1] & ~feasible[1:] & (peak >= -1e-6)
     s, b = np.nonzero(hope)
     order = np.argsort(-peak[s, b], kind="stable")[:most]
     return [(int(b[k]), float(t[s[k]]), float(t[s[k] + 1])) for k in order]

@@ -150,7 +150,9 @@ class NumericIK(IKSolver):
         closest = None
         if best is not None:
             dp, dr = self.errors(target, best[0])
-            closest = IKSolution(best[0], "closest", f"bounded LM from {best[2]}", dp, dr, int(self._equivalents(best[0])[0]))
+            closest = IKSolution(
+                best[0], "closest", f"bounded LM from {best[2]}", dp, dr, int(self._equivalents(best[0])[0])
+            )
         return self._result(found, target, start, tol, c0, searched, closest=closest, timed_out=timed_out)
 
     @np.errstate(over="ignore", invalid="ignore")  # a target 1e305 m away ends as an error, silently

@@ -65,26 +65,22 @@ def revolute_mask(model: pin.Model) -> np.ndarray:
 
 @np.errstate(invalid="ignore")
 def nearest_turns(A, ref, lower, upper, revolute):
-    """The 2π rule: each revolute joint of angles ``A`` (..., nv) moved by whole turns, nearest ``ref`` within the limits.
+    """The 2π rule: the revolute joints of angles ``A`` (..., nv) moved by whole turns, nearest ``ref`` in the limits.
 
     Returns ``(B, margin)``: ``B`` the shifted angles, and ``margin`` (...) the smallest distance of any joint
     to its limits (negative: the joint is outside them at every turn, by that much; ``B`` is then the turn
     closest to the limits). Prismatic joints are never shifted.
     """
     A = np.asarray(A, dtype=float)
-    rev = np.asarray(revolute, dtype=bool)
-    B = np.where(rev, A + TWO_PI * np.round((ref - A) / TWO_PI), A)
+    near = A + TWO_PI * np.round((ref - A) / TWO_PI)  # the turn nearest ref
     lo_turn = A + TWO_PI * np.ceil((lower - A) / TWO_PI)  # the lowest turn above the lower limit
     hi_turn = A + TWO_PI * np.floor((upper - A) / TWO_PI)  # the highest turn below the upper limit
-    B = np.where(rev & (B < lower), np.where(lo_turn <= upper, lo_turn, B), B)
-    B = np.where(rev & (B > upper), np.where(hi_turn >= lower, hi_turn, B), B)
-    # No turn within the limits (a span under 2π missed): the turn that breaks them least.
-    out = rev & ((B < lower) | (B > upper))
-    if np.any(out):
-        below, above = hi_turn, lo_turn  # the turns just under the lower limit and just over the upper one
-        B = np.where(out, np.where(lower - below <= above - upper, below, above), B)
-    margin = np.minimum(B - lower, upper - B).min(axis=-1)
-    return B, margin
+    # The turns within the limits are lo_turn, lo_turn + 2π, ..., hi_turn: the nearest ref is near, clipped.
+    B = np.clip(near, lo_turn, hi_turn)
+    # None within them (a span under 2π missed): the turn that breaks them least.
+    B = np.where(lo_turn > hi_turn, np.where(lo_turn - upper <= lower - hi_turn, lo_turn, hi_turn), B)
+    B = np.where(revolute, B, A)
+    return B, np.minimum(B - lower, upper - B).min(axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,10 +364,10 @@ class IKSolver:
             A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, self.revolute)
             A = np.clip(A, lo, hi)
             n_equiv = self._equivalents(A)
-            K = np.empty((0, len(lo)))
+            K = np.empty((len(A), len(lo)))  # the kept angles, first rows
             for k in np.flatnonzero(margin >= -LIMIT_SLACK):
                 a = A[k]
-                if len(K) and np.abs(K - a).max(axis=1).min() < SAME:
+                if kept and np.abs(K[: len(kept)] - a).max(axis=1).min() < SAME:
                     continue
                 e = self.task_error(target, a)
                 if not math.sqrt(e @ e) <= tol:
@@ -380,8 +376,8 @@ class IKSolver:
                     dp, dr = math.sqrt(e[:3] @ e[:3]), math.sqrt(e[3:] @ e[3:]) / target.weight
                 else:
                     dp, dr = math.sqrt(e @ e), None
+                K[len(kept)] = a
                 kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
-                K = np.vstack([K, a])
         return IKSolutions(
             tuple(kept),
             self.name,

@@ -97,7 +97,7 @@ def sp2(ax1: Axis, ax2: Axis, r, p, q):
     u2, v1 = _dot(u, w2), _dot(v, w1)
     alpha = (c12 * u2 - v1) / den
     beta = (c12 * v1 - u2) / den
-    cr = np.cross(w1, w2)
+    cr = np.array([w1[1] * w2[2] - w1[2] * w2[1], w1[2] * w2[0] - w1[0] * w2[2], w1[0] * w2[1] - w1[1] * w2[0]])
     n2 = float(cr @ cr)
     uu = np.maximum(_dot(u, u), 1e-300)
     g2n = uu - alpha**2 - beta**2 - 2.0 * alpha * beta * c12  # gamma^2 |w1 x w2|^2
