@@ -4,7 +4,7 @@ Part 1, per robot (Panda and UR5 on poses of ``panda_hand_tcp`` / ``tool0``, the
 its end effector): 1000 configurations uniform within the joint limits, 10 % of them with one joint
 (chosen at random) within 1 mrad of one of its limits. Their FK poses are the targets, so every one is
 reachable. For the robot's own solver (``Robot.ik_solutions``: the closed form of its family) and for the
-numerical solver (``NumericIK``, bounded Levenberg–Marquardt with restarts) on the same targets:
+numerical solver (``LevenbergMarquardtIK``, bounded Levenberg–Marquardt with restarts) on the same targets:
 
 * refused (no solution returned): must be 0 for both;
 * solved within tolerance, by an independent check (Pinocchio FK on a fresh Data: position within
@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from lfdpso_pin import InfeasibleError, LfdPsoError, load_robot
-from lfdpso_pin.world.ik_numeric import NumericIK
+from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
 
 ROBOTS = ("panda", "ur5", "paper-arm")
 NEAR_LIMIT = 0.1  # share of configurations with a joint within 1 mrad of a limit
@@ -94,7 +94,10 @@ def run_robot(name: str, n: int, seed: int) -> tuple[list[list], dict]:
         targets.append(M if name != "paper-arm" else M.translation.copy())
     closed, _ = robot.ik_solvers()
     rows, stats = [], {}
-    for label, solver in ((closed.name if closed else "none", None), ("bounded LM (NumericIK)", NumericIK(robot))):
+    for label, solver in (
+        (closed.label if closed else "none", None),
+        ("bounded LM (LevenbergMarquardtIK)", LevenbergMarquardtIK.for_robot(robot)),
+    ):
         if label == "none":
             continue
         times, refused, ok, recovered, counts = np.zeros(n), 0, 0, 0, []

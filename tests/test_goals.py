@@ -412,7 +412,11 @@ def test_when_no_ik_solution_is_clear_the_demonstrated_goals_seed_it(panda):
     from lfdpso_pin.goals import as_goal
     from lfdpso_pin.lfd import goal_configuration
 
-    q_star = panda.q_ref + np.array([0.4, 0.3, -0.2, 0.3, 0.2, 0.1, -0.3])
+    closed, _ = panda.ik_solvers()
+    grid = np.linspace(panda.lower[6], panda.upper[6], closed.samples)
+    k = int(np.searchsorted(grid, panda.q_ref[6] - 0.3))
+    q_star = panda.q_ref + np.array([0.4, 0.3, -0.2, 0.3, 0.2, 0.1, 0.0])
+    q_star[6] = 0.5 * (grid[k - 1] + grid[k])  # half a spacing from the sweep's q7 values
     goal = as_goal(fresh_fk(panda, q_star), panda)
     g = panda.q_ref - np.array([0.3, 0.3, 0.3, 0.3, 0.3, 0.3, -0.25])  # its q7 is not q_star's
     clear = lambda a: bool(np.linalg.norm(a - q_star) < 0.05)  # noqa: E731
@@ -455,16 +459,16 @@ def test_when_every_ik_solution_collides_the_null_space_descent_clears_one(panda
     is clear, and the pose stays within the tolerances (checked by Pinocchio's FK on a fresh Data)."""
     from lfdpso_pin import InfeasibleError, lfd
     from lfdpso_pin.goals import as_goal
-    from lfdpso_pin.world.ik_numeric import NumericIK
+    from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
 
     monkeypatch.setattr(lfd, "GOAL_IK_RESTARTS", 0)
     monkeypatch.setattr(lfd, "GOAL_IK_RANDOM_EXTRA", 0)
-    monkeypatch.setattr(panda, "ik_solvers", lambda: (None, NumericIK(panda)))
+    monkeypatch.setattr(panda, "ik_solvers", lambda: (None, LevenbergMarquardtIK.for_robot(panda)))
     q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, -0.3])
     goal = as_goal(fresh_fk(panda, q_star), panda)
     kw = dict(position_tol=1e-3, orientation_tol=1e-2, r_safe=0.001)
     first, info = lfd.goal_configuration(panda, goal, q_star, **kw)
-    assert info["solver"] == NumericIK.name and info["solutions"] == 1
+    assert info["solver"] == LevenbergMarquardtIK.label and info["solutions"] == 1
     bar = first[0] + 0.15
     clear = lambda a: bool(a[0] >= bar)  # noqa: E731
     e0 = np.eye(panda.nv)[0]
@@ -480,24 +484,27 @@ def test_when_every_ik_solution_collides_the_null_space_descent_clears_one(panda
 
 def test_the_null_space_descent_works_on_closed_form_solutions(panda):
     """The closed form's q7 sweep returns samples of the self-motion manifold; a stand-in "clear" region
-    (within 0.02 rad of q_star, whose q7 is 0.05 rad from the nearest sample) is missed by all of them. The descent
-    (``repel``: the squared distance to s_star) moves a sampled solution along the manifold into it."""
+    (within 0.02 rad of q_star, whose q7 is half a spacing from the nearest sample) is missed by all of them. The
+    descent (``repel``: the distance to q_star) moves a sampled solution along the manifold into it."""
     from lfdpso_pin import InfeasibleError, lfd
     from lfdpso_pin.goals import as_goal
 
-    q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, -0.3])
+    closed, _ = panda.ik_solvers()
+    grid = np.linspace(panda.lower[6], panda.upper[6], closed.samples)
+    k = int(np.searchsorted(grid, panda.q_ref[6] - 0.3))
+    q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, 0.0])
+    q_star[6] = 0.5 * (grid[k - 1] + grid[k])  # half a spacing (0.06 rad) from the sweep's q7 values
     goal = as_goal(fresh_fk(panda, q_star), panda)
     kw = dict(position_tol=1e-3, orientation_tol=1e-2, r_safe=0.001)
-    closed, _ = panda.ik_solvers()
     g = q_star + np.array([0.0] * 6 + [0.05])  # the sweep samples g's q7, not q_star's
-    assert not np.any(np.isclose(np.linspace(panda.lower[6], panda.upper[6], closed.samples), q_star[6], atol=0.02))
+    assert np.abs(grid - q_star[6]).min() > 0.05
     s_star = q_star
     clear = lambda a: bool(np.linalg.norm(a - s_star) < 0.02)  # noqa: E731
     repel = lambda a: (max(float(np.linalg.norm(a - s_star)) - 0.01, 0.0), a - s_star)  # noqa: E731
     with pytest.raises(InfeasibleError, match=r"IK solutions"):
         lfd.goal_configuration(panda, goal, g, clear=clear, **kw)
     a, info = lfd.goal_configuration(panda, goal, g, clear=clear, repel=repel, **kw)
-    assert info["solver"] == closed.name and clear(a) and info["repelled"] >= 1
+    assert info["solver"] == closed.label and clear(a) and info["repelled"] >= 1
     assert "closed form" in info["found"] and "null-space descent" in info["found"]
     dp, dr = gap(panda, a, goal.placement)
     assert dp <= 1e-3 and dr <= 1e-2

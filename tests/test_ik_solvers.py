@@ -26,7 +26,7 @@ from lfdpso_pin.cli import main
 from lfdpso_pin.goals import as_goal, pose_from_xyzquat
 from lfdpso_pin.lfd import goal_configuration
 from lfdpso_pin.world.ik_analytic import PandaFamilyIK, ThreeJointPositionIK, URFamilyIK, analytic_solver
-from lfdpso_pin.world.ik_numeric import NumericIK
+from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
 from lfdpso_pin.world.robot import Robot, example_robot_data_dir
 
 FINGERS = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
@@ -112,7 +112,9 @@ def test_closed_forms_are_recognized_by_geometry_not_by_name(panda, ur5, arm, tm
     assert analytic_solver(skew) is None
     sols = skew.ik_solutions(fresh_pose(skew, q))
     assert (
-        sols.solver == NumericIK.name and len(sols) and all(reaches(skew, s.angles, fresh_pose(skew, q)) for s in sols)
+        sols.solver == LevenbergMarquardtIK.label
+        and len(sols)
+        and all(reaches(skew, s.angles, fresh_pose(skew, q)) for s in sols)
     )
 
 
@@ -139,14 +141,14 @@ def test_the_panda_sweep_finds_every_random_pose_and_the_configuration_at_its_q7
         sols = panda.ik_solutions(M)  # from q_ref: the sweep alone
         assert len(sols) >= 1 and all(reaches(panda, s.angles, M) for s in sols)
         # With q's q7 in the sweep (a seed), the closed form at that q7 lists q itself.
-        seeded = closed.solve(panda.ik_target(M), panda.q_ref, seeds=q[None])
+        seeded = closed.solutions(panda.ik_target(M), panda.q_ref, seeds=q[None])
         assert any(np.max(np.abs(s.angles - q)) < 1e-7 for s in seeded)
 
 
 def test_the_numerical_solver_respects_the_limits_and_reaches_random_targets(panda, ur5, arm):
     rng = np.random.default_rng(13)
     for robot in (panda, ur5, arm):
-        solver = NumericIK(robot, restarts=64, time_budget=1.0)
+        solver = LevenbergMarquardtIK.for_robot(robot, restarts=64, time_budget=1.0)
         for q in random_configurations(robot, 8, 4, rng):
             M = fresh_pose(robot, q)
             target = M if robot.nv > 3 else M.translation
@@ -180,7 +182,7 @@ def test_the_ur5_side_grasp_takes_the_shoulder_turn_nearest_the_start(ur5):
     g_far = q_near + np.array([0.0, 2 * np.pi, 0.0, 0.0, 0.0, 0.0])  # shoulder_lift 5.027
     a, info = goal_configuration(ur5, goal, g_far, position_tol=1e-3, orientation_tol=1e-2, start=ur5.q_ref)
     assert a[1] == pytest.approx(-1.256, abs=1e-6) and same_up_to_turns(a, q_near, 1e-6)
-    assert info["solutions"] == 8 and info["solver"] == URFamilyIK.name
+    assert info["solutions"] == 8 and info["solver"] == URFamilyIK.label
     assert info["start_distance_rad"] < np.linalg.norm(g_far - ur5.q_ref) - 2.9
     assert sum(info["solutions_by_branch"].values()) == 8
 
@@ -213,26 +215,26 @@ def test_closed_form_refusals_are_exact_and_numerical_ones_say_what_was_searched
         panda.ik_solutions(far).raise_if_empty(panda.name)
     with pytest.raises(UnreachableError, match=r"unreachable for paper-arm: .*out of the arm's reach"):
         arm.ik_solutions([0.0, 1.0, 0.0]).raise_if_empty(arm.name)
-    numeric = NumericIK(panda, restarts=3, time_budget=1.0)
+    numeric = LevenbergMarquardtIK.for_robot(panda, restarts=3, time_budget=1.0)
     res = panda.ik_solutions(far, solver=numeric)
     with pytest.raises(IKNotFoundError) as exc:
         res.raise_if_empty(panda.name)
     msg = str(exc.value)
     assert "unreachable" not in msg and "not exhaustive" in msg
-    assert re.search(r"bounded LM from 5 of 5 starts \(the start, 1 seed|bounded LM from 4 of 4 starts", msg), msg
+    assert "bounded Levenberg-Marquardt from 4 of 4 starts (the start, 0 seeds, 3 Latin-hypercube restarts" in msg
     assert re.search(r"closest end-effector pose found within the joint limits is [0-9.e+]+ mm", msg)
     # The closest pose is at least as far as the reach allows: 2 m from the base, the arm is ~1.2 m long.
     assert res.closest.position_error > 0.5
     # A budget spent says so.
-    cut = NumericIK(panda, restarts=1000, time_budget=1e-4)
+    cut = LevenbergMarquardtIK.for_robot(panda, restarts=1000, time_budget=1e-4)
     res = panda.ik_solutions(far, solver=cut)
     assert res.timed_out and "(budget spent)" in res.searched
 
 
 def test_numerical_search_is_one_seed_one_result(panda):
     M = fresh_pose(panda, panda.q_ref + 0.3)
-    a = panda.ik_solutions(M.translation, solver=NumericIK(panda, seed=5)).angles
-    b = panda.ik_solutions(M.translation, solver=NumericIK(panda, seed=5)).angles
+    a = panda.ik_solutions(M.translation, solver=LevenbergMarquardtIK.for_robot(panda, seed=5)).angles
+    b = panda.ik_solutions(M.translation, solver=LevenbergMarquardtIK.for_robot(panda, seed=5)).angles
     np.testing.assert_array_equal(a, b)
 
 
@@ -242,8 +244,8 @@ def test_solvers_survive_pickling(arm):
     before = arm.ik_solutions(target).angles
     copy = pickle.loads(pickle.dumps(arm))
     np.testing.assert_array_equal(copy.ik_solutions(target).angles, before)
-    solver = pickle.loads(pickle.dumps(NumericIK(arm)))
-    assert len(solver.solve(target, arm.q_ref))
+    solver = pickle.loads(pickle.dumps(LevenbergMarquardtIK.for_robot(arm)))
+    assert len(solver.solutions(target, arm.q_ref))
 
 
 # ---------------------------------------------------------------------------- MotionBenchMaker's case (#35)
@@ -255,7 +257,7 @@ def test_the_motionbenchmaker_goal_at_a_joint_limit_is_solved_and_planned(capsys
     sols = robot.ik_solutions(M, tol=1e-6)
     assert len(sols) and all(reaches(robot, s.angles, M) for s in sols)
     closed, _ = robot.ik_solvers()
-    seeded = closed.solve(robot.ik_target(M), robot.q_ref, tol=1e-5, seeds=MBM_Q[None])
+    seeded = closed.solutions(robot.ik_target(M), robot.q_ref, tol=1e-5, seeds=MBM_Q[None])
     assert any(np.max(np.abs(s.angles - MBM_Q)) < 1e-5 for s in seeded)
     out = tmp_path / "p.npz"
     code = main(

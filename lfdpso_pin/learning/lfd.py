@@ -32,15 +32,15 @@ import numpy as np
 
 from ..errors import InfeasibleError, LfdPsoError
 from ..world.goals import Goal, pose_query
-from ..world.ik_numeric import NumericIK
-from ..world.ik_solutions import IKSolution, nearest_turns, revolute_mask
+from ..world.ik_solutions import IKSolution, count_branches, nearest_turns, revolute_mask
 from .demonstrations import min_jerk
 
 __all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd_trajectory", "GOAL_IK_RESTARTS"]
 
-#: The numerical IK solver's restarts for a goal (:class:`lfdpso_pin.world.ik_numeric.NumericIK`, used where no
-#: closed form fits the arm or the goal kind), after its starts at the start configuration and the seeds.
-GOAL_IK_RESTARTS = 32
+#: The numerical IK's restarts for a goal (:class:`lfdpso_pin.world.ik_numeric.LevenbergMarquardtIK`, used where
+#: no closed form fits the arm or the goal kind), after its starts at the start configuration and the seeds, and
+#: its CPU budget (s).
+GOAL_IK_RESTARTS, GOAL_IK_BUDGET = 32, 0.5
 #: Distinct solutions the numerical goal IK looks for (a choice of clear ones), unless it saturates first.
 GOAL_IK_SOLUTIONS = 8
 #: Seeds of the goal IK besides the generalized goal: the demonstrations' own goal configurations, nearest to the
@@ -238,23 +238,23 @@ def goal_configuration(
         extra = np.zeros((0, len(g)))
     extra = extra[np.argsort(np.linalg.norm(extra - g, axis=1), kind="stable")][:GOAL_IK_EXTRA]
     seeds = np.clip(np.vstack([g, extra]), robot.lower, robot.upper)
-    result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, solver=_goal_solver(robot, target))
+    search = {"max_solutions": GOAL_IK_SOLUTIONS, "time_budget": GOAL_IK_BUDGET}
+    result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
     results = [result]
     solutions = list(result)
     ok = [True if clear is None else bool(clear(s.angles)) for s in solutions]
-    if solutions and not any(ok) and not result.complete:
-        more = NumericIK(robot, restarts=GOAL_IK_RANDOM_EXTRA, seed=1, max_solutions=GOAL_IK_RANDOM_EXTRA)
-        results.append(robot.ik_solutions(target, start, tol=tol, seeds=None, solver=more))
+    if not any(ok) and not result.complete:  # a search: search on, with other restarts
+        results.append(robot.ik_solutions(target, start, tol=tol, restarts=GOAL_IK_RANDOM_EXTRA, seed=1, **search))
         fresh = [s for s in results[-1] if all(np.max(np.abs(s.angles - t.angles)) > 1e-3 for t in solutions)]
         solutions += fresh
-        ok += [bool(clear(s.angles)) for s in fresh]
+        ok += [True if clear is None else bool(clear(s.angles)) for s in fresh]
     info = {
         "method": "ik",
         "solver": result.solver,
         "searched": "; ".join(r.searched for r in results),
         "attempts": len(results),
         "solutions": len(solutions),
-        "solutions_by_branch": _by_branch(solutions),
+        "solutions_by_branch": count_branches(solutions),
         "clear_solutions": int(sum(ok)),
         "ik_cpu_time_s": sum(r.cpu_time_s for r in results),
     }
@@ -303,18 +303,3 @@ def goal_configuration(
         start_distance_rad=float(np.linalg.norm(a - start)),
     )
     return a, info
-
-
-def _goal_solver(robot, target):
-    """The robot's closed form for the target's kind, else the numerical solver with the goal's restarts."""
-    closed, _ = robot.ik_solvers()
-    if closed is not None and closed.kind(target) in closed.kinds:
-        return closed
-    return NumericIK(robot, restarts=GOAL_IK_RESTARTS, max_solutions=GOAL_IK_SOLUTIONS)
-
-
-def _by_branch(solutions) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for s in solutions:
-        out[s.branch] = out.get(s.branch, 0) + 1
-    return out

@@ -26,10 +26,10 @@ Each solver recognizes its family by the arm's geometry, read from the Pinocchio
     Three revolute joints, the 2nd and 3rd parallel, on position targets (the paper's arm): up to 4
     solutions.
 
-Every candidate goes through :meth:`IKSolver._result` (the 2π rule, the limits, Pinocchio's FK within the
-tolerance). Refusals are exact for the UR family and 3-joint arms; the Panda family's say how q7 was
-sampled. Either way a refusal carries the closest pose that bounded LM finds (it costs a few milliseconds,
-only when nothing was found).
+Every candidate goes through :func:`~lfdpso_pin.world.ik_solutions.checked` (the 2π rule, the limits,
+Pinocchio's FK within the tolerance). Refusals are exact for the UR family and 3-joint arms; the Panda
+family's say how q7 was sampled. Either way a refusal carries the closest pose that bounded LM finds (it costs
+a few milliseconds, only when nothing was found).
 """
 
 from __future__ import annotations
@@ -38,11 +38,12 @@ import math
 import time
 
 import numpy as np
+import pinocchio as pin
 
-from ..errors import LfdPsoError
-from .ik import PoseTarget
-from .ik_numeric import NumericIK
-from .ik_solutions import LIMIT_SLACK, IKSolver, nearest_turns
+from ..errors import RobotLoadError
+from .ik import IKSolver, PoseTarget
+from .ik_numeric import LevenbergMarquardtIK
+from .ik_solutions import LIMIT_SLACK, checked, nearest_turns
 from .ik_subproblems import ScrewAxes, cos_sin, planar_pair, plane_turn, sp2, sp3
 
 __all__ = ["analytic_solver", "URFamilyIK", "PandaFamilyIK", "ThreeJointPositionIK"]
@@ -55,20 +56,20 @@ SOLVABLE = 1e-9
 def analytic_solver(robot):
     """The closed-form solver that fits ``robot``'s geometry and passes its FK self-check, or ``None``."""
     for cls in (URFamilyIK, PandaFamilyIK, ThreeJointPositionIK):
-        solver = cls.fit(robot)
-        if solver is not None:
-            return solver
+        try:
+            return cls.for_robot(robot)
+        except RobotLoadError:
+            continue
     return None
 
 
-def _serial_revolute(robot, n: int):
-    """The screw axes of ``robot`` if it is a serial chain of ``n`` revolute joints ending at the end-effector frame."""
-    model = robot.model
+def _serial_revolute(model, frame_id: int, n: int):
+    """The screw axes of ``model`` if it is a serial chain of ``n`` revolute joints ending at frame ``frame_id``."""
     if model.nv != n or model.nq != n or model.njoints != n + 1:
         return None
-    if any(model.parents[j] != j - 1 for j in range(1, n + 1)) or model.frames[robot.ee_frame_id].parentJoint != n:
+    if any(model.parents[j] != j - 1 for j in range(1, n + 1)) or model.frames[frame_id].parentJoint != n:
         return None
-    axes = ScrewAxes.of(model, robot.ee_frame_id)
+    axes = ScrewAxes.of(model, frame_id)
     return axes if bool(np.all(axes.revolute)) else None
 
 
@@ -84,58 +85,95 @@ def _wrap(a):
 
 
 class _ClosedForm(IKSolver):
-    """A closed-form solver: the family's geometry, its FK self-check, and refusals with the closest pose."""
+    """A closed-form solver: the family's geometry, its FK self-check, and refusals with the closest pose.
+
+    Built like every :class:`~lfdpso_pin.world.ik.IKSolver`; raises :class:`~lfdpso_pin.errors.RobotLoadError`
+    when the model is not of the family, or when the closed form fails its self-check against the
+    model's FK. Targets of another kind, and the closest pose of a refusal, go to a bounded LM.
+    """
 
     complete = True
+    #: The family, in messages.
+    family = "closed-form"
     #: Random configurations of the FK self-check.
     SELF_CHECK = 6
 
-    def __init__(self, robot, axes: ScrewAxes):
-        super().__init__(robot)
-        self.axes = axes
-        self.ax = [axes.axis(k) for k in range(len(axes.w))]
-        self._numeric = NumericIK(robot, restarts=8, max_solutions=1, time_budget=0.05)
+    def __init__(self, model, frame_id: int, lower, upper, *, configuration, posture=None, name: str = "robot"):
+        super().__init__(model, frame_id, lower, upper, configuration=configuration, posture=posture, name=name)
+        geometry = self.geometry(model, frame_id)
+        if geometry is None:
+            raise RobotLoadError(f"{name} is not a {self.family} arm: {self.label} does not apply")
+        self.axes = geometry["axes"]
+        self.ax = [self.axes.axis(k) for k in range(len(self.axes.w))]
+        self._setup(geometry)
+        self._numeric = LevenbergMarquardtIK(
+            model, frame_id, lower, upper, configuration=configuration, posture=posture, name=name, restarts=8
+        )
+        if not self.self_check():
+            raise RobotLoadError(f"{self.label} does not invert {name}'s FK (self-check on random configurations)")
 
     @classmethod
-    def geometry(cls, robot):
-        """``(axes, extra)`` when the robot belongs to the family, else ``None``."""
+    def geometry(cls, model, frame_id):
+        """A dict of the family's geometry (``axes``: the screw axes, and more) of the model, else ``None``."""
         raise NotImplementedError
 
-    @classmethod
-    def fit(cls, robot):
-        """The solver for ``robot`` if it belongs to the family and the self-check passes, else ``None``."""
-        geometry = cls.geometry(robot)
-        if geometry is None:
-            return None
-        solver = cls(robot, *geometry)
-        return solver if solver.self_check() else None
+    def _setup(self, geometry) -> None:
+        """Keep what the family's closed form needs from :meth:`geometry`."""
+
+    def _placement(self, a) -> pin.SE3:
+        data = self._data.get()
+        pin.forwardKinematics(self._model, data, self._configuration(a))
+        return pin.updateFramePlacement(self._model, data, self._frame_id)
 
     def self_check(self, seed: int = 0) -> bool:
         """Every one of SELF_CHECK random configurations (within the limits) is among the solutions of its own pose."""
-        robot = self.robot
         rng = np.random.default_rng(seed)
-        lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+        lo, hi = np.maximum(self._lower, -np.pi), np.minimum(self._upper, np.pi)
         for _ in range(self.SELF_CHECK):
             a = rng.uniform(lo, hi)
-            M = robot.fk_pose(a)
-            target = PoseTarget(M.translation.copy(), M.rotation.copy()) if "pose" in self.kinds else M.translation
-            sols = self.solve(target, a, tol=1e-8, seeds=a[None])
+            M = self._placement(a)
+            p = M.translation.copy()
+            target = PoseTarget(p, M.rotation.copy()) if "pose" in self.kinds else p
+            sols = self.solutions(target, a, tol=1e-8, seeds=a[None])
             if not any(np.max(np.abs(s.angles - a)) < 1e-6 for s in sols):
                 return False
         return True
 
-    def _check_kind(self, target):
+    def solutions(self, target, start, *, tol: float = 1e-6, seeds=None, **search):
+        """Every branch's solutions for ``target`` (the family's kinds; others go to bounded LM with ``search``)."""
         if self.kind(target) not in self.kinds:
-            raise LfdPsoError(f"{self.name} solves {' and '.join(self.kinds)} targets, not {self.kind(target)} targets")
+            return self._numeric.solutions(target, start, tol=tol, seeds=seeds, **search)
+        return self._solve(target, np.asarray(start, dtype=float), tol, seeds)
+
+    def _solve(self, target, start, tol, seeds):
+        raise NotImplementedError
+
+    def closest(self, target, q0, *, tol: float = 1e-6, restarts: int = 8, seed: int = 0, **options):
+        """The solution nearest ``q0``; without one, the closest pose bounded LM finds, as a real miss (the
+        closed form is exact)."""
+        if self.kind(target) in self.kinds:
+            sols = self.solutions(target, q0, tol=tol)
+            if len(sols):
+                a = min((s.angles for s in sols), key=lambda a: float(np.linalg.norm(a - q0)))
+                _, e = self._ee_error(target, a)
+                return a, float(np.sqrt(e @ e)), False
+            a, err, _ = self._numeric.closest(target, q0, tol=tol, restarts=restarts, seed=seed)
+            return a, err, True
+        return self._numeric.closest(target, q0, tol=tol, restarts=restarts, seed=seed)
+
+    @staticmethod
+    def kind(target) -> str:
+        return "pose" if isinstance(target, PoseTarget) else "position"
 
     def _finish(self, candidates, target, start, tol, c0, searched):
         """The checked solutions; when there are none, the closest pose by bounded LM (a few ms) for the refusal."""
-        result = self._result(candidates, target, start, tol, c0, searched)
+        result = checked(self, candidates, target, start, tol, c0, searched)
         if len(result):
             return result
-        near = self._numeric.solve(target, start, tol=tol)
+        near = self._numeric.solutions(target, start, tol=tol)
         if len(near):  # the closed form missed a solution that LM found: return it, and say so
-            return self._result(
+            return checked(
+                self,
                 [(s.angles, "bounded LM", "bounded LM (the closed form found none)") for s in near],
                 target,
                 start,
@@ -143,27 +181,27 @@ class _ClosedForm(IKSolver):
                 c0,
                 f"{searched}; bounded LM found one",
             )
-        return self._result([], target, start, tol, c0, searched, closest=near.closest)
+        return checked(self, [], target, start, tol, c0, searched, closest=near.closest)
 
 
 class URFamilyIK(_ClosedForm):
     """All 8 closed-form branches of a UR-type arm (see the module docstring), on pose targets."""
 
-    name = "closed form (UR family)"
+    label = "closed form (UR family)"
+    family = "UR-family (6 joints, the 2nd to 4th parallel, the 5th and 6th meeting)"
     kinds = ("pose",)
 
-    def __init__(self, robot, axes: ScrewAxes, wrist):
-        super().__init__(robot, axes)
-        self.wrist = wrist  # where the 5th and 6th axes meet, at the neutral configuration
-        self._m = _perpendicular(axes.w[1])
-
     @classmethod
-    def geometry(cls, robot):
-        axes = _serial_revolute(robot, 6)
+    def geometry(cls, model, frame_id):
+        axes = _serial_revolute(model, frame_id, 6)
         if axes is None or not (axes.parallel(1, 2) and axes.parallel(1, 3)) or axes.parallel(0, 1):
             return None
         wrist = axes.intersection(4, 5)
-        return None if wrist is None else (axes, wrist)
+        return None if wrist is None else {"axes": axes, "wrist": wrist}
+
+    def _setup(self, geometry) -> None:
+        self.wrist = geometry["wrist"]  # where the 5th and 6th axes meet, at the neutral configuration
+        self._m = _perpendicular(self.axes.w[1])
 
     def branches(self, R, p, q6_ref: float):
         """The 8 branches' angles (8, 6) for the pose (``R``, ``p``), their labels and solvability margins (8,)."""
@@ -200,11 +238,9 @@ class URFamilyIK(_ClosedForm):
         ]
         return _wrap(Q), labels, margin
 
-    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+    def _solve(self, target, start, tol, seeds):
         """All 8 branches, each at the turns nearest ``start`` (the 2π rule), checked by FK (``seeds``: unused)."""
         c0 = time.process_time()
-        self._check_kind(target)
-        start = self._start(start)
         Q, labels, margin = self.branches(target.rotation, target.position, float(start[5]))
         ok = margin >= -SOLVABLE
         cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
@@ -214,15 +250,16 @@ class URFamilyIK(_ClosedForm):
 class ThreeJointPositionIK(_ClosedForm):
     """A 3-joint arm, the 2nd and 3rd joints parallel, on position targets: up to 4 closed-form solutions."""
 
-    name = "closed form (3-joint arm)"
+    label = "closed form (3-joint arm)"
+    family = "3-joint (the 2nd and 3rd parallel)"
     kinds = ("position",)
 
     @classmethod
-    def geometry(cls, robot):
-        axes = _serial_revolute(robot, 3)
+    def geometry(cls, model, frame_id):
+        axes = _serial_revolute(model, frame_id, 3)
         if axes is None or not axes.parallel(1, 2) or axes.parallel(0, 1):
             return None
-        return (axes,)
+        return {"axes": axes}
 
     def branches(self, p):
         """The 4 branches' angles (4, 3) reaching the point ``p``, their labels and solvability margins (4,)."""
@@ -236,11 +273,9 @@ class ThreeJointPositionIK(_ClosedForm):
         labels = [f"base {'+-'[i]}, elbow {'+-'[k]}" for i in (0, 1) for k in (0, 1)]
         return _wrap(Q), labels, margin
 
-    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+    def _solve(self, target, start, tol, seeds):
         """The up to 4 solutions, at the turns nearest ``start``, checked by FK."""
         c0 = time.process_time()
-        self._check_kind(target)
-        start = self._start(start)
         Q, labels, margin = self.branches(np.asarray(target, dtype=float))
         ok = margin >= -SOLVABLE
         cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
@@ -252,10 +287,11 @@ def _branch_words(solver, Q, n_branches: int, n_solvable: int, start) -> str:
     words = f"closed form, all {n_branches} branches"
     if n_solvable == 0:
         return f"{words}: the target is out of the arm's reach (no branch reaches it, limits aside)"
-    B, margin = nearest_turns(Q, start, solver.robot.lower, solver.robot.upper, solver.revolute)
+    lo, hi = solver.limits
+    B, margin = nearest_turns(Q, start, lo, hi, solver.revolute)
     if np.all(margin < -LIMIT_SLACK):
         k = int(np.argmax(margin))
-        viol = np.maximum(solver.robot.lower - B[k], B[k] - solver.robot.upper)
+        viol = np.maximum(lo - B[k], B[k] - hi)
         j = int(np.argmax(viol))
         return (
             f"{words}: {n_solvable} reach the target, each outside the joint limits (the nearest breaks joint {j} "
@@ -267,16 +303,19 @@ def _branch_words(solver, Q, n_branches: int, n_solvable: int, start) -> str:
 class PandaFamilyIK(_ClosedForm):
     """A Panda-type arm on pose targets: q7 swept, 8 closed-form branches per q7 (see the module docstring).
 
+    Built like every :class:`~lfdpso_pin.world.ik.IKSolver`, plus:
+
     Parameters
     ----------
-    samples : int, default 48
+    samples : int, default 49
         q7 values of the sweep, evenly over its limits (plus the start's and the seeds' q7).
     spacing : float, default 0.5
         Along each run of a branch within the limits, a solution every ``spacing`` rad of q7 besides the
         one nearest the start (more choice for a goal that must also be clear).
     """
 
-    name = "closed form (Panda family, q7 swept)"
+    label = "closed form (Panda family, q7 swept)"
+    family = "Panda-family (7 joints, the first three meeting, the 5th and 6th meeting)"
     kinds = ("pose",)
     #: Points and levels of each refinement of the sweep.
     ZOOM_POINTS, ZOOM_LEVELS = 9, 3
@@ -287,15 +326,29 @@ class PandaFamilyIK(_ClosedForm):
     #: A jump of a branch between neighbouring q7 samples (rad, any joint) larger than this splits its run.
     JUMP = 0.5
 
-    def __init__(self, robot, axes: ScrewAxes, shoulder, wrist, *, samples: int = 48, spacing: float = 0.5):
-        super().__init__(robot, axes)
-        self.shoulder, self.wrist = shoulder, wrist
+    def __init__(
+        self,
+        model,
+        frame_id: int,
+        lower,
+        upper,
+        *,
+        configuration,
+        posture=None,
+        name: str = "robot",
+        samples: int = 49,
+        spacing: float = 0.5,
+    ):
         self.samples, self.spacing = int(samples), float(spacing)
-        self._m3 = _perpendicular(axes.w[2])
+        super().__init__(model, frame_id, lower, upper, configuration=configuration, posture=posture, name=name)
+
+    def _setup(self, geometry) -> None:
+        self.shoulder, self.wrist = geometry["shoulder"], geometry["wrist"]
+        self._m3 = _perpendicular(self.axes.w[2])
 
     @classmethod
-    def geometry(cls, robot):
-        axes = _serial_revolute(robot, 7)
+    def geometry(cls, model, frame_id):
+        axes = _serial_revolute(model, frame_id, 7)
         if axes is None:
             return None
         s01, s12, wrist = axes.intersection(0, 1), axes.intersection(1, 2), axes.intersection(4, 5)
@@ -306,7 +359,7 @@ class PandaFamilyIK(_ClosedForm):
             d = pt - axes.r[3]
             if np.linalg.norm(d - axes.w[3] * (d @ axes.w[3])) < 1e-6:
                 return None
-        return axes, s01, wrist
+        return {"axes": axes, "shoulder": s01, "wrist": wrist}
 
     def branches(self, R, p, t):
         """Angles (S, 8, 7) of the 8 branches at the q7 values ``t`` (S,), and their solvability margins (S, 8).
@@ -349,7 +402,7 @@ class PandaFamilyIK(_ClosedForm):
     def _keep(self, q, joint: int, m, margin, fan: int, rows=None):
         """Indices into ``q`` of the angles within PRUNE of ``joint``'s limits; for the others, the ``fan``
         output rows each stands for get that violation (or the solvability margin ``m``, if lower) as margin."""
-        lo, hi = self.robot.lower[joint], self.robot.upper[joint]
+        lo, hi = self._lower[joint], self._upper[joint]
         w = _wrap(q)
         lo_t = w + 2.0 * math.pi * np.ceil((lo - w) / (2.0 * math.pi))  # the turn just above the lower limit
         viol = np.where(lo_t <= hi, 0.0, np.minimum(lo_t - hi, lo - (lo_t - 2.0 * math.pi)))
@@ -368,7 +421,7 @@ class PandaFamilyIK(_ClosedForm):
         margin of each constraint (S, 8, 8): each joint's distance to its limits, then the solvability
         margin (NaN on a pruned branch)."""
         Q, ms = self.branches(R, p, t)
-        lo, hi = self.robot.lower, self.robot.upper
+        lo, hi = self._lower, self._upper
         Q, ml = nearest_turns(Q, start, lo, hi, self.revolute)
         margin = np.fmin(ml, np.where(ms >= -SOLVABLE, np.inf, ms))  # a pruned branch (NaN): its bound
         dist = np.where(margin >= -LIMIT_SLACK, np.linalg.norm(Q - start, axis=2), np.inf)
@@ -408,13 +461,11 @@ class PandaFamilyIK(_ClosedForm):
                 cur[k] = (max(box[k][0], best[k][1] - h), min(box[k][1], best[k][1] + h))
         return best
 
-    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None):
+    def _solve(self, target, start, tol, seeds):
         """Representatives of every run of every branch within the limits (see the class), checked by FK."""
         c0 = time.process_time()
-        self._check_kind(target)
-        start = self._start(start)
         R, p = target.rotation, target.position
-        lo7, hi7 = self.robot.lower[6], self.robot.upper[6]
+        lo7, hi7 = self._lower[6], self._upper[6]
         seeds = np.zeros((0, 7)) if seeds is None else np.atleast_2d(np.asarray(seeds, dtype=float))
         t = np.unique(np.clip(np.concatenate([np.linspace(lo7, hi7, self.samples), [start[6]], seeds[:, 6]]), lo7, hi7))
         Q, margin, dist, C = self._evaluate(R, p, t, start)

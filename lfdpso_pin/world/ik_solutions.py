@@ -1,11 +1,12 @@
-"""The IK solvers' common interface: ``solver.solve(target, start) -> IKSolutions``, every solution checked by FK.
+"""What an IK solver's ``solutions(target, start)`` returns, and how any solver's candidates become solutions.
 
-An :class:`IKSolver` finds the configurations of a robot whose end-effector frame reaches a target (a
-position (3,), or a :class:`~lfdpso_pin.world.ik.PoseTarget`), within the joint limits. Solvers differ in
-how: closed forms (:mod:`lfdpso_pin.world.ik_analytic`: the UR family, the Panda family, 3-joint
-position arms) list every branch; the bounded Levenberg–Marquardt of :mod:`lfdpso_pin.world.ik_numeric`
-works on any URDF, from restarts. They share what happens to a solution before it is returned
-(:meth:`IKSolver._result`):
+:meth:`lfdpso_pin.world.ik.IKSolver.solutions` lists the configurations of a robot whose end-effector frame
+reaches a target (a position (3,), or a :class:`~lfdpso_pin.world.ik.PoseTarget`), within the joint limits,
+as :class:`IKSolutions`. Solvers differ in how they find them: the closed forms of
+:mod:`lfdpso_pin.world.ik_analytic` (the UR family, the Panda family, 3-joint position arms) list every
+branch; any solver's :meth:`~lfdpso_pin.world.ik.IKSolver.closest` (the bounded Levenberg–Marquardt of
+:mod:`lfdpso_pin.world.ik_numeric`, the damped least squares of :mod:`lfdpso_pin.world.ik`) is run from the
+start, the seeds and spread restarts by :func:`search`. Every candidate then goes through :func:`checked`:
 
 * **the 2π rule**: a revolute joint whose limits span more than 2π reaches the same pose at ``a ± 2π``;
   among these equivalents (and for a continuous joint, among all its turns) the one nearest the start is
@@ -13,7 +14,7 @@ works on any URDF, from restarts. They share what happens to a solution before i
 * **the limits**: a solution is kept only within the joint limits (1e-9 rad of round-off is clipped);
 * **the check**: Pinocchio's FK of the returned angles must reach the target within ``tol`` (the task
   error's norm, metres; a pose's orientation error weighted by the target's metres per radian, as
-  :meth:`lfdpso_pin.Robot.ik` weighs it). Nothing is returned that this check did not pass.
+  :class:`~lfdpso_pin.world.ik.DampedLeastSquaresIK` weighs it). Nothing is returned that it did not pass.
 
 An empty result is a refusal (:meth:`IKSolutions.refusal`): from a complete solver it proves the target
 unreachable within the limits (:class:`~lfdpso_pin.errors.UnreachableError`); from a search it says what was
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import threading
 import time
 from dataclasses import dataclass, field
 
@@ -32,9 +32,17 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import IKNotFoundError, UnreachableError
-from .ik import PoseTarget
 
-__all__ = ["IKSolution", "IKSolutions", "IKSolver", "nearest_turns", "describe_target", "revolute_mask"]
+__all__ = [
+    "IKSolution",
+    "IKSolutions",
+    "nearest_turns",
+    "describe_target",
+    "revolute_mask",
+    "count_branches",
+    "search",
+    "checked",
+]
 
 TWO_PI = 2.0 * math.pi
 #: Joint-limit round-off a closed form may leave (rad or m): clipped, then checked again by FK.
@@ -43,9 +51,13 @@ LIMIT_SLACK = 1e-9
 SAME = 1e-6
 
 
+def _is_pose(target) -> bool:
+    return hasattr(target, "rotation")  # a PoseTarget (positions are arrays)
+
+
 def describe_target(target) -> str:
     """A target in words, for messages."""
-    if isinstance(target, PoseTarget):
+    if _is_pose(target):
         quat = pin.SE3ToXYZQUAT(pin.SE3(target.rotation, target.position))[3:]
         return (
             f"target pose {np.array2string(target.position, precision=4)} m, quaternion (x y z w) "
@@ -81,6 +93,14 @@ def nearest_turns(A, ref, lower, upper, revolute):
     B = np.where(lo_turn > hi_turn, np.where(lo_turn - upper <= lower - hi_turn, lo_turn, hi_turn), B)
     B = np.where(revolute, B, A)
     return B, np.minimum(B - lower, upper - B).min(axis=-1)
+
+
+def count_branches(solutions) -> dict[str, int]:
+    """The number of :class:`IKSolution` s on each branch, in the order found."""
+    out: dict[str, int] = {}
+    for s in solutions:
+        out[s.branch] = out.get(s.branch, 0) + 1
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,10 +195,7 @@ class IKSolutions:
 
     def by_branch(self) -> dict[str, int]:
         """The number of solutions on each branch, in the order found."""
-        out: dict[str, int] = {}
-        for s in self.solutions:
-            out[s.branch] = out.get(s.branch, 0) + 1
-        return out
+        return count_branches(self.solutions)
 
     def equivalents(self, k: int) -> np.ndarray:
         """Every configuration ``solutions[k].angles + 2π n`` within the limits, (m, nv), the solution's own first.
@@ -228,166 +245,124 @@ class IKSolutions:
         return self
 
 
-class IKSolver:
-    """Base of the IK solvers: ``solve(target, start=None, *, tol=1e-6, seeds=None) -> IKSolutions``.
+def spread_starts(lower, upper, restarts: int, seed: int) -> np.ndarray:
+    """``restarts`` starts (restarts, nv) of a Latin hypercube over the limits (continuous joints: one turn), seeded."""
+    lo = np.where(np.isfinite(lower), lower, -np.pi)
+    hi = np.where(np.isfinite(upper), upper, np.pi)
+    rng = np.random.default_rng(seed)
+    strata = np.argsort(rng.random((restarts, len(lo))), axis=0)  # a permutation of the strata per joint
+    return lo + (strata + rng.random((restarts, len(lo)))) / max(restarts, 1) * (hi - lo)
 
-    Subclasses set :attr:`name`, :attr:`kinds` and :attr:`complete`, and implement :meth:`solve` by
-    proposing candidate angles to :meth:`_result`, which applies the 2π rule and the limits and keeps
-    only what Pinocchio's FK confirms. Each thread computes in its own ``pinocchio.Data``.
 
-    Parameters
-    ----------
-    robot : lfdpso_pin.Robot
+#: Converged descents in a row that found no new solution, after which :func:`search` stops.
+SATURATION = 4
+#: Two solutions of :func:`search` closer than this (rad, every joint) after the 2π rule are one.
+DISTINCT = 1e-3
+
+
+def search(
+    solver, target, start, *, tol: float, seeds=None, restarts: int, max_solutions: int, time_budget: float, seed: int
+) -> IKSolutions:
+    """Solutions of any solver by its :meth:`closest` without restarts, from the start, the seeds, then restarts.
+
+    The restarts are a seeded Latin hypercube over the limits (:func:`spread_starts`). The search stops
+    at ``max_solutions`` distinct solutions, when it saturates (SATURATION converged descents in a row
+    found nothing new: an arm with few solutions has given them all), or when the CPU ``time_budget``
+    is spent (no new descent starts after it; ``timed_out`` says so). What it searched is in words in
+    ``searched``, and the closest configuration found is ``closest``.
     """
+    c0 = time.process_time()
+    lo, hi = solver.limits
+    seeds = np.zeros((0, len(lo))) if seeds is None else np.atleast_2d(np.asarray(seeds, dtype=float))
+    starts = [("the start", start)] + [(f"seed {k}", s) for k, s in enumerate(seeds)]
+    starts += [(f"restart {k}", s) for k, s in enumerate(spread_starts(lo, hi, restarts, seed))] if restarts else []
+    found: list[tuple[np.ndarray, str, str]] = []
+    best, ran, timed_out, repeats = None, 0, False, 0
+    for label, a0 in starts:
+        if time.process_time() - c0 > time_budget:
+            timed_out = True
+            break
+        a, err, _ = solver.closest(target, np.clip(np.asarray(a0, dtype=float), lo, hi), tol=tol, restarts=0)
+        ran += 1
+        if best is None or err < best[1]:
+            best = (a, err, label)
+        if not err <= tol:
+            continue
+        a, _ = nearest_turns(a, start, lo, hi, solver.revolute)
+        if any(np.max(np.abs(a - b)) < DISTINCT for b, _, _ in found):
+            repeats += 1
+            if repeats >= SATURATION:
+                break
+            continue
+        repeats = 0
+        found.append((a, f"descent from {label}", f"{solver.label} from {label}"))
+        if len(found) >= max_solutions:
+            break
+    n = len(seeds)
+    searched = (
+        f"{solver.label} from {ran} of {len(starts)} starts (the start, {n} seed{'s' * (n != 1)}, {restarts} "
+        f"Latin-hypercube restarts of seed {seed}), {(time.process_time() - c0) * 1e3:.3g} ms CPU of a "
+        f"{time_budget * 1e3:.3g} ms budget" + (" (budget spent)" if timed_out else "")
+    )
+    closest = None
+    if best is not None:
+        dp, dr = solver.errors(target, best[0])
+        n_eq = int(equivalent_turns(best[0][None], lo, hi, solver.revolute)[0])
+        closest = IKSolution(best[0], "closest", f"{solver.label} from {best[2]}", dp, dr, n_eq)
+    return checked(solver, found, target, start, tol, c0, searched, closest=closest, timed_out=timed_out)
 
-    #: The solver's name in reports.
-    name = "ik"
-    #: The target kinds it solves: ``"pose"``, ``"position"``.
-    kinds: tuple[str, ...] = ("pose", "position")
-    #: True when an empty result proves the target unreachable (every branch is listed).
-    complete = False
 
-    def __init__(self, robot):
-        self.robot = robot
-        self.revolute = revolute_mask(robot.model)
-        self._local = threading.local()
+def equivalent_turns(A, lower, upper, revolute) -> np.ndarray:
+    """The number of 2π-equivalents within the limits of each row of angles ``A`` (k, nv); 0: unbounded."""
+    A = np.atleast_2d(A)
+    with np.errstate(invalid="ignore"):
+        n = np.floor((upper - A) / TWO_PI + 1e-12) - np.ceil((lower - A) / TWO_PI - 1e-12) + 1
+    n = np.where(revolute, n, 1.0)
+    if np.any(revolute & ~(np.isfinite(lower) & np.isfinite(upper))):
+        return np.zeros(len(A), dtype=int)
+    return np.prod(n, axis=1).astype(int)
 
-    def solve(self, target, start=None, *, tol: float = 1e-6, seeds=None) -> IKSolutions:
-        """The solutions of ``target`` (a position (3,) or a PoseTarget) within the limits.
 
-        Parameters
-        ----------
-        target : ndarray (3,) or PoseTarget
-            As :meth:`lfdpso_pin.Robot.ik_target` makes it.
-        start : array_like (nv,), optional
-            The configuration the motion starts from (``robot.q_ref`` by default): the 2π rule keeps
-            the turns nearest it, and solvers that rank or seed do so from it.
-        tol : float
-            Tolerance on the task error's norm (metres; see the module docstring).
-        seeds : array_like (m, nv), optional
-            Configurations near which solutions are wanted (a numerical solver starts from them, the Panda
-            family's sweep includes their q7).
-        """
-        raise NotImplementedError
+def checked(
+    solver, candidates, target, start, tol: float, c0: float, searched: str, closest=None, timed_out: bool = False
+) -> IKSolutions:
+    """The solutions of ``candidates`` (an iterable of ``(angles, branch, method)``) that pass the checks.
 
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state.pop("_local", None)  # per-thread scratch
-        return state
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._local = threading.local()
-
-    @staticmethod
-    def kind(target) -> str:
-        return "pose" if isinstance(target, PoseTarget) else "position"
-
-    # ------------------------------------------------------------------ kinematics (own Data per thread)
-    def _data(self) -> pin.Data:
-        data = getattr(self._local, "data", None)
-        if data is None:
-            data = self._local.data = self.robot.model.createData()
-        return data
-
-    def task_error(self, target, a):
-        """The task error of angles ``a``: ``p* - p``, or ``[p* - p, w log3(R* R^T)]`` for a pose (world axes).
-
-        ``log3(R* R^T) = R log3(R^T R*)``: the rotation still to make, in world axes, as
-        :meth:`lfdpso_pin.Robot.ik` measures it.
-        """
-        robot = self.robot
-        data = self._data()
-        pin.forwardKinematics(robot.model, data, robot.configuration(a))
-        M = pin.updateFramePlacement(robot.model, data, robot.ee_frame_id)
-        if isinstance(target, PoseTarget):
-            e = np.empty(6)
-            e[:3] = target.position - M.translation
-            e[3:] = target.weight * pin.log3(target.rotation @ M.rotation.T)
-            return e
-        return target - M.translation
-
-    def task_jacobian(self, target, a):
-        """The task Jacobian at angles ``a`` (world-aligned, a pose's angular rows weighted), (3 or 6, nv)."""
-        robot = self.robot
-        J = pin.computeFrameJacobian(
-            robot.model, self._data(), robot.configuration(a), robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED
-        )
-        if isinstance(target, PoseTarget):
-            J = J.copy()
-            J[3:] *= target.weight
-            return J
-        return J[:3]
-
-    def errors(self, target, a) -> tuple[float, float | None]:
-        """Position error (m) and, for a pose, orientation error (rad) of angles ``a``, by Pinocchio's FK."""
-        e = self.task_error(target, a)
-        if isinstance(target, PoseTarget):
-            return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]) / target.weight)
-        return float(np.linalg.norm(e)), None
-
-    # ------------------------------------------------------------------ shared post-processing
-    def _start(self, start) -> np.ndarray:
-        return self.robot.q_ref.copy() if start is None else np.asarray(start, dtype=float)
-
-    def _equivalents(self, A) -> np.ndarray:
-        """The number of 2π-equivalents within the limits of each row of angles ``A`` (k, nv); 0: unbounded."""
-        A = np.atleast_2d(A)
-        lo, hi, rev = self.robot.lower, self.robot.upper, self.revolute
-        with np.errstate(invalid="ignore"):
-            n = np.floor((hi - A) / TWO_PI + 1e-12) - np.ceil((lo - A) / TWO_PI - 1e-12) + 1
-        n = np.where(rev, n, 1.0)
-        unbounded = np.any(rev & ~(np.isfinite(lo) & np.isfinite(hi)))
-        return np.zeros(len(A), dtype=int) if unbounded else np.prod(n, axis=1).astype(int)
-
-    def _result(
-        self,
-        candidates,
+    Each is moved to the turns nearest ``start``, refused outside the limits (beyond LIMIT_SLACK, clipped
+    within it), checked by the solver's FK (``solver._ee_error``, Pinocchio) against ``tol``, and dropped
+    if it repeats a kept solution. ``c0`` is the solve's start (``time.process_time``).
+    """
+    lo, hi = solver.limits
+    candidates = list(candidates)
+    kept: list[IKSolution] = []
+    if candidates:
+        A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, solver.revolute)
+        A = np.clip(A, lo, hi)
+        n_equiv = equivalent_turns(A, lo, hi, solver.revolute)
+        K = np.empty((len(A), len(lo)))  # the kept angles, first rows
+        for k in np.flatnonzero(margin >= -LIMIT_SLACK):
+            a = A[k]
+            if kept and np.abs(K[: len(kept)] - a).max(axis=1).min() < SAME:
+                continue
+            _, e = solver._ee_error(target, a)
+            if not math.sqrt(e @ e) <= tol:
+                continue
+            if _is_pose(target):
+                dp, dr = math.sqrt(e[:3] @ e[:3]), math.sqrt(e[3:] @ e[3:]) / target.weight
+            else:
+                dp, dr = math.sqrt(e @ e), None
+            K[len(kept)] = a
+            kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
+    return IKSolutions(
+        tuple(kept),
+        solver.label,
+        solver.complete,
+        searched,
+        time.process_time() - c0,
         target,
-        start,
-        tol: float,
-        c0: float,
-        searched: str,
-        closest: IKSolution | None = None,
-        timed_out: bool = False,
-    ) -> IKSolutions:
-        """The checked solutions of ``candidates`` (an iterable of ``(angles, branch, method)``).
-
-        Each is moved to the turns nearest ``start``, refused outside the limits (beyond LIMIT_SLACK,
-        clipped within it), checked by FK against ``tol``, and dropped if it repeats a kept solution.
-        """
-        robot = self.robot
-        lo, hi = robot.lower, robot.upper
-        candidates = list(candidates)
-        kept: list[IKSolution] = []
-        if candidates:
-            A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, self.revolute)
-            A = np.clip(A, lo, hi)
-            n_equiv = self._equivalents(A)
-            K = np.empty((len(A), len(lo)))  # the kept angles, first rows
-            for k in np.flatnonzero(margin >= -LIMIT_SLACK):
-                a = A[k]
-                if kept and np.abs(K[: len(kept)] - a).max(axis=1).min() < SAME:
-                    continue
-                e = self.task_error(target, a)
-                if not math.sqrt(e @ e) <= tol:
-                    continue
-                if isinstance(target, PoseTarget):
-                    dp, dr = math.sqrt(e[:3] @ e[:3]), math.sqrt(e[3:] @ e[3:]) / target.weight
-                else:
-                    dp, dr = math.sqrt(e @ e), None
-                K[len(kept)] = a
-                kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
-        return IKSolutions(
-            tuple(kept),
-            self.name,
-            self.complete,
-            searched,
-            time.process_time() - c0,
-            target,
-            closest=None if kept else closest,
-            timed_out=timed_out,
-            lower=lo.copy(),
-            upper=hi.copy(),
-            revolute=self.revolute.copy(),
-        )
+        closest=None if kept else closest,
+        timed_out=timed_out,
+        lower=lo.copy(),
+        upper=hi.copy(),
+        revolute=solver.revolute.copy(),
+    )
