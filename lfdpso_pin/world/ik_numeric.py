@@ -28,9 +28,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from .._base.validation import check_positive
-from .ik import IKSolver
+from .ik import IKSolver, PoseTarget
 from .ik_solutions import spread_starts
 
 __all__ = ["LevenbergMarquardtIK"]
@@ -114,12 +115,14 @@ class LevenbergMarquardtIK(IKSolver):
         """One projected LM descent from angles ``a``: ``(angles, error, stationary)``.
 
         A step is ``J^T (J J^T + lambda I)^-1 e`` over the free joints (the dual form: a 3x3 or 6x6
-        system), with ``lambda`` relative to the mean squared singular value. Stops on the target (error
+        system), with ``lambda`` relative to the mean squared singular value and ``J`` the exact
+        Jacobian of the task error (for a pose, its orientation rows through ``Jlog3``). Stops on the target (error
         within ``tol``), at a point where no allowed motion lowers the error (the projected gradient
         vanishes, or no damping gives a lower error), after 20 steps that gained under 0.1 % together
         (creeping along a limit, or a local minimum), or after ``max_iter`` steps (then not stationary).
         """
         lo, hi = self._lower, self._upper
+        pose = isinstance(target, PoseTarget)
         a = np.clip(np.asarray(a, dtype=float), lo, hi)
         q, e = self._ee_error(target, a)
         err2 = float(e @ e)
@@ -132,6 +135,10 @@ class LevenbergMarquardtIK(IKSolver):
             if len(history) > 20 and history[-21] - err2 < 2e-3 * history[-21]:
                 return a, math.sqrt(err2), True
             J = self._task_jacobian(target, q)
+            if pose:
+                # The exact Jacobian of the orientation error w log3(R* R^T): Jlog3 of that rotation times
+                # the angular rows (the damped least squares takes Jlog3 = I, exact at the target only).
+                J[3:] = pin.Jlog3(pin.exp3(e[3:] / target.weight)) @ J[3:]
             g = J.T @ e  # minus the gradient of |e|^2 / 2: the direction that lowers the error
             held = ((a <= lo + 1e-12) & (g < 0.0)) | ((a >= hi - 1e-12) & (g > 0.0))
             if held.any():
