@@ -17,6 +17,7 @@ from lfdpso_pin import (
     Box,
     Cylinder,
     IKNotFoundError,
+    LfdPsoError,
     LfdPsoPlanner,
     UnreachableError,
     load_robot,
@@ -116,6 +117,37 @@ def test_closed_forms_are_recognized_by_geometry_not_by_name(panda, ur5, arm, tm
         and len(sols)
         and all(reaches(skew, s.angles, fresh_pose(skew, q)) for s in sols)
     )
+
+
+def test_a_closed_form_plugs_in_as_the_robots_solver(ur5):
+    robot = Robot(ur5.model, ur5.collision_model, ee_frame="tool0", q_ref=ur5.q_ref, ik_solver=URFamilyIK)
+    assert isinstance(robot.ik_solver, URFamilyIK)
+    q = np.array([0.3, -1.1, 1.4, -0.9, 1.2, 0.4])
+    M = fresh_pose(robot, q)
+    a = robot.ik(M, q + 0.05)  # the branch nearest the warm start
+    assert same_up_to_turns(a, q) and reaches(robot, a, M)
+    with pytest.raises(UnreachableError, match="unreachable for"):
+        robot.ik(pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])))
+    with pytest.raises(LfdPsoError, match="not a UR-family"):
+        Robot(ur5.model, ee_frame="wrist_2_link", ik_solver=URFamilyIK)
+
+
+def test_the_lm_jacobian_is_the_task_error_s_derivative(ur5, arm):
+    """Pose (the orientation rows through Jlog3) and position, against central finite differences."""
+    rng = np.random.default_rng(4)
+    for robot in (ur5, arm):
+        lm = LevenbergMarquardtIK.for_robot(robot)
+        for _ in range(5):
+            a, b = rng.uniform(np.maximum(robot.lower, -2.5), np.minimum(robot.upper, 2.5), (2, robot.nv))
+            M = fresh_pose(robot, b)
+            target = robot.ik_target(M if robot.nv == 6 else M.translation)
+            q, e = lm._ee_error(target, a)
+            h = 1e-6
+            fd = [
+                (lm._ee_error(target, a - h * d)[1] - lm._ee_error(target, a + h * d)[1]) / (2 * h)
+                for d in np.eye(robot.nv)
+            ]
+            np.testing.assert_allclose(lm.jacobian(target, q, e), np.array(fd).T, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------- FK round trips

@@ -110,6 +110,18 @@ class LevenbergMarquardtIK(IKSolver):
             "raise max_iter or tol"
         )
 
+    def jacobian(self, target, q, e) -> np.ndarray:
+        """Minus the derivative of the task error ``e`` (at configuration ``q``) in the joint angles, (3 or 6, nv).
+
+        For a pose, the orientation rows are the exact derivative of ``w log3(R* R^T)``: ``Jlog3`` of that
+        rotation times the weighted angular rows (the damped least squares takes ``Jlog3 = I``, exact at the
+        target only, which slows the descents that start far from it).
+        """
+        J = self._task_jacobian(target, q)
+        if isinstance(target, PoseTarget):
+            J[3:] = pin.Jlog3(pin.exp3(e[3:] / target.weight)) @ J[3:]
+        return J
+
     @np.errstate(over="ignore", invalid="ignore")  # a target 1e305 m away ends as an error, silently
     def descend(self, target, a, tol: float) -> tuple[np.ndarray, float, bool]:
         """One projected LM descent from angles ``a``: ``(angles, error, stationary)``.
@@ -122,7 +134,6 @@ class LevenbergMarquardtIK(IKSolver):
         (creeping along a limit, or a local minimum), or after ``max_iter`` steps (then not stationary).
         """
         lo, hi = self._lower, self._upper
-        pose = isinstance(target, PoseTarget)
         a = np.clip(np.asarray(a, dtype=float), lo, hi)
         q, e = self._ee_error(target, a)
         err2 = float(e @ e)
@@ -134,11 +145,7 @@ class LevenbergMarquardtIK(IKSolver):
             history.append(err2)
             if len(history) > 20 and history[-21] - err2 < 2e-3 * history[-21]:
                 return a, math.sqrt(err2), True
-            J = self._task_jacobian(target, q)
-            if pose:
-                # The exact Jacobian of the orientation error w log3(R* R^T): Jlog3 of that rotation times
-                # the angular rows (the damped least squares takes Jlog3 = I, exact at the target only).
-                J[3:] = pin.Jlog3(pin.exp3(e[3:] / target.weight)) @ J[3:]
+            J = self.jacobian(target, q, e)
             g = J.T @ e  # minus the gradient of |e|^2 / 2: the direction that lowers the error
             held = ((a <= lo + 1e-12) & (g < 0.0)) | ((a >= hi - 1e-12) & (g > 0.0))
             if held.any():
