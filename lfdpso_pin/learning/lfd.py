@@ -40,7 +40,7 @@ __all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd
 #: The numerical IK's restarts for a goal (:class:`lfdpso_pin.world.ik_numeric.LevenbergMarquardtIK`, used where
 #: no closed form fits the arm or the goal kind), after its starts at the start configuration and the seeds, and
 #: its CPU budget (s).
-GOAL_IK_RESTARTS, GOAL_IK_BUDGET = 32, 0.5
+GOAL_IK_RESTARTS, GOAL_IK_BUDGET = 64, 0.5
 #: Distinct solutions the numerical goal IK looks for (a choice of clear ones), unless it saturates first.
 GOAL_IK_SOLUTIONS = 8
 #: Seeds of the goal IK besides the generalized goal: the demonstrations' own goal configurations, nearest to the

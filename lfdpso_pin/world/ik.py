@@ -83,7 +83,7 @@ class IKSolver:
     #: True when :meth:`solutions` lists every branch (a closed form): no solution proves the target unreachable.
     complete = False
     #: :meth:`solutions`' search by default: restarts, solutions wanted, CPU budget (s), the restarts' seed.
-    SEARCH = {"restarts": 32, "max_solutions": 1, "time_budget": 0.05, "seed": 0}
+    SEARCH = {"restarts": 64, "max_solutions": 1, "time_budget": 0.1, "seed": 0}
 
     def __init__(self, model, frame_id: int, lower, upper, *, configuration, posture=None, name: str = "robot"):
         self._model, self._frame_id = model, int(frame_id)

@@ -165,6 +165,13 @@ class _ClosedForm(IKSolver):
     def kind(target) -> str:
         return "pose" if isinstance(target, PoseTarget) else "position"
 
+    def _all_branches(self, target, start, tol, c0, Q, labels, margin):
+        """The checked solutions of a closed form that lists every branch: angles ``Q``, ``labels``, solvability
+        ``margin`` (one per branch)."""
+        ok = margin >= -SOLVABLE
+        cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
+        return self._finish(cands, target, start, tol, c0, _branch_words(self, Q[ok], len(Q), int(ok.sum()), start))
+
     def _finish(self, candidates, target, start, tol, c0, searched):
         """The checked solutions; when there are none, the closest pose by bounded LM (a few ms) for the refusal."""
         result = checked(self, candidates, target, start, tol, c0, searched)
@@ -241,10 +248,9 @@ class URFamilyIK(_ClosedForm):
     def _solve(self, target, start, tol, seeds):
         """All 8 branches, each at the turns nearest ``start`` (the 2π rule), checked by FK (``seeds``: unused)."""
         c0 = time.process_time()
-        Q, labels, margin = self.branches(target.rotation, target.position, float(start[5]))
-        ok = margin >= -SOLVABLE
-        cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
-        return self._finish(cands, target, start, tol, c0, _branch_words(self, Q[ok], 8, int(ok.sum()), start))
+        return self._all_branches(
+            target, start, tol, c0, *self.branches(target.rotation, target.position, float(start[5]))
+        )
 
 
 class ThreeJointPositionIK(_ClosedForm):
@@ -276,10 +282,7 @@ class ThreeJointPositionIK(_ClosedForm):
     def _solve(self, target, start, tol, seeds):
         """The up to 4 solutions, at the turns nearest ``start``, checked by FK."""
         c0 = time.process_time()
-        Q, labels, margin = self.branches(np.asarray(target, dtype=float))
-        ok = margin >= -SOLVABLE
-        cands = [(Q[k], labels[k], "closed form") for k in np.flatnonzero(ok)]
-        return self._finish(cands, target, start, tol, c0, _branch_words(self, Q[ok], 4, int(ok.sum()), start))
+        return self._all_branches(target, start, tol, c0, *self.branches(np.asarray(target, dtype=float)))
 
 
 def _branch_words(solver, Q, n_branches: int, n_solvable: int, start) -> str:

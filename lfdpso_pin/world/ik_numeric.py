@@ -45,20 +45,24 @@ class LevenbergMarquardtIK(IKSolver):
 
     Parameters
     ----------
-    restarts : int, default 32
+    restarts : int, default 64
         Latin-hypercube starts of :meth:`solutions` after the start configuration and the seeds.
     max_solutions : int, default 1
         :meth:`solutions` stops once this many distinct solutions are found (more: a choice, e.g. of a
         clear goal).
-    time_budget : float, default 0.05
+    time_budget : float, default 0.1
         CPU seconds of :meth:`solutions`; no descent starts after it (``IKSolutions.timed_out`` says so).
-    max_iter : int, default 100
+        (Measured on 1000 random reachable Panda poses: with 32 restarts and 50 ms, 2 refused; 64 and
+        0.1 s found them.)
+    max_iter : int, default 60
         Iterations per descent.
     seed : int, default 0
         Seed of the restarts.
     """
 
     label = "bounded Levenberg-Marquardt"
+    #: A descent stops when STALL steps in a row left more than STALL_RATIO of the error, 100 tolerances away or more.
+    STALL, STALL_RATIO = 5, 0.9
     #: The damping's factors after an accepted and after a rejected step.
     LAM_DOWN, LAM_UP = 0.3, 5.0
 
@@ -72,10 +76,10 @@ class LevenbergMarquardtIK(IKSolver):
         configuration,
         posture=None,
         name: str = "robot",
-        restarts: int = 32,
+        restarts: int = 64,
         max_solutions: int = 1,
-        time_budget: float = 0.05,
-        max_iter: int = 100,
+        time_budget: float = 0.1,
+        max_iter: int = 60,
         seed: int = 0,
     ):
         super().__init__(model, frame_id, lower, upper, configuration=configuration, posture=posture, name=name)
@@ -130,8 +134,9 @@ class LevenbergMarquardtIK(IKSolver):
         system), with ``lambda`` relative to the mean squared singular value and ``J`` the exact
         Jacobian of the task error (for a pose, its orientation rows through ``Jlog3``). Stops on the target (error
         within ``tol``), at a point where no allowed motion lowers the error (the projected gradient
-        vanishes, or no damping gives a lower error), after 20 steps that gained under 0.1 % together
-        (creeping along a limit, or a local minimum), or after ``max_iter`` steps (then not stationary).
+        vanishes, or no damping gives a lower error), when STALL steps gained under 10 % together far from
+        the target (creeping along a limit, or a local minimum), or after ``max_iter`` steps (then not
+        stationary).
         """
         lo, hi = self._lower, self._upper
         a = np.clip(np.asarray(a, dtype=float), lo, hi)
@@ -143,7 +148,14 @@ class LevenbergMarquardtIK(IKSolver):
             if math.sqrt(err2) <= tol:
                 return a, math.sqrt(err2), False
             history.append(err2)
-            if len(history) > 20 and history[-21] - err2 < 2e-3 * history[-21]:
+            if (
+                len(history) > self.STALL
+                and err2 > self.STALL_RATIO**2 * history[-1 - self.STALL]
+                and err2 > 1e4 * tol**2
+            ):
+                # Under 10 % gained in STALL steps, far from the target: a local minimum or a slow valley. A
+                # descent in the basin of a solution converges quadratically (11-15 FK calls, median, on random
+                # UR5 and Panda poses); a fresh start costs less than creeping on.
                 return a, math.sqrt(err2), True
             J = self.jacobian(target, q, e)
             g = J.T @ e  # minus the gradient of |e|^2 / 2: the direction that lowers the error

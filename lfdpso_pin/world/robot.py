@@ -478,9 +478,8 @@ class Robot:
         return self.ik_solver.errors(target, a)
 
     def ik_solvers(self) -> tuple[IKSolver | None, IKSolver]:
-        """The solvers of :meth:`ik_solutions`: the closed form of the arm's family (``None`` when none fits
-        its geometry; :func:`lfdpso_pin.world.ik_analytic.analytic_solver`) and a bounded
-        Levenberg–Marquardt (:class:`~lfdpso_pin.world.ik_numeric.LevenbergMarquardtIK`). Made on first use."""
+        """:meth:`ik_solutions`' solvers, made on first use: the closed form of the arm's family (``None`` if
+        none fits; :func:`~lfdpso_pin.world.ik_analytic.analytic_solver`) and bounded Levenberg–Marquardt."""
         solvers = self.__dict__.get("_solution_solvers")
         if solvers is None:
             solvers = self._solution_solvers = (analytic_solver(self), LevenbergMarquardtIK.for_robot(self))
@@ -497,38 +496,17 @@ class Robot:
         solver=None,
         **search,
     ) -> IKSolutions:
-        """Every IK solution found for ``target``, within the limits, checked by FK, with how it was found.
+        """Every IK solution found for ``target`` (array (3,) or ``pinocchio.SE3``), within the limits, checked by FK.
 
-        The closed form of the arm's family when there is one for the target's kind (the UR family and
-        the Panda family on poses, 3-joint arms on positions: every branch), else bounded
-        Levenberg–Marquardt from spread restarts (:mod:`lfdpso_pin.world.ik_solutions` describes what
-        every solution goes through).
-
-        Parameters
-        ----------
-        target : array_like (3,), pinocchio.SE3 or PoseTarget
-            End-effector position (m) or placement of the end-effector frame in the world.
-        start : array_like, (nv,) angles or (nq,) configuration, optional
-            Where the motion starts (``q_ref`` by default): revolute joints whose limits span more
-            than 2π, and continuous joints, are put on the turn nearest it.
-        tol : float
-            Tolerance on the task error (m; a pose's orientation error counts ``orientation_weight``
-            m per rad, as in :meth:`ik`).
-        seeds : array_like (m, nv), optional
-            Configurations near which solutions are wanted (e.g. the generalized goal).
-        solver : IKSolver, optional
-            Another solver (e.g. ``LevenbergMarquardtIK.for_robot(robot, restarts=100)``, or
-            ``robot.ik_solver``).
-        **search
-            The search's options of a solver that searches (:meth:`IKSolver.solutions`: ``restarts``,
-            ``max_solutions``, ``time_budget``, ``seed``); a closed form ignores them.
-
-        Returns
-        -------
-        IKSolutions
-            Empty when nothing was found: ``result.raise_if_empty(robot.name)`` raises the refusal, exact
-            (:class:`~lfdpso_pin.errors.UnreachableError`) from a closed form, about the search
-            (:class:`~lfdpso_pin.errors.IKNotFoundError`) from a numerical one.
+        By the closed form of the arm's family for the target's kind (the UR and Panda families on poses,
+        3-joint arms on positions: every branch), else bounded Levenberg–Marquardt from spread restarts,
+        or by ``solver`` (any :class:`IKSolver`). ``start`` (angles or configuration; ``q_ref`` by
+        default): the 2π rule keeps the turns nearest it. ``tol`` (m) and ``orientation_weight`` (m/rad)
+        as in :meth:`ik`; ``seeds`` (m, nv): where solutions are wanted; ``search``: the options of
+        :meth:`IKSolver.solutions` (``restarts``, ``max_solutions``, ``time_budget``, ``seed``), which a
+        closed form ignores. An empty result's ``raise_if_empty(robot.name)`` raises the refusal: exact
+        (:class:`~lfdpso_pin.errors.UnreachableError`) from a closed form, about the search
+        (:class:`~lfdpso_pin.errors.IKNotFoundError`) otherwise. See :mod:`lfdpso_pin.world.ik_solutions`.
         """
         target = self.ik_target(target, orientation_weight)
         start = self.q_ref.copy() if start is None else self.check_q(start, "start")
