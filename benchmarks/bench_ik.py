@@ -15,13 +15,14 @@ numerical solver (``LevenbergMarquardtIK``, bounded Levenberg–Marquardt with r
 * median and 95th-percentile CPU time per call (``time.process_time``), all targets and the near-limit ones;
 * median number of solutions.
 
-Part 2: MotionBenchMaker's shared problems (``bench_mbm.py``'s data, the Panda with its mesh collision
-model and the fingers at 0.04 m): the goal pose of every problem (the FK of its goal configuration) as
-the target, from its start: refused as unreachable (target 0), CPU time; then the goal choice of the
-planner (``lfdpso_pin.lfd.goal_configuration``: clear of the scene by R_safe = 1 mm, nearest the start,
-then the null-space descent out of contact), seeded with the problem's start configuration as the
-generalized goal: how many problems end with no clear goal configuration (the bookshelf misses of the
-last round), and whether the problem's own goal configuration is clear.
+Part 2: MotionBenchMaker's shared problems (``bench_mbm.py``'s data and validity rule, the Panda with its
+mesh collision model and the fingers at 0.04 m): the goal pose of every valid problem (the FK of its goal
+configuration) as the target, from its start: refused (target 0), CPU time; then the planner's own goal
+choice (``LfdPsoPlanner.problem``, with bench_mbm's leave-one-out model: clear of the scene by R_safe =
+1 mm, the branch nearest the start, then nearest the generalized goal, then the null-space descent out of
+contact), without the optimization: how many problems end with no clear goal configuration (last round:
+every IK solution found touched the shelf on bookshelf_small 53, 54 and 89, though the problem's own goal
+configuration is clear), the goal IK's CPU time and number of solutions.
 
 Usage::
 
@@ -133,11 +134,10 @@ def run_robot(name: str, n: int, seed: int) -> tuple[list[list], dict]:
 
 # ----------------------------------------------------------------------------- MotionBenchMaker
 def run_mbm(quick: bool) -> tuple[list[list], dict]:
-    from bench_mbm import CLASSES, R_SAFE, extract, load_problem, panda_meshes
+    from bench_mbm import CLASSES, R_SAFE, extract, fit_model, goal_of, load_problem, panda_meshes
 
+    from lfdpso_pin import LfdPsoPlanner
     from lfdpso_pin.collision import CollisionScene
-    from lfdpso_pin.goals import as_goal
-    from lfdpso_pin.lfd import goal_configuration
 
     robot = panda_meshes()
     rows, totals = [], dict(problems=0, refused=0)
@@ -146,52 +146,36 @@ def run_mbm(quick: bool) -> tuple[list[list], dict]:
         for cls in CLASSES:
             folder = root / f"{cls}_panda"
             ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
-            if quick:
-                ids = ids[:5]
-            times, refused, invalid, no_clear, own_clear, clear_missed = [], 0, 0, 0, 0, []
+            problems = []
             for i in ids:
                 try:
                     obstacles, start, q_goal = load_problem(folder, i, robot)
                 except LfdPsoError:  # a request outside example-robot-data's joint limits
-                    invalid += 1
                     continue
-                M = robot.fk_pose(q_goal)
+                scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
+                if scene.distances(np.stack([start, q_goal])).min() >= R_SAFE:  # valid, as bench_mbm counts them
+                    problems.append((i, obstacles, start, q_goal))
+            times, refused, no_clear, missed, ik_ms, by_solutions = [], 0, 0, [], [], []
+            for i, obstacles, start, q_goal in problems[:5] if quick else problems:
+                M = goal_of(robot, q_goal)
                 c0 = time.process_time()
                 sols = robot.ik_solutions(M, start, tol=5e-6, orientation_weight=0.5)
                 times.append(time.process_time() - c0)
                 if not len(sols):
                     refused += 1
                     continue
-                scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
-                if scene.distances(np.stack([start, q_goal])).min() < R_SAFE:
-                    invalid += 1  # start or goal in contact: not a valid problem (as bench_mbm counts them)
-                    continue
-                own_clear += 1
-
-                def clear(a, scene=scene):
-                    return bool(scene.distances(np.asarray(a)[None]).min() >= R_SAFE)
-
-                def repel(a, scene=scene):
-                    pen, grad = scene.penetration_gradient(np.asarray(a)[None], R_SAFE + 0.002)
-                    return float(pen.sum()), grad[0].sum(axis=0)
-
+                # The planner's own goal choice, leave-one-out as bench_mbm fits it (no optimization).
+                mpg = fit_model(robot, start, [p[3] for p in problems if p[0] != i])
+                planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=R_SAFE)
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
-                        goal_configuration(
-                            robot,
-                            as_goal(M, robot),
-                            start,
-                            position_tol=0.005,
-                            orientation_tol=0.01,
-                            clear=clear,
-                            r_safe=R_SAFE,
-                            repel=repel,
-                            start=start,
-                        )
+                        prob = planner.problem(M, start=start)
+                    ik_ms.append(1e3 * prob.goal_ik["ik_cpu_time_s"])
+                    by_solutions.append(prob.goal_ik["solutions"])
                 except InfeasibleError:
                     no_clear += 1
-                    clear_missed.append(i)
+                    missed.append(i)
             totals["problems"] += len(times)
             totals["refused"] += refused
             rows.append(
@@ -201,9 +185,10 @@ def run_mbm(quick: bool) -> tuple[list[list], dict]:
                     refused,
                     C.fmt(1e3 * np.median(times)) if times else "-",
                     C.fmt(1e3 * np.percentile(times, 95)) if times else "-",
-                    own_clear,
+                    C.fmt(np.median(ik_ms)) if ik_ms else "-",
+                    C.fmt(np.median(by_solutions)) if by_solutions else "-",
                     no_clear,
-                    ", ".join(map(str, clear_missed)) or "-",
+                    ", ".join(map(str, missed)) or "-",
                 ]
             )
     return rows, totals
@@ -253,11 +238,12 @@ def main() -> int:
             C.table(
                 [
                     "class",
-                    "problems",
+                    "valid problems",
                     "refused",
                     "median ms CPU",
                     "p95 ms",
-                    "valid (start and goal clear)",
+                    "planner's goal IK, median ms CPU",
+                    "median solutions",
                     "no clear goal configuration",
                     "which",
                 ],
