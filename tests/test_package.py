@@ -38,8 +38,10 @@ LAYERS = [
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "world": [
-        {"inside", "urdf", "joints", "limits"},
+        {"inside", "urdf", "joints", "limits", "ik_subproblems", "ik_solutions"},
         {"ik", "primitives"},
+        {"ik_numeric"},
+        {"ik_analytic"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
         {"broad_phase"},
