@@ -26,6 +26,7 @@ MODULES = [m for m in MODULES if m not in {"__init__", "__main__"}]
 LAYERS = [
     {"errors"},
     {"_base"},
+    {"kernels"},  # compiled distances: below the world, which uses them (numba imported on first use)
     {"world"},
     {"learning", "optimize"},
     {"planning"},
@@ -36,6 +37,7 @@ LAYERS = [
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
     "_base": [{"memory"}, {"validation", "io", "blas"}],
+    "kernels": [{"shapes"}, {"kinematics", "point"}, {"gjk"}, {"pairs"}, {"compiled"}, {"geometry"}, {"__init__"}],
     "world": [
         {"inside"},
         {"ik"},

@@ -1,0 +1,224 @@
+"""The compiled inner loop: forward kinematics of the collision primitives, their signed distances, gradients.
+
+Private, and imported only when a kernel is first used (:mod:`lfdpso_pin.kernels.geometry` does it), so
+that ``import lfdpso_pin`` never imports numba. Every function is ``numba.njit(cache=True)``: the first call
+compiles it (seconds) and writes the machine code next to this file (or numba's user cache), later
+processes load it. No ``fastmath``: the arithmetic is IEEE's, in a fixed order, so one input gives one
+output, bit for bit, and a plan stays the same for a seed.
+
+Layout (built by :mod:`lfdpso_pin.kernels.shapes` and :mod:`lfdpso_pin.kernels.kinematics`):
+
+* joints ``j = 0 .. nj-1`` in Pinocchio's order (a parent before its children; 0 is the universe):
+  ``jtype`` (0 none, 1 revolute, 2 revolute unbounded (cos, sin), 3 prismatic), ``jaxis`` (local unit
+  axis), ``jparent``, ``jplace`` (``model.jointPlacements``: 9 rotation entries row-major, then the
+  translation), ``jiq`` / ``jiv`` (first index in q and in the tangent vector);
+* shapes ``s``: ``kind`` (SPHERE, CAPSULE, CYLINDER, BOX, CONE), ``prm`` (radius and half length; or the
+  box's half sides; Coal's conventions: the axis is local z, a cone's apex at +half length), ``sjoint``
+  (0: fixed in the world), ``slocal`` (placement in its joint's frame, 12 entries as ``jplace``) and
+  ``sbound`` (radius of a sphere about its centre that holds it);
+* pairs ``(pa[k], pb[k])`` grouped: group ``g`` has pairs ``gstart[g] .. gstart[g+1]-1`` and its value is
+  the minimum over them (an obstacle's distance is the minimum over the links).
+
+Signed distances are Coal's convention: negative inside, the normal ``n`` unit from the first shape to
+the second, witness points ``p_a`` on the first and ``p_b`` on the second with ``p_b - p_a = d n``. The
+gradient of a group's penetration ``max(0, margin - d)`` is ``-dd/dq = n^T (J_a(p_a) - J_b(p_b))``, with
+``J(p)`` the world-frame Jacobian of the material point at ``p`` (columns ``a_i x (p - o_i)`` of the
+revolute joints that carry it, ``a_i`` of the prismatic ones).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .pairs import pair
+
+
+# ----------------------------------------------------------------------------- kinematics
+@njit(cache=True, error_model="numpy")
+def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis):
+    """Joint placements in the world (``oR`` 9 entries row-major, ``ot``) and world joint axes of one
+    configuration: ``oMi[j] = oMi[parent] * jointPlacements[j] * M_j(q)``, as Pinocchio's FK."""
+    for j in range(1, jtype.shape[0]):
+        p = jparent[j]
+        # pre = oMi[parent] * placement
+        for r in range(3):
+            for c in range(3):
+                oR[j, 3 * r + c] = (
+                    oR[p, 3 * r] * jplace[j, c]
+                    + oR[p, 3 * r + 1] * jplace[j, 3 + c]
+                    + oR[p, 3 * r + 2] * jplace[j, 6 + c]
+                )
+            ot[j, r] = (
+                ot[p, r]
+                + oR[p, 3 * r] * jplace[j, 9]
+                + oR[p, 3 * r + 1] * jplace[j, 10]
+                + oR[p, 3 * r + 2] * jplace[j, 11]
+            )
+        ax, ay, az = jaxis[j, 0], jaxis[j, 1], jaxis[j, 2]
+        for r in range(3):
+            waxis[j, r] = oR[j, 3 * r] * ax + oR[j, 3 * r + 1] * ay + oR[j, 3 * r + 2] * az
+        t = jtype[j]
+        if t == 3:  # prismatic: a translation along the axis
+            v = q[jiq[j]]
+            for r in range(3):
+                ot[j, r] += waxis[j, r] * v
+        elif t == 1 or t == 2:
+            if t == 1:
+                c, s = math.cos(q[jiq[j]]), math.sin(q[jiq[j]])
+            else:
+                c, s = q[jiq[j]], q[jiq[j] + 1]
+            # Rodrigues: Rq = c I + s [a]x + (1 - c) a a^T
+            C = 1.0 - c
+            m00, m01, m02 = c + C * ax * ax, C * ax * ay - s * az, C * ax * az + s * ay
+            m10, m11, m12 = C * ay * ax + s * az, c + C * ay * ay, C * ay * az - s * ax
+            m20, m21, m22 = C * az * ax - s * ay, C * az * ay + s * ax, c + C * az * az
+            for r in range(3):
+                e0, e1, e2 = oR[j, 3 * r], oR[j, 3 * r + 1], oR[j, 3 * r + 2]
+                oR[j, 3 * r] = e0 * m00 + e1 * m10 + e2 * m20
+                oR[j, 3 * r + 1] = e0 * m01 + e1 * m11 + e2 * m21
+                oR[j, 3 * r + 2] = e0 * m02 + e1 * m12 + e2 * m22
+
+
+@njit(cache=True, error_model="numpy")
+def _place(sjoint, slocal, oR, ot, pose, moving_only):
+    """World placements of the shapes (``pose[s]``: rotation row-major, then translation)."""
+    for s in range(sjoint.shape[0]):
+        j = sjoint[s]
+        if moving_only and j == 0:
+            continue
+        for r in range(3):
+            for c in range(3):
+                pose[s, 3 * r + c] = (
+                    oR[j, 3 * r] * slocal[s, c]
+                    + oR[j, 3 * r + 1] * slocal[s, 3 + c]
+                    + oR[j, 3 * r + 2] * slocal[s, 6 + c]
+                )
+            pose[s, 9 + r] = (
+                ot[j, r]
+                + oR[j, 3 * r] * slocal[s, 9]
+                + oR[j, 3 * r + 1] * slocal[s, 10]
+                + oR[j, 3 * r + 2] * slocal[s, 11]
+            )
+
+
+@njit(cache=True, error_model="numpy")
+def _add_point_jacobian(out, sign, j, px, py, pz, nx, ny, nz, jtype, jparent, jiv, ot, waxis):
+    """``out += sign * n^T J(p)`` for a point ``p`` carried by joint ``j`` (every joint of its support)."""
+    while j > 0:
+        ax, ay, az = waxis[j, 0], waxis[j, 1], waxis[j, 2]
+        if jtype[j] == 3:
+            col = nx * ax + ny * ay + nz * az
+        else:  # n . (a x (p - o))
+            rx, ry, rz = px - ot[j, 0], py - ot[j, 1], pz - ot[j, 2]
+            col = nx * (ay * rz - az * ry) + ny * (az * rx - ax * rz) + nz * (ax * ry - ay * rx)
+        out[jiv[j]] += sign * col
+        j = jparent[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _init_world(nj, pose_fixed, sjoint):
+    """Work arrays of one batch: joint frames (the universe's the identity) and shape placements with the
+    fixed shapes' already in place."""
+    oR = np.zeros((nj, 9))
+    ot = np.zeros((nj, 3))
+    waxis = np.zeros((nj, 3))
+    oR[0, 0] = oR[0, 4] = oR[0, 8] = 1.0
+    pose = pose_fixed.copy()
+    return oR, ot, waxis, pose
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def evaluate(
+    Q,
+    jtype,
+    jaxis,
+    jparent,
+    jplace,
+    jiq,
+    jiv,
+    kind,
+    prm,
+    sjoint,
+    slocal,
+    sbound,
+    pose_fixed,
+    pa,
+    pb,
+    gstart,
+    gconst,
+    cap,
+    margin,
+    want_grad,
+    out_d,
+    out_g,
+):
+    """Every group's signed distance (exact below ``cap``, ``cap`` above it) for a batch of configurations.
+
+    ``out_d`` (B, G) receives ``min(gconst[g], cap, min over the group's pairs)``; a pair whose bounding
+    spheres are at least the running minimum apart is skipped. With ``want_grad``, ``out_g`` (B, G, nv)
+    (zeros on entry) receives ``-dd/dq`` of the closest pair of every group with ``d < margin`` (zero
+    where the minimum is the constant ``gconst``). A group with an overlapping GJK pair (no depth) gets
+    NaN and a zero gradient.
+    """
+    nj = jtype.shape[0]
+    oR, ot, waxis, pose = _init_world(nj, pose_fixed, sjoint)
+    G = gstart.shape[0] - 1
+    for b in range(Q.shape[0]):
+        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis)
+        _place(sjoint, slocal, oR, ot, pose, True)
+        for g in range(G):
+            best = min(gconst[g], cap)
+            kbest = -1
+            overlap = False
+            w = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            for k in range(gstart[g], gstart[g + 1]):
+                a, c = pa[k], pb[k]
+                dx = pose[a, 9] - pose[c, 9]
+                dy = pose[a, 10] - pose[c, 10]
+                dz = pose[a, 11] - pose[c, 11]
+                if math.sqrt(dx * dx + dy * dy + dz * dz) - sbound[a] - sbound[c] >= best:
+                    continue
+                out = pair(kind, prm, pose, a, c, best)
+                if out[0] < best:
+                    best, kbest, w = out[0], k, out
+                elif math.isnan(out[0]):
+                    overlap = True
+            if overlap:
+                out_d[b, g] = math.nan
+                continue
+            out_d[b, g] = best
+            if want_grad and kbest >= 0 and best < margin:
+                row = out_g[b, g]
+                _add_point_jacobian(
+                    row, 1.0, sjoint[pa[kbest]], w[1], w[2], w[3], w[7], w[8], w[9], jtype, jparent, jiv, ot, waxis
+                )
+                _add_point_jacobian(
+                    row, -1.0, sjoint[pb[kbest]], w[4], w[5], w[6], w[7], w[8], w[9], jtype, jparent, jiv, ot, waxis
+                )
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def placements(Q, jtype, jaxis, jparent, jplace, jiq, sjoint, slocal, pose_fixed):
+    """World placements (B, S, 12) of every shape for a batch of configurations (for tests and viewers)."""
+    nj = jtype.shape[0]
+    oR, ot, waxis, pose = _init_world(nj, pose_fixed, sjoint)
+    out = np.empty((Q.shape[0], sjoint.shape[0], 12))
+    for b in range(Q.shape[0]):
+        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis)
+        _place(sjoint, slocal, oR, ot, pose, True)
+        out[b] = pose
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pair_batch(kind, prm, poses, pa, pb):
+    """``pair`` of shapes ``pa[k]``, ``pb[k]`` at placements ``poses[k]`` (K, S, 12), (K, 10) (for tests)."""
+    out = np.empty((pa.shape[0], 10))
+    for k in range(pa.shape[0]):
+        r = pair(kind, prm, poses[k], pa[k], pb[k], math.inf)
+        for i in range(10):
+            out[k, i] = r[i]
+    return out

@@ -1,0 +1,166 @@
+"""Signed distances of pairs of primitives with witness points and normal (compiled; see :mod:`.compiled`).
+
+Private, imported with the kernels on first use. :func:`pair` dispatches on the kinds: a sphere against
+anything (the signed distance of its centre, minus its radius), two capsules (closest points of their
+segments), a capsule against a box, cylinder or cone (a golden-section search on its axis), and the
+other pairs (cylinders, boxes, cones among themselves) by GJK (:mod:`.gjk`), which measures them apart
+and reports an overlap as NaN: its depth is Coal's (EPA) to give.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .gjk import gjk
+from .point import _any_perpendicular, _sd_point, _sd_value
+from .shapes import CAPSULE, SPHERE
+
+#: Golden-section search on a capsule's axis: stop when the bracket is shorter than this (m).
+LINE_TOL = 1e-10
+_INV_PHI = 0.6180339887498949
+
+
+# ----------------------------------------------------------------------------- pairs
+@njit(cache=True, error_model="numpy")
+def _sphere_vs(kind, prm, pose, a, b):
+    """Sphere ``a`` against any shape ``b``: the signed distance of its centre minus its radius (exact for
+    a convex ``b``: the offset of a convex set by r has signed distance ``sd - r``)."""
+    cx, cy, cz, r = pose[a, 9], pose[a, 10], pose[a, 11], prm[a, 0]
+    s, gx, gy, gz = _sd_point(kind, prm, pose, b, cx, cy, cz)
+    nx, ny, nz = -gx, -gy, -gz
+    return (s - r, cx + r * nx, cy + r * ny, cz + r * nz, cx + s * nx, cy + s * ny, cz + s * nz, nx, ny, nz)
+
+
+@njit(cache=True, error_model="numpy")
+def _capsule_capsule(prm, pose, a, b):
+    """Closest points of two segments (Ericson, Real-Time Collision Detection 5.1.9), minus the radii: Coal's
+    capsule-capsule distance (also when the segments cross: then ``-(r_a + r_b)``)."""
+    ha, hb = prm[a, 1], prm[b, 1]
+    ux, uy, uz = pose[a, 2], pose[a, 5], pose[a, 8]
+    vx, vy, vz = pose[b, 2], pose[b, 5], pose[b, 8]
+    # Segments P(s) = A0 + s d1, Q(t) = B0 + t d2 with s, t in [0, 1].
+    p0x, p0y, p0z = pose[a, 9] - ha * ux, pose[a, 10] - ha * uy, pose[a, 11] - ha * uz
+    q0x, q0y, q0z = pose[b, 9] - hb * vx, pose[b, 10] - hb * vy, pose[b, 11] - hb * vz
+    d1x, d1y, d1z = 2.0 * ha * ux, 2.0 * ha * uy, 2.0 * ha * uz
+    d2x, d2y, d2z = 2.0 * hb * vx, 2.0 * hb * vy, 2.0 * hb * vz
+    rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
+    A = d1x * d1x + d1y * d1y + d1z * d1z
+    E = d2x * d2x + d2y * d2y + d2z * d2z
+    F = d2x * rx + d2y * ry + d2z * rz
+    if A <= 1e-30 and E <= 1e-30:
+        s = t = 0.0
+    elif A <= 1e-30:
+        s, t = 0.0, min(max(F / E, 0.0), 1.0)
+    else:
+        C = d1x * rx + d1y * ry + d1z * rz
+        if E <= 1e-30:
+            t, s = 0.0, min(max(-C / A, 0.0), 1.0)
+        else:
+            Bd = d1x * d2x + d1y * d2y + d1z * d2z
+            den = A * E - Bd * Bd
+            s = min(max((Bd * F - C * E) / den, 0.0), 1.0) if den > 1e-30 else 0.0
+            t = (Bd * s + F) / E
+            if t < 0.0:
+                t, s = 0.0, min(max(-C / A, 0.0), 1.0)
+            elif t > 1.0:
+                t, s = 1.0, min(max((Bd - C) / A, 0.0), 1.0)
+    c1x, c1y, c1z = p0x + s * d1x, p0y + s * d1y, p0z + s * d1z
+    c2x, c2y, c2z = q0x + t * d2x, q0y + t * d2y, q0z + t * d2z
+    wx, wy, wz = c2x - c1x, c2y - c1y, c2z - c1z
+    L = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if L > 0.0:
+        nx, ny, nz = wx / L, wy / L, wz / L
+    else:  # crossing segments: the common perpendicular separates them fastest
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        m = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if m > 1e-12:
+            nx, ny, nz = nx / m, ny / m, nz / m
+        else:
+            nx, ny, nz = _any_perpendicular(ux, uy, uz)
+    ra, rb = prm[a, 0], prm[b, 0]
+    return (
+        L - ra - rb,
+        c1x + ra * nx,
+        c1y + ra * ny,
+        c1z + ra * nz,
+        c2x - rb * nx,
+        c2y - rb * ny,
+        c2z - rb * nz,
+        nx,
+        ny,
+        nz,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _capsule_vs(kind, prm, pose, a, b):
+    """Capsule ``a`` against a convex shape ``b`` by a golden-section search on its axis.
+
+    ``f(t) = sd_b(c + t u)`` is convex (a convex function of an affine map), so the search brackets its
+    minimum to ``LINE_TOL`` on ``[-hl, hl]``; ``f`` is 1-Lipschitz, so the distance is within ``LINE_TOL``
+    of the segment's. Minus the radius that is the capsule's distance when apart; in penetration it is
+    the depth of the deepest point of the axis, a lower bound of Coal's (EPA's) depth, which must move
+    the whole capsule out (equal when one end dips into a face).
+    """
+    hl = prm[a, 1]
+    cx, cy, cz = pose[a, 9], pose[a, 10], pose[a, 11]
+    ux, uy, uz = pose[a, 2], pose[a, 5], pose[a, 8]
+    lo, hi = -hl, hl
+    x1 = hi - _INV_PHI * (hi - lo)
+    x2 = lo + _INV_PHI * (hi - lo)
+    f1 = _sd_value(kind, prm, pose, b, cx + x1 * ux, cy + x1 * uy, cz + x1 * uz)
+    f2 = _sd_value(kind, prm, pose, b, cx + x2 * ux, cy + x2 * uy, cz + x2 * uz)
+    while hi - lo > LINE_TOL:
+        if f1 <= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - _INV_PHI * (hi - lo)
+            f1 = _sd_value(kind, prm, pose, b, cx + x1 * ux, cy + x1 * uy, cz + x1 * uz)
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + _INV_PHI * (hi - lo)
+            f2 = _sd_value(kind, prm, pose, b, cx + x2 * ux, cy + x2 * uy, cz + x2 * uz)
+    t = x1 if f1 <= f2 else x2
+    # The ends themselves (the bracket's interior points never reach them).
+    for te in (-hl, hl):
+        fe = _sd_value(kind, prm, pose, b, cx + te * ux, cy + te * uy, cz + te * uz)
+        if fe < min(f1, f2):
+            t, f1, f2 = te, fe, fe
+    px, py, pz = cx + t * ux, cy + t * uy, cz + t * uz
+    s, gx, gy, gz = _sd_point(kind, prm, pose, b, px, py, pz)
+    r = prm[a, 0]
+    nx, ny, nz = -gx, -gy, -gz
+    return (s - r, px + r * nx, py + r * ny, pz + r * nz, px + s * nx, py + s * ny, pz + s * nz, nx, ny, nz)
+
+
+@njit(cache=True, error_model="numpy")
+def _by_gjk(kind, prm, pose, a, b, stop_above):
+    st, d, pax, pay, paz, pbx, pby, pbz, nx, ny, nz = gjk(kind, prm, pose, a, b, stop_above)
+    if st == 1:
+        d = math.nan  # overlapping: the depth is EPA's
+    return (d, pax, pay, paz, pbx, pby, pbz, nx, ny, nz)
+
+
+@njit(cache=True, error_model="numpy")
+def pair(kind, prm, pose, a, b, stop_above):
+    """``(d, p_a (3), p_b (3), n (3))`` of shapes ``a`` and ``b`` (see :mod:`.compiled`'s conventions).
+
+    ``d`` is NaN where a pair measured by GJK overlaps. Where it is at least ``stop_above`` it may be a
+    lower bound only (GJK stops once it proves that; the witness points are then zeros).
+    """
+    ka, kb = kind[a], kind[b]
+    swap = ka > kb
+    if swap:
+        a, b, ka, kb = b, a, kb, ka
+    if ka == SPHERE:
+        out = _sphere_vs(kind, prm, pose, a, b)
+    elif ka == CAPSULE and kb == CAPSULE:
+        out = _capsule_capsule(prm, pose, a, b)
+    elif ka == CAPSULE:
+        out = _capsule_vs(kind, prm, pose, a, b)
+    else:
+        out = _by_gjk(kind, prm, pose, a, b, stop_above)
+    if swap:
+        return (out[0], out[4], out[5], out[6], out[1], out[2], out[3], -out[7], -out[8], -out[9])
+    return out
