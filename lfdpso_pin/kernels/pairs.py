@@ -2,7 +2,7 @@
 
 Private, imported with the kernels on first use. :func:`pair` dispatches on the kinds: a sphere against
 anything (the signed distance of its centre, minus its radius), two capsules (closest points of their
-segments), a capsule against a box, cylinder or cone (a golden-section search on its axis), and the
+segments), a capsule against a box, cylinder or cone (a 1-D convex search on its axis), and the
 other pairs (cylinders, boxes, cones among themselves) by GJK (:mod:`.gjk`), which measures them apart
 and reports an overlap as NaN: its depth is Coal's (EPA) to give.
 """
@@ -14,12 +14,11 @@ import math
 from numba import njit
 
 from .gjk import gjk
-from .point import _any_perpendicular, _sd_point, _sd_value
+from .point import _any_perpendicular, _sd_point
 from .shapes import CAPSULE, SPHERE
 
-#: Golden-section search on a capsule's axis: stop when the bracket is shorter than this (m).
+#: The search on a capsule's axis stops when its best distance is certified within this of the minimum (m).
 LINE_TOL = 1e-10
-_INV_PHI = 0.6180339887498949
 
 
 # ----------------------------------------------------------------------------- pairs
@@ -95,41 +94,67 @@ def _capsule_capsule(prm, pose, a, b):
 
 
 @njit(cache=True, error_model="numpy")
-def _capsule_vs(kind, prm, pose, a, b):
-    """Capsule ``a`` against a convex shape ``b`` by a golden-section search on its axis.
+def _capsule_vs(kind, prm, pose, a, b, stop_above):
+    """Capsule ``a`` against a convex shape ``b`` by a 1-D convex search on its axis.
 
-    ``f(t) = sd_b(c + t u)`` is convex (a convex function of an affine map), so the search brackets its
-    minimum to ``LINE_TOL`` on ``[-hl, hl]``; ``f`` is 1-Lipschitz, so the distance is within ``LINE_TOL``
-    of the segment's. Minus the radius that is the capsule's distance when apart; in penetration it is
-    the depth of the deepest point of the axis, a lower bound of Coal's (EPA's) depth, which must move
-    the whole capsule out (equal when one end dips into a face).
+    ``f(t) = sd_b(c + t u)`` on ``[-hl, hl]`` is convex (a convex function of an affine map), and the
+    point distance's gradient ``g`` gives a subgradient ``g.u`` of it. The search keeps a bracket
+    ``lo < hi`` with ``f'(lo) < 0 < f'(hi)``, steps by regula falsi on ``f'`` (Illinois' variant, with a
+    bisection when the bracket stalls) and stops when the best value is within ``LINE_TOL`` of the lower
+    bound where the two end tangents cross: a certificate, since a convex function lies above its
+    tangents. Minus the radius that is the capsule's distance when apart; in penetration it is the depth
+    of the deepest point of the axis, a lower bound of Coal's (EPA's) depth, which must move the whole
+    capsule out (equal when one end dips into a face). Once that lower bound is at least
+    ``stop_above`` the search stops (the pair is not the closest; witness points zero).
     """
-    hl = prm[a, 1]
+    hl, r = prm[a, 1], prm[a, 0]
     cx, cy, cz = pose[a, 9], pose[a, 10], pose[a, 11]
     ux, uy, uz = pose[a, 2], pose[a, 5], pose[a, 8]
     lo, hi = -hl, hl
-    x1 = hi - _INV_PHI * (hi - lo)
-    x2 = lo + _INV_PHI * (hi - lo)
-    f1 = _sd_value(kind, prm, pose, b, cx + x1 * ux, cy + x1 * uy, cz + x1 * uz)
-    f2 = _sd_value(kind, prm, pose, b, cx + x2 * ux, cy + x2 * uy, cz + x2 * uz)
-    while hi - lo > LINE_TOL:
-        if f1 <= f2:
-            hi, x2, f2 = x2, x1, f1
-            x1 = hi - _INV_PHI * (hi - lo)
-            f1 = _sd_value(kind, prm, pose, b, cx + x1 * ux, cy + x1 * uy, cz + x1 * uz)
-        else:
-            lo, x1, f1 = x1, x2, f2
-            x2 = lo + _INV_PHI * (hi - lo)
-            f2 = _sd_value(kind, prm, pose, b, cx + x2 * ux, cy + x2 * uy, cz + x2 * uz)
-    t = x1 if f1 <= f2 else x2
-    # The ends themselves (the bracket's interior points never reach them).
-    for te in (-hl, hl):
-        fe = _sd_value(kind, prm, pose, b, cx + te * ux, cy + te * uy, cz + te * uz)
-        if fe < min(f1, f2):
-            t, f1, f2 = te, fe, fe
+    fl, gx, gy, gz = _sd_point(kind, prm, pose, b, cx + lo * ux, cy + lo * uy, cz + lo * uz)
+    dl = gx * ux + gy * uy + gz * uz
+    fh, gx, gy, gz = _sd_point(kind, prm, pose, b, cx + hi * ux, cy + hi * uy, cz + hi * uz)
+    dh = gx * ux + gy * uy + gz * uz
+    if dl >= 0.0:  # a subgradient >= 0 at the low end: the minimum is there
+        t = lo
+    elif dh <= 0.0:
+        t = hi
+    else:
+        t, best = (lo, fl) if fl <= fh else (hi, fh)
+        sl, sh = dl, dh  # the step's (Illinois-scaled) slopes; dl, dh stay true for the bound
+        side, stalls = 0, 0
+        for _ in range(100):
+            tc = (fh - fl + dl * lo - dh * hi) / (dl - dh)
+            bound = fl + dl * (tc - lo)
+            if best - bound <= LINE_TOL:
+                break
+            if bound - r >= stop_above:
+                return (bound - r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            width = hi - lo
+            x = 0.5 * (lo + hi) if stalls >= 2 else lo - sl * width / (sh - sl)
+            x = min(max(x, lo + 1e-6 * width), hi - 1e-6 * width)
+            f, gx, gy, gz = _sd_point(kind, prm, pose, b, cx + x * ux, cy + x * uy, cz + x * uz)
+            d = gx * ux + gy * uy + gz * uz
+            if f < best:
+                t, best = x, f
+            if d < 0.0:
+                lo, fl, dl, sl = x, f, d, d
+                if side == -1:
+                    sh *= 0.5
+                side = -1
+            elif d > 0.0:
+                hi, fh, dh, sh = x, f, d, d
+                if side == 1:
+                    sl *= 0.5
+                side = 1
+            else:  # a zero subgradient: the minimum
+                t = x
+                break
+            stalls = stalls + 1 if hi - lo > 0.5 * width else 0
+            if hi - lo <= LINE_TOL:
+                break
     px, py, pz = cx + t * ux, cy + t * uy, cz + t * uz
     s, gx, gy, gz = _sd_point(kind, prm, pose, b, px, py, pz)
-    r = prm[a, 0]
     nx, ny, nz = -gx, -gy, -gz
     return (s - r, px + r * nx, py + r * ny, pz + r * nz, px + s * nx, py + s * ny, pz + s * nz, nx, ny, nz)
 
@@ -158,7 +183,7 @@ def pair(kind, prm, pose, a, b, stop_above):
     elif ka == CAPSULE and kb == CAPSULE:
         out = _capsule_capsule(prm, pose, a, b)
     elif ka == CAPSULE:
-        out = _capsule_vs(kind, prm, pose, a, b)
+        out = _capsule_vs(kind, prm, pose, a, b, stop_above)
     else:
         out = _by_gjk(kind, prm, pose, a, b, stop_above)
     if swap:

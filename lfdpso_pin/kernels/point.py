@@ -167,9 +167,3 @@ def _sd_point(kind, prm, pose, s, x, y, z):
         d, gx, gy, gz = _sd_cone(prm[s, 0], prm[s, 1], lx, ly, lz)
     wx, wy, wz = _rotate(pose, s, gx, gy, gz)
     return d, wx, wy, wz
-
-
-@njit(cache=True, error_model="numpy")
-def _sd_value(kind, prm, pose, s, x, y, z):
-    """:func:`_sd_point`'s value alone (the line search's objective)."""
-    return _sd_point(kind, prm, pose, s, x, y, z)[0]

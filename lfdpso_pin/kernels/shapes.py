@@ -8,7 +8,7 @@ none, and a scene that holds one keeps Coal's path (:func:`shape_of` returns Non
 
 Every pair of these kinds has a kernel (:data:`PAIRS`): a sphere against every kind (exact: the signed
 distance of its centre, minus its radius); two capsules (the closest points of their segments, exact);
-a capsule against a box, a cylinder or a cone (a golden-section search on the capsule's axis, within
+a capsule against a box, a cylinder or a cone (a 1-D convex search on the capsule's axis, within
 ``pairs.LINE_TOL`` when apart); cylinders, boxes and cones among themselves by GJK (within
 ``gjk.GJK_TOL`` when apart; :data:`GJK_PAIRS`): where those overlap the kernel gives no depth (NaN),
 and Coal's EPA gives it.
