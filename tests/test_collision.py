@@ -241,12 +241,22 @@ def test_penetration_equals_brute_force(name, arm, panda):
         Capsule([0.1, 0.0, -0.1], [0.1, 0.0, 0.1], 0.02),
         Sphere([0.0045, 0.0085, 0.0], 0.001),
     ]  # at the base (a static link)
-    scene = CollisionScene(robot, obstacles, r_safe=r_safe)
+    # Coal's path (the broad phase, then exact distances) reproduces the brute-force loop to the bit.
+    scene = CollisionScene(robot, obstacles, r_safe=r_safe, kernels=False)
     ref_d = _brute_distances(scene, Q)
     ref = np.maximum(r_safe - ref_d, 0.0)
     pen = scene.penetration(Q)
     np.testing.assert_allclose(pen, ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(scene.distances(Q), ref_d, rtol=0, atol=1e-12)
+    # The compiled path: Coal's value to its GJK tolerance where the arm is clear (the box and the
+    # capsule are GJK pairs in Coal), a penalty wherever Coal sees one (the depths differ where a
+    # fused capsule or a line search measures them; tests/test_kernels.py).
+    compiled = CollisionScene(robot, obstacles, r_safe=r_safe)
+    assert compiled.compiled is not None
+    pen_k = compiled.penetration(Q)
+    clear = ref_d >= 0.0
+    np.testing.assert_allclose(pen_k[clear], ref[clear], rtol=0, atol=2e-6)
+    assert np.all(pen_k[ref > 2e-6] > 0) and np.all(ref[pen_k > 2e-6] > 0)
     # Pinocchio's default (warm-started) loop agrees to Coal's tolerance.
     np.testing.assert_allclose(
         pen, np.maximum(r_safe - _brute_distances(scene, Q, warm_start=True), 0.0), rtol=0, atol=2e-6
@@ -298,7 +308,7 @@ def test_penetration_gradient_distance_bounds_never_drop_a_pair(name, arm, panda
         Cylinder([0.3 * scale, -0.4 * scale, 0.6 * scale], 0.1 * scale, 0.4 * scale),
     ]
     margin = 0.004
-    scene = CollisionScene(robot, obstacles, r_safe=0.001)
+    scene = CollisionScene(robot, obstacles, r_safe=0.001, kernels=False)  # the bounds are Coal's path's
     skipped = 0
     # Steps from far below to far above the bounds' slack, some rows moved alone.
     for step in (0.0, 1e-5, 1e-4, 1e-3, 1e-4, 3e-2, 0.0, 1e-5, 0.3, 1e-4):
@@ -307,7 +317,7 @@ def test_penetration_gradient_distance_bounds_never_drop_a_pair(name, arm, panda
         skipped += 0 if need is None else int((~need).sum())
         pen, grad = scene.penetration_gradient(Q, margin)
         np.testing.assert_allclose(pen, np.maximum(margin - _brute_distances(scene, Q), 0.0), rtol=0, atol=1e-12)
-        fresh = CollisionScene(robot, obstacles, r_safe=0.001).penetration_gradient(Q, margin)
+        fresh = CollisionScene(robot, obstacles, r_safe=0.001, kernels=False).penetration_gradient(Q, margin)
         np.testing.assert_array_equal(pen, fresh[0])
         np.testing.assert_array_equal(grad, fresh[1])
         assert (pen > 0).any() and (pen == 0).any()

@@ -64,23 +64,37 @@ def _obstacles_near_the_arm(robot, q, rng, kind="sphere+box"):
     ]
 
 
+@pytest.mark.parametrize("kernels", [False, True], ids=["coal", "compiled"])
 @pytest.mark.parametrize(
     "name, kind",
     [("paper-arm", "sphere+box"), ("ur5", "sphere+box"), ("panda", "sphere+box"), ("panda", "cylinder")],
 )
-def test_penetration_gradient_matches_finite_differences(name, kind):
+def test_penetration_gradient_matches_finite_differences(name, kind, kernels):
+    """Coal's path against differences of Coal's distances; the compiled path (where the scene has one)
+    against differences of its own penetration, which is Coal's distance wherever the arm is clear."""
     robot = load_robot(name)
     rng = np.random.default_rng(3)
     margin = 0.05
     tested = penetrating = 0
     for _ in range(12):
         q = rng.uniform(robot.lower, robot.upper)
-        scene = CollisionScene(robot, _obstacles_near_the_arm(robot, q, rng, kind), r_safe=0.01)
+        scene = CollisionScene(robot, _obstacles_near_the_arm(robot, q, rng, kind), r_safe=0.01, kernels=kernels)
+        assert (scene.compiled is not None) == (kernels and name != "ur5")  # the UR5's links are hulls
         pen, grad = scene.penetration_gradient(q, margin)
         assert pen.shape == (2,) and grad.shape == (2, robot.model.nv)
         # the penetration itself is max(0, margin - exact distance)
-        np.testing.assert_allclose(pen, np.maximum(margin - scene.distances(q), 0.0), rtol=0, atol=1e-12)
-        d = scene.distances
+        ref = np.maximum(margin - scene.distances(q), 0.0)
+        if scene.compiled is None:
+            np.testing.assert_allclose(pen, ref, rtol=0, atol=1e-12)
+            d = scene.distances
+        else:  # Coal's where the arm is clear, a penalty wherever Coal has one
+            clear = scene.distances(q) >= 0
+            np.testing.assert_allclose(pen[clear], ref[clear], rtol=0, atol=2e-6)
+            assert np.all((pen > 0) == (ref > 0))
+
+            def d(x, scene=scene):
+                return margin - scene.penetration_gradient(x, margin)[0]
+
         for o in np.flatnonzero(pen > 0):
 
             def f(x, o=o, d=d):

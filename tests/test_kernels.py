@@ -84,10 +84,14 @@ def _pairs(compiled, rng, ka, kb, n, spread=0.2):
 
 
 def _witness_consistent(out):
-    """p_b - p_a = d n, with n a unit vector."""
+    """p_b - p_a = d n, with n a unit vector (apart; in penetration a capsule's normal on a ridge is the
+    mixture of two faces', shorter: then along it)."""
     d, pa, pb, n = out[:, 0], out[:, 1:4], out[:, 4:7], out[:, 7:10]
-    assert np.allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
-    assert np.allclose(pb - pa, d[:, None] * n, atol=1e-9)
+    length = np.linalg.norm(n, axis=1)
+    assert np.allclose(length[d >= 0], 1.0, atol=1e-12) and np.all(length <= 1 + 1e-12)
+    apart = d >= 0
+    assert np.allclose((pb - pa)[apart], d[apart, None] * n[apart], atol=1e-9)
+    assert np.allclose(np.linalg.norm(pb - pa, axis=1), np.abs(d), atol=1e-9)
 
 
 # ------------------------------------------------------------------ pairs against Coal

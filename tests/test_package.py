@@ -42,7 +42,7 @@ MODULE_LAYERS = {
         {"inside"},
         {"ik"},
         {"robot", "obstacles", "goals"},
-        {"broad_phase"},
+        {"broad_phase", "compiled_path"},
         {"path_check"},
         {"collision", "moveit"},
         {"scene"},

@@ -20,7 +20,9 @@ Layout (built by :mod:`lfdpso_pin.kernels.shapes` and :mod:`lfdpso_pin.kernels.k
   the minimum over them (an obstacle's distance is the minimum over the links).
 
 Signed distances are Coal's convention: negative inside, the normal ``n`` unit from the first shape to
-the second, witness points ``p_a`` on the first and ``p_b`` on the second with ``p_b - p_a = d n``. The
+the second, witness points ``p_a`` on the first and ``p_b`` on the second with ``p_b - p_a = d n``.
+(One exception: a capsule whose axis's deepest point in a box, cylinder or cone lies on a ridge between
+two faces gets the mixture of the faces' normals, the gradient of that depth, shorter than 1.) The
 gradient of a group's penetration ``max(0, margin - d)`` is ``-dd/dq = n^T (J_a(p_a) - J_b(p_b))``, with
 ``J(p)`` the world-frame Jacobian of the material point at ``p`` (columns ``a_i x (p - o_i)`` of the
 revolute joints that carry it, ``a_i`` of the prismatic ones).

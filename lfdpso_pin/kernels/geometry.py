@@ -16,8 +16,11 @@ shapes, the FK and the Jacobians with Pinocchio's.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +35,38 @@ _MODULE = None
 compile_seconds: float | None = None
 
 
+#: The modules of compiled code (and the constants they read), in the cache key.
+_JIT_SOURCES = ("shapes.py", "point.py", "gjk.py", "pairs.py", "compiled.py")
+
+
+def _cache_dir() -> str:
+    """Where numba caches the kernels: a folder named by a hash of their sources.
+
+    numba keys a function's cache on its own file's time stamp only, so an entry point compiled with an
+    older version of a helper in another file would be loaded stale; one folder per version of all the
+    sources rules that out. Inside ``NUMBA_CACHE_DIR`` when it is set, else next to the sources (numba's
+    own default) when that is writable, else in numba's per-user cache folder.
+    """
+    import numba
+    from numba.misc.appdirs import AppDirs
+
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in _JIT_SOURCES:
+        digest.update((here / name).read_bytes())
+    tag = f"lfdpso_pin-kernels-{digest.hexdigest()[:16]}"
+    if numba.config.CACHE_DIR:
+        return os.path.join(numba.config.CACHE_DIR, tag)
+    tree = here / "__pycache__" / tag
+    try:
+        tree.mkdir(parents=True, exist_ok=True)
+        if os.access(tree, os.W_OK):
+            return str(tree)
+    except OSError:
+        pass
+    return os.path.join(AppDirs(appname="numba", appauthor=False).user_cache_dir, tag)
+
+
 def _compiled():
     """The compiled module, imported (and its kernels compiled or loaded from the disk cache) on first use."""
     global _MODULE, compile_seconds
@@ -39,8 +74,16 @@ def _compiled():
         with _LOCK:
             if _MODULE is None:
                 t0 = time.process_time()
-                from . import compiled
+                import numba
 
+                # numba reads its cache folder when a function is decorated (at import): set ours for
+                # the kernels' import only, and give other numba users theirs back.
+                saved = numba.config.CACHE_DIR
+                numba.config.CACHE_DIR = _cache_dir()
+                try:
+                    from . import compiled
+                finally:
+                    numba.config.CACHE_DIR = saved
                 _compile_all(compiled)
                 compile_seconds = time.process_time() - t0
                 _MODULE = compiled

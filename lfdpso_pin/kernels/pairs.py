@@ -105,16 +105,18 @@ def _capsule_vs(kind, prm, pose, a, b, stop_above):
     tangents. Minus the radius that is the capsule's distance when apart; in penetration it is the depth
     of the deepest point of the axis, a lower bound of Coal's (EPA's) depth, which must move the whole
     capsule out (equal when one end dips into a face). Once that lower bound is at least
-    ``stop_above`` the search stops (the pair is not the closest; witness points zero).
+    ``stop_above`` the search stops (the pair is not the closest; witness points zero). In penetration
+    the returned normal is the depth's gradient direction, shorter than 1 on a ridge (see below).
     """
     hl, r = prm[a, 1], prm[a, 0]
     cx, cy, cz = pose[a, 9], pose[a, 10], pose[a, 11]
     ux, uy, uz = pose[a, 2], pose[a, 5], pose[a, 8]
     lo, hi = -hl, hl
-    fl, gx, gy, gz = _sd_point(kind, prm, pose, b, cx + lo * ux, cy + lo * uy, cz + lo * uz)
-    dl = gx * ux + gy * uy + gz * uz
-    fh, gx, gy, gz = _sd_point(kind, prm, pose, b, cx + hi * ux, cy + hi * uy, cz + hi * uz)
-    dh = gx * ux + gy * uy + gz * uz
+    fl, lx, ly, lz = _sd_point(kind, prm, pose, b, cx + lo * ux, cy + lo * uy, cz + lo * uz)
+    dl = lx * ux + ly * uy + lz * uz
+    fh, hx, hy, hz = _sd_point(kind, prm, pose, b, cx + hi * ux, cy + hi * uy, cz + hi * uz)
+    dh = hx * ux + hy * uy + hz * uz
+    bracket = dl < 0.0 < dh
     if dl >= 0.0:  # a subgradient >= 0 at the low end: the minimum is there
         t = lo
     elif dh <= 0.0:
@@ -138,17 +140,17 @@ def _capsule_vs(kind, prm, pose, a, b, stop_above):
             if f < best:
                 t, best = x, f
             if d < 0.0:
-                lo, fl, dl, sl = x, f, d, d
+                lo, fl, dl, sl, lx, ly, lz = x, f, d, d, gx, gy, gz
                 if side == -1:
                     sh *= 0.5
                 side = -1
             elif d > 0.0:
-                hi, fh, dh, sh = x, f, d, d
+                hi, fh, dh, sh, hx, hy, hz = x, f, d, d, gx, gy, gz
                 if side == 1:
                     sl *= 0.5
                 side = 1
             else:  # a zero subgradient: the minimum
-                t = x
+                t, bracket = x, False
                 break
             stalls = stalls + 1 if hi - lo > 0.5 * width else 0
             if hi - lo <= LINE_TOL:
@@ -156,6 +158,23 @@ def _capsule_vs(kind, prm, pose, a, b, stop_above):
     px, py, pz = cx + t * ux, cy + t * uy, cz + t * uz
     s, gx, gy, gz = _sd_point(kind, prm, pose, b, px, py, pz)
     nx, ny, nz = -gx, -gy, -gz
+    if bracket and s < 0.0:
+        # Inside, sd is a maximum of pieces and the axis's deepest point may sit on a ridge between two
+        # (slopes dl < 0 < dh): there the depth moves with the weights that keep the slope zero,
+        # w dl + (1 - w) dh = 0, so its gradient is the mixture of the two pieces' (a vector shorter
+        # than 1: the ridge point slides along the axis). Where f is smooth the two ends agree anyway.
+        # The witness points sit on the ridge (where the tangents cross) along the mixture, so that the
+        # point Jacobian at them gives exactly that gradient.
+        w = dh / (dh - dl)
+        mx, my, mz = -(w * lx + (1.0 - w) * hx), -(w * ly + (1.0 - w) * hy), -(w * lz + (1.0 - w) * hz)
+        m = math.sqrt(mx * mx + my * my + mz * mz)
+        tc = min(max((fh - fl + dl * lo - dh * hi) / (dl - dh), lo), hi)
+        px, py, pz = cx + tc * ux, cy + tc * uy, cz + tc * uz
+        if m > 1e-9:
+            ex, ey, ez = mx / m, my / m, mz / m
+        else:  # opposite faces balance (an axis through a slab): no direction moves the depth
+            ex, ey, ez = nx, ny, nz
+        return (s - r, px + r * ex, py + r * ey, pz + r * ez, px + s * ex, py + s * ey, pz + s * ez, mx, my, mz)
     return (s - r, px + r * nx, py + r * ny, pz + r * nz, px + s * nx, py + s * ny, pz + s * nz, nx, ny, nz)
 
 

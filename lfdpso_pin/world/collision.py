@@ -25,6 +25,7 @@ private ``_path_check``. Every method is :class:`CollisionScene`'s.
 
 from __future__ import annotations
 
+import copy
 import threading
 import warnings
 
@@ -35,6 +36,7 @@ import pinocchio as pin
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
 from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start, _pair_data
+from .compiled_path import CompiledPath, kernels_by_default
 from .obstacles import (
     Box,
     Capsule,
@@ -97,6 +99,12 @@ class CollisionScene(BroadPhase, PathChecks):
         Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
         hulls (~100x faster distances than against the meshes); ``True`` keeps the meshes (exact surfaces,
         about 2 ms per configuration on a UR5).
+    kernels : bool, optional
+        Run :meth:`penetration` and :meth:`penetration_gradient` (the fitness's queries) in the compiled
+        kernels of :mod:`lfdpso_pin.kernels` when the robot and every obstacle are primitives (see
+        :mod:`lfdpso_pin.world.compiled_path`); the verdicts (``distances``, ``in_collision``,
+        ``path_clear``, ``check_path``) are Coal's either way. Default: on, unless the environment has
+        ``LFDPSO_PIN_KERNELS=0``.
 
     Attributes
     ----------
@@ -108,6 +116,8 @@ class CollisionScene(BroadPhase, PathChecks):
     obstacles : list of obstacle objects
     pairs_by_obstacle : list of list of int
         Collision-pair indices of every obstacle.
+    compiled : CompiledPath or None
+        The compiled path of the fitness's queries, None when the scene keeps Coal for them.
 
     Notes
     -----
@@ -117,7 +127,14 @@ class CollisionScene(BroadPhase, PathChecks):
     """
 
     def __init__(
-        self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None, keep_meshes: bool = False
+        self,
+        robot,
+        obstacles,
+        *,
+        r_safe: float = 0.001,
+        nthreads: int | None = None,
+        keep_meshes: bool = False,
+        kernels: bool | None = None,
     ):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
@@ -195,6 +212,18 @@ class CollisionScene(BroadPhase, PathChecks):
                     self._support_columns[j, iv : iv + nv] = 1.0
         self._reach = None
         self._reach_error: LfdPsoError | None = None
+        kernels = kernels_by_default() if kernels is None else bool(kernels)
+        self.compiled = CompiledPath.build(self) if kernels else None
+
+    def coal_only(self) -> CollisionScene:
+        """This scene with Coal for every query (no compiled path): it shares this scene's Coal objects
+        and lock (a repair polish checks a plan the kernels passed with Coal's own distances)."""
+        if self.compiled is None:
+            return self
+        other = copy.copy(self)
+        other.compiled = None
+        other._dist_ref = None  # the distance bounds of penetration_gradient are per scene object
+        return other
 
     # ------------------------------------------------------------------ setup helpers
     @staticmethod
@@ -490,7 +519,9 @@ class CollisionScene(BroadPhase, PathChecks):
         yes/no test and its distance. Links on the universe joint (a fixed base) are measured
         once, exactly, at construction; one within the margin flags every configuration for
         that obstacle. The result equals the brute-force loop over every configuration
-        (checked in ``tests/test_collision.py``).
+        (checked in ``tests/test_collision.py``). With a :attr:`compiled` path the whole batch runs in
+        the compiled kernels instead (same values where they are analytic; see
+        :mod:`lfdpso_pin.world.compiled_path`).
 
         Parameters
         ----------
@@ -503,6 +534,8 @@ class CollisionScene(BroadPhase, PathChecks):
             ``scene.penetration(P[:, 1:-1]).sum(axis=(1, 2))``.
         """
         Qb, lead = self._as_batch(Q)
+        if self.compiled is not None:
+            return self.compiled.penetration(Qb).reshape(*lead, self.n_obstacles)
         out = np.zeros((Qb.shape[0], self.n_obstacles))
         flags = self._near(Qb)
         for o in range(self.n_obstacles):
@@ -530,7 +563,9 @@ class CollisionScene(BroadPhase, PathChecks):
         (a Verlet list, see :meth:`_bounded_pairs`; a polish's line search moves little), or,
         without a :attr:`reach`, those the broad phase flags, as in :meth:`penetration`. Either
         way the result is that of an exact distance for every pair: the same, bit for bit,
-        whatever was computed before.
+        whatever was computed before. With a :attr:`compiled` path the whole batch runs in the
+        compiled kernels (the witness point and normal of the closest pair, the Jacobian from the
+        kernels' own FK), and Coal answers only the entries they give no value for.
 
         Parameters
         ----------
@@ -547,6 +582,14 @@ class CollisionScene(BroadPhase, PathChecks):
         """
         Qb, lead = self._as_batch(Q)
         margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        if self.compiled is not None:
+            pen, grad = self.compiled.penetration_gradient(Qb, margin)
+        else:
+            pen, grad = self._coal_penetration_gradient(Qb, margin)
+        return pen.reshape(*lead, self.n_obstacles), grad.reshape(*lead, self.n_obstacles, self.model.nv)
+
+    def _coal_penetration_gradient(self, Qb: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`penetration_gradient` by Coal, on configurations (B, nq): (B, O) and (B, O, nv)."""
         B, n_obs = Qb.shape[0], self.n_obstacles
         pen = np.zeros((B, n_obs))
         grad = np.zeros((B, n_obs, self.model.nv))
@@ -642,7 +685,7 @@ class CollisionScene(BroadPhase, PathChecks):
             g = np.einsum("kiv,ki->kv", J[:, :3], n) + np.einsum("kiv,ki->kv", J[:, 3:], pxn)  # = -dd/dq
             bi, oi = np.array(where).T
             grad[bi, oi] = g
-        return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
+        return pen, grad
 
     def __repr__(self) -> str:
         kinds = ", ".join(type(o).__name__ for o in self.obstacles) or "none"
