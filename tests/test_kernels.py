@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.kernels import CompiledGeometry, geometry, pair_supported, shape_of
 from lfdpso_pin.kernels.shapes import BOX, CAPSULE, CONE, CYLINDER, SPHERE, placement_row
 from lfdpso_pin.robot import load_robot
@@ -418,3 +419,42 @@ def test_import_does_not_load_numba():
     code = "import sys, lfdpso_pin; from lfdpso_pin import kernels; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+# ------------------------------------------------------------------ the planner on the kernels
+def test_plans_on_the_kernels_are_deterministic_and_match_coals(arm, mpg, monkeypatch):
+    from lfdpso_pin import LfdPsoPlanner
+    from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    assert planner.scene.compiled is not None
+    a, b = planner.plan(PAPER_QUERY, seed=0), planner.plan(PAPER_QUERY, seed=0)
+    assert a.success and a.report["fitness_distances"] == "compiled" and a.report["coal_repairs"] == 0
+    np.testing.assert_array_equal(a.q, b.q)
+    monkeypatch.setenv("LFDPSO_PIN_KERNELS", "0")
+    coal_planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    assert coal_planner.scene.compiled is None
+    c = coal_planner.plan(PAPER_QUERY, seed=0)
+    assert c.success and c.report["fitness_distances"] == "coal"
+    assert a.report["fitness_final"] == pytest.approx(c.report["fitness_final"], rel=0.05)
+    monkeypatch.setenv("LFDPSO_PIN_KERNELS", "yes")
+    with pytest.raises(LfdPsoError, match="LFDPSO_PIN_KERNELS must be 0 or 1"):
+        LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+
+
+def test_coal_repairs_a_plan_the_kernels_pass(arm, mpg, monkeypatch):
+    """Kernels that see the obstacles 3 mm thinner than Coal does (a stand-in for any disagreement): the
+    polished plan is in contact by Coal's verdict, Coal sees the penetration the kernels miss, and the
+    Coal polish makes it clear; the report counts the repair."""
+    from lfdpso_pin import LfdPsoPlanner
+    from lfdpso_pin.paper import PAPER_OBSTACLES, PAPER_QUERY
+
+    planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
+    g = planner.scene.compiled.geometry
+    pen, pen_grad = g.penetration, g.penetration_gradient
+    monkeypatch.setattr(g, "penetration", lambda Q, m: pen(Q, m - 0.003))
+    monkeypatch.setattr(g, "penetration_gradient", lambda Q, m: pen_grad(Q, m - 0.003))
+    plan = planner.plan(PAPER_QUERY, seed=0)
+    repair = [s for s in plan.report["stages"] if s["stage"] == "coal-repair"]
+    assert plan.report["coal_repairs"] == 1 and repair[0]["clear"]
+    assert plan.success and plan.collision_free

@@ -733,6 +733,18 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
         else:
             clear, plan = verdict(P_mod, f_best, history)
             if result_stage == "polish" and not clear:
+                # Coal judges what the compiled fitness optimized: where they disagree, Coal's polish repairs it.
+                fixed = self._coal_repair(prob, P_mod)
+                if fixed is not None:
+                    pol, pmod, dt = fixed
+                    ok = pol.accepted and verdict(pmod.decode(pol.x), pol.fun, history)[0]
+                    repair = dict(n_evaluations=int(pol.n_evaluations), time_s=dt, clear=bool(ok))
+                    stages.append(dict(stage="coal-repair", **repair, fitness=float(pol.fun)))
+                    n_evals += pol.n_evaluations
+                    if ok:
+                        P_mod, f_best, clear, plan = pmod.decode(pol.x), pol.fun, True, None
+                        history = np.append(history, pol.fun)
+            if result_stage == "polish" and not clear:
                 clear, fallback = verdict(*swarm_choice[:2], swarm_choice[3])
                 if clear:
                     # The polish only sees waypoints and midpoints; if the exact check (sub-steps) fails
@@ -764,6 +776,10 @@ class LfdPsoPlanner(PlannerStages, PlanReports):
             result_stage=result_stage,
             lfd_clear=bool(lfd_clear),
             polish=self.polish or "off",
+            # The fitness's distances: compiled kernels (Coal judges the plan either way), and how often
+            # Coal disagreed with them on this plan and a Coal polish ran (stage "coal-repair").
+            fitness_distances="compiled" if self.scene is not None and self.scene.compiled is not None else "coal",
+            coal_repairs=sum(s_["stage"] == "coal-repair" for s_ in stages),
             optimizer_time_s=sum(s_["time_s"] for s_ in stages if s_["stage"] != "lfd"),
         )
         plan.report["wall_time_s"] = time.perf_counter() - t_start

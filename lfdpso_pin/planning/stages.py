@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from ..optimize.fitness import RawModification
+from ..optimize.fitness import ArmObstacles, Fitness, RawModification
 from ..optimize.polish import polish as _polish
 from ..optimize.search import SearchProblem, global_search
 from ..optimize.swarm import OptimizeResult
@@ -34,10 +34,59 @@ SEARCH_RESERVE = 0.25
 #: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
 #: scene between them than the LfD's neighbourhood does.
 SEARCH_BUFFER = 0.005
+#: L-BFGS-B iterations of the Coal repair polish (see PlannerStages._coal_repair).
+REPAIR_ITERATIONS = 20
 
 
 class PlannerStages:
     """Mixin of :class:`~lfdpso_pin.planner.LfdPsoPlanner`: the polish stage and the global search."""
+
+    def _coal_repair(self, prob, P_mod):
+        """A short polish on Coal's own distances of a plan the compiled fitness passed and Coal does not.
+
+        The compiled kernels (``scene.compiled``) run the fitness; Coal judges the plan. The two agree to
+        1e-6 m and on the sign, so they can only disagree within that of the margin. When Coal sees a
+        penetration within R_safe at a waypoint or a segment midpoint of the plan (what the polish sees)
+        where the kernels see none, the raw waypoints are polished again for at most
+        ``REPAIR_ITERATIONS`` L-BFGS-B iterations on the same fitness with Coal's distances.
+
+        Returns
+        -------
+        None when the kernels and Coal agree there (nothing to repair), else ``(result, modification,
+        seconds)`` of the polish (:func:`polish.polish`).
+        """
+        scene = self.scene
+        if scene is None or scene.compiled is None or self.space != "joint":
+            return None
+        t0 = time.perf_counter()
+        P = np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
+        pts = np.concatenate([P[1:-1], 0.5 * (P[:-1] + P[1:])])
+        coal_scene = scene.coal_only()
+        if not (coal_scene.penetration(pts) > 0.0).any() or (scene.penetration(pts) > 0.0).any():
+            return None
+        terms = [
+            ArmObstacles(
+                coal_scene, penalty=t.penalty, weight=t.weight, length_unit=t.length_unit, name=t.name, margin=t.margin
+            )
+            if isinstance(t, ArmObstacles) and t.scene is scene
+            else t
+            for t in prob.fitness.terms
+        ]
+        mod = RawModification(*prob.P_lfd.shape)
+        inner = prob.P_lfd[1:-1]
+        bounds = ((self.robot.lower - inner).ravel(), (self.robot.upper - inner).ravel())
+        pol = _polish(
+            Fitness(terms),
+            prob.P_lfd,
+            mod,
+            mod.fit(P_mod),
+            method="lbfgsb",
+            bounds=bounds,
+            buffer=self.polish_buffer,
+            max_iter=REPAIR_ITERATIONS,
+            smooth=1e-3,
+        )
+        return pol, mod, time.perf_counter() - t0
 
     def _global_search(self, prob, history, n_evals, opt, seed, t_start, only=None, skip=()):
         """The global search (:func:`search.global_search`, its ``only`` and ``skip`` stages) on this plan's
