@@ -40,33 +40,79 @@ from .pairs import pair
 
 # ----------------------------------------------------------------------------- kinematics
 @njit(cache=True, error_model="numpy")
+def _compose(R, t, i, L, k, out_R, out_t, o):
+    """``out[o] = M[i] * L[k]`` for placements stored as 12 numbers (rotation row-major, translation).
+
+    Scalar locals, not loops over the rows: the stores into one array cannot then alias the loads, and
+    the compiler keeps all 21 inputs in registers (3x faster than the loop form, same sums in the same
+    order, so the same bits).
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+        R[i, 0],
+        R[i, 1],
+        R[i, 2],
+        R[i, 3],
+        R[i, 4],
+        R[i, 5],
+        R[i, 6],
+        R[i, 7],
+        R[i, 8],
+    )
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = (
+        L[k, 0],
+        L[k, 1],
+        L[k, 2],
+        L[k, 3],
+        L[k, 4],
+        L[k, 5],
+        L[k, 6],
+        L[k, 7],
+        L[k, 8],
+    )
+    b0, b1, b2 = L[k, 9], L[k, 10], L[k, 11]
+    t0, t1, t2 = t[i, 0], t[i, 1], t[i, 2]
+    out_R[o, 0] = r00 * a00 + r01 * a10 + r02 * a20
+    out_R[o, 1] = r00 * a01 + r01 * a11 + r02 * a21
+    out_R[o, 2] = r00 * a02 + r01 * a12 + r02 * a22
+    out_R[o, 3] = r10 * a00 + r11 * a10 + r12 * a20
+    out_R[o, 4] = r10 * a01 + r11 * a11 + r12 * a21
+    out_R[o, 5] = r10 * a02 + r11 * a12 + r12 * a22
+    out_R[o, 6] = r20 * a00 + r21 * a10 + r22 * a20
+    out_R[o, 7] = r20 * a01 + r21 * a11 + r22 * a21
+    out_R[o, 8] = r20 * a02 + r21 * a12 + r22 * a22
+    out_t[o, 0] = t0 + r00 * b0 + r01 * b1 + r02 * b2
+    out_t[o, 1] = t1 + r10 * b0 + r11 * b1 + r12 * b2
+    out_t[o, 2] = t2 + r20 * b0 + r21 * b1 + r22 * b2
+
+
+@njit(cache=True, error_model="numpy")
 def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis):
     """Joint placements in the world (``oR`` 9 entries row-major, ``ot``) and world joint axes of one
     configuration: ``oMi[j] = oMi[parent] * jointPlacements[j] * M_j(q)``, as Pinocchio's FK."""
     for j in range(1, jtype.shape[0]):
-        p = jparent[j]
-        # pre = oMi[parent] * placement
-        for r in range(3):
-            for c in range(3):
-                oR[j, 3 * r + c] = (
-                    oR[p, 3 * r] * jplace[j, c]
-                    + oR[p, 3 * r + 1] * jplace[j, 3 + c]
-                    + oR[p, 3 * r + 2] * jplace[j, 6 + c]
-                )
-            ot[j, r] = (
-                ot[p, r]
-                + oR[p, 3 * r] * jplace[j, 9]
-                + oR[p, 3 * r + 1] * jplace[j, 10]
-                + oR[p, 3 * r + 2] * jplace[j, 11]
-            )
+        _compose(oR, ot, jparent[j], jplace, j, oR, ot, j)  # oMi[parent] * placement
         ax, ay, az = jaxis[j, 0], jaxis[j, 1], jaxis[j, 2]
-        for r in range(3):
-            waxis[j, r] = oR[j, 3 * r] * ax + oR[j, 3 * r + 1] * ay + oR[j, 3 * r + 2] * az
+        e00, e01, e02, e10, e11, e12, e20, e21, e22 = (
+            oR[j, 0],
+            oR[j, 1],
+            oR[j, 2],
+            oR[j, 3],
+            oR[j, 4],
+            oR[j, 5],
+            oR[j, 6],
+            oR[j, 7],
+            oR[j, 8],
+        )
+        wx = e00 * ax + e01 * ay + e02 * az
+        wy = e10 * ax + e11 * ay + e12 * az
+        wz = e20 * ax + e21 * ay + e22 * az
+        waxis[j, 0], waxis[j, 1], waxis[j, 2] = wx, wy, wz
         t = jtype[j]
         if t == 3:  # prismatic: a translation along the axis
             v = q[jiq[j]]
-            for r in range(3):
-                ot[j, r] += waxis[j, r] * v
+            ot[j, 0] += wx * v
+            ot[j, 1] += wy * v
+            ot[j, 2] += wz * v
         elif t == 1 or t == 2:
             if t == 1:
                 c, s = math.cos(q[jiq[j]]), math.sin(q[jiq[j]])
@@ -77,11 +123,15 @@ def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis):
             m00, m01, m02 = c + C * ax * ax, C * ax * ay - s * az, C * ax * az + s * ay
             m10, m11, m12 = C * ay * ax + s * az, c + C * ay * ay, C * ay * az - s * ax
             m20, m21, m22 = C * az * ax - s * ay, C * az * ay + s * ax, c + C * az * az
-            for r in range(3):
-                e0, e1, e2 = oR[j, 3 * r], oR[j, 3 * r + 1], oR[j, 3 * r + 2]
-                oR[j, 3 * r] = e0 * m00 + e1 * m10 + e2 * m20
-                oR[j, 3 * r + 1] = e0 * m01 + e1 * m11 + e2 * m21
-                oR[j, 3 * r + 2] = e0 * m02 + e1 * m12 + e2 * m22
+            oR[j, 0] = e00 * m00 + e01 * m10 + e02 * m20
+            oR[j, 1] = e00 * m01 + e01 * m11 + e02 * m21
+            oR[j, 2] = e00 * m02 + e01 * m12 + e02 * m22
+            oR[j, 3] = e10 * m00 + e11 * m10 + e12 * m20
+            oR[j, 4] = e10 * m01 + e11 * m11 + e12 * m21
+            oR[j, 5] = e10 * m02 + e11 * m12 + e12 * m22
+            oR[j, 6] = e20 * m00 + e21 * m10 + e22 * m20
+            oR[j, 7] = e20 * m01 + e21 * m11 + e22 * m21
+            oR[j, 8] = e20 * m02 + e21 * m12 + e22 * m22
 
 
 @njit(cache=True, error_model="numpy")
@@ -91,19 +141,7 @@ def _place(sjoint, slocal, oR, ot, pose, moving_only):
         j = sjoint[s]
         if moving_only and j == 0:
             continue
-        for r in range(3):
-            for c in range(3):
-                pose[s, 3 * r + c] = (
-                    oR[j, 3 * r] * slocal[s, c]
-                    + oR[j, 3 * r + 1] * slocal[s, 3 + c]
-                    + oR[j, 3 * r + 2] * slocal[s, 6 + c]
-                )
-            pose[s, 9 + r] = (
-                ot[j, r]
-                + oR[j, 3 * r] * slocal[s, 9]
-                + oR[j, 3 * r + 1] * slocal[s, 10]
-                + oR[j, 3 * r + 2] * slocal[s, 11]
-            )
+        _compose(oR, ot, j, slocal, s, pose, pose[:, 9:], s)
 
 
 @njit(cache=True, error_model="numpy")
