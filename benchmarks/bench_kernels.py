@@ -18,9 +18,15 @@ FK: the kernel's (numba, from ``model.jointPlacements``) against Pinocchio's ``f
 ``updateGeometryPlacements`` called per configuration from Python, which a kernel fed with Pinocchio's
 frames would need. Compile time: a fresh process with an empty numba cache, and one with the cache.
 
+Plans: ``LfdPsoPlanner`` at its defaults on ``bench_planners``' scenes (``harness.make_scenes``, seed 0),
+with the fitness's distances compiled (the default) and with Coal's (``LFDPSO_PIN_KERNELS=0``), in one
+process, alternating scene by scene so that both see the same load: median CPU time per plan
+(``time.process_time`` around ``plan()``), median final fitness, plans clear by their own exact check,
+and Coal repairs.
+
 Usage::
 
-    python benchmarks/bench_kernels.py [--quick] [--out results/bench]
+    python benchmarks/bench_kernels.py [--quick] [--out results/bench] [--no-plans]
 """
 
 from __future__ import annotations
@@ -278,6 +284,76 @@ def fk_rows(quick):
     return C.table(head, rows)
 
 
+def _plan_once(robot, mpg, sc, space, kernels):
+    import warnings
+
+    from lfdpso_pin import LfdPsoPlanner
+    from lfdpso_pin.errors import ExtrapolationWarning
+
+    os.environ["LFDPSO_PIN_KERNELS"] = "1" if kernels else "0"  # read when the planner builds its scene
+    try:
+        planner = LfdPsoPlanner(robot, mpg, sc.obstacles, space=space, r_safe=sc.r_safe)
+    finally:
+        os.environ.pop("LFDPSO_PIN_KERNELS")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        cpu, plan = C.clock(lambda: planner.plan(sc.query, seed=0))[1:]
+    rep = plan.report
+    clear = plan.collision_free if space == "joint" else rep["ee_collision_free"]
+    return cpu, rep["fitness_final"], bool(clear), rep.get("coal_repairs", 0), rep.get("fitness_distances")
+
+
+def plan_rows(quick):
+    rows = []
+    n = 3 if quick else 20
+    for name, space in (("panda", "joint"), ("paper-arm", "joint"), ("paper-arm", "cartesian")):
+        robot, _, mpg = C.learned(name)
+        scenes = C.make_scenes(robot, mpg, n, 0)
+        res = {True: [], False: []}
+        for sc in scenes:
+            for kernels in (True, False):
+                res[kernels].append(_plan_once(robot, mpg, sc, space, kernels))
+        for kernels in (True, False):
+            r = res[kernels]
+            rows.append(
+                [
+                    name,
+                    space,
+                    "compiled" if kernels else "Coal",
+                    r[0][4] or "-",
+                    C.fmt(1000 * float(np.median([x[0] for x in r])), ".3g"),
+                    C.fmt(float(np.median([x[1] for x in r])), ".4g"),
+                    f"{sum(x[2] for x in r)}/{len(r)}",
+                    str(sum(x[3] for x in r)),
+                ]
+            )
+        ratio = [a[1] / b[1] for a, b in zip(res[True], res[False])]
+        rows.append(
+            [
+                name,
+                space,
+                "per-scene fitness ratio compiled / Coal",
+                "",
+                "",
+                C.fmt(float(np.median(ratio)), ".4f") + f" (worst {max(ratio):.4f})",
+                "",
+                "",
+            ]
+        )
+        print("  ", name, space, "done", flush=True)
+    head = [
+        "robot",
+        "space",
+        "fitness distances",
+        "scene's fitness path",
+        "median plan CPU [ms]",
+        "median final fitness",
+        "clear",
+        "Coal repairs",
+    ]
+    return C.table(head, rows)
+
+
 def compile_rows():
     code = (
         "import time; t=time.process_time(); from lfdpso_pin.kernels import warm_up; s=warm_up(); "
@@ -298,6 +374,7 @@ def compile_rows():
 
 def main(argv=None):
     p = C.parser(__doc__.split("\n")[0])
+    p.add_argument("--no-plans", action="store_true", help="skip the planner rows")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     parts = [C.header("Compiled kernels vs Coal (bench_kernels)", args.quick)]
@@ -316,6 +393,15 @@ def main(argv=None):
     parts += ["## Exactness against Coal (coal.distance on the same shapes)\n", exactness_rows(args.quick), ""]
     print("FK ...", flush=True)
     parts += ["## Forward kinematics: compiled vs Pinocchio from Python\n", fk_rows(args.quick), ""]
+    if not args.no_plans:
+        print("plans ...", flush=True)
+        parts += [
+            "## Plans: compiled vs Coal distances in the fitness (CPU per plan)\n",
+            "Cartesian space: the fitness checks end-effector points against spheres (no arm distances), so only "
+            "the plan's whole-arm report could change.\n",
+            plan_rows(args.quick),
+            "",
+        ]
     parts.append(f"Total wall time {time.perf_counter() - t0:.0f} s.")
     md = "\n".join(parts)
     print(md)

@@ -86,26 +86,16 @@ def _compose(R, t, i, L, k, out_R, out_t, o):
 
 
 @njit(cache=True, error_model="numpy")
-def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis):
+def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis, Mq):
     """Joint placements in the world (``oR`` 9 entries row-major, ``ot``) and world joint axes of one
-    configuration: ``oMi[j] = oMi[parent] * jointPlacements[j] * M_j(q)``, as Pinocchio's FK."""
+    configuration: ``oMi[j] = oMi[parent] * jointPlacements[j] * M_j(q)``, as Pinocchio's FK. ``Mq``
+    (1, 12): scratch for ``M_j(q)`` (its translation stays zero)."""
     for j in range(1, jtype.shape[0]):
         _compose(oR, ot, jparent[j], jplace, j, oR, ot, j)  # oMi[parent] * placement
         ax, ay, az = jaxis[j, 0], jaxis[j, 1], jaxis[j, 2]
-        e00, e01, e02, e10, e11, e12, e20, e21, e22 = (
-            oR[j, 0],
-            oR[j, 1],
-            oR[j, 2],
-            oR[j, 3],
-            oR[j, 4],
-            oR[j, 5],
-            oR[j, 6],
-            oR[j, 7],
-            oR[j, 8],
-        )
-        wx = e00 * ax + e01 * ay + e02 * az
-        wy = e10 * ax + e11 * ay + e12 * az
-        wz = e20 * ax + e21 * ay + e22 * az
+        wx = oR[j, 0] * ax + oR[j, 1] * ay + oR[j, 2] * az
+        wy = oR[j, 3] * ax + oR[j, 4] * ay + oR[j, 5] * az
+        wz = oR[j, 6] * ax + oR[j, 7] * ay + oR[j, 8] * az
         waxis[j, 0], waxis[j, 1], waxis[j, 2] = wx, wy, wz
         t = jtype[j]
         if t == 3:  # prismatic: a translation along the axis
@@ -120,18 +110,10 @@ def _forward(q, jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis):
                 c, s = q[jiq[j]], q[jiq[j] + 1]
             # Rodrigues: Rq = c I + s [a]x + (1 - c) a a^T
             C = 1.0 - c
-            m00, m01, m02 = c + C * ax * ax, C * ax * ay - s * az, C * ax * az + s * ay
-            m10, m11, m12 = C * ay * ax + s * az, c + C * ay * ay, C * ay * az - s * ax
-            m20, m21, m22 = C * az * ax - s * ay, C * az * ay + s * ax, c + C * az * az
-            oR[j, 0] = e00 * m00 + e01 * m10 + e02 * m20
-            oR[j, 1] = e00 * m01 + e01 * m11 + e02 * m21
-            oR[j, 2] = e00 * m02 + e01 * m12 + e02 * m22
-            oR[j, 3] = e10 * m00 + e11 * m10 + e12 * m20
-            oR[j, 4] = e10 * m01 + e11 * m11 + e12 * m21
-            oR[j, 5] = e10 * m02 + e11 * m12 + e12 * m22
-            oR[j, 6] = e20 * m00 + e21 * m10 + e22 * m20
-            oR[j, 7] = e20 * m01 + e21 * m11 + e22 * m21
-            oR[j, 8] = e20 * m02 + e21 * m12 + e22 * m22
+            Mq[0, 0], Mq[0, 1], Mq[0, 2] = c + C * ax * ax, C * ax * ay - s * az, C * ax * az + s * ay
+            Mq[0, 3], Mq[0, 4], Mq[0, 5] = C * ay * ax + s * az, c + C * ay * ay, C * ay * az - s * ax
+            Mq[0, 6], Mq[0, 7], Mq[0, 8] = C * az * ax - s * ay, C * az * ay + s * ax, c + C * az * az
+            _compose(oR, ot, j, Mq, 0, oR, ot, j)
 
 
 @njit(cache=True, error_model="numpy")
@@ -167,7 +149,7 @@ def _init_world(nj, pose_fixed, sjoint):
     waxis = np.zeros((nj, 3))
     oR[0, 0] = oR[0, 4] = oR[0, 8] = 1.0
     pose = pose_fixed.copy()
-    return oR, ot, waxis, pose
+    return oR, ot, waxis, pose, np.zeros((1, 12))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -204,10 +186,10 @@ def evaluate(
     NaN and a zero gradient.
     """
     nj = jtype.shape[0]
-    oR, ot, waxis, pose = _init_world(nj, pose_fixed, sjoint)
+    oR, ot, waxis, pose, Mq = _init_world(nj, pose_fixed, sjoint)
     G = gstart.shape[0] - 1
     for b in range(Q.shape[0]):
-        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis)
+        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis, Mq)
         _place(sjoint, slocal, oR, ot, pose, True)
         for g in range(G):
             best = min(gconst[g], cap)
@@ -244,10 +226,10 @@ def evaluate(
 def placements(Q, jtype, jaxis, jparent, jplace, jiq, sjoint, slocal, pose_fixed):
     """World placements (B, S, 12) of every shape for a batch of configurations (for tests and viewers)."""
     nj = jtype.shape[0]
-    oR, ot, waxis, pose = _init_world(nj, pose_fixed, sjoint)
+    oR, ot, waxis, pose, Mq = _init_world(nj, pose_fixed, sjoint)
     out = np.empty((Q.shape[0], sjoint.shape[0], 12))
     for b in range(Q.shape[0]):
-        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis)
+        _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis, Mq)
         _place(sjoint, slocal, oR, ot, pose, True)
         out[b] = pose
     return out

@@ -91,13 +91,11 @@ def _compiled():
 
 
 def _compile_all(compiled) -> None:
-    """Run every entry point once on a one-joint, two-shape problem, so that the first real call is not
-    the one that compiles (the signatures are the real ones: int64 and float64 C arrays)."""
+    """Run the planner's entry point once on a one-joint, two-shape problem, so that the first real call
+    is not the one that compiles (the signature is the real one: int64 and float64 C arrays, read-only
+    tables). ``placements`` and ``pair_batch`` (tests, viewers) compile on their first call."""
     g = _tiny()
-    Q = np.zeros((1, 1))
-    g._run(compiled, Q, g._obstacle_pairs, 1.0, 1.0, True)
-    g._run(compiled, Q, g._obstacle_pairs, 1.0, 1.0, False)
-    compiled.placements(Q, *g._joints.arrays()[:5], g._sjoint, g._slocal, g._pose_fixed)
+    g._run(compiled, np.zeros((1, 1)), g._obstacle_pairs, 1.0, 1.0, True)
 
 
 def warm_up() -> float:
