@@ -300,8 +300,8 @@ def _plan_once(robot, mpg, sc, space, kernels):
         warnings.simplefilter("ignore", ExtrapolationWarning)
         cpu, plan = C.clock(lambda: planner.plan(sc.query, seed=0))[1:]
     rep = plan.report
-    clear = plan.collision_free if space == "joint" else rep["ee_collision_free"]
-    return cpu, rep["fitness_final"], bool(clear), rep.get("coal_repairs", 0), rep.get("fitness_distances")
+    clear = plan.collision_free if space == "joint" else rep.ee.collision_free
+    return cpu, rep.fitness.final, bool(clear), rep.fitness.coal_repairs or 0, rep.planner.fitness_distances
 
 
 def plan_rows(quick):

@@ -429,14 +429,14 @@ def test_plans_on_the_kernels_are_deterministic_and_match_coals(arm, mpg, monkey
     planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
     assert planner.scene.compiled is not None
     a, b = planner.plan(PAPER_QUERY, seed=0), planner.plan(PAPER_QUERY, seed=0)
-    assert a.success and a.report["fitness_distances"] == "compiled" and a.report["coal_repairs"] == 0
+    assert a.success and a.report.planner.fitness_distances == "compiled" and a.report.fitness.coal_repairs == 0
     np.testing.assert_array_equal(a.q, b.q)
     monkeypatch.setenv("LFDPSO_PIN_KERNELS", "0")
     coal_planner = LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
     assert coal_planner.scene.compiled is None
     c = coal_planner.plan(PAPER_QUERY, seed=0)
-    assert c.success and c.report["fitness_distances"] == "coal"
-    assert a.report["fitness_final"] == pytest.approx(c.report["fitness_final"], rel=0.05)
+    assert c.success and c.report.planner.fitness_distances == "coal" and c.report.fitness.coal_repairs is None
+    assert a.report.fitness.final == pytest.approx(c.report.fitness.final, rel=0.05)
     monkeypatch.setenv("LFDPSO_PIN_KERNELS", "yes")
     with pytest.raises(LfdPsoError, match="LFDPSO_PIN_KERNELS must be 0 or 1"):
         LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, space="joint")
@@ -455,6 +455,6 @@ def test_coal_repairs_a_plan_the_kernels_pass(arm, mpg, monkeypatch):
     monkeypatch.setattr(g, "penetration", lambda Q, m: pen(Q, m - 0.003))
     monkeypatch.setattr(g, "penetration_gradient", lambda Q, m: pen_grad(Q, m - 0.003))
     plan = planner.plan(PAPER_QUERY, seed=0)
-    repair = [s for s in plan.report["stages"] if s["stage"] == "coal-repair"]
-    assert plan.report["coal_repairs"] == 1 and repair[0]["clear"]
+    repair = [s for s in plan.report.stages if s.stage == "coal-repair"]
+    assert plan.report.fitness.coal_repairs == 1 and repair[0].accepted
     assert plan.success and plan.collision_free

@@ -15,8 +15,8 @@ capsule (the Panda's cylinder + two spheres) reports the capsule's depth, a caps
 cylinder or cone the deepest point of its axis, and a sphere in a cylinder the true (nearer) depth:
 the sign is Coal's in every case, the depth a graded penalty as before (``benchmarks/bench_kernels.py``).
 
-``LFDPSO_PIN_KERNELS=0`` in the environment (or ``CollisionScene(..., kernels=False)``) keeps Coal
-everywhere.
+``LFDPSO_PIN_KERNELS=0`` in the environment (or ``CollisionScene(..., kernels=False)``,
+``scene.with_settings(kernels=False)``) keeps Coal everywhere.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class CompiledPath:
         bad = np.isnan(pen)
         for o in np.flatnonzero(bad.any(axis=0)):
             rows = np.flatnonzero(bad[:, o])
-            pen[rows, o] = np.maximum(scene.r_safe - scene._exact(Qb, rows, o, scene.margin), 0.0)
+            pen[rows, o] = np.maximum(scene.r_safe - scene.exact.to_obstacle(Qb, rows, o, scene.margin), 0.0)
         return pen
 
     def penetration_gradient(self, Qb: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
