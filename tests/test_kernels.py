@@ -245,6 +245,22 @@ def _rubu():
     return pin.JointModelRevoluteUnboundedUnaligned()
 
 
+def test_the_scene_setting(panda):
+    """``kernels`` is a read-only setting of the scene; point clouds and mesh robots keep Coal."""
+    from lfdpso_pin.world.collision import PointCloud
+
+    scene = CollisionScene(panda, [Sphere([0.4, 0.0, 0.5], 0.05)])
+    assert scene.kernels and scene.compiled is not None
+    with pytest.raises(AttributeError, match="read-only"):
+        scene.kernels = False
+    coal_scene = scene.with_settings(kernels=False)
+    assert not coal_scene.kernels and coal_scene.compiled is None
+    assert scene.with_obstacles([Sphere([0.3, 0.0, 0.5], 0.05)]).compiled is not None
+    cloud = PointCloud(np.array([[0.5, 0.0, 0.5], [0.5, 0.02, 0.5]]), resolution=0.01)
+    assert CollisionScene(panda, [Sphere([0.4, 0.0, 0.5], 0.05), cloud]).compiled is None
+    assert CollisionScene(load_robot("panda", collision="mesh"), [Sphere([0.4, 0.0, 0.5], 0.05)]).compiled is None
+
+
 def _random_model(rng):
     """A chain of every supported joint kind, with random placements and unaligned axes."""
     model = pin.Model()
