@@ -96,7 +96,7 @@ def _cost_row(name, kind, robot, scene, Q, m, rep):
     t_kg = _cpu(lambda: k.penetration_gradient(Qc, m), rep)
     sub = Qc[: max(len(Qc) // 5, 50)]
     scale = len(Qc) / len(sub)  # the slow Coal rows run on a fifth of the configurations
-    coal_scene = scene.coal_only()  # today's path: Coal's broad phase, distances and witness points
+    coal_scene = scene.with_settings(kernels=False)  # today's path: Coal's broad phase, distances, witness points
     t_cd = _cpu(lambda: coal_scene.distances(sub), 1) * scale
     t_cp = _cpu(lambda: coal_scene.penetration(Qc), rep)
     t_cg = _cpu(lambda: coal_scene.penetration_gradient(sub, m), 1) * scale
