@@ -27,6 +27,7 @@ MODULES = [m for m in MODULES if m not in {"__init__", "__main__"}]
 LAYERS = [
     {"errors"},
     {"_base"},
+    {"kernels"},  # compiled distances: below the world, which uses them (numba imported on first use)
     {"world"},
     {"learning", "optimize"},
     {"planning"},
@@ -37,6 +38,7 @@ LAYERS = [
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
+    "kernels": [{"shapes"}, {"kinematics", "point"}, {"gjk"}, {"pairs"}, {"compiled"}, {"geometry"}, {"__init__"}],
     "world": [
         {"inside", "urdf", "joints", "limits", "ik_subproblems", "ik_solutions"},
         {"ik", "primitives"},
@@ -44,7 +46,7 @@ MODULE_LAYERS = {
         {"ik_analytic"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
-        {"broad_phase"},
+        {"broad_phase", "compiled_path"},
         {"distances", "path_check"},
         {"collision", "moveit"},
         {"scene"},

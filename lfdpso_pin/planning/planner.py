@@ -29,6 +29,7 @@ from .stages import (  # noqa: F401 (the search's constants, re-exported)
     SAMPLING_MARGIN_MIN,
     SEARCH_BUFFER,
     SEARCH_RESERVE,
+    CoalRepair,
     Pipeline,
     PolishStage,
     SearchStage,
@@ -340,6 +341,7 @@ class LfdPsoPlanner:
             polish=self.polish or "off",
             length_unit=self.length_unit,
             r_safe=self.r_safe,
+            fitness_distances=_fitness_distances(self.space, self._scene),
         )
         self._reporter = PlanReporter(**common, setup=setup)
 
@@ -369,8 +371,11 @@ class LfdPsoPlanner:
                 polish=polish,
                 reporter=self._reporter,
             )
+        repair = None
+        if polish is not None and _fitness_distances(self.space, self.scene) == "compiled":
+            repair = CoalRepair(scene=self.scene, lower=robot.lower, upper=robot.upper, buffer=self.polish_buffer)
         # SEARCH_FIRST_DEPTH is read here, at each plan (a setting of this module).
-        return Pipeline(self._reporter, polish=polish, search=search, first_depth=SEARCH_FIRST_DEPTH)
+        return Pipeline(self._reporter, polish=polish, search=search, repair=repair, first_depth=SEARCH_FIRST_DEPTH)
 
     # The obstacles and the scene built from them are read-only: a plan is always checked against
     # the obstacles it reports (issue #23.1: assigning new obstacles once left the old scene in use).
@@ -562,6 +567,13 @@ class LfdPsoPlanner:
         if opt.v_max is None and prob.v_max is not None:
             opt.v_max = np.asarray(prob.v_max, dtype=float)
         return self._pipeline().run(prob, opt, seed, t_start, progress=progress)
+
+
+def _fitness_distances(space: str, scene) -> str | None:
+    """The whole-arm distances of the fitness: "compiled", "coal", or None (none: Cartesian space, no scene)."""
+    if space != "joint" or scene is None:
+        return None
+    return "compiled" if scene.compiled is not None else "coal"
 
 
 def _polish_method(polish, space: str):

@@ -167,6 +167,9 @@ class PlannerSetup:
         Lengths in the fitness are divided by it (m).
     r_safe : float
         The safety margin R_safe (m).
+    fitness_distances : str or None
+        The whole-arm distances of the fitness: ``"compiled"`` (:mod:`lfdpso_pin.kernels`) or ``"coal"``;
+        None when the fitness has none (Cartesian space, no obstacles). Coal judges the plan either way.
     """
 
     space: str | None = _item()
@@ -176,6 +179,7 @@ class PlannerSetup:
     polish: str | None = _item()
     length_unit: float | None = _item()
     r_safe: float | None = _item()
+    fitness_distances: str | None = _item()
 
 
 @dataclass(frozen=True)
@@ -239,6 +243,9 @@ class FitnessReport:
         (with sphere obstacles only).
     n_evaluations : int
         Fitness evaluations of the swarm and the polish.
+    coal_repairs : int or None
+        Polishes on Coal's distances of a plan the compiled fitness passed and Coal did not (stage
+        ``"coal-repair"``); None when the fitness's distances are Coal's.
     """
 
     initial: float | None = _item("fitness_initial")
@@ -250,6 +257,7 @@ class FitnessReport:
     paper_initial: float | None = _item("paper_fitness_initial")
     paper_final: float | None = _item("paper_fitness_final")
     n_evaluations: int | None = _item()
+    coal_repairs: int | None = _item()
 
 
 @dataclass(frozen=True)
@@ -319,7 +327,9 @@ class StageReport:
     Attributes
     ----------
     stage : str
-        ``"lfd"``, ``"swarm"``, ``"polish"``, ``"sampling-seed"``, ``"via-point"`` or ``"retarget"``.
+        ``"lfd"``, ``"swarm"``, ``"polish"``, ``"coal-repair"`` (a short polish on Coal's distances where the
+        compiled ones passed a plan Coal does not: ``accepted`` says whether it made the plan clear),
+        ``"sampling-seed"``, ``"via-point"`` or ``"retarget"``.
     n_evaluations : int
         Fitness evaluations.
     time_s : float

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..optimize.fitness import RawModification
+from ..optimize.fitness import ArmObstacles, Fitness, RawModification
 from ..optimize.polish import polish as _polish
 from ..optimize.search import SearchProblem, global_search
 from ..optimize.swarm import OptimizeResult
@@ -39,6 +39,8 @@ SEARCH_RESERVE = 0.25
 #: polish sees waypoints and midpoints only, and a seed from the search crosses far more of the
 #: scene between them than the LfD's neighbourhood does.
 SEARCH_BUFFER = 0.005
+#: L-BFGS-B iterations of the Coal repair's polish (:class:`CoalRepair`).
+REPAIR_ITERATIONS = 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,6 +226,67 @@ class SearchStage:
 
 
 @dataclass(frozen=True, eq=False)
+class CoalRepair:
+    """A short polish on Coal's own distances of a plan that the compiled fitness passed and Coal does not.
+
+    The compiled kernels (``scene.compiled``, :mod:`lfdpso_pin.kernels`) run the fitness; Coal judges the
+    plan. The two agree to 1e-6 m and on the sign, so they can disagree only within that of the margin.
+    When Coal sees a penetration within R_safe at a waypoint or a segment midpoint of the plan (what the
+    polish sees) where the kernels see none, the raw waypoints are polished again, at most
+    :data:`REPAIR_ITERATIONS` L-BFGS-B iterations, on the same fitness with Coal's distances.
+
+    Attributes
+    ----------
+    scene : CollisionScene
+        The plan's scene, with its compiled path.
+    lower, upper : ndarray (nv,)
+        The joint limits (the polish's bounds).
+    buffer : float
+        The polish's extra margin (m; the planner's ``polish_buffer``).
+    iterations : int
+    """
+
+    scene: CollisionScene
+    lower: np.ndarray
+    upper: np.ndarray
+    buffer: float
+    iterations: int = REPAIR_ITERATIONS
+
+    def run(self, prob, P_mod):
+        """``None`` when the kernels and Coal agree on ``P_mod``'s waypoints and midpoints (nothing to repair),
+        else ``(result, modification, seconds)`` of the Coal polish (:func:`lfdpso_pin.polish.polish`)."""
+        t0 = time.perf_counter()
+        scene = self.scene
+        P = np.clip(prob.P_lfd + P_mod, self.lower, self.upper)
+        pts = np.concatenate([P[1:-1], 0.5 * (P[:-1] + P[1:])])
+        coal_scene = scene.with_settings(kernels=False)
+        if (scene.penetration(pts) > 0.0).any() or not (coal_scene.penetration(pts) > 0.0).any():
+            return None
+        terms = [
+            ArmObstacles(
+                coal_scene, penalty=t.penalty, weight=t.weight, length_unit=t.length_unit, name=t.name, margin=t.margin
+            )
+            if isinstance(t, ArmObstacles) and t.scene is scene
+            else t
+            for t in prob.fitness.terms
+        ]
+        mod = RawModification(*prob.P_lfd.shape)
+        inner = prob.P_lfd[1:-1]
+        pol = _polish(
+            Fitness(terms),
+            prob.P_lfd,
+            mod,
+            mod.fit(P_mod),
+            method="lbfgsb",
+            bounds=((self.lower - inner).ravel(), (self.upper - inner).ravel()),
+            buffer=self.buffer,
+            max_iter=self.iterations,
+            smooth=1e-3,
+        )
+        return pol, mod, time.perf_counter() - t0
+
+
+@dataclass(frozen=True, eq=False)
 class Pipeline:
     """The stages of one plan, in order, and the choice of its result (:meth:`LfdPsoPlanner.plan
     <lfdpso_pin.planner.LfdPsoPlanner.plan>` describes them): the LfD, the swarm, the polish, the exact
@@ -237,6 +300,8 @@ class Pipeline:
         The polish; None: the swarm alone (the paper's algorithm).
     search : SearchStage or None
         The global search; None: not for this planner (Cartesian space, ``search=False``, no polish, no scene).
+    repair : CoalRepair or None
+        The Coal repair of a polished plan the compiled fitness passed; None: the fitness's distances are Coal's.
     first_depth : float
         An LfD deeper than this (m) inside an obstacle gets the search's sampling seed first (the
         planner's ``SEARCH_FIRST_DEPTH``).
@@ -245,6 +310,7 @@ class Pipeline:
     reporter: PlanReporter
     polish: PolishStage | None = None
     search: SearchStage | None = None
+    repair: CoalRepair | None = None
     first_depth: float = np.inf
 
     def run(self, prob, opt, seed, t_start, progress: bool = False) -> Plan:
@@ -327,6 +393,28 @@ class Pipeline:
             plan, result_stage, clear = first.plan, first.stage, True
         else:
             clear, plan = verdict(P_mod, f_best, history)
+            fixed = (
+                self.repair.run(prob, P_mod)
+                if self.repair is not None and result_stage == "polish" and not clear
+                else None
+            )
+            if fixed is not None:
+                # Coal judges what the compiled fitness optimized: where they disagree, Coal's polish repairs it.
+                pol, pmod, dt = fixed
+                ok = bool(pol.accepted and verdict(pmod.decode(pol.x), pol.fun, history)[0])
+                stages.append(
+                    StageReport(
+                        stage="coal-repair",
+                        n_evaluations=int(pol.n_evaluations),
+                        time_s=dt,
+                        fitness=float(pol.fun),
+                        accepted=ok,
+                    )
+                )
+                n_evals += pol.n_evaluations
+                if ok:
+                    P_mod, f_best, clear, plan = pmod.decode(pol.x), pol.fun, True, None
+                    history = np.append(history, pol.fun)
             if result_stage == "polish" and not clear:
                 clear, fallback = verdict(*swarm_choice[:2], swarm_choice[3])
                 if clear:
@@ -359,6 +447,10 @@ class Pipeline:
             result_seed=search.seed if search is not None and search.seed else "lfd",
             stages=tuple(stages),
             result_stage=result_stage,
+            fitness=replace(
+                plan.report.fitness,
+                coal_repairs=None if self.repair is None else sum(s_.stage == "coal-repair" for s_ in stages),
+            ),
             lfd_clear=bool(lfd_clear),
             timing=TimingReport(wall_time_s=time.perf_counter() - t_start, optimizer_time_s=optimizer_time_s),
         )

@@ -35,6 +35,7 @@ import pinocchio as pin
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
 from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start
+from .compiled_path import CompiledPath, kernels_by_default
 from .distances import ExactDistances
 from .obstacles import (
     Box,
@@ -164,10 +165,16 @@ class CollisionScene:
         Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
         hulls (~100x faster distances than against the meshes); ``True`` keeps the meshes (exact surfaces,
         about 2 ms per configuration on a UR5).
+    kernels : bool, optional
+        Run :meth:`penetration` and :meth:`penetration_gradient` (the fitness's queries) in the compiled
+        kernels of :mod:`lfdpso_pin.kernels` when the robot and every obstacle are primitives (see
+        :mod:`lfdpso_pin.world.compiled_path`); the verdicts (``distances``, ``in_collision``,
+        ``path_clear``, ``check_path``) are Coal's either way. Default: on, unless the environment has
+        ``LFDPSO_PIN_KERNELS=0``.
 
     Attributes
     ----------
-    r_safe, nthreads, keep_meshes : the settings, read-only (see :meth:`with_settings`)
+    r_safe, nthreads, keep_meshes, kernels : the settings, read-only (see :meth:`with_settings`)
     margin : float
         The broad phase's margin, ``r_safe + BROAD_PHASE_PAD``.
     geom_model : pinocchio.GeometryModel
@@ -181,6 +188,8 @@ class CollisionScene:
     exact, broad_phase, path_checker
         The objects the scene delegates to: exact distances and gradients, batched yes/no tests,
         path checks.
+    compiled : CompiledPath or None
+        The compiled path of the fitness's queries; None when the scene keeps Coal for them.
 
     Notes
     -----
@@ -197,12 +206,19 @@ class CollisionScene:
         {
             "r_safe", "nthreads", "keep_meshes", "margin", "robot", "model", "data", "nq", "nv", "obstacles",
             "n_obstacles", "geom_model", "geom_data", "robot_geometry_ids", "obstacle_geometry_ids",
-            "pairs_by_obstacle", "exact", "broad_phase", "path_checker",
+            "pairs_by_obstacle", "exact", "broad_phase", "path_checker", "kernels", "compiled",
         }
     )  # fmt: skip
 
     def __init__(
-        self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None, keep_meshes: bool = False
+        self,
+        robot,
+        obstacles,
+        *,
+        r_safe: float = 0.001,
+        nthreads: int | None = None,
+        keep_meshes: bool = False,
+        kernels: bool | None = None,
     ):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
@@ -210,6 +226,7 @@ class CollisionScene:
         self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
         self.nthreads = 1 if nthreads is None else int(check_positive(nthreads, "nthreads", integer=True))
         self.keep_meshes = bool(keep_meshes)
+        self.kernels = kernels_by_default() if kernels is None else bool(kernels)
         self._lock = threading.RLock()
         self.robot = robot
         self.model = robot.model
@@ -240,6 +257,7 @@ class CollisionScene:
             self.model, gm, broad_model, moving_pairs, self.exact.static_d, self.margin, self.nthreads
         )
         self.path_checker = PathChecker(self, robot, gm, robot_ids, self.r_safe)
+        self.compiled = CompiledPath.build(self) if self.kernels else None
 
     def __setattr__(self, name, value) -> None:
         if name in self._READ_ONLY and name in self.__dict__:
@@ -255,21 +273,33 @@ class CollisionScene:
         super().__delattr__(name)
 
     def with_settings(
-        self, *, r_safe: float | None = None, nthreads: int | None = None, keep_meshes: bool | None = None
+        self,
+        *,
+        r_safe: float | None = None,
+        nthreads: int | None = None,
+        keep_meshes: bool | None = None,
+        kernels: bool | None = None,
     ) -> CollisionScene:
-        """A new scene of the same robot and obstacles with the settings given (the others kept)."""
+        """A new scene of the same robot and obstacles with the settings given (the others kept);
+        ``with_settings(kernels=False)``: the same scene with Coal for every query."""
         return CollisionScene(
             self.robot,
             self.obstacles,
             r_safe=self.r_safe if r_safe is None else r_safe,
             nthreads=self.nthreads if nthreads is None else nthreads,
             keep_meshes=self.keep_meshes if keep_meshes is None else keep_meshes,
+            kernels=self.kernels if kernels is None else kernels,
         )
 
     def with_obstacles(self, obstacles) -> CollisionScene:
         """A new scene of the same robot and settings with these obstacles."""
         return CollisionScene(
-            self.robot, obstacles, r_safe=self.r_safe, nthreads=self.nthreads, keep_meshes=self.keep_meshes
+            self.robot,
+            obstacles,
+            r_safe=self.r_safe,
+            nthreads=self.nthreads,
+            keep_meshes=self.keep_meshes,
+            kernels=self.kernels,
         )
 
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
@@ -353,7 +383,9 @@ class CollisionScene:
         yes/no test and its distance. Links on the universe joint (a fixed base) are measured
         once, exactly, at construction; one within the margin flags every configuration for
         that obstacle. The result equals the brute-force loop over every configuration
-        (checked in ``tests/test_collision.py``).
+        (checked in ``tests/test_collision.py``). With a :attr:`compiled` path the whole batch runs in
+        the compiled kernels instead (the same values where they are analytic; see
+        :mod:`lfdpso_pin.world.compiled_path`).
 
         Parameters
         ----------
@@ -366,8 +398,8 @@ class CollisionScene:
             ``scene.penetration(P[:, 1:-1]).sum(axis=(1, 2))``.
         """
         Qb, lead = self._as_batch(Q)
-        out = np.zeros((Qb.shape[0], self.n_obstacles))
-        Qb, lead = self._as_batch(Q)
+        if self.compiled is not None:
+            return self.compiled.penetration(Qb).reshape(*lead, self.n_obstacles)
         out = np.zeros((Qb.shape[0], self.n_obstacles))
         flags = self.broad_phase.near(Qb)
         for o in range(self.n_obstacles):
@@ -395,7 +427,9 @@ class CollisionScene:
         (a Verlet list, see :meth:`_bounded_pairs`; a polish's line search moves little), or,
         without a :attr:`reach`, those the broad phase flags, as in :meth:`penetration`. Either
         way the result is that of an exact distance for every pair: the same, bit for bit,
-        whatever was computed before.
+        whatever was computed before. With a :attr:`compiled` path the whole batch runs in the
+        compiled kernels (the witness point and normal of the closest pair, the Jacobian from the
+        kernels' own FK), and Coal answers only the entries they give no value for.
 
         Parameters
         ----------
@@ -412,10 +446,14 @@ class CollisionScene:
         """
         Qb, lead = self._as_batch(Q)
         margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
-        B, n_obs = Qb.shape[0], self.n_obstacles
-        pen = np.zeros((B, n_obs))
-        Qb, lead = self._as_batch(Q)
-        margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        if self.compiled is not None:
+            pen, grad = self.compiled.penetration_gradient(Qb, margin)
+        else:
+            pen, grad = self._coal_penetration_gradient(Qb, margin)
+        return pen.reshape(*lead, self.n_obstacles), grad.reshape(*lead, self.n_obstacles, self.model.nv)
+
+    def _coal_penetration_gradient(self, Qb: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`penetration_gradient` by Coal, on configurations (B, nq): (B, O) and (B, O, nv)."""
         B, n_obs = Qb.shape[0], self.n_obstacles
         # Pairs to measure: those a Verlet bound cannot clear, or without one those the broad phase flags.
         # The bounds are kept for batches of a polish's size only (memory stays bounded: at most
@@ -433,7 +471,7 @@ class CollisionScene:
         pen, grad, dist = self.exact.penetration_gradient(Qb, flags, margin, bounded)
         if dist is not None:
             self.broad_phase.update_bounds(Qb, need, travel, dist)
-        return pen.reshape(*lead, n_obs), grad.reshape(*lead, n_obs, self.model.nv)
+        return pen, grad
 
     # ------------------------------------------------------------------ broad phase (batched yes/no)
     @_locked
