@@ -95,8 +95,12 @@ def test_goal_kinds_and_their_checks(panda):
         as_goal(ConfigurationGoal(panda.upper + 0.1), panda)
     with pytest.raises(LfdPsoError, match="not a rotation matrix"):
         as_goal(pin.SE3(2 * np.eye(3), np.zeros(3)), panda)
-    with pytest.raises(LfdPsoError, match="has norm 2, not 1"):
+    with pytest.raises(LfdPsoError, match=r"has norm 2, not 1: not a unit quaternion \(at most 1e-05 from 1\)"):
         pose_from_xyzquat([0, 0, 0, 0, 0, 0, 2])
+    # One rule in every reader (#31): 1e-5 of slack, as the MoveIt scene readers have (a 1.05 norm was accepted).
+    with pytest.raises(LfdPsoError, match="not a unit quaternion"):
+        pose_from_xyzquat([0, 0, 0, 0, 0, 0, 1.05])
+    np.testing.assert_allclose(pose_from_xyzquat([0, 0, 0, 0, 0, 0, 1 + 5e-6]).rotation, np.eye(3), atol=1e-15)
 
 
 def test_quaternion_order_is_x_y_z_w(panda):

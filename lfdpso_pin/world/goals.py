@@ -27,6 +27,7 @@ of each. A position goal on such a model asks for the mean orientation (rotation
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -179,19 +180,34 @@ def goal_from_dict(d: dict, robot) -> Goal:
     raise LfdPsoError(f"unknown goal type {kind!r}; known: {', '.join(GOAL_KINDS)}")
 
 
+#: Largest accepted deviation of a quaternion's norm from 1, in every reader (``--goal-pose``,
+#: MoveIt scenes and requests). C++ streams print 6 significant digits by default (RViz's
+#: ``.scene`` export), which leaves up to ~1e-6 of error in the norm; accepted quaternions are
+#: then normalized, as MoveIt does. A larger error is more likely a wrong order or a typo.
+QUATERNION_TOLERANCE = 1e-5
+
+
+def unit_quaternion(xyzw, name: str) -> pin.Quaternion:
+    """The quaternion ``x y z w`` (ROS order), normalized; refused unless its norm is within
+    :data:`QUATERNION_TOLERANCE` of 1."""
+    x, y, z, w = (float(c) for c in xyzw)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not abs(norm - 1.0) <= QUATERNION_TOLERANCE:
+        raise LfdPsoError(
+            f"{name}: the quaternion (x y z w) [{x:g}, {y:g}, {z:g}, {w:g}] has norm {norm:.6g}, not 1: not a unit "
+            f"quaternion (at most {QUATERNION_TOLERANCE:g} from 1)"
+        )
+    return pin.Quaternion(w / norm, x / norm, y / norm, z / norm)  # pinocchio takes w first
+
+
 def pose_from_xyzquat(values, name: str = "goal pose") -> pin.SE3:
     """``X Y Z QX QY QZ QW`` (metres; a quaternion x y z w, as ROS writes it) -> ``pinocchio.SE3``.
 
-    The quaternion is normalized; one whose norm is far from 1 (outside 0.9-1.1) or zero is refused,
-    since it is more likely a wrong order or a typo than rounding.
+    The quaternion is normalized; one whose norm is not within :data:`QUATERNION_TOLERANCE` of 1
+    is refused (the rule of every reader of the library).
     """
     v = as_array(values, name, (7,))
-    n = float(np.linalg.norm(v[3:]))
-    if not 0.9 <= n <= 1.1:
-        raise LfdPsoError(
-            f"{name}: the quaternion (x y z w) {np.array2string(v[3:], precision=4)} has norm {n:.4g}, not 1"
-        )
-    return pin.XYZQUATToSE3(np.r_[v[:3], v[3:] / n])
+    return pin.SE3(unit_quaternion(v[3:], name).matrix(), v[:3].copy())
 
 
 def mean_rotation(rotations) -> np.ndarray:

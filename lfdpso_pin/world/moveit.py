@@ -28,6 +28,8 @@ file's suffix (``.yaml``/``.yml``, ``.scene``).
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -35,14 +37,17 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import LfdPsoError
+from .goals import QUATERNION_TOLERANCE, unit_quaternion
 from .obstacles import Box, Cone, Cylinder, Mesh, Sphere
+from .robot import _PRESETS
 
-__all__ = ["load_planning_scene", "load_request", "MotionRequest", "QUATERNION_TOLERANCE"]
+__all__ = ["load_planning_scene", "load_request", "MotionRequest", "QUATERNION_TOLERANCE", "MAX_SHAPES"]
 
-#: Largest accepted deviation of a quaternion's norm from 1. C++ streams print 6 significant
-#: digits by default (RViz's ``.scene`` export), which leaves up to ~1e-6 of error in the norm;
-#: accepted quaternions are then normalized, as MoveIt does.
-QUATERNION_TOLERANCE = 1e-5
+#: Most shapes (primitives and meshes) a scene file may hold, counted after YAML aliases are
+#: expanded and before any is built: 400 objects aliasing one 400-primitive list (43 KB of YAML)
+#: used to build 160,000 obstacles (13 s, 226 MB) and a plan that never ended. MotionBenchMaker's
+#: scenes hold at most a few dozen.
+MAX_SHAPES = 100_000
 
 _IDENTITY = pin.SE3.Identity()
 #: SolidPrimitive types -> the count of their dimensions.
@@ -53,48 +58,143 @@ _YAML_PRIMITIVES = {
     "cone": 2,
 }
 
+# The fields of the messages read (moveit_msgs, shape_msgs, geometry_msgs, std_msgs; ROS 1 and 2).
+# Any other key is refused: a misspelt "primitive:" used to drop the object without a word.
+_SCENE_KEYS = (
+    "name",
+    "robot_state",
+    "robot_model_name",
+    "fixed_frame_transforms",
+    "allowed_collision_matrix",
+    "link_padding",
+    "link_scale",
+    "object_colors",
+    "world",
+    "is_diff",
+)
+_WORLD_KEYS = ("collision_objects", "octomap")
+_OBJECT_KEYS = (
+    "header",
+    "pose",
+    "id",
+    "type",
+    "primitives",
+    "primitive_poses",
+    "meshes",
+    "mesh_poses",
+    "planes",
+    "plane_poses",
+    "subframe_names",
+    "subframe_poses",
+    "operation",
+)
+_HEADER_KEYS = ("seq", "stamp", "frame_id")
+_PRIMITIVE_KEYS = ("type", "dimensions")
+_MESH_KEYS = ("resource", "dimensions", "triangles", "vertices")
+_TRANSFORM_KEYS = ("header", "child_frame_id", "transform")
+_REQUEST_KEYS = (
+    "workspace_parameters",
+    "start_state",
+    "goal_constraints",
+    "path_constraints",
+    "trajectory_constraints",
+    "reference_trajectories",
+    "pipeline_id",
+    "planner_id",
+    "group_name",
+    "num_planning_attempts",
+    "allowed_planning_time",
+    "max_velocity_scaling_factor",
+    "max_acceleration_scaling_factor",
+    "cartesian_speed_end_effector_link",
+    "cartesian_speed_limited_link",
+    "max_cartesian_speed",
+)
+_STATE_KEYS = ("joint_state", "multi_dof_joint_state", "attached_collision_objects", "is_diff")
+_JOINT_STATE_KEYS = ("header", "name", "position", "velocity", "effort")
+_CONSTRAINTS_KEYS = (
+    "name",
+    "joint_constraints",
+    "position_constraints",
+    "orientation_constraints",
+    "visibility_constraints",
+)
+_JOINT_CONSTRAINT_KEYS = ("joint_name", "position", "tolerance_above", "tolerance_below", "weight")
+#: A joint value in a request differing from the robot's lock by more than this is a conflict.
+_LOCK_TOLERANCE = 1e-9
 
-# ---------------------------------------------------------------------------- poses
+
+# ---------------------------------------------------------------------------- values
+def _mapping(v, what: str, keys=None) -> dict:
+    """``v`` as a mapping (None: empty), refusing other types and keys not in ``keys``."""
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise LfdPsoError(f"{what} must be a mapping, got {type(v).__name__} {_shown(v)}")
+    if keys is not None:
+        unknown = [k for k in v if k not in keys]
+        if unknown:
+            raise LfdPsoError(f"{what}: unknown key {str(unknown[0])!r}; known: {', '.join(keys)}")
+    return v
+
+
+def _list(v, what: str) -> list:
+    """``v`` as a list (None: empty), refusing other types."""
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise LfdPsoError(f"{what} must be a list, got {type(v).__name__} {_shown(v)}")
+    return v
+
+
+def _shown(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _number(v, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise LfdPsoError(f"{what} must be a number, got {v!r}")
-    x = float(v)
+        raise LfdPsoError(f"{what} must be a number, got {_shown(v)}")
+    try:
+        x = float(v)
+    except OverflowError:  # an integer of hundreds of digits
+        raise LfdPsoError(f"{what} is too large (an integer of {abs(v).bit_length()} bits)") from None
     if not math.isfinite(x):
         raise LfdPsoError(f"{what} is not finite ({x})")
     return x
 
 
+# ---------------------------------------------------------------------------- poses
 def _numbers(v, keys: str, what: str) -> list[float]:
     """A list ``[a, b, ...]`` or a mapping ``{x: a, y: b, ...}`` of ``len(keys)`` finite numbers."""
     if isinstance(v, dict):
         missing = [k for k in keys if k not in v]
         if missing or set(v) - set(keys):
-            raise LfdPsoError(f"{what} must have the keys {', '.join(keys)}, got {sorted(v)}")
+            raise LfdPsoError(f"{what} must have the keys {', '.join(keys)}, got {sorted(map(str, v))}")
         v = [v[k] for k in keys]
     if not isinstance(v, (list, tuple)) or len(v) != len(keys):
-        raise LfdPsoError(f"{what} must be {len(keys)} numbers ({' '.join(keys)}), got {v!r}")
+        raise LfdPsoError(f"{what} must be {len(keys)} numbers ({' '.join(keys)}), got {_shown(v)}")
     return [_number(x, f"{what} {k}") for k, x in zip(keys, v)]
 
 
 def _pose(position, orientation, what: str) -> pin.SE3:
     """An SE3 from a position (x y z) and a quaternion (x y z w), checked to be unit."""
     p = _numbers(position, "xyz", f"{what} position")
-    x, y, z, w = _numbers(orientation, "xyzw", f"{what} orientation")
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-        raise LfdPsoError(
-            f"{what} orientation [{x:g}, {y:g}, {z:g}, {w:g}] (x y z w) is not a unit quaternion (norm {norm:.6g})"
-        )
-    q = pin.Quaternion(w / norm, x / norm, y / norm, z / norm)  # pinocchio takes w first
+    q = unit_quaternion(_numbers(orientation, "xyzw", f"{what} orientation"), f"{what} orientation")
     return pin.SE3(q.matrix(), np.array(p))
 
 
 def _yaml_pose(d, what: str) -> pin.SE3:
     if d is None:
         return _IDENTITY
-    if not isinstance(d, dict) or set(d) - {"position", "orientation"}:
-        raise LfdPsoError(f"{what} must be a mapping with position and orientation, got {d!r}")
+    d = _mapping(d, what, ("position", "orientation"))
     return _pose(d.get("position", [0.0, 0.0, 0.0]), d.get("orientation", [0.0, 0.0, 0.0, 1.0]), what)
+
+
+def _transform(t, what: str) -> pin.SE3:
+    """A ``geometry_msgs/Transform`` (translation, rotation) as an SE3."""
+    t = _mapping(t, what, ("translation", "rotation"))
+    return _pose(t.get("translation", [0, 0, 0]), t.get("rotation", [0, 0, 0, 1]), what)
 
 
 # ---------------------------------------------------------------------------- shapes
@@ -128,33 +228,58 @@ def _collision_objects(content, what: str) -> tuple[list, dict]:
         return content, frames
     if not isinstance(content, dict):
         raise LfdPsoError(f"{what}: not a MoveIt planning scene (a YAML mapping with world.collision_objects)")
-    for k, t in enumerate(content.get("fixed_frame_transforms") or []):
-        tf = t.get("transform", {}) if isinstance(t, dict) else {}
-        child = str(t.get("child_frame_id", "")).lstrip("/") if isinstance(t, dict) else ""
-        frames[child] = _pose(
-            tf.get("translation", [0, 0, 0]), tf.get("rotation", [0, 0, 0, 1]), f"fixed_frame_transforms[{k}]"
-        )
-    world = content.get("world", content)
-    if not isinstance(world, dict) or "collision_objects" not in world:
+    if "world" in content:
+        scene = _mapping(content, what, _SCENE_KEYS)
+        world = _mapping(scene["world"], f"{what}: world", _WORLD_KEYS)
+    elif "collision_objects" in content:  # a PlanningSceneWorld
+        scene, world = {}, _mapping(content, what, _WORLD_KEYS)
+    else:
         raise LfdPsoError(f"{what}: not a MoveIt planning scene: no world.collision_objects")
-    octomap = (world.get("octomap") or {}).get("octomap") or {}
+    for k, t in enumerate(_list(scene.get("fixed_frame_transforms"), f"{what}: fixed_frame_transforms")):
+        where = f"{what}: fixed_frame_transforms[{k}]"
+        t = _mapping(t, where, _TRANSFORM_KEYS)
+        frames[str(t.get("child_frame_id", "")).lstrip("/")] = _transform(t.get("transform"), where)
+    octomap = _mapping(_mapping(world.get("octomap"), f"{what}: world.octomap").get("octomap"), f"{what}: octomap")
     if octomap.get("data"):
         raise LfdPsoError(f"{what}: the scene holds an octomap, which is not read; give the cloud as a point_cloud")
-    objects = world.get("collision_objects") or []
-    if not isinstance(objects, list):
-        raise LfdPsoError(f"{what}: world.collision_objects must be a list")
-    return objects, frames
+    return _list(world.get("collision_objects"), f"{what}: world.collision_objects"), frames
 
 
-def _yaml_object(obj, k: int, frames: dict, base: Path, what: str) -> list:
-    if not isinstance(obj, dict):
-        raise LfdPsoError(f"{what}: collision_objects[{k}] must be a mapping, got {type(obj).__name__}")
-    oid = str(obj.get("id", "")) or f"object_{k}"
+def _by_id(objects: list, what: str) -> dict:
+    """The objects by id, as MoveIt adds them: a later object of the same id replaces the earlier
+    (with a warning); then the count of their shapes, refused above :data:`MAX_SHAPES` before any
+    is built (YAML aliases let a small file name millions)."""
+    chosen = {}
+    for k, obj in enumerate(objects):
+        if not isinstance(obj, dict):
+            raise LfdPsoError(f"{what}: collision_objects[{k}] must be a mapping, got {type(obj).__name__}")
+        oid = str(obj.get("id", "")) or f"object_{k}"
+        if oid in chosen:
+            warnings.warn(
+                f"{what}: object {oid!r} is given twice; the later replaces the earlier, as in MoveIt", stacklevel=3
+            )
+            del chosen[oid]
+        chosen[oid] = obj
+    total = 0
+    for oid, obj in chosen.items():
+        for key in ("primitives", "meshes"):
+            total += len(_list(obj.get(key), f"{what}: object {oid!r} {key}"))
+    if total > MAX_SHAPES:
+        raise LfdPsoError(
+            f"{what}: {total} shapes (after YAML aliases are expanded); a scene holds at most {MAX_SHAPES}"
+        )
+    if not chosen:
+        warnings.warn(f"{what}: the scene has no collision objects", stacklevel=3)
+    return chosen
+
+
+def _yaml_object(obj: dict, oid: str, frames: dict, base: Path, what: str) -> list:
     where = f"{what}: object {oid!r}"
+    _mapping(obj, where, _OBJECT_KEYS)
     op = obj.get("operation", 0)
     if op not in (0, "0", "ADD", b"\x00", "\x00"):
-        raise LfdPsoError(f"{where}: operation {op!r}: a scene file holds objects to ADD (0) only")
-    frame = str((obj.get("header") or {}).get("frame_id", "")).lstrip("/")
+        raise LfdPsoError(f"{where}: operation {_shown(op)}: a scene file holds objects to ADD (0) only")
+    frame = str(_mapping(obj.get("header"), f"{where} header", _HEADER_KEYS).get("frame_id", "")).lstrip("/")
     if frame not in frames:
         raise LfdPsoError(
             f"{where}: unknown frame {frame!r}; known: {', '.join(repr(f) for f in sorted(frames))} "
@@ -164,28 +289,30 @@ def _yaml_object(obj, k: int, frames: dict, base: Path, what: str) -> list:
         raise LfdPsoError(f"{where}: planes are not supported (an infinite plane); use a thin box")
     top = frames[frame] * _yaml_pose(obj.get("pose"), f"{where} pose")
     shapes = []  # (kind, dims or mesh entry, local pose)
-    prims, poses = obj.get("primitives") or [], obj.get("primitive_poses") or []
+    prims, poses = _list(obj.get("primitives"), f"{where} primitives"), _list(obj.get("primitive_poses"), where)
     if len(prims) != len(poses):
         raise LfdPsoError(f"{where}: {len(prims)} primitives but {len(poses)} primitive_poses")
     for j, (pr, po) in enumerate(zip(prims, poses)):
-        kind = str(pr.get("type", "")).lower() if isinstance(pr, dict) else ""
+        pr = _mapping(pr, f"{where} primitives[{j}]", _PRIMITIVE_KEYS)
+        kind = str(pr.get("type", "")).lower()
         kind = {"1": "box", "2": "sphere", "3": "cylinder", "4": "cone"}.get(kind, kind)  # numeric type codes
         if kind not in _YAML_PRIMITIVES:
             raise LfdPsoError(
-                f"{where}: unknown primitive type {pr.get('type') if isinstance(pr, dict) else pr!r}; "
-                f"known: {', '.join(_YAML_PRIMITIVES)}"
+                f"{where}: unknown primitive type {_shown(pr.get('type'))}; known: {', '.join(_YAML_PRIMITIVES)}"
             )
         dims = pr.get("dimensions")
         n = _YAML_PRIMITIVES[kind]
         if not isinstance(dims, (list, tuple)) or len(dims) != n:
-            raise LfdPsoError(f"{where}: a {kind} needs {n} dimensions, got {dims!r}")
+            raise LfdPsoError(f"{where}: a {kind} needs {n} dimensions, got {_shown(dims)}")
         dims = [_number(x, f"{where} {kind} dimensions") for x in dims]
         shapes.append((kind, dims, _yaml_pose(po, f"{where} primitive_poses[{j}]")))
-    meshes, mposes = obj.get("meshes") or [], obj.get("mesh_poses") or []
+    meshes, mposes = _list(obj.get("meshes"), f"{where} meshes"), _list(obj.get("mesh_poses"), f"{where} mesh_poses")
     if len(meshes) != len(mposes):
         raise LfdPsoError(f"{where}: {len(meshes)} meshes but {len(mposes)} mesh_poses")
     for j, (me, po) in enumerate(zip(meshes, mposes)):
         shapes.append(("mesh", me, _yaml_pose(po, f"{where} mesh_poses[{j}]")))
+    if not shapes:  # MoveIt refuses it too ("There are no shapes specified in the collision object message")
+        raise LfdPsoError(f"{where}: no shapes specified (give primitives with primitive_poses, or meshes)")
     out = []
     for name, (kind, dims, local) in zip(_names(oid, len(shapes)), shapes):
         M = top * local
@@ -198,7 +325,7 @@ def _yaml_object(obj, k: int, frames: dict, base: Path, what: str) -> list:
 
 def _yaml_mesh(entry, M: pin.SE3, name: str, base: Path, where: str):
     """A mesh given as a file (``resource``, robowflex's form), placed at ``M``."""
-    resource = entry.get("resource") if isinstance(entry, dict) else None
+    resource = _mapping(entry, f"{where} mesh", _MESH_KEYS).get("resource")
     if not resource:
         raise LfdPsoError(
             f"{where}: a mesh given by its vertices is not read; give it as a file (resource: path/to/mesh.stl)"
@@ -228,17 +355,24 @@ def _scene_text(text: str, what: str) -> list:
     star = next((i for i, ln in enumerate(after) if ln.startswith("*")), None)
     new_format = star is not None and star + 1 < len(after) and " " in after[star + 1].strip()
     tokens = _Tokens(rest, what)
-    out = []
+    objects, total = {}, 0  # id -> its obstacles; a later object of an id replaces the earlier, as in MoveIt
     while True:
         marker = tokens.word("'*' (an object) or '.' (the end)")
         if marker == ".":
-            return out
+            if not objects:
+                warnings.warn(f"{what}: the scene has no objects", stacklevel=3)
+            return [o for obs in objects.values() for o in obs]
         if marker != "*":
             raise LfdPsoError(f"{what}: unknown marker {marker!r} (line {tokens.line}); expected '*' or '.'")
-        oid = tokens.rest_of_line() or f"object_{len(out)}"
+        oid = tokens.rest_of_line() or f"object_{len(objects)}"
         where = f"{what}: object {oid!r}"
         top = tokens.pose(where) if new_format else _IDENTITY
         count = tokens.integer(f"{where} shape count")
+        total += count
+        if total > MAX_SHAPES:
+            raise LfdPsoError(f"{where}: over {MAX_SHAPES} shapes in the scene; a scene holds at most {MAX_SHAPES}")
+        if count == 0:
+            raise LfdPsoError(f"{where}: no shapes specified (a shape count of 0)")
         shapes = []
         for j in range(count):
             kind = tokens.word(f"{where} shape {j} type").lower()
@@ -264,8 +398,13 @@ def _scene_text(text: str, what: str) -> list:
             for j in range(tokens.integer(f"{where} subframe count")):
                 tokens.word(f"{where} subframe {j} name")
                 tokens.pose(f"{where} subframe {j}")
-        for name, (kind, dims, local) in zip(_names(oid, len(shapes)), shapes):
-            out.append(_primitive(kind, dims, top * local, name, where))
+        if oid in objects:
+            warnings.warn(f"{where} is given twice; the later one replaces the earlier, as in MoveIt", stacklevel=3)
+            del objects[oid]
+        objects[oid] = [
+            _primitive(kind, dims, top * local, name, where)
+            for name, (kind, dims, local) in zip(_names(oid, len(shapes)), shapes)
+        ]
 
 
 class _Tokens:
@@ -305,7 +444,7 @@ class _Tokens:
 
     def integer(self, what: str) -> int:
         w = self.word(what)
-        if not w.isdigit():
+        if not re.fullmatch(r"[0-9]{1,9}", w):  # ASCII digits: str.isdigit() takes "²", which int() refuses
             raise LfdPsoError(f"{what}: {w!r} is not a count (line {self.line})")
         return int(w)
 
@@ -344,7 +483,7 @@ def load_planning_scene(path) -> list:
     content = _safe_yaml(text, what)
     objects, frames = _collision_objects(content, what)
     base = path.resolve().parent
-    return [o for k, obj in enumerate(objects) for o in _yaml_object(obj, k, frames, base, what)]
+    return [o for oid, obj in _by_id(objects, what).items() for o in _yaml_object(obj, oid, frames, base, what)]
 
 
 def _read_text(path: Path, kind: str) -> tuple[str, str]:
@@ -357,19 +496,39 @@ def _read_text(path: Path, kind: str) -> tuple[str, str]:
         raise LfdPsoError(f"cannot read {kind} file {path}: {exc}") from None
 
 
+#: YAML 1.2's floats that YAML 1.1 (PyYAML) reads as text: an exponent without a dot, ``1e-05``,
+#: as ``rostopic echo`` and ``ros2 topic echo`` print small numbers.
+_FLOAT_112 = re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+_LOADER = None
+
+
+def _yaml_loader():
+    global _LOADER
+    if _LOADER is None:
+        import yaml
+
+        # The safe loader (plain data only, never Python objects; yaml.safe_load's), libyaml's C build
+        # when present: a MotionBenchMaker scene parses in ~10 ms with it, ~80 ms without.
+        class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+            pass
+
+        Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_112, list("-+0123456789"))
+        _LOADER = Loader
+    return _LOADER
+
+
 def _safe_yaml(text: str, what: str):
     import yaml
 
-    # The safe loader (plain data only, never Python objects; yaml.safe_load's), libyaml's C build
-    # when present: a MotionBenchMaker scene parses in ~10 ms with it, ~80 ms without.
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     try:
-        return yaml.load(text, Loader=loader)
+        return yaml.load(text, Loader=_yaml_loader())
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise LfdPsoError(f"{what}: not valid YAML: {problem}{at}") from None
+    except ValueError as exc:  # an integer of over 4300 digits (Python's int-from-text limit)
+        raise LfdPsoError(f"{what}: not a readable YAML value: {str(exc).splitlines()[0]}") from None
 
 
 class MotionRequest(NamedTuple):
@@ -407,28 +566,49 @@ def load_request(path, robot) -> MotionRequest:
     content = _safe_yaml(text, what)
     if not isinstance(content, dict) or "goal_constraints" not in content:
         raise LfdPsoError(f"{what}: not a MoveIt motion-plan request (no goal_constraints)")
-    state = (content.get("start_state") or {}).get("joint_state") or {}
-    names, values = state.get("name") or [], state.get("position") or []
+    _mapping(content, what, _REQUEST_KEYS)
+    state = _mapping(content.get("start_state"), f"{what}: start_state", _STATE_KEYS)
+    state = _mapping(state.get("joint_state"), f"{what}: start_state.joint_state", _JOINT_STATE_KEYS)
+    names = _list(state.get("name"), f"{what}: start_state.joint_state.name")
+    values = _list(state.get("position"), f"{what}: start_state.joint_state.position")
     if not names or len(names) != len(values):
-        raise LfdPsoError(f"{what}: start_state.joint_state needs as many positions as names, got {names!r}")
-    start = _angles(robot, dict(zip(map(str, names), values)), f"{what}: start_state")
-    goals = content.get("goal_constraints") or []
+        raise LfdPsoError(
+            f"{what}: start_state.joint_state needs as many positions as names, got {len(names)} names "
+            f"and {len(values)} positions"
+        )
+    start = {}
+    for name, v in zip(map(str, names), values):
+        if name in start:
+            raise LfdPsoError(f"{what}: start_state.joint_state names joint {name!r} twice")
+        start[name] = v
+    start = _angles(robot, start, f"{what}: start_state")
+    goals = _list(content.get("goal_constraints"), f"{what}: goal_constraints")
     if len(goals) != 1:
         raise LfdPsoError(f"{what}: {len(goals)} goal_constraints; one (joint constraints) is read")
-    goal = goals[0] or {}
+    goal = _mapping(goals[0], f"{what}: goal_constraints[0]", _CONSTRAINTS_KEYS)
     other = [k for k in ("position_constraints", "orientation_constraints", "visibility_constraints") if goal.get(k)]
     if other:
         raise LfdPsoError(f"{what}: the goal has {other[0]}; only joint_constraints are read")
     joints = {}
-    for k, c in enumerate(goal.get("joint_constraints") or []):
-        if not isinstance(c, dict) or "joint_name" not in c or "position" not in c:
+    for k, c in enumerate(_list(goal.get("joint_constraints"), f"{what}: goal joint_constraints")):
+        c = _mapping(c, f"{what}: goal joint_constraints[{k}]", _JOINT_CONSTRAINT_KEYS)
+        if "joint_name" not in c or "position" not in c:
             raise LfdPsoError(f"{what}: goal joint_constraints[{k}] needs joint_name and position")
-        joints[str(c["joint_name"])] = c["position"]
+        name = str(c["joint_name"])
+        if name in joints:
+            raise LfdPsoError(f"{what}: goal joint_constraints constrain joint {name!r} twice")
+        joints[name] = c["position"]
     return MotionRequest(start, _angles(robot, joints, f"{what}: goal"))
 
 
 def _angles(robot, values: dict, what: str) -> np.ndarray:
-    """Joint angles (nv,) of the robot from a name -> value mapping (locked joints ignored)."""
+    """Joint angles (nv,) of the robot from a name -> value mapping.
+
+    A joint the robot locks may be given only at its lock's value: another value would be dropped,
+    and the arm planned in another posture than asked. The exception is a gripper a preset locks
+    by default (the Panda's fingers: MotionBenchMaker's requests give them 0.065, past
+    example-robot-data's 0.04 limit): it keeps its lock, as MoveIt plans the arm's group alone.
+    """
     model = robot.model
     locked = getattr(robot, "locked_joints", {}) or {}
     out = np.empty(robot.nv)
@@ -444,4 +624,19 @@ def _angles(robot, values: dict, what: str) -> np.ndarray:
             f"{what}: joint {extra[0]!r} is not a joint of {robot.name!r} (nor locked in it); "
             f"its joints: {', '.join(model.names[1:])}"
         )
+    grippers = _gripper_joints(robot)
+    for name in values:
+        if name in locked and name not in grippers:
+            v = _number(values[name], f"{what} joint {name!r}")
+            if abs(v - locked[name]) > _LOCK_TOLERANCE:
+                raise LfdPsoError(
+                    f"{what}: joint {name!r} is {v:.6g} in the file but locked at {locked[name]:.6g} in "
+                    f"{robot.name!r}; lock it at the file's value (--lock {name}={v:.6g}) or give the lock's"
+                )
     return robot.check_q(out, what)
+
+
+def _gripper_joints(robot) -> set[str]:
+    """The joints a :func:`~lfdpso_pin.load_robot` preset locks by default: its gripper's."""
+    preset = _PRESETS.get(getattr(robot, "preset", None) or "")
+    return set(preset.locked_joints) if preset else set()

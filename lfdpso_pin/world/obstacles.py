@@ -237,8 +237,8 @@ class Cylinder:
     def __post_init__(self):
         label = _label(type(self).__name__, self.name)
         object.__setattr__(self, "center", check_vector(self.center, f"{label} center"))
-        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius"))
-        object.__setattr__(self, "length", check_positive(self.length, f"{label} length"))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{label} radius", maximum=MAX_LENGTH))
+        object.__setattr__(self, "length", check_positive(self.length, f"{label} length", maximum=MAX_LENGTH))
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
 
     @property
