@@ -275,3 +275,94 @@ def test_a_misspelt_request_key_is_refused(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         load_request(_write(tmp_path, _request(extra="        tolerance_above: 0.1\n"), "r.yaml"), panda)
+
+
+# ---------------------------------------------------------------------------- frames and placement (item 2)
+S = float(np.sqrt(0.5))
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda", locked_joints=OPEN)
+
+
+def _sphere_at(frame, position, oid="ball"):
+    return _object(
+        oid=oid,
+        extra=f"      header: {{frame_id: {frame}}}\n",
+        body="      primitives: [{type: sphere, dimensions: [0.05]}]\n"
+        f"      primitive_poses: [{{position: {list(position)}, orientation: [0, 0, 0, 1]}}]\n",
+    )
+
+
+def test_the_virtual_joint_places_the_robot_and_objects_are_in_its_base_frame(tmp_path, panda):
+    # The robot's base at world (1, 0, 0), turned 90 deg about z. A world point p is at R^T (p - t)
+    # in the base frame: (1, 0.2, 0.5) -> (0.2, 0, 0.5); a box aligned with the world has its x
+    # axis along the base's -y.
+    top = (
+        "robot_state:\n  multi_dof_joint_state:\n    header: {frame_id: world}\n    joint_names: [virtual_joint]\n"
+        f"    transforms: [{{translation: [1, 0, 0], rotation: [0, 0, {S!r}, {S!r}]}}]\n"
+    )
+    box = _object(
+        oid="box",
+        body="      primitives: [{type: box, dimensions: [0.1, 0.2, 0.3]}]\n"
+        "      primitive_poses: [{position: [2, 0, 0], orientation: [0, 0, 0, 1]}]\n",
+    )
+    path = _write(tmp_path, _scene(_sphere_at("world", [1.0, 0.2, 0.5]), box, top=top))
+    ball, box = load_scene(path, robot=panda)
+    np.testing.assert_allclose(ball.center, [0.2, 0.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(box.center, [0.0, -1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(box.rotation)[:, 0], [0, -1, 0], atol=1e-12)
+    # Without the robot the placement cannot be applied: refused, not ignored (it used to be).
+    _refused(path, r"multi_dof_joint_state places the robot in the world; load the scene with the robot")
+    # At world x = 1 and unturned: a sphere at world x = 1.2 is 0.2 m from the base (it was put 1.2 m away).
+    top = top.replace(f"rotation: [0, 0, {S!r}, {S!r}]", "rotation: [0, 0, 0, 1]")
+    (ball,) = load_scene(_write(tmp_path, _scene(_sphere_at("world", [1.2, 0, 0]), top=top)), robot=panda)
+    np.testing.assert_allclose(ball.center, [0.2, 0, 0], atol=1e-12)
+
+
+def test_robot_link_names_resolve_as_frames_at_the_start(tmp_path, panda):
+    # ROS 2 scenes name the base link; an object in the hand frame rides on the hand at the start.
+    (ball,) = load_scene(_write(tmp_path, _scene(_sphere_at("panda_link0", [0.5, 0, 0.5]))), robot=panda)
+    np.testing.assert_allclose(ball.center, [0.5, 0, 0.5], atol=1e-12)
+    path = _write(tmp_path, _scene(_sphere_at("/panda_hand_tcp", [0, 0, 0.1])))
+    start = np.array([0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.4])
+    for q in (None, start):
+        (ball,) = load_scene(path, robot=panda, start=q)
+        tcp = panda.fk_pose(panda.q_ref if q is None else q)  # Robot.fk_pose: the reference
+        np.testing.assert_allclose(ball.center, tcp.translation + 0.1 * tcp.rotation[:, 2], atol=1e-12)
+    # Without the robot, the message says how to resolve it (it used to say the frame was unknown, full stop).
+    _refused(path, "unknown frame 'panda_hand_tcp'.*resolves when the scene is loaded with the robot")
+
+
+def test_the_header_frame_of_the_transforms_names_the_planning_frame(tmp_path):
+    top = (
+        "fixed_frame_transforms:\n  - {header: {frame_id: odom_combined}, child_frame_id: table, "
+        "transform: {translation: [0, 0, 0.5], rotation: [0, 0, 0, 1]}}\n"
+    )
+    path = _write(
+        tmp_path, _scene(_sphere_at("odom_combined", [0.3, 0, 0]), _sphere_at("table", [0, 0, 0], "b"), top=top)
+    )
+    a, b = load_scene(path)
+    np.testing.assert_allclose(a.center, [0.3, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(b.center, [0, 0, 0.5], atol=1e-12)
+
+
+def test_a_request_that_moves_the_base_is_refused(tmp_path, panda):
+    extra = (
+        "  multi_dof_joint_state:\n    joint_names: [virtual_joint]\n"
+        "    transforms: [{translation: [1, 0, 0], rotation: [0, 0, 0, 1]}]\n"
+    )
+    text = _request().replace("goal_constraints:", extra + "goal_constraints:")
+    with pytest.raises(LfdPsoError, match="multi_dof_joint_state moves the robot's base"):
+        load_request(_write(tmp_path, text, "r.yaml"), panda)
+    load_request(_write(tmp_path, text.replace("[1, 0, 0]", "[0, 0, 0]"), "r.yaml"), panda)  # MBM's: identity
+
+
+def test_cli_resolves_the_robots_link_frames(tmp_path, capsys):
+    from lfdpso_pin.cli import main
+
+    scene = _write(tmp_path, _scene(_sphere_at("link1", [1, 1, 1])))
+    args = ["plan", "--scene", str(scene), "--space", "joint", "--query", "0.12", "-0.04", "0.04"]
+    assert main([*args, "--no-progress", "--particles", "4", "--iterations", "2"]) == 0
+    capsys.readouterr()

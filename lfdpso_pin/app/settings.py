@@ -501,22 +501,23 @@ def load_model(path, robot):
     return model
 
 
-def scene_obstacles(settings, scene: list | None = None) -> list:
+def scene_obstacles(settings, scene: list | None = None, robot=None) -> list:
     """The sphere rows and every scene file's obstacles of the settings, read and checked.
 
     ``scene``: the obstacles of the scene files, read already (:func:`scene_file_obstacles`).
+    ``robot``: MoveIt scenes resolve its link frames and are placed in its base frame.
     """
     from ..world.obstacles import as_obstacles
 
     obstacles = as_obstacles(np.array(settings.obstacles).reshape(-1, 4))
-    return obstacles + (scene_file_obstacles(settings) if scene is None else list(scene))
+    return obstacles + (scene_file_obstacles(settings, robot) if scene is None else list(scene))
 
 
-def scene_file_obstacles(settings) -> list:
+def scene_file_obstacles(settings, robot=None) -> list:
     """The obstacles of the settings' scene files, read and checked (the sphere rows left out)."""
     from ..world.scene import load_scene
 
-    return [o for path in settings.scene or () for o in load_scene(path)]
+    return [o for path in settings.scene or () for o in load_scene(path, robot=robot, start=settings.start)]
 
 
 def _load_model(content: bytes, name: str, robot):
@@ -642,7 +643,7 @@ def plan_from_settings(
     robot_key = (tuple(sorted(r.items())), tuple(sorted(robot_files.items())))
     goal = settings_goal(settings, robot)  # checked, and its position or pose reachable, before learning
     if obstacles is None:
-        obstacles = scene_obstacles(settings)
+        obstacles = scene_obstacles(settings, robot=robot)
         scene_files = scene_file_digests(obstacles)
     else:
         scene_files = inputs.get(SCENE_FILES) or scene_file_digests(obstacles)

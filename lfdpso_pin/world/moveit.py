@@ -38,6 +38,7 @@ from .moveit_request import MotionRequest, load_request
 from .obstacles import Mesh
 from .ros_messages import (
     _IDENTITY,
+    _STATE_KEYS,
     _YAML_PRIMITIVES,
     MAX_SHAPES,
     _list,
@@ -49,6 +50,7 @@ from .ros_messages import (
     _safe_yaml,
     _shown,
     _transform,
+    _virtual_joint,
     _yaml_pose,
 )
 from .rviz_scene import _scene_text
@@ -92,11 +94,12 @@ _TRANSFORM_KEYS = ("header", "child_frame_id", "transform")
 
 
 # ---------------------------------------------------------------------------- YAML
-def _collision_objects(content, what: str) -> tuple[list, dict]:
-    """The collision objects of a PlanningScene / PlanningSceneWorld / list, and the known frames."""
+def _collision_objects(content, what: str, robot=None, start=None) -> tuple[list, dict, pin.SE3]:
+    """The collision objects of a PlanningScene / PlanningSceneWorld / list, the known frames (their
+    placements in the planning frame) and the planning frame's placement in the robot's base frame."""
     frames = {"": _IDENTITY, "world": _IDENTITY}
     if isinstance(content, list):
-        return content, frames
+        return content, _with_links(frames, robot, start, _IDENTITY), _IDENTITY
     if not isinstance(content, dict):
         raise LfdPsoError(f"{what}: not a MoveIt planning scene (a YAML mapping with world.collision_objects)")
     if "world" in content:
@@ -106,14 +109,42 @@ def _collision_objects(content, what: str) -> tuple[list, dict]:
         scene, world = {}, _mapping(content, what, _WORLD_KEYS)
     else:
         raise LfdPsoError(f"{what}: not a MoveIt planning scene: no world.collision_objects")
+    base, planning = _virtual_joint(
+        _mapping(scene.get("robot_state"), f"{what}: robot_state", _STATE_KEYS), f"{what}: robot_state"
+    )
+    frames[planning] = _IDENTITY  # the header names the planning frame
+    if robot is None and not base.isIdentity(1e-12):
+        raise LfdPsoError(
+            f"{what}: robot_state.multi_dof_joint_state places the robot in the world; load the scene with the "
+            "robot (load_scene(path, robot=robot)) to express the objects in its base frame"
+        )
     for k, t in enumerate(_list(scene.get("fixed_frame_transforms"), f"{what}: fixed_frame_transforms")):
         where = f"{what}: fixed_frame_transforms[{k}]"
         t = _mapping(t, where, _TRANSFORM_KEYS)
+        frames[str(_mapping(t.get("header"), f"{where}.header", _HEADER_KEYS).get("frame_id", "")).lstrip("/")] = (
+            _IDENTITY  # the planning frame, which the transforms start from
+        )
         frames[str(t.get("child_frame_id", "")).lstrip("/")] = _transform(t.get("transform"), where)
     octomap = _mapping(_mapping(world.get("octomap"), f"{what}: world.octomap").get("octomap"), f"{what}: octomap")
     if octomap.get("data"):
         raise LfdPsoError(f"{what}: the scene holds an octomap, which is not read; give the cloud as a point_cloud")
-    return _list(world.get("collision_objects"), f"{what}: world.collision_objects"), frames
+    objects = _list(world.get("collision_objects"), f"{what}: world.collision_objects")
+    return objects, _with_links(frames, robot, start, base), base.inverse()
+
+
+_LINKS = object()  # the key telling that the frames hold the robot's links
+
+
+def _with_links(frames: dict, robot, start, base: pin.SE3) -> dict:
+    """``frames`` and the robot's links at ``start`` (angles; ``robot.q_ref`` when None), placed in
+    the planning frame by the virtual joint's transform ``base`` (MoveIt resolves link names first)."""
+    if robot is None:
+        return frames
+    q = robot.configuration(robot.q_ref if start is None else robot.check_q(start, "start"))
+    data = robot.model.createData()  # a Data of its own: never shared between threads
+    pin.framesForwardKinematics(robot.model, data, q)
+    links = {f.name: base * data.oMf[i] for i, f in enumerate(robot.model.frames) if f.type == pin.FrameType.BODY}
+    return {**frames, **links, _LINKS: None}
 
 
 def _by_id(objects: list, what: str) -> dict:
@@ -144,7 +175,7 @@ def _by_id(objects: list, what: str) -> dict:
     return chosen
 
 
-def _yaml_object(obj: dict, oid: str, frames: dict, base: Path, what: str) -> list:
+def _yaml_object(obj: dict, oid: str, frames: dict, to_base: pin.SE3, base: Path, what: str) -> list:
     where = f"{what}: object {oid!r}"
     _mapping(obj, where, _OBJECT_KEYS)
     op = obj.get("operation", 0)
@@ -152,13 +183,12 @@ def _yaml_object(obj: dict, oid: str, frames: dict, base: Path, what: str) -> li
         raise LfdPsoError(f"{where}: operation {_shown(op)}: a scene file holds objects to ADD (0) only")
     frame = str(_mapping(obj.get("header"), f"{where} header", _HEADER_KEYS).get("frame_id", "")).lstrip("/")
     if frame not in frames:
-        raise LfdPsoError(
-            f"{where}: unknown frame {frame!r}; known: {', '.join(repr(f) for f in sorted(frames))} "
-            "(the scene's frame is the robot's base frame)"
-        )
+        known = ", ".join(repr(f) for f in sorted(k for k in frames if k is not _LINKS))
+        hint = "" if _LINKS in frames else "; a robot link's frame resolves when the scene is loaded with the robot"
+        raise LfdPsoError(f"{where}: unknown frame {frame!r}; known: {known}{hint}")
     if obj.get("planes"):
         raise LfdPsoError(f"{where}: planes are not supported (an infinite plane); use a thin box")
-    top = frames[frame] * _yaml_pose(obj.get("pose"), f"{where} pose")
+    top = to_base * frames[frame] * _yaml_pose(obj.get("pose"), f"{where} pose")
     shapes = []  # (kind, dims or mesh entry, local pose)
     prims, poses = _list(obj.get("primitives"), f"{where} primitives"), _list(obj.get("primitive_poses"), where)
     if len(prims) != len(poses):
@@ -214,32 +244,44 @@ def _yaml_mesh(entry, M: pin.SE3, name: str, base: Path, where: str):
 
 
 # ---------------------------------------------------------------------------- public
-def load_planning_scene(path) -> list:
-    """The collision objects of a MoveIt planning scene file as obstacles.
+def load_planning_scene(path, robot=None, start=None) -> list:
+    """The collision objects of a MoveIt planning scene file as obstacles, in the robot's base frame.
 
     Parameters
     ----------
     path : str or Path
         A ``.yaml``/``.yml`` file (``moveit_msgs/PlanningScene``, ``PlanningSceneWorld`` or a list
         of ``CollisionObject``) or an RViz ``.scene`` file. See the module docstring.
+    robot : Robot, optional
+        The robot the scene is for: its link names resolve as frames (at ``start``), and the
+        scene's ``robot_state.multi_dof_joint_state`` (the virtual joint) places it in the world.
+        Without it, only the planning frame and ``fixed_frame_transforms`` resolve, and a scene
+        that moves the robot's base is refused.
+    start : array_like, optional
+        The robot's joint angles (nv,) the link frames are taken at; ``robot.q_ref`` by default.
 
     Returns
     -------
     list of Box, Sphere, Cylinder, Cone, Mesh
-        In file order, named by object id (``id/k`` for the k-th shape of a composite object).
+        In file order (a later object of an id replaces the earlier, as in MoveIt), named by
+        object id (``id/k`` for the k-th shape of a composite object), placed in the robot's base
+        frame (the frame of its model's root).
 
     Raises
     ------
     LfdPsoError
-        One line naming the file and the object: unreadable file or YAML, an unknown primitive or
-        shape type, wrong dimensions, NaN, a non-unit quaternion, an unknown frame, a mesh given
-        by its vertices.
+        One line naming the file and the object: unreadable file or YAML, an unknown key, an
+        object with no shapes, an unknown primitive or shape type, wrong dimensions, NaN, a
+        non-unit quaternion, an unknown frame, a mesh given by its vertices, over
+        :data:`MAX_SHAPES` shapes.
     """
     path = Path(path)
     text, what = _read_text(path, "scene")
     if path.suffix.lower() == ".scene":
         return _scene_text(text, what)
     content = _safe_yaml(text, what)
-    objects, frames = _collision_objects(content, what)
+    objects, frames, to_base = _collision_objects(content, what, robot, start)
     base = path.resolve().parent
-    return [o for oid, obj in _by_id(objects, what).items() for o in _yaml_object(obj, oid, frames, base, what)]
+    return [
+        o for oid, obj in _by_id(objects, what).items() for o in _yaml_object(obj, oid, frames, to_base, base, what)
+    ]

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import LfdPsoError
 from .robot import _PRESETS
-from .ros_messages import _list, _mapping, _number, _read_text, _safe_yaml
+from .ros_messages import _STATE_KEYS, _list, _mapping, _number, _read_text, _safe_yaml, _virtual_joint
 
 _REQUEST_KEYS = (
     "workspace_parameters",
@@ -32,7 +32,6 @@ _REQUEST_KEYS = (
     "cartesian_speed_limited_link",
     "max_cartesian_speed",
 )
-_STATE_KEYS = ("joint_state", "multi_dof_joint_state", "attached_collision_objects", "is_diff")
 _JOINT_STATE_KEYS = ("header", "name", "position", "velocity", "effort")
 _CONSTRAINTS_KEYS = (
     "name",
@@ -83,6 +82,12 @@ def load_request(path, robot) -> MotionRequest:
         raise LfdPsoError(f"{what}: not a MoveIt motion-plan request (no goal_constraints)")
     _mapping(content, what, _REQUEST_KEYS)
     state = _mapping(content.get("start_state"), f"{what}: start_state", _STATE_KEYS)
+    placement, _ = _virtual_joint(state, f"{what}: start_state")
+    if not placement.isIdentity(1e-12):
+        raise LfdPsoError(
+            f"{what}: start_state.multi_dof_joint_state moves the robot's base; it is not read from a request: "
+            "place the robot in the scene file's robot_state"
+        )
     state = _mapping(state.get("joint_state"), f"{what}: start_state.joint_state", _JOINT_STATE_KEYS)
     names = _list(state.get("name"), f"{what}: start_state.joint_state.name")
     values = _list(state.get("position"), f"{what}: start_state.joint_state.position")

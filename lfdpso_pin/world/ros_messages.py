@@ -172,3 +172,27 @@ def _safe_yaml(text: str, what: str):
         raise LfdPsoError(f"{what}: not valid YAML: {problem}{at}") from None
     except ValueError as exc:  # an integer of over 4300 digits (Python's int-from-text limit)
         raise LfdPsoError(f"{what}: not a readable YAML value: {str(exc).splitlines()[0]}") from None
+
+
+_STATE_KEYS = ("joint_state", "multi_dof_joint_state", "attached_collision_objects", "is_diff")
+_MULTI_DOF_KEYS = ("header", "joint_names", "transforms", "twist", "wrench")
+
+
+def _virtual_joint(state: dict, what: str) -> tuple[pin.SE3, str]:
+    """The transform of a ``moveit_msgs/RobotState``'s virtual joint (its one multi-dof joint: the
+    robot's root link in the planning frame; identity when none) and the frame its header names."""
+    where = f"{what}.multi_dof_joint_state"
+    mdof = _mapping(state.get("multi_dof_joint_state"), where, _MULTI_DOF_KEYS)
+    names = _list(mdof.get("joint_names"), f"{where}.joint_names")
+    transforms = _list(mdof.get("transforms"), f"{where}.transforms")
+    if len(names) != len(transforms):
+        raise LfdPsoError(f"{where}: {len(names)} joint_names but {len(transforms)} transforms")
+    if len(names) > 1:
+        raise LfdPsoError(
+            f"{where}: {len(names)} multi-dof joints ({', '.join(map(str, names))}); a fixed-base arm has one, "
+            "its virtual joint"
+        )
+    frame = str(_mapping(mdof.get("header"), f"{where}.header", ("seq", "stamp", "frame_id")).get("frame_id", ""))
+    if not names:
+        return _IDENTITY, frame.lstrip("/")
+    return _transform(transforms[0], f"{where}.transforms[0]"), frame.lstrip("/")

@@ -111,7 +111,7 @@ def _check_kinds(fields: dict, where: str) -> None:
             raise LfdPsoError(f"{where}: {key} must be {_KIND_WORDS[kind]}, got {shown[:40]}")
 
 
-def load_scene(source) -> list:
+def load_scene(source, robot=None, start=None) -> list:
     """Obstacles of a scene file, or of its already parsed content.
 
     Parameters
@@ -122,6 +122,11 @@ def load_scene(source) -> list:
         anything else this module's JSON (see the module docstring). Or a dict
         ``{"obstacles": [...]}``, or the list of entries itself (for instance a saved plan's
         ``report["obstacles"]``).
+    robot : Robot, optional
+        For MoveIt scenes: the robot whose link names resolve as frames (at ``start``, its angles;
+        ``robot.q_ref`` by default) and whose base the scene's virtual joint places
+        (:func:`lfdpso_pin.moveit.load_planning_scene`). JSON scenes are in the base frame already.
+    start : array_like, optional
 
     Returns
     -------
@@ -140,7 +145,7 @@ def load_scene(source) -> list:
     if not path.is_file():
         raise LfdPsoError(f"scene file not found: {path}")
     if path.suffix.lower() in (".yaml", ".yml", ".scene"):
-        return load_planning_scene(path)
+        return load_planning_scene(path, robot=robot, start=start)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
