@@ -563,6 +563,13 @@ def build_parser() -> argparse.ArgumentParser:
         "with --obstacle; all but spheres need --space joint",
     )
     plan.add_argument(
+        "--allow",
+        action="append",
+        metavar="LINK:OBJECT",
+        help="a robot link allowed to touch a scene object (repeatable), e.g. a base bolted to its table: "
+        "--allow panda_link0:table; added to a MoveIt scene's allowed_collision_matrix",
+    )
+    plan.add_argument(
         "--request",
         metavar="FILE.yaml",
         help="a MoveIt motion-plan request (MotionBenchMaker's request*.yaml): its start state and goal joint "

@@ -108,6 +108,9 @@ class PlanSettings:
         Sphere obstacles.
     scene : tuple of str or None
         Scene files of obstacles (``lfdpso_pin.scene``); a batch reads them on the client.
+    allow : tuple of str or None
+        ``LINK:OBJECT`` pairs allowed to touch (CLI ``--allow``, repeatable), added to the
+        allowed-collision matrices of MoveIt scene files (the planner's ``allowed_collisions``).
     robot, ee_frame : str
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
     package_dir : tuple of str or None
@@ -143,6 +146,7 @@ class PlanSettings:
     start: tuple | None = _setting(None, "plan", "vec?")
     obstacles: tuple = _setting((), "scene", "rows4")
     scene: tuple | None = _setting(None, "scene", "files?")
+    allow: tuple | None = _setting(None, "scene", "strs?")
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
     package_dir: tuple | None = _setting(None, "robot", "strs?")
@@ -513,6 +517,21 @@ def scene_obstacles(settings, scene: list | None = None, robot=None) -> list:
     return obstacles + (scene_file_obstacles(settings, robot) if scene is None else list(scene))
 
 
+def allowed_collisions(settings, robot, obstacles) -> list:
+    """The (link, object) pairs allowed to touch: ``settings.allow`` and the scene files' matrices."""
+    from ..world.moveit import load_allowed_collisions
+
+    pairs = []
+    for entry in settings.allow or ():
+        link, sep, obj = str(entry).partition(":")
+        if not sep or not link or not obj:
+            raise LfdPsoError(f"--allow {entry!r}: give LINK:OBJECT, e.g. --allow panda_link0:table")
+        pairs.append((link, obj))
+    for path in settings.scene or ():
+        pairs += load_allowed_collisions(path, robot, obstacles)
+    return pairs
+
+
 def scene_file_obstacles(settings, robot=None) -> list:
     """The obstacles of the settings' scene files, read and checked (the sphere rows left out)."""
     from ..world.scene import load_scene
@@ -649,7 +668,14 @@ def plan_from_settings(
         scene_files = scene_file_digests(obstacles)
     else:
         scene_files = inputs.get(SCENE_FILES) or scene_file_digests(obstacles)
-    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
+    allowed = allowed_collisions(settings, robot, obstacles)
+    planner = LfdPsoPlanner(
+        robot,
+        _Deferred(),
+        obstacles,
+        **settings.group("planner"),
+        **({"allowed_collisions": allowed} if allowed else {}),
+    )
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))

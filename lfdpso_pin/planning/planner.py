@@ -172,6 +172,7 @@ class LfdPsoPlanner:
         orientation_tol: float = DEFAULT_ORIENTATION_TOL,
         search: bool = True,
         time_limit: float = 10.0,
+        allowed_collisions=(),
     ):
         if not isinstance(robot, Robot):
             raise LfdPsoError(f"robot must be a lfdpso_pin.Robot, got {type(robot).__name__}")
@@ -228,6 +229,10 @@ class LfdPsoPlanner:
         self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
         self._v_max_off = v_max == np.inf
         self._check_generalizer()
+        self._allowed = tuple((str(a), str(b)) for a, b in allowed_collisions)
+        missing = {b for _, b in self._allowed} - {b for _, b in self._allowed_among(tuple(as_obstacles(obstacles)))}
+        if missing:
+            raise LfdPsoError(f"allowed_collisions: no obstacle named {sorted(missing)[0]!r}")
         self._set_obstacles(obstacles)
 
     #: Settings fixed at construction. The scene is built from ``r_safe``, ``space`` and ``robot``; the memory
@@ -294,7 +299,11 @@ class LfdPsoPlanner:
             raise LfdPsoError("joint space needs a robot with collision geometry to avoid obstacles")
         self._obstacles = obstacles
         self._spheres = np.array([[*o.center, o.radius] for o in spheres]).reshape(-1, 4)
-        self._scene = CollisionScene(robot, obstacles, r_safe=self.r_safe) if has_geometry and obstacles else None
+        self._scene = (
+            CollisionScene(robot, obstacles, r_safe=self.r_safe, allowed_collisions=self._allowed_among(obstacles))
+            if has_geometry and obstacles
+            else None
+        )
         self._compose()
 
     def _compose(self) -> None:
@@ -388,6 +397,11 @@ class LfdPsoPlanner:
             "a planner's scene is read-only (it is built from its obstacles): "
             "use planner.with_obstacles(obstacles) for a planner with new obstacles"
         )
+
+    def _allowed_among(self, obstacles) -> list:
+        """The allowed (link, object) pairs whose object is among ``obstacles`` (by name or MoveIt id)."""
+        names = [o.name or "" for o in obstacles]
+        return [(a, b) for a, b in self._allowed if any(n == b or n.startswith(b + "/") for n in names)]
 
     def with_obstacles(self, obstacles) -> LfdPsoPlanner:
         """A planner with the same robot, generalizer and settings, and these obstacles.

@@ -212,6 +212,32 @@ class ProblemBuilder:
                         f"(signed distance {d[row, k]:.4g} m)"
                     )
 
+    def check_start(self, start) -> None:
+        """Refuse (joint space) a start whose arm touches an obstacle, naming the link and the object:
+        no goal can fix it (it used to be blamed on every IK solution of the goal)."""
+        if self.scene is None or self.space != "joint":
+            return
+        d = self.scene.distances(np.asarray(start)[None])[0]
+        k = int(np.argmin(d))
+        if d[k] >= self.r_safe:
+            return
+        pairs = self.scene.pair_distances(start)[k]
+        gm = self.scene.geom_model
+        first = gm.collisionPairs[self.scene.pairs_by_obstacle[k][int(np.argmin(pairs))]].first
+        link = self.robot.model.frames[gm.geometryObjects[first].parentFrame].name
+        ob = self.scene.obstacles[k]
+        oid = (ob.name or "").split("/")[0]
+        hint = (
+            f"; if the contact is intended (a base on its table), allow it: --allow {link}:{oid} "
+            f"(allowed_collisions=[({link!r}, {oid!r})])"
+            if oid
+            else ""
+        )
+        raise InfeasibleError(
+            f"infeasible request: the start configuration puts link {link!r} within R_safe of "
+            f"{describe_obstacle(ob, k)} (signed distance {d[k]:.4g} m){hint}"
+        )
+
     def configuration_repel(self, a) -> tuple[float, np.ndarray]:
         """The arm's penetration at angles ``a`` beyond R_safe + GOAL_REPEL_BUFFER (summed over obstacles) and its
         gradient in the angles: the goal refinement's way out of contact."""
@@ -236,6 +262,7 @@ class ProblemBuilder:
         if goal.kind == "position":
             robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
         self.check_points(robot.fk(start), goal.position)
+        self.check_start(start)
         gen_query = generalizer_query(self.generalizer, goal)
         t, q_pred, g, params = predict(self.generalizer, robot, gen_query, start)
         joint = self.space == "joint"

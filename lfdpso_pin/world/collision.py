@@ -103,15 +103,40 @@ def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
     return obs_ids
 
 
-def _pair_up(gm: pin.GeometryModel, robot_ids, obstacle_ids) -> tuple[list[list[int]], ...]:
-    """Pair every robot geometry (first) with every obstacle (second): the pair indices of every
-    obstacle, all of them, those of moving links and those of fixed links."""
+def _allowed_set(robot, obstacles, allowed) -> set[tuple[str, str]]:
+    """The (link, obstacle name) pairs allowed to touch, checked: ``allowed`` names links of the
+    robot and obstacles by name or by MoveIt object id (the shapes ``id/k`` of a composite)."""
+    links = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+    names = [ob.name or f"obstacle_{i}" for i, ob in enumerate(obstacles)]
+    out = set()
+    for entry in allowed or ():
+        if isinstance(entry, str) or len(entry) != 2:
+            raise LfdPsoError(f"allowed_collisions: each entry is a (link, object) pair, got {entry!r}")
+        link, obj = (str(x) for x in entry)
+        if link not in links:
+            raise LfdPsoError(
+                f"allowed_collisions: {link!r} is not a link of {robot.name!r}; its links: {', '.join(sorted(links))}"
+            )
+        hit = [n for n in names if n == obj or n.startswith(obj + "/")]
+        if not hit:
+            raise LfdPsoError(f"allowed_collisions: no obstacle named {obj!r}; obstacles: {', '.join(names[:20])}")
+        out.update((link, n) for n in hit)
+    return out
+
+
+def _pair_up(gm: pin.GeometryModel, robot_ids, obstacle_ids, model=None, allowed=frozenset()) -> tuple:
+    """Pair every robot geometry (first) with every obstacle (second), but those of a link allowed
+    to touch the obstacle: the pair indices of every obstacle, all of them, those of moving links
+    and those of fixed links."""
     pairs_by_obstacle: list[list[int]] = []
     moving_pairs: list[list[int]] = []
     static_pairs: list[list[int]] = []
     for oid in obstacle_ids:
         idx, mov, sta = [], [], []
         for gid in robot_ids:
+            link = model.frames[gm.geometryObjects[gid].parentFrame].name if allowed else None
+            if (link, gm.geometryObjects[oid].name) in allowed:
+                continue
             k = len(gm.collisionPairs)
             gm.addCollisionPair(pin.CollisionPair(gid, oid))
             idx.append(k)
@@ -164,10 +189,17 @@ class CollisionScene:
         Robot geometries that are still meshes (``coal.BVHModelBase``) are replaced by their convex
         hulls (~100x faster distances than against the meshes); ``True`` keeps the meshes (exact surfaces,
         about 2 ms per configuration on a UR5).
+    allowed_collisions : iterable of (str, str), optional
+        ``(link, object)`` pairs allowed to touch, as a MoveIt allowed-collision matrix allows them
+        (a base bolted into its table): those pairs are left out of every check (distances,
+        broad phase, path checks). ``object`` is an obstacle's name or a MoveIt object id (all its
+        shapes ``id/k``); unknown links and objects are refused.
 
     Attributes
     ----------
     r_safe, nthreads, keep_meshes : the settings, read-only (see :meth:`with_settings`)
+    allowed_collisions : tuple of (str, str)
+        The ``(link, obstacle name)`` pairs left out, each composite id expanded to its shapes.
     margin : float
         The broad phase's margin, ``r_safe + BROAD_PHASE_PAD``.
     geom_model : pinocchio.GeometryModel
@@ -197,12 +229,19 @@ class CollisionScene:
         {
             "r_safe", "nthreads", "keep_meshes", "margin", "robot", "model", "data", "nq", "nv", "obstacles",
             "n_obstacles", "geom_model", "geom_data", "robot_geometry_ids", "obstacle_geometry_ids",
-            "pairs_by_obstacle", "exact", "broad_phase", "path_checker",
+            "pairs_by_obstacle", "exact", "broad_phase", "path_checker", "allowed_collisions",
         }
     )  # fmt: skip
 
     def __init__(
-        self, robot, obstacles, *, r_safe: float = 0.001, nthreads: int | None = None, keep_meshes: bool = False
+        self,
+        robot,
+        obstacles,
+        *,
+        r_safe: float = 0.001,
+        nthreads: int | None = None,
+        keep_meshes: bool = False,
+        allowed_collisions=(),
     ):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
@@ -221,9 +260,11 @@ class CollisionScene:
         self.obstacles = obstacles
         self.n_obstacles = len(obstacles)
         self.margin = self.r_safe + BROAD_PHASE_PAD
+        allowed = _allowed_set(robot, obstacles, allowed_collisions)
+        self.allowed_collisions = tuple(sorted(allowed))
         gm, robot_ids = _robot_geometry(robot, keep_meshes)
         obstacle_ids = _add_obstacles(gm, obstacles)
-        pairs, moving_pairs, static_pairs = _pair_up(gm, robot_ids, obstacle_ids)
+        pairs, moving_pairs, static_pairs = _pair_up(gm, robot_ids, obstacle_ids, robot.model, allowed)
         self.robot_geometry_ids, self.obstacle_geometry_ids = tuple(robot_ids), tuple(obstacle_ids)
         self.pairs_by_obstacle = tuple(tuple(p) for p in pairs)
         self.geom_model = gm
@@ -264,12 +305,19 @@ class CollisionScene:
             r_safe=self.r_safe if r_safe is None else r_safe,
             nthreads=self.nthreads if nthreads is None else nthreads,
             keep_meshes=self.keep_meshes if keep_meshes is None else keep_meshes,
+            allowed_collisions=self.allowed_collisions,
         )
 
     def with_obstacles(self, obstacles) -> CollisionScene:
         """A new scene of the same robot and settings with these obstacles."""
+        names = {ob.name for ob in as_obstacles(obstacles)}
         return CollisionScene(
-            self.robot, obstacles, r_safe=self.r_safe, nthreads=self.nthreads, keep_meshes=self.keep_meshes
+            self.robot,
+            obstacles,
+            r_safe=self.r_safe,
+            nthreads=self.nthreads,
+            keep_meshes=self.keep_meshes,
+            allowed_collisions=[p for p in self.allowed_collisions if p[1] in names],
         )
 
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:

@@ -55,7 +55,14 @@ from .ros_messages import (
 )
 from .rviz_scene import _scene_text
 
-__all__ = ["load_planning_scene", "load_request", "MotionRequest", "QUATERNION_TOLERANCE", "MAX_SHAPES"]
+__all__ = [
+    "load_planning_scene",
+    "load_allowed_collisions",
+    "load_request",
+    "MotionRequest",
+    "QUATERNION_TOLERANCE",
+    "MAX_SHAPES",
+]
 
 # The fields of the messages read (moveit_msgs, shape_msgs, geometry_msgs, std_msgs; ROS 1 and 2).
 # Any other key is refused: a misspelt "primitive:" used to drop the object without a word.
@@ -285,3 +292,70 @@ def load_planning_scene(path, robot=None, start=None) -> list:
     return [
         o for oid, obj in _by_id(objects, what).items() for o in _yaml_object(obj, oid, frames, to_base, base, what)
     ]
+
+
+_ACM_KEYS = ("entry_names", "entry_values", "default_entry_names", "default_entry_values")
+
+
+def load_allowed_collisions(path, robot, obstacles) -> list[tuple[str, str]]:
+    """The (link, object) pairs a MoveIt scene's ``allowed_collision_matrix`` allows to touch.
+
+    Parameters
+    ----------
+    path : str or Path
+        A PlanningScene YAML file (other scene files have no matrix: an empty list).
+    robot : Robot
+        Its link names are the links of the pairs.
+    obstacles : list
+        The scene's obstacles (their names: MoveIt object ids, ``id/k`` for composite shapes).
+
+    Returns
+    -------
+    list of (str, str)
+        ``(link, object id)`` for every true entry between a robot link and an object of the scene,
+        and for every link or object whose default entry is true (then with every object, or every
+        link). Link-link entries (self-collision) and object-object entries (obstacles never move)
+        are left out.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        return []
+    text, what = _read_text(path, "scene")
+    content = _safe_yaml(text, what)
+    if not isinstance(content, dict):
+        return []
+    acm = _mapping(content.get("allowed_collision_matrix"), f"{what}: allowed_collision_matrix", _ACM_KEYS)
+    where = f"{what}: allowed_collision_matrix"
+    names = [str(n) for n in _list(acm.get("entry_names"), f"{where}.entry_names")]
+    rows = _list(acm.get("entry_values"), f"{where}.entry_values")
+    if len(rows) != len(names):
+        raise LfdPsoError(f"{where}: {len(names)} entry_names but {len(rows)} rows of entry_values")
+    links = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+    ids = {(o.name or "").split("/")[0] for o in obstacles} - {""}
+    pairs = set()
+    for i, row in enumerate(rows):
+        if isinstance(row, dict):  # ROS 2 prints each row as {enabled: [...]}
+            row = _mapping(row, f"{where}.entry_values[{i}]", ("enabled",)).get("enabled")
+        row = _list(row, f"{where}.entry_values[{i}]")
+        if len(row) != len(names):
+            raise LfdPsoError(f"{where}.entry_values[{i}]: {len(row)} values for {len(names)} entry_names")
+        for j, v in enumerate(row):
+            if not isinstance(v, bool):
+                raise LfdPsoError(f"{where}.entry_values[{i}][{j}] must be true or false, got {_shown(v)}")
+            a, b = names[i], names[j]
+            if v and a in links and b in ids:
+                pairs.add((a, b))
+            elif v and b in links and a in ids:
+                pairs.add((b, a))
+    defaults = [str(n) for n in _list(acm.get("default_entry_names"), f"{where}.default_entry_names")]
+    values = _list(acm.get("default_entry_values"), f"{where}.default_entry_values")
+    if len(values) != len(defaults):
+        raise LfdPsoError(f"{where}: {len(defaults)} default_entry_names but {len(values)} default_entry_values")
+    for name, v in zip(defaults, values):
+        if not isinstance(v, bool):
+            raise LfdPsoError(f"{where}.default_entry_values must be true or false, got {_shown(v)}")
+        if v and name in links:
+            pairs.update((name, o) for o in ids)
+        elif v and name in ids:
+            pairs.update((link, name) for link in links)
+    return sorted(pairs)
