@@ -229,8 +229,10 @@ class LfdPsoPlanner:
         self.v_max = None if v_max is None or v_max == np.inf else check_positive(v_max, "v_max")
         self._v_max_off = v_max == np.inf
         self._check_generalizer()
-        self._allowed = tuple((str(a), str(b)) for a, b in allowed_collisions)
-        missing = {b for _, b in self._allowed} - {b for _, b in self._allowed_among(tuple(as_obstacles(obstacles)))}
+        self.allowed_collisions = tuple((str(a), str(b)) for a, b in allowed_collisions)
+        missing = {b for _, b in self.allowed_collisions} - {
+            b for _, b in self._allowed_among(tuple(as_obstacles(obstacles)))
+        }
         if missing:
             raise LfdPsoError(f"allowed_collisions: no obstacle named {sorted(missing)[0]!r}")
         self._set_obstacles(obstacles)
@@ -243,7 +245,7 @@ class LfdPsoPlanner:
             "robot", "generalizer", "space", "optimizer", "polish", "polish_space", "polish_options", "polish_buffer",
             "penalty", "parameterization",
             "n_basis", "weights", "r_safe", "length_unit", "init_sigma", "v_max", "extra_terms", "position_tol",
-            "orientation_tol", "search", "time_limit",
+            "orientation_tol", "search", "time_limit", "allowed_collisions",
         }
     )  # fmt: skip
 
@@ -401,7 +403,7 @@ class LfdPsoPlanner:
     def _allowed_among(self, obstacles) -> list:
         """The allowed (link, object) pairs whose object is among ``obstacles`` (by name or MoveIt id)."""
         names = [o.name or "" for o in obstacles]
-        return [(a, b) for a, b in self._allowed if any(n == b or n.startswith(b + "/") for n in names)]
+        return [(a, b) for a, b in self.allowed_collisions if any(n == b or n.startswith(b + "/") for n in names)]
 
     def with_obstacles(self, obstacles) -> LfdPsoPlanner:
         """A planner with the same robot, generalizer and settings, and these obstacles.
