@@ -138,7 +138,7 @@ def load_model(path, robot):
     return model
 
 
-def scene_obstacles(settings, scene: list | None = None) -> list:
+def scene_obstacles(settings, scene: list | None = None, robot=None) -> list:
     """The sphere rows and every scene file's obstacles of the settings, read and checked.
 
     ``scene``: the obstacles of the scene files, read already (:func:`scene_file_obstacles`).
@@ -146,14 +146,29 @@ def scene_obstacles(settings, scene: list | None = None) -> list:
     from ..world.obstacles import as_obstacles
 
     obstacles = as_obstacles(np.array(settings.obstacles).reshape(-1, 4))
-    return obstacles + (scene_file_obstacles(settings) if scene is None else list(scene))
+    return obstacles + (scene_file_obstacles(settings, robot) if scene is None else list(scene))
 
 
-def scene_file_obstacles(settings) -> list:
+def allowed_collisions(settings, robot, obstacles) -> list:
+    """The (link, object) pairs allowed to touch: ``settings.allow`` and the scene files' matrices."""
+    from ..world.moveit import load_allowed_collisions
+
+    pairs = []
+    for entry in settings.allow or ():
+        link, sep, obj = str(entry).partition(":")
+        if not sep or not link or not obj:
+            raise LfdPsoError(f"--allow {entry!r}: give LINK:OBJECT, e.g. --allow panda_link0:table")
+        pairs.append((link, obj))
+    for path in settings.scene or ():
+        pairs += load_allowed_collisions(path, robot, obstacles)
+    return pairs
+
+
+def scene_file_obstacles(settings, robot=None) -> list:
     """The obstacles of the settings' scene files, read and checked (the sphere rows left out)."""
     from ..world.scene import load_scene
 
-    return [o for path in settings.scene or () for o in load_scene(path)]
+    return [o for path in settings.scene or () for o in load_scene(path, robot=robot, start=settings.start)]
 
 
 def _load_model(content: bytes, name: str, robot):
@@ -283,11 +298,18 @@ def plan_from_settings(
     robot_key = (tuple(sorted(r.items())), tuple(sorted(robot_files.items())))
     goal = settings_goal(settings, robot)  # checked, and its position or pose reachable, before learning
     if obstacles is None:
-        obstacles = scene_obstacles(settings)
+        obstacles = scene_obstacles(settings, robot=robot)
         scene_files = scene_file_digests(obstacles)
     else:
         scene_files = inputs.get(SCENE_FILES) or scene_file_digests(obstacles)
-    planner = LfdPsoPlanner(robot, _Deferred(), obstacles, **settings.group("planner"))
+    allowed = allowed_collisions(settings, robot, obstacles)
+    planner = LfdPsoPlanner(
+        robot,
+        _Deferred(),
+        obstacles,
+        **settings.group("planner"),
+        **({"allowed_collisions": allowed} if allowed else {}),
+    )
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))

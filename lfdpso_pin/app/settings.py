@@ -129,6 +129,9 @@ class PlanSettings:
         Sphere obstacles.
     scene : tuple of str or None
         Scene files of obstacles (``lfdpso_pin.scene``); a batch reads them on the client.
+    allow : tuple of str or None
+        ``LINK:OBJECT`` pairs allowed to touch (CLI ``--allow``, repeatable), added to the
+        allowed-collision matrices of MoveIt scene files (the planner's ``allowed_collisions``).
     robot, ee_frame : str
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
     package_dir : tuple of str or None
@@ -174,6 +177,7 @@ class PlanSettings:
     start: tuple | None = _setting(None, "plan", "vec?")
     obstacles: tuple = _setting((), "scene", "rows4")
     scene: tuple | None = _setting(None, "scene", "files?")
+    allow: tuple | None = _setting(None, "scene", "strs?")
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
     package_dir: tuple | None = _setting(None, "robot", "strs?")
