@@ -286,7 +286,9 @@ def test_fit_lfd_plan_round_trip(recorded, tmp_path, capsys):
         )
         == 0
     )
-    assert capsys.readouterr().out.splitlines()[-3].startswith("collision-free: ")  # the verdict line
+    lines = capsys.readouterr().out.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith(("SUCCESS", "FAILED")))
+    assert lines[head + 1].startswith("collision-free: ")  # the verdict line follows the head line
 
 
 @pytest.mark.filterwarnings("ignore:The optimal value found")  # 5 demonstrations only
