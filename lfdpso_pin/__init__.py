@@ -22,7 +22,6 @@ from . import _aliases
 from .errors import (
     ExtrapolationWarning,
     IKNotConvergedError,
-    IKNotFoundError,
     InfeasibleError,
     LfdPsoError,
     PredictionWarning,
@@ -82,7 +81,6 @@ __all__ = [
     "TimingWarning",
     "KinematicLimits",
     "IKNotConvergedError",
-    "IKNotFoundError",
     "example_robot_data_dir",
     "Sphere",
     "Box",

@@ -259,10 +259,8 @@ class ProblemBuilder:
                 "space='joint' (--space joint)"
             )
         start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
-        if goal.kind == "position":  # raises UnreachableError before any other work
-            robot.ik_solutions(goal.position, start, tol=1e-3 * self.position_tol).raise_if_empty(
-                robot.name, f"the goal {goal.describe()}"
-            )
+        if goal.kind == "position":
+            robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
         self.check_points(robot.fk(start), goal.position)
         self.check_start(start)
         gen_query = generalizer_query(self.generalizer, goal)
@@ -280,7 +278,6 @@ class ProblemBuilder:
             r_safe=self.r_safe,
             seeds=demonstrated_goals(self.generalizer),
             repel=self.configuration_repel if joint and self.scene is not None else None,
-            start=start,
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
