@@ -307,7 +307,8 @@ def test_joint_space_arm_at_start_inside_obstacle(spies, robot):
     F = robot.frame_positions(robot.q_ref, ["link4", "end_effector"])
     center = F.mean(axis=0)
     assert np.linalg.norm(center - robot.fk(robot.q_ref)) > 0.04
-    with pytest.raises(InfeasibleError, match=r"arm at the start configuration .* obstacle 0"):
+    # Blamed on the start, naming the link and the obstacle (#31).
+    with pytest.raises(InfeasibleError, match=r"start configuration puts link 'link\d' within R_safe of obstacle 0"):
         make([[*center, 0.005]], space="joint").plan(QUERY)
     assert calls()[2] == 0
 

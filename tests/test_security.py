@@ -14,6 +14,7 @@ from __future__ import annotations
 import ast
 import io
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -40,11 +41,17 @@ def test_sources_found():
 def test_no_eval_exec_or_pickle_in_code(path):
     text = path.read_text()
     # Code tokens only: the docstrings may say "no pickle".
-    names = [tok for tok in tokenize.generate_tokens(io.StringIO(text).readline) if tok.type == tokenize.NAME]
+    tokens = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    # A method of that name (toppra's path interface has .eval) is not the builtin: skip "def eval" and "x.eval".
+    names = [
+        tok
+        for k, tok in enumerate(tokens)
+        if tok.type == tokenize.NAME and not (k and tokens[k - 1].string in ("def", "."))
+    ]
     bad = [(t.start[0], t.string) for t in names if t.string in BANNED_MODULES | BANNED_CALLS]
     assert not bad, f"{path.name}: {bad}"
-    for pattern in ("eval(", "exec(", "allow_pickle=True", "allow_pickle = True"):
-        assert pattern not in text, f"{path.name} contains {pattern!r}"
+    for pattern in (r"(?<![\w.])eval\(", r"(?<![\w.])exec\(", r"allow_pickle\s*=\s*True"):
+        assert not re.search(pattern, text.replace("def eval(", "def _(")), f"{path.name} matches {pattern!r}"
 
 
 @pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.relative_to(PACKAGE).as_posix())

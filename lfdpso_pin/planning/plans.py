@@ -200,8 +200,10 @@ class Plan:
         return plan
 
     def _rebuild_scene(self):
-        """The scene of the plan's check, from its robot, obstacles and ``r_safe`` (None without obstacles)."""
-        if not self.obstacles or getattr(self.robot, "collision_model", None) is None:
+        """The scene of the plan's check, from its robot, obstacles and ``r_safe``; None without obstacles or
+        without enabled collision geometry (then the plan had no whole-arm check either: ``report.arm`` is None)."""
+        cm = getattr(self.robot, "collision_model", None)
+        if not self.obstacles or cm is None or all(go.disableCollision for go in cm.geometryObjects):
             return None
         from ..world.collision import CollisionScene
 
