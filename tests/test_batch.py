@@ -827,11 +827,16 @@ def test_a_worker_killed_mid_run_is_reported(tmp_path, allowed_failures):
         again = next(d for d in rows if d["id"] == hit[0]["id"])
         assert_same_plan(Plan.load(out / f"{again['id']}.npz"), serial(again))
     else:
-        # Failed, with its one-line reason; the other problems planned; the CLI exits non-zero.
+        # The problem it was running failed, with its one-line reason; plans it had made and still held (not
+        # fetched yet) were made again elsewhere, since only a death while running counts against a task (#34.7);
+        # the other problems planned; the CLI exits non-zero.
         assert proc.returncode == 1, stderr
-        for r in hit:
-            assert r["status"] == "error" and r["error"].startswith(f"not planned: worker {r['lost_workers'][0]} died")
+        failed = [r for r in hit if r["status"] == "error"]
+        assert failed, hit
+        for r in failed:
+            assert r["error"].startswith(f"not planned: worker {r['lost_workers'][0]} died")
             assert "allowed-failures" in r["error"] and f"({r['id']})" in stderr
+        assert all(Plan.load(out / f"{r['id']}.npz").success is not None for r in hit if r["status"] == "ok")
         assert all(r["status"] == "ok" for r in recs.values() if not r["lost_workers"])
 
 
@@ -878,7 +883,12 @@ def test_a_worker_killed_while_it_holds_finished_plans_is_reported(tmp_path, mon
     monkeypatch.setattr(Plan, "save", first_save_kills_a_holder)
     with (
         distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},  # no 8787 (see app.cluster)
         ) as cluster,
         distributed.Client(cluster, set_as_default=False) as client,
     ):
