@@ -561,3 +561,49 @@ class OmplBaseline:
         V = np.array([[path.getState(k)[i] for i in range(nv)] for k in range(path.getStateCount())])
         info["simplified_states"] = len(V)
         return V, time.perf_counter() - t0, info
+
+
+class SelfChecker:
+    """An independent self-collision check that shares no code with :mod:`lfdpso_pin.world.self_collision`.
+
+    Pinocchio + Coal on the robot's own collision model (its shapes as they are): every pair
+    (``addAllCollisionPairs``) minus the SRDF's disabled pairs (``pin.removeCollisionPairs``); without an SRDF,
+    minus adjacent links (a parent and a child joint) and the pairs in contact at ``q_ref``. A path is checked
+    with ``pin.computeCollisions`` at its waypoints and ``substeps`` linear sub-steps per segment (the issue asks
+    for >= 10).
+    """
+
+    def __init__(self, robot, srdf=None, substeps: int = 20):
+        import pinocchio as pin
+
+        self.pin, self.robot, self.model, self.substeps = pin, robot, robot.model, int(substeps)
+        self.gm = robot.collision_model.copy()
+        self.gm.removeAllCollisionPairs()
+        self.gm.addAllCollisionPairs()
+        srdf = srdf or robot.srdf
+        self.data = self.model.createData()
+        if srdf:
+            pin.removeCollisionPairs(self.model, self.gm, str(srdf), False)
+        else:
+            go, parents = self.gm.geometryObjects, self.model.parents
+            gd = self.gm.createData()
+            pin.computeCollisions(self.model, self.data, self.gm, gd, robot.configuration(robot.q_ref), False)
+            drop = [
+                (cp.first, cp.second)
+                for cp, r in zip(self.gm.collisionPairs, gd.collisionResults)
+                if r.isCollision()
+                or parents[go[cp.first].parentJoint] == go[cp.second].parentJoint
+                or parents[go[cp.second].parentJoint] == go[cp.first].parentJoint
+            ]
+            for a, b in drop:
+                self.gm.removeCollisionPair(pin.CollisionPair(a, b))
+        self.gd = self.gm.createData()
+
+    def hits(self, Q) -> int:
+        """How many of the path's checked configurations (waypoints and sub-steps) are in self-collision."""
+        Q = np.asarray(self.robot.angles(np.asarray(Q, dtype=float)), dtype=float)
+        s = np.arange(self.substeps) / self.substeps
+        dense = (Q[:-1, None] + s[None, :, None] * (Q[1:] - Q[:-1])[:, None]).reshape(-1, Q.shape[1])
+        conf = self.robot.configuration(np.vstack([dense, Q[-1:]]))
+        cc, m, d, gm, gd = self.pin.computeCollisions, self.model, self.data, self.gm, self.gd
+        return int(sum(bool(cc(m, d, gm, gd, q, True)) for q in conf))

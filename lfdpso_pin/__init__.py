@@ -42,6 +42,7 @@ from .world.limits import KinematicLimits
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
 from .world.scene import load_scene, save_scene
+from .world.self_collision import SelfCollision
 
 _aliases.install()
 
@@ -91,4 +92,5 @@ __all__ = [
     "PointCloud",
     "load_scene",
     "save_scene",
+    "SelfCollision",
 ]

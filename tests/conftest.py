@@ -67,6 +67,20 @@ def coal_clearance():
     return _coal_clearance
 
 
+def _grid_mpg(robot):
+    """An MPG learned on a 3 x 3 x 3 grid of goals in front of the Panda (30 x 50 x 40 cm box)."""
+    axes = (np.linspace(0.35, 0.65, 3), np.linspace(-0.25, 0.25, 3), np.linspace(0.25, 0.65, 3))
+    goals = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    demos = make_demonstrations(robot, goals)
+    return MPG().fit(demos.queries, demos)
+
+
+@pytest.fixture(scope="session")
+def grid_mpg():
+    """:func:`_grid_mpg`: ``grid_mpg(robot)``, the Panda's goal-grid MPG for any of its variants."""
+    return _grid_mpg
+
+
 def _sigint_default() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 

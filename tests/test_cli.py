@@ -247,7 +247,8 @@ def test_summary_of_a_joint_plan_says_the_whole_arm_is_clear(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (
         r.stdout.splitlines()[2]
-        == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step."
+        == "collision-free: end effector clear; whole arm clear at every waypoint and sub-step; "
+        "no self-collision (min self-distance 12.9 mm, link1-link3)."
     )
     assert "--space joint" not in r.stdout
 

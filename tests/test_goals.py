@@ -47,11 +47,8 @@ def panda():
 
 
 @pytest.fixture(scope="module")
-def panda_mpg(panda):
-    axes = (np.linspace(0.35, 0.65, 3), np.linspace(-0.25, 0.25, 3), np.linspace(0.25, 0.65, 3))
-    goals = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    demos = make_demonstrations(panda, goals)
-    return MPG().fit(demos.queries, demos)
+def panda_mpg(panda, grid_mpg):
+    return grid_mpg(panda)
 
 
 @pytest.fixture(scope="module")

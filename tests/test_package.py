@@ -46,8 +46,8 @@ MODULE_LAYERS = {
         {"robot", "obstacles", "goals"},
         {"broad_phase", "compiled_path", "ros_messages"},
         {"distances", "path_check", "rviz_scene", "moveit_request"},
-        {"collision", "moveit"},
-        {"scene"},
+        {"collision", "moveit", "self_pairs"},
+        {"scene", "self_collision"},
         {"__init__"},
     ],
     "learning": [
@@ -61,6 +61,7 @@ MODULE_LAYERS = {
     "optimize": [
         {"curvature", "modification", "term", "swarm"},
         {"obstacle_terms"},
+        {"self_collision_term"},
         {"fitness"},
         {"polish", "search"},
         {"__init__"},

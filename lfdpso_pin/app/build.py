@@ -27,8 +27,8 @@ from .inputs import SCENE_FILES, input_digests, read_inputs, robot_file_digests,
 # Moved from cli.py (issue #12): the batch workers build robots and generalizers as the CLI does. `args` is the
 # parsed command line or a PlanSettings (same attribute names).
 def build_robot(args):
-    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock`` (shared by
-    every command that loads one), with the limits of ``--joint-limits FILE`` when given."""
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--srdf`` / ``--collision`` / ``--lock``
+    (shared by every command that loads one), with the limits of ``--joint-limits FILE`` when given."""
     robot = _build_robot(args)
     limits = getattr(args, "joint_limits", None)
     if limits:
@@ -37,7 +37,7 @@ def build_robot(args):
 
 
 def _build_robot(args):
-    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--collision`` / ``--lock``."""
+    """The robot of ``--robot`` / ``--ee-frame`` / ``--package-dir`` / ``--srdf`` / ``--collision`` / ``--lock``."""
     from ..world.robot import ROBOT_NAMES, Robot, load_robot
 
     spec, ee_frame = args.robot, getattr(args, "ee_frame", None)
@@ -48,8 +48,10 @@ def _build_robot(args):
     for d in package_dirs:
         if not Path(d).is_dir():
             raise LfdPsoError(f"--package-dir {d}: not a folder")
-    home = getattr(args, "home", None)
+    home, srdf = getattr(args, "home", None), getattr(args, "srdf", None)
     if spec in ROBOT_NAMES:
+        if srdf is not None:  # refused, not silently ignored
+            raise LfdPsoError(f"--robot {spec} is a preset with its own SRDF: --srdf is for a URDF path")
         robot = load_robot(spec, collision=collision, locked_joints=locked)
         if package_dirs:
             raise LfdPsoError(f"--robot {spec} is a preset: --package-dir is for a URDF path")
@@ -66,7 +68,9 @@ def _build_robot(args):
         if collision is not None:
             raise LfdPsoError("--collision chooses a preset's collision model; a URDF robot has its own")
         try:
-            return Robot.from_urdf(spec, ee_frame, package_dirs=package_dirs or None, locked_joints=locked, q_ref=home)
+            return Robot.from_urdf(
+                spec, ee_frame, package_dirs=package_dirs or None, locked_joints=locked, q_ref=home, srdf=srdf
+            )
         except LfdPsoError as exc:
             # The robot checks its home under its own name, q_ref: the user gave --home (#34.6).
             if home is None or not str(exc).startswith("q_ref"):
@@ -308,6 +312,8 @@ def plan_from_settings(
         **settings.group("planner"),
         **({"allowed_collisions": allowed} if allowed else {}),
     )
+    # A start or configuration goal in self-collision is refused before the demonstrations are learned.
+    planner._problems.check_self(goal, robot.q_ref if settings.start is None else robot.check_q(settings.start))
     copy.copy(planner.optimizer).seed = settings.seed  # the seed is validated on assignment
     # Settings are checked (above) before the demonstrations are learned (below).
     planner = planner._with_generalizer(_generalizer(settings, robot, robot_key, inputs, builds, learn, goal.position))

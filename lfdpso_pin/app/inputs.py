@@ -89,7 +89,7 @@ def robot_file_digests(robot, settings) -> dict[str, str]:
     limits = file_digests([settings.joint_limits]) if getattr(settings, "joint_limits", None) else {}
     if settings.robot in ROBOT_NAMES:
         return limits
-    paths = [settings.robot]
+    paths = [settings.robot, *([settings.srdf] if getattr(settings, "srdf", None) else [])]
     for gmodel in (robot.collision_model, robot.visual_model):
         for go in gmodel.geometryObjects if gmodel is not None else ():
             if go.meshPath and Path(go.meshPath).is_file():

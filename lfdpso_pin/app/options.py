@@ -79,6 +79,12 @@ def robot_options(sp, required: bool = False) -> None:
         "data: python -c 'import lfdpso_pin; print(lfdpso_pin.example_robot_data_dir())'",
     )
     sp.add_argument(
+        "--srdf",
+        metavar="FILE",
+        help="the SRDF of a URDF robot: its disabled pairs are not checked for self-collision (presets have "
+        "theirs; without one, pairs in contact at the home posture are not checked)",
+    )
+    sp.add_argument(
         "--collision",
         choices=("primitive", "mesh"),
         help="a preset's collision model: primitive (panda: capsules, cylinders, spheres; the default) or "

@@ -136,6 +136,8 @@ class PlanSettings:
         A preset name (``paper-arm``, ``ur5``, ``panda``) or a URDF path with its end-effector frame.
     package_dir : tuple of str or None
         Folders where a URDF's ``package://`` meshes resolve.
+    srdf : str or None
+        A URDF robot's SRDF: its disabled pairs are not checked for self-collision (presets have theirs).
     collision : str or None
         A preset's collision model (``"primitive"``, ``"mesh"``; :data:`lfdpso_pin.robot.COLLISION_MODELS`),
         the preset's default when None.
@@ -181,6 +183,7 @@ class PlanSettings:
     robot: str = _setting("paper-arm", "robot", "str")
     ee_frame: str | None = _setting(None, "robot", "str?")
     package_dir: tuple | None = _setting(None, "robot", "strs?")
+    srdf: str | None = _setting(None, "robot", "str?")
     collision: str | None = _setting(None, "robot", "str?")
     lock: tuple | None = _setting(None, "robot", "locks?")
     home: tuple | None = _setting(None, "robot", "vec?")

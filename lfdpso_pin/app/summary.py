@@ -35,6 +35,8 @@ def summary(plan) -> str:
             )
     elif space == "cartesian":
         parts.append("whole arm not checked (the robot has no collision geometry)")
+    if r.self_collision is not None:
+        parts.append(_self_part(r.self_collision))
     verdict = ("collision-free: " if plan.collision_free else "NOT collision-free: ") + "; ".join(parts)
     if space == "cartesian" and e is not None and e.collision_free and arm is not None and arm.collision_free is False:
         verdict += (
@@ -96,3 +98,20 @@ def summary(plan) -> str:
             )
         )
     return "\n".join(lines)
+
+
+def _self_part(own) -> str:
+    """The arm against itself, in words: its minimum distance and pair, or where it collides; without an SRDF,
+    how many link pairs in contact at the home posture are not checked."""
+    a, b = own.closest_pair or ("?", "?")
+    if own.collision_free:
+        text = f"no self-collision (min self-distance {1000 * own.min_distance_m:.1f} mm, {a}-{b})"
+    else:
+        text = (
+            f"SELF-COLLISION between {a} and {b}: {own.colliding_waypoints} waypoints and "
+            f"{own.colliding_substeps} sub-steps"
+        )
+    if own.pairs_source == "reference configuration" and own.disabled_at_reference:
+        n = len(own.disabled_at_reference)
+        text += f" (no SRDF: {n} link pairs in contact at the home posture are not checked)"
+    return text

@@ -185,7 +185,7 @@ def goal_configuration(
     UnreachableError
         No solution within the tolerances (:meth:`Robot.ik`'s message: the closest gap).
     InfeasibleError
-        Every solution found puts the arm within R_safe of an obstacle.
+        Every solution found puts the arm within R_safe of an obstacle or of itself.
     """
     t0, c0 = time.perf_counter(), time.process_time()
     if goal.kind == "configuration":
@@ -254,7 +254,7 @@ def goal_configuration(
     if not free:
         raise InfeasibleError(
             f"infeasible request: all {len(solutions)} IK solutions found for the goal {goal.describe()} put the "
-            f"arm within R_safe ({r_safe:.4g} m) of an obstacle"
+            f"arm within R_safe ({r_safe:.4g} m) of an obstacle or of itself (self-collision)"
         )
     dist, _, a = min(free, key=lambda x: x[0])
     info["joint_change_rad"] = dist

@@ -44,6 +44,7 @@ from ..errors import LfdPsoError
 from .curvature import Curvature
 from .modification import RawModification, RBFModification, trajectory  # re-exported: the fitness's parameterizations
 from .obstacle_terms import ArmObstacles, SphereObstacles  # re-exported: the obstacle terms, eq. (13)
+from .self_collision_term import SelfCollisionTerm  # re-exported: the arm against itself
 from .term import (  # re-exported: the base class of the terms and the paper's R_safe
     HINGE_BUFFERS,  # noqa: F401 (read from here by users and tests)
     R_SAFE_PAPER,
@@ -62,6 +63,7 @@ __all__ = [
     "MinAcceleration",
     "SphereObstacles",
     "ArmObstacles",
+    "SelfCollisionTerm",
     "JointLimits",
     "Reach",
     "VelocityLimit",

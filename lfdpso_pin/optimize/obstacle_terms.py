@@ -297,13 +297,16 @@ class ArmObstacles(Term):
         """value_and_grad, and per (particle, point, obstacle) the penetration, the hinge's slope and the
         gradient of the penetration in the configuration."""
         pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
+        return self._from_penetration(pen, grad, P.shape)
+
+    def _from_penetration(self, pen, grad, shape):
         if self.penalty == "binary":
             return self._combine(pen), None, None, pen, None, grad
         self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
         h, dh = _huber_hinge(pen, self.hinge_width)
         value = self._combine(h)  # h > 0 exactly where pen > 0, so the count is unchanged
         G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
-        return value, _scatter_points(G, P.shape, self.midpoints), None, pen, dh, grad
+        return value, _scatter_points(G, shape, self.midpoints), None, pen, dh, grad
 
     def quadratic_model(self, P, P_mod, smooth: float = 0.0):
         """Gauss-Newton on the hinge of every (configuration, obstacle) pair: ``H = sum c g g^T / lu``,
@@ -324,7 +327,7 @@ class ArmObstacles(Term):
 
     def surrogate(self, buffer: float, midpoints: bool = True) -> ArmObstacles:
         margin = (self.scene.r_safe if self.margin is None else self.margin) + buffer
-        sur = ArmObstacles(
+        sur = type(self)(  # a subclass's surrogate is of its class
             self.scene, penalty="depth", weight=self.weight, length_unit=self.length_unit, name=self.name, margin=margin
         )
         sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search

@@ -112,7 +112,10 @@ class _Problem:
 
     def __init__(self, fitness: Fitness, P_lfd, modification, smooth, buffer, tol, patience, midpoints):
         self.sur = fitness.surrogate(buffer, midpoints)
-        self.obstacle_terms = [t for t in self.sur.terms if isinstance(t, (SphereObstacles, ArmObstacles))]
+        # A term of weight 0 is never evaluated (it has no depth to read).
+        self.obstacle_terms = [
+            t for t in self.sur.terms if isinstance(t, (SphereObstacles, ArmObstacles)) and t.weight != 0.0
+        ]
         self.buffer = buffer
         self.P_lfd = np.asarray(P_lfd, dtype=float)
         self.mod = modification

@@ -16,8 +16,17 @@ from ..optimize.fitness import SphereObstacles, paper_fitness
 from ..world.collision import CollisionScene, interpolate_path
 from ..world.obstacles import obstacle_to_dict
 from ..world.robot import Robot
+from ..world.self_collision import SelfCollision
 from .plans import Plan
-from .report import ArmReport, EndEffectorReport, FitnessReport, GoalReport, PlannerSetup, PlanReport
+from .report import (
+    ArmReport,
+    EndEffectorReport,
+    FitnessReport,
+    GoalReport,
+    PlannerSetup,
+    PlanReport,
+    SelfCollisionReport,
+)
 
 __all__ = ["PlanReporter", "CARTESIAN_SUBSTEPS"]
 
@@ -42,6 +51,8 @@ class PlanReporter:
         R_safe (m) and the goal tolerances (m, rad).
     setup : PlannerSetup
         The planner's settings for the report (its ``optimizer`` is filled in per plan).
+    self_collision : SelfCollision or None
+        The arm against itself, checked in either space (None: no collision geometry, or no pair to check).
     """
 
     robot: Robot
@@ -53,17 +64,31 @@ class PlanReporter:
     position_tol: float
     orientation_tol: float
     setup: PlannerSetup
+    self_collision: SelfCollision | None = None
 
     # ------------------------------------------------------------------ verdicts
     def clear(self, plan) -> bool:
         """The verdict this space optimizes: the whole arm in joint space, the end-effector path (the
-        paper's criterion, eq. 13 and sub-steps) in Cartesian space."""
-        return bool(plan.collision_free if self.space == "joint" else plan.report.ee.collision_free)
+        paper's criterion, eq. 13 and sub-steps) in Cartesian space; no self-collision in both."""
+        if self.space == "joint":
+            return bool(plan.collision_free)
+        own = plan.report.self_collision
+        return bool(plan.report.ee.collision_free and (own is None or own.collision_free))
 
     def path_clear(self, prob, P_mod) -> bool:
         """The whole-arm verdict of ``P_lfd + P_mod`` (joint space) without building the plan
-        (:meth:`CollisionScene.path_clear`, the verdict of :meth:`finish`'s check)."""
-        return self.scene.path_clear(np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper))
+        (:meth:`CollisionScene.path_clear` and :meth:`SelfCollision.path_clear`, the verdict of :meth:`finish`'s
+        checks)."""
+        Q = np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
+        if self.scene is not None and not self.scene.path_clear(Q):
+            return False
+        return self.self_collision is None or self.self_collision.path_clear(Q)
+
+    def lfd_self_check(self, prob) -> dict | None:
+        """The LfD path's self-collision check, once per plan (None without pairs to check)."""
+        if self.self_collision is not None and prob.lfd_self_check is None:
+            prob.lfd_self_check = self.self_collision.check_path(prob.q_lfd)
+        return prob.lfd_self_check
 
     def lfd_check(self, prob) -> dict:
         """The exact check of the LfD path, once per plan: the LfD test, and every report, reuse it."""
@@ -72,11 +97,14 @@ class PlanReporter:
         return prob.lfd_check
 
     def lfd_clear(self, prob) -> bool:
-        """No obstacle penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
-        if not self.obstacles:
-            return True
+        """No obstacle or self-collision penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
         zero = np.zeros_like(prob.P_lfd)[None]
         parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
+        own = self.lfd_self_check(prob)
+        if parts.get("selfcol", np.zeros(1))[0] != 0.0 or (own is not None and not own["collision_free"]):
+            return False
+        if not self.obstacles:
+            return True
         if parts.get("obsavo", np.zeros(1))[0] != 0.0:
             return False
         if len(self.spheres) and self._ee(prob.ee_lfd, prob.ee_lfd).collision_free is False:
@@ -114,11 +142,13 @@ class PlanReporter:
         fitness = self._fitness(prob, P, P_mod, ee if cartesian else q, ee, res)
         ee_rep = self._ee(ee_lfd, ee, float(ik_err.max(initial=0.0)) if cartesian else None)
         arm = None if self.scene is None else self._arm(q_lfd, q, arm_lfd)
+        own = None if self.self_collision is None else self._self(prob, q)
         collision_free = (
             ee_rep.collision_free if arm is None else arm.collision_free and (ee_rep.collision_free or not cartesian)
         )
+        collision_free = bool(collision_free and (own is None or own.collision_free))
         goal, reached = self._goal(prob, q, ee, ee_lfd)
-        clear = ee_rep.collision_free if cartesian else collision_free
+        clear = (ee_rep.collision_free and (own is None or own.collision_free)) if cartesian else collision_free
         report = PlanReport(
             success=bool(clear and reached),
             collision_free=collision_free,
@@ -126,6 +156,7 @@ class PlanReporter:
             fitness=fitness,
             ee=ee_rep,
             arm=arm,
+            self_collision=own,
             planner=replace(self.setup, optimizer=repr(opt)),
             # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
             # JSON-native scene entries (arms engineer): scene.load_scene(report.obstacles) reloads them.
@@ -211,6 +242,24 @@ class PlanReporter:
             min_clearance_m=float(clear.min()),
             substeps_in_contact=substeps,
             ik_max_error_m=ik_max_error_m,
+        )
+
+    def _self(self, prob, q) -> SelfCollisionReport:
+        """The arm against itself at the waypoints and sub-steps of the plan (and of its LfD)."""
+        sc, lfd = self.self_collision, self.lfd_self_check(prob)
+        check = lfd if np.array_equal(q, prob.q_lfd) else sc.check_path(q)
+        return SelfCollisionReport(
+            collision_free=bool(check["collision_free"]),
+            min_distance_m=float(check["min_distance"]),
+            closest_pair=None if check["pair"] is None else tuple(check["pair"]),
+            colliding_waypoints=int(np.sum(check["colliding_waypoints"])),
+            colliding_waypoints_lfd=int(np.sum(lfd["colliding_waypoints"])),
+            colliding_substeps=int(check["colliding_substeps"]),
+            substeps_per_segment=int(check["k"]),
+            pairs_source=sc.source,
+            srdf=sc.srdf,
+            link_pairs=len(sc.link_pairs),
+            disabled_at_reference=tuple(tuple(p) for p in sc.disabled_at_reference),
         )
 
     def _arm(self, q_lfd, q, arm_lfd=None) -> ArmReport:

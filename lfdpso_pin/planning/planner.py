@@ -20,6 +20,7 @@ from ..world.collision import CollisionScene
 from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.robot import Robot
+from ..world.self_collision import SelfCollision, self_collision_of
 from .plan_report import CARTESIAN_SUBSTEPS, PlanReporter  # noqa: F401 (CARTESIAN_SUBSTEPS re-exported)
 from .plans import DEFAULT_ORIENTATION_TOL, DEFAULT_POSITION_TOL, Plan
 from .problem import GOAL_REPEL_BUFFER, ProblemBuilder, SwarmProblem  # noqa: F401 (GOAL_REPEL_BUFFER re-exported)
@@ -117,8 +118,8 @@ class LfdPsoPlanner:
         window that vanishes at both ends; smoother and far fewer dimensions.
     weights : dict, optional
         Overrides of the paper's weights ``{"minmod": 10, "minacc": 10, "obsavo": 1000}``, and of
-        ours: ``"reach"`` (1000, Cartesian: waypoints beyond the arm's reach sphere) and
-        ``"joint_limits"`` (1000, joint space). ``obsavo`` weighs both obstacle terms.
+        ours: ``"reach"`` (1000, Cartesian: waypoints beyond the arm's reach sphere), ``"joint_limits"``
+        and ``"selfcol"`` (1000 each, joint space: the arm into itself). ``obsavo`` weighs both obstacle terms.
     r_safe : float
         Safety margin R_safe in metres (the paper: 0.1 cm).
     length_unit : float, default 0.01
@@ -222,7 +223,7 @@ class LfdPsoPlanner:
         )
         self._check_memory(*opt_size, _count(obstacles))  # reliability (#11.2): refuse what cannot fit
         self.optimizer = _make_optimizer(optimizer, particles, iterations)
-        all_weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0)
+        all_weights = dict(paper_weights(), joint_limits=1000.0, reach=1000.0, selfcol=1000.0)
         for k, v in (weights or {}).items():
             if k not in all_weights:
                 raise LfdPsoError(f"unknown weight {k!r}; known: {', '.join(all_weights)}")
@@ -246,6 +247,7 @@ class LfdPsoPlanner:
         }
         if missing:
             raise LfdPsoError(f"allowed_collisions: no obstacle named {sorted(missing)[0]!r}")
+        self._self_collision = self_collision_of(robot, self.r_safe)  # the arm against itself, in every plan
         self._set_obstacles(obstacles)
 
     #: Settings fixed at construction. The scene is built from ``r_safe``, ``space`` and ``robot``; the memory
@@ -331,6 +333,7 @@ class LfdPsoPlanner:
             r_safe=self.r_safe,
             position_tol=self.position_tol,
             orientation_tol=self.orientation_tol,
+            self_collision=self._self_collision,
         )
         self._problems = ProblemBuilder(
             **common,
@@ -419,6 +422,11 @@ class LfdPsoPlanner:
         """The allowed (link, object) pairs whose object is among ``obstacles`` (by name or MoveIt id)."""
         names = [o.name or "" for o in obstacles]
         return [(a, b) for a, b in self.allowed_collisions if any(n == b or n.startswith(b + "/") for n in names)]
+
+    @property
+    def self_collision(self) -> SelfCollision | None:
+        """The robot's :class:`~lfdpso_pin.SelfCollision`, or None (no collision geometry or no pair); read-only."""
+        return self._self_collision
 
     def with_obstacles(self, obstacles) -> LfdPsoPlanner:
         """A planner with the same robot, generalizer and settings, and these obstacles.
@@ -551,9 +559,9 @@ class LfdPsoPlanner:
             by a uniform slow-down (:meth:`Plan.retime`, ``"dmp"``) with a :class:`lfdpso_pin.TimingWarning`.
             ``report.motion`` gives each joint's peaks as fractions of its limits.
             ``plan.success`` is True only when the plan is clear (whole arm in joint space, end
-            effector in Cartesian space), ends within ``position_tol`` and ``orientation_tol``
-            of the goal (Pinocchio FK of its last configuration) and its motion keeps within the
-            scaled limits; ``plan.failures`` says what failed otherwise.
+            effector in Cartesian space, not of itself: ``report.self_collision``), ends within the goal
+            tolerances (Pinocchio FK of its last configuration) and its motion keeps within the scaled
+            limits; ``plan.failures`` says what failed otherwise.
 
         Raises
         ------
@@ -563,7 +571,7 @@ class LfdPsoPlanner:
         UnreachableError
             If IK cannot reach the goal within the tolerances.
         InfeasibleError
-            If the start or the goal lies inside an obstacle (with R_safe).
+            A start or goal inside an obstacle (with R_safe), or in self-collision (naming the pair).
         """
         # One BLAS thread: the polish's vectors and the fitness's matrices are tiny, and on a busy
         # 2-core machine a second OpenBLAS thread made a hybrid plan 4-12x slower.

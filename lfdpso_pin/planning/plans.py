@@ -16,6 +16,7 @@ from ..errors import LfdPsoError, TimingWarning
 from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
+from ..world.self_collision import self_collision_of
 from . import timing
 from .export import SUFFIXES, write_trajectory
 from .report import PlanReport
@@ -106,8 +107,8 @@ class Plan:
 
     @property
     def success(self) -> bool:
-        """The plan is clear (the whole arm in joint space, the end effector in Cartesian space) and
-        ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
+        """The plan is clear (the whole arm in joint space, the end effector in Cartesian space, and the arm of
+        itself in both) and ends at its goal within the planner's ``position_tol`` and ``orientation_tol``.
 
         :attr:`failures` says what failed otherwise."""
         return bool(self.report.success)
@@ -158,6 +159,7 @@ class Plan:
         motion, rows, entry = timing.time_plan(
             Q, self.t, robot.limits, scene, self.report,
             velocity_scale=velocity_scale, acceleration_scale=acceleration_scale, method=method,
+            self_collision=self_collision_of(robot),  # the blends keep the arm's clearance of itself too
         )  # fmt: skip
         # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
         at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
@@ -398,6 +400,11 @@ def failures(report: PlanReport, collision_free: bool | None = None) -> list[str
         out.append(f"whole arm in contact (min distance {1000 * d:.3g} mm)")
     elif space == "cartesian" and ee is not None and ee.collision_free is False:
         out.append("end effector in contact")
+    own = report.self_collision
+    if own is not None and own.collision_free is False:
+        a, b = own.closest_pair or ("?", "?")
+        d = np.nan if own.min_distance_m is None else own.min_distance_m
+        out.append(f"self-collision between {a} and {b} (min self-distance {1000 * d:.3g} mm)")
     out.extend(timing.timing_failures(report.motion))
     if not out and not report.success:
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")

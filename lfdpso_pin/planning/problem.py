@@ -25,12 +25,14 @@ from ..optimize.fitness import (
     RawModification,
     RBFModification,
     Reach,
+    SelfCollisionTerm,
     SphereObstacles,
 )
 from ..world.collision import CollisionScene
 from ..world.goals import Goal, as_goal
 from ..world.obstacles import Sphere, describe_obstacle
 from ..world.robot import Robot
+from ..world.self_collision import SelfCollision
 
 __all__ = ["SwarmProblem", "ProblemBuilder", "GOAL_REPEL_BUFFER"]
 
@@ -83,6 +85,8 @@ class SwarmProblem:
     goal_ik: dict = field(default_factory=dict)
     #: The exact whole-arm check of the LfD path (CollisionScene.check_path), computed once per plan.
     lfd_check: dict | None = field(default=None, repr=False)
+    #: The LfD path's self-collision check (SelfCollision.check_path), computed once per plan.
+    lfd_self_check: dict | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,6 +110,8 @@ class ProblemBuilder:
         Spread of the initial swarm.
     v_max : float or None
         The user's velocity clamp; None: the default of :meth:`default_v_max`. ``v_max_off``: no clamp.
+    self_collision : SelfCollision or None
+        The arm against itself (None: no collision geometry, or no pair to check).
     """
 
     robot: Robot
@@ -126,10 +132,12 @@ class ProblemBuilder:
     init_sigma: float
     v_max: float | None
     v_max_off: bool
+    self_collision: SelfCollision | None = None
 
     # ------------------------------------------------------------------ fitness
-    def fitness(self, dim: int) -> Fitness:
-        """The weighted terms of this space (eq. 9/14), the user's extra terms last."""
+    def fitness(self, dim: int, P_lfd=None) -> Fitness:
+        """The weighted terms of this space (eq. 9/14), the user's extra terms last; in joint space the
+        self-collision term, whose distance bounds start from the LfD trajectory ``P_lfd``."""
         w = self.weights
         unit = self.length_unit if self.space == "cartesian" else 1.0
         terms = [MinModification(w["minmod"], length_unit=unit), MinAcceleration(w["minacc"], length_unit=unit)]
@@ -157,6 +165,12 @@ class ProblemBuilder:
                     ArmObstacles(self.scene, penalty=penalty, weight=w["obsavo"], length_unit=self.length_unit)
                 )
             terms.append(JointLimits(self.robot.lower, self.robot.upper, weight=w["joint_limits"]))
+            if self.self_collision is not None:
+                terms.append(
+                    SelfCollisionTerm(
+                        self.self_collision, P_lfd, penalty=penalty, weight=w["selfcol"], length_unit=self.length_unit
+                    )
+                )
         return Fitness([*terms, *self.extra_terms])
 
     def modification(self, n: int, dim: int):
@@ -238,15 +252,29 @@ class ProblemBuilder:
             f"{describe_obstacle(ob, k)} (signed distance {d[k]:.4g} m){hint}"
         )
 
+    def check_self(self, goal: Goal, start) -> None:
+        """Refuse a start or a configuration goal in self-collision, naming the pair: no motion can leave it."""
+        if self.self_collision is not None:
+            self.self_collision.refuse(start, "start")
+            if goal.kind == "configuration":
+                self.self_collision.refuse(goal.q, "goal configuration")
+
     def configuration_repel(self, a) -> tuple[float, np.ndarray]:
-        """The arm's penetration at angles ``a`` beyond R_safe + GOAL_REPEL_BUFFER (summed over obstacles) and its
-        gradient in the angles: the goal refinement's way out of contact."""
-        pen, grad = self.scene.penetration_gradient(np.asarray(a)[None], self.r_safe + GOAL_REPEL_BUFFER)
-        return float(pen.sum()), grad[0].sum(axis=0)
+        """The arm's penetration at angles ``a`` beyond R_safe + GOAL_REPEL_BUFFER (summed over the obstacles and
+        its own body pairs) and its gradient in the angles: the goal refinement's way out of contact."""
+        depth, grad = 0.0, np.zeros(self.robot.nv)
+        for model in (self.scene, self.self_collision):
+            if model is not None:
+                pen, g = model.penetration_gradient(np.asarray(a)[None], self.r_safe + GOAL_REPEL_BUFFER)
+                depth, grad = depth + float(pen.sum()), grad + g[0].sum(axis=0)
+        return depth, grad
 
     def configuration_clear(self, a) -> bool:
-        """The arm at angles ``a`` is at least R_safe from every obstacle (joint space)."""
-        return self.scene is None or bool(self.scene.distances(np.asarray(a)[None]).min() >= self.r_safe)
+        """The arm at angles ``a`` is at least R_safe from itself, and in joint space from every obstacle."""
+        a = np.asarray(a)[None]
+        if self.self_collision is not None and not self.self_collision.clearance(a)[0] >= self.r_safe:
+            return False
+        return self.space != "joint" or self.scene is None or bool(self.scene.distances(a).min() >= self.r_safe)
 
     # ------------------------------------------------------------------ the problem
     def build(self, goal, *, start=None) -> SwarmProblem:
@@ -259,6 +287,7 @@ class ProblemBuilder:
                 "space='joint' (--space joint)"
             )
         start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
+        self.check_self(goal, start)
         if goal.kind == "position":
             robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
         self.check_points(robot.fk(start), goal.position)
@@ -274,17 +303,19 @@ class ProblemBuilder:
             orientation_tol=self.orientation_tol,
             # Joint space: the whole arm clear at the goal; Cartesian space: the end-effector point (the
             # paper's criterion), which is the goal's own and was checked above.
-            clear=self.configuration_clear if joint else None,
+            clear=self.configuration_clear if joint or self.self_collision is not None else None,
             r_safe=self.r_safe,
             seeds=demonstrated_goals(self.generalizer),
-            repel=self.configuration_repel if joint and self.scene is not None else None,
+            repel=self.configuration_repel
+            if joint and (self.scene is not None or self.self_collision is not None)
+            else None,
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)
         self.check_arm(q_lfd)
         P_lfd = ee_lfd if self.space == "cartesian" else q_lfd
         N, dim = P_lfd.shape
-        fitness = self.fitness(dim)
+        fitness = self.fitness(dim, P_lfd)
         mod = self.modification(N, dim)
         return SwarmProblem(
             query=np.array(goal.position),

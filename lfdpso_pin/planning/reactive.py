@@ -43,7 +43,14 @@ from scipy.optimize import minimize
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
-from ..optimize.fitness import Fitness, JointLimits, MinAcceleration, MinModification, RBFModification
+from ..optimize.fitness import (
+    Fitness,
+    JointLimits,
+    MinAcceleration,
+    MinModification,
+    RBFModification,
+    SelfCollisionTerm,
+)
 from ..optimize.swarm import PSO
 from ..world.collision import CollisionScene
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
@@ -121,6 +128,7 @@ class ReactivePlanner:
             raise LfdPsoError("the reactive planner needs r_safe > 0 (its sub-step density derives from it)")
         # The per-joint lever bounds of the robot's geometry (CollisionScene.reach), for the sub-step count.
         self._reach = CollisionScene(robot, [], r_safe=self.r_safe).reach
+        self._self_collision = planner.self_collision  # the arm against itself: in every check and polish
         self._scenes: dict = {}
         self._check_cost = 2e-6  # s per checked configuration, updated from every exact check
         self._eval_cost = 2e-3  # s per polish evaluation, updated likewise
@@ -374,14 +382,21 @@ class ReactivePlanner:
         C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
         buffer = pl.polish_buffer
         term = MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
-        fit = Fitness(
-            [
-                MinModification(w["minmod"]),
-                MinAcceleration(w["minacc"]),
-                JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]),
-                term,
-            ]
-        )
+        terms = [
+            MinModification(w["minmod"]),
+            MinAcceleration(w["minacc"]),
+            JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]),
+            term,
+        ]
+        own = None
+        if self._self_collision is not None:  # depth only, waypoints and midpoints, as the moving obstacles
+            own = SelfCollisionTerm(
+                self._self_collision, base, penalty="depth", weight=w["selfcol"], length_unit=pl.length_unit,
+                margin=self.r_safe + buffer,
+            )  # fmt: skip
+            own.hinge_width, own.midpoints = 0.5 * buffer, True
+            terms.append(own)
+        fit = Fitness(terms)
         n_eval = [0]
         first = lead  # the commit point's row: fixed, as the goal (the last row)
         best = {"P_mod": mod0, "f": np.inf, "depth": np.inf}
@@ -395,6 +410,8 @@ class ReactivePlanner:
             n_eval[0] += 1
             self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)
             depth = float(term.last_max_depth[0])
+            if own is not None:
+                depth = max(depth, float(own.last_max_depth[0]))
             # The best clear point so far (no waypoint or midpoint inside the buffered margin), else the lowest.
             if (depth == 0.0, -f[0]) > (best["depth"] == 0.0, -best["f"]):
                 best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth)
@@ -541,7 +558,7 @@ class ReactivePlanner:
             return False
         C = centres[None] + V[None] * (ts - t)[:, None, None]
         hit = mscene.hits(mscene.configurations(dense, C), self.r_safe, stop_at_first=True)
-        clear = not bool(hit.any())
+        clear = not bool(hit.any()) and (self._self_collision is None or self._self_collision.path_clear(A))
         if clear:
             self._check_cost = 0.7 * self._check_cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
             self._substeps = k

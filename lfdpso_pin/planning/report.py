@@ -31,6 +31,7 @@ __all__ = [
     "FitnessReport",
     "EndEffectorReport",
     "ArmReport",
+    "SelfCollisionReport",
     "StageReport",
     "SearchReport",
     "TimingReport",
@@ -320,6 +321,48 @@ class ArmReport:
 
 
 @dataclass(frozen=True)
+class SelfCollisionReport:
+    """The arm against itself (:meth:`~lfdpso_pin.SelfCollision.check_path`), at the waypoints and sub-steps.
+
+    Attributes
+    ----------
+    collision_free : bool
+        No checked pair in contact at any waypoint or sub-step.
+    min_distance_m : float
+        Smallest distance between two checked links (m; exact below ``self_collision.EXACT_BELOW``).
+    closest_pair : tuple of str
+        Its two links.
+    colliding_waypoints, colliding_waypoints_lfd, colliding_substeps : int
+        Waypoints in self-collision, of the plan and of the LfD; sub-steps in self-collision.
+    substeps_per_segment : int
+        Sub-steps checked between two waypoints.
+    pairs_source : str
+        Where the pairs came from: ``"srdf"``, ``"collision model"`` or ``"reference configuration"`` (no SRDF:
+        the pairs in contact at the robot's ``q_ref`` are not checked).
+    srdf : str or None
+    link_pairs : int
+        Link pairs checked.
+    disabled_at_reference : tuple of (str, str)
+        Without an SRDF, the link pairs in contact at ``q_ref``, not checked.
+    """
+
+    collision_free: bool | None = _item("self_collision_free")
+    min_distance_m: float | None = _item("self_min_distance_m")
+    closest_pair: tuple | None = _item("self_closest_pair", load=_tuple)
+    colliding_waypoints: int | None = _item("self_colliding_waypoints")
+    colliding_waypoints_lfd: int | None = _item("self_colliding_waypoints_lfd")
+    colliding_substeps: int | None = _item("self_colliding_substeps")
+    substeps_per_segment: int | None = _item("self_substeps_per_segment")
+    pairs_source: str | None = _item("self_pairs_source")
+    srdf: str | None = _item("self_srdf")
+    link_pairs: int | None = _item("self_link_pairs")
+    disabled_at_reference: tuple = _item(
+        "self_pairs_disabled_at_reference", load=lambda v, key: tuple(tuple(_list(p, key)) for p in _list(v, key)),
+        default=(),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
 class StageReport:
     """One stage of a plan (:meth:`~lfdpso_pin.planner.LfdPsoPlanner.plan`): the LfD, the swarm, the polish,
     or a stage of the global search (:mod:`lfdpso_pin.search`); fields a stage does not have are None.
@@ -452,11 +495,11 @@ class PlanReport:
     Attributes
     ----------
     success : bool
-        Clear (the whole arm in joint space, the end effector in Cartesian space) and at the goal within the
-        tolerances: :attr:`Plan.success <lfdpso_pin.Plan.success>`.
+        Clear (the whole arm in joint space, the end effector in Cartesian space, and of itself in both) and at
+        the goal within the tolerances: :attr:`Plan.success <lfdpso_pin.Plan.success>`.
     collision_free : bool
-        Every checked point clear: the whole arm at every waypoint and sub-step, and in Cartesian space
-        the end effector too.
+        Every checked point clear: the whole arm at every waypoint and sub-step, of the obstacles and of
+        itself, and in Cartesian space the end effector too.
     result_stage : str
         The stage that produced the plan (``"lfd"``, ``"swarm"``, ``"polish"`` or a search stage).
     result_seed : str
@@ -475,6 +518,8 @@ class PlanReport:
         The end-effector point against the spheres.
     arm : ArmReport or None
         The whole arm against every obstacle (a robot with link geometry, and obstacles).
+    self_collision : SelfCollisionReport or None
+        The arm against itself (a robot with link geometry and pairs to check).
     timing : TimingReport
         The time it took.
     motion : dict or None
@@ -504,6 +549,7 @@ class PlanReport:
     fitness: FitnessReport = _group(FitnessReport)
     ee: EndEffectorReport | None = _group(EndEffectorReport, optional=True)
     arm: ArmReport | None = _group(ArmReport, optional=True)
+    self_collision: SelfCollisionReport | None = _group(SelfCollisionReport, optional=True)
     timing: TimingReport = _group(TimingReport)
     planner: PlannerSetup = _group(PlannerSetup)
     motion: dict | None = _item()

@@ -171,7 +171,8 @@ class SearchStage:
     polish : PolishStage
         The polish of the search's seeds (raw phase, buffer at least ``SEARCH_BUFFER``).
     reporter : PlanReporter
-        The plans of the candidates and their exact verdict.
+        The plans of the candidates and their exact verdict (its ``self_collision``: the sampling seed's states
+        keep R_safe from the arm itself too).
     """
 
     scene: CollisionScene
@@ -198,6 +199,14 @@ class SearchStage:
             )
             return self.reporter.finish(prob, P_mod, res, opt)
 
+        # The arm against itself: its sampled states keep R_safe from itself too (less where an end is nearer).
+        sc = self.reporter.self_collision
+        m_self = 0.0 if sc is None else min(self.r_safe, 0.5 * max(float(sc.clearance(prob.P_lfd[[0, -1]]).min()), 0))
+        self_valid = sc.state_checker(m_self) if sc is not None else None
+
+        def self_hit(Q):
+            return sc.in_collision(Q, margin=m_self) if sc is not None else False
+
         # The sampling seed's margin beyond R_safe: its start and goal must be valid with it.
         ends = self.scene.distances(prob.P_lfd[[0, -1]]).min()
         margin = max(min(SAMPLING_MARGIN, 0.5 * (float(ends) - self.r_safe)), SAMPLING_MARGIN_MIN)
@@ -207,9 +216,9 @@ class SearchStage:
             polish=polish,
             finish=finish,
             clear=self.reporter.clear,
-            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin),
-            state_valid=self.scene.state_checker(self.r_safe + margin),
-            state_valid_tight=self.scene.state_checker(self.r_safe),
+            in_collision=lambda Q: self.scene.in_collision(Q, margin=self.r_safe + margin) | self_hit(Q),
+            state_valid=_both(self.scene.state_checker(self.r_safe + margin), self_valid),
+            state_valid_tight=_both(self.scene.state_checker(self.r_safe), self_valid),
             lower=self.lower,
             upper=self.upper,
             # Every 2 * margin of link travel (see SAMPLING_MARGIN); the plan it seeds then gets the
@@ -382,8 +391,10 @@ class Pipeline:
             """``(clear, plan)``: the plan's collision verdict; in joint space without building the plan
             (``plan`` None; CollisionScene.path_clear, the same verdict)."""
             if reporter.space == "joint" and reporter.scene is not None:
-                if not np.any(P_mod):  # the LfD itself: its check is made once per plan
-                    return bool(reporter.lfd_check(prob)["collision_free"]), None
+                if not np.any(P_mod):  # the LfD itself: its checks are made once per plan
+                    own = reporter.lfd_self_check(prob)
+                    clear = reporter.lfd_check(prob)["collision_free"] and (own is None or own["collision_free"])
+                    return bool(clear), None
                 return reporter.path_clear(prob, P_mod), None
             plan = finish(P_mod, f_best, history)
             return reporter.clear(plan), plan
@@ -455,3 +466,10 @@ class Pipeline:
             timing=TimingReport(wall_time_s=time.perf_counter() - t_start, optimizer_time_s=optimizer_time_s),
         )
         return plan
+
+
+def _both(valid, also):
+    """``valid`` and, when given, ``also``: one state validity test from two."""
+    if also is None:
+        return valid
+    return lambda q: valid(q) and also(q)

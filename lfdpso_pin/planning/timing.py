@@ -285,11 +285,23 @@ def check_digest(Q) -> str:
     return hashlib.sha256(np.ascontiguousarray(np.asarray(Q, dtype=float)).tobytes()).hexdigest()[:16]
 
 
-def _coverage(Q, scene, report, digest: str) -> tuple[np.ndarray, dict]:
-    """The blends' tangent lengths for waypoints ``Q`` (angles) and how they were proven (report entry)."""
-    if scene is None:
+def _coverage(Q, scene, report, digest: str, self_collision=None) -> tuple[np.ndarray, dict]:
+    """The blends' tangent lengths for waypoints ``Q`` (angles) and how they were proven (report entry).
+
+    The arm's clearance of itself (``self_collision``) is kept like its clearance of the obstacles: a body
+    pair's distance changes no faster than the joints between the two bodies move them, a bound within the
+    scene's swept bound (and, without obstacles, its own per-pair bound)."""
+    own = None if self_collision is None else self_collision.clearance(Q)
+    if scene is None and own is None:
         return blend_lengths(Q), {"covered_by": "no obstacles: half-segment rule only"}
-    w = scene.clearance(Q)
+    if scene is None:
+        lever = self_collision.reach
+        D = (np.abs(np.diff(Q, axis=0)) @ lever.T).max(axis=1, initial=0.0)
+        return blend_lengths(Q, own, D, float(np.linalg.norm(lever, axis=1).max())), {
+            "covered_by": "the arm's clearance of itself at the waypoints",
+            "min_waypoint_clearance_m": float(own.min()),
+        }
+    w = scene.clearance(Q) if own is None else np.minimum(scene.clearance(Q), own)
     D = scene.swept_bound(Q)
     try:
         reach = float(np.linalg.norm(scene.reach))
@@ -298,7 +310,8 @@ def _coverage(Q, scene, report, digest: str) -> tuple[np.ndarray, dict]:
     floor = 0.0
     arm = report.arm
     k = None if arm is None else arm.substeps_per_segment
-    if arm is not None and arm.check_digest == digest and arm.collision_free and isinstance(k, int):
+    # The obstacle check's minimum serves alone: the arm's own distances are not in it.
+    if own is None and arm is not None and arm.check_digest == digest and arm.collision_free and isinstance(k, int):
         floor = float(arm.min_distance_m) - 0.5 * float(D.max(initial=0.0)) / (k + 1)
     return blend_lengths(Q, w, D, reach, max(floor, 0.0)), {
         "covered_by": "the arm's clearance at the waypoints" + (" and the path check's minimum" if floor > 0 else ""),
@@ -307,7 +320,9 @@ def _coverage(Q, scene, report, digest: str) -> tuple[np.ndarray, dict]:
     }
 
 
-def time_plan(Q, t, limits, scene, report, *, velocity_scale=1.0, acceleration_scale=1.0, method="dmp"):
+def time_plan(
+    Q, t, limits, scene, report, *, velocity_scale=1.0, acceleration_scale=1.0, method="dmp", self_collision=None
+):
     """The motion of a plan's waypoints ``Q`` (angles, (N, nv)) at the DMP's times ``t``, and its report.
 
     Returns ``(motion, rows, entry)``: the :class:`Trajectory`, the rows of ``Q`` on its path (repeated
@@ -319,7 +334,7 @@ def time_plan(Q, t, limits, scene, report, *, velocity_scale=1.0, acceleration_s
         raise LfdPsoError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     Q = np.asarray(Q, dtype=float)
     rows = distinct_rows(Q)
-    ell, cover = _coverage(Q[rows], scene, report, check_digest(Q))
+    ell, cover = _coverage(Q[rows], scene, report, check_digest(Q), self_collision)
     path = BlendedPath(Q[rows], ell)
     motion, info = time_path(path, np.asarray(t, dtype=float)[rows], v_lim, a_lim, method)
     return motion, rows, timing_entry(motion, limits, v_lim, a_lim, velocity_scale, acceleration_scale, t, cover, info)

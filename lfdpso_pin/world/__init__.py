@@ -1,5 +1,6 @@
 """The world the arm moves in: the robot and its inverse kinematics, goals, obstacles, scene files and
-MoveIt import, and the collision scene with its path checks (Pinocchio kinematics, Coal distances)."""
+MoveIt import, the collision scene with its path checks, and the arm's self-collision (Pinocchio kinematics,
+Coal distances)."""
 
 from .collision import CollisionScene, interpolate_path
 from .goals import ConfigurationGoal
@@ -8,6 +9,7 @@ from .moveit import load_planning_scene, load_request
 from .obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .robot import Robot, example_robot_data_dir, load_robot
 from .scene import load_scene, random_scene, save_scene
+from .self_collision import SelfCollision
 
 __all__ = [
     "Robot",
@@ -24,6 +26,7 @@ __all__ = [
     "Mesh",
     "PointCloud",
     "CollisionScene",
+    "SelfCollision",
     "interpolate_path",
     "load_scene",
     "save_scene",

@@ -35,7 +35,7 @@ from ..errors import RobotLoadError
 from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
 from .joints import JointMap
 from .limits import KinematicLimits, preset_limits
-from .urdf import example_robot_data_dir, example_robot_data_models, read_urdf
+from .urdf import apply_srdf, example_robot_data_dir, example_robot_data_models, read_urdf
 
 __all__ = [
     "Robot",
@@ -200,6 +200,7 @@ class Robot:
         self.name = name or model.name
         self.preset: str | None = None
         self.collision: str | None = None
+        self._srdf: str | None = None  # set by from_urdf(srdf=) and load_robot: the self-collision pairs' source
         # A tuple of pairs, copied out by the property: the record cannot go stale by mutation.
         self._locked = tuple(sorted((str(k), float(v)) for k, v in dict(locked_joints or {}).items()))
         self.lower, self.upper = self._joints.lower, self._joints.upper
@@ -222,6 +223,12 @@ class Robot:
         super().__setattr__(name, value)
 
     @property
+    def srdf(self) -> str | None:
+        """The SRDF whose disabled pairs the self-collision check removes (read-only), or None: then pairs in
+        contact at ``q_ref`` are disabled (:mod:`lfdpso_pin.world.self_collision`)."""
+        return self._srdf
+
+    @property
     def locked_joints(self) -> dict[str, float]:
         """Joints of the full model fixed in this one, and their values (a copy)."""
         return dict(self._locked)
@@ -239,6 +246,7 @@ class Robot:
         name: str | None = None,
         locked_joints=None,
         joint_limits=None,
+        srdf=None,
     ) -> Robot:
         """Load a URDF with Pinocchio.
 
@@ -265,11 +273,15 @@ class Robot:
         joint_limits : str or Path, optional
             A MoveIt ``joint_limits.yaml``: its accelerations (and velocities, jerks) override the
             URDF's in :attr:`limits` (see :meth:`lfdpso_pin.KinematicLimits.with_yaml`).
+        srdf : str or Path, optional
+            The robot's SRDF (MoveIt's): its ``disable_collisions`` pairs are not checked for self-collision
+            (``pin.removeCollisionPairs`` on the collision model). Without one, pairs in contact at ``q_ref``
+            are not checked, and plan reports say so.
 
         Raises
         ------
         RobotLoadError
-            An unreadable URDF; an unknown locked joint, or a value outside its limits.
+            An unreadable URDF or SRDF; an unknown locked joint, or a value outside its limits.
         LfdPsoError
             A bad ``joint_limits`` file (one line).
         """
@@ -281,9 +293,11 @@ class Robot:
             name=name,
             locked_joints=locked_joints,
         )
+        srdf = None if srdf is None else apply_srdf(model, cmodel, srdf)
         robot = cls(
             model, cmodel, vmodel, ee_frame=ee_frame, q_ref=q_ref, name=name or Path(path).stem, locked_joints=locked
         )
+        robot._srdf = srdf
         if joint_limits is not None:
             robot.limits = robot.limits.with_yaml(joint_limits)
         return robot
@@ -599,4 +613,6 @@ def load_robot(name: str, *, convex_hulls: bool = True, collision: str | None = 
     robot.preset = name  # preset data (the goal grid) follows this, never robot.name
     robot.collision = collision
     robot.limits = preset_limits(name, robot.limits)  # the MoveIt configuration's accelerations
+    srdf = example_robot_data_dir() / "example-robot-data" / "robots" / p.srdf if p.srdf else None
+    robot._srdf = str(srdf) if srdf is not None and srdf.is_file() else None  # what example_robot_data_models read
     return robot

@@ -16,7 +16,7 @@ import pinocchio as pin
 from .._base.io import native_stderr
 from ..errors import RobotLoadError
 
-__all__ = ["example_robot_data_dir", "read_urdf", "example_robot_data_models"]
+__all__ = ["example_robot_data_dir", "read_urdf", "example_robot_data_models", "apply_srdf"]
 
 
 def example_robot_data_dir() -> Path:
@@ -39,6 +39,21 @@ def _urdfdom_errors(text: str) -> str:
     """urdfdom's ``Error: ...`` lines of captured stderr, without their source locations, on one line."""
     lines = [ln.strip() for ln in text.splitlines()]
     return "; ".join(" ".join(ln[len("Error:") :].split()) for ln in lines if ln.startswith("Error:"))
+
+
+def apply_srdf(model: pin.Model, cmodel, srdf) -> str:
+    """Every pair of ``cmodel`` minus the SRDF's disabled ones (Pinocchio reads the file); the SRDF's path."""
+    path = Path(srdf)
+    if not path.is_file():
+        raise RobotLoadError(f"SRDF not found: {path}")
+    if cmodel is not None:
+        cmodel.removeAllCollisionPairs()
+        cmodel.addAllCollisionPairs()
+        try:
+            pin.removeCollisionPairs(model, cmodel, str(path), False)
+        except (RuntimeError, ValueError) as exc:
+            raise RobotLoadError(f"cannot read SRDF {path}: {' '.join(str(exc).split())}") from None
+    return str(path)
 
 
 def _to_convex_hulls(cmodel: pin.GeometryModel) -> None:
