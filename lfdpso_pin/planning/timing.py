@@ -32,6 +32,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from ..errors import LfdPsoError
+from ..world.self_collision import EXACT_BELOW
 from .blend import BlendedPath, blend_lengths, distinct_rows
 
 __all__ = ["Trajectory", "time_path", "peaks", "METHODS", "FILL"]
@@ -310,14 +311,24 @@ def _coverage(Q, scene, report, digest: str, self_collision=None) -> tuple[np.nd
     floor = 0.0
     arm = report.arm
     k = None if arm is None else arm.substeps_per_segment
-    # The obstacle check's minimum serves alone: the arm's own distances are not in it.
-    if own is None and arm is not None and arm.check_digest == digest and arm.collision_free and isinstance(k, int):
+    if arm is not None and arm.check_digest == digest and arm.collision_free and isinstance(k, int):
         floor = float(arm.min_distance_m) - 0.5 * float(D.max(initial=0.0)) / (k + 1)
+        if own is not None:  # and the arm's check of itself, on the same waypoints (exact below EXACT_BELOW)
+            floor = min(floor, _self_floor(Q, self_collision, report.self_collision))
     return blend_lengths(Q, w, D, reach, max(floor, 0.0)), {
         "covered_by": "the arm's clearance at the waypoints" + (" and the path check's minimum" if floor > 0 else ""),
         "min_waypoint_clearance_m": float(w.min()),
         "check_floor_m": floor,
     }
+
+
+def _self_floor(Q, self_collision, rep) -> float:
+    """A lower bound on the arm's distance to itself anywhere on the polyline, from its path check (0: none)."""
+    k = None if rep is None else rep.substeps_per_segment
+    if rep is None or not rep.collision_free or not isinstance(k, int) or rep.min_distance_m is None:
+        return 0.0
+    D = (np.abs(np.diff(Q, axis=0)) @ self_collision.reach.T).max(initial=0.0)
+    return min(float(rep.min_distance_m), EXACT_BELOW) - 0.5 * float(D) / (k + 1)
 
 
 def time_plan(
