@@ -251,6 +251,18 @@ def test_yaml_and_json_are_joint_trajectories(ur5_case, tmp_path):
     assert all(isinstance(x, float) for p in y["points"] for x in p["accelerations"])
 
 
+def test_csv_reads_back_bit_for_bit(ur5_case, tmp_path):
+    robot, _, plan, _ = ur5_case
+    t, q, qd, qdd = plan.sample(0.05)
+    path = plan.export(tmp_path / "m.csv", dt=0.05)
+    lines = path.read_text().splitlines()
+    names = list(robot.limits.names)
+    kinds = ("position", "velocity", "acceleration")
+    assert lines[0].split(",") == ["time"] + [f"{k}/{n}" for k in kinds for n in names]
+    back = np.array([[float(x) for x in row.split(",")] for row in lines[1:]])
+    assert np.array_equal(back, np.column_stack([t, q, qd, qdd]))  # 17 significant digits: exact
+
+
 def test_retimed_plan_saves_and_loads(ur5_case, tmp_path):
     robot, _, plan, _ = ur5_case
     f = plan.retime(method="toppra").save(tmp_path / "p.npz")

@@ -72,8 +72,10 @@ def write_trajectory(path, names, t, q, qd, qdd) -> Path:
     if suffix == ".csv":
         header = ["time"] + [f"{k}/{n}" for k in ("position", "velocity", "acceleration") for n in names]
         table = np.column_stack([t, q, qd, qdd])
-        row = ",".join(["%.17g"] * table.shape[1])  # exact: 17 significant digits read back bit for bit
-        return write_text(path, ",".join(header) + "\n" + "\n".join(row % tuple(r) for r in table.tolist()) + "\n")
+        # exact: 17 significant digits read back bit for bit. One format over the whole table: a format per
+        # row costs a third more (the CSV is most of an export's time).
+        rows = (",".join(["%.17g"] * table.shape[1]) + "\n") * table.shape[0]
+        return write_text(path, ",".join(header) + "\n" + rows % tuple(table.ravel().tolist()))
     if suffix == ".json":
         return write_text(path, json.dumps(joint_trajectory(names, t, q, qd, qdd)) + "\n")
     lines = ["header:", "  stamp: {sec: 0, nanosec: 0}", "  frame_id: ''", "joint_names: " + json.dumps(list(names))]
