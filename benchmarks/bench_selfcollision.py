@@ -104,7 +104,7 @@ def run(label, robot, checker, build, call) -> dict:
                 success=plan.success,
                 hits=hits,
                 says_self=any(f.startswith("self-collision between") for f in plan.failures),
-                min_self=plan.report.get("self_min_distance_m"),
+                min_self=None if plan.report.self_collision is None else plan.report.self_collision.min_distance_m,
             )
         else:
             rec.update(success=False, hits=None, says_self=False)
