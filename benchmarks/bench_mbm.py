@@ -197,18 +197,25 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
 
 
 # ----------------------------------------------------------------------------- one class
-def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: bool) -> tuple[list[dict], dict]:
+def valid_problems(root: Path, robot, name: str) -> tuple[list[tuple], int]:
+    """A class's problems ``(i, obstacles, q_start, q_goal)`` whose start and goal are clear by R_safe, and how
+    many problems the class has (the others: a request outside example-robot-data's limits, or in contact)."""
     folder = root / f"{name}_panda"
     ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
-    problems, invalid = [], []
+    problems = []
     for i in ids:
         try:
             obstacles, q0, q1 = load_problem(folder, i, robot)
         except lfdpso_pin.LfdPsoError:  # a request outside example-robot-data's joint limits
-            invalid.append(i)
             continue
         d = CollisionScene(robot, obstacles, r_safe=R_SAFE).distances(np.stack([q0, q1])).min(axis=1)
-        (problems if d.min() >= R_SAFE else invalid).append((i, obstacles, q0, q1))
+        if d.min() >= R_SAFE:
+            problems.append((i, obstacles, q0, q1))
+    return problems, len(ids)
+
+
+def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: bool) -> tuple[list[dict], dict]:
+    problems, total = valid_problems(root, robot, name)
     rows = []
     held = problems if n_max is None else problems[:n_max]
     for i, obstacles, q0, q1 in held:
@@ -223,7 +230,7 @@ def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: b
                 file=sys.stderr,
                 flush=True,
             )
-    return rows, dict(valid=len(problems), total=len(ids))
+    return rows, dict(valid=len(problems), total=total)
 
 
 def _stat(rows, key, q=50.0):

@@ -47,7 +47,6 @@ from lfdpso_pin import (
     load_robot,
     make_demonstrations,
 )
-from lfdpso_pin.collision import CollisionScene
 from lfdpso_pin.scene import random_scene
 from lfdpso_pin.world import self_collision as _sc
 
@@ -177,15 +176,7 @@ def mbm_set(n_max, seed):
     with tempfile.TemporaryDirectory() as tmp:
         root = M.extract(Path(tmp))
         for cls in M.CLASSES:
-            folder = root / f"{cls}_panda"
-            problems = []
-            for i in sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml")):
-                try:
-                    obstacles, q0, q1 = M.load_problem(folder, i, robot)
-                except LfdPsoError:
-                    continue
-                if CollisionScene(robot, obstacles, r_safe=M.R_SAFE).distances(np.stack([q0, q1])).min() >= M.R_SAFE:
-                    problems.append((i, obstacles, q0, q1))
+            problems, _ = M.valid_problems(root, robot, cls)
             for i, obstacles, q0, q1 in problems[:n_max]:
                 mpg = M.fit_model(robot, q0, [p[3] for p in problems if p[0] != i])
                 goal = M.goal_of(robot, q1)

@@ -4,7 +4,8 @@ Plans of three sets, made by the default planner (joint space, the hybrid), as a
 
 * bench_planners' random-sphere scenes of the Panda and of the paper arm (``harness.make_scenes``, the
   same seeds);
-* bench_requests' Panda pose goals (1-2 spheres on each request's own LfD path; refused requests skipped).
+* bench_requests' Panda pose goals (1-2 spheres on each request's own LfD path; refused requests skipped);
+* bench_mbm's three classes (the first valid problems of each, planned as bench_mbm plans them).
 
 For each plan three motions in time: the planner's default (the demonstrations' timing when it keeps
 within the limits, else the uniform slow-down of ``Plan.retime()``), ``Plan.retime()`` ("dmp") and
@@ -101,14 +102,31 @@ def check_export(plan, robot, folder: Path) -> dict:
     )
 
 
+def mbm_plans(cls: str, n: int, seed: int):
+    """bench_mbm's class ``cls``: its first ``n`` valid problems, as bench_mbm plans them (Panda meshes, fingers
+    open, pose goal of the held-out goal configuration, leave-one-out MPG, R_safe 1 mm)."""
+    import bench_mbm as M
+
+    robot = M.panda_meshes()
+    with tempfile.TemporaryDirectory() as tmp:
+        problems, _ = M.valid_problems(M.extract(Path(tmp)), robot, cls)
+    for i, obstacles, q0, q1 in problems[:n]:
+        mpg = M.fit_model(robot, q0, [p[3] for p in problems if p[0] != i])
+        planner = LfdPsoPlanner(robot, mpg, obstacles, space="joint", r_safe=M.R_SAFE, time_limit=M.OURS_LIMIT)
+        yield robot, planner.plan(M.goal_of(robot, q1), seed=seed, start=q0)
+
+
 def main(argv=None) -> int:
     args = harness.parser(__doc__.splitlines()[0]).parse_args(argv)
     t0 = time.perf_counter()
-    n_panda, n_arm, n_req = (3, 3, 3) if args.quick else (12, 12, 12)
+    n_panda, n_arm, n_req, n_mbm = (3, 3, 3, 1) if args.quick else (12, 12, 12, 4)
     sets = [
         (f"Panda, bench_planners scenes ({n_panda})", lambda: scene_plans("panda", n_panda, args.seed)),
         (f"paper arm, bench_planners scenes ({n_arm})", lambda: scene_plans("paper-arm", n_arm, args.seed)),
         (f"Panda, bench_requests pose goals ({n_req})", lambda: request_plans(n_req, args.seed)),
+    ] + [
+        (f"Panda, bench_mbm {cls} ({n_mbm})", lambda cls=cls: mbm_plans(cls, n_mbm, args.seed))
+        for cls in ("table_pick", "box", "bookshelf_small")
     ]
     rows, totals = [], dict(over=0, samples=0, not_rest=0, motions=0, cpu=[], cpu_retime=[], cpu_toppra=[])
     with tempfile.TemporaryDirectory() as tmp:
