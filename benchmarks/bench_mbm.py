@@ -35,7 +35,8 @@ sample), and which stage (and seed) produced our plans.
 
 Usage::
 
-    python benchmarks/bench_mbm.py [--quick] [--out results/bench] [--classes box] [--problems 10] [--with-own-demo]
+    python benchmarks/bench_mbm.py [--quick] [--out results/bench] [--classes box] [--problems 10] [--ids 44 54]
+        [--with-own-demo]
 
 ``--quick`` runs the first 3 valid problems of each class. Writes ``bench_mbm.md``.
 """
@@ -197,7 +198,9 @@ def run_problem(robot, obstacles, q_start, q_goal, others, seed) -> list[dict]:
 
 
 # ----------------------------------------------------------------------------- one class
-def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: bool) -> tuple[list[dict], dict]:
+def run_class(
+    root: Path, robot, name: str, n_max: int | None, seed: int, own: bool, only=None
+) -> tuple[list[dict], dict]:
     folder = root / f"{name}_panda"
     ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
     problems, invalid = [], []
@@ -210,7 +213,8 @@ def run_class(root: Path, robot, name: str, n_max: int | None, seed: int, own: b
         d = CollisionScene(robot, obstacles, r_safe=R_SAFE).distances(np.stack([q0, q1])).min(axis=1)
         (problems if d.min() >= R_SAFE else invalid).append((i, obstacles, q0, q1))
     rows = []
-    held = problems if n_max is None else problems[:n_max]
+    held = [p for p in problems if only is None or p[0] in only]
+    held = held if n_max is None else held[:n_max]
     for i, obstacles, q0, q1 in held:
         others = [p[3] for p in problems if own or p[0] != i]
         for r in run_problem(robot, obstacles, q0, q1, others, seed):
@@ -262,6 +266,9 @@ def main(argv=None) -> int:
     p.add_argument("--classes", nargs="+", default=list(CLASSES), choices=CLASSES)
     p.add_argument("--problems", type=int, default=None, help="held-out problems per class (default: all valid)")
     p.add_argument(
+        "--ids", type=int, nargs="+", default=None, help="hold out only these problems (leave-one-out on all)"
+    )
+    p.add_argument(
         "--with-own-demo",
         action="store_true",
         help="also demonstrate the held-out problem's own motion (the LfD ends on its goal: isolates the adaptation)",
@@ -278,7 +285,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = extract(Path(tmp))
         for cls in args.classes:
-            r, counts[cls] = run_class(root, robot, cls, n_max, args.seed, args.with_own_demo)
+            r, counts[cls] = run_class(root, robot, cls, n_max, args.seed, args.with_own_demo, args.ids)
             rows += r
     tab, _ = summarize(rows, counts)
     ours = [r for r in rows if r["method"] == OURS]

@@ -22,6 +22,7 @@ from . import _aliases
 from .errors import (
     ExtrapolationWarning,
     IKNotConvergedError,
+    IKNotFoundError,
     InfeasibleError,
     LfdPsoError,
     PredictionWarning,
@@ -82,6 +83,7 @@ __all__ = [
     "TimingWarning",
     "KinematicLimits",
     "IKNotConvergedError",
+    "IKNotFoundError",
     "example_robot_data_dir",
     "Sphere",
     "Box",

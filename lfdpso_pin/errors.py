@@ -23,6 +23,14 @@ class IKNotConvergedError(UnreachableError):
     """
 
 
+class IKNotFoundError(UnreachableError):
+    """A numerical IK search ended without a solution: a statement about the search, not about the robot.
+
+    The message says what was searched (starts, iterations, time) and the closest pose found; the target
+    may still be reachable. An :class:`UnreachableError` proper comes from a closed-form solver, and is exact.
+    """
+
+
 class InfeasibleError(LfdPsoError):
     """A planning request that no modification can satisfy (start or goal inside an obstacle)."""
 

@@ -434,28 +434,30 @@ def test_fit_report_has_the_leave_one_out_orientation_error(panda, panda_demos):
 
 
 def test_when_no_ik_solution_is_clear_the_demonstrated_goals_seed_it(panda):
-    """Only configurations within 0.05 rad of q_star count as clear (a stand-in for a tight grasp):
-    the generalized goal and the random restarts reach the pose elsewhere in the null space, a seed
-    next to q_star (one of the demonstrations' goals) reaches it there."""
+    """Only configurations within 0.05 rad of q_star count as clear (a stand-in for a tight grasp): the
+    Panda family's q7 sweep samples the self-motion manifold too coarsely to land there, a seed next to
+    q_star (one of the demonstrations' goals) puts its q7 into the sweep."""
     from lfdpso_pin import InfeasibleError
     from lfdpso_pin.goals import as_goal
-    from lfdpso_pin.lfd import GOAL_IK_RESTARTS, goal_configuration
+    from lfdpso_pin.lfd import goal_configuration
 
-    q_star = panda.q_ref + np.array([0.4, 0.3, -0.2, 0.3, 0.2, 0.1, -0.3])
+    closed, _ = panda.ik_solvers()
+    grid = np.linspace(panda.lower[6], panda.upper[6], closed.samples)
+    k = int(np.searchsorted(grid, panda.q_ref[6] - 0.3))
+    q_star = panda.q_ref + np.array([0.4, 0.3, -0.2, 0.3, 0.2, 0.1, 0.0])
+    q_star[6] = 0.5 * (grid[k - 1] + grid[k])  # half a spacing from the sweep's q7 values
     goal = as_goal(fresh_fk(panda, q_star), panda)
-    g = panda.q_ref - 0.3
+    g = panda.q_ref - np.array([0.3, 0.3, 0.3, 0.3, 0.3, 0.3, -0.25])  # its q7 is not q_star's
     clear = lambda a: bool(np.linalg.norm(a - q_star) < 0.05)  # noqa: E731
     kw = dict(position_tol=1e-3, orientation_tol=1e-2, clear=clear, r_safe=0.001)
     with pytest.raises(InfeasibleError, match="IK solutions"):
         goal_configuration(panda, goal, g, **kw)
-    far = panda.q_ref + 1.0  # a decoy: tried first only if it were nearer to g
+    far = panda.q_ref + 1.0  # a decoy
     a, info = goal_configuration(panda, goal, g, seeds=np.array([far, q_star + 0.01]), **kw)
-    assert clear(a) and info["attempts"] > 1 + GOAL_IK_RESTARTS
+    assert clear(a) and info["clear_solutions"] >= 1
+    assert a[6] == pytest.approx(q_star[6] + 0.01, abs=1e-12) and f"q7 = {a[6]:.4g}" in info["found"]
     dp, dr = gap(panda, a, goal.placement)
     assert dp <= 1e-3 and dr <= 1e-2
-    # A clear first solution: the extra seeds are never tried.
-    _, info = goal_configuration(panda, goal, q_star + 0.01, seeds=np.array([far]), **kw)
-    assert info["attempts"] == 1
 
 
 def test_ik_null_space_is_the_task_jacobians_kernel(panda, arm):
@@ -481,18 +483,21 @@ def test_ik_null_space_is_the_task_jacobians_kernel(panda, arm):
 
 def test_when_every_ik_solution_collides_the_null_space_descent_clears_one(panda, monkeypatch):
     """A stand-in obstacle on the self-motion manifold: "clear" means joint 1 at least 0.15 rad above the
-    first solution's, and ``repel`` is that hinge's depth and gradient. Without restarts the only solution
-    is in contact (infeasible); the descent moves it along the manifold until it is clear, and the pose
-    stays within the tolerances (checked by Pinocchio's FK on a fresh Data)."""
+    first solution's, and ``repel`` is that hinge's depth and gradient. The numerical solver without
+    restarts finds one solution, in contact (infeasible); the descent moves it along the manifold until it
+    is clear, and the pose stays within the tolerances (checked by Pinocchio's FK on a fresh Data)."""
     from lfdpso_pin import InfeasibleError, lfd
     from lfdpso_pin.goals import as_goal
+    from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
 
     monkeypatch.setattr(lfd, "GOAL_IK_RESTARTS", 0)
     monkeypatch.setattr(lfd, "GOAL_IK_RANDOM_EXTRA", 0)
+    monkeypatch.setattr(panda, "ik_solvers", lambda: (None, LevenbergMarquardtIK.for_robot(panda)))
     q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, -0.3])
     goal = as_goal(fresh_fk(panda, q_star), panda)
     kw = dict(position_tol=1e-3, orientation_tol=1e-2, r_safe=0.001)
-    first, _ = lfd.goal_configuration(panda, goal, q_star, **kw)
+    first, info = lfd.goal_configuration(panda, goal, q_star, **kw)
+    assert info["solver"] == LevenbergMarquardtIK.label and info["solutions"] == 1
     bar = first[0] + 0.15
     clear = lambda a: bool(a[0] >= bar)  # noqa: E731
     e0 = np.eye(panda.nv)[0]
@@ -501,5 +506,34 @@ def test_when_every_ik_solution_collides_the_null_space_descent_clears_one(panda
         lfd.goal_configuration(panda, goal, q_star, clear=clear, **kw)
     a, info = lfd.goal_configuration(panda, goal, q_star, clear=clear, repel=repel, **kw)
     assert clear(a) and info["repelled"] == 1 and info["solutions"] == 2
+    assert "null-space descent" in info["found"]
+    dp, dr = gap(panda, a, goal.placement)
+    assert dp <= 1e-3 and dr <= 1e-2
+
+
+def test_the_null_space_descent_works_on_closed_form_solutions(panda):
+    """The closed form's q7 sweep returns samples of the self-motion manifold; a stand-in "clear" region
+    (within 0.02 rad of q_star, whose q7 is half a spacing from the nearest sample) is missed by all of them. The
+    descent (``repel``: the distance to q_star) moves a sampled solution along the manifold into it."""
+    from lfdpso_pin import InfeasibleError, lfd
+    from lfdpso_pin.goals import as_goal
+
+    closed, _ = panda.ik_solvers()
+    grid = np.linspace(panda.lower[6], panda.upper[6], closed.samples)
+    k = int(np.searchsorted(grid, panda.q_ref[6] - 0.3))
+    q_star = panda.q_ref + np.array([0.3, 0.2, -0.2, 0.3, 0.2, 0.1, 0.0])
+    q_star[6] = 0.5 * (grid[k - 1] + grid[k])  # half a spacing (0.06 rad) from the sweep's q7 values
+    goal = as_goal(fresh_fk(panda, q_star), panda)
+    kw = dict(position_tol=1e-3, orientation_tol=1e-2, r_safe=0.001)
+    g = q_star + np.array([0.0] * 6 + [0.05])  # the sweep samples g's q7, not q_star's
+    assert np.abs(grid - q_star[6]).min() > 0.05
+    s_star = q_star
+    clear = lambda a: bool(np.linalg.norm(a - s_star) < 0.02)  # noqa: E731
+    repel = lambda a: (max(float(np.linalg.norm(a - s_star)) - 0.01, 0.0), a - s_star)  # noqa: E731
+    with pytest.raises(InfeasibleError, match=r"IK solutions"):
+        lfd.goal_configuration(panda, goal, g, clear=clear, **kw)
+    a, info = lfd.goal_configuration(panda, goal, g, clear=clear, repel=repel, **kw)
+    assert info["solver"] == closed.label and clear(a) and info["repelled"] >= 1
+    assert "closed form" in info["found"] and "null-space descent" in info["found"]
     dp, dr = gap(panda, a, goal.placement)
     assert dp <= 1e-3 and dr <= 1e-2

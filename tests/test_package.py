@@ -40,8 +40,10 @@ MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
     "kernels": [{"shapes"}, {"kinematics", "point"}, {"gjk"}, {"pairs"}, {"compiled"}, {"geometry"}, {"__init__"}],
     "world": [
-        {"inside", "urdf", "joints", "limits"},
+        {"inside", "urdf", "joints", "limits", "ik_subproblems", "ik_solutions"},
         {"ik", "primitives"},
+        {"ik_numeric"},
+        {"ik_analytic"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
         {"broad_phase", "compiled_path", "ros_messages"},

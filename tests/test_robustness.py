@@ -65,15 +65,18 @@ class SpyGeneralizer:
 
 @pytest.fixture
 def spies(robot, mpg, monkeypatch):
-    """A planner factory whose IK, generalizer and optimizer all record their calls."""
+    """A planner factory whose IK (``ik`` and ``ik_solutions``), generalizer and optimizer all record their calls."""
     ik_calls = []
-    real_ik = robot.ik
 
-    def ik(*args, **kwargs):
-        ik_calls.append(args)
-        return real_ik(*args, **kwargs)
+    def spy(real):
+        def call(*args, **kwargs):
+            ik_calls.append(args)
+            return real(*args, **kwargs)
 
-    monkeypatch.setattr(robot, "ik", ik)
+        return call
+
+    monkeypatch.setattr(robot, "ik", spy(robot.ik))
+    monkeypatch.setattr(robot, "ik_solutions", spy(robot.ik_solutions))
     made = {}
 
     def make(obstacles=OBSTACLES, **kwargs):

@@ -227,8 +227,9 @@ class Builds:
 
 
 def settings_goal(settings, robot):
-    """The checked :class:`lfdpso_pin.goals.Goal` of the settings; a position or pose goal that IK
-    cannot reach from the robot's home (with restarts) raises UnreachableError here, before learning."""
+    """The checked :class:`lfdpso_pin.goals.Goal` of the settings; a position or pose goal without an IK
+    solution within the limits (:meth:`lfdpso_pin.Robot.ik_solutions`) raises UnreachableError here, before
+    learning (exact from a closed form; from the numerical search, IKNotFoundError says what was searched)."""
     from ..world.goals import ConfigurationGoal, as_goal, pose_from_xyzquat
 
     if settings.goal_config is not None:
@@ -237,12 +238,13 @@ def settings_goal(settings, robot):
         goal = as_goal(pose_from_xyzquat(settings.goal_pose, "goal_pose"), robot)
     else:
         goal = as_goal(settings.query, robot)
-    if settings.start is not None:
-        robot.check_q(settings.start, "start")
+    start = robot.q_ref if settings.start is None else robot.check_q(settings.start, "start")
     if goal.kind != "configuration":
         target = goal.placement if goal.kind == "pose" else goal.position
         tol_p, tol_r = settings.position_tol, settings.orientation_tol
-        robot.ik(target, robot.q_ref, tol=1e-3 * tol_p, orientation_weight=tol_p / tol_r)
+        robot.ik_solutions(target, start, tol=1e-3 * tol_p, orientation_weight=tol_p / tol_r).raise_if_empty(
+            robot.name, f"the goal {goal.describe()}"
+        )
     return goal
 
 

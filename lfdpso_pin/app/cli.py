@@ -49,7 +49,7 @@ def _checked_request(args):
     check_positive(args.grid_half_width, "--grid-half-width")
     robot = build_robot(args)
     query = as_array(args.query, "query", (3,))
-    robot.ik(query, robot.q_ref)  # UnreachableError now, not after learning
+    robot.ik_solutions(query).raise_if_empty(robot.name)  # UnreachableError now, not after learning
     return robot, query, out
 
 

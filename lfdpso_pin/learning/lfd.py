@@ -30,23 +30,27 @@ import time
 
 import numpy as np
 
-from ..errors import InfeasibleError, LfdPsoError, UnreachableError
+from ..errors import InfeasibleError, LfdPsoError
 from ..world.goals import Goal, pose_query
+from ..world.ik_solutions import IKSolution, count_branches, nearest_turns, revolute_mask
 from .demonstrations import min_jerk
 
 __all__ = ["demonstrated_goals", "generalizer_query", "goal_configuration", "lfd_trajectory", "GOAL_IK_RESTARTS"]
 
-#: Seeded random restarts of the goal refinement's IK after the attempt seeded with the generalized goal.
-GOAL_IK_RESTARTS = 8
-#: Seeds of the goal refinement's IK from the demonstrations' own goal configurations (nearest to the
-#: generalized goal first), tried after the random restarts when no solution so far is clear, and
-#: then GOAL_IK_RANDOM_EXTRA more random restarts, until one is clear. Measured on MotionBenchMaker's
-#: table_pick problem 10 (pose goal beside a table object): all 5 solutions of the 9 first attempts
-#: touched the scene.
+#: The numerical IK's restarts for a goal (:class:`lfdpso_pin.world.ik_numeric.LevenbergMarquardtIK`, used where
+#: no closed form fits the arm or the goal kind), after its starts at the start configuration and the seeds, and
+#: its CPU budget (s).
+GOAL_IK_RESTARTS, GOAL_IK_BUDGET = 64, 0.5
+#: Distinct solutions the numerical goal IK looks for (a choice of clear ones), unless it saturates first.
+GOAL_IK_SOLUTIONS = 8
+#: Seeds of the goal IK besides the generalized goal: the demonstrations' own goal configurations, nearest to the
+#: generalized goal first, at most this many (the numerical solver starts from them; the Panda family's q7 sweep
+#: includes their q7). Measured on MotionBenchMaker's table_pick problem 10 (pose goal beside a table object):
+#: with the former DLS restarts, all 5 solutions of the 9 first attempts touched the scene.
 GOAL_IK_EXTRA = 8
-#: The random restarts after the demonstrations' goal configurations, while no solution is clear.
-#: Measured on table_pick problem 62 (pose goal between two objects): the first 25 attempts gave 12
-#: solutions, all in contact (several pressed against joint limits); 40 random restarts gave 4 clear ones.
+#: A numerical search whose solutions are all in contact runs again with this many more restarts (another seed).
+#: Measured on table_pick problem 62 (pose goal between two objects), with the former DLS restarts: the first 25
+#: attempts gave 12 solutions, all in contact (several pressed against joint limits); 40 more gave 4 clear ones.
 GOAL_IK_RANDOM_EXTRA = 32
 
 
@@ -145,6 +149,23 @@ def demonstrated_goals(generalizer) -> np.ndarray:
     return np.asarray(Y, dtype=float)[:, nq * K + 1 : nq * K + 1 + nq]
 
 
+def _branch_choice(solutions, start, g):
+    """The index of the preferred solution: on the branch nearest ``start``, the one nearest ``g``.
+
+    A branch's distance is its nearest member's (joint-space norm, rad; the solutions are on the turns
+    nearest the start already): the branch decides where the arm goes (which elbow, which wrist, which
+    turn), and the start is where it comes from. Within a branch (the Panda family's run of q7, a
+    self-motion manifold) the member nearest the generalized goal keeps the learned posture.
+    """
+    d_start = [float(np.linalg.norm(s.angles - start)) for s in solutions]
+    branch = {}
+    for k, s in enumerate(solutions):
+        branch[s.branch] = min(branch.get(s.branch, np.inf), d_start[k])
+    best = min(branch, key=branch.get)
+    members = [k for k, s in enumerate(solutions) if s.branch == best]
+    return min(members, key=lambda k: float(np.linalg.norm(solutions[k].angles - g)))
+
+
 def goal_configuration(
     robot,
     goal: Goal,
@@ -156,106 +177,129 @@ def goal_configuration(
     r_safe: float = 0.0,
     seeds=None,
     repel=None,
+    start=None,
 ) -> tuple[np.ndarray, dict]:
     """The goal configuration (angles) of a request, and what was done to find it.
 
-    A configuration goal is used as given. Otherwise the generalized goal configuration ``g`` is
-    refined by IK on the goal's position or pose (:meth:`lfdpso_pin.Robot.ik`, converged to 1e-3 of
-    ``position_tol``, one radian of orientation error weighed as ``position_tol / orientation_tol``
-    metres), seeded with ``g``. That solution is taken when ``clear(angles)`` holds; otherwise
-    :data:`GOAL_IK_RESTARTS` seeded random restarts are tried, and among all solutions within the
-    tolerances the clear one closest to ``g`` (joint distance) is taken. The restarts' generator is
-    seeded with 0: the goal configuration of a request does not depend on the swarm's seed. When
+    A configuration goal is used as given (a continuous joint on its turn nearest ``start``). For a
+    position or pose goal, :meth:`lfdpso_pin.Robot.ik_solutions` lists the solutions within the joint
+    limits (converged to 1e-3 of ``position_tol``, one radian of orientation error weighed as
+    ``position_tol / orientation_tol`` metres): every branch from a closed form (the UR and Panda
+    families, 3-joint arms), or bounded Levenberg–Marquardt from the start, ``g``, the ``seeds`` and
+    :data:`GOAL_IK_RESTARTS` restarts. Then the choice:
+
+    1. clear: ``clear(angles)`` holds (the caller's whole test: obstacles, and self-collision where
+       the caller checks it);
+    2. nearest the start: the 2π rule (a joint whose limits span more than 2π, or a continuous one, on
+       its turn nearest the start) and the branch whose nearest clear member is nearest the start;
+    3. nearest the generalized goal ``g`` within that branch (:func:`_branch_choice`).
+
+    A numerical search with nothing clear runs again (:data:`GOAL_IK_RANDOM_EXTRA` restarts). When
     every solution is in contact and ``repel`` is given (``repel(angles) -> (depth, gradient)``: the
     arm's penetration beyond a margin and its gradient), the solutions are moved along their
-    self-motion manifolds away from the obstacles (:data:`GOAL_REPEL_SOLUTIONS`).
+    self-motion manifolds away from the obstacles, in the order of the choice above
+    (:data:`GOAL_REPEL_SOLUTIONS`), whatever solver found them.
 
     Returns
     -------
     angles : ndarray (nv,)
     info : dict
-        ``method`` ("given" or "ik"), ``attempts``, ``solutions`` (within tolerance), ``repelled``
-        (in-contact solutions moved along their self-motion manifolds, 0 unless all were), ``time_s``
-        (wall) and ``cpu_time_s`` (this process's CPU time),
-        ``generalized_goal_position_error_m`` / ``_orientation_error_rad`` (of ``g``: how far the
-        generalizer alone was), ``joint_change_rad`` (from ``g`` to the solution).
+        ``method`` ("given" or "ik"); ``solver`` and ``searched`` (what the IK searched, in words);
+        ``solutions`` (within tolerance) and ``solutions_by_branch``; ``clear_solutions``; ``branch``
+        and ``found`` (the chosen solution's branch and how it was found); ``attempts`` (solver calls);
+        ``repelled`` (in-contact solutions moved along their self-motion manifolds, 0 unless all
+        were); ``ik_cpu_time_s`` (the solvers'), ``time_s`` (wall) and ``cpu_time_s`` (the whole
+        choice, clear tests included); ``generalized_goal_position_error_m`` / ``_orientation_error_rad``
+        (of ``g``: how far the generalizer alone was); ``joint_change_rad`` (from ``g`` to the
+        solution) and ``start_distance_rad`` (from ``start``).
 
     Raises
     ------
     UnreachableError
-        No solution within the tolerances (:meth:`Robot.ik`'s message: the closest gap).
+        No solution within the tolerances: from a closed form, the target is out of reach within
+        the limits; from the numerical search, :class:`~lfdpso_pin.errors.IKNotFoundError` says what
+        was searched and the closest pose found.
     InfeasibleError
         Every solution found puts the arm within R_safe of an obstacle or of itself.
     """
     t0, c0 = time.perf_counter(), time.process_time()
+    g = np.clip(np.asarray(g, dtype=float), robot.lower, robot.upper)
+    start = g if start is None else np.asarray(start, dtype=float)
+    revolute = revolute_mask(robot.model)
+    continuous = revolute & ~(np.isfinite(robot.lower) & np.isfinite(robot.upper))
     if goal.kind == "configuration":
-        return np.array(goal.q), {"method": "given", "time_s": 0.0, "cpu_time_s": 0.0}
+        a = np.array(goal.q, dtype=float)
+        a[continuous] = nearest_turns(a, start, robot.lower, robot.upper, continuous)[0][continuous]
+        return a, {"method": "given", "time_s": 0.0, "cpu_time_s": 0.0}
     target = robot.ik_target(goal.placement if goal.kind == "pose" else goal.position, position_tol / orientation_tol)
     tol = 1e-3 * position_tol
-    g = np.clip(np.asarray(g, dtype=float), robot.lower, robot.upper)
-    rng = np.random.default_rng(0)
-    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
-    hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
-    solutions, best, attempts = [], None, 0
-
-    def nearest_turn(a):  # a continuous joint: the turn closest to the generalized goal
-        return np.where(np.isfinite(robot.lower), a, g + np.angle(np.exp(1j * (a - g))))
-
-    seeds = np.zeros((0, len(g))) if seeds is None else np.asarray(seeds, dtype=float)
-    if seeds.ndim != 2 or seeds.shape[1] != len(g):  # none, or another robot's: no extra seeds
-        seeds = np.zeros((0, len(g)))
-    seeds = np.clip(seeds[np.argsort(np.linalg.norm(seeds - g, axis=1), kind="stable")][:GOAL_IK_EXTRA], lo, hi)
-    first = 1 + GOAL_IK_RESTARTS
-    for k in range(first + len(seeds) + GOAL_IK_RANDOM_EXTRA):
-        if k >= first and any(ok for _, ok, _ in solutions):
-            break  # the extra seeds only while nothing is clear
-        if k == 0:
-            q0 = g
-        elif first <= k < first + len(seeds):
-            q0 = seeds[k - first]
-        else:
-            q0 = rng.uniform(lo, hi)
-        a, err, _ = robot.ik_attempt(target, q0, tol=tol)
-        attempts += 1
-        a = nearest_turn(a)
-        if best is None or err < best[1]:
-            best = (a, err)
-        dp, dr = robot.ik_errors(target, a)
-        if not (dp <= position_tol and (dr is None or dr <= orientation_tol)):
-            continue
-        ok = True if clear is None else bool(clear(a))
-        solutions.append((float(np.linalg.norm(a - g)), ok, a))
-        if k == 0 and ok:
-            break
-    repelled = 0
-    if repel is not None and clear is not None and solutions and not any(ok for _, ok, _ in solutions):
-        for _, _, a in sorted(solutions, key=lambda x: x[0])[:GOAL_REPEL_SOLUTIONS]:
-            a = nearest_turn(_repel(robot, target, a, repel, tol))
-            repelled += 1
-            dp, dr = robot.ik_errors(target, a)
-            if dp <= position_tol and (dr is None or dr <= orientation_tol) and bool(clear(a)):
-                solutions.append((float(np.linalg.norm(a - g)), True, a))
-                break
-    g_dp, g_dr = robot.ik_errors(target, g)
+    extra = np.zeros((0, len(g))) if seeds is None else np.asarray(seeds, dtype=float)
+    if extra.ndim != 2 or extra.shape[1] != len(g):  # none, or another robot's: no extra seeds
+        extra = np.zeros((0, len(g)))
+    extra = extra[np.argsort(np.linalg.norm(extra - g, axis=1), kind="stable")][:GOAL_IK_EXTRA]
+    seeds = np.clip(np.vstack([g, extra]), robot.lower, robot.upper)
+    search = {"max_solutions": GOAL_IK_SOLUTIONS, "time_budget": GOAL_IK_BUDGET}
+    result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
+    results = [result]
+    solutions = list(result)
+    ok = [True if clear is None else bool(clear(s.angles)) for s in solutions]
+    if not any(ok) and not result.complete:  # a search: search on, with other restarts
+        results.append(robot.ik_solutions(target, start, tol=tol, restarts=GOAL_IK_RANDOM_EXTRA, seed=1, **search))
+        fresh = [s for s in results[-1] if all(np.max(np.abs(s.angles - t.angles)) > 1e-3 for t in solutions)]
+        solutions += fresh
+        ok += [True if clear is None else bool(clear(s.angles)) for s in fresh]
     info = {
         "method": "ik",
-        "attempts": attempts,
+        "solver": result.solver,
+        "searched": "; ".join(r.searched for r in results),
+        "attempts": len(results),
         "solutions": len(solutions),
-        "repelled": repelled,
-        "time_s": time.perf_counter() - t0,
-        "cpu_time_s": time.process_time() - c0,
-        "generalized_goal_position_error_m": g_dp,
-        "generalized_goal_orientation_error_rad": g_dr,
+        "solutions_by_branch": count_branches(solutions),
+        "clear_solutions": int(sum(ok)),
+        "ik_cpu_time_s": sum(r.cpu_time_s for r in results),
     }
-    if not solutions:  # the IK's own message: the closest gap, and whether it was still converging
-        robot.ik(target, best[0], tol=tol, restarts=0)
-        raise UnreachableError(f"no IK solution within the goal tolerances for the goal {goal.describe()}")
-    free = [x for x in solutions if x[1]]
+    if not solutions:
+        raise result.refusal(robot.name, f"the goal {goal.describe()}")
+    repelled = 0
+    if repel is not None and clear is not None and not any(ok):
+        order, rest = [], list(range(len(solutions)))
+        while rest and len(order) < GOAL_REPEL_SOLUTIONS:  # the choice's order: branch nearest the start first
+            k = rest[_branch_choice([solutions[i] for i in rest], start, g)]
+            order.append(k)
+            rest.remove(k)
+        for k in order:
+            s = solutions[k]
+            a = _repel(robot, target, s.angles.copy(), repel, tol)
+            a, margin = nearest_turns(a, start, robot.lower, robot.upper, revolute)
+            repelled += 1
+            dp, dr = robot.ik_errors(target, a)
+            if margin >= 0.0 and dp <= position_tol and (dr is None or dr <= orientation_tol) and bool(clear(a)):
+                solutions.append(
+                    IKSolution(a, s.branch, f"{s.method}, then the null-space descent out of contact", dp, dr)
+                )
+                ok.append(True)
+                break
+    free = [s for s, c in zip(solutions, ok, strict=True) if c]
+    g_dp, g_dr = robot.ik_errors(target, g)
+    info.update(
+        solutions=len(solutions),
+        repelled=repelled,
+        time_s=time.perf_counter() - t0,
+        cpu_time_s=time.process_time() - c0,
+        generalized_goal_position_error_m=g_dp,
+        generalized_goal_orientation_error_rad=g_dr,
+    )
     if not free:
         raise InfeasibleError(
             f"infeasible request: all {len(solutions)} IK solutions found for the goal {goal.describe()} put the "
-            f"arm within R_safe ({r_safe:.4g} m) of an obstacle or of itself (self-collision)"
+            f"arm within R_safe ({r_safe:.4g} m) of an obstacle or of itself (self-collision) ({result.searched})"
         )
-    dist, _, a = min(free, key=lambda x: x[0])
-    info["joint_change_rad"] = dist
+    chosen = free[_branch_choice(free, start, g)]
+    a = np.array(chosen.angles)
+    info.update(
+        branch=chosen.branch,
+        found=chosen.method,
+        joint_change_rad=float(np.linalg.norm(a - g)),
+        start_distance_rad=float(np.linalg.norm(a - start)),
+    )
     return a, info

@@ -288,8 +288,10 @@ class ProblemBuilder:
             )
         start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
         self.check_self(goal, start)
-        if goal.kind == "position":
-            robot.ik(goal.position, robot.q_ref)  # raises UnreachableError before any other work
+        if goal.kind == "position":  # raises UnreachableError before any other work
+            robot.ik_solutions(goal.position, start, tol=1e-3 * self.position_tol).raise_if_empty(
+                robot.name, f"the goal {goal.describe()}"
+            )
         self.check_points(robot.fk(start), goal.position)
         self.check_start(start)
         gen_query = generalizer_query(self.generalizer, goal)
@@ -309,6 +311,7 @@ class ProblemBuilder:
             repel=self.configuration_repel
             if joint and (self.scene is not None or self.self_collision is not None)
             else None,
+            start=start,
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)

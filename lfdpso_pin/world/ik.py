@@ -5,7 +5,10 @@ A robot owns its solver (``robot.ik_solver``) and delegates ``Robot.ik``, ``ik_p
 angles. :class:`IKSolver` is the interface, built from the model, the frame and the joint limits given
 explicitly: a solver implements :meth:`IKSolver.closest` (the closest solution it finds, its error and
 whether it is a real miss); the checked targets, the errors, the task's null space, the strict
-:meth:`IKSolver.solve` and the warm-started :meth:`IKSolver.solve_path` are shared.
+:meth:`IKSolver.solve` and the warm-started :meth:`IKSolver.solve_path` are shared, and so is
+:meth:`IKSolver.solutions` (every solution found, checked, with how: by default a search of
+:meth:`closest` from spread restarts; a closed form lists its branches instead, see
+:mod:`lfdpso_pin.world.ik_solutions`).
 :class:`DampedLeastSquaresIK` is the default solver. FK and Jacobians are Pinocchio's; the DLS
 iteration, its limits handling, its stationarity test and the null space of the task are ours.
 """
@@ -21,6 +24,7 @@ import pinocchio as pin
 from .._base.thread_data import ThreadData
 from .._base.validation import as_array, check_positive
 from ..errors import IKNotConvergedError, RobotLoadError, UnreachableError
+from .ik_solutions import IKSolutions, revolute_mask, search
 
 __all__ = ["PoseTarget", "IKSolver", "DampedLeastSquaresIK"]
 
@@ -72,11 +76,29 @@ class IKSolver:
         The robot's name, for messages.
     """
 
+    #: The solver's name in reports (``IKSolutions.solver``).
+    label = "IK"
+    #: The target kinds :meth:`solutions` solves itself (``"pose"``, ``"position"``).
+    kinds: tuple[str, ...] = ("pose", "position")
+    #: True when :meth:`solutions` lists every branch (a closed form): no solution proves the target unreachable.
+    complete = False
+    #: :meth:`solutions`' search by default: restarts, solutions wanted, CPU budget (s), the restarts' seed.
+    SEARCH = {"restarts": 64, "max_solutions": 1, "time_budget": 0.1, "seed": 0}
+
     def __init__(self, model, frame_id: int, lower, upper, *, configuration, posture=None, name: str = "robot"):
         self._model, self._frame_id = model, int(frame_id)
         self._lower, self._upper = lower, upper
         self._configuration, self._posture, self._name = configuration, posture, name
         self._data = ThreadData(model)
+        self.revolute = revolute_mask(model)  # the joints with a 2π period
+
+    @classmethod
+    def for_robot(cls, robot, **options):
+        """This solver for ``robot`` (its model, end-effector frame, limits, ``q_ref``), with ``options``."""
+        return cls(
+            robot.model, robot.ee_frame_id, robot.lower, robot.upper, configuration=robot.configuration,
+            posture=robot.q_ref, name=robot.name, **options,
+        )  # fmt: skip
 
     @property
     def model(self):
@@ -111,6 +133,31 @@ class IKSolver:
             f"IK did not converge for {what} on {self._name}: {gap} from it (tolerance {tol * 1000:.3g} mm) "
             "and still improving, so the target looks reachable; raise tol"
         )
+
+    def solutions(
+        self,
+        target,
+        start,
+        *,
+        tol: float = 1e-6,
+        seeds=None,
+        restarts: int | None = None,
+        max_solutions: int | None = None,
+        time_budget: float | None = None,
+        seed: int | None = None,
+    ) -> IKSolutions:
+        """Every solution found for a checked ``target`` within the limits, checked by FK, with how it was found.
+
+        By default a search (:func:`lfdpso_pin.world.ik_solutions.search`): :meth:`closest` without
+        restarts from ``start`` (angles, nv), each of ``seeds`` (m, nv), then ``restarts`` points of a
+        seeded Latin hypercube, until ``max_solutions``, saturation or the CPU ``time_budget`` (defaults:
+        :attr:`SEARCH`). Every solution is on the turns nearest ``start`` (the 2π rule). A closed form
+        lists its branches instead, and ignores the search's options.
+        """
+        opts = dict(self.SEARCH)
+        given = {"restarts": restarts, "max_solutions": max_solutions, "time_budget": time_budget, "seed": seed}
+        opts.update({k: v for k, v in given.items() if v is not None})
+        return search(self, target, np.asarray(start, dtype=float), tol=tol, seeds=seeds, **opts)
 
     # ------------------------------------------------------------------ shared
     def solve(self, target, q0, *, tol: float = 1e-6, orientation_weight: float = 0.1, **options) -> np.ndarray:
@@ -230,6 +277,9 @@ class IKSolver:
 class DampedLeastSquaresIK(IKSolver):
     """Position or pose inverse kinematics by damped least squares on Pinocchio frame Jacobians.
 
+    (Its :meth:`solutions` is the base's search of :meth:`closest`, 2000 iterations per descent at most:
+    :class:`~lfdpso_pin.world.ik_numeric.LevenbergMarquardtIK` is the faster search.)
+
     Each step solves ``dq = J^T (J J^T + lambda^2 I)^-1 e`` for the task error ``e`` over
     the joints that are free to move (a joint at a limit that the step would push further out
     is held, so the iteration converges to the closest point within the limits instead of
@@ -252,6 +302,7 @@ class DampedLeastSquaresIK(IKSolver):
     (``lambda``), ``posture_gain``, ``restarts``, ``seed``; ``Robot.ik`` adds ``orientation_weight``.
     """
 
+    label = "damped least squares"
     #: Stationarity test of a miss: the cosine between the error and the closest allowed joint motion.
     _STATIONARY = 1e-6
 

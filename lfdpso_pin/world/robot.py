@@ -33,6 +33,9 @@ from .._base.thread_data import ThreadData
 from .._base.validation import as_array
 from ..errors import RobotLoadError
 from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
+from .ik_analytic import analytic_solver
+from .ik_numeric import LevenbergMarquardtIK
+from .ik_solutions import IKSolutions
 from .joints import JointMap
 from .limits import KinematicLimits, preset_limits
 from .urdf import apply_srdf, example_robot_data_dir, example_robot_data_models, read_urdf
@@ -497,6 +500,47 @@ class Robot:
     def ik_errors(self, target, a) -> tuple[float, float | None]:
         """Position error (m) and, for a pose target, orientation error (rad) of angles ``a``."""
         return self.ik_solver.errors(target, a)
+
+    def ik_solvers(self) -> tuple[IKSolver | None, IKSolver]:
+        """:meth:`ik_solutions`' solvers, made on first use: the closed form of the arm's family (``None`` if
+        none fits; :func:`~lfdpso_pin.world.ik_analytic.analytic_solver`) and bounded Levenberg–Marquardt."""
+        solvers = self.__dict__.get("_solution_solvers")
+        if solvers is None:
+            solvers = self._solution_solvers = (analytic_solver(self), LevenbergMarquardtIK.for_robot(self))
+        return solvers
+
+    def ik_solutions(
+        self,
+        target,
+        start=None,
+        *,
+        tol: float = 1e-6,
+        orientation_weight: float = 0.1,
+        seeds=None,
+        solver=None,
+        **search,
+    ) -> IKSolutions:
+        """Every IK solution found for ``target`` (array (3,) or ``pinocchio.SE3``), within the limits, checked by FK.
+
+        By the closed form of the arm's family for the target's kind (the UR and Panda families on poses,
+        3-joint arms on positions: every branch), else bounded Levenberg–Marquardt from spread restarts,
+        or by ``solver`` (any :class:`IKSolver`). ``start`` (angles or configuration; ``q_ref`` by
+        default): the 2π rule keeps the turns nearest it. ``tol`` (m) and ``orientation_weight`` (m/rad)
+        as in :meth:`ik`; ``seeds`` (m, nv): where solutions are wanted; ``search``: the options of
+        :meth:`IKSolver.solutions` (``restarts``, ``max_solutions``, ``time_budget``, ``seed``), which a
+        closed form ignores. An empty result's ``raise_if_empty(robot.name)`` raises the refusal: exact
+        (:class:`~lfdpso_pin.errors.UnreachableError`) from a closed form, about the search
+        (:class:`~lfdpso_pin.errors.IKNotFoundError`) otherwise. See :mod:`lfdpso_pin.world.ik_solutions`.
+        """
+        target = self.ik_target(target, orientation_weight)
+        start = self.q_ref.copy() if start is None else self.check_q(start, "start")
+        if seeds is not None:
+            seeds = self.angles(self._config(seeds, "seeds", batch=True))
+        if solver is None:
+            closed, numeric = self.ik_solvers()
+            kind = "pose" if isinstance(target, PoseTarget) else "position"
+            solver = closed if closed is not None and kind in closed.kinds else numeric
+        return solver.solutions(target, start, tol=tol, seeds=seeds, **search)
 
     def reach(self, n_samples: int = 4096, seed: int = 0) -> tuple[np.ndarray, float]:
         """A sphere ``(center, radius)`` holding every end-effector position within the joint limits.
