@@ -299,3 +299,31 @@ def test_the_motionbenchmaker_goal_at_a_joint_limit_is_solved_and_planned(capsys
     )
     printed = capsys.readouterr().out
     assert code == 0 and "SUCCESS: reached the pose goal" in printed, printed
+
+
+# ---------------------------------------------------------------------------- continuous joints
+def test_continuous_joints_take_the_turn_nearest_the_start_for_ik_and_configuration_goals():
+    """The Kinova's 3 continuous joints (no limits): an IK solution, and a configuration goal given as a
+    Pinocchio configuration (cos, sin), come on the turn nearest the start, the same placement of every link."""
+    from lfdpso_pin import ConfigurationGoal
+
+    share = example_robot_data_dir()
+    kinova = Robot.from_urdf(
+        share / "example-robot-data/robots/kinova_description/robots/kinova.urdf",
+        "j2s6s200_end_effector",
+        package_dirs=[share],
+    )
+    cont = ~np.isfinite(kinova.lower)
+    assert cont.sum() == 3 and kinova.ik_solvers()[0] is None  # no closed form: bounded LM
+    q = np.clip(np.array([0.4, 2.9, 1.2, -2.5, 1.0, 2.8]), kinova.lower, kinova.upper)
+    M = fresh_pose(kinova, q)
+    start = q + np.where(cont, 2 * np.pi, 0.0)  # the same placement, one turn up on the continuous joints
+    sols = kinova.ik_solutions(M, start, seeds=q[None])
+    assert len(sols) and all(reaches(kinova, s.angles, M) for s in sols)
+    assert all(np.all(np.abs(s.angles - start)[cont] <= np.pi) for s in sols)
+    assert any(np.max(np.abs(s.angles - start)) < 1e-5 for s in sols)  # the seed's solution, on start's turn
+    # A configuration goal, as a configuration: its continuous angles come back nearest the start's.
+    goal = as_goal(ConfigurationGoal(kinova.configuration(q)), kinova)
+    a, info = goal_configuration(kinova, goal, q, position_tol=1e-3, orientation_tol=1e-2, start=start)
+    assert info["method"] == "given"
+    np.testing.assert_allclose(a, start, atol=1e-9)

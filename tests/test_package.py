@@ -38,9 +38,17 @@ LAYERS = [
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
-    "kernels": [{"shapes"}, {"kinematics", "point"}, {"gjk"}, {"pairs"}, {"compiled"}, {"geometry"}, {"__init__"}],
+    "kernels": [
+        {"shapes", "closed_form"},
+        {"kinematics", "point"},
+        {"gjk"},
+        {"pairs"},
+        {"compiled"},
+        {"geometry"},
+        {"__init__"},
+    ],
     "world": [
-        {"inside", "urdf", "joints", "limits", "ik_subproblems", "ik_solutions"},
+        {"inside", "urdf", "joints", "limits", "presets", "ik_subproblems", "ik_solutions"},
         {"ik", "primitives"},
         {"ik_numeric"},
         {"ik_analytic"},

@@ -149,21 +149,37 @@ def demonstrated_goals(generalizer) -> np.ndarray:
     return np.asarray(Y, dtype=float)[:, nq * K + 1 : nq * K + 1 + nq]
 
 
-def _branch_choice(solutions, start, g):
-    """The index of the preferred solution: on the branch nearest ``start``, the one nearest ``g``.
+def _preference(solutions, start, g) -> list[int]:
+    """The solutions' indices, preferred first: the branch nearest ``start``, then nearest ``g`` within it.
 
     A branch's distance is its nearest member's (joint-space norm, rad; the solutions are on the turns
     nearest the start already): the branch decides where the arm goes (which elbow, which wrist, which
     turn), and the start is where it comes from. Within a branch (the Panda family's run of q7, a
-    self-motion manifold) the member nearest the generalized goal keeps the learned posture.
+    self-motion manifold; all of a numerical search's solutions, which it does not tell apart) the
+    member nearest the generalized goal keeps the learned posture.
     """
     d_start = [float(np.linalg.norm(s.angles - start)) for s in solutions]
-    branch = {}
+    d_g = [float(np.linalg.norm(s.angles - g)) for s in solutions]
+    near: dict[str, float] = {}
     for k, s in enumerate(solutions):
-        branch[s.branch] = min(branch.get(s.branch, np.inf), d_start[k])
-    best = min(branch, key=branch.get)
-    members = [k for k, s in enumerate(solutions) if s.branch == best]
-    return min(members, key=lambda k: float(np.linalg.norm(solutions[k].angles - g)))
+        near[s.branch] = min(near.get(s.branch, np.inf), d_start[k])
+    return sorted(range(len(solutions)), key=lambda k: (near[solutions[k].branch], d_g[k], k))
+
+
+def _choose(solutions, start, g, is_clear) -> int | None:
+    """The preferred clear solution (:func:`_preference` among the clear ones), testing as few as it can.
+
+    The branch nearest the start among clear members is the branch of the clear solution nearest the
+    start: the solutions are tested nearest the start first until one is clear, then that branch's
+    members nearest ``g`` first. ``is_clear(k)`` tests (and remembers) solution ``k``.
+    """
+    by_start = sorted(range(len(solutions)), key=lambda k: (float(np.linalg.norm(solutions[k].angles - start)), k))
+    first = next((k for k in by_start if is_clear(k)), None)
+    if first is None:
+        return None
+    members = [k for k in range(len(solutions)) if solutions[k].branch == solutions[first].branch]
+    members.sort(key=lambda k: (float(np.linalg.norm(solutions[k].angles - g)), k))
+    return next(k for k in members if is_clear(k))
 
 
 def goal_configuration(
@@ -192,7 +208,8 @@ def goal_configuration(
        the caller checks it);
     2. nearest the start: the 2π rule (a joint whose limits span more than 2π, or a continuous one, on
        its turn nearest the start) and the branch whose nearest clear member is nearest the start;
-    3. nearest the generalized goal ``g`` within that branch (:func:`_branch_choice`).
+    3. nearest the generalized goal ``g`` within that branch (:func:`_preference`), testing ``clear``
+       on as few solutions as that takes (:func:`_choose`).
 
     A numerical search with nothing clear runs again (:data:`GOAL_IK_RANDOM_EXTRA` restarts). When
     every solution is in contact and ``repel`` is given (``repel(angles) -> (depth, gradient)``: the
@@ -205,7 +222,8 @@ def goal_configuration(
     angles : ndarray (nv,)
     info : dict
         ``method`` ("given" or "ik"); ``solver`` and ``searched`` (what the IK searched, in words);
-        ``solutions`` (within tolerance) and ``solutions_by_branch``; ``clear_solutions``; ``branch``
+        ``solutions`` (within tolerance) and ``solutions_by_branch``; ``clear_tests`` (solutions tested)
+        and ``clear_solutions`` (of those, clear); ``branch``
         and ``found`` (the chosen solution's branch and how it was found); ``attempts`` (solver calls);
         ``repelled`` (in-contact solutions moved along their self-motion manifolds, 0 unless all
         were); ``ik_cpu_time_s`` (the solvers'), ``time_s`` (wall) and ``cpu_time_s`` (the whole
@@ -242,12 +260,18 @@ def goal_configuration(
     result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
     results = [result]
     solutions = list(result)
-    ok = [True if clear is None else bool(clear(s.angles)) for s in solutions]
-    if not any(ok) and not result.complete:  # a search: search on, with other restarts
+    tested: dict[int, bool] = {}
+
+    def is_clear(k: int) -> bool:
+        if k not in tested:
+            tested[k] = True if clear is None else bool(clear(solutions[k].angles))
+        return tested[k]
+
+    chosen = _choose(solutions, start, g, is_clear)
+    if chosen is None and not result.complete:  # a search, with nothing clear: search on, with other restarts
         results.append(robot.ik_solutions(target, start, tol=tol, restarts=GOAL_IK_RANDOM_EXTRA, seed=1, **search))
-        fresh = [s for s in results[-1] if all(np.max(np.abs(s.angles - t.angles)) > 1e-3 for t in solutions)]
-        solutions += fresh
-        ok += [True if clear is None else bool(clear(s.angles)) for s in fresh]
+        solutions += [s for s in results[-1] if all(np.max(np.abs(s.angles - t.angles)) > 1e-3 for t in solutions)]
+        chosen = _choose(solutions, start, g, is_clear)
     info = {
         "method": "ik",
         "solver": result.solver,
@@ -255,50 +279,45 @@ def goal_configuration(
         "attempts": len(results),
         "solutions": len(solutions),
         "solutions_by_branch": count_branches(solutions),
-        "clear_solutions": int(sum(ok)),
         "ik_cpu_time_s": sum(r.cpu_time_s for r in results),
     }
     if not solutions:
         raise result.refusal(robot.name, f"the goal {goal.describe()}")
     repelled = 0
-    if repel is not None and clear is not None and not any(ok):
-        order, rest = [], list(range(len(solutions)))
-        while rest and len(order) < GOAL_REPEL_SOLUTIONS:  # the choice's order: branch nearest the start first
-            k = rest[_branch_choice([solutions[i] for i in rest], start, g)]
-            order.append(k)
-            rest.remove(k)
-        for k in order:
+    if chosen is None and repel is not None and clear is not None:
+        # Every solution in contact: down the penetration along the self-motion manifold, preferred first.
+        for k in _preference(solutions, start, g)[:GOAL_REPEL_SOLUTIONS]:
             s = solutions[k]
             a = _repel(robot, target, s.angles.copy(), repel, tol)
             a, margin = nearest_turns(a, start, robot.lower, robot.upper, revolute)
             repelled += 1
             dp, dr = robot.ik_errors(target, a)
             if margin >= 0.0 and dp <= position_tol and (dr is None or dr <= orientation_tol) and bool(clear(a)):
-                solutions.append(
-                    IKSolution(a, s.branch, f"{s.method}, then the null-space descent out of contact", dp, dr)
-                )
-                ok.append(True)
+                method = f"{s.method}, then the null-space descent out of contact"
+                solutions.append(IKSolution(a, s.branch, method, dp, dr))
+                chosen = len(solutions) - 1
+                tested[chosen] = True
                 break
-    free = [s for s, c in zip(solutions, ok, strict=True) if c]
     g_dp, g_dr = robot.ik_errors(target, g)
     info.update(
         solutions=len(solutions),
+        clear_tests=len(tested),
+        clear_solutions=int(sum(tested.values())),
         repelled=repelled,
         time_s=time.perf_counter() - t0,
         cpu_time_s=time.process_time() - c0,
         generalized_goal_position_error_m=g_dp,
         generalized_goal_orientation_error_rad=g_dr,
     )
-    if not free:
+    if chosen is None:
         raise InfeasibleError(
             f"infeasible request: all {len(solutions)} IK solutions found for the goal {goal.describe()} put the "
             f"arm within R_safe ({r_safe:.4g} m) of an obstacle or of itself (self-collision) ({result.searched})"
         )
-    chosen = free[_branch_choice(free, start, g)]
-    a = np.array(chosen.angles)
+    a = np.array(solutions[chosen].angles)
     info.update(
-        branch=chosen.branch,
-        found=chosen.method,
+        branch=solutions[chosen].branch,
+        found=solutions[chosen].method,
         joint_change_rad=float(np.linalg.norm(a - g)),
         start_distance_rad=float(np.linalg.norm(a - start)),
     )

@@ -17,7 +17,8 @@ Each solver recognizes its family by the arm's geometry, read from the Pinocchio
     a point (He & Liu 2021's parameterization by the 7th joint): for a given q7 the arm is a 6-joint arm
     with a spherical shoulder and 8 closed-form branches (the elbow from the shoulder-wrist distance, the
     5th and 6th from where the shoulder lies seen from the 6th link, the shoulder from the orientation).
-    q7 is swept over its range (plus the start's and the seeds' q7), and refined wherever the sampled
+    q7 is swept over its range (plus the start's and the seeds' q7; compiled,
+    :mod:`lfdpso_pin.kernels.closed_form`), and refined wherever the sampled
     margins leave room for a narrow run of solutions between two samples (:func:`_gaps`; measured on 100
     random Panda poses: 60 had such runs, 120 in all, that the 49 samples alone missed). The sweep is
     not exhaustive in q7: a run narrower than the refinement, or one the peak test does not flag, can be
@@ -44,7 +45,7 @@ from ..errors import RobotLoadError
 from .ik import IKSolver, PoseTarget
 from .ik_numeric import LevenbergMarquardtIK
 from .ik_solutions import LIMIT_SLACK, checked, nearest_turns
-from .ik_subproblems import ScrewAxes, cos_sin, planar_pair, plane_turn, sp2, sp3
+from .ik_subproblems import ScrewAxes, cos_sin, planar_pair, plane_turn
 
 __all__ = ["analytic_solver", "URFamilyIK", "PandaFamilyIK", "ThreeJointPositionIK"]
 
@@ -322,8 +323,6 @@ class PandaFamilyIK(_ClosedForm):
     kinds = ("pose",)
     #: Points and levels of each refinement of the sweep.
     ZOOM_POINTS, ZOOM_LEVELS = 9, 3
-    #: A branch whose 4th or 6th joint is this far (rad) outside its limits is not solved further.
-    PRUNE = 0.3
     #: A zoomed bracket whose best margin stays below -HOPE after a level is given up.
     HOPE = 0.01
     #: A jump of a branch between neighbouring q7 samples (rad, any joint) larger than this splits its run.
@@ -348,6 +347,7 @@ class PandaFamilyIK(_ClosedForm):
     def _setup(self, geometry) -> None:
         self.shoulder, self.wrist = geometry["shoulder"], geometry["wrist"]
         self._m3 = _perpendicular(self.axes.w[2])
+        self._points = np.ascontiguousarray([self.shoulder, self.wrist, self._m3])  # the kernel's
 
     @classmethod
     def geometry(cls, model, frame_id):
@@ -367,54 +367,15 @@ class PandaFamilyIK(_ClosedForm):
     def branches(self, R, p, t):
         """Angles (S, 8, 7) of the 8 branches at the q7 values ``t`` (S,), and their solvability margins (S, 8).
 
-        A branch whose 4th or 6th joint is PRUNE rad or more outside its limits at every turn is not solved
-        further: its angles are NaN and its margin is that violation (negative), a bound on its true margin.
+        Compiled (:mod:`lfdpso_pin.kernels.closed_form`, numba imported on the first solve): numpy's
+        per-call overhead on these small arrays was two thirds of a solve.
         """
-        ax, x = self.axes, self.ax
-        Sp, W0 = self.shoulder, self.wrist
-        t = np.asarray(t, dtype=float)
-        S = len(t)
-        Q = np.full((8 * S, 7), np.nan)
-        margin = np.empty(8 * S)
-        AR = R @ ax.g0_rotation.T
-        At = p - AR @ ax.g0_translation
-        ER = x[6].matrix(-t)  # exp(-xi_7 q7)
-        GR = AR @ ER  # exp(xi_1 q1) ... exp(xi_6 q6), (S, 3, 3) and (S, 3)
-        Gt = (ax.r[6] - ER @ ax.r[6]) @ AR.T + At
-        d = GR @ W0 + Gt - Sp  # the wrist point at the goal, from the shoulder
-        q4, m4 = sp3(x[3], W0, Sp, np.sqrt(np.einsum("ij,ij->i", d, d)))  # (S, 2)
-        q4, m4 = q4.reshape(-1), np.repeat(m4, 2)
-        k4 = self._keep(q4, 3, m4, margin, 4)  # rows (2S) of a q7 sample and an elbow
-        Z = np.einsum("bji,bj->bi", GR[k4 // 2], Sp - Gt[k4 // 2])  # the shoulder seen from the 6th link
-        q5, q6, m56 = sp2(x[4], x[5], W0, Z, x[3].about(Sp, -q4[k4]))  # (K4, 2)
-        r2 = (2 * k4[:, None] + np.arange(2)).reshape(-1)  # their rows (4S) with a wrist
-        q5, q6, m56 = q5.reshape(-1), q6.reshape(-1), np.minimum(np.repeat(m56, 2), np.repeat(m4[k4], 2))
-        kept = self._keep(q6, 5, m56, margin, 2, rows=r2)
-        k6 = r2[kept]
-        q4k, q5k, q6k, tk, m56 = q4[k6 // 2], q5[kept], q6[kept], t[k6 // 4], m56[kept]
-        R123 = GR[k6 // 4] @ x[5].matrix(-q6k) @ x[4].matrix(-q5k) @ x[3].matrix(-q4k)
-        q1, q2, m12 = sp2(x[0], x[1], Sp, Sp + ax.w[2], Sp + R123 @ ax.w[2])  # (K6, 2)
-        q1, q2 = q1.reshape(-1), q2.reshape(-1)
-        R3 = x[1].matrix(-q2) @ x[0].matrix(-q1) @ np.repeat(R123, 2, axis=0)
-        q3 = x[2].angle(self._m3, R3 @ self._m3)
-        rows = (2 * k6[:, None] + np.arange(2)).reshape(-1)
-        Q[rows] = np.stack([q1, q2, q3, np.repeat(q4k, 2), np.repeat(q5k, 2), np.repeat(q6k, 2), np.repeat(tk, 2)], 1)
-        margin[rows] = np.minimum(np.repeat(m56, 2), np.repeat(m12, 2))
-        return _wrap(Q).reshape(S, 8, 7), margin.reshape(S, 8)
+        from ..kernels import closed_form  # numba, on first use only
 
-    def _keep(self, q, joint: int, m, margin, fan: int, rows=None):
-        """Indices into ``q`` of the angles within PRUNE of ``joint``'s limits; for the others, the ``fan``
-        output rows each stands for get that violation (or the solvability margin ``m``, if lower) as margin."""
-        lo, hi = self._lower[joint], self._upper[joint]
-        w = _wrap(q)
-        lo_t = w + 2.0 * math.pi * np.ceil((lo - w) / (2.0 * math.pi))  # the turn just above the lower limit
-        viol = np.where(lo_t <= hi, 0.0, np.minimum(lo_t - hi, lo - (lo_t - 2.0 * math.pi)))
-        keep = viol < self.PRUNE
-        drop = np.flatnonzero(~keep)
-        base = drop if rows is None else rows[drop]
-        out = (fan * base[:, None] + np.arange(fan)).reshape(-1)
-        margin[out] = np.repeat(np.minimum(-viol[drop], m[drop]), fan)
-        return np.flatnonzero(keep)
+        ax = self.axes
+        AR = R @ ax.g0_rotation.T  # exp(xi_1 q1) ... exp(xi_7 q7) = (AR, At)
+        At = p - AR @ ax.g0_translation
+        return closed_form.solve(ax.w, ax.r, self._points, AR, At, t)
 
     _LABELS = [f"elbow {'+-'[i]}, wrist {'+-'[j]}, shoulder {'+-'[k]}" for i in (0, 1) for j in (0, 1) for k in (0, 1)]
 
@@ -422,13 +383,13 @@ class PandaFamilyIK(_ClosedForm):
         """Branches at ``t`` moved by the 2π rule: angles (S, 8, 7); the feasibility margin (S, 8) (negative:
         unsolvable or outside the limits); the distance to ``start`` (S, 8) (inf where infeasible); and the
         margin of each constraint (S, 8, 8): each joint's distance to its limits, then the solvability
-        margin (NaN on a pruned branch)."""
+        margin."""
         Q, ms = self.branches(R, p, t)
         lo, hi = self._lower, self._upper
         Q, ml = nearest_turns(Q, start, lo, hi, self.revolute)
-        margin = np.fmin(ml, np.where(ms >= -SOLVABLE, np.inf, ms))  # a pruned branch (NaN): its bound
+        margin = np.minimum(ml, np.where(ms >= -SOLVABLE, np.inf, ms))
         dist = np.where(margin >= -LIMIT_SLACK, np.linalg.norm(Q - start, axis=2), np.inf)
-        C = np.concatenate([np.minimum(Q - lo, hi - Q), np.where(np.isnan(ml), np.nan, ms)[..., None]], axis=2)
+        C = np.concatenate([np.minimum(Q - lo, hi - Q), ms[..., None]], axis=2)
         return Q, margin, dist, C
 
     def _zoom(self, R, p, brackets, start):
@@ -522,16 +483,15 @@ def _gaps(t, C, feasible, most: int = 16):
     samples needs every constraint above zero somewhere between them. For each constraint the lines
     through the samples on either side (rising into the bracket, falling out of it) meet above its peak
     when it is concave there (as it is around a maximum); a bracket is returned when every constraint's
-    estimate reaches zero, the most promising first, at most ``most``. A pruned branch (NaN: its 4th or 6th
-    joint 0.3 rad or more outside its limits) is not expected to come within them in a spacing.
+    estimate reaches zero, the most promising first, at most ``most``.
     """
     if len(t) < 4:
         return []
     dt = np.diff(t)[:, None, None]
     slope = np.diff(C, axis=0) / np.maximum(dt, 1e-12)  # (S-1, 8, 8): slope over bracket s
     zero = np.zeros_like(slope[:1])
-    sl = np.nan_to_num(np.concatenate([zero, slope[:-1]]))  # the slope into bracket s (0 at the first)
-    sr = np.nan_to_num(np.concatenate([slope[1:], zero]))  # the slope out of it (0 at the last)
+    sl = np.concatenate([zero, slope[:-1]])  # the slope into bracket s (0 at the first)
+    sr = np.concatenate([slope[1:], zero])  # the slope out of it (0 at the last)
     t0, t1 = t[:-1, None, None], t[1:, None, None]
     m0, m1 = C[:-1], C[1:]
     rising, falling = np.maximum(sl, 0.0), np.minimum(sr, 0.0)
@@ -539,8 +499,7 @@ def _gaps(t, C, feasible, most: int = 16):
         # where m0 + rising (x - t0) = m1 + falling (x - t1), clamped into the bracket
         x = np.clip((m1 - m0 + rising * t0 - falling * t1) / (rising - falling), t0, t1)
         peak = np.where(rising - falling > 0.0, np.minimum(m0 + rising * (x - t0), m1 + falling * (x - t1)), -np.inf)
-    peak = np.fmax(peak, np.fmax(m0, m1)).min(axis=2)  # (S-1, 8): the bracket's weakest constraint
-    peak = np.where(np.isnan(C[:-1]).any(axis=2) | np.isnan(C[1:]).any(axis=2), -np.inf, peak)
+    peak = np.maximum(peak, np.maximum(m0, m1)).min(axis=2)  # (S-1, 8): the bracket's weakest constraint
     hope = ~feasible[:-1] & ~feasible[1:] & (peak >= -1e-6)
     s, b = np.nonzero(hope)
     order = np.argsort(-peak[s, b], kind="stable")[:most]

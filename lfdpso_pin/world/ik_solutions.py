@@ -114,7 +114,7 @@ class IKSolution:
     branch : str
         Which branch of the solution set it lies on, e.g. ``"shoulder +, wrist -, elbow +"`` (UR family),
         ``"elbow -, wrist +, shoulder +, q7 run 1"`` (Panda family: a connected piece of the self-motion
-        manifold within the limits), ``"start 3"`` (a numerical solver's run).
+        manifold within the limits), :data:`SEARCHED` (a search's: it does not tell branches apart).
     method : str
         How it was found, e.g. ``"closed form"``, ``"closed form at q7 = 0.42"``, ``"bounded LM from start 3"``.
     position_error : float
@@ -254,6 +254,8 @@ def spread_starts(lower, upper, restarts: int, seed: int) -> np.ndarray:
     return lo + (strata + rng.random((restarts, len(lo)))) / max(restarts, 1) * (hi - lo)
 
 
+#: The branch of every solution :func:`search` finds.
+SEARCHED = "found by search (branches not told apart)"
 #: Converged descents in a row that found no new solution, after which :func:`search` stops.
 SATURATION = 4
 #: Two solutions of :func:`search` closer than this (rad, every joint) after the 2π rule are one.
@@ -295,7 +297,9 @@ def search(
                 break
             continue
         repeats = 0
-        found.append((a, f"descent from {label}", f"{solver.label} from {label}"))
+        # One branch for all: a search does not tell branches apart (on a redundant arm its solutions are
+        # mostly one self-motion manifold), so the goal choice takes the one nearest the generalized goal.
+        found.append((a, SEARCHED, f"{solver.label} from {label}"))
         if len(found) >= max_solutions:
             break
     n = len(seeds)
@@ -339,19 +343,20 @@ def checked(
         A, margin = nearest_turns(np.array([c[0] for c in candidates], dtype=float), start, lo, hi, solver.revolute)
         A = np.clip(A, lo, hi)
         n_equiv = equivalent_turns(A, lo, hi, solver.revolute)
-        K = np.empty((len(A), len(lo)))  # the kept angles, first rows
-        for k in np.flatnonzero(margin >= -LIMIT_SLACK):
+        ok = np.flatnonzero(margin >= -LIMIT_SLACK)
+        # One within SAME (every joint) of an earlier candidate within the limits repeats it: dropped before any FK.
+        B = A[ok]
+        repeat = np.triu(np.abs(B[:, None, :] - B[None, :, :]).max(axis=2) < SAME, 1).any(axis=0)
+        for k in ok[~repeat]:
             a = A[k]
-            if kept and np.abs(K[: len(kept)] - a).max(axis=1).min() < SAME:
-                continue
             _, e = solver._ee_error(target, a)
-            if not math.sqrt(e @ e) <= tol:
+            err2 = float(e @ e)
+            if not err2 <= tol * tol:
                 continue
             if _is_pose(target):
-                dp, dr = math.sqrt(e[:3] @ e[:3]), math.sqrt(e[3:] @ e[3:]) / target.weight
+                dp, dr = math.sqrt(float(e[:3] @ e[:3])), math.sqrt(float(e[3:] @ e[3:])) / target.weight
             else:
-                dp, dr = math.sqrt(e @ e), None
-            K[len(kept)] = a
+                dp, dr = math.sqrt(err2), None
             kept.append(IKSolution(a, candidates[k][1], candidates[k][2], dp, dr, int(n_equiv[k])))
     return IKSolutions(
         tuple(kept),

@@ -8,7 +8,8 @@ from the model itself (the world-frame joint Jacobian at the neutral configurati
 ``xi_k``), so no table of DH parameters can disagree with the URDF: whatever the URDF's conventions, the
 solvers invert the model that Pinocchio's FK evaluates, and :meth:`ScrewAxes.check` confirms it by FK.
 
-The subproblems are vectorized over leading axes (the Panda's q7 sweep solves hundreds at once). Each
+The subproblems are vectorized over leading axes (the UR family's 8 branches at once; the Panda family's
+q7 sweep has its compiled scalar version, :mod:`lfdpso_pin.kernels.closed_form`). Each
 returns its angles and a *margin*: positive when the subproblem is solvable, negative (by how much, in
 the units of a cosine) when it is not, in which case its angles are those of the closest approach. The
 margin is continuous, so a solver can search for where it changes sign.
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["ScrewAxes", "Axis", "sp2", "sp3", "cos_sin", "plane_turn", "planar_pair"]
+__all__ = ["ScrewAxes", "Axis", "sp3", "cos_sin", "plane_turn", "planar_pair"]
 
 
 def _dot(a, b):
@@ -81,32 +82,6 @@ def cos_sin(a, b, c):
     phi = np.arctan2(b, a)
     d = np.arccos(np.clip(x, -1.0, 1.0))
     return np.stack([phi + d, phi - d], axis=-1), 1.0 - np.abs(x)
-
-
-def sp2(ax1: Axis, ax2: Axis, r, p, q):
-    """Subproblem 2: ``exp(xi_1 t1) exp(xi_2 t2) p = q`` for two axes through the point ``r``.
-
-    Returns ``(t1, t2)``, each (..., 2) for the two solutions, and the margin (...): ``gamma^2 |w1 x w2|^2
-    / |p - r|^2``, the share of ``p - r`` off the plane of the axes squared (negative: the points are not at
-    equal angles from the axes, no solution; the two solutions then coincide at the closest approach).
-    """
-    w1, w2 = ax1.w, ax2.w
-    u, v = p - r, q - r
-    c12 = float(w1 @ w2)
-    den = c12**2 - 1.0
-    u2, v1 = _dot(u, w2), _dot(v, w1)
-    alpha = (c12 * u2 - v1) / den
-    beta = (c12 * v1 - u2) / den
-    cr = np.array([w1[1] * w2[2] - w1[2] * w2[1], w1[2] * w2[0] - w1[0] * w2[2], w1[0] * w2[1] - w1[1] * w2[0]])
-    n2 = float(cr @ cr)
-    uu = np.maximum(_dot(u, u), 1e-300)
-    g2n = uu - alpha**2 - beta**2 - 2.0 * alpha * beta * c12  # gamma^2 |w1 x w2|^2
-    gamma = np.sqrt(np.maximum(g2n, 0.0) / n2)
-    base = alpha[..., None] * w1 + beta[..., None] * w2
-    off = gamma[..., None] * cr
-    cs = np.stack([base + off, base - off], axis=-2)  # (..., 2, 3)
-    uu_, vv_ = (u[..., None, :] if np.ndim(u) > 1 else u), (v[..., None, :] if np.ndim(v) > 1 else v)
-    return ax1.angle(cs, vv_), ax2.angle(uu_, cs), g2n / uu
 
 
 def sp3(ax: Axis, p, q, delta):

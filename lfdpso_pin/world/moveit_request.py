@@ -11,7 +11,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import LfdPsoError
-from .robot import _PRESETS
+from .presets import _PRESETS
 from .ros_messages import _STATE_KEYS, _list, _mapping, _number, _read_text, _safe_yaml, _virtual_joint
 
 _REQUEST_KEYS = (
