@@ -28,6 +28,7 @@ from lfdpso_pin.goals import as_goal, pose_from_xyzquat
 from lfdpso_pin.lfd import goal_configuration
 from lfdpso_pin.world.ik_analytic import PandaFamilyIK, ThreeJointPositionIK, URFamilyIK, analytic_solver
 from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
+from lfdpso_pin.world.ik_solutions import SEARCHED
 from lfdpso_pin.world.robot import Robot, example_robot_data_dir
 
 FINGERS = {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04}
@@ -236,6 +237,77 @@ def test_the_ur5_side_grasp_plan_stays_on_the_near_shoulder_turn(ur5):
     assert plan.q[-1][1] == pytest.approx(-1.256, abs=1e-6) and same_up_to_turns(plan.q[-1], q_side, 1e-6)
     assert reaches(ur5, plan.q[-1], M, tol_p=1e-3, tol_r=1e-2)
     assert np.abs(np.diff(plan.q, axis=0)).sum(axis=0)[1] < np.pi  # no near-full turn of the shoulder
+
+
+# ---------------------------------------------------------------------------- the choice among solutions
+def _preferred(sols, clear, start, g) -> int:
+    """#35 item 3 by brute force over a solution list: among the clear solutions, the branch of the one nearest
+    the start; in that branch, the one nearest the generalized goal ``g``."""
+    A, branches = sols.angles, [s.branch for s in sols]
+    ok = np.flatnonzero(clear)
+    near = ok[np.argmin(np.linalg.norm(A[ok] - start, axis=1))]
+    members = [k for k in ok if branches[k] == branches[near]]
+    return members[int(np.argmin(np.linalg.norm(A[members] - g, axis=1)))]
+
+
+def test_the_goal_ik_takes_the_clear_branch_nearest_the_start_then_the_solution_nearest_the_goal(panda):
+    """#35 item 3 on every closed-form solution of a Panda pose: the solutions nearest the start touch the arm
+    itself or a sphere, and the generalized goal is a clear solution of another branch; the choice is the brute
+    force's (clear; the branch nearest the start; nearest the goal), and the report counts solutions by branch."""
+    from lfdpso_pin import Sphere
+    from lfdpso_pin.collision import CollisionScene
+    from lfdpso_pin.world.self_collision import self_collision_of
+
+    r_safe, start = 1e-3, panda.q_ref
+    M = fresh_pose(panda, np.random.default_rng(49).uniform(panda.lower, panda.upper))
+    own = self_collision_of(panda, r_safe)
+    every = panda.ik_solutions(M, start)
+    self_clear = own.clearance(every.angles) >= r_safe
+    by_start = np.argsort(np.linalg.norm(every.angles - start, axis=1))
+    assert not self_clear[by_start[0]]  # the nearest the start touches the arm itself
+    # A sphere on the elbow of the nearest the start that clears itself: that one is not clear either.
+    elbow = panda.frame_positions(every.angles[next(k for k in by_start if self_clear[k])], ["panda_link4"])[0]
+    scene = CollisionScene(panda, [Sphere(elbow, 0.05)])
+
+    def clear(a) -> bool:
+        a = np.asarray(a)[None]
+        return bool(own.clearance(a)[0] >= r_safe and scene.distances(a).min() >= r_safe)
+
+    ok = np.array([clear(a) for a in every.angles])
+    k = _preferred(every, ok, start, start)
+    g = every.angles[[j for j in np.flatnonzero(ok) if every[j].branch != every[k].branch][-1]]  # another branch
+    sols = panda.ik_solutions(M, start, seeds=g[None])  # what the goal IK lists (g among its seeds)
+    ok = np.array([clear(a) for a in sols.angles])
+    expected = _preferred(sols, ok, start, g)
+    d_start = np.linalg.norm(sols.angles - start, axis=1)
+    nearer = d_start < d_start[expected]
+    assert np.any(nearer & ~ok & (own.clearance(sols.angles) < r_safe))  # nearer, in self-collision
+    assert np.any(nearer & ~ok & (own.clearance(sols.angles) >= r_safe))  # nearer, on the sphere
+    nearest_g = np.flatnonzero(ok)[np.argmin(np.linalg.norm(sols.angles[ok] - g, axis=1))]
+    assert sols[nearest_g].branch != sols[expected].branch  # nearest the goal alone would choose otherwise
+    a, info = goal_configuration(
+        panda, as_goal(M, panda), g, position_tol=1e-3, orientation_tol=1e-2, clear=clear, start=start
+    )
+    np.testing.assert_allclose(a, sols.angles[expected], atol=1e-12)
+    assert reaches(panda, a, M) and clear(a)
+    assert info["branch"] == sols[expected].branch and info["solutions_by_branch"] == sols.by_branch()
+    assert sum(info["solutions_by_branch"].values()) == info["solutions"] == len(sols)
+    assert 0.0 < info["ik_cpu_time_s"] <= info["cpu_time_s"]
+
+
+def test_a_searchs_solutions_are_one_branch_so_the_generalized_goal_decides_among_them(panda):
+    """A numerical search cannot tell branches apart: among its solutions the one nearest the generalized goal
+    is taken, not the one nearest the start (which made test_search's wall swing 0.28 rad instead of 1.4)."""
+    g = panda.q_ref.copy()
+    g[0] = 1.4
+    position = panda.fk(g)  # a position goal: no closed form for the Panda, bounded LM
+    a, info = goal_configuration(
+        panda, as_goal(position, panda), g, position_tol=1e-3, orientation_tol=1e-2, start=panda.q_ref
+    )
+    assert info["solver"] == LevenbergMarquardtIK.label and list(info["solutions_by_branch"]) == [SEARCHED]
+    assert info["solutions"] >= 2 and np.linalg.norm(a - g) < 1e-6 and reaches(panda, a, position)
+    others = panda.ik_solutions(position, panda.q_ref)  # from the start (and restarts): a nearer solution
+    assert min(np.linalg.norm(others.angles - panda.q_ref, axis=1)) < np.linalg.norm(a - panda.q_ref) - 0.1
 
 
 # ---------------------------------------------------------------------------- refusals

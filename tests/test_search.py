@@ -4,9 +4,18 @@ The hard scene: the Panda swings its first joint by 1.4 rad at the ready pose, a
 high and 60 cm long stands radially in the way at 0.7 rad. The LfD crosses it 7 cm deep; the
 hybrid (swarm around the LfD, polish) is pushed along the wall's faces and stays in contact. The
 way out is global: lift the arm over the wall.
+
+The goal is the middle swing's goal configuration (a :class:`ConfigurationGoal`), not its end-effector
+position: a position leaves the goal IK a 4-D set of solutions for the 7-joint arm, and the solution it
+picks decides the scene (one at joint 1 = 0.28 rad, nearer the start, let the hybrid alone clear the
+wall, and these tests lost their premise). The ``swing`` fixture asserts the premise itself, by
+independent checks: the LfD runs between SEARCH_FIRST_DEPTH and 10 cm into the wall, and the hybrid alone
+ends in contact. That the position goal's IK lands on the same configuration is a test of the goal IK's
+choice (``tests/test_ik_solvers.py``).
 """
 
 import time
+from dataclasses import dataclass
 
 import coal
 import numpy as np
@@ -14,7 +23,16 @@ import pinocchio as pin
 import pytest
 
 import lfdpso_pin.search as search
-from lfdpso_pin import MPG, Box, Demonstrations, LfdPsoError, LfdPsoPlanner, load_robot, min_jerk
+from lfdpso_pin import (
+    MPG,
+    Box,
+    ConfigurationGoal,
+    Demonstrations,
+    LfdPsoError,
+    LfdPsoPlanner,
+    load_robot,
+    min_jerk,
+)
 from lfdpso_pin.search import retargeted_demonstrations
 
 ANGLE, HEIGHT = 0.7, 0.7
@@ -23,21 +41,6 @@ ANGLE, HEIGHT = 0.7, 0.7
 @pytest.fixture(scope="module")
 def panda():
     return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def swing(panda):
-    """An MPG on three min-jerk swings of joint 1 (1.3, 1.4, 1.5 rad) and the middle one's query."""
-    t = np.linspace(0.0, 2.0, 30)
-    goals = []
-    for j1 in (1.3, 1.4, 1.5):
-        g = panda.q_ref.copy()
-        g[0] = j1
-        goals.append(g)
-    Q, QD, QDD = zip(*(min_jerk(panda.q_ref, g, t) for g in goals))
-    queries = panda.fk_batch(np.array(goals))
-    mpg = MPG().fit(queries, Demonstrations(queries, t, np.array(Q), np.array(QD), np.array(QDD)))
-    return mpg, queries[1], np.array(Q)
 
 
 def _wall():
@@ -78,6 +81,43 @@ def _independent_contacts(robot, wall, Q, substeps=30) -> int:
     return sum(bool(pin.computeCollisions(robot.model, data, gm, gd, q, False)) for q in dense)
 
 
+@dataclass(frozen=True)
+class Swing:
+    """The wall scene's request: the MPG, the goal, the demonstrations' angles (3, 30, 7), the hybrid's plan."""
+
+    mpg: MPG
+    query: ConfigurationGoal
+    Q: np.ndarray
+    hybrid: object  # the hybrid alone's plan (search=False, seed 0): in contact, the premise
+
+
+@pytest.fixture(scope="module")
+def swing(panda):
+    """An MPG on three min-jerk swings of joint 1 (1.3, 1.4, 1.5 rad), the middle one's goal configuration,
+    and the premise of this file checked here: the LfD runs into the wall beyond SEARCH_FIRST_DEPTH, and the
+    hybrid alone does not clear it (independent Pinocchio + Coal checks)."""
+    from lfdpso_pin.planner import SEARCH_FIRST_DEPTH
+
+    t = np.linspace(0.0, 2.0, 30)
+    goals = []
+    for j1 in (1.3, 1.4, 1.5):
+        g = panda.q_ref.copy()
+        g[0] = j1
+        goals.append(g)
+    Q, QD, QDD = zip(*(min_jerk(panda.q_ref, g, t) for g in goals))
+    queries = panda.fk_batch(np.array(goals))
+    mpg = MPG().fit(queries, Demonstrations(queries, t, np.array(Q), np.array(QD), np.array(QDD)))
+    goal, wall = ConfigurationGoal(goals[1]), _wall()
+    local = LfdPsoPlanner(panda, mpg, [wall], space="joint", search=False)
+    q_lfd = local.problem(goal).q_lfd
+    assert q_lfd[-1][0] == pytest.approx(1.4, abs=1e-12)  # the swing of 1.4 rad, whatever the goal IK
+    assert SEARCH_FIRST_DEPTH < _independent_depth(panda, wall, q_lfd) < 0.1, "the LfD no longer crosses the wall"
+    hybrid = local.plan(goal, seed=0)
+    assert not hybrid.collision_free and hybrid.report.search is None
+    assert _independent_contacts(panda, wall, hybrid.q) > 0, "the hybrid alone clears the wall: no premise"
+    return Swing(mpg, goal, np.array(Q), hybrid)
+
+
 @pytest.mark.parametrize("first_depth", [None, 1.0])
 def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing, monkeypatch, first_depth):
     """The LfD runs ~7 cm deep into the wall: beyond SEARCH_FIRST_DEPTH (5 cm) the sampling seed runs
@@ -86,11 +126,9 @@ def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing, mon
 
     if first_depth is not None:
         monkeypatch.setattr(planner_module, "SEARCH_FIRST_DEPTH", first_depth)
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     wall = _wall()
-    local = LfdPsoPlanner(panda, mpg, [wall], space="joint", search=False).plan(query, seed=0)
-    assert not local.collision_free and local.report.search is None
-    assert _independent_contacts(panda, wall, local.q) > 0
+    assert not swing.hybrid.collision_free  # the hybrid alone: in contact (the fixture checks it independently)
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
     assert plan.collision_free
     assert _independent_contacts(panda, wall, plan.q) == 0
@@ -114,7 +152,7 @@ def test_the_hybrid_alone_fails_and_the_search_clears_the_wall(panda, swing, mon
 
 def test_when_the_first_sampling_seed_finds_nothing_the_hybrid_then_the_other_stages_run(panda, swing, monkeypatch):
     pytest.importorskip("ompl")
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     calls = []
 
     def no_path(sp, *a, **k):
@@ -135,7 +173,7 @@ def test_when_the_first_sampling_seed_finds_nothing_the_hybrid_then_the_other_st
 
 
 def test_same_seed_same_search_plan(panda, swing):
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     planner = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60)
     a, b = planner.plan(query, seed=3), planner.plan(query, seed=3)
     np.testing.assert_array_equal(a.q, b.q)
@@ -143,7 +181,7 @@ def test_same_seed_same_search_plan(panda, swing):
 
 
 def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
 
     def boom(*a, **k):  # pragma: no cover - must not be reached
         raise AssertionError("the search ran on an easy scene")
@@ -155,7 +193,7 @@ def test_easy_scenes_never_enter_the_search(panda, swing, monkeypatch):
 
 
 def test_a_spent_time_limit_stops_the_search_and_says_so(panda, swing):
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=1e-6).plan(query, seed=0)
     assert not plan.collision_free  # no silent success: the hybrid's plan, reported as in contact
     assert plan.report.search.timed_out and plan.report.search.seed is None
@@ -165,11 +203,11 @@ def test_a_spent_time_limit_stops_the_search_and_says_so(panda, swing):
 @pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
 def test_time_limit_is_checked(panda, swing, bad):
     with pytest.raises(LfdPsoError, match="time_limit"):
-        LfdPsoPlanner(panda, swing[0], [_wall()], space="joint", time_limit=bad)
+        LfdPsoPlanner(panda, swing.mpg, [_wall()], space="joint", time_limit=bad)
 
 
 def test_retargeted_demonstrations_start_and_end_exactly(panda, swing):
-    mpg, _, Q_demo = swing
+    mpg, Q_demo = swing.mpg, swing.Q
     q0 = panda.q_ref + 0.05
     goal = Q_demo[2, -1] + 0.1
     idx, Q = retargeted_demonstrations(mpg, q0, goal, 30, k=2)
@@ -186,7 +224,7 @@ def test_retargeted_demonstrations_start_and_end_exactly(panda, swing):
 
 def test_sampling_seed_alone_clears_the_wall(panda, swing, monkeypatch):
     pytest.importorskip("ompl")
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
     wall = _wall()
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=60).plan(query, seed=0)
@@ -207,7 +245,7 @@ def test_without_ompl_the_sampling_seed_is_skipped_with_a_reason(panda, swing, m
 
     monkeypatch.setattr(builtins, "__import__", no_ompl)
     monkeypatch.setattr(search, "SEARCH_STAGES", ("sampling-seed",))
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     plan = LfdPsoPlanner(panda, mpg, [_wall()], space="joint", time_limit=60).plan(query, seed=0)
     assert not plan.collision_free
     (rec,) = plan.report.search.stages
@@ -301,7 +339,7 @@ def test_the_sampling_seed_keeps_its_margin_at_its_vertices(panda, swing, monkey
     pytest.importorskip("ompl")
     from lfdpso_pin.planner import SAMPLING_MARGIN
 
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     wall = _wall()
     seen = []
     real = search._rrt_connect
@@ -334,7 +372,7 @@ def test_a_hybrid_that_used_the_time_limit_up_still_gets_the_search_reserve(pand
     monkeypatch.setattr(planner_module, "SEARCH_FIRST_DEPTH", 1.0)
 
     assert 0.0 < SEARCH_RESERVE < 1.0
-    mpg, query, _ = swing
+    mpg, query = swing.mpg, swing.query
     wall = _wall()
     plan = LfdPsoPlanner(panda, mpg, [wall], space="joint", time_limit=0.05).plan(query, seed=0)
     hybrid_s = sum(s.time_s for s in plan.report.stages if s.stage in ("lfd", "swarm", "polish"))
