@@ -23,7 +23,7 @@ from lfdpso_pin import (
     load_robot,
     make_demonstrations,
 )
-from lfdpso_pin.cli import main
+from lfdpso_pin.cli import main, summary
 from lfdpso_pin.goals import as_goal, pose_from_xyzquat
 from lfdpso_pin.lfd import goal_configuration
 from lfdpso_pin.world.ik_analytic import PandaFamilyIK, ThreeJointPositionIK, URFamilyIK, analytic_solver
@@ -237,6 +237,10 @@ def test_the_ur5_side_grasp_plan_stays_on_the_near_shoulder_turn(ur5):
     assert plan.q[-1][1] == pytest.approx(-1.256, abs=1e-6) and same_up_to_turns(plan.q[-1], q_side, 1e-6)
     assert reaches(ur5, plan.q[-1], M, tol_p=1e-3, tol_r=1e-2)
     assert np.abs(np.diff(plan.q, axis=0)).sum(axis=0)[1] < np.pi  # no near-full turn of the shoulder
+    ik = plan.report.goal.ik  # the report: the solutions by branch and the IK's time
+    assert ik["solver"] == URFamilyIK.label and sum(ik["solutions_by_branch"].values()) == ik["solutions"] >= 8
+    assert ik["branch"] in ik["solutions_by_branch"] and 0.0 < ik["ik_cpu_time_s"] <= ik["cpu_time_s"]
+    assert f"goal IK: {URFamilyIK.label}, {ik['solutions']} solutions on " in summary(plan)
 
 
 # ---------------------------------------------------------------------------- the choice among solutions
@@ -371,6 +375,10 @@ def test_the_motionbenchmaker_goal_at_a_joint_limit_is_solved_and_planned(capsys
     )
     printed = capsys.readouterr().out
     assert code == 0 and "SUCCESS: reached the pose goal" in printed, printed
+    # The summary gives the solutions by branch and the IK's time (#35 item 3).
+    line = next(x for x in printed.splitlines() if x.startswith("goal IK: "))
+    assert PandaFamilyIK.label in line, line
+    assert re.search(r" \d+ solutions on \d+ branches, \d+ of \d+ tested clear; took .+; [0-9.e+-]+ ms CPU of IK", line)
 
 
 # ---------------------------------------------------------------------------- continuous joints

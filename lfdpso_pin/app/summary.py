@@ -97,7 +97,21 @@ def summary(plan) -> str:
                 else ""
             )
         )
+    if r.goal.ik and r.goal.ik.get("method") == "ik":
+        lines.append(_ik_line(r.goal.ik))
     return "\n".join(lines)
+
+
+def _ik_line(ik: dict) -> str:
+    """The goal IK in words: the solver, the solutions by branch, which one was taken, its CPU time."""
+    by_branch = ik.get("solutions_by_branch") or {}
+    tested = f", {ik.get('clear_solutions', 0)} of {ik['clear_tests']} tested clear" if "clear_tests" in ik else ""
+    descent = f", then the descent out of contact ({ik['repelled']} tried)" if ik.get("repelled") else ""
+    return (
+        f"goal IK: {ik.get('solver', '?')}, {ik.get('solutions', 0)} solutions on {len(by_branch)} branches{tested}; "
+        f"took {ik.get('branch', '?')} ({ik.get('start_distance_rad', float('nan')):.3g} rad from the start){descent}; "
+        f"{1000 * ik.get('ik_cpu_time_s', 0.0):.3g} ms CPU of IK, {1000 * ik.get('cpu_time_s', 0.0):.3g} ms in all"
+    )
 
 
 def _self_part(own) -> str:
