@@ -38,10 +38,20 @@ LAYERS = [
 # Inside a subpackage, its modules' own order, upstream first (a module imports only lower ones).
 MODULE_LAYERS = {
     "_base": [{"memory", "thread_data"}, {"validation", "io", "blas"}],
-    "kernels": [{"shapes"}, {"kinematics", "point"}, {"gjk"}, {"pairs"}, {"compiled"}, {"geometry"}, {"__init__"}],
+    "kernels": [
+        {"shapes", "closed_form"},
+        {"kinematics", "point"},
+        {"gjk"},
+        {"pairs"},
+        {"compiled"},
+        {"geometry"},
+        {"__init__"},
+    ],
     "world": [
-        {"inside", "urdf", "joints", "limits"},
+        {"inside", "urdf", "joints", "limits", "presets", "ik_subproblems", "ik_solutions"},
         {"ik", "primitives"},
+        {"ik_numeric"},
+        {"ik_analytic"},
         {"mesh", "point_cloud"},
         {"robot", "obstacles", "goals"},
         {"broad_phase", "compiled_path", "ros_messages"},
