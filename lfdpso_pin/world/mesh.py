@@ -7,6 +7,7 @@ from :mod:`lfdpso_pin.obstacles`.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,6 +53,42 @@ def _load_mesh(path, scale, what: str):
         )
     printed.replay()
     return geom, V
+
+
+def _triangle_indices(geom) -> np.ndarray:
+    """The triangles (T, 3) of a Coal BVH as vertex indices.
+
+    Coal's Python bindings give the vertices in bulk but the triangles one at a time
+    (``tri_indices(i)``): one call per triangle, its three indices streamed into one array
+    (0.3 s for 327k triangles, against 1 s for a list of lists).
+    """
+    n = geom.num_tris
+    flat = itertools.chain.from_iterable((t[0], t[1], t[2]) for t in map(geom.tri_indices, range(n)))
+    return np.fromiter(flat, dtype=np.int64, count=3 * n).reshape(n, 3)
+
+
+def _is_closed(V: np.ndarray, T: np.ndarray) -> bool:
+    """Whether every edge is shared by exactly two triangles, vertices merged to 1e-9 of the mesh size.
+
+    Sorting instead of ``np.unique(axis=0)`` (which compares rows as opaque bytes, ten times
+    slower): coincident vertices by a lexicographic sort of their rounded coordinates, and the
+    undirected edges by one integer key each.
+    """
+    if not len(T):
+        return False
+    size = float(np.ptp(V, axis=0).max()) or 1.0
+    grid = np.round(V / (1e-9 * size)).astype(np.int64)
+    order = np.lexsort(grid.T[::-1])
+    new = np.ones(len(V), dtype=bool)
+    new[1:] = np.any(np.diff(grid[order], axis=0) != 0, axis=1)
+    ids = np.empty(len(V), dtype=np.int64)
+    ids[order] = np.cumsum(new) - 1
+    T = ids[T]
+    a = T.reshape(-1)
+    b = T[:, [1, 2, 0]].reshape(-1)
+    key = np.sort(np.minimum(a, b) * len(V) + np.maximum(a, b))
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1], True])
+    return bool(np.all(np.diff(starts) == 2))
 
 
 @dataclass(frozen=True)
@@ -109,8 +146,7 @@ class Mesh:
         object.__setattr__(self, "rotation", _rotation(self.rotation, f"{label} rotation"))
         object.__setattr__(self, "convex", as_flag(self.convex, f"{label} convex"))
         geom, V = _load_mesh(self.path, sc, label)
-        T = np.array([[geom.tri_indices(i)[k] for k in range(3)] for i in range(geom.num_tris)], dtype=np.int64)
-        object.__setattr__(self, "_tris", (V, T))
+        object.__setattr__(self, "_tris", (V, _triangle_indices(geom)))
         if self.convex:
             geom.buildConvexHull(True, "Qt")
             geom = geom.convex
@@ -140,13 +176,7 @@ class Mesh:
         """Whether the surface is closed (every edge shared by exactly two triangles, after merging
         vertices that coincide to 1e-9 of the mesh size): then it has an inside (:meth:`contains`)."""
         if not hasattr(self, "_closed"):
-            V, T = self._tris
-            size = float(np.ptp(V, axis=0).max()) or 1.0
-            _, ids = np.unique(np.round(V / (1e-9 * size)), axis=0, return_inverse=True)
-            T = ids.reshape(-1)[T]
-            E = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
-            _, counts = np.unique(E, axis=0, return_counts=True)
-            object.__setattr__(self, "_closed", bool(len(T)) and bool(np.all(counts == 2)))
+            object.__setattr__(self, "_closed", _is_closed(*self._tris))
         return self._closed
 
     def contains(self, points) -> np.ndarray:
