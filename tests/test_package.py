@@ -78,7 +78,7 @@ MODULE_LAYERS = {
         {"sim"},
         {"__init__"},
     ],
-    "viz": [{"plot", "server"}, {"scene"}, {"page"}, {"plan_viewer"}, {"viewer"}, {"__init__"}],
+    "viz": [{"plot", "server", "collada"}, {"scene"}, {"page"}, {"plan_viewer"}, {"viewer"}, {"__init__"}],
     "app": [
         {"paper", "checks", "inputs", "summary"},
         {"build"},

@@ -31,6 +31,7 @@ from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.planner import Plan
 from lfdpso_pin.robot import load_robot
 from lfdpso_pin.viz import plan_viewer as viewer_module  # where PlanViewer starts its _Server
+from lfdpso_pin.viz.collada import compact_collada
 
 #: The paper's obstacles (section 3.1), metres: (x, y, z, r).
 PAPER_OBSTACLES = np.array([[0.15, -0.01, -0.05, 0.04], [0.10, -0.02, -0.14, 0.02]])
@@ -181,7 +182,7 @@ def test_export_obstacles(exported, paper_plan):
     for k, (x, y, z, r) in enumerate(paper_plan.spheres):
         node = f"{ROOT}/obstacles/obstacle_{k}"
         mat = material_of(objs[node])
-        assert mat["color"] == 0xD81BE0 == viz.OBSTACLE_COLOR
+        assert mat["color"] == viz.OBSTACLE_COLORS[k] and viz.OBSTACLE_COLORS[0] == 0xD81BE0 == viz.OBSTACLE_COLOR
         assert mat["transparent"] is True and 0.2 <= mat["opacity"] <= 0.6
         geom = geometry_of(objs[node])
         assert geom["type"] == "SphereGeometry" and geom["radius"] == pytest.approx(r)
@@ -371,7 +372,9 @@ def test_export_legend_and_title(exported, paper_plan):
     for color, words in (
         (viz.LFD_COLOR, "LfD end-effector path"),
         (viz.ADAPTED_COLOR, "adapted end-effector path"),
-        (viz.OBSTACLE_COLOR, "obstacles"),
+        (viz.OBSTACLE_COLORS[0], "obstacle: obstacle_0"),
+        (viz.OBSTACLE_COLORS[1], "obstacle: obstacle_1"),
+        (viz.GOAL_COLOR, "goal \\(position\\)"),
     ):
         # each swatch in its colour, followed by its words
         assert re.search(f"background:#{color:06x};[^>]*></span>{words}", text), words
@@ -416,7 +419,7 @@ def test_ghost_and_obstacles_stay_visible(exported, paper, paper_plan):
     for k in range(len(paper_plan.spheres)):
         xray = objs[f"{ROOT}/obstacles/obstacle_{k}/xray"]
         mat = material_of(xray)
-        assert mat["depthTest"] is False and mat["color"] == viz.OBSTACLE_COLOR and mat["opacity"] < 0.3
+        assert mat["depthTest"] is False and mat["color"] == viz.OBSTACLE_COLORS[k] and mat["opacity"] < 0.3
         assert geometry_of(xray)["radius"] == pytest.approx(paper_plan.spheres[k, 3])
         assert f"{ROOT}/obstacles/obstacle_{k}/xray" not in transforms(cmds)  # it inherits the sphere's place
 
@@ -527,6 +530,29 @@ def swing_plan(robot) -> Plan:
     )
 
 
+def test_collada_text_is_the_file_to_a_tenth_of_a_millimetre_and_compresses_to_two_thirds():
+    """#34 item 8: the Collada meshes of a page are their files with the numbers rounded, nothing else changed:
+    the text outside ``<float_array>`` is the file's, each array has its count of numbers, positions within
+    1e-4 of the array's extent (30 um on a 30 cm link), normals within 5e-4; compressed, two thirds or less."""
+    robot = load_robot("panda")
+    arrays = re.compile(r"(<float_array\b[^>]*>)([^<]*)(</float_array>)")
+    before = after = 0
+    for path in sorted({go.meshPath for go in robot.visual_model.geometryObjects}):
+        text = Path(path).read_text()
+        small = compact_collada(text)
+        assert arrays.sub("", small) == arrays.sub("", text), path
+        old, new = arrays.findall(text), arrays.findall(small)
+        assert [h for h, _, _ in old] == [h for h, _, _ in new] and old
+        for (head, a, _), (_, b, _) in zip(old, new):
+            x, y = np.array(a.split(), dtype=float), np.array(b.split(), dtype=float)
+            assert x.shape == y.shape, head
+            tol = 5e-4 if "normal" in head.lower() else 1e-4 * max(float(np.ptp(x)), 1e-12)
+            assert np.abs(x - y).max() <= tol * (1 + 1e-9), head
+        before += len(zlib.compress(text.encode()))
+        after += len(zlib.compress(small.encode()))
+    assert after <= 0.7 * before, (before, after)
+
+
 def test_each_mesh_file_is_stored_once_and_the_page_is_bounded(tmp_path):
     """The Panda with a ghost of its visual meshes: 22 nodes draw 10 distinct Collada files (robot and ghost
     alike, and both fingers are ``finger.dae``). Every node's command carries its file's bytes exactly, read
@@ -540,7 +566,7 @@ def test_each_mesh_file_is_stored_once_and_the_page_is_bounded(tmp_path):
     cmds = objects(decode_commands(html))
     files = {}
     for go in robot.visual_model.geometryObjects:
-        text = Path(go.meshPath).read_text()
+        text = compact_collada(Path(go.meshPath).read_text())  # its numbers rounded (test_collada_text_...)
         files[go.meshPath] = text
         robot_obj = cmds[f"{ROOT}/robot/visuals/{go.name}"]["object"]["object"]
         assert robot_obj["format"] == "dae" and robot_obj["data"] == text, go.name
@@ -809,7 +835,12 @@ def test_cylinders_cones_names_and_a_camera_on_the_whole_scene(paper, tmp_path):
     assert cone["radiusTop"] == 0 and cone["radiusBottom"] == pytest.approx(0.01)  # the tip at +z
     np.testing.assert_allclose(tfs[f"{ROOT}/obstacles/shelf/0"][:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-12)
     legend = re.search(r'<div id="lfdpso-legend".*?</div></div>', html, re.S).group(0)
-    assert "obstacles: Can1, shelf/0, far" in legend
+    # Each obstacle in a colour of its own, and the legend names it by its swatch (#34 item 8).
+    colors = {}
+    for name in ("obstacle_0", "obstacle_1", "Can1", "shelf/0", "far"):
+        colors[name] = material_of(objs[f"{ROOT}/obstacles/{name}"])["color"]
+        assert re.search(f"background:#{colors[name]:06x};[^>]*></span>obstacle: {re.escape(name)}<", legend), name
+    assert len(set(colors.values())) == 5, colors
     # the camera: every corner of the far box inside the view
     fov = props[("/Cameras/default/rotated/<object>", "fov")]
     x, y, z = props[("/Cameras/default/rotated/<object>", "position")]

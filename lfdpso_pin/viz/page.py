@@ -12,7 +12,7 @@ import zlib
 
 import numpy as np
 
-from .scene import ADAPTED_COLOR, GHOST_RGBA, LFD_COLOR, OBSTACLE_COLOR, _obstacle_names
+from .scene import ADAPTED_COLOR, GHOST_RGBA, GOAL_COLOR, LFD_COLOR, OBSTACLE_COLOR, _obstacle_names
 
 
 def _css(color: int) -> str:
@@ -44,9 +44,64 @@ def _verdict_lines(report) -> list[str]:
 _LEGEND_NAMES = 12
 
 
-def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> str:
+def _obstacle_rows(plan, drawn, label) -> list[tuple[str, str, str]]:
+    """Legend rows of the obstacles: one per colour, naming what is drawn in it (the first few names)."""
+    if label is not None or not drawn:
+        names = _obstacle_names(plan)
+        shown = ", ".join(names[:_LEGEND_NAMES]) + (
+            f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
+        )
+        return [(_css(OBSTACLE_COLOR), "disc", label or ("obstacles" + (f": {shown}" if names else "")))]
+    by_color: dict[int, list[str]] = {}
+    for name, color in drawn:
+        by_color.setdefault(color, []).append(name)
+    rows = []
+    for color, names in by_color.items():
+        shown = ", ".join(names[:_LEGEND_NAMES]) + (
+            f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
+        )
+        rows.append((_css(color), "disc", f"obstacle{'s' if len(names) > 1 else ''}: {shown}"))
+    return rows
+
+
+#: The moment line of a static page: the plan's time while the animation plays, the still frame otherwise,
+#: so that a screenshot says which moment it shows (MeshCat 0.3.2: ``viewer.animator.time`` and ``.playing``).
+_MOMENT_SCRIPT = """
+<script>
+(() => {{
+    const m = {moment};
+    const line = document.getElementById("lfdpso-moment");
+    const tick = () => {{
+        const a = window.viewer && viewer.animator;
+        if (a && a.playing) {{
+            const t = Math.min(m.t0 + a.time * m.speed, m.t1);
+            line.textContent = `shown: t = ${{t.toFixed(2)}} s of ${{m.t1.toFixed(2)}} s (playing)`;
+        }} else {{
+            line.textContent = m.still;
+        }}
+        requestAnimationFrame(tick);
+    }};
+    tick();
+}})();
+</script>
+"""
+
+
+def _moment_html(moment: dict | None) -> str:
+    if not moment:
+        return ""
+    return _MOMENT_SCRIPT.format(moment=json.dumps(moment))
+
+
+def _overlay_html(
+    plan, robot, title, ghost: bool, loop: bool, labels=None, *, drawn=None, goal_kind=None, moment=None
+) -> str:
     """The title and legend box of a static page: upper left (MeshCat's controls are upper right);
-    it lets mouse events through to the orbit controls."""
+    it lets mouse events through to the orbit controls.
+
+    ``drawn``: the obstacles' (name, colour) as drawn; ``goal_kind``: "position" or "pose" (a goal marker
+    row, and the tool frame's); ``moment``: ``t0``, ``t1``, ``speed`` and ``still`` (the text of the still frame)
+    for the line that says which moment the scene shows."""
     from html import escape
 
     from ..planning.report import as_report
@@ -56,15 +111,20 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> s
         goal = f" to goal ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m" if g.size == 3 else ""
         title = f"lfdpso_pin plan: {getattr(robot, 'name', 'robot')}{goal}"
     labels = labels or {}
-    names = _obstacle_names(plan)
-    shown = ", ".join(names[:_LEGEND_NAMES]) + (
-        f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
-    )
     rows = [
         (_css(LFD_COLOR), "line", labels.get("lfd", "LfD end-effector path (before adaptation)")),
         (_css(ADAPTED_COLOR), "line", labels.get("adapted", "adapted end-effector path (the plan)")),
-        (_css(OBSTACLE_COLOR), "disc", labels.get("obstacles", "obstacles" + (f": {shown}" if names else ""))),
+        *_obstacle_rows(plan, drawn, labels.get("obstacles")),
     ]
+    if goal_kind is not None:
+        frame = ", its frame's axes" if goal_kind == "pose" else ""
+        rows.append(
+            (
+                _css(GOAL_COLOR),
+                "disc",
+                f"goal ({goal_kind}{frame}); axes on the arm: the tool frame (x red, y green, z blue)",
+            )
+        )
     if ghost:
         r, g_, b, _ = (int(255 * c) for c in GHOST_RGBA)
         rows.append((f"rgb({r}, {g_}, {b})", "disc", labels.get("ghost", "ghost robot: the LfD motion")))
@@ -76,13 +136,16 @@ def _overlay_html(plan, robot, title, ghost: bool, loop: bool, labels=None) -> s
     )
     verdict = "".join(f"<div>{escape(line)}</div>" for line in _verdict_lines(as_report(getattr(plan, "report", None))))
     hint = "animation loops" if loop else "animation plays once: Open Controls, Animations, play to replay"
+    still = escape(moment["still"]) if moment else ""
     return (
         f'\n<div id="lfdpso-legend" style="position:fixed;left:8px;top:8px;z-index:10;'
         "pointer-events:none;background:rgba(255,255,255,0.75);border-radius:4px;padding:4px 8px;"
         'font:11px/1.4 sans-serif;color:#222;max-width:45%">'
         f'<div style="font-weight:bold;font-size:12px">{escape(title)}</div>{items}'
         f'<div style="margin-top:3px">{verdict}</div>'
-        f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n'
+        + (f'<div id="lfdpso-moment" style="font-weight:bold">{still}</div>' if moment else "")
+        + f'<div style="color:#666">drag to orbit, scroll to zoom; {escape(hint)}</div></div>\n'
+        + _moment_html(moment)
     )
 
 

@@ -24,18 +24,24 @@ from .scene import (
     ADAPTED_COLOR,
     BACKGROUND_BOTTOM,
     BACKGROUND_TOP,
+    FRAME_AXES,
     GHOST_RGBA,
+    GOAL_COLOR,
     LFD_COLOR,
     SCENE_ROOT,
     _draw_scene_files,
     _geometry_corners,
     _ghost_model,
     _ghost_visualizer_class,
+    _goal_pose,
+    _goal_target,
     _NodeNames,
     _obstacle_corners,
     _other_obstacles,
+    _Palette,
     _read_scene_files,
     _record,
+    _robot_visualizer_class,
     _rotation_y_to,
     _set_obstacle_object,
     _sphere_names,
@@ -226,6 +232,8 @@ class PlanViewer:
         self.camera_position = None
         self._world_points = None
         self._files_cache = None
+        self._palette = None
+        self._goal_is_pose = _goal_target(plan).get("type") == "pose"
         if start:
             self.start()
 
@@ -289,6 +297,15 @@ class PlanViewer:
         a = self._arrays
         return int(np.argmax(np.linalg.norm(a["ee"] - a["ee_lfd"], axis=1)))
 
+    def _moment(self) -> dict:
+        """What the page's moment line needs: the plan's time span, the playback speed, the still frame's text."""
+        t, n = self._arrays["t"], self.still_frame
+        still = (
+            f"shown: t = {t[n] - t[0]:.2f} s of {t[-1] - t[0]:.2f} s (waypoint {n + 1} of {len(t)}, "
+            "where the adapted path is farthest from the LfD's)"
+        )
+        return {"t0": 0.0, "t1": float(t[-1] - t[0]), "speed": self.speed, "still": still}
+
     @property
     def server_pid(self) -> int:
         """Process id of the meshcat-server subprocess (the last one, after :meth:`close`)."""
@@ -306,7 +323,17 @@ class PlanViewer:
         html = _compact_page(self.vis.static_html())
         if self.title == "":
             return html
-        overlay = _overlay_html(self.plan, self.robot, self.title, self.ghost is not None, self.loop, self.labels)
+        overlay = _overlay_html(
+            self.plan,
+            self.robot,
+            self.title,
+            self.ghost is not None,
+            self.loop,
+            self.labels,
+            drawn=self._palette.drawn if self._palette is not None else None,
+            goal_kind="pose" if self._goal_is_pose else "position",
+            moment=self._moment(),
+        )
         k = html.rfind("</body>")
         return html + overlay if k < 0 else html[:k] + overlay + html[k:]
 
@@ -366,6 +393,7 @@ class PlanViewer:
         root = vis[SCENE_ROOT]
         self._draw_obstacles(root)
         self._draw_trails(root, r_marker)
+        self._draw_goal_and_tool(root, r_marker)
         self._set_camera(vis)
         self._animate(vis)
 
@@ -392,13 +420,11 @@ class PlanViewer:
 
     def _load_robots(self, vis) -> None:
         """The robot at the start of the plan, and its translucent LfD ghost."""
-        from pinocchio.visualize import MeshcatVisualizer
-
         robot, a = self.robot, self._arrays
         collision = robot.collision_model if self.collisions else None
         # Pinocchio's visualizer always draws a visual model: without one, the collision shapes are it.
         visual = robot.visual_model if robot.visual_model is not None else robot.collision_model
-        self.viz = MeshcatVisualizer(robot.model, collision, visual)
+        self.viz = _robot_visualizer_class()(robot.model, collision, visual)
         self.viz.initViewer(viewer=vis)
         self.viz.loadViewerModel(rootNodeName=f"{SCENE_ROOT}/robot")
         # The page shows this frame before and after the animation: at frame 0 robot and ghost coincide.
@@ -416,20 +442,24 @@ class PlanViewer:
         import meshcat.geometry as mg
 
         nodes = _NodeNames()
+        self._palette = palette = _Palette()
         names = _sphere_names(self.plan, len(self._arrays["obstacles"]))
         self._sphere_nodes = []  # their node names, for the animation of moving spheres
         for k, (x, y, z, r) in enumerate(self._arrays["obstacles"]):
-            self._sphere_nodes.append(f"obstacles/{nodes.get(names[k], f'obstacle_{k}')}")
+            name = nodes.get(names[k], f"obstacle_{k}")
+            self._sphere_nodes.append(f"obstacles/{name}")
             node = root[self._sphere_nodes[-1]]
-            _set_obstacle_object(node, mg.Sphere(float(r)))
+            _set_obstacle_object(node, mg.Sphere(float(r)), palette.next(name))
             node.set_transform(_translation([x, y, z]))
         for k, o in enumerate(_other_obstacles(self.plan)):
-            node = root[f"obstacles/{nodes.get(o.get('name'), f'other_{k}')}"]
+            name = nodes.get(o.get("name"), f"other_{k}")
+            color = palette.next(name)
+            node = root[f"obstacles/{name}"]
             if o["type"] == "Box":
                 T = _translation(o["center"])
                 if o.get("rotation") is not None:
                     T[:3, :3] = np.asarray(o["rotation"], dtype=float)
-                _set_obstacle_object(node, mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))))
+                _set_obstacle_object(node, mg.Box(list(2 * np.asarray(o["half_extents"], dtype=float))), color)
                 node.set_transform(T)
             elif o["type"] in ("Cylinder", "Cone"):
                 # three.js cylinders run along their y axis: turn y onto the obstacle's z (its axis);
@@ -439,20 +469,38 @@ class PlanViewer:
                 T[:3, :3] = R @ _Y_TO_Z
                 r, L = float(o["radius"]), float(o["length"])
                 shape = mg.Cylinder(L, r) if o["type"] == "Cylinder" else mg.Cylinder(L, radiusTop=0.0, radiusBottom=r)
-                _set_obstacle_object(node, shape)
+                _set_obstacle_object(node, shape, color)
                 node.set_transform(T)
             else:  # Capsule: a cylinder (three.js: along y) and two end spheres
                 a_, b_ = np.asarray(o["a"], dtype=float), np.asarray(o["b"], dtype=float)
                 axis = b_ - a_
                 T = _translation((a_ + b_) / 2)
                 T[:3, :3] = _rotation_y_to(axis)
-                _set_obstacle_object(node["body"], mg.Cylinder(float(np.linalg.norm(axis)), float(o["radius"])))
+                _set_obstacle_object(node["body"], mg.Cylinder(float(np.linalg.norm(axis)), float(o["radius"])), color)
                 node["body"].set_transform(T)
                 for end, p_ in (("a", a_), ("b", b_)):
-                    _set_obstacle_object(node[end], mg.Sphere(float(o["radius"])))
+                    _set_obstacle_object(node[end], mg.Sphere(float(o["radius"])), color)
                     node[end].set_transform(_translation(p_))
 
-        _draw_scene_files(root["obstacles"], self._file_obstacles(), nodes)  # meshes, point clouds
+        _draw_scene_files(root["obstacles"], self._file_obstacles(), nodes, palette)  # meshes, point clouds
+
+    def _draw_goal_and_tool(self, root, r_marker: float) -> None:
+        """The goal: a dark sphere at its position, with its frame's axes for a pose goal; the tool frame's
+        axes on the end effector (animated with the robot)."""
+        import meshcat.geometry as mg
+
+        length = FRAME_AXES * r_marker
+        goal = _goal_pose(self.plan)
+        root["goal/point"].set_object(mg.Sphere(1.6 * r_marker), mg.MeshLambertMaterial(color=GOAL_COLOR))
+        root["goal/point"].set_transform(_translation(goal[:3, 3]))
+        if self._goal_is_pose:
+            root["goal/frame"].set_object(mg.triad(length))
+            root["goal/frame"].set_transform(goal)
+        root["tool"].set_object(mg.triad(length))
+        root["tool"].set_transform(self._tool_pose(self._arrays["q"][self.still_frame]))
+
+    def _tool_pose(self, q) -> np.ndarray:
+        return np.asarray(self.robot.fk_pose(q).homogeneous)
 
     def _file_obstacles(self) -> list:
         """The plan's meshes and point clouds, read once (for the camera and the drawing)."""
@@ -489,6 +537,8 @@ class PlanViewer:
         for n in range(len(t)):
             frame = float((t[n] - t[0]) / self.speed * fps)
             _record(self.viz, anim, frame, a["q"][n])
+            with anim.at_frame(vis, frame) as f:
+                f[SCENE_ROOT]["tool"].set_transform(self._tool_pose(a["q"][n]))
             if self.ghost_viz is not None:
                 _record(self.ghost_viz, anim, frame, a["q_lfd"][n])
             if self.obstacle_tracks is not None:

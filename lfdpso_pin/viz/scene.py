@@ -15,6 +15,13 @@ from .server import _import_meshcat
 #: Obstacle spheres: magenta, a hue (298 deg) far from the paper arm's blue (220) and orange (35)
 #: links and from both trails, so a screenshot can be classified by hue.
 OBSTACLE_COLOR = 0xD81BE0
+#: Obstacles take these colours in turn (the first is :data:`OBSTACLE_COLOR`), so that the legend's
+#: names tell them apart: magenta, violet, pink, teal, olive yellow, hues away from the arm's and the trails'.
+OBSTACLE_COLORS = (OBSTACLE_COLOR, 0x7B3FE4, 0xE0409A, 0x00A8A8, 0xB8A800)
+#: The goal marker (a dark sphere; with the goal frame's axes for a pose goal) and the axes' length
+#: of the goal and tool frames, in trail-marker radii.
+GOAL_COLOR = 0x202020
+FRAME_AXES = 8.0
 OBSTACLE_OPACITY = 0.4
 #: The LfD end-effector trail (before adaptation): red.
 LFD_COLOR = 0xE01010
@@ -33,22 +40,37 @@ BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
 SCENE_ROOT = "lfdpso"
 
 
-def _ghost_visualizer_class():
+def _robot_visualizer_class():
     from pinocchio.visualize import MeshcatVisualizer
 
-    class _GhostVisualizer(MeshcatVisualizer):
-        """A MeshcatVisualizer whose meshes take the material it is given.
+    from . import collada
+
+    class _RobotVisualizer(MeshcatVisualizer):
+        """Pinocchio's MeshcatVisualizer, sending Collada meshes with their numbers compacted
+        (:mod:`lfdpso_pin.viz.collada`): a robot's page two thirds the size, no visible change."""
+
+        def loadMeshFromFile(self, geometry_object):
+            return collada.compact_mesh_object(super().loadMeshFromFile(geometry_object))
+
+    return _RobotVisualizer
+
+
+def _ghost_visualizer_class():
+    import meshcat.geometry as mg
+
+    from . import collada
+
+    class _GhostVisualizer(_robot_visualizer_class()):
+        """A robot visualizer whose meshes take the material it is given.
 
         Pinocchio sends Collada files as whole objects with their own materials, which MeshCat
         0.3.2 keeps; loading them as plain geometry instead lets the translucent colour apply.
         """
 
         def loadMeshFromFile(self, geometry_object):
-            import meshcat.geometry as mg
-
             path = geometry_object.meshPath
             if path and Path(path).suffix.lower() == ".dae":
-                return mg.DaeMeshGeometry.from_file(path)
+                return collada.compact_mesh_object(mg.DaeMeshGeometry.from_file(path))
             return super().loadMeshFromFile(geometry_object)
 
         def loadViewerModel(self, *args, **kwargs):
@@ -85,20 +107,32 @@ class _MaterialOverride:
         return self._node.set_object(obj, material)
 
 
-def _set_obstacle_object(node, geometry) -> None:
-    """An obstacle shape: translucent magenta, plus a fainter copy drawn over everything ("x-ray")."""
+def _set_obstacle_object(node, geometry, color: int = OBSTACLE_COLOR) -> None:
+    """An obstacle shape: translucent ``color``, plus a fainter copy drawn over everything ("x-ray")."""
     import meshcat.geometry as mg
 
     node.set_object(
         geometry,
-        mg.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=OBSTACLE_OPACITY, transparent=True, depthWrite=False),
+        mg.MeshLambertMaterial(color=color, opacity=OBSTACLE_OPACITY, transparent=True, depthWrite=False),
     )
     node["xray"].set_object(
         geometry,
         mg.MeshBasicMaterial(
-            color=OBSTACLE_COLOR, opacity=OBSTACLE_XRAY_OPACITY, transparent=True, depthWrite=False, depthTest=False
+            color=color, opacity=OBSTACLE_XRAY_OPACITY, transparent=True, depthWrite=False, depthTest=False
         ),
     )
+
+
+class _Palette:
+    """The obstacles' colours in turn (:data:`OBSTACLE_COLORS`), and what was drawn in each: the legend's rows."""
+
+    def __init__(self):
+        self.drawn: list[tuple[str, int]] = []
+
+    def next(self, name: str) -> int:
+        color = OBSTACLE_COLORS[len(self.drawn) % len(OBSTACLE_COLORS)]
+        self.drawn.append((name, color))
+        return color
 
 
 def _sphere_points(center, radius, n=26) -> np.ndarray:
@@ -239,7 +273,7 @@ def _read_scene_files(plan) -> list:
     return out
 
 
-def _draw_scene_files(node, obstacles, nodes: _NodeNames) -> None:
+def _draw_scene_files(node, obstacles, nodes: _NodeNames, palette: _Palette) -> None:
     """Draw meshes (triangle meshes) and point clouds (meshcat points, one voxel wide)."""
     from ..world.obstacles import Mesh
 
@@ -247,13 +281,37 @@ def _draw_scene_files(node, obstacles, nodes: _NodeNames) -> None:
     for k, ob in obstacles:
         if isinstance(ob, Mesh):
             V, T = ob.triangles()
-            _set_obstacle_object(node[nodes.get(ob.name, f"mesh_{k}")], mg.TriangularMeshGeometry(V, T))
+            name = nodes.get(ob.name, f"mesh_{k}")
+            _set_obstacle_object(node[name], mg.TriangularMeshGeometry(V, T), palette.next(name))
         else:
+            name = nodes.get(ob.name, f"cloud_{k}")
+            color = palette.next(name)
             P = ob.world_points().T.astype(np.float32)
-            rgb = np.array([(OBSTACLE_COLOR >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
-            node[nodes.get(ob.name, f"cloud_{k}")].set_object(
+            rgb = np.array([(color >> s_) & 255 for s_ in (16, 8, 0)], dtype=np.float32) / 255
+            node[name].set_object(
                 mg.PointCloud(P, np.repeat(rgb[:, None], P.shape[1], axis=1), size=float(ob.resolution))
             )
+
+
+def _goal_target(plan) -> dict:
+    """The plan's goal as its report records it (``type``, ``position``, ``quaternion``), else its query point."""
+    from ..planning.report import as_report
+
+    goal = getattr(as_report(getattr(plan, "report", None)), "goal", None)
+    target = getattr(goal, "target", None)
+    if isinstance(target, dict) and "position" in target:
+        return target
+    return {"type": "position", "position": np.asarray(plan.query, dtype=float).ravel()[:3].tolist()}
+
+
+def _goal_pose(plan) -> np.ndarray:
+    """The goal as a 4x4 transform: its position, and its orientation for a pose goal (identity otherwise)."""
+    import pinocchio as pin
+
+    target = _goal_target(plan)
+    quat = target.get("quaternion") if target.get("type") == "pose" else None
+    xyzquat = list(target["position"]) + (list(quat) if quat is not None else [0.0, 0.0, 0.0, 1.0])
+    return np.asarray(pin.XYZQUATToSE3(np.asarray(xyzquat, dtype=float)).homogeneous)
 
 
 def _rotation_y_to(v) -> np.ndarray:

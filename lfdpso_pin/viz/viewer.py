@@ -57,8 +57,10 @@ from .scene import (  # noqa: F401 (the scene's colours and root, part of this m
     BACKGROUND_BOTTOM,
     BACKGROUND_TOP,
     GHOST_RGBA,
+    GOAL_COLOR,
     LFD_COLOR,
     OBSTACLE_COLOR,
+    OBSTACLE_COLORS,
     SCENE_ROOT,
 )
 from .server import LOCALHOST  # noqa: F401
@@ -70,6 +72,8 @@ __all__ = [
     "show_plan",
     "default_root_transform",
     "OBSTACLE_COLOR",
+    "OBSTACLE_COLORS",
+    "GOAL_COLOR",
     "LFD_COLOR",
     "ADAPTED_COLOR",
     "GHOST_RGBA",
