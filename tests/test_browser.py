@@ -67,7 +67,8 @@ FLAGS = [
 
 # Hue windows in degrees, minimum saturation and value (HSV).
 CLASSES = {
-    "obstacle": ((275, 325), 0.25, 0.30),  # OBSTACLE_COLOR 0xD81BE0, hue 298, at opacity 0.4
+    # OBSTACLE_COLORS: magenta 0xD81BE0 (hue 298), violet 0x7B3FE4 (262), pink 0xE0409A (328), at opacity 0.4
+    "obstacle": ((250, 335), 0.25, 0.30),
     "red": ((350, 10), 0.60, 0.30),  # LFD_COLOR 0xE01010, hue 0
     "green": ((95, 145), 0.50, 0.25),  # ADAPTED_COLOR 0x10B020, hue 128
     "orange": ((22, 45), 0.50, 0.40),  # the forearm, rgb (0.95, 0.55, 0.10), hue 32
@@ -184,12 +185,12 @@ def wait_for_scene(devtools: DevTools, url: str) -> str:
         if time.monotonic() > devtools.deadline - 5:
             devtools.deadline += 5  # time to ask the page how far it got
             where = devtools.evaluate(session, PAGE_STATE)
-            raise TimeoutError(f"the page did not build its scene within {TIMEOUT} s: {where}")
+            raise TimeoutError(f"the page did not build its scene in time: {where}")
         time.sleep(0.2)
 
 
 @contextlib.contextmanager
-def open_page(chromium: str, html, profile):
+def open_page(chromium: str, html, profile, timeout: float = TIMEOUT):
     """Headless Chromium showing ``html`` once its scene is built: ``(devtools, session)``. Any failure fails the
     test with Chromium's log; Chromium's whole process group is killed after."""
     log = profile.parent / "chromium.log"
@@ -205,7 +206,7 @@ def open_page(chromium: str, html, profile):
             start_new_session=True,
         )
         try:
-            devtools = DevTools(proc, time.monotonic() + TIMEOUT)
+            devtools = DevTools(proc, time.monotonic() + timeout)
             yield devtools, wait_for_scene(devtools, html.resolve().as_uri())
             devtools.call("Browser.close")
             proc.wait(timeout=30)
@@ -311,3 +312,50 @@ def test_mesh_page_builds_every_link_from_its_file(chromium, tmp_path):
         reference = coal.MeshLoader().load(go.meshPath).num_tris
         assert drawn[f"robot/{go.name}"] == drawn[f"ghost/{go.name}"], go.name
         assert reference <= drawn[f"robot/{go.name}"] <= reference * 1.001, (go.name, reference, drawn)
+
+
+MOMENT = 'document.getElementById("lfdpso-moment").textContent'
+
+
+def panda_episode(robot):
+    """A Panda episode of 2 s at 5 ms (an online run's length and rate): the arm swings off its LfD (the
+    ghost), two spheres cross its way. Built here, not simulated: the page is what is under test."""
+    from lfdpso_pin.sim import Episode
+
+    t = np.arange(401) * 0.005
+    q_lfd = min_jerk(robot.q_ref, np.clip(robot.q_ref + 0.4, robot.lower, robot.upper), t)[0]
+    s = t / t[-1]
+    q = np.clip(q_lfd + 0.3 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
+    ee = robot.fk_batch(q)
+    mid = ee[len(t) // 2]
+    centers = np.stack([mid + [0.15, -0.3 + 0.3 * s_, 0.0] for s_ in s])[:, None] + np.array([[0, 0, 0], [0, 0, 0.25]])
+    return Episode(
+        t=t, q=q, centers=centers, radii=np.array([0.05, 0.04]), distance=np.full(len(t), 0.02), collided=False,
+        certified=True, swept=0.001, reached=True, t_reached=1.9, latency=[], cpu=[], call_times=[], stops=0,
+        max_jump=0.0, q_lfd=q_lfd, t_lfd=t,
+    )  # fmt: skip
+
+
+def test_panda_episode_page_loads_and_says_what_it_shows(chromium, tmp_path):
+    """#34 item 8: the Panda online episode's page (its visual meshes; 201 frames) is at most 5 MB, builds in
+    headless Chromium, and its screenshot shows the moving spheres, the trails and the line saying which moment
+    is on screen; every link of the robot holds its mesh."""
+    robot = load_robot("panda")
+    ep = panda_episode(robot)
+    goal = robot.fk(ep.q[-1])
+    html = viz.episode_to_html(ep, robot, goal, tmp_path / "episode.html")
+    assert html.stat().st_size <= 5_000_000, html.stat().st_size
+    png = tmp_path / "episode.png"
+    # 11 Collada meshes parsed and drawn by SwiftShader: 60-140 s on the 2 loaded cores, hence a longer deadline.
+    with open_page(chromium, html, tmp_path / "profile", timeout=3 * TIMEOUT) as (devtools, session):
+        drawn = json.loads(devtools.evaluate(session, TRIANGLES.replace('["robot", "ghost"]', '["robot"]')))
+        frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
+        devtools.evaluate(session, frames, awaitPromise=True)
+        moment = devtools.evaluate(session, MOMENT)
+        shot = devtools.call("Page.captureScreenshot", session, format="png")
+        png.write_bytes(base64.b64decode(shot["data"]))
+    assert len(drawn) == len(robot.visual_model.geometryObjects) and min(drawn.values()) > 0, drawn
+    assert moment.startswith("shown: t = ") and " s of 2.00 s" in moment, moment
+    img = mimage.imread(str(png))
+    counts = {k: int(m.sum()) for k, m in classify(img[..., :3].astype(float)).items()}
+    assert counts["obstacle"] > 2000 and counts["green"] > 300 and counts["red"] > 300, counts

@@ -906,3 +906,56 @@ def test_a_mesh_robot_page_grows_with_frames_not_with_meshes(tmp_path):
         sizes[n] = len(html)
     # Three times the frames: a few per cent more page, not three times the meshes.
     assert sizes[150] < 1.1 * sizes[50], sizes
+
+
+# ------------------------------------------------------------------ goal, tool frame, moment (#34 item 8)
+def _clips(cmds) -> dict:
+    return {a["path"]: a["clip"] for c in cmds if c["type"] == "set_animation" for a in c["animations"]}
+
+
+def _pin_tool_pose(robot, q) -> np.ndarray:
+    """The end-effector frame's placement by Pinocchio's FK, independently of Robot.fk_pose."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, np.asarray(q, dtype=float))
+    return data.oMf[robot.model.getFrameId(robot.ee_frame)].homogeneous
+
+
+def test_goal_marker_tool_frame_and_the_moment_shown(exported, paper, paper_plan):
+    _, html, cmds, _ = exported
+    objs, tfs = objects(cmds), transforms(cmds)
+    goal = f"{ROOT}/goal/point"
+    assert material_of(objs[goal])["color"] == viz.GOAL_COLOR
+    np.testing.assert_allclose(tfs[goal][:3, 3], paper_plan.query, atol=1e-12)
+    assert f"{ROOT}/goal/frame" not in objs  # a position goal has no frame
+    # The tool frame's axes: at the still frame, then along the whole motion (FK of every waypoint).
+    assert objs[f"{ROOT}/tool"]["object"]["object"]["type"] == "LineSegments"
+    k = int(np.argmax(np.linalg.norm(paper_plan.ee - paper_plan.ee_lfd, axis=1)))
+    np.testing.assert_allclose(tfs[f"{ROOT}/tool"], _pin_tool_pose(paper, paper_plan.q[k]), atol=1e-9)
+    tracks = {tr["name"]: tr for tr in _clips(cmds)[f"{ROOT}/tool"]["tracks"]}
+    got = np.array([key["value"] for key in tracks[".position"]["keys"]])
+    want = np.array([_pin_tool_pose(paper, q)[:3, 3] for q in paper_plan.q])
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    legend = re.search(r'<div id="lfdpso-legend".*?</div></div>', html, re.S).group(0)
+    n = len(paper_plan.t)
+    t = paper_plan.t - paper_plan.t[0]
+    still = f"shown: t = {t[k]:.2f} s of {t[-1]:.2f} s (waypoint {k + 1} of {n}"
+    assert f'<div id="lfdpso-moment" style="font-weight:bold">{still}' in legend
+    assert 'getElementById("lfdpso-moment")' in html  # the line follows the animation while it plays
+    assert "tool frame" in legend
+
+
+def test_a_pose_goal_shows_its_frame(paper, tmp_path):
+    import pinocchio as pin
+
+    plan = make_plan(paper)
+    M = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), np.array(QUERY, dtype=float))
+    quat = pin.SE3ToXYZQUAT(M)[3:].tolist()
+    plan.report = PlanReport.from_dict({"goal": {"type": "pose", "position": list(QUERY), "quaternion": quat}})
+    html = viz.plan_to_html(plan, paper, tmp_path / "pose.html").read_text("utf-8")
+    cmds = decode_commands(html)
+    objs, tfs = objects(cmds), transforms(cmds)
+    assert objs[f"{ROOT}/goal/frame"]["object"]["object"]["type"] == "LineSegments"
+    np.testing.assert_allclose(tfs[f"{ROOT}/goal/frame"], M.homogeneous, atol=1e-12)
+    assert "goal (pose, its frame&#x27;s axes)" in html
