@@ -64,8 +64,10 @@ def _obstacle_rows(plan, drawn, label) -> list[tuple[str, str, str]]:
     return rows
 
 
-#: The moment line of a static page: the plan's time while the animation plays, the still frame otherwise,
-#: so that a screenshot says which moment it shows (MeshCat 0.3.2: ``viewer.animator.time`` and ``.playing``).
+#: The moment line of a static page, so that a screenshot says which moment it shows: the plan's time of the
+#: animation (MeshCat 0.3.2's ``viewer.animator.time``, clip seconds, x the playback speed) while it plays and
+#: where it stopped (its last frame once played, or where the time slider put it); before it starts, the still
+#: frame the scene was built at.
 _MOMENT_SCRIPT = """
 <script>
 (() => {{
@@ -73,9 +75,10 @@ _MOMENT_SCRIPT = """
     const line = document.getElementById("lfdpso-moment");
     const tick = () => {{
         const a = window.viewer && viewer.animator;
-        if (a && a.playing) {{
+        if (a && (a.playing || a.time > 0)) {{  // playing, or stopped where it was (its end, or a seek)
             const t = Math.min(m.t0 + a.time * m.speed, m.t1);
-            line.textContent = `shown: t = ${{t.toFixed(2)}} s of ${{m.t1.toFixed(2)}} s (playing)`;
+            const state = a.playing ? "playing" : "paused";
+            line.textContent = `shown: t = ${{t.toFixed(2)}} s of ${{m.t1.toFixed(2)}} s (${{state}})`;
         }} else {{
             line.textContent = m.still;
         }}

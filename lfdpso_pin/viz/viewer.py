@@ -4,13 +4,15 @@ The scene, under ``/meshcat/lfdpso``::
 
     robot/visuals/...      the robot (Pinocchio's MeshcatVisualizer), animated along ``plan.q``
     ghost/visuals/...      a translucent copy animated along ``plan.q_lfd`` (the motion before adaptation)
-    obstacles/obstacle_k   translucent spheres, :data:`OBSTACLE_COLOR` (``.../xray``: a faint copy
+    obstacles/obstacle_k   translucent spheres, each in the next of :data:`OBSTACLE_COLORS` (``.../xray``: a faint copy
                            drawn over the robot, so that an arm in front never hides an obstacle);
                            boxes, capsules, cylinders, cones (``other_k``), meshes and point clouds
                            likewise. A named obstacle's node is its name (a MoveIt object id), so
                            that MeshCat's scene tree lists the objects by name.
     trails/lfd             the LfD end-effector path, :data:`LFD_COLOR` (a line and a sphere per waypoint)
     trails/adapted         the adapted end-effector path, :data:`ADAPTED_COLOR`
+    goal/point, goal/frame the goal: a :data:`GOAL_COLOR` sphere, and its frame's axes for a pose goal
+    tool                   the tool (end-effector) frame's axes, animated with the robot
 
 Static pages (:meth:`PlanViewer.static_html`, :func:`plan_to_html`) also carry a title and a
 legend of these colours, with the names of the obstacles and the plan's clearance verdict, in an
