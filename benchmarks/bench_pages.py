@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import re
+import sys
 import tempfile
 import time
 import warnings
@@ -28,38 +29,21 @@ import numpy as np
 from bench_samples import ur10
 
 from lfdpso_pin import LfdPsoPlanner, viz
-from lfdpso_pin.demonstrations import min_jerk, paper_time
 from lfdpso_pin.errors import LfdPsoError
-from lfdpso_pin.planner import Plan
 from lfdpso_pin.reactive import ReactivePlanner
 from lfdpso_pin.sim import crossing_spheres, simulate
 
 MB = 1e6
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' swing plan
 R_SAFE = 0.01  # m, as bench_reactive.py
 
 
 def ur10_plan() -> tuple:
-    """A UR10 swing (every joint 0.3 rad, bent on the way) from its folded home, with one sphere on the way."""
+    """The viewer tests' swing (every joint 0.3 rad, bent on the way, one sphere on it), UR10 at its folded home."""
+    from test_viz import swing_plan
+
     robot = ur10()
-    t = paper_time()
-    q_lfd = min_jerk(robot.q_ref, np.clip(robot.q_ref + 0.3, robot.lower, robot.upper), t)[0]
-    s = (t - t[0]) / (t[-1] - t[0])
-    q = np.clip(q_lfd + 0.3 * np.sin(np.pi * s)[:, None] ** 2, robot.lower, robot.upper)
-    ee = robot.fk_batch(q)
-    plan = Plan(
-        t=t,
-        q=q,
-        ee=ee,
-        q_lfd=q_lfd,
-        ee_lfd=robot.fk_batch(q_lfd),
-        fitness=np.ones(2),
-        obstacles=np.array([[*(ee[len(t) // 2] + [0.1, 0.0, 0.0]), 0.05]]),
-        query=ee[-1],
-        collision_free=True,
-        report={},
-        robot=robot,
-    )
-    return plan, robot
+    return swing_plan(robot), robot
 
 
 def panda_episode(seed: int):
