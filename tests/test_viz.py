@@ -959,3 +959,13 @@ def test_a_pose_goal_shows_its_frame(paper, tmp_path):
     assert objs[f"{ROOT}/goal/frame"]["object"]["object"]["type"] == "LineSegments"
     np.testing.assert_allclose(tfs[f"{ROOT}/goal/frame"], M.homogeneous, atol=1e-12)
     assert "goal (pose, its frame&#x27;s axes)" in html
+
+
+def test_legend_rows_name_each_colour_after_a_given_label(paper_plan):
+    from lfdpso_pin.viz.page import _obstacle_rows
+
+    a, b = viz.OBSTACLE_COLORS[:2]
+    rows = _obstacle_rows(paper_plan, [("s0", a), ("s1", b)], "moving spheres")
+    assert rows == [(f"#{a:06x}", "disc", "moving spheres: s0"), (f"#{b:06x}", "disc", "moving spheres: s1")]
+    assert _obstacle_rows(paper_plan, [("s0", a)], "moving spheres") == [(f"#{a:06x}", "disc", "moving spheres")]
+    assert _obstacle_rows(paper_plan, [("s0", a), ("s1", b)], None)[1][2] == "obstacle: s1"

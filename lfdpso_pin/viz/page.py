@@ -45,8 +45,9 @@ _LEGEND_NAMES = 12
 
 
 def _obstacle_rows(plan, drawn, label) -> list[tuple[str, str, str]]:
-    """Legend rows of the obstacles: one per colour, naming what is drawn in it (the first few names)."""
-    if label is not None or not drawn:
+    """Legend rows of the obstacles: one per colour, naming what is drawn in it (the first few names), after
+    ``label`` when the caller gives one (an episode's "moving spheres")."""
+    if not drawn or (label is not None and len({c for _, c in drawn}) == 1):
         names = _obstacle_names(plan)
         shown = ", ".join(names[:_LEGEND_NAMES]) + (
             f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
@@ -60,7 +61,7 @@ def _obstacle_rows(plan, drawn, label) -> list[tuple[str, str, str]]:
         shown = ", ".join(names[:_LEGEND_NAMES]) + (
             f" and {len(names) - _LEGEND_NAMES} more" if len(names) > _LEGEND_NAMES else ""
         )
-        rows.append((_css(color), "disc", f"obstacle{'s' if len(names) > 1 else ''}: {shown}"))
+        rows.append((_css(color), "disc", f"{label or 'obstacle' + ('s' if len(names) > 1 else '')}: {shown}"))
     return rows
 
 
