@@ -47,6 +47,7 @@ MODULE_LAYERS = {
         {"broad_phase", "compiled_path", "ros_messages"},
         {"distances", "path_check", "rviz_scene", "moveit_request"},
         {"collision", "moveit", "self_pairs"},
+        {"self_compiled"},
         {"scene", "self_collision"},
         {"__init__"},
     ],

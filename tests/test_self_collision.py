@@ -448,3 +448,51 @@ def test_cli_srdf(tmp_path):
     # The URDF's neutral home folds the hand onto link 5: with the SRDF the start is refused, naming the pair.
     home = subprocess.run([*base, "--srdf", str(SRDF), "--query", "0.4", "0", "0.4"], capture_output=True, text=True)
     assert home.returncode == 2 and "self-collision between panda_link5 and panda_rightfinger" in home.stderr
+
+
+# ------------------------------------------------------------------ the compiled kernels
+@pytest.mark.parametrize("name", ["panda", "paper-arm"])
+def test_kernel_self_distances_and_gradients_equal_coal_and_finite_differences(name, panda):
+    """The fitness's self-collision queries in the kernels (the Panda: fused capsules, spheres, cylinders; the
+    paper arm: cylinders by GJK) against Coal's on the same pairs, and their gradient against finite differences;
+    the verdicts stay Coal's."""
+    robot = panda if name == "panda" else load_robot(name)
+    kern, coal_ = SelfCollision(robot, kernels=True), SelfCollision(robot, kernels=False)
+    assert kern.compiled is not None and coal_.compiled is None
+    Q = np.random.default_rng(3).uniform(robot.lower, robot.upper, (400, robot.nv))
+    dk, dc = kern.fitness_distances(Q), coal_.distances(Q)
+    np.testing.assert_array_equal(kern.distances(Q), dc)  # a verdict query: Coal's
+    assert (dc < 0).any() and (dc > 0).any()
+    np.testing.assert_array_equal(dk < 0, dc < 0)  # the sign is Coal's, in penetration too
+    apart = dc > 0
+    np.testing.assert_allclose(dk[apart], dc[apart], atol=2e-6)  # Coal's GJK tolerance is 1e-6
+    m = 0.05
+    pk, gk = kern.penetration_gradient(Q, m)
+    pc, gc = coal_.penetration_gradient(Q, m)
+    np.testing.assert_array_equal(pk > 0, pc > 0)
+    both = (pc > 0) & (pc < m)  # within the margin, apart: the same distance, the same gradient
+    np.testing.assert_allclose(pk[both], pc[both], atol=2e-6)
+    assert np.median(np.abs(gk[both] - gc[both]).max(axis=1)) < 1e-4
+    # Finite differences of the kernels' own penetration (central, h = 1e-6 rad).
+    h, fd = 1e-6, np.zeros_like(gk)
+    for i in range(robot.nv):
+        e = np.zeros(robot.nv)
+        e[i] = h
+        fd[..., i] = (kern.penetration(Q + e, m) - kern.penetration(Q - e, m)) / (2 * h)
+    inside = pk > 1e-4
+    err = np.abs(fd - gk).max(axis=2)[inside]
+    assert inside.sum() > 50 and (err < 1e-5).mean() > 0.95  # a switch of the closest pair breaks a few
+    # Bounds from a reference save measurements, never change a value.
+    ref = Q[:50]
+    bounds = (np.tile(ref, (2, 1)).copy(), np.tile(kern.fitness_distances(ref), (2, 1)).copy())
+    Qb = np.tile(ref, (2, 1)) + np.random.default_rng(4).normal(0, 0.01, (100, robot.nv))
+    np.testing.assert_array_equal(kern.penetration(Qb, m, bounds=bounds), kern.penetration(Qb, m))
+
+
+def test_kernels_off_keeps_coal(panda, monkeypatch):
+    monkeypatch.setenv("LFDPSO_PIN_KERNELS", "0")
+    assert SelfCollision(panda).compiled is None
+    monkeypatch.setenv("LFDPSO_PIN_KERNELS", "1")
+    sc = SelfCollision(panda)
+    assert sc.compiled is not None
+    assert pickle.loads(pickle.dumps(sc)).compiled is not None  # built again after a round trip

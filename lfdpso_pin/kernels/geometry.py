@@ -305,15 +305,30 @@ class CompiledGeometry:
         cap : float
             Distances at least ``cap`` are reported as ``cap``.
         """
-        pairs = [(int(a), int(b)) for a, b in pairs]
-        for a, b in pairs:
-            if not (0 <= a < len(self.shapes) and 0 <= b < len(self.shapes)):
-                raise ValueError(f"pair ({a}, {b}) is out of range of the {len(self.shapes)} shapes")
+        prepared = self.pair_groups([[p] for p in pairs])  # checks the range
+        for a, b in zip(prepared.pa.tolist(), prepared.pb.tolist()):
             if not pair_supported(self.shapes[a].kind, self.shapes[b].kind):
                 ka, kb = KIND_NAMES[self.shapes[a].kind], KIND_NAMES[self.shapes[b].kind]
                 raise ValueError(f"pair ({a}, {b}): {ka} against {kb} has no kernel")
-        d, g = self._evaluate(Q, _Pairs([[p] for p in pairs]), cap, margin, gradient)
+        d, g = self._evaluate(Q, prepared, cap, margin, gradient)
         return (d, g) if gradient else d
+
+    def pair_groups(self, groups) -> _Pairs:
+        """Groups of pairs of :attr:`shapes` (lists of ``(a, b)``), prepared for :meth:`group_penetration`: a
+        group's value is the minimum over its pairs (a body pair of the robot: its shapes against each other)."""
+        groups = [[(int(a), int(b)) for a, b in g] for g in groups]
+        for a, b in (p for g in groups for p in g):
+            if not (0 <= a < len(self.shapes) and 0 <= b < len(self.shapes)):
+                raise ValueError(f"pair ({a}, {b}) is out of range of the {len(self.shapes)} shapes")
+        return _Pairs(groups)
+
+    def group_distances(self, Q, groups: _Pairs, margin: float | None = None, cap: float = np.inf):
+        """Signed distance (B, G) of every group of :meth:`pair_groups` (its closest pair; exact below ``cap``,
+        ``cap`` above it; NaN where a GJK pair of the group overlaps: no depth, Coal's EPA gives it) and, with a
+        ``margin``, the gradient of ``max(0, margin - d)`` in the tangent space (B, G, nv): ``n^T (J_a(p_a) -
+        J_b(p_b))`` of the closest pair where ``d < margin``, zero elsewhere; else None."""
+        want = margin is not None
+        return self._evaluate(Q, groups, cap, margin if want else 0.0, want)
 
     def placements(self, Q) -> np.ndarray:
         """World placements (B, S, 12) of every shape: rotation row-major, then translation."""

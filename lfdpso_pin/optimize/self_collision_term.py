@@ -85,7 +85,7 @@ class _Bounded:
             return None
         if n not in self._ref_points:
             pts = P[1:-1] if n == len(P) - 2 else np.concatenate([P[1:-1], 0.5 * (P[:-1] + P[1:])])
-            self._ref_points[n] = (pts, self.model.distances(pts))
+            self._ref_points[n] = (pts, self.model.fitness_distances(pts))
         return self._ref_points[n]
 
     def _bounds(self, Q: np.ndarray) -> dict:

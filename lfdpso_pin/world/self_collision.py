@@ -30,6 +30,7 @@ from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
 from .broad_phase import BROAD_PHASE_PAD, _no_warm_start, _pair_data
 from .collision import MAX_PATH_CHECKS, CollisionScene
+from .compiled_path import kernels_by_default
 from .self_pairs import PAIR_SOURCES, _ordered, self_pairs
 
 __all__ = ["SelfCollision", "PAIR_SOURCES", "self_collision_of"]
@@ -56,6 +57,10 @@ class SelfCollision:
     r_safe : float, default 0.001
         The default margin (m) of :meth:`penetration_gradient`, and the largest change of a pair's distance
         between two checks of :meth:`check_path`.
+    kernels : bool, optional
+        Run :meth:`penetration_gradient` and :meth:`penetration` (the fitness's queries) in the compiled
+        kernels when every checked geometry is a primitive (:mod:`lfdpso_pin.world.self_compiled`); the
+        verdicts stay Coal's. Default: ``LFDPSO_PIN_KERNELS`` (1 unless set to 0).
 
     Attributes
     ----------
@@ -78,12 +83,13 @@ class SelfCollision:
         No collision model, or an SRDF that is missing or that Pinocchio cannot read.
     """
 
-    def __init__(self, robot, *, srdf=None, r_safe: float = 0.001):
+    def __init__(self, robot, *, srdf=None, r_safe: float = 0.001, kernels: bool | None = None):
         if getattr(robot, "collision_model", None) is None:
             raise LfdPsoError(f"robot {getattr(robot, 'name', robot)!r} has no collision model")
         self.robot, self.model = robot, robot.model
         self.nq, self.nv = robot.model.nq, robot.model.nv
         self.r_safe = float(check_positive(r_safe, "r_safe", minimum=0.0))
+        self.kernels = kernels_by_default() if kernels is None else bool(kernels)
         pairs = self_pairs(robot, srdf)
         self.geom_model, self.source, self.srdf = pairs.geom_model, pairs.source, pairs.srdf
         self.pair_links, self._pair_joints = pairs.links, pairs.joints
@@ -110,6 +116,7 @@ class SelfCollision:
     def __getstate__(self):
         state = self.__dict__.copy()
         state.pop("_local", None)  # per-thread Pinocchio data: not picklable, never shared
+        state.pop("_compiled", None)  # built again on first use (it holds a lock)
         return state
 
     def __setstate__(self, state):
@@ -158,6 +165,17 @@ class SelfCollision:
             C = Q.reshape(-1, self.nq)
             A = self.robot.angles(C)
         return np.ascontiguousarray(A), lead, np.ascontiguousarray(C)
+
+    @property
+    def compiled(self):
+        """The compiled path of the fitness's queries (:class:`~lfdpso_pin.world.self_compiled.CompiledSelf`),
+        built on first use; None when :attr:`kernels` is off or a checked geometry has no kernel."""
+        if "_compiled" not in self.__dict__:
+            from .self_compiled import CompiledSelf
+
+            ok = self.kernels and self.n_groups
+            self._compiled = CompiledSelf.build(self.model, self.geom_model, self.groups) if ok else None
+        return self._compiled
 
     # ------------------------------------------------------------------ description
     @property
@@ -246,6 +264,14 @@ class SelfCollision:
         rows, grps = np.divmod(np.arange(len(C) * self.n_groups), max(self.n_groups, 1))
         d = self._measure(self._state(), C, rows, grps)[0] if self.n_groups else np.zeros(0)
         return d.reshape(*lead, self.n_groups)
+
+    def fitness_distances(self, Q) -> np.ndarray:
+        """:meth:`distances` as the fitness measures them: in the kernels when :attr:`compiled` (to their
+        tolerance; Coal where they give no depth), else Coal's. Not a verdict."""
+        if self.compiled is None:
+            return self.distances(Q)
+        A, lead, C = self._as_batch(Q)
+        return self._kernel_measure(C)[0].reshape(*lead, self.n_groups)
 
     def closest(self, Q) -> tuple[np.ndarray, np.ndarray]:
         """The smallest self-distance ``(...,)`` (+inf without pairs) and its geometry pair ``(...,)`` (-1 without)."""
@@ -347,10 +373,23 @@ class SelfCollision:
                 if fixed is not None:
                     need &= fixed[1] - np.abs(A - fixed[0]) @ self.reach.T < thr
                 idx = np.flatnonzero(need)
+            elif self.compiled is not None:
+                idx = np.arange(B * G)  # the kernels measure a configuration's pairs faster than a yes/no test
             else:
                 near = np.flatnonzero(self.in_collision(C, margin=thr).reshape(-1))
                 idx = (near[:, None] * G + np.arange(G)).ravel()
-            if idx.size:
+            if idx.size and self.compiled is not None:
+                # Every pair of each configuration that needs one: its exact distances are its new bounds.
+                rows, grps = np.divmod(idx, G)
+                moved = np.unique(rows)
+                dm, gm = self._kernel_measure(C[moved], margin if grad else None)
+                at = np.searchsorted(moved, rows)
+                pen.flat[idx] = np.maximum(margin - dm[at, grps], 0.0)
+                if grad:
+                    gout[rows, grps] = gm[at, grps]
+                if bounds is not None:
+                    A0[moved], D0[moved] = A[moved], dm
+            elif idx.size:
                 rows, grps = np.divmod(idx, G)
                 d, _, (at, g) = self._measure(self._state(), C, rows, grps, margin if grad else None)
                 pen.flat[idx] = np.maximum(margin - d, 0.0)
@@ -363,6 +402,18 @@ class SelfCollision:
                     D0.flat[idx] = d
         pen = pen.reshape(*lead, G)
         return pen, (gout.reshape(*lead, G, self.nv) if grad else None)
+
+    def _kernel_measure(self, C, margin=None) -> tuple[np.ndarray, np.ndarray | None]:
+        """Exact distances (B, G) of every body pair of configurations ``C`` in the kernels, and with ``margin``
+        the gradient of ``margin - d`` (B, G, nv) where ``d < margin``; Coal measures what they give no depth."""
+        d, g = self.compiled.distances(C, margin)
+        idx = np.flatnonzero(np.isnan(d))
+        if idx.size:
+            rows, grps = np.divmod(idx, self.n_groups)
+            d.flat[idx], _, (at, gr) = self._measure(self._state(), C, rows, grps, margin)
+            if margin is not None and at.size:
+                g[rows[at], grps[at]] = gr
+        return d, g
 
     def penetration(self, Q, margin: float | None = None, *, bounds=None, fixed=None) -> np.ndarray:
         """:meth:`penetration_gradient` without the gradient, (..., G)."""
@@ -511,10 +562,10 @@ def _clear_report(N: int) -> dict:
 _OF_ROBOT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def self_collision_of(robot, r_safe: float = 0.001) -> SelfCollision | None:
+def self_collision_of(robot, r_safe: float = 0.001, kernels: bool | None = None) -> SelfCollision | None:
     """The robot's :class:`SelfCollision`, or None when it has no enabled collision geometry or no pair to check.
 
-    One per robot and ``r_safe``, shared by the planners built on it (its per-thread Pinocchio data is made
+    One per robot, ``r_safe`` and ``kernels`` (default ``LFDPSO_PIN_KERNELS``), shared by the planners built on it (its per-thread Pinocchio data is made
     once, ~2 ms); built again when the robot's model, collision model, SRDF or ``q_ref`` was replaced.
     """
     cm = getattr(robot, "collision_model", None)
@@ -525,10 +576,11 @@ def self_collision_of(robot, r_safe: float = 0.001) -> SelfCollision | None:
     if built is None or not _same(built[0], source):  # the robot's older models are stale
         built = _OF_ROBOT[robot] = (source, {})
     models = built[1]
-    if float(r_safe) not in models:
-        sc = SelfCollision(robot, r_safe=r_safe)
-        models[float(r_safe)] = sc if sc.n_pairs else None
-    return models[float(r_safe)]
+    key = (float(r_safe), kernels_by_default() if kernels is None else bool(kernels))
+    if key not in models:
+        sc = SelfCollision(robot, r_safe=key[0], kernels=key[1])
+        models[key] = sc if sc.n_pairs else None
+    return models[key]
 
 
 def _same(a: tuple, b: tuple) -> bool:
