@@ -496,3 +496,25 @@ def test_kernels_off_keeps_coal(panda, monkeypatch):
     sc = SelfCollision(panda)
     assert sc.compiled is not None
     assert pickle.loads(pickle.dumps(sc)).compiled is not None  # built again after a round trip
+
+
+def test_a_plan_through_itself_on_the_kernels_is_deterministic_and_matches_coals(panda, panda_mpg, indep, monkeypatch):
+    """The motion through itself planned with the self pairs in the kernels: one seed, one plan, bit for bit (also
+    after other plans in the process), clear by the independent check; Coal's fitness (LFDPSO_PIN_KERNELS=0)
+    plans it as well, to a fitness within 5 %."""
+    start, goal = (np.array(x) for x in THROUGH_ITSELF[0])
+    monkeypatch.setenv("LFDPSO_PIN_KERNELS", "1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        planner = LfdPsoPlanner(panda, panda_mpg, space="joint")
+        assert planner._self_collision.compiled is not None
+        a = planner.plan(ConfigurationGoal(goal), start=start)
+        planner.plan(ConfigurationGoal(start), start=goal)
+        b = planner.plan(ConfigurationGoal(goal), start=start)
+        monkeypatch.setenv("LFDPSO_PIN_KERNELS", "0")
+        coal_planner = LfdPsoPlanner(panda, panda_mpg, space="joint")
+        assert coal_planner._self_collision.compiled is None
+        c = coal_planner.plan(ConfigurationGoal(goal), start=start)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.success and indep.path_hits(a.q) == 0 and c.success
+    assert a.report.fitness.final == pytest.approx(c.report.fitness.final, rel=0.05)

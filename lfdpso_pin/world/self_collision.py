@@ -278,9 +278,12 @@ class SelfCollision:
         A, lead, C = self._as_batch(Q)
         if not self.n_groups:
             return np.full(lead, np.inf), np.full(lead, -1)
-        rows, grps = np.divmod(np.arange(len(C) * self.n_groups), self.n_groups)
-        d, k, _ = self._measure(self._state(), C, rows, grps)
-        d, k = d.reshape(len(C), -1), k.reshape(len(C), -1)
+        if len(lead) == 1:  # a path: the same distances as its check's waypoints, kept from it (Plan.retime's)
+            d, k = self._waypoints(self._state(), A)
+        else:
+            rows, grps = np.divmod(np.arange(len(C) * self.n_groups), self.n_groups)
+            d, k, _ = self._measure(self._state(), C, rows, grps)
+            d, k = d.reshape(len(C), -1), k.reshape(len(C), -1)
         i = d.argmin(axis=1)
         r = np.arange(len(C))
         return d[r, i].reshape(lead), k[r, i].reshape(lead)
