@@ -568,8 +568,9 @@ _OF_ROBOT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def self_collision_of(robot, r_safe: float = 0.001, kernels: bool | None = None) -> SelfCollision | None:
     """The robot's :class:`SelfCollision`, or None when it has no enabled collision geometry or no pair to check.
 
-    One per robot, ``r_safe`` and ``kernels`` (default ``LFDPSO_PIN_KERNELS``), shared by the planners built on it (its per-thread Pinocchio data is made
-    once, ~2 ms); built again when the robot's model, collision model, SRDF or ``q_ref`` was replaced.
+    One per robot, ``r_safe`` and ``kernels`` (default ``LFDPSO_PIN_KERNELS``), shared by the planners built on it
+    (its per-thread Pinocchio data is made once, ~2 ms); built again when the robot's model, collision model, SRDF
+    or ``q_ref`` was replaced.
     """
     cm = getattr(robot, "collision_model", None)
     if cm is None or not any(not go.disableCollision for go in cm.geometryObjects):
