@@ -112,6 +112,7 @@ class SelfCollision:
                 if i > 0:
                     self._support[j, self.model.idx_vs[i]] = 1.0
         self._local = threading.local()
+        self.compiled  # noqa: B018  (built now: the first evaluation is then as fast as the next)
 
     def __getstate__(self):
         state = self.__dict__.copy()

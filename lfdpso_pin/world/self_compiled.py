@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels import CompiledGeometry
+from ..kernels import CompiledGeometry, warm_up
 
 __all__ = ["CompiledSelf"]
 
@@ -43,7 +43,8 @@ class CompiledSelf:
     @classmethod
     def build(cls, model, geom_model, groups) -> CompiledSelf | None:
         """The compiled self pairs of ``groups`` (lists of indices into ``geom_model.collisionPairs``), or None
-        when one of their geometries has no kernel (Coal then)."""
+        when one of their geometries has no kernel (Coal then). The kernels are compiled (or loaded from numba's
+        disk cache) here, not in the first evaluation, which a real-time caller times (the reactive planner)."""
         pairs = [(int(cp.first), int(cp.second)) for cp in geom_model.collisionPairs]
         ids = sorted({i for grp in groups for k in grp for i in pairs[k]})
         for fuse in (True, False):
@@ -52,6 +53,7 @@ class CompiledSelf:
                 return None
             shape_groups = _shape_groups(geometry, pairs, groups)
             if shape_groups is not None:
+                warm_up()
                 return cls(geometry, shape_groups)
         return None  # not reached: one shape per geometry always maps
 
