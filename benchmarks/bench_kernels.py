@@ -19,7 +19,8 @@ FK: the kernel's (numba, from ``model.jointPlacements``) against Pinocchio's ``f
 frames would need. Compile time: a fresh process with an empty numba cache, and one with the cache.
 
 Plans: ``LfdPsoPlanner`` at its defaults on ``bench_planners``' scenes (``harness.make_scenes``, seed 0),
-with the fitness's distances compiled (the default) and with Coal's (``LFDPSO_PIN_KERNELS=0``), in one
+with the fitness's distances (obstacles and the arm's own body pairs) compiled (the default) and with Coal's
+(``LFDPSO_PIN_KERNELS=0``), in one
 process, alternating scene by scene so that both see the same load: median CPU time per plan
 (``time.process_time`` around ``plan()``), median final fitness, plans clear by their own exact check,
 and Coal repairs.
