@@ -180,6 +180,14 @@ def test_new_user_ur5_plan_is_within_the_limits(ur5_case, tmp_path):
     assert np.allclose(fv, list(plan.report.motion["peak_velocity_fraction"].values()), atol=0.01)
 
 
+def test_the_default_timing_is_the_uniform_slowdown_of_retime(ur5_case):
+    # plan() times the path once for both laws (the LfD's, then its slow-down): the same motion as retime().
+    _, _, plan, _ = ur5_case
+    again = plan.retime()
+    assert all(np.array_equal(a, b) for a, b in zip(plan.sample(0.01), again.sample(0.01)))
+    assert plan.report.motion["duration_s"] == again.report.motion["duration_s"]
+
+
 def test_toppra_is_faster_than_the_uniform_slowdown_and_within_the_limits(ur5_case):
     robot, _, plan, _ = ur5_case
     lim = robot.limits

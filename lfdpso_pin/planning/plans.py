@@ -151,16 +151,24 @@ class Plan:
         check_scale(acceleration_scale, "acceleration_scale")
         if method not in timing.METHODS:
             raise LfdPsoError(f"method must be one of {', '.join(map(repr, timing.METHODS))}, got {method!r}")
+        return self._timed((method,), velocity_scale, acceleration_scale, scene)[0]
+
+    def _timed(self, methods, velocity_scale, acceleration_scale, scene) -> list:
+        """:meth:`retime` by each of ``methods`` (:func:`~lfdpso_pin.planning.timing.time_plan_methods`: the
+        path and its proof built once; None for a method after ``"lfd"`` when the LfD's timing is within)."""
         robot = self.robot
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
         scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
-        Q = self._angles()
-        motion, rows, entry = timing.time_plan(
-            Q, self.t, robot.limits, scene, self.report,
-            velocity_scale=velocity_scale, acceleration_scale=acceleration_scale, method=method,
+        timed = timing.time_plan_methods(
+            self._angles(), self.t, robot.limits, scene, self.report, methods,
+            velocity_scale=velocity_scale, acceleration_scale=acceleration_scale,
             self_collision=self_collision_of(robot),  # the blends keep the arm's clearance of itself too
         )  # fmt: skip
+        return [None if m is None else self._with_motion(*m, scene) for m in timed]
+
+    def _with_motion(self, motion, rows, entry, scene) -> Plan:
+        """This plan with ``motion`` (its path's rows of the waypoints, ``entry`` its ``report.motion``)."""
         # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
         at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
         entry["waypoint_times_s"] = [float(x) for x in at]
@@ -185,10 +193,11 @@ class Plan:
         if scene is not None and arm is not None and arm.min_distance_m is not None:
             digest = timing.check_digest(self._angles())
             self.report = dataclasses.replace(self.report, arm=dataclasses.replace(arm, check_digest=digest))
-        kept = self.retime(velocity_scale, acceleration_scale, method="lfd", scene=scene)
-        if kept.report.motion["within_limits"]:
+        check_scale(velocity_scale, "velocity_scale")
+        check_scale(acceleration_scale, "acceleration_scale")
+        kept, plan = self._timed(("lfd", "dmp"), velocity_scale, acceleration_scale, scene)
+        if plan is None:  # the LfD's timing is within the limits
             return kept
-        plan = self.retime(velocity_scale, acceleration_scale, method="dmp", scene=scene)
         tm = plan.report.motion
         worst = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
         over = "; ".join(timing.timing_failures(kept.report.motion)[:2])

@@ -259,6 +259,13 @@ def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tu
     base = _lfd_law(path, t_lfd)
     if method == "lfd" or path.length == 0:
         return base, {"stretch": 1.0, "peaks": peaks(base)}
+    return stretch_to_limits(base, peaks(base), v_lim, a_lim, method)
+
+
+def stretch_to_limits(base: Trajectory, base_peaks, v_lim, a_lim, method: str) -> tuple[Trajectory, dict]:
+    """:func:`time_path` for ``"dmp"`` or ``"toppra"`` from the DMP's law ``base`` on the path and its
+    :func:`peaks` (``"dmp"`` stretches that law itself: its peaks need not be measured again)."""
+    path = base.path
     info = {}
     m = base
     if method == "toppra":
@@ -267,7 +274,7 @@ def time_path(path: BlendedPath, t_lfd, v_lim, a_lim, method: str = "dmp") -> tu
             info["toppra_failed"] = True
         else:
             m = tm
-    pv, pa = peaks(m)
+    pv, pa = base_peaks if m is base else peaks(m)
     # The uniform stretch k that brings the peaks to FILL of the limits (the binding one exactly).
     k = float(max((pv / v_lim).max() / FILL, np.sqrt((pa / a_lim).max() / FILL)))
     if m.method == "toppra":
@@ -340,15 +347,43 @@ def time_plan(
     waypoints merged) and ``report.motion`` (see :meth:`lfdpso_pin.Plan.retime`); ``report`` is the plan's
     :class:`~lfdpso_pin.planning.report.PlanReport`, whose arm check the blends may use.
     """
-    v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
     if method not in METHODS:
         raise LfdPsoError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
+    return time_plan_methods(
+        Q, t, limits, scene, report, (method,), velocity_scale=velocity_scale,
+        acceleration_scale=acceleration_scale, self_collision=self_collision,
+    )[0]  # fmt: skip
+
+
+def time_plan_methods(
+    Q, t, limits, scene, report, methods, *, velocity_scale=1.0, acceleration_scale=1.0, self_collision=None
+) -> list:
+    """:func:`time_plan` by each of ``methods`` on one path: the path, its blends' proof and the DMP's law are
+    built once. ``methods`` after ``"lfd"`` are timed only when the LfD's own timing breaks a limit (``None``
+    in their place otherwise): :meth:`lfdpso_pin.LfdPsoPlanner.plan`'s default, ``("lfd", "dmp")``."""
+    v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
     Q = np.asarray(Q, dtype=float)
+    t = np.asarray(t, dtype=float)
     rows = distinct_rows(Q)
     ell, cover = _coverage(Q[rows], scene, report, check_digest(Q), self_collision)
     path = BlendedPath(Q[rows], ell)
-    motion, info = time_path(path, np.asarray(t, dtype=float)[rows], v_lim, a_lim, method)
-    return motion, rows, timing_entry(motion, limits, v_lim, a_lim, velocity_scale, acceleration_scale, t, cover, info)
+    base = _lfd_law(path, t[rows])
+    if path.length == 0:
+        methods = ("lfd",) * len(methods)  # nothing to time: at rest (time_path's rule)
+    base_peaks = peaks(base)
+    out, within = [], False
+    for method in methods:
+        if within:
+            out.append(None)
+            continue
+        if method == "lfd":
+            motion, info = base, {"stretch": 1.0, "peaks": base_peaks}
+        else:
+            motion, info = stretch_to_limits(base, base_peaks, v_lim, a_lim, method)
+        entry = timing_entry(motion, limits, v_lim, a_lim, velocity_scale, acceleration_scale, t, cover, info)
+        within = method == "lfd" and entry["within_limits"]
+        out.append((motion, rows, entry))
+    return out
 
 
 def timing_entry(motion, limits, v_lim, a_lim, vs, a_s, t_lfd, cover, info) -> dict:
