@@ -168,6 +168,15 @@ def allowed_collisions(settings, robot, obstacles) -> list:
     return pairs
 
 
+def attached_objects(settings, robot):
+    """``robot`` with the scene files' attached objects (MoveIt's ``attached_collision_objects``) attached."""
+    from ..world.moveit import attach_scene_objects
+
+    for path in settings.scene or ():
+        robot = attach_scene_objects(path, robot, settings.start)
+    return robot
+
+
 def scene_file_obstacles(settings, robot=None) -> list:
     """The obstacles of the settings' scene files, read and checked (the sphere rows left out)."""
     from ..world.scene import load_scene
@@ -304,6 +313,7 @@ def plan_from_settings(
         scene_files = scene_file_digests(obstacles)
     else:
         scene_files = inputs.get(SCENE_FILES) or scene_file_digests(obstacles)
+    robot = attached_objects(settings, robot)  # a new robot when a scene file holds a grasped object
     allowed = allowed_collisions(settings, robot, obstacles)
     planner = LfdPsoPlanner(
         robot,

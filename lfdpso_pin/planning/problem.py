@@ -238,7 +238,7 @@ class ProblemBuilder:
         pairs = self.scene.pair_distances(start)[k]
         gm = self.scene.geom_model
         first = gm.collisionPairs[self.scene.pairs_by_obstacle[k][int(np.argmin(pairs))]].first
-        link = self.robot.model.frames[gm.geometryObjects[first].parentFrame].name
+        link = self.scene.geometry_owners[first]  # a link, or an object attached to one
         ob = self.scene.obstacles[k]
         oid = (ob.name or "").split("/")[0]
         hint = (

@@ -34,6 +34,7 @@ import pinocchio as pin
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
+from . import attached
 from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start
 from .compiled_path import CompiledPath, kernels_by_default
 from .distances import ExactDistances
@@ -106,8 +107,10 @@ def _add_obstacles(gm: pin.GeometryModel, obstacles) -> list[int]:
 
 def _allowed_set(robot, obstacles, allowed) -> set[tuple[str, str]]:
     """The (link, obstacle name) pairs allowed to touch, checked: ``allowed`` names links of the
-    robot and obstacles by name or by MoveIt object id (the shapes ``id/k`` of a composite)."""
+    robot (or objects attached to it) and obstacles by name or by MoveIt object id (the shapes ``id/k``
+    of a composite)."""
     links = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+    links |= {a.name for a in getattr(robot, "attached", ())}
     names = [ob.name or f"obstacle_{i}" for i, ob in enumerate(obstacles)]
     out = set()
     for entry in allowed or ():
@@ -125,18 +128,17 @@ def _allowed_set(robot, obstacles, allowed) -> set[tuple[str, str]]:
     return out
 
 
-def _pair_up(gm: pin.GeometryModel, robot_ids, obstacle_ids, model=None, allowed=frozenset()) -> tuple:
-    """Pair every robot geometry (first) with every obstacle (second), but those of a link allowed
-    to touch the obstacle: the pair indices of every obstacle, all of them, those of moving links
-    and those of fixed links."""
+def _pair_up(gm: pin.GeometryModel, robot_ids, obstacle_ids, owners=(), allowed=frozenset()) -> tuple:
+    """Pair every robot geometry (first) with every obstacle (second), but those of a link (``owners``: per
+    robot geometry, its link's or attached object's name) allowed to touch the obstacle: the pair indices of
+    every obstacle, all of them, those of moving links and those of fixed links."""
     pairs_by_obstacle: list[list[int]] = []
     moving_pairs: list[list[int]] = []
     static_pairs: list[list[int]] = []
     for oid in obstacle_ids:
         idx, mov, sta = [], [], []
         for gid in robot_ids:
-            link = model.frames[gm.geometryObjects[gid].parentFrame].name if allowed else None
-            if (link, gm.geometryObjects[oid].name) in allowed:
+            if allowed and (owners[gid], gm.geometryObjects[oid].name) in allowed:
                 continue
             k = len(gm.collisionPairs)
             gm.addCollisionPair(pin.CollisionPair(gid, oid))
@@ -239,6 +241,7 @@ class CollisionScene:
             "r_safe", "nthreads", "keep_meshes", "margin", "robot", "model", "data", "nq", "nv", "obstacles",
             "n_obstacles", "geom_model", "geom_data", "robot_geometry_ids", "obstacle_geometry_ids",
             "pairs_by_obstacle", "exact", "broad_phase", "path_checker", "kernels", "compiled", "allowed_collisions",
+            "geometry_owners",
         }
     )  # fmt: skip
 
@@ -274,8 +277,10 @@ class CollisionScene:
         allowed = _allowed_set(robot, obstacles, allowed_collisions)
         self.allowed_collisions = tuple(sorted(allowed))
         gm, robot_ids = _robot_geometry(robot, keep_meshes)
+        # What owns each robot geometry: its link, or an attached object (which allowed_collisions name apart).
+        self.geometry_owners = tuple(attached.geometry_owners(robot, robot.collision_model))
         obstacle_ids = _add_obstacles(gm, obstacles)
-        pairs, moving_pairs, static_pairs = _pair_up(gm, robot_ids, obstacle_ids, robot.model, allowed)
+        pairs, moving_pairs, static_pairs = _pair_up(gm, robot_ids, obstacle_ids, self.geometry_owners, allowed)
         self.robot_geometry_ids, self.obstacle_geometry_ids = tuple(robot_ids), tuple(obstacle_ids)
         self.pairs_by_obstacle = tuple(tuple(p) for p in pairs)
         self.geom_model = gm
@@ -293,8 +298,10 @@ class CollisionScene:
         )
         self.path_checker = PathChecker(self, robot, gm, robot_ids, self.r_safe)
         # The kernels take every (link, obstacle) pair; with allowed collisions the Coal path, which leaves
-        # those pairs out, answers the fitness too (so an allowed contact is never penalized).
-        self.compiled = CompiledPath.build(self) if self.kernels and not self.allowed_collisions else None
+        # those pairs out, answers the fitness too (so an allowed contact is never penalized). They stand
+        # aside for attached objects too: Coal checks them, as it checks every verdict.
+        plain = not self.allowed_collisions and not getattr(robot, "attached", ())
+        self.compiled = CompiledPath.build(self) if self.kernels and plain else None
 
     def __setattr__(self, name, value) -> None:
         if name in self._READ_ONLY and name in self.__dict__:

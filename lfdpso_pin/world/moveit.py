@@ -58,6 +58,8 @@ from .rviz_scene import _scene_text
 __all__ = [
     "load_planning_scene",
     "load_allowed_collisions",
+    "load_attached_objects",
+    "attach_scene_objects",
     "load_request",
     "MotionRequest",
     "QUATERNION_TOLERANCE",
@@ -289,9 +291,84 @@ def load_planning_scene(path, robot=None, start=None) -> list:
     content = _safe_yaml(text, what)
     objects, frames, to_base = _collision_objects(content, what, robot, start)
     base = path.resolve().parent
-    return [
-        o for oid, obj in _by_id(objects, what).items() for o in _yaml_object(obj, oid, frames, to_base, base, what)
-    ]
+    held = {oid for oid, _ in _attached_entries(content, what)}
+    chosen = _by_id(objects, what)
+    for oid in held & set(chosen):  # MoveIt attaches an object of the world by taking it out of the world
+        warnings.warn(f"{what}: object {oid!r} is attached to the robot; it leaves the world", stacklevel=2)
+        del chosen[oid]
+    return [o for oid, obj in chosen.items() for o in _yaml_object(obj, oid, frames, to_base, base, what)]
+
+
+_ATTACHED_KEYS = ("link_name", "object", "touch_links", "detach_posture", "weight")
+
+
+def _attached_entries(content, what: str) -> list[tuple[str, dict]]:
+    """The ``robot_state.attached_collision_objects`` of a PlanningScene, by object id, checked."""
+    if not isinstance(content, dict) or not isinstance(content.get("robot_state"), dict):
+        return []
+    state = content["robot_state"]
+    out = {}
+    for k, entry in enumerate(_list(state.get("attached_collision_objects"), f"{what}: attached_collision_objects")):
+        where = f"{what}: attached_collision_objects[{k}]"
+        entry = _mapping(entry, where, _ATTACHED_KEYS)
+        obj = _mapping(entry.get("object"), f"{where}.object")
+        oid = str(obj.get("id", "")) or f"attached_{k}"
+        if oid in out:
+            warnings.warn(f"{what}: attached object {oid!r} is given twice; the later one is kept", stacklevel=3)
+        out[oid] = entry
+    return list(out.items())
+
+
+def load_attached_objects(path, robot, start=None) -> list[tuple[str, list, tuple[str, ...]]]:
+    """The attached objects of a MoveIt planning scene (``robot_state.attached_collision_objects``).
+
+    Each is ``(link, obstacles, touch_links)``: the link it is attached to (``link_name``), its shapes as
+    obstacles in the robot's base frame with the robot at ``start`` (``robot.q_ref`` by default; named as
+    world objects are, ``id`` or ``id/k``), and the links it may touch. The object's pose is in its
+    ``header.frame_id``: the link's frame when the frame is empty or the link, else any frame the scene
+    resolves (MoveIt expresses it in the link's frame at the scene's state). :func:`attach_scene_objects`
+    attaches them. Other scene files (``.scene``, lists of objects) hold none: an empty list.
+
+    Raises
+    ------
+    LfdPsoError
+        One line, as :func:`load_planning_scene`: an unknown key, an unknown link, an object with no shapes.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        return []
+    text, what = _read_text(path, "scene")
+    content = _safe_yaml(text, what)
+    entries = _attached_entries(content, what)
+    if not entries:
+        return []
+    _, frames, to_base = _collision_objects(content, what, robot, start)
+    links = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+    out = []
+    for oid, entry in entries:
+        where = f"{what}: attached object {oid!r}"
+        link = str(entry.get("link_name", ""))
+        if link not in links:
+            raise LfdPsoError(f"{where}: link_name {link!r} is not a link of {robot.name!r}")
+        touch = tuple(str(t) for t in _list(entry.get("touch_links"), f"{where}.touch_links"))
+        obj = dict(entry["object"])
+        header = dict(_mapping(obj.get("header"), f"{where} header", _HEADER_KEYS))
+        header["frame_id"] = str(header.get("frame_id", "")).lstrip("/") or link
+        obj["header"] = header
+        shapes = _yaml_object(obj, oid, frames, to_base, path.resolve().parent, what)
+        out.append((link, shapes, touch))
+    return out
+
+
+def attach_scene_objects(path, robot, start=None):
+    """``robot`` with the attached objects of a MoveIt scene file attached (:meth:`Robot.attach`, every shape of
+    an object with its touch links), placed where the scene puts them with the robot at ``start``; ``robot``
+    itself when the file has none."""
+    q = robot.q_ref if start is None else robot.check_q(start, "start")
+    for link, shapes, touch in load_attached_objects(path, robot, start):
+        for ob in shapes:
+            robot = robot.attach(link, ob, touch_links=touch, q=q)
+    return robot
 
 
 _ACM_KEYS = ("entry_names", "entry_values", "default_entry_names", "default_entry_values")
@@ -331,6 +408,10 @@ def load_allowed_collisions(path, robot, obstacles) -> list[tuple[str, str]]:
     if len(rows) != len(names):
         raise LfdPsoError(f"{where}: {len(names)} entry_names but {len(rows)} rows of entry_values")
     links = {f.name for f in robot.model.frames if f.type == pin.FrameType.BODY}
+    # An attached object's entries are its own (MoveIt names the attached body by its id), one per shape.
+    held: dict[str, list[str]] = {}
+    for a in robot.attached:
+        held.setdefault(a.name.split("/")[0], []).append(a.name)
     ids = {(o.name or "").split("/")[0] for o in obstacles} - {""}
     pairs = set()
     for i, row in enumerate(rows):
@@ -343,10 +424,9 @@ def load_allowed_collisions(path, robot, obstacles) -> list[tuple[str, str]]:
             if not isinstance(v, bool):
                 raise LfdPsoError(f"{where}.entry_values[{i}][{j}] must be true or false, got {_shown(v)}")
             a, b = names[i], names[j]
-            if v and a in links and b in ids:
-                pairs.add((a, b))
-            elif v and b in links and a in ids:
-                pairs.add((b, a))
+            for x, y in ((a, b), (b, a)):
+                if v and y in ids and (x in links or x in held):
+                    pairs.update((n, y) for n in held.get(x, [x]))
     defaults = [str(n) for n in _list(acm.get("default_entry_names"), f"{where}.default_entry_names")]
     values = _list(acm.get("default_entry_values"), f"{where}.default_entry_values")
     if len(values) != len(defaults):
@@ -354,8 +434,8 @@ def load_allowed_collisions(path, robot, obstacles) -> list[tuple[str, str]]:
     for name, v in zip(defaults, values):
         if not isinstance(v, bool):
             raise LfdPsoError(f"{where}.default_entry_values must be true or false, got {_shown(v)}")
-        if v and name in links:
-            pairs.update((name, o) for o in ids)
+        if v and (name in links or name in held):
+            pairs.update((n, o) for n in held.get(name, [name]) for o in ids)
         elif v and name in ids:
-            pairs.update((link, name) for link in links)
+            pairs.update((link, name) for link in links | {n for ns in held.values() for n in ns})
     return sorted(pairs)

@@ -32,6 +32,7 @@ import pinocchio as pin
 from .._base.thread_data import ThreadData
 from .._base.validation import as_array
 from ..errors import RobotLoadError
+from . import attached
 from .ik import DampedLeastSquaresIK, IKSolver, PoseTarget  # noqa: F401 (PoseTarget re-exported)
 from .joints import JointMap
 from .limits import KinematicLimits, preset_limits
@@ -227,6 +228,17 @@ class Robot:
         """The SRDF whose disabled pairs the self-collision check removes (read-only), or None: then pairs in
         contact at ``q_ref`` are disabled (:mod:`lfdpso_pin.world.self_collision`)."""
         return self._srdf
+
+    @property
+    def attached(self) -> tuple:
+        """The objects attached to links (:class:`~lfdpso_pin.world.attached.AttachedObject`, immutable), in order."""
+        return getattr(self, "_attached", ())
+
+    def attach(self, link: str, obstacle, *, touch_links=(), q=None) -> Robot:
+        """A new robot with ``obstacle`` attached to ``link``, exempt against ``touch_links``; this one is
+        unchanged (:func:`lfdpso_pin.world.attached.attach`: the object in the link's frame, or in the base
+        frame at configuration ``q``)."""
+        return attached.attach(self, link, obstacle, touch_links=touch_links, q=q)
 
     @property
     def locked_joints(self) -> dict[str, float]:

@@ -7,6 +7,9 @@ Every pair of the robot's enabled collision geometries, minus
 * adjacent links, on a parent and a child joint (a joint's two links meet at the joint);
 * with an SRDF (a preset's, ``Robot.from_urdf(..., srdf=)``, CLI ``--srdf``): its ``disable_collisions``
   pairs, removed by Pinocchio's own ``pin.removeCollisionPairs``;
+* for an object attached to a link (:mod:`lfdpso_pin.world.attached`): none of the rules above, but its
+  own link and its touch links (MoveIt's attached bodies); it is checked against every other link, the
+  adjacent ones too, and never disabled at ``q_ref``;
 * without one: the pairs of a user's own ``GeometryModel`` when it lists collision pairs; otherwise all
   pairs, minus those in contact at the robot's reference configuration ``q_ref`` (named in
   ``disabled_at_reference`` and in the plan's report).
@@ -27,6 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import LfdPsoError
+from . import attached
 from .broad_phase import _no_warm_start
 
 __all__ = ["SelfPairs", "self_pairs", "PAIR_SOURCES"]
@@ -61,26 +65,39 @@ def self_pairs(robot, srdf=None) -> SelfPairs:
     srdf = srdf if srdf is not None else getattr(robot, "srdf", None)
     srdf = None if srdf is None else str(srdf)
     gm, parts = _own_geometry(robot.collision_model)
+    held = attached.attached_geometries(robot)  # by the user's geometry index
+    # An attached object's own part (never fused: fusing takes cylinders and spheres of one link).
+    objects = {a: held[parts[a][0]] for a in range(len(parts)) if parts[a][0] in held}
     wanted = _wanted_pairs(model, robot.collision_model, srdf)
     source = "srdf" if srdf else ("collision model" if wanted is not None else "reference configuration")
     joint = [go.parentJoint for go in gm.geometryObjects]
+    frame_link = [model.frames[go.parentFrame].name for go in gm.geometryObjects]
     parents = model.parents
     for a in range(len(parts)):
         for b in range(a + 1, len(parts)):
             ja, jb = joint[a], joint[b]
+            if a in objects or b in objects:
+                if ja != jb and _attached_pair(objects, frame_link, a, b):
+                    gm.addCollisionPair(pin.CollisionPair(a, b))
+                continue  # on one joint: a constant distance, refused by attach() when in contact
             if ja == jb or parents[ja] == jb or parents[jb] == ja:
                 continue  # one rigid body, or adjacent links
             if wanted is None or any((min(i, j), max(i, j)) in wanted for i in parts[a] for j in parts[b]):
                 gm.addCollisionPair(pin.CollisionPair(a, b))
-    link = [model.frames[go.parentFrame].name for go in gm.geometryObjects]
+    link = [objects[k].name if k in objects else frame_link[k] for k in range(len(parts))]
     disabled = []
     if source == "reference configuration" and len(gm.collisionPairs):
         gd = gm.createData()
         _no_warm_start(gd)
         pin.computeCollisions(model, model.createData(), gm, gd, robot.configuration(robot.q_ref), False)
-        # Indices, not the pair objects: those are views into the vector that a removal shifts.
+        # Indices, not the pair objects: those are views into the vector that a removal shifts. An attached
+        # object's pairs stay: it touches what it may touch by its touch links, as in MoveIt, never by q_ref.
         hits = zip(gm.collisionPairs, gd.collisionResults)
-        touching = [(cp.first, cp.second) for cp, r in hits if r.isCollision()]
+        touching = [
+            (cp.first, cp.second)
+            for cp, r in hits
+            if r.isCollision() and cp.first not in objects and cp.second not in objects
+        ]
         for a, b in touching:
             gm.removeCollisionPair(pin.CollisionPair(a, b))
         disabled = sorted({_ordered(link[a], link[b]) for a, b in touching})
@@ -93,6 +110,12 @@ def self_pairs(robot, srdf=None) -> SelfPairs:
         srdf=srdf,
         disabled_at_reference=disabled,
     )
+
+
+def _attached_pair(objects: dict, frame_link: list, a: int, b: int) -> bool:
+    """Whether the pair (a, b) with an attached object is checked: not when the other is its link or a touch
+    link (of either, for two attached objects)."""
+    return not any(x in objects and frame_link[y] in objects[x].exempt for x, y in ((a, b), (b, a)))
 
 
 def _wanted_pairs(model, cmodel, srdf) -> set | None:

@@ -1,0 +1,229 @@
+"""Attached objects (issue #31, item 3): ``Robot.attach`` and MoveIt's ``attached_collision_objects``.
+
+References, built here and never through the library's checks: Pinocchio's FK of the link (a fresh Data)
+times the object's offset, and Coal's distances between the box placed there and the world's shapes or the
+robot's own link geometries (placed by ``pin.updateGeometryPlacements`` on the user's collision model).
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from lfdpso_pin import Box, LfdPsoError, Sphere, load_robot
+from lfdpso_pin.collision import CollisionScene
+from lfdpso_pin.moveit import attach_scene_objects, load_allowed_collisions, load_planning_scene
+from lfdpso_pin.world.self_collision import SelfCollision
+
+FINGERS = ("panda_leftfinger", "panda_rightfinger")
+HALF = np.array([0.02, 0.02, 0.04])
+OFFSET = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, 0.3), np.array([0.0, 0.0, 0.12]))  # the box in panda_hand
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def held(panda):
+    return panda.attach("panda_hand", _box(), touch_links=FINGERS)
+
+
+def _box(name="box", M=OFFSET):
+    return Box(M.translation, HALF, M.rotation, name=name)
+
+
+def _link_pose(robot, q, link="panda_hand") -> pin.SE3:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.configuration(q))
+    return pin.SE3(data.oMf[robot.model.getFrameId(link, pin.FrameType.BODY)])
+
+
+def _tf(M: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(M.rotation, M.translation)
+
+
+def _coal_d(g1, M1, g2, M2) -> float:
+    return coal.distance(g1, _tf(M1), g2, _tf(M2), coal.DistanceRequest(), coal.DistanceResult())
+
+
+def _samples(robot, n, seed=0):
+    return np.random.default_rng(seed).uniform(robot.lower, robot.upper, (n, robot.nv))
+
+
+def test_attach_returns_a_new_robot_and_leaves_the_old_one(panda, held):
+    assert panda.attached == () and held.attached[0].name == "box" and held.attached[0].link == "panda_hand"
+    n = len(panda.collision_model.geometryObjects)
+    assert len(held.collision_model.geometryObjects) == n + 1
+    assert len(held.visual_model.geometryObjects) == len(panda.visual_model.geometryObjects) + 1
+    assert held.model is panda.model and held.ik_solver is panda.ik_solver and held.limits is panda.limits
+    np.testing.assert_allclose(held.attached[0].placement, OFFSET.homogeneous, atol=1e-15)
+    with pytest.raises(ValueError):
+        held.attached[0].placement[0, 0] = 2.0  # the record is read-only
+
+
+def test_the_object_moves_with_its_link(panda, held):
+    Q = _samples(panda, 6)
+    for q in Q:
+        ref = _link_pose(panda, q) * OFFSET  # FK of the link times the offset
+        for model in (held.collision_model, held.visual_model):  # what the checks copy, and what the viewer draws
+            k = [g.name for g in model.geometryObjects].index("box")
+            gd = pin.GeometryData(model)
+            pin.updateGeometryPlacements(panda.model, panda.model.createData(), model, gd, held.configuration(q))
+            np.testing.assert_allclose(gd.oMg[k].homogeneous, ref.homogeneous, atol=1e-12)
+
+
+def test_the_object_is_checked_against_the_world(panda, held):
+    """A sphere beside the box, 2 cm from its face: the arm with the box is 2 cm away (Coal's box-sphere distance
+    at FK x offset), the arm without it farther; with the box pushed into the sphere, a collision."""
+    Q = _samples(panda, 5, seed=1)
+    for q in Q:
+        M = _link_pose(panda, q) * OFFSET
+        ball = Sphere(M.act(np.array([HALF[0] + 0.02 + 0.01, 0.0, 0.0])), 0.01, name="ball")
+        d_box = _coal_d(coal.Box(*(2 * HALF)), M, coal.Sphere(0.01), pin.SE3(np.eye(3), np.asarray(ball.center)))
+        assert d_box == pytest.approx(0.02, abs=1e-9)
+        d_arm = CollisionScene(panda, [ball]).distances(q[None])[0, 0]
+        got = CollisionScene(held, [ball]).distances(q[None])[0, 0]
+        assert got == pytest.approx(min(d_arm, d_box), abs=1e-9)
+        inside = Sphere(M.translation, 0.01, name="ball")
+        assert CollisionScene(held, [inside]).in_collision(q[None])[0]
+        assert CollisionScene(held, [inside]).check_path(np.stack([q, q]))["collision_free"] is False
+
+
+def test_allowed_collisions_name_the_object_apart_from_its_link(panda, held):
+    q = panda.q_ref
+    M = _link_pose(panda, q) * OFFSET
+    ball = Sphere(M.act(np.array([0.0, 0.0, 0.03])), 0.008, name="ball")  # inside the box, beyond the fingers
+    assert CollisionScene(held, [ball], allowed_collisions=[("panda_hand", "ball")]).in_collision(q[None])[0]
+    free = CollisionScene(held, [ball], allowed_collisions=[("box", "ball")])
+    assert not free.in_collision(q[None])[0]
+    assert free.distances(q[None])[0, 0] == pytest.approx(CollisionScene(panda, [ball]).distances(q[None])[0, 0])
+    assert CollisionScene(held, [ball]).compiled is None  # the kernels stand aside: Coal checks the object
+
+
+def _box_to_links(panda, q, exempt) -> float:
+    """Coal's distance from the box (FK x offset) to every link geometry not exempt and not on its joint."""
+    cm = panda.collision_model
+    gd = pin.GeometryData(cm)
+    pin.updateGeometryPlacements(panda.model, panda.model.createData(), cm, gd, panda.configuration(q))
+    M = _link_pose(panda, q) * OFFSET
+    hand_joint = panda.model.frames[panda.model.getFrameId("panda_hand")].parentJoint
+    out = np.inf
+    for i, go in enumerate(cm.geometryObjects):
+        link = panda.model.frames[go.parentFrame].name
+        if go.disableCollision or link in exempt or go.parentJoint == hand_joint:
+            continue
+        out = min(out, _coal_d(coal.Box(*(2 * HALF)), M, go.geometry, gd.oMg[i]))
+    return out
+
+
+def test_the_object_is_checked_against_the_other_links_not_its_touch_links(panda, held):
+    sc, plain = SelfCollision(held), SelfCollision(panda)
+    with_box = {a if b == "box" else b for a, b in sc.pair_links if "box" in (a, b)}
+    assert with_box == {f"panda_link{i}" for i in range(7)}  # link7 is on the hand's joint: constant, refused below
+    # The box overlaps both fingers at every configuration: exempt, so q_ref is clear.
+    assert not sc.in_collision(held.q_ref[None])[0]
+    Q = _samples(panda, 400, seed=2)
+    ref = np.array([_box_to_links(panda, q, {"panda_hand", *FINGERS}) for q in Q])
+    hit = ref < 0
+    assert hit.any() and (~hit).any()  # both kinds of configuration are tested
+    expected = plain.in_collision(Q) | hit
+    assert np.array_equal(sc.in_collision(Q), expected)
+    # The box's pairs share body pairs with the hand's: the smallest self-distance is the arm's or the box's.
+    np.testing.assert_allclose(sc.clearance(Q), np.minimum(plain.clearance(Q), ref), atol=1e-6)
+
+
+def test_refusals(panda, held):
+    with pytest.raises(LfdPsoError, match="touches link 'panda_leftfinger'.*add 'panda_leftfinger' to touch_links"):
+        panda.attach("panda_hand", _box())
+    with pytest.raises(LfdPsoError, match="'panda_palm' is not a link of"):
+        panda.attach("panda_palm", _box())
+    with pytest.raises(LfdPsoError, match="touch_links 'finger' is not a link"):
+        panda.attach("panda_hand", _box(), touch_links=["finger"])
+    with pytest.raises(LfdPsoError, match="already has a geometry named 'box'"):
+        held.attach("panda_hand", _box(), touch_links=FINGERS)
+    import copy
+
+    stale = copy.copy(held)
+    stale.collision_model = panda.collision_model  # replaced after the attach: never checked without its object
+    with pytest.raises(LfdPsoError, match="no longer holds the attached object 'box'"):
+        CollisionScene(stale, [])
+
+
+def test_attach_at_a_configuration_places_it_in_the_base_frame(panda):
+    q = _samples(panda, 1, seed=3)[0]
+    world = _link_pose(panda, q) * OFFSET
+    robot = panda.attach("panda_hand", _box(M=world), touch_links=FINGERS, q=q)
+    np.testing.assert_allclose(robot.attached[0].placement, OFFSET.homogeneous, atol=1e-12)
+
+
+SCENE = """
+robot_state:
+  attached_collision_objects:
+    - link_name: panda_hand
+      touch_links: [panda_leftfinger, panda_rightfinger]
+      object:
+        id: box
+        header: {{frame_id: {frame}}}
+        primitives: [{{type: box, dimensions: [0.04, 0.04, 0.08]}}]
+        primitive_poses: [{{position: {p}, orientation: {o}}}]
+allowed_collision_matrix:
+  entry_names: [panda_link0, table, box]
+  entry_values: [[false, true, false], [true, false, {box_table}], [false, {box_table}, false]]
+world:
+  collision_objects:
+    - id: table
+      primitives: [{{type: box, dimensions: [1.5, 1.6, 0.1]}}]
+      primitive_poses: [{{position: [0.25, 0, -0.047], orientation: [0, 0, 0, 1]}}]
+    - id: box
+      primitives: [{{type: sphere, dimensions: [0.05]}}]
+      primitive_poses: [{{position: [0.6, 0, 0.6], orientation: [0, 0, 0, 1]}}]
+"""
+
+
+def _scene(tmp_path, frame="panda_hand", M=OFFSET, box_table="false", name="scene.yaml"):
+    quat = pin.Quaternion(M.rotation)
+    o = [float(quat.x), float(quat.y), float(quat.z), float(quat.w)]
+    text = SCENE.format(frame=frame, p=[float(x) for x in M.translation], o=o, box_table=box_table)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_the_scene_files_attached_objects_are_read(tmp_path, panda):
+    path = _scene(tmp_path)
+    with pytest.warns(UserWarning, match="'box' is attached to the robot; it leaves the world"):
+        obstacles = load_planning_scene(path, robot=panda)
+    assert [o.name for o in obstacles] == ["table"]  # the world's object of the attached id is taken out
+    robot = attach_scene_objects(path, panda)
+    (obj,) = robot.attached
+    assert (obj.name, obj.link, obj.touch_links) == ("box", "panda_hand", FINGERS)
+    np.testing.assert_allclose(obj.placement, OFFSET.homogeneous, atol=1e-9)
+    np.testing.assert_allclose(obj.obstacle.half_extents, HALF, atol=1e-15)
+    # In the world frame at the start: the same offset in the link.
+    start = _samples(panda, 1, seed=4)[0]
+    world = _scene(tmp_path, frame="world", M=_link_pose(panda, start) * OFFSET, name="world.yaml")
+    robot = attach_scene_objects(world, panda, start)
+    np.testing.assert_allclose(robot.attached[0].placement, OFFSET.homogeneous, atol=1e-9)
+    # The matrix: base-table allowed; box-table only when the matrix says so.
+    assert load_allowed_collisions(path, robot, obstacles) == [("panda_link0", "table")]
+    allowing = _scene(tmp_path, box_table="true", name="allow.yaml")
+    assert load_allowed_collisions(allowing, robot, obstacles) == [("box", "table"), ("panda_link0", "table")]
+
+
+def test_the_scene_files_attached_objects_are_checked(tmp_path, panda):
+    path = _scene(tmp_path)
+    text = path.read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("touch_links:", "touch_link:"))
+    with pytest.raises(LfdPsoError, match="attached_collision_objects\\[0\\]: unknown key 'touch_link'"):
+        attach_scene_objects(bad, panda)
+    bad.write_text(text.replace("link_name: panda_hand", "link_name: gripper"))
+    with pytest.raises(LfdPsoError, match="link_name 'gripper' is not a link of"):
+        attach_scene_objects(bad, panda)
+    bad.write_text(text.replace("primitives: [{type: box, dimensions: [0.04, 0.04, 0.08]}]", "primitives: []"))
+    with pytest.raises(LfdPsoError, match="object 'box': 0 primitives but 1 primitive_poses"):
+        attach_scene_objects(bad, panda)
