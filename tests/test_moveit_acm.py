@@ -106,3 +106,23 @@ def test_the_planner_takes_allowed_collisions(arm, mpg):
     assert plan.success
     with pytest.raises(LfdPsoError, match="no obstacle named 'table'"):
         LfdPsoPlanner(arm, mpg, [mount], space="joint", allowed_collisions=[("link1", "table")])
+
+
+def test_a_start_in_contact_beside_an_allowed_pair_names_its_link(arm, mpg):
+    """The allowed pair leaves the obstacle's pairs: the start check used to fail on their count (a ValueError
+    from pair_distances' reshape) instead of naming the link in contact."""
+    from lfdpso_pin import LfdPsoPlanner
+
+    full = CollisionScene(arm, [Box.from_size([0, 0, 0], [0.2, 0.2, 0.2], name="block")])
+    d = full.pair_distances(arm.q_ref)[0]
+    names = [arm.model.frames[full.geom_model.geometryObjects[g].parentFrame].name for g in full.robot_geometry_ids]
+    inside = [n for n, x in zip(names, d) if x < 0]
+    assert "link1" in inside and len(inside) >= 2
+    other = next(n for n in inside if n != "link1")
+    allowed = CollisionScene(arm, full.obstacles, allowed_collisions=[("link1", "block")])
+    got = allowed.pair_distances(arm.q_ref)[0]
+    assert np.isinf(got[names.index("link1")]) and got[names.index(other)] == d[names.index(other)]
+    with pytest.raises(LfdPsoError, match=f"start configuration puts link '{other}' within R_safe of obstacle 'block'"):
+        LfdPsoPlanner(arm, mpg, full.obstacles, space="joint", allowed_collisions=[("link1", "block")]).plan(
+            [0.12, -0.04, 0.04]
+        )

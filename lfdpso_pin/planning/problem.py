@@ -236,8 +236,7 @@ class ProblemBuilder:
         if d[k] >= self.r_safe:
             return
         pairs = self.scene.pair_distances(start)[k]
-        gm = self.scene.geom_model
-        first = gm.collisionPairs[self.scene.pairs_by_obstacle[k][int(np.argmin(pairs))]].first
+        first = self.scene.robot_geometry_ids[int(np.argmin(pairs))]
         link = self.scene.geometry_owners[first]  # a link, or an object attached to one
         ob = self.scene.obstacles[k]
         oid = (ob.name or "").split("/")[0]

@@ -406,14 +406,19 @@ class CollisionScene:
     def pair_distances(self, q) -> np.ndarray:
         """Signed distance of every (robot geometry, obstacle) pair for one configuration, (O, G).
 
+        Column ``j`` is the geometry ``robot_geometry_ids[j]``; a pair allowed to touch (left out) reads ``+inf``.
         For diagnostics (which link is closest); slow path.
         """
         q = self._as_batch(as_array(q, "q", (None,)), "q")[0][0]
         pin.computeDistances(self.model, self.data, self.geom_model, self.geom_data, q)
-        res = self.geom_data.distanceResults
-        return np.array([[res[k].min_distance for k in idx] for idx in self.pairs_by_obstacle]).reshape(
-            self.n_obstacles, len(self.robot_geometry_ids)
-        )
+        res, pairs = self.geom_data.distanceResults, self.geom_model.collisionPairs
+        column = {gid: j for j, gid in enumerate(self.robot_geometry_ids)}
+        # Column j is robot geometry robot_geometry_ids[j]; a pair left out (allowed to touch) reads +inf.
+        out = np.full((self.n_obstacles, len(self.robot_geometry_ids)), np.inf)
+        for o, idx in enumerate(self.pairs_by_obstacle):
+            for k in idx:
+                out[o, column[pairs[k].first]] = res[k].min_distance
+        return out
 
     @_locked
     def penetration(self, Q) -> np.ndarray:
