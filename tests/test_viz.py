@@ -875,3 +875,28 @@ def test_a_mesh_robot_page_grows_with_frames_not_with_meshes(tmp_path):
         sizes[n] = len(html)
     # Three times the frames: a few per cent more page, not three times the meshes.
     assert sizes[150] < 1.1 * sizes[50], sizes
+
+
+def test_an_attached_object_is_drawn_moving_with_its_link(paper, servers, tmp_path):
+    """A box attached to the paper arm's link3 is a node of the robot, whose animation puts it where
+    Pinocchio's FK of the link times the box's offset puts it, in every frame."""
+    import pinocchio as pin
+
+    from lfdpso_pin import Box
+
+    offset = pin.SE3(pin.rpy.rpyToMatrix(0.2, 0.0, 0.0), np.array([0.01, 0.0, 0.02]))
+    held = paper.attach("link3", Box(offset.translation, [0.01, 0.01, 0.005], offset.rotation, name="box"))
+    plan = make_plan(held)
+    cmds = decode_commands(viz.plan_to_html(plan, held, tmp_path / "p.html").read_text("utf-8"))
+    assert f"{ROOT}/robot/visuals/box" in objects(cmds)
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    clip = {a["path"]: a["clip"] for a in anim["animations"]}[f"{ROOT}/robot/visuals/box"]
+    keys = {t["name"]: t for t in clip["tracks"]}[".position"]["keys"]
+    got = np.array([k["value"] for k in keys])
+    data = paper.model.createData()
+    fid = paper.model.getFrameId("link3", pin.FrameType.BODY)
+    ref = []
+    for q in plan.q:
+        pin.framesForwardKinematics(paper.model, data, paper.configuration(q))
+        ref.append((data.oMf[fid] * offset).translation)
+    np.testing.assert_allclose(got, np.array(ref), atol=1e-9)
