@@ -11,7 +11,9 @@ folder. Reported:
   scene by R_safe = 1 mm, for the Panda's collision meshes (convex hulls) and for its primitive
   model; the rest are counted;
 * the distance cost per configuration (every link against every object of the scene, exact Coal
-  distances, ``CollisionScene.distances``) of both collision models, at random configurations.
+  distances, ``CollisionScene.distances``) of both collision models, at random configurations;
+* a Panda on a table with its allowed-collision matrix, holding a box (``attached_collision_objects``):
+  plans checked by Pinocchio FK and Coal built in the benchmark (``bench_grasped.py``).
 
 Usage::
 
@@ -148,10 +150,15 @@ def main() -> int:
             f"{np.median([c for c, _ in cost['mesh']]) / np.median([c for c, _ in cost['primitive']]):.2f} "
             "(medians over scenes, 50 uniform configurations each).\n",
         ]
+    import bench_grasped
+
+    grasped_parts, grasped_targets = bench_grasped.run()
+    parts += grasped_parts
     targets = [
         Target("scenes whose objects differ from their file", mismatches, 0, "<=", spec="d"),
         Target("median load time per scene (CPU)", 1e3 * float(np.median(times)), 20.0, "<=", "ms"),
         Target("problems clear at start and goal (meshes, fingers open)", 100 * total["mesh"] / n, 95.0, ">=", "%"),
+        *grasped_targets,
     ]
 
     return finish(parts, targets, t0, args.out, "bench_moveit")
