@@ -333,3 +333,33 @@ def test_the_reactive_checks_see_the_object(panda, held):
     for robot, hit in ((held, True), (panda, False)):
         scene = MovingScene(robot, [ball])
         assert scene.hits(scene.configurations(q[None], C), 0.0)[0] == hit
+
+
+def test_the_cli_attaches_the_scene_files_objects(tmp_path, capsys):
+    """``plan --scene`` with an attached box: the box, where FK of its link times its offset puts it at the start,
+    is inside a probe; the start is refused naming the box, and ``--allow box:probe`` lets it touch."""
+    from lfdpso_pin.cli import main
+
+    arm = load_robot("paper-arm")
+    probe = (_link_pose(arm, arm.q_ref, "end_effector") * pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.03]))).translation
+    scene = tmp_path / "held.yaml"
+    attached = (
+        "robot_state:\n  attached_collision_objects:\n    - link_name: end_effector\n      object:\n        id: box\n"
+        "        primitives: [{type: box, dimensions: [0.01, 0.01, 0.01]}]\n"
+        "        primitive_poses: [{position: [0, 0, 0.03], orientation: [0, 0, 0, 1]}]\n"
+    )
+    world = (
+        "world:\n  collision_objects:\n    - id: probe\n      primitives: [{type: sphere, dimensions: [0.004]}]\n"
+        f"      primitive_poses: [{{position: {[float(x) for x in probe]}, orientation: [0, 0, 0, 1]}}]\n"
+    )
+    args = ["plan", "--space", "joint", "--query", "0.12", "-0.04", "0.04", "--no-progress"]
+    args += ["--out", str(tmp_path / "p.npz"), "--particles", "4", "--iterations", "2", "--scene", str(scene)]
+    scene.write_text(attached + world)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "the start configuration puts attached object 'box' within R_safe of obstacle 'probe'" in err
+    assert "--allow box:probe" in err
+    assert main([*args, "--allow", "box:probe"]) != 2
+    capsys.readouterr()
+    scene.write_text(world)  # the bare arm is clear of the probe
+    assert main(args) != 2

@@ -246,8 +246,9 @@ class ProblemBuilder:
             if oid
             else ""
         )
+        what = "attached object" if link in {a.name for a in getattr(self.robot, "attached", ())} else "link"
         raise InfeasibleError(
-            f"infeasible request: the start configuration puts link {link!r} within R_safe of "
+            f"infeasible request: the start configuration puts {what} {link!r} within R_safe of "
             f"{describe_obstacle(ob, k)} (signed distance {d[k]:.4g} m){hint}"
         )
 
