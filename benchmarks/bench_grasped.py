@@ -1,12 +1,12 @@
 """A Panda on a table with its allowed-collision matrix, holding a box: plans checked independently.
 
-The MoveIt scene (written here as a PlanningScene YAML) holds a table whose top is 3 mm above the robot's
-base (``panda_link0`` inside it, allowed by the scene's ``allowed_collision_matrix``), a cup, and a box of
-4 x 4 x 8 cm attached to ``panda_hand`` (``robot_state.attached_collision_objects``, touch links the two
-fingers). It is read as a MoveIt user's file is: ``load_scene``, ``moveit.attach_scene_objects``,
-``moveit.load_allowed_collisions``. Three position goals over the table: the learned motion to the first
-sweeps the box through the cup; at the last the hand is 5 cm over the table, where a hand pointing down
-would put the box 1.4 cm into it.
+The MoveIt scene (``benchmarks/data/moveit/grasped_table.yaml``, a PlanningScene YAML) holds a table whose
+top is 3 mm above the robot's base (``panda_link0`` inside it, allowed by the scene's
+``allowed_collision_matrix``), a cup, and a box of 4 x 4 x 8 cm attached to ``panda_hand``
+(``robot_state.attached_collision_objects``, touch links the two fingers). It is read as a MoveIt user's file
+is: ``load_scene``, ``moveit.attach_scene_objects``, ``moveit.load_allowed_collisions``. Three position goals
+over the table: the learned motion to the first sweeps the box through the cup; at the last the hand is 5 cm
+over the table, where a hand pointing down would put the box 1.4 cm into it.
 
 Each plan is judged by a check of its own, built here from Pinocchio's FK and Coal (never the library's
 checker): every collision geometry of the robot (meshes as convex hulls) against the world (the base-table
@@ -21,10 +21,8 @@ Usage (called by bench_moveit.py; or alone)::
 
 from __future__ import annotations
 
-import tempfile
 import time
 import warnings
-from pathlib import Path
 
 import coal
 import harness as C  # noqa: I001 (sets BLAS threads first)
@@ -34,30 +32,7 @@ import pinocchio as pin
 from lfdpso_pin import MPG, LfdPsoPlanner, load_robot, load_scene, make_demonstrations  # noqa: E402
 from lfdpso_pin.moveit import attach_scene_objects, load_allowed_collisions  # noqa: E402
 
-SCENE = """
-robot_state:
-  attached_collision_objects:
-    - link_name: panda_hand
-      touch_links: [panda_leftfinger, panda_rightfinger]
-      object:
-        id: box
-        header: {frame_id: panda_hand}
-        primitives: [{type: box, dimensions: [0.04, 0.04, 0.08]}]
-        primitive_poses: [{position: [0, 0, 0.12], orientation: [0, 0, 0, 1]}]
-allowed_collision_matrix:
-  entry_names: [panda_link0, table]
-  entry_values: [[false, true], [true, false]]
-world:
-  collision_objects:
-    - id: table
-      header: {frame_id: world}
-      primitives: [{type: box, dimensions: [1.5, 1.6, 0.1]}]
-      primitive_poses: [{position: [0.25, 0, -0.047], orientation: [0, 0, 0, 1]}]
-    - id: cup
-      header: {frame_id: world}
-      primitives: [{type: sphere, dimensions: [0.035]}]
-      primitive_poses: [{position: [0.431, 0.066, 0.283], orientation: [0, 0, 0, 1]}]
-"""
+SCENE = C.ROOT / "benchmarks" / "data" / "moveit" / "grasped_table.yaml"
 GOALS = ([0.5, 0.15, 0.2], [0.5, 0.15, 0.07], [0.5, 0.15, 0.05])
 KEYS = ("arm", "box_world", "box_table", "box_links")
 
@@ -109,13 +84,10 @@ def independent_check(robot, Q, world, box_half, offset, exempt_links, substeps:
 
 def run() -> tuple[list[str], list]:
     """The report's parts and targets."""
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "table.yaml"
-        path.write_text(SCENE)
-        bare = load_robot("panda", collision="mesh")
-        world = load_scene(path, robot=bare)
-        robot = attach_scene_objects(path, bare)
-        allowed = load_allowed_collisions(path, robot, world)
+    bare = load_robot("panda", collision="mesh")
+    world = load_scene(SCENE, robot=bare)
+    robot = attach_scene_objects(SCENE, bare)
+    allowed = load_allowed_collisions(SCENE, robot, world)
     (box,) = robot.attached
     offset = pin.SE3(box.placement)
     # On the links of the hand's joint (one rigid body with the box) only the fingers may touch it; the rest

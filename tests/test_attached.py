@@ -7,6 +7,9 @@ robot's own link geometries (placed by ``pin.updateGeometryPlacements`` on the u
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -232,92 +235,47 @@ def test_the_scene_files_attached_objects_are_checked(tmp_path, panda):
 
 
 # ---------------------------------------------------------------------------- the grasped box over a table
-TABLE_SCENE = """
-robot_state:
-  attached_collision_objects:
-    - link_name: panda_hand
-      touch_links: [panda_leftfinger, panda_rightfinger]
-      object:
-        id: box
-        header: {frame_id: panda_hand}
-        primitives: [{type: box, dimensions: [0.04, 0.04, 0.08]}]
-        primitive_poses: [{position: [0, 0, 0.12], orientation: [0, 0, 0, 1]}]
-allowed_collision_matrix:
-  entry_names: [panda_link0, table]
-  entry_values: [[false, true], [true, false]]
-world:
-  collision_objects:
-    - id: table
-      header: {frame_id: world}
-      primitives: [{type: box, dimensions: [1.5, 1.6, 0.1]}]
-      primitive_poses: [{position: [0.25, 0, -0.047], orientation: [0, 0, 0, 1]}]
-    - id: cup
-      header: {frame_id: world}
-      primitives: [{type: sphere, dimensions: [0.035]}]
-      primitive_poses: [{position: [0.431, 0.066, 0.283], orientation: [0, 0, 0, 1]}]
-"""
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
-def independent_check(robot, Q, world, offset, substeps=10) -> dict:
-    """The smallest distances along ``Q`` (waypoints and ``substeps`` joint-space points per segment) by
-    Pinocchio's FK and Coal, from the user's own collision model: the arm to the world (panda_link0-table
-    allowed), and the box at FK x offset to the world, the table, and the links it may not touch."""
-    m, cm = robot.model, robot.collision_model
-    data, gd = m.createData(), pin.GeometryData(cm)
-    hand = m.getFrameId("panda_hand", pin.FrameType.BODY)
-    geoms = []
-    for go in cm.geometryObjects:  # meshes as convex hulls, as every check of the library takes them
-        g = go.geometry.clone()
-        if isinstance(g, coal.BVHModelBase):
-            g.buildConvexHull(True, "Qt")
-            g = g.convex
-        geoms.append(g)
-    shapes = [(o.name, *o.to_coal()) for o in world]
-    box = coal.Box(*(2 * HALF))
-    t = np.linspace(0.0, 1.0, substeps, endpoint=False)[None, :, None]
-    P = np.vstack([(Q[:-1, None] * (1 - t) + Q[1:, None] * t).reshape(-1, Q.shape[1]), Q[-1:]])
-    out = dict(arm=np.inf, box_world=np.inf, box_table=np.inf, box_links=np.inf)
-    for q in P:
-        pin.framesForwardKinematics(m, data, q)
-        pin.updateGeometryPlacements(m, data, cm, gd, q)
-        B = data.oMf[hand] * offset
-        for name, g, M in shapes:
-            for i, go in enumerate(cm.geometryObjects):
-                if (m.frames[go.parentFrame].name, name) != ("panda_link0", "table"):
-                    out["arm"] = min(out["arm"], _coal_d(geoms[i], gd.oMg[i], g, M))
-            d = _coal_d(box, B, g, M)
-            out["box_world"] = min(out["box_world"], d)
-            if name == "table":
-                out["box_table"] = min(out["box_table"], d)
-        for i, go in enumerate(cm.geometryObjects):
-            if m.frames[go.parentFrame].name not in ("panda_hand", *FINGERS, "panda_link7", "panda_link8"):
-                out["box_links"] = min(out["box_links"], _coal_d(box, B, geoms[i], gd.oMg[i]))
-    return out
+@pytest.fixture(scope="module")
+def grasped():
+    """benchmarks/bench_grasped.py: its scene file and its check by Pinocchio FK and Coal (never the library's)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import bench_grasped
+    finally:
+        sys.path.remove(str(BENCH))
+    return bench_grasped
 
 
-def test_a_grasped_box_over_a_table_is_planned_clear(tmp_path, grid_mpg):
+def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grid_mpg):
     """The goal puts the hand 5 cm over the table: with the hand pointing down the box would be 1.4 cm in the
     table, and the learned motion sweeps it through the cup. The plan with the box attached keeps it out of
     both (independent check); the same plan without the box is called clear by the library and is not."""
     from lfdpso_pin import LfdPsoPlanner, load_scene
 
-    path = tmp_path / "table.yaml"
-    path.write_text(TABLE_SCENE)
+    path = grasped.SCENE
     panda = load_robot("panda", collision="mesh")
     mpg = grid_mpg(panda)
     world = load_scene(path, robot=panda)
     robot = attach_scene_objects(path, panda)
     allowed = load_allowed_collisions(path, robot, world)
     assert allowed == [("panda_link0", "table")] and [o.name for o in world] == ["table", "cup"]
-    offset = pin.SE3(robot.attached[0].placement)
+    (box,) = robot.attached
+    offset = pin.SE3(box.placement)
+    np.testing.assert_allclose(box.placement[:3, 3], [0.0, 0.0, 0.12], atol=1e-15)
+
+    def check(plan):
+        return grasped.independent_check(panda, plan.q, world, HALF, offset, {"panda_hand", *FINGERS})
+
     goal = [0.5, 0.15, 0.05]
     plan = LfdPsoPlanner(robot, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
     assert plan.success, plan.failures
-    got = independent_check(panda, plan.q, world, offset)
+    got = check(plan)
     assert min(got.values()) > 0.0, got  # the arm and the box clear of the world, the box of the arm
-    assert got["box_table"] > 0.0
     blind = LfdPsoPlanner(panda, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
-    missed = independent_check(panda, blind.q, world, offset)
+    missed = check(blind)
     assert blind.success and missed["box_table"] < 0.0 and missed["box_world"] < missed["box_table"]
 
 
