@@ -13,7 +13,7 @@ folder. Reported:
 * the distance cost per configuration (every link against every object of the scene, exact Coal
   distances, ``CollisionScene.distances``) of both collision models, at random configurations;
 * a Panda on a table with its allowed-collision matrix, holding a box (``attached_collision_objects``):
-  plans checked by Pinocchio FK and Coal built in the benchmark (``bench_grasped.py``).
+  plans checked by Pinocchio FK and Coal built in the benchmark (``grasped_table.py``).
 
 Usage::
 
@@ -150,9 +150,9 @@ def main() -> int:
             f"{np.median([c for c, _ in cost['mesh']]) / np.median([c for c, _ in cost['primitive']]):.2f} "
             "(medians over scenes, 50 uniform configurations each).\n",
         ]
-    import bench_grasped
+    import grasped_table
 
-    grasped_parts, grasped_targets = bench_grasped.run()
+    grasped_parts, grasped_targets = grasped_table.run()
     parts += grasped_parts
     targets = [
         Target("scenes whose objects differ from their file", mismatches, 0, "<=", spec="d"),

@@ -240,13 +240,13 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 @pytest.fixture(scope="module")
 def grasped():
-    """benchmarks/bench_grasped.py: its scene file and its check by Pinocchio FK and Coal (never the library's)."""
+    """benchmarks/grasped_table.py: its scene file and its check by Pinocchio FK and Coal (never the library's)."""
     sys.path.insert(0, str(BENCH))
     try:
-        import bench_grasped
+        import grasped_table
     finally:
         sys.path.remove(str(BENCH))
-    return bench_grasped
+    return grasped_table
 
 
 def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grid_mpg):

@@ -1,5 +1,5 @@
 # A Panda on a table (panda_link0 3 mm inside it, allowed by the ACM), a cup, and a box held in its hand
-# (benchmarks/bench_grasped.py, tests/test_attached.py).
+# (benchmarks/grasped_table.py, tests/test_attached.py).
 robot_state:
   attached_collision_objects:
     - link_name: panda_hand

@@ -14,9 +14,9 @@ pair allowed), and the box, at FK(panda_hand) x its offset, against the world, t
 links but its own and its touch links, at every waypoint and 10 joint-space points per segment. The same
 goals planned for the robot without the box show what the box's checks change.
 
-Usage (called by bench_moveit.py; or alone)::
+A part of ``bench_moveit.py`` (not a ``bench_*`` script, so that ``run_all.py`` runs it once, there). Alone::
 
-    python benchmarks/bench_grasped.py [--out results/bench]
+    python benchmarks/grasped_table.py [--out results/bench]
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ def main() -> int:
     t0 = time.perf_counter()
     parts, targets = run()
     parts = [C.header("A grasped box over a table", args.quick), *parts]
-    return C.finish(parts, targets, t0, args.out, "bench_grasped")
+    return C.finish(parts, targets, t0, args.out, "grasped_table")
 
 
 if __name__ == "__main__":
