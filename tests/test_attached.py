@@ -66,6 +66,11 @@ def test_attach_returns_a_new_robot_and_leaves_the_old_one(panda, held):
     np.testing.assert_allclose(held.attached[0].placement, OFFSET.homogeneous, atol=1e-15)
     with pytest.raises(ValueError):
         held.attached[0].placement[0, 0] = 2.0  # the record is read-only
+    import pickle
+
+    again = pickle.loads(pickle.dumps(held))  # a batch worker's copy: the same record, still read-only
+    assert again.attached == held.attached and not again.attached[0].placement.flags.writeable
+    assert CollisionScene(again, []).geometry_owners[-1] == "box"
 
 
 def test_the_object_moves_with_its_link(panda, held):

@@ -55,16 +55,23 @@ class AttachedObject:
     touch_links : tuple of str
         Links it may touch (its own link is always one).
     placement : ndarray, (4, 4)
-        Its shape's frame in the link's frame (homogeneous, read-only).
+        Its shape's frame in the link's frame (homogeneous; a read-only array, rebuilt from the immutable
+        record on every read, so that no copy, pickle or edit can change it).
     obstacle : Obstacle
-        The obstacle as given to :func:`attach`.
+        The obstacle as given to :func:`attach` (frozen).
     """
 
     name: str
     link: str
     touch_links: tuple[str, ...]
-    placement: np.ndarray
+    matrix: tuple[tuple[float, ...], ...]
     obstacle: object
+
+    @property
+    def placement(self) -> np.ndarray:
+        out = np.array(self.matrix, dtype=float)
+        out.flags.writeable = False
+        return out
 
     @property
     def exempt(self) -> frozenset[str]:
@@ -81,8 +88,9 @@ def attach(robot, link: str, obstacle, *, touch_links=(), q=None):
     link : str
         A link (body frame) of the robot.
     obstacle : Sphere, Box, Capsule, Cylinder, Cone or Mesh
-        The object, placed in the frame of ``link`` (MoveIt's ``AttachedCollisionObject`` with
-        ``header.frame_id`` the link), or in the robot's base frame when ``q`` is given.
+        The object (a mesh is checked as its convex hull, as the robot's own meshes), placed in the frame of
+        ``link`` (MoveIt's ``AttachedCollisionObject`` with ``header.frame_id`` the link), or in the robot's
+        base frame when ``q`` is given.
     touch_links : iterable of str
         Links the object may touch (the fingers that hold it); its own link always may.
     q : array_like, optional
@@ -123,9 +131,8 @@ def attach(robot, link: str, obstacle, *, touch_links=(), q=None):
         data = model.createData()  # our own: never the user's robot.data, never a shared one
         pin.framesForwardKinematics(model, data, robot.configuration(robot.check_q(q, "q")))
         M = data.oMf[fid].inverse() * M
-    placement = M.homogeneous.copy()
-    placement.flags.writeable = False
-    obj = AttachedObject(name=name, link=link, touch_links=touch, placement=placement, obstacle=ob)
+    matrix = tuple(tuple(float(x) for x in row) for row in M.homogeneous)
+    obj = AttachedObject(name=name, link=link, touch_links=touch, matrix=matrix, obstacle=ob)
     go = pin.GeometryObject(name, frame.parentJoint, fid, frame.placement * M, geom)
     go.meshColor = np.array(ATTACHED_RGBA)
     _refuse_rigid_contacts(robot, go, obj)
