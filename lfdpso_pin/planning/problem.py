@@ -236,9 +236,8 @@ class ProblemBuilder:
         if d[k] >= self.r_safe:
             return
         pairs = self.scene.pair_distances(start)[k]
-        gm = self.scene.geom_model
-        first = gm.collisionPairs[self.scene.pairs_by_obstacle[k][int(np.argmin(pairs))]].first
-        link = self.robot.model.frames[gm.geometryObjects[first].parentFrame].name
+        first = self.scene.robot_geometry_ids[int(np.argmin(pairs))]
+        link = self.scene.geometry_owners[first]  # a link, or an object attached to one
         ob = self.scene.obstacles[k]
         oid = (ob.name or "").split("/")[0]
         hint = (
@@ -247,8 +246,9 @@ class ProblemBuilder:
             if oid
             else ""
         )
+        what = "attached object" if link in {a.name for a in getattr(self.robot, "attached", ())} else "link"
         raise InfeasibleError(
-            f"infeasible request: the start configuration puts link {link!r} within R_safe of "
+            f"infeasible request: the start configuration puts {what} {link!r} within R_safe of "
             f"{describe_obstacle(ob, k)} (signed distance {d[k]:.4g} m){hint}"
         )
 
