@@ -67,7 +67,7 @@ MODULE_LAYERS = {
         {"__init__"},
     ],
     "planning": [
-        {"report", "problem", "blend", "export"},
+        {"report", "problem", "blend", "export", "tracks", "profiles"},
         {"timing"},
         {"plans", "motion"},
         {"plan_report"},

@@ -56,13 +56,20 @@ from ..world.collision import CollisionScene
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
 from .motion import CLEAR, STOP, Motion, _phase_profile
 from .planner import LfdPsoPlanner
+from .profiles import rest_to_rest
 from .spacetime import MovingObstacles, MovingScene
+from .tracks import DEFAULT_HORIZON, check_speeds
 
 __all__ = ["Motion", "ReactivePlanner"]
 
 
 class _Deadline(Exception):
     pass
+
+
+#: How far below its current clearance the polish's margin of an obstacle is set when that clearance is
+#: already below r_safe + buffer, m (the same configuration's distance, recomputed, must not count as depth).
+RELATIVE_SLACK = 1e-4
 
 
 class ReactivePlanner:
@@ -106,6 +113,8 @@ class ReactivePlanner:
         swarm=(8, 3),
         nthreads: int = 1,
         clock=time.perf_counter,
+        tracking_tol_rad: float = 1e-3,
+        horizon_s: float = DEFAULT_HORIZON,
     ):
         if not isinstance(planner, LfdPsoPlanner):
             raise LfdPsoError(f"planner must be a LfdPsoPlanner, got {type(planner).__name__}")
@@ -118,6 +127,17 @@ class ReactivePlanner:
             )
         self.planner = planner
         self.robot = robot
+        # The LfD of a request in joint space whatever the planner's space (a Cartesian planner refuses pose
+        # goals): a joint-space twin with the same generalizer, tolerances and safety settings.
+        self._problems = planner
+        if planner.space != "joint":
+            self._problems = LfdPsoPlanner(
+                robot, planner.generalizer, space="joint", r_safe=planner.r_safe, length_unit=planner.length_unit,
+                polish_buffer=planner.polish_buffer, weights=dict(planner.weights), position_tol=planner.position_tol,
+                orientation_tol=planner.orientation_tol, search=False,
+            )  # fmt: skip
+        self.tracking_tol_rad = float(check_positive(tracking_tol_rad, "tracking_tol_rad"))
+        self.horizon_s = float(check_positive(horizon_s, "horizon_s", maximum=60.0))
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
         self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
         self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
@@ -145,7 +165,7 @@ class ReactivePlanner:
                 )
         V = np.zeros((len(obs), 3))
         if velocities is not None:
-            V = as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3))
+            V = check_speeds(as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3)), "velocities")
             moving = np.flatnonzero(np.any(V != 0, axis=1))
             bad = [k for k in moving if not isinstance(obs[k], Sphere)]
             if bad:
@@ -239,19 +259,46 @@ class ReactivePlanner:
         # there, on the last command, whatever the latency of this call); t + budget after its end.
         later = old.t[old.t >= t + budget_s]
         t_c = float(later[0]) if later.size else t + budget_s
+        robot = self.robot
+        a_cmd = robot.angles(old.at(t))
+        error = float(np.abs(q_now - a_cmd).max(initial=0.0))
         with one_blas_thread():
-            motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
+            if error <= self.tracking_tol_rad:
+                motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
+            else:
+                motion = self._rejoin(old, t, q_now, a_cmd, mscene, centres, V, t0 + budget_s, t0)
+        motion.report["tracking_error_rad"] = error
         self.motion = motion
         return motion
 
     # ------------------------------------------------------------------ the work
+    def _rejoin(self, old, t, q_now, a_cmd, mscene, centres, V, deadline, t0) -> Motion:
+        """The arm is off the last command: back to it (where it is at ``t``) by a straight move within the
+        limits, from rest (Ruckig), then on from there from rest; the whole motion checked from ``t``."""
+        taus, A = rest_to_rest(q_now, a_cmd, self.robot.limits)
+        phi = old.phase_at(t)
+        prefix = Motion(
+            t=t + taus, q=self.robot.configuration(A), phase=np.full(len(taus), phi), status=old.status,
+            t_commit=t + float(taus[-1]), duration=self.duration,
+        )  # fmt: skip
+        motion = self._replan(old, t, prefix.t_commit, A[-1], 0.0, mscene, centres, V, deadline, t0, prefix=prefix)
+        clear = motion.report["checked_clear"] and self._clear(A, t + taus, mscene, centres, V, t)
+        report = dict(motion.report, checked_clear=clear, stage=motion.report["stage"])
+        status = motion.status
+        if not clear:  # the way back is not clear of the predictions: a hold where the arm is, checked
+            held = Motion(t=np.array([t]), q=q_now[None], phase=np.array([phi]), status=STOP, t_commit=t,
+                          duration=self.duration)  # fmt: skip
+            return self._finish_report(held, STOP, "stop", t0, mscene, centres, V, t)
+        return Motion(t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=t, duration=self.duration,
+                      report=report)  # fmt: skip
+
     def _lfd(self, goal, start):
         """The LfD trajectory ``(t, q)`` (joint angles) of a request: the planner's own
         (:meth:`LfdPsoPlanner.problem`): the generalized goal configuration refined by IK on the
         goal's position or pose (a configuration goal as given), the DMP rolled out from ``start``
         exactly to it. Unreachable goals and bad starts are refused here, before any other work.
         """
-        prob = self.planner.problem(goal, start=start)
+        prob = self._problems.problem(goal, start=start)
         return prob.t, prob.q_lfd
 
     def _prefix(self, old: Motion, t, q_now, t_c) -> Motion:
@@ -270,10 +317,10 @@ class ReactivePlanner:
             duration=self.duration,
         )
 
-    def _replan(self, old, t, t_c, q_now, rate_c, mscene, centres, V, deadline, t0) -> Motion:
-        """Prefix of the last command to t_c, then a clear motion to the goal, or a stop."""
+    def _replan(self, old, t, t_c, q_now, rate_c, mscene, centres, V, deadline, t0, prefix=None) -> Motion:
+        """Prefix of the last command to t_c (or ``prefix``), then a clear motion to the goal, or a stop."""
         robot = self.robot
-        prefix = self._prefix(old, t, q_now, t_c)
+        prefix = self._prefix(old, t, q_now, t_c) if prefix is None else prefix
         A_prefix = robot.angles(prefix.q)
         phi_c = float(prefix.phase[-1])
         if rate_c is None:  # the phase rate of the last command just after t_c
@@ -281,8 +328,11 @@ class ReactivePlanner:
             rate_c = 0.0 if k >= len(old.t) else (old.phase[k] - old.phase[k - 1]) / (old.t[k] - old.t[k - 1])
         rate_c = float(np.clip(rate_c, 0.0, 1.0))
         t_grid, q_lfd, T = self._t_lfd, self._q_lfd, self.duration
-        if phi_c >= T - 1e-9:  # at the goal
-            return self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
+        if phi_c >= T - 1e-9:  # at the goal: the hold is checked over the horizon
+            hold = self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
+            if hold.report["checked_clear"]:
+                return hold
+            return self._finish_report(prefix, STOP, "hold", t0, mscene, centres, V, t, clear=False)
         # The nodes of the new path: the commit point, then the DMP's grid after it.
         grid = t_grid[t_grid > phi_c + 1e-9]
         phases = np.concatenate([[phi_c], grid])
@@ -380,8 +430,14 @@ class ReactivePlanner:
         N = len(base)
         pt_times = np.concatenate([all_times[1:-1], 0.5 * (all_times[:-1] + all_times[1:])])
         C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
+        C_commit = centres[None] + V[None] * (times[0] - t)
         buffer = pl.polish_buffer
-        term = MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
+        # The margin is relative (#33): an obstacle already closer than r_safe + buffer at the commit point
+        # (a base 12 mm from its table, r_safe 10 mm) asks for its current clearance, not for a margin the arm
+        # cannot reach; the exact check still asks for r_safe.
+        d_now = mscene.obstacle_distances(mscene.configurations(base[lead : lead + 1], C_commit)[0])
+        margin = np.clip(d_now - RELATIVE_SLACK, self.r_safe, self.r_safe + buffer)
+        term = MovingObstacles(mscene, C, margin, w["obsavo"], pl.length_unit, 0.5 * buffer)
         terms = [
             MinModification(w["minmod"]),
             MinAcceleration(w["minacc"]),
@@ -390,9 +446,10 @@ class ReactivePlanner:
         ]
         own = None
         if self._self_collision is not None:  # depth only, waypoints and midpoints, as the moving obstacles
+            c_now = float(self._self_collision.clearance(base[lead : lead + 1])[0])
             own = SelfCollisionTerm(
                 self._self_collision, base, penalty="depth", weight=w["selfcol"], length_unit=pl.length_unit,
-                margin=self.r_safe + buffer,
+                margin=float(np.clip(c_now - RELATIVE_SLACK, self.r_safe, self.r_safe + buffer)),
             )  # fmt: skip
             own.hinge_width, own.midpoints = 0.5 * buffer, True
             terms.append(own)
@@ -553,6 +610,13 @@ class ReactivePlanner:
     def _clear(self, A, times, mscene, centres, V, t) -> bool:
         """The exact check: every waypoint and sub-step at least ``r_safe`` from the predicted obstacles."""
         e0 = self.clock()
+        if times[-1] < t + self.horizon_s - 1e-9:  # the arm holds its last sample: checked up to the horizon
+            # Hold samples as dense as the motion's (the spheres move 4 r_safe at most between two).
+            v_max = float(np.linalg.norm(V, axis=1).max(initial=0.0))
+            span = t + self.horizon_s - times[-1]
+            n = int(min(np.ceil(span * v_max / (4 * self.r_safe)), 500)) + 1
+            hold = times[-1] + span * np.arange(1, n + 1) / n
+            A, times = np.vstack([A, np.repeat(A[-1:], n, axis=0)]), np.append(times, hold)
         dense, ts, k = self._dense(A, times, V)
         if dense is None:
             return False
@@ -570,12 +634,16 @@ class ReactivePlanner:
         if clear is None:
             A = self.robot.angles(motion.q)
             after = motion.t >= motion.t_commit - 1e-12
-            clear = self._clear(A[after], motion.t[after], mscene, centres, V, t) if after.sum() >= 2 else True
+            clear = self._clear(A[after], motion.t[after], mscene, centres, V, t)
         clear = None if clear == "unchecked" else bool(clear)
         report = dict(stage=stage, n_evaluations=int(n_eval), checked_clear=clear, latency_s=self.clock() - t0)
         if status == STOP:
             report["stop_clear"] = clear  # None: no time was left to check it
-            report["reason"] = "no motion clear of the predicted obstacles was found within the budget"
+            report["reason"] = (
+                "the arm at rest is within r_safe of the predicted obstacles"
+                if stage == "hold"
+                else "no motion clear of the predicted obstacles was found within the budget"
+            )
         return Motion(
             t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=motion.t_commit,
             duration=self.duration, report=report,

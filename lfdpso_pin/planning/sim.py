@@ -29,6 +29,7 @@ from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
 from ..world.collision import CollisionScene
 from ..world.obstacles import Sphere
+from .tracks import MAX_SPEED, check_speeds
 
 __all__ = ["MovingSphere", "Episode", "simulate", "crossing_spheres", "ArmChecker"]
 
@@ -54,6 +55,16 @@ class MovingSphere:
     velocity: tuple
     walk: float = 0.0
     speed_range: tuple = (0.05, 0.3)
+
+    def __post_init__(self):
+        # Bad tracks are refused here, before an episode does any work (#33): finite, bounded, in SI units.
+        as_array(self.center, "MovingSphere.center (m)", (3,))
+        check_speeds(as_array(self.velocity, "MovingSphere.velocity (m/s)", (3,)), "MovingSphere.velocity")
+        check_positive(self.radius, "MovingSphere.radius (m)")
+        check_positive(self.walk, "MovingSphere.walk (m/s per sqrt(s))", minimum=0.0, maximum=MAX_SPEED)
+        lo, hi = (check_positive(x, "MovingSphere.speed_range (m/s)", minimum=0.0) for x in self.speed_range)
+        if not lo <= hi <= MAX_SPEED:
+            raise LfdPsoError(f"MovingSphere.speed_range must be (low, high) with low <= high <= {MAX_SPEED:g} m/s")
 
     def track(self, times, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities (T, 3) at ``times`` (increasing, from 0), seeded by ``rng``."""
@@ -108,8 +119,12 @@ class ArmChecker:
         self.radii = np.array(radii, dtype=float)
 
     def distances(self, Q, centers) -> np.ndarray:
-        """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3)."""
-        out = np.empty(len(Q))
+        """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3).
+
+        Infinite where there are no spheres (the obstacle-free baseline)."""
+        out = np.full(len(Q), np.inf)
+        if not self.ids:
+            return out
         gos = self.gm.geometryObjects
         for k, q in enumerate(Q):
             for o, oid in enumerate(self.ids):
@@ -274,12 +289,21 @@ def simulate(
     period = 1.0 / float(check_positive(rate_hz, "rate_hz"))
     budget_s = period if budget_s is None else float(check_positive(budget_s, "budget_s"))
     dt = float(check_positive(dt, "dt"))
+    t_max = float(check_positive(t_max, "t_max (s)"))
+    if t_max / dt > 1e7:
+        raise LfdPsoError(f"t_max / dt = {t_max / dt:.3g} samples: at most 1e7 (raise dt or lower t_max)")
     goal = as_array(goal, "goal", (3,))
+    spheres = list(spheres)
+    for k, s in enumerate(spheres):
+        if not isinstance(s, MovingSphere):
+            raise LfdPsoError(f"spheres[{k}] must be a sim.MovingSphere, got {type(s).__name__}")
     rng = np.random.default_rng(seed)
-    times = np.arange(0.0, float(t_max) + 0.5 * dt, dt)
+    times = np.arange(0.0, t_max + 0.5 * dt, dt)
     tracks = [s.track(times, rng) for s in spheres]
-    centers = np.stack([p for p, _ in tracks], axis=1).reshape(len(times), len(spheres), 3)
-    vels = np.stack([v for _, v in tracks], axis=1).reshape(len(times), len(spheres), 3)
+    centers = np.zeros((len(times), len(spheres), 3))  # no spheres: the obstacle-free baseline
+    vels = np.zeros_like(centers)
+    for o, (p, v) in enumerate(tracks):
+        centers[:, o], vels[:, o] = p, v
     radii = np.array([s.radius for s in spheres], dtype=float)
 
     def world(k):
@@ -328,8 +352,8 @@ def simulate(
         centers=centers,
         radii=radii,
         distance=dist,
-        collided=bool(dist.min() < 0),
-        certified=bool(dist.min() > swept / 2),
+        collided=bool(dist.min(initial=np.inf) < 0),
+        certified=bool(dist.min(initial=np.inf) > swept / 2),
         swept=swept,
         reached=bool(near.size),
         t_reached=float(times[near[0]]) if near.size else None,

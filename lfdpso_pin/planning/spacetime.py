@@ -100,13 +100,23 @@ class MovingScene:
                 d = min(d, gd.distanceResults[k].min_distance)
         return float(d)
 
-    def penetration_gradient(self, Qa, margin: float):
+    def obstacle_distances(self, qa) -> np.ndarray:
+        """Exact signed distance of the arm to each obstacle (O,) at one configuration."""
+        out = np.empty(len(self.gdatas))
+        for o, gd in enumerate(self.gdatas):
+            k = pin.computeDistances(self.model, self.data, self.gm, gd, qa)
+            out[o] = gd.distanceResults[k].min_distance
+        return out
+
+    def penetration_gradient(self, Qa, margin):
         """``max(0, margin - d)`` per configuration and obstacle (B, O), and its gradient in the robot's
         joint angles (B, O, nv): Coal's witness points and normals with the joint Jacobians, as in
-        :meth:`lfdpso_pin.collision.CollisionScene.penetration_gradient`."""
+        :meth:`lfdpso_pin.collision.CollisionScene.penetration_gradient`. ``margin``: a float, or one
+        per obstacle (O,)."""
         n_obs = len(self.gdatas)
+        margins = np.broadcast_to(np.asarray(margin, dtype=float), (n_obs,))
         pen, grad = np.zeros((len(Qa), n_obs)), np.zeros((len(Qa), n_obs, self.nv_robot))
-        near = np.flatnonzero(self.hits(Qa, margin))
+        near = np.flatnonzero(self.hits(Qa, float(margins.max(initial=0.0))))
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         model, data = self.model, self.data
         for b in near:
@@ -116,6 +126,7 @@ class MovingScene:
                 k = pin.computeDistances(model, data, self.gm, gd, q)
                 r = gd.distanceResults[k]
                 d = r.min_distance
+                margin = margins[o]
                 if d >= margin:
                     continue
                 if not have_jac:
@@ -135,7 +146,8 @@ class MovingObstacles(Term):
 
     The depth-only obstacle term of eq. (13) (graded, without the count), with each checked
     configuration against the spheres where they are predicted at its time. ``centres`` holds the
-    sphere centres at the interior waypoints, then at the N - 1 segment midpoints.
+    sphere centres at the interior waypoints, then at the N - 1 segment midpoints; ``margin`` is a
+    float or one per obstacle.
     """
 
     def __init__(self, mscene: MovingScene, centres, margin, weight, length_unit, hinge):

@@ -1,0 +1,67 @@
+"""Jerk-limited profiles of the online planner, by Ruckig: rest-to-rest moves in joint space.
+
+The online planner's own moves (the way back to the path after a tracking error, an evasion out of
+the predicted spheres, the way back after it) are straight lines in joint space from rest to rest,
+timed by Ruckig (phase-synchronized: every joint starts and ends together, so the path is the
+straight segment) within the robot's :class:`~lfdpso_pin.world.limits.KinematicLimits`: velocity,
+acceleration, and jerk where known. Sampled every ``dt``: the samples' finite differences are
+averages of the exact profile's velocities and accelerations, hence within the limits too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from ..errors import LfdPsoError
+
+__all__ = ["rest_to_rest"]
+
+#: Jerk of a joint whose limits give none, as a multiple of its acceleration limit, 1/s (the
+#: acceleration is then reached in 10 ms: an acceleration-limited profile, rounded).
+JERK_PER_ACCELERATION = 100.0
+
+
+def _jerk(limits) -> np.ndarray:
+    a = np.asarray(limits.acceleration, dtype=float)
+    j = np.full_like(a, np.nan) if limits.jerk is None else np.asarray(limits.jerk, dtype=float)
+    return np.where(np.isfinite(j), j, JERK_PER_ACCELERATION * a)
+
+
+def rest_to_rest(a0, a1, limits, dt: float = 0.01, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The straight joint-space move from angles ``a0`` to ``a1`` (nv,), at rest at both ends.
+
+    Parameters
+    ----------
+    limits : KinematicLimits
+    dt : float
+        Sampling, s.
+    scale : float
+        Fraction of the limits used (velocity, acceleration and jerk), in (0, 1].
+
+    Returns
+    -------
+    taus : ndarray (K,)
+        Times from the start, ``taus[0] == 0``, the last one the profile's duration.
+    A : ndarray (K, nv)
+        Angles at ``taus``.
+    """
+    a0, a1 = np.asarray(a0, dtype=float), np.asarray(a1, dtype=float)
+    n = len(a0)
+    if np.abs(a1 - a0).max(initial=0.0) < 1e-12:
+        return np.zeros(1), a0[None].copy()
+    otg, inp, traj = Ruckig(n), InputParameter(n), Trajectory(n)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = a0, np.zeros(n), np.zeros(n)
+    inp.target_position, inp.target_velocity, inp.target_acceleration = a1, np.zeros(n), np.zeros(n)
+    inp.max_velocity = scale * np.asarray(limits.velocity, dtype=float)
+    inp.max_acceleration = scale * np.asarray(limits.acceleration, dtype=float)
+    inp.max_jerk = scale * _jerk(limits)
+    inp.synchronization = Synchronization.Phase  # all joints in proportion: the straight segment
+    result = otg.calculate(inp, traj)
+    if result not in (Result.Working, Result.Finished):
+        raise LfdPsoError(f"ruckig could not time a rest-to-rest move: {result}")
+    T = float(traj.duration)
+    taus = np.append(np.arange(0.0, T, dt), T)
+    A = np.array([traj.at_time(float(x))[0] for x in taus])
+    A[0], A[-1] = a0, a1
+    return taus, A

@@ -1,0 +1,151 @@
+"""ReactivePlanner when the world is not as predicted (#33): holds checked over their horizon, relative margins,
+tracking errors, bounded inputs, pose goals from any planner. Every verdict is checked independently
+(sim.ArmChecker: a Pinocchio geometry model of its own, exact Coal distances)."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from lfdpso_pin import Box, LfdPsoPlanner, Sphere
+from lfdpso_pin.errors import LfdPsoError
+from lfdpso_pin.paper import PAPER_QUERY
+from lfdpso_pin.reactive import ReactivePlanner
+from lfdpso_pin.sim import ArmChecker, MovingSphere, simulate
+
+
+class TickClock:
+    """A deterministic clock: every reading advances it by ``step`` seconds."""
+
+    def __init__(self, step=2e-4):
+        self.now, self.step = 0.0, step
+
+    def __call__(self):
+        self.now += self.step
+        return self.now
+
+
+@pytest.fixture(scope="module")
+def planner(arm, mpg):
+    return LfdPsoPlanner(arm, mpg, space="joint")
+
+
+@pytest.fixture(scope="module")
+def at_goal(arm, planner):
+    """A planner whose arm has arrived and rests at the goal (no obstacles), and the time it rests there."""
+    rp = ReactivePlanner(planner, clock=TickClock())
+    m = rp.start(PAPER_QUERY, budget_s=5.0)
+    return rp, m.arrival + 0.5
+
+
+def _resting_distance(arm, q, sphere, v, t_now, times):
+    centers = (np.asarray(sphere.center) + np.outer(times - t_now, v))[:, None]
+    return ArmChecker(arm, [sphere.radius]).distances(np.repeat(q[None], len(times), 0), centers)
+
+
+def test_a_hold_on_a_sphere_is_not_called_clear(arm, at_goal):
+    rp, t = at_goal
+    q = rp.motion.q[-1]
+    tcp = arm.fk_batch(q[None])[0]
+    sphere = Sphere(tcp, 0.05)
+    assert _resting_distance(arm, q, sphere, np.zeros(3), t, np.array([t]))[0] < 0  # independent: inside it
+    m = rp.update(t, q, [sphere], budget_s=0.05)
+    assert m.status != "clear" and m.report["checked_clear"] is False
+
+
+def test_a_hold_that_a_sphere_is_predicted_to_reach_is_not_called_clear(arm, at_goal):
+    rp, t = at_goal
+    q = rp.motion.q[-1]
+    v = np.array([0.0, 0.0, 0.2])
+    sphere = Sphere(arm.fk_batch(q[None])[0] - 0.04 * v / np.linalg.norm(v), 0.01)  # 4 cm below the TCP
+    # Independent: clear now, hit within 0.3 s by the prediction (center + v tau).
+    d = _resting_distance(arm, q, sphere, v, t, t + np.linspace(0.0, 0.3, 61))
+    assert d[0] > 0.02 and d.min() < 0
+    m = rp.update(t, q, [sphere], [v], budget_s=0.05)
+    assert m.status != "clear" and m.report["checked_clear"] is False
+    # Moving away, the same sphere leaves the rest clear: the hold is clear, and checked.
+    m2 = rp.update(t, q, [sphere], [-v], budget_s=0.05)
+    assert m2.status == "clear" and m2.report["checked_clear"] is True
+
+
+def test_a_static_contact_between_r_safe_and_the_polish_margin_does_not_stop_the_arm(arm, mpg):
+    """The base 12 mm from a wall, r_safe 10 mm, the polish's margin 15 mm: the base never moves, so the
+    warm start's margin for that obstacle is its current clearance; the updates keep going to the goal."""
+    pl = LfdPsoPlanner(arm, mpg, space="joint", r_safe=0.01)
+    wall = Box((-0.025, 0.0085, 0.0), (0.01, 0.03, 0.03))
+    rp = ReactivePlanner(pl, clock=TickClock())
+    m = rp.start(PAPER_QUERY, obstacles=[wall], budget_s=5.0)
+    assert m.status == "clear"
+    T = m.arrival
+    statuses = []
+    for t in np.linspace(0.1, 0.8, 5) * T:
+        m = rp.update(t, rp.motion.at(t), [wall], budget_s=0.05)
+        statuses.append((m.status, m.report["stage"]))
+    assert all(s == "clear" for s, _ in statuses), statuses
+    assert sum(st == "warm" for _, st in statuses) >= 3, statuses  # warm: one exact check, no search
+
+
+def test_an_arm_off_the_last_command_is_reported_and_planned_from_without_a_jump(arm, planner):
+    rp = ReactivePlanner(planner, clock=TickClock())
+    m0 = rp.start(PAPER_QUERY, budget_s=5.0)
+    t = 0.3 * m0.arrival
+    q_now = m0.at(t) + np.array([0.6, 0.0, 0.0])
+    m = rp.update(t, q_now, [], budget_s=0.05)
+    assert m.report["tracking_error_rad"] == pytest.approx(0.6)
+    np.testing.assert_array_equal(m.at(t), q_now)
+    assert m.t_commit == t  # nothing of it is the last command: all of it is checked
+    assert m.status == "clear" and m.report["checked_clear"] and m.reaches_goal
+    # No jump: every sample step within the velocity limits (finite differences of the samples).
+    v = np.abs(np.diff(m.q, axis=0)) / np.diff(m.t)[:, None]
+    assert (v <= np.asarray(arm.limits.velocity) * (1 + 1e-9)).all(), v.max()
+    # On track: a zero error, reported the same way.
+    m2 = rp.update(t + 0.01, m.at(t + 0.01), [], budget_s=0.05)
+    assert m2.report["tracking_error_rad"] < 1e-9
+
+
+def test_the_way_back_to_the_path_is_checked(arm, planner):
+    rp = ReactivePlanner(planner, clock=TickClock())
+    m0 = rp.start(PAPER_QUERY, budget_s=5.0)
+    t = 0.3 * m0.arrival
+    q_cmd = m0.at(t)
+    q_now = q_cmd + np.array([0.6, 0.0, 0.0])
+    # A sphere on the TCP at the middle of the straight way back from q_now to the command.
+    mid = arm.fk_batch((0.5 * (q_now + q_cmd))[None])[0]
+    sphere = Sphere(mid, 0.004)
+    assert ArmChecker(arm, [0.004]).distances(np.array([q_now, q_cmd]), np.repeat(mid[None, None], 2, 0)).min() > 0.005
+    m = rp.update(t, q_now, [sphere], budget_s=0.05)
+    times = np.linspace(t, m.t[-1] + 0.3, 400)
+    d = ArmChecker(arm, [0.004]).distances(m.at(times), np.repeat(np.asarray(mid)[None, None], len(times), 0))
+    if m.report["checked_clear"]:
+        assert d.min() > planner.r_safe / 2
+
+
+def test_simulate_refuses_bad_inputs_before_any_work(arm, planner):
+    rp = ReactivePlanner(planner, clock=TickClock())
+    s = MovingSphere((1.0, 1.0, 1.0), 0.02, (0.0, 0.0, 0.0))
+    for kw, msg in ((dict(t_max=-1.0), "t_max"), (dict(t_max=float("nan")), "t_max"), (dict(t_max=1e300), "t_max")):
+        with pytest.raises(LfdPsoError, match=msg):
+            simulate(rp, arm, PAPER_QUERY, [s], **kw)
+    with pytest.raises(LfdPsoError, match="walk"):
+        MovingSphere((0.0, 0.0, 0.0), 0.02, (0.1, 0.0, 0.0), walk=-0.1)
+    with pytest.raises(LfdPsoError, match="velocity"):
+        MovingSphere((0.0, 0.0, 0.0), 0.02, (1e300, 0.0, 0.0))
+    with pytest.raises(LfdPsoError, match="velocities"):
+        rp.start(PAPER_QUERY, obstacles=[Sphere((1.0, 1.0, 1.0), 0.02)], velocities=[[1e300, 0.0, 0.0]])
+    with pytest.raises(LfdPsoError, match="spheres"):
+        simulate(rp, arm, PAPER_QUERY, [Sphere((1.0, 1.0, 1.0), 0.02)])
+
+
+def test_simulate_without_spheres_is_the_obstacle_free_baseline(arm, planner):
+    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, [], t_max=1.5)
+    assert ep.reached and not ep.collided and np.isinf(ep.distance).all() and ep.centers.shape[1] == 0
+
+
+def test_pose_goals_with_a_cartesian_planner(arm, mpg, planner):
+    q_goal = planner.problem(PAPER_QUERY).q_lfd[-1]
+    pose = arm.fk_pose(q_goal)
+    rp = ReactivePlanner(LfdPsoPlanner(arm, mpg), clock=TickClock())  # Cartesian: refuses poses itself
+    m = rp.start(pose, budget_s=5.0)
+    assert m.status == "clear" and m.reaches_goal
+    reached = arm.fk_pose(m.q[-1])
+    assert np.linalg.norm(reached.translation - pose.translation) < 1e-3
+    assert np.linalg.norm(pin.log3(reached.rotation.T @ pose.rotation)) < 1e-2
