@@ -149,3 +149,36 @@ def test_pose_goals_with_a_cartesian_planner(arm, mpg, planner):
     reached = arm.fk_pose(m.q[-1])
     assert np.linalg.norm(reached.translation - pose.translation) < 1e-3
     assert np.linalg.norm(pin.log3(reached.rotation.T @ pose.rotation)) < 1e-2
+
+
+def test_a_track_with_an_acceleration_bound_grows_its_sphere(arm, at_goal):
+    """A sphere that passes the resting TCP 15 mm off at tau = 0.2 s: clear as a point prediction, not as a set
+    (0.5 * 1 m/s^2 * 0.2^2 = 20 mm of growth). The grown distance checked independently (ArmChecker, grown radii)."""
+    from lfdpso_pin.reactive import ObstacleTrack
+
+    rp, t = at_goal
+    q = rp.motion.q[-1]
+    tcp = arm.fk_batch(q[None])[0]
+    v = np.array([0.2, 0.0, 0.0])
+    r = 0.005
+    lateral = np.array([0.0, 0.0, 1.0])
+    c0 = tcp + lateral * (0.015 + r + 0.003) - 0.2 * v  # closest to the TCP at tau = 0.2 s
+    taus = np.linspace(0.0, 0.3, 151)
+    centers = (c0 + np.outer(taus, v))[:, None]
+    d_point = ArmChecker(arm, [r]).distances(np.repeat(q[None], len(taus), 0), centers)
+    assert d_point.min() > 2 * rp.r_safe  # the point prediction: clear with room
+    d_set = [ArmChecker(arm, [r + 0.5 * 1.0 * x * x]).distances(q[None], c[None])[0] for x, c in zip(taus, centers)]
+    assert min(d_set) < 0  # the set: reaches the arm
+    exact = rp.update(t, q, [ObstacleTrack(c0, r, v, max_acceleration=0.0)], budget_s=0.05)
+    assert exact.status == "clear" and exact.report["checked_clear"]
+    grown = rp.update(t, q, [ObstacleTrack(c0, r, v)], budget_s=0.05)  # the default bound, 1 m/s^2
+    assert grown.status != "clear" and grown.report["checked_clear"] is False
+    # Plain spheres with velocities keep the point prediction, unless the planner is given a bound for them.
+    assert rp.update(t, q, [Sphere(c0, r)], [v], budget_s=0.05).status == "clear"
+    bounded = ReactivePlanner(rp.planner, clock=TickClock(), max_acceleration=1.0)
+    bounded.start(PAPER_QUERY, budget_s=5.0)
+    assert bounded.update(t, q, [Sphere(c0, r)], [v], budget_s=0.05).status != "clear"
+    with pytest.raises(LfdPsoError, match="not both"):
+        rp.update(t, q, [ObstacleTrack(c0, r, v)], [v], budget_s=0.05)
+    with pytest.raises(LfdPsoError, match="max_acceleration"):
+        ObstacleTrack(c0, r, v, max_acceleration=-1.0)

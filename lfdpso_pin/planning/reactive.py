@@ -58,9 +58,9 @@ from .motion import CLEAR, STOP, Motion, _phase_profile
 from .planner import LfdPsoPlanner
 from .profiles import rest_to_rest
 from .spacetime import MovingObstacles, MovingScene
-from .tracks import DEFAULT_HORIZON, check_speeds
+from .tracks import DEFAULT_HORIZON, ObstacleTrack, check_speeds, growth
 
-__all__ = ["Motion", "ReactivePlanner"]
+__all__ = ["Motion", "ReactivePlanner", "ObstacleTrack"]
 
 
 class _Deadline(Exception):
@@ -70,6 +70,8 @@ class _Deadline(Exception):
 #: How far below its current clearance the polish's margin of an obstacle is set when that clearance is
 #: already below r_safe + buffer, m (the same configuration's distance, recomputed, must not count as depth).
 RELATIVE_SLACK = 1e-4
+#: Buckets of prediction time in the exact check of grown spheres (each checked at its end's growth).
+GROWTH_BINS = 8
 
 
 class ReactivePlanner:
@@ -115,6 +117,7 @@ class ReactivePlanner:
         clock=time.perf_counter,
         tracking_tol_rad: float = 1e-3,
         horizon_s: float = DEFAULT_HORIZON,
+        max_acceleration: float = 0.0,
     ):
         if not isinstance(planner, LfdPsoPlanner):
             raise LfdPsoError(f"planner must be a LfdPsoPlanner, got {type(planner).__name__}")
@@ -138,6 +141,8 @@ class ReactivePlanner:
             )  # fmt: skip
         self.tracking_tol_rad = float(check_positive(tracking_tol_rad, "tracking_tol_rad"))
         self.horizon_s = float(check_positive(horizon_s, "horizon_s", maximum=60.0))
+        self.max_acceleration = float(check_positive(max_acceleration, "max_acceleration", minimum=0.0, maximum=1e4))
+        self._amax = np.zeros(0)  # the current obstacles' acceleration bounds, set by every start and update
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
         self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
         self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
@@ -156,7 +161,24 @@ class ReactivePlanner:
 
     # ------------------------------------------------------------------ inputs
     def _obstacles(self, obstacles, velocities):
-        obs = as_obstacles(obstacles)
+        """The scene, sphere centres and velocities; sets the obstacles' acceleration bounds (``_amax``, (O,)).
+
+        Tracks carry their own velocity and bound (default :data:`DEFAULT_MAX_ACCELERATION`); plain
+        spheres given with ``velocities`` get the planner's ``max_acceleration`` (default 0: the point
+        prediction of earlier releases), without (static) none."""
+        items = list(obstacles) if not isinstance(obstacles, np.ndarray) else obstacles
+        tracks = [isinstance(o, ObstacleTrack) for o in items] if not isinstance(items, np.ndarray) else []
+        amax = None
+        if any(tracks):
+            if velocities is not None:
+                raise LfdPsoError("give the velocities in the ObstacleTracks or in velocities=, not both")
+            velocities = [o.velocity if tr else (0.0, 0.0, 0.0) for o, tr in zip(items, tracks)]
+            amax = np.array([o.max_acceleration if tr else 0.0 for o, tr in zip(items, tracks)])
+            items = [Sphere(o.center, o.radius) if tr else o for o, tr in zip(items, tracks)]
+        obs = as_obstacles(items)
+        if amax is None:
+            amax = np.full(len(obs), self.max_acceleration if velocities is not None else 0.0)
+        self._amax = np.where([isinstance(o, Sphere) for o in obs], amax, 0.0) if len(obs) else np.zeros(0)
         for k, o in enumerate(obs):
             if isinstance(o, (Mesh, PointCloud)):
                 raise LfdPsoError(
@@ -437,6 +459,7 @@ class ReactivePlanner:
         # cannot reach; the exact check still asks for r_safe.
         d_now = mscene.obstacle_distances(mscene.configurations(base[lead : lead + 1], C_commit)[0])
         margin = np.clip(d_now - RELATIVE_SLACK, self.r_safe, self.r_safe + buffer)
+        margin = margin + growth(pt_times - t, self._amax, self.horizon_s)  # (M, O): the grown predictions
         term = MovingObstacles(mscene, C, margin, w["obsavo"], pl.length_unit, 0.5 * buffer)
         terms = [
             MinModification(w["minmod"]),
@@ -621,8 +644,21 @@ class ReactivePlanner:
         if dense is None:
             return False
         C = centres[None] + V[None] * (ts - t)[:, None, None]
-        hit = mscene.hits(mscene.configurations(dense, C), self.r_safe, stop_at_first=True)
-        clear = not bool(hit.any()) and (self._self_collision is None or self._self_collision.path_clear(A))
+        Qa = mscene.configurations(dense, C)
+        if not self._amax.any():
+            hit = bool(mscene.hits(Qa, self.r_safe, stop_at_first=True).any())
+        else:
+            # Grown spheres: samples bucketed by prediction time, each bucket at the growth of its end
+            # (rounded up: conservative), so that the batched call keeps one margin per obstacle.
+            H, n_bins = self.horizon_s, GROWTH_BINS
+            bins = np.ceil(np.clip(ts - t, 0.0, H) / (H / n_bins) - 1e-12).astype(int)
+            hit = False
+            for b in np.unique(bins):
+                g = growth(b * H / n_bins, self._amax, H)
+                if mscene.hits(Qa[bins == b], tuple(self.r_safe + g), stop_at_first=True).any():
+                    hit = True
+                    break
+        clear = not hit and (self._self_collision is None or self._self_collision.path_clear(A))
         if clear:
             self._check_cost = 0.7 * self._check_cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
             self._substeps = k

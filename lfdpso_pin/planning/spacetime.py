@@ -64,19 +64,25 @@ class MovingScene:
         Q = self.robot.configuration(A) if self.nq_robot != self.nv_robot else A
         return np.ascontiguousarray(np.concatenate([Q, C.reshape(len(A), -1)], axis=1))
 
-    def hits(self, Qa, margin: float, stop_at_first: bool = False) -> np.ndarray:
+    def hits(self, Qa, margin, stop_at_first: bool = False) -> np.ndarray:
         """Whether some link comes within ``margin`` of some obstacle, per configuration (B,).
 
+        ``margin``: a float, or one per obstacle (O,) (a predicted sphere grown by its uncertainty).
         ``stop_at_first``: stop at the first configuration that hits (the others are then False).
         """
-        pool = self._pools.get(margin)
+        key = float(margin) if np.ndim(margin) == 0 else tuple(float(m) for m in margin)
+        pool = self._pools.get(key)
         if pool is None:
+            if len(self._pools) > 64:  # margins vary with the tracks' bounds: keep the cache bounded
+                self._pools.clear()
+            margins = np.broadcast_to(np.asarray(key, dtype=float), (len(self.pairs),))
             pool = pin.GeometryPool(self.model, self.gm, self.nthreads)
             for gd in pool.getGeometryDatas():
                 _no_warm_start(gd)
-                for req in gd.collisionRequests:
-                    req.security_margin = margin
-            self._pools[margin] = pool
+                for o, pairs in enumerate(self.pairs):
+                    for k in pairs:
+                        gd.collisionRequests[k].security_margin = float(margins[o])
+            self._pools[key] = pool
         if len(Qa) == 0:
             return np.zeros(0, dtype=bool)
         if stop_at_first:
@@ -112,11 +118,11 @@ class MovingScene:
         """``max(0, margin - d)`` per configuration and obstacle (B, O), and its gradient in the robot's
         joint angles (B, O, nv): Coal's witness points and normals with the joint Jacobians, as in
         :meth:`lfdpso_pin.collision.CollisionScene.penetration_gradient`. ``margin``: a float, or one
-        per obstacle (O,)."""
+        per obstacle (O,), or per configuration and obstacle (B, O)."""
         n_obs = len(self.gdatas)
-        margins = np.broadcast_to(np.asarray(margin, dtype=float), (n_obs,))
+        margins = np.broadcast_to(np.asarray(margin, dtype=float), (len(Qa), n_obs))
         pen, grad = np.zeros((len(Qa), n_obs)), np.zeros((len(Qa), n_obs, self.nv_robot))
-        near = np.flatnonzero(self.hits(Qa, float(margins.max(initial=0.0))))
+        near = np.flatnonzero(self.hits(Qa, tuple(margins.max(axis=0, initial=0.0))))
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         model, data = self.model, self.data
         for b in near:
@@ -126,7 +132,7 @@ class MovingScene:
                 k = pin.computeDistances(model, data, self.gm, gd, q)
                 r = gd.distanceResults[k]
                 d = r.min_distance
-                margin = margins[o]
+                margin = margins[b, o]
                 if d >= margin:
                     continue
                 if not have_jac:
@@ -147,7 +153,7 @@ class MovingObstacles(Term):
     The depth-only obstacle term of eq. (13) (graded, without the count), with each checked
     configuration against the spheres where they are predicted at its time. ``centres`` holds the
     sphere centres at the interior waypoints, then at the N - 1 segment midpoints; ``margin`` is a
-    float or one per obstacle.
+    float, one per obstacle (O,), or one per checked point and obstacle (M, O) (grown predictions).
     """
 
     def __init__(self, mscene: MovingScene, centres, margin, weight, length_unit, hinge):
@@ -162,7 +168,10 @@ class MovingObstacles(Term):
         M = pts.shape[1]
         C = np.broadcast_to(self.centres, (S, *self.centres.shape)).reshape(S * M, -1)
         Qa = self.mscene.configurations(pts.reshape(S * M, d), C)
-        pen, g = self.mscene.penetration_gradient(Qa, self.margin)
+        margin = np.asarray(self.margin, dtype=float)
+        if margin.ndim == 2:  # per point: the same for every particle
+            margin = np.tile(margin, (S, 1))
+        pen, g = self.mscene.penetration_gradient(Qa, margin)
         w = self.hinge
         h = np.where(pen < w, pen * pen / (2 * w), pen - 0.5 * w) if w > 0 else pen
         dh = np.minimum(pen / w, 1.0) if w > 0 else (pen > 0).astype(float)
