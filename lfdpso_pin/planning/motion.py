@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Motion", "CLEAR", "STOP"]
+__all__ = ["Motion", "CLEAR", "STOP", "EVADE"]
 
-#: Status of a motion that reaches the goal clear of the predictions, and of a stop.
-CLEAR, STOP = "clear", "stop"
+#: Status of a motion that reaches the goal clear of the predictions, of a stop, and of an evasion.
+CLEAR, STOP, EVADE = "clear", "stop", "evade"
 
 
 @dataclass(frozen=True)
@@ -33,16 +33,21 @@ class Motion:
         Configurations.
     phase : ndarray, (M,)
         DMP time of each sample, s: ``phase[-1] == duration`` when the motion reaches the goal.
-    status : {"clear", "stop"}
+    status : {"clear", "stop", "evade"}
         ``"clear"``: reaches the goal, clear of the predicted obstacles from ``t_commit`` on.
         ``"stop"``: nothing clear was found within the budget; the arm decelerates on the path.
+        ``"evade"``: no clear motion to the goal, but a clear one out of the predicted spheres: a move
+        within the robot's limits to a rest pose away from them (``report["evade"]`` says which);
+        the next updates resume toward the goal when it clears.
     t_commit : float
         The commit time ``t_c``: the motion equals the last command before it.
     report : dict
         ``stage`` (``"warm"``: the warm start passed the check; ``"polish"``, ``"swarm"``, ``"stop"``,
-        ``"hold"``: at the goal), ``n_evaluations``, ``checked_clear`` (the motion from ``t_commit``
-        passed the exact check), ``latency_s`` (on the planner's clock); for a stop also
-        ``stop_clear`` and ``reason``.
+        ``"hold"``: at the goal, ``"evade"``, ``"resume"``), ``n_evaluations``, ``checked_clear`` (the
+        motion from ``t_commit`` passed the exact check), ``latency_s`` (on the planner's clock),
+        ``tracking_error_rad`` (updates: how far ``q_now`` is from the last command at ``t``); for a
+        stop also ``stop_clear`` and ``reason``; for an evasion ``evade`` (``kind`` "away" or "back",
+        ``target``, ``duration_s``) and ``reason``.
     """
 
     t: np.ndarray

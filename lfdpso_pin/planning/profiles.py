@@ -28,7 +28,9 @@ def _jerk(limits) -> np.ndarray:
     return np.where(np.isfinite(j), j, JERK_PER_ACCELERATION * a)
 
 
-def rest_to_rest(a0, a1, limits, dt: float = 0.01, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def rest_to_rest(
+    a0, a1, limits, dt: float = 0.01, scale: float = 1.0, v0=None, bounds=None
+) -> tuple[np.ndarray, np.ndarray]:
     """The straight joint-space move from angles ``a0`` to ``a1`` (nv,), at rest at both ends.
 
     Parameters
@@ -38,6 +40,11 @@ def rest_to_rest(a0, a1, limits, dt: float = 0.01, scale: float = 1.0) -> tuple[
         Sampling, s.
     scale : float
         Fraction of the limits used (velocity, acceleration and jerk), in (0, 1].
+    v0 : (nv,), optional
+        Start velocity instead of rest (rad/s): the move is then time-synchronized (every joint ends
+        together), no longer straight, and kept within ``bounds``.
+    bounds : (lower, upper), optional
+        Joint position limits the move keeps (Ruckig's position limits), rad.
 
     Returns
     -------
@@ -48,18 +55,25 @@ def rest_to_rest(a0, a1, limits, dt: float = 0.01, scale: float = 1.0) -> tuple[
     """
     a0, a1 = np.asarray(a0, dtype=float), np.asarray(a1, dtype=float)
     n = len(a0)
-    if np.abs(a1 - a0).max(initial=0.0) < 1e-12:
+    v0 = np.zeros(n) if v0 is None else np.asarray(v0, dtype=float)
+    if np.abs(a1 - a0).max(initial=0.0) < 1e-12 and not v0.any():
         return np.zeros(1), a0[None].copy()
     otg, inp, traj = Ruckig(n), InputParameter(n), Trajectory(n)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = a0, np.zeros(n), np.zeros(n)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = a0, v0, np.zeros(n)
     inp.target_position, inp.target_velocity, inp.target_acceleration = a1, np.zeros(n), np.zeros(n)
     inp.max_velocity = scale * np.asarray(limits.velocity, dtype=float)
     inp.max_acceleration = scale * np.asarray(limits.acceleration, dtype=float)
     inp.max_jerk = scale * _jerk(limits)
-    inp.synchronization = Synchronization.Phase  # all joints in proportion: the straight segment
-    result = otg.calculate(inp, traj)
+    # From rest, all joints in proportion: the straight segment. From a velocity, all end together.
+    inp.synchronization = Synchronization.Phase if not v0.any() else Synchronization.Time
+    if bounds is not None:
+        inp.min_position, inp.max_position = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
+    try:
+        result = otg.calculate(inp, traj)
+    except RuntimeError as e:  # ruckig raises on inputs it refuses (a start beyond its limits)
+        raise LfdPsoError(f"ruckig could not time the move: {e}") from None
     if result not in (Result.Working, Result.Finished):
-        raise LfdPsoError(f"ruckig could not time a rest-to-rest move: {result}")
+        raise LfdPsoError(f"ruckig could not time the move: {result}")
     T = float(traj.duration)
     taus = np.append(np.arange(0.0, T, dt), T)
     A = np.array([traj.at_time(float(x))[0] for x in taus])

@@ -38,40 +38,27 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import minimize
 
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
-from ..optimize.fitness import (
-    Fitness,
-    JointLimits,
-    MinAcceleration,
-    MinModification,
-    RBFModification,
-    SelfCollisionTerm,
-)
-from ..optimize.swarm import PSO
-from ..world.collision import CollisionScene
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
-from .motion import CLEAR, STOP, Motion, _phase_profile
+from .evasion import Evasion
+from .motion import CLEAR, EVADE, STOP, Motion, _phase_profile
+from .online_check import MotionCheck
+from .online_search import OnlineSearch
 from .planner import LfdPsoPlanner
 from .profiles import rest_to_rest
-from .spacetime import MovingObstacles, MovingScene
-from .tracks import DEFAULT_HORIZON, ObstacleTrack, check_speeds, growth
+from .spacetime import MovingScene
+from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack, check_speeds
 
 __all__ = ["Motion", "ReactivePlanner", "ObstacleTrack"]
 
 
-class _Deadline(Exception):
-    pass
-
-
-#: How far below its current clearance the polish's margin of an obstacle is set when that clearance is
-#: already below r_safe + buffer, m (the same configuration's distance, recomputed, must not count as depth).
-RELATIVE_SLACK = 1e-4
-#: Buckets of prediction time in the exact check of grown spheres (each checked at its end's growth).
-GROWTH_BINS = 8
+#: Share of an update's budget the search leaves for a stop or an evasion when it fails.
+EVADE_SHARE = 0.3
+#: Sampling of the evasions' Ruckig moves, s.
+EVADE_DT = 0.01
 
 
 class ReactivePlanner:
@@ -97,6 +84,19 @@ class ReactivePlanner:
     clock : callable, default time.perf_counter
         The clock the budget is measured on (seconds). A simulation on a shared machine may pass
         ``time.process_time``: the CPU time of this process, what an idle machine would take.
+    tracking_tol_rad : float, default 1e-3
+        ``q_now`` farther than this from the last command at ``t`` (max over joints, rad) is a
+        tracking error: reported (``report["tracking_error_rad"]``, on every update) and planned
+        from, by a checked Ruckig move back to the last command's path point at ``t``.
+    horizon_s : float, default 1.0
+        A motion that ends (at rest) before ``t + horizon_s`` is checked at rest up to it, s: a
+        hold at the goal, a stop or an evasion that a sphere is predicted to reach is not clear.
+    growth_horizon_s : float, default 0.3
+        Prediction time at which the spheres' growth (:class:`ObstacleTrack`) stops, s.
+    max_acceleration : float, default 0
+        The acceleration bound (m/s^2) of plain spheres given with ``velocities``; 0 keeps the
+        point prediction of earlier releases. :class:`ObstacleTrack` obstacles carry their own
+        (default 1 m/s^2).
 
     Notes
     -----
@@ -116,7 +116,8 @@ class ReactivePlanner:
         nthreads: int = 1,
         clock=time.perf_counter,
         tracking_tol_rad: float = 1e-3,
-        horizon_s: float = DEFAULT_HORIZON,
+        horizon_s: float = DEFAULT_HOLD_HORIZON,
+        growth_horizon_s: float = DEFAULT_GROWTH_HORIZON,
         max_acceleration: float = 0.0,
     ):
         if not isinstance(planner, LfdPsoPlanner):
@@ -141,6 +142,7 @@ class ReactivePlanner:
             )  # fmt: skip
         self.tracking_tol_rad = float(check_positive(tracking_tol_rad, "tracking_tol_rad"))
         self.horizon_s = float(check_positive(horizon_s, "horizon_s", maximum=60.0))
+        self.growth_horizon_s = float(check_positive(growth_horizon_s, "growth_horizon_s", maximum=60.0))
         self.max_acceleration = float(check_positive(max_acceleration, "max_acceleration", minimum=0.0, maximum=1e4))
         self._amax = np.zeros(0)  # the current obstacles' acceleration bounds, set by every start and update
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
@@ -151,12 +153,12 @@ class ReactivePlanner:
         self.r_safe = planner.r_safe
         if self.r_safe <= 0:
             raise LfdPsoError("the reactive planner needs r_safe > 0 (its sub-step density derives from it)")
-        # The per-joint lever bounds of the robot's geometry (CollisionScene.reach), for the sub-step count.
-        self._reach = CollisionScene(robot, [], r_safe=self.r_safe).reach
         self._self_collision = planner.self_collision  # the arm against itself: in every check and polish
+        H, Hg = self.horizon_s, self.growth_horizon_s
+        self._check = MotionCheck(robot, self.r_safe, H, Hg, self._self_collision, clock)
+        self._evasion = Evasion(robot, self.r_safe, H, Hg)
+        self._search = OnlineSearch(planner, self._check, clock, self.max_iter, self.swarm, Hg)
         self._scenes: dict = {}
-        self._check_cost = 2e-6  # s per checked configuration, updated from every exact check
-        self._eval_cost = 2e-3  # s per polish evaluation, updated likewise
         self.motion: Motion | None = None
 
     # ------------------------------------------------------------------ inputs
@@ -285,7 +287,12 @@ class ReactivePlanner:
         a_cmd = robot.angles(old.at(t))
         error = float(np.abs(q_now - a_cmd).max(initial=0.0))
         with one_blas_thread():
-            if error <= self.tracking_tol_rad:
+            motion = None
+            if error <= self.tracking_tol_rad and old.status == EVADE:
+                motion = self._resume(old, t, t_c, q_now, mscene, centres, V, t0 + budget_s, t0)
+            if motion is not None:
+                pass
+            elif error <= self.tracking_tol_rad:
                 motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
             else:
                 motion = self._rejoin(old, t, q_now, a_cmd, mscene, centres, V, t0 + budget_s, t0)
@@ -354,6 +361,9 @@ class ReactivePlanner:
             hold = self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
             if hold.report["checked_clear"]:
                 return hold
+            evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+            if evade is not None:
+                return evade
             return self._finish_report(prefix, STOP, "hold", t0, mscene, centres, V, t, clear=False)
         # The nodes of the new path: the commit point, then the DMP's grid after it.
         grid = t_grid[t_grid > phi_c + 1e-9]
@@ -377,7 +387,11 @@ class ReactivePlanner:
                 ok = self._clear(A_new, times, mscene, centres, V, t)
                 stage, n_eval, A_new = ("warm", 0, A_new) if ok else (None, 0, None)
             else:
-                stage, n_eval, A_new = self._optimize(node_ref, node_warm, times, prev, mscene, centres, V, t, deadline)
+                # A share of the budget is kept for a stop or an evasion, should the search fail.
+                search_deadline = deadline - EVADE_SHARE * max(deadline - t0, 0.0)
+                stage, n_eval, A_new = self._search.optimize(
+                    node_ref, node_warm, times, prev, mscene, centres, V, t, search_deadline, self._amax
+                )
             if stage is not None:
                 self._store(phis, A_new)
                 Q = robot.configuration(A_new)
@@ -419,250 +433,85 @@ class ReactivePlanner:
             t_commit=t_c,
             duration=self.duration,
         )
-        n_checks = 2 * len(motion.t) * (self._substeps + 1)
-        if self.clock() + 1.5 * self._check_cost * n_checks > deadline:
+        if self.clock() + self._check.reserve(2 * len(motion.t)) > deadline:
             return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear="unchecked")
-        return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
+        stop = self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
+        if stop.report["checked_clear"]:
+            return stop
+        # The stop itself is not clear of the predictions: evade, if a clear way out exists within the budget.
+        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval)
+        return stop if evade is None else evade
 
-    def _optimize(self, ref, warm, times, prev, mscene, centres, V, t, deadline):
-        """Polish the warm start on the predicted obstacles; a small swarm if it fails the exact check.
+    def _resume(self, old, t, t_c, q_now, mscene, centres, V, deadline, t0) -> Motion | None:
+        """After an evasion: the rest of it (checked again), then back to the path by a straight move within
+        the limits and on to the goal from rest, if all of it is clear; else the evasion kept, if still
+        clear; None when neither is (a new stop or evasion from ``t_c``)."""
+        robot = self.robot
+        t_r = max(float(old.t[-1]), t_c)  # the evasion's end: the arm at rest
+        stay = self._prefix(old, t, q_now, t_r)
+        A_stay = robot.angles(stay.q)
+        after = stay.t >= t_c - 1e-12
+        if not self._clear(A_stay[after], stay.t[after], mscene, centres, V, t):
+            return None
+        phi = float(stay.phase[-1])
+        taus, A_back = rest_to_rest(A_stay[-1], self._path_at(phi), robot.limits, EVADE_DT)
+        back = Motion(
+            t=np.concatenate([stay.t, t_r + taus[1:]]), q=np.vstack([stay.q, robot.configuration(A_back[1:])]),
+            phase=np.concatenate([stay.phase, np.full(len(taus) - 1, phi)]), status=EVADE,
+            t_commit=t_r + float(taus[-1]), duration=self.duration,
+        )  # fmt: skip
+        if self._clear(A_back, t_r + taus, mscene, centres, V, t):
+            # The way on from the path, from rest; its own search leaves no evasion share (the evasion is kept).
+            resumed = self._replan(old, t, back.t_commit, A_back[-1], 0.0, mscene, centres, V, deadline, t0, back)
+            if resumed.status == CLEAR:
+                report = dict(resumed.report, stage="resume")
+                return Motion(t=resumed.t, q=resumed.q, phase=resumed.phase, status=CLEAR, t_commit=t_c,
+                              duration=self.duration, report=report)  # fmt: skip
+        held = Motion(t=stay.t, q=stay.q, phase=stay.phase, status=EVADE, t_commit=t_c, duration=self.duration)
+        out = self._finish_report(held, EVADE, "evade", t0, mscene, centres, V, t, clear=True)
+        out.report["evade"] = dict(old.report.get("evade", {}), kept=True)
+        return out
 
-        ``ref`` (n, nv): the LfD at the nodes (row 0: the commit point, the last: the goal);
-        ``warm`` (n, nv): the warm-start modification; ``times`` (n,): the nodes' times; ``prev``:
-        ``(time, angles)`` of the command's sample before the commit point, or None. Returns
-        (stage or None, evaluations, the path's angles at the nodes (n, nv)).
-        """
-        pl, robot = self.planner, self.robot
-        w = pl.weights
-        nv = ref.shape[1]
-        # The path: [prev,] commit point, free waypoints, goal. The previous sample takes part in
-        # the acceleration term, so that the path bends as little as it can at t_c; it and the
-        # commit point are fixed (not variables of either phase), as is the goal. P_mod is the
-        # modification of the LfD (MinModification, eq. 10), zero on the fixed rows.
-        base = ref.copy()
-        base[0] += warm[0]
-        mod0 = warm.copy()
-        mod0[0] = 0.0
-        all_times = times
-        if prev is not None:
-            base = np.vstack([prev[1][None], base])
-            mod0 = np.vstack([np.zeros((1, nv)), mod0])
-            all_times = np.concatenate([[prev[0]], times])
-        lead = 1 if prev is not None else 0
-        N = len(base)
-        pt_times = np.concatenate([all_times[1:-1], 0.5 * (all_times[:-1] + all_times[1:])])
-        C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
-        C_commit = centres[None] + V[None] * (times[0] - t)
-        buffer = pl.polish_buffer
-        # The margin is relative (#33): an obstacle already closer than r_safe + buffer at the commit point
-        # (a base 12 mm from its table, r_safe 10 mm) asks for its current clearance, not for a margin the arm
-        # cannot reach; the exact check still asks for r_safe.
-        d_now = mscene.obstacle_distances(mscene.configurations(base[lead : lead + 1], C_commit)[0])
-        margin = np.clip(d_now - RELATIVE_SLACK, self.r_safe, self.r_safe + buffer)
-        margin = margin + growth(pt_times - t, self._amax, self.horizon_s)  # (M, O): the grown predictions
-        term = MovingObstacles(mscene, C, margin, w["obsavo"], pl.length_unit, 0.5 * buffer)
-        terms = [
-            MinModification(w["minmod"]),
-            MinAcceleration(w["minacc"]),
-            JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]),
-            term,
-        ]
-        own = None
-        if self._self_collision is not None:  # depth only, waypoints and midpoints, as the moving obstacles
-            c_now = float(self._self_collision.clearance(base[lead : lead + 1])[0])
-            own = SelfCollisionTerm(
-                self._self_collision, base, penalty="depth", weight=w["selfcol"], length_unit=pl.length_unit,
-                margin=float(np.clip(c_now - RELATIVE_SLACK, self.r_safe, self.r_safe + buffer)),
+    def _path_at(self, phi) -> np.ndarray:
+        """The current path's angles at DMP time ``phi`` (the LfD plus the last modification)."""
+        P = self._q_lfd + self._mod
+        return np.array([np.interp(phi, self._t_lfd, P[:, j]) for j in range(P.shape[1])])
+
+    def _evade(self, prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval=0) -> Motion | None:
+        """A clear move from the commit point (with the command's velocity there) to a rest pose out of the
+        predicted spheres, within the robot's limits (Ruckig); None when none is found within the budget."""
+        robot = self.robot
+        A_prefix = robot.angles(prefix.q)
+        a_c, phi_c = A_prefix[-1], float(prefix.phase[-1])
+        v_c = np.zeros(len(a_c))
+        if len(prefix.t) >= 2 and prefix.t[-1] > prefix.t[-2]:
+            v_c = (A_prefix[-1] - A_prefix[-2]) / (prefix.t[-1] - prefix.t[-2])
+        targets = self._evasion.targets(mscene, a_c, centres, V, self._amax, t, t_c, self._path_at, phi_c)
+        for kind, target in targets:
+            if self.clock() + self._check.reserve(2 * int(self.horizon_s / EVADE_DT)) > deadline:
+                break
+            try:
+                taus, A = rest_to_rest(a_c, target, robot.limits, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
+            except LfdPsoError:  # ruckig finds no move from this state within the limits and bounds
+                continue
+            if not self._clear(A, t_c + taus, mscene, centres, V, t):
+                continue
+            motion = Motion(
+                t=np.concatenate([prefix.t, t_c + taus[1:]]), q=np.vstack([prefix.q, robot.configuration(A[1:])]),
+                phase=np.concatenate([prefix.phase, np.full(len(taus) - 1, phi_c)]), status=EVADE, t_commit=t_c,
+                duration=self.duration,
             )  # fmt: skip
-            own.hinge_width, own.midpoints = 0.5 * buffer, True
-            terms.append(own)
-        fit = Fitness(terms)
-        n_eval = [0]
-        first = lead  # the commit point's row: fixed, as the goal (the last row)
-        best = {"P_mod": mod0, "f": np.inf, "depth": np.inf}
-
-        def evaluate(P_mod):
-            """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
-            e0 = self.clock()
-            if e0 + self._eval_cost > deadline - self._reserve(N):
-                raise _Deadline
-            f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
-            n_eval[0] += 1
-            self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)
-            depth = float(term.last_max_depth[0])
-            if own is not None:
-                depth = max(depth, float(own.last_max_depth[0]))
-            # The best clear point so far (no waypoint or midpoint inside the buffered margin), else the lowest.
-            if (depth == 0.0, -f[0]) > (best["depth"] == 0.0, -best["f"]):
-                best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth)
-            return float(f[0]), g[0], depth
-
-        def lbfgsb(decode, pullback, n_params, bounds=None):
-            """L-BFGS-B from the best modification so far over ``decode(x)`` offsets of it; stops when
-            clear and improving by less than 0.1 % for three iterations in a row (the polish's rule)."""
-            start = best["P_mod"].copy()
-            state = {"quiet": 0, "f": np.inf, "depth": np.inf}
-
-            def fun(x):
-                f, g, state["depth"] = evaluate(start + decode(x))
-                return f, pullback(g)
-
-            def callback(intermediate_result):
-                # The iterate is the last point evaluated (the line search's accepted one).
-                f = float(intermediate_result.fun)
-                small = state["f"] - f <= 1e-3 * max(1.0, abs(f))
-                state["f"] = f
-                state["quiet"] = state["quiet"] + 1 if (state["depth"] == 0.0 and small) else 0
-                if state["quiet"] >= 3:
-                    raise StopIteration
-
-            if bounds is not None:
-                lo, hi = bounds
-                bounds = list(zip(lo, hi))
-            minimize(
-                fun,
-                np.zeros(n_params),
-                jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                callback=callback,
-                options=dict(maxiter=self.max_iter, maxcor=100, ftol=1e-12, gtol=1e-10),
-            )
-
-        # Smooth phase: RBF bumps over the free rows (a trajectory of 5 smooth bumps per joint cannot
-        # jump across an obstacle), scaled so that L-BFGS-B's first unit step moves them by 0.1 rad.
-        n_rows = N - first
-        rbf = RBFModification(n_rows, nv, n_basis=min(5, n_rows - 2)) if n_rows >= 3 else None
-
-        def rbf_decode(x):
-            P_mod = np.zeros((N, nv))
-            P_mod[first:] = rbf.decode(0.1 * x)
-            return P_mod
-
-        def rbf_pullback(G):
-            return 0.1 * rbf.pullback(G[first:][None])[0]
-
-        # Raw phase: every free waypoint, within the joint limits.
-        n_free = N - first - 2
-
-        def raw_decode(x):
-            P_mod = np.zeros((N, nv))
-            P_mod[first + 1 : -1] = np.reshape(x, (n_free, nv))
-            return P_mod
-
-        def raw_pullback(G):
-            return G[first + 1 : -1].ravel()
-
-        def path(P_mod):
-            return (base + P_mod)[lead:]
-
-        def clear(P_mod):
-            return self._clear(path(P_mod), times, mscene, centres, V, t)
-
-        try:
-            evaluate(mod0)
-            if best["depth"] == 0.0 and clear(mod0):
-                return "warm", n_eval[0], path(mod0)
-            if rbf is not None:
-                lbfgsb(rbf_decode, rbf_pullback, rbf.n_params)
-            if n_free > 0:
-                start = best["P_mod"][first + 1 : -1].ravel()
-                inner = base[first + 1 : -1].ravel()
-                lo = np.tile(robot.lower, n_free) - inner - start
-                hi = np.tile(robot.upper, n_free) - inner - start
-                lbfgsb(raw_decode, raw_pullback, n_free * nv, (np.minimum(lo, 0.0), np.maximum(hi, 0.0)))
-        except _Deadline:
-            pass
-        if best["depth"] == 0.0 and clear(best["P_mod"]):
-            return "polish", n_eval[0], path(best["P_mod"])
-        P_mod = self._swarm(fit, base, best["P_mod"], rbf, first, deadline, n_eval)
-        if P_mod is not None and clear(P_mod):
-            return "swarm", n_eval[0], path(P_mod)
-        return None, n_eval[0], None
-
-    def _swarm(self, fit, base, start, rbf, first, deadline, n_eval):
-        """A small swarm over a smooth (RBF) offset of the polish's best; None when there is no time for it."""
-        S, iters = self.swarm
-        N, nv = base.shape
-        if rbf is None or self.clock() + S * self._eval_cost > deadline - self._reserve(N):
-            return None
-
-        def mods(X):
-            Pm = np.repeat(start[None], len(X), axis=0)
-            Pm[:, first:] += rbf.decode(X)
-            return Pm
-
-        def obj(X):
-            if self.clock() + len(X) * self._eval_cost > deadline - self._reserve(N):
-                raise _Deadline
-            Pm = mods(X)
-            n_eval[0] += len(X)
-            return fit(base[None] + Pm, Pm)
-
-        try:
-            res = PSO(S, iters, seed=0).minimize(obj, np.zeros(rbf.n_params), 0.05, initial=np.zeros((1, rbf.n_params)))
-        except _Deadline:
-            return None
-        Pm = mods(res.x[None])[0]
-        return np.clip(base + Pm, self.robot.lower, self.robot.upper) - base
+            out = self._finish_report(motion, EVADE, "evade", t0, mscene, centres, V, t, n_eval, clear=True)
+            out.report["evade"] = dict(kind=kind, target=[float(x) for x in target], duration_s=float(taus[-1]))
+            return out
+        return None
 
     def _reserve(self, n_nodes) -> float:
-        """Time kept for the final exact check, from the measured cost of the checks (and 2 ms for a stop)."""
-        return 1.5 * self._check_cost * n_nodes * (self._substeps + 1) + 2e-3
-
-    #: Sub-steps per segment of the last exact check that passed (for the time reserve).
-    _substeps = 8
-    #: A path whose sub-step count would exceed this moves a point of the arm by more than
-    #: ``MAX_SUBSTEPS * r_safe`` between two waypoints: refused without checking (a wild trial point).
-    MAX_SUBSTEPS = 60
-
-    def _dense(self, A, times, V):
-        """Waypoints and sub-steps of a path in time, with their times: no point of the arm moves more
-        than ``r_safe`` relative to any obstacle between two checks; None past ``MAX_SUBSTEPS``."""
-        # Bound on any point's motion over a segment (CollisionScene.swept_bound), plus the obstacles'.
-        D = np.abs(np.diff(A, axis=0)) @ self._reach
-        D = D + float(np.linalg.norm(V, axis=1).max(initial=0.0)) * np.diff(times)
-        k = max(int(np.ceil(D.max(initial=0.0) / self.r_safe - 1e-12)) - 1, 0)
-        if k > self.MAX_SUBSTEPS:
-            return None, None, k
-        s = (np.arange(k + 1) / (k + 1))[:, None]
-        seg = (A[:-1, None] + s[None] * (A[1:] - A[:-1])[:, None]).reshape(-1, A.shape[1])
-        ts = (times[:-1, None] + s.T * np.diff(times)[:, None]).reshape(-1)
-        return np.vstack([seg, A[-1:]]), np.append(ts, times[-1]), k
+        return self._check.reserve(n_nodes)
 
     def _clear(self, A, times, mscene, centres, V, t) -> bool:
-        """The exact check: every waypoint and sub-step at least ``r_safe`` from the predicted obstacles."""
-        e0 = self.clock()
-        if times[-1] < t + self.horizon_s - 1e-9:  # the arm holds its last sample: checked up to the horizon
-            # Hold samples as dense as the motion's (the spheres move 4 r_safe at most between two).
-            v_max = float(np.linalg.norm(V, axis=1).max(initial=0.0))
-            span = t + self.horizon_s - times[-1]
-            n = int(min(np.ceil(span * v_max / (4 * self.r_safe)), 500)) + 1
-            hold = times[-1] + span * np.arange(1, n + 1) / n
-            A, times = np.vstack([A, np.repeat(A[-1:], n, axis=0)]), np.append(times, hold)
-        dense, ts, k = self._dense(A, times, V)
-        if dense is None:
-            return False
-        C = centres[None] + V[None] * (ts - t)[:, None, None]
-        Qa = mscene.configurations(dense, C)
-        if not self._amax.any():
-            hit = bool(mscene.hits(Qa, self.r_safe, stop_at_first=True).any())
-        else:
-            # Grown spheres: samples bucketed by prediction time, each bucket at the growth of its end
-            # (rounded up: conservative), so that the batched call keeps one margin per obstacle.
-            H, n_bins = self.horizon_s, GROWTH_BINS
-            bins = np.ceil(np.clip(ts - t, 0.0, H) / (H / n_bins) - 1e-12).astype(int)
-            hit = False
-            for b in np.unique(bins):
-                g = growth(b * H / n_bins, self._amax, H)
-                if mscene.hits(Qa[bins == b], tuple(self.r_safe + g), stop_at_first=True).any():
-                    hit = True
-                    break
-        clear = not hit and (self._self_collision is None or self._self_collision.path_clear(A))
-        if clear:
-            self._check_cost = 0.7 * self._check_cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
-            self._substeps = k
-        return clear
+        """The exact check (:meth:`MotionCheck.clear`) against the current obstacles' grown predictions."""
+        return self._check.clear(A, times, mscene, centres, V, t, self._amax)
 
     def _finish_report(self, motion, status, stage, t0, mscene, centres, V, t, n_eval=0, clear=None) -> Motion:
         """The motion with its status and report; ``clear`` None: check it from ``t_commit`` on
@@ -673,6 +522,8 @@ class ReactivePlanner:
             clear = self._clear(A[after], motion.t[after], mscene, centres, V, t)
         clear = None if clear == "unchecked" else bool(clear)
         report = dict(stage=stage, n_evaluations=int(n_eval), checked_clear=clear, latency_s=self.clock() - t0)
+        if status == EVADE:
+            report["reason"] = "no motion to the goal clear of the predicted obstacles: evading them"
         if status == STOP:
             report["stop_clear"] = clear  # None: no time was left to check it
             report["reason"] = (

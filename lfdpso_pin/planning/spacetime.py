@@ -122,7 +122,9 @@ class MovingScene:
         n_obs = len(self.gdatas)
         margins = np.broadcast_to(np.asarray(margin, dtype=float), (len(Qa), n_obs))
         pen, grad = np.zeros((len(Qa), n_obs)), np.zeros((len(Qa), n_obs, self.nv_robot))
-        near = np.flatnonzero(self.hits(Qa, tuple(margins.max(axis=0, initial=0.0))))
+        # The prefilter's margins rounded up to 5 mm: a bounded set of pools however the margins vary.
+        coarse = np.ceil(margins.max(axis=0, initial=0.0) / 0.005) * 0.005
+        near = np.flatnonzero(self.hits(Qa, tuple(coarse)))
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         model, data = self.model, self.data
         for b in near:

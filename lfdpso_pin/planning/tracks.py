@@ -17,13 +17,24 @@ import numpy as np
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
 
-__all__ = ["ObstacleTrack", "DEFAULT_MAX_ACCELERATION", "DEFAULT_HORIZON", "MAX_SPEED", "growth", "check_speeds"]
+__all__ = [
+    "ObstacleTrack",
+    "DEFAULT_MAX_ACCELERATION",
+    "DEFAULT_GROWTH_HORIZON",
+    "DEFAULT_HOLD_HORIZON",
+    "MAX_SPEED",
+    "growth",
+    "check_speeds",
+]
 
 #: Acceleration bound of a track that gives none, m/s^2: a hand moved deliberately (reaching
 #: motions peak near 1 m/s^2 at these speeds), the issue's default.
 DEFAULT_MAX_ACCELERATION = 1.0
 #: Prediction time at which a track's growth stops, s (0.5 * 1 m/s^2 * 0.3^2 = 45 mm at the default).
-DEFAULT_HORIZON = 0.3
+DEFAULT_GROWTH_HORIZON = 0.3
+#: How far ahead the online planner checks the arm at rest at the end of a motion, s: long enough to
+#: see a sphere coming while an evasion within the robot's limits can still get out of its way.
+DEFAULT_HOLD_HORIZON = 1.0
 #: The fastest sphere a track or a prediction may have, m/s (a thrown ball is ~30 m/s): beyond it an
 #: input is a unit error, and its product with a time would overflow (1e300 m/s).
 MAX_SPEED = 1000.0

@@ -1,0 +1,104 @@
+"""The online planner's exact check of a motion in time against predicted, possibly grown, spheres.
+
+Private to :mod:`lfdpso_pin.reactive` (an object :class:`~lfdpso_pin.reactive.ReactivePlanner` owns):
+every waypoint and sub-step of a piecewise-linear motion, then the arm holding its last sample up to
+the horizon, against the spheres where they are predicted at each instant, by exact Coal distances
+(:class:`~lfdpso_pin.planning.spacetime.MovingScene`), and against itself. It also keeps the measured
+cost of a check, from which the planner reserves the time of its last one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..world.collision import CollisionScene
+from .tracks import growth
+
+__all__ = ["MotionCheck", "GROWTH_BINS"]
+
+#: Buckets of prediction time in the exact check of grown spheres (each checked at its end's growth).
+GROWTH_BINS = 8
+
+
+class MotionCheck:
+    """Exact whole-arm checks of motions in time (see the module notes).
+
+    Parameters
+    ----------
+    robot : Robot
+    r_safe : float
+        Clearance every checked configuration keeps, m.
+    horizon_s : float
+        A motion that ends before ``t + horizon_s`` is checked holding its last sample up to it, s.
+    growth_horizon_s : float
+        Prediction time where the spheres' growth stops, s.
+    self_collision : SelfCollision or None
+    clock : callable
+    """
+
+    #: A path whose sub-step count would exceed this moves a point of the arm by more than
+    #: ``MAX_SUBSTEPS * r_safe`` between two waypoints: refused without checking (a wild trial point).
+    MAX_SUBSTEPS = 60
+
+    def __init__(self, robot, r_safe: float, horizon_s: float, growth_horizon_s: float, self_collision, clock):
+        # The per-joint lever bounds of the robot's geometry (CollisionScene.reach), for the sub-step count.
+        self.reach = CollisionScene(robot, [], r_safe=r_safe).reach
+        self.r_safe, self.horizon_s, self.growth_horizon_s = r_safe, horizon_s, growth_horizon_s
+        self.self_collision, self.clock = self_collision, clock
+        self.cost = 2e-6  # s per checked configuration, updated from every exact check that passes
+        self.substeps = 8  # sub-steps per segment of the last exact check that passed
+
+    def reserve(self, n_nodes) -> float:
+        """Time kept for an exact check of ``n_nodes`` waypoints, from the measured costs (and 2 ms), s."""
+        return 1.5 * self.cost * n_nodes * (self.substeps + 1) + 2e-3
+
+    def dense(self, A, times, V):
+        """Waypoints and sub-steps of a path in time, with their times: no point of the arm moves more
+        than ``r_safe`` relative to any obstacle between two checks; None past ``MAX_SUBSTEPS``."""
+        # Bound on any point's motion over a segment (CollisionScene.swept_bound), plus the obstacles'.
+        D = np.abs(np.diff(A, axis=0)) @ self.reach
+        D = D + float(np.linalg.norm(V, axis=1).max(initial=0.0)) * np.diff(times)
+        k = max(int(np.ceil(D.max(initial=0.0) / self.r_safe - 1e-12)) - 1, 0)
+        if k > self.MAX_SUBSTEPS:
+            return None, None, k
+        s = (np.arange(k + 1) / (k + 1))[:, None]
+        seg = (A[:-1, None] + s[None] * (A[1:] - A[:-1])[:, None]).reshape(-1, A.shape[1])
+        ts = (times[:-1, None] + s.T * np.diff(times)[:, None]).reshape(-1)
+        return np.vstack([seg, A[-1:]]), np.append(ts, times[-1]), k
+
+    def with_hold(self, A, times, V, t):
+        """The path, then its last sample held up to ``t + horizon_s``, sampled as densely as the spheres move."""
+        if times[-1] >= t + self.horizon_s - 1e-9:
+            return A, times
+        v_max = float(np.linalg.norm(V, axis=1).max(initial=0.0))
+        span = t + self.horizon_s - times[-1]
+        n = int(min(np.ceil(span * v_max / (4 * self.r_safe)), 500)) + 1
+        hold = times[-1] + span * np.arange(1, n + 1) / n
+        return np.vstack([A, np.repeat(A[-1:], n, axis=0)]), np.append(times, hold)
+
+    def clear(self, A, times, mscene, centres, V, t, amax) -> bool:
+        """Every waypoint, sub-step and held sample at least ``r_safe`` from the spheres predicted at ``t``
+        (``centres + V (time - t)``, radii grown by ``amax`` (O,)) and from the other obstacles."""
+        e0 = self.clock()
+        A, times = self.with_hold(np.asarray(A, dtype=float), np.asarray(times, dtype=float), V, t)
+        dense, ts, k = self.dense(A, times, V)
+        if dense is None:
+            return False
+        C = centres[None] + V[None] * (ts - t)[:, None, None]
+        Qa = mscene.configurations(dense, C)
+        if not np.any(amax):
+            hit = bool(mscene.hits(Qa, self.r_safe, stop_at_first=True).any())
+        else:
+            # Grown spheres: samples bucketed by prediction time, each bucket at the growth of its end
+            # (rounded up: conservative), so that the batched call keeps one margin per obstacle.
+            H = self.growth_horizon_s
+            bins = np.ceil(np.clip(ts - t, 0.0, H) / (H / GROWTH_BINS) - 1e-12).astype(int)
+            hit = any(
+                mscene.hits(Qa[bins == b], tuple(self.r_safe + growth(b * H / GROWTH_BINS, amax, H)), True).any()
+                for b in np.unique(bins)
+            )
+        clear = not hit and (self.self_collision is None or self.self_collision.path_clear(A))
+        if clear:
+            self.cost = 0.7 * self.cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
+            self.substeps = k
+        return clear
