@@ -156,8 +156,9 @@ def test_a_track_with_an_acceleration_bound_grows_its_sphere(arm, at_goal):
     (0.5 * 1 m/s^2 * 0.2^2 = 20 mm of growth). The grown distance checked independently (ArmChecker, grown radii)."""
     from lfdpso_pin.reactive import ObstacleTrack
 
-    rp, t = at_goal
-    q = rp.motion.q[-1]
+    _, t = at_goal
+    rp = ReactivePlanner(at_goal[0].planner, clock=TickClock(), horizon_s=0.3)  # rest checked 0.3 s ahead
+    q = rp.start(PAPER_QUERY, budget_s=5.0).q[-1]
     tcp = arm.fk_batch(q[None])[0]
     v = np.array([0.2, 0.0, 0.0])
     r = 0.005
@@ -172,13 +173,105 @@ def test_a_track_with_an_acceleration_bound_grows_its_sphere(arm, at_goal):
     exact = rp.update(t, q, [ObstacleTrack(c0, r, v, max_acceleration=0.0)], budget_s=0.05)
     assert exact.status == "clear" and exact.report["checked_clear"]
     grown = rp.update(t, q, [ObstacleTrack(c0, r, v)], budget_s=0.05)  # the default bound, 1 m/s^2
-    assert grown.status != "clear" and grown.report["checked_clear"] is False
+    assert grown.status in ("evade", "stop")  # the rest is not clear of the set
+    if grown.status == "evade":  # then its move keeps out of the grown sphere, checked independently
+        times = np.arange(grown.t_commit, t + 0.3, 0.002)
+        tau = np.minimum(times - t, 0.3)
+        cs = c0 + np.outer(times - t, v)
+        d = [ArmChecker(arm, [r + 0.5 * x * x]).distances(qq[None], c[None, None])[0]
+             for x, qq, c in zip(tau, grown.at(times), cs)]  # fmt: skip
+        assert min(d) > rp.r_safe / 2
     # Plain spheres with velocities keep the point prediction, unless the planner is given a bound for them.
     assert rp.update(t, q, [Sphere(c0, r)], [v], budget_s=0.05).status == "clear"
-    bounded = ReactivePlanner(rp.planner, clock=TickClock(), max_acceleration=1.0)
+    bounded = ReactivePlanner(rp.planner, clock=TickClock(), max_acceleration=1.0, horizon_s=0.3)
     bounded.start(PAPER_QUERY, budget_s=5.0)
     assert bounded.update(t, q, [Sphere(c0, r)], [v], budget_s=0.05).status != "clear"
     with pytest.raises(LfdPsoError, match="not both"):
         rp.update(t, q, [ObstacleTrack(c0, r, v)], [v], budget_s=0.05)
     with pytest.raises(LfdPsoError, match="max_acceleration"):
         ObstacleTrack(c0, r, v, max_acceleration=-1.0)
+
+
+def _aimed_at_the_goal(arm, planner, speed, direction, arrive):
+    """A sphere that reaches the TCP of the arm resting at the goal ``arrive`` seconds after the LfD's end."""
+    prob = planner.problem(PAPER_QUERY)
+    tcp = arm.fk_batch(prob.q_lfd[-1:])[0]
+    u = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    r = 0.01
+    v = speed * u
+    T = prob.t[-1]
+    return MovingSphere(tuple(tcp - v * (T + arrive)), r, tuple(v)), T
+
+
+class _Recorder(ReactivePlanner):
+    """The planner, keeping every motion it returned (the commanded samples, for the limits' check)."""
+
+    def start(self, *a, **k):
+        self.history = [super().start(*a, **k)]
+        return self.history[-1]
+
+    def update(self, *a, **k):
+        self.history.append(super().update(*a, **k))
+        return self.history[-1]
+
+
+def _own_moves_within_limits(arm, history, t_from):
+    """The commanded samples of the moves off the phase clock (evasions, ways back: the phase constant while the
+    arm moves), each motion from its commit time to the next one's, after ``t_from``: their finite differences
+    within the robot's velocity and acceleration limits. Returns how many samples were checked."""
+    n = 0
+    for m, nxt in zip(history, history[1:] + [None]):
+        end = nxt.t_commit if nxt is not None else m.t[-1]
+        sel = (m.t >= max(m.t_commit, t_from) - 1e-12) & (m.t <= end + 1e-12)
+        tt, Q, ph = m.t[sel], m.q[sel], m.phase[sel]
+        if len(tt) < 3:
+            continue
+        v = np.diff(Q, axis=0) / np.diff(tt)[:, None]
+        a = np.diff(v, axis=0) / (0.5 * (tt[2:] - tt[:-2]))[:, None]
+        off_clock = np.diff(ph) == 0
+        va, aa = off_clock, off_clock[1:] & off_clock[:-1]
+        aa[-1:] = False  # the last sample of a move may be its short final step (the profile's end)
+        assert (np.abs(v[va]) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
+        assert (np.abs(a[aa]) <= np.asarray(arm.limits.acceleration) * (1 + 1e-3)).all(), np.abs(a[aa]).max(axis=0)
+        n += int(aa.sum())
+    return n
+
+
+@pytest.mark.parametrize("direction", [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0)])
+def test_an_arm_at_rest_evades_a_sphere_sent_at_it_and_comes_back(arm, planner, direction):
+    """In the simulator, judged by its own checker: the arm arrives, rests, evades the sphere sent at its TCP,
+    and returns to the goal once it has passed, its evasions and ways back within the joints' velocity and
+    acceleration limits (finite differences of the commanded samples); an arm that stays is hit."""
+    sphere, T = _aimed_at_the_goal(arm, planner, 0.05, direction, arrive=1.2)
+    rp = _Recorder(planner, clock=TickClock(), limits=arm.limits)  # the robot's limits, strictly
+    ep = simulate(rp, arm, PAPER_QUERY, [sphere], t_max=T + 8.0)
+    assert ep.reached and ep.evasions > 0 and not ep.collided, (ep.min_distance, ep.statuses)
+    q_goal = planner.problem(PAPER_QUERY).q_lfd[-1]
+    # The arm held still at the goal is hit (the sphere is aimed at it): the evasion is what saved it.
+    still = ArmChecker(arm, ep.radii).distances(np.repeat(q_goal[None], len(ep.t), 0), ep.centers)
+    assert still.min() < 0
+    # It came back: at the goal at the end, the last motion clear.
+    np.testing.assert_allclose(ep.q[-1], q_goal, atol=1e-9)
+    assert ep.statuses[-1] == "clear"
+    assert _own_moves_within_limits(arm, rp.history, 0.0) > 20
+
+
+def test_an_evasion_is_checked_and_within_the_limits(arm, planner):
+    """One update: the arm rests at the goal, a sphere comes; the evasion motion's samples after the commit time,
+    by finite differences, keep the limits, and an independent check finds it clear of the prediction."""
+    sphere, T = _aimed_at_the_goal(arm, planner, 0.05, (0.0, 1.0, 0.0), arrive=1.2)
+    rp = ReactivePlanner(planner, clock=TickClock(), limits=arm.limits)
+    rp.start(PAPER_QUERY, budget_s=5.0)
+    t = T + 0.3
+    c = np.asarray(sphere.center) + t * np.asarray(sphere.velocity)
+    m = rp.update(t, rp.motion.at(t), [Sphere(c, sphere.radius)], [sphere.velocity], budget_s=0.05)
+    assert m.status == "evade" and m.report["evade"]["kind"] in ("away", "back") and m.report["checked_clear"]
+    after = m.t >= m.t_commit - 1e-12
+    tt, Q = m.t[after], m.q[after]
+    v = np.diff(Q, axis=0) / np.diff(tt)[:, None]
+    a = np.diff(v, axis=0) / (0.5 * (tt[2:] - tt[:-2]))[:, None]
+    assert (np.abs(v) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
+    assert (np.abs(a[:-1]) <= np.asarray(arm.limits.acceleration) * (1 + 1e-3)).all(), np.abs(a).max(axis=0)
+    times = np.arange(m.t_commit, m.t[-1] + 1.0, 0.002)
+    d = ArmChecker(arm, [sphere.radius]).distances(m.at(times), (c + np.outer(times - t, sphere.velocity))[:, None])
+    assert d.min() > planner.r_safe / 2

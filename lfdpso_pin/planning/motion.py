@@ -112,8 +112,12 @@ def _phase_profile(phases, phi_c, r0, r1, accel, dt):
         taus.append(tau)
         phis.append(p)
     ramp = np.arange(dt, tau_r, dt)
+    ramp_phis = phi_c + r0 * ramp + 0.5 * a * ramp * ramp
+    if len(phases):  # a slow ramp may not end before the path does: its samples stop at the path's end
+        inside = ramp_phis <= max(float(np.max(phases)), phi_c) + 1e-12
+        ramp, ramp_phis = ramp[inside], ramp_phis[inside]
     taus = np.concatenate([taus, ramp])
-    phis = np.concatenate([phis, phi_c + r0 * ramp + 0.5 * a * ramp * ramp])
+    phis = np.concatenate([phis, ramp_phis])
     if r1 == 0 and tau_r > 0:
         taus, phis = np.append(taus, tau_r), np.append(phis, phi_r)
     order = np.argsort(taus, kind="stable")

@@ -14,8 +14,9 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from ..errors import LfdPsoError
+from ..world.limits import KinematicLimits
 
-__all__ = ["rest_to_rest"]
+__all__ = ["rest_to_rest", "phase_acceleration", "effective_limits"]
 
 #: Jerk of a joint whose limits give none, as a multiple of its acceleration limit, 1/s (the
 #: acceleration is then reached in 10 ms: an acceleration-limited profile, rounded).
@@ -79,3 +80,47 @@ def rest_to_rest(
     A = np.array([traj.at_time(float(x))[0] for x in taus])
     A[0], A[-1] = a0, a1
     return taus, A
+
+
+def phase_acceleration(phases, A, phi_c: float, rate: float, limits, cap: float) -> float:
+    """The largest phase-rate change (1/s^2, at most ``cap``) a ramp from ``phi_c`` at rates up to ``rate`` may
+    have on the path ``(phases, A)`` so that its share of the joints' accelerations, ``q' dr/dt``, keeps
+    within their limits.
+
+    On a path ``q(phi)`` run at phase rate ``r`` a joint's acceleration is ``q'' r^2 + q' dr/dt``; the
+    first term is the path's own at a rate at most 1 (the learned motion's timing, not bounded here).
+    ``q'`` by finite differences of the path's samples over the ramp's reach (the stop distance at
+    ``cap``, then at the bound found).
+    """
+    phases, A = np.asarray(phases, dtype=float), np.asarray(A, dtype=float)
+    a_lim = np.asarray(limits.acceleration, dtype=float)
+    accel = cap
+    for _ in range(2):
+        reach = phi_c + 0.5 * rate * rate / accel + 1e-9
+        sel = np.flatnonzero((phases >= phi_c - 1e-9) & (phases <= reach))
+        if sel.size == 0:
+            return accel
+        lo, hi = max(int(sel[0]) - 1, 0), min(int(sel[-1]) + 2, len(phases))
+        dphi = np.diff(phases[lo:hi])
+        keep = dphi > 1e-12
+        if not keep.any():
+            return accel
+        s = np.abs(np.diff(A[lo:hi], axis=0)[keep] / dphi[keep, None]).max(axis=0)
+        moving = s > 1e-12
+        accel = min(cap, float((a_lim[moving] / s[moving]).min())) if moving.any() else cap
+    return accel
+
+
+def effective_limits(limits, t, A):
+    """The robot's limits, raised per joint to the learned motion's own peaks (``(t, A)``, by finite differences)
+    where that motion exceeds them: the online planner's own moves are never harsher than the motion it adapts.
+    """
+    t, A = np.asarray(t, dtype=float), np.asarray(A, dtype=float)
+    v = np.abs(np.diff(A, axis=0) / np.diff(t)[:, None]) if len(t) >= 2 else np.zeros((1, A.shape[1]))
+    a = np.abs(np.diff(v, axis=0) / np.diff(t)[1:, None]) if len(t) >= 3 else np.zeros((1, A.shape[1]))
+    vel = np.maximum(limits.velocity, v.max(axis=0, initial=0.0))
+    acc = np.maximum(limits.acceleration, a.max(axis=0, initial=0.0))
+    if np.array_equal(vel, limits.velocity) and np.array_equal(acc, limits.acceleration):
+        return limits
+    source = f"{limits.source or 'robot limits'}, raised to the LfD's own peaks where it exceeds them"
+    return KinematicLimits(limits.names, vel, acc, limits.jerk, limits.defaulted, source)

@@ -42,13 +42,14 @@ import numpy as np
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
+from ..world.limits import KinematicLimits
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
 from .evasion import Evasion
 from .motion import CLEAR, EVADE, STOP, Motion, _phase_profile
 from .online_check import MotionCheck
 from .online_search import OnlineSearch
 from .planner import LfdPsoPlanner
-from .profiles import rest_to_rest
+from .profiles import effective_limits, phase_acceleration, rest_to_rest
 from .spacetime import MovingScene
 from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack, check_speeds
 
@@ -97,6 +98,11 @@ class ReactivePlanner:
         The acceleration bound (m/s^2) of plain spheres given with ``velocities``; 0 keeps the
         point prediction of earlier releases. :class:`ObstacleTrack` obstacles carry their own
         (default 1 m/s^2).
+    limits : KinematicLimits, optional
+        The limits its own moves keep (stops, evasions, the ways back, the ramps of resumes). By
+        default the robot's, raised per joint to the LfD's own peak velocity and acceleration where
+        the LfD exceeds them (``limits_``, set by :meth:`start`): never harsher than the motion it
+        adapts, whose own timing it keeps.
 
     Notes
     -----
@@ -119,6 +125,7 @@ class ReactivePlanner:
         horizon_s: float = DEFAULT_HOLD_HORIZON,
         growth_horizon_s: float = DEFAULT_GROWTH_HORIZON,
         max_acceleration: float = 0.0,
+        limits: KinematicLimits | None = None,
     ):
         if not isinstance(planner, LfdPsoPlanner):
             raise LfdPsoError(f"planner must be a LfdPsoPlanner, got {type(planner).__name__}")
@@ -145,6 +152,10 @@ class ReactivePlanner:
         self.growth_horizon_s = float(check_positive(growth_horizon_s, "growth_horizon_s", maximum=60.0))
         self.max_acceleration = float(check_positive(max_acceleration, "max_acceleration", minimum=0.0, maximum=1e4))
         self._amax = np.zeros(0)  # the current obstacles' acceleration bounds, set by every start and update
+        if limits is not None and (not isinstance(limits, KinematicLimits) or limits.n != robot.nv):
+            raise LfdPsoError(f"limits must be a KinematicLimits of the robot's {robot.nv} joints")
+        self.limits = limits
+        self.limits_ = robot.limits  # those of the current motion, set by start
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
         self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
         self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
@@ -234,6 +245,7 @@ class ReactivePlanner:
         t_lfd, q_lfd = self._lfd(goal, start)
         self._t_lfd, self._q_lfd = t_lfd, q_lfd
         self.t_lfd_, self.q_lfd_ = t_lfd, self.robot.configuration(q_lfd)  # the LfD motion (the viewer's ghost)
+        self.limits_ = self.limits if self.limits is not None else effective_limits(self.robot.limits, t_lfd, q_lfd)
         self.duration = float(t_lfd[-1])
         self._mod = np.zeros_like(q_lfd)  # the last modification on the DMP's grid
         d0 = mscene.min_distance(mscene.configurations(q_lfd[:1], centres[None]))
@@ -288,12 +300,17 @@ class ReactivePlanner:
         error = float(np.abs(q_now - a_cmd).max(initial=0.0))
         with one_blas_thread():
             motion = None
+            deadline = t0 + budget_s
             if error <= self.tracking_tol_rad and old.status == EVADE:
-                motion = self._resume(old, t, t_c, q_now, mscene, centres, V, t0 + budget_s, t0)
+                motion = self._resume(old, t, t_c, q_now, mscene, centres, V, deadline, t0)
             if motion is not None:
                 pass
             elif error <= self.tracking_tol_rad:
-                motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
+                t_end = self._move_end(old, t_c)
+                if t_end > t_c:  # inside a move off the phase clock (a way back): on to its end, if still clear
+                    motion = self._finish_move(old, t, t_c, t_end, q_now, mscene, centres, V, deadline, t0)
+                else:
+                    motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, deadline, t0)
             else:
                 motion = self._rejoin(old, t, q_now, a_cmd, mscene, centres, V, t0 + budget_s, t0)
         motion.report["tracking_error_rad"] = error
@@ -304,7 +321,7 @@ class ReactivePlanner:
     def _rejoin(self, old, t, q_now, a_cmd, mscene, centres, V, deadline, t0) -> Motion:
         """The arm is off the last command: back to it (where it is at ``t``) by a straight move within the
         limits, from rest (Ruckig), then on from there from rest; the whole motion checked from ``t``."""
-        taus, A = rest_to_rest(q_now, a_cmd, self.robot.limits)
+        taus, A = rest_to_rest(q_now, a_cmd, self.limits_)
         phi = old.phase_at(t)
         prefix = Motion(
             t=t + taus, q=self.robot.configuration(A), phase=np.full(len(taus), phi), status=old.status,
@@ -353,8 +370,13 @@ class ReactivePlanner:
         A_prefix = robot.angles(prefix.q)
         phi_c = float(prefix.phase[-1])
         if rate_c is None:  # the phase rate of the last command just after t_c
+            # At a sample of a ramp the rate is between its segments' (the mean, for a linear ramp): starting
+            # the new ramp from the segment's after would jump the rate, and the joints' accelerations with it.
             k = int(np.searchsorted(old.t, t_c + 1e-12, side="right"))
             rate_c = 0.0 if k >= len(old.t) else (old.phase[k] - old.phase[k - 1]) / (old.t[k] - old.t[k - 1])
+            if 2 <= k < len(old.t) and abs(old.t[k - 1] - t_c) < 1e-9:
+                before = (old.phase[k - 1] - old.phase[k - 2]) / max(old.t[k - 1] - old.t[k - 2], 1e-12)
+                rate_c = 0.5 * (rate_c + before)
         rate_c = float(np.clip(rate_c, 0.0, 1.0))
         t_grid, q_lfd, T = self._t_lfd, self._q_lfd, self.duration
         if phi_c >= T - 1e-9:  # at the goal: the hold is checked over the horizon
@@ -373,7 +395,8 @@ class ReactivePlanner:
         warm[0] = A_prefix[-1] - ref[0]  # the commit point is fixed: where the last command is at t_c
         warm[-1] = 0.0
         # Wall times of the nodes: resume (or keep) rate 1 with a ramp from the rate at t_c.
-        accel = 1.0 / self.stop_time_s
+        # The ramp's phase acceleration: at most 1 / stop_time_s, and within the joints' limits on this path.
+        accel = phase_acceleration(phases, ref + warm, phi_c, 1.0, self.limits_, 1.0 / self.stop_time_s)
         taus, phis = _phase_profile(phases, phi_c, rate_c, 1.0, accel, 0.02)
         stage, n_eval = None, 0
         if len(phis) >= 2:
@@ -422,7 +445,9 @@ class ReactivePlanner:
         phi_c = float(prefix.phase[-1])
         path_phase, path_q = old.phase, old.q
         later = path_phase > phi_c + 1e-12
-        taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, 1.0 / self.stop_time_s, 0.02)
+        A_path = self.robot.angles(path_q)
+        accel = phase_acceleration(path_phase, A_path, phi_c, rate_c, self.limits_, 1.0 / self.stop_time_s)
+        taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, accel, 0.02)
         taus, phis = taus[1:], phis[1:]
         Q = np.stack([np.interp(phis, path_phase, path_q[:, j]) for j in range(path_q.shape[1])], axis=1)
         motion = Motion(
@@ -454,7 +479,7 @@ class ReactivePlanner:
         if not self._clear(A_stay[after], stay.t[after], mscene, centres, V, t):
             return None
         phi = float(stay.phase[-1])
-        taus, A_back = rest_to_rest(A_stay[-1], self._path_at(phi), robot.limits, EVADE_DT)
+        taus, A_back = rest_to_rest(A_stay[-1], self._path_at(phi), self.limits_, EVADE_DT)
         back = Motion(
             t=np.concatenate([stay.t, t_r + taus[1:]]), q=np.vstack([stay.q, robot.configuration(A_back[1:])]),
             phase=np.concatenate([stay.phase, np.full(len(taus) - 1, phi)]), status=EVADE,
@@ -471,6 +496,31 @@ class ReactivePlanner:
         out = self._finish_report(held, EVADE, "evade", t0, mscene, centres, V, t, clear=True)
         out.report["evade"] = dict(old.report.get("evade", {}), kept=True)
         return out
+
+    @staticmethod
+    def _move_end(old: Motion, t_c: float) -> float:
+        """The end of the move the command is in at ``t_c`` when it moves without advancing the phase (an
+        evasion's way back to the path), else ``t_c``: a new path from a point of it would start from rest."""
+        k = int(np.searchsorted(old.t, t_c - 1e-12))
+        n = len(old.t)
+        while k + 1 < n and old.phase[k + 1] == old.phase[k] and np.any(old.q[k + 1] != old.q[k]):
+            k += 1
+        return max(float(old.t[k]), t_c) if k < n else t_c
+
+    def _finish_move(self, old, t, t_c, t_end, q_now, mscene, centres, V, deadline, t0) -> Motion:
+        """The command up to the end of its move (checked again from ``t_c``), then on from rest; an evasion
+        from ``t_c`` when the move is no longer clear; the command kept, not clear, when neither is found."""
+        robot = self.robot
+        ext = self._prefix(old, t, q_now, t_end)
+        after = ext.t >= t_c - 1e-12
+        if self._clear(robot.angles(ext.q[after]), ext.t[after], mscene, centres, V, t):
+            return self._replan(old, t, t_end, q_now, 0.0, mscene, centres, V, deadline, t0, prefix=ext)
+        prefix = self._prefix(old, t, q_now, t_c)
+        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+        if evade is not None:
+            return evade
+        kept = self._prefix(old, t, q_now, max(float(old.t[-1]), t_c))
+        return self._finish_report(kept, STOP, "stop", t0, mscene, centres, V, t, clear=False)
 
     def _path_at(self, phi) -> np.ndarray:
         """The current path's angles at DMP time ``phi`` (the LfD plus the last modification)."""
@@ -491,7 +541,7 @@ class ReactivePlanner:
             if self.clock() + self._check.reserve(2 * int(self.horizon_s / EVADE_DT)) > deadline:
                 break
             try:
-                taus, A = rest_to_rest(a_c, target, robot.limits, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
+                taus, A = rest_to_rest(a_c, target, self.limits_, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
             except LfdPsoError:  # ruckig finds no move from this state within the limits and bounds
                 continue
             if not self._clear(A, t_c + taus, mscene, centres, V, t):

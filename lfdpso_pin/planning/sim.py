@@ -166,6 +166,8 @@ class Episode:
         The controller's LfD motion (its ``q_lfd_``, ``t_lfd_``), for the viewer's ghost.
     statuses : list of str
         Status of every call's motion.
+    evasions : int
+        Calls whose motion had ``status == "evade"``.
     """
 
     t: np.ndarray
@@ -186,6 +188,7 @@ class Episode:
     q_lfd: np.ndarray | None = None
     t_lfd: np.ndarray | None = None
     statuses: list = field(default_factory=list)
+    evasions: int = 0
 
     @property
     def min_distance(self) -> float:
@@ -365,4 +368,5 @@ def simulate(
         q_lfd=q_lfd,
         t_lfd=t_lfd,
         statuses=statuses,
+        evasions=sum(s == "evade" for s in statuses[1:]),
     )
