@@ -40,8 +40,12 @@ Usage::
 
     python benchmarks/bench_reactive.py [--quick] [--out results/bench] [--episodes 100] [--peer-episodes 30]
         [--scratch-episodes 10] [--paper-episodes 30]
+    python benchmarks/bench_reactive.py --scenarios constant turn accel-walk at-rest [--episodes 10]
+        [--speeds 0.1 0.2 0.3] [--a-max 0 1]
 
-Writes ``bench_reactive.md``.
+Writes ``bench_reactive.md`` (``bench_reactive_scenarios.md`` with ``--scenarios``: ours when the prediction
+is wrong, #33: spheres that turn once by 60-120 deg, that walk with |a| <= 1 m/s^2, that are aimed at the arm
+resting at its goal).
 """
 
 from __future__ import annotations
@@ -52,7 +56,6 @@ import warnings
 
 import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
-from bench_planners import plan_ompl
 
 from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.collision import CollisionScene
@@ -187,6 +190,8 @@ class OmplController:
         scene = CollisionScene(self.robot, obstacles, r_safe=R_SAFE)
         if scene.in_collision(q_now, margin=R_SAFE):
             return _hold(t, q_now)
+        from bench_planners import plan_ompl  # noqa: PLC0415  (gone from bench_planners on main: the OMPL peer is broken)
+
         q, _, _ = plan_ompl(self.robot, scene, q_now, self.q_goal, self.t_lfd, self.timeout)
         if q is None:
             return _hold(t, q_now)
@@ -249,6 +254,208 @@ def run(method, robot, mpg, speed, episodes, seed, rate=RATE, budget=None, walk=
             )
         rows.append(dict(episode_row(ep, T), episode=ep))
     return rows
+
+
+# ---------------------------------------------------------------------------- wrong predictions (#33)
+SCENARIOS = ("constant", "turn", "accel-walk", "at-rest")
+
+
+def _rotate(v, rng, lo_deg=60.0, hi_deg=120.0):
+    """``v`` turned by a random angle in [lo, hi] degrees about a random axis perpendicular to it."""
+    u = v / np.linalg.norm(v)
+    w = rng.standard_normal(3)
+    w -= (w @ u) * u
+    w /= np.linalg.norm(w)
+    ang = np.deg2rad(rng.uniform(lo_deg, hi_deg))
+    return np.linalg.norm(v) * (np.cos(ang) * u + np.sin(ang) * w)
+
+
+def make_scenario(robot, mpg, kind, speed, i, seed):
+    """Episode i of a scenario: the crossing spheres of ``make_episode``, then
+    ``turn``: each turns once by 60-120 deg at a time uniform over the LfD;
+    ``accel-walk``: a random walk of |a| = 1 m/s^2 (held 0.1 s, speeds within 0.05-0.3 m/s);
+    ``at-rest``: one sphere of 3-6 cm, static near the goal until 0.5 s after the LfD's end, then sent at the TCP
+    of the arm resting there from a random direction, 6 cm or more off the arm, reaching the TCP point 0.5-1.5 s
+    later.
+    Returns (query, spheres, T, t_max)."""
+    query, spheres, T = make_episode(robot, mpg, speed, i, seed)
+    rng = np.random.default_rng([seed, i, 33])
+    if kind == "turn":
+        spheres = [
+            dataclasses.replace(s, turn=(float(rng.uniform(0.0, T)), tuple(_rotate(np.array(s.velocity), rng))))
+            for s in spheres
+        ]
+    elif kind == "accel-walk":
+        spheres = [dataclasses.replace(s, accel_walk=1.0, speed_range=(0.05, 0.3)) for s in spheres]
+    elif kind == "at-rest":
+        from lfdpso_pin.sim import ArmChecker, MovingSphere
+
+        t, q, _ = C.lfd(robot, mpg, query)
+        tcp = robot.fk_batch(q[-1:])[0]
+        r = float(rng.uniform(0.03, 0.06))
+        t_go = T + 0.5  # the arm has arrived and rests; then the sphere sets off at its TCP
+        chk = ArmChecker(robot, [r])
+        for _ in range(100):
+            u = rng.standard_normal(3)
+            u /= np.linalg.norm(u)
+            lead = float(rng.uniform(0.5, 1.5))  # s from setting off to reaching the TCP point
+            p0 = tcp - u * (r + speed * lead)
+            # At rest, the sphere is more than its growth (45 mm at 1 m/s^2) off the arm: the arm may arrive.
+            if chk.distances(robot.configuration(q[-1:]), p0[None, None])[0] > 0.06:
+                break
+        spheres = [MovingSphere(tuple(p0), r, (0.0, 0.0, 0.0), turn=(t_go, tuple(speed * u)))]
+        return query, spheres, T, t_go + 2.5
+    return query, spheres, T, 4 * T
+
+
+class _Recorder(ReactivePlanner):
+    """ReactivePlanner keeping the motions it returned (the commanded samples, for the limits' count)."""
+
+    def start(self, *a, **k):
+        self.history = [super().start(*a, **k)]
+        return self.history[-1]
+
+    def update(self, *a, **k):
+        self.history.append(super().update(*a, **k))
+        return self.history[-1]
+
+
+def own_moves_over_limits(robot, limits, history) -> tuple[int, int]:
+    """(samples over a limit, samples) of the commanded moves off the phase clock (evasions, ways back, rejoins):
+    finite differences of the commanded samples, each motion from its commit time to the next one's."""
+    over = n = 0
+    for m, nxt in zip(history, history[1:] + [None]):
+        end = nxt.t_commit if nxt is not None else m.t[-1]
+        sel = (m.t >= m.t_commit - 1e-12) & (m.t <= end + 1e-12)
+        tt, Q, ph = m.t[sel], robot.angles(m.q[sel]), m.phase[sel]
+        if len(tt) < 3:
+            continue
+        v = np.diff(Q, axis=0) / np.diff(tt)[:, None]
+        a = np.diff(v, axis=0) / (0.5 * (tt[2:] - tt[:-2]))[:, None]
+        off = np.diff(ph) == 0
+        both = off[1:] & off[:-1]
+        both[-1:] = False  # a profile's short final step
+        bad_v = (np.abs(v[off]) > np.asarray(limits.velocity) * (1 + 1e-6)).any(axis=1)
+        bad_a = (np.abs(a[both]) > np.asarray(limits.acceleration) * (1 + 1e-3)).any(axis=1)
+        over += int(bad_v.sum() + bad_a.sum())
+        n += int(off.sum() + both.sum())
+    return over, n
+
+
+def executed_over_limits(robot, ep, h=0.01) -> float:
+    """Share of the executed motion's samples (resampled every ``h``) whose finite-difference velocity or
+    acceleration is over the robot's limits (the LfD's own timing included)."""
+    t = np.arange(ep.t[0], ep.t[-1], h)
+    Q = np.stack([np.interp(t, ep.t, ep.q[:, j]) for j in range(ep.q.shape[1])], axis=1)
+    v = np.diff(Q, axis=0) / h
+    a = np.diff(v, axis=0) / h
+    bad = (np.abs(v[1:]) > robot.limits.velocity * (1 + 1e-6)).any(axis=1)
+    bad |= (np.abs(a) > robot.limits.acceleration * (1 + 1e-3)).any(axis=1)
+    return float(bad.mean()) if len(bad) else 0.0
+
+
+def run_scenario(robot, mpg, kind, speed, episodes, seed, a_max):
+    rows = []
+    for i in range(episodes):
+        query, spheres, T, t_max = make_scenario(robot, mpg, kind, speed, i, seed)
+        pl = LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE)
+        ctrl = _Recorder(pl, clock=time.process_time, max_acceleration=a_max)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ExtrapolationWarning)
+            ep = simulate(ctrl, robot, query, spheres, rate_hz=RATE, t_max=t_max, latency="cpu", seed=i)
+        over, n = own_moves_over_limits(robot, robot.limits, ctrl.history)
+        over_own, _ = own_moves_over_limits(robot, ctrl.limits_, ctrl.history)
+        row = dict(episode_row(ep, T), evasions=ep.evasions, own_over=over, own_n=n, own_over_eff=over_own)
+        row["exec_over"] = executed_over_limits(robot, ep)
+        if kind == "at-rest":  # the latency of every update (the arm rests: that is when it matters)
+            row["cpu"] = list(ep.cpu[1:])
+        rows.append(row)
+    return rows
+
+
+SCENARIO_HEAD = [
+    "scenario",
+    "speed [m/s]",
+    "prediction",
+    "episodes",
+    "collided",
+    "goal reached",
+    "episodes with evasions",
+    "episodes with stops",
+    "update CPU p50 [ms]",
+    "update CPU p95 [ms]",
+    "own moves: samples over the robot's limits",
+    "own moves: over limits_ (raised to the LfD's peaks)",
+    "executed samples over a limit (10 ms FD)",
+]
+
+
+def scenario_summary(kind, speed, a_max, rows) -> list:
+    n = len(rows)
+    cpu = np.concatenate([r["cpu"] for r in rows]) if rows else np.zeros(0)
+    pct = lambda p: C.fmt(float(np.percentile(cpu, p)) * 1e3, ".1f") if len(cpu) else "-"  # noqa: E731
+    pred = f"set, a_max {a_max:g} m/s^2" if a_max else "point (a_max 0)"
+    return [
+        kind,
+        f"{speed:g}",
+        pred,
+        n,
+        f"{sum(r['collided'] for r in rows)}/{n} ({100 * np.mean([r['collided'] for r in rows]):.0f} %)",
+        f"{sum(r['reached'] for r in rows)}/{n} ({100 * np.mean([r['reached'] for r in rows]):.0f} %)",
+        sum(r["evasions"] > 0 for r in rows),
+        sum(r["stops"] > 0 for r in rows),
+        pct(50),
+        pct(95),
+        f"{sum(r['own_over'] for r in rows)}/{sum(r['own_n'] for r in rows)}",
+        f"{sum(r['own_over_eff'] for r in rows)}/{sum(r['own_n'] for r in rows)}",
+        C.fmt(100 * np.mean([r["exec_over"] for r in rows]), ".1f") + " %",
+    ]
+
+
+def main_scenarios(args, T0) -> int:
+    """The rows of #33: constant, turning and bounded-acceleration walks, and spheres aimed at the arm at rest."""
+    robot, _, mpg = C.learned("panda")
+    n = 2 if args.quick else args.episodes
+    out = [C.header("bench_reactive --scenarios: when the prediction is wrong (Panda, 20 Hz)", args.quick)]
+    out.append(
+        f"\n{n} episodes per row (the same episodes in every row of a speed); ours only. Prediction 'set': "
+        "plain spheres with ReactivePlanner(max_acceleration=1), their radii grown by 0.5 a tau^2 (tau capped at "
+        "0.3 s); 'point': the prediction of earlier releases. Own moves: evasions, ways back and rejoins, by "
+        "finite differences of their commanded samples. Executed: the whole executed motion, resampled at 10 ms, "
+        "the LfD's own timing (beyond the Panda's limits by itself) included.\n"
+    )
+    rows, all_rows = [], {}
+    for kind in args.scenarios:
+        speeds = (0.2,) if kind == "at-rest" else tuple(args.speeds)
+        for speed in speeds:
+            for a_max in args.a_max:
+                t0 = time.perf_counter()
+                r = run_scenario(robot, mpg, kind, speed, n, args.seed, a_max)
+                all_rows[kind, speed, a_max] = r
+                rows.append(scenario_summary(kind, speed, a_max, r))
+                print(f"  {kind} {speed} m/s a_max {a_max}: {time.perf_counter() - t0:.1f} s", flush=True)
+    out.append(C.table(SCENARIO_HEAD, rows))
+    best = max(args.a_max)
+    wrong = [r for (k, _, a), rs in all_rows.items() if k in ("turn", "accel-walk") and a == best for r in rs]
+    rest = [r for (k, _, a), rs in all_rows.items() if k == "at-rest" and a == best for r in rs]
+    cpu = np.concatenate([r["cpu"] for rs in all_rows.values() for r in rs])
+    targets = [C.Target("ours: update latency p95 (CPU), Panda", float(np.percentile(cpu, 95)) * 1e3, 50, "<=", "ms")]
+    if wrong:
+        targets += [
+            C.Target("turning/walking spheres: episodes collided", 100 * np.mean([r["collided"] for r in wrong]), 2,
+                     "<=", "%", ".1f"),
+            C.Target("turning/walking spheres: goal reached", 100 * np.mean([r["reached"] for r in wrong]), 90, ">=",
+                     "%", ".1f"),
+        ]  # fmt: skip
+    if rest:
+        targets.append(
+            C.Target("at rest: sphere evaded", 100 * np.mean([not r["collided"] for r in rest]), 95, ">=", "%", ".1f")
+        )
+    own = [r for rs in all_rows.values() for r in rs]
+    targets.append(
+        C.Target("own moves: samples over the robot's limits", sum(r["own_over"] for r in own), 0, "<=", spec="d")
+    )
+    return C.finish(out, targets, T0, args.out, "bench_reactive_scenarios")
 
 
 def write_page(out, seed, speed=0.2, i=0):
@@ -315,8 +522,17 @@ def main(argv=None) -> int:
         help="random walk of the spheres' velocities, m/s per sqrt(s) (speeds kept in 0.05-0.3 m/s); 0: constant",
     )
     p.add_argument("--methods", nargs="+", choices=("ours", "coupling", "scratch", "ompl"), help="run only these")
+    p.add_argument(
+        "--scenarios", nargs="+", choices=SCENARIOS, help="the rows of #33 instead (ours only): wrong predictions"
+    )
+    p.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS), help="sphere speeds of --scenarios, m/s")
+    p.add_argument(
+        "--a-max", nargs="+", type=float, default=[1.0], help="--scenarios: ReactivePlanner(max_acceleration=...) rows"
+    )
     args = p.parse_args(argv)
     T0 = time.perf_counter()
+    if args.scenarios:
+        return main_scenarios(args, T0)
     if args.page_only:
         print(f"wrote {write_page(args.out, args.seed)}")
         return 0

@@ -275,3 +275,21 @@ def test_an_evasion_is_checked_and_within_the_limits(arm, planner):
     times = np.arange(m.t_commit, m.t[-1] + 1.0, 0.002)
     d = ArmChecker(arm, [sphere.radius]).distances(m.at(times), (c + np.outer(times - t, sphere.velocity))[:, None])
     assert d.min() > planner.r_safe / 2
+
+
+def test_turning_and_bounded_acceleration_tracks():
+    times = np.arange(0.0, 2.0, 0.002)
+    s = MovingSphere((0.0, 0.0, 0.0), 0.02, (0.2, 0.0, 0.0), turn=(0.5, (0.0, 0.2, 0.0)))
+    P, V = s.track(times, np.random.default_rng(0))
+    np.testing.assert_allclose(P[times <= 0.5], np.outer(times[times <= 0.5], [0.2, 0.0, 0.0]), atol=1e-15)
+    np.testing.assert_allclose(P[-1], [0.1, 0.2 * (times[-1] - 0.5), 0.0], atol=1e-12)
+    assert (V[times > 0.5] == [0.0, 0.2, 0.0]).all()
+    w = MovingSphere((0.0, 0.0, 0.0), 0.02, (0.2, 0.0, 0.0), accel_walk=1.0, speed_range=(0.05, 0.3))
+    P1, V1 = w.track(times, np.random.default_rng(3))
+    P2, _ = w.track(times, np.random.default_rng(3))
+    np.testing.assert_array_equal(P1, P2)
+    acc = np.linalg.norm(np.diff(V1, axis=0), axis=1) / 0.002
+    speed = np.linalg.norm(V1, axis=1)
+    assert acc.max() <= 1.0 + 1e-9 and acc.max() > 0.5  # bounded, and it does turn
+    assert speed.min() >= 0.05 - 1e-12 and speed.max() <= 0.3 + 1e-12
+    np.testing.assert_allclose(np.diff(P1, axis=0), 0.5 * (V1[1:] + V1[:-1]) * 0.002, atol=1e-15)

@@ -76,14 +76,18 @@ class MotionCheck:
         hold = times[-1] + span * np.arange(1, n + 1) / n
         return np.vstack([A, np.repeat(A[-1:], n, axis=0)]), np.append(times, hold)
 
-    def clear(self, A, times, mscene, centres, V, t, amax) -> bool:
+    def clear(self, A, times, mscene, centres, V, t, amax, deadline=None) -> bool | None:
         """Every waypoint, sub-step and held sample at least ``r_safe`` from the spheres predicted at ``t``
-        (``centres + V (time - t)``, radii grown by ``amax`` (O,)) and from the other obstacles."""
+        (``centres + V (time - t)``, radii grown by ``amax`` (O,)) and from the other obstacles.
+
+        ``deadline``: None (falsy: unchecked) when the check's measured cost would take it past that clock time."""
         e0 = self.clock()
         A, times = self.with_hold(np.asarray(A, dtype=float), np.asarray(times, dtype=float), V, t)
         dense, ts, k = self.dense(A, times, V)
         if dense is None:
             return False
+        if deadline is not None and e0 + 1.5 * self.cost * len(dense) > deadline:
+            return None
         C = centres[None] + V[None] * (ts - t)[:, None, None]
         Qa = mscene.configurations(dense, C)
         if not np.any(amax):

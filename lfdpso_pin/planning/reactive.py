@@ -458,14 +458,18 @@ class ReactivePlanner:
             t_commit=t_c,
             duration=self.duration,
         )
-        if self.clock() + self._check.reserve(2 * len(motion.t)) > deadline:
-            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear="unchecked")
-        stop = self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
-        if stop.report["checked_clear"]:
-            return stop
-        # The stop itself is not clear of the predictions: evade, if a clear way out exists within the budget.
+        after = motion.t >= t_c - 1e-12
+        A = self.robot.angles(motion.q[after])
+        clear = self._check.clear(A, motion.t[after], mscene, centres, V, t, self._amax, deadline)
+        if clear:
+            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear=True)
+        # The stop is not clear of the predictions (or there was no time to check it): evade, if a clear way
+        # out exists within the budget.
         evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval)
-        return stop if evade is None else evade
+        if evade is not None:
+            return evade
+        verdict = "unchecked" if clear is None else False
+        return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear=verdict)
 
     def _resume(self, old, t, t_c, q_now, mscene, centres, V, deadline, t0) -> Motion | None:
         """After an evasion: the rest of it (checked again), then back to the path by a straight move within
@@ -538,13 +542,13 @@ class ReactivePlanner:
             v_c = (A_prefix[-1] - A_prefix[-2]) / (prefix.t[-1] - prefix.t[-2])
         targets = self._evasion.targets(mscene, a_c, centres, V, self._amax, t, t_c, self._path_at, phi_c)
         for kind, target in targets:
-            if self.clock() + self._check.reserve(2 * int(self.horizon_s / EVADE_DT)) > deadline:
+            if self.clock() + 2e-3 > deadline:
                 break
             try:
                 taus, A = rest_to_rest(a_c, target, self.limits_, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
             except LfdPsoError:  # ruckig finds no move from this state within the limits and bounds
                 continue
-            if not self._clear(A, t_c + taus, mscene, centres, V, t):
+            if not self._check.clear(A, t_c + taus, mscene, centres, V, t, self._amax, deadline):
                 continue
             motion = Motion(
                 t=np.concatenate([prefix.t, t_c + taus[1:]]), q=np.vstack([prefix.q, robot.configuration(A[1:])]),
@@ -555,6 +559,9 @@ class ReactivePlanner:
             out.report["evade"] = dict(kind=kind, target=[float(x) for x in target], duration_s=float(taus[-1]))
             return out
         return None
+
+    def _dense(self, A, times, V):
+        return self._check.dense(A, times, V)
 
     def _reserve(self, n_nodes) -> float:
         return self._check.reserve(n_nodes)

@@ -47,7 +47,13 @@ class MovingSphere:
         Random walk of the velocity, m/s per sqrt(s) (each ``dt`` adds N(0, walk^2 dt) per axis),
         with the speed kept within ``speed_range``.
     speed_range : (float, float)
-        Bounds of the speed under the random walk, m/s.
+        Bounds of the speed under a random walk, m/s.
+    turn : (float, (3,)), optional
+        ``(time, velocity)``: at that time (s) the velocity becomes the given one (a sphere that turns).
+    accel_walk : float, default 0
+        A random walk of bounded acceleration instead: every 0.1 s a new acceleration of this norm
+        (m/s^2) in a random direction, the speed kept within ``speed_range`` (its acceleration
+        never exceeds ``accel_walk``: what :class:`~lfdpso_pin.reactive.ObstacleTrack` bounds).
     """
 
     center: tuple
@@ -55,6 +61,11 @@ class MovingSphere:
     velocity: tuple
     walk: float = 0.0
     speed_range: tuple = (0.05, 0.3)
+    turn: tuple | None = None
+    accel_walk: float = 0.0
+
+    #: How long each acceleration of a bounded-acceleration walk is held, s.
+    ACCEL_HOLD = 0.1
 
     def __post_init__(self):
         # Bad tracks are refused here, before an episode does any work (#33): finite, bounded, in SI units.
@@ -65,11 +76,24 @@ class MovingSphere:
         lo, hi = (check_positive(x, "MovingSphere.speed_range (m/s)", minimum=0.0) for x in self.speed_range)
         if not lo <= hi <= MAX_SPEED:
             raise LfdPsoError(f"MovingSphere.speed_range must be (low, high) with low <= high <= {MAX_SPEED:g} m/s")
+        if self.turn is not None:
+            if len(self.turn) != 2:
+                raise LfdPsoError("MovingSphere.turn must be (time, velocity)")
+            check_positive(self.turn[0], "MovingSphere.turn time (s)", minimum=0.0)
+            check_speeds(as_array(self.turn[1], "MovingSphere.turn velocity (m/s)", (3,)), "MovingSphere.turn")
+        check_positive(self.accel_walk, "MovingSphere.accel_walk (m/s^2)", minimum=0.0, maximum=1e4)
 
     def track(self, times, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities (T, 3) at ``times`` (increasing, from 0), seeded by ``rng``."""
         times = np.asarray(times, dtype=float)
         c, v = np.array(self.center, dtype=float), np.array(self.velocity, dtype=float)
+        if self.turn is not None:
+            t_turn, v2 = float(self.turn[0]), np.array(self.turn[1], dtype=float)
+            after = times > t_turn
+            P = c + np.minimum(times, t_turn)[:, None] * v + np.maximum(times - t_turn, 0.0)[:, None] * v2
+            return P, np.where(after[:, None], v2, v)
+        if self.accel_walk > 0:
+            return self._accel_track(times, rng, c, v)
         if self.walk == 0:
             return c + times[:, None] * v, np.repeat(v[None], len(times), axis=0)
         P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
@@ -83,6 +107,29 @@ class MovingSphere:
                 if s > 0:
                     v *= np.clip(s, lo, hi) / s
             c = c + v * h
+            P[k], Vs[k], prev = c, v, tk
+        return P, Vs
+
+    def _accel_track(self, times, rng, c, v):
+        """The bounded-acceleration walk: exact integration of piecewise-constant accelerations."""
+        lo, hi = self.speed_range
+        P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
+        a, next_change, prev = np.zeros(3), 0.0, 0.0
+        for k, tk in enumerate(times):
+            h = tk - prev
+            if h > 0:
+                v_new = v + a * h
+                s = np.linalg.norm(v_new)
+                if not lo <= s <= hi:  # the speed kept in range: the acceleration's component along v dropped
+                    a_perp = a - (a @ v) / max(v @ v, 1e-300) * v
+                    v_new = v + a_perp * h
+                    v_new *= np.clip(np.linalg.norm(v_new), lo, hi) / max(np.linalg.norm(v_new), 1e-300)
+                c = c + 0.5 * (v + v_new) * h
+                v = v_new
+            if tk >= next_change - 1e-12:
+                u = rng.standard_normal(3)
+                a = self.accel_walk * u / np.linalg.norm(u)
+                next_change = tk + self.ACCEL_HOLD
             P[k], Vs[k], prev = c, v, tk
         return P, Vs
 
