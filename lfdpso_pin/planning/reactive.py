@@ -14,7 +14,9 @@ returns:
   the phase rate changes (stop, resume) ramp linearly, sampled every 20 ms, instead of jumping.
 * **Clear of the predicted obstacles.** From ``t_c`` on, every waypoint and every sub-step is
   whole-arm clear (exact Coal distances, every link) by ``r_safe`` of the obstacles *at their
-  predicted positions at that instant*: ``center + velocity * (time - t)``. Sub-steps are dense
+  predicted positions at that instant*: ``center + velocity * (time - t)``, their radii grown by
+  ``0.5 a_max tau^2`` for an :class:`ObstacleTrack` (:mod:`~lfdpso_pin.planning.tracks`), and the
+  arm at rest at the end of the motion is checked up to ``t + horizon_s``. Sub-steps are dense
   enough that no point of the arm moves, relative to any obstacle, more than ``r_safe`` between
   two checks, so the continuous motion keeps ``r_safe / 2`` (with the prediction).
 * **A stop, said so.** When no clear motion is found within the budget, the motion is a stop:
@@ -22,6 +24,9 @@ returns:
   path; ``Motion.status == "stop"`` (``report["stop_clear"]`` says whether the stop itself is clear
   of the predictions, None when no time was left to check it). The next update tries again from
   where the arm is; the robot resumes with a ramp and still arrives at the goal, later.
+* **An evasion, when a stop is not clear.** A Ruckig move within the limits to a rest pose away
+  from the predicted spheres (:mod:`~lfdpso_pin.planning.evasion`), checked; ``status == "evade"``.
+  Later updates keep it while clear and resume toward the goal when the way back is clear.
 * **Within budget.** Every optimizer evaluation checks the clock; the final exact check's time is
   reserved from the measured cost of the previous ones. ``report["latency_s"]`` is the measured
   wall time of the call.
