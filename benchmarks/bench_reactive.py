@@ -354,12 +354,13 @@ def executed_over_limits(robot, ep, h=0.01) -> float:
     return float(bad.mean()) if len(bad) else 0.0
 
 
-def run_scenario(robot, mpg, kind, speed, episodes, seed, a_max):
+def run_scenario(robot, mpg, kind, speed, episodes, seed, a_max, strict=False):
     rows = []
     for i in range(episodes):
         query, spheres, T, t_max = make_scenario(robot, mpg, kind, speed, i, seed)
         pl = LfdPsoPlanner(robot, mpg, space="joint", r_safe=R_SAFE)
-        ctrl = _Recorder(pl, clock=time.process_time, max_acceleration=a_max)
+        limits = robot.limits if strict else None  # None: the robot's raised to the LfD's own peaks
+        ctrl = _Recorder(pl, clock=time.process_time, max_acceleration=a_max, limits=limits)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ExtrapolationWarning)
             ep = simulate(ctrl, robot, query, spheres, rate_hz=RATE, t_max=t_max, latency="cpu", seed=i)
@@ -416,7 +417,8 @@ def main_scenarios(args, T0) -> int:
     """The rows of #33: constant, turning and bounded-acceleration walks, and spheres aimed at the arm at rest."""
     robot, _, mpg = C.learned("panda")
     n = 2 if args.quick else args.episodes
-    out = [C.header("bench_reactive --scenarios: when the prediction is wrong (Panda, 20 Hz)", args.quick)]
+    title = "bench_reactive --scenarios: when the prediction is wrong (Panda, 20 Hz)"
+    out = [C.header(title + (", the robot's limits strictly" if args.strict_limits else ""), args.quick)]
     out.append(
         f"\n{n} episodes per row (the same episodes in every row of a speed); ours only. Prediction 'set': "
         "plain spheres with ReactivePlanner(max_acceleration=1), their radii grown by 0.5 a tau^2 (tau capped at "
@@ -430,7 +432,7 @@ def main_scenarios(args, T0) -> int:
         for speed in speeds:
             for a_max in args.a_max:
                 t0 = time.perf_counter()
-                r = run_scenario(robot, mpg, kind, speed, n, args.seed, a_max)
+                r = run_scenario(robot, mpg, kind, speed, n, args.seed, a_max, args.strict_limits)
                 all_rows[kind, speed, a_max] = r
                 rows.append(scenario_summary(kind, speed, a_max, r))
                 print(f"  {kind} {speed} m/s a_max {a_max}: {time.perf_counter() - t0:.1f} s", flush=True)
@@ -455,7 +457,8 @@ def main_scenarios(args, T0) -> int:
     targets.append(
         C.Target("own moves: samples over the robot's limits", sum(r["own_over"] for r in own), 0, "<=", spec="d")
     )
-    return C.finish(out, targets, T0, args.out, "bench_reactive_scenarios")
+    name = "bench_reactive_scenarios" + ("_strict" if args.strict_limits else "")
+    return C.finish(out, targets, T0, args.out, name)
 
 
 def write_page(out, seed, speed=0.2, i=0):
@@ -524,6 +527,9 @@ def main(argv=None) -> int:
     p.add_argument("--methods", nargs="+", choices=("ours", "coupling", "scratch", "ompl"), help="run only these")
     p.add_argument(
         "--scenarios", nargs="+", choices=SCENARIOS, help="the rows of #33 instead (ours only): wrong predictions"
+    )
+    p.add_argument(
+        "--strict-limits", action="store_true", help="--scenarios: ReactivePlanner(limits=robot.limits), not limits_"
     )
     p.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS), help="sphere speeds of --scenarios, m/s")
     p.add_argument(
