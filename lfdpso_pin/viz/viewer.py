@@ -177,7 +177,7 @@ def episode_to_html(episode, robot, goal, path, *, every: float = 0.01, loop: bo
         f"(min distance {1e3 * episode.min_distance:.1f} mm to the true spheres, every "
         f"{1e3 * (episode.t[1] - episode.t[0]):.0f} ms); goal "
         + (f"reached at {episode.t_reached:.2f} s" if episode.reached else "NOT reached")
-        + f"; {episode.stops} stop(s)"
+        + f"; {episode.stops} stop(s), {episode.evasions} evasion(s)"
     )
     plan = SimpleNamespace(
         t=t,
