@@ -14,7 +14,9 @@ returns:
   the phase rate changes (stop, resume) ramp linearly, sampled every 20 ms, instead of jumping.
 * **Clear of the predicted obstacles.** From ``t_c`` on, every waypoint and every sub-step is
   whole-arm clear (exact Coal distances, every link) by ``r_safe`` of the obstacles *at their
-  predicted positions at that instant*: ``center + velocity * (time - t)``. Sub-steps are dense
+  predicted positions at that instant*: ``center + velocity * (time - t)``, their radii grown by
+  ``0.5 a_max tau^2`` for an :class:`ObstacleTrack` (:mod:`~lfdpso_pin.planning.tracks`), and the
+  arm at rest at the end of the motion is checked up to ``t + horizon_s``. Sub-steps are dense
   enough that no point of the arm moves, relative to any obstacle, more than ``r_safe`` between
   two checks, so the continuous motion keeps ``r_safe / 2`` (with the prediction).
 * **A stop, said so.** When no clear motion is found within the budget, the motion is a stop:
@@ -22,6 +24,9 @@ returns:
   path; ``Motion.status == "stop"`` (``report["stop_clear"]`` says whether the stop itself is clear
   of the predictions, None when no time was left to check it). The next update tries again from
   where the arm is; the robot resumes with a ramp and still arrives at the goal, later.
+* **An evasion, when a stop is not clear.** A Ruckig move within the limits to a rest pose away
+  from the predicted spheres (:mod:`~lfdpso_pin.planning.evasion`), checked; ``status == "evade"``.
+  Later updates keep it while clear and resume toward the goal when the way back is clear.
 * **Within budget.** Every optimizer evaluation checks the clock; the final exact check's time is
   reserved from the measured cost of the previous ones. ``report["latency_s"]`` is the measured
   wall time of the call.
@@ -38,31 +43,28 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import minimize
 
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
-from ..optimize.fitness import (
-    Fitness,
-    JointLimits,
-    MinAcceleration,
-    MinModification,
-    RBFModification,
-    SelfCollisionTerm,
-)
-from ..optimize.swarm import PSO
-from ..world.collision import CollisionScene
+from ..world.limits import KinematicLimits
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
-from .motion import CLEAR, STOP, Motion, _phase_profile
+from .evasion import Evasion
+from .motion import CLEAR, EVADE, STOP, Motion, _phase_profile
+from .online_check import MotionCheck
+from .online_search import OnlineSearch
 from .planner import LfdPsoPlanner
-from .spacetime import MovingObstacles, MovingScene
+from .profiles import effective_limits, phase_acceleration, rest_to_rest
+from .spacetime import MovingScene
+from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack, check_speeds
 
-__all__ = ["Motion", "ReactivePlanner"]
+__all__ = ["Motion", "ReactivePlanner", "ObstacleTrack"]
 
 
-class _Deadline(Exception):
-    pass
+#: Share of an update's budget the search leaves for a stop or an evasion when it fails.
+EVADE_SHARE = 0.3
+#: Sampling of the evasions' Ruckig moves, s.
+EVADE_DT = 0.01
 
 
 class ReactivePlanner:
@@ -88,6 +90,24 @@ class ReactivePlanner:
     clock : callable, default time.perf_counter
         The clock the budget is measured on (seconds). A simulation on a shared machine may pass
         ``time.process_time``: the CPU time of this process, what an idle machine would take.
+    tracking_tol_rad : float, default 1e-3
+        ``q_now`` farther than this from the last command at ``t`` (max over joints, rad) is a
+        tracking error: reported (``report["tracking_error_rad"]``, on every update) and planned
+        from, by a checked Ruckig move back to the last command's path point at ``t``.
+    horizon_s : float, default 1.0
+        A motion that ends (at rest) before ``t + horizon_s`` is checked at rest up to it, s: a
+        hold at the goal, a stop or an evasion that a sphere is predicted to reach is not clear.
+    growth_horizon_s : float, default 0.3
+        Prediction time at which the spheres' growth (:class:`ObstacleTrack`) stops, s.
+    max_acceleration : float, default 0
+        The acceleration bound (m/s^2) of plain spheres given with ``velocities``; 0 keeps the
+        point prediction of earlier releases. :class:`ObstacleTrack` obstacles carry their own
+        (default 1 m/s^2).
+    limits : KinematicLimits, optional
+        The limits its own moves keep (stops, evasions, the ways back, the ramps of resumes). By
+        default the robot's, raised per joint to the LfD's own peak velocity and acceleration where
+        the LfD exceeds them (``limits_``, set by :meth:`start`): never harsher than the motion it
+        adapts, whose own timing it keeps.
 
     Notes
     -----
@@ -106,6 +126,11 @@ class ReactivePlanner:
         swarm=(8, 3),
         nthreads: int = 1,
         clock=time.perf_counter,
+        tracking_tol_rad: float = 1e-3,
+        horizon_s: float = DEFAULT_HOLD_HORIZON,
+        growth_horizon_s: float = DEFAULT_GROWTH_HORIZON,
+        max_acceleration: float = 0.0,
+        limits: KinematicLimits | None = None,
     ):
         if not isinstance(planner, LfdPsoPlanner):
             raise LfdPsoError(f"planner must be a LfdPsoPlanner, got {type(planner).__name__}")
@@ -118,6 +143,24 @@ class ReactivePlanner:
             )
         self.planner = planner
         self.robot = robot
+        # The LfD of a request in joint space whatever the planner's space (a Cartesian planner refuses pose
+        # goals): a joint-space twin with the same generalizer, tolerances and safety settings.
+        self._problems = planner
+        if planner.space != "joint":
+            self._problems = LfdPsoPlanner(
+                robot, planner.generalizer, space="joint", r_safe=planner.r_safe, length_unit=planner.length_unit,
+                polish_buffer=planner.polish_buffer, weights=dict(planner.weights), position_tol=planner.position_tol,
+                orientation_tol=planner.orientation_tol, search=False,
+            )  # fmt: skip
+        self.tracking_tol_rad = float(check_positive(tracking_tol_rad, "tracking_tol_rad"))
+        self.horizon_s = float(check_positive(horizon_s, "horizon_s", maximum=60.0))
+        self.growth_horizon_s = float(check_positive(growth_horizon_s, "growth_horizon_s", maximum=60.0))
+        self.max_acceleration = float(check_positive(max_acceleration, "max_acceleration", minimum=0.0, maximum=1e4))
+        self._amax = np.zeros(0)  # the current obstacles' acceleration bounds, set by every start and update
+        if limits is not None and (not isinstance(limits, KinematicLimits) or limits.n != robot.nv):
+            raise LfdPsoError(f"limits must be a KinematicLimits of the robot's {robot.nv} joints")
+        self.limits = limits
+        self.limits_ = robot.limits  # those of the current motion, set by start
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
         self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
         self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
@@ -126,17 +169,34 @@ class ReactivePlanner:
         self.r_safe = planner.r_safe
         if self.r_safe <= 0:
             raise LfdPsoError("the reactive planner needs r_safe > 0 (its sub-step density derives from it)")
-        # The per-joint lever bounds of the robot's geometry (CollisionScene.reach), for the sub-step count.
-        self._reach = CollisionScene(robot, [], r_safe=self.r_safe).reach
         self._self_collision = planner.self_collision  # the arm against itself: in every check and polish
+        H, Hg = self.horizon_s, self.growth_horizon_s
+        self._check = MotionCheck(robot, self.r_safe, H, Hg, self._self_collision, clock)
+        self._evasion = Evasion(robot, self.r_safe, H, Hg)
+        self._search = OnlineSearch(planner, self._check, clock, self.max_iter, self.swarm, Hg)
         self._scenes: dict = {}
-        self._check_cost = 2e-6  # s per checked configuration, updated from every exact check
-        self._eval_cost = 2e-3  # s per polish evaluation, updated likewise
         self.motion: Motion | None = None
 
     # ------------------------------------------------------------------ inputs
     def _obstacles(self, obstacles, velocities):
-        obs = as_obstacles(obstacles)
+        """The scene, sphere centres and velocities; sets the obstacles' acceleration bounds (``_amax``, (O,)).
+
+        Tracks carry their own velocity and bound (default :data:`DEFAULT_MAX_ACCELERATION`); plain
+        spheres given with ``velocities`` get the planner's ``max_acceleration`` (default 0: the point
+        prediction of earlier releases), without (static) none."""
+        items = list(obstacles) if not isinstance(obstacles, np.ndarray) else obstacles
+        tracks = [isinstance(o, ObstacleTrack) for o in items] if not isinstance(items, np.ndarray) else []
+        amax = None
+        if any(tracks):
+            if velocities is not None:
+                raise LfdPsoError("give the velocities in the ObstacleTracks or in velocities=, not both")
+            velocities = [o.velocity if tr else (0.0, 0.0, 0.0) for o, tr in zip(items, tracks)]
+            amax = np.array([o.max_acceleration if tr else 0.0 for o, tr in zip(items, tracks)])
+            items = [Sphere(o.center, o.radius) if tr else o for o, tr in zip(items, tracks)]
+        obs = as_obstacles(items)
+        if amax is None:
+            amax = np.full(len(obs), self.max_acceleration if velocities is not None else 0.0)
+        self._amax = np.where([isinstance(o, Sphere) for o in obs], amax, 0.0) if len(obs) else np.zeros(0)
         for k, o in enumerate(obs):
             if isinstance(o, (Mesh, PointCloud)):
                 raise LfdPsoError(
@@ -145,7 +205,7 @@ class ReactivePlanner:
                 )
         V = np.zeros((len(obs), 3))
         if velocities is not None:
-            V = as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3))
+            V = check_speeds(as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3)), "velocities")
             moving = np.flatnonzero(np.any(V != 0, axis=1))
             bad = [k for k in moving if not isinstance(obs[k], Sphere)]
             if bad:
@@ -190,6 +250,7 @@ class ReactivePlanner:
         t_lfd, q_lfd = self._lfd(goal, start)
         self._t_lfd, self._q_lfd = t_lfd, q_lfd
         self.t_lfd_, self.q_lfd_ = t_lfd, self.robot.configuration(q_lfd)  # the LfD motion (the viewer's ghost)
+        self.limits_ = self.limits if self.limits is not None else effective_limits(self.robot.limits, t_lfd, q_lfd)
         self.duration = float(t_lfd[-1])
         self._mod = np.zeros_like(q_lfd)  # the last modification on the DMP's grid
         d0 = mscene.min_distance(mscene.configurations(q_lfd[:1], centres[None]))
@@ -239,19 +300,56 @@ class ReactivePlanner:
         # there, on the last command, whatever the latency of this call); t + budget after its end.
         later = old.t[old.t >= t + budget_s]
         t_c = float(later[0]) if later.size else t + budget_s
+        robot = self.robot
+        a_cmd = robot.angles(old.at(t))
+        error = float(np.abs(q_now - a_cmd).max(initial=0.0))
         with one_blas_thread():
-            motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, t0 + budget_s, t0)
+            motion = None
+            deadline = t0 + budget_s
+            if error <= self.tracking_tol_rad and old.status == EVADE:
+                motion = self._resume(old, t, t_c, q_now, mscene, centres, V, deadline, t0)
+            if motion is not None:
+                pass
+            elif error <= self.tracking_tol_rad:
+                t_end = self._move_end(old, t_c)
+                if t_end > t_c:  # inside a move off the phase clock (a way back): on to its end, if still clear
+                    motion = self._finish_move(old, t, t_c, t_end, q_now, mscene, centres, V, deadline, t0)
+                else:
+                    motion = self._replan(old, t, t_c, q_now, None, mscene, centres, V, deadline, t0)
+            else:
+                motion = self._rejoin(old, t, q_now, a_cmd, mscene, centres, V, t0 + budget_s, t0)
+        motion.report["tracking_error_rad"] = error
         self.motion = motion
         return motion
 
     # ------------------------------------------------------------------ the work
+    def _rejoin(self, old, t, q_now, a_cmd, mscene, centres, V, deadline, t0) -> Motion:
+        """The arm is off the last command: back to it (where it is at ``t``) by a straight move within the
+        limits, from rest (Ruckig), then on from there from rest; the whole motion checked from ``t``."""
+        taus, A = rest_to_rest(q_now, a_cmd, self.limits_)
+        phi = old.phase_at(t)
+        prefix = Motion(
+            t=t + taus, q=self.robot.configuration(A), phase=np.full(len(taus), phi), status=old.status,
+            t_commit=t + float(taus[-1]), duration=self.duration,
+        )  # fmt: skip
+        motion = self._replan(old, t, prefix.t_commit, A[-1], 0.0, mscene, centres, V, deadline, t0, prefix=prefix)
+        clear = motion.report["checked_clear"] and self._clear(A, t + taus, mscene, centres, V, t)
+        report = dict(motion.report, checked_clear=clear, stage=motion.report["stage"])
+        status = motion.status
+        if not clear:  # the way back is not clear of the predictions: a hold where the arm is, checked
+            held = Motion(t=np.array([t]), q=q_now[None], phase=np.array([phi]), status=STOP, t_commit=t,
+                          duration=self.duration)  # fmt: skip
+            return self._finish_report(held, STOP, "stop", t0, mscene, centres, V, t)
+        return Motion(t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=t, duration=self.duration,
+                      report=report)  # fmt: skip
+
     def _lfd(self, goal, start):
         """The LfD trajectory ``(t, q)`` (joint angles) of a request: the planner's own
         (:meth:`LfdPsoPlanner.problem`): the generalized goal configuration refined by IK on the
         goal's position or pose (a configuration goal as given), the DMP rolled out from ``start``
         exactly to it. Unreachable goals and bad starts are refused here, before any other work.
         """
-        prob = self.planner.problem(goal, start=start)
+        prob = self._problems.problem(goal, start=start)
         return prob.t, prob.q_lfd
 
     def _prefix(self, old: Motion, t, q_now, t_c) -> Motion:
@@ -270,19 +368,30 @@ class ReactivePlanner:
             duration=self.duration,
         )
 
-    def _replan(self, old, t, t_c, q_now, rate_c, mscene, centres, V, deadline, t0) -> Motion:
-        """Prefix of the last command to t_c, then a clear motion to the goal, or a stop."""
+    def _replan(self, old, t, t_c, q_now, rate_c, mscene, centres, V, deadline, t0, prefix=None) -> Motion:
+        """Prefix of the last command to t_c (or ``prefix``), then a clear motion to the goal, or a stop."""
         robot = self.robot
-        prefix = self._prefix(old, t, q_now, t_c)
+        prefix = self._prefix(old, t, q_now, t_c) if prefix is None else prefix
         A_prefix = robot.angles(prefix.q)
         phi_c = float(prefix.phase[-1])
         if rate_c is None:  # the phase rate of the last command just after t_c
+            # At a sample of a ramp the rate is between its segments' (the mean, for a linear ramp): starting
+            # the new ramp from the segment's after would jump the rate, and the joints' accelerations with it.
             k = int(np.searchsorted(old.t, t_c + 1e-12, side="right"))
             rate_c = 0.0 if k >= len(old.t) else (old.phase[k] - old.phase[k - 1]) / (old.t[k] - old.t[k - 1])
+            if 2 <= k < len(old.t) and abs(old.t[k - 1] - t_c) < 1e-9:
+                before = (old.phase[k - 1] - old.phase[k - 2]) / max(old.t[k - 1] - old.t[k - 2], 1e-12)
+                rate_c = 0.5 * (rate_c + before)
         rate_c = float(np.clip(rate_c, 0.0, 1.0))
         t_grid, q_lfd, T = self._t_lfd, self._q_lfd, self.duration
-        if phi_c >= T - 1e-9:  # at the goal
-            return self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
+        if phi_c >= T - 1e-9:  # at the goal: the hold is checked over the horizon
+            hold = self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
+            if hold.report["checked_clear"]:
+                return hold
+            evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+            if evade is not None:
+                return evade
+            return self._finish_report(prefix, STOP, "hold", t0, mscene, centres, V, t, clear=False)
         # The nodes of the new path: the commit point, then the DMP's grid after it.
         grid = t_grid[t_grid > phi_c + 1e-9]
         phases = np.concatenate([[phi_c], grid])
@@ -291,7 +400,8 @@ class ReactivePlanner:
         warm[0] = A_prefix[-1] - ref[0]  # the commit point is fixed: where the last command is at t_c
         warm[-1] = 0.0
         # Wall times of the nodes: resume (or keep) rate 1 with a ramp from the rate at t_c.
-        accel = 1.0 / self.stop_time_s
+        # The ramp's phase acceleration: at most 1 / stop_time_s, and within the joints' limits on this path.
+        accel = phase_acceleration(phases, ref + warm, phi_c, 1.0, self.limits_, 1.0 / self.stop_time_s)
         taus, phis = _phase_profile(phases, phi_c, rate_c, 1.0, accel, 0.02)
         stage, n_eval = None, 0
         if len(phis) >= 2:
@@ -305,7 +415,11 @@ class ReactivePlanner:
                 ok = self._clear(A_new, times, mscene, centres, V, t)
                 stage, n_eval, A_new = ("warm", 0, A_new) if ok else (None, 0, None)
             else:
-                stage, n_eval, A_new = self._optimize(node_ref, node_warm, times, prev, mscene, centres, V, t, deadline)
+                # A share of the budget is kept for a stop or an evasion, should the search fail.
+                search_deadline = deadline - EVADE_SHARE * max(deadline - t0, 0.0)
+                stage, n_eval, A_new = self._search.optimize(
+                    node_ref, node_warm, times, prev, mscene, centres, V, t, search_deadline, self._amax
+                )
             if stage is not None:
                 self._store(phis, A_new)
                 Q = robot.configuration(A_new)
@@ -336,7 +450,9 @@ class ReactivePlanner:
         phi_c = float(prefix.phase[-1])
         path_phase, path_q = old.phase, old.q
         later = path_phase > phi_c + 1e-12
-        taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, 1.0 / self.stop_time_s, 0.02)
+        A_path = self.robot.angles(path_q)
+        accel = phase_acceleration(path_phase, A_path, phi_c, rate_c, self.limits_, 1.0 / self.stop_time_s)
+        taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, accel, 0.02)
         taus, phis = taus[1:], phis[1:]
         Q = np.stack([np.interp(phis, path_phase, path_q[:, j]) for j in range(path_q.shape[1])], axis=1)
         motion = Motion(
@@ -347,222 +463,117 @@ class ReactivePlanner:
             t_commit=t_c,
             duration=self.duration,
         )
-        n_checks = 2 * len(motion.t) * (self._substeps + 1)
-        if self.clock() + 1.5 * self._check_cost * n_checks > deadline:
-            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear="unchecked")
-        return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval)
+        after = motion.t >= t_c - 1e-12
+        A = self.robot.angles(motion.q[after])
+        clear = self._check.clear(A, motion.t[after], mscene, centres, V, t, self._amax, deadline)
+        if clear:
+            return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear=True)
+        # The stop is not clear of the predictions (or there was no time to check it): evade, if a clear way
+        # out exists within the budget.
+        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval)
+        if evade is not None:
+            return evade
+        verdict = "unchecked" if clear is None else False
+        return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear=verdict)
 
-    def _optimize(self, ref, warm, times, prev, mscene, centres, V, t, deadline):
-        """Polish the warm start on the predicted obstacles; a small swarm if it fails the exact check.
+    def _resume(self, old, t, t_c, q_now, mscene, centres, V, deadline, t0) -> Motion | None:
+        """After an evasion: the rest of it (checked again), then back to the path by a straight move within
+        the limits and on to the goal from rest, if all of it is clear; else the evasion kept, if still
+        clear; None when neither is (a new stop or evasion from ``t_c``)."""
+        robot = self.robot
+        t_r = max(float(old.t[-1]), t_c)  # the evasion's end: the arm at rest
+        stay = self._prefix(old, t, q_now, t_r)
+        A_stay = robot.angles(stay.q)
+        after = stay.t >= t_c - 1e-12
+        if not self._clear(A_stay[after], stay.t[after], mscene, centres, V, t):
+            return None
+        phi = float(stay.phase[-1])
+        taus, A_back = rest_to_rest(A_stay[-1], self._path_at(phi), self.limits_, EVADE_DT)
+        back = Motion(
+            t=np.concatenate([stay.t, t_r + taus[1:]]), q=np.vstack([stay.q, robot.configuration(A_back[1:])]),
+            phase=np.concatenate([stay.phase, np.full(len(taus) - 1, phi)]), status=EVADE,
+            t_commit=t_r + float(taus[-1]), duration=self.duration,
+        )  # fmt: skip
+        if self._clear(A_back, t_r + taus, mscene, centres, V, t):
+            # The way on from the path, from rest; its own search leaves no evasion share (the evasion is kept).
+            resumed = self._replan(old, t, back.t_commit, A_back[-1], 0.0, mscene, centres, V, deadline, t0, back)
+            if resumed.status == CLEAR:
+                report = dict(resumed.report, stage="resume")
+                return Motion(t=resumed.t, q=resumed.q, phase=resumed.phase, status=CLEAR, t_commit=t_c,
+                              duration=self.duration, report=report)  # fmt: skip
+        held = Motion(t=stay.t, q=stay.q, phase=stay.phase, status=EVADE, t_commit=t_c, duration=self.duration)
+        out = self._finish_report(held, EVADE, "evade", t0, mscene, centres, V, t, clear=True)
+        out.report["evade"] = dict(old.report.get("evade", {}), kept=True)
+        return out
 
-        ``ref`` (n, nv): the LfD at the nodes (row 0: the commit point, the last: the goal);
-        ``warm`` (n, nv): the warm-start modification; ``times`` (n,): the nodes' times; ``prev``:
-        ``(time, angles)`` of the command's sample before the commit point, or None. Returns
-        (stage or None, evaluations, the path's angles at the nodes (n, nv)).
-        """
-        pl, robot = self.planner, self.robot
-        w = pl.weights
-        nv = ref.shape[1]
-        # The path: [prev,] commit point, free waypoints, goal. The previous sample takes part in
-        # the acceleration term, so that the path bends as little as it can at t_c; it and the
-        # commit point are fixed (not variables of either phase), as is the goal. P_mod is the
-        # modification of the LfD (MinModification, eq. 10), zero on the fixed rows.
-        base = ref.copy()
-        base[0] += warm[0]
-        mod0 = warm.copy()
-        mod0[0] = 0.0
-        all_times = times
-        if prev is not None:
-            base = np.vstack([prev[1][None], base])
-            mod0 = np.vstack([np.zeros((1, nv)), mod0])
-            all_times = np.concatenate([[prev[0]], times])
-        lead = 1 if prev is not None else 0
-        N = len(base)
-        pt_times = np.concatenate([all_times[1:-1], 0.5 * (all_times[:-1] + all_times[1:])])
-        C = centres[None] + V[None] * (pt_times - t)[:, None, None]  # (M, O, 3): predicted centres
-        buffer = pl.polish_buffer
-        term = MovingObstacles(mscene, C, self.r_safe + buffer, w["obsavo"], pl.length_unit, 0.5 * buffer)
-        terms = [
-            MinModification(w["minmod"]),
-            MinAcceleration(w["minacc"]),
-            JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]),
-            term,
-        ]
-        own = None
-        if self._self_collision is not None:  # depth only, waypoints and midpoints, as the moving obstacles
-            own = SelfCollisionTerm(
-                self._self_collision, base, penalty="depth", weight=w["selfcol"], length_unit=pl.length_unit,
-                margin=self.r_safe + buffer,
+    @staticmethod
+    def _move_end(old: Motion, t_c: float) -> float:
+        """The end of the move the command is in at ``t_c`` when it moves without advancing the phase (an
+        evasion's way back to the path), else ``t_c``: a new path from a point of it would start from rest."""
+        k = int(np.searchsorted(old.t, t_c - 1e-12))
+        n = len(old.t)
+        while k + 1 < n and old.phase[k + 1] == old.phase[k] and np.any(old.q[k + 1] != old.q[k]):
+            k += 1
+        return max(float(old.t[k]), t_c) if k < n else t_c
+
+    def _finish_move(self, old, t, t_c, t_end, q_now, mscene, centres, V, deadline, t0) -> Motion:
+        """The command up to the end of its move (checked again from ``t_c``), then on from rest; an evasion
+        from ``t_c`` when the move is no longer clear; the command kept, not clear, when neither is found."""
+        robot = self.robot
+        ext = self._prefix(old, t, q_now, t_end)
+        after = ext.t >= t_c - 1e-12
+        if self._clear(robot.angles(ext.q[after]), ext.t[after], mscene, centres, V, t):
+            return self._replan(old, t, t_end, q_now, 0.0, mscene, centres, V, deadline, t0, prefix=ext)
+        prefix = self._prefix(old, t, q_now, t_c)
+        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+        if evade is not None:
+            return evade
+        kept = self._prefix(old, t, q_now, max(float(old.t[-1]), t_c))
+        return self._finish_report(kept, STOP, "stop", t0, mscene, centres, V, t, clear=False)
+
+    def _path_at(self, phi) -> np.ndarray:
+        """The current path's angles at DMP time ``phi`` (the LfD plus the last modification)."""
+        P = self._q_lfd + self._mod
+        return np.array([np.interp(phi, self._t_lfd, P[:, j]) for j in range(P.shape[1])])
+
+    def _evade(self, prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval=0) -> Motion | None:
+        """A clear move from the commit point (with the command's velocity there) to a rest pose out of the
+        predicted spheres, within the robot's limits (Ruckig); None when none is found within the budget."""
+        robot = self.robot
+        A_prefix = robot.angles(prefix.q)
+        a_c, phi_c = A_prefix[-1], float(prefix.phase[-1])
+        v_c = np.zeros(len(a_c))
+        if len(prefix.t) >= 2 and prefix.t[-1] > prefix.t[-2]:
+            v_c = (A_prefix[-1] - A_prefix[-2]) / (prefix.t[-1] - prefix.t[-2])
+        targets = self._evasion.targets(mscene, a_c, centres, V, self._amax, t, t_c, self._path_at, phi_c)
+        for kind, target in targets:
+            if self.clock() + 2e-3 > deadline:
+                break
+            try:
+                taus, A = rest_to_rest(a_c, target, self.limits_, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
+            except LfdPsoError:  # ruckig finds no move from this state within the limits and bounds
+                continue
+            if not self._check.clear(A, t_c + taus, mscene, centres, V, t, self._amax, deadline):
+                continue
+            motion = Motion(
+                t=np.concatenate([prefix.t, t_c + taus[1:]]), q=np.vstack([prefix.q, robot.configuration(A[1:])]),
+                phase=np.concatenate([prefix.phase, np.full(len(taus) - 1, phi_c)]), status=EVADE, t_commit=t_c,
+                duration=self.duration,
             )  # fmt: skip
-            own.hinge_width, own.midpoints = 0.5 * buffer, True
-            terms.append(own)
-        fit = Fitness(terms)
-        n_eval = [0]
-        first = lead  # the commit point's row: fixed, as the goal (the last row)
-        best = {"P_mod": mod0, "f": np.inf, "depth": np.inf}
-
-        def evaluate(P_mod):
-            """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
-            e0 = self.clock()
-            if e0 + self._eval_cost > deadline - self._reserve(N):
-                raise _Deadline
-            f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
-            n_eval[0] += 1
-            self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)
-            depth = float(term.last_max_depth[0])
-            if own is not None:
-                depth = max(depth, float(own.last_max_depth[0]))
-            # The best clear point so far (no waypoint or midpoint inside the buffered margin), else the lowest.
-            if (depth == 0.0, -f[0]) > (best["depth"] == 0.0, -best["f"]):
-                best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth)
-            return float(f[0]), g[0], depth
-
-        def lbfgsb(decode, pullback, n_params, bounds=None):
-            """L-BFGS-B from the best modification so far over ``decode(x)`` offsets of it; stops when
-            clear and improving by less than 0.1 % for three iterations in a row (the polish's rule)."""
-            start = best["P_mod"].copy()
-            state = {"quiet": 0, "f": np.inf, "depth": np.inf}
-
-            def fun(x):
-                f, g, state["depth"] = evaluate(start + decode(x))
-                return f, pullback(g)
-
-            def callback(intermediate_result):
-                # The iterate is the last point evaluated (the line search's accepted one).
-                f = float(intermediate_result.fun)
-                small = state["f"] - f <= 1e-3 * max(1.0, abs(f))
-                state["f"] = f
-                state["quiet"] = state["quiet"] + 1 if (state["depth"] == 0.0 and small) else 0
-                if state["quiet"] >= 3:
-                    raise StopIteration
-
-            if bounds is not None:
-                lo, hi = bounds
-                bounds = list(zip(lo, hi))
-            minimize(
-                fun,
-                np.zeros(n_params),
-                jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                callback=callback,
-                options=dict(maxiter=self.max_iter, maxcor=100, ftol=1e-12, gtol=1e-10),
-            )
-
-        # Smooth phase: RBF bumps over the free rows (a trajectory of 5 smooth bumps per joint cannot
-        # jump across an obstacle), scaled so that L-BFGS-B's first unit step moves them by 0.1 rad.
-        n_rows = N - first
-        rbf = RBFModification(n_rows, nv, n_basis=min(5, n_rows - 2)) if n_rows >= 3 else None
-
-        def rbf_decode(x):
-            P_mod = np.zeros((N, nv))
-            P_mod[first:] = rbf.decode(0.1 * x)
-            return P_mod
-
-        def rbf_pullback(G):
-            return 0.1 * rbf.pullback(G[first:][None])[0]
-
-        # Raw phase: every free waypoint, within the joint limits.
-        n_free = N - first - 2
-
-        def raw_decode(x):
-            P_mod = np.zeros((N, nv))
-            P_mod[first + 1 : -1] = np.reshape(x, (n_free, nv))
-            return P_mod
-
-        def raw_pullback(G):
-            return G[first + 1 : -1].ravel()
-
-        def path(P_mod):
-            return (base + P_mod)[lead:]
-
-        def clear(P_mod):
-            return self._clear(path(P_mod), times, mscene, centres, V, t)
-
-        try:
-            evaluate(mod0)
-            if best["depth"] == 0.0 and clear(mod0):
-                return "warm", n_eval[0], path(mod0)
-            if rbf is not None:
-                lbfgsb(rbf_decode, rbf_pullback, rbf.n_params)
-            if n_free > 0:
-                start = best["P_mod"][first + 1 : -1].ravel()
-                inner = base[first + 1 : -1].ravel()
-                lo = np.tile(robot.lower, n_free) - inner - start
-                hi = np.tile(robot.upper, n_free) - inner - start
-                lbfgsb(raw_decode, raw_pullback, n_free * nv, (np.minimum(lo, 0.0), np.maximum(hi, 0.0)))
-        except _Deadline:
-            pass
-        if best["depth"] == 0.0 and clear(best["P_mod"]):
-            return "polish", n_eval[0], path(best["P_mod"])
-        P_mod = self._swarm(fit, base, best["P_mod"], rbf, first, deadline, n_eval)
-        if P_mod is not None and clear(P_mod):
-            return "swarm", n_eval[0], path(P_mod)
-        return None, n_eval[0], None
-
-    def _swarm(self, fit, base, start, rbf, first, deadline, n_eval):
-        """A small swarm over a smooth (RBF) offset of the polish's best; None when there is no time for it."""
-        S, iters = self.swarm
-        N, nv = base.shape
-        if rbf is None or self.clock() + S * self._eval_cost > deadline - self._reserve(N):
-            return None
-
-        def mods(X):
-            Pm = np.repeat(start[None], len(X), axis=0)
-            Pm[:, first:] += rbf.decode(X)
-            return Pm
-
-        def obj(X):
-            if self.clock() + len(X) * self._eval_cost > deadline - self._reserve(N):
-                raise _Deadline
-            Pm = mods(X)
-            n_eval[0] += len(X)
-            return fit(base[None] + Pm, Pm)
-
-        try:
-            res = PSO(S, iters, seed=0).minimize(obj, np.zeros(rbf.n_params), 0.05, initial=np.zeros((1, rbf.n_params)))
-        except _Deadline:
-            return None
-        Pm = mods(res.x[None])[0]
-        return np.clip(base + Pm, self.robot.lower, self.robot.upper) - base
-
-    def _reserve(self, n_nodes) -> float:
-        """Time kept for the final exact check, from the measured cost of the checks (and 2 ms for a stop)."""
-        return 1.5 * self._check_cost * n_nodes * (self._substeps + 1) + 2e-3
-
-    #: Sub-steps per segment of the last exact check that passed (for the time reserve).
-    _substeps = 8
-    #: A path whose sub-step count would exceed this moves a point of the arm by more than
-    #: ``MAX_SUBSTEPS * r_safe`` between two waypoints: refused without checking (a wild trial point).
-    MAX_SUBSTEPS = 60
+            out = self._finish_report(motion, EVADE, "evade", t0, mscene, centres, V, t, n_eval, clear=True)
+            out.report["evade"] = dict(kind=kind, target=[float(x) for x in target], duration_s=float(taus[-1]))
+            return out
+        return None
 
     def _dense(self, A, times, V):
-        """Waypoints and sub-steps of a path in time, with their times: no point of the arm moves more
-        than ``r_safe`` relative to any obstacle between two checks; None past ``MAX_SUBSTEPS``."""
-        # Bound on any point's motion over a segment (CollisionScene.swept_bound), plus the obstacles'.
-        D = np.abs(np.diff(A, axis=0)) @ self._reach
-        D = D + float(np.linalg.norm(V, axis=1).max(initial=0.0)) * np.diff(times)
-        k = max(int(np.ceil(D.max(initial=0.0) / self.r_safe - 1e-12)) - 1, 0)
-        if k > self.MAX_SUBSTEPS:
-            return None, None, k
-        s = (np.arange(k + 1) / (k + 1))[:, None]
-        seg = (A[:-1, None] + s[None] * (A[1:] - A[:-1])[:, None]).reshape(-1, A.shape[1])
-        ts = (times[:-1, None] + s.T * np.diff(times)[:, None]).reshape(-1)
-        return np.vstack([seg, A[-1:]]), np.append(ts, times[-1]), k
+        return self._check.dense(A, times, V)
+
+    def _reserve(self, n_nodes) -> float:
+        return self._check.reserve(n_nodes)
 
     def _clear(self, A, times, mscene, centres, V, t) -> bool:
-        """The exact check: every waypoint and sub-step at least ``r_safe`` from the predicted obstacles."""
-        e0 = self.clock()
-        dense, ts, k = self._dense(A, times, V)
-        if dense is None:
-            return False
-        C = centres[None] + V[None] * (ts - t)[:, None, None]
-        hit = mscene.hits(mscene.configurations(dense, C), self.r_safe, stop_at_first=True)
-        clear = not bool(hit.any()) and (self._self_collision is None or self._self_collision.path_clear(A))
-        if clear:
-            self._check_cost = 0.7 * self._check_cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
-            self._substeps = k
-        return clear
+        """The exact check (:meth:`MotionCheck.clear`) against the current obstacles' grown predictions."""
+        return self._check.clear(A, times, mscene, centres, V, t, self._amax)
 
     def _finish_report(self, motion, status, stage, t0, mscene, centres, V, t, n_eval=0, clear=None) -> Motion:
         """The motion with its status and report; ``clear`` None: check it from ``t_commit`` on
@@ -570,12 +581,18 @@ class ReactivePlanner:
         if clear is None:
             A = self.robot.angles(motion.q)
             after = motion.t >= motion.t_commit - 1e-12
-            clear = self._clear(A[after], motion.t[after], mscene, centres, V, t) if after.sum() >= 2 else True
+            clear = self._clear(A[after], motion.t[after], mscene, centres, V, t)
         clear = None if clear == "unchecked" else bool(clear)
         report = dict(stage=stage, n_evaluations=int(n_eval), checked_clear=clear, latency_s=self.clock() - t0)
+        if status == EVADE:
+            report["reason"] = "no motion to the goal clear of the predicted obstacles: evading them"
         if status == STOP:
             report["stop_clear"] = clear  # None: no time was left to check it
-            report["reason"] = "no motion clear of the predicted obstacles was found within the budget"
+            report["reason"] = (
+                "the arm at rest is within r_safe of the predicted obstacles"
+                if stage == "hold"
+                else "no motion clear of the predicted obstacles was found within the budget"
+            )
         return Motion(
             t=motion.t, q=motion.q, phase=motion.phase, status=status, t_commit=motion.t_commit,
             duration=self.duration, report=report,

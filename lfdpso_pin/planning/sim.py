@@ -29,6 +29,7 @@ from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
 from ..world.collision import CollisionScene
 from ..world.obstacles import Sphere
+from .tracks import MAX_SPEED, check_speeds
 
 __all__ = ["MovingSphere", "Episode", "simulate", "crossing_spheres", "ArmChecker"]
 
@@ -46,7 +47,13 @@ class MovingSphere:
         Random walk of the velocity, m/s per sqrt(s) (each ``dt`` adds N(0, walk^2 dt) per axis),
         with the speed kept within ``speed_range``.
     speed_range : (float, float)
-        Bounds of the speed under the random walk, m/s.
+        Bounds of the speed under a random walk, m/s.
+    turn : (float, (3,)), optional
+        ``(time, velocity)``: at that time (s) the velocity becomes the given one (a sphere that turns).
+    accel_walk : float, default 0
+        A random walk of bounded acceleration instead: every 0.1 s a new acceleration of this norm
+        (m/s^2) in a random direction, the speed kept within ``speed_range`` (its acceleration
+        never exceeds ``accel_walk``: what :class:`~lfdpso_pin.reactive.ObstacleTrack` bounds).
     """
 
     center: tuple
@@ -54,11 +61,39 @@ class MovingSphere:
     velocity: tuple
     walk: float = 0.0
     speed_range: tuple = (0.05, 0.3)
+    turn: tuple | None = None
+    accel_walk: float = 0.0
+
+    #: How long each acceleration of a bounded-acceleration walk is held, s.
+    ACCEL_HOLD = 0.1
+
+    def __post_init__(self):
+        # Bad tracks are refused here, before an episode does any work (#33): finite, bounded, in SI units.
+        as_array(self.center, "MovingSphere.center (m)", (3,))
+        check_speeds(as_array(self.velocity, "MovingSphere.velocity (m/s)", (3,)), "MovingSphere.velocity")
+        check_positive(self.radius, "MovingSphere.radius (m)")
+        check_positive(self.walk, "MovingSphere.walk (m/s per sqrt(s))", minimum=0.0, maximum=MAX_SPEED)
+        lo, hi = (check_positive(x, "MovingSphere.speed_range (m/s)", minimum=0.0) for x in self.speed_range)
+        if not lo <= hi <= MAX_SPEED:
+            raise LfdPsoError(f"MovingSphere.speed_range must be (low, high) with low <= high <= {MAX_SPEED:g} m/s")
+        if self.turn is not None:
+            if len(self.turn) != 2:
+                raise LfdPsoError("MovingSphere.turn must be (time, velocity)")
+            check_positive(self.turn[0], "MovingSphere.turn time (s)", minimum=0.0)
+            check_speeds(as_array(self.turn[1], "MovingSphere.turn velocity (m/s)", (3,)), "MovingSphere.turn")
+        check_positive(self.accel_walk, "MovingSphere.accel_walk (m/s^2)", minimum=0.0, maximum=1e4)
 
     def track(self, times, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities (T, 3) at ``times`` (increasing, from 0), seeded by ``rng``."""
         times = np.asarray(times, dtype=float)
         c, v = np.array(self.center, dtype=float), np.array(self.velocity, dtype=float)
+        if self.turn is not None:
+            t_turn, v2 = float(self.turn[0]), np.array(self.turn[1], dtype=float)
+            after = times > t_turn
+            P = c + np.minimum(times, t_turn)[:, None] * v + np.maximum(times - t_turn, 0.0)[:, None] * v2
+            return P, np.where(after[:, None], v2, v)
+        if self.accel_walk > 0:
+            return self._accel_track(times, rng, c, v)
         if self.walk == 0:
             return c + times[:, None] * v, np.repeat(v[None], len(times), axis=0)
         P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
@@ -72,6 +107,29 @@ class MovingSphere:
                 if s > 0:
                     v *= np.clip(s, lo, hi) / s
             c = c + v * h
+            P[k], Vs[k], prev = c, v, tk
+        return P, Vs
+
+    def _accel_track(self, times, rng, c, v):
+        """The bounded-acceleration walk: exact integration of piecewise-constant accelerations."""
+        lo, hi = self.speed_range
+        P, Vs = np.empty((len(times), 3)), np.empty((len(times), 3))
+        a, next_change, prev = np.zeros(3), 0.0, 0.0
+        for k, tk in enumerate(times):
+            h = tk - prev
+            if h > 0:
+                v_new = v + a * h
+                s = np.linalg.norm(v_new)
+                if not lo <= s <= hi:  # the speed kept in range: the acceleration's component along v dropped
+                    a_perp = a - (a @ v) / max(v @ v, 1e-300) * v
+                    v_new = v + a_perp * h
+                    v_new *= np.clip(np.linalg.norm(v_new), lo, hi) / max(np.linalg.norm(v_new), 1e-300)
+                c = c + 0.5 * (v + v_new) * h
+                v = v_new
+            if tk >= next_change - 1e-12:
+                u = rng.standard_normal(3)
+                a = self.accel_walk * u / np.linalg.norm(u)
+                next_change = tk + self.ACCEL_HOLD
             P[k], Vs[k], prev = c, v, tk
         return P, Vs
 
@@ -108,8 +166,12 @@ class ArmChecker:
         self.radii = np.array(radii, dtype=float)
 
     def distances(self, Q, centers) -> np.ndarray:
-        """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3)."""
-        out = np.empty(len(Q))
+        """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3).
+
+        Infinite where there are no spheres (the obstacle-free baseline)."""
+        out = np.full(len(Q), np.inf)
+        if not self.ids:
+            return out
         gos = self.gm.geometryObjects
         for k, q in enumerate(Q):
             for o, oid in enumerate(self.ids):
@@ -151,6 +213,8 @@ class Episode:
         The controller's LfD motion (its ``q_lfd_``, ``t_lfd_``), for the viewer's ghost.
     statuses : list of str
         Status of every call's motion.
+    evasions : int
+        Calls whose motion had ``status == "evade"``.
     """
 
     t: np.ndarray
@@ -171,6 +235,7 @@ class Episode:
     q_lfd: np.ndarray | None = None
     t_lfd: np.ndarray | None = None
     statuses: list = field(default_factory=list)
+    evasions: int = 0
 
     @property
     def min_distance(self) -> float:
@@ -274,12 +339,21 @@ def simulate(
     period = 1.0 / float(check_positive(rate_hz, "rate_hz"))
     budget_s = period if budget_s is None else float(check_positive(budget_s, "budget_s"))
     dt = float(check_positive(dt, "dt"))
+    t_max = float(check_positive(t_max, "t_max (s)"))
+    if t_max / dt > 1e7:
+        raise LfdPsoError(f"t_max / dt = {t_max / dt:.3g} samples: at most 1e7 (raise dt or lower t_max)")
     goal = as_array(goal, "goal", (3,))
+    spheres = list(spheres)
+    for k, s in enumerate(spheres):
+        if not isinstance(s, MovingSphere):
+            raise LfdPsoError(f"spheres[{k}] must be a sim.MovingSphere, got {type(s).__name__}")
     rng = np.random.default_rng(seed)
-    times = np.arange(0.0, float(t_max) + 0.5 * dt, dt)
+    times = np.arange(0.0, t_max + 0.5 * dt, dt)
     tracks = [s.track(times, rng) for s in spheres]
-    centers = np.stack([p for p, _ in tracks], axis=1).reshape(len(times), len(spheres), 3)
-    vels = np.stack([v for _, v in tracks], axis=1).reshape(len(times), len(spheres), 3)
+    centers = np.zeros((len(times), len(spheres), 3))  # no spheres: the obstacle-free baseline
+    vels = np.zeros_like(centers)
+    for o, (p, v) in enumerate(tracks):
+        centers[:, o], vels[:, o] = p, v
     radii = np.array([s.radius for s in spheres], dtype=float)
 
     def world(k):
@@ -328,8 +402,8 @@ def simulate(
         centers=centers,
         radii=radii,
         distance=dist,
-        collided=bool(dist.min() < 0),
-        certified=bool(dist.min() > swept / 2),
+        collided=bool(dist.min(initial=np.inf) < 0),
+        certified=bool(dist.min(initial=np.inf) > swept / 2),
         swept=swept,
         reached=bool(near.size),
         t_reached=float(times[near[0]]) if near.size else None,
@@ -341,4 +415,5 @@ def simulate(
         q_lfd=q_lfd,
         t_lfd=t_lfd,
         statuses=statuses,
+        evasions=sum(s == "evade" for s in statuses[1:]),
     )
