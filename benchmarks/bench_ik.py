@@ -40,7 +40,7 @@ import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 import pinocchio as pin
 
-from lfdpso_pin import InfeasibleError, LfdPsoError, load_robot
+from lfdpso_pin import InfeasibleError, load_robot
 from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
 
 ROBOTS = ("panda", "ur5", "paper-arm")
@@ -134,27 +134,16 @@ def run_robot(name: str, n: int, seed: int) -> tuple[list[list], dict]:
 
 # ----------------------------------------------------------------------------- MotionBenchMaker
 def run_mbm(quick: bool) -> tuple[list[list], dict]:
-    from bench_mbm import CLASSES, R_SAFE, extract, fit_model, goal_of, load_problem, panda_meshes
+    from bench_mbm import CLASSES, R_SAFE, extract, fit_model, goal_of, panda_meshes, valid_problems
 
     from lfdpso_pin import LfdPsoPlanner
-    from lfdpso_pin.collision import CollisionScene
 
     robot = panda_meshes()
     rows, totals = [], dict(problems=0, refused=0)
     with tempfile.TemporaryDirectory() as tmp:
         root = extract(Path(tmp))
         for cls in CLASSES:
-            folder = root / f"{cls}_panda"
-            ids = sorted(int(p.stem[5:]) for p in folder.glob("scene*.yaml"))
-            problems = []
-            for i in ids:
-                try:
-                    obstacles, start, q_goal = load_problem(folder, i, robot)
-                except LfdPsoError:  # a request outside example-robot-data's joint limits
-                    continue
-                scene = CollisionScene(robot, obstacles, r_safe=R_SAFE)
-                if scene.distances(np.stack([start, q_goal])).min() >= R_SAFE:  # valid, as bench_mbm counts them
-                    problems.append((i, obstacles, start, q_goal))
+            problems, _ = valid_problems(root, robot, cls)  # valid, as bench_mbm counts them
             times, refused, no_clear, missed, ik_ms, by_solutions = [], 0, 0, [], [], []
             for i, obstacles, start, q_goal in problems[:5] if quick else problems:
                 M = goal_of(robot, q_goal)
