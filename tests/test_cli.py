@@ -491,3 +491,46 @@ def test_fit_samples_auto_chooses_the_count_from_the_motion(tmp_path, varied_rec
     assert n == sample_count(robot, load_demonstrations(varied_recordings, robot)) == MPG.load(out).n_samples_
     bad = run("fit", "--robot", "paper-arm", "--demos", *varied_recordings, "--samples", "many", "--out", str(out))
     assert bad.returncode == 2 and "expected a whole number or 'auto'" in bad.stderr
+
+
+# ---------------------------------------------------------------- react (#33.5)
+REACT = ["react", "--robot", "paper-arm", "--goal", *QUERY, "--duration", "1.5"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--moving-obstacle", "0.3", "0.3", "0.3", "0.02", "0", "0"], "7 or 8 numbers"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 0.02 0 0 0 1 2".split()], "7 or 8 numbers"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 -0.02 0 0 0".split()], "radius"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 0.02 0 0 0 -1".split()], "A_MAX"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 0.02 1e300 0 0".split()], "speed"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 0.02 0 0 0".split(), "--rate", "0"], "--rate"),
+        (["--moving-obstacle", *"0.3 0.3 0.3 0.02 0 0 0".split(), "--duration", "nan"], "--duration"),
+        ([], "give at least one --moving-obstacle"),
+    ],
+)
+def test_react_bad_input_exits_2_with_one_line_before_learning(capsys, monkeypatch, args, message):
+    import lfdpso_pin.app.build as build
+
+    monkeypatch.setattr(build, "learn", lambda *a, **k: pytest.fail("learned before checking the input"))
+    code = main([*REACT, *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "Traceback" not in err[0], err
+    assert message.lower() in err[0].lower(), err[0]
+
+
+def test_react_runs_an_episode_and_exits_by_its_independent_verdict(tmp_path, capsys):
+    # A sphere far off the motion: the arm reaches its goal clear (exit 0), and the page is written.
+    page = tmp_path / "episode.html"
+    code = main([*REACT, "--moving-obstacle", *"0.3 0.3 0.3 0.02 -0.05 0 0 0.5".split(), "--html", str(page)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "clear:" in out and "goal reached at" in out and "update latency p95" in out, out
+    assert page.stat().st_size > 1000
+    # A static sphere centred on the goal point: reaching it would mean entering it, so the episode either
+    # collides or does not reach, whatever the planner does: exit 1, said in words.
+    code = main([*REACT, "--moving-obstacle", *"0.3 0.3 0.3 0.02 0 0 0".split(), "--obstacle", *QUERY, "0.03"])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    assert "COLLIDED" in out or "goal NOT reached" in out, out

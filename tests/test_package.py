@@ -98,7 +98,7 @@ MODULE_LAYERS = {
         {"build"},
         {"settings"},
         {"task", "options"},
-        {"cluster"},
+        {"cluster", "react"},
         {"batch"},
         {"cli"},
     ],

@@ -1,4 +1,4 @@
-"""Command line: ``lfdpso-pin lfd | plan | batch | fit | demo``.
+"""Command line: ``lfdpso-pin lfd | plan | react | batch | fit | demo``.
 
 All lengths are metres, angles radians. Bad input exits with code 2 and a one-line message, no
 traceback; ``plan`` exits 0 only when its plan succeeded, 1 when it wrote a plan that did not.
@@ -147,6 +147,20 @@ def _cmd_plan(args) -> int:
         print(f"MeshCat viewer: {viewer.url} (Ctrl-C to stop the viewer)", flush=True)
         viewer.block()
     return status
+
+
+def _cmd_react(args) -> int:
+    """One simulated episode of the online planner (#33): its verdict in words; 0 only when clear and reached."""
+    from .react import episode_summary, run_react
+
+    ep, robot, goal = run_react(args)
+    for line in episode_summary(ep, args.latency):
+        print(line)
+    if args.html:
+        from ..viz.viewer import episode_to_html
+
+        print(f"wrote {episode_to_html(ep, robot, goal, args.html, loop=args.loop)}")
+    return 0 if ep.reached and not ep.collided else 1
 
 
 def _request_to_args(args) -> None:
@@ -368,6 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan_options(plan)
     plan.set_defaults(func=_cmd_plan)
 
+    from .react import add_react
+
+    add_react(sub, _cmd_react)
     _add_batch(sub)
 
     fit = sub.add_parser("fit", help="learn a model from recorded demonstration files (CSV or npz), once")
