@@ -293,3 +293,60 @@ def test_turning_and_bounded_acceleration_tracks():
     assert acc.max() <= 1.0 + 1e-9 and acc.max() > 0.5  # bounded, and it does turn
     assert speed.min() >= 0.05 - 1e-12 and speed.max() <= 0.3 + 1e-12
     np.testing.assert_allclose(np.diff(P1, axis=0), 0.5 * (V1[1:] + V1[:-1]) * 0.002, atol=1e-15)
+
+
+def test_a_base_in_its_table_allowed_by_the_planner_is_not_a_stop(arm, mpg):
+    """The planner's allowed_collisions hold in the reactive planner's scene too: the base link 10 mm inside its
+    table, allowed, is no contact; the moving links (4 mm off it) are still checked against the table."""
+    from lfdpso_pin.collision import CollisionScene
+    from lfdpso_pin.errors import InfeasibleError
+
+    table = Box((0.0, -0.01, 0.0), (0.01, 0.02, 0.01), name="table")  # its top at y = 0, through the base
+    allowed = [("link1", "table")]
+    # Independent: the base is inside the table (Coal, the planner's own scene class, no allowance).
+    assert CollisionScene(arm, [table], r_safe=0.002).distances(arm.q_ref[None]).min() < -0.009
+    pl = LfdPsoPlanner(arm, mpg, [table], space="joint", r_safe=0.002, allowed_collisions=allowed)
+    rp = ReactivePlanner(pl, clock=TickClock())
+    sphere, v = Sphere((0.3, 0.3, 0.3), 0.02), (-0.05, 0.0, 0.0)
+    m = rp.start(PAPER_QUERY, obstacles=[table, sphere], velocities=[(0, 0, 0), v], budget_s=5.0)
+    assert m.status == "clear" and m.report["checked_clear"], m.report
+    T = m.arrival
+    statuses = []
+    for t in np.linspace(0.1, 1.2, 6) * T:
+        m = rp.update(t, rp.motion.at(t), [table, Sphere(np.add(sphere.center, np.multiply(v, t)), 0.02)],
+                      [(0, 0, 0), v], budget_s=0.05)  # fmt: skip
+        statuses.append(m.status)
+    assert statuses == ["clear"] * 6, statuses
+    # The moving links keep r_safe from the table along the executed command (Coal, allowed pair left out).
+    scene = CollisionScene(arm, [table], r_safe=0.002, allowed_collisions=allowed)
+    assert scene.distances(rp.motion.q).min() >= 0.002 - 1e-9
+    # Not allowed, the same start is refused: the base is within r_safe of the table.
+    with pytest.raises(InfeasibleError):
+        ReactivePlanner(LfdPsoPlanner(arm, mpg, space="joint", r_safe=0.002), clock=TickClock()).start(
+            PAPER_QUERY, obstacles=[table], budget_s=5.0
+        )
+
+
+def test_the_cost_estimate_recovers_from_one_slow_evaluation(arm, planner):
+    """One polish evaluation measured at 1 s (a busy core) puts the estimate past a 50 ms budget: no evaluation
+    fits, so none would run and lower it again (every update a stop). It decays toward the recent ones."""
+    from lfdpso_pin.planning.online_check import RunningCost
+
+    rp = ReactivePlanner(planner, clock=TickClock())
+    m = rp.start(PAPER_QUERY, budget_s=5.0)
+    T = m.arrival
+    rp._search._cost.measured(1.0)
+    assert rp._search._eval_cost > 0.05
+    statuses = []
+    for t in np.linspace(0.05, 0.6, 8) * T:
+        statuses.append(rp.update(t, rp.motion.at(t), [], budget_s=0.05).status)
+    assert statuses[-4:] == ["clear"] * 4, statuses
+    assert rp._search._eval_cost < 0.01
+    # The estimate itself: measurements move it, a skip halves its distance to the recent median.
+    c = RunningCost(1e-3, 0.2)
+    for _ in range(4):
+        c.measured(1e-3)
+    c.measured(1.0)
+    v = c.value
+    c.skipped()
+    assert c.value == pytest.approx(0.5 * (v + 1e-3))

@@ -14,10 +14,32 @@ import numpy as np
 from ..world.collision import CollisionScene
 from .tracks import growth
 
-__all__ = ["MotionCheck", "GROWTH_BINS"]
+__all__ = ["MotionCheck", "RunningCost", "GROWTH_BINS"]
 
 #: Buckets of prediction time in the exact check of grown spheres (each checked at its end's growth).
 GROWTH_BINS = 8
+
+
+class RunningCost:
+    """A running estimate of a cost (s), from which the planner decides whether an evaluation fits its budget.
+
+    ``measured`` moves it toward each measured cost (an exponential average); ``skipped``, called when the
+    estimate kept an evaluation from running, moves it halfway toward the median of the last
+    ``RECENT`` measurements: one slow evaluation (a page fault, a busy core) that raised it past the whole
+    budget would otherwise stop every later evaluation from running, and so from ever lowering it.
+    """
+
+    RECENT = 5
+
+    def __init__(self, initial: float, weight: float):
+        self.value, self.weight, self.recent = float(initial), float(weight), [float(initial)]
+
+    def measured(self, cost: float) -> None:
+        self.value += self.weight * (float(cost) - self.value)
+        self.recent = (self.recent + [float(cost)])[-self.RECENT :]
+
+    def skipped(self) -> None:
+        self.value = 0.5 * (self.value + float(np.median(self.recent)))
 
 
 class MotionCheck:
@@ -45,8 +67,13 @@ class MotionCheck:
         self.reach = CollisionScene(robot, [], r_safe=r_safe).reach
         self.r_safe, self.horizon_s, self.growth_horizon_s = r_safe, horizon_s, growth_horizon_s
         self.self_collision, self.clock = self_collision, clock
-        self.cost = 2e-6  # s per checked configuration, updated from every exact check that passes
+        self._cost = RunningCost(2e-6, 0.3)  # s per checked configuration, from every exact check that passes
         self.substeps = 8  # sub-steps per segment of the last exact check that passed
+
+    @property
+    def cost(self) -> float:
+        """The estimated cost of checking one configuration, s."""
+        return self._cost.value
 
     def reserve(self, n_nodes) -> float:
         """Time kept for an exact check of ``n_nodes`` waypoints, from the measured costs (and 2 ms), s."""
@@ -87,6 +114,7 @@ class MotionCheck:
         if dense is None:
             return False
         if deadline is not None and e0 + 1.5 * self.cost * len(dense) > deadline:
+            self._cost.skipped()  # the estimate may be stale: the next check may run
             return None
         C = centres[None] + V[None] * (ts - t)[:, None, None]
         Qa = mscene.configurations(dense, C)
@@ -103,6 +131,6 @@ class MotionCheck:
             )
         clear = not hit and (self.self_collision is None or self.self_collision.path_clear(A))
         if clear:
-            self.cost = 0.7 * self.cost + 0.3 * (self.clock() - e0) / max(len(dense), 1)
+            self._cost.measured((self.clock() - e0) / max(len(dense), 1))
             self.substeps = k
         return clear

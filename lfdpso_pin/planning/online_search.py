@@ -21,6 +21,7 @@ from ..optimize.fitness import (
     SelfCollisionTerm,
 )
 from ..optimize.swarm import PSO
+from .online_check import RunningCost
 from .spacetime import MovingObstacles
 from .tracks import growth
 
@@ -57,7 +58,11 @@ class OnlineSearch:
         self.planner, self.robot, self.check, self.clock = planner, planner.robot, check, clock
         self.max_iter, self.swarm, self.horizon_s = max_iter, swarm, horizon_s
         self.r_safe, self.self_collision = planner.r_safe, planner.self_collision
-        self._eval_cost = 2e-3  # s per polish evaluation, updated from every evaluation
+        self._cost = RunningCost(2e-3, 0.2)  # s per polish evaluation, from every evaluation that ran
+
+    @property
+    def _eval_cost(self) -> float:
+        return self._cost.value
 
     def optimize(self, ref, warm, times, prev, mscene, centres, V, t, deadline, amax):
         """Polish the warm start on the predicted obstacles; a small swarm if it fails the exact check.
@@ -120,10 +125,11 @@ class OnlineSearch:
             """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
             e0 = self.clock()
             if e0 + self._eval_cost > deadline - self.check.reserve(N):
+                self._cost.skipped()  # the estimate may be stale (one slow evaluation): it decays
                 raise _Deadline
             f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
             n_eval[0] += 1
-            self._eval_cost = 0.8 * self._eval_cost + 0.2 * (self.clock() - e0)
+            self._cost.measured(self.clock() - e0)
             depth = float(term.last_max_depth[0])
             if own is not None:
                 depth = max(depth, float(own.last_max_depth[0]))

@@ -47,6 +47,7 @@ import numpy as np
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
+from ..world.collision import _allowed_set
 from ..world.limits import KinematicLimits
 from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
 from .evasion import Evasion
@@ -210,11 +211,13 @@ class ReactivePlanner:
             bad = [k for k in moving if not isinstance(obs[k], Sphere)]
             if bad:
                 raise LfdPsoError(f"obstacles[{bad[0]}] has a velocity but is not a Sphere: only spheres may move")
-        key = tuple((type(o).__name__, o.radius) if isinstance(o, Sphere) else o for o in obs)
+        # Names in the key: the planner's allowed_collisions name obstacles (obstacles compare without them).
+        key = tuple(((type(o).__name__, o.radius) if isinstance(o, Sphere) else o, o.name) for o in obs)
         if key not in self._scenes:
             if len(self._scenes) > 16:
                 self._scenes.clear()
-            self._scenes[key] = MovingScene(self.robot, obs, self.nthreads)
+            allowed = _allowed_set(self.robot, obs, self.planner._allowed_among(obs))
+            self._scenes[key] = MovingScene(self.robot, obs, self.nthreads, allowed)
         mscene = self._scenes[key]
         centres = np.array([obs[k].center for k in mscene.spheres]).reshape(-1, 3)
         return mscene, centres, V[mscene.spheres]

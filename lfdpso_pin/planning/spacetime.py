@@ -28,13 +28,17 @@ class MovingScene:
     Other primitives (boxes, capsules, cylinders, cones) are static, on the universe joint.
     """
 
-    def __init__(self, robot, obstacles, nthreads: int = 1):
+    def __init__(self, robot, obstacles, nthreads: int = 1, allowed=frozenset()):
+        from ..world.attached import geometry_owners
+
         model = pin.Model(robot.model)
         gm = pin.GeometryModel()
-        links = []
-        for go in robot.collision_model.geometryObjects:
+        links, owners = [], []
+        all_owners = geometry_owners(robot, robot.collision_model)
+        for i, go in enumerate(robot.collision_model.geometryObjects):
             if not go.disableCollision:
                 links.append(gm.addGeometryObject(go.copy()))
+                owners.append(all_owners[i])
         self.spheres = [k for k, o in enumerate(obstacles) if isinstance(o, Sphere)]
         obs_ids = []
         for k, o in enumerate(obstacles):
@@ -44,18 +48,22 @@ class MovingScene:
             else:
                 (geom, placement), parent = o.to_coal(), 0
             obs_ids.append(gm.addGeometryObject(pin.GeometryObject(f"lfdpso_obstacle_{k}", parent, 0, placement, geom)))
+        # The planner's allowed (link, obstacle name) pairs are left out, as CollisionScene leaves them (a base
+        # bolted to its table is no contact); an obstacle every link may touch has no pair and no distance.
+        names = [o.name or f"obstacle_{k}" for k, o in enumerate(obstacles)]
         self.pairs = [[] for _ in obstacles]
         for o, oid in enumerate(obs_ids):
-            for g in links:
+            for g, owner in zip(links, owners):
+                if (owner, names[o]) in allowed:
+                    continue
                 self.pairs[o].append(len(gm.collisionPairs))
                 gm.addCollisionPair(pin.CollisionPair(g, oid))
         self.pair_joint = [gm.geometryObjects[cp.first].parentJoint for cp in gm.collisionPairs]
         self.model, self.gm, self.robot = model, gm, robot
         self.data = model.createData()
         self.nq_robot, self.nv_robot = robot.model.nq, robot.model.nv
-        self.gdatas = [
-            _pair_data(gm, p) for p in self.pairs
-        ]  # one per obstacle: computeDistances gives its closest pair
+        # One per obstacle: computeDistances gives its closest pair (None: no pair, every link allowed).
+        self.gdatas = [_pair_data(gm, p) if p else None for p in self.pairs]
         self._pools: dict = {}  # batched yes/no tests, one pool per security margin
         self.nthreads = nthreads
 
@@ -101,15 +109,17 @@ class MovingScene:
         """Smallest signed distance over the configurations, links and obstacles (exact, slow path)."""
         d = np.inf
         for q in Qa:
-            for gd in self.gdatas:
+            for gd in filter(None, self.gdatas):
                 k = pin.computeDistances(self.model, self.data, self.gm, gd, q)
                 d = min(d, gd.distanceResults[k].min_distance)
         return float(d)
 
     def obstacle_distances(self, qa) -> np.ndarray:
         """Exact signed distance of the arm to each obstacle (O,) at one configuration."""
-        out = np.empty(len(self.gdatas))
+        out = np.full(len(self.gdatas), np.inf)
         for o, gd in enumerate(self.gdatas):
+            if gd is None:
+                continue
             k = pin.computeDistances(self.model, self.data, self.gm, gd, qa)
             out[o] = gd.distanceResults[k].min_distance
         return out
@@ -131,6 +141,8 @@ class MovingScene:
             q = Qa[b]
             have_jac = False
             for o, gd in enumerate(self.gdatas):
+                if gd is None:
+                    continue
                 k = pin.computeDistances(model, data, self.gm, gd, q)
                 r = gd.distanceResults[k]
                 d = r.min_distance
