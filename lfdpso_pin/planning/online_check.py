@@ -67,17 +67,28 @@ class MotionCheck:
         self.reach = CollisionScene(robot, [], r_safe=r_safe).reach
         self.r_safe, self.horizon_s, self.growth_horizon_s = r_safe, horizon_s, growth_horizon_s
         self.self_collision, self.clock = self_collision, clock
-        self._cost = RunningCost(2e-6, 0.3)  # s per checked configuration, from every exact check that passes
+        # A check costs a fixed part (the self-collision check's set-up, the Python around the batched call: ~1 ms
+        # on the Panda) plus a part per configuration (~15 us): measured apart, from the checks that pass, since
+        # a per-configuration cost learned from 2-configuration holds (~0.5 ms each) forbade every long check.
+        self._fixed = RunningCost(5e-4, 0.3)  # s per check, from checks of at most SMALL configurations
+        self._cost = RunningCost(2e-6, 0.3)  # s per checked configuration beyond the fixed part
         self.substeps = 8  # sub-steps per segment of the last exact check that passed
+
+    #: Checks of at most this many configurations measure the fixed part of a check's cost.
+    SMALL = 10
 
     @property
     def cost(self) -> float:
-        """The estimated cost of checking one configuration, s."""
+        """The estimated cost of checking one more configuration, s."""
         return self._cost.value
+
+    def time_of(self, n_configurations) -> float:
+        """The estimated time of a check of ``n_configurations`` (waypoints, sub-steps, held samples), s."""
+        return self._fixed.value + self._cost.value * n_configurations
 
     def reserve(self, n_nodes) -> float:
         """Time kept for an exact check of ``n_nodes`` waypoints, from the measured costs (and 2 ms), s."""
-        return 1.5 * self.cost * n_nodes * (self.substeps + 1) + 2e-3
+        return 1.5 * self.time_of(n_nodes * (self.substeps + 1)) + 2e-3
 
     def dense(self, A, times, V):
         """Waypoints and sub-steps of a path in time, with their times: no point of the arm moves more
@@ -113,8 +124,9 @@ class MotionCheck:
         dense, ts, k = self.dense(A, times, V)
         if dense is None:
             return False
-        if deadline is not None and e0 + 1.5 * self.cost * len(dense) > deadline:
-            self._cost.skipped()  # the estimate may be stale: the next check may run
+        if deadline is not None and e0 + 1.5 * self.time_of(len(dense)) > deadline:
+            self._cost.skipped()  # the estimates may be stale: the next check may run
+            self._fixed.skipped()
             return None
         C = centres[None] + V[None] * (ts - t)[:, None, None]
         Qa = mscene.configurations(dense, C)
@@ -131,6 +143,10 @@ class MotionCheck:
             )
         clear = not hit and (self.self_collision is None or self.self_collision.path_clear(A))
         if clear:
-            self._cost.measured((self.clock() - e0) / max(len(dense), 1))
+            took = self.clock() - e0
+            if len(dense) <= self.SMALL:
+                self._fixed.measured(took)
+            else:
+                self._cost.measured(max(took - self._fixed.value, 0.0) / len(dense))
             self.substeps = k
         return clear

@@ -70,7 +70,7 @@ class OnlineSearch:
         ``ref`` (n, nv): the LfD at the nodes (row 0: the commit point, the last: the goal);
         ``warm`` (n, nv): the warm-start modification; ``times`` (n,): the nodes' times; ``prev``:
         ``(time, angles)`` of the command's sample before the commit point, or None. Returns
-        (stage or None, evaluations, the path's angles at the nodes (n, nv)).
+        (stage or None, evaluations, the path's angles at the nodes (n, nv), or None).
         """
         pl, robot = self.planner, self.robot
         w = pl.weights
@@ -119,10 +119,15 @@ class OnlineSearch:
         fit = Fitness(terms)
         n_eval = [0]
         first = lead  # the commit point's row: fixed, as the goal (the last row)
-        best = {"P_mod": mod0, "f": np.inf, "depth": np.inf}
+        # "depth": the deepest point inside a buffered margin, obstacles and the arm itself; "obs": obstacles only.
+        best = {"P_mod": mod0, "f": np.inf, "depth": np.inf, "obs": np.inf}
+
+        last = {}
 
         def evaluate(P_mod):
             """Value and gradient (N, nv) of a modification; keeps the best clear one seen."""
+            if "P_mod" in last and np.array_equal(P_mod, last["P_mod"]):  # each phase starts where the last ended
+                return last["out"]
             e0 = self.clock()
             if e0 + self._eval_cost > deadline - self.check.reserve(N):
                 self._cost.skipped()  # the estimate may be stale (one slow evaluation): it decays
@@ -130,13 +135,14 @@ class OnlineSearch:
             f, g = fit.value_and_grad((base + P_mod)[None], P_mod[None], 1e-3)
             n_eval[0] += 1
             self._cost.measured(self.clock() - e0)
-            depth = float(term.last_max_depth[0])
+            depth = obs = float(term.last_max_depth[0])
             if own is not None:
                 depth = max(depth, float(own.last_max_depth[0]))
             # The best clear point so far (no waypoint or midpoint inside the buffered margin), else the lowest.
             if (depth == 0.0, -f[0]) > (best["depth"] == 0.0, -best["f"]):
-                best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth)
-            return float(f[0]), g[0], depth
+                best.update(P_mod=P_mod.copy(), f=float(f[0]), depth=depth, obs=obs)
+            last.update(P_mod=P_mod.copy(), out=(float(f[0]), g[0], depth))
+            return last["out"]
 
         def lbfgsb(decode, pullback, n_params, bounds=None):
             """L-BFGS-B from the best modification so far over ``decode(x)`` offsets of it; stops when
@@ -202,7 +208,9 @@ class OnlineSearch:
 
         try:
             evaluate(mod0)
-            if best["depth"] == 0.0 and clear(mod0):
+            # The arm against itself is judged by the exact check (contact), not by the term's r_safe margin: a
+            # learned motion whose links pass within r_safe of each other is no reason to search.
+            if best["obs"] == 0.0 and clear(mod0):
                 return "warm", n_eval[0], path(mod0)
             if rbf is not None:
                 lbfgsb(rbf_decode, rbf_pullback, rbf.n_params)
@@ -214,7 +222,7 @@ class OnlineSearch:
                 lbfgsb(raw_decode, raw_pullback, n_free * nv, (np.minimum(lo, 0.0), np.maximum(hi, 0.0)))
         except _Deadline:
             pass
-        if best["depth"] == 0.0 and clear(best["P_mod"]):
+        if best["obs"] == 0.0 and clear(best["P_mod"]):
             return "polish", n_eval[0], path(best["P_mod"])
         P_mod = self._swarm(fit, base, best["P_mod"], rbf, first, deadline, n_eval)
         if P_mod is not None and clear(P_mod):
