@@ -23,7 +23,7 @@ Methods, all driven by the same simulator and judged by the same independent che
   the spheres where they are now (no prediction), with the LfD rolled out from the current
   configuration (a generalizer whose ``predict`` passes ``y0 = q_now``); a plan that is not
   collision-free is not executed (the arm holds);
-* **OMPL RRT-Connect from scratch**: ``bench_planners.plan_ompl`` (RRT-Connect, ``simplifyMax``,
+* **OMPL RRT-Connect from scratch**: ``harness.OmplBaseline`` (bench_planners' OMPL: RRT-Connect, simplify,
   minimum-jerk time law over the LfD's duration) from the current configuration to the LfD's goal
   configuration, validity = ``CollisionScene.in_collision(margin=R_safe)`` (Pinocchio's C++ checks),
   around the spheres where they are now; a failed plan holds the arm.
@@ -175,7 +175,7 @@ class ScratchController:
 
 
 class OmplController:
-    """OMPL RRT-Connect from scratch at every call (bench_planners.plan_ompl), to the LfD's goal configuration."""
+    """OMPL RRT-Connect from scratch at every call (harness.OmplBaseline), to the LfD's goal configuration."""
 
     def __init__(self, robot, mpg, timeout=1.0):
         self.robot, self.mpg, self.timeout = robot, mpg, timeout
@@ -190,12 +190,14 @@ class OmplController:
         scene = CollisionScene(self.robot, obstacles, r_safe=R_SAFE)
         if scene.in_collision(q_now, margin=R_SAFE):
             return _hold(t, q_now)
-        from bench_planners import plan_ompl  # noqa: PLC0415  (gone from bench_planners on main: the OMPL peer is broken)
+        from bench_planners import resample_min_jerk
 
-        q, _, _ = plan_ompl(self.robot, scene, q_now, self.q_goal, self.t_lfd, self.timeout)
-        if q is None:
+        # harness.OmplBaseline: bench_planners' OMPL as its users run it (RRT-Connect, simplify, validity by one
+        # C++ call with security_margin R_safe), its path timed by a minimum-jerk law over the LfD's duration.
+        V, _, _ = C.OmplBaseline(self.robot, obstacles, R_SAFE).plan(q_now, self.q_goal, timeout=self.timeout)
+        if V is None:
             return _hold(t, q_now)
-        return _motion(t + self.t_lfd, self.robot.configuration(q))
+        return _motion(t + self.t_lfd, self.robot.configuration(resample_min_jerk(V, self.t_lfd)))
 
     def update(self, t, q_now, obstacles, velocities, budget_s):
         return self._plan(t, self.robot.angles(q_now), obstacles)
