@@ -41,13 +41,16 @@ class Evasion:
     BACK_S = (0.2, 0.4, 0.8)
     #: The gradient sees spheres within this much more than their grown radius and r_safe, m.
     REACH_M = 0.05
+    #: Prediction instants over the horizon the gradient sums over (every 0.1 s at the default 1 s): at 4, a
+    #: sphere that crosses the resting arm between two of them gave no direction, and no "away" target.
+    INSTANTS = 11
 
     def __init__(self, robot, r_safe: float, horizon_s: float, growth_horizon_s: float):
         self.robot, self.r_safe, self.horizon_s, self.growth_horizon_s = robot, r_safe, horizon_s, growth_horizon_s
 
     def away(self, mscene, a_c, centres, V, amax, t, t_c) -> np.ndarray | None:
         """The unit (max-norm) joint direction away from the predicted spheres at ``a_c``, or None."""
-        taus = np.linspace(0.0, self.horizon_s, 4)
+        taus = np.linspace(0.0, self.horizon_s, self.INSTANTS)
         times = t_c + taus
         C = centres[None] + V[None] * (times - t)[:, None, None]
         n_obs = len(mscene.gdatas)
