@@ -494,3 +494,51 @@ def test_python_dash_m_runs_the_command_line():
 
     r = subprocess.run([sys.executable, "-m", "lfdpso_pin", "--version"], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.startswith("lfdpso-pin "), (r.stdout, r.stderr)
+
+
+# Every third-party module the library imports, and the distribution that provides it (import name ->
+# PyPI name). A module missing here fails the test below: declare its distribution in pyproject.toml.
+_DISTRIBUTIONS = {
+    "pinocchio": "pin", "coal": "coal", "numpy": "numpy", "scipy": "scipy", "sklearn": "scikit-learn",
+    "meshcat": "meshcat", "tqdm": "tqdm", "matplotlib": "matplotlib", "threadpoolctl": "threadpoolctl",
+    "yaml": "pyyaml", "toppra": "toppra", "numba": "numba", "ruckig": "ruckig",
+    "distributed": "distributed", "ompl": "ompl",
+    # meshcat's own dependencies (its wire format and its server), and IPython where a notebook shows pages
+    "umsgpack": "meshcat", "zmq": "meshcat", "IPython": None,
+}  # fmt: skip
+
+
+def test_every_imported_distribution_is_declared():
+    """A fresh install gets what the library imports: at module level a dependency, inside a function a
+    dependency or an extra (ruckig was imported and not declared: only a fresh install showed it)."""
+    import re
+    import sys
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+
+    def names(specs):
+        return {re.split(r"[<>=!~ \[;]", d)[0].lower() for d in specs}
+
+    required = names(project["dependencies"])
+    extras = names(d for ds in project["optional-dependencies"].values() for d in ds)
+    problems = []
+    for path in sorted(PKG.rglob("*.py")):
+        tree = ast.parse(path.read_text("utf-8"))
+        top_level = {id(n) for n in tree.body}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                mods = [node.module]
+            else:
+                continue
+            for top in {m.split(".")[0] for m in mods} - set(sys.stdlib_module_names) - {"lfdpso_pin"}:
+                if top not in _DISTRIBUTIONS:
+                    problems.append(f"{path.name}: {top} has no distribution in _DISTRIBUTIONS")
+                    continue
+                dist = _DISTRIBUTIONS[top]
+                allowed = required if id(node) in top_level else required | extras
+                if dist is not None and dist not in allowed:
+                    problems.append(f"{path.name}: {top} ({dist}) is not declared in pyproject.toml")
+    assert not problems, "\n".join(problems)
