@@ -312,3 +312,38 @@ def test_default_polish_is_gauss_newton_in_joint_space_only(arm, mpg):
 def test_unknown_polish_method_names_gauss_newton(arm, mpg):
     with pytest.raises(LfdPsoError, match="gauss-newton"):
         LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, polish="newton")
+
+
+@pytest.mark.parametrize("smooth", [0.0, 1e-2])
+def test_compiled_smooth_terms_equal_the_numpy_terms(monkeypatch, smooth):
+    """The polish's compiled minmod + minacc + joint limits (value, gradient, curvature) against the terms' own
+    numpy code (LFDPSO_PIN_KERNELS=0), on a trajectory that breaks limits at some waypoints, raw and RBF."""
+    from lfdpso_pin.polish import _Problem
+
+    rng = np.random.default_rng(3)
+    N, d = 12, 4
+    lower, upper = -np.ones(d), np.ones(d)
+    terms = [
+        MinModification(10.0, length_unit=0.01),
+        MinAcceleration(7.0, length_unit=0.01),
+        JointLimits(lower, upper, weight=300.0),
+        SphereObstacles(rng.uniform(-1, 1, (3, d)), np.full(3, 0.4), weight=1000.0),
+    ]
+    P_lfd = rng.uniform(-1.1, 1.1, (N, d))
+    for mod in (RawModification(N, d), RBFModification(N, d, n_basis=5)):
+        x = rng.normal(scale=0.2, size=mod.n_params)
+        out = {}
+        for flag in ("1", "0"):
+            monkeypatch.setenv("LFDPSO_PIN_KERNELS", flag)
+            prob = _Problem(Fitness(terms), P_lfd, mod, smooth, 0.01, 1e-3, 3, True)
+            assert (prob.smooth_terms is None) == (flag == "0")
+            out[flag] = (prob(x), prob.model(x))
+        (f1, g1), (m1, mg1, H1) = out["1"]
+        (f0, g0), (m0, mg0, H0) = out["0"]
+        assert np.isclose(f1, f0, rtol=1e-13) and np.isclose(m1, m0, rtol=1e-13) and np.isclose(f1, m1, rtol=1e-13)
+        scale = np.abs(g0).max()
+        np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(mg1, mg0, rtol=0, atol=1e-13 * scale)
+        D1, D0 = _dense(H1), _dense(H0)
+        np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-13 * np.abs(D0).max())
+        assert (np.abs(D0) > 0).sum() > (N * d if smooth > 0 else 0)  # the curvature is not trivially empty

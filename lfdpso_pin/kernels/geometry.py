@@ -36,7 +36,7 @@ compile_seconds: float | None = None
 
 
 #: The modules of compiled code (and the constants they read), in the cache key.
-_JIT_SOURCES = ("shapes.py", "point.py", "gjk.py", "pairs.py", "compiled.py")
+_JIT_SOURCES = ("shapes.py", "point.py", "gjk.py", "pairs.py", "compiled.py", "terms.py")
 
 
 def _cache_dir() -> str:
@@ -74,20 +74,60 @@ def _compiled():
         with _LOCK:
             if _MODULE is None:
                 t0 = time.process_time()
-                import numba
-
-                # numba reads its cache folder when a function is decorated (at import): set ours for
-                # the kernels' import only, and give other numba users theirs back.
-                saved = numba.config.CACHE_DIR
-                numba.config.CACHE_DIR = _cache_dir()
-                try:
-                    from . import compiled
-                finally:
-                    numba.config.CACHE_DIR = saved
+                compiled = _import_jit("compiled")
                 _compile_all(compiled)
                 compile_seconds = time.process_time() - t0
                 _MODULE = compiled
     return _MODULE
+
+
+def _import_jit(name: str):
+    """Import the compiled module ``name`` of this package with numba's cache in :func:`_cache_dir`."""
+    import importlib
+
+    import numba
+
+    # numba reads its cache folder when a function is decorated (at import): set ours for the kernels'
+    # import only, and give other numba users theirs back.
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = _cache_dir()
+    try:
+        return importlib.import_module(f"{__package__}.{name}")
+    finally:
+        numba.config.CACHE_DIR = saved
+
+
+_TERMS = None
+
+
+def compiled_terms():
+    """The compiled smooth terms of the fitness (:mod:`lfdpso_pin.kernels.terms`), imported and compiled (or
+    loaded from the disk cache) on first use."""
+    global _TERMS
+    if _TERMS is None:
+        with _LOCK:
+            if _TERMS is None:
+                terms = _import_jit("terms")
+                z, e = np.zeros((3, 1)), np.zeros(0)
+                terms.smooth_model(
+                    z,
+                    z,
+                    1.0,
+                    1.0,
+                    1.0,
+                    1.0,
+                    1.0,
+                    e,
+                    e,
+                    0.1,
+                    True,
+                    z.copy(),
+                    np.zeros((3, 1, 1)),
+                    np.zeros((2, 1, 1)),
+                    np.zeros((1, 1)),
+                )
+                _TERMS = terms
+    return _TERMS
 
 
 def _compile_all(compiled) -> None:

@@ -53,6 +53,8 @@ from .._base.validation import check_positive
 from ..errors import LfdPsoError
 from .curvature import Curvature
 from .fitness import ArmObstacles, Fitness, RawModification, SphereObstacles
+from .smooth_terms import SmoothTerms
+from .term import _check_pair
 
 __all__ = ["PolishResult", "polish", "POLISH_METHODS"]
 
@@ -118,6 +120,8 @@ class _Problem:
         ]
         self.buffer = buffer
         self.P_lfd = np.asarray(P_lfd, dtype=float)
+        # The smooth terms in one compiled call (None: the kernels are off, or there are none), the rest by term.
+        self.smooth_terms, self.rest = SmoothTerms.split(self.sur.terms, self.P_lfd.shape[-1])
         self.mod = modification
         self.smooth = smooth
         self.tol, self.patience = tol, patience
@@ -129,17 +133,37 @@ class _Problem:
 
     def __call__(self, x):
         P_mod = self.mod.decode(x[None])
-        f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
+        if self.smooth_terms is None:
+            f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
+            self._evaluated()
+            return float(f[0]), self.mod.pullback(g)[0]
+        P, P_mod = _check_pair(self.P_lfd + P_mod, P_mod)
+        total, g0 = self.smooth_terms.evaluate(P[0], P_mod[0], self.smooth)
+        grad = g0[None]
+        for term in self.rest:
+            w = term.weight
+            if w == 0.0:
+                continue
+            v, gP, gM = term.value_and_grad(P, P_mod, self.smooth)
+            total += w * float(v[0])
+            for g in (gP, gM):
+                if g is not None:
+                    grad += w * g
         self._evaluated()
-        return float(f[0]), self.mod.pullback(g)[0]
+        return total, self.mod.pullback(grad)[0]
 
     def model(self, x):
         """Surrogate value, gradient in x and the curvature of its quadratic model in P's coordinates
         (the sum of the weighted :meth:`Term.quadratic_model` curvatures)."""
         P_mod = self.mod.decode(x[None])
         P = self.P_lfd + P_mod
-        total, grad, H = 0.0, np.zeros_like(P), Curvature(*P.shape[1:])
-        for term in self.sur.terms:
+        H = Curvature(*P.shape[1:])
+        if self.smooth_terms is None:
+            total, grad = 0.0, np.zeros_like(P)
+        else:
+            total, g0 = self.smooth_terms.evaluate(P[0], P_mod[0], self.smooth, H)
+            grad = g0[None]
+        for term in self.rest:
             w = term.weight
             if w == 0.0:
                 continue
