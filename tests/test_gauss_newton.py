@@ -347,3 +347,34 @@ def test_compiled_smooth_terms_equal_the_numpy_terms(monkeypatch, smooth):
         D1, D0 = _dense(H1), _dense(H0)
         np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-13 * np.abs(D0).max())
         assert (np.abs(D0) > 0).sum() > (N * d if smooth > 0 else 0)  # the curvature is not trivially empty
+
+
+@pytest.mark.parametrize("midpoints", [False, True])
+def test_compiled_hinge_equals_the_numpy_hinge(arm, midpoints):
+    """ArmObstacles' compiled hinge (value, gradient, Gauss-Newton curvature) against its numpy code: the value
+    to the bit (numpy sums the same hinge values), the rest to rounding; penetrations in both of the hinge's
+    regimes, a batch for the gradient and one trajectory for the curvature."""
+    rng = np.random.default_rng(4)
+    N = 7
+    P = arm.q_ref + np.linspace(0.0, 1.0, N)[None, :, None] * rng.normal(0, 0.3, (3, 1, arm.nq))
+    P[:, 0], P[:, -1] = P[0, 0], P[0, -1]
+    ee = arm.fk(P[0, 2]), arm.fk(P[0, 4])
+    scene = CollisionScene(arm, [Sphere(ee[0] + [0.02, 0.0, 0.0], 0.06), Sphere(ee[1] + [0.0, 0.0, 0.045], 0.03)])
+    for graded in (False, True):
+        base = ArmObstacles(scene, penalty="graded" if graded else "depth")
+        sur = base.surrogate(0.003, midpoints=midpoints)
+        for term in (base, sur):
+            out = {}
+            for flag in (True, False):
+                term.compiled_hinge = flag
+                v, g, _ = term.value_and_grad(P, P - P[0])
+                qv, qg, _, H = term.quadratic_model(P[:1], P[:1] - P[0], 0.0)
+                out[flag] = v, g, qv, qg, _dense(H), term.last_max_depth
+            (v1, g1, qv1, qg1, D1, m1), (v0, g0, qv0, qg0, D0, m0) = out[True], out[False]
+            assert v0.max() > 0 and np.abs(D0).max() > 0
+            np.testing.assert_array_equal(v1, v0)
+            np.testing.assert_array_equal(qv1, qv0)
+            np.testing.assert_array_equal(m1, m0)
+            np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-12 * np.abs(g0).max())
+            np.testing.assert_allclose(qg1, qg0, rtol=0, atol=1e-12 * np.abs(qg0).max())
+            np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-12 * np.abs(D0).max())

@@ -518,3 +518,20 @@ def test_a_plan_through_itself_on_the_kernels_is_deterministic_and_matches_coals
     np.testing.assert_array_equal(a.q, b.q)
     assert a.success and indep.path_hits(a.q) == 0 and c.success
     assert a.report.fitness.final == pytest.approx(c.report.fitness.final, rel=0.05)
+
+
+def test_compiled_bound_filter_equals_the_numpy_bounds():
+    """kernels.geometry.bound_need against the bounds written out in numpy (margins chosen off the rounding)."""
+    from lfdpso_pin.kernels.geometry import bound_need
+
+    rng = np.random.default_rng(5)
+    B, G, nv = 40, 9, 7
+    A, A0, A1 = (rng.uniform(-1, 1, (B, nv)) for _ in range(3))
+    D0, D1 = rng.uniform(0, 3, (B, G)), rng.uniform(0, 3, (B, G))
+    reach = rng.uniform(0, 0.5, (G, nv))
+    thr = 0.7
+    need0 = D0 - np.abs(A - A0) @ reach.T < thr
+    need1 = need0 & (D1 - np.abs(A - A1) @ reach.T < thr)
+    np.testing.assert_array_equal(bound_need(A, A0, D0, None, reach, thr), np.flatnonzero(need0))
+    np.testing.assert_array_equal(bound_need(A, A0, D0, (A1, D1), reach, thr), np.flatnonzero(need1))
+    assert 0 < need1.sum() < need0.sum() < B * G

@@ -244,3 +244,29 @@ def pair_batch(kind, prm, poses, pa, pb):
         for i in range(10):
             out[k, i] = r[i]
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def bound_need(A, A0, D0, A1, D1, reach, thr, use_fixed):
+    """Flat indices ``b G + g`` (ascending) of the (configuration, group) entries that no distance bound clears:
+    ``D0[b, g] - |A[b] - A0[b]| . reach[g] < thr`` and, with ``use_fixed``, the same of ``(A1, D1)``."""
+    B, nv = A.shape
+    G = reach.shape[0]
+    out = np.empty(B * G, dtype=np.int64)
+    m = 0
+    for b in range(B):
+        for g in range(G):
+            t = 0.0
+            for v in range(nv):
+                t += abs(A[b, v] - A0[b, v]) * reach[g, v]
+            if not D0[b, g] - t < thr:
+                continue
+            if use_fixed:
+                t = 0.0
+                for v in range(nv):
+                    t += abs(A[b, v] - A1[b, v]) * reach[g, v]
+                if not D1[b, g] - t < thr:
+                    continue
+            out[m] = b * G + g
+            m += 1
+    return out[:m]

@@ -130,12 +130,23 @@ def compiled_terms():
     return _TERMS
 
 
+def bound_need(A, A0, D0, fixed, reach, thr: float) -> np.ndarray:
+    """Flat indices ``b G + g`` of the (configuration, group) entries whose distance bound from ``(A0, D0)`` (and
+    from ``fixed = (A1, D1)`` when given: either clears) is below ``thr``: ``D0 - |A - A0| @ reach.T < thr``, in
+    one compiled pass (``SelfCollision.penetration_gradient``'s filter, without numpy's temporaries)."""
+    A1, D1 = (A0, D0) if fixed is None else fixed
+    c = np.ascontiguousarray
+    return _compiled().bound_need(c(A), c(A0), c(D0), c(A1), c(D1), c(reach), float(thr), fixed is not None)
+
+
 def _compile_all(compiled) -> None:
     """Run the planner's entry point once on a one-joint, two-shape problem, so that the first real call
     is not the one that compiles (the signature is the real one: int64 and float64 C arrays, read-only
     tables). ``placements`` and ``pair_batch`` (tests, viewers) compile on their first call."""
     g = _tiny()
     g._run(compiled, np.zeros((1, 1)), g._obstacle_pairs, 1.0, 1.0, True)
+    z = np.zeros((1, 1))
+    compiled.bound_need(z, z, z, z, z, z, 1.0, True)
 
 
 def warm_up() -> float:

@@ -85,3 +85,55 @@ def smooth_model(P, P_mod, w_mod, lu_mod, w_acc, s_acc, w_lim, lower, upper, eps
                     diag[n, j, j] += w_lim * (1.0 / max(viol, _FLOOR))
         total += w_lim * acc_v
     return total
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def hinge_points(pen, grad, width, lu, midpoints, want_h, h_out, G_out, diag, off):
+    """The obstacle terms' hinge on penetrations ``pen`` (S, n, O) with gradients ``grad`` (S, n, O, d) at the
+    points a term checks (the interior waypoints, then with ``midpoints`` the segment midpoints). ``h_out``
+    (S, n, O) receives the hinge (``term._huber_hinge``, the same formula: the same bits), ``G_out`` (S, N, d)
+    its gradient on the trajectory (divided by ``lu``), and with ``want_h`` (S = 1) ``diag``/``off`` the
+    Gauss-Newton curvature ``sum c g g^T``, ``c = h'(pen) / pen / lu`` (``term._hinge_curvature``); every
+    output is zeros on entry. ``width`` 0: the exact hinge."""
+    S, n_pts, n_obs = pen.shape
+    d = grad.shape[3]
+    n_in = G_out.shape[1] - 2
+    for s in range(S):
+        for i in range(n_pts):
+            for o in range(n_obs):
+                p = pen[s, i, o]
+                if not p > 0.0:
+                    continue
+                if width <= 0.0:
+                    h, dh = p, 1.0
+                elif p < width:
+                    h, dh = p * p / (2.0 * width), p / width
+                else:
+                    h, dh = p - 0.5 * width, 1.0
+                h_out[s, i, o] = h
+                f = dh / lu
+                if i < n_in:
+                    for q in range(d):
+                        G_out[s, i + 1, q] += f * grad[s, i, o, q]
+                else:
+                    m = i - n_in
+                    for q in range(d):
+                        half = 0.5 * (f * grad[s, i, o, q])
+                        G_out[s, m, q] += half
+                        G_out[s, m + 1, q] += half
+                if want_h and s == 0:
+                    c = dh / max(p, _FLOOR) / lu
+                    if i < n_in:
+                        for a in range(d):
+                            ca = c * grad[0, i, o, a]
+                            for b in range(d):
+                                diag[i + 1, a, b] += ca * grad[0, i, o, b]
+                    else:
+                        m = i - n_in
+                        for a in range(d):
+                            ca = 0.25 * c * grad[0, i, o, a]
+                            for b in range(d):
+                                v = ca * grad[0, i, o, b]
+                                diag[m, a, b] += v
+                                diag[m + 1, a, b] += v
+                                off[m, a, b] += v

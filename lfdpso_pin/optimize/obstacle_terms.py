@@ -9,6 +9,7 @@ import numpy as np
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
+from ..world.compiled_path import kernels_by_default
 from .curvature import Curvature
 from .term import (
     _PENALTIES,
@@ -22,6 +23,9 @@ from .term import (
     _huber_hinge,
     _scatter_points,
 )
+
+#: The curvature's blocks when none is asked for (the kernel never writes them then).
+_NO_BLOCKS = np.zeros((0, 0, 0))
 
 
 class SphereObstacles(Term):
@@ -275,6 +279,9 @@ class ArmObstacles(Term):
         self.penalty = penalty
         self.length_unit = check_positive(length_unit, "length_unit")
         self.margin = None if margin is None else check_positive(margin, "margin", minimum=0.0)
+        #: The hinge, its gradient and curvature in one compiled pass (:func:`lfdpso_pin.kernels.terms.hinge_points`)
+        #: unless ``LFDPSO_PIN_KERNELS=0``: numpy's passes cost more than the arithmetic on a polish's one trajectory.
+        self.compiled_hinge = kernels_by_default()
 
     def _penetration(self, Q):
         if self.margin is None or self.margin == self.scene.r_safe:
@@ -293,24 +300,57 @@ class ArmObstacles(Term):
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         return self._depth(P)[:3]
 
-    def _depth(self, P):
+    def _depth(self, P, H=None):
         """value_and_grad, and per (particle, point, obstacle) the penetration, the hinge's slope and the
-        gradient of the penetration in the configuration."""
+        gradient of the penetration in the configuration; with ``H`` (one trajectory) the curvature of
+        :meth:`quadratic_model` is added to it (the slope is then None)."""
         pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
-        return self._from_penetration(pen, grad, P.shape)
+        return self._from_penetration(pen, grad, P.shape, H)
 
-    def _from_penetration(self, pen, grad, shape):
+    def _from_penetration(self, pen, grad, shape, H=None):
         if self.penalty == "binary":
             return self._combine(pen), None, None, pen, None, grad
+        if self.compiled_hinge:
+            return self._compiled(pen, grad, shape, H)
         self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
         h, dh = _huber_hinge(pen, self.hinge_width)
         value = self._combine(h)  # h > 0 exactly where pen > 0, so the count is unchanged
         G = np.einsum("sno,snoq->snq", dh, grad) / self.length_unit
         return value, _scatter_points(G, shape, self.midpoints), None, pen, dh, grad
 
+    def _compiled(self, pen, grad, shape, H):
+        """:meth:`_from_penetration` in the compiled kernel: the value numpy's, the gradient and curvature equal to
+        rounding (the order of the sums differs)."""
+        from ..kernels.geometry import compiled_terms
+
+        G = np.zeros(shape)
+        h = np.zeros(pen.shape)
+        want = H is not None
+        compiled_terms().hinge_points(
+            np.ascontiguousarray(pen),
+            np.ascontiguousarray(grad),
+            float(self.hinge_width),
+            float(self.length_unit),
+            bool(self.midpoints),
+            want,
+            h,
+            G,
+            H.diag if want else _NO_BLOCKS,
+            H.off if want else _NO_BLOCKS,
+        )
+        if want and self.midpoints:
+            H.off_full = True
+        self.last_max_depth = pen.max(axis=(1, 2), initial=0.0)
+        value = self._combine(h)  # numpy's sums of the same h: the value is numpy's to the bit
+        return value, G, None, pen, None, grad
+
     def quadratic_model(self, P, P_mod, smooth: float = 0.0):
         """Gauss-Newton on the hinge of every (configuration, obstacle) pair: ``H = sum c g g^T / lu``,
         g the pair's ``CollisionScene.penetration_gradient`` and ``c = h'/pen`` (:func:`_hinge_curvature`)."""
+        if self.compiled_hinge and self.penalty != "binary":
+            H = Curvature(*P.shape[1:])
+            v, gP, gM, pen, dh, grad = self._depth(P, H)
+            return v, gP, gM, (None if gP is None else H)
         v, gP, gM, pen, dh, grad = self._depth(P)
         if dh is None:
             return v, gP, gM, None

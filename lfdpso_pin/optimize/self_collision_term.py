@@ -54,13 +54,13 @@ class SelfCollisionTerm(ArmObstacles):
         super().__init__(scene, penalty=penalty, weight=weight, length_unit=length_unit, name=name, margin=margin)
         self.self_collision = scene.model
 
-    def _depth(self, P):
+    def _depth(self, P, H=None):
         """:meth:`ArmObstacles._depth`, at once where no pair is within the margin (the usual case: an arm seldom
         comes near itself), with the same values: zero, no gradient, and no curvature (None: a term that is zero
         then leaves the polish's Gauss-Newton steps as they were without it, to the last bit)."""
         pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
         if pen.any():
-            return self._from_penetration(pen, grad, P.shape)
+            return self._from_penetration(pen, grad, P.shape, H)
         self.last_max_depth = np.zeros(P.shape[0])
         return np.zeros(P.shape[0]), None, None, pen, None, grad
 

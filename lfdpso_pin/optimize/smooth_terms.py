@@ -87,4 +87,3 @@ class SmoothTerms:
             H.off2 if want else _NO_BLOCKS[2],
         )
         return float(total), grad
-

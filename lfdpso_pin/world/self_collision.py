@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
+from ..kernels.geometry import bound_need
 from .broad_phase import BROAD_PHASE_PAD, _no_warm_start, _pair_data
 from .collision import MAX_PATH_CHECKS, CollisionScene
 from .compiled_path import kernels_by_default
@@ -370,7 +371,10 @@ class SelfCollision:
         gout = np.zeros((B, G, self.nv)) if grad else None
         if B and G:
             thr = margin + BROAD_PHASE_PAD
-            if bounds is not None:
+            if bounds is not None and self.compiled is not None:
+                A0, D0 = bounds
+                idx = bound_need(A, A0, D0, fixed, self.reach, thr)
+            elif bounds is not None:
                 A0, D0 = bounds
                 travel = np.abs(A - A0) @ self.reach.T  # (B, G)
                 need = D0 - travel < thr
