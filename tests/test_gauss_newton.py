@@ -312,3 +312,69 @@ def test_default_polish_is_gauss_newton_in_joint_space_only(arm, mpg):
 def test_unknown_polish_method_names_gauss_newton(arm, mpg):
     with pytest.raises(LfdPsoError, match="gauss-newton"):
         LfdPsoPlanner(arm, mpg, PAPER_OBSTACLES, polish="newton")
+
+
+@pytest.mark.parametrize("smooth", [0.0, 1e-2])
+def test_compiled_smooth_terms_equal_the_numpy_terms(monkeypatch, smooth):
+    """The polish's compiled minmod + minacc + joint limits (value, gradient, curvature) against the terms' own
+    numpy code (LFDPSO_PIN_KERNELS=0), on a trajectory that breaks limits at some waypoints, raw and RBF."""
+    from lfdpso_pin.polish import _Problem
+
+    rng = np.random.default_rng(3)
+    N, d = 12, 4
+    lower, upper = -np.ones(d), np.ones(d)
+    terms = [
+        MinModification(10.0, length_unit=0.01),
+        MinAcceleration(7.0, length_unit=0.01),
+        JointLimits(lower, upper, weight=300.0),
+        SphereObstacles(rng.uniform(-1, 1, (3, d)), np.full(3, 0.4), weight=1000.0),
+    ]
+    P_lfd = rng.uniform(-1.1, 1.1, (N, d))
+    for mod in (RawModification(N, d), RBFModification(N, d, n_basis=5)):
+        x = rng.normal(scale=0.2, size=mod.n_params)
+        out = {}
+        for flag in ("1", "0"):
+            monkeypatch.setenv("LFDPSO_PIN_KERNELS", flag)
+            prob = _Problem(Fitness(terms), P_lfd, mod, smooth, 0.01, 1e-3, 3, True)
+            assert (prob.smooth_terms is None) == (flag == "0")
+            out[flag] = (prob(x), prob.model(x))
+        (f1, g1), (m1, mg1, H1) = out["1"]
+        (f0, g0), (m0, mg0, H0) = out["0"]
+        assert np.isclose(f1, f0, rtol=1e-13) and np.isclose(m1, m0, rtol=1e-13) and np.isclose(f1, m1, rtol=1e-13)
+        scale = np.abs(g0).max()
+        np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(mg1, mg0, rtol=0, atol=1e-13 * scale)
+        D1, D0 = _dense(H1), _dense(H0)
+        np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-13 * np.abs(D0).max())
+        assert (np.abs(D0) > 0).sum() > (N * d if smooth > 0 else 0)  # the curvature is not trivially empty
+
+
+@pytest.mark.parametrize("midpoints", [False, True])
+def test_compiled_hinge_equals_the_numpy_hinge(arm, midpoints):
+    """ArmObstacles' compiled hinge (value, gradient, Gauss-Newton curvature) against its numpy code: the value
+    to the bit (numpy sums the same hinge values), the rest to rounding; penetrations in both of the hinge's
+    regimes, a batch for the gradient and one trajectory for the curvature."""
+    rng = np.random.default_rng(4)
+    N = 7
+    P = arm.q_ref + np.linspace(0.0, 1.0, N)[None, :, None] * rng.normal(0, 0.3, (3, 1, arm.nq))
+    P[:, 0], P[:, -1] = P[0, 0], P[0, -1]
+    ee = arm.fk(P[0, 2]), arm.fk(P[0, 4])
+    scene = CollisionScene(arm, [Sphere(ee[0] + [0.02, 0.0, 0.0], 0.06), Sphere(ee[1] + [0.0, 0.0, 0.045], 0.03)])
+    for graded in (False, True):
+        base = ArmObstacles(scene, penalty="graded" if graded else "depth")
+        sur = base.surrogate(0.003, midpoints=midpoints)
+        for term in (base, sur):
+            out = {}
+            for flag in (True, False):
+                term.compiled_hinge = flag
+                v, g, _ = term.value_and_grad(P, P - P[0])
+                qv, qg, _, H = term.quadratic_model(P[:1], P[:1] - P[0], 0.0)
+                out[flag] = v, g, qv, qg, _dense(H), term.last_max_depth
+            (v1, g1, qv1, qg1, D1, m1), (v0, g0, qv0, qg0, D0, m0) = out[True], out[False]
+            assert v0.max() > 0 and np.abs(D0).max() > 0
+            np.testing.assert_array_equal(v1, v0)
+            np.testing.assert_array_equal(qv1, qv0)
+            np.testing.assert_array_equal(m1, m0)
+            np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-12 * np.abs(g0).max())
+            np.testing.assert_allclose(qg1, qg0, rtol=0, atol=1e-12 * np.abs(qg0).max())
+            np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-12 * np.abs(D0).max())
