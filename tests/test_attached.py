@@ -254,10 +254,9 @@ def grasped():
     return grasped_table
 
 
-def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grid_mpg):
-    """The goal puts the hand 5 cm over the table: with the hand pointing down the box would be 1.4 cm in the
-    table, and the learned motion sweeps it through the cup. The plan with the box attached keeps it out of
-    both (independent check); the same plan without the box is called clear by the library and is not."""
+@pytest.fixture(scope="module")
+def grasped_plans(grasped, grid_mpg):
+    """The grasped box's plan (the box attached, the scene file's allowed contacts) and the same without the box."""
     from lfdpso_pin import LfdPsoPlanner, load_scene
 
     path = grasped.SCENE
@@ -266,6 +265,18 @@ def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grid_mpg):
     world = load_scene(path, robot=panda)
     robot = attach_scene_objects(path, panda)
     allowed = load_allowed_collisions(path, robot, world)
+    goal = [0.5, 0.15, 0.05]
+    plan = LfdPsoPlanner(robot, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
+    blind = LfdPsoPlanner(panda, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
+    return dict(panda=panda, robot=robot, world=world, allowed=allowed, plan=plan, blind=blind)
+
+
+def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grasped_plans):
+    """The goal puts the hand 5 cm over the table: with the hand pointing down the box would be 1.4 cm in the
+    table, and the learned motion sweeps it through the cup. The plan with the box attached keeps it out of
+    both (independent check); the same plan without the box is called clear by the library and is not."""
+    g = grasped_plans
+    panda, robot, world, allowed, plan, blind = (g[k] for k in ("panda", "robot", "world", "allowed", "plan", "blind"))
     assert allowed == [("panda_link0", "table")] and [o.name for o in world] == ["table", "cup"]
     (box,) = robot.attached
     offset = pin.SE3(box.placement)
@@ -274,14 +285,53 @@ def test_a_grasped_box_over_a_table_is_planned_clear(grasped, grid_mpg):
     def check(plan):
         return grasped.independent_check(panda, plan.q, world, HALF, offset, {"panda_hand", *FINGERS})
 
-    goal = [0.5, 0.15, 0.05]
-    plan = LfdPsoPlanner(robot, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
     assert plan.success, plan.failures
     got = check(plan)
     assert min(got.values()) > 0.0, got  # the arm and the box clear of the world, the box of the arm
-    blind = LfdPsoPlanner(panda, mpg, world, space="joint", allowed_collisions=allowed).plan(goal, seed=0)
     missed = check(blind)
     assert blind.success and missed["box_table"] < 0.0 and missed["box_world"] < missed["box_table"]
+
+
+def test_a_saved_plan_keeps_its_attached_objects_and_allowed_contacts(tmp_path, grasped_plans):
+    """A plan file records the objects attached to the robot it was checked with and the contacts it allowed:
+    Plan.load refuses, in one line naming the object, a robot without the box, with the box elsewhere, or with
+    a box the plan was not checked with; with the same robot it loads, and its retime rebuilds a scene that
+    allows the same contacts (no silent re-check of another robot)."""
+    from lfdpso_pin import Plan
+
+    g = grasped_plans
+    panda, robot, plan, blind = g["panda"], g["robot"], g["plan"], g["blind"]
+    path = plan.save(tmp_path / "held.npz")
+    with pytest.raises(LfdPsoError, match=r"'box' attached to 'panda_hand'.*does not carry") as err:
+        Plan.load(path, robot=panda)
+    assert "\n" not in str(err.value)
+    (box,) = robot.attached
+    moved = panda.attach(
+        "panda_hand", _box(M=OFFSET * pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.01]))), touch_links=FINGERS
+    )
+    with pytest.raises(LfdPsoError, match=r"attached object 'box' differs.*placement"):
+        Plan.load(path, robot=moved)
+    back = Plan.load(path, robot=robot)
+    assert [tuple(p) for p in back.report.planner.allowed_collisions] == [("panda_link0", "table")]
+    assert back.report.planner.attached[0]["touch_links"] == list(box.touch_links)
+    timed = back.retime()
+    assert sorted(map(tuple, timed.scene.allowed_collisions)) == [("panda_link0", "table")]
+    np.testing.assert_array_equal(timed.sample(0.01)[1], plan.retime().sample(0.01)[1])
+    # The bare robot's plan, loaded with the box: refused, the box named.
+    bare = blind.save(tmp_path / "bare.npz")
+    with pytest.raises(LfdPsoError, match=r"without the object 'box'"):
+        Plan.load(bare, robot=robot)
+    # A robot swapped in after the load is refused at retime, as at load.
+    import dataclasses
+
+    with pytest.raises(LfdPsoError, match=r"'box'"):
+        dataclasses.replace(back, robot=panda, scene=None).retime()
+    # A scene given to retime must allow what the plan's check allowed.
+    from lfdpso_pin.collision import CollisionScene
+
+    other = CollisionScene(robot, back.obstacles, r_safe=float(back.report.planner.r_safe))
+    with pytest.raises(LfdPsoError, match=r"allowing the contacts"):
+        back.retime(scene=other)
 
 
 def test_the_reactive_checks_see_the_object(panda, held):

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..optimize.fitness import SphereObstacles, paper_fitness
+from ..world import attached
 from ..world.collision import CollisionScene, interpolate_path
 from ..world.obstacles import obstacle_to_dict
 from ..world.robot import Robot
@@ -157,7 +158,14 @@ class PlanReporter:
             ee=ee_rep,
             arm=arm,
             self_collision=own,
-            planner=replace(self.setup, optimizer=repr(opt)),
+            # What it was checked with besides the obstacles: Plan.load refuses a robot without the same objects
+            # attached, and Plan.retime rebuilds its scene with the same allowed contacts.
+            planner=replace(
+                self.setup,
+                optimizer=repr(opt),
+                attached=tuple(attached.attached_record(robot)),
+                allowed_collisions=() if self.scene is None else self.scene.allowed_collisions,
+            ),
             # Every obstacle, typed: Plan.load rebuilds Plan.obstacles from these entries.
             # JSON-native scene entries (arms engineer): scene.load_scene(report.obstacles) reloads them.
             obstacles=[obstacle_to_dict(o) for o in self.obstacles],

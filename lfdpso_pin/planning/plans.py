@@ -13,6 +13,7 @@ import numpy as np
 from .._base.io import check_output, npz_path, parse_json, read_npz, save_npz
 from .._base.validation import as_array, as_flag, check_positive
 from ..errors import LfdPsoError, TimingWarning
+from ..world import attached
 from ..world.limits import check_scale
 from ..world.obstacles import Sphere, as_obstacles
 from ..world.scene import obstacles_from_dicts
@@ -103,7 +104,7 @@ class Plan:
     def __getstate__(self) -> dict:
         # A pickled plan (a batch worker's result) leaves its scene behind: a CollisionScene holds locks and
         # Coal data that do not pickle; retime() builds it again from the robot and the obstacles.
-        return {**self.__dict__, "scene": None}
+        return {**self.__dict__, "scene": None, "_prepared": None}
 
     @property
     def success(self) -> bool:
@@ -159,13 +160,28 @@ class Plan:
         robot = self.robot
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
+        _check_robot(self.report, robot, "this plan")  # a robot swapped after load: its blends would be unchecked
         scene = scene if scene is not None else self.scene if self.scene is not None else self._rebuild_scene()
+        allowed = self.report.planner.allowed_collisions
+        if scene is not None and allowed is not None and _pairs(scene.allowed_collisions) != _pairs(allowed):
+            raise LfdPsoError(
+                f"this plan was checked allowing the contacts {_pairs(allowed) or 'none'}; the scene given allows "
+                f"{_pairs(scene.allowed_collisions) or 'none'}: retime it in the scene it was checked in"
+            )
+        Q, own = self._angles(), self_collision_of(robot)  # the blends keep the arm's clearance of itself too
+        # The path, its proof and the DMP's law do not depend on the scales or the method: a plan re-timed in the
+        # same scene (plan() then retime()) reuses them, when they were made from the same inputs (fits).
+        prep = getattr(self, "_prepared", None)
+        if prep is None or not prep.fits(Q, self.t, scene, self.report, own):
+            prep = timing.prepare(Q, self.t, scene, self.report, own)
         timed = timing.time_plan_methods(
-            self._angles(), self.t, robot.limits, scene, self.report, methods,
-            velocity_scale=velocity_scale, acceleration_scale=acceleration_scale,
-            self_collision=self_collision_of(robot),  # the blends keep the arm's clearance of itself too
+            Q, self.t, robot.limits, scene, self.report, methods, velocity_scale=velocity_scale,
+            acceleration_scale=acceleration_scale, self_collision=own, prepared=prep,
         )  # fmt: skip
-        return [None if m is None else self._with_motion(*m, scene) for m in timed]
+        out = [None if m is None else self._with_motion(*m, scene) for m in timed]
+        for plan in (self, *(p for p in out if p is not None)):
+            plan._prepared = prep
+        return out
 
     def _with_motion(self, motion, rows, entry, scene) -> Plan:
         """This plan with ``motion`` (its path's rows of the waypoints, ``entry`` its ``report.motion``)."""
@@ -218,7 +234,13 @@ class Plan:
             return None
         from ..world.collision import CollisionScene
 
-        return CollisionScene(self.robot, self.obstacles, r_safe=float(self.report.planner.r_safe or 0.001))
+        setup = self.report.planner
+        return CollisionScene(
+            self.robot,
+            self.obstacles,
+            r_safe=float(setup.r_safe or 0.001),
+            allowed_collisions=[tuple(p) for p in setup.allowed_collisions or ()],
+        )
 
     def sample(self, dt: float = 0.01):
         """The motion sampled every ``dt`` seconds: ``(t, q, qd, qdd)``, the last sample at the end.
@@ -340,6 +362,8 @@ class Plan:
         except LfdPsoError as exc:
             raise LfdPsoError(f"{path}: malformed report: {exc}") from None
         a["obstacles"] = _load_obstacles(path, a["obstacles"], report.obstacles)
+        if robot is not None:
+            _check_robot(report, robot, str(path))
         return cls(**a, collision_free=collision_free, report=report, robot=robot)
 
     def __repr__(self) -> str:
@@ -418,6 +442,28 @@ def failures(report: PlanReport, collision_free: bool | None = None) -> list[str
     if not out and not report.success:
         out.append("not collision-free" if collision_free is False else "goal not checked (a plan file without it)")
     return out
+
+
+def _pairs(pairs) -> list[tuple[str, str]]:
+    """Allowed (link, obstacle) pairs, as a sorted list of tuples (a record read from JSON holds lists)."""
+    if not isinstance(pairs, list | tuple) or not all(isinstance(p, list | tuple) and len(p) == 2 for p in pairs):
+        raise LfdPsoError(f"malformed allowed_collisions record: expected (link, obstacle) pairs, got {pairs!r}")
+    return sorted((str(a), str(b)) for a, b in pairs)
+
+
+def _check_robot(report: PlanReport, robot, what: str) -> None:
+    """Refuse a robot other than the one the plan was checked with, as far as its report records it: the same
+    attached objects (:func:`~lfdpso_pin.world.attached.check_attached`), and a link (or attached object) for
+    every allowed contact."""
+    setup = report.planner
+    attached.check_attached(None if setup.attached is None else list(setup.attached), robot, what)
+    links = {f.name for f in robot.model.frames} | {o.name for o in robot.attached}
+    for link, obj in _pairs(setup.allowed_collisions or ()):
+        if link not in links:
+            raise LfdPsoError(
+                f"{what} was checked allowing {link!r} to touch {obj!r}, and robot {robot.name!r} has no link or "
+                f"attached object {link!r}: use the robot it was checked with"
+            )
 
 
 def _load_obstacles(path, spheres: np.ndarray, entries) -> list:

@@ -171,6 +171,14 @@ class PlannerSetup:
     fitness_distances : str or None
         The whole-arm distances of the fitness: ``"compiled"`` (:mod:`lfdpso_pin.kernels`) or ``"coal"``;
         None when the fitness has none (Cartesian space, no obstacles). Coal judges the plan either way.
+    attached : tuple of dict or None
+        The objects attached to the robot it was checked with
+        (:func:`~lfdpso_pin.world.attached.attached_record`: name, link, touch links, placement, shape);
+        :meth:`Plan.load <lfdpso_pin.Plan.load>` refuses a robot that does not carry the same. None: a file
+        of an earlier release.
+    allowed_collisions : tuple of (str, str) or None
+        The (link or attached object, obstacle) pairs that were allowed to touch; the scene that
+        :meth:`Plan.retime <lfdpso_pin.Plan.retime>` rebuilds allows them. None: an earlier release's file.
     """
 
     space: str | None = _item()
@@ -181,6 +189,8 @@ class PlannerSetup:
     length_unit: float | None = _item()
     r_safe: float | None = _item()
     fitness_distances: str | None = _item()
+    attached: tuple | None = _item(load=_tuple)
+    allowed_collisions: tuple | None = _item(load=_tuple)
 
 
 @dataclass(frozen=True)

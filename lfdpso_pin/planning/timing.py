@@ -356,21 +356,29 @@ def time_plan(
 
 
 def time_plan_methods(
-    Q, t, limits, scene, report, methods, *, velocity_scale=1.0, acceleration_scale=1.0, self_collision=None
+    Q,
+    t,
+    limits,
+    scene,
+    report,
+    methods,
+    *,
+    velocity_scale=1.0,
+    acceleration_scale=1.0,
+    self_collision=None,
+    prepared=None,
 ) -> list:
     """:func:`time_plan` by each of ``methods`` on one path: the path, its blends' proof and the DMP's law are
-    built once. ``methods`` after ``"lfd"`` are timed only when the LfD's own timing breaks a limit (``None``
-    in their place otherwise): :meth:`lfdpso_pin.LfdPsoPlanner.plan`'s default, ``("lfd", "dmp")``."""
+    built once (or taken from ``prepared``, a :class:`Prepared` of :func:`prepare` whose inputs are these).
+    ``methods`` after ``"lfd"`` are timed only when the LfD's own timing breaks a limit (``None`` in their
+    place otherwise): :meth:`lfdpso_pin.LfdPsoPlanner.plan`'s default, ``("lfd", "dmp")``."""
     v_lim, a_lim = limits.scaled(velocity_scale, acceleration_scale)
-    Q = np.asarray(Q, dtype=float)
     t = np.asarray(t, dtype=float)
-    rows = distinct_rows(Q)
-    ell, cover = _coverage(Q[rows], scene, report, check_digest(Q), self_collision)
-    path = BlendedPath(Q[rows], ell)
-    base = _lfd_law(path, t[rows])
-    if path.length == 0:
+    if prepared is None or not prepared.fits(Q, t, scene, report, self_collision):
+        prepared = prepare(Q, t, scene, report, self_collision)
+    rows, cover, base, base_peaks = prepared.rows, prepared.cover, prepared.base, prepared.base_peaks
+    if base.path.length == 0:
         methods = ("lfd",) * len(methods)  # nothing to time: at rest (time_path's rule)
-    base_peaks = peaks(base)
     out, within = [], False
     for method in methods:
         if within:
@@ -380,10 +388,56 @@ def time_plan_methods(
             motion, info = base, {"stretch": 1.0, "peaks": base_peaks}
         else:
             motion, info = stretch_to_limits(base, base_peaks, v_lim, a_lim, method)
-        entry = timing_entry(motion, limits, v_lim, a_lim, velocity_scale, acceleration_scale, t, cover, info)
+        entry = timing_entry(motion, limits, v_lim, a_lim, velocity_scale, acceleration_scale, t, dict(cover), info)
         within = method == "lfd" and entry["within_limits"]
         out.append((motion, rows, entry))
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """What a plan's timing builds before any method, for its waypoints, DMP times, scene and checks: the rows
+    of the path, the blends' proof (``cover``), the DMP's law on the path (``base``) and its :func:`peaks`.
+
+    None of it depends on the scales or the method, so a plan re-timed (``plan()`` then ``retime(...)``) reuses
+    it, and only when :meth:`fits`: the same waypoints and times (bit for bit), the same scene and self-collision
+    objects (immutable), and the same records of the checks the proof reads.
+    """
+
+    key: tuple
+    scene: object
+    self_collision: object
+    rows: np.ndarray
+    cover: dict
+    base: Trajectory
+    base_peaks: tuple
+
+    def fits(self, Q, t, scene, report, self_collision) -> bool:
+        return scene is self.scene and self_collision is self.self_collision and _key(Q, t, report) == self.key
+
+
+def _key(Q, t, report) -> tuple:
+    """The inputs of the proof besides the scene: the waypoints and times, and what it reads of the checks."""
+    arm, own = report.arm, report.self_collision
+    return (
+        check_digest(Q),
+        check_digest(t),
+        None if arm is None else (arm.check_digest, arm.collision_free, arm.substeps_per_segment, arm.min_distance_m),
+        None if own is None else (own.collision_free, own.substeps_per_segment, own.min_distance_m),
+    )
+
+
+def prepare(Q, t, scene, report, self_collision=None) -> Prepared:
+    """The :class:`Prepared` timing of waypoints ``Q`` (angles) at the DMP's times ``t``."""
+    Q = np.asarray(Q, dtype=float)
+    t = np.asarray(t, dtype=float)
+    rows = distinct_rows(Q)
+    ell, cover = _coverage(Q[rows], scene, report, check_digest(Q), self_collision)
+    base = _lfd_law(BlendedPath(Q[rows], ell), t[rows])
+    pv, pa = peaks(base)
+    for a in (rows, pv, pa):
+        a.setflags(write=False)
+    return Prepared(_key(Q, t, report), scene, self_collision, rows, cover, base, (pv, pa))
 
 
 def timing_entry(motion, limits, v_lim, a_lim, vs, a_s, t_lfd, cover, info) -> dict:

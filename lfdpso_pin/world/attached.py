@@ -25,6 +25,7 @@ model was replaced after the attach is refused rather than checked without its o
 from __future__ import annotations
 
 import copy
+import json
 from dataclasses import dataclass
 
 import coal
@@ -33,9 +34,9 @@ import pinocchio as pin
 
 from .._base.thread_data import ThreadData
 from ..errors import LfdPsoError
-from .obstacles import PointCloud, as_obstacles
+from .obstacles import PointCloud, as_obstacles, obstacle_to_dict
 
-__all__ = ["AttachedObject", "attach", "attached_geometries", "geometry_owners"]
+__all__ = ["AttachedObject", "attach", "attached_geometries", "geometry_owners", "attached_record", "check_attached"]
 
 #: The colour the viewer draws attached objects in (RGBA).
 ATTACHED_RGBA = (0.85, 0.55, 0.15, 1.0)
@@ -187,6 +188,63 @@ def geometry_owners(robot, gmodel) -> list[str]:
         attached[i].name if i in attached else frames[go.parentFrame].name
         for i, go in enumerate(gmodel.geometryObjects)
     ]
+
+
+def attached_record(robot) -> list[dict]:
+    """The attached objects of ``robot`` as JSON-native records (what a plan file stores, in order): name,
+    link, touch links, placement (4x4 rows) and the obstacle's scene entry."""
+    return [
+        dict(
+            name=o.name,
+            link=o.link,
+            touch_links=list(o.touch_links),
+            placement=[list(row) for row in o.matrix],
+            obstacle=obstacle_to_dict(o.obstacle),
+        )
+        for o in getattr(robot, "attached", ())
+    ]
+
+
+def check_attached(record, robot, what: str) -> None:
+    """Refuse ``robot`` unless it carries the attached objects of ``record`` (:func:`attached_record` of the
+    robot something was checked with, as JSON read it back), exactly: the same names, links, touch links,
+    placements and shapes.
+
+    ``record`` None (a file of a release before attached objects) stands for none, and is refused only for a
+    robot that carries some.
+
+    Raises
+    ------
+    LfdPsoError
+        One line naming the first object that differs, or a malformed record.
+    """
+    if record is not None and (
+        not isinstance(record, list | tuple) or not all(isinstance(r, dict) and "name" in r for r in record)
+    ):
+        raise LfdPsoError(f"{what}: malformed record of attached objects: expected an array of objects with a name")
+    # JSON text, as a file holds it: tuples as lists, floats as read back (repr round-trips them exactly).
+    mine = {r["name"]: r for r in json.loads(json.dumps(attached_record(robot)))}
+    theirs = {r["name"]: r for r in record or ()}
+    name = getattr(robot, "name", "?")
+    for key, r in theirs.items():
+        if key not in mine:
+            raise LfdPsoError(
+                f"{what} was checked with the object {key!r} attached to {r.get('link')!r}, which robot {name!r} "
+                "does not carry: attach it (Robot.attach) as it was"
+            )
+        diff = [k for k in ("link", "touch_links", "placement", "obstacle") if mine[key].get(k) != r.get(k)]
+        if diff:
+            raise LfdPsoError(
+                f"{what}: robot {name!r}'s attached object {key!r} differs from the one it was checked with "
+                f"(its {', '.join(diff)}): attach it as it was"
+            )
+    for key, r in mine.items():
+        if key not in theirs:
+            old = " (a file that records none)" if record is None else ""
+            raise LfdPsoError(
+                f"{what} was checked without the object {key!r} that robot {name!r} carries on {r['link']!r}{old}: "
+                "use the robot it was checked with"
+            )
 
 
 def _names(x) -> list:
