@@ -188,6 +188,31 @@ def test_the_default_timing_is_the_uniform_slowdown_of_retime(ur5_case):
     assert plan.report.motion["duration_s"] == again.report.motion["duration_s"]
 
 
+def test_a_retimed_plan_reuses_its_path_and_proof_only_for_the_same_inputs(ur5_case):
+    """plan() then retime(): the path, its blends' proof, the DMP's law and its peaks are reused, and the motion
+    is the one built from scratch, bit for bit; other waypoints or another scene are timed anew."""
+    import dataclasses
+
+    _, _, plan, _ = ur5_case
+    warm = plan.retime(velocity_scale=0.5)
+    assert warm._prepared is plan._prepared is not None
+    cold = dataclasses.replace(plan)  # a new plan: nothing to reuse
+    assert getattr(cold, "_prepared", None) is None
+    fresh = cold.retime(velocity_scale=0.5)
+    assert fresh._prepared is not plan._prepared
+    assert all(np.array_equal(a, b) for a, b in zip(warm.sample(0.01), fresh.sample(0.01)))
+    assert warm.report.motion == fresh.report.motion
+    # Waypoints edited in place after the timing: the proof is made again for them.
+    edited = dataclasses.replace(plan)
+    edited._prepared = plan._prepared
+    edited.q = plan.q.copy()
+    edited.q[len(plan.q) // 2] += 1e-3
+    assert edited.retime()._prepared is not plan._prepared
+    # Another scene (the same obstacles, built again): the proof is not taken on trust.
+    before = plan._prepared
+    assert plan.retime(scene=plan._rebuild_scene())._prepared is not before
+
+
 def test_toppra_is_faster_than_the_uniform_slowdown_and_within_the_limits(ur5_case):
     robot, _, plan, _ = ur5_case
     lim = robot.limits
