@@ -189,25 +189,33 @@ class BlendedPath:
 
     def __call__(self, s, order: int = 0) -> np.ndarray:
         """The path (order 0), its tangent (1) or curvature vector (2) at positions ``s``, (len(s), n)."""
+        return self.orders(s, (order,))[0]
+
+    def orders(self, s, orders=(0, 1, 2)) -> tuple:
+        """:meth:`__call__` of each of ``orders`` at positions ``s``, the pieces looked up and the arcs'
+        trigonometry done once for all of them (a motion's samples need the path and both derivatives)."""
         s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
         if not len(self._s0):  # a path of one point
-            return np.repeat(self.Q[:1], len(s), axis=0) if order == 0 else np.zeros((len(s), self.dof))
+            return tuple(
+                np.repeat(self.Q[:1], len(s), axis=0) if o == 0 else np.zeros((len(s), self.dof)) for o in orders
+            )
         k = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self._s0) - 1)
         x = np.minimum(s - self._s0[k], self._len[k])
         U = self._U[k]
-        out = self._P0[k] + x[:, None] * U if order == 0 else U.copy() if order == 1 else np.zeros_like(U)
+        outs = [self._P0[k] + x[:, None] * U if o == 0 else U.copy() if o == 1 else np.zeros_like(U) for o in orders]
         arc = np.flatnonzero(self._kind[k] == 1)
         if arc.size:  # only the samples on arcs pay for the trigonometry
             ka, r = k[arc], self._r[k[arc]][:, None]
             phi = x[arc][:, None] / r
             c, sn, Ua, Na = np.cos(phi), np.sin(phi), U[arc], self._N[ka]
-            if order == 0:
-                out[arc] = self._P0[ka] + r * (1.0 - c) * Na + r * sn * Ua
-            elif order == 1:
-                out[arc] = sn * Na + c * Ua
-            else:
-                out[arc] = (c * Na - sn * Ua) / r
-        return out
+            for o, out in zip(orders, outs):
+                if o == 0:
+                    out[arc] = self._P0[ka] + r * (1.0 - c) * Na + r * sn * Ua
+                elif o == 1:
+                    out[arc] = sn * Na + c * Ua
+                else:
+                    out[arc] = (c * Na - sn * Ua) / r
+        return tuple(outs)
 
     def distance_to_polyline(self, P) -> np.ndarray:
         """Distance of every configuration of ``P`` (M, n) to the polyline through :attr:`Q` (for tests)."""

@@ -95,10 +95,10 @@ class Trajectory:
         if side:
             # Just inside the neighbouring piece; the position and the tangent are continuous there.
             s_c = np.clip(s + side * 1e-9 * max(self.path.length, 1e-12), 0.0, self.path.length)
+            (q, d1), d2 = self.path.orders(s, (0, 1)), self.path(s_c, 2)
         else:
-            s_c = s
-        d1, d2 = self.path(s, 1), self.path(s_c, 2)
-        return self.path(s), d1 * sd[:, None], d2 * (sd * sd)[:, None] + d1 * sdd[:, None]
+            q, d1, d2 = self.path.orders(s)
+        return q, d1 * sd[:, None], d2 * (sd * sd)[:, None] + d1 * sdd[:, None]
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(t, q, qd, qdd)`` every ``dt`` seconds from 0, the last sample exactly at the end."""
@@ -152,11 +152,12 @@ def peaks(m: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's peak ``|qd|`` and ``|qdd|`` over the motion (both sides of the path's junctions)."""
     t = _knot_times(m)
     s, sd, sdd = m.law(t), m.law(t, 1), m.law(t, 2)
-    d1 = m.path(s, 1)
+    d1, d2 = m.path.orders(s, (1, 2))
     pa = np.zeros(m.path.dof)
     eps = 1e-9 * max(m.path.length, 1e-12)
     for shift in (0.0, eps, -eps):  # the curvature on both sides of a junction; the tangent is continuous
-        d2 = m.path(np.clip(s + shift, 0.0, m.path.length), 2)
+        if shift:
+            d2 = m.path(np.clip(s + shift, 0.0, m.path.length), 2)
         pa = np.maximum(pa, np.abs(d2 * (sd * sd)[:, None] + d1 * sdd[:, None]).max(axis=0))
     return np.abs(d1 * sd[:, None]).max(axis=0), pa
 
