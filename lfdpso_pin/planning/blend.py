@@ -136,55 +136,54 @@ class BlendedPath:
         L, U = _segments(Q)
         theta = _turns(U) if N > 2 else np.zeros(0)
         ell_full = np.r_[0.0, ell, 0.0] if N > 1 else np.zeros(N)
-        kinds, s0, lengths, P0, dirs, normals, radii = [], [], [], [], [], [], []
+        # The pieces in path order, built at once: segment i's straight part (candidate 2i), then the arc at
+        # waypoint i + 1 (candidate 2i + 1); a piece of no length is left out. Sums in the loop's order
+        # (np.cumsum is sequential, and adding a left-out piece's 0.0 changes nothing): the same floats.
+        e = ell_full[1:-1]
+        arc = (e > 0) & (theta >= _STRAIGHT)
+        ia = np.flatnonzero(arc)
+        r_arc = e[ia] / np.tan(theta[ia] / 2.0)
+        arc_len = np.zeros(len(e))
+        arc_len[ia] = r_arc * theta[ia]
+        cand = np.zeros(max(2 * N - 3, 0))
+        cand[0::2] = L - ell_full[:-1] - ell_full[1:]
+        cand[1::2] = arc_len
+        kept = cand > 0
+        ends = np.cumsum(np.where(kept, cand, 0.0))
+        begin = np.r_[0.0, ends[:-1]] if len(ends) else ends
+        s = float(ends[-1]) if len(ends) else 0.0
         way_s = np.zeros(N)
-        stops = [0.0]
-        s = 0.0
-
-        def piece(kind, length, p0, u, n=None, r=np.inf):
-            nonlocal s
-            if length <= 0:
-                return
-            kinds.append(kind)
-            s0.append(s)
-            lengths.append(length)
-            P0.append(p0)
-            dirs.append(u)
-            normals.append(np.zeros(self.dof) if n is None else n)
-            radii.append(r)
-            s += length
-
-        dev = 0.0
-        for i in range(N - 1):
-            a, b = ell_full[i], ell_full[i + 1]
-            piece(0, L[i] - a - b, Q[i] + a * U[i], U[i])  # the straight part of segment i
-            if i + 1 == N - 1:
-                break
-            th, e = theta[i], ell_full[i + 1]
-            if e > 0 and th >= _STRAIGHT:
-                r = e / np.tan(th / 2.0)
-                n = U[i + 1] - np.dot(U[i + 1], U[i]) * U[i]
-                n /= np.linalg.norm(n)
-                way_s[i + 1] = s + 0.5 * r * th
-                piece(1, r * th, Q[i + 1] - e * U[i], U[i], n, r)
-                dev = max(dev, r * (1.0 - np.cos(th / 2.0)))
-            else:
-                way_s[i + 1] = s
-                if th >= _STRAIGHT:
-                    stops.append(s)
+        at = begin[1::2]  # path position reached before each interior waypoint's arc (or corner)
+        if N > 2:
+            way_s[1:-1] = at
+            way_s[1 + ia] = at[ia] + 0.5 * r_arc * theta[ia]
         way_s[-1] = s
-        stops.append(s)
+        sharp = ~arc & (theta >= _STRAIGHT)
         self.length = s
         self.waypoint_s = way_s
-        self.stops = np.unique(stops)
-        self.max_deviation = dev
-        self._kind = np.array(kinds, dtype=int)
-        self._s0 = np.array(s0)
-        self._len = np.array(lengths)
-        self._P0 = np.array(P0).reshape(-1, self.dof)
-        self._U = np.array(dirs).reshape(-1, self.dof)
-        self._N = np.array(normals).reshape(-1, self.dof)
-        self._r = np.array(radii)
+        self.stops = np.unique(np.r_[0.0, at[sharp], s])
+        self.max_deviation = float(np.max(r_arc * (1.0 - np.cos(theta[ia] / 2.0)), initial=0.0))
+        dof = self.dof
+        P0, dirs, normals = (np.zeros((len(cand), dof)) for _ in range(3))
+        radii = np.full(len(cand), np.inf)
+        P0[0::2] = Q[:-1] + ell_full[:-1, None] * U
+        dirs[0::2] = U
+        if N > 2:
+            P0[1::2] = Q[1:-1] - e[:, None] * U[:-1]
+            dirs[1::2] = U[:-1]
+        for i, r in zip(ia, r_arc):  # per arc, as np.dot and norm compute it
+            n = U[i + 1] - np.dot(U[i + 1], U[i]) * U[i]
+            normals[2 * i + 1] = n / np.linalg.norm(n)
+            radii[2 * i + 1] = r
+        kinds = np.zeros(len(cand), dtype=int)
+        kinds[1::2] = 1
+        self._kind = kinds[kept]
+        self._s0 = begin[kept]
+        self._len = cand[kept]
+        self._P0 = P0[kept].reshape(-1, dof)
+        self._U = dirs[kept].reshape(-1, dof)
+        self._N = normals[kept].reshape(-1, dof)
+        self._r = radii[kept]
         self.knots = np.r_[self._s0, s]
 
     def __call__(self, s, order: int = 0) -> np.ndarray:
