@@ -126,7 +126,10 @@ class Plan:
         The path is the one that was checked: the plan's waypoints joined by straight joint-space
         segments, each corner cut by a circular arc sized so that the check covers it (the arc is proven
         to keep at least half the clearance it starts from; see :mod:`lfdpso_pin.planning.blend`). The
-        motion starts and ends at rest, and stops at a waypoint where no arc is proven clear.
+        motion starts and ends at rest, and stops at a waypoint where no arc is proven clear. The path, its
+        proof and the DMP's law on it do not depend on the scales or the method: a plan re-timed in the scene
+        it was timed in (``plan()`` then ``retime(...)``) reuses them when its waypoints, times and checks are
+        those they were made from (:class:`~lfdpso_pin.planning.timing.Prepared`).
 
         Parameters
         ----------
