@@ -315,6 +315,10 @@ def test_mesh_page_builds_every_link_from_its_file(chromium, tmp_path):
 
 
 MOMENT = 'document.getElementById("lfdpso-moment").textContent'
+LEGEND_BOX = (
+    'JSON.stringify((r => [r.right * devicePixelRatio, r.bottom * devicePixelRatio])'
+    '(document.getElementById("lfdpso-legend").getBoundingClientRect()))'
+)
 
 
 def panda_episode(robot):
@@ -352,10 +356,17 @@ def test_panda_episode_page_loads_and_says_what_it_shows(chromium, tmp_path):
         frames = "new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))"
         devtools.evaluate(session, frames, awaitPromise=True)
         moment = devtools.evaluate(session, MOMENT)
+        legend = devtools.evaluate(session, LEGEND_BOX)
         shot = devtools.call("Page.captureScreenshot", session, format="png")
         png.write_bytes(base64.b64decode(shot["data"]))
     assert len(drawn) == len(robot.visual_model.geometryObjects) and min(drawn.values()) > 0, drawn
     assert moment.startswith("shown: t = ") and " s of 2.00 s" in moment, moment
     img = mimage.imread(str(png))
-    counts = {k: int(m.sum()) for k, m in classify(img[..., :3].astype(float)).items()}
-    assert counts["obstacle"] > 2000 and counts["green"] > 300 and counts["red"] > 300, counts
+    # The scene only: the legend's swatches are of the same colours. The animation plays while the page is
+    # taken, and the ghost robot walks along the red LfD trail, covering a part of it that depends on the
+    # moment: the short red trail is asked to show, the longer green one to show at length.
+    scene = np.ones(img.shape[:2], dtype=bool)
+    right, bottom = (int(np.ceil(float(v))) for v in json.loads(legend))
+    scene[:bottom, :right] = False
+    counts = {k: int((m & scene).sum()) for k, m in classify(img[..., :3].astype(float)).items()}
+    assert counts["obstacle"] > 2000 and counts["green"] > 300 and counts["red"] > 30, counts

@@ -316,7 +316,8 @@ def test_help_is_plain_text_and_version_is_given():
     from lfdpso_pin import __version__
 
     r = run("--help")
-    assert r.returncode == 0 and "``" not in r.stdout and "lfdpso-pin lfd | plan | batch | fit | demo" in r.stdout
+    assert r.returncode == 0 and "``" not in r.stdout
+    assert "lfdpso-pin lfd | plan | react | batch | fit | demo" in r.stdout
     r = run("--version")
     assert r.returncode == 0 and r.stdout.strip() == f"lfdpso-pin {__version__}"
 
