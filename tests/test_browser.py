@@ -316,7 +316,7 @@ def test_mesh_page_builds_every_link_from_its_file(chromium, tmp_path):
 
 MOMENT = 'document.getElementById("lfdpso-moment").textContent'
 LEGEND_BOX = (
-    'JSON.stringify((r => [r.right * devicePixelRatio, r.bottom * devicePixelRatio])'
+    "JSON.stringify((r => [r.right * devicePixelRatio, r.bottom * devicePixelRatio])"
     '(document.getElementById("lfdpso-legend").getBoundingClientRect()))'
 )
 
