@@ -193,6 +193,8 @@ class _ToppraPath:
             out = np.where((at_knot & bigger)[:, None], left, out)
         return out[0] if scalar else out
 
+    # toppra's geometric-path interface names its methods eval/evald/evaldd: a method of this class that
+    # evaluates the path at ``ss``, not the builtin eval; nothing here reads or executes text.
     def eval(self, ss):
         return self(ss, 0)
 
