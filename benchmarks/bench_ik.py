@@ -40,8 +40,7 @@ import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 import pinocchio as pin
 
-from lfdpso_pin import InfeasibleError, load_robot
-from lfdpso_pin.world.ik_numeric import LevenbergMarquardtIK
+from lfdpso_pin import InfeasibleError, LevenbergMarquardtIK, load_robot
 
 ROBOTS = ("panda", "ur5", "paper-arm")
 NEAR_LIMIT = 0.1  # share of configurations with a joint within 1 mrad of a limit

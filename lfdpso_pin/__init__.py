@@ -39,6 +39,7 @@ from .planning.plans import Plan
 from .planning.report import PlanReport
 from .world.goals import ConfigurationGoal
 from .world.ik import DampedLeastSquaresIK, IKSolver
+from .world.ik_numeric import LevenbergMarquardtIK
 from .world.limits import KinematicLimits
 from .world.obstacles import Box, Capsule, Cone, Cylinder, Mesh, PointCloud, Sphere
 from .world.robot import Robot, example_robot_data_dir, load_robot
@@ -60,6 +61,7 @@ __all__ = [
     "load_robot",
     "IKSolver",
     "DampedLeastSquaresIK",
+    "LevenbergMarquardtIK",
     "Demonstrations",
     "load_demonstrations",
     "make_demonstrations",
