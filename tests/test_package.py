@@ -43,7 +43,7 @@ MODULE_LAYERS = {
         {"kinematics", "point"},
         {"gjk"},
         {"pairs"},
-        {"compiled", "terms"},
+        {"compiled", "terms", "spheres"},
         {"geometry"},
         {"__init__"},
     ],

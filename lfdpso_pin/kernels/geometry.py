@@ -36,7 +36,7 @@ compile_seconds: float | None = None
 
 
 #: The modules of compiled code (and the constants they read), in the cache key.
-_JIT_SOURCES = ("shapes.py", "point.py", "gjk.py", "pairs.py", "compiled.py", "terms.py")
+_JIT_SOURCES = ("shapes.py", "point.py", "gjk.py", "pairs.py", "compiled.py", "terms.py", "spheres.py")
 
 
 def _cache_dir() -> str:
@@ -128,6 +128,20 @@ def compiled_terms():
                 )
                 _TERMS = terms
     return _TERMS
+
+
+_SPHERES = None
+
+
+def compiled_spheres():
+    """The compiled point terms of the Cartesian fitness (:mod:`lfdpso_pin.kernels.spheres`), imported and
+    compiled (or loaded from the disk cache) on first use."""
+    global _SPHERES
+    if _SPHERES is None:
+        with _LOCK:
+            if _SPHERES is None:
+                _SPHERES = _import_jit("spheres")
+    return _SPHERES
 
 
 def bound_need(A, A0, D0, fixed, reach, thr: float) -> np.ndarray:

@@ -41,6 +41,7 @@ import numpy as np
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
+from ..world.compiled_path import kernels_by_default
 from .curvature import Curvature
 from .modification import RawModification, RBFModification, trajectory  # re-exported: the fitness's parameterizations
 from .obstacle_terms import ArmObstacles, SphereObstacles  # re-exported: the obstacle terms, eq. (13)
@@ -248,6 +249,9 @@ class Reach(Term):
         self.center = as_array(center, "center", (3,))
         self.radius = check_positive(radius, "radius")
         self.length_unit = check_positive(length_unit, "length_unit")
+        #: :meth:`value_and_grad` in one compiled pass (:func:`lfdpso_pin.kernels.spheres.reach_excess`) unless
+        #: ``LFDPSO_PIN_KERNELS=0``: on a polish's one trajectory numpy's passes cost more than the arithmetic.
+        self.compiled = kernels_by_default()
 
     def value(self, P, P_mod):
         _check_dim(P, 3, f"term {self.name!r}")
@@ -256,6 +260,15 @@ class Reach(Term):
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         _check_dim(P, 3, f"term {self.name!r}")
+        if self.compiled:
+            from ..kernels.geometry import compiled_spheres
+
+            P = np.ascontiguousarray(P, dtype=float)
+            value, g = np.zeros(P.shape[0]), np.zeros(P.shape)
+            compiled_spheres().reach_excess(
+                P, np.ascontiguousarray(self.center, dtype=float), float(self.radius), float(self.length_unit), value, g
+            )
+            return value, g, None
         diff = P[:, 1:-1] - self.center
         d = np.linalg.norm(diff, axis=2)
         out = d > self.radius

@@ -101,6 +101,12 @@ class SphereObstacles(Term):
         # Broadcast shapes for the (O, S, n) layout of _distances.
         self._threshold_b = self._threshold[:, None, None]
         self._centers_by_axis = [centers[:, i, None, None].copy() for i in range(centers.shape[1])]
+        #: :meth:`value_and_grad` in one compiled pass (:func:`lfdpso_pin.kernels.spheres.sphere_depth`) unless
+        #: ``LFDPSO_PIN_KERNELS=0``: numpy's passes over (particle, obstacle, point, axis) temporaries cost more
+        #: than the arithmetic on a polish's one trajectory (65 us against 5 us a call on the paper arm's).
+        self.compiled = kernels_by_default()
+        self._centers_c = np.ascontiguousarray(centers, dtype=float)
+        self._threshold_c = np.ascontiguousarray(self._threshold, dtype=float)
 
     @classmethod
     def from_array(cls, obstacles, **kwargs) -> SphereObstacles:
@@ -149,7 +155,31 @@ class SphereObstacles(Term):
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
         if self.penalty == "binary":
             return self.value(P, P_mod), None, None
+        if self.compiled:
+            return self._compiled_depth(P)
         return self._depth(P)[:3]
+
+    def _compiled_depth(self, P):
+        """:meth:`value_and_grad` of the depth in the compiled kernel: numpy's to rounding (the order of the sums
+        differs), :attr:`last_max_depth` numpy's to the bit."""
+        from ..kernels.geometry import compiled_spheres
+
+        P = np.ascontiguousarray(P, dtype=float)
+        value, G, deepest = np.zeros(P.shape[0]), np.zeros(P.shape), np.zeros(P.shape[0])
+        compiled_spheres().sphere_depth(
+            P,
+            self._centers_c,
+            self._threshold_c,
+            float(self.hinge_width),
+            float(self.length_unit),
+            bool(self.midpoints),
+            self.penalty == "graded",
+            value,
+            G,
+            deepest,
+        )
+        self.last_max_depth = deepest
+        return value, G, None
 
     def _depth(self, P):
         """value_and_grad of the depth, and per (particle, obstacle, point) the penetration, the hinge's
@@ -197,6 +227,7 @@ class SphereObstacles(Term):
         )
         sur.hinge_width = HINGE_BUFFERS * buffer  # C1, and soft for the quasi-Newton line search
         sur.midpoints = midpoints
+        sur.compiled = self.compiled
         return sur
 
     def clearance(self, P) -> np.ndarray:

@@ -1,0 +1,101 @@
+"""The compiled point terms of the Cartesian fitness: a trajectory's points against spheres (eq. 13) and
+against the reach ball, value and gradient of a batch of trajectories in one pass.
+
+Private, imported on first use by :func:`lfdpso_pin.kernels.geometry.compiled_spheres` (numba, ``cache=True``).
+The arithmetic of :meth:`SphereObstacles.value_and_grad <lfdpso_pin.fitness.SphereObstacles.value_and_grad>`
+and :meth:`Reach.value_and_grad <lfdpso_pin.fitness.Reach.value_and_grad>` (the same distances, hinge and
+gradient formulas) in one loop instead of numpy's passes over (particle, obstacle, point, axis) temporaries,
+which cost more than the arithmetic on a polish's one trajectory of ~100 points: the values agree with numpy's
+to floating rounding (the order of the sums differs). No ``fastmath``: one input, one output, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def sphere_depth(P, centers, thr, width, lu, midpoints, graded, value, G, max_depth):
+    """The depth of the points of trajectories ``P`` (S, N, k) in the spheres of ``centers`` (O, k) grown to
+    the radii ``thr`` (O,) (``R + R_safe``): the interior waypoints, then with ``midpoints`` the N-1 segment
+    midpoints. Per trajectory ``value`` (S,) receives ``sum h(pen) / lu`` (``pen = max(thr - d, 0)``, ``h`` the
+    Huber hinge of ``width``, ``term._huber_hinge``; 0: the exact hinge), plus the number of points inside
+    with ``graded``; ``G`` (S, N, k) its gradient in the waypoints, ``max_depth`` (S,) the deepest ``pen``.
+    Every output is zeros on entry."""
+    S, N, k = P.shape
+    n_obs = centers.shape[0]
+    n_in = N - 2
+    n_pts = n_in + (N - 1 if midpoints else 0)
+    pt = np.empty(k)
+    diff = np.empty(k)
+    gp = np.empty(k)
+    for s in range(S):
+        acc = 0.0
+        count = 0.0
+        deepest = 0.0
+        for i in range(n_pts):
+            m = i - n_in
+            for j in range(k):
+                pt[j] = P[s, i + 1, j] if m < 0 else 0.5 * (P[s, m, j] + P[s, m + 1, j])
+                gp[j] = 0.0
+            hit = False
+            for o in range(n_obs):
+                sq = 0.0
+                for j in range(k):
+                    diff[j] = pt[j] - centers[o, j]
+                    sq += diff[j] * diff[j]
+                d = math.sqrt(sq)
+                p = thr[o] - d
+                if not p > 0.0:
+                    continue
+                hit = True
+                if width <= 0.0:
+                    h, dh = p, 1.0
+                elif p < width:
+                    h, dh = p * p / (2.0 * width), p / width
+                else:
+                    h, dh = p - 0.5 * width, 1.0
+                acc += h
+                count += 1.0
+                deepest = max(deepest, p)
+                w = -dh / (max(d, 1e-300) * lu)
+                for j in range(k):
+                    gp[j] += w * diff[j]
+            if not hit:
+                continue
+            if m < 0:
+                for j in range(k):
+                    G[s, i + 1, j] += gp[j]
+            else:
+                for j in range(k):
+                    half = 0.5 * gp[j]
+                    G[s, m, j] += half
+                    G[s, m + 1, j] += half
+        value[s] = acc / lu + (count if graded else 0.0)
+        max_depth[s] = deepest
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def reach_excess(P, center, radius, lu, value, G):
+    """How far the interior waypoints of trajectories ``P`` (S, N, 3) are outside the ball (``center``,
+    ``radius``): ``value`` (S,) receives ``sum max(d - radius, 0) / lu``, ``G`` (S, N, 3) its gradient
+    (zeros on entry)."""
+    S, N, k = P.shape
+    diff = np.empty(k)
+    for s in range(S):
+        acc = 0.0
+        for n in range(1, N - 1):
+            sq = 0.0
+            for j in range(k):
+                diff[j] = P[s, n, j] - center[j]
+                sq += diff[j] * diff[j]
+            d = math.sqrt(sq)
+            if d > radius:
+                acc += d - radius
+                f = 1.0 / (max(d, 1e-300) * lu)
+                for j in range(k):
+                    G[s, n, j] = diff[j] * f
+        value[s] = acc / lu
