@@ -316,6 +316,10 @@ class DampedLeastSquaresIK(IKSolver):
         """
         q, err, stuck = self._dls(target, np.clip(q0, self._lower, self._upper), tol, max_iter, damping, posture_gain)
         best = (q, err, stuck)
+        if restarts <= 0 or err <= tol:
+            # Converged (or no restarts asked): no generator to seed. A path's IK asks this per waypoint, and
+            # seeding one costs more than its descent.
+            return best
         rng = np.random.default_rng(seed)
         lo = np.where(np.isfinite(self._lower), self._lower, -np.pi)
         hi = np.where(np.isfinite(self._upper), self._upper, np.pi)
