@@ -350,6 +350,7 @@ class DampedLeastSquaresIK(IKSolver):
         # Norms as sqrt(x @ x) and no SVD per step: numpy's norm() costs more than the FK here.
         lam2 = damping**2
         lo, hi = self._lower, self._upper
+        lo_in, hi_in = lo + 1e-12, hi - 1e-12  # a joint this close to a limit is at it
         damp = lam2 * np.eye(6 if isinstance(target, PoseTarget) else 3)
         q, e = self._ee_error(target, a)
         err = math.sqrt(e @ e)
@@ -366,7 +367,7 @@ class DampedLeastSquaresIK(IKSolver):
             J = self._task_jacobian(target, q)
             # Hold the joints at a limit that the descent direction J^T e pushes further out.
             g = J.T @ e
-            held = ((a <= lo + 1e-12) & (g < 0)) | ((a >= hi - 1e-12) & (g > 0))
+            held = ((a <= lo_in) & (g < 0)) | ((a >= hi_in) & (g > 0))
             Jf = J * ~held
             # Stationary: no allowed motion reduces the error to first order (the Frobenius norm bounds
             # the spectral one from above, by at most sqrt(3) or sqrt(6)).
@@ -386,12 +387,12 @@ class DampedLeastSquaresIK(IKSolver):
             for da in steps:
                 # A bounded step keeps far targets from flinging the arm onto another IK branch.
                 big = np.abs(da).max()
-                if not np.isfinite(big):  # a target ~1e305 m away overflows the step: stop, report err
+                if not math.isfinite(big):  # a target ~1e305 m away overflows the step: stop, report err
                     return a, err, True
                 if big > max_step:
                     da = da * (max_step / big)
                 for _ in range(30):
-                    a_new = np.clip(a + da, lo, hi)
+                    a_new = np.minimum(np.maximum(a + da, lo), hi)  # np.clip's values, without its wrappers
                     q_new, e_new = self._ee_error(target, a_new)
                     err_new = math.sqrt(e_new @ e_new)
                     if err_new < err:
