@@ -113,3 +113,24 @@ def test_kernels_off_keeps_numpy(monkeypatch):
     monkeypatch.setenv("LFDPSO_PIN_KERNELS", "0")
     term = SphereObstacles(np.zeros((1, 3)), [0.1])
     assert not term.compiled and not term.surrogate(0.001).compiled and not Reach(np.zeros(3), 1.0).compiled
+
+
+@pytest.mark.parametrize("penalty", ["graded", "binary", "depth"])
+def test_compiled_swarm_values_are_numpys_to_the_bit(penalty):
+    """The swarm's values (``value``): the kernels compute the distances and gaps, numpy sums them as before, so
+    the swarm's choices and plans do not change. Many particles, points deep in, barely in, on and outside."""
+    rng = np.random.default_rng(5)
+    P, centers, radii = _scene(rng, S=60, N=30)
+    P[7, 5] = centers[0] + [radii[0] + 0.001, 0.0, 0.0]  # exactly on R + R_safe (a rounded sum: nearly)
+    term = SphereObstacles(centers, radii, 0.001, penalty=penalty, length_unit=0.01)
+    far = np.linalg.norm(P[:, 1:-1] - P[0, 0], axis=2).max(axis=1)
+    reach = Reach(P[0, 0], float(np.median(far)), length_unit=0.01)  # half the particles reach beyond it
+    for t in (term, reach):
+        out = {}
+        for flag in (True, False):
+            t.compiled = flag
+            out[flag] = t.value(P, P - P[0])
+        assert (out[False] > 0).any() and (out[False] == 0).any()
+        np.testing.assert_array_equal(out[True], out[False])
+    term.compiled = True
+    assert term.value(P[:, :2], P[:, :2]).tolist() == [0.0] * 60  # no interior waypoint

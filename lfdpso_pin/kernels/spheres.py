@@ -99,3 +99,41 @@ def reach_excess(P, center, radius, lu, value, G):
                 for j in range(k):
                     G[s, n, j] = diff[j] * f
         value[s] = acc / lu
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def sphere_gaps(P, centers, thr, count, gap):
+    """The swarm's pass of the sphere term: ``gap`` (O, S, N-2) receives ``max(thr - d, 0)`` of every interior
+    waypoint of trajectories ``P`` (S, N, k) and sphere, ``count`` (S,) (zeros on entry) how many are strictly
+    within ``thr``. numpy's distances to the bit (the squares summed in axis order), in numpy's layout, so that
+    numpy's sum of ``gap`` is the term's value to the bit."""
+    S, N, k = P.shape
+    for o in range(centers.shape[0]):
+        t = thr[o]
+        for s in range(S):
+            for n in range(N - 2):
+                sq = 0.0
+                for j in range(k):
+                    dj = P[s, n + 1, j] - centers[o, j]
+                    sq += dj * dj
+                d = math.sqrt(sq)
+                if d < t:
+                    count[s] += 1.0
+                    gap[o, s, n] = t - d
+                else:
+                    gap[o, s, n] = 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def reach_gaps(P, center, radius, gap):
+    """The swarm's pass of the reach term: ``gap`` (S, N-2) receives ``max(d - radius, 0)`` of every interior
+    waypoint (numpy's distances to the bit, in numpy's layout: numpy's sum of it is the term's value)."""
+    S, N, k = P.shape
+    for s in range(S):
+        for n in range(N - 2):
+            sq = 0.0
+            for j in range(k):
+                dj = P[s, n + 1, j] - center[j]
+                sq += dj * dj
+            d = math.sqrt(sq)
+            gap[s, n] = d - radius if d > radius else 0.0

@@ -141,6 +141,8 @@ class SphereObstacles(Term):
 
     def value(self, P, P_mod):
         _check_dim(P, self.centers.shape[1], f"term {self.name!r}")
+        if self.compiled:
+            return self._compiled_value(P)
         d = self._distances(P[:, 1:-1])
         count = (d < self._threshold_b).sum(axis=(0, 2), dtype=float) if self.penalty != "depth" else 0.0
         if self.penalty == "binary":
@@ -148,6 +150,20 @@ class SphereObstacles(Term):
         gap = np.subtract(self._threshold_b, d, out=d)
         np.maximum(gap, 0.0, out=gap)
         return count + gap.sum(axis=(0, 2)) / self.length_unit
+
+    def _compiled_value(self, P):
+        """:meth:`value` with the distances, count and gaps in one compiled pass and numpy's sum of the same gaps
+        in the same layout: numpy's value to the bit (the swarm's choices, and so its plans, do not change)."""
+        from ..kernels.geometry import compiled_spheres
+
+        S, N = P.shape[:2]
+        count, gap = np.zeros(S), np.empty((self.n_obstacles, S, max(N - 2, 0)))
+        compiled_spheres().sphere_gaps(
+            np.ascontiguousarray(P, dtype=float), self._centers_c, self._threshold_c, count, gap
+        )
+        if self.penalty == "binary":
+            return count
+        return (count if self.penalty != "depth" else 0.0) + gap.sum(axis=(0, 2)) / self.length_unit
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         """Value and ``dP``: ``-(P - c) / |P - c| / length_unit`` summed over the spheres a waypoint is
