@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .terms import huber
+
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def sphere_depth(P, centers, thr, width, lu, midpoints, graded, value, G, max_depth):
@@ -52,12 +54,7 @@ def sphere_depth(P, centers, thr, width, lu, midpoints, graded, value, G, max_de
                 if not p > 0.0:
                     continue
                 hit = True
-                if width <= 0.0:
-                    h, dh = p, 1.0
-                elif p < width:
-                    h, dh = p * p / (2.0 * width), p / width
-                else:
-                    h, dh = p - 0.5 * width, 1.0
+                h, dh = huber(p, width)
                 acc += h
                 count += 1.0
                 deepest = max(deepest, p)

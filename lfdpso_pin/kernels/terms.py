@@ -88,6 +88,17 @@ def smooth_model(P, P_mod, w_mod, lu_mod, w_acc, s_acc, w_lim, lower, upper, eps
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def huber(p, width):
+    """The obstacle terms' hinge of one penetration ``p > 0`` and its slope (``term._huber_hinge``, the same
+    formula: the same bits): ``p^2 / (2 width)`` below ``width``, ``p - width / 2`` above; width 0: ``p``."""
+    if width <= 0.0:
+        return p, 1.0
+    if p < width:
+        return p * p / (2.0 * width), p / width
+    return p - 0.5 * width, 1.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def hinge_points(pen, grad, width, lu, midpoints, want_h, h_out, G_out, diag, off):
     """The obstacle terms' hinge on penetrations ``pen`` (S, n, O) with gradients ``grad`` (S, n, O, d) at the
     points a term checks (the interior waypoints, then with ``midpoints`` the segment midpoints). ``h_out``
@@ -104,12 +115,7 @@ def hinge_points(pen, grad, width, lu, midpoints, want_h, h_out, G_out, diag, of
                 p = pen[s, i, o]
                 if not p > 0.0:
                     continue
-                if width <= 0.0:
-                    h, dh = p, 1.0
-                elif p < width:
-                    h, dh = p * p / (2.0 * width), p / width
-                else:
-                    h, dh = p - 0.5 * width, 1.0
+                h, dh = huber(p, width)
                 h_out[s, i, o] = h
                 f = dh / lu
                 if i < n_in:
