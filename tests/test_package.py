@@ -44,6 +44,7 @@ MODULE_LAYERS = {
         {"gjk"},
         {"pairs"},
         {"compiled", "terms"},
+        {"spheres"},
         {"geometry"},
         {"__init__"},
     ],

@@ -41,6 +41,7 @@ import numpy as np
 
 from .._base.validation import as_array, check_positive
 from ..errors import LfdPsoError
+from ..world.compiled_path import kernels_by_default
 from .curvature import Curvature
 from .modification import RawModification, RBFModification, trajectory  # re-exported: the fitness's parameterizations
 from .obstacle_terms import ArmObstacles, SphereObstacles  # re-exported: the obstacle terms, eq. (13)
@@ -248,14 +249,39 @@ class Reach(Term):
         self.center = as_array(center, "center", (3,))
         self.radius = check_positive(radius, "radius")
         self.length_unit = check_positive(length_unit, "length_unit")
+        #: :meth:`value_and_grad` in one compiled pass (:func:`lfdpso_pin.kernels.spheres.reach_excess`) unless
+        #: ``LFDPSO_PIN_KERNELS=0``: on a polish's one trajectory numpy's passes cost more than the arithmetic.
+        self.compiled = kernels_by_default()
 
     def value(self, P, P_mod):
         _check_dim(P, 3, f"term {self.name!r}")
+        if self.compiled:
+            # The distances and gaps compiled, numpy's sum of them: numpy's value to the bit, 276 -> ~20 us on
+            # a 100-particle swarm of the paper arm (numpy's norm over the last axis is slow).
+            from ..kernels.geometry import compiled_spheres
+
+            gap = np.empty((P.shape[0], max(P.shape[1] - 2, 0)))
+            compiled_spheres().reach_gaps(
+                np.ascontiguousarray(P, dtype=float),
+                np.ascontiguousarray(self.center, dtype=float),
+                float(self.radius),
+                gap,
+            )
+            return gap.sum(axis=1) / self.length_unit
         d = np.linalg.norm(P[:, 1:-1] - self.center, axis=2)
         return np.maximum(d - self.radius, 0.0).sum(axis=1) / self.length_unit
 
     def value_and_grad(self, P, P_mod, smooth: float = 0.0):
         _check_dim(P, 3, f"term {self.name!r}")
+        if self.compiled:
+            from ..kernels.geometry import compiled_spheres
+
+            P = np.ascontiguousarray(P, dtype=float)
+            value, g = np.zeros(P.shape[0]), np.zeros(P.shape)
+            compiled_spheres().reach_excess(
+                P, np.ascontiguousarray(self.center, dtype=float), float(self.radius), float(self.length_unit), value, g
+            )
+            return value, g, None
         diff = P[:, 1:-1] - self.center
         d = np.linalg.norm(diff, axis=2)
         out = d > self.radius
