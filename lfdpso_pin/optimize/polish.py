@@ -417,20 +417,22 @@ class _System:
             self.diag = self.A[self.u].copy()
         else:
             self.A = H.project(projector)
-            self.diag = np.diag(self.A).copy()
+            self.diag = self.A.reshape(-1)[:: self.A.shape[0] + 1].copy()
         # Marquardt's damping scale; a parameter that no term curves (diag 0) gets the mean's.
         positive = self.diag[self.diag > 0.0]
         self.scale = np.where(self.diag > 0.0, self.diag, positive.mean() if positive.size else 1.0)
 
     def solve(self, rhs, lam: float, fixed) -> np.ndarray:
-        """``(A + lam diag) s = rhs`` with ``s = 0`` on the fixed parameters (at a bound the gradient
-        pushes against: a projected Newton step)."""
-        rhs = np.where(fixed, 0.0, rhs)
+        """``(A + lam diag) s = rhs`` with ``s = 0`` on the fixed parameters (a bool mask: at a bound the gradient
+        pushes against, a projected Newton step; None: none is)."""
+        # None: no parameter is fixed (no bounds: the RBF phase), which skips the masking.
+        F = None if fixed is None else np.flatnonzero(fixed)
+        if F is not None and F.size:
+            rhs = np.where(fixed, 0.0, rhs)
         if self.banded:
             ab = self.A.copy()
             ab[self.u] += lam * self.scale
-            F = np.flatnonzero(fixed)
-            if F.size:  # an identity row and column for every fixed parameter
+            if F is not None and F.size:  # an identity row and column for every fixed parameter
                 ab[:, F] = 0.0
                 for k in range(1, self.u + 1):
                     cols = F + k
@@ -440,12 +442,13 @@ class _System:
             # wrappers cost ~20-100 us a call here.
             _, s, info = dpbsv(ab, rhs, overwrite_ab=True)
         else:
-            A = self.A + np.diag(lam * self.scale)
-            F = np.flatnonzero(fixed)
-            A[F, :] = 0.0
-            A[:, F] = 0.0
-            A[F, F] = 1.0
-            _, s, info = dposv(A, rhs, overwrite_a=True)
+            A = self.A.copy()
+            A.reshape(-1)[:: A.shape[0] + 1] += lam * self.scale  # the diagonal, as a view
+            if F is not None and F.size:
+                A[F, :] = 0.0
+                A[:, F] = 0.0
+                A[F, F] = 1.0
+            _, s, info = dposv(A, rhs, overwrite_a=True, overwrite_b=False)
         if info != 0:
             raise LinAlgError(f"Cholesky solve: LAPACK info {info} (not positive definite)")
         return s
@@ -470,9 +473,7 @@ def _gauss_newton(prob: _Problem, x0, lo, hi, max_iter):
     projector = None if isinstance(prob.mod, RawModification) else Curvature.projector(prob.mod.basis)
     for it in range(1, max_iter + 1):
         system = _System(H, projector)
-        fixed = np.zeros(x.shape, dtype=bool)
-        if lo is not None:
-            fixed = ((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0))
+        fixed = None if lo is None else ((x <= lo) & (g > 0.0)) | ((x >= hi) & (g < 0.0))
         for _ in range(_GN_TRIALS):
             try:
                 s = system.solve(-g, lam, fixed)
