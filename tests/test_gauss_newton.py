@@ -378,3 +378,40 @@ def test_compiled_hinge_equals_the_numpy_hinge(arm, midpoints):
             np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-12 * np.abs(g0).max())
             np.testing.assert_allclose(qg1, qg0, rtol=0, atol=1e-12 * np.abs(qg0).max())
             np.testing.assert_allclose(D1, D0, rtol=0, atol=1e-12 * np.abs(D0).max())
+
+
+@pytest.mark.parametrize("param", ["raw", "rbf"])
+def test_damped_system_solve_equals_the_dense_reference(param):
+    """``_System.solve`` against ``numpy.linalg.solve`` of ``(A + lam diag(A)) s = rhs`` with the fixed parameters'
+    rows and columns replaced by the identity (s = 0 there); no mask (None) is the all-False mask, to the bit."""
+    from lfdpso_pin.optimize.polish import _System
+
+    rng = np.random.default_rng(7)
+    N, d, K = 9, 3, 4
+    H = _random_curvature(rng, N, d)
+    H.add_diagonal(np.full((N, d), 0.1))  # positive definite
+    if param == "raw":
+        projector, A = None, _dense(H)[d:-d, d:-d]
+    else:
+        B = rng.random((N, K))
+        projector, A = Curvature.projector(B), np.kron(B, np.eye(d)).T @ _dense(H) @ np.kron(B, np.eye(d))
+    system = _System(H, projector)
+    rhs, lam = rng.standard_normal(len(A)), 1e-2
+    fixed = np.zeros(len(A), dtype=bool)
+    fixed[[1, len(A) // 2]] = True
+    for mask in (None, fixed):
+        M = A + lam * np.diag(np.diag(A))
+        b = rhs.copy()
+        if mask is not None:
+            F = np.flatnonzero(mask)
+            M[F, :] = M[:, F] = 0.0
+            M[F, F] = 1.0
+            b[F] = 0.0
+        want = np.linalg.solve(M, b)
+        # Both are backward stable: the error is ~ cond(M) eps |s|.
+        tol = 100.0 * np.linalg.cond(M) * np.finfo(float).eps * np.abs(want).max()
+        got = system.solve(rhs, lam, mask)
+        np.testing.assert_allclose(got, want, rtol=0, atol=tol)
+        if mask is not None:
+            assert np.all(got[mask] == 0.0)
+    np.testing.assert_array_equal(system.solve(rhs, lam, None), system.solve(rhs, lam, np.zeros(len(A), dtype=bool)))
