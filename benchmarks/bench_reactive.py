@@ -60,6 +60,7 @@ import numpy as np
 from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.collision import CollisionScene
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
+from lfdpso_pin.planning.online_timing import timed_lfd
 from lfdpso_pin.reactive import Motion, ReactivePlanner
 from lfdpso_pin.sim import crossing_spheres, simulate
 
@@ -209,6 +210,7 @@ def make_episode(robot, mpg, speed, i, seed, walk=0.0):
     for _ in range(50):  # a query whose goal pose no track passes after the LfD's end is drawn again
         query = rng.uniform(*C.query_box(robot))
         t, q, _ = C.lfd(robot, mpg, query)
+        t, q, _ = timed_lfd(t, q, robot.limits)  # as ReactivePlanner follows it: spheres cross it when the arm does
         n = int(rng.integers(1, 3))
         try:
             spheres = crossing_spheres(robot, t, q, rng, n=n, speed=speed, radius=(0.03, 0.06), t_max=4 * float(t[-1]))

@@ -88,7 +88,7 @@ MODULE_LAYERS = {
         {"stages"},
         {"planner"},
         {"spacetime"},
-        {"online_search"},
+        {"online_search", "online_timing", "online_inputs"},
         {"reactive"},
         {"sim"},
         {"__init__"},

@@ -114,6 +114,18 @@ class MotionCheck:
         hold = times[-1] + span * np.arange(1, n + 1) / n
         return np.vstack([A, np.repeat(A[-1:], n, axis=0)]), np.append(times, hold)
 
+    #: Instants a :meth:`gap` samples (the path and its hold to the horizon, evenly in time).
+    GAP_SAMPLES = 16
+
+    def gap(self, A, times, mscene, centres, V, t) -> float:
+        """The smallest exact distance (m) of the motion (and its hold to the horizon) to the obstacles at
+        their point predictions, at :data:`GAP_SAMPLES` instants: how bad a motion that is not clear is (the
+        planner's choice between uncleared stops and evasions), not a check."""
+        A, times = self.with_hold(np.asarray(A, dtype=float), np.asarray(times, dtype=float), V, t)
+        ts = np.linspace(times[0], times[-1], self.GAP_SAMPLES) if times[-1] > times[0] else times[:1]
+        S = np.stack([np.interp(ts, times, A[:, j]) for j in range(A.shape[1])], axis=1)
+        return mscene.min_distance(mscene.configurations(S, centres[None] + V[None] * (ts - t)[:, None, None]))
+
     def clear(self, A, times, mscene, centres, V, t, amax, deadline=None) -> bool | None:
         """Every waypoint, sub-step and held sample at least ``r_safe`` from the spheres predicted at ``t``
         (``centres + V (time - t)``, radii grown by ``amax`` (O,)) and from the other obstacles.

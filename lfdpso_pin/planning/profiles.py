@@ -79,6 +79,9 @@ def rest_to_rest(
     taus = np.append(np.arange(0.0, T, dt), T)
     A = np.array([traj.at_time(float(x))[0] for x in taus])
     A[0], A[-1] = a0, a1
+    if bounds is not None and ((A < bounds[0] - 1e-9) | (A > bounds[1] + 1e-9)).any():
+        # From a velocity the move overshoots; ruckig's position limits are not kept by every release of it.
+        raise LfdPsoError("ruckig's move leaves the joint bounds")
     return taus, A
 
 

@@ -31,11 +31,13 @@ returns:
   reserved from the measured cost of the previous ones. ``report["latency_s"]`` is the measured
   wall time of the call.
 
-The DMP's time parameterization is kept: a motion is the LfD trajectory plus a modification, as a
-function of the DMP's time (the *phase*), executed at phase rate 1 except while stopping or
-resuming. The obstacles' motion enters the check through Pinocchio: every sphere sits on a
-translation joint appended to a copy of the robot's model, so one batched C++ call checks a whole
-motion, with the spheres where they will be, and nothing is rebuilt per update.
+A motion is the LfD trajectory plus a modification, as a function of the *phase*: the time of the
+learned motion on a time law within the robot's limits (:mod:`~lfdpso_pin.planning.online_timing`:
+TOPP-RA on the learned path when the DMP's own timing breaks them, with a share of the accelerations
+left for the ramps), executed at phase rate 1 except while stopping or resuming. The obstacles'
+motion enters the check through Pinocchio: every sphere sits on a translation joint appended to a
+copy of the robot's model, so one batched C++ call checks a whole motion, with the spheres where
+they will be, and nothing is rebuilt per update.
 """
 
 from __future__ import annotations
@@ -47,17 +49,16 @@ import numpy as np
 from .._base.blas import one_blas_thread
 from .._base.validation import as_array, check_positive
 from ..errors import InfeasibleError, LfdPsoError
-from ..world.collision import _allowed_set
 from ..world.limits import KinematicLimits
-from ..world.obstacles import Mesh, PointCloud, Sphere, as_obstacles
 from .evasion import Evasion
 from .motion import CLEAR, EVADE, STOP, Motion, _phase_profile
 from .online_check import MotionCheck
+from .online_inputs import OnlineInputs
 from .online_search import OnlineSearch
+from .online_timing import ramp_limits, timed_lfd
 from .planner import LfdPsoPlanner
-from .profiles import effective_limits, phase_acceleration, rest_to_rest
-from .spacetime import MovingScene
-from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack, check_speeds
+from .profiles import phase_acceleration, rest_to_rest
+from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack
 
 __all__ = ["Motion", "ReactivePlanner", "ObstacleTrack"]
 
@@ -66,6 +67,9 @@ __all__ = ["Motion", "ReactivePlanner", "ObstacleTrack"]
 EVADE_SHARE = 0.3
 #: Sampling of the evasions' Ruckig moves, s.
 EVADE_DT = 0.01
+#: How much farther (m) from the predicted spheres an evasion that is not clear must keep the arm than the stop
+#: or hold it replaces, to be chosen over it.
+BETTER_GAP = 0.005
 
 
 class ReactivePlanner:
@@ -105,10 +109,10 @@ class ReactivePlanner:
         point prediction of earlier releases. :class:`ObstacleTrack` obstacles carry their own
         (default 1 m/s^2).
     limits : KinematicLimits, optional
-        The limits its own moves keep (stops, evasions, the ways back, the ramps of resumes). By
-        default the robot's, raised per joint to the LfD's own peak velocity and acceleration where
-        the LfD exceeds them (``limits_``, set by :meth:`start`): never harsher than the motion it
-        adapts, whose own timing it keeps.
+        The limits every motion it returns keeps, default the robot's (``limits_``, set by
+        :meth:`start`). A learned motion beyond them is followed on a time law within them
+        (:func:`~lfdpso_pin.planning.online_timing.timed_lfd`: TOPP-RA on its path, ``timing_`` says
+        which); its own moves (stops, evasions, the ways back, the ramps of resumes) keep them too.
 
     Notes
     -----
@@ -162,6 +166,8 @@ class ReactivePlanner:
             raise LfdPsoError(f"limits must be a KinematicLimits of the robot's {robot.nv} joints")
         self.limits = limits
         self.limits_ = robot.limits  # those of the current motion, set by start
+        self._ramp_limits = ramp_limits(robot.limits)
+        self.timing_: dict = {}
         self.stop_time_s = float(check_positive(stop_time_s, "stop_time_s"))
         self.max_iter = int(check_positive(max_iter, "max_iter", integer=True))
         self.swarm = tuple(int(check_positive(v, "swarm", integer=True)) for v in swarm)
@@ -175,52 +181,15 @@ class ReactivePlanner:
         self._check = MotionCheck(robot, self.r_safe, H, Hg, self._self_collision, clock)
         self._evasion = Evasion(robot, self.r_safe, H, Hg)
         self._search = OnlineSearch(planner, self._check, clock, self.max_iter, self.swarm, Hg)
-        self._scenes: dict = {}
+        self._inputs = OnlineInputs(planner, self.nthreads)
         self.motion: Motion | None = None
 
     # ------------------------------------------------------------------ inputs
     def _obstacles(self, obstacles, velocities):
-        """The scene, sphere centres and velocities; sets the obstacles' acceleration bounds (``_amax``, (O,)).
-
-        Tracks carry their own velocity and bound (default :data:`DEFAULT_MAX_ACCELERATION`); plain
-        spheres given with ``velocities`` get the planner's ``max_acceleration`` (default 0: the point
-        prediction of earlier releases), without (static) none."""
-        items = list(obstacles) if not isinstance(obstacles, np.ndarray) else obstacles
-        tracks = [isinstance(o, ObstacleTrack) for o in items] if not isinstance(items, np.ndarray) else []
-        amax = None
-        if any(tracks):
-            if velocities is not None:
-                raise LfdPsoError("give the velocities in the ObstacleTracks or in velocities=, not both")
-            velocities = [o.velocity if tr else (0.0, 0.0, 0.0) for o, tr in zip(items, tracks)]
-            amax = np.array([o.max_acceleration if tr else 0.0 for o, tr in zip(items, tracks)])
-            items = [Sphere(o.center, o.radius) if tr else o for o, tr in zip(items, tracks)]
-        obs = as_obstacles(items)
-        if amax is None:
-            amax = np.full(len(obs), self.max_acceleration if velocities is not None else 0.0)
-        self._amax = np.where([isinstance(o, Sphere) for o in obs], amax, 0.0) if len(obs) else np.zeros(0)
-        for k, o in enumerate(obs):
-            if isinstance(o, (Mesh, PointCloud)):
-                raise LfdPsoError(
-                    f"obstacles[{k}] is a {type(o).__name__}: the reactive planner takes spheres (moving or not) "
-                    "and static primitives (boxes, capsules, cylinders, cones)"
-                )
-        V = np.zeros((len(obs), 3))
-        if velocities is not None:
-            V = check_speeds(as_array(velocities, "velocities (m/s per obstacle)", (len(obs), 3)), "velocities")
-            moving = np.flatnonzero(np.any(V != 0, axis=1))
-            bad = [k for k in moving if not isinstance(obs[k], Sphere)]
-            if bad:
-                raise LfdPsoError(f"obstacles[{bad[0]}] has a velocity but is not a Sphere: only spheres may move")
-        # Names in the key: the planner's allowed_collisions name obstacles (obstacles compare without them).
-        key = tuple(((type(o).__name__, o.radius) if isinstance(o, Sphere) else o, o.name) for o in obs)
-        if key not in self._scenes:
-            if len(self._scenes) > 16:
-                self._scenes.clear()
-            allowed = _allowed_set(self.robot, obs, self.planner._allowed_among(obs))
-            self._scenes[key] = MovingScene(self.robot, obs, self.nthreads, allowed)
-        mscene = self._scenes[key]
-        centres = np.array([obs[k].center for k in mscene.spheres]).reshape(-1, 3)
-        return mscene, centres, V[mscene.spheres]
+        """The scene, sphere centres and velocities (:class:`~lfdpso_pin.planning.online_inputs.OnlineInputs`);
+        sets the obstacles' acceleration bounds (``_amax``, (O,))."""
+        mscene, centres, V, self._amax = self._inputs.read(obstacles, velocities, self.max_acceleration)
+        return mscene, centres, V
 
     # ------------------------------------------------------------------ public
     def start(
@@ -251,9 +220,12 @@ class ReactivePlanner:
         check_positive(budget_s, "budget_s")
         mscene, centres, V = self._obstacles(obstacles, velocities)
         t_lfd, q_lfd = self._lfd(goal, start)
+        self.limits_ = self.limits if self.limits is not None else self.robot.limits
+        self._ramp_limits = ramp_limits(self.limits_)  # what the phase-rate ramps may add to the path's own
+        # The learned path on a time law within the limits (its own when it is): the phase is this motion's time.
+        t_lfd, q_lfd, self.timing_ = timed_lfd(t_lfd, q_lfd, self.limits_)
         self._t_lfd, self._q_lfd = t_lfd, q_lfd
-        self.t_lfd_, self.q_lfd_ = t_lfd, self.robot.configuration(q_lfd)  # the LfD motion (the viewer's ghost)
-        self.limits_ = self.limits if self.limits is not None else effective_limits(self.robot.limits, t_lfd, q_lfd)
+        self.t_lfd_, self.q_lfd_ = t_lfd, self.robot.configuration(q_lfd)  # the timed LfD (the viewer's ghost)
         self.duration = float(t_lfd[-1])
         self._mod = np.zeros_like(q_lfd)  # the last modification on the DMP's grid
         d0 = mscene.min_distance(mscene.configurations(q_lfd[:1], centres[None]))
@@ -391,7 +363,9 @@ class ReactivePlanner:
             hold = self._finish_report(prefix, CLEAR, "hold", t0, mscene, centres, V, t)
             if hold.report["checked_clear"]:
                 return hold
-            evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+            after = prefix.t >= t_c - 1e-12
+            rest = (A_prefix[after], prefix.t[after])
+            evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, fallback=rest)
             if evade is not None:
                 return evade
             return self._finish_report(prefix, STOP, "hold", t0, mscene, centres, V, t, clear=False)
@@ -404,7 +378,7 @@ class ReactivePlanner:
         warm[-1] = 0.0
         # Wall times of the nodes: resume (or keep) rate 1 with a ramp from the rate at t_c.
         # The ramp's phase acceleration: at most 1 / stop_time_s, and within the joints' limits on this path.
-        accel = phase_acceleration(phases, ref + warm, phi_c, 1.0, self.limits_, 1.0 / self.stop_time_s)
+        accel = phase_acceleration(phases, ref + warm, phi_c, 1.0, self._ramp_limits, 1.0 / self.stop_time_s)
         taus, phis = _phase_profile(phases, phi_c, rate_c, 1.0, accel, 0.02)
         stage, n_eval = None, 0
         if len(phis) >= 2:
@@ -454,7 +428,7 @@ class ReactivePlanner:
         path_phase, path_q = old.phase, old.q
         later = path_phase > phi_c + 1e-12
         A_path = self.robot.angles(path_q)
-        accel = phase_acceleration(path_phase, A_path, phi_c, rate_c, self.limits_, 1.0 / self.stop_time_s)
+        accel = phase_acceleration(path_phase, A_path, phi_c, rate_c, self._ramp_limits, 1.0 / self.stop_time_s)
         taus, phis = _phase_profile(path_phase[later], phi_c, rate_c, 0.0, accel, 0.02)
         taus, phis = taus[1:], phis[1:]
         Q = np.stack([np.interp(phis, path_phase, path_q[:, j]) for j in range(path_q.shape[1])], axis=1)
@@ -473,7 +447,7 @@ class ReactivePlanner:
             return self._finish_report(motion, STOP, "stop", t0, mscene, centres, V, t, n_eval, clear=True)
         # The stop is not clear of the predictions (or there was no time to check it): evade, if a clear way
         # out exists within the budget.
-        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval)
+        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval, (A, motion.t[after]))
         if evade is not None:
             return evade
         verdict = "unchecked" if clear is None else False
@@ -528,10 +502,13 @@ class ReactivePlanner:
         if self._clear(robot.angles(ext.q[after]), ext.t[after], mscene, centres, V, t):
             return self._replan(old, t, t_end, q_now, 0.0, mscene, centres, V, deadline, t0, prefix=ext)
         prefix = self._prefix(old, t, q_now, t_c)
-        evade = self._evade(prefix, t, t_c, mscene, centres, V, deadline, t0)
+        kept = self._prefix(old, t, q_now, max(float(old.t[-1]), t_c))
+        after = kept.t >= t_c - 1e-12
+        evade = self._evade(
+            prefix, t, t_c, mscene, centres, V, deadline, t0, fallback=(robot.angles(kept.q[after]), kept.t[after])
+        )
         if evade is not None:
             return evade
-        kept = self._prefix(old, t, q_now, max(float(old.t[-1]), t_c))
         return self._finish_report(kept, STOP, "stop", t0, mscene, centres, V, t, clear=False)
 
     def _path_at(self, phi) -> np.ndarray:
@@ -539,9 +516,15 @@ class ReactivePlanner:
         P = self._q_lfd + self._mod
         return np.array([np.interp(phi, self._t_lfd, P[:, j]) for j in range(P.shape[1])])
 
-    def _evade(self, prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval=0) -> Motion | None:
+    def _evade(self, prefix, t, t_c, mscene, centres, V, deadline, t0, n_eval=0, fallback=None) -> Motion | None:
         """A clear move from the commit point (with the command's velocity there) to a rest pose out of the
-        predicted spheres, within the robot's limits (Ruckig); None when none is found within the budget."""
+        predicted spheres, within the robot's limits (Ruckig); None when none is found within the budget.
+
+        ``fallback``: the angles and times (from ``t_c``) of the motion returned otherwise, a stop or a hold
+        that is not clear. When no move is clear, the move whose :meth:`MotionCheck.gap` (the distance to the
+        point predictions) is larger than the fallback's by :data:`BETTER_GAP` is returned instead, as an
+        evasion that is not clear (``report["checked_clear"]`` False): a stop known to be in a sphere's way
+        is the worse choice."""
         robot = self.robot
         A_prefix = robot.angles(prefix.q)
         a_c, phi_c = A_prefix[-1], float(prefix.phase[-1])
@@ -549,6 +532,7 @@ class ReactivePlanner:
         if len(prefix.t) >= 2 and prefix.t[-1] > prefix.t[-2]:
             v_c = (A_prefix[-1] - A_prefix[-2]) / (prefix.t[-1] - prefix.t[-2])
         targets = self._evasion.targets(mscene, a_c, centres, V, self._amax, t, t_c, self._path_at, phi_c)
+        best = None  # (gap, kind, target, taus, A) of the best move that is not clear
         for kind, target in targets:
             if self.clock() + 2e-3 > deadline:
                 break
@@ -556,17 +540,31 @@ class ReactivePlanner:
                 taus, A = rest_to_rest(a_c, target, self.limits_, EVADE_DT, v0=v_c, bounds=(robot.lower, robot.upper))
             except LfdPsoError:  # ruckig finds no move from this state within the limits and bounds
                 continue
-            if not self._check.clear(A, t_c + taus, mscene, centres, V, t, self._amax, deadline):
+            ok = self._check.clear(A, t_c + taus, mscene, centres, V, t, self._amax, deadline)
+            if not ok:
+                if ok is False and fallback is not None and self.clock() + 3e-3 < deadline:
+                    g = self._check.gap(A, t_c + taus, mscene, centres, V, t)
+                    best = max(best, (g, kind, target, taus, A), key=lambda b: -np.inf if b is None else b[0])
                 continue
-            motion = Motion(
-                t=np.concatenate([prefix.t, t_c + taus[1:]]), q=np.vstack([prefix.q, robot.configuration(A[1:])]),
-                phase=np.concatenate([prefix.phase, np.full(len(taus) - 1, phi_c)]), status=EVADE, t_commit=t_c,
-                duration=self.duration,
-            )  # fmt: skip
-            out = self._finish_report(motion, EVADE, "evade", t0, mscene, centres, V, t, n_eval, clear=True)
-            out.report["evade"] = dict(kind=kind, target=[float(x) for x in target], duration_s=float(taus[-1]))
-            return out
+            return self._evasion_motion(prefix, t, t_c, kind, target, taus, A, mscene, centres, V, t0, n_eval, True)
+        if best is not None and self.clock() + 2e-3 < deadline:
+            base = self._check.gap(fallback[0], fallback[1], mscene, centres, V, t)
+            if best[0] > base + BETTER_GAP:
+                out = self._evasion_motion(prefix, t, t_c, *best[1:], mscene, centres, V, t0, n_eval, False)
+                out.report["evade"].update(gap_m=float(best[0]), fallback_gap_m=float(base))
+                return out
         return None
+
+    def _evasion_motion(self, prefix, t, t_c, kind, target, taus, A, mscene, centres, V, t0, n_eval, clear):
+        robot, phi_c = self.robot, float(prefix.phase[-1])
+        motion = Motion(
+            t=np.concatenate([prefix.t, t_c + taus[1:]]), q=np.vstack([prefix.q, robot.configuration(A[1:])]),
+            phase=np.concatenate([prefix.phase, np.full(len(taus) - 1, phi_c)]), status=EVADE, t_commit=t_c,
+            duration=self.duration,
+        )  # fmt: skip
+        out = self._finish_report(motion, EVADE, "evade", t0, mscene, centres, V, t, n_eval, clear=clear)
+        out.report["evade"] = dict(kind=kind, target=[float(x) for x in target], duration_s=float(taus[-1]))
+        return out
 
     def _dense(self, A, times, V):
         return self._check.dense(A, times, V)

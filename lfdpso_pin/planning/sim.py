@@ -13,7 +13,10 @@ What an episode records (:class:`Episode`) is measured independently of every pl
 executed motion, sampled every ``dt``, against the spheres' *true* positions at the same instants,
 with exact Coal distances between every link and every sphere (a Pinocchio geometry model of its
 own); goal reached and when; latency per call (median, 95th percentile); stops; the largest jump
-of the commanded configuration at a switch to a new motion.
+of the commanded configuration at a switch to a new motion; and, for a collision, whether it was
+unavoidable by a checkable rule (:func:`classify_hit`: the sphere closed in on the contact point
+faster than the joints could move it away within their velocity limits, over the last reaction
+time), so that such hits are reported apart, not hidden.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from ..world.collision import CollisionScene
 from ..world.obstacles import Sphere
 from .tracks import MAX_SPEED, check_speeds
 
-__all__ = ["MovingSphere", "Episode", "simulate", "crossing_spheres", "ArmChecker"]
+__all__ = ["MovingSphere", "Episode", "simulate", "crossing_spheres", "ArmChecker", "classify_hit"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +168,32 @@ class ArmChecker:
             self.gm.geometryObjects[oid].geometry = coal.Sphere(float(r))
         self.radii = np.array(radii, dtype=float)
 
+    def contact(self, q, centers, o: int):
+        """The arm's point nearest sphere ``o`` at ``q`` (centres (O, 3)): ``(link name, point (3,), joint id)``."""
+        gos = self.gm.geometryObjects
+        for k, oid in enumerate(self.ids):
+            gos[oid].placement = pin.SE3(np.eye(3), np.asarray(centers[k], dtype=float))
+        pin.computeDistances(self.model, self.data, self.gm, self.gd, q)
+        best = None
+        for i, pair in enumerate(self.gm.collisionPairs):
+            if pair.second == self.ids[o]:
+                r = self.gd.distanceResults[i]
+                if best is None or r.min_distance < best[0]:
+                    best = (r.min_distance, pair.first, np.array(r.getNearestPoint1()))
+        go = gos[best[1]]
+        return go.name, best[2], int(go.parentJoint)
+
+    def escape_speed(self, q, point, joint: int, direction, v_max) -> float:
+        """The fastest the arm can move ``point`` (on the body of ``joint``) along the unit ``direction``
+        with every joint within ``v_max`` (rad/s): ``sum_j |direction . J_j(point)| v_max_j``, m/s."""
+        if joint == 0:  # a body fixed to the world: no joint moves it
+            return 0.0
+        pin.computeJointJacobians(self.model, self.data, q)
+        J = pin.getJointJacobian(self.model, self.data, joint, pin.LOCAL_WORLD_ALIGNED)
+        arm = np.asarray(point, dtype=float) - self.data.oMi[joint].translation
+        Jp = J[:3] - np.cross(arm, J[3:].T).T  # v_point = v_joint + w x arm
+        return float(np.abs(np.asarray(direction, dtype=float) @ Jp) @ np.asarray(v_max, dtype=float))
+
     def distances(self, Q, centers) -> np.ndarray:
         """Smallest signed distance from the arm to any sphere, per configuration: Q (K, nq), centers (K, O, 3).
 
@@ -215,6 +244,9 @@ class Episode:
         Status of every call's motion.
     evasions : int
         Calls whose motion had ``status == "evade"``.
+    hit : dict or None
+        The collision's classification (:func:`classify_hit`, the reaction time two control periods:
+        one to see the change, one for the call's latency); None when it did not collide.
     """
 
     t: np.ndarray
@@ -236,6 +268,12 @@ class Episode:
     t_lfd: np.ndarray | None = None
     statuses: list = field(default_factory=list)
     evasions: int = 0
+    hit: dict | None = None
+
+    @property
+    def unavoidable(self) -> bool:
+        """It collided, and the hit was unavoidable by :func:`classify_hit`'s rule (reported apart)."""
+        return bool(self.hit and self.hit["unavoidable"])
 
     @property
     def min_distance(self) -> float:
@@ -250,6 +288,49 @@ class Episode:
             cpu_median=float(np.median(cpu)),
             cpu_p95=float(np.percentile(cpu, 95)),
         )
+
+
+def classify_hit(robot, radii, times, Q, centers, vels, distance, reaction_s: float) -> dict | None:
+    """Whether a collision of an episode was unavoidable, by a checkable rule; None when it did not collide.
+
+    The first sample inside a sphere, its sphere ``o`` and the arm's point ``p`` nearest it (its link).
+    At every sample of the ``reaction_s`` before that one, and at it, every ``10 ms``: the sphere's
+    approach speed to that point, ``u = -n . v_o`` (``n`` the unit vector from ``p`` to the sphere's
+    centre, ``v_o`` its true velocity), and the fastest the joints can move ``p`` away along ``n``
+    within their velocity limits (:meth:`ArmChecker.escape_speed`; 0 for a link no joint moves). The hit
+    is **unavoidable** when ``u`` exceeds it at every one of those samples: over the last reaction time
+    the sphere closed in on the contact point faster than any motion within the limits could move it
+    away. (Velocity limits only: the acceleration limits make escapes slower still, so the rule counts
+    fewer hits unavoidable than there are.)
+
+    Returns
+    -------
+    dict
+        ``unavoidable``, ``link``, ``t_hit``, ``sphere``, and the worst margin ``escape - approach``
+        (m/s) over the samples (negative when unavoidable).
+    """
+    inside = np.flatnonzero(distance < 0)
+    if inside.size == 0:
+        return None
+    k_hit = int(inside[0])
+    ones = [ArmChecker(robot, [r]) for r in radii]
+    gaps = [one.distances(Q[k_hit : k_hit + 1], centers[k_hit : k_hit + 1, [o]])[0] for o, one in enumerate(ones)]
+    o = int(np.argmin(gaps))
+    one = ones[o]
+    t_hit = float(times[k_hit])
+    ks = np.flatnonzero((times >= t_hit - reaction_s - 1e-12) & (times <= t_hit + 1e-12))
+    step = max(int(round(0.01 / max(times[1] - times[0], 1e-12))), 1) if len(times) > 1 else 1
+    ks = np.unique(np.r_[ks[::-1][::step], k_hit])
+    link, margin = None, np.inf
+    for k in ks:
+        name, p, joint = one.contact(Q[k], centers[k, [o]], 0)
+        n = centers[k, o] - p
+        n /= max(np.linalg.norm(n), 1e-12)
+        approach = -float(n @ vels[k, o])
+        escape = one.escape_speed(Q[k], p, joint, n, robot.limits.velocity)
+        margin = min(margin, escape - approach)
+        link = name if k == k_hit else link
+    return dict(unavoidable=bool(margin < 0), link=link, t_hit=t_hit, sphere=o, margin_m_s=float(margin))
 
 
 def crossing_spheres(robot, t_lfd, q_lfd, rng, *, n=1, speed=0.1, radius=(0.03, 0.06), t_max=None, clearance=0.02):
@@ -394,6 +475,7 @@ def simulate(
     err = np.linalg.norm(ee - goal, axis=1)
     near = np.flatnonzero(err <= goal_tol)
     reach = CollisionScene(robot, [], r_safe=1.0).swept_bound(robot.angles(q_exec)) if len(times) > 1 else np.zeros(1)
+    hit = classify_hit(robot, radii, times, q_exec, centers, vels, dist, 2 * period)
     v_max = float(np.linalg.norm(vels, axis=2).max(initial=0.0))
     swept = float(reach.max(initial=0.0) + v_max * dt)
     return Episode(
@@ -416,4 +498,5 @@ def simulate(
         t_lfd=t_lfd,
         statuses=statuses,
         evasions=sum(s == "evade" for s in statuses[1:]),
+        hit=hit,
     )
