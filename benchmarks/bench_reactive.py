@@ -4,10 +4,12 @@ Episodes (``lfdpso_pin.sim``): the Panda, a query uniform in its demonstration b
 (0.5 s), and 1-2 spheres of 3-6 cm that cross the LfD end-effector path at constant velocity
 (``sim.crossing_spheres``: each passes through a random waypoint's end-effector point, 20-80 % of
 the path, at that waypoint's time, moving perpendicular to the path); 0.1, 0.2 and 0.3 m/s. The
-episode lasts 4 LfD durations (2 s); the controller is called at 20 Hz with the spheres' true
-positions and velocities, and each new motion takes over after the call's measured latency. On
-this shared 2-core machine the latency applied is the call's **CPU time** (what an idle machine
-takes; wall time is reported too), and ReactivePlanner's budget runs on the same clock.
+episode lasts 4 durations of the LfD as ReactivePlanner times it within the Panda's limits
+(``online_timing.timed_lfd``: TOPP-RA, 0.6-2.2 s; the spheres cross it then too); the controller
+is called at 20 Hz with the spheres' true positions and velocities, and each new motion takes over
+after the call's measured latency. On this shared 2-core machine the latency applied is the call's
+**CPU time** (what an idle machine takes; wall time is reported too), and ReactivePlanner's budget
+runs on the same clock.
 
 Methods, all driven by the same simulator and judged by the same independent check:
 

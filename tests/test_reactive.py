@@ -8,6 +8,7 @@ import pytest
 from lfdpso_pin import Box, LfdPsoPlanner, Sphere
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.paper import PAPER_QUERY
+from lfdpso_pin.planning.online_timing import timed_lfd
 from lfdpso_pin.reactive import ReactivePlanner
 from lfdpso_pin.sim import ArmChecker, MovingSphere, crossing_spheres, simulate
 
@@ -31,14 +32,19 @@ def planner(arm, mpg):
 
 @pytest.fixture(scope="module")
 def lfd(arm, planner):
-    # The planner's LfD of the request: the generalized goal refined by IK, the DMP rolled out to it.
+    # The planner's LfD of the request (the generalized goal refined by IK, the DMP rolled out to it), on the time
+    # law ReactivePlanner follows: within the arm's limits (TOPP-RA), which the DMP's own timing breaks.
     prob = planner.problem(PAPER_QUERY)
-    return prob.t, prob.q_lfd, arm.fk_batch(prob.q_lfd)
+    t, q, info = timed_lfd(prob.t, prob.q_lfd, arm.limits)
+    assert info["method"] == "toppra" and t[-1] > prob.t[-1]
+    return t, q, arm.fk_batch(q)
 
 
-def crossing(lfd, k=25, speed=0.05, radius=0.015, direction=(0.0, 0.0, 1.0)):
-    """A sphere that passes the LfD end-effector point of waypoint k at that waypoint's time."""
+def crossing(lfd, k=None, speed=0.05, radius=0.015, direction=(0.0, 0.0, 1.0)):
+    """A sphere that passes the LfD end-effector point of waypoint k (default the middle one) at that waypoint's
+    time."""
     t, _, ee = lfd
+    k = len(t) // 2 if k is None else k
     v = speed * np.asarray(direction, dtype=float)
     return Sphere(ee[k] - v * t[k], radius), v
 
@@ -70,7 +76,7 @@ def test_start_is_clear_of_the_moving_sphere_and_reaches_the_goal(arm, planner, 
     np.testing.assert_allclose(m.q[-1], lfd[1][-1], atol=1e-12)  # the LfD's goal configuration
     # The promise: r_safe at the checks, hence > r_safe / 2 in continuous time (here every 0.2 ms).
     assert predicted_distance(arm, m, sphere, v, 0.0, m.t_commit).min() > planner.r_safe / 2
-    # The DMP's time parameterization: arrives at the LfD's duration (no stop).
+    # The timed LfD's time parameterization: arrives at its duration (no stop).
     assert m.arrival == pytest.approx(lfd[0][-1])
 
 

@@ -9,6 +9,7 @@ import pytest
 from lfdpso_pin import Box, LfdPsoPlanner, Sphere
 from lfdpso_pin.errors import LfdPsoError
 from lfdpso_pin.paper import PAPER_QUERY
+from lfdpso_pin.planning.online_timing import timed_lfd
 from lfdpso_pin.reactive import ReactivePlanner
 from lfdpso_pin.sim import ArmChecker, MovingSphere, simulate
 
@@ -136,7 +137,9 @@ def test_simulate_refuses_bad_inputs_before_any_work(arm, planner):
 
 
 def test_simulate_without_spheres_is_the_obstacle_free_baseline(arm, planner):
-    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, [], t_max=1.5)
+    prob = planner.problem(PAPER_QUERY)
+    T = timed_lfd(prob.t, prob.q_lfd, arm.limits)[0][-1]  # the LfD within the arm's limits
+    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, [], t_max=T + 0.5)
     assert ep.reached and not ep.collided and np.isinf(ep.distance).all() and ep.centers.shape[1] == 0
 
 
@@ -196,10 +199,11 @@ def _aimed_at_the_goal(arm, planner, speed, direction, arrive):
     """A sphere that reaches the TCP of the arm resting at the goal ``arrive`` seconds after the LfD's end."""
     prob = planner.problem(PAPER_QUERY)
     tcp = arm.fk_batch(prob.q_lfd[-1:])[0]
+    t_timed, _, _ = timed_lfd(prob.t, prob.q_lfd, arm.limits)  # the arm arrives at the end of the timed LfD
     u = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
     r = 0.01
     v = speed * u
-    T = prob.t[-1]
+    T = t_timed[-1]
     return MovingSphere(tuple(tcp - v * (T + arrive)), r, tuple(v)), T
 
 
@@ -272,7 +276,9 @@ def test_an_evasion_is_checked_and_within_the_limits(arm, planner):
     a = np.diff(v, axis=0) / (0.5 * (tt[2:] - tt[:-2]))[:, None]
     assert (np.abs(v) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
     assert (np.abs(a[:-1]) <= np.asarray(arm.limits.acceleration) * (1 + 1e-3)).all(), np.abs(a).max(axis=0)
-    times = np.arange(m.t_commit, m.t[-1] + 1.0, 0.002)
+    # The promise: clear from the commit time on, the arm at rest checked up to t + horizon_s (an evasion within the
+    # arm's own limits takes ~1 s: the sphere may reach the pose it rests at later, and a later update moves again).
+    times = np.arange(m.t_commit, max(m.t[-1], t + rp.horizon_s), 0.002)
     d = ArmChecker(arm, [sphere.radius]).distances(m.at(times), (c + np.outer(times - t, sphere.velocity))[:, None])
     assert d.min() > planner.r_safe / 2
 
