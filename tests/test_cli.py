@@ -495,7 +495,7 @@ def test_fit_samples_auto_chooses_the_count_from_the_motion(tmp_path, varied_rec
 
 
 # ---------------------------------------------------------------- react (#33.5)
-REACT = ["react", "--robot", "paper-arm", "--goal", *QUERY, "--duration", "1.5"]
+REACT = ["react", "--robot", "paper-arm", "--goal", *QUERY, "--duration", "4.5"]  # the timed LfD takes 3.5 s
 
 
 @pytest.mark.parametrize(

@@ -84,6 +84,7 @@ def _spheres(args):
 
 def run_react(args):
     """The episode of the command line ``args``, checked first: ``(episode, robot, goal)`` (the CLI prints)."""
+    from ..planning.online_timing import timed_lfd
     from ..planning.planner import LfdPsoPlanner
     from ..planning.reactive import ReactivePlanner
     from ..planning.sim import simulate
@@ -93,7 +94,7 @@ def run_react(args):
     if args.html is not None:
         check_output(args.html, "--html")
     rate = check_positive(args.rate, "--rate (Hz)", maximum=1e4)
-    duration = check_positive(args.duration, "--duration (s)", maximum=600.0)
+    duration = None if args.duration is None else check_positive(args.duration, "--duration (s)", maximum=600.0)
     r_safe = check_positive(args.r_safe, "--r-safe (m)")
     check_positive(args.grid_half_width, "--grid-half-width")
     spheres, a_max = _spheres(args)
@@ -106,7 +107,11 @@ def run_react(args):
     else:
         gen, _ = _learn_cli(robot, args, goal, learn)
     clock = time.process_time if args.latency == "cpu" else time.perf_counter
-    planner = ReactivePlanner(LfdPsoPlanner(robot, gen, space="joint", r_safe=r_safe), clock=clock)
+    lfd_planner = LfdPsoPlanner(robot, gen, space="joint", r_safe=r_safe)
+    if duration is None:  # the LfD as the planner follows it (within the robot's limits), then 2 s at the goal
+        prob = lfd_planner.problem(goal, start=start)
+        duration = float(timed_lfd(prob.t, prob.q_lfd, robot.limits)[0][-1]) + 2.0
+    planner = ReactivePlanner(lfd_planner, clock=clock)
     controller = TrackedController(planner, a_max)
     ep = simulate(
         controller, robot, goal, spheres, start=start, rate_hz=rate, t_max=duration, latency=args.latency,
@@ -169,7 +174,9 @@ def add_react(sub, func) -> None:
     )
     r.add_argument("--start", nargs="+", type=float, metavar="Q",
                    help="start configuration, rad (default the robot's home)")  # fmt: skip
-    r.add_argument("--duration", type=float, default=3.0, metavar="S", help="length of the episode, s (default 3)")
+    r.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="length of the episode, s (default: the learned motion as the planner times it within the "
+                   "robot's limits, plus 2 s)")  # fmt: skip
     r.add_argument("--rate", type=float, default=20.0, metavar="HZ",
                    help="update rate, Hz; the budget of an update is one period (default 20)")  # fmt: skip
     r.add_argument(
