@@ -2,6 +2,8 @@
 and the simulator's rule that tells an unavoidable hit from an avoidable one. Judged independently: finite
 differences of the executed samples against the robot's limits, Pinocchio FK by finite differences."""
 
+import time
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -11,17 +13,6 @@ from lfdpso_pin.reactive import Motion, ReactivePlanner
 from lfdpso_pin.sim import ArmChecker, MovingSphere, simulate
 
 QUERY = np.array([0.5, 0.1, 0.45])
-
-
-class TickClock:
-    """A deterministic clock: every reading advances it by ``step`` seconds."""
-
-    def __init__(self, step=2e-4):
-        self.now, self.step = 0.0, step
-
-    def __call__(self):
-        self.now += self.step
-        return self.now
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +39,7 @@ def test_a_learned_motion_beyond_the_limits_is_executed_within_them(panda, plann
     prob = planner.problem(QUERY)
     _, a_lfd = _fd(prob.t, prob.q_lfd, h=float(prob.t[1] - prob.t[0]))
     assert (np.abs(a_lfd) / panda.limits.acceleration).max() > 2  # the DMP's own timing: far beyond
-    rp = ReactivePlanner(planner, clock=TickClock())
+    rp = ReactivePlanner(planner, clock=time.process_time)
     ep = simulate(rp, panda, QUERY, [], t_max=4 * 0.5 + 3.0)
     assert rp.timing_["method"] == "toppra" and ep.reached
     v, a = _fd(ep.t, ep.q)
@@ -121,3 +112,69 @@ def test_a_hit_on_the_fixed_base_is_unavoidable_and_a_slow_one_on_the_hand_is_no
     assert ep.collided and not ep.unavoidable and ep.hit["margin_m_s"] > 0, ep.hit
     clear = simulate(_Still(q), panda, hand, [], t_max=0.2)
     assert clear.hit is None and not clear.unavoidable
+
+
+# A bench_reactive episode (--scenarios turn, 0.2 m/s, episode 3): two spheres that turn by 60-120 deg while the arm
+# leaves its start; the planner's stops at the start are not clear of the turned spheres.
+TURN_QUERY = [0.6184918222369516, 0.18020721838746878, 0.3785499289350054]
+TURN_SPHERES = [
+    ((0.46775824099191565, -0.10216080072068873, 0.4656166286126365), 0.035090327570157724,
+     (-0.07818044282977932, 0.18297452610018802, 0.020202503739666432),
+     (1.133934238075606, (0.1427017870738697, 0.028473563732978605, -0.13720588957573204))),
+    ((0.33010471055473445, 0.07151947794881472, 0.4029517072677663), 0.03220648997510976,
+     (0.0468445307891745, -0.10839430870634761, 0.16141952724257094),
+     (0.7288191966776333, (0.168746219115021, 0.07895211720746999, -0.07274116250681754))),
+]  # fmt: skip
+
+
+class _Tick:
+    """A deterministic clock for the planner's budget (the simulator applies the CPU latency)."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        self.now += 2e-4
+        return self.now
+
+
+def test_an_evasion_not_clear_is_taken_over_a_stop_in_a_turned_spheres_way(panda, monkeypatch):
+    """When neither a stop nor an evasion is clear of the predictions, the evasion that keeps farthest from them is
+    taken: the episode keeps 2 cm from the true spheres, where the stops alone (the choice disabled) come within
+    r_safe of them (they collided in the bench)."""
+    from lfdpso_pin import MPG, make_demonstrations
+    from lfdpso_pin.planning import reactive
+
+    demos = make_demonstrations(panda, n=50)  # bench_reactive's Panda (harness.learned)
+    mpg = MPG().fit(demos.queries, demos)
+    spheres = [MovingSphere(c, r, v, turn=turn) for c, r, v, turn in TURN_SPHERES]
+
+    def episode():
+        rp = ReactivePlanner(LfdPsoPlanner(panda, mpg, space="joint", r_safe=0.01), clock=_Tick(), max_acceleration=1)
+        return simulate(rp, panda, TURN_QUERY, spheres, t_max=7.9, seed=3)
+
+    ep = episode()
+    assert not ep.collided and ep.reached and ep.evasions > 0 and ep.min_distance > 0.02, ep.min_distance
+    monkeypatch.setattr(reactive, "BETTER_GAP", np.inf)  # only clear evasions: the stops stay
+    ep = episode()
+    assert ep.min_distance < 0.01, ep.min_distance
+
+
+class _SlowFirst(_Tick):
+    """A clock whose second reading is 0.85 s after the first: a first call that spent most of its budget loading."""
+
+    reads = 0
+
+    def __call__(self):
+        self.reads += 1
+        self.now += 0.85 if self.reads == 2 else 2e-4
+        return self.now
+
+
+def test_a_start_that_spent_most_of_its_budget_loading_still_plans(panda, planner):
+    """The share of the budget kept for a stop is of what is left, not of the whole: a start left 0.15 s of its 1 s
+    (the first call of a process loads its kernels) finds the clear LfD, where it returned a stop (and the bench's
+    first episode never left it)."""
+    rp = ReactivePlanner(planner, clock=_SlowFirst())
+    m = rp.start(QUERY, budget_s=1.0)
+    assert m.status == "clear" and m.reaches_goal, m.report

@@ -392,8 +392,9 @@ class ReactivePlanner:
                 ok = self._clear(A_new, times, mscene, centres, V, t)
                 stage, n_eval, A_new = ("warm", 0, A_new) if ok else (None, 0, None)
             else:
-                # A share of the budget is kept for a stop or an evasion, should the search fail.
-                search_deadline = deadline - EVADE_SHARE * max(deadline - t0, 0.0)
+                # A share of what is left of the budget is kept for a stop or an evasion, should the search fail
+                # (of what is left: a first call that spent most of its budget loading still searches).
+                search_deadline = deadline - EVADE_SHARE * max(deadline - self.clock(), 0.0)
                 stage, n_eval, A_new = self._search.optimize(
                     node_ref, node_warm, times, prev, mscene, centres, V, t, search_deadline, self._amax
                 )
