@@ -14,9 +14,8 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from ..errors import LfdPsoError
-from ..world.limits import KinematicLimits
 
-__all__ = ["rest_to_rest", "phase_acceleration", "effective_limits"]
+__all__ = ["rest_to_rest", "phase_acceleration"]
 
 #: Jerk of a joint whose limits give none, as a multiple of its acceleration limit, 1/s (the
 #: acceleration is then reached in 10 ms: an acceleration-limited profile, rounded).
@@ -45,7 +44,8 @@ def rest_to_rest(
         Start velocity instead of rest (rad/s): the move is then time-synchronized (every joint ends
         together), no longer straight, and kept within ``bounds``.
     bounds : (lower, upper), optional
-        Joint position limits the move keeps (Ruckig's position limits), rad.
+        Joint position limits the move keeps (Ruckig's position limits), rad: a move whose samples
+        leave them is refused (:class:`LfdPsoError`).
 
     Returns
     -------
@@ -112,18 +112,3 @@ def phase_acceleration(phases, A, phi_c: float, rate: float, limits, cap: float)
         moving = s > 1e-12
         accel = min(cap, float((a_lim[moving] / s[moving]).min())) if moving.any() else cap
     return accel
-
-
-def effective_limits(limits, t, A):
-    """The robot's limits, raised per joint to the learned motion's own peaks (``(t, A)``, by finite differences)
-    where that motion exceeds them: the online planner's own moves are never harsher than the motion it adapts.
-    """
-    t, A = np.asarray(t, dtype=float), np.asarray(A, dtype=float)
-    v = np.abs(np.diff(A, axis=0) / np.diff(t)[:, None]) if len(t) >= 2 else np.zeros((1, A.shape[1]))
-    a = np.abs(np.diff(v, axis=0) / np.diff(t)[1:, None]) if len(t) >= 3 else np.zeros((1, A.shape[1]))
-    vel = np.maximum(limits.velocity, v.max(axis=0, initial=0.0))
-    acc = np.maximum(limits.acceleration, a.max(axis=0, initial=0.0))
-    if np.array_equal(vel, limits.velocity) and np.array_equal(acc, limits.acceleration):
-        return limits
-    source = f"{limits.source or 'robot limits'}, raised to the LfD's own peaks where it exceeds them"
-    return KinematicLimits(limits.names, vel, acc, limits.jerk, limits.defaulted, source)
