@@ -4,10 +4,12 @@ Episodes (``lfdpso_pin.sim``): the Panda, a query uniform in its demonstration b
 (0.5 s), and 1-2 spheres of 3-6 cm that cross the LfD end-effector path at constant velocity
 (``sim.crossing_spheres``: each passes through a random waypoint's end-effector point, 20-80 % of
 the path, at that waypoint's time, moving perpendicular to the path); 0.1, 0.2 and 0.3 m/s. The
-episode lasts 4 LfD durations (2 s); the controller is called at 20 Hz with the spheres' true
-positions and velocities, and each new motion takes over after the call's measured latency. On
-this shared 2-core machine the latency applied is the call's **CPU time** (what an idle machine
-takes; wall time is reported too), and ReactivePlanner's budget runs on the same clock.
+episode lasts 4 durations of the LfD as ReactivePlanner times it within the Panda's limits
+(``online_timing.timed_lfd``: TOPP-RA, 0.6-2.2 s; the spheres cross it then too); the controller
+is called at 20 Hz with the spheres' true positions and velocities, and each new motion takes over
+after the call's measured latency. On this shared 2-core machine the latency applied is the call's
+**CPU time** (what an idle machine takes; wall time is reported too), and ReactivePlanner's budget
+runs on the same clock.
 
 Methods, all driven by the same simulator and judged by the same independent check:
 
@@ -60,6 +62,7 @@ import numpy as np
 from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.collision import CollisionScene
 from lfdpso_pin.errors import ExtrapolationWarning, LfdPsoError
+from lfdpso_pin.planning.online_timing import timed_lfd
 from lfdpso_pin.reactive import Motion, ReactivePlanner
 from lfdpso_pin.sim import crossing_spheres, simulate
 
@@ -209,6 +212,7 @@ def make_episode(robot, mpg, speed, i, seed, walk=0.0):
     for _ in range(50):  # a query whose goal pose no track passes after the LfD's end is drawn again
         query = rng.uniform(*C.query_box(robot))
         t, q, _ = C.lfd(robot, mpg, query)
+        t, q, _ = timed_lfd(t, q, robot.limits)  # as ReactivePlanner follows it: spheres cross it when the arm does
         n = int(rng.integers(1, 3))
         try:
             spheres = crossing_spheres(robot, t, q, rng, n=n, speed=speed, radius=(0.03, 0.06), t_max=4 * float(t[-1]))
