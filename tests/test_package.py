@@ -56,7 +56,7 @@ MODULE_LAYERS = {
         {"obstacles", "goals"},
         {"attached"},
         {"robot"},
-        {"broad_phase", "compiled_path", "ros_messages"},
+        {"broad_phase", "compiled_path", "hull_bounds", "ros_messages"},
         {"distances", "path_check", "rviz_scene", "moveit_request"},
         {"collision", "moveit", "self_pairs"},
         {"self_compiled"},

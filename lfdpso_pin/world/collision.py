@@ -37,6 +37,7 @@ from ..errors import LfdPsoError
 from . import attached
 from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start
 from .compiled_path import CompiledPath, kernels_by_default
+from .hull_bounds import HullBounds
 from .distances import ExactDistances
 from .obstacles import (
     Box,
@@ -241,7 +242,7 @@ class CollisionScene:
             "r_safe", "nthreads", "keep_meshes", "margin", "robot", "model", "data", "nq", "nv", "obstacles",
             "n_obstacles", "geom_model", "geom_data", "robot_geometry_ids", "obstacle_geometry_ids",
             "pairs_by_obstacle", "exact", "broad_phase", "path_checker", "kernels", "compiled", "allowed_collisions",
-            "geometry_owners",
+            "geometry_owners", "hull_bounds",
         }
     )  # fmt: skip
 
@@ -302,6 +303,12 @@ class CollisionScene:
         # aside for attached objects too: Coal checks them, as it checks every verdict.
         plain = not self.allowed_collisions and not getattr(robot, "attached", ())
         self.compiled = CompiledPath.build(self) if self.kernels and plain else None
+        # A robot of convex hulls has no kernel; compiled bounding capsules spare Coal the far pairs.
+        self.hull_bounds = (
+            HullBounds.build(self.model, gm, robot_ids, obstacle_ids)
+            if self.kernels and plain and self.compiled is None and not self.exact.has_inside_test
+            else None
+        )
 
     def __setattr__(self, name, value) -> None:
         if name in self._READ_ONLY and name in self.__dict__:
@@ -453,7 +460,7 @@ class CollisionScene:
         if self.compiled is not None:
             return self.compiled.penetration(Qb).reshape(*lead, self.n_obstacles)
         out = np.zeros((Qb.shape[0], self.n_obstacles))
-        flags = self.broad_phase.near(Qb)
+        flags = self._near(Qb, self.margin)
         for o in range(self.n_obstacles):
             rows = np.flatnonzero(flags[:, o])
             if rows.size:
@@ -519,11 +526,25 @@ class CollisionScene:
         elif bounded:
             flags = np.ones((B, n_obs), dtype=bool)  # a new reference: every pair measured once
         else:
-            flags = self.broad_phase.near(Qb, margin + BROAD_PHASE_PAD)
+            flags = self._near(Qb, margin + BROAD_PHASE_PAD)
+        culled = None
+        if self.hull_bounds is not None:
+            # The pairs the capsules clear need no Coal call either; their bound is the Verlet list's.
+            low = self.hull_bounds.lower(Qb, margin + BROAD_PHASE_PAD + 1e-6)
+            culled = flags & (low >= margin + BROAD_PHASE_PAD) & (self.exact.static_d >= margin + BROAD_PHASE_PAD)
+            flags = flags & ~culled
         pen, grad, dist = self.exact.penetration_gradient(Qb, flags, margin, bounded)
+        if culled is not None and dist is not None:
+            dist[culled] = low[culled]
         if dist is not None:
             self.broad_phase.update_bounds(Qb, need, travel, dist)
         return pen, grad
+
+    def _near(self, Qb: np.ndarray, margin: float) -> np.ndarray:
+        """:meth:`BroadPhase.near` of ``Qb`` (B, nq); with hull bounds Coal tests only the pairs they leave open."""
+        if self.hull_bounds is None:
+            return self.broad_phase.near(Qb, margin)
+        return self.hull_bounds.near(self.broad_phase, self.exact.static_d, Qb, margin)
 
     # ------------------------------------------------------------------ broad phase (batched yes/no)
     @_locked
@@ -587,7 +608,10 @@ class CollisionScene:
         margin = float(check_positive(margin, "margin", minimum=0.0))
         if self.exact.has_inside_test or any(c is not None for c in self.exact.capped):
             return lambda q: not bool(self.in_collision(np.asarray(q)[None], margin=margin)[0])
-        return self.broad_phase.state_checker(margin, None if self.nq == self.nv else self.robot.configuration)
+        valid = self.broad_phase.state_checker(margin, None if self.nq == self.nv else self.robot.configuration)
+        if self.hull_bounds is None:
+            return valid
+        return self.hull_bounds.state_checker(valid, margin, None if self.nq == self.nv else self.robot.configuration)
 
     # ------------------------------------------------------------------ path checks
     @property
