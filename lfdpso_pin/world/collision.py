@@ -37,8 +37,8 @@ from ..errors import LfdPsoError
 from . import attached
 from .broad_phase import BROAD_PHASE_PAD, BroadPhase, _locked, _no_warm_start
 from .compiled_path import CompiledPath, kernels_by_default
-from .hull_bounds import HullBounds
 from .distances import ExactDistances
+from .hull_bounds import HullBounds
 from .obstacles import (
     Box,
     Capsule,
@@ -527,15 +527,9 @@ class CollisionScene:
             flags = np.ones((B, n_obs), dtype=bool)  # a new reference: every pair measured once
         else:
             flags = self._near(Qb, margin + BROAD_PHASE_PAD)
-        culled = None
-        if self.hull_bounds is not None:
-            # The pairs the capsules clear need no Coal call either; their bound is the Verlet list's.
-            low = self.hull_bounds.lower(Qb, margin + BROAD_PHASE_PAD + 1e-6)
-            culled = flags & (low >= margin + BROAD_PHASE_PAD) & (self.exact.static_d >= margin + BROAD_PHASE_PAD)
-            flags = flags & ~culled
+        # (No hull bounds here: on a polish's small steps the Verlet list clears as many pairs at no cost, and the
+        # capsules' kernel measured ~20 % slower than the Coal calls it saved.)
         pen, grad, dist = self.exact.penetration_gradient(Qb, flags, margin, bounded)
-        if culled is not None and dist is not None:
-            dist[culled] = low[culled]
         if dist is not None:
             self.broad_phase.update_bounds(Qb, need, travel, dist)
         return pen, grad
