@@ -94,3 +94,24 @@ def test_scene_queries_equal_coal_alone(panda_hulls):
     for margin in (0.001, 0.011):
         v1, v0 = scene.state_checker(margin), coal_scene.state_checker(margin)
         assert [v1(q) for q in Q] == [v0(q) for q in Q]
+
+
+def test_self_state_checker_equals_coal_alone(panda_hulls):
+    """The arm against itself: the capsules bound Coal's closest self pair from below, and the sampling seed's
+    state test is Coal's, state for state."""
+    from lfdpso_pin.world.hull_bounds import HullBounds
+    from lfdpso_pin.world.self_collision import SelfCollision
+
+    sc, coal_sc = SelfCollision(panda_hulls), SelfCollision(panda_hulls, kernels=False)
+    assert sc.compiled is None
+    bounds = HullBounds.for_pairs(sc.model, sc.geom_model)
+    assert bounds is not None
+    Q = _configurations(panda_hulls, np.random.default_rng(4), 300)
+    exact = coal_sc.distances(Q).min(axis=1)
+    low = bounds.lower(Q, np.inf)[:, 0]
+    assert (exact < 0).any() and np.isfinite(low).any()
+    finite = np.isfinite(low)
+    assert (low[finite] <= exact[finite] + 1e-6).all()
+    for margin in (0.0, 0.001, 0.02):
+        v1, v0 = sc.state_checker(margin), coal_sc.state_checker(margin)
+        assert [v1(q) for q in Q] == [v0(q) for q in Q]

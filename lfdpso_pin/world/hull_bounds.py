@@ -69,44 +69,50 @@ def bounding_capsule(points) -> tuple[float, float, np.ndarray, np.ndarray]:
     return r, hl, centre, R
 
 
-class HullBounds:
-    """Lower bounds (B, O) on every moving link's distance to every obstacle, from bounding capsules.
+def _shapes(geom_model, ids) -> tuple[list[Shape], int] | None:
+    """The kernel shapes of the geometry objects ``ids`` (a convex hull as its bounding capsule, primitives as
+    they are) and how many are hulls; None when one is neither."""
+    shapes, hulls = [], 0
+    for gid in ids:
+        go = geom_model.geometryObjects[gid]
+        g = go.geometry
+        sp = shape_of(g)
+        if sp is None:
+            if not isinstance(g, coal.ConvexBase):
+                return None
+            r, hl, centre, R = bounding_capsule(g.points())
+            M = go.placement.homogeneous @ np.block([[R, centre[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+            sp = (CAPSULE, (r + float(g.getSweptSphereRadius()), hl, 0.0))
+            placement = np.concatenate([M[:3, :3].ravel(), M[:3, 3]])
+            hulls += 1
+        else:
+            placement = placement_row(go.placement)
+        shapes.append(Shape(sp[0], sp[1], int(go.parentJoint), placement, (gid,)))
+    return shapes, hulls
 
-    Build it with :meth:`build`. The fixed links (on the universe joint) are left out: the scene measures
-    them once, exactly.
+
+class HullBounds:
+    """Lower bounds (B, G) on the distance of groups of shape pairs (per obstacle: every moving link against it),
+    from bounding capsules.
+
+    Build it with :meth:`build` (a scene's links against its obstacles; the fixed links are left out: the scene
+    measures them once, exactly) or :meth:`for_pairs` (a robot's own pairs, one group).
     """
 
-    def __init__(self, geometry: CompiledGeometry):
+    def __init__(self, geometry: CompiledGeometry, groups=None):
         self.geometry = geometry
-        moving = [i for i in range(geometry.n_robot) if geometry.shapes[i].joint != 0]
-        obs = range(geometry.n_robot, len(geometry.shapes))
-        self._groups = geometry.pair_groups([[(i, o) for i in moving] for o in obs])
+        if groups is None:
+            moving = [i for i in range(geometry.n_robot) if geometry.shapes[i].joint != 0]
+            groups = [[(i, o) for i in moving] for o in range(geometry.n_robot, len(geometry.shapes))]
+        self._groups = geometry.pair_groups(groups)
 
     @classmethod
     def build(cls, model, geom_model, robot_ids, obstacle_ids) -> HullBounds | None:
         """The bounds of a scene, or None when it has no hull (the kernels then measure it, or Coal does) or
         something the kernels do not take (an obstacle that is not a primitive, a joint they do not move)."""
         joints = joint_table(model)
-        if joints is None:
-            return None
-        robot, hulls = [], 0
-        for gid in robot_ids:
-            go = geom_model.geometryObjects[gid]
-            g = go.geometry
-            sp = shape_of(g)
-            if sp is None:
-                if not isinstance(g, coal.ConvexBase):
-                    return None
-                r, hl, centre, R = bounding_capsule(g.points())
-                r += float(g.getSweptSphereRadius())
-                M = go.placement.homogeneous @ np.block([[R, centre[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
-                sp = (CAPSULE, (r, hl, 0.0))
-                placement = np.concatenate([M[:3, :3].ravel(), M[:3, 3]])
-                hulls += 1
-            else:
-                placement = placement_row(go.placement)
-            robot.append(Shape(sp[0], sp[1], int(go.parentJoint), placement, (gid,)))
-        if not hulls:
+        found = None if joints is None else _shapes(geom_model, robot_ids)
+        if found is None or not found[1]:
             return None
         obstacles = []
         for oid in obstacle_ids:
@@ -115,20 +121,32 @@ class HullBounds:
             if sh is None:
                 return None
             obstacles.append(sh)
-        return cls(CompiledGeometry(joints, robot, obstacles))
+        return cls(CompiledGeometry(joints, found[0], obstacles))
+
+    @classmethod
+    def for_pairs(cls, model, geom_model) -> HullBounds | None:
+        """One group of every collision pair of ``geom_model`` (a robot's self pairs), or None as :meth:`build`."""
+        pairs = [(int(cp.first), int(cp.second)) for cp in geom_model.collisionPairs]
+        ids = sorted({i for p in pairs for i in p})
+        joints = joint_table(model)
+        found = None if joints is None or not pairs else _shapes(geom_model, ids)
+        if found is None or not found[1]:
+            return None
+        at = {gid: k for k, gid in enumerate(ids)}
+        return cls(CompiledGeometry(joints, found[0], []), [[(at[a], at[b]) for a, b in pairs]])
 
     def lower(self, Qb: np.ndarray, cap: float) -> np.ndarray:
-        """Lower bounds (B, O) on the moving links' distance to each obstacle of configurations ``Qb`` (B, nq):
-        exact capsule distances less :data:`BOUND_SLACK` below ``cap``, at most ``cap`` above it; ``-inf`` where
-        a capsule touches the obstacle (the kernels' depth of a capsule in a box is its axis's, no bound on the
-        hull's; overlapping boxes or cylinders have none): Coal decides those."""
+        """Lower bounds (B, G) on each group's distance (a scene's: each obstacle's to the moving links) of
+        configurations ``Qb`` (B, nq): exact capsule distances less :data:`BOUND_SLACK` below ``cap``, at most
+        ``cap`` above it; ``-inf`` where a capsule touches (the kernels' depth of a capsule in a box is its
+        axis's, no bound on the hull's; overlapping boxes or cylinders have none): Coal decides those."""
         d = self.geometry.group_distances(Qb, self._groups, cap=cap)[0] - BOUND_SLACK
         d[~(d >= 0.0)] = -np.inf
         return d
 
     def clear(self, Qb: np.ndarray, margin: float) -> np.ndarray:
-        """Which (configuration, obstacle) pairs of ``Qb`` (B, nq) the bounds prove to be at least ``margin``
-        apart (every moving link) by more than Coal's tolerance, (B, O) bool."""
+        """Which (configuration, group) of ``Qb`` (B, nq) the bounds prove to be more than ``margin`` apart (every
+        pair of the group) by more than Coal's tolerance, (B, G) bool."""
         return self.lower(Qb, margin + 2.0 * COAL_TOL) >= margin + COAL_TOL
 
     def near(self, broad_phase, static_d: np.ndarray, Qb: np.ndarray, margin: float) -> np.ndarray:

@@ -32,6 +32,7 @@ from ..kernels.geometry import bound_need
 from .broad_phase import BROAD_PHASE_PAD, _no_warm_start, _pair_data
 from .collision import MAX_PATH_CHECKS, CollisionScene
 from .compiled_path import kernels_by_default
+from .hull_bounds import HullBounds
 from .self_pairs import PAIR_SOURCES, _ordered, self_pairs
 
 __all__ = ["SelfCollision", "PAIR_SOURCES", "self_collision_of"]
@@ -119,6 +120,7 @@ class SelfCollision:
         state = self.__dict__.copy()
         state.pop("_local", None)  # per-thread Pinocchio data: not picklable, never shared
         state.pop("_compiled", None)  # built again on first use (it holds a lock)
+        state.pop("_hull_bounds", None)  # likewise
         return state
 
     def __setstate__(self, state):
@@ -331,7 +333,13 @@ class SelfCollision:
                 st.checker[margin] = gd
             return not pin.computeCollisions(model, st.data, gm, st.checker[margin], q if same else conf(q), True)
 
-        return valid
+        if self.compiled is not None or not self.kernels:
+            return valid
+        if "_hull_bounds" not in self.__dict__:
+            self._hull_bounds = HullBounds.for_pairs(self.model, gm)
+        bounds = self._hull_bounds
+        # A robot of convex hulls: its bounding capsules prove most states clear at a fraction of Coal's cost.
+        return valid if bounds is None else bounds.state_checker(valid, margin, None if same else conf)
 
     # ------------------------------------------------------------------ penetration (fitness)
     def penetration_gradient(self, Q, margin: float | None = None, *, bounds=None, fixed=None, grad: bool = True):
