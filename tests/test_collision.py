@@ -387,6 +387,34 @@ def test_check_path_catches_collision_between_waypoints(arm):
     assert rep["collision_free"] and rep["certified"] and rep["colliding_substeps"] == 0
 
 
+@pytest.mark.parametrize("name", ["paper-arm", "panda"])
+def test_waypoint_distances_are_kept_per_path_and_equal_fresh_ones(name, arm, panda):
+    """The checker's kept waypoint distances (a plan's verdict, report and blends share them) are those of
+    Pinocchio/Coal from scratch (the brute-force loop), for the very path asked, never another's."""
+    robot = arm if name == "paper-arm" else panda
+    rng = np.random.default_rng(7)
+    scale = 0.25 if name == "paper-arm" else 1.0
+    scene = CollisionScene(robot, [Sphere([0.3 * scale, 0.1 * scale, 0.3 * scale], 0.05 * scale)])
+    checker = scene.path_checker
+    paths = [_uniform_q(robot, rng, 5) for _ in range(6)]  # more paths than the memo keeps
+    for _ in range(2):  # twice: the kept ones, then again after the oldest were dropped
+        for Q in paths:
+            W = checker.waypoint_distances(Q)
+            assert not W.flags.writeable
+            np.testing.assert_array_equal(W, _brute_distances(scene, Q))
+            np.testing.assert_array_equal(checker.waypoint_clearance(Q), scene.clearance(Q))
+    Q = paths[0].copy()
+    W0 = checker.waypoint_distances(Q).copy()
+    Q[2, 0] += 1e-9  # one waypoint moved by a nanoradian: another path, new distances
+    W1 = checker.waypoint_distances(Q)
+    np.testing.assert_array_equal(W1, _brute_distances(scene, Q))
+    np.testing.assert_array_equal(np.delete(W1, 2, axis=0), np.delete(W0, 2, axis=0))
+    # The checks that read them judge as before: a path's verdict and its report agree with the dense check.
+    rep = scene.check_path(paths[1])
+    assert rep["collision_free"] == scene.path_clear(paths[1])
+    np.testing.assert_array_equal(rep["waypoint_clearance"], _brute_distances(scene, paths[1]).min(axis=1))
+
+
 # ------------------------------------------------------------------ construction and inputs
 def test_scene_copies_geometry_and_pairs(arm):
     n_geom = len(arm.collision_model.geometryObjects)

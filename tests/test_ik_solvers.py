@@ -314,6 +314,41 @@ def test_a_searchs_solutions_are_one_branch_so_the_generalized_goal_decides_amon
     assert min(np.linalg.norm(others.angles - panda.q_ref, axis=1)) < np.linalg.norm(a - panda.q_ref) - 0.1
 
 
+def test_a_search_given_the_descent_from_the_start_finds_what_it_finds_without_it(panda):
+    """The planner's reachability check and its goal search begin with the same descent from the start: the goal
+    search takes the check's (``prior``) and ends with the same solutions, bit for bit, one descent fewer."""
+    from lfdpso_pin.world import ik_numeric
+
+    g = panda.q_ref + 0.2
+    position = panda.fk(panda.q_ref + np.array([0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.0]))
+    start = panda.q_ref.copy()
+    calls = []
+    descend = ik_numeric.LevenbergMarquardtIK.descend
+
+    def counted(self, *args):
+        calls.append(1)
+        return descend(self, *args)
+
+    kwargs = dict(position_tol=1e-3, orientation_tol=1e-2, start=start)
+    check = panda.ik_solutions(position, start, tol=1e-6)
+    assert check.start_descent is not None and reaches(panda, check.start_descent[0], position, tol_p=1e-6)
+    other = panda.ik_solutions(panda.fk(panda.q_ref + 0.1), start, tol=1e-6)  # another target's: not taken
+    ik_numeric.LevenbergMarquardtIK.descend = counted
+    try:
+        a, info = goal_configuration(panda, as_goal(position, panda), g, **kwargs)
+        n_alone = len(calls)
+        b, info_b = goal_configuration(panda, as_goal(position, panda), g, prior=check, **kwargs)
+        n_prior = len(calls) - n_alone
+        c, _ = goal_configuration(panda, as_goal(position, panda), g, prior=other, **kwargs)
+        n_other = len(calls) - n_alone - n_prior
+    finally:
+        ik_numeric.LevenbergMarquardtIK.descend = descend
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, c)
+    assert info["solutions"] == info_b["solutions"] and reaches(panda, b, position)
+    assert n_prior == n_alone - 1 and n_other == n_alone
+
+
 # ---------------------------------------------------------------------------- refusals
 def test_closed_form_refusals_are_exact_and_numerical_ones_say_what_was_searched(panda, arm):
     far = pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5]))

@@ -194,6 +194,7 @@ def goal_configuration(
     seeds=None,
     repel=None,
     start=None,
+    prior=None,
 ) -> tuple[np.ndarray, dict]:
     """The goal configuration (angles) of a request, and what was done to find it.
 
@@ -216,6 +217,10 @@ def goal_configuration(
     arm's penetration beyond a margin and its gradient), the solutions are moved along their
     self-motion manifolds away from the obstacles, in the order of the choice above
     (:data:`GOAL_REPEL_SOLUTIONS`), whatever solver found them.
+
+    ``prior``: an earlier :meth:`~lfdpso_pin.Robot.ik_solutions` of a position goal from ``start`` at this
+    tolerance (``1e-3 * position_tol``; the planner's reachability check): its search's descent from the start
+    is the one the searches here begin with, so they take it instead of running it again (the same angles).
 
     Returns
     -------
@@ -257,6 +262,9 @@ def goal_configuration(
     extra = extra[np.argsort(np.linalg.norm(extra - g, axis=1), kind="stable")][:GOAL_IK_EXTRA]
     seeds = np.clip(np.vstack([g, extra]), robot.lower, robot.upper)
     search = {"max_solutions": GOAL_IK_SOLUTIONS, "time_budget": GOAL_IK_BUDGET}
+    first = getattr(prior, "start_descent", None)
+    if first is not None and goal.kind == "position" and np.array_equal(np.asarray(prior.target), target):
+        search["first"] = first
     result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
     results = [result]
     solutions = list(result)

@@ -97,16 +97,23 @@ class PlanReporter:
             prob.lfd_check = self.scene.check_path(prob.q_lfd)
         return prob.lfd_check
 
+    def lfd_terms(self, prob) -> dict:
+        """The LfD's fitness terms (``fitness.breakdown`` of ``P_lfd`` unmodified), once per plan: its test and its
+        report's initial fitness read them."""
+        if prob.lfd_terms is None:
+            zero = np.zeros_like(prob.P_lfd)[None]
+            prob.lfd_terms = {k: float(v[0]) for k, v in prob.fitness.breakdown(prob.P_lfd[None], zero).items()}
+        return dict(prob.lfd_terms)
+
     def lfd_clear(self, prob) -> bool:
         """No obstacle or self-collision penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
-        zero = np.zeros_like(prob.P_lfd)[None]
-        parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
+        parts = self.lfd_terms(prob)
         own = self.lfd_self_check(prob)
-        if parts.get("selfcol", np.zeros(1))[0] != 0.0 or (own is not None and not own["collision_free"]):
+        if parts.get("selfcol", 0.0) != 0.0 or (own is not None and not own["collision_free"]):
             return False
         if not self.obstacles:
             return True
-        if parts.get("obsavo", np.zeros(1))[0] != 0.0:
+        if parts.get("obsavo", 0.0) != 0.0:
             return False
         if len(self.spheres) and self._ee(prob.ee_lfd, prob.ee_lfd).collision_free is False:
             return False
@@ -139,7 +146,7 @@ class PlanReporter:
         else:
             # All the report reads of the LfD's check: its whole check costs 0.3-0.5 s on a
             # MotionBenchMaker scene (an LfD deep in a shelf), its waypoints 10 ms.
-            arm_lfd = dict(colliding_waypoints=self.scene.clearance(q_lfd) < 0.0)
+            arm_lfd = dict(colliding_waypoints=self.scene.path_checker.waypoint_clearance(q_lfd) < 0.0)
         fitness = self._fitness(prob, P, P_mod, ee if cartesian else q, ee, res)
         ee_rep = self._ee(ee_lfd, ee, float(ik_err.max(initial=0.0)) if cartesian else None)
         arm = None if self.scene is None else self._arm(q_lfd, q, arm_lfd)
@@ -190,8 +197,7 @@ class PlanReporter:
         """The fitness of the LfD, of the modified waypoints ``P``, and of what the arm really does (``P_exec``:
         in Cartesian space IK may not follow P exactly), by term; the paper's eq. (14) of the path ``ee``."""
         fitness, P_lfd, ee_lfd = prob.fitness, prob.P_lfd, prob.ee_lfd
-        zero = np.zeros_like(P_mod)
-        before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
+        before = self.lfd_terms(prob)
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
         executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None]).items()}
         paper_initial = paper_final = None

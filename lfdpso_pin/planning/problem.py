@@ -87,6 +87,8 @@ class SwarmProblem:
     lfd_check: dict | None = field(default=None, repr=False)
     #: The LfD path's self-collision check (SelfCollision.check_path), computed once per plan.
     lfd_self_check: dict | None = field(default=None, repr=False)
+    #: The fitness terms of the LfD itself (fitness.breakdown of P_lfd, no modification), computed once per plan.
+    lfd_terms: dict | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -288,8 +290,9 @@ class ProblemBuilder:
             )
         start = robot.q_ref.copy() if start is None else robot.check_q(start, "start")
         self.check_self(goal, start)
+        reachable = None
         if goal.kind == "position":  # raises UnreachableError before any other work
-            robot.ik_solutions(goal.position, start, tol=1e-3 * self.position_tol).raise_if_empty(
+            reachable = robot.ik_solutions(goal.position, start, tol=1e-3 * self.position_tol).raise_if_empty(
                 robot.name, f"the goal {goal.describe()}"
             )
         self.check_points(robot.fk(start), goal.position)
@@ -312,6 +315,7 @@ class ProblemBuilder:
             if joint and (self.scene is not None or self.self_collision is not None)
             else None,
             start=start,
+            prior=reachable,  # its descent from the start is the goal search's first
         )
         q_lfd = lfd_trajectory(self.generalizer, robot, q_pred, params, start, q_goal)
         ee_lfd = robot.fk_batch(q_lfd)

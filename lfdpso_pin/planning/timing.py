@@ -312,7 +312,9 @@ def _coverage(Q, scene, report, digest: str, self_collision=None) -> tuple[np.nd
             "covered_by": "the arm's clearance of itself at the waypoints",
             "min_waypoint_clearance_m": float(own.min()),
         }
-    w = scene.clearance(Q) if own is None else np.minimum(scene.clearance(Q), own)
+    # The waypoints' distances of the plan's own checks (the same waypoints bit for bit), or computed here.
+    w = scene.path_checker.waypoint_clearance(Q)
+    w = w if own is None else np.minimum(w, own)
     D = scene.swept_bound(Q)
     try:
         reach = float(np.linalg.norm(scene.reach))

@@ -145,6 +145,7 @@ class IKSolver:
         max_solutions: int | None = None,
         time_budget: float | None = None,
         seed: int | None = None,
+        first=None,
     ) -> IKSolutions:
         """Every solution found for a checked ``target`` within the limits, checked by FK, with how it was found.
 
@@ -152,12 +153,13 @@ class IKSolver:
         restarts from ``start`` (angles, nv), each of ``seeds`` (m, nv), then ``restarts`` points of a
         seeded Latin hypercube, until ``max_solutions``, saturation or the CPU ``time_budget`` (defaults:
         :attr:`SEARCH`). Every solution is on the turns nearest ``start`` (the 2π rule). A closed form
-        lists its branches instead, and ignores the search's options.
+        lists its branches instead, and ignores the search's options. ``first``: the descent from the start
+        of an earlier search of the same target, start and ``tol`` (its ``start_descent``), not run again.
         """
         opts = dict(self.SEARCH)
         given = {"restarts": restarts, "max_solutions": max_solutions, "time_budget": time_budget, "seed": seed}
         opts.update({k: v for k, v in given.items() if v is not None})
-        return search(self, target, np.asarray(start, dtype=float), tol=tol, seeds=seeds, **opts)
+        return search(self, target, np.asarray(start, dtype=float), tol=tol, seeds=seeds, first=first, **opts)
 
     # ------------------------------------------------------------------ shared
     def solve(self, target, q0, *, tol: float = 1e-6, orientation_weight: float = 0.1, **options) -> np.ndarray:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -165,6 +165,10 @@ class IKSolutions:
         The time budget cut the search (a numerical solver).
     lower, upper, revolute : ndarray
         The robot's limits and revolute joints, for :meth:`equivalents`.
+    start_descent : tuple or None
+        A search's descent from the start, ``(angles, error)`` as it ended (before the 2π rule and the
+        checks): another search of the same target, start and tolerance by the same solver starts with the
+        same descent, and takes it as its ``first`` instead of running it again. None for a closed form.
     """
 
     solutions: tuple
@@ -178,6 +182,7 @@ class IKSolutions:
     lower: np.ndarray = field(default=None, repr=False)
     upper: np.ndarray = field(default=None, repr=False)
     revolute: np.ndarray = field(default=None, repr=False)
+    start_descent: tuple | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.solutions)
@@ -263,9 +268,23 @@ DISTINCT = 1e-3
 
 
 def search(
-    solver, target, start, *, tol: float, seeds=None, restarts: int, max_solutions: int, time_budget: float, seed: int
+    solver,
+    target,
+    start,
+    *,
+    tol: float,
+    seeds=None,
+    restarts: int,
+    max_solutions: int,
+    time_budget: float,
+    seed: int,
+    first=None,
 ) -> IKSolutions:
     """Solutions of any solver by its :meth:`closest` without restarts, from the start, the seeds, then restarts.
+
+    ``first``: the descent from the start, ``(angles, error)``, when an earlier search of the same target,
+    start and ``tol`` by this solver made it (its :attr:`IKSolutions.start_descent`): the same result, not
+    run again (the planner's reachability check and then its goal search start alike).
 
     The restarts are a seeded Latin hypercube over the limits (:func:`spread_starts`). The search stops
     at ``max_solutions`` distinct solutions, when it saturates (SATURATION converged descents in a row
@@ -279,12 +298,17 @@ def search(
     starts = [("the start", start)] + [(f"seed {k}", s) for k, s in enumerate(seeds)]
     starts += [(f"restart {k}", s) for k, s in enumerate(spread_starts(lo, hi, restarts, seed))] if restarts else []
     found: list[tuple[np.ndarray, str, str]] = []
-    best, ran, timed_out, repeats = None, 0, False, 0
+    best, ran, timed_out, repeats, start_descent = None, 0, False, 0, None
     for label, a0 in starts:
         if time.process_time() - c0 > time_budget:
             timed_out = True
             break
-        a, err, _ = solver.closest(target, np.clip(np.asarray(a0, dtype=float), lo, hi), tol=tol, restarts=0)
+        if ran == 0 and first is not None:
+            a, err = np.array(first[0], dtype=float), float(first[1])
+        else:
+            a, err, _ = solver.closest(target, np.clip(np.asarray(a0, dtype=float), lo, hi), tol=tol, restarts=0)
+        if ran == 0:
+            start_descent = (a.copy(), err)
         ran += 1
         if best is None or err < best[1]:
             best = (a, err, label)
@@ -313,7 +337,8 @@ def search(
         dp, dr = solver.errors(target, best[0])
         n_eq = int(equivalent_turns(best[0][None], lo, hi, solver.revolute)[0])
         closest = IKSolution(best[0], "closest", f"{solver.label} from {best[2]}", dp, dr, n_eq)
-    return checked(solver, found, target, start, tol, c0, searched, closest=closest, timed_out=timed_out)
+    out = checked(solver, found, target, start, tol, c0, searched, closest=closest, timed_out=timed_out)
+    return replace(out, start_descent=start_descent)
 
 
 def equivalent_turns(A, lower, upper, revolute) -> np.ndarray:

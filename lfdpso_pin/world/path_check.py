@@ -30,6 +30,9 @@ __all__ = ["interpolate_path", "MAX_PATH_CHECKS", "CHECK_CHUNK", "PathChecker"]
 MAX_PATH_CHECKS = 100_000
 #: Configurations generated and checked at once by :meth:`CollisionScene.check_path` (under 1 MB).
 CHECK_CHUNK = 4096
+#: Paths whose waypoint distances :meth:`PathChecker.waypoint_distances` keeps: a plan's verdict, its report's
+#: check and its timing's blends ask for the same waypoints, and its LfD's for another path.
+WAYPOINT_MEMO = 4
 
 
 def interpolate_path(Q, k: int) -> np.ndarray:
@@ -105,6 +108,7 @@ class PathChecker:
         self._r_safe = r_safe
         self._reach = None
         self._reach_error: LfdPsoError | None = None
+        self._memo: dict = {}  # (shape, bytes) of angles -> their read-only distances (waypoint_distances)
 
     @property
     def r_safe(self) -> float:
@@ -117,6 +121,30 @@ class PathChecker:
         if Q.shape[1] == self.nq != self.nv:
             return np.unwrap(self._robot.angles(Q), axis=0)
         return as_array(Q, "Q", (None, self.nv))
+
+    def waypoint_distances(self, Q) -> np.ndarray:
+        """The exact distances (N, O) of the path ``Q`` (N, nq) at its waypoints, read-only; the
+        :meth:`DistanceQueries.distances` of its joint angles.
+
+        A plan asks for them three times (its verdict :meth:`path_clear`, its report's :meth:`check_path`
+        and its timing's blends): the last :data:`WAYPOINT_MEMO` paths' are kept, keyed by the angles' bytes
+        (the same waypoints bit for bit). The scene is fixed at construction, so they cannot go stale.
+        """
+        Q = self._angles(Q)
+        key = (Q.shape, np.ascontiguousarray(Q).tobytes())
+        W = self._memo.get(key)
+        if W is None:
+            W = np.asarray(self._queries.distances(Q), dtype=float)
+            W.flags.writeable = False
+            if len(self._memo) >= WAYPOINT_MEMO:
+                self._memo.pop(next(iter(self._memo)))  # the oldest (dicts keep insertion order)
+            self._memo[key] = W
+        return W
+
+    def waypoint_clearance(self, Q) -> np.ndarray:
+        """:meth:`waypoint_distances`' minimum over the obstacles, (N,); ``+inf`` without obstacles."""
+        W = self.waypoint_distances(Q)
+        return W.min(axis=1) if W.shape[1] else np.full(len(W), np.inf)
 
     # ------------------------------------------------------------------ swept motion
     @property
@@ -280,7 +308,7 @@ class PathChecker:
         """
         Q = self._angles(Q)
         k, _ = self._path_substeps(Q, k, max_checks)
-        W = self._queries.distances(Q)
+        W = self.waypoint_distances(Q)
         n_obstacles = self._queries.n_obstacles
         way_clr = W.min(axis=1) if n_obstacles else np.full(len(Q), np.inf)
         if (way_clr < 0.0).any():
@@ -408,7 +436,7 @@ class PathChecker:
         # deepest of the waypoints and of the sub-steps near the contact boundary (negative, and
         # not always the deepest). Without a waypoint in contact it stays exact.
         queries = self._queries
-        W = queries.distances(Q)
+        W = self.waypoint_distances(Q)
         way_clr = W.min(axis=1) if queries.n_obstacles else np.full(N, np.inf)
         D = self.swept_bound(Q) if N > 1 else np.zeros(0)
         # A waypoint in contact belongs to both segments it ends and starts.
