@@ -152,13 +152,16 @@ def peaks(m: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Each joint's peak ``|qd|`` and ``|qdd|`` over the motion (both sides of the path's junctions)."""
     t = _knot_times(m)
     s, sd, sdd = m.law(t), m.law(t, 1), m.law(t, 2)
-    d1, d2 = m.path.orders(s, (1, 2))
-    pa = np.zeros(m.path.dof)
     eps = 1e-9 * max(m.path.length, 1e-12)
-    for shift in (0.0, eps, -eps):  # the curvature on both sides of a junction; the tangent is continuous
-        if shift:
-            d2 = m.path(np.clip(s + shift, 0.0, m.path.length), 2)
-        pa = np.maximum(pa, np.abs(d2 * (sd * sd)[:, None] + d1 * sdd[:, None]).max(axis=0))
+    # The curvature on both sides of a junction (the tangent is continuous): the path at s, s + eps and s - eps
+    # in one lookup (each sample's value is the one a call of its own gives).
+    n = len(s)
+    shifted = np.r_[s, np.clip(s + eps, 0.0, m.path.length), np.clip(s - eps, 0.0, m.path.length)]
+    d1, d2 = m.path.orders(shifted, (1, 2))
+    d1 = d1[:n]
+    pa = np.zeros(m.path.dof)
+    for k in range(3):
+        pa = np.maximum(pa, np.abs(d2[k * n : (k + 1) * n] * (sd * sd)[:, None] + d1 * sdd[:, None]).max(axis=0))
     return np.abs(d1 * sd[:, None]).max(axis=0), pa
 
 

@@ -203,23 +203,34 @@ class PathChecker:
                 if not np.isfinite(stroke):
                     raise LfdPsoError(f"prismatic joint {model.names[j]!r} has infinite limits: no sub-step bound")
                 hop[j] += stroke
-        reach_joint = np.zeros(model.njoints)
-        for gid in self._geometry_ids:
-            go = self._geom_model.geometryObjects[gid]
+        # The geometries' bounding spheres read once, their extents computed together (a Python loop of numpy
+        # calls per geometry cost 1 ms on the Panda's 39, once per scene, i.e. per plan of a benchmark).
+        objects = self._geom_model.geometryObjects
+        gos = [objects[gid] for gid in self._geometry_ids]
+        centers, radii, trans, rots = [], [], [], []
+        for go in gos:
             geom = go.geometry
             geom.computeLocalAABB()
-            c = np.asarray(geom.aabb_center, dtype=float)
-            r_g = float(geom.aabb_radius)
-            if not (np.all(np.isfinite(c)) and np.isfinite(r_g) and r_g >= 0):
-                raise LfdPsoError(f"geometry {go.name!r} has no finite bounding box")
+            centers.append(np.asarray(geom.aabb_center, dtype=float))
+            radii.append(float(geom.aabb_radius))
             pl = go.placement
-            extent = float(np.linalg.norm(pl.translation + pl.rotation @ c)) + r_g
+            trans.append(pl.translation)
+            rots.append(pl.rotation)
+        C, r_g = np.array(centers).reshape(-1, 3), np.array(radii)
+        bad = ~(np.isfinite(C).all(axis=1) & np.isfinite(r_g) & (r_g >= 0))
+        if bad.any():
+            raise LfdPsoError(f"geometry {gos[int(np.argmax(bad))].name!r} has no finite bounding box")
+        offset = np.array(trans).reshape(-1, 3) + np.einsum("gij,gj->gi", np.array(rots).reshape(-1, 3, 3), C)
+        extents = (np.sqrt((offset * offset).sum(axis=1)) + r_g).tolist()
+        parents, hops = list(model.parents), hop.tolist()
+        reach_joint = [0.0] * model.njoints
+        for go, extent in zip(gos, extents):
             # Walk to the root, accumulating the chain length from each ancestor to the geometry.
             j, chain = go.parentJoint, extent
             while j > 0:
                 reach_joint[j] = max(reach_joint[j], chain)
-                chain += hop[j]
-                j = model.parents[j]
+                chain += hops[j]
+                j = parents[j]
         reach = np.empty(model.nv)  # per joint angle
         for j in range(1, model.njoints):
             reach[model.idx_vs[j]] = 1.0 if kinds[j - 1] == "P" else reach_joint[j]
