@@ -160,6 +160,12 @@ class Plan:
     def _timed(self, methods, velocity_scale, acceleration_scale, scene) -> list:
         """:meth:`retime` by each of ``methods`` (:func:`~lfdpso_pin.planning.timing.time_plan_methods`: the
         path and its proof built once; None for a method after ``"lfd"`` when the LfD's timing is within)."""
+        scene, timed, prep = self._timings(methods, velocity_scale, acceleration_scale, scene)
+        return [None if m is None else self._with_motion(*m, scene, prep) for m in timed]
+
+    def _timings(self, methods, velocity_scale, acceleration_scale, scene) -> tuple:
+        """``(scene, timed, prepared)``: the scene, :func:`~lfdpso_pin.planning.timing.time_plan_methods`' motions
+        by ``methods`` and what they were prepared from, before any plan is made of them (:meth:`_timed`)."""
         robot = self.robot
         if robot is None:
             raise LfdPsoError("this plan has no robot attached: load it with Plan.load(path, robot=...) to retime it")
@@ -181,13 +187,12 @@ class Plan:
             Q, self.t, robot.limits, scene, self.report, methods, velocity_scale=velocity_scale,
             acceleration_scale=acceleration_scale, self_collision=own, prepared=prep,
         )  # fmt: skip
-        out = [None if m is None else self._with_motion(*m, scene) for m in timed]
-        for plan in (self, *(p for p in out if p is not None)):
-            plan._prepared = prep
-        return out
+        self._prepared = prep
+        return scene, timed, prep
 
-    def _with_motion(self, motion, rows, entry, scene) -> Plan:
-        """This plan with ``motion`` (its path's rows of the waypoints, ``entry`` its ``report.motion``)."""
+    def _with_motion(self, motion, rows, entry, scene, prepared=None) -> Plan:
+        """This plan with ``motion`` (its path's rows of the waypoints, ``entry`` its ``report.motion``); ``prepared``:
+        what its timing was prepared from, which a re-timing of the plan reuses."""
         # When the motion passes each waypoint (a repeated waypoint: with the one it repeats).
         at = motion.waypoint_times(np.arange(len(rows)))[np.searchsorted(rows, np.arange(len(self.t)), "right") - 1]
         entry["waypoint_times_s"] = [float(x) for x in at]
@@ -196,7 +201,10 @@ class Plan:
         report = dataclasses.replace(
             old, path_success=bool(path_success), motion=entry, success=bool(path_success and entry["within_limits"])
         )
-        return dataclasses.replace(self, report=report, scene=scene, motion=motion)
+        plan = dataclasses.replace(self, report=report, scene=scene, motion=motion)
+        if prepared is not None:
+            plan._prepared = prepared
+        return plan
 
     def _angles(self) -> np.ndarray:
         """The waypoints as joint angles (nv), unwrapped for continuous joints: the path that is timed."""
@@ -214,12 +222,13 @@ class Plan:
             self.report = dataclasses.replace(self.report, arm=dataclasses.replace(arm, check_digest=digest))
         check_scale(velocity_scale, "velocity_scale")
         check_scale(acceleration_scale, "acceleration_scale")
-        kept, plan = self._timed(("lfd", "dmp"), velocity_scale, acceleration_scale, scene)
-        if plan is None:  # the LfD's timing is within the limits
-            return kept
+        scene, (lfd, dmp), prep = self._timings(("lfd", "dmp"), velocity_scale, acceleration_scale, scene)
+        if dmp is None:  # the LfD's timing is within the limits
+            return self._with_motion(*lfd, scene, prep)
+        plan = self._with_motion(*dmp, scene, prep)  # the plan in the LfD's timing is not made: not returned
         tm = plan.report.motion
         worst = max(max(tm["peak_velocity_fraction"].values()), max(tm["peak_acceleration_fraction"].values()))
-        over = "; ".join(timing.timing_failures(kept.report.motion)[:2])
+        over = "; ".join(timing.timing_failures(lfd[2])[:2])
         warnings.warn(
             f"the demonstrations' timing breaks the robot's limits ({over}): the plan was retimed, "
             f"{tm['lfd_duration_s']:.3g} s -> {tm['duration_s']:.3g} s (uniform slow-down, peak {100 * worst:.0f} % "
