@@ -199,7 +199,11 @@ class PlanReporter:
         fitness, P_lfd, ee_lfd = prob.fitness, prob.P_lfd, prob.ee_lfd
         before = self.lfd_terms(prob)
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
-        executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None]).items()}
+        D_exec = P_exec - P_lfd
+        if np.array_equal(P_exec, P) and np.array_equal(D_exec, P_mod):
+            executed = dict(after)  # the same inputs, bit for bit (joint space, within the limits): the same terms
+        else:
+            executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], D_exec[None]).items()}
         paper_initial = paper_final = None
         if len(self.spheres):
             # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in

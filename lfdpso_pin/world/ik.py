@@ -318,6 +318,10 @@ class DampedLeastSquaresIK(IKSolver):
         """
         q, err, stuck = self._dls(target, np.clip(q0, self._lower, self._upper), tol, max_iter, damping, posture_gain)
         best = (q, err, stuck)
+        if not restarts or best[1] <= tol:
+            # No restart: its generator is not made (44 us, more than a converged descent; a Cartesian plan's
+            # path IK asks this once per waypoint).
+            return best
         rng = np.random.default_rng(seed)
         lo = np.where(np.isfinite(self._lower), self._lower, -np.pi)
         hi = np.where(np.isfinite(self._upper), self._upper, np.pi)
