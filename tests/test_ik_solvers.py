@@ -349,6 +349,36 @@ def test_a_search_given_the_descent_from_the_start_finds_what_it_finds_without_i
     assert n_prior == n_alone - 1 and n_other == n_alone
 
 
+def test_a_closed_form_that_ignores_seeds_is_not_solved_again_for_the_goal_but_the_panda_sweep_is(arm):
+    """The 3-joint closed form lists the same solutions whatever the seeds: the goal IK takes the reachability
+    check's (the same choice, bit for bit, by an independent FK check); the Panda's q7 sweep takes the seeds,
+    so a pose goal's check would not stand for it (and the planner checks position goals only)."""
+    assert not ThreeJointPositionIK.uses_seeds and PandaFamilyIK.uses_seeds
+    g = arm.q_ref + np.array([0.3, -0.2, 0.4])
+    position = arm.fk(g + 0.05)
+    start = arm.q_ref.copy()
+    check = arm.ik_solutions(position, start, tol=1e-6)
+    assert check.complete and len(check)
+    calls = []
+    solve = ThreeJointPositionIK._solve
+
+    def counted(self, *args):
+        calls.append(1)
+        return solve(self, *args)
+
+    kwargs = dict(position_tol=1e-3, orientation_tol=1e-2, start=start)
+    ThreeJointPositionIK._solve = counted
+    try:
+        a, info = goal_configuration(arm, as_goal(position, arm), g, **kwargs)
+        b, info_b = goal_configuration(arm, as_goal(position, arm), g, prior=check, **kwargs)
+    finally:
+        ThreeJointPositionIK._solve = solve
+    assert len(calls) == 1  # the first alone solved
+    np.testing.assert_array_equal(a, b)
+    assert info["solutions"] == info_b["solutions"] and info["branch"] == info_b["branch"]
+    assert reaches(arm, b, position)
+
+
 # ---------------------------------------------------------------------------- refusals
 def test_closed_form_refusals_are_exact_and_numerical_ones_say_what_was_searched(panda, arm):
     far = pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5]))

@@ -220,7 +220,8 @@ def goal_configuration(
 
     ``prior``: an earlier :meth:`~lfdpso_pin.Robot.ik_solutions` of a position goal from ``start`` at this
     tolerance (``1e-3 * position_tol``; the planner's reachability check): its search's descent from the start
-    is the one the searches here begin with, so they take it instead of running it again (the same angles).
+    is the one the searches here begin with, so they take it instead of running it again (the same angles); a
+    closed form that ignores the seeds (``uses_seeds`` False: the 3-joint arms') is not solved again.
 
     Returns
     -------
@@ -262,10 +263,14 @@ def goal_configuration(
     extra = extra[np.argsort(np.linalg.norm(extra - g, axis=1), kind="stable")][:GOAL_IK_EXTRA]
     seeds = np.clip(np.vstack([g, extra]), robot.lower, robot.upper)
     search = {"max_solutions": GOAL_IK_SOLUTIONS, "time_budget": GOAL_IK_BUDGET}
-    first = getattr(prior, "start_descent", None)
-    if first is not None and goal.kind == "position" and np.array_equal(np.asarray(prior.target), target):
-        search["first"] = first
-    result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
+    same = prior is not None and goal.kind == "position" and np.array_equal(np.asarray(prior.target), target)
+    if same and prior.start_descent is not None:
+        search["first"] = prior.start_descent
+    closed = robot.ik_solvers()[0]
+    if same and prior.complete and closed is not None and not closed.uses_seeds and prior.solver == closed.label:
+        result = prior  # a closed form that ignores the seeds lists what it listed for the check
+    else:
+        result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
     results = [result]
     solutions = list(result)
     tested: dict[int, bool] = {}

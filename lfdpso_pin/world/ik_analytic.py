@@ -94,6 +94,9 @@ class _ClosedForm(IKSolver):
     """
 
     complete = True
+    #: Whether ``seeds`` change what :meth:`solutions` lists (the Panda family's q7 sweep takes theirs); a closed
+    #: form that ignores them lists the same solutions for the same target, start and tolerance.
+    uses_seeds = True
     #: The family, in messages.
     family = "closed-form"
     #: Random configurations of the FK self-check.
@@ -256,6 +259,8 @@ class URFamilyIK(_ClosedForm):
 
 class ThreeJointPositionIK(_ClosedForm):
     """A 3-joint arm, the 2nd and 3rd joints parallel, on position targets: up to 4 closed-form solutions."""
+
+    uses_seeds = False
 
     label = "closed form (3-joint arm)"
     family = "3-joint (the 2nd and 3rd parallel)"
