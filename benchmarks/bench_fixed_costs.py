@@ -37,7 +37,8 @@ PARTS = [
     ("  GPR predict + DMP rollout", "lfdpso_pin.planning.problem", "predict"),
     ("  LfD trajectory", "lfdpso_pin.planning.problem", "lfd_trajectory"),
     ("LfD's test (lfd_clear)", "lfdpso_pin.planning.plan_report", "PlanReporter.lfd_clear"),
-    ("verdict (path_clear)", "lfdpso_pin.planning.plan_report", "PlanReporter.path_clear"),
+    ("verdict", "lfdpso_pin.planning.plan_report", "PlanReporter.path_clear"),
+    ("verdict", "lfdpso_pin.planning.plan_report", "PlanReporter.verdict"),  # this branch's verdict
     ("report (finish)", "lfdpso_pin.planning.plan_report", "PlanReporter.finish"),
     ("  its arm check (check_path)", "lfdpso_pin.planning.plan_report", "PlanReporter._arm"),
     ("  its fitness terms", "lfdpso_pin.planning.plan_report", "PlanReporter._fitness"),
@@ -118,7 +119,7 @@ def _run(python: str, name: str, space: str, n: int) -> list[dict]:
 def _medians(runs: list[list[dict]]) -> dict:
     """Per part: the median over scenes of each scene's median over the runs (ms); and the plans' figures."""
     n = len(runs[0])
-    labels = [label for label, _, _ in PARTS] + ["plan (total)"]
+    labels = list(dict.fromkeys(label for label, _, _ in PARTS)) + ["plan (total)"]
 
     def per_scene(i, label):
         vals = [r[i]["total"] if label == "plan (total)" else r[i]["parts"].get(label) for r in runs]

@@ -415,6 +415,29 @@ def test_waypoint_distances_are_kept_per_path_and_equal_fresh_ones(name, arm, pa
     np.testing.assert_array_equal(rep["waypoint_clearance"], _brute_distances(scene, paths[1]).min(axis=1))
 
 
+def test_a_verdict_with_its_report_judges_as_check_path_and_keeps_check_path_s_report(arm):
+    """clear_with_report is check_path's verdict; on a clear path the report it keeps is the one a fresh scene's
+    check_path makes (every field), and a path in contact keeps nothing."""
+    q3 = 1.0
+    qa, qb = np.array([0.4, 0.3, q3]), np.array([2.0, 0.3, q3])
+    mid = _arm_segments(arm, 0.5 * (qa + qb))[3]
+    centre = mid[1] + 0.01 * (mid[0] - mid[1]) / np.linalg.norm(mid[0] - mid[1])
+    Q = np.array([qa, qb])
+    for c, clear in ((centre, False), (centre + [0.0, 0.1, 0.0], True), (centre + [0.0, 0.03, 0.0], None)):
+        fresh = CollisionScene(arm, [Sphere(c, 0.002)]).check_path(Q)
+        scene = CollisionScene(arm, [Sphere(c, 0.002)])
+        assert clear is None or fresh["collision_free"] == clear
+        assert scene.path_checker.clear_with_report(Q) == fresh["collision_free"] == scene.path_clear(Q)
+        kept = [v for key, v in scene.path_checker._memo.items() if key[0] == "check"]
+        assert len(kept) == int(fresh["collision_free"])
+        rep = scene.check_path(Q)
+        assert rep.keys() == fresh.keys()
+        for name, v in fresh.items():
+            np.testing.assert_array_equal(rep[name], v, err_msg=name)
+        rep["waypoint_clearance"][:] = -1.0  # the caller's copy: what is kept stays
+        np.testing.assert_array_equal(scene.check_path(Q)["waypoint_clearance"], fresh["waypoint_clearance"])
+
+
 # ------------------------------------------------------------------ construction and inputs
 def test_scene_copies_geometry_and_pairs(arm):
     n_geom = len(arm.collision_model.geometryObjects)

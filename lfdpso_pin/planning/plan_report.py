@@ -85,6 +85,15 @@ class PlanReporter:
             return False
         return self.self_collision is None or self.self_collision.path_clear(Q)
 
+    def verdict(self, prob, P_mod) -> bool:
+        """:meth:`path_clear` for the plan's own result: the same verdict, by the check whose report :meth:`finish`
+        then reuses when it is clear (:meth:`PathChecker.clear_with_report
+        <lfdpso_pin.world.path_check.PathChecker.clear_with_report>`); candidates are rejected by :meth:`path_clear`."""
+        Q = np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
+        if self.scene is not None and not self.scene.path_checker.clear_with_report(Q):
+            return False
+        return self.self_collision is None or self.self_collision.path_clear(Q)
+
     def lfd_self_check(self, prob) -> dict | None:
         """The LfD path's self-collision check, once per plan (None without pairs to check)."""
         if self.self_collision is not None and prob.lfd_self_check is None:

@@ -389,13 +389,13 @@ class Pipeline:
 
         def verdict(P_mod, f_best, history):
             """``(clear, plan)``: the plan's collision verdict; in joint space without building the plan
-            (``plan`` None; CollisionScene.path_clear, the same verdict)."""
+            (``plan`` None; PlanReporter.verdict, the same verdict, whose check the report then reuses)."""
             if reporter.space == "joint" and reporter.scene is not None:
                 if not np.any(P_mod):  # the LfD itself: its checks are made once per plan
                     own = reporter.lfd_self_check(prob)
                     clear = reporter.lfd_check(prob)["collision_free"] and (own is None or own["collision_free"])
                     return bool(clear), None
-                return reporter.path_clear(prob, P_mod), None
+                return reporter.verdict(prob, P_mod), None
             plan = finish(P_mod, f_best, history)
             return reporter.clear(plan), plan
 

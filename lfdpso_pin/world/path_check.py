@@ -30,9 +30,9 @@ __all__ = ["interpolate_path", "MAX_PATH_CHECKS", "CHECK_CHUNK", "PathChecker"]
 MAX_PATH_CHECKS = 100_000
 #: Configurations generated and checked at once by :meth:`CollisionScene.check_path` (under 1 MB).
 CHECK_CHUNK = 4096
-#: Paths whose waypoint distances :meth:`PathChecker.waypoint_distances` keeps: a plan's verdict, its report's
-#: check and its timing's blends ask for the same waypoints, and its LfD's for another path.
-WAYPOINT_MEMO = 4
+#: Entries the checker keeps (:meth:`PathChecker.waypoint_distances` of a path, :meth:`PathChecker.clear_with_report`'s
+#: report): a plan's verdict, its report's check and its timing's blends ask for the same path, its LfD for another.
+WAYPOINT_MEMO = 6
 
 
 def interpolate_path(Q, k: int) -> np.ndarray:
@@ -136,10 +136,13 @@ class PathChecker:
         if W is None:
             W = np.asarray(self._queries.distances(Q), dtype=float)
             W.flags.writeable = False
-            if len(self._memo) >= WAYPOINT_MEMO:
-                self._memo.pop(next(iter(self._memo)))  # the oldest (dicts keep insertion order)
-            self._memo[key] = W
+            self._remember(key, W)
         return W
+
+    def _remember(self, key, value) -> None:
+        if len(self._memo) >= WAYPOINT_MEMO:
+            self._memo.pop(next(iter(self._memo)))  # the oldest (dicts keep insertion order)
+        self._memo[key] = value
 
     def waypoint_clearance(self, Q) -> np.ndarray:
         """:meth:`waypoint_distances`' minimum over the obstacles, (N,); ``+inf`` without obstacles."""
@@ -328,7 +331,9 @@ class PathChecker:
             return True
         return not self._advance(Q, W, k + 1, exact_min=False)[1].any()
 
-    def _advance(self, Q: np.ndarray, W: np.ndarray, m: int, exact_min: bool) -> tuple[float, np.ndarray]:
+    def _advance(
+        self, Q: np.ndarray, W: np.ndarray, m: int, exact_min: bool, stop: bool = False
+    ) -> tuple[float, np.ndarray]:
         """Conservative advancement along the sub-steps of every segment at once.
 
         A sub-step's exact distance ``d`` proves the next ``floor((d - thr) / delta)`` sub-steps
@@ -342,6 +347,9 @@ class PathChecker:
         distances to each obstacle: an obstacle whose two bounds cannot come below the first
         ``thr`` anywhere on a segment (``(W[n, o] + W[n + 1, o] - D_n) / 2 >= thr``) is not
         computed there at all (most of a scene is far from most segments).
+
+        ``stop`` (with ``exact_min``): the first contact ends it too (:meth:`clear_with_report`); without a
+        contact nothing changes.
 
         Returns
         -------
@@ -384,10 +392,21 @@ class PathChecker:
             hit = d < 0.0
             if hit.any():
                 contact[n_open[hit]] = True
-                if not exact_min:
+                if stop or not exact_min:
                     break
                 n_open, j, d = n_open[~hit], j[~hit], d[~hit]
         return best, contact
+
+    def clear_with_report(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> bool:
+        """``check_path(Q, k, max_checks=max_checks)["collision_free"]``; when clear, :meth:`check_path`'s whole
+        report of ``Q`` is made on the way and kept, so that the report of a plan that is kept costs nothing more.
+
+        The same check as :meth:`check_path` (exact minimum by conservative advancement), except that the first
+        contact ends it (False, nothing kept). A plan's verdict: the verdict and then the report of its path
+        cost one check instead of :meth:`path_clear`'s and :meth:`check_path`'s. To reject many candidates,
+        most in contact, :meth:`path_clear` is cheaper.
+        """
+        return bool(self._check(Q, k, max_checks, stop=True)["collision_free"])
 
     def check_path(self, Q, k: int | None = None, *, max_checks: int = MAX_PATH_CHECKS) -> dict:
         """Check a joint path at its waypoints and at ``k`` linear sub-steps per segment.
@@ -426,7 +445,16 @@ class PathChecker:
             proves the continuous motion clear, since a point that moves at most ``swept_step``
             between two checks stays within ``swept_step / 2`` of where it was at one of them).
         """
+        return self._check(Q, k, max_checks)
+
+    def _check(self, Q, k, max_checks, stop: bool = False) -> dict:
+        """:meth:`check_path` (a copy of the report :meth:`clear_with_report` kept for the same path, if any); with
+        ``stop``, ``{"collision_free": False}`` alone at the first contact found."""
         Q = self._angles(Q)
+        key = ("check", Q.shape, np.ascontiguousarray(Q).tobytes(), k, max_checks)
+        kept = self._memo.get(key)
+        if kept is not None:
+            return {name: v.copy() if isinstance(v, np.ndarray) else v for name, v in kept.items()}
         k, capped = self._path_substeps(Q, k, max_checks)
         N = Q.shape[0]
         m = k + 1
@@ -460,8 +488,12 @@ class PathChecker:
         # segments in contact go on to the dense test below, which counts their sub-steps in
         # contact; the minimum is then negative, so the margin is the pad.
         contact = seg_hit.copy()
+        if stop and seg_hit.any():
+            return {"collision_free": False}
         if N > 1 and k > 0 and queries.n_obstacles:
-            min_d, contact = self._advance(Q, W, m, exact_min=True)
+            min_d, contact = self._advance(Q, W, m, exact_min=True, stop=stop)
+            if stop and contact.any():
+                return {"collision_free": False}
         margin = max(min_d, 0.0) + BROAD_PHASE_PAD
         for i0 in range(0, total, CHECK_CHUNK):
             if not contact.any():
@@ -506,7 +538,7 @@ class PathChecker:
                 seg_hit[n[doubt][hit]] = True
         way_hit = way_clr < 0.0
         swept = float(self.swept_bound(Q).max()) / m if N > 1 else 0.0
-        return dict(
+        report = dict(
             collision_free=bool(not way_hit.any() and n_sub_hit == 0),
             colliding_waypoints=way_hit,
             colliding_substeps=n_sub_hit,
@@ -518,3 +550,7 @@ class PathChecker:
             swept_step=swept,
             certified=bool(min_d > swept / 2.0),
         )
+        if stop:  # kept for the check_path that follows a verdict (only clear reports get here)
+            self._remember(key, report)
+            return {name: v.copy() if isinstance(v, np.ndarray) else v for name, v in report.items()}
+        return report
