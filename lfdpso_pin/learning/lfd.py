@@ -194,6 +194,7 @@ def goal_configuration(
     seeds=None,
     repel=None,
     start=None,
+    prior=None,
 ) -> tuple[np.ndarray, dict]:
     """The goal configuration (angles) of a request, and what was done to find it.
 
@@ -216,6 +217,11 @@ def goal_configuration(
     arm's penetration beyond a margin and its gradient), the solutions are moved along their
     self-motion manifolds away from the obstacles, in the order of the choice above
     (:data:`GOAL_REPEL_SOLUTIONS`), whatever solver found them.
+
+    ``prior``: an earlier :meth:`~lfdpso_pin.Robot.ik_solutions` of a position goal from ``start`` at this
+    tolerance (``1e-3 * position_tol``; the planner's reachability check): its search's descent from the start
+    is the one the searches here begin with, so they take it instead of running it again (the same angles); a
+    closed form that ignores the seeds (``uses_seeds`` False: the 3-joint arms') is not solved again.
 
     Returns
     -------
@@ -257,7 +263,14 @@ def goal_configuration(
     extra = extra[np.argsort(np.linalg.norm(extra - g, axis=1), kind="stable")][:GOAL_IK_EXTRA]
     seeds = np.clip(np.vstack([g, extra]), robot.lower, robot.upper)
     search = {"max_solutions": GOAL_IK_SOLUTIONS, "time_budget": GOAL_IK_BUDGET}
-    result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
+    same = prior is not None and goal.kind == "position" and np.array_equal(np.asarray(prior.target), target)
+    if same and prior.start_descent is not None:
+        search["first"] = prior.start_descent
+    closed = robot.ik_solvers()[0]
+    if same and prior.complete and closed is not None and not closed.uses_seeds and prior.solver == closed.label:
+        result = prior  # a closed form that ignores the seeds lists what it listed for the check
+    else:
+        result = robot.ik_solutions(target, start, tol=tol, seeds=seeds, restarts=GOAL_IK_RESTARTS, **search)
     results = [result]
     solutions = list(result)
     tested: dict[int, bool] = {}

@@ -85,6 +85,15 @@ class PlanReporter:
             return False
         return self.self_collision is None or self.self_collision.path_clear(Q)
 
+    def verdict(self, prob, P_mod) -> bool:
+        """:meth:`path_clear` for the plan's own result: the same verdict, by the check whose report :meth:`finish`
+        then reuses when it is clear (:meth:`PathChecker.clear_with_report
+        <lfdpso_pin.world.path_check.PathChecker.clear_with_report>`); candidates are rejected by :meth:`path_clear`."""
+        Q = np.clip(prob.P_lfd + P_mod, self.robot.lower, self.robot.upper)
+        if self.scene is not None and not self.scene.path_checker.clear_with_report(Q):
+            return False
+        return self.self_collision is None or self.self_collision.path_clear(Q)
+
     def lfd_self_check(self, prob) -> dict | None:
         """The LfD path's self-collision check, once per plan (None without pairs to check)."""
         if self.self_collision is not None and prob.lfd_self_check is None:
@@ -97,16 +106,23 @@ class PlanReporter:
             prob.lfd_check = self.scene.check_path(prob.q_lfd)
         return prob.lfd_check
 
+    def lfd_terms(self, prob) -> dict:
+        """The LfD's fitness terms (``fitness.breakdown`` of ``P_lfd`` unmodified), once per plan: its test and its
+        report's initial fitness read them."""
+        if prob.lfd_terms is None:
+            zero = np.zeros_like(prob.P_lfd)[None]
+            prob.lfd_terms = {k: float(v[0]) for k, v in prob.fitness.breakdown(prob.P_lfd[None], zero).items()}
+        return dict(prob.lfd_terms)
+
     def lfd_clear(self, prob) -> bool:
         """No obstacle or self-collision penalty at the LfD waypoints, and the exact checks (sub-steps) pass."""
-        zero = np.zeros_like(prob.P_lfd)[None]
-        parts = prob.fitness.breakdown(prob.P_lfd[None], zero)
+        parts = self.lfd_terms(prob)
         own = self.lfd_self_check(prob)
-        if parts.get("selfcol", np.zeros(1))[0] != 0.0 or (own is not None and not own["collision_free"]):
+        if parts.get("selfcol", 0.0) != 0.0 or (own is not None and not own["collision_free"]):
             return False
         if not self.obstacles:
             return True
-        if parts.get("obsavo", np.zeros(1))[0] != 0.0:
+        if parts.get("obsavo", 0.0) != 0.0:
             return False
         if len(self.spheres) and self._ee(prob.ee_lfd, prob.ee_lfd).collision_free is False:
             return False
@@ -139,7 +155,7 @@ class PlanReporter:
         else:
             # All the report reads of the LfD's check: its whole check costs 0.3-0.5 s on a
             # MotionBenchMaker scene (an LfD deep in a shelf), its waypoints 10 ms.
-            arm_lfd = dict(colliding_waypoints=self.scene.clearance(q_lfd) < 0.0)
+            arm_lfd = dict(colliding_waypoints=self.scene.path_checker.waypoint_clearance(q_lfd) < 0.0)
         fitness = self._fitness(prob, P, P_mod, ee if cartesian else q, ee, res)
         ee_rep = self._ee(ee_lfd, ee, float(ik_err.max(initial=0.0)) if cartesian else None)
         arm = None if self.scene is None else self._arm(q_lfd, q, arm_lfd)
@@ -190,10 +206,13 @@ class PlanReporter:
         """The fitness of the LfD, of the modified waypoints ``P``, and of what the arm really does (``P_exec``:
         in Cartesian space IK may not follow P exactly), by term; the paper's eq. (14) of the path ``ee``."""
         fitness, P_lfd, ee_lfd = prob.fitness, prob.P_lfd, prob.ee_lfd
-        zero = np.zeros_like(P_mod)
-        before = {k: float(v[0]) for k, v in fitness.breakdown(P_lfd[None], zero[None]).items()}
+        before = self.lfd_terms(prob)
         after = {k: float(v[0]) for k, v in fitness.breakdown(P[None], P_mod[None]).items()}
-        executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], (P_exec - P_lfd)[None]).items()}
+        D_exec = P_exec - P_lfd
+        if np.array_equal(P_exec, P) and np.array_equal(D_exec, P_mod):
+            executed = dict(after)  # the same inputs, bit for bit (joint space, within the limits): the same terms
+        else:
+            executed = {k: float(v[0]) for k, v in fitness.breakdown(P_exec[None], D_exec[None]).items()}
         paper_initial = paper_final = None
         if len(self.spheres):
             # The paper's own measure, eq. (14) on the end-effector path with the binary delta, in
