@@ -10,7 +10,8 @@ LfD end-effector path (``sim.crossing_spheres``), 4 LfD durations long; the scen
 * ``turn``: each turns once by 60-120 deg at a random time during the LfD;
 * ``accel-walk``: a random walk of bounded acceleration, |a| = 1 m/s^2 (speeds kept within 0.05-0.3 m/s);
 * ``at-rest``: one sphere sent at the TCP of the arm resting at its goal (tracks that pass within 2 cm of the
-  base or of the first link, where no escape exists, are drawn again); "evaded": not collided.
+  base or of the first link, where no escape exists, are drawn again); "evaded": not collided, of the episodes
+  whose arm had arrived at its goal when the sphere set off.
 
 The controller is called at the robot's rate with the spheres' true positions and velocities (never their
 turns or walks), and each new motion takes over after the call's measured **CPU time** (``latency="cpu"``: on
@@ -87,7 +88,7 @@ def run_row(method, robot, mpg, arm, kind, speed, episodes, seed) -> list[dict]:
             warnings.simplefilter("ignore", TimingWarning)  # LfdPsoPlanner from scratch retimes its plans: said so
             ep = simulate(ctrl, robot, query, spheres, rate_hz=arm.rate, t_max=t_max, latency="cpu", seed=i)
         over, n = E.executed_over_limits(robot, ep, ctrl.spacing)
-        row = E.episode_row(ep, T, over, n)
+        row = E.episode_row(ep, T, over, n, t_go=T + 0.5 if kind == "at-rest" else None)
         if kind == "at-rest":  # every update: the arm rests, and that is when it matters
             row["cpu"] = list(ep.cpu[1:])
         rows.append(row)
@@ -102,7 +103,7 @@ HEAD = [
     "episodes",
     "collided",
     "goal reached",
-    "evaded (at rest)",
+    "evaded (at rest), of the arrived",
     "episodes with stops / evasions",
     "update CPU p50 [ms]",
     "update CPU p95 [ms]",
@@ -113,6 +114,14 @@ HEAD = [
 
 def _share(k, n) -> str:
     return f"{k}/{n} ({100 * k / n:.0f} %)" if n else "-"
+
+
+def _evaded(rows) -> str:
+    """Not collided, of the at-rest episodes whose arm had arrived when the sphere set off."""
+    came = [r for r in rows if r["arrived"]]
+    return f"{sum(not r['collided'] for r in came)}/{len(came)} arrived" + (
+        f" ({100 * np.mean([not r['collided'] for r in came]):.0f} %)" if came else ""
+    )
 
 
 def summarize(robot, kind, speed, method, rows) -> list:
@@ -128,7 +137,7 @@ def summarize(robot, kind, speed, method, rows) -> list:
         n,
         _share(collided, n),
         _share(sum(r["reached"] for r in rows), n),
-        _share(n - collided, n) if kind == "at-rest" else "",
+        _evaded(rows) if kind == "at-rest" else "",
         f"{sum(r['stops'] > 0 for r in rows)} / {sum(r['evasions'] > 0 for r in rows)}",
         pct(50),
         pct(95),
@@ -159,7 +168,7 @@ def targets_of(results) -> list:
     if wrong:
         t.append(C.Target("turning/walking spheres: episodes collided", pct(wrong, "collided"), 2, "<=", "%", ".1f"))
         t.append(C.Target("turning/walking spheres: goal reached", pct(wrong, "reached"), 90, ">=", "%", ".1f"))
-    rest = ours(kinds=("at-rest",))
+    rest = [r for r in ours(kinds=("at-rest",)) if r["arrived"]]
     if rest:
         t.append(C.Target("at rest: sphere evaded", pct(rest, "collided", neg=True), 95, ">=", "%", ".1f"))
     for robot, bound, unit in (("panda", 50, "ms"), ("paper-arm", 50, "Hz")):
@@ -219,8 +228,8 @@ def main(argv=None) -> int:
         ou.RNG.setSeed(args.seed + 1)  # OMPL takes 0 as "no seed"
     sizes = {"ours": args.episodes, "coupling": args.peer_episodes}
     sizes["scratch"] = sizes["ompl"] = args.scratch_episodes
-    if args.quick:
-        sizes = {m: 1 for m in sizes}
+    if args.quick:  # one episode per row, one speed: every code path in well under a minute of CPU
+        sizes, args.speeds = {m: 1 for m in sizes}, [0.2]
     results, rows = {}, []
     for name in args.robots:
         robot, _, mpg = C.learned(name)

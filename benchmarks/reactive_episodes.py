@@ -83,12 +83,12 @@ def make_scenario(robot, mpg, arm: Arm, kind, speed, i, seed):
     ``constant``: as they are (the prediction is right);
     ``turn``: each turns once by 60-120 deg at a time uniform over the LfD;
     ``accel-walk``: a random walk of |a| = 1 m/s^2 (held 0.1 s, speeds within 0.05-0.3 m/s);
-    ``at-rest``: one sphere of the arm's radii, static until 0.5 s after the LfD's end, then sent at the TCP of the
-    arm resting at its goal from a random direction, reaching the TCP point 0.5-1.5 s later; it starts 6 cm or
-    more off the arm, and a track that passes within 2 cm of the base or of the first link (which no joint, or
-    only the first, moves: a hit there has no escape) is drawn again.
+    ``at-rest``: one sphere of the arm's radii, static 12-20 cm from the TCP point of the arm's goal pose (and 6 cm
+    or more off the arm there) until 0.5 s after the LfD's end, then sent at that point from a random direction;
+    the episode ends 1 s after it reaches the point. A track that passes within 2 cm of the base or of the first
+    link (which no joint, or only the first, moves: a hit there has no escape) is drawn again.
 
-    Returns (query, spheres, T, t_max)."""
+    Returns (query, spheres, T, t_max); at rest, the sphere sets off at ``T + 0.5``."""
     query, spheres, T = make_episode(robot, mpg, arm, speed, i, seed)
     rng = np.random.default_rng([seed, i, 33])
     if kind == "turn":
@@ -105,20 +105,19 @@ def make_scenario(robot, mpg, arm: Arm, kind, speed, i, seed):
         r = float(rng.uniform(*arm.radius))
         t_go = T + 0.5  # the arm has arrived and rests; then the sphere sets off at its TCP
         chk, fixed = ArmChecker(robot, [r]), _fixed_links(robot, r)
-        s_track = np.linspace(0.0, 2.5, 60)[:, None]
         for _ in range(200):
             u = rng.standard_normal(3)
             u /= np.linalg.norm(u)
-            lead = float(rng.uniform(0.5, 1.5))  # s from setting off to reaching the TCP point
-            p0 = tcp - u * (r + speed * lead)
-            # At rest, the sphere is more than its growth (45 mm at 1 m/s^2) off the arm: the arm may arrive.
+            d0 = float(rng.uniform(0.12, 0.2))  # m from the TCP point while it waits: the arm may arrive
+            p0 = tcp - u * (r + d0)
+            # At rest, the sphere is more than its growth (45 mm at 1 m/s^2) off the arm.
             if chk.distances(q_goal, p0[None, None])[0] <= 0.06:
                 continue
-            P = p0 + s_track * speed * u
+            P = p0 + np.linspace(0.0, 2 * (r + d0), 60)[:, None] * u  # its way to the TCP and as far again
             if fixed.distances(np.repeat(q_goal, len(P), 0), P[:, None]).min() > 0.02:
                 break
         spheres = [MovingSphere(tuple(p0), r, (0.0, 0.0, 0.0), turn=(t_go, tuple(speed * u)))]
-        return query, spheres, T, t_go + 2.5
+        return query, spheres, T, t_go + (r + d0) / speed + 1.0
     return query, spheres, T, 4 * T
 
 
@@ -175,10 +174,13 @@ def executed_over_limits(robot, ep, spacing) -> tuple[int, int]:
     return int(bad.sum()), len(Q)
 
 
-def episode_row(ep, T, over, n) -> dict:
-    """The figures of one episode; latency of the updates while the arm is on its way (after arrival they hold)."""
+def episode_row(ep, T, over, n, t_go=None) -> dict:
+    """The figures of one episode; latency of the updates while the arm is on its way (after arrival they hold).
+
+    ``t_go``: when an at-rest sphere sets off; ``arrived``: the arm had reached its goal by then."""
     moving = np.asarray(ep.call_times[1:]) < (ep.t_reached if ep.reached else np.inf)
     return dict(
+        arrived=bool(ep.reached and t_go is not None and ep.t_reached <= t_go),
         collided=ep.collided,
         reached=ep.reached,
         stops=ep.stops,
