@@ -88,7 +88,7 @@ def run_row(method, robot, mpg, arm, kind, speed, episodes, seed) -> list[dict]:
             warnings.simplefilter("ignore", TimingWarning)  # LfdPsoPlanner from scratch retimes its plans: said so
             ep = simulate(ctrl, robot, query, spheres, rate_hz=arm.rate, t_max=t_max, latency="cpu", seed=i)
         over, n = E.executed_over_limits(robot, ep, ctrl.spacing)
-        row = E.episode_row(ep, T, over, n, t_go=T + 0.5 if kind == "at-rest" else None)
+        row = E.episode_row(ep, T, over, n, t_go=T + 0.5 if kind == "at-rest" else None, errors=len(ctrl.errors))
         if kind == "at-rest":  # every update: the arm rests, and that is when it matters
             row["cpu"] = list(ep.cpu[1:])
         rows.append(row)
@@ -104,7 +104,7 @@ HEAD = [
     "collided",
     "goal reached",
     "evaded (at rest), of the arrived",
-    "episodes with stops / evasions",
+    "episodes with stops / evasions / an update that raised",
     "update CPU p50 [ms]",
     "update CPU p95 [ms]",
     "executed samples over a limit",
@@ -138,7 +138,7 @@ def summarize(robot, kind, speed, method, rows) -> list:
         _share(collided, n),
         _share(sum(r["reached"] for r in rows), n),
         _evaded(rows) if kind == "at-rest" else "",
-        f"{sum(r['stops'] > 0 for r in rows)} / {sum(r['evasions'] > 0 for r in rows)}",
+        " / ".join(str(sum(r[key] > 0 for r in rows)) for key in ("stops", "evasions", "errors")),
         pct(50),
         pct(95),
         f"{sum(r['over'] for r in rows)}/{sum(r['samples'] for r in rows)}",

@@ -18,6 +18,7 @@ import harness as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 
 from lfdpso_pin.errors import LfdPsoError
+from lfdpso_pin.reactive import Motion
 from lfdpso_pin.sim import ArmChecker, MovingSphere, crossing_spheres
 
 SCENARIOS = ("constant", "turn", "accel-walk", "at-rest")
@@ -125,7 +126,7 @@ class Recorder:
     """A controller (ours or a peer) whose returned motions' sample spacing is kept (for the limits' check)."""
 
     def __init__(self, controller):
-        self.controller, self.spacing = controller, 0.0
+        self.controller, self.spacing, self.errors = controller, 0.0, []
 
     def __getattr__(self, name):  # q_lfd_, t_lfd_: what the simulator reads for the page's ghost
         return getattr(self.controller, name)
@@ -139,8 +140,14 @@ class Recorder:
     def start(self, *a, **k):
         return self._keep(self.controller.start(*a, **k))
 
-    def update(self, *a, **k):
-        return self._keep(self.controller.update(*a, **k))
+    def update(self, t, q_now, *a, **k):
+        """The controller's update; one that raises (a bad input of its own making) holds the arm where it is."""
+        try:
+            return self._keep(self.controller.update(t, q_now, *a, **k))
+        except LfdPsoError as e:  # counted (``errors``) and said in the table; the episode goes on, held
+            self.errors.append(f"{t:.3f} s: {e}")
+            q = np.asarray(q_now, dtype=float)[None]
+            return Motion(t=np.array([t]), q=q, phase=np.zeros(1), status="stop", t_commit=float(t), duration=np.inf)
 
 
 def executed_over_limits(robot, ep, spacing) -> tuple[int, int]:
@@ -174,13 +181,14 @@ def executed_over_limits(robot, ep, spacing) -> tuple[int, int]:
     return int(bad.sum()), len(Q)
 
 
-def episode_row(ep, T, over, n, t_go=None) -> dict:
+def episode_row(ep, T, over, n, t_go=None, errors=0) -> dict:
     """The figures of one episode; latency of the updates while the arm is on its way (after arrival they hold).
 
     ``t_go``: when an at-rest sphere sets off; ``arrived``: the arm had reached its goal by then."""
     moving = np.asarray(ep.call_times[1:]) < (ep.t_reached if ep.reached else np.inf)
     return dict(
         arrived=bool(ep.reached and t_go is not None and ep.t_reached <= t_go),
+        errors=errors,
         collided=ep.collided,
         reached=ep.reached,
         stops=ep.stops,
