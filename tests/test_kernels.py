@@ -474,3 +474,26 @@ def test_coal_repairs_a_plan_the_kernels_pass(arm, mpg, monkeypatch):
     repair = [s for s in plan.report.stages if s.stage == "coal-repair"]
     assert plan.report.fitness.coal_repairs == 1 and repair[0].accepted
     assert plan.success and plan.collision_free
+
+
+def test_lazy_rotations_give_the_bits_of_fully_placed_shapes(panda, compiled):
+    """The batch evaluation places a configuration's shape rotations only once a pair passes the bounding-sphere
+    test: every distance must be, to the bit, the minimum of the pairs measured on fully placed shapes
+    (:meth:`CompiledGeometry.placements`, compared with Pinocchio above). Spheres near and far from the arm, so
+    that configurations that skip the rotations are followed by ones that need them (stale rotations would
+    show); the pairs are closed forms, so their value does not depend on where a search stops."""
+    obstacles = [Sphere([0.45, 0.1, 0.45], 0.08), Sphere([0.0, 0.3, 0.9], 0.05), Sphere([2.0, 2.0, 2.0], 0.1)]
+    k = _scene_kernel(CollisionScene(panda, obstacles, r_safe=0.001))
+    Q = np.random.default_rng(8).uniform(panda.lower, panda.upper, (300, panda.nv))
+    moving = [s for s in range(k.n_robot) if k.shapes[s].joint > 0]
+    pairs = [(s, o) for o in range(k.n_robot, len(k.shapes)) for s in moving]
+    P = np.repeat(k.placements(Q), len(pairs), axis=0)
+    pa, pb = np.tile([a for a, _ in pairs], len(Q)), np.tile([b for _, b in pairs], len(Q))
+    ref = compiled.pair_batch(k._kind, k._prm, P, pa, pb)[:, 0].reshape(len(Q), len(obstacles), len(moving))
+    ref = np.minimum(ref.min(axis=2), k.static_distance)
+    for cap in (np.inf, 0.05):
+        d = k.distances(Q, cap)
+        near = ref < cap
+        assert near.any() and (np.isinf(cap) or (~near).any())
+        np.testing.assert_array_equal(d[near], ref[near])
+        np.testing.assert_array_equal(d[~near], cap)
