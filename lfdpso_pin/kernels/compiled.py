@@ -36,7 +36,6 @@ import numpy as np
 from numba import njit
 
 from .pairs import pair
-from .shapes import SPHERE
 
 
 # ----------------------------------------------------------------------------- kinematics
@@ -130,7 +129,8 @@ def _place(sjoint, slocal, oR, ot, pose, moving_only):
 @njit(cache=True, error_model="numpy")
 def _place_translations(sjoint, slocal, ot, oR, pose):
     """The translations alone of the moving shapes' world placements (``pose[s, 9:]``): the bounding-sphere
-    test needs no more, and most pairs stop there. The same sums as :func:`_compose`'s, so the same bits."""
+    test needs no more, and most pairs stop there. :func:`_compose`'s sums, so its bits (the full placement,
+    when a pair needs it, writes them again)."""
     for s in range(sjoint.shape[0]):
         j = sjoint[s]
         if j == 0:
@@ -140,53 +140,6 @@ def _place_translations(sjoint, slocal, ot, oR, pose):
         y = ot[j, 1] + oR[j, 3] * b0 + oR[j, 4] * b1 + oR[j, 5] * b2
         z = ot[j, 2] + oR[j, 6] * b0 + oR[j, 7] * b1 + oR[j, 8] * b2
         pose[s, 9], pose[s, 10], pose[s, 11] = x, y, z
-
-
-@njit(cache=True, error_model="numpy")
-def _place_rotations(kind, sjoint, slocal, oR, pose):
-    """The rotations of the moving shapes' world placements (``pose[s, :9]``; a sphere's is never read): after
-    :func:`_place_translations`, and only for a configuration where some pair is measured."""
-    for s in range(sjoint.shape[0]):
-        if sjoint[s] != 0 and kind[s] != SPHERE:
-            _place_rotation(s, sjoint[s], slocal, oR, pose)
-
-
-@njit(cache=True, error_model="numpy")
-def _place_rotation(s, j, slocal, oR, pose):
-    """``pose[s, :9]``, the rotation of shape ``s`` on joint ``j``: the same products and sums as
-    :func:`_compose`'s, so the same bits."""
-    # Scalar locals, as in _compose: the stores cannot alias the loads.
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
-        oR[j, 0],
-        oR[j, 1],
-        oR[j, 2],
-        oR[j, 3],
-        oR[j, 4],
-        oR[j, 5],
-        oR[j, 6],
-        oR[j, 7],
-        oR[j, 8],
-    )
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = (
-        slocal[s, 0],
-        slocal[s, 1],
-        slocal[s, 2],
-        slocal[s, 3],
-        slocal[s, 4],
-        slocal[s, 5],
-        slocal[s, 6],
-        slocal[s, 7],
-        slocal[s, 8],
-    )
-    pose[s, 0] = r00 * a00 + r01 * a10 + r02 * a20
-    pose[s, 1] = r00 * a01 + r01 * a11 + r02 * a21
-    pose[s, 2] = r00 * a02 + r01 * a12 + r02 * a22
-    pose[s, 3] = r10 * a00 + r11 * a10 + r12 * a20
-    pose[s, 4] = r10 * a01 + r11 * a11 + r12 * a21
-    pose[s, 5] = r10 * a02 + r11 * a12 + r12 * a22
-    pose[s, 6] = r20 * a00 + r21 * a10 + r22 * a20
-    pose[s, 7] = r20 * a01 + r21 * a11 + r22 * a21
-    pose[s, 8] = r20 * a02 + r21 * a12 + r22 * a22
 
 
 @njit(cache=True, error_model="numpy")
@@ -249,8 +202,9 @@ def evaluate(
     NaN and a zero gradient.
 
     A configuration's shapes are placed in two steps: their translations at once (the bounding-sphere test
-    reads nothing else), their rotations only when a first pair is measured: a swarm's configurations far
-    from every obstacle never need them. The same products and sums as a full placement, so the same bits.
+    reads nothing else), their whole placements only when a first pair is measured: a swarm's configurations
+    far from every obstacle never need the rotations. The translations are the same sums either way, so the
+    same bits.
     """
     nj = jtype.shape[0]
     oR, ot, waxis, pose, Mq = _init_world(nj, pose_fixed, sjoint)
@@ -273,8 +227,8 @@ def evaluate(
                 dz = pose[a, 11] - pose[c, 11]
                 if math.sqrt(dx * dx + dy * dy + dz * dz) - sbound[a] - sbound[c] >= best:
                     continue
-                if not rotated:  # the first pair measured of this configuration
-                    _place_rotations(kind, sjoint, slocal, oR, pose)
+                if not rotated:  # the first pair measured of this configuration: the whole placements
+                    _place(sjoint, slocal, oR, ot, pose, True)
                     rotated = True
                 out = pair(kind, prm, pose, a, c, best)
                 if out[0] < best:
