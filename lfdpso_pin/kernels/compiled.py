@@ -127,6 +127,22 @@ def _place(sjoint, slocal, oR, ot, pose, moving_only):
 
 
 @njit(cache=True, error_model="numpy")
+def _place_translations(sjoint, slocal, ot, oR, pose):
+    """The translations alone of the moving shapes' world placements (``pose[s, 9:]``): the bounding-sphere
+    test needs no more, and most pairs stop there. :func:`_compose`'s sums, so its bits (the full placement,
+    when a pair needs it, writes them again)."""
+    for s in range(sjoint.shape[0]):
+        j = sjoint[s]
+        if j == 0:
+            continue
+        b0, b1, b2 = slocal[s, 9], slocal[s, 10], slocal[s, 11]
+        x = ot[j, 0] + oR[j, 0] * b0 + oR[j, 1] * b1 + oR[j, 2] * b2
+        y = ot[j, 1] + oR[j, 3] * b0 + oR[j, 4] * b1 + oR[j, 5] * b2
+        z = ot[j, 2] + oR[j, 6] * b0 + oR[j, 7] * b1 + oR[j, 8] * b2
+        pose[s, 9], pose[s, 10], pose[s, 11] = x, y, z
+
+
+@njit(cache=True, error_model="numpy")
 def _add_point_jacobian(out, sign, j, px, py, pz, nx, ny, nz, jtype, jparent, jiv, ot, waxis):
     """``out += sign * n^T J(p)`` for a point ``p`` carried by joint ``j`` (every joint of its support)."""
     while j > 0:
@@ -184,13 +200,21 @@ def evaluate(
     (zeros on entry) receives ``-dd/dq`` of the closest pair of every group with ``d < margin`` (zero
     where the minimum is the constant ``gconst``). A group with an overlapping GJK pair (no depth) gets
     NaN and a zero gradient.
+
+    A configuration's shapes are placed in two steps: their translations at once (the bounding-sphere test
+    reads nothing else), their whole placements only when a first pair is measured: a swarm's configurations
+    far from every obstacle never need the rotations. The translations are the same sums either way, so the
+    same bits.
     """
     nj = jtype.shape[0]
     oR, ot, waxis, pose, Mq = _init_world(nj, pose_fixed, sjoint)
     G = gstart.shape[0] - 1
     for b in range(Q.shape[0]):
         _forward(Q[b], jtype, jaxis, jparent, jplace, jiq, oR, ot, waxis, Mq)
-        _place(sjoint, slocal, oR, ot, pose, True)
+        # Translations first: where every bounding sphere is clear (most of a swarm's configurations) the
+        # rotations are never needed.
+        _place_translations(sjoint, slocal, ot, oR, pose)
+        rotated = False
         for g in range(G):
             best = min(gconst[g], cap)
             kbest = -1
@@ -203,6 +227,9 @@ def evaluate(
                 dz = pose[a, 11] - pose[c, 11]
                 if math.sqrt(dx * dx + dy * dy + dz * dz) - sbound[a] - sbound[c] >= best:
                     continue
+                if not rotated:  # the first pair measured of this configuration: the whole placements
+                    _place(sjoint, slocal, oR, ot, pose, True)
+                    rotated = True
                 out = pair(kind, prm, pose, a, c, best)
                 if out[0] < best:
                     best, kbest, w = out[0], k, out
