@@ -70,6 +70,8 @@ EVADE_DT = 0.01
 #: How much farther (m) from the predicted spheres an evasion that is not clear must keep the arm than the stop
 #: or hold it replaces, to be chosen over it.
 BETTER_GAP = 0.005
+#: Share of the rest of the path over which a commit point off it (after an evasion) joins it again.
+OFF_PATH_FADE = 0.3
 
 
 class ReactivePlanner:
@@ -374,7 +376,13 @@ class ReactivePlanner:
         phases = np.concatenate([[phi_c], grid])
         ref = np.stack([np.interp(phases, t_grid, q_lfd[:, j]) for j in range(q_lfd.shape[1])], axis=1)
         warm = np.stack([np.interp(phases, t_grid, self._mod[:, j]) for j in range(q_lfd.shape[1])], axis=1)
-        warm[0] = A_prefix[-1] - ref[0]  # the commit point is fixed: where the last command is at t_c
+        off = A_prefix[-1] - ref[0] - warm[0]  # the commit point is fixed: where the last command is at t_c
+        if np.abs(off).max(initial=0.0) > self.tracking_tol_rad and len(phases) > 2:
+            # Off the path (an evasion whose ways back are blocked): the offset fades over a share of the rest,
+            # not in the first segment, whose slope would bound the ramp to a crawl of hundreds of nodes (#33).
+            fade = np.clip(1.0 - (phases - phi_c) / (OFF_PATH_FADE * (T - phi_c)), 0.0, 1.0)
+            warm += fade[:, None] * off[None]
+        warm[0] = A_prefix[-1] - ref[0]
         warm[-1] = 0.0
         # Wall times of the nodes: resume (or keep) rate 1 with a ramp from the rate at t_c.
         # The ramp's phase acceleration: at most 1 / stop_time_s, and within the joints' limits on this path.
@@ -465,24 +473,52 @@ class ReactivePlanner:
         after = stay.t >= t_c - 1e-12
         if not self._clear(A_stay[after], stay.t[after], mscene, centres, V, t):
             return None
-        phi = float(stay.phase[-1])
-        taus, A_back = rest_to_rest(A_stay[-1], self._path_at(phi), self.limits_, EVADE_DT)
-        back = Motion(
-            t=np.concatenate([stay.t, t_r + taus[1:]]), q=np.vstack([stay.q, robot.configuration(A_back[1:])]),
-            phase=np.concatenate([stay.phase, np.full(len(taus) - 1, phi)]), status=EVADE,
-            t_commit=t_r + float(taus[-1]), duration=self.duration,
-        )  # fmt: skip
-        if self._clear(A_back, t_r + taus, mscene, centres, V, t):
+        way = self._way_back(A_stay[-1], float(stay.phase[-1]), t_r, mscene, centres, V, t, deadline)
+        if way is not None:
+            phi, taus, A_back = way
+            back = Motion(
+                t=np.concatenate([stay.t, t_r + taus[1:]]), q=np.vstack([stay.q, robot.configuration(A_back[1:])]),
+                phase=np.concatenate([stay.phase, np.full(len(taus) - 1, phi)]), status=EVADE,
+                t_commit=t_r + float(taus[-1]), duration=self.duration,
+            )  # fmt: skip
             # The way on from the path, from rest; its own search leaves no evasion share (the evasion is kept).
             resumed = self._replan(old, t, back.t_commit, A_back[-1], 0.0, mscene, centres, V, deadline, t0, back)
             if resumed.status == CLEAR:
                 report = dict(resumed.report, stage="resume")
                 return Motion(t=resumed.t, q=resumed.q, phase=resumed.phase, status=CLEAR, t_commit=t_c,
                               duration=self.duration, report=report)  # fmt: skip
+            # The way back alone (checked, with its rest on the path to the horizon): the way on is planned from
+            # rest on the path by a later update. Keeping the evasion instead left every later update to plan the
+            # way back, its check and the way on in one budget: none was ever left for the way on (#33).
+            ret = Motion(t=back.t, q=back.q, phase=back.phase, status=EVADE, t_commit=t_c, duration=self.duration)
+            out = self._finish_report(ret, EVADE, "back", t0, mscene, centres, V, t, clear=True)
+            out.report["evade"] = dict(old.report.get("evade", {}), back=True)
+            return out
+        # No straight way back is clear: the way on from where the evasion rests, off the path (joining it later).
+        resumed = self._replan(old, t, t_r, A_stay[-1], 0.0, mscene, centres, V, deadline, t0, stay)
+        if resumed.status == CLEAR:
+            return Motion(t=resumed.t, q=resumed.q, phase=resumed.phase, status=CLEAR, t_commit=t_c,
+                          duration=self.duration, report=dict(resumed.report, stage="resume"))  # fmt: skip
         held = Motion(t=stay.t, q=stay.q, phase=stay.phase, status=EVADE, t_commit=t_c, duration=self.duration)
         out = self._finish_report(held, EVADE, "evade", t0, mscene, centres, V, t, clear=True)
         out.report["evade"] = dict(old.report.get("evade", {}), kept=True)
         return out
+
+    #: Points of the path a way back after an evasion may join, as fractions of the rest of it: where the
+    #: evasion left it first, then farther on (a sphere that turned onto the path there blocks it for long).
+    REJOIN_FRACTIONS = (0.0, 0.5, 1.0)
+
+    def _way_back(self, a, phi, t_r, mscene, centres, V, t, deadline):
+        """(phase, taus, angles) of the first clear straight move within the limits from rest at ``a`` (time
+        ``t_r``) to a point of the path at or after ``phi``, held there to the horizon; None within the budget."""
+        for f in self.REJOIN_FRACTIONS:
+            target = phi + f * (self.duration - phi)
+            taus, A = rest_to_rest(a, self._path_at(target), self.limits_, EVADE_DT)
+            if f > 0 and self.clock() + self._reserve(len(taus)) > deadline:
+                return None
+            if self._clear(A, t_r + taus, mscene, centres, V, t):
+                return target, taus, A
+        return None
 
     @staticmethod
     def _move_end(old: Motion, t_c: float) -> float:

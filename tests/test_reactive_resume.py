@@ -1,0 +1,81 @@
+"""ReactivePlanner after an evasion (#33): the check-cost estimate that gates every search, and the way on from an
+arm at rest off the path. Judged independently: numpy's least squares of the measured costs, and the time the way
+on takes against the learned motion's own."""
+
+import numpy as np
+import pytest
+
+from lfdpso_pin import LfdPsoPlanner
+from lfdpso_pin.paper import PAPER_QUERY
+from lfdpso_pin.planning.online_check import CheckCost
+from lfdpso_pin.reactive import Motion, ReactivePlanner
+
+# (configurations, seconds) of the exact checks that passed in the stuck episode (bench_reactive --scenarios turn,
+# 0.1 m/s, episode 0, Panda): short stops with their holds, then long evasions, all of grown spheres.
+MEASURED = [(37, 2.83e-3), (22, 2.02e-3), (13, 1.59e-3), (13, 1.50e-3), (13, 1.47e-3), (167, 6.05e-3),
+            (157, 5.81e-3), (147, 5.65e-3), (135, 4.98e-3)]  # fmt: skip
+
+
+def test_check_cost_is_the_least_squares_line_of_the_measured_checks():
+    cost = CheckCost(5e-4, 2e-6)
+    for n, s in MEASURED:
+        cost.measured(n, s)
+    n, s = np.array(MEASURED).T
+    slope, intercept = np.polyfit(n, s, 1)  # both positive here: non-negative least squares is least squares
+    assert slope > 0 and intercept > 0
+    for m in (10, 400, 2000):
+        assert cost.time_of(m) == pytest.approx(intercept + slope * m, rel=1e-9)
+    # The stuck episode's search path: 133 nodes at 3 configurations each. The former estimate (the fixed part
+    # from checks of <= 10 configurations, none here, the rest charged per configuration) made it ~40 ms, near
+    # the whole 50 ms budget; the line makes it what such a check takes.
+    assert cost.time_of(400) < 0.5 * 0.05
+    assert cost.time_of(400) < 0.5 * max(s_ / n_ for n_, s_ in MEASURED) * 400
+
+
+def test_check_cost_forgets_its_slowest_measurements_when_it_keeps_checks_from_running():
+    cost = CheckCost(5e-4, 2e-6)
+    cost.measured(20, 0.5)  # one slow check (a busy core)
+    cost.measured(200, 3e-3)
+    before = cost.time_of(100)
+    cost.skipped()
+    assert cost.time_of(100) < before
+    assert cost.samples == [(200.0, 3e-3)]
+    cost.skipped()
+    assert (cost.fixed, cost.per_config) == (5e-4, 2e-6)  # nothing measured left: the prior
+
+
+@pytest.fixture(scope="module")
+def started(arm, mpg):
+    rp = ReactivePlanner(LfdPsoPlanner(arm, mpg, space="joint"))
+    rp.start(PAPER_QUERY, budget_s=5.0)
+    return rp
+
+
+def test_the_way_on_from_rest_off_the_path_joins_it_within_the_limits_not_at_a_crawl(arm, started):
+    """An evasion rests 0.3 rad off the path (its ways back blocked): the way on from there is planned with the
+    offset faded over the rest of the path. Before, the whole offset sat in the first segment (a phase step of a
+    few ms), whose slope bounded the resume's ramp to a crawl: a 2 s motion took over a minute, hundreds of nodes,
+    and no search fitted a budget."""
+    rp = started
+    T = rp.duration
+    phi = 0.1 * T
+    a_path = rp._path_at(phi)
+    a_off = a_path + 0.3 * np.sign(np.arange(arm.nv) % 2 - 0.5)
+    a_off = np.clip(a_off, arm.lower + 0.05, arm.upper - 0.05)
+    t_r = 1.0
+    rest = Motion(t=np.array([t_r]), q=arm.configuration(a_off[None]), phase=np.array([phi]), status="evade",
+                  t_commit=t_r, duration=T)  # fmt: skip
+    mscene, centres, V = rp._obstacles((), None)
+    t0 = rp.clock()
+    m = rp._replan(rest, t_r, t_r, a_off, 0.0, mscene, centres, V, t0 + 5.0, t0, prefix=rest)
+    assert m.status == "clear" and m.report["checked_clear"]
+    np.testing.assert_allclose(arm.angles(m.q[-1:])[0], rp._q_lfd[-1], atol=1e-9)  # at the goal
+    # The rest of the learned motion takes 0.9 T at rate 1; the ramp from rest at most stop-time-like seconds more
+    # at the limits: well under 2 T (it took over 5 T before).
+    assert m.t[-1] - t_r < 0.9 * T + 2.0 and len(m.t) < 400
+    # Within the robot's limits, by finite differences of the samples (the ramp's share is bounded; the path's
+    # own accelerations at rate 1 are the timed LfD's, within the limits by TOPP-RA).
+    A = arm.angles(m.q)
+    dt = np.diff(m.t)
+    v = np.diff(A, axis=0) / dt[:, None]
+    assert (np.abs(v) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
