@@ -45,6 +45,14 @@ class Evasion:
     #: sphere that crosses the resting arm between two of them gave no direction, and no "away" target.
     INSTANTS = 11
 
+    #: Points of the path a way back after an evasion may join, as fractions of the rest of it: where the
+    #: evasion left it first, then farther on (a sphere that turned onto the path there blocks it for long).
+    REJOIN_FRACTIONS = (0.0, 0.5, 1.0)
+
+    def rejoin_phases(self, phi: float, duration: float) -> list[float]:
+        """DMP times of the path a way back from an evasion that left it at ``phi`` may join, in the order tried."""
+        return [phi + f * (duration - phi) for f in self.REJOIN_FRACTIONS]
+
     def __init__(self, robot, r_safe: float, horizon_s: float, growth_horizon_s: float):
         self.robot, self.r_safe, self.horizon_s, self.growth_horizon_s = robot, r_safe, horizon_s, growth_horizon_s
 

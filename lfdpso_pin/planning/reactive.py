@@ -504,17 +504,13 @@ class ReactivePlanner:
         out.report["evade"] = dict(old.report.get("evade", {}), kept=True)
         return out
 
-    #: Points of the path a way back after an evasion may join, as fractions of the rest of it: where the
-    #: evasion left it first, then farther on (a sphere that turned onto the path there blocks it for long).
-    REJOIN_FRACTIONS = (0.0, 0.5, 1.0)
-
     def _way_back(self, a, phi, t_r, mscene, centres, V, t, deadline):
         """(phase, taus, angles) of the first clear straight move within the limits from rest at ``a`` (time
-        ``t_r``) to a point of the path at or after ``phi``, held there to the horizon; None within the budget."""
-        for f in self.REJOIN_FRACTIONS:
-            target = phi + f * (self.duration - phi)
+        ``t_r``) to a point of the path at or after ``phi`` (:meth:`Evasion.rejoin_phases`), held there to the horizon;
+        None when none is found within the budget."""
+        for k, target in enumerate(self._evasion.rejoin_phases(phi, self.duration)):
             taus, A = rest_to_rest(a, self._path_at(target), self.limits_, EVADE_DT)
-            if f > 0 and self.clock() + self._reserve(len(taus)) > deadline:
+            if k > 0 and self.clock() + self._reserve(len(taus)) > deadline:
                 return None
             if self._clear(A, t_r + taus, mscene, centres, V, t):
                 return target, taus, A
