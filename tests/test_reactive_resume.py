@@ -1,47 +1,12 @@
-"""ReactivePlanner after an evasion (#33): the check-cost estimate that gates every search, and the way on from an
-arm at rest off the path. Judged independently: numpy's least squares of the measured costs, and the time the way
-on takes against the learned motion's own."""
+"""ReactivePlanner after an evasion (#33): the way on from an arm at rest off the path. Judged against the learned
+motion's own duration and the robot's limits (finite differences of the samples)."""
 
 import numpy as np
 import pytest
 
 from lfdpso_pin import LfdPsoPlanner
 from lfdpso_pin.paper import PAPER_QUERY
-from lfdpso_pin.planning.online_check import CheckCost
 from lfdpso_pin.reactive import Motion, ReactivePlanner
-
-# (configurations, seconds) of the exact checks that passed in the stuck episode (bench_reactive --scenarios turn,
-# 0.1 m/s, episode 0, Panda): short stops with their holds, then long evasions, all of grown spheres.
-MEASURED = [(37, 2.83e-3), (22, 2.02e-3), (13, 1.59e-3), (13, 1.50e-3), (13, 1.47e-3), (167, 6.05e-3),
-            (157, 5.81e-3), (147, 5.65e-3), (135, 4.98e-3)]  # fmt: skip
-
-
-def test_check_cost_is_the_least_squares_line_of_the_measured_checks():
-    cost = CheckCost(5e-4, 2e-6)
-    for n, s in MEASURED:
-        cost.measured(n, s)
-    n, s = np.array(MEASURED).T
-    slope, intercept = np.polyfit(n, s, 1)  # both positive here: non-negative least squares is least squares
-    assert slope > 0 and intercept > 0
-    for m in (10, 400, 2000):
-        assert cost.time_of(m) == pytest.approx(intercept + slope * m, rel=1e-9)
-    # The stuck episode's search path: 133 nodes at 3 configurations each. The former estimate (the fixed part
-    # from checks of <= 10 configurations, none here, the rest charged per configuration) made it ~40 ms, near
-    # the whole 50 ms budget; the line makes it what such a check takes.
-    assert cost.time_of(400) < 0.5 * 0.05
-    assert cost.time_of(400) < 0.5 * max(s_ / n_ for n_, s_ in MEASURED) * 400
-
-
-def test_check_cost_forgets_its_slowest_measurements_when_it_keeps_checks_from_running():
-    cost = CheckCost(5e-4, 2e-6)
-    cost.measured(20, 0.5)  # one slow check (a busy core)
-    cost.measured(200, 3e-3)
-    before = cost.time_of(100)
-    cost.skipped()
-    assert cost.time_of(100) < before
-    assert cost.samples == [(200.0, 3e-3)]
-    cost.skipped()
-    assert (cost.fixed, cost.per_config) == (5e-4, 2e-6)  # nothing measured left: the prior
 
 
 @pytest.fixture(scope="module")

@@ -51,7 +51,8 @@ class Evasion:
 
     def rejoin_phases(self, phi: float, duration: float) -> list[float]:
         """DMP times of the path a way back from an evasion that left it at ``phi`` may join, in the order tried."""
-        return [phi + f * (duration - phi) for f in self.REJOIN_FRACTIONS]
+        out = [phi + f * (duration - phi) for f in self.REJOIN_FRACTIONS]
+        return [p for k, p in enumerate(out) if k == 0 or p > out[k - 1] + 1e-9]  # at the goal: the goal only
 
     def __init__(self, robot, r_safe: float, horizon_s: float, growth_horizon_s: float):
         self.robot, self.r_safe, self.horizon_s, self.growth_horizon_s = robot, r_safe, horizon_s, growth_horizon_s

@@ -10,12 +10,11 @@ cost of a check, from which the planner reserves the time of its last one.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import nnls
 
 from ..world.collision import CollisionScene
 from .tracks import growth
 
-__all__ = ["MotionCheck", "RunningCost", "CheckCost", "GROWTH_BINS"]
+__all__ = ["MotionCheck", "RunningCost", "GROWTH_BINS"]
 
 #: Buckets of prediction time in the exact check of grown spheres (each checked at its end's growth).
 GROWTH_BINS = 8
@@ -43,51 +42,6 @@ class RunningCost:
         self.value = 0.5 * (self.value + float(np.median(self.recent)))
 
 
-class CheckCost:
-    """The time of an exact check as a fixed part plus a part per configuration, fitted to the last checks.
-
-    ``time_of(n) = fixed + per_config * n``, by non-negative least squares on the last ``WINDOW`` measured
-    ``(n, seconds)`` pairs (the prior's two points while fewer than two sizes were seen). Fitted jointly: a
-    check of grown spheres makes one batched call per prediction-time bucket plus the self-collision
-    check, a fixed part (~1 ms) that, charged to the configurations of a 20-configuration stop, made each
-    cost 60 us and every long check look 40 ms: longer than the budget, so the search never ran (#33).
-    ``skipped`` (an estimate kept a check from running) drops the slowest measurement: a stale window
-    cannot keep every later check from running, and so from being measured.
-    """
-
-    WINDOW = 16
-
-    def __init__(self, fixed: float, per_config: float):
-        self.prior = (float(fixed), float(per_config))
-        self.samples: list[tuple[float, float]] = []
-        self.fixed, self.per_config = self.prior
-
-    def measured(self, n_configurations, seconds: float) -> None:
-        self.samples = (self.samples + [(float(n_configurations), max(float(seconds), 0.0))])[-self.WINDOW :]
-        self._fit()
-
-    def skipped(self) -> None:
-        if self.samples:
-            self.samples.pop(int(np.argmax([s for _, s in self.samples])))
-        self._fit()
-
-    def _fit(self) -> None:
-        if len({n for n, _ in self.samples}) < 2:  # one size: the prior's slope through the measured mean
-            f0, c0 = self.prior
-            if not self.samples:
-                self.fixed, self.per_config = f0, c0
-                return
-            n, s = np.mean(self.samples, axis=0)
-            self.fixed, self.per_config = max(s - c0 * n, 0.0), c0 if s >= c0 * n else s / max(n, 1.0)
-            return
-        X = np.array([(1.0, n) for n, _ in self.samples])
-        y = np.array([s for _, s in self.samples])
-        (self.fixed, self.per_config), _ = nnls(X, y)
-
-    def time_of(self, n_configurations) -> float:
-        return self.fixed + self.per_config * float(n_configurations)
-
-
 class MotionCheck:
     """Exact whole-arm checks of motions in time (see the module notes).
 
@@ -113,19 +67,24 @@ class MotionCheck:
         self.reach = CollisionScene(robot, [], r_safe=r_safe).reach
         self.r_safe, self.horizon_s, self.growth_horizon_s = r_safe, horizon_s, growth_horizon_s
         self.self_collision, self.clock = self_collision, clock
-        # A check costs a fixed part (the self-collision check's set-up, the Python around the batched calls: ~1 ms
-        # on the Panda) plus a part per configuration (~15 us), fitted together on the checks that pass.
-        self._costs = CheckCost(5e-4, 2e-6)
+        # A check costs a fixed part (the self-collision check's set-up, the Python around the batched call: ~1 ms
+        # on the Panda) plus a part per configuration (~15 us): measured apart, from the checks that pass, since
+        # a per-configuration cost learned from 2-configuration holds (~0.5 ms each) forbade every long check.
+        self._fixed = RunningCost(5e-4, 0.3)  # s per check, from checks of at most SMALL configurations
+        self._cost = RunningCost(2e-6, 0.3)  # s per checked configuration beyond the fixed part
         self.substeps = 8  # sub-steps per segment of the last exact check that passed
+
+    #: Checks of at most this many configurations measure the fixed part of a check's cost.
+    SMALL = 10
 
     @property
     def cost(self) -> float:
         """The estimated cost of checking one more configuration, s."""
-        return self._costs.per_config
+        return self._cost.value
 
     def time_of(self, n_configurations) -> float:
         """The estimated time of a check of ``n_configurations`` (waypoints, sub-steps, held samples), s."""
-        return self._costs.time_of(n_configurations)
+        return self._fixed.value + self._cost.value * n_configurations
 
     def reserve(self, n_nodes) -> float:
         """Time kept for an exact check of ``n_nodes`` waypoints, from the measured costs (and 2 ms), s."""
@@ -178,7 +137,8 @@ class MotionCheck:
         if dense is None:
             return False
         if deadline is not None and e0 + 1.5 * self.time_of(len(dense)) > deadline:
-            self._costs.skipped()  # the estimates may be stale: the next check may run
+            self._cost.skipped()  # the estimates may be stale: the next check may run
+            self._fixed.skipped()
             return None
         C = centres[None] + V[None] * (ts - t)[:, None, None]
         Qa = mscene.configurations(dense, C)
@@ -195,6 +155,10 @@ class MotionCheck:
             )
         clear = not hit and (self.self_collision is None or self.self_collision.path_clear(A))
         if clear:
-            self._costs.measured(len(dense), self.clock() - e0)
+            took = self.clock() - e0
+            if len(dense) <= self.SMALL:
+                self._fixed.measured(took)
+            else:
+                self._cost.measured(max(took - self._fixed.value, 0.0) / len(dense))
             self.substeps = k
         return clear

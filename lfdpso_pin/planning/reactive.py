@@ -494,9 +494,13 @@ class ReactivePlanner:
             out = self._finish_report(ret, EVADE, "back", t0, mscene, centres, V, t, clear=True)
             out.report["evade"] = dict(old.report.get("evade", {}), back=True)
             return out
-        # No straight way back is clear: the way on from where the evasion rests, off the path (joining it later).
-        resumed = self._replan(old, t, t_r, A_stay[-1], 0.0, mscene, centres, V, deadline, t0, stay)
-        if resumed.status == CLEAR:
+        # No straight way back is clear: the way on from where the evasion rests, off the path (joining it later);
+        # not from an evasion at the goal, where the way on is the way back (a hold off the path is no arrival).
+        phi_r = float(stay.phase[-1])
+        resumed = None
+        if phi_r < self.duration - 1e-9:
+            resumed = self._replan(old, t, t_r, A_stay[-1], 0.0, mscene, centres, V, deadline, t0, stay)
+        if resumed is not None and resumed.status == CLEAR:
             return Motion(t=resumed.t, q=resumed.q, phase=resumed.phase, status=CLEAR, t_commit=t_c,
                           duration=self.duration, report=dict(resumed.report, stage="resume"))  # fmt: skip
         held = Motion(t=stay.t, q=stay.q, phase=stay.phase, status=EVADE, t_commit=t_c, duration=self.duration)
