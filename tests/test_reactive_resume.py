@@ -44,3 +44,29 @@ def test_the_way_on_from_rest_off_the_path_joins_it_within_the_limits_not_at_a_c
     dt = np.diff(m.t)
     v = np.diff(A, axis=0) / dt[:, None]
     assert (np.abs(v) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
+
+
+def test_an_arm_resting_after_a_clear_stop_tries_the_way_on_with_its_whole_budget(arm, mpg):
+    """The never-ending stop (bench_reactive --scenarios turn, 0.1 m/s, episode 4, Panda): at rest after a clear
+    stop, each update's search kept 30 % of the budget for a stop; the whole path's first evaluation (~20 ms) and
+    its check's reserve no longer fitted the rest, so no evaluation ran, for the whole episode, the sphere gone.
+    Here on a deterministic clock, the evaluation's estimated cost set to 67 % of the budget (with the check's
+    reserve, over the 70 % the search had): the way on is tried and, the sphere gone, is clear."""
+    from test_reactive import TickClock
+
+    rp = ReactivePlanner(LfdPsoPlanner(arm, mpg, space="joint"), clock=TickClock())
+    m = rp.start(PAPER_QUERY, budget_s=5.0)
+    t_lfd, ee = rp.t_lfd_, arm.fk_batch(rp.q_lfd_)
+    k = int(np.searchsorted(t_lfd, 0.3 * rp.duration))
+    sphere = (*ee[-1], 0.3 * float(np.linalg.norm(ee[-1] - ee[k])))  # on the goal: no way on is clear
+    t = float(t_lfd[k - 3])
+    for _ in range(40):  # until the arm rests after a clear stop
+        m = rp.update(t, m.at(t), [sphere], budget_s=0.05)
+        t += 0.05
+        if m.status == "stop" and m.t[-1] <= t:
+            break
+    assert m.status == "stop" and m.report["stop_clear"] and m.t[-1] <= t
+    budget = 0.05
+    rp._search._cost.value, rp._search._cost.recent = 0.67 * budget, [0.67 * budget] * 5
+    m = rp.update(t, m.at(t), [], budget_s=budget)
+    assert m.status == "clear" and m.report["checked_clear"] and m.report["n_evaluations"] >= 1
