@@ -42,6 +42,7 @@ line search (``maxls`` evaluations without a Wolfe step), at the last iterate; G
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,7 +138,7 @@ class _Problem:
             f, g = self.sur.value_and_grad(self.P_lfd + P_mod, P_mod, self.smooth)
             self._evaluated()
             return float(f[0]), self.mod.pullback(g)[0]
-        P, P_mod = _check_pair(self.P_lfd + P_mod, P_mod)
+        P = self._checked(P_mod)
         total, g0 = self.smooth_terms.evaluate(P[0], P_mod[0], self.smooth)
         grad = g0[None]
         for term in self.rest:
@@ -151,6 +152,14 @@ class _Problem:
                     grad += w * g
         self._evaluated()
         return total, self.mod.pullback(grad)[0]
+
+    def _checked(self, P_mod):
+        """``P_lfd + P_mod`` (1, N, d) for the compiled terms, which check nothing: float64 of the right shape by
+        construction, finite when its sum is (P_mod is then too: P_lfd is); else :func:`_check_pair` raises."""
+        P = self.P_lfd + P_mod
+        if not math.isfinite(P.sum()):
+            _check_pair(P, P_mod)
+        return P
 
     def model(self, x):
         """Surrogate value, gradient in x and the curvature of its quadratic model in P's coordinates

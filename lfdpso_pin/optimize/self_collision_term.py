@@ -19,6 +19,7 @@ import threading
 import numpy as np
 
 from .._base.validation import as_array
+from .curvature import Curvature
 from .obstacle_terms import ArmObstacles
 from .term import _checked_points
 
@@ -61,8 +62,24 @@ class SelfCollisionTerm(ArmObstacles):
         pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
         if pen.any():
             return self._from_penetration(pen, grad, P.shape, H)
-        self.last_max_depth = np.zeros(P.shape[0])
-        return np.zeros(P.shape[0]), None, None, pen, None, grad
+        return self._zero(P.shape[0], pen, grad)
+
+    def _zero(self, S: int, pen, grad):
+        """:meth:`_depth` where no pair is within the margin."""
+        self.last_max_depth = np.zeros(S)
+        return np.zeros(S), None, None, pen, None, grad
+
+    def quadratic_model(self, P, P_mod, smooth: float = 0.0):
+        """:meth:`ArmObstacles.quadratic_model`, its curvature allocated only where some pair is within the margin
+        (otherwise a polish's every Gauss-Newton evaluation allocates one and drops it)."""
+        if not self.compiled_hinge or self.penalty == "binary":
+            return super().quadratic_model(P, P_mod, smooth)
+        pen, grad = self.scene.penetration_gradient(_checked_points(P, self.midpoints), self.margin)
+        if not pen.any():
+            return *self._zero(P.shape[0], pen, grad)[:3], None
+        H = Curvature(*P.shape[1:])
+        v, gP, gM = self._from_penetration(pen, grad, P.shape, H)[:3]
+        return v, gP, gM, (None if gP is None else H)
 
 
 class _Bounded:

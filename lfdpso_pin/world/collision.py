@@ -26,6 +26,7 @@ settings are read-only: :meth:`CollisionScene.with_settings` gives a scene with 
 
 from __future__ import annotations
 
+import math
 import threading
 
 import coal
@@ -351,6 +352,11 @@ class CollisionScene:
 
     def _as_batch(self, Q, name: str = "Q") -> tuple[np.ndarray, tuple[int, ...]]:
         """(..., nq) -> C-contiguous (B, nq) and the leading shape."""
+        # The fitness's hot path (a polish's every evaluation): float64 configurations whose sum is finite (so is
+        # every entry) need none of as_array's checks; anything else takes them (and their one-line errors).
+        if type(Q) is np.ndarray and Q.dtype == np.float64 and Q.ndim and Q.shape[-1] == self.nq:
+            if math.isfinite(Q.sum()):
+                return np.ascontiguousarray(Q.reshape(-1, self.nq)), Q.shape[:-1]
         Q = as_array(Q, name)
         if Q.ndim and Q.shape[-1] == self.nv != self.nq:
             Q = self.robot.configuration(Q)
@@ -497,7 +503,10 @@ class CollisionScene:
             Of the penetration with respect to the joint angles (tangent space, nv).
         """
         Qb, lead = self._as_batch(Q)
-        margin = self.r_safe if margin is None else float(check_positive(margin, "margin", minimum=0.0))
+        if margin is None:
+            margin = self.r_safe
+        elif not (type(margin) is float and 0.0 <= margin < np.inf):  # a float margin needs no further check
+            margin = float(check_positive(margin, "margin", minimum=0.0))
         if self.compiled is not None:
             pen, grad = self.compiled.penetration_gradient(Qb, margin)
         else:

@@ -19,6 +19,7 @@ Every query takes joint angles (nv) or configurations (nq), like the scene. Each
 
 from __future__ import annotations
 
+import math
 import threading
 import warnings
 import weakref
@@ -155,7 +156,7 @@ class SelfCollision:
             Q = np.asarray(Q, dtype=float)
         except (TypeError, ValueError):
             Q = as_array(Q, name)  # raises, in one line
-        if not np.isfinite(Q.sum()):
+        if not math.isfinite(Q.sum()):
             Q = as_array(Q, name)  # raises, naming the entry
         if Q.ndim == 0 or Q.shape[-1] not in (self.nq, self.nv):
             raise LfdPsoError(f"{name} must have shape (..., {self.nv}), got {Q.shape}")
