@@ -143,6 +143,46 @@ def test_simulate_without_spheres_is_the_obstacle_free_baseline(arm, planner):
     assert ep.reached and not ep.collided and np.isinf(ep.distance).all() and ep.centers.shape[1] == 0
 
 
+class _Stepper:
+    """A controller whose every update costs ``cost`` seconds of its own clock and commands the call's index."""
+
+    def __init__(self, arm, cost):
+        self.arm, self.cost, self.now, self.calls = arm, cost, 0.0, 0
+
+    def clock(self):
+        return self.now
+
+    def start(self, *a):
+        return _Constant(self.arm.q_ref)
+
+    def update(self, *a):
+        self.now += self.cost
+        self.calls += 1
+        return _Constant(self.arm.q_ref + 1e-3 * self.calls)
+
+
+class _Constant:
+    status = "clear"
+
+    def __init__(self, q):
+        self.q = q
+
+    def at(self, t):
+        return self.q.copy()
+
+
+def test_simulate_can_apply_the_latency_of_the_controllers_own_clock(arm):
+    """latency="clock": a call that costs 0.12 s of the controller's clock at 20 Hz takes over 0.12 s after it is
+    made, and the next call is 3 periods later (the episode then follows that clock only, not the machine)."""
+    ep = simulate(_Stepper(arm, 0.12), arm, PAPER_QUERY, [], t_max=1.0, latency="clock")
+    np.testing.assert_allclose(np.diff(ep.call_times[1:]), 0.15, atol=1e-9)
+    t_call = ep.call_times[1]  # 0.05: the first update; its motion commands q_ref + 1e-3 from t_call + 0.12 on
+    first = ep.t[np.flatnonzero(np.abs(ep.q[:, 0] - arm.q_ref[0] - 1e-3) < 1e-12)[0]]
+    assert abs(first - (t_call + 0.12)) <= 0.002 + 1e-9
+    with pytest.raises(LfdPsoError, match="clock"):
+        simulate(_Constant(arm.q_ref), arm, PAPER_QUERY, [], t_max=1.0, latency="clock")
+
+
 def test_pose_goals_with_a_cartesian_planner(arm, mpg, planner):
     q_goal = planner.problem(PAPER_QUERY).q_lfd[-1]
     pose = arm.fk_pose(q_goal)
@@ -248,7 +288,10 @@ def test_an_arm_at_rest_evades_a_sphere_sent_at_it_and_comes_back(arm, planner, 
     acceleration limits (finite differences of the commanded samples); an arm that stays is hit."""
     sphere, T = _aimed_at_the_goal(arm, planner, 0.05, direction, arrive=1.2)
     rp = _Recorder(planner, clock=TickClock(), limits=arm.limits)  # the robot's limits, strictly
-    ep = simulate(rp, arm, PAPER_QUERY, [sphere], t_max=T + 8.0)
+    # The latency on the planner's own clock: deterministic, run alone or after the other direction. With the CPU
+    # latency and a fake clock the episode was not: a call the TickClock counts as its 50 ms took up to 0.1 s of
+    # CPU, its motion took over later than the planner had planned for, and the outcome followed the machine (#33).
+    ep = simulate(rp, arm, PAPER_QUERY, [sphere], t_max=T + 8.0, latency="clock")
     assert ep.reached and ep.evasions > 0 and not ep.collided, (ep.min_distance, ep.statuses)
     q_goal = planner.problem(PAPER_QUERY).q_lfd[-1]
     # The arm held still at the goal is hit (the sphere is aimed at it): the evasion is what saved it.

@@ -46,11 +46,6 @@ def test_the_way_on_from_rest_off_the_path_joins_it_within_the_limits_not_at_a_c
     assert (np.abs(v) <= np.asarray(arm.limits.velocity) * (1 + 1e-6)).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (#33): searching with the whole budget at rest (share 0 after a clear stop) ended this stop in the "
-    "bench, but made test_an_arm_at_rest_evades_a_sphere_sent_at_it_and_comes_back[direction1] collide: reverted",
-)
 def test_an_arm_resting_after_a_clear_stop_tries_the_way_on_with_its_whole_budget(arm, mpg):
     """The never-ending stop (bench_reactive --scenarios turn, 0.1 m/s, episode 4, Panda): at rest after a clear
     stop, each update's search kept 30 % of the budget for a stop; the whole path's first evaluation (~20 ms) and

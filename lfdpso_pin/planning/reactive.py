@@ -402,7 +402,12 @@ class ReactivePlanner:
             else:
                 # A share of what is left of the budget is kept for a stop or an evasion, should the search fail
                 # (of what is left: a first call that spent most of its budget loading still searches).
-                search_deadline = deadline - EVADE_SHARE * max(deadline - self.clock(), 0.0)
+                # Not when the arm rests after a clear stop: the stop kept is a hold, one short check; the share
+                # left the whole path's first evaluation and check (~20 ms each on the Panda) no room, and no
+                # later update ever tried again (#33: stopped for a whole episode, the sphere 146 mm away).
+                resting = old.status == STOP and old.report.get("stop_clear") and rate_c == 0.0
+                share = 0.0 if resting and old.t[-1] <= t_c + 1e-9 else EVADE_SHARE
+                search_deadline = deadline - share * max(deadline - self.clock(), 0.0)
                 stage, n_eval, A_new = self._search.optimize(
                     node_ref, node_warm, times, prev, mscene, centres, V, t, search_deadline, self._amax
                 )

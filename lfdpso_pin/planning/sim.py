@@ -4,7 +4,8 @@
 interpolation, :meth:`~lfdpso_pin.reactive.Motion.at`); the spheres move on their true tracks
 (:class:`MovingSphere`: constant velocity, or a seeded random walk); the controller is called at a
 fixed rate with the arm's configuration and the spheres' current positions and velocities, and its
-new motion takes over only after the controller's measured latency (wall or CPU time). A
+new motion takes over only after the controller's measured latency (wall or CPU time, or the time of
+the controller's own ``clock``: a deterministic clock makes the whole episode deterministic). A
 controller is anything with the :class:`~lfdpso_pin.reactive.ReactivePlanner` methods
 ``start(goal, start, obstacles, velocities)`` and ``update(t, q_now, obstacles, velocities,
 budget_s)``, returning objects with ``at(t)`` and ``status``.
@@ -409,14 +410,19 @@ def simulate(
         Length of the episode, s.
     goal_tol : float, default 0.01
         Goal reached when the end effector is within this distance of ``goal``, m.
-    latency : {"cpu", "wall"}
+    latency : {"cpu", "wall", "clock"}
         Which measured latency delays each new motion: the CPU time of the call (what an idle
-        machine takes; the default on a shared machine) or its wall time.
+        machine takes; the default on a shared machine), its wall time, or the time of the
+        controller's own ``clock`` attribute (the clock its budget is kept on: with a deterministic
+        clock, the episode is deterministic; with a fake clock and a real latency, it is not: a call the
+        controller counts as 50 ms may take 100 ms of CPU, and its motion takes over later than planned).
     seed : int
         Seeds the spheres' random walks.
     """
-    if latency not in ("cpu", "wall"):
-        raise LfdPsoError(f"latency must be 'cpu' or 'wall', got {latency!r}")
+    if latency not in ("cpu", "wall", "clock"):
+        raise LfdPsoError(f"latency must be 'cpu', 'wall' or 'clock', got {latency!r}")
+    if latency == "clock" and not callable(getattr(controller, "clock", None)):
+        raise LfdPsoError("latency='clock' needs a controller with a callable clock attribute")
     period = 1.0 / float(check_positive(rate_hz, "rate_hz"))
     budget_s = period if budget_s is None else float(check_positive(budget_s, "budget_s"))
     dt = float(check_positive(dt, "dt"))
@@ -461,12 +467,14 @@ def simulate(
         if tk >= next_call - 1e-12:
             obs, vel = world(k)
             w0, c0 = time.perf_counter(), time.process_time()
+            k0 = controller.clock() if latency == "clock" else 0.0
             new = controller.update(tk, q_exec[k], obs, vel, budget_s)
             calls.append(float(tk))
+            took = controller.clock() - k0 if latency == "clock" else None
             w, c = time.perf_counter() - w0, time.process_time() - c0
             lat.append(w), cpu.append(c)
             statuses.append(new.status)
-            took = c if latency == "cpu" else w
+            took = {"cpu": c, "wall": w}.get(latency, took)
             pending.append((tk + took, new))
             next_call = tk + max(period, period * np.ceil(took / period - 1e-9))
     checker = ArmChecker(robot, radii)
