@@ -138,26 +138,21 @@ class _Tick:
         return self.now
 
 
-def test_an_evasion_not_clear_is_taken_over_a_stop_in_a_turned_spheres_way(panda, monkeypatch):
-    """When neither a stop nor an evasion is clear of the predictions, the evasion that keeps farthest from them is
-    taken: the episode keeps 2 cm from the true spheres, where the stops alone (the choice disabled) come within
-    r_safe of them (they collided in the bench)."""
+def test_a_turned_spheres_episode_of_the_bench_is_evaded_and_reached(panda):
+    """Bench episode turn 0.2 m/s #3, which collided in the bench before the evasion farthest from the predictions
+    was preferred to a stop (``BETTER_GAP``): it keeps 2 cm from the true spheres, evades and reaches its goal.
+
+    The latency is the planner's own clock (``latency="clock"``), so the episode is the same on every machine. The
+    contrast with the stops alone (within r_safe in the bench) needs calls as slow as the bench's real ones, which a
+    deterministic clock does not reproduce: with it, both keep ~4 cm. It was measured in the bench, not here."""
     from lfdpso_pin import MPG, make_demonstrations
-    from lfdpso_pin.planning import reactive
 
     demos = make_demonstrations(panda, n=50)  # bench_reactive's Panda (harness.learned)
     mpg = MPG().fit(demos.queries, demos)
     spheres = [MovingSphere(c, r, v, turn=turn) for c, r, v, turn in TURN_SPHERES]
-
-    def episode():
-        rp = ReactivePlanner(LfdPsoPlanner(panda, mpg, space="joint", r_safe=0.01), clock=_Tick(), max_acceleration=1)
-        return simulate(rp, panda, TURN_QUERY, spheres, t_max=7.9, seed=3)
-
-    ep = episode()
+    rp = ReactivePlanner(LfdPsoPlanner(panda, mpg, space="joint", r_safe=0.01), clock=_Tick(), max_acceleration=1)
+    ep = simulate(rp, panda, TURN_QUERY, spheres, t_max=7.9, seed=3, latency="clock")
     assert not ep.collided and ep.reached and ep.evasions > 0 and ep.min_distance > 0.02, ep.min_distance
-    monkeypatch.setattr(reactive, "BETTER_GAP", np.inf)  # only clear evasions: the stops stay
-    ep = episode()
-    assert ep.min_distance < 0.01, ep.min_distance
 
 
 class _SlowFirst(_Tick):
