@@ -170,7 +170,9 @@ def test_simulated_episode_checks_the_executed_motion(arm, planner, lfd):
     """The episode's verdict is the independent checker's, on the executed motion and the true spheres."""
     rng = np.random.default_rng(3)
     spheres = crossing_spheres(arm, lfd[0], lfd[1], rng, n=1, speed=0.05, radius=(0.01, 0.015))
-    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, spheres, t_max=1.5 * lfd[0][-1])
+    ep = simulate(
+        ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, spheres, t_max=1.5 * lfd[0][-1], latency="clock"
+    )
     assert not ep.collided and ep.reached and ep.max_jump < 1e-9
     # The record is the truth: recompute the distances by hand at a few samples.
     chk = ArmChecker(arm, ep.radii)

@@ -139,7 +139,7 @@ def test_simulate_refuses_bad_inputs_before_any_work(arm, planner):
 def test_simulate_without_spheres_is_the_obstacle_free_baseline(arm, planner):
     prob = planner.problem(PAPER_QUERY)
     T = timed_lfd(prob.t, prob.q_lfd, arm.limits)[0][-1]  # the LfD within the arm's limits
-    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, [], t_max=T + 0.5)
+    ep = simulate(ReactivePlanner(planner, clock=TickClock()), arm, PAPER_QUERY, [], t_max=T + 0.5, latency="clock")
     assert ep.reached and not ep.collided and np.isinf(ep.distance).all() and ep.centers.shape[1] == 0
 
 
