@@ -23,7 +23,7 @@ from ..world.limits import KinematicLimits
 from . import timing
 from .blend import BlendedPath, blend_lengths, distinct_rows
 
-__all__ = ["timed_lfd", "ramp_limits", "rest_stretch", "PATH_ACCELERATION_SHARE", "GRID_S"]
+__all__ = ["timed_lfd", "ramp_limits", "PATH_ACCELERATION_SHARE", "GRID_S"]
 
 #: Share of each joint's acceleration limit the timed learned motion may use; the rest is the ramps'.
 PATH_ACCELERATION_SHARE = 0.5
@@ -79,22 +79,3 @@ def ramp_limits(limits: KinematicLimits) -> KinematicLimits:
     """``limits`` with the acceleration share the phase-rate ramps may use (see the module notes)."""
     acc = (1.0 - PATH_ACCELERATION_SHARE) * np.asarray(limits.acceleration, dtype=float)
     return KinematicLimits(limits.names, limits.velocity, acc, limits.jerk, limits.defaulted, limits.source)
-
-
-def rest_stretch(taus, A, limits: KinematicLimits) -> float:
-    """The uniform stretch ``k >= 1`` of the times ``taus`` (from 0, (n,)) of a motion ``A`` (n, nv) that starts and
-    ends at rest (held before its first sample and after its last) which brings its samples' finite differences
-    within ``limits``.
-
-    Under ``tau -> k tau`` the first differences scale by ``1 / k`` and the second by ``1 / k^2``, exactly, and the
-    holds at both ends stay holds: the stretch keeps a join at rest where it is, with no velocity jump.
-    """
-    taus, A = np.asarray(taus, dtype=float), np.asarray(A, dtype=float)
-    if len(taus) < 2:
-        return 1.0
-    # The holds as samples one step away: the velocity from rest to the first step, and back to rest.
-    t = np.concatenate([[taus[0] - (taus[1] - taus[0])], taus, [taus[-1] + (taus[-1] - taus[-2])]])
-    P = np.vstack([A[:1], A, A[-1:]])
-    pv, pa = _fd_peaks(t, P)
-    v_lim, a_lim = np.asarray(limits.velocity, dtype=float), np.asarray(limits.acceleration, dtype=float)
-    return float(max(1.0, (pv / v_lim).max(), np.sqrt((pa / a_lim).max())))

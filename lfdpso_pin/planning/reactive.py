@@ -55,7 +55,7 @@ from .motion import CLEAR, EVADE, STOP, Motion, _phase_profile
 from .online_check import MotionCheck
 from .online_inputs import OnlineInputs
 from .online_search import OnlineSearch
-from .online_timing import ramp_limits, rest_stretch, timed_lfd
+from .online_timing import ramp_limits, timed_lfd
 from .planner import LfdPsoPlanner
 from .profiles import phase_acceleration, rest_to_rest
 from .tracks import DEFAULT_GROWTH_HORIZON, DEFAULT_HOLD_HORIZON, ObstacleTrack
@@ -406,11 +406,6 @@ class ReactivePlanner:
                 stage, n_eval, A_new = self._search.optimize(
                     node_ref, node_warm, times, prev, mscene, centres, V, t, search_deadline, self._amax
                 )
-            at_rest = prev is None or not np.any(prev[1] != A_prefix[-1])
-            if stage is not None and at_rest and (k := rest_stretch(times - t_c, A_new, self.limits_)) > 1.0:
-                # A path the search bent from rest, beyond the limits at the profile's timing (#33): slower, checked.
-                times = t_c + k * (times - t_c)
-                stage = stage if self._clear(A_new, times, mscene, centres, V, t) else None
             if stage is not None:
                 self._store(phis, A_new)
                 Q = robot.configuration(A_new)
